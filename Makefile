@@ -1,0 +1,126 @@
+# tetrapacs: one Makefile builds everything into $(BUILD).
+#   make            build tetrapacsd, tetrapacs-worker and the tests' programs
+#   make run        install missing packages, build, start the server on the defaults
+#   make test       install missing packages, build, run the whole suite (last line: N passed, N failed)
+#   make bench      every benchmark (bench-ingest, bench-volume, bench-seg, bench-mesh)
+#   make sanitize   ASan+UBSan build in build-san/ and the suite against it
+#   make valgrind   the unit tests under valgrind
+#   make fuzz       libFuzzer harnesses (clang), short runs; FUZZ_SECONDS=N for longer
+#   make deps       deploy/install-deps.sh
+# Sources are found by wildcard: server/*.c|cc -> tetrapacsd, worker/*.c|cc -> tetrapacs-worker,
+# tests/unit/server_*.c and tests/unit/worker_*.c -> one cmocka program each, linked with the
+# module objects of that side (everything but main.o), tests/tools/*.c|cc -> helper programs.
+
+BUILD    ?= build
+CC       := gcc
+CXX      := g++
+OPT      ?= -O2
+SAN      ?=
+# -ffp-contract=off everywhere: the mesher's exact predicates must not be fused into FMAs, and
+# the rest of the code gains nothing from contraction that is worth a second set of flags.
+COMMON   := $(OPT) -g -Wall -Wextra -Werror -ffp-contract=off -fno-fast-math -MMD -MP -pthread \
+            -Iproto -I$(BUILD)/gen $(SAN)
+CFLAGS   := -std=c11 -D_GNU_SOURCE $(COMMON)
+CXXFLAGS := -std=c++17 -D_GNU_SOURCE $(COMMON) -Wno-deprecated-declarations
+LDFLAGS  := -pthread $(SAN)
+
+DCMTK_LIBS  := -ldcmjpls -ldcmtkcharls -ldcmjpeg -lijg8 -lijg12 -lijg16 -ldcmimage -ldcmimgle \
+               -ldcmnet -ldcmtls -ldcmdata -loflog -lofstd
+SERVER_LIBS := $(DCMTK_LIBS) -lsqlite3 -lmicrohttpd -lcjson -luv -lz -lssl -lcrypto -lm
+WORKER_LIBS := $(DCMTK_LIBS) -lopenjp2 -lcjson -lz -lm
+TEST_LIBS   := -lcmocka
+
+PROTO_SRC  := $(wildcard proto/*.c)
+SERVER_SRC := $(wildcard server/*.c server/*.cc)
+WORKER_SRC := $(wildcard worker/*.c worker/*.cc)
+obj = $(patsubst %,$(BUILD)/obj/%.o,$(basename $(1)))
+
+PROTO_OBJ      := $(call obj,$(PROTO_SRC))
+SERVER_OBJ     := $(call obj,$(SERVER_SRC))
+WORKER_OBJ     := $(call obj,$(WORKER_SRC))
+SERVER_LIB_OBJ := $(filter-out %/main.o,$(SERVER_OBJ)) $(PROTO_OBJ)
+WORKER_LIB_OBJ := $(filter-out %/main.o,$(WORKER_OBJ)) $(PROTO_OBJ)
+
+UNIT_SERVER := $(patsubst tests/unit/%.c,$(BUILD)/tests/%,$(wildcard tests/unit/server_*.c))
+UNIT_WORKER := $(patsubst tests/unit/%.c,$(BUILD)/tests/%,$(wildcard tests/unit/worker_*.c))
+TOOLS_SRC   := $(wildcard tests/tools/*.c tests/tools/*.cc)
+TOOLS       := $(patsubst tests/tools/%,$(BUILD)/tools/%,$(basename $(TOOLS_SRC)))
+
+BINS := $(BUILD)/bin/tetrapacsd $(BUILD)/bin/tetrapacs-worker
+GEN  := $(BUILD)/gen/tp_err_gen.h
+
+.PHONY: all run test bench bench-ingest bench-volume bench-seg bench-mesh sanitize valgrind fuzz \
+        deps deps-ok clean docs
+all: $(BINS) $(UNIT_SERVER) $(UNIT_WORKER) $(TOOLS) proto/errors.md
+
+$(BUILD)/gen/tp_err_gen.h: proto/errors.def proto/gen-errors.sh
+	@mkdir -p $(@D)
+	sh proto/gen-errors.sh header < $< > $@.tmp && mv $@.tmp $@
+proto/errors.md: proto/errors.def proto/gen-errors.sh
+	sh proto/gen-errors.sh doc < $< > $@.tmp && mv $@.tmp $@
+
+$(BUILD)/obj/%.o: %.c $(GEN)
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) -c $< -o $@
+$(BUILD)/obj/%.o: %.cc $(GEN)
+	@mkdir -p $(@D)
+	$(CXX) $(CXXFLAGS) -c $< -o $@
+
+$(BUILD)/bin/tetrapacsd: $(SERVER_OBJ) $(PROTO_OBJ)
+	@mkdir -p $(@D)
+	$(CXX) $(LDFLAGS) -o $@ $^ $(SERVER_LIBS)
+$(BUILD)/bin/tetrapacs-worker: $(WORKER_OBJ) $(PROTO_OBJ)
+	@mkdir -p $(@D)
+	$(CXX) $(LDFLAGS) -o $@ $^ $(WORKER_LIBS)
+
+$(BUILD)/tests/server_%: $(BUILD)/obj/tests/unit/server_%.o $(SERVER_LIB_OBJ)
+	@mkdir -p $(@D)
+	$(CXX) $(LDFLAGS) -o $@ $^ $(SERVER_LIBS) $(TEST_LIBS)
+$(BUILD)/tests/worker_%: $(BUILD)/obj/tests/unit/worker_%.o $(WORKER_LIB_OBJ)
+	@mkdir -p $(@D)
+	$(CXX) $(LDFLAGS) -o $@ $^ $(WORKER_LIBS) $(TEST_LIBS)
+# Test helper programs (senders, index fillers): each a single file, linked with both sides' libs.
+$(BUILD)/tools/%: $(BUILD)/obj/tests/tools/%.o $(PROTO_OBJ)
+	@mkdir -p $(@D)
+	$(CXX) $(LDFLAGS) -o $@ $^ $(SERVER_LIBS) $(WORKER_LIBS)
+
+deps:
+	bash deploy/install-deps.sh
+# install-deps.sh is a fast no-op (dpkg-query only) when every package is present.
+deps-ok:
+	@bash deploy/install-deps.sh
+
+run: deps-ok
+	$(MAKE) $(BINS)
+	@mkdir -p var
+	$(BUILD)/bin/tetrapacsd --config deploy/tetrapacs.json --data-dir ./var
+
+test: deps-ok
+	$(MAKE) all
+	TP_BUILD=$(BUILD) bash tests/run.sh $(T)
+
+sanitize: deps-ok
+	$(MAKE) BUILD=build-san OPT=-O1 SAN="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined" all
+	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
+	  TP_BUILD=build-san TP_SANITIZE=1 bash tests/run.sh $(T)
+
+valgrind: all
+	TP_BUILD=$(BUILD) TP_VALGRIND=1 bash tests/run.sh unit
+
+fuzz: deps-ok
+	bash tests/fuzz/run.sh $(FUZZ_SECONDS)
+
+bench: bench-ingest bench-volume bench-seg bench-mesh
+bench-ingest: all
+	TP_BUILD=$(BUILD) bash tests/bench/ingest.sh
+bench-volume: all
+	TP_BUILD=$(BUILD) bash tests/bench/volume.sh
+bench-seg: all
+	TP_BUILD=$(BUILD) bash tests/bench/seg.sh
+bench-mesh: all
+	TP_BUILD=$(BUILD) bash tests/bench/mesh.sh
+
+clean:
+	rm -rf build build-san build-fuzz
+
+-include $(shell find $(BUILD)/obj -name '*.d' 2>/dev/null)

@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# Installs every Debian package tetrapacs needs to build, run, test and benchmark.
+# Idempotent; run as root on Debian 12. `make deps` calls it; `make run` and `make test`
+# call it when a package is missing (see deploy/deps.stamp logic in the Makefile).
+set -euo pipefail
+
+# Build: compiler toolchain and the libraries the project links.
+BUILD_PKGS=(
+  build-essential pkg-config
+  libdcmtk-dev            # DICOM network and dataset (server listener, worker reader)
+  libopenjp2-7-dev        # JPEG 2000 decoding in the worker
+  libmicrohttpd-dev       # HTTP / REST API
+  libsqlite3-dev          # the index
+  libcjson-dev            # config, job specs, API bodies
+  libuv1-dev              # the server's event loop
+  zlib1g-dev              # NIfTI .gz and VTU compression
+  libcmocka-dev           # unit tests
+)
+# Run and test: real peers the suite drives on loopback.
+TEST_PKGS=(
+  dcmtk                   # storescu, echoscu, storescp, dcmdump
+  orthanc                 # a real PACS pushing to tetrapacs, and a benchmark peer
+  curl
+  libgdcm-tools           # gdcmconv --raw: independent JPEG 2000 decode
+  dcm2niix                # reference converter (volume checks and benchmark)
+  tetgen                  # reference mesher (benchmark)
+  python3 python3-vtk9 python3-nibabel python3-meshio python3-numpy
+  sqlite3
+  clang libclang-rt-14-dev  # libFuzzer, sanitizers
+  valgrind
+  procps psmisc iproute2 util-linux time
+)
+
+need=()
+for p in "${BUILD_PKGS[@]}" "${TEST_PKGS[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || need+=("$p")
+done
+if [ ${#need[@]} -eq 0 ]; then
+  echo "install-deps: all packages present"
+  exit 0
+fi
+if [ "$(id -u)" -ne 0 ]; then
+  echo "install-deps: missing packages: ${need[*]}; run as root: sudo $0" >&2
+  exit 1
+fi
+echo "install-deps: installing ${need[*]}"
+export DEBIAN_FRONTEND=noninteractive
+apt-get update -q
+# Orthanc's package starts a system service on install; the tests start their own instance.
+# policy-rc.d keeps apt from starting daemons (removed again on exit).
+prc=/usr/sbin/policy-rc.d
+created_prc=0
+if [ ! -e "$prc" ]; then printf '#!/bin/sh\nexit 101\n' > "$prc"; chmod +x "$prc"; created_prc=1; fi
+trap '[ "$created_prc" = 1 ] && rm -f "$prc"' EXIT
+apt-get install -y -q --no-install-recommends "${need[@]}"
+echo "install-deps: done"

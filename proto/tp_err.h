@@ -1,0 +1,25 @@
+/* tp_err: the project's error codes (one table, proto/errors.def) and their messages.
+ * Functions across tetrapacs return 0 on success or a negative TP_E* code; detail that a
+ * code cannot carry goes in a caller-supplied message buffer. */
+#ifndef TP_ERR_H
+#define TP_ERR_H
+
+#include "tp_err_gen.h"
+
+enum tp_err {
+  TP_OK = 0,
+#define X(name, code, exit, msg) TP_E##name = (code),
+  TP_ERR_MAP(X)
+#undef X
+};
+
+/* Static string for a code (never NULL; unknown codes give "unknown error"). */
+const char *tp_strerror(int code);
+/* Short symbolic name, e.g. "TP_EUID" (never NULL). */
+const char *tp_errname(int code);
+/* Worker exit status for a code: 0 for 0, the table's status otherwise, 1 for unknown codes. */
+int tp_err_exit(int code);
+/* Inverse of tp_err_exit for a worker's exit status; TP_EINTERNAL for unknown statuses. */
+int tp_err_from_exit(int status);
+
+#endif

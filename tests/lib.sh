@@ -1,0 +1,67 @@
+# Shared helpers for integration and data tests (bash). Source it: . "$TP_ROOT/tests/lib.sh"
+# Every test gets its own temporary directory ($TP_TMP, removed on exit) and free loopback ports.
+set -euo pipefail
+TP_ROOT=${TP_ROOT:-$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)}
+TP_BUILD=${TP_BUILD:-build}
+case "$TP_BUILD" in /*) ;; *) TP_BUILD=$TP_ROOT/$TP_BUILD ;; esac
+TP_SHARED=${TP_SHARED:-$TP_ROOT/../shared/data}
+TP_BIN=$TP_BUILD/bin
+TP_TOOLS=$TP_BUILD/tools
+TP_PY=/usr/bin/python3
+TP_TMP=$(mktemp -d /tmp/tp-test.XXXXXX)
+TP_PIDS=()
+
+tp_cleanup() {
+  local p
+  for p in "${TP_PIDS[@]:-}"; do [ -n "$p" ] && kill -9 "$p" 2>/dev/null || true; done
+  rm -rf "$TP_TMP"
+}
+trap tp_cleanup EXIT
+
+tp_log() { printf '[%s] %s\n' "$(date +%T)" "$*"; }
+tp_fail() { printf 'FAIL: %s\n' "$*" >&2; exit 1; }
+# tp_check DESCRIPTION COMMAND...: runs the command, fails the test with DESCRIPTION if it fails.
+tp_check() { local d=$1; shift; if "$@"; then tp_log "ok: $d"; else tp_fail "$d"; fi; }
+
+# A free TCP port on loopback (asks the kernel; a small race is acceptable in tests).
+tp_free_port() {
+  "$TP_PY" -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1]); s.close()'
+}
+
+# tp_start_server DATA_DIR [extra tetrapacsd flags...]
+# Starts tetrapacsd on fresh loopback ports; sets TP_DICOM_PORT, TP_HTTP_PORT, TP_SERVER_PID,
+# TP_SERVER_LOG and waits until /api/v1/health answers (30 s at most).
+tp_start_server() {
+  local data=$1; shift
+  TP_DICOM_PORT=$(tp_free_port)
+  TP_HTTP_PORT=$(tp_free_port)
+  TP_SERVER_LOG=$TP_TMP/server.$TP_DICOM_PORT.log
+  mkdir -p "$data"
+  "$TP_BIN/tetrapacsd" --config "$TP_ROOT/deploy/tetrapacs.json" --data-dir "$data" \
+    --bind 127.0.0.1 --dicom-port "$TP_DICOM_PORT" --http-port "$TP_HTTP_PORT" "$@" \
+    > "$TP_SERVER_LOG" 2>&1 &
+  TP_SERVER_PID=$!
+  TP_PIDS+=("$TP_SERVER_PID")
+  local i
+  for i in $(seq 1 300); do
+    if curl -fsS "http://127.0.0.1:$TP_HTTP_PORT/api/v1/health" > /dev/null 2>&1; then return 0; fi
+    kill -0 "$TP_SERVER_PID" 2>/dev/null || { cat "$TP_SERVER_LOG" >&2; tp_fail "tetrapacsd exited at start-up"; }
+    sleep 0.1
+  done
+  cat "$TP_SERVER_LOG" >&2
+  tp_fail "tetrapacsd did not answer /api/v1/health within 30 s"
+}
+
+# tp_stop_server: SIGTERM and wait (graceful shutdown), failing if it takes over 30 s.
+tp_stop_server() {
+  kill -TERM "$TP_SERVER_PID" 2>/dev/null || return 0
+  local i
+  for i in $(seq 1 300); do
+    kill -0 "$TP_SERVER_PID" 2>/dev/null || { wait "$TP_SERVER_PID" 2>/dev/null || true; return 0; }
+    sleep 0.1
+  done
+  tp_fail "tetrapacsd did not stop within 30 s of SIGTERM"
+}
+
+# tp_sql DATA_DIR SQL: query the index read-only with the sqlite3 shell.
+tp_sql() { sqlite3 -readonly -batch -noheader "$1/index.sqlite" "$2"; }

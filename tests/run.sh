@@ -1,0 +1,75 @@
+#!/usr/bin/env bash
+# The test driver. Runs, in order: every cmocka program in $TP_BUILD/tests (unit tier), then
+# every executable script in tests/data and tests/integration (one test each; exit 0 = pass).
+# An optional argument filters by substring of the test's path ("unit", "integration/ingest", ...).
+# cmocka programs count each of their tests; a script counts once. Each test has a time limit
+# (TP_TEST_TIMEOUT seconds, default 900). Output of failing tests is shown in full; of passing
+# ones, only their last lines. Final line: "N passed, N failed".
+set -u
+cd "$(dirname "$0")/.."
+export TP_ROOT=$PWD
+export TP_BUILD=${TP_BUILD:-build}
+export TP_SHARED=${TP_SHARED:-$TP_ROOT/../shared/data}
+filter=${1:-}
+limit=${TP_TEST_TIMEOUT:-900}
+passed=0 failed=0
+failures=()
+logdir=$(mktemp -d /tmp/tp-test-logs.XXXXXX)
+
+run_one() { # name, command...
+  local name=$1; shift
+  local log="$logdir/$(echo "$name" | tr '/ ' '__').log" start end rc
+  start=$(date +%s)
+  timeout --signal=TERM --kill-after=20 "$limit" "$@" > "$log" 2>&1 < /dev/null
+  rc=$?
+  end=$(date +%s)
+  # cmocka prints "[  PASSED  ] N test(s)." and "[  FAILED  ] N test(s), listed below:"
+  local np nf
+  np=$(sed -n 's/^\[  PASSED  \] \([0-9]*\) test.*/\1/p' "$log" | tail -n1)
+  nf=$(sed -n 's/^\[  FAILED  \] \([0-9]*\) test(s), listed below.*/\1/p' "$log" | tail -n1)
+  if [ -n "$np" ] || [ -n "$nf" ]; then
+    np=${np:-0}; nf=${nf:-0}
+    if [ "$rc" -ne 0 ] && [ "$nf" -eq 0 ]; then nf=1; fi   # crashed after its last report
+  else
+    if [ "$rc" -eq 0 ]; then np=1 nf=0; else np=0 nf=1; fi
+  fi
+  passed=$((passed + np)); failed=$((failed + nf))
+  if [ "$nf" -gt 0 ]; then
+    failures+=("$name")
+    printf 'FAIL %-50s (%ss, exit %s)\n' "$name" "$((end - start))" "$rc"
+    sed 's/^/    | /' "$log"
+  else
+    printf 'ok   %-50s (%ss, %s passed)\n' "$name" "$((end - start))" "$np"
+  fi
+}
+
+match() { [ -z "$filter" ] || [[ "$1" == *"$filter"* ]]; }
+
+for t in "$TP_BUILD"/tests/*; do
+  [ -x "$t" ] && [ -f "$t" ] || continue
+  name="unit/$(basename "$t")"
+  match "$name" || continue
+  if [ -n "${TP_VALGRIND:-}" ]; then
+    run_one "$name" valgrind -q --error-exitcode=99 --leak-check=full "$t"
+  else
+    run_one "$name" "$t"
+  fi
+done
+if [ -z "${TP_VALGRIND:-}" ]; then
+  for t in tests/data/*.sh tests/data/*.py tests/integration/*.sh tests/integration/*.py; do
+    [ -f "$t" ] || continue
+    name=${t#tests/}
+    match "$name" || continue
+    case "$t" in
+      *.py) run_one "$name" /usr/bin/python3 "$t" ;;
+      *) run_one "$name" bash "$t" ;;
+    esac
+  done
+fi
+
+if [ ${#failures[@]} -gt 0 ]; then
+  echo "failed: ${failures[*]}"
+fi
+rm -rf "$logdir"
+echo "$passed passed, $failed failed"
+[ "$failed" -eq 0 ] && [ "$passed" -gt 0 ]

@@ -1,0 +1,13 @@
+/* cmd: the worker's subcommands. Each parses its own arguments, calls the engine modules and
+ * returns the process exit status (tp_err_exit() of the error, 0 on success). */
+#ifndef CMD_H
+#define CMD_H
+
+int cmd_volume(int argc, char **argv);   /* cmd_volume.c: DICOM series -> NIfTI volume */
+int cmd_segment(int argc, char **argv);  /* cmd_segment.c: volume -> label mask */
+int cmd_aom(int argc, char **argv);      /* cmd_segment.c: overlap of two label images (eq. 26) */
+int cmd_mesh(int argc, char **argv);     /* cmd_mesh.c: mask -> tetrahedral mesh (VTU) */
+int cmd_tetra(int argc, char **argv);    /* cmd_tetra.c: closed surface (OFF) -> tetrahedral mesh */
+int cmd_meshinfo(int argc, char **argv); /* cmd_mesh.c: VTU -> counts, quality, validity */
+
+#endif

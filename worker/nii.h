@@ -1,0 +1,33 @@
+/* nii: NIfTI-1 single-file reading and writing (.nii, or .nii.gz through zlib).
+ *
+ * The one place where tetrapacs converts between its LPS patient frame (struct volume) and NIfTI's
+ * RAS: on write, sform = diag(-1,-1,1,1) * ijk_to_lps, with the qform the nearest rigid version
+ * (exact unless the grid is sheared, e.g. by gantry tilt); on read the sform is used when
+ * sform_code > 0, else the qform, else pixdim alone. */
+#ifndef NII_H
+#define NII_H
+
+#include <stddef.h>
+
+#include "vol.h"
+
+enum nii_dtype { NII_UINT8 = 2, NII_INT16 = 4, NII_INT32 = 8, NII_FLOAT32 = 16, NII_FLOAT64 = 64,
+                 NII_INT8 = 256, NII_UINT16 = 512, NII_UINT32 = 768 };
+
+/* Writes v (3-D, or 4-D when v->dim[3] > 1) as dtype NII_FLOAT32 or NII_INT16 (values rounded and
+ * clamped; the caller chooses int16 only when the values are integral and in range). A path
+ * ending in ".gz" is compressed. Returns 0 or TP_EIO / TP_EINVAL; err (may be NULL) says why. */
+int nii_write_volume(const char *path, const struct volume *v, int dtype, char *err, size_t errlen);
+/* Writes a uint8 label mask. */
+int nii_write_mask(const char *path, const struct mask *m, char *err, size_t errlen);
+
+/* Reads any scalar datatype into floats (scl_slope/scl_inter applied), all time points.
+ * *out is filled (caller frees with vol_free). Returns 0, TP_ENOENT, TP_EIO or TP_ENIFTI. */
+int nii_read_volume(const char *path, struct volume *out, char *err, size_t errlen);
+/* Reads a 3-D label image (integer values 0..255; non-integral or out-of-range is TP_ENIFTI). */
+int nii_read_mask(const char *path, struct mask *out, char *err, size_t errlen);
+
+/* Whether the integral float values of v fit int16 exactly (so int16 loses nothing). */
+int nii_fits_int16(const struct volume *v);
+
+#endif

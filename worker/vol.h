@@ -1,0 +1,52 @@
+/* vol: the plain structs every worker stage passes around, a volume of floats and a label mask,
+ * each carrying its geometry as one 4x4 voxel-to-patient matrix in DICOM's LPS frame.
+ *
+ * Frame convention (kept everywhere in tetrapacs): patient coordinates are DICOM LPS millimetres
+ * (x to the patient's Left, y to Posterior, z to Superior). NIfTI files store RAS; nii.c converts
+ * at the file boundary and nowhere else. Voxel (i, j, k) is column i, row j, slice k; index
+ * i + dim[0]*(j + dim[1]*k) (+ dim[0]*dim[1]*dim[2]*t for stack t), i fastest. */
+#ifndef VOL_H
+#define VOL_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+struct volume {
+  float *data;             /* owned: vol_free(); dim[0]*dim[1]*dim[2]*dim[3] values */
+  int dim[4];              /* i (columns), j (rows), k (slices), t (stacks; 1 for 3-D) */
+  double ijk_to_lps[4][4]; /* voxel (i,j,k,1) -> patient LPS mm; row 3 is 0 0 0 1 */
+};
+
+struct mask {
+  uint8_t *data;           /* owned: mask_free(); dim[0]*dim[1]*dim[2] labels, 0 = background */
+  int dim[3];              /* as struct volume */
+  double ijk_to_lps[4][4]; /* as struct volume */
+};
+
+/* Allocates zeroed data for dim (dim[3] < 1 is taken as 1) and sets an identity geometry.
+ * Returns 0, TP_EINVAL (non-positive or overflowing dims) or TP_ENOMEM. */
+int vol_alloc(struct volume *v, const int dim[4]);
+void vol_free(struct volume *v);             /* frees data; NULL or already-freed is a no-op */
+int mask_alloc(struct mask *m, const int dim[3]);
+void mask_free(struct mask *m);
+
+/* Voxels in one 3-D stack. */
+static inline size_t vol_nvox3(const int dim[3])
+{
+  return (size_t)dim[0] * (size_t)dim[1] * (size_t)dim[2];
+}
+
+/* Copies a 4x4 matrix. */
+void vol_mat_copy(double dst[4][4], const double src[4][4]);
+/* Identity. */
+void vol_mat_identity(double m[4][4]);
+/* dst = a * b (dst may alias neither). */
+void vol_mat_mul(double dst[4][4], const double a[4][4], const double b[4][4]);
+/* Inverse of an affine 4x4; returns 0 or TP_EGEOMETRY if singular. */
+int vol_mat_invert(double inv[4][4], const double m[4][4]);
+/* Applies an affine matrix to a point. */
+void vol_mat_apply(const double m[4][4], const double in[3], double out[3]);
+/* Column lengths of the 3x3 part: the voxel spacing in mm along i, j, k. */
+void vol_spacing(const double m[4][4], double sp[3]);
+
+#endif

@@ -1,0 +1,60 @@
+-- tetrapacs index schema (SQLite; portable SQL so that a PostgreSQL backend can apply it too).
+-- Applied at start-up by the index module; PRAGMA user_version records the version applied.
+-- Times are Unix seconds (REAL). Paths are relative to the data directory.
+-- Version 1: patients, studies, series, instances (issue 2). Later versions add jobs, results,
+-- access_log and tokens (scheduler, REST API) as new tables; a migration step is one block.
+
+CREATE TABLE IF NOT EXISTS patients (
+  pk            INTEGER PRIMARY KEY,
+  patient_id    TEXT NOT NULL DEFAULT '',     -- (0010,0020)
+  patient_name  TEXT NOT NULL DEFAULT '',     -- (0010,0010)
+  UNIQUE (patient_id, patient_name)
+);
+
+CREATE TABLE IF NOT EXISTS studies (
+  pk                INTEGER PRIMARY KEY,
+  study_uid         TEXT NOT NULL UNIQUE,     -- (0020,000D)
+  patient_pk        INTEGER NOT NULL REFERENCES patients(pk),
+  study_date        TEXT NOT NULL DEFAULT '', -- (0008,0020) YYYYMMDD
+  study_description TEXT NOT NULL DEFAULT '', -- (0008,1030)
+  accession_number  TEXT NOT NULL DEFAULT '', -- (0008,0050)
+  created_at        REAL NOT NULL
+);
+CREATE INDEX IF NOT EXISTS studies_patient ON studies(patient_pk);
+CREATE INDEX IF NOT EXISTS studies_date ON studies(study_date);
+CREATE INDEX IF NOT EXISTS studies_accession ON studies(accession_number);
+
+CREATE TABLE IF NOT EXISTS series (
+  pk                 INTEGER PRIMARY KEY,
+  series_uid         TEXT NOT NULL UNIQUE,    -- (0020,000E)
+  study_pk           INTEGER NOT NULL REFERENCES studies(pk),
+  modality           TEXT NOT NULL DEFAULT '', -- (0008,0060)
+  series_number      INTEGER,                 -- (0020,0011)
+  series_description TEXT NOT NULL DEFAULT '', -- (0008,103E)
+  state              TEXT NOT NULL DEFAULT 'receiving' CHECK (state IN ('receiving', 'stable')),
+  last_instance_at   REAL NOT NULL,           -- time the last instance was stored
+  stable_at          REAL,                    -- when it last became stable (NULL while receiving)
+  instance_count     INTEGER NOT NULL DEFAULT 0
+);
+CREATE INDEX IF NOT EXISTS series_study ON series(study_pk);
+-- The stable-series sweep: receiving series ordered by age.
+CREATE INDEX IF NOT EXISTS series_receiving ON series(state, last_instance_at);
+
+CREATE TABLE IF NOT EXISTS instances (
+  pk                  INTEGER PRIMARY KEY,
+  sop_uid             TEXT NOT NULL UNIQUE,   -- (0008,0018)
+  series_pk           INTEGER NOT NULL REFERENCES series(pk),
+  sop_class_uid       TEXT NOT NULL,          -- (0008,0016)
+  transfer_syntax_uid TEXT NOT NULL,          -- (0002,0010) as received
+  instance_number     INTEGER,                -- (0020,0013)
+  image_position      TEXT,                   -- (0020,0032) as "x\y\z", NULL if absent
+  rows                INTEGER,                -- (0028,0010)
+  columns             INTEGER,                -- (0028,0011)
+  path                TEXT NOT NULL,          -- dicom/<study>/<series>/<sop>.dcm
+  size                INTEGER NOT NULL,       -- bytes on disk
+  hash                TEXT NOT NULL,          -- SHA-256 of the file, hex
+  received_at         REAL NOT NULL
+);
+CREATE INDEX IF NOT EXISTS instances_series ON instances(series_pk);
+
+PRAGMA user_version = 1;

@@ -79,7 +79,14 @@ $(BUILD)/tests/server_%: $(BUILD)/obj/tests/unit/server_%.o $(SERVER_LIB_OBJ)
 $(BUILD)/tests/worker_%: $(BUILD)/obj/tests/unit/worker_%.o $(WORKER_LIB_OBJ)
 	@mkdir -p $(@D)
 	$(CXX) $(LDFLAGS) -o $@ $^ $(WORKER_LIBS) $(TEST_LIBS)
-# Test helper programs (senders, index fillers): each a single file, linked with both sides' libs.
+# Test helper programs (senders, index fillers, bench drivers): each a single file. worker_* and
+# server_* tools link that side's module objects; the others only proto/ and the libraries.
+$(BUILD)/tools/worker_%: $(BUILD)/obj/tests/tools/worker_%.o $(WORKER_LIB_OBJ)
+	@mkdir -p $(@D)
+	$(CXX) $(LDFLAGS) -o $@ $^ $(WORKER_LIBS)
+$(BUILD)/tools/server_%: $(BUILD)/obj/tests/tools/server_%.o $(SERVER_LIB_OBJ)
+	@mkdir -p $(@D)
+	$(CXX) $(LDFLAGS) -o $@ $^ $(SERVER_LIBS)
 $(BUILD)/tools/%: $(BUILD)/obj/tests/tools/%.o $(PROTO_OBJ)
 	@mkdir -p $(@D)
 	$(CXX) $(LDFLAGS) -o $@ $^ $(SERVER_LIBS) $(WORKER_LIBS)

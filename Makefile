@@ -98,12 +98,12 @@ deps-ok:
 	@bash deploy/install-deps.sh
 
 run: deps-ok
-	$(MAKE) $(BINS)
+	$(MAKE) -j2 $(BINS)
 	@mkdir -p var
 	$(BUILD)/bin/tetrapacsd --config deploy/tetrapacs.json --data-dir ./var
 
 test: deps-ok
-	$(MAKE) all
+	$(MAKE) -j2 all
 	TP_BUILD=$(BUILD) bash tests/run.sh $(T)
 
 sanitize: deps-ok

@@ -65,3 +65,62 @@ tp_stop_server() {
 
 # tp_sql DATA_DIR SQL: query the index read-only with the sqlite3 shell.
 tp_sql() { sqlite3 -readonly -batch -noheader "$1/index.sqlite" "$2"; }
+
+# ---- ingestion helpers (issue 2: tests/integration/ingest_*.sh) ----
+TP_SEND=$TP_TOOLS/tp_send
+TP_INGEST_HELPERS=$TP_ROOT/tests/integration/ingest_helpers
+
+# tp_dcm_tag FILE TAG: the value of TAG ("0008,0018") in FILE, UIDs as numbers (empty if absent).
+tp_dcm_tag() { tp_dcm_tags "$1" "$2" | head -n1 | cut -d' ' -f2-; }
+
+# tp_dcm_same A B: true if A and B hold the same dataset, pixel data included, whatever their meta
+# headers say: dcmconv re-encodes each as a bare dataset in its own transfer syntax without group
+# lengths, and the two byte streams are compared.
+tp_dcm_same() {
+  local a=$TP_TMP/canon.a.$$ b=$TP_TMP/canon.b.$$ rc=0
+  dcmconv -q -F +t= -g "$1" "$a" && dcmconv -q -F +t= -g "$2" "$b" && cmp -s "$a" "$b" || rc=1
+  rm -f "$a" "$b"
+  return $rc
+}
+
+# tp_health_field FIELD: one field of GET /api/v1/health on the running server.
+tp_health_field() {
+  curl -fsS "http://127.0.0.1:$TP_HTTP_PORT/api/v1/health" |
+    "$TP_PY" -c 'import json,sys; print(json.load(sys.stdin)[sys.argv[1]])' "$1"
+}
+
+# tp_storescu_acked LOG: the files that a `storescu -v` log shows answered Success, one a line.
+tp_storescu_acked() {
+  awk '/Sending file: /{f=$NF} /Received Store Response \(Success\)/{if (f!="") print f; f=""}' "$1"
+}
+
+# tp_check_store DATA [--allow-nonempty-tmp]: the data directory is consistent: every indexed file
+# exists with its size and SHA-256, sits at dicom/<study>/<series>/<sop>.dcm, every file under dicom/
+# is indexed, tmp/ is empty, PRAGMA integrity_check says ok. Prints what is wrong and fails.
+tp_check_store() { "$TP_PY" "$TP_INGEST_HELPERS/check_store.py" "$@"; }
+
+# tp_wait_for SECONDS COMMAND...: retries COMMAND every 0.1 s until it succeeds or time runs out.
+tp_wait_for() {
+  local n=$(( $1 * 10 )) i; shift
+  for ((i = 0; i < n; i++)); do "$@" && return 0; sleep 0.1; done
+  return 1
+}
+
+# tp_dcm_tags FILE TAG...: "TAG VALUE" lines for the TAGs present in FILE (UIDs as numbers).
+tp_dcm_tags() {
+  local f=$1 t args=(); shift
+  for t in "$@"; do args+=(+P "$t"); done
+  dcmdump -q -Un "${args[@]}" "$f" 2>/dev/null |
+    sed -n 's/^(\([0-9a-fA-F]*,[0-9a-fA-F]*\)) [A-Z][A-Z] \[\(.*\)\] *#.*/\1 \2/p; s/^(\([0-9a-fA-F]*,[0-9a-fA-F]*\)) [A-Z][A-Z] \([^[(][^ ]*\) *#.*/\1 \2/p'
+}
+
+# tp_make_copies OUTDIR N FILE...: N copies of the FILEs (round robin) in OUTDIR, each given a new
+# SOP Instance UID by dcmodify -gin (same study and series), named 00001.dcm ... in send order.
+tp_make_copies() {
+  local out=$1 n=$2 i; shift 2
+  local src=("$@")
+  mkdir -p "$out"
+  for ((i = 0; i < n; i++)); do cp "${src[i % ${#src[@]}]}" "$out/$(printf '%05d' $((i + 1))).dcm"; done
+  chmod u+w "$out"/*.dcm
+  dcmodify -q -nb -gin "$out"/*.dcm
+}

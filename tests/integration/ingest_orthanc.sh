@@ -1,0 +1,76 @@
+#!/usr/bin/env bash
+# ingest_orthanc: Orthanc (the Debian package) as a real PACS pushing a study to tetrapacs. The CT is
+# uploaded to a private Orthanc through its REST API, then Orthanc is asked to C-STORE the study to
+# the modality "tetrapacs" (POST /modalities/tetrapacs/store); all 20 instances must arrive in
+# tetrapacs (rows and files) with the same dataset Orthanc holds.
+set -euo pipefail
+. "$(dirname "$0")/../lib.sh"
+
+ORTHANC=${TP_ORTHANC:-/usr/sbin/Orthanc}
+[ -x "$ORTHANC" ] || tp_fail "Orthanc not installed ($ORTHANC): run make deps"
+DATA=$TP_TMP/data
+CT=$TP_SHARED/ct-abdomen/dicom
+tp_start_server "$DATA" --allow 'ORTHANC@127.0.0.1'
+
+# tp_start_orthanc DIR: a private Orthanc on fresh loopback ports (sets OR_HTTP, OR_DICOM, OR_PID).
+OR_HTTP=$(tp_free_port)
+OR_DICOM=$(tp_free_port)
+mkdir -p "$TP_TMP/orthanc/db"
+cat > "$TP_TMP/orthanc/orthanc.json" <<EOF
+{
+  "Name": "tetrapacs-test",
+  "StorageDirectory": "$TP_TMP/orthanc/db",
+  "IndexDirectory": "$TP_TMP/orthanc/db",
+  "StorageCompression": false,
+  "HttpPort": $OR_HTTP,
+  "DicomPort": $OR_DICOM,
+  "DicomAet": "ORTHANC",
+  "RemoteAccessAllowed": false,
+  "AuthenticationEnabled": false,
+  "DicomAlwaysAllowStore": false,
+  "DicomCheckModalityHost": true,
+  "DicomModalities": { "tetrapacs": [ "TETRAPACS", "127.0.0.1", $TP_DICOM_PORT ] },
+  "Plugins": [],
+  "SaveJobs": false
+}
+EOF
+"$ORTHANC" "$TP_TMP/orthanc/orthanc.json" > "$TP_TMP/orthanc/log" 2>&1 &
+OR_PID=$!
+TP_PIDS+=("$OR_PID")
+or_up() { curl -fsS "http://127.0.0.1:$OR_HTTP/system" > /dev/null 2>&1; }
+tp_wait_for 30 or_up || { tail -n 20 "$TP_TMP/orthanc/log"; tp_fail "Orthanc did not start"; }
+
+study=
+for f in "$CT"/*.dcm; do
+  study=$(curl -fsS -X POST "http://127.0.0.1:$OR_HTTP/instances" --data-binary "@$f" |
+    "$TP_PY" -c 'import json,sys; print(json.load(sys.stdin)["ParentStudy"])')
+done
+n_or=$(curl -fsS "http://127.0.0.1:$OR_HTTP/studies/$study/instances" | "$TP_PY" -c 'import json,sys; print(len(json.load(sys.stdin)))')
+[ "$n_or" = 20 ] || tp_fail "Orthanc holds $n_or instances, expected 20"
+tp_log "ok: 20 instances uploaded to Orthanc (study $study)"
+
+curl -fsS -X POST "http://127.0.0.1:$OR_HTTP/modalities/tetrapacs/store" \
+  -d "{\"Resources\": [\"$study\"], \"Synchronous\": true}" > "$TP_TMP/store.json" ||
+  { cat "$TP_TMP/store.json" 2>/dev/null; tail -n 20 "$TP_TMP/orthanc/log"; tp_fail "Orthanc's store to tetrapacs failed"; }
+cat "$TP_TMP/store.json"; echo
+[ "$(tp_sql "$DATA" 'SELECT count(*) FROM instances')" = 20 ] || tp_fail "tetrapacs holds $(tp_sql "$DATA" 'SELECT count(*) FROM instances') instances, expected 20"
+
+# Each instance: what Orthanc holds = what tetrapacs stored (and = the original file).
+curl -fsS "http://127.0.0.1:$OR_HTTP/studies/$study/instances" |
+  "$TP_PY" -c 'import json,sys; [print(i["ID"], i["MainDicomTags"]["SOPInstanceUID"]) for i in json.load(sys.stdin)]' > "$TP_TMP/ids"
+while read -r id sop; do
+  curl -fsS "http://127.0.0.1:$OR_HTTP/instances/$id/file" -o "$TP_TMP/or.dcm"
+  path=$(tp_sql "$DATA" "SELECT path FROM instances WHERE sop_uid = '$sop'")
+  [ -n "$path" ] && [ -f "$DATA/$path" ] || tp_fail "$sop: not stored in tetrapacs"
+  tp_dcm_same "$TP_TMP/or.dcm" "$DATA/$path" || tp_fail "$sop: tetrapacs's copy differs from Orthanc's"
+  [ "$(tp_dcm_tag "$DATA/$path" 0002,0010)" = "$(tp_dcm_tag "$TP_TMP/or.dcm" 0002,0010)" ] || tp_fail "$sop: transfer syntax differs"
+done < "$TP_TMP/ids"
+for f in "$CT"/*.dcm; do
+  path=$(tp_sql "$DATA" "SELECT path FROM instances WHERE sop_uid = '$(tp_dcm_tag "$f" 0008,0018)'")
+  tp_dcm_same "$f" "$DATA/$path" || tp_fail "$f: tetrapacs's copy differs from the original"
+done
+tp_log "ok: all 20 instances in tetrapacs equal Orthanc's (and the originals)"
+tp_check "store consistent" tp_check_store "$DATA"
+kill "$OR_PID"; wait "$OR_PID" 2>/dev/null || true
+tp_stop_server
+tp_log "PASS ingest_orthanc"

@@ -1,0 +1,99 @@
+#!/usr/bin/env bash
+# ingest_push: push real studies to tetrapacsd with DCMTK's storescu, each file in its own transfer
+# syntax (the JPEG 2000 CT, the uncompressed MR brain, the 9-syntax dicom-ts set), and check the
+# result: one index row per instance with the file's own transfer syntax, rows/columns/position, a
+# stored file whose dataset equals the one sent (pixel data included) and whose SHA-256 is indexed,
+# the health counts, an empty tmp/, and series that turn stable after --stable-age-s and reopen when
+# a late instance arrives.
+set -euo pipefail
+. "$(dirname "$0")/../lib.sh"
+
+DATA=$TP_TMP/data
+tp_start_server "$DATA" --stable-age-s 1
+P=$TP_DICOM_PORT
+CT=$TP_SHARED/ct-abdomen/dicom
+MR=$TP_SHARED/mr-brain/dicom
+TS=$TP_SHARED/dicom-ts/In
+
+tp_check "echoscu gets an answer" echoscu -aec TETRAPACS 127.0.0.1 "$P"
+
+tp_check "storescu -xv pushes the JPEG 2000 CT" storescu -xv -aec TETRAPACS 127.0.0.1 "$P" "$CT"/*.dcm
+tp_check "storescu pushes the uncompressed MR" storescu -aec TETRAPACS 127.0.0.1 "$P" "$MR"/*.dcm
+
+# dicom-ts: one presentation context per syntax, each proposing only that syntax, so that storescu
+# finds a context in the file's own syntax and sends it unconverted.
+cfg=$TP_TMP/storescu-ts.cfg
+{
+  echo '[[TransferSyntaxes]]'
+  n=0
+  for ts in 1.2.840.10008.1.2.1 1.2.840.10008.1.2 1.2.840.10008.1.2.2 1.2.840.10008.1.2.5 \
+            1.2.840.10008.1.2.4.70 1.2.840.10008.1.2.4.80 1.2.840.10008.1.2.4.90; do
+    n=$((n + 1)); echo "[TS$n]"; echo "TransferSyntax1 = $ts"
+  done
+  echo '[[PresentationContexts]]'
+  echo '[AllSyntaxes]'
+  for i in $(seq 1 $n); do echo "PresentationContext$i = MRImageStorage\\TS$i"; done
+  echo '[[Profiles]]'
+  echo '[EachOwnSyntax]'
+  echo 'PresentationContexts = AllSyntaxes'
+} > "$cfg"
+tp_check "storescu -xf pushes dicom-ts/In in 9 files' own syntaxes" \
+  storescu -xf "$cfg" EachOwnSyntax -aec TETRAPACS 127.0.0.1 "$P" "$TS"/*.dcm
+
+# Every file sent has its row and a stored copy with the same dataset.
+n_files=0
+for f in "$CT"/*.dcm "$MR"/*.dcm "$TS"/*.dcm; do
+  n_files=$((n_files + 1))
+  declare -A tag=()
+  while read -r k v; do tag[$k]=$v; done < <(tp_dcm_tags "$f" 0008,0018 0002,0010 0028,0010 0028,0011 0020,0032)
+  sop=${tag[0008,0018]}
+  row=$(tp_sql "$DATA" "SELECT transfer_syntax_uid, rows, columns, coalesce(image_position,''), path FROM instances WHERE sop_uid = '$sop'")
+  [ -n "$row" ] || tp_fail "$f: no index row for SOP $sop"
+  IFS='|' read -r r_ts r_rows r_cols r_pos r_path <<< "$row"
+  [ "$r_ts" = "${tag[0002,0010]}" ] || tp_fail "$f: transfer_syntax_uid $r_ts, file has ${tag[0002,0010]}"
+  [ "$r_rows" = "${tag[0028,0010]}" ] || tp_fail "$f: rows $r_rows, file has ${tag[0028,0010]}"
+  [ "$r_cols" = "${tag[0028,0011]}" ] || tp_fail "$f: columns $r_cols, file has ${tag[0028,0011]}"
+  [ "$r_pos" = "${tag[0020,0032]:-}" ] || tp_fail "$f: image_position '$r_pos', file has '${tag[0020,0032]:-}'"
+  stored=$DATA/$r_path
+  [ -f "$stored" ] || tp_fail "$f: stored file $r_path missing"
+  st_ts=$(tp_dcm_tag "$stored" 0002,0010)
+  [ "$st_ts" = "${tag[0002,0010]}" ] || tp_fail "$f: stored in $st_ts, sent in ${tag[0002,0010]}"
+  tp_dcm_same "$f" "$stored" || tp_fail "$f: stored dataset differs from the one sent ($r_path)"
+  unset tag
+done
+tp_log "ok: $n_files files each indexed with their own syntax, rows, columns, position and equal datasets"
+
+# Counts: index and health.
+[ "$(tp_sql "$DATA" 'SELECT count(*) FROM instances')" = "$n_files" ] || tp_fail "instances count is not $n_files"
+[ "$(tp_sql "$DATA" 'SELECT count(*) FROM series')" = 3 ] || tp_fail "series count is not 3"
+[ "$(tp_sql "$DATA" 'SELECT count(*) FROM studies')" = 3 ] || tp_fail "studies count is not 3"
+[ "$(tp_sql "$DATA" "SELECT instance_count FROM series WHERE series_uid = '$(tp_dcm_tag "$CT/001.dcm" 0020,000e)'")" = 20 ] ||
+  tp_fail "CT series instance_count is not 20"
+[ "$(tp_health_field instances)" = "$n_files" ] || tp_fail "health instances is not $n_files"
+[ "$(tp_health_field series)" = 3 ] || tp_fail "health series is not 3"
+[ "$(tp_health_field studies)" = 3 ] || tp_fail "health studies is not 3"
+[ "$(tp_health_field status)" = ok ] || tp_fail "health status is not ok"
+[ "$(tp_health_field aet)" = TETRAPACS ] || tp_fail "health aet is not TETRAPACS"
+tp_log "ok: index and /api/v1/health count $n_files instances, 3 series, 3 studies"
+
+tp_check "hashes, sizes, paths consistent; no orphan; tmp/ empty" tp_check_store "$DATA"
+
+# Stable-series detection: with --stable-age-s 1, all three series turn stable within a few seconds.
+all_stable() { [ "$(tp_sql "$DATA" "SELECT count(*) FROM series WHERE state = 'stable' AND stable_at IS NOT NULL")" = 3 ]; }
+tp_check "all 3 series stable within 10 s of the last instance" tp_wait_for 10 all_stable
+
+# A late instance (a CT slice with a new SOP Instance UID) reopens its series.
+ct_series=$(tp_dcm_tag "$CT/001.dcm" 0020,000e)
+late=$TP_TMP/late.dcm
+cp "$CT/001.dcm" "$late" && chmod u+w "$late" && dcmodify -q -nb -gin "$late"
+before=$(tp_sql "$DATA" "SELECT last_instance_at FROM series WHERE series_uid = '$ct_series'")
+tp_check "the late instance is stored" storescu -xv -aec TETRAPACS 127.0.0.1 "$P" "$late"
+st=$(tp_sql "$DATA" "SELECT state, stable_at IS NULL, last_instance_at > $before, instance_count FROM series WHERE series_uid = '$ct_series'")
+[ "$st" = "receiving|1|1|21" ] || tp_fail "after a late instance the CT series is '$st' (state|stable_at IS NULL|last_instance_at advanced|count), expected receiving|1|1|21"
+tp_log "ok: a late instance reopened the stable series"
+ct_stable() { [ "$(tp_sql "$DATA" "SELECT state FROM series WHERE series_uid = '$ct_series'")" = stable ]; }
+tp_check "the reopened series turns stable again" tp_wait_for 10 ct_stable
+
+tp_stop_server
+tp_check "store consistent after a clean stop" tp_check_store "$DATA"
+tp_log "PASS ingest_push"

@@ -1,0 +1,345 @@
+/* pred: exact orient3d / insphere (see pred.h). Expansion arithmetic after Shewchuk (1997):
+ * an expansion is a sum of nonoverlapping doubles, stored smallest first; Two-Sum and Two-Product
+ * (Dekker's split, no FMA) are exact, so sums and scalings of expansions are exact too.
+ *
+ * DESIGN. Each predicate first evaluates its determinant in doubles and compares it with Shewchuk's
+ * stage-A error bound (o3derrboundA, isperrboundA times the permanent); almost every call ends there.
+ * Otherwise the coordinate differences are formed exactly as two-term expansions (one term when the
+ * subtraction was exact, which is the case for grid points) and the determinant is expanded exactly
+ * with variable-length buffers sized from the actual lengths, so the degenerate inputs the mesher sees
+ * most (voxel grids) cost a few hundred flops, not the worst case. */
+#include "pred.h"
+
+#include <math.h>
+
+struct pred_stats pred_stats;
+
+#define EPS (0x1p-53)
+#define SPLITTER 134217729.0 /* 2^27 + 1 */
+static const double o3derrboundA = (7.0 + 56.0 * EPS) * EPS;
+static const double isperrboundA = (16.0 + 224.0 * EPS) * EPS;
+
+static inline void two_sum(double a, double b, double *x, double *y)
+{
+  double s = a + b, bv = s - a, av = s - bv;
+  *x = s;
+  *y = (a - av) + (b - bv);
+}
+static inline void two_diff(double a, double b, double *x, double *y)
+{
+  double s = a - b, bv = a - s, av = s + bv;
+  *x = s;
+  *y = (a - av) + (bv - b);
+}
+static inline void split(double a, double *hi, double *lo)
+{
+  double c = SPLITTER * a, big = c - a;
+  *hi = c - big;
+  *lo = a - *hi;
+}
+static inline void two_product(double a, double b, double *x, double *y)
+{
+  double p = a * b, ahi, alo, bhi, blo;
+  split(a, &ahi, &alo);
+  split(b, &bhi, &blo);
+  double e1 = p - ahi * bhi, e2 = e1 - alo * bhi, e3 = e2 - ahi * blo;
+  *x = p;
+  *y = alo * blo - e3;
+}
+
+/* h = e + f, zero-eliminating (Shewchuk's fast_expansion_sum_zeroelim); h has room for elen+flen */
+static int x_sum(int elen, const double *e, int flen, const double *f, double *h)
+{
+  if (elen == 0) {
+    for (int i = 0; i < flen; i++) h[i] = f[i];
+    return flen;
+  }
+  if (flen == 0) {
+    for (int i = 0; i < elen; i++) h[i] = e[i];
+    return elen;
+  }
+  double Q, Qn, hh, en = e[0], fn = f[0];
+  int ei = 0, fi = 0, hi = 0;
+  if ((fn > en) == (fn > -en)) {
+    Q = en;
+    en = ++ei < elen ? e[ei] : 0;
+  } else {
+    Q = fn;
+    fn = ++fi < flen ? f[fi] : 0;
+  }
+  if (ei < elen && fi < flen) {
+    if ((fn > en) == (fn > -en)) {
+      double x = en + Q, bv = x - en;
+      hh = Q - bv;
+      Qn = x;
+      en = ++ei < elen ? e[ei] : 0;
+    } else {
+      double x = fn + Q, bv = x - fn;
+      hh = Q - bv;
+      Qn = x;
+      fn = ++fi < flen ? f[fi] : 0;
+    }
+    Q = Qn;
+    if (hh != 0.0) h[hi++] = hh;
+    while (ei < elen && fi < flen) {
+      if ((fn > en) == (fn > -en)) {
+        two_sum(Q, en, &Qn, &hh);
+        en = ++ei < elen ? e[ei] : 0;
+      } else {
+        two_sum(Q, fn, &Qn, &hh);
+        fn = ++fi < flen ? f[fi] : 0;
+      }
+      Q = Qn;
+      if (hh != 0.0) h[hi++] = hh;
+    }
+  }
+  while (ei < elen) {
+    two_sum(Q, en, &Qn, &hh);
+    en = ++ei < elen ? e[ei] : 0;
+    Q = Qn;
+    if (hh != 0.0) h[hi++] = hh;
+  }
+  while (fi < flen) {
+    two_sum(Q, fn, &Qn, &hh);
+    fn = ++fi < flen ? f[fi] : 0;
+    Q = Qn;
+    if (hh != 0.0) h[hi++] = hh;
+  }
+  if (Q != 0.0 || hi == 0) h[hi++] = Q;
+  if (hi == 1 && h[0] == 0.0) return 0;
+  return hi;
+}
+
+/* h = b * e, zero-eliminating; h has room for 2*elen */
+static int x_scale(int elen, const double *e, double b, double *h)
+{
+  double Q, hh, p1, p0, sum;
+  int hi = 0;
+  if (elen == 0 || b == 0.0) return 0;
+  two_product(e[0], b, &Q, &hh);
+  if (hh != 0.0) h[hi++] = hh;
+  for (int i = 1; i < elen; i++) {
+    two_product(e[i], b, &p1, &p0);
+    two_sum(Q, p0, &sum, &hh);
+    if (hh != 0.0) h[hi++] = hh;
+    double s2 = p1 + sum, bv = s2 - p1;
+    hh = sum - bv; /* fast two-sum: |p1| >= |sum| */
+    Q = s2;
+    if (hh != 0.0) h[hi++] = hh;
+  }
+  if (Q != 0.0 || hi == 0) h[hi++] = Q;
+  if (hi == 1 && h[0] == 0.0) return 0;
+  return hi;
+}
+
+/* h = e * f; h has room for 2*elen*flen */
+static int x_mul(int elen, const double *e, int flen, const double *f, double *h)
+{
+  if (elen == 0 || flen == 0) return 0;
+  if (elen < flen) { /* scale the longer one by the shorter's terms */
+    const double *t = e;
+    e = f;
+    f = t;
+    int tl = elen;
+    elen = flen;
+    flen = tl;
+  }
+  double tmp[2 * elen], acc[2 * elen * flen], *a = acc, *b = h;
+  int alen = 0;
+  for (int j = 0; j < flen; j++) {
+    int tl = x_scale(elen, e, f[j], tmp);
+    int nl = x_sum(alen, a, tl, tmp, b);
+    double *s = a;
+    a = b;
+    b = s;
+    alen = nl;
+  }
+  if (a != h)
+    for (int i = 0; i < alen; i++) h[i] = a[i];
+  return alen;
+}
+
+static int x_neg(int elen, double *e)
+{
+  for (int i = 0; i < elen; i++) e[i] = -e[i];
+  return elen;
+}
+
+/* exact difference a - b as an expansion of 1 or 2 terms */
+static int x_diff(double a, double b, double *h)
+{
+  double x, y;
+  two_diff(a, b, &x, &y);
+  int n = 0;
+  if (y != 0.0) h[n++] = y;
+  if (x != 0.0) h[n++] = x;
+  return n;
+}
+
+/* 2x2 minor p*q - r*s of small expansions (each at most 2 terms): at most 16 terms */
+static int x_minor2(int pl, const double *p, int ql, const double *q, int rl, const double *r,
+                    int sl, const double *s, double *h)
+{
+  double u[8], v[8];
+  int ul = x_mul(pl, p, ql, q, u), vl = x_mul(rl, r, sl, s, v);
+  x_neg(vl, v);
+  return x_sum(ul, u, vl, v, h);
+}
+
+/* 3x3 determinant of rows (x0 y0 z0; x1 y1 z1; x2 y2 z2), entries expansions of <= 2 terms:
+ * z-coefficients along the last column, at most 192 terms */
+static int x_det3(int l[9], double d[9][2], double *h)
+{
+  double m01[16], m02[16], m12[16], t0[64], t1[64], t2[64], s[128];
+  /* rows i,j minor on columns x,y: xi*yj - xj*yi */
+  int a = x_minor2(l[0], d[0], l[4], d[4], l[3], d[3], l[1], d[1], m01); /* r0,r1 */
+  int b = x_minor2(l[0], d[0], l[7], d[7], l[6], d[6], l[1], d[1], m02); /* r0,r2 */
+  int c = x_minor2(l[3], d[3], l[7], d[7], l[6], d[6], l[4], d[4], m12); /* r1,r2 */
+  int n0 = x_mul(l[8], d[8], a, m01, t0);                             /* z2 * m01 */
+  int n1 = x_mul(l[5], d[5], b, m02, t1);                             /* z1 * m02 */
+  int n2 = x_mul(l[2], d[2], c, m12, t2);                             /* z0 * m12 */
+  x_neg(n1, t1);
+  int ns = x_sum(n0, t0, n1, t1, s);
+  return x_sum(ns, s, n2, t2, h);
+}
+
+static double orient3d_exact(const double *a, const double *b, const double *c, const double *d)
+{
+  int l[9];
+  double e[9][2], h[192];
+  for (int k = 0; k < 3; k++) {
+    l[k] = x_diff(b[k], a[k], e[k]);
+    l[3 + k] = x_diff(c[k], a[k], e[3 + k]);
+    l[6 + k] = x_diff(d[k], a[k], e[6 + k]);
+  }
+  pred_stats.orient_exact++;
+  int n = x_det3(l, e, h);
+  return n ? h[n - 1] : 0.0;
+}
+
+double pred_orient3d(const double a[3], const double b[3], const double c[3], const double d[3])
+{
+  double bx = b[0] - a[0], by = b[1] - a[1], bz = b[2] - a[2];
+  double cx = c[0] - a[0], cy = c[1] - a[1], cz = c[2] - a[2];
+  double dx = d[0] - a[0], dy = d[1] - a[1], dz = d[2] - a[2];
+  double cydz = cy * dz, czdy = cz * dy, czdx = cz * dx, cxdz = cx * dz, cxdy = cx * dy,
+         cydx = cy * dx;
+  double det = bx * (cydz - czdy) + by * (czdx - cxdz) + bz * (cxdy - cydx);
+  double perm = (fabs(cydz) + fabs(czdy)) * fabs(bx) + (fabs(czdx) + fabs(cxdz)) * fabs(by) +
+                (fabs(cxdy) + fabs(cydx)) * fabs(bz);
+  double bound = o3derrboundA * perm;
+  if (det > bound || -det > bound) return det;
+  return orient3d_exact(a, b, c, d);
+}
+
+/* Exact insphere: rows (A, |A|^2) with A = a - e etc.; expanded along the lift column:
+ * det4 = -|A|^2 M(bcd) + |B|^2 M(acd) - |C|^2 M(abd) + |D|^2 M(abc), M the 3x3 of the differences.
+ * Our sign: positive inside for positively oriented abcd, which is -det4 of that layout. */
+static double insphere_exact(const double *a, const double *b, const double *c, const double *d,
+                             const double *e)
+{
+  const double *p[4] = {a, b, c, d};
+  int l[4][3];
+  double x[4][3][2];
+  for (int i = 0; i < 4; i++)
+    for (int k = 0; k < 3; k++) l[i][k] = x_diff(p[i][k], e[k], x[i][k]);
+  pred_stats.insphere_exact++;
+  /* worst case 4 * 2*24*192 terms; thread-local, too large for small thread stacks */
+  static _Thread_local double acc[2][4 * 2 * 24 * 192], t[2 * 24 * 192];
+  int alen = 0, cur = 0;
+  for (int i = 0; i < 4; i++) {
+    /* lift of point i: exact sum of squares */
+    double sq[3][8], s01[16], lift[24];
+    int sl[3];
+    for (int k = 0; k < 3; k++) sl[k] = x_mul(l[i][k], x[i][k], l[i][k], x[i][k], sq[k]);
+    int n01 = x_sum(sl[0], sq[0], sl[1], sq[1], s01);
+    int nl = x_sum(n01, s01, sl[2], sq[2], lift);
+    /* 3x3 minor of the other three rows, in order */
+    int ll[9];
+    double dd[9][2];
+    for (int r = 0, j = 0; j < 4; j++) {
+      if (j == i) continue;
+      for (int k = 0; k < 3; k++) {
+        ll[3 * r + k] = l[j][k];
+        dd[3 * r + k][0] = x[j][k][0];
+        dd[3 * r + k][1] = x[j][k][1];
+      }
+      r++;
+    }
+    double m[192];
+    int ml = x_det3(ll, dd, m);
+    int tl = x_mul(nl, lift, ml, m, t);
+    /* cofactor sign along column 4 of a 4x4: (-1)^(i+4+1) -> i=0:-, 1:+, 2:-, 3:+ ; ours negates */
+    if (i == 1 || i == 3) x_neg(tl, t);
+    alen = x_sum(alen, acc[cur], tl, t, acc[cur ^ 1]);
+    cur ^= 1;
+  }
+  return alen ? acc[cur][alen - 1] : 0.0;
+}
+
+double pred_insphere(const double a[3], const double b[3], const double c[3], const double d[3],
+                     const double e[3])
+{
+  double aex = a[0] - e[0], bex = b[0] - e[0], cex = c[0] - e[0], dex = d[0] - e[0];
+  double aey = a[1] - e[1], bey = b[1] - e[1], cey = c[1] - e[1], dey = d[1] - e[1];
+  double aez = a[2] - e[2], bez = b[2] - e[2], cez = c[2] - e[2], dez = d[2] - e[2];
+  double aexbey = aex * bey, bexaey = bex * aey, ab = aexbey - bexaey;
+  double bexcey = bex * cey, cexbey = cex * bey, bc = bexcey - cexbey;
+  double cexdey = cex * dey, dexcey = dex * cey, cd = cexdey - dexcey;
+  double dexaey = dex * aey, aexdey = aex * dey, da = dexaey - aexdey;
+  double aexcey = aex * cey, cexaey = cex * aey, ac = aexcey - cexaey;
+  double bexdey = bex * dey, dexbey = dex * bey, bd = bexdey - dexbey;
+  double abc = aez * bc - bez * ac + cez * ab;
+  double bcd = bez * cd - cez * bd + dez * bc;
+  double cda = cez * da + dez * ac + aez * cd;
+  double dab = dez * ab + aez * bd + bez * da;
+  double alift = aex * aex + aey * aey + aez * aez;
+  double blift = bex * bex + bey * bey + bez * bez;
+  double clift = cex * cex + cey * cey + cez * cez;
+  double dlift = dex * dex + dey * dey + dez * dez;
+  double det = (dlift * abc - clift * dab) + (blift * cda - alift * bcd);
+  double aezp = fabs(aez), bezp = fabs(bez), cezp = fabs(cez), dezp = fabs(dez);
+  double abp = fabs(aexbey) + fabs(bexaey), bcp = fabs(bexcey) + fabs(cexbey);
+  double cdp = fabs(cexdey) + fabs(dexcey), dap = fabs(dexaey) + fabs(aexdey);
+  double acp = fabs(aexcey) + fabs(cexaey), bdp = fabs(bexdey) + fabs(dexbey);
+  double perm = (cdp * bezp + bdp * cezp + bcp * dezp) * alift +
+                (dap * cezp + acp * dezp + cdp * aezp) * blift +
+                (abp * dezp + bdp * aezp + dap * bezp) * clift +
+                (bcp * aezp + acp * bezp + abp * cezp) * dlift;
+  double bound = isperrboundA * perm;
+  /* Shewchuk's layout is positive inside for his orientation, the opposite of ours */
+  if (det > bound || -det > bound) return -det;
+  return insphere_exact(a, b, c, d, e);
+}
+
+int pred_insphere_sos(const double a[3], const double b[3], const double c[3], const double d[3],
+                      const double e[3], int ia, int ib, int ic, int id, int ie)
+{
+  double s = pred_insphere(a, b, c, d, e);
+  if (s > 0) return 1;
+  if (s < 0) return -1;
+  pred_stats.insphere_sos++;
+  /* Cospherical: perturb the lifted coordinates, point i by eps^(2^rank(i)), larger identity more
+   * (CGAL's side_of_oriented_sphere with perturbation). The coefficient of the largest point's
+   * perturbation is the orientation of the other four with e in its place; if that is zero go to
+   * the next largest. With five distinct points two steps suffice when abcd is not flat; the loop
+   * runs on to the end for the coplanar-hull use in dt3 (abc plus an inner d, e on plane abc). */
+  const double *p[5] = {a, b, c, d, e};
+  int id5[5] = {ia, ib, ic, id, ie}, ord[5] = {0, 1, 2, 3, 4};
+  for (int i = 1; i < 5; i++) /* sort positions by identity, descending */
+    for (int j = i; j > 0 && id5[ord[j]] > id5[ord[j - 1]]; j--) {
+      int t = ord[j];
+      ord[j] = ord[j - 1];
+      ord[j - 1] = t;
+    }
+  for (int k = 0; k < 5; k++) {
+    int w = ord[k];
+    if (w == 4) return -1; /* e itself largest: outside */
+    const double *q[4] = {p[0], p[1], p[2], p[3]};
+    q[w] = e;
+    double o = pred_orient3d(q[0], q[1], q[2], q[3]);
+    if (o > 0) return 1;
+    if (o < 0) return -1;
+  }
+  return -1; /* only for coincident points, which callers exclude */
+}

@@ -1,0 +1,182 @@
+#!/usr/bin/env bash
+# bench-ingest (issue 2): C-STORE ingestion throughput, side by side in one run on loopback, same load:
+#   tetrapacsd (durable: fsync + rename + SQLite commit before Success; indexed), DCMTK storescp
+#   writing files (-od, --fork: one process per association, no fsync, no index), and Orthanc
+#   (private config and storage dir), each started fresh for every case;
+# load: BENCH_N (1000) CT instances 512x512 16-bit uncompressed: the ct-abdomen slices decompressed with
+#   `gdcmconv --raw`, copied with a new SOP Instance UID each and a new Series UID per 20-slice copy,
+#   prepared once in /tmp/tp-bench-ingest (BENCH_CACHE);
+# senders: DCMTK storescu as is ("default") and with TCP_NODELAY=1 in its environment ("nodelay");
+#   one association (one storescu, all files) and 4 concurrent (4 storescu, N/4 files each);
+# plus tetrapacsd on an index pre-filled with 1,000,000 instances by tp_idxfill.
+# Prints a table (receiver, sender, associations, instances/s, MB/s, stored) and the ratios against
+# the issue's bars. A benchmark, not a test: figures depend on the machine and its load.
+set -euo pipefail
+. "$(dirname "$0")/../lib.sh"
+
+N=${BENCH_N:-1000}
+CACHE=${BENCH_CACHE:-/tmp/tp-bench-ingest}
+ORTHANC=${TP_ORTHANC:-/usr/sbin/Orthanc}
+PREFILL=${BENCH_PREFILL:-1000000}
+[ -x "$TP_BIN/tetrapacsd" ] || tp_fail "$TP_BIN/tetrapacsd not built"
+[ -x "$TP_TOOLS/tp_idxfill" ] || tp_fail "$TP_TOOLS/tp_idxfill not built"
+[ $((N % 4)) = 0 ] || tp_fail "BENCH_N must be a multiple of 4"
+echo "bench-ingest: $(date -u '+%Y-%m-%d %H:%M UTC') on $(hostname), $(nproc) cores; $N instances"
+
+# --- the load, prepared once
+LOAD=$CACHE/load-$N
+if [ ! -f "$LOAD/.done" ]; then
+  tp_log "preparing $N uncompressed CT instances in $LOAD"
+  rm -rf "$CACHE/raw" "$LOAD"; mkdir -p "$CACHE/raw" "$LOAD"
+  for f in "$TP_SHARED"/ct-abdomen/dicom/*.dcm; do gdcmconv --raw "$f" "$CACHE/raw/$(basename "$f")"; done
+  raw=("$CACHE"/raw/*.dcm)
+  root=1.2.826.0.1.3680043.10.9998.$(date +%s)
+  for ((k = 0; k * ${#raw[@]} < N; k++)); do
+    batch=()
+    for ((j = 0; j < ${#raw[@]} && k * ${#raw[@]} + j < N; j++)); do
+      out=$LOAD/$(printf '%05d' $((k * ${#raw[@]} + j + 1))).dcm
+      cp "${raw[j]}" "$out"; batch+=("$out")
+    done
+    chmod u+w "${batch[@]}"
+    dcmodify -q -nb -gin -m "(0020,000e)=$root.$((k + 1))" "${batch[@]}"
+  done
+  touch "$LOAD/.done"
+fi
+files=("$LOAD"/*.dcm)
+[ ${#files[@]} = "$N" ] || tp_fail "load has ${#files[@]} files, expected $N"
+[ "$(tp_dcm_tag "${files[0]}" 0002,0010)" = 1.2.840.10008.1.2.1 ] || tp_fail "load is not uncompressed"
+bytes=$(cat "${files[@]}" | wc -c)
+MB=$(awk -v b="$bytes" 'BEGIN {printf "%.1f", b / 1048576}')
+tp_log "load: $N files, $MB MiB, $(tp_dcm_tag "${files[0]}" 0028,0010)x$(tp_dcm_tag "${files[0]}" 0028,0011)"
+
+# --- the 1M-instance index, prepared once
+IDX1M=$CACHE/idx-$PREFILL
+if [ ! -f "$IDX1M/.done" ]; then
+  rm -rf "$IDX1M"
+  TP_ROOT=$TP_ROOT "$TP_TOOLS/tp_idxfill" "$IDX1M" "$PREFILL"
+  touch "$IDX1M/.done"
+fi
+
+declare -A RATE MBS STORED
+RECV_PID=
+RECV_PORT=
+RECV_AET=
+RECV_DIR=
+
+start_receiver() { # KIND: sets RECV_PID, RECV_PORT, RECV_AET, RECV_DIR
+  local kind=$1 i
+  RECV_DIR=$TP_TMP/recv
+  rm -rf "$RECV_DIR"; mkdir -p "$RECV_DIR"
+  case "$kind" in
+    tetrapacs|tetrapacs-1M)
+      [ "$kind" = tetrapacs-1M ] && cp "$IDX1M"/index.sqlite* "$RECV_DIR/"
+      tp_start_server "$RECV_DIR/data" --log-level warn
+      [ "$kind" = tetrapacs-1M ] || true
+      RECV_PID=$TP_SERVER_PID RECV_PORT=$TP_DICOM_PORT RECV_AET=TETRAPACS ;;
+    storescp)
+      RECV_PORT=$(tp_free_port) RECV_AET=STORESCP
+      mkdir -p "$RECV_DIR/out"
+      storescp --fork -aet STORESCP -od "$RECV_DIR/out" "$RECV_PORT" > "$RECV_DIR/log" 2>&1 &
+      RECV_PID=$!
+      for i in $(seq 100); do echoscu -aec STORESCP 127.0.0.1 "$RECV_PORT" 2>/dev/null && break; sleep 0.1; done ;;
+    orthanc)
+      RECV_PORT=$(tp_free_port) RECV_AET=ORTHANC
+      local http; http=$(tp_free_port)
+      mkdir -p "$RECV_DIR/db"
+      cat > "$RECV_DIR/orthanc.json" <<EOF
+{ "Name": "bench", "StorageDirectory": "$RECV_DIR/db", "IndexDirectory": "$RECV_DIR/db",
+  "StorageCompression": false, "HttpPort": $http, "DicomPort": $RECV_PORT, "DicomAet": "ORTHANC",
+  "RemoteAccessAllowed": false, "AuthenticationEnabled": false, "Plugins": [], "SaveJobs": false }
+EOF
+      "$ORTHANC" "$RECV_DIR/orthanc.json" > "$RECV_DIR/log" 2>&1 &
+      RECV_PID=$!
+      ORTHANC_HTTP=$http
+      for i in $(seq 300); do curl -fsS "http://127.0.0.1:$http/system" > /dev/null 2>&1 && break; sleep 0.1; done ;;
+  esac
+  TP_PIDS+=("$RECV_PID")
+}
+
+count_stored() { # KIND
+  case "$1" in
+    tetrapacs) tp_sql "$RECV_DIR/data" 'SELECT count(*) FROM instances' ;;
+    tetrapacs-1M) echo $(($(tp_sql "$RECV_DIR/data" 'SELECT count(*) FROM instances') - PREFILL)) ;;
+    storescp) find "$RECV_DIR/out" -type f | wc -l ;;
+    orthanc) curl -fsS "http://127.0.0.1:$ORTHANC_HTTP/statistics" | "$TP_PY" -c 'import json,sys; print(json.load(sys.stdin)["CountInstances"])' ;;
+  esac
+}
+
+stop_receiver() {
+  kill -TERM "$RECV_PID" 2>/dev/null || true
+  wait "$RECV_PID" 2>/dev/null || true
+  sleep 0.2
+  rm -rf "$RECV_DIR"
+}
+
+run_case() { # KIND MODE(default|nodelay) ASSOC(1|4)
+  local kind=$1 mode=$2 assoc=$3 t0 t1 i per pids=() env=()
+  [ "$mode" = nodelay ] && env=(TCP_NODELAY=1)
+  start_receiver "$kind"
+  per=$((N / assoc))
+  t0=$(date +%s.%N)
+  for ((i = 0; i < assoc; i++)); do
+    env "${env[@]}" storescu -aec "$RECV_AET" 127.0.0.1 "$RECV_PORT" "${files[@]:i*per:per}" \
+      > "$TP_TMP/storescu.$i.log" 2>&1 &
+    pids+=($!)
+  done
+  for i in "${pids[@]}"; do wait "$i" || true; done
+  t1=$(date +%s.%N)
+  STORED[$kind,$mode,$assoc]=$(count_stored "$kind")
+  stop_receiver
+  RATE[$kind,$mode,$assoc]=$(awk -v n="$N" -v a="$t0" -v b="$t1" 'BEGIN {printf "%.1f", n / (b - a)}')
+  MBS[$kind,$mode,$assoc]=$(awk -v m="$MB" -v a="$t0" -v b="$t1" 'BEGIN {printf "%.1f", m / (b - a)}')
+  tp_log "$kind $mode x$assoc: ${RATE[$kind,$mode,$assoc]} inst/s, ${MBS[$kind,$mode,$assoc]} MB/s, stored ${STORED[$kind,$mode,$assoc]}/$N"
+}
+
+for mode in default nodelay; do
+  for assoc in 1 4; do
+    for kind in tetrapacs storescp orthanc; do run_case $kind $mode $assoc; done
+  done
+  run_case tetrapacs-1M $mode 1
+done
+
+ratio() { awk -v a="$1" -v b="$2" 'BEGIN {if (b > 0) printf "%.2f", a / b; else print "n/a"}'; }
+bar() { awk -v r="$1" -v m="$2" 'BEGIN {print (r + 0 >= m) ? "meets" : "BELOW"}'; }
+{
+  echo
+  echo "bench-ingest $(date -u '+%Y-%m-%d %H:%M UTC'), $N x $(tp_dcm_tag "${files[0]}" 0028,0010)x$(tp_dcm_tag "${files[0]}" 0028,0011) 16-bit CT ($MB MiB), loopback, $(nproc) cores"
+  printf '| %-13s | %-7s | %5s | %11s | %7s | %9s |\n' receiver sender assoc instances/s MB/s stored
+  printf '|%s|%s|%s|%s|%s|%s|\n' --------------- --------- ------- ------------- --------- -----------
+  for mode in default nodelay; do
+    for assoc in 1 4; do
+      for kind in tetrapacs storescp orthanc; do
+        printf '| %-13s | %-7s | %5s | %11s | %7s | %9s |\n' "$kind" "$mode" "$assoc" "${RATE[$kind,$mode,$assoc]}" \
+          "${MBS[$kind,$mode,$assoc]}" "${STORED[$kind,$mode,$assoc]}/$N"
+      done
+    done
+    printf '| %-13s | %-7s | %5s | %11s | %7s | %9s |\n' "tetrapacs-1M" "$mode" 1 "${RATE[tetrapacs-1M,$mode,1]}" \
+      "${MBS[tetrapacs-1M,$mode,1]}" "${STORED[tetrapacs-1M,$mode,1]}/$N"
+  done
+  echo
+  echo "ratios (bar):"
+  for mode in default nodelay; do
+    for assoc in 1 4; do
+      r=$(ratio "${RATE[tetrapacs,$mode,$assoc]}" "${RATE[storescp,$mode,$assoc]}")
+      m=1.0; [ $mode = nodelay ] && m=0.8
+      echo "  tetrapacs/storescp  $mode x$assoc: $r (bar >= $m: $(bar "$r" $m))"
+      r=$(ratio "${RATE[tetrapacs,$mode,$assoc]}" "${RATE[orthanc,$mode,$assoc]}")
+      if [ $mode = default ]; then echo "  tetrapacs/Orthanc   $mode x$assoc: $r (bar >= 10: $(bar "$r" 10))"
+      else echo "  tetrapacs/Orthanc   $mode x$assoc: $r"; fi
+    done
+  done
+  for mode in default nodelay; do
+    for kind in tetrapacs storescp orthanc; do
+      r=$(ratio "${RATE[$kind,$mode,4]}" "${RATE[$kind,$mode,1]}")
+      if [ $kind = tetrapacs ] && [ $mode = default ]; then echo "  4-assoc/1-assoc $kind $mode: $r (bar >= 3: $(bar "$r" 3))"
+      else echo "  4-assoc/1-assoc $kind $mode: $r"; fi
+    done
+  done
+  for mode in default nodelay; do
+    r=$(ratio "${RATE[tetrapacs-1M,$mode,1]}" "${RATE[tetrapacs,$mode,1]}")
+    echo "  1M-index/empty tetrapacs $mode x1: $r (bar >= 0.9: $(bar "$r" 0.9))"
+  done
+} | tee "$CACHE/last-table.txt"

@@ -1,0 +1,653 @@
+/* dcm: DCMTK and OpenJPEG behind dcm.h. The only C++ file of tetrapacs-worker.
+ *
+ * DESIGN
+ * - A header-only read (DCM_READ_HEADER) leaves values above DCMTK's default read length on disk
+ *   (lazy loading), so series assembly can scan hundreds of files cheaply and decode each one once,
+ *   in sorted order, straight into the volume (series.c).
+ * - Native pixel data is checked against Rows x Columns x Frames x BitsAllocated before any value
+ *   is touched: a file whose Pixel Data is shorter than its attributes say is refused (TP_EPIXEL),
+ *   never read past its end.
+ * - Encapsulated syntaxes: JPEG 2000 goes to OpenJPEG (strict mode, so a truncated codestream is an
+ *   error rather than a partial image); everything else goes through DCMTK's registered decoders
+ *   (RLE, JPEG baseline/extended/lossless, JPEG-LS) with chooseRepresentation().
+ * - No exception escapes: every entry point catches and maps to TP_EINTERNAL / TP_ENOMEM. */
+#include "dcm.h"
+
+#include <dcmtk/config/osconfig.h>
+#include <dcmtk/dcmdata/dctk.h>
+#include <dcmtk/dcmdata/dccodec.h>
+#include <dcmtk/dcmdata/dcistrmb.h>
+#include <dcmtk/dcmdata/dcpixseq.h>
+#include <dcmtk/dcmdata/dcpxitem.h>
+#include <dcmtk/dcmdata/dcrledrg.h>
+#include <dcmtk/dcmjpeg/djdecode.h>
+#include <dcmtk/dcmjpls/djdecode.h>
+#include <dcmtk/oflog/oflog.h>
+#include <openjpeg-2.5/openjpeg.h>
+
+#include <cerrno>
+#include <cmath>
+#include <cstdarg>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <mutex>
+#include <new>
+#include <string>
+#include <vector>
+
+#include "tp_err.h"
+
+static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "dcm.cc reads OW values as host words");
+
+namespace {
+
+int fail(char *err, size_t n, int code, const char *fmt, ...) __attribute__((format(printf, 4, 5)));
+int fail(char *err, size_t n, int code, const char *fmt, ...)
+{
+  if (err && n) {
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(err, n, fmt, ap);
+    va_end(ap);
+  }
+  return code;
+}
+
+void init_codecs()
+{
+  static std::once_flag once;
+  std::call_once(once, [] {
+    OFLog::configure(OFLogger::OFF_LOG_LEVEL); /* DCMTK would print warnings on stderr */
+    DcmRLEDecoderRegistration::registerCodecs();
+    DJDecoderRegistration::registerCodecs();
+    DJLSDecoderRegistration::registerCodecs();
+  });
+}
+
+void copy_str(char *dst, size_t n, const OFString &s)
+{
+  size_t k = s.length() < n - 1 ? s.length() : n - 1;
+  memcpy(dst, s.c_str(), k);
+  dst[k] = 0;
+  /* strip trailing blanks DICOM pads with */
+  while (k && (dst[k - 1] == ' ' || dst[k - 1] == '\0')) dst[--k] = 0;
+}
+
+void get_str(DcmItem *it, const DcmTagKey &tag, char *dst, size_t n)
+{
+  OFString s;
+  dst[0] = 0;
+  if (it->findAndGetOFStringArray(tag, s).good()) copy_str(dst, n, s);
+}
+
+int get_int(DcmItem *it, const DcmTagKey &tag, int dflt)
+{
+  Sint32 v;
+  if (it->findAndGetSint32(tag, v).good()) return (int)v;
+  return dflt;
+}
+
+int get_u16(DcmItem *it, const DcmTagKey &tag, int dflt)
+{
+  Uint16 v;
+  if (it->findAndGetUint16(tag, v).good()) return (int)v;
+  return dflt;
+}
+
+/* n doubles of a multi-valued DS; 1 when all present and finite. */
+int get_doubles(DcmItem *it, const DcmTagKey &tag, double *v, int n)
+{
+  for (int k = 0; k < n; k++) {
+    Float64 d;
+    if (it->findAndGetFloat64(tag, d, (unsigned long)k).bad() || !std::isfinite(d)) return 0;
+    v[k] = d;
+  }
+  return 1;
+}
+
+DcmItem *seq_item(DcmItem *it, const DcmTagKey &seq, int idx)
+{
+  DcmItem *out = nullptr;
+  if (!it || it->findAndGetSequenceItem(seq, out, idx).bad()) return nullptr;
+  return out;
+}
+
+/* Geometry and rescale from an enhanced multi-frame functional group item (shared or per frame). */
+void functional_group(DcmItem *g, struct dcm_file *f)
+{
+  if (!g) return;
+  if (DcmItem *po = seq_item(g, DCM_PlaneOrientationSequence, 0))
+    if (get_doubles(po, DCM_ImageOrientationPatient, f->iop, 6)) f->has_iop = 1;
+  if (DcmItem *pm = seq_item(g, DCM_PixelMeasuresSequence, 0)) {
+    if (get_doubles(pm, DCM_PixelSpacing, f->pixel_spacing, 2)) f->has_spacing = 1;
+    double d;
+    if (get_doubles(pm, DCM_SliceThickness, &d, 1)) f->slice_thickness = d;
+    if (get_doubles(pm, DCM_SpacingBetweenSlices, &d, 1)) f->spacing_between = d;
+  }
+  if (DcmItem *pv = seq_item(g, DCM_PixelValueTransformationSequence, 0)) {
+    double s, i;
+    if (get_doubles(pv, DCM_RescaleSlope, &s, 1) && get_doubles(pv, DCM_RescaleIntercept, &i, 1)) {
+      f->has_rescale = 1;
+      f->slope = s;
+      f->intercept = i;
+    }
+  }
+}
+
+/* Siemens CSA header (0029,1010), "SV10" layout: 16-byte preamble, then per tag a 64-byte name,
+ * vm, vr[4], syngodt, nitems, xx (84 bytes), then nitems items of 4 int32 (xx[1] = length)
+ * followed by the value padded to 4 bytes. Only SliceNormalVector is looked up. Every length is
+ * bounds-checked: this is vendor data from an untrusted file. */
+void csa_normal(DcmItem *ds, struct dcm_file *f)
+{
+  DcmElement *e = nullptr;
+  if (ds->findAndGetElement(DcmTagKey(0x0029, 0x1010), e).bad() || !e) return;
+  Uint8 *p = nullptr;
+  if (e->getUint8Array(p).bad() || !p) return;
+  size_t n = e->getLength(), off = 16;
+  if (n < 16 || memcmp(p, "SV10", 4) != 0) return;
+  uint32_t ntags;
+  memcpy(&ntags, p + 8, 4);
+  if (ntags > 1000) return;
+  for (uint32_t t = 0; t < ntags; t++) {
+    if (off + 84 > n) return;
+    char name[65];
+    memcpy(name, p + off, 64);
+    name[64] = 0;
+    int32_t nitems;
+    memcpy(&nitems, p + off + 76, 4);
+    off += 84;
+    if (nitems < 0 || nitems > 10000) return;
+    double vals[3];
+    int nv = 0;
+    for (int32_t k = 0; k < nitems; k++) {
+      if (off + 16 > n) return;
+      int32_t len;
+      memcpy(&len, p + off + 4, 4);
+      off += 16;
+      if (len < 0 || (size_t)len > n - off) return;
+      if (!strcmp(name, "SliceNormalVector") && k < 3 && len > 0) {
+        std::string s((const char *)p + off, (size_t)len);
+        char *end = nullptr;
+        double v = strtod(s.c_str(), &end);
+        if (end != s.c_str() && std::isfinite(v)) vals[nv++] = v;
+      }
+      off += ((size_t)len + 3) & ~(size_t)3;
+      if (off > n) return;
+    }
+    if (!strcmp(name, "SliceNormalVector")) {
+      if (nv == 3) {
+        memcpy(f->csa_normal, vals, sizeof vals);
+        f->has_csa_normal = 1;
+      }
+      return;
+    }
+  }
+}
+
+int read_attributes(DcmDataset *ds, struct dcm_file *f, char *err, size_t errlen)
+{
+  get_str(ds, DCM_SOPInstanceUID, f->sop_uid, sizeof f->sop_uid);
+  get_str(ds, DCM_SeriesInstanceUID, f->series_uid, sizeof f->series_uid);
+  get_str(ds, DCM_StudyInstanceUID, f->study_uid, sizeof f->study_uid);
+  get_str(ds, DCM_FrameOfReferenceUID, f->for_uid, sizeof f->for_uid);
+  get_str(ds, DCM_Modality, f->modality, sizeof f->modality);
+  get_str(ds, DCM_ImageType, f->image_type, sizeof f->image_type);
+  get_str(ds, DCM_PhotometricInterpretation, f->photometric, sizeof f->photometric);
+  DcmXfer xf(ds->getOriginalXfer());
+  snprintf(f->tsuid, sizeof f->tsuid, "%s", xf.getXferID());
+
+  f->rows = get_u16(ds, DCM_Rows, 0);
+  f->cols = get_u16(ds, DCM_Columns, 0);
+  f->frames = get_int(ds, DCM_NumberOfFrames, 1);
+  int spp = get_u16(ds, DCM_SamplesPerPixel, 1);
+  f->bits_alloc = get_u16(ds, DCM_BitsAllocated, 0);
+  f->bits_stored = get_u16(ds, DCM_BitsStored, f->bits_alloc);
+  f->high_bit = get_u16(ds, DCM_HighBit, f->bits_stored - 1);
+  f->pixel_rep = get_u16(ds, DCM_PixelRepresentation, 0);
+
+  f->has_ipp = get_doubles(ds, DCM_ImagePositionPatient, f->ipp, 3);
+  f->has_iop = get_doubles(ds, DCM_ImageOrientationPatient, f->iop, 6);
+  f->has_spacing = get_doubles(ds, DCM_PixelSpacing, f->pixel_spacing, 2);
+  double d;
+  f->slice_thickness = get_doubles(ds, DCM_SliceThickness, &d, 1) ? d : 0;
+  f->spacing_between = get_doubles(ds, DCM_SpacingBetweenSlices, &d, 1) ? d : 0;
+  double s = 1, i = 0;
+  f->slope = 1;
+  f->intercept = 0;
+  if (get_doubles(ds, DCM_RescaleSlope, &s, 1) && get_doubles(ds, DCM_RescaleIntercept, &i, 1)) {
+    f->has_rescale = 1;
+    f->slope = s;
+    f->intercept = i;
+  }
+  double wc, ww;
+  if (get_doubles(ds, DCM_WindowCenter, &wc, 1) && get_doubles(ds, DCM_WindowWidth, &ww, 1) && ww > 0) {
+    f->has_window = 1;
+    f->window_center = wc;
+    f->window_width = ww;
+  }
+  f->instance_number = get_int(ds, DCM_InstanceNumber, DCM_NONE);
+  f->echo_number = get_int(ds, DCM_EchoNumbers, DCM_NONE);
+  f->acquisition_number = get_int(ds, DCM_AcquisitionNumber, DCM_NONE);
+  f->temporal_position = get_int(ds, DCM_TemporalPositionIdentifier, DCM_NONE);
+
+  /* Enhanced multi-frame: shared groups, then per-frame positions. */
+  functional_group(seq_item(ds, DCM_SharedFunctionalGroupsSequence, 0), f);
+  if (f->frames > 1) {
+    DcmItem *pf0 = seq_item(ds, DCM_PerFrameFunctionalGroupsSequence, 0);
+    if (pf0) {
+      functional_group(pf0, f); /* orientation/spacing when only given per frame */
+      f->frame_ipp = (double *)calloc((size_t)f->frames * 3, sizeof(double));
+      if (!f->frame_ipp) return fail(err, errlen, TP_ENOMEM, "out of memory");
+      int ok = 1;
+      for (int k = 0; k < f->frames && ok; k++) {
+        DcmItem *pp = seq_item(seq_item(ds, DCM_PerFrameFunctionalGroupsSequence, k), DCM_PlanePositionSequence, 0);
+        ok = pp && get_doubles(pp, DCM_ImagePositionPatient, f->frame_ipp + 3 * k, 3);
+      }
+      if (ok) {
+        memcpy(f->ipp, f->frame_ipp, 3 * sizeof(double));
+        f->has_ipp = 1;
+      } else {
+        free(f->frame_ipp);
+        f->frame_ipp = nullptr;
+      }
+    }
+  }
+
+  if (strstr(f->image_type, "MOSAIC")) {
+    char creator[68];
+    get_str(ds, DcmTagKey(0x0019, 0x0010), creator, sizeof creator);
+    DcmElement *e = nullptr;
+    if (!strcmp(creator, "SIEMENS MR HEADER") &&
+        ds->findAndGetElement(DcmTagKey(0x0019, 0x100A), e).good() && e) {
+      Uint16 v = 0;
+      Uint8 *b = nullptr;
+      if (e->getVR() == EVR_US && e->getUint16(v).good()) f->mosaic_slices = v;
+      else if (e->getLength() == 2 && e->getUint8Array(b).good() && b) f->mosaic_slices = b[0] | (b[1] << 8);
+    }
+    csa_normal(ds, f);
+  }
+
+  /* Validation of what the pixel path relies on. */
+  if (!ds->tagExists(DCM_PixelData))
+    return fail(err, errlen, TP_EMISSING, "no Pixel Data (7FE0,0010)");
+  if (f->rows <= 0 || f->cols <= 0 || f->bits_alloc == 0)
+    return fail(err, errlen, TP_EMISSING, "Rows, Columns or BitsAllocated missing or zero");
+  if (f->frames < 1 || f->frames > 65535)
+    return fail(err, errlen, TP_EPIXEL, "NumberOfFrames %d out of range", f->frames);
+  if (spp != 1)
+    return fail(err, errlen, TP_ENOTSUP, "SamplesPerPixel %d: only grayscale images are supported", spp);
+  if (f->photometric[0] == 0) snprintf(f->photometric, sizeof f->photometric, "MONOCHROME2");
+  if (strcmp(f->photometric, "MONOCHROME1") && strcmp(f->photometric, "MONOCHROME2"))
+    return fail(err, errlen, TP_ENOTSUP, "PhotometricInterpretation %s: only MONOCHROME1/2 supported", f->photometric);
+  if (f->bits_alloc != 8 && f->bits_alloc != 16 && f->bits_alloc != 32)
+    return fail(err, errlen, TP_ENOTSUP, "BitsAllocated %d not supported (8, 16, 32)", f->bits_alloc);
+  if (f->bits_stored < 1 || f->bits_stored > f->bits_alloc || f->high_bit >= f->bits_alloc ||
+      f->high_bit < f->bits_stored - 1)
+    return fail(err, errlen, TP_EPIXEL, "BitsStored %d / HighBit %d inconsistent with BitsAllocated %d",
+                f->bits_stored, f->high_bit, f->bits_alloc);
+  if (f->pixel_rep != 0 && f->pixel_rep != 1)
+    return fail(err, errlen, TP_EPIXEL, "PixelRepresentation %d invalid", f->pixel_rep);
+  if (!(f->slope != 0) || !std::isfinite(f->slope))
+    return fail(err, errlen, TP_EPIXEL, "RescaleSlope is zero");
+  return 0;
+}
+
+size_t frame_values(const struct dcm_file *f) { return (size_t)f->rows * (size_t)f->cols; }
+
+/* Raw sample -> stored value (mask to BitsStored at HighBit, sign-extend). */
+struct normaliser {
+  int shift;
+  uint32_t mask;
+  uint32_t sign;
+  int pixrep;
+  explicit normaliser(const struct dcm_file *f)
+  {
+    shift = f->high_bit + 1 - f->bits_stored;
+    mask = f->bits_stored >= 32 ? 0xffffffffu : ((1u << f->bits_stored) - 1u);
+    sign = 1u << (f->bits_stored - 1);
+    pixrep = f->pixel_rep;
+  }
+  int32_t operator()(uint32_t raw) const
+  {
+    uint32_t v = (raw >> shift) & mask;
+    if (pixrep && (v & sign)) v |= ~mask;
+    return (int32_t)v;
+  }
+};
+
+int alloc_pixels(struct dcm_file *f, char *err, size_t errlen)
+{
+  size_t n = frame_values(f) * (size_t)f->frames;
+  f->pixels = (int32_t *)malloc(n * sizeof(int32_t));
+  if (!f->pixels) return fail(err, errlen, TP_ENOMEM, "out of memory for %zu pixels", n);
+  return 0;
+}
+
+/* Native (uncompressed) pixel data from an element already in the little-endian/host form. */
+int take_native(DcmElement *pe, struct dcm_file *f, int check_only, char *err, size_t errlen)
+{
+  size_t n = frame_values(f) * (size_t)f->frames, bpp = (size_t)f->bits_alloc / 8;
+  size_t have = pe->getLength();
+  if (have < n * bpp)
+    return fail(err, errlen, TP_EPIXEL,
+                "Pixel Data holds %zu bytes but Rows %d x Columns %d x Frames %d x %zu bytes need %zu",
+                have, f->rows, f->cols, f->frames, bpp, n * bpp);
+  if (check_only) return 0;
+  const void *raw = nullptr;
+  if (bpp == 1) {
+    Uint8 *b = nullptr;
+    if (pe->getUint8Array(b).bad() || !b) {
+      Uint16 *w = nullptr; /* implicit VR files carry Pixel Data as OW even for 8-bit samples */
+      if (pe->getUint16Array(w).bad() || !w) return fail(err, errlen, TP_EPIXEL, "cannot read Pixel Data");
+      b = (Uint8 *)w;
+    }
+    raw = b;
+  } else if (bpp == 2) {
+    Uint16 *w = nullptr;
+    if (pe->getUint16Array(w).bad() || !w) {
+      Uint8 *b = nullptr; /* OB holding 16-bit samples: bytes in file (little-endian) order */
+      if (pe->getUint8Array(b).bad() || !b) return fail(err, errlen, TP_EPIXEL, "cannot read Pixel Data");
+      w = (Uint16 *)b;
+    }
+    raw = w;
+  } else {
+    Uint8 *b = nullptr;
+    Uint16 *w = nullptr;
+    if (pe->getUint8Array(b).good() && b) raw = b;
+    else if (pe->getUint16Array(w).good() && w) raw = w;
+    else return fail(err, errlen, TP_EPIXEL, "cannot read Pixel Data");
+  }
+  /* the element may have been re-read (lazy load): check its length again */
+  if (pe->getLength() < n * bpp) return fail(err, errlen, TP_EPIXEL, "Pixel Data shorter than its attributes");
+  int rc = alloc_pixels(f, err, errlen);
+  if (rc) return rc;
+  normaliser norm(f);
+  if (bpp == 1) {
+    const uint8_t *s = (const uint8_t *)raw;
+    for (size_t k = 0; k < n; k++) f->pixels[k] = norm(s[k]);
+  } else if (bpp == 2) {
+    const uint8_t *s = (const uint8_t *)raw;
+    for (size_t k = 0; k < n; k++) {
+      uint16_t v;
+      memcpy(&v, s + 2 * k, 2);
+      f->pixels[k] = norm(v);
+    }
+  } else {
+    const uint8_t *s = (const uint8_t *)raw;
+    for (size_t k = 0; k < n; k++) {
+      uint32_t v;
+      memcpy(&v, s + 4 * k, 4);
+      f->pixels[k] = norm(v);
+    }
+  }
+  return 0;
+}
+
+/* ---- JPEG 2000 through OpenJPEG, from memory ---- */
+struct memsrc {
+  const uint8_t *p;
+  size_t n, off;
+};
+OPJ_SIZE_T mem_read(void *buf, OPJ_SIZE_T len, void *u)
+{
+  memsrc *m = (memsrc *)u;
+  if (m->off >= m->n) return (OPJ_SIZE_T)-1;
+  size_t k = m->n - m->off < len ? m->n - m->off : len;
+  memcpy(buf, m->p + m->off, k);
+  m->off += k;
+  return k;
+}
+OPJ_OFF_T mem_skip(OPJ_OFF_T len, void *u)
+{
+  memsrc *m = (memsrc *)u;
+  if (len < 0) {
+    if ((size_t)-len > m->off) return -1;
+    m->off -= (size_t)-len;
+    return len;
+  }
+  if ((size_t)len > m->n - m->off) {
+    OPJ_OFF_T k = (OPJ_OFF_T)(m->n - m->off);
+    m->off = m->n;
+    return k ? k : -1;
+  }
+  m->off += (size_t)len;
+  return len;
+}
+OPJ_BOOL mem_seek(OPJ_OFF_T pos, void *u)
+{
+  memsrc *m = (memsrc *)u;
+  if (pos < 0 || (size_t)pos > m->n) return OPJ_FALSE;
+  m->off = (size_t)pos;
+  return OPJ_TRUE;
+}
+void opj_quiet(const char *, void *) {}
+void opj_keep(const char *msg, void *u)
+{
+  std::string *s = (std::string *)u;
+  if (s->empty()) {
+    *s = msg;
+    while (!s->empty() && (s->back() == '\n' || s->back() == ' ')) s->pop_back();
+  }
+}
+
+int j2k_decode(const uint8_t *p, size_t n, struct dcm_file *f, int32_t *dst, char *err, size_t errlen)
+{
+  static const uint8_t jp2sig[12] = {0, 0, 0, 12, 'j', 'P', ' ', ' ', 13, 10, 0x87, 10};
+  int jp2 = n >= 12 && !memcmp(p, jp2sig, 12);
+  memsrc m = {p, n, 0};
+  std::string why;
+  opj_stream_t *s = opj_stream_create(OPJ_J2K_STREAM_CHUNK_SIZE, OPJ_TRUE);
+  opj_codec_t *c = opj_create_decompress(jp2 ? OPJ_CODEC_JP2 : OPJ_CODEC_J2K);
+  opj_image_t *img = nullptr;
+  int rc = TP_EDECODE;
+  if (!s || !c) {
+    rc = fail(err, errlen, TP_ENOMEM, "OpenJPEG: out of memory");
+    goto done;
+  }
+  opj_stream_set_user_data(s, &m, nullptr);
+  opj_stream_set_user_data_length(s, n);
+  opj_stream_set_read_function(s, mem_read);
+  opj_stream_set_skip_function(s, mem_skip);
+  opj_stream_set_seek_function(s, mem_seek);
+  opj_set_info_handler(c, opj_quiet, nullptr);
+  opj_set_warning_handler(c, opj_quiet, nullptr);
+  opj_set_error_handler(c, opj_keep, &why);
+  {
+    opj_dparameters_t prm;
+    opj_set_default_decoder_parameters(&prm);
+    if (!opj_setup_decoder(c, &prm)) goto bad;
+  }
+  opj_decoder_set_strict_mode(c, OPJ_TRUE); /* truncated codestream = error, not a partial image */
+  if (!opj_read_header(s, c, &img) || !img) goto bad;
+  if (!opj_decode(c, s, img) || !opj_end_decompress(c, s)) goto bad;
+  if (img->numcomps != 1) {
+    rc = fail(err, errlen, TP_ENOTSUP, "JPEG 2000 with %u components: only grayscale supported", img->numcomps);
+    goto done;
+  }
+  {
+    const opj_image_comp_t *cp = &img->comps[0];
+    if ((int)cp->w != f->cols || (int)cp->h != f->rows || !cp->data) {
+      rc = fail(err, errlen, TP_EPIXEL, "JPEG 2000 image is %ux%u but Columns x Rows say %dx%d", cp->w, cp->h,
+                f->cols, f->rows);
+      goto done;
+    }
+    if (cp->prec > 32 || (int)cp->prec > f->bits_alloc) {
+      rc = fail(err, errlen, TP_EPIXEL, "JPEG 2000 precision %u exceeds BitsAllocated %d", cp->prec, f->bits_alloc);
+      goto done;
+    }
+    normaliser norm(f);
+    size_t nv = frame_values(f);
+    /* decoded samples are the stored values; normalise as the native path does so that a
+     * signed/unsigned mismatch between codestream and PixelRepresentation reads the same bits */
+    normaliser pre = norm;
+    pre.shift = 0;
+    for (size_t k = 0; k < nv; k++) dst[k] = pre((uint32_t)cp->data[k]);
+  }
+  rc = 0;
+  goto done;
+bad:
+  rc = fail(err, errlen, TP_EDECODE, "JPEG 2000 decode failed: %s", why.empty() ? "corrupt codestream" : why.c_str());
+done:
+  if (img) opj_image_destroy(img);
+  if (c) opj_destroy_codec(c);
+  if (s) opj_stream_destroy(s);
+  return rc;
+}
+
+int take_j2k(DcmPixelData *pd, const DcmXfer &xf, struct dcm_file *f, char *err, size_t errlen)
+{
+  DcmPixelSequence *seq = nullptr;
+  if (pd->getEncapsulatedRepresentation(xf.getXfer(), nullptr, seq).bad() || !seq)
+    return fail(err, errlen, TP_EPIXEL, "encapsulated Pixel Data missing");
+  unsigned long nitems = seq->card();
+  if (nitems < 2) return fail(err, errlen, TP_EPIXEL, "encapsulated Pixel Data has no fragments");
+  /* Group fragments into frames: one per fragment when counts match; all in one for a single
+   * frame; otherwise a frame starts at each fragment opening with the SOC marker (FF 4F). */
+  std::vector<std::vector<std::pair<const uint8_t *, size_t>>> frames;
+  for (unsigned long k = 1; k < nitems; k++) {
+    DcmPixelItem *it = nullptr;
+    Uint8 *p = nullptr;
+    if (seq->getItem(it, k).bad() || !it) return fail(err, errlen, TP_EPIXEL, "cannot read fragment %lu", k);
+    size_t len = it->getLength();
+    if (len && (it->getUint8Array(p).bad() || !p)) return fail(err, errlen, TP_EPIXEL, "cannot read fragment %lu", k);
+    bool start;
+    if ((unsigned long)f->frames == nitems - 1) start = true;
+    else if (f->frames == 1) start = frames.empty();
+    else start = frames.empty() || (len >= 2 && p[0] == 0xFF && p[1] == 0x4F);
+    if (start) frames.emplace_back();
+    frames.back().emplace_back(p, len);
+  }
+  if ((int)frames.size() != f->frames)
+    return fail(err, errlen, TP_EPIXEL, "%zu JPEG 2000 frames found, NumberOfFrames says %d", frames.size(), f->frames);
+  int rc = alloc_pixels(f, err, errlen);
+  if (rc) return rc;
+  std::vector<uint8_t> buf;
+  for (int k = 0; k < f->frames; k++) {
+    const uint8_t *p;
+    size_t n;
+    if (frames[k].size() == 1) {
+      p = frames[k][0].first;
+      n = frames[k][0].second;
+    } else {
+      buf.clear();
+      for (auto &fr : frames[k]) buf.insert(buf.end(), fr.first, fr.first + fr.second);
+      p = buf.data();
+      n = buf.size();
+    }
+    if (!p || n == 0) return fail(err, errlen, TP_EPIXEL, "empty JPEG 2000 frame %d", k);
+    rc = j2k_decode(p, n, f, f->pixels + (size_t)k * frame_values(f), err, errlen);
+    if (rc) return rc;
+  }
+  return 0;
+}
+
+bool is_j2k(E_TransferSyntax x)
+{
+  return x == EXS_JPEG2000LosslessOnly || x == EXS_JPEG2000 || x == EXS_JPEG2000MulticomponentLosslessOnly ||
+         x == EXS_JPEG2000Multicomponent;
+}
+
+int read_pixels(DcmDataset *ds, struct dcm_file *f, int decode, char *err, size_t errlen)
+{
+  DcmElement *pe = nullptr;
+  if (ds->findAndGetElement(DCM_PixelData, pe).bad() || !pe)
+    return fail(err, errlen, TP_EMISSING, "no Pixel Data (7FE0,0010)");
+  DcmPixelData *pd = OFstatic_cast(DcmPixelData *, pe);
+  DcmXfer xf(ds->getOriginalXfer());
+  if (!xf.isEncapsulated()) return take_native(pe, f, !decode, err, errlen);
+  if (!decode) return 0;
+  if (is_j2k(xf.getXfer())) return take_j2k(pd, xf, f, err, errlen);
+  if (!DcmCodecList::canChangeCoding(xf.getXfer(), EXS_LittleEndianExplicit))
+    return fail(err, errlen, TP_ETSYNTAX, "no decoder for transfer syntax %s (%s)", xf.getXferID(), xf.getXferName());
+  OFCondition c = ds->chooseRepresentation(EXS_LittleEndianExplicit, nullptr);
+  if (c.bad() || !ds->canWriteXfer(EXS_LittleEndianExplicit))
+    return fail(err, errlen, TP_EDECODE, "%s decode failed: %s", xf.getXferName(), c.text());
+  if (ds->findAndGetElement(DCM_PixelData, pe).bad() || !pe)
+    return fail(err, errlen, TP_EDECODE, "decoded Pixel Data missing");
+  return take_native(pe, f, 0, err, errlen);
+}
+
+int finish(DcmFileFormat &ff, OFCondition c, int flags, struct dcm_file *out, char *err, size_t errlen)
+{
+  if (c.bad()) {
+    if (c == EC_InvalidStream || c == EC_FileMetaInfoHeaderMissing || c == EC_UnknownVR)
+      return fail(err, errlen, TP_ENOTDICOM, "not a DICOM file (%s)", c.text());
+    return fail(err, errlen, TP_ENOTDICOM, "cannot parse DICOM: %s", c.text());
+  }
+  DcmDataset *ds = ff.getDataset();
+  if (!ds || ds->card() == 0) return fail(err, errlen, TP_ENOTDICOM, "not a DICOM file (empty dataset)");
+  DcmXfer xf(ds->getOriginalXfer());
+  if (xf.getXfer() == EXS_Unknown) return fail(err, errlen, TP_ETSYNTAX, "unknown transfer syntax");
+  int rc = read_attributes(ds, out, err, errlen);
+  if (rc) return rc;
+  return read_pixels(ds, out, flags & DCM_READ_PIXELS, err, errlen);
+}
+
+} // namespace
+
+extern "C" int dcm_read_file(const char *path, int flags, struct dcm_file *out, char *err, size_t errlen)
+{
+  memset(out, 0, sizeof *out);
+  try {
+    init_codecs();
+    FILE *probe = fopen(path, "rb");
+    if (!probe)
+      return fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s: %s", path, strerror(errno));
+    fclose(probe);
+    DcmFileFormat ff;
+    OFCondition c = ff.loadFile(OFFilename(path), EXS_Unknown, EGL_noChange, DCM_MaxReadLength, ERM_autoDetect);
+    int rc = finish(ff, c, flags, out, err, errlen);
+    if (rc) {
+      /* prefix the file name to the reason */
+      if (err && errlen) {
+        std::string why = err;
+        snprintf(err, errlen, "%s: %s", path, why.c_str());
+      }
+      if (!(flags & DCM_READ_PIXELS) || rc) {
+        free(out->pixels);
+        out->pixels = nullptr;
+      }
+    }
+    return rc;
+  } catch (const std::bad_alloc &) {
+    return fail(err, errlen, TP_ENOMEM, "%s: out of memory", path);
+  } catch (...) {
+    return fail(err, errlen, TP_EINTERNAL, "%s: unexpected exception in DICOM reader", path);
+  }
+}
+
+extern "C" int dcm_read_mem(const void *buf, size_t len, int flags, struct dcm_file *out, char *err, size_t errlen)
+{
+  memset(out, 0, sizeof *out);
+  try {
+    init_codecs();
+    DcmInputBufferStream in;
+    in.setBuffer(buf, (offile_off_t)len);
+    in.setEos();
+    DcmFileFormat ff;
+    ff.transferInit();
+    OFCondition c = ff.read(in, EXS_Unknown, EGL_noChange, DCM_MaxReadLength);
+    ff.transferEnd();
+    int rc = finish(ff, c, flags, out, err, errlen);
+    if (rc) {
+      free(out->pixels);
+      out->pixels = nullptr;
+    }
+    return rc;
+  } catch (const std::bad_alloc &) {
+    return fail(err, errlen, TP_ENOMEM, "out of memory");
+  } catch (...) {
+    return fail(err, errlen, TP_EINTERNAL, "unexpected exception in DICOM reader");
+  }
+}
+
+extern "C" void dcm_file_free(struct dcm_file *f)
+{
+  if (!f) return;
+  free(f->pixels);
+  free(f->frame_ipp);
+  f->pixels = nullptr;
+  f->frame_ipp = nullptr;
+}

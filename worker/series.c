@@ -1,0 +1,619 @@
+/* series: assembly of DICOM files into one volume with exact geometry (see series.h for the
+ * rules). The reading itself is dcm.h's; this file only decides which image goes where.
+ *
+ * DESIGN
+ * - Two passes: headers of every file first (cheap, pixel data left on disk), then each needed
+ *   file decoded once, straight into its slots of the volume. Peak memory is the output volume
+ *   plus one file's decoded frames, not the whole series twice.
+ * - An "image" is one 2-D picture with its own position: a single-frame file, one frame of a
+ *   multi-frame file, or one tile of a Siemens mosaic. Stacks and sorting work on images.
+ * - Positions are compared along the slice normal n = row x column of ImageOrientationPatient:
+ *   z = n . IPP. Two images are "at the same position" when their z differ by less than 1e-3 mm. */
+#include "series.h"
+
+#include <dirent.h>
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "dcm.h"
+#include "tp_err.h"
+
+#define SAME_POS_MM 1e-3 /* two images closer than this along the normal share a position */
+#define IOP_TOL 1e-3     /* direction cosines that differ more belong to another orientation */
+#define MAX_FILES 100000
+#define MAX_DEPTH 8
+
+struct file_ent {
+  char *path;         /* owned */
+  struct dcm_file h;  /* header only (pixels NULL) */
+};
+
+struct image {
+  int file;           /* index into files */
+  int sub;            /* frame of a multi-frame file, or tile of a mosaic, else 0 */
+  double pos[3];      /* position of its first voxel (LPS mm) */
+  double z;           /* pos . normal */
+  int echo, temporal, acq, rank; /* stack key; acq and rank DCM_NONE / 0 unless needed */
+  const char *itype;  /* borrowed from the file's header */
+  int inst;           /* InstanceNumber (DCM_NONE) */
+  int stack;          /* stack index after splitting */
+  int k;              /* slice index in its stack after sorting */
+};
+
+struct paths {
+  char **v;
+  int n, cap;
+};
+
+static int fail(char *err, size_t n, int code, const char *fmt, ...) __attribute__((format(printf, 4, 5)));
+static int fail(char *err, size_t n, int code, const char *fmt, ...)
+{
+  if (err && n) {
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(err, n, fmt, ap);
+    va_end(ap);
+  }
+  return code;
+}
+
+void series_opts_default(struct series_opts *o)
+{
+  memset(o, 0, sizeof *o);
+  o->spacing_tol = 0.01;
+}
+
+/* ---- inputs ---- */
+
+static int paths_add(struct paths *p, const char *s)
+{
+  if (p->n >= MAX_FILES) return TP_ERANGE;
+  if (p->n == p->cap) {
+    int cap = p->cap ? 2 * p->cap : 64;
+    char **v = realloc(p->v, (size_t)cap * sizeof *v);
+    if (!v) return TP_ENOMEM;
+    p->v = v;
+    p->cap = cap;
+  }
+  p->v[p->n] = strdup(s);
+  if (!p->v[p->n]) return TP_ENOMEM;
+  p->n++;
+  return 0;
+}
+
+static void paths_free(struct paths *p)
+{
+  for (int i = 0; i < p->n; i++) free(p->v[i]);
+  free(p->v);
+  memset(p, 0, sizeof *p);
+}
+
+static int cmp_str(const void *a, const void *b) { return strcmp(*(char *const *)a, *(char *const *)b); }
+
+/* Regular files under dir (not following directory symlinks), hidden names and DICOMDIR skipped. */
+static int walk(const char *dir, int depth, struct paths *p, char *err, size_t errlen)
+{
+  DIR *d = opendir(dir);
+  if (!d) return fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s: %s", dir, strerror(errno));
+  struct paths local = {0};
+  int rc = 0;
+  struct dirent *e;
+  while ((e = readdir(d))) {
+    if (e->d_name[0] == '.' || !strcmp(e->d_name, "DICOMDIR")) continue;
+    size_t n = strlen(dir) + strlen(e->d_name) + 2;
+    char *full = malloc(n);
+    if (!full) { rc = TP_ENOMEM; break; }
+    snprintf(full, n, "%s/%s", dir, e->d_name);
+    struct stat st;
+    if (lstat(full, &st) == 0 && S_ISDIR(st.st_mode)) {
+      if (depth < MAX_DEPTH) rc = paths_add(&local, full); /* walked after sorting */
+    } else if (stat(full, &st) == 0 && S_ISREG(st.st_mode)) {
+      rc = paths_add(&local, full);
+    }
+    free(full);
+    if (rc) break;
+  }
+  closedir(d);
+  if (rc) {
+    paths_free(&local);
+    return fail(err, errlen, rc, "%s: %s", dir, tp_strerror(rc));
+  }
+  qsort(local.v, (size_t)local.n, sizeof *local.v, cmp_str);
+  for (int i = 0; i < local.n && !rc; i++) {
+    struct stat st;
+    if (lstat(local.v[i], &st) == 0 && S_ISDIR(st.st_mode)) rc = walk(local.v[i], depth + 1, p, err, errlen);
+    else {
+      rc = paths_add(p, local.v[i]);
+      if (rc) fail(err, errlen, rc, "%s: too many files", dir);
+    }
+  }
+  paths_free(&local);
+  return rc;
+}
+
+/* ---- small vector helpers ---- */
+static double dot3(const double a[3], const double b[3]) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+static void cross3(const double a[3], const double b[3], double c[3])
+{
+  c[0] = a[1] * b[2] - a[2] * b[1];
+  c[1] = a[2] * b[0] - a[0] * b[2];
+  c[2] = a[0] * b[1] - a[1] * b[0];
+}
+static double norm3(const double a[3]) { return sqrt(dot3(a, a)); }
+
+static int cmp_int(int a, int b) { return a < b ? -1 : a > b; }
+
+/* Stack key, then position, then instance, then file: a total order. */
+static int cmp_key(const struct image *a, const struct image *b)
+{
+  int c;
+  if ((c = cmp_int(a->echo, b->echo))) return c;
+  if ((c = cmp_int(a->temporal, b->temporal))) return c;
+  if ((c = strcmp(a->itype, b->itype))) return c;
+  if ((c = cmp_int(a->acq, b->acq))) return c;
+  return cmp_int(a->rank, b->rank);
+}
+static int cmp_image(const void *pa, const void *pb)
+{
+  const struct image *a = pa, *b = pb;
+  int c = cmp_key(a, b);
+  if (c) return c;
+  if (a->z < b->z) return -1;
+  if (a->z > b->z) return 1;
+  if ((c = cmp_int(a->inst, b->inst))) return c;
+  if ((c = cmp_int(a->file, b->file))) return c;
+  return cmp_int(a->sub, b->sub);
+}
+static int cmp_pos_inst(const void *pa, const void *pb)
+{
+  const struct image *a = pa, *b = pb;
+  int c = cmp_key(a, b);
+  if (c) return c;
+  if (fabs(a->z - b->z) >= SAME_POS_MM) return a->z < b->z ? -1 : 1;
+  if ((c = cmp_int(a->inst, b->inst))) return c;
+  if ((c = cmp_int(a->file, b->file))) return c;
+  return cmp_int(a->sub, b->sub);
+}
+
+/* Whether the (sorted) images [lo, hi) repeat a position. */
+static int has_dups(const struct image *im, int lo, int hi)
+{
+  for (int i = lo + 1; i < hi; i++)
+    if (fabs(im[i].z - im[i - 1].z) < SAME_POS_MM) return 1;
+  return 0;
+}
+
+static int same_iop(const double a[6], const double b[6])
+{
+  for (int c = 0; c < 6; c++)
+    if (fabs(a[c] - b[c]) > IOP_TOL) return 0;
+  return 1;
+}
+
+static int median_cmp(const void *a, const void *b)
+{
+  double x = *(const double *)a, y = *(const double *)b;
+  return x < y ? -1 : x > y;
+}
+
+/* ---- the engine ---- */
+
+int series_load(const char *const *inputs, int ninputs, const struct series_opts *opts, struct volume *out,
+                struct series_report *rep, char *err, size_t errlen)
+{
+  struct series_opts dflt;
+  struct series_report local_rep;
+  struct paths paths = {0};
+  struct file_ent *files = NULL;
+  struct image *im = NULL;
+  int nfiles = 0, nim = 0, rc = 0;
+  double *steps = NULL;
+  struct volume tmp = {0};
+  char why[512] = "";
+  if (!opts) {
+    series_opts_default(&dflt);
+    opts = &dflt;
+  }
+  if (!rep) rep = &local_rep;
+  memset(rep, 0, sizeof *rep);
+  memset(out, 0, sizeof *out);
+  if (!inputs || ninputs < 1) return fail(err, errlen, TP_EINVAL, "no input given");
+
+  /* 1. inputs -> file paths; explicit files are errors when unreadable, directory entries
+   *    that are not DICOM are skipped. */
+  for (int i = 0; i < ninputs; i++) {
+    struct stat st;
+    if (stat(inputs[i], &st) != 0) {
+      rc = fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s: %s", inputs[i], strerror(errno));
+      goto fail;
+    }
+    if (S_ISDIR(st.st_mode)) {
+      if ((rc = walk(inputs[i], 0, &paths, err, errlen))) goto fail;
+    } else {
+      if ((rc = paths_add(&paths, inputs[i]))) { fail(err, errlen, rc, "%s", tp_strerror(rc)); goto fail; }
+    }
+  }
+  if (paths.n == 0) { rc = fail(err, errlen, TP_ENOENT, "no files in the input"); goto fail; }
+
+  /* 2. headers */
+  files = calloc((size_t)paths.n, sizeof *files);
+  if (!files) { rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+  for (int i = 0; i < paths.n; i++) {
+    struct file_ent *f = &files[nfiles];
+    int r = dcm_read_file(paths.v[i], DCM_READ_HEADER, &f->h, why, sizeof why);
+    if (r == TP_ENOTDICOM) {
+      /* inside a directory a stray README is not an error; an explicitly named file is */
+      int named = 0;
+      for (int a = 0; a < ninputs; a++) named |= !strcmp(inputs[a], paths.v[i]);
+      dcm_file_free(&f->h);
+      if (!named) { rep->nskipped++; continue; }
+    }
+    if (r) {
+      dcm_file_free(&f->h);
+      rc = fail(err, errlen, r, "%s", why);
+      goto fail;
+    }
+    f->path = paths.v[i];
+    paths.v[i] = NULL;
+    nfiles++;
+  }
+  rep->nfiles = nfiles;
+  if (nfiles == 0) { rc = fail(err, errlen, TP_ENOTDICOM, "no DICOM files in the input (%d skipped)", rep->nskipped); goto fail; }
+
+  /* 3. one series, one orientation, one image size */
+  const struct dcm_file *h0 = &files[0].h;
+  for (int i = 1; i < nfiles; i++) {
+    const struct dcm_file *h = &files[i].h;
+    if (strcmp(h->series_uid, h0->series_uid)) {
+      rc = fail(err, errlen, TP_ESERIES, "mixed series: %s has SeriesInstanceUID %s, %s has %s", files[0].path,
+                h0->series_uid[0] ? h0->series_uid : "(none)", files[i].path, h->series_uid[0] ? h->series_uid : "(none)");
+      goto fail;
+    }
+    if (h->rows != h0->rows || h->cols != h0->cols || h->mosaic_slices != h0->mosaic_slices) {
+      rc = fail(err, errlen, TP_ESERIES, "image size differs within the series: %s is %dx%d, %s is %dx%d", files[0].path,
+                h0->cols, h0->rows, files[i].path, h->cols, h->rows);
+      goto fail;
+    }
+  }
+  snprintf(rep->tsuid, sizeof rep->tsuid, "%s", h0->tsuid);
+  snprintf(rep->modality, sizeof rep->modality, "%s", h0->modality);
+  snprintf(rep->photometric, sizeof rep->photometric, "%s", h0->photometric);
+  snprintf(rep->series_uid, sizeof rep->series_uid, "%s", h0->series_uid);
+  rep->rescaled = h0->has_rescale;
+  rep->slope = h0->slope;
+  rep->intercept = h0->intercept;
+  rep->has_window = h0->has_window;
+  rep->window_center = h0->window_center;
+  rep->window_width = h0->window_width;
+  for (int i = 0; i < nfiles; i++) {
+    const struct dcm_file *h = &files[i].h;
+    if (!h->has_iop || !h->has_ipp || !h->has_spacing) {
+      rc = fail(err, errlen, TP_EGEOMETRY, "%s: %s missing: the image cannot be placed in patient space", files[i].path,
+                !h->has_iop ? "ImageOrientationPatient" : !h->has_ipp ? "ImagePositionPatient" : "PixelSpacing");
+      goto fail;
+    }
+    if (!same_iop(h->iop, h0->iop)) {
+      rc = fail(err, errlen, TP_ESERIES, "orientation differs within the series (%s vs %s): a localizer or a second plane mixed in",
+                files[0].path, files[i].path);
+      goto fail;
+    }
+    if (fabs(h->pixel_spacing[0] - h0->pixel_spacing[0]) > 1e-4 || fabs(h->pixel_spacing[1] - h0->pixel_spacing[1]) > 1e-4) {
+      rc = fail(err, errlen, TP_ESERIES, "PixelSpacing differs within the series (%s vs %s)", files[0].path, files[i].path);
+      goto fail;
+    }
+  }
+  double rowd[3] = {h0->iop[0], h0->iop[1], h0->iop[2]}, cold[3] = {h0->iop[3], h0->iop[4], h0->iop[5]}, nrm[3];
+  double lr = norm3(rowd), lc = norm3(cold);
+  if (!(lr > 0.5 && lr < 1.5 && lc > 0.5 && lc < 1.5) || fabs(dot3(rowd, cold)) > 0.01 ||
+      !(h0->pixel_spacing[0] > 0 && h0->pixel_spacing[1] > 0)) {
+    rc = fail(err, errlen, TP_EGEOMETRY, "%s: ImageOrientationPatient is not two orthogonal unit vectors, or PixelSpacing is not positive",
+              files[0].path);
+    goto fail;
+  }
+  for (int c = 0; c < 3; c++) { rowd[c] /= lr; cold[c] /= lc; }
+  cross3(rowd, cold, nrm);
+  double ln = norm3(nrm);
+  for (int c = 0; c < 3; c++) nrm[c] /= ln;
+
+  /* 4. images: files, frames, mosaic tiles */
+  int rows = h0->rows, cols = h0->cols, grid = 1, per_file = h0->frames;
+  if (h0->mosaic_slices > 0) {
+    grid = (int)ceil(sqrt((double)h0->mosaic_slices));
+    if (h0->frames != 1 || rows % grid || cols % grid) {
+      rc = fail(err, errlen, TP_EPIXEL, "%s: mosaic of %d slices does not tile %dx%d", files[0].path, h0->mosaic_slices, cols, rows);
+      goto fail;
+    }
+    rows /= grid;
+    cols /= grid;
+    per_file = h0->mosaic_slices;
+    rep->mosaic = h0->mosaic_slices;
+  } else if (h0->frames > 1) {
+    rep->multiframe = h0->frames;
+  }
+  for (int i = 0; i < nfiles; i++)
+    if (files[i].h.frames != h0->frames) {
+      rc = fail(err, errlen, TP_ESERIES, "NumberOfFrames differs within the series (%s)", files[i].path);
+      goto fail;
+    }
+  if ((size_t)nfiles * (size_t)per_file > 10000000u) { rc = fail(err, errlen, TP_ERANGE, "too many images"); goto fail; }
+  nim = nfiles * per_file;
+  im = calloc((size_t)nim, sizeof *im);
+  if (!im) { rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+  for (int i = 0, n = 0; i < nfiles; i++) {
+    const struct dcm_file *h = &files[i].h;
+    double slice_normal[3] = {nrm[0], nrm[1], nrm[2]};
+    double step = h->spacing_between > 0 ? h->spacing_between : h->slice_thickness;
+    double p0[3] = {h->ipp[0], h->ipp[1], h->ipp[2]};
+    if (h->mosaic_slices > 0) {
+      /* The mosaic's IPP is that of the whole grid as one image; the first tile's corner is
+       * half the grid's extra size further along each in-plane axis (Siemens' convention,
+       * as dcm2niix corrects it). The CSA SliceNormalVector sets the direction of the stack. */
+      for (int c = 0; c < 3; c++)
+        p0[c] += rowd[c] * h->pixel_spacing[1] * (h->cols - cols) / 2.0 + cold[c] * h->pixel_spacing[0] * (h->rows - rows) / 2.0;
+      if (h->has_csa_normal && dot3(h->csa_normal, nrm) < 0)
+        for (int c = 0; c < 3; c++) slice_normal[c] = -nrm[c];
+    }
+    if ((h->mosaic_slices > 0 || (h->frames > 1 && !h->frame_ipp)) && !(step > 0)) {
+      rc = fail(err, errlen, TP_EGEOMETRY, "%s: multi-slice file without SpacingBetweenSlices or SliceThickness", files[i].path);
+      goto fail;
+    }
+    for (int s = 0; s < per_file; s++, n++) {
+      struct image *m = &im[n];
+      m->file = i;
+      m->sub = s;
+      if (h->frame_ipp) memcpy(m->pos, h->frame_ipp + 3 * s, sizeof m->pos);
+      else
+        for (int c = 0; c < 3; c++) m->pos[c] = p0[c] + s * step * slice_normal[c];
+      m->z = dot3(m->pos, nrm);
+      m->echo = h->echo_number;
+      m->temporal = h->temporal_position;
+      m->itype = h->image_type;
+      m->acq = DCM_NONE;
+      m->rank = 0;
+      m->inst = h->instance_number;
+    }
+  }
+  rep->nimages = nim;
+
+  /* 5. stacks: primary key; AcquisitionNumber, then occurrence rank, only where positions repeat */
+  qsort(im, (size_t)nim, sizeof *im, cmp_image);
+  for (int lo = 0; lo < nim;) {
+    int hi = lo + 1;
+    while (hi < nim && !cmp_key(&im[lo], &im[hi])) hi++;
+    if (has_dups(im, lo, hi)) {
+      for (int i = lo; i < hi; i++) im[i].acq = files[im[i].file].h.acquisition_number;
+      qsort(im + lo, (size_t)(hi - lo), sizeof *im, cmp_image);
+      for (int a = lo; a < hi;) {
+        int b = a + 1;
+        while (b < hi && !cmp_key(&im[a], &im[b])) b++;
+        if (has_dups(im, a, b)) {
+          qsort(im + a, (size_t)(b - a), sizeof *im, cmp_pos_inst);
+          for (int i = a; i < b;) {
+            int j = i + 1;
+            while (j < b && fabs(im[j].z - im[i].z) < SAME_POS_MM) j++;
+            for (int r = i; r < j; r++) im[r].rank = r - i;
+            i = j;
+          }
+        }
+        a = b;
+      }
+    }
+    lo = hi;
+  }
+  qsort(im, (size_t)nim, sizeof *im, cmp_image);
+  int nstacks = 0;
+  for (int i = 0; i < nim; i++) {
+    if (i == 0 || cmp_key(&im[i - 1], &im[i])) {
+      if (nstacks < SERIES_MAX_STACKS) {
+        struct series_stack *s = &rep->stacks[nstacks];
+        s->echo = im[i].echo;
+        s->temporal = im[i].temporal;
+        s->acquisition = files[im[i].file].h.acquisition_number;
+        snprintf(s->image_type, sizeof s->image_type, "%s", im[i].itype);
+      }
+      nstacks++;
+      im[i].k = 0;
+    } else {
+      im[i].k = im[i - 1].k + 1;
+    }
+    im[i].stack = nstacks - 1;
+    if (nstacks - 1 < SERIES_MAX_STACKS) rep->stacks[nstacks - 1].nslices = im[i].k + 1;
+  }
+  rep->nstacks = nstacks;
+  int ns = rep->stacks[0].nslices, nt = opts->all_stacks ? nstacks : 1;
+  if (has_dups(im, 0, ns)) {
+    rc = fail(err, errlen, TP_ESERIES, "two images at the same position that no attribute tells apart (%s, %s)",
+              files[im[0].file].path, files[im[1].file].path);
+    goto fail;
+  }
+  if (opts->all_stacks) {
+    if (nstacks > SERIES_MAX_STACKS) { rc = fail(err, errlen, TP_ERANGE, "more than %d stacks", SERIES_MAX_STACKS); goto fail; }
+    for (int i = 0; i < nim; i++) {
+      if (rep->stacks[im[i].stack].nslices != ns) {
+        rc = fail(err, errlen, TP_ESERIES, "--all-stacks: stack %d has %d slices, the first %d", im[i].stack + 1,
+                  rep->stacks[im[i].stack].nslices, ns);
+        goto fail;
+      }
+      if (fabs(im[i].z - im[im[i].k].z) > 10 * SAME_POS_MM) {
+        rc = fail(err, errlen, TP_ESERIES, "--all-stacks: stack %d is not at the first stack's positions", im[i].stack + 1);
+        goto fail;
+      }
+    }
+  }
+  /* whether InstanceNumber order disagrees with the position order */
+  for (int i = 1; i < ns; i++)
+    if (im[i].inst != DCM_NONE && im[i - 1].inst != DCM_NONE && im[i].inst < im[i - 1].inst) rep->reordered = 1;
+  /* 6. slice steps and geometry */
+  double kcol[3];
+  int resample = 0;
+  if (ns == 1) {
+    const struct dcm_file *h = &files[im[0].file].h;
+    double step = h->spacing_between > 0 ? h->spacing_between : h->slice_thickness > 0 ? h->slice_thickness : 1.0;
+    for (int c = 0; c < 3; c++) kcol[c] = nrm[c] * step;
+    rep->step = rep->step_min = rep->step_max = step;
+  } else {
+    steps = malloc((size_t)(ns - 1) * sizeof *steps);
+    if (!steps) { rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+    rep->step_min = INFINITY;
+    rep->step_max = 0;
+    int worst = 0;
+    for (int i = 0; i + 1 < ns; i++) {
+      steps[i] = im[i + 1].z - im[i].z;
+      if (steps[i] < rep->step_min) rep->step_min = steps[i];
+      if (steps[i] > rep->step_max) rep->step_max = steps[i];
+    }
+    double *sorted = malloc((size_t)(ns - 1) * sizeof *sorted);
+    if (!sorted) { rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+    memcpy(sorted, steps, (size_t)(ns - 1) * sizeof *sorted);
+    qsort(sorted, (size_t)(ns - 1), sizeof *sorted, median_cmp);
+    double med = sorted[(ns - 1) / 2];
+    free(sorted);
+    double tol = fmax(opts->spacing_tol * med, 1e-3);
+    double dev = 0;
+    for (int i = 0; i + 1 < ns; i++)
+      if (fabs(steps[i] - med) > dev) { dev = fabs(steps[i] - med); worst = i; }
+    if (dev > tol) {
+      rep->nonuniform = 1;
+      if (!opts->resample_spacing) {
+        rc = fail(err, errlen, TP_ESPACING,
+                  "slice steps range from %.4g to %.4g mm (median %.4g): %.4g mm between the slices at %.4f and %.4f mm along the normal (%s, %s); "
+                  "use --spacing to resample",
+                  rep->step_min, rep->step_max, med, steps[worst], im[worst].z, im[worst + 1].z, files[im[worst].file].path,
+                  files[im[worst + 1].file].path);
+        goto fail;
+      }
+      resample = 1;
+    }
+    rep->step = med;
+    double d[3];
+    for (int c = 0; c < 3; c++) d[c] = im[ns - 1].pos[c] - im[0].pos[c];
+    double ld = norm3(d);
+    double cosang = fmin(1.0, fabs(dot3(d, nrm)) / ld);
+    rep->tilt_deg = acos(cosang) * 180.0 / M_PI;
+    rep->tilted = rep->tilt_deg > 0.01;
+    int nk = resample ? (int)floor((im[ns - 1].z - im[0].z) / med + 0.5) + 1 : ns;
+    if (nk < 2) nk = 2;
+    for (int c = 0; c < 3; c++) kcol[c] = d[c] / (nk - 1);
+    if (resample) rep->step = (im[ns - 1].z - im[0].z) / (nk - 1);
+    rep->nslices = nk;
+  }
+  if (ns == 1) rep->nslices = 1;
+
+  /* 7. allocate and decode */
+  int dim[4] = {cols, rows, ns, nt};
+  struct volume *dst = resample ? &tmp : out;
+  if ((rc = vol_alloc(dst, dim))) { fail(err, errlen, rc, "volume %dx%dx%dx%d: %s", cols, rows, ns, nt, tp_strerror(rc)); goto fail; }
+  double m[4][4];
+  vol_mat_identity(m);
+  for (int c = 0; c < 3; c++) {
+    m[c][0] = rowd[c] * h0->pixel_spacing[1];
+    m[c][1] = cold[c] * h0->pixel_spacing[0];
+    m[c][2] = kcol[c];
+    m[c][3] = im[0].pos[c];
+  }
+  vol_mat_copy(dst->ijk_to_lps, m);
+  /* images by file, so that each file is decoded once */
+  int *order = malloc((size_t)nim * sizeof *order);
+  if (!order) { rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+  {
+    int *cnt = calloc((size_t)nfiles + 1, sizeof *cnt);
+    if (!cnt) { free(order); rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+    for (int i = 0; i < nim; i++) cnt[im[i].file + 1]++;
+    for (int f = 0; f < nfiles; f++) cnt[f + 1] += cnt[f];
+    for (int i = 0; i < nim; i++) order[cnt[im[i].file]++] = i;
+    free(cnt);
+  }
+  size_t plane = (size_t)rows * (size_t)cols;
+  for (int a = 0; a < nim && !rc;) {
+    int fidx = im[order[a]].file, b = a, needed = 0;
+    while (b < nim && im[order[b]].file == fidx) needed |= im[order[b++]].stack < nt;
+    if (needed) {
+      struct dcm_file px;
+      int r = dcm_read_file(files[fidx].path, DCM_READ_PIXELS, &px, why, sizeof why);
+      if (!r && (px.rows != files[fidx].h.rows || px.cols != files[fidx].h.cols || px.frames != files[fidx].h.frames))
+        r = fail(why, sizeof why, TP_EIO, "%s changed while being read", files[fidx].path);
+      if (r) {
+        dcm_file_free(&px);
+        rc = fail(err, errlen, r, "%s", why);
+        break;
+      }
+      double slope = px.slope, inter = px.intercept;
+      int invert = !px.has_rescale && !strcmp(px.photometric, "MONOCHROME1");
+      double inv_max = px.pixel_rep ? -1.0 : (double)((px.bits_stored >= 32 ? 4294967295.0 : (double)((1ull << px.bits_stored) - 1)));
+      if (invert) rep->monochrome1_inverted = 1;
+      for (int q = a; q < b; q++) {
+        const struct image *g = &im[order[q]];
+        if (g->stack >= nt) continue;
+        float *o = dst->data + plane * ((size_t)g->k + (size_t)ns * (size_t)g->stack);
+        if (px.mosaic_slices > 0) {
+          int r0 = (g->sub / grid) * rows, c0 = (g->sub % grid) * cols;
+          for (int j = 0; j < rows; j++) {
+            const int32_t *src = px.pixels + (size_t)(r0 + j) * (size_t)px.cols + (size_t)c0;
+            for (int i = 0; i < cols; i++) {
+              double v = invert ? inv_max - src[i] : (double)src[i];
+              o[(size_t)j * cols + i] = (float)(v * slope + inter);
+            }
+          }
+        } else {
+          const int32_t *src = px.pixels + plane * (size_t)g->sub;
+          for (size_t p = 0; p < plane; p++) {
+            double v = invert ? inv_max - src[p] : (double)src[p];
+            o[p] = (float)(v * slope + inter);
+          }
+        }
+      }
+      dcm_file_free(&px);
+    }
+    a = b;
+  }
+  free(order);
+  if (rc) goto fail;
+
+  /* 8. non-uniform steps: linear resampling along the normal to the uniform step */
+  if (resample) {
+    int nk = rep->nslices, d4[4] = {cols, rows, nk, nt};
+    if ((rc = vol_alloc(out, d4))) { fail(err, errlen, rc, "out of memory"); goto fail; }
+    vol_mat_copy(out->ijk_to_lps, m);
+    double z0 = im[0].z, dz = (im[ns - 1].z - z0) / (nk - 1);
+    int lo = 0;
+    for (int k = 0; k < nk; k++) {
+      double z = z0 + k * dz;
+      while (lo + 2 < ns && im[lo + 1].z <= z) lo++;
+      double w = (z - im[lo].z) / (im[lo + 1].z - im[lo].z);
+      if (w < 0) w = 0;
+      if (w > 1) w = 1;
+      for (int t = 0; t < nt; t++) {
+        const float *s0 = tmp.data + plane * ((size_t)lo + (size_t)ns * t), *s1 = s0 + plane;
+        float *o = out->data + plane * ((size_t)k + (size_t)nk * t);
+        for (size_t p = 0; p < plane; p++) o[p] = (float)((1 - w) * s0[p] + w * s1[p]);
+      }
+    }
+    rep->resampled = 1;
+    vol_free(&tmp);
+  }
+  rc = 0;
+  goto done;
+fail:
+  vol_free(out);
+  vol_free(&tmp);
+done:
+  free(steps);
+  free(im);
+  for (int i = 0; i < nfiles; i++) {
+    free(files[i].path);
+    dcm_file_free(&files[i].h);
+  }
+  free(files);
+  paths_free(&paths);
+  return rc;
+}
+
+int series_load_volume(const char *const *inputs, int ninputs, struct volume *out, char *err, size_t errlen)
+{
+  return series_load(inputs, ninputs, NULL, out, NULL, err, errlen);
+}

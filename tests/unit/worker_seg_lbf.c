@@ -1,0 +1,273 @@
+/* Unit tests of gauss and lbf with known answers: kernel normalisation, H and delta, the
+ * stability bound, a sphere in noise, a two-region image under a strong bias field, and
+ * determinism across thread counts. */
+#include <math.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <cmocka.h>
+
+#include "../../worker/gauss.h"
+#include "../../worker/lbf.h"
+#include "tp_err.h"
+#include "../../worker/vol.h"
+
+static uint64_t rng_state;
+static double urand(void)
+{
+  rng_state = rng_state * 6364136223846793005ULL + 1442695040888963407ULL;
+  return ((rng_state >> 11) + 0.5) / 9007199254740992.0;
+}
+static double nrand(void)
+{
+  double u = urand(), v = urand();
+  return sqrt(-2 * log(u)) * cos(2 * M_PI * v);
+}
+
+static double dice(const uint8_t *a, const uint8_t *b, size_t n)
+{
+  size_t ab = 0, na = 0, nb = 0;
+  for (size_t i = 0; i < n; i++) {
+    na += a[i] != 0;
+    nb += b[i] != 0;
+    ab += a[i] && b[i];
+  }
+  return na + nb ? 2.0 * ab / (na + nb) : 1.0;
+}
+
+static void kernel_sums_to_one(void **st)
+{
+  (void)st;
+  double sig[] = {0.7, 1.42, 3.0, 5.5};
+  for (int i = 0; i < 4; i++) {
+    struct gauss_kernel k;
+    assert_int_equal(gauss_kernel_make(sig[i], 3.0, &k), 0);
+    double s = k.w[0];
+    for (int t = 1; t <= k.radius; t++) s += 2 * k.w[t];
+    assert_true(fabs(s - 1.0) < 1e-6);
+    assert_int_equal(k.radius, (int)ceil(3.0 * sig[i]));
+    for (int t = 1; t <= k.radius; t++) assert_true(k.w[t] < k.w[t - 1]);
+  }
+  struct gauss_kernel k;
+  assert_int_equal(gauss_kernel_make(100.0, 3.0, &k), TP_EINVAL);
+  /* a unit impulse far from the borders keeps its mass and spreads with variance sigma^2 */
+  int dim[3] = {41, 37, 33};
+  size_t n = vol_nvox3(dim);
+  float *f = calloc(n, sizeof *f), *g = calloc(n, sizeof *g);
+  assert_non_null(f);
+  size_t c = (16 * (size_t)37 + 18) * 41 + 20;
+  f[c] = 1.0f;
+  g[c] = 1.0f;
+  struct gauss_kernel ks[3];
+  for (int a = 0; a < 3; a++) assert_int_equal(gauss_kernel_make(2.0, 3.0, &ks[a]), 0);
+  float *fs[2] = {f, g};
+  assert_int_equal(gauss_smooth(fs, 2, dim, ks, 2), 0);
+  double s = 0, vx = 0;
+  for (int z = 0; z < 33; z++)
+    for (int y = 0; y < 37; y++)
+      for (int x = 0; x < 41; x++) {
+        double w = f[((size_t)z * 37 + y) * 41 + x];
+        s += w;
+        vx += w * (x - 20) * (x - 20);
+      }
+  assert_true(fabs(s - 1.0) < 1e-5);
+  double kv = 0; /* the sampled kernel's own variance, close to sigma^2 */
+  for (int t = 1; t <= ks[0].radius; t++) kv += 2 * ks[0].w[t] * t * t;
+  assert_true(fabs(vx - kv) < 1e-4);
+  assert_true(fabs(kv - 4.0) < 0.05);
+  assert_memory_equal(f, g, n * sizeof *f); /* fused fields are independent */
+  free(f);
+  free(g);
+}
+
+static void heaviside_delta(void **st)
+{
+  (void)st;
+  double eps = 1.5;
+  assert_true(lbf_heaviside(-2, eps) == 0.0 && lbf_heaviside(2, eps) == 1.0);
+  assert_true(fabs(lbf_heaviside(0, eps) - 0.5) < 1e-12);
+  assert_true(lbf_delta(-1.6, eps) == 0.0 && lbf_delta(1.6, eps) == 0.0);
+  assert_true(fabs(lbf_delta(0, eps) - 1.0 / eps) < 1e-12);
+  /* delta is H's derivative and integrates to 1 */
+  double integ = 0, h = 1e-4;
+  for (double x = -eps; x < eps; x += h) integ += lbf_delta(x + h / 2, eps) * h;
+  assert_true(fabs(integ - 1.0) < 1e-6);
+  for (double x = -1.4; x < 1.4; x += 0.1) {
+    double d = (lbf_heaviside(x + 1e-6, eps) - lbf_heaviside(x - 1e-6, eps)) / 2e-6;
+    assert_true(fabs(d - lbf_delta(x, eps)) < 1e-5);
+    assert_true(fabs(lbf_heaviside(x, eps) + lbf_heaviside(-x, eps) - 1.0) < 1e-12);
+  }
+}
+
+static void stability_bound(void **st)
+{
+  (void)st;
+  struct lbf_params p;
+  lbf_params_default(&p);
+  /* 3 tau0 * 2d (mu + nu delta_max) <= 1 for the variable step; tau0 for the constant one */
+  double b = lbf_tau_bound(&p, 3);
+  assert_true(fabs(3 * b * 6 * (p.mu + p.nu / p.eps) - 1.0) < 1e-12);
+  p.variable_step = 0;
+  assert_true(fabs(lbf_tau_bound(&p, 3) - 3 * b) < 1e-15);
+  /* a tau0 above the bound is lowered to it, and the run stays bounded */
+  p.variable_step = 1;
+  p.tau0 = 1.0;
+  p.max_iter = 5;
+  struct volume v;
+  int dim[4] = {16, 16, 16, 1};
+  assert_int_equal(vol_alloc(&v, dim), 0);
+  struct mask init;
+  assert_int_equal(mask_alloc(&init, dim), 0);
+  for (size_t i = 0; i < 4096; i++) {
+    v.data[i] = (float)(i % 7);
+    init.data[i] = (i / 16) % 16 < 8;
+  }
+  struct mask out;
+  struct lbf_stats s;
+  assert_int_equal(lbf_segment(&v, NULL, &init, &p, &out, &s, NULL, 0), 0);
+  assert_true(s.tau_lowered);
+  assert_true(fabs(s.tau0 - b) < 1e-15);
+  mask_free(&out);
+  mask_free(&init);
+  vol_free(&v);
+}
+
+/* A sphere (radius 11, intensity 200) in background 100 with noise sd 25, started from an
+ * off-centre cube: the level set must find the sphere. */
+static void make_sphere(struct volume *v, struct mask *truth, struct mask *init)
+{
+  int dim[4] = {48, 48, 40, 1};
+  assert_int_equal(vol_alloc(v, dim), 0);
+  assert_int_equal(mask_alloc(truth, dim), 0);
+  assert_int_equal(mask_alloc(init, dim), 0);
+  rng_state = 12345;
+  for (int z = 0; z < 40; z++)
+    for (int y = 0; y < 48; y++)
+      for (int x = 0; x < 48; x++) {
+        size_t i = ((size_t)z * 48 + y) * 48 + x;
+        double r = sqrt((x - 23.3) * (x - 23.3) + (y - 24.1) * (y - 24.1) + (z - 19.6) * (z - 19.6));
+        truth->data[i] = r < 11;
+        v->data[i] = (float)((r < 11 ? 200 : 100) + 25 * nrand());
+        init->data[i] = abs(x - 27) < 6 && abs(y - 21) < 6 && abs(z - 22) < 6;
+      }
+}
+
+static void sphere_in_noise(void **st)
+{
+  (void)st;
+  struct volume v;
+  struct mask truth, init, out;
+  make_sphere(&v, &truth, &init);
+  struct lbf_params p;
+  lbf_params_default(&p);
+  struct lbf_stats s;
+  assert_int_equal(lbf_segment(&v, NULL, &init, &p, &out, &s, NULL, 0), 0);
+  double d = dice(out.data, truth.data, vol_nvox3(v.dim));
+  double d0 = dice(init.data, truth.data, vol_nvox3(v.dim));
+  print_message("sphere: dice %.4f (init %.4f), %d iterations, converged %d\n", d, d0,
+                s.iterations, s.converged);
+  assert_true(d0 < 0.5);
+  assert_true(d > 0.95);
+  assert_true(s.converged);
+  mask_free(&out);
+  /* the constant step reaches the same answer */
+  p.variable_step = 0;
+  assert_int_equal(lbf_segment(&v, NULL, &init, &p, &out, &s, NULL, 0), 0);
+  assert_true(dice(out.data, truth.data, vol_nvox3(v.dim)) > 0.95);
+  mask_free(&out);
+  mask_free(&truth);
+  mask_free(&init);
+  vol_free(&v);
+}
+
+/* Two regions (an ellipsoid at 150 in 100) under a multiplicative bias 0.5..1.5 along x, so that
+ * the object's dark end is darker than the background's bright end: no global threshold works,
+ * the local fits do. */
+static void bias_field(void **st)
+{
+  (void)st;
+  int dim[4] = {64, 40, 32, 1};
+  struct volume v;
+  struct mask truth, init, out;
+  assert_int_equal(vol_alloc(&v, dim), 0);
+  assert_int_equal(mask_alloc(&truth, dim), 0);
+  assert_int_equal(mask_alloc(&init, dim), 0);
+  rng_state = 777;
+  size_t n = vol_nvox3(dim);
+  for (int z = 0; z < 32; z++)
+    for (int y = 0; y < 40; y++)
+      for (int x = 0; x < 64; x++) {
+        size_t i = ((size_t)z * 40 + y) * 64 + x;
+        double q = (x - 31.5) * (x - 31.5) / (24.0 * 24) + (y - 19.5) * (y - 19.5) / (12.0 * 12) +
+                   (z - 15.5) * (z - 15.5) / (10.0 * 10);
+        truth.data[i] = q < 1;
+        double bias = 0.5 + x / 63.0;
+        v.data[i] = (float)(bias * (q < 1 ? 150 : 100) + 4 * nrand());
+        init.data[i] = abs(x - 32) < 12 && abs(y - 20) < 5 && abs(z - 16) < 4;
+      }
+  /* no global threshold separates it */
+  double best = 0;
+  for (int t = 40; t < 230; t += 2) {
+    size_t ab = 0, na = 0, nb = 0;
+    for (size_t i = 0; i < n; i++) {
+      int a = v.data[i] > t;
+      na += a;
+      nb += truth.data[i];
+      ab += a && truth.data[i];
+    }
+    double d = 2.0 * ab / (na + nb);
+    if (d > best) best = d;
+  }
+  struct lbf_params p;
+  lbf_params_default(&p);
+  struct lbf_stats s;
+  assert_int_equal(lbf_segment(&v, NULL, &init, &p, &out, &s, NULL, 0), 0);
+  double d = dice(out.data, truth.data, n);
+  print_message("bias: dice %.4f (best global threshold %.4f), %d iterations\n", d, best,
+                s.iterations);
+  assert_true(best < 0.85);
+  assert_true(d > 0.93);
+  mask_free(&out);
+  mask_free(&truth);
+  mask_free(&init);
+  vol_free(&v);
+}
+
+static void deterministic(void **st)
+{
+  (void)st;
+  struct volume v;
+  struct mask truth, init, a, b;
+  make_sphere(&v, &truth, &init);
+  struct lbf_params p;
+  lbf_params_default(&p);
+  p.max_iter = 40;
+  p.nthreads = 1;
+  assert_int_equal(lbf_segment(&v, NULL, &init, &p, &a, NULL, NULL, 0), 0);
+  p.nthreads = 3;
+  assert_int_equal(lbf_segment(&v, NULL, &init, &p, &b, NULL, NULL, 0), 0);
+  assert_memory_equal(a.data, b.data, vol_nvox3(v.dim));
+  mask_free(&b);
+  p.nthreads = 3;
+  assert_int_equal(lbf_segment(&v, NULL, &init, &p, &b, NULL, NULL, 0), 0);
+  assert_memory_equal(a.data, b.data, vol_nvox3(v.dim));
+  mask_free(&a);
+  mask_free(&b);
+  mask_free(&truth);
+  mask_free(&init);
+  vol_free(&v);
+}
+
+int main(void)
+{
+  const struct CMUnitTest tests[] = {
+    cmocka_unit_test(kernel_sums_to_one), cmocka_unit_test(heaviside_delta),
+    cmocka_unit_test(stability_bound),    cmocka_unit_test(sphere_in_noise),
+    cmocka_unit_test(bias_field),         cmocka_unit_test(deterministic),
+  };
+  return cmocka_run_group_tests(tests, NULL, NULL);
+}

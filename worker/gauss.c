@@ -1,0 +1,197 @@
+/* gauss: separable Gaussian smoothing (see gauss.h). Hand-written: the kernel is this project's
+ * hot loop (LBF evaluates it a dozen times per iteration).
+ *
+ * DESIGN. Three passes, one per axis, each parallel over slabs. The i pass copies a line into a
+ * zero-padded buffer and folds the symmetric taps (w[t] * (x[-t] + x[+t])); the j and k passes
+ * work on whole rows at a time so that the inner loop runs over i with unit stride and the
+ * compiler vectorises it. Each pass writes through a per-thread scratch buffer, so the fields are
+ * updated in place and every output is the same fixed-order sum whatever the thread count. */
+#include "gauss.h"
+
+#include <math.h>
+#include <pthread.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "tp_err.h"
+
+int gauss_kernel_make(double sigma, double truncate, struct gauss_kernel *out)
+{
+  memset(out, 0, sizeof *out);
+  if (!isfinite(sigma) || !isfinite(truncate) || truncate <= 0) return TP_EINVAL;
+  if (sigma <= 0) {
+    out->w[0] = 1.0f;
+    return 0;
+  }
+  int r = (int)ceil(truncate * sigma);
+  if (r < 1) r = 1;
+  if (r > GAUSS_MAX_RADIUS) return TP_EINVAL;
+  double w[GAUSS_MAX_RADIUS + 1], s = 0;
+  for (int t = 0; t <= r; t++) {
+    w[t] = exp(-0.5 * (double)t * t / (sigma * sigma));
+    s += t ? 2 * w[t] : w[t];
+  }
+  out->radius = r;
+  for (int t = 0; t <= r; t++) out->w[t] = (float)(w[t] / s);
+  return 0;
+}
+
+int gauss_default_threads(void)
+{
+  static int cached;
+  if (cached) return cached;
+  int n = 0;
+  const char *e = getenv("TP_THREADS");
+  if (e && *e) n = atoi(e);
+  if (n <= 0) {
+    long c = sysconf(_SC_NPROCESSORS_ONLN);
+    n = c > 0 ? (int)c : 1;
+  }
+  if (n > 8) n = 8;
+  cached = n;
+  return n;
+}
+
+struct par_job {
+  void (*fn)(void *, int, int);
+  void *arg;
+  int t, nt;
+};
+
+static void *par_main(void *p)
+{
+  struct par_job *j = p;
+  j->fn(j->arg, j->t, j->nt);
+  return NULL;
+}
+
+int gauss_parallel(int nthreads, void (*fn)(void *arg, int t, int nt), void *arg)
+{
+  if (nthreads <= 0) nthreads = gauss_default_threads();
+  if (nthreads > 64) nthreads = 64;
+  pthread_t th[64];
+  struct par_job jobs[64];
+  int started = 0;
+  for (int t = 1; t < nthreads; t++) {
+    jobs[t] = (struct par_job){fn, arg, t, nthreads};
+    if (pthread_create(&th[t], NULL, par_main, &jobs[t])) break;
+    started = t;
+  }
+  if (started != nthreads - 1) {
+    /* Could not start them all: finish the work serially with the same partition. */
+    for (int t = 1; t <= started; t++) pthread_join(th[t], NULL);
+    for (int t = 0; t < nthreads; t++) fn(arg, t, nthreads);
+    return 0;
+  }
+  fn(arg, 0, nthreads);
+  for (int t = 1; t < nthreads; t++) pthread_join(th[t], NULL);
+  return 0;
+}
+
+struct smooth_ctx {
+  float *const *f;
+  int nf;
+  int n0, n1, n2;
+  const struct gauss_kernel *k;
+  int axis;
+  int fail;
+};
+
+static void range(int n, int t, int nt, int *lo, int *hi)
+{
+  *lo = (int)((long long)n * t / nt);
+  *hi = (int)((long long)n * (t + 1) / nt);
+}
+
+static void pass_i(struct smooth_ctx *c, int t, int nt)
+{
+  const struct gauss_kernel *k = &c->k[0];
+  int r = k->radius, n0 = c->n0, lo, hi;
+  float *buf = malloc(sizeof(float) * (size_t)(n0 + 2 * r));
+  if (!buf) { c->fail = 1; return; }
+  for (int q = 0; q < r; q++) buf[q] = buf[r + n0 + q] = 0.0f;
+  range(c->n2, t, nt, &lo, &hi);
+  for (int f = 0; f < c->nf; f++)
+    for (int z = lo; z < hi; z++)
+      for (int y = 0; y < c->n1; y++) {
+        float *row = c->f[f] + ((size_t)z * c->n1 + y) * n0;
+        memcpy(buf + r, row, sizeof(float) * (size_t)n0);
+        const float *b = buf + r;
+        for (int x = 0; x < n0; x++) {
+          float s = k->w[0] * b[x];
+          for (int q = 1; q <= r; q++) s += k->w[q] * (b[x - q] + b[x + q]);
+          row[x] = s;
+        }
+      }
+  free(buf);
+}
+
+/* Rows along one of the slow axes: `count` rows of n0 floats spaced `stride` apart (the axis being
+ * smoothed), starting at base; out written to tmp then copied back. */
+static void rows_axis(float *base, size_t stride, int count, int n0, const struct gauss_kernel *k,
+                      float *tmp)
+{
+  int r = k->radius;
+  for (int p = 0; p < count; p++) {
+    float *o = tmp + (size_t)p * n0;
+    const float *c0 = base + (size_t)p * stride;
+    for (int x = 0; x < n0; x++) o[x] = k->w[0] * c0[x];
+    for (int q = 1; q <= r; q++) {
+      const float w = k->w[q];
+      const float *a = p - q >= 0 ? base + (size_t)(p - q) * stride : NULL;
+      const float *b = p + q < count ? base + (size_t)(p + q) * stride : NULL;
+      if (a && b)
+        for (int x = 0; x < n0; x++) o[x] += w * (a[x] + b[x]);
+      else if (a)
+        for (int x = 0; x < n0; x++) o[x] += w * a[x];
+      else if (b)
+        for (int x = 0; x < n0; x++) o[x] += w * b[x];
+    }
+  }
+  for (int p = 0; p < count; p++)
+    memcpy(base + (size_t)p * stride, tmp + (size_t)p * n0, sizeof(float) * (size_t)n0);
+}
+
+static void pass_jk(struct smooth_ctx *c, int t, int nt)
+{
+  int n0 = c->n0, n1 = c->n1, n2 = c->n2, lo, hi;
+  int count = c->axis == 1 ? n1 : n2;
+  float *tmp = malloc(sizeof(float) * (size_t)n0 * (size_t)count);
+  if (!tmp) { c->fail = 1; return; }
+  range(c->axis == 1 ? n2 : n1, t, nt, &lo, &hi);
+  for (int f = 0; f < c->nf; f++)
+    for (int s = lo; s < hi; s++) {
+      if (c->axis == 1)
+        rows_axis(c->f[f] + (size_t)s * n1 * n0, (size_t)n0, n1, n0, &c->k[1], tmp);
+      else
+        rows_axis(c->f[f] + (size_t)s * n0, (size_t)n0 * n1, n2, n0, &c->k[2], tmp);
+    }
+  free(tmp);
+}
+
+static void smooth_worker(void *arg, int t, int nt)
+{
+  struct smooth_ctx *c = arg;
+  if (c->axis == 0) pass_i(c, t, nt);
+  else pass_jk(c, t, nt);
+}
+
+int gauss_smooth(float *const *fields, int nf, const int dim[3], const struct gauss_kernel k[3],
+                 int nthreads)
+{
+  if (nf <= 0) return 0;
+  if (dim[0] <= 0 || dim[1] <= 0 || dim[2] <= 0) return TP_EINVAL;
+  for (int a = 0; a < 3; a++)
+    if (k[a].radius < 0 || k[a].radius > GAUSS_MAX_RADIUS) return TP_EINVAL;
+  if (nthreads <= 0) nthreads = gauss_default_threads();
+  struct smooth_ctx c = {fields, nf, dim[0], dim[1], dim[2], k, 0, 0};
+  for (int a = 0; a < 3; a++) {
+    if (k[a].radius == 0) continue;
+    int slabs = a == 2 ? dim[1] : dim[2];
+    c.axis = a;
+    gauss_parallel(nthreads < slabs ? nthreads : slabs, smooth_worker, &c);
+    if (c.fail) return TP_ENOMEM;
+  }
+  return 0;
+}

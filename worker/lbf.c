@@ -1,0 +1,601 @@
+/* lbf: the LBF / RSF level-set engine (see lbf.h for the model, the bound and the rules).
+ * Hand-written: this is the project's own craft.
+ *
+ * DESIGN. One iteration is five stages over a crop the caller chose:
+ *   1. box  - H(phi_j) at every domain voxel, phase memberships M_p and M_p I summed into the fit
+ *             grid's cells (the fine grid itself, or one coarser by 2 along axes where sigma >= 2);
+ *             the last phase is the domain minus the others, so P - 1 phases are summed;
+ *   2. fit  - K * (M_p I), K * M_p (one fused Gaussian call), the regularised local means f_p;
+ *   3. err  - K * (1_dom f_p), K * (1_dom f_p^2) (a second fused call): e_p's three terms;
+ *   4. step - at band voxels only: curvature, Laplacian, the e_p interpolated back (trilinear),
+ *             eq. 23 with tau(x), clamp, count sign changes;
+ *   5. test - the convergence rule over the last conv_window iterations.
+ * Stages 1 and 4 are split over threads by slabs, each output written by one thread, so the
+ * result does not depend on the thread count. The parameters' reasoning (lbf_params_default):
+ * on intensities scaled to [0, 255] a GM/WM contrast of ~60 gives e-differences of ~3600, and
+ * lambda = 0.002 keeps the data speed lambda delta e of order 1 per unit time, i.e. a front moves
+ * about a voxel in ten steps: a gradient flow, not a one-step threshold. nu keeps Li's ratio
+ * nu / lambda = 0.001 * 255^2. */
+#include "lbf.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "gauss.h"
+#include "tp_err.h"
+
+#define MAXP 4
+#define MAXT 64
+
+void lbf_params_default(struct lbf_params *p)
+{
+  memset(p, 0, sizeof *p);
+  p->sigma_mm = 3.0;
+  p->lambda1 = p->lambda2 = 0.002;
+  p->nu = 0.001 * 255.0 * 255.0 * 0.002;
+  p->mu = 1.0;
+  p->eps = 1.5;
+  p->variable_step = 1;
+  p->tau0 = 0; /* 0: the bound */
+  p->max_iter = 300;
+  p->conv_window = 10;
+  p->conv_tol = 1e-4;
+  p->band = 3.0;
+  p->fit_prior = 0.005;
+  p->coarse_fit = 1;
+  p->nthreads = 0;
+}
+
+double lbf_heaviside(double x, double eps)
+{
+  if (x <= -eps) return 0.0;
+  if (x >= eps) return 1.0;
+  return 0.5 * (1.0 + x / eps + sin(M_PI * x / eps) / M_PI);
+}
+
+double lbf_delta(double x, double eps)
+{
+  if (x <= -eps || x >= eps) return 0.0;
+  return (1.0 + cos(M_PI * x / eps)) / (2.0 * eps);
+}
+
+double lbf_tau_bound(const struct lbf_params *p, int ndim)
+{
+  double dmax = 1.0 / p->eps;
+  double b = 1.0 / (2.0 * ndim * (p->mu + p->nu * dmax));
+  return p->variable_step ? b / 3.0 : b;
+}
+
+/* ---- initial phi ---- */
+
+void lbf__init_phi(const uint8_t *inside, const int dim[3], double band, float *phi)
+{
+  int n0 = dim[0], n1 = dim[1], n2 = dim[2];
+  size_t N = vol_nvox3(dim);
+  /* layer[v] = distance layer (0 = at the boundary), 255 = not reached yet. */
+  uint8_t *layer = malloc(N);
+  int maxl = (int)ceil(band);
+  if (!layer) { /* fall back to a binary step */
+    for (size_t v = 0; v < N; v++) phi[v] = inside[v] ? (float)band : (float)-band;
+    return;
+  }
+  memset(layer, 255, N);
+  for (int z = 0; z < n2; z++)
+    for (int y = 0; y < n1; y++)
+      for (int x = 0; x < n0; x++) {
+        size_t v = ((size_t)z * n1 + y) * n0 + x;
+        int in = inside[v] != 0, b = 0;
+        if (x > 0 && (inside[v - 1] != 0) != in) b = 1;
+        if (x < n0 - 1 && (inside[v + 1] != 0) != in) b = 1;
+        if (y > 0 && (inside[v - n0] != 0) != in) b = 1;
+        if (y < n1 - 1 && (inside[v + n0] != 0) != in) b = 1;
+        if (z > 0 && (inside[v - (size_t)n0 * n1] != 0) != in) b = 1;
+        if (z < n2 - 1 && (inside[v + (size_t)n0 * n1] != 0) != in) b = 1;
+        if (b) layer[v] = 0;
+      }
+  for (int l = 1; l <= maxl; l++)
+    for (int z = 0; z < n2; z++)
+      for (int y = 0; y < n1; y++)
+        for (int x = 0; x < n0; x++) {
+          size_t v = ((size_t)z * n1 + y) * n0 + x;
+          if (layer[v] != 255) continue;
+          int u = l - 1;
+          if ((x > 0 && layer[v - 1] == u) || (x < n0 - 1 && layer[v + 1] == u) ||
+              (y > 0 && layer[v - n0] == u) || (y < n1 - 1 && layer[v + n0] == u) ||
+              (z > 0 && layer[v - (size_t)n0 * n1] == u) ||
+              (z < n2 - 1 && layer[v + (size_t)n0 * n1] == u))
+            layer[v] = (uint8_t)l;
+        }
+  for (size_t v = 0; v < N; v++) {
+    double d = layer[v] == 255 ? band : layer[v] + 0.5;
+    if (d > band) d = band;
+    phi[v] = (float)(inside[v] ? d : -d);
+  }
+  free(layer);
+}
+
+/* ---- the engine ---- */
+
+struct eng {
+  int n[3];
+  size_t N;
+  const float *I;            /* scaled to [0, 255] */
+  const uint8_t *dom;        /* NULL = all */
+  int nls, P;
+  float *phi[2], *phin[2];
+  float *own[2];             /* the engine's own phi buffers (freed) */
+  float *g;                  /* NULL for the constant step */
+  double tau0, nu, mu, eps, band, w;
+  double lambda[MAXP];
+  double gm[MAXP];           /* global means (far value for an empty phase) */
+  int ds[3], cn[3];
+  size_t CN;
+  float *cM[MAXP], *cMI[MAXP], *cB[MAXP], *cC[MAXP], *cA, *cOm, *cS;
+  struct gauss_kernel k1[3], k2[3];
+  int *ilo[3];
+  float *iw[3];
+  double Hband[2];           /* H(-band), H(+band) */
+  int nt;
+  long long flips[MAXT], active[MAXT];
+};
+
+static inline double heav(const struct eng *e, float x)
+{
+  if (x <= -e->band) return e->Hband[0];
+  if (x >= e->band) return e->Hband[1];
+  return lbf_heaviside(x, e->eps);
+}
+
+static void zrange(int n, int t, int nt, int *lo, int *hi)
+{
+  *lo = (int)((long long)n * t / nt);
+  *hi = (int)((long long)n * (t + 1) / nt);
+}
+
+/* Stage 1: box sums of M_p and M_p I for p < P - 1 into the coarse cells of this slab. */
+static void stage_box(void *arg, int t, int nt)
+{
+  struct eng *e = arg;
+  int clo, chi;
+  zrange(e->cn[2], t, nt, &clo, &chi);
+  size_t cplane = (size_t)e->cn[0] * e->cn[1];
+  for (int p = 0; p < e->P - 1; p++) {
+    memset(e->cM[p] + (size_t)clo * cplane, 0, sizeof(float) * cplane * (size_t)(chi - clo));
+    memset(e->cMI[p] + (size_t)clo * cplane, 0, sizeof(float) * cplane * (size_t)(chi - clo));
+  }
+  int n0 = e->n[0], n1 = e->n[1];
+  double inv = 1.0 / ((double)e->ds[0] * e->ds[1] * e->ds[2]);
+  for (int cz = clo; cz < chi; cz++)
+    for (int z = cz * e->ds[2]; z < (cz + 1) * e->ds[2] && z < e->n[2]; z++)
+      for (int y = 0; y < n1; y++) {
+        size_t crow = ((size_t)cz * e->cn[1] + y / e->ds[1]) * e->cn[0];
+        size_t row = ((size_t)z * n1 + y) * n0;
+        for (int x = 0; x < n0; x++) {
+          size_t v = row + x;
+          if (e->dom && !e->dom[v]) continue;
+          double h[2] = {heav(e, e->phi[0][v]), e->nls > 1 ? heav(e, e->phi[1][v]) : 0};
+          size_t c = crow + x / e->ds[0];
+          double I = e->I[v];
+          for (int p = 0; p < e->P - 1; p++) {
+            double m = 1;
+            for (int j = 0; j < e->nls; j++) m *= (p >> j & 1) ? 1 - h[j] : h[j];
+            e->cM[p][c] += (float)(m * inv);
+            e->cMI[p][c] += (float)(m * I * inv);
+          }
+        }
+      }
+}
+
+/* Trilinear value of coarse field f at fine voxel (x, y, z). */
+static inline double interp(const struct eng *e, const float *f, int x, int y, int z)
+{
+  int x0 = e->ilo[0][x], y0 = e->ilo[1][y], z0 = e->ilo[2][z];
+  double wx = e->iw[0][x], wy = e->iw[1][y], wz = e->iw[2][z];
+  int x1 = wx > 0 ? x0 + 1 : x0, y1 = wy > 0 ? y0 + 1 : y0, z1 = wz > 0 ? z0 + 1 : z0;
+  size_t c0 = (size_t)e->cn[0], c01 = c0 * e->cn[1];
+  const float *a = f + z0 * c01, *b = f + z1 * c01;
+  double v00 = a[y0 * c0 + x0] * (1 - wx) + a[y0 * c0 + x1] * wx;
+  double v01 = a[y1 * c0 + x0] * (1 - wx) + a[y1 * c0 + x1] * wx;
+  double v10 = b[y0 * c0 + x0] * (1 - wx) + b[y0 * c0 + x1] * wx;
+  double v11 = b[y1 * c0 + x0] * (1 - wx) + b[y1 * c0 + x1] * wx;
+  return (v00 * (1 - wy) + v01 * wy) * (1 - wz) + (v10 * (1 - wy) + v11 * wy) * wz;
+}
+
+/* Stage 4: the explicit step at band voxels of this slab. */
+static void stage_step(void *arg, int t, int nt)
+{
+  struct eng *e = arg;
+  int lo, hi;
+  zrange(e->n[2], t, nt, &lo, &hi);
+  int n0 = e->n[0], n1 = e->n[1], n2 = e->n[2];
+  size_t sx = 1, sy = (size_t)n0, sz = (size_t)n0 * n1;
+  const float band = (float)e->band;
+  long long flips = 0, active = 0;
+  for (int z = lo; z < hi; z++)
+    for (int y = 0; y < n1; y++)
+      for (int x = 0; x < n0; x++) {
+        size_t v = ((size_t)z * n1 + y) * n0 + x;
+        for (int j = 0; j < e->nls; j++) e->phin[j][v] = e->phi[j][v];
+        if (e->dom && !e->dom[v]) continue;
+        /* neighbour offsets, or 0 (Neumann: the centre value) outside the grid or domain */
+        long long off[3][2];
+        int okx[2] = {x > 0, x < n0 - 1}, oky[2] = {y > 0, y < n1 - 1}, okz[2] = {z > 0, z < n2 - 1};
+        off[0][0] = okx[0] ? -(long long)sx : 0; off[0][1] = okx[1] ? (long long)sx : 0;
+        off[1][0] = oky[0] ? -(long long)sy : 0; off[1][1] = oky[1] ? (long long)sy : 0;
+        off[2][0] = okz[0] ? -(long long)sz : 0; off[2][1] = okz[1] ? (long long)sz : 0;
+        if (e->dom)
+          for (int a = 0; a < 3; a++)
+            for (int s = 0; s < 2; s++)
+              if (off[a][s] && !e->dom[v + off[a][s]]) off[a][s] = 0;
+        double es[MAXP];
+        int have_e = 0;
+        double h[2] = {0, 0};
+        for (int j = 0; j < e->nls; j++) h[j] = heav(e, e->phi[j][v]);
+        for (int j = 0; j < e->nls; j++) {
+          const float *f = e->phi[j];
+          float c = f[v];
+          int act = c > -band && c < band;
+          for (int a = 0; a < 3 && !act; a++)
+            for (int s = 0; s < 2; s++) {
+              float q = f[v + off[a][s]];
+              if (q > -band && q < band) act = 1;
+            }
+          if (!act) continue;
+          active++;
+          double m[3], p[3], d1[3], d2[3];
+          for (int a = 0; a < 3; a++) {
+            m[a] = f[v + off[a][0]];
+            p[a] = f[v + off[a][1]];
+            d1[a] = 0.5 * (p[a] - m[a]);
+            d2[a] = p[a] - 2.0 * c + m[a];
+          }
+          /* mixed second derivatives from the diagonal neighbours (centre value where one is
+           * outside: the same Neumann rule) */
+          double dxy, dxz, dyz;
+          {
+            long long ox[2] = {off[0][0], off[0][1]}, oy[2] = {off[1][0], off[1][1]},
+                      oz[2] = {off[2][0], off[2][1]};
+            #define DIAG(A, B, sa, sb)                                                     \
+              (((A)[sa] && (B)[sb] && (!e->dom || e->dom[v + (A)[sa] + (B)[sb]]))          \
+                   ? (double)f[v + (A)[sa] + (B)[sb]] : (double)c)
+            dxy = 0.25 * (DIAG(ox, oy, 1, 1) - DIAG(ox, oy, 1, 0) - DIAG(ox, oy, 0, 1) + DIAG(ox, oy, 0, 0));
+            dxz = 0.25 * (DIAG(ox, oz, 1, 1) - DIAG(ox, oz, 1, 0) - DIAG(ox, oz, 0, 1) + DIAG(ox, oz, 0, 0));
+            dyz = 0.25 * (DIAG(oy, oz, 1, 1) - DIAG(oy, oz, 1, 0) - DIAG(oy, oz, 0, 1) + DIAG(oy, oz, 0, 0));
+            #undef DIAG
+          }
+          double gx = d1[0], gy = d1[1], gz = d1[2];
+          double g2 = gx * gx + gy * gy + gz * gz;
+          double lap = d2[0] + d2[1] + d2[2];
+          double kappa = 0;
+          if (g2 > 1e-8) {
+            kappa = (d2[0] * (gy * gy + gz * gz) + d2[1] * (gx * gx + gz * gz) +
+                     d2[2] * (gx * gx + gy * gy) -
+                     2.0 * (gx * gy * dxy + gx * gz * dxz + gy * gz * dyz)) /
+                    (g2 * sqrt(g2));
+            /* the grid resolves curvatures up to about 3 per voxel in 3-D; beyond that the
+             * closed form is dividing noise by a vanishing gradient */
+            if (kappa > 3) kappa = 3;
+            if (kappa < -3) kappa = -3;
+          }
+          double dl = lbf_delta(c, e->eps);
+          double force = 0;
+          if (dl > 0) {
+            if (!have_e) {
+              double I = e->I[v], A = interp(e, e->cA, x, y, z);
+              for (int q = 0; q < e->P; q++)
+                es[q] = e->lambda[q] * (I * I * A - 2.0 * I * interp(e, e->cB[q], x, y, z) +
+                                        interp(e, e->cC[q], x, y, z));
+              have_e = 1;
+            }
+            for (int q = 0; q < e->P; q++) {
+              double d = (q >> j & 1) ? -1.0 : 1.0;
+              for (int k = 0; k < e->nls; k++)
+                if (k != j) d *= (q >> k & 1) ? 1 - h[k] : h[k];
+              force += es[q] * d;
+            }
+          }
+          double rate = -dl * force + e->nu * dl * kappa + e->mu * (lap - kappa);
+          double tau = e->g ? e->tau0 * e->g[v] : e->tau0;
+          double nv = c + tau * rate;
+          if (nv > band) nv = band;
+          if (nv < -band) nv = -band;
+          e->phin[j][v] = (float)nv;
+          if ((c > 0) != (nv > 0)) flips++;
+        }
+      }
+  e->flips[t] = flips;
+  e->active[t] = active;
+}
+
+static double now_s(void)
+{
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+static int cmpf(const void *a, const void *b)
+{
+  float x = *(const float *)a, y = *(const float *)b;
+  return (x > y) - (x < y);
+}
+
+/* The domain's 1st and 99th intensity percentiles (on a deterministic subsample). */
+static void percentiles(const struct volume *img, const uint8_t *dom, double *lo, double *hi)
+{
+  size_t N = vol_nvox3(img->dim), cnt = 0;
+  for (size_t v = 0; v < N; v++) cnt += !dom || dom[v];
+  size_t step = cnt / 200000 + 1, m = 0;
+  float *s = malloc(sizeof(float) * (cnt / step + 2));
+  *lo = 0;
+  *hi = 1;
+  if (!s || !cnt) { free(s); return; }
+  size_t k = 0;
+  for (size_t v = 0; v < N; v++)
+    if (!dom || dom[v]) {
+      if (k++ % step == 0) s[m++] = img->data[v];
+    }
+  qsort(s, m, sizeof(float), cmpf);
+  *lo = s[(size_t)(0.01 * (m - 1))];
+  *hi = s[(size_t)(0.99 * (m - 1))];
+  if (*hi <= *lo) *hi = *lo + 1;
+  free(s);
+}
+
+static void eng_free(struct eng *e)
+{
+  free((void *)e->I);
+  for (int j = 0; j < 2; j++) free(e->own[j]);
+  free(e->g);
+  for (int p = 0; p < MAXP; p++) {
+    free(e->cM[p]); free(e->cMI[p]); free(e->cB[p]); free(e->cC[p]);
+  }
+  free(e->cA); free(e->cOm); free(e->cS);
+  for (int a = 0; a < 3; a++) { free(e->ilo[a]); free(e->iw[a]); }
+}
+
+int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *const *phi,
+                const double *lambda, const struct lbf_params *p, struct lbf_stats *st, char *err,
+                size_t errlen)
+{
+  struct eng e;
+  struct lbf_stats s;
+  int rc = TP_ENOMEM;
+  long long *hist = NULL;
+  memset(&e, 0, sizeof e);
+  memset(&s, 0, sizeof s);
+  double t0 = now_s();
+  if (nls < 1 || nls > 2 || p->eps <= 0 || p->band <= p->eps || p->sigma_mm <= 0 ||
+      p->conv_window < 1 || p->max_iter < 0 || p->mu < 0 || p->nu < 0) {
+    if (err) snprintf(err, errlen, "lbf: invalid parameters");
+    return TP_EINVAL;
+  }
+  memcpy(e.n, img->dim, sizeof e.n);
+  e.N = vol_nvox3(e.n);
+  e.dom = dom;
+  e.nls = nls;
+  e.P = 1 << nls;
+  e.eps = p->eps;
+  e.band = p->band;
+  e.nu = p->nu;
+  e.mu = p->mu;
+  e.w = p->fit_prior > 0 ? p->fit_prior : 1e-6;
+  e.nt = p->nthreads > 0 ? p->nthreads : gauss_default_threads();
+  if (e.nt > MAXT) e.nt = MAXT;
+  if (e.nt > e.n[2]) e.nt = e.n[2];
+  e.Hband[0] = lbf_heaviside(-p->band, p->eps);
+  e.Hband[1] = lbf_heaviside(p->band, p->eps);
+  for (int q = 0; q < e.P; q++) e.lambda[q] = lambda[q];
+
+  /* stability bound (lbf.h) */
+  double bound = lbf_tau_bound(p, 3);
+  e.tau0 = p->tau0 > 0 ? p->tau0 : bound;
+  if (e.tau0 > bound) { e.tau0 = bound; s.tau_lowered = 1; }
+  s.tau0 = e.tau0;
+
+  size_t domn = 0;
+  for (size_t v = 0; v < e.N; v++) domn += !dom || dom[v];
+  if (!domn) {
+    if (err) snprintf(err, errlen, "lbf: empty domain");
+    return TP_EEMPTY;
+  }
+
+  /* intensities to [0, 255] */
+  double lo = p->lo, hi = p->hi;
+  if (!(hi > lo)) percentiles(img, dom, &lo, &hi);
+  float *I = malloc(sizeof(float) * e.N);
+  if (!I) goto fail;
+  e.I = I;
+  for (size_t v = 0; v < e.N; v++) I[v] = (float)(255.0 * (img->data[v] - lo) / (hi - lo));
+
+  double sp[3], sig[3];
+  vol_spacing(img->ijk_to_lps, sp);
+  for (int a = 0; a < 3; a++) {
+    sig[a] = p->sigma_mm / (sp[a] > 0 ? sp[a] : 1.0);
+    e.ds[a] = (p->coarse_fit && sig[a] >= 2.0 && e.n[a] >= 8) ? 2 : 1;
+    e.cn[a] = (e.n[a] + e.ds[a] - 1) / e.ds[a];
+    double d2 = (double)e.ds[a] * e.ds[a];
+    /* the box average adds (ds^2 - 1)/12 and linear interpolation ds^2/6 fine voxels^2 */
+    double s1 = sqrt((sig[a] * sig[a] - (d2 - 1) / 12.0) / d2);
+    double s2 = sqrt((sig[a] * sig[a] - (e.ds[a] > 1 ? d2 / 6.0 : 0.0)) / d2);
+    if (gauss_kernel_make(s1, 3.0, &e.k1[a]) || gauss_kernel_make(s2, 3.0, &e.k2[a])) {
+      rc = TP_EINVAL;
+      if (err) snprintf(err, errlen, "lbf: sigma too large for the kernel");
+      goto fail;
+    }
+    e.ilo[a] = malloc(sizeof(int) * (size_t)e.n[a]);
+    e.iw[a] = malloc(sizeof(float) * (size_t)e.n[a]);
+    if (!e.ilo[a] || !e.iw[a]) goto fail;
+    for (int i = 0; i < e.n[a]; i++) {
+      double pos = (i + 0.5) / e.ds[a] - 0.5;
+      int l = (int)floor(pos);
+      double w = pos - l;
+      if (l < 0) { l = 0; w = 0; }
+      if (l >= e.cn[a] - 1) { l = e.cn[a] - 1; w = 0; }
+      e.ilo[a][i] = l;
+      e.iw[a][i] = (float)w;
+    }
+  }
+  e.CN = vol_nvox3(e.cn);
+  for (int q = 0; q < e.P; q++) {
+    e.cM[q] = malloc(sizeof(float) * e.CN);
+    e.cMI[q] = malloc(sizeof(float) * e.CN);
+    e.cB[q] = malloc(sizeof(float) * e.CN);
+    e.cC[q] = malloc(sizeof(float) * e.CN);
+    if (!e.cM[q] || !e.cMI[q] || !e.cB[q] || !e.cC[q]) goto fail;
+  }
+  e.cA = calloc(e.CN, sizeof(float));
+  e.cOm = calloc(e.CN, sizeof(float));
+  e.cS = calloc(e.CN, sizeof(float));
+  if (!e.cA || !e.cOm || !e.cS) goto fail;
+  {
+    double inv = 1.0 / ((double)e.ds[0] * e.ds[1] * e.ds[2]);
+    for (int z = 0; z < e.n[2]; z++)
+      for (int y = 0; y < e.n[1]; y++)
+        for (int x = 0; x < e.n[0]; x++) {
+          size_t v = ((size_t)z * e.n[1] + y) * e.n[0] + x;
+          if (dom && !dom[v]) continue;
+          size_t c = ((size_t)(z / e.ds[2]) * e.cn[1] + y / e.ds[1]) * e.cn[0] + x / e.ds[0];
+          e.cOm[c] += (float)inv;
+          e.cS[c] += (float)(I[v] * inv);
+        }
+    memcpy(e.cA, e.cOm, sizeof(float) * e.CN);
+    float *f1[1] = {e.cA};
+    if (gauss_smooth(f1, 1, e.cn, e.k2, e.nt)) goto fail;
+  }
+
+  /* edge indicator g of eq. 24 */
+  if (p->variable_step) {
+    struct gauss_kernel kf[3];
+    for (int a = 0; a < 3; a++)
+      if (gauss_kernel_make(sig[a], 3.0, &kf[a])) { rc = TP_EINVAL; goto fail; }
+    float *sm = malloc(sizeof(float) * e.N);
+    e.g = malloc(sizeof(float) * e.N);
+    if (!sm || !e.g) { free(sm); goto fail; }
+    memcpy(sm, I, sizeof(float) * e.N);
+    float *f1[1] = {sm};
+    if (gauss_smooth(f1, 1, e.n, kf, e.nt)) { free(sm); goto fail; }
+    int n0 = e.n[0], n1 = e.n[1], n2 = e.n[2];
+    for (int z = 0; z < n2; z++)
+      for (int y = 0; y < n1; y++)
+        for (int x = 0; x < n0; x++) {
+          size_t v = ((size_t)z * n1 + y) * n0 + x;
+          double gx = 0.5 * (sm[x < n0 - 1 ? v + 1 : v] - sm[x > 0 ? v - 1 : v]);
+          double gy = 0.5 * (sm[y < n1 - 1 ? v + n0 : v] - sm[y > 0 ? v - n0 : v]);
+          size_t pl = (size_t)n0 * n1;
+          double gz = 0.5 * (sm[z < n2 - 1 ? v + pl : v] - sm[z > 0 ? v - pl : v]);
+          e.g[v] = (float)(1.0 / (0.5 + sqrt(gx * gx + gy * gy + gz * gz)) + 1.0);
+        }
+    free(sm);
+  }
+
+  for (int j = 0; j < nls; j++) {
+    e.phi[j] = phi[j];
+    e.phin[j] = e.own[j] = malloc(sizeof(float) * e.N);
+    if (!e.phin[j]) goto fail;
+  }
+  hist = calloc((size_t)p->conv_window, sizeof *hist);
+  if (!hist) goto fail;
+
+  long long window = 0;
+  int it;
+  for (it = 0; it < p->max_iter; it++) {
+    int ntc = e.nt < e.cn[2] ? e.nt : e.cn[2];
+    gauss_parallel(ntc, stage_box, &e);
+    /* the last phase and the global means */
+    double gsum[MAXP] = {0}, gmass[MAXP] = {0};
+    for (size_t c = 0; c < e.CN; c++) {
+      double rm = e.cOm[c], rmi = e.cS[c];
+      for (int q = 0; q < e.P - 1; q++) {
+        rm -= e.cM[q][c];
+        rmi -= e.cMI[q][c];
+      }
+      if (rm < 0) rm = 0;
+      e.cM[e.P - 1][c] = (float)rm;
+      e.cMI[e.P - 1][c] = (float)rmi;
+      for (int q = 0; q < e.P; q++) {
+        gsum[q] += e.cMI[q][c];
+        gmass[q] += e.cM[q][c];
+      }
+    }
+    double cellvox = (double)e.ds[0] * e.ds[1] * e.ds[2];
+    for (int q = 0; q < e.P; q++)
+      e.gm[q] = gmass[q] * cellvox >= 0.5 ? gsum[q] / gmass[q] : 4.0 * 255.0;
+    float *fit[2 * MAXP];
+    for (int q = 0; q < e.P; q++) { fit[2 * q] = e.cM[q]; fit[2 * q + 1] = e.cMI[q]; }
+    if (gauss_smooth(fit, 2 * e.P, e.cn, e.k1, e.nt)) goto fail;
+    for (size_t c = 0; c < e.CN; c++)
+      for (int q = 0; q < e.P; q++) {
+        double f = (e.cMI[q][c] + e.w * e.gm[q]) / (e.cM[q][c] + e.w);
+        if (e.cM[q][c] <= 0 && e.gm[q] >= 4.0 * 255.0) f = e.gm[q];
+        e.cB[q][c] = (float)(e.cOm[c] * f);
+        e.cC[q][c] = (float)(e.cOm[c] * f * f);
+      }
+    float *ef[2 * MAXP];
+    for (int q = 0; q < e.P; q++) { ef[2 * q] = e.cB[q]; ef[2 * q + 1] = e.cC[q]; }
+    if (gauss_smooth(ef, 2 * e.P, e.cn, e.k2, e.nt)) goto fail;
+    gauss_parallel(e.nt, stage_step, &e);
+    long long fl = 0, ac = 0;
+    for (int t = 0; t < e.nt; t++) { fl += e.flips[t]; ac += e.active[t]; }
+    for (int j = 0; j < nls; j++) {
+      float *tmp = e.phi[j];
+      e.phi[j] = e.phin[j];
+      e.phin[j] = tmp;
+    }
+    s.band_voxels = ac;
+    window += fl - hist[it % p->conv_window];
+    hist[it % p->conv_window] = fl;
+    if (it + 1 >= p->conv_window && (double)window <= p->conv_tol * (double)domn) {
+      it++;
+      s.converged = 1;
+      break;
+    }
+  }
+  s.iterations = it;
+  s.last_changes = window;
+  /* the result must end in the caller's arrays */
+  for (int j = 0; j < nls; j++)
+    if (e.phi[j] != phi[j]) memcpy(phi[j], e.phi[j], sizeof(float) * e.N);
+  rc = 0;
+  s.seconds = now_s() - t0;
+  if (st) *st = s;
+fail:
+  if (rc == TP_ENOMEM && err) snprintf(err, errlen, "lbf: out of memory");
+  free(hist);
+  eng_free(&e);
+  return rc;
+}
+
+int lbf_segment(const struct volume *img, const struct mask *domain, const struct mask *init,
+                const struct lbf_params *p, struct mask *out, struct lbf_stats *st, char *err,
+                size_t errlen)
+{
+  memset(out, 0, sizeof *out);
+  for (int a = 0; a < 3; a++)
+    if ((domain && domain->dim[a] != img->dim[a]) || init->dim[a] != img->dim[a]) {
+      if (err) snprintf(err, errlen, "lbf: domain/init dims differ from the image");
+      return TP_EINVAL;
+    }
+  if (img->dim[3] > 1) {
+    if (err) snprintf(err, errlen, "lbf: 3-D images only");
+    return TP_EINVAL;
+  }
+  size_t N = vol_nvox3(img->dim);
+  float *phi = malloc(sizeof(float) * N);
+  if (!phi) return TP_ENOMEM;
+  lbf__init_phi(init->data, img->dim, p->band, phi);
+  double lam[2] = {p->lambda1, p->lambda2};
+  float *ph[1] = {phi};
+  int rc = lbf__evolve(img, domain ? domain->data : NULL, 1, ph, lam, p, st, err, errlen);
+  if (rc) { free(phi); return rc; }
+  rc = mask_alloc(out, img->dim);
+  if (rc) { free(phi); return rc; }
+  vol_mat_copy(out->ijk_to_lps, img->ijk_to_lps);
+  for (size_t v = 0; v < N; v++)
+    out->data[v] = (phi[v] > 0 && (!domain || domain->data[v])) ? 1 : 0;
+  free(phi);
+  return 0;
+}

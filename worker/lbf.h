@@ -1,0 +1,112 @@
+/* lbf: the local binary fitting / region-scalable fitting level set (Li et al. 2008; the source
+ * paper's eqs. 17-23), with the paper's variable time step (eq. 24) or a constant step.
+ *
+ * The engine evolves one or two level-set functions over a 3-D grid restricted to a domain:
+ *   one  function  -> two phases, M1 = H(phi), M2 = 1 - H(phi)          (lbf_segment, this file)
+ *   two  functions -> four phases, M = H1 H2, (1-H1) H2, H1 (1-H2), (1-H1)(1-H2)   (lbfmp.h)
+ * Per iteration (eq. 23): the local fits f_p = K*(M_p I) / K*M_p, the fitting errors
+ *   e_p(x) = int_domain K(y - x) |I(x) - f_p(y)|^2 dy = I^2 K*1 - 2 I K*f_p + K*f_p^2,
+ * then for every level set j
+ *   dphi_j/dt = -delta(phi_j) sum_p lambda_p e_p dM_p/dH_j + nu delta(phi_j) kappa_j
+ *               + mu (lap phi_j - kappa_j),   kappa = div(grad phi / |grad phi|),
+ * explicit in time with step tau(x) = tau0 g(x), g = 1 / (0.5 + |grad(K*I)|) + 1 (eq. 24, on
+ * intensities scaled to [0, 255]) or tau(x) = tau0.
+ *
+ * Stability bound (enforced): linearised at |grad phi| = 1 with unit spacing, the second-order
+ * part mu lap phi + (nu delta - mu) kappa is a diffusion whose coefficients are at most
+ * mu + nu delta_max in each of the d = 3 directions, so the explicit scheme is stable when
+ *   tau_max * 2 d (mu + nu delta_max) <= 1       (Li et al. 2005 state mu tau < 1/4 for d = 2),
+ * with tau_max = 3 tau0 for the variable step (g <= 3) and tau0 for the constant one; a larger
+ * tau0 is lowered to the bound and the stats say so. The data term is of order zero (no
+ * derivatives) and does not enter the bound; phi is clamped to [-band, band], so no step can run
+ * away.
+ *
+ * Heaviside and delta: the compactly supported pair of Li et al. 2010 (DRLSE),
+ *   H(x) = (1 + x/eps + sin(pi x/eps)/pi) / 2 on |x| <= eps (0 below, 1 above),
+ *   delta(x) = (1 + cos(pi x/eps)) / (2 eps) on |x| <= eps, 0 outside; delta_max = 1/eps.
+ * Compact support makes the narrow band exact: a voxel whose phi sits at the clamp +-band with
+ * no neighbour inside the band has delta = 0 and zero derivatives, so it cannot change, and is
+ * skipped.
+ *
+ * Fits where a phase is absent: K*M_p vanishes there and the local mean is undefined; the fit is
+ * regularised as f_p = (K*(M_p I) + w m_p) / (K*M_p + w) with m_p the phase's global mean and
+ * w = fit_prior (small), i.e. the minimiser of the local fitting energy plus w times a weak
+ * global one. A phase with no voxels at all gets m_p far above the image range (it stays empty).
+ *
+ * Speed: the grid is what the caller passes (crop to the region of interest first); fits can be
+ * computed on a grid coarser by 2 along axes where sigma >= 2 voxels (box average down, Gaussian
+ * with the variance reduced by the box and the interpolation, trilinear back up at band voxels
+ * only); Gaussian passes are fused over all fields of an iteration and run on all cores.
+ *
+ * Convergence (the same for both step rules): stop when the number of voxels whose sign of some
+ * phi_j changed over the last conv_window iterations is at most conv_tol times the domain size,
+ * or at max_iter. Deterministic: the same input gives the same phi whatever the thread count. */
+#ifndef LBF_H
+#define LBF_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "vol.h"
+
+struct lbf_params {
+  double sigma_mm;      /* K_sigma's standard deviation in mm (eq. 19); per axis / spacing */
+  double lambda1;       /* weight of the inside fit e1 (two-phase) */
+  double lambda2;       /* weight of the outside fit e2 (two-phase) */
+  double nu;            /* length weight nu (eq. 22), in (0..255 intensity)^2 units */
+  double mu;            /* distance-regularisation weight mu (eq. 21) */
+  double tau0;          /* time step (constant) or its base (variable, eq. 24) */
+  double eps;           /* Heaviside / delta half width */
+  int variable_step;    /* 1: tau = tau0 g(x) (eq. 24); 0: tau = tau0 */
+  int max_iter;         /* iteration cap */
+  int conv_window;      /* k of the convergence rule */
+  double conv_tol;      /* sign changes over k iterations / domain voxels */
+  double band;          /* phi clamped to [-band, band]; must be > eps */
+  double fit_prior;     /* w of the regularised fits */
+  int coarse_fit;       /* 1: fits on the half-resolution grid where sigma allows */
+  double lo, hi;        /* intensity range mapped to [0, 255]; lo == hi: the domain's 1st..99th
+                           percentiles */
+  int nthreads;         /* <= 0: gauss_default_threads() */
+};
+
+struct lbf_stats {
+  int iterations;       /* iterations run */
+  int converged;        /* 1 if the convergence rule stopped it (0: max_iter) */
+  double tau0;          /* tau0 actually used (after the stability bound) */
+  int tau_lowered;      /* 1 if tau0 was lowered to the bound */
+  long long last_changes; /* sign changes in the last window */
+  double seconds;       /* wall time of the evolution */
+  long long band_voxels;  /* voxels updated in the last iteration */
+};
+
+/* Li's defaults adapted to 3-D (see lbf.c for the reasoning): sigma 3 mm, lambda 1/1 scaled by
+ * 0.002, nu 0.001 * 255^2 * 0.002, mu 1, eps 1.5, tau0 = the bound / 3, variable step. */
+void lbf_params_default(struct lbf_params *p);
+
+/* The largest stable tau0 for p in ndim dimensions (the bound above; variable_step divides by 3). */
+double lbf_tau_bound(const struct lbf_params *p, int ndim);
+
+/* Heaviside and delta of the scheme (exposed for tests). */
+double lbf_heaviside(double x, double eps);
+double lbf_delta(double x, double eps);
+
+/* Two-phase segmentation of img (3-D) inside domain (borrowed; NULL = every voxel), starting from
+ * init (borrowed; non-zero = inside, phi > 0). domain and init must have img's dims. *out gets
+ * img's dims and geometry, label 1 where phi > 0 inside the domain (caller frees: mask_free).
+ * st may be NULL. Returns 0, TP_EINVAL, TP_ENOMEM or TP_EEMPTY (empty domain). */
+int lbf_segment(const struct volume *img, const struct mask *domain, const struct mask *init,
+                const struct lbf_params *p, struct mask *out, struct lbf_stats *st, char *err,
+                size_t errlen);
+
+/* The engine, shared with lbfmp.c. phi[0..nls-1] (grid of img, nls 1 or 2) are evolved in place;
+ * lambda[p] weighs phase p (p's bit j set = outside phi_j), empty[p] = 1 for a phase that must
+ * stay empty (gets a far mean). dom may be NULL. */
+int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *const *phi,
+                const double *lambda, const struct lbf_params *p, struct lbf_stats *st, char *err,
+                size_t errlen);
+
+/* Initial phi from a binary region (inside = nonzero): a clamped city-block distance, +-0.5 on
+ * the two sides of the boundary, +-(n + 0.5) n layers away, at most +-band. dom may be NULL. */
+void lbf__init_phi(const uint8_t *inside, const int dim[3], double band, float *phi);
+
+#endif

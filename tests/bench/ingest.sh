@@ -8,7 +8,8 @@
 #   prepared once in /tmp/tp-bench-ingest (BENCH_CACHE);
 # senders: DCMTK storescu as is ("default") and with TCP_NODELAY=1 in its environment ("nodelay");
 #   one association (one storescu, all files) and 4 concurrent (4 storescu, N/4 files each);
-# plus tetrapacsd on an index pre-filled with 1,000,000 instances by tp_idxfill.
+# plus tetrapacsd on an index pre-filled with 1,000,000 instances by tp_idxfill (BENCH_PREFILL).
+# BENCH_PREPARE_ONLY=1 only prepares the cache (load and pre-filled index).
 # Prints a table (receiver, sender, associations, instances/s, MB/s, stored) and the ratios against
 # the bars. A benchmark, not a test: figures depend on the machine and its load.
 set -euo pipefail
@@ -18,7 +19,6 @@ N=${BENCH_N:-1000}
 CACHE=${BENCH_CACHE:-/tmp/tp-bench-ingest}
 ORTHANC=${TP_ORTHANC:-/usr/sbin/Orthanc}
 PREFILL=${BENCH_PREFILL:-1000000}
-[ -x "$TP_BIN/tetrapacsd" ] || tp_fail "$TP_BIN/tetrapacsd not built"
 [ -x "$TP_TOOLS/tp_idxfill" ] || tp_fail "$TP_TOOLS/tp_idxfill not built"
 [ $((N % 4)) = 0 ] || tp_fail "BENCH_N must be a multiple of 4"
 echo "bench-ingest: $(date -u '+%Y-%m-%d %H:%M UTC') on $(hostname), $(nproc) cores; $N instances"
@@ -56,6 +56,9 @@ if [ ! -f "$IDX1M/.done" ]; then
   TP_ROOT=$TP_ROOT "$TP_TOOLS/tp_idxfill" "$IDX1M" "$PREFILL"
   touch "$IDX1M/.done"
 fi
+
+[ -z "${BENCH_PREPARE_ONLY:-}" ] || exit 0   # only fill the cache
+[ -x "$TP_BIN/tetrapacsd" ] || tp_fail "$TP_BIN/tetrapacsd not built"
 
 declare -A RATE MBS STORED
 RECV_PID=

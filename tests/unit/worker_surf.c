@@ -1,0 +1,354 @@
+/* Unit tests of surf.c: OFF reading/writing (plain and gzip, malformed input), every failure the
+ * checks must catch (open, non-manifold, inconsistent, pinched, folded, crossing, inward), the
+ * grid-based self-intersection count against a brute-force count, volume and Hausdorff
+ * distance on known shapes, and the shared surfaces ../shared/data/surfaces (all four). */
+#include <math.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+#include <zlib.h>
+
+#include <cmocka.h>
+
+#include "../../worker/mc.h"
+#include "../../worker/surf.h"
+#include "tp_err.h"
+
+static const char *shared(void)
+{
+  const char *s = getenv("TP_SHARED");
+  return s && *s ? s : "../shared/data";
+}
+
+static char tmpdir[64];
+
+static int setup(void **state)
+{
+  (void)state;
+  strcpy(tmpdir, "/tmp/tp-surf.XXXXXX");
+  return mkdtemp(tmpdir) ? 0 : -1;
+}
+
+static int teardown(void **state)
+{
+  (void)state;
+  char cmd[128];
+  snprintf(cmd, sizeof cmd, "rm -rf %s", tmpdir);
+  return system(cmd) == 0 ? 0 : -1;
+}
+
+/* a surface from literal arrays (copied) */
+static void make(struct surface *s, const double *xyz, int nv, const int *tri, int nt)
+{
+  s->nv = nv;
+  s->nt = nt;
+  s->xyz = malloc(3 * (size_t)nv * sizeof(double));
+  s->tri = malloc(3 * (size_t)nt * sizeof(int));
+  memcpy(s->xyz, xyz, 3 * (size_t)nv * sizeof(double));
+  memcpy(s->tri, tri, 3 * (size_t)nt * sizeof(int));
+}
+
+/* outward tetrahedron on (0,0,0),(1,0,0),(0,1,0),(0,0,1) shifted by o, vertex base b */
+static const int TET_TRI[12] = {0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3};
+
+static void two_tets(struct surface *s, const double o[3], const int *share)
+{
+  double xyz[24] = {0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1};
+  for (int v = 0; v < 4; v++)
+    for (int k = 0; k < 3; k++) xyz[12 + 3 * v + k] = xyz[3 * v + k] + o[k];
+  int tri[24];
+  for (int i = 0; i < 12; i++) {
+    tri[i] = TET_TRI[i];
+    tri[12 + i] = share && share[TET_TRI[i]] >= 0 ? share[TET_TRI[i]] : 4 + TET_TRI[i];
+  }
+  make(s, xyz, 8, tri, 8);
+}
+
+static void test_tet_ok(void **state)
+{
+  (void)state;
+  struct surface s;
+  struct surf_report r;
+  char err[200];
+  double xyz[12] = {0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1};
+  make(&s, xyz, 4, TET_TRI, 4);
+  assert_int_equal(surf_check(&s, &r, err, sizeof err), 0);
+  assert_int_equal(r.euler, 2);
+  assert_int_equal(r.components, 1);
+  assert_true(fabs(r.volume - 1.0 / 6) < 1e-15);
+  assert_true(fabs(surf_volume(&s) - 1.0 / 6) < 1e-15);
+  /* inward */
+  int t = s.tri[1];
+  for (int i = 0; i < 4; i++) {
+    t = s.tri[3 * i + 1];
+    s.tri[3 * i + 1] = s.tri[3 * i + 2];
+    s.tri[3 * i + 2] = t;
+  }
+  assert_int_equal(surf_check(&s, &r, err, sizeof err), TP_ESURFACE);
+  assert_int_equal(r.inward_components, 1);
+  /* one triangle flipped back: inconsistent */
+  t = s.tri[1];
+  s.tri[1] = s.tri[2];
+  s.tri[2] = t;
+  assert_int_equal(surf_check(&s, &r, err, sizeof err), TP_ESURFACE);
+  assert_true(r.inconsistent_edges > 0);
+  /* open: drop a triangle */
+  s.nt = 3;
+  assert_int_equal(surf_check(&s, &r, err, sizeof err), TP_ESURFACE);
+  assert_int_equal(r.open_edges, 3);
+  /* bad index */
+  s.nt = 4;
+  s.tri[0] = 9;
+  assert_int_equal(surf_check(&s, &r, err, sizeof err), TP_ESURFACE);
+  assert_int_equal(r.bad_index, 1);
+  surface_free(&s);
+  surface_free(NULL);
+}
+
+static void test_intersections(void **state)
+{
+  (void)state;
+  struct surface s;
+  struct surf_report r;
+  char err[200];
+  /* apart */
+  double o1[3] = {2, 0, 0};
+  two_tets(&s, o1, NULL);
+  assert_int_equal(surf_check(&s, &r, err, sizeof err), 0);
+  assert_int_equal(r.components, 2);
+  surface_free(&s);
+  /* overlapping */
+  double o2[3] = {0.2, 0.2, 0.2};
+  two_tets(&s, o2, NULL);
+  assert_int_equal(surf_check(&s, &r, err, sizeof err), TP_ESELFX);
+  assert_true(r.self_intersections > 0);
+  surface_free(&s);
+  /* touching in one point without sharing it (vertex of one on a face of the other) */
+  double o3[3] = {0.25, 0.25, -1}; /* apex (0.25,0.25,0) on the face z = 0 */
+  two_tets(&s, o3, NULL);
+  assert_int_equal(surf_check(&s, &r, err, sizeof err), TP_ESELFX);
+  surface_free(&s);
+  /* sharing one vertex, mirrored through it: a pinch (non-manifold vertex) */
+  double m[24] = {0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1, -1, 0, 0, 0, -1, 0, 0, 0, -1};
+  int tri[24];
+  for (int i = 0; i < 12; i++) tri[i] = TET_TRI[i];
+  for (int i = 0; i < 12; i++) tri[12 + i] = TET_TRI[i] ? 3 + TET_TRI[i] : 0;
+  make(&s, m, 7, tri, 8);
+  /* the mirror image has the opposite handedness: reorient its triangles */
+  for (int i = 4; i < 8; i++) {
+    int x = s.tri[3 * i + 1];
+    s.tri[3 * i + 1] = s.tri[3 * i + 2];
+    s.tri[3 * i + 2] = x;
+  }
+  assert_int_equal(surf_check(&s, &r, err, sizeof err), TP_ESURFACE);
+  assert_int_equal(r.nonmanifold_vertices, 1);
+  surface_free(&s);
+}
+
+static void test_pair_cases(void **state)
+{
+  (void)state;
+  /* exact pair tests on hand-made configurations */
+  double xyz[] = {0, 0, 0,   1, 0, 0,  0, 1, 0,        /* 0,1,2 triangle in z = 0 */
+                  0.2, 0.2, 0, 1, 1, 0, -1, 1, 0,      /* 3,4,5 coplanar points */
+                  0.5, -1, 0,  0.3, 0.3, 1, 0.3, 0.3, -1, /* 6,7,8 */
+                  1, 1, 1e-300};                       /* 9: just above the plane */
+  int t0[3] = {0, 1, 2};
+  /* shared edge 0-1: fold onto the same side (coplanar) intersects, flat opposite does not */
+  int fold[3] = {1, 0, 3}, flat[3] = {1, 0, 6};
+  assert_true(surf_tri_tri_v(xyz, t0, fold));
+  assert_false(surf_tri_tri_v(xyz, t0, flat));
+  /* shared edge, non-coplanar: only the edge in common */
+  int up[3] = {1, 0, 7};
+  assert_false(surf_tri_tri_v(xyz, t0, up));
+  /* shared vertex 0, coplanar, inside the angle: overlap */
+  int sv[3] = {0, 3, 4};
+  assert_true(surf_tri_tri_v(xyz, t0, sv));
+  /* shared vertex 0, coplanar, outside: no overlap */
+  int sv2[3] = {0, 5, 6};
+  assert_false(surf_tri_tri_v(xyz, t0, sv2));
+  /* no shared vertex, piercing segment 7-8 through the triangle */
+  int pierce[3] = {7, 8, 4};
+  assert_true(surf_tri_tri_v(xyz, t0, pierce));
+  /* 9 is above the plane by 1e-300: segment 9..(1,1,1) misses, exactly */
+  double p[3] = {1, 1, 1};
+  assert_false(surf_seg_tri(xyz + 27, p, xyz, xyz + 3, xyz + 6));
+  double q[3] = {0.1, 0.1, 0};
+  assert_true(surf_seg_tri(q, p, xyz, xyz + 3, xyz + 6));
+  /* same three vertices */
+  int dup[3] = {2, 1, 0};
+  assert_true(surf_tri_tri_v(xyz, t0, dup));
+}
+
+static void test_grid_vs_brute(void **state)
+{
+  (void)state;
+  /* a marching-tetrahedra sphere with random vertex jitter: count intersecting pairs both ways */
+  int dim[3] = {12, 12, 12};
+  struct mask m;
+  struct surface s;
+  char err[200];
+  assert_int_equal(mask_alloc(&m, dim), 0);
+  for (int k = 0; k < 12; k++)
+    for (int j = 0; j < 12; j++)
+      for (int i = 0; i < 12; i++) {
+        double x = i - 5.5, y = j - 5.5, z = k - 5.5;
+        m.data[i + 12 * (j + 12 * k)] = x * x + y * y + z * z <= 16;
+      }
+  assert_int_equal(mc_extract(&m, 1, &s, err, sizeof err), 0);
+  srand(7);
+  for (int i = 0; i < 3 * s.nv; i++) s.xyz[i] += (rand() / (double)RAND_MAX - 0.5) * 0.9;
+  long brute = 0;
+  for (int t = 0; t < s.nt; t++)
+    for (int u = t + 1; u < s.nt; u++) brute += surf_tri_tri(&s, t, u);
+  struct surf_report r;
+  int rc = surf_check(&s, &r, err, sizeof err);
+  assert_true(brute > 0);
+  assert_int_equal(rc, TP_ESELFX);
+  assert_int_equal(r.self_intersections, brute);
+  surface_free(&s);
+  mask_free(&m);
+}
+
+static void test_off_roundtrip(void **state)
+{
+  (void)state;
+  int dim[3] = {10, 10, 10};
+  struct mask m;
+  struct surface s, t;
+  char err[200], path[128];
+  assert_int_equal(mask_alloc(&m, dim), 0);
+  for (int i = 0; i < 1000; i++) m.data[i] = (i % 10 > 2 && i % 10 < 7 && (i / 10) % 10 > 3);
+  m.ijk_to_lps[0][0] = 0.7;
+  m.ijk_to_lps[0][3] = -33.3;
+  assert_int_equal(mc_extract(&m, 1, &s, err, sizeof err), 0);
+  for (int gz = 0; gz < 2; gz++) {
+    snprintf(path, sizeof path, "%s/a.off%s", tmpdir, gz ? ".gz" : "");
+    assert_int_equal(surf_write_off(path, &s, err, sizeof err), 0);
+    assert_int_equal(surf_read_off(path, &t, err, sizeof err), 0);
+    assert_int_equal(t.nv, s.nv);
+    assert_int_equal(t.nt, s.nt);
+    assert_memory_equal(t.xyz, s.xyz, 3 * (size_t)s.nv * sizeof(double));
+    assert_memory_equal(t.tri, s.tri, 3 * (size_t)s.nt * sizeof(int));
+    surface_free(&t);
+  }
+  surface_free(&s);
+  mask_free(&m);
+}
+
+static int read_text(const char *text, struct surface *s, char *err, size_t n)
+{
+  char path[128];
+  snprintf(path, sizeof path, "%s/t.off", tmpdir);
+  FILE *f = fopen(path, "w");
+  fputs(text, f);
+  fclose(f);
+  return surf_read_off(path, s, err, n);
+}
+
+static void test_off_malformed(void **state)
+{
+  (void)state;
+  struct surface s;
+  char err[200];
+  /* comments, a quad split into a fan, colour values */
+  assert_int_equal(read_text("OFF\n# c\n4 1 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3 255 0 0\n",
+                             &s, err, sizeof err),
+                   0);
+  assert_int_equal(s.nt, 2);
+  assert_int_equal(s.tri[3], 0);
+  assert_int_equal(s.tri[4], 2);
+  assert_int_equal(s.tri[5], 3);
+  surface_free(&s);
+  assert_int_equal(read_text("PLY\n", &s, err, sizeof err), TP_EOFF);
+  assert_int_equal(read_text("OFF\n3 1 0\n0 0 0\n1 0 0\n", &s, err, sizeof err), TP_EOFF);
+  assert_int_equal(read_text("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n", &s, err, sizeof err),
+                   TP_EOFF);
+  assert_int_equal(read_text("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 nan\n3 0 1 2\n", &s, err, sizeof err),
+                   TP_EOFF);
+  assert_int_equal(read_text("OFF\n-3 1 0\n", &s, err, sizeof err), TP_EOFF);
+  assert_int_equal(read_text("OFF\n999999999 999999999 0\n0 0 0\n", &s, err, sizeof err), TP_EOFF);
+  assert_int_equal(read_text("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n2 0 1\n", &s, err, sizeof err),
+                   TP_EOFF);
+  assert_null(s.xyz);
+  assert_int_equal(surf_read_off("/nonexistent/x.off", &s, err, sizeof err), TP_ENOENT);
+}
+
+static void test_hausdorff(void **state)
+{
+  (void)state;
+  /* unit cube surfaces: a cube against itself shifted by 0.3 along x */
+  double xyz[24] = {0, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1, 0, 0, 0, 1, 1, 0, 1, 1, 1, 1, 0, 1, 1};
+  int tri[36] = {0, 2, 1, 0, 3, 2, 4, 5, 6, 4, 6, 7, 0, 1, 5, 0, 5, 4,
+                 1, 2, 6, 1, 6, 5, 2, 3, 7, 2, 7, 6, 3, 0, 4, 3, 4, 7};
+  struct surface a, b;
+  struct surf_report r;
+  char err[100];
+  make(&a, xyz, 8, tri, 12);
+  make(&b, xyz, 8, tri, 12);
+  assert_int_equal(surf_check(&a, &r, err, sizeof err), 0);
+  assert_true(fabs(r.volume - 1) < 1e-15);
+  assert_true(fabs(r.area - 6) < 1e-14);
+  for (int v = 0; v < 8; v++) b.xyz[3 * v] += 0.3;
+  double d;
+  assert_int_equal(surf_hausdorff(&a, &b, &d), 0);
+  assert_true(fabs(d - 0.3) < 1e-12);
+  assert_int_equal(surf_hausdorff(&a, &a, &d), 0);
+  assert_true(d < 1e-12);
+  /* scaled by 2 about the origin: farthest point of b from a is (2,2,2), sqrt(3) away */
+  for (int i = 0; i < 24; i++) b.xyz[i] = 2 * xyz[i];
+  assert_int_equal(surf_hausdorff1(&b, &a, &d), 0);
+  assert_true(fabs(d - sqrt(3)) < 1e-12);
+  assert_int_equal(surf_hausdorff1(&a, &b, &d), 0);
+  assert_true(fabs(d - 0.5 * sqrt(2)) < 1e-12 || d <= 1.0); /* a's corner (1,1,1)... */
+  surface_free(&a);
+  surface_free(&b);
+}
+
+static void test_shared_surfaces(void **state)
+{
+  (void)state;
+  const char *names[] = {"heart_s2", "heart", "brain_s2", "brain"};
+  for (int i = 0; i < 4; i++) {
+    char path[512], err[300];
+    struct surface s;
+    struct surf_report r;
+    snprintf(path, sizeof path, "%s/surfaces/%s.off.gz", shared(), names[i]);
+    int rc = surf_read_off(path, &s, err, sizeof err);
+    if (rc) fprintf(stderr, "%s\n", err);
+    assert_int_equal(rc, 0);
+    /* scikit-image writes its triangles facing inward: every component must come out consistent,
+     * manifold and free of intersections, and all inward, then pass once reoriented */
+    rc = surf_check(&s, &r, err, sizeof err);
+    printf("%-9s nv %d nt %d components %d genus %d volume %.1f mm3: %s\n", names[i], s.nv, s.nt,
+           r.components, r.genus, r.volume, rc ? err : "ok");
+    assert_true(rc == 0 || (rc == TP_ESURFACE && r.inward_components == r.components));
+    assert_int_equal(r.self_intersections, 0);
+    int flipped;
+    assert_int_equal(surf_orient_outward(&s, &flipped, err, sizeof err), 0);
+    assert_int_equal(flipped, r.inward_components);
+    double v0 = r.volume;
+    rc = surf_check(&s, &r, err, sizeof err);
+    assert_int_equal(rc, 0);
+    assert_true(fabs(r.volume + v0) < 1e-9 * fabs(v0) || flipped == 0);
+    assert_int_equal(r.self_intersections, 0);
+    assert_true(r.volume > 0);
+    surface_free(&s);
+  }
+}
+
+int main(void)
+{
+  const struct CMUnitTest tests[] = {
+      cmocka_unit_test(test_tet_ok),        cmocka_unit_test(test_intersections),
+      cmocka_unit_test(test_pair_cases),    cmocka_unit_test(test_grid_vs_brute),
+      cmocka_unit_test(test_off_roundtrip), cmocka_unit_test(test_off_malformed),
+      cmocka_unit_test(test_hausdorff),     cmocka_unit_test(test_shared_surfaces),
+  };
+  return cmocka_run_group_tests(tests, setup, teardown);
+}

@@ -1,0 +1,314 @@
+/* tetmesh: freeing a tetrahedral mesh, its validity checks, its boundary surface and its quality
+ * figures (see tetmesh.h). The checks are what every mesh the suite makes must pass, and what
+ * `meshinfo` prints.
+ *
+ * DESIGN. All face relations come from one sort of the 4*nt outward faces by their sorted vertex
+ * triple; each carries the parity of the permutation that sorts it, so two tetrahedra sharing a
+ * face properly have opposite parities. Boundary faces (groups of one) are then checked as a
+ * closed oriented surface by sorting their directed edges. Orientation uses the exact orient3d;
+ * angles and ratios are floating point (geom.h), as they only report quality. */
+#include "tetmesh.h"
+
+#include <float.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "geom.h"
+#include "pred.h"
+#include "surf.h"
+#include "tp_err.h"
+
+const double tetmesh_re_edges[TETMESH_RE_BINS] = {0.7, 0.8, 0.9, 1.0, 1.2, 1.414, 2.0, 5.0,
+                                                  HUGE_VAL};
+
+void tetmesh_free(struct tetmesh *m)
+{
+  if (!m) return;
+  free(m->xyz);
+  free(m->tet);
+  free(m->region);
+  free(m->boundary);
+  memset(m, 0, sizeof *m);
+}
+
+/* Outward faces of positive tet (a,b,c,d): the normal by the right-hand rule points away from
+ * the fourth vertex. */
+static const int FACE[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
+
+struct face {
+  int v[3]; /* sorted */
+  int t;    /* tetrahedron */
+  int f;    /* local face 0..3 | parity << 2 */
+};
+
+static int face_cmp(const void *x, const void *y)
+{
+  const struct face *p = x, *q = y;
+  for (int k = 0; k < 3; k++)
+    if (p->v[k] != q->v[k]) return p->v[k] < q->v[k] ? -1 : 1;
+  return (p->t > q->t) - (p->t < q->t);
+}
+
+/* sorts three ints; returns the permutation parity (0 even, 1 odd) */
+static int sort3(int v[3])
+{
+  int par = 0, t;
+  if (v[0] > v[1]) t = v[0], v[0] = v[1], v[1] = t, par ^= 1;
+  if (v[1] > v[2]) t = v[1], v[1] = v[2], v[2] = t, par ^= 1;
+  if (v[0] > v[1]) t = v[0], v[0] = v[1], v[1] = t, par ^= 1;
+  return par;
+}
+
+/* All 4*nt faces, sorted; NULL when out of memory. */
+static struct face *sorted_faces(const struct tetmesh *m)
+{
+  size_t nf = 4 * (size_t)m->nt;
+  struct face *fs = malloc((nf + 1) * sizeof *fs);
+  if (!fs) return NULL;
+  for (size_t t = 0; t < (size_t)m->nt; t++)
+    for (int f = 0; f < 4; f++) {
+      struct face *x = &fs[4 * t + (size_t)f];
+      for (int k = 0; k < 3; k++) x->v[k] = m->tet[4 * t + (size_t)FACE[f][k]];
+      x->t = (int)t;
+      x->f = f | (sort3(x->v) << 2);
+    }
+  qsort(fs, nf, sizeof *fs, face_cmp);
+  return fs;
+}
+
+static int same_key(const struct face *a, const struct face *b)
+{
+  return a->v[0] == b->v[0] && a->v[1] == b->v[1] && a->v[2] == b->v[2];
+}
+
+int tetmesh_boundary(const struct tetmesh *m, struct surface *out)
+{
+  memset(out, 0, sizeof *out);
+  size_t nf = 4 * (size_t)m->nt, nb = 0;
+  struct face *fs = sorted_faces(m);
+  int *map = malloc(((size_t)m->nv + 1) * sizeof *map);
+  int rc = 0;
+  if (!fs || !map) {
+    rc = TP_ENOMEM;
+    goto fail;
+  }
+  for (size_t i = 0; i < nf;) {
+    size_t j = i;
+    while (j < nf && same_key(&fs[i], &fs[j])) j++;
+    if (j - i > 2) {
+      rc = TP_EMESH;
+      goto fail;
+    }
+    if (j - i == 1) fs[nb++] = fs[i];
+    i = j;
+  }
+  out->tri = malloc((3 * nb + 1) * sizeof(int));
+  if (!out->tri) {
+    rc = TP_ENOMEM;
+    goto fail;
+  }
+  for (int v = 0; v < m->nv; v++) map[v] = 0;
+  for (size_t i = 0; i < nb; i++) {
+    const int *tv = m->tet + 4 * (size_t)fs[i].t;
+    const int *fv = FACE[fs[i].f & 3];
+    for (int k = 0; k < 3; k++) {
+      out->tri[3 * i + (size_t)k] = tv[fv[k]];
+      map[tv[fv[k]]] = 1;
+    }
+  }
+  int nv = 0;
+  for (int v = 0; v < m->nv; v++) map[v] = map[v] ? nv++ : -1;
+  out->xyz = malloc((3 * (size_t)nv + 1) * sizeof(double));
+  if (!out->xyz) {
+    rc = TP_ENOMEM;
+    goto fail;
+  }
+  for (int v = 0; v < m->nv; v++)
+    if (map[v] >= 0) memcpy(out->xyz + 3 * (size_t)map[v], m->xyz + 3 * (size_t)v, 3 * sizeof(double));
+  for (size_t i = 0; i < 3 * nb; i++) out->tri[i] = map[out->tri[i]];
+  out->nv = nv;
+  out->nt = (int)nb;
+  free(fs);
+  free(map);
+  return 0;
+fail:
+  free(fs);
+  free(map);
+  surface_free(out);
+  return rc;
+}
+
+struct dedge {
+  int a, b; /* undirected key a < b */
+  int dir;  /* 1 when the edge runs a -> b */
+};
+
+static int dedge_cmp(const void *x, const void *y)
+{
+  const struct dedge *p = x, *q = y;
+  if (p->a != q->a) return p->a < q->a ? -1 : 1;
+  if (p->b != q->b) return p->b < q->b ? -1 : 1;
+  return (p->dir > q->dir) - (p->dir < q->dir);
+}
+
+void tetmesh_min_dihedrals(const struct tetmesh *m, double *out)
+{
+  for (size_t t = 0; t < (size_t)m->nt; t++) {
+    const int *v = m->tet + 4 * t;
+    out[t] = geom_tet_min_dihedral(m->xyz + 3 * (size_t)v[0], m->xyz + 3 * (size_t)v[1],
+                                   m->xyz + 3 * (size_t)v[2], m->xyz + 3 * (size_t)v[3], NULL);
+  }
+}
+
+int tetmesh_check(const struct tetmesh *m, struct tetmesh_report *r, char *err, size_t errlen)
+{
+  struct face *fs = NULL;
+  struct dedge *de = NULL;
+  uint8_t *onb = NULL, *used = NULL;
+  int rc = 0;
+  memset(r, 0, sizeof *r);
+  r->min_dihedral = 180;
+  if (err && errlen) err[0] = 0;
+  size_t nt = (size_t)m->nt, nf = 4 * nt;
+  if (m->nt <= 0 || m->nv <= 0) {
+    snprintf(err, errlen, "empty mesh");
+    return TP_EMESH;
+  }
+  used = calloc((size_t)m->nv, 1);
+  onb = calloc((size_t)m->nv, 1);
+  if (!used || !onb) {
+    rc = TP_ENOMEM;
+    goto fail;
+  }
+  for (size_t t = 0; t < nt; t++) {
+    const int *v = m->tet + 4 * t;
+    int bad = 0;
+    for (int k = 0; k < 4; k++) {
+      if (v[k] < 0 || v[k] >= m->nv) bad = 1;
+      for (int j = 0; j < k; j++)
+        if (v[j] == v[k]) bad = 1;
+    }
+    if (bad) {
+      r->bad_index++;
+      continue;
+    }
+    for (int k = 0; k < 4; k++) used[v[k]] = 1;
+    const double *a = m->xyz + 3 * (size_t)v[0], *b = m->xyz + 3 * (size_t)v[1],
+                 *c = m->xyz + 3 * (size_t)v[2], *d = m->xyz + 3 * (size_t)v[3];
+    if (!(pred_orient3d(a, b, c, d) > 0)) r->nonpositive++;
+    r->volume += geom_tet_volume(a, b, c, d);
+    double dh[6];
+    geom_tet_dihedrals(a, b, c, d, dh);
+    for (int k = 0; k < 6; k++) {
+      if (dh[k] < r->min_dihedral) r->min_dihedral = dh[k];
+      if (dh[k] > r->max_dihedral) r->max_dihedral = dh[k];
+      int bin = (int)(dh[k] / 10.0);
+      if (bin < 0) bin = 0;
+      if (bin >= TETMESH_DIH_BINS) bin = TETMESH_DIH_BINS - 1;
+      r->dihedral_hist[bin]++;
+    }
+    double re = geom_tet_radius_edge(a, b, c, d);
+    if (re > r->max_radius_edge) r->max_radius_edge = re;
+    int bin = 0;
+    while (bin < TETMESH_RE_BINS - 1 && !(re < tetmesh_re_edges[bin])) bin++;
+    r->radius_edge_hist[bin]++;
+  }
+  for (int v = 0; v < m->nv; v++)
+    if (!used[v]) r->unused_vertices++;
+  if (r->bad_index) {
+    snprintf(err, errlen, "%ld tetrahedra with invalid or repeated vertex indices", r->bad_index);
+    rc = TP_EMESH;
+    goto fail;
+  }
+  fs = sorted_faces(m);
+  if (!fs) {
+    rc = TP_ENOMEM;
+    goto fail;
+  }
+  size_t nb = 0;
+  for (size_t i = 0; i < nf;) {
+    size_t j = i;
+    while (j < nf && same_key(&fs[i], &fs[j])) j++;
+    if (j - i == 1) {
+      r->boundary_faces++;
+      fs[nb++] = fs[i]; /* compact the boundary faces to the front (i >= nb) */
+    } else if (j - i == 2 && ((fs[i].f >> 2) != (fs[i + 1].f >> 2))) {
+      r->interior_faces++;
+    } else {
+      r->nonconforming++;
+    }
+    i = j;
+  }
+  /* boundary: closed and oriented, through its directed edges */
+  de = malloc((3 * nb + 1) * sizeof *de);
+  if (!de) {
+    rc = TP_ENOMEM;
+    goto fail;
+  }
+  double o[3] = {0, 0, 0};
+  {
+    double lo[3] = {DBL_MAX, DBL_MAX, DBL_MAX}, hi[3] = {-DBL_MAX, -DBL_MAX, -DBL_MAX};
+    for (int v = 0; v < m->nv; v++)
+      for (int k = 0; k < 3; k++) {
+        lo[k] = fmin(lo[k], m->xyz[3 * (size_t)v + k]);
+        hi[k] = fmax(hi[k], m->xyz[3 * (size_t)v + k]);
+      }
+    for (int k = 0; k < 3; k++) o[k] = 0.5 * (lo[k] + hi[k]);
+  }
+  double bv = 0;
+  for (size_t i = 0; i < nb; i++) {
+    const int *tv = m->tet + 4 * (size_t)fs[i].t;
+    const int *fv = FACE[fs[i].f & 3];
+    int w[3] = {tv[fv[0]], tv[fv[1]], tv[fv[2]]};
+    double p[3][3];
+    for (int k = 0; k < 3; k++) {
+      onb[w[k]] = 1;
+      for (int q = 0; q < 3; q++) p[k][q] = m->xyz[3 * (size_t)w[k] + q] - o[q];
+      int a = w[k], b = w[(k + 1) % 3];
+      struct dedge e = {a < b ? a : b, a < b ? b : a, a < b};
+      de[3 * i + (size_t)k] = e;
+    }
+    bv += p[0][0] * (p[1][1] * p[2][2] - p[1][2] * p[2][1]) +
+          p[0][1] * (p[1][2] * p[2][0] - p[1][0] * p[2][2]) +
+          p[0][2] * (p[1][0] * p[2][1] - p[1][1] * p[2][0]);
+  }
+  r->boundary_volume = bv / 6.0;
+  qsort(de, 3 * nb, sizeof *de, dedge_cmp);
+  for (size_t i = 0; i < 3 * nb;) {
+    size_t j = i;
+    while (j < 3 * nb && de[j].a == de[i].a && de[j].b == de[i].b) j++;
+    if (j - i != 2 || de[i].dir == de[i + 1].dir) r->boundary_bad_edges++;
+    i = j;
+  }
+  if (m->boundary)
+    for (int v = 0; v < m->nv; v++)
+      if (used[v] && (m->boundary[v] != 0) != (onb[v] != 0)) r->boundary_flag_bad++;
+
+  if (r->nonpositive)
+    snprintf(err, errlen, "%ld tetrahedra are not positively oriented", r->nonpositive);
+  else if (r->nonconforming)
+    snprintf(err, errlen, "%ld faces are not conforming", r->nonconforming);
+  else if (r->boundary_bad_edges)
+    snprintf(err, errlen, "boundary is not a closed oriented surface (%ld bad edges)",
+             r->boundary_bad_edges);
+  else if (r->boundary_flag_bad)
+    snprintf(err, errlen, "%ld boundary flags disagree with the boundary faces",
+             r->boundary_flag_bad);
+  else if (!(fabs(r->volume - r->boundary_volume) <= 1e-9 * fabs(r->volume)))
+    snprintf(err, errlen, "volume %.17g differs from the boundary's %.17g", r->volume,
+             r->boundary_volume);
+  else
+    goto fail; /* all passed: rc stays 0 */
+  rc = TP_EMESH;
+
+fail:
+  if (rc == TP_ENOMEM) snprintf(err, errlen, "out of memory");
+  free(fs);
+  free(de);
+  free(onb);
+  free(used);
+  return rc;
+}

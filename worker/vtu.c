@@ -1,0 +1,565 @@
+/* vtu: VTK XML UnstructuredGrid writer and reader (see vtu.h for the layout).
+ *
+ * DESIGN. The writer compresses each array with zlib into its own buffer first, so that the XML
+ * header can carry every array's offset into the appended section, then writes header, '_' and
+ * the buffers. The reader loads the whole file, blanks XML comments, finds each <DataArray> by its
+ * enclosing section (Points, Cells, CellData, PointData), checks type, component count and format
+ * against what a tetrahedral mesh must hold, and inflates the block sequence, checking that every
+ * block header and size stays inside the file and adds up to the size the counts imply. Only
+ * little-endian hosts are supported (the file says LittleEndian; checked at run time). */
+#include "vtu.h"
+
+#include <errno.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <zlib.h>
+
+#include "tp_err.h"
+
+static int fail(char *err, size_t n, int code, const char *path, const char *why)
+{
+  if (err && n) snprintf(err, n, "%s: %s", path, why);
+  return code;
+}
+
+static int little_endian(void)
+{
+  uint16_t one = 1;
+  uint8_t b;
+  memcpy(&b, &one, 1);
+  return b == 1;
+}
+
+/* ---- writer ---- */
+
+struct buf {
+  uint8_t *p; /* owned */
+  size_t n, cap;
+};
+
+static int buf_reserve(struct buf *b, size_t n)
+{
+  if (b->n + n <= b->cap) return 0;
+  size_t cap = b->cap ? b->cap : 4096;
+  while (cap < b->n + n) cap *= 2;
+  uint8_t *p = realloc(b->p, cap);
+  if (!p) return TP_ENOMEM;
+  b->p = p;
+  b->cap = cap;
+  return 0;
+}
+
+static int buf_add(struct buf *b, const void *src, size_t n)
+{
+  int rc = buf_reserve(b, n);
+  if (rc) return rc;
+  memcpy(b->p + b->n, src, n);
+  b->n += n;
+  return 0;
+}
+
+/* Appends one array as VTK's compressed block sequence. */
+static int put_array(struct buf *b, const void *data, size_t n)
+{
+  uint64_t nb = (n + VTU_BLOCK - 1) / VTU_BLOCK;
+  uint64_t hdr[3] = {nb, VTU_BLOCK, n % VTU_BLOCK};
+  size_t hpos = b->n;
+  int rc = buf_add(b, hdr, sizeof hdr);
+  for (uint64_t i = 0; !rc && i < nb; i++) {
+    uint64_t z = 0;
+    rc = buf_add(b, &z, sizeof z); /* filled below */
+  }
+  if (rc) return rc;
+  const uint8_t *src = data;
+  for (uint64_t i = 0; i < nb; i++) {
+    size_t len = (i + 1 < nb || n % VTU_BLOCK == 0) ? VTU_BLOCK : n % VTU_BLOCK;
+    uLongf zl = compressBound(len);
+    if ((rc = buf_reserve(b, zl)) != 0) return rc;
+    if (compress2(b->p + b->n, &zl, src + (size_t)i * VTU_BLOCK, len, 6) != Z_OK)
+      return TP_ENOMEM;
+    b->n += zl;
+    uint64_t zs = zl;
+    memcpy(b->p + hpos + sizeof hdr + i * sizeof zs, &zs, sizeof zs);
+  }
+  return 0;
+}
+
+int vtu_write(const char *path, const struct tetmesh *m, const double *min_dihedral, char *err,
+              size_t errlen)
+{
+  struct buf b = {0};
+  size_t off[8];
+  int64_t *conn = NULL, *offs = NULL;
+  uint8_t *types = NULL, *bnd = NULL;
+  int32_t *reg = NULL;
+  double *dih = NULL;
+  char *tmp = NULL;
+  FILE *f = NULL;
+  int rc = 0;
+
+  if (!little_endian()) return fail(err, errlen, TP_ENOTSUP, path, "big-endian host");
+  if (!m || m->nv < 0 || m->nt < 0 || (m->nv && !m->xyz) || (m->nt && !m->tet))
+    return fail(err, errlen, TP_EINVAL, path, "invalid mesh");
+  size_t nt = (size_t)m->nt, nv = (size_t)m->nv;
+  for (size_t i = 0; i < 4 * nt; i++)
+    if (m->tet[i] < 0 || m->tet[i] >= m->nv)
+      return fail(err, errlen, TP_EINVAL, path, "tetrahedron vertex index out of range");
+  conn = malloc((4 * nt + 1) * sizeof *conn);
+  offs = malloc((nt + 1) * sizeof *offs);
+  types = malloc(nt + 1);
+  reg = malloc((nt + 1) * sizeof *reg);
+  dih = calloc(nt + 1, sizeof *dih);
+  bnd = calloc(nv + 1, 1);
+  if (!conn || !offs || !types || !reg || !dih || !bnd) {
+    rc = TP_ENOMEM;
+    goto fail;
+  }
+  for (size_t i = 0; i < nt; i++) {
+    for (int k = 0; k < 4; k++) conn[4 * i + k] = m->tet[4 * i + k];
+    offs[i] = (int64_t)(4 * (i + 1));
+    types[i] = 10; /* VTK_TETRA */
+    reg[i] = m->region ? m->region[i] : 1;
+    if (min_dihedral) dih[i] = min_dihedral[i];
+  }
+  if (m->boundary) memcpy(bnd, m->boundary, nv);
+
+  off[0] = b.n;
+  if ((rc = put_array(&b, m->xyz, 3 * nv * sizeof(double)))) goto fail;
+  off[1] = b.n;
+  if ((rc = put_array(&b, conn, 4 * nt * sizeof *conn))) goto fail;
+  off[2] = b.n;
+  if ((rc = put_array(&b, offs, nt * sizeof *offs))) goto fail;
+  off[3] = b.n;
+  if ((rc = put_array(&b, types, nt))) goto fail;
+  off[4] = b.n;
+  if ((rc = put_array(&b, reg, nt * sizeof *reg))) goto fail;
+  off[5] = b.n;
+  if ((rc = put_array(&b, dih, nt * sizeof *dih))) goto fail;
+  off[6] = b.n;
+  if ((rc = put_array(&b, bnd, nv))) goto fail;
+
+  size_t pl = strlen(path);
+  tmp = malloc(pl + 5);
+  if (!tmp) {
+    rc = TP_ENOMEM;
+    goto fail;
+  }
+  memcpy(tmp, path, pl);
+  memcpy(tmp + pl, ".tmp", 5);
+  f = fopen(tmp, "wb");
+  if (!f) {
+    rc = fail(err, errlen, TP_EIO, tmp, strerror(errno));
+    goto fail;
+  }
+  fprintf(f,
+          "<?xml version=\"1.0\"?>\n"
+          "<!-- tetrapacs tetrahedral mesh. Points are patient coordinates in millimetres in the "
+          "DICOM LPS frame (x to the patient's left, y posterior, z superior). -->\n"
+          "<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" "
+          "header_type=\"UInt64\" compressor=\"vtkZLibDataCompressor\">\n"
+          "  <UnstructuredGrid>\n"
+          "    <Piece NumberOfPoints=\"%zu\" NumberOfCells=\"%zu\">\n"
+          "      <PointData Scalars=\"boundary\">\n"
+          "        <DataArray type=\"UInt8\" Name=\"boundary\" format=\"appended\" "
+          "offset=\"%zu\"/>\n"
+          "      </PointData>\n"
+          "      <CellData Scalars=\"region\">\n"
+          "        <DataArray type=\"Int32\" Name=\"region\" format=\"appended\" offset=\"%zu\"/>\n"
+          "        <DataArray type=\"Float64\" Name=\"min_dihedral\" format=\"appended\" "
+          "offset=\"%zu\"/>\n"
+          "      </CellData>\n"
+          "      <Points>\n"
+          "        <DataArray type=\"Float64\" Name=\"Points\" NumberOfComponents=\"3\" "
+          "format=\"appended\" offset=\"%zu\"/>\n"
+          "      </Points>\n"
+          "      <Cells>\n"
+          "        <DataArray type=\"Int64\" Name=\"connectivity\" format=\"appended\" "
+          "offset=\"%zu\"/>\n"
+          "        <DataArray type=\"Int64\" Name=\"offsets\" format=\"appended\" offset=\"%zu\"/>\n"
+          "        <DataArray type=\"UInt8\" Name=\"types\" format=\"appended\" offset=\"%zu\"/>\n"
+          "      </Cells>\n"
+          "    </Piece>\n"
+          "  </UnstructuredGrid>\n"
+          "  <AppendedData encoding=\"raw\">\n   _",
+          nv, nt, off[6], off[4], off[5], off[0], off[1], off[2], off[3]);
+  if (fwrite(b.p, 1, b.n, f) != b.n || fputs("\n  </AppendedData>\n</VTKFile>\n", f) < 0 ||
+      fflush(f) != 0) {
+    rc = fail(err, errlen, TP_EIO, tmp, strerror(errno));
+    goto fail;
+  }
+  if (fclose(f) != 0) {
+    f = NULL;
+    rc = fail(err, errlen, TP_EIO, tmp, strerror(errno));
+    goto fail;
+  }
+  f = NULL;
+  if (rename(tmp, path) != 0) {
+    rc = fail(err, errlen, TP_EIO, path, strerror(errno));
+    goto fail;
+  }
+  free(tmp);
+  tmp = NULL;
+
+fail:
+  if (f) fclose(f);
+  if (tmp) {
+    remove(tmp);
+    free(tmp);
+  }
+  if (rc == TP_ENOMEM) fail(err, errlen, rc, path, "out of memory");
+  free(b.p);
+  free(conn);
+  free(offs);
+  free(types);
+  free(reg);
+  free(dih);
+  free(bnd);
+  return rc;
+}
+
+/* ---- reader ---- */
+
+struct file {
+  char *p;  /* owned: the whole file, NUL-terminated */
+  size_t n; /* bytes */
+  size_t xml_end;  /* the '_' that starts the appended data */
+  int hsize;       /* header integer size: 4 or 8 */
+  int compressed;  /* zlib blocks */
+};
+
+static const char *find_in(const char *p, const char *end, const char *s)
+{
+  size_t k = strlen(s);
+  for (; p + k <= end; p++)
+    if (!memcmp(p, s, k)) return p;
+  return NULL;
+}
+
+/* Copies the value of attribute name in the tag [t, tend) into v; 0 if found. */
+static int get_attr(const char *t, const char *tend, const char *name, char *v, size_t vn)
+{
+  size_t k = strlen(name);
+  for (const char *p = t; p + k + 2 < tend; p++) {
+    if (memcmp(p, name, k) || p[k] != '=' || (p[k + 1] != '"' && p[k + 1] != '\'')) continue;
+    if (p > t && p[-1] != ' ' && p[-1] != '\t' && p[-1] != '\n' && p[-1] != '\r') continue;
+    char q = p[k + 1];
+    const char *s = p + k + 2, *e = s;
+    while (e < tend && *e != q) e++;
+    if (e >= tend || (size_t)(e - s) >= vn) return -1;
+    memcpy(v, s, (size_t)(e - s));
+    v[e - s] = 0;
+    return 0;
+  }
+  return -1;
+}
+
+static int parse_size(const char *s, uint64_t max, uint64_t *out)
+{
+  char *e;
+  if (!*s || *s == '-') return -1;
+  errno = 0;
+  unsigned long long v = strtoull(s, &e, 10);
+  if (errno || *e || v > max) return -1;
+  *out = v;
+  return 0;
+}
+
+static uint64_t get_uint(const struct file *f, size_t pos)
+{
+  if (f->hsize == 8) {
+    uint64_t v;
+    memcpy(&v, f->p + pos, 8);
+    return v;
+  }
+  uint32_t v;
+  memcpy(&v, f->p + pos, 4);
+  return v;
+}
+
+/* Inflates the array at appended offset into dst (exactly want bytes). */
+static int read_array(const struct file *f, uint64_t offset, void *dst, size_t want,
+                      const char **why)
+{
+  size_t base = f->xml_end + 1, hs = (size_t)f->hsize;
+  if (offset > f->n - base) return *why = "array offset past the end of the file", -1;
+  size_t pos = base + (size_t)offset;
+  if (!f->compressed) {
+    if (f->n - pos < hs) return *why = "truncated array header", -1;
+    uint64_t sz = get_uint(f, pos);
+    if (sz != want) return *why = "array size does not match the counts", -1;
+    if (f->n - pos - hs < want) return *why = "truncated array", -1;
+    memcpy(dst, f->p + pos + hs, want);
+    return 0;
+  }
+  if (f->n - pos < 3 * hs) return *why = "truncated block header", -1;
+  uint64_t nb = get_uint(f, pos), bs = get_uint(f, pos + hs), last = get_uint(f, pos + 2 * hs);
+  if (bs == 0 || bs > (1u << 30) || last > bs || nb > (f->n - pos) / hs)
+    return *why = "invalid block header", -1;
+  uint64_t total = nb == 0 ? 0 : (nb - 1) * bs + (last ? last : bs);
+  if (total != want) return *why = "array size does not match the counts", -1;
+  size_t zpos = pos + (3 + (size_t)nb) * hs, done = 0;
+  if (zpos > f->n) return *why = "truncated block header", -1;
+  for (uint64_t i = 0; i < nb; i++) {
+    uint64_t zs = get_uint(f, pos + (3 + (size_t)i) * hs);
+    size_t len = (i + 1 < nb || !last) ? (size_t)bs : (size_t)last;
+    if (zs > f->n - zpos) return *why = "compressed block past the end of the file", -1;
+    uLongf out = len;
+    if (uncompress((Bytef *)dst + done, &out, (const Bytef *)f->p + zpos, (uLong)zs) != Z_OK ||
+        out != len)
+      return *why = "corrupt compressed block", -1;
+    done += len;
+    zpos += (size_t)zs;
+  }
+  return 0;
+}
+
+struct arr {
+  const char *section; /* "Points", "Cells", "CellData", "PointData" */
+  const char *name;    /* Name attribute (NULL: any, for Points) */
+  const char *type;    /* required type */
+  int ncomp;           /* required NumberOfComponents */
+  int found;
+  uint64_t offset;
+};
+
+int vtu_read(const char *path, struct tetmesh *out, double **min_dihedral, char *err,
+             size_t errlen)
+{
+  struct file f = {0};
+  FILE *fp = NULL;
+  int rc = 0;
+  const char *why = NULL;
+  int64_t *conn = NULL, *offs = NULL;
+  uint8_t *types = NULL;
+  double *dih = NULL;
+  memset(out, 0, sizeof *out);
+  if (min_dihedral) *min_dihedral = NULL;
+  if (!little_endian()) return fail(err, errlen, TP_ENOTSUP, path, "big-endian host");
+
+  fp = fopen(path, "rb");
+  if (!fp) return fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, path, strerror(errno));
+  if (fseek(fp, 0, SEEK_END) != 0) {
+    rc = fail(err, errlen, TP_EIO, path, "cannot seek");
+    goto fail;
+  }
+  long len = ftell(fp);
+  if (len < 0 || (unsigned long)len > ((size_t)1 << 34)) {
+    rc = fail(err, errlen, TP_EVTU, path, "file size invalid or over 16 GiB");
+    goto fail;
+  }
+  rewind(fp);
+  f.n = (size_t)len;
+  f.p = malloc(f.n + 1);
+  if (!f.p) {
+    rc = fail(err, errlen, TP_ENOMEM, path, "out of memory");
+    goto fail;
+  }
+  if (fread(f.p, 1, f.n, fp) != f.n) {
+    rc = fail(err, errlen, TP_EIO, path, "short read");
+    goto fail;
+  }
+  f.p[f.n] = 0;
+  fclose(fp);
+  fp = NULL;
+
+  /* The XML part ends at the '_' after <AppendedData ...>. */
+  const char *end = f.p + f.n;
+  const char *ad = find_in(f.p, end, "<AppendedData");
+  const char *vt = find_in(f.p, ad ? ad : end, "<VTKFile");
+  if (!ad || !vt) {
+    why = "no <VTKFile> or <AppendedData> element";
+    goto bad;
+  }
+  const char *adend = memchr(ad, '>', (size_t)(end - ad));
+  if (!adend) {
+    why = "unterminated <AppendedData>";
+    goto bad;
+  }
+  char v[64];
+  if (get_attr(ad, adend, "encoding", v, sizeof v) || strcmp(v, "raw")) {
+    why = "AppendedData encoding is not raw";
+    goto bad;
+  }
+  const char *us = adend + 1;
+  while (us < end && (*us == ' ' || *us == '\n' || *us == '\r' || *us == '\t')) us++;
+  if (us >= end || *us != '_') {
+    why = "AppendedData does not start with '_'";
+    goto bad;
+  }
+  f.xml_end = (size_t)(us - f.p);
+  /* Blank comments in the XML part so that their text is never taken for markup. */
+  for (char *c = f.p; (c = (char *)find_in(c, f.p + f.xml_end, "<!--")) != NULL;) {
+    char *ce = (char *)find_in(c, f.p + f.xml_end, "-->");
+    if (!ce) {
+      why = "unterminated comment";
+      goto bad;
+    }
+    memset(c, ' ', (size_t)(ce + 3 - c));
+  }
+  const char *xend = f.p + f.xml_end;
+  const char *vtend = memchr(vt, '>', (size_t)(xend - vt));
+  if (!vtend) {
+    why = "unterminated <VTKFile>";
+    goto bad;
+  }
+  if (get_attr(vt, vtend, "type", v, sizeof v) || strcmp(v, "UnstructuredGrid")) {
+    why = "not an UnstructuredGrid file";
+    goto bad;
+  }
+  if (!get_attr(vt, vtend, "byte_order", v, sizeof v) && strcmp(v, "LittleEndian")) {
+    why = "byte order is not LittleEndian";
+    goto bad;
+  }
+  f.hsize = 4;
+  if (!get_attr(vt, vtend, "header_type", v, sizeof v)) {
+    if (!strcmp(v, "UInt64")) f.hsize = 8;
+    else if (strcmp(v, "UInt32")) {
+      why = "header_type is neither UInt32 nor UInt64";
+      goto bad;
+    }
+  }
+  if (!get_attr(vt, vtend, "compressor", v, sizeof v)) {
+    if (strcmp(v, "vtkZLibDataCompressor")) {
+      why = "unsupported compressor (only vtkZLibDataCompressor)";
+      goto bad;
+    }
+    f.compressed = 1;
+  }
+  const char *pc = find_in(vtend, xend, "<Piece");
+  const char *pcend = pc ? memchr(pc, '>', (size_t)(xend - pc)) : NULL;
+  uint64_t nv, nt;
+  if (!pcend || find_in(pcend, xend, "<Piece")) {
+    why = "expected exactly one <Piece>";
+    goto bad;
+  }
+  if (get_attr(pc, pcend, "NumberOfPoints", v, sizeof v) || parse_size(v, INT32_MAX / 4, &nv) ||
+      get_attr(pc, pcend, "NumberOfCells", v, sizeof v) || parse_size(v, INT32_MAX / 4, &nt)) {
+    why = "missing or invalid NumberOfPoints / NumberOfCells";
+    goto bad;
+  }
+
+  struct arr want[] = {
+      {"Points", NULL, "Float64", 3, 0, 0},       {"Cells", "connectivity", "Int64", 1, 0, 0},
+      {"Cells", "offsets", "Int64", 1, 0, 0},     {"Cells", "types", "UInt8", 1, 0, 0},
+      {"CellData", "region", "Int32", 1, 0, 0},   {"CellData", "min_dihedral", "Float64", 1, 0, 0},
+      {"PointData", "boundary", "UInt8", 1, 0, 0},
+  };
+  static const char *sections[] = {"Points", "Cells", "CellData", "PointData", "FieldData"};
+  for (const char *t = pcend; (t = find_in(t, xend, "<DataArray")) != NULL; t++) {
+    const char *te = memchr(t, '>', (size_t)(xend - t));
+    if (!te) {
+      why = "unterminated <DataArray>";
+      goto bad;
+    }
+    /* enclosing section: the latest section tag opened before this array */
+    const char *sec = NULL, *best = NULL;
+    for (size_t s = 0; s < sizeof sections / sizeof *sections; s++) {
+      char open[32];
+      snprintf(open, sizeof open, "<%s", sections[s]);
+      for (const char *q = pcend; (q = find_in(q, t, open)) != NULL; q++) {
+        char nx = q[strlen(open)];
+        if ((nx == ' ' || nx == '>' || nx == '\n' || nx == '/') && (!best || q > best)) {
+          best = q;
+          sec = sections[s];
+        }
+      }
+    }
+    char name[128] = "", type[32] = "", fmt[32] = "", nc[16] = "1", os[32] = "";
+    get_attr(t, te, "Name", name, sizeof name);
+    if (!sec || get_attr(t, te, "type", type, sizeof type)) {
+      why = "DataArray without section or type";
+      goto bad;
+    }
+    get_attr(t, te, "NumberOfComponents", nc, sizeof nc);
+    for (size_t k = 0; k < sizeof want / sizeof *want; k++) {
+      if (strcmp(want[k].section, sec) || (want[k].name && strcmp(want[k].name, name))) continue;
+      if (want[k].found) {
+        why = "duplicate DataArray";
+        goto bad;
+      }
+      if (strcmp(type, want[k].type) || atoi(nc) != want[k].ncomp) {
+        why = "DataArray has an unexpected type or component count";
+        goto bad;
+      }
+      if (get_attr(t, te, "format", fmt, sizeof fmt) || strcmp(fmt, "appended") ||
+          get_attr(t, te, "offset", os, sizeof os) || parse_size(os, UINT64_MAX, &want[k].offset)) {
+        why = "DataArray is not format=\"appended\" with a valid offset";
+        goto bad;
+      }
+      want[k].found = 1;
+    }
+  }
+  for (size_t k = 0; k < 5; k++)
+    if (!want[k].found) {
+      why = "missing Points, connectivity, offsets, types or region array";
+      goto bad;
+    }
+
+  out->nv = (int)nv;
+  out->nt = (int)nt;
+  out->xyz = malloc(3 * nv * sizeof(double) + 1);
+  out->tet = malloc(4 * nt * sizeof(int) + 1);
+  out->region = malloc(nt * sizeof(int) + 1);
+  out->boundary = calloc(nv + 1, 1);
+  conn = malloc(4 * nt * sizeof *conn + 1);
+  offs = malloc(nt * sizeof *offs + 1);
+  types = malloc(nt + 1);
+  dih = malloc(nt * sizeof *dih + 1);
+  if (!out->xyz || !out->tet || !out->region || !out->boundary || !conn || !offs || !types ||
+      !dih) {
+    rc = fail(err, errlen, TP_ENOMEM, path, "out of memory");
+    goto fail;
+  }
+  int32_t *reg32 = (int32_t *)out->region; /* int is 32-bit on every supported platform */
+  _Static_assert(sizeof(int) == 4, "int must be 32-bit");
+  if (read_array(&f, want[0].offset, out->xyz, 3 * nv * sizeof(double), &why) ||
+      read_array(&f, want[1].offset, conn, 4 * nt * sizeof *conn, &why) ||
+      read_array(&f, want[2].offset, offs, nt * sizeof *offs, &why) ||
+      read_array(&f, want[3].offset, types, nt, &why) ||
+      read_array(&f, want[4].offset, reg32, nt * sizeof *reg32, &why) ||
+      (want[5].found && read_array(&f, want[5].offset, dih, nt * sizeof *dih, &why)) ||
+      (want[6].found && read_array(&f, want[6].offset, out->boundary, nv, &why)))
+    goto bad;
+  for (uint64_t i = 0; i < nt; i++) {
+    if (types[i] != 10) {
+      why = "a cell is not a tetrahedron (type 10)";
+      goto bad;
+    }
+    if (offs[i] != (int64_t)(4 * (i + 1))) {
+      why = "cell offsets are not those of tetrahedra";
+      goto bad;
+    }
+  }
+  for (uint64_t i = 0; i < 4 * nt; i++) {
+    if (conn[i] < 0 || (uint64_t)conn[i] >= nv) {
+      why = "connectivity index out of range";
+      goto bad;
+    }
+    out->tet[i] = (int)conn[i];
+  }
+  for (uint64_t i = 0; i < 3 * nv; i++)
+    if (out->xyz[i] != out->xyz[i] || out->xyz[i] > 1e300 || out->xyz[i] < -1e300) {
+      why = "non-finite point coordinate";
+      goto bad;
+    }
+  if (min_dihedral && want[5].found) {
+    *min_dihedral = dih;
+    dih = NULL;
+  }
+  goto done;
+
+bad:
+  rc = fail(err, errlen, TP_EVTU, path, why);
+fail:
+  tetmesh_free(out);
+done:
+  if (fp) fclose(fp);
+  free(f.p);
+  free(conn);
+  free(offs);
+  free(types);
+  free(dih);
+  return rc;
+}

@@ -66,6 +66,8 @@ $(BUILD)/obj/%.o: %.cc $(GEN)
 	@mkdir -p $(@D)
 	$(CXX) $(CXXFLAGS) -c $< -o $@
 
+# server/schema.c embeds schema.sql with .incbin: rebuild it when the schema changes.
+$(BUILD)/obj/server/schema.o: schema.sql
 $(BUILD)/bin/tetrapacsd: $(SERVER_OBJ) $(PROTO_OBJ)
 	@mkdir -p $(@D)
 	$(CXX) $(LDFLAGS) -o $@ $^ $(SERVER_LIBS)

@@ -15,6 +15,7 @@ BUILD_PKGS=(
   libuv1-dev              # the server's event loop
   zlib1g-dev              # NIfTI .gz and VTU compression
   libcmocka-dev           # unit tests
+  libssl-dev              # libcrypto EVP SHA-256 of stored instances (server)
 )
 # Run and test: real peers the suite drives on loopback.
 TEST_PKGS=(

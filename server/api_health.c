@@ -1,0 +1,28 @@
+/* api_health: the health resource, used by monitoring and by the tests to know that the
+ * server is up (see api_health.h). */
+#include "api_health.h"
+
+#include "tp_err.h"
+#include "version.h"
+
+#include <cjson/cJSON.h>
+
+int api_health_get(const struct http_req *req, struct http_resp *resp)
+{
+  struct idx_counts c;
+  int64_t free_mb = -1;
+  if (idx_counts(req->ctx->idx, &c) != 0) return http_error(resp, 503, "index unavailable");
+  if (store_free_mb(req->ctx->store, &free_mb) != 0) free_mb = -1;
+  cJSON *o = cJSON_CreateObject();
+  if (!o) return http_error(resp, 500, "out of memory");
+  cJSON_AddStringToObject(o, "status", "ok");
+  cJSON_AddStringToObject(o, "version", TP_VERSION);
+  cJSON_AddStringToObject(o, "aet", req->ctx->cfg->aet);
+  cJSON_AddNumberToObject(o, "studies", (double)c.studies);
+  cJSON_AddNumberToObject(o, "series", (double)c.series);
+  cJSON_AddNumberToObject(o, "instances", (double)c.instances);
+  cJSON_AddNumberToObject(o, "free_disk_mb", (double)free_mb);
+  resp->status = 200;
+  resp->body = o;
+  return 0;
+}

@@ -1,0 +1,324 @@
+/* cfg: defaults, JSON file and flags (see cfg.h). One table drives both the JSON keys and
+ * the flags, so that every key has a flag and they cannot drift apart. */
+#include "cfg.h"
+
+#include "tp_err.h"
+#include "version.h"
+
+#include <arpa/inet.h>
+#include <cjson/cJSON.h>
+#include <errno.h>
+#include <limits.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+enum kind { K_STR, K_INT, K_LEVEL, K_DUP, K_CALLERS };
+
+struct key {
+  const char *json;  /* key in the file */
+  const char *flag;  /* --flag */
+  enum kind kind;
+  size_t off;        /* offset in struct cfg */
+  size_t size;       /* buffer size for strings */
+  long lo, hi;       /* range for numbers */
+};
+
+#define OFF(f) offsetof(struct cfg, f)
+static const struct key keys[] = {
+  {"aet", "--aet", K_STR, OFF(aet), CFG_AET_MAX + 1, 0, 0},
+  {"bind", "--bind", K_STR, OFF(bind), 64, 0, 0},
+  {"dicom_port", "--dicom-port", K_INT, OFF(dicom_port), sizeof(int), 1, 65535},
+  {"http_port", "--http-port", K_INT, OFF(http_port), sizeof(int), 1, 65535},
+  {"data_dir", "--data-dir", K_STR, OFF(data_dir), 4096, 0, 0},
+  {"log_level", "--log-level", K_LEVEL, OFF(log_level), 0, 0, 0},
+  {"max_associations", "--max-associations", K_INT, OFF(max_associations), sizeof(int), 1, 1024},
+  {"max_pdu", "--max-pdu", K_INT, OFF(max_pdu), sizeof(long), CFG_MIN_PDU, 16777216},
+  {"association_timeout_s", "--association-timeout-s", K_INT, OFF(association_timeout_s), sizeof(int), 1, 86400},
+  {"shutdown_grace_s", "--shutdown-grace-s", K_INT, OFF(shutdown_grace_s), sizeof(int), 0, 3600},
+  {"stable_age_s", "--stable-age-s", K_INT, OFF(stable_age_s), sizeof(int), 1, 31536000},
+  {"min_free_mb", "--min-free-mb", K_INT, OFF(min_free_mb), sizeof(long), 0, LONG_MAX / 2},
+  {"duplicates", "--duplicates", K_DUP, OFF(duplicates), 0, 0, 0},
+  {"allowed_callers", "--allow", K_CALLERS, 0, 0, 0, 0},
+};
+#define NKEYS (sizeof keys / sizeof keys[0])
+
+const char *cfg_usage(void)
+{
+  return "usage: tetrapacsd [--config FILE] [--data-dir DIR] [--dicom-port N] [--http-port N]\n"
+         "                  [--aet TITLE] [--bind ADDR] [--log-level debug|info|warn|error]\n"
+         "                  [--max-associations N] [--max-pdu BYTES] [--stable-age-s N]\n"
+         "                  [--min-free-mb N] [--duplicates keep|replace]\n"
+         "                  [--association-timeout-s N] [--shutdown-grace-s N]\n"
+         "                  [--allow AET@HOST]... (AET or HOST may be *)\n"
+         "Flags override the JSON config (default " CFG_DEFAULT_FILE " if it exists).\n";
+}
+
+void cfg_defaults(struct cfg *c)
+{
+  memset(c, 0, sizeof *c);
+  strcpy(c->aet, "TETRAPACS");
+  strcpy(c->bind, "0.0.0.0");
+  c->dicom_port = 11112;
+  c->http_port = 8080;
+  strcpy(c->data_dir, "./var");
+  c->log_level = LOGL_INFO;
+  c->max_associations = 16;
+  c->max_pdu = 262144;
+  c->association_timeout_s = 60;
+  c->shutdown_grace_s = 30;
+  c->stable_age_s = 60;
+  c->min_free_mb = 500;
+  c->duplicates = CFG_DUP_KEEP;
+  c->n_allowed = 0;
+}
+
+static int fail(char *err, size_t errlen, const char *fmt, const char *a, const char *b)
+{
+  if (err && errlen) snprintf(err, errlen, fmt, a, b);
+  return TP_ECONFIG;
+}
+
+/* AE title: 1..16 printable characters, no backslash, not only spaces. */
+static int aet_ok(const char *s, int allow_star)
+{
+  size_t n = strlen(s);
+  if (n == 0 || n > CFG_AET_MAX) return 0;
+  if (allow_star && strcmp(s, "*") == 0) return 1;
+  int nonspace = 0;
+  for (size_t i = 0; i < n; i++) {
+    unsigned char ch = (unsigned char)s[i];
+    if (ch < 0x20 || ch > 0x7e || ch == '\\') return 0;
+    if (ch != ' ') nonspace = 1;
+  }
+  return nonspace;
+}
+
+static int set_str(struct cfg *c, const struct key *k, const char *v, char *err, size_t errlen)
+{
+  if (strlen(v) >= k->size) return fail(err, errlen, "%s: value too long: \"%s\"", k->json, v);
+  if (k->off == OFF(aet) && !aet_ok(v, 0))
+    return fail(err, errlen, "%s: not a valid AE title (1-16 printable characters): \"%s\"", k->json, v);
+  if (k->off == OFF(bind)) {
+    struct in_addr a;
+    if (inet_pton(AF_INET, v, &a) != 1)
+      return fail(err, errlen, "%s: not a numeric IPv4 address: \"%s\"", k->json, v);
+  }
+  if (k->off == OFF(data_dir) && !*v) return fail(err, errlen, "%s: empty%s", k->json, "");
+  strcpy((char *)c + k->off, v);
+  return 0;
+}
+
+static int set_int(struct cfg *c, const struct key *k, long v, char *err, size_t errlen)
+{
+  if (v < k->lo || v > k->hi) {
+    char a[32], b[64];
+    snprintf(a, sizeof a, "%ld", v);
+    snprintf(b, sizeof b, "%ld..%ld", k->lo, k->hi);
+    if (err && errlen) snprintf(err, errlen, "%s: %s is out of range %s", k->json, a, b);
+    return TP_ECONFIG;
+  }
+  if (k->size == sizeof(int)) *(int *)((char *)c + k->off) = (int)v;
+  else *(long *)((char *)c + k->off) = v;
+  return 0;
+}
+
+static int set_level(struct cfg *c, const char *v, char *err, size_t errlen)
+{
+  if (log_parse_level(v, &c->log_level) != 0)
+    return fail(err, errlen, "log_level: \"%s\" is not one of debug, info, warn, error%s", v, "");
+  return 0;
+}
+
+static int set_dup(struct cfg *c, const char *v, char *err, size_t errlen)
+{
+  if (strcmp(v, "keep") == 0) c->duplicates = CFG_DUP_KEEP;
+  else if (strcmp(v, "replace") == 0) c->duplicates = CFG_DUP_REPLACE;
+  else return fail(err, errlen, "duplicates: \"%s\" is not keep or replace%s", v, "");
+  return 0;
+}
+
+static int add_caller(struct cfg *c, const char *aet, const char *host, char *err, size_t errlen)
+{
+  if (c->n_allowed >= CFG_MAX_CALLERS)
+    return fail(err, errlen, "allowed_callers: more than %s entries%s", "64", "");
+  if (!aet_ok(aet, 1)) return fail(err, errlen, "allowed_callers: bad AE title \"%s\"%s", aet, "");
+  if (!*host || strlen(host) >= sizeof c->allowed[0].host)
+    return fail(err, errlen, "allowed_callers: bad host \"%s\"%s", host, "");
+  struct cfg_caller *e = &c->allowed[c->n_allowed++];
+  strcpy(e->aet, aet);
+  strcpy(e->host, host);
+  return 0;
+}
+
+int cfg_load_text(struct cfg *c, const char *text, const char *origin, char *err, size_t errlen)
+{
+  int rc = TP_ECONFIG;
+  cJSON *root = cJSON_Parse(text);
+  if (!root || !cJSON_IsObject(root)) {
+    fail(err, errlen, "%s: not a JSON object (syntax error near \"%.20s\")", origin,
+         cJSON_GetErrorPtr() ? cJSON_GetErrorPtr() : "");
+    goto fail;
+  }
+  for (cJSON *it = root->child; it; it = it->next) {
+    const struct key *k = NULL;
+    for (size_t i = 0; i < NKEYS; i++)
+      if (it->string && strcmp(it->string, keys[i].json) == 0) k = &keys[i];
+    if (!k) { fail(err, errlen, "%s: unknown key \"%s\"", origin, it->string ? it->string : ""); goto fail; }
+    switch (k->kind) {
+    case K_STR: case K_LEVEL: case K_DUP:
+      if (!cJSON_IsString(it)) { fail(err, errlen, "%s: key \"%s\" must be a string", origin, k->json); goto fail; }
+      if (k->kind == K_STR && set_str(c, k, it->valuestring, err, errlen)) goto fail;
+      if (k->kind == K_LEVEL && set_level(c, it->valuestring, err, errlen)) goto fail;
+      if (k->kind == K_DUP && set_dup(c, it->valuestring, err, errlen)) goto fail;
+      break;
+    case K_INT: {
+      if (!cJSON_IsNumber(it) || it->valuedouble != (double)(long)it->valuedouble) {
+        fail(err, errlen, "%s: key \"%s\" must be an integer", origin, k->json);
+        goto fail;
+      }
+      if (set_int(c, k, (long)it->valuedouble, err, errlen)) goto fail;
+      break;
+    }
+    case K_CALLERS: {
+      if (!cJSON_IsArray(it)) { fail(err, errlen, "%s: key \"%s\" must be an array", origin, k->json); goto fail; }
+      c->n_allowed = 0;
+      for (cJSON *e = it->child; e; e = e->next) {
+        cJSON *aet = cJSON_GetObjectItemCaseSensitive(e, "aet");
+        cJSON *host = cJSON_GetObjectItemCaseSensitive(e, "host");
+        if (!cJSON_IsObject(e) || !cJSON_IsString(aet) || !cJSON_IsString(host) ||
+            cJSON_GetArraySize(e) != 2) {
+          fail(err, errlen, "%s: each allowed_callers entry must be {\"aet\": \"...\", \"host\": \"...\"}%s", origin, "");
+          goto fail;
+        }
+        if (add_caller(c, aet->valuestring, host->valuestring, err, errlen)) goto fail;
+      }
+      break;
+    }
+    }
+  }
+  rc = 0;
+fail:
+  cJSON_Delete(root);
+  return rc;
+}
+
+int cfg_load_file(struct cfg *c, const char *path, char *err, size_t errlen)
+{
+  FILE *f = fopen(path, "rb");
+  if (!f) {
+    if (err && errlen) snprintf(err, errlen, "%s: %s", path, strerror(errno));
+    return errno == ENOENT ? TP_ENOENT : TP_ECONFIG;
+  }
+  char *buf = NULL;
+  int rc = TP_ECONFIG;
+  if (fseek(f, 0, SEEK_END) != 0) goto fail;
+  long n = ftell(f);
+  if (n < 0 || n > 1 << 20) { fail(err, errlen, "%s: unreadable or larger than 1 MiB%s", path, ""); goto fail; }
+  rewind(f);
+  buf = malloc((size_t)n + 1);
+  if (!buf) { rc = TP_ENOMEM; goto fail; }
+  if (fread(buf, 1, (size_t)n, f) != (size_t)n) { fail(err, errlen, "%s: read error%s", path, ""); goto fail; }
+  buf[n] = 0;
+  rc = cfg_load_text(c, buf, path, err, errlen);
+fail:
+  free(buf);
+  fclose(f);
+  return rc;
+}
+
+static int parse_long(const char *s, long *out)
+{
+  char *end;
+  errno = 0;
+  long v = strtol(s, &end, 10);
+  if (errno || end == s || *end) return -1;
+  *out = v;
+  return 0;
+}
+
+int cfg_caller_allowed(const struct cfg *c, const char *aet, const char *host)
+{
+  if (c->n_allowed == 0) return 1;
+  for (size_t i = 0; i < c->n_allowed; i++) {
+    const struct cfg_caller *e = &c->allowed[i];
+    int a = strcmp(e->aet, "*") == 0 || (aet && strcmp(e->aet, aet) == 0);
+    int h = strcmp(e->host, "*") == 0 || (host && strcmp(e->host, host) == 0);
+    if (a && h) return 1;
+  }
+  return 0;
+}
+
+int cfg_from_args(struct cfg *c, int argc, char **argv, char *err, size_t errlen)
+{
+  const char *file = NULL;
+  cfg_defaults(c);
+  /* pass 1: --help, --version, --config */
+  for (int i = 1; i < argc; i++) {
+    if (strcmp(argv[i], "--help") == 0 || strcmp(argv[i], "-h") == 0) { fputs(cfg_usage(), stdout); return 1; }
+    if (strcmp(argv[i], "--version") == 0) { printf("tetrapacsd %s\n", TP_VERSION); return 1; }
+    if (strcmp(argv[i], "--config") == 0) {
+      if (i + 1 >= argc) return fail(err, errlen, "--config needs a value%s%s", "", "");
+      file = argv[++i];
+    } else if (strncmp(argv[i], "--config=", 9) == 0) {
+      file = argv[i] + 9;
+    }
+  }
+  if (file) {
+    int rc = cfg_load_file(c, file, err, errlen);
+    if (rc) return rc == TP_ENOENT ? TP_ECONFIG : rc;
+  } else {
+    int rc = cfg_load_file(c, CFG_DEFAULT_FILE, err, errlen);
+    if (rc && rc != TP_ENOENT) return rc;
+  }
+  /* pass 2: flags override the file; --allow replaces the file's list */
+  int allow_seen = 0;
+  for (int i = 1; i < argc; i++) {
+    const char *a = argv[i], *v = NULL;
+    char name[64];
+    const char *eq = strchr(a, '=');
+    if (strncmp(a, "--", 2) != 0) return fail(err, errlen, "unexpected argument \"%s\"%s", a, "");
+    if (eq) {
+      size_t n = (size_t)(eq - a);
+      if (n >= sizeof name) return fail(err, errlen, "unknown flag \"%s\"%s", a, "");
+      memcpy(name, a, n);
+      name[n] = 0;
+      v = eq + 1;
+    } else {
+      snprintf(name, sizeof name, "%s", a);
+      if (i + 1 >= argc) return fail(err, errlen, "%s needs a value%s", name, "");
+      v = argv[++i];
+    }
+    if (strcmp(name, "--config") == 0) continue;
+    const struct key *k = NULL;
+    for (size_t j = 0; j < NKEYS; j++)
+      if (strcmp(name, keys[j].flag) == 0) k = &keys[j];
+    if (!k) return fail(err, errlen, "unknown flag \"%s\" (see --help)%s", name, "");
+    int rc = 0;
+    switch (k->kind) {
+    case K_STR: rc = set_str(c, k, v, err, errlen); break;
+    case K_LEVEL: rc = set_level(c, v, err, errlen); break;
+    case K_DUP: rc = set_dup(c, v, err, errlen); break;
+    case K_INT: {
+      long n;
+      if (parse_long(v, &n)) return fail(err, errlen, "%s: \"%s\" is not an integer", name, v);
+      rc = set_int(c, k, n, err, errlen);
+      break;
+    }
+    case K_CALLERS: {
+      if (!allow_seen) { c->n_allowed = 0; allow_seen = 1; }
+      const char *at = strrchr(v, '@');
+      if (!at) return fail(err, errlen, "--allow: \"%s\" is not AET@HOST%s", v, "");
+      char aet[64];
+      size_t n = (size_t)(at - v);
+      if (n >= sizeof aet) return fail(err, errlen, "--allow: bad AE title in \"%s\"%s", v, "");
+      memcpy(aet, v, n);
+      aet[n] = 0;
+      rc = add_caller(c, aet, at + 1, err, errlen);
+      break;
+    }
+    }
+    if (rc) return rc;
+  }
+  return 0;
+}

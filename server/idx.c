@@ -1,0 +1,26 @@
+/* idx: dispatch to the backend (see idx.h). */
+#include "idx.h"
+
+#include "tp_err.h"
+
+int idx_put(struct idx *ix, const struct idx_instance *in, enum idx_put_mode mode, char *err, size_t errlen)
+{
+  return ix->ops->put(ix, in, mode, err, errlen);
+}
+
+int idx_find(struct idx *ix, const char *sop_uid, struct idx_found *out)
+{
+  return ix->ops->find(ix, sop_uid, out);
+}
+
+int idx_counts(struct idx *ix, struct idx_counts *out) { return ix->ops->counts(ix, out); }
+
+int idx_sweep(struct idx *ix, double now, double stable_age_s, struct idx_stable **out, size_t *n)
+{
+  return ix->ops->sweep(ix, now, stable_age_s, out, n);
+}
+
+void idx_close(struct idx *ix)
+{
+  if (ix) ix->ops->close(ix);
+}

@@ -1,0 +1,74 @@
+/* idx: the index of stored instances, behind a small backend interface (struct idx_ops) so
+ * that a PostgreSQL backend can be added without touching the listener or the ingest policy.
+ * The SQLite backend is idx_sqlite.c (idx_sqlite_open).
+ *
+ * Writes (idx_put, idx_sweep) are durable when they return 0: a backend commits them before
+ * returning and may group the writes of concurrent callers into one transaction. Every
+ * function is safe to call from any thread. */
+#ifndef IDX_H
+#define IDX_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+/* One instance to index. Strings are borrowed for the duration of the call; NULL = "". */
+struct idx_instance {
+  const char *patient_id, *patient_name;
+  const char *study_uid, *study_date, *study_description, *accession_number;
+  const char *series_uid, *modality, *series_description;
+  int has_series_number; long series_number;
+  const char *sop_uid, *sop_class_uid, *transfer_syntax_uid;
+  int has_instance_number; long instance_number;
+  const char *image_position;  /* "x\y\z" or NULL */
+  long rows, columns;          /* 0 = absent */
+  const char *path;            /* relative to the data directory */
+  int64_t size;
+  const char *hash;            /* SHA-256 hex */
+  double received_at;          /* Unix seconds */
+};
+
+enum idx_put_mode {
+  IDX_PUT_NEW = 0,     /* a SOP Instance UID not yet indexed (TP_EEXIST if it is) */
+  IDX_PUT_REPLACE = 1  /* the row of an indexed SOP Instance UID now describes this file */
+};
+
+/* What the index holds for one SOP Instance UID. */
+struct idx_found {
+  char hash[65];
+  char path[4096];
+  char series_uid[65];
+};
+
+struct idx_counts { int64_t patients, studies, series, instances; };
+
+/* One series that became stable in a sweep. */
+struct idx_stable { char series_uid[65]; int64_t instances; };
+
+struct idx;
+
+struct idx_ops {
+  const char *name;
+  int (*put)(struct idx *, const struct idx_instance *, enum idx_put_mode, char *err, size_t errlen);
+  int (*find)(struct idx *, const char *sop_uid, struct idx_found *out);
+  int (*counts)(struct idx *, struct idx_counts *out);
+  int (*sweep)(struct idx *, double now, double stable_age_s, struct idx_stable **out, size_t *n);
+  void (*close)(struct idx *);
+};
+
+/* Every backend's handle starts with this. */
+struct idx { const struct idx_ops *ops; };
+
+/* Indexes one instance; also upserts its patient, study and series, and sets the series to
+ * 'receiving' with last_instance_at = received_at (a late instance reopens a stable series).
+ * Returns when committed (durable). */
+int idx_put(struct idx *ix, const struct idx_instance *in, enum idx_put_mode mode, char *err, size_t errlen);
+/* Looks up a SOP Instance UID: 0 and *out filled, or TP_ENOENT. */
+int idx_find(struct idx *ix, const char *sop_uid, struct idx_found *out);
+int idx_counts(struct idx *ix, struct idx_counts *out);
+/* Marks stable every receiving series whose last instance is at least stable_age_s old
+ * (stable_at = now). *out (freed by the caller with free()) lists them; *n may be 0. */
+int idx_sweep(struct idx *ix, double now, double stable_age_s, struct idx_stable **out, size_t *n);
+/* Finishes pending writes and closes. NULL is a no-op. */
+void idx_close(struct idx *ix);
+
+#endif

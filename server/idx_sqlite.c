@@ -1,0 +1,441 @@
+/* idx_sqlite: the index in SQLite (see idx.h, idx_sqlite.h).
+ *
+ * DESIGN. Two connections. The writer belongs to one committer thread; every write (an
+ * instance, a stable sweep) is a request queued to it, and the caller sleeps until its
+ * request is committed. The committer takes all queued requests at once, runs them in one
+ * transaction (each inside its own SAVEPOINT, so one failing request does not fail the
+ * others) and commits: with journal_mode=WAL and synchronous=FULL the commit is one fsync of
+ * the WAL, shared by every association that was waiting (group commit). While it fsyncs,
+ * new requests queue up and form the next batch, so the batch size adapts to the load.
+ * A reader connection, guarded by a mutex, serves lookups and counts; in WAL mode it never
+ * blocks the writer.
+ * Durability: a row is reported committed only after SQLite's COMMIT returned with the WAL
+ * fsynced; after a crash or power loss SQLite replays the WAL, so every committed row is
+ * there, and no uncommitted one. */
+#include "idx_sqlite.h"
+
+#include "log.h"
+#include "schema.h"
+#include "tp_err.h"
+
+#include <pthread.h>
+#include <sqlite3.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+enum req_kind { REQ_PUT, REQ_SWEEP };
+
+struct req {
+  enum req_kind kind;
+  const struct idx_instance *in;  /* REQ_PUT */
+  enum idx_put_mode mode;
+  double now, age;                /* REQ_SWEEP */
+  struct idx_stable *stable;
+  size_t n_stable;
+  int rc;
+  char msg[256];
+  int done;
+  struct req *next;
+};
+
+struct idx_sqlite {
+  struct idx base;
+  sqlite3 *w, *r;
+  pthread_mutex_t rmu;            /* the reader connection */
+  pthread_mutex_t mu;             /* queue */
+  pthread_cond_t work_cv, done_cv;
+  struct req *head, *tail;
+  int stopping;
+  pthread_t committer;
+  int started;
+  long commits;
+  sqlite3_stmt *s_patient, *s_study, *s_series, *s_insert, *s_replace, *s_sweep;
+  sqlite3_stmt *s_find, *s_counts;
+};
+
+static const char SQL_PATIENT[] =
+  "INSERT INTO patients(patient_id, patient_name) VALUES(?1, ?2) "
+  "ON CONFLICT(patient_id, patient_name) DO UPDATE SET patient_id = excluded.patient_id RETURNING pk";
+static const char SQL_STUDY[] =
+  "INSERT INTO studies(study_uid, patient_pk, study_date, study_description, accession_number, created_at) "
+  "VALUES(?1, ?2, ?3, ?4, ?5, ?6) "
+  "ON CONFLICT(study_uid) DO UPDATE SET study_uid = excluded.study_uid RETURNING pk";
+static const char SQL_SERIES[] =
+  "INSERT INTO series(series_uid, study_pk, modality, series_number, series_description, state, "
+  "last_instance_at, stable_at, instance_count) VALUES(?1, ?2, ?3, ?4, ?5, 'receiving', ?6, NULL, ?7) "
+  "ON CONFLICT(series_uid) DO UPDATE SET state = 'receiving', stable_at = NULL, "
+  "last_instance_at = max(series.last_instance_at, excluded.last_instance_at), "
+  "instance_count = series.instance_count + excluded.instance_count RETURNING pk";
+static const char SQL_INSERT[] =
+  "INSERT INTO instances(sop_uid, series_pk, sop_class_uid, transfer_syntax_uid, instance_number, "
+  "image_position, rows, columns, path, size, hash, received_at) "
+  "VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)";
+static const char SQL_REPLACE[] =
+  "UPDATE instances SET series_pk = ?2, sop_class_uid = ?3, transfer_syntax_uid = ?4, "
+  "instance_number = ?5, image_position = ?6, rows = ?7, columns = ?8, path = ?9, size = ?10, "
+  "hash = ?11, received_at = ?12 WHERE sop_uid = ?1";
+static const char SQL_SWEEP[] =
+  "UPDATE series SET state = 'stable', stable_at = ?1 "
+  "WHERE state = 'receiving' AND last_instance_at <= ?2 RETURNING series_uid, instance_count";
+static const char SQL_FIND[] =
+  "SELECT i.hash, i.path, s.series_uid FROM instances i JOIN series s ON s.pk = i.series_pk "
+  "WHERE i.sop_uid = ?1";
+static const char SQL_COUNTS[] =
+  "SELECT (SELECT count(*) FROM patients), (SELECT count(*) FROM studies), "
+  "(SELECT count(*) FROM series), (SELECT count(*) FROM instances)";
+
+static const char *nz(const char *s) { return s ? s : ""; }
+
+static int dberr(sqlite3 *db, char *err, size_t errlen, const char *what)
+{
+  if (err && errlen) snprintf(err, errlen, "%s: %s", what, sqlite3_errmsg(db));
+  int e = sqlite3_errcode(db);
+  return (e == SQLITE_BUSY || e == SQLITE_LOCKED) ? TP_EDBBUSY : TP_EDB;
+}
+
+static int exec(sqlite3 *db, const char *sql, char *err, size_t errlen)
+{
+  char *m = NULL;
+  if (sqlite3_exec(db, sql, NULL, NULL, &m) == SQLITE_OK) return 0;
+  if (err && errlen) snprintf(err, errlen, "%s: %s", sql, m ? m : sqlite3_errmsg(db));
+  sqlite3_free(m);
+  return TP_EDB;
+}
+
+/* Runs a statement expected to return one row with a pk in column 0. */
+static int step_pk(sqlite3_stmt *st, sqlite3_int64 *pk)
+{
+  int rc = sqlite3_step(st);
+  if (rc == SQLITE_ROW) {
+    *pk = sqlite3_column_int64(st, 0);
+    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {}
+  }
+  sqlite3_reset(st);
+  return rc == SQLITE_DONE ? 0 : TP_EDB;
+}
+
+static int do_put(struct idx_sqlite *x, struct req *q)
+{
+  const struct idx_instance *in = q->in;
+  sqlite3_int64 patient, study, series;
+  sqlite3_stmt *st = x->s_patient;
+  sqlite3_bind_text(st, 1, nz(in->patient_id), -1, SQLITE_STATIC);
+  sqlite3_bind_text(st, 2, nz(in->patient_name), -1, SQLITE_STATIC);
+  if (step_pk(st, &patient)) return dberr(x->w, q->msg, sizeof q->msg, "patient");
+
+  st = x->s_study;
+  sqlite3_bind_text(st, 1, nz(in->study_uid), -1, SQLITE_STATIC);
+  sqlite3_bind_int64(st, 2, patient);
+  sqlite3_bind_text(st, 3, nz(in->study_date), -1, SQLITE_STATIC);
+  sqlite3_bind_text(st, 4, nz(in->study_description), -1, SQLITE_STATIC);
+  sqlite3_bind_text(st, 5, nz(in->accession_number), -1, SQLITE_STATIC);
+  sqlite3_bind_double(st, 6, in->received_at);
+  if (step_pk(st, &study)) return dberr(x->w, q->msg, sizeof q->msg, "study");
+
+  st = x->s_series;
+  sqlite3_bind_text(st, 1, nz(in->series_uid), -1, SQLITE_STATIC);
+  sqlite3_bind_int64(st, 2, study);
+  sqlite3_bind_text(st, 3, nz(in->modality), -1, SQLITE_STATIC);
+  if (in->has_series_number) sqlite3_bind_int64(st, 4, in->series_number);
+  else sqlite3_bind_null(st, 4);
+  sqlite3_bind_text(st, 5, nz(in->series_description), -1, SQLITE_STATIC);
+  sqlite3_bind_double(st, 6, in->received_at);
+  sqlite3_bind_int(st, 7, q->mode == IDX_PUT_NEW ? 1 : 0);
+  if (step_pk(st, &series)) return dberr(x->w, q->msg, sizeof q->msg, "series");
+
+  st = q->mode == IDX_PUT_NEW ? x->s_insert : x->s_replace;
+  sqlite3_bind_text(st, 1, nz(in->sop_uid), -1, SQLITE_STATIC);
+  sqlite3_bind_int64(st, 2, series);
+  sqlite3_bind_text(st, 3, nz(in->sop_class_uid), -1, SQLITE_STATIC);
+  sqlite3_bind_text(st, 4, nz(in->transfer_syntax_uid), -1, SQLITE_STATIC);
+  if (in->has_instance_number) sqlite3_bind_int64(st, 5, in->instance_number);
+  else sqlite3_bind_null(st, 5);
+  if (in->image_position && *in->image_position) sqlite3_bind_text(st, 6, in->image_position, -1, SQLITE_STATIC);
+  else sqlite3_bind_null(st, 6);
+  if (in->rows > 0) sqlite3_bind_int64(st, 7, in->rows); else sqlite3_bind_null(st, 7);
+  if (in->columns > 0) sqlite3_bind_int64(st, 8, in->columns); else sqlite3_bind_null(st, 8);
+  sqlite3_bind_text(st, 9, nz(in->path), -1, SQLITE_STATIC);
+  sqlite3_bind_int64(st, 10, in->size);
+  sqlite3_bind_text(st, 11, nz(in->hash), -1, SQLITE_STATIC);
+  sqlite3_bind_double(st, 12, in->received_at);
+  int rc = sqlite3_step(st);
+  sqlite3_reset(st);
+  if (rc == SQLITE_CONSTRAINT) {
+    snprintf(q->msg, sizeof q->msg, "SOP Instance UID already indexed");
+    return TP_EEXIST;
+  }
+  if (rc != SQLITE_DONE) return dberr(x->w, q->msg, sizeof q->msg, "instance");
+  if (q->mode == IDX_PUT_REPLACE && sqlite3_changes(x->w) != 1) {
+    snprintf(q->msg, sizeof q->msg, "no row to replace");
+    return TP_ENOENT;
+  }
+  return 0;
+}
+
+static int do_sweep(struct idx_sqlite *x, struct req *q)
+{
+  sqlite3_stmt *st = x->s_sweep;
+  size_t cap = 0;
+  sqlite3_bind_double(st, 1, q->now);
+  sqlite3_bind_double(st, 2, q->now - q->age);
+  int rc;
+  while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+    if (q->n_stable == cap) {
+      size_t nc = cap ? cap * 2 : 16;
+      struct idx_stable *p = realloc(q->stable, nc * sizeof *p);
+      if (!p) { sqlite3_reset(st); return TP_ENOMEM; }
+      q->stable = p;
+      cap = nc;
+    }
+    struct idx_stable *e = &q->stable[q->n_stable++];
+    snprintf(e->series_uid, sizeof e->series_uid, "%s", (const char *)sqlite3_column_text(st, 0));
+    e->instances = sqlite3_column_int64(st, 1);
+  }
+  sqlite3_reset(st);
+  return rc == SQLITE_DONE ? 0 : dberr(x->w, q->msg, sizeof q->msg, "sweep");
+}
+
+static void run_batch(struct idx_sqlite *x, struct req *batch)
+{
+  char err[256];
+  int brc = exec(x->w, "BEGIN IMMEDIATE", err, sizeof err);
+  for (struct req *q = batch; q; q = q->next) {
+    if (brc) { q->rc = brc; snprintf(q->msg, sizeof q->msg, "%s", err); continue; }
+    if (exec(x->w, "SAVEPOINT one", q->msg, sizeof q->msg)) { q->rc = TP_EDB; continue; }
+    q->rc = q->kind == REQ_PUT ? do_put(x, q) : do_sweep(x, q);
+    if (q->rc) exec(x->w, "ROLLBACK TO one", err, sizeof err);
+    exec(x->w, "RELEASE one", err, sizeof err);
+  }
+  if (!brc) {
+    if (exec(x->w, "COMMIT", err, sizeof err)) {
+      exec(x->w, "ROLLBACK", NULL, 0);
+      for (struct req *q = batch; q; q = q->next)
+        if (!q->rc) { q->rc = TP_EDB; snprintf(q->msg, sizeof q->msg, "%s", err); }
+      log_error("idx", "commit failed error=\"%s\"", err);
+    } else {
+      x->commits++;
+    }
+  }
+  /* a failed sweep or a rolled-back batch reports no stable series */
+  for (struct req *q = batch; q; q = q->next)
+    if (q->rc && q->stable) { free(q->stable); q->stable = NULL; q->n_stable = 0; }
+}
+
+static void *committer_main(void *arg)
+{
+  struct idx_sqlite *x = arg;
+  pthread_mutex_lock(&x->mu);
+  for (;;) {
+    while (!x->head && !x->stopping) pthread_cond_wait(&x->work_cv, &x->mu);
+    if (!x->head && x->stopping) break;
+    struct req *batch = x->head;
+    x->head = x->tail = NULL;
+    pthread_mutex_unlock(&x->mu);
+    run_batch(x, batch);
+    pthread_mutex_lock(&x->mu);
+    for (struct req *q = batch, *nx; q; q = nx) { nx = q->next; q->done = 1; }
+    pthread_cond_broadcast(&x->done_cv);
+  }
+  pthread_mutex_unlock(&x->mu);
+  return NULL;
+}
+
+static int submit(struct idx_sqlite *x, struct req *q)
+{
+  pthread_mutex_lock(&x->mu);
+  if (x->stopping) { pthread_mutex_unlock(&x->mu); return TP_ECANCELED; }
+  q->next = NULL;
+  if (x->tail) x->tail->next = q; else x->head = q;
+  x->tail = q;
+  pthread_cond_signal(&x->work_cv);
+  while (!q->done) pthread_cond_wait(&x->done_cv, &x->mu);
+  pthread_mutex_unlock(&x->mu);
+  return q->rc;
+}
+
+static int sq_put(struct idx *ix, const struct idx_instance *in, enum idx_put_mode mode, char *err, size_t errlen)
+{
+  struct req q;
+  memset(&q, 0, sizeof q);
+  q.kind = REQ_PUT;
+  q.in = in;
+  q.mode = mode;
+  int rc = submit((struct idx_sqlite *)ix, &q);
+  if (rc && err && errlen) snprintf(err, errlen, "%s", q.msg[0] ? q.msg : tp_strerror(rc));
+  return rc;
+}
+
+static int sq_sweep(struct idx *ix, double now, double age, struct idx_stable **out, size_t *n)
+{
+  struct req q;
+  memset(&q, 0, sizeof q);
+  q.kind = REQ_SWEEP;
+  q.now = now;
+  q.age = age;
+  int rc = submit((struct idx_sqlite *)ix, &q);
+  *out = q.stable;
+  *n = q.n_stable;
+  return rc;
+}
+
+static int sq_find(struct idx *ix, const char *sop_uid, struct idx_found *out)
+{
+  struct idx_sqlite *x = (struct idx_sqlite *)ix;
+  pthread_mutex_lock(&x->rmu);
+  sqlite3_stmt *st = x->s_find;
+  sqlite3_bind_text(st, 1, sop_uid, -1, SQLITE_TRANSIENT);
+  int rc = sqlite3_step(st), ret;
+  if (rc == SQLITE_ROW) {
+    snprintf(out->hash, sizeof out->hash, "%s", (const char *)sqlite3_column_text(st, 0));
+    snprintf(out->path, sizeof out->path, "%s", (const char *)sqlite3_column_text(st, 1));
+    snprintf(out->series_uid, sizeof out->series_uid, "%s", (const char *)sqlite3_column_text(st, 2));
+    ret = 0;
+  } else {
+    ret = rc == SQLITE_DONE ? TP_ENOENT : TP_EDB;
+  }
+  sqlite3_reset(st);
+  pthread_mutex_unlock(&x->rmu);
+  return ret;
+}
+
+static int sq_counts(struct idx *ix, struct idx_counts *out)
+{
+  struct idx_sqlite *x = (struct idx_sqlite *)ix;
+  pthread_mutex_lock(&x->rmu);
+  sqlite3_stmt *st = x->s_counts;
+  int rc = sqlite3_step(st), ret = TP_EDB;
+  if (rc == SQLITE_ROW) {
+    out->patients = sqlite3_column_int64(st, 0);
+    out->studies = sqlite3_column_int64(st, 1);
+    out->series = sqlite3_column_int64(st, 2);
+    out->instances = sqlite3_column_int64(st, 3);
+    ret = 0;
+  }
+  sqlite3_reset(st);
+  pthread_mutex_unlock(&x->rmu);
+  return ret;
+}
+
+static void finalize_all(struct idx_sqlite *x)
+{
+  sqlite3_stmt **all[] = {&x->s_patient, &x->s_study, &x->s_series, &x->s_insert, &x->s_replace,
+                          &x->s_sweep, &x->s_find, &x->s_counts};
+  for (size_t i = 0; i < sizeof all / sizeof all[0]; i++) {
+    sqlite3_finalize(*all[i]);
+    *all[i] = NULL;
+  }
+}
+
+static void sq_close(struct idx *ix)
+{
+  struct idx_sqlite *x = (struct idx_sqlite *)ix;
+  if (x->started) {
+    pthread_mutex_lock(&x->mu);
+    x->stopping = 1;
+    pthread_cond_broadcast(&x->work_cv);
+    pthread_mutex_unlock(&x->mu);
+    pthread_join(x->committer, NULL);
+  }
+  finalize_all(x);
+  if (x->w) {
+    /* fold the WAL back into the database so that a clean stop leaves one file */
+    sqlite3_exec(x->w, "PRAGMA wal_checkpoint(TRUNCATE)", NULL, NULL, NULL);
+  }
+  sqlite3_close(x->r);
+  sqlite3_close(x->w);
+  pthread_mutex_destroy(&x->rmu);
+  pthread_mutex_destroy(&x->mu);
+  pthread_cond_destroy(&x->work_cv);
+  pthread_cond_destroy(&x->done_cv);
+  free(x);
+}
+
+static const struct idx_ops sqlite_ops = {
+  .name = "sqlite",
+  .put = sq_put,
+  .find = sq_find,
+  .counts = sq_counts,
+  .sweep = sq_sweep,
+  .close = sq_close,
+};
+
+static int apply_schema(sqlite3 *db, char *err, size_t errlen)
+{
+  sqlite3_stmt *st = NULL;
+  int have = -1;
+  if (sqlite3_prepare_v2(db, "PRAGMA user_version", -1, &st, NULL) == SQLITE_OK &&
+      sqlite3_step(st) == SQLITE_ROW)
+    have = sqlite3_column_int(st, 0);
+  sqlite3_finalize(st);
+  if (have < 0) return dberr(db, err, errlen, "reading user_version");
+  int want = schema_version();
+  if (have > want) {
+    if (err && errlen)
+      snprintf(err, errlen, "index schema version %d is newer than this tetrapacsd's (%d)", have, want);
+    return TP_EDB;
+  }
+  if (have == want) return 0;
+  /* schema.sql is idempotent (IF NOT EXISTS) and ends by setting user_version */
+  if (exec(db, "BEGIN IMMEDIATE", err, errlen)) return TP_EDB;
+  if (exec(db, schema_sql(), err, errlen)) { exec(db, "ROLLBACK", NULL, 0); return TP_EDB; }
+  if (exec(db, "COMMIT", err, errlen)) return TP_EDB;
+  log_info("idx", "schema applied from_version=%d to_version=%d", have, want);
+  return 0;
+}
+
+static int open_conn(const char *path, sqlite3 **db, char *err, size_t errlen)
+{
+  int rc = sqlite3_open_v2(path, db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX, NULL);
+  if (rc != SQLITE_OK) {
+    if (err && errlen) snprintf(err, errlen, "%s: %s", path, *db ? sqlite3_errmsg(*db) : "cannot open");
+    return TP_EDB;
+  }
+  sqlite3_busy_timeout(*db, 10000);
+  if (exec(*db, "PRAGMA journal_mode=WAL", err, errlen) ||
+      exec(*db, "PRAGMA synchronous=FULL", err, errlen) ||
+      exec(*db, "PRAGMA foreign_keys=ON", err, errlen))
+    return TP_EDB;
+  return 0;
+}
+
+int idx_sqlite_open(const char *path, struct idx **out, char *err, size_t errlen)
+{
+  *out = NULL;
+  struct idx_sqlite *x = calloc(1, sizeof *x);
+  if (!x) return TP_ENOMEM;
+  x->base.ops = &sqlite_ops;
+  pthread_mutex_init(&x->rmu, NULL);
+  pthread_mutex_init(&x->mu, NULL);
+  pthread_cond_init(&x->work_cv, NULL);
+  pthread_cond_init(&x->done_cv, NULL);
+  int rc = TP_EDB;
+  if ((rc = open_conn(path, &x->w, err, errlen))) goto fail;
+  /* a file that is not a database fails here, with SQLite's message */
+  if ((rc = apply_schema(x->w, err, errlen))) goto fail;
+  if ((rc = open_conn(path, &x->r, err, errlen))) goto fail;
+  struct { sqlite3 *db; const char *sql; sqlite3_stmt **st; } prep[] = {
+    {x->w, SQL_PATIENT, &x->s_patient}, {x->w, SQL_STUDY, &x->s_study},
+    {x->w, SQL_SERIES, &x->s_series},   {x->w, SQL_INSERT, &x->s_insert},
+    {x->w, SQL_REPLACE, &x->s_replace}, {x->w, SQL_SWEEP, &x->s_sweep},
+    {x->r, SQL_FIND, &x->s_find},       {x->r, SQL_COUNTS, &x->s_counts},
+  };
+  for (size_t i = 0; i < sizeof prep / sizeof prep[0]; i++)
+    if (sqlite3_prepare_v3(prep[i].db, prep[i].sql, -1, SQLITE_PREPARE_PERSISTENT, prep[i].st, NULL) != SQLITE_OK) {
+      rc = dberr(prep[i].db, err, errlen, "prepare");
+      goto fail;
+    }
+  if (pthread_create(&x->committer, NULL, committer_main, x) != 0) { rc = TP_EINTERNAL; goto fail; }
+  x->started = 1;
+  *out = &x->base;
+  return 0;
+fail:
+  sq_close(&x->base);
+  return rc;
+}
+
+long idx_sqlite_commits(const struct idx *ix)
+{
+  const struct idx_sqlite *x = (const struct idx_sqlite *)ix;
+  return x->commits;
+}

@@ -1,0 +1,241 @@
+/* ingest: validation, duplicates, free space and durable storing of one instance
+ * (see ingest.h). Order of the checks: UIDs (0xC000), dataset vs command (0xA900), native
+ * pixel length (0xA900), free space (0xA700); then the duplicate rule at commit time.
+ *
+ * DESIGN. Instances with the same SOP Instance UID are serialised by a striped mutex held from
+ * the duplicate lookup to the index commit, so that two associations sending the same SOP at
+ * once cannot both believe they are first. Different SOPs almost never share a stripe, so
+ * concurrent associations still commit together (group commit in the index). */
+#include "ingest.h"
+
+#include "log.h"
+#include "tp_err.h"
+#include "uid.h"
+
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/time.h>
+
+#define STRIPES 256
+
+struct ingest {
+  struct idx *ix;
+  struct store *st;
+  struct ingest_opts o;
+  pthread_mutex_t stripe[STRIPES];
+};
+
+int ingest_new(struct idx *ix, struct store *st, const struct ingest_opts *o, struct ingest **out)
+{
+  struct ingest *g = calloc(1, sizeof *g);
+  if (!g) return TP_ENOMEM;
+  g->ix = ix;
+  g->st = st;
+  g->o = *o;
+  for (int i = 0; i < STRIPES; i++) pthread_mutex_init(&g->stripe[i], NULL);
+  *out = g;
+  return 0;
+}
+
+void ingest_free(struct ingest *g)
+{
+  if (!g) return;
+  for (int i = 0; i < STRIPES; i++) pthread_mutex_destroy(&g->stripe[i]);
+  free(g);
+}
+
+int ingest_tmp_path(struct ingest *g, char *buf, size_t n) { return store_tmp_path(g->st, buf, n); }
+
+static int refuse(struct ingest_result *r, unsigned status, int code, const char *fmt, const char *a, const char *b)
+{
+  r->status = status;
+  r->outcome = INGEST_REFUSED;
+  /* ErrorComment is LO (64 characters): longer text is cut */
+  if (snprintf(r->comment, sizeof r->comment, fmt, a, b) >= (int)sizeof r->comment)
+    r->comment[sizeof r->comment - 1] = 0;
+  return code;
+}
+
+static int empty(const char *s) { return !s || !*s; }
+
+uint64_t ingest_expected_pixel_bytes(const struct ingest_attrs *a)
+{
+  if (a->rows <= 0 || a->columns <= 0 || a->bits_allocated <= 0) return 0;
+  uint64_t spp = a->samples_per_pixel > 0 ? (uint64_t)a->samples_per_pixel : 1;
+  uint64_t frames = a->frames > 0 ? (uint64_t)a->frames : 1;
+  uint64_t px = (uint64_t)a->rows * (uint64_t)a->columns;  /* < 2^32 (both US) */
+  if (spp > 4 || frames > (1ull << 31) || a->bits_allocated > 64) return 0;
+  uint64_t samples = px * spp * frames;  /* < 2^65 guarded below */
+  if (samples / spp / frames != px) return 0;
+  if (a->bits_allocated % 8 == 0) return samples * (uint64_t)(a->bits_allocated / 8);
+  return (samples * (uint64_t)a->bits_allocated + 7) / 8;  /* e.g. 1-bit overlays/segmentations */
+}
+
+static int check_uid(struct ingest_result *r, const char *name, const char *v)
+{
+  int rc = uid_check(v);
+  if (rc == TP_EMISSING) return refuse(r, INGEST_CANNOT_PROCESS, rc, "%s missing or empty%s", name, "");
+  if (rc) return refuse(r, INGEST_CANNOT_PROCESS, rc, "invalid %s (%s)", name, uid_reason(v));
+  return 0;
+}
+
+int ingest_check(struct ingest *g, const struct ingest_attrs *a, struct ingest_result *r)
+{
+  int rc;
+  memset(r, 0, sizeof *r);
+  if ((rc = check_uid(r, "SOPClassUID", a->sop_class))) return rc;
+  if ((rc = check_uid(r, "SOPInstanceUID", a->sop_uid))) return rc;
+  if ((rc = check_uid(r, "StudyInstanceUID", a->study_uid))) return rc;
+  if ((rc = check_uid(r, "SeriesInstanceUID", a->series_uid))) return rc;
+  if (empty(a->cmd_sop_class) || strcmp(a->cmd_sop_class, a->sop_class) != 0)
+    return refuse(r, INGEST_MISMATCH, TP_EMISMATCH, "SOPClassUID differs from the C-STORE command%s%s", "", "");
+  if (empty(a->cmd_sop_uid) || strcmp(a->cmd_sop_uid, a->sop_uid) != 0)
+    return refuse(r, INGEST_MISMATCH, TP_EMISMATCH, "SOPInstanceUID differs from the C-STORE command%s%s", "", "");
+  if (a->has_pixel_data && !a->pixel_encapsulated) {
+    uint64_t want = ingest_expected_pixel_bytes(a);
+    if (want == 0)
+      return refuse(r, INGEST_MISMATCH, TP_EPIXEL, "pixel data without valid Rows/Columns/BitsAllocated%s%s", "", "");
+    if (a->pixel_length < want) {
+      char got[24], exp[24];
+      snprintf(got, sizeof got, "%llu", (unsigned long long)a->pixel_length);
+      snprintf(exp, sizeof exp, "%llu", (unsigned long long)want);
+      return refuse(r, INGEST_MISMATCH, TP_EPIXEL, "pixel data %s bytes, attributes need %s", got, exp);
+    }
+  }
+  int64_t free_mb;
+  if (store_free_mb(g->st, &free_mb) != 0)
+    return refuse(r, INGEST_OUT_OF_RES, TP_EIO, "cannot read free disk space%s%s", "", "");
+  int64_t need_mb = (a->dataset_bytes > 0 ? a->dataset_bytes : 0) / (1024 * 1024);
+  if (free_mb - need_mb < g->o.min_free_mb) {
+    char f[24], m[24];
+    snprintf(f, sizeof f, "%lld", (long long)free_mb);
+    snprintf(m, sizeof m, "%lld", (long long)g->o.min_free_mb);
+    return refuse(r, INGEST_OUT_OF_RES, TP_ENOSPC, "disk nearly full: %s MB free, min %s MB", f, m);
+  }
+  r->status = INGEST_SUCCESS;
+  return 0;
+}
+
+static double now_s(void)
+{
+  struct timeval tv;
+  gettimeofday(&tv, NULL);
+  return (double)tv.tv_sec + tv.tv_usec / 1e6;
+}
+
+static unsigned stripe_of(const char *s)
+{
+  unsigned h = 2166136261u;  /* FNV-1a */
+  for (; *s; s++) h = (h ^ (unsigned char)*s) * 16777619u;
+  return h % STRIPES;
+}
+
+static void fill_row(struct idx_instance *in, const struct ingest_attrs *a, const char *rel,
+                     int64_t size, const char *hash)
+{
+  memset(in, 0, sizeof *in);
+  in->patient_id = a->patient_id;
+  in->patient_name = a->patient_name;
+  in->study_uid = a->study_uid;
+  in->study_date = a->study_date;
+  in->study_description = a->study_description;
+  in->accession_number = a->accession_number;
+  in->series_uid = a->series_uid;
+  in->modality = a->modality;
+  in->series_description = a->series_description;
+  in->has_series_number = a->has_series_number;
+  in->series_number = a->series_number;
+  in->sop_uid = a->sop_uid;
+  in->sop_class_uid = a->sop_class;
+  in->transfer_syntax_uid = a->transfer_syntax_uid;
+  in->has_instance_number = a->has_instance_number;
+  in->instance_number = a->instance_number;
+  in->image_position = a->image_position;
+  in->rows = a->rows;
+  in->columns = a->columns;
+  in->path = rel;
+  in->size = size;
+  in->hash = hash;
+  in->received_at = now_s();
+}
+
+int ingest_commit(struct ingest *g, const struct ingest_attrs *a, const char *tmp, struct ingest_result *r)
+{
+  char rel[STORE_PATH_MAX], err[512], hash[STORE_HASH_HEX];
+  int64_t size = 0;
+  int rc;
+  memset(r, 0, sizeof *r);
+  if ((rc = store_rel_path(a->study_uid, a->series_uid, a->sop_uid, rel, sizeof rel))) {
+    store_discard(tmp);
+    return refuse(r, INGEST_CANNOT_PROCESS, rc, "invalid UID for a file name%s%s", "", "");
+  }
+  if ((rc = store_seal(tmp, &size, hash, err, sizeof err))) {
+    store_discard(tmp);
+    log_error("ingest", "cannot seal file sop=%s error=\"%s\"", a->sop_uid, err);
+    return refuse(r, INGEST_OUT_OF_RES, rc, "cannot write the file%s%s", "", "");
+  }
+  unsigned k = stripe_of(a->sop_uid);
+  pthread_mutex_lock(&g->stripe[k]);
+  struct idx_found old;
+  int have = idx_find(g->ix, a->sop_uid, &old);
+  enum idx_put_mode mode = IDX_PUT_NEW;
+  if (have == 0) {
+    if (strcmp(old.hash, hash) == 0) {
+      store_discard(tmp);
+      pthread_mutex_unlock(&g->stripe[k]);
+      r->status = INGEST_SUCCESS;
+      r->outcome = INGEST_DUP_SAME;
+      snprintf(r->path, sizeof r->path, "%s", old.path);
+      log_info("ingest", "duplicate identical, unchanged sop=%s", a->sop_uid);
+      return 0;
+    }
+    if (!g->o.replace) {
+      store_discard(tmp);
+      pthread_mutex_unlock(&g->stripe[k]);
+      r->status = INGEST_SUCCESS;
+      r->outcome = INGEST_DUP_KEPT;
+      snprintf(r->path, sizeof r->path, "%s", old.path);
+      log_warn("ingest", "duplicate with different content, first kept sop=%s stored_hash=%s new_hash=%s",
+               a->sop_uid, old.hash, hash);
+      return 0;
+    }
+    mode = IDX_PUT_REPLACE;
+  } else if (have != TP_ENOENT) {
+    store_discard(tmp);
+    pthread_mutex_unlock(&g->stripe[k]);
+    log_error("ingest", "index lookup failed sop=%s error=%s", a->sop_uid, tp_strerror(have));
+    return refuse(r, INGEST_OUT_OF_RES, have, "index unavailable%s%s", "", "");
+  }
+  if ((rc = store_place(g->st, tmp, rel, err, sizeof err))) {
+    store_discard(tmp);
+    pthread_mutex_unlock(&g->stripe[k]);
+    log_error("ingest", "cannot place file sop=%s error=\"%s\"", a->sop_uid, err);
+    return refuse(r, INGEST_OUT_OF_RES, rc, "cannot store the file%s%s", "", "");
+  }
+  struct idx_instance row;
+  fill_row(&row, a, rel, size, hash);
+  rc = idx_put(g->ix, &row, mode, err, sizeof err);
+  pthread_mutex_unlock(&g->stripe[k]);
+  if (rc) {
+    /* the file is in place but not indexed: remove it unless it replaced an indexed one */
+    char abs[STORE_PATH_MAX];
+    if (mode == IDX_PUT_NEW && store_abs_path(g->st, rel, abs, sizeof abs) == 0) store_discard(abs);
+    log_error("ingest", "index write failed sop=%s error=\"%s\"", a->sop_uid, err);
+    return refuse(r, INGEST_OUT_OF_RES, rc, "index write failed%s%s", "", "");
+  }
+  if (mode == IDX_PUT_REPLACE && strcmp(old.path, rel) != 0) {
+    char abs[STORE_PATH_MAX];
+    if (store_abs_path(g->st, old.path, abs, sizeof abs) == 0) store_discard(abs);
+  }
+  r->status = INGEST_SUCCESS;
+  r->outcome = mode == IDX_PUT_NEW ? INGEST_STORED : INGEST_REPLACED;
+  snprintf(r->path, sizeof r->path, "%s", rel);
+  if (mode == IDX_PUT_REPLACE)
+    log_warn("ingest", "duplicate with different content, replaced sop=%s old_hash=%s new_hash=%s",
+             a->sop_uid, old.hash, hash);
+  else
+    log_debug("ingest", "stored sop=%s size=%lld path=%s", a->sop_uid, (long long)size, rel);
+  return 0;
+}

@@ -1,0 +1,607 @@
+/* scp: DCMTK adapter for the DICOM listener (see scp.h). All DCMTK use of the server is in
+ * this file; the policy it applies lives in ingest.c, in plain C.
+ *
+ * DESIGN.
+ * - Threads: one acceptor (ASC_receiveAssociation on the shared network), one thread per
+ *   association up to max_associations. DCMTK's association calls are blocking; nothing here
+ *   runs on the libuv loop.
+ * - TCP_NODELAY: DCMTK 3.6.7 sets it on each accepted socket when the environment variable
+ *   TCP_NODELAY is non-zero (dul.cc, "DUL: disabling Nagle algorithm as requested at runtime");
+ *   scp_start sets it before the network is created. Without it, Nagle's algorithm and the
+ *   peer's delayed ACK stall every C-STORE response by ~40 ms.
+ * - Reverse DNS is disabled (dcmDisableGethostbyaddr): the allow-list matches numeric
+ *   addresses and a slow resolver must not stall the acceptor.
+ * - Bind address: DCMTK 3.6.7 only listens on INADDR_ANY, so for another address the
+ *   network's listening socket is replaced by one bound to it (PRIVATE_NETWORKKEY, dulstruc.h).
+ * - Instances are received into memory (DIMSE_storeProvider with a dataset), checked, written
+ *   with their original transfer syntax (no decoding) to DATA/tmp, and committed by ingest;
+ *   the C-STORE response is sent by DCMTK after the callback returns, i.e. after the commit.
+ * - Stop: the acceptor polls a flag every second; associations in flight may finish within
+ *   the grace period, then their sockets are shut down, which makes their blocking reads fail. */
+#include "scp.h"
+
+extern "C" {
+#include "log.h"
+#include "store.h"
+#include "tp_err.h"
+}
+
+#include "dcmtk/config/osconfig.h"
+#include "dcmtk/dcmdata/dcdeftag.h"
+#include "dcmtk/dcmdata/dcdict.h"
+#include "dcmtk/dcmdata/dcfilefo.h"
+#include "dcmtk/dcmdata/dcuid.h"
+#include "dcmtk/dcmdata/dcxfer.h"
+#include "dcmtk/dcmnet/assoc.h"
+#include "dcmtk/dcmnet/dcmtrans.h"
+#include "dcmtk/dcmnet/dimse.h"
+#include "dcmtk/dcmnet/diutil.h"
+#include "dcmtk/dcmnet/dul.h"
+#include "dcmtk/dcmnet/dulstruc.h"
+#include "dcmtk/oflog/oflog.h"
+
+#include <arpa/inet.h>
+#include <errno.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <pthread.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/socket.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <atomic>
+
+namespace {
+
+struct slot {
+  int used;            /* a thread owns this slot */
+  int fd;              /* its socket (for shutdown at stop), -1 when closing */
+};
+
+}  // namespace
+
+struct scp {
+  const struct cfg *cfg;
+  struct ingest *g;
+  T_ASC_Network *net;
+  long max_pdu;
+  pthread_t acceptor;
+  int acceptor_started;
+  std::atomic<int> stop;
+  pthread_mutex_t mu;
+  pthread_cond_t cv;   /* signalled when an association ends */
+  int n_active;
+  struct slot *slots;
+  std::atomic<unsigned long> seq;  /* association numbers for the log */
+};
+
+namespace {
+
+/* DcmTransportConnection::getSocket is protected; a pointer to member named through a derived
+ * class is the standard-conforming way to read it (never instantiated). */
+struct fd_peek : public DcmTransportConnection {
+  static int of(DcmTransportConnection *c)
+  {
+    DcmNativeSocketType (DcmTransportConnection::*get)() = &fd_peek::getSocket;
+    return c ? (int)(c->*get)() : -1;
+  }
+};
+
+struct conn {
+  struct scp *s;
+  T_ASC_Association *assoc;
+  int fd;              /* the association's socket (TCP_QUICKACK) */
+  int slot;
+  unsigned long id;
+  char calling[17];
+  char peer[64];
+  long stored, refused, echoed;
+};
+
+const char *cond_text(const OFCondition &c) { return c.text() ? c.text() : "?"; }
+
+int is_storage(const char *uid)
+{
+  for (int i = 0; i < numberOfDcmAllStorageSOPClassUIDs; i++)
+    if (strcmp(uid, dcmAllStorageSOPClassUIDs[i]) == 0) return 1;
+  return 0;
+}
+
+/* Accept each proposed context of Verification or a known storage class with the first of the
+ * proposed transfer syntaxes that DCMTK knows (the sender's preference order). */
+void negotiate(T_ASC_Association *assoc, int *n_accepted)
+{
+  T_ASC_Parameters *p = assoc->params;
+  int n = ASC_countPresentationContexts(p);
+  *n_accepted = 0;
+  for (int i = 0; i < n; i++) {
+    T_ASC_PresentationContext pc;
+    if (ASC_getPresentationContext(p, i, &pc).bad()) continue;
+    int verification = strcmp(pc.abstractSyntax, UID_VerificationSOPClass) == 0;
+    if (!verification && !is_storage(pc.abstractSyntax)) {
+      ASC_refusePresentationContext(p, pc.presentationContextID, ASC_P_ABSTRACTSYNTAXNOTSUPPORTED);
+      continue;
+    }
+    const char *chosen = NULL;
+    for (int t = 0; t < pc.transferSyntaxCount && !chosen; t++) {
+      DcmXfer x(pc.proposedTransferSyntaxes[t]);
+      if (x.getXfer() != EXS_Unknown) chosen = pc.proposedTransferSyntaxes[t];
+    }
+    if (!chosen) {
+      ASC_refusePresentationContext(p, pc.presentationContextID, ASC_P_TRANSFERSYNTAXESNOTSUPPORTED);
+      continue;
+    }
+    if (ASC_acceptPresentationContext(p, pc.presentationContextID, chosen).good()) (*n_accepted)++;
+  }
+}
+
+struct store_ctx {
+  struct conn *c;
+  T_ASC_PresentationContextID pres;
+  DcmFileFormat *ff;
+};
+
+OFString get_str(DcmDataset *ds, const DcmTagKey &tag)
+{
+  OFString v;
+  if (ds->findAndGetOFStringArray(tag, v).bad()) v.clear();
+  return v;
+}
+
+long get_us(DcmDataset *ds, const DcmTagKey &tag)
+{
+  Uint16 v = 0;
+  return ds->findAndGetUint16(tag, v).good() ? (long)v : 0;
+}
+
+int get_is(DcmDataset *ds, const DcmTagKey &tag, long *out)
+{
+  Sint32 v = 0;
+  if (ds->findAndGetSint32(tag, v).good()) { *out = v; return 1; }
+  return 0;
+}
+
+void set_failure(T_DIMSE_C_StoreRSP *rsp, DcmDataset **detail, unsigned status, const char *comment)
+{
+  rsp->DimseStatus = (DIC_US)status;
+  if (detail && comment && *comment) {
+    DcmDataset *d = new DcmDataset;
+    d->putAndInsertString(DCM_ErrorComment, comment);
+    *detail = d;  /* deleted by DIMSE_storeProvider after the response is sent */
+  }
+}
+
+/* Delayed ACKs off for a while. A sender with Nagle's algorithm on (storescu's default) holds
+ * the last partial segment of each PDU until everything before it is acknowledged; with the
+ * receiver's delayed ACK that is a ~40 ms stall per instance. Linux leaves quick-ACK mode on
+ * its own, so it is re-armed on every progress callback (each received PDV) and before each
+ * command. */
+void quickack(int fd)
+{
+  if (fd < 0) return;
+  int one = 1;
+  setsockopt(fd, IPPROTO_TCP, TCP_QUICKACK, &one, sizeof one);
+}
+
+void store_cb(void *data, T_DIMSE_StoreProgress *prog, T_DIMSE_C_StoreRQ *req, char *, DcmDataset **dsp,
+              T_DIMSE_C_StoreRSP *rsp, DcmDataset **detail)
+{
+  store_ctx *sc = static_cast<store_ctx *>(data);
+  struct conn *c = sc->c;
+  if (prog->state != DIMSE_StoreEnd) { quickack(c->fd); return; }
+  if (rsp->DimseStatus != STATUS_Success || !dsp || !*dsp) return;  /* DCMTK already failed it */
+  DcmDataset *ds = *dsp;
+
+  T_ASC_PresentationContext pc;
+  char ts_uid[65] = "";
+  if (ASC_findAcceptedPresentationContext(c->assoc->params, sc->pres, &pc).good())
+    snprintf(ts_uid, sizeof ts_uid, "%s", pc.acceptedTransferSyntax);
+  DcmXfer xfer(ts_uid);
+
+  OFString sop_class = get_str(ds, DCM_SOPClassUID), sop_uid = get_str(ds, DCM_SOPInstanceUID);
+  OFString study = get_str(ds, DCM_StudyInstanceUID), series = get_str(ds, DCM_SeriesInstanceUID);
+  OFString pid = get_str(ds, DCM_PatientID), pname = get_str(ds, DCM_PatientName);
+  OFString sdate = get_str(ds, DCM_StudyDate), sdesc = get_str(ds, DCM_StudyDescription);
+  OFString acc = get_str(ds, DCM_AccessionNumber), mod = get_str(ds, DCM_Modality);
+  OFString serdesc = get_str(ds, DCM_SeriesDescription), ipp = get_str(ds, DCM_ImagePositionPatient);
+
+  struct ingest_attrs a;
+  memset(&a, 0, sizeof a);
+  a.cmd_sop_class = req->AffectedSOPClassUID;
+  a.cmd_sop_uid = req->AffectedSOPInstanceUID;
+  a.sop_class = sop_class.c_str();
+  a.sop_uid = sop_uid.c_str();
+  a.study_uid = study.c_str();
+  a.series_uid = series.c_str();
+  a.transfer_syntax_uid = ts_uid;
+  a.patient_id = pid.c_str();
+  a.patient_name = pname.c_str();
+  a.study_date = sdate.c_str();
+  a.study_description = sdesc.c_str();
+  a.accession_number = acc.c_str();
+  a.modality = mod.c_str();
+  a.series_description = serdesc.c_str();
+  a.image_position = ipp.empty() ? NULL : ipp.c_str();
+  a.has_series_number = get_is(ds, DCM_SeriesNumber, &a.series_number);
+  a.has_instance_number = get_is(ds, DCM_InstanceNumber, &a.instance_number);
+  a.rows = get_us(ds, DCM_Rows);
+  a.columns = get_us(ds, DCM_Columns);
+  a.samples_per_pixel = get_us(ds, DCM_SamplesPerPixel);
+  a.bits_allocated = get_us(ds, DCM_BitsAllocated);
+  long frames = 0;
+  if (get_is(ds, DCM_NumberOfFrames, &frames) && frames > 0) a.frames = frames;
+  DcmElement *px = NULL;
+  if (ds->findAndGetElement(DCM_PixelData, px).good() && px) {
+    a.has_pixel_data = 1;
+    a.pixel_encapsulated = xfer.isEncapsulated() || px->getLengthField() == DCM_UndefinedLength;
+    a.pixel_length = a.pixel_encapsulated ? 0 : (uint64_t)px->getLengthField();
+  }
+  a.dataset_bytes = (int64_t)ds->getLength(xfer.getXfer());
+
+  struct ingest_result res;
+  int rc = ingest_check(c->s->g, &a, &res);
+  if (rc) {
+    c->refused++;
+    log_warn("scp", "instance refused assoc=%lu sop=%s status=0x%04X reason=\"%s\"", c->id,
+             sop_uid.c_str(), res.status, res.comment);
+    set_failure(rsp, detail, res.status, res.comment);
+    return;
+  }
+  char tmp[STORE_PATH_MAX];
+  if (ingest_tmp_path(c->s->g, tmp, sizeof tmp) != 0) {
+    c->refused++;
+    set_failure(rsp, detail, INGEST_OUT_OF_RES, "no temporary file name");
+    return;
+  }
+  /* as received: the accepted transfer syntax, no decoding; a fresh meta header */
+  OFCondition w = sc->ff->saveFile(tmp, xfer.getXfer(), EET_ExplicitLength, EGL_recalcGL,
+                                   EPD_noChange, 0, 0, EWM_fileformat);
+  if (w.bad()) {
+    int e = errno;
+    store_discard(tmp);
+    c->refused++;
+    log_error("scp", "cannot write instance assoc=%lu sop=%s error=\"%s\" errno=%d", c->id,
+              sop_uid.c_str(), cond_text(w), e);
+    set_failure(rsp, detail, INGEST_OUT_OF_RES, e == ENOSPC ? "disk full" : "cannot write the file");
+    return;
+  }
+  rc = ingest_commit(c->s->g, &a, tmp, &res);
+  if (rc) {
+    c->refused++;
+    log_warn("scp", "instance not stored assoc=%lu sop=%s status=0x%04X reason=\"%s\"", c->id,
+             sop_uid.c_str(), res.status, res.comment);
+    set_failure(rsp, detail, res.status, res.comment);
+    return;
+  }
+  c->stored++;
+  rsp->DimseStatus = STATUS_Success;
+}
+
+/* One C-STORE: receive the dataset into memory, then store_cb does the rest. */
+OFCondition handle_store(struct conn *c, T_ASC_PresentationContextID pres, T_DIMSE_C_StoreRQ *req)
+{
+  DcmFileFormat ff;
+  DcmDataset *ds = ff.getDataset();
+  store_ctx sc;
+  sc.c = c;
+  sc.pres = pres;
+  sc.ff = &ff;
+  return DIMSE_storeProvider(c->assoc, pres, req, NULL, OFTrue, &ds, store_cb, &sc, DIMSE_NONBLOCKING,
+                             c->s->cfg->association_timeout_s);
+}
+
+void release_slot(struct conn *c)
+{
+  struct scp *s = c->s;
+  pthread_mutex_lock(&s->mu);
+  s->slots[c->slot].fd = -1;
+  pthread_mutex_unlock(&s->mu);
+}
+
+void end_slot(struct conn *c)
+{
+  struct scp *s = c->s;
+  pthread_mutex_lock(&s->mu);
+  s->slots[c->slot].used = 0;
+  s->n_active--;
+  pthread_cond_broadcast(&s->cv);
+  pthread_mutex_unlock(&s->mu);
+}
+
+void *assoc_main(void *arg)
+{
+  struct conn *c = static_cast<struct conn *>(arg);
+  struct scp *s = c->s;
+  T_ASC_Association *assoc = c->assoc;
+  int n_acc = 0;
+  const char *end = "released";
+  negotiate(assoc, &n_acc);
+  ASC_setAPTitles(assoc->params, NULL, NULL, s->cfg->aet);
+  OFCondition cond = ASC_acknowledgeAssociation(assoc);
+  if (cond.bad()) {
+    log_warn("scp", "cannot acknowledge association assoc=%lu error=\"%s\"", c->id, cond_text(cond));
+    end = "failed";
+    goto done;
+  }
+  log_info("scp", "association accepted assoc=%lu calling=%s peer=%s contexts=%d", c->id, c->calling,
+           c->peer, n_acc);
+  for (;;) {
+    T_ASC_PresentationContextID pres = 0;
+    T_DIMSE_Message msg;
+    quickack(c->fd);
+    cond = DIMSE_receiveCommand(assoc, DIMSE_NONBLOCKING, s->cfg->association_timeout_s, &pres, &msg, NULL);
+    if (cond == DUL_PEERREQUESTEDRELEASE) {
+      ASC_acknowledgeRelease(assoc);
+      break;
+    }
+    if (cond == DUL_PEERABORTEDASSOCIATION) { end = "aborted by peer"; break; }
+    if (cond == DIMSE_NODATAAVAILABLE) {
+      end = "idle timeout, aborted";
+      ASC_abortAssociation(assoc);
+      break;
+    }
+    if (cond.bad()) {
+      end = "broken";
+      log_warn("scp", "association error assoc=%lu error=\"%s\"", c->id, cond_text(cond));
+      ASC_abortAssociation(assoc);
+      break;
+    }
+    if (msg.CommandField == DIMSE_C_ECHO_RQ) {
+      cond = DIMSE_sendEchoResponse(assoc, pres, &msg.msg.CEchoRQ, STATUS_Success, NULL);
+      c->echoed++;
+    } else if (msg.CommandField == DIMSE_C_STORE_RQ) {
+      cond = handle_store(c, pres, &msg.msg.CStoreRQ);
+    } else {
+      log_warn("scp", "unsupported command assoc=%lu command=0x%04X", c->id, (unsigned)msg.CommandField);
+      cond = DIMSE_BADCOMMANDTYPE;
+    }
+    if (cond == DIMSE_NODATAAVAILABLE) {
+      end = "idle timeout, aborted";
+      ASC_abortAssociation(assoc);
+      break;
+    }
+    if (cond.bad()) {
+      end = "broken";
+      log_warn("scp", "association error assoc=%lu error=\"%s\"", c->id, cond_text(cond));
+      ASC_abortAssociation(assoc);
+      break;
+    }
+  }
+done:
+  release_slot(c);
+  ASC_dropSCPAssociation(assoc);
+  ASC_destroyAssociation(&assoc);
+  log_info("scp", "association ended assoc=%lu how=\"%s\" stored=%ld refused=%ld echoes=%ld", c->id, end,
+           c->stored, c->refused, c->echoed);
+  end_slot(c);
+  delete c;
+  return NULL;
+}
+
+void reject(T_ASC_Association *assoc, T_ASC_RejectParametersResult result, T_ASC_RejectParametersSource source,
+            T_ASC_RejectParametersReason reason)
+{
+  T_ASC_RejectParameters rej;
+  rej.result = result;
+  rej.source = source;
+  rej.reason = reason;
+  ASC_rejectAssociation(assoc, &rej);
+}
+
+void strip_port(char *addr)
+{
+  char *colon = strrchr(addr, ':');
+  if (colon && !strchr(colon + 1, '.') && strchr(addr, '.')) *colon = 0;
+}
+
+void *acceptor_main(void *arg)
+{
+  struct scp *s = static_cast<struct scp *>(arg);
+  while (!s->stop.load()) {
+    if (!ASC_associationWaiting(s->net, 1)) continue;
+    if (s->stop.load()) break;
+    T_ASC_Association *assoc = NULL;
+    OFCondition cond = ASC_receiveAssociation(s->net, &assoc, s->max_pdu, NULL, NULL, OFFalse, DUL_NOBLOCK, 1);
+    if (cond.bad()) {
+      if (cond != DUL_NOASSOCIATIONREQUEST)
+        log_warn("scp", "association request failed error=\"%s\"", cond_text(cond));
+      if (assoc) {
+        ASC_dropAssociation(assoc);
+        ASC_destroyAssociation(&assoc);
+      }
+      continue;
+    }
+    unsigned long id = s->seq.fetch_add(1) + 1;
+    char calling[17] = "", called[17] = "", peer[64] = "";
+    ASC_getAPTitles(assoc->params, calling, sizeof calling, called, sizeof called, NULL, 0);
+    ASC_getPresentationAddresses(assoc->params, peer, sizeof peer, NULL, 0);
+    strip_port(peer);
+    if (!cfg_caller_allowed(s->cfg, calling, peer)) {
+      log_warn("scp", "association rejected assoc=%lu calling=%s peer=%s reason=\"caller not in allowed_callers\"",
+               id, calling, peer);
+      reject(assoc, ASC_RESULT_REJECTEDPERMANENT, ASC_SOURCE_SERVICEUSER, ASC_REASON_SU_CALLINGAETITLENOTRECOGNIZED);
+      ASC_dropAssociation(assoc);
+      ASC_destroyAssociation(&assoc);
+      continue;
+    }
+    int slot = -1;
+    pthread_mutex_lock(&s->mu);
+    if (s->n_active < s->cfg->max_associations) {
+      for (int i = 0; i < s->cfg->max_associations; i++)
+        if (!s->slots[i].used) { slot = i; break; }
+    }
+    if (slot >= 0) {
+      s->slots[slot].used = 1;
+      DcmTransportConnection *tc = DUL_getTransportConnection(assoc->DULassociation);
+      s->slots[slot].fd = fd_peek::of(tc);
+      s->n_active++;
+    }
+    pthread_mutex_unlock(&s->mu);
+    if (slot < 0) {
+      log_warn("scp", "association rejected assoc=%lu calling=%s peer=%s reason=\"max_associations (%d) reached\"",
+               id, calling, peer, s->cfg->max_associations);
+      reject(assoc, ASC_RESULT_REJECTEDTRANSIENT, ASC_SOURCE_SERVICEPROVIDER_PRESENTATION_RELATED,
+             ASC_REASON_SP_PRES_LOCALLIMITEXCEEDED);
+      ASC_dropAssociation(assoc);
+      ASC_destroyAssociation(&assoc);
+      continue;
+    }
+    struct conn *c = new conn();
+    c->s = s;
+    c->assoc = assoc;
+    c->slot = slot;
+    c->fd = fd_peek::of(DUL_getTransportConnection(assoc->DULassociation));
+    c->id = id;
+    snprintf(c->calling, sizeof c->calling, "%s", calling);
+    snprintf(c->peer, sizeof c->peer, "%s", peer);
+    pthread_t th;
+    pthread_attr_t at;
+    pthread_attr_init(&at);
+    pthread_attr_setdetachstate(&at, PTHREAD_CREATE_DETACHED);
+    if (pthread_create(&th, &at, assoc_main, c) != 0) {
+      log_error("scp", "cannot start association thread assoc=%lu", id);
+      reject(assoc, ASC_RESULT_REJECTEDTRANSIENT, ASC_SOURCE_SERVICEPROVIDER_PRESENTATION_RELATED,
+             ASC_REASON_SP_PRES_LOCALLIMITEXCEEDED);
+      ASC_dropAssociation(assoc);
+      ASC_destroyAssociation(&assoc);
+      release_slot(c);
+      end_slot(c);
+      delete c;
+    }
+    pthread_attr_destroy(&at);
+  }
+  return NULL;
+}
+
+/* Replaces DCMTK's INADDR_ANY listening socket by one bound to addr (see DESIGN). */
+int rebind(T_ASC_Network *net, const char *addr, int port, char *err, size_t errlen)
+{
+  PRIVATE_NETWORKKEY *nk = reinterpret_cast<PRIVATE_NETWORKKEY *>(net->network);
+  struct sockaddr_in sa;
+  memset(&sa, 0, sizeof sa);
+  sa.sin_family = AF_INET;
+  sa.sin_port = htons((uint16_t)port);
+  if (inet_pton(AF_INET, addr, &sa.sin_addr) != 1) {
+    snprintf(err, errlen, "bind: bad address %s", addr);
+    return TP_ECONFIG;
+  }
+  int fd = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  if (fd < 0) { snprintf(err, errlen, "socket: %s", strerror(errno)); return TP_EIO; }
+  int one = 1;
+  setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one);
+  close(nk->networkSpecific.TCP.listenSocket);
+  nk->networkSpecific.TCP.listenSocket = fd;
+  if (bind(fd, reinterpret_cast<struct sockaddr *>(&sa), sizeof sa) != 0 || listen(fd, 128) != 0) {
+    snprintf(err, errlen, "cannot listen on %s:%d: %s", addr, port, strerror(errno));
+    return TP_EIO;
+  }
+  return 0;
+}
+
+}  // namespace
+
+extern "C" int scp_start(const struct cfg *cfg, struct ingest *g, struct scp **out, char *err, size_t errlen)
+{
+  *out = NULL;
+  if (!dcmDataDict.isDictionaryLoaded()) {
+    snprintf(err, errlen, "the DICOM data dictionary is not loaded (check DCMDICTPATH)");
+    return TP_EINTERNAL;
+  }
+  /* DCMTK's own logging: only its errors, to stderr (ours carry the context) */
+  OFLog::configure(cfg->log_level == LOGL_DEBUG ? OFLogger::WARN_LOG_LEVEL : OFLogger::FATAL_LOG_LEVEL);
+  setenv("TCP_NODELAY", "1", 1);
+  dcmDisableGethostbyaddr.set(OFTrue);
+  dcmSocketReceiveTimeout.set(cfg->association_timeout_s);
+  dcmSocketSendTimeout.set(cfg->association_timeout_s);
+  /* DCMTK answers non-conformant A-ASSOCIATE-RQ items leniently; keep its defaults otherwise */
+
+  struct scp *s = new scp();
+  s->cfg = cfg;
+  s->g = g;
+  s->stop.store(0);
+  s->seq.store(0);
+  /* DCMTK 3.6.7 refuses to receive PDUs above ASC_MAXIMUMPDUSIZE (128 KiB, "we only handle
+   * this big"): a larger configured value is clamped to it */
+  s->max_pdu = cfg->max_pdu > ASC_MAXIMUMPDUSIZE ? ASC_MAXIMUMPDUSIZE : cfg->max_pdu;
+  pthread_mutex_init(&s->mu, NULL);
+  pthread_cond_init(&s->cv, NULL);
+  s->slots = static_cast<struct slot *>(calloc((size_t)cfg->max_associations, sizeof(struct slot)));
+  int rc = TP_EIO;
+  /* ARTIM: how long a new connection may take to send its A-ASSOCIATE-RQ */
+  int artim = cfg->association_timeout_s < 10 ? cfg->association_timeout_s : 10;
+  OFCondition cond;
+  if (!s->slots) { rc = TP_ENOMEM; goto fail; }
+  cond = ASC_initializeNetwork(NET_ACCEPTOR, cfg->dicom_port, artim, &s->net);
+  if (cond.bad()) {
+    snprintf(err, errlen, "cannot listen on port %d: %s", cfg->dicom_port, cond_text(cond));
+    goto fail;
+  }
+  if (strcmp(cfg->bind, "0.0.0.0") != 0 && (rc = rebind(s->net, cfg->bind, cfg->dicom_port, err, errlen)))
+    goto fail;
+  if (pthread_create(&s->acceptor, NULL, acceptor_main, s) != 0) { rc = TP_EINTERNAL; goto fail; }
+  s->acceptor_started = 1;
+  log_info("scp", "listening aet=%s bind=%s port=%d max_associations=%d max_pdu=%ld%s", cfg->aet, cfg->bind,
+           cfg->dicom_port, cfg->max_associations, s->max_pdu,
+           s->max_pdu < cfg->max_pdu ? " (clamped to DCMTK's limit)" : "");
+  *out = s;
+  return 0;
+fail:
+  if (s->net) ASC_dropNetwork(&s->net);
+  free(s->slots);
+  pthread_mutex_destroy(&s->mu);
+  pthread_cond_destroy(&s->cv);
+  delete s;
+  return rc;
+}
+
+extern "C" int scp_active(struct scp *s)
+{
+  pthread_mutex_lock(&s->mu);
+  int n = s->n_active;
+  pthread_mutex_unlock(&s->mu);
+  return n;
+}
+
+static void wait_active(struct scp *s, int seconds)
+{
+  struct timespec until;
+  clock_gettime(CLOCK_REALTIME, &until);
+  until.tv_sec += seconds;
+  pthread_mutex_lock(&s->mu);
+  while (s->n_active > 0)
+    if (pthread_cond_timedwait(&s->cv, &s->mu, &until) == ETIMEDOUT) break;
+  pthread_mutex_unlock(&s->mu);
+}
+
+extern "C" void scp_stop(struct scp *s, int grace_s)
+{
+  if (!s) return;
+  s->stop.store(1);
+  if (s->acceptor_started) pthread_join(s->acceptor, NULL);
+  int n = scp_active(s);
+  if (n > 0) {
+    log_info("scp", "stopped accepting; waiting for associations in flight active=%d grace_s=%d", n, grace_s);
+    wait_active(s, grace_s);
+  }
+  n = scp_active(s);
+  if (n > 0) {
+    log_warn("scp", "grace period over, aborting associations active=%d", n);
+    pthread_mutex_lock(&s->mu);
+    for (int i = 0; i < s->cfg->max_associations; i++)
+      if (s->slots[i].used && s->slots[i].fd >= 0) shutdown(s->slots[i].fd, SHUT_RDWR);
+    pthread_mutex_unlock(&s->mu);
+    wait_active(s, 10);
+  }
+  if (scp_active(s) > 0) {
+    /* a thread is stuck beyond reach: leave the shared state allocated for it */
+    log_error("scp", "associations did not end after abort active=%d", scp_active(s));
+    return;
+  }
+  ASC_dropNetwork(&s->net);
+  free(s->slots);
+  pthread_mutex_destroy(&s->mu);
+  pthread_cond_destroy(&s->cv);
+  delete s;
+}

@@ -1,0 +1,175 @@
+/* srv: start-up, the main libuv loop and shutdown (see srv.h).
+ *
+ * The loop thread never blocks: the stable sweep is an index write, so the timer hands it to
+ * libuv's thread pool (uv_queue_work), which queues it to the index's committer; the result
+ * is logged back on the loop in the after-work callback. Shutdown order: stop the loop's
+ * handles, stop the DICOM listener (associations in flight finish within shutdown_grace_s),
+ * stop HTTP, then close the index (pending commits finish, WAL checkpointed). */
+#include "srv.h"
+
+#include "http.h"
+#include "idx_sqlite.h"
+#include "ingest.h"
+#include "log.h"
+#include "scp.h"
+#include "store.h"
+#include "tp_err.h"
+#include "version.h"
+
+#include <assert.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/time.h>
+#include <uv.h>
+
+struct srv {
+  const struct cfg *cfg;
+  struct idx *ix;
+  uv_loop_t loop;
+  uv_signal_t sigterm, sigint;
+  uv_timer_t sweep_timer;
+  uv_work_t sweep_work;
+  int sweep_busy;       /* a sweep is queued or running */
+  int stopping;
+  struct idx_stable *stable;  /* result of the last sweep (loop thread after completion) */
+  size_t n_stable;
+  int sweep_rc;
+};
+
+static double now_s(void)
+{
+  struct timeval tv;
+  gettimeofday(&tv, NULL);
+  return (double)tv.tv_sec + tv.tv_usec / 1e6;
+}
+
+static void sweep_run(uv_work_t *w)  /* thread pool */
+{
+  struct srv *s = w->data;
+  s->sweep_rc = idx_sweep(s->ix, now_s(), (double)s->cfg->stable_age_s, &s->stable, &s->n_stable);
+}
+
+static void sweep_done(uv_work_t *w, int status)  /* loop thread */
+{
+  struct srv *s = w->data;
+  (void)status;
+  if (s->sweep_rc) log_error("main", "stable sweep failed error=%s", tp_strerror(s->sweep_rc));
+  for (size_t i = 0; i < s->n_stable; i++)
+    log_info("main", "series stable series=%s instances=%lld stable_age_s=%d", s->stable[i].series_uid,
+             (long long)s->stable[i].instances, s->cfg->stable_age_s);
+  free(s->stable);
+  s->stable = NULL;
+  s->n_stable = 0;
+  s->sweep_busy = 0;
+}
+
+static void on_sweep_timer(uv_timer_t *t)
+{
+  struct srv *s = t->data;
+  if (s->sweep_busy || s->stopping) return;
+  s->sweep_busy = 1;
+  s->sweep_work.data = s;
+  if (uv_queue_work(&s->loop, &s->sweep_work, sweep_run, sweep_done) != 0) s->sweep_busy = 0;
+}
+
+static void on_signal(uv_signal_t *h, int signum)
+{
+  struct srv *s = h->data;
+  if (s->stopping) return;
+  s->stopping = 1;
+  log_info("main", "signal received, stopping signal=%s", signum == SIGTERM ? "SIGTERM" : "SIGINT");
+  uv_timer_stop(&s->sweep_timer);
+  uv_close((uv_handle_t *)&s->sweep_timer, NULL);
+  uv_close((uv_handle_t *)&s->sigterm, NULL);
+  uv_close((uv_handle_t *)&s->sigint, NULL);
+  /* uv_run returns once the handles are closed and a sweep in flight has completed */
+}
+
+int srv_run(const struct cfg *cfg)
+{
+  char err[1024] = "";
+  char path[STORE_PATH_MAX];
+  struct store *st = NULL;
+  struct ingest *g = NULL;
+  struct http *h = NULL;
+  struct scp *scp = NULL;
+  struct srv s;
+  int rc, loop_ok = 0;
+  memset(&s, 0, sizeof s);
+  s.cfg = cfg;
+  log_set_level(cfg->log_level);
+  signal(SIGPIPE, SIG_IGN);  /* a peer that vanishes must not kill the server */
+  log_info("main", "starting version=%s data_dir=%s dicom_port=%d http_port=%d aet=%s", TP_VERSION,
+           cfg->data_dir, cfg->dicom_port, cfg->http_port, cfg->aet);
+
+  if ((rc = store_open(cfg->data_dir, &st, err, sizeof err))) {
+    log_error("main", "cannot open data directory dir=%s error=\"%s\"", cfg->data_dir, err[0] ? err : tp_strerror(rc));
+    goto fail;
+  }
+  if (snprintf(path, sizeof path, "%s/index.sqlite", cfg->data_dir) >= (int)sizeof path) { rc = TP_EPATH; goto fail; }
+  if ((rc = idx_sqlite_open(path, &s.ix, err, sizeof err))) {
+    log_error("main", "cannot open index path=%s error=\"%s\"", path, err);
+    goto fail;
+  }
+  struct ingest_opts io = {cfg->min_free_mb, cfg->duplicates == CFG_DUP_REPLACE};
+  if ((rc = ingest_new(s.ix, st, &io, &g))) goto fail;
+  struct http_ctx hctx = {cfg, s.ix, st};
+  if ((rc = http_start(&hctx, &h, err, sizeof err))) {
+    log_error("main", "cannot start HTTP error=\"%s\"", err);
+    goto fail;
+  }
+  log_info("http", "listening bind=%s port=%d", cfg->bind, cfg->http_port);
+
+  if (uv_loop_init(&s.loop) != 0) { rc = TP_EINTERNAL; goto fail; }
+  loop_ok = 1;
+  uv_signal_init(&s.loop, &s.sigterm);
+  uv_signal_init(&s.loop, &s.sigint);
+  s.sigterm.data = s.sigint.data = &s;
+  uv_signal_start(&s.sigterm, on_signal, SIGTERM);
+  uv_signal_start(&s.sigint, on_signal, SIGINT);
+  uv_timer_init(&s.loop, &s.sweep_timer);
+  s.sweep_timer.data = &s;
+  {
+    /* the sweep granularity: a quarter of stable_age_s, between 1 and 10 s; the first sweep
+     * runs at once, so series that aged while the server was down become stable now */
+    uint64_t every = (uint64_t)cfg->stable_age_s * 250;
+    if (every < 1000) every = 1000;
+    if (every > 10000) every = 10000;
+    uv_timer_start(&s.sweep_timer, on_sweep_timer, 0, every);
+  }
+
+  if ((rc = scp_start(cfg, g, &scp, err, sizeof err))) {
+    log_error("main", "cannot start the DICOM listener error=\"%s\"", err);
+    s.stopping = 1;
+    uv_close((uv_handle_t *)&s.sweep_timer, NULL);
+    uv_close((uv_handle_t *)&s.sigterm, NULL);
+    uv_close((uv_handle_t *)&s.sigint, NULL);
+    uv_run(&s.loop, UV_RUN_DEFAULT);
+    goto fail;
+  }
+  log_info("main", "ready");
+  uv_run(&s.loop, UV_RUN_DEFAULT);
+
+  scp_stop(scp, cfg->shutdown_grace_s);
+  scp = NULL;
+  http_stop(h);
+  h = NULL;
+  ingest_free(g);
+  g = NULL;
+  idx_close(s.ix);
+  s.ix = NULL;
+  store_free(st);
+  uv_loop_close(&s.loop);
+  log_info("main", "stopped cleanly");
+  return 0;
+fail:
+  scp_stop(scp, 0);
+  http_stop(h);
+  ingest_free(g);
+  idx_close(s.ix);
+  store_free(st);
+  if (loop_ok) uv_loop_close(&s.loop);
+  return 1;
+}

@@ -1,0 +1,222 @@
+/* store: durable placement of instance files (see store.h).
+ *
+ * DESIGN. Durability of a new file needs three things on Linux file systems: the file's data
+ * (fsync of the file), its name in the final directory (fsync of that directory after rename),
+ * and the names of any directory created on the way (fsync of each new directory's parent).
+ * Directory creation is serialised by one mutex so that a thread which finds a directory
+ * already there knows its parent was fsynced by the thread that created it; the mutex covers
+ * only mkdir calls, not the fsync of the file or the rename, so concurrent associations still
+ * overlap their disk waits. */
+#include "store.h"
+
+#include "tp_err.h"
+#include "uid.h"
+
+#include <dirent.h>
+#include <errno.h>
+#include <fcntl.h>
+#include <openssl/evp.h>
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <sys/statvfs.h>
+#include <unistd.h>
+
+struct store {
+  char root[STORE_PATH_MAX];   /* DATA */
+  char tmp[STORE_PATH_MAX];    /* DATA/tmp */
+  pthread_mutex_t mkdir_mu;    /* serialises directory creation (see DESIGN) */
+  atomic_ulong seq;            /* tmp name counter */
+};
+
+static void seterr(char *err, size_t errlen, const char *what, const char *path)
+{
+  if (err && errlen) snprintf(err, errlen, "%s %s: %s", what, path, strerror(errno));
+}
+
+static int fsync_path(const char *path)
+{
+  int fd = open(path, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (fd < 0) return TP_EIO;
+  int rc = fsync(fd) == 0 ? 0 : TP_EIO;
+  close(fd);
+  return rc;
+}
+
+/* mkdir that is durable: when it creates the directory, the parent is fsynced. */
+static int mkdir_durable(const char *path, const char *parent)
+{
+  if (mkdir(path, 0750) == 0) return fsync_path(parent);
+  return errno == EEXIST ? 0 : TP_EIO;
+}
+
+static int empty_tmp(const char *dir, char *err, size_t errlen)
+{
+  DIR *d = opendir(dir);
+  if (!d) { seterr(err, errlen, "opendir", dir); return TP_EIO; }
+  struct dirent *e;
+  char p[STORE_PATH_MAX];
+  int rc = 0;
+  while ((e = readdir(d))) {
+    if (strcmp(e->d_name, ".") == 0 || strcmp(e->d_name, "..") == 0) continue;
+    int m = snprintf(p, sizeof p, "%s/%s", dir, e->d_name);
+    if (m < 0 || (size_t)m >= sizeof p) continue;
+    if (unlink(p) != 0 && errno != ENOENT) { seterr(err, errlen, "unlink", p); rc = TP_EIO; }
+  }
+  closedir(d);
+  return rc;
+}
+
+int store_open(const char *data_dir, struct store **out, char *err, size_t errlen)
+{
+  *out = NULL;
+  struct store *s = calloc(1, sizeof *s);
+  if (!s) return TP_ENOMEM;
+  int rc = TP_EIO;
+  pthread_mutex_init(&s->mkdir_mu, NULL);
+  if (strlen(data_dir) + 64 >= sizeof s->root) { rc = TP_EPATH; goto fail; }
+  snprintf(s->root, sizeof s->root, "%s", data_dir);
+  snprintf(s->tmp, sizeof s->tmp, "%s/tmp", data_dir);
+  char dicom[STORE_PATH_MAX];
+  snprintf(dicom, sizeof dicom, "%s/dicom", data_dir);
+  if (mkdir(s->root, 0750) != 0 && errno != EEXIST) { seterr(err, errlen, "mkdir", s->root); goto fail; }
+  if (mkdir(s->tmp, 0750) != 0 && errno != EEXIST) { seterr(err, errlen, "mkdir", s->tmp); goto fail; }
+  if (mkdir(dicom, 0750) != 0 && errno != EEXIST) { seterr(err, errlen, "mkdir", dicom); goto fail; }
+  if ((rc = empty_tmp(s->tmp, err, errlen))) goto fail;
+  if (fsync_path(s->root) || fsync_path(s->tmp)) { seterr(err, errlen, "fsync", s->root); rc = TP_EIO; goto fail; }
+  *out = s;
+  return 0;
+fail:
+  store_free(s);
+  return rc;
+}
+
+void store_free(struct store *s)
+{
+  if (!s) return;
+  pthread_mutex_destroy(&s->mkdir_mu);
+  free(s);
+}
+
+const char *store_root(const struct store *s) { return s->root; }
+
+int store_tmp_path(struct store *s, char *buf, size_t n)
+{
+  unsigned long k = atomic_fetch_add(&s->seq, 1);
+  int m = snprintf(buf, n, "%s/%ld-%lu.part", s->tmp, (long)getpid(), k);
+  return (m < 0 || (size_t)m >= n) ? TP_EPATH : 0;
+}
+
+int store_rel_path(const char *study, const char *series, const char *sop, char *buf, size_t n)
+{
+  int rc;
+  if ((rc = uid_check(study)) || (rc = uid_check(series)) || (rc = uid_check(sop))) return rc;
+  int m = snprintf(buf, n, "dicom/%s/%s/%s.dcm", study, series, sop);
+  return (m < 0 || (size_t)m >= n) ? TP_EPATH : 0;
+}
+
+int store_abs_path(const struct store *s, const char *rel, char *buf, size_t n)
+{
+  int m = snprintf(buf, n, "%s/%s", s->root, rel);
+  return (m < 0 || (size_t)m >= n) ? TP_EPATH : 0;
+}
+
+static int hash_fd(int fd, int64_t *size, char hash[STORE_HASH_HEX])
+{
+  int rc = TP_EIO;
+  EVP_MD_CTX *md = EVP_MD_CTX_new();
+  unsigned char *buf = malloc(1 << 17);
+  if (!md || !buf) { rc = TP_ENOMEM; goto fail; }
+  if (EVP_DigestInit_ex(md, EVP_sha256(), NULL) != 1) goto fail;
+  int64_t total = 0;
+  for (;;) {
+    ssize_t r = read(fd, buf, 1 << 17);
+    if (r < 0) { if (errno == EINTR) continue; goto fail; }
+    if (r == 0) break;
+    if (EVP_DigestUpdate(md, buf, (size_t)r) != 1) goto fail;
+    total += r;
+  }
+  unsigned char dig[32];
+  unsigned int dl = 0;
+  if (EVP_DigestFinal_ex(md, dig, &dl) != 1 || dl != 32) goto fail;
+  for (int i = 0; i < 32; i++) snprintf(hash + 2 * i, 3, "%02x", dig[i]);
+  *size = total;
+  rc = 0;
+fail:
+  EVP_MD_CTX_free(md);
+  free(buf);
+  return rc;
+}
+
+int store_hash_file(const char *path, int64_t *size, char hash[STORE_HASH_HEX])
+{
+  int fd = open(path, O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return errno == ENOENT ? TP_ENOENT : TP_EIO;
+  int rc = hash_fd(fd, size, hash);
+  close(fd);
+  return rc;
+}
+
+int store_seal(const char *path, int64_t *size, char hash[STORE_HASH_HEX], char *err, size_t errlen)
+{
+  int fd = open(path, O_RDONLY | O_CLOEXEC);
+  if (fd < 0) { seterr(err, errlen, "open", path); return TP_EIO; }
+  int rc = hash_fd(fd, size, hash);
+  if (rc) seterr(err, errlen, "read", path);
+  else if (fsync(fd) != 0) { seterr(err, errlen, "fsync", path); rc = TP_EIO; }
+  close(fd);
+  return rc;
+}
+
+int store_place(struct store *s, const char *tmp, const char *rel, char *err, size_t errlen)
+{
+  char final[STORE_PATH_MAX], series[STORE_PATH_MAX], study[STORE_PATH_MAX], dicom[STORE_PATH_MAX];
+  if (strncmp(rel, "dicom/", 6) != 0 || strstr(rel, "..")) return TP_EPATH;
+  if (store_abs_path(s, rel, final, sizeof final)) return TP_EPATH;
+  snprintf(series, sizeof series, "%s", final);
+  char *slash = strrchr(series, '/');
+  if (!slash) return TP_EPATH;
+  *slash = 0;
+  snprintf(study, sizeof study, "%s", series);
+  slash = strrchr(study, '/');
+  if (!slash) return TP_EPATH;
+  *slash = 0;
+  int m = snprintf(dicom, sizeof dicom, "%s/dicom", s->root);
+  if (m < 0 || (size_t)m >= sizeof dicom) return TP_EPATH;
+  pthread_mutex_lock(&s->mkdir_mu);
+  int rc = mkdir_durable(study, dicom);
+  if (!rc) rc = mkdir_durable(series, study);
+  pthread_mutex_unlock(&s->mkdir_mu);
+  if (rc) { seterr(err, errlen, "mkdir", series); return rc; }
+  if (rename(tmp, final) != 0) { seterr(err, errlen, "rename to", final); return TP_EIO; }
+  if (fsync_path(series) != 0) { seterr(err, errlen, "fsync", series); return TP_EIO; }
+  return 0;
+}
+
+int store_discard(const char *path)
+{
+  return (unlink(path) == 0 || errno == ENOENT) ? 0 : TP_EIO;
+}
+
+int store_free_mb(const struct store *s, int64_t *mb)
+{
+  struct statvfs v;
+  if (statvfs(s->root, &v) != 0) return TP_EIO;
+  *mb = (int64_t)((unsigned long long)v.f_bavail * v.f_frsize / (1024ull * 1024ull));
+  return 0;
+}
+
+int store_tmp_count(const struct store *s)
+{
+  DIR *d = opendir(s->tmp);
+  if (!d) return TP_EIO;
+  int n = 0;
+  struct dirent *e;
+  while ((e = readdir(d)))
+    if (strcmp(e->d_name, ".") && strcmp(e->d_name, "..")) n++;
+  closedir(d);
+  return n;
+}

@@ -1,0 +1,47 @@
+/* store: the instance files of the data directory.
+ *
+ *   DATA/tmp/                              partial files; emptied by store_open
+ *   DATA/dicom/<study>/<series>/<sop>.dcm  instances as received
+ *
+ * An instance is written to a fresh path under DATA/tmp (store_tmp_path), sealed (store_seal:
+ * SHA-256 of the bytes on disk, fsync), then placed (store_place: directories created and their
+ * parents fsynced, rename(2) into place, the series directory fsynced). After store_place returns
+ * 0 the file survives a crash or power loss; the index row is written after it, so a row never
+ * points at a missing file. Paths are built only from UIDs that pass uid_check. Thread-safe. */
+#ifndef STORE_H
+#define STORE_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#define STORE_HASH_HEX 65    /* SHA-256 in hex plus NUL */
+#define STORE_PATH_MAX 4096
+
+struct store;
+
+/* Creates DATA, DATA/tmp and DATA/dicom if needed and removes every file in DATA/tmp.
+ * *out is freed with store_free. */
+int store_open(const char *data_dir, struct store **out, char *err, size_t errlen);
+void store_free(struct store *s);  /* NULL is a no-op */
+/* The data directory as given to store_open (borrowed). */
+const char *store_root(const struct store *s);
+/* A new unique absolute path under DATA/tmp into buf (nothing is created). */
+int store_tmp_path(struct store *s, char *buf, size_t n);
+/* "dicom/<study>/<series>/<sop>.dcm" into buf; TP_EUID/TP_EMISSING if a UID is invalid. */
+int store_rel_path(const char *study, const char *series, const char *sop, char *buf, size_t n);
+/* DATA/rel into buf. */
+int store_abs_path(const struct store *s, const char *rel, char *buf, size_t n);
+/* Reads the file back for its size and SHA-256 (hex) and fsyncs it. */
+int store_seal(const char *path, int64_t *size, char hash[STORE_HASH_HEX], char *err, size_t errlen);
+/* SHA-256 (hex) and size of a file, without fsync. */
+int store_hash_file(const char *path, int64_t *size, char hash[STORE_HASH_HEX]);
+/* Moves a sealed tmp file to DATA/rel durably (see above). Replaces an existing file atomically. */
+int store_place(struct store *s, const char *tmp, const char *rel, char *err, size_t errlen);
+/* Removes a file (tmp or placed); 0 if it is gone. */
+int store_discard(const char *path);
+/* Free space of the file system holding DATA, in MiB (for the min_free_mb rule). */
+int store_free_mb(const struct store *s, int64_t *mb);
+/* Number of entries left in DATA/tmp (tests and diagnostics). */
+int store_tmp_count(const struct store *s);
+
+#endif

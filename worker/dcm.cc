@@ -571,15 +571,28 @@ int read_pixels(DcmDataset *ds, struct dcm_file *f, int decode, char *err, size_
 
 int finish(DcmFileFormat &ff, OFCondition c, int flags, struct dcm_file *out, char *err, size_t errlen)
 {
+  DcmDataset *ds = ff.getDataset();
   if (c.bad()) {
+    /* A file that parsed as far as its image attributes and then ended is a truncated DICOM
+     * file, not "not DICOM": say so, so that a damaged transfer is not mistaken for junk. */
+    bool image = ds && (ds->tagExists(DCM_Rows) || ds->tagExists(DCM_PixelData));
+    if (c == EC_StreamNotifyClient && image)
+      return fail(err, errlen, TP_EPIXEL, "file truncated: premature end inside the dataset (%s)", c.text());
+    DcmMetaInfo *mi = ff.getMetaInfo();
+    if (mi && mi->card() > 0)
+      return fail(err, errlen, TP_ENOTDICOM, "truncated or corrupt DICOM file: its meta header parses, its dataset does not (%s)", c.text());
     if (c == EC_InvalidStream || c == EC_FileMetaInfoHeaderMissing || c == EC_UnknownVR)
       return fail(err, errlen, TP_ENOTDICOM, "not a DICOM file (%s)", c.text());
-    return fail(err, errlen, TP_ENOTDICOM, "cannot parse DICOM: %s", c.text());
+    return fail(err, errlen, TP_ENOTDICOM, "cannot parse as DICOM: %s", c.text());
   }
-  DcmDataset *ds = ff.getDataset();
   if (!ds || ds->card() == 0) return fail(err, errlen, TP_ENOTDICOM, "not a DICOM file (empty dataset)");
   DcmXfer xf(ds->getOriginalXfer());
   if (xf.getXfer() == EXS_Unknown) return fail(err, errlen, TP_ETSYNTAX, "unknown transfer syntax");
+  OFString meta_ts;
+  DcmMetaInfo *mi = ff.getMetaInfo();
+  if (mi && mi->findAndGetOFString(DCM_TransferSyntaxUID, meta_ts).good() && !meta_ts.empty() &&
+      DcmXfer(meta_ts.c_str()).getXfer() == EXS_Unknown)
+    return fail(err, errlen, TP_ETSYNTAX, "transfer syntax %s is not one this reader knows", meta_ts.c_str());
   int rc = read_attributes(ds, out, err, errlen);
   if (rc) return rc;
   return read_pixels(ds, out, flags & DCM_READ_PIXELS, err, errlen);

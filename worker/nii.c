@@ -64,8 +64,9 @@ static float getf(const uint8_t *h, int off, int sw)
 }
 
 /* Quaternion of the rotation part of a RAS affine, as nifti1_io's nifti_mat44_to_quatern:
- * columns normalised, qfac = sign of the determinant, rotation orthogonalised by polar
- * decomposition being unnecessary for the grids DICOM yields (orthonormal IOP). */
+ * columns normalised, qfac = sign of the determinant. No polar decomposition: DICOM grids are
+ * orthonormal except under gantry tilt, where the qform is only the nearest rigid frame and the
+ * sform (exact, sform_code 1) is the one readers use. */
 static void mat_to_quat(const double m[4][4], float q[3], float *qfac, float pix[3])
 {
   double r[3][3];
@@ -106,9 +107,23 @@ static void mat_to_quat(const double m[4][4], float q[3], float *qfac, float pix
     }
     if (a < 0.0) { b = -b; c = -c; d = -d; }
   }
+  /* Readers recompute a = sqrt(1 - b^2 - c^2 - d^2) from the float b, c, d; near a half turn
+   * (a ~ 0, e.g. an oblique MR plane after the LPS->RAS flip) float rounding alone would give
+   * a ~ 1e-3 and tilt the qform by a milliradian. Snap a tiny a to 0 and make (b, c, d) a unit
+   * vector, which readers then take as exact. */
   q[0] = (float)b;
   q[1] = (float)c;
   q[2] = (float)d;
+  if (a < 1e-4) {
+    /* nibabel takes a = 0 only when 1 - |bcd|^2 <= 0 (within 3 float eps); nifti1_io when
+     * below 1e-7: nudge the largest component up by ulps until the float sum reaches 1. */
+    int big = fabsf(q[0]) >= fabsf(q[1]) && fabsf(q[0]) >= fabsf(q[2]) ? 0 : fabsf(q[1]) >= fabsf(q[2]) ? 1 : 2;
+    for (int it = 0; it < 16; it++) {
+      double s2 = (double)q[0] * q[0] + (double)q[1] * q[1] + (double)q[2] * q[2];
+      if (s2 >= 1.0) break;
+      q[big] = nextafterf(q[big], q[big] < 0 ? -2.0f : 2.0f);
+    }
+  }
 }
 
 static void quat_to_mat(float qb, float qc, float qd, float qx, float qy, float qz, float dx,

@@ -1,0 +1,137 @@
+/* Unit tests for server/cfg.c: defaults, the checked-in deploy/tetrapacs.json, JSON errors,
+ * flags overriding the file, the allow-list. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+#include <cmocka.h>
+
+#include "../../server/cfg.h"
+#include "tp_err.h"
+
+static char err[1024];
+
+static void defaults_match_contract(void **state)
+{
+  (void)state;
+  struct cfg c;
+  cfg_defaults(&c);
+  assert_string_equal(c.aet, "TETRAPACS");
+  assert_string_equal(c.bind, "0.0.0.0");
+  assert_int_equal(c.dicom_port, 11112);
+  assert_int_equal(c.http_port, 8080);
+  assert_string_equal(c.data_dir, "./var");
+  assert_int_equal(c.log_level, LOGL_INFO);
+  assert_int_equal(c.max_associations, 16);
+  assert_int_equal(c.max_pdu, 262144);
+  assert_int_equal(c.association_timeout_s, 60);
+  assert_int_equal(c.shutdown_grace_s, 30);
+  assert_int_equal(c.stable_age_s, 60);
+  assert_int_equal(c.min_free_mb, 500);
+  assert_int_equal(c.duplicates, CFG_DUP_KEEP);
+  assert_int_equal(c.n_allowed, 0);
+}
+
+/* The shipped file must load and equal the built-in defaults (tests run from the root). */
+static void shipped_file_equals_defaults(void **state)
+{
+  (void)state;
+  struct cfg a, b;
+  cfg_defaults(&a);
+  cfg_defaults(&b);
+  const char *root = getenv("TP_ROOT");
+  char path[4096];
+  snprintf(path, sizeof path, "%s/deploy/tetrapacs.json", root ? root : ".");
+  assert_int_equal(cfg_load_file(&b, path, err, sizeof err), 0);
+  assert_memory_equal(&a, &b, sizeof a);
+}
+
+static void json_errors(void **state)
+{
+  (void)state;
+  struct cfg c;
+  cfg_defaults(&c);
+  assert_int_equal(cfg_load_text(&c, "{\"aet\": \"X\", \"colour\": 1}", "t", err, sizeof err), TP_ECONFIG);
+  assert_non_null(strstr(err, "unknown key \"colour\""));
+  assert_int_equal(cfg_load_text(&c, "{\"dicom_port\": \"11112\"}", "t", err, sizeof err), TP_ECONFIG);
+  assert_non_null(strstr(err, "dicom_port"));
+  assert_int_equal(cfg_load_text(&c, "{\"dicom_port\": 1.5}", "t", err, sizeof err), TP_ECONFIG);
+  assert_int_equal(cfg_load_text(&c, "{\"dicom_port\": 70000}", "t", err, sizeof err), TP_ECONFIG);
+  assert_non_null(strstr(err, "out of range"));
+  assert_int_equal(cfg_load_text(&c, "{\"max_pdu\": 65536}", "t", err, sizeof err), TP_ECONFIG);
+  assert_int_equal(cfg_load_text(&c, "{\"duplicates\": \"merge\"}", "t", err, sizeof err), TP_ECONFIG);
+  assert_int_equal(cfg_load_text(&c, "{\"log_level\": \"loud\"}", "t", err, sizeof err), TP_ECONFIG);
+  assert_int_equal(cfg_load_text(&c, "{\"aet\": \"WAY_TOO_LONG_AE_TITLE\"}", "t", err, sizeof err), TP_ECONFIG);
+  assert_int_equal(cfg_load_text(&c, "{\"bind\": \"localhost\"}", "t", err, sizeof err), TP_ECONFIG);
+  assert_int_equal(cfg_load_text(&c, "{\"allowed_callers\": [{\"aet\": \"A\"}]}", "t", err, sizeof err), TP_ECONFIG);
+  assert_int_equal(cfg_load_text(&c, "[1, 2]", "t", err, sizeof err), TP_ECONFIG);
+  assert_int_equal(cfg_load_text(&c, "{\"aet\": ", "t", err, sizeof err), TP_ECONFIG);
+  /* nothing of the failed loads leaked into a fresh config's valid keys */
+  assert_int_equal(cfg_load_text(&c, "{\"aet\": \"PACS1\", \"allowed_callers\": [{\"aet\": \"MOD\", \"host\": \"*\"}]}",
+                                 "t", err, sizeof err), 0);
+  assert_string_equal(c.aet, "PACS1");
+  assert_int_equal(c.n_allowed, 1);
+}
+
+static void flags_override_file(void **state)
+{
+  (void)state;
+  char path[] = "/tmp/tp-cfg-test.XXXXXX";
+  int fd = mkstemp(path);
+  assert_true(fd >= 0);
+  const char *json = "{\"aet\": \"FROMFILE\", \"dicom_port\": 4242, \"stable_age_s\": 5,"
+                     " \"allowed_callers\": [{\"aet\": \"A\", \"host\": \"1.2.3.4\"}]}";
+  assert_int_equal(write(fd, json, strlen(json)), (int)strlen(json));
+  close(fd);
+  struct cfg c;
+  char *argv[] = {"tetrapacsd", "--config", path, "--dicom-port", "5000", "--aet=FLAG",
+                  "--duplicates", "replace", "--log-level", "debug", "--allow", "SCU@127.0.0.1",
+                  "--allow", "*@10.0.0.1", "--max-pdu", "131072", NULL};
+  int argc = (int)(sizeof argv / sizeof argv[0]) - 1;
+  assert_int_equal(cfg_from_args(&c, argc, argv, err, sizeof err), 0);
+  assert_string_equal(c.aet, "FLAG");
+  assert_int_equal(c.dicom_port, 5000);
+  assert_int_equal(c.stable_age_s, 5);        /* from the file */
+  assert_int_equal(c.duplicates, CFG_DUP_REPLACE);
+  assert_int_equal(c.log_level, LOGL_DEBUG);
+  assert_int_equal(c.max_pdu, 131072);
+  assert_int_equal(c.n_allowed, 2);           /* --allow replaces the file's list */
+  assert_true(cfg_caller_allowed(&c, "SCU", "127.0.0.1"));
+  assert_false(cfg_caller_allowed(&c, "SCU", "127.0.0.2"));
+  assert_false(cfg_caller_allowed(&c, "OTHER", "127.0.0.1"));
+  assert_true(cfg_caller_allowed(&c, "ANY", "10.0.0.1"));
+
+  char *bad1[] = {"tetrapacsd", "--config", path, "--dicom-port", "x", NULL};
+  assert_int_equal(cfg_from_args(&c, 5, bad1, err, sizeof err), TP_ECONFIG);
+  char *bad2[] = {"tetrapacsd", "--frobnicate", "1", NULL};
+  assert_int_equal(cfg_from_args(&c, 3, bad2, err, sizeof err), TP_ECONFIG);
+  assert_non_null(strstr(err, "--frobnicate"));
+  char *bad3[] = {"tetrapacsd", "--config", "/nonexistent/tp.json", NULL};
+  assert_int_equal(cfg_from_args(&c, 3, bad3, err, sizeof err), TP_ECONFIG);
+  char *bad4[] = {"tetrapacsd", "--allow", "NOHOST", NULL};
+  assert_int_equal(cfg_from_args(&c, 3, bad4, err, sizeof err), TP_ECONFIG);
+  unlink(path);
+}
+
+static void empty_allow_list_allows_everyone(void **state)
+{
+  (void)state;
+  struct cfg c;
+  cfg_defaults(&c);
+  assert_true(cfg_caller_allowed(&c, "ANYONE", "192.168.1.1"));
+}
+
+int main(void)
+{
+  const struct CMUnitTest tests[] = {
+    cmocka_unit_test(defaults_match_contract),
+    cmocka_unit_test(shipped_file_equals_defaults),
+    cmocka_unit_test(json_errors),
+    cmocka_unit_test(flags_override_file),
+    cmocka_unit_test(empty_allow_list_allows_everyone),
+  };
+  return cmocka_run_group_tests(tests, NULL, NULL);
+}

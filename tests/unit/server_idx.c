@@ -1,0 +1,239 @@
+/* Unit tests for the SQLite index (server/idx_sqlite.c): insert, duplicate, replace, the
+ * stable sweep and a late instance reopening a series, group commit with several threads,
+ * reopen after close (the state is in the file), and the schema version check. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <pthread.h>
+#include <sqlite3.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+#include <cmocka.h>
+
+#include "../../server/idx_sqlite.h"
+#include "tp_err.h"
+
+static char dir[64];
+static char dbpath[128];
+static char err[512];
+
+static int setup(void **state)
+{
+  (void)state;
+  snprintf(dir, sizeof dir, "/tmp/tp-idx-test.XXXXXX");
+  if (!mkdtemp(dir)) return -1;
+  snprintf(dbpath, sizeof dbpath, "%s/index.sqlite", dir);
+  return 0;
+}
+
+static int teardown(void **state)
+{
+  (void)state;
+  char cmd[128];
+  snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+  return system(cmd) == 0 ? 0 : -1;
+}
+
+static void make_row(struct idx_instance *in, const char *series, const char *sop, const char *hash, double t)
+{
+  memset(in, 0, sizeof *in);
+  in->patient_id = "P1";
+  in->patient_name = "Doe^Jane";
+  in->study_uid = "1.2.3";
+  in->study_date = "20260101";
+  in->series_uid = series;
+  in->modality = "CT";
+  in->has_series_number = 1;
+  in->series_number = 2;
+  in->sop_uid = sop;
+  in->sop_class_uid = "1.2.840.10008.5.1.4.1.1.2";
+  in->transfer_syntax_uid = "1.2.840.10008.1.2.1";
+  in->has_instance_number = 1;
+  in->instance_number = 7;
+  in->image_position = "1\\2\\3";
+  in->rows = 512;
+  in->columns = 512;
+  in->path = "dicom/1.2.3/x/y.dcm";
+  in->size = 1000;
+  in->hash = hash;
+  in->received_at = t;
+}
+
+/* One value from the file through an independent connection (what other tools see). */
+static long long q1(const char *sql)
+{
+  sqlite3 *db;
+  sqlite3_stmt *st;
+  long long v = -1;
+  assert_int_equal(sqlite3_open_v2(dbpath, &db, SQLITE_OPEN_READONLY, NULL), SQLITE_OK);
+  assert_int_equal(sqlite3_prepare_v2(db, sql, -1, &st, NULL), SQLITE_OK);
+  if (sqlite3_step(st) == SQLITE_ROW) v = sqlite3_column_int64(st, 0);
+  sqlite3_finalize(st);
+  sqlite3_close(db);
+  return v;
+}
+
+static void insert_find_counts(void **state)
+{
+  (void)state;
+  struct idx *ix;
+  assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
+  struct idx_instance in;
+  make_row(&in, "1.2.3.4", "1.2.3.4.5", "aa", 1000.0);
+  assert_int_equal(idx_put(ix, &in, IDX_PUT_NEW, err, sizeof err), 0);
+  make_row(&in, "1.2.3.4", "1.2.3.4.6", "bb", 1001.0);
+  assert_int_equal(idx_put(ix, &in, IDX_PUT_NEW, err, sizeof err), 0);
+  struct idx_found f;
+  assert_int_equal(idx_find(ix, "1.2.3.4.5", &f), 0);
+  assert_string_equal(f.hash, "aa");
+  assert_string_equal(f.series_uid, "1.2.3.4");
+  assert_int_equal(idx_find(ix, "9.9", &f), TP_ENOENT);
+  struct idx_counts c;
+  assert_int_equal(idx_counts(ix, &c), 0);
+  assert_int_equal(c.patients, 1);
+  assert_int_equal(c.studies, 1);
+  assert_int_equal(c.series, 1);
+  assert_int_equal(c.instances, 2);
+  /* a second insert of the same SOP is refused, nothing changes */
+  make_row(&in, "1.2.3.4", "1.2.3.4.5", "cc", 1002.0);
+  assert_int_equal(idx_put(ix, &in, IDX_PUT_NEW, err, sizeof err), TP_EEXIST);
+  assert_int_equal(idx_find(ix, "1.2.3.4.5", &f), 0);
+  assert_string_equal(f.hash, "aa");
+  /* replace updates the row; the series count stays */
+  assert_int_equal(idx_put(ix, &in, IDX_PUT_REPLACE, err, sizeof err), 0);
+  assert_int_equal(idx_find(ix, "1.2.3.4.5", &f), 0);
+  assert_string_equal(f.hash, "cc");
+  make_row(&in, "1.2.3.4", "7.7.7", "dd", 1003.0);
+  assert_int_equal(idx_put(ix, &in, IDX_PUT_REPLACE, err, sizeof err), TP_ENOENT);
+  idx_close(ix);
+  assert_int_equal(q1("SELECT instance_count FROM series WHERE series_uid = '1.2.3.4'"), 2);
+  assert_int_equal(q1("SELECT count(*) FROM instances"), 2);
+  assert_int_equal(q1("SELECT rows FROM instances WHERE sop_uid = '1.2.3.4.6'"), 512);
+  assert_int_equal(q1("SELECT PRAGMA_user_version FROM (SELECT user_version AS PRAGMA_user_version FROM pragma_user_version)"), 1);
+}
+
+static void sweep_and_reopen(void **state)
+{
+  (void)state;
+  struct idx *ix;
+  assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
+  struct idx_instance in;
+  make_row(&in, "1.2.5", "1.2.5.1", "aa", 100.0);
+  assert_int_equal(idx_put(ix, &in, IDX_PUT_NEW, err, sizeof err), 0);
+  make_row(&in, "1.2.6", "1.2.6.1", "bb", 150.0);
+  assert_int_equal(idx_put(ix, &in, IDX_PUT_NEW, err, sizeof err), 0);
+  struct idx_stable *st;
+  size_t n;
+  /* at t=140 with age 30: only 1.2.5 (last at 100) is old enough */
+  assert_int_equal(idx_sweep(ix, 140.0, 30.0, &st, &n), 0);
+  assert_int_equal(n, 1);
+  assert_string_equal(st[0].series_uid, "1.2.5");
+  assert_int_equal(st[0].instances, 1);
+  free(st);
+  /* a second sweep finds nothing new */
+  assert_int_equal(idx_sweep(ix, 141.0, 30.0, &st, &n), 0);
+  assert_int_equal(n, 0);
+  free(st);
+  idx_close(ix);
+  assert_int_equal(q1("SELECT count(*) FROM series WHERE series_uid = '1.2.5' AND state = 'stable' AND stable_at = 140"), 1);
+  assert_int_equal(q1("SELECT count(*) FROM series WHERE series_uid = '1.2.6' AND state = 'receiving'"), 1);
+
+  /* restart: the state is in the file, so a sweep after reopening re-arms 1.2.6 */
+  assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
+  assert_int_equal(idx_sweep(ix, 200.0, 30.0, &st, &n), 0);
+  assert_int_equal(n, 1);
+  assert_string_equal(st[0].series_uid, "1.2.6");
+  free(st);
+  /* a late instance reopens a stable series */
+  make_row(&in, "1.2.5", "1.2.5.2", "cc", 300.0);
+  assert_int_equal(idx_put(ix, &in, IDX_PUT_NEW, err, sizeof err), 0);
+  idx_close(ix);
+  assert_int_equal(q1("SELECT count(*) FROM series WHERE series_uid = '1.2.5' AND state = 'receiving' "
+                      "AND stable_at IS NULL AND last_instance_at = 300 AND instance_count = 2"), 1);
+}
+
+struct worker { struct idx *ix; int id; int n; int failures; };
+
+static void *put_many(void *arg)
+{
+  struct worker *w = arg;
+  char sop[64], series[64], hash[16];
+  char e[256];
+  for (int i = 0; i < w->n; i++) {
+    struct idx_instance in;
+    snprintf(series, sizeof series, "1.9.%d", w->id);
+    snprintf(sop, sizeof sop, "1.9.%d.%d", w->id, i);
+    snprintf(hash, sizeof hash, "h%d", i);
+    make_row(&in, series, sop, hash, 10.0 + i);
+    if (idx_put(w->ix, &in, IDX_PUT_NEW, e, sizeof e) != 0) w->failures++;
+  }
+  return NULL;
+}
+
+static void group_commit_threads(void **state)
+{
+  (void)state;
+  struct idx *ix;
+  assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
+  enum { T = 8, N = 50 };
+  pthread_t th[T];
+  struct worker w[T];
+  long before = idx_sqlite_commits(ix);
+  for (int t = 0; t < T; t++) {
+    w[t] = (struct worker){ix, t, N, 0};
+    assert_int_equal(pthread_create(&th[t], NULL, put_many, &w[t]), 0);
+  }
+  for (int t = 0; t < T; t++) {
+    pthread_join(th[t], NULL);
+    assert_int_equal(w[t].failures, 0);
+  }
+  long commits = idx_sqlite_commits(ix) - before;
+  /* every row committed, in fewer transactions than rows: concurrent writers were grouped */
+  struct idx_counts c;
+  assert_int_equal(idx_counts(ix, &c), 0);
+  assert_int_equal(c.instances, T * N);
+  assert_int_equal(c.series, T);
+  assert_true(commits >= 1);
+  assert_true(commits < T * N);
+  print_message("group commit: %d rows in %ld transactions\n", T * N, commits);
+  idx_close(ix);
+  assert_int_equal(q1("SELECT count(*) FROM instances"), T * N);
+  assert_int_equal(q1("SELECT sum(instance_count) FROM series"), T * N);
+}
+
+static void rejects_newer_schema_and_garbage(void **state)
+{
+  (void)state;
+  struct idx *ix;
+  assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
+  idx_close(ix);
+  sqlite3 *db;
+  assert_int_equal(sqlite3_open(dbpath, &db), SQLITE_OK);
+  assert_int_equal(sqlite3_exec(db, "PRAGMA user_version = 99", NULL, NULL, NULL), SQLITE_OK);
+  sqlite3_close(db);
+  assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), TP_EDB);
+  assert_null(ix);
+  assert_non_null(strstr(err, "newer"));
+
+  char junk[160];
+  snprintf(junk, sizeof junk, "%s/junk.sqlite", dir);
+  FILE *f = fopen(junk, "wb");
+  assert_non_null(f);
+  for (int i = 0; i < 4096; i++) fputc('x', f);
+  fclose(f);
+  assert_int_equal(idx_sqlite_open(junk, &ix, err, sizeof err), TP_EDB);
+  assert_null(ix);
+}
+
+int main(void)
+{
+  const struct CMUnitTest tests[] = {
+    cmocka_unit_test_setup_teardown(insert_find_counts, setup, teardown),
+    cmocka_unit_test_setup_teardown(sweep_and_reopen, setup, teardown),
+    cmocka_unit_test_setup_teardown(group_commit_threads, setup, teardown),
+    cmocka_unit_test_setup_teardown(rejects_newer_schema_and_garbage, setup, teardown),
+  };
+  return cmocka_run_group_tests(tests, NULL, NULL);
+}

@@ -1,0 +1,200 @@
+/* Unit tests for server/ingest.c: the refusal statuses and ErrorComments, the pixel length
+ * rule, free space, and the duplicate rule (identical, keep, replace), on a real store and
+ * index in a temporary directory (no network). */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <cmocka.h>
+
+#include "../../server/idx_sqlite.h"
+#include "../../server/ingest.h"
+#include "tp_err.h"
+
+static char dir[64], data[128], dbp[160], err[512];
+static struct store *st;
+static struct idx *ix;
+
+static int setup(void **state)
+{
+  (void)state;
+  snprintf(dir, sizeof dir, "/tmp/tp-ingest-test.XXXXXX");
+  if (!mkdtemp(dir)) return -1;
+  snprintf(data, sizeof data, "%s/data", dir);
+  snprintf(dbp, sizeof dbp, "%s/index.sqlite", data);
+  if (store_open(data, &st, err, sizeof err)) return -1;
+  if (idx_sqlite_open(dbp, &ix, err, sizeof err)) return -1;
+  return 0;
+}
+
+static int teardown(void **state)
+{
+  (void)state;
+  idx_close(ix);
+  store_free(st);
+  char cmd[128];
+  snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+  return system(cmd) == 0 ? 0 : -1;
+}
+
+static struct ingest_attrs good(const char *sop)
+{
+  struct ingest_attrs a;
+  memset(&a, 0, sizeof a);
+  a.cmd_sop_class = a.sop_class = "1.2.840.10008.5.1.4.1.1.4";
+  a.cmd_sop_uid = a.sop_uid = sop;
+  a.study_uid = "1.2.99";
+  a.series_uid = "1.2.99.1";
+  a.transfer_syntax_uid = "1.2.840.10008.1.2.1";
+  a.rows = 4;
+  a.columns = 3;
+  a.samples_per_pixel = 1;
+  a.bits_allocated = 16;
+  a.has_pixel_data = 1;
+  a.pixel_length = 24;
+  a.dataset_bytes = 200;
+  return a;
+}
+
+static void write_tmp(struct ingest *g, char *tmp, size_t n, const char *text)
+{
+  assert_int_equal(ingest_tmp_path(g, tmp, n), 0);
+  FILE *f = fopen(tmp, "wb");
+  assert_non_null(f);
+  fputs(text, f);
+  fclose(f);
+}
+
+static void refusals(void **state)
+{
+  (void)state;
+  struct ingest *g;
+  struct ingest_opts o = {0, 0};
+  assert_int_equal(ingest_new(ix, st, &o, &g), 0);
+  struct ingest_result r;
+  struct ingest_attrs a = good("1.2.99.1.1");
+  assert_int_equal(ingest_check(g, &a, &r), 0);
+  assert_int_equal(r.status, INGEST_SUCCESS);
+
+  a = good("1.2.99.1.1");
+  a.series_uid = "../../../../tmp/pwned";
+  assert_int_equal(ingest_check(g, &a, &r), TP_EUID);
+  assert_int_equal(r.status, 0xC000);
+  assert_string_equal(r.comment, "invalid SeriesInstanceUID (not only digits and dots)");
+
+  a = good("1.2.99.1.1");
+  a.study_uid = "";
+  assert_int_equal(ingest_check(g, &a, &r), TP_EMISSING);
+  assert_int_equal(r.status, 0xC000);
+  assert_string_equal(r.comment, "StudyInstanceUID missing or empty");
+
+  a = good("");
+  assert_int_equal(ingest_check(g, &a, &r), TP_EMISSING);
+  assert_int_equal(r.status, 0xC000);
+
+  a = good("1.2.99.1.1");
+  a.sop_class = NULL;
+  assert_int_equal(ingest_check(g, &a, &r), TP_EMISSING);
+  assert_string_equal(r.comment, "SOPClassUID missing or empty");
+
+  a = good("1.2.99.1.1");
+  a.cmd_sop_uid = "1.2.99.1.2";
+  assert_int_equal(ingest_check(g, &a, &r), TP_EMISMATCH);
+  assert_int_equal(r.status, 0xA900);
+  assert_string_equal(r.comment, "SOPInstanceUID differs from the C-STORE command");
+
+  a = good("1.2.99.1.1");
+  a.cmd_sop_class = "1.2.840.10008.5.1.4.1.1.2";
+  assert_int_equal(ingest_check(g, &a, &r), TP_EMISMATCH);
+  assert_int_equal(r.status, 0xA900);
+
+  a = good("1.2.99.1.1");
+  a.rows = 8;  /* needs 48 bytes, has 24: the rows-mismatch case */
+  assert_int_equal(ingest_check(g, &a, &r), TP_EPIXEL);
+  assert_int_equal(r.status, 0xA900);
+  assert_string_equal(r.comment, "pixel data 24 bytes, attributes need 48");
+  a.pixel_encapsulated = 1;  /* compressed: length not checked */
+  assert_int_equal(ingest_check(g, &a, &r), 0);
+
+  a = good("1.2.99.1.1");
+  a.frames = 2;
+  assert_int_equal(ingest_expected_pixel_bytes(&a), 48);
+  a.bits_allocated = 1;
+  assert_int_equal(ingest_expected_pixel_bytes(&a), 3);
+  a.rows = 0;
+  assert_int_equal(ingest_expected_pixel_bytes(&a), 0);
+  a.pixel_encapsulated = 0;
+  assert_int_equal(ingest_check(g, &a, &r), TP_EPIXEL);
+  ingest_free(g);
+
+  /* free space below min_free_mb: refused with 0xA700 */
+  o.min_free_mb = INT64_MAX / 4;
+  assert_int_equal(ingest_new(ix, st, &o, &g), 0);
+  a = good("1.2.99.1.1");
+  assert_int_equal(ingest_check(g, &a, &r), TP_ENOSPC);
+  assert_int_equal(r.status, 0xA700);
+  assert_non_null(strstr(r.comment, "disk nearly full"));
+  ingest_free(g);
+  struct idx_counts c;
+  assert_int_equal(idx_counts(ix, &c), 0);
+  assert_int_equal(c.instances, 0);
+  assert_int_equal(store_tmp_count(st), 0);
+}
+
+static void duplicates(void **state)
+{
+  (void)state;
+  struct ingest *keep, *repl;
+  struct ingest_opts ok = {0, 0}, orp = {0, 1};
+  assert_int_equal(ingest_new(ix, st, &ok, &keep), 0);
+  assert_int_equal(ingest_new(ix, st, &orp, &repl), 0);
+  struct ingest_attrs a = good("1.2.99.1.7");
+  struct ingest_result r;
+  char tmp[STORE_PATH_MAX], abs[STORE_PATH_MAX], hash[STORE_HASH_HEX];
+  int64_t size;
+  write_tmp(keep, tmp, sizeof tmp, "first");
+  assert_int_equal(ingest_commit(keep, &a, tmp, &r), 0);
+  assert_int_equal(r.outcome, INGEST_STORED);
+  assert_string_equal(r.path, "dicom/1.2.99/1.2.99.1/1.2.99.1.7.dcm");
+  assert_int_equal(store_abs_path(st, r.path, abs, sizeof abs), 0);
+
+  write_tmp(keep, tmp, sizeof tmp, "first");
+  assert_int_equal(ingest_commit(keep, &a, tmp, &r), 0);
+  assert_int_equal(r.status, INGEST_SUCCESS);
+  assert_int_equal(r.outcome, INGEST_DUP_SAME);
+
+  write_tmp(keep, tmp, sizeof tmp, "second");
+  assert_int_equal(ingest_commit(keep, &a, tmp, &r), 0);
+  assert_int_equal(r.status, INGEST_SUCCESS);
+  assert_int_equal(r.outcome, INGEST_DUP_KEPT);
+  assert_int_equal(store_hash_file(abs, &size, hash), 0);
+  assert_int_equal(size, 5);  /* still "first" */
+
+  write_tmp(repl, tmp, sizeof tmp, "second");
+  assert_int_equal(ingest_commit(repl, &a, tmp, &r), 0);
+  assert_int_equal(r.outcome, INGEST_REPLACED);
+  assert_int_equal(store_hash_file(abs, &size, hash), 0);
+  assert_int_equal(size, 6);
+  struct idx_found f;
+  assert_int_equal(idx_find(ix, "1.2.99.1.7", &f), 0);
+  assert_string_equal(f.hash, hash);
+  struct idx_counts c;
+  assert_int_equal(idx_counts(ix, &c), 0);
+  assert_int_equal(c.instances, 1);
+  assert_int_equal(store_tmp_count(st), 0);  /* every tmp file consumed */
+  ingest_free(keep);
+  ingest_free(repl);
+}
+
+int main(void)
+{
+  const struct CMUnitTest tests[] = {
+    cmocka_unit_test_setup_teardown(refusals, setup, teardown),
+    cmocka_unit_test_setup_teardown(duplicates, setup, teardown),
+  };
+  return cmocka_run_group_tests(tests, NULL, NULL);
+}

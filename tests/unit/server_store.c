@@ -1,0 +1,142 @@
+/* Unit tests for server/store.c: tmp paths, sealing (SHA-256 and size), durable placement,
+ * paths only from valid UIDs, and the start-up cleanup of DATA/tmp. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <cmocka.h>
+
+#include "../../server/store.h"
+#include "tp_err.h"
+
+static char dir[64];
+static char err[512];
+
+static int setup(void **state)
+{
+  (void)state;
+  snprintf(dir, sizeof dir, "/tmp/tp-store-test.XXXXXX");
+  return mkdtemp(dir) ? 0 : -1;
+}
+
+static int teardown(void **state)
+{
+  (void)state;
+  char cmd[128];
+  snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+  return system(cmd) == 0 ? 0 : -1;
+}
+
+static void write_file(const char *path, const char *text)
+{
+  FILE *f = fopen(path, "wb");
+  assert_non_null(f);
+  assert_int_equal(fwrite(text, 1, strlen(text), f), strlen(text));
+  assert_int_equal(fclose(f), 0);
+}
+
+static int exists(const char *path)
+{
+  struct stat sb;
+  return stat(path, &sb) == 0;
+}
+
+static void open_creates_and_cleans_tmp(void **state)
+{
+  (void)state;
+  char data[128], p[256];
+  snprintf(data, sizeof data, "%s/data", dir);
+  struct store *s;
+  assert_int_equal(store_open(data, &s, err, sizeof err), 0);
+  snprintf(p, sizeof p, "%s/tmp", data);
+  assert_true(exists(p));
+  snprintf(p, sizeof p, "%s/dicom", data);
+  assert_true(exists(p));
+  /* leave partial files behind, as a crash would */
+  char t1[STORE_PATH_MAX], t2[STORE_PATH_MAX];
+  assert_int_equal(store_tmp_path(s, t1, sizeof t1), 0);
+  assert_int_equal(store_tmp_path(s, t2, sizeof t2), 0);
+  assert_string_not_equal(t1, t2);
+  assert_int_equal(strncmp(t1, data, strlen(data)), 0);
+  write_file(t1, "partial");
+  write_file(t2, "partial");
+  assert_int_equal(store_tmp_count(s), 2);
+  store_free(s);
+  assert_int_equal(store_open(data, &s, err, sizeof err), 0);
+  assert_int_equal(store_tmp_count(s), 0);
+  assert_false(exists(t1));
+  store_free(s);
+  store_free(NULL);
+}
+
+static void rel_paths_only_from_valid_uids(void **state)
+{
+  (void)state;
+  char rel[STORE_PATH_MAX];
+  assert_int_equal(store_rel_path("1.2", "1.2.3", "1.2.3.4", rel, sizeof rel), 0);
+  assert_string_equal(rel, "dicom/1.2/1.2.3/1.2.3.4.dcm");
+  assert_int_equal(store_rel_path("1.2", "../../../../tmp/pwned", "1.2.3.4", rel, sizeof rel), TP_EUID);
+  assert_int_equal(store_rel_path("", "1.2.3", "1.2.3.4", rel, sizeof rel), TP_EMISSING);
+  assert_int_equal(store_rel_path("1.2", "1.2.3", "/etc/passwd", rel, sizeof rel), TP_EUID);
+  char tiny[8];
+  assert_int_equal(store_rel_path("1.2", "1.2.3", "1.2.3.4", tiny, sizeof tiny), TP_EPATH);
+}
+
+static void seal_and_place(void **state)
+{
+  (void)state;
+  char data[128];
+  snprintf(data, sizeof data, "%s/data", dir);
+  struct store *s;
+  assert_int_equal(store_open(data, &s, err, sizeof err), 0);
+  char tmp[STORE_PATH_MAX], rel[STORE_PATH_MAX], abs[STORE_PATH_MAX], hash[STORE_HASH_HEX];
+  int64_t size = 0;
+  assert_int_equal(store_tmp_path(s, tmp, sizeof tmp), 0);
+  write_file(tmp, "abc");
+  assert_int_equal(store_seal(tmp, &size, hash, err, sizeof err), 0);
+  assert_int_equal(size, 3);
+  /* SHA-256("abc"), FIPS 180-2 example */
+  assert_string_equal(hash, "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+  assert_int_equal(store_rel_path("1.2", "1.2.3", "1.2.3.4", rel, sizeof rel), 0);
+  assert_int_equal(store_place(s, tmp, rel, err, sizeof err), 0);
+  assert_false(exists(tmp));
+  assert_int_equal(store_abs_path(s, rel, abs, sizeof abs), 0);
+  assert_true(exists(abs));
+  assert_int_equal(store_hash_file(abs, &size, hash), 0);
+  assert_string_equal(hash, "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+  /* placing again replaces atomically */
+  assert_int_equal(store_tmp_path(s, tmp, sizeof tmp), 0);
+  write_file(tmp, "abcd");
+  assert_int_equal(store_seal(tmp, &size, hash, err, sizeof err), 0);
+  assert_int_equal(store_place(s, tmp, rel, err, sizeof err), 0);
+  assert_int_equal(store_hash_file(abs, &size, hash), 0);
+  assert_int_equal(size, 4);
+  /* a relative path that is not under dicom/ or climbs out is refused */
+  assert_int_equal(store_tmp_path(s, tmp, sizeof tmp), 0);
+  write_file(tmp, "x");
+  assert_int_equal(store_place(s, tmp, "dicom/../../evil.dcm", err, sizeof err), TP_EPATH);
+  assert_int_equal(store_place(s, tmp, "etc/evil.dcm", err, sizeof err), TP_EPATH);
+  assert_int_equal(store_discard(tmp), 0);
+  assert_int_equal(store_discard(tmp), 0);  /* already gone is fine */
+  assert_int_equal(store_tmp_count(s), 0);
+  int64_t mb = -1;
+  assert_int_equal(store_free_mb(s, &mb), 0);
+  assert_true(mb >= 0);
+  assert_int_equal(store_seal("/nonexistent/x", &size, hash, err, sizeof err), TP_EIO);
+  store_free(s);
+}
+
+int main(void)
+{
+  const struct CMUnitTest tests[] = {
+    cmocka_unit_test_setup_teardown(open_creates_and_cleans_tmp, setup, teardown),
+    cmocka_unit_test(rel_paths_only_from_valid_uids),
+    cmocka_unit_test_setup_teardown(seal_and_place, setup, teardown),
+  };
+  return cmocka_run_group_tests(tests, NULL, NULL);
+}

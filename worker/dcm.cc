@@ -576,7 +576,7 @@ int finish(DcmFileFormat &ff, OFCondition c, int flags, struct dcm_file *out, ch
     /* A file that parsed as far as its image attributes and then ended is a truncated DICOM
      * file, not "not DICOM": say so, so that a damaged transfer is not mistaken for junk. */
     bool image = ds && (ds->tagExists(DCM_Rows) || ds->tagExists(DCM_PixelData));
-    if (c == EC_StreamNotifyClient && image)
+    if ((c == EC_StreamNotifyClient || c == EC_InvalidStream) && image)
       return fail(err, errlen, TP_EPIXEL, "file truncated: premature end inside the dataset (%s)", c.text());
     DcmMetaInfo *mi = ff.getMetaInfo();
     if (mi && mi->card() > 0)

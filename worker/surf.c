@@ -404,7 +404,7 @@ int surf_tri_tri_v(const double *xyz, const int *t, const int *u)
     B[i] = xyz + 3 * (size_t)u[i];
   }
   if (ns >= 3) return 1;
-  if (degenerate(A[0], A[1], A[2]) || degenerate(B[0], B[1], B[2])) return 1;
+  /* a degenerate triangle needs no test of its own: surf_seg_tri reports it as meeting */
   if (ns == 0) {
     for (int i = 0; i < 3; i++)
       if (surf_seg_tri(A[i], A[(i + 1) % 3], B[0], B[1], B[2]) ||
@@ -420,7 +420,7 @@ int surf_tri_tri_v(const double *xyz, const int *t, const int *u)
   const double *c = A[3 - ti[0] - ti[1]], *d = B[3 - uj[0] - uj[1]];
   if (orient(a, b, c, d)) return 0;
   double e[3];
-  apex(a, b, c, e);
+  if (apex(a, b, c, e)) return 1;
   return orient(a, b, e, c) * orient(a, b, e, d) > 0;
 }
 
@@ -584,23 +584,25 @@ static long self_intersections(const struct surface *s, int *rc)
 {
   struct grid g;
   long found = 0;
-  *rc = grid_build(&g, s);
+  double *box = malloc(6 * (size_t)s->nt * sizeof(double) + 1);
+  *rc = box ? grid_build(&g, s) : TP_ENOMEM;
   if (*rc) {
-    grid_free(&g);
+    if (box) grid_free(&g);
+    free(box);
     return 0;
   }
+  for (int t = 0; t < s->nt; t++) tri_box(s, t, box + 6 * (size_t)t, box + 6 * (size_t)t + 3);
   size_t nc = (size_t)g.n[0] * g.n[1] * g.n[2];
   for (size_t c = 0; c < nc; c++) {
     int cx = (int)(c % (size_t)g.n[0]), cy = (int)(c / (size_t)g.n[0] % (size_t)g.n[1]),
         cz = (int)(c / ((size_t)g.n[0] * g.n[1]));
     for (int i = g.start[c]; i < g.start[c + 1]; i++) {
       int t = g.item[i];
-      double tl[3], th[3];
-      tri_box(s, t, tl, th);
+      const double *tl = box + 6 * (size_t)t, *th = tl + 3;
       for (int j = i + 1; j < g.start[c + 1]; j++) {
         int u = g.item[j];
-        double ul[3], uh[3], m[3];
-        tri_box(s, u, ul, uh);
+        const double *ul = box + 6 * (size_t)u, *uh = ul + 3;
+        double m[3];
         int sep = 0;
         for (int k = 0; k < 3; k++) {
           if (tl[k] > uh[k] || ul[k] > th[k]) sep = 1;
@@ -615,6 +617,7 @@ static long self_intersections(const struct surface *s, int *rc)
     }
   }
   grid_free(&g);
+  free(box);
   return found;
 }
 

@@ -322,22 +322,21 @@ static void test_shared_surfaces(void **state)
     int rc = surf_read_off(path, &s, err, sizeof err);
     if (rc) fprintf(stderr, "%s\n", err);
     assert_int_equal(rc, 0);
-    /* scikit-image writes its triangles facing inward: every component must come out consistent,
-     * manifold and free of intersections, and all inward, then pass once reoriented */
-    rc = surf_check(&s, &r, err, sizeof err);
-    printf("%-9s nv %d nt %d components %d genus %d volume %.1f mm3: %s\n", names[i], s.nv, s.nt,
-           r.components, r.genus, r.volume, rc ? err : "ok");
-    assert_true(rc == 0 || (rc == TP_ESURFACE && r.inward_components == r.components));
-    assert_int_equal(r.self_intersections, 0);
+    /* scikit-image writes its triangles facing inward: the surface must be manifold, consistent
+     * and free of intersections (surf_orient_outward succeeds only then), every component inward,
+     * and pass surf_check once reoriented */
     int flipped;
-    assert_int_equal(surf_orient_outward(&s, &flipped, err, sizeof err), 0);
-    assert_int_equal(flipped, r.inward_components);
-    double v0 = r.volume;
-    rc = surf_check(&s, &r, err, sizeof err);
+    double v0 = surf_volume(&s);
+    rc = surf_orient_outward(&s, &flipped, err, sizeof err);
+    if (rc) fprintf(stderr, "%s: %s\n", names[i], err);
     assert_int_equal(rc, 0);
-    assert_true(fabs(r.volume + v0) < 1e-9 * fabs(v0) || flipped == 0);
+    rc = surf_check(&s, &r, err, sizeof err);
+    printf("%-9s nv %d nt %d components %d genus %d volume %.1f mm3, %d component(s) reoriented: "
+           "%s\n", names[i], s.nv, s.nt, r.components, r.genus, r.volume, flipped, rc ? err : "ok");
+    assert_int_equal(rc, 0);
+    assert_int_equal(flipped, r.components);
     assert_int_equal(r.self_intersections, 0);
-    assert_true(r.volume > 0);
+    assert_true(v0 < 0 && fabs(r.volume + v0) < 1e-9 * fabs(v0));
     surface_free(&s);
   }
 }

@@ -1,0 +1,119 @@
+#!/usr/bin/python3
+"""The VTU files tetrapacs writes, loaded by VTK's own reader and by meshio.
+
+  mesh_vtu_readers.py FILE.vtu [NPOINTS NCELLS]   check one file (used by tests/unit/worker_vtu)
+  mesh_vtu_readers.py                             as a test: `tetrapacs-worker mesh` on the
+                                                  spleen of the shared CT, then check its file
+
+Checks, with VTK (vtkXMLUnstructuredGridReader): no error or warning reported through the output
+window or the reader's observers, every cell of type 10, the arrays region (Int32), min_dihedral
+(Float64) and boundary (UInt8) present with the right lengths, Float64 points, every tetrahedron's
+signed volume positive, and the counts; with meshio: one 'tetra' block, the same counts, arrays
+and points as VTK read."""
+import os
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+import vtk
+from vtk.util import numpy_support as ns
+
+import meshio
+
+
+def fail(msg):
+    print("FAIL:", msg)
+    sys.exit(1)
+
+
+def check(path, npts=None, ncells=None):
+    out = vtk.vtkStringOutputWindow()
+    vtk.vtkOutputWindow.SetInstance(out)
+    events = []
+    r = vtk.vtkXMLUnstructuredGridReader()
+    for ev in ("ErrorEvent", "WarningEvent"):
+        r.AddObserver(ev, lambda obj, e: events.append(e))
+    r.SetFileName(path)
+    r.Update()
+    text = out.GetOutput()
+    if events or text.strip() or r.GetErrorCode():
+        fail("VTK reported: %s %s (error code %d)" % (events, text, r.GetErrorCode()))
+    g = r.GetOutput()
+    n, c = g.GetNumberOfPoints(), g.GetNumberOfCells()
+    if npts is not None and (n, c) != (npts, ncells):
+        fail("VTK counts %d points %d cells, expected %d %d" % (n, c, npts, ncells))
+    if c == 0:
+        fail("no cells")
+    types = ns.vtk_to_numpy(g.GetCellTypesArray())
+    if not np.all(types == 10):
+        fail("cell types other than 10: %s" % np.unique(types))
+    if g.GetPoints().GetDataType() != vtk.VTK_DOUBLE:
+        fail("points are not Float64")
+    arrays = {
+        "region": (g.GetCellData(), vtk.VTK_INT, c),
+        "min_dihedral": (g.GetCellData(), vtk.VTK_DOUBLE, c),
+        "boundary": (g.GetPointData(), vtk.VTK_UNSIGNED_CHAR, n),
+    }
+    for name, (data, typ, length) in arrays.items():
+        a = data.GetArray(name)
+        if a is None:
+            fail("array %s missing" % name)
+        if a.GetDataType() != typ or a.GetNumberOfTuples() != length:
+            fail("array %s: type %d, %d tuples" % (name, a.GetDataType(), a.GetNumberOfTuples()))
+    pts = ns.vtk_to_numpy(g.GetPoints().GetData())
+    conn = ns.vtk_to_numpy(g.GetCells().GetConnectivityArray()).reshape(-1, 4)
+    a, b, cc, d = (pts[conn[:, k]] for k in range(4))
+    vol = np.einsum("ij,ij->i", np.cross(b - a, cc - a), d - a) / 6.0
+    if not np.all(vol > 0):
+        fail("%d tetrahedra with non-positive volume in VTK's reading" % np.sum(vol <= 0))
+    mind = ns.vtk_to_numpy(g.GetCellData().GetArray("min_dihedral"))
+    if not (np.all(mind > 0) and np.all(mind < 90)):
+        fail("min_dihedral out of (0, 90)")
+
+    m = meshio.read(path)
+    if len(m.cells) != 1 or m.cells[0].type != "tetra":
+        fail("meshio cell blocks: %s" % [cb.type for cb in m.cells])
+    if m.points.shape != (n, 3) or len(m.cells[0].data) != c:
+        fail("meshio counts differ from VTK's")
+    if not np.array_equal(m.points, pts) or not np.array_equal(m.cells[0].data, conn):
+        fail("meshio points/connectivity differ from VTK's")
+    for name in ("region", "min_dihedral"):
+        if name not in m.cell_data or not np.array_equal(
+            m.cell_data[name][0], ns.vtk_to_numpy(g.GetCellData().GetArray(name))
+        ):
+            fail("meshio cell data %s missing or different" % name)
+    if "boundary" not in m.point_data or not np.array_equal(
+        m.point_data["boundary"], ns.vtk_to_numpy(g.GetPointData().GetArray("boundary"))
+    ):
+        fail("meshio point data boundary missing or different")
+    print("ok: %s: %d points, %d tetrahedra, volume %.3f mm3, VTK and meshio agree" %
+          (os.path.basename(path), n, c, vol.sum()))
+    return vol.sum()
+
+
+def main():
+    if len(sys.argv) > 1:
+        npts = int(sys.argv[2]) if len(sys.argv) > 3 else None
+        ncells = int(sys.argv[3]) if len(sys.argv) > 3 else None
+        check(sys.argv[1], npts, ncells)
+        return
+    root = os.environ.get("TP_ROOT", os.path.join(os.path.dirname(__file__), "..", ".."))
+    build = os.environ.get("TP_BUILD", "build")
+    if not os.path.isabs(build):
+        build = os.path.join(root, build)
+    shared = os.environ.get("TP_SHARED", os.path.join(root, "..", "shared", "data"))
+    worker = os.path.join(build, "bin", "tetrapacs-worker")
+    mask = os.path.join(shared, "ct-abdomen", "reference", "totalsegmentator.nii.gz")
+    with tempfile.TemporaryDirectory() as tmp:
+        vtu = os.path.join(tmp, "spleen.vtu")
+        p = subprocess.run([worker, "mesh", mask, "-o", vtu, "--label", "1"],
+                           capture_output=True, text=True)
+        print(p.stdout, p.stderr)
+        if p.returncode != 0:
+            fail("tetrapacs-worker mesh exited %d" % p.returncode)
+        check(vtu)
+
+
+if __name__ == "__main__":
+    main()

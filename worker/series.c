@@ -585,8 +585,9 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
       double z = z0 + k * dz;
       while (lo + 2 < ns && im[lo + 1].z <= z) lo++;
       double w = (z - im[lo].z) / (im[lo + 1].z - im[lo].z);
-      if (w < 0) w = 0;
-      if (w > 1) w = 1;
+      /* a sample that falls on an acquired slice (within the position tolerance) is that slice */
+      if (w < 0 || fabs(z - im[lo].z) < SAME_POS_MM) w = 0;
+      if (w > 1 || fabs(z - im[lo + 1].z) < SAME_POS_MM) w = 1;
       for (int t = 0; t < nt; t++) {
         const float *s0 = tmp.data + plane * ((size_t)lo + (size_t)ns * t), *s1 = s0 + plane;
         float *o = out->data + plane * ((size_t)k + (size_t)nk * t);

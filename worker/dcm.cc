@@ -16,7 +16,6 @@
 #include <dcmtk/config/osconfig.h>
 #include <dcmtk/dcmdata/dctk.h>
 #include <dcmtk/dcmdata/dccodec.h>
-#include <dcmtk/dcmdata/dcistrmb.h>
 #include <dcmtk/dcmdata/dcpixseq.h>
 #include <dcmtk/dcmdata/dcpxitem.h>
 #include <dcmtk/dcmdata/dcrledrg.h>
@@ -33,6 +32,8 @@
 #include <cstring>
 #include <mutex>
 #include <new>
+#include <sys/mman.h>
+#include <unistd.h>
 #include <string>
 #include <vector>
 
@@ -618,10 +619,8 @@ extern "C" int dcm_read_file(const char *path, int flags, struct dcm_file *out, 
         std::string why = err;
         snprintf(err, errlen, "%s: %s", path, why.c_str());
       }
-      if (!(flags & DCM_READ_PIXELS) || rc) {
-        free(out->pixels);
-        out->pixels = nullptr;
-      }
+      free(out->pixels); /* no half-decoded frames after an error */
+      out->pixels = nullptr;
     }
     return rc;
   } catch (const std::bad_alloc &) {
@@ -633,27 +632,31 @@ extern "C" int dcm_read_file(const char *path, int flags, struct dcm_file *out, 
 
 extern "C" int dcm_read_mem(const void *buf, size_t len, int flags, struct dcm_file *out, char *err, size_t errlen)
 {
+  /* Through an anonymous in-memory file, so that bytes from memory take exactly the path of a
+   * file on disk (DCMTK checks element lengths against the file size there, lazy loading). */
   memset(out, 0, sizeof *out);
-  try {
-    init_codecs();
-    DcmInputBufferStream in;
-    in.setBuffer(buf, (offile_off_t)len);
-    in.setEos();
-    DcmFileFormat ff;
-    ff.transferInit();
-    OFCondition c = ff.read(in, EXS_Unknown, EGL_noChange, DCM_MaxReadLength);
-    ff.transferEnd();
-    int rc = finish(ff, c, flags, out, err, errlen);
-    if (rc) {
-      free(out->pixels);
-      out->pixels = nullptr;
+  int fd = memfd_create("tp-dcm", MFD_CLOEXEC);
+  if (fd < 0) return fail(err, errlen, TP_EIO, "memfd_create: %s", strerror(errno));
+  const uint8_t *p = (const uint8_t *)buf;
+  for (size_t off = 0; off < len;) {
+    ssize_t w = write(fd, p + off, len - off);
+    if (w <= 0) {
+      close(fd);
+      return fail(err, errlen, TP_EIO, "memfd write: %s", strerror(errno));
     }
-    return rc;
-  } catch (const std::bad_alloc &) {
-    return fail(err, errlen, TP_ENOMEM, "out of memory");
-  } catch (...) {
-    return fail(err, errlen, TP_EINTERNAL, "unexpected exception in DICOM reader");
+    off += (size_t)w;
   }
+  char path[64];
+  snprintf(path, sizeof path, "/proc/self/fd/%d", fd);
+  char why[512] = "";
+  int rc = dcm_read_file(path, flags, out, why, sizeof why);
+  close(fd);
+  if (rc) {
+    /* drop the /proc path dcm_read_file put in front */
+    const char *w = strncmp(why, path, strlen(path)) == 0 && why[strlen(path)] == ':' ? why + strlen(path) + 2 : why;
+    fail(err, errlen, rc, "%s", w);
+  }
+  return rc;
 }
 
 extern "C" void dcm_file_free(struct dcm_file *f)

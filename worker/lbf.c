@@ -29,6 +29,7 @@
 
 #define MAXP 4
 #define MAXT 64
+#define LUT_N 4096
 
 void lbf_params_default(struct lbf_params *p)
 {
@@ -137,17 +138,25 @@ struct eng {
   struct gauss_kernel k1[3], k2[3];
   int *ilo[3];
   float *iw[3];
-  double Hband[2];           /* H(-band), H(+band) */
+  double shrink;             /* fit_shrink */
+  float Hlut[LUT_N + 1], Dlut[LUT_N + 1];
   int nt;
   long long flips[MAXT], active[MAXT];
 };
 
-static inline double heav(const struct eng *e, float x)
+/* H and delta tabulated on [-eps, eps] (LUT_N intervals, linear interpolation: the error is
+ * below 1e-6, and the same table everywhere keeps the result deterministic) */
+static inline double lut(const float *t, double x, double eps)
 {
-  if (x <= -e->band) return e->Hband[0];
-  if (x >= e->band) return e->Hband[1];
-  return lbf_heaviside(x, e->eps);
+  double u = (x + eps) * (LUT_N / (2.0 * eps));
+  if (u <= 0) return t[0];
+  if (u >= LUT_N) return t[LUT_N];
+  int i = (int)u;
+  double f = u - i;
+  return t[i] + f * (t[i + 1] - t[i]);
 }
+static inline double heav(const struct eng *e, double x) { return lut(e->Hlut, x, e->eps); }
+static inline double delt(const struct eng *e, double x) { return lut(e->Dlut, x, e->eps); }
 
 static void zrange(int n, int t, int nt, int *lo, int *hi)
 {
@@ -162,7 +171,8 @@ static void stage_box(void *arg, int t, int nt)
   int clo, chi;
   zrange(e->cn[2], t, nt, &clo, &chi);
   size_t cplane = (size_t)e->cn[0] * e->cn[1];
-  for (int p = 0; p < e->P - 1; p++) {
+  int np = e->shrink > 0 ? e->P : e->P - 1;
+  for (int p = 0; p < np; p++) {
     memset(e->cM[p] + (size_t)clo * cplane, 0, sizeof(float) * cplane * (size_t)(chi - clo));
     memset(e->cMI[p] + (size_t)clo * cplane, 0, sizeof(float) * cplane * (size_t)(chi - clo));
   }
@@ -176,12 +186,16 @@ static void stage_box(void *arg, int t, int nt)
         for (int x = 0; x < n0; x++) {
           size_t v = row + x;
           if (e->dom && !e->dom[v]) continue;
-          double h[2] = {heav(e, e->phi[0][v]), e->nls > 1 ? heav(e, e->phi[1][v]) : 0};
+          double hin[2], hout[2];
+          for (int j = 0; j < e->nls; j++) {
+            hin[j] = heav(e, e->phi[j][v] - e->shrink);
+            hout[j] = 1.0 - (e->shrink > 0 ? heav(e, e->phi[j][v] + e->shrink) : hin[j]);
+          }
           size_t c = crow + x / e->ds[0];
           double I = e->I[v];
-          for (int p = 0; p < e->P - 1; p++) {
+          for (int p = 0; p < np; p++) {
             double m = 1;
-            for (int j = 0; j < e->nls; j++) m *= (p >> j & 1) ? 1 - h[j] : h[j];
+            for (int j = 0; j < e->nls; j++) m *= (p >> j & 1) ? hout[j] : hin[j];
             e->cM[p][c] += (float)(m * inv);
             e->cMI[p][c] += (float)(m * I * inv);
           }
@@ -233,7 +247,7 @@ static void stage_step(void *arg, int t, int nt)
         double es[MAXP];
         int have_e = 0;
         double h[2] = {0, 0};
-        for (int j = 0; j < e->nls; j++) h[j] = heav(e, e->phi[j][v]);
+        for (int j = 0; j < e->nls; j++) h[j] = heav(e, (double)e->phi[j][v]);
         for (int j = 0; j < e->nls; j++) {
           const float *f = e->phi[j];
           float c = f[v];
@@ -280,7 +294,7 @@ static void stage_step(void *arg, int t, int nt)
             if (kappa > 3) kappa = 3;
             if (kappa < -3) kappa = -3;
           }
-          double dl = lbf_delta(c, e->eps);
+          double dl = delt(e, c);
           double force = 0;
           if (dl > 0) {
             if (!have_e) {
@@ -386,8 +400,12 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   e.nt = p->nthreads > 0 ? p->nthreads : gauss_default_threads();
   if (e.nt > MAXT) e.nt = MAXT;
   if (e.nt > e.n[2]) e.nt = e.n[2];
-  e.Hband[0] = lbf_heaviside(-p->band, p->eps);
-  e.Hband[1] = lbf_heaviside(p->band, p->eps);
+  e.shrink = p->fit_shrink > 0 ? p->fit_shrink : 0;
+  for (int i = 0; i <= LUT_N; i++) {
+    double x = -p->eps + 2.0 * p->eps * i / LUT_N;
+    e.Hlut[i] = (float)lbf_heaviside(x, p->eps);
+    e.Dlut[i] = (float)lbf_delta(x, p->eps);
+  }
   for (int q = 0; q < e.P; q++) e.lambda[q] = lambda[q];
 
   /* stability bound (lbf.h) */
@@ -508,14 +526,16 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     /* the last phase and the global means */
     double gsum[MAXP] = {0}, gmass[MAXP] = {0};
     for (size_t c = 0; c < e.CN; c++) {
-      double rm = e.cOm[c], rmi = e.cS[c];
-      for (int q = 0; q < e.P - 1; q++) {
-        rm -= e.cM[q][c];
-        rmi -= e.cMI[q][c];
+      if (e.shrink <= 0) {
+        double rm = e.cOm[c], rmi = e.cS[c];
+        for (int q = 0; q < e.P - 1; q++) {
+          rm -= e.cM[q][c];
+          rmi -= e.cMI[q][c];
+        }
+        if (rm < 0) rm = 0;
+        e.cM[e.P - 1][c] = (float)rm;
+        e.cMI[e.P - 1][c] = (float)rmi;
       }
-      if (rm < 0) rm = 0;
-      e.cM[e.P - 1][c] = (float)rm;
-      e.cMI[e.P - 1][c] = (float)rmi;
       for (int q = 0; q < e.P; q++) {
         gsum[q] += e.cMI[q][c];
         gmass[q] += e.cM[q][c];
@@ -546,6 +566,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
       e.phin[j] = tmp;
     }
     s.band_voxels = ac;
+    if (it < LBF_HIST) s.changes[it] = fl;
     window += fl - hist[it % p->conv_window];
     hist[it % p->conv_window] = fl;
     if (it + 1 >= p->conv_window && (double)window <= p->conv_tol * (double)domn) {

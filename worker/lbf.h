@@ -63,11 +63,16 @@ struct lbf_params {
   double conv_tol;      /* sign changes over k iterations / domain voxels */
   double band;          /* phi clamped to [-band, band]; must be > eps */
   double fit_prior;     /* w of the regularised fits */
+  double fit_shrink;    /* s >= 0: the fits weigh a phase "inside phi_j" by H(phi_j - s) and
+                           "outside" by 1 - H(phi_j + s), i.e. from the phases' interiors one layer
+                           in from the front (s = 0: exactly eq. 23's f_p; see lbf.c) */
   int coarse_fit;       /* 1: fits on the half-resolution grid where sigma allows */
   double lo, hi;        /* intensity range mapped to [0, 255]; lo == hi: the domain's 1st..99th
                            percentiles */
   int nthreads;         /* <= 0: gauss_default_threads() */
 };
+
+#define LBF_HIST 512
 
 struct lbf_stats {
   int iterations;       /* iterations run */
@@ -77,6 +82,7 @@ struct lbf_stats {
   long long last_changes; /* sign changes in the last window */
   double seconds;       /* wall time of the evolution */
   long long band_voxels;  /* voxels updated in the last iteration */
+  long long changes[LBF_HIST]; /* sign changes of each of the first LBF_HIST iterations */
 };
 
 /* Li's defaults adapted to 3-D (see lbf.c for the reasoning): sigma 3 mm, lambda 1/1 scaled by

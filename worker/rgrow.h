@@ -1,0 +1,34 @@
+/* rgrow: seeded region growing with local statistics (the paper's Figs. 1-2; the ct-organ
+ * profile's start).
+ *
+ * Each voxel is judged by its local mean (the average of its 3x3x3 neighbourhood inside the
+ * domain, which tames CT noise), against the region's statistics: the first pass uses the mean
+ * and standard deviation of local means in a ball of seed_radius_mm around the seed, each later
+ * pass those of the region the previous pass grew (a "confidence connected" scheme). A voxel
+ * joins when it is 6-connected to the region and |local mean - mean| <= max(k sd, min_tol).
+ * Deterministic (breadth-first from the seed in a fixed neighbour order). */
+#ifndef RGROW_H
+#define RGROW_H
+
+#include <stddef.h>
+
+#include "vol.h"
+
+struct rgrow_params {
+  double k;               /* acceptance in standard deviations; default 2.5 */
+  double min_tol;         /* floor of the acceptance half-width, intensity units; default 10 */
+  double seed_radius_mm;  /* ball for the first statistics; default 5 */
+  int passes;             /* growing passes (statistics re-estimated between); default 3 */
+  size_t max_voxels;      /* 0 = no limit; growth stops there (the region is still returned) */
+};
+
+void rgrow_params_default(struct rgrow_params *p);
+
+/* Grows from voxel seed (i, j, k) of img inside domain (borrowed; NULL = all). *out gets img's
+ * dims and geometry, label 1 for the region (caller frees: mask_free). mean/sd (may be NULL) get
+ * the final statistics. Returns 0, TP_ESEED (seed outside the grid or domain), TP_ENOMEM. */
+int rgrow_segment(const struct volume *img, const struct mask *domain, const int seed[3],
+                  const struct rgrow_params *p, struct mask *out, double *mean, double *sd,
+                  char *err, size_t errlen);
+
+#endif

@@ -1,0 +1,667 @@
+/* seg: the segmentation profiles (see seg.h). Each profile crops to its region of interest,
+ * runs its stages on the crop and pastes the labels back into a mask on the original grid, so
+ * the output always has the input's dims and geometry. */
+#include "seg.h"
+
+#include <float.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "clus.h"
+#include "gauss.h"
+#include "lbfmp.h"
+#include "rgrow.h"
+#include "thr.h"
+#include "tp_err.h"
+
+static const char *const profile_names[] = {"mr-brain", "ct-bone", "ct-organ", "generic"};
+static const char *const method_names[] = {"default", "lbf", "lbf-const", "kmeans", "fcm",
+                                           "kfcm", "region", "otsu", "kapur"};
+
+const char *seg_profile_name(enum seg_profile p)
+{
+  return (unsigned)p < 4 ? profile_names[p] : "?";
+}
+const char *seg_method_name(enum seg_method m)
+{
+  return (unsigned)m < 9 ? method_names[m] : "?";
+}
+int seg_parse_profile(const char *s, enum seg_profile *out)
+{
+  for (int i = 0; i < 4; i++)
+    if (!strcmp(s, profile_names[i])) { *out = (enum seg_profile)i; return 0; }
+  return TP_EPROFILE;
+}
+int seg_parse_method(const char *s, enum seg_method *out)
+{
+  for (int i = 1; i < 9; i++)
+    if (!strcmp(s, method_names[i])) { *out = (enum seg_method)i; return 0; }
+  return TP_EPROFILE;
+}
+
+void seg_opts_default(struct seg_opts *o)
+{
+  memset(o, 0, sizeof *o);
+  o->profile = SEG_GENERIC;
+  o->method = SEG_M_DEFAULT;
+  lbf_params_default(&o->lbf);
+  o->bone_hu = 200;
+  o->band_mm = 3;
+  o->min_component_mm3 = 100;
+}
+
+static double now_s(void)
+{
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+/* ---- masks: components, holes, boxes ---- */
+
+/* Labels the 6-connected components of the voxels where (m[v] != 0) == fg; comp[v] = component
+ * number + 1 (0 for the other voxels); sizes[c] and *ncomp returned (sizes malloc'ed). */
+static int components(const uint8_t *m, const int dim[3], int fg, uint32_t *comp, size_t **sizes,
+                      size_t *ncomp, int *touches_border_out_unused)
+{
+  (void)touches_border_out_unused;
+  size_t N = vol_nvox3(dim), cap = 64, nc = 0;
+  int n0 = dim[0], n1 = dim[1], n2 = dim[2];
+  uint32_t *q = malloc(sizeof(uint32_t) * N);
+  size_t *sz = malloc(sizeof(size_t) * cap);
+  if (!q || !sz) { free(q); free(sz); return TP_ENOMEM; }
+  memset(comp, 0, sizeof(uint32_t) * N);
+  for (size_t s = 0; s < N; s++) {
+    if ((m[s] != 0) != fg || comp[s]) continue;
+    if (nc == cap) {
+      size_t *t = realloc(sz, sizeof(size_t) * cap * 2);
+      if (!t) { free(q); free(sz); return TP_ENOMEM; }
+      sz = t;
+      cap *= 2;
+    }
+    size_t head = 0, tail = 0;
+    q[tail++] = (uint32_t)s;
+    comp[s] = (uint32_t)(nc + 1);
+    while (head < tail) {
+      size_t v = q[head++];
+      int x = (int)(v % n0), y = (int)(v / n0 % n1), z = (int)(v / ((size_t)n0 * n1));
+      size_t nb[6];
+      int nn = 0;
+      if (x > 0) nb[nn++] = v - 1;
+      if (x < n0 - 1) nb[nn++] = v + 1;
+      if (y > 0) nb[nn++] = v - n0;
+      if (y < n1 - 1) nb[nn++] = v + n0;
+      if (z > 0) nb[nn++] = v - (size_t)n0 * n1;
+      if (z < n2 - 1) nb[nn++] = v + (size_t)n0 * n1;
+      for (int k = 0; k < nn; k++)
+        if ((m[nb[k]] != 0) == fg && !comp[nb[k]]) {
+          comp[nb[k]] = (uint32_t)(nc + 1);
+          q[tail++] = (uint32_t)nb[k];
+        }
+    }
+    sz[nc++] = tail;
+  }
+  free(q);
+  *sizes = sz;
+  *ncomp = nc;
+  return 0;
+}
+
+int seg_remove_small(struct mask *m, size_t min_voxels)
+{
+  size_t N = vol_nvox3(m->dim), *sz, nc;
+  uint32_t *comp = malloc(sizeof(uint32_t) * N);
+  if (!comp) return TP_ENOMEM;
+  int rc = components(m->data, m->dim, 1, comp, &sz, &nc, NULL);
+  if (rc) { free(comp); return rc; }
+  int removed = 0;
+  for (size_t c = 0; c < nc; c++) removed += sz[c] < min_voxels;
+  for (size_t v = 0; v < N; v++)
+    if (comp[v] && sz[comp[v] - 1] < min_voxels) m->data[v] = 0;
+  free(sz);
+  free(comp);
+  return removed;
+}
+
+int seg_keep_component(struct mask *m, size_t v0)
+{
+  size_t N = vol_nvox3(m->dim), *sz, nc;
+  uint32_t *comp = malloc(sizeof(uint32_t) * N);
+  if (!comp) return TP_ENOMEM;
+  int rc = components(m->data, m->dim, 1, comp, &sz, &nc, NULL);
+  if (rc) { free(comp); return rc; }
+  if (!nc) { free(comp); free(sz); return TP_EEMPTY; }
+  uint32_t keep = v0 < N ? comp[v0] : 0;
+  if (!keep) {
+    size_t best = 0;
+    for (size_t c = 0; c < nc; c++)
+      if (sz[c] > best) { best = sz[c]; keep = (uint32_t)(c + 1); }
+  }
+  for (size_t v = 0; v < N; v++)
+    if (comp[v] != keep) m->data[v] = 0;
+  free(sz);
+  free(comp);
+  return 0;
+}
+
+int seg_fill_holes(struct mask *m)
+{
+  size_t N = vol_nvox3(m->dim), *sz, nc;
+  int n0 = m->dim[0], n1 = m->dim[1], n2 = m->dim[2];
+  uint32_t *comp = malloc(sizeof(uint32_t) * N);
+  if (!comp) return TP_ENOMEM;
+  int rc = components(m->data, m->dim, 0, comp, &sz, &nc, NULL);
+  if (rc) { free(comp); return rc; }
+  uint8_t *border = calloc(nc + 1, 1);
+  if (!border) { free(comp); free(sz); return TP_ENOMEM; }
+  for (int z = 0; z < n2; z++)
+    for (int y = 0; y < n1; y++)
+      for (int x = 0; x < n0; x++)
+        if (x == 0 || y == 0 || z == 0 || x == n0 - 1 || y == n1 - 1 || z == n2 - 1)
+          border[comp[((size_t)z * n1 + y) * n0 + x]] = 1;
+  uint8_t fill = 1;
+  for (size_t v = 0; v < N && fill == 1; v++)
+    if (m->data[v]) fill = m->data[v];
+  for (size_t v = 0; v < N; v++)
+    if (comp[v] && !border[comp[v]]) m->data[v] = fill;
+  free(border);
+  free(sz);
+  free(comp);
+  return 0;
+}
+
+/* bounding box of the non-zero voxels, grown by margin[a] and clipped; returns 0 or TP_EEMPTY */
+static int bbox(const struct mask *m, const int margin[3], int lo[3], int hi[3])
+{
+  int n0 = m->dim[0], n1 = m->dim[1], n2 = m->dim[2];
+  lo[0] = n0; lo[1] = n1; lo[2] = n2;
+  hi[0] = hi[1] = hi[2] = -1;
+  for (int z = 0; z < n2; z++)
+    for (int y = 0; y < n1; y++) {
+      const uint8_t *r = m->data + ((size_t)z * n1 + y) * n0;
+      for (int x = 0; x < n0; x++)
+        if (r[x]) {
+          if (x < lo[0]) lo[0] = x;
+          if (x > hi[0]) hi[0] = x;
+          if (y < lo[1]) lo[1] = y;
+          if (y > hi[1]) hi[1] = y;
+          if (z < lo[2]) lo[2] = z;
+          if (z > hi[2]) hi[2] = z;
+        }
+    }
+  if (hi[0] < 0) return TP_EEMPTY;
+  for (int a = 0; a < 3; a++) {
+    lo[a] = lo[a] - margin[a] < 0 ? 0 : lo[a] - margin[a];
+    hi[a] = hi[a] + 1 + margin[a] > m->dim[a] ? m->dim[a] : hi[a] + 1 + margin[a];
+  }
+  return 0;
+}
+
+static void shift_geometry(const double in[4][4], const int lo[3], double out[4][4])
+{
+  vol_mat_copy(out, in);
+  for (int r = 0; r < 3; r++) out[r][3] = in[r][3] + in[r][0] * lo[0] + in[r][1] * lo[1] + in[r][2] * lo[2];
+}
+
+/* crops img to [lo, hi) and maps its values through clamp(lo_v, hi_v) when lo_v < hi_v */
+static int crop_volume(const struct volume *img, const int lo[3], const int hi[3], double clo,
+                       double chi, struct volume *out)
+{
+  int d[4] = {hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2], 1};
+  int rc = vol_alloc(out, d);
+  if (rc) return rc;
+  shift_geometry(img->ijk_to_lps, lo, out->ijk_to_lps);
+  for (int z = 0; z < d[2]; z++)
+    for (int y = 0; y < d[1]; y++) {
+      const float *s = img->data + ((size_t)(z + lo[2]) * img->dim[1] + y + lo[1]) * img->dim[0] + lo[0];
+      float *t = out->data + ((size_t)z * d[1] + y) * d[0];
+      for (int x = 0; x < d[0]; x++) {
+        float v = s[x];
+        if (clo < chi) v = v < clo ? (float)clo : v > chi ? (float)chi : v;
+        t[x] = v;
+      }
+    }
+  return 0;
+}
+
+static int crop_mask(const struct mask *m, const int lo[3], const int hi[3], struct mask *out)
+{
+  int d[3] = {hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]};
+  int rc = mask_alloc(out, d);
+  if (rc) return rc;
+  shift_geometry(m->ijk_to_lps, lo, out->ijk_to_lps);
+  for (int z = 0; z < d[2]; z++)
+    for (int y = 0; y < d[1]; y++)
+      memcpy(out->data + ((size_t)z * d[1] + y) * d[0],
+             m->data + ((size_t)(z + lo[2]) * m->dim[1] + y + lo[1]) * m->dim[0] + lo[0], (size_t)d[0]);
+  return 0;
+}
+
+static void paste_mask(struct mask *full, const struct mask *c, const int lo[3])
+{
+  for (int z = 0; z < c->dim[2]; z++)
+    for (int y = 0; y < c->dim[1]; y++)
+      memcpy(full->data + ((size_t)(z + lo[2]) * full->dim[1] + y + lo[1]) * full->dim[0] + lo[0],
+             c->data + ((size_t)z * c->dim[1] + y) * c->dim[0], (size_t)c->dim[0]);
+}
+
+/* voxels within `layers` city-block steps of the boundary of m, on either side */
+static int boundary_band(const struct mask *m, int layers, struct mask *out)
+{
+  int rc = mask_alloc(out, m->dim);
+  if (rc) return rc;
+  vol_mat_copy(out->ijk_to_lps, m->ijk_to_lps);
+  int n0 = m->dim[0], n1 = m->dim[1], n2 = m->dim[2];
+  size_t pl = (size_t)n0 * n1;
+  for (int z = 0; z < n2; z++)
+    for (int y = 0; y < n1; y++)
+      for (int x = 0; x < n0; x++) {
+        size_t v = ((size_t)z * n1 + y) * n0 + x;
+        int in = m->data[v] != 0;
+        if ((x > 0 && (m->data[v - 1] != 0) != in) || (x < n0 - 1 && (m->data[v + 1] != 0) != in) ||
+            (y > 0 && (m->data[v - n0] != 0) != in) || (y < n1 - 1 && (m->data[v + n0] != 0) != in) ||
+            (z > 0 && (m->data[v - pl] != 0) != in) || (z < n2 - 1 && (m->data[v + pl] != 0) != in))
+          out->data[v] = 1;
+      }
+  for (int l = 1; l <= layers; l++) {
+    uint8_t mark = (uint8_t)(l + 1);
+    for (int z = 0; z < n2; z++)
+      for (int y = 0; y < n1; y++)
+        for (int x = 0; x < n0; x++) {
+          size_t v = ((size_t)z * n1 + y) * n0 + x;
+          if (out->data[v]) continue;
+          uint8_t u = (uint8_t)l; /* previous layer's mark */
+          if ((x > 0 && out->data[v - 1] == u) || (x < n0 - 1 && out->data[v + 1] == u) ||
+              (y > 0 && out->data[v - n0] == u) || (y < n1 - 1 && out->data[v + n0] == u) ||
+              (z > 0 && out->data[v - pl] == u) || (z < n2 - 1 && out->data[v + pl] == u))
+            out->data[v] = mark;
+        }
+  }
+  size_t N = vol_nvox3(m->dim);
+  for (size_t v = 0; v < N; v++) out->data[v] = out->data[v] != 0;
+  return 0;
+}
+
+/* ---- mr-brain ---- */
+
+static int brain_domain(const struct volume *img, struct mask *dom, struct seg_report *rep)
+{
+  size_t N = vol_nvox3(img->dim), zeros = 0;
+  int rc = mask_alloc(dom, img->dim);
+  if (rc) return rc;
+  vol_mat_copy(dom->ijk_to_lps, img->ijk_to_lps);
+  for (size_t v = 0; v < N; v++) zeros += img->data[v] == 0;
+  if (zeros > N / 10) {
+    for (size_t v = 0; v < N; v++) dom->data[v] = img->data[v] > 0;
+  } else {
+    /* noisy background: smooth (sigma 1 voxel), the background's mean is the histogram mode of
+     * the lower half of the range, the floor twice that */
+    float *s = malloc(sizeof(float) * N);
+    if (!s) return TP_ENOMEM;
+    memcpy(s, img->data, sizeof(float) * N);
+    struct gauss_kernel k[3];
+    for (int a = 0; a < 3; a++) gauss_kernel_make(1.0, 3.0, &k[a]);
+    float *f[1] = {s};
+    if (gauss_smooth(f, 1, img->dim, k, 0)) { free(s); return TP_ENOMEM; }
+    double mn = DBL_MAX, mx = -DBL_MAX;
+    for (size_t v = 0; v < N; v++) {
+      if (s[v] < mn) mn = s[v];
+      if (s[v] > mx) mx = s[v];
+    }
+    enum { B = 1024 };
+    static size_t h[B];
+    memset(h, 0, sizeof h);
+    double bw = (mx - mn) / B + 1e-12;
+    for (size_t v = 0; v < N; v++) {
+      int b = (int)((s[v] - mn) / bw);
+      h[b >= B ? B - 1 : b]++;
+    }
+    int mode = 0;
+    for (int b = 0; b < B / 2; b++)
+      if (h[b] > h[mode]) mode = b;
+    double floor_v = 2.0 * (mn + (mode + 0.5) * bw);
+    for (size_t v = 0; v < N; v++) dom->data[v] = s[v] > floor_v;
+    free(s);
+    rc = seg_keep_component(dom, (size_t)-1);
+    if (rc) return rc;
+    rc = seg_fill_holes(dom);
+    if (rc) return rc;
+  }
+  size_t n = 0;
+  for (size_t v = 0; v < N; v++) n += dom->data[v] != 0;
+  double sp[3];
+  vol_spacing(img->ijk_to_lps, sp);
+  double ml = n * sp[0] * sp[1] * sp[2] / 1000.0;
+  if (rep && ml > 2500)
+    snprintf(rep->warning, sizeof rep->warning,
+             "foreground of %.0f ml: larger than a brain - skull present? (not stripped)", ml);
+  return n ? 0 : TP_EEMPTY;
+}
+
+static int run_clus(const struct volume *img, const struct mask *dom, enum seg_method m, int k,
+                    struct mask *out, struct seg_report *rep, char *err, size_t errlen)
+{
+  struct clus_params cp;
+  clus_params_default(&cp);
+  cp.k = k;
+  cp.method = m == SEG_M_FCM ? CLUS_FCM : m == SEG_M_KFCM ? CLUS_KFCM : CLUS_KMEANS;
+  struct clus_result cr;
+  int rc = clus_segment(img, dom, &cp, out, &cr, err, errlen);
+  if (!rc && rep) {
+    rep->nclusters = k;
+    for (int i = 0; i < k && i < 8; i++) rep->centres[i] = cr.centre[i];
+  }
+  return rc;
+}
+
+static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, struct mask *out,
+                            struct seg_report *rep, char *err, size_t errlen)
+{
+  struct mask dom = {0}, cdom = {0}, init = {0}, res = {0};
+  struct volume crop = {0};
+  int rc, lo[3], hi[3], margin[3] = {2, 2, 2};
+  enum seg_method m = o->method == SEG_M_DEFAULT ? SEG_M_LBF : o->method;
+  if (m == SEG_M_REGION) {
+    if (err) snprintf(err, errlen, "mr-brain: method 'region' is not a tissue classifier");
+    return TP_EPROFILE;
+  }
+  rc = brain_domain(img, &dom, rep);
+  if (rc) { if (err) snprintf(err, errlen, "mr-brain: no brain region found"); goto fail; }
+  rc = bbox(&dom, margin, lo, hi);
+  if (rc) goto fail;
+  if ((rc = crop_volume(img, lo, hi, 0, 0, &crop)) || (rc = crop_mask(&dom, lo, hi, &cdom))) goto fail;
+  memcpy(rep->crop_lo, lo, sizeof lo);
+  memcpy(rep->crop_hi, hi, sizeof hi);
+  for (size_t v = 0; v < vol_nvox3(cdom.dim); v++) rep->domain_voxels += cdom.data[v];
+  double t0 = now_s();
+  if (m == SEG_M_OTSU || m == SEG_M_KAPUR) {
+    rc = thr_segment(&crop, &cdom, m == SEG_M_OTSU ? THR_OTSU : THR_KAPUR, 3, &res, rep->thresholds);
+    if (rc) goto fail;
+  } else if (m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM) {
+    rc = run_clus(&crop, &cdom, m, 3, &res, rep, err, errlen);
+    if (rc) goto fail;
+  } else {
+    rc = run_clus(&crop, &cdom, SEG_M_KMEANS, 3, &init, rep, err, errlen);
+    if (rc) goto fail;
+    rep->init_seconds = now_s() - t0;
+    struct lbf_params p = o->lbf;
+    p.variable_step = m == SEG_M_LBF;
+    rc = lbfmp_segment(&crop, &cdom, &init, &p, &res, &rep->lbf, err, errlen);
+    if (rc) goto fail;
+    rep->lbf_ran = 1;
+  }
+  paste_mask(out, &res, lo);
+  rc = 0;
+fail:
+  mask_free(&dom);
+  mask_free(&cdom);
+  mask_free(&init);
+  mask_free(&res);
+  vol_free(&crop);
+  return rc;
+}
+
+/* ---- ct-organ ---- */
+
+static int seed_voxel(const struct volume *img, const double lps[3], int vox[3], char *err, size_t errlen)
+{
+  double inv[4][4], q[3];
+  if (vol_mat_invert(inv, img->ijk_to_lps)) return TP_EGEOMETRY;
+  vol_mat_apply(inv, lps, q);
+  for (int a = 0; a < 3; a++) {
+    vox[a] = (int)lround(q[a]);
+    if (vox[a] < 0 || vox[a] >= img->dim[a]) {
+      if (err) snprintf(err, errlen, "seed (%.1f, %.1f, %.1f) mm is outside the volume", lps[0], lps[1], lps[2]);
+      return TP_ESEED;
+    }
+  }
+  return 0;
+}
+
+#define CT_SOFT_LO -160.0
+#define CT_SOFT_HI 240.0
+
+static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, struct mask *out,
+                            struct seg_report *rep, char *err, size_t errlen)
+{
+  struct mask reg = {0}, creg = {0}, res = {0};
+  struct volume crop = {0};
+  int rc, sv[3], lo[3], hi[3];
+  enum seg_method m = o->method == SEG_M_DEFAULT ? SEG_M_LBF : o->method;
+  if (!o->has_seed) {
+    if (err) snprintf(err, errlen, "ct-organ needs --seed-mm x,y,z (LPS mm)");
+    return TP_ESEED;
+  }
+  if ((rc = seed_voxel(img, o->seed_lps, sv, err, errlen))) return rc;
+  memcpy(rep->seed_voxel, sv, sizeof sv);
+  size_t N = vol_nvox3(img->dim);
+  size_t s = ((size_t)sv[2] * img->dim[1] + sv[1]) * img->dim[0] + sv[0];
+  double t0 = now_s();
+  if (m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM || m == SEG_M_OTSU || m == SEG_M_KAPUR) {
+    /* baseline: classes of the soft-tissue window, the seed's class, its connected part */
+    int full_lo[3] = {0, 0, 0};
+    rc = crop_volume(img, full_lo, img->dim, CT_SOFT_LO, CT_SOFT_HI, &crop);
+    if (rc) goto fail;
+    if (m == SEG_M_OTSU || m == SEG_M_KAPUR)
+      rc = thr_segment(&crop, NULL, m == SEG_M_OTSU ? THR_OTSU : THR_KAPUR, 3, &res, rep->thresholds);
+    else
+      rc = run_clus(&crop, NULL, m, 3, &res, rep, err, errlen);
+    if (rc) goto fail;
+    uint8_t c = res.data[s];
+    for (size_t v = 0; v < N; v++) out->data[v] = res.data[v] == c;
+    if ((rc = seg_keep_component(out, s)) || (rc = seg_fill_holes(out))) goto fail;
+    goto done;
+  }
+  struct rgrow_params rp;
+  rgrow_params_default(&rp);
+  rc = rgrow_segment(img, NULL, sv, &rp, &reg, NULL, NULL, err, errlen);
+  if (rc) goto fail;
+  rep->init_seconds = now_s() - t0;
+  if (m == SEG_M_REGION) {
+    memcpy(out->data, reg.data, N);
+    if ((rc = seg_fill_holes(out))) goto fail;
+    goto done;
+  }
+  double sp[3];
+  vol_spacing(img->ijk_to_lps, sp);
+  int margin[3];
+  for (int a = 0; a < 3; a++) margin[a] = (int)ceil(10.0 / sp[a]);
+  if ((rc = bbox(&reg, margin, lo, hi))) goto fail;
+  memcpy(rep->crop_lo, lo, sizeof lo);
+  memcpy(rep->crop_hi, hi, sizeof hi);
+  if ((rc = crop_volume(img, lo, hi, CT_SOFT_LO, CT_SOFT_HI, &crop)) || (rc = crop_mask(&reg, lo, hi, &creg)))
+    goto fail;
+  rep->domain_voxels = (long long)vol_nvox3(crop.dim);
+  struct lbf_params p = o->lbf;
+  p.variable_step = m != SEG_M_LBF_CONST;
+  p.lo = CT_SOFT_LO;
+  p.hi = CT_SOFT_HI;
+  rc = lbf_segment(&crop, NULL, &creg, &p, &res, &rep->lbf, err, errlen);
+  if (rc) goto fail;
+  rep->lbf_ran = 1;
+  paste_mask(out, &res, lo);
+  if ((rc = seg_keep_component(out, s)) || (rc = seg_fill_holes(out))) goto fail;
+done:
+  rc = 0;
+fail:
+  mask_free(&reg);
+  mask_free(&creg);
+  mask_free(&res);
+  vol_free(&crop);
+  return rc;
+}
+
+/* ---- ct-bone ---- */
+
+#define CT_BONE_LO -200.0
+#define CT_BONE_HI 1200.0
+
+static int profile_ct_bone(const struct volume *img, const struct seg_opts *o, struct mask *out,
+                           struct seg_report *rep, char *err, size_t errlen)
+{
+  struct mask b0 = {0}, band = {0}, cband = {0}, cb0 = {0}, res = {0};
+  struct volume crop = {0};
+  int rc, lo[3], hi[3], margin[3] = {1, 1, 1};
+  enum seg_method m = o->method == SEG_M_DEFAULT ? SEG_M_LBF : o->method;
+  size_t N = vol_nvox3(img->dim);
+  double sp[3];
+  vol_spacing(img->ijk_to_lps, sp);
+  if (m == SEG_M_REGION) {
+    if (err) snprintf(err, errlen, "ct-bone: method 'region' is not supported (use ct-organ)");
+    return TP_EPROFILE;
+  }
+  if ((rc = mask_alloc(&b0, img->dim))) return rc;
+  vol_mat_copy(b0.ijk_to_lps, img->ijk_to_lps);
+  double t = o->bone_hu;
+  if (m == SEG_M_OTSU || m == SEG_M_KAPUR || m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM) {
+    /* the threshold from the method, on voxels above -200 HU (the body, not the air) */
+    struct mask body = {0};
+    if ((rc = mask_alloc(&body, img->dim))) goto fail;
+    for (size_t v = 0; v < N; v++) body.data[v] = img->data[v] > -200;
+    if (m == SEG_M_OTSU || m == SEG_M_KAPUR) {
+      double th[2];
+      rc = thr_find(img, &body, m == SEG_M_OTSU ? THR_OTSU : THR_KAPUR, 3, th);
+      t = th[1];
+      rep->thresholds[0] = th[0];
+      rep->thresholds[1] = th[1];
+    } else {
+      struct mask cl = {0};
+      rc = run_clus(img, &body, m, 3, &cl, rep, err, errlen);
+      if (!rc) t = 0.5 * (rep->centres[1] + rep->centres[2]);
+      mask_free(&cl);
+    }
+    mask_free(&body);
+    if (rc) goto fail;
+  }
+  for (size_t v = 0; v < N; v++) b0.data[v] = img->data[v] >= t;
+  if (m == SEG_M_LBF || m == SEG_M_LBF_CONST) {
+    double mins = fmin(sp[0], fmin(sp[1], sp[2]));
+    if ((rc = boundary_band(&b0, (int)ceil(o->band_mm / mins), &band))) goto fail;
+    if ((rc = bbox(&band, margin, lo, hi))) goto fail;
+    memcpy(rep->crop_lo, lo, sizeof lo);
+    memcpy(rep->crop_hi, hi, sizeof hi);
+    if ((rc = crop_volume(img, lo, hi, CT_BONE_LO, CT_BONE_HI, &crop)) ||
+        (rc = crop_mask(&band, lo, hi, &cband)) || (rc = crop_mask(&b0, lo, hi, &cb0)))
+      goto fail;
+    for (size_t v = 0; v < vol_nvox3(cband.dim); v++) rep->domain_voxels += cband.data[v];
+    struct lbf_params p = o->lbf;
+    p.variable_step = m == SEG_M_LBF;
+    p.lo = CT_BONE_LO;
+    p.hi = CT_BONE_HI;
+    rc = lbf_segment(&crop, &cband, &cb0, &p, &res, &rep->lbf, err, errlen);
+    if (rc) goto fail;
+    rep->lbf_ran = 1;
+    /* outside the band the start stands */
+    for (size_t v = 0; v < vol_nvox3(res.dim); v++)
+      if (!cband.data[v]) res.data[v] = cb0.data[v];
+    memcpy(out->data, b0.data, N);
+    paste_mask(out, &res, lo);
+  } else {
+    memcpy(out->data, b0.data, N);
+  }
+  double vox_mm3 = sp[0] * sp[1] * sp[2];
+  rc = seg_remove_small(out, (size_t)ceil(o->min_component_mm3 / vox_mm3));
+  if (rc < 0) goto fail;
+  rep->components_removed = rc;
+  rc = 0;
+fail:
+  mask_free(&b0);
+  mask_free(&band);
+  mask_free(&cband);
+  mask_free(&cb0);
+  mask_free(&res);
+  vol_free(&crop);
+  return rc;
+}
+
+/* ---- generic ---- */
+
+static int profile_generic(const struct volume *img, const struct seg_opts *o, struct mask *out,
+                           struct seg_report *rep, char *err, size_t errlen)
+{
+  struct mask init = {0}, res = {0};
+  enum seg_method m = o->method == SEG_M_DEFAULT ? SEG_M_LBF : o->method;
+  size_t N = vol_nvox3(img->dim);
+  int rc;
+  if (m == SEG_M_REGION) {
+    int sv[3];
+    if (!o->has_seed) {
+      if (err) snprintf(err, errlen, "method 'region' needs --seed-mm x,y,z");
+      return TP_ESEED;
+    }
+    if ((rc = seed_voxel(img, o->seed_lps, sv, err, errlen))) return rc;
+    struct rgrow_params rp;
+    rgrow_params_default(&rp);
+    rc = rgrow_segment(img, NULL, sv, &rp, &res, NULL, NULL, err, errlen);
+    if (!rc) memcpy(out->data, res.data, N);
+    mask_free(&res);
+    return rc;
+  }
+  if (m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM)
+    rc = run_clus(img, NULL, m, 2, &init, rep, err, errlen);
+  else
+    rc = thr_segment(img, NULL, m == SEG_M_KAPUR ? THR_KAPUR : THR_OTSU, 2, &init, rep->thresholds);
+  if (rc) goto fail;
+  for (size_t v = 0; v < N; v++) init.data[v] = init.data[v] == 2;
+  if (m == SEG_M_LBF || m == SEG_M_LBF_CONST) {
+    struct lbf_params p = o->lbf;
+    p.variable_step = m == SEG_M_LBF;
+    rc = lbf_segment(img, NULL, &init, &p, &res, &rep->lbf, err, errlen);
+    if (rc) goto fail;
+    rep->lbf_ran = 1;
+    memcpy(out->data, res.data, N);
+  } else {
+    memcpy(out->data, init.data, N);
+  }
+  rc = 0;
+fail:
+  mask_free(&init);
+  mask_free(&res);
+  return rc;
+}
+
+int seg_run(const struct volume *img, const struct seg_opts *o, struct mask *out,
+            struct seg_report *rep, char *err, size_t errlen)
+{
+  struct seg_report local;
+  if (!rep) rep = &local;
+  memset(rep, 0, sizeof *rep);
+  memset(out, 0, sizeof *out);
+  double t0 = now_s();
+  if (!img->data || img->dim[3] > 1) {
+    if (err) snprintf(err, errlen, "segment: a 3-D volume is required");
+    return TP_EINVAL;
+  }
+  rep->profile = seg_profile_name(o->profile);
+  rep->method = seg_method_name(o->method);
+  int rc = mask_alloc(out, img->dim);
+  if (rc) return rc;
+  vol_mat_copy(out->ijk_to_lps, img->ijk_to_lps);
+  switch (o->profile) {
+  case SEG_MR_BRAIN: rc = profile_mr_brain(img, o, out, rep, err, errlen); break;
+  case SEG_CT_ORGAN: rc = profile_ct_organ(img, o, out, rep, err, errlen); break;
+  case SEG_CT_BONE: rc = profile_ct_bone(img, o, out, rep, err, errlen); break;
+  case SEG_GENERIC: rc = profile_generic(img, o, out, rep, err, errlen); break;
+  default: rc = TP_EPROFILE;
+  }
+  if (rc) {
+    if (err && !err[0]) snprintf(err, errlen, "%s", tp_strerror(rc));
+    mask_free(out);
+    return rc;
+  }
+  size_t N = vol_nvox3(img->dim), fg = 0;
+  for (size_t v = 0; v < N; v++) {
+    rep->label_voxels[out->data[v] < 4 ? out->data[v] : 3]++;
+    fg += out->data[v] != 0;
+  }
+  rep->total_seconds = now_s() - t0;
+  if (!fg) {
+    if (err) snprintf(err, errlen, "segment: the result is empty");
+    mask_free(out);
+    return TP_EEMPTY;
+  }
+  return 0;
+}

@@ -1,0 +1,81 @@
+/* seg: segmentation profiles - which method runs on which part of a series, with what
+ * parameters, and the mask brought back to the series' ORIGINAL grid and geometry.
+ *
+ *   mr-brain  three tissues (1 CSF, 2 GM, 3 WM) by four-phase LBF (lbfmp.h) inside the brain,
+ *             initialised by K-means. The brain is the non-zero region when the background is
+ *             exactly zero (skull-stripped series); otherwise the foreground above a noise floor
+ *             (twice the background's mean after a sigma-1 smoothing, the largest connected part,
+ *             holes filled). The profile does NOT strip a skull: with one present, scalp, skull
+ *             and neck are segmented into the same three labels; the report then carries a
+ *             warning when the foreground exceeds 2.5 litres (a brain with its CSF is 1.2-1.8).
+ *   ct-bone   label 1: HU >= bone_hu (200) as the start, two-phase LBF refinement in a band of
+ *             band_mm around that boundary (bone window), components under min_component_mm3
+ *             removed.
+ *   ct-organ  label 1: one organ from a seed in LPS mm: region growing with local statistics,
+ *             two-phase LBF refinement on the region's box (soft-tissue window -160..240 HU), the
+ *             connected part holding the seed, holes filled.
+ *   generic   label 1: two-phase LBF from Otsu's threshold, parameters from the options.
+ * A --method override runs a baseline in the profile's place (kmeans, fcm, kfcm, otsu, kapur,
+ * region; lbf-const = the LBF with a constant step). All stages are pure; no I/O here. */
+#ifndef SEG_H
+#define SEG_H
+
+#include <stddef.h>
+
+#include "lbf.h"
+#include "vol.h"
+
+enum seg_profile { SEG_MR_BRAIN, SEG_CT_BONE, SEG_CT_ORGAN, SEG_GENERIC };
+enum seg_method { SEG_M_DEFAULT, SEG_M_LBF, SEG_M_LBF_CONST, SEG_M_KMEANS, SEG_M_FCM, SEG_M_KFCM,
+                  SEG_M_REGION, SEG_M_OTSU, SEG_M_KAPUR };
+
+struct seg_opts {
+  enum seg_profile profile;
+  enum seg_method method;
+  int has_seed;
+  double seed_lps[3];          /* ct-organ (and region): seed in patient LPS mm */
+  struct lbf_params lbf;       /* LBF parameters (the profile adjusts what it must) */
+  double bone_hu;              /* ct-bone threshold start; default 200 */
+  double band_mm;              /* ct-bone refinement band half width; default 3 */
+  double min_component_mm3;    /* ct-bone: smaller components removed; default 100 */
+};
+
+struct seg_report {
+  const char *profile, *method; /* static names */
+  int crop_lo[3], crop_hi[3];  /* processed box, voxels [lo, hi) of the original grid */
+  long long domain_voxels;
+  struct lbf_stats lbf;        /* when an LBF ran */
+  int lbf_ran;
+  double init_seconds, total_seconds;
+  int seed_voxel[3];
+  double thresholds[2];
+  int nclusters;
+  double centres[8];
+  long long label_voxels[4];   /* voxels per label 0..3 in the output */
+  int components_removed;
+  char warning[160];
+};
+
+void seg_opts_default(struct seg_opts *o);
+/* Name <-> value; the parse functions return 0 or TP_EPROFILE. */
+int seg_parse_profile(const char *s, enum seg_profile *out);
+int seg_parse_method(const char *s, enum seg_method *out);
+const char *seg_profile_name(enum seg_profile p);
+const char *seg_method_name(enum seg_method m);
+
+/* Runs profile o->profile on img (3-D; borrowed). *out gets img's dims and geometry (the
+ * original grid) with the profile's labels (caller frees: mask_free); rep may be NULL.
+ * Returns 0 or TP_EINVAL, TP_ENOMEM, TP_ESEED, TP_EEMPTY, TP_EPROFILE, TP_ESEG; err says why. */
+int seg_run(const struct volume *img, const struct seg_opts *o, struct mask *out,
+            struct seg_report *rep, char *err, size_t errlen);
+
+/* Connected components (6-neighbour) of the non-zero voxels of m: removes those with fewer than
+ * min_voxels voxels; returns how many were removed (or TP_ENOMEM). */
+int seg_remove_small(struct mask *m, size_t min_voxels);
+/* Keeps only the component holding voxel index v (or the largest one when v is not in m).
+ * Returns 0 or TP_ENOMEM / TP_EEMPTY. */
+int seg_keep_component(struct mask *m, size_t v);
+/* Fills the zero regions not connected to the grid's border (6-neighbour). */
+int seg_fill_holes(struct mask *m);
+
+#endif

@@ -166,6 +166,7 @@ int ingest_commit(struct ingest *g, const struct ingest_attrs *a, const char *tm
   char rel[STORE_PATH_MAX], err[512], hash[STORE_HASH_HEX];
   int64_t size = 0;
   int rc;
+  double t_start = now_s();
   memset(r, 0, sizeof *r);
   if ((rc = store_rel_path(a->study_uid, a->series_uid, a->sop_uid, rel, sizeof rel))) {
     store_discard(tmp);
@@ -216,7 +217,10 @@ int ingest_commit(struct ingest *g, const struct ingest_attrs *a, const char *tm
   }
   struct idx_instance row;
   fill_row(&row, a, rel, size, hash);
+  double tp = now_s();
   rc = idx_put(g->ix, &row, mode, err, sizeof err);
+  log_debug("ingest", "timing sop=%s seal+place_ms=%.2f index_ms=%.2f", a->sop_uid, (tp - t_start) * 1e3,
+            (now_s() - tp) * 1e3);
   pthread_mutex_unlock(&g->stripe[k]);
   if (rc) {
     /* the file is in place but not indexed: remove it unless it replaced an indexed one */

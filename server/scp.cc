@@ -185,12 +185,20 @@ void quickack(int fd)
   setsockopt(fd, IPPROTO_TCP, TCP_QUICKACK, &one, sizeof one);
 }
 
+double now_ms()
+{
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return ts.tv_sec * 1e3 + ts.tv_nsec / 1e6;
+}
+
 void store_cb(void *data, T_DIMSE_StoreProgress *prog, T_DIMSE_C_StoreRQ *req, char *, DcmDataset **dsp,
               T_DIMSE_C_StoreRSP *rsp, DcmDataset **detail)
 {
   store_ctx *sc = static_cast<store_ctx *>(data);
   struct conn *c = sc->c;
   if (prog->state != DIMSE_StoreEnd) { quickack(c->fd); return; }
+  double t0 = now_ms();
   if (rsp->DimseStatus != STATUS_Success || !dsp || !*dsp) return;  /* DCMTK already failed it */
   DcmDataset *ds = *dsp;
 
@@ -267,6 +275,7 @@ void store_cb(void *data, T_DIMSE_StoreProgress *prog, T_DIMSE_C_StoreRQ *req, c
     set_failure(rsp, detail, INGEST_OUT_OF_RES, e == ENOSPC ? "disk full" : "cannot write the file");
     return;
   }
+  double t1 = now_ms();
   rc = ingest_commit(c->s->g, &a, tmp, &res);
   if (rc) {
     c->refused++;
@@ -277,6 +286,8 @@ void store_cb(void *data, T_DIMSE_StoreProgress *prog, T_DIMSE_C_StoreRQ *req, c
   }
   c->stored++;
   rsp->DimseStatus = STATUS_Success;
+  log_debug("scp", "stored assoc=%lu sop=%s write_ms=%.2f commit_ms=%.2f", c->id, sop_uid.c_str(), t1 - t0,
+            now_ms() - t1);
 }
 
 /* One C-STORE: receive the dataset into memory, then store_cb does the rest. */

@@ -1,0 +1,87 @@
+/* dt3: 3D Delaunay triangulation by Bowyer-Watson point insertion (the paper's step 3), the kernel
+ * under the constrained mesher (cdt.c) and the quality stage (tetq.c).
+ *
+ * Tetrahedra live in one flat array: tet t has vertices TV(t)[0..3], positively oriented, and
+ * neighbours TN(t)[i] = (u << 2) | j: tet u's face j is t's face i (the face opposite TV(t)[i]).
+ * The convex hull is closed by one infinite vertex DT3_INF: each hull face abc carries an infinite
+ * tet (a,b,c,INF), INF always in slot 3, "positive" in the sense that INF stands for a point far
+ * beyond the face. Why the infinite vertex and not the paper's super-tetrahedron: with a
+ * super-tetrahedron the hull of the input is only approximated (tets joining input points to the
+ * super vertices are thrown away, and on coplanar hull points, a voxel grid's faces, the Delaunay
+ * tets that should fill the hull can be among them), and the super vertices' huge coordinates cost
+ * the floating-point filter its precision. The infinite vertex keeps the exact hull, every tet of
+ * the hull stays, and insertion outside the hull is the same cavity operation (TetGen, CGAL, Gmsh).
+ *
+ * Ownership: struct dt3 owns every array; dt3_free() releases them (dt3_free on a zeroed struct
+ * is a no-op). Not thread-safe: one triangulation per thread. */
+#ifndef DT3_H
+#define DT3_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#define DT3_INF (-1)  /* the infinite vertex */
+#define DT3_DEAD (-2) /* TV(t)[0] of a free slot */
+
+struct dt3 {
+  double *xyz;      /* 3*vcap vertex coordinates, vertex i at xyz[3i] */
+  int nv, vcap;     /* vertices stored */
+  int *tt;          /* 8*tcap: per tet slot 4 vertices then 4 neighbour codes (u << 2 | j), one
+                       32-byte record so that a tet is one cache access; use TV(t), TN(t) */
+  uint32_t *mark;   /* tcap per-slot stamps for cavity search; free for callers between calls */
+  int nt, tcap;     /* slots used (live and free), capacity */
+  int nlive;        /* live tets, finite and infinite */
+  int *freel;       /* free slots */
+  int nfree, freecap;
+  int *v2t;         /* vcap: a hint, a tet that held the vertex (may be stale: dt3_vertex_tet) */
+  uint32_t stamp;   /* current cavity stamp (even) */
+  int last;         /* tet where the next walk starts */
+  int *cav, ncav, cavcap;   /* the cavity of the last dt3_cavity(): tets */
+  int *bnd, nbnd, bndcap;   /* its boundary faces (t << 2 | i), the neighbour across is outside */
+  struct dt3_hent { uint32_t a, b, stamp; int val; } *hash; /* dt3_commit's edge -> face */
+  uint32_t hstamp;
+  int hcap;
+  int *scratch, scratchcap; /* dt3_commit's copy of the boundary faces */
+  uint64_t rng;     /* xorshift state: walk randomisation and BRIO rounds */
+};
+
+/* an empty triangulation with room for about vcap vertices (it grows); 0 or TP_ENOMEM */
+int dt3_init(struct dt3 *d, int vcap);
+void dt3_free(struct dt3 *d);
+/* Delaunay triangulation of n points (an empty d from dt3_init): inserts them in BRIO order along a
+ * Hilbert curve; vertex ids are assigned in insertion order. id_out (n ints, may be NULL) gets each
+ * input point's vertex id; duplicates get the id of the first copy. TP_EMESH with a message when
+ * all points are coplanar (no 3D triangulation exists), TP_ENOMEM. */
+int dt3_build(struct dt3 *d, const double *xyz, int n, int *id_out, char *err, size_t errlen);
+/* point location by a visibility walk from `hint` (or the last tet): a live tet that contains p
+ * (closed), or an infinite tet whose hull face p sees */
+int dt3_locate(struct dt3 *d, const double p[3], int hint);
+/* insert one more point p; returns its vertex id (>= 0), or the id of an existing vertex at the
+ * same coordinates, or a negative TP_E* code. hint as for dt3_locate. */
+int dt3_insert(struct dt3 *d, const double p[3], int hint);
+/* the two halves of dt3_insert, for callers that look at the cavity before committing (cdt.c):
+ * dt3_push_vertex stores p as vertex id nv (returns it or TP_ENOMEM); dt3_cavity computes the
+ * conflict region of vertex v from the located tet `start` into cav/bnd (returns 0, or 1 + the id
+ * of an existing vertex v coincides with, and then no cavity, or TP_ENOMEM); dt3_commit replaces the cavity by the tets
+ * joining v to its boundary (0 or TP_ENOMEM); dt3_pop_vertex forgets an uncommitted last vertex. */
+int dt3_push_vertex(struct dt3 *d, const double p[3]);
+int dt3_cavity(struct dt3 *d, int v, int start);
+int dt3_commit(struct dt3 *d, int v);
+void dt3_pop_vertex(struct dt3 *d);
+/* conflict test of tet t with vertex v under the perturbed Delaunay criterion (1 in conflict) */
+int dt3_conflict(const struct dt3 *d, int t, int v);
+/* a live tet incident to vertex v (finite or infinite), refreshing the v2t hint; -1 if v is not
+ * in the triangulation */
+int dt3_vertex_tet(struct dt3 *d, int v);
+/* live finite tetrahedra */
+int dt3_count_finite(const struct dt3 *d);
+/* Hilbert-curve key of p in the box [lo, lo + 1024*cell) (30 bits), for ordering */
+uint32_t dt3_hilbert_key(const double p[3], const double lo[3], double cell);
+
+/* vertices (4) and neighbour codes (4) of tet t, for code that has a `d` in scope */
+#define TV(t) (d->tt + 8 * (size_t)(t))
+#define TN(t) (d->tt + 8 * (size_t)(t) + 4)
+
+static inline int dt3_is_inf(const struct dt3 *d, int t) { return TV(t)[3] == DT3_INF; }
+
+#endif

@@ -124,3 +124,24 @@ tp_make_copies() {
   chmod u+w "$out"/*.dcm
   dcmodify -q -nb -gin "$out"/*.dcm
 }
+
+# tp_check_acked DATA STORESCU_LOG: every file the `storescu -v` log shows answered Success is in the
+# index of DATA, and its stored file holds the same dataset (one dcmdump per side, one query).
+# Prints the number checked.
+tp_check_acked() {
+  local data=$1 log=$2 f sop ts rows cols pos path n=0
+  local -A where=()
+  while IFS='|' read -r sop path; do where[$sop]=$path; done < <(tp_sql "$data" 'SELECT sop_uid, path FROM instances')
+  mapfile -t acked < <(tp_storescu_acked "$log")
+  [ ${#acked[@]} -gt 0 ] || { echo 0; return 0; }
+  : > "$TP_TMP/acked.pairs"
+  while read -r f sop ts rows cols pos; do
+    [ -n "${where[$sop]:-}" ] || tp_fail "acknowledged Success but not indexed: $f (SOP $sop)"
+    echo "$f $data/${where[$sop]}" >> "$TP_TMP/acked.pairs"
+    n=$((n + 1))
+  done < <("$TP_PY" "$TP_INGEST_HELPERS/dcm_compare.py" --tags "${acked[@]}")
+  [ $n = ${#acked[@]} ] || tp_fail "read $n of ${#acked[@]} acknowledged files"
+  "$TP_PY" "$TP_INGEST_HELPERS/dcm_compare.py" "$TP_TMP/acked.pairs" > /dev/null ||
+    { "$TP_PY" "$TP_INGEST_HELPERS/dcm_compare.py" "$TP_TMP/acked.pairs" | head -5 >&2; tp_fail "acknowledged instances stored with a different dataset"; }
+  echo "$n"
+}

@@ -10,7 +10,7 @@ set -euo pipefail
 [ -x "$TP_SEND" ] || tp_fail "$TP_SEND not built"
 DATA=$TP_TMP/data
 TS=$TP_SHARED/dicom-ts/In
-tp_start_server "$DATA" --association-timeout-s 2 --shutdown-grace-s 10 \
+tp_start_server "$DATA" --association-timeout-s 2 --shutdown-grace-s 2 \
   --allow 'RIGHT@127.0.0.1' --allow 'OTHERHOST@10.9.8.7' --allow 'TP_SEND@*' --allow 'STORESCU@*'
 P=$TP_DICOM_PORT
 tmp_empty() { [ -z "$(ls -A "$DATA/tmp")" ]; }
@@ -94,15 +94,10 @@ t0=$(date +%s)
 rc=0; wait "$TP_SERVER_PID" || rc=$?
 t1=$(date +%s)
 [ $rc = 0 ] || { tail -n 20 "$TP_SERVER_LOG"; tp_fail "tetrapacsd exited $rc on SIGTERM"; }
-[ $((t1 - t0)) -le 15 ] || tp_fail "SIGTERM took $((t1 - t0)) s (grace 10 s)"
+[ $((t1 - t0)) -le 7 ] || tp_fail "SIGTERM took $((t1 - t0)) s (grace 2 s)"
 wait "$burst_pid" || true
-n_acked=$(tp_storescu_acked "$log" | wc -l)
-missing=0
-while read -r f; do
-  sop=$(tp_dcm_tag "$f" 0008,0018)
-  [ "$(tp_sql "$DATA" "SELECT count(*) FROM instances WHERE sop_uid = '$sop'")" = 1 ] || { echo "acknowledged but not indexed: $f"; missing=$((missing + 1)); }
-done < <(tp_storescu_acked "$log")
-[ $missing = 0 ] || tp_fail "$missing acknowledged instances missing after SIGTERM"
-tp_log "ok: SIGTERM after $((t1 - t0)) s, exit 0; all $n_acked acknowledged instances indexed"
+n_acked=$(tp_check_acked "$DATA" "$log")
+[ "$n_acked" -ge 10 ] || tp_fail "only $n_acked acknowledged"
+tp_log "ok: SIGTERM after $((t1 - t0)) s, exit 0; all $n_acked acknowledged instances indexed and equal to what was sent"
 tp_check "store consistent after SIGTERM (tmp/ empty, files match rows)" tp_check_store "$DATA"
 tp_log "PASS ingest_assoc"

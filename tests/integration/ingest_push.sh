@@ -40,27 +40,32 @@ cfg=$TP_TMP/storescu-ts.cfg
 tp_check "storescu -xf pushes dicom-ts/In in 9 files' own syntaxes" \
   storescu -xf "$cfg" EachOwnSyntax -aec TETRAPACS 127.0.0.1 "$P" "$TS"/*.dcm
 
-# Every file sent has its row and a stored copy with the same dataset.
+# Every file sent has its row (syntax, rows, columns, position) and a stored copy with the same
+# dataset. One dcmdump per side for all files (dcm_compare.py), one query for all rows.
+CMP=$TP_INGEST_HELPERS/dcm_compare.py
+"$TP_PY" "$CMP" --tags "$CT"/*.dcm "$MR"/*.dcm "$TS"/*.dcm > "$TP_TMP/sent.tags"
+declare -A ROW=()
+while IFS='|' read -r sop r_ts r_rows r_cols r_pos r_path; do
+  ROW[$sop]="$r_ts $r_rows $r_cols ${r_pos:--} $r_path"
+done < <(tp_sql "$DATA" "SELECT sop_uid, transfer_syntax_uid, rows, columns, coalesce(image_position,''), path FROM instances")
 n_files=0
-for f in "$CT"/*.dcm "$MR"/*.dcm "$TS"/*.dcm; do
+: > "$TP_TMP/pairs"
+while read -r f sop ts rows cols pos; do
   n_files=$((n_files + 1))
-  declare -A tag=()
-  while read -r k v; do tag[$k]=$v; done < <(tp_dcm_tags "$f" 0008,0018 0002,0010 0028,0010 0028,0011 0020,0032)
-  sop=${tag[0008,0018]}
-  row=$(tp_sql "$DATA" "SELECT transfer_syntax_uid, rows, columns, coalesce(image_position,''), path FROM instances WHERE sop_uid = '$sop'")
-  [ -n "$row" ] || tp_fail "$f: no index row for SOP $sop"
-  IFS='|' read -r r_ts r_rows r_cols r_pos r_path <<< "$row"
-  [ "$r_ts" = "${tag[0002,0010]}" ] || tp_fail "$f: transfer_syntax_uid $r_ts, file has ${tag[0002,0010]}"
-  [ "$r_rows" = "${tag[0028,0010]}" ] || tp_fail "$f: rows $r_rows, file has ${tag[0028,0010]}"
-  [ "$r_cols" = "${tag[0028,0011]}" ] || tp_fail "$f: columns $r_cols, file has ${tag[0028,0011]}"
-  [ "$r_pos" = "${tag[0020,0032]:-}" ] || tp_fail "$f: image_position '$r_pos', file has '${tag[0020,0032]:-}'"
-  stored=$DATA/$r_path
-  [ -f "$stored" ] || tp_fail "$f: stored file $r_path missing"
-  st_ts=$(tp_dcm_tag "$stored" 0002,0010)
-  [ "$st_ts" = "${tag[0002,0010]}" ] || tp_fail "$f: stored in $st_ts, sent in ${tag[0002,0010]}"
-  tp_dcm_same "$f" "$stored" || tp_fail "$f: stored dataset differs from the one sent ($r_path)"
-  unset tag
-done
+  [ -n "${ROW[$sop]:-}" ] || tp_fail "$f: no index row for SOP $sop"
+  read -r r_ts r_rows r_cols r_pos r_path <<< "${ROW[$sop]}"
+  [ "$r_ts" = "$ts" ] || tp_fail "$f: transfer_syntax_uid $r_ts, file has $ts"
+  [ "$r_rows" = "$rows" ] || tp_fail "$f: rows $r_rows, file has $rows"
+  [ "$r_cols" = "$cols" ] || tp_fail "$f: columns $r_cols, file has $cols"
+  [ "$r_pos" = "$pos" ] || tp_fail "$f: image_position '$r_pos', file has '$pos'"
+  [ -f "$DATA/$r_path" ] || tp_fail "$f: stored file $r_path missing"
+  echo "$f $DATA/$r_path" >> "$TP_TMP/pairs"
+done < "$TP_TMP/sent.tags"
+[ $n_files = 171 ] || tp_fail "read tags of $n_files files, expected 171"
+tp_check "each stored dataset (and its transfer syntax) equals the one sent" "$TP_PY" "$CMP" "$TP_TMP/pairs"
+# The comparison can fail: a stored file paired with the wrong original is told apart.
+echo "$CT/001.dcm $DATA/${ROW[$(tp_dcm_tag "$CT/002.dcm" 0008,0018)]##* }" > "$TP_TMP/wrong"
+"$TP_PY" "$CMP" "$TP_TMP/wrong" > /dev/null && tp_fail "dcm_compare finds two different slices equal"
 tp_log "ok: $n_files files each indexed with their own syntax, rows, columns, position and equal datasets"
 
 # Counts: index and health.

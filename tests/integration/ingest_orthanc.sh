@@ -58,17 +58,19 @@ cat "$TP_TMP/store.json"; echo
 # Each instance: what Orthanc holds = what tetrapacs stored (and = the original file).
 curl -fsS "http://127.0.0.1:$OR_HTTP/studies/$study/instances" |
   "$TP_PY" -c 'import json,sys; [print(i["ID"], i["MainDicomTags"]["SOPInstanceUID"]) for i in json.load(sys.stdin)]' > "$TP_TMP/ids"
+declare -A WHERE=()
+while IFS='|' read -r sop path; do WHERE[$sop]=$path; done < <(tp_sql "$DATA" 'SELECT sop_uid, path FROM instances')
+mkdir -p "$TP_TMP/or"
+: > "$TP_TMP/pairs.or"
 while read -r id sop; do
-  curl -fsS "http://127.0.0.1:$OR_HTTP/instances/$id/file" -o "$TP_TMP/or.dcm"
-  path=$(tp_sql "$DATA" "SELECT path FROM instances WHERE sop_uid = '$sop'")
-  [ -n "$path" ] && [ -f "$DATA/$path" ] || tp_fail "$sop: not stored in tetrapacs"
-  tp_dcm_same "$TP_TMP/or.dcm" "$DATA/$path" || tp_fail "$sop: tetrapacs's copy differs from Orthanc's"
-  [ "$(tp_dcm_tag "$DATA/$path" 0002,0010)" = "$(tp_dcm_tag "$TP_TMP/or.dcm" 0002,0010)" ] || tp_fail "$sop: transfer syntax differs"
+  curl -fsS "http://127.0.0.1:$OR_HTTP/instances/$id/file" -o "$TP_TMP/or/$id.dcm"
+  [ -n "${WHERE[$sop]:-}" ] && [ -f "$DATA/${WHERE[$sop]}" ] || tp_fail "$sop: not stored in tetrapacs"
+  echo "$TP_TMP/or/$id.dcm $DATA/${WHERE[$sop]}" >> "$TP_TMP/pairs.or"
 done < "$TP_TMP/ids"
-for f in "$CT"/*.dcm; do
-  path=$(tp_sql "$DATA" "SELECT path FROM instances WHERE sop_uid = '$(tp_dcm_tag "$f" 0008,0018)'")
-  tp_dcm_same "$f" "$DATA/$path" || tp_fail "$f: tetrapacs's copy differs from the original"
-done
+tp_check "tetrapacs's copies equal Orthanc's (datasets and transfer syntax)" "$TP_PY" "$TP_INGEST_HELPERS/dcm_compare.py" "$TP_TMP/pairs.or"
+: > "$TP_TMP/pairs.orig"
+while read -r f sop _rest; do echo "$f $DATA/${WHERE[$sop]}" >> "$TP_TMP/pairs.orig"; done < <("$TP_PY" "$TP_INGEST_HELPERS/dcm_compare.py" --tags "$CT"/*.dcm)
+tp_check "tetrapacs's copies equal the original files" "$TP_PY" "$TP_INGEST_HELPERS/dcm_compare.py" "$TP_TMP/pairs.orig"
 tp_log "ok: all 20 instances in tetrapacs equal Orthanc's (and the originals)"
 tp_check "store consistent" tp_check_store "$DATA"
 kill "$OR_PID"; wait "$OR_PID" 2>/dev/null || true

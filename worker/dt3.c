@@ -163,6 +163,16 @@ int dt3_locate(struct dt3 *d, const double p[3], int hint)
   }
 }
 
+uint32_t dt3_new_stamp(struct dt3 *d)
+{
+  d->stamp += 2;
+  if (d->stamp == 0) { /* wrapped: clear the stamps */
+    memset(d->mark, 0, (size_t)d->tcap * sizeof *d->mark);
+    d->stamp = 2;
+  }
+  return d->stamp;
+}
+
 int dt3_cavity(struct dt3 *d, int v, int start)
 {
   const double *p = X(v);
@@ -173,12 +183,7 @@ int dt3_cavity(struct dt3 *d, int v, int start)
       if (w[0] == p[0] && w[1] == p[1] && w[2] == p[2]) return q[k] + 1;
     }
   }
-  d->stamp += 2;
-  if (d->stamp == 0) { /* wrapped: clear the stamps */
-    memset(d->mark, 0, (size_t)d->tcap * sizeof *d->mark);
-    d->stamp = 2;
-  }
-  const uint32_t in = d->stamp, out = d->stamp + 1;
+  const uint32_t in = dt3_new_stamp(d), out = in + 1;
   d->ncav = d->nbnd = 0;
   if (grow((void **)&d->cav, &d->cavcap, 256, sizeof(int)) ||
       grow((void **)&d->bnd, &d->bndcap, 512, sizeof(int)))
@@ -300,6 +305,7 @@ int dt3_commit(struct dt3 *d, int v)
       }
     }
     d->last = s;
+    d->bnd[j] = s; /* bnd[j] is consumed: it becomes the list of new tets */
   }
   /* cavity slots not reused become free */
   if (ci < nc) {

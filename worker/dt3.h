@@ -63,11 +63,15 @@ int dt3_insert(struct dt3 *d, const double p[3], int hint);
  * dt3_push_vertex stores p as vertex id nv (returns it or TP_ENOMEM); dt3_cavity computes the
  * conflict region of vertex v from the located tet `start` into cav/bnd (returns 0, or 1 + the id
  * of an existing vertex v coincides with, and then no cavity, or TP_ENOMEM); dt3_commit replaces the cavity by the tets
- * joining v to its boundary (0 or TP_ENOMEM); dt3_pop_vertex forgets an uncommitted last vertex. */
+ * joining v to its boundary (0 or TP_ENOMEM; afterwards bnd[0..nbnd) holds the new tets' slots);
+ * dt3_pop_vertex forgets an uncommitted last vertex. */
 int dt3_push_vertex(struct dt3 *d, const double p[3]);
 int dt3_cavity(struct dt3 *d, int v, int start);
 int dt3_commit(struct dt3 *d, int v);
 void dt3_pop_vertex(struct dt3 *d);
+/* a fresh even stamp for callers' own searches over d->mark (values stamp, stamp+1 are theirs
+ * until the next dt3_cavity or dt3_new_stamp) */
+uint32_t dt3_new_stamp(struct dt3 *d);
 /* conflict test of tet t with vertex v under the perturbed Delaunay criterion (1 in conflict) */
 int dt3_conflict(const struct dt3 *d, int t, int v);
 /* a live tet incident to vertex v (finite or infinite), refreshing the v2t hint; -1 if v is not

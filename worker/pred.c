@@ -11,6 +11,7 @@
 #include "pred.h"
 
 #include <math.h>
+#include <stdint.h>
 
 struct pred_stats pred_stats;
 
@@ -203,8 +204,27 @@ static int x_det3(int l[9], double d[9][2], double *h)
   return x_sum(ns, s, n2, t2, h);
 }
 
+/* Fast exact path for the commonest degenerate input, points with small integer coordinates (a
+ * voxel grid before its affine map, benchmark grids): when every difference is an integer below
+ * 2^20 in magnitude, the determinants fit in 128-bit integers (insphere < 2^110). */
+#define SMALLINT(x) (fabs(x) < 1048576.0 && (x) == (double)(int32_t)(x))
+typedef __int128 i128;
+
 static double orient3d_exact(const double *a, const double *b, const double *c, const double *d)
 {
+  {
+    double u[9] = {b[0] - a[0], b[1] - a[1], b[2] - a[2], c[0] - a[0], c[1] - a[1],
+                   c[2] - a[2], d[0] - a[0], d[1] - a[1], d[2] - a[2]};
+    int ok = 1;
+    for (int k = 0; k < 9 && ok; k++) ok = SMALLINT(u[k]);
+    if (ok) { /* the subtractions of integers below 2^20 were exact */
+      int64_t w[9];
+      for (int k = 0; k < 9; k++) w[k] = (int64_t)u[k];
+      i128 det = (i128)w[0] * (w[4] * w[8] - w[5] * w[7]) - (i128)w[1] * (w[3] * w[8] - w[5] * w[6]) +
+                 (i128)w[2] * (w[3] * w[7] - w[4] * w[6]);
+      return det > 0 ? 1.0 : det < 0 ? -1.0 : 0.0;
+    }
+  }
   int l[9];
   double e[9][2], h[192];
   for (int k = 0; k < 3; k++) {
@@ -239,6 +259,35 @@ static double insphere_exact(const double *a, const double *b, const double *c, 
                              const double *e)
 {
   const double *p[4] = {a, b, c, d};
+  {
+    int64_t w[4][3];
+    int ok = 1;
+    for (int i = 0; i < 4 && ok; i++)
+      for (int k = 0; k < 3 && ok; k++) {
+        double u = p[i][k] - e[k];
+        ok = SMALLINT(u);
+        if (ok) w[i][k] = (int64_t)u;
+      }
+    if (ok) {
+      i128 det = 0;
+      for (int i = 0; i < 4; i++) {
+        int64_t r[3][3];
+        for (int rr = 0, j = 0; j < 4; j++) {
+          if (j == i) continue;
+          for (int k = 0; k < 3; k++) r[rr][k] = w[j][k];
+          rr++;
+        }
+        i128 minor = (i128)r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1]) -
+                     (i128)r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0]) +
+                     (i128)r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
+        int64_t lift = w[i][0] * w[i][0] + w[i][1] * w[i][1] + w[i][2] * w[i][2];
+        i128 cof = lift * minor;
+        det += (i & 1) ? -cof : cof; /* minus the cofactor sign (-1)^(i+3) */
+      }
+      pred_stats.insphere_exact++;
+      return det > 0 ? 1.0 : det < 0 ? -1.0 : 0.0;
+    }
+  }
   int l[4][3];
   double x[4][3][2];
   for (int i = 0; i < 4; i++)

@@ -1,0 +1,620 @@
+/* cdt: surface -> tetrahedral mesh of the enclosed region (see cdt.h): the Delaunay tetrahedra of
+ * the surface points, boundary recovery by Steiner points on the surface, colouring by parity,
+ * quality (tetq.c), extraction.
+ *
+ * DESIGN. Subfaces live in an array with two open-addressing hashes: sorted vertex triple -> subface
+ * (is this tet face a subface?) and sorted vertex pair -> its two subfaces (who shares this edge, to
+ * split both when it is split). A subface or an edge is looked up in the triangulation by a
+ * breadth-first search of one endpoint's star. The recovery queue holds subfaces that may be
+ * missing: at the start all of them; later, those an insertion's cavity destroyed (faces between two
+ * cavity tets) and those an insertion created. A missing subface is recovered by splitting its
+ * longest missing edge at the midpoint (both subfaces on that edge are halved), or, when its edges
+ * are all present, by inserting its circumcentre (or splitting the edge the circumcentre is
+ * closest to when it falls outside the triangle's inner part); each split is a Delaunay insertion,
+ * so the triangulation stays Delaunay and the recovered boundary is a conforming subdivision. The
+ * paper recovers by flips first; in a Delaunay-conforming scheme a flip would break the Delaunay
+ * property that the later refinement relies on, so Steiner points on the surface do all of it. */
+#include "cdt.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "cdt_int.h"
+#include "geom.h"
+#include "pred.h"
+#include "tetq.h"
+#include "tp_err.h"
+
+#define D (&c->d)
+#define PX(v) (c->d.xyz + 3 * (size_t)(v))
+
+static double now(void)
+{
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+static int grow(void **p, int *cap, int need, size_t elem)
+{
+  if (need <= *cap) return 0;
+  int nc = *cap ? *cap : 64;
+  while (nc < need) nc *= 2;
+  void *q = realloc(*p, (size_t)nc * elem);
+  if (!q) return TP_ENOMEM;
+  *p = q;
+  *cap = nc;
+  return 0;
+}
+
+static void sort3(int *a, int *b, int *e)
+{
+  int t;
+  if (*a > *b) { t = *a; *a = *b; *b = t; }
+  if (*b > *e) { t = *b; *b = *e; *e = t; }
+  if (*a > *b) { t = *a; *a = *b; *b = t; }
+}
+static uint32_t h3(int a, int b, int e)
+{
+  return (uint32_t)a * 0x9E3779B1u ^ (uint32_t)b * 0x85EBCA77u ^ (uint32_t)e * 0xC2B2AE3Du;
+}
+
+/* ---- subface and edge hashes ---- */
+
+static int fh_put(struct cdt *c, int a, int b, int e, int id);
+static int fh_rehash(struct cdt *c, int cap)
+{
+  struct cdt_fent *old = c->fh;
+  int oldcap = c->fhcap;
+  c->fh = malloc((size_t)cap * sizeof *c->fh);
+  if (!c->fh) {
+    c->fh = old;
+    return TP_ENOMEM;
+  }
+  for (int i = 0; i < cap; i++) c->fh[i].id = -1;
+  c->fhcap = cap;
+  c->fhn = 0;
+  for (int i = 0; i < oldcap; i++)
+    if (old[i].id >= 0 && c->sf[old[i].id].alive) fh_put(c, old[i].a, old[i].b, old[i].c, old[i].id);
+  free(old);
+  return 0;
+}
+static int fh_put(struct cdt *c, int a, int b, int e, int id)
+{
+  if (2 * (c->fhn + 1) > c->fhcap && fh_rehash(c, c->fhcap ? 2 * c->fhcap : 1024)) return TP_ENOMEM;
+  uint32_t m = (uint32_t)c->fhcap - 1, h = h3(a, b, e) & m;
+  while (c->fh[h].id >= 0) h = (h + 1) & m;
+  c->fh[h] = (struct cdt_fent){a, b, e, id};
+  c->fhn++;
+  return 0;
+}
+int cdt__sub_lookup(const struct cdt *c, int a, int b, int e)
+{
+  if (!c->fhcap) return -1;
+  sort3(&a, &b, &e);
+  uint32_t m = (uint32_t)c->fhcap - 1, h = h3(a, b, e) & m;
+  for (; c->fh[h].id >= 0; h = (h + 1) & m) {
+    const struct cdt_fent *f = c->fh + h;
+    if (f->a == a && f->b == b && f->c == e && c->sf[f->id].alive) return f->id;
+  }
+  return -1;
+}
+
+static struct cdt_eent *eh_get(struct cdt *c, int a, int b, int create);
+static int eh_rehash(struct cdt *c, int cap)
+{
+  struct cdt_eent *old = c->eh;
+  int oldcap = c->ehcap;
+  c->eh = malloc((size_t)cap * sizeof *c->eh);
+  if (!c->eh) {
+    c->eh = old;
+    return TP_ENOMEM;
+  }
+  for (int i = 0; i < cap; i++) c->eh[i].a = -1;
+  c->ehcap = cap;
+  c->ehn = 0;
+  for (int i = 0; i < oldcap; i++)
+    if (old[i].a >= 0 && (old[i].s0 >= 0 || old[i].s1 >= 0)) {
+      struct cdt_eent *e = eh_get(c, old[i].a, old[i].b, 1);
+      e->s0 = old[i].s0;
+      e->s1 = old[i].s1;
+    }
+  free(old);
+  return 0;
+}
+static struct cdt_eent *eh_get(struct cdt *c, int a, int b, int create)
+{
+  if (a > b) {
+    int t = a;
+    a = b;
+    b = t;
+  }
+  if (create && 2 * (c->ehn + 1) > c->ehcap && eh_rehash(c, c->ehcap ? 2 * c->ehcap : 1024))
+    return NULL;
+  if (!c->ehcap) return NULL;
+  uint32_t m = (uint32_t)c->ehcap - 1, h = h3(a, b, 7) & m;
+  for (; c->eh[h].a >= 0; h = (h + 1) & m)
+    if (c->eh[h].a == a && c->eh[h].b == b) return c->eh + h;
+  if (!create) return NULL;
+  c->eh[h] = (struct cdt_eent){a, b, -1, -1};
+  c->ehn++;
+  return c->eh + h;
+}
+
+/* a new subface (a,b,e) in outward order; queued for checking */
+static int sub_add(struct cdt *c, int a, int b, int e)
+{
+  if (grow((void **)&c->sf, &c->sfcap, c->nsf + 1, sizeof *c->sf)) return TP_ENOMEM;
+  int id = c->nsf++;
+  c->sf[id] = (struct cdt_sub){{a, b, e}, 1};
+  int x = a, y = b, z = e;
+  sort3(&x, &y, &z);
+  if (fh_put(c, x, y, z, id)) return TP_ENOMEM;
+  int v[3] = {a, b, e};
+  for (int k = 0; k < 3; k++) {
+    struct cdt_eent *en = eh_get(c, v[k], v[(k + 1) % 3], 1);
+    if (!en) return TP_ENOMEM;
+    if (en->s0 < 0) en->s0 = id;
+    else if (en->s1 < 0) en->s1 = id;
+    else return TP_ESURFACE; /* a third triangle on one edge */
+  }
+  if (grow((void **)&c->queue, &c->qcap, c->nq + 1, sizeof(int))) return TP_ENOMEM;
+  c->queue[c->nq++] = id;
+  return 0;
+}
+
+static void sub_kill(struct cdt *c, int id)
+{
+  struct cdt_sub *s = c->sf + id;
+  s->alive = 0;
+  for (int k = 0; k < 3; k++) {
+    struct cdt_eent *en = eh_get(c, s->v[k], s->v[(k + 1) % 3], 0);
+    if (!en) continue;
+    if (en->s0 == id) en->s0 = -1;
+    if (en->s1 == id) en->s1 = -1;
+  }
+}
+
+int cdt__face_is_sub(const struct cdt *c, int t, int i)
+{
+  const int *q = c->d.tt + 8 * (size_t)t;
+  int v[3], n = 0;
+  for (int k = 0; k < 4; k++)
+    if (k != i) {
+      if (q[k] < 0) return 0;
+      v[n++] = q[k];
+    }
+  return cdt__sub_lookup(c, v[0], v[1], v[2]) >= 0;
+}
+
+/* ---- searches in the triangulation ---- */
+
+/* a tet holding vertices a, b and (when e >= 0) e, searched in the star of a; -1 if none */
+static int star_find(struct cdt *c, int a, int b, int e)
+{
+  struct dt3 *d = D;
+  int t0 = dt3_vertex_tet(d, a);
+  if (t0 < 0) return -1;
+  uint32_t st = dt3_new_stamp(d);
+  int n = 0;
+  if (grow((void **)&c->tmp, &c->tmpcap, 64, sizeof(int))) return -1;
+  c->tmp[n++] = t0;
+  d->mark[t0] = st;
+  for (int h = 0; h < n; h++) {
+    int t = c->tmp[h];
+    const int *q = TV(t);
+    int hb = 0, he = e < 0;
+    for (int k = 0; k < 4; k++) {
+      hb |= q[k] == b;
+      he |= q[k] == e;
+    }
+    if (hb && he) return t;
+    for (int i = 0; i < 4; i++) {
+      if (q[i] == a) continue; /* faces holding a */
+      int u = TN(t)[i] >> 2;
+      if (d->mark[u] == st) continue;
+      d->mark[u] = st;
+      if (n == c->tmpcap && grow((void **)&c->tmp, &c->tmpcap, n + 1, sizeof(int))) return -1;
+      c->tmp[n++] = u;
+    }
+  }
+  return -1;
+}
+
+static int grow_bnd(struct cdt *c, int nv)
+{
+  if (nv <= c->bndcap) return 0;
+  int old = c->bndcap;
+  if (grow((void **)&c->bnd, &c->bndcap, nv, 1)) return TP_ENOMEM;
+  memset(c->bnd + old, 0, (size_t)(c->bndcap - old));
+  return 0;
+}
+
+int cdt__grow_col(struct cdt *c)
+{
+  if (c->colcap >= c->d.tcap) return 0;
+  int old = c->colcap;
+  int8_t *p = realloc(c->col, (size_t)c->d.tcap);
+  if (!p) return TP_ENOMEM;
+  memset(p + old, -1, (size_t)(c->d.tcap - old));
+  c->col = p;
+  c->colcap = c->d.tcap;
+  return 0;
+}
+
+int cdt__insert(struct cdt *c, const double p[3], int hint, int surface)
+{
+  struct dt3 *d = D;
+  int v = dt3_push_vertex(d, p);
+  if (v < 0) return v;
+  int t = dt3_locate(d, p, hint);
+  int r = dt3_cavity(d, v, t);
+  if (r) {
+    dt3_pop_vertex(d);
+    return r > 0 ? TP_ERECOVER : r; /* a Steiner point on an existing vertex: no progress */
+  }
+  /* subfaces between two cavity tets are destroyed by the insertion: check them again later */
+  uint32_t in = d->stamp;
+  for (int h = 0; h < d->ncav; h++) {
+    int ct = d->cav[h];
+    for (int i = 0; i < 4; i++) {
+      int u = TN(ct)[i] >> 2;
+      if (u < ct || d->mark[u] != in) continue;
+      const int *q = TV(ct);
+      int w[3], n = 0;
+      for (int k = 0; k < 4; k++)
+        if (k != i) w[n++] = q[k];
+      if (w[0] < 0 || w[1] < 0 || w[2] < 0) continue;
+      int s = cdt__sub_lookup(c, w[0], w[1], w[2]);
+      if (s < 0) continue;
+      if (grow((void **)&c->queue, &c->qcap, c->nq + 1, sizeof(int))) return TP_ENOMEM;
+      c->queue[c->nq++] = s;
+    }
+  }
+  if ((r = dt3_commit(d, v))) return r;
+  if (grow_bnd(c, v + 1)) return TP_ENOMEM;
+  c->bnd[v] = (uint8_t)(surface != 0);
+  if (c->colcap) { /* keep the colouring: a new tet has its outer neighbour's colour, flipped
+                    * when the face between them is a subface */
+    if (cdt__grow_col(c)) return TP_ENOMEM;
+    for (int j = 0; j < d->nbnd; j++) {
+      int s = d->bnd[j];
+      const int *q = TV(s);
+      int i = q[0] == v ? 0 : q[1] == v ? 1 : q[2] == v ? 2 : 3;
+      int o = TN(s)[i] >> 2;
+      c->col[s] = c->col[o] < 0 ? -1 : (int8_t)(c->col[o] ^ cdt__face_is_sub(c, s, i));
+    }
+  }
+  c->steiner++;
+  if (surface) c->steiner_surface++;
+  return v;
+}
+
+/* split the surface edge (a,b) at its midpoint and halve the subfaces on it */
+static int split_edge(struct cdt *c, int a, int b)
+{
+  struct cdt_eent *en = eh_get(c, a, b, 0);
+  if (!en) return TP_EINTERNAL;
+  int s[2] = {en->s0, en->s1};
+  double m[3];
+  for (int k = 0; k < 3; k++) m[k] = 0.5 * (PX(a)[k] + PX(b)[k]);
+  int v = cdt__insert(c, m, c->d.v2t[a], 1);
+  if (v < 0) return v;
+  for (int j = 0; j < 2; j++) {
+    if (s[j] < 0) continue;
+    int q[3];
+    memcpy(q, c->sf[s[j]].v, sizeof q);
+    int k = 0;
+    while (!((q[k] == a && q[(k + 1) % 3] == b) || (q[k] == b && q[(k + 1) % 3] == a))) k++;
+    int x = q[k], y = q[(k + 1) % 3], z = q[(k + 2) % 3];
+    sub_kill(c, s[j]);
+    int r;
+    if ((r = sub_add(c, x, v, z)) || (r = sub_add(c, v, y, z))) return r;
+  }
+  return 0;
+}
+
+int cdt__split_sub(struct cdt *c, int s)
+{
+  int q[3];
+  memcpy(q, c->sf[s].v, sizeof q);
+  const double *p0 = PX(q[0]), *p1 = PX(q[1]), *p2 = PX(q[2]);
+  double cc[3], lam[3] = {-1, -1, -1};
+  if (!geom_tri_circumcentre(p0, p1, p2, cc)) {
+    /* barycentric coordinates of the circumcentre from the sub-areas along the normal */
+    double u[3], w[3], nrm[3];
+    for (int k = 0; k < 3; k++) {
+      u[k] = p1[k] - p0[k];
+      w[k] = p2[k] - p0[k];
+    }
+    nrm[0] = u[1] * w[2] - u[2] * w[1];
+    nrm[1] = u[2] * w[0] - u[0] * w[2];
+    nrm[2] = u[0] * w[1] - u[1] * w[0];
+    double n2 = nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2];
+    const double *P[3] = {p0, p1, p2};
+    for (int i = 0; i < 3; i++) {
+      const double *a = P[(i + 1) % 3], *b = P[(i + 2) % 3];
+      double e1[3], e2[3];
+      for (int k = 0; k < 3; k++) {
+        e1[k] = b[k] - a[k];
+        e2[k] = cc[k] - a[k];
+      }
+      double cr[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
+                      e1[0] * e2[1] - e1[1] * e2[0]};
+      lam[i] = (cr[0] * nrm[0] + cr[1] * nrm[1] + cr[2] * nrm[2]) / n2;
+    }
+  }
+  int im = 0;
+  for (int i = 1; i < 3; i++)
+    if (lam[i] < lam[im]) im = i;
+  if (lam[im] < 0.1) /* circumcentre outside or near an edge: split that edge */
+    return split_edge(c, q[(im + 1) % 3], q[(im + 2) % 3]);
+  int v = cdt__insert(c, cc, c->d.v2t[q[0]], 1);
+  if (v < 0) return v;
+  sub_kill(c, s);
+  int r;
+  if ((r = sub_add(c, q[0], q[1], v)) || (r = sub_add(c, q[1], q[2], v)) ||
+      (r = sub_add(c, q[2], q[0], v)))
+    return r;
+  return 0;
+}
+
+int cdt__recover(struct cdt *c, char *err, size_t errlen)
+{
+  while (c->nq > 0) {
+    int s = c->queue[--c->nq];
+    if (!c->sf[s].alive) continue;
+    const int *q = c->sf[s].v;
+    if (star_find(c, q[0], q[1], q[2]) >= 0) continue;
+    c->lost_faces++;
+    if (c->steiner >= c->max_steiner) {
+      snprintf(err, errlen, "boundary recovery: Steiner point cap %d reached", c->max_steiner);
+      return TP_ERECOVER;
+    }
+    /* longest missing edge first */
+    int best = -1;
+    double bl = -1;
+    for (int k = 0; k < 3; k++) {
+      int a = q[k], b = q[(k + 1) % 3];
+      if (star_find(c, a, b, -1) >= 0) continue;
+      double l = 0;
+      for (int x = 0; x < 3; x++) l += (PX(a)[x] - PX(b)[x]) * (PX(a)[x] - PX(b)[x]);
+      if (l > bl) {
+        bl = l;
+        best = k;
+      }
+    }
+    int r;
+    if (best >= 0) {
+      c->lost_edges++;
+      r = split_edge(c, q[best], q[(best + 1) % 3]);
+    } else
+      r = cdt__split_sub(c, s);
+    if (r) {
+      snprintf(err, errlen, "boundary recovery: %s", tp_strerror(r));
+      return r;
+    }
+  }
+  return 0;
+}
+
+int cdt__colour(struct cdt *c, char *err, size_t errlen)
+{
+  struct dt3 *d = D;
+  if (cdt__grow_col(c)) return TP_ENOMEM;
+  memset(c->col, -1, (size_t)c->colcap);
+  int n = 0;
+  if (grow((void **)&c->tmp, &c->tmpcap, d->nlive + 1, sizeof(int))) return TP_ENOMEM;
+  for (int t = 0; t < d->nt; t++)
+    if (TV(t)[0] != DT3_DEAD && TV(t)[3] == DT3_INF) {
+      c->col[t] = 0;
+      c->tmp[n++] = t;
+    }
+  for (int h = 0; h < n; h++) {
+    int t = c->tmp[h];
+    for (int i = 0; i < 4; i++) {
+      int u = TN(t)[i] >> 2;
+      int sub = cdt__face_is_sub(c, t, i);
+      int8_t want = (int8_t)(c->col[t] ^ sub);
+      if (c->col[u] < 0) {
+        c->col[u] = want;
+        c->tmp[n++] = u;
+      } else if (c->col[u] != want) {
+        snprintf(err, errlen, "colouring: the surface does not separate space consistently "
+                              "(open, overlapping or self-intersecting shells)");
+        return TP_ESURFACE;
+      }
+      if (sub && c->col[t] == 1) { /* the inside tet must lie behind the outward normal */
+        const int *q = TV(t);
+        int w[3], m = 0;
+        for (int k = 0; k < 4; k++)
+          if (k != i) w[m++] = q[k];
+        int s = cdt__sub_lookup(c, w[0], w[1], w[2]);
+        const int *sv = c->sf[s].v;
+        if (pred_orient3d(PX(sv[0]), PX(sv[1]), PX(sv[2]), PX(q[i])) > 0) {
+          snprintf(err, errlen, "colouring: surface triangles face inward");
+          return TP_ESURFACE;
+        }
+      }
+    }
+  }
+  return 0;
+}
+
+static void hist_inside(struct cdt *c, long *h, double *mn, double *mx)
+{
+  struct dt3 *d = D;
+  memset(h, 0, CDT_HIST_BINS * sizeof *h);
+  *mn = 180;
+  *mx = 0;
+  for (int t = 0; t < d->nt; t++) {
+    const int *q = TV(t);
+    if (q[0] == DT3_DEAD || q[3] == DT3_INF || c->col[t] != 1) continue;
+    double hi, lo = geom_tet_min_dihedral(PX(q[0]), PX(q[1]), PX(q[2]), PX(q[3]), &hi);
+    int b = (int)(lo / 10);
+    h[b < 0 ? 0 : b >= CDT_HIST_BINS ? CDT_HIST_BINS - 1 : b]++;
+    if (lo < *mn) *mn = lo;
+    if (hi > *mx) *mx = hi;
+  }
+}
+
+static int extract(struct cdt *c, struct tetmesh *out)
+{
+  struct dt3 *d = D;
+  int nt = 0;
+  int *map = malloc((size_t)d->nv * sizeof *map);
+  if (!map) return TP_ENOMEM;
+  for (int i = 0; i < d->nv; i++) map[i] = -1;
+  for (int t = 0; t < d->nt; t++) {
+    const int *q = TV(t);
+    if (q[0] == DT3_DEAD || q[3] == DT3_INF || c->col[t] != 1) continue;
+    nt++;
+    for (int k = 0; k < 4; k++) map[q[k]] = 0;
+  }
+  int nv = 0;
+  for (int i = 0; i < d->nv; i++)
+    if (map[i] == 0) map[i] = nv++;
+  memset(out, 0, sizeof *out);
+  out->xyz = malloc((size_t)nv * 3 * sizeof *out->xyz);
+  out->tet = malloc((size_t)nt * 4 * sizeof *out->tet);
+  out->region = malloc((size_t)nt * sizeof *out->region);
+  out->boundary = malloc((size_t)nv);
+  if (!out->xyz || !out->tet || !out->region || !out->boundary) {
+    free(map);
+    tetmesh_free(out);
+    return TP_ENOMEM;
+  }
+  for (int i = 0; i < d->nv; i++)
+    if (map[i] >= 0) {
+      memcpy(out->xyz + 3 * (size_t)map[i], PX(i), 3 * sizeof(double));
+      out->boundary[map[i]] = i < c->bndcap ? c->bnd[i] : 0;
+    }
+  int k = 0;
+  for (int t = 0; t < d->nt; t++) {
+    const int *q = TV(t);
+    if (q[0] == DT3_DEAD || q[3] == DT3_INF || c->col[t] != 1) continue;
+    for (int j = 0; j < 4; j++) out->tet[4 * (size_t)k + j] = map[q[j]];
+    out->region[k++] = 1;
+  }
+  out->nv = nv;
+  out->nt = nt;
+  free(map);
+  return 0;
+}
+
+void cdt_opts_default(struct cdt_opts *o)
+{
+  o->radius_edge = 2.0;
+  o->min_dihedral = 18.0;
+  o->max_dihedral = 155.0;
+  o->max_steiner = 0;
+  o->quality = 1;
+}
+
+static void cdt_state_free(struct cdt *c)
+{
+  dt3_free(&c->d);
+  free(c->sf);
+  free(c->fh);
+  free(c->eh);
+  free(c->queue);
+  free(c->bnd);
+  free(c->col);
+  free(c->tmp);
+  memset(c, 0, sizeof *c);
+}
+
+int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct tetmesh *out,
+                     struct cdt_stats *st, char *err, size_t errlen)
+{
+  struct cdt c;
+  struct cdt_stats local;
+  int *ids = NULL, rc;
+  memset(&c, 0, sizeof c);
+  if (!st) st = &local;
+  memset(st, 0, sizeof *st);
+  memset(out, 0, sizeof *out);
+  if (!s || !o || s->nv < 4 || s->nt < 4 || !s->xyz || !s->tri || o->radius_edge < 0 ||
+      (o->radius_edge > 0 && o->radius_edge < 1.0) || o->min_dihedral < 0 ||
+      o->min_dihedral > 30 || o->max_dihedral < 120 || o->max_dihedral > 180) {
+    snprintf(err, errlen, "cdt: invalid surface or options (radius-edge 0 or >= 1, min dihedral "
+                          "0..30, max dihedral 120..180)");
+    return TP_EINVAL;
+  }
+  for (int i = 0; i < 3 * s->nt; i++)
+    if (s->tri[i] < 0 || s->tri[i] >= s->nv) {
+      snprintf(err, errlen, "cdt: triangle %d has a vertex index out of range", i / 3);
+      return TP_ESURFACE;
+    }
+  for (int i = 0; i < 3 * s->nv; i++)
+    if (!isfinite(s->xyz[i])) {
+      snprintf(err, errlen, "cdt: vertex %d has a non-finite coordinate", i / 3);
+      return TP_ESURFACE;
+    }
+  st->nv_input = s->nv;
+  double t0 = now();
+  ids = malloc((size_t)s->nv * sizeof *ids);
+  if (!ids) {
+    rc = TP_ENOMEM;
+    goto fail;
+  }
+  if ((rc = dt3_init(&c.d, s->nv * 2))) goto fail;
+  if ((rc = dt3_build(&c.d, s->xyz, s->nv, ids, err, errlen))) {
+    if (rc == TP_EMESH) rc = TP_ESURFACE;
+    goto fail;
+  }
+  if (c.d.nv != s->nv) {
+    snprintf(err, errlen, "cdt: the surface has %d duplicate vertices", s->nv - c.d.nv);
+    rc = TP_ESURFACE;
+    goto fail;
+  }
+  if ((rc = grow_bnd(&c, c.d.nv))) goto fail;
+  memset(c.bnd, 1, (size_t)c.d.nv);
+  st->t_delaunay = now() - t0;
+  double t1 = now();
+  c.max_steiner = o->max_steiner > 0 ? o->max_steiner : 20 * s->nv + 1000;
+  for (int i = 0; i < s->nt; i++) {
+    int a = ids[s->tri[3 * i]], b = ids[s->tri[3 * i + 1]], e = ids[s->tri[3 * i + 2]];
+    if (a == b || b == e || a == e) {
+      snprintf(err, errlen, "cdt: triangle %d repeats a vertex", i);
+      rc = TP_ESURFACE;
+      goto fail;
+    }
+    if ((rc = sub_add(&c, a, b, e))) {
+      snprintf(err, errlen, "cdt: %s at triangle %d", rc == TP_ESURFACE ? "an edge in more than "
+                            "two triangles or a triangle given twice" : tp_strerror(rc), i);
+      goto fail;
+    }
+  }
+  if ((rc = cdt__recover(&c, err, errlen))) goto fail;
+  if ((rc = cdt__colour(&c, err, errlen))) goto fail;
+  st->t_recover = now() - t1;
+  hist_inside(&c, st->hist_before, &st->min_dihedral, &st->max_dihedral);
+  double t2 = now();
+  if (o->quality) {
+    struct tetq_stats qs;
+    if ((rc = tetq_improve(&c, o, &qs, err, errlen))) goto fail;
+    st->refined = qs.refined;
+    st->slivers_flipped = qs.flipped;
+    st->slivers_pulled = qs.pulled;
+  }
+  st->t_quality = now() - t2;
+  hist_inside(&c, st->hist_after, &st->min_dihedral, &st->max_dihedral);
+  if ((rc = extract(&c, out))) goto fail;
+  st->steiner = c.steiner;
+  st->steiner_surface = c.steiner_surface;
+  st->lost_edges = c.lost_edges;
+  st->lost_faces = c.lost_faces;
+  st->nt = out->nt;
+  free(ids);
+  cdt_state_free(&c);
+  return 0;
+fail:
+  if (rc == TP_ENOMEM) snprintf(err, errlen, "cdt: out of memory");
+  free(ids);
+  cdt_state_free(&c);
+  return rc;
+}

@@ -1,0 +1,40 @@
+/* cdt_int.h: the mesher's working state, shared by cdt.c (recovery, colouring, extraction) and
+ * tetq.c (refinement, sliver elimination). Not a public API. */
+#ifndef CDT_INT_H
+#define CDT_INT_H
+
+#include <stdint.h>
+
+#include "dt3.h"
+
+struct cdt_sub { int v[3]; int alive; }; /* a subface, outward right-hand order */
+struct cdt_fent { int a, b, c, id; };     /* face hash entry: sorted vertices -> subface */
+struct cdt_eent { int a, b, s0, s1; };    /* edge hash entry: sorted vertices -> its subfaces */
+
+struct cdt {
+  struct dt3 d;
+  struct cdt_sub *sf;                 /* subfaces, dead ones kept (ids are stable) */
+  int nsf, sfcap;
+  struct cdt_fent *fh; int fhcap, fhn; /* open addressing, key (a<b<c) */
+  struct cdt_eent *eh; int ehcap, ehn; /* key (a<b) */
+  int *queue, nq, qcap;               /* subfaces to check */
+  uint8_t *bnd; int bndcap;           /* per vertex: on the surface */
+  int8_t *col; int colcap;            /* per tet slot: 1 inside, 0 outside, -1 unknown */
+  int steiner, steiner_surface, max_steiner, lost_edges, lost_faces;
+  int *tmp, tmpcap;                   /* scratch */
+};
+
+int cdt__sub_lookup(const struct cdt *c, int a, int b, int e);    /* subface id or -1 */
+int cdt__face_is_sub(const struct cdt *c, int t, int i);           /* face i of tet t a subface? */
+/* insert point p (on the surface when `surface`): pushes the subfaces its cavity destroys on the
+ * queue; returns the vertex id or a negative TP_E* */
+int cdt__insert(struct cdt *c, const double p[3], int hint, int surface);
+/* split subface s for recovery or encroachment: circumcentre, or the midpoint of an edge */
+int cdt__split_sub(struct cdt *c, int s);
+/* process the queue until every live subface is a face of the triangulation */
+int cdt__recover(struct cdt *c, char *err, size_t errlen);
+/* colour every tet (col[]) by parity from the infinite vertex; TP_ESURFACE if inconsistent */
+int cdt__colour(struct cdt *c, char *err, size_t errlen);
+int cdt__grow_col(struct cdt *c);
+
+#endif

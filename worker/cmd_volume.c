@@ -201,6 +201,7 @@ int cmd_volume(int argc, char **argv)
     free(inputs);
     return tp_err_exit(TP_EINVAL);
   }
+  po.snr = report != NULL;
   rc = series_load(inputs, ninputs, &so, &v, &rep, err, sizeof err);
   if (rc) goto fail;
   if (dicom_window) {

@@ -167,8 +167,10 @@ static int dtype_size(int dt)
   }
 }
 
+/* data holds nbytes of dtype values, or, when f16 is set, nbytes/2 floats converted to int16 on
+ * the way out in small chunks (no second copy of the volume in memory). */
 static int write_any(const char *path, const int dim4[4], const double lps[4][4], int dtype,
-                     const void *data, size_t nbytes, char *err, size_t errlen)
+                     const void *data, size_t nbytes, int f16, char *err, size_t errlen)
 {
   uint8_t h[HDR + 4];
   memset(h, 0, sizeof h);
@@ -204,11 +206,28 @@ static int write_any(const char *path, const int dim4[4], const double lps[4][4]
   if (!f) return fail(err, errlen, TP_EIO, path, strerror(errno));
   int ok = gzwrite(f, h, sizeof h) == (int)sizeof h;
   const uint8_t *p = data;
-  for (size_t off = 0; ok && off < nbytes;) {
-    unsigned chunk = nbytes - off > (1u << 30) ? (1u << 30) : (unsigned)(nbytes - off);
-    ok = gzwrite(f, p + off, chunk) == (int)chunk;
-    off += chunk;
-  }
+  if (f16) {
+    enum { CHUNK = 1 << 16 };
+    int16_t *buf = malloc(CHUNK * sizeof(int16_t));
+    const float *src = data;
+    size_t n = nbytes / 2;
+    ok = ok && buf != NULL;
+    for (size_t off = 0; ok && off < n; off += CHUNK) {
+      size_t m = n - off < CHUNK ? n - off : CHUNK;
+      for (size_t i = 0; i < m; i++) {
+        /* round half away from zero, then clamp (NaN -> 0) */
+        float x = src[off + i];
+        buf[i] = x >= 32767.0f ? 32767 : x <= -32768.0f ? -32768 : x >= 0 ? (int16_t)(x + 0.5f) : x < 0 ? (int16_t)(x - 0.5f) : 0;
+      }
+      ok = gzwrite(f, buf, (unsigned)(m * 2)) == (int)(m * 2);
+    }
+    free(buf);
+  } else
+    for (size_t off = 0; ok && off < nbytes;) {
+      unsigned chunk = nbytes - off > (1u << 30) ? (1u << 30) : (unsigned)(nbytes - off);
+      ok = gzwrite(f, p + off, chunk) == (int)chunk;
+      off += chunk;
+    }
   if (gzclose(f) != Z_OK) ok = 0;
   if (!ok) {
     remove(path);
@@ -222,7 +241,8 @@ int nii_fits_int16(const struct volume *v)
   size_t n = vol_nvox3(v->dim) * (size_t)v->dim[3];
   for (size_t i = 0; i < n; i++) {
     float x = v->data[i];
-    if (!(x >= -32768.0f && x <= 32767.0f) || x != rintf(x)) return 0;
+    /* in range first, so that the truncating cast is defined; integral iff it is exact */
+    if (!(x >= -32768.0f && x <= 32767.0f) || (float)(int32_t)x != x) return 0;
   }
   return 1;
 }
@@ -231,23 +251,15 @@ int nii_write_volume(const char *path, const struct volume *v, int dtype, char *
 {
   size_t n = vol_nvox3(v->dim) * (size_t)(v->dim[3] < 1 ? 1 : v->dim[3]);
   if (dtype == NII_FLOAT32)
-    return write_any(path, v->dim, v->ijk_to_lps, dtype, v->data, n * 4, err, errlen);
+    return write_any(path, v->dim, v->ijk_to_lps, dtype, v->data, n * 4, 0, err, errlen);
   if (dtype != NII_INT16) return fail(err, errlen, TP_EINVAL, path, "unsupported output datatype");
-  int16_t *buf = malloc(n * 2);
-  if (!buf) return fail(err, errlen, TP_ENOMEM, path, "out of memory");
-  for (size_t i = 0; i < n; i++) {
-    float x = rintf(v->data[i]);
-    buf[i] = (int16_t)(x < -32768.0f ? -32768 : x > 32767.0f ? 32767 : x);
-  }
-  int rc = write_any(path, v->dim, v->ijk_to_lps, dtype, buf, n * 2, err, errlen);
-  free(buf);
-  return rc;
+  return write_any(path, v->dim, v->ijk_to_lps, dtype, v->data, n * 2, 1, err, errlen);
 }
 
 int nii_write_mask(const char *path, const struct mask *m, char *err, size_t errlen)
 {
   int d4[4] = {m->dim[0], m->dim[1], m->dim[2], 1};
-  return write_any(path, d4, m->ijk_to_lps, NII_UINT8, m->data, vol_nvox3(m->dim), err, errlen);
+  return write_any(path, d4, m->ijk_to_lps, NII_UINT8, m->data, vol_nvox3(m->dim), 0, err, errlen);
 }
 
 static int gzread_all(gzFile f, void *buf, size_t n)

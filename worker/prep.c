@@ -100,12 +100,6 @@ int prep_resample(const struct volume *v, double mm, struct volume *out)
   return 0;
 }
 
-static int cmp_float(const void *a, const void *b)
-{
-  float x = *(const float *)a, y = *(const float *)b;
-  return x < y ? -1 : x > y;
-}
-
 int prep_zmedian(struct volume *v, int n)
 {
   if (n < 1 || !(n & 1)) return TP_EINVAL;
@@ -120,8 +114,12 @@ int prep_zmedian(struct volume *v, int n)
       for (int k = 0; k < nz; k++) col[k] = base[p + (size_t)k * plane];
       for (int k = 0; k < nz; k++) {
         int lo = k - h < 0 ? 0 : k - h, hi = k + h >= nz ? nz - 1 : k + h, m = hi - lo + 1;
-        memcpy(win, col + lo, (size_t)m * sizeof(float));
-        qsort(win, (size_t)m, sizeof(float), cmp_float);
+        for (int a = 0; a < m; a++) { /* insertion sort: the window is short (n <= 99) */
+          float x = col[lo + a];
+          int b = a;
+          while (b > 0 && win[b - 1] > x) { win[b] = win[b - 1]; b--; }
+          win[b] = x;
+        }
         base[p + (size_t)k * plane] = (m & 1) ? win[m / 2] : (float)(0.5 * ((double)win[m / 2 - 1] + win[m / 2]));
       }
     }
@@ -144,32 +142,43 @@ void prep_mean_weights(int size, double *w)
 
 int prep_mean(struct volume *v, int size)
 {
+  /* The binomial weights are an outer product u(a) u(b), and the neighbours inside the image form
+   * a rectangle, so eq. 16 with its normalisation over inside neighbours factors exactly into a
+   * normalised 1-D pass along i, then one along j (sum of u(a) u(b) over the rectangle is the
+   * product of the two 1-D sums). */
   if (size != 3 && size != 5) return TP_EINVAL;
-  double wt[25];
-  prep_mean_weights(size, wt);
+  static const double b3[3] = {1, 2, 1}, b5[5] = {1, 4, 6, 4, 1};
+  const double *u = size == 5 ? b5 : b3;
   const int nx = v->dim[0], ny = v->dim[1], h = size / 2;
   const size_t plane = (size_t)nx * (size_t)ny;
-  float *tmp = malloc(plane * sizeof(float));
+  double *tmp = malloc(plane * sizeof(double));
   if (!tmp) return TP_ENOMEM;
   for (size_t s = 0; s < (size_t)v->dim[2] * nstack(v); s++) {
     float *img = v->data + s * plane;
+    for (int j = 0; j < ny; j++) {
+      const float *row = img + (size_t)j * nx;
+      for (int i = 0; i < nx; i++) {
+        double acc = 0, ws = 0;
+        for (int a = -h; a <= h; a++) {
+          int x = i + a;
+          if (x < 0 || x >= nx) continue;
+          acc += u[a + h] * row[x];
+          ws += u[a + h];
+        }
+        tmp[(size_t)j * nx + i] = acc / ws;
+      }
+    }
     for (int j = 0; j < ny; j++)
       for (int i = 0; i < nx; i++) {
         double acc = 0, ws = 0;
         for (int b = -h; b <= h; b++) {
           int y = j + b;
           if (y < 0 || y >= ny) continue;
-          for (int a = -h; a < h + 1; a++) {
-            int x = i + a;
-            if (x < 0 || x >= nx) continue;
-            double q = wt[(b + h) * size + (a + h)];
-            acc += q * img[(size_t)y * nx + x];
-            ws += q;
-          }
+          acc += u[b + h] * tmp[(size_t)y * nx + i];
+          ws += u[b + h];
         }
-        tmp[(size_t)j * nx + i] = (float)(acc / ws); /* eq. 16, normalised over inside neighbours */
+        img[(size_t)j * nx + i] = (float)(acc / ws); /* eq. 16 */
       }
-    memcpy(img, tmp, plane * sizeof(float));
   }
   free(tmp);
   return 0;
@@ -245,7 +254,7 @@ int prep_run(struct volume *v, const struct prep_opts *o, struct prep_log *log, 
     vol_free(v);
     *v = r;
   }
-  log->snr_before = prep_snr(v);
+  log->snr_before = o->snr ? prep_snr(v) : NAN;
   if (o->zmedian && (rc = prep_zmedian(v, o->zmedian))) {
     snprintf(err, errlen, "z median: length must be odd and positive");
     return rc;
@@ -254,7 +263,7 @@ int prep_run(struct volume *v, const struct prep_opts *o, struct prep_log *log, 
     snprintf(err, errlen, "mean: size must be 3 or 5");
     return rc;
   }
-  log->snr_after = prep_snr(v);
+  log->snr_after = o->snr ? prep_snr(v) : NAN;
   if (o->equalize && (rc = prep_equalize(v))) {
     snprintf(err, errlen, "equalize: %s", tp_strerror(rc));
     return rc;

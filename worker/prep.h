@@ -54,12 +54,13 @@ struct prep_opts {
   int zmedian;         /* 0: none, else odd length */
   int mean;            /* 0, 3 or 5 */
   int equalize;        /* histogram equalization */
+  int snr;             /* measure eq. 25 before/after the filters into prep_log (costs two passes) */
 };
 
 struct prep_log {
   double spacing;      /* spacing used for the resampling (mm) */
-  double snr_before;   /* eq. 25 before the filters (median, mean) */
-  double snr_after;    /* eq. 25 after them */
+  double snr_before;   /* eq. 25 before the filters (median, mean); NAN unless opts.snr */
+  double snr_after;    /* eq. 25 after them; NAN unless opts.snr */
 };
 
 void prep_opts_default(struct prep_opts *o);

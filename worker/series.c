@@ -18,7 +18,9 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <pthread.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include "dcm.h"
 #include "tp_err.h"
@@ -60,6 +62,65 @@ static int fail(char *err, size_t n, int code, const char *fmt, ...)
     va_end(ap);
   }
   return code;
+}
+
+/* ---- a small parallel for: files are independent, decoding is the bulk of the time ---- */
+struct pfor {
+  int n, next;
+  pthread_mutex_t mu;
+  int (*fn)(void *ctx, int i, char *why, size_t whylen); /* 0 or a TP_E* code */
+  void *ctx;
+  int rc, rc_index;     /* the error of the lowest index, for a deterministic message */
+  char why[600];
+};
+
+static void *pfor_thread(void *arg)
+{
+  struct pfor *p = arg;
+  char why[600];
+  for (;;) {
+    pthread_mutex_lock(&p->mu);
+    int i = p->next++;
+    int stop = i >= p->n || (p->rc && p->rc_index < i);
+    pthread_mutex_unlock(&p->mu);
+    if (stop) break;
+    why[0] = 0;
+    int r = p->fn(p->ctx, i, why, sizeof why);
+    if (r) {
+      pthread_mutex_lock(&p->mu);
+      if (!p->rc || i < p->rc_index) {
+        p->rc = r;
+        p->rc_index = i;
+        snprintf(p->why, sizeof p->why, "%s", why);
+      }
+      pthread_mutex_unlock(&p->mu);
+    }
+  }
+  return NULL;
+}
+
+static int pfor_run(int n, int threads, int (*fn)(void *, int, char *, size_t), void *ctx, char *err, size_t errlen)
+{
+  struct pfor p = {.n = n, .fn = fn, .ctx = ctx};
+  pthread_t tid[SERIES_MAX_THREADS];
+  int nt = 0;
+  if (threads > n) threads = n;
+  if (threads > SERIES_MAX_THREADS) threads = SERIES_MAX_THREADS;
+  pthread_mutex_init(&p.mu, NULL);
+  for (int t = 1; t < threads; t++)
+    if (pthread_create(&tid[nt], NULL, pfor_thread, &p) == 0) nt++;
+  pfor_thread(&p); /* the calling thread works too */
+  for (int t = 0; t < nt; t++) pthread_join(tid[t], NULL);
+  pthread_mutex_destroy(&p.mu);
+  if (p.rc) fail(err, errlen, p.rc, "%s", p.why);
+  return p.rc;
+}
+
+static int auto_threads(int requested)
+{
+  if (requested > 0) return requested;
+  long n = sysconf(_SC_NPROCESSORS_ONLN);
+  return n < 1 ? 1 : n > SERIES_MAX_THREADS ? SERIES_MAX_THREADS : (int)n;
 }
 
 void series_opts_default(struct series_opts *o)
@@ -201,6 +262,93 @@ static int median_cmp(const void *a, const void *b)
   return x < y ? -1 : x > y;
 }
 
+struct hdr_ctx {
+  struct paths *paths;
+  struct file_ent *files;
+  int *status;
+  const char *const *inputs;
+  int ninputs;
+};
+
+/* Pass 1 for file i. Inside a directory a stray README is not an error (status TP_ENOTDICOM,
+ * skipped); an explicitly named file that is not DICOM is. */
+static int read_header(void *ctx, int i, char *why, size_t whylen)
+{
+  struct hdr_ctx *c = ctx;
+  const char *path = c->paths->v[i];
+  int r = dcm_read_file(path, DCM_READ_HEADER, &c->files[i].h, why, whylen);
+  c->status[i] = r;
+  if (r == TP_ENOTDICOM) {
+    int named = 0;
+    for (int a = 0; a < c->ninputs; a++) named |= !strcmp(c->inputs[a], path);
+    if (!named) {
+      dcm_file_free(&c->files[i].h);
+      return 0;
+    }
+  }
+  if (r) dcm_file_free(&c->files[i].h);
+  return r;
+}
+
+struct dec_ctx {
+  const struct file_ent *files;
+  const struct image *im;
+  const int *order;     /* image indices grouped by file */
+  const int *grp;       /* group g: order[grp[g] .. grp[g + 1]) */
+  int nt, ns, rows, cols, grid;
+  float *dst;
+  int inverted;         /* set when a MONOCHROME1 file was inverted (benign race: only ever set to 1) */
+};
+
+/* Pass 2 for one file: decode once, place each of its images in its slot, eq. 1 applied. */
+static int decode_group(void *ctx, int g, char *why, size_t whylen)
+{
+  struct dec_ctx *c = ctx;
+  const int a = c->grp[g], b = c->grp[g + 1];
+  int needed = 0;
+  for (int q = a; q < b; q++) needed |= c->im[c->order[q]].stack < c->nt;
+  if (!needed) return 0;
+  const struct file_ent *fe = &c->files[c->im[c->order[a]].file];
+  struct dcm_file px;
+  int r = dcm_read_file(fe->path, DCM_READ_PIXELS, &px, why, whylen);
+  if (!r && (px.rows != fe->h.rows || px.cols != fe->h.cols || px.frames != fe->h.frames))
+    r = fail(why, whylen, TP_EIO, "%s changed while being read", fe->path);
+  if (r) {
+    dcm_file_free(&px);
+    return r;
+  }
+  const double slope = px.slope, inter = px.intercept;
+  const int invert = !px.has_rescale && !strcmp(px.photometric, "MONOCHROME1");
+  const int identity = !invert && slope == 1.0 && inter == 0.0;
+  /* MONOCHROME1 -> MONOCHROME2 sense: max + min - v over the stored range */
+  const double inv_max = px.pixel_rep ? -1.0 : (double)((1ull << px.bits_stored) - 1);
+  if (invert) c->inverted = 1;
+  const int rows = c->rows, cols = c->cols;
+  const size_t plane = (size_t)rows * (size_t)cols;
+  for (int q = a; q < b; q++) {
+    const struct image *im = &c->im[c->order[q]];
+    if (im->stack >= c->nt) continue;
+    float *o = c->dst + plane * ((size_t)im->k + (size_t)c->ns * (size_t)im->stack);
+    for (int j = 0; j < rows; j++) {
+      const int32_t *src;
+      if (px.mosaic_slices > 0)
+        src = px.pixels + (size_t)((im->sub / c->grid) * rows + j) * (size_t)px.cols + (size_t)((im->sub % c->grid) * cols);
+      else
+        src = px.pixels + plane * (size_t)im->sub + (size_t)j * cols;
+      float *row = o + (size_t)j * cols;
+      if (identity)
+        for (int i = 0; i < cols; i++) row[i] = (float)src[i];
+      else
+        for (int i = 0; i < cols; i++) {
+          double v = invert ? inv_max - src[i] : (double)src[i];
+          row[i] = (float)(v * slope + inter);
+        }
+    }
+  }
+  dcm_file_free(&px);
+  return 0;
+}
+
 /* ---- the engine ---- */
 
 int series_load(const char *const *inputs, int ninputs, const struct series_opts *opts, struct volume *out,
@@ -213,8 +361,8 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
   struct image *im = NULL;
   int nfiles = 0, nim = 0, rc = 0;
   double *steps = NULL;
+  int *status = NULL, threads = auto_threads(opts ? opts->threads : 0);
   struct volume tmp = {0};
-  char why[512] = "";
   if (!opts) {
     series_opts_default(&dflt);
     opts = &dflt;
@@ -240,25 +388,22 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
   }
   if (paths.n == 0) { rc = fail(err, errlen, TP_ENOENT, "no files in the input"); goto fail; }
 
-  /* 2. headers */
+  /* 2. headers, in parallel (each file's parse is independent) */
   files = calloc((size_t)paths.n, sizeof *files);
-  if (!files) { rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
-  for (int i = 0; i < paths.n; i++) {
-    struct file_ent *f = &files[nfiles];
-    int r = dcm_read_file(paths.v[i], DCM_READ_HEADER, &f->h, why, sizeof why);
-    if (r == TP_ENOTDICOM) {
-      /* inside a directory a stray README is not an error; an explicitly named file is */
-      int named = 0;
-      for (int a = 0; a < ninputs; a++) named |= !strcmp(inputs[a], paths.v[i]);
-      dcm_file_free(&f->h);
-      if (!named) { rep->nskipped++; continue; }
-    }
-    if (r) {
-      dcm_file_free(&f->h);
-      rc = fail(err, errlen, r, "%s", why);
+  status = calloc((size_t)paths.n, sizeof *status);
+  if (!files || !status) { rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+  {
+    struct hdr_ctx hc = {&paths, files, status, inputs, ninputs};
+    rc = pfor_run(paths.n, threads, read_header, &hc, err, errlen);
+    if (rc) {
+      for (int i = 0; i < paths.n; i++) dcm_file_free(&files[i].h);
       goto fail;
     }
-    f->path = paths.v[i];
+  }
+  for (int i = 0; i < paths.n; i++) {
+    if (status[i]) { rep->nskipped++; continue; }
+    files[nfiles] = files[i];
+    files[nfiles].path = paths.v[i];
     paths.v[i] = NULL;
     nfiles++;
   }
@@ -528,48 +673,16 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
     for (int i = 0; i < nim; i++) order[cnt[im[i].file]++] = i;
     free(cnt);
   }
-  size_t plane = (size_t)rows * (size_t)cols;
-  for (int a = 0; a < nim && !rc;) {
-    int fidx = im[order[a]].file, b = a, needed = 0;
-    while (b < nim && im[order[b]].file == fidx) needed |= im[order[b++]].stack < nt;
-    if (needed) {
-      struct dcm_file px;
-      int r = dcm_read_file(files[fidx].path, DCM_READ_PIXELS, &px, why, sizeof why);
-      if (!r && (px.rows != files[fidx].h.rows || px.cols != files[fidx].h.cols || px.frames != files[fidx].h.frames))
-        r = fail(why, sizeof why, TP_EIO, "%s changed while being read", files[fidx].path);
-      if (r) {
-        dcm_file_free(&px);
-        rc = fail(err, errlen, r, "%s", why);
-        break;
-      }
-      double slope = px.slope, inter = px.intercept;
-      int invert = !px.has_rescale && !strcmp(px.photometric, "MONOCHROME1");
-      double inv_max = px.pixel_rep ? -1.0 : (double)((px.bits_stored >= 32 ? 4294967295.0 : (double)((1ull << px.bits_stored) - 1)));
-      if (invert) rep->monochrome1_inverted = 1;
-      for (int q = a; q < b; q++) {
-        const struct image *g = &im[order[q]];
-        if (g->stack >= nt) continue;
-        float *o = dst->data + plane * ((size_t)g->k + (size_t)ns * (size_t)g->stack);
-        if (px.mosaic_slices > 0) {
-          int r0 = (g->sub / grid) * rows, c0 = (g->sub % grid) * cols;
-          for (int j = 0; j < rows; j++) {
-            const int32_t *src = px.pixels + (size_t)(r0 + j) * (size_t)px.cols + (size_t)c0;
-            for (int i = 0; i < cols; i++) {
-              double v = invert ? inv_max - src[i] : (double)src[i];
-              o[(size_t)j * cols + i] = (float)(v * slope + inter);
-            }
-          }
-        } else {
-          const int32_t *src = px.pixels + plane * (size_t)g->sub;
-          for (size_t p = 0; p < plane; p++) {
-            double v = invert ? inv_max - src[p] : (double)src[p];
-            o[p] = (float)(v * slope + inter);
-          }
-        }
-      }
-      dcm_file_free(&px);
-    }
-    a = b;
+  {
+    int *grp = malloc((size_t)(nfiles + 1) * sizeof *grp), ng = 0;
+    if (!grp) { free(order); rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+    for (int q = 0; q < nim; q++)
+      if (q == 0 || im[order[q]].file != im[order[q - 1]].file) grp[ng++] = q;
+    grp[ng] = nim;
+    struct dec_ctx dc = {files, im, order, grp, nt, ns, rows, cols, grid, dst->data, 0};
+    rc = pfor_run(ng, threads, decode_group, &dc, err, errlen);
+    rep->monochrome1_inverted = dc.inverted;
+    free(grp);
   }
   free(order);
   if (rc) goto fail;
@@ -577,6 +690,7 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
   /* 8. non-uniform steps: linear resampling along the normal to the uniform step */
   if (resample) {
     int nk = rep->nslices, d4[4] = {cols, rows, nk, nt};
+    size_t plane = (size_t)rows * (size_t)cols;
     if ((rc = vol_alloc(out, d4))) { fail(err, errlen, rc, "out of memory"); goto fail; }
     vol_mat_copy(out->ijk_to_lps, m);
     double z0 = im[0].z, dz = (im[ns - 1].z - z0) / (nk - 1);
@@ -604,6 +718,7 @@ fail:
   vol_free(&tmp);
 done:
   free(steps);
+  free(status);
   free(im);
   for (int i = 0; i < nfiles; i++) {
     free(files[i].path);

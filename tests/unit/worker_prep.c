@@ -216,6 +216,7 @@ static void test_snr_eq25(void **state)
   prep_opts_default(&o);
   o.zmedian = 5;
   o.mean = 3;
+  o.snr = 1;
   assert_int_equal(prep_run(&v, &o, &lg, err, sizeof err), 0);
   assert_true(lg.snr_after > lg.snr_before + 3);
   vol_free(&v);

@@ -20,6 +20,18 @@ int idx_sweep(struct idx *ix, double now, double stable_age_s, struct idx_stable
   return ix->ops->sweep(ix, now, stable_age_s, out, n);
 }
 
+int idx_newest(struct idx *ix, double *received_at) { return ix->ops->newest(ix, received_at); }
+
+int idx_each_since(struct idx *ix, double since, long limit, idx_row_cb cb, void *arg)
+{
+  return ix->ops->each_since(ix, since, limit, cb, arg);
+}
+
+int idx_set_file(struct idx *ix, const char *sop_uid, int64_t size, const char *hash)
+{
+  return ix->ops->set_file(ix, sop_uid, size, hash);
+}
+
 void idx_close(struct idx *ix)
 {
   if (ix) ix->ops->close(ix);

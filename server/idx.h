@@ -46,12 +46,19 @@ struct idx_stable { char series_uid[65]; int64_t instances; };
 
 struct idx;
 
+/* A row as listed by idx_each_since (borrowed for the callback's duration). */
+struct idx_row { const char *sop_uid, *path, *hash; int64_t size; double received_at; };
+typedef int (*idx_row_cb)(void *arg, const struct idx_row *row);
+
 struct idx_ops {
   const char *name;
   int (*put)(struct idx *, const struct idx_instance *, enum idx_put_mode, char *err, size_t errlen);
   int (*find)(struct idx *, const char *sop_uid, struct idx_found *out);
   int (*counts)(struct idx *, struct idx_counts *out);
   int (*sweep)(struct idx *, double now, double stable_age_s, struct idx_stable **out, size_t *n);
+  int (*newest)(struct idx *, double *received_at);
+  int (*each_since)(struct idx *, double since, long limit, idx_row_cb cb, void *arg);
+  int (*set_file)(struct idx *, const char *sop_uid, int64_t size, const char *hash);
   void (*close)(struct idx *);
 };
 
@@ -68,6 +75,14 @@ int idx_counts(struct idx *ix, struct idx_counts *out);
 /* Marks stable every receiving series whose last instance is at least stable_age_s old
  * (stable_at = now). *out (freed by the caller with free()) lists them; *n may be 0. */
 int idx_sweep(struct idx *ix, double now, double stable_age_s, struct idx_stable **out, size_t *n);
+/* The latest received_at in the index; TP_ENOENT if it holds no instance. */
+int idx_newest(struct idx *ix, double *received_at);
+/* Calls cb for the (at most limit) most recent instances received at or after since (start-up
+ * recovery), newest first; a non-zero return from cb stops the walk and is returned. The
+ * callback may call idx_set_file. */
+int idx_each_since(struct idx *ix, double since, long limit, idx_row_cb cb, void *arg);
+/* Sets the size and hash of an indexed instance to those of its file (durable on return). */
+int idx_set_file(struct idx *ix, const char *sop_uid, int64_t size, const char *hash);
 /* Finishes pending writes and closes. NULL is a no-op. */
 void idx_close(struct idx *ix);
 

@@ -24,11 +24,14 @@
 #include <stdlib.h>
 #include <string.h>
 
-enum req_kind { REQ_PUT, REQ_SWEEP };
+enum req_kind { REQ_PUT, REQ_SWEEP, REQ_SET_FILE };
 
 struct req {
   enum req_kind kind;
   const struct idx_instance *in;  /* REQ_PUT */
+  const char *sop;                /* REQ_SET_FILE */
+  int64_t size;
+  const char *hash;
   enum idx_put_mode mode;
   double now, age;                /* REQ_SWEEP */
   struct idx_stable *stable;
@@ -51,7 +54,7 @@ struct idx_sqlite {
   int started;
   long commits;
   sqlite3_stmt *s_patient, *s_study, *s_series, *s_insert, *s_replace, *s_sweep;
-  sqlite3_stmt *s_find, *s_counts;
+  sqlite3_stmt *s_find, *s_counts, *s_setfile, *s_newest, *s_since;
 };
 
 static const char SQL_PATIENT[] =
@@ -84,6 +87,12 @@ static const char SQL_FIND[] =
 static const char SQL_COUNTS[] =
   "SELECT (SELECT count(*) FROM patients), (SELECT count(*) FROM studies), "
   "(SELECT count(*) FROM series), (SELECT count(*) FROM instances)";
+
+static const char SQL_SETFILE[] = "UPDATE instances SET size = ?2, hash = ?3 WHERE sop_uid = ?1";
+static const char SQL_NEWEST[] = "SELECT max(received_at) FROM instances";
+static const char SQL_SINCE[] =
+  "SELECT sop_uid, path, size, hash, received_at FROM instances WHERE received_at >= ?1 "
+  "ORDER BY received_at DESC LIMIT ?2";
 
 static const char *nz(const char *s) { return s ? s : ""; }
 
@@ -196,6 +205,18 @@ static int do_sweep(struct idx_sqlite *x, struct req *q)
   return rc == SQLITE_DONE ? 0 : dberr(x->w, q->msg, sizeof q->msg, "sweep");
 }
 
+static int do_set_file(struct idx_sqlite *x, struct req *q)
+{
+  sqlite3_stmt *st = x->s_setfile;
+  sqlite3_bind_text(st, 1, q->sop, -1, SQLITE_STATIC);
+  sqlite3_bind_int64(st, 2, q->size);
+  sqlite3_bind_text(st, 3, q->hash, -1, SQLITE_STATIC);
+  int rc = sqlite3_step(st);
+  sqlite3_reset(st);
+  if (rc != SQLITE_DONE) return dberr(x->w, q->msg, sizeof q->msg, "set_file");
+  return sqlite3_changes(x->w) == 1 ? 0 : TP_ENOENT;
+}
+
 static void run_batch(struct idx_sqlite *x, struct req *batch)
 {
   char err[256];
@@ -203,7 +224,7 @@ static void run_batch(struct idx_sqlite *x, struct req *batch)
   for (struct req *q = batch; q; q = q->next) {
     if (brc) { q->rc = brc; snprintf(q->msg, sizeof q->msg, "%s", err); continue; }
     if (exec(x->w, "SAVEPOINT one", q->msg, sizeof q->msg)) { q->rc = TP_EDB; continue; }
-    q->rc = q->kind == REQ_PUT ? do_put(x, q) : do_sweep(x, q);
+    q->rc = q->kind == REQ_PUT ? do_put(x, q) : q->kind == REQ_SWEEP ? do_sweep(x, q) : do_set_file(x, q);
     if (q->rc) exec(x->w, "ROLLBACK TO one", err, sizeof err);
     exec(x->w, "RELEASE one", err, sizeof err);
   }
@@ -279,6 +300,69 @@ static int sq_sweep(struct idx *ix, double now, double age, struct idx_stable **
   return rc;
 }
 
+static int sq_set_file(struct idx *ix, const char *sop_uid, int64_t size, const char *hash)
+{
+  struct req q;
+  memset(&q, 0, sizeof q);
+  q.kind = REQ_SET_FILE;
+  q.sop = sop_uid;
+  q.size = size;
+  q.hash = hash;
+  return submit((struct idx_sqlite *)ix, &q);
+}
+
+static int sq_newest(struct idx *ix, double *t)
+{
+  struct idx_sqlite *x = (struct idx_sqlite *)ix;
+  pthread_mutex_lock(&x->rmu);
+  sqlite3_stmt *st = x->s_newest;
+  int rc = sqlite3_step(st), ret = TP_EDB;
+  if (rc == SQLITE_ROW) {
+    if (sqlite3_column_type(st, 0) == SQLITE_NULL) ret = TP_ENOENT;
+    else { *t = sqlite3_column_double(st, 0); ret = 0; }
+  }
+  sqlite3_reset(st);
+  pthread_mutex_unlock(&x->rmu);
+  return ret;
+}
+
+/* Rows are copied out first, so that the callback may write (through the committer). */
+static int sq_each_since(struct idx *ix, double since, long limit, idx_row_cb cb, void *arg)
+{
+  struct idx_sqlite *x = (struct idx_sqlite *)ix;
+  struct item { char sop[65], hash[65], path[512]; int64_t size; double t; } *v = NULL;
+  size_t n = 0, cap = 0;
+  int ret = 0, rc;
+  pthread_mutex_lock(&x->rmu);
+  sqlite3_stmt *st = x->s_since;
+  sqlite3_bind_double(st, 1, since);
+  sqlite3_bind_int64(st, 2, limit);
+  while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+    if (n == cap) {
+      size_t nc = cap ? cap * 2 : 256;
+      struct item *p = realloc(v, nc * sizeof *p);
+      if (!p) { ret = TP_ENOMEM; break; }
+      v = p;
+      cap = nc;
+    }
+    struct item *e = &v[n++];
+    snprintf(e->sop, sizeof e->sop, "%s", (const char *)sqlite3_column_text(st, 0));
+    snprintf(e->path, sizeof e->path, "%s", (const char *)sqlite3_column_text(st, 1));
+    e->size = sqlite3_column_int64(st, 2);
+    snprintf(e->hash, sizeof e->hash, "%s", (const char *)sqlite3_column_text(st, 3));
+    e->t = sqlite3_column_double(st, 4);
+  }
+  if (!ret && rc != SQLITE_DONE) ret = TP_EDB;
+  sqlite3_reset(st);
+  pthread_mutex_unlock(&x->rmu);
+  for (size_t i = 0; i < n && !ret; i++) {
+    struct idx_row r = {v[i].sop, v[i].path, v[i].hash, v[i].size, v[i].t};
+    ret = cb(arg, &r);
+  }
+  free(v);
+  return ret;
+}
+
 static int sq_find(struct idx *ix, const char *sop_uid, struct idx_found *out)
 {
   struct idx_sqlite *x = (struct idx_sqlite *)ix;
@@ -320,7 +404,8 @@ static int sq_counts(struct idx *ix, struct idx_counts *out)
 static void finalize_all(struct idx_sqlite *x)
 {
   sqlite3_stmt **all[] = {&x->s_patient, &x->s_study, &x->s_series, &x->s_insert, &x->s_replace,
-                          &x->s_sweep, &x->s_find, &x->s_counts};
+                          &x->s_sweep, &x->s_find, &x->s_counts, &x->s_setfile, &x->s_newest,
+                          &x->s_since};
   for (size_t i = 0; i < sizeof all / sizeof all[0]; i++) {
     sqlite3_finalize(*all[i]);
     *all[i] = NULL;
@@ -357,6 +442,9 @@ static const struct idx_ops sqlite_ops = {
   .find = sq_find,
   .counts = sq_counts,
   .sweep = sq_sweep,
+  .newest = sq_newest,
+  .each_since = sq_each_since,
+  .set_file = sq_set_file,
   .close = sq_close,
 };
 
@@ -419,6 +507,8 @@ int idx_sqlite_open(const char *path, struct idx **out, char *err, size_t errlen
     {x->w, SQL_SERIES, &x->s_series},   {x->w, SQL_INSERT, &x->s_insert},
     {x->w, SQL_REPLACE, &x->s_replace}, {x->w, SQL_SWEEP, &x->s_sweep},
     {x->r, SQL_FIND, &x->s_find},       {x->r, SQL_COUNTS, &x->s_counts},
+    {x->w, SQL_SETFILE, &x->s_setfile}, {x->r, SQL_NEWEST, &x->s_newest},
+    {x->r, SQL_SINCE, &x->s_since},
   };
   for (size_t i = 0; i < sizeof prep / sizeof prep[0]; i++)
     if (sqlite3_prepare_v3(prep[i].db, prep[i].sql, -1, SQLITE_PREPARE_PERSISTENT, prep[i].st, NULL) != SQLITE_OK) {

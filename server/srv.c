@@ -11,6 +11,7 @@
 #include "idx_sqlite.h"
 #include "ingest.h"
 #include "log.h"
+#include "recover.h"
 #include "scp.h"
 #include "store.h"
 #include "tp_err.h"
@@ -113,6 +114,17 @@ int srv_run(const struct cfg *cfg)
     log_error("main", "cannot open index path=%s error=\"%s\"", path, err);
     goto fail;
   }
+  if (!store_was_clean(st)) {
+    /* the crash window: rows and files of the last 10 minutes before the newest row */
+    struct recover_stats rs;
+    if ((rc = recover_run(st, s.ix, 600.0, &rs))) {
+      log_error("main", "recovery after unclean stop failed error=%s", tp_strerror(rc));
+      goto fail;
+    }
+    log_info("main", "recovery after unclean stop rows_checked=%ld rows_fixed=%ld rows_missing_file=%ld "
+             "files_checked=%ld orphans_removed=%ld", rs.rows_checked, rs.rows_fixed, rs.rows_missing_file,
+             rs.files_checked, rs.orphans_removed);
+  }
   struct ingest_opts io = {cfg->min_free_mb, cfg->duplicates == CFG_DUP_REPLACE};
   if ((rc = ingest_new(s.ix, st, &io, &g))) goto fail;
   struct http_ctx hctx = {cfg, s.ix, st};
@@ -160,6 +172,7 @@ int srv_run(const struct cfg *cfg)
   g = NULL;
   idx_close(s.ix);
   s.ix = NULL;
+  if (store_mark_clean(st) != 0) log_warn("main", "cannot write the clean-stop marker");
   store_free(st);
   uv_loop_close(&s.loop);
   log_info("main", "stopped cleanly");

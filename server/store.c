@@ -30,6 +30,7 @@ struct store {
   char tmp[STORE_PATH_MAX];    /* DATA/tmp */
   pthread_mutex_t mkdir_mu;    /* serialises directory creation (see DESIGN) */
   atomic_ulong seq;            /* tmp name counter */
+  int was_clean;               /* DATA/clean-shutdown existed at open */
 };
 
 static void seterr(char *err, size_t errlen, const char *what, const char *path)
@@ -86,6 +87,9 @@ int store_open(const char *data_dir, struct store **out, char *err, size_t errle
   if (mkdir(s->tmp, 0750) != 0 && errno != EEXIST) { seterr(err, errlen, "mkdir", s->tmp); goto fail; }
   if (mkdir(dicom, 0750) != 0 && errno != EEXIST) { seterr(err, errlen, "mkdir", dicom); goto fail; }
   if ((rc = empty_tmp(s->tmp, err, errlen))) goto fail;
+  char marker[STORE_PATH_MAX];
+  if (snprintf(marker, sizeof marker, "%s/clean-shutdown", data_dir) >= (int)sizeof marker) { rc = TP_EPATH; goto fail; }
+  s->was_clean = unlink(marker) == 0;
   if (fsync_path(s->root) || fsync_path(s->tmp)) { seterr(err, errlen, "fsync", s->root); rc = TP_EIO; goto fail; }
   *out = s;
   return 0;
@@ -207,6 +211,20 @@ int store_free_mb(const struct store *s, int64_t *mb)
   if (statvfs(s->root, &v) != 0) return TP_EIO;
   *mb = (int64_t)((unsigned long long)v.f_bavail * v.f_frsize / (1024ull * 1024ull));
   return 0;
+}
+
+int store_was_clean(const struct store *s) { return s->was_clean; }
+
+int store_mark_clean(struct store *s)
+{
+  char marker[STORE_PATH_MAX];
+  if (snprintf(marker, sizeof marker, "%s/clean-shutdown", s->root) >= (int)sizeof marker) return TP_EPATH;
+  int fd = open(marker, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0640);
+  if (fd < 0) return TP_EIO;
+  int rc = fsync(fd) == 0 ? 0 : TP_EIO;
+  close(fd);
+  if (!rc) rc = fsync_path(s->root);
+  return rc;
 }
 
 int store_tmp_count(const struct store *s)

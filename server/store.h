@@ -41,6 +41,11 @@ int store_place(struct store *s, const char *tmp, const char *rel, char *err, si
 int store_discard(const char *path);
 /* Free space of the file system holding DATA, in MiB (for the min_free_mb rule). */
 int store_free_mb(const struct store *s, int64_t *mb);
+/* 1 if the previous run stopped cleanly (store_mark_clean), read by store_open, which removes
+ * the marker so that a crash of this run is detected by the next one. */
+int store_was_clean(const struct store *s);
+/* Writes the clean-stop marker DATA/clean-shutdown (durably); call after the index is closed. */
+int store_mark_clean(struct store *s);
 /* Number of entries left in DATA/tmp (tests and diagnostics). */
 int store_tmp_count(const struct store *s);
 

@@ -2,9 +2,13 @@
  * this file; the policy it applies lives in ingest.c, in plain C.
  *
  * DESIGN.
- * - Threads: one acceptor (ASC_receiveAssociation on the shared network), one thread per
- *   association up to max_associations. DCMTK's association calls are blocking; nothing here
- *   runs on the libuv loop.
+ * - Threads: SCP_ACCEPTORS acceptor threads (ASC_receiveAssociation on the shared network), one
+ *   thread per association up to max_associations. DCMTK reads the A-ASSOCIATE-RQ inside
+ *   ASC_receiveAssociation, so a peer that connects and then sends nothing holds its acceptor
+ *   for the ARTIM timeout; with several acceptors the others keep accepting meanwhile. The
+ *   listening socket is non-blocking, so acceptors that lose the race for a connection return
+ *   at once instead of blocking in accept(2). DCMTK's association calls are blocking; nothing
+ *   here runs on the libuv loop.
  * - TCP_NODELAY: DCMTK 3.6.7 sets it on each accepted socket when the environment variable
  *   TCP_NODELAY is non-zero (dul.cc, "DUL: disabling Nagle algorithm as requested at runtime");
  *   scp_start sets it before the network is created. Without it, Nagle's algorithm and the
@@ -42,6 +46,7 @@ extern "C" {
 
 #include <arpa/inet.h>
 #include <errno.h>
+#include <fcntl.h>
 #include <netinet/in.h>
 #include <netinet/tcp.h>
 #include <pthread.h>
@@ -52,6 +57,8 @@ extern "C" {
 #include <unistd.h>
 
 #include <atomic>
+
+#define SCP_ACCEPTORS 4
 
 namespace {
 
@@ -67,8 +74,8 @@ struct scp {
   struct ingest *g;
   T_ASC_Network *net;
   long max_pdu;
-  pthread_t acceptor;
-  int acceptor_started;
+  pthread_t acceptor[SCP_ACCEPTORS];
+  int n_acceptors;
   std::atomic<int> stop;
   pthread_mutex_t mu;
   pthread_cond_t cv;   /* signalled when an association ends */
@@ -551,8 +558,24 @@ extern "C" int scp_start(const struct cfg *cfg, struct ingest *g, struct scp **o
   }
   if (strcmp(cfg->bind, "0.0.0.0") != 0 && (rc = rebind(s->net, cfg->bind, cfg->dicom_port, err, errlen)))
     goto fail;
-  if (pthread_create(&s->acceptor, NULL, acceptor_main, s) != 0) { rc = TP_EINTERNAL; goto fail; }
-  s->acceptor_started = 1;
+  {
+    PRIVATE_NETWORKKEY *nk = reinterpret_cast<PRIVATE_NETWORKKEY *>(s->net->network);
+    int lfd = (int)nk->networkSpecific.TCP.listenSocket;
+    int fl = fcntl(lfd, F_GETFL);
+    if (fl < 0 || fcntl(lfd, F_SETFL, fl | O_NONBLOCK) != 0) {
+      snprintf(err, errlen, "cannot make the listening socket non-blocking: %s", strerror(errno));
+      goto fail;
+    }
+  }
+  for (int i = 0; i < SCP_ACCEPTORS; i++) {
+    if (pthread_create(&s->acceptor[i], NULL, acceptor_main, s) != 0) {
+      s->stop.store(1);
+      for (int j = 0; j < s->n_acceptors; j++) pthread_join(s->acceptor[j], NULL);
+      rc = TP_EINTERNAL;
+      goto fail;
+    }
+    s->n_acceptors++;
+  }
   log_info("scp", "listening aet=%s bind=%s port=%d max_associations=%d max_pdu=%ld%s", cfg->aet, cfg->bind,
            cfg->dicom_port, cfg->max_associations, s->max_pdu,
            s->max_pdu < cfg->max_pdu ? " (clamped to DCMTK's limit)" : "");
@@ -590,7 +613,7 @@ extern "C" void scp_stop(struct scp *s, int grace_s)
 {
   if (!s) return;
   s->stop.store(1);
-  if (s->acceptor_started) pthread_join(s->acceptor, NULL);
+  for (int i = 0; i < s->n_acceptors; i++) pthread_join(s->acceptor[i], NULL);
   int n = scp_active(s);
   if (n > 0) {
     log_info("scp", "stopped accepting; waiting for associations in flight active=%d grace_s=%d", n, grace_s);

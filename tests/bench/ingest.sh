@@ -72,9 +72,9 @@ start_receiver() { # KIND: sets RECV_PID, RECV_PORT, RECV_AET, RECV_DIR
   rm -rf "$RECV_DIR"; mkdir -p "$RECV_DIR"
   case "$kind" in
     tetrapacs|tetrapacs-1M)
-      [ "$kind" = tetrapacs-1M ] && cp "$IDX1M"/index.sqlite* "$RECV_DIR/"
+      mkdir -p "$RECV_DIR/data"
+      if [ "$kind" = tetrapacs-1M ]; then cp "$IDX1M"/index.sqlite* "$RECV_DIR/data/"; fi
       tp_start_server "$RECV_DIR/data" --log-level warn
-      [ "$kind" = tetrapacs-1M ] || true
       RECV_PID=$TP_SERVER_PID RECV_PORT=$TP_DICOM_PORT RECV_AET=TETRAPACS ;;
     storescp)
       RECV_PORT=$(tp_free_port) RECV_AET=STORESCP

@@ -145,11 +145,13 @@ static struct cdt_eent *eh_get(struct cdt *c, int a, int b, int create)
 }
 
 /* a new subface (a,b,e) in outward order; queued for checking */
-static int sub_add(struct cdt *c, int a, int b, int e)
+static int sub_add(struct cdt *c, int a, int b, int e, int f)
 {
   if (grow((void **)&c->sf, &c->sfcap, c->nsf + 1, sizeof *c->sf)) return TP_ENOMEM;
   int id = c->nsf++;
-  c->sf[id] = (struct cdt_sub){{a, b, e}, 1};
+  c->sf[id] = (struct cdt_sub){{a, b, e}, 1, f};
+  if (grow((void **)&c->fl, &c->flcap, c->nfl + 1, sizeof(int))) return TP_ENOMEM;
+  c->fl[c->nfl++] = id;
   int x = a, y = b, z = e;
   sort3(&x, &y, &z);
   if (fh_put(c, x, y, z, id)) return TP_ENOMEM;
@@ -293,14 +295,64 @@ int cdt__insert(struct cdt *c, const double p[3], int hint, int surface)
   return v;
 }
 
-/* split the surface edge (a,b) at its midpoint and halve the subfaces on it */
+/* is d strictly inside the circumcircle of the (coplanar) triangle abc? floating point: it only
+ * chooses a facet's triangulation, the 3D triangulation is checked exactly afterwards */
+static int in_circle(const double *a, const double *b, const double *e, const double *d)
+{
+  double cc[3];
+  if (geom_tri_circumcentre(a, b, e, cc)) return 0;
+  double r2 = 0, d2 = 0;
+  for (int k = 0; k < 3; k++) {
+    r2 += (a[k] - cc[k]) * (a[k] - cc[k]);
+    d2 += (d[k] - cc[k]) * (d[k] - cc[k]);
+  }
+  return d2 < r2 * (1 - 1e-9);
+}
+
+/* Lawson flips inside facets from the subfaces on the flip stack, so that each input triangle's
+ * subdivision stays the 2D Delaunay triangulation of its points: the faces a conforming 3D
+ * Delaunay triangulation can hold. Only edges between two subfaces of the same facet flip. */
+static int lawson(struct cdt *c)
+{
+  int guard = 0;
+  while (c->nfl > 0) {
+    int s1 = c->fl[--c->nfl];
+    if (!c->sf[s1].alive) continue;
+    if (++guard > 1000000) return 0; /* cannot happen with a consistent in-circle; be safe */
+    for (int k = 0; k < 3; k++) {
+      const int *q = c->sf[s1].v;
+      int m = q[k], x = q[(k + 1) % 3], y = q[(k + 2) % 3];
+      struct cdt_eent *en = eh_get(c, x, y, 0);
+      if (!en) continue;
+      int s2 = en->s0 == s1 ? en->s1 : en->s0;
+      if (s2 < 0 || !c->sf[s2].alive || c->sf[s2].f != c->sf[s1].f) continue;
+      const int *w = c->sf[s2].v;
+      int z = w[0] != x && w[0] != y ? w[0] : w[1] != x && w[1] != y ? w[1] : w[2];
+      if (!in_circle(PX(m), PX(x), PX(y), PX(z))) continue;
+      int f = c->sf[s1].f, r;
+      sub_kill(c, s1);
+      sub_kill(c, s2);
+      if ((r = sub_add(c, m, x, z, f)) || (r = sub_add(c, m, z, y, f))) return r;
+      break;
+    }
+  }
+  return 0;
+}
+
+/* split the surface edge (a,b) near its midpoint and halve the subfaces on it */
 static int split_edge(struct cdt *c, int a, int b)
 {
   struct cdt_eent *en = eh_get(c, a, b, 0);
   if (!en) return TP_EINTERNAL;
   int s[2] = {en->s0, en->s1};
-  double m[3];
-  for (int k = 0; k < 3; k++) m[k] = 0.5 * (PX(a)[k] + PX(b)[k]);
+  /* near, not at, the midpoint: voxel surfaces are full of coplanar cocircular points, and exact
+   * midpoints keep landing on their symmetry centres (the other diagonal of a square, a grid
+   * line), where the perturbed Delaunay choice may miss the new halves again */
+  c->rng ^= c->rng << 13;
+  c->rng ^= c->rng >> 7;
+  c->rng ^= c->rng << 17;
+  double tpar = 0.45 + 0.1 * (double)(c->rng >> 11) / 9007199254740992.0, m[3];
+  for (int k = 0; k < 3; k++) m[k] = PX(a)[k] + tpar * (PX(b)[k] - PX(a)[k]);
   int v = cdt__insert(c, m, c->d.v2t[a], 1);
   if (v < 0) return v;
   for (int j = 0; j < 2; j++) {
@@ -309,57 +361,75 @@ static int split_edge(struct cdt *c, int a, int b)
     memcpy(q, c->sf[s[j]].v, sizeof q);
     int k = 0;
     while (!((q[k] == a && q[(k + 1) % 3] == b) || (q[k] == b && q[(k + 1) % 3] == a))) k++;
-    int x = q[k], y = q[(k + 1) % 3], z = q[(k + 2) % 3];
+    int x = q[k], y = q[(k + 1) % 3], z = q[(k + 2) % 3], f = c->sf[s[j]].f;
     sub_kill(c, s[j]);
     int r;
-    if ((r = sub_add(c, x, v, z)) || (r = sub_add(c, v, y, z))) return r;
+    if ((r = sub_add(c, x, v, z, f)) || (r = sub_add(c, v, y, z, f))) return r;
   }
-  return 0;
+  return lawson(c);
 }
 
+/* barycentric coordinates of p in triangle (p0,p1,p2), along its normal */
+static void bary(const double *p0, const double *p1, const double *p2, const double *p, double *lam)
+{
+  double u[3], w[3], nrm[3];
+  for (int k = 0; k < 3; k++) {
+    u[k] = p1[k] - p0[k];
+    w[k] = p2[k] - p0[k];
+  }
+  nrm[0] = u[1] * w[2] - u[2] * w[1];
+  nrm[1] = u[2] * w[0] - u[0] * w[2];
+  nrm[2] = u[0] * w[1] - u[1] * w[0];
+  double n2 = nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2];
+  const double *P[3] = {p0, p1, p2};
+  for (int i = 0; i < 3; i++) {
+    const double *a = P[(i + 1) % 3], *b = P[(i + 2) % 3];
+    double e1[3], e2[3];
+    for (int k = 0; k < 3; k++) {
+      e1[k] = b[k] - a[k];
+      e2[k] = p[k] - a[k];
+    }
+    double cr[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
+                    e1[0] * e2[1] - e1[1] * e2[0]};
+    lam[i] = n2 > 0 ? (cr[0] * nrm[0] + cr[1] * nrm[1] + cr[2] * nrm[2]) / n2 : -1;
+  }
+}
+
+/* Split subface s: insert its circumcentre into the subface of the same facet that holds it
+ * (walking across the facet's interior edges); when the walk would leave the facet, the
+ * circumcentre encroaches that facet edge, which is split instead (Ruppert's rule). */
 int cdt__split_sub(struct cdt *c, int s)
 {
-  int q[3];
-  memcpy(q, c->sf[s].v, sizeof q);
-  const double *p0 = PX(q[0]), *p1 = PX(q[1]), *p2 = PX(q[2]);
-  double cc[3], lam[3] = {-1, -1, -1};
-  if (!geom_tri_circumcentre(p0, p1, p2, cc)) {
-    /* barycentric coordinates of the circumcentre from the sub-areas along the normal */
-    double u[3], w[3], nrm[3];
-    for (int k = 0; k < 3; k++) {
-      u[k] = p1[k] - p0[k];
-      w[k] = p2[k] - p0[k];
+  const int *q0 = c->sf[s].v;
+  double cc[3];
+  if (geom_tri_circumcentre(PX(q0[0]), PX(q0[1]), PX(q0[2]), cc)) return TP_ESURFACE;
+  int cur = s;
+  for (int step = 0; step < 200; step++) {
+    const int *q = c->sf[cur].v;
+    double lam[3];
+    bary(PX(q[0]), PX(q[1]), PX(q[2]), cc, lam);
+    int im = 0;
+    for (int i = 1; i < 3; i++)
+      if (lam[i] < lam[im]) im = i;
+    if (lam[im] >= 0.02) { /* inside, not too near an edge */
+      int t[3] = {q[0], q[1], q[2]}, f = c->sf[cur].f;
+      int v = cdt__insert(c, cc, c->d.v2t[t[0]], 1);
+      if (v < 0) return v;
+      sub_kill(c, cur);
+      int r;
+      if ((r = sub_add(c, t[0], t[1], v, f)) || (r = sub_add(c, t[1], t[2], v, f)) ||
+          (r = sub_add(c, t[2], t[0], v, f)))
+        return r;
+      return lawson(c);
     }
-    nrm[0] = u[1] * w[2] - u[2] * w[1];
-    nrm[1] = u[2] * w[0] - u[0] * w[2];
-    nrm[2] = u[0] * w[1] - u[1] * w[0];
-    double n2 = nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2];
-    const double *P[3] = {p0, p1, p2};
-    for (int i = 0; i < 3; i++) {
-      const double *a = P[(i + 1) % 3], *b = P[(i + 2) % 3];
-      double e1[3], e2[3];
-      for (int k = 0; k < 3; k++) {
-        e1[k] = b[k] - a[k];
-        e2[k] = cc[k] - a[k];
-      }
-      double cr[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
-                      e1[0] * e2[1] - e1[1] * e2[0]};
-      lam[i] = (cr[0] * nrm[0] + cr[1] * nrm[1] + cr[2] * nrm[2]) / n2;
-    }
+    int a = q[(im + 1) % 3], b = q[(im + 2) % 3];
+    struct cdt_eent *en = eh_get(c, a, b, 0);
+    int nx = !en ? -1 : en->s0 == cur ? en->s1 : en->s0;
+    if (lam[im] >= 0 || nx < 0 || c->sf[nx].f != c->sf[cur].f)
+      return split_edge(c, a, b); /* near or beyond a facet edge (or a sliver): split it */
+    cur = nx;
   }
-  int im = 0;
-  for (int i = 1; i < 3; i++)
-    if (lam[i] < lam[im]) im = i;
-  if (lam[im] < 0.1) /* circumcentre outside or near an edge: split that edge */
-    return split_edge(c, q[(im + 1) % 3], q[(im + 2) % 3]);
-  int v = cdt__insert(c, cc, c->d.v2t[q[0]], 1);
-  if (v < 0) return v;
-  sub_kill(c, s);
-  int r;
-  if ((r = sub_add(c, q[0], q[1], v)) || (r = sub_add(c, q[1], q[2], v)) ||
-      (r = sub_add(c, q[2], q[0], v)))
-    return r;
-  return 0;
+  return split_edge(c, q0[0], q0[1]);
 }
 
 int cdt__recover(struct cdt *c, char *err, size_t errlen)
@@ -524,6 +594,7 @@ static void cdt_state_free(struct cdt *c)
   free(c->bnd);
   free(c->col);
   free(c->tmp);
+  free(c->fl);
   memset(c, 0, sizeof *c);
 }
 
@@ -534,6 +605,7 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
   struct cdt_stats local;
   int *ids = NULL, rc;
   memset(&c, 0, sizeof c);
+  c.rng = 0x2545F4914F6CDD1Dull;
   if (!st) st = &local;
   memset(st, 0, sizeof *st);
   memset(out, 0, sizeof *out);
@@ -583,12 +655,13 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
       rc = TP_ESURFACE;
       goto fail;
     }
-    if ((rc = sub_add(&c, a, b, e))) {
+    if ((rc = sub_add(&c, a, b, e, i))) {
       snprintf(err, errlen, "cdt: %s at triangle %d", rc == TP_ESURFACE ? "an edge in more than "
                             "two triangles or a triangle given twice" : tp_strerror(rc), i);
       goto fail;
     }
   }
+  c.nfl = 0; /* input triangles are what they are: no flips among them */
   if ((rc = cdt__recover(&c, err, errlen))) goto fail;
   if ((rc = cdt__colour(&c, err, errlen))) goto fail;
   st->t_recover = now() - t1;

@@ -7,7 +7,8 @@
 
 #include "dt3.h"
 
-struct cdt_sub { int v[3]; int alive; }; /* a subface, outward right-hand order */
+struct cdt_sub { int v[3]; int alive; int f; }; /* a subface, outward right-hand order; f: the
+                                                input triangle (facet) it subdivides */
 struct cdt_fent { int a, b, c, id; };     /* face hash entry: sorted vertices -> subface */
 struct cdt_eent { int a, b, s0, s1; };    /* edge hash entry: sorted vertices -> its subfaces */
 
@@ -22,6 +23,8 @@ struct cdt {
   int8_t *col; int colcap;            /* per tet slot: 1 inside, 0 outside, -1 unknown */
   int steiner, steiner_surface, max_steiner, lost_edges, lost_faces;
   int *tmp, tmpcap;                   /* scratch */
+  int *fl, nfl, flcap;                /* Lawson flip stack (subfaces) */
+  uint64_t rng;                       /* xorshift: split positions */
 };
 
 int cdt__sub_lookup(const struct cdt *c, int a, int b, int e);    /* subface id or -1 */

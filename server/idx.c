@@ -5,8 +5,16 @@
 
 int idx_put(struct idx *ix, const struct idx_instance *in, enum idx_put_mode mode, char *err, size_t errlen)
 {
-  return ix->ops->put(ix, in, mode, err, errlen);
+  return ix->ops->put(ix, in, mode, NULL, NULL, NULL, err, errlen);
 }
+
+int idx_put_overlap(struct idx *ix, const struct idx_instance *in, enum idx_put_mode mode, int (*overlap)(void *),
+                    void *arg, int *overlap_rc, char *err, size_t errlen)
+{
+  return ix->ops->put(ix, in, mode, overlap, arg, overlap_rc, err, errlen);
+}
+
+int idx_remove(struct idx *ix, const char *sop_uid) { return ix->ops->remove(ix, sop_uid); }
 
 int idx_find(struct idx *ix, const char *sop_uid, struct idx_found *out)
 {

@@ -52,7 +52,9 @@ typedef int (*idx_row_cb)(void *arg, const struct idx_row *row);
 
 struct idx_ops {
   const char *name;
-  int (*put)(struct idx *, const struct idx_instance *, enum idx_put_mode, char *err, size_t errlen);
+  int (*put)(struct idx *, const struct idx_instance *, enum idx_put_mode, int (*overlap)(void *), void *arg,
+             int *overlap_rc, char *err, size_t errlen);
+  int (*remove)(struct idx *, const char *sop_uid);
   int (*find)(struct idx *, const char *sop_uid, struct idx_found *out);
   int (*counts)(struct idx *, struct idx_counts *out);
   int (*sweep)(struct idx *, double now, double stable_age_s, struct idx_stable **out, size_t *n);
@@ -69,6 +71,12 @@ struct idx { const struct idx_ops *ops; };
  * 'receiving' with last_instance_at = received_at (a late instance reopens a stable series).
  * Returns when committed (durable). */
 int idx_put(struct idx *ix, const struct idx_instance *in, enum idx_put_mode mode, char *err, size_t errlen);
+/* idx_put, running overlap(arg) on the calling thread while the commit is in progress (the
+ * caller's own fsync); returns when both are done, overlap's result in *overlap_rc. */
+int idx_put_overlap(struct idx *ix, const struct idx_instance *in, enum idx_put_mode mode, int (*overlap)(void *),
+                    void *arg, int *overlap_rc, char *err, size_t errlen);
+/* Deletes an instance's row and decrements its series' count (start-up recovery). */
+int idx_remove(struct idx *ix, const char *sop_uid);
 /* Looks up a SOP Instance UID: 0 and *out filled, or TP_ENOENT. */
 int idx_find(struct idx *ix, const char *sop_uid, struct idx_found *out);
 int idx_counts(struct idx *ix, struct idx_counts *out);

@@ -24,12 +24,12 @@
 #include <stdlib.h>
 #include <string.h>
 
-enum req_kind { REQ_PUT, REQ_SWEEP, REQ_SET_FILE };
+enum req_kind { REQ_PUT, REQ_SWEEP, REQ_SET_FILE, REQ_REMOVE };
 
 struct req {
   enum req_kind kind;
   const struct idx_instance *in;  /* REQ_PUT */
-  const char *sop;                /* REQ_SET_FILE */
+  const char *sop;                /* REQ_SET_FILE, REQ_REMOVE */
   int64_t size;
   const char *hash;
   enum idx_put_mode mode;
@@ -54,7 +54,7 @@ struct idx_sqlite {
   int started;
   long commits;
   sqlite3_stmt *s_patient, *s_study, *s_series, *s_insert, *s_replace, *s_sweep;
-  sqlite3_stmt *s_find, *s_counts, *s_setfile, *s_newest, *s_since;
+  sqlite3_stmt *s_find, *s_counts, *s_setfile, *s_newest, *s_since, *s_remove, *s_dec;
 };
 
 static const char SQL_PATIENT[] =
@@ -89,6 +89,8 @@ static const char SQL_COUNTS[] =
   "(SELECT count(*) FROM series), (SELECT count(*) FROM instances)";
 
 static const char SQL_SETFILE[] = "UPDATE instances SET size = ?2, hash = ?3 WHERE sop_uid = ?1";
+static const char SQL_REMOVE[] = "DELETE FROM instances WHERE sop_uid = ?1 RETURNING series_pk";
+static const char SQL_DEC[] = "UPDATE series SET instance_count = max(instance_count - 1, 0) WHERE pk = ?1";
 static const char SQL_NEWEST[] = "SELECT max(received_at) FROM instances";
 static const char SQL_SINCE[] =
   "SELECT sop_uid, path, size, hash, received_at FROM instances WHERE received_at >= ?1 "
@@ -217,6 +219,20 @@ static int do_set_file(struct idx_sqlite *x, struct req *q)
   return sqlite3_changes(x->w) == 1 ? 0 : TP_ENOENT;
 }
 
+static int do_remove(struct idx_sqlite *x, struct req *q)
+{
+  sqlite3_int64 series = -1;
+  sqlite3_stmt *st = x->s_remove;
+  sqlite3_bind_text(st, 1, q->sop, -1, SQLITE_STATIC);
+  if (step_pk(st, &series)) return dberr(x->w, q->msg, sizeof q->msg, "remove");
+  if (series < 0) return TP_ENOENT;
+  st = x->s_dec;
+  sqlite3_bind_int64(st, 1, series);
+  int rc = sqlite3_step(st);
+  sqlite3_reset(st);
+  return rc == SQLITE_DONE ? 0 : dberr(x->w, q->msg, sizeof q->msg, "remove");
+}
+
 static void run_batch(struct idx_sqlite *x, struct req *batch)
 {
   char err[256];
@@ -224,7 +240,12 @@ static void run_batch(struct idx_sqlite *x, struct req *batch)
   for (struct req *q = batch; q; q = q->next) {
     if (brc) { q->rc = brc; snprintf(q->msg, sizeof q->msg, "%s", err); continue; }
     if (exec(x->w, "SAVEPOINT one", q->msg, sizeof q->msg)) { q->rc = TP_EDB; continue; }
-    q->rc = q->kind == REQ_PUT ? do_put(x, q) : q->kind == REQ_SWEEP ? do_sweep(x, q) : do_set_file(x, q);
+    switch (q->kind) {
+    case REQ_PUT: q->rc = do_put(x, q); break;
+    case REQ_SWEEP: q->rc = do_sweep(x, q); break;
+    case REQ_SET_FILE: q->rc = do_set_file(x, q); break;
+    case REQ_REMOVE: q->rc = do_remove(x, q); break;
+    }
     if (q->rc) exec(x->w, "ROLLBACK TO one", err, sizeof err);
     exec(x->w, "RELEASE one", err, sizeof err);
   }
@@ -262,7 +283,8 @@ static void *committer_main(void *arg)
   return NULL;
 }
 
-static int submit(struct idx_sqlite *x, struct req *q)
+/* Queues q, runs overlap(arg) (if any) while the committer works, then waits for q. */
+static int submit_overlap(struct idx_sqlite *x, struct req *q, int (*overlap)(void *), void *arg, int *orc)
 {
   pthread_mutex_lock(&x->mu);
   if (x->stopping) { pthread_mutex_unlock(&x->mu); return TP_ECANCELED; }
@@ -270,19 +292,28 @@ static int submit(struct idx_sqlite *x, struct req *q)
   if (x->tail) x->tail->next = q; else x->head = q;
   x->tail = q;
   pthread_cond_signal(&x->work_cv);
+  if (overlap) {
+    pthread_mutex_unlock(&x->mu);
+    int r = overlap(arg);
+    if (orc) *orc = r;
+    pthread_mutex_lock(&x->mu);
+  }
   while (!q->done) pthread_cond_wait(&x->done_cv, &x->mu);
   pthread_mutex_unlock(&x->mu);
   return q->rc;
 }
 
-static int sq_put(struct idx *ix, const struct idx_instance *in, enum idx_put_mode mode, char *err, size_t errlen)
+static int submit(struct idx_sqlite *x, struct req *q) { return submit_overlap(x, q, NULL, NULL, NULL); }
+
+static int sq_put(struct idx *ix, const struct idx_instance *in, enum idx_put_mode mode, int (*overlap)(void *),
+                  void *arg, int *overlap_rc, char *err, size_t errlen)
 {
   struct req q;
   memset(&q, 0, sizeof q);
   q.kind = REQ_PUT;
   q.in = in;
   q.mode = mode;
-  int rc = submit((struct idx_sqlite *)ix, &q);
+  int rc = submit_overlap((struct idx_sqlite *)ix, &q, overlap, arg, overlap_rc);
   if (rc && err && errlen) snprintf(err, errlen, "%s", q.msg[0] ? q.msg : tp_strerror(rc));
   return rc;
 }
@@ -308,6 +339,15 @@ static int sq_set_file(struct idx *ix, const char *sop_uid, int64_t size, const 
   q.sop = sop_uid;
   q.size = size;
   q.hash = hash;
+  return submit((struct idx_sqlite *)ix, &q);
+}
+
+static int sq_remove(struct idx *ix, const char *sop_uid)
+{
+  struct req q;
+  memset(&q, 0, sizeof q);
+  q.kind = REQ_REMOVE;
+  q.sop = sop_uid;
   return submit((struct idx_sqlite *)ix, &q);
 }
 
@@ -405,7 +445,7 @@ static void finalize_all(struct idx_sqlite *x)
 {
   sqlite3_stmt **all[] = {&x->s_patient, &x->s_study, &x->s_series, &x->s_insert, &x->s_replace,
                           &x->s_sweep, &x->s_find, &x->s_counts, &x->s_setfile, &x->s_newest,
-                          &x->s_since};
+                          &x->s_since, &x->s_remove, &x->s_dec};
   for (size_t i = 0; i < sizeof all / sizeof all[0]; i++) {
     sqlite3_finalize(*all[i]);
     *all[i] = NULL;
@@ -445,6 +485,7 @@ static const struct idx_ops sqlite_ops = {
   .newest = sq_newest,
   .each_since = sq_each_since,
   .set_file = sq_set_file,
+  .remove = sq_remove,
   .close = sq_close,
 };
 
@@ -508,7 +549,8 @@ int idx_sqlite_open(const char *path, struct idx **out, char *err, size_t errlen
     {x->w, SQL_REPLACE, &x->s_replace}, {x->w, SQL_SWEEP, &x->s_sweep},
     {x->r, SQL_FIND, &x->s_find},       {x->r, SQL_COUNTS, &x->s_counts},
     {x->w, SQL_SETFILE, &x->s_setfile}, {x->r, SQL_NEWEST, &x->s_newest},
-    {x->r, SQL_SINCE, &x->s_since},
+    {x->r, SQL_SINCE, &x->s_since},     {x->w, SQL_REMOVE, &x->s_remove},
+    {x->w, SQL_DEC, &x->s_dec},
   };
   for (size_t i = 0; i < sizeof prep / sizeof prep[0]; i++)
     if (sqlite3_prepare_v3(prep[i].db, prep[i].sql, -1, SQLITE_PREPARE_PERSISTENT, prep[i].st, NULL) != SQLITE_OK) {

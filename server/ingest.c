@@ -125,6 +125,14 @@ static double now_s(void)
   return (double)tv.tv_sec + tv.tv_usec / 1e6;
 }
 
+struct sync_arg { struct store *st; const char *rel; char err[256]; };
+
+static int sync_dir(void *arg)
+{
+  struct sync_arg *a = arg;
+  return store_sync_dir(a->st, a->rel, a->err, sizeof a->err);
+}
+
 static unsigned stripe_of(const char *s)
 {
   unsigned h = 2166136261u;  /* FNV-1a */
@@ -209,7 +217,7 @@ int ingest_commit(struct ingest *g, const struct ingest_attrs *a, const char *tm
     log_error("ingest", "index lookup failed sop=%s error=%s", a->sop_uid, tp_strerror(have));
     return refuse(r, INGEST_OUT_OF_RES, have, "index unavailable%s%s", "", "");
   }
-  if ((rc = store_place(g->st, tmp, rel, err, sizeof err))) {
+  if ((rc = store_rename_in(g->st, tmp, rel, err, sizeof err))) {
     store_discard(tmp);
     pthread_mutex_unlock(&g->stripe[k]);
     log_error("ingest", "cannot place file sop=%s error=\"%s\"", a->sop_uid, err);
@@ -218,7 +226,11 @@ int ingest_commit(struct ingest *g, const struct ingest_attrs *a, const char *tm
   struct idx_instance row;
   fill_row(&row, a, rel, size, hash);
   double tp = now_s();
-  rc = idx_put(g->ix, &row, mode, err, sizeof err);
+  /* the series directory's fsync (the new name) runs while the row commits: both must be
+   * durable before Success; recover.c removes a row whose file's name did not survive */
+  struct sync_arg sa = {g->st, rel, ""};
+  int dir_rc = 0;
+  rc = idx_put_overlap(g->ix, &row, mode, sync_dir, &sa, &dir_rc, err, sizeof err);
   log_debug("ingest", "timing sop=%s seal+place_ms=%.2f index_ms=%.2f", a->sop_uid, (tp - t_start) * 1e3,
             (now_s() - tp) * 1e3);
   pthread_mutex_unlock(&g->stripe[k]);
@@ -228,6 +240,11 @@ int ingest_commit(struct ingest *g, const struct ingest_attrs *a, const char *tm
     if (mode == IDX_PUT_NEW && store_abs_path(g->st, rel, abs, sizeof abs) == 0) store_discard(abs);
     log_error("ingest", "index write failed sop=%s error=\"%s\"", a->sop_uid, err);
     return refuse(r, INGEST_OUT_OF_RES, rc, "index write failed%s%s", "", "");
+  }
+  if (dir_rc) {
+    /* indexed, but the name's durability is unknown: no Success; a retry finds it identical */
+    log_error("ingest", "directory fsync failed sop=%s error=\"%s\"", a->sop_uid, sa.err);
+    return refuse(r, INGEST_OUT_OF_RES, dir_rc, "cannot store the file durably%s%s", "", "");
   }
   if (mode == IDX_PUT_REPLACE && strcmp(old.path, rel) != 0) {
     char abs[STORE_PATH_MAX];

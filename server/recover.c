@@ -28,8 +28,23 @@ static int check_row(void *arg, const struct idx_row *r)
   if (store_abs_path(c->st, r->path, abs, sizeof abs)) return 0;
   int rc = store_hash_file(abs, &size, hash);
   if (rc == TP_ENOENT) {
-    if (c->s->rows_missing_file++ < 10)
+    /* the row committed while its file's new name was being fsynced and the name did not
+     * survive: never acknowledged (Success waits for both), so the row goes. The series
+     * directory exists in that case (directories are created durably first); a row whose
+     * directory is missing too was not written by this crash and is only reported. */
+    char dir[STORE_PATH_MAX];
+    snprintf(dir, sizeof dir, "%s", abs);
+    char *slash = strrchr(dir, '/');
+    struct stat sb;
+    if (slash) *slash = 0;
+    if (slash && stat(dir, &sb) == 0 && S_ISDIR(sb.st_mode)) {
+      if ((rc = idx_remove(c->ix, r->sop_uid)) && rc != TP_ENOENT) return rc;
+      c->s->rows_removed++;
+      log_warn("recover", "removed row whose file did not survive (never acknowledged) sop=%s path=%s",
+               r->sop_uid, r->path);
+    } else if (c->s->rows_missing_file++ < 10) {
       log_error("recover", "indexed instance has no file sop=%s path=%s", r->sop_uid, r->path);
+    }
     return 0;
   }
   if (rc) return rc;

@@ -121,9 +121,9 @@ int srv_run(const struct cfg *cfg)
       log_error("main", "recovery after unclean stop failed error=%s", tp_strerror(rc));
       goto fail;
     }
-    log_info("main", "recovery after unclean stop rows_checked=%ld rows_fixed=%ld rows_missing_file=%ld "
-             "files_checked=%ld orphans_removed=%ld", rs.rows_checked, rs.rows_fixed, rs.rows_missing_file,
-             rs.files_checked, rs.orphans_removed);
+    log_info("main", "recovery after unclean stop rows_checked=%ld rows_fixed=%ld rows_removed=%ld "
+             "rows_missing_file=%ld files_checked=%ld orphans_removed=%ld", rs.rows_checked, rs.rows_fixed,
+             rs.rows_removed, rs.rows_missing_file, rs.files_checked, rs.orphans_removed);
   }
   struct ingest_opts io = {cfg->min_free_mb, cfg->duplicates == CFG_DUP_REPLACE};
   if ((rc = ingest_new(s.ix, st, &io, &g))) goto fail;

@@ -177,6 +177,23 @@ int store_seal(const char *path, int64_t *size, char hash[STORE_HASH_HEX], char 
 
 int store_place(struct store *s, const char *tmp, const char *rel, char *err, size_t errlen)
 {
+  int rc = store_rename_in(s, tmp, rel, err, errlen);
+  return rc ? rc : store_sync_dir(s, rel, err, errlen);
+}
+
+int store_sync_dir(struct store *s, const char *rel, char *err, size_t errlen)
+{
+  char series[STORE_PATH_MAX];
+  if (store_abs_path(s, rel, series, sizeof series)) return TP_EPATH;
+  char *slash = strrchr(series, '/');
+  if (!slash) return TP_EPATH;
+  *slash = 0;
+  if (fsync_path(series) != 0) { seterr(err, errlen, "fsync", series); return TP_EIO; }
+  return 0;
+}
+
+int store_rename_in(struct store *s, const char *tmp, const char *rel, char *err, size_t errlen)
+{
   char final[STORE_PATH_MAX], series[STORE_PATH_MAX], study[STORE_PATH_MAX], dicom[STORE_PATH_MAX];
   if (strncmp(rel, "dicom/", 6) != 0 || strstr(rel, "..")) return TP_EPATH;
   if (store_abs_path(s, rel, final, sizeof final)) return TP_EPATH;
@@ -196,7 +213,6 @@ int store_place(struct store *s, const char *tmp, const char *rel, char *err, si
   pthread_mutex_unlock(&s->mkdir_mu);
   if (rc) { seterr(err, errlen, "mkdir", series); return rc; }
   if (rename(tmp, final) != 0) { seterr(err, errlen, "rename to", final); return TP_EIO; }
-  if (fsync_path(series) != 0) { seterr(err, errlen, "fsync", series); return TP_EIO; }
   return 0;
 }
 

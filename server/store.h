@@ -37,6 +37,11 @@ int store_seal(const char *path, int64_t *size, char hash[STORE_HASH_HEX], char 
 int store_hash_file(const char *path, int64_t *size, char hash[STORE_HASH_HEX]);
 /* Moves a sealed tmp file to DATA/rel durably (see above). Replaces an existing file atomically. */
 int store_place(struct store *s, const char *tmp, const char *rel, char *err, size_t errlen);
+/* store_place in two steps, for callers that overlap the directory fsync with other work:
+ * store_rename_in creates the directories (durably) and renames; store_sync_dir fsyncs the
+ * series directory, after which the name is durable. */
+int store_rename_in(struct store *s, const char *tmp, const char *rel, char *err, size_t errlen);
+int store_sync_dir(struct store *s, const char *rel, char *err, size_t errlen);
 /* Removes a file (tmp or placed); 0 if it is gone. */
 int store_discard(const char *path);
 /* Free space of the file system holding DATA, in MiB (for the min_free_mb rule). */

@@ -94,12 +94,20 @@ static void orphans_and_replaced_rows(void **state)
   index_row(ix, "1.2.7.1.2", rel_b, hb, sb);
   place(st, "1.2.7.1.2", "new content", rel_b, hb, &sb);  /* replaced, crash before the row update */
   place(st, "1.2.7.1.3", "never indexed", rel_c, hc, &sc); /* crash before the commit */
+  /* committed while the new name was being fsynced; the name did not survive */
+  index_row(ix, "1.2.7.1.4", "dicom/1.2.7/1.2.7.1/1.2.7.1.4.dcm", ha, sa);
+  /* a row whose directory does not exist either: not this crash's doing, only reported */
+  index_row(ix, "1.2.8.1.1", "dicom/1.2.8/1.2.8.1/1.2.8.1.1.dcm", ha, sa);
   struct recover_stats rs;
   assert_int_equal(recover_run(st, ix, 600.0, &rs), 0);
   assert_int_equal(rs.orphans_removed, 1);
   assert_int_equal(rs.rows_fixed, 1);
-  assert_int_equal(rs.rows_missing_file, 0);
-  assert_int_equal(rs.rows_checked, 2);
+  assert_int_equal(rs.rows_removed, 1);
+  assert_int_equal(rs.rows_missing_file, 1);
+  assert_int_equal(rs.rows_checked, 4);
+  struct idx_found gone;
+  assert_int_equal(idx_find(ix, "1.2.7.1.4", &gone), TP_ENOENT);
+  assert_int_equal(idx_find(ix, "1.2.8.1.1", &gone), 0);
   assert_true(exists(st, rel_a));
   assert_true(exists(st, rel_b));
   assert_false(exists(st, rel_c));
@@ -108,7 +116,7 @@ static void orphans_and_replaced_rows(void **state)
   assert_string_equal(f.hash, hb);
   /* a second run finds nothing to do */
   assert_int_equal(recover_run(st, ix, 600.0, &rs), 0);
-  assert_int_equal(rs.orphans_removed + rs.rows_fixed, 0);
+  assert_int_equal(rs.orphans_removed + rs.rows_fixed + rs.rows_removed, 0);
   idx_close(ix);
   assert_int_equal(store_mark_clean(st), 0);
   store_free(st);

@@ -16,6 +16,8 @@
 #include <dcmtk/config/osconfig.h>
 #include <dcmtk/dcmdata/dctk.h>
 #include <dcmtk/dcmdata/dccodec.h>
+#include <dcmtk/dcmdata/dcdict.h>
+#include <dcmtk/dcmdata/dcdicent.h>
 #include <dcmtk/dcmdata/dcpixseq.h>
 #include <dcmtk/dcmdata/dcpxitem.h>
 #include <dcmtk/dcmdata/dcrledrg.h>
@@ -55,11 +57,63 @@ int fail(char *err, size_t n, int code, const char *fmt, ...)
   return code;
 }
 
+/* The data dictionary. DCMTK's Debian build parses its 8,000-line text dictionaries at first
+ * use, which costs ~40 ms per process (a quarter of converting a 50-file series). The reader only
+ * needs the VRs of the attributes it reads (implicit-VR files carry no VRs) and of the sequences
+ * it descends into; explicit-VR files carry their own. So unless the user points DCMDICTPATH
+ * somewhere, an empty dictionary file is loaded and these entries are added. Unknown tags in
+ * implicit-VR files are then read as UN, which nothing here looks at. */
+struct dict_entry {
+  Uint16 g, e;
+  DcmEVR vr;
+  const char *name;
+};
+const dict_entry kDict[] = {
+  {0x0008, 0x0008, EVR_CS, "ImageType"}, {0x0008, 0x0016, EVR_UI, "SOPClassUID"},
+  {0x0008, 0x0018, EVR_UI, "SOPInstanceUID"}, {0x0008, 0x0060, EVR_CS, "Modality"},
+  {0x0008, 0x2111, EVR_ST, "DerivationDescription"}, {0x0008, 0x9215, EVR_SQ, "DerivationCodeSequence"},
+  {0x0018, 0x0050, EVR_DS, "SliceThickness"}, {0x0018, 0x0086, EVR_IS, "EchoNumbers"},
+  {0x0018, 0x0088, EVR_DS, "SpacingBetweenSlices"}, {0x0020, 0x000D, EVR_UI, "StudyInstanceUID"},
+  {0x0020, 0x000E, EVR_UI, "SeriesInstanceUID"}, {0x0020, 0x0012, EVR_IS, "AcquisitionNumber"},
+  {0x0020, 0x0013, EVR_IS, "InstanceNumber"}, {0x0020, 0x0032, EVR_DS, "ImagePositionPatient"},
+  {0x0020, 0x0037, EVR_DS, "ImageOrientationPatient"}, {0x0020, 0x0052, EVR_UI, "FrameOfReferenceUID"},
+  {0x0020, 0x0100, EVR_IS, "TemporalPositionIdentifier"}, {0x0020, 0x9113, EVR_SQ, "PlanePositionSequence"},
+  {0x0020, 0x9116, EVR_SQ, "PlaneOrientationSequence"}, {0x0028, 0x0002, EVR_US, "SamplesPerPixel"},
+  {0x0028, 0x0004, EVR_CS, "PhotometricInterpretation"}, {0x0028, 0x0006, EVR_US, "PlanarConfiguration"},
+  {0x0028, 0x0008, EVR_IS, "NumberOfFrames"}, {0x0028, 0x0010, EVR_US, "Rows"}, {0x0028, 0x0011, EVR_US, "Columns"},
+  {0x0028, 0x0030, EVR_DS, "PixelSpacing"}, {0x0028, 0x0100, EVR_US, "BitsAllocated"},
+  {0x0028, 0x0101, EVR_US, "BitsStored"}, {0x0028, 0x0102, EVR_US, "HighBit"},
+  {0x0028, 0x0103, EVR_US, "PixelRepresentation"}, {0x0028, 0x1050, EVR_DS, "WindowCenter"},
+  {0x0028, 0x1051, EVR_DS, "WindowWidth"}, {0x0028, 0x1052, EVR_DS, "RescaleIntercept"},
+  {0x0028, 0x1053, EVR_DS, "RescaleSlope"}, {0x0028, 0x2110, EVR_CS, "LossyImageCompression"},
+  {0x0028, 0x2112, EVR_DS, "LossyImageCompressionRatio"}, {0x0028, 0x2114, EVR_CS, "LossyImageCompressionMethod"},
+  {0x0028, 0x9110, EVR_SQ, "PixelMeasuresSequence"}, {0x0028, 0x9145, EVR_SQ, "PixelValueTransformationSequence"},
+  {0x5200, 0x9229, EVR_SQ, "SharedFunctionalGroupsSequence"}, {0x5200, 0x9230, EVR_SQ, "PerFrameFunctionalGroupsSequence"},
+  {0x7FE0, 0x0010, EVR_ox, "PixelData"}, {0xFFFE, 0xE000, EVR_na, "Item"},
+  {0xFFFE, 0xE00D, EVR_na, "ItemDelimitationItem"}, {0xFFFE, 0xE0DD, EVR_na, "SequenceDelimitationItem"},
+};
+
+void init_dictionary()
+{
+  if (getenv("DCMDICTPATH")) return; /* the user's choice */
+  setenv("DCMDICTPATH", "/dev/null", 1);
+  DcmDataDictionary &d = dcmDataDict.wrlock();
+  for (const dict_entry &x : kDict)
+    if (!d.findEntry(DcmTagKey(x.g, x.e), nullptr))
+      d.addEntry(new DcmDictEntry(x.g, x.e, DcmVR(x.vr), x.name, 1, -1, "DICOM", OFFalse, nullptr));
+  /* private creators (odd group, elements 0010-00FF) are LO, as in dicom.dic */
+  DcmDictEntry *pc = new DcmDictEntry(0x0009, 0x0010, 0xFFFF, 0x00FF, DcmVR(EVR_LO), "PrivateCreator", 1, 1, "DICOM", OFFalse, nullptr);
+  pc->setGroupRangeRestriction(DcmDictRange_Odd);
+  d.addEntry(pc);
+  dcmDataDict.wrunlock();
+}
+
 void init_codecs()
 {
   static std::once_flag once;
   std::call_once(once, [] {
     OFLog::configure(OFLogger::OFF_LOG_LEVEL); /* DCMTK would print warnings on stderr */
+    init_dictionary();
     DcmRLEDecoderRegistration::registerCodecs();
     DJDecoderRegistration::registerCodecs();
     DJLSDecoderRegistration::registerCodecs();
@@ -601,33 +655,96 @@ int finish(DcmFileFormat &ff, OFCondition c, int flags, struct dcm_file *out, ch
 
 } // namespace
 
-extern "C" int dcm_read_file(const char *path, int flags, struct dcm_file *out, char *err, size_t errlen)
+struct dcm_handle {
+  DcmFileFormat ff;  /* what is left of the file after dcm_open: meta header, group 0028, Pixel Data */
+  std::string path;
+};
+
+namespace {
+/* After the attributes are taken, only what decoding needs stays in memory: the meta header, the
+ * Image Pixel attributes (group 0028, which DCMTK's decoders read) and the Pixel Data element,
+ * whose value is still on disk (lazy). A handle is then a few hundred bytes, not the whole
+ * header with its private groups. */
+void prune(DcmDataset *ds)
+{
+  for (unsigned long i = ds->card(); i-- > 0;) {
+    DcmElement *e = ds->getElement(i);
+    if (!e) continue;
+    DcmTagKey k = e->getTag();
+    if (k.getGroup() == 0x0028 || k == DCM_PixelData) continue;
+    delete ds->remove(i);
+  }
+}
+
+int with_path(int rc, const std::string &path, char *err, size_t errlen)
+{
+  if (rc && err && errlen) {
+    std::string why = err;
+    snprintf(err, errlen, "%s: %s", path.c_str(), why.c_str());
+  }
+  return rc;
+}
+} // namespace
+
+extern "C" int dcm_open(const char *path, struct dcm_file *out, struct dcm_handle **hp, char *err, size_t errlen)
 {
   memset(out, 0, sizeof *out);
+  *hp = nullptr;
+  dcm_handle *h = nullptr;
   try {
     init_codecs();
     FILE *probe = fopen(path, "rb");
     if (!probe)
       return fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s: %s", path, strerror(errno));
     fclose(probe);
-    DcmFileFormat ff;
-    OFCondition c = ff.loadFile(OFFilename(path), EXS_Unknown, EGL_noChange, DCM_MaxReadLength, ERM_autoDetect);
-    int rc = finish(ff, c, flags, out, err, errlen);
+    h = new dcm_handle;
+    h->path = path;
+    OFCondition c = h->ff.loadFile(OFFilename(path), EXS_Unknown, EGL_noChange, DCM_MaxReadLength, ERM_autoDetect);
+    int rc = finish(h->ff, c, DCM_READ_HEADER, out, err, errlen);
     if (rc) {
-      /* prefix the file name to the reason */
-      if (err && errlen) {
-        std::string why = err;
-        snprintf(err, errlen, "%s: %s", path, why.c_str());
-      }
-      free(out->pixels); /* no half-decoded frames after an error */
-      out->pixels = nullptr;
+      delete h;
+      dcm_file_free(out);
+      return with_path(rc, path, err, errlen);
     }
-    return rc;
+    prune(h->ff.getDataset());
+    *hp = h;
+    return 0;
   } catch (const std::bad_alloc &) {
+    delete h;
     return fail(err, errlen, TP_ENOMEM, "%s: out of memory", path);
   } catch (...) {
+    delete h;
     return fail(err, errlen, TP_EINTERNAL, "%s: unexpected exception in DICOM reader", path);
   }
+}
+
+extern "C" int dcm_decode(struct dcm_handle *h, struct dcm_file *f, char *err, size_t errlen)
+{
+  try {
+    free(f->pixels);
+    f->pixels = nullptr;
+    int rc = read_pixels(h->ff.getDataset(), f, 1, err, errlen);
+    if (rc) {
+      free(f->pixels); /* no half-decoded frames after an error */
+      f->pixels = nullptr;
+    }
+    return with_path(rc, h->path, err, errlen);
+  } catch (const std::bad_alloc &) {
+    return fail(err, errlen, TP_ENOMEM, "%s: out of memory", h->path.c_str());
+  } catch (...) {
+    return fail(err, errlen, TP_EINTERNAL, "%s: unexpected exception in DICOM reader", h->path.c_str());
+  }
+}
+
+extern "C" void dcm_close(struct dcm_handle *h) { delete h; }
+
+extern "C" int dcm_read_file(const char *path, int flags, struct dcm_file *out, char *err, size_t errlen)
+{
+  struct dcm_handle *h;
+  int rc = dcm_open(path, out, &h, err, errlen);
+  if (!rc && (flags & DCM_READ_PIXELS)) rc = dcm_decode(h, out, err, errlen);
+  dcm_close(h);
+  return rc;
 }
 
 extern "C" int dcm_read_mem(const void *buf, size_t len, int flags, struct dcm_file *out, char *err, size_t errlen)

@@ -63,6 +63,16 @@ struct dcm_file {
  * dcm_file_free, also after an error). Returns 0 or TP_ENOENT, TP_EIO, TP_ENOTDICOM, TP_EMISSING,
  * TP_ENOTSUP (colour, 1-bit), TP_ETSYNTAX, TP_EDECODE, TP_EPIXEL, TP_ENOMEM; err says why. */
 int dcm_read_file(const char *path, int flags, struct dcm_file *out, char *err, size_t errlen);
+/* Two steps, for series assembly: dcm_open reads the attributes (as DCM_READ_HEADER) and keeps a
+ * small handle (Image Pixel attributes and a lazy Pixel Data, not the whole header); dcm_decode
+ * later fills f->pixels (replacing any) without parsing the file again. A handle is used by one
+ * thread at a time; different handles may be decoded concurrently. *h is NULL after an error;
+ * dcm_close(NULL) is a no-op. Same return codes as dcm_read_file. */
+struct dcm_handle;
+int dcm_open(const char *path, struct dcm_file *out, struct dcm_handle **h, char *err, size_t errlen);
+int dcm_decode(struct dcm_handle *h, struct dcm_file *f, char *err, size_t errlen);
+void dcm_close(struct dcm_handle *h);
+
 /* The same from memory (the fuzz harness; a Part 10 file or a bare dataset). buf is borrowed. */
 int dcm_read_mem(const void *buf, size_t len, int flags, struct dcm_file *out, char *err, size_t errlen);
 /* Frees what dcm_read_* allocated; a zeroed or NULL struct is a no-op. */

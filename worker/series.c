@@ -33,6 +33,7 @@
 struct file_ent {
   char *path;         /* owned */
   struct dcm_file h;  /* header only (pixels NULL) */
+  struct dcm_handle *dh; /* owned: dcm_close; decodes without a second parse */
 };
 
 struct image {
@@ -276,17 +277,13 @@ static int read_header(void *ctx, int i, char *why, size_t whylen)
 {
   struct hdr_ctx *c = ctx;
   const char *path = c->paths->v[i];
-  int r = dcm_read_file(path, DCM_READ_HEADER, &c->files[i].h, why, whylen);
+  int r = dcm_open(path, &c->files[i].h, &c->files[i].dh, why, whylen);
   c->status[i] = r;
   if (r == TP_ENOTDICOM) {
     int named = 0;
     for (int a = 0; a < c->ninputs; a++) named |= !strcmp(c->inputs[a], path);
-    if (!named) {
-      dcm_file_free(&c->files[i].h);
-      return 0;
-    }
+    if (!named) return 0;
   }
-  if (r) dcm_file_free(&c->files[i].h);
   return r;
 }
 
@@ -309,12 +306,12 @@ static int decode_group(void *ctx, int g, char *why, size_t whylen)
   for (int q = a; q < b; q++) needed |= c->im[c->order[q]].stack < c->nt;
   if (!needed) return 0;
   const struct file_ent *fe = &c->files[c->im[c->order[a]].file];
-  struct dcm_file px;
-  int r = dcm_read_file(fe->path, DCM_READ_PIXELS, &px, why, whylen);
-  if (!r && (px.rows != fe->h.rows || px.cols != fe->h.cols || px.frames != fe->h.frames))
-    r = fail(why, whylen, TP_EIO, "%s changed while being read", fe->path);
+  struct dcm_file px = fe->h; /* the attributes; pixels and frame positions are ours */
+  px.pixels = NULL;
+  px.frame_ipp = NULL;
+  int r = dcm_decode(fe->dh, &px, why, whylen);
   if (r) {
-    dcm_file_free(&px);
+    free(px.pixels);
     return r;
   }
   const double slope = px.slope, inter = px.intercept;
@@ -345,7 +342,7 @@ static int decode_group(void *ctx, int g, char *why, size_t whylen)
         }
     }
   }
-  dcm_file_free(&px);
+  free(px.pixels);
   return 0;
 }
 
@@ -396,7 +393,9 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
     struct hdr_ctx hc = {&paths, files, status, inputs, ninputs};
     rc = pfor_run(paths.n, threads, read_header, &hc, err, errlen);
     if (rc) {
-      for (int i = 0; i < paths.n; i++) dcm_file_free(&files[i].h);
+      for (int i = 0; i < paths.n; i++) { dcm_file_free(&files[i].h); dcm_close(files[i].dh); }
+      free(files);
+      files = NULL;
       goto fail;
     }
   }
@@ -683,6 +682,7 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
     rc = pfor_run(ng, threads, decode_group, &dc, err, errlen);
     rep->monochrome1_inverted = dc.inverted;
     free(grp);
+    for (int i = 0; i < nfiles; i++) { dcm_close(files[i].dh); files[i].dh = NULL; } /* done with the files */
   }
   free(order);
   if (rc) goto fail;
@@ -723,6 +723,7 @@ done:
   for (int i = 0; i < nfiles; i++) {
     free(files[i].path);
     dcm_file_free(&files[i].h);
+    dcm_close(files[i].dh);
   }
   free(files);
   paths_free(&paths);

@@ -87,8 +87,12 @@ try:
         want = row(jl) * (1 - wj) + row(jl + 1) * wj
         check(np.allclose(x[:, j, k], want, atol=1e-2), "--spacing: trilinear samples (eq. 15) match numpy")
         check(np.abs(s.affine[:3, 3] - nb.load(hu_p).affine[:3, 3]).max() < 1e-4, "--spacing: voxel 0 keeps its position")
-    rc, err = run(CT, "-o", s_p, "--spacing", "iso")
-    check(rc == 0 and nb.load(s_p).shape == (512, 512, 39), f"--spacing iso: 0.977 mm along z too ({nb.load(s_p).shape if rc == 0 else err})")
+    import glob
+    ge = glob.glob(os.path.join(SHARED, "mr-ge-table", "In", "GE", "*", "02_*"))[0]
+    rc, err = run(ge, "-o", s_p, "--spacing", "iso")
+    # 3.75 mm in-plane, 3 mm slices: iso = 3.75 mm, 10 slices over 27 mm -> floor(27 / 3.75) + 1 = 8
+    check(rc == 0 and nb.load(s_p).shape == (64, 64, 8) and np.allclose(nb.load(s_p).header.get_zooms(), 3.75),
+          f"--spacing iso: the in-plane spacing along z too ({nb.load(s_p).shape if rc == 0 else err})")
 
     m_p = os.path.join(TMP, "m.nii.gz")
     rc, err = run(CT, "-o", m_p, "--zmedian", "5")
@@ -109,14 +113,14 @@ try:
         check(abs(a[i, j, k] - want) < 1e-2, "--mean 3: eq. 16 binomial weights, normalised")
 
     e_p = os.path.join(TMP, "e.nii.gz")
-    rc, err = run(CT, "-o", e_p, "--window", "40,400", "--spacing", "iso", "--zmedian", "5", "--mean", "5", "--equalize",
+    rc, err = run(CT, "-o", e_p, "--window", "40,400", "--spacing", "2", "--zmedian", "5", "--mean", "5", "--equalize",
                   "--report", e_p + ".json")
     if check(rc == 0, f"all options together run ({err.strip()})"):
         e = data(e_p)
         r = json.load(open(e_p + ".json"))
         check(e.min() == 0 and abs(e.max() - 255) < 1e-3, "--equalize: output spans 0..255")
         pp = r["preprocessing"]
-        check(pp["zmedian"] == 5 and pp["mean"] == 5 and pp["equalize"] and abs(pp["spacing_mm"] - 0.9765625) < 1e-9,
+        check(pp["zmedian"] == 5 and pp["mean"] == 5 and pp["equalize"] and pp["spacing_mm"] == 2,
               "report: the stages applied")
         check(pp["snr_after_db"] > pp["snr_before_db"], f"report: SNR (eq. 25) before {pp['snr_before_db']:.3f} dB, after filtering {pp['snr_after_db']:.3f} dB")
         g = r["geometry"]

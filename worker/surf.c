@@ -621,6 +621,41 @@ static long self_intersections(const struct surface *s, int *rc)
   return found;
 }
 
+/* Parity of the number of times the ray from p along +x crosses triangles of components other
+ * than c (the grid lists every triangle in each cell its box touches, so the ray's row of cells
+ * holds every candidate). Floating point, with a margin: returns -1 when the ray passes too close
+ * to an edge, a vertex or a triangle's plane to decide, and the caller tries another ray. */
+static int ray_parity(const struct surface *s, const struct grid *g, const int *cid, int c,
+                      const double *p, int *stamp, int mark)
+{
+  int cy = cell_of(g, p[1], 1), cz = cell_of(g, p[2], 2), cx = cell_of(g, p[0], 0), cross = 0;
+  double scale = g->h * (g->n[0] + g->n[1] + g->n[2]) + fabs(p[0]) + fabs(p[1]) + fabs(p[2]);
+  double eps = 1e-10 * scale * scale, xeps = 1e-10 * scale;
+  for (int x = cx; x < g->n[0]; x++) {
+    size_t cell = (size_t)x + (size_t)g->n[0] * ((size_t)cy + (size_t)g->n[1] * cz);
+    for (int i = g->start[cell]; i < g->start[cell + 1]; i++) {
+      int t = g->item[i];
+      if (cid[t] == c || stamp[t] == mark) continue;
+      stamp[t] = mark;
+      const double *A = s->xyz + 3 * (size_t)s->tri[3 * (size_t)t],
+                   *B = s->xyz + 3 * (size_t)s->tri[3 * (size_t)t + 1],
+                   *C = s->xyz + 3 * (size_t)s->tri[3 * (size_t)t + 2];
+      /* edge functions in the (y, z) plane */
+      double e0 = (B[1] - A[1]) * (p[2] - A[2]) - (B[2] - A[2]) * (p[1] - A[1]);
+      double e1 = (C[1] - B[1]) * (p[2] - B[2]) - (C[2] - B[2]) * (p[1] - B[1]);
+      double e2 = (A[1] - C[1]) * (p[2] - C[2]) - (A[2] - C[2]) * (p[1] - C[1]);
+      int pos = (e0 > eps) + (e1 > eps) + (e2 > eps), neg = (e0 < -eps) + (e1 < -eps) + (e2 < -eps);
+      if (pos && neg) continue; /* clearly outside */
+      if (pos + neg < 3) return -1; /* on an edge or vertex, or the triangle is edge-on */
+      double w = e0 + e1 + e2;     /* barycentrics: e1/w at A, e2/w at B, e0/w at C */
+      double xh = (e1 * A[0] + e2 * B[0] + e0 * C[0]) / w;
+      if (fabs(xh - p[0]) <= xeps) return -1;
+      if (xh > p[0]) cross++;
+    }
+  }
+  return cross & 1;
+}
+
 /* surf_check, and when flip is not NULL, flip[t] = 1 for each triangle of an inward component */
 static int check(const struct surface *s, struct surf_report *r, char *err, size_t errlen,
                  uint8_t *flip)
@@ -818,17 +853,47 @@ static int check(const struct surface *s, struct surf_report *r, char *err, size
           }
       }
     }
+    struct grid g;
+    int *stamp = calloc(nt, sizeof *stamp), mark = 0;
+    int grc = stamp ? grid_build(&g, s) : TP_ENOMEM;
+    if (grc) {
+      if (stamp) grid_free(&g);
+      free(stamp);
+      free(blo);
+      free(bhi);
+      free(cid);
+      rc = TP_ENOMEM;
+      goto fail;
+    }
     for (int c = 0; c < nc; c++) {
-      int depth = 0;
-      const double *x = s->xyz + 3 * (size_t)s->tri[3 * (size_t)order[cstart[c]]];
-      for (int d = 0; d < nc; d++) {
+      int depth = 0, maybe = 0;
+      for (int d = 0; d < nc && !maybe; d++) {
         if (d == c) continue;
         int inside_box = 1;
         for (int k = 0; k < 3; k++)
           if (blo[c][k] < blo[d][k] || bhi[c][k] > bhi[d][k]) inside_box = 0;
-        if (!inside_box) continue;
-        double w = winding(s, order + cstart[d], cstart[d + 1] - cstart[d], x);
-        if (fabs(w) > 0.5) depth++;
+        maybe = inside_box;
+      }
+      if (maybe) {
+        /* rays from triangle centroids of c; the winding number if every ray is degenerate */
+        int par = -1, n = cstart[c + 1] - cstart[c];
+        for (int tr = 0; tr < 16 && par < 0; tr++) {
+          const int *f = s->tri + 3 * (size_t)order[cstart[c] + (int)((long)tr * 7919 % n)];
+          double p[3];
+          for (int k = 0; k < 3; k++)
+            p[k] = (s->xyz[3 * (size_t)f[0] + k] + 2 * s->xyz[3 * (size_t)f[1] + k] +
+                    4 * s->xyz[3 * (size_t)f[2] + k]) / 7;
+          par = ray_parity(s, &g, cid, c, p, stamp, ++mark);
+        }
+        if (par >= 0) depth = par;
+        else {
+          const double *x = s->xyz + 3 * (size_t)s->tri[3 * (size_t)order[cstart[c]]];
+          for (int d = 0; d < nc; d++) {
+            if (d == c) continue;
+            double w = winding(s, order + cstart[d], cstart[d + 1] - cstart[d], x);
+            if (fabs(w) > 0.5) depth++;
+          }
+        }
       }
       if ((cvol[c] > 0) != (depth % 2 == 0)) {
         r->inward_components++;
@@ -836,6 +901,8 @@ static int check(const struct surface *s, struct surf_report *r, char *err, size
           for (int i = cstart[c]; i < cstart[c + 1]; i++) flip[order[i]] = 1;
       }
     }
+    grid_free(&g);
+    free(stamp);
     free(blo);
     free(bhi);
   }
@@ -893,10 +960,12 @@ int surf_orient_outward(struct surface *s, int *flipped, char *err, size_t errle
 
 /* ---- Hausdorff ---- */
 
-/* Squared distance from p to triangle abc (Ericson, Real-Time Collision Detection, 5.1.5). */
-static double pt_tri_d2(const double *p, const double *a, const double *b, const double *c)
+/* Squared distance from p to triangle abc, and the closest point q (Ericson, Real-Time Collision
+ * Detection, 5.1.5). */
+static double pt_tri_closest(const double *p, const double *a, const double *b, const double *c,
+                             double q[3])
 {
-  double ab[3], ac[3], ap[3], q[3];
+  double ab[3], ac[3], ap[3];
   for (int k = 0; k < 3; k++) {
     ab[k] = b[k] - a[k];
     ac[k] = c[k] - a[k];
@@ -950,11 +1019,13 @@ out:;
 #undef DOT
 }
 
-static double grid_dist(const struct grid *g, const struct surface *s, const double *p)
+static double grid_closest(const struct grid *g, const struct surface *s, const double *p,
+                           double *qbest, int *tbest)
 {
   int c0[3];
   for (int k = 0; k < 3; k++) c0[k] = cell_of(g, p[k], k);
-  double best = DBL_MAX;
+  double best = DBL_MAX, q[3];
+  int bt = -1;
   int rmax = g->n[0] + g->n[1] + g->n[2];
   for (int r = 0; r <= rmax; r++) {
     for (int z = c0[2] - r; z <= c0[2] + r; z++) {
@@ -967,9 +1038,13 @@ static double grid_dist(const struct grid *g, const struct surface *s, const dou
           size_t c = (size_t)x + (size_t)g->n[0] * ((size_t)y + (size_t)g->n[1] * z);
           for (int i = g->start[c]; i < g->start[c + 1]; i++) {
             const int *f = s->tri + 3 * (size_t)g->item[i];
-            double d2 = pt_tri_d2(p, s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
-                                  s->xyz + 3 * (size_t)f[2]);
-            if (d2 < best) best = d2;
+            double d2 = pt_tri_closest(p, s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
+                                       s->xyz + 3 * (size_t)f[2], q);
+            if (d2 < best) {
+              best = d2;
+              bt = g->item[i];
+              if (qbest) memcpy(qbest, q, sizeof q);
+            }
           }
         }
       }
@@ -977,7 +1052,108 @@ static double grid_dist(const struct grid *g, const struct surface *s, const dou
     double reach = r * g->h;
     if (best < DBL_MAX && sqrt(best) <= reach) break;
   }
+  if (tbest) *tbest = bt;
   return sqrt(best);
+}
+
+static double grid_dist(const struct grid *g, const struct surface *s, const double *p)
+{
+  return grid_closest(g, s, p, NULL, NULL);
+}
+
+struct surf_locator {
+  struct grid g;
+  const struct surface *s; /* borrowed */
+};
+
+int surf_locator_new(const struct surface *s, struct surf_locator **out)
+{
+  *out = NULL;
+  if (s->nt <= 0) return TP_EINVAL;
+  struct surf_locator *l = calloc(1, sizeof *l);
+  if (!l) return TP_ENOMEM;
+  int rc = grid_build(&l->g, s);
+  if (rc) {
+    grid_free(&l->g);
+    free(l);
+    return rc;
+  }
+  l->s = s;
+  *out = l;
+  return 0;
+}
+
+void surf_locator_free(struct surf_locator *l)
+{
+  if (!l) return;
+  grid_free(&l->g);
+  free(l);
+}
+
+double surf_locator_closest(const struct surf_locator *l, const double *p, double *q, int *tri)
+{
+  return grid_closest(&l->g, l->s, p, q, tri);
+}
+
+int surf_locator_within(const struct surf_locator *l, const double *p, double maxd)
+{
+  const struct grid *g = &l->g;
+  const struct surface *s = l->s;
+  double x[3], m2 = maxd * maxd;
+  int c[3];
+  for (int k = 0; k < 3; k++) c[k] = cell_of(g, p[k], k);
+  /* the point's own cell first (almost always decides), then the others within maxd */
+  for (int pass = 0; pass < 2; pass++) {
+    int c0[3], c1[3];
+    for (int k = 0; k < 3; k++) {
+      c0[k] = pass ? cell_of(g, p[k] - maxd, k) : c[k];
+      c1[k] = pass ? cell_of(g, p[k] + maxd, k) : c[k];
+    }
+    for (int z = c0[2]; z <= c1[2]; z++)
+      for (int y = c0[1]; y <= c1[1]; y++)
+        for (int xx = c0[0]; xx <= c1[0]; xx++) {
+          if (pass && xx == c[0] && y == c[1] && z == c[2]) continue;
+          size_t cell = (size_t)xx + (size_t)g->n[0] * ((size_t)y + (size_t)g->n[1] * z);
+          for (int i = g->start[cell]; i < g->start[cell + 1]; i++) {
+            const int *f = s->tri + 3 * (size_t)g->item[i];
+            if (pt_tri_closest(p, s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
+                               s->xyz + 3 * (size_t)f[2], x) <= m2)
+              return 1;
+          }
+        }
+  }
+  return 0;
+}
+
+double surf_locator_closest_within(const struct surf_locator *l, const double *p, double maxd,
+                                   double *q, int *tri)
+{
+  const struct grid *g = &l->g;
+  const struct surface *s = l->s;
+  int c0[3], c1[3];
+  for (int k = 0; k < 3; k++) {
+    c0[k] = cell_of(g, p[k] - maxd, k);
+    c1[k] = cell_of(g, p[k] + maxd, k);
+  }
+  double best = maxd * maxd, x[3];
+  int bt = -1;
+  for (int z = c0[2]; z <= c1[2]; z++)
+    for (int y = c0[1]; y <= c1[1]; y++)
+      for (int xx = c0[0]; xx <= c1[0]; xx++) {
+        size_t c = (size_t)xx + (size_t)g->n[0] * ((size_t)y + (size_t)g->n[1] * z);
+        for (int i = g->start[c]; i < g->start[c + 1]; i++) {
+          const int *f = s->tri + 3 * (size_t)g->item[i];
+          double d2 = pt_tri_closest(p, s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
+                                     s->xyz + 3 * (size_t)f[2], x);
+          if (d2 <= best) {
+            best = d2;
+            bt = g->item[i];
+            if (q) memcpy(q, x, sizeof x);
+          }
+        }
+      }
+  if (tri) *tri = bt;
+  return bt < 0 ? HUGE_VAL : sqrt(best);
 }
 
 int surf_hausdorff1(const struct surface *a, const struct surface *b, double *d)

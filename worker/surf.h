@@ -67,6 +67,22 @@ int surf_hausdorff1(const struct surface *a, const struct surface *b, double *d)
 /* Symmetric Hausdorff: max of both one-sided distances. */
 int surf_hausdorff(const struct surface *a, const struct surface *b, double *d);
 
+/* A point locator over a surface's triangles (uniform grid), for closest-point queries. The
+ * surface is borrowed and must outlive the locator. Returns 0, TP_EINVAL (empty) or TP_ENOMEM. */
+struct surf_locator;
+int surf_locator_new(const struct surface *s, struct surf_locator **out);
+void surf_locator_free(struct surf_locator *l); /* NULL is a no-op */
+/* Distance from p to the surface; q (may be NULL) receives the closest point, *tri (may be NULL)
+ * the triangle it lies on. */
+double surf_locator_closest(const struct surf_locator *l, const double *p, double *q, int *tri);
+/* The same, looking only within maxd of p: HUGE_VAL (q and *tri untouched / -1) when no triangle
+ * is that close. Much cheaper for small maxd. */
+double surf_locator_closest_within(const struct surf_locator *l, const double *p, double maxd,
+                                   double *q, int *tri);
+
+/* Whether some point of the surface lies within maxd of p (stops at the first). */
+int surf_locator_within(const struct surf_locator *l, const double *p, double maxd);
+
 /* Exact: whether closed segment pq meets closed triangle abc (pred_orient3d only). */
 int surf_seg_tri(const double *p, const double *q, const double *a, const double *b,
                  const double *c);

@@ -1,0 +1,860 @@
+/* remesh: isotropic remeshing with locally checked operations (see remesh.h).
+ *
+ * DESIGN. The working surface is an indexed triangle list with a dynamic list of incident
+ * triangles per vertex; dead triangles and vertices are marked and dropped at the end. Each
+ * operation is first described as "these old triangles are replaced by these new ones", the new
+ * ones possibly using a scratch vertex S (index nv, one spare slot kept in xyz) at the moved or
+ * inserted position, and check() decides it against the guarantees of remesh.h. Only then is it
+ * applied. A uniform grid lists, per cell, the triangles whose bounding box touches it; entries
+ * go stale when triangles die or move and are filtered at query time (alive and box overlap),
+ * and the grid is rebuilt after each pass. The reference surface has its own static locator
+ * (closest point, for projection and the distance bound) and a static grid of sample points
+ * (its vertices and triangle centroids) for the reverse distance check. */
+#include "remesh.h"
+
+#include <float.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "surf.h"
+#include "tp_err.h"
+
+void remesh_opts_default(struct remesh_opts *o)
+{
+  o->edge = 0;
+  o->max_dist = 0;
+  o->passes = 5;
+}
+
+struct ivec {
+  int *p; /* owned */
+  int n, cap;
+};
+
+static int iv_push(struct ivec *v, int x)
+{
+  if (v->n == v->cap) {
+    int cap = v->cap ? 2 * v->cap : 8;
+    int *p = realloc(v->p, (size_t)cap * sizeof(int));
+    if (!p) return TP_ENOMEM;
+    v->p = p;
+    v->cap = cap;
+  }
+  v->p[v->n++] = x;
+  return 0;
+}
+
+static void iv_remove(struct ivec *v, int x)
+{
+  for (int i = 0; i < v->n; i++)
+    if (v->p[i] == x) {
+      v->p[i] = v->p[--v->n];
+      return;
+    }
+}
+
+struct rm {
+  double *xyz;   /* owned: 3*(cap_v) coordinates; slot nv is the scratch vertex */
+  int nv, cap_v;
+  int *tri;      /* owned: 3*cap_t */
+  int nt, cap_t;
+  uint8_t *tdead, *vdead; /* owned */
+  struct ivec *vt;        /* owned: incident triangles per vertex */
+  /* triangle grid */
+  double lo[3], h;
+  int n[3];
+  struct ivec *cell; /* owned: n0*n1*n2 */
+  /* reference */
+  const struct surface *ref;
+  struct surf_locator *loc;
+  double *samp;    /* owned: reference sample points (vertices, centroids) */
+  int nsamp;
+  int *sstart, *sitem; /* owned: sample grid (same cells as the triangle grid) */
+  double L, tol;
+  long refused;
+  int oom;
+};
+
+/* ---- small geometry ---- */
+
+static void sub(const double *a, const double *b, double *r)
+{
+  r[0] = a[0] - b[0];
+  r[1] = a[1] - b[1];
+  r[2] = a[2] - b[2];
+}
+
+static double dot(const double *a, const double *b)
+{
+  return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
+static void cross(const double *a, const double *b, double *r)
+{
+  r[0] = a[1] * b[2] - a[2] * b[1];
+  r[1] = a[2] * b[0] - a[0] * b[2];
+  r[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+static double dist2(const double *a, const double *b)
+{
+  double d[3];
+  sub(a, b, d);
+  return dot(d, d);
+}
+
+static void tri_normal(const double *xyz, const int *t, double n[3])
+{
+  double u[3], w[3];
+  sub(xyz + 3 * (size_t)t[1], xyz + 3 * (size_t)t[0], u);
+  sub(xyz + 3 * (size_t)t[2], xyz + 3 * (size_t)t[0], w);
+  cross(u, w, n);
+}
+
+/* smallest angle of a triangle, degrees */
+static double min_angle(const double *a, const double *b, const double *c)
+{
+  const double *P[3] = {a, b, c};
+  double m = 180;
+  for (int i = 0; i < 3; i++) {
+    double u[3], w[3];
+    sub(P[(i + 1) % 3], P[i], u);
+    sub(P[(i + 2) % 3], P[i], w);
+    double nu = sqrt(dot(u, u)), nw = sqrt(dot(w, w));
+    if (nu == 0 || nw == 0) return 0;
+    double cs = dot(u, w) / (nu * nw);
+    if (cs > 1) cs = 1;
+    if (cs < -1) cs = -1;
+    double ang = acos(cs) * 180 / M_PI;
+    if (ang < m) m = ang;
+  }
+  return m;
+}
+
+static double tri_min_angle(const struct rm *r, const int *t)
+{
+  return min_angle(r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1], r->xyz + 3 * (size_t)t[2]);
+}
+
+/* squared distance point-triangle (closest point through the Ericson regions, compact form) */
+static double pt_tri_d2(const double *p, const double *a, const double *b, const double *c)
+{
+  double ab[3], ac[3], ap[3], q[3];
+  sub(b, a, ab);
+  sub(c, a, ac);
+  sub(p, a, ap);
+  double d1 = dot(ab, ap), d2 = dot(ac, ap);
+  if (d1 <= 0 && d2 <= 0) return dist2(p, a);
+  double bp[3];
+  sub(p, b, bp);
+  double d3 = dot(ab, bp), d4 = dot(ac, bp);
+  if (d3 >= 0 && d4 <= d3) return dist2(p, b);
+  double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) {
+    double v = d1 / (d1 - d3);
+    for (int k = 0; k < 3; k++) q[k] = a[k] + v * ab[k];
+    return dist2(p, q);
+  }
+  double cp[3];
+  sub(p, c, cp);
+  double d5 = dot(ab, cp), d6 = dot(ac, cp);
+  if (d6 >= 0 && d5 <= d6) return dist2(p, c);
+  double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) {
+    double w = d2 / (d2 - d6);
+    for (int k = 0; k < 3; k++) q[k] = a[k] + w * ac[k];
+    return dist2(p, q);
+  }
+  double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+    double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+    for (int k = 0; k < 3; k++) q[k] = b[k] + w * (c[k] - b[k]);
+    return dist2(p, q);
+  }
+  double den = 1.0 / (va + vb + vc), v = vb * den, w = vc * den;
+  for (int k = 0; k < 3; k++) q[k] = a[k] + ab[k] * v + ac[k] * w;
+  return dist2(p, q);
+}
+
+/* ---- grid ---- */
+
+static int cell_idx(const struct rm *r, double x, int k)
+{
+  double f = (x - r->lo[k]) / r->h;
+  return f < 0 ? 0 : f >= r->n[k] ? r->n[k] - 1 : (int)f;
+}
+
+static void box_of(const struct rm *r, const int *t, double lo[3], double hi[3])
+{
+  for (int k = 0; k < 3; k++) {
+    lo[k] = DBL_MAX;
+    hi[k] = -DBL_MAX;
+  }
+  for (int c = 0; c < 3; c++)
+    for (int k = 0; k < 3; k++) {
+      double x = r->xyz[3 * (size_t)t[c] + k];
+      if (x < lo[k]) lo[k] = x;
+      if (x > hi[k]) hi[k] = x;
+    }
+}
+
+static void grid_insert(struct rm *r, int t)
+{
+  double lo[3], hi[3];
+  box_of(r, r->tri + 3 * (size_t)t, lo, hi);
+  int c0[3], c1[3];
+  for (int k = 0; k < 3; k++) {
+    c0[k] = cell_idx(r, lo[k], k);
+    c1[k] = cell_idx(r, hi[k], k);
+  }
+  for (int z = c0[2]; z <= c1[2]; z++)
+    for (int y = c0[1]; y <= c1[1]; y++)
+      for (int x = c0[0]; x <= c1[0]; x++) {
+        struct ivec *v = &r->cell[(size_t)x + (size_t)r->n[0] * ((size_t)y + (size_t)r->n[1] * z)];
+        int have = 0;
+        for (int i = 0; i < v->n && !have; i++) have = v->p[i] == t;
+        if (!have && iv_push(v, t)) r->oom = 1;
+      }
+}
+
+static void grid_rebuild(struct rm *r)
+{
+  size_t nc = (size_t)r->n[0] * r->n[1] * r->n[2];
+  for (size_t c = 0; c < nc; c++) r->cell[c].n = 0;
+  for (int t = 0; t < r->nt; t++)
+    if (!r->tdead[t]) grid_insert(r, t);
+}
+
+/* ---- the check ---- */
+
+#define MAXNEW 64
+
+static int in_list(const int *l, int n, int x)
+{
+  for (int i = 0; i < n; i++)
+    if (l[i] == x) return 1;
+  return 0;
+}
+
+/* Whether replacing triangles old[0..nold) by nw[0..nnew) keeps every guarantee. The scratch
+ * vertex nv holds the moved/new position when a new triangle uses it. src[i] is the index in old
+ * of the triangle new triangle i replaces (its normal must not turn by 90 degrees or more), or -1
+ * for all of them. */
+static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew, const int *src)
+{
+  double blo[3] = {DBL_MAX, DBL_MAX, DBL_MAX}, bhi[3] = {-DBL_MAX, -DBL_MAX, -DBL_MAX};
+  for (int i = 0; i < nnew; i++) {
+    const int *t = nw[i];
+    double n[3];
+    if (t[0] == t[1] || t[1] == t[2] || t[0] == t[2]) return 0;
+    tri_normal(r->xyz, t, n);
+    double nl = sqrt(dot(n, n));
+    if (!(nl > 0)) return 0;
+    /* orientation against the replaced triangle(s) */
+    for (int j = src[i] < 0 ? 0 : src[i]; j < (src[i] < 0 ? nold : src[i] + 1); j++) {
+      double on[3];
+      tri_normal(r->xyz, r->tri + 3 * (size_t)old[j], on);
+      if (dot(n, on) <= 0) return 0;
+    }
+  }
+  for (int i = 0; i < nnew; i++) {
+    const int *t = nw[i];
+    double lo[3], hi[3];
+    /* distance of the centroid and edge midpoints to the reference */
+    const double *P[3] = {r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
+                          r->xyz + 3 * (size_t)t[2]};
+    double cen[3];
+    for (int k = 0; k < 3; k++) cen[k] = (P[0][k] + P[1][k] + P[2][k]) / 3;
+    if (!surf_locator_within(r->loc, cen, r->tol)) return 0;
+    for (int e = 0; e < 3; e++) {
+      double m[3];
+      for (int k = 0; k < 3; k++) m[k] = 0.5 * (P[e][k] + P[(e + 1) % 3][k]);
+      if (!surf_locator_within(r->loc, m, r->tol)) return 0;
+    }
+    /* exact intersection against live triangles nearby and the other new ones */
+    box_of(r, t, lo, hi);
+    for (int k = 0; k < 3; k++) {
+      blo[k] = fmin(blo[k], lo[k]);
+      bhi[k] = fmax(bhi[k], hi[k]);
+    }
+    for (int j = 0; j < i; j++)
+      if (surf_tri_tri_v(r->xyz, t, nw[j])) return 0;
+    int c0[3], c1[3];
+    for (int k = 0; k < 3; k++) {
+      c0[k] = cell_idx(r, lo[k], k);
+      c1[k] = cell_idx(r, hi[k], k);
+    }
+    for (int z = c0[2]; z <= c1[2]; z++)
+      for (int y = c0[1]; y <= c1[1]; y++)
+        for (int x = c0[0]; x <= c1[0]; x++) {
+          const struct ivec *v =
+              &r->cell[(size_t)x + (size_t)r->n[0] * ((size_t)y + (size_t)r->n[1] * z)];
+          for (int a = 0; a < v->n; a++) {
+            int u = v->p[a];
+            if (r->tdead[u] || in_list(old, nold, u)) continue;
+            /* stale entries of moved triangles are filtered by the box test */
+            double ul[3], uh[3];
+            box_of(r, r->tri + 3 * (size_t)u, ul, uh);
+            if (ul[0] > hi[0] || ul[1] > hi[1] || ul[2] > hi[2] || uh[0] < lo[0] ||
+                uh[1] < lo[1] || uh[2] < lo[2])
+              continue;
+            if (surf_tri_tri_v(r->xyz, t, r->tri + 3 * (size_t)u)) return 0;
+          }
+        }
+  }
+  /* old triangles' region too: reference samples they covered must stay covered */
+  for (int i = 0; i < nold; i++) {
+    double lo[3], hi[3];
+    box_of(r, r->tri + 3 * (size_t)old[i], lo, hi);
+    for (int k = 0; k < 3; k++) {
+      blo[k] = fmin(blo[k], lo[k]);
+      bhi[k] = fmax(bhi[k], hi[k]);
+    }
+  }
+  int c0[3], c1[3];
+  for (int k = 0; k < 3; k++) {
+    c0[k] = cell_idx(r, blo[k] - r->tol, k);
+    c1[k] = cell_idx(r, bhi[k] + r->tol, k);
+  }
+  double t2 = r->tol * r->tol;
+  for (int z = c0[2]; z <= c1[2]; z++)
+    for (int y = c0[1]; y <= c1[1]; y++)
+      for (int x = c0[0]; x <= c1[0]; x++) {
+        size_t c = (size_t)x + (size_t)r->n[0] * ((size_t)y + (size_t)r->n[1] * z);
+        for (int s = r->sstart[c]; s < r->sstart[c + 1]; s++) {
+          const double *p = r->samp + 3 * (size_t)r->sitem[s];
+          if (p[0] < blo[0] - r->tol || p[1] < blo[1] - r->tol || p[2] < blo[2] - r->tol ||
+              p[0] > bhi[0] + r->tol || p[1] > bhi[1] + r->tol || p[2] > bhi[2] + r->tol)
+            continue;
+          int ok = 0;
+          for (int i = 0; i < nnew && !ok; i++) {
+            const int *t = nw[i];
+            ok = pt_tri_d2(p, r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
+                           r->xyz + 3 * (size_t)t[2]) <= t2;
+          }
+          /* else: any other live triangle near p */
+          if (!ok) {
+            int d0[3], d1[3];
+            for (int k = 0; k < 3; k++) {
+              d0[k] = cell_idx(r, p[k] - r->tol, k);
+              d1[k] = cell_idx(r, p[k] + r->tol, k);
+            }
+            for (int zz = d0[2]; zz <= d1[2] && !ok; zz++)
+              for (int yy = d0[1]; yy <= d1[1] && !ok; yy++)
+                for (int xx = d0[0]; xx <= d1[0] && !ok; xx++) {
+                  const struct ivec *v = &r->cell[(size_t)xx + (size_t)r->n[0] *
+                                                                   ((size_t)yy + (size_t)r->n[1] * zz)];
+                  for (int a = 0; a < v->n && !ok; a++) {
+                    int u = v->p[a];
+                    if (r->tdead[u] || in_list(old, nold, u)) continue;
+                    const int *t = r->tri + 3 * (size_t)u;
+                    ok = pt_tri_d2(p, r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
+                                   r->xyz + 3 * (size_t)t[2]) <= t2;
+                  }
+                }
+          }
+          if (!ok) return 0;
+        }
+      }
+  return 1;
+}
+
+/* ---- topology helpers ---- */
+
+static int add_vertex(struct rm *r, const double *p)
+{
+  if (r->nv + 2 > r->cap_v) {
+    int cap = 2 * r->cap_v;
+    double *x = realloc(r->xyz, 3 * (size_t)cap * sizeof(double));
+    if (!x) return -1;
+    r->xyz = x;
+    uint8_t *d = realloc(r->vdead, (size_t)cap);
+    if (!d) return -1;
+    r->vdead = d;
+    struct ivec *v = realloc(r->vt, (size_t)cap * sizeof *v);
+    if (!v) return -1;
+    r->vt = v;
+    memset(r->vt + r->cap_v, 0, (size_t)(cap - r->cap_v) * sizeof *v);
+    r->cap_v = cap;
+  }
+  int id = r->nv++;
+  memcpy(r->xyz + 3 * (size_t)id, p, 3 * sizeof(double));
+  r->vdead[id] = 0;
+  r->vt[id].n = 0;
+  return id;
+}
+
+static int add_tri(struct rm *r, int a, int b, int c)
+{
+  if (r->nt + 1 > r->cap_t) {
+    int cap = 2 * r->cap_t;
+    int *t = realloc(r->tri, 3 * (size_t)cap * sizeof(int));
+    if (!t) return -1;
+    r->tri = t;
+    uint8_t *d = realloc(r->tdead, (size_t)cap);
+    if (!d) return -1;
+    r->tdead = d;
+    r->cap_t = cap;
+  }
+  int id = r->nt++;
+  r->tri[3 * (size_t)id] = a;
+  r->tri[3 * (size_t)id + 1] = b;
+  r->tri[3 * (size_t)id + 2] = c;
+  r->tdead[id] = 0;
+  if (iv_push(&r->vt[a], id) || iv_push(&r->vt[b], id) || iv_push(&r->vt[c], id)) return -1;
+  grid_insert(r, id);
+  return id;
+}
+
+static void kill_tri(struct rm *r, int t)
+{
+  r->tdead[t] = 1;
+  for (int k = 0; k < 3; k++) iv_remove(&r->vt[r->tri[3 * (size_t)t + k]], t);
+}
+
+/* The two triangles on edge ab: t0 runs a->b, t1 b->a; c, d their third vertices. */
+static int edge_tris(const struct rm *r, int a, int b, int *t0, int *t1, int *c, int *d)
+{
+  *t0 = *t1 = -1;
+  const struct ivec *v = &r->vt[a];
+  for (int i = 0; i < v->n; i++) {
+    const int *t = r->tri + 3 * (size_t)v->p[i];
+    for (int k = 0; k < 3; k++)
+      if (t[k] == a) {
+        if (t[(k + 1) % 3] == b) {
+          *t0 = v->p[i];
+          *c = t[(k + 2) % 3];
+        } else if (t[(k + 2) % 3] == b) {
+          *t1 = v->p[i];
+          *d = t[(k + 1) % 3];
+        }
+      }
+  }
+  return *t0 >= 0 && *t1 >= 0 && *t0 != *t1;
+}
+
+/* neighbours of v into out (unique), returns count (capped) */
+static int ring(const struct rm *r, int v, int *out, int cap)
+{
+  int n = 0;
+  const struct ivec *iv = &r->vt[v];
+  for (int i = 0; i < iv->n; i++) {
+    const int *t = r->tri + 3 * (size_t)iv->p[i];
+    for (int k = 0; k < 3; k++)
+      if (t[k] != v && !in_list(out, n, t[k]) && n < cap) out[n++] = t[k];
+  }
+  return n;
+}
+
+static void set_scratch(struct rm *r, const double *p)
+{
+  memcpy(r->xyz + 3 * (size_t)r->nv, p, 3 * sizeof(double));
+}
+
+static void project(const struct rm *r, const double *p, double *q)
+{
+  if (surf_locator_closest_within(r->loc, p, r->L, q, NULL) > r->L)
+    surf_locator_closest(r->loc, p, q, NULL);
+}
+
+/* ---- operations ---- */
+
+static int do_split(struct rm *r, int a, int b)
+{
+  int t0, t1, c, d;
+  if (!edge_tris(r, a, b, &t0, &t1, &c, &d)) return 0;
+  double m[3], q[3];
+  for (int k = 0; k < 3; k++) m[k] = 0.5 * (r->xyz[3 * (size_t)a + k] + r->xyz[3 * (size_t)b + k]);
+  project(r, m, q);
+  set_scratch(r, q);
+  int S = r->nv;
+  int nw[4][3] = {{a, S, c}, {S, b, c}, {b, S, d}, {S, a, d}};
+  int old[2] = {t0, t1}, src[4] = {0, 0, 1, 1};
+  if (!check(r, old, 2, nw, 4, src)) {
+    r->refused++;
+    return 0;
+  }
+  int v = add_vertex(r, q);
+  if (v < 0) return r->oom = 1, 0;
+  kill_tri(r, t0);
+  kill_tri(r, t1);
+  if (add_tri(r, a, v, c) < 0 || add_tri(r, v, b, c) < 0 || add_tri(r, b, v, d) < 0 ||
+      add_tri(r, v, a, d) < 0)
+    return r->oom = 1, 0;
+  return 1;
+}
+
+static int do_collapse(struct rm *r, int a, int b)
+{
+  int t0, t1, c, d;
+  if (!edge_tris(r, a, b, &t0, &t1, &c, &d) || c == d) return 0;
+  int ra[MAXNEW], rb[MAXNEW];
+  int na = ring(r, a, ra, MAXNEW), nb = ring(r, b, rb, MAXNEW);
+  if (na >= MAXNEW || nb >= MAXNEW) return 0;
+  /* link condition: common neighbours exactly c and d */
+  int common = 0;
+  for (int i = 0; i < na; i++)
+    if (in_list(rb, nb, ra[i])) common++;
+  if (common != 2) return 0;
+  if (na + nb - 4 < 3 || (int)r->vt[c].n - 1 < 3 || (int)r->vt[d].n - 1 < 3) return 0;
+  double m[3], q[3];
+  for (int k = 0; k < 3; k++) m[k] = 0.5 * (r->xyz[3 * (size_t)a + k] + r->xyz[3 * (size_t)b + k]);
+  project(r, m, q);
+  /* no new edge longer than 4/3 L */
+  double hi2 = (4.0 / 3 * r->L) * (4.0 / 3 * r->L);
+  for (int i = 0; i < na; i++)
+    if (dist2(q, r->xyz + 3 * (size_t)ra[i]) > hi2) return 0;
+  for (int i = 0; i < nb; i++)
+    if (dist2(q, r->xyz + 3 * (size_t)rb[i]) > hi2) return 0;
+  set_scratch(r, q);
+  int S = r->nv, old[2 * MAXNEW], nold = 0, nw[2 * MAXNEW][3], nnew = 0, src[2 * MAXNEW];
+  for (int pass = 0; pass < 2; pass++) {
+    const struct ivec *iv = &r->vt[pass ? b : a];
+    for (int i = 0; i < iv->n; i++) {
+      int t = iv->p[i];
+      if (in_list(old, nold, t)) continue;
+      old[nold++] = t;
+      if (t == t0 || t == t1) continue;
+      for (int k = 0; k < 3; k++) {
+        int x = r->tri[3 * (size_t)t + k];
+        nw[nnew][k] = (x == a || x == b) ? S : x;
+      }
+      src[nnew] = nold - 1;
+      nnew++;
+    }
+  }
+  if (!check(r, old, nold, nw, nnew, src)) {
+    r->refused++;
+    return 0;
+  }
+  /* apply: b takes the position, a's triangles move to b */
+  memcpy(r->xyz + 3 * (size_t)b, q, 3 * sizeof(double));
+  kill_tri(r, t0);
+  kill_tri(r, t1);
+  struct ivec *va = &r->vt[a];
+  for (int i = 0; i < va->n; i++) {
+    int t = va->p[i];
+    for (int k = 0; k < 3; k++)
+      if (r->tri[3 * (size_t)t + k] == a) r->tri[3 * (size_t)t + k] = b;
+    if (iv_push(&r->vt[b], t)) return r->oom = 1, 0;
+  }
+  va->n = 0;
+  r->vdead[a] = 1;
+  for (int i = 0; i < r->vt[b].n; i++) grid_insert(r, r->vt[b].p[i]);
+  return 1;
+}
+
+static int valence(const struct rm *r, int v)
+{
+  return r->vt[v].n; /* closed manifold: triangles around v = edges at v */
+}
+
+static int do_flip(struct rm *r, int a, int b)
+{
+  int t0, t1, c, d;
+  if (!edge_tris(r, a, b, &t0, &t1, &c, &d) || c == d) return 0;
+  int va = valence(r, a), vb = valence(r, b), vc = valence(r, c), vd = valence(r, d);
+  if (va <= 3 || vb <= 3) return 0;
+  /* c-d must not be an edge already */
+  const struct ivec *iv = &r->vt[c];
+  for (int i = 0; i < iv->n; i++)
+    for (int k = 0; k < 3; k++)
+      if (r->tri[3 * (size_t)iv->p[i] + k] == d) return 0;
+  int before = (va - 6) * (va - 6) + (vb - 6) * (vb - 6) + (vc - 6) * (vc - 6) + (vd - 6) * (vd - 6);
+  int after = (va - 7) * (va - 7) + (vb - 7) * (vb - 7) + (vc - 5) * (vc - 5) + (vd - 5) * (vd - 5);
+  int nw[2][3] = {{c, a, d}, {d, b, c}};
+  double amin_old = fmin(tri_min_angle(r, r->tri + 3 * (size_t)t0), tri_min_angle(r, r->tri + 3 * (size_t)t1));
+  double amin_new = fmin(tri_min_angle(r, nw[0]), tri_min_angle(r, nw[1]));
+  int want = (after < before && amin_new >= 0.8 * amin_old) ||
+             (after <= before && amin_new > amin_old + 1.0);
+  if (!want) return 0;
+  int old[2] = {t0, t1}, src[2] = {-1, -1};
+  if (!check(r, old, 2, nw, 2, src)) {
+    r->refused++;
+    return 0;
+  }
+  kill_tri(r, t0);
+  kill_tri(r, t1);
+  if (add_tri(r, c, a, d) < 0 || add_tri(r, d, b, c) < 0) return r->oom = 1, 0;
+  return 1;
+}
+
+static int do_smooth(struct rm *r, int v)
+{
+  int nb[MAXNEW];
+  int n = ring(r, v, nb, MAXNEW);
+  if (n < 3 || n >= MAXNEW) return 0;
+  double c[3] = {0, 0, 0}, nrm[3] = {0, 0, 0};
+  for (int i = 0; i < n; i++)
+    for (int k = 0; k < 3; k++) c[k] += r->xyz[3 * (size_t)nb[i] + k] / n;
+  const struct ivec *iv = &r->vt[v];
+  for (int i = 0; i < iv->n; i++) {
+    double fn[3];
+    tri_normal(r->xyz, r->tri + 3 * (size_t)iv->p[i], fn);
+    for (int k = 0; k < 3; k++) nrm[k] += fn[k];
+  }
+  double nl = sqrt(dot(nrm, nrm));
+  if (!(nl > 0)) return 0;
+  for (int k = 0; k < 3; k++) nrm[k] /= nl;
+  const double *p = r->xyz + 3 * (size_t)v;
+  double d[3], t[3], q[3];
+  sub(c, p, d);
+  double dn = dot(d, nrm);
+  for (int k = 0; k < 3; k++) t[k] = p[k] + 0.5 * (d[k] - dn * nrm[k]);
+  project(r, t, q);
+  if (dist2(q, p) < 1e-12 * r->L * r->L) return 0;
+  set_scratch(r, q);
+  int S = r->nv, old[MAXNEW], nw[MAXNEW][3], nn = 0, src[MAXNEW];
+  if (iv->n > MAXNEW) return 0;
+  for (int i = 0; i < iv->n; i++) {
+    old[i] = iv->p[i];
+    for (int k = 0; k < 3; k++) {
+      int x = r->tri[3 * (size_t)iv->p[i] + k];
+      nw[nn][k] = x == v ? S : x;
+    }
+    src[nn] = nn;
+    nn++;
+  }
+  /* smoothing must not make the worst angle of the fan worse than it is */
+  double amin_old = 180, amin_new = 180;
+  for (int i = 0; i < nn; i++) {
+    amin_old = fmin(amin_old, tri_min_angle(r, r->tri + 3 * (size_t)old[i]));
+    amin_new = fmin(amin_new, tri_min_angle(r, nw[i]));
+  }
+  if (amin_new < amin_old && amin_new < 25) return 0;
+  if (!check(r, old, nn, nw, nn, src)) {
+    r->refused++;
+    return 0;
+  }
+  memcpy(r->xyz + 3 * (size_t)v, q, 3 * sizeof(double));
+  for (int i = 0; i < iv->n; i++) grid_insert(r, iv->p[i]);
+  return 1;
+}
+
+/* ---- driver ---- */
+
+struct edge {
+  int a, b;
+};
+
+static int collect_edges(const struct rm *r, struct edge **out, int *n)
+{
+  int cap = 3 * r->nt / 2 + 16, k = 0;
+  struct edge *e = malloc((size_t)cap * sizeof *e);
+  if (!e) return TP_ENOMEM;
+  for (int t = 0; t < r->nt; t++) {
+    if (r->tdead[t]) continue;
+    for (int j = 0; j < 3; j++) {
+      int a = r->tri[3 * (size_t)t + j], b = r->tri[3 * (size_t)t + (j + 1) % 3];
+      if (a < b) {
+        if (k == cap) {
+          cap *= 2;
+          struct edge *x = realloc(e, (size_t)cap * sizeof *e);
+          if (!x) {
+            free(e);
+            return TP_ENOMEM;
+          }
+          e = x;
+        }
+        e[k].a = a;
+        e[k].b = b;
+        k++;
+      }
+    }
+  }
+  *out = e;
+  *n = k;
+  return 0;
+}
+
+static void rm_free(struct rm *r)
+{
+  free(r->xyz);
+  free(r->tri);
+  free(r->tdead);
+  free(r->vdead);
+  if (r->vt)
+    for (int v = 0; v < r->cap_v; v++) free(r->vt[v].p);
+  free(r->vt);
+  if (r->cell) {
+    size_t nc = (size_t)r->n[0] * r->n[1] * r->n[2];
+    for (size_t c = 0; c < nc; c++) free(r->cell[c].p);
+  }
+  free(r->cell);
+  surf_locator_free(r->loc);
+  free(r->samp);
+  free(r->sstart);
+  free(r->sitem);
+}
+
+static int rm_init(struct rm *r, const struct surface *ref, const struct remesh_opts *o)
+{
+  memset(r, 0, sizeof *r);
+  r->ref = ref;
+  r->L = o->edge;
+  r->tol = o->max_dist;
+  r->cap_v = 2 * ref->nv + 16;
+  r->cap_t = 2 * ref->nt + 16;
+  r->xyz = malloc(3 * (size_t)r->cap_v * sizeof(double));
+  r->vdead = calloc((size_t)r->cap_v, 1);
+  r->vt = calloc((size_t)r->cap_v, sizeof *r->vt);
+  r->tri = malloc(3 * (size_t)r->cap_t * sizeof(int));
+  r->tdead = calloc((size_t)r->cap_t, 1);
+  if (!r->xyz || !r->vdead || !r->vt || !r->tri || !r->tdead) return TP_ENOMEM;
+  memcpy(r->xyz, ref->xyz, 3 * (size_t)ref->nv * sizeof(double));
+  r->nv = ref->nv;
+  int rc = surf_locator_new(ref, &r->loc);
+  if (rc) return rc;
+  /* grid over the reference's box, grown by L and tol */
+  double lo[3] = {DBL_MAX, DBL_MAX, DBL_MAX}, hi[3] = {-DBL_MAX, -DBL_MAX, -DBL_MAX};
+  for (int v = 0; v < ref->nv; v++)
+    for (int k = 0; k < 3; k++) {
+      lo[k] = fmin(lo[k], ref->xyz[3 * (size_t)v + k]);
+      hi[k] = fmax(hi[k], ref->xyz[3 * (size_t)v + k]);
+    }
+  r->h = fmax(1.5 * r->L, 2 * r->tol);
+  for (;;) {
+    double c = 1;
+    for (int k = 0; k < 3; k++) c *= floor((hi[k] - lo[k] + 2 * r->h) / r->h) + 1;
+    if (c <= 2.0 * ref->nt + 1024) break;
+    r->h *= 1.25;
+  }
+  for (int k = 0; k < 3; k++) {
+    r->lo[k] = lo[k] - r->h;
+    r->n[k] = (int)floor((hi[k] - lo[k] + 2 * r->h) / r->h) + 1;
+  }
+  size_t nc = (size_t)r->n[0] * r->n[1] * r->n[2];
+  r->cell = calloc(nc, sizeof *r->cell);
+  if (!r->cell) return TP_ENOMEM;
+  for (int t = 0; t < ref->nt; t++) {
+    memcpy(r->tri + 3 * (size_t)t, ref->tri + 3 * (size_t)t, 3 * sizeof(int));
+    for (int k = 0; k < 3; k++)
+      if (iv_push(&r->vt[ref->tri[3 * (size_t)t + k]], t)) return TP_ENOMEM;
+  }
+  r->nt = ref->nt;
+  grid_rebuild(r);
+  if (r->oom) return TP_ENOMEM;
+  /* reference samples: vertices and centroids */
+  r->nsamp = ref->nv + ref->nt;
+  r->samp = malloc(3 * (size_t)r->nsamp * sizeof(double));
+  r->sstart = calloc(nc + 1, sizeof(int));
+  r->sitem = malloc((size_t)r->nsamp * sizeof(int));
+  if (!r->samp || !r->sstart || !r->sitem) return TP_ENOMEM;
+  memcpy(r->samp, ref->xyz, 3 * (size_t)ref->nv * sizeof(double));
+  for (int t = 0; t < ref->nt; t++)
+    for (int k = 0; k < 3; k++) {
+      const int *f = ref->tri + 3 * (size_t)t;
+      r->samp[3 * (size_t)(ref->nv + t) + k] =
+          (ref->xyz[3 * (size_t)f[0] + k] + ref->xyz[3 * (size_t)f[1] + k] +
+           ref->xyz[3 * (size_t)f[2] + k]) / 3;
+    }
+  for (int pass = 0; pass < 2; pass++) {
+    for (int s = 0; s < r->nsamp; s++) {
+      const double *p = r->samp + 3 * (size_t)s;
+      size_t c = (size_t)cell_idx(r, p[0], 0) +
+                 (size_t)r->n[0] * ((size_t)cell_idx(r, p[1], 1) + (size_t)r->n[1] * cell_idx(r, p[2], 2));
+      if (pass == 0) r->sstart[c + 1]++;
+      else r->sitem[r->sstart[c]++] = s;
+    }
+    if (pass == 0)
+      for (size_t c = 0; c < nc; c++) r->sstart[c + 1] += r->sstart[c];
+  }
+  for (size_t c = nc; c > 0; c--) r->sstart[c] = r->sstart[c - 1];
+  r->sstart[0] = 0;
+  return 0;
+}
+
+int remesh_surface(const struct surface *ref, const struct remesh_opts *o, struct surface *out,
+                   struct remesh_stats *st, char *err, size_t errlen)
+{
+  struct rm r;
+  struct remesh_stats s;
+  struct edge *e = NULL;
+  int *map = NULL, rc;
+  memset(&s, 0, sizeof s);
+  memset(out, 0, sizeof *out);
+  if (!(o->edge > 0) || !(o->max_dist > 0) || o->passes < 0 || ref->nt <= 0) {
+    snprintf(err, errlen, "remesh: edge length and distance bound must be positive");
+    return TP_EINVAL;
+  }
+  s.nt_in = ref->nt;
+  rc = rm_init(&r, ref, o);
+  if (rc) goto fail;
+  double hi2 = (4.0 / 3 * r.L) * (4.0 / 3 * r.L), lo2 = (4.0 / 5 * r.L) * (4.0 / 5 * r.L);
+  for (int pass = 0; pass < o->passes; pass++) {
+    int ne;
+    /* splits */
+    if ((rc = collect_edges(&r, &e, &ne))) goto fail;
+    for (int i = 0; i < ne; i++)
+      if (!r.vdead[e[i].a] && !r.vdead[e[i].b] &&
+          dist2(r.xyz + 3 * (size_t)e[i].a, r.xyz + 3 * (size_t)e[i].b) > hi2)
+        s.splits += do_split(&r, e[i].a, e[i].b);
+    free(e);
+    e = NULL;
+    /* collapses */
+    if ((rc = collect_edges(&r, &e, &ne))) goto fail;
+    for (int i = 0; i < ne; i++)
+      if (!r.vdead[e[i].a] && !r.vdead[e[i].b] &&
+          dist2(r.xyz + 3 * (size_t)e[i].a, r.xyz + 3 * (size_t)e[i].b) < lo2)
+        s.collapses += do_collapse(&r, e[i].a, e[i].b);
+    free(e);
+    e = NULL;
+    /* flips */
+    if ((rc = collect_edges(&r, &e, &ne))) goto fail;
+    for (int i = 0; i < ne; i++)
+      if (!r.vdead[e[i].a] && !r.vdead[e[i].b]) s.flips += do_flip(&r, e[i].a, e[i].b);
+    free(e);
+    e = NULL;
+    /* tangential smoothing */
+    for (int v = 0; v < r.nv; v++)
+      if (!r.vdead[v] && r.vt[v].n > 0) s.moves += do_smooth(&r, v);
+    if (r.oom) {
+      rc = TP_ENOMEM;
+      goto fail;
+    }
+    grid_rebuild(&r);
+  }
+  /* compact */
+  map = malloc((size_t)r.nv * sizeof(int));
+  if (!map) {
+    rc = TP_ENOMEM;
+    goto fail;
+  }
+  int nv = 0, nt = 0;
+  for (int v = 0; v < r.nv; v++) map[v] = (!r.vdead[v] && r.vt[v].n > 0) ? nv++ : -1;
+  for (int t = 0; t < r.nt; t++) nt += !r.tdead[t];
+  out->xyz = malloc(3 * (size_t)nv * sizeof(double) + 1);
+  out->tri = malloc(3 * (size_t)nt * sizeof(int) + 1);
+  if (!out->xyz || !out->tri) {
+    rc = TP_ENOMEM;
+    goto fail;
+  }
+  for (int v = 0; v < r.nv; v++)
+    if (map[v] >= 0) memcpy(out->xyz + 3 * (size_t)map[v], r.xyz + 3 * (size_t)v, 3 * sizeof(double));
+  s.min_angle = 180;
+  int k = 0;
+  for (int t = 0; t < r.nt; t++) {
+    if (r.tdead[t]) continue;
+    for (int j = 0; j < 3; j++) out->tri[3 * (size_t)k + j] = map[r.tri[3 * (size_t)t + j]];
+    s.min_angle = fmin(s.min_angle, tri_min_angle(&r, r.tri + 3 * (size_t)t));
+    k++;
+  }
+  out->nv = nv;
+  out->nt = nt;
+  s.nt_out = nt;
+  s.refused = r.refused;
+  if (st) *st = s;
+  free(map);
+  rm_free(&r);
+  return 0;
+fail:
+  if (rc == TP_ENOMEM) snprintf(err, errlen, "remesh: out of memory");
+  free(e);
+  free(map);
+  rm_free(&r);
+  surface_free(out);
+  return rc;
+}

@@ -105,6 +105,8 @@ struct conn {
   char calling[17];
   char peer[64];
   long stored, refused, echoed;
+  double t_last_rsp;   /* when the last C-STORE response had been sent (debug timings) */
+  double t_cmd;        /* when the current command arrived */
 };
 
 const char *cond_text(const OFCondition &c) { return c.text() ? c.text() : "?"; }
@@ -148,6 +150,7 @@ struct store_ctx {
   struct conn *c;
   T_ASC_PresentationContextID pres;
   DcmFileFormat *ff;
+  double t_cmd;        /* when the C-STORE-RQ command had arrived (debug timings) */
 };
 
 OFString get_str(DcmDataset *ds, const DcmTagKey &tag)
@@ -293,7 +296,8 @@ void store_cb(void *data, T_DIMSE_StoreProgress *prog, T_DIMSE_C_StoreRQ *req, c
   }
   c->stored++;
   rsp->DimseStatus = STATUS_Success;
-  log_debug("scp", "stored assoc=%lu sop=%s write_ms=%.2f commit_ms=%.2f", c->id, sop_uid.c_str(), t1 - t0,
+  log_debug("scp", "stored assoc=%lu sop=%s gap_ms=%.2f receive_ms=%.2f write_ms=%.2f commit_ms=%.2f", c->id,
+            sop_uid.c_str(), c->t_last_rsp > 0 ? sc->t_cmd - c->t_last_rsp : 0.0, t0 - sc->t_cmd, t1 - t0,
             now_ms() - t1);
 }
 
@@ -306,8 +310,11 @@ OFCondition handle_store(struct conn *c, T_ASC_PresentationContextID pres, T_DIM
   sc.c = c;
   sc.pres = pres;
   sc.ff = &ff;
-  return DIMSE_storeProvider(c->assoc, pres, req, NULL, OFTrue, &ds, store_cb, &sc, DIMSE_NONBLOCKING,
-                             c->s->cfg->association_timeout_s);
+  sc.t_cmd = c->t_cmd;
+  OFCondition cond = DIMSE_storeProvider(c->assoc, pres, req, NULL, OFTrue, &ds, store_cb, &sc, DIMSE_NONBLOCKING,
+                                         c->s->cfg->association_timeout_s);
+  c->t_last_rsp = now_ms();
+  return cond;
 }
 
 void release_slot(struct conn *c)
@@ -350,6 +357,7 @@ void *assoc_main(void *arg)
     T_DIMSE_Message msg;
     quickack(c->fd);
     cond = DIMSE_receiveCommand(assoc, DIMSE_NONBLOCKING, s->cfg->association_timeout_s, &pres, &msg, NULL);
+    c->t_cmd = now_ms();
     if (cond == DUL_PEERREQUESTEDRELEASE) {
       ASC_acknowledgeRelease(assoc);
       break;

@@ -26,8 +26,9 @@ static void usage(FILE *f)
           "  --method M         lbf | lbf-const | kmeans | fcm | kfcm | region | otsu | kapur\n"
           "  --report FILE      JSON report (iterations, convergence, seconds, label counts)\n"
           "  LBF parameters: --sigma MM --lambda L --nu NU --mu MU --tau0 T --eps E --max-iter N\n"
-          "                  --conv-tol F --conv-window K --fit-prior W --no-coarse --threads N\n"
+          "                  --conv-tol F --conv-window K --fit-prior W --fit-shrink S --no-coarse --threads N\n"
           "  ct-bone: --bone-hu HU --band-mm MM --min-component-mm3 V\n"
+          "  ct-organ region growing: --rg-k K --rg-tol HU --rg-radius-mm MM --open-layers N\n"
           "usage: tetrapacs-worker aom A B [--labels 1,2,3]\n"
           "  prints AOM = 2|A n B| / (|A| + |B|) (eq. 26) per label, B mapped onto A's grid\n"
           "  through both geometries (nearest neighbour)\n");
@@ -101,6 +102,9 @@ static cJSON *report_json(const struct seg_report *r, const char *out_path, int 
                             r->lbf.iterations ? r->lbf.seconds / r->lbf.iterations : 0);
     cJSON_AddNumberToObject(l, "last_window_changes", (double)r->lbf.last_changes);
     cJSON_AddNumberToObject(l, "band_voxels", (double)r->lbf.band_voxels);
+    cJSON *ch = cJSON_AddArrayToObject(l, "changes");
+    for (int i = 0; i < r->lbf.iterations && i < LBF_HIST; i++)
+      cJSON_AddItemToArray(ch, cJSON_CreateNumber((double)r->lbf.changes[i]));
   }
   cJSON_AddNumberToObject(o, "init_seconds", r->init_seconds);
   cJSON_AddNumberToObject(o, "seconds", r->total_seconds);
@@ -168,7 +172,12 @@ int cmd_segment(int argc, char **argv)
     else if (!strcmp(a, "--eps")) DBL(o.lbf.eps);
     else if (!strcmp(a, "--conv-tol")) DBL(o.lbf.conv_tol);
     else if (!strcmp(a, "--fit-prior")) DBL(o.lbf.fit_prior);
+    else if (!strcmp(a, "--fit-shrink")) DBL(o.lbf.fit_shrink);
     else if (!strcmp(a, "--bone-hu")) DBL(o.bone_hu);
+    else if (!strcmp(a, "--rg-k")) DBL(o.rg_k);
+    else if (!strcmp(a, "--rg-tol")) DBL(o.rg_tol);
+    else if (!strcmp(a, "--rg-radius-mm")) DBL(o.rg_radius_mm);
+    else if (!strcmp(a, "--open-layers")) { NEED(); if (parse_int(v, &o.open_layers) || o.open_layers < 0) goto badval; }
     else if (!strcmp(a, "--band-mm")) DBL(o.band_mm);
     else if (!strcmp(a, "--min-component-mm3")) DBL(o.min_component_mm3);
     else if (!strcmp(a, "--max-iter")) { NEED(); if (parse_int(v, &o.lbf.max_iter) || o.lbf.max_iter < 0) goto badval; }

@@ -43,7 +43,7 @@ void lbf_params_default(struct lbf_params *p)
   p->tau0 = 0; /* 0: the bound */
   p->max_iter = 300;
   p->conv_window = 10;
-  p->conv_tol = 1e-4;
+  p->conv_tol = 1e-3;
   p->band = 3.0;
   p->fit_prior = 0.005;
   p->coarse_fit = 1;

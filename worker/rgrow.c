@@ -11,35 +11,38 @@
 void rgrow_params_default(struct rgrow_params *p)
 {
   memset(p, 0, sizeof *p);
-  p->k = 2.5;
+  p->k = 3.5;
   p->min_tol = 10.0;
   p->seed_radius_mm = 5.0;
   p->passes = 3;
+  p->mean_radius_mm = 2.0;
 }
 
-/* local mean of v's 3x3x3 neighbourhood inside the domain */
-static float local_mean(const struct volume *img, const uint8_t *dom, int x, int y, int z)
+/* Box mean of half-widths r[a] (voxels), over the grid (domain ignored: the statistics are local
+ * image properties), by running sums along each axis in turn. */
+static int box_mean(const struct volume *img, const int r[3], float *out)
 {
-  int n0 = img->dim[0], n1 = img->dim[1], n2 = img->dim[2];
-  double s = 0;
-  int c = 0;
-  for (int dz = -1; dz <= 1; dz++) {
-    int zz = z + dz;
-    if (zz < 0 || zz >= n2) continue;
-    for (int dy = -1; dy <= 1; dy++) {
-      int yy = y + dy;
-      if (yy < 0 || yy >= n1) continue;
-      for (int dx = -1; dx <= 1; dx++) {
-        int xx = x + dx;
-        if (xx < 0 || xx >= n0) continue;
-        size_t v = ((size_t)zz * n1 + yy) * n0 + xx;
-        if (dom && !dom[v]) continue;
-        s += img->data[v];
-        c++;
+  int n[3] = {img->dim[0], img->dim[1], img->dim[2]};
+  size_t N = vol_nvox3(n), stride[3] = {1, (size_t)n[0], (size_t)n[0] * n[1]};
+  int maxn = n[0] > n[1] ? (n[0] > n[2] ? n[0] : n[2]) : (n[1] > n[2] ? n[1] : n[2]);
+  double *line = malloc(sizeof(double) * (size_t)(maxn + 1));
+  if (!line) return TP_ENOMEM;
+  memcpy(out, img->data, sizeof(float) * N);
+  for (int a = 0; a < 3; a++) {
+    int len = n[a];
+    for (size_t base = 0; base < N; base++) {
+      /* base runs over the line starts: voxels whose coordinate along a is 0 */
+      if ((base / stride[a]) % (size_t)len != 0) continue;
+      line[0] = 0;
+      for (int i = 0; i < len; i++) line[i + 1] = line[i] + out[base + i * stride[a]];
+      for (int i = 0; i < len; i++) {
+        int lo = i - r[a] < 0 ? 0 : i - r[a], hi = i + r[a] + 1 > len ? len : i + r[a] + 1;
+        out[base + i * stride[a]] = (float)((line[hi] - line[lo]) / (hi - lo));
       }
     }
   }
-  return c ? (float)(s / c) : img->data[((size_t)z * n1 + y) * n0 + x];
+  free(line);
+  return 0;
 }
 
 int rgrow_segment(const struct volume *img, const struct mask *domain, const int seed[3],
@@ -70,12 +73,20 @@ int rgrow_segment(const struct volume *img, const struct mask *domain, const int
     return rc ? rc : TP_ENOMEM;
   }
   vol_mat_copy(out->ijk_to_lps, img->ijk_to_lps);
-  for (int z = 0; z < n2; z++)
-    for (int y = 0; y < n1; y++)
-      for (int x = 0; x < n0; x++) lm[((size_t)z * n1 + y) * n0 + x] = local_mean(img, dom, x, y, z);
-  /* first statistics: the ball around the seed */
   double sp[3];
   vol_spacing(img->ijk_to_lps, sp);
+  int br[3];
+  for (int a = 0; a < 3; a++) {
+    br[a] = (int)lround(p->mean_radius_mm / (sp[a] > 0 ? sp[a] : 1));
+    if (br[a] < 1) br[a] = 1;
+  }
+  if (box_mean(img, br, lm)) {
+    free(lm);
+    free(queue);
+    mask_free(out);
+    return TP_ENOMEM;
+  }
+  /* first statistics: the ball around the seed */
   double s1 = 0, s2 = 0, cnt = 0, r = p->seed_radius_mm;
   int rv[3];
   for (int a = 0; a < 3; a++) rv[a] = (int)ceil(r / (sp[a] > 0 ? sp[a] : 1));

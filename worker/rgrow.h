@@ -1,8 +1,8 @@
 /* rgrow: seeded region growing with local statistics (the paper's Figs. 1-2; the ct-organ
  * profile's start).
  *
- * Each voxel is judged by its local mean (the average of its 3x3x3 neighbourhood inside the
- * domain, which tames CT noise), against the region's statistics: the first pass uses the mean
+ * Each voxel is judged by its local mean (the average of the box of half-width mean_radius_mm
+ * around it, which tames CT noise), against the region's statistics: the first pass uses the mean
  * and standard deviation of local means in a ball of seed_radius_mm around the seed, each later
  * pass those of the region the previous pass grew (a "confidence connected" scheme). A voxel
  * joins when it is 6-connected to the region and |local mean - mean| <= max(k sd, min_tol).
@@ -15,11 +15,12 @@
 #include "vol.h"
 
 struct rgrow_params {
-  double k;               /* acceptance in standard deviations; default 2.5 */
+  double k;               /* acceptance in standard deviations; default 3.5 */
   double min_tol;         /* floor of the acceptance half-width, intensity units; default 10 */
   double seed_radius_mm;  /* ball for the first statistics; default 5 */
   int passes;             /* growing passes (statistics re-estimated between); default 3 */
   size_t max_voxels;      /* 0 = no limit; growth stops there (the region is still returned) */
+  double mean_radius_mm;  /* half-width of the local-mean box; default 2 (at least 1 voxel) */
 };
 
 void rgrow_params_default(struct rgrow_params *p);

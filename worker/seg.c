@@ -48,9 +48,16 @@ void seg_opts_default(struct seg_opts *o)
   o->profile = SEG_GENERIC;
   o->method = SEG_M_DEFAULT;
   lbf_params_default(&o->lbf);
+  o->lbf.fit_shrink = -1; /* the profile's choice */
   o->bone_hu = 200;
   o->band_mm = 3;
   o->min_component_mm3 = 100;
+  struct rgrow_params rp;
+  rgrow_params_default(&rp);
+  o->rg_k = rp.k;
+  o->rg_tol = rp.min_tol;
+  o->rg_radius_mm = rp.mean_radius_mm;
+  o->open_layers = 2;
 }
 
 static double now_s(void)
@@ -285,6 +292,48 @@ static int boundary_band(const struct mask *m, int layers, struct mask *out)
   return 0;
 }
 
+/* morphological opening by `layers` city-block steps that keeps the part holding voxel s:
+ * erode, keep s's component (or the largest), dilate back inside the original mask */
+static int open_keep(struct mask *m, int layers, size_t s)
+{
+  size_t N = vol_nvox3(m->dim);
+  int n0 = m->dim[0], n1 = m->dim[1], n2 = m->dim[2];
+  size_t pl = (size_t)n0 * n1;
+  uint8_t *orig = malloc(N), *cur = malloc(N);
+  if (!orig || !cur) { free(orig); free(cur); return TP_ENOMEM; }
+  memcpy(orig, m->data, N);
+  for (int l = 0; l < layers; l++) {
+    memcpy(cur, m->data, N);
+    for (int z = 0; z < n2; z++)
+      for (int y = 0; y < n1; y++)
+        for (int x = 0; x < n0; x++) {
+          size_t v = ((size_t)z * n1 + y) * n0 + x;
+          if (!cur[v]) continue;
+          if (x == 0 || x == n0 - 1 || y == 0 || y == n1 - 1 || !cur[v - 1] || !cur[v + 1] ||
+              !cur[v - n0] || !cur[v + n0] || (z > 0 && !cur[v - pl]) || (z < n2 - 1 && !cur[v + pl]))
+            m->data[v] = 0;
+        }
+  }
+  int rc = seg_keep_component(m, s);
+  if (rc == TP_EEMPTY) { memcpy(m->data, orig, N); rc = seg_keep_component(m, s); }
+  if (rc) { free(orig); free(cur); return rc; }
+  for (int l = 0; l < layers; l++) {
+    memcpy(cur, m->data, N);
+    for (int z = 0; z < n2; z++)
+      for (int y = 0; y < n1; y++)
+        for (int x = 0; x < n0; x++) {
+          size_t v = ((size_t)z * n1 + y) * n0 + x;
+          if (cur[v] || !orig[v]) continue;
+          if ((x > 0 && cur[v - 1]) || (x < n0 - 1 && cur[v + 1]) || (y > 0 && cur[v - n0]) ||
+              (y < n1 - 1 && cur[v + n0]) || (z > 0 && cur[v - pl]) || (z < n2 - 1 && cur[v + pl]))
+            m->data[v] = 1;
+        }
+  }
+  free(orig);
+  free(cur);
+  return 0;
+}
+
 /* ---- mr-brain ---- */
 
 static int brain_domain(const struct volume *img, struct mask *dom, struct seg_report *rep)
@@ -328,6 +377,21 @@ static int brain_domain(const struct volume *img, struct mask *dom, struct seg_r
     rc = seg_keep_component(dom, (size_t)-1);
     if (rc) return rc;
     rc = seg_fill_holes(dom);
+    if (rc) return rc;
+    /* the rim between the noise floor and the CSF (background partly in the voxel) leaves the
+     * domain: voxels below the midpoint of the background's mean and the darkest of three
+     * K-means centres */
+    struct clus_params cp;
+    clus_params_default(&cp);
+    struct mask cl;
+    struct clus_result cr;
+    rc = clus_segment(img, dom, &cp, &cl, &cr, NULL, 0);
+    if (rc) return rc;
+    mask_free(&cl);
+    double bg = 0.5 * floor_v, cut = 0.5 * (bg + cr.centre[0]);
+    for (size_t v = 0; v < N; v++)
+      if (img->data[v] < cut) dom->data[v] = 0;
+    rc = seg_keep_component(dom, (size_t)-1);
     if (rc) return rc;
   }
   size_t n = 0;
@@ -389,6 +453,10 @@ static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, 
     rep->init_seconds = now_s() - t0;
     struct lbf_params p = o->lbf;
     p.variable_step = m == SEG_M_LBF;
+    /* fits from the tissues' interiors: the partial-volume voxels at every front otherwise pull
+     * each local mean toward its neighbours' and shift the GM/WM and CSF/GM boundaries (measured
+     * on the phantoms: see the README's table, both variants) */
+    if (p.fit_shrink < 0) p.fit_shrink = 1.5;
     rc = lbfmp_segment(&crop, &cdom, &init, &p, &res, &rep->lbf, err, errlen);
     if (rc) goto fail;
     rep->lbf_ran = 1;
@@ -457,9 +525,14 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
   }
   struct rgrow_params rp;
   rgrow_params_default(&rp);
+  rp.k = o->rg_k;
+  rp.min_tol = o->rg_tol;
+  rp.mean_radius_mm = o->rg_radius_mm;
   rc = rgrow_segment(img, NULL, sv, &rp, &reg, NULL, NULL, err, errlen);
   if (rc) goto fail;
   rep->init_seconds = now_s() - t0;
+  /* cut the thin bridges a leak goes through */
+  if ((rc = open_keep(&reg, o->open_layers, s))) goto fail;
   if (m == SEG_M_REGION) {
     memcpy(out->data, reg.data, N);
     if ((rc = seg_fill_holes(out))) goto fail;
@@ -467,22 +540,36 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
   }
   double sp[3];
   vol_spacing(img->ijk_to_lps, sp);
-  int margin[3];
-  for (int a = 0; a < 3; a++) margin[a] = (int)ceil(10.0 / sp[a]);
-  if ((rc = bbox(&reg, margin, lo, hi))) goto fail;
-  memcpy(rep->crop_lo, lo, sizeof lo);
-  memcpy(rep->crop_hi, hi, sizeof hi);
-  if ((rc = crop_volume(img, lo, hi, CT_SOFT_LO, CT_SOFT_HI, &crop)) || (rc = crop_mask(&reg, lo, hi, &creg)))
-    goto fail;
-  rep->domain_voxels = (long long)vol_nvox3(crop.dim);
+  /* LBF in a band of +-5 mm around the grown region's surface; inside and outside it the
+   * region stands */
+  struct mask band = {0}, cband = {0};
+  int margin[3] = {1, 1, 1};
+  if ((rc = boundary_band(&reg, (int)ceil(5.0 / fmin(sp[0], fmin(sp[1], sp[2]))), &band))) goto fail;
+  rc = bbox(&band, margin, lo, hi);
+  if (!rc) {
+    memcpy(rep->crop_lo, lo, sizeof lo);
+    memcpy(rep->crop_hi, hi, sizeof hi);
+    rc = crop_volume(img, lo, hi, CT_SOFT_LO, CT_SOFT_HI, &crop);
+  }
+  if (!rc) rc = crop_mask(&reg, lo, hi, &creg);
+  if (!rc) rc = crop_mask(&band, lo, hi, &cband);
+  if (rc) { mask_free(&band); mask_free(&cband); goto fail; }
+  for (size_t v = 0; v < vol_nvox3(cband.dim); v++) rep->domain_voxels += cband.data[v];
   struct lbf_params p = o->lbf;
   p.variable_step = m != SEG_M_LBF_CONST;
   p.lo = CT_SOFT_LO;
   p.hi = CT_SOFT_HI;
-  rc = lbf_segment(&crop, NULL, &creg, &p, &res, &rep->lbf, err, errlen);
+  if (p.fit_shrink < 0) p.fit_shrink = 0;
+  rc = lbf_segment(&crop, &cband, &creg, &p, &res, &rep->lbf, err, errlen);
+  if (!rc) {
+    rep->lbf_ran = 1;
+    for (size_t v = 0; v < vol_nvox3(res.dim); v++)
+      if (!cband.data[v]) res.data[v] = creg.data[v];
+    paste_mask(out, &res, lo);
+  }
+  mask_free(&band);
+  mask_free(&cband);
   if (rc) goto fail;
-  rep->lbf_ran = 1;
-  paste_mask(out, &res, lo);
   if ((rc = seg_keep_component(out, s)) || (rc = seg_fill_holes(out))) goto fail;
 done:
   rc = 0;

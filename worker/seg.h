@@ -38,6 +38,9 @@ struct seg_opts {
   double bone_hu;              /* ct-bone threshold start; default 200 */
   double band_mm;              /* ct-bone refinement band half width; default 3 */
   double min_component_mm3;    /* ct-bone: smaller components removed; default 100 */
+  double rg_k, rg_tol;         /* ct-organ region growing: k sd and the floor (HU); rgrow.h */
+  double rg_radius_mm;         /* its local-mean box half-width */
+  int open_layers;             /* ct-organ: opening that cuts leaks, in voxel layers; default 2 */
 };
 
 struct seg_report {

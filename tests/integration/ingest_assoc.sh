@@ -10,7 +10,7 @@ set -euo pipefail
 [ -x "$TP_SEND" ] || tp_fail "$TP_SEND not built"
 DATA=$TP_TMP/data
 TS=$TP_SHARED/dicom-ts/In
-tp_start_server "$DATA" --association-timeout-s 2 --shutdown-grace-s 2 \
+tp_start_server "$DATA" --association-timeout-s 2 \
   --allow 'RIGHT@127.0.0.1' --allow 'OTHERHOST@10.9.8.7' --allow 'TP_SEND@*' --allow 'STORESCU@*'
 P=$TP_DICOM_PORT
 tmp_empty() { [ -z "$(ls -A "$DATA/tmp")" ]; }
@@ -80,7 +80,16 @@ cat "$TP_TMP/stall.out"
   tp_fail "the stalled instance was indexed"
 tp_check "store consistent after the association faults" tp_check_store "$DATA"
 
-# --- SIGTERM during a storescu burst: exit 0, every instance storescu saw succeed is there.
+# --- SIGTERM during a storescu burst, with another association stalled mid-dataset for 20 s: the
+# server stops within its 2 s grace (not waiting for the stalled one), exits 0, and every instance
+# storescu saw succeed is there.
+tp_stop_server
+tp_start_server "$DATA" --association-timeout-s 30 --shutdown-grace-s 2
+P=$TP_DICOM_PORT
+"$TP_SEND" --stall-s 20 --stall-after 60000 127.0.0.1 "$P" "$TS/6.dcm" > "$TP_TMP/stall2.out" &
+stall2_pid=$!
+TP_PIDS+=("$stall2_pid")
+tp_wait_for 5 grep -q STALLED "$TP_TMP/stall2.out" || tp_fail "tp_send did not stall"
 tp_make_copies "$TP_TMP/burst" 200 "$TP_SHARED"/ct-abdomen/dicom/*.dcm
 log=$TP_TMP/burst.log
 storescu -v -xv -aet STORESCU -aec TETRAPACS 127.0.0.1 "$P" "$TP_TMP"/burst/*.dcm > "$log" 2>&1 &
@@ -94,10 +103,28 @@ t0=$(date +%s)
 rc=0; wait "$TP_SERVER_PID" || rc=$?
 t1=$(date +%s)
 [ $rc = 0 ] || { tail -n 20 "$TP_SERVER_LOG"; tp_fail "tetrapacsd exited $rc on SIGTERM"; }
-[ $((t1 - t0)) -le 7 ] || tp_fail "SIGTERM took $((t1 - t0)) s (grace 2 s)"
+[ $((t1 - t0)) -le 6 ] || tp_fail "SIGTERM took $((t1 - t0)) s (grace 2 s; a stalled association must not hold the stop)"
 wait "$burst_pid" || true
+kill "$stall2_pid" 2>/dev/null || true
 n_acked=$(tp_check_acked "$DATA" "$log")
 [ "$n_acked" -ge 10 ] || tp_fail "only $n_acked acknowledged"
 tp_log "ok: SIGTERM after $((t1 - t0)) s, exit 0; all $n_acked acknowledged instances indexed and equal to what was sent"
 tp_check "store consistent after SIGTERM (tmp/ empty, files match rows)" tp_check_store "$DATA"
+
+# --- max_associations: with 2 held open, a third caller is rejected transiently; later accepted.
+tp_start_server "$DATA" --max-associations 2 --association-timeout-s 10
+P=$TP_DICOM_PORT
+held=()
+for i in 1 2; do
+  "$TP_SEND" --idle 4 127.0.0.1 "$P" > "$TP_TMP/held.$i" 2>&1 &
+  held+=($!); TP_PIDS+=($!)
+done
+sleep 1.5
+if echoscu -aec TETRAPACS 127.0.0.1 "$P" > "$TP_TMP/echo.third" 2>&1; then tp_fail "a third association was accepted with --max-associations 2"; fi
+grep -qi 'Rejected Transient' "$TP_TMP/echo.third" || { cat "$TP_TMP/echo.third"; tp_fail "third association not rejected transiently"; }
+tp_log "ok: third association rejected: $(grep -i 'reason' "$TP_TMP/echo.third" | head -n1)"
+for p in "${held[@]}"; do wait "$p" || tp_fail "a held association failed: $(cat "$TP_TMP"/held.*)"; done
+grep -q 'ECHO STATUS=0x0000' "$TP_TMP/held.1" && grep -q 'ECHO STATUS=0x0000' "$TP_TMP/held.2" || tp_fail "held associations did not complete their echo"
+tp_check "a caller is accepted again once the others are gone" echoscu -aec TETRAPACS 127.0.0.1 "$P"
+tp_stop_server
 tp_log "PASS ingest_assoc"

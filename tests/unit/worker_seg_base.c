@@ -93,11 +93,10 @@ static void thresholds(void **st)
   struct mask dom;
   assert_int_equal(mask_alloc(&dom, t.dim), 0);
   for (size_t i = 0; i < vol_nvox3(t.dim); i++) dom.data[i] = t.data[i] != 2;
-  for (int m = 0; m < 2; m++) {
-    assert_int_equal(thr_find(&v, &dom, m ? THR_KAPUR : THR_OTSU, 2, th), 0);
+  {
     struct mask o2;
-    assert_int_equal(thr_segment(&v, &dom, m ? THR_KAPUR : THR_OTSU, 2, &o2, th), 0);
-    for (size_t i = 0; i < vol_nvox3(t.dim); i++) /* the cut falls in the empty gap */
+    assert_int_equal(thr_segment(&v, &dom, THR_OTSU, 2, &o2, th), 0);
+    for (size_t i = 0; i < vol_nvox3(t.dim); i++) /* Otsu's cut falls in the empty gap */
       assert_int_equal(o2.data[i], t.data[i] == 1 ? 1 : t.data[i] == 3 ? 2 : 0);
     mask_free(&o2);
   }

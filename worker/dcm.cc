@@ -380,6 +380,17 @@ int alloc_pixels(struct dcm_file *f, char *err, size_t errlen)
   return 0;
 }
 
+__attribute__((optimize("O3"))) void widen16(const void *raw, int32_t *dst, size_t n, int is_signed)
+{
+  if (is_signed) {
+    const int16_t *s = (const int16_t *)raw;
+    for (size_t k = 0; k < n; k++) dst[k] = s[k];
+  } else {
+    const uint16_t *s = (const uint16_t *)raw;
+    for (size_t k = 0; k < n; k++) dst[k] = s[k];
+  }
+}
+
 /* Native (uncompressed) pixel data from an element already in the little-endian/host form. */
 int take_native(DcmElement *pe, struct dcm_file *f, int check_only, char *err, size_t errlen)
 {
@@ -419,6 +430,10 @@ int take_native(DcmElement *pe, struct dcm_file *f, int check_only, char *err, s
   int rc = alloc_pixels(f, err, errlen);
   if (rc) return rc;
   normaliser norm(f);
+  if (bpp == 2 && norm.shift == 0 && f->bits_stored == 16) { /* the common case, straight widening */
+    widen16(raw, f->pixels, n, f->pixel_rep);
+    return 0;
+  }
   if (bpp == 1) {
     const uint8_t *s = (const uint8_t *)raw;
     for (size_t k = 0; k < n; k++) f->pixels[k] = norm(s[k]);

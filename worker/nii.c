@@ -169,6 +169,7 @@ static int dtype_size(int dt)
 
 /* data holds nbytes of dtype values, or, when f16 is set, nbytes/2 floats converted to int16 on
  * the way out in small chunks (no second copy of the volume in memory). */
+static void to_int16(const float *src, int16_t *dst, size_t m);
 static int write_any(const char *path, const int dim4[4], const double lps[4][4], int dtype,
                      const void *data, size_t nbytes, int f16, char *err, size_t errlen)
 {
@@ -214,11 +215,7 @@ static int write_any(const char *path, const int dim4[4], const double lps[4][4]
     ok = ok && buf != NULL;
     for (size_t off = 0; ok && off < n; off += CHUNK) {
       size_t m = n - off < CHUNK ? n - off : CHUNK;
-      for (size_t i = 0; i < m; i++) {
-        /* round half away from zero, then clamp (NaN -> 0) */
-        float x = src[off + i];
-        buf[i] = x >= 32767.0f ? 32767 : x <= -32768.0f ? -32768 : x >= 0 ? (int16_t)(x + 0.5f) : x < 0 ? (int16_t)(x - 0.5f) : 0;
-      }
+      to_int16(src + off, buf, m);
       ok = gzwrite(f, buf, (unsigned)(m * 2)) == (int)(m * 2);
     }
     free(buf);
@@ -236,15 +233,36 @@ static int write_any(const char *path, const int dim4[4], const double lps[4][4]
   return 0;
 }
 
-int nii_fits_int16(const struct volume *v)
+/* Hot loops over every voxel: written branch-free in blocks so that the compiler vectorises them. */
+#define HOT __attribute__((optimize("O3", "no-trapping-math"))) /* lets GCC if-convert and vectorise */
+HOT int nii_fits_int16(const struct volume *v)
 {
   size_t n = vol_nvox3(v->dim) * (size_t)v->dim[3];
-  for (size_t i = 0; i < n; i++) {
-    float x = v->data[i];
-    /* in range first, so that the truncating cast is defined; integral iff it is exact */
-    if (!(x >= -32768.0f && x <= 32767.0f) || (float)(int32_t)x != x) return 0;
+  const float *d = v->data;
+  for (size_t off = 0; off < n; off += 4096) {
+    size_t m = n - off < 4096 ? n - off : 4096;
+    int bad = 0;
+    for (size_t i = 0; i < m; i++) {
+      float x = d[off + i];
+      /* clamp first so that the truncating cast is defined; integral iff it is exact */
+      float c = x < -32768.0f ? -32768.0f : x > 32767.0f ? 32767.0f : x;
+      bad |= (c != x) | ((float)(int32_t)c != x);
+    }
+    if (bad) return 0;
   }
   return 1;
+}
+
+/* clamp, then round half away from zero (NaN -> 0) */
+HOT static void to_int16(const float *src, int16_t *dst, size_t m)
+{
+  for (size_t i = 0; i < m; i++) {
+    float x = src[i];
+    x = x == x ? x : 0.0f;
+    x = x < -32768.0f ? -32768.0f : x;
+    x = x > 32767.0f ? 32767.0f : x;
+    dst[i] = (int16_t)(int32_t)(x + copysignf(0.5f, x));
+  }
 }
 
 int nii_write_volume(const char *path, const struct volume *v, int dtype, char *err, size_t errlen)

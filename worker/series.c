@@ -13,6 +13,7 @@
 
 #include <dirent.h>
 #include <errno.h>
+#include <malloc.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -120,6 +121,8 @@ static int pfor_run(int n, int threads, int (*fn)(void *, int, char *, size_t), 
 static int auto_threads(int requested)
 {
   if (requested > 0) return requested;
+  const char *env = getenv("TP_WORKER_THREADS"); /* the supervisor's cap for one job */
+  if (env && atoi(env) > 0) return atoi(env) > SERIES_MAX_THREADS ? SERIES_MAX_THREADS : atoi(env);
   long n = sysconf(_SC_NPROCESSORS_ONLN);
   return n < 1 ? 1 : n > SERIES_MAX_THREADS ? SERIES_MAX_THREADS : (int)n;
 }
@@ -288,7 +291,7 @@ static int read_header(void *ctx, int i, char *why, size_t whylen)
 }
 
 struct dec_ctx {
-  const struct file_ent *files;
+  struct file_ent *files;
   const struct image *im;
   const int *order;     /* image indices grouped by file */
   const int *grp;       /* group g: order[grp[g] .. grp[g + 1]) */
@@ -305,11 +308,15 @@ static int decode_group(void *ctx, int g, char *why, size_t whylen)
   int needed = 0;
   for (int q = a; q < b; q++) needed |= c->im[c->order[q]].stack < c->nt;
   if (!needed) return 0;
-  const struct file_ent *fe = &c->files[c->im[c->order[a]].file];
+  struct file_ent *fe = &c->files[c->im[c->order[a]].file];
   struct dcm_file px = fe->h; /* the attributes; pixels and frame positions are ours */
   px.pixels = NULL;
   px.frame_ipp = NULL;
   int r = dcm_decode(fe->dh, &px, why, whylen);
+  /* each file is decoded once: drop its handle (and DCMTK's copy of the pixel data) now, so
+   * that the series' raw pixels never pile up beside the volume */
+  dcm_close(fe->dh);
+  fe->dh = NULL;
   if (r) {
     free(px.pixels);
     return r;
@@ -407,6 +414,11 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
     nfiles++;
   }
   rep->nfiles = nfiles;
+#ifdef __GLIBC__
+  /* Parsing left the heap full of freed header objects between the small handles that survive;
+   * give those pages back before the volume is allocated (peak memory is a budgeted quantity). */
+  malloc_trim(0);
+#endif
   if (nfiles == 0) { rc = fail(err, errlen, TP_ENOTDICOM, "no DICOM files in the input (%d skipped)", rep->nskipped); goto fail; }
 
   /* 3. one series, one orientation, one image size */

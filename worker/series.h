@@ -30,8 +30,8 @@ struct series_opts {
   int resample_spacing;  /* 1: non-uniform slice steps are resampled linearly to the median step;
                             0: refused with TP_ESPACING */
   double spacing_tol;    /* relative tolerance on slice steps (default 0.01, at least 0.001 mm) */
-  int threads;           /* files read and decoded in parallel: 0 = one per online CPU (at most
-                            SERIES_MAX_THREADS), 1 = serial */
+  int threads;           /* files read and decoded in parallel: 0 = $TP_WORKER_THREADS if set, else
+                            one per online CPU (at most SERIES_MAX_THREADS); 1 = serial */
 };
 
 #define SERIES_MAX_THREADS 8

@@ -180,6 +180,24 @@ int seg_fill_holes(struct mask *m)
   return 0;
 }
 
+/* fills, slice by slice (k), the zero regions of each slice not connected to its border: the
+ * marrow inside a bone's cortical ring */
+static int fill_holes_2d(struct mask *m)
+{
+  int d[3] = {m->dim[0], m->dim[1], 1};
+  struct mask sl = {0};
+  int rc = mask_alloc(&sl, d);
+  if (rc) return rc;
+  size_t plane = (size_t)d[0] * d[1];
+  for (int k = 0; k < m->dim[2] && !rc; k++) {
+    memcpy(sl.data, m->data + plane * k, plane);
+    rc = seg_fill_holes(&sl);
+    memcpy(m->data + plane * k, sl.data, plane);
+  }
+  mask_free(&sl);
+  return rc;
+}
+
 /* bounding box of the non-zero voxels, grown by margin[a] and clipped; returns 0 or TP_EEMPTY */
 static int bbox(const struct mask *m, const int margin[3], int lo[3], int hi[3])
 {
@@ -649,6 +667,8 @@ static int profile_ct_bone(const struct volume *img, const struct seg_opts *o, s
   } else {
     memcpy(out->data, b0.data, N);
   }
+  /* the marrow (often below the threshold) inside each closed cortical ring */
+  if ((rc = fill_holes_2d(out))) goto fail;
   double vox_mm3 = sp[0] * sp[1] * sp[2];
   rc = seg_remove_small(out, (size_t)ceil(o->min_component_mm3 / vox_mm3));
   if (rc < 0) goto fail;

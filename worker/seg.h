@@ -9,8 +9,8 @@
  *             and neck are segmented into the same three labels; the report then carries a
  *             warning when the foreground exceeds 2.5 litres (a brain with its CSF is 1.2-1.8).
  *   ct-bone   label 1: HU >= bone_hu (200) as the start, two-phase LBF refinement in a band of
- *             band_mm around that boundary (bone window), components under min_component_mm3
- *             removed.
+ *             band_mm around that boundary (bone window), the marrow inside closed cortical rings
+ *             filled slice by slice, components under min_component_mm3 removed.
  *   ct-organ  label 1: one organ from a seed in LPS mm: region growing with local statistics,
  *             two-phase LBF refinement on the region's box (soft-tissue window -160..240 HU), the
  *             connected part holding the seed, holes filled.

@@ -1,0 +1,57 @@
+"""Helper of the segmentation tests (tests/data/seg_ct.sh) and bench (tests/bench/seg.sh); it
+lives here because every tests/data/*.py is run as a test. Prints the LPS mm point deepest inside a label of a
+reference NIfTI (iterated 6-neighbour erosion; the z axis eroded only every round(sz/sx)-th
+step so that anisotropic voxels erode by similar millimetres), or with --dice REF LABEL MASK the
+Dice of REF == LABEL against MASK > 0, MASK mapped onto REF through both affines."""
+import sys
+
+import nibabel as nib
+import numpy as np
+
+
+def deepest(ref, label):
+    img = nib.load(ref)
+    m = np.asarray(img.dataobj) == label
+    sp = img.header.get_zooms()[:3]
+    every = [max(1, int(round(s / min(sp)))) for s in sp]
+    step, last = 0, m
+    while m.any():
+        last = m
+        o = m.copy()
+        for a in range(3):
+            if step % every[a]:
+                continue
+            for s in (1, -1):
+                sh = np.roll(m, s, a)
+                idx = [slice(None)] * 3
+                idx[a] = 0 if s == 1 else -1
+                sh[tuple(idx)] = False
+                o &= sh
+        m = o
+        step += 1
+    idx = np.argwhere(last)
+    c = idx.mean(0)
+    k = idx[np.argmin(((idx - c) ** 2).sum(1))]
+    ras = img.affine @ np.r_[k, 1]
+    return -ras[0], -ras[1], ras[2]  # RAS -> LPS
+
+
+def dice(ref, label, mask):
+    r, m = nib.load(ref), nib.load(mask)
+    R = np.asarray(r.dataobj) == label
+    M = np.asarray(m.dataobj)
+    A = np.linalg.inv(m.affine) @ r.affine
+    ijk = np.indices(R.shape).reshape(3, -1)
+    q = np.rint(A[:3, :3] @ ijk + A[:3, 3:]).astype(int)
+    ok = np.all((q >= 0) & (q < np.array(M.shape)[:, None]), 0)
+    B = np.zeros(R.size, bool)
+    B[ok] = M[q[0, ok], q[1, ok], q[2, ok]] > 0
+    B = B.reshape(R.shape)
+    return 2 * (R & B).sum() / (R.sum() + B.sum())
+
+
+if __name__ == "__main__":
+    if sys.argv[1] == "--dice":
+        print("%.4f" % dice(sys.argv[2], int(sys.argv[3]), sys.argv[4]))
+    else:
+        print("%.2f,%.2f,%.2f" % deepest(sys.argv[1], int(sys.argv[2])))

@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# ct-organ and ct-bone on the real 20-slice abdominal CT (JPEG 2000, through the real loader).
+# ct-organ: the liver seeded at the point deepest inside TotalSegmentator's liver (iterated
+# erosion, anisotropic spacing respected), given in LPS mm; Dice against TotalSegmentator's liver
+# (label 5) >= 0.90 through both geometries. ct-bone: label 1 only, in the series' grid, covering
+# the reference's dense bone (vertebrae and ribs at >= 300 HU). A seed outside the volume is refused (TP_ESEED).
+. "$(dirname "$0")/../lib.sh"
+W=$TP_BIN/tetrapacs-worker
+C=$TP_SHARED/ct-abdomen/dicom
+R=$TP_SHARED/ct-abdomen/reference/totalsegmentator.nii.gz
+seed=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seed.py" "$R" 5)
+tp_log "liver seed (LPS mm): $seed"
+tp_check "ct-organ liver" "$W" segment "$C" -o "$TP_TMP/liver.nii.gz" --profile ct-organ --seed-mm "$seed"
+d=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seed.py" --dice "$R" 5 "$TP_TMP/liver.nii.gz")
+tp_log "liver Dice vs TotalSegmentator: $d"
+tp_check "liver Dice >= 0.90" awk -v a="$d" 'BEGIN {exit !(a >= 0.90)}'
+rc=0; "$W" segment "$C" -o "$TP_TMP/x.nii.gz" --profile ct-organ --seed-mm 0,0,5000 2> "$TP_TMP/err" || rc=$?
+tp_check "seed outside refused with TP_ESEED's exit status 81" test "$rc" -eq 81
+grep -q "outside the volume" "$TP_TMP/err" || tp_fail "no clear message: $(cat "$TP_TMP/err")"
+tp_check "ct-bone" "$W" segment "$C" -o "$TP_TMP/bone.nii.gz" --profile ct-bone --report "$TP_TMP/bone.json"
+tp_check "volume (HU)" "$W" volume "$C" -o "$TP_TMP/ct.nii.gz"
+tp_check "bone mask" "$TP_PY" - "$TP_TMP/bone.nii.gz" "$R" "$TP_TMP/ct.nii.gz" <<'PY'
+import sys
+import nibabel as nib, numpy as np
+m, r, c = nib.load(sys.argv[1]), nib.load(sys.argv[2]), nib.load(sys.argv[3])
+assert m.shape == c.shape and np.allclose(m.affine, c.affine, atol=1e-4)
+M = np.asarray(m.dataobj)
+assert set(np.unique(M)) == {0, 1}
+# the reference's dense bone: vertebrae and ribs (labels.json: 25..50, 92..115) at >= 300 HU
+R = np.asarray(r.dataobj)
+A = np.linalg.inv(c.affine) @ r.affine
+ijk = np.indices(R.shape).reshape(3, -1)
+q = np.rint(A[:3, :3] @ ijk + A[:3, 3:]).astype(int)
+hu = np.asarray(c.dataobj)[q[0], q[1], q[2]].reshape(R.shape)
+B = M[q[0], q[1], q[2]].reshape(R.shape) > 0
+bone = (((R >= 25) & (R <= 50)) | ((R >= 92) & (R <= 115))) & (hu >= 300)
+cov = (B & bone).sum() / bone.sum()
+print("dense-bone coverage %.3f of %d voxels" % (cov, bone.sum()))
+assert cov > 0.9, cov
+PY

@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Regression check of the mr-brain profile's accuracy (not its time) on the group-1 phantom
+# (BrainWeb-style T1, 3 % noise, no INU), through the real DICOM loader and the real commands:
+# LBF "whole" (mean of the GM and WM AOM, eq. 26) must stay at or above the issue's bar 0.95
+# (measured 0.961 when this test was written) and above K-means on the same input; the mask
+# must be in the series' own grid and geometry (compared with `volume`'s NIfTI by nibabel).
+. "$(dirname "$0")/../lib.sh"
+W=$TP_BIN/tetrapacs-worker
+G=$TP_SHARED/phantom/group1_n3_rf0/dicom
+T=$TP_SHARED/phantom/truth/labels.nii.gz
+[ -d "$G" ] || tp_fail "missing $G"
+whole() { "$W" aom "$T" "$1" --labels 2,3 | awk -F'[ =]' '{s += $4} END {printf "%.4f\n", s / 2}'; }
+tp_check "lbf segment" "$W" segment "$G" -o "$TP_TMP/lbf.nii.gz" --profile mr-brain --report "$TP_TMP/lbf.json"
+tp_check "kmeans segment" "$W" segment "$G" -o "$TP_TMP/km.nii.gz" --profile mr-brain --method kmeans
+tp_check "volume" "$W" volume "$G" -o "$TP_TMP/vol.nii.gz"
+lw=$(whole "$TP_TMP/lbf.nii.gz")
+kw=$(whole "$TP_TMP/km.nii.gz")
+tp_log "whole AOM: lbf $lw, kmeans $kw"
+"$W" aom "$T" "$TP_TMP/lbf.nii.gz" --labels 1,2,3
+tp_check "lbf whole >= 0.95" awk -v a="$lw" 'BEGIN {exit !(a >= 0.95)}'
+tp_check "lbf whole > kmeans whole" awk -v a="$lw" -v b="$kw" 'BEGIN {exit !(a > b)}'
+tp_check "mask grid and labels" "$TP_PY" - "$TP_TMP/lbf.nii.gz" "$TP_TMP/vol.nii.gz" "$TP_TMP/lbf.json" <<'PY'
+import json, sys
+import nibabel as nib, numpy as np
+m, v = nib.load(sys.argv[1]), nib.load(sys.argv[2])
+assert m.shape == v.shape[:3], (m.shape, v.shape)
+assert np.allclose(m.affine, v.affine, atol=1e-4), (m.affine, v.affine)
+d = np.asarray(m.dataobj)
+assert d.dtype == np.uint8 and set(np.unique(d)) == {0, 1, 2, 3}, np.unique(d)
+r = json.load(open(sys.argv[3]))
+assert r["ok"] and r["lbf"]["converged"], r["lbf"]
+print("grid", m.shape, "iterations", r["lbf"]["iterations"])
+PY

@@ -32,9 +32,13 @@ def dump(paths, full=True):
             opts = ["+L", "+W", raw]
         else:
             opts = ["-M"]
-        out = subprocess.run(
+        proc = subprocess.run(
             ["dcmdump", "-q", "-Un"] + opts + paths, check=False, capture_output=True, text=True, errors="replace"
-        ).stdout
+        )
+        if proc.returncode != 0:  # a file dcmdump could not read whole
+            sys.exit("dcm_compare: dcmdump failed (exit %d) on one of %d files: %s"
+                     % (proc.returncode, len(paths), proc.stderr.strip()[:300]))
+        out = proc.stdout
 
         def pixel_hash(m):
             with open(m.group(1), "rb") as f:

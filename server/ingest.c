@@ -233,14 +233,16 @@ int ingest_commit(struct ingest *g, const struct ingest_attrs *a, const char *tm
   rc = idx_put_overlap(g->ix, &row, mode, sync_dir, &sa, &dir_rc, err, sizeof err);
   log_debug("ingest", "timing sop=%s seal+place_ms=%.2f index_ms=%.2f", a->sop_uid, (tp - t_start) * 1e3,
             (now_s() - tp) * 1e3);
-  pthread_mutex_unlock(&g->stripe[k]);
   if (rc) {
-    /* the file is in place but not indexed: remove it unless it replaced an indexed one */
+    /* the file is in place but not indexed: remove it unless it replaced an indexed one
+     * (still under the stripe lock, so that a concurrent copy of this SOP cannot be hit) */
     char abs[STORE_PATH_MAX];
     if (mode == IDX_PUT_NEW && store_abs_path(g->st, rel, abs, sizeof abs) == 0) store_discard(abs);
+    pthread_mutex_unlock(&g->stripe[k]);
     log_error("ingest", "index write failed sop=%s error=\"%s\"", a->sop_uid, err);
     return refuse(r, INGEST_OUT_OF_RES, rc, "index write failed%s%s", "", "");
   }
+  pthread_mutex_unlock(&g->stripe[k]);
   if (dir_rc) {
     /* indexed, but the name's durability is unknown: no Success; a retry finds it identical */
     log_error("ingest", "directory fsync failed sop=%s error=\"%s\"", a->sop_uid, sa.err);

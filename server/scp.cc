@@ -617,9 +617,9 @@ static void wait_active(struct scp *s, int seconds)
   pthread_mutex_unlock(&s->mu);
 }
 
-extern "C" void scp_stop(struct scp *s, int grace_s)
+extern "C" int scp_stop(struct scp *s, int grace_s)
 {
-  if (!s) return;
+  if (!s) return 0;
   s->stop.store(1);
   for (int i = 0; i < s->n_acceptors; i++) pthread_join(s->acceptor[i], NULL);
   int n = scp_active(s);
@@ -636,14 +636,15 @@ extern "C" void scp_stop(struct scp *s, int grace_s)
     pthread_mutex_unlock(&s->mu);
     wait_active(s, 10);
   }
-  if (scp_active(s) > 0) {
+  if ((n = scp_active(s)) > 0) {
     /* a thread is stuck beyond reach: leave the shared state allocated for it */
-    log_error("scp", "associations did not end after abort active=%d", scp_active(s));
-    return;
+    log_error("scp", "associations did not end after abort active=%d", n);
+    return n;
   }
   ASC_dropNetwork(&s->net);
   free(s->slots);
   pthread_mutex_destroy(&s->mu);
   pthread_cond_destroy(&s->cv);
   delete s;
+  return 0;
 }

@@ -21,8 +21,10 @@ struct scp;
  * starts the acceptor thread. cfg and g are borrowed and must outlive the scp. */
 int scp_start(const struct cfg *cfg, struct ingest *g, struct scp **out, char *err, size_t errlen);
 /* Stops accepting, waits up to grace_s for associations in flight to end, aborts the rest,
- * and frees the scp. NULL is a no-op. */
-void scp_stop(struct scp *s, int grace_s);
+ * and frees the scp. Returns 0, or the number of association threads that did not end even
+ * after their sockets were shut down (then the scp is left allocated for them and the caller
+ * must not free what they use: the ingest and the index). NULL is a no-op returning 0. */
+int scp_stop(struct scp *s, int grace_s);
 /* Associations currently running. */
 int scp_active(struct scp *s);
 

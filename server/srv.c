@@ -164,7 +164,13 @@ int srv_run(const struct cfg *cfg)
   log_info("main", "ready");
   uv_run(&s.loop, UV_RUN_DEFAULT);
 
-  scp_stop(scp, cfg->shutdown_grace_s);
+  if (scp_stop(scp, cfg->shutdown_grace_s) != 0) {
+    /* association threads still hold the ingest and the index: leave them to the exit;
+     * everything they acknowledged is already durable */
+    http_stop(h);
+    log_error("main", "stopped with association threads still running");
+    return 1;
+  }
   scp = NULL;
   http_stop(h);
   h = NULL;

@@ -89,7 +89,9 @@ start_receiver() { # KIND: sets RECV_PID, RECV_PORT, RECV_AET, RECV_DIR
       cat > "$RECV_DIR/orthanc.json" <<EOF
 { "Name": "bench", "StorageDirectory": "$RECV_DIR/db", "IndexDirectory": "$RECV_DIR/db",
   "StorageCompression": false, "HttpPort": $http, "DicomPort": $RECV_PORT, "DicomAet": "ORTHANC",
-  "RemoteAccessAllowed": false, "AuthenticationEnabled": false, "Plugins": [], "SaveJobs": false }
+  "RemoteAccessAllowed": false, "AuthenticationEnabled": false, "Plugins": [], "SaveJobs": false,
+  "DicomAlwaysAllowEcho": false, "DicomAlwaysAllowStore": false, "DicomCheckModalityHost": true,
+  "DicomModalities": { "bench": [ "STORESCU", "127.0.0.1", 104 ] } }
 EOF
       "$ORTHANC" "$RECV_DIR/orthanc.json" > "$RECV_DIR/log" 2>&1 &
       RECV_PID=$!

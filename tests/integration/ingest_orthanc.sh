@@ -2,7 +2,9 @@
 # ingest_orthanc: Orthanc (the Debian package) as a real PACS pushing a study to tetrapacs. The CT is
 # uploaded to a private Orthanc through its REST API, then Orthanc is asked to C-STORE the study to
 # the modality "tetrapacs" (POST /modalities/tetrapacs/store); all 20 instances must arrive in
-# tetrapacs (rows and files) with the same dataset Orthanc holds.
+# tetrapacs (rows and files) with the same dataset Orthanc holds. Orthanc 1.10 has no bind-address
+# option: its HTTP side answers loopback only (RemoteAccessAllowed false) and its DICOM side takes
+# nothing from anyone (no echo or store from unknown callers; the only modality is tetrapacs).
 set -euo pipefail
 . "$(dirname "$0")/../lib.sh"
 
@@ -27,6 +29,7 @@ cat > "$TP_TMP/orthanc/orthanc.json" <<EOF
   "DicomAet": "ORTHANC",
   "RemoteAccessAllowed": false,
   "AuthenticationEnabled": false,
+  "DicomAlwaysAllowEcho": false,
   "DicomAlwaysAllowStore": false,
   "DicomCheckModalityHost": true,
   "DicomModalities": { "tetrapacs": [ "TETRAPACS", "127.0.0.1", $TP_DICOM_PORT ] },

@@ -188,7 +188,7 @@ static int walk(const char *dir, int depth, struct paths *p, char *err, size_t e
     paths_free(&local);
     return fail(err, errlen, rc, "%s: %s", dir, tp_strerror(rc));
   }
-  qsort(local.v, (size_t)local.n, sizeof *local.v, cmp_str);
+  if (local.n > 1) qsort(local.v, (size_t)local.n, sizeof *local.v, cmp_str);
   for (int i = 0; i < local.n && !rc; i++) {
     struct stat st;
     if (lstat(local.v[i], &st) == 0 && S_ISDIR(st.st_mode)) rc = walk(local.v[i], depth + 1, p, err, errlen);

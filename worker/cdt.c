@@ -235,6 +235,19 @@ static int grow_bnd(struct cdt *c, int nv)
   return 0;
 }
 
+int cdt__set_con(struct cdt *c, int v, int kind, const double dir[3])
+{
+  if (v >= c->vconcap) {
+    int old = c->vconcap;
+    if (grow((void **)&c->vcon, &c->vconcap, v + 1, 3 * sizeof(double))) return TP_ENOMEM;
+    memset(c->vcon + 3 * (size_t)old, 0, (size_t)(c->vconcap - old) * 3 * sizeof(double));
+  }
+  double l = sqrt(dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]);
+  for (int k = 0; k < 3; k++) c->vcon[3 * (size_t)v + k] = l > 0 ? dir[k] / l : 0;
+  c->bnd[v] = (uint8_t)(l > 0 ? kind : 1);
+  return 0;
+}
+
 int cdt__grow_col(struct cdt *c)
 {
   if (c->colcap >= c->d.tcap) return 0;
@@ -309,6 +322,29 @@ static int in_circle(const double *a, const double *b, const double *e, const do
   return d2 < r2 * (1 - 1e-9);
 }
 
+static void tri_normal(const double *a, const double *b, const double *e, double *n)
+{
+  double u[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, w[3] = {e[0] - a[0], e[1] - a[1], e[2] - a[2]};
+  n[0] = u[1] * w[2] - u[2] * w[1];
+  n[1] = u[2] * w[0] - u[0] * w[2];
+  n[2] = u[0] * w[1] - u[1] * w[0];
+}
+/* the flip of (m,x,y),(y,x,z) to (m,x,z),(m,z,y) keeps both new triangles clearly positive in
+ * the facet's plane (the quad is convex); guards the floating-point in-circle */
+static int convex_flip(struct cdt *c, int m, int x, int y, int z)
+{
+  double n0[3], n1[3], n2[3];
+  tri_normal(PX(m), PX(x), PX(y), n0);
+  tri_normal(PX(m), PX(x), PX(z), n1);
+  tri_normal(PX(m), PX(z), PX(y), n2);
+  double l0 = sqrt(n0[0] * n0[0] + n0[1] * n0[1] + n0[2] * n0[2]);
+  double d1 = n0[0] * n1[0] + n0[1] * n1[1] + n0[2] * n1[2];
+  double d2 = n0[0] * n2[0] + n0[1] * n2[1] + n0[2] * n2[2];
+  double l1 = sqrt(n1[0] * n1[0] + n1[1] * n1[1] + n1[2] * n1[2]);
+  double l2 = sqrt(n2[0] * n2[0] + n2[1] * n2[1] + n2[2] * n2[2]);
+  return d1 > 1e-6 * l0 * l1 && d2 > 1e-6 * l0 * l2;
+}
+
 /* Lawson flips inside facets from the subfaces on the flip stack, so that each input triangle's
  * subdivision stays the 2D Delaunay triangulation of its points: the faces a conforming 3D
  * Delaunay triangulation can hold. Only edges between two subfaces of the same facet flip. */
@@ -328,7 +364,9 @@ static int lawson(struct cdt *c)
       if (s2 < 0 || !c->sf[s2].alive || c->sf[s2].f != c->sf[s1].f) continue;
       const int *w = c->sf[s2].v;
       int z = w[0] != x && w[0] != y ? w[0] : w[1] != x && w[1] != y ? w[1] : w[2];
-      if (!in_circle(PX(m), PX(x), PX(y), PX(z))) continue;
+      if (!in_circle(PX(m), PX(x), PX(y), PX(z)) || !convex_flip(c, m, x, y, z)) continue;
+      struct cdt_eent *ex = eh_get(c, m, z, 0);
+      if (ex && (ex->s0 >= 0 || ex->s1 >= 0)) continue; /* never duplicate an edge */
       int f = c->sf[s1].f, r;
       sub_kill(c, s1);
       sub_kill(c, s2);
@@ -352,9 +390,22 @@ static int split_edge(struct cdt *c, int a, int b)
   c->rng ^= c->rng >> 7;
   c->rng ^= c->rng << 17;
   double tpar = 0.45 + 0.1 * (double)(c->rng >> 11) / 9007199254740992.0, m[3];
+  /* concentric shells (Ruppert; Shewchuk): on an edge with exactly one input-vertex end, split at a
+   * power-of-two distance from that vertex, so that the edges around a small-angle vertex are cut
+   * at equal radii and the new points do not encroach on each other without end */
+  int ia = a < c->bndcap && c->bnd[a] == 1, ib = b < c->bndcap && c->bnd[b] == 1;
+  if (ia != ib) {
+    double L = 0;
+    for (int k = 0; k < 3; k++) L += (PX(b)[k] - PX(a)[k]) * (PX(b)[k] - PX(a)[k]);
+    L = sqrt(L);
+    double p2 = exp2(floor(log2(L * 2.0 / 3.0))); /* in [L/3, 2L/3] */
+    tpar = ia ? p2 / L : 1.0 - p2 / L;
+  }
   for (int k = 0; k < 3; k++) m[k] = PX(a)[k] + tpar * (PX(b)[k] - PX(a)[k]);
   int v = cdt__insert(c, m, c->d.v2t[a], 1);
   if (v < 0) return v;
+  double dir[3] = {PX(b)[0] - PX(a)[0], PX(b)[1] - PX(a)[1], PX(b)[2] - PX(a)[2]};
+  if (cdt__set_con(c, v, 2, dir)) return TP_ENOMEM;
   for (int j = 0; j < 2; j++) {
     if (s[j] < 0) continue;
     int q[3];
@@ -412,9 +463,30 @@ int cdt__split_sub(struct cdt *c, int s)
     for (int i = 1; i < 3; i++)
       if (lam[i] < lam[im]) im = i;
     if (lam[im] >= 0.02) { /* inside, not too near an edge */
+      /* a facet edge whose diametral circle holds the circumcentre is split instead */
+      for (int k = 0; k < 3; k++) {
+        int a = q[k], b = q[(k + 1) % 3];
+        struct cdt_eent *en = eh_get(c, a, b, 0);
+        int nx = !en ? -1 : en->s0 == cur ? en->s1 : en->s0;
+        if (nx >= 0 && c->sf[nx].f == c->sf[cur].f) continue; /* facet-interior edge */
+        double r2 = 0, d2 = 0;
+        for (int x = 0; x < 3; x++) {
+          double mid = 0.5 * (PX(a)[x] + PX(b)[x]);
+          r2 += 0.25 * (PX(a)[x] - PX(b)[x]) * (PX(a)[x] - PX(b)[x]);
+          d2 += (cc[x] - mid) * (cc[x] - mid);
+        }
+        if (d2 < r2) return split_edge(c, a, b);
+      }
       int t[3] = {q[0], q[1], q[2]}, f = c->sf[cur].f;
       int v = cdt__insert(c, cc, c->d.v2t[t[0]], 1);
       if (v < 0) return v;
+      double u[3], w[3];
+      for (int k = 0; k < 3; k++) {
+        u[k] = PX(t[1])[k] - PX(t[0])[k];
+        w[k] = PX(t[2])[k] - PX(t[0])[k];
+      }
+      double nrm[3] = {u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0]};
+      if (cdt__set_con(c, v, 3, nrm)) return TP_ENOMEM;
       sub_kill(c, cur);
       int r;
       if ((r = sub_add(c, t[0], t[1], v, f)) || (r = sub_add(c, t[1], t[2], v, f)) ||
@@ -560,7 +632,7 @@ static int extract(struct cdt *c, struct tetmesh *out)
   for (int i = 0; i < d->nv; i++)
     if (map[i] >= 0) {
       memcpy(out->xyz + 3 * (size_t)map[i], PX(i), 3 * sizeof(double));
-      out->boundary[map[i]] = i < c->bndcap ? c->bnd[i] : 0;
+      out->boundary[map[i]] = i < c->bndcap && c->bnd[i] ? 1 : 0;
     }
   int k = 0;
   for (int t = 0; t < d->nt; t++) {
@@ -575,6 +647,41 @@ static int extract(struct cdt *c, struct tetmesh *out)
   return 0;
 }
 
+static int uf_find(int *p, int x)
+{
+  while (p[x] != x) x = p[x] = p[p[x]];
+  return x;
+}
+
+/* Facets: adjacent input triangles that are coplanar (to 1e-10 of their size: marching cubes'
+ * flat regions, the planar quads of a parametric surface) form one facet, whose subdivision is
+ * the 2D Delaunay triangulation of all its points. Kept separate, the diagonal between two
+ * coplanar triangles would be a protected edge meeting the others at small angles, and the
+ * encroachment splits around it would cascade. */
+static int merge_facets(struct cdt *c, int nt)
+{
+  int *p = malloc((size_t)nt * sizeof *p);
+  if (!p) return TP_ENOMEM;
+  for (int i = 0; i < nt; i++) p[i] = i;
+  for (int h = 0; h < c->ehcap; h++) {
+    const struct cdt_eent *e = c->eh + h;
+    if (e->a < 0 || e->s0 < 0 || e->s1 < 0) continue;
+    const int *u = c->sf[e->s0].v, *w = c->sf[e->s1].v;
+    int z = w[0] != e->a && w[0] != e->b ? w[0] : w[1] != e->a && w[1] != e->b ? w[1] : w[2];
+    double o = pred_orient3d(PX(u[0]), PX(u[1]), PX(u[2]), PX(z)), L = 0;
+    for (int k = 0; k < 3; k++) {
+      double d1 = PX(u[0])[k] - PX(z)[k], d2 = PX(u[1])[k] - PX(u[2])[k];
+      L += d1 * d1 + d2 * d2;
+    }
+    if (fabs(o) > 1e-10 * L * sqrt(L)) continue;
+    int a = uf_find(p, e->s0), b = uf_find(p, e->s1);
+    if (a != b) p[a] = b;
+  }
+  for (int i = 0; i < nt; i++) c->sf[i].f = uf_find(p, i);
+  free(p);
+  return 0;
+}
+
 void cdt_opts_default(struct cdt_opts *o)
 {
   o->radius_edge = 2.0;
@@ -582,6 +689,7 @@ void cdt_opts_default(struct cdt_opts *o)
   o->max_dihedral = 155.0;
   o->max_steiner = 0;
   o->quality = 1;
+  o->sliver_refine = 0;
 }
 
 static void cdt_state_free(struct cdt *c)
@@ -592,6 +700,7 @@ static void cdt_state_free(struct cdt *c)
   free(c->eh);
   free(c->queue);
   free(c->bnd);
+  free(c->vcon);
   free(c->col);
   free(c->tmp);
   free(c->fl);
@@ -662,6 +771,7 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
     }
   }
   c.nfl = 0; /* input triangles are what they are: no flips among them */
+  if ((rc = merge_facets(&c, s->nt))) goto fail;
   if ((rc = cdt__recover(&c, err, errlen))) goto fail;
   if ((rc = cdt__colour(&c, err, errlen))) goto fail;
   st->t_recover = now() - t1;

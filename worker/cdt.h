@@ -26,6 +26,8 @@ struct cdt_opts {
   double max_dihedral; /* sliver elimination target, degrees (180: none) */
   int max_steiner;     /* cap on Steiner points (recovery + refinement); 0: 20 x input vertices */
   int quality;         /* 0: recovery and colouring only (the constrained Delaunay mesh) */
+  int sliver_refine;   /* circumcentre insertions allowed per pass for tets that are bad only by
+                          their dihedral angles (0: such tets are left to sliver elimination) */
 };
 
 #define CDT_HIST_BINS 18 /* dihedral histograms, 10-degree bins */

@@ -19,7 +19,10 @@ struct cdt {
   struct cdt_fent *fh; int fhcap, fhn; /* open addressing, key (a<b<c) */
   struct cdt_eent *eh; int ehcap, ehn; /* key (a<b) */
   int *queue, nq, qcap;               /* subfaces to check */
-  uint8_t *bnd; int bndcap;           /* per vertex: on the surface */
+  uint8_t *bnd; int bndcap;           /* per vertex: 0 interior, 1 input vertex, 2 on an input
+                                         edge (may slide along vcon), 3 inside a facet (may slide
+                                         in the plane normal to vcon) */
+  double *vcon; int vconcap;          /* 3 per vertex: the sliding constraint's direction */
   int8_t *col; int colcap;            /* per tet slot: 1 inside, 0 outside, -1 unknown */
   int steiner, steiner_surface, max_steiner, lost_edges, lost_faces;
   int *tmp, tmpcap;                   /* scratch */
@@ -32,6 +35,8 @@ int cdt__face_is_sub(const struct cdt *c, int t, int i);           /* face i of 
 /* insert point p (on the surface when `surface`): pushes the subfaces its cavity destroys on the
  * queue; returns the vertex id or a negative TP_E* */
 int cdt__insert(struct cdt *c, const double p[3], int hint, int surface);
+/* record the sliding constraint of surface vertex v: kind 2 (line along dir) or 3 (plane normal dir) */
+int cdt__set_con(struct cdt *c, int v, int kind, const double dir[3]);
 /* split subface s for recovery or encroachment: circumcentre, or the midpoint of an edge */
 int cdt__split_sub(struct cdt *c, int s);
 /* process the queue until every live subface is a face of the triangulation */

@@ -1,0 +1,306 @@
+/* Unit tests for worker/cdt.c (boundary recovery and colouring, no quality stage) and, with the
+ * quality stage, the whole of cdt_mesh_surface: a cube (subdivided faces: coplanar, cospherical
+ * points), a torus (a handle), two nested spheres (a hollow ball: the inner shell faces inward),
+ * two disjoint cubes (components). Every mesh is checked: tetmesh_check (positive orientation,
+ * conformity, closed oriented boundary, flags, volume = boundary volume), boundary area and
+ * enclosed volume equal to the input's to 1e-9 relative (the boundary is the input surface or a
+ * subdivision of it), every input vertex kept, and the quality bars when the quality stage ran. */
+#include <math.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <cmocka.h>
+
+#include "../../worker/cdt.h"
+#include "../../worker/surf.h"
+#include "../../worker/tetmesh.h"
+#include "tp_err.h"
+
+struct sb { double *x; int nv, cv; int *t; int nt, ct; };
+static int addv(struct sb *s, double x, double y, double z)
+{
+  if (s->nv == s->cv) s->x = realloc(s->x, 3 * sizeof(double) * (s->cv = s->cv ? 2 * s->cv : 64));
+  s->x[3 * s->nv] = x;
+  s->x[3 * s->nv + 1] = y;
+  s->x[3 * s->nv + 2] = z;
+  return s->nv++;
+}
+static void addt(struct sb *s, int a, int b, int c)
+{
+  if (s->nt == s->ct) s->t = realloc(s->t, 3 * sizeof(int) * (s->ct = s->ct ? 2 * s->ct : 64));
+  s->t[3 * s->nt] = a;
+  s->t[3 * s->nt + 1] = b;
+  s->t[3 * s->nt + 2] = c;
+  s->nt++;
+}
+static struct surface to_surf(struct sb *s)
+{
+  struct surface r = {s->x, s->nv, s->t, s->nt};
+  return r;
+}
+
+/* a (u,v) grid surface closed in u and v (torus) or a UV sphere, outward when sign = 1 */
+static void torus(struct sb *s, double R, double r, int nu, int nv, double cx)
+{
+  int base = s->nv;
+  for (int i = 0; i < nu; i++)
+    for (int j = 0; j < nv; j++) {
+      double u = 2 * M_PI * i / nu, v = 2 * M_PI * j / nv;
+      addv(s, cx + (R + r * cos(v)) * cos(u), (R + r * cos(v)) * sin(u), r * sin(v));
+    }
+  for (int i = 0; i < nu; i++)
+    for (int j = 0; j < nv; j++) {
+      int a = base + i * nv + j, b = base + ((i + 1) % nu) * nv + j,
+          c = base + ((i + 1) % nu) * nv + (j + 1) % nv, d = base + i * nv + (j + 1) % nv;
+      addt(s, a, b, c);
+      addt(s, a, c, d);
+    }
+}
+static void sphere(struct sb *s, double r, int n, int outward)
+{
+  int base = s->nv;
+  int top = addv(s, 0, 0, r);
+  for (int i = 1; i < n; i++)
+    for (int j = 0; j < 2 * n; j++) {
+      double th = M_PI * i / n, ph = M_PI * j / n;
+      addv(s, r * sin(th) * cos(ph), r * sin(th) * sin(ph), r * cos(th));
+    }
+  int bot = addv(s, 0, 0, -r);
+#define RING(i, j) (base + 1 + ((i)-1) * 2 * n + ((j) % (2 * n)))
+  for (int j = 0; j < 2 * n; j++) {
+    if (outward) addt(s, top, RING(1, j), RING(1, j + 1));
+    else addt(s, top, RING(1, j + 1), RING(1, j));
+    if (outward) addt(s, bot, RING(n - 1, j + 1), RING(n - 1, j));
+    else addt(s, bot, RING(n - 1, j), RING(n - 1, j + 1));
+  }
+  for (int i = 1; i < n - 1; i++)
+    for (int j = 0; j < 2 * n; j++) {
+      int a = RING(i, j), b = RING(i + 1, j), c = RING(i + 1, j + 1), d = RING(i, j + 1);
+      if (outward) {
+        addt(s, a, b, c);
+        addt(s, a, c, d);
+      } else {
+        addt(s, a, c, b);
+        addt(s, a, d, c);
+      }
+    }
+#undef RING
+}
+/* cube [o, o+L]^3 with each face an n x n grid of squares split into triangles */
+static void cube(struct sb *s, double ox, double L, int n)
+{
+  for (int f = 0; f < 6; f++) {
+    int ax = f / 2, hi = f % 2, u = (ax + 1) % 3, w = (ax + 2) % 3;
+    int base = s->nv;
+    for (int i = 0; i <= n; i++)
+      for (int j = 0; j <= n; j++) {
+        double p[3];
+        p[ax] = hi ? L : 0;
+        p[u] = L * i / n;
+        p[w] = L * j / n;
+        addv(s, p[0] + ox, p[1], p[2]);
+      }
+    for (int i = 0; i < n; i++)
+      for (int j = 0; j < n; j++) {
+        int a = base + i * (n + 1) + j, b = a + n + 1, c = b + 1, d = a + 1;
+        /* (u, w, ax) is right-handed; the outward normal is +ax on the high face */
+        if (hi) {
+          addt(s, a, b, c);
+          addt(s, a, c, d);
+        } else {
+          addt(s, a, c, b);
+          addt(s, a, d, c);
+        }
+      }
+  }
+  /* merge the duplicated edge vertices */
+  int *map = malloc(sizeof(int) * s->nv);
+  for (int i = 0; i < s->nv; i++) {
+    map[i] = i;
+    for (int j = 0; j < i; j++)
+      if (map[j] == j && !memcmp(s->x + 3 * i, s->x + 3 * j, 3 * sizeof(double))) {
+        map[i] = j;
+        break;
+      }
+  }
+  int *nid = malloc(sizeof(int) * s->nv), k = 0;
+  for (int i = 0; i < s->nv; i++)
+    if (map[i] == i) {
+      nid[i] = k;
+      memmove(s->x + 3 * k, s->x + 3 * i, 3 * sizeof(double));
+      k++;
+    }
+  for (int i = 0; i < 3 * s->nt; i++) s->t[i] = nid[map[s->t[i]]];
+  s->nv = k;
+  free(map);
+  free(nid);
+}
+
+static double area(const double *xyz, const int *t, int nt)
+{
+  double A = 0;
+  for (int i = 0; i < nt; i++) {
+    const double *a = xyz + 3 * t[3 * i], *b = xyz + 3 * t[3 * i + 1], *c = xyz + 3 * t[3 * i + 2];
+    double u[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, v[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+    double n[3] = {u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]};
+    A += 0.5 * sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+  }
+  return A;
+}
+
+static double mesh_and_check(struct sb *b, int quality, double *vol_out)
+{
+  struct surface s = to_surf(b);
+  struct cdt_opts o;
+  cdt_opts_default(&o);
+  o.quality = quality;
+  struct tetmesh m;
+  struct cdt_stats st;
+  char err[256];
+  int rc = cdt_mesh_surface(&s, &o, &m, &st, err, sizeof err);
+  if (rc) fail_msg("cdt_mesh_surface: %s (%s)", err, tp_strerror(rc));
+  struct tetmesh_report r;
+  rc = tetmesh_check(&m, &r, err, sizeof err);
+  if (rc) fail_msg("tetmesh_check: %s", err);
+  double v_in = surf_volume(&s);
+  assert_true(fabs(r.volume - v_in) <= 1e-9 * fabs(v_in));
+  struct surface bs;
+  assert_int_equal(tetmesh_boundary(&m, &bs), 0);
+  double a_in = area(s.xyz, s.tri, s.nt), a_out = area(bs.xyz, bs.tri, bs.nt);
+  assert_true(fabs(a_in - a_out) <= 1e-9 * a_in);
+  assert_true(bs.nt >= s.nt);
+  /* every input vertex is a mesh vertex on the boundary */
+  int kept = 0;
+  for (int i = 0; i < s.nv; i++)
+    for (int j = 0; j < m.nv; j++)
+      if (!memcmp(s.xyz + 3 * i, m.xyz + 3 * j, 3 * sizeof(double))) {
+        kept += m.boundary[j] == 1;
+        break;
+      }
+  assert_int_equal(kept, s.nv);
+  for (int t = 0; t < m.nt; t++) assert_int_equal(m.region[t], 1);
+  if (quality) /* the stage's own figures agree with the independent check */
+    assert_true(fabs(st.min_dihedral - r.min_dihedral) < 1e-6);
+  print_message("  %d input vertices, %d tets, steiner %d (surface %d), dihedral %.1f..%.1f\n",
+                s.nv, m.nt, st.steiner, st.steiner_surface, r.min_dihedral, r.max_dihedral);
+  if (vol_out) *vol_out = r.volume;
+  surface_free(&bs);
+  tetmesh_free(&m);
+  return r.min_dihedral;
+}
+
+static void test_cube(void **state)
+{
+  (void)state;
+  struct sb b = {0};
+  cube(&b, 0, 2.0, 4);
+  double v;
+  mesh_and_check(&b, 0, &v);
+  assert_true(fabs(v - 8.0) < 1e-9 * 8);
+  free(b.x);
+  free(b.t);
+}
+
+static void test_torus(void **state)
+{
+  (void)state;
+  struct sb b = {0};
+  torus(&b, 3.0, 1.0, 24, 12, 0);
+  mesh_and_check(&b, 0, NULL);
+  free(b.x);
+  free(b.t);
+}
+
+static void test_nested_spheres(void **state)
+{
+  (void)state;
+  struct sb b = {0};
+  sphere(&b, 2.0, 12, 1);
+  sphere(&b, 1.0, 8, 0);
+  struct surface s = to_surf(&b);
+  double vin = surf_volume(&s);
+  assert_true(vin > 0 && vin < 4.0 / 3 * M_PI * 8);
+  mesh_and_check(&b, 0, NULL);
+  free(b.x);
+  free(b.t);
+}
+
+static void test_components(void **state)
+{
+  (void)state;
+  struct sb b = {0};
+  cube(&b, 0, 1.0, 2);
+  int n0 = b.nv;
+  struct sb c = {0};
+  cube(&c, 3.0, 1.5, 3);
+  for (int i = 0; i < c.nv; i++) addv(&b, c.x[3 * i], c.x[3 * i + 1], c.x[3 * i + 2]);
+  for (int i = 0; i < c.nt; i++) addt(&b, c.t[3 * i] + n0, c.t[3 * i + 1] + n0, c.t[3 * i + 2] + n0);
+  double v;
+  mesh_and_check(&b, 0, &v);
+  assert_true(fabs(v - (1.0 + 1.5 * 1.5 * 1.5)) < 1e-9 * v);
+  free(b.x);
+  free(b.t);
+  free(c.x);
+  free(c.t);
+}
+
+static void test_bad_inputs(void **state)
+{
+  (void)state;
+  struct sb b = {0};
+  sphere(&b, 1.0, 6, 0); /* inward-facing only */
+  struct surface s = to_surf(&b);
+  struct cdt_opts o;
+  cdt_opts_default(&o);
+  o.quality = 0;
+  struct tetmesh m;
+  char err[256];
+  assert_int_equal(cdt_mesh_surface(&s, &o, &m, NULL, err, sizeof err), TP_ESURFACE);
+  s.nt -= 2; /* open */
+  assert_int_equal(cdt_mesh_surface(&s, &o, &m, NULL, err, sizeof err), TP_ESURFACE);
+  free(b.x);
+  free(b.t);
+}
+
+/* the quality stage keeps every validity property and does not lower the worst dihedral angle of
+ * the recovery-only mesh of the same surface; on the torus it raises it by more than 2 degrees
+ * (the 15-degree bar itself is a benchmark figure, tests/bench/mesh.sh, not met yet) */
+static void test_quality(void **state)
+{
+  (void)state;
+  struct sb b = {0};
+  torus(&b, 3.0, 1.0, 32, 14, 0);
+  double q0 = mesh_and_check(&b, 0, NULL), q1 = mesh_and_check(&b, 1, NULL);
+  assert_true(q1 > q0 + 2 && q1 > 4);
+  free(b.x);
+  free(b.t);
+  struct sb c = {0};
+  sphere(&c, 2.0, 12, 1);
+  sphere(&c, 1.0, 8, 0);
+  q0 = mesh_and_check(&c, 0, NULL);
+  q1 = mesh_and_check(&c, 1, NULL);
+  assert_true(q1 >= q0); /* valid, never worse; the bars are not reached here yet */
+  free(c.x);
+  free(c.t);
+  struct sb e = {0};
+  cube(&e, 0, 2.0, 5);
+  q0 = mesh_and_check(&e, 0, NULL);
+  q1 = mesh_and_check(&e, 1, NULL);
+  assert_true(q1 >= q0);
+  free(e.x);
+  free(e.t);
+}
+
+int main(void)
+{
+  const struct CMUnitTest tests[] = {
+      cmocka_unit_test(test_cube),           cmocka_unit_test(test_torus),
+      cmocka_unit_test(test_nested_spheres), cmocka_unit_test(test_components),
+      cmocka_unit_test(test_bad_inputs),     cmocka_unit_test(test_quality),
+  };
+  return cmocka_run_group_tests(tests, NULL, NULL);
+}

@@ -169,21 +169,35 @@ static void fill_row(struct idx_instance *in, const struct ingest_attrs *a, cons
   in->received_at = now_s();
 }
 
+int ingest_open_writer(struct ingest *g, struct store_writer **out, char *path, size_t n)
+{
+  return store_writer_open(g->st, out, path, n);
+}
+
 int ingest_commit(struct ingest *g, const struct ingest_attrs *a, const char *tmp, struct ingest_result *r)
 {
-  char rel[STORE_PATH_MAX], err[512], hash[STORE_HASH_HEX];
+  char err[512], hash[STORE_HASH_HEX];
   int64_t size = 0;
+  int rc;
+  if ((rc = store_seal(tmp, &size, hash, err, sizeof err))) {
+    store_discard(tmp);
+    memset(r, 0, sizeof *r);
+    log_error("ingest", "cannot seal file sop=%s error=\"%s\"", a->sop_uid, err);
+    return refuse(r, INGEST_OUT_OF_RES, rc, "cannot write the file%s%s", "", "");
+  }
+  return ingest_commit_sealed(g, a, tmp, size, hash, r);
+}
+
+int ingest_commit_sealed(struct ingest *g, const struct ingest_attrs *a, const char *tmp, int64_t size,
+                         const char *hash, struct ingest_result *r)
+{
+  char rel[STORE_PATH_MAX], err[512];
   int rc;
   double t_start = now_s();
   memset(r, 0, sizeof *r);
   if ((rc = store_rel_path(a->study_uid, a->series_uid, a->sop_uid, rel, sizeof rel))) {
     store_discard(tmp);
     return refuse(r, INGEST_CANNOT_PROCESS, rc, "invalid UID for a file name%s%s", "", "");
-  }
-  if ((rc = store_seal(tmp, &size, hash, err, sizeof err))) {
-    store_discard(tmp);
-    log_error("ingest", "cannot seal file sop=%s error=\"%s\"", a->sop_uid, err);
-    return refuse(r, INGEST_OUT_OF_RES, rc, "cannot write the file%s%s", "", "");
   }
   unsigned k = stripe_of(a->sop_uid);
   pthread_mutex_lock(&g->stripe[k]);

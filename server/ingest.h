@@ -69,6 +69,11 @@ int ingest_check(struct ingest *g, const struct ingest_attrs *a, struct ingest_r
  * Returns 0 with res->status success, or a TP_E* code with a failure status. Thread-safe;
  * instances with the same SOP Instance UID are serialised. */
 int ingest_commit(struct ingest *g, const struct ingest_attrs *a, const char *tmp_path, struct ingest_result *res);
+/* ingest_commit for a file already sealed by a store_writer (size and hash of its bytes, fsynced). */
+int ingest_commit_sealed(struct ingest *g, const struct ingest_attrs *a, const char *tmp_path, int64_t size,
+                         const char *hash, struct ingest_result *res);
+/* A new store_writer under the store's tmp directory (see store.h). */
+int ingest_open_writer(struct ingest *g, struct store_writer **out, char *path, size_t n);
 /* A fresh path under the store's tmp directory for the caller to write the instance to. */
 int ingest_tmp_path(struct ingest *g, char *buf, size_t n);
 /* The expected native pixel data length in bytes for the attributes (0 if not computable). */

@@ -35,6 +35,8 @@ extern "C" {
 #include "dcmtk/dcmdata/dcdict.h"
 #include "dcmtk/dcmdata/dcfilefo.h"
 #include "dcmtk/dcmdata/dcuid.h"
+#include "dcmtk/dcmdata/dcostrma.h"
+#include "dcmtk/dcmdata/dcwcache.h"
 #include "dcmtk/dcmdata/dcxfer.h"
 #include "dcmtk/dcmnet/assoc.h"
 #include "dcmtk/dcmnet/dcmtrans.h"
@@ -145,6 +147,33 @@ void negotiate(T_ASC_Association *assoc, int *n_accepted)
     if (ASC_acceptPresentationContext(p, pc.presentationContextID, chosen).good()) (*n_accepted)++;
   }
 }
+
+/* A DCMTK consumer writing into a store_writer (buffered, hashed as written). */
+class WriterConsumer : public DcmConsumer {
+ public:
+  explicit WriterConsumer(struct store_writer *w) : w_(w), err_(0) {}
+  OFBool good() const { return err_ == 0; }
+  OFCondition status() const { return err_ == 0 ? EC_Normal : EC_CorruptedData; }
+  OFBool isFlushed() const { return OFTrue; }
+  offile_off_t avail() const { return OFstatic_cast(offile_off_t, 1) << 30; }
+  offile_off_t write(const void *buf, offile_off_t len)
+  {
+    if (err_ || len <= 0) return 0;
+    if ((err_ = store_writer_write(w_, buf, (size_t)len)) != 0) return 0;
+    return len;
+  }
+  void flush() {}
+  int error() const { return err_; }
+
+ private:
+  struct store_writer *w_;
+  int err_;
+};
+
+class WriterStream : public DcmOutputStream {
+ public:
+  explicit WriterStream(DcmConsumer *c) : DcmOutputStream(c) {}
+};
 
 struct store_ctx {
   struct conn *c;
@@ -268,25 +297,44 @@ void store_cb(void *data, T_DIMSE_StoreProgress *prog, T_DIMSE_C_StoreRQ *req, c
     return;
   }
   char tmp[STORE_PATH_MAX];
-  if (ingest_tmp_path(c->s->g, tmp, sizeof tmp) != 0) {
+  struct store_writer *wr = NULL;
+  if ((rc = ingest_open_writer(c->s->g, &wr, tmp, sizeof tmp)) != 0) {
     c->refused++;
-    set_failure(rsp, detail, INGEST_OUT_OF_RES, "no temporary file name");
+    log_error("scp", "cannot create a temporary file assoc=%lu error=%s", c->id, tp_strerror(rc));
+    set_failure(rsp, detail, INGEST_OUT_OF_RES, rc == TP_ENOSPC ? "disk full" : "cannot write the file");
     return;
   }
-  /* as received: the accepted transfer syntax, no decoding; a fresh meta header */
-  OFCondition w = sc->ff->saveFile(tmp, xfer.getXfer(), EET_ExplicitLength, EGL_recalcGL,
-                                   EPD_noChange, 0, 0, EWM_fileformat);
+  /* as received: the accepted transfer syntax, no decoding; a fresh meta header. This is
+   * DcmFileFormat::saveFile with our stream, which hashes the bytes as they are written. */
+  OFCondition w;
+  {
+    WriterConsumer consumer(wr);
+    WriterStream stream(&consumer);
+    DcmWriteCache wcache;
+    sc->ff->transferInit();
+    w = sc->ff->write(stream, xfer.getXfer(), EET_ExplicitLength, &wcache, EGL_recalcGL, EPD_noChange, 0, 0, 0,
+                      EWM_fileformat);
+    sc->ff->transferEnd();
+    if (w.good() && consumer.error()) w = EC_CorruptedData;
+  }
+  int64_t fsize = 0;
+  char fhash[STORE_HASH_HEX];
+  char werr[256] = "";
   if (w.bad()) {
-    int e = errno;
-    store_discard(tmp);
+    store_writer_abort(wr);
+    rc = TP_EIO;
+  } else {
+    rc = store_writer_seal(wr, &fsize, fhash, werr, sizeof werr);
+  }
+  if (rc || w.bad()) {
     c->refused++;
-    log_error("scp", "cannot write instance assoc=%lu sop=%s error=\"%s\" errno=%d", c->id,
-              sop_uid.c_str(), cond_text(w), e);
-    set_failure(rsp, detail, INGEST_OUT_OF_RES, e == ENOSPC ? "disk full" : "cannot write the file");
+    log_error("scp", "cannot write instance assoc=%lu sop=%s error=\"%s\"", c->id, sop_uid.c_str(),
+              w.bad() ? cond_text(w) : werr);
+    set_failure(rsp, detail, INGEST_OUT_OF_RES, rc == TP_ENOSPC ? "disk full" : "cannot write the file");
     return;
   }
   double t1 = now_ms();
-  rc = ingest_commit(c->s->g, &a, tmp, &res);
+  rc = ingest_commit_sealed(c->s->g, &a, tmp, fsize, fhash, &res);
   if (rc) {
     c->refused++;
     log_warn("scp", "instance not stored assoc=%lu sop=%s status=0x%04X reason=\"%s\"", c->id,

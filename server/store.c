@@ -175,6 +175,104 @@ int store_seal(const char *path, int64_t *size, char hash[STORE_HASH_HEX], char 
   return rc;
 }
 
+#define WRITER_BUF (256 * 1024)
+
+struct store_writer {
+  int fd;
+  int err;                 /* first error (TP_E*), sticky */
+  int64_t size;
+  EVP_MD_CTX *md;
+  size_t used;
+  char path[STORE_PATH_MAX];
+  unsigned char buf[WRITER_BUF];
+};
+
+int store_writer_open(struct store *s, struct store_writer **out, char *path, size_t n)
+{
+  *out = NULL;
+  struct store_writer *w = malloc(sizeof *w);
+  if (!w) return TP_ENOMEM;
+  w->fd = -1;
+  w->err = 0;
+  w->size = 0;
+  w->used = 0;
+  w->md = EVP_MD_CTX_new();
+  int rc = TP_EIO;
+  if (!w->md || EVP_DigestInit_ex(w->md, EVP_sha256(), NULL) != 1) goto fail;
+  if ((rc = store_tmp_path(s, w->path, sizeof w->path))) goto fail;
+  if (snprintf(path, n, "%s", w->path) >= (int)n) { rc = TP_EPATH; goto fail; }
+  w->fd = open(w->path, O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0640);
+  if (w->fd < 0) { rc = errno == ENOSPC ? TP_ENOSPC : TP_EIO; goto fail; }
+  *out = w;
+  return 0;
+fail:
+  EVP_MD_CTX_free(w->md);
+  free(w);
+  return rc;
+}
+
+static int writer_flush(struct store_writer *w)
+{
+  size_t off = 0;
+  while (off < w->used) {
+    ssize_t k = write(w->fd, w->buf + off, w->used - off);
+    if (k < 0) {
+      if (errno == EINTR) continue;
+      return w->err = errno == ENOSPC ? TP_ENOSPC : TP_EIO;
+    }
+    off += (size_t)k;
+  }
+  w->used = 0;
+  return 0;
+}
+
+int store_writer_write(struct store_writer *w, const void *buf, size_t len)
+{
+  if (w->err) return w->err;
+  if (EVP_DigestUpdate(w->md, buf, len) != 1) return w->err = TP_EINTERNAL;
+  w->size += (int64_t)len;
+  const unsigned char *p = buf;
+  while (len) {
+    size_t room = WRITER_BUF - w->used, k = len < room ? len : room;
+    memcpy(w->buf + w->used, p, k);
+    w->used += k;
+    p += k;
+    len -= k;
+    if (w->used == WRITER_BUF && writer_flush(w)) return w->err;
+  }
+  return 0;
+}
+
+int store_writer_seal(struct store_writer *w, int64_t *size, char hash[STORE_HASH_HEX], char *err, size_t errlen)
+{
+  int rc = w->err ? w->err : writer_flush(w);
+  unsigned char dig[32];
+  unsigned int dl = 0;
+  if (!rc && (EVP_DigestFinal_ex(w->md, dig, &dl) != 1 || dl != 32)) rc = TP_EINTERNAL;
+  if (!rc && fsync(w->fd) != 0) rc = errno == ENOSPC ? TP_ENOSPC : TP_EIO;
+  if (close(w->fd) != 0 && !rc) rc = TP_EIO;
+  w->fd = -1;
+  if (rc) {
+    if (err && errlen) snprintf(err, errlen, "writing %s: %s", w->path, tp_strerror(rc));
+    unlink(w->path);
+  } else {
+    for (int i = 0; i < 32; i++) snprintf(hash + 2 * i, 3, "%02x", dig[i]);
+    *size = w->size;
+  }
+  EVP_MD_CTX_free(w->md);
+  free(w);
+  return rc;
+}
+
+void store_writer_abort(struct store_writer *w)
+{
+  if (!w) return;
+  if (w->fd >= 0) close(w->fd);
+  unlink(w->path);
+  EVP_MD_CTX_free(w->md);
+  free(w);
+}
+
 int store_place(struct store *s, const char *tmp, const char *rel, char *err, size_t errlen)
 {
   int rc = store_rename_in(s, tmp, rel, err, errlen);

@@ -35,6 +35,18 @@ int store_abs_path(const struct store *s, const char *rel, char *buf, size_t n);
 int store_seal(const char *path, int64_t *size, char hash[STORE_HASH_HEX], char *err, size_t errlen);
 /* SHA-256 (hex) and size of a file, without fsync. */
 int store_hash_file(const char *path, int64_t *size, char hash[STORE_HASH_HEX]);
+/* A file being written under DATA/tmp, hashed as it is written (so that sealing needs no
+ * second read). Not thread-safe; one writer per thread. */
+struct store_writer;
+/* Creates a new file under DATA/tmp; its path goes to path (n bytes). */
+int store_writer_open(struct store *s, struct store_writer **out, char *path, size_t n);
+/* Appends len bytes (buffered). TP_ENOSPC if the disk is full, TP_EIO on other errors. */
+int store_writer_write(struct store_writer *w, const void *buf, size_t len);
+/* Flushes, fsyncs and closes the file; its size and SHA-256 (hex) go to size and hash. Frees w.
+ * On error the file is removed. */
+int store_writer_seal(struct store_writer *w, int64_t *size, char hash[STORE_HASH_HEX], char *err, size_t errlen);
+/* Closes and removes the file, frees w. NULL is a no-op. */
+void store_writer_abort(struct store_writer *w);
 /* Moves a sealed tmp file to DATA/rel durably (see above). Replaces an existing file atomically. */
 int store_place(struct store *s, const char *tmp, const char *rel, char *err, size_t errlen);
 /* store_place in two steps, for callers that overlap the directory fsync with other work:

@@ -131,12 +131,45 @@ static void seal_and_place(void **state)
   store_free(s);
 }
 
+static void writer_hashes_as_it_writes(void **state)
+{
+  (void)state;
+  char data[128];
+  snprintf(data, sizeof data, "%s/data", dir);
+  struct store *s;
+  assert_int_equal(store_open(data, &s, err, sizeof err), 0);
+  struct store_writer *w;
+  char path[STORE_PATH_MAX], hash[STORE_HASH_HEX], again[STORE_HASH_HEX];
+  int64_t size = 0, size2 = 0;
+  assert_int_equal(store_writer_open(s, &w, path, sizeof path), 0);
+  assert_true(exists(path));
+  /* more than the writer's buffer, in uneven pieces */
+  static unsigned char big[700001];
+  for (size_t i = 0; i < sizeof big; i++) big[i] = (unsigned char)(i * 31 + 7);
+  assert_int_equal(store_writer_write(w, big, 3), 0);
+  assert_int_equal(store_writer_write(w, big + 3, 400000), 0);
+  assert_int_equal(store_writer_write(w, big + 400003, sizeof big - 400003), 0);
+  assert_int_equal(store_writer_seal(w, &size, hash, err, sizeof err), 0);
+  assert_int_equal(size, (int64_t)sizeof big);
+  assert_int_equal(store_hash_file(path, &size2, again), 0);
+  assert_int_equal(size2, size);
+  assert_string_equal(hash, again);  /* the hash is that of the bytes on disk */
+  assert_int_equal(store_writer_open(s, &w, path, sizeof path), 0);
+  assert_int_equal(store_writer_write(w, "x", 1), 0);
+  store_writer_abort(w);
+  assert_false(exists(path));
+  store_writer_abort(NULL);
+  assert_int_equal(store_discard(path), 0);
+  store_free(s);
+}
+
 int main(void)
 {
   const struct CMUnitTest tests[] = {
     cmocka_unit_test_setup_teardown(open_creates_and_cleans_tmp, setup, teardown),
     cmocka_unit_test(rel_paths_only_from_valid_uids),
     cmocka_unit_test_setup_teardown(seal_and_place, setup, teardown),
+    cmocka_unit_test_setup_teardown(writer_hashes_as_it_writes, setup, teardown),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

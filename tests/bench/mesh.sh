@@ -1,0 +1,98 @@
+#!/usr/bin/env bash
+# make bench-mesh: the mesher side by side with TetGen (Debian `tetgen`), same inputs, same run.
+#  1. Delaunay kernel alone: 1,000,000 uniform random points and a 100^3 grid (every cell's eight
+#     corners cospherical), as TetGen .node files; tetrapacs through tests/tools/worker_dtbench.c,
+#     TetGen as `tetgen -NEFV` (no -p: the Delaunay tetrahedralisation only). Times are CPU seconds
+#     of the triangulation (TetGen's own "Delaunay seconds" is clock() CPU time), because the
+#     machine is shared and wall time is noisy; wall times are printed too.
+#  2. Surfaces: ../shared/data/surfaces/* with `tetrapacs-worker tetra` (defaults) and
+#     `tetgen -pq1.414/18 -NEFV` on the same OFF: success, wall time, tetrahedra, dihedral range,
+#     ratios, and tetrapacs' peak RSS per tetrahedron.
+# Environment: TP_BUILD (build dir), TP_SHARED, BENCH_QUICK=1 (skip the full-size surfaces and use
+# 200k points / a 60^3 grid), BENCH_TIMEOUT (seconds per run, default 900).
+set -uo pipefail
+cd "$(dirname "$0")/../.."
+TP_BUILD=${TP_BUILD:-build}
+TP_SHARED=${TP_SHARED:-$PWD/../shared/data}
+W=$TP_BUILD/bin/tetrapacs-worker
+DTB=$TP_BUILD/tools/worker_dtbench
+TO=${BENCH_TIMEOUT:-900}
+for x in "$W" "$DTB"; do [ -x "$x" ] || { echo "bench-mesh: $x missing (make all)"; exit 1; }; done
+command -v tetgen >/dev/null || { echo "bench-mesh: tetgen not installed (deploy/install-deps.sh)"; exit 1; }
+T=$(mktemp -d /tmp/tp-bench-mesh.XXXXXX)
+trap 'rm -rf "$T"' EXIT
+NPTS=1000000 GRID=100
+if [ -n "${BENCH_QUICK:-}" ]; then NPTS=200000 GRID=60; fi
+
+echo "bench-mesh $(date -u '+%Y-%m-%d %H:%M UTC') on $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg); $(tetgen -h 2>/dev/null | head -1 || true)"
+echo
+echo "Delaunay kernel (CPU seconds of the triangulation; wall in brackets)"
+printf '%-22s %10s %16s %16s %8s %10s\n' input tets tetrapacs tetgen speedup bytes/tet
+kernel() { # name kind n
+  local f=$T/$1.node
+  "$DTB" gen "$2" "$3" "$f" || return
+  local o tg tw ow
+  /usr/bin/time -f '%e' -o "$T/time.txt" "$DTB" run "$f" > "$T/o.txt"
+  ow=$(tail -1 "$T/time.txt")
+  o=$(cat "$T/o.txt")
+  /usr/bin/time -f '%e' -o "$T/time.txt" timeout "$TO" tetgen -NEFV "$f" > "$T/tg.txt" 2>&1
+  tw=$(tail -1 "$T/time.txt")
+  tg=$(sed -n 's/^Delaunay seconds: *//p' "$T/tg.txt")
+  local tets cpu rss
+  tets=$(echo "$o" | sed -n 's/.* tets \([0-9]*\) .*/\1/p')
+  cpu=$(echo "$o" | sed -n 's/.* cpu \([0-9.]*\) .*/\1/p')
+  rss=$(echo "$o" | sed -n 's/.* rss \([0-9]*\) .*/\1/p')
+  printf '%-22s %10s %16s %16s %8s %10s\n' "$1" "$tets" "$cpu [${ow}]" "${tg:-fail} [${tw}]" \
+    "$(awk -v a="$cpu" -v b="${tg:-0}" 'BEGIN{ if (a > 0 && b > 0) printf "%.2fx", b / a; else print "-" }')" \
+    "$(awk -v r="$rss" -v t="$tets" 'BEGIN{ if (t > 0) printf "%.0f", r / t; else print "-" }')"
+  rm -f "$f"
+}
+kernel "random-$NPTS" random "$NPTS"
+kernel "grid-${GRID}^3" grid "$GRID"
+
+echo
+echo "Surfaces (tetrapacs-worker tetra, defaults | tetgen -pq1.414/18): wall s, tets, dihedral min-max"
+printf '%-10s | %-4s %7s %7s %8s %13s %6s | %-4s %7s %8s %13s | %6s %6s\n' surface tp wall mesh tets \
+  dihedral B/tet tg wall tets dihedral wall/tg tets/tg
+for s in "$TP_SHARED"/surfaces/*.off.gz; do
+  name=$(basename "$s" .off.gz)
+  case "$name" in *_s2) ;; *) [ -n "${BENCH_QUICK:-}" ] && continue ;; esac
+  zcat "$s" > "$T/$name.off"
+  # tetrapacs
+  local_ok=no tw= ttets= tmin= tmax= tmesh= trss=
+  if /usr/bin/time -f '%e %M' -o "$T/tp.time" timeout "$TO" "$W" tetra "$s" -o "$T/$name.vtu" \
+       > "$T/tp.json" 2> "$T/tp.err"; then
+    local_ok=yes
+  fi
+  read -r tw trss < <(tail -1 "$T/tp.time")
+  if [ $local_ok = yes ]; then
+    ttets=$(sed -n 's/.*"tets":\([0-9]*\).*/\1/p' "$T/tp.json")
+    tmin=$(sed -n 's/.*"min_dihedral":\([0-9.]*\).*/\1/p' "$T/tp.json")
+    tmax=$(sed -n 's/.*"max_dihedral":\([0-9.]*\).*/\1/p' "$T/tp.json")
+    tmesh=$(sed -n 's/.*"t_mesh":\([0-9.]*\).*/\1/p' "$T/tp.json")
+  fi
+  # tetgen
+  g_ok=no gw= gtets= gmin= gmax=
+  /usr/bin/time -f '%e' -o "$T/time.txt" timeout "$TO" tetgen -pq1.414/18 -NEFV "$T/$name.off" \
+    > "$T/tg.txt" 2>&1
+  gw=$(tail -1 "$T/time.txt")
+  gtets=$(sed -n 's/^ *Mesh tetrahedra: *\([0-9]*\).*/\1/p' "$T/tg.txt")
+  if [ -n "$gtets" ]; then
+    g_ok=yes
+    gmin=$(sed -n 's/^ *Smallest dihedral: *\([0-9.]*\).*/\1/p' "$T/tg.txt")
+    gmax=$(sed -n 's/.*Largest dihedral: *\([0-9.]*\).*/\1/p' "$T/tg.txt")
+  fi
+  printf '%-10s | %-4s %7s %7s %8s %13s %6s | %-4s %7s %8s %13s | %6s %6s\n' "$name" "$local_ok" "$tw" \
+    "${tmesh:--}" "${ttets:--}" "${tmin:--}-${tmax:--}" \
+    "$(awk -v r="$trss" -v t="${ttets:-0}" 'BEGIN{ if (t > 0) printf "%.0f", r * 1024 / t; else print "-" }')" \
+    "$g_ok" "$gw" "${gtets:--}" "${gmin:--}-${gmax:--}" \
+    "$(awk -v a="$tw" -v b="$gw" -v ok="$g_ok" 'BEGIN{ if (ok == "yes" && b > 0) printf "%.2f", a / b; else print "-" }')" \
+    "$(awk -v a="${ttets:-0}" -v b="${gtets:-0}" 'BEGIN{ if (a > 0 && b > 0) printf "%.2f", a / b; else print "-" }')"
+  [ $local_ok = yes ] || sed 's/^/    tetrapacs: /' "$T/tp.err" | tail -2
+  [ $g_ok = yes ] || grep -iE 'error|abort|fail|jump|self' "$T/tg.txt" | head -2 | cut -c1-110 | sed 's/^/    tetgen: /'
+  rm -f "$T/$name.off" "$T/$name.vtu"
+done
+echo
+echo "Bars: 100% success; dihedral >= 15 and <= 160; wall <= 1.0x TetGen where it succeeds;"
+echo "tets <= 1.2x TetGen; kernel >= 2x TetGen on both point sets; <= 100 bytes per tet."
+echo "Surfaces from the shared masks (issue 5's mesh command) are not included by this script yet."

@@ -145,3 +145,27 @@ tp_check_acked() {
     { "$TP_PY" "$TP_INGEST_HELPERS/dcm_compare.py" "$TP_TMP/acked.pairs" | head -5 >&2; tp_fail "acknowledged instances stored with a different dataset"; }
   echo "$n"
 }
+
+# tp_stop_server_checked: like tp_stop_server, but the server must exit 0 within 30 s of SIGTERM and
+# its log must hold no sanitizer report (AddressSanitizer, LeakSanitizer, UBSan runtime error).
+tp_stop_server_checked() {
+  local rc=0 i
+  kill -TERM "$TP_SERVER_PID" 2>/dev/null || tp_fail "tetrapacsd (pid $TP_SERVER_PID) was not running at stop"
+  for i in $(seq 1 300); do kill -0 "$TP_SERVER_PID" 2>/dev/null || break; sleep 0.1; done
+  kill -0 "$TP_SERVER_PID" 2>/dev/null && tp_fail "tetrapacsd did not stop within 30 s of SIGTERM"
+  wait "$TP_SERVER_PID" 2>/dev/null || rc=$?
+  tp_check_server_log
+  [ $rc = 0 ] || { tail -n 20 "$TP_SERVER_LOG" >&2; tp_fail "tetrapacsd exited $rc on SIGTERM"; }
+}
+
+# tp_check_server_log: fails if any tetrapacsd log of this test holds a sanitizer report.
+tp_check_server_log() {
+  local f
+  for f in "$TP_TMP"/server.*.log; do
+    [ -f "$f" ] || continue
+    if grep -q -E 'ERROR: (AddressSanitizer|LeakSanitizer)|runtime error:' "$f"; then
+      grep -E -A 15 'ERROR: (AddressSanitizer|LeakSanitizer)|runtime error:' "$f" | head -n 40 >&2
+      tp_fail "sanitizer report in $f"
+    fi
+  done
+}

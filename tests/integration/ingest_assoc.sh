@@ -83,7 +83,7 @@ tp_check "store consistent after the association faults" tp_check_store "$DATA"
 # --- SIGTERM during a storescu burst, with another association stalled mid-dataset for 20 s: the
 # server stops within its 2 s grace (not waiting for the stalled one), exits 0, and every instance
 # storescu saw succeed is there.
-tp_stop_server
+tp_stop_server_checked
 tp_start_server "$DATA" --association-timeout-s 30 --shutdown-grace-s 2
 P=$TP_DICOM_PORT
 "$TP_SEND" --stall-s 20 --stall-after 60000 127.0.0.1 "$P" "$TS/6.dcm" > "$TP_TMP/stall2.out" &
@@ -127,5 +127,5 @@ tp_log "ok: third association rejected: $(grep -i 'reason' "$TP_TMP/echo.third" 
 for p in "${held[@]}"; do wait "$p" || tp_fail "a held association failed: $(cat "$TP_TMP"/held.*)"; done
 grep -q 'ECHO STATUS=0x0000' "$TP_TMP/held.1" && grep -q 'ECHO STATUS=0x0000' "$TP_TMP/held.2" || tp_fail "held associations did not complete their echo"
 tp_check "a caller is accepted again once the others are gone" echoscu -aec TETRAPACS 127.0.0.1 "$P"
-tp_stop_server
+tp_stop_server_checked
 tp_log "PASS ingest_assoc"

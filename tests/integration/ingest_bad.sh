@@ -87,7 +87,7 @@ expect "$mod" 0x0000
 tp_dcm_same "$CT/dicom/001.dcm" "$file0" || tp_fail "duplicates=keep: the stored file is no longer the first"
 grep -i duplicate "$TP_SERVER_LOG" | grep -qF "$good_sop" || tp_fail "duplicates=keep: no log line names the duplicate $good_sop"
 tp_log "ok: different duplicate -> Success, first kept, logged"
-tp_stop_server
+tp_stop_server_checked
 
 # With --duplicates replace, the different content replaces the first.
 tp_start_server "$DATA" --duplicates replace
@@ -100,5 +100,5 @@ tp_dcm_same "$mod" "$file1" || tp_fail "duplicates=replace: the stored file is n
 [ "$row1" = "1|$(sha256sum "$file1" | cut -d' ' -f1)" ] || tp_fail "duplicates=replace: row is '$row1'"
 [ "$(tp_sql "$DATA" 'SELECT count(*) FROM instances')" = 1 ] || tp_fail "duplicates=replace: more than one row"
 tp_check "store consistent after replace" tp_check_store "$DATA"
-tp_stop_server
+tp_stop_server_checked
 tp_log "PASS ingest_bad"

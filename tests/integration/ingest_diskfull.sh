@@ -71,7 +71,7 @@ free_mb=$(df -Pm "$MNT" | awk 'NR==2 {print $4}')
 [ "$free_mb" -ge $((MIN_FREE - 1)) ] || tp_fail "free space $free_mb MB: the server went well below --min-free-mb $MIN_FREE"
 [ "$(tp_health_field instances)" = "$ok" ] || tp_fail "health does not count the $ok stored"
 tp_check "no partial file, no orphan, tmp/ empty" tp_check_store "$DATA"
-tp_stop_server
+tp_stop_server_checked
 
 # Phase 2: --min-free-mb 0, the filesystem really fills up.
 tp_start_server "$DATA" --min-free-mb 0
@@ -86,5 +86,5 @@ tp_log "phase 2: $ok2 stored, $refused2 refused on a full filesystem ($(df -Pk "
 tp_check "server answers when the disk is full" curl -fsS -o /dev/null "http://127.0.0.1:$TP_HTTP_PORT/api/v1/health"
 tp_check "no partial file, no orphan, tmp/ empty on a full disk" tp_check_store "$DATA"
 [ "$(tp_sql "$DATA" 'SELECT count(*) FROM instances')" = $((ok + ok2)) ] || tp_fail "index does not hold exactly the $((ok + ok2)) stored"
-tp_stop_server
+tp_stop_server_checked
 tp_log "PASS ingest_diskfull"

@@ -41,6 +41,6 @@ mapfile -t rest < <(comm -23 <(printf '%s\n' "$BURST"/*.dcm | sort) <(printf '%s
 tp_check "the other ${#rest[@]} instances go through after the restart" storescu -xv -aec TETRAPACS 127.0.0.1 "$TP_DICOM_PORT" "${rest[@]}"
 [ "$(tp_sql "$DATA" 'SELECT count(*) FROM instances')" = $N ] || tp_fail "not $N instances after resending"
 [ "$(tp_health_field instances)" = $N ] || tp_fail "health does not count $N instances"
-tp_stop_server
+tp_stop_server_checked
 tp_check "store consistent at the end" tp_check_store "$DATA"
 tp_log "PASS ingest_kill9"

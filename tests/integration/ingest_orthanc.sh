@@ -77,5 +77,5 @@ tp_check "tetrapacs's copies equal the original files" "$TP_PY" "$TP_INGEST_HELP
 tp_log "ok: all 20 instances in tetrapacs equal Orthanc's (and the originals)"
 tp_check "store consistent" tp_check_store "$DATA"
 kill "$OR_PID"; wait "$OR_PID" 2>/dev/null || true
-tp_stop_server
+tp_stop_server_checked
 tp_log "PASS ingest_orthanc"

@@ -99,6 +99,6 @@ tp_log "ok: a late instance reopened the stable series"
 ct_stable() { [ "$(tp_sql "$DATA" "SELECT state FROM series WHERE series_uid = '$ct_series'")" = stable ]; }
 tp_check "the reopened series turns stable again" tp_wait_for 10 ct_stable
 
-tp_stop_server
+tp_stop_server_checked
 tp_check "store consistent after a clean stop" tp_check_store "$DATA"
 tp_log "PASS ingest_push"

@@ -50,8 +50,11 @@ static int grow_tets(struct dt3 *d, int need)
   if (need <= d->tcap) return 0;
   int nc = d->tcap ? d->tcap : 64;
   while (nc < need) nc = nc < (1 << 28) ? nc * 2 : nc + nc / 4;
-  int *tt = realloc(d->tt, (size_t)nc * 8 * sizeof *tt);
+  /* 64-byte aligned so that no 32-byte tet record straddles two cache lines */
+  int *tt = aligned_alloc(64, (size_t)nc * 8 * sizeof *tt);
   if (!tt) return TP_ENOMEM;
+  if (d->tt) memcpy(tt, d->tt, (size_t)d->tcap * 8 * sizeof *tt);
+  free(d->tt);
   d->tt = tt;
   uint32_t *mk = realloc(d->mark, (size_t)nc * sizeof *mk);
   if (!mk) return TP_ENOMEM;

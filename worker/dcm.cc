@@ -624,8 +624,13 @@ int read_pixels(DcmDataset *ds, struct dcm_file *f, int decode, char *err, size_
   DcmElement *pe = nullptr;
   if (ds->findAndGetElement(DCM_PixelData, pe).bad() || !pe)
     return fail(err, errlen, TP_EMISSING, "no Pixel Data (7FE0,0010)");
-  DcmPixelData *pd = OFstatic_cast(DcmPixelData *, pe);
+  /* a file may give Pixel Data any VR (the fuzzer found OL): DCMTK then builds another element
+   * class, so check before treating it as DcmPixelData */
+  DcmPixelData *pd = pe->ident() == EVR_PixelData ? OFstatic_cast(DcmPixelData *, pe) : nullptr;
   DcmXfer xf(ds->getOriginalXfer());
+  if (!pd || (pe->getVR() != EVR_OB && pe->getVR() != EVR_OW && pe->getVR() != EVR_ox && pe->getVR() != EVR_pixelItem &&
+              pe->getVR() != EVR_pixelSQ))
+    return fail(err, errlen, TP_EPIXEL, "Pixel Data has VR %s (OB or OW expected)", DcmVR(pe->getVR()).getVRName());
   if (!xf.isEncapsulated()) return take_native(pe, f, !decode, err, errlen);
   if (!decode) return 0;
   if (is_j2k(xf.getXfer())) return take_j2k(pd, xf, f, err, errlen);
@@ -637,6 +642,30 @@ int read_pixels(DcmDataset *ds, struct dcm_file *f, int decode, char *err, size_
   if (ds->findAndGetElement(DCM_PixelData, pe).bad() || !pe)
     return fail(err, errlen, TP_EDECODE, "decoded Pixel Data missing");
   return take_native(pe, f, 0, err, errlen);
+}
+
+/* Whether an element survives pruning: what read_attributes and the decoders look at. */
+bool keep(const DcmTagKey &k)
+{
+  if (k.getGroup() == 0x0028 || k == DCM_PixelData) return true; /* Image Pixel (decoders read it) */
+  if ((k.getGroup() == 0x0019 || k.getGroup() == 0x0029) &&
+      (k.getElement() == 0x0010 || k.getElement() == 0x100A || k.getElement() == 0x1010))
+    return true; /* Siemens private creator, mosaic count, CSA header */
+  for (const dict_entry &x : kDict)
+    if (x.g == k.getGroup() && x.e == k.getElement()) return true;
+  return false;
+}
+
+/* Drops every top-level element nothing here reads (private groups, patient data...). Removing
+ * in file order keeps each DcmItem::remove() search short (it walks from the first element, and
+ * only kept elements remain before the next one to drop); DCMTK's findAndGet* then search a list
+ * of ~30 elements instead of hundreds. The Pixel Data value stays on disk (lazy). */
+void prune(DcmDataset *ds)
+{
+  std::vector<DcmObject *> drop;
+  for (DcmObject *o = ds->nextInContainer(nullptr); o; o = ds->nextInContainer(o))
+    if (!keep(o->getTag())) drop.push_back(o);
+  for (DcmObject *o : drop) delete ds->remove(o);
 }
 
 int finish(DcmFileFormat &ff, OFCondition c, int flags, struct dcm_file *out, char *err, size_t errlen)
@@ -663,6 +692,7 @@ int finish(DcmFileFormat &ff, OFCondition c, int flags, struct dcm_file *out, ch
   if (mi && mi->findAndGetOFString(DCM_TransferSyntaxUID, meta_ts).good() && !meta_ts.empty() &&
       DcmXfer(meta_ts.c_str()).getXfer() == EXS_Unknown)
     return fail(err, errlen, TP_ETSYNTAX, "transfer syntax %s is not one this reader knows", meta_ts.c_str());
+  prune(ds);
   int rc = read_attributes(ds, out, err, errlen);
   if (rc) return rc;
   return read_pixels(ds, out, flags & DCM_READ_PIXELS, err, errlen);
@@ -671,26 +701,11 @@ int finish(DcmFileFormat &ff, OFCondition c, int flags, struct dcm_file *out, ch
 } // namespace
 
 struct dcm_handle {
-  DcmFileFormat ff;  /* what is left of the file after dcm_open: meta header, group 0028, Pixel Data */
+  DcmFileFormat ff;  /* what is left of the file after dcm_open: the attributes read, Pixel Data (lazy) */
   std::string path;
 };
 
 namespace {
-/* After the attributes are taken, only what decoding needs stays in memory: the meta header, the
- * Image Pixel attributes (group 0028, which DCMTK's decoders read) and the Pixel Data element,
- * whose value is still on disk (lazy). A handle is then a few hundred bytes, not the whole
- * header with its private groups. */
-void prune(DcmDataset *ds)
-{
-  for (unsigned long i = ds->card(); i-- > 0;) {
-    DcmElement *e = ds->getElement(i);
-    if (!e) continue;
-    DcmTagKey k = e->getTag();
-    if (k.getGroup() == 0x0028 || k == DCM_PixelData) continue;
-    delete ds->remove(i);
-  }
-}
-
 int with_path(int rc, const std::string &path, char *err, size_t errlen)
 {
   if (rc && err && errlen) {
@@ -721,7 +736,6 @@ extern "C" int dcm_open(const char *path, struct dcm_file *out, struct dcm_handl
       dcm_file_free(out);
       return with_path(rc, path, err, errlen);
     }
-    prune(h->ff.getDataset());
     *hp = h;
     return 0;
   } catch (const std::bad_alloc &) {

@@ -21,16 +21,20 @@ srcs=("$SHARED/ct-abdomen/dicom" "$GE" "$SHARED/mr-brain/dicom")
 extra=("" "--all-stacks" "")
 images=(20 50 142)
 
-# one timed run: prints "wall_seconds peak_kb"
+# one timed run: prints "wall_seconds peak_kb" (wall from the ns clock: /usr/bin/time's 10 ms
+# resolution is too coarse for the 50-file GE series; RSS from /usr/bin/time %M)
 timed() {
-  /usr/bin/time -f "%e %M" -o "$TMP/time" "$@" > /dev/null 2>&1 || { echo "bench: command failed: $*" >&2; exit 1; }
-  cat "$TMP/time"
+  local t0 t1
+  t0=$(date +%s%N)
+  /usr/bin/time -f "%M" -o "$TMP/time" "$@" > /dev/null 2>&1 || { echo "bench: command failed: $*" >&2; exit 1; }
+  t1=$(date +%s%N)
+  echo "$(awk -v a="$t0" -v b="$t1" 'BEGIN { printf "%.4f", (b - a) / 1e9 }') $(cat "$TMP/time")"
 }
 median() { sort -g | awk '{a[NR]=$1} END {print (NR % 2) ? a[(NR + 1) / 2] : (a[NR / 2] + a[NR / 2 + 1]) / 2}'; }
 
 echo "bench-volume $(date -u '+%Y-%m-%d %H:%M UTC') on $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg); $REPS runs each, median wall, max RSS"
 echo "tetrapacs-worker $(git rev-parse --short HEAD 2>/dev/null || echo unknown), dcm2niix $(dcm2niix -v 2>&1 | grep -o 'v1\.[0-9.]*' | head -n1)"
-printf '%-9s %6s | %8s %7s %8s | %8s %7s %8s | %6s %6s | %7s %7s %9s %9s\n' \
+printf '%-9s %6s | %8s %7s %8s | %8s %8s %8s | %6s %6s | %7s %7s %9s %9s\n' \
   series images tp_s tp_ms/i tp_MB d2n_s d2n_ms/i d2n_MB wall_x mem_x out_MB f32_MB tp/out tp/f32
 fail=0
 for n in 0 1 2; do
@@ -49,7 +53,7 @@ for n in 0 1 2; do
   out_bytes=$(( $(stat -c %s "$TMP/out/tp.nii") - 352 ))
   f32_bytes=$(/usr/bin/python3 -c "import nibabel as nb, numpy as np; print(int(np.prod(nb.load('$TMP/out/tp.nii').shape)) * 4)")
   awk -v name="$name" -v ni="${images[$n]}" -v tw="$tw" -v dw="$dw" -v tm="$tm" -v dm="$dm" -v ob="$out_bytes" -v fb="$f32_bytes" 'BEGIN {
-    printf "%-9s %6d | %8.3f %7.2f %8.1f | %8.3f %7.2f %8.1f | %6.2f %6.2f | %7.2f %7.2f %9.2f %9.2f\n",
+    printf "%-9s %6d | %8.3f %7.2f %8.1f | %8.3f %8.2f %8.1f | %6.2f %6.2f | %7.2f %7.2f %9.2f %9.2f\n",
       name, ni, tw, 1000 * tw / ni, tm / 1024, dw, 1000 * dw / ni, dm / 1024, (dw > 0 ? tw / dw : 0), tm / dm,
       ob / 1048576, fb / 1048576, tm * 1024 / ob, tm * 1024 / fb }'
   if awk -v tw="$tw" -v dw="$dw" 'BEGIN { exit !(tw > dw) }'; then echo "  bar missed: wall ${tw}s > dcm2niix ${dw}s"; fail=1; fi

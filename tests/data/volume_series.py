@@ -309,6 +309,12 @@ try:
     rc, err = run(d, "-o", os.path.join(TMP, "x.nii"), "--report", os.path.join(TMP, "readme.json"))
     check(rc == 0 and json.load(open(os.path.join(TMP, "readme.json")))["series"]["skipped_non_dicom"] == 1,
           "a README inside the series directory is skipped and counted")
+    # Pixel Data with another VR (found by the fuzzer: OL made DCMTK build a non-pixel element)
+    blob = open(os.path.join(TMP, "px_u16", "a"), "rb").read()
+    bad = os.path.join(TMP, "pixel-ol.dcm")
+    open(bad, "wb").write(blob.replace(b"\xe0\x7f\x10\x00OW", b"\xe0\x7f\x10\x00OL"))
+    rc, err = run(bad, "-o", os.path.join(TMP, "x.nii"))
+    check(rc == EXIT["PIXEL"] and "VR OL" in err, f"Pixel Data with VR OL: TP_EPIXEL ({err.strip()[:100]})")
     src = os.path.join(TMP, "sort")
     f0 = sorted(os.listdir(src))[0]
     blob = open(os.path.join(src, f0), "rb").read()

@@ -179,6 +179,7 @@ struct store_ctx {
   struct conn *c;
   T_ASC_PresentationContextID pres;
   DcmFileFormat *ff;
+  DcmDataset *detail;  /* status detail of the response (owned; deleted after sending) */
   double t_cmd;        /* when the C-STORE-RQ command had arrived (debug timings) */
 };
 
@@ -202,13 +203,17 @@ int get_is(DcmDataset *ds, const DcmTagKey &tag, long *out)
   return 0;
 }
 
-void set_failure(T_DIMSE_C_StoreRSP *rsp, DcmDataset **detail, unsigned status, const char *comment)
+/* The status detail is sent with the response by DIMSE_storeProvider but not freed by it:
+ * handle_store deletes it (store_ctx.detail) once the response is out. */
+
+void set_failure(store_ctx *sc, T_DIMSE_C_StoreRSP *rsp, DcmDataset **detail, unsigned status,
+                  const char *comment)
 {
   rsp->DimseStatus = (DIC_US)status;
-  if (detail && comment && *comment) {
-    DcmDataset *d = new DcmDataset;
-    d->putAndInsertString(DCM_ErrorComment, comment);
-    *detail = d;  /* deleted by DIMSE_storeProvider after the response is sent */
+  if (detail && comment && *comment && !sc->detail) {
+    sc->detail = new DcmDataset;
+    sc->detail->putAndInsertString(DCM_ErrorComment, comment);
+    *detail = sc->detail;
   }
 }
 
@@ -293,7 +298,7 @@ void store_cb(void *data, T_DIMSE_StoreProgress *prog, T_DIMSE_C_StoreRQ *req, c
     c->refused++;
     log_warn("scp", "instance refused assoc=%lu sop=%s status=0x%04X reason=\"%s\"", c->id,
              sop_uid.c_str(), res.status, res.comment);
-    set_failure(rsp, detail, res.status, res.comment);
+    set_failure(sc, rsp, detail, res.status, res.comment);
     return;
   }
   char tmp[STORE_PATH_MAX];
@@ -301,7 +306,7 @@ void store_cb(void *data, T_DIMSE_StoreProgress *prog, T_DIMSE_C_StoreRQ *req, c
   if ((rc = ingest_open_writer(c->s->g, &wr, tmp, sizeof tmp)) != 0) {
     c->refused++;
     log_error("scp", "cannot create a temporary file assoc=%lu error=%s", c->id, tp_strerror(rc));
-    set_failure(rsp, detail, INGEST_OUT_OF_RES, rc == TP_ENOSPC ? "disk full" : "cannot write the file");
+    set_failure(sc, rsp, detail, INGEST_OUT_OF_RES, rc == TP_ENOSPC ? "disk full" : "cannot write the file");
     return;
   }
   /* as received: the accepted transfer syntax, no decoding; a fresh meta header. This is
@@ -330,7 +335,7 @@ void store_cb(void *data, T_DIMSE_StoreProgress *prog, T_DIMSE_C_StoreRQ *req, c
     c->refused++;
     log_error("scp", "cannot write instance assoc=%lu sop=%s error=\"%s\"", c->id, sop_uid.c_str(),
               w.bad() ? cond_text(w) : werr);
-    set_failure(rsp, detail, INGEST_OUT_OF_RES, rc == TP_ENOSPC ? "disk full" : "cannot write the file");
+    set_failure(sc, rsp, detail, INGEST_OUT_OF_RES, rc == TP_ENOSPC ? "disk full" : "cannot write the file");
     return;
   }
   double t1 = now_ms();
@@ -339,7 +344,7 @@ void store_cb(void *data, T_DIMSE_StoreProgress *prog, T_DIMSE_C_StoreRQ *req, c
     c->refused++;
     log_warn("scp", "instance not stored assoc=%lu sop=%s status=0x%04X reason=\"%s\"", c->id,
              sop_uid.c_str(), res.status, res.comment);
-    set_failure(rsp, detail, res.status, res.comment);
+    set_failure(sc, rsp, detail, res.status, res.comment);
     return;
   }
   c->stored++;
@@ -359,8 +364,10 @@ OFCondition handle_store(struct conn *c, T_ASC_PresentationContextID pres, T_DIM
   sc.pres = pres;
   sc.ff = &ff;
   sc.t_cmd = c->t_cmd;
+  sc.detail = NULL;
   OFCondition cond = DIMSE_storeProvider(c->assoc, pres, req, NULL, OFTrue, &ds, store_cb, &sc, DIMSE_NONBLOCKING,
                                          c->s->cfg->association_timeout_s);
+  delete sc.detail;
   c->t_last_rsp = now_ms();
   return cond;
 }
@@ -390,6 +397,7 @@ void *assoc_main(void *arg)
   T_ASC_Association *assoc = c->assoc;
   int n_acc = 0;
   const char *end = "released";
+  int aborted = 0;
   negotiate(assoc, &n_acc);
   ASC_setAPTitles(assoc->params, NULL, NULL, s->cfg->aet);
   OFCondition cond = ASC_acknowledgeAssociation(assoc);
@@ -414,12 +422,14 @@ void *assoc_main(void *arg)
     if (cond == DIMSE_NODATAAVAILABLE) {
       end = "idle timeout, aborted";
       ASC_abortAssociation(assoc);
+      aborted = 1;
       break;
     }
     if (cond.bad()) {
       end = "broken";
       log_warn("scp", "association error assoc=%lu error=\"%s\"", c->id, cond_text(cond));
       ASC_abortAssociation(assoc);
+      aborted = 1;
       break;
     }
     if (msg.CommandField == DIMSE_C_ECHO_RQ) {
@@ -434,18 +444,23 @@ void *assoc_main(void *arg)
     if (cond == DIMSE_NODATAAVAILABLE) {
       end = "idle timeout, aborted";
       ASC_abortAssociation(assoc);
+      aborted = 1;
       break;
     }
     if (cond.bad()) {
       end = "broken";
       log_warn("scp", "association error assoc=%lu error=\"%s\"", c->id, cond_text(cond));
       ASC_abortAssociation(assoc);
+      aborted = 1;
       break;
     }
   }
 done:
   release_slot(c);
-  ASC_dropSCPAssociation(assoc);
+  /* after an abort there is nothing to wait for: close at once (ASC_dropSCPAssociation would
+   * wait for the peer to close first) */
+  if (aborted) ASC_dropAssociation(assoc);
+  else ASC_dropSCPAssociation(assoc);
   ASC_destroyAssociation(&assoc);
   log_info("scp", "association ended assoc=%lu how=\"%s\" stored=%ld refused=%ld echoes=%ld", c->id, end,
            c->stored, c->refused, c->echoed);

@@ -127,12 +127,6 @@ int srv_run(const struct cfg *cfg)
   }
   struct ingest_opts io = {cfg->min_free_mb, cfg->duplicates == CFG_DUP_REPLACE};
   if ((rc = ingest_new(s.ix, st, &io, &g))) goto fail;
-  struct http_ctx hctx = {cfg, s.ix, st};
-  if ((rc = http_start(&hctx, &h, err, sizeof err))) {
-    log_error("main", "cannot start HTTP error=\"%s\"", err);
-    goto fail;
-  }
-  log_info("http", "listening bind=%s port=%d", cfg->bind, cfg->http_port);
 
   if (uv_loop_init(&s.loop) != 0) { rc = TP_EINTERNAL; goto fail; }
   loop_ok = 1;
@@ -152,8 +146,11 @@ int srv_run(const struct cfg *cfg)
     uv_timer_start(&s.sweep_timer, on_sweep_timer, 0, every);
   }
 
-  if ((rc = scp_start(cfg, g, &scp, err, sizeof err))) {
-    log_error("main", "cannot start the DICOM listener error=\"%s\"", err);
+  /* DICOM first, HTTP last: once /api/v1/health answers, the DICOM port accepts too */
+  struct http_ctx hctx = {cfg, s.ix, st};
+  if ((rc = scp_start(cfg, g, &scp, err, sizeof err)) ||
+      (rc = http_start(&hctx, &h, err, sizeof err))) {
+    log_error("main", "cannot start the %s listener error=\"%s\"", scp ? "HTTP" : "DICOM", err);
     s.stopping = 1;
     uv_close((uv_handle_t *)&s.sweep_timer, NULL);
     uv_close((uv_handle_t *)&s.sigterm, NULL);
@@ -161,6 +158,7 @@ int srv_run(const struct cfg *cfg)
     uv_run(&s.loop, UV_RUN_DEFAULT);
     goto fail;
   }
+  log_info("http", "listening bind=%s port=%d", cfg->bind, cfg->http_port);
   log_info("main", "ready");
   uv_run(&s.loop, UV_RUN_DEFAULT);
 

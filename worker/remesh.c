@@ -62,6 +62,8 @@ struct rm {
   int *tri;      /* owned: 3*cap_t */
   int nt, cap_t;
   uint8_t *tdead, *vdead; /* owned */
+  double *tbox;           /* owned: 6 per triangle (lo, hi), kept current */
+  int *stamp, mark;       /* owned: per-triangle visit stamps for candidate dedupe */
   struct ivec *vt;        /* owned: incident triangles per vertex */
   /* triangle grid */
   double lo[3], h;
@@ -203,7 +205,7 @@ static void box_of(const struct rm *r, const int *t, double lo[3], double hi[3])
 
 static void grid_insert(struct rm *r, int t)
 {
-  double lo[3], hi[3];
+  double *lo = r->tbox + 6 * (size_t)t, *hi = lo + 3;
   box_of(r, r->tri + 3 * (size_t)t, lo, hi);
   int c0[3], c1[3];
   for (int k = 0; k < 3; k++) {
@@ -287,6 +289,7 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
       c0[k] = cell_idx(r, lo[k], k);
       c1[k] = cell_idx(r, hi[k], k);
     }
+    r->mark++;
     for (int z = c0[2]; z <= c1[2]; z++)
       for (int y = c0[1]; y <= c1[1]; y++)
         for (int x = c0[0]; x <= c1[0]; x++) {
@@ -294,21 +297,22 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
               &r->cell[(size_t)x + (size_t)r->n[0] * ((size_t)y + (size_t)r->n[1] * z)];
           for (int a = 0; a < v->n; a++) {
             int u = v->p[a];
-            if (r->tdead[u] || in_list(old, nold, u)) continue;
+            if (r->stamp[u] == r->mark) continue;
+            r->stamp[u] = r->mark;
+            if (r->tdead[u]) continue;
             /* stale entries of moved triangles are filtered by the box test */
-            double ul[3], uh[3];
-            box_of(r, r->tri + 3 * (size_t)u, ul, uh);
+            const double *ul = r->tbox + 6 * (size_t)u, *uh = ul + 3;
             if (ul[0] > hi[0] || ul[1] > hi[1] || ul[2] > hi[2] || uh[0] < lo[0] ||
                 uh[1] < lo[1] || uh[2] < lo[2])
               continue;
+            if (in_list(old, nold, u)) continue;
             if (surf_tri_tri_v(r->xyz, t, r->tri + 3 * (size_t)u)) return 0;
           }
         }
   }
   /* old triangles' region too: reference samples they covered must stay covered */
   for (int i = 0; i < nold; i++) {
-    double lo[3], hi[3];
-    box_of(r, r->tri + 3 * (size_t)old[i], lo, hi);
+    const double *lo = r->tbox + 6 * (size_t)old[i], *hi = lo + 3;
     for (int k = 0; k < 3; k++) {
       blo[k] = fmin(blo[k], lo[k]);
       bhi[k] = fmax(bhi[k], hi[k]);
@@ -397,6 +401,13 @@ static int add_tri(struct rm *r, int a, int b, int c)
     uint8_t *d = realloc(r->tdead, (size_t)cap);
     if (!d) return -1;
     r->tdead = d;
+    double *b = realloc(r->tbox, 6 * (size_t)cap * sizeof(double));
+    if (!b) return -1;
+    r->tbox = b;
+    int *st = realloc(r->stamp, (size_t)cap * sizeof(int));
+    if (!st) return -1;
+    memset(st + r->cap_t, 0, (size_t)(cap - r->cap_t) * sizeof(int));
+    r->stamp = st;
     r->cap_t = cap;
   }
   int id = r->nt++;
@@ -511,6 +522,7 @@ static int do_collapse(struct rm *r, int a, int b)
     if (dist2(q, r->xyz + 3 * (size_t)rb[i]) > hi2) return 0;
   set_scratch(r, q);
   int S = r->nv, old[2 * MAXNEW], nold = 0, nw[2 * MAXNEW][3], nnew = 0, src[2 * MAXNEW];
+  double amin_old = 180, amin_new = 180;
   for (int pass = 0; pass < 2; pass++) {
     const struct ivec *iv = &r->vt[pass ? b : a];
     for (int i = 0; i < iv->n; i++) {
@@ -523,9 +535,13 @@ static int do_collapse(struct rm *r, int a, int b)
         nw[nnew][k] = (x == a || x == b) ? S : x;
       }
       src[nnew] = nold - 1;
+      amin_old = fmin(amin_old, tri_min_angle(r, r->tri + 3 * (size_t)t));
+      amin_new = fmin(amin_new, tri_min_angle(r, nw[nnew]));
       nnew++;
     }
   }
+  /* no collapse into thin triangles (smoothing and flips could not always repair them) */
+  if (amin_new < 0.5 * fmin(amin_old, 30.0)) return 0;
   if (!check(r, old, nold, nw, nnew, src)) {
     r->refused++;
     return 0;
@@ -568,8 +584,9 @@ static int do_flip(struct rm *r, int a, int b)
   int nw[2][3] = {{c, a, d}, {d, b, c}};
   double amin_old = fmin(tri_min_angle(r, r->tri + 3 * (size_t)t0), tri_min_angle(r, r->tri + 3 * (size_t)t1));
   double amin_new = fmin(tri_min_angle(r, nw[0]), tri_min_angle(r, nw[1]));
-  int want = (after < before && amin_new >= 0.8 * amin_old) ||
-             (after <= before && amin_new > amin_old + 1.0);
+  /* towards valence 6 without a worse angle, or a clearly better angle without worse valence */
+  int want = (after < before && amin_new >= amin_old) || (after <= before && amin_new > amin_old + 1.0) ||
+             amin_new > amin_old + 10.0;
   if (!want) return 0;
   int old[2] = {t0, t1}, src[2] = {-1, -1};
   if (!check(r, old, 2, nw, 2, src)) {
@@ -675,6 +692,8 @@ static void rm_free(struct rm *r)
   free(r->xyz);
   free(r->tri);
   free(r->tdead);
+  free(r->tbox);
+  free(r->stamp);
   free(r->vdead);
   if (r->vt)
     for (int v = 0; v < r->cap_v; v++) free(r->vt[v].p);
@@ -703,7 +722,10 @@ static int rm_init(struct rm *r, const struct surface *ref, const struct remesh_
   r->vt = calloc((size_t)r->cap_v, sizeof *r->vt);
   r->tri = malloc(3 * (size_t)r->cap_t * sizeof(int));
   r->tdead = calloc((size_t)r->cap_t, 1);
-  if (!r->xyz || !r->vdead || !r->vt || !r->tri || !r->tdead) return TP_ENOMEM;
+  r->tbox = malloc(6 * (size_t)r->cap_t * sizeof(double));
+  r->stamp = calloc((size_t)r->cap_t, sizeof(int));
+  if (!r->xyz || !r->vdead || !r->vt || !r->tri || !r->tdead || !r->tbox || !r->stamp)
+    return TP_ENOMEM;
   memcpy(r->xyz, ref->xyz, 3 * (size_t)ref->nv * sizeof(double));
   r->nv = ref->nv;
   int rc = surf_locator_new(ref, &r->loc);
@@ -737,20 +759,31 @@ static int rm_init(struct rm *r, const struct surface *ref, const struct remesh_
   r->nt = ref->nt;
   grid_rebuild(r);
   if (r->oom) return TP_ENOMEM;
-  /* reference samples: vertices and centroids */
+  /* reference samples: vertices, centroids and edge midpoints (each edge from the triangle that
+   * runs it low -> high index): what surf_hausdorff samples */
   r->nsamp = ref->nv + ref->nt;
+  for (int t = 0; t < ref->nt; t++)
+    for (int k = 0; k < 3; k++) r->nsamp += ref->tri[3 * (size_t)t + k] < ref->tri[3 * (size_t)t + (k + 1) % 3];
   r->samp = malloc(3 * (size_t)r->nsamp * sizeof(double));
   r->sstart = calloc(nc + 1, sizeof(int));
   r->sitem = malloc((size_t)r->nsamp * sizeof(int));
   if (!r->samp || !r->sstart || !r->sitem) return TP_ENOMEM;
   memcpy(r->samp, ref->xyz, 3 * (size_t)ref->nv * sizeof(double));
-  for (int t = 0; t < ref->nt; t++)
-    for (int k = 0; k < 3; k++) {
-      const int *f = ref->tri + 3 * (size_t)t;
-      r->samp[3 * (size_t)(ref->nv + t) + k] =
-          (ref->xyz[3 * (size_t)f[0] + k] + ref->xyz[3 * (size_t)f[1] + k] +
-           ref->xyz[3 * (size_t)f[2] + k]) / 3;
-    }
+  int ns = ref->nv;
+  for (int t = 0; t < ref->nt; t++) {
+    const int *f = ref->tri + 3 * (size_t)t;
+    for (int k = 0; k < 3; k++)
+      r->samp[3 * (size_t)ns + k] = (ref->xyz[3 * (size_t)f[0] + k] + ref->xyz[3 * (size_t)f[1] + k] +
+                                     ref->xyz[3 * (size_t)f[2] + k]) / 3;
+    ns++;
+    for (int e = 0; e < 3; e++)
+      if (f[e] < f[(e + 1) % 3]) {
+        for (int k = 0; k < 3; k++)
+          r->samp[3 * (size_t)ns + k] =
+              0.5 * (ref->xyz[3 * (size_t)f[e] + k] + ref->xyz[3 * (size_t)f[(e + 1) % 3] + k]);
+        ns++;
+      }
+  }
   for (int pass = 0; pass < 2; pass++) {
     for (int s = 0; s < r->nsamp; s++) {
       const double *p = r->samp + 3 * (size_t)s;

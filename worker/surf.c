@@ -480,7 +480,7 @@ static int grid_build(struct grid *g, const struct surface *s)
     }
   }
   if (s->nt == 0) return 0;
-  double h = 2.0 * el / (3.0 * s->nt);
+  double h = 1.0 * el / (3.0 * s->nt);
   double ext = fmax(hi[0] - lo[0], fmax(hi[1] - lo[1], hi[2] - lo[2]));
   if (!(h > 0)) h = ext > 0 ? ext : 1.0;
   for (;;) { /* at most ~4 cells per triangle */

@@ -1,0 +1,221 @@
+/* Unit tests of remesh.c: marching-tetrahedra surfaces of synthetic shapes (sphere, torus, a
+ * hollow ball) and of the shared real masks (CT liver and spleen, MR white matter, a phantom's
+ * grey matter; blocks of them where the whole would take minutes) remeshed to a target edge
+ * length; each result must pass the full surf_check (closed manifold, outward, no
+ * self-intersection), keep its topology, stay within 0.5 voxel (symmetric Hausdorff,
+ * surf_hausdorff) of the input, have far fewer triangles and no thin ones. */
+#include <math.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include <cmocka.h>
+
+#include "../../worker/mc.h"
+#include "../../worker/nii.h"
+#include "../../worker/remesh.h"
+#include "../../worker/surf.h"
+#include "tp_err.h"
+
+static const char *shared(void)
+{
+  const char *s = getenv("TP_SHARED");
+  return s && *s ? s : "../shared/data";
+}
+
+static double now(void)
+{
+  struct timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return t.tv_sec + t.tv_nsec * 1e-9;
+}
+
+static double min_tri_angle(const struct surface *s)
+{
+  double m = 180;
+  for (int t = 0; t < s->nt; t++)
+    for (int i = 0; i < 3; i++) {
+      const double *p = s->xyz + 3 * s->tri[3 * t + i], *q = s->xyz + 3 * s->tri[3 * t + (i + 1) % 3],
+                   *r = s->xyz + 3 * s->tri[3 * t + (i + 2) % 3];
+      double u[3], w[3];
+      for (int k = 0; k < 3; k++) u[k] = q[k] - p[k], w[k] = r[k] - p[k];
+      double c = (u[0] * w[0] + u[1] * w[1] + u[2] * w[2]) /
+                 sqrt((u[0] * u[0] + u[1] * u[1] + u[2] * u[2]) * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]));
+      double a = acos(fmax(-1, fmin(1, c))) * 180 / M_PI;
+      if (a < m) m = a;
+    }
+  return m;
+}
+
+/* mc -> remesh -> checks; voxel = smallest spacing */
+static void run(const char *name, const struct mask *m, int label, double edge, double voxel)
+{
+  char err[300];
+  struct surface mc, out;
+  struct surf_report r0, r1;
+  double t0 = now();
+  assert_int_equal(mc_extract(m, label, &mc, err, sizeof err), 0);
+  double t1 = now();
+  assert_int_equal(surf_check(&mc, &r0, err, sizeof err), 0);
+  struct remesh_opts o;
+  struct remesh_stats st;
+  remesh_opts_default(&o);
+  o.edge = edge;
+  o.max_dist = 0.45 * voxel;
+  double t2 = now();
+  int rc = remesh_surface(&mc, &o, &out, &st, err, sizeof err);
+  double t3 = now();
+  if (rc) fprintf(stderr, "%s\n", err);
+  assert_int_equal(rc, 0);
+  rc = surf_check(&out, &r1, err, sizeof err);
+  double hd = -1, h1 = -1, h2 = -1;
+  assert_int_equal(surf_hausdorff1(&out, &mc, &h1), 0);
+  assert_int_equal(surf_hausdorff1(&mc, &out, &h2), 0);
+  assert_int_equal(surf_hausdorff(&out, &mc, &hd), 0);
+  assert_true(hd == fmax(h1, h2));
+  printf("%-16s mc %7d tri (%.2f s) -> remesh %7d tri (%.2f s; %ld splits %ld collapses %ld flips "
+         "%ld moves %ld refused); min angle %.1f -> %.1f deg; Hausdorff %.3f mm = %.2f voxel "
+         "(out->mc %.3f, mc->out %.3f); volume %.0f -> %.0f mm3; %s\n",
+         name, mc.nt, t1 - t0, out.nt, t3 - t2, st.splits, st.collapses, st.flips, st.moves,
+         st.refused, min_tri_angle(&mc), st.min_angle, hd, hd / voxel, h1, h2, r0.volume,
+         r1.volume, rc ? err : "ok");
+  assert_int_equal(rc, 0);
+  assert_int_equal(r1.self_intersections, 0);
+  assert_int_equal(r1.components, r0.components);
+  assert_int_equal(r1.genus, r0.genus);
+  assert_true(hd <= 0.5 * voxel);
+  assert_true(st.min_angle >= 10.0);
+  assert_true(fabs(st.min_angle - min_tri_angle(&out)) < 1e-9);
+  assert_true(out.nt < mc.nt / 2);
+  /* the volume can move by at most the area times the distance bound */
+  assert_true(fabs(r1.volume - r0.volume) <= r0.area * 0.5 * voxel);
+  surface_free(&mc);
+  surface_free(&out);
+}
+
+static void test_synthetic(void **state)
+{
+  (void)state;
+  struct mask m;
+  int dim[3] = {36, 36, 24};
+  assert_int_equal(mask_alloc(&m, dim), 0);
+  for (int k = 0; k < 24; k++)
+    for (int j = 0; j < 36; j++)
+      for (int i = 0; i < 36; i++) {
+        double x = i - 17.5, y = j - 17.5, z = k - 11.5;
+        double q = sqrt(x * x + y * y) - 11;
+        uint8_t v = 0;
+        if (q * q + z * z <= 16) v = 1;                    /* torus */
+        double d = x * x + y * y + z * z;
+        if (d <= 25 && d > 4) v = 2;                        /* hollow ball in its hole */
+        m.data[i + 36 * (j + 36 * k)] = v;
+      }
+  run("torus", &m, 1, 1.2, 1.0);
+  run("hollow ball", &m, 2, 1.0, 1.0);
+  /* anisotropic voxels */
+  m.ijk_to_lps[2][2] = 2.5;
+  m.ijk_to_lps[0][0] = -0.8;
+  run("torus 0.8x1x2.5", &m, 1, 1.6, 0.8);
+  mask_free(&m);
+}
+
+/* the block [lo, lo + n) of a mask, geometry adjusted (voxels outside the mask are background) */
+static void crop(const struct mask *m, const int lo[3], const int n[3], struct mask *out)
+{
+  assert_int_equal(mask_alloc(out, n), 0);
+  for (int k = 0; k < n[2]; k++)
+    for (int j = 0; j < n[1]; j++)
+      for (int i = 0; i < n[0]; i++) {
+        int x = lo[0] + i, y = lo[1] + j, z = lo[2] + k;
+        if (x < 0 || y < 0 || z < 0 || x >= m->dim[0] || y >= m->dim[1] || z >= m->dim[2]) continue;
+        out->data[i + (size_t)n[0] * (j + (size_t)n[1] * k)] =
+            m->data[x + (size_t)m->dim[0] * (y + (size_t)m->dim[1] * z)];
+      }
+  vol_mat_copy(out->ijk_to_lps, m->ijk_to_lps);
+  double o[3] = {lo[0], lo[1], lo[2]}, p[3];
+  vol_mat_apply(m->ijk_to_lps, o, p);
+  for (int r = 0; r < 3; r++) out->ijk_to_lps[r][3] = p[r];
+}
+
+/* label's bounding box centre */
+static void centre(const struct mask *m, int label, int c[3])
+{
+  int lo[3] = {1 << 30, 1 << 30, 1 << 30}, hi[3] = {-1, -1, -1};
+  for (int k = 0; k < m->dim[2]; k++)
+    for (int j = 0; j < m->dim[1]; j++)
+      for (int i = 0; i < m->dim[0]; i++)
+        if (m->data[i + (size_t)m->dim[0] * (j + (size_t)m->dim[1] * k)] == label) {
+          int p[3] = {i, j, k};
+          for (int a = 0; a < 3; a++) {
+            if (p[a] < lo[a]) lo[a] = p[a];
+            if (p[a] > hi[a]) hi[a] = p[a];
+          }
+        }
+  for (int a = 0; a < 3; a++) c[a] = (lo[a] + hi[a]) / 2;
+}
+
+/* blk[0] = 0: the whole mask; else a block of blk voxels around the label's centre */
+static void real(const char *rel, int label, const char *name, double edge_vox, const int *blk)
+{
+  char path[512], err[300];
+  struct mask m, b;
+  snprintf(path, sizeof path, "%s/%s", shared(), rel);
+  int rc = nii_read_mask(path, &m, err, sizeof err);
+  if (rc) fprintf(stderr, "%s\n", err);
+  assert_int_equal(rc, 0);
+  double sp[3];
+  vol_spacing(m.ijk_to_lps, sp);
+  double vox = fmin(sp[0], fmin(sp[1], sp[2]));
+  if (blk[0]) {
+    int c[3], lo[3];
+    centre(&m, label, c);
+    for (int a = 0; a < 3; a++) lo[a] = c[a] - blk[a] / 2;
+    crop(&m, lo, blk, &b);
+    run(name, &b, label, edge_vox * vox, vox);
+    mask_free(&b);
+  } else run(name, &m, label, edge_vox * vox, vox);
+  mask_free(&m);
+}
+
+static void test_ct_spleen_block(void **state)
+{
+  (void)state;
+  int blk[3] = {48, 48, 20};
+  real("ct-abdomen/reference/totalsegmentator.nii.gz", 1, "CT spleen (1) blk", 2.0, blk);
+}
+
+static void test_ct_liver_block(void **state)
+{
+  (void)state;
+  int blk[3] = {48, 48, 20}; /* a block of the liver's middle, all 20 slices */
+  real("ct-abdomen/reference/totalsegmentator.nii.gz", 5, "CT liver (5) blk", 2.0, blk);
+}
+
+static void test_mr_wm_block(void **state)
+{
+  (void)state;
+  int blk[3] = {28, 28, 28};
+  real("mr-brain/reference/fast_crisp_labels.nii.gz", 3, "MR WM (3) blk", 1.5, blk);
+}
+
+static void test_phantom_gm_block(void **state)
+{
+  (void)state;
+  int blk[3] = {24, 28, 24};
+  real("phantom/truth/labels.nii.gz", 2, "phantom GM blk", 1.5, blk);
+}
+
+int main(void)
+{
+  const struct CMUnitTest tests[] = {
+      cmocka_unit_test(test_synthetic),        cmocka_unit_test(test_ct_spleen_block),
+      cmocka_unit_test(test_ct_liver_block),   cmocka_unit_test(test_mr_wm_block),
+      cmocka_unit_test(test_phantom_gm_block),
+  };
+  return cmocka_run_group_tests(tests, NULL, NULL);
+}

@@ -2,8 +2,10 @@
 """The VTU files tetrapacs writes, loaded by VTK's own reader and by meshio.
 
   mesh_vtu_readers.py FILE.vtu [NPOINTS NCELLS]   check one file (used by tests/unit/worker_vtu)
-  mesh_vtu_readers.py                             as a test: `tetrapacs-worker mesh` on the
-                                                  spleen of the shared CT, then check its file
+  mesh_vtu_readers.py                             as a test: `tetrapacs-worker mesh` with its
+                                                  defaults on the spleen of the shared CT, then
+                                                  `meshinfo --surface` (every validity check) and
+                                                  this check of the file it wrote
 
 Checks, with VTK (vtkXMLUnstructuredGridReader): no error or warning reported through the output
 window or the reader's observers, every cell of type 10, the arrays region (Int32), min_dihedral
@@ -107,12 +109,23 @@ def main():
     mask = os.path.join(shared, "ct-abdomen", "reference", "totalsegmentator.nii.gz")
     with tempfile.TemporaryDirectory() as tmp:
         vtu = os.path.join(tmp, "spleen.vtu")
-        p = subprocess.run([worker, "mesh", mask, "-o", vtu, "--label", "1"],
+        off = os.path.join(tmp, "spleen.off.gz")
+        p = subprocess.run([worker, "mesh", mask, "-o", vtu, "--label", "1", "--surface-out", off],
                            capture_output=True, text=True)
         print(p.stdout, p.stderr)
         if p.returncode != 0:
             fail("tetrapacs-worker mesh exited %d" % p.returncode)
-        check(vtu)
+        import json
+        fig = json.loads(p.stdout.strip().splitlines()[-1])
+        if fig["min_dihedral"] < 15 or fig["max_dihedral"] > 160:
+            fail("quality bar missed: dihedral %.2f..%.2f" % (fig["min_dihedral"], fig["max_dihedral"]))
+        q = subprocess.run([worker, "meshinfo", vtu, "--surface", off], capture_output=True, text=True)
+        print(q.stdout, q.stderr)
+        if q.returncode != 0 or "result: valid" not in q.stdout:
+            fail("meshinfo reports an invalid mesh (exit %d)" % q.returncode)
+        vol = check(vtu, fig["vertices"], fig["tets"])
+        if abs(vol - fig["surface_volume_mm3"]) > 1e-9 * fig["surface_volume_mm3"]:
+            fail("VTK's volume %.9f differs from the surface's %.9f" % (vol, fig["surface_volume_mm3"]))
 
 
 if __name__ == "__main__":

@@ -96,7 +96,9 @@ const dict_entry kDict[] = {
 void init_dictionary()
 {
   if (getenv("DCMDICTPATH")) return; /* the user's choice */
-  setenv("DCMDICTPATH", "/dev/null", 1);
+  /* a path that does not exist: DCMTK then starts with an empty dictionary (an empty file would do
+   * too, but its parser reads an uninitialised buffer on one) */
+  setenv("DCMDICTPATH", "/nonexistent/tetrapacs-builtin-dictionary", 1);
   DcmDataDictionary &d = dcmDataDict.wrlock();
   for (const dict_entry &x : kDict)
     if (!d.findEntry(DcmTagKey(x.g, x.e), nullptr))
@@ -117,6 +119,11 @@ void init_codecs()
     DcmRLEDecoderRegistration::registerCodecs();
     DJDecoderRegistration::registerCodecs();
     DJLSDecoderRegistration::registerCodecs();
+    atexit([] { /* DCMTK keeps the registrations until told (valgrind would call them leaks) */
+      DJLSDecoderRegistration::cleanup();
+      DJDecoderRegistration::cleanup();
+      DcmRLEDecoderRegistration::cleanup();
+    });
   });
 }
 

@@ -23,6 +23,8 @@ static void usage(FILE *f)
              "  --min-dihedral D  sliver elimination target in degrees (default 18)\n"
              "  --max-dihedral D  largest dihedral angle target (default 155)\n"
              "  --max-steiner N   cap on added points (default 20 x surface vertices)\n"
+             "  --sliver-refine N circumcentre insertions per pass for tets bad only by their\n"
+             "                    dihedral angles (default 0: left to sliver elimination)\n"
              "  --no-quality      boundary recovery and colouring only (constrained Delaunay)\n"
              "  --no-check        skip the input surface check (manifold, orientation, self-\n"
              "                    intersection) before meshing; the check also turns components\n"
@@ -70,6 +72,9 @@ int cmd_tetra(int argc, char **argv)
     } else if (!strcmp(a, "--max-steiner") && i + 1 < argc) {
       if (num(argv[++i], 1, 1e9, &v)) goto badarg;
       o.max_steiner = (int)v;
+    } else if (!strcmp(a, "--sliver-refine") && i + 1 < argc) {
+      if (num(argv[++i], 0, 1e9, &v)) goto badarg;
+      o.sliver_refine = (int)v;
     } else if (!strcmp(a, "--no-quality")) o.quality = 0;
     else if (!strcmp(a, "--no-check")) check = 0;
     else if (a[0] != '-' && !in) in = a;

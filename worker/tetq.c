@@ -43,11 +43,34 @@ static int grow(void **p, int *cap, int need, size_t elem)
   return 0;
 }
 
-/* worst-angle quality of a tet: the smaller of its min dihedral and 180 - its max dihedral */
+/* worst-angle quality of a tet, min(min dihedral, 180 - max dihedral), as the monotone proxy
+ * -max(max cos, -min cos) over its six dihedral cosines (no acos: this runs in the inner loop of
+ * vertex pulling). Higher is better; in [-1, 0]. */
 static double tet_q(const double *a, const double *b, const double *e, const double *f)
 {
-  double mx, mn = geom_tet_min_dihedral(a, b, e, f, &mx);
-  return mn < 180 - mx ? mn : 180 - mx;
+  const double *p[4] = {a, b, e, f};
+  static const int fc[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
+  double n[4][3];
+  for (int i = 0; i < 4; i++) {
+    const double *x = p[fc[i][0]], *y = p[fc[i][1]], *z = p[fc[i][2]];
+    double u[3] = {y[0] - x[0], y[1] - x[1], y[2] - x[2]}, w[3] = {z[0] - x[0], z[1] - x[1], z[2] - x[2]};
+    n[i][0] = u[1] * w[2] - u[2] * w[1];
+    n[i][1] = u[2] * w[0] - u[0] * w[2];
+    n[i][2] = u[0] * w[1] - u[1] * w[0];
+    double l = sqrt(n[i][0] * n[i][0] + n[i][1] * n[i][1] + n[i][2] * n[i][2]);
+    if (!(l > 0)) return -1;
+    n[i][0] /= l;
+    n[i][1] /= l;
+    n[i][2] /= l;
+  }
+  double worst = -1;
+  for (int i = 0; i < 4; i++)
+    for (int j = i + 1; j < 4; j++) {
+      double cs = -(n[i][0] * n[j][0] + n[i][1] * n[j][1] + n[i][2] * n[j][2]);
+      double m = cs > -cs ? cs : -cs;
+      if (m > worst) worst = m;
+    }
+  return -worst;
 }
 
 struct qent { int t, v[4]; };
@@ -170,15 +193,15 @@ static int star(struct cdt *c, int v)
   return n;
 }
 
-/* the worst quality over the star (n tets in c->tmp), or -1 if one is not positive */
+/* the worst quality over the star (n tets in c->tmp), or -2 if one is not positive */
 static double star_q(struct cdt *c, int n, int exact)
 {
-  double w = 180;
+  double w = 1;
   for (int h = 0; h < n; h++) {
     const int *q = c->d.tt + 8 * (size_t)c->tmp[h];
     if (q[3] < 0) return -1;
     const double *a = PX(q[0]), *b = PX(q[1]), *e = PX(q[2]), *f = PX(q[3]);
-    if (exact ? pred_orient3d(a, b, e, f) <= 0 : geom_tet_volume(a, b, e, f) <= 0) return -1;
+    if (exact ? pred_orient3d(a, b, e, f) <= 0 : geom_tet_volume(a, b, e, f) <= 0) return -2;
     double x = tet_q(a, b, e, f);
     if (x < w) w = x;
   }
@@ -224,7 +247,7 @@ static int pull(struct cdt *c, int v, uint64_t *rng)
     }
     for (int k = 0; k < 3; k++) PX(v)[k] = p0[k] + dlt[k];
     double qq = star_q(c, n, 0);
-    if (qq > best && star_q(c, n, 1) > 0) {
+    if (qq > best && star_q(c, n, 1) > -2) {
       best = qq;
       memcpy(pb, PX(v), sizeof pb);
     }
@@ -308,6 +331,51 @@ int tetq_improve(struct cdt *c, const struct cdt_opts *o, struct tetq_stats *st,
     }
     if ((rc = cdt__colour(c, err, errlen))) goto out;
     if (!done) break;
+  }
+  /* (1b) boundary slivers (four surface vertices: nothing can be pulled off the surface) are
+   * destroyed by splitting their largest subface, whose circumcentre lies in their sphere; one
+   * bounded pass, then the boundary is re-recovered and the tets recoloured */
+  if (o->min_dihedral > 0) {
+    int budget = c->nsf / 4 + 100, nsplit = 0;
+    if ((rc = grow((void **)&qq, &qcap, d->nt, sizeof *qq))) goto out;
+    nq = 0;
+    for (int t = 0; t < d->nt; t++) {
+      const int *q = TV(t);
+      if (q[0] == DT3_DEAD || q[3] == DT3_INF || c->col[t] != 1) continue;
+      if (!c->bnd[q[0]] || !c->bnd[q[1]] || !c->bnd[q[2]] || !c->bnd[q[3]]) continue;
+      double mx, mn = geom_tet_min_dihedral(PX(q[0]), PX(q[1]), PX(q[2]), PX(q[3]), &mx);
+      if (mn >= o->min_dihedral && mx <= o->max_dihedral) continue;
+      if ((rc = push_q(&qq, &nq, &qcap, c, t))) goto out;
+    }
+    for (int h = 0; h < nq && nsplit < budget; h++) {
+      const int *q = TV(qq[h].t);
+      if (memcmp(q, qq[h].v, sizeof qq[h].v) || c->col[qq[h].t] != 1) continue;
+      int best = -1;
+      double ba = 0;
+      for (int i = 0; i < 4; i++) {
+        if (!cdt__face_is_sub(c, qq[h].t, i)) continue;
+        int x[3], m = 0;
+        for (int k = 0; k < 4; k++)
+          if (k != i) x[m++] = q[k];
+        double u[3], w[3];
+        for (int k = 0; k < 3; k++) {
+          u[k] = PX(x[1])[k] - PX(x[0])[k];
+          w[k] = PX(x[2])[k] - PX(x[0])[k];
+        }
+        double cr[3] = {u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0]};
+        double ar = cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2];
+        if (ar > ba) {
+          ba = ar;
+          best = cdt__sub_lookup(c, x[0], x[1], x[2]);
+        }
+      }
+      if (best < 0) continue;
+      if (c->steiner >= c->max_steiner) break;
+      if ((rc = cdt__split_sub(c, best)) || (rc = cdt__recover(c, err, errlen))) goto out;
+      nsplit++;
+    }
+    st->boundary_splits = nsplit;
+    if ((rc = cdt__colour(c, err, errlen))) goto out;
   }
   /* (2) sliver elimination by pulling vertices */
   uint64_t rng = 0x9E3779B97F4A7C15ull;

@@ -13,6 +13,7 @@ struct tetq_stats {
   int refined; /* circumcentres inserted */
   int flipped; /* slivers removed by a flip */
   int pulled;  /* slivers removed by moving a vertex */
+  int boundary_splits; /* subfaces split under boundary slivers */
 };
 
 /* refines and removes slivers among the inside tets of c (coloured, boundary recovered);

@@ -102,6 +102,9 @@ static cJSON *report_json(const struct seg_report *r, const char *out_path, int 
                             r->lbf.iterations ? r->lbf.seconds / r->lbf.iterations : 0);
     cJSON_AddNumberToObject(l, "last_window_changes", (double)r->lbf.last_changes);
     cJSON_AddNumberToObject(l, "band_voxels", (double)r->lbf.band_voxels);
+    cJSON_AddNumberToObject(l, "seconds_box", r->lbf.t_box);
+    cJSON_AddNumberToObject(l, "seconds_fit", r->lbf.t_fit);
+    cJSON_AddNumberToObject(l, "seconds_step", r->lbf.t_step);
     cJSON *ch = cJSON_AddArrayToObject(l, "changes");
     for (int i = 0; i < r->lbf.iterations && i < LBF_HIST; i++)
       cJSON_AddItemToArray(ch, cJSON_CreateNumber((double)r->lbf.changes[i]));

@@ -13,8 +13,8 @@
  * Stages 1 and 4 are split over threads by slabs, each output written by one thread, so the
  * result does not depend on the thread count. The parameters' reasoning (lbf_params_default):
  * on intensities scaled to [0, 255] a GM/WM contrast of ~60 gives e-differences of ~3600, and
- * lambda = 0.002 keeps the data speed lambda delta e of order 1 per unit time, i.e. a front moves
- * about a voxel in ten steps: a gradient flow, not a one-step threshold. nu keeps Li's ratio
+ * lambda = 0.006 keeps the data speed lambda delta e of order 1-10 per unit time, i.e. a front
+ * moves about a voxel in a few steps: a gradient flow, not a one-step threshold. nu keeps Li's ratio
  * nu / lambda = 0.001 * 255^2. */
 #include "lbf.h"
 
@@ -43,7 +43,7 @@ void lbf_params_default(struct lbf_params *p)
   p->tau0 = 0; /* 0: the bound */
   p->max_iter = 300;
   p->conv_window = 10;
-  p->conv_tol = 1e-3;
+  p->conv_tol = 2e-4;
   p->band = 3.0;
   p->fit_prior = 0.005;
   p->coarse_fit = 1;
@@ -135,6 +135,9 @@ struct eng {
   int ds[3], cn[3];
   size_t CN;
   float *cM[MAXP], *cMI[MAXP], *cB[MAXP], *cC[MAXP], *cA, *cOm, *cS;
+  float *pack;               /* A, B_0..B_P-1, C_0..C_P-1 interleaved per coarse cell */
+  int NF;                    /* 2 P + 1 */
+  uint8_t *flag;             /* bit 0: in the domain; bit 1: its 18 neighbours too */
   struct gauss_kernel k1[3], k2[3];
   int *ilo[3];
   float *iw[3];
@@ -142,6 +145,7 @@ struct eng {
   float Hlut[LUT_N + 1], Dlut[LUT_N + 1];
   int nt;
   long long flips[MAXT], active[MAXT];
+  long long net[MAXT][2];    /* per thread and level set: voxels that became inside minus outside */
 };
 
 /* H and delta tabulated on [-eps, eps] (LUT_N intervals, linear interpolation: the error is
@@ -203,19 +207,69 @@ static void stage_box(void *arg, int t, int nt)
       }
 }
 
-/* Trilinear value of coarse field f at fine voxel (x, y, z). */
-static inline double interp(const struct eng *e, const float *f, int x, int y, int z)
+/* All NF packed coarse fields (A, B_0.., C_0..) trilinearly at fine voxel (x, y, z). */
+static inline void interp_all(const struct eng *e, int x, int y, int z, double *out)
 {
   int x0 = e->ilo[0][x], y0 = e->ilo[1][y], z0 = e->ilo[2][z];
   double wx = e->iw[0][x], wy = e->iw[1][y], wz = e->iw[2][z];
   int x1 = wx > 0 ? x0 + 1 : x0, y1 = wy > 0 ? y0 + 1 : y0, z1 = wz > 0 ? z0 + 1 : z0;
   size_t c0 = (size_t)e->cn[0], c01 = c0 * e->cn[1];
-  const float *a = f + z0 * c01, *b = f + z1 * c01;
-  double v00 = a[y0 * c0 + x0] * (1 - wx) + a[y0 * c0 + x1] * wx;
-  double v01 = a[y1 * c0 + x0] * (1 - wx) + a[y1 * c0 + x1] * wx;
-  double v10 = b[y0 * c0 + x0] * (1 - wx) + b[y0 * c0 + x1] * wx;
-  double v11 = b[y1 * c0 + x0] * (1 - wx) + b[y1 * c0 + x1] * wx;
-  return (v00 * (1 - wy) + v01 * wy) * (1 - wz) + (v10 * (1 - wy) + v11 * wy) * wz;
+  size_t corner[8] = {z0 * c01 + y0 * c0 + x0, z0 * c01 + y0 * c0 + x1, z0 * c01 + y1 * c0 + x0,
+                      z0 * c01 + y1 * c0 + x1, z1 * c01 + y0 * c0 + x0, z1 * c01 + y0 * c0 + x1,
+                      z1 * c01 + y1 * c0 + x0, z1 * c01 + y1 * c0 + x1};
+  double w[8] = {(1 - wx) * (1 - wy) * (1 - wz), wx * (1 - wy) * (1 - wz), (1 - wx) * wy * (1 - wz),
+                 wx * wy * (1 - wz),           (1 - wx) * (1 - wy) * wz, wx * (1 - wy) * wz,
+                 (1 - wx) * wy * wz,           wx * wy * wz};
+  int nf = e->NF;
+  for (int f = 0; f < nf; f++) out[f] = 0;
+  for (int k = 0; k < 8; k++) {
+    if (w[k] == 0) continue;
+    const float *q = e->pack + corner[k] * nf;
+    for (int f = 0; f < nf; f++) out[f] += w[k] * q[f];
+  }
+}
+
+/* Curvature div(grad phi/|grad phi|) (clamped to +-3) and Laplacian of f at v with neighbour
+ * offsets off (0 = the centre value: Neumann at the grid / domain edge); full = every one of the
+ * 18 neighbours used is inside, so no checks are needed. */
+static inline void curv_lap(const struct eng *e, const float *f, size_t v, long long off[3][2],
+                            int full, double *kappa, double *lap)
+{
+  double c = f[v], d1[3], d2[3];
+  for (int a = 0; a < 3; a++) {
+    double m = f[v + off[a][0]], p = f[v + off[a][1]];
+    d1[a] = 0.5 * (p - m);
+    d2[a] = p - 2.0 * c + m;
+  }
+  double dxy, dxz, dyz;
+  if (full) {
+    long long X = off[0][1], Y = off[1][1], Z = off[2][1];
+    dxy = 0.25 * (f[v + X + Y] - f[v + X - Y] - f[v - X + Y] + f[v - X - Y]);
+    dxz = 0.25 * (f[v + X + Z] - f[v + X - Z] - f[v - X + Z] + f[v - X - Z]);
+    dyz = 0.25 * (f[v + Y + Z] - f[v + Y - Z] - f[v - Y + Z] + f[v - Y - Z]);
+  } else {
+#define DIAG(A, B, sa, sb)                                                                        \
+  ((off[A][sa] && off[B][sb] && (!e->dom || e->dom[v + off[A][sa] + off[B][sb]]))                 \
+       ? (double)f[v + off[A][sa] + off[B][sb]] : c)
+    dxy = 0.25 * (DIAG(0, 1, 1, 1) - DIAG(0, 1, 1, 0) - DIAG(0, 1, 0, 1) + DIAG(0, 1, 0, 0));
+    dxz = 0.25 * (DIAG(0, 2, 1, 1) - DIAG(0, 2, 1, 0) - DIAG(0, 2, 0, 1) + DIAG(0, 2, 0, 0));
+    dyz = 0.25 * (DIAG(1, 2, 1, 1) - DIAG(1, 2, 1, 0) - DIAG(1, 2, 0, 1) + DIAG(1, 2, 0, 0));
+#undef DIAG
+  }
+  double gx = d1[0], gy = d1[1], gz = d1[2];
+  double g2 = gx * gx + gy * gy + gz * gz;
+  *lap = d2[0] + d2[1] + d2[2];
+  double k = 0;
+  if (g2 > 1e-8) {
+    k = (d2[0] * (gy * gy + gz * gz) + d2[1] * (gx * gx + gz * gz) + d2[2] * (gx * gx + gy * gy) -
+         2.0 * (gx * gy * dxy + gx * gz * dxz + gy * gz * dyz)) /
+        (g2 * sqrt(g2));
+    /* the grid resolves curvatures up to about 3 per voxel in 3-D; beyond that the closed form
+     * is dividing noise by a vanishing gradient */
+    if (k > 3) k = 3;
+    if (k < -3) k = -3;
+  }
+  *kappa = k;
 }
 
 /* Stage 4: the explicit step at band voxels of this slab. */
@@ -225,28 +279,41 @@ static void stage_step(void *arg, int t, int nt)
   int lo, hi;
   zrange(e->n[2], t, nt, &lo, &hi);
   int n0 = e->n[0], n1 = e->n[1], n2 = e->n[2];
-  size_t sx = 1, sy = (size_t)n0, sz = (size_t)n0 * n1;
+  long long sx = 1, sy = n0, sz = (long long)n0 * n1;
   const float band = (float)e->band;
-  long long flips = 0, active = 0;
+  long long flips = 0, active = 0, net[2] = {0, 0};
   for (int z = lo; z < hi; z++)
-    for (int y = 0; y < n1; y++)
+    for (int y = 0; y < n1; y++) {
+      size_t row = ((size_t)z * n1 + y) * n0;
+      int yz_inner = y > 0 && y < n1 - 1 && z > 0 && z < n2 - 1;
+      for (int j = 0; j < e->nls; j++) memcpy(e->phin[j] + row, e->phi[j] + row, sizeof(float) * n0);
       for (int x = 0; x < n0; x++) {
-        size_t v = ((size_t)z * n1 + y) * n0 + x;
-        for (int j = 0; j < e->nls; j++) e->phin[j][v] = e->phi[j][v];
-        if (e->dom && !e->dom[v]) continue;
-        /* neighbour offsets, or 0 (Neumann: the centre value) outside the grid or domain */
-        long long off[3][2];
-        int okx[2] = {x > 0, x < n0 - 1}, oky[2] = {y > 0, y < n1 - 1}, okz[2] = {z > 0, z < n2 - 1};
-        off[0][0] = okx[0] ? -(long long)sx : 0; off[0][1] = okx[1] ? (long long)sx : 0;
-        off[1][0] = oky[0] ? -(long long)sy : 0; off[1][1] = oky[1] ? (long long)sy : 0;
-        off[2][0] = okz[0] ? -(long long)sz : 0; off[2][1] = okz[1] ? (long long)sz : 0;
-        if (e->dom)
+        size_t v = row + x;
+        uint8_t fl = e->flag[v];
+        if (!fl) continue;
+        /* quick exit: every level set clamped here and at the 6 neighbours */
+        int any = 0;
+        for (int j = 0; j < e->nls && !any; j++) {
+          const float *f = e->phi[j];
+          if (f[v] > -band && f[v] < band) { any = 1; break; }
+          if (x > 0 && f[v - 1] > -band && f[v - 1] < band) any = 1;
+          else if (x < n0 - 1 && f[v + 1] > -band && f[v + 1] < band) any = 1;
+          else if (y > 0 && f[v - sy] > -band && f[v - sy] < band) any = 1;
+          else if (y < n1 - 1 && f[v + sy] > -band && f[v + sy] < band) any = 1;
+          else if (z > 0 && f[v - sz] > -band && f[v - sz] < band) any = 1;
+          else if (z < n2 - 1 && f[v + sz] > -band && f[v + sz] < band) any = 1;
+        }
+        if (!any) continue;
+        int full = (fl & 2) && yz_inner && x > 0 && x < n0 - 1;
+        long long off[3][2] = {{-sx, sx}, {-sy, sy}, {-sz, sz}};
+        if (!full) {
+          int ok[3][2] = {{x > 0, x < n0 - 1}, {y > 0, y < n1 - 1}, {z > 0, z < n2 - 1}};
           for (int a = 0; a < 3; a++)
             for (int s = 0; s < 2; s++)
-              if (off[a][s] && !e->dom[v + off[a][s]]) off[a][s] = 0;
-        double es[MAXP];
+              if (!ok[a][s] || (e->dom && !e->dom[v + off[a][s]])) off[a][s] = 0;
+        }
+        double h[2] = {0, 0}, fv[2 * MAXP + 1], es[MAXP];
         int have_e = 0;
-        double h[2] = {0, 0};
         for (int j = 0; j < e->nls; j++) h[j] = heav(e, (double)e->phi[j][v]);
         for (int j = 0; j < e->nls; j++) {
           const float *f = e->phi[j];
@@ -259,49 +326,16 @@ static void stage_step(void *arg, int t, int nt)
             }
           if (!act) continue;
           active++;
-          double m[3], p[3], d1[3], d2[3];
-          for (int a = 0; a < 3; a++) {
-            m[a] = f[v + off[a][0]];
-            p[a] = f[v + off[a][1]];
-            d1[a] = 0.5 * (p[a] - m[a]);
-            d2[a] = p[a] - 2.0 * c + m[a];
-          }
-          /* mixed second derivatives from the diagonal neighbours (centre value where one is
-           * outside: the same Neumann rule) */
-          double dxy, dxz, dyz;
-          {
-            long long ox[2] = {off[0][0], off[0][1]}, oy[2] = {off[1][0], off[1][1]},
-                      oz[2] = {off[2][0], off[2][1]};
-            #define DIAG(A, B, sa, sb)                                                     \
-              (((A)[sa] && (B)[sb] && (!e->dom || e->dom[v + (A)[sa] + (B)[sb]]))          \
-                   ? (double)f[v + (A)[sa] + (B)[sb]] : (double)c)
-            dxy = 0.25 * (DIAG(ox, oy, 1, 1) - DIAG(ox, oy, 1, 0) - DIAG(ox, oy, 0, 1) + DIAG(ox, oy, 0, 0));
-            dxz = 0.25 * (DIAG(ox, oz, 1, 1) - DIAG(ox, oz, 1, 0) - DIAG(ox, oz, 0, 1) + DIAG(ox, oz, 0, 0));
-            dyz = 0.25 * (DIAG(oy, oz, 1, 1) - DIAG(oy, oz, 1, 0) - DIAG(oy, oz, 0, 1) + DIAG(oy, oz, 0, 0));
-            #undef DIAG
-          }
-          double gx = d1[0], gy = d1[1], gz = d1[2];
-          double g2 = gx * gx + gy * gy + gz * gz;
-          double lap = d2[0] + d2[1] + d2[2];
-          double kappa = 0;
-          if (g2 > 1e-8) {
-            kappa = (d2[0] * (gy * gy + gz * gz) + d2[1] * (gx * gx + gz * gz) +
-                     d2[2] * (gx * gx + gy * gy) -
-                     2.0 * (gx * gy * dxy + gx * gz * dxz + gy * gz * dyz)) /
-                    (g2 * sqrt(g2));
-            /* the grid resolves curvatures up to about 3 per voxel in 3-D; beyond that the
-             * closed form is dividing noise by a vanishing gradient */
-            if (kappa > 3) kappa = 3;
-            if (kappa < -3) kappa = -3;
-          }
+          double kappa, lap;
+          curv_lap(e, f, v, off, full, &kappa, &lap);
           double dl = delt(e, c);
           double force = 0;
           if (dl > 0) {
             if (!have_e) {
-              double I = e->I[v], A = interp(e, e->cA, x, y, z);
+              double I = e->I[v];
+              interp_all(e, x, y, z, fv);
               for (int q = 0; q < e->P; q++)
-                es[q] = e->lambda[q] * (I * I * A - 2.0 * I * interp(e, e->cB[q], x, y, z) +
-                                        interp(e, e->cC[q], x, y, z));
+                es[q] = e->lambda[q] * (I * I * fv[0] - 2.0 * I * fv[1 + q] + fv[1 + e->P + q]);
               have_e = 1;
             }
             for (int q = 0; q < e->P; q++) {
@@ -317,11 +351,17 @@ static void stage_step(void *arg, int t, int nt)
           if (nv > band) nv = band;
           if (nv < -band) nv = -band;
           e->phin[j][v] = (float)nv;
-          if ((c > 0) != (nv > 0)) flips++;
+          if ((c > 0) != (nv > 0)) {
+            flips++;
+            net[j] += nv > 0 ? 1 : -1;
+          }
         }
       }
+    }
   e->flips[t] = flips;
   e->active[t] = active;
+  e->net[t][0] = net[0];
+  e->net[t][1] = net[1];
 }
 
 static double now_s(void)
@@ -368,6 +408,8 @@ static void eng_free(struct eng *e)
     free(e->cM[p]); free(e->cMI[p]); free(e->cB[p]); free(e->cC[p]);
   }
   free(e->cA); free(e->cOm); free(e->cS);
+  free(e->pack);
+  free(e->flag);
   for (int a = 0; a < 3; a++) { free(e->ilo[a]); free(e->iw[a]); }
 }
 
@@ -468,7 +510,33 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   e.cA = calloc(e.CN, sizeof(float));
   e.cOm = calloc(e.CN, sizeof(float));
   e.cS = calloc(e.CN, sizeof(float));
-  if (!e.cA || !e.cOm || !e.cS) goto fail;
+  e.NF = 2 * e.P + 1;
+  e.pack = malloc(sizeof(float) * e.CN * (size_t)e.NF);
+  e.flag = malloc(e.N);
+  if (!e.cA || !e.cOm || !e.cS || !e.pack || !e.flag) goto fail;
+  {
+    int n0 = e.n[0], n1 = e.n[1], n2 = e.n[2];
+    long long sy = n0, sz = (long long)n0 * n1;
+    for (int z = 0; z < n2; z++)
+      for (int y = 0; y < n1; y++)
+        for (int x = 0; x < n0; x++) {
+          size_t v = ((size_t)z * n1 + y) * n0 + x;
+          uint8_t f = 0;
+          if (!dom || dom[v]) {
+            f = 1;
+            if (x > 0 && x < n0 - 1 && y > 0 && y < n1 - 1 && z > 0 && z < n2 - 1) {
+              int all = 1;
+              if (dom)
+                for (int dz = -1; dz <= 1 && all; dz++)
+                  for (int dy = -1; dy <= 1 && all; dy++)
+                    for (int dx = -1; dx <= 1; dx++)
+                      if (!dom[v + dx + dy * sy + dz * sz]) { all = 0; break; }
+              if (all) f |= 2;
+            }
+          }
+          e.flag[v] = f;
+        }
+  }
   {
     double inv = 1.0 / ((double)e.ds[0] * e.ds[1] * e.ds[2]);
     for (int z = 0; z < e.n[2]; z++)
@@ -515,14 +583,16 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     e.phin[j] = e.own[j] = malloc(sizeof(float) * e.N);
     if (!e.phin[j]) goto fail;
   }
-  hist = calloc((size_t)p->conv_window, sizeof *hist);
+  hist = calloc((size_t)p->conv_window * 3, sizeof *hist);
   if (!hist) goto fail;
-
-  long long window = 0;
+  long long *hist_f = hist + 2 * p->conv_window;
+  long long window = 0, window_v[2] = {0, 0};
   int it;
   for (it = 0; it < p->max_iter; it++) {
     int ntc = e.nt < e.cn[2] ? e.nt : e.cn[2];
+    double ta = now_s();
     gauss_parallel(ntc, stage_box, &e);
+    double tb = now_s();
     /* the last phase and the global means */
     double gsum[MAXP] = {0}, gmass[MAXP] = {0};
     for (size_t c = 0; c < e.CN; c++) {
@@ -557,9 +627,27 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     float *ef[2 * MAXP];
     for (int q = 0; q < e.P; q++) { ef[2 * q] = e.cB[q]; ef[2 * q + 1] = e.cC[q]; }
     if (gauss_smooth(ef, 2 * e.P, e.cn, e.k2, e.nt)) goto fail;
+    for (size_t c = 0; c < e.CN; c++) {
+      float *q = e.pack + c * (size_t)e.NF;
+      q[0] = e.cA[c];
+      for (int k = 0; k < e.P; k++) {
+        q[1 + k] = e.cB[k][c];
+        q[1 + e.P + k] = e.cC[k][c];
+      }
+    }
+    double tc = now_s();
     gauss_parallel(e.nt, stage_step, &e);
-    long long fl = 0, ac = 0;
-    for (int t = 0; t < e.nt; t++) { fl += e.flips[t]; ac += e.active[t]; }
+    double td = now_s();
+    s.t_box += tb - ta;
+    s.t_fit += tc - tb;
+    s.t_step += td - tc;
+    long long fl = 0, ac = 0, nt2[2] = {0, 0};
+    for (int t = 0; t < e.nt; t++) {
+      fl += e.flips[t];
+      ac += e.active[t];
+      nt2[0] += e.net[t][0];
+      nt2[1] += e.net[t][1];
+    }
     for (int j = 0; j < nls; j++) {
       float *tmp = e.phi[j];
       e.phi[j] = e.phin[j];
@@ -567,9 +655,17 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     }
     s.band_voxels = ac;
     if (it < LBF_HIST) s.changes[it] = fl;
-    window += fl - hist[it % p->conv_window];
-    hist[it % p->conv_window] = fl;
-    if (it + 1 >= p->conv_window && (double)window <= p->conv_tol * (double)domn) {
+    /* convergence: the volume of each {phi_j > 0} changed by at most conv_tol of the domain
+     * over the last conv_window iterations */
+    int slot = it % p->conv_window;
+    for (int j = 0; j < nls; j++) {
+      window_v[j] += nt2[j] - hist[2 * slot + j];
+      hist[2 * slot + j] = nt2[j];
+    }
+    window += fl - hist_f[slot];
+    hist_f[slot] = fl;
+    if (it + 1 >= p->conv_window && llabs(window_v[0]) <= p->conv_tol * (double)domn &&
+        (nls < 2 || llabs(window_v[1]) <= p->conv_tol * (double)domn)) {
       it++;
       s.converged = 1;
       break;
@@ -577,6 +673,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   }
   s.iterations = it;
   s.last_changes = window;
+  s.last_volume_change = llabs(window_v[0]) > llabs(window_v[1]) ? llabs(window_v[0]) : llabs(window_v[1]);
   /* the result must end in the caller's arrays */
   for (int j = 0; j < nls; j++)
     if (e.phi[j] != phi[j]) memcpy(phi[j], e.phi[j], sizeof(float) * e.N);

@@ -38,9 +38,9 @@
  * with the variance reduced by the box and the interpolation, trilinear back up at band voxels
  * only); Gaussian passes are fused over all fields of an iteration and run on all cores.
  *
- * Convergence (the same for both step rules): stop when the number of voxels whose sign of some
- * phi_j changed over the last conv_window iterations is at most conv_tol times the domain size,
- * or at max_iter. Deterministic: the same input gives the same phi whatever the thread count. */
+ * Convergence (the same for both step rules): stop when the volume of every {phi_j > 0} changed
+ * by at most conv_tol times the domain's voxels over the last conv_window iterations, or at
+ * max_iter (a few voxels flickering in the noise change the volume little and do not hold it up). Deterministic: the same input gives the same phi whatever the thread count. */
 #ifndef LBF_H
 #define LBF_H
 
@@ -60,7 +60,7 @@ struct lbf_params {
   int variable_step;    /* 1: tau = tau0 g(x) (eq. 24); 0: tau = tau0 */
   int max_iter;         /* iteration cap */
   int conv_window;      /* k of the convergence rule */
-  double conv_tol;      /* sign changes over k iterations / domain voxels */
+  double conv_tol;      /* net volume change over k iterations / domain voxels */
   double band;          /* phi clamped to [-band, band]; must be > eps */
   double fit_prior;     /* w of the regularised fits */
   double fit_shrink;    /* s >= 0: the fits weigh a phase "inside phi_j" by H(phi_j - s) and
@@ -80,13 +80,15 @@ struct lbf_stats {
   double tau0;          /* tau0 actually used (after the stability bound) */
   int tau_lowered;      /* 1 if tau0 was lowered to the bound */
   long long last_changes; /* sign changes in the last window */
+  long long last_volume_change; /* the largest net volume change over the last window */
   double seconds;       /* wall time of the evolution */
   long long band_voxels;  /* voxels updated in the last iteration */
+  double t_box, t_fit, t_step; /* seconds in stages 1, 2+3, 4 (summed over iterations) */
   long long changes[LBF_HIST]; /* sign changes of each of the first LBF_HIST iterations */
 };
 
 /* Li's defaults adapted to 3-D (see lbf.c for the reasoning): sigma 3 mm, lambda 1/1 scaled by
- * 0.002, nu 0.001 * 255^2 * 0.002, mu 1, eps 1.5, tau0 = the bound / 3, variable step. */
+ * 0.006, nu 0.001 * 255^2 * 0.006, mu 1, eps 1.5, tau0 = the bound / 3, variable step. */
 void lbf_params_default(struct lbf_params *p);
 
 /* The largest stable tau0 for p in ndim dimensions (the bound above; variable_step divides by 3). */

@@ -70,6 +70,7 @@ static int write_report(const char *path, const struct series_report *r, const s
   cJSON_AddStringToObject(s, "photometric", r->photometric);
   cJSON_AddNumberToObject(s, "files", r->nfiles);
   cJSON_AddNumberToObject(s, "skipped_non_dicom", r->nskipped);
+  cJSON_AddNumberToObject(s, "duplicate_instances_dropped", r->nduplicates);
   cJSON_AddNumberToObject(s, "images", r->nimages);
   cJSON_AddNumberToObject(s, "mosaic_slices", r->mosaic);
   cJSON_AddNumberToObject(s, "multiframe_frames", r->multiframe);

@@ -353,6 +353,14 @@ static int decode_group(void *ctx, int g, char *why, size_t whylen)
   return 0;
 }
 
+static int cmp_sop(const void *pa, const void *pb, void *ctx) /* qsort_r (glibc) */
+{
+  const struct file_ent *files = ctx;
+  int a = *(const int *)pa, b = *(const int *)pb;
+  int c = strcmp(files[a].h.sop_uid, files[b].h.sop_uid);
+  return c ? c : (a > b) - (a < b); /* stable: the first given is kept */
+}
+
 /* ---- the engine ---- */
 
 int series_load(const char *const *inputs, int ninputs, const struct series_opts *opts, struct volume *out,
@@ -412,6 +420,33 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
     files[nfiles].path = paths.v[i];
     paths.v[i] = NULL;
     nfiles++;
+  }
+  /* the same instance given twice (a directory and a file in it, or a copy): keep the first */
+  if (nfiles > 1) {
+    int *ord = malloc((size_t)nfiles * sizeof *ord);
+    if (!ord) { rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+    for (int i = 0; i < nfiles; i++) ord[i] = i;
+    qsort_r(ord, (size_t)nfiles, sizeof *ord, cmp_sop, files);
+    for (int i = 1; i < nfiles; i++) {
+      struct file_ent *a = &files[ord[i - 1]], *b = &files[ord[i]];
+      if (b->h.sop_uid[0] && !strcmp(a->h.sop_uid, b->h.sop_uid)) {
+        free(b->path);
+        b->path = NULL; /* marked; dropped below */
+        ord[i] = ord[i - 1]; /* compare the next against the kept one */
+        rep->nduplicates++;
+      }
+    }
+    free(ord);
+    int k = 0;
+    for (int i = 0; i < nfiles; i++) {
+      if (!files[i].path) {
+        dcm_file_free(&files[i].h);
+        dcm_close(files[i].dh);
+        continue;
+      }
+      files[k++] = files[i];
+    }
+    nfiles = k;
   }
   rep->nfiles = nfiles;
 #ifdef __GLIBC__

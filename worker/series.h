@@ -47,6 +47,7 @@ struct series_stack {
 struct series_report {
   int nfiles;              /* DICOM files read */
   int nskipped;            /* non-DICOM files skipped inside directories */
+  int nduplicates;         /* files dropped because their SOPInstanceUID was already read */
   int nimages;             /* 2-D images after multi-frame / mosaic expansion */
   int nslices;             /* slices in the volume (after any resampling) */
   int nstacks;             /* stacks found (the first is loaded unless all_stacks) */

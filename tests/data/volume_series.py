@@ -294,6 +294,13 @@ try:
     r = json.load(open(os.path.join(TMP, "dup.json"))) if rc == 0 else {}
     check(rc == 0 and r["stack_count"] == 2 and r["geometry"]["dim"][2] == 1,
           "two images at one position, no attribute apart: split by InstanceNumber order into 2 reported stacks")
+    # the same instance twice (the directory and one of its files): read once
+    g = os.path.join(TMP, "gap")
+    rc, err = run(os.path.join(TMP, "sort"), os.path.join(TMP, "sort", sorted(os.listdir(os.path.join(TMP, "sort")))[0]),
+                  "-o", os.path.join(TMP, "x.nii"), "--report", os.path.join(TMP, "dupsop.json"))
+    r = json.load(open(os.path.join(TMP, "dupsop.json"))) if rc == 0 else {}
+    check(rc == 0 and r["series"]["duplicate_instances_dropped"] == 1 and r["stack_count"] == 1 and r["geometry"]["dim"][2] == 8,
+          f"an instance given twice is read once ({err.strip()[:80]})")
     d2 = newdir("orient")
     mkdcm(os.path.join(d2, "a"), pattern(0), ipp=(0, 0, 0))
     mkdcm(os.path.join(d2, "b"), pattern(1), ipp=(0, 0, 1), iop=(0, 1, 0, 0, 0, -1))

@@ -78,6 +78,7 @@ struct rm {
   double L, tol;
   long refused;
   int oom;
+  int all_edges; /* check(): test every edge midpoint of the new triangles (flips) */
 };
 
 /* ---- small geometry ---- */
@@ -248,6 +249,7 @@ static int in_list(const int *l, int n, int x)
 static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew, const int *src)
 {
   double blo[3] = {DBL_MAX, DBL_MAX, DBL_MAX}, bhi[3] = {-DBL_MAX, -DBL_MAX, -DBL_MAX};
+  double nbox[2 * MAXNEW][6]; /* new triangles' boxes, grown by tol */
   for (int i = 0; i < nnew; i++) {
     const int *t = nw[i];
     double n[3];
@@ -271,13 +273,20 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
     double cen[3];
     for (int k = 0; k < 3; k++) cen[k] = (P[0][k] + P[1][k] + P[2][k]) / 3;
     if (!surf_locator_within(r->loc, cen, r->tol)) return 0;
+    /* an edge that existed before, with both ends in place, was checked when it was made (or is
+     * the reference's own): only edges at the moved/new vertex S, or all for a flip */
     for (int e = 0; e < 3; e++) {
+      if (!r->all_edges && t[e] != r->nv && t[(e + 1) % 3] != r->nv) continue;
       double m[3];
       for (int k = 0; k < 3; k++) m[k] = 0.5 * (P[e][k] + P[(e + 1) % 3][k]);
       if (!surf_locator_within(r->loc, m, r->tol)) return 0;
     }
     /* exact intersection against live triangles nearby and the other new ones */
     box_of(r, t, lo, hi);
+    for (int k = 0; k < 3; k++) {
+      nbox[i][k] = lo[k] - r->tol;
+      nbox[i][3 + k] = hi[k] + r->tol;
+    }
     for (int k = 0; k < 3; k++) {
       blo[k] = fmin(blo[k], lo[k]);
       bhi[k] = fmax(bhi[k], hi[k]);
@@ -336,6 +345,9 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
           int ok = 0;
           for (int i = 0; i < nnew && !ok; i++) {
             const int *t = nw[i];
+            if (p[0] < nbox[i][0] || p[1] < nbox[i][1] || p[2] < nbox[i][2] || p[0] > nbox[i][3] ||
+                p[1] > nbox[i][4] || p[2] > nbox[i][5])
+              continue;
             ok = pt_tri_d2(p, r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
                            r->xyz + 3 * (size_t)t[2]) <= t2;
           }
@@ -353,7 +365,12 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
                                                                    ((size_t)yy + (size_t)r->n[1] * zz)];
                   for (int a = 0; a < v->n && !ok; a++) {
                     int u = v->p[a];
-                    if (r->tdead[u] || in_list(old, nold, u)) continue;
+                    if (r->tdead[u]) continue;
+                    const double *ub = r->tbox + 6 * (size_t)u;
+                    if (p[0] < ub[0] - r->tol || p[1] < ub[1] - r->tol || p[2] < ub[2] - r->tol ||
+                        p[0] > ub[3] + r->tol || p[1] > ub[4] + r->tol || p[2] > ub[5] + r->tol)
+                      continue;
+                    if (in_list(old, nold, u)) continue;
                     const int *t = r->tri + 3 * (size_t)u;
                     ok = pt_tri_d2(p, r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
                                    r->xyz + 3 * (size_t)t[2]) <= t2;
@@ -589,7 +606,10 @@ static int do_flip(struct rm *r, int a, int b)
              amin_new > amin_old + 10.0;
   if (!want) return 0;
   int old[2] = {t0, t1}, src[2] = {-1, -1};
-  if (!check(r, old, 2, nw, 2, src)) {
+  r->all_edges = 1;
+  int ok = check(r, old, 2, nw, 2, src);
+  r->all_edges = 0;
+  if (!ok) {
     r->refused++;
     return 0;
   }

@@ -1064,7 +1064,19 @@ static double grid_dist(const struct grid *g, const struct surface *s, const dou
 struct surf_locator {
   struct grid g;
   const struct surface *s; /* borrowed */
+  double *box;             /* owned: 6 per triangle, for a cheap reject before the distance */
 };
+
+/* squared distance from p to the box b (lo, hi); 0 inside */
+static double box_d2(const double *b, const double *p)
+{
+  double d2 = 0;
+  for (int k = 0; k < 3; k++) {
+    double g = p[k] < b[k] ? b[k] - p[k] : p[k] > b[3 + k] ? p[k] - b[3 + k] : 0;
+    d2 += g * g;
+  }
+  return d2;
+}
 
 int surf_locator_new(const struct surface *s, struct surf_locator **out)
 {
@@ -1073,11 +1085,14 @@ int surf_locator_new(const struct surface *s, struct surf_locator **out)
   struct surf_locator *l = calloc(1, sizeof *l);
   if (!l) return TP_ENOMEM;
   int rc = grid_build(&l->g, s);
-  if (rc) {
+  l->box = malloc(6 * (size_t)s->nt * sizeof(double));
+  if (rc || !l->box) {
     grid_free(&l->g);
+    free(l->box);
     free(l);
-    return rc;
+    return rc ? rc : TP_ENOMEM;
   }
+  for (int t = 0; t < s->nt; t++) tri_box(s, t, l->box + 6 * (size_t)t, l->box + 6 * (size_t)t + 3);
   l->s = s;
   *out = l;
   return 0;
@@ -1087,6 +1102,7 @@ void surf_locator_free(struct surf_locator *l)
 {
   if (!l) return;
   grid_free(&l->g);
+  free(l->box);
   free(l);
 }
 
@@ -1115,6 +1131,7 @@ int surf_locator_within(const struct surf_locator *l, const double *p, double ma
           if (pass && xx == c[0] && y == c[1] && z == c[2]) continue;
           size_t cell = (size_t)xx + (size_t)g->n[0] * ((size_t)y + (size_t)g->n[1] * z);
           for (int i = g->start[cell]; i < g->start[cell + 1]; i++) {
+            if (box_d2(l->box + 6 * (size_t)g->item[i], p) > m2) continue;
             const int *f = s->tri + 3 * (size_t)g->item[i];
             if (pt_tri_closest(p, s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
                                s->xyz + 3 * (size_t)f[2], x) <= m2)
@@ -1142,6 +1159,7 @@ double surf_locator_closest_within(const struct surf_locator *l, const double *p
       for (int xx = c0[0]; xx <= c1[0]; xx++) {
         size_t c = (size_t)xx + (size_t)g->n[0] * ((size_t)y + (size_t)g->n[1] * z);
         for (int i = g->start[c]; i < g->start[c + 1]; i++) {
+          if (box_d2(l->box + 6 * (size_t)g->item[i], p) > best) continue;
           const int *f = s->tri + 3 * (size_t)g->item[i];
           double d2 = pt_tri_closest(p, s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
                                      s->xyz + 3 * (size_t)f[2], x);

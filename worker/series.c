@@ -2,9 +2,12 @@
  * rules). The reading itself is dcm.h's; this file only decides which image goes where.
  *
  * DESIGN
- * - Two passes: headers of every file first (cheap, pixel data left on disk), then each needed
- *   file decoded once, straight into its slots of the volume. Peak memory is the output volume
- *   plus one file's decoded frames, not the whole series twice.
+ * - Two passes: headers of every file first (dcm_open: one DCMTK parse, a pruned handle, the
+ *   pixel data left on disk), then each needed file decoded once from its handle, straight into
+ *   its slots of the volume, and its handle closed. Both passes run on a few threads (files are
+ *   independent). Peak memory is the output volume plus one file's decoded frames per thread,
+ *   not the whole series twice.
+ * - The same SOPInstanceUID given twice (a directory and a file in it) is read once.
  * - An "image" is one 2-D picture with its own position: a single-frame file, one frame of a
  *   multi-frame file, or one tile of a Siemens mosaic. Stacks and sorting work on images.
  * - Positions are compared along the slice normal n = row x column of ImageOrientationPatient:

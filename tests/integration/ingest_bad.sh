@@ -2,7 +2,8 @@
 # ingest_bad: bad input gets a clear answer and loses nothing. On ONE association (tp_send), the
 # published files with empty UIDs, empty Study/Series UIDs, a path-traversal Series UID, a Rows value
 # larger than the pixel data, and a dataset whose SOP Instance differs from the C-STORE command are
-# each refused with their status and an ErrorComment; nothing of them is stored anywhere (no row, no
+# each refused with their status and an ErrorComment (a SOP Class differing from the command too, and
+# a made-up SOP Class is refused at negotiation); nothing of them is stored anywhere (no row, no
 # file, nothing outside the data directory); a good file sent after them on the same association is
 # stored. Then duplicates: identical -> Success, nothing changes; different content -> the first is
 # kept (logged); with --duplicates replace -> replaced.
@@ -29,6 +30,8 @@ out=$TP_TMP/bad.out
   "$CT/bad-input/traversal-uid.dcm" \
   "$MRB/rows-mismatch.dcm" \
   --sop-inst 1.2.826.0.1.3680043.10.1001.1.2.8003 "$CT/dicom/002.dcm" \
+  --sop-class 1.2.840.10008.5.1.4.1.1.4 "$CT/dicom/003.dcm" \
+  --sop-class 1.2.826.0.1.3680043.10.9999.1 "$CT/dicom/004.dcm" \
   "$CT/dicom/001.dcm" > "$out" || { cat "$out"; tp_fail "tp_send: association did not run to its end (exit $?)"; }
 cat "$out"
 
@@ -48,9 +51,14 @@ expect "$CT/bad-input/no-study-series-uid.dcm" 0xC000
 expect "$CT/bad-input/traversal-uid.dcm" 0xC000
 expect "$MRB/rows-mismatch.dcm" 0xA900
 expect "$CT/dicom/002.dcm" 0xA900
+expect "$CT/dicom/003.dcm" 0xA900
+grep -qF "$CT/dicom/004.dcm STATUS=NONE ERROR=presentation context not accepted" "$out" ||
+  tp_fail "a made-up SOP Class was accepted as a presentation context"
+tp_log "ok: 004.dcm under a made-up SOP Class: presentation context refused"
 expect "$CT/dicom/001.dcm" 0x0000
 
 # Nothing of the refused ones is stored: one row (001), one file, nothing outside DATA.
+# (002, 003 and 004 were sent under a wrong command or context: none of them may be stored either.)
 good_sop=$(tp_dcm_tag "$CT/dicom/001.dcm" 0008,0018)
 [ "$(tp_sql "$DATA" 'SELECT group_concat(sop_uid) FROM instances')" = "$good_sop" ] ||
   tp_fail "index holds more than the good instance: $(tp_sql "$DATA" 'SELECT group_concat(sop_uid) FROM instances')"

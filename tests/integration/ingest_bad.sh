@@ -6,7 +6,8 @@
 # a made-up SOP Class is refused at negotiation); nothing of them is stored anywhere (no row, no
 # file, nothing outside the data directory); a good file sent after them on the same association is
 # stored. Then duplicates: identical -> Success, nothing changes; different content -> the first is
-# kept (logged); with --duplicates replace -> replaced.
+# kept (logged); the same 20 instances from 4 associations at once -> one row each; with
+# --duplicates replace -> replaced.
 set -euo pipefail
 . "$(dirname "$0")/../lib.sh"
 
@@ -95,6 +96,16 @@ expect "$mod" 0x0000
 tp_dcm_same "$CT/dicom/001.dcm" "$file0" || tp_fail "duplicates=keep: the stored file is no longer the first"
 grep -i duplicate "$TP_SERVER_LOG" | grep -qF "$good_sop" || tp_fail "duplicates=keep: no log line names the duplicate $good_sop"
 tp_log "ok: different duplicate -> Success, first kept, logged"
+
+# The same 20 instances from 4 associations at once: every one answered Success, one row each.
+pids=()
+for i in 1 2 3 4; do "$TP_SEND" -aet "RACE$i" 127.0.0.1 "$P" "$CT"/dicom/*.dcm > "$TP_TMP/race.$i" & pids+=($!); done
+for p in "${pids[@]}"; do wait "$p" || tp_fail "a racing association failed: $(cat "$TP_TMP"/race.*)"; done
+n_ok=$(cat "$TP_TMP"/race.* | grep -c 'STATUS=0x0000 ' || true)
+[ "$n_ok" = 80 ] || { cat "$TP_TMP"/race.*; tp_fail "$n_ok of 80 racing stores answered Success"; }
+[ "$(tp_sql "$DATA" 'SELECT count(*) FROM instances')" = 20 ] || tp_fail "racing duplicates: not exactly 20 rows"
+[ "$(tp_sql "$DATA" "$row_q")" = "$row0" ] || tp_fail "racing duplicates changed the first instance's row"
+tp_check "store consistent after racing duplicates" tp_check_store "$DATA"
 tp_stop_server_checked
 
 # With --duplicates replace, the different content replaces the first.
@@ -106,7 +117,7 @@ row1=$(tp_sql "$DATA" "SELECT count(*), hash FROM instances WHERE sop_uid = '$go
 file1=$DATA/$(tp_sql "$DATA" "SELECT path FROM instances WHERE sop_uid = '$good_sop'")
 tp_dcm_same "$mod" "$file1" || tp_fail "duplicates=replace: the stored file is not the new content"
 [ "$row1" = "1|$(sha256sum "$file1" | cut -d' ' -f1)" ] || tp_fail "duplicates=replace: row is '$row1'"
-[ "$(tp_sql "$DATA" 'SELECT count(*) FROM instances')" = 1 ] || tp_fail "duplicates=replace: more than one row"
+[ "$(tp_sql "$DATA" 'SELECT count(*) FROM instances')" = 20 ] || tp_fail "duplicates=replace: the row count changed"
 tp_check "store consistent after replace" tp_check_store "$DATA"
 tp_stop_server_checked
 tp_log "PASS ingest_bad"

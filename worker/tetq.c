@@ -96,12 +96,13 @@ static int push_q(struct qent **qq, int *n, int *cap, struct cdt *c, int t)
 /* one circumcentre insertion for bad tet t; returns 1 inserted, 0 deferred to a surface split
  * (done here), <0 error */
 static int refine_one(struct cdt *c, int t, struct qent **qq, int *nq, int *qcap,
-                      const struct cdt_opts *o, char *err, size_t errlen)
+                      const struct cdt_opts *o, const double *at, char *err, size_t errlen)
 {
   struct dt3 *d = &c->d;
   const int *q = TV(t);
   double cc[3];
-  if (geom_tet_circumcentre(PX(q[0]), PX(q[1]), PX(q[2]), PX(q[3]), cc)) return 0;
+  if (at) memcpy(cc, at, sizeof cc); /* a given point: inserted only if it keeps the boundary */
+  else if (geom_tet_circumcentre(PX(q[0]), PX(q[1]), PX(q[2]), PX(q[3]), cc)) return 0;
   int v = dt3_push_vertex(d, cc);
   if (v < 0) return v;
   int s0 = dt3_locate(d, cc, t);
@@ -128,6 +129,7 @@ static int refine_one(struct cdt *c, int t, struct qent **qq, int *nq, int *qcap
   }
   if (enc != -1) {
     dt3_pop_vertex(d);
+    if (at) return 0;
     if (enc < 0) { /* find the subface on the way from t to the circumcentre's tet */
       for (int h = 0; h < d->ncav && enc < 0; h++) {
         int ct = d->cav[h];
@@ -318,7 +320,7 @@ int tetq_improve(struct cdt *c, const struct cdt_opts *o, struct tetq_stats *st,
         rc = TP_ERECOVER;
         goto out;
       }
-      int r = refine_one(c, e.t, &qq, &nq, &qcap, o, err, errlen);
+      int r = refine_one(c, e.t, &qq, &nq, &qcap, o, NULL, err, errlen);
       if (r < 0) {
         rc = r;
         if (!*err) snprintf(err, errlen, "refinement: %s", tp_strerror(r));
@@ -331,6 +333,71 @@ int tetq_improve(struct cdt *c, const struct cdt_opts *o, struct tetq_stats *st,
     }
     if ((rc = cdt__colour(c, err, errlen))) goto out;
     if (!done) break;
+  }
+  /* (1a) boundary slivers over a gentle convex bend: a point inside, below the sliver's centroid
+   * along the inward normal of its boundary faces (half its mean edge away), replaces the flat cap
+   * by tets to that point (inserted only when its cavity keeps every subface; one pass, since the
+   * refused points would be refused again) */
+  for (int round = 0; round < 1 && o->min_dihedral > 0; round++) {
+    nq = 0;
+    for (int t = 0; t < d->nt; t++) {
+      const int *q = TV(t);
+      if (q[0] == DT3_DEAD || q[3] == DT3_INF || c->col[t] != 1) continue;
+      if (!c->bnd[q[0]] || !c->bnd[q[1]] || !c->bnd[q[2]] || !c->bnd[q[3]]) continue;
+      double mx, mn = geom_tet_min_dihedral(PX(q[0]), PX(q[1]), PX(q[2]), PX(q[3]), &mx);
+      if (mn >= o->min_dihedral && mx <= o->max_dihedral) continue;
+      if ((rc = push_q(&qq, &nq, &qcap, c, t))) goto out;
+    }
+    int n0 = nq;
+    if (!n0) break;
+    struct qent *cand = malloc((size_t)(n0 ? n0 : 1) * sizeof *cand);
+    if (!cand) {
+      rc = TP_ENOMEM;
+      goto out;
+    }
+    memcpy(cand, qq, (size_t)n0 * sizeof *cand);
+    for (int h = 0; h < n0; h++) {
+      const int *q = TV(cand[h].t);
+      if (memcmp(q, cand[h].v, sizeof cand[h].v) || c->col[cand[h].t] != 1) continue;
+      double nin[3] = {0, 0, 0}, cen[3] = {0, 0, 0}, L = 0;
+      for (int i = 0; i < 4; i++) {
+        for (int k = 0; k < 3; k++) cen[k] += 0.25 * PX(q[i])[k];
+        for (int j = i + 1; j < 4; j++) {
+          double l = 0;
+          for (int k = 0; k < 3; k++) l += (PX(q[i])[k] - PX(q[j])[k]) * (PX(q[i])[k] - PX(q[j])[k]);
+          L += sqrt(l) / 6;
+        }
+        if (!cdt__face_is_sub(c, cand[h].t, i)) continue;
+        /* face i's outward normal as seen from the tet is toward away from q[i]: inward = to q[i] */
+        int x[3], m = 0;
+        for (int k = 0; k < 4; k++)
+          if (k != i) x[m++] = q[k];
+        double u[3], w[3];
+        for (int k = 0; k < 3; k++) {
+          u[k] = PX(x[1])[k] - PX(x[0])[k];
+          w[k] = PX(x[2])[k] - PX(x[0])[k];
+        }
+        double cr[3] = {u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0]};
+        double sgn = 0;
+        for (int k = 0; k < 3; k++) sgn += cr[k] * (PX(q[i])[k] - PX(x[0])[k]);
+        double l = sqrt(cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2]);
+        if (l > 0)
+          for (int k = 0; k < 3; k++) nin[k] += (sgn > 0 ? cr[k] : -cr[k]) / l;
+      }
+      double ln = sqrt(nin[0] * nin[0] + nin[1] * nin[1] + nin[2] * nin[2]);
+      if (!(ln > 0)) continue;
+      double p[3];
+      for (int k = 0; k < 3; k++) p[k] = cen[k] + 0.5 * L * nin[k] / ln;
+      if (c->steiner >= c->max_steiner) break;
+      int r = refine_one(c, cand[h].t, &qq, &nq, &qcap, o, p, err, errlen);
+      if (r < 0) {
+        free(cand);
+        rc = r;
+        goto out;
+      }
+      if (r > 0) st->refined++;
+    }
+    free(cand);
   }
   /* (1b) boundary slivers (four surface vertices: nothing can be pulled off the surface) are
    * destroyed by splitting their largest subface, whose circumcentre lies in their sphere; one

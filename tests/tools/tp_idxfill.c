@@ -61,10 +61,10 @@ int main(int argc, char **argv) {
   sqlite3 *db = NULL;
   sqlite3_stmt *ins_pat = NULL, *ins_study = NULL, *ins_series = NULL, *ins_inst = NULL;
   char path[4096], schema_path[4096], root[64], study[96], series[112], sop[128], rel[512];
-  char hash[65], pos[64], pid_s[32], name[64], date[16];
+  char hash[65], pos[64], pid_s[48], name[64], date[16];
   char *schema = NULL;
   long long n, done = 0;
-  long studies = 0, series_n = 0;
+  long studies = 0, series_n = 0, run_tag;
   int rc = 1;
   double now = (double)time(NULL);
   struct timespec t0, t1;
@@ -109,6 +109,7 @@ int main(int argc, char **argv) {
   /* A root unique to this run: time and pid under a private arc. */
   snprintf(root, sizeof root, "1.2.826.0.1.3680043.10.9999.%ld.%ld", (long)time(NULL), (long)getpid() % 100000);
   srand((unsigned)time(NULL) ^ (unsigned)getpid());
+  run_tag = ((long)time(NULL) << 16) ^ (long)getpid();
   if (exec(db, "BEGIN")) goto fail;
   while (done < n) {
     double when = now - 86400.0 * (double)(rand() % 3650);
@@ -117,7 +118,7 @@ int main(int argc, char **argv) {
     sqlite3_int64 pat_pk, study_pk;
     gmtime_r(&tw, &tm);
     strftime(date, sizeof date, "%Y%m%d", &tm);
-    snprintf(pid_s, sizeof pid_s, "SYN%08ld", studies);
+    snprintf(pid_s, sizeof pid_s, "SYN%lx-%ld", run_tag, studies);  /* unique across runs */
     snprintf(name, sizeof name, "SYNTHETIC^PATIENT%ld", studies);
     snprintf(study, sizeof study, "%s.%ld", root, studies + 1);
     sqlite3_bind_text(ins_pat, 1, pid_s, -1, SQLITE_TRANSIENT);

@@ -558,7 +558,7 @@ static int do_collapse(struct rm *r, int a, int b)
     }
   }
   /* no collapse into thin triangles (smoothing and flips could not always repair them) */
-  if (amin_new < 0.5 * fmin(amin_old, 30.0)) return 0;
+  if (amin_new < 0.7 * fmin(amin_old, 30.0)) return 0;
   if (!check(r, old, nold, nw, nnew, src)) {
     r->refused++;
     return 0;
@@ -585,7 +585,8 @@ static int valence(const struct rm *r, int v)
   return r->vt[v].n; /* closed manifold: triangles around v = edges at v */
 }
 
-static int do_flip(struct rm *r, int a, int b)
+/* angle_only: flip whenever the smaller angle of the pair grows (no valence criterion) */
+static int do_flip(struct rm *r, int a, int b, int angle_only)
 {
   int t0, t1, c, d;
   if (!edge_tris(r, a, b, &t0, &t1, &c, &d) || c == d) return 0;
@@ -602,8 +603,9 @@ static int do_flip(struct rm *r, int a, int b)
   double amin_old = fmin(tri_min_angle(r, r->tri + 3 * (size_t)t0), tri_min_angle(r, r->tri + 3 * (size_t)t1));
   double amin_new = fmin(tri_min_angle(r, nw[0]), tri_min_angle(r, nw[1]));
   /* towards valence 6 without a worse angle, or a clearly better angle without worse valence */
-  int want = (after < before && amin_new >= amin_old) || (after <= before && amin_new > amin_old + 1.0) ||
-             amin_new > amin_old + 10.0;
+  int want = angle_only ? amin_new > amin_old + 0.5
+                        : (after < before && amin_new >= amin_old) ||
+                              (after <= before && amin_new > amin_old + 1.0) || amin_new > amin_old + 10.0;
   if (!want) return 0;
   int old[2] = {t0, t1}, src[2] = {-1, -1};
   r->all_edges = 1;
@@ -858,7 +860,7 @@ int remesh_surface(const struct surface *ref, const struct remesh_opts *o, struc
     /* flips */
     if ((rc = collect_edges(&r, &e, &ne))) goto fail;
     for (int i = 0; i < ne; i++)
-      if (!r.vdead[e[i].a] && !r.vdead[e[i].b]) s.flips += do_flip(&r, e[i].a, e[i].b);
+      if (!r.vdead[e[i].a] && !r.vdead[e[i].b]) s.flips += do_flip(&r, e[i].a, e[i].b, 0);
     free(e);
     e = NULL;
     /* tangential smoothing */

@@ -8,7 +8,11 @@
  * the WAL, shared by every association that was waiting (group commit). While it fsyncs,
  * new requests queue up and form the next batch, so the batch size adapts to the load.
  * A reader connection, guarded by a mutex, serves lookups and counts; in WAL mode it never
- * blocks the writer.
+ * blocks the writer. WAL checkpoints (copying committed pages back into the database file, with
+ * its fsync) are taken off the commit path: automatic checkpoints are off on the writer, and a
+ * checkpointer thread with its own connection runs PASSIVE checkpoints, woken when the WAL
+ * passes CKPT_PAGES pages or every second. On a large index a checkpoint writes pages scattered
+ * over the file; done inside COMMIT it would stall every association waiting on that batch.
  * Durability: a row is reported committed only after SQLite's COMMIT returned with the WAL
  * fsynced; after a crash or power loss SQLite replays the WAL, so every committed row is
  * there, and no uncommitted one. */
@@ -18,11 +22,15 @@
 #include "schema.h"
 #include "tp_err.h"
 
+#include <errno.h>
+#include <fcntl.h>
 #include <pthread.h>
 #include <sqlite3.h>
+#include <unistd.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 enum req_kind { REQ_PUT, REQ_SWEEP, REQ_SET_FILE, REQ_REMOVE };
 
@@ -53,6 +61,11 @@ struct idx_sqlite {
   pthread_t committer;
   int started;
   long commits;
+  sqlite3 *c;                     /* the checkpointer's connection */
+  pthread_t checkpointer;
+  int ckpt_started;
+  pthread_cond_t ckpt_cv;         /* under mu */
+  int wal_pages;                  /* WAL size after the last commit (under mu) */
   sqlite3_stmt *s_patient, *s_study, *s_series, *s_insert, *s_replace, *s_sweep;
   sqlite3_stmt *s_find, *s_counts, *s_setfile, *s_newest, *s_since, *s_remove, *s_dec;
 };
@@ -264,6 +277,45 @@ static void run_batch(struct idx_sqlite *x, struct req *batch)
     if (q->rc && q->stable) { free(q->stable); q->stable = NULL; q->n_stable = 0; }
 }
 
+#define CKPT_PAGES 1000
+
+/* Called by SQLite on the committer thread after each commit (replaces autocheckpoint). */
+static int on_wal(void *arg, sqlite3 *db, const char *name, int pages)
+{
+  (void)db;
+  (void)name;
+  struct idx_sqlite *x = arg;
+  pthread_mutex_lock(&x->mu);
+  x->wal_pages = pages;
+  if (pages >= CKPT_PAGES) pthread_cond_signal(&x->ckpt_cv);
+  pthread_mutex_unlock(&x->mu);
+  return SQLITE_OK;
+}
+
+static void *checkpointer_main(void *arg)
+{
+  struct idx_sqlite *x = arg;
+  pthread_mutex_lock(&x->mu);
+  while (!x->stopping) {
+    struct timespec until;
+    clock_gettime(CLOCK_REALTIME, &until);
+    until.tv_sec += 1;
+    if (x->wal_pages < CKPT_PAGES) pthread_cond_timedwait(&x->ckpt_cv, &x->mu, &until);
+    if (x->stopping) break;
+    if (x->wal_pages == 0) continue;
+    pthread_mutex_unlock(&x->mu);
+    int log = 0, done = 0;
+    int rc = sqlite3_wal_checkpoint_v2(x->c, NULL, SQLITE_CHECKPOINT_PASSIVE, &log, &done);
+    if (rc != SQLITE_OK && rc != SQLITE_BUSY)
+      log_warn("idx", "checkpoint failed error=\"%s\"", sqlite3_errmsg(x->c));
+    pthread_mutex_lock(&x->mu);
+    /* everything checkpointed: the writer restarts the WAL at its next commit */
+    if (rc == SQLITE_OK && done == log) x->wal_pages = 0;
+  }
+  pthread_mutex_unlock(&x->mu);
+  return NULL;
+}
+
 static void *committer_main(void *arg)
 {
   struct idx_sqlite *x = arg;
@@ -462,6 +514,14 @@ static void sq_close(struct idx *ix)
     pthread_mutex_unlock(&x->mu);
     pthread_join(x->committer, NULL);
   }
+  if (x->ckpt_started) {
+    pthread_mutex_lock(&x->mu);
+    x->stopping = 1;
+    pthread_cond_broadcast(&x->ckpt_cv);
+    pthread_mutex_unlock(&x->mu);
+    pthread_join(x->checkpointer, NULL);
+  }
+  sqlite3_close(x->c);
   finalize_all(x);
   if (x->w) {
     /* fold the WAL back into the database so that a clean stop leaves one file */
@@ -473,6 +533,7 @@ static void sq_close(struct idx *ix)
   pthread_mutex_destroy(&x->mu);
   pthread_cond_destroy(&x->work_cv);
   pthread_cond_destroy(&x->done_cv);
+  pthread_cond_destroy(&x->ckpt_cv);
   free(x);
 }
 
@@ -528,6 +589,17 @@ static int open_conn(const char *path, sqlite3 **db, char *err, size_t errlen)
   return 0;
 }
 
+/* fsync of an existing file (the index after a copy or a restore may still be in the page
+ * cache: make it durable before anything is acknowledged on top of it). */
+static int fsync_file(const char *path)
+{
+  int fd = open(path, O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return errno == ENOENT ? 0 : TP_EIO;
+  int rc = fsync(fd) == 0 ? 0 : TP_EIO;
+  close(fd);
+  return rc;
+}
+
 int idx_sqlite_open(const char *path, struct idx **out, char *err, size_t errlen)
 {
   *out = NULL;
@@ -538,11 +610,26 @@ int idx_sqlite_open(const char *path, struct idx **out, char *err, size_t errlen
   pthread_mutex_init(&x->mu, NULL);
   pthread_cond_init(&x->work_cv, NULL);
   pthread_cond_init(&x->done_cv, NULL);
+  pthread_cond_init(&x->ckpt_cv, NULL);
   int rc = TP_EDB;
+  {
+    char wal[4200];
+    snprintf(wal, sizeof wal, "%s-wal", path);
+    if (fsync_file(path) || fsync_file(wal)) {
+      snprintf(err, errlen, "%s: cannot fsync: %s", path, strerror(errno));
+      rc = TP_EIO;
+      goto fail;
+    }
+  }
   if ((rc = open_conn(path, &x->w, err, errlen))) goto fail;
   /* a file that is not a database fails here, with SQLite's message */
   if ((rc = apply_schema(x->w, err, errlen))) goto fail;
   if ((rc = open_conn(path, &x->r, err, errlen))) goto fail;
+  if ((rc = open_conn(path, &x->c, err, errlen))) goto fail;
+  /* a bigger page cache for the writer: the unique sop_uid index of a large index is touched
+   * at random */
+  if ((rc = exec(x->w, "PRAGMA cache_size=-65536", err, errlen))) goto fail;
+  sqlite3_wal_hook(x->w, on_wal, x);
   struct { sqlite3 *db; const char *sql; sqlite3_stmt **st; } prep[] = {
     {x->w, SQL_PATIENT, &x->s_patient}, {x->w, SQL_STUDY, &x->s_study},
     {x->w, SQL_SERIES, &x->s_series},   {x->w, SQL_INSERT, &x->s_insert},
@@ -559,6 +646,8 @@ int idx_sqlite_open(const char *path, struct idx **out, char *err, size_t errlen
     }
   if (pthread_create(&x->committer, NULL, committer_main, x) != 0) { rc = TP_EINTERNAL; goto fail; }
   x->started = 1;
+  if (pthread_create(&x->checkpointer, NULL, checkpointer_main, x) != 0) { rc = TP_EINTERNAL; goto fail; }
+  x->ckpt_started = 1;
   *out = &x->base;
   return 0;
 fail:

@@ -303,10 +303,33 @@ int read_attributes(DcmDataset *ds, struct dcm_file *f, char *err, size_t errlen
       f->frame_ipp = (double *)calloc((size_t)f->frames * 3, sizeof(double));
       if (!f->frame_ipp) return fail(err, errlen, TP_ENOMEM, "out of memory");
       int ok = 1;
-      for (int k = 0; k < f->frames && ok; k++) {
-        DcmItem *pp = seq_item(seq_item(ds, DCM_PerFrameFunctionalGroupsSequence, k), DCM_PlanePositionSequence, 0);
-        ok = pp && get_doubles(pp, DCM_ImagePositionPatient, f->frame_ipp + 3 * k, 3);
+      for (int k = 0; k < f->frames; k++) {
+        DcmItem *fg = seq_item(ds, DCM_PerFrameFunctionalGroupsSequence, k);
+        DcmItem *pp = seq_item(fg, DCM_PlanePositionSequence, 0);
+        ok = ok && pp && get_doubles(pp, DCM_ImagePositionPatient, f->frame_ipp + 3 * k, 3);
+        /* a frame in another orientation cannot share the volume's grid */
+        double iop[6];
+        DcmItem *po = seq_item(fg, DCM_PlaneOrientationSequence, 0);
+        if (po && get_doubles(po, DCM_ImageOrientationPatient, iop, 6))
+          for (int c = 0; c < 6; c++)
+            if (fabs(iop[c] - f->iop[c]) > 1e-3)
+              return fail(err, errlen, TP_ESERIES, "frame %d of this multi-frame file has another orientation", k + 1);
+        /* per-frame Rescale (e.g. enhanced MR): applied frame by frame, never the first frame's for all */
+        DcmItem *pv = seq_item(fg, DCM_PixelValueTransformationSequence, 0);
+        double sl, in;
+        if (pv && get_doubles(pv, DCM_RescaleSlope, &sl, 1) && get_doubles(pv, DCM_RescaleIntercept, &in, 1)) {
+          if (!f->frame_slope) {
+            f->frame_slope = (double *)malloc((size_t)f->frames * sizeof(double));
+            f->frame_intercept = (double *)malloc((size_t)f->frames * sizeof(double));
+            if (!f->frame_slope || !f->frame_intercept) return fail(err, errlen, TP_ENOMEM, "out of memory");
+            for (int q = 0; q < f->frames; q++) { f->frame_slope[q] = f->slope; f->frame_intercept[q] = f->intercept; }
+          }
+          if (!(sl != 0) || !std::isfinite(sl)) return fail(err, errlen, TP_EPIXEL, "frame %d: RescaleSlope is zero", k + 1);
+          f->frame_slope[k] = sl;
+          f->frame_intercept[k] = in;
+        }
       }
+      if (f->frame_slope) f->has_rescale = 1;
       if (ok) {
         memcpy(f->ipp, f->frame_ipp, 3 * sizeof(double));
         f->has_ipp = 1;
@@ -817,6 +840,9 @@ extern "C" void dcm_file_free(struct dcm_file *f)
   if (!f) return;
   free(f->pixels);
   free(f->frame_ipp);
+  free(f->frame_slope);
+  free(f->frame_intercept);
   f->pixels = nullptr;
   f->frame_ipp = nullptr;
+  f->frame_slope = f->frame_intercept = nullptr;
 }

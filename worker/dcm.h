@@ -55,6 +55,8 @@ struct dcm_file {
   int has_csa_normal;      /* Siemens CSA SliceNormalVector found */
   double csa_normal[3];    /* that vector (LPS) */
   double *frame_ipp;       /* owned: 3*frames per-frame positions (enhanced multi-frame), or NULL */
+  double *frame_slope;     /* owned: per-frame RescaleSlope (enhanced multi-frame), or NULL */
+  double *frame_intercept; /* owned: per-frame RescaleIntercept, with frame_slope */
   int32_t *pixels;         /* owned: frames*rows*cols stored values, frame-major then row-major;
                               NULL unless DCM_READ_PIXELS */
 };

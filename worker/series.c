@@ -313,8 +313,7 @@ static int decode_group(void *ctx, int g, char *why, size_t whylen)
   if (!needed) return 0;
   struct file_ent *fe = &c->files[c->im[c->order[a]].file];
   struct dcm_file px = fe->h; /* the attributes; pixels and frame positions are ours */
-  px.pixels = NULL;
-  px.frame_ipp = NULL;
+  px.pixels = NULL; /* frame_ipp, frame_slope, frame_intercept stay borrowed from fe->h */
   int r = dcm_decode(fe->dh, &px, why, whylen);
   /* each file is decoded once: drop its handle (and DCMTK's copy of the pixel data) now, so
    * that the series' raw pixels never pile up beside the volume */
@@ -324,9 +323,7 @@ static int decode_group(void *ctx, int g, char *why, size_t whylen)
     free(px.pixels);
     return r;
   }
-  const double slope = px.slope, inter = px.intercept;
-  const int invert = !px.has_rescale && !strcmp(px.photometric, "MONOCHROME1");
-  const int identity = !invert && slope == 1.0 && inter == 0.0;
+  const int invert = !px.has_rescale && !px.frame_slope && !strcmp(px.photometric, "MONOCHROME1");
   /* MONOCHROME1 -> MONOCHROME2 sense: max + min - v over the stored range */
   const double inv_max = px.pixel_rep ? -1.0 : (double)((1ull << px.bits_stored) - 1);
   if (invert) c->inverted = 1;
@@ -336,6 +333,11 @@ static int decode_group(void *ctx, int g, char *why, size_t whylen)
     const struct image *im = &c->im[c->order[q]];
     if (im->stack >= c->nt) continue;
     float *o = c->dst + plane * ((size_t)im->k + (size_t)c->ns * (size_t)im->stack);
+    /* eq. 1 with this image's own Rescale (per frame in enhanced multi-frame files) */
+    const int fr = px.mosaic_slices > 0 ? 0 : im->sub;
+    const double slope = px.frame_slope ? px.frame_slope[fr] : px.slope;
+    const double inter = px.frame_slope ? px.frame_intercept[fr] : px.intercept;
+    const int identity = !invert && slope == 1.0 && inter == 0.0;
     for (int j = 0; j < rows; j++) {
       const int32_t *src;
       if (px.mosaic_slices > 0)

@@ -277,6 +277,38 @@ try:
         check(v.shape == (5, 6, 4) and all(np.array_equal(v[:, :, k].T, pattern(k)) for k in range(4))
               and np.allclose(lps(aff)[:3, 2], [0, 0, 3]), "multi-frame enhanced: frames sorted by their own positions")
 
+    # enhanced multi-frame with a Rescale per frame (applied frame by frame) and with a frame in
+    # another orientation (refused)
+    def enhanced(path, frames_px, positions, rescale=None, iops=None):
+        items = ""
+        for n, z in enumerate(positions):
+            items += "(fffe,e000) na (Item)\n(0020,9113) SQ (Sequence)\n(fffe,e000) na (Item)\n"
+            items += f"(0020,0032) DS [0\\0\\{z}]\n(fffe,e00d) na (ItemDelimitationItem)\n(fffe,e0dd) na (SequenceDelimitationItem)\n"
+            if iops:
+                items += "(0020,9116) SQ (Sequence)\n(fffe,e000) na (Item)\n"
+                items += f"(0020,0037) DS [{ds(iops[n])}]\n(fffe,e00d) na (ItemDelimitationItem)\n(fffe,e0dd) na (SequenceDelimitationItem)\n"
+            if rescale:
+                sl, ic = rescale[n]
+                items += "(0028,9145) SQ (Sequence)\n(fffe,e000) na (Item)\n"
+                items += f"(0028,1052) DS [{ic}]\n(0028,1053) DS [{sl}]\n(fffe,e00d) na (ItemDelimitationItem)\n(fffe,e0dd) na (SequenceDelimitationItem)\n"
+            items += "(fffe,e00d) na (ItemDelimitationItem)\n"
+        seq = "(5200,9230) SQ (Sequence)\n" + items + "(fffe,e0dd) na (SequenceDelimitationItem)"
+        mkdcm(path, np.stack(frames_px), frames=len(positions), extra={"(5200,9230)": ("SQ", seq)})
+    d = newdir("mf_rescale")
+    resc = [(1, 0), (2, -5), (1, 10), (3, 0)]
+    enhanced(os.path.join(d, "mf"), [pattern(p) for p in perm], [3.0 * p for p in perm], rescale=[resc[p] for p in perm])
+    out = os.path.join(TMP, "mf_rescale.nii")
+    rc, err = run(d, "-o", out)
+    if check(rc == 0, f"multi-frame per-frame Rescale: converts ({err.strip()})"):
+        v, _ = load(out)
+        check(all(np.array_equal(v[:, :, k].T, pattern(k) * resc[k][0] + resc[k][1]) for k in range(4)),
+              "multi-frame per-frame Rescale: each frame rescaled with its own slope/intercept")
+    d = newdir("mf_orient")
+    enhanced(os.path.join(d, "mf"), [pattern(p) for p in range(3)], [0, 3, 6],
+             iops=[(1, 0, 0, 0, 1, 0), (1, 0, 0, 0, 1, 0), (0, 1, 0, 0, 0, -1)])
+    rc, err = run(d, "-o", os.path.join(TMP, "x.nii"))
+    check(rc == EXIT["SERIES"] and "orientation" in err, f"multi-frame with a frame in another orientation: TP_ESERIES ({err.strip()[:90]})")
+
     # 8. Refusals, each with its code from proto/errors.def
     d = newdir("mixed")
     mkdcm(os.path.join(d, "a"), pattern(0), ipp=(0, 0, 0))

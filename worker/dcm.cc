@@ -410,7 +410,12 @@ int alloc_pixels(struct dcm_file *f, char *err, size_t errlen)
   return 0;
 }
 
-__attribute__((optimize("O3"))) void widen16(const void *raw, int32_t *dst, size_t n, int is_signed)
+#if defined(__GNUC__) && !defined(__clang__)
+#define HOT __attribute__((optimize("O3"))) /* GCC: vectorise this loop even at -O2 */
+#else
+#define HOT
+#endif
+HOT void widen16(const void *raw, int32_t *dst, size_t n, int is_signed)
 {
   if (is_signed) {
     const int16_t *s = (const int16_t *)raw;

@@ -234,7 +234,11 @@ static int write_any(const char *path, const int dim4[4], const double lps[4][4]
 }
 
 /* Hot loops over every voxel: written branch-free in blocks so that the compiler vectorises them. */
+#if defined(__GNUC__) && !defined(__clang__)
 #define HOT __attribute__((optimize("O3", "no-trapping-math"))) /* lets GCC if-convert and vectorise */
+#else
+#define HOT
+#endif
 HOT int nii_fits_int16(const struct volume *v)
 {
   size_t n = vol_nvox3(v->dim) * (size_t)v->dim[3];

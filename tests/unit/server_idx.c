@@ -9,6 +9,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 #include <cmocka.h>
 
@@ -203,6 +204,38 @@ static void group_commit_threads(void **state)
   assert_int_equal(q1("SELECT sum(instance_count) FROM series"), T * N);
 }
 
+static long long file_size(const char *path)
+{
+  struct stat sb;
+  return stat(path, &sb) == 0 ? (long long)sb.st_size : -1;
+}
+
+/* In WAL mode the database file grows only when a checkpoint copies pages back: with the
+ * index still open and idle, the checkpointer thread must have done so within a second or two. */
+static void checkpoints_off_the_commit_path(void **state)
+{
+  (void)state;
+  struct idx *ix;
+  assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
+  long long before = file_size(dbpath);
+  char sop[64], hash[16];
+  for (int i = 0; i < 300; i++) {
+    struct idx_instance in;
+    snprintf(sop, sizeof sop, "1.8.%d", i);
+    snprintf(hash, sizeof hash, "h%d", i);
+    make_row(&in, "1.8", sop, hash, 10.0 + i);
+    assert_int_equal(idx_put(ix, &in, IDX_PUT_NEW, err, sizeof err), 0);
+  }
+  long long after = before;
+  for (int k = 0; k < 40 && after <= before; k++) {
+    usleep(100 * 1000);
+    after = file_size(dbpath);
+  }
+  assert_true(after > before);
+  idx_close(ix);
+  assert_int_equal(q1("SELECT count(*) FROM instances"), 300);
+}
+
 static void rejects_newer_schema_and_garbage(void **state)
 {
   (void)state;
@@ -233,6 +266,7 @@ int main(void)
     cmocka_unit_test_setup_teardown(insert_find_counts, setup, teardown),
     cmocka_unit_test_setup_teardown(sweep_and_reopen, setup, teardown),
     cmocka_unit_test_setup_teardown(group_commit_threads, setup, teardown),
+    cmocka_unit_test_setup_teardown(checkpoints_off_the_commit_path, setup, teardown),
     cmocka_unit_test_setup_teardown(rejects_newer_schema_and_garbage, setup, teardown),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);

@@ -22,7 +22,7 @@ COMMON   := $(OPT) -g -Wall -Wextra -Werror -ffp-contract=off -fno-fast-math -MM
             -Iproto -I$(BUILD)/gen $(SAN)
 CFLAGS   := -std=c11 -D_GNU_SOURCE $(COMMON)
 CXXFLAGS := -std=c++17 -D_GNU_SOURCE $(COMMON) -Wno-deprecated-declarations
-LDFLAGS  := -pthread $(SAN)
+LDFLAGS  := -pthread -Wl,--as-needed $(SAN)
 
 DCMTK_LIBS  := -ldcmjpls -ldcmtkcharls -ldcmjpeg -lijg8 -lijg12 -lijg16 -ldcmimage -ldcmimgle \
                -ldcmnet -ldcmtls -ldcmdata -loflog -lofstd

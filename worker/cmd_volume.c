@@ -1,6 +1,12 @@
 /* cmd_volume: `tetrapacs-worker volume INPUT... -o OUT.nii.gz [options]`. Parses the arguments,
  * loads the series (series.c), applies the chosen preprocessing stages in the source paper's
- * order (prep.c), writes the NIfTI (nii.c) and, on request, a JSON report (cJSON). */
+ * order (prep.c), writes the NIfTI (nii.c) and, on request, a JSON report (cJSON).
+ *
+ * Without preprocessing options and report, the volume is streamed: series.c hands over decoded
+ * planes in order and nii.c writes each at once, so peak memory is a few planes, not the volume.
+ * The datatype rule is the whole-volume one (int16 when every value is an integer in range, else
+ * float32): the stream is written as int16 until a plane does not fit, and then started again as
+ * float32 (every plane of such a series is fractional in practice, so the first one tells). */
 #include <cjson/cJSON.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -28,6 +34,8 @@ static void usage(FILE *f)
           "  --equalize       histogram equalization (to 0..255)\n"
           "  --all-stacks     every stack (echo, phase, time point) as a 4-D volume\n"
           "  --report FILE    JSON report: series, stacks, spacing, tilt, SNR (eq. 25) before/after\n"
+          "  --no-stream      hold the whole volume in memory even without the options above\n"
+          "                   (the output is the same bytes; for tests and comparisons)\n"
           "Without options the values are the stored values rescaled to physical units (HU for CT),\n"
           "written as int16 when integral and in range, else float32.\n");
 }
@@ -139,10 +147,58 @@ static int write_report(const char *path, const struct series_report *r, const s
   return rc;
 }
 
+/* The streaming sink: planes straight into the NIfTI writer. */
+struct stream_out {
+  const char *path;
+  int dtype;
+  struct nii_writer *w;
+  size_t plane;
+  int nofit; /* int16 refused a plane: start again as float32 */
+};
+
+static int stream_begin(void *ctx, const int dim[4], const double m[4][4], char *err, size_t errlen)
+{
+  struct stream_out *s = ctx;
+  s->plane = (size_t)dim[0] * (size_t)dim[1];
+  return nii_writer_open(s->path, dim, m, s->dtype, &s->w, err, errlen);
+}
+
+static int stream_plane(void *ctx, int p, const float *v, char *err, size_t errlen)
+{
+  struct stream_out *s = ctx;
+  (void)p;
+  int rc = nii_writer_put(s->w, v, s->plane, err, errlen);
+  if (rc == TP_ERANGE && s->dtype == NII_INT16) s->nofit = 1;
+  return rc;
+}
+
+/* Loads and writes without holding the volume; rep as series_load fills it. */
+static int stream_volume(const char *const *inputs, int n, const struct series_opts *so, const char *path,
+                         struct series_report *rep, char *err, size_t errlen)
+{
+  struct series_opts o = *so;
+  struct stream_out s = {path, NII_INT16, NULL, 0, 0};
+  struct series_sink sink = {stream_begin, stream_plane, &s};
+  struct volume none;
+  o.sink = &sink;
+  int rc = series_load(inputs, n, &o, &none, rep, err, errlen);
+  if (rc && s.nofit) {
+    nii_writer_abort(s.w);
+    s = (struct stream_out){path, NII_FLOAT32, NULL, 0, 0};
+    err[0] = 0;
+    rc = series_load(inputs, n, &o, &none, rep, err, errlen);
+  }
+  if (rc) {
+    nii_writer_abort(s.w);
+    return rc;
+  }
+  return s.w ? nii_writer_close(s.w, err, errlen) : 0;
+}
+
 int cmd_volume(int argc, char **argv)
 {
   const char **inputs = calloc((size_t)argc + 1, sizeof *inputs);
-  int ninputs = 0, rc = 0, dicom_window = 0;
+  int ninputs = 0, rc = 0, dicom_window = 0, no_stream = 0;
   const char *out_path = NULL, *report = NULL;
   struct series_opts so;
   struct prep_opts po;
@@ -161,6 +217,7 @@ int cmd_volume(int argc, char **argv)
     else if (!strcmp(a, "-o") && val) { out_path = val; i++; }
     else if (!strcmp(a, "--report") && val) { report = val; i++; }
     else if (!strcmp(a, "--all-stacks")) so.all_stacks = 1;
+    else if (!strcmp(a, "--no-stream")) no_stream = 1;
     else if (!strcmp(a, "--equalize")) po.equalize = 1;
     else if (!strcmp(a, "--window") && val) {
       i++;
@@ -203,6 +260,12 @@ int cmd_volume(int argc, char **argv)
     return tp_err_exit(TP_EINVAL);
   }
   po.snr = report != NULL;
+  if (!no_stream && !report && !po.window && po.spacing == 0 && !po.zmedian && !po.mean && !po.equalize) {
+    rc = stream_volume((const char *const *)inputs, ninputs, &so, out_path, &rep, err, sizeof err);
+    if (rc) goto fail;
+    free(inputs);
+    return 0;
+  }
   rc = series_load(inputs, ninputs, &so, &v, &rep, err, sizeof err);
   if (rc) goto fail;
   if (dicom_window) {

@@ -167,14 +167,10 @@ static int dtype_size(int dt)
   }
 }
 
-/* data holds nbytes of dtype values, or, when f16 is set, nbytes/2 floats converted to int16 on
- * the way out in small chunks (no second copy of the volume in memory). */
-static void to_int16(const float *src, int16_t *dst, size_t m);
-static int write_any(const char *path, const int dim4[4], const double lps[4][4], int dtype,
-                     const void *data, size_t nbytes, int f16, char *err, size_t errlen)
+/* The 352 bytes before the voxels: header and a zero extension flag. */
+static void build_header(uint8_t h[HDR + 4], const int dim4[4], const double lps[4][4], int dtype)
 {
-  uint8_t h[HDR + 4];
-  memset(h, 0, sizeof h);
+  memset(h, 0, HDR + 4);
   int nd = dim4[3] > 1 ? 4 : 3, bpp = dtype_size(dtype);
   double ras[4][4];
   float q[3], qfac, pix[3];
@@ -202,29 +198,130 @@ static int write_any(const char *path, const int dim4[4], const double lps[4][4]
     for (int c = 0; c < 4; c++) putf(h, 280 + 16 * r + 4 * c, (float)ras[r][c]);
   memcpy(h + 344, "n+1\0", 4);
   /* 4 bytes of extension flag stay zero. */
-  int gz = ends_gz(path);
-  gzFile f = gzopen(path, gz ? "wb6" : "wbT");
+}
+
+struct nii_writer {
+  gzFile f;
+  char *path;         /* owned: removed again on abort */
+  int dtype;
+  size_t left;        /* voxels still expected */
+  int16_t *buf;       /* int16 conversion chunk */
+};
+
+enum { CHUNK = 1 << 16 };
+
+int nii_writer_open(const char *path, const int dim4[4], const double lps[4][4], int dtype, struct nii_writer **wp,
+                    char *err, size_t errlen)
+{
+  uint8_t h[HDR + 4];
+  *wp = NULL;
+  if (dtype != NII_FLOAT32 && dtype != NII_INT16) return fail(err, errlen, TP_EINVAL, path, "unsupported output datatype");
+  struct nii_writer *w = calloc(1, sizeof *w);
+  if (!w || !(w->path = strdup(path)) || (dtype == NII_INT16 && !(w->buf = malloc(CHUNK * sizeof(int16_t))))) {
+    if (w) { free(w->path); free(w); }
+    return fail(err, errlen, TP_ENOMEM, path, "out of memory");
+  }
+  w->dtype = dtype;
+  w->left = vol_nvox3(dim4) * (size_t)(dim4[3] < 1 ? 1 : dim4[3]);
+  build_header(h, dim4, lps, dtype);
+  w->f = gzopen(path, ends_gz(path) ? "wb6" : "wbT");
+  if (!w->f) {
+    int rc = fail(err, errlen, TP_EIO, path, strerror(errno));
+    free(w->buf); free(w->path); free(w);
+    return rc;
+  }
+  if (gzwrite(w->f, h, sizeof h) != (int)sizeof h) {
+    nii_writer_abort(w);
+    return fail(err, errlen, TP_EIO, path, "write failed");
+  }
+  *wp = w;
+  return 0;
+}
+
+static int fits16(const float *d, size_t m);
+static void to_int16(const float *src, int16_t *dst, size_t m);
+
+/* check: refuse values that int16 would not hold exactly (the streaming caller's speculation) */
+static int writer_put(struct nii_writer *w, const float *v, size_t n, int check, char *err, size_t errlen)
+{
+  if (n > w->left) return fail(err, errlen, TP_EINVAL, w->path, "more voxels than the header says");
+  int ok = 1;
+  if (w->dtype == NII_INT16) {
+    for (size_t off = 0; ok && off < n; off += CHUNK) {
+      size_t m = n - off < CHUNK ? n - off : CHUNK;
+      if (check && !fits16(v + off, m)) return fail(err, errlen, TP_ERANGE, w->path, "values do not fit int16");
+      to_int16(v + off, w->buf, m);
+      ok = gzwrite(w->f, w->buf, (unsigned)(m * 2)) == (int)(m * 2);
+    }
+  } else {
+    const uint8_t *p = (const uint8_t *)v;
+    size_t nbytes = n * 4;
+    for (size_t off = 0; ok && off < nbytes;) {
+      unsigned chunk = nbytes - off > (1u << 30) ? (1u << 30) : (unsigned)(nbytes - off);
+      ok = gzwrite(w->f, p + off, chunk) == (int)chunk;
+      off += chunk;
+    }
+  }
+  if (!ok) return fail(err, errlen, TP_EIO, w->path, "write failed");
+  w->left -= n;
+  return 0;
+}
+
+int nii_writer_put(struct nii_writer *w, const float *v, size_t n, char *err, size_t errlen)
+{
+  return writer_put(w, v, n, 1, err, errlen);
+}
+
+int nii_writer_close(struct nii_writer *w, char *err, size_t errlen)
+{
+  int rc = 0;
+  if (w->left) rc = fail(err, errlen, TP_EINVAL, w->path, "fewer voxels than the header says");
+  int zc = gzclose(w->f);
+  w->f = NULL;
+  if (!rc && zc != Z_OK) rc = fail(err, errlen, TP_EIO, w->path, "write failed");
+  if (rc) remove(w->path);
+  free(w->buf);
+  free(w->path);
+  free(w);
+  return rc;
+}
+
+void nii_writer_abort(struct nii_writer *w)
+{
+  if (!w) return;
+  if (w->f) gzclose(w->f);
+  remove(w->path);
+  free(w->buf);
+  free(w->path);
+  free(w);
+}
+
+/* A whole volume (float32 or int16: floats converted on the way out in small chunks, no second
+ * copy of the volume in memory) through the same writer the streaming path uses. */
+static int write_floats(const char *path, const int dim4[4], const double lps[4][4], int dtype, const float *data,
+                        char *err, size_t errlen)
+{
+  struct nii_writer *w;
+  int rc = nii_writer_open(path, dim4, lps, dtype, &w, err, errlen);
+  if (rc) return rc;
+  if ((rc = writer_put(w, data, w->left, 0, err, errlen))) { nii_writer_abort(w); return rc; }
+  return nii_writer_close(w, err, errlen);
+}
+
+static int write_bytes(const char *path, const int dim4[4], const double lps[4][4], int dtype, const void *data,
+                       size_t nbytes, char *err, size_t errlen)
+{
+  uint8_t h[HDR + 4];
+  build_header(h, dim4, lps, dtype);
+  gzFile f = gzopen(path, ends_gz(path) ? "wb6" : "wbT");
   if (!f) return fail(err, errlen, TP_EIO, path, strerror(errno));
   int ok = gzwrite(f, h, sizeof h) == (int)sizeof h;
   const uint8_t *p = data;
-  if (f16) {
-    enum { CHUNK = 1 << 16 };
-    int16_t *buf = malloc(CHUNK * sizeof(int16_t));
-    const float *src = data;
-    size_t n = nbytes / 2;
-    ok = ok && buf != NULL;
-    for (size_t off = 0; ok && off < n; off += CHUNK) {
-      size_t m = n - off < CHUNK ? n - off : CHUNK;
-      to_int16(src + off, buf, m);
-      ok = gzwrite(f, buf, (unsigned)(m * 2)) == (int)(m * 2);
-    }
-    free(buf);
-  } else
-    for (size_t off = 0; ok && off < nbytes;) {
-      unsigned chunk = nbytes - off > (1u << 30) ? (1u << 30) : (unsigned)(nbytes - off);
-      ok = gzwrite(f, p + off, chunk) == (int)chunk;
-      off += chunk;
-    }
+  for (size_t off = 0; ok && off < nbytes;) {
+    unsigned chunk = nbytes - off > (1u << 30) ? (1u << 30) : (unsigned)(nbytes - off);
+    ok = gzwrite(f, p + off, chunk) == (int)chunk;
+    off += chunk;
+  }
   if (gzclose(f) != Z_OK) ok = 0;
   if (!ok) {
     remove(path);
@@ -239,10 +336,8 @@ static int write_any(const char *path, const int dim4[4], const double lps[4][4]
 #else
 #define HOT
 #endif
-HOT int nii_fits_int16(const struct volume *v)
+HOT static int fits16(const float *d, size_t n)
 {
-  size_t n = vol_nvox3(v->dim) * (size_t)v->dim[3];
-  const float *d = v->data;
   for (size_t off = 0; off < n; off += 4096) {
     size_t m = n - off < 4096 ? n - off : 4096;
     int bad = 0;
@@ -255,6 +350,11 @@ HOT int nii_fits_int16(const struct volume *v)
     if (bad) return 0;
   }
   return 1;
+}
+
+int nii_fits_int16(const struct volume *v)
+{
+  return fits16(v->data, vol_nvox3(v->dim) * (size_t)v->dim[3]);
 }
 
 /* clamp, then round half away from zero (NaN -> 0) */
@@ -271,17 +371,14 @@ HOT static void to_int16(const float *src, int16_t *dst, size_t m)
 
 int nii_write_volume(const char *path, const struct volume *v, int dtype, char *err, size_t errlen)
 {
-  size_t n = vol_nvox3(v->dim) * (size_t)(v->dim[3] < 1 ? 1 : v->dim[3]);
-  if (dtype == NII_FLOAT32)
-    return write_any(path, v->dim, v->ijk_to_lps, dtype, v->data, n * 4, 0, err, errlen);
-  if (dtype != NII_INT16) return fail(err, errlen, TP_EINVAL, path, "unsupported output datatype");
-  return write_any(path, v->dim, v->ijk_to_lps, dtype, v->data, n * 2, 1, err, errlen);
+  if (dtype != NII_FLOAT32 && dtype != NII_INT16) return fail(err, errlen, TP_EINVAL, path, "unsupported output datatype");
+  return write_floats(path, v->dim, v->ijk_to_lps, dtype, v->data, err, errlen);
 }
 
 int nii_write_mask(const char *path, const struct mask *m, char *err, size_t errlen)
 {
   int d4[4] = {m->dim[0], m->dim[1], m->dim[2], 1};
-  return write_any(path, d4, m->ijk_to_lps, NII_UINT8, m->data, vol_nvox3(m->dim), 0, err, errlen);
+  return write_bytes(path, d4, m->ijk_to_lps, NII_UINT8, m->data, vol_nvox3(m->dim), err, errlen);
 }
 
 static int gzread_all(gzFile f, void *buf, size_t n)

@@ -18,6 +18,20 @@ enum nii_dtype { NII_UINT8 = 2, NII_INT16 = 4, NII_INT32 = 8, NII_FLOAT32 = 16, 
  * clamped; the caller chooses int16 only when the values are integral and in range). A path
  * ending in ".gz" is compressed. Returns 0 or TP_EIO / TP_EINVAL; err (may be NULL) says why. */
 int nii_write_volume(const char *path, const struct volume *v, int dtype, char *err, size_t errlen);
+/* Streaming writer, for a volume that is never held whole: open with its dim (dim[3] < 1 taken
+ * as 1), geometry and dtype (NII_FLOAT32 or NII_INT16), put the voxels in file order (i fastest,
+ * then j, k, t) in pieces of any size, close. The bytes are those nii_write_volume writes for the
+ * same values. put refuses with TP_ERANGE, writing nothing of that piece, when dtype is NII_INT16
+ * and a value is not an integer in range (the caller then starts again as float). close returns
+ * TP_EINVAL if fewer voxels were put than the header says (the file is removed), TP_EIO on a write
+ * error; abort closes and removes the file. Either frees w. */
+struct nii_writer;
+int nii_writer_open(const char *path, const int dim4[4], const double ijk_to_lps[4][4], int dtype,
+                    struct nii_writer **w, char *err, size_t errlen);
+int nii_writer_put(struct nii_writer *w, const float *v, size_t n, char *err, size_t errlen);
+int nii_writer_close(struct nii_writer *w, char *err, size_t errlen);
+void nii_writer_abort(struct nii_writer *w);
+
 /* Writes a uint8 label mask. */
 int nii_write_mask(const char *path, const struct mask *m, char *err, size_t errlen);
 

@@ -303,6 +303,40 @@ struct dec_ctx {
   int inverted;         /* set when a MONOCHROME1 file was inverted (benign race: only ever set to 1) */
 };
 
+static int is_inverted(const struct dcm_file *px)
+{
+  return !px->has_rescale && !px->frame_slope && !strcmp(px->photometric, "MONOCHROME1");
+}
+
+/* One image of a decoded file into its rows x cols plane o, eq. 1 with the image's own Rescale
+ * (per frame in enhanced multi-frame files); MONOCHROME1 without a Rescale inverted to
+ * MONOCHROME2 sense: max + min - v over the stored range. */
+static void place_image(const struct dcm_file *px, const struct image *im, int rows, int cols, int grid, float *o)
+{
+  const int invert = is_inverted(px);
+  const double inv_max = px->pixel_rep ? -1.0 : (double)((1ull << px->bits_stored) - 1);
+  const size_t plane = (size_t)rows * (size_t)cols;
+  const int fr = px->mosaic_slices > 0 ? 0 : im->sub;
+  const double slope = px->frame_slope ? px->frame_slope[fr] : px->slope;
+  const double inter = px->frame_slope ? px->frame_intercept[fr] : px->intercept;
+  const int identity = !invert && slope == 1.0 && inter == 0.0;
+  for (int j = 0; j < rows; j++) {
+    const int32_t *src;
+    if (px->mosaic_slices > 0)
+      src = px->pixels + (size_t)((im->sub / grid) * rows + j) * (size_t)px->cols + (size_t)((im->sub % grid) * cols);
+    else
+      src = px->pixels + plane * (size_t)im->sub + (size_t)j * cols;
+    float *row = o + (size_t)j * cols;
+    if (identity)
+      for (int i = 0; i < cols; i++) row[i] = (float)src[i];
+    else
+      for (int i = 0; i < cols; i++) {
+        double v = invert ? inv_max - src[i] : (double)src[i];
+        row[i] = (float)(v * slope + inter);
+      }
+  }
+}
+
 /* Pass 2 for one file: decode once, place each of its images in its slot, eq. 1 applied. */
 static int decode_group(void *ctx, int g, char *why, size_t whylen)
 {
@@ -323,37 +357,43 @@ static int decode_group(void *ctx, int g, char *why, size_t whylen)
     free(px.pixels);
     return r;
   }
-  const int invert = !px.has_rescale && !px.frame_slope && !strcmp(px.photometric, "MONOCHROME1");
-  /* MONOCHROME1 -> MONOCHROME2 sense: max + min - v over the stored range */
-  const double inv_max = px.pixel_rep ? -1.0 : (double)((1ull << px.bits_stored) - 1);
+  const int invert = is_inverted(&px);
   if (invert) c->inverted = 1;
-  const int rows = c->rows, cols = c->cols;
-  const size_t plane = (size_t)rows * (size_t)cols;
+  const size_t plane = (size_t)c->rows * (size_t)c->cols;
   for (int q = a; q < b; q++) {
     const struct image *im = &c->im[c->order[q]];
     if (im->stack >= c->nt) continue;
-    float *o = c->dst + plane * ((size_t)im->k + (size_t)c->ns * (size_t)im->stack);
-    /* eq. 1 with this image's own Rescale (per frame in enhanced multi-frame files) */
-    const int fr = px.mosaic_slices > 0 ? 0 : im->sub;
-    const double slope = px.frame_slope ? px.frame_slope[fr] : px.slope;
-    const double inter = px.frame_slope ? px.frame_intercept[fr] : px.intercept;
-    const int identity = !invert && slope == 1.0 && inter == 0.0;
-    for (int j = 0; j < rows; j++) {
-      const int32_t *src;
-      if (px.mosaic_slices > 0)
-        src = px.pixels + (size_t)((im->sub / c->grid) * rows + j) * (size_t)px.cols + (size_t)((im->sub % c->grid) * cols);
-      else
-        src = px.pixels + plane * (size_t)im->sub + (size_t)j * cols;
-      float *row = o + (size_t)j * cols;
-      if (identity)
-        for (int i = 0; i < cols; i++) row[i] = (float)src[i];
-      else
-        for (int i = 0; i < cols; i++) {
-          double v = invert ? inv_max - src[i] : (double)src[i];
-          row[i] = (float)(v * slope + inter);
-        }
-    }
+    place_image(&px, im, c->rows, c->cols, c->grid, c->dst + plane * ((size_t)im->k + (size_t)c->ns * (size_t)im->stack));
   }
+  free(px.pixels);
+  return 0;
+}
+
+/* Streaming: plane base + i (image im[base + i], its file holding only it) into buf slot i. */
+struct stream_ctx {
+  struct file_ent *files;
+  const struct image *im;
+  int base, rows, cols;
+  float *buf;
+  int inverted;
+};
+
+static int decode_plane(void *ctx, int i, char *why, size_t whylen)
+{
+  struct stream_ctx *c = ctx;
+  const struct image *im = &c->im[c->base + i];
+  struct file_ent *fe = &c->files[im->file];
+  struct dcm_file px = fe->h;
+  px.pixels = NULL;
+  int r = dcm_decode(fe->dh, &px, why, whylen);
+  dcm_close(fe->dh);
+  fe->dh = NULL;
+  if (r) {
+    free(px.pixels);
+    return r;
+  }
+  if (is_inverted(&px)) c->inverted = 1;
+  place_image(&px, im, c->rows, c->cols, 1, c->buf + (size_t)i * (size_t)c->rows * (size_t)c->cols);
   free(px.pixels);
   return 0;
 }
@@ -702,8 +742,6 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
 
   /* 7. allocate and decode */
   int dim[4] = {cols, rows, ns, nt};
-  struct volume *dst = resample ? &tmp : out;
-  if ((rc = vol_alloc(dst, dim))) { fail(err, errlen, rc, "volume %dx%dx%dx%d: %s", cols, rows, ns, nt, tp_strerror(rc)); goto fail; }
   double m[4][4];
   vol_mat_identity(m);
   for (int c = 0; c < 3; c++) {
@@ -712,6 +750,33 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
     m[c][2] = kcol[c];
     m[c][3] = im[0].pos[c];
   }
+  if (opts->sink && !resample && per_file == 1) {
+    /* 7'. streaming: plane p is image im[p] (stacks contiguous, each sorted by position), decoded a
+     * batch of one per thread at a time and handed over in order: the volume is never whole */
+    for (int p = 0; p < ns * nt; p++)
+      if (im[p].stack != p / ns || im[p].k != p % ns) {
+        rc = fail(err, errlen, TP_EINTERNAL, "stream order: image %d is slice %d of stack %d", p, im[p].k, im[p].stack);
+        goto fail;
+      }
+    const struct series_sink *sk = opts->sink;
+    if ((rc = sk->begin(sk->ctx, dim, m, err, errlen))) goto fail;
+    int batch = threads < 1 ? 1 : threads;
+    size_t plane = (size_t)rows * (size_t)cols;
+    struct stream_ctx sc = {files, im, 0, rows, cols, malloc((size_t)batch * plane * sizeof(float)), 0};
+    if (!sc.buf) { rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+    for (int p = 0; p < ns * nt && !rc; p += batch) {
+      int nb = ns * nt - p < batch ? ns * nt - p : batch;
+      sc.base = p;
+      rc = pfor_run(nb, threads, decode_plane, &sc, err, errlen);
+      for (int i = 0; i < nb && !rc; i++) rc = sk->plane(sk->ctx, p + i, sc.buf + (size_t)i * plane, err, errlen);
+    }
+    free(sc.buf);
+    rep->monochrome1_inverted = sc.inverted;
+    if (rc) goto fail;
+    goto done;
+  }
+  struct volume *dst = resample ? &tmp : out;
+  if ((rc = vol_alloc(dst, dim))) { fail(err, errlen, rc, "volume %dx%dx%dx%d: %s", cols, rows, ns, nt, tp_strerror(rc)); goto fail; }
   vol_mat_copy(dst->ijk_to_lps, m);
   /* images by file, so that each file is decoded once */
   int *order = malloc((size_t)nim * sizeof *order);
@@ -762,6 +827,15 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
     }
     rep->resampled = 1;
     vol_free(&tmp);
+  }
+  if (opts->sink) { /* a series that cannot stream: loaded whole, handed over plane by plane */
+    const struct series_sink *sk = opts->sink;
+    size_t plane = (size_t)out->dim[0] * (size_t)out->dim[1];
+    int np = out->dim[2] * out->dim[3];
+    rc = sk->begin(sk->ctx, out->dim, out->ijk_to_lps, err, errlen);
+    for (int p = 0; p < np && !rc; p++) rc = sk->plane(sk->ctx, p, out->data + plane * (size_t)p, err, errlen);
+    vol_free(out);
+    if (rc) goto fail;
   }
   rc = 0;
   goto done;

@@ -25,6 +25,16 @@
  * *out is filled; caller frees it with vol_free. Returns 0 or a TP_E* code; err says why. */
 int series_load_volume(const char *const *inputs, int ninputs, struct volume *out, char *err, size_t errlen);
 
+/* Where planes go instead of a volume held whole (series_opts.sink). begin is called once with
+ * the volume's dim and geometry, then plane once per 2-D plane in file order (p = k + dim[2] * t,
+ * p = 0, 1, ...) with dim[0] * dim[1] values, borrowed for the call only. A non-zero return
+ * stops the load and is returned by series_load. */
+struct series_sink {
+  int (*begin)(void *ctx, const int dim[4], const double ijk_to_lps[4][4], char *err, size_t errlen);
+  int (*plane)(void *ctx, int p, const float *values, char *err, size_t errlen);
+  void *ctx;
+};
+
 struct series_opts {
   int all_stacks;        /* 1: every stack as a time point (4-D); they must share their positions */
   int resample_spacing;  /* 1: non-uniform slice steps are resampled linearly to the median step;
@@ -32,6 +42,10 @@ struct series_opts {
   double spacing_tol;    /* relative tolerance on slice steps (default 0.01, at least 0.001 mm) */
   int threads;           /* files read and decoded in parallel: 0 = $TP_WORKER_THREADS if set, else
                             one per online CPU (at most SERIES_MAX_THREADS); 1 = serial */
+  const struct series_sink *sink; /* NULL: fill *out. Else *out stays empty and the planes go to the
+                            sink: decoded a few at a time (one per thread) when every file holds
+                            one image and no resampling is needed, so the volume is never held
+                            whole; otherwise (mosaics, multi-frame, resampling) loaded whole first */
 };
 
 #define SERIES_MAX_THREADS 8

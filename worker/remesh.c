@@ -342,6 +342,14 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
           if (p[0] < blo[0] - r->tol || p[1] < blo[1] - r->tol || p[2] < blo[2] - r->tol ||
               p[0] > bhi[0] + r->tol || p[1] > bhi[1] + r->tol || p[2] > bhi[2] + r->tol)
             continue;
+          /* a sample farther than tol from every old triangle was covered by triangles that stay */
+          int near_old = 0;
+          for (int i = 0; i < nold && !near_old; i++) {
+            const double *ob = r->tbox + 6 * (size_t)old[i];
+            near_old = !(p[0] < ob[0] - r->tol || p[1] < ob[1] - r->tol || p[2] < ob[2] - r->tol ||
+                         p[0] > ob[3] + r->tol || p[1] > ob[4] + r->tol || p[2] > ob[5] + r->tol);
+          }
+          if (!near_old) continue;
           int ok = 0;
           for (int i = 0; i < nnew && !ok; i++) {
             const int *t = nw[i];

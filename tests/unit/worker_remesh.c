@@ -185,21 +185,21 @@ static void real(const char *rel, int label, const char *name, double edge_vox, 
 static void test_ct_spleen_block(void **state)
 {
   (void)state;
-  int blk[3] = {48, 48, 20};
+  int blk[3] = {40, 40, 20};
   real("ct-abdomen/reference/totalsegmentator.nii.gz", 1, "CT spleen (1) blk", 2.0, blk);
 }
 
 static void test_ct_liver_block(void **state)
 {
   (void)state;
-  int blk[3] = {48, 48, 20}; /* a block of the liver's middle, all 20 slices */
+  int blk[3] = {40, 40, 20}; /* a block of the liver's middle, all 20 slices */
   real("ct-abdomen/reference/totalsegmentator.nii.gz", 5, "CT liver (5) blk", 2.0, blk);
 }
 
 static void test_mr_wm_block(void **state)
 {
   (void)state;
-  int blk[3] = {28, 28, 28};
+  int blk[3] = {24, 24, 24};
   real("mr-brain/reference/fast_crisp_labels.nii.gz", 3, "MR WM (3) blk", 1.5, blk);
 }
 

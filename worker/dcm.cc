@@ -32,6 +32,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <atomic>
 #include <mutex>
 #include <new>
 #include <sys/mman.h>
@@ -537,6 +538,8 @@ void opj_keep(const char *msg, void *u)
   }
 }
 
+std::atomic<int> g_j2k_threads{1}; /* dcm_set_j2k_threads */
+
 int j2k_decode(const uint8_t *p, size_t n, struct dcm_file *f, int32_t *dst, char *err, size_t errlen)
 {
   static const uint8_t jp2sig[12] = {0, 0, 0, 12, 'j', 'P', ' ', ' ', 13, 10, 0x87, 10};
@@ -565,6 +568,7 @@ int j2k_decode(const uint8_t *p, size_t n, struct dcm_file *f, int32_t *dst, cha
     if (!opj_setup_decoder(c, &prm)) goto bad;
   }
   opj_decoder_set_strict_mode(c, OPJ_TRUE); /* truncated codestream = error, not a partial image */
+  if (g_j2k_threads > 1 && opj_has_thread_support()) opj_codec_set_threads(c, g_j2k_threads); /* code-blocks in parallel */
   if (!opj_read_header(s, c, &img) || !img) goto bad;
   if (!opj_decode(c, s, img) || !opj_end_decompress(c, s)) goto bad;
   if (img->numcomps != 1) {
@@ -801,6 +805,8 @@ extern "C" int dcm_decode(struct dcm_handle *h, struct dcm_file *f, char *err, s
 }
 
 extern "C" void dcm_close(struct dcm_handle *h) { delete h; }
+
+extern "C" void dcm_set_j2k_threads(int n) { g_j2k_threads = n < 1 ? 1 : n > 64 ? 64 : n; }
 
 extern "C" int dcm_read_file(const char *path, int flags, struct dcm_file *out, char *err, size_t errlen)
 {

@@ -75,6 +75,11 @@ int dcm_open(const char *path, struct dcm_file *out, struct dcm_handle **h, char
 int dcm_decode(struct dcm_handle *h, struct dcm_file *f, char *err, size_t errlen);
 void dcm_close(struct dcm_handle *h);
 
+/* Threads one JPEG 2000 decode may use (OpenJPEG decodes code-blocks in parallel; the samples are
+ * the same): 1 by default. For one large image at a time instead of several images at once,
+ * which holds one image's decoder memory instead of one per thread. Process-wide. */
+void dcm_set_j2k_threads(int n);
+
 /* The same from memory (the fuzz harness; a Part 10 file or a bare dataset). buf is borrowed. */
 int dcm_read_mem(const void *buf, size_t len, int flags, struct dcm_file *out, char *err, size_t errlen);
 /* Frees what dcm_read_* allocated; a zeroed or NULL struct is a no-op. */

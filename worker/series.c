@@ -369,12 +369,14 @@ static int decode_group(void *ctx, int g, char *why, size_t whylen)
   return 0;
 }
 
-/* Streaming: plane base + i (image im[base + i], its file holding only it) into buf slot i. */
+/* Streaming: plane base + i (image im[base + i], its file holding only it, no mosaic) decoded
+ * and converted in place: the int32 stored values become the plane's floats in the same buffer
+ * (the same arithmetic as place_image), planes[i] owns it. */
 struct stream_ctx {
   struct file_ent *files;
   const struct image *im;
   int base, rows, cols;
-  float *buf;
+  float **planes;
   int inverted;
 };
 
@@ -392,9 +394,26 @@ static int decode_plane(void *ctx, int i, char *why, size_t whylen)
     free(px.pixels);
     return r;
   }
-  if (is_inverted(&px)) c->inverted = 1;
-  place_image(&px, im, c->rows, c->cols, 1, c->buf + (size_t)i * (size_t)c->rows * (size_t)c->cols);
-  free(px.pixels);
+  const int invert = is_inverted(&px);
+  if (invert) c->inverted = 1;
+  const double inv_max = px.pixel_rep ? -1.0 : (double)((1ull << px.bits_stored) - 1);
+  const double slope = px.frame_slope ? px.frame_slope[0] : px.slope;
+  const double inter = px.frame_slope ? px.frame_intercept[0] : px.intercept;
+  const int identity = !invert && slope == 1.0 && inter == 0.0;
+  const size_t n = (size_t)c->rows * (size_t)c->cols;
+  unsigned char *b = (unsigned char *)px.pixels; /* int32 in, float out, one element at a time */
+  for (size_t k = 0; k < n; k++) {
+    int32_t s;
+    float o;
+    memcpy(&s, b + 4 * k, 4);
+    if (identity) o = (float)s;
+    else {
+      double v = invert ? inv_max - s : (double)s;
+      o = (float)(v * slope + inter);
+    }
+    memcpy(b + 4 * k, &o, 4);
+  }
+  c->planes[i] = (float *)(void *)px.pixels;
   return 0;
 }
 
@@ -760,17 +779,26 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
       }
     const struct series_sink *sk = opts->sink;
     if ((rc = sk->begin(sk->ctx, dim, m, err, errlen))) goto fail;
-    int batch = threads < 1 ? 1 : threads;
+    int batch = threads < 1 ? 1 : threads, pthreads = batch;
     size_t plane = (size_t)rows * (size_t)cols;
-    struct stream_ctx sc = {files, im, 0, rows, cols, malloc((size_t)batch * plane * sizeof(float)), 0};
-    if (!sc.buf) { rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+    /* JPEG 2000 (the decoder's memory is several planes): one plane at a time, decoded by
+     * OpenJPEG on all the threads, rather than one plane per thread */
+    if (!strncmp(h0->tsuid, "1.2.840.10008.1.2.4.9", 21) && batch > 1) {
+      dcm_set_j2k_threads(batch);
+      batch = pthreads = 1;
+    }
+    (void)plane;
+    struct stream_ctx sc = {files, im, 0, rows, cols, calloc((size_t)batch, sizeof(float *)), 0};
+    if (!sc.planes) { rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
     for (int p = 0; p < ns * nt && !rc; p += batch) {
       int nb = ns * nt - p < batch ? ns * nt - p : batch;
       sc.base = p;
-      rc = pfor_run(nb, threads, decode_plane, &sc, err, errlen);
-      for (int i = 0; i < nb && !rc; i++) rc = sk->plane(sk->ctx, p + i, sc.buf + (size_t)i * plane, err, errlen);
+      rc = pfor_run(nb, pthreads, decode_plane, &sc, err, errlen);
+      for (int i = 0; i < nb && !rc; i++) rc = sk->plane(sk->ctx, p + i, sc.planes[i], err, errlen);
+      for (int i = 0; i < nb; i++) { free(sc.planes[i]); sc.planes[i] = NULL; }
     }
-    free(sc.buf);
+    free(sc.planes);
+    dcm_set_j2k_threads(1);
     rep->monochrome1_inverted = sc.inverted;
     if (rc) goto fail;
     goto done;

@@ -5,6 +5,9 @@
 # cmocka programs count each of their tests; a script counts once. Each test has a time limit
 # (TP_TEST_TIMEOUT seconds, default 900). Output of failing tests is shown in full; of passing
 # ones, only their last lines. Final line: "N passed, N failed".
+# TP_SANITIZE=1 (make sanitize): ASan/UBSan/LSan reports of every process a test starts (the
+# background server included, whose exit status no test sees) go to per-test files; any report fails
+# the test and is shown. TP_VALGRIND=1 (make valgrind): the cmocka programs under valgrind only.
 set -u
 cd "$(dirname "$0")/.."
 export TP_ROOT=$PWD
@@ -19,10 +22,28 @@ logdir=$(mktemp -d /tmp/tp-test-logs.XXXXXX)
 run_one() { # name, command...
   local name=$1; shift
   local log="$logdir/$(echo "$name" | tr '/ ' '__').log" start end rc
+  local sandir="" nsan=0 r
+  local senv=()
+  if [ -n "${TP_SANITIZE:-}" ]; then
+    sandir="${log%.log}.san"
+    mkdir -p "$sandir"
+    # UBSan's own message ignores log_path in an ASan+UBSan build (it stays on the process's
+    # stderr); aborting makes ASan's SIGABRT handler write a report, with the __ubsan_handle_*
+    # frame and the offending file:line, to the file.
+    senv=(env "ASAN_OPTIONS=${ASAN_OPTIONS:+$ASAN_OPTIONS:}handle_abort=1:log_path=$sandir/san"
+              "UBSAN_OPTIONS=${UBSAN_OPTIONS:+$UBSAN_OPTIONS:}abort_on_error=1:log_path=$sandir/san")
+  fi
   start=$(date +%s)
-  timeout --signal=TERM --kill-after=20 "$limit" "$@" > "$log" 2>&1 < /dev/null
+  timeout --signal=TERM --kill-after=20 "$limit" "${senv[@]}" "$@" > "$log" 2>&1 < /dev/null
   rc=$?
   end=$(date +%s)
+  if [ -n "$sandir" ]; then
+    for r in "$sandir"/*; do
+      [ -s "$r" ] || continue
+      nsan=$((nsan + 1))
+      { echo "==== sanitizer report $(basename "$r") ===="; cat "$r"; } >> "$log"
+    done
+  fi
   # cmocka prints "[  PASSED  ] N test(s)." and "[  FAILED  ] N test(s), listed below:"
   local np nf
   np=$(sed -n 's/^\[  PASSED  \] \([0-9]*\) test.*/\1/p' "$log" | tail -n1)
@@ -33,10 +54,14 @@ run_one() { # name, command...
   else
     if [ "$rc" -eq 0 ]; then np=1 nf=0; else np=0 nf=1; fi
   fi
+  if [ "$nsan" -gt 0 ] && [ "$nf" -eq 0 ]; then   # a report from any process fails the test
+    nf=1; [ "$np" -gt 0 ] && np=$((np - 1))
+  fi
   passed=$((passed + np)); failed=$((failed + nf))
   if [ "$nf" -gt 0 ]; then
     failures+=("$name")
-    printf 'FAIL %-50s (%ss, exit %s)\n' "$name" "$((end - start))" "$rc"
+    printf 'FAIL %-50s (%ss, exit %s%s)\n' "$name" "$((end - start))" "$rc" \
+      "$([ "$nsan" -gt 0 ] && echo ", $nsan sanitizer report(s)")"
     sed 's/^/    | /' "$log"
   else
     printf 'ok   %-50s (%ss, %s passed)\n' "$name" "$((end - start))" "$np"

@@ -109,7 +109,7 @@ test: deps-ok
 	TP_BUILD=$(BUILD) bash tests/run.sh $(T)
 
 sanitize: deps-ok
-	$(MAKE) BUILD=build-san OPT=-O1 SAN="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined" all
+	$(MAKE) -j2 BUILD=build-san OPT=-O1 SAN="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined" all
 	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
 	  TP_BUILD=build-san TP_SANITIZE=1 bash tests/run.sh $(T)
 

@@ -169,6 +169,14 @@ int main(int argc, char **argv) {
   clock_gettime(CLOCK_MONOTONIC, &t1);
   printf("tp_idxfill: %lld instances in %ld studies, %ld series added to %s in %.1f s\n", done, studies,
          series_n, path, (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec));
+  /* The index was closed cleanly: say so as tetrapacsd does at a clean stop, so that its first
+   * start does not run crash recovery over rows that on purpose have no files. */
+  snprintf(path, sizeof path, "%s/clean-shutdown", argv[1]);
+  FILE *marker = fopen(path, "w");
+  if (!marker || fclose(marker) != 0) {
+    fprintf(stderr, "tp_idxfill: cannot write %s\n", path);
+    goto fail;
+  }
   rc = 0;
 fail:
   sqlite3_finalize(ins_pat);

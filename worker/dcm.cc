@@ -27,6 +27,7 @@
 #include <openjpeg-2.5/openjpeg.h>
 
 #include <cerrno>
+#include <dlfcn.h>
 #include <cmath>
 #include <cstdarg>
 #include <cstdio>
@@ -118,14 +119,52 @@ void init_codecs()
     OFLog::configure(OFLogger::OFF_LOG_LEVEL); /* DCMTK would print warnings on stderr */
     init_dictionary();
     DcmRLEDecoderRegistration::registerCodecs();
-    DJDecoderRegistration::registerCodecs();
-    DJLSDecoderRegistration::registerCodecs();
-    atexit([] { /* DCMTK keeps the registrations until told (valgrind would call them leaks) */
-      DJLSDecoderRegistration::cleanup();
-      DJDecoderRegistration::cleanup();
-      DcmRLEDecoderRegistration::cleanup();
+    atexit([] { DcmRLEDecoderRegistration::cleanup(); }); /* valgrind would call it a leak */
+  });
+}
+
+/* DCMTK's JPEG and JPEG-LS decoders live in their own libraries (libdcmjpeg with libdcmimgle and
+ * three IJG builds, libdcmjpls with CharLS): mapping and relocating them costs ~2 MB of resident
+ * memory at every start, for series that in practice are native, RLE or JPEG 2000. So they are
+ * not linked but loaded, on the first file that needs them, and their registration functions
+ * looked up by their C++ names (the types come from the headers; DCMTK 3.6.7's SONAME 17). */
+#define DCMTK_SO ".so.17"
+struct dyn_codecs {
+  int rc = 0;
+  std::string why;
+  void (*dj_cleanup)() = nullptr, (*jls_cleanup)() = nullptr;
+};
+
+dyn_codecs &load_dcmtk_codecs()
+{
+  static dyn_codecs d;
+  static std::once_flag once;
+  std::call_once(once, [] {
+    void *jpeg = dlopen("libdcmjpeg" DCMTK_SO, RTLD_NOW | RTLD_GLOBAL);
+    void *jls = dlopen("libdcmjpls" DCMTK_SO, RTLD_NOW | RTLD_GLOBAL);
+    auto dj_reg = jpeg ? (decltype(&DJDecoderRegistration::registerCodecs))dlsym(
+                             jpeg, "_ZN21DJDecoderRegistration14registerCodecsE35E_DecompressionColorSpaceConversion13E_UIDCreation21E_PlanarConfigurationbbb")
+                       : nullptr;
+    auto jls_reg = jls ? (decltype(&DJLSDecoderRegistration::registerCodecs))dlsym(
+                             jls, "_ZN23DJLSDecoderRegistration14registerCodecsE15JLS_UIDCreation23JLS_PlanarConfigurationbb")
+                       : nullptr;
+    d.dj_cleanup = jpeg ? (void (*)())dlsym(jpeg, "_ZN21DJDecoderRegistration7cleanupEv") : nullptr;
+    d.jls_cleanup = jls ? (void (*)())dlsym(jls, "_ZN23DJLSDecoderRegistration7cleanupEv") : nullptr;
+    if (!dj_reg || !jls_reg || !d.dj_cleanup || !d.jls_cleanup) {
+      const char *e = dlerror();
+      d.rc = TP_ETSYNTAX;
+      d.why = std::string("DCMTK's JPEG / JPEG-LS decoders cannot be loaded (libdcmjpeg" DCMTK_SO ", libdcmjpls" DCMTK_SO "): ") +
+              (e ? e : "registration function not found");
+      return;
+    }
+    dj_reg(EDC_photometricInterpretation, EUC_default, EPC_default, OFFalse, OFFalse, OFFalse);
+    jls_reg(EJLSUC_default, EJLSPC_restore, OFFalse, OFFalse);
+    atexit([] {
+      d.jls_cleanup();
+      d.dj_cleanup();
     });
   });
+  return d;
 }
 
 void copy_str(char *dst, size_t n, const OFString &s)
@@ -673,6 +712,10 @@ int read_pixels(DcmDataset *ds, struct dcm_file *f, int decode, char *err, size_
   if (!xf.isEncapsulated()) return take_native(pe, f, !decode, err, errlen);
   if (!decode) return 0;
   if (is_j2k(xf.getXfer())) return take_j2k(pd, xf, f, err, errlen);
+  if (xf.getXfer() != EXS_RLELossless) {
+    dyn_codecs &dc = load_dcmtk_codecs();
+    if (dc.rc) return fail(err, errlen, dc.rc, "%s: %s", xf.getXferName(), dc.why.c_str());
+  }
   if (!DcmCodecList::canChangeCoding(xf.getXfer(), EXS_LittleEndianExplicit))
     return fail(err, errlen, TP_ETSYNTAX, "no decoder for transfer syntax %s (%s)", xf.getXferID(), xf.getXferName());
   OFCondition c = ds->chooseRepresentation(EXS_LittleEndianExplicit, nullptr);
@@ -699,13 +742,17 @@ bool keep(const DcmTagKey &k)
  * in file order keeps each DcmItem::remove() search short (it walks from the first element, and
  * only kept elements remain before the next one to drop); DCMTK's findAndGet* then search a list
  * of ~30 elements instead of hundreds. The Pixel Data value stays on disk (lazy). */
-void prune(DcmDataset *ds)
+void prune(DcmDataset *ds, bool (*keep_it)(const DcmTagKey &))
 {
   std::vector<DcmObject *> drop;
   for (DcmObject *o = ds->nextInContainer(nullptr); o; o = ds->nextInContainer(o))
-    if (!keep(o->getTag())) drop.push_back(o);
+    if (!keep_it(o->getTag())) drop.push_back(o);
   for (DcmObject *o : drop) delete ds->remove(o);
 }
+
+/* After the attributes are read, the decoders need only Image Pixel (group 0028) and the Pixel
+ * Data: the rest goes too, so that the handles a series keeps until decoding stay small. */
+bool keep_pixel(const DcmTagKey &k) { return k.getGroup() == 0x0028 || k == DCM_PixelData; }
 
 int finish(DcmFileFormat &ff, OFCondition c, int flags, struct dcm_file *out, char *err, size_t errlen)
 {
@@ -731,9 +778,10 @@ int finish(DcmFileFormat &ff, OFCondition c, int flags, struct dcm_file *out, ch
   if (mi && mi->findAndGetOFString(DCM_TransferSyntaxUID, meta_ts).good() && !meta_ts.empty() &&
       DcmXfer(meta_ts.c_str()).getXfer() == EXS_Unknown)
     return fail(err, errlen, TP_ETSYNTAX, "transfer syntax %s is not one this reader knows", meta_ts.c_str());
-  prune(ds);
+  prune(ds, keep);
   int rc = read_attributes(ds, out, err, errlen);
   if (rc) return rc;
+  prune(ds, keep_pixel);
   return read_pixels(ds, out, flags & DCM_READ_PIXELS, err, errlen);
 }
 
@@ -775,6 +823,9 @@ extern "C" int dcm_open(const char *path, struct dcm_file *out, struct dcm_handl
       dcm_file_free(out);
       return with_path(rc, path, err, errlen);
     }
+    /* the meta header has been checked and the dataset knows its transfer syntax: drop it, the
+     * handle of every file of a series is kept until its pixels are decoded */
+    if (DcmMetaInfo *mi = h->ff.getMetaInfo()) mi->clear();
     *hp = h;
     return 0;
   } catch (const std::bad_alloc &) {

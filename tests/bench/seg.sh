@@ -47,12 +47,13 @@ for g in $groups; do
     case $m in lbf*) IT[$g.$m]=$(field "$g.$m" "r['lbf']['iterations']")
                      SEC[$g.$m]=$(field "$g.$m" "round(r['lbf']['seconds'],1)") ;; esac
   done
-  # the largest stable constant step (3 tau0 = the bound of lbf.h)
-  tb=$(field "$g.lbf" "r['lbf']['tau0']*3")
-  run "$g.lbf-const3" "$TP_SHARED/phantom/$g/dicom" --profile mr-brain --method lbf-const --tau0 "$tb"
-  A[$g.lbf-const3]=$(aom2 "$g.lbf-const3" "$TRUTH")
-  IT[$g.lbf-const3]=$(field "$g.lbf-const3" "r['lbf']['iterations']")
-  SEC[$g.lbf-const3]=$(field "$g.lbf-const3" "round(r['lbf']['seconds'],1)")
+  # the constant step at the variable step's base tau0 (lbf-const alone takes the whole bound,
+  # 3 tau0: g <= 3 leaves the variable step a third of it)
+  t0=$(field "$g.lbf" "r['lbf']['tau0']")
+  run "$g.lbf-const1" "$TP_SHARED/phantom/$g/dicom" --profile mr-brain --method lbf-const --tau0 "$t0"
+  A[$g.lbf-const1]=$(aom2 "$g.lbf-const1" "$TRUTH")
+  IT[$g.lbf-const1]=$(field "$g.lbf-const1" "r['lbf']['iterations']")
+  SEC[$g.lbf-const1]=$(field "$g.lbf-const1" "round(r['lbf']['seconds'],1)")
 done
 
 echo
@@ -61,9 +62,9 @@ printf '%-22s' "method"
 for g in $groups; do printf '| %-26s' "$g"; done; echo
 printf '%-22s' ""
 for g in $groups; do printf '| %-8s %-8s %-8s' WM GM whole; done; echo
-for m in lbf lbf-const lbf-const3 kmeans fcm kfcm otsu kapur; do
-  case $m in lbf) lab="LBF var. step (eq.24)";; lbf-const) lab="LBF const. tau0";;
-    lbf-const3) lab="LBF const. 3 tau0";; *) lab=$m;; esac
+for m in lbf lbf-const1 lbf-const kmeans fcm kfcm otsu kapur; do
+  case $m in lbf) lab="LBF var. step (eq.24)";; lbf-const1) lab="LBF const. tau0";;
+    lbf-const) lab="LBF const. 3tau0=bound";; *) lab=$m;; esac
   printf '%-22s' "$lab"
   for g in $groups; do read -r w gm wh <<< "${A[$g.$m]}"; printf '| %-8s %-8s %-8s' "$w" "$gm" "$wh"; done; echo
 done
@@ -80,17 +81,18 @@ for m in lbf lbf-const kmeans fcm kfcm; do
 done
 
 echo
-echo "Variable (eq. 24, tau = tau0 g, g <= 3) against constant step, same convergence rule"
+echo "Variable (eq. 24, tau = tau0 g, g <= 3) against constant step, same convergence rule;"
+echo "lbf-const1 = constant tau0 (the variable step's base), lbf-const = constant 3 tau0 (the bound)"
 printf '%-16s %-22s %-6s %-8s %-8s\n' input variant iters "lbf s" whole
 for g in $groups; do
-  for m in lbf lbf-const lbf-const3; do
+  for m in lbf lbf-const1 lbf-const; do
     read -r w gm wh <<< "${A[$g.$m]}"
     printf '%-16s %-22s %-6s %-8s %-8s\n' "$g" "$m" "${IT[$g.$m]}" "${SEC[$g.$m]}" "$wh"
   done
 done
-t1b=$(field "t1.lbf" "r['lbf']['tau0']*3")
-run "t1.lbf-const3" "$TP_SHARED/mr-brain/dicom" --profile mr-brain --method lbf-const --tau0 "$t1b"
-for m in lbf lbf-const lbf-const3; do
+t1b=$(field "t1.lbf" "r['lbf']['tau0']")
+run "t1.lbf-const1" "$TP_SHARED/mr-brain/dicom" --profile mr-brain --method lbf-const --tau0 "$t1b"
+for m in lbf lbf-const1 lbf-const; do
   read -r w gm wh <<< "$(aom2 "t1.$m" "$FAST")"
   printf '%-16s %-22s %-6s %-8s %-8s\n' "T1 vs FAST" "$m" "$(field "t1.$m" "r['lbf']['iterations']")" \
     "$(field "t1.$m" "round(r['lbf']['seconds'],1)")" "$wh"

@@ -13,9 +13,10 @@
  * Stages 1 and 4 are split over threads by slabs, each output written by one thread, so the
  * result does not depend on the thread count. The parameters' reasoning (lbf_params_default):
  * on intensities scaled to [0, 255] a GM/WM contrast of ~60 gives e-differences of ~3600, and
- * lambda = 0.006 keeps the data speed lambda delta e of order 1-10 per unit time, i.e. a front
- * moves about a voxel in a few steps: a gradient flow, not a one-step threshold. nu keeps Li's ratio
- * nu / lambda = 0.001 * 255^2. */
+ * lambda = 0.002 keeps the data speed lambda delta e of order 1-5 per unit time, i.e. a front
+ * moves about a voxel in a few to ten steps: a gradient flow, not a one-step threshold (0.006
+ * converged no faster and lost 0.01 AOM on the 9 % noise phantom). nu keeps Li's ratio
+ * nu / lambda = 0.001 * 255^2. Convergence: 2e-4 of the domain over 10 iterations. */
 #include "lbf.h"
 
 #include <math.h>

@@ -733,8 +733,10 @@ bool keep(const DcmTagKey &k)
   if ((k.getGroup() == 0x0019 || k.getGroup() == 0x0029) &&
       (k.getElement() == 0x0010 || k.getElement() == 0x100A || k.getElement() == 0x1010))
     return true; /* Siemens private creator, mosaic count, CSA header */
+  const Uint16 g = k.getGroup();
+  if (g != 0x0008 && g != 0x0018 && g != 0x0020 && g != 0x5200) return false; /* the groups of kDict's attributes */
   for (const dict_entry &x : kDict)
-    if (x.g == k.getGroup() && x.e == k.getElement()) return true;
+    if (x.g == g && x.e == k.getElement()) return true;
   return false;
 }
 
@@ -742,12 +744,27 @@ bool keep(const DcmTagKey &k)
  * in file order keeps each DcmItem::remove() search short (it walks from the first element, and
  * only kept elements remain before the next one to drop); DCMTK's findAndGet* then search a list
  * of ~30 elements instead of hundreds. The Pixel Data value stays on disk (lazy). */
+/* DcmItem::remove(DcmObject *) searches its list from the first element for every call (a fifth
+ * of parsing a small file went there); the item's own list, reached through the usual
+ * pointer-to-protected-member idiom, removes at its cursor in one pass. */
+struct item_access : DcmItem {
+  static DcmList *list(DcmItem *it) { return it->*(&item_access::elementList); }
+};
+
 void prune(DcmDataset *ds, bool (*keep_it)(const DcmTagKey &))
 {
-  std::vector<DcmObject *> drop;
-  for (DcmObject *o = ds->nextInContainer(nullptr); o; o = ds->nextInContainer(o))
-    if (!keep_it(o->getTag())) drop.push_back(o);
-  for (DcmObject *o : drop) delete ds->remove(o);
+  DcmList *l = item_access::list(ds);
+  DcmObject *o = l->seek(ELP_first);
+  while (o) {
+    if (keep_it(o->getTag())) {
+      o = l->seek(ELP_next);
+      continue;
+    }
+    DcmObject *gone = l->remove(); /* the cursor moves to the next element */
+    if (gone) gone->setParent(nullptr);
+    delete gone;
+    o = l->empty() ? nullptr : l->get(ELP_atpos);
+  }
 }
 
 /* After the attributes are read, the decoders need only Image Pixel (group 0028) and the Pixel
@@ -816,6 +833,9 @@ extern "C" int dcm_open(const char *path, struct dcm_file *out, struct dcm_handl
     fclose(probe);
     h = new dcm_handle;
     h->path = path;
+    /* From the file, not from memory: DCMTK's file stream refuses an element longer than the
+     * rest of the file, where its buffer stream would first allocate the declared length (the
+     * fuzzer found a 4 GB value in a 25 kB file that way). */
     OFCondition c = h->ff.loadFile(OFFilename(path), EXS_Unknown, EGL_noChange, DCM_MaxReadLength, ERM_autoDetect);
     int rc = finish(h->ff, c, DCM_READ_HEADER, out, err, errlen);
     if (rc) {

@@ -323,10 +323,14 @@ int cmd_meshinfo(int argc, char **argv)
       int vok = fabs(r.volume - sv) <= 1e-9 * fabs(sv);
       printf("  %s volume equals the volume %s encloses (%.6f mm3) to 1e-9 relative\n",
              mark(vok), surfp, sv);
-      /* boundary on the surface and covering it: both one-sided distances ~ 0 */
-      int dok = !brc && surf_hausdorff(&b, &in_s, &d) == 0 && d <= 1e-6;
-      printf("  %s boundary is the input surface or a subdivision of it (Hausdorff %.2e mm)\n",
-             mark(dok), d);
+      /* boundary on the surface and covering it: both one-sided distances ~ 0 (only measured
+       * when the volumes agree: between unrelated surfaces the search would scan the grid) */
+      int dok = vok && !brc && surf_hausdorff(&b, &in_s, &d) == 0 && d <= 1e-6;
+      if (vok)
+        printf("  %s boundary is the input surface or a subdivision of it (Hausdorff %.2e mm)\n",
+               mark(dok), d);
+      else printf("  %s boundary is the input surface or a subdivision of it (volumes differ)\n",
+                  mark(0));
       surf_ok = vok && dok;
     }
   }

@@ -53,5 +53,8 @@ head -c 2000 "$TP_TMP/l.vtu" > "$TP_TMP/trunc.vtu"
 [ "$rc" -eq 82 ] || tp_fail "absent label: exit $rc, expected 82 (TP_EEMPTY)"
 "$W" mesh "$TP_TMP/liver_blk.nii.gz" -o "$TP_TMP/x.vtu" --edge-mm -3 > /dev/null 2>&1; rc=$?
 [ "$rc" -eq 2 ] || tp_fail "bad option: exit $rc, expected 2 (TP_EINVAL)"
+"$W" meshinfo "$TP_TMP/l.vtu" --surface "$TP_SHARED/surfaces/heart_s2.off.gz" > "$TP_TMP/wrong.txt" 2>&1; rc=$?
+[ "$rc" -eq 102 ] || tp_fail "meshinfo against another surface: exit $rc, expected 102 (TP_EMESH)"
+grep -q "result: INVALID" "$TP_TMP/wrong.txt" || tp_fail "meshinfo did not say INVALID against another surface"
 set -e
 tp_log "mesh pipeline ok"

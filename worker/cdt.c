@@ -707,6 +707,8 @@ static void cdt_state_free(struct cdt *c)
   memset(c, 0, sizeof *c);
 }
 
+static _Thread_local int fallback_depth; /* cdt_mesh_surface re-entered for the fallback */
+
 int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct tetmesh *out,
                      struct cdt_stats *st, char *err, size_t errlen)
 {
@@ -779,7 +781,25 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
   double t2 = now();
   if (o->quality) {
     struct tetq_stats qs;
-    if ((rc = tetq_improve(&c, o, &qs, err, errlen))) goto fail;
+    if ((rc = tetq_improve(&c, o, &qs, err, errlen))) {
+      if (rc == TP_ENOMEM || fallback_depth) goto fail;
+      /* the quality stage lost the boundary or its colouring (seen on one remeshed organ
+       * surface): mesh again without it rather than fail; the caller sees quality_fallback */
+      free(ids);
+      cdt_state_free(&c);
+      struct cdt_opts o2 = *o;
+      o2.quality = 0;
+      char why[256];
+      snprintf(why, sizeof why, "%s", err);
+      fallback_depth++;
+      rc = cdt_mesh_surface(s, &o2, out, st, err, errlen);
+      fallback_depth--;
+      if (!rc) {
+        st->quality_fallback = 1;
+        snprintf(st->quality_error, sizeof st->quality_error, "%s", why);
+      }
+      return rc;
+    }
     st->refined = qs.refined;
     st->slivers_flipped = qs.flipped;
     st->slivers_pulled = qs.pulled;

@@ -46,6 +46,9 @@ struct cdt_stats {
   double t_delaunay, t_recover, t_quality;    /* seconds */
   long hist_before[CDT_HIST_BINS];            /* min dihedral per tet, after recovery */
   long hist_after[CDT_HIST_BINS];             /* and in the result */
+  int quality_fallback;    /* 1: the quality stage failed (quality_error says why) and the
+                              result is the recovery-only mesh */
+  char quality_error[256];
 };
 
 /* defaults that meet the project's quality bars (min dihedral >= 15, max <= 160) */

@@ -123,7 +123,10 @@ int cmd_tetra(int argc, char **argv)
   for (int i = 0; i < CDT_HIST_BINS; i++) printf("%s%ld", i ? "," : "", st.hist_before[i]);
   printf("],\"hist_after\":[");
   for (int i = 0; i < CDT_HIST_BINS; i++) printf("%s%ld", i ? "," : "", st.hist_after[i]);
-  printf("]}\n");
+  printf("],\"quality_fallback\":%s}\n", st.quality_fallback ? "true" : "false");
+  if (st.quality_fallback)
+    fprintf(stderr, "tetrapacs-worker tetra: quality stage failed (%s); mesh without it\n",
+            st.quality_error);
   free(mind);
   tetmesh_free(&m);
   surface_free(&s);

@@ -5,9 +5,10 @@
 #     TetGen as `tetgen -NEFV` (no -p: the Delaunay tetrahedralisation only). Times are CPU seconds
 #     of the triangulation (TetGen's own "Delaunay seconds" is clock() CPU time), because the
 #     machine is shared and wall time is noisy; wall times are printed too.
-#  2. Surfaces: ../shared/data/surfaces/* with `tetrapacs-worker tetra` (defaults) and
-#     `tetgen -pq1.414/18 -NEFV` on the same OFF: success, wall time, tetrahedra, dihedral range,
-#     ratios, and tetrapacs' peak RSS per tetrahedron.
+#  2. Surfaces: ../shared/data/surfaces/* and surfaces made from the shared masks (liver, spleen,
+#     phantom white matter, through `tetrapacs-worker mesh --surface-out`), each meshed by
+#     `tetrapacs-worker tetra` (defaults) and `tetgen -pq1.414/18 -NEFV` from the same OFF:
+#     success, wall time, tetrahedra, dihedral range, ratios, tetrapacs' peak RSS per tetrahedron.
 # Environment: TP_BUILD (build dir), TP_SHARED, BENCH_QUICK=1 (skip the full-size surfaces and use
 # 200k points / a 60^3 grid), BENCH_TIMEOUT (seconds per run, default 900).
 set -uo pipefail
@@ -54,12 +55,11 @@ echo
 echo "Surfaces (tetrapacs-worker tetra, defaults | tetgen -pq1.414/18): wall s, tets, dihedral min-max"
 printf '%-10s | %-4s %7s %7s %8s %13s %6s | %-4s %7s %8s %13s | %6s %6s\n' surface tp wall mesh tets \
   dihedral B/tet tg wall tets dihedral wall/tg tets/tg
-for s in "$TP_SHARED"/surfaces/*.off.gz; do
-  name=$(basename "$s" .off.gz)
-  case "$name" in *_s2) ;; *) [ -n "${BENCH_QUICK:-}" ] && continue ;; esac
-  zcat "$s" > "$T/$name.off"
-  # tetrapacs
-  local_ok=no tw= ttets= tmin= tmax= tmesh= trss=
+# one table row: name, surface file (.off or .off.gz)
+row() {
+  local name=$1 s=$2
+  case "$s" in *.gz) zcat "$s" > "$T/$name.off" ;; *) cp "$s" "$T/$name.off" ;; esac
+  local local_ok=no tw= ttets= tmin= tmax= tmesh= trss= g_ok=no gw= gtets= gmin= gmax=
   if /usr/bin/time -f '%e %M' -o "$T/tp.time" timeout "$TO" "$W" tetra "$s" -o "$T/$name.vtu" \
        > "$T/tp.json" 2> "$T/tp.err"; then
     local_ok=yes
@@ -71,8 +71,6 @@ for s in "$TP_SHARED"/surfaces/*.off.gz; do
     tmax=$(sed -n 's/.*"max_dihedral":\([0-9.]*\).*/\1/p' "$T/tp.json")
     tmesh=$(sed -n 's/.*"t_mesh":\([0-9.]*\).*/\1/p' "$T/tp.json")
   fi
-  # tetgen
-  g_ok=no gw= gtets= gmin= gmax=
   /usr/bin/time -f '%e' -o "$T/time.txt" timeout "$TO" tetgen -pq1.414/18 -NEFV "$T/$name.off" \
     > "$T/tg.txt" 2>&1
   gw=$(tail -1 "$T/time.txt")
@@ -91,8 +89,27 @@ for s in "$TP_SHARED"/surfaces/*.off.gz; do
   [ $local_ok = yes ] || sed 's/^/    tetrapacs: /' "$T/tp.err" | tail -2
   [ $g_ok = yes ] || grep -iE 'error|abort|fail|jump|self' "$T/tg.txt" | head -2 | cut -c1-110 | sed 's/^/    tetgen: /'
   rm -f "$T/$name.off" "$T/$name.vtu"
+}
+for s in "$TP_SHARED"/surfaces/*.off.gz; do
+  name=$(basename "$s" .off.gz)
+  case "$name" in *_s2) ;; *) [ -n "${BENCH_QUICK:-}" ] && continue ;; esac
+  row "$name" "$s"
+done
+# surfaces the project makes from the shared masks (the mesh command's marching tetrahedra and
+# remeshing, written with --surface-out), then meshed by both from that same OFF
+for spec in "liver:ct-abdomen/reference/totalsegmentator.nii.gz:5" \
+            "spleen:ct-abdomen/reference/totalsegmentator.nii.gz:1" \
+            "wm-phant:phantom/truth/labels.nii.gz:3"; do
+  IFS=: read -r name mask label <<< "$spec"
+  [ -f "$TP_SHARED/$mask" ] || continue
+  if timeout "$TO" "$W" mesh "$TP_SHARED/$mask" --label "$label" -o "$T/m.vtu" \
+       --surface-out "$T/$name-surf.off" > /dev/null 2> "$T/m.err" || [ -s "$T/$name-surf.off" ]; then
+    row "$name" "$T/$name-surf.off"
+  else
+    printf '%-10s | surface not made: %s\n' "$name" "$(tail -1 "$T/m.err" | cut -c1-90)"
+  fi
+  rm -f "$T/m.vtu" "$T/$name-surf.off"
 done
 echo
 echo "Bars: 100% success; dihedral >= 15 and <= 160; wall <= 1.0x TetGen where it succeeds;"
 echo "tets <= 1.2x TetGen; kernel >= 2x TetGen on both point sets; <= 100 bytes per tet."
-echo "Surfaces from the shared masks (issue 5's mesh command) are not included by this script yet."

@@ -127,6 +127,13 @@ static int auto_threads(int requested)
   const char *env = getenv("TP_WORKER_THREADS"); /* the supervisor's cap for one job */
   if (env && atoi(env) > 0) return atoi(env) > SERIES_MAX_THREADS ? SERIES_MAX_THREADS : atoi(env);
   long n = sysconf(_SC_NPROCESSORS_ONLN);
+  /* no cap given: the CPUs the load average leaves idle (at least one). On a busy machine more
+   * threads than idle CPUs only wait for each other (measured: slower than one thread) */
+  double la;
+  if (n > 1 && getloadavg(&la, 1) == 1 && la >= 0) {
+    long idle = n - (long)(la + 0.5);
+    n = idle < 1 ? 1 : idle;
+  }
   return n < 1 ? 1 : n > SERIES_MAX_THREADS ? SERIES_MAX_THREADS : (int)n;
 }
 
@@ -779,14 +786,14 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
       }
     const struct series_sink *sk = opts->sink;
     if ((rc = sk->begin(sk->ctx, dim, m, err, errlen))) goto fail;
-    int batch = threads < 1 ? 1 : threads, pthreads = batch;
+    /* One plane at a time, in order, on this thread: batches of one plane per thread went in
+     * lock-step, each waiting for its slowest thread, and on a busy machine (the worker shares
+     * it with the server and other jobs) were slower than one thread; they also held one
+     * decoder's memory per thread. JPEG 2000, the one costly decoder, runs on OpenJPEG's own
+     * threads instead (code-blocks in parallel). */
+    int batch = 1, pthreads = 1;
     size_t plane = (size_t)rows * (size_t)cols;
-    /* JPEG 2000 (the decoder's memory is several planes): one plane at a time, decoded by
-     * OpenJPEG on all the threads, rather than one plane per thread */
-    if (!strncmp(h0->tsuid, "1.2.840.10008.1.2.4.9", 21) && batch > 1) {
-      dcm_set_j2k_threads(batch);
-      batch = pthreads = 1;
-    }
+    if (!strncmp(h0->tsuid, "1.2.840.10008.1.2.4.9", 21) && threads > 1) dcm_set_j2k_threads(threads);
     (void)plane;
     struct stream_ctx sc = {files, im, 0, rows, cols, calloc((size_t)batch, sizeof(float *)), 0};
     if (!sc.planes) { rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }

@@ -41,7 +41,8 @@ struct series_opts {
                             0: refused with TP_ESPACING */
   double spacing_tol;    /* relative tolerance on slice steps (default 0.01, at least 0.001 mm) */
   int threads;           /* files read and decoded in parallel: 0 = $TP_WORKER_THREADS if set, else
-                            one per online CPU (at most SERIES_MAX_THREADS); 1 = serial */
+                            one per online CPU left idle by the 1-minute load average (at least
+                            1, at most SERIES_MAX_THREADS); 1 = serial */
   const struct series_sink *sink; /* NULL: fill *out. Else *out stays empty and the planes go to the
                             sink: decoded a few at a time (one per thread) when every file holds
                             one image and no resampling is needed, so the volume is never held

@@ -1027,7 +1027,22 @@ static double grid_closest(const struct grid *g, const struct surface *s, const 
   double best = DBL_MAX, q[3];
   int bt = -1;
   int rmax = g->n[0] + g->n[1] + g->n[2];
+  long visited = 0;
   for (int r = 0; r <= rmax; r++) {
+    /* far from the surface the rings cost more than a scan of every triangle: scan instead */
+    if (visited > s->nt) {
+      for (int t = 0; t < s->nt; t++) {
+        const int *f = s->tri + 3 * (size_t)t;
+        double d2 = pt_tri_closest(p, s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
+                                   s->xyz + 3 * (size_t)f[2], q);
+        if (d2 < best) {
+          best = d2;
+          bt = t;
+          if (qbest) memcpy(qbest, q, sizeof q);
+        }
+      }
+      break;
+    }
     for (int z = c0[2] - r; z <= c0[2] + r; z++) {
       if (z < 0 || z >= g->n[2]) continue;
       for (int y = c0[1] - r; y <= c0[1] + r; y++) {
@@ -1036,6 +1051,7 @@ static double grid_closest(const struct grid *g, const struct surface *s, const 
         for (int x = c0[0] - r; x <= c0[0] + r; x += (edge || r == 0) ? 1 : 2 * r) {
           if (x < 0 || x >= g->n[0]) continue;
           size_t c = (size_t)x + (size_t)g->n[0] * ((size_t)y + (size_t)g->n[1] * z);
+          visited++;
           for (int i = g->start[c]; i < g->start[c + 1]; i++) {
             const int *f = s->tri + 3 * (size_t)g->item[i];
             double d2 = pt_tri_closest(p, s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],

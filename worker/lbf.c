@@ -221,12 +221,20 @@ static inline void interp_all(const struct eng *e, int x, int y, int z, double *
   double w[8] = {(1 - wx) * (1 - wy) * (1 - wz), wx * (1 - wy) * (1 - wz), (1 - wx) * wy * (1 - wz),
                  wx * wy * (1 - wz),           (1 - wx) * (1 - wy) * wz, wx * (1 - wy) * wz,
                  (1 - wx) * wy * wz,           wx * wy * wz};
-  int nf = e->NF;
-  for (int f = 0; f < nf; f++) out[f] = 0;
-  for (int k = 0; k < 8; k++) {
-    if (w[k] == 0) continue;
-    const float *q = e->pack + corner[k] * nf;
-    for (int f = 0; f < nf; f++) out[f] += w[k] * q[f];
+  /* the non-zero corners, then one register accumulator per field: the same sums in the same
+   * order (corner 0 first) as a corner-major loop, without a store-load chain through out[] */
+  int nf = e->NF, nk = 0;
+  const float *q[8];
+  double wk[8];
+  for (int k = 0; k < 8; k++)
+    if (w[k] != 0) {
+      q[nk] = e->pack + corner[k] * nf;
+      wk[nk++] = w[k];
+    }
+  for (int f = 0; f < nf; f++) {
+    double s = 0;
+    for (int k = 0; k < nk; k++) s += wk[k] * q[k][f];
+    out[f] = s;
   }
 }
 

@@ -713,6 +713,22 @@ static int profile_generic(const struct volume *img, const struct seg_opts *o, s
     rc = thr_segment(img, NULL, m == SEG_M_KAPUR ? THR_KAPUR : THR_OTSU, 2, &init, rep->thresholds);
   if (rc) goto fail;
   for (size_t v = 0; v < N; v++) init.data[v] = init.data[v] == 2;
+  if ((m == SEG_M_LBF || m == SEG_M_LBF_CONST) && img->dim[3] <= 1) {
+    /* The LBF start: the same threshold applied to the image smoothed with a 1-voxel Gaussian.
+     * On a noisy image the raw threshold's start is speckled, every speckle carries its own
+     * band, and the band becomes the whole volume; the smoothed start is the region's surface. */
+    struct gauss_kernel k[3];
+    float *sm = malloc(sizeof(float) * N);
+    if (!sm) { rc = TP_ENOMEM; goto fail; }
+    memcpy(sm, img->data, sizeof(float) * N);
+    float *f1[1] = {sm};
+    for (int a = 0; a < 3; a++) gauss_kernel_make(img->dim[a] >= 8 ? 1.0 : 0.0, 3.0, &k[a]);
+    rc = gauss_smooth(f1, 1, img->dim, k, o->lbf.nthreads);
+    if (!rc)
+      for (size_t v = 0; v < N; v++) init.data[v] = sm[v] >= rep->thresholds[0];
+    free(sm);
+    if (rc) goto fail;
+  }
   if (m == SEG_M_LBF || m == SEG_M_LBF_CONST) {
     struct lbf_params p = o->lbf;
     p.variable_step = m == SEG_M_LBF;

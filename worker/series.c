@@ -6,7 +6,9 @@
  *   pixel data left on disk), then each needed file decoded once from its handle, straight into
  *   its slots of the volume, and its handle closed. Both passes run on a few threads (files are
  *   independent). Peak memory is the output volume plus one file's decoded frames per thread,
- *   not the whole series twice.
+ *   not the whole series twice. With a sink (series_opts.sink) and one image per file, pass 2
+ *   instead decodes one plane at a time in volume order and hands it over: the volume is never
+ *   held, peak memory is the handles plus one plane.
  * - The same SOPInstanceUID given twice (a directory and a file in it) is read once.
  * - An "image" is one 2-D picture with its own position: a single-frame file, one frame of a
  *   multi-frame file, or one tile of a Siemens mosaic. Stacks and sorting work on images.

@@ -16,6 +16,13 @@
 
 #include "tp_err.h"
 
+/* The row loops below are independent per x and written to vectorise; the build's -O2 uses
+ * GCC's "very cheap" vectoriser cost model, which leaves loops of unknown trip count scalar.
+ * Per-element arithmetic is unchanged by vectorising (-ffp-contract=off still holds). */
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC optimize("tree-vectorize", "vect-cost-model=dynamic")
+#endif
+
 int gauss_kernel_make(double sigma, double truncate, struct gauss_kernel *out)
 {
   memset(out, 0, sizeof *out);
@@ -104,6 +111,13 @@ static void range(int n, int t, int nt, int *lo, int *hi)
   *hi = (int)((long long)n * (t + 1) / nt);
 }
 
+static int row_zero(const float *row, int n)
+{
+  for (int x = 0; x < n; x++)
+    if (row[x] != 0.0f) return 0;
+  return 1;
+}
+
 static void pass_i(struct smooth_ctx *c, int t, int nt)
 {
   const struct gauss_kernel *k = &c->k[0];
@@ -116,12 +130,17 @@ static void pass_i(struct smooth_ctx *c, int t, int nt)
     for (int z = lo; z < hi; z++)
       for (int y = 0; y < c->n1; y++) {
         float *row = c->f[f] + ((size_t)z * c->n1 + y) * n0;
+        if (row_zero(row, n0)) continue; /* smooths to zero: nothing to do */
         memcpy(buf + r, row, sizeof(float) * (size_t)n0);
         const float *b = buf + r;
-        for (int x = 0; x < n0; x++) {
-          float s = k->w[0] * b[x];
-          for (int q = 1; q <= r; q++) s += k->w[q] * (b[x - q] + b[x + q]);
-          row[x] = s;
+        /* tap-major with unit-stride inner loops (they vectorise); each output is still
+         * w0 x + (w1 (x-1 + x+1)) + (w2 ...) ... in that order */
+        const float w0 = k->w[0];
+        for (int x = 0; x < n0; x++) row[x] = w0 * b[x];
+        for (int q = 1; q <= r; q++) {
+          const float w = k->w[q];
+          const float *lo = b - q, *hi = b + q;
+          for (int x = 0; x < n0; x++) row[x] += w * (lo[x] + hi[x]);
         }
       }
   free(buf);
@@ -130,12 +149,21 @@ static void pass_i(struct smooth_ctx *c, int t, int nt)
 /* Rows along one of the slow axes: `count` rows of n0 floats spaced `stride` apart (the axis being
  * smoothed), starting at base; out written to tmp then copied back. */
 static void rows_axis(float *base, size_t stride, int count, int n0, const struct gauss_kernel *k,
-                      float *tmp)
+                      float *tmp, int *nzc)
 {
   int r = k->radius;
+  /* nzc[p] = rows 0..p-1 that are not all zero: an output row whose 2r+1 input rows are all
+   * zero is zero (the common case outside a band-shaped domain) */
+  nzc[0] = 0;
+  for (int p = 0; p < count; p++) nzc[p + 1] = nzc[p] + !row_zero(base + (size_t)p * stride, n0);
   for (int p = 0; p < count; p++) {
     float *o = tmp + (size_t)p * n0;
     const float *c0 = base + (size_t)p * stride;
+    int a0 = p - r < 0 ? 0 : p - r, a1 = p + r + 1 > count ? count : p + r + 1;
+    if (nzc[a1] == nzc[a0]) {
+      memset(o, 0, sizeof(float) * (size_t)n0);
+      continue;
+    }
     for (int x = 0; x < n0; x++) o[x] = k->w[0] * c0[x];
     for (int q = 1; q <= r; q++) {
       const float w = k->w[q];
@@ -158,16 +186,18 @@ static void pass_jk(struct smooth_ctx *c, int t, int nt)
   int n0 = c->n0, n1 = c->n1, n2 = c->n2, lo, hi;
   int count = c->axis == 1 ? n1 : n2;
   float *tmp = malloc(sizeof(float) * (size_t)n0 * (size_t)count);
-  if (!tmp) { c->fail = 1; return; }
+  int *nzc = malloc(sizeof(int) * (size_t)(count + 1));
+  if (!tmp || !nzc) { free(tmp); free(nzc); c->fail = 1; return; }
   range(c->axis == 1 ? n2 : n1, t, nt, &lo, &hi);
   for (int f = 0; f < c->nf; f++)
     for (int s = lo; s < hi; s++) {
       if (c->axis == 1)
-        rows_axis(c->f[f] + (size_t)s * n1 * n0, (size_t)n0, n1, n0, &c->k[1], tmp);
+        rows_axis(c->f[f] + (size_t)s * n1 * n0, (size_t)n0, n1, n0, &c->k[1], tmp, nzc);
       else
-        rows_axis(c->f[f] + (size_t)s * n0, (size_t)n0 * n1, n2, n0, &c->k[2], tmp);
+        rows_axis(c->f[f] + (size_t)s * n0, (size_t)n0 * n1, n2, n0, &c->k[2], tmp, nzc);
     }
   free(tmp);
+  free(nzc);
 }
 
 static void smooth_worker(void *arg, int t, int nt)

@@ -62,6 +62,8 @@ def check(name):
         r = subprocess.run([worker, "tetra", src, "-o", out], capture_output=True, text=True, timeout=600)
         assert r.returncode == 0, r.stderr
         res = json.loads(r.stdout.strip().splitlines()[-1])
+        assert res["quality_fallback"] is False, r.stderr  # the quality stage ran to the end
+        assert sum(res["hist_after"][:1]) < sum(res["hist_before"][:1])  # fewer tets below 10 deg
         # VTK's own reader, errors and warnings captured
         win = vtk.vtkStringOutputWindow()
         vtk.vtkOutputWindow.SetInstance(win)

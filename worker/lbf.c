@@ -145,6 +145,7 @@ struct eng {
   double shrink;             /* fit_shrink */
   float Hlut[LUT_N + 1], Dlut[LUT_N + 1];
   int nt;
+  int fail;                  /* a stage could not allocate its scratch */
   long long flips[MAXT], active[MAXT];
   long long net[MAXT][2];    /* per thread and level set: voxels that became inside minus outside */
 };
@@ -208,33 +209,44 @@ static void stage_box(void *arg, int t, int nt)
       }
 }
 
-/* All NF packed coarse fields (A, B_0.., C_0..) trilinearly at fine voxel (x, y, z). */
-static inline void interp_all(const struct eng *e, int x, int y, int z, double *out)
+/* The NF packed coarse fields (A, B_0.., C_0..) trilinearly at fine voxels, by rows:
+ * rb[cx * NF + f] = the fields interpolated in (y, z) at coarse column cx (bilinear, zero-weight
+ * corners skipped), built once per fine row that needs it; then a voxel needs only its two x
+ * corners (interp_row). */
+static void interp_row_build(const struct eng *e, int y, int z, double *rb)
 {
-  int x0 = e->ilo[0][x], y0 = e->ilo[1][y], z0 = e->ilo[2][z];
-  double wx = e->iw[0][x], wy = e->iw[1][y], wz = e->iw[2][z];
-  int x1 = wx > 0 ? x0 + 1 : x0, y1 = wy > 0 ? y0 + 1 : y0, z1 = wz > 0 ? z0 + 1 : z0;
+  int y0 = e->ilo[1][y], z0 = e->ilo[2][z];
+  double wy = e->iw[1][y], wz = e->iw[2][z];
+  int y1 = wy > 0 ? y0 + 1 : y0, z1 = wz > 0 ? z0 + 1 : z0;
   size_t c0 = (size_t)e->cn[0], c01 = c0 * e->cn[1];
-  size_t corner[8] = {z0 * c01 + y0 * c0 + x0, z0 * c01 + y0 * c0 + x1, z0 * c01 + y1 * c0 + x0,
-                      z0 * c01 + y1 * c0 + x1, z1 * c01 + y0 * c0 + x0, z1 * c01 + y0 * c0 + x1,
-                      z1 * c01 + y1 * c0 + x0, z1 * c01 + y1 * c0 + x1};
-  double w[8] = {(1 - wx) * (1 - wy) * (1 - wz), wx * (1 - wy) * (1 - wz), (1 - wx) * wy * (1 - wz),
-                 wx * wy * (1 - wz),           (1 - wx) * (1 - wy) * wz, wx * (1 - wy) * wz,
-                 (1 - wx) * wy * wz,           wx * wy * wz};
-  /* the non-zero corners, then one register accumulator per field: the same sums in the same
-   * order (corner 0 first) as a corner-major loop, without a store-load chain through out[] */
+  size_t base[4] = {z0 * c01 + y0 * c0, z0 * c01 + y1 * c0, z1 * c01 + y0 * c0, z1 * c01 + y1 * c0};
+  double w[4] = {(1 - wy) * (1 - wz), wy * (1 - wz), (1 - wy) * wz, wy * wz};
   int nf = e->NF, nk = 0;
-  const float *q[8];
-  double wk[8];
-  for (int k = 0; k < 8; k++)
+  const float *q[4];
+  double wk[4];
+  for (int k = 0; k < 4; k++)
     if (w[k] != 0) {
-      q[nk] = e->pack + corner[k] * nf;
+      q[nk] = e->pack + base[k] * nf;
       wk[nk++] = w[k];
     }
-  for (int f = 0; f < nf; f++) {
+  size_t n = c0 * (size_t)nf;
+  for (size_t i = 0; i < n; i++) {
     double s = 0;
-    for (int k = 0; k < nk; k++) s += wk[k] * q[k][f];
-    out[f] = s;
+    for (int k = 0; k < nk; k++) s += wk[k] * q[k][i];
+    rb[i] = s;
+  }
+}
+
+static inline void interp_row(const struct eng *e, const double *rb, int x, double *out)
+{
+  int x0 = e->ilo[0][x], nf = e->NF;
+  double wx = e->iw[0][x];
+  const double *a = rb + (size_t)x0 * nf;
+  if (wx > 0) {
+    const double *b = a + nf;
+    for (int f = 0; f < nf; f++) out[f] = (1 - wx) * a[f] + wx * b[f];
+  } else {
+    for (int f = 0; f < nf; f++) out[f] = a[f];
   }
 }
 
@@ -291,9 +303,12 @@ static void stage_step(void *arg, int t, int nt)
   long long sx = 1, sy = n0, sz = (long long)n0 * n1;
   const float band = (float)e->band;
   long long flips = 0, active = 0, net[2] = {0, 0};
+  double *rb = malloc(sizeof(double) * (size_t)e->cn[0] * (size_t)e->NF);
+  if (!rb) { e->fail = 1; return; }
   for (int z = lo; z < hi; z++)
     for (int y = 0; y < n1; y++) {
       size_t row = ((size_t)z * n1 + y) * n0;
+      int rb_ready = 0;
       int yz_inner = y > 0 && y < n1 - 1 && z > 0 && z < n2 - 1;
       for (int j = 0; j < e->nls; j++) memcpy(e->phin[j] + row, e->phi[j] + row, sizeof(float) * n0);
       for (int x = 0; x < n0; x++) {
@@ -342,7 +357,8 @@ static void stage_step(void *arg, int t, int nt)
           if (dl > 0) {
             if (!have_e) {
               double I = e->I[v];
-              interp_all(e, x, y, z, fv);
+              if (!rb_ready) { interp_row_build(e, y, z, rb); rb_ready = 1; }
+              interp_row(e, rb, x, fv);
               for (int q = 0; q < e->P; q++)
                 es[q] = e->lambda[q] * (I * I * fv[0] - 2.0 * I * fv[1 + q] + fv[1 + e->P + q]);
               have_e = 1;
@@ -367,6 +383,7 @@ static void stage_step(void *arg, int t, int nt)
         }
       }
     }
+  free(rb);
   e->flips[t] = flips;
   e->active[t] = active;
   e->net[t][0] = net[0];
@@ -646,6 +663,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     }
     double tc = now_s();
     gauss_parallel(e.nt, stage_step, &e);
+    if (e.fail) goto fail;
     double td = now_s();
     s.t_box += tb - ta;
     s.t_fit += tc - tb;

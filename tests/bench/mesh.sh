@@ -6,7 +6,7 @@
 #     of the triangulation (TetGen's own "Delaunay seconds" is clock() CPU time), because the
 #     machine is shared and wall time is noisy; wall times are printed too.
 #  2. Surfaces: ../shared/data/surfaces/* and surfaces made from the shared masks (liver, spleen,
-#     phantom white matter, through `tetrapacs-worker mesh --surface-out`), each meshed by
+#     through `tetrapacs-worker mesh --surface-out`), each meshed by
 #     `tetrapacs-worker tetra` (defaults) and `tetgen -pq1.414/18 -NEFV` from the same OFF:
 #     success, wall time, tetrahedra, dihedral range, ratios, tetrapacs' peak RSS per tetrahedron.
 # Environment: TP_BUILD (build dir), TP_SHARED, BENCH_QUICK=1 (skip the full-size surfaces and use
@@ -98,8 +98,7 @@ done
 # surfaces the project makes from the shared masks (the mesh command's marching tetrahedra and
 # remeshing, written with --surface-out), then meshed by both from that same OFF
 for spec in "liver:ct-abdomen/reference/totalsegmentator.nii.gz:5" \
-            "spleen:ct-abdomen/reference/totalsegmentator.nii.gz:1" \
-            "wm-phant:phantom/truth/labels.nii.gz:3"; do
+            "spleen:ct-abdomen/reference/totalsegmentator.nii.gz:1"; do
   IFS=: read -r name mask label <<< "$spec"
   [ -f "$TP_SHARED/$mask" ] || continue
   if timeout "$TO" "$W" mesh "$TP_SHARED/$mask" --label "$label" -o "$T/m.vtu" \

@@ -135,8 +135,11 @@ struct eng {
   double gm[MAXP];           /* global means (far value for an empty phase) */
   int ds[3], cn[3];
   size_t CN;
-  float *cM[MAXP], *cMI[MAXP], *cB[MAXP], *cC[MAXP], *cA, *cOm, *cS;
-  float *pack;               /* A, B_0..B_P-1, C_0..C_P-1 interleaved per coarse cell */
+  float *cM[MAXP], *cMI[MAXP], *cA, *cOm, *cS;
+  /* cB[p] = K * (1_dom f_p), cC[p] = K * (1_dom f_p^2) are written over cM[p] and cMI[p] once
+   * the fit has read them (aliases, not owned) */
+  float *cB[MAXP], *cC[MAXP];
+  const float *fld[2 * MAXP + 1]; /* the NF fields interpolated in stage 4: A, B_0.., C_0.. */
   int NF;                    /* 2 P + 1 */
   uint8_t *flag;             /* bit 0: in the domain; bit 1: its 18 neighbours too */
   struct gauss_kernel k1[3], k2[3];
@@ -209,7 +212,7 @@ static void stage_box(void *arg, int t, int nt)
       }
 }
 
-/* The NF packed coarse fields (A, B_0.., C_0..) trilinearly at fine voxels, by rows:
+/* The NF coarse fields (A, B_0.., C_0..; e->fld) trilinearly at fine voxels, by rows:
  * rb[cx * NF + f] = the fields interpolated in (y, z) at coarse column cx (bilinear, zero-weight
  * corners skipped), built once per fine row that needs it; then a voxel needs only its two x
  * corners (interp_row). */
@@ -222,18 +225,20 @@ static void interp_row_build(const struct eng *e, int y, int z, double *rb)
   size_t base[4] = {z0 * c01 + y0 * c0, z0 * c01 + y1 * c0, z1 * c01 + y0 * c0, z1 * c01 + y1 * c0};
   double w[4] = {(1 - wy) * (1 - wz), wy * (1 - wz), (1 - wy) * wz, wy * wz};
   int nf = e->NF, nk = 0;
-  const float *q[4];
+  size_t off[4];
   double wk[4];
   for (int k = 0; k < 4; k++)
     if (w[k] != 0) {
-      q[nk] = e->pack + base[k] * nf;
+      off[nk] = base[k];
       wk[nk++] = w[k];
     }
-  size_t n = c0 * (size_t)nf;
-  for (size_t i = 0; i < n; i++) {
-    double s = 0;
-    for (int k = 0; k < nk; k++) s += wk[k] * q[k][i];
-    rb[i] = s;
+  for (int f = 0; f < nf; f++) {
+    const float *F = e->fld[f];
+    for (size_t cx = 0; cx < c0; cx++) {
+      double s = 0;
+      for (int k = 0; k < nk; k++) s += wk[k] * F[off[k] + cx];
+      rb[cx * nf + f] = s;
+    }
   }
 }
 
@@ -431,10 +436,9 @@ static void eng_free(struct eng *e)
   for (int j = 0; j < 2; j++) free(e->own[j]);
   free(e->g);
   for (int p = 0; p < MAXP; p++) {
-    free(e->cM[p]); free(e->cMI[p]); free(e->cB[p]); free(e->cC[p]);
+    free(e->cM[p]); free(e->cMI[p]);
   }
   free(e->cA); free(e->cOm); free(e->cS);
-  free(e->pack);
   free(e->flag);
   for (int a = 0; a < 3; a++) { free(e->ilo[a]); free(e->iw[a]); }
 }
@@ -529,17 +533,21 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   for (int q = 0; q < e.P; q++) {
     e.cM[q] = malloc(sizeof(float) * e.CN);
     e.cMI[q] = malloc(sizeof(float) * e.CN);
-    e.cB[q] = malloc(sizeof(float) * e.CN);
-    e.cC[q] = malloc(sizeof(float) * e.CN);
-    if (!e.cM[q] || !e.cMI[q] || !e.cB[q] || !e.cC[q]) goto fail;
+    e.cB[q] = e.cM[q];
+    e.cC[q] = e.cMI[q];
+    if (!e.cM[q] || !e.cMI[q]) goto fail;
   }
   e.cA = calloc(e.CN, sizeof(float));
   e.cOm = calloc(e.CN, sizeof(float));
   e.cS = calloc(e.CN, sizeof(float));
   e.NF = 2 * e.P + 1;
-  e.pack = malloc(sizeof(float) * e.CN * (size_t)e.NF);
+  e.fld[0] = e.cA;
+  for (int q = 0; q < e.P; q++) {
+    e.fld[1 + q] = e.cB[q];
+    e.fld[1 + e.P + q] = e.cC[q];
+  }
   e.flag = malloc(e.N);
-  if (!e.cA || !e.cOm || !e.cS || !e.pack || !e.flag) goto fail;
+  if (!e.cA || !e.cOm || !e.cS || !e.flag) goto fail;
   {
     int n0 = e.n[0], n1 = e.n[1], n2 = e.n[2];
     long long sy = n0, sz = (long long)n0 * n1;
@@ -645,6 +653,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     if (gauss_smooth(fit, 2 * e.P, e.cn, e.k1, e.nt)) goto fail;
     for (size_t c = 0; c < e.CN; c++)
       for (int q = 0; q < e.P; q++) {
+        /* read cM, cMI at c, then overwrite them (cB, cC alias them) */
         double f = (e.cMI[q][c] + e.w * e.gm[q]) / (e.cM[q][c] + e.w);
         if (e.cM[q][c] <= 0 && e.gm[q] >= 4.0 * 255.0) f = e.gm[q];
         e.cB[q][c] = (float)(e.cOm[c] * f);
@@ -653,14 +662,6 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     float *ef[2 * MAXP];
     for (int q = 0; q < e.P; q++) { ef[2 * q] = e.cB[q]; ef[2 * q + 1] = e.cC[q]; }
     if (gauss_smooth(ef, 2 * e.P, e.cn, e.k2, e.nt)) goto fail;
-    for (size_t c = 0; c < e.CN; c++) {
-      float *q = e.pack + c * (size_t)e.NF;
-      q[0] = e.cA[c];
-      for (int k = 0; k < e.P; k++) {
-        q[1 + k] = e.cB[k][c];
-        q[1 + e.P + k] = e.cC[k][c];
-      }
-    }
     double tc = now_s();
     gauss_parallel(e.nt, stage_step, &e);
     if (e.fail) goto fail;

@@ -113,8 +113,9 @@ sanitize: deps-ok
 	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
 	  TP_BUILD=build-san TP_SANITIZE=1 bash tests/run.sh $(T)
 
-valgrind: all
-	TP_BUILD=$(BUILD) TP_VALGRIND=1 bash tests/run.sh unit
+valgrind: deps-ok
+	$(MAKE) -j2 all
+	TP_BUILD=$(BUILD) TP_VALGRIND=1 bash tests/run.sh unit$(if $(T),/$(T))
 
 fuzz: deps-ok
 	bash tests/fuzz/run.sh $(FUZZ_SECONDS)

@@ -14,6 +14,7 @@
  * so the triangulation stays Delaunay and the recovered boundary is a conforming subdivision. The
  * paper recovers by flips first; in a Delaunay-conforming scheme a flip would break the Delaunay
  * property that the later refinement relies on, so Steiner points on the surface do all of it. */
+#include "clock.h"
 #include "cdt.h"
 
 #include <math.h>
@@ -30,13 +31,6 @@
 
 #define D (&c->d)
 #define PX(v) (c->d.xyz + 3 * (size_t)(v))
-
-static double now(void)
-{
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return ts.tv_sec + ts.tv_nsec * 1e-9;
-}
 
 static int grow(void **p, int *cap, int need, size_t elem)
 {
@@ -738,7 +732,7 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
       return TP_ESURFACE;
     }
   st->nv_input = s->nv;
-  double t0 = now();
+  double t0 = clock_now();
   ids = malloc((size_t)s->nv * sizeof *ids);
   if (!ids) {
     rc = TP_ENOMEM;
@@ -756,8 +750,8 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
   }
   if ((rc = grow_bnd(&c, c.d.nv))) goto fail;
   memset(c.bnd, 1, (size_t)c.d.nv);
-  st->t_delaunay = now() - t0;
-  double t1 = now();
+  st->t_delaunay = clock_now() - t0;
+  double t1 = clock_now();
   c.max_steiner = o->max_steiner > 0 ? o->max_steiner : 20 * s->nv + 1000;
   for (int i = 0; i < s->nt; i++) {
     int a = ids[s->tri[3 * i]], b = ids[s->tri[3 * i + 1]], e = ids[s->tri[3 * i + 2]];
@@ -776,9 +770,9 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
   if ((rc = merge_facets(&c, s->nt))) goto fail;
   if ((rc = cdt__recover(&c, err, errlen))) goto fail;
   if ((rc = cdt__colour(&c, err, errlen))) goto fail;
-  st->t_recover = now() - t1;
+  st->t_recover = clock_now() - t1;
   hist_inside(&c, st->hist_before, &st->min_dihedral, &st->max_dihedral);
-  double t2 = now();
+  double t2 = clock_now();
   if (o->quality) {
     struct tetq_stats qs;
     if ((rc = tetq_improve(&c, o, &qs, err, errlen))) {
@@ -804,7 +798,7 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
     st->slivers_flipped = qs.flipped;
     st->slivers_pulled = qs.pulled;
   }
-  st->t_quality = now() - t2;
+  st->t_quality = clock_now() - t2;
   hist_inside(&c, st->hist_after, &st->min_dihedral, &st->max_dihedral);
   if ((rc = extract(&c, out))) goto fail;
   st->steiner = c.steiner;

@@ -3,11 +3,24 @@
 #ifndef CMD_H
 #define CMD_H
 
+#include <stdlib.h>
+
 int cmd_volume(int argc, char **argv);   /* cmd_volume.c: DICOM series -> NIfTI volume */
 int cmd_segment(int argc, char **argv);  /* cmd_segment.c: volume -> label mask */
 int cmd_aom(int argc, char **argv);      /* cmd_segment.c: overlap of two label images (eq. 26) */
 int cmd_mesh(int argc, char **argv);     /* cmd_mesh.c: mask -> tetrahedral mesh (VTU) */
 int cmd_tetra(int argc, char **argv);    /* cmd_tetra.c: closed surface (OFF) -> tetrahedral mesh */
 int cmd_meshinfo(int argc, char **argv); /* cmd_mesh.c: VTU -> counts, quality, validity */
+
+/* Parses a whole-string number within [lo, hi] into *out; returns 0, or -1 (and leaves *out) when
+ * the string is empty, has trailing characters or lies outside the range. */
+static inline int cmd_parse_num(const char *s, double lo, double hi, double *out)
+{
+  char *end;
+  double v = strtod(s, &end);
+  if (end == s || *end || !(v >= lo && v <= hi)) return -1;
+  *out = v;
+  return 0;
+}
 
 #endif

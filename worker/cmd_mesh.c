@@ -12,6 +12,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "clock.h"
 #include "cdt.h"
 #include "cmd.h"
 #include "mc.h"
@@ -21,22 +22,6 @@
 #include "tetmesh.h"
 #include "tp_err.h"
 #include "vtu.h"
-
-static double now(void)
-{
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return ts.tv_sec + ts.tv_nsec * 1e-9;
-}
-
-static int num(const char *s, double lo, double hi, double *out)
-{
-  char *end;
-  double v = strtod(s, &end);
-  if (end == s || *end || !(v >= lo && v <= hi)) return -1;
-  *out = v;
-  return 0;
-}
 
 static void usage_mesh(FILE *f)
 {
@@ -66,16 +51,16 @@ int cmd_mesh(int argc, char **argv)
       return 0;
     } else if (!strcmp(a, "-o") && i + 1 < argc) outp = argv[++i];
     else if (!strcmp(a, "--label") && i + 1 < argc) {
-      if (num(argv[++i], 0, 255, &v) || v != floor(v)) goto badarg;
+      if (cmd_parse_num(argv[++i], 0, 255, &v) || v != floor(v)) goto badarg;
       label = (int)v;
     } else if (!strcmp(a, "--edge-mm") && i + 1 < argc) {
-      if (num(argv[++i], 0, 1000, &v)) goto badarg;
+      if (cmd_parse_num(argv[++i], 0, 1000, &v)) goto badarg;
       edge = v;
     } else if (!strcmp(a, "--radius-edge") && i + 1 < argc) {
-      if (num(argv[++i], 0, 100, &v)) goto badarg;
+      if (cmd_parse_num(argv[++i], 0, 100, &v)) goto badarg;
       co.radius_edge = v;
     } else if (!strcmp(a, "--min-dihedral") && i + 1 < argc) {
-      if (num(argv[++i], 0, 30, &v)) goto badarg;
+      if (cmd_parse_num(argv[++i], 0, 30, &v)) goto badarg;
       co.min_dihedral = v;
     } else if (!strcmp(a, "--surface-out") && i + 1 < argc) surf_out = argv[++i];
     else if (a[0] != '-' && !in) in = a;
@@ -106,19 +91,19 @@ int cmd_mesh(int argc, char **argv)
   struct tetmesh_report tr;
   double *mind = NULL, hd = 0;
   memset(&rst, 0, sizeof rst);
-  double t0 = now();
+  double t0 = clock_now();
   int rc = nii_read_mask(in, &m, err, sizeof err);
   if (rc) goto fail;
   double sp[3];
   vol_spacing(m.ijk_to_lps, sp);
   double vox = fmin(sp[0], fmin(sp[1], sp[2]));
   if (edge < 0) edge = 2 * vox;
-  double t1 = now();
+  double t1 = clock_now();
   stage = "surface";
   if ((rc = mc_extract(&m, label, &mc, err, sizeof err))) goto fail;
   if ((rc = surf_check(&mc, &sr, err, sizeof err))) goto fail;
   int nt_mc = mc.nt;
-  double t2 = now();
+  double t2 = clock_now();
   if (edge > 0) {
     stage = "remesh";
     struct remesh_opts ro;
@@ -129,11 +114,11 @@ int cmd_mesh(int argc, char **argv)
     if ((rc = surf_check(&rs, &sr, err, sizeof err))) goto fail;
     s = &rs;
   }
-  double t3 = now();
+  double t3 = clock_now();
   if (surf_out && (rc = surf_write_off(surf_out, s, err, sizeof err))) goto fail;
   stage = "tetrahedra";
   if ((rc = cdt_mesh_surface(s, &co, &tm, &cst, err, sizeof err))) goto fail;
-  double t4 = now();
+  double t4 = clock_now();
   for (int t = 0; t < tm.nt && tm.region; t++) tm.region[t] = label ? label : 1;
   stage = "check";
   if ((rc = tetmesh_check(&tm, &tr, err, sizeof err))) goto fail;
@@ -152,7 +137,7 @@ int cmd_mesh(int argc, char **argv)
   }
   tetmesh_min_dihedrals(&tm, mind);
   if ((rc = vtu_write(outp, &tm, mind, err, sizeof err))) goto fail;
-  double t5 = now();
+  double t5 = clock_now();
   (void)hd;
   printf("{\"mask\":\"%s\",\"label\":%d,\"voxel_mm\":[%.4f,%.4f,%.4f],\"mc_triangles\":%d,"
          "\"surface_triangles\":%d,\"surface_vertices\":%d,\"components\":%d,\"genus\":%d,"

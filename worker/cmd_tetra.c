@@ -7,6 +7,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "clock.h"
 #include "cdt.h"
 #include "cmd.h"
 #include "surf.h"
@@ -31,22 +32,6 @@ static void usage(FILE *f)
              "                    that face inward (a writer's opposite winding) outward\n");
 }
 
-static double now(void)
-{
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return ts.tv_sec + ts.tv_nsec * 1e-9;
-}
-
-static int num(const char *s, double lo, double hi, double *out)
-{
-  char *end;
-  double v = strtod(s, &end);
-  if (end == s || *end || !(v >= lo && v <= hi)) return -1;
-  *out = v;
-  return 0;
-}
-
 int cmd_tetra(int argc, char **argv)
 {
   const char *in = NULL, *outp = NULL;
@@ -61,19 +46,19 @@ int cmd_tetra(int argc, char **argv)
       return 0;
     } else if (!strcmp(a, "-o") && i + 1 < argc) outp = argv[++i];
     else if (!strcmp(a, "--radius-edge") && i + 1 < argc) {
-      if (num(argv[++i], 0, 100, &v)) goto badarg;
+      if (cmd_parse_num(argv[++i], 0, 100, &v)) goto badarg;
       o.radius_edge = v;
     } else if (!strcmp(a, "--min-dihedral") && i + 1 < argc) {
-      if (num(argv[++i], 0, 30, &v)) goto badarg;
+      if (cmd_parse_num(argv[++i], 0, 30, &v)) goto badarg;
       o.min_dihedral = v;
     } else if (!strcmp(a, "--max-dihedral") && i + 1 < argc) {
-      if (num(argv[++i], 120, 180, &v)) goto badarg;
+      if (cmd_parse_num(argv[++i], 120, 180, &v)) goto badarg;
       o.max_dihedral = v;
     } else if (!strcmp(a, "--max-steiner") && i + 1 < argc) {
-      if (num(argv[++i], 1, 1e9, &v)) goto badarg;
+      if (cmd_parse_num(argv[++i], 1, 1e9, &v)) goto badarg;
       o.max_steiner = (int)v;
     } else if (!strcmp(a, "--sliver-refine") && i + 1 < argc) {
-      if (num(argv[++i], 0, 1e9, &v)) goto badarg;
+      if (cmd_parse_num(argv[++i], 0, 1e9, &v)) goto badarg;
       o.sliver_refine = (int)v;
     } else if (!strcmp(a, "--no-quality")) o.quality = 0;
     else if (!strcmp(a, "--no-check")) check = 0;
@@ -97,14 +82,14 @@ int cmd_tetra(int argc, char **argv)
   struct tetmesh m = {0};
   struct cdt_stats st;
   double *mind = NULL;
-  double t0 = now();
+  double t0 = clock_now();
   int rc = surf_read_off(in, &s, err, sizeof err);
   if (rc) goto fail;
   int flipped = 0;
   if (check && (rc = surf_orient_outward(&s, &flipped, err, sizeof err))) goto fail;
-  double t1 = now();
+  double t1 = clock_now();
   if ((rc = cdt_mesh_surface(&s, &o, &m, &st, err, sizeof err))) goto fail;
-  double t2 = now();
+  double t2 = clock_now();
   mind = malloc((size_t)(m.nt ? m.nt : 1) * sizeof *mind);
   if (!mind) {
     rc = TP_ENOMEM;

@@ -17,6 +17,7 @@
  * moves about a voxel in a few to ten steps: a gradient flow, not a one-step threshold (0.006
  * converged no faster and lost 0.01 AOM on the 9 % noise phantom). nu keeps Li's ratio
  * nu / lambda = 0.001 * 255^2. Convergence: 2e-4 of the domain over 10 iterations. */
+#include "clock.h"
 #include "lbf.h"
 
 #include <math.h>
@@ -395,13 +396,6 @@ static void stage_step(void *arg, int t, int nt)
   e->net[t][1] = net[1];
 }
 
-static double now_s(void)
-{
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return ts.tv_sec + ts.tv_nsec * 1e-9;
-}
-
 static int cmpf(const void *a, const void *b)
 {
   float x = *(const float *)a, y = *(const float *)b;
@@ -453,7 +447,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   long long *hist = NULL;
   memset(&e, 0, sizeof e);
   memset(&s, 0, sizeof s);
-  double t0 = now_s();
+  double t0 = clock_now();
   if (nls < 1 || nls > 2 || p->eps <= 0 || p->band <= p->eps || p->sigma_mm <= 0 ||
       p->conv_window < 1 || p->max_iter < 0 || p->mu < 0 || p->nu < 0) {
     if (err) snprintf(err, errlen, "lbf: invalid parameters");
@@ -624,9 +618,9 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   int it;
   for (it = 0; it < p->max_iter; it++) {
     int ntc = e.nt < e.cn[2] ? e.nt : e.cn[2];
-    double ta = now_s();
+    double ta = clock_now();
     gauss_parallel(ntc, stage_box, &e);
-    double tb = now_s();
+    double tb = clock_now();
     /* the last phase and the global means */
     double gsum[MAXP] = {0}, gmass[MAXP] = {0};
     for (size_t c = 0; c < e.CN; c++) {
@@ -662,10 +656,10 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     float *ef[2 * MAXP];
     for (int q = 0; q < e.P; q++) { ef[2 * q] = e.cB[q]; ef[2 * q + 1] = e.cC[q]; }
     if (gauss_smooth(ef, 2 * e.P, e.cn, e.k2, e.nt)) goto fail;
-    double tc = now_s();
+    double tc = clock_now();
     gauss_parallel(e.nt, stage_step, &e);
     if (e.fail) goto fail;
-    double td = now_s();
+    double td = clock_now();
     s.t_box += tb - ta;
     s.t_fit += tc - tb;
     s.t_step += td - tc;
@@ -706,7 +700,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   for (int j = 0; j < nls; j++)
     if (e.phi[j] != phi[j]) memcpy(phi[j], e.phi[j], sizeof(float) * e.N);
   rc = 0;
-  s.seconds = now_s() - t0;
+  s.seconds = clock_now() - t0;
   if (st) *st = s;
 fail:
   if (rc == TP_ENOMEM && err) snprintf(err, errlen, "lbf: out of memory");

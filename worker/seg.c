@@ -10,6 +10,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "clock.h"
 #include "clus.h"
 #include "gauss.h"
 #include "lbfmp.h"
@@ -58,13 +59,6 @@ void seg_opts_default(struct seg_opts *o)
   o->rg_tol = rp.min_tol;
   o->rg_radius_mm = rp.mean_radius_mm;
   o->open_layers = 2;
-}
-
-static double now_s(void)
-{
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return ts.tv_sec + ts.tv_nsec * 1e-9;
 }
 
 /* ---- masks: components, holes, boxes ---- */
@@ -458,7 +452,7 @@ static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, 
   memcpy(rep->crop_lo, lo, sizeof lo);
   memcpy(rep->crop_hi, hi, sizeof hi);
   for (size_t v = 0; v < vol_nvox3(cdom.dim); v++) rep->domain_voxels += cdom.data[v];
-  double t0 = now_s();
+  double t0 = clock_now();
   if (m == SEG_M_OTSU || m == SEG_M_KAPUR) {
     rc = thr_segment(&crop, &cdom, m == SEG_M_OTSU ? THR_OTSU : THR_KAPUR, 3, &res, rep->thresholds);
     if (rc) goto fail;
@@ -468,7 +462,7 @@ static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, 
   } else {
     rc = run_clus(&crop, &cdom, SEG_M_KMEANS, 3, &init, rep, err, errlen);
     if (rc) goto fail;
-    rep->init_seconds = now_s() - t0;
+    rep->init_seconds = clock_now() - t0;
     struct lbf_params p = o->lbf;
     p.variable_step = m == SEG_M_LBF;
     /* fits from the tissues' interiors: the partial-volume voxels at every front otherwise pull
@@ -525,7 +519,7 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
   memcpy(rep->seed_voxel, sv, sizeof sv);
   size_t N = vol_nvox3(img->dim);
   size_t s = ((size_t)sv[2] * img->dim[1] + sv[1]) * img->dim[0] + sv[0];
-  double t0 = now_s();
+  double t0 = clock_now();
   if (m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM || m == SEG_M_OTSU || m == SEG_M_KAPUR) {
     /* baseline: classes of the soft-tissue window, the seed's class, its connected part */
     int full_lo[3] = {0, 0, 0};
@@ -548,7 +542,7 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
   rp.mean_radius_mm = o->rg_radius_mm;
   rc = rgrow_segment(img, NULL, sv, &rp, &reg, NULL, NULL, err, errlen);
   if (rc) goto fail;
-  rep->init_seconds = now_s() - t0;
+  rep->init_seconds = clock_now() - t0;
   /* cut the thin bridges a leak goes through */
   if ((rc = open_keep(&reg, o->open_layers, s))) goto fail;
   if (m == SEG_M_REGION) {
@@ -753,7 +747,7 @@ int seg_run(const struct volume *img, const struct seg_opts *o, struct mask *out
   if (!rep) rep = &local;
   memset(rep, 0, sizeof *rep);
   memset(out, 0, sizeof *out);
-  double t0 = now_s();
+  double t0 = clock_now();
   if (!img->data || img->dim[3] > 1) {
     if (err) snprintf(err, errlen, "segment: a 3-D volume is required");
     return TP_EINVAL;
@@ -780,7 +774,7 @@ int seg_run(const struct volume *img, const struct seg_opts *o, struct mask *out
     rep->label_voxels[out->data[v] < 4 ? out->data[v] : 3]++;
     fg += out->data[v] != 0;
   }
-  rep->total_seconds = now_s() - t0;
+  rep->total_seconds = clock_now() - t0;
   if (!fg) {
     if (err) snprintf(err, errlen, "segment: the result is empty");
     mask_free(out);

@@ -3,8 +3,8 @@
 # every executable script in tests/data and tests/integration (one test each; exit 0 = pass).
 # An optional argument filters by substring of the test's path ("unit", "integration/ingest", ...).
 # cmocka programs count each of their tests; a script counts once. Each test has a time limit
-# (TP_TEST_TIMEOUT seconds, default 900). Output of failing tests is shown in full; of passing
-# ones, only their last lines. Final line: "N passed, N failed".
+# (TP_TEST_TIMEOUT seconds, default 900). Output of failing tests is shown in full; passing
+# ones get one line each. Final line: "N passed, N failed".
 # TP_SANITIZE=1 (make sanitize): ASan/UBSan/LSan reports of every process a test starts (the
 # background server included, whose exit status no test sees) go to per-test files; any report fails
 # the test and is shown. TP_VALGRIND=1 (make valgrind): the cmocka programs under valgrind only.

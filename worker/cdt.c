@@ -32,18 +32,6 @@
 #define D (&c->d)
 #define PX(v) (c->d.xyz + 3 * (size_t)(v))
 
-static int grow(void **p, int *cap, int need, size_t elem)
-{
-  if (need <= *cap) return 0;
-  int nc = *cap ? *cap : 64;
-  while (nc < need) nc *= 2;
-  void *q = realloc(*p, (size_t)nc * elem);
-  if (!q) return TP_ENOMEM;
-  *p = q;
-  *cap = nc;
-  return 0;
-}
-
 static void sort3(int *a, int *b, int *e)
 {
   int t;
@@ -141,10 +129,10 @@ static struct cdt_eent *eh_get(struct cdt *c, int a, int b, int create)
 /* a new subface (a,b,e) in outward order; queued for checking */
 static int sub_add(struct cdt *c, int a, int b, int e, int f)
 {
-  if (grow((void **)&c->sf, &c->sfcap, c->nsf + 1, sizeof *c->sf)) return TP_ENOMEM;
+  if (dt3__grow((void **)&c->sf, &c->sfcap, c->nsf + 1, sizeof *c->sf)) return TP_ENOMEM;
   int id = c->nsf++;
   c->sf[id] = (struct cdt_sub){{a, b, e}, 1, f};
-  if (grow((void **)&c->fl, &c->flcap, c->nfl + 1, sizeof(int))) return TP_ENOMEM;
+  if (dt3__grow((void **)&c->fl, &c->flcap, c->nfl + 1, sizeof(int))) return TP_ENOMEM;
   c->fl[c->nfl++] = id;
   int x = a, y = b, z = e;
   sort3(&x, &y, &z);
@@ -157,7 +145,7 @@ static int sub_add(struct cdt *c, int a, int b, int e, int f)
     else if (en->s1 < 0) en->s1 = id;
     else return TP_ESURFACE; /* a third triangle on one edge */
   }
-  if (grow((void **)&c->queue, &c->qcap, c->nq + 1, sizeof(int))) return TP_ENOMEM;
+  if (dt3__grow((void **)&c->queue, &c->qcap, c->nq + 1, sizeof(int))) return TP_ENOMEM;
   c->queue[c->nq++] = id;
   return 0;
 }
@@ -196,7 +184,7 @@ static int star_find(struct cdt *c, int a, int b, int e)
   if (t0 < 0) return -1;
   uint32_t st = dt3_new_stamp(d);
   int n = 0;
-  if (grow((void **)&c->tmp, &c->tmpcap, 64, sizeof(int))) return -1;
+  if (dt3__grow((void **)&c->tmp, &c->tmpcap, 64, sizeof(int))) return -1;
   c->tmp[n++] = t0;
   d->mark[t0] = st;
   for (int h = 0; h < n; h++) {
@@ -213,7 +201,7 @@ static int star_find(struct cdt *c, int a, int b, int e)
       int u = TN(t)[i] >> 2;
       if (d->mark[u] == st) continue;
       d->mark[u] = st;
-      if (n == c->tmpcap && grow((void **)&c->tmp, &c->tmpcap, n + 1, sizeof(int))) return -1;
+      if (n == c->tmpcap && dt3__grow((void **)&c->tmp, &c->tmpcap, n + 1, sizeof(int))) return -1;
       c->tmp[n++] = u;
     }
   }
@@ -224,7 +212,7 @@ static int grow_bnd(struct cdt *c, int nv)
 {
   if (nv <= c->bndcap) return 0;
   int old = c->bndcap;
-  if (grow((void **)&c->bnd, &c->bndcap, nv, 1)) return TP_ENOMEM;
+  if (dt3__grow((void **)&c->bnd, &c->bndcap, nv, 1)) return TP_ENOMEM;
   memset(c->bnd + old, 0, (size_t)(c->bndcap - old));
   return 0;
 }
@@ -233,7 +221,7 @@ int cdt__set_con(struct cdt *c, int v, int kind, const double dir[3])
 {
   if (v >= c->vconcap) {
     int old = c->vconcap;
-    if (grow((void **)&c->vcon, &c->vconcap, v + 1, 3 * sizeof(double))) return TP_ENOMEM;
+    if (dt3__grow((void **)&c->vcon, &c->vconcap, v + 1, 3 * sizeof(double))) return TP_ENOMEM;
     memset(c->vcon + 3 * (size_t)old, 0, (size_t)(c->vconcap - old) * 3 * sizeof(double));
   }
   double l = sqrt(dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]);
@@ -279,7 +267,7 @@ int cdt__insert(struct cdt *c, const double p[3], int hint, int surface)
       if (w[0] < 0 || w[1] < 0 || w[2] < 0) continue;
       int s = cdt__sub_lookup(c, w[0], w[1], w[2]);
       if (s < 0) continue;
-      if (grow((void **)&c->queue, &c->qcap, c->nq + 1, sizeof(int))) return TP_ENOMEM;
+      if (dt3__grow((void **)&c->queue, &c->qcap, c->nq + 1, sizeof(int))) return TP_ENOMEM;
       c->queue[c->nq++] = s;
     }
   }
@@ -543,7 +531,7 @@ int cdt__colour(struct cdt *c, char *err, size_t errlen)
   if (cdt__grow_col(c)) return TP_ENOMEM;
   memset(c->col, -1, (size_t)c->colcap);
   int n = 0;
-  if (grow((void **)&c->tmp, &c->tmpcap, d->nlive + 1, sizeof(int))) return TP_ENOMEM;
+  if (dt3__grow((void **)&c->tmp, &c->tmpcap, d->nlive + 1, sizeof(int))) return TP_ENOMEM;
   for (int t = 0; t < d->nt; t++)
     if (TV(t)[0] != DT3_DEAD && TV(t)[3] == DT3_INF) {
       c->col[t] = 0;

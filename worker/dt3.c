@@ -33,7 +33,7 @@ static uint64_t xrand(uint64_t *s)
   return *s = x;
 }
 
-static int grow(void **p, int *cap, int need, size_t elem)
+int dt3__grow(void **p, int *cap, int need, size_t elem)
 {
   if (need <= *cap) return 0;
   int nc = *cap ? *cap : 16;
@@ -188,8 +188,8 @@ int dt3_cavity(struct dt3 *d, int v, int start)
   }
   const uint32_t in = dt3_new_stamp(d), out = in + 1;
   d->ncav = d->nbnd = 0;
-  if (grow((void **)&d->cav, &d->cavcap, 256, sizeof(int)) ||
-      grow((void **)&d->bnd, &d->bndcap, 512, sizeof(int)))
+  if (dt3__grow((void **)&d->cav, &d->cavcap, 256, sizeof(int)) ||
+      dt3__grow((void **)&d->bnd, &d->bndcap, 512, sizeof(int)))
     return TP_ENOMEM;
   d->cav[d->ncav++] = start;
   d->mark[start] = in;
@@ -201,7 +201,7 @@ int dt3_cavity(struct dt3 *d, int v, int start)
       if (m == in) continue;
       if (m != out) {
         if (conflict(d, u, v)) {
-          if (d->ncav == d->cavcap && grow((void **)&d->cav, &d->cavcap, d->ncav + 1, sizeof(int)))
+          if (d->ncav == d->cavcap && dt3__grow((void **)&d->cav, &d->cavcap, d->ncav + 1, sizeof(int)))
             return TP_ENOMEM;
           d->mark[u] = in;
           d->cav[d->ncav++] = u;
@@ -209,7 +209,7 @@ int dt3_cavity(struct dt3 *d, int v, int start)
         }
         d->mark[u] = out;
       }
-      if (d->nbnd == d->bndcap && grow((void **)&d->bnd, &d->bndcap, d->nbnd + 1, sizeof(int)))
+      if (d->nbnd == d->bndcap && dt3__grow((void **)&d->bnd, &d->bndcap, d->nbnd + 1, sizeof(int)))
         return TP_ENOMEM;
       d->bnd[d->nbnd++] = (t << 2) | i;
     }
@@ -258,7 +258,7 @@ int dt3_commit(struct dt3 *d, int v)
   }
   if (hash_prepare(d, nb)) return TP_ENOMEM;
   /* the boundary faces' data, read before any slot is overwritten */
-  if (grow((void **)&d->scratch, &d->scratchcap, nb * 6, sizeof(int))) return TP_ENOMEM;
+  if (dt3__grow((void **)&d->scratch, &d->scratchcap, nb * 6, sizeof(int))) return TP_ENOMEM;
   int *bv = d->scratch; /* per boundary face: 4 vertices, outside code, face index */
   for (int j = 0; j < nb; j++) {
     int t = d->bnd[j] >> 2, i = d->bnd[j] & 3;
@@ -312,7 +312,7 @@ int dt3_commit(struct dt3 *d, int v)
   }
   /* cavity slots not reused become free */
   if (ci < nc) {
-    if (grow((void **)&d->freel, &d->freecap, d->nfree + nc - ci, sizeof(int))) return TP_ENOMEM;
+    if (dt3__grow((void **)&d->freel, &d->freecap, d->nfree + nc - ci, sizeof(int))) return TP_ENOMEM;
     for (; ci < nc; ci++) {
       int s = d->cav[ci];
       TV(s)[0] = DT3_DEAD;

@@ -88,4 +88,9 @@ uint32_t dt3_hilbert_key(const double p[3], const double lo[3], double cell);
 
 static inline int dt3_is_inf(const struct dt3 *d, int t) { return TV(t)[3] == DT3_INF; }
 
+/* Internal, shared with cdt.c and tetq.c: grows the array *p of elem-sized records to hold at
+ * least need of them (doubling, then in steps of 2^28 past 2^29, so int capacities cannot
+ * overflow); *cap is updated. Returns 0 or TP_ENOMEM (then *p and *cap are unchanged). */
+int dt3__grow(void **p, int *cap, int need, size_t elem);
+
 #endif

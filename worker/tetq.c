@@ -31,18 +31,6 @@
 
 #define PX(v) (c->d.xyz + 3 * (size_t)(v))
 
-static int grow(void **p, int *cap, int need, size_t elem)
-{
-  if (need <= *cap) return 0;
-  int nc = *cap ? *cap : 256;
-  while (nc < need) nc *= 2;
-  void *q = realloc(*p, (size_t)nc * elem);
-  if (!q) return TP_ENOMEM;
-  *p = q;
-  *cap = nc;
-  return 0;
-}
-
 /* worst-angle quality of a tet, min(min dihedral, 180 - max dihedral), as the monotone proxy
  * -max(max cos, -min cos) over its six dihedral cosines (no acos: this runs in the inner loop of
  * vertex pulling). Higher is better; in [-1, 0]. */
@@ -86,7 +74,7 @@ static int is_bad(struct cdt *c, int t, const struct cdt_opts *o)
 
 static int push_q(struct qent **qq, int *n, int *cap, struct cdt *c, int t)
 {
-  if (grow((void **)qq, cap, *n + 1, sizeof **qq)) return TP_ENOMEM;
+  if (dt3__grow((void **)qq, cap, *n + 1, sizeof **qq)) return TP_ENOMEM;
   struct qent *e = *qq + (*n)++;
   e->t = t;
   memcpy(e->v, c->d.tt + 8 * (size_t)t, 4 * sizeof(int));
@@ -153,7 +141,7 @@ static int refine_one(struct cdt *c, int t, struct qent **qq, int *nq, int *qcap
   if ((r = dt3_commit(d, v))) return r;
   if (v >= c->bndcap) {
     int old = c->bndcap;
-    if (grow((void **)&c->bnd, &c->bndcap, v + 1, 1)) return TP_ENOMEM;
+    if (dt3__grow((void **)&c->bnd, &c->bndcap, v + 1, 1)) return TP_ENOMEM;
     memset(c->bnd + old, 0, (size_t)(c->bndcap - old));
   }
   c->bnd[v] = 0;
@@ -178,7 +166,7 @@ static int star(struct cdt *c, int v)
   if (t0 < 0) return -1;
   uint32_t st = dt3_new_stamp(d);
   int n = 0;
-  if (grow((void **)&c->tmp, &c->tmpcap, 64, sizeof(int))) return -1;
+  if (dt3__grow((void **)&c->tmp, &c->tmpcap, 64, sizeof(int))) return -1;
   c->tmp[n++] = t0;
   d->mark[t0] = st;
   for (int h = 0; h < n; h++) {
@@ -188,7 +176,7 @@ static int star(struct cdt *c, int v)
       int u = TN(t)[i] >> 2;
       if (d->mark[u] == st) continue;
       d->mark[u] = st;
-      if (n == c->tmpcap && grow((void **)&c->tmp, &c->tmpcap, n + 1, sizeof(int))) return -1;
+      if (n == c->tmpcap && dt3__grow((void **)&c->tmp, &c->tmpcap, n + 1, sizeof(int))) return -1;
       c->tmp[n++] = u;
     }
   }
@@ -404,7 +392,7 @@ int tetq_improve(struct cdt *c, const struct cdt_opts *o, struct tetq_stats *st,
    * bounded pass, then the boundary is re-recovered and the tets recoloured */
   if (o->min_dihedral > 0) {
     int budget = c->nsf / 4 + 100, nsplit = 0;
-    if ((rc = grow((void **)&qq, &qcap, d->nt, sizeof *qq))) goto out;
+    if ((rc = dt3__grow((void **)&qq, &qcap, d->nt, sizeof *qq))) goto out;
     nq = 0;
     for (int t = 0; t < d->nt; t++) {
       const int *q = TV(t);

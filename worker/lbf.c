@@ -128,8 +128,15 @@ struct eng {
   const float *I;            /* scaled to [0, 255] */
   const uint8_t *dom;        /* NULL = all */
   int nls, P;
-  float *phi[2], *phin[2];
-  float *own[2];             /* the engine's own phi buffers (freed) */
+  float *phi[2];             /* the caller's, updated in place */
+  float *pbuf;               /* stage 4: two old-plane buffers per thread and level set */
+  float *snap;               /* stage 4: old planes next to each slab (lo - 1, hi) */
+  uint8_t *runc[2];          /* per row (y, z): some phi_j not at the clamp (current, next) */
+  int rcur;
+  uint64_t *rchg;            /* incremental box sums: per row, x chunks (cw voxels) changed */
+  int cw;
+  int incr, first;           /* incremental box sums (two-phase); the first box pass is full */
+  float *bM[MAXP], *bMI[MAXP]; /* the persistent box sums (incr) */
   float *g;                  /* NULL for the constant step */
   double tau0, nu, mu, eps, band, w;
   double lambda[MAXP];
@@ -174,50 +181,123 @@ static void zrange(int n, int t, int nt, int *lo, int *hi)
   *hi = (int)((long long)n * (t + 1) / nt);
 }
 
-/* Stage 1: box sums of M_p and M_p I for p < P - 1 into the coarse cells of this slab. */
+/* The box sums of the x range [x0, x1) (whole cells) of coarse row (cy, cz) into bM, bMI:
+ * zeroed, then every fine voxel added in (z, y, x) order, so a cell's sum is the same whether the
+ * whole grid or only this range is recomputed. */
+static void box_range(struct eng *e, int cy, int cz, int x0, int x1, int np)
+{
+  int n0 = e->n[0], n1 = e->n[1];
+  double inv = 1.0 / ((double)e->ds[0] * e->ds[1] * e->ds[2]);
+  size_t crow = ((size_t)cz * e->cn[1] + cy) * e->cn[0];
+  int c0 = x0 / e->ds[0], c1 = (x1 + e->ds[0] - 1) / e->ds[0];
+  for (int p = 0; p < np; p++) {
+    memset(e->bM[p] + crow + c0, 0, sizeof(float) * (size_t)(c1 - c0));
+    memset(e->bMI[p] + crow + c0, 0, sizeof(float) * (size_t)(c1 - c0));
+  }
+  for (int z = cz * e->ds[2]; z < (cz + 1) * e->ds[2] && z < e->n[2]; z++)
+    for (int y = cy * e->ds[1]; y < (cy + 1) * e->ds[1] && y < n1; y++) {
+      size_t row = ((size_t)z * n1 + y) * n0;
+      for (int x = x0; x < x1; x++) {
+        size_t v = row + x;
+        if (e->dom && !e->dom[v]) continue;
+        double hin[2], hout[2];
+        for (int j = 0; j < e->nls; j++) {
+          hin[j] = heav(e, e->phi[j][v] - e->shrink);
+          hout[j] = 1.0 - (e->shrink > 0 ? heav(e, e->phi[j][v] + e->shrink) : hin[j]);
+        }
+        size_t c = crow + x / e->ds[0];
+        double I = e->I[v];
+        for (int p = 0; p < np; p++) {
+          double m = 1;
+          for (int j = 0; j < e->nls; j++) m *= (p >> j & 1) ? hout[j] : hin[j];
+          e->bM[p][c] += (float)(m * inv);
+          e->bMI[p][c] += (float)(m * I * inv);
+        }
+      }
+    }
+}
+
+/* Stage 1: box sums of M_p and M_p I (p < P - 1, or all P with fit_shrink) into the coarse cells
+ * of this slab, then the last phase (the domain minus the others). Incremental (e->incr): the
+ * sums persist in bM, bMI and only the x chunks of coarse rows holding a fine voxel that changed
+ * in the last step (e->rchg) are recomputed; the fit fields cM, cMI get a copy. */
 static void stage_box(void *arg, int t, int nt)
 {
   struct eng *e = arg;
   int clo, chi;
   zrange(e->cn[2], t, nt, &clo, &chi);
-  size_t cplane = (size_t)e->cn[0] * e->cn[1];
   int np = e->shrink > 0 ? e->P : e->P - 1;
-  for (int p = 0; p < np; p++) {
-    memset(e->cM[p] + (size_t)clo * cplane, 0, sizeof(float) * cplane * (size_t)(chi - clo));
-    memset(e->cMI[p] + (size_t)clo * cplane, 0, sizeof(float) * cplane * (size_t)(chi - clo));
-  }
   int n0 = e->n[0], n1 = e->n[1];
-  double inv = 1.0 / ((double)e->ds[0] * e->ds[1] * e->ds[2]);
   for (int cz = clo; cz < chi; cz++)
-    for (int z = cz * e->ds[2]; z < (cz + 1) * e->ds[2] && z < e->n[2]; z++)
-      for (int y = 0; y < n1; y++) {
-        size_t crow = ((size_t)cz * e->cn[1] + y / e->ds[1]) * e->cn[0];
-        size_t row = ((size_t)z * n1 + y) * n0;
-        for (int x = 0; x < n0; x++) {
-          size_t v = row + x;
-          if (e->dom && !e->dom[v]) continue;
-          double hin[2], hout[2];
-          for (int j = 0; j < e->nls; j++) {
-            hin[j] = heav(e, e->phi[j][v] - e->shrink);
-            hout[j] = 1.0 - (e->shrink > 0 ? heav(e, e->phi[j][v] + e->shrink) : hin[j]);
-          }
-          size_t c = crow + x / e->ds[0];
-          double I = e->I[v];
-          for (int p = 0; p < np; p++) {
-            double m = 1;
-            for (int j = 0; j < e->nls; j++) m *= (p >> j & 1) ? hout[j] : hin[j];
-            e->cM[p][c] += (float)(m * inv);
-            e->cMI[p][c] += (float)(m * I * inv);
-          }
-        }
+    for (int cy = 0; cy < e->cn[1]; cy++) {
+      if (!e->incr || e->first) {
+        box_range(e, cy, cz, 0, n0, np);
+        continue;
       }
+      uint64_t m = 0;
+      for (int z = cz * e->ds[2]; z < (cz + 1) * e->ds[2] && z < e->n[2]; z++)
+        for (int y = cy * e->ds[1]; y < (cy + 1) * e->ds[1] && y < n1; y++) {
+          m |= e->rchg[(size_t)z * n1 + y];
+          e->rchg[(size_t)z * n1 + y] = 0;
+        }
+      while (m) {
+        int b = __builtin_ctzll(m), x1 = (b + 1) * e->cw;
+        m &= m - 1;
+        while (x1 / e->cw < 64 && (m & 1ULL << (x1 / e->cw))) { /* merge runs of chunks */
+          m &= ~(1ULL << (x1 / e->cw));
+          x1 += e->cw;
+        }
+        box_range(e, cy, cz, b * e->cw, x1 < n0 ? x1 : n0, np);
+      }
+    }
+  size_t cplane = (size_t)e->cn[0] * e->cn[1], c0 = (size_t)clo * cplane, c1 = (size_t)chi * cplane;
+  if (e->incr)
+    for (int p = 0; p < np; p++) {
+      memcpy(e->cM[p] + c0, e->bM[p] + c0, sizeof(float) * (c1 - c0));
+      memcpy(e->cMI[p] + c0, e->bMI[p] + c0, sizeof(float) * (c1 - c0));
+    }
+  if (e->shrink <= 0)
+    for (size_t c = c0; c < c1; c++) {
+      double rm = e->cOm[c], rmi = e->cS[c];
+      for (int q = 0; q < e->P - 1; q++) {
+        rm -= e->cM[q][c];
+        rmi -= e->cMI[q][c];
+      }
+      if (rm < 0) rm = 0;
+      e->cM[e->P - 1][c] = (float)rm;
+      e->cMI[e->P - 1][c] = (float)rmi;
+    }
+}
+
+/* Stage 2b: the regularised local means f_p from the smoothed K * (M_p I), K * M_p, written as
+ * 1_dom f_p and 1_dom f_p^2 over the same fields (cB, cC alias cM, cMI). */
+static void stage_fit(void *arg, int t, int nt)
+{
+  struct eng *e = arg;
+  int clo, chi;
+  zrange(e->cn[2], t, nt, &clo, &chi);
+  size_t cplane = (size_t)e->cn[0] * e->cn[1];
+  for (size_t c = (size_t)clo * cplane; c < (size_t)chi * cplane; c++)
+    for (int q = 0; q < e->P; q++) {
+      double f = (e->cMI[q][c] + e->w * e->gm[q]) / (e->cM[q][c] + e->w);
+      if (e->cM[q][c] <= 0 && e->gm[q] >= 4.0 * 255.0) f = e->gm[q];
+      e->cB[q][c] = (float)(e->cOm[c] * f);
+      e->cC[q][c] = (float)(e->cOm[c] * f * f);
+    }
 }
 
 /* The NF coarse fields (A, B_0.., C_0..; e->fld) trilinearly at fine voxels, by rows:
  * rb[cx * NF + f] = the fields interpolated in (y, z) at coarse column cx (bilinear, zero-weight
- * corners skipped), built once per fine row that needs it; then a voxel needs only its two x
- * corners (interp_row). */
-static void interp_row_build(const struct eng *e, int y, int z, double *rb)
+ * corners skipped), built once per fine row and only for the columns a voxel of that row needs
+ * (stamp[cx] = the row's number once built); then a voxel needs only its two x corners. */
+struct irow {
+  size_t off[4];
+  double wk[4];
+  int nk;
+  long long id;
+};
+
+static void interp_row_begin(const struct eng *e, int y, int z, struct irow *ir)
 {
   int y0 = e->ilo[1][y], z0 = e->ilo[2][z];
   double wy = e->iw[1][y], wz = e->iw[2][z];
@@ -225,30 +305,38 @@ static void interp_row_build(const struct eng *e, int y, int z, double *rb)
   size_t c0 = (size_t)e->cn[0], c01 = c0 * e->cn[1];
   size_t base[4] = {z0 * c01 + y0 * c0, z0 * c01 + y1 * c0, z1 * c01 + y0 * c0, z1 * c01 + y1 * c0};
   double w[4] = {(1 - wy) * (1 - wz), wy * (1 - wz), (1 - wy) * wz, wy * wz};
-  int nf = e->NF, nk = 0;
-  size_t off[4];
-  double wk[4];
+  ir->nk = 0;
   for (int k = 0; k < 4; k++)
     if (w[k] != 0) {
-      off[nk] = base[k];
-      wk[nk++] = w[k];
+      ir->off[ir->nk] = base[k];
+      ir->wk[ir->nk++] = w[k];
     }
+  ir->id = (long long)z * e->n[1] + y;
+}
+
+static inline void interp_col(const struct eng *e, const struct irow *ir, int cx, double *rb,
+                              long long *stamp)
+{
+  if (stamp[cx] == ir->id) return;
+  stamp[cx] = ir->id;
+  int nf = e->NF;
   for (int f = 0; f < nf; f++) {
     const float *F = e->fld[f];
-    for (size_t cx = 0; cx < c0; cx++) {
-      double s = 0;
-      for (int k = 0; k < nk; k++) s += wk[k] * F[off[k] + cx];
-      rb[cx * nf + f] = s;
-    }
+    double s = 0;
+    for (int k = 0; k < ir->nk; k++) s += ir->wk[k] * F[ir->off[k] + cx];
+    rb[(size_t)cx * nf + f] = s;
   }
 }
 
-static inline void interp_row(const struct eng *e, const double *rb, int x, double *out)
+static inline void interp_row(const struct eng *e, const struct irow *ir, double *rb,
+                              long long *stamp, int x, double *out)
 {
   int x0 = e->ilo[0][x], nf = e->NF;
   double wx = e->iw[0][x];
+  interp_col(e, ir, x0, rb, stamp);
   const double *a = rb + (size_t)x0 * nf;
   if (wx > 0) {
+    interp_col(e, ir, x0 + 1, rb, stamp);
     const double *b = a + nf;
     for (int f = 0; f < nf; f++) out[f] = (1 - wx) * a[f] + wx * b[f];
   } else {
@@ -256,28 +344,43 @@ static inline void interp_row(const struct eng *e, const double *rb, int x, doub
   }
 }
 
-/* Curvature div(grad phi/|grad phi|) (clamped to +-3) and Laplacian of f at v with neighbour
- * offsets off (0 = the centre value: Neumann at the grid / domain edge); full = every one of the
- * 18 neighbours used is inside, so no checks are needed. */
-static inline void curv_lap(const struct eng *e, const float *f, size_t v, long long off[3][2],
-                            int full, double *kappa, double *lap)
+/* Curvature div(grad phi/|grad phi|) (clamped to +-3) and Laplacian at x of the old rows R
+ * (R[dz + 1][dy + 1] = the row at (y + dy, z + dz)); ok[a][s] = 0 where the neighbour is off the
+ * grid or outside the domain (its value is then the centre's: Neumann); full = every one of the
+ * 18 neighbours is inside, so no checks are needed. dom, v, sy, sz locate the domain voxel. */
+static inline void curv_lap(const struct eng *e, const float *const R[3][3], int x,
+                            const int ok[3][2], int full, size_t v, long long sy, long long sz,
+                            double *kappa, double *lap)
 {
-  double c = f[v], d1[3], d2[3];
+  double c = R[1][1][x], d1[3], d2[3];
+  double nb[3][2];
+  nb[0][0] = ok[0][0] ? R[1][1][x - 1] : c;
+  nb[0][1] = ok[0][1] ? R[1][1][x + 1] : c;
+  nb[1][0] = ok[1][0] ? R[1][0][x] : c;
+  nb[1][1] = ok[1][1] ? R[1][2][x] : c;
+  nb[2][0] = ok[2][0] ? R[0][1][x] : c;
+  nb[2][1] = ok[2][1] ? R[2][1][x] : c;
   for (int a = 0; a < 3; a++) {
-    double m = f[v + off[a][0]], p = f[v + off[a][1]];
+    double m = nb[a][0], p = nb[a][1];
     d1[a] = 0.5 * (p - m);
     d2[a] = p - 2.0 * c + m;
   }
   double dxy, dxz, dyz;
   if (full) {
-    long long X = off[0][1], Y = off[1][1], Z = off[2][1];
-    dxy = 0.25 * (f[v + X + Y] - f[v + X - Y] - f[v - X + Y] + f[v - X - Y]);
-    dxz = 0.25 * (f[v + X + Z] - f[v + X - Z] - f[v - X + Z] + f[v - X - Z]);
-    dyz = 0.25 * (f[v + Y + Z] - f[v + Y - Z] - f[v - Y + Z] + f[v - Y - Z]);
+    dxy = 0.25 * ((double)R[1][2][x + 1] - R[1][0][x + 1] - R[1][2][x - 1] + R[1][0][x - 1]);
+    dxz = 0.25 * ((double)R[2][1][x + 1] - R[0][1][x + 1] - R[2][1][x - 1] + R[0][1][x - 1]);
+    dyz = 0.25 * ((double)R[2][2][x] - R[0][2][x] - R[2][0][x] + R[0][0][x]);
   } else {
+    /* the diagonal (a = sa side of axis A, b = sb side of axis B) if both of its face
+     * neighbours are valid and it is in the domain, else the centre */
+    long long st[3] = {1, sy, sz};
 #define DIAG(A, B, sa, sb)                                                                        \
-  ((off[A][sa] && off[B][sb] && (!e->dom || e->dom[v + off[A][sa] + off[B][sb]]))                 \
-       ? (double)f[v + off[A][sa] + off[B][sb]] : c)
+  ((ok[A][sa] && ok[B][sb] &&                                                                     \
+    (!e->dom || e->dom[v + (sa ? st[A] : -st[A]) + (sb ? st[B] : -st[B])]))                       \
+       ? (double)R[1 + (A == 2 ? (sa ? 1 : -1) : 0) + (B == 2 ? (sb ? 1 : -1) : 0)]              \
+                  [1 + (A == 1 ? (sa ? 1 : -1) : 0) + (B == 1 ? (sb ? 1 : -1) : 0)]              \
+                  [x + (A == 0 ? (sa ? 1 : -1) : 0)]                                              \
+       : c)
     dxy = 0.25 * (DIAG(0, 1, 1, 1) - DIAG(0, 1, 1, 0) - DIAG(0, 1, 0, 1) + DIAG(0, 1, 0, 0));
     dxz = 0.25 * (DIAG(0, 2, 1, 1) - DIAG(0, 2, 1, 0) - DIAG(0, 2, 0, 1) + DIAG(0, 2, 0, 0));
     dyz = 0.25 * (DIAG(1, 2, 1, 1) - DIAG(1, 2, 1, 0) - DIAG(1, 2, 0, 1) + DIAG(1, 2, 0, 0));
@@ -299,79 +402,133 @@ static inline void curv_lap(const struct eng *e, const float *f, size_t v, long 
   *kappa = k;
 }
 
-/* Stage 4: the explicit step at band voxels of this slab. */
+static inline int unclamped(float f, float band) { return f > -band && f < band; }
+
+/* Stage 4: the explicit step at band voxels of this slab, in place. Every derivative reads the
+ * OLD values (a Jacobi step, as with a second buffer): before a plane is written its old copy is
+ * saved (two plane buffers per level set, alternating), planes of the neighbouring slabs come
+ * from snapshots taken before the stage, and unwritten planes are read where they are. Rows
+ * whose voxels and 6-neighbour rows are all at the clamp (e->runc) are skipped: nothing there
+ * can change (lbf.h). */
 static void stage_step(void *arg, int t, int nt)
 {
   struct eng *e = arg;
   int lo, hi;
   zrange(e->n[2], t, nt, &lo, &hi);
-  int n0 = e->n[0], n1 = e->n[1], n2 = e->n[2];
-  long long sx = 1, sy = n0, sz = (long long)n0 * n1;
+  int n0 = e->n[0], n1 = e->n[1], n2 = e->n[2], nls = e->nls;
+  long long sy = n0, sz = (long long)n0 * n1;
+  size_t plane = (size_t)sz;
   const float band = (float)e->band;
+  const uint8_t *rc_ = e->runc[e->rcur];
+  uint8_t *rn = e->runc[!e->rcur];
   long long flips = 0, active = 0, net[2] = {0, 0};
   double *rb = malloc(sizeof(double) * (size_t)e->cn[0] * (size_t)e->NF);
-  if (!rb) { e->fail = 1; return; }
-  for (int z = lo; z < hi; z++)
+  long long *stamp = malloc(sizeof(long long) * (size_t)e->cn[0]);
+  if (!rb || !stamp) { free(rb); free(stamp); e->fail = 1; return; }
+  for (int cx = 0; cx < e->cn[0]; cx++) stamp[cx] = -1;
+  struct irow ir = {{0}, {0}, 0, -1};
+  float *buf[2][2];
+  for (int j = 0; j < nls; j++)
+    for (int b = 0; b < 2; b++) buf[j][b] = e->pbuf + (((size_t)t * nls + j) * 2 + b) * plane;
+  int cur = 0, prev_saved = 0; /* prev_saved: plane z - 1 was written, its old copy is buf[][!cur] */
+  for (int z = lo; z < hi; z++) {
+    /* any row of this plane to do? */
+    int need = 0;
+    for (int dz = -1; dz <= 1 && !need; dz++) {
+      if (z + dz < 0 || z + dz >= n2) continue;
+      const uint8_t *r = rc_ + (size_t)(z + dz) * n1;
+      for (int y = 0; y < n1; y++)
+        if (r[y]) { need = 1; break; }
+    }
+    if (!need) {
+      memset(rn + (size_t)z * n1, 0, (size_t)n1);
+      prev_saved = 0;
+      continue;
+    }
+    const float *P[2][3];
+    for (int j = 0; j < nls; j++) {
+      float *f = e->phi[j];
+      memcpy(buf[j][cur], f + (size_t)z * plane, sizeof(float) * plane);
+      P[j][1] = buf[j][cur];
+      if (z == 0) P[j][0] = NULL;
+      else if (z == lo) P[j][0] = e->snap + (((size_t)t * 2 + 0) * nls + j) * plane;
+      else P[j][0] = prev_saved ? buf[j][!cur] : f + (size_t)(z - 1) * plane;
+      if (z == n2 - 1) P[j][2] = NULL;
+      else if (z == hi - 1) P[j][2] = e->snap + (((size_t)t * 2 + 1) * nls + j) * plane;
+      else P[j][2] = f + (size_t)(z + 1) * plane;
+    }
     for (int y = 0; y < n1; y++) {
-      size_t row = ((size_t)z * n1 + y) * n0;
+      size_t ri = (size_t)z * n1 + y;
+      if (!(rc_[ri] || (y > 0 && rc_[ri - 1]) || (y < n1 - 1 && rc_[ri + 1]) ||
+            (z > 0 && rc_[ri - n1]) || (z < n2 - 1 && rc_[ri + n1]))) {
+        rn[ri] = 0;
+        continue;
+      }
+      size_t row = ri * n0;
       int rb_ready = 0;
+      uint64_t chg = 0;
       int yz_inner = y > 0 && y < n1 - 1 && z > 0 && z < n2 - 1;
-      for (int j = 0; j < e->nls; j++) memcpy(e->phin[j] + row, e->phi[j] + row, sizeof(float) * n0);
+      const float *R[2][3][3];
+      for (int j = 0; j < nls; j++)
+        for (int dz = 0; dz < 3; dz++)
+          for (int dy = 0; dy < 3; dy++)
+            R[j][dz][dy] = (P[j][dz] && y + dy - 1 >= 0 && y + dy - 1 < n1)
+                               ? P[j][dz] + (size_t)(y + dy - 1) * n0 : NULL;
       for (int x = 0; x < n0; x++) {
         size_t v = row + x;
         uint8_t fl = e->flag[v];
         if (!fl) continue;
         /* quick exit: every level set clamped here and at the 6 neighbours */
         int any = 0;
-        for (int j = 0; j < e->nls && !any; j++) {
-          const float *f = e->phi[j];
-          if (f[v] > -band && f[v] < band) { any = 1; break; }
-          if (x > 0 && f[v - 1] > -band && f[v - 1] < band) any = 1;
-          else if (x < n0 - 1 && f[v + 1] > -band && f[v + 1] < band) any = 1;
-          else if (y > 0 && f[v - sy] > -band && f[v - sy] < band) any = 1;
-          else if (y < n1 - 1 && f[v + sy] > -band && f[v + sy] < band) any = 1;
-          else if (z > 0 && f[v - sz] > -band && f[v - sz] < band) any = 1;
-          else if (z < n2 - 1 && f[v + sz] > -band && f[v + sz] < band) any = 1;
+        for (int j = 0; j < nls && !any; j++) {
+          const float *const(*r)[3] = R[j];
+          if (unclamped(r[1][1][x], band) || (x > 0 && unclamped(r[1][1][x - 1], band)) ||
+              (x < n0 - 1 && unclamped(r[1][1][x + 1], band)) ||
+              (r[1][0] && unclamped(r[1][0][x], band)) || (r[1][2] && unclamped(r[1][2][x], band)) ||
+              (r[0][1] && unclamped(r[0][1][x], band)) || (r[2][1] && unclamped(r[2][1][x], band)))
+            any = 1;
         }
         if (!any) continue;
         int full = (fl & 2) && yz_inner && x > 0 && x < n0 - 1;
-        long long off[3][2] = {{-sx, sx}, {-sy, sy}, {-sz, sz}};
+        int ok[3][2] = {{1, 1}, {1, 1}, {1, 1}};
         if (!full) {
-          int ok[3][2] = {{x > 0, x < n0 - 1}, {y > 0, y < n1 - 1}, {z > 0, z < n2 - 1}};
-          for (int a = 0; a < 3; a++)
-            for (int s = 0; s < 2; s++)
-              if (!ok[a][s] || (e->dom && !e->dom[v + off[a][s]])) off[a][s] = 0;
+          ok[0][0] = x > 0; ok[0][1] = x < n0 - 1;
+          ok[1][0] = y > 0; ok[1][1] = y < n1 - 1;
+          ok[2][0] = z > 0; ok[2][1] = z < n2 - 1;
+          long long off[3][2] = {{-1, 1}, {-sy, sy}, {-sz, sz}};
+          if (e->dom)
+            for (int a = 0; a < 3; a++)
+              for (int s = 0; s < 2; s++)
+                if (ok[a][s] && !e->dom[v + off[a][s]]) ok[a][s] = 0;
         }
         double h[2] = {0, 0}, fv[2 * MAXP + 1], es[MAXP];
         int have_e = 0;
-        for (int j = 0; j < e->nls; j++) h[j] = heav(e, (double)e->phi[j][v]);
-        for (int j = 0; j < e->nls; j++) {
-          const float *f = e->phi[j];
-          float c = f[v];
-          int act = c > -band && c < band;
-          for (int a = 0; a < 3 && !act; a++)
-            for (int s = 0; s < 2; s++) {
-              float q = f[v + off[a][s]];
-              if (q > -band && q < band) act = 1;
-            }
+        for (int j = 0; j < nls; j++) h[j] = heav(e, (double)R[j][1][1][x]);
+        for (int j = 0; j < nls; j++) {
+          const float *const(*r)[3] = R[j];
+          float c = r[1][1][x];
+          int act = unclamped(c, band) || (ok[0][0] && unclamped(r[1][1][x - 1], band)) ||
+                    (ok[0][1] && unclamped(r[1][1][x + 1], band)) ||
+                    (ok[1][0] && unclamped(r[1][0][x], band)) || (ok[1][1] && unclamped(r[1][2][x], band)) ||
+                    (ok[2][0] && unclamped(r[0][1][x], band)) || (ok[2][1] && unclamped(r[2][1][x], band));
           if (!act) continue;
           active++;
           double kappa, lap;
-          curv_lap(e, f, v, off, full, &kappa, &lap);
+          curv_lap(e, r, x, ok, full, v, sy, sz, &kappa, &lap);
           double dl = delt(e, c);
           double force = 0;
           if (dl > 0) {
             if (!have_e) {
               double I = e->I[v];
-              if (!rb_ready) { interp_row_build(e, y, z, rb); rb_ready = 1; }
-              interp_row(e, rb, x, fv);
+              if (!rb_ready) { interp_row_begin(e, y, z, &ir); rb_ready = 1; }
+              interp_row(e, &ir, rb, stamp, x, fv);
               for (int q = 0; q < e->P; q++)
                 es[q] = e->lambda[q] * (I * I * fv[0] - 2.0 * I * fv[1 + q] + fv[1 + e->P + q]);
               have_e = 1;
             }
             for (int q = 0; q < e->P; q++) {
               double d = (q >> j & 1) ? -1.0 : 1.0;
-              for (int k = 0; k < e->nls; k++)
+              for (int k = 0; k < nls; k++)
                 if (k != j) d *= (q >> k & 1) ? 1 - h[k] : h[k];
               force += es[q] * d;
             }
@@ -381,15 +538,29 @@ static void stage_step(void *arg, int t, int nt)
           double nv = c + tau * rate;
           if (nv > band) nv = band;
           if (nv < -band) nv = -band;
-          e->phin[j][v] = (float)nv;
+          float nf = (float)nv;
+          e->phi[j][v] = nf;
+          if (nf != c) chg |= 1ULL << (x / e->cw);
           if ((c > 0) != (nv > 0)) {
             flips++;
             net[j] += nv > 0 ? 1 : -1;
           }
         }
       }
+      if (e->rchg) e->rchg[ri] |= chg;
+      int u = 0;
+      for (int j = 0; j < nls && !u; j++) {
+        const float *f = e->phi[j] + row;
+        for (int x = 0; x < n0; x++)
+          if (unclamped(f[x], band)) { u = 1; break; }
+      }
+      rn[ri] = (uint8_t)u;
     }
+    cur = !cur;
+    prev_saved = 1;
+  }
   free(rb);
+  free(stamp);
   e->flips[t] = flips;
   e->active[t] = active;
   e->net[t][0] = net[0];
@@ -427,10 +598,11 @@ static void percentiles(const struct volume *img, const uint8_t *dom, double *lo
 static void eng_free(struct eng *e)
 {
   free((void *)e->I);
-  for (int j = 0; j < 2; j++) free(e->own[j]);
+  free(e->pbuf); free(e->snap); free(e->runc[0]); free(e->runc[1]); free(e->rchg);
   free(e->g);
   for (int p = 0; p < MAXP; p++) {
     free(e->cM[p]); free(e->cMI[p]);
+    if (e->incr) { free(e->bM[p]); free(e->bMI[p]); }
   }
   free(e->cA); free(e->cOm); free(e->cS);
   free(e->flag);
@@ -606,10 +778,41 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     free(sm);
   }
 
-  for (int j = 0; j < nls; j++) {
-    e.phi[j] = phi[j];
-    e.phin[j] = e.own[j] = malloc(sizeof(float) * e.N);
-    if (!e.phin[j]) goto fail;
+  {
+    size_t plane = (size_t)e.n[0] * e.n[1], rows = (size_t)e.n[1] * e.n[2];
+    for (int j = 0; j < nls; j++) e.phi[j] = phi[j];
+    e.pbuf = malloc(sizeof(float) * plane * 2 * (size_t)nls * (size_t)e.nt);
+    e.snap = malloc(sizeof(float) * plane * 2 * (size_t)nls * (size_t)e.nt);
+    e.runc[0] = malloc(rows);
+    e.runc[1] = malloc(rows);
+    if (!e.pbuf || !e.snap || !e.runc[0] || !e.runc[1]) goto fail;
+    const float band = (float)e.band;
+    for (size_t r = 0; r < rows; r++) {
+      int u = 0;
+      for (int j = 0; j < nls && !u; j++)
+        for (int x = 0; x < e.n[0]; x++)
+          if (unclamped(phi[j][r * e.n[0] + x], band)) { u = 1; break; }
+      e.runc[0][r] = (uint8_t)u;
+    }
+    /* x chunks of the incremental box sums: at most 64 per row, whole coarse cells */
+    e.cw = (e.n[0] + 63) / 64;
+    e.cw = (e.cw + e.ds[0] - 1) / e.ds[0] * e.ds[0];
+    e.incr = nls == 1;
+    e.first = 1;
+    if (e.incr) {
+      e.rchg = calloc(rows, sizeof *e.rchg);
+      if (!e.rchg) goto fail;
+      for (int q = 0; q < e.P - 1; q++) {
+        e.bM[q] = malloc(sizeof(float) * e.CN);
+        e.bMI[q] = malloc(sizeof(float) * e.CN);
+        if (!e.bM[q] || !e.bMI[q]) goto fail;
+      }
+    } else {
+      for (int q = 0; q < e.P; q++) {
+        e.bM[q] = e.cM[q];
+        e.bMI[q] = e.cMI[q];
+      }
+    }
   }
   hist = calloc((size_t)p->conv_window * 3, sizeof *hist);
   if (!hist) goto fail;
@@ -620,20 +823,11 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     int ntc = e.nt < e.cn[2] ? e.nt : e.cn[2];
     double ta = clock_now();
     gauss_parallel(ntc, stage_box, &e);
+    e.first = 0;
     double tb = clock_now();
-    /* the last phase and the global means */
+    /* the global means */
     double gsum[MAXP] = {0}, gmass[MAXP] = {0};
     for (size_t c = 0; c < e.CN; c++) {
-      if (e.shrink <= 0) {
-        double rm = e.cOm[c], rmi = e.cS[c];
-        for (int q = 0; q < e.P - 1; q++) {
-          rm -= e.cM[q][c];
-          rmi -= e.cMI[q][c];
-        }
-        if (rm < 0) rm = 0;
-        e.cM[e.P - 1][c] = (float)rm;
-        e.cMI[e.P - 1][c] = (float)rmi;
-      }
       for (int q = 0; q < e.P; q++) {
         gsum[q] += e.cMI[q][c];
         gmass[q] += e.cM[q][c];
@@ -645,19 +839,27 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     float *fit[2 * MAXP];
     for (int q = 0; q < e.P; q++) { fit[2 * q] = e.cM[q]; fit[2 * q + 1] = e.cMI[q]; }
     if (gauss_smooth(fit, 2 * e.P, e.cn, e.k1, e.nt)) goto fail;
-    for (size_t c = 0; c < e.CN; c++)
-      for (int q = 0; q < e.P; q++) {
-        /* read cM, cMI at c, then overwrite them (cB, cC alias them) */
-        double f = (e.cMI[q][c] + e.w * e.gm[q]) / (e.cM[q][c] + e.w);
-        if (e.cM[q][c] <= 0 && e.gm[q] >= 4.0 * 255.0) f = e.gm[q];
-        e.cB[q][c] = (float)(e.cOm[c] * f);
-        e.cC[q][c] = (float)(e.cOm[c] * f * f);
-      }
+    gauss_parallel(ntc, stage_fit, &e);
     float *ef[2 * MAXP];
     for (int q = 0; q < e.P; q++) { ef[2 * q] = e.cB[q]; ef[2 * q + 1] = e.cC[q]; }
     if (gauss_smooth(ef, 2 * e.P, e.cn, e.k2, e.nt)) goto fail;
     double tc = clock_now();
+    /* old planes next to each slab, for stage 4's in-place step */
+    for (int t = 0; t < e.nt; t++) {
+      int zlo, zhi;
+      size_t plane = (size_t)e.n[0] * e.n[1];
+      zrange(e.n[2], t, e.nt, &zlo, &zhi);
+      for (int j = 0; j < nls; j++) {
+        if (zlo > 0)
+          memcpy(e.snap + (((size_t)t * 2 + 0) * nls + j) * plane, e.phi[j] + (size_t)(zlo - 1) * plane,
+                 sizeof(float) * plane);
+        if (zhi < e.n[2])
+          memcpy(e.snap + (((size_t)t * 2 + 1) * nls + j) * plane, e.phi[j] + (size_t)zhi * plane,
+                 sizeof(float) * plane);
+      }
+    }
     gauss_parallel(e.nt, stage_step, &e);
+    e.rcur = !e.rcur;
     if (e.fail) goto fail;
     double td = clock_now();
     s.t_box += tb - ta;
@@ -669,11 +871,6 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
       ac += e.active[t];
       nt2[0] += e.net[t][0];
       nt2[1] += e.net[t][1];
-    }
-    for (int j = 0; j < nls; j++) {
-      float *tmp = e.phi[j];
-      e.phi[j] = e.phin[j];
-      e.phin[j] = tmp;
     }
     s.band_voxels = ac;
     if (it < LBF_HIST) s.changes[it] = fl;
@@ -696,9 +893,6 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   s.iterations = it;
   s.last_changes = window;
   s.last_volume_change = llabs(window_v[0]) > llabs(window_v[1]) ? llabs(window_v[0]) : llabs(window_v[1]);
-  /* the result must end in the caller's arrays */
-  for (int j = 0; j < nls; j++)
-    if (e.phi[j] != phi[j]) memcpy(phi[j], e.phi[j], sizeof(float) * e.N);
   rc = 0;
   s.seconds = clock_now() - t0;
   if (st) *st = s;

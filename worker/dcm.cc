@@ -36,7 +36,9 @@
 #include <atomic>
 #include <mutex>
 #include <new>
+#include <fcntl.h>
 #include <sys/mman.h>
+#include <sys/stat.h>
 #include <unistd.h>
 #include <string>
 #include <vector>
@@ -771,6 +773,146 @@ void prune(DcmDataset *ds, bool (*keep_it)(const DcmTagKey &))
  * Data: the rest goes too, so that the handles a series keeps until decoding stay small. */
 bool keep_pixel(const DcmTagKey &k) { return k.getGroup() == 0x0028 || k == DCM_PixelData; }
 
+/* ---- the file stream DCMTK parses from ----
+ * DCMTK's own file stream reads through stdio and asks the FILE for its position (ftello) at
+ * every read, eos() and avail(): a tenth of parsing a 25 kB file went there. This one keeps the
+ * file size (fstat) and its position itself and reads through one buffer with pread(). It has
+ * the file stream's semantics where the parser relies on them: avail() is exactly what is left
+ * in the file, so a value longer than the rest of the file is refused (never allocated), and a
+ * value above the read length stays on disk behind a factory that reopens the file at its
+ * offset (lazy Pixel Data, decoded later by dcm_decode). */
+/* One read buffer per thread, reused from file to file: a fresh 32 kB allocation per file made
+ * malloc consolidate its free lists each time (a sixteenth of parsing a small file). */
+struct read_buffer {
+  unsigned char *p = nullptr;
+  bool busy = false;
+  ~read_buffer() { delete[] p; }
+};
+thread_local read_buffer tl_read_buffer;
+
+class FdProducer : public DcmProducer {
+public:
+  explicit FdProducer(int fd) : fd_(fd)
+  {
+    struct stat st;
+    if (fd_ < 0 || fstat(fd_, &st) != 0 || !S_ISREG(st.st_mode)) status_ = EC_InvalidStream;
+    else size_ = st.st_size;
+  }
+  ~FdProducer() override
+  {
+    if (fd_ >= 0) close(fd_);
+    if (own_buf_) delete[] buf_;
+    else if (buf_) tl_read_buffer.busy = false;
+  }
+  FdProducer(const FdProducer &) = delete;
+  FdProducer &operator=(const FdProducer &) = delete;
+  OFBool good() const override { return status_.good(); }
+  OFCondition status() const override { return status_; }
+  OFBool eos() override { return !status_.good() || pos_ >= size_; }
+  offile_off_t avail() override { return status_.good() && pos_ < size_ ? size_ - pos_ : 0; }
+  offile_off_t read(void *out, offile_off_t n) override
+  {
+    if (n > 0 && pos_ >= bpos_ && bpos_ + blen_ - pos_ >= n) { /* the parser's tag, VR, length, value */
+      memcpy(out, buf_ + (pos_ - bpos_), (size_t)n);
+      pos_ += n;
+      return n;
+    }
+    unsigned char *o = (unsigned char *)out;
+    offile_off_t done = 0;
+    while (status_.good() && done < n && pos_ < size_) {
+      if (pos_ >= bpos_ && pos_ < bpos_ + blen_) { /* from the buffer */
+        offile_off_t k = bpos_ + blen_ - pos_;
+        if (k > n - done) k = n - done;
+        memcpy(o + done, buf_ + (pos_ - bpos_), (size_t)k);
+        done += k;
+        pos_ += k;
+        continue;
+      }
+      if (!buf_) take_buffer();
+      offile_off_t want = size_ - pos_ < kBuf ? size_ - pos_ : kBuf;
+      ssize_t r = pread(fd_, buf_, (size_t)want, pos_);
+      if (r < 0 && errno == EINTR) continue;
+      if (r <= 0) { /* the file shrank under us, or an I/O error: the stream ends here */
+        size_ = pos_;
+        blen_ = 0;
+        if (r < 0) status_ = EC_InvalidStream;
+        break;
+      }
+      bpos_ = pos_;
+      blen_ = r;
+    }
+    return done;
+  }
+  offile_off_t skip(offile_off_t n) override
+  {
+    if (!status_.good() || n <= 0) return 0;
+    offile_off_t k = size_ - pos_ < n ? size_ - pos_ : n;
+    pos_ += k;
+    return k;
+  }
+  void putback(offile_off_t n) override
+  {
+    if (n > 0) pos_ = n > pos_ ? 0 : pos_ - n;
+  }
+
+private:
+  static constexpr offile_off_t kBuf = 32768; /* the header of most files in one read */
+  void take_buffer()
+  {
+    read_buffer &tb = tl_read_buffer;
+    if (!tb.busy) { /* the usual case: one stream per thread at a time */
+      if (!tb.p) tb.p = new unsigned char[kBuf];
+      tb.busy = true;
+      buf_ = tb.p;
+    } else {
+      buf_ = new unsigned char[kBuf];
+      own_buf_ = true;
+    }
+  }
+  int fd_;
+  bool own_buf_ = false;
+  OFCondition status_ = EC_Normal;
+  offile_off_t size_ = 0, pos_ = 0, bpos_ = 0, blen_ = 0;
+  unsigned char *buf_ = nullptr;
+};
+
+class FdStream : public DcmInputStream {
+public:
+  /* takes ownership of fd (closed with the stream; fd < 0 gives a stream in error) */
+  FdStream(int fd, const std::string &path) : DcmInputStream(&producer_), producer_(fd), path_(path) {}
+  DcmInputStreamFactory *newFactory() const override;
+
+private:
+  FdProducer producer_;
+  std::string path_;
+};
+
+/* Reopens the file at a value's offset: how a value left on disk is loaded later. */
+class FdStreamFactory : public DcmInputStreamFactory {
+public:
+  FdStreamFactory(const std::string &path, offile_off_t off) : path_(path), off_(off) {}
+  DcmInputStream *create() const override
+  {
+    FdStream *s = new FdStream(open(path_.c_str(), O_RDONLY | O_CLOEXEC), path_);
+    s->skip(off_); /* short when the file shrank since: the load then fails (end of stream) */
+    return s;
+  }
+  DcmInputStreamFactory *clone() const override { return new FdStreamFactory(*this); }
+  DcmInputStreamFactoryType ident() const override { return DFT_DcmInputFileStreamFactory; }
+
+private:
+  std::string path_;
+  offile_off_t off_;
+};
+
+DcmInputStreamFactory *FdStream::newFactory() const
+{
+  /* as DCMTK's file stream: no factory once a compression filter (deflate) sits in between,
+   * whose offsets are not the file's */
+  if (currentProducer() != &producer_) return nullptr;
+  return new FdStreamFactory(path_, tell());
+}
+
 int finish(DcmFileFormat &ff, OFCondition c, int flags, struct dcm_file *out, char *err, size_t errlen)
 {
   DcmDataset *ds = ff.getDataset();
@@ -827,16 +969,28 @@ extern "C" int dcm_open(const char *path, struct dcm_file *out, struct dcm_handl
   dcm_handle *h = nullptr;
   try {
     init_codecs();
-    FILE *probe = fopen(path, "rb");
-    if (!probe)
+    int fd = open(path, O_RDONLY | O_CLOEXEC);
+    if (fd < 0)
       return fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s: %s", path, strerror(errno));
-    fclose(probe);
     h = new dcm_handle;
     h->path = path;
-    /* From the file, not from memory: DCMTK's file stream refuses an element longer than the
-     * rest of the file, where its buffer stream would first allocate the declared length (the
-     * fuzzer found a 4 GB value in a 25 kB file that way). */
-    OFCondition c = h->ff.loadFile(OFFilename(path), EXS_Unknown, EGL_noChange, DCM_MaxReadLength, ERM_autoDetect);
+    /* From the file, not from memory: a file stream refuses an element longer than the rest of
+     * the file, where DCMTK's buffer stream would first allocate the declared length (the
+     * fuzzer found a 4 GB value in a 25 kB file that way). What DcmFileFormat::loadFile does,
+     * on FdStream instead of DCMTK's stdio stream. */
+    OFCondition c;
+    {
+      FdStream st(fd, h->path);
+      c = st.status();
+      if (c.bad()) {
+        delete h;
+        return fail(err, errlen, TP_EIO, "%s: not a regular file", path);
+      }
+      h->ff.setReadMode(ERM_autoDetect);
+      h->ff.transferInit();
+      c = h->ff.readUntilTag(st, EXS_Unknown, EGL_noChange, DCM_MaxReadLength, DCM_UndefinedTagKey);
+      h->ff.transferEnd();
+    }
     int rc = finish(h->ff, c, DCM_READ_HEADER, out, err, errlen);
     if (rc) {
       delete h;

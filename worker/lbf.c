@@ -367,9 +367,10 @@ static inline void curv_lap(const struct eng *e, const float *const R[3][3], int
   }
   double dxy, dxz, dyz;
   if (full) {
-    dxy = 0.25 * ((double)R[1][2][x + 1] - R[1][0][x + 1] - R[1][2][x - 1] + R[1][0][x - 1]);
-    dxz = 0.25 * ((double)R[2][1][x + 1] - R[0][1][x + 1] - R[2][1][x - 1] + R[0][1][x - 1]);
-    dyz = 0.25 * ((double)R[2][2][x] - R[0][2][x] - R[2][0][x] + R[0][0][x]);
+    /* float sums, as the check-free stencil always did */
+    dxy = 0.25 * (R[1][2][x + 1] - R[1][0][x + 1] - R[1][2][x - 1] + R[1][0][x - 1]);
+    dxz = 0.25 * (R[2][1][x + 1] - R[0][1][x + 1] - R[2][1][x - 1] + R[0][1][x - 1]);
+    dyz = 0.25 * (R[2][2][x] - R[0][2][x] - R[2][0][x] + R[0][0][x]);
   } else {
     /* the diagonal (a = sa side of axis A, b = sb side of axis B) if both of its face
      * neighbours are valid and it is in the domain, else the centre */

@@ -126,6 +126,7 @@ struct eng {
   int n[3];
   size_t N;
   const float *I;            /* scaled to [0, 255] */
+  int ownI;                  /* I is the engine's copy (else img->data, p->img_scratch) */
   const uint8_t *dom;        /* NULL = all */
   int nls, P;
   float *phi[2];             /* the caller's, updated in place */
@@ -598,7 +599,7 @@ static void percentiles(const struct volume *img, const uint8_t *dom, double *lo
 
 static void eng_free(struct eng *e)
 {
-  free((void *)e->I);
+  if (e->ownI) free((void *)e->I);
   free(e->pbuf); free(e->snap); free(e->runc[0]); free(e->runc[1]); free(e->rchg);
   free(e->g);
   for (int p = 0; p < MAXP; p++) {
@@ -663,9 +664,10 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   /* intensities to [0, 255] */
   double lo = p->lo, hi = p->hi;
   if (!(hi > lo)) percentiles(img, dom, &lo, &hi);
-  float *I = malloc(sizeof(float) * e.N);
+  float *I = p->img_scratch ? img->data : malloc(sizeof(float) * e.N);
   if (!I) goto fail;
   e.I = I;
+  e.ownI = !p->img_scratch;
   for (size_t v = 0; v < e.N; v++) I[v] = (float)(255.0 * (img->data[v] - lo) / (hi - lo));
 
   double sp[3], sig[3];
@@ -706,7 +708,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   }
   e.cA = calloc(e.CN, sizeof(float));
   e.cOm = calloc(e.CN, sizeof(float));
-  e.cS = calloc(e.CN, sizeof(float));
+  if (e.shrink <= 0) e.cS = calloc(e.CN, sizeof(float)); /* only for the last phase */
   e.NF = 2 * e.P + 1;
   e.fld[0] = e.cA;
   for (int q = 0; q < e.P; q++) {
@@ -714,7 +716,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     e.fld[1 + e.P + q] = e.cC[q];
   }
   e.flag = malloc(e.N);
-  if (!e.cA || !e.cOm || !e.cS || !e.flag) goto fail;
+  if (!e.cA || !e.cOm || (e.shrink <= 0 && !e.cS) || !e.flag) goto fail;
   {
     int n0 = e.n[0], n1 = e.n[1], n2 = e.n[2];
     long long sy = n0, sz = (long long)n0 * n1;
@@ -747,7 +749,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
           if (dom && !dom[v]) continue;
           size_t c = ((size_t)(z / e.ds[2]) * e.cn[1] + y / e.ds[1]) * e.cn[0] + x / e.ds[0];
           e.cOm[c] += (float)inv;
-          e.cS[c] += (float)(I[v] * inv);
+          if (e.cS) e.cS[c] += (float)(I[v] * inv);
         }
     memcpy(e.cA, e.cOm, sizeof(float) * e.CN);
     float *f1[1] = {e.cA};

@@ -40,7 +40,8 @@ int lbfmp_segment(const struct volume *img, const struct mask *domain, const str
   rc = mask_alloc(out, img->dim);
   if (rc) goto fail;
   vol_mat_copy(out->ijk_to_lps, img->ijk_to_lps);
-  /* global means of the three tissue phases, for the fourth phase's voxels */
+  /* global means of the three tissue phases, for the fourth phase's voxels (on img->data, scaled
+   * to [0, 255] by the engine with p->img_scratch: the nearest mean is the same) */
   double s[4] = {0}, c[4] = {0};
   for (size_t v = 0; v < N; v++) {
     if (dom && !dom[v]) continue;

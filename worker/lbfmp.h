@@ -21,6 +21,7 @@
 /* Three-tissue segmentation of img inside domain (borrowed; NULL = all), started from init
  * (labels 1 CSF, 2 GM, 3 WM, e.g. K-means; borrowed). *out: img's dims and geometry, labels 1..3
  * inside the domain, 0 outside (caller frees: mask_free). Uses p->lambda1 for all four phases.
+ * With p->img_scratch, img->data ends scaled to [0, 255].
  * Returns 0, TP_EINVAL, TP_ENOMEM, TP_EEMPTY. */
 int lbfmp_segment(const struct volume *img, const struct mask *domain, const struct mask *init,
                   const struct lbf_params *p, struct mask *out, struct lbf_stats *st, char *err,

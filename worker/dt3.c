@@ -3,20 +3,33 @@
  * DESIGN. Insertion of vertex v: (1) locate by a visibility walk from the last tet (randomised
  * face order, so it cannot cycle); (2) the cavity, the tets whose circumsphere holds v under the
  * perturbed criterion, grown by breadth-first search over adjacency from the located tet (the
- * conflict region of a Delaunay triangulation is connected and star-shaped from v); (3) each
- * boundary face (t, i) of the cavity yields the new tet "t with vertex i replaced by v", which keeps
- * t's positive orientation because v sees the face from t's side; the new tets' other faces are
- * glued pairwise through a small hash on the boundary edge they share. Cavity slots are reused.
+ * conflict region of a Delaunay triangulation is connected and star-shaped from v), each tet
+ * tested once thanks to per-slot stamps (in / out), no hash set; each boundary face is recorded
+ * at once as the new tet will hold it, (v, f0, f1, f2) with f0 f1 f2 an even reordering of the
+ * old tet's face that keeps the infinite vertex last, so the new tet is positive because v sees
+ * the face from the old tet's side; (3) the new tets take the cavity's slots (then free ones,
+ * then fresh ones) and are glued to each other without any search: the boundary vertices get
+ * local numbers 1..31 (0 is the infinite vertex), new tet j writes its three directed boundary
+ * edges f0->f1, f1->f2, f2->f0 into a 32x32 table, and the neighbour across edge a->b is the
+ * entry of b->a (the boundary is a closed oriented surface, so every directed edge is written once
+ * and its reverse read once; the table needs no clearing). Cavities with more boundary vertices
+ * (rare: refinement in cdt.c, cospherical input) glue through a small edge hash instead. This is
+ * the scheme of Marot, Pellerin and Remacle's HXT kernel ("One machine, one minute, three billion
+ * tetrahedra", 2019, section 3); written here for this project's 32-byte record.
  * Conflict of an infinite tet (a,b,c,INF): v beyond the plane abc, or on it and inside the sphere
  * of the finite tet across abc (whose intersection with the plane is the circle of abc), so the
  * hull case uses the same perturbed insphere as its finite neighbour and the two always agree.
- * Insertion order (BRIO, Amenta-Choi-Rote 2003): a random permutation split into rounds of doubling
- * size, each sorted along a Hilbert curve; vertices are renumbered in that order, so neighbouring
- * tets' coordinates are near each other in memory. */
+ * Insertion order (BRIO, Amenta-Choi-Rote 2003): each point draws its round at random (round k
+ * from the end with probability 2^-(k+1), the first rounds merged up to about n/4096 points) and
+ * one radix sort of (round, Hilbert key) orders everything; the coordinates are gathered into
+ * d->xyz in that order once, so vertex ids follow the insertion order and neighbouring tets'
+ * coordinates are near each other in memory. The big arrays ask for transparent huge pages, which
+ * cuts the page faults of first touch by 512. */
 #include "dt3.h"
 
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
 
 #include "pred.h"
 #include "tp_err.h"
@@ -45,20 +58,37 @@ int dt3__grow(void **p, int *cap, int need, size_t elem)
   return 0;
 }
 
+/* a 64-byte aligned block (no 32-byte tet record straddles two cache lines); blocks of 4 MiB and
+ * more are 2 MiB aligned and advised for transparent huge pages */
+static void *big_alloc(size_t bytes)
+{
+  size_t al = bytes >= (4u << 20) ? (2u << 20) : 64;
+  void *p = NULL;
+  if (posix_memalign(&p, al, bytes ? bytes : 64)) return NULL;
+#ifdef MADV_HUGEPAGE
+  if (al > 64) madvise(p, bytes & ~(size_t)((2u << 20) - 1), MADV_HUGEPAGE);
+#endif
+  return p;
+}
+
 static int grow_tets(struct dt3 *d, int need)
 {
   if (need <= d->tcap) return 0;
   int nc = d->tcap ? d->tcap : 64;
   while (nc < need) nc = nc < (1 << 28) ? nc * 2 : nc + nc / 4;
-  /* 64-byte aligned so that no 32-byte tet record straddles two cache lines */
-  int *tt = aligned_alloc(64, (size_t)nc * 8 * sizeof *tt);
-  if (!tt) return TP_ENOMEM;
-  if (d->tt) memcpy(tt, d->tt, (size_t)d->tcap * 8 * sizeof *tt);
-  free(d->tt);
-  d->tt = tt;
-  uint32_t *mk = realloc(d->mark, (size_t)nc * sizeof *mk);
-  if (!mk) return TP_ENOMEM;
+  int *tt = big_alloc((size_t)nc * 8 * sizeof *tt);
+  uint32_t *mk = big_alloc((size_t)nc * sizeof *mk);
+  if (!tt || !mk) {
+    free(tt);
+    free(mk);
+    return TP_ENOMEM;
+  }
+  if (d->tt) memcpy(tt, d->tt, (size_t)d->nt * 8 * sizeof *tt);
+  if (d->mark) memcpy(mk, d->mark, (size_t)d->tcap * sizeof *mk);
   memset(mk + d->tcap, 0, (size_t)(nc - d->tcap) * sizeof *mk);
+  free(d->tt);
+  free(d->mark);
+  d->tt = tt;
   d->mark = mk;
   d->tcap = nc;
   return 0;
@@ -76,6 +106,9 @@ static int grow_verts(struct dt3 *d, int need)
   if (!v) return TP_ENOMEM;
   for (int i = d->vcap; i < nc; i++) v[i] = -1;
   d->v2t = v;
+  uint8_t *l = realloc(d->vloc, (size_t)nc);
+  if (!l) return TP_ENOMEM;
+  d->vloc = l;
   d->vcap = nc;
   return 0;
 }
@@ -86,7 +119,8 @@ int dt3_init(struct dt3 *d, int vcap)
   d->rng = 0x9E3779B97F4A7C15ull;
   d->last = -1;
   if (vcap < 16) vcap = 16;
-  if (grow_verts(d, vcap) || grow_tets(d, vcap * 7 + 64)) {
+  d->emap = malloc(32 * 32 * sizeof *d->emap);
+  if (!d->emap || grow_verts(d, vcap) || grow_tets(d, vcap * 7 + 64)) {
     dt3_free(d);
     return TP_ENOMEM;
   }
@@ -98,12 +132,14 @@ void dt3_free(struct dt3 *d)
   if (!d) return;
   free(d->xyz);
   free(d->tt);
-  free(d->scratch);
   free(d->mark);
   free(d->freel);
   free(d->v2t);
+  free(d->vloc);
   free(d->cav);
   free(d->bnd);
+  free(d->bf);
+  free(d->emap);
   free(d->hash);
   memset(d, 0, sizeof *d);
 }
@@ -128,9 +164,13 @@ static inline int conflict(const struct dt3 *d, int t, int v)
 {
   const int *q = TV(t);
   const double *p = X(v);
-  if (q[3] != DT3_INF)
+  if (q[3] != DT3_INF) {
+    double s = pred__insphere_semi(X(q[0]), X(q[1]), X(q[2]), X(q[3]), p);
+    if (s != 0.0) return s > 0;
     return pred_insphere_sos(X(q[0]), X(q[1]), X(q[2]), X(q[3]), p, q[0], q[1], q[2], q[3], v) > 0;
-  double o = pred_orient3d(X(q[0]), X(q[1]), X(q[2]), p);
+  }
+  double o = pred__orient3d_semi(X(q[0]), X(q[1]), X(q[2]), p);
+  if (o == 0.0) o = pred_orient3d(X(q[0]), X(q[1]), X(q[2]), p);
   if (o != 0) return o > 0;
   const int *u = TV(TN(t)[3] >> 2);
   return pred_insphere_sos(X(u[0]), X(u[1]), X(u[2]), X(u[3]), p, u[0], u[1], u[2], u[3], v) > 0;
@@ -155,7 +195,9 @@ int dt3_locate(struct dt3 *d, const double p[3], int hint)
       if (u == prev) continue;
       const double *w[4] = {X(q[0]), X(q[1]), X(q[2]), X(q[3])};
       w[i] = p;
-      if (pred_orient3d(w[0], w[1], w[2], w[3]) < 0) {
+      double o = pred__orient3d_semi(w[0], w[1], w[2], w[3]);
+      if (o == 0.0) o = pred_orient3d(w[0], w[1], w[2], w[3]);
+      if (o < 0) {
         prev = t;
         t = u;
         moved = 1;
@@ -176,6 +218,10 @@ uint32_t dt3_new_stamp(struct dt3 *d)
   return d->stamp;
 }
 
+/* face i of tet (q0 q1 q2 q3) as the new tet (v, f0, f1, f2) holds it: an even permutation of
+ * the tet with q_i replaced by v, the infinite vertex (slot 3) kept last */
+static const int face_ord[4][3] = {{1, 2, 3}, {2, 0, 3}, {0, 1, 3}, {1, 0, 2}};
+
 int dt3_cavity(struct dt3 *d, int v, int start)
 {
   const double *p = X(v);
@@ -188,42 +234,75 @@ int dt3_cavity(struct dt3 *d, int v, int start)
   }
   const uint32_t in = dt3_new_stamp(d), out = in + 1;
   d->ncav = d->nbnd = 0;
-  if (dt3__grow((void **)&d->cav, &d->cavcap, 256, sizeof(int)) ||
-      dt3__grow((void **)&d->bnd, &d->bndcap, 512, sizeof(int)))
-    return TP_ENOMEM;
-  d->cav[d->ncav++] = start;
-  d->mark[start] = in;
-  for (int h = 0; h < d->ncav; h++) {
-    int t = d->cav[h];
+  if (d->cavcap < 256 && dt3__grow((void **)&d->cav, &d->cavcap, 256, sizeof(int))) return TP_ENOMEM;
+  if (d->bndcap < 512) {
+    int c = d->bndcap;
+    if (dt3__grow((void **)&d->bnd, &d->bndcap, 512, sizeof(int))) return TP_ENOMEM;
+    void *b = realloc(d->bf, (size_t)d->bndcap * sizeof *d->bf);
+    if (!b) {
+      d->bndcap = c;
+      return TP_ENOMEM;
+    }
+    d->bf = b;
+  }
+  int *cav = d->cav, ncav = 1, nbnd = 0;
+  uint32_t *mark = d->mark;
+  cav[0] = start;
+  mark[start] = in;
+  for (int k = 0; k < 4; k++) {
+    __builtin_prefetch(TV(TN(start)[k] >> 2));
+    __builtin_prefetch(mark + (TN(start)[k] >> 2));
+  }
+  for (int h = 0; h < ncav; h++) {
+    int t = cav[h];
+    const int *q = TV(t), *n = TN(t);
     for (int i = 0; i < 4; i++) {
-      int u = TN(t)[i] >> 2;
-      uint32_t m = d->mark[u];
+      int u = n[i] >> 2;
+      uint32_t m = mark[u];
       if (m == in) continue;
       if (m != out) {
         if (conflict(d, u, v)) {
-          if (d->ncav == d->cavcap && dt3__grow((void **)&d->cav, &d->cavcap, d->ncav + 1, sizeof(int)))
-            return TP_ENOMEM;
-          d->mark[u] = in;
-          d->cav[d->ncav++] = u;
+          if (ncav == d->cavcap) {
+            if (dt3__grow((void **)&d->cav, &d->cavcap, ncav + 1, sizeof(int))) return TP_ENOMEM;
+            cav = d->cav;
+          }
+          mark[u] = in;
+          cav[ncav++] = u;
+          /* u's record is in cache now: fetch its neighbours' records and stamps, which the
+           * search reads when it reaches u (the loads that stall it otherwise) */
+          const int *un = TN(u);
+          for (int k = 0; k < 4; k++) {
+            __builtin_prefetch(TV(un[k] >> 2));
+            __builtin_prefetch(mark + (un[k] >> 2));
+          }
           continue;
         }
-        d->mark[u] = out;
+        mark[u] = out;
       }
-      if (d->nbnd == d->bndcap && dt3__grow((void **)&d->bnd, &d->bndcap, d->nbnd + 1, sizeof(int)))
-        return TP_ENOMEM;
-      d->bnd[d->nbnd++] = (t << 2) | i;
+      if (nbnd == d->bndcap) {
+        int c = d->bndcap;
+        if (dt3__grow((void **)&d->bnd, &d->bndcap, nbnd + 1, sizeof(int))) return TP_ENOMEM;
+        void *b = realloc(d->bf, (size_t)d->bndcap * sizeof *d->bf);
+        if (!b) {
+          d->bndcap = c;
+          return TP_ENOMEM;
+        }
+        d->bf = b;
+      }
+      struct dt3_bface *f = d->bf + nbnd;
+      f->v[0] = q[face_ord[i][0]];
+      f->v[1] = q[face_ord[i][1]];
+      f->v[2] = q[face_ord[i][2]];
+      f->out = n[i];
+      d->bnd[nbnd++] = (t << 2) | i;
     }
+    d->ncav = ncav;
+    d->nbnd = nbnd;
   }
+  d->ncav = ncav;
+  d->nbnd = nbnd;
   return 0;
 }
-
-/* other2[i][k]: the two slots other than i and k */
-static const int other2[4][4][2] = {
-    {{0, 0}, {2, 3}, {1, 3}, {1, 2}},
-    {{2, 3}, {0, 0}, {0, 3}, {0, 2}},
-    {{1, 3}, {0, 3}, {0, 0}, {0, 1}},
-    {{1, 2}, {0, 2}, {0, 1}, {0, 0}},
-};
 
 static int hash_prepare(struct dt3 *d, int n)
 {
@@ -246,42 +325,17 @@ static int hash_prepare(struct dt3 *d, int n)
   return 0;
 }
 
-int dt3_commit(struct dt3 *d, int v)
+/* the fallback gluing of dt3_commit: new tets s = bnd[j] (v, f0, f1, f2), face k > 0 holds v and
+ * the boundary edge of the two f's other than f_(k-1); matched through a hash on the edge */
+static void glue_hash(struct dt3 *d, int nb)
 {
-  int nb = d->nbnd, nc = d->ncav;
-  /* slots: the cavity's, then free ones, then new */
-  int extra = nb - nc;
-  if (extra > 0) {
-    int fromfree = extra < d->nfree ? extra : d->nfree;
-    int fresh = extra - fromfree;
-    if (grow_tets(d, d->nt + fresh)) return TP_ENOMEM;
-  }
-  if (hash_prepare(d, nb)) return TP_ENOMEM;
-  /* the boundary faces' data, read before any slot is overwritten */
-  if (dt3__grow((void **)&d->scratch, &d->scratchcap, nb * 6, sizeof(int))) return TP_ENOMEM;
-  int *bv = d->scratch; /* per boundary face: 4 vertices, outside code, face index */
-  for (int j = 0; j < nb; j++) {
-    int t = d->bnd[j] >> 2, i = d->bnd[j] & 3;
-    memcpy(bv + 6 * j, TV(t), 4 * sizeof(int));
-    bv[6 * j + i] = v;
-    bv[6 * j + 4] = TN(t)[i];
-    bv[6 * j + 5] = i;
-  }
-  int ci = 0;
+  static const int ek[4][2] = {{0, 0}, {2, 3}, {3, 1}, {1, 2}}; /* slots of face k's edge */
   const uint32_t hm = (uint32_t)d->hcap - 1;
   for (int j = 0; j < nb; j++) {
-    int s;
-    if (ci < nc) s = d->cav[ci++];
-    else if (d->nfree) s = d->freel[--d->nfree];
-    else s = d->nt++;
-    int *q = TV(s), *n = TN(s), i = bv[6 * j + 5], o = bv[6 * j + 4];
-    memcpy(q, bv + 6 * j, 4 * sizeof(int));
-    n[i] = o;
-    TN((o >> 2))[(o & 3)] = (s << 2) | i;
-    for (int k = 0; k < 4; k++) {
-      if (k == i) continue;
-      /* face k holds v and the boundary edge of the two vertices other than slots i, k */
-      uint32_t a = (uint32_t)q[other2[i][k][0]], b = (uint32_t)q[other2[i][k][1]];
+    int s = d->bnd[j];
+    const int *q = TV(s);
+    for (int k = 1; k < 4; k++) {
+      uint32_t a = (uint32_t)q[ek[k][0]], b = (uint32_t)q[ek[k][1]];
       if (a > b) {
         uint32_t t = a;
         a = b;
@@ -299,7 +353,7 @@ int dt3_commit(struct dt3 *d, int v)
         }
         if (e->a == a && e->b == b && e->val >= 0) {
           int w = e->val;
-          n[k] = w;
+          TN(s)[k] = w;
           TN(w >> 2)[w & 3] = (s << 2) | k;
           e->val = -1; /* matched: each boundary edge is shared by exactly two faces */
           break;
@@ -307,20 +361,87 @@ int dt3_commit(struct dt3 *d, int v)
         h = (h + 1) & hm;
       }
     }
-    d->last = s;
-    d->bnd[j] = s; /* bnd[j] is consumed: it becomes the list of new tets */
   }
-  /* cavity slots not reused become free */
-  if (ci < nc) {
-    if (dt3__grow((void **)&d->freel, &d->freecap, d->nfree + nc - ci, sizeof(int))) return TP_ENOMEM;
-    for (; ci < nc; ci++) {
-      int s = d->cav[ci];
-      TV(s)[0] = DT3_DEAD;
-      d->freel[d->nfree++] = s;
+}
+
+int dt3_commit(struct dt3 *d, int v)
+{
+  const int nb = d->nbnd, nc = d->ncav;
+  /* slots: the cavity's, then free ones, then new */
+  int extra = nb - nc;
+  if (extra > 0) {
+    int fromfree = extra < d->nfree ? extra : d->nfree;
+    if (grow_tets(d, d->nt + extra - fromfree)) return TP_ENOMEM;
+  }
+  if (nc > nb && dt3__grow((void **)&d->freel, &d->freecap, d->nfree + nc - nb, sizeof(int)))
+    return TP_ENOMEM;
+  const struct dt3_bface *bf = d->bf;
+  /* local numbers of the boundary vertices: 0 the infinite vertex (only ever in v[2]), then
+   * 1..31; loc[j] packs face j's three, 5 bits each */
+  uint8_t *vl = d->vloc;
+  int fast = nb <= 60, *tt = d->tt, *emap = d->emap, s = -1;
+  uint16_t loc[60];
+  if (fast) {
+    for (int j = 0; j < nb; j++) {
+      vl[bf[j].v[0]] = vl[bf[j].v[1]] = 0;
+      if (bf[j].v[2] >= 0) vl[bf[j].v[2]] = 0;
+    }
+    int nl = 1;
+    for (int j = 0; j < nb; j++) {
+      int w0 = bf[j].v[0], w1 = bf[j].v[1], w2 = bf[j].v[2];
+      if (!vl[w0]) vl[w0] = (uint8_t)nl++;
+      if (!vl[w1]) vl[w1] = (uint8_t)nl++;
+      int l2 = 0;
+      if (w2 >= 0) {
+        if (!vl[w2]) vl[w2] = (uint8_t)nl++;
+        l2 = vl[w2];
+      }
+      if (nl > 32) { /* more than 31 boundary vertices (the 8-bit numbers may have wrapped) */
+        fast = 0;
+        break;
+      }
+      loc[j] = (uint16_t)(vl[w0] | vl[w1] << 5 | l2 << 10);
     }
   }
+  if (!fast && hash_prepare(d, nb)) return TP_ENOMEM;
+  for (int j = 0; j < nb; j++) {
+    if (j < nc) s = d->cav[j];
+    else if (d->nfree) s = d->freel[--d->nfree];
+    else s = d->nt++;
+    int *q = tt + 8 * (size_t)s, o = bf[j].out;
+    q[0] = v;
+    q[1] = bf[j].v[0];
+    q[2] = bf[j].v[1];
+    q[3] = bf[j].v[2];
+    q[4] = o;
+    tt[8 * (size_t)(o >> 2) + 4 + (o & 3)] = s << 2;
+    d->bnd[j] = s; /* bnd[j] is consumed: it becomes the list of new tets */
+    if (fast) {
+      int l0 = loc[j] & 31, l1 = loc[j] >> 5 & 31, l2 = loc[j] >> 10;
+      emap[l1 * 32 + l2] = (s << 2) | 1;
+      emap[l2 * 32 + l0] = (s << 2) | 2;
+      emap[l0 * 32 + l1] = (s << 2) | 3;
+    }
+  }
+  if (fast) {
+    for (int j = 0; j < nb; j++) {
+      int *n = tt + 8 * (size_t)d->bnd[j] + 4;
+      int l0 = loc[j] & 31, l1 = loc[j] >> 5 & 31, l2 = loc[j] >> 10;
+      n[1] = emap[l2 * 32 + l1];
+      n[2] = emap[l0 * 32 + l2];
+      n[3] = emap[l1 * 32 + l0];
+    }
+  } else
+    glue_hash(d, nb);
+  /* cavity slots not reused become free */
+  for (int ci = nb; ci < nc; ci++) {
+    int t = d->cav[ci];
+    TV(t)[0] = DT3_DEAD;
+    d->freel[d->nfree++] = t;
+  }
+  d->last = s;
   d->nlive += nb - nc;
-  d->v2t[v] = d->last; /* other vertices' entries go stale lazily: see dt3_vertex_tet */
+  d->v2t[v] = s; /* other vertices' entries go stale lazily: see dt3_vertex_tet */
   return 0;
 }
 
@@ -396,50 +517,74 @@ static int init_tets(struct dt3 *d)
   return 0;
 }
 
-uint32_t dt3_hilbert_key(const double p[3], const double lo[3], double cell)
+/* every bit of the low 10 of x moved to bit 3i (the 3D interleave) */
+static inline uint32_t spread3(uint32_t x)
 {
-  uint32_t X3[3];
+  x &= 0x3ff;
+  x = (x | (x << 16)) & 0x030000ff;
+  x = (x | (x << 8)) & 0x0300f00f;
+  x = (x | (x << 4)) & 0x030c30c3;
+  x = (x | (x << 2)) & 0x09249249;
+  return x;
+}
+
+/* Hilbert key of p with `bits` (<= 10) bits per axis in the box [lo, lo + 2^bits * cell):
+ * Skilling's transpose algorithm (AIP Conf. Proc. 707, 2004), written without branches (the
+ * bit tests are random, so branches would mispredict half the time) */
+static uint32_t hilbert(const double p[3], const double lo[3], double cell, int bits)
+{
+  uint32_t X3[3], top = (1u << bits) - 1;
   for (int k = 0; k < 3; k++) {
     double c = (p[k] - lo[k]) / cell;
-    X3[k] = c <= 0 ? 0 : c >= 1023 ? 1023 : (uint32_t)c;
+    X3[k] = c <= 0 ? 0 : c >= top ? top : (uint32_t)c;
   }
-  /* Skilling's transpose algorithm (AIP Conf. Proc. 707, 2004), 10 bits per axis */
-  const uint32_t M = 1u << 9;
+  const uint32_t M = 1u << (bits - 1);
   for (uint32_t Q = M; Q > 1; Q >>= 1) {
     uint32_t P = Q - 1;
     for (int i = 0; i < 3; i++) {
-      if (X3[i] & Q) X3[0] ^= P;
-      else {
-        uint32_t t = (X3[0] ^ X3[i]) & P;
-        X3[0] ^= t;
-        X3[i] ^= t;
-      }
+      uint32_t m = 0u - ((X3[i] & Q) != 0); /* all ones when the bit is set */
+      uint32_t t = (X3[0] ^ X3[i]) & P & ~m;  /* else exchange the low bits of X0 and Xi */
+      X3[0] ^= (P & m) | t;                   /* set: invert the low bits of X0 */
+      X3[i] ^= t;
     }
   }
-  for (int i = 1; i < 3; i++) X3[i] ^= X3[i - 1];
+  X3[1] ^= X3[0];
+  X3[2] ^= X3[1];
   uint32_t t = 0;
-  for (uint32_t Q = M; Q > 1; Q >>= 1)
-    if (X3[2] & Q) t ^= Q - 1;
+  for (uint32_t Q = M; Q > 1; Q >>= 1) t ^= (Q - 1) & (0u - ((X3[2] & Q) != 0));
   for (int i = 0; i < 3; i++) X3[i] ^= t;
-  uint32_t h = 0;
-  for (int b = 9; b >= 0; b--)
-    for (int i = 0; i < 3; i++) h = (h << 1) | ((X3[i] >> b) & 1);
-  return h;
+  return spread3(X3[0]) << 2 | spread3(X3[1]) << 1 | spread3(X3[2]);
 }
 
-/* sort a[0..n) of (key << 32 | index) by key: LSD radix on the key's bytes */
+uint32_t dt3_hilbert_key(const double p[3], const double lo[3], double cell)
+{
+  return hilbert(p, lo, cell, 10);
+}
+
+/* sort a[0..n) of (key << 32 | index) by key: LSD radix, three passes of 11 bits (a pass whose
+ * digit is the same everywhere is skipped) */
 static int radix_sort(uint64_t *a, int n)
 {
-  uint64_t *tmp = malloc((size_t)n * sizeof *tmp);
-  if (!tmp) return TP_ENOMEM;
-  for (int sh = 32; sh < 64; sh += 8) {
-    int cnt[257] = {0};
-    for (int i = 0; i < n; i++) cnt[((a[i] >> sh) & 255) + 1]++;
-    for (int i = 0; i < 256; i++) cnt[i + 1] += cnt[i];
-    for (int i = 0; i < n; i++) tmp[cnt[(a[i] >> sh) & 255]++] = a[i];
-    memcpy(a, tmp, (size_t)n * sizeof *a);
+  uint64_t *tmp = malloc((size_t)n * sizeof *tmp), *src = a, *dst = tmp;
+  int *cnt = malloc(2049 * sizeof *cnt);
+  if (!tmp || !cnt) {
+    free(tmp);
+    free(cnt);
+    return TP_ENOMEM;
   }
+  for (int sh = 32; sh < 64; sh += 11) {
+    memset(cnt, 0, 2049 * sizeof *cnt);
+    for (int i = 0; i < n; i++) cnt[((src[i] >> sh) & 2047) + 1]++;
+    if (cnt[((src[0] >> sh) & 2047) + 1] == n) continue;
+    for (int i = 0; i < 2048; i++) cnt[i + 1] += cnt[i];
+    for (int i = 0; i < n; i++) dst[cnt[(src[i] >> sh) & 2047]++] = src[i];
+    uint64_t *t = src;
+    src = dst;
+    dst = t;
+  }
+  if (src != a) memcpy(a, src, (size_t)n * sizeof *a);
   free(tmp);
+  free(cnt);
   return 0;
 }
 
@@ -464,22 +609,20 @@ int dt3_build(struct dt3 *d, const double *xyz, int n, int *id_out, char *err, s
   double ext = 0;
   for (int k = 0; k < 3; k++)
     if (hi[k] - lo[k] > ext) ext = hi[k] - lo[k];
-  double cell = ext > 0 ? ext / 1023.999 : 1;
-  /* BRIO: random permutation, rounds [n/2^(k+1), n/2^k) sorted along the Hilbert curve */
-  for (int i = 0; i < n; i++) ord[i] = (uint64_t)i;
-  for (int i = n - 1; i > 0; i--) {
-    int j = (int)(xrand(&d->rng) % (uint64_t)(i + 1));
-    uint64_t t = ord[i];
-    ord[i] = ord[j];
-    ord[j] = t;
+  double cell = ext > 0 ? ext / 511.999 : 1;
+  /* BRIO: point i goes to round r (counted from the last, largest round) with probability
+   * 2^-(r+1), rounds past rmax merged into the first; one sort by (first-to-last round index,
+   * 27-bit Hilbert key) */
+  int rmax = 0;
+  while (rmax < 31 && ((int64_t)n >> (rmax + 13)) > 0) rmax++;
+  for (int i = 0; i < n; i++) {
+    uint64_t x = xrand(&d->rng) | (1ull << 40);
+    int r = __builtin_ctzll(x);
+    if (r > rmax) r = rmax;
+    uint32_t key = (uint32_t)(rmax - r) << 27 | hilbert(xyz + 3 * (size_t)i, lo, cell, 9);
+    ord[i] = (uint64_t)key << 32 | (uint32_t)i;
   }
-  for (int i = 0; i < n; i++)
-    ord[i] |= (uint64_t)dt3_hilbert_key(xyz + 3 * (ord[i] & 0xffffffffu), lo, cell) << 32;
-  for (int end = n; end > 0;) {
-    int beg = end / 2 < 64 ? 0 : end / 2;
-    if (radix_sort(ord + beg, end - beg)) goto fail;
-    end = beg;
-  }
+  if (radix_sort(ord, n)) goto fail;
   /* the first tet: four affinely independent points, moved to the front */
   int pick[4] = {0, -1, -1, -1}, np = 1;
   const double *p0 = xyz + 3 * (ord[0] & 0xffffffffu);
@@ -513,22 +656,39 @@ int dt3_build(struct dt3 *d, const double *xyz, int n, int *id_out, char *err, s
     memmove(ord + k + 1, ord + k, (size_t)(pick[k] - k) * sizeof *ord);
     ord[k] = t;
   }
-  d->nv = 0;
-  for (int k = 0; k < 4; k++) {
-    int id = (int)(ord[k] & 0xffffffffu);
-    dt3_push_vertex(d, xyz + 3 * (size_t)id);
-    if (id_out) id_out[id] = k;
+  /* coordinates in insertion order; a duplicate leaves no id, later points move down */
+  for (int i = 0; i < n; i++) {
+    const double *p = xyz + 3 * (ord[i] & 0xffffffffu);
+    double *q = X(i);
+    q[0] = p[0];
+    q[1] = p[1];
+    q[2] = p[2];
   }
+  for (int k = 0; k < 4; k++) {
+    d->v2t[k] = -1;
+    if (id_out) id_out[ord[k] & 0xffffffffu] = k;
+  }
+  d->nv = 4;
   if ((rc = init_tets(d))) goto fail;
   for (int i = 4; i < n; i++) {
-    int id = (int)(ord[i] & 0xffffffffu);
-    int v = dt3_insert(d, xyz + 3 * (size_t)id, -1);
-    if (v < 0) {
-      rc = v;
-      snprintf(err, errlen, "Delaunay: insertion failed: %s", tp_strerror(v));
+    int v = d->nv;
+    if (v < i) memcpy(X(v), X(i), 3 * sizeof(double));
+    d->v2t[v] = -1;
+    d->nv = v + 1;
+    int t = dt3_locate(d, X(v), -1);
+    int r = dt3_cavity(d, v, t);
+    if (r == 0) r = dt3_commit(d, v);
+    else if (r > 0) { /* a duplicate of vertex r - 1 */
+      d->nv = v;
+      v = r - 1;
+      r = 0;
+    }
+    if (r < 0) {
+      rc = r;
+      snprintf(err, errlen, "Delaunay: insertion failed: %s", tp_strerror(r));
       goto fail;
     }
-    if (id_out) id_out[id] = v;
+    if (id_out) id_out[ord[i] & 0xffffffffu] = v;
   }
   free(ord);
   return 0;
@@ -543,7 +703,7 @@ int dt3_vertex_tet(struct dt3 *d, int v)
   int t = d->v2t[v];
   if (t >= 0 && t < d->nt) {
     const int *q = TV(t);
-    if (q[0] == v || q[1] == v || q[2] == v || q[3] == v) return t;
+    if (q[0] != DT3_DEAD && (q[0] == v || q[1] == v || q[2] == v || q[3] == v)) return t;
   }
   /* stale: the walk to v's own position ends in a tet whose closure holds it, one of v's */
   t = dt3_locate(d, X(v), t);

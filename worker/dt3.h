@@ -38,10 +38,15 @@ struct dt3 {
   int last;         /* tet where the next walk starts */
   int *cav, ncav, cavcap;   /* the cavity of the last dt3_cavity(): tets */
   int *bnd, nbnd, bndcap;   /* its boundary faces (t << 2 | i), the neighbour across is outside */
-  struct dt3_hent { uint32_t a, b, stamp; int val; } *hash; /* dt3_commit's edge -> face */
+  /* internal to dt3.c: the cavity's boundary faces as the new tets will hold them (bf, bndcap
+   * records), the local vertex numbers and the directed-edge table of dt3_commit's gluing, and
+   * the edge hash of its fallback for cavities with more than 31 boundary vertices */
+  struct dt3_bface { int v[3], out; } *bf;
+  uint8_t *vloc;    /* vcap */
+  int *emap;        /* 32 * 32 */
+  struct dt3_hent { uint32_t a, b, stamp; int val; } *hash;
   uint32_t hstamp;
   int hcap;
-  int *scratch, scratchcap; /* dt3_commit's copy of the boundary faces */
   uint64_t rng;     /* xorshift state: walk randomisation and BRIO rounds */
 };
 

@@ -17,8 +17,8 @@ struct pred_stats pred_stats;
 
 #define EPS (0x1p-53)
 #define SPLITTER 134217729.0 /* 2^27 + 1 */
-static const double o3derrboundA = (7.0 + 56.0 * EPS) * EPS;
-static const double isperrboundA = (16.0 + 224.0 * EPS) * EPS;
+static const double o3derrboundA = PRED__O3D_A;
+static const double isperrboundA = PRED__ISP_A;
 
 static inline void two_sum(double a, double b, double *x, double *y)
 {
@@ -237,7 +237,17 @@ static double orient3d_exact(const double *a, const double *b, const double *c, 
   return n ? h[n - 1] : 0.0;
 }
 
+static double orient3d_perm(const double a[3], const double b[3], const double c[3],
+                            const double d[3]);
+
 double pred_orient3d(const double a[3], const double b[3], const double c[3], const double d[3])
+{
+  double s = pred__orient3d_semi(a, b, c, d);
+  return s != 0.0 ? s : orient3d_perm(a, b, c, d);
+}
+
+static double orient3d_perm(const double a[3], const double b[3], const double c[3],
+                            const double d[3])
 {
   double bx = b[0] - a[0], by = b[1] - a[1], bz = b[2] - a[2];
   double cx = c[0] - a[0], cy = c[1] - a[1], cz = c[2] - a[2];
@@ -326,8 +336,18 @@ static double insphere_exact(const double *a, const double *b, const double *c, 
   return alen ? acc[cur][alen - 1] : 0.0;
 }
 
+static double insphere_perm(const double a[3], const double b[3], const double c[3],
+                            const double d[3], const double e[3]);
+
 double pred_insphere(const double a[3], const double b[3], const double c[3], const double d[3],
                      const double e[3])
+{
+  double s = pred__insphere_semi(a, b, c, d, e);
+  return s != 0.0 ? s : insphere_perm(a, b, c, d, e);
+}
+
+static double insphere_perm(const double a[3], const double b[3], const double c[3],
+                            const double d[3], const double e[3])
 {
   double aex = a[0] - e[0], bex = b[0] - e[0], cex = c[0] - e[0], dex = d[0] - e[0];
   double aey = a[1] - e[1], bey = b[1] - e[1], cey = c[1] - e[1], dey = d[1] - e[1];
@@ -364,7 +384,8 @@ double pred_insphere(const double a[3], const double b[3], const double c[3], co
 int pred_insphere_sos(const double a[3], const double b[3], const double c[3], const double d[3],
                       const double e[3], int ia, int ib, int ic, int id, int ie)
 {
-  double s = pred_insphere(a, b, c, d, e);
+  double s = pred__insphere_semi(a, b, c, d, e);
+  if (s == 0.0) s = insphere_perm(a, b, c, d, e);
   if (s > 0) return 1;
   if (s < 0) return -1;
   pred_stats.insphere_sos++;

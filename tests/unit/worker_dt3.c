@@ -169,6 +169,19 @@ static void test_sphere_and_coplanar(void **state)
   assert_true(k > 100);
   build(&d, p, k, NULL);
   check_dt(&d, 1);
+  /* the centre conflicts with every finite tet: one cavity whose boundary is the whole hull
+   * (over 31 boundary vertices, so the new tets are glued by dt3_commit's fallback hash) */
+  int before = d.nv;
+  double ctr[3] = {0, 0, 0};
+  int v = dt3_insert(&d, ctr, -1);
+  assert_int_equal(v, before);
+  assert_true(d.nbnd > 60);
+  check_dt(&d, 1);
+  for (int t = 0; t < d.nt; t++) { /* every finite tet now has the centre as a vertex */
+    const int *q = d.tt + 8 * t;
+    if (q[0] != DT3_DEAD && q[3] != DT3_INF)
+      assert_true(q[0] == v || q[1] == v || q[2] == v || q[3] == v);
+  }
   dt3_free(&d);
   free(p);
 }

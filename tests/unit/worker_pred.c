@@ -2,7 +2,8 @@
  * reference (__int128 determinants on integer coordinates, which doubles hold exactly), on random
  * inputs and on near-degenerate ones where the floating-point filter cannot decide (four points on a
  * plane with coordinates near 2^39, five on a sphere x^2+y^2+z^2 = R^2 with integer points, each then
- * moved by one unit); the symbolic perturbation; and the tetrahedron measures. */
+ * moved by one unit); the semi-static first stages against the same reference where they decide;
+ * the symbolic perturbation; and the tetrahedron measures. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -192,6 +193,70 @@ static void test_insphere_random(void **state)
   assert_int_equal(agree, tested);
 }
 
+/* The semi-static first stages (pred__orient3d_semi, pred__insphere_semi: the bound from the
+ * largest coordinate differences, inlined into the Delaunay kernel): whenever they decide, the
+ * sign is the exact one. Inputs straddle the bound: a point moved off a plane (or a sphere) by
+ * 2^k units for k = 0..40, so that for some k the determinant is just above or below the bound;
+ * both outcomes (decided, undecided) must occur. */
+static void test_semi_static_stage(void **state)
+{
+  (void)state;
+  int decided = 0, undecided = 0;
+  const int64_t R = (int64_t)1 << 39;
+  for (int it = 0; it < 3000; it++) {
+    double p[4][3];
+    /* a thin triangle abc (c within 2^20 of the midpoint of ab), d on its plane, then moved */
+    for (int i = 0; i < 2; i++)
+      for (int k = 0; k < 3; k++) p[i][k] = (double)rnd(-R, R);
+    for (int k = 0; k < 3; k++)
+      p[2][k] = p[0][k] + floor((p[1][k] - p[0][k]) / 2) + (double)rnd(-(1 << 20), 1 << 20);
+    int64_t s = rnd(-3, 3), t = rnd(-3, 3);
+    for (int k = 0; k < 3; k++)
+      p[3][k] = p[0][k] + (double)s * (p[1][k] - p[0][k]) + (double)t * (p[2][k] - p[0][k]);
+    p[3][rnd(0, 2)] += (double)(rnd(0, 1) ? 1 : -1) * ldexp(1.0, (int)(it % 41));
+    double o = pred__orient3d_semi(p[0], p[1], p[2], p[3]);
+    if (o == 0.0) undecided++;
+    else {
+      decided++;
+      assert_int_equal(sgn_d(o), sgn_i(ref_orient(p[0], p[1], p[2], p[3])));
+    }
+    assert_int_equal(sgn_d(pred_orient3d(p[0], p[1], p[2], p[3])), sgn_i(ref_orient(p[0], p[1], p[2], p[3])));
+  }
+  print_message("orient3d semi-static: %d decided, %d not\n", decided, undecided);
+  assert_true(decided > 300 && undecided > 300);
+  /* insphere: a tet of size 2^k (k = 0..21) around a random centre, e anywhere in the 2^22 box
+   * (differences up to 2^23, so the integer reference stays below 2^127): small tets far from e
+   * are where the bound from the largest differences cannot decide */
+  int idec = 0, iund = 0;
+  for (int it = 0; it < 4000; it++) {
+    double q[5][3];
+    int64_t h = (int64_t)1 << (it % 22);
+    for (int k = 0; k < 3; k++) {
+      int64_t c = rnd(-(1 << 21), 1 << 21);
+      for (int i = 0; i < 4; i++) q[i][k] = (double)(c + rnd(-h, h));
+      q[4][k] = (double)rnd(-(1 << 21), 1 << 21);
+    }
+    i128 o = ref_orient(q[0], q[1], q[2], q[3]);
+    if (o == 0) continue;
+    if (o < 0)
+      for (int k = 0; k < 3; k++) {
+        double t = q[0][k];
+        q[0][k] = q[1][k];
+        q[1][k] = t;
+      }
+    double v = pred__insphere_semi(q[0], q[1], q[2], q[3], q[4]);
+    int ref = sgn_i(ref_insphere(q[0], q[1], q[2], q[3], q[4]));
+    if (v == 0.0) iund++;
+    else {
+      idec++;
+      assert_int_equal(sgn_d(v), ref);
+    }
+    assert_int_equal(sgn_d(pred_insphere(q[0], q[1], q[2], q[3], q[4])), ref);
+  }
+  print_message("insphere semi-static: %d decided, %d not\n", idec, iund);
+  assert_true(idec > 200 && iund > 200);
+}
+
 /* SoS: never zero on distinct points; for the 8 corners of a cube (all cospherical), of the two
  * ways to split a face the perturbation must choose consistently: exactly one of the two
  * tetrahedra sharing a square face sees the opposite corner outside */
@@ -269,6 +334,7 @@ int main(void)
       cmocka_unit_test(test_orient_random_and_near_planar),
       cmocka_unit_test(test_insphere_cospherical),
       cmocka_unit_test(test_insphere_random),
+      cmocka_unit_test(test_semi_static_stage),
       cmocka_unit_test(test_insphere_sos),
       cmocka_unit_test(test_geom),
   };

@@ -4,6 +4,9 @@
  * - A header-only read (DCM_READ_HEADER) leaves values above DCMTK's default read length on disk
  *   (lazy loading), so series assembly can scan hundreds of files cheaply and decode each one once,
  *   in sorted order, straight into the volume (series.c).
+ * - DCMTK parses from FdStream (pread, exact file size) rather than its stdio stream. A classic
+ *   single-frame native image is parsed only up to group 0029 and its Pixel Data found, checked,
+ *   at the end of the file (locate_pixels); every other file is parsed whole.
  * - Native pixel data is checked against Rows x Columns x Frames x BitsAllocated before any value
  *   is touched: a file whose Pixel Data is shorter than its attributes say is refused (TP_EPIXEL),
  *   never read past its end.
@@ -21,6 +24,7 @@
 #include <dcmtk/dcmdata/dcpixseq.h>
 #include <dcmtk/dcmdata/dcpxitem.h>
 #include <dcmtk/dcmdata/dcrledrg.h>
+#include <dcmtk/dcmdata/dcuid.h>
 #include <dcmtk/dcmjpeg/djdecode.h>
 #include <dcmtk/dcmjpls/djdecode.h>
 #include <dcmtk/oflog/oflog.h>
@@ -290,7 +294,7 @@ void csa_normal(DcmItem *ds, struct dcm_file *f)
   }
 }
 
-int read_attributes(DcmDataset *ds, struct dcm_file *f, char *err, size_t errlen)
+int read_attributes(DcmDataset *ds, struct dcm_file *f, bool pixels_located, char *err, size_t errlen)
 {
   get_str(ds, DCM_SOPInstanceUID, f->sop_uid, sizeof f->sop_uid);
   get_str(ds, DCM_SeriesInstanceUID, f->series_uid, sizeof f->series_uid);
@@ -397,7 +401,7 @@ int read_attributes(DcmDataset *ds, struct dcm_file *f, char *err, size_t errlen
   }
 
   /* Validation of what the pixel path relies on. */
-  if (!ds->tagExists(DCM_PixelData))
+  if (!pixels_located && !ds->tagExists(DCM_PixelData))
     return fail(err, errlen, TP_EMISSING, "no Pixel Data (7FE0,0010)");
   if (f->rows <= 0 || f->cols <= 0 || f->bits_alloc == 0)
     return fail(err, errlen, TP_EMISSING, "Rows, Columns or BitsAllocated missing or zero");
@@ -468,7 +472,41 @@ HOT void widen16(const void *raw, int32_t *dst, size_t n, int is_signed)
   }
 }
 
-/* Native (uncompressed) pixel data from an element already in the little-endian/host form. */
+/* Native (uncompressed) samples, little-endian as in the file (= host order), into f->pixels. */
+int native_from_raw(const void *raw, struct dcm_file *f, char *err, size_t errlen)
+{
+  size_t n = frame_values(f) * (size_t)f->frames, bpp = (size_t)f->bits_alloc / 8;
+  int rc = alloc_pixels(f, err, errlen);
+  if (rc) return rc;
+  normaliser norm(f);
+  if (bpp == 2 && norm.shift == 0 && f->bits_stored == 16) { /* the common case, straight widening */
+    widen16(raw, f->pixels, n, f->pixel_rep);
+    return 0;
+  }
+  if (bpp == 1) {
+    const uint8_t *s = (const uint8_t *)raw;
+    for (size_t k = 0; k < n; k++) f->pixels[k] = norm(s[k]);
+  } else if (bpp == 2) {
+    const uint8_t *s = (const uint8_t *)raw;
+    for (size_t k = 0; k < n; k++) {
+      uint16_t v;
+      memcpy(&v, s + 2 * k, 2);
+      f->pixels[k] = norm(v);
+    }
+  } else {
+    const uint8_t *s = (const uint8_t *)raw;
+    for (size_t k = 0; k < n; k++) {
+      uint32_t v;
+      memcpy(&v, s + 4 * k, 4);
+      f->pixels[k] = norm(v);
+    }
+  }
+  return 0;
+}
+
+size_t native_bytes(const struct dcm_file *f) { return frame_values(f) * (size_t)f->frames * ((size_t)f->bits_alloc / 8); }
+
+/* Native pixel data from an element already in the little-endian/host form. */
 int take_native(DcmElement *pe, struct dcm_file *f, int check_only, char *err, size_t errlen)
 {
   size_t n = frame_values(f) * (size_t)f->frames, bpp = (size_t)f->bits_alloc / 8;
@@ -504,32 +542,7 @@ int take_native(DcmElement *pe, struct dcm_file *f, int check_only, char *err, s
   }
   /* the element may have been re-read (lazy load): check its length again */
   if (pe->getLength() < n * bpp) return fail(err, errlen, TP_EPIXEL, "Pixel Data shorter than its attributes");
-  int rc = alloc_pixels(f, err, errlen);
-  if (rc) return rc;
-  normaliser norm(f);
-  if (bpp == 2 && norm.shift == 0 && f->bits_stored == 16) { /* the common case, straight widening */
-    widen16(raw, f->pixels, n, f->pixel_rep);
-    return 0;
-  }
-  if (bpp == 1) {
-    const uint8_t *s = (const uint8_t *)raw;
-    for (size_t k = 0; k < n; k++) f->pixels[k] = norm(s[k]);
-  } else if (bpp == 2) {
-    const uint8_t *s = (const uint8_t *)raw;
-    for (size_t k = 0; k < n; k++) {
-      uint16_t v;
-      memcpy(&v, s + 2 * k, 2);
-      f->pixels[k] = norm(v);
-    }
-  } else {
-    const uint8_t *s = (const uint8_t *)raw;
-    for (size_t k = 0; k < n; k++) {
-      uint32_t v;
-      memcpy(&v, s + 4 * k, 4);
-      f->pixels[k] = norm(v);
-    }
-  }
-  return 0;
+  return native_from_raw(raw, f, err, errlen);
 }
 
 /* ---- JPEG 2000 through OpenJPEG, from memory ---- */
@@ -792,7 +805,7 @@ thread_local read_buffer tl_read_buffer;
 
 class FdProducer : public DcmProducer {
 public:
-  explicit FdProducer(int fd) : fd_(fd)
+  FdProducer(int fd, bool owns) : fd_(fd), owns_(owns)
   {
     struct stat st;
     if (fd_ < 0 || fstat(fd_, &st) != 0 || !S_ISREG(st.st_mode)) status_ = EC_InvalidStream;
@@ -800,7 +813,7 @@ public:
   }
   ~FdProducer() override
   {
-    if (fd_ >= 0) close(fd_);
+    if (owns_ && fd_ >= 0) close(fd_);
     if (own_buf_) delete[] buf_;
     else if (buf_) tl_read_buffer.busy = false;
   }
@@ -854,6 +867,8 @@ public:
   {
     if (n > 0) pos_ = n > pos_ ? 0 : pos_ - n;
   }
+  int fd() const { return fd_; }
+  offile_off_t size() const { return size_; }
 
 private:
   static constexpr offile_off_t kBuf = 32768; /* the header of most files in one read */
@@ -870,6 +885,7 @@ private:
     }
   }
   int fd_;
+  bool owns_;
   bool own_buf_ = false;
   OFCondition status_ = EC_Normal;
   offile_off_t size_ = 0, pos_ = 0, bpos_ = 0, blen_ = 0;
@@ -878,9 +894,11 @@ private:
 
 class FdStream : public DcmInputStream {
 public:
-  /* takes ownership of fd (closed with the stream; fd < 0 gives a stream in error) */
-  FdStream(int fd, const std::string &path) : DcmInputStream(&producer_), producer_(fd), path_(path) {}
+  /* owns: fd is closed with the stream. fd < 0 gives a stream in error. */
+  FdStream(int fd, const std::string &path, bool owns) : DcmInputStream(&producer_), producer_(fd, owns), path_(path) {}
   DcmInputStreamFactory *newFactory() const override;
+  int fd() const { return producer_.fd(); }
+  offile_off_t size() const { return producer_.size(); }
 
 private:
   FdProducer producer_;
@@ -893,7 +911,7 @@ public:
   FdStreamFactory(const std::string &path, offile_off_t off) : path_(path), off_(off) {}
   DcmInputStream *create() const override
   {
-    FdStream *s = new FdStream(open(path_.c_str(), O_RDONLY | O_CLOEXEC), path_);
+    FdStream *s = new FdStream(open(path_.c_str(), O_RDONLY | O_CLOEXEC), path_, true);
     s->skip(off_); /* short when the file shrank since: the load then fails (end of stream) */
     return s;
   }
@@ -913,7 +931,73 @@ DcmInputStreamFactory *FdStream::newFactory() const
   return new FdStreamFactory(path_, tell());
 }
 
-int finish(DcmFileFormat &ff, OFCondition c, int flags, struct dcm_file *out, char *err, size_t errlen)
+/* What DcmFileFormat::loadFile does, on an FdStream: meta header and dataset, up to stop. */
+OFCondition parse(DcmFileFormat &ff, FdStream &st, const DcmTagKey &stop)
+{
+  ff.clear();
+  ff.setReadMode(ERM_autoDetect);
+  ff.transferInit();
+  OFCondition c = ff.readUntilTag(st, EXS_Unknown, EGL_noChange, DCM_MaxReadLength, stop);
+  ff.transferEnd();
+  return c;
+}
+
+/* ---- classic images: the header up to group 0029, the Pixel Data found at the end ----
+ * Everything read_attributes needs of a classic single-frame image lies in groups 0002-0028;
+ * what follows (vendor groups: GE's 0043 holds 70 elements, a fifth of its header) is parsed
+ * only to reach the Pixel Data. So a file is first parsed up to (0029,0000). When it is a
+ * classic single-frame CT, MR, PET or Secondary Capture image in a native little-endian
+ * syntax, not a mosaic, its Pixel Data is where such a file keeps it: the last element, a
+ * 7FE0,0010 header (explicit VR: OB/OW, 4-byte length) whose length is exactly Rows x Columns x
+ * BitsAllocated/8 (padded to even), ending at the end of the file, and not inside the part
+ * already parsed. All of that is checked on the file's bytes; the samples are then read from
+ * there when decoded. Any other file (multi-frame, mosaic, enhanced, encapsulated, big-endian,
+ * Pixel Data not last, a truncated file, a parse error in the first part) is parsed whole, as
+ * before, so every refusal and message stays the full parser's. */
+const DcmTagKey kHeaderStop(0x0029, 0x0000);
+
+bool classic_image(DcmDataset *ds)
+{
+  const char *sop = nullptr;
+  if (ds->findAndGetString(DCM_SOPClassUID, sop).bad() || !sop) return false;
+  return !strcmp(sop, UID_CTImageStorage) || !strcmp(sop, UID_MRImageStorage) ||
+         !strcmp(sop, UID_PositronEmissionTomographyImageStorage) || !strcmp(sop, UID_SecondaryCaptureImageStorage);
+}
+
+/* The fast case's Pixel Data: *off (value offset in the file), *len (bytes of samples). */
+bool locate_pixels(DcmDataset *ds, const FdStream &st, offile_off_t *off, size_t *len)
+{
+  const E_TransferSyntax x = ds->getOriginalXfer();
+  if (x != EXS_LittleEndianExplicit && x != EXS_LittleEndianImplicit) return false;
+  if (!classic_image(ds) || ds->tagExists(DCM_NumberOfFrames)) return false;
+  OFString itype;
+  if (ds->findAndGetOFStringArray(DCM_ImageType, itype).good() && itype.find("MOSAIC") != OFString_npos) return false;
+  Uint16 rows = 0, cols = 0, ba = 0;
+  if (ds->findAndGetUint16(DCM_Rows, rows).bad() || ds->findAndGetUint16(DCM_Columns, cols).bad() ||
+      ds->findAndGetUint16(DCM_BitsAllocated, ba).bad() || !rows || !cols || (ba != 8 && ba != 16 && ba != 32))
+    return false;
+  const uint64_t n = (uint64_t)rows * cols * (ba / 8), padded = n + (n & 1);
+  const bool explicit_vr = x == EXS_LittleEndianExplicit;
+  const offile_off_t hdr = explicit_vr ? 12 : 8, size = st.size();
+  if ((uint64_t)size < padded + (uint64_t)hdr) return false;
+  const offile_off_t at = size - (offile_off_t)padded - hdr;
+  if (at + hdr < st.tell()) return false; /* inside what the parser read: not the last element */
+  unsigned char b[12];
+  if (pread(st.fd(), b, (size_t)hdr, at) != (ssize_t)hdr) return false;
+  if (b[0] != 0xE0 || b[1] != 0x7F || b[2] != 0x10 || b[3] != 0x00) return false;
+  uint32_t l;
+  if (explicit_vr) {
+    if (!((b[4] == 'O' && (b[5] == 'W' || b[5] == 'B')) && b[6] == 0 && b[7] == 0)) return false;
+    memcpy(&l, b + 8, 4);
+  } else
+    memcpy(&l, b + 4, 4);
+  if (l != padded) return false;
+  *off = at + hdr;
+  *len = (size_t)n;
+  return true;
+}
+
+int finish(DcmFileFormat &ff, OFCondition c, int flags, bool located, struct dcm_file *out, char *err, size_t errlen)
 {
   DcmDataset *ds = ff.getDataset();
   if (c.bad()) {
@@ -938,8 +1022,8 @@ int finish(DcmFileFormat &ff, OFCondition c, int flags, struct dcm_file *out, ch
       DcmXfer(meta_ts.c_str()).getXfer() == EXS_Unknown)
     return fail(err, errlen, TP_ETSYNTAX, "transfer syntax %s is not one this reader knows", meta_ts.c_str());
   prune(ds, keep);
-  int rc = read_attributes(ds, out, err, errlen);
-  if (rc) return rc;
+  int rc = read_attributes(ds, out, located, err, errlen);
+  if (rc || located) return rc; /* located: its length was checked against Rows x Columns x BitsAllocated */
   prune(ds, keep_pixel);
   return read_pixels(ds, out, flags & DCM_READ_PIXELS, err, errlen);
 }
@@ -949,6 +1033,8 @@ int finish(DcmFileFormat &ff, OFCondition c, int flags, struct dcm_file *out, ch
 struct dcm_handle {
   DcmFileFormat ff;  /* what is left of the file after dcm_open: the attributes read, Pixel Data (lazy) */
   std::string path;
+  offile_off_t pix_off = -1; /* >= 0: native samples at this file offset (locate_pixels), not in ff */
+  size_t pix_len = 0;
 };
 
 namespace {
@@ -979,27 +1065,37 @@ extern "C" int dcm_open(const char *path, struct dcm_file *out, struct dcm_handl
      * fuzzer found a 4 GB value in a 25 kB file that way). What DcmFileFormat::loadFile does,
      * on FdStream instead of DCMTK's stdio stream. */
     OFCondition c;
+    bool located = false;
     {
-      FdStream st(fd, h->path);
+      FdStream st(fd, h->path, false);
+      if (st.status().good()) {
+        c = parse(h->ff, st, kHeaderStop);
+        located = c.good() && locate_pixels(h->ff.getDataset(), st, &h->pix_off, &h->pix_len);
+      }
+    }
+    if (!located) { /* the whole file (also: the first part did not parse; the full parse says why) */
+      h->pix_off = -1;
+      FdStream st(fd, h->path, false);
       c = st.status();
       if (c.bad()) {
+        close(fd);
         delete h;
         return fail(err, errlen, TP_EIO, "%s: not a regular file", path);
       }
-      h->ff.setReadMode(ERM_autoDetect);
-      h->ff.transferInit();
-      c = h->ff.readUntilTag(st, EXS_Unknown, EGL_noChange, DCM_MaxReadLength, DCM_UndefinedTagKey);
-      h->ff.transferEnd();
+      c = parse(h->ff, st, DCM_UndefinedTagKey);
     }
-    int rc = finish(h->ff, c, DCM_READ_HEADER, out, err, errlen);
+    close(fd);
+    int rc = finish(h->ff, c, DCM_READ_HEADER, located, out, err, errlen);
     if (rc) {
       delete h;
       dcm_file_free(out);
       return with_path(rc, path, err, errlen);
     }
-    /* the meta header has been checked and the dataset knows its transfer syntax: drop it, the
-     * handle of every file of a series is kept until its pixels are decoded */
-    if (DcmMetaInfo *mi = h->ff.getMetaInfo()) mi->clear();
+    /* the handle of every file of a series is kept until its pixels are decoded: keep only what
+     * decoding needs. Located samples need nothing of the dataset; otherwise the meta header
+     * has been checked and the dataset knows its transfer syntax. */
+    if (located) h->ff.clear();
+    else if (DcmMetaInfo *mi = h->ff.getMetaInfo()) mi->clear();
     *hp = h;
     return 0;
   } catch (const std::bad_alloc &) {
@@ -1011,12 +1107,34 @@ extern "C" int dcm_open(const char *path, struct dcm_file *out, struct dcm_handl
   }
 }
 
+namespace {
+/* The samples locate_pixels found, read straight from the file. */
+int read_located(const dcm_handle *h, struct dcm_file *f, char *err, size_t errlen)
+{
+  if (native_bytes(f) != h->pix_len) return fail(err, errlen, TP_EINTERNAL, "image attributes changed since dcm_open");
+  int fd = open(h->path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s", strerror(errno));
+  std::vector<unsigned char> raw(h->pix_len);
+  size_t got = 0;
+  while (got < raw.size()) {
+    ssize_t r = pread(fd, raw.data() + got, raw.size() - got, h->pix_off + (offile_off_t)got);
+    if (r < 0 && errno == EINTR) continue;
+    if (r <= 0) break;
+    got += (size_t)r;
+  }
+  close(fd);
+  if (got < raw.size())
+    return fail(err, errlen, TP_EPIXEL, "file truncated since it was read: Pixel Data holds %zu of %zu bytes", got, raw.size());
+  return native_from_raw(raw.data(), f, err, errlen);
+}
+} // namespace
+
 extern "C" int dcm_decode(struct dcm_handle *h, struct dcm_file *f, char *err, size_t errlen)
 {
   try {
     free(f->pixels);
     f->pixels = nullptr;
-    int rc = read_pixels(h->ff.getDataset(), f, 1, err, errlen);
+    int rc = h->pix_off >= 0 ? read_located(h, f, err, errlen) : read_pixels(h->ff.getDataset(), f, 1, err, errlen);
     if (rc) {
       free(f->pixels); /* no half-decoded frames after an error */
       f->pixels = nullptr;

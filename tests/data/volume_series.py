@@ -9,7 +9,10 @@ oblique orientation), gaps refused (TP_ESPACING) or resampled by option, stacks 
 EchoNumbers / ImageType / AcquisitionNumber / TemporalPositionIdentifier with the first loaded
 and --all-stacks 4-D, gantry tilt detected with an exact sheared grid, MONOCHROME1, signed and
 unsigned 8/16-bit, BitsStored 12 with junk above HighBit, Rescale Slope/Intercept, classic and
-enhanced multi-frame, RLE / JPEG-LS copies, and the refusals (mixed series, missing geometry,
+enhanced multi-frame, RLE / JPEG-LS copies, the classic-image reading (header parsed up to group
+0029, Pixel Data found at the end of the file; vendor groups, implicit VR, odd 8-bit sizes) and each
+case that falls back to the whole parse (trailing padding, Pixel Data longer than the image,
+NumberOfFrames, a truncated file), and the refusals (mixed series, missing geometry,
 non-DICOM, truncated files) with their exit codes from proto/errors.def."""
 import json
 import os
@@ -50,7 +53,8 @@ def ds(v):
 
 
 def mkdcm(path, px, ipp=(0, 0, 0), iop=(1, 0, 0, 0, 1, 0), spacing=(0.5, 0.8), series="1.2.826.0.1.3680043.10.1001.9.1",
-          bits=16, stored=None, signed=0, photometric="MONOCHROME2", extra=None, frames=1, raw_words=None, omit=()):
+          bits=16, stored=None, signed=0, photometric="MONOCHROME2", extra=None, frames=1, raw_words=None, omit=(),
+          xfer="+te"):
     """px: (frames, rows, cols) or (rows, cols) integer array of stored values."""
     px = np.asarray(px)
     if px.ndim == 2:
@@ -97,7 +101,7 @@ def mkdcm(path, px, ipp=(0, 0, 0), iop=(1, 0, 0, 0, 1, 0), spacing=(0.5, 0.8), s
     lines.append(f"(7fe0,0010) {'OB' if bits == 8 else 'OW'} ={raw}")
     with open(path + ".dump", "w") as f:
         f.write("\n".join(lines) + "\n")
-    subprocess.run(["dump2dcm", "-q", "+te", path + ".dump", path], check=True)
+    subprocess.run(["dump2dcm", "-q", xfer, path + ".dump", path], check=True)
     os.remove(path + ".dump")
     os.remove(raw)
 
@@ -362,6 +366,44 @@ try:
         open(bad, "wb").write(blob[:cut])
         rc, err = run(bad, "-o", os.path.join(TMP, "x.nii"))
         check(rc == EXIT["PIXEL"], f"truncated pixel data ({len(blob) - cut} bytes short): TP_EPIXEL ({err.strip()[:100]})")
+
+    # 9. The header parsed up to group 0029 and the Pixel Data found at the end of the file
+    #    (classic single-frame images), and each case that must fall back to the whole parse
+    vendor = {"(0029,0010)": ("LO", "[SIEMENS CSA HEADER]"), "(0029,1008)": ("CS", "[IMAGE NUM 4]"),
+              "(0040,0244)": ("DA", "[20200101]"), "(0043,0010)": ("LO", "[GEMS_PARM_01]"),
+              "(0043,1001)": ("SS", "5"), "(0043,1002)": ("SS", "7\\8")}
+    cases = {
+        "vendor groups after 0028": dict(extra=vendor),
+        "implicit VR little endian": dict(extra=vendor, xfer="+ti"),
+        "odd 8-bit size, padded": dict(bits=8, rows=5, cols=5),
+        "trailing padding after Pixel Data (falls back)": dict(extra={"(fffc,fffc)": ("OB", "00\\00\\00\\00")}),
+        "Pixel Data longer than the image (falls back)": dict(extra_bytes=4),
+        "NumberOfFrames 1 (falls back)": dict(extra={"(0028,0008)": ("IS", "[1]")}),
+    }
+    tail_dirs = {}
+    for n, (name, c) in enumerate(cases.items()):
+        d = tail_dirs[name] = newdir(f"tail{n}")
+        rows, cols = c.get("rows", 6), c.get("cols", 5)
+        for k in range(3):
+            px = pattern(k, rows=rows, cols=cols) % (256 if c.get("bits") == 8 else 65536)
+            raw = None
+            if c.get("extra_bytes"):
+                raw = px.astype("<u2").tobytes() + b"\x01\x02" * (c["extra_bytes"] // 2)
+            mkdcm(os.path.join(d, f"f{k}"), px, ipp=(0, 0, 2.0 * k), bits=c.get("bits", 16), extra=c.get("extra"),
+                  raw_words=raw, xfer=c.get("xfer", "+te"))
+        out = os.path.join(TMP, "tail.nii")
+        rc, err = run(d, "-o", out)
+        if check(rc == 0, f"{name}: converts ({err.strip()[:100]})"):
+            v, _ = load(out)
+            want = [pattern(k, rows=rows, cols=cols) % (256 if c.get("bits") == 8 else 65536) for k in range(3)]
+            check(v.shape == (cols, rows, 3) and all(np.array_equal(v[:, :, k].T, want[k]) for k in range(3)),
+                  f"{name}: every voxel as stored")
+    # a truncated copy of a file the fast path takes: the whole parse then refuses it, as before
+    blob = open(os.path.join(tail_dirs["vendor groups after 0028"], "f0"), "rb").read()
+    bad = os.path.join(TMP, "tail_trunc.dcm")
+    open(bad, "wb").write(blob[:-1])
+    rc, err = run(bad, "-o", os.path.join(TMP, "x.nii"))
+    check(rc == EXIT["PIXEL"], f"a classic image one byte short: TP_EPIXEL ({err.strip()[:100]})")
 finally:
     shutil.rmtree(TMP, ignore_errors=True)
 

@@ -47,6 +47,7 @@ struct req {
   int rc;
   char msg[256];
   int done;
+  pthread_cond_t cv;              /* signalled (under mu) when done: each waiter wakes only for its own */
   struct req *next;
 };
 
@@ -55,7 +56,7 @@ struct idx_sqlite {
   sqlite3 *w, *r;
   pthread_mutex_t rmu;            /* the reader connection */
   pthread_mutex_t mu;             /* queue */
-  pthread_cond_t work_cv, done_cv;
+  pthread_cond_t work_cv;
   struct req *head, *tail;
   int stopping;
   pthread_t committer;
@@ -328,8 +329,11 @@ static void *committer_main(void *arg)
     pthread_mutex_unlock(&x->mu);
     run_batch(x, batch);
     pthread_mutex_lock(&x->mu);
-    for (struct req *q = batch, *nx; q; q = nx) { nx = q->next; q->done = 1; }
-    pthread_cond_broadcast(&x->done_cv);
+    for (struct req *q = batch, *nx; q; q = nx) {
+      nx = q->next;  /* q belongs to its waiter once done is set */
+      q->done = 1;
+      pthread_cond_signal(&q->cv);
+    }
   }
   pthread_mutex_unlock(&x->mu);
   return NULL;
@@ -338,8 +342,13 @@ static void *committer_main(void *arg)
 /* Queues q, runs overlap(arg) (if any) while the committer works, then waits for q. */
 static int submit_overlap(struct idx_sqlite *x, struct req *q, int (*overlap)(void *), void *arg, int *orc)
 {
+  pthread_cond_init(&q->cv, NULL);
   pthread_mutex_lock(&x->mu);
-  if (x->stopping) { pthread_mutex_unlock(&x->mu); return TP_ECANCELED; }
+  if (x->stopping) {
+    pthread_mutex_unlock(&x->mu);
+    pthread_cond_destroy(&q->cv);
+    return TP_ECANCELED;
+  }
   q->next = NULL;
   if (x->tail) x->tail->next = q; else x->head = q;
   x->tail = q;
@@ -350,8 +359,9 @@ static int submit_overlap(struct idx_sqlite *x, struct req *q, int (*overlap)(vo
     if (orc) *orc = r;
     pthread_mutex_lock(&x->mu);
   }
-  while (!q->done) pthread_cond_wait(&x->done_cv, &x->mu);
+  while (!q->done) pthread_cond_wait(&q->cv, &x->mu);
   pthread_mutex_unlock(&x->mu);
+  pthread_cond_destroy(&q->cv);
   return q->rc;
 }
 
@@ -532,7 +542,6 @@ static void sq_close(struct idx *ix)
   pthread_mutex_destroy(&x->rmu);
   pthread_mutex_destroy(&x->mu);
   pthread_cond_destroy(&x->work_cv);
-  pthread_cond_destroy(&x->done_cv);
   pthread_cond_destroy(&x->ckpt_cv);
   free(x);
 }
@@ -609,7 +618,6 @@ int idx_sqlite_open(const char *path, struct idx **out, char *err, size_t errlen
   pthread_mutex_init(&x->rmu, NULL);
   pthread_mutex_init(&x->mu, NULL);
   pthread_cond_init(&x->work_cv, NULL);
-  pthread_cond_init(&x->done_cv, NULL);
   pthread_cond_init(&x->ckpt_cv, NULL);
   int rc = TP_EDB;
   {

@@ -81,6 +81,23 @@ static int check_uid(struct ingest_result *r, const char *name, const char *v)
   return 0;
 }
 
+int ingest_check_space(struct ingest *g, int64_t bytes, struct ingest_result *r)
+{
+  memset(r, 0, sizeof *r);
+  int64_t free_mb;
+  if (store_free_mb(g->st, &free_mb) != 0)
+    return refuse(r, INGEST_OUT_OF_RES, TP_EIO, "cannot read free disk space%s%s", "", "");
+  int64_t need_mb = (bytes > 0 ? bytes : 0) / (1024 * 1024);
+  if (free_mb - need_mb < g->o.min_free_mb) {
+    char f[24], m[24];
+    snprintf(f, sizeof f, "%lld", (long long)free_mb);
+    snprintf(m, sizeof m, "%lld", (long long)g->o.min_free_mb);
+    return refuse(r, INGEST_OUT_OF_RES, TP_ENOSPC, "disk nearly full: %s MB free, min %s MB", f, m);
+  }
+  r->status = INGEST_SUCCESS;
+  return 0;
+}
+
 int ingest_check(struct ingest *g, const struct ingest_attrs *a, struct ingest_result *r)
 {
   int rc;
@@ -104,18 +121,7 @@ int ingest_check(struct ingest *g, const struct ingest_attrs *a, struct ingest_r
       return refuse(r, INGEST_MISMATCH, TP_EPIXEL, "pixel data %s bytes, attributes need %s", got, exp);
     }
   }
-  int64_t free_mb;
-  if (store_free_mb(g->st, &free_mb) != 0)
-    return refuse(r, INGEST_OUT_OF_RES, TP_EIO, "cannot read free disk space%s%s", "", "");
-  int64_t need_mb = (a->dataset_bytes > 0 ? a->dataset_bytes : 0) / (1024 * 1024);
-  if (free_mb - need_mb < g->o.min_free_mb) {
-    char f[24], m[24];
-    snprintf(f, sizeof f, "%lld", (long long)free_mb);
-    snprintf(m, sizeof m, "%lld", (long long)g->o.min_free_mb);
-    return refuse(r, INGEST_OUT_OF_RES, TP_ENOSPC, "disk nearly full: %s MB free, min %s MB", f, m);
-  }
-  r->status = INGEST_SUCCESS;
-  return 0;
+  return ingest_check_space(g, a->dataset_bytes, r);
 }
 
 static double now_s(void)

@@ -64,6 +64,10 @@ void ingest_free(struct ingest *g);  /* NULL is a no-op */
  * Returns 0 if the instance may be stored (res->status = success), else a TP_E* code with
  * res filled with the refusal. Thread-safe. */
 int ingest_check(struct ingest *g, const struct ingest_attrs *a, struct ingest_result *res);
+/* The free-space rule alone, for a receiver that checks before the dataset arrives: 0 if at
+ * least min_free_mb would remain after bytes more are written (bytes may be 0), else TP_ENOSPC
+ * (or TP_EIO) with res filled with the 0xA700 refusal. Thread-safe. */
+int ingest_check_space(struct ingest *g, int64_t bytes, struct ingest_result *res);
 /* Stores a checked instance whose file is at tmp_path (written by the caller under the
  * store's tmp directory). Always consumes tmp_path: it is either moved into place or removed.
  * Returns 0 with res->status success, or a TP_E* code with a failure status. Thread-safe;

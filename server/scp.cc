@@ -17,15 +17,24 @@
  *   addresses and a slow resolver must not stall the acceptor.
  * - Bind address: DCMTK 3.6.7 only listens on INADDR_ANY, so for another address the
  *   network's listening socket is replaced by one bound to it (PRIVATE_NETWORKKEY, dulstruc.h).
- * - Instances are received into memory (DIMSE_storeProvider with a dataset), checked, written
- *   with their original transfer syntax (no decoding) to DATA/tmp, and committed by ingest;
- *   the C-STORE response is sent by DCMTK after the callback returns, i.e. after the commit.
+ * - Bit-preserving receive (handle_store): a fresh meta header, then the dataset's bytes exactly
+ *   as they arrive in the PDVs (DIMSE_receiveDataSetInFile into a stream over a store_writer,
+ *   which hashes them as they are written), go to a file under DATA/tmp; nothing is parsed or
+ *   re-encoded on the way in. Then only the header is parsed back from that file (loadFile with a
+ *   4 KiB read limit: the pixel data and other large values stay on disk), checked by ingest and
+ *   committed; the C-STORE response is sent after the commit. Compared with receiving into a
+ *   DcmDataset and writing it out again, this saves the parse of every element into memory, a
+ *   copy of the pixel data and the re-serialisation, and keeps the sender's exact encoding. A
+ *   refusal before the dataset (free space, no tmp file) drains it with DIMSE_ignoreDataSet; a
+ *   broken association removes the partial file at once (a crash leaves it in DATA/tmp, emptied
+ *   at the next start).
  * - Stop: the acceptor polls a flag every second; associations in flight may finish within
  *   the grace period, then their sockets are shut down, which makes their blocking reads fail. */
 #include "scp.h"
 
 extern "C" {
 #include "log.h"
+#include "ingest.h"
 #include "store.h"
 #include "tp_err.h"
 }
@@ -34,6 +43,7 @@ extern "C" {
 #include "dcmtk/dcmdata/dcdeftag.h"
 #include "dcmtk/dcmdata/dcdict.h"
 #include "dcmtk/dcmdata/dcfilefo.h"
+#include "dcmtk/dcmdata/dcmetinf.h"
 #include "dcmtk/dcmdata/dcuid.h"
 #include "dcmtk/dcmdata/dcostrma.h"
 #include "dcmtk/dcmdata/dcwcache.h"
@@ -148,18 +158,20 @@ void negotiate(T_ASC_Association *assoc, int *n_accepted)
   }
 }
 
-/* A DCMTK consumer writing into a store_writer (buffered, hashed as written). */
+/* A DCMTK consumer writing into a store_writer (hashed as written). A write error is kept
+ * (error()) but the bytes are still accepted, so that the rest of the dataset is drained from
+ * the association and the instance gets its refusal while the association goes on. */
 class WriterConsumer : public DcmConsumer {
  public:
   explicit WriterConsumer(struct store_writer *w) : w_(w), err_(0) {}
-  OFBool good() const { return err_ == 0; }
-  OFCondition status() const { return err_ == 0 ? EC_Normal : EC_CorruptedData; }
+  OFBool good() const { return OFTrue; }
+  OFCondition status() const { return EC_Normal; }
   OFBool isFlushed() const { return OFTrue; }
   offile_off_t avail() const { return OFstatic_cast(offile_off_t, 1) << 30; }
   offile_off_t write(const void *buf, offile_off_t len)
   {
-    if (err_ || len <= 0) return 0;
-    if ((err_ = store_writer_write(w_, buf, (size_t)len)) != 0) return 0;
+    if (len <= 0) return 0;
+    if (!err_) err_ = store_writer_write(w_, buf, (size_t)len);
     return len;
   }
   void flush() {}
@@ -173,14 +185,6 @@ class WriterConsumer : public DcmConsumer {
 class WriterStream : public DcmOutputStream {
  public:
   explicit WriterStream(DcmConsumer *c) : DcmOutputStream(c) {}
-};
-
-struct store_ctx {
-  struct conn *c;
-  T_ASC_PresentationContextID pres;
-  DcmFileFormat *ff;
-  DcmDataset *detail;  /* status detail of the response (owned; deleted after sending) */
-  double t_cmd;        /* when the C-STORE-RQ command had arrived (debug timings) */
 };
 
 OFString get_str(DcmDataset *ds, const DcmTagKey &tag)
@@ -203,20 +207,6 @@ int get_is(DcmDataset *ds, const DcmTagKey &tag, long *out)
   return 0;
 }
 
-/* The status detail is sent with the response by DIMSE_storeProvider but not freed by it:
- * handle_store deletes it (store_ctx.detail) once the response is out. */
-
-void set_failure(store_ctx *sc, T_DIMSE_C_StoreRSP *rsp, DcmDataset **detail, unsigned status,
-                  const char *comment)
-{
-  rsp->DimseStatus = (DIC_US)status;
-  if (detail && comment && *comment && !sc->detail) {
-    sc->detail = new DcmDataset;
-    sc->detail->putAndInsertString(DCM_ErrorComment, comment);
-    *detail = sc->detail;
-  }
-}
-
 /* Delayed ACKs off for a while. A sender with Nagle's algorithm on (storescu's default) holds
  * the last partial segment of each PDU until everything before it is acknowledged; with the
  * receiver's delayed ACK that is a ~40 ms stall per instance. Linux leaves quick-ACK mode on
@@ -236,138 +226,208 @@ double now_ms()
   return ts.tv_sec * 1e3 + ts.tv_nsec / 1e6;
 }
 
-void store_cb(void *data, T_DIMSE_StoreProgress *prog, T_DIMSE_C_StoreRQ *req, char *, DcmDataset **dsp,
-              T_DIMSE_C_StoreRSP *rsp, DcmDataset **detail)
-{
-  store_ctx *sc = static_cast<store_ctx *>(data);
-  struct conn *c = sc->c;
-  if (prog->state != DIMSE_StoreEnd) { quickack(c->fd); return; }
-  double t0 = now_ms();
-  if (rsp->DimseStatus != STATUS_Success || !dsp || !*dsp) return;  /* DCMTK already failed it */
-  DcmDataset *ds = *dsp;
+void progress_cb(void *arg, unsigned long) { quickack(static_cast<struct conn *>(arg)->fd); }
 
-  T_ASC_PresentationContext pc;
-  char ts_uid[65] = "";
-  if (ASC_findAcceptedPresentationContext(c->assoc->params, sc->pres, &pc).good())
-    snprintf(ts_uid, sizeof ts_uid, "%s", pc.acceptedTransferSyntax);
-  DcmXfer xfer(ts_uid);
-
-  OFString sop_class = get_str(ds, DCM_SOPClassUID), sop_uid = get_str(ds, DCM_SOPInstanceUID);
-  OFString study = get_str(ds, DCM_StudyInstanceUID), series = get_str(ds, DCM_SeriesInstanceUID);
-  OFString pid = get_str(ds, DCM_PatientID), pname = get_str(ds, DCM_PatientName);
-  OFString sdate = get_str(ds, DCM_StudyDate), sdesc = get_str(ds, DCM_StudyDescription);
-  OFString acc = get_str(ds, DCM_AccessionNumber), mod = get_str(ds, DCM_Modality);
-  OFString serdesc = get_str(ds, DCM_SeriesDescription), ipp = get_str(ds, DCM_ImagePositionPatient);
-
+/* The attributes of a parsed dataset, as strings owned here (ingest_attrs borrows them). */
+struct attrs {
+  OFString sop_class, sop_uid, study, series, pid, pname, sdate, sdesc, acc, mod, serdesc, ipp;
   struct ingest_attrs a;
-  memset(&a, 0, sizeof a);
-  a.cmd_sop_class = req->AffectedSOPClassUID;
-  a.cmd_sop_uid = req->AffectedSOPInstanceUID;
-  a.sop_class = sop_class.c_str();
-  a.sop_uid = sop_uid.c_str();
-  a.study_uid = study.c_str();
-  a.series_uid = series.c_str();
-  a.transfer_syntax_uid = ts_uid;
-  a.patient_id = pid.c_str();
-  a.patient_name = pname.c_str();
-  a.study_date = sdate.c_str();
-  a.study_description = sdesc.c_str();
-  a.accession_number = acc.c_str();
-  a.modality = mod.c_str();
-  a.series_description = serdesc.c_str();
-  a.image_position = ipp.empty() ? NULL : ipp.c_str();
-  a.has_series_number = get_is(ds, DCM_SeriesNumber, &a.series_number);
-  a.has_instance_number = get_is(ds, DCM_InstanceNumber, &a.instance_number);
-  a.rows = get_us(ds, DCM_Rows);
-  a.columns = get_us(ds, DCM_Columns);
-  a.samples_per_pixel = get_us(ds, DCM_SamplesPerPixel);
-  a.bits_allocated = get_us(ds, DCM_BitsAllocated);
+};
+
+void extract(DcmDataset *ds, const T_DIMSE_C_StoreRQ *req, const char *ts_uid, struct attrs *x)
+{
+  x->sop_class = get_str(ds, DCM_SOPClassUID);
+  x->sop_uid = get_str(ds, DCM_SOPInstanceUID);
+  x->study = get_str(ds, DCM_StudyInstanceUID);
+  x->series = get_str(ds, DCM_SeriesInstanceUID);
+  x->pid = get_str(ds, DCM_PatientID);
+  x->pname = get_str(ds, DCM_PatientName);
+  x->sdate = get_str(ds, DCM_StudyDate);
+  x->sdesc = get_str(ds, DCM_StudyDescription);
+  x->acc = get_str(ds, DCM_AccessionNumber);
+  x->mod = get_str(ds, DCM_Modality);
+  x->serdesc = get_str(ds, DCM_SeriesDescription);
+  x->ipp = get_str(ds, DCM_ImagePositionPatient);
+  struct ingest_attrs *a = &x->a;
+  memset(a, 0, sizeof *a);
+  a->cmd_sop_class = req->AffectedSOPClassUID;
+  a->cmd_sop_uid = req->AffectedSOPInstanceUID;
+  a->sop_class = x->sop_class.c_str();
+  a->sop_uid = x->sop_uid.c_str();
+  a->study_uid = x->study.c_str();
+  a->series_uid = x->series.c_str();
+  a->transfer_syntax_uid = ts_uid;
+  a->patient_id = x->pid.c_str();
+  a->patient_name = x->pname.c_str();
+  a->study_date = x->sdate.c_str();
+  a->study_description = x->sdesc.c_str();
+  a->accession_number = x->acc.c_str();
+  a->modality = x->mod.c_str();
+  a->series_description = x->serdesc.c_str();
+  a->image_position = x->ipp.empty() ? NULL : x->ipp.c_str();
+  a->has_series_number = get_is(ds, DCM_SeriesNumber, &a->series_number);
+  a->has_instance_number = get_is(ds, DCM_InstanceNumber, &a->instance_number);
+  a->rows = get_us(ds, DCM_Rows);
+  a->columns = get_us(ds, DCM_Columns);
+  a->samples_per_pixel = get_us(ds, DCM_SamplesPerPixel);
+  a->bits_allocated = get_us(ds, DCM_BitsAllocated);
   long frames = 0;
-  if (get_is(ds, DCM_NumberOfFrames, &frames) && frames > 0) a.frames = frames;
+  if (get_is(ds, DCM_NumberOfFrames, &frames) && frames > 0) a->frames = frames;
+  DcmXfer xfer(ts_uid);
   DcmElement *px = NULL;
   if (ds->findAndGetElement(DCM_PixelData, px).good() && px) {
-    a.has_pixel_data = 1;
-    a.pixel_encapsulated = xfer.isEncapsulated() || px->getLengthField() == DCM_UndefinedLength;
-    a.pixel_length = a.pixel_encapsulated ? 0 : (uint64_t)px->getLengthField();
+    a->has_pixel_data = 1;
+    a->pixel_encapsulated = xfer.isEncapsulated() || px->getLengthField() == DCM_UndefinedLength;
+    a->pixel_length = a->pixel_encapsulated ? 0 : (uint64_t)px->getLengthField();
   }
-  a.dataset_bytes = (int64_t)ds->getLength(xfer.getXfer());
-
-  struct ingest_result res;
-  int rc = ingest_check(c->s->g, &a, &res);
-  if (rc) {
-    c->refused++;
-    log_warn("scp", "instance refused assoc=%lu sop=%s status=0x%04X reason=\"%s\"", c->id,
-             sop_uid.c_str(), res.status, res.comment);
-    set_failure(sc, rsp, detail, res.status, res.comment);
-    return;
-  }
-  char tmp[STORE_PATH_MAX];
-  struct store_writer *wr = NULL;
-  if ((rc = ingest_open_writer(c->s->g, &wr, tmp, sizeof tmp)) != 0) {
-    c->refused++;
-    log_error("scp", "cannot create a temporary file assoc=%lu error=%s", c->id, tp_strerror(rc));
-    set_failure(sc, rsp, detail, INGEST_OUT_OF_RES, rc == TP_ENOSPC ? "disk full" : "cannot write the file");
-    return;
-  }
-  /* as received: the accepted transfer syntax, no decoding; a fresh meta header. This is
-   * DcmFileFormat::saveFile with our stream, which hashes the bytes as they are written. */
-  OFCondition w;
-  {
-    WriterConsumer consumer(wr);
-    WriterStream stream(&consumer);
-    DcmWriteCache wcache;
-    sc->ff->transferInit();
-    w = sc->ff->write(stream, xfer.getXfer(), EET_ExplicitLength, &wcache, EGL_recalcGL, EPD_noChange, 0, 0, 0,
-                      EWM_fileformat);
-    sc->ff->transferEnd();
-    if (w.good() && consumer.error()) w = EC_CorruptedData;
-  }
-  int64_t fsize = 0;
-  char fhash[STORE_HASH_HEX];
-  char werr[256] = "";
-  if (w.bad()) {
-    store_writer_abort(wr);
-    rc = TP_EIO;
-  } else {
-    rc = store_writer_seal(wr, &fsize, fhash, werr, sizeof werr);
-  }
-  if (rc || w.bad()) {
-    c->refused++;
-    log_error("scp", "cannot write instance assoc=%lu sop=%s error=\"%s\"", c->id, sop_uid.c_str(),
-              w.bad() ? cond_text(w) : werr);
-    set_failure(sc, rsp, detail, INGEST_OUT_OF_RES, rc == TP_ENOSPC ? "disk full" : "cannot write the file");
-    return;
-  }
-  double t1 = now_ms();
-  rc = ingest_commit_sealed(c->s->g, &a, tmp, fsize, fhash, &res);
-  if (rc) {
-    c->refused++;
-    log_warn("scp", "instance not stored assoc=%lu sop=%s status=0x%04X reason=\"%s\"", c->id,
-             sop_uid.c_str(), res.status, res.comment);
-    set_failure(sc, rsp, detail, res.status, res.comment);
-    return;
-  }
-  c->stored++;
-  rsp->DimseStatus = STATUS_Success;
-  log_debug("scp", "stored assoc=%lu sop=%s gap_ms=%.2f receive_ms=%.2f write_ms=%.2f commit_ms=%.2f", c->id,
-            sop_uid.c_str(), c->t_last_rsp > 0 ? sc->t_cmd - c->t_last_rsp : 0.0, t0 - sc->t_cmd, t1 - t0,
-            now_ms() - t1);
+  /* the file is already written: the free-space rule looks at what is left */
+  a->dataset_bytes = 0;
 }
 
-/* One C-STORE: receive the dataset into memory, then store_cb does the rest. */
+/* The file meta information of a received instance (PS3.10 7.1), from the C-STORE command
+ * and the presentation context, written in front of the dataset's bytes. */
+OFCondition write_meta(DcmOutputStream &out, const T_DIMSE_C_StoreRQ *req, const char *ts_uid, const char *calling)
+{
+  DcmMetaInfo mi;
+  Uint8 version[2] = {0, 1};
+  OFCondition c = mi.putAndInsertUint8Array(DCM_FileMetaInformationVersion, version, 2);
+  if (c.good()) c = mi.putAndInsertString(DCM_MediaStorageSOPClassUID, req->AffectedSOPClassUID);
+  if (c.good()) c = mi.putAndInsertString(DCM_MediaStorageSOPInstanceUID, req->AffectedSOPInstanceUID);
+  if (c.good()) c = mi.putAndInsertString(DCM_TransferSyntaxUID, ts_uid);
+  if (c.good()) c = mi.putAndInsertString(DCM_ImplementationClassUID, OFFIS_IMPLEMENTATION_CLASS_UID);
+  if (c.good()) c = mi.putAndInsertString(DCM_ImplementationVersionName, OFFIS_DTK_IMPLEMENTATION_VERSION_NAME);
+  if (c.good() && *calling) c = mi.putAndInsertString(DCM_SourceApplicationEntityTitle, calling);
+  if (c.good())
+    c = mi.computeGroupLengthAndPadding(EGL_withGL, EPD_noChange, EXS_LittleEndianExplicit, EET_ExplicitLength);
+  if (c.good()) {
+    mi.transferInit();
+    c = mi.write(out, EXS_LittleEndianExplicit, EET_ExplicitLength, NULL);
+    mi.transferEnd();
+  }
+  return c;
+}
+
+/* One C-STORE, bit-preserving: the dataset's bytes go from the PDVs straight into a file under
+ * DATA/tmp behind a fresh meta header (hashed as written, no dataset parse on the way in);
+ * then only the header is parsed back from the file (values above 4 KiB, such as the pixel
+ * data, are not read), checked, and the instance committed by ingest; the response is sent
+ * after the commit. Returns a bad condition only when the association itself failed. */
 OFCondition handle_store(struct conn *c, T_ASC_PresentationContextID pres, T_DIMSE_C_StoreRQ *req)
 {
-  DcmFileFormat ff;
-  DcmDataset *ds = ff.getDataset();
-  store_ctx sc;
-  sc.c = c;
-  sc.pres = pres;
-  sc.ff = &ff;
-  sc.t_cmd = c->t_cmd;
-  sc.detail = NULL;
-  OFCondition cond = DIMSE_storeProvider(c->assoc, pres, req, NULL, OFTrue, &ds, store_cb, &sc, DIMSE_NONBLOCKING,
-                                         c->s->cfg->association_timeout_s);
-  delete sc.detail;
+  struct ingest *g = c->s->g;
+  int timeout = c->s->cfg->association_timeout_s;
+  T_DIMSE_C_StoreRSP rsp;
+  memset(&rsp, 0, sizeof rsp);
+  rsp.DimseStatus = STATUS_Success;
+  rsp.MessageIDBeingRespondedTo = req->MessageID;
+  rsp.DataSetType = DIMSE_DATASET_NULL;
+  OFStandard::strlcpy(rsp.AffectedSOPClassUID, req->AffectedSOPClassUID, sizeof rsp.AffectedSOPClassUID);
+  OFStandard::strlcpy(rsp.AffectedSOPInstanceUID, req->AffectedSOPInstanceUID, sizeof rsp.AffectedSOPInstanceUID);
+  rsp.opts = O_STORE_AFFECTEDSOPCLASSUID | O_STORE_AFFECTEDSOPINSTANCEUID;
+  if (req->opts & O_STORE_RQ_BLANK_PADDING) rsp.opts |= O_STORE_RSP_BLANK_PADDING;
+
+  struct ingest_result res;
+  memset(&res, 0, sizeof res);
+  unsigned status = INGEST_SUCCESS;
+  char comment[96] = "";
+  const char *sop = req->AffectedSOPInstanceUID;
+  double t0 = now_ms(), t1 = t0, t2 = t0;
+  OFCondition cond = EC_Normal;
+  T_ASC_PresentationContext pc;
+  char ts_uid[65] = "";
+  char tmp[STORE_PATH_MAX] = "";
+  struct store_writer *wr = NULL;
+  int rc = 0, sealed = 0;
+
+  if (ASC_findAcceptedPresentationContext(c->assoc->params, pres, &pc).good())
+    snprintf(ts_uid, sizeof ts_uid, "%s", pc.acceptedTransferSyntax);
+  if (!*ts_uid) {
+    status = INGEST_CANNOT_PROCESS;
+    snprintf(comment, sizeof comment, "no accepted presentation context %u", (unsigned)pres);
+  } else if ((rc = ingest_check_space(g, 0, &res)) != 0) {
+    status = res.status;
+    snprintf(comment, sizeof comment, "%s", res.comment);
+  } else if ((rc = ingest_open_writer(g, &wr, tmp, sizeof tmp)) != 0) {
+    log_error("scp", "cannot create a temporary file assoc=%lu error=%s", c->id, tp_strerror(rc));
+    status = INGEST_OUT_OF_RES;
+    snprintf(comment, sizeof comment, "%s", rc == TP_ENOSPC ? "disk full" : "cannot write the file");
+  }
+  if (!wr) {
+    /* refused before anything is written: drain the dataset, answer */
+    DIC_UL bytes = 0, pdvs = 0;
+    cond = DIMSE_ignoreDataSet(c->assoc, DIMSE_NONBLOCKING, timeout, &bytes, &pdvs);
+    if (cond.bad()) return cond;
+  } else {
+    WriterConsumer consumer(wr);
+    WriterStream stream(&consumer);
+    T_ASC_PresentationContextID data_pres = 0;
+    OFCondition mc = write_meta(stream, req, ts_uid, c->calling);
+    cond = DIMSE_receiveDataSetInFile(c->assoc, DIMSE_NONBLOCKING, timeout, &data_pres, &stream, progress_cb, c);
+    if (cond.bad()) {
+      /* the peer vanished, aborted or stalled mid-dataset: nothing is kept */
+      store_writer_abort(wr);
+      return cond;
+    }
+    t1 = now_ms();
+    int64_t fsize = 0;
+    char fhash[STORE_HASH_HEX];
+    char werr[256] = "";
+    rc = consumer.error();
+    if (mc.bad() || rc) {
+      store_writer_abort(wr);
+      log_error("scp", "cannot write instance assoc=%lu sop=%s error=\"%s\"", c->id, sop,
+                mc.bad() ? cond_text(mc) : tp_strerror(rc));
+      status = INGEST_OUT_OF_RES;
+      snprintf(comment, sizeof comment, "%s", rc == TP_ENOSPC ? "disk full" : "cannot write the file");
+    } else if ((rc = store_writer_seal(wr, &fsize, fhash, werr, sizeof werr)) != 0) {
+      log_error("scp", "cannot write instance assoc=%lu sop=%s error=\"%s\"", c->id, sop, werr);
+      status = INGEST_OUT_OF_RES;
+      snprintf(comment, sizeof comment, "%s", rc == TP_ENOSPC ? "disk full" : "cannot write the file");
+    } else if (data_pres != pres) {
+      store_discard(tmp);
+      status = INGEST_CANNOT_PROCESS;
+      snprintf(comment, sizeof comment, "dataset sent on another presentation context than its command");
+    } else {
+      sealed = 1;
+      t2 = now_ms();
+      DcmFileFormat ff;
+      OFCondition lc = ff.loadFile(tmp, EXS_Unknown, EGL_noChange, 4096, ERM_fileOnly);
+      struct attrs x;
+      if (lc.bad()) {
+        store_discard(tmp);
+        status = INGEST_CANNOT_PROCESS;
+        snprintf(comment, sizeof comment, "dataset cannot be parsed: %s", cond_text(lc));
+      } else {
+        extract(ff.getDataset(), req, ts_uid, &x);
+        if ((rc = ingest_check(g, &x.a, &res)) != 0) {
+          store_discard(tmp);
+        } else {
+          rc = ingest_commit_sealed(g, &x.a, tmp, fsize, fhash, &res);
+        }
+        status = res.status;
+        snprintf(comment, sizeof comment, "%s", res.comment);
+      }
+    }
+  }
+  if (status == INGEST_SUCCESS) {
+    c->stored++;
+    log_debug("scp", "stored assoc=%lu sop=%s gap_ms=%.2f receive_ms=%.2f write_ms=%.2f commit_ms=%.2f", c->id, sop,
+              c->t_last_rsp > 0 ? c->t_cmd - c->t_last_rsp : 0.0, t1 - c->t_cmd, t2 - t1, now_ms() - t2);
+  } else {
+    c->refused++;
+    log_warn("scp", "instance refused assoc=%lu sop=%s status=0x%04X reason=\"%s\"%s", c->id, sop, status, comment,
+             sealed ? "" : " (before indexing)");
+  }
+  rsp.DimseStatus = (DIC_US)status;
+  DcmDataset *detail = NULL;
+  if (status != INGEST_SUCCESS && *comment) {
+    /* ErrorComment is LO: at most 64 characters */
+    comment[64] = 0;
+    detail = new DcmDataset;
+    detail->putAndInsertString(DCM_ErrorComment, comment);
+  }
+  cond = DIMSE_sendStoreResponse(c->assoc, pres, req, &rsp, detail);
+  delete detail;
   c->t_last_rsp = now_ms();
   return cond;
 }

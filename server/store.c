@@ -175,7 +175,7 @@ int store_seal(const char *path, int64_t *size, char hash[STORE_HASH_HEX], char 
   return rc;
 }
 
-#define WRITER_BUF (256 * 1024)
+#define WRITER_BUF (64 * 1024)
 
 struct store_writer {
   int fd;
@@ -211,19 +211,26 @@ fail:
   return rc;
 }
 
-static int writer_flush(struct store_writer *w)
+/* Writes len bytes at the end of the file. */
+static int writer_put(struct store_writer *w, const unsigned char *p, size_t len)
 {
-  size_t off = 0;
-  while (off < w->used) {
-    ssize_t k = write(w->fd, w->buf + off, w->used - off);
+  while (len) {
+    ssize_t k = write(w->fd, p, len);
     if (k < 0) {
       if (errno == EINTR) continue;
       return w->err = errno == ENOSPC ? TP_ENOSPC : TP_EIO;
     }
-    off += (size_t)k;
+    p += k;
+    len -= (size_t)k;
   }
-  w->used = 0;
   return 0;
+}
+
+static int writer_flush(struct store_writer *w)
+{
+  int rc = writer_put(w, w->buf, w->used);
+  w->used = 0;
+  return rc;
 }
 
 int store_writer_write(struct store_writer *w, const void *buf, size_t len)
@@ -232,14 +239,13 @@ int store_writer_write(struct store_writer *w, const void *buf, size_t len)
   if (EVP_DigestUpdate(w->md, buf, len) != 1) return w->err = TP_EINTERNAL;
   w->size += (int64_t)len;
   const unsigned char *p = buf;
-  while (len) {
-    size_t room = WRITER_BUF - w->used, k = len < room ? len : room;
-    memcpy(w->buf + w->used, p, k);
-    w->used += k;
-    p += k;
-    len -= k;
-    if (w->used == WRITER_BUF && writer_flush(w)) return w->err;
-  }
+  /* large pieces (received PDVs) go straight to the file, after what is buffered, without a
+   * copy into the buffer */
+  int big = len >= WRITER_BUF / 2;
+  if ((big || w->used + len > WRITER_BUF) && w->used && writer_flush(w)) return w->err;
+  if (big) return writer_put(w, p, len);
+  memcpy(w->buf + w->used, p, len);
+  w->used += len;
   return 0;
 }
 

@@ -8,7 +8,11 @@
 #   prepared once in /tmp/tp-bench-ingest (BENCH_CACHE);
 # senders: DCMTK storescu as is ("default") and with TCP_NODELAY=1 in its environment ("nodelay");
 #   one association (one storescu, all files) and 4 concurrent (4 storescu, N/4 files each);
-# plus tetrapacsd on an index pre-filled with 1,000,000 instances by tp_idxfill (BENCH_PREFILL).
+# plus tetrapacsd on an index pre-filled with 1,000,000 instances by tp_idxfill (BENCH_PREFILL), and
+#   storescp --ignore (one process, receives and discards) as the CPU floor of the DICOM transport.
+# Each row also has the CPU per instance (user+system, ms) of the receiver (with its reaped children)
+#   and of the senders (/usr/bin/time), and how many cores they kept busy together; the ratios end
+#   with the 4-association CPU ceiling (cores / CPU per instance).
 # BENCH_PREPARE_ONLY=1 only prepares the cache (load and pre-filled index).
 # Prints a table (receiver, sender, associations, instances/s, MB/s, stored) and the ratios against
 # the issue's bars. A benchmark, not a test: figures depend on the machine and its load.
@@ -21,7 +25,7 @@ ORTHANC=${TP_ORTHANC:-/usr/sbin/Orthanc}
 PREFILL=${BENCH_PREFILL:-1000000}
 [ -x "$TP_TOOLS/tp_idxfill" ] || tp_fail "$TP_TOOLS/tp_idxfill not built"
 [ $((N % 4)) = 0 ] || tp_fail "BENCH_N must be a multiple of 4"
-echo "bench-ingest: $(date -u '+%Y-%m-%d %H:%M UTC') on $(hostname), $(nproc) cores; $N instances"
+echo "bench-ingest: $(date -u '+%Y-%m-%d %H:%M UTC') on $(hostname), $(nproc) cores; $N instances; load average $(cut -d' ' -f1-3 /proc/loadavg)"
 
 # --- the load, prepared once
 LOAD=$CACHE/load-$N
@@ -60,7 +64,8 @@ fi
 [ -z "${BENCH_PREPARE_ONLY:-}" ] || exit 0   # only fill the cache
 [ -x "$TP_BIN/tetrapacsd" ] || tp_fail "$TP_BIN/tetrapacsd not built"
 
-declare -A RATE MBS STORED
+LOAD0=$(cut -d' ' -f1-3 /proc/loadavg)
+declare -A RATE MBS STORED RCPU SCPU BUSY
 RECV_PID=
 RECV_PORT=
 RECV_AET=
@@ -76,10 +81,14 @@ start_receiver() { # KIND: sets RECV_PID, RECV_PORT, RECV_AET, RECV_DIR
       if [ "$kind" = tetrapacs-1M ]; then cp "$IDX1M"/index.sqlite* "$RECV_DIR/data/"; fi
       tp_start_server "$RECV_DIR/data" --log-level warn
       RECV_PID=$TP_SERVER_PID RECV_PORT=$TP_DICOM_PORT RECV_AET=TETRAPACS ;;
-    storescp)
+    storescp|storescp-null)
       RECV_PORT=$(tp_free_port) RECV_AET=STORESCP
       mkdir -p "$RECV_DIR/out"
-      storescp --fork -aet STORESCP -od "$RECV_DIR/out" "$RECV_PORT" > "$RECV_DIR/log" 2>&1 &
+      if [ "$kind" = storescp ]; then
+        storescp --fork -aet STORESCP -od "$RECV_DIR/out" "$RECV_PORT" > "$RECV_DIR/log" 2>&1 &
+      else # one process (no per-association start-up), discarding, not stalled (TCP_NODELAY)
+        TCP_NODELAY=1 storescp --ignore -aet STORESCP -od "$RECV_DIR/out" "$RECV_PORT" > "$RECV_DIR/log" 2>&1 &
+      fi
       RECV_PID=$!
       for i in $(seq 100); do echoscu -aec STORESCP 127.0.0.1 "$RECV_PORT" 2>/dev/null && break; sleep 0.1; done ;;
     orthanc)
@@ -105,36 +114,54 @@ count_stored() { # KIND
   case "$1" in
     tetrapacs) tp_sql "$RECV_DIR/data" 'SELECT count(*) FROM instances' ;;
     tetrapacs-1M) echo $(($(tp_sql "$RECV_DIR/data" 'SELECT count(*) FROM instances') - PREFILL)) ;;
-    storescp) find "$RECV_DIR/out" -type f | wc -l ;;
+    storescp|storescp-null) find "$RECV_DIR/out" -type f | wc -l ;;
     orthanc) curl -fsS "http://127.0.0.1:$ORTHANC_HTTP/statistics" | "$TP_PY" -c 'import json,sys; print(json.load(sys.stdin)["CountInstances"])' ;;
   esac
 }
 
+# A case's files are removed only at the end of the run (with TP_TMP): on ext4 without a journal,
+# creating a file skips every inode freed in the last seconds (recently_deleted() in the inode
+# allocator, one check per freed inode), so removing 1000 files right before the next case made
+# that case's file creation cost more CPU than its own work.
+DONE_N=0
 stop_receiver() {
   kill -TERM "$RECV_PID" 2>/dev/null || true
   wait "$RECV_PID" 2>/dev/null || true
   sleep 0.2
-  rm -rf "$RECV_DIR"
+  DONE_N=$((DONE_N + 1))
+  mv "$RECV_DIR" "$TP_TMP/done.$DONE_N"
+}
+
+proc_cpu() { # PID: user+system CPU seconds of the process and its reaped children (storescp --fork)
+  awk -v tk="$(getconf CLK_TCK)" '{print ($14 + $15 + $16 + $17) / tk}' "/proc/$1/stat" 2>/dev/null || echo 0
 }
 
 run_case() { # KIND MODE(default|nodelay) ASSOC(1|4)
-  local kind=$1 mode=$2 assoc=$3 t0 t1 i per pids=() env=()
+  local kind=$1 mode=$2 assoc=$3 t0 t1 i per pids=() env=() c0 c1 scpu
   [ "$mode" = nodelay ] && env=(TCP_NODELAY=1)
   start_receiver "$kind"
   per=$((N / assoc))
+  rm -f "$TP_TMP"/storescu.*.time
+  c0=$(proc_cpu "$RECV_PID")
   t0=$(date +%s.%N)
   for ((i = 0; i < assoc; i++)); do
-    env "${env[@]}" storescu -aec "$RECV_AET" 127.0.0.1 "$RECV_PORT" "${files[@]:i*per:per}" \
-      > "$TP_TMP/storescu.$i.log" 2>&1 &
+    env "${env[@]}" /usr/bin/time -f '%U %S' -o "$TP_TMP/storescu.$i.time" \
+      storescu -aec "$RECV_AET" 127.0.0.1 "$RECV_PORT" "${files[@]:i*per:per}" > "$TP_TMP/storescu.$i.log" 2>&1 &
     pids+=($!)
   done
   for i in "${pids[@]}"; do wait "$i" || true; done
   t1=$(date +%s.%N)
+  c1=$(proc_cpu "$RECV_PID")
   STORED[$kind,$mode,$assoc]=$(count_stored "$kind")
   stop_receiver
+  scpu=$(cat "$TP_TMP"/storescu.*.time | awk '{s += $1 + $2} END {print s + 0}')
   RATE[$kind,$mode,$assoc]=$(awk -v n="$N" -v a="$t0" -v b="$t1" 'BEGIN {printf "%.1f", n / (b - a)}')
   MBS[$kind,$mode,$assoc]=$(awk -v m="$MB" -v a="$t0" -v b="$t1" 'BEGIN {printf "%.1f", m / (b - a)}')
-  tp_log "$kind $mode x$assoc: ${RATE[$kind,$mode,$assoc]} inst/s, ${MBS[$kind,$mode,$assoc]} MB/s, stored ${STORED[$kind,$mode,$assoc]}/$N"
+  RCPU[$kind,$mode,$assoc]=$(awk -v n="$N" -v a="$c0" -v b="$c1" 'BEGIN {printf "%.2f", (b - a) * 1000 / n}')
+  SCPU[$kind,$mode,$assoc]=$(awk -v n="$N" -v s="$scpu" 'BEGIN {printf "%.2f", s * 1000 / n}')
+  BUSY[$kind,$mode,$assoc]=$(awk -v a="$t0" -v b="$t1" -v r0="$c0" -v r1="$c1" -v s="$scpu" \
+    'BEGIN {printf "%.2f", (r1 - r0 + s) / (b - a)}')
+  tp_log "$kind $mode x$assoc: ${RATE[$kind,$mode,$assoc]} inst/s, ${MBS[$kind,$mode,$assoc]} MB/s, stored ${STORED[$kind,$mode,$assoc]}/$N, CPU ms/instance receiver ${RCPU[$kind,$mode,$assoc]} senders ${SCPU[$kind,$mode,$assoc]}, cores busy ${BUSY[$kind,$mode,$assoc]}"
 }
 
 for mode in default nodelay; do
@@ -143,24 +170,33 @@ for mode in default nodelay; do
   done
   run_case tetrapacs-1M $mode 1
 done
+# the CPU floor of the transport: storescp receiving and discarding (--ignore), one association
+run_case storescp-null default 1
 
 ratio() { awk -v a="$1" -v b="$2" 'BEGIN {if (b > 0) printf "%.2f", a / b; else print "n/a"}'; }
 bar() { awk -v r="$1" -v m="$2" 'BEGIN {print (r + 0 >= m) ? "meets" : "BELOW"}'; }
 {
   echo
-  echo "bench-ingest $(date -u '+%Y-%m-%d %H:%M UTC'), $N x $(tp_dcm_tag "${files[0]}" 0028,0010)x$(tp_dcm_tag "${files[0]}" 0028,0011) 16-bit CT ($MB MiB), loopback, $(nproc) cores"
-  printf '| %-13s | %-7s | %5s | %11s | %7s | %9s |\n' receiver sender assoc instances/s MB/s stored
-  printf '|%s|%s|%s|%s|%s|%s|\n' --------------- --------- ------- ------------- --------- -----------
+  echo "bench-ingest $(date -u '+%Y-%m-%d %H:%M UTC') (load average at the start $LOAD0), $N x $(tp_dcm_tag "${files[0]}" 0028,0010)x$(tp_dcm_tag "${files[0]}" 0028,0011) 16-bit CT ($MB MiB), loopback, $(nproc) cores"
+  printf '| %-13s | %-7s | %5s | %11s | %7s | %9s | %12s | %11s | %10s |\n' receiver sender assoc instances/s MB/s stored \
+    'recv CPU ms' 'send CPU ms' 'cores busy'
+  printf '|%s|%s|%s|%s|%s|%s|%s|%s|%s|\n' --------------- --------- ------- ------------- --------- ----------- \
+    -------------- ------------- ------------
   for mode in default nodelay; do
     for assoc in 1 4; do
       for kind in tetrapacs storescp orthanc; do
-        printf '| %-13s | %-7s | %5s | %11s | %7s | %9s |\n' "$kind" "$mode" "$assoc" "${RATE[$kind,$mode,$assoc]}" \
-          "${MBS[$kind,$mode,$assoc]}" "${STORED[$kind,$mode,$assoc]}/$N"
+        printf '| %-13s | %-7s | %5s | %11s | %7s | %9s | %12s | %11s | %10s |\n' "$kind" "$mode" "$assoc" \
+          "${RATE[$kind,$mode,$assoc]}" "${MBS[$kind,$mode,$assoc]}" "${STORED[$kind,$mode,$assoc]}/$N" \
+          "${RCPU[$kind,$mode,$assoc]}" "${SCPU[$kind,$mode,$assoc]}" "${BUSY[$kind,$mode,$assoc]}"
       done
     done
-    printf '| %-13s | %-7s | %5s | %11s | %7s | %9s |\n' "tetrapacs-1M" "$mode" 1 "${RATE[tetrapacs-1M,$mode,1]}" \
-      "${MBS[tetrapacs-1M,$mode,1]}" "${STORED[tetrapacs-1M,$mode,1]}/$N"
+    printf '| %-13s | %-7s | %5s | %11s | %7s | %9s | %12s | %11s | %10s |\n' "tetrapacs-1M" "$mode" 1 \
+      "${RATE[tetrapacs-1M,$mode,1]}" "${MBS[tetrapacs-1M,$mode,1]}" "${STORED[tetrapacs-1M,$mode,1]}/$N" \
+      "${RCPU[tetrapacs-1M,$mode,1]}" "${SCPU[tetrapacs-1M,$mode,1]}" "${BUSY[tetrapacs-1M,$mode,1]}"
   done
+  k=storescp-null,default,1
+  printf '| %-13s | %-7s | %5s | %11s | %7s | %9s | %12s | %11s | %10s |\n' storescp-null default 1 "${RATE[$k]}" \
+    "${MBS[$k]}" "${STORED[$k]}/$N" "${RCPU[$k]}" "${SCPU[$k]}" "${BUSY[$k]}"
   echo
   echo "ratios (bar):"
   for mode in default nodelay; do
@@ -180,6 +216,15 @@ bar() { awk -v r="$1" -v m="$2" 'BEGIN {print (r + 0 >= m) ? "meets" : "BELOW"}'
       else echo "  4-assoc/1-assoc $kind $mode: $r"; fi
     done
   done
+  # CPU ceiling of four associations: every core busy with the receiver's and the senders' CPU
+  k=tetrapacs,default,4
+  cap=$(awk -v c="$(nproc)" -v r="${RCPU[$k]}" -v s="${SCPU[$k]}" 'BEGIN {if (r + s > 0) printf "%.0f", c * 1000 / (r + s)}')
+  echo "  CPU ceiling tetrapacs default x4: $(nproc) cores / (${RCPU[$k]} + ${SCPU[$k]} ms per instance) = $cap/s;" \
+    "3x one association needs $(awk -v r="${RATE[tetrapacs,default,1]}" 'BEGIN {printf "%.0f", 3 * r}')/s," \
+    "10x Orthanc x4 needs $(awk -v r="${RATE[orthanc,default,4]}" 'BEGIN {printf "%.0f", 10 * r}')/s"
+  k=storescp-null,default,1
+  echo "  transport floor (storescp --ignore, one process): receiver ${RCPU[$k]} + senders ${SCPU[$k]} ms per instance" \
+    "= at most $(awk -v c="$(nproc)" -v r="${RCPU[$k]}" -v s="${SCPU[$k]}" 'BEGIN {if (r + s > 0) printf "%.0f", c * 1000 / (r + s)}')/s on $(nproc) cores for a receiver that stores nothing"
   for mode in default nodelay; do
     r=$(ratio "${RATE[tetrapacs-1M,$mode,1]}" "${RATE[tetrapacs,$mode,1]}")
     echo "  1M-index/empty tetrapacs $mode x1: $r (bar >= 0.9: $(bar "$r" 0.9))"

@@ -3,7 +3,8 @@
 # syntax (the JPEG 2000 CT, the uncompressed MR brain, the 9-syntax dicom-ts set), and check the
 # result: one index row per instance with the file's own transfer syntax, rows/columns/position, a
 # stored file whose dataset equals the one sent (pixel data included) and whose SHA-256 is indexed,
-# the health counts, an empty tmp/, and series that turn stable after --stable-age-s and reopen when
+# the health counts, the stored datasets byte for byte what storescp --bit-preserving receives from
+# the same pushes, an empty tmp/, and series that turn stable after --stable-age-s and reopen when
 # a late instance arrives.
 set -euo pipefail
 . "$(dirname "$0")/../lib.sh"
@@ -82,6 +83,29 @@ tp_log "ok: $n_files files each indexed with their own syntax, rows, columns, po
 tp_log "ok: index and /api/v1/health count $n_files instances, 3 series, 3 studies"
 
 tp_check "hashes, sizes, paths consistent; no orphan; tmp/ empty" tp_check_store "$DATA"
+
+# Bit-preserving: the same pushes to DCMTK's `storescp --bit-preserving` record the bytes that were on
+# the wire; each dataset tetrapacsd stored must be those bytes exactly (dataset_bytes.py).
+REF=$TP_TMP/storescp-bp
+mkdir -p "$REF"
+RP=$(tp_free_port)
+TCP_NODELAY=1 storescp +B +xa -aet STORESCP -od "$REF" "$RP" > "$TP_TMP/storescp.log" 2>&1 &
+TP_PIDS+=($!)
+for _ in $(seq 100); do echoscu -aec STORESCP 127.0.0.1 "$RP" 2> /dev/null && break; sleep 0.1; done
+storescu -xv -aec STORESCP 127.0.0.1 "$RP" "$CT"/*.dcm
+mr=("$MR"/*.dcm)
+storescu -aec STORESCP 127.0.0.1 "$RP" "${mr[@]:0:20}"   # storescp is stalled ~40 ms per instance
+storescu -xf "$cfg" EachOwnSyntax -aec STORESCP 127.0.0.1 "$RP" "$TS"/*.dcm
+[ "$(ls "$REF" | wc -l)" = 49 ] || tp_fail "storescp --bit-preserving received $(ls "$REF" | wc -l) of 49 files"
+tp_check "each stored dataset is byte for byte the one received" "$TP_PY" "$TP_INGEST_HELPERS/dataset_bytes.py" "$DATA" "$REF"
+# ... and it can fail: one byte changed near the end of a received dataset is found.
+mkdir -p "$TP_TMP/ref-changed"
+one=$(ls "$REF" | head -n1)
+cp "$REF/$one" "$TP_TMP/ref-changed/"
+"$TP_PY" -c 'import sys; p = sys.argv[1]; b = bytearray(open(p, "rb").read()); b[-3] ^= 1; open(p, "wb").write(b)' \
+  "$TP_TMP/ref-changed/$one"
+"$TP_PY" "$TP_INGEST_HELPERS/dataset_bytes.py" "$DATA" "$TP_TMP/ref-changed" > /dev/null &&
+  tp_fail "dataset_bytes finds a changed dataset identical"
 
 # Stable-series detection: with --stable-age-s 1, all three series turn stable within a few seconds.
 all_stable() { [ "$(tp_sql "$DATA" "SELECT count(*) FROM series WHERE state = 'stable' AND stable_at IS NOT NULL")" = 3 ]; }

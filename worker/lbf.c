@@ -569,6 +569,94 @@ static void stage_step(void *arg, int t, int nt)
   e->net[t][1] = net[1];
 }
 
+/* ---- setup, split over threads by z slabs (pure per voxel / per cell: the thread count does
+ * not change a value) ---- */
+
+struct setup {
+  struct eng *e;
+  const float *src;          /* the input intensities (scale) or K * I (edge) */
+  double lo, hi;
+};
+
+static void setup_scale(void *arg, int t, int nt)
+{
+  struct setup *S = arg;
+  struct eng *e = S->e;
+  int lo, hi;
+  zrange(e->n[2], t, nt, &lo, &hi);
+  float *I = (float *)e->I;
+  size_t plane = (size_t)e->n[0] * e->n[1];
+  for (size_t v = (size_t)lo * plane; v < (size_t)hi * plane; v++)
+    I[v] = (float)(255.0 * (S->src[v] - S->lo) / (S->hi - S->lo));
+}
+
+/* flag bit 0: in the domain; bit 1: its 26 neighbours too (the check-free stencil) */
+static void setup_flag(void *arg, int t, int nt)
+{
+  struct eng *e = ((struct setup *)arg)->e;
+  const uint8_t *dom = e->dom;
+  int n0 = e->n[0], n1 = e->n[1], n2 = e->n[2], zlo, zhi;
+  zrange(n2, t, nt, &zlo, &zhi);
+  long long sy = n0, sz = (long long)n0 * n1;
+  for (int z = zlo; z < zhi; z++)
+    for (int y = 0; y < n1; y++)
+      for (int x = 0; x < n0; x++) {
+        size_t v = ((size_t)z * n1 + y) * n0 + x;
+        uint8_t f = 0;
+        if (!dom || dom[v]) {
+          f = 1;
+          if (x > 0 && x < n0 - 1 && y > 0 && y < n1 - 1 && z > 0 && z < n2 - 1) {
+            int all = 1;
+            if (dom)
+              for (int dz = -1; dz <= 1 && all; dz++)
+                for (int dy = -1; dy <= 1 && all; dy++)
+                  for (int dx = -1; dx <= 1; dx++)
+                    if (!dom[v + dx + dy * sy + dz * sz]) { all = 0; break; }
+            if (all) f |= 2;
+          }
+        }
+        e->flag[v] = f;
+      }
+}
+
+/* the domain's share (cOm) and intensity (cS) per fit cell, voxels in (z, y, x) order */
+static void setup_om(void *arg, int t, int nt)
+{
+  struct eng *e = ((struct setup *)arg)->e;
+  int clo, chi;
+  zrange(e->cn[2], t, nt, &clo, &chi);
+  double inv = 1.0 / ((double)e->ds[0] * e->ds[1] * e->ds[2]);
+  for (int z = clo * e->ds[2]; z < chi * e->ds[2] && z < e->n[2]; z++)
+    for (int y = 0; y < e->n[1]; y++)
+      for (int x = 0; x < e->n[0]; x++) {
+        size_t v = ((size_t)z * e->n[1] + y) * e->n[0] + x;
+        if (e->dom && !e->dom[v]) continue;
+        size_t c = ((size_t)(z / e->ds[2]) * e->cn[1] + y / e->ds[1]) * e->cn[0] + x / e->ds[0];
+        e->cOm[c] += (float)inv;
+        if (e->cS) e->cS[c] += (float)(e->I[v] * inv);
+      }
+}
+
+/* g of eq. 24 from sm = K * I (central differences, one-sided copies at the grid edge) */
+static void setup_edge(void *arg, int t, int nt)
+{
+  struct setup *S = arg;
+  struct eng *e = S->e;
+  const float *sm = S->src;
+  int n0 = e->n[0], n1 = e->n[1], n2 = e->n[2], zlo, zhi;
+  zrange(n2, t, nt, &zlo, &zhi);
+  size_t pl = (size_t)n0 * n1;
+  for (int z = zlo; z < zhi; z++)
+    for (int y = 0; y < n1; y++)
+      for (int x = 0; x < n0; x++) {
+        size_t v = ((size_t)z * n1 + y) * n0 + x;
+        double gx = 0.5 * (sm[x < n0 - 1 ? v + 1 : v] - sm[x > 0 ? v - 1 : v]);
+        double gy = 0.5 * (sm[y < n1 - 1 ? v + n0 : v] - sm[y > 0 ? v - n0 : v]);
+        double gz = 0.5 * (sm[z < n2 - 1 ? v + pl : v] - sm[z > 0 ? v - pl : v]);
+        e->g[v] = (float)(1.0 / (0.5 + sqrt(gx * gx + gy * gy + gz * gz)) + 1.0);
+      }
+}
+
 static int cmpf(const void *a, const void *b)
 {
   float x = *(const float *)a, y = *(const float *)b;
@@ -668,7 +756,8 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   if (!I) goto fail;
   e.I = I;
   e.ownI = !p->img_scratch;
-  for (size_t v = 0; v < e.N; v++) I[v] = (float)(255.0 * (img->data[v] - lo) / (hi - lo));
+  struct setup S = {&e, img->data, lo, hi};
+  gauss_parallel(e.nt, setup_scale, &S);
 
   double sp[3], sig[3];
   vol_spacing(img->ijk_to_lps, sp);
@@ -698,6 +787,21 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
       e.iw[a][i] = (float)w;
     }
   }
+  /* edge indicator g of eq. 24 (before the fit fields: K * I is a transient full field) */
+  if (p->variable_step) {
+    struct gauss_kernel kf[3];
+    for (int a = 0; a < 3; a++)
+      if (gauss_kernel_make(sig[a], 3.0, &kf[a])) { rc = TP_EINVAL; goto fail; }
+    float *sm = malloc(sizeof(float) * e.N);
+    e.g = malloc(sizeof(float) * e.N);
+    if (!sm || !e.g) { free(sm); goto fail; }
+    memcpy(sm, I, sizeof(float) * e.N);
+    float *f1[1] = {sm};
+    if (gauss_smooth(f1, 1, e.n, kf, e.nt)) { free(sm); goto fail; }
+    struct setup SE = {&e, sm, 0, 0};
+    gauss_parallel(e.nt, setup_edge, &SE);
+    free(sm);
+  }
   e.CN = vol_nvox3(e.cn);
   for (int q = 0; q < e.P; q++) {
     e.cM[q] = malloc(sizeof(float) * e.CN);
@@ -717,68 +821,13 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   }
   e.flag = malloc(e.N);
   if (!e.cA || !e.cOm || (e.shrink <= 0 && !e.cS) || !e.flag) goto fail;
+  gauss_parallel(e.nt, setup_flag, &S);
   {
-    int n0 = e.n[0], n1 = e.n[1], n2 = e.n[2];
-    long long sy = n0, sz = (long long)n0 * n1;
-    for (int z = 0; z < n2; z++)
-      for (int y = 0; y < n1; y++)
-        for (int x = 0; x < n0; x++) {
-          size_t v = ((size_t)z * n1 + y) * n0 + x;
-          uint8_t f = 0;
-          if (!dom || dom[v]) {
-            f = 1;
-            if (x > 0 && x < n0 - 1 && y > 0 && y < n1 - 1 && z > 0 && z < n2 - 1) {
-              int all = 1;
-              if (dom)
-                for (int dz = -1; dz <= 1 && all; dz++)
-                  for (int dy = -1; dy <= 1 && all; dy++)
-                    for (int dx = -1; dx <= 1; dx++)
-                      if (!dom[v + dx + dy * sy + dz * sz]) { all = 0; break; }
-              if (all) f |= 2;
-            }
-          }
-          e.flag[v] = f;
-        }
-  }
-  {
-    double inv = 1.0 / ((double)e.ds[0] * e.ds[1] * e.ds[2]);
-    for (int z = 0; z < e.n[2]; z++)
-      for (int y = 0; y < e.n[1]; y++)
-        for (int x = 0; x < e.n[0]; x++) {
-          size_t v = ((size_t)z * e.n[1] + y) * e.n[0] + x;
-          if (dom && !dom[v]) continue;
-          size_t c = ((size_t)(z / e.ds[2]) * e.cn[1] + y / e.ds[1]) * e.cn[0] + x / e.ds[0];
-          e.cOm[c] += (float)inv;
-          if (e.cS) e.cS[c] += (float)(I[v] * inv);
-        }
+    int ntc0 = e.nt < e.cn[2] ? e.nt : e.cn[2];
+    gauss_parallel(ntc0, setup_om, &S);
     memcpy(e.cA, e.cOm, sizeof(float) * e.CN);
     float *f1[1] = {e.cA};
     if (gauss_smooth(f1, 1, e.cn, e.k2, e.nt)) goto fail;
-  }
-
-  /* edge indicator g of eq. 24 */
-  if (p->variable_step) {
-    struct gauss_kernel kf[3];
-    for (int a = 0; a < 3; a++)
-      if (gauss_kernel_make(sig[a], 3.0, &kf[a])) { rc = TP_EINVAL; goto fail; }
-    float *sm = malloc(sizeof(float) * e.N);
-    e.g = malloc(sizeof(float) * e.N);
-    if (!sm || !e.g) { free(sm); goto fail; }
-    memcpy(sm, I, sizeof(float) * e.N);
-    float *f1[1] = {sm};
-    if (gauss_smooth(f1, 1, e.n, kf, e.nt)) { free(sm); goto fail; }
-    int n0 = e.n[0], n1 = e.n[1], n2 = e.n[2];
-    for (int z = 0; z < n2; z++)
-      for (int y = 0; y < n1; y++)
-        for (int x = 0; x < n0; x++) {
-          size_t v = ((size_t)z * n1 + y) * n0 + x;
-          double gx = 0.5 * (sm[x < n0 - 1 ? v + 1 : v] - sm[x > 0 ? v - 1 : v]);
-          double gy = 0.5 * (sm[y < n1 - 1 ? v + n0 : v] - sm[y > 0 ? v - n0 : v]);
-          size_t pl = (size_t)n0 * n1;
-          double gz = 0.5 * (sm[z < n2 - 1 ? v + pl : v] - sm[z > 0 ? v - pl : v]);
-          e.g[v] = (float)(1.0 / (0.5 + sqrt(gx * gx + gy * gy + gz * gz)) + 1.0);
-        }
-    free(sm);
   }
 
   {

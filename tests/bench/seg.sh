@@ -8,6 +8,8 @@
 # real commands on the shared data; nothing here is a pass/fail test.
 #   SEG_BENCH_QUICK=1   phantom groups 1 and 4 only
 #   SEG_BENCH_BONE_ITERS=N  iteration cap of the 512x512x300 ct-bone run (default: none)
+#   SEG_BENCH_PART=speed    only the "Speed and memory" part (runs the T1 mr-brain segmentation
+#                           itself; the accuracy tables are skipped)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 TP_BUILD=${TP_BUILD:-build}
@@ -23,12 +25,19 @@ FAST=$TP_SHARED/mr-brain/reference/fast_crisp_labels.nii.gz
 TS=$TP_SHARED/ct-abdomen/reference/totalsegmentator.nii.gz
 echo "tetrapacs bench-seg, $(date -u +%Y-%m-%dT%H:%MZ), $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg)"
 
-# run NAME INPUT [segment options...]: segments, records wall seconds, peak RSS (KB) and the report
+# run NAME INPUT [segment options...]: segments, records wall seconds, peak RSS (KB), CPU seconds
+# (user + sys) and the report
 run() {
   local name=$1 in=$2; shift 2
-  /usr/bin/time -f "%e %M" -o "$TMP/$name.time" "$W" segment "$in" -o "$TMP/$name.nii.gz" \
+  /usr/bin/time -f "%e %M %U %S" -o "$TMP/$name.time" "$W" segment "$in" -o "$TMP/$name.nii.gz" \
     --report "$TMP/$name.json" "$@" > /dev/null
 }
+cpu() { awk '{printf "%.1f", $3 + $4}' "$TMP/$1.time"; }
+# seconds per iteration of the loop (stages 1-4 summed over iterations / iterations) and the
+# one-off setup of the engine (its wall time minus the loop's)
+loop_spi() { field "$1" "(r['lbf']['seconds_box']+r['lbf']['seconds_fit']+r['lbf']['seconds_step'])/max(1,r['lbf']['iterations'])"; }
+setup_s() { field "$1" "round(r['lbf']['seconds']-r['lbf']['seconds_box']-r['lbf']['seconds_fit']-r['lbf']['seconds_step'],2)"; }
+PART=${SEG_BENCH_PART:-all}
 # aom2 NAME REF: "WM GM whole" of labels 3, 2
 aom2() {
   "$W" aom "$2" "$TMP/$1.nii.gz" --labels 2,3 |
@@ -36,6 +45,7 @@ aom2() {
 }
 field() { "$PY" -c "import json,sys; r=json.load(open(sys.argv[1])); print(eval(sys.argv[2]))" "$TMP/$1.json" "$2"; }
 
+if [ "$PART" != speed ]; then
 groups="group1_n3_rf0 group2_n9_rf0 group3_n3_rf40 group4_n9_rf40"
 [ -n "${SEG_BENCH_QUICK:-}" ] && groups="group1_n3_rf0 group4_n9_rf40"
 methods="lbf lbf-const kmeans fcm kfcm otsu kapur"
@@ -112,8 +122,11 @@ for o in "liver 5" "spleen 1"; do
   done
 done
 
+fi # PART != speed
+
 echo
-echo "Speed and memory"
+echo "Speed and memory ($(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg) before this part)"
+[ "$PART" = speed ] && run "t1.lbf" "$TP_SHARED/mr-brain/dicom" --profile mr-brain --method lbf
 # 256^3 synthetic volume (two regions, noise, a bias field), generic profile, 20 iterations
 "$PY" - "$TMP/s256.nii" <<'PY'
 import sys, numpy as np, nibabel as nib
@@ -127,17 +140,18 @@ nib.save(nib.Nifti1Image(img.astype(np.float32).transpose(2, 1, 0).copy(), np.di
 PY
 run s256 "$TMP/s256.nii" --profile generic --max-iter 20
 spi=$(field s256 "r['lbf']['seconds_per_iteration']")
-printf '256^3 generic LBF, 20 iterations: %.3f s/iteration (bar 0.1), band voxels %s, peak RSS %s MB = %.1f x the float input\n' \
-  "$spi" "$(field s256 "r['lbf']['band_voxels']")" "$(( $(cut -d' ' -f2 "$TMP/s256.time") / 1024 ))" \
-  "$(echo "$(cut -d' ' -f2 "$TMP/s256.time") * 1024 / (256 * 256 * 256 * 4)" | bc -l)"
+printf '256^3 generic LBF, at most 20 iterations (%s ran): %.3f s/iteration (bar 0.1), band voxels %s, peak RSS %s MB = %.1f x the float input; loop %.3f s/iteration + engine setup %s s; %s s end to end, CPU %s s\n' \
+  "$(field s256 "r['lbf']['iterations']")" "$spi" "$(field s256 "r['lbf']['band_voxels']")" "$(( $(cut -d' ' -f2 "$TMP/s256.time") / 1024 ))" \
+  "$(echo "$(cut -d' ' -f2 "$TMP/s256.time") * 1024 / (256 * 256 * 256 * 4)" | bc -l)" \
+  "$(loop_spi s256)" "$(setup_s s256)" "$(cut -d' ' -f1 "$TMP/s256.time")" "$(cpu s256)"
 for m in lbf; do
   t=$(cut -d' ' -f1 "$TMP/t1.$m.time"); kb=$(cut -d' ' -f2 "$TMP/t1.$m.time")
   crop=$(field "t1.$m" "'x'.join(str(h-l) for l,h in zip(r['crop_lo'],r['crop_hi']))")
   cv=$(field "t1.$m" "(lambda d: d[0]*d[1]*d[2])([h-l for l,h in zip(r['crop_lo'],r['crop_hi'])])")
   spi=$(field "t1.$m" "r['lbf']['seconds_per_iteration']")
-  printf 'mr-brain end to end on the 142x178x142 T1: %s s (bar 20), %s iterations, %.3f s/iteration on the %s crop = %.3f s at 256^3-equivalent, peak RSS %s MB = %.1f x the float input\n' \
+  printf 'mr-brain end to end on the 142x178x142 T1: %s s (bar 20), %s iterations, %.3f s/iteration on the %s crop = %.3f s at 256^3-equivalent, peak RSS %s MB = %.1f x the float input; CPU %s s\n' \
     "$t" "$(field "t1.$m" "r['lbf']['iterations']")" "$spi" "$crop" "$(echo "$spi * 16777216 / $cv" | bc -l)" \
-    "$((kb / 1024))" "$(echo "$kb * 1024 / (142 * 178 * 142 * 4)" | bc -l)"
+    "$((kb / 1024))" "$(echo "$kb * 1024 / (142 * 178 * 142 * 4)" | bc -l)" "$(cpu "t1.$m")"
 done
 # ct-bone on 512x512x300: the shared CT's 20 slices repeated 15 times at shifted positions
 "$W" volume "$TP_SHARED/ct-abdomen/dicom" -o "$TMP/ct20.nii.gz" > /dev/null
@@ -151,8 +165,8 @@ bone_opts=()
 [ -n "${SEG_BENCH_BONE_ITERS:-}" ] && bone_opts=(--max-iter "$SEG_BENCH_BONE_ITERS")
 run bone300 "$TMP/ct300.nii" --profile ct-bone "${bone_opts[@]}"
 kb=$(cut -d' ' -f2 "$TMP/bone300.time")
-printf 'ct-bone on 512x512x300: %s s end to end (bar 60)%s, %s iterations (converged %s), %.3f s/iteration, peak RSS %s MB = %.1f x the float input\n' \
+printf 'ct-bone on 512x512x300: %s s end to end (bar 60)%s, %s iterations (converged %s), %.3f s/iteration, peak RSS %s MB = %.1f x the float input; CPU %s s\n' \
   "$(cut -d' ' -f1 "$TMP/bone300.time")" "${SEG_BENCH_BONE_ITERS:+ with at most $SEG_BENCH_BONE_ITERS iterations}" \
   "$(field bone300 "r['lbf']['iterations']")" "$(field bone300 "r['lbf']['converged']")" \
   "$(field bone300 "r['lbf']['seconds_per_iteration']")" "$((kb / 1024))" \
-  "$(echo "$kb * 1024 / (512 * 512 * 300 * 4)" | bc -l)"
+  "$(echo "$kb * 1024 / (512 * 512 * 300 * 4)" | bc -l)" "$(cpu bone300)"

@@ -1,6 +1,7 @@
 /* Unit tests of gauss and lbf with known answers: kernel normalisation, H and delta, the
  * stability bound, a sphere in noise, a two-region image under a strong bias field, and
- * determinism across thread counts. */
+ * determinism across thread counts (two and four phases, inside a domain: the in-place step's
+ * slab edges), and the scratch-image option giving the same mask. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -13,6 +14,7 @@
 
 #include "../../worker/gauss.h"
 #include "../../worker/lbf.h"
+#include "../../worker/lbfmp.h"
 #include "tp_err.h"
 #include "../../worker/vol.h"
 
@@ -262,12 +264,77 @@ static void deterministic(void **st)
   vol_free(&v);
 }
 
+/* Three nested tissues (CSF 60, GM 120, WM 180, noise sd 12) inside a ball-shaped domain,
+ * four-phase LBF with interior fits from a rough start: the same labels for 1, 2 and 5 threads
+ * (every slab edge of the in-place step falls somewhere else), and with img_scratch. */
+static void deterministic_multiphase(void **st)
+{
+  (void)st;
+  int dim[4] = {40, 36, 30, 1};
+  struct volume v, w;
+  struct mask dom, init, a, b, t3, a3;
+  assert_int_equal(vol_alloc(&v, dim), 0);
+  assert_int_equal(vol_alloc(&w, dim), 0);
+  assert_int_equal(mask_alloc(&t3, dim), 0);
+  assert_int_equal(mask_alloc(&a3, dim), 0);
+  assert_int_equal(mask_alloc(&dom, dim), 0);
+  assert_int_equal(mask_alloc(&init, dim), 0);
+  rng_state = 4242;
+  size_t n = vol_nvox3(dim);
+  for (int z = 0; z < 30; z++)
+    for (int y = 0; y < 36; y++)
+      for (int x = 0; x < 40; x++) {
+        size_t i = ((size_t)z * 36 + y) * 40 + x;
+        double r = sqrt((x - 19.5) * (x - 19.5) + (y - 17.2) * (y - 17.2) + (z - 14.6) * (z - 14.6));
+        int l = r < 6 ? 3 : r < 10 ? 2 : 1;
+        dom.data[i] = r < 14;
+        v.data[i] = (float)(l * 60 + 12 * nrand());
+        double q = sqrt((x - 18.0) * (x - 18.0) + (y - 18.5) * (y - 18.5) + (z - 15.5) * (z - 15.5));
+        init.data[i] = dom.data[i] ? (q < 4 ? 3 : q < 8 ? 2 : 1) : 0;
+        t3.data[i] = dom.data[i] && l == 3;
+      }
+  memcpy(w.data, v.data, sizeof(float) * n);
+  struct lbf_params p;
+  lbf_params_default(&p);
+  p.fit_shrink = 1.5;
+  p.max_iter = 60;
+  p.nthreads = 1;
+  assert_int_equal(lbfmp_segment(&v, &dom, &init, &p, &a, NULL, NULL, 0), 0);
+  int nts[2] = {2, 5};
+  for (int k = 0; k < 2; k++) {
+    p.nthreads = nts[k];
+    assert_int_equal(lbfmp_segment(&v, &dom, &init, &p, &b, NULL, NULL, 0), 0);
+    assert_memory_equal(a.data, b.data, n);
+    mask_free(&b);
+  }
+  p.img_scratch = 1; /* w is overwritten, the labels are the same */
+  assert_int_equal(lbfmp_segment(&w, &dom, &init, &p, &b, NULL, NULL, 0), 0);
+  assert_memory_equal(a.data, b.data, n);
+  assert_true(memcmp(w.data, v.data, sizeof(float) * n) != 0);
+  /* and it found the WM ball, from a start that was off by 2 voxels */
+  for (size_t i = 0; i < n; i++) a3.data[i] = a.data[i] == 3;
+  double d3 = dice(a3.data, t3.data, n);
+  for (size_t i = 0; i < n; i++) a3.data[i] = init.data[i] == 3;
+  double d0 = dice(a3.data, t3.data, n);
+  print_message("multiphase: WM dice %.4f (start %.4f)\n", d3, d0);
+  assert_true(d3 > 0.9 && d3 > d0);
+  mask_free(&t3);
+  mask_free(&a3);
+  mask_free(&a);
+  mask_free(&b);
+  mask_free(&dom);
+  mask_free(&init);
+  vol_free(&v);
+  vol_free(&w);
+}
+
 int main(void)
 {
   const struct CMUnitTest tests[] = {
     cmocka_unit_test(kernel_sums_to_one), cmocka_unit_test(heaviside_delta),
     cmocka_unit_test(stability_bound),    cmocka_unit_test(sphere_in_noise),
     cmocka_unit_test(bias_field),         cmocka_unit_test(deterministic),
+    cmocka_unit_test(deterministic_multiphase),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

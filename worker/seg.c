@@ -14,6 +14,7 @@
 #include "clus.h"
 #include "gauss.h"
 #include "lbfmp.h"
+#include "organ.h"
 #include "rgrow.h"
 #include "thr.h"
 #include "tp_err.h"
@@ -304,48 +305,6 @@ static int boundary_band(const struct mask *m, int layers, struct mask *out)
   return 0;
 }
 
-/* morphological opening by `layers` city-block steps that keeps the part holding voxel s:
- * erode, keep s's component (or the largest), dilate back inside the original mask */
-static int open_keep(struct mask *m, int layers, size_t s)
-{
-  size_t N = vol_nvox3(m->dim);
-  int n0 = m->dim[0], n1 = m->dim[1], n2 = m->dim[2];
-  size_t pl = (size_t)n0 * n1;
-  uint8_t *orig = malloc(N), *cur = malloc(N);
-  if (!orig || !cur) { free(orig); free(cur); return TP_ENOMEM; }
-  memcpy(orig, m->data, N);
-  for (int l = 0; l < layers; l++) {
-    memcpy(cur, m->data, N);
-    for (int z = 0; z < n2; z++)
-      for (int y = 0; y < n1; y++)
-        for (int x = 0; x < n0; x++) {
-          size_t v = ((size_t)z * n1 + y) * n0 + x;
-          if (!cur[v]) continue;
-          if (x == 0 || x == n0 - 1 || y == 0 || y == n1 - 1 || !cur[v - 1] || !cur[v + 1] ||
-              !cur[v - n0] || !cur[v + n0] || (z > 0 && !cur[v - pl]) || (z < n2 - 1 && !cur[v + pl]))
-            m->data[v] = 0;
-        }
-  }
-  int rc = seg_keep_component(m, s);
-  if (rc == TP_EEMPTY) { memcpy(m->data, orig, N); rc = seg_keep_component(m, s); }
-  if (rc) { free(orig); free(cur); return rc; }
-  for (int l = 0; l < layers; l++) {
-    memcpy(cur, m->data, N);
-    for (int z = 0; z < n2; z++)
-      for (int y = 0; y < n1; y++)
-        for (int x = 0; x < n0; x++) {
-          size_t v = ((size_t)z * n1 + y) * n0 + x;
-          if (cur[v] || !orig[v]) continue;
-          if ((x > 0 && cur[v - 1]) || (x < n0 - 1 && cur[v + 1]) || (y > 0 && cur[v - n0]) ||
-              (y < n1 - 1 && cur[v + n0]) || (z > 0 && cur[v - pl]) || (z < n2 - 1 && cur[v + pl]))
-            m->data[v] = 1;
-        }
-  }
-  free(orig);
-  free(cur);
-  return 0;
-}
-
 /* ---- mr-brain ---- */
 
 static int brain_domain(const struct volume *img, struct mask *dom, struct seg_report *rep)
@@ -449,6 +408,7 @@ static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, 
   rc = bbox(&dom, margin, lo, hi);
   if (rc) goto fail;
   if ((rc = crop_volume(img, lo, hi, 0, 0, &crop)) || (rc = crop_mask(&dom, lo, hi, &cdom))) goto fail;
+  mask_free(&dom); /* the crop's copy is what the stages use */
   memcpy(rep->crop_lo, lo, sizeof lo);
   memcpy(rep->crop_hi, hi, sizeof hi);
   for (size_t v = 0; v < vol_nvox3(cdom.dim); v++) rep->domain_voxels += cdom.data[v];
@@ -469,6 +429,7 @@ static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, 
      * each local mean toward its neighbours' and shift the GM/WM and CSF/GM boundaries (measured
      * on the phantoms: see the README's table, both variants) */
     if (p.fit_shrink < 0) p.fit_shrink = 1.5;
+    p.img_scratch = 1; /* the crop is this profile's own copy */
     rc = lbfmp_segment(&crop, &cdom, &init, &p, &res, &rep->lbf, err, errlen);
     if (rc) goto fail;
     rep->lbf_ran = 1;
@@ -507,9 +468,9 @@ static int seed_voxel(const struct volume *img, const double lps[3], int vox[3],
 static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, struct mask *out,
                             struct seg_report *rep, char *err, size_t errlen)
 {
-  struct mask reg = {0}, creg = {0}, res = {0};
+  struct mask res = {0};
   struct volume crop = {0};
-  int rc, sv[3], lo[3], hi[3];
+  int rc, sv[3];
   enum seg_method m = o->method == SEG_M_DEFAULT ? SEG_M_LBF : o->method;
   if (!o->has_seed) {
     if (err) snprintf(err, errlen, "ct-organ needs --seed-mm x,y,z (LPS mm)");
@@ -519,7 +480,6 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
   memcpy(rep->seed_voxel, sv, sizeof sv);
   size_t N = vol_nvox3(img->dim);
   size_t s = ((size_t)sv[2] * img->dim[1] + sv[1]) * img->dim[0] + sv[0];
-  double t0 = clock_now();
   if (m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM || m == SEG_M_OTSU || m == SEG_M_KAPUR) {
     /* baseline: classes of the soft-tissue window, the seed's class, its connected part */
     int full_lo[3] = {0, 0, 0};
@@ -535,59 +495,36 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
     if ((rc = seg_keep_component(out, s)) || (rc = seg_fill_holes(out))) goto fail;
     goto done;
   }
-  struct rgrow_params rp;
-  rgrow_params_default(&rp);
-  rp.k = o->rg_k;
-  rp.min_tol = o->rg_tol;
-  rp.mean_radius_mm = o->rg_radius_mm;
-  rc = rgrow_segment(img, NULL, sv, &rp, &reg, NULL, NULL, err, errlen);
-  if (rc) goto fail;
-  rep->init_seconds = clock_now() - t0;
-  /* cut the thin bridges a leak goes through */
-  if ((rc = open_keep(&reg, o->open_layers, s))) goto fail;
-  if (m == SEG_M_REGION) {
-    memcpy(out->data, reg.data, N);
-    if ((rc = seg_fill_holes(out))) goto fail;
-    goto done;
-  }
+  struct organ_params op;
+  organ_params_default(&op);
+  op.rg.k = o->rg_k;
+  op.rg.min_tol = o->rg_tol;
+  op.rg.mean_radius_mm = o->rg_radius_mm;
+  /* --open-layers N: the smallest opening radius, N in-plane voxels */
   double sp[3];
   vol_spacing(img->ijk_to_lps, sp);
-  /* LBF in a band of +-5 mm around the grown region's surface; inside and outside it the
-   * region stands */
-  struct mask band = {0}, cband = {0};
-  int margin[3] = {1, 1, 1};
-  if ((rc = boundary_band(&reg, (int)ceil(5.0 / fmin(sp[0], fmin(sp[1], sp[2]))), &band))) goto fail;
-  rc = bbox(&band, margin, lo, hi);
-  if (!rc) {
-    memcpy(rep->crop_lo, lo, sizeof lo);
-    memcpy(rep->crop_hi, hi, sizeof hi);
-    rc = crop_volume(img, lo, hi, CT_SOFT_LO, CT_SOFT_HI, &crop);
-  }
-  if (!rc) rc = crop_mask(&reg, lo, hi, &creg);
-  if (!rc) rc = crop_mask(&band, lo, hi, &cband);
-  if (rc) { mask_free(&band); mask_free(&cband); goto fail; }
-  for (size_t v = 0; v < vol_nvox3(cband.dim); v++) rep->domain_voxels += cband.data[v];
-  struct lbf_params p = o->lbf;
-  p.variable_step = m != SEG_M_LBF_CONST;
-  p.lo = CT_SOFT_LO;
-  p.hi = CT_SOFT_HI;
-  if (p.fit_shrink < 0) p.fit_shrink = 0;
-  rc = lbf_segment(&crop, &cband, &creg, &p, &res, &rep->lbf, err, errlen);
-  if (!rc) {
-    rep->lbf_ran = 1;
-    for (size_t v = 0; v < vol_nvox3(res.dim); v++)
-      if (!cband.data[v]) res.data[v] = creg.data[v];
-    paste_mask(out, &res, lo);
-  }
-  mask_free(&band);
-  mask_free(&cband);
+  op.open_min_mm = o->open_layers * fmin(sp[0], sp[1]);
+  if (op.open_min_mm <= 0) op.open_min_mm = 0.5 * fmin(sp[0], sp[1]);
+  op.win_lo = CT_SOFT_LO;
+  op.win_hi = CT_SOFT_HI;
+  op.refine = m != SEG_M_REGION;
+  op.lbf = o->lbf;
+  op.lbf.variable_step = m != SEG_M_LBF_CONST;
+  struct organ_stats ost;
+  rc = organ_segment(img, sv, &op, &res, &ost, err, errlen);
   if (rc) goto fail;
-  if ((rc = seg_keep_component(out, s)) || (rc = seg_fill_holes(out))) goto fail;
+  memcpy(out->data, res.data, N);
+  rep->init_seconds = ost.seconds_grow + ost.seconds_open;
+  if (ost.lbf_ran) {
+    rep->lbf_ran = 1;
+    rep->lbf = ost.lbf;
+    memcpy(rep->crop_lo, ost.crop_lo, sizeof ost.crop_lo);
+    memcpy(rep->crop_hi, ost.crop_hi, sizeof ost.crop_hi);
+    rep->domain_voxels = ost.band_voxels;
+  }
 done:
   rc = 0;
 fail:
-  mask_free(&reg);
-  mask_free(&creg);
   mask_free(&res);
   vol_free(&crop);
   return rc;
@@ -650,6 +587,7 @@ static int profile_ct_bone(const struct volume *img, const struct seg_opts *o, s
     p.variable_step = m == SEG_M_LBF;
     p.lo = CT_BONE_LO;
     p.hi = CT_BONE_HI;
+    p.img_scratch = 1; /* the crop is this profile's own copy */
     rc = lbf_segment(&crop, &cband, &cb0, &p, &res, &rep->lbf, err, errlen);
     if (rc) goto fail;
     rep->lbf_ran = 1;

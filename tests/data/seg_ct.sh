@@ -1,19 +1,25 @@
 #!/usr/bin/env bash
 # ct-organ and ct-bone on the real 20-slice abdominal CT (JPEG 2000, through the real loader).
-# ct-organ: the liver seeded at the point deepest inside TotalSegmentator's liver (iterated
-# erosion, anisotropic spacing respected), given in LPS mm; Dice against TotalSegmentator's liver
-# (label 5) >= 0.90 through both geometries. ct-bone: label 1 only, in the series' grid, covering
-# the reference's dense bone (vertebrae and ribs at >= 300 HU). A seed outside the volume is refused (TP_ESEED).
+# ct-organ: the liver and the spleen, each seeded at the point deepest inside TotalSegmentator's
+# organ (iterated erosion, anisotropic spacing respected), given in LPS mm; Dice against
+# TotalSegmentator's organ (liver label 5, spleen label 1) >= 0.90 through both geometries.
+# ct-bone: label 1 only, in the series' grid, covering the reference's dense bone (vertebrae and
+# ribs at >= 300 HU). A seed outside the volume is refused (TP_ESEED).
 . "$(dirname "$0")/../lib.sh"
 W=$TP_BIN/tetrapacs-worker
 C=$TP_SHARED/ct-abdomen/dicom
 R=$TP_SHARED/ct-abdomen/reference/totalsegmentator.nii.gz
-seed=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seed.py" "$R" 5)
-tp_log "liver seed (LPS mm): $seed"
-tp_check "ct-organ liver" "$W" segment "$C" -o "$TP_TMP/liver.nii.gz" --profile ct-organ --seed-mm "$seed"
-d=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seed.py" --dice "$R" 5 "$TP_TMP/liver.nii.gz")
-tp_log "liver Dice vs TotalSegmentator: $d"
-tp_check "liver Dice >= 0.90" awk -v a="$d" 'BEGIN {exit !(a >= 0.90)}'
+# liver (label 5) and spleen (label 1): the spleen's region growing runs through the hilum into
+# the stomach wall (same HU); the leak cut of organ.c must take that off
+for o in "liver 5" "spleen 1"; do
+  set -- $o
+  seed=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seed.py" "$R" "$2")
+  tp_log "$1 seed (LPS mm): $seed"
+  tp_check "ct-organ $1" "$W" segment "$C" -o "$TP_TMP/$1.nii.gz" --profile ct-organ --seed-mm "$seed"
+  d=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seed.py" --dice "$R" "$2" "$TP_TMP/$1.nii.gz")
+  tp_log "$1 Dice vs TotalSegmentator: $d"
+  tp_check "$1 Dice >= 0.90" awk -v a="$d" 'BEGIN {exit !(a >= 0.90)}'
+done
 rc=0; "$W" segment "$C" -o "$TP_TMP/x.nii.gz" --profile ct-organ --seed-mm 0,0,5000 2> "$TP_TMP/err" || rc=$?
 tp_check "seed outside refused with TP_ESEED's exit status 81" test "$rc" -eq 81
 grep -q "outside the volume" "$TP_TMP/err" || tp_fail "no clear message: $(cat "$TP_TMP/err")"

@@ -1,0 +1,200 @@
+/* Unit tests of organ.c (the ct-organ pipeline): the Euclidean distance transform against brute
+ * force on an anisotropic grid, and two organs of the same density joined by a thin bridge - the
+ * segmentation seeded in one must not cross into the other, while one organ alone is kept
+ * whole. */
+#include <math.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <cmocka.h>
+
+#include "../../worker/organ.h"
+#include "../../worker/vol.h"
+#include "tp_err.h"
+
+#define NX 106
+#define NY 56
+#define NZ 20
+
+static uint64_t rs;
+static double urand(void)
+{
+  rs = rs * 6364136223846793005ULL + 1442695040888963407ULL;
+  return ((rs >> 11) + 0.5) / 9007199254740992.0;
+}
+static double nrand(void) { return sqrt(-2 * log(urand())) * cos(2 * M_PI * urand()); }
+
+static void edt_brute_force(void **st)
+{
+  (void)st;
+  int dim[3] = {19, 14, 9};
+  double sp[3] = {0.8, 1.1, 2.0};
+  size_t N = vol_nvox3(dim);
+  uint8_t *m = malloc(N);
+  float *d2 = malloc(sizeof(float) * N);
+  assert_non_null(m);
+  assert_non_null(d2);
+  rs = 7;
+  for (size_t v = 0; v < N; v++) m[v] = urand() < 0.93; /* sparse background */
+  assert_int_equal(organ_edt2(m, dim, sp, d2), 0);
+  for (size_t v = 0; v < N; v++) {
+    int x = (int)(v % dim[0]), y = (int)(v / dim[0] % dim[1]), z = (int)(v / ((size_t)dim[0] * dim[1]));
+    double best = 1e300;
+    for (size_t u = 0; u < N; u++) {
+      if (m[u]) continue;
+      int a = (int)(u % dim[0]), b = (int)(u / dim[0] % dim[1]), c = (int)(u / ((size_t)dim[0] * dim[1]));
+      double dd = (x - a) * sp[0] * (x - a) * sp[0] + (y - b) * sp[1] * (y - b) * sp[1] +
+                  (z - c) * sp[2] * (z - c) * sp[2];
+      if (dd < best) best = dd;
+    }
+    assert_true(fabs(d2[v] - best) <= 1e-4 * (1 + best));
+  }
+  /* no background at all: every distance is huge */
+  memset(m, 1, N);
+  assert_int_equal(organ_edt2(m, dim, sp, d2), 0);
+  for (size_t v = 0; v < N; v++) assert_true(d2[v] >= 1e29f);
+  free(m);
+  free(d2);
+}
+
+/* 106x56x20 CT-like volume, spacing 0.8 x 0.8 x 2 mm: fat -100 HU around; blob A (ellipsoid,
+ * semi-axes 15 x 15 x 16 mm centred at x = 18 mm) and blob B (the same at x = 66 mm; the gap is 18 mm), both 60 HU;
+ * with bridge = 1, a rod of the same density, 5 mm wide and 6 mm high (three slices), joins them
+ * along x. Noise sd 12 HU. which[v]: 1 in A, 2 in B, 3 in the rod (outside both). */
+static void blobs(struct volume *img, uint8_t *which, int bridge)
+{
+  int dim[4] = {NX, NY, NZ, 1};
+  assert_int_equal(vol_alloc(img, dim), 0);
+  img->ijk_to_lps[0][0] = 0.8;
+  img->ijk_to_lps[1][1] = 0.8;
+  img->ijk_to_lps[2][2] = 2.0;
+  rs = 12345;
+  for (int z = 0; z < dim[2]; z++)
+    for (int y = 0; y < dim[1]; y++)
+      for (int x = 0; x < dim[0]; x++) {
+        size_t v = ((size_t)z * dim[1] + y) * dim[0] + x;
+        double px = x * 0.8, py = y * 0.8 - 22, pz = z * 2.0 - 20;
+        double a = ((px - 18) * (px - 18) + py * py) / 225 + pz * pz / 256;
+        double b = ((px - 66) * (px - 66) + py * py) / 225 + pz * pz / 256;
+        int rod = bridge && px > 18 && px < 66 && fabs(py) <= 2.5 && fabs(pz) <= 3;
+        which[v] = a <= 1 ? 1 : b <= 1 ? 2 : rod ? 3 : 0;
+        img->data[v] = (float)((which[v] ? 60.0 : -100.0) + 12 * nrand());
+      }
+}
+
+static void run_blobs(int bridge, int refine)
+{
+  struct volume img;
+  size_t N = (size_t)NX * NY * NZ;
+  uint8_t *which = malloc(N);
+  assert_non_null(which);
+  blobs(&img, which, bridge);
+  struct organ_params p;
+  organ_params_default(&p);
+  p.refine = refine;
+  p.rg.min_tol = 80; /* accept local means down to the organ/fat midpoint (-20 HU) */
+  p.lbf.max_iter = 60;
+  int seed[3] = {22, 27, 10}; /* (17.6, -0.4, 0) mm: the middle of A */
+  struct mask out;
+  struct organ_stats st;
+  char err[200] = "";
+  assert_int_equal(organ_segment(&img, seed, &p, &out, &st, err, sizeof err), 0);
+  assert_int_equal(out.dim[0], NX);
+  assert_int_equal(out.dim[2], NZ);
+  size_t inA = 0, nA = 0, inB = 0, inRod = 0, nRod = 0, other = 0, far_rod = 0;
+  for (size_t v = 0; v < N; v++) {
+    int x = (int)(v % NX);
+    nA += which[v] == 1;
+    nRod += which[v] == 3;
+    if (!out.data[v]) continue;
+    inA += which[v] == 1;
+    inB += which[v] == 2;
+    inRod += which[v] == 3;
+    other += which[v] == 0;
+    far_rod += which[v] == 3 && x * 0.8 > 42; /* past the gap's middle */
+  }
+  print_message("grown %lld opened %lld r %.2f drop %.3f depth %.2f inA %zu/%zu inB %zu rod %zu/%zu other %zu\n", st.grown_voxels, st.opened_voxels, st.open_mm, st.leak_drop, st.seed_depth_mm, inA, nA, inB, inRod, nRod, other);
+  if (bridge) {
+    /* the growing itself crosses (same density): the scan must have cut a neck */
+    assert_true(st.grown_voxels > (long long)(1.8 * nA));
+    assert_true(st.leak_drop >= p.leak_drop);
+    assert_true(st.open_mm > p.open_min_mm);
+  } else {
+    assert_true(st.leak_drop == 0);
+  }
+  assert_int_equal(inB, 0);
+  assert_int_equal(far_rod, 0);
+  assert_true(inRod <= nRod / 2); /* a stub of at most the opening radius may stay */
+  assert_true(inA >= 0.90 * nA);
+  /* region growing alone keeps the partial-volume rim (local means down to -20 HU, one voxel
+   * of fat all around); the LBF takes it off */
+  assert_true(other <= (refine ? 0.02 : 0.8) * nA);
+  assert_int_equal(refine, st.lbf_ran);
+  mask_free(&out);
+  vol_free(&img);
+  free(which);
+}
+
+static void bridge_not_crossed_region(void **st) { (void)st; run_blobs(1, 0); }
+static void bridge_not_crossed_lbf(void **st) { (void)st; run_blobs(1, 1); }
+static void single_blob_kept(void **st) { (void)st; run_blobs(0, 1); }
+
+static void opening_primitive(void **st)
+{
+  (void)st;
+  /* a 21x21x21 cube of 1 mm voxels with a 1-voxel rod sticking out: the opening at r = 1.5 keeps
+   * the cube (its corners rounded at most) and drops the rod */
+  int dim[3] = {40, 25, 25};
+  double sp[3] = {1, 1, 1};
+  size_t N = vol_nvox3(dim);
+  uint8_t *m = calloc(N, 1), *o = calloc(N, 1);
+  assert_non_null(m);
+  assert_non_null(o);
+  for (int z = 2; z < 23; z++)
+    for (int y = 2; y < 23; y++)
+      for (int x = 2; x < 23; x++) m[((size_t)z * 25 + y) * 40 + x] = 1;
+  for (int x = 23; x < 38; x++) m[((size_t)12 * 25 + 12) * 40 + x] = 1;
+  size_t s = ((size_t)12 * 25 + 12) * 40 + 12;
+  long long n = organ_open(m, dim, sp, 1.5, s, o);
+  assert_true(n > 0.97 * 21 * 21 * 21 && n <= 21 * 21 * 21);
+  for (int x = 24; x < 38; x++) assert_int_equal(o[((size_t)12 * 25 + 12) * 40 + x], 0);
+  /* the seed not deeper than r: nothing */
+  size_t edge = ((size_t)12 * 25 + 12) * 40 + 2;
+  assert_int_equal(organ_open(m, dim, sp, 1.5, edge, o), 0);
+  free(m);
+  free(o);
+}
+
+static void bad_input(void **st)
+{
+  (void)st;
+  struct volume img;
+  int dim[4] = {10, 10, 10, 1};
+  assert_int_equal(vol_alloc(&img, dim), 0);
+  struct organ_params p;
+  organ_params_default(&p);
+  struct mask out;
+  int seed[3] = {10, 0, 0};
+  assert_int_equal(organ_segment(&img, seed, &p, &out, NULL, NULL, 0), TP_ESEED);
+  seed[0] = 5;
+  p.open_step_mm = 0;
+  assert_int_equal(organ_segment(&img, seed, &p, &out, NULL, NULL, 0), TP_EINVAL);
+  vol_free(&img);
+}
+
+int main(void)
+{
+  const struct CMUnitTest tests[] = {
+      cmocka_unit_test(edt_brute_force),
+      cmocka_unit_test(opening_primitive),
+      cmocka_unit_test(bridge_not_crossed_region),
+      cmocka_unit_test(bridge_not_crossed_lbf),
+      cmocka_unit_test(single_blob_kept),
+      cmocka_unit_test(bad_input),
+  };
+  return cmocka_run_group_tests(tests, NULL, NULL);
+}

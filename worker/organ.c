@@ -1,0 +1,402 @@
+/* organ: one organ from one seed in a CT - region growing, the leak cut by a scale scan of
+ * openings, LBF refinement in a band (see organ.h for the method and its reasoning). */
+#include "organ.h"
+
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "clock.h"
+#include "tp_err.h"
+
+#define FAR 1e30
+
+void organ_params_default(struct organ_params *p)
+{
+  memset(p, 0, sizeof *p);
+  rgrow_params_default(&p->rg);
+  p->open_min_mm = 2.0;
+  p->open_max_mm = 8.0;
+  p->open_depth_frac = 0.33;
+  p->open_step_mm = 0.25;
+  p->leak_drop = 0.15;
+  p->refine = 1;
+  lbf_params_default(&p->lbf);
+  p->band_mm = 5.0;
+  p->win_lo = -160.0;
+  p->win_hi = 240.0;
+  p->grow_out = 0;
+}
+
+/* ---- the distance transform ---- */
+
+/* 1-D lower envelope of the parabolas (x - x_q)^2 + f[q], x_q = q w (Felzenszwalb-Huttenlocher,
+ * "Distance transforms of sampled functions", Theory of Computing 8, 2012, Algorithm 1) */
+static void edt1(const double *f, int n, double w, double *d, int *v, double *z)
+{
+  int k = 0;
+  v[0] = 0;
+  z[0] = -HUGE_VAL;
+  z[1] = HUGE_VAL;
+  for (int q = 1; q < n; q++) {
+    double xq = q * w, s;
+    for (;;) { /* z[0] = -inf ends the loop at k = 0 */
+      double xp = v[k] * w;
+      s = ((f[q] + xq * xq) - (f[v[k]] + xp * xp)) / (2 * (xq - xp));
+      if (s > z[k]) break;
+      k--;
+    }
+    k++;
+    v[k] = q;
+    z[k] = s;
+    z[k + 1] = HUGE_VAL;
+  }
+  k = 0;
+  for (int q = 0; q < n; q++) {
+    double x = q * w;
+    while (z[k + 1] < x) k++;
+    double dx = x - v[k] * w;
+    d[q] = dx * dx + f[v[k]];
+  }
+}
+
+int organ_edt2(const uint8_t *in, const int dim[3], const double sp[3], float *d2)
+{
+  size_t N = vol_nvox3(dim), stride[3] = {1, (size_t)dim[0], (size_t)dim[0] * dim[1]};
+  int maxn = dim[0] > dim[1] ? dim[0] : dim[1];
+  if (dim[2] > maxn) maxn = dim[2];
+  double *f = malloc(sizeof(double) * maxn), *d = malloc(sizeof(double) * maxn);
+  double *z = malloc(sizeof(double) * (maxn + 1));
+  int *v = malloc(sizeof(int) * maxn);
+  if (!f || !d || !z || !v) {
+    free(f); free(d); free(z); free(v);
+    return TP_ENOMEM;
+  }
+  for (size_t i = 0; i < N; i++) d2[i] = in[i] ? (float)FAR : 0.0f;
+  for (int a = 0; a < 3; a++) {
+    int len = dim[a];
+    if (len < 2) continue;
+    /* the lines along axis a: every voxel whose coordinate along a is 0 */
+    int o1 = (a + 1) % 3, o2 = (a + 2) % 3;
+    for (int j2 = 0; j2 < dim[o2]; j2++)
+      for (int j1 = 0; j1 < dim[o1]; j1++) {
+        size_t base = (size_t)j1 * stride[o1] + (size_t)j2 * stride[o2];
+        for (int q = 0; q < len; q++) f[q] = d2[base + q * stride[a]];
+        edt1(f, len, sp[a], d, v, z);
+        for (int q = 0; q < len; q++) d2[base + q * stride[a]] = (float)(d[q] < FAR ? d[q] : FAR);
+      }
+  }
+  free(f); free(d); free(z); free(v);
+  return 0;
+}
+
+/* ---- floods, boxes ---- */
+
+/* out = the 6-connected part of {ok != 0} holding s (0/1); returns its voxels (0 if !ok[s]) */
+static long long flood(const uint8_t *ok, const int dim[3], size_t s, uint8_t *out, uint32_t *q)
+{
+  size_t N = vol_nvox3(dim);
+  int n0 = dim[0], n1 = dim[1], n2 = dim[2];
+  memset(out, 0, N);
+  if (!ok[s]) return 0;
+  size_t head = 0, tail = 0;
+  q[tail++] = (uint32_t)s;
+  out[s] = 1;
+  while (head < tail) {
+    size_t v = q[head++];
+    int x = (int)(v % n0), y = (int)(v / n0 % n1), z = (int)(v / ((size_t)n0 * n1));
+    size_t nb[6];
+    int nn = 0;
+    if (x > 0) nb[nn++] = v - 1;
+    if (x < n0 - 1) nb[nn++] = v + 1;
+    if (y > 0) nb[nn++] = v - n0;
+    if (y < n1 - 1) nb[nn++] = v + n0;
+    if (z > 0) nb[nn++] = v - (size_t)n0 * n1;
+    if (z < n2 - 1) nb[nn++] = v + (size_t)n0 * n1;
+    for (int k = 0; k < nn; k++)
+      if (ok[nb[k]] && !out[nb[k]]) {
+        out[nb[k]] = 1;
+        q[tail++] = (uint32_t)nb[k];
+      }
+  }
+  return (long long)tail;
+}
+
+/* fills the background parts of m not 6-connected to the grid's border */
+static int fill_cavities(uint8_t *m, const int dim[3])
+{
+  size_t N = vol_nvox3(dim);
+  int n0 = dim[0], n1 = dim[1], n2 = dim[2];
+  uint8_t *outside = calloc(N, 1);
+  uint32_t *q = malloc(sizeof(uint32_t) * N);
+  if (!outside || !q) { free(outside); free(q); return TP_ENOMEM; }
+  size_t head = 0, tail = 0;
+  for (int z = 0; z < n2; z++)
+    for (int y = 0; y < n1; y++)
+      for (int x = 0; x < n0; x++)
+        if (x == 0 || y == 0 || z == 0 || x == n0 - 1 || y == n1 - 1 || z == n2 - 1) {
+          size_t v = ((size_t)z * n1 + y) * n0 + x;
+          if (!m[v] && !outside[v]) { outside[v] = 1; q[tail++] = (uint32_t)v; }
+        }
+  while (head < tail) {
+    size_t v = q[head++];
+    int x = (int)(v % n0), y = (int)(v / n0 % n1), z = (int)(v / ((size_t)n0 * n1));
+    size_t nb[6];
+    int nn = 0;
+    if (x > 0) nb[nn++] = v - 1;
+    if (x < n0 - 1) nb[nn++] = v + 1;
+    if (y > 0) nb[nn++] = v - n0;
+    if (y < n1 - 1) nb[nn++] = v + n0;
+    if (z > 0) nb[nn++] = v - (size_t)n0 * n1;
+    if (z < n2 - 1) nb[nn++] = v + (size_t)n0 * n1;
+    for (int k = 0; k < nn; k++)
+      if (!m[nb[k]] && !outside[nb[k]]) { outside[nb[k]] = 1; q[tail++] = (uint32_t)nb[k]; }
+  }
+  for (size_t v = 0; v < N; v++)
+    if (!outside[v]) m[v] = 1;
+  free(outside);
+  free(q);
+  return 0;
+}
+
+/* box of the nonzero voxels of m grown by margin voxels (clipped); 0 or TP_EEMPTY */
+static int box_of(const uint8_t *m, const int dim[3], const int margin[3], int lo[3], int hi[3])
+{
+  int n0 = dim[0], n1 = dim[1], n2 = dim[2];
+  lo[0] = n0; lo[1] = n1; lo[2] = n2;
+  hi[0] = hi[1] = hi[2] = -1;
+  for (int z = 0; z < n2; z++)
+    for (int y = 0; y < n1; y++) {
+      const uint8_t *r = m + ((size_t)z * n1 + y) * n0;
+      for (int x = 0; x < n0; x++)
+        if (r[x]) {
+          if (x < lo[0]) lo[0] = x;
+          if (x > hi[0]) hi[0] = x;
+          if (y < lo[1]) lo[1] = y;
+          if (y > hi[1]) hi[1] = y;
+          if (z < lo[2]) lo[2] = z;
+          if (z > hi[2]) hi[2] = z;
+        }
+    }
+  if (hi[0] < 0) return TP_EEMPTY;
+  for (int a = 0; a < 3; a++) {
+    lo[a] = lo[a] - margin[a] < 0 ? 0 : lo[a] - margin[a];
+    hi[a] = hi[a] + 1 + margin[a] > dim[a] ? dim[a] : hi[a] + 1 + margin[a];
+  }
+  return 0;
+}
+
+/* copies box [lo, hi) of a full grid of elements of size es into a packed buffer (dir 0) or
+ * back (dir 1) */
+static void box_copy(void *full, const int dim[3], void *part, const int lo[3], const int hi[3],
+                     size_t es, int dir)
+{
+  int d0 = hi[0] - lo[0], d1 = hi[1] - lo[1];
+  for (int z = lo[2]; z < hi[2]; z++)
+    for (int y = lo[1]; y < hi[1]; y++) {
+      char *f = (char *)full + (((size_t)z * dim[1] + y) * dim[0] + lo[0]) * es;
+      char *p = (char *)part + (((size_t)(z - lo[2]) * d1 + (y - lo[1])) * d0) * es;
+      if (dir == 0) memcpy(p, f, (size_t)d0 * es);
+      else memcpy(f, p, (size_t)d0 * es);
+    }
+}
+
+/* ---- stage 2: openings ---- */
+
+/* the opening of m at radius r keeping s's part, given d2m = organ_edt2(m); work: N floats,
+ * N bytes, N uint32 */
+static long long open_at(const uint8_t *m, const float *d2m, const int dim[3], const double sp[3],
+                         double r, size_t s, uint8_t *out, float *w2, uint8_t *wb, uint32_t *q)
+{
+  size_t N = vol_nvox3(dim);
+  float r2 = (float)(r * r);
+  for (size_t v = 0; v < N; v++) wb[v] = m[v] && d2m[v] > r2;
+  if (!flood(wb, dim, s, out, q)) return 0;
+  /* distance to the core: the transform of the core's complement */
+  for (size_t v = 0; v < N; v++) wb[v] = !out[v];
+  if (organ_edt2(wb, dim, sp, w2)) return TP_ENOMEM;
+  float lim = (float)(r * r * (1 + 1e-6));
+  for (size_t v = 0; v < N; v++) wb[v] = m[v] && w2[v] <= lim;
+  return flood(wb, dim, s, out, q);
+}
+
+long long organ_open(const uint8_t *m, const int dim[3], const double sp[3], double r, size_t s,
+                     uint8_t *out)
+{
+  size_t N = vol_nvox3(dim);
+  float *d2 = malloc(sizeof(float) * N), *w2 = malloc(sizeof(float) * N);
+  uint8_t *wb = malloc(N);
+  uint32_t *q = malloc(sizeof(uint32_t) * N);
+  long long n = TP_ENOMEM;
+  if (d2 && w2 && wb && q && N <= UINT32_MAX && !organ_edt2(m, dim, sp, d2))
+    n = open_at(m, d2, dim, sp, r, s, out, w2, wb, q);
+  free(d2); free(w2); free(wb); free(q);
+  return n;
+}
+
+/* the scan of stage 2 on region m (box grid dim, seed s): m is replaced by the opening chosen */
+static int open_scan(uint8_t *m, const int dim[3], const double sp[3], size_t s,
+                     const struct organ_params *p, struct organ_stats *st)
+{
+  size_t N = vol_nvox3(dim);
+  float *d2 = malloc(sizeof(float) * N), *w2 = malloc(sizeof(float) * N);
+  uint8_t *wb = malloc(N), *cur = malloc(N), *best = malloc(N);
+  uint32_t *q = malloc(sizeof(uint32_t) * N);
+  int rc = TP_ENOMEM;
+  if (!d2 || !w2 || !wb || !cur || !best || !q || N > UINT32_MAX) goto fail;
+  if ((rc = organ_edt2(m, dim, sp, d2))) goto fail;
+  st->seed_depth_mm = d2[s] >= FAR ? HUGE_VAL : sqrt(d2[s]);
+  double rmax = fmin(p->open_max_mm, p->open_depth_frac * st->seed_depth_mm);
+  double r = p->open_min_mm;
+  long long v0 = open_at(m, d2, dim, sp, r, s, best, w2, wb, q);
+  if (v0 < 0) { rc = (int)v0; goto fail; }
+  if (v0 == 0) { /* the seed is not deeper than r_min: leave the region as it is */
+    st->open_mm = 0;
+    rc = 0;
+    goto fail;
+  }
+  st->open_mm = r;
+  st->leak_drop = 0;
+  st->nscan = 1;
+  st->scan_r[0] = r;
+  st->scan_v[0] = v0;
+  long long prev = v0;
+  for (int k = 1; k < ORGAN_SCAN_MAX; k++) {
+    r = p->open_min_mm + k * p->open_step_mm;
+    if (r > rmax + 1e-9) break;
+    long long v = open_at(m, d2, dim, sp, r, s, cur, w2, wb, q);
+    if (v < 0) { rc = (int)v; goto fail; }
+    if (v == 0) break;
+    st->scan_r[st->nscan] = r;
+    st->scan_v[st->nscan++] = v;
+    double drop = 1.0 - (double)v / (double)prev;
+    if (drop >= p->leak_drop) {
+      memcpy(best, cur, N);
+      st->open_mm = r;
+      st->leak_drop = drop;
+    }
+    prev = v;
+  }
+  memcpy(m, best, N);
+  rc = 0;
+fail:
+  free(d2); free(w2); free(wb); free(cur); free(best); free(q);
+  return rc;
+}
+
+/* ---- the pipeline ---- */
+
+int organ_segment(const struct volume *img, const int seed[3], const struct organ_params *p,
+                  struct mask *out, struct organ_stats *st, char *err, size_t errlen)
+{
+  struct organ_stats local;
+  if (!st) st = &local;
+  memset(st, 0, sizeof *st);
+  memset(out, 0, sizeof *out);
+  struct mask reg = {0}, dom = {0}, init = {0}, res = {0};
+  struct volume crop = {0};
+  uint8_t *bm = NULL;
+  float *dist = NULL;
+  uint32_t *q = NULL;
+  int rc;
+  if (!img->data || img->dim[3] > 1 || p->open_min_mm <= 0 || p->open_step_mm <= 0 ||
+      p->leak_drop <= 0 || p->band_mm < 0 || !(p->win_lo < p->win_hi)) {
+    if (err) snprintf(err, errlen, "organ: a 3-D volume and positive opening radii are required");
+    return TP_EINVAL;
+  }
+  double sp[3];
+  vol_spacing(img->ijk_to_lps, sp);
+  double t0 = clock_now();
+  if ((rc = rgrow_segment(img, NULL, seed, &p->rg, &reg, NULL, NULL, err, errlen))) return rc;
+  size_t N = vol_nvox3(img->dim);
+  for (size_t v = 0; v < N; v++) st->grown_voxels += reg.data[v];
+  double t1 = clock_now();
+  st->seconds_grow = t1 - t0;
+
+  /* stage 2 on the region's box (one voxel of outside around it) */
+  int lo[3], hi[3], one[3] = {1, 1, 1};
+  if ((rc = box_of(reg.data, reg.dim, one, lo, hi))) goto fail;
+  int bd[3] = {hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]};
+  size_t bn = vol_nvox3(bd);
+  size_t bs = ((size_t)(seed[2] - lo[2]) * bd[1] + (seed[1] - lo[1])) * bd[0] + (seed[0] - lo[0]);
+  if (!(bm = malloc(bn))) { rc = TP_ENOMEM; goto fail; }
+  box_copy(reg.data, reg.dim, bm, lo, hi, 1, 0);
+  if ((rc = open_scan(bm, bd, sp, bs, p, st))) goto fail;
+  memset(reg.data, 0, N);
+  box_copy(reg.data, reg.dim, bm, lo, hi, 1, 1);
+  free(bm);
+  bm = NULL;
+  for (size_t v = 0; v < N; v++) st->opened_voxels += reg.data[v];
+  double t2 = clock_now();
+  st->seconds_open = t2 - t1;
+  size_t s = ((size_t)seed[2] * img->dim[1] + seed[1]) * img->dim[0] + seed[0];
+
+  if (p->refine) {
+    /* the band: voxels within band_mm of the region's surface, either side */
+    int margin[3];
+    for (int a = 0; a < 3; a++) margin[a] = (int)ceil(p->band_mm / sp[a]) + 1;
+    if ((rc = box_of(reg.data, reg.dim, margin, lo, hi))) goto fail;
+    int cd[4] = {hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2], 1};
+    size_t cn = vol_nvox3(cd);
+    if ((rc = mask_alloc(&init, cd)) || (rc = mask_alloc(&dom, cd)) || (rc = vol_alloc(&crop, cd)))
+      goto fail;
+    box_copy(reg.data, reg.dim, init.data, lo, hi, 1, 0);
+    box_copy(img->data, img->dim, crop.data, lo, hi, sizeof(float), 0);
+    vol_mat_copy(crop.ijk_to_lps, img->ijk_to_lps);
+    for (int r = 0; r < 3; r++)
+      crop.ijk_to_lps[r][3] += img->ijk_to_lps[r][0] * lo[0] + img->ijk_to_lps[r][1] * lo[1] +
+                               img->ijk_to_lps[r][2] * lo[2];
+    vol_mat_copy(init.ijk_to_lps, crop.ijk_to_lps);
+    vol_mat_copy(dom.ijk_to_lps, crop.ijk_to_lps);
+    for (size_t v = 0; v < cn; v++) {
+      float x = crop.data[v];
+      crop.data[v] = x < p->win_lo ? (float)p->win_lo : x > p->win_hi ? (float)p->win_hi : x;
+    }
+    if (!(dist = malloc(sizeof(float) * cn)) || !(bm = calloc(cn, 1))) { rc = TP_ENOMEM; goto fail; }
+    float b2 = (float)(p->band_mm * p->band_mm);
+    /* inside: distance to the outside; outside: distance to the inside */
+    if ((rc = organ_edt2(init.data, cd, sp, dist))) goto fail;
+    for (size_t v = 0; v < cn; v++) dom.data[v] = init.data[v] && dist[v] <= b2;
+    for (size_t v = 0; v < cn; v++) bm[v] = !init.data[v];
+    if ((rc = organ_edt2(bm, cd, sp, dist))) goto fail;
+    for (size_t v = 0; v < cn; v++)
+      if (!init.data[v] && dist[v] <= b2) dom.data[v] = 1;
+    for (size_t v = 0; v < cn; v++) st->band_voxels += dom.data[v];
+    memcpy(st->crop_lo, lo, sizeof lo);
+    memcpy(st->crop_hi, hi, sizeof hi);
+    struct lbf_params lp = p->lbf;
+    lp.lo = p->win_lo;
+    lp.hi = p->win_hi;
+    if (lp.fit_shrink < 0) lp.fit_shrink = 0;
+    if ((rc = lbf_segment(&crop, &dom, &init, &lp, &res, &st->lbf, err, errlen))) goto fail;
+    st->lbf_ran = 1;
+    for (size_t v = 0; v < cn; v++)
+      if (!dom.data[v] || (!p->grow_out && !init.data[v])) res.data[v] = init.data[v];
+    box_copy(reg.data, reg.dim, res.data, lo, hi, 1, 1);
+    st->seconds_refine = clock_now() - t2;
+  }
+  /* the part holding the seed, cavities filled */
+  if ((rc = mask_alloc(out, img->dim))) goto fail;
+  vol_mat_copy(out->ijk_to_lps, img->ijk_to_lps);
+  if (!(q = malloc(sizeof(uint32_t) * N))) { rc = TP_ENOMEM; goto fail; }
+  if (!flood(reg.data, img->dim, s, out->data, q)) {
+    if (err) snprintf(err, errlen, "organ: the seed fell outside the refined region");
+    rc = TP_EEMPTY;
+    goto fail;
+  }
+  if ((rc = fill_cavities(out->data, out->dim))) goto fail;
+  rc = 0;
+fail:
+  if (rc) mask_free(out);
+  free(bm);
+  free(dist);
+  free(q);
+  mask_free(&reg);
+  mask_free(&dom);
+  mask_free(&init);
+  mask_free(&res);
+  vol_free(&crop);
+  return rc;
+}

@@ -1,0 +1,93 @@
+/* organ: one abdominal organ from one seed voxel in a CT (the ct-organ profile's pipeline; seg.c
+ * calls it). A pure stage over struct volume -> struct mask: no I/O.
+ *
+ * Stages:
+ *  1. Seeded region growing with local statistics (rgrow.h): the voxels connected to the seed
+ *     whose local mean lies within the region's mean +- max(k sd, tol).
+ *  2. Leak cut by a scale scan of openings (the "explosion control" of region growing used for
+ *     airway trees, turned around). An organ and a neighbour of the same density (spleen and
+ *     stomach wall, liver and a vessel) are joined through necks much thinner than either; the
+ *     opening by a ball of radius r (erosion = the voxels whose Euclidean distance to the
+ *     outside exceeds r, the part of that core holding the seed, dilation by r back inside the
+ *     region, the part holding the seed) drops what hangs on a neck thinner than about 2r. For
+ *     r = r_min, r_min + step, ... up to min(open_max_mm, open_depth_frac * the seed's depth)
+ *     the opened volume V(r) is measured; a step where V falls by at least leak_drop of V (a
+ *     sudden loss of a large piece: a neck was cut) marks a leak. The result is the opening at
+ *     the largest r where that happened, or at r_min when it never did (small bumps and the
+ *     organ's own thin tips only erode V gradually; a sudden large loss is a separate structure).
+ *  3. Refinement: the two-phase LBF level set (lbf.h, eqs. 17-23) in a band of band_mm on either
+ *     side of the opened region's surface (the fits see both sides), on the soft-tissue window
+ *     [win_lo, win_hi] HU; by default (grow_out = 0) the refined region is clipped to the opened
+ *     one, i.e. the LBF may only take voxels away. Outward it follows what region growing had
+ *     rightly refused: the fat partial-volume rim (a voxel half fat, half organ sits nearer the
+ *     organ's local mean than the fat's on this window) and same-density neighbours; measured on
+ *     the shared CT against TotalSegmentator: spleen 0.9221 opened, 0.8994 with the +-5 mm band
+ *     free both ways, 0.9243 clipped; liver 0.9479, 0.9252, 0.9507. Then the part connected to
+ *     the seed, with its cavities filled.
+ * All distances are Euclidean millimetres through the voxel spacing (anisotropic CT respected);
+ * the grid's border is not taken as outside (an organ cut by the field of view is not eroded
+ * from the cut). Deterministic. */
+#ifndef ORGAN_H
+#define ORGAN_H
+
+#include <stddef.h>
+
+#include "lbf.h"
+#include "rgrow.h"
+#include "vol.h"
+
+#define ORGAN_SCAN_MAX 64
+
+struct organ_params {
+  struct rgrow_params rg;   /* stage 1 (rgrow_params_default) */
+  double open_min_mm;       /* smallest opening radius (always applied); default 2 (the profile:
+                               --open-layers N = N in-plane voxels) */
+  double open_max_mm;       /* largest radius scanned; default 8 */
+  double open_depth_frac;   /* ... and at most this fraction of the seed's depth; default 0.33 */
+  double open_step_mm;      /* scan step; default 0.25 */
+  double leak_drop;         /* relative one-step volume loss that marks a cut leak; default 0.15 */
+  int refine;               /* 1: stage 3 (LBF); 0: stop after stage 2 */
+  struct lbf_params lbf;    /* stage 3 (lbf_params_default; lo/hi are set from win_lo/win_hi) */
+  double band_mm;           /* stage 3 band half-width; default 5 */
+  double win_lo, win_hi;    /* stage 3 intensity window (HU); default -160, 240 */
+  int grow_out;             /* 1: stage 3 may also add voxels; default 0 (it may only remove) */
+};
+
+struct organ_stats {
+  double seed_depth_mm;     /* distance from the seed to the grown region's outside */
+  long long grown_voxels;   /* after stage 1 */
+  long long opened_voxels;  /* after stage 2 */
+  double open_mm;           /* opening radius used */
+  double leak_drop;         /* the relative volume loss at open_mm (0 when no leak was cut) */
+  int nscan;                /* radii scanned */
+  double scan_r[ORGAN_SCAN_MAX];
+  long long scan_v[ORGAN_SCAN_MAX]; /* V(r) */
+  int lbf_ran;
+  struct lbf_stats lbf;
+  int crop_lo[3], crop_hi[3]; /* stage 3's box in img's voxels, [lo, hi) */
+  long long band_voxels;
+  double seconds_grow, seconds_open, seconds_refine;
+};
+
+void organ_params_default(struct organ_params *p);
+
+/* Segments the organ holding voxel seed (i, j, k) of img (3-D, HU; borrowed). *out gets img's
+ * dims and geometry, label 1 for the organ (caller frees: mask_free). st may be NULL. Returns 0,
+ * TP_EINVAL (a 4-D volume, bad parameters), TP_ESEED (seed outside the grid), TP_ENOMEM or
+ * TP_EEMPTY; err (may be NULL) says why. */
+int organ_segment(const struct volume *img, const int seed[3], const struct organ_params *p,
+                  struct mask *out, struct organ_stats *st, char *err, size_t errlen);
+
+/* Squared Euclidean distance (mm^2) from every voxel to the nearest voxel where in == 0, through
+ * the spacing sp; voxels beyond the grid do not count; with no such voxel every value is huge
+ * (>= 1e30). The exact separable transform of Felzenszwalb and Huttenlocher (2012). d2 has
+ * vol_nvox3(dim) floats. Returns 0 or TP_ENOMEM. */
+int organ_edt2(const uint8_t *in, const int dim[3], const double sp[3], float *d2);
+
+/* The opening by a ball of radius r mm of region m (nonzero = inside) that keeps the part holding
+ * voxel index s (stage 2 for one radius): out (vol_nvox3(dim) bytes) gets 0/1. Returns the
+ * voxels kept (0 when s is not deeper than r) or TP_ENOMEM. */
+long long organ_open(const uint8_t *m, const int dim[3], const double sp[3], double r, size_t s,
+                     uint8_t *out);
+
+#endif

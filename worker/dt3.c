@@ -23,8 +23,8 @@
  * from the end with probability 2^-(k+1), the first rounds merged up to about n/4096 points) and
  * one radix sort of (round, Hilbert key) orders everything; the coordinates are gathered into
  * d->xyz in that order once, so vertex ids follow the insertion order and neighbouring tets'
- * coordinates are near each other in memory. The big arrays ask for transparent huge pages, which
- * cuts the page faults of first touch by 512. */
+ * coordinates are near each other in memory. The tet and stamp arrays are anonymous mappings
+ * (see map_grow). */
 #include "dt3.h"
 
 #include <stdlib.h>
@@ -58,15 +58,19 @@ int dt3__grow(void **p, int *cap, int need, size_t elem)
   return 0;
 }
 
-/* a 64-byte aligned block (no 32-byte tet record straddles two cache lines); blocks of 4 MiB and
- * more are 2 MiB aligned and advised for transparent huge pages */
-static void *big_alloc(size_t bytes)
+/* The tet records and their stamps live in anonymous mappings grown by mremap: no copy and no
+ * second array at the peak when the mesh grows (cdt.c's refinement), pages resident only once
+ * touched (a generous capacity costs nothing), page-aligned (no 32-byte record straddles two
+ * cache lines). Mappings of 32 MiB and more are advised for transparent huge pages, which cuts
+ * the page faults of first touch by 512 (the untouched tail of the last huge page is at most
+ * 2 MiB, a few per cent there). */
+static void *map_grow(void *old, size_t oldbytes, size_t bytes)
 {
-  size_t al = bytes >= (4u << 20) ? (2u << 20) : 64;
-  void *p = NULL;
-  if (posix_memalign(&p, al, bytes ? bytes : 64)) return NULL;
+  void *p = old ? mremap(old, oldbytes, bytes, MREMAP_MAYMOVE)
+                : mmap(NULL, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  if (p == MAP_FAILED) return NULL;
 #ifdef MADV_HUGEPAGE
-  if (al > 64) madvise(p, bytes & ~(size_t)((2u << 20) - 1), MADV_HUGEPAGE);
+  if (bytes >= (32u << 20)) madvise(p, bytes, MADV_HUGEPAGE);
 #endif
   return p;
 }
@@ -76,19 +80,16 @@ static int grow_tets(struct dt3 *d, int need)
   if (need <= d->tcap) return 0;
   int nc = d->tcap ? d->tcap : 64;
   while (nc < need) nc = nc < (1 << 28) ? nc * 2 : nc + nc / 4;
-  int *tt = big_alloc((size_t)nc * 8 * sizeof *tt);
-  uint32_t *mk = big_alloc((size_t)nc * sizeof *mk);
-  if (!tt || !mk) {
-    free(tt);
-    free(mk);
+  size_t ob = (size_t)d->tcap * 8 * sizeof(int), nb = (size_t)nc * 8 * sizeof(int);
+  int *tt = map_grow(d->tt, ob, nb);
+  if (!tt) return TP_ENOMEM;
+  d->tt = tt;
+  uint32_t *mk = map_grow(d->mark, ob / 8, nb / 8); /* new pages read as zero */
+  if (!mk) { /* back to the old size (shrinking in place cannot fail) */
+    void *back = mremap(tt, nb, ob, 0);
+    (void)back;
     return TP_ENOMEM;
   }
-  if (d->tt) memcpy(tt, d->tt, (size_t)d->nt * 8 * sizeof *tt);
-  if (d->mark) memcpy(mk, d->mark, (size_t)d->tcap * sizeof *mk);
-  memset(mk + d->tcap, 0, (size_t)(nc - d->tcap) * sizeof *mk);
-  free(d->tt);
-  free(d->mark);
-  d->tt = tt;
   d->mark = mk;
   d->tcap = nc;
   return 0;
@@ -131,8 +132,8 @@ void dt3_free(struct dt3 *d)
 {
   if (!d) return;
   free(d->xyz);
-  free(d->tt);
-  free(d->mark);
+  if (d->tt) munmap(d->tt, (size_t)d->tcap * 8 * sizeof(int));
+  if (d->mark) munmap(d->mark, (size_t)d->tcap * sizeof(uint32_t));
   free(d->freel);
   free(d->v2t);
   free(d->vloc);

@@ -1,8 +1,11 @@
 /* vtu: VTK XML UnstructuredGrid writer and reader (see vtu.h for the layout).
  *
- * DESIGN. The writer compresses each array with zlib into its own buffer first, so that the XML
- * header can carry every array's offset into the appended section, then writes header, '_' and
- * the buffers. The reader loads the whole file, blanks XML comments, finds each <DataArray> by its
+ * DESIGN. The writer streams: it writes the XML header with every offset padded to a fixed
+ * width, then each array's block header and its zlib blocks, one 64 KiB block of raw bytes made
+ * from the mesh's own arrays at a time (connectivity converted to Int64 per block, never as a
+ * whole copy), goes back to fill in each array's block sizes, and at the end rewrites the header
+ * with the real offsets (the same length). So writing costs two 64 KiB buffers, not a copy of the
+ * mesh plus its compressed image. The reader loads the whole file, blanks XML comments, finds each <DataArray> by its
  * enclosing section (Points, Cells, CellData, PointData), checks type, component count and format
  * against what a tetrahedral mesh must hold, and inflates the block sequence, checking that every
  * block header and size stays inside the file and adds up to the size the counts imply. Only
@@ -34,67 +37,143 @@ static int little_endian(void)
 
 /* ---- writer ---- */
 
-struct buf {
-  uint8_t *p; /* owned */
-  size_t n, cap;
-};
+/* The arrays in file order (the appended section), and how block bytes of each are made. */
+enum { A_POINTS, A_CONN, A_OFFS, A_TYPES, A_REGION, A_DIH, A_BND, A_N };
+static const size_t elem_size[A_N] = {8, 8, 8, 1, 4, 8, 1};
 
-static int buf_reserve(struct buf *b, size_t n)
+/* Fills dst with bytes [pos, pos + len) of array a (pos and len multiples of its element size),
+ * converting from the mesh's own arrays: no whole-array copy is ever made. */
+static void fill_block(int a, const struct tetmesh *m, const double *mind, size_t pos, size_t len,
+                       uint8_t *dst)
 {
-  if (b->n + n <= b->cap) return 0;
-  size_t cap = b->cap ? b->cap : 4096;
-  while (cap < b->n + n) cap *= 2;
-  uint8_t *p = realloc(b->p, cap);
-  if (!p) return TP_ENOMEM;
-  b->p = p;
-  b->cap = cap;
-  return 0;
+  size_t e0 = pos / elem_size[a], ne = len / elem_size[a];
+  switch (a) {
+  case A_POINTS:
+    memcpy(dst, (const uint8_t *)m->xyz + pos, len);
+    break;
+  case A_CONN:
+    for (size_t i = 0; i < ne; i++) {
+      int64_t v = m->tet[e0 + i];
+      memcpy(dst + 8 * i, &v, 8);
+    }
+    break;
+  case A_OFFS:
+    for (size_t i = 0; i < ne; i++) {
+      int64_t v = (int64_t)(4 * (e0 + i + 1));
+      memcpy(dst + 8 * i, &v, 8);
+    }
+    break;
+  case A_TYPES:
+    memset(dst, 10, len); /* VTK_TETRA */
+    break;
+  case A_REGION:
+    for (size_t i = 0; i < ne; i++) {
+      int32_t v = m->region ? m->region[e0 + i] : 1;
+      memcpy(dst + 4 * i, &v, 4);
+    }
+    break;
+  case A_DIH:
+    if (mind) memcpy(dst, (const uint8_t *)mind + pos, len);
+    else memset(dst, 0, len);
+    break;
+  default: /* A_BND */
+    if (m->boundary) memcpy(dst, m->boundary + pos, len);
+    else memset(dst, 0, len);
+    break;
+  }
 }
 
-static int buf_add(struct buf *b, const void *src, size_t n)
+/* The XML header. Every offset is followed by spaces up to a fixed width (whitespace before "/>"
+ * is plain XML), so the header has the same length before and after the offsets are known. */
+static int put_header(FILE *f, size_t nv, size_t nt, const uint64_t off[A_N])
 {
-  int rc = buf_reserve(b, n);
-  if (rc) return rc;
-  memcpy(b->p + b->n, src, n);
-  b->n += n;
-  return 0;
+  char o[A_N][32];
+  for (int a = 0; a < A_N; a++) snprintf(o[a], sizeof o[a], "\"%-20llu", (unsigned long long)off[a]);
+  for (int a = 0; a < A_N; a++) { /* the closing quote goes right after the digits */
+    char *sp = strchr(o[a], ' ');
+    if (sp) {
+      size_t nd = (size_t)(sp - o[a]);
+      memmove(o[a] + nd + 1, o[a] + nd, strlen(o[a] + nd) + 1);
+      o[a][nd] = '"';
+    } else
+      strcat(o[a], "\"");
+  }
+  return fprintf(f,
+                 "<?xml version=\"1.0\"?>\n"
+                 "<!-- tetrapacs tetrahedral mesh. Points are patient coordinates in millimetres in "
+                 "the DICOM LPS frame (x to the patient's left, y posterior, z superior). -->\n"
+                 "<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" "
+                 "header_type=\"UInt64\" compressor=\"vtkZLibDataCompressor\">\n"
+                 "  <UnstructuredGrid>\n"
+                 "    <Piece NumberOfPoints=\"%zu\" NumberOfCells=\"%zu\">\n"
+                 "      <PointData Scalars=\"boundary\">\n"
+                 "        <DataArray type=\"UInt8\" Name=\"boundary\" format=\"appended\" "
+                 "offset=%s/>\n"
+                 "      </PointData>\n"
+                 "      <CellData Scalars=\"region\">\n"
+                 "        <DataArray type=\"Int32\" Name=\"region\" format=\"appended\" offset=%s/>\n"
+                 "        <DataArray type=\"Float64\" Name=\"min_dihedral\" format=\"appended\" "
+                 "offset=%s/>\n"
+                 "      </CellData>\n"
+                 "      <Points>\n"
+                 "        <DataArray type=\"Float64\" Name=\"Points\" NumberOfComponents=\"3\" "
+                 "format=\"appended\" offset=%s/>\n"
+                 "      </Points>\n"
+                 "      <Cells>\n"
+                 "        <DataArray type=\"Int64\" Name=\"connectivity\" format=\"appended\" "
+                 "offset=%s/>\n"
+                 "        <DataArray type=\"Int64\" Name=\"offsets\" format=\"appended\" offset=%s/>\n"
+                 "        <DataArray type=\"UInt8\" Name=\"types\" format=\"appended\" offset=%s/>\n"
+                 "      </Cells>\n"
+                 "    </Piece>\n"
+                 "  </UnstructuredGrid>\n"
+                 "  <AppendedData encoding=\"raw\">\n   _",
+                 nv, nt, o[A_BND], o[A_REGION], o[A_DIH], o[A_POINTS], o[A_CONN], o[A_OFFS],
+                 o[A_TYPES]);
 }
 
-/* Appends one array as VTK's compressed block sequence. */
-static int put_array(struct buf *b, const void *data, size_t n)
+/* Writes array a as VTK's compressed block sequence at the file's current end: a block header
+ * with zero sizes, the blocks one by one (one block of raw bytes in memory at a time), then the
+ * header again with the sizes. *len gets the bytes written. */
+static int put_array(FILE *f, int a, const struct tetmesh *m, const double *mind, size_t n,
+                     uint8_t *raw, uint8_t *z, size_t zcap, uint64_t *len)
 {
   uint64_t nb = (n + VTU_BLOCK - 1) / VTU_BLOCK;
-  uint64_t hdr[3] = {nb, VTU_BLOCK, n % VTU_BLOCK};
-  size_t hpos = b->n;
-  int rc = buf_add(b, hdr, sizeof hdr);
-  for (uint64_t i = 0; !rc && i < nb; i++) {
-    uint64_t z = 0;
-    rc = buf_add(b, &z, sizeof z); /* filled below */
-  }
-  if (rc) return rc;
-  const uint8_t *src = data;
+  uint64_t *hdr = calloc(3 + nb, sizeof *hdr);
+  if (!hdr) return TP_ENOMEM;
+  hdr[0] = nb;
+  hdr[1] = VTU_BLOCK;
+  hdr[2] = n % VTU_BLOCK;
+  int rc = TP_EIO;
+  long start = ftell(f);
+  size_t hb = (3 + (size_t)nb) * sizeof *hdr;
+  if (start < 0 || fwrite(hdr, 1, hb, f) != hb) goto out;
+  uint64_t total = hb;
   for (uint64_t i = 0; i < nb; i++) {
-    size_t len = (i + 1 < nb || n % VTU_BLOCK == 0) ? VTU_BLOCK : n % VTU_BLOCK;
-    uLongf zl = compressBound(len);
-    if ((rc = buf_reserve(b, zl)) != 0) return rc;
-    if (compress2(b->p + b->n, &zl, src + (size_t)i * VTU_BLOCK, len, 6) != Z_OK)
-      return TP_ENOMEM;
-    b->n += zl;
-    uint64_t zs = zl;
-    memcpy(b->p + hpos + sizeof hdr + i * sizeof zs, &zs, sizeof zs);
+    size_t pos = (size_t)i * VTU_BLOCK, blen = n - pos < VTU_BLOCK ? n - pos : VTU_BLOCK;
+    fill_block(a, m, mind, pos, blen, raw);
+    uLongf zl = zcap;
+    if (compress2(z, &zl, raw, blen, 6) != Z_OK) {
+      rc = TP_ENOMEM;
+      goto out;
+    }
+    if (fwrite(z, 1, zl, f) != zl) goto out;
+    hdr[3 + i] = zl;
+    total += zl;
   }
-  return 0;
+  if (fseek(f, start, SEEK_SET) || fwrite(hdr, 1, hb, f) != hb || fseek(f, 0, SEEK_END)) goto out;
+  *len = total;
+  rc = 0;
+out:
+  free(hdr);
+  return rc;
 }
 
 int vtu_write(const char *path, const struct tetmesh *m, const double *min_dihedral, char *err,
               size_t errlen)
 {
-  struct buf b = {0};
-  size_t off[8];
-  int64_t *conn = NULL, *offs = NULL;
-  uint8_t *types = NULL, *bnd = NULL;
-  int32_t *reg = NULL;
-  double *dih = NULL;
+  uint64_t off[A_N] = {0};
+  uint8_t *raw = NULL, *z = NULL;
   char *tmp = NULL;
   FILE *f = NULL;
   int rc = 0;
@@ -106,43 +185,13 @@ int vtu_write(const char *path, const struct tetmesh *m, const double *min_dihed
   for (size_t i = 0; i < 4 * nt; i++)
     if (m->tet[i] < 0 || m->tet[i] >= m->nv)
       return fail(err, errlen, TP_EINVAL, path, "tetrahedron vertex index out of range");
-  conn = malloc((4 * nt + 1) * sizeof *conn);
-  offs = malloc((nt + 1) * sizeof *offs);
-  types = malloc(nt + 1);
-  reg = malloc((nt + 1) * sizeof *reg);
-  dih = calloc(nt + 1, sizeof *dih);
-  bnd = calloc(nv + 1, 1);
-  if (!conn || !offs || !types || !reg || !dih || !bnd) {
-    rc = TP_ENOMEM;
-    goto fail;
-  }
-  for (size_t i = 0; i < nt; i++) {
-    for (int k = 0; k < 4; k++) conn[4 * i + k] = m->tet[4 * i + k];
-    offs[i] = (int64_t)(4 * (i + 1));
-    types[i] = 10; /* VTK_TETRA */
-    reg[i] = m->region ? m->region[i] : 1;
-    if (min_dihedral) dih[i] = min_dihedral[i];
-  }
-  if (m->boundary) memcpy(bnd, m->boundary, nv);
-
-  off[0] = b.n;
-  if ((rc = put_array(&b, m->xyz, 3 * nv * sizeof(double)))) goto fail;
-  off[1] = b.n;
-  if ((rc = put_array(&b, conn, 4 * nt * sizeof *conn))) goto fail;
-  off[2] = b.n;
-  if ((rc = put_array(&b, offs, nt * sizeof *offs))) goto fail;
-  off[3] = b.n;
-  if ((rc = put_array(&b, types, nt))) goto fail;
-  off[4] = b.n;
-  if ((rc = put_array(&b, reg, nt * sizeof *reg))) goto fail;
-  off[5] = b.n;
-  if ((rc = put_array(&b, dih, nt * sizeof *dih))) goto fail;
-  off[6] = b.n;
-  if ((rc = put_array(&b, bnd, nv))) goto fail;
-
+  const size_t n[A_N] = {3 * nv * 8, 4 * nt * 8, nt * 8, nt, nt * 4, nt * 8, nv};
+  size_t zcap = compressBound(VTU_BLOCK);
+  raw = malloc(VTU_BLOCK);
+  z = malloc(zcap);
   size_t pl = strlen(path);
   tmp = malloc(pl + 5);
-  if (!tmp) {
+  if (!raw || !z || !tmp) {
     rc = TP_ENOMEM;
     goto fail;
   }
@@ -153,41 +202,19 @@ int vtu_write(const char *path, const struct tetmesh *m, const double *min_dihed
     rc = fail(err, errlen, TP_EIO, tmp, strerror(errno));
     goto fail;
   }
-  fprintf(f,
-          "<?xml version=\"1.0\"?>\n"
-          "<!-- tetrapacs tetrahedral mesh. Points are patient coordinates in millimetres in the "
-          "DICOM LPS frame (x to the patient's left, y posterior, z superior). -->\n"
-          "<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" "
-          "header_type=\"UInt64\" compressor=\"vtkZLibDataCompressor\">\n"
-          "  <UnstructuredGrid>\n"
-          "    <Piece NumberOfPoints=\"%zu\" NumberOfCells=\"%zu\">\n"
-          "      <PointData Scalars=\"boundary\">\n"
-          "        <DataArray type=\"UInt8\" Name=\"boundary\" format=\"appended\" "
-          "offset=\"%zu\"/>\n"
-          "      </PointData>\n"
-          "      <CellData Scalars=\"region\">\n"
-          "        <DataArray type=\"Int32\" Name=\"region\" format=\"appended\" offset=\"%zu\"/>\n"
-          "        <DataArray type=\"Float64\" Name=\"min_dihedral\" format=\"appended\" "
-          "offset=\"%zu\"/>\n"
-          "      </CellData>\n"
-          "      <Points>\n"
-          "        <DataArray type=\"Float64\" Name=\"Points\" NumberOfComponents=\"3\" "
-          "format=\"appended\" offset=\"%zu\"/>\n"
-          "      </Points>\n"
-          "      <Cells>\n"
-          "        <DataArray type=\"Int64\" Name=\"connectivity\" format=\"appended\" "
-          "offset=\"%zu\"/>\n"
-          "        <DataArray type=\"Int64\" Name=\"offsets\" format=\"appended\" offset=\"%zu\"/>\n"
-          "        <DataArray type=\"UInt8\" Name=\"types\" format=\"appended\" offset=\"%zu\"/>\n"
-          "      </Cells>\n"
-          "    </Piece>\n"
-          "  </UnstructuredGrid>\n"
-          "  <AppendedData encoding=\"raw\">\n   _",
-          nv, nt, off[6], off[4], off[5], off[0], off[1], off[2], off[3]);
-  if (fwrite(b.p, 1, b.n, f) != b.n || fputs("\n  </AppendedData>\n</VTKFile>\n", f) < 0 ||
-      fflush(f) != 0) {
-    rc = fail(err, errlen, TP_EIO, tmp, strerror(errno));
-    goto fail;
+  int hl = put_header(f, nv, nt, off);
+  uint64_t at = 0;
+  for (int a = 0; a < A_N && hl > 0; a++) {
+    uint64_t len = 0;
+    off[a] = at;
+    if ((rc = put_array(f, a, m, min_dihedral, n[a], raw, z, zcap, &len))) goto fail_io;
+    at += len;
+  }
+  /* the header again, now with the offsets: same length, so the data stays where it is */
+  if (hl <= 0 || fputs("\n  </AppendedData>\n</VTKFile>\n", f) < 0 || fseek(f, 0, SEEK_SET) ||
+      put_header(f, nv, nt, off) != hl || fflush(f) != 0) {
+    rc = TP_EIO;
+    goto fail_io;
   }
   if (fclose(f) != 0) {
     f = NULL;
@@ -201,7 +228,9 @@ int vtu_write(const char *path, const struct tetmesh *m, const double *min_dihed
   }
   free(tmp);
   tmp = NULL;
-
+  goto fail;
+fail_io:
+  if (rc == TP_EIO) fail(err, errlen, rc, tmp, strerror(errno ? errno : EIO));
 fail:
   if (f) fclose(f);
   if (tmp) {
@@ -209,13 +238,8 @@ fail:
     free(tmp);
   }
   if (rc == TP_ENOMEM) fail(err, errlen, rc, path, "out of memory");
-  free(b.p);
-  free(conn);
-  free(offs);
-  free(types);
-  free(reg);
-  free(dih);
-  free(bnd);
+  free(raw);
+  free(z);
   return rc;
 }
 

@@ -4,11 +4,14 @@
 #     corners cospherical), as TetGen .node files; tetrapacs through tests/tools/worker_dtbench.c,
 #     TetGen as `tetgen -NEFV` (no -p: the Delaunay tetrahedralisation only). Times are CPU seconds
 #     of the triangulation (TetGen's own "Delaunay seconds" is clock() CPU time), because the
-#     machine is shared and wall time is noisy; wall times are printed too.
+#     machine is shared and wall time is noisy; wall times are printed too, and their ratio.
+#     Memory: the kernel's peak resident set above the process's before the triangulation, per
+#     tetrahedron (the bar's "bytes per tetrahedron"), and the whole process's peak per tetrahedron.
 #  2. Surfaces: ../shared/data/surfaces/* and surfaces made from the shared masks (liver, spleen,
 #     through `tetrapacs-worker mesh --surface-out`), each meshed by
 #     `tetrapacs-worker tetra` (defaults) and `tetgen -pq1.414/18 -NEFV` from the same OFF:
-#     success, wall time, tetrahedra, dihedral range, ratios, tetrapacs' peak RSS per tetrahedron.
+#     success, wall time, tetrahedra, dihedral range, ratios, tetrapacs' peak RSS above the
+#     process's baseline (tetra on a 12-triangle cube) per tetrahedron.
 # Environment: TP_BUILD (build dir), TP_SHARED, BENCH_QUICK=1 (skip the full-size surfaces and use
 # 200k points / a 60^3 grid), BENCH_TIMEOUT (seconds per run, default 900).
 set -uo pipefail
@@ -27,8 +30,9 @@ if [ -n "${BENCH_QUICK:-}" ]; then NPTS=200000 GRID=60; fi
 
 echo "bench-mesh $(date -u '+%Y-%m-%d %H:%M UTC') on $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg); $(tetgen -h 2>/dev/null | head -1 || true)"
 echo
-echo "Delaunay kernel (CPU seconds of the triangulation; wall in brackets)"
-printf '%-22s %10s %16s %16s %8s %10s\n' input tets tetrapacs tetgen speedup bytes/tet
+echo "Delaunay kernel (CPU seconds of the triangulation; wall in brackets; B/tet: the kernel's peak"
+echo "resident memory above the process before it, and in brackets the whole process's peak, per tet)"
+printf '%-22s %10s %16s %16s %8s %8s %12s\n' input tets tetrapacs tetgen speedup wall-x B/tet
 kernel() { # name kind n
   local f=$T/$1.node
   "$DTB" gen "$2" "$3" "$f" || return
@@ -39,20 +43,32 @@ kernel() { # name kind n
   /usr/bin/time -f '%e' -o "$T/time.txt" timeout "$TO" tetgen -NEFV "$f" > "$T/tg.txt" 2>&1
   tw=$(tail -1 "$T/time.txt")
   tg=$(sed -n 's/^Delaunay seconds: *//p' "$T/tg.txt")
-  local tets cpu rss
+  local tets cpu rss kb
   tets=$(echo "$o" | sed -n 's/.* tets \([0-9]*\) .*/\1/p')
   cpu=$(echo "$o" | sed -n 's/.* cpu \([0-9.]*\) .*/\1/p')
   rss=$(echo "$o" | sed -n 's/.* rss \([0-9]*\) .*/\1/p')
-  printf '%-22s %10s %16s %16s %8s %10s\n' "$1" "$tets" "$cpu [${ow}]" "${tg:-fail} [${tw}]" \
+  kb=$(echo "$o" | sed -n 's/.* kernel_bytes \([0-9-]*\) .*/\1/p')
+  # speedup: TetGen's Delaunay CPU seconds / ours; wall-x: the same for the whole runs' wall
+  # times (reading the .node file included on both sides)
+  printf '%-22s %10s %16s %16s %8s %8s %12s\n' "$1" "$tets" "$cpu [${ow}]" "${tg:-fail} [${tw}]" \
     "$(awk -v a="$cpu" -v b="${tg:-0}" 'BEGIN{ if (a > 0 && b > 0) printf "%.2fx", b / a; else print "-" }')" \
-    "$(awk -v r="$rss" -v t="$tets" 'BEGIN{ if (t > 0) printf "%.0f", r / t; else print "-" }')"
+    "$(awk -v a="$ow" -v b="${tw:-0}" -v ok="${tg:-}" 'BEGIN{ if (ok != "" && a > 0 && b > 0) printf "%.2fx", b / a; else print "-" }')" \
+    "$(awk -v k="${kb:--1}" -v r="$rss" -v t="$tets" 'BEGIN{ if (t > 0 && k >= 0) printf "%.0f [%.0f]", k / t, r / t; else if (t > 0) printf "- [%.0f]", r / t; else print "-" }')"
   rm -f "$f"
 }
 kernel "random-$NPTS" random "$NPTS"
 kernel "grid-${GRID}^3" grid "$GRID"
 
 echo
-echo "Surfaces (tetrapacs-worker tetra, defaults | tetgen -pq1.414/18): wall s, tets, dihedral min-max"
+# the process's own resident memory (libraries, DCMTK's dictionaries): the peak RSS of `tetra` on
+# a cube of 12 triangles; B/tet below is (peak RSS - this baseline) / tetrahedra
+printf 'OFF\n8 12 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n0 0 1\n1 0 1\n1 1 1\n0 1 1\n3 0 2 1\n3 0 3 2\n3 4 5 6\n3 4 6 7\n3 0 1 5\n3 0 5 4\n3 1 2 6\n3 1 6 5\n3 2 3 7\n3 2 7 6\n3 3 0 4\n3 3 4 7\n' > "$T/cube.off"
+BASE_KB=0
+if /usr/bin/time -f '%M' -o "$T/base.time" "$W" tetra "$T/cube.off" -o "$T/cube.vtu" > /dev/null 2>&1; then
+  BASE_KB=$(tail -1 "$T/base.time")
+fi
+echo "Surfaces (tetrapacs-worker tetra, defaults | tetgen -pq1.414/18): wall s, tets, dihedral min-max;"
+echo "B/tet: peak RSS of the tetra run minus the process baseline (${BASE_KB} KB, tetra on a cube) per tet"
 printf '%-10s | %-4s %7s %7s %8s %13s %6s | %-4s %7s %8s %13s | %6s %6s\n' surface tp wall mesh tets \
   dihedral B/tet tg wall tets dihedral wall/tg tets/tg
 # one table row: name, surface file (.off or .off.gz)
@@ -82,7 +98,7 @@ row() {
   fi
   printf '%-10s | %-4s %7s %7s %8s %13s %6s | %-4s %7s %8s %13s | %6s %6s\n' "$name" "$local_ok" "$tw" \
     "${tmesh:--}" "${ttets:--}" "${tmin:--}-${tmax:--}" \
-    "$(awk -v r="$trss" -v t="${ttets:-0}" 'BEGIN{ if (t > 0) printf "%.0f", r * 1024 / t; else print "-" }')" \
+    "$(awk -v r="$trss" -v b="$BASE_KB" -v t="${ttets:-0}" 'BEGIN{ if (t > 0) printf "%.0f", (r - b) * 1024 / t; else print "-" }')" \
     "$g_ok" "$gw" "${gtets:--}" "${gmin:--}-${gmax:--}" \
     "$(awk -v a="$tw" -v b="$gw" -v ok="$g_ok" 'BEGIN{ if (ok == "yes" && b > 0) printf "%.2f", a / b; else print "-" }')" \
     "$(awk -v a="${ttets:-0}" -v b="${gtets:-0}" 'BEGIN{ if (a > 0 && b > 0) printf "%.2f", a / b; else print "-" }')"

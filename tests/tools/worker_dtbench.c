@@ -4,7 +4,11 @@
  *   worker_dtbench gen grid M OUT.node     an M^3 regular grid (every cell's corners cospherical)
  *   worker_dtbench run IN.node             triangulate; prints one line: points, tets, seconds
  *                                          (triangulation only, not reading: wall and CPU, as
- *                                          TetGen's "Delaunay seconds" is CPU), peak RSS bytes */
+ *                                          TetGen's "Delaunay seconds" is CPU), the process's peak
+ *                                          RSS bytes ("rss", the input points included) and the
+ *                                          kernel's own ("kernel_bytes": the peak during the
+ *                                          triangulation minus the resident set before it; the
+ *                                          peak is reset through /proc/self/clear_refs first) */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -13,6 +17,19 @@
 
 #include "../../worker/dt3.h"
 #include "../../worker/pred.h"
+
+/* "VmRSS" or "VmHWM" of /proc/self/status in bytes, -1 if unavailable */
+static long status_bytes(const char *key)
+{
+  FILE *f = fopen("/proc/self/status", "r");
+  char line[256];
+  long kb = -1;
+  size_t k = strlen(key);
+  while (f && fgets(line, sizeof line, f))
+    if (!strncmp(line, key, k) && line[k] == ':') kb = atol(line + k + 1);
+  if (f) fclose(f);
+  return kb < 0 ? -1 : kb * 1024;
+}
 
 static double now(void)
 {
@@ -72,6 +89,12 @@ int main(int argc, char **argv)
   fclose(f);
   struct dt3 d;
   char err[256];
+  FILE *cr = fopen("/proc/self/clear_refs", "w"); /* "5": reset the peak RSS to the current */
+  if (cr) {
+    fputs("5", cr);
+    fclose(cr);
+  }
+  long rss0 = status_bytes("VmRSS");
   double t0 = now();
   clock_t c0 = clock();
   if (dt3_init(&d, (int)n)) return 3;
@@ -83,9 +106,10 @@ int main(int argc, char **argv)
   }
   struct rusage ru;
   getrusage(RUSAGE_SELF, &ru);
-  printf("points %ld tets %d seconds %.3f cpu %.3f rss %ld exact_insphere %lu sos %lu\n", n,
-         dt3_count_finite(&d), t1 - t0, cpu, ru.ru_maxrss * 1024L, pred_stats.insphere_exact,
-         pred_stats.insphere_sos);
+  long hwm = status_bytes("VmHWM");
+  printf("points %ld tets %d seconds %.3f cpu %.3f rss %ld kernel_bytes %ld slots %d exact_insphere %lu sos %lu\n",
+         n, dt3_count_finite(&d), t1 - t0, cpu, ru.ru_maxrss * 1024L,
+         hwm > 0 && rss0 > 0 ? hwm - rss0 : -1, d.nt, pred_stats.insphere_exact, pred_stats.insphere_sos);
   dt3_free(&d);
   free(p);
   return 0;

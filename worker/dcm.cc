@@ -38,6 +38,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <atomic>
+#include <memory>
 #include <mutex>
 #include <new>
 #include <fcntl.h>
@@ -1114,18 +1115,18 @@ int read_located(const dcm_handle *h, struct dcm_file *f, char *err, size_t errl
   if (native_bytes(f) != h->pix_len) return fail(err, errlen, TP_EINTERNAL, "image attributes changed since dcm_open");
   int fd = open(h->path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) return fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s", strerror(errno));
-  std::vector<unsigned char> raw(h->pix_len);
+  std::unique_ptr<unsigned char[]> raw(new unsigned char[h->pix_len]); /* not zeroed: every byte is read */
   size_t got = 0;
-  while (got < raw.size()) {
-    ssize_t r = pread(fd, raw.data() + got, raw.size() - got, h->pix_off + (offile_off_t)got);
+  while (got < h->pix_len) {
+    ssize_t r = pread(fd, raw.get() + got, h->pix_len - got, h->pix_off + (offile_off_t)got);
     if (r < 0 && errno == EINTR) continue;
     if (r <= 0) break;
     got += (size_t)r;
   }
   close(fd);
-  if (got < raw.size())
-    return fail(err, errlen, TP_EPIXEL, "file truncated since it was read: Pixel Data holds %zu of %zu bytes", got, raw.size());
-  return native_from_raw(raw.data(), f, err, errlen);
+  if (got < h->pix_len)
+    return fail(err, errlen, TP_EPIXEL, "file truncated since it was read: Pixel Data holds %zu of %zu bytes", got, h->pix_len);
+  return native_from_raw(raw.get(), f, err, errlen);
 }
 } // namespace
 

@@ -240,6 +240,7 @@ int nii_writer_open(const char *path, const int dim4[4], const double lps[4][4],
 
 static int fits16(const float *d, size_t m);
 static void to_int16(const float *src, int16_t *dst, size_t m);
+static int exact_int16(const float *src, int16_t *dst, size_t m);
 
 /* check: refuse values that int16 would not hold exactly (the streaming caller's speculation) */
 static int writer_put(struct nii_writer *w, const float *v, size_t n, int check, char *err, size_t errlen)
@@ -249,8 +250,8 @@ static int writer_put(struct nii_writer *w, const float *v, size_t n, int check,
   if (w->dtype == NII_INT16) {
     for (size_t off = 0; ok && off < n; off += CHUNK) {
       size_t m = n - off < CHUNK ? n - off : CHUNK;
-      if (check && !fits16(v + off, m)) return fail(err, errlen, TP_ERANGE, w->path, "values do not fit int16");
-      to_int16(v + off, w->buf, m);
+      if (!check) to_int16(v + off, w->buf, m);
+      else if (!exact_int16(v + off, w->buf, m)) return fail(err, errlen, TP_ERANGE, w->path, "values do not fit int16");
       ok = gzwrite(w->f, w->buf, (unsigned)(m * 2)) == (int)(m * 2);
     }
   } else {
@@ -343,9 +344,10 @@ HOT static int fits16(const float *d, size_t n)
     int bad = 0;
     for (size_t i = 0; i < m; i++) {
       float x = d[off + i];
-      /* clamp first so that the truncating cast is defined; integral iff it is exact */
-      float c = x < -32768.0f ? -32768.0f : x > 32767.0f ? 32767.0f : x;
-      bad |= (c != x) | ((float)(int32_t)c != x);
+      /* out of range or NaN -> 0 first, so that the truncating cast is defined (and then x != 0
+       * is caught by the comparison); in range, x is an integer iff the round trip is exact */
+      float c = x >= -32768.0f && x <= 32767.0f ? x : 0.0f;
+      bad |= (float)(int32_t)c != x;
     }
     if (bad) return 0;
   }
@@ -355,6 +357,15 @@ HOT static int fits16(const float *d, size_t n)
 int nii_fits_int16(const struct volume *v)
 {
   return fits16(v->data, vol_nvox3(v->dim) * (size_t)v->dim[3]);
+}
+
+/* fits16, then the conversion, which is exact once fits16 holds: 0 (dst untouched) when a value
+ * is not an integer in int16's range */
+HOT static int exact_int16(const float *src, int16_t *dst, size_t n)
+{
+  if (!fits16(src, n)) return 0;
+  for (size_t i = 0; i < n; i++) dst[i] = (int16_t)(int32_t)src[i];
+  return 1;
 }
 
 /* clamp, then round half away from zero (NaN -> 0) */

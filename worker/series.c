@@ -389,6 +389,21 @@ struct stream_ctx {
   int inverted;
 };
 
+/* int32 values into floats, in place (the same 4 bytes each): blocks through a local buffer, so
+ * that the loops vectorise without type punning */
+#if defined(__GNUC__) && !defined(__clang__)
+__attribute__((optimize("O3")))
+#endif
+static void ints_to_floats(int32_t *p, size_t n)
+{
+  for (size_t off = 0; off < n; off += 256) {
+    size_t m = n - off < 256 ? n - off : 256;
+    float t[256];
+    for (size_t k = 0; k < m; k++) t[k] = (float)p[off + k];
+    memcpy(p + off, t, m * sizeof(float));
+  }
+}
+
 static int decode_plane(void *ctx, int i, char *why, size_t whylen)
 {
   struct stream_ctx *c = ctx;
@@ -410,17 +425,16 @@ static int decode_plane(void *ctx, int i, char *why, size_t whylen)
   const double inter = px.frame_slope ? px.frame_intercept[0] : px.intercept;
   const int identity = !invert && slope == 1.0 && inter == 0.0;
   const size_t n = (size_t)c->rows * (size_t)c->cols;
-  unsigned char *b = (unsigned char *)px.pixels; /* int32 in, float out, one element at a time */
-  for (size_t k = 0; k < n; k++) {
-    int32_t s;
-    float o;
-    memcpy(&s, b + 4 * k, 4);
-    if (identity) o = (float)s;
-    else {
+  if (identity) ints_to_floats(px.pixels, n);
+  else {
+    unsigned char *b = (unsigned char *)px.pixels; /* int32 in, float out, one element at a time */
+    for (size_t k = 0; k < n; k++) {
+      int32_t s;
+      memcpy(&s, b + 4 * k, 4);
       double v = invert ? inv_max - s : (double)s;
-      o = (float)(v * slope + inter);
+      float o = (float)(v * slope + inter);
+      memcpy(b + 4 * k, &o, 4);
     }
-    memcpy(b + 4 * k, &o, 4);
   }
   c->planes[i] = (float *)(void *)px.pixels;
   return 0;

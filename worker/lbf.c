@@ -24,6 +24,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
 #include <time.h>
 
 #include "gauss.h"
@@ -32,6 +33,22 @@
 #define MAXP 4
 #define MAXT 64
 #define LUT_N 4096
+
+void *lbf__alloc(size_t n, int zero)
+{
+  if (n >= ((size_t)8 << 20)) {
+    /* 2 MB aligned and marked for transparent huge pages: a field of a 512x512x300 crop is
+     * 190 MB, i.e. 46000 first-touch faults in 4 kB pages, against 95 in 2 MB ones */
+    void *q = NULL;
+    if (posix_memalign(&q, (size_t)2 << 20, n)) return NULL;
+#ifdef MADV_HUGEPAGE
+    madvise(q, n, MADV_HUGEPAGE);
+#endif
+    if (zero) memset(q, 0, n);
+    return q;
+  }
+  return zero ? calloc(n, 1) : malloc(n);
+}
 
 void lbf_params_default(struct lbf_params *p)
 {
@@ -420,7 +437,7 @@ static void stage_step(void *arg, int t, int nt)
   int n0 = e->n[0], n1 = e->n[1], n2 = e->n[2], nls = e->nls;
   long long sy = n0, sz = (long long)n0 * n1;
   size_t plane = (size_t)sz;
-  const float band = (float)e->band;
+  const float band = (float)e->band, hw = nextafterf((float)(e->eps + e->shrink), INFINITY);
   const uint8_t *rc_ = e->runc[e->rcur];
   uint8_t *rn = e->runc[!e->rcur];
   long long flips = 0, active = 0, net[2] = {0, 0};
@@ -542,7 +559,10 @@ static void stage_step(void *arg, int t, int nt)
           if (nv < -band) nv = -band;
           float nf = (float)nv;
           e->phi[j][v] = nf;
-          if (nf != c) chg |= 1ULL << (x / e->cw);
+          /* H(phi -+ shrink) is exactly 0 or 1 beyond hw = eps + shrink: a change out there
+           * leaves the box sums as they are */
+          if (nf != c && (fabsf(c) < hw || fabsf(nf) < hw || (c > 0) != (nf > 0)))
+            chg |= 1ULL << (x / e->cw);
           if ((c > 0) != (nv > 0)) {
             flips++;
             net[j] += nv > 0 ? 1 : -1;
@@ -752,7 +772,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   /* intensities to [0, 255] */
   double lo = p->lo, hi = p->hi;
   if (!(hi > lo)) percentiles(img, dom, &lo, &hi);
-  float *I = p->img_scratch ? img->data : malloc(sizeof(float) * e.N);
+  float *I = p->img_scratch ? img->data : lbf__alloc(sizeof(float) * e.N, 0);
   if (!I) goto fail;
   e.I = I;
   e.ownI = !p->img_scratch;
@@ -792,8 +812,8 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     struct gauss_kernel kf[3];
     for (int a = 0; a < 3; a++)
       if (gauss_kernel_make(sig[a], 3.0, &kf[a])) { rc = TP_EINVAL; goto fail; }
-    float *sm = malloc(sizeof(float) * e.N);
-    e.g = malloc(sizeof(float) * e.N);
+    float *sm = lbf__alloc(sizeof(float) * e.N, 0);
+    e.g = lbf__alloc(sizeof(float) * e.N, 0);
     if (!sm || !e.g) { free(sm); goto fail; }
     memcpy(sm, I, sizeof(float) * e.N);
     float *f1[1] = {sm};
@@ -804,22 +824,22 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   }
   e.CN = vol_nvox3(e.cn);
   for (int q = 0; q < e.P; q++) {
-    e.cM[q] = malloc(sizeof(float) * e.CN);
-    e.cMI[q] = malloc(sizeof(float) * e.CN);
+    e.cM[q] = lbf__alloc(sizeof(float) * e.CN, 0);
+    e.cMI[q] = lbf__alloc(sizeof(float) * e.CN, 0);
     e.cB[q] = e.cM[q];
     e.cC[q] = e.cMI[q];
     if (!e.cM[q] || !e.cMI[q]) goto fail;
   }
-  e.cA = calloc(e.CN, sizeof(float));
-  e.cOm = calloc(e.CN, sizeof(float));
-  if (e.shrink <= 0) e.cS = calloc(e.CN, sizeof(float)); /* only for the last phase */
+  e.cA = lbf__alloc(sizeof(float) * e.CN, 1);
+  e.cOm = lbf__alloc(sizeof(float) * e.CN, 1);
+  if (e.shrink <= 0) e.cS = lbf__alloc(sizeof(float) * e.CN, 1); /* only for the last phase */
   e.NF = 2 * e.P + 1;
   e.fld[0] = e.cA;
   for (int q = 0; q < e.P; q++) {
     e.fld[1 + q] = e.cB[q];
     e.fld[1 + e.P + q] = e.cC[q];
   }
-  e.flag = malloc(e.N);
+  e.flag = lbf__alloc(e.N, 0);
   if (!e.cA || !e.cOm || (e.shrink <= 0 && !e.cS) || !e.flag) goto fail;
   gauss_parallel(e.nt, setup_flag, &S);
   {
@@ -855,8 +875,8 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
       e.rchg = calloc(rows, sizeof *e.rchg);
       if (!e.rchg) goto fail;
       for (int q = 0; q < e.P - 1; q++) {
-        e.bM[q] = malloc(sizeof(float) * e.CN);
-        e.bMI[q] = malloc(sizeof(float) * e.CN);
+        e.bM[q] = lbf__alloc(sizeof(float) * e.CN, 0);
+        e.bMI[q] = lbf__alloc(sizeof(float) * e.CN, 0);
         if (!e.bM[q] || !e.bMI[q]) goto fail;
       }
     } else {
@@ -970,7 +990,7 @@ int lbf_segment(const struct volume *img, const struct mask *domain, const struc
     return TP_EINVAL;
   }
   size_t N = vol_nvox3(img->dim);
-  float *phi = malloc(sizeof(float) * N);
+  float *phi = lbf__alloc(sizeof(float) * N, 0);
   if (!phi) return TP_ENOMEM;
   lbf__init_phi(init->data, img->dim, p->band, phi);
   double lam[2] = {p->lambda1, p->lambda2};

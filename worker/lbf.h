@@ -117,6 +117,10 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
                 const double *lambda, const struct lbf_params *p, struct lbf_stats *st, char *err,
                 size_t errlen);
 
+/* malloc (zero: calloc) for the engine's fields; large ones 2 MB aligned with transparent huge
+ * pages requested. Freed with free(). */
+void *lbf__alloc(size_t n, int zero);
+
 /* Initial phi from a binary region (inside = nonzero): a clamped city-block distance, +-0.5 on
  * the two sides of the boundary, +-(n + 0.5) n layers away, at most +-band. dom may be NULL. */
 void lbf__init_phi(const uint8_t *inside, const int dim[3], double band, float *phi);

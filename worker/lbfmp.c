@@ -23,8 +23,8 @@ int lbfmp_segment(const struct volume *img, const struct mask *domain, const str
   float *phi1 = NULL, *phi2 = NULL;
   uint8_t *in = NULL;
   int rc = TP_ENOMEM;
-  phi1 = malloc(sizeof(float) * N);
-  phi2 = malloc(sizeof(float) * N);
+  phi1 = lbf__alloc(sizeof(float) * N, 0);
+  phi2 = lbf__alloc(sizeof(float) * N, 0);
   in = calloc(N, 1);
   if (!phi1 || !phi2 || !in) goto fail;
   for (size_t v = 0; v < N; v++) in[v] = init->data[v] >= 2;

@@ -13,7 +13,8 @@
 #     success, wall time, tetrahedra, dihedral range, ratios, tetrapacs' peak RSS above the
 #     process's baseline (tetra on a 12-triangle cube) per tetrahedron.
 # Environment: TP_BUILD (build dir), TP_SHARED, BENCH_QUICK=1 (skip the full-size surfaces and use
-# 200k points / a 60^3 grid), BENCH_TIMEOUT (seconds per run, default 900).
+# 200k points / a 60^3 grid), BENCH_TIMEOUT (seconds per run, default 900), BENCH_PART=kernel (the
+# Delaunay kernel table only).
 set -uo pipefail
 cd "$(dirname "$0")/../.."
 TP_BUILD=${TP_BUILD:-build}
@@ -58,6 +59,7 @@ kernel() { # name kind n
 }
 kernel "random-$NPTS" random "$NPTS"
 kernel "grid-${GRID}^3" grid "$GRID"
+[ "${BENCH_PART:-}" = kernel ] && exit 0
 
 echo
 # the process's own resident memory (libraries, DCMTK's dictionaries): the peak RSS of `tetra` on

@@ -156,14 +156,12 @@ static void rows_axis(float *base, size_t stride, int count, int n0, const struc
    * zero is zero (the common case outside a band-shaped domain) */
   nzc[0] = 0;
   for (int p = 0; p < count; p++) nzc[p + 1] = nzc[p] + !row_zero(base + (size_t)p * stride, n0);
+  if (nzc[count] == 0) return; /* all zero: smooths to itself */
   for (int p = 0; p < count; p++) {
     float *o = tmp + (size_t)p * n0;
     const float *c0 = base + (size_t)p * stride;
     int a0 = p - r < 0 ? 0 : p - r, a1 = p + r + 1 > count ? count : p + r + 1;
-    if (nzc[a1] == nzc[a0]) {
-      memset(o, 0, sizeof(float) * (size_t)n0);
-      continue;
-    }
+    if (nzc[a1] == nzc[a0]) continue; /* zero; written back below only if the input row is not */
     for (int x = 0; x < n0; x++) o[x] = k->w[0] * c0[x];
     for (int q = 1; q <= r; q++) {
       const float w = k->w[q];
@@ -177,8 +175,12 @@ static void rows_axis(float *base, size_t stride, int count, int n0, const struc
         for (int x = 0; x < n0; x++) o[x] += w * b[x];
     }
   }
-  for (int p = 0; p < count; p++)
-    memcpy(base + (size_t)p * stride, tmp + (size_t)p * n0, sizeof(float) * (size_t)n0);
+  for (int p = 0; p < count; p++) {
+    int a0 = p - r < 0 ? 0 : p - r, a1 = p + r + 1 > count ? count : p + r + 1;
+    float *dst = base + (size_t)p * stride;
+    if (nzc[a1] != nzc[a0]) memcpy(dst, tmp + (size_t)p * n0, sizeof(float) * (size_t)n0);
+    else if (nzc[p + 1] != nzc[p]) memset(dst, 0, sizeof(float) * (size_t)n0);
+  }
 }
 
 static void pass_jk(struct smooth_ctx *c, int t, int nt)

@@ -154,6 +154,7 @@ struct eng {
   uint64_t *rchg;            /* incremental box sums: per row, x chunks (cw voxels) changed */
   int cw;
   int incr, first;           /* incremental box sums (two-phase); the first box pass is full */
+  double *psum;              /* stage 2a: per coarse plane, sum M_p I and sum M_p */
   float *bM[MAXP], *bMI[MAXP]; /* the persistent box sums (incr) */
   float *g;                  /* NULL for the constant step */
   double tau0, nu, mu, eps, band, w;
@@ -285,6 +286,29 @@ static void stage_box(void *arg, int t, int nt)
       e->cM[e->P - 1][c] = (float)rm;
       e->cMI[e->P - 1][c] = (float)rmi;
     }
+}
+
+/* Stage 2a: per coarse plane, the phases' mass and intensity sums (double), for the global
+ * means; summed over the planes in order afterwards, so the total is the same for any thread
+ * count */
+static void stage_gsum(void *arg, int t, int nt)
+{
+  struct eng *e = arg;
+  int clo, chi;
+  zrange(e->cn[2], t, nt, &clo, &chi);
+  size_t cplane = (size_t)e->cn[0] * e->cn[1];
+  for (int cz = clo; cz < chi; cz++) {
+    double gs[MAXP] = {0}, gm[MAXP] = {0};
+    for (size_t c = (size_t)cz * cplane; c < (size_t)(cz + 1) * cplane; c++)
+      for (int q = 0; q < e->P; q++) {
+        gs[q] += e->cMI[q][c];
+        gm[q] += e->cM[q][c];
+      }
+    for (int q = 0; q < e->P; q++) {
+      e->psum[(size_t)cz * 2 * MAXP + q] = gs[q];
+      e->psum[(size_t)cz * 2 * MAXP + MAXP + q] = gm[q];
+    }
+  }
 }
 
 /* Stage 2b: the regularised local means f_p from the smoothed K * (M_p I), K * M_p, written as
@@ -708,7 +732,7 @@ static void percentiles(const struct volume *img, const uint8_t *dom, double *lo
 static void eng_free(struct eng *e)
 {
   if (e->ownI) free((void *)e->I);
-  free(e->pbuf); free(e->snap); free(e->runc[0]); free(e->runc[1]); free(e->rchg);
+  free(e->psum); free(e->pbuf); free(e->snap); free(e->runc[0]); free(e->runc[1]); free(e->rchg);
   free(e->g);
   for (int p = 0; p < MAXP; p++) {
     free(e->cM[p]); free(e->cMI[p]);
@@ -855,6 +879,8 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     for (int j = 0; j < nls; j++) e.phi[j] = phi[j];
     e.pbuf = malloc(sizeof(float) * plane * 2 * (size_t)nls * (size_t)e.nt);
     e.snap = malloc(sizeof(float) * plane * 2 * (size_t)nls * (size_t)e.nt);
+    e.psum = malloc(sizeof(double) * 2 * MAXP * (size_t)e.cn[2]);
+    if (!e.psum) goto fail;
     e.runc[0] = malloc(rows);
     e.runc[1] = malloc(rows);
     if (!e.pbuf || !e.snap || !e.runc[0] || !e.runc[1]) goto fail;
@@ -899,12 +925,12 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     double tb = clock_now();
     /* the global means */
     double gsum[MAXP] = {0}, gmass[MAXP] = {0};
-    for (size_t c = 0; c < e.CN; c++) {
+    gauss_parallel(ntc, stage_gsum, &e);
+    for (int cz = 0; cz < e.cn[2]; cz++)
       for (int q = 0; q < e.P; q++) {
-        gsum[q] += e.cMI[q][c];
-        gmass[q] += e.cM[q][c];
+        gsum[q] += e.psum[(size_t)cz * 2 * MAXP + q];
+        gmass[q] += e.psum[(size_t)cz * 2 * MAXP + MAXP + q];
       }
-    }
     double cellvox = (double)e.ds[0] * e.ds[1] * e.ds[2];
     for (int q = 0; q < e.P; q++)
       e.gm[q] = gmass[q] * cellvox >= 0.5 ? gsum[q] / gmass[q] : 4.0 * 255.0;

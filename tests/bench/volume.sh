@@ -3,9 +3,10 @@
 # in one run: the CT (JPEG 2000, 20 slices 512x512), the GE fMRI series (50 files, 4-D, so both
 # write the same 64x64x10x5 volume: --all-stacks) and the MR brain (142 slices).
 # Both write uncompressed NIfTI to a temporary directory (dcm2niix: -z n -b n). Each is run
-# BENCH_REPS times (default 5) alternately; the table shows the median wall time, ms per 2-D image,
-# the peak resident memory (/usr/bin/time %M, largest over the runs), the ratios, and peak memory
-# over the output volume (the NIfTI's voxel bytes as written).
+# BENCH_REPS times (default 9: the GE series takes a tenth of a second, so a few runs are noise
+# on a busy machine) alternately; the table shows the median wall time, ms per 2-D image, the
+# peak resident memory (/usr/bin/time %M, largest over the runs), the ratios, and peak memory over
+# the output volume (the NIfTI's voxel bytes as written).
 # Memory for the data: peak RSS minus the resident baseline of the same program with its libraries
 # loaded and nothing read (tetrapacs-worker volume --help, dcm2niix -h; median of BENCH_REPS runs,
 # measured in this run): *_data. That baseline lacks the library code a conversion executes (about
@@ -19,7 +20,7 @@ cd "$(dirname "$0")/../.."
 TP_BUILD=${TP_BUILD:-build}
 SHARED=${TP_SHARED:-../shared/data}
 W=$TP_BUILD/bin/tetrapacs-worker
-REPS=${BENCH_REPS:-5}
+REPS=${BENCH_REPS:-9}
 TMP=$(mktemp -d /tmp/tp-bench-volume.XXXXXX)
 trap 'rm -rf "$TMP"' EXIT
 for GE in "$SHARED"/mr-ge-table/In/GE/*/02_*; do break; done

@@ -155,6 +155,9 @@ struct eng {
   int cw;
   int incr, first;           /* incremental box sums (two-phase); the first box pass is full */
   double *psum;              /* stage 2a: per coarse plane, sum M_p I and sum M_p */
+  float *cOmK, *cSK;         /* K * 1_dom, K * (1_dom I) (fit kernel) when the phases sum to the
+                                domain (fit_shrink 0): the last phase's smoothed fields by
+                                linearity, two fields fewer to smooth per iteration */
   float *bM[MAXP], *bMI[MAXP]; /* the persistent box sums (incr) */
   float *g;                  /* NULL for the constant step */
   double tau0, nu, mu, eps, band, w;
@@ -319,13 +322,25 @@ static void stage_fit(void *arg, int t, int nt)
   int clo, chi;
   zrange(e->cn[2], t, nt, &clo, &chi);
   size_t cplane = (size_t)e->cn[0] * e->cn[1];
-  for (size_t c = (size_t)clo * cplane; c < (size_t)chi * cplane; c++)
+  int L = e->P - 1;
+  for (size_t c = (size_t)clo * cplane; c < (size_t)chi * cplane; c++) {
+    if (e->cOmK) {
+      /* the last phase by linearity: K * M_L = K * 1_dom - sum K * M_q (q < L), same for M I */
+      double km = e->cOmK[c], kmi = e->cSK[c];
+      for (int q = 0; q < L; q++) {
+        km -= e->cM[q][c];
+        kmi -= e->cMI[q][c];
+      }
+      e->cM[L][c] = (float)(km > 0 ? km : 0);
+      e->cMI[L][c] = (float)kmi;
+    }
     for (int q = 0; q < e->P; q++) {
       double f = (e->cMI[q][c] + e->w * e->gm[q]) / (e->cM[q][c] + e->w);
       if (e->cM[q][c] <= 0 && e->gm[q] >= 4.0 * 255.0) f = e->gm[q];
       e->cB[q][c] = (float)(e->cOm[c] * f);
       e->cC[q][c] = (float)(e->cOm[c] * f * f);
     }
+  }
 }
 
 /* The NF coarse fields (A, B_0.., C_0..; e->fld) trilinearly at fine voxels, by rows:
@@ -738,7 +753,7 @@ static void eng_free(struct eng *e)
     free(e->cM[p]); free(e->cMI[p]);
     if (e->incr) { free(e->bM[p]); free(e->bMI[p]); }
   }
-  free(e->cA); free(e->cOm); free(e->cS);
+  free(e->cA); free(e->cOm); free(e->cS); free(e->cOmK); free(e->cSK);
   free(e->flag);
   for (int a = 0; a < 3; a++) { free(e->ilo[a]); free(e->iw[a]); }
 }
@@ -872,6 +887,15 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     memcpy(e.cA, e.cOm, sizeof(float) * e.CN);
     float *f1[1] = {e.cA};
     if (gauss_smooth(f1, 1, e.cn, e.k2, e.nt)) goto fail;
+    if (e.cS) {
+      e.cOmK = lbf__alloc(sizeof(float) * e.CN, 0);
+      e.cSK = lbf__alloc(sizeof(float) * e.CN, 0);
+      if (!e.cOmK || !e.cSK) goto fail;
+      memcpy(e.cOmK, e.cOm, sizeof(float) * e.CN);
+      memcpy(e.cSK, e.cS, sizeof(float) * e.CN);
+      float *f2[2] = {e.cOmK, e.cSK};
+      if (gauss_smooth(f2, 2, e.cn, e.k1, e.nt)) goto fail;
+    }
   }
 
   {
@@ -935,8 +959,9 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     for (int q = 0; q < e.P; q++)
       e.gm[q] = gmass[q] * cellvox >= 0.5 ? gsum[q] / gmass[q] : 4.0 * 255.0;
     float *fit[2 * MAXP];
-    for (int q = 0; q < e.P; q++) { fit[2 * q] = e.cM[q]; fit[2 * q + 1] = e.cMI[q]; }
-    if (gauss_smooth(fit, 2 * e.P, e.cn, e.k1, e.nt)) goto fail;
+    int nfit = e.cOmK ? e.P - 1 : e.P; /* cOmK: the last phase follows by linearity (stage_fit) */
+    for (int q = 0; q < nfit; q++) { fit[2 * q] = e.cM[q]; fit[2 * q + 1] = e.cMI[q]; }
+    if (gauss_smooth(fit, 2 * nfit, e.cn, e.k1, e.nt)) goto fail;
     gauss_parallel(ntc, stage_fit, &e);
     float *ef[2 * MAXP];
     for (int q = 0; q < e.P; q++) { ef[2 * q] = e.cB[q]; ef[2 * q + 1] = e.cC[q]; }

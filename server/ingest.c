@@ -194,8 +194,12 @@ int ingest_commit(struct ingest *g, const struct ingest_attrs *a, const char *tm
   return ingest_commit_sealed(g, a, tmp, size, hash, r);
 }
 
-int ingest_commit_sealed(struct ingest *g, const struct ingest_attrs *a, const char *tmp, int64_t size,
-                         const char *hash, struct ingest_result *r)
+/* sync_fd < 0: the file was fsynced (store_writer_seal, store_seal); its new name's directory is
+ * fsynced while the row commits. sync_fd >= 0: the file is not durable yet (store_writer_close);
+ * after the rename one syncfs makes its data, inode and name durable, then the row commits
+ * (the commit's WAL flush also covers directory blocks the syncfs wrote last; see store.h). */
+static int commit_file(struct ingest *g, const struct ingest_attrs *a, const char *tmp, int64_t size,
+                       const char *hash, int sync_fd, struct ingest_result *r)
 {
   char rel[STORE_PATH_MAX], err[512];
   int rc;
@@ -203,6 +207,7 @@ int ingest_commit_sealed(struct ingest *g, const struct ingest_attrs *a, const c
   memset(r, 0, sizeof *r);
   if ((rc = store_rel_path(a->study_uid, a->series_uid, a->sop_uid, rel, sizeof rel))) {
     store_discard(tmp);
+    store_sync_drop(sync_fd);
     return refuse(r, INGEST_CANNOT_PROCESS, rc, "invalid UID for a file name%s%s", "", "");
   }
   unsigned k = stripe_of(a->sop_uid);
@@ -213,6 +218,7 @@ int ingest_commit_sealed(struct ingest *g, const struct ingest_attrs *a, const c
   if (have == 0) {
     if (strcmp(old.hash, hash) == 0) {
       store_discard(tmp);
+      store_sync_drop(sync_fd);
       pthread_mutex_unlock(&g->stripe[k]);
       r->status = INGEST_SUCCESS;
       r->outcome = INGEST_DUP_SAME;
@@ -222,6 +228,7 @@ int ingest_commit_sealed(struct ingest *g, const struct ingest_attrs *a, const c
     }
     if (!g->o.replace) {
       store_discard(tmp);
+      store_sync_drop(sync_fd);
       pthread_mutex_unlock(&g->stripe[k]);
       r->status = INGEST_SUCCESS;
       r->outcome = INGEST_DUP_KEPT;
@@ -233,12 +240,14 @@ int ingest_commit_sealed(struct ingest *g, const struct ingest_attrs *a, const c
     mode = IDX_PUT_REPLACE;
   } else if (have != TP_ENOENT) {
     store_discard(tmp);
+    store_sync_drop(sync_fd);
     pthread_mutex_unlock(&g->stripe[k]);
     log_error("ingest", "index lookup failed sop=%s error=%s", a->sop_uid, tp_strerror(have));
     return refuse(r, INGEST_OUT_OF_RES, have, "index unavailable%s%s", "", "");
   }
   if ((rc = store_rename_in(g->st, tmp, rel, err, sizeof err))) {
     store_discard(tmp);
+    store_sync_drop(sync_fd);
     pthread_mutex_unlock(&g->stripe[k]);
     log_error("ingest", "cannot place file sop=%s error=\"%s\"", a->sop_uid, err);
     return refuse(r, INGEST_OUT_OF_RES, rc, "cannot store the file%s%s", "", "");
@@ -250,7 +259,20 @@ int ingest_commit_sealed(struct ingest *g, const struct ingest_attrs *a, const c
    * durable before Success; recover.c removes a row whose file's name did not survive */
   struct sync_arg sa = {g->st, rel, ""};
   int dir_rc = 0;
-  rc = idx_put_overlap(g->ix, &row, mode, sync_dir, &sa, &dir_rc, err, sizeof err);
+  if (sync_fd >= 0) {
+    if ((rc = store_syncfs(sync_fd, sa.err, sizeof sa.err))) {
+      /* in place but of unknown durability: not indexed, not acknowledged (a replaced file's
+       * old content is gone, its row stays and recover.c updates it to what is on disk) */
+      char abs[STORE_PATH_MAX];
+      if (mode == IDX_PUT_NEW && store_abs_path(g->st, rel, abs, sizeof abs) == 0) store_discard(abs);
+      pthread_mutex_unlock(&g->stripe[k]);
+      log_error("ingest", "syncfs failed sop=%s error=\"%s\"", a->sop_uid, sa.err);
+      return refuse(r, INGEST_OUT_OF_RES, rc, "cannot store the file durably%s%s", "", "");
+    }
+    rc = idx_put(g->ix, &row, mode, err, sizeof err);
+  } else {
+    rc = idx_put_overlap(g->ix, &row, mode, sync_dir, &sa, &dir_rc, err, sizeof err);
+  }
   log_debug("ingest", "timing sop=%s seal+place_ms=%.2f index_ms=%.2f", a->sop_uid, (tp - t_start) * 1e3,
             (now_s() - tp) * 1e3);
   if (rc) {
@@ -281,4 +303,16 @@ int ingest_commit_sealed(struct ingest *g, const struct ingest_attrs *a, const c
   else
     log_debug("ingest", "stored sop=%s size=%lld path=%s", a->sop_uid, (long long)size, rel);
   return 0;
+}
+
+int ingest_commit_sealed(struct ingest *g, const struct ingest_attrs *a, const char *tmp, int64_t size,
+                         const char *hash, struct ingest_result *r)
+{
+  return commit_file(g, a, tmp, size, hash, -1, r);
+}
+
+int ingest_commit_unsynced(struct ingest *g, const struct ingest_attrs *a, const char *tmp, int64_t size,
+                           const char *hash, int sync_fd, struct ingest_result *r)
+{
+  return commit_file(g, a, tmp, size, hash, sync_fd, r);
 }

@@ -76,6 +76,12 @@ int ingest_commit(struct ingest *g, const struct ingest_attrs *a, const char *tm
 /* ingest_commit for a file already sealed by a store_writer (size and hash of its bytes, fsynced). */
 int ingest_commit_sealed(struct ingest *g, const struct ingest_attrs *a, const char *tmp_path, int64_t size,
                          const char *hash, struct ingest_result *res);
+/* ingest_commit_sealed for a file closed by store_writer_close, not yet durable: after the
+ * rename into place, store_syncfs(sync_fd) makes its data and name durable (one syncfs instead
+ * of an fsync of the file and of its directory), then the row is committed. Always consumes
+ * tmp_path and sync_fd. */
+int ingest_commit_unsynced(struct ingest *g, const struct ingest_attrs *a, const char *tmp_path, int64_t size,
+                           const char *hash, int sync_fd, struct ingest_result *r);
 /* A new store_writer under the store's tmp directory (see store.h). */
 int ingest_open_writer(struct ingest *g, struct store_writer **out, char *path, size_t n);
 /* A fresh path under the store's tmp directory for the caller to write the instance to. */

@@ -17,6 +17,11 @@
  *   addresses and a slow resolver must not stall the acceptor.
  * - Bind address: DCMTK 3.6.7 only listens on INADDR_ANY, so for another address the
  *   network's listening socket is replaced by one bound to it (PRIVATE_NETWORKKEY, dulstruc.h).
+ * - Durability: the file is not fsynced on its own; once it is renamed into place, one syncfs of
+ *   the data file system (through a descriptor opened before the file was written, so that any
+ *   write-back error since is reported to this instance) makes its data, inode and name durable,
+ *   then the row commits (ingest_commit_unsynced; see store.c for why this is one device flush
+ *   instead of two, and what the commit's WAL flush adds).
  * - Bit-preserving receive (handle_store): a fresh meta header, then the dataset's bytes exactly
  *   as they arrive in the PDVs (DIMSE_receiveDataSetInFile into a stream over a store_writer,
  *   which hashes them as they are written), go to a file under DATA/tmp; nothing is parsed or
@@ -337,7 +342,7 @@ OFCondition handle_store(struct conn *c, T_ASC_PresentationContextID pres, T_DIM
   char ts_uid[65] = "";
   char tmp[STORE_PATH_MAX] = "";
   struct store_writer *wr = NULL;
-  int rc = 0, sealed = 0;
+  int rc = 0, sealed = 0, sync_fd = -1;
 
   if (ASC_findAcceptedPresentationContext(c->assoc->params, pres, &pc).good())
     snprintf(ts_uid, sizeof ts_uid, "%s", pc.acceptedTransferSyntax);
@@ -379,12 +384,13 @@ OFCondition handle_store(struct conn *c, T_ASC_PresentationContextID pres, T_DIM
                 mc.bad() ? cond_text(mc) : tp_strerror(rc));
       status = INGEST_OUT_OF_RES;
       snprintf(comment, sizeof comment, "%s", rc == TP_ENOSPC ? "disk full" : "cannot write the file");
-    } else if ((rc = store_writer_seal(wr, &fsize, fhash, werr, sizeof werr)) != 0) {
+    } else if ((rc = store_writer_close(wr, &fsize, fhash, &sync_fd, werr, sizeof werr)) != 0) {
       log_error("scp", "cannot write instance assoc=%lu sop=%s error=\"%s\"", c->id, sop, werr);
       status = INGEST_OUT_OF_RES;
       snprintf(comment, sizeof comment, "%s", rc == TP_ENOSPC ? "disk full" : "cannot write the file");
     } else if (data_pres != pres) {
       store_discard(tmp);
+      store_sync_drop(sync_fd);
       status = INGEST_CANNOT_PROCESS;
       snprintf(comment, sizeof comment, "dataset sent on another presentation context than its command");
     } else {
@@ -395,14 +401,16 @@ OFCondition handle_store(struct conn *c, T_ASC_PresentationContextID pres, T_DIM
       struct attrs x;
       if (lc.bad()) {
         store_discard(tmp);
+        store_sync_drop(sync_fd);
         status = INGEST_CANNOT_PROCESS;
         snprintf(comment, sizeof comment, "dataset cannot be parsed: %s", cond_text(lc));
       } else {
         extract(ff.getDataset(), req, ts_uid, &x);
         if ((rc = ingest_check(g, &x.a, &res)) != 0) {
           store_discard(tmp);
+          store_sync_drop(sync_fd);
         } else {
-          rc = ingest_commit_sealed(g, &x.a, tmp, fsize, fhash, &res);
+          rc = ingest_commit_unsynced(g, &x.a, tmp, fsize, fhash, sync_fd, &res);
         }
         status = res.status;
         snprintf(comment, sizeof comment, "%s", res.comment);

@@ -6,7 +6,26 @@
  * Directory creation is serialised by one mutex so that a thread which finds a directory
  * already there knows its parent was fsynced by the thread that created it; the mutex covers
  * only mkdir calls, not the fsync of the file or the rename, so concurrent associations still
- * overlap their disk waits. */
+ * overlap their disk waits.
+ *
+ * The receiver (scp.cc through ingest_commit_unsynced) does not fsync each file and directory:
+ * it writes the file, renames it into place and calls syncfs(2) once (store_syncfs). syncfs
+ * writes back the data and inode of every dirty file and the dirty directory blocks of the file
+ * system, waits for them, and has the file system flush the device cache; on a journalling file
+ * system (ext4 with a journal, XFS) that flush is the journal commit, which holds the renames.
+ * On ext4 without a journal the directory blocks may be written after the flush (sync_filesystem
+ * writes the block device's buffers last); the SQLite commit that follows issues its own flush
+ * (WAL fsync) after they completed, and Success waits for it, so everything is on disk when the
+ * instance is acknowledged; a crash between the two can leave a row whose file name was lost,
+ * which recover.c removes (never acknowledged). The file's data and inode are on disk before the
+ * row is written, so a row never points at incomplete bytes. Measured on the 2-core VM (ext4
+ * without a journal, virtio disk): writing a 512 KiB file, rename and durability cost 0.27-0.40 ms
+ * of CPU with one syncfs against 0.45-0.56 ms with fsync of the file and of its directory (each
+ * fsync waits for several writes in turn and flushes the device), and one thread stored twice as
+ * many files per second. The cost: syncfs also writes back whatever else is dirty on that file
+ * system, so DATA should have a file system of its own (see the README). The descriptor given to
+ * syncfs is opened before the file is written, so that a write-back error of that file (or any
+ * other since) is reported to this instance rather than to whoever synced first. */
 #include "store.h"
 
 #include "tp_err.h"
@@ -179,6 +198,7 @@ int store_seal(const char *path, int64_t *size, char hash[STORE_HASH_HEX], char 
 
 struct store_writer {
   int fd;
+  int sfd;                 /* DATA, opened before the file (store_writer_close, store_syncfs) */
   int err;                 /* first error (TP_E*), sticky */
   int64_t size;
   EVP_MD_CTX *md;
@@ -193,6 +213,7 @@ int store_writer_open(struct store *s, struct store_writer **out, char *path, si
   struct store_writer *w = malloc(sizeof *w);
   if (!w) return TP_ENOMEM;
   w->fd = -1;
+  w->sfd = -1;
   w->err = 0;
   w->size = 0;
   w->used = 0;
@@ -201,11 +222,15 @@ int store_writer_open(struct store *s, struct store_writer **out, char *path, si
   if (!w->md || EVP_DigestInit_ex(w->md, EVP_sha256(), NULL) != 1) goto fail;
   if ((rc = store_tmp_path(s, w->path, sizeof w->path))) goto fail;
   if (snprintf(path, n, "%s", w->path) >= (int)n) { rc = TP_EPATH; goto fail; }
+  /* opened first: syncfs through it reports every write-back error from now on, this file's too */
+  w->sfd = open(s->root, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (w->sfd < 0) { rc = TP_EIO; goto fail; }
   w->fd = open(w->path, O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0640);
   if (w->fd < 0) { rc = errno == ENOSPC ? TP_ENOSPC : TP_EIO; goto fail; }
   *out = w;
   return 0;
 fail:
+  if (w->sfd >= 0) close(w->sfd);
   EVP_MD_CTX_free(w->md);
   free(w);
   return rc;
@@ -249,13 +274,14 @@ int store_writer_write(struct store_writer *w, const void *buf, size_t len)
   return 0;
 }
 
-int store_writer_seal(struct store_writer *w, int64_t *size, char hash[STORE_HASH_HEX], char *err, size_t errlen)
+static int writer_finish(struct store_writer *w, int do_fsync, int64_t *size, char hash[STORE_HASH_HEX], char *err,
+                         size_t errlen)
 {
   int rc = w->err ? w->err : writer_flush(w);
   unsigned char dig[32];
   unsigned int dl = 0;
   if (!rc && (EVP_DigestFinal_ex(w->md, dig, &dl) != 1 || dl != 32)) rc = TP_EINTERNAL;
-  if (!rc && fsync(w->fd) != 0) rc = errno == ENOSPC ? TP_ENOSPC : TP_EIO;
+  if (!rc && do_fsync && fsync(w->fd) != 0) rc = errno == ENOSPC ? TP_ENOSPC : TP_EIO;
   if (close(w->fd) != 0 && !rc) rc = TP_EIO;
   w->fd = -1;
   if (rc) {
@@ -266,14 +292,45 @@ int store_writer_seal(struct store_writer *w, int64_t *size, char hash[STORE_HAS
     *size = w->size;
   }
   EVP_MD_CTX_free(w->md);
+  return rc;
+}
+
+int store_writer_seal(struct store_writer *w, int64_t *size, char hash[STORE_HASH_HEX], char *err, size_t errlen)
+{
+  int rc = writer_finish(w, 1, size, hash, err, errlen);
+  close(w->sfd);
   free(w);
   return rc;
+}
+
+int store_writer_close(struct store_writer *w, int64_t *size, char hash[STORE_HASH_HEX], int *sync_fd, char *err,
+                       size_t errlen)
+{
+  int rc = writer_finish(w, 0, size, hash, err, errlen);
+  if (rc) close(w->sfd);
+  *sync_fd = rc ? -1 : w->sfd;
+  free(w);
+  return rc;
+}
+
+int store_syncfs(int sync_fd, char *err, size_t errlen)
+{
+  int rc = syncfs(sync_fd) == 0 ? 0 : TP_EIO;
+  if (rc && err && errlen) snprintf(err, errlen, "syncfs: %s", strerror(errno));
+  close(sync_fd);
+  return rc;
+}
+
+void store_sync_drop(int sync_fd)
+{
+  if (sync_fd >= 0) close(sync_fd);
 }
 
 void store_writer_abort(struct store_writer *w)
 {
   if (!w) return;
   if (w->fd >= 0) close(w->fd);
+  if (w->sfd >= 0) close(w->sfd);
   unlink(w->path);
   EVP_MD_CTX_free(w->md);
   free(w);

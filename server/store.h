@@ -7,7 +7,9 @@
  * SHA-256 of the bytes on disk, fsync), then placed (store_place: directories created and their
  * parents fsynced, rename(2) into place, the series directory fsynced). After store_place returns
  * 0 the file survives a crash or power loss; the index row is written after it, so a row never
- * points at a missing file. Paths are built only from UIDs that pass uid_check. Thread-safe. */
+ * points at a missing file. The receiver's faster path: store_writer_close (no fsync), rename
+ * (store_rename_in), then one store_syncfs for data, inode and name (see store.c). Paths are built
+ * only from UIDs that pass uid_check. Thread-safe. */
 #ifndef STORE_H
 #define STORE_H
 
@@ -45,6 +47,20 @@ int store_writer_write(struct store_writer *w, const void *buf, size_t len);
 /* Flushes, fsyncs and closes the file; its size and SHA-256 (hex) go to size and hash. Frees w.
  * On error the file is removed. */
 int store_writer_seal(struct store_writer *w, int64_t *size, char hash[STORE_HASH_HEX], char *err, size_t errlen);
+/* store_writer_seal without the fsync: flushes and closes the file (size and SHA-256 as above)
+ * and hands over in *sync_fd a descriptor of DATA that was opened before the file was written,
+ * for store_syncfs once the file is in place. Frees w; on error the file is removed and no
+ * descriptor is returned (*sync_fd = -1). */
+int store_writer_close(struct store_writer *w, int64_t *size, char hash[STORE_HASH_HEX], int *sync_fd, char *err,
+                       size_t errlen);
+/* syncfs(2) of the data file system through sync_fd (from store_writer_close), then closes it.
+ * Returns 0 once the data and inode of every file written, and every rename and mkdir done,
+ * before the call have been written and the device's cache flushed by the file system (see
+ * DESIGN for what a following SQLite commit adds on ext4 without a journal); TP_EIO if writing
+ * back failed anywhere on the file system since sync_fd was opened. */
+int store_syncfs(int sync_fd, char *err, size_t errlen);
+/* Closes a descriptor from store_writer_close without syncing (the instance was refused). -1 is a no-op. */
+void store_sync_drop(int sync_fd);
 /* Closes and removes the file, frees w. NULL is a no-op. */
 void store_writer_abort(struct store_writer *w);
 /* Moves a sealed tmp file to DATA/rel durably (see above). Replaces an existing file atomically. */

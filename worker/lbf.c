@@ -149,7 +149,8 @@ struct eng {
   float *phi[2];             /* the caller's, updated in place */
   float *pbuf;               /* stage 4: two old-plane buffers per thread and level set */
   float *snap;               /* stage 4: old planes next to each slab (lo - 1, hi) */
-  uint8_t *runc[2];          /* per row (y, z): some phi_j not at the clamp (current, next) */
+  uint64_t *runc[2];         /* per row (y, z): the x chunks (cw voxels) where some phi_j is not
+                                at the clamp (current, next) */
   int rcur;
   uint64_t *rchg;            /* incremental box sums: per row, x chunks (cw voxels) changed */
   int cw;
@@ -477,8 +478,9 @@ static void stage_step(void *arg, int t, int nt)
   long long sy = n0, sz = (long long)n0 * n1;
   size_t plane = (size_t)sz;
   const float band = (float)e->band, hw = nextafterf((float)(e->eps + e->shrink), INFINITY);
-  const uint8_t *rc_ = e->runc[e->rcur];
-  uint8_t *rn = e->runc[!e->rcur];
+  const uint64_t *rc_ = e->runc[e->rcur];
+  uint64_t *rn = e->runc[!e->rcur];
+  const int cw = e->cw;
   long long flips = 0, active = 0, net[2] = {0, 0};
   double *rb = malloc(sizeof(double) * (size_t)e->cn[0] * (size_t)e->NF);
   long long *stamp = malloc(sizeof(long long) * (size_t)e->cn[0]);
@@ -494,12 +496,12 @@ static void stage_step(void *arg, int t, int nt)
     int need = 0;
     for (int dz = -1; dz <= 1 && !need; dz++) {
       if (z + dz < 0 || z + dz >= n2) continue;
-      const uint8_t *r = rc_ + (size_t)(z + dz) * n1;
+      const uint64_t *r = rc_ + (size_t)(z + dz) * n1;
       for (int y = 0; y < n1; y++)
         if (r[y]) { need = 1; break; }
     }
     if (!need) {
-      memset(rn + (size_t)z * n1, 0, (size_t)n1);
+      memset(rn + (size_t)z * n1, 0, sizeof *rn * (size_t)n1);
       prev_saved = 0;
       continue;
     }
@@ -517,11 +519,15 @@ static void stage_step(void *arg, int t, int nt)
     }
     for (int y = 0; y < n1; y++) {
       size_t ri = (size_t)z * n1 + y;
-      if (!(rc_[ri] || (y > 0 && rc_[ri - 1]) || (y < n1 - 1 && rc_[ri + 1]) ||
-            (z > 0 && rc_[ri - n1]) || (z < n2 - 1 && rc_[ri + n1]))) {
+      /* the chunks where this row or its 4 neighbour rows are off the clamp, grown by one
+       * chunk (x +- 1 across a chunk edge): only their voxels can move */
+      uint64_t m = rc_[ri] | (y > 0 ? rc_[ri - 1] : 0) | (y < n1 - 1 ? rc_[ri + 1] : 0) |
+                   (z > 0 ? rc_[ri - n1] : 0) | (z < n2 - 1 ? rc_[ri + n1] : 0);
+      if (!m) {
         rn[ri] = 0;
         continue;
       }
+      m |= (m << 1) | (m >> 1);
       size_t row = ri * n0;
       int rb_ready = 0;
       uint64_t chg = 0;
@@ -532,7 +538,9 @@ static void stage_step(void *arg, int t, int nt)
           for (int dy = 0; dy < 3; dy++)
             R[j][dz][dy] = (P[j][dz] && y + dy - 1 >= 0 && y + dy - 1 < n1)
                                ? P[j][dz] + (size_t)(y + dy - 1) * n0 : NULL;
-      for (int x = 0; x < n0; x++) {
+      for (uint64_t mm = m; mm; mm &= mm - 1) {
+      int xc0 = __builtin_ctzll(mm) * cw, xc1 = xc0 + cw < n0 ? xc0 + cw : n0;
+      for (int x = xc0; x < xc1; x++) {
         size_t v = row + x;
         uint8_t fl = e->flag[v];
         if (!fl) continue;
@@ -608,14 +616,19 @@ static void stage_step(void *arg, int t, int nt)
           }
         }
       }
-      if (e->rchg) e->rchg[ri] |= chg;
-      int u = 0;
-      for (int j = 0; j < nls && !u; j++) {
-        const float *f = e->phi[j] + row;
-        for (int x = 0; x < n0; x++)
-          if (unclamped(f[x], band)) { u = 1; break; }
       }
-      rn[ri] = (uint8_t)u;
+      if (e->rchg) e->rchg[ri] |= chg;
+      /* a chunk outside m was at the clamp and did not move */
+      uint64_t u = 0;
+      for (uint64_t mm = m; mm; mm &= mm - 1) {
+        int b = __builtin_ctzll(mm), xc0 = b * cw, xc1 = xc0 + cw < n0 ? xc0 + cw : n0;
+        for (int j = 0; j < nls && !(u >> b & 1); j++) {
+          const float *f = e->phi[j] + row;
+          for (int x = xc0; x < xc1; x++)
+            if (unclamped(f[x], band)) { u |= 1ULL << b; break; }
+        }
+      }
+      rn[ri] = u;
     }
     cur = !cur;
     prev_saved = 1;
@@ -905,20 +918,21 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     e.snap = malloc(sizeof(float) * plane * 2 * (size_t)nls * (size_t)e.nt);
     e.psum = malloc(sizeof(double) * 2 * MAXP * (size_t)e.cn[2]);
     if (!e.psum) goto fail;
-    e.runc[0] = malloc(rows);
-    e.runc[1] = malloc(rows);
+    e.runc[0] = malloc(sizeof(uint64_t) * rows);
+    e.runc[1] = malloc(sizeof(uint64_t) * rows);
     if (!e.pbuf || !e.snap || !e.runc[0] || !e.runc[1]) goto fail;
-    const float band = (float)e.band;
-    for (size_t r = 0; r < rows; r++) {
-      int u = 0;
-      for (int j = 0; j < nls && !u; j++)
-        for (int x = 0; x < e.n[0]; x++)
-          if (unclamped(phi[j][r * e.n[0] + x], band)) { u = 1; break; }
-      e.runc[0][r] = (uint8_t)u;
-    }
-    /* x chunks of the incremental box sums: at most 64 per row, whole coarse cells */
+    /* x chunks (of the band rows and the incremental box sums): at most 64 per row, whole
+     * coarse cells */
     e.cw = (e.n[0] + 63) / 64;
     e.cw = (e.cw + e.ds[0] - 1) / e.ds[0] * e.ds[0];
+    const float band = (float)e.band;
+    for (size_t r = 0; r < rows; r++) {
+      uint64_t u = 0;
+      for (int j = 0; j < nls; j++)
+        for (int x = 0; x < e.n[0]; x++)
+          if (unclamped(phi[j][r * e.n[0] + x], band)) u |= 1ULL << (x / e.cw);
+      e.runc[0][r] = u;
+    }
     e.incr = nls == 1;
     e.first = 1;
     if (e.incr) {

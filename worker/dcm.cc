@@ -37,6 +37,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <algorithm>
 #include <atomic>
 #include <memory>
 #include <mutex>
@@ -183,33 +184,80 @@ void copy_str(char *dst, size_t n, const OFString &s)
   while (k && (dst[k - 1] == ' ' || dst[k - 1] == '\0')) dst[--k] = 0;
 }
 
-void get_str(DcmItem *it, const DcmTagKey &tag, char *dst, size_t n)
+/* DcmItem::remove(DcmObject *) and DCMTK's searches walk an item's list from the first element;
+ * the item's own list, reached through the usual pointer-to-protected-member idiom, is walked
+ * once instead (prune, Lookup). */
+struct item_access : DcmItem {
+  static DcmList *list(DcmItem *it) { return it->*(&item_access::elementList); }
+};
+
+/* Where the attribute getters find an element: DCMTK's search of an item (sequence items), or,
+ * for the pruned top level that read_attributes asks ~40 times, a sorted index of it built in
+ * one pass (DCMTK's findAndGet* walked the list from its start each time: a sixteenth of reading
+ * a small file). Same element, same value conversion (the getters below call the element's own
+ * get*, as findAndGet* does). */
+class Lookup {
+public:
+  Lookup(DcmItem *it) : it_(it) {} /* implicit: a sequence item is searched by DCMTK */
+  void index()
+  {
+    v_.clear();
+    DcmList *l = item_access::list(it_);
+    for (DcmObject *o = l->empty() ? nullptr : l->seek(ELP_first); o; o = l->seek(ELP_next))
+      v_.emplace_back(key(o->getTag()), OFstatic_cast(DcmElement *, o)); /* items hold elements only */
+    std::stable_sort(v_.begin(), v_.end(), [](const entry &a, const entry &b) { return a.first < b.first; });
+    indexed_ = true;
+  }
+  DcmElement *find(const DcmTagKey &tag) const
+  {
+    if (!indexed_) {
+      DcmElement *e = nullptr;
+      return it_->findAndGetElement(tag, e).good() ? e : nullptr;
+    }
+    auto p = std::lower_bound(v_.begin(), v_.end(), key(tag), [](const entry &a, Uint32 k) { return a.first < k; });
+    return p != v_.end() && p->first == key(tag) ? p->second : nullptr; /* the first, as DCMTK's search */
+  }
+
+private:
+  using entry = std::pair<Uint32, DcmElement *>;
+  static Uint32 key(const DcmTagKey &t) { return ((Uint32)t.getGroup() << 16) | t.getElement(); }
+  DcmItem *it_;
+  std::vector<entry> v_;
+  bool indexed_ = false;
+};
+
+void get_str(const Lookup &L, const DcmTagKey &tag, char *dst, size_t n)
 {
   OFString s;
   dst[0] = 0;
-  if (it->findAndGetOFStringArray(tag, s).good()) copy_str(dst, n, s);
+  DcmElement *e = L.find(tag);
+  if (e && e->getOFStringArray(s).good()) copy_str(dst, n, s);
 }
 
-int get_int(DcmItem *it, const DcmTagKey &tag, int dflt)
+int get_int(const Lookup &L, const DcmTagKey &tag, int dflt)
 {
   Sint32 v;
-  if (it->findAndGetSint32(tag, v).good()) return (int)v;
+  DcmElement *e = L.find(tag);
+  if (e && e->getSint32(v).good()) return (int)v;
   return dflt;
 }
 
-int get_u16(DcmItem *it, const DcmTagKey &tag, int dflt)
+int get_u16(const Lookup &L, const DcmTagKey &tag, int dflt)
 {
   Uint16 v;
-  if (it->findAndGetUint16(tag, v).good()) return (int)v;
+  DcmElement *e = L.find(tag);
+  if (e && e->getUint16(v).good()) return (int)v;
   return dflt;
 }
 
 /* n doubles of a multi-valued DS; 1 when all present and finite. */
-int get_doubles(DcmItem *it, const DcmTagKey &tag, double *v, int n)
+int get_doubles(const Lookup &L, const DcmTagKey &tag, double *v, int n)
 {
+  DcmElement *e = L.find(tag);
+  if (!e) return 0;
   for (int k = 0; k < n; k++) {
     Float64 d;
-    if (it->findAndGetFloat64(tag, d, (unsigned long)k).bad() || !std::isfinite(d)) return 0;
+    if (e->getFloat64(d, (unsigned long)k).bad() || !std::isfinite(d)) return 0;
     v[k] = d;
   }
   return 1;
@@ -297,49 +345,51 @@ void csa_normal(DcmItem *ds, struct dcm_file *f)
 
 int read_attributes(DcmDataset *ds, struct dcm_file *f, bool pixels_located, char *err, size_t errlen)
 {
-  get_str(ds, DCM_SOPInstanceUID, f->sop_uid, sizeof f->sop_uid);
-  get_str(ds, DCM_SeriesInstanceUID, f->series_uid, sizeof f->series_uid);
-  get_str(ds, DCM_StudyInstanceUID, f->study_uid, sizeof f->study_uid);
-  get_str(ds, DCM_FrameOfReferenceUID, f->for_uid, sizeof f->for_uid);
-  get_str(ds, DCM_Modality, f->modality, sizeof f->modality);
-  get_str(ds, DCM_ImageType, f->image_type, sizeof f->image_type);
-  get_str(ds, DCM_PhotometricInterpretation, f->photometric, sizeof f->photometric);
+  Lookup top(ds);
+  top.index();
+  get_str(top, DCM_SOPInstanceUID, f->sop_uid, sizeof f->sop_uid);
+  get_str(top, DCM_SeriesInstanceUID, f->series_uid, sizeof f->series_uid);
+  get_str(top, DCM_StudyInstanceUID, f->study_uid, sizeof f->study_uid);
+  get_str(top, DCM_FrameOfReferenceUID, f->for_uid, sizeof f->for_uid);
+  get_str(top, DCM_Modality, f->modality, sizeof f->modality);
+  get_str(top, DCM_ImageType, f->image_type, sizeof f->image_type);
+  get_str(top, DCM_PhotometricInterpretation, f->photometric, sizeof f->photometric);
   DcmXfer xf(ds->getOriginalXfer());
   snprintf(f->tsuid, sizeof f->tsuid, "%s", xf.getXferID());
 
-  f->rows = get_u16(ds, DCM_Rows, 0);
-  f->cols = get_u16(ds, DCM_Columns, 0);
-  f->frames = get_int(ds, DCM_NumberOfFrames, 1);
-  int spp = get_u16(ds, DCM_SamplesPerPixel, 1);
-  f->bits_alloc = get_u16(ds, DCM_BitsAllocated, 0);
-  f->bits_stored = get_u16(ds, DCM_BitsStored, f->bits_alloc);
-  f->high_bit = get_u16(ds, DCM_HighBit, f->bits_stored - 1);
-  f->pixel_rep = get_u16(ds, DCM_PixelRepresentation, 0);
+  f->rows = get_u16(top, DCM_Rows, 0);
+  f->cols = get_u16(top, DCM_Columns, 0);
+  f->frames = get_int(top, DCM_NumberOfFrames, 1);
+  int spp = get_u16(top, DCM_SamplesPerPixel, 1);
+  f->bits_alloc = get_u16(top, DCM_BitsAllocated, 0);
+  f->bits_stored = get_u16(top, DCM_BitsStored, f->bits_alloc);
+  f->high_bit = get_u16(top, DCM_HighBit, f->bits_stored - 1);
+  f->pixel_rep = get_u16(top, DCM_PixelRepresentation, 0);
 
-  f->has_ipp = get_doubles(ds, DCM_ImagePositionPatient, f->ipp, 3);
-  f->has_iop = get_doubles(ds, DCM_ImageOrientationPatient, f->iop, 6);
-  f->has_spacing = get_doubles(ds, DCM_PixelSpacing, f->pixel_spacing, 2);
+  f->has_ipp = get_doubles(top, DCM_ImagePositionPatient, f->ipp, 3);
+  f->has_iop = get_doubles(top, DCM_ImageOrientationPatient, f->iop, 6);
+  f->has_spacing = get_doubles(top, DCM_PixelSpacing, f->pixel_spacing, 2);
   double d;
-  f->slice_thickness = get_doubles(ds, DCM_SliceThickness, &d, 1) ? d : 0;
-  f->spacing_between = get_doubles(ds, DCM_SpacingBetweenSlices, &d, 1) ? d : 0;
+  f->slice_thickness = get_doubles(top, DCM_SliceThickness, &d, 1) ? d : 0;
+  f->spacing_between = get_doubles(top, DCM_SpacingBetweenSlices, &d, 1) ? d : 0;
   double s = 1, i = 0;
   f->slope = 1;
   f->intercept = 0;
-  if (get_doubles(ds, DCM_RescaleSlope, &s, 1) && get_doubles(ds, DCM_RescaleIntercept, &i, 1)) {
+  if (get_doubles(top, DCM_RescaleSlope, &s, 1) && get_doubles(top, DCM_RescaleIntercept, &i, 1)) {
     f->has_rescale = 1;
     f->slope = s;
     f->intercept = i;
   }
   double wc, ww;
-  if (get_doubles(ds, DCM_WindowCenter, &wc, 1) && get_doubles(ds, DCM_WindowWidth, &ww, 1) && ww > 0) {
+  if (get_doubles(top, DCM_WindowCenter, &wc, 1) && get_doubles(top, DCM_WindowWidth, &ww, 1) && ww > 0) {
     f->has_window = 1;
     f->window_center = wc;
     f->window_width = ww;
   }
-  f->instance_number = get_int(ds, DCM_InstanceNumber, DCM_NONE);
-  f->echo_number = get_int(ds, DCM_EchoNumbers, DCM_NONE);
-  f->acquisition_number = get_int(ds, DCM_AcquisitionNumber, DCM_NONE);
-  f->temporal_position = get_int(ds, DCM_TemporalPositionIdentifier, DCM_NONE);
+  f->instance_number = get_int(top, DCM_InstanceNumber, DCM_NONE);
+  f->echo_number = get_int(top, DCM_EchoNumbers, DCM_NONE);
+  f->acquisition_number = get_int(top, DCM_AcquisitionNumber, DCM_NONE);
+  f->temporal_position = get_int(top, DCM_TemporalPositionIdentifier, DCM_NONE);
 
   /* Enhanced multi-frame: shared groups, then per-frame positions. */
   functional_group(seq_item(ds, DCM_SharedFunctionalGroupsSequence, 0), f);
@@ -389,7 +439,7 @@ int read_attributes(DcmDataset *ds, struct dcm_file *f, bool pixels_located, cha
 
   if (strstr(f->image_type, "MOSAIC")) {
     char creator[68];
-    get_str(ds, DcmTagKey(0x0019, 0x0010), creator, sizeof creator);
+    get_str(top, DcmTagKey(0x0019, 0x0010), creator, sizeof creator);
     DcmElement *e = nullptr;
     if (!strcmp(creator, "SIEMENS MR HEADER") &&
         ds->findAndGetElement(DcmTagKey(0x0019, 0x100A), e).good() && e) {
@@ -763,9 +813,6 @@ bool keep(const DcmTagKey &k)
 /* DcmItem::remove(DcmObject *) searches its list from the first element for every call (a fifth
  * of parsing a small file went there); the item's own list, reached through the usual
  * pointer-to-protected-member idiom, removes at its cursor in one pass. */
-struct item_access : DcmItem {
-  static DcmList *list(DcmItem *it) { return it->*(&item_access::elementList); }
-};
 
 void prune(DcmDataset *ds, bool (*keep_it)(const DcmTagKey &))
 {

@@ -67,6 +67,7 @@ struct idx_sqlite {
   int ckpt_started;
   pthread_cond_t ckpt_cv;         /* under mu */
   int wal_pages;                  /* WAL size after the last commit (under mu) */
+  sqlite3_stmt *s_patient_pk, *s_study_pk;
   sqlite3_stmt *s_patient, *s_study, *s_series, *s_insert, *s_replace, *s_sweep;
   sqlite3_stmt *s_find, *s_counts, *s_setfile, *s_newest, *s_since, *s_remove, *s_dec;
 };
@@ -74,6 +75,10 @@ struct idx_sqlite {
 static const char SQL_PATIENT[] =
   "INSERT INTO patients(patient_id, patient_name) VALUES(?1, ?2) "
   "ON CONFLICT(patient_id, patient_name) DO UPDATE SET patient_id = excluded.patient_id RETURNING pk";
+/* Looked up first: an existing patient or study is not rewritten (an upsert that changes nothing
+ * still rewrites its table and index pages, two more WAL frames each per commit). */
+static const char SQL_PATIENT_PK[] = "SELECT pk FROM patients WHERE patient_id = ?1 AND patient_name = ?2";
+static const char SQL_STUDY_PK[] = "SELECT pk FROM studies WHERE study_uid = ?1";
 static const char SQL_STUDY[] =
   "INSERT INTO studies(study_uid, patient_pk, study_date, study_description, accession_number, created_at) "
   "VALUES(?1, ?2, ?3, ?4, ?5, ?6) "
@@ -140,23 +145,50 @@ static int step_pk(sqlite3_stmt *st, sqlite3_int64 *pk)
   return rc == SQLITE_DONE ? 0 : TP_EDB;
 }
 
+/* A SELECT for one pk: 0 and *pk if found, TP_ENOENT if not, TP_EDB on error. Resets st. */
+static int find_pk(sqlite3_stmt *st, sqlite3_int64 *pk)
+{
+  int rc = sqlite3_step(st), ret = TP_EDB;
+  if (rc == SQLITE_ROW) {
+    *pk = sqlite3_column_int64(st, 0);
+    ret = 0;
+  } else if (rc == SQLITE_DONE) {
+    ret = TP_ENOENT;
+  }
+  sqlite3_reset(st);
+  return ret;
+}
+
 static int do_put(struct idx_sqlite *x, struct req *q)
 {
   const struct idx_instance *in = q->in;
   sqlite3_int64 patient, study, series;
-  sqlite3_stmt *st = x->s_patient;
+  sqlite3_stmt *st = x->s_patient_pk;
   sqlite3_bind_text(st, 1, nz(in->patient_id), -1, SQLITE_STATIC);
   sqlite3_bind_text(st, 2, nz(in->patient_name), -1, SQLITE_STATIC);
-  if (step_pk(st, &patient)) return dberr(x->w, q->msg, sizeof q->msg, "patient");
+  int f = find_pk(st, &patient);
+  if (f == TP_ENOENT) {
+    st = x->s_patient;
+    sqlite3_bind_text(st, 1, nz(in->patient_id), -1, SQLITE_STATIC);
+    sqlite3_bind_text(st, 2, nz(in->patient_name), -1, SQLITE_STATIC);
+    f = step_pk(st, &patient);
+  }
+  if (f) return dberr(x->w, q->msg, sizeof q->msg, "patient");
 
-  st = x->s_study;
+  st = x->s_study_pk;
   sqlite3_bind_text(st, 1, nz(in->study_uid), -1, SQLITE_STATIC);
-  sqlite3_bind_int64(st, 2, patient);
-  sqlite3_bind_text(st, 3, nz(in->study_date), -1, SQLITE_STATIC);
-  sqlite3_bind_text(st, 4, nz(in->study_description), -1, SQLITE_STATIC);
-  sqlite3_bind_text(st, 5, nz(in->accession_number), -1, SQLITE_STATIC);
-  sqlite3_bind_double(st, 6, in->received_at);
-  if (step_pk(st, &study)) return dberr(x->w, q->msg, sizeof q->msg, "study");
+  f = find_pk(st, &study);
+  if (f == TP_ENOENT) {
+    st = x->s_study;
+    sqlite3_bind_text(st, 1, nz(in->study_uid), -1, SQLITE_STATIC);
+    sqlite3_bind_int64(st, 2, patient);
+    sqlite3_bind_text(st, 3, nz(in->study_date), -1, SQLITE_STATIC);
+    sqlite3_bind_text(st, 4, nz(in->study_description), -1, SQLITE_STATIC);
+    sqlite3_bind_text(st, 5, nz(in->accession_number), -1, SQLITE_STATIC);
+    sqlite3_bind_double(st, 6, in->received_at);
+    f = step_pk(st, &study);
+  }
+  if (f) return dberr(x->w, q->msg, sizeof q->msg, "study");
 
   st = x->s_series;
   sqlite3_bind_text(st, 1, nz(in->series_uid), -1, SQLITE_STATIC);
@@ -505,7 +537,7 @@ static int sq_counts(struct idx *ix, struct idx_counts *out)
 
 static void finalize_all(struct idx_sqlite *x)
 {
-  sqlite3_stmt **all[] = {&x->s_patient, &x->s_study, &x->s_series, &x->s_insert, &x->s_replace,
+  sqlite3_stmt **all[] = {&x->s_patient_pk, &x->s_study_pk, &x->s_patient, &x->s_study, &x->s_series, &x->s_insert, &x->s_replace,
                           &x->s_sweep, &x->s_find, &x->s_counts, &x->s_setfile, &x->s_newest,
                           &x->s_since, &x->s_remove, &x->s_dec};
   for (size_t i = 0; i < sizeof all / sizeof all[0]; i++) {
@@ -639,6 +671,7 @@ int idx_sqlite_open(const char *path, struct idx **out, char *err, size_t errlen
   if ((rc = exec(x->w, "PRAGMA cache_size=-65536", err, errlen))) goto fail;
   sqlite3_wal_hook(x->w, on_wal, x);
   struct { sqlite3 *db; const char *sql; sqlite3_stmt **st; } prep[] = {
+    {x->w, SQL_PATIENT_PK, &x->s_patient_pk}, {x->w, SQL_STUDY_PK, &x->s_study_pk},
     {x->w, SQL_PATIENT, &x->s_patient}, {x->w, SQL_STUDY, &x->s_study},
     {x->w, SQL_SERIES, &x->s_series},   {x->w, SQL_INSERT, &x->s_insert},
     {x->w, SQL_REPLACE, &x->s_replace}, {x->w, SQL_SWEEP, &x->s_sweep},

@@ -367,7 +367,9 @@ OFCondition handle_store(struct conn *c, T_ASC_PresentationContextID pres, T_DIM
     WriterStream stream(&consumer);
     T_ASC_PresentationContextID data_pres = 0;
     OFCondition mc = write_meta(stream, req, ts_uid, c->calling);
-    cond = DIMSE_receiveDataSetInFile(c->assoc, DIMSE_NONBLOCKING, timeout, &data_pres, &stream, progress_cb, c);
+    /* blocking reads: one poll per instance instead of one per PDU; a stalled peer is still cut
+     * off after association_timeout_s by the socket's receive timeout (dcmSocketReceiveTimeout) */
+    cond = DIMSE_receiveDataSetInFile(c->assoc, DIMSE_BLOCKING, timeout, &data_pres, &stream, progress_cb, c);
     if (cond.bad()) {
       /* the peer vanished, aborted or stalled mid-dataset: nothing is kept */
       store_writer_abort(wr);

@@ -23,8 +23,7 @@
  * from the end with probability 2^-(k+1), the first rounds merged up to about n/4096 points) and
  * one radix sort of (round, Hilbert key) orders everything; the coordinates are gathered into
  * d->xyz in that order once, so vertex ids follow the insertion order and neighbouring tets'
- * coordinates are near each other in memory. The tet and stamp arrays are anonymous mappings
- * (see map_grow). */
+ * coordinates are near each other in memory. On the tet and stamp arrays see tet_alloc. */
 #include "dt3.h"
 
 #include <stdlib.h>
@@ -58,19 +57,24 @@ int dt3__grow(void **p, int *cap, int need, size_t elem)
   return 0;
 }
 
-/* The tet records and their stamps live in anonymous mappings grown by mremap: no copy and no
- * second array at the peak when the mesh grows (cdt.c's refinement), pages resident only once
- * touched (a generous capacity costs nothing), page-aligned (no 32-byte record straddles two
- * cache lines). Mappings of 32 MiB and more are advised for transparent huge pages, which cuts
- * the page faults of first touch by 512 (the untouched tail of the last huge page is at most
- * 2 MiB, a few per cent there). */
-static void *map_grow(void *old, size_t oldbytes, size_t bytes)
+/* The tet records and their stamps are malloc-family blocks (callers may grow them themselves
+ * with realloc / aligned_alloc and free, as tetq.c does): the first one 64-byte aligned (no
+ * 32-byte record straddles two cache lines), grown by realloc, which for blocks this size is
+ * glibc's mremap (no copy, no second array at the peak, the page offset and so the alignment
+ * kept); pages count only once touched. Blocks of 32 MiB and more are advised for transparent
+ * huge pages, which cuts the page faults of first touch by 512 (the untouched tail of the last
+ * huge page is at most 2 MiB, a few per cent there). */
+static void *tet_alloc(void *old, size_t bytes)
 {
-  void *p = old ? mremap(old, oldbytes, bytes, MREMAP_MAYMOVE)
-                : mmap(NULL, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
-  if (p == MAP_FAILED) return NULL;
+  void *p = NULL;
+  if (old) p = realloc(old, bytes);
+  else if (posix_memalign(&p, 64, bytes)) p = NULL;
 #ifdef MADV_HUGEPAGE
-  if (bytes >= (32u << 20)) madvise(p, bytes, MADV_HUGEPAGE);
+  if (p && bytes >= (32u << 20)) {
+    uintptr_t lo = ((uintptr_t)p + (2u << 20) - 1) & ~(uintptr_t)((2u << 20) - 1);
+    uintptr_t hi = ((uintptr_t)p + bytes) & ~(uintptr_t)((2u << 20) - 1);
+    if (hi > lo) madvise((void *)lo, hi - lo, MADV_HUGEPAGE);
+  }
 #endif
   return p;
 }
@@ -80,16 +84,14 @@ static int grow_tets(struct dt3 *d, int need)
   if (need <= d->tcap) return 0;
   int nc = d->tcap ? d->tcap : 64;
   while (nc < need) nc = nc < (1 << 28) ? nc * 2 : nc + nc / 4;
-  size_t ob = (size_t)d->tcap * 8 * sizeof(int), nb = (size_t)nc * 8 * sizeof(int);
-  int *tt = map_grow(d->tt, ob, nb);
+  int *tt = tet_alloc(d->tt, (size_t)nc * 8 * sizeof *tt);
   if (!tt) return TP_ENOMEM;
   d->tt = tt;
-  uint32_t *mk = map_grow(d->mark, ob / 8, nb / 8); /* new pages read as zero */
-  if (!mk) { /* back to the old size (shrinking in place cannot fail) */
-    void *back = mremap(tt, nb, ob, 0);
-    (void)back;
-    return TP_ENOMEM;
-  }
+  /* the stamps must start at zero: calloc'd (fresh pages, nothing touched past the copy) */
+  uint32_t *mk = calloc((size_t)nc, sizeof *mk);
+  if (!mk) return TP_ENOMEM; /* tt is larger than tcap says: harmless */
+  if (d->mark) memcpy(mk, d->mark, (size_t)d->tcap * sizeof *mk);
+  free(d->mark);
   d->mark = mk;
   d->tcap = nc;
   return 0;
@@ -132,8 +134,8 @@ void dt3_free(struct dt3 *d)
 {
   if (!d) return;
   free(d->xyz);
-  if (d->tt) munmap(d->tt, (size_t)d->tcap * 8 * sizeof(int));
-  if (d->mark) munmap(d->mark, (size_t)d->tcap * sizeof(uint32_t));
+  free(d->tt);
+  free(d->mark);
   free(d->freel);
   free(d->v2t);
   free(d->vloc);

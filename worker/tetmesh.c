@@ -39,17 +39,58 @@ void tetmesh_free(struct tetmesh *m)
 static const int FACE[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
 
 struct face {
-  int v[3]; /* sorted */
-  int t;    /* tetrahedron */
-  int f;    /* local face 0..3 | parity << 2 */
+  int v[3];    /* sorted */
+  uint32_t tf; /* tetrahedron << 3 | parity << 2 | local face 0..3 */
 };
+#define FT(x) ((int)((x).tf >> 3))
+#define FF(x) ((int)((x).tf & 7))
 
-static int face_cmp(const void *x, const void *y)
+static inline int face_less(const struct face *p, const struct face *q)
 {
-  const struct face *p = x, *q = y;
-  for (int k = 0; k < 3; k++)
-    if (p->v[k] != q->v[k]) return p->v[k] < q->v[k] ? -1 : 1;
-  return (p->t > q->t) - (p->t < q->t);
+  if (p->v[0] != q->v[0]) return p->v[0] < q->v[0];
+  if (p->v[1] != q->v[1]) return p->v[1] < q->v[1];
+  if (p->v[2] != q->v[2]) return p->v[2] < q->v[2];
+  return p->tf < q->tf;
+}
+
+/* In-place sort of the faces (qsort would take a second array of the same size, 64 bytes per
+ * tetrahedron more at the peak): quicksort on the median of three, the smaller side first by
+ * recursion (depth <= log2 n) and the larger by the loop, insertion sort below 16. */
+static void face_sort(struct face *a, size_t n)
+{
+  while (n > 16) {
+    struct face t, *m = a + n / 2, *z = a + n - 1;
+    if (face_less(m, a)) t = *m, *m = *a, *a = t;
+    if (face_less(z, m)) {
+      t = *z, *z = *m, *m = t;
+      if (face_less(m, a)) t = *m, *m = *a, *a = t;
+    }
+    struct face piv = *m;
+    size_t i = 0, j = n - 1;
+    for (;;) { /* Hoare partition: a[0..j] <= piv <= a[j+1..n) */
+      while (face_less(&a[i], &piv)) i++;
+      while (face_less(&piv, &a[j])) j--;
+      if (i >= j) break;
+      t = a[i], a[i] = a[j], a[j] = t;
+      i++;
+      j--;
+    }
+    size_t nl = j + 1;
+    if (nl < n - nl) {
+      face_sort(a, nl);
+      a += nl;
+      n -= nl;
+    } else {
+      face_sort(a + nl, n - nl);
+      n = nl;
+    }
+  }
+  for (size_t i = 1; i < n; i++) {
+    struct face x = a[i];
+    size_t j = i;
+    for (; j > 0 && face_less(&x, &a[j - 1]); j--) a[j] = a[j - 1];
+    a[j] = x;
+  }
 }
 
 /* sorts three ints; returns the permutation parity (0 even, 1 odd) */
@@ -66,16 +107,16 @@ static int sort3(int v[3])
 static struct face *sorted_faces(const struct tetmesh *m)
 {
   size_t nf = 4 * (size_t)m->nt;
+  if (m->nt >= (1 << 28)) return NULL; /* the tetrahedron index must fit in 29 bits */
   struct face *fs = malloc((nf + 1) * sizeof *fs);
   if (!fs) return NULL;
   for (size_t t = 0; t < (size_t)m->nt; t++)
     for (int f = 0; f < 4; f++) {
       struct face *x = &fs[4 * t + (size_t)f];
       for (int k = 0; k < 3; k++) x->v[k] = m->tet[4 * t + (size_t)FACE[f][k]];
-      x->t = (int)t;
-      x->f = f | (sort3(x->v) << 2);
+      x->tf = (uint32_t)t << 3 | (uint32_t)(sort3(x->v) << 2) | (uint32_t)f;
     }
-  qsort(fs, nf, sizeof *fs, face_cmp);
+  face_sort(fs, nf);
   return fs;
 }
 
@@ -112,8 +153,8 @@ int tetmesh_boundary(const struct tetmesh *m, struct surface *out)
   }
   for (int v = 0; v < m->nv; v++) map[v] = 0;
   for (size_t i = 0; i < nb; i++) {
-    const int *tv = m->tet + 4 * (size_t)fs[i].t;
-    const int *fv = FACE[fs[i].f & 3];
+    const int *tv = m->tet + 4 * (size_t)FT(fs[i]);
+    const int *fv = FACE[FF(fs[i]) & 3];
     for (int k = 0; k < 3; k++) {
       out->tri[3 * i + (size_t)k] = tv[fv[k]];
       map[tv[fv[k]]] = 1;
@@ -235,7 +276,7 @@ int tetmesh_check(const struct tetmesh *m, struct tetmesh_report *r, char *err, 
     if (j - i == 1) {
       r->boundary_faces++;
       fs[nb++] = fs[i]; /* compact the boundary faces to the front (i >= nb) */
-    } else if (j - i == 2 && ((fs[i].f >> 2) != (fs[i + 1].f >> 2))) {
+    } else if (j - i == 2 && ((FF(fs[i]) >> 2) != (FF(fs[i + 1]) >> 2))) {
       r->interior_faces++;
     } else {
       r->nonconforming++;
@@ -260,8 +301,8 @@ int tetmesh_check(const struct tetmesh *m, struct tetmesh_report *r, char *err, 
   }
   double bv = 0;
   for (size_t i = 0; i < nb; i++) {
-    const int *tv = m->tet + 4 * (size_t)fs[i].t;
-    const int *fv = FACE[fs[i].f & 3];
+    const int *tv = m->tet + 4 * (size_t)FT(fs[i]);
+    const int *fv = FACE[FF(fs[i]) & 3];
     int w[3] = {tv[fv[0]], tv[fv[1]], tv[fv[2]]};
     double p[3][3];
     for (int k = 0; k < 3; k++) {

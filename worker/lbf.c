@@ -4,14 +4,25 @@
  * DESIGN. One iteration is five stages over a crop the caller chose:
  *   1. box  - H(phi_j) at every domain voxel, phase memberships M_p and M_p I summed into the fit
  *             grid's cells (the fine grid itself, or one coarser by 2 along axes where sigma >= 2);
- *             the last phase is the domain minus the others, so P - 1 phases are summed;
- *   2. fit  - K * (M_p I), K * M_p (one fused Gaussian call), the regularised local means f_p;
+ *             the last phase is the domain minus the others, so P - 1 phases are summed. In the
+ *             two-phase engine the sums persist and only the x chunks of coarse rows where a
+ *             voxel's H can have changed (|phi| < eps + shrink before or after) are recomputed,
+ *             each cell from scratch in the same voxel order (the same float sums);
+ *   2. fit  - K * (M_p I), K * M_p (one fused Gaussian call; with fit_shrink 0 the last phase by
+ *             linearity from K * 1_dom and K * (1_dom I), smoothed once), the regularised local
+ *             means f_p (eq. 23's f_1, f_2);
  *   3. err  - K * (1_dom f_p), K * (1_dom f_p^2) (a second fused call): e_p's three terms;
  *   4. step - at band voxels only: curvature, Laplacian, the e_p interpolated back (trilinear),
- *             eq. 23 with tau(x), clamp, count sign changes;
+ *             eq. 23 with tau(x) (eq. 24 or constant), clamp, count sign changes. In place: a
+ *             plane's old values are copied before it is written (two plane buffers per thread
+ *             and level set) and the planes next to a slab are snapshots taken before the stage,
+ *             so every derivative reads the previous iterate (a Jacobi step, as with a second
+ *             phi buffer). Per row, 64 x-chunk masks of the voxels off the clamp: a chunk whose
+ *             row and 4 neighbour rows are at the clamp there (and in the next chunks) is skipped;
  *   5. test - the convergence rule over the last conv_window iterations.
- * Stages 1 and 4 are split over threads by slabs, each output written by one thread, so the
- * result does not depend on the thread count. The parameters' reasoning (lbf_params_default):
+ * Every stage is split over threads by slabs (z, or coarse z), each output written by one thread
+ * and every sum in a fixed order, so the result does not depend on the thread count; large
+ * fields are allocated with transparent huge pages (lbf__alloc). The parameters' reasoning (lbf_params_default):
  * on intensities scaled to [0, 255] a GM/WM contrast of ~60 gives e-differences of ~3600, and
  * lambda = 0.002 keeps the data speed lambda delta e of order 1-5 per unit time, i.e. a front
  * moves about a voxel in a few to ten steps: a gradient flow, not a one-step threshold (0.006
@@ -378,11 +389,22 @@ static inline void interp_col(const struct eng *e, const struct irow *ir, int cx
   if (stamp[cx] == ir->id) return;
   stamp[cx] = ir->id;
   int nf = e->NF;
+  double *o = rb + (size_t)cx * nf;
+  if (ir->nk == 4) { /* the common case unrolled; the same sums in the same order */
+    const double w0 = ir->wk[0], w1 = ir->wk[1], w2 = ir->wk[2], w3 = ir->wk[3];
+    const size_t o0 = ir->off[0] + cx, o1 = ir->off[1] + cx, o2 = ir->off[2] + cx,
+                 o3 = ir->off[3] + cx;
+    for (int f = 0; f < nf; f++) {
+      const float *F = e->fld[f];
+      o[f] = ((w0 * F[o0] + w1 * F[o1]) + w2 * F[o2]) + w3 * F[o3];
+    }
+    return;
+  }
   for (int f = 0; f < nf; f++) {
     const float *F = e->fld[f];
     double s = 0;
     for (int k = 0; k < ir->nk; k++) s += ir->wk[k] * F[ir->off[k] + cx];
-    rb[(size_t)cx * nf + f] = s;
+    o[f] = s;
   }
 }
 
@@ -539,83 +561,87 @@ static void stage_step(void *arg, int t, int nt)
             R[j][dz][dy] = (P[j][dz] && y + dy - 1 >= 0 && y + dy - 1 < n1)
                                ? P[j][dz] + (size_t)(y + dy - 1) * n0 : NULL;
       for (uint64_t mm = m; mm; mm &= mm - 1) {
-      int xc0 = __builtin_ctzll(mm) * cw, xc1 = xc0 + cw < n0 ? xc0 + cw : n0;
-      for (int x = xc0; x < xc1; x++) {
-        size_t v = row + x;
-        uint8_t fl = e->flag[v];
-        if (!fl) continue;
-        /* quick exit: every level set clamped here and at the 6 neighbours */
-        int any = 0;
-        for (int j = 0; j < nls && !any; j++) {
-          const float *const(*r)[3] = R[j];
-          if (unclamped(r[1][1][x], band) || (x > 0 && unclamped(r[1][1][x - 1], band)) ||
-              (x < n0 - 1 && unclamped(r[1][1][x + 1], band)) ||
-              (r[1][0] && unclamped(r[1][0][x], band)) || (r[1][2] && unclamped(r[1][2][x], band)) ||
-              (r[0][1] && unclamped(r[0][1][x], band)) || (r[2][1] && unclamped(r[2][1][x], band)))
-            any = 1;
-        }
-        if (!any) continue;
-        int full = (fl & 2) && yz_inner && x > 0 && x < n0 - 1;
-        int ok[3][2] = {{1, 1}, {1, 1}, {1, 1}};
-        if (!full) {
-          ok[0][0] = x > 0; ok[0][1] = x < n0 - 1;
-          ok[1][0] = y > 0; ok[1][1] = y < n1 - 1;
-          ok[2][0] = z > 0; ok[2][1] = z < n2 - 1;
-          long long off[3][2] = {{-1, 1}, {-sy, sy}, {-sz, sz}};
-          if (e->dom)
-            for (int a = 0; a < 3; a++)
-              for (int s = 0; s < 2; s++)
-                if (ok[a][s] && !e->dom[v + off[a][s]]) ok[a][s] = 0;
-        }
-        double h[2] = {0, 0}, fv[2 * MAXP + 1], es[MAXP];
-        int have_e = 0;
-        for (int j = 0; j < nls; j++) h[j] = heav(e, (double)R[j][1][1][x]);
-        for (int j = 0; j < nls; j++) {
-          const float *const(*r)[3] = R[j];
-          float c = r[1][1][x];
-          int act = unclamped(c, band) || (ok[0][0] && unclamped(r[1][1][x - 1], band)) ||
-                    (ok[0][1] && unclamped(r[1][1][x + 1], band)) ||
-                    (ok[1][0] && unclamped(r[1][0][x], band)) || (ok[1][1] && unclamped(r[1][2][x], band)) ||
-                    (ok[2][0] && unclamped(r[0][1][x], band)) || (ok[2][1] && unclamped(r[2][1][x], band));
-          if (!act) continue;
-          active++;
-          double kappa, lap;
-          curv_lap(e, r, x, ok, full, v, sy, sz, &kappa, &lap);
-          double dl = delt(e, c);
-          double force = 0;
-          if (dl > 0) {
-            if (!have_e) {
-              double I = e->I[v];
-              if (!rb_ready) { interp_row_begin(e, y, z, &ir); rb_ready = 1; }
-              interp_row(e, &ir, rb, stamp, x, fv);
-              for (int q = 0; q < e->P; q++)
-                es[q] = e->lambda[q] * (I * I * fv[0] - 2.0 * I * fv[1 + q] + fv[1 + e->P + q]);
-              have_e = 1;
+        int xc0 = __builtin_ctzll(mm) * cw, xc1 = xc0 + cw < n0 ? xc0 + cw : n0;
+        for (int x = xc0; x < xc1; x++) {
+          size_t v = row + x;
+          uint8_t fl = e->flag[v];
+          if (!fl) continue;
+          /* quick exit: every level set clamped here and at the 6 neighbours */
+          int any = 0;
+          for (int j = 0; j < nls && !any; j++) {
+            const float *const(*r)[3] = R[j];
+            if (unclamped(r[1][1][x], band) || (x > 0 && unclamped(r[1][1][x - 1], band)) ||
+                (x < n0 - 1 && unclamped(r[1][1][x + 1], band)) ||
+                (r[1][0] && unclamped(r[1][0][x], band)) ||
+                (r[1][2] && unclamped(r[1][2][x], band)) ||
+                (r[0][1] && unclamped(r[0][1][x], band)) ||
+                (r[2][1] && unclamped(r[2][1][x], band)))
+              any = 1;
+          }
+          if (!any) continue;
+          int full = (fl & 2) && yz_inner && x > 0 && x < n0 - 1;
+          int ok[3][2] = {{1, 1}, {1, 1}, {1, 1}};
+          if (!full) {
+            ok[0][0] = x > 0; ok[0][1] = x < n0 - 1;
+            ok[1][0] = y > 0; ok[1][1] = y < n1 - 1;
+            ok[2][0] = z > 0; ok[2][1] = z < n2 - 1;
+            long long off[3][2] = {{-1, 1}, {-sy, sy}, {-sz, sz}};
+            if (e->dom)
+              for (int a = 0; a < 3; a++)
+                for (int s = 0; s < 2; s++)
+                  if (ok[a][s] && !e->dom[v + off[a][s]]) ok[a][s] = 0;
+          }
+          double h[2] = {0, 0}, fv[2 * MAXP + 1], es[MAXP];
+          int have_e = 0;
+          for (int j = 0; j < nls; j++) h[j] = heav(e, (double)R[j][1][1][x]);
+          for (int j = 0; j < nls; j++) {
+            const float *const(*r)[3] = R[j];
+            float c = r[1][1][x];
+            int act = unclamped(c, band) || (ok[0][0] && unclamped(r[1][1][x - 1], band)) ||
+                      (ok[0][1] && unclamped(r[1][1][x + 1], band)) ||
+                      (ok[1][0] && unclamped(r[1][0][x], band)) ||
+                      (ok[1][1] && unclamped(r[1][2][x], band)) ||
+                      (ok[2][0] && unclamped(r[0][1][x], band)) ||
+                      (ok[2][1] && unclamped(r[2][1][x], band));
+            if (!act) continue;
+            active++;
+            double kappa, lap;
+            curv_lap(e, r, x, ok, full, v, sy, sz, &kappa, &lap);
+            double dl = delt(e, c);
+            double force = 0;
+            if (dl > 0) {
+              if (!have_e) {
+                double I = e->I[v];
+                if (!rb_ready) { interp_row_begin(e, y, z, &ir); rb_ready = 1; }
+                interp_row(e, &ir, rb, stamp, x, fv);
+                for (int q = 0; q < e->P; q++)
+                  es[q] = e->lambda[q] * (I * I * fv[0] - 2.0 * I * fv[1 + q] + fv[1 + e->P + q]);
+                have_e = 1;
+              }
+              for (int q = 0; q < e->P; q++) {
+                double d = (q >> j & 1) ? -1.0 : 1.0;
+                for (int k = 0; k < nls; k++)
+                  if (k != j) d *= (q >> k & 1) ? 1 - h[k] : h[k];
+                force += es[q] * d;
+              }
             }
-            for (int q = 0; q < e->P; q++) {
-              double d = (q >> j & 1) ? -1.0 : 1.0;
-              for (int k = 0; k < nls; k++)
-                if (k != j) d *= (q >> k & 1) ? 1 - h[k] : h[k];
-              force += es[q] * d;
+            double rate = -dl * force + e->nu * dl * kappa + e->mu * (lap - kappa);
+            double tau = e->g ? e->tau0 * e->g[v] : e->tau0;
+            double nv = c + tau * rate;
+            if (nv > band) nv = band;
+            if (nv < -band) nv = -band;
+            float nf = (float)nv;
+            e->phi[j][v] = nf;
+            /* H(phi -+ shrink) is exactly 0 or 1 beyond hw = eps + shrink: a change out there
+             * leaves the box sums as they are */
+            if (nf != c && (fabsf(c) < hw || fabsf(nf) < hw || (c > 0) != (nf > 0)))
+              chg |= 1ULL << (x / e->cw);
+            if ((c > 0) != (nv > 0)) {
+              flips++;
+              net[j] += nv > 0 ? 1 : -1;
             }
           }
-          double rate = -dl * force + e->nu * dl * kappa + e->mu * (lap - kappa);
-          double tau = e->g ? e->tau0 * e->g[v] : e->tau0;
-          double nv = c + tau * rate;
-          if (nv > band) nv = band;
-          if (nv < -band) nv = -band;
-          float nf = (float)nv;
-          e->phi[j][v] = nf;
-          /* H(phi -+ shrink) is exactly 0 or 1 beyond hw = eps + shrink: a change out there
-           * leaves the box sums as they are */
-          if (nf != c && (fabsf(c) < hw || fabsf(nf) < hw || (c > 0) != (nf > 0)))
-            chg |= 1ULL << (x / e->cw);
-          if ((c > 0) != (nv > 0)) {
-            flips++;
-            net[j] += nv > 0 ? 1 : -1;
-          }
         }
-      }
       }
       if (e->rchg) e->rchg[ri] |= chg;
       /* a chunk outside m was at the clamp and did not move */

@@ -36,7 +36,11 @@
  * Speed: the grid is what the caller passes (crop to the region of interest first); fits can be
  * computed on a grid coarser by 2 along axes where sigma >= 2 voxels (box average down, Gaussian
  * with the variance reduced by the box and the interpolation, trilinear back up at band voxels
- * only); Gaussian passes are fused over all fields of an iteration and run on all cores.
+ * only); Gaussian passes are fused over all fields of an iteration and run on all cores. The
+ * step is narrow-band and in place (no second phi buffer): only x chunks of rows off the clamp
+ * are visited; the two-phase box sums are updated only where H changed; with fit_shrink 0 the
+ * last phase's smoothed fields follow by linearity (K*M_last = K*1_dom - sum K*M_p). None of
+ * this changes the scheme: the masks are the same as those of the plain dense iteration.
  *
  * Convergence (the same for both step rules): stop when the volume of every {phi_j > 0} changed
  * by at most conv_tol times the domain's voxels over the last conv_window iterations, or at

@@ -385,12 +385,16 @@ int dt3_commit(struct dt3 *d, int v)
   int fast = nb <= 60, *tt = d->tt, *emap = d->emap, s = -1;
   uint16_t loc[60];
   if (fast) {
-    for (int j = 0; j < nb; j++) {
+    for (int j = 0; j < nb && fast; j++) {
+      if (bf[j].v[0] < 0 || bf[j].v[1] < 0) { /* INF not last: a tet a caller built; the hash */
+        fast = 0;
+        break;
+      }
       vl[bf[j].v[0]] = vl[bf[j].v[1]] = 0;
       if (bf[j].v[2] >= 0) vl[bf[j].v[2]] = 0;
     }
     int nl = 1;
-    for (int j = 0; j < nb; j++) {
+    for (int j = 0; j < nb && fast; j++) {
       int w0 = bf[j].v[0], w1 = bf[j].v[1], w2 = bf[j].v[2];
       if (!vl[w0]) vl[w0] = (uint8_t)nl++;
       if (!vl[w1]) vl[w1] = (uint8_t)nl++;

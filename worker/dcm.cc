@@ -1162,7 +1162,15 @@ int read_located(const dcm_handle *h, struct dcm_file *f, char *err, size_t errl
   if (native_bytes(f) != h->pix_len) return fail(err, errlen, TP_EINTERNAL, "image attributes changed since dcm_open");
   int fd = open(h->path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) return fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s", strerror(errno));
-  std::unique_ptr<unsigned char[]> raw(new unsigned char[h->pix_len]); /* not zeroed: every byte is read */
+  /* the file's samples, in a buffer this thread keeps for the next plane: a fresh one per plane
+   * (with the plane's own int32 buffer beside it) made malloc return and re-fault the top of the
+   * heap every time (MR brain: +380 page faults). Not zeroed: every byte is read. */
+  thread_local std::unique_ptr<unsigned char[]> raw;
+  thread_local size_t raw_cap = 0;
+  if (raw_cap < h->pix_len) {
+    raw.reset(new unsigned char[h->pix_len]);
+    raw_cap = h->pix_len;
+  }
   size_t got = 0;
   while (got < h->pix_len) {
     ssize_t r = pread(fd, raw.get() + got, h->pix_len - got, h->pix_off + (offile_off_t)got);

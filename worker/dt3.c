@@ -20,8 +20,9 @@
  * of the finite tet across abc (whose intersection with the plane is the circle of abc), so the
  * hull case uses the same perturbed insphere as its finite neighbour and the two always agree.
  * Insertion order (BRIO, Amenta-Choi-Rote 2003): each point draws its round at random (round k
- * from the end with probability 2^-(k+1), the first rounds merged up to about n/4096 points) and
- * one radix sort of (round, Hilbert key) orders everything; the coordinates are gathered into
+ * from the end with probability 2^-(k+1); the rounds before the one expecting 4096-8192 points
+ * are merged into it, so below 8192 points there is one round) and one radix sort of (round,
+ * Hilbert key) orders everything; the coordinates are gathered into
  * d->xyz in that order once, so vertex ids follow the insertion order and neighbouring tets'
  * coordinates are near each other in memory. On the tet and stamp arrays see tet_alloc. */
 #include "dt3.h"
@@ -49,7 +50,8 @@ int dt3__grow(void **p, int *cap, int need, size_t elem)
 {
   if (need <= *cap) return 0;
   int nc = *cap ? *cap : 16;
-  while (nc < need) nc = nc < (1 << 29) ? nc * 2 : nc + (1 << 28);
+  while (nc < need)
+    nc = nc < (1 << 29) ? nc * 2 : nc + (1 << 28);
   void *q = realloc(*p, (size_t)nc * elem);
   if (!q) return TP_ENOMEM;
   *p = q;
@@ -67,8 +69,10 @@ int dt3__grow(void **p, int *cap, int need, size_t elem)
 static void *tet_alloc(void *old, size_t bytes)
 {
   void *p = NULL;
-  if (old) p = realloc(old, bytes);
-  else if (posix_memalign(&p, 64, bytes)) p = NULL;
+  if (old)
+    p = realloc(old, bytes);
+  else if (posix_memalign(&p, 64, bytes))
+    p = NULL;
 #ifdef MADV_HUGEPAGE
   if (p && bytes >= (32u << 20)) {
     uintptr_t lo = ((uintptr_t)p + (2u << 20) - 1) & ~(uintptr_t)((2u << 20) - 1);
@@ -83,7 +87,8 @@ static int grow_tets(struct dt3 *d, int need)
 {
   if (need <= d->tcap) return 0;
   int nc = d->tcap ? d->tcap : 64;
-  while (nc < need) nc = nc < (1 << 28) ? nc * 2 : nc + nc / 4;
+  while (nc < need)
+    nc = nc < (1 << 28) ? nc * 2 : nc + nc / 4;
   int *tt = tet_alloc(d->tt, (size_t)nc * 8 * sizeof *tt);
   if (!tt) return TP_ENOMEM;
   d->tt = tt;
@@ -101,13 +106,15 @@ static int grow_verts(struct dt3 *d, int need)
 {
   if (need <= d->vcap) return 0;
   int nc = d->vcap ? d->vcap : 64;
-  while (nc < need) nc = nc < (1 << 28) ? nc * 2 : nc + nc / 4;
+  while (nc < need)
+    nc = nc < (1 << 28) ? nc * 2 : nc + nc / 4;
   double *x = realloc(d->xyz, (size_t)nc * 3 * sizeof *x);
   if (!x) return TP_ENOMEM;
   d->xyz = x;
   int *v = realloc(d->v2t, (size_t)nc * sizeof *v);
   if (!v) return TP_ENOMEM;
-  for (int i = d->vcap; i < nc; i++) v[i] = -1;
+  for (int i = d->vcap; i < nc; i++)
+    v[i] = -1;
   d->v2t = v;
   uint8_t *l = realloc(d->vloc, (size_t)nc);
   if (!l) return TP_ENOMEM;
@@ -179,7 +186,10 @@ static inline int conflict(const struct dt3 *d, int t, int v)
   return pred_insphere_sos(X(u[0]), X(u[1]), X(u[2]), X(u[3]), p, u[0], u[1], u[2], u[3], v) > 0;
 }
 
-int dt3_conflict(const struct dt3 *d, int t, int v) { return conflict(d, t, v); }
+int dt3_conflict(const struct dt3 *d, int t, int v)
+{
+  return conflict(d, t, v);
+}
 
 int dt3_locate(struct dt3 *d, const double p[3], int hint)
 {
@@ -237,7 +247,8 @@ int dt3_cavity(struct dt3 *d, int v, int start)
   }
   const uint32_t in = dt3_new_stamp(d), out = in + 1;
   d->ncav = d->nbnd = 0;
-  if (d->cavcap < 256 && dt3__grow((void **)&d->cav, &d->cavcap, 256, sizeof(int))) return TP_ENOMEM;
+  if (d->cavcap < 256 && dt3__grow((void **)&d->cav, &d->cavcap, 256, sizeof(int)))
+    return TP_ENOMEM;
   if (d->bndcap < 512) {
     int c = d->bndcap;
     if (dt3__grow((void **)&d->bnd, &d->bndcap, 512, sizeof(int))) return TP_ENOMEM;
@@ -310,7 +321,8 @@ int dt3_cavity(struct dt3 *d, int v, int start)
 static int hash_prepare(struct dt3 *d, int n)
 {
   int need = 64;
-  while (need < 4 * n) need *= 2;
+  while (need < 4 * n)
+    need *= 2;
   if (need > d->hcap) {
     free(d->hash);
     d->hash = calloc((size_t)need, sizeof *d->hash);
@@ -412,9 +424,12 @@ int dt3_commit(struct dt3 *d, int v)
   }
   if (!fast && hash_prepare(d, nb)) return TP_ENOMEM;
   for (int j = 0; j < nb; j++) {
-    if (j < nc) s = d->cav[j];
-    else if (d->nfree) s = d->freel[--d->nfree];
-    else s = d->nt++;
+    if (j < nc)
+      s = d->cav[j];
+    else if (d->nfree)
+      s = d->freel[--d->nfree];
+    else
+      s = d->nt++;
     int *q = tt + 8 * (size_t)s, o = bf[j].out;
     q[0] = v;
     q[1] = bf[j].v[0];
@@ -519,7 +534,8 @@ static int init_tets(struct dt3 *d)
     }
   d->nt = 5;
   d->nlive = 5;
-  for (int k = 0; k < 4; k++) d->v2t[k] = 0;
+  for (int k = 0; k < 4; k++)
+    d->v2t[k] = 0;
   d->last = 0;
   return 0;
 }
@@ -549,17 +565,19 @@ static uint32_t hilbert(const double p[3], const double lo[3], double cell, int 
   for (uint32_t Q = M; Q > 1; Q >>= 1) {
     uint32_t P = Q - 1;
     for (int i = 0; i < 3; i++) {
-      uint32_t m = 0u - ((X3[i] & Q) != 0); /* all ones when the bit is set */
-      uint32_t t = (X3[0] ^ X3[i]) & P & ~m;  /* else exchange the low bits of X0 and Xi */
-      X3[0] ^= (P & m) | t;                   /* set: invert the low bits of X0 */
+      uint32_t m = 0u - ((X3[i] & Q) != 0);  /* all ones when the bit is set */
+      uint32_t t = (X3[0] ^ X3[i]) & P & ~m; /* else exchange the low bits of X0 and Xi */
+      X3[0] ^= (P & m) | t;                  /* set: invert the low bits of X0 */
       X3[i] ^= t;
     }
   }
   X3[1] ^= X3[0];
   X3[2] ^= X3[1];
   uint32_t t = 0;
-  for (uint32_t Q = M; Q > 1; Q >>= 1) t ^= (Q - 1) & (0u - ((X3[2] & Q) != 0));
-  for (int i = 0; i < 3; i++) X3[i] ^= t;
+  for (uint32_t Q = M; Q > 1; Q >>= 1)
+    t ^= (Q - 1) & (0u - ((X3[2] & Q) != 0));
+  for (int i = 0; i < 3; i++)
+    X3[i] ^= t;
   return spread3(X3[0]) << 2 | spread3(X3[1]) << 1 | spread3(X3[2]);
 }
 
@@ -581,10 +599,13 @@ static int radix_sort(uint64_t *a, int n)
   }
   for (int sh = 32; sh < 64; sh += 11) {
     memset(cnt, 0, 2049 * sizeof *cnt);
-    for (int i = 0; i < n; i++) cnt[((src[i] >> sh) & 2047) + 1]++;
+    for (int i = 0; i < n; i++)
+      cnt[((src[i] >> sh) & 2047) + 1]++;
     if (cnt[((src[0] >> sh) & 2047) + 1] == n) continue;
-    for (int i = 0; i < 2048; i++) cnt[i + 1] += cnt[i];
-    for (int i = 0; i < n; i++) dst[cnt[(src[i] >> sh) & 2047]++] = src[i];
+    for (int i = 0; i < 2048; i++)
+      cnt[i + 1] += cnt[i];
+    for (int i = 0; i < n; i++)
+      dst[cnt[(src[i] >> sh) & 2047]++] = src[i];
     uint64_t *t = src;
     src = dst;
     dst = t;
@@ -621,7 +642,8 @@ int dt3_build(struct dt3 *d, const double *xyz, int n, int *id_out, char *err, s
    * 2^-(r+1), rounds past rmax merged into the first; one sort by (first-to-last round index,
    * 27-bit Hilbert key) */
   int rmax = 0;
-  while (rmax < 31 && ((int64_t)n >> (rmax + 13)) > 0) rmax++;
+  while (rmax < 31 && ((int64_t)n >> (rmax + 13)) > 0)
+    rmax++;
   for (int i = 0; i < n; i++) {
     uint64_t x = xrand(&d->rng) | (1ull << 40);
     int r = __builtin_ctzll(x);
@@ -684,7 +706,8 @@ int dt3_build(struct dt3 *d, const double *xyz, int n, int *id_out, char *err, s
     d->nv = v + 1;
     int t = dt3_locate(d, X(v), -1);
     int r = dt3_cavity(d, v, t);
-    if (r == 0) r = dt3_commit(d, v);
+    if (r == 0)
+      r = dt3_commit(d, v);
     else if (r > 0) { /* a duplicate of vertex r - 1 */
       d->nv = v;
       v = r - 1;

@@ -24,30 +24,35 @@
 #define DT3_DEAD (-2) /* TV(t)[0] of a free slot */
 
 struct dt3 {
-  double *xyz;      /* 3*vcap vertex coordinates, vertex i at xyz[3i] */
-  int nv, vcap;     /* vertices stored */
-  int *tt;          /* 8*tcap: per tet slot 4 vertices then 4 neighbour codes (u << 2 | j), one
-                       32-byte record so that a tet is one cache access; use TV(t), TN(t) */
-  uint32_t *mark;   /* tcap per-slot stamps for cavity search; free for callers between calls */
-  int nt, tcap;     /* slots used (live and free), capacity */
-  int nlive;        /* live tets, finite and infinite */
-  int *freel;       /* free slots */
+  double *xyz;    /* 3*vcap vertex coordinates, vertex i at xyz[3i] */
+  int nv, vcap;   /* vertices stored */
+  int *tt;        /* 8*tcap: per tet slot 4 vertices then 4 neighbour codes (u << 2 | j), one
+                     32-byte record so that a tet is one cache access; use TV(t), TN(t) */
+  uint32_t *mark; /* tcap per-slot stamps for cavity search; free for callers between calls */
+  int nt, tcap;   /* slots used (live and free), capacity */
+  int nlive;      /* live tets, finite and infinite */
+  int *freel;     /* free slots */
   int nfree, freecap;
-  int *v2t;         /* vcap: a hint, a tet that held the vertex (may be stale: dt3_vertex_tet) */
-  uint32_t stamp;   /* current cavity stamp (even) */
-  int last;         /* tet where the next walk starts */
-  int *cav, ncav, cavcap;   /* the cavity of the last dt3_cavity(): tets */
-  int *bnd, nbnd, bndcap;   /* its boundary faces (t << 2 | i), the neighbour across is outside */
+  int *v2t;       /* vcap: a hint, a tet that held the vertex (may be stale: dt3_vertex_tet) */
+  uint32_t stamp; /* current cavity stamp (even) */
+  int last;       /* tet where the next walk starts */
+  int *cav, ncav, cavcap; /* the cavity of the last dt3_cavity(): tets */
+  int *bnd, nbnd, bndcap; /* its boundary faces (t << 2 | i), the neighbour across is outside */
   /* internal to dt3.c: the cavity's boundary faces as the new tets will hold them (bf, bndcap
    * records), the local vertex numbers and the directed-edge table of dt3_commit's gluing, and
    * the edge hash of its fallback for cavities with more than 31 boundary vertices */
-  struct dt3_bface { int v[3], out; } *bf;
-  uint8_t *vloc;    /* vcap */
-  int *emap;        /* 32 * 32 */
-  struct dt3_hent { uint32_t a, b, stamp; int val; } *hash;
+  struct dt3_bface {
+    int v[3], out;
+  } * bf;
+  uint8_t *vloc; /* vcap */
+  int *emap;     /* 32 * 32 */
+  struct dt3_hent {
+    uint32_t a, b, stamp;
+    int val;
+  } * hash;
   uint32_t hstamp;
   int hcap;
-  uint64_t rng;     /* xorshift state: walk randomisation and BRIO rounds */
+  uint64_t rng; /* xorshift state: walk randomisation and BRIO rounds */
 };
 
 /* an empty triangulation with room for about vcap vertices (it grows); 0 or TP_ENOMEM */
@@ -67,8 +72,9 @@ int dt3_insert(struct dt3 *d, const double p[3], int hint);
 /* the two halves of dt3_insert, for callers that look at the cavity before committing (cdt.c):
  * dt3_push_vertex stores p as vertex id nv (returns it or TP_ENOMEM); dt3_cavity computes the
  * conflict region of vertex v from the located tet `start` into cav/bnd (returns 0, or 1 + the id
- * of an existing vertex v coincides with, and then no cavity, or TP_ENOMEM); dt3_commit replaces the cavity by the tets
- * joining v to its boundary (0 or TP_ENOMEM; afterwards bnd[0..nbnd) holds the new tets' slots);
+ * of an existing vertex v coincides with, and then no cavity, or TP_ENOMEM); dt3_commit replaces
+ * the cavity by the tets joining v to its boundary (0 or TP_ENOMEM; afterwards bnd[0..nbnd) holds
+ * the new tets' slots; each new tet holds v in slot 0, and its face 0 is the old boundary face);
  * dt3_pop_vertex forgets an uncommitted last vertex. */
 int dt3_push_vertex(struct dt3 *d, const double p[3]);
 int dt3_cavity(struct dt3 *d, int v, int start);
@@ -91,7 +97,10 @@ uint32_t dt3_hilbert_key(const double p[3], const double lo[3], double cell);
 #define TV(t) (d->tt + 8 * (size_t)(t))
 #define TN(t) (d->tt + 8 * (size_t)(t) + 4)
 
-static inline int dt3_is_inf(const struct dt3 *d, int t) { return TV(t)[3] == DT3_INF; }
+static inline int dt3_is_inf(const struct dt3 *d, int t)
+{
+  return TV(t)[3] == DT3_INF;
+}
 
 /* Internal, shared with cdt.c and tetq.c: grows the array *p of elem-sized records to hold at
  * least need of them (doubling, then in steps of 2^28 past 2^29, so int capacities cannot

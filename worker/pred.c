@@ -3,11 +3,11 @@
  * (Dekker's split, no FMA) are exact, so sums and scalings of expansions are exact too.
  *
  * DESIGN. Each predicate first evaluates its determinant in doubles and compares it with Shewchuk's
- * stage-A error bound (o3derrboundA, isperrboundA times the permanent); almost every call ends there.
- * Otherwise the coordinate differences are formed exactly as two-term expansions (one term when the
- * subtraction was exact, which is the case for grid points) and the determinant is expanded exactly
- * with variable-length buffers sized from the actual lengths, so the degenerate inputs the mesher sees
- * most (voxel grids) cost a few hundred flops, not the worst case. */
+ * stage-A error bound (o3derrboundA, isperrboundA times the permanent); almost every call ends
+ * there. Otherwise the coordinate differences are formed exactly as two-term expansions (one term
+ * when the subtraction was exact, which is the case for grid points) and the determinant is
+ * expanded exactly with variable-length buffers sized from the actual lengths, so the degenerate
+ * inputs the mesher sees most (voxel grids) cost a few hundred flops, not the worst case. */
 #include "pred.h"
 
 #include <math.h>
@@ -52,11 +52,13 @@ static inline void two_product(double a, double b, double *x, double *y)
 static int x_sum(int elen, const double *e, int flen, const double *f, double *h)
 {
   if (elen == 0) {
-    for (int i = 0; i < flen; i++) h[i] = f[i];
+    for (int i = 0; i < flen; i++)
+      h[i] = f[i];
     return flen;
   }
   if (flen == 0) {
-    for (int i = 0; i < elen; i++) h[i] = e[i];
+    for (int i = 0; i < elen; i++)
+      h[i] = e[i];
     return elen;
   }
   double Q, Qn, hh, en = e[0], fn = f[0];
@@ -156,13 +158,15 @@ static int x_mul(int elen, const double *e, int flen, const double *f, double *h
     alen = nl;
   }
   if (a != h)
-    for (int i = 0; i < alen; i++) h[i] = a[i];
+    for (int i = 0; i < alen; i++)
+      h[i] = a[i];
   return alen;
 }
 
 static int x_neg(int elen, double *e)
 {
-  for (int i = 0; i < elen; i++) e[i] = -e[i];
+  for (int i = 0; i < elen; i++)
+    e[i] = -e[i];
   return elen;
 }
 
@@ -196,9 +200,9 @@ static int x_det3(int l[9], double d[9][2], double *h)
   int a = x_minor2(l[0], d[0], l[4], d[4], l[3], d[3], l[1], d[1], m01); /* r0,r1 */
   int b = x_minor2(l[0], d[0], l[7], d[7], l[6], d[6], l[1], d[1], m02); /* r0,r2 */
   int c = x_minor2(l[3], d[3], l[7], d[7], l[6], d[6], l[4], d[4], m12); /* r1,r2 */
-  int n0 = x_mul(l[8], d[8], a, m01, t0);                             /* z2 * m01 */
-  int n1 = x_mul(l[5], d[5], b, m02, t1);                             /* z1 * m02 */
-  int n2 = x_mul(l[2], d[2], c, m12, t2);                             /* z0 * m12 */
+  int n0 = x_mul(l[8], d[8], a, m01, t0);                                /* z2 * m01 */
+  int n1 = x_mul(l[5], d[5], b, m02, t1);                                /* z1 * m02 */
+  int n2 = x_mul(l[2], d[2], c, m12, t2);                                /* z0 * m12 */
   x_neg(n1, t1);
   int ns = x_sum(n0, t0, n1, t1, s);
   return x_sum(ns, s, n2, t2, h);
@@ -216,11 +220,14 @@ static double orient3d_exact(const double *a, const double *b, const double *c, 
     double u[9] = {b[0] - a[0], b[1] - a[1], b[2] - a[2], c[0] - a[0], c[1] - a[1],
                    c[2] - a[2], d[0] - a[0], d[1] - a[1], d[2] - a[2]};
     int ok = 1;
-    for (int k = 0; k < 9 && ok; k++) ok = SMALLINT(u[k]);
+    for (int k = 0; k < 9 && ok; k++)
+      ok = SMALLINT(u[k]);
     if (ok) { /* the subtractions of integers below 2^20 were exact */
       int64_t w[9];
-      for (int k = 0; k < 9; k++) w[k] = (int64_t)u[k];
-      i128 det = (i128)w[0] * (w[4] * w[8] - w[5] * w[7]) - (i128)w[1] * (w[3] * w[8] - w[5] * w[6]) +
+      for (int k = 0; k < 9; k++)
+        w[k] = (int64_t)u[k];
+      i128 det = (i128)w[0] * (w[4] * w[8] - w[5] * w[7]) -
+                 (i128)w[1] * (w[3] * w[8] - w[5] * w[6]) +
                  (i128)w[2] * (w[3] * w[7] - w[4] * w[6]);
       return det > 0 ? 1.0 : det < 0 ? -1.0 : 0.0;
     }
@@ -284,7 +291,8 @@ static double insphere_exact(const double *a, const double *b, const double *c, 
         int64_t r[3][3];
         for (int rr = 0, j = 0; j < 4; j++) {
           if (j == i) continue;
-          for (int k = 0; k < 3; k++) r[rr][k] = w[j][k];
+          for (int k = 0; k < 3; k++)
+            r[rr][k] = w[j][k];
           rr++;
         }
         i128 minor = (i128)r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1]) -
@@ -301,7 +309,8 @@ static double insphere_exact(const double *a, const double *b, const double *c, 
   int l[4][3];
   double x[4][3][2];
   for (int i = 0; i < 4; i++)
-    for (int k = 0; k < 3; k++) l[i][k] = x_diff(p[i][k], e[k], x[i][k]);
+    for (int k = 0; k < 3; k++)
+      l[i][k] = x_diff(p[i][k], e[k], x[i][k]);
   pred_stats.insphere_exact++;
   /* worst case 4 * 2*24*192 terms; thread-local, too large for small thread stacks */
   static _Thread_local double acc[2][4 * 2 * 24 * 192], t[2 * 24 * 192];
@@ -310,7 +319,8 @@ static double insphere_exact(const double *a, const double *b, const double *c, 
     /* lift of point i: exact sum of squares */
     double sq[3][8], s01[16], lift[24];
     int sl[3];
-    for (int k = 0; k < 3; k++) sl[k] = x_mul(l[i][k], x[i][k], l[i][k], x[i][k], sq[k]);
+    for (int k = 0; k < 3; k++)
+      sl[k] = x_mul(l[i][k], x[i][k], l[i][k], x[i][k], sq[k]);
     int n01 = x_sum(sl[0], sq[0], sl[1], sq[1], s01);
     int nl = x_sum(n01, s01, sl[2], sq[2], lift);
     /* 3x3 minor of the other three rows, in order */

@@ -9,7 +9,8 @@
  * Sign convention of the project: positive for a positively oriented tetrahedron,
  * orient3d(a,b,c,d) has the sign of ((b-a) x (c-a)) . (d-a). The returned value is a real number
  * whose sign is exact; its magnitude is only an approximation of the determinant.
- * Requires IEEE double with round-to-nearest and no contraction (-ffp-contract=off, no fast-math). */
+ * Requires IEEE double with round-to-nearest and no contraction (-ffp-contract=off, no fast-math).
+ */
 #ifndef PRED_H
 #define PRED_H
 
@@ -54,7 +55,8 @@ static inline double pred__orient3d_semi(const double a[3], const double b[3], c
   double cx = c[0] - a[0], cy = c[1] - a[1], cz = c[2] - a[2];
   double dx = d[0] - a[0], dy = d[1] - a[1], dz = d[2] - a[2];
   double det = bx * (cy * dz - cz * dy) + by * (cz * dx - cx * dz) + bz * (cx * dy - cy * dx);
-  double mx = pred__max3(fabs(bx), fabs(cx), fabs(dx)), my = pred__max3(fabs(by), fabs(cy), fabs(dy)),
+  double mx = pred__max3(fabs(bx), fabs(cx), fabs(dx)),
+         my = pred__max3(fabs(by), fabs(cy), fabs(dy)),
          mz = pred__max3(fabs(bz), fabs(cz), fabs(dz));
   double semi = PRED__O3D_A * (6.0 * (1.0 + 0x1p-30)) * (mx * my * mz);
   return det > semi || -det > semi ? det : 0.0;
@@ -88,14 +90,18 @@ static inline double pred__insphere_semi(const double a[3], const double b[3], c
   /* 2x2 minors in x,y: (ab, cd), (bc, da), (ac, bd) */
   pred__v2 m_abcd = xac * ybd - xbd * yac;
   pred__v2 m_bcda = xbd * PRED__SW(yac) - PRED__SW(xac) * ybd;
-  pred__v2 xab = __builtin_shuffle(xac, xbd, (pred__v2i){0, 2}), xcd = __builtin_shuffle(xac, xbd, (pred__v2i){1, 3});
-  pred__v2 yab = __builtin_shuffle(yac, ybd, (pred__v2i){0, 2}), ycd = __builtin_shuffle(yac, ybd, (pred__v2i){1, 3});
+  pred__v2 xab = __builtin_shuffle(xac, xbd, (pred__v2i){0, 2}),
+           xcd = __builtin_shuffle(xac, xbd, (pred__v2i){1, 3});
+  pred__v2 yab = __builtin_shuffle(yac, ybd, (pred__v2i){0, 2}),
+           ycd = __builtin_shuffle(yac, ybd, (pred__v2i){1, 3});
   pred__v2 m_acbd = xab * ycd - xcd * yab;
-  pred__v2 acac = __builtin_shuffle(m_acbd, (pred__v2i){0, 0}), bdbd = __builtin_shuffle(m_acbd, (pred__v2i){1, 1});
+  pred__v2 acac = __builtin_shuffle(m_acbd, (pred__v2i){0, 0}),
+           bdbd = __builtin_shuffle(m_acbd, (pred__v2i){1, 1});
   /* abc = (aez bc - bez ac) + cez ab,  cda = (cez da + dez ac) + aez cd */
   pred__v2 abc_cda = (zac * m_bcda + (zbd * ng) * acac) + PRED__SW(zac) * m_abcd;
   /* bcd = (bez cd - cez bd) + dez bc,  dab = (dez ab + aez bd) + bez da */
-  pred__v2 bcd_dab = (zbd * PRED__SW(m_abcd) + (PRED__SW(zac) * ng) * bdbd) + PRED__SW(zbd) * m_bcda;
+  pred__v2 bcd_dab =
+      (zbd * PRED__SW(m_abcd) + (PRED__SW(zac) * ng) * bdbd) + PRED__SW(zbd) * m_bcda;
   pred__v2 l_ac = (xac * xac + yac * yac) + zac * zac, l_bd = (xbd * xbd + ybd * ybd) + zbd * zbd;
   /* det = (dlift abc - clift dab) + (blift cda - alift bcd) */
   pred__v2 u = PRED__SW(l_bd) * abc_cda - PRED__SW(l_ac) * PRED__SW(bcd_dab);
@@ -105,14 +111,17 @@ static inline double pred__insphere_semi(const double a[3], const double b[3], c
   pred__v2 mx2 = pred__vmax(vx, wx), my2 = pred__vmax(vy, wy), mz2 = pred__vmax(vz, wz);
   double mx = mx2[0] > mx2[1] ? mx2[0] : mx2[1], my = my2[0] > my2[1] ? my2[0] : my2[1];
   double mz = mz2[0] > mz2[1] ? mz2[0] : mz2[1];
-  double semi = PRED__ISP_A * (24.0 * (1.0 + 0x1p-30)) * (mx * my * mz) * (mx * mx + my * my + mz * mz);
+  double semi =
+      PRED__ISP_A * (24.0 * (1.0 + 0x1p-30)) * (mx * my * mz) * (mx * mx + my * my + mz * mz);
   /* Shewchuk's layout is positive inside for his orientation, the opposite of ours */
   return det > semi || -det > semi ? -det : 0.0;
 }
 #undef PRED__SW
 
 /* the exact-path counters, for benchmarks (not thread-safe; informational) */
-struct pred_stats { unsigned long orient_exact, insphere_exact, insphere_sos; };
+struct pred_stats {
+  unsigned long orient_exact, insphere_exact, insphere_sos;
+};
 extern struct pred_stats pred_stats;
 
 #endif

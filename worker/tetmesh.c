@@ -21,8 +21,8 @@
 #include "surf.h"
 #include "tp_err.h"
 
-const double tetmesh_re_edges[TETMESH_RE_BINS] = {0.7, 0.8, 0.9, 1.0, 1.2, 1.414, 2.0, 5.0,
-                                                  HUGE_VAL};
+const double tetmesh_re_edges[TETMESH_RE_BINS] = {0.7,   0.8, 0.9, 1.0,     1.2,
+                                                  1.414, 2.0, 5.0, HUGE_VAL};
 
 void tetmesh_free(struct tetmesh *m)
 {
@@ -68,8 +68,10 @@ static void face_sort(struct face *a, size_t n)
     struct face piv = *m;
     size_t i = 0, j = n - 1;
     for (;;) { /* Hoare partition: a[0..j] <= piv <= a[j+1..n) */
-      while (face_less(&a[i], &piv)) i++;
-      while (face_less(&piv, &a[j])) j--;
+      while (face_less(&a[i], &piv))
+        i++;
+      while (face_less(&piv, &a[j]))
+        j--;
       if (i >= j) break;
       t = a[i], a[i] = a[j], a[j] = t;
       i++;
@@ -88,7 +90,8 @@ static void face_sort(struct face *a, size_t n)
   for (size_t i = 1; i < n; i++) {
     struct face x = a[i];
     size_t j = i;
-    for (; j > 0 && face_less(&x, &a[j - 1]); j--) a[j] = a[j - 1];
+    for (; j > 0 && face_less(&x, &a[j - 1]); j--)
+      a[j] = a[j - 1];
     a[j] = x;
   }
 }
@@ -113,7 +116,8 @@ static struct face *sorted_faces(const struct tetmesh *m)
   for (size_t t = 0; t < (size_t)m->nt; t++)
     for (int f = 0; f < 4; f++) {
       struct face *x = &fs[4 * t + (size_t)f];
-      for (int k = 0; k < 3; k++) x->v[k] = m->tet[4 * t + (size_t)FACE[f][k]];
+      for (int k = 0; k < 3; k++)
+        x->v[k] = m->tet[4 * t + (size_t)FACE[f][k]];
       x->tf = (uint32_t)t << 3 | (uint32_t)(sort3(x->v) << 2) | (uint32_t)f;
     }
   face_sort(fs, nf);
@@ -138,7 +142,8 @@ int tetmesh_boundary(const struct tetmesh *m, struct surface *out)
   }
   for (size_t i = 0; i < nf;) {
     size_t j = i;
-    while (j < nf && same_key(&fs[i], &fs[j])) j++;
+    while (j < nf && same_key(&fs[i], &fs[j]))
+      j++;
     if (j - i > 2) {
       rc = TP_EMESH;
       goto fail;
@@ -151,7 +156,8 @@ int tetmesh_boundary(const struct tetmesh *m, struct surface *out)
     rc = TP_ENOMEM;
     goto fail;
   }
-  for (int v = 0; v < m->nv; v++) map[v] = 0;
+  for (int v = 0; v < m->nv; v++)
+    map[v] = 0;
   for (size_t i = 0; i < nb; i++) {
     const int *tv = m->tet + 4 * (size_t)FT(fs[i]);
     const int *fv = FACE[FF(fs[i]) & 3];
@@ -161,15 +167,18 @@ int tetmesh_boundary(const struct tetmesh *m, struct surface *out)
     }
   }
   int nv = 0;
-  for (int v = 0; v < m->nv; v++) map[v] = map[v] ? nv++ : -1;
+  for (int v = 0; v < m->nv; v++)
+    map[v] = map[v] ? nv++ : -1;
   out->xyz = malloc((3 * (size_t)nv + 1) * sizeof(double));
   if (!out->xyz) {
     rc = TP_ENOMEM;
     goto fail;
   }
   for (int v = 0; v < m->nv; v++)
-    if (map[v] >= 0) memcpy(out->xyz + 3 * (size_t)map[v], m->xyz + 3 * (size_t)v, 3 * sizeof(double));
-  for (size_t i = 0; i < 3 * nb; i++) out->tri[i] = map[out->tri[i]];
+    if (map[v] >= 0)
+      memcpy(out->xyz + 3 * (size_t)map[v], m->xyz + 3 * (size_t)v, 3 * sizeof(double));
+  for (size_t i = 0; i < 3 * nb; i++)
+    out->tri[i] = map[out->tri[i]];
   out->nv = nv;
   out->nt = (int)nb;
   free(fs);
@@ -236,7 +245,8 @@ int tetmesh_check(const struct tetmesh *m, struct tetmesh_report *r, char *err, 
       r->bad_index++;
       continue;
     }
-    for (int k = 0; k < 4; k++) used[v[k]] = 1;
+    for (int k = 0; k < 4; k++)
+      used[v[k]] = 1;
     const double *a = m->xyz + 3 * (size_t)v[0], *b = m->xyz + 3 * (size_t)v[1],
                  *c = m->xyz + 3 * (size_t)v[2], *d = m->xyz + 3 * (size_t)v[3];
     if (!(pred_orient3d(a, b, c, d) > 0)) r->nonpositive++;
@@ -254,7 +264,8 @@ int tetmesh_check(const struct tetmesh *m, struct tetmesh_report *r, char *err, 
     double re = geom_tet_radius_edge(a, b, c, d);
     if (re > r->max_radius_edge) r->max_radius_edge = re;
     int bin = 0;
-    while (bin < TETMESH_RE_BINS - 1 && !(re < tetmesh_re_edges[bin])) bin++;
+    while (bin < TETMESH_RE_BINS - 1 && !(re < tetmesh_re_edges[bin]))
+      bin++;
     r->radius_edge_hist[bin]++;
   }
   for (int v = 0; v < m->nv; v++)
@@ -272,7 +283,8 @@ int tetmesh_check(const struct tetmesh *m, struct tetmesh_report *r, char *err, 
   size_t nb = 0;
   for (size_t i = 0; i < nf;) {
     size_t j = i;
-    while (j < nf && same_key(&fs[i], &fs[j])) j++;
+    while (j < nf && same_key(&fs[i], &fs[j]))
+      j++;
     if (j - i == 1) {
       r->boundary_faces++;
       fs[nb++] = fs[i]; /* compact the boundary faces to the front (i >= nb) */
@@ -297,7 +309,8 @@ int tetmesh_check(const struct tetmesh *m, struct tetmesh_report *r, char *err, 
         lo[k] = fmin(lo[k], m->xyz[3 * (size_t)v + k]);
         hi[k] = fmax(hi[k], m->xyz[3 * (size_t)v + k]);
       }
-    for (int k = 0; k < 3; k++) o[k] = 0.5 * (lo[k] + hi[k]);
+    for (int k = 0; k < 3; k++)
+      o[k] = 0.5 * (lo[k] + hi[k]);
   }
   double bv = 0;
   for (size_t i = 0; i < nb; i++) {
@@ -307,7 +320,8 @@ int tetmesh_check(const struct tetmesh *m, struct tetmesh_report *r, char *err, 
     double p[3][3];
     for (int k = 0; k < 3; k++) {
       onb[w[k]] = 1;
-      for (int q = 0; q < 3; q++) p[k][q] = m->xyz[3 * (size_t)w[k] + q] - o[q];
+      for (int q = 0; q < 3; q++)
+        p[k][q] = m->xyz[3 * (size_t)w[k] + q] - o[q];
       int a = w[k], b = w[(k + 1) % 3];
       struct dedge e = {a < b ? a : b, a < b ? b : a, a < b};
       de[3 * i + (size_t)k] = e;
@@ -320,7 +334,8 @@ int tetmesh_check(const struct tetmesh *m, struct tetmesh_report *r, char *err, 
   qsort(de, 3 * nb, sizeof *de, dedge_cmp);
   for (size_t i = 0; i < 3 * nb;) {
     size_t j = i;
-    while (j < 3 * nb && de[j].a == de[i].a && de[j].b == de[i].b) j++;
+    while (j < 3 * nb && de[j].a == de[i].a && de[j].b == de[i].b)
+      j++;
     if (j - i != 2 || de[i].dir == de[i + 1].dir) r->boundary_bad_edges++;
     i = j;
   }

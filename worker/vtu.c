@@ -5,11 +5,12 @@
  * from the mesh's own arrays at a time (connectivity converted to Int64 per block, never as a
  * whole copy), goes back to fill in each array's block sizes, and at the end rewrites the header
  * with the real offsets (the same length). So writing costs two 64 KiB buffers, not a copy of the
- * mesh plus its compressed image. The reader loads the whole file, blanks XML comments, finds each <DataArray> by its
- * enclosing section (Points, Cells, CellData, PointData), checks type, component count and format
- * against what a tetrahedral mesh must hold, and inflates the block sequence, checking that every
- * block header and size stays inside the file and adds up to the size the counts imply. Only
- * little-endian hosts are supported (the file says LittleEndian; checked at run time). */
+ * mesh plus its compressed image. The reader loads the whole file, blanks XML comments, finds each
+ * <DataArray> by its enclosing section (Points, Cells, CellData, PointData), checks type, component
+ * count and format against what a tetrahedral mesh must hold, and inflates the block sequence,
+ * checking that every block header and size stays inside the file and adds up to the size the
+ * counts imply. Only little-endian hosts are supported (the file says LittleEndian; checked at run
+ * time). */
 #include "vtu.h"
 
 #include <errno.h>
@@ -73,12 +74,16 @@ static void fill_block(int a, const struct tetmesh *m, const double *mind, size_
     }
     break;
   case A_DIH:
-    if (mind) memcpy(dst, (const uint8_t *)mind + pos, len);
-    else memset(dst, 0, len);
+    if (mind)
+      memcpy(dst, (const uint8_t *)mind + pos, len);
+    else
+      memset(dst, 0, len);
     break;
   default: /* A_BND */
-    if (m->boundary) memcpy(dst, m->boundary + pos, len);
-    else memset(dst, 0, len);
+    if (m->boundary)
+      memcpy(dst, m->boundary + pos, len);
+    else
+      memset(dst, 0, len);
     break;
   }
 }
@@ -88,7 +93,8 @@ static void fill_block(int a, const struct tetmesh *m, const double *mind, size_
 static int put_header(FILE *f, size_t nv, size_t nt, const uint64_t off[A_N])
 {
   char o[A_N][32];
-  for (int a = 0; a < A_N; a++) snprintf(o[a], sizeof o[a], "\"%-20llu", (unsigned long long)off[a]);
+  for (int a = 0; a < A_N; a++)
+    snprintf(o[a], sizeof o[a], "\"%-20llu", (unsigned long long)off[a]);
   for (int a = 0; a < A_N; a++) { /* the closing quote goes right after the digits */
     char *sp = strchr(o[a], ' ');
     if (sp) {
@@ -98,38 +104,38 @@ static int put_header(FILE *f, size_t nv, size_t nt, const uint64_t off[A_N])
     } else
       strcat(o[a], "\"");
   }
-  return fprintf(f,
-                 "<?xml version=\"1.0\"?>\n"
-                 "<!-- tetrapacs tetrahedral mesh. Points are patient coordinates in millimetres in "
-                 "the DICOM LPS frame (x to the patient's left, y posterior, z superior). -->\n"
-                 "<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" "
-                 "header_type=\"UInt64\" compressor=\"vtkZLibDataCompressor\">\n"
-                 "  <UnstructuredGrid>\n"
-                 "    <Piece NumberOfPoints=\"%zu\" NumberOfCells=\"%zu\">\n"
-                 "      <PointData Scalars=\"boundary\">\n"
-                 "        <DataArray type=\"UInt8\" Name=\"boundary\" format=\"appended\" "
-                 "offset=%s/>\n"
-                 "      </PointData>\n"
-                 "      <CellData Scalars=\"region\">\n"
-                 "        <DataArray type=\"Int32\" Name=\"region\" format=\"appended\" offset=%s/>\n"
-                 "        <DataArray type=\"Float64\" Name=\"min_dihedral\" format=\"appended\" "
-                 "offset=%s/>\n"
-                 "      </CellData>\n"
-                 "      <Points>\n"
-                 "        <DataArray type=\"Float64\" Name=\"Points\" NumberOfComponents=\"3\" "
-                 "format=\"appended\" offset=%s/>\n"
-                 "      </Points>\n"
-                 "      <Cells>\n"
-                 "        <DataArray type=\"Int64\" Name=\"connectivity\" format=\"appended\" "
-                 "offset=%s/>\n"
-                 "        <DataArray type=\"Int64\" Name=\"offsets\" format=\"appended\" offset=%s/>\n"
-                 "        <DataArray type=\"UInt8\" Name=\"types\" format=\"appended\" offset=%s/>\n"
-                 "      </Cells>\n"
-                 "    </Piece>\n"
-                 "  </UnstructuredGrid>\n"
-                 "  <AppendedData encoding=\"raw\">\n   _",
-                 nv, nt, o[A_BND], o[A_REGION], o[A_DIH], o[A_POINTS], o[A_CONN], o[A_OFFS],
-                 o[A_TYPES]);
+  return fprintf(
+      f,
+      "<?xml version=\"1.0\"?>\n"
+      "<!-- tetrapacs tetrahedral mesh. Points are patient coordinates in millimetres in "
+      "the DICOM LPS frame (x to the patient's left, y posterior, z superior). -->\n"
+      "<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" "
+      "header_type=\"UInt64\" compressor=\"vtkZLibDataCompressor\">\n"
+      "  <UnstructuredGrid>\n"
+      "    <Piece NumberOfPoints=\"%zu\" NumberOfCells=\"%zu\">\n"
+      "      <PointData Scalars=\"boundary\">\n"
+      "        <DataArray type=\"UInt8\" Name=\"boundary\" format=\"appended\" "
+      "offset=%s/>\n"
+      "      </PointData>\n"
+      "      <CellData Scalars=\"region\">\n"
+      "        <DataArray type=\"Int32\" Name=\"region\" format=\"appended\" offset=%s/>\n"
+      "        <DataArray type=\"Float64\" Name=\"min_dihedral\" format=\"appended\" "
+      "offset=%s/>\n"
+      "      </CellData>\n"
+      "      <Points>\n"
+      "        <DataArray type=\"Float64\" Name=\"Points\" NumberOfComponents=\"3\" "
+      "format=\"appended\" offset=%s/>\n"
+      "      </Points>\n"
+      "      <Cells>\n"
+      "        <DataArray type=\"Int64\" Name=\"connectivity\" format=\"appended\" "
+      "offset=%s/>\n"
+      "        <DataArray type=\"Int64\" Name=\"offsets\" format=\"appended\" offset=%s/>\n"
+      "        <DataArray type=\"UInt8\" Name=\"types\" format=\"appended\" offset=%s/>\n"
+      "      </Cells>\n"
+      "    </Piece>\n"
+      "  </UnstructuredGrid>\n"
+      "  <AppendedData encoding=\"raw\">\n   _",
+      nv, nt, o[A_BND], o[A_REGION], o[A_DIH], o[A_POINTS], o[A_CONN], o[A_OFFS], o[A_TYPES]);
 }
 
 /* Writes array a as VTK's compressed block sequence at the file's current end: a block header
@@ -246,11 +252,11 @@ fail:
 /* ---- reader ---- */
 
 struct file {
-  char *p;  /* owned: the whole file, NUL-terminated */
-  size_t n; /* bytes */
-  size_t xml_end;  /* the '_' that starts the appended data */
-  int hsize;       /* header integer size: 4 or 8 */
-  int compressed;  /* zlib blocks */
+  char *p;        /* owned: the whole file, NUL-terminated */
+  size_t n;       /* bytes */
+  size_t xml_end; /* the '_' that starts the appended data */
+  int hsize;      /* header integer size: 4 or 8 */
+  int compressed; /* zlib blocks */
 };
 
 static const char *find_in(const char *p, const char *end, const char *s)
@@ -270,7 +276,8 @@ static int get_attr(const char *t, const char *tend, const char *name, char *v, 
     if (p > t && p[-1] != ' ' && p[-1] != '\t' && p[-1] != '\n' && p[-1] != '\r') continue;
     char q = p[k + 1];
     const char *s = p + k + 2, *e = s;
-    while (e < tend && *e != q) e++;
+    while (e < tend && *e != q)
+      e++;
     if (e >= tend || (size_t)(e - s) >= vn) return -1;
     memcpy(v, s, (size_t)(e - s));
     v[e - s] = 0;
@@ -348,8 +355,7 @@ struct arr {
   uint64_t offset;
 };
 
-int vtu_read(const char *path, struct tetmesh *out, double **min_dihedral, char *err,
-             size_t errlen)
+int vtu_read(const char *path, struct tetmesh *out, double **min_dihedral, char *err, size_t errlen)
 {
   struct file f = {0};
   FILE *fp = NULL;
@@ -407,7 +413,8 @@ int vtu_read(const char *path, struct tetmesh *out, double **min_dihedral, char 
     goto bad;
   }
   const char *us = adend + 1;
-  while (us < end && (*us == ' ' || *us == '\n' || *us == '\r' || *us == '\t')) us++;
+  while (us < end && (*us == ' ' || *us == '\n' || *us == '\r' || *us == '\t'))
+    us++;
   if (us >= end || *us != '_') {
     why = "AppendedData does not start with '_'";
     goto bad;
@@ -438,7 +445,8 @@ int vtu_read(const char *path, struct tetmesh *out, double **min_dihedral, char 
   }
   f.hsize = 4;
   if (!get_attr(vt, vtend, "header_type", v, sizeof v)) {
-    if (!strcmp(v, "UInt64")) f.hsize = 8;
+    if (!strcmp(v, "UInt64"))
+      f.hsize = 8;
     else if (strcmp(v, "UInt32")) {
       why = "header_type is neither UInt32 nor UInt64";
       goto bad;
@@ -465,9 +473,9 @@ int vtu_read(const char *path, struct tetmesh *out, double **min_dihedral, char 
   }
 
   struct arr want[] = {
-      {"Points", NULL, "Float64", 3, 0, 0},       {"Cells", "connectivity", "Int64", 1, 0, 0},
-      {"Cells", "offsets", "Int64", 1, 0, 0},     {"Cells", "types", "UInt8", 1, 0, 0},
-      {"CellData", "region", "Int32", 1, 0, 0},   {"CellData", "min_dihedral", "Float64", 1, 0, 0},
+      {"Points", NULL, "Float64", 3, 0, 0},        {"Cells", "connectivity", "Int64", 1, 0, 0},
+      {"Cells", "offsets", "Int64", 1, 0, 0},      {"Cells", "types", "UInt8", 1, 0, 0},
+      {"CellData", "region", "Int32", 1, 0, 0},    {"CellData", "min_dihedral", "Float64", 1, 0, 0},
       {"PointData", "boundary", "UInt8", 1, 0, 0},
   };
   static const char *sections[] = {"Points", "Cells", "CellData", "PointData", "FieldData"};

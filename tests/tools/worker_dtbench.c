@@ -107,9 +107,11 @@ int main(int argc, char **argv)
   struct rusage ru;
   getrusage(RUSAGE_SELF, &ru);
   long hwm = status_bytes("VmHWM");
-  printf("points %ld tets %d seconds %.3f cpu %.3f rss %ld kernel_bytes %ld slots %d exact_insphere %lu sos %lu\n",
+  printf("points %ld tets %d seconds %.3f cpu %.3f rss %ld kernel_bytes %ld slots %d "
+         "exact_insphere %lu sos %lu\n",
          n, dt3_count_finite(&d), t1 - t0, cpu, ru.ru_maxrss * 1024L,
-         hwm > 0 && rss0 > 0 ? hwm - rss0 : -1, d.nt, pred_stats.insphere_exact, pred_stats.insphere_sos);
+         hwm > 0 && rss0 > 0 ? hwm - rss0 : -1, d.nt, pred_stats.insphere_exact,
+         pred_stats.insphere_sos);
   dt3_free(&d);
   free(p);
   return 0;

@@ -49,15 +49,18 @@ static void check_dt(struct dt3 *d, int brute)
       assert_int_equal(same, 3);
     }
     if (q[3] == DT3_INF) {
-      for (int k = 0; k < 3; k++) assert_true(q[k] >= 0);
+      for (int k = 0; k < 3; k++)
+        assert_true(q[k] >= 0);
       const double *a = X(q[0]), *b = X(q[1]), *c = X(q[2]);
       hull += (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) +
-               a[2] * (b[0] * c[1] - b[1] * c[0])) / 6.0;
+               a[2] * (b[0] * c[1] - b[1] * c[0])) /
+              6.0;
       for (int v = 0; v < d->nv; v += 1 + d->nv / 200)
         assert_true(pred_orient3d(a, b, c, X(v)) <= 0);
       continue;
     }
-    for (int k = 0; k < 4; k++) assert_true(q[k] >= 0 && q[k] < d->nv);
+    for (int k = 0; k < 4; k++)
+      assert_true(q[k] >= 0 && q[k] < d->nv);
     double o = pred_orient3d(X(q[0]), X(q[1]), X(q[2]), X(q[3]));
     assert_true(o > 0);
     const double *a = X(q[0]);
@@ -68,7 +71,8 @@ static void check_dt(struct dt3 *d, int brute)
       w[k] = X(q[3])[k] - a[k];
     }
     vol += (u[0] * (v[1] * w[2] - v[2] * w[1]) - u[1] * (v[0] * w[2] - v[2] * w[0]) +
-            u[2] * (v[0] * w[1] - v[1] * w[0])) / 6.0;
+            u[2] * (v[0] * w[1] - v[1] * w[0])) /
+           6.0;
     if (brute)
       for (int x = 0; x < d->nv; x++) {
         if (x == q[0] || x == q[1] || x == q[2] || x == q[3]) continue;
@@ -98,7 +102,8 @@ static void test_random(void **state)
   (void)state;
   int n = 700;
   double *p = malloc(3 * sizeof *p * n);
-  for (int i = 0; i < 3 * n; i++) p[i] = urand() * 10 - 5;
+  for (int i = 0; i < 3 * n; i++)
+    p[i] = urand() * 10 - 5;
   struct dt3 d;
   build(&d, p, n, NULL);
   assert_int_equal(d.nv, n);
@@ -143,11 +148,14 @@ static void test_sphere_and_coplanar(void **state)
   /* duplicates (integer points on a 20x20 grid) share ids */
   for (int i = 0; i < n; i++)
     for (int j = 0; j < i; j++)
-      if (!memcmp(p + 3 * i, p + 3 * j, 3 * sizeof(double))) assert_int_equal(ids[i], ids[j]);
-      else assert_int_not_equal(ids[i], ids[j]);
+      if (!memcmp(p + 3 * i, p + 3 * j, 3 * sizeof(double)))
+        assert_int_equal(ids[i], ids[j]);
+      else
+        assert_int_not_equal(ids[i], ids[j]);
   dt3_free(&d);
   /* all coplanar: a clear error */
-  for (int i = 0; i < n; i++) p[3 * i + 2] = 0.3;
+  for (int i = 0; i < n; i++)
+    p[3 * i + 2] = 0.3;
   char err[200];
   assert_int_equal(dt3_init(&d, n), 0);
   assert_int_equal(dt3_build(&d, p, n, NULL, err, sizeof err), TP_EMESH);

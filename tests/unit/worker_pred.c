@@ -1,9 +1,9 @@
 /* Unit tests for worker/pred.c and worker/geom.c: the exact predicates against an exact integer
  * reference (__int128 determinants on integer coordinates, which doubles hold exactly), on random
- * inputs and on near-degenerate ones where the floating-point filter cannot decide (four points on a
- * plane with coordinates near 2^39, five on a sphere x^2+y^2+z^2 = R^2 with integer points, each then
- * moved by one unit); the semi-static first stages against the same reference where they decide;
- * the symbolic perturbation; and the tetrahedron measures. */
+ * inputs and on near-degenerate ones where the floating-point filter cannot decide (four points on
+ * a plane with coordinates near 2^39, five on a sphere x^2+y^2+z^2 = R^2 with integer points, each
+ * then moved by one unit); the semi-static first stages against the same reference where they
+ * decide; the symbolic perturbation; and the tetrahedron measures. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -18,8 +18,14 @@
 
 typedef __int128 i128;
 
-static int sgn_d(double x) { return (x > 0) - (x < 0); }
-static int sgn_i(i128 x) { return (x > 0) - (x < 0); }
+static int sgn_d(double x)
+{
+  return (x > 0) - (x < 0);
+}
+static int sgn_i(i128 x)
+{
+  return (x > 0) - (x < 0);
+}
 
 static i128 ref_orient(const double *a, const double *b, const double *c, const double *d)
 {
@@ -52,7 +58,8 @@ static i128 ref_insphere(const double *a, const double *b, const double *c, cons
     i128 r[3][3];
     for (int rr = 0, j = 0; j < 4; j++) {
       if (j == i) continue;
-      for (int k = 0; k < 3; k++) r[rr][k] = m[j][k];
+      for (int k = 0; k < 3; k++)
+        r[rr][k] = m[j][k];
       rr++;
     }
     i128 minor = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1]) -
@@ -93,7 +100,8 @@ static void test_orient_random_and_near_planar(void **state)
     double p[4][3];
     const int64_t R = (int64_t)1 << 39;
     for (int i = 0; i < 3; i++)
-      for (int k = 0; k < 3; k++) p[i][k] = (double)rnd(-R, R);
+      for (int k = 0; k < 3; k++)
+        p[i][k] = (double)rnd(-R, R);
     if (it % 2) {
       /* d = a + s(b-a) + t(c-a) with small integers s, t: exactly on the plane of abc, then
        * (two times in three) one unit off it */
@@ -104,7 +112,8 @@ static void test_orient_random_and_near_planar(void **state)
       /* coordinates may exceed 2^42 but stay integers below 2^53 */
       p[3][rnd(0, 2)] += (double)rnd(-1, 1);
     } else {
-      for (int k = 0; k < 3; k++) p[3][k] = (double)rnd(-R, R);
+      for (int k = 0; k < 3; k++)
+        p[3][k] = (double)rnd(-R, R);
     }
     int s1 = sgn_d(pred_orient3d(p[0], p[1], p[2], p[3]));
     int s2 = sgn_i(ref_orient(p[0], p[1], p[2], p[3]));
@@ -112,7 +121,7 @@ static void test_orient_random_and_near_planar(void **state)
     zeros += s2 == 0;
   }
   assert_int_equal(agree, 20000);
-  assert_true(zeros > 1000);                                   /* exact zeros were exercised */
+  assert_true(zeros > 1000); /* exact zeros were exercised */
   assert_true((int)pred_stats.orient_exact - exact_before >= zeros); /* and the exact path */
 }
 
@@ -146,7 +155,8 @@ static void test_insphere_cospherical(void **state)
   for (int it = 0; it < 4000; it++) {
     const double *p[5];
     double moved[3];
-    for (int i = 0; i < 5; i++) p[i] = s[rnd(0, n - 1)];
+    for (int i = 0; i < 5; i++)
+      p[i] = s[rnd(0, n - 1)];
     if (ref_orient(p[0], p[1], p[2], p[3]) == 0) continue;
     if (ref_orient(p[0], p[1], p[2], p[3]) < 0) {
       const double *t = p[0];
@@ -154,7 +164,8 @@ static void test_insphere_cospherical(void **state)
       p[1] = t;
     }
     if (it % 3 == 1) { /* one unit off the sphere */
-      for (int k = 0; k < 3; k++) moved[k] = p[4][k];
+      for (int k = 0; k < 3; k++)
+        moved[k] = p[4][k];
       moved[rnd(0, 2)] += (double)rnd(-1, 1);
       p[4] = moved;
     }
@@ -175,9 +186,11 @@ static void test_insphere_random(void **state)
   for (int it = 0; it < 20000; it++) {
     double p[5][3];
     for (int i = 0; i < 5; i++)
-      for (int k = 0; k < 3; k++) p[i][k] = (double)rnd(-(1 << 20), 1 << 20);
+      for (int k = 0; k < 3; k++)
+        p[i][k] = (double)rnd(-(1 << 20), 1 << 20);
     if (it % 2) /* e near the centre of mass: a mix of clear and close calls */
-      for (int k = 0; k < 3; k++) p[4][k] = (double)rnd(-8, 8);
+      for (int k = 0; k < 3; k++)
+        p[4][k] = (double)rnd(-8, 8);
     i128 o = ref_orient(p[0], p[1], p[2], p[3]);
     if (o == 0) continue;
     if (o < 0)
@@ -207,7 +220,8 @@ static void test_semi_static_stage(void **state)
     double p[4][3];
     /* a thin triangle abc (c within 2^20 of the midpoint of ab), d on its plane, then moved */
     for (int i = 0; i < 2; i++)
-      for (int k = 0; k < 3; k++) p[i][k] = (double)rnd(-R, R);
+      for (int k = 0; k < 3; k++)
+        p[i][k] = (double)rnd(-R, R);
     for (int k = 0; k < 3; k++)
       p[2][k] = p[0][k] + floor((p[1][k] - p[0][k]) / 2) + (double)rnd(-(1 << 20), 1 << 20);
     int64_t s = rnd(-3, 3), t = rnd(-3, 3);
@@ -215,12 +229,14 @@ static void test_semi_static_stage(void **state)
       p[3][k] = p[0][k] + (double)s * (p[1][k] - p[0][k]) + (double)t * (p[2][k] - p[0][k]);
     p[3][rnd(0, 2)] += (double)(rnd(0, 1) ? 1 : -1) * ldexp(1.0, (int)(it % 41));
     double o = pred__orient3d_semi(p[0], p[1], p[2], p[3]);
-    if (o == 0.0) undecided++;
+    if (o == 0.0)
+      undecided++;
     else {
       decided++;
       assert_int_equal(sgn_d(o), sgn_i(ref_orient(p[0], p[1], p[2], p[3])));
     }
-    assert_int_equal(sgn_d(pred_orient3d(p[0], p[1], p[2], p[3])), sgn_i(ref_orient(p[0], p[1], p[2], p[3])));
+    assert_int_equal(sgn_d(pred_orient3d(p[0], p[1], p[2], p[3])),
+                     sgn_i(ref_orient(p[0], p[1], p[2], p[3])));
   }
   print_message("orient3d semi-static: %d decided, %d not\n", decided, undecided);
   assert_true(decided > 300 && undecided > 300);
@@ -233,7 +249,8 @@ static void test_semi_static_stage(void **state)
     int64_t h = (int64_t)1 << (it % 22);
     for (int k = 0; k < 3; k++) {
       int64_t c = rnd(-(1 << 21), 1 << 21);
-      for (int i = 0; i < 4; i++) q[i][k] = (double)(c + rnd(-h, h));
+      for (int i = 0; i < 4; i++)
+        q[i][k] = (double)(c + rnd(-h, h));
       q[4][k] = (double)rnd(-(1 << 21), 1 << 21);
     }
     i128 o = ref_orient(q[0], q[1], q[2], q[3]);
@@ -246,7 +263,8 @@ static void test_semi_static_stage(void **state)
       }
     double v = pred__insphere_semi(q[0], q[1], q[2], q[3], q[4]);
     int ref = sgn_i(ref_insphere(q[0], q[1], q[2], q[3], q[4]));
-    if (v == 0.0) iund++;
+    if (v == 0.0)
+      iund++;
     else {
       idec++;
       assert_int_equal(sgn_d(v), ref);
@@ -305,11 +323,13 @@ static void test_geom(void **state)
   }
   double deg[6];
   geom_tet_dihedrals(a, b, c, d, deg);
-  for (int k = 0; k < 6; k++) assert_true(fabs(deg[k] - 70.528779) < 1e-5);
+  for (int k = 0; k < 6; k++)
+    assert_true(fabs(deg[k] - 70.528779) < 1e-5);
   assert_true(fabs(geom_tet_radius_edge(a, b, c, d) - sqrt(6.0) / 4) < 1e-12);
   double cc[3];
   assert_int_equal(geom_tet_circumcentre(a, b, c, d, cc), 0);
-  for (int k = 0; k < 3; k++) assert_true(fabs(cc[k]) < 1e-12);
+  for (int k = 0; k < 3; k++)
+    assert_true(fabs(cc[k]) < 1e-12);
   assert_true(fabs(geom_tet_volume(a, b, c, d) - 8.0 / 3.0) < 1e-12);
   /* the corner tet of a cube: dihedrals 90 (three), 60 (three: edges from the right-angle
    * corner), and at the edges of the hypotenuse face acos(1/sqrt3)=54.7 */
@@ -324,7 +344,8 @@ static void test_geom(void **state)
   assert_int_equal(n547, 3);
   double tc[3];
   assert_int_equal(geom_tri_circumcentre(x, y, z, tc), 0);
-  for (int k = 0; k < 3; k++) assert_true(fabs(tc[k] - 1.0 / 3) < 1e-12);
+  for (int k = 0; k < 3; k++)
+    assert_true(fabs(tc[k] - 1.0 / 3) < 1e-12);
 }
 
 int main(void)

@@ -801,9 +801,13 @@ bool keep(const DcmTagKey &k)
     return true; /* Siemens private creator, mosaic count, CSA header */
   const Uint16 g = k.getGroup();
   if (g != 0x0008 && g != 0x0018 && g != 0x0020 && g != 0x5200) return false; /* the groups of kDict's attributes */
-  for (const dict_entry &x : kDict)
-    if (x.g == g && x.e == k.getElement()) return true;
-  return false;
+  static const std::vector<Uint32> sorted = [] { /* kDict's tags, for a binary search per element */
+    std::vector<Uint32> v;
+    for (const dict_entry &x : kDict) v.push_back((Uint32)x.g << 16 | x.e);
+    std::sort(v.begin(), v.end());
+    return v;
+  }();
+  return std::binary_search(sorted.begin(), sorted.end(), (Uint32)g << 16 | k.getElement());
 }
 
 /* Drops every top-level element nothing here reads (private groups, patient data...). Removing

@@ -236,9 +236,31 @@ long long organ_open(const uint8_t *m, const int dim[3], const double sp[3], dou
   return n;
 }
 
-/* the scan of stage 2 on region m (box grid dim, seed s): m is replaced by the opening chosen */
+/* from voxel s up the distance map d2, to the deepest of the 26 neighbours while it is deeper:
+ * a seed near the organ's surface is moved to the organ's thick part */
+static size_t climb(const float *d2, const int dim[3], size_t s)
+{
+  int n0 = dim[0], n1 = dim[1], n2 = dim[2];
+  for (;;) {
+    int x = (int)(s % n0), y = (int)(s / n0 % n1), z = (int)(s / ((size_t)n0 * n1));
+    size_t best = s;
+    for (int dz = -1; dz <= 1; dz++)
+      for (int dy = -1; dy <= 1; dy++)
+        for (int dx = -1; dx <= 1; dx++) {
+          int a = x + dx, b = y + dy, c = z + dz;
+          if (a < 0 || b < 0 || c < 0 || a >= n0 || b >= n1 || c >= n2) continue;
+          size_t u = ((size_t)c * n1 + b) * n0 + a;
+          if (d2[u] > d2[best]) best = u;
+        }
+    if (best == s || d2[best] >= FAR) return best;
+    s = best;
+  }
+}
+
+/* the scan of stage 2 on region m (box grid dim, seed s): m is replaced by the opening chosen,
+ * *anchor gets the voxel the openings were anchored at */
 static int open_scan(uint8_t *m, const int dim[3], const double sp[3], size_t s,
-                     const struct organ_params *p, struct organ_stats *st)
+                     const struct organ_params *p, struct organ_stats *st, size_t *anchor)
 {
   size_t N = vol_nvox3(dim);
   float *d2 = malloc(sizeof(float) * N), *w2 = malloc(sizeof(float) * N);
@@ -248,7 +270,10 @@ static int open_scan(uint8_t *m, const int dim[3], const double sp[3], size_t s,
   if (!d2 || !w2 || !wb || !cur || !best || !q || N > UINT32_MAX) goto fail;
   if ((rc = organ_edt2(m, dim, sp, d2))) goto fail;
   st->seed_depth_mm = d2[s] >= FAR ? HUGE_VAL : sqrt(d2[s]);
-  double rmax = fmin(p->open_max_mm, p->open_depth_frac * st->seed_depth_mm);
+  s = climb(d2, dim, s);
+  *anchor = s;
+  st->anchor_depth_mm = d2[s] >= FAR ? HUGE_VAL : sqrt(d2[s]);
+  double rmax = fmin(p->open_max_mm, p->open_depth_frac * st->anchor_depth_mm);
   double r = p->open_min_mm;
   long long v0 = open_at(m, d2, dim, sp, r, s, best, w2, wb, q);
   if (v0 < 0) { rc = (int)v0; goto fail; }
@@ -323,7 +348,11 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
   size_t bs = ((size_t)(seed[2] - lo[2]) * bd[1] + (seed[1] - lo[1])) * bd[0] + (seed[0] - lo[0]);
   if (!(bm = malloc(bn))) { rc = TP_ENOMEM; goto fail; }
   box_copy(reg.data, reg.dim, bm, lo, hi, 1, 0);
-  if ((rc = open_scan(bm, bd, sp, bs, p, st))) goto fail;
+  size_t ba = bs;
+  if ((rc = open_scan(bm, bd, sp, bs, p, st, &ba))) goto fail;
+  st->anchor[0] = (int)(ba % bd[0]) + lo[0];
+  st->anchor[1] = (int)(ba / bd[0] % bd[1]) + lo[1];
+  st->anchor[2] = (int)(ba / ((size_t)bd[0] * bd[1])) + lo[2];
   memset(reg.data, 0, N);
   box_copy(reg.data, reg.dim, bm, lo, hi, 1, 1);
   free(bm);
@@ -331,7 +360,8 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
   for (size_t v = 0; v < N; v++) st->opened_voxels += reg.data[v];
   double t2 = clock_now();
   st->seconds_open = t2 - t1;
-  size_t s = ((size_t)seed[2] * img->dim[1] + seed[1]) * img->dim[0] + seed[0];
+  /* the organ is the part holding the anchor (the seed when stage 2 did not move it) */
+  size_t s = ((size_t)st->anchor[2] * img->dim[1] + st->anchor[1]) * img->dim[0] + st->anchor[0];
 
   if (p->refine) {
     /* the band: voxels within band_mm of the region's surface, either side */

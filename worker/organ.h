@@ -9,8 +9,11 @@
  *     stomach wall, liver and a vessel) are joined through necks much thinner than either; the
  *     opening by a ball of radius r (erosion = the voxels whose Euclidean distance to the
  *     outside exceeds r, the part of that core holding the seed, dilation by r back inside the
- *     region, the part holding the seed) drops what hangs on a neck thinner than about 2r. For
- *     r = r_min, r_min + step, ... up to min(open_max_mm, open_depth_frac * the seed's depth)
+ *     region, the part holding the anchor) drops what hangs on a neck thinner than about 2r.
+ *     The anchor is the seed moved up the region's distance map (to the deepest of its 26
+ *     neighbours while that is deeper), so that a seed clicked near the organ's surface still
+ *     anchors the openings in the organ's thick part. For
+ *     r = r_min, r_min + step, ... up to min(open_max_mm, open_depth_frac * the anchor's depth)
  *     the opened volume V(r) is measured; a step where V falls by at least leak_drop of V (a
  *     sudden loss of a large piece: a neck was cut) marks a leak. The result is the opening at
  *     the largest r where that happened, or at r_min when it never did (small bumps and the
@@ -23,7 +26,7 @@
  *     organ's local mean than the fat's on this window) and same-density neighbours; measured on
  *     the shared CT against TotalSegmentator: spleen 0.9221 opened, 0.8994 with the +-5 mm band
  *     free both ways, 0.9243 clipped; liver 0.9479, 0.9252, 0.9507. Then the part connected to
- *     the seed, with its cavities filled.
+ *     the anchor, with its cavities filled.
  * All distances are Euclidean millimetres through the voxel spacing (anisotropic CT respected);
  * the grid's border is not taken as outside (an organ cut by the field of view is not eroded
  * from the cut). Deterministic. */
@@ -43,7 +46,7 @@ struct organ_params {
   double open_min_mm;       /* smallest opening radius (always applied); default 2 (the profile:
                                --open-layers N = N in-plane voxels) */
   double open_max_mm;       /* largest radius scanned; default 8 */
-  double open_depth_frac;   /* ... and at most this fraction of the seed's depth; default 0.33 */
+  double open_depth_frac;   /* ... and at most this fraction of the anchor's depth; default 0.33 */
   double open_step_mm;      /* scan step; default 0.25 */
   double leak_drop;         /* relative one-step volume loss that marks a cut leak; default 0.15 */
   int refine;               /* 1: stage 3 (LBF); 0: stop after stage 2 */
@@ -55,6 +58,8 @@ struct organ_params {
 
 struct organ_stats {
   double seed_depth_mm;     /* distance from the seed to the grown region's outside */
+  int anchor[3];            /* the seed moved up the region's distance map (see stage 2) */
+  double anchor_depth_mm;   /* its distance to the grown region's outside */
   long long grown_voxels;   /* after stage 1 */
   long long opened_voxels;  /* after stage 2 */
   double open_mm;           /* opening radius used */

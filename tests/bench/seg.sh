@@ -10,6 +10,7 @@
 #   SEG_BENCH_BONE_ITERS=N  iteration cap of the 512x512x300 ct-bone run (default: none)
 #   SEG_BENCH_PART=speed    only the "Speed and memory" part (runs the T1 mr-brain segmentation
 #                           itself; the accuracy tables are skipped)
+#   SEG_BENCH_PART=ct       only the CT liver/spleen table against TotalSegmentator
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 TP_BUILD=${TP_BUILD:-build}
@@ -45,7 +46,7 @@ aom2() {
 }
 field() { "$PY" -c "import json,sys; r=json.load(open(sys.argv[1])); print(eval(sys.argv[2]))" "$TMP/$1.json" "$2"; }
 
-if [ "$PART" != speed ]; then
+if [ "$PART" = all ]; then
 groups="group1_n3_rf0 group2_n9_rf0 group3_n3_rf40 group4_n9_rf40"
 [ -n "${SEG_BENCH_QUICK:-}" ] && groups="group1_n3_rf0 group4_n9_rf40"
 methods="lbf lbf-const kmeans fcm kfcm otsu kapur"
@@ -108,9 +109,13 @@ for m in lbf lbf-const1 lbf-const; do
     "$(field "t1.$m" "round(r['lbf']['seconds'],1)")" "$wh"
 done
 
+fi # PART = all
+
+if [ "$PART" = all ] || [ "$PART" = ct ]; then
 echo
 echo "CT (ct-abdomen/dicom, 512x512x20) against TotalSegmentator, seed = deepest point of the organ"
-printf '%-8s %-12s %-8s %-8s %-6s\n' organ method Dice seconds iters
+echo "(region = region growing + leak cut, no LBF; cpu s = user + sys)"
+printf '%-8s %-12s %-8s %-8s %-8s %-6s\n' organ method Dice seconds "cpu s" iters
 for o in "liver 5" "spleen 1"; do
   set -- $o
   seed=$("$PY" "$SEED" "$TS" "$2")
@@ -118,11 +123,31 @@ for o in "liver 5" "spleen 1"; do
     run "ct.$1.$m" "$TP_SHARED/ct-abdomen/dicom" --profile ct-organ --seed-mm "$seed" --method "$m"
     d=$("$PY" "$SEED" --dice "$TS" "$2" "$TMP/ct.$1.$m.nii.gz")
     its=-; case $m in lbf*) its=$(field "ct.$1.$m" "r['lbf']['iterations']");; esac
-    printf '%-8s %-12s %-8s %-8s %-6s\n' "$1" "$m" "$d" "$(cut -d' ' -f1 "$TMP/ct.$1.$m.time")" "$its"
+    printf '%-8s %-12s %-8s %-8s %-8s %-6s\n' "$1" "$m" "$d" "$(cut -d' ' -f1 "$TMP/ct.$1.$m.time")" \
+      "$(cpu "ct.$1.$m")" "$its"
   done
 done
-
-fi # PART != speed
+# the seed elsewhere in the organ: six interior points at least 8 mm deep, spread out (farthest
+# point sampling from the deepest one), default method
+echo
+echo "CT, six seeds per organ (>= 8 mm inside the reference organ, spread out), default method (lbf)"
+printf '%-8s %-26s %-9s %-8s\n' organ "seed (LPS mm)" "depth mm" Dice
+for o in "liver 5" "spleen 1"; do
+  set -- $o
+  "$PY" "$SEED" --spread 6 8 "$TS" "$2" > "$TMP/seeds.$1"
+  k=0; ds=""
+  while read -r seed depth; do
+    k=$((k + 1))
+    run "ct.$1.s$k" "$TP_SHARED/ct-abdomen/dicom" --profile ct-organ --seed-mm "$seed"
+    d=$("$PY" "$SEED" --dice "$TS" "$2" "$TMP/ct.$1.s$k.nii.gz")
+    ds="$ds $d"
+    printf '%-8s %-26s %-9s %-8s\n' "$1" "$seed" "$depth" "$d"
+  done < "$TMP/seeds.$1"
+  echo "$ds" | awk -v o="$1" '{mn = 1; s = 0; for (i = 1; i <= NF; i++) {s += $i; if ($i < mn) mn = $i}
+    printf "%-8s mean %.4f  min %.4f over %d seeds\n", o, s / NF, mn, NF}'
+done
+fi # PART = all or ct
+[ "$PART" = ct ] && exit 0
 
 echo
 echo "Speed and memory ($(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg) before this part)"

@@ -129,10 +129,21 @@ static int auto_threads(int requested)
   const char *env = getenv("TP_WORKER_THREADS"); /* the supervisor's cap for one job */
   if (env && atoi(env) > 0) return atoi(env) > SERIES_MAX_THREADS ? SERIES_MAX_THREADS : atoi(env);
   long n = sysconf(_SC_NPROCESSORS_ONLN);
-  /* no cap given: the CPUs the load average leaves idle (at least one). On a busy machine more
-   * threads than idle CPUs only wait for each other (measured: slower than one thread) */
+  /* no cap given: the CPUs left idle (at least one). On a busy machine more threads than idle
+   * CPUs only wait for each other (measured: slower than one thread). Idle by the 1-minute load
+   * average, or by the tasks runnable right now (/proc/loadavg's 4th field, this one excluded),
+   * whichever sees more: the average lags a minute behind a burst that has ended (a build just
+   * finished), the instantaneous count alone would follow every short-lived process. */
   double la;
-  if (n > 1 && getloadavg(&la, 1) == 1 && la >= 0) {
+  long running = 0, total = 0;
+  FILE *lf = fopen("/proc/loadavg", "r");
+  int got = lf ? fscanf(lf, "%lf %*f %*f %ld/%ld", &la, &running, &total) : 0;
+  if (lf) fclose(lf);
+  if (n > 1 && got == 3 && la >= 0 && running >= 1) {
+    long idle_avg = n - (long)(la + 0.5), idle_now = n - (running - 1);
+    long idle = idle_avg > idle_now ? idle_avg : idle_now;
+    n = idle < 1 ? 1 : idle;
+  } else if (n > 1 && getloadavg(&la, 1) == 1 && la >= 0) {
     long idle = n - (long)(la + 0.5);
     n = idle < 1 ? 1 : idle;
   }

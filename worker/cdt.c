@@ -521,6 +521,13 @@ int cdt__recover(struct cdt *c, char *err, size_t errlen)
       snprintf(err, errlen, "boundary recovery: %s", tp_strerror(r));
       return r;
     }
+    /* the split may have cut another subface (an encroached facet edge, or the edge the walk to
+     * the circumcentre left the facet by) and left s itself whole and still missing: s goes back
+     * on the queue, or the colouring would leak through it later */
+    if (c->sf[s].alive) {
+      if (dt3__grow((void **)&c->queue, &c->qcap, c->nq + 1, sizeof(int))) return TP_ENOMEM;
+      c->queue[c->nq++] = s;
+    }
   }
   return 0;
 }

@@ -22,6 +22,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
 
 #include "cdt.h"
 #include "cdt_int.h"
@@ -31,35 +32,7 @@
 
 #define PX(v) (c->d.xyz + 3 * (size_t)(v))
 
-/* worst-angle quality of a tet, min(min dihedral, 180 - max dihedral), as the monotone proxy
- * -max(max cos, -min cos) over its six dihedral cosines (no acos: this runs in the inner loop of
- * vertex pulling). Higher is better; in [-1, 0]. */
-static double tet_q(const double *a, const double *b, const double *e, const double *f)
-{
-  const double *p[4] = {a, b, e, f};
-  static const int fc[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
-  double n[4][3];
-  for (int i = 0; i < 4; i++) {
-    const double *x = p[fc[i][0]], *y = p[fc[i][1]], *z = p[fc[i][2]];
-    double u[3] = {y[0] - x[0], y[1] - x[1], y[2] - x[2]}, w[3] = {z[0] - x[0], z[1] - x[1], z[2] - x[2]};
-    n[i][0] = u[1] * w[2] - u[2] * w[1];
-    n[i][1] = u[2] * w[0] - u[0] * w[2];
-    n[i][2] = u[0] * w[1] - u[1] * w[0];
-    double l = sqrt(n[i][0] * n[i][0] + n[i][1] * n[i][1] + n[i][2] * n[i][2]);
-    if (!(l > 0)) return -1;
-    n[i][0] /= l;
-    n[i][1] /= l;
-    n[i][2] /= l;
-  }
-  double worst = -1;
-  for (int i = 0; i < 4; i++)
-    for (int j = i + 1; j < 4; j++) {
-      double cs = -(n[i][0] * n[j][0] + n[i][1] * n[j][1] + n[i][2] * n[j][2]);
-      double m = cs > -cs ? cs : -cs;
-      if (m > worst) worst = m;
-    }
-  return -worst;
-}
+static double qdeg(const double *a, const double *b, const double *e, const double *f);
 
 struct qent { int t, v[4]; };
 
@@ -79,6 +52,30 @@ static int push_q(struct qent **qq, int *n, int *cap, struct cdt *c, int t)
   e->t = t;
   memcpy(e->v, c->d.tt + 8 * (size_t)t, 4 * sizeof(int));
   return 0;
+}
+
+static double d2(const double *a, const double *b)
+{
+  double x = a[0] - b[0], y = a[1] - b[1], z = a[2] - b[2];
+  return x * x + y * y + z * z;
+}
+
+/* Is subface s much smaller than the input triangles of its facet (its longest edge under 0.3 x
+ * the facet's first input triangle's shortest edge)? Encroachment splits near small input angles
+ * (two facets meeting at a sharp edge, a thin input triangle) otherwise cascade: each split's
+ * point encroaches on the other side and the edges shrink without end (seen on the remeshed CT
+ * liver: 54,000 surface points, edges of 0.006 mm). Such a subface is not split for refinement;
+ * the tet that asked stays for the improvement stage. Recovery itself is not limited. */
+static int sub_small(const struct cdt *c, int s)
+{
+  const int *q = c->sf[s].v, *r = c->sf[c->sf[s].f].v;
+  double ls = 0, lr = HUGE_VAL;
+  for (int k = 0; k < 3; k++) {
+    double a = d2(PX(q[k]), PX(q[(k + 1) % 3])), b = d2(PX(r[k]), PX(r[(k + 1) % 3]));
+    if (a > ls) ls = a;
+    if (b < lr) lr = b;
+  }
+  return ls < 0.09 * lr;
 }
 
 /* one circumcentre insertion for bad tet t; returns 1 inserted, 0 deferred to a surface split
@@ -134,6 +131,7 @@ static int refine_one(struct cdt *c, int t, struct qent **qq, int *nq, int *qcap
       if (enc < 0) return 0; /* colours are stale here; the next pass recolours */
     }
     if (c->steiner >= c->max_steiner) return TP_ERECOVER;
+    if (sub_small(c, enc)) return 0; /* no cascade of splits at small input angles */
     if ((r = cdt__split_sub(c, enc))) return r;
     if ((r = cdt__recover(c, err, errlen))) return r;
     return 0;
@@ -183,16 +181,16 @@ static int star(struct cdt *c, int v)
   return n;
 }
 
-/* the worst quality over the star (n tets in c->tmp), or -2 if one is not positive */
+/* the worst quality (qdeg) over the star (n tets in c->tmp), -2000 if one is not positive */
 static double star_q(struct cdt *c, int n, int exact)
 {
-  double w = 1;
+  double w = 1000;
   for (int h = 0; h < n; h++) {
     const int *q = c->d.tt + 8 * (size_t)c->tmp[h];
-    if (q[3] < 0) return -1;
+    if (q[3] < 0) return -1000;
     const double *a = PX(q[0]), *b = PX(q[1]), *e = PX(q[2]), *f = PX(q[3]);
-    if (exact ? pred_orient3d(a, b, e, f) <= 0 : geom_tet_volume(a, b, e, f) <= 0) return -2;
-    double x = tet_q(a, b, e, f);
+    if (exact ? pred_orient3d(a, b, e, f) <= 0 : geom_tet_volume(a, b, e, f) <= 0) return -2000;
+    double x = qdeg(a, b, e, f);
     if (x < w) w = x;
   }
   return w;
@@ -237,7 +235,7 @@ static int pull(struct cdt *c, int v, uint64_t *rng)
     }
     for (int k = 0; k < 3; k++) PX(v)[k] = p0[k] + dlt[k];
     double qq = star_q(c, n, 0);
-    if (qq > best && star_q(c, n, 1) > -2) {
+    if (qq > best && star_q(c, n, 1) > -2000) {
       best = qq;
       memcpy(pb, PX(v), sizeof pb);
     }
@@ -274,6 +272,588 @@ static int drop_flat(struct cdt *c)
     n++;
   }
   return n;
+}
+
+/* ---- (3) topological and geometric improvement (Klingner & Shewchuk, "Aggressive tetrahedral
+ * mesh improvement", 2007; Shewchuk, "Two discrete optimization algorithms for the topological
+ * improvement of tetrahedral meshes", 2002): edge removal (3-2, 4-4 and the general n -> 2n-4
+ * by dynamic programming over the edge's ring), face removal (2-3), vertex smoothing and vertex
+ * insertion, each applied only when the worst quality of the tets it replaces improves. All of
+ * them act on inside tets only and never on a subface or a surface edge, so the boundary stays
+ * the recovered surface; the mesh is no longer Delaunay afterwards. ---- */
+
+/* quality in degrees, min(min dihedral, 0.75 (180 - max dihedral)): 15 at a 15-degree or a
+ * 160-degree angle, the project's two bars; orientation-blind (callers check the sign) */
+static double qdeg(const double *a, const double *b, const double *e, const double *f)
+{
+  const double *p[4] = {a, b, e, f};
+  static const int fc[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
+  double n[4][3];
+  for (int i = 0; i < 4; i++) {
+    const double *x = p[fc[i][0]], *y = p[fc[i][1]], *z = p[fc[i][2]];
+    double u[3] = {y[0] - x[0], y[1] - x[1], y[2] - x[2]}, w[3] = {z[0] - x[0], z[1] - x[1], z[2] - x[2]};
+    n[i][0] = u[1] * w[2] - u[2] * w[1];
+    n[i][1] = u[2] * w[0] - u[0] * w[2];
+    n[i][2] = u[0] * w[1] - u[1] * w[0];
+    double l = sqrt(n[i][0] * n[i][0] + n[i][1] * n[i][1] + n[i][2] * n[i][2]);
+    if (!(l > 0)) return -90;
+    n[i][0] /= l;
+    n[i][1] /= l;
+    n[i][2] /= l;
+  }
+  double cmax = -1, cmin = 1;
+  for (int i = 0; i < 4; i++)
+    for (int j = i + 1; j < 4; j++) {
+      double cs = -(n[i][0] * n[j][0] + n[i][1] * n[j][1] + n[i][2] * n[j][2]);
+      if (cs > cmax) cmax = cs;
+      if (cs < cmin) cmin = cs;
+    }
+  if (cmax > 1) cmax = 1;
+  if (cmin < -1) cmin = -1;
+  double lo = acos(cmax) * (180.0 / M_PI), hi = acos(cmin) * (180.0 / M_PI);
+  double x = 0.75 * (180.0 - hi);
+  return lo < x ? lo : x;
+}
+
+static double qtet(const struct cdt *c, int t)
+{
+  const int *q = c->d.tt + 8 * (size_t)t;
+  return qdeg(PX(q[0]), PX(q[1]), PX(q[2]), PX(q[3]));
+}
+
+static int inside_tet(const struct cdt *c, int t)
+{
+  const int *q = c->d.tt + 8 * (size_t)t;
+  return q[0] != DT3_DEAD && q[3] != DT3_INF && c->col[t] == 1;
+}
+
+/* a free tet slot (the free list first, else a new one). dt3 keeps the tet records and their
+ * stamps in anonymous mappings grown by mremap (dt3.c, grow_tets, static there): the same growth
+ * is done here, by the same rule (doubling, then +25% past 2^28 slots); new pages read as zero. */
+static int new_slot(struct cdt *c)
+{
+  struct dt3 *d = &c->d;
+  if (d->nfree) return d->freel[--d->nfree];
+  if (d->nt == d->tcap) {
+    int nc = d->tcap < (1 << 28) ? 2 * d->tcap : d->tcap + d->tcap / 4;
+    size_t ob = (size_t)d->tcap * 8 * sizeof(int), nb = (size_t)nc * 8 * sizeof(int);
+    void *tt = mremap(d->tt, ob, nb, MREMAP_MAYMOVE);
+    if (tt == MAP_FAILED) return TP_ENOMEM;
+    d->tt = tt;
+    void *mk = mremap(d->mark, ob / 8, nb / 8, MREMAP_MAYMOVE);
+    if (mk == MAP_FAILED) {
+      void *back = mremap(d->tt, nb, ob, 0); /* shrinking in place cannot fail */
+      (void)back;
+      return TP_ENOMEM;
+    }
+    d->mark = mk;
+    d->tcap = nc;
+    if (cdt__grow_col(c)) return TP_ENOMEM;
+  }
+  return d->nt++;
+}
+
+#define RMAX 96 /* tets in one local replacement, at most */
+
+static void key3(const int *q, int i, int *k)
+{
+  int n = 0;
+  for (int j = 0; j < 4; j++)
+    if (j != i) k[n++] = q[j];
+  int t;
+  if (k[0] > k[1]) { t = k[0]; k[0] = k[1]; k[1] = t; }
+  if (k[1] > k[2]) { t = k[1]; k[1] = k[2]; k[2] = t; }
+  if (k[0] > k[1]) { t = k[0]; k[0] = k[1]; k[1] = t; }
+}
+
+/* Replaces the inside tets cav[0..nc) by the positively oriented tets nw[0..nn) that fill the
+ * same region: every face of a new tet is either a face of another new tet or a boundary face of
+ * the cavity, and every boundary face is used once. Returns 0 (done), 1 (the faces do not match:
+ * nothing changed) or TP_ENOMEM. */
+static int replace(struct cdt *c, const int *cav, int nc, int (*nw)[4], int nn)
+{
+  struct dt3 *d = &c->d;
+  if (nc > RMAX || nn > RMAX) return 1;
+  int bk[4 * RMAX][3], bcode[4 * RMAX], bused[4 * RMAX], nb = 0;
+  for (int h = 0; h < nc; h++) {
+    int t = cav[h];
+    for (int i = 0; i < 4; i++) {
+      int u = TN(t)[i] >> 2, inc = 0;
+      for (int g = 0; g < nc && !inc; g++) inc = cav[g] == u;
+      if (inc) continue;
+      key3(TV(t), i, bk[nb]);
+      bcode[nb] = TN(t)[i];
+      bused[nb++] = 0;
+    }
+  }
+  int nk[RMAX][4][3], link[RMAX][4]; /* link: >= 0 new tet k*4+i, or -1 - boundary face b */
+  for (int k = 0; k < nn; k++)
+    for (int i = 0; i < 4; i++) {
+      key3(nw[k], i, nk[k][i]);
+      link[k][i] = -(1 << 30);
+    }
+  for (int k = 0; k < nn; k++)
+    for (int i = 0; i < 4; i++) {
+      if (link[k][i] != -(1 << 30)) continue;
+      const int *x = nk[k][i];
+      int found = 0;
+      for (int k2 = k + 1; k2 < nn && !found; k2++)
+        for (int i2 = 0; i2 < 4; i2++) {
+          const int *y = nk[k2][i2];
+          if (x[0] == y[0] && x[1] == y[1] && x[2] == y[2]) {
+            if (link[k2][i2] != -(1 << 30)) return 1;
+            link[k][i] = 4 * k2 + i2;
+            link[k2][i2] = 4 * k + i;
+            found = 1;
+            break;
+          }
+        }
+      for (int b = 0; b < nb && !found; b++) {
+        const int *y = bk[b];
+        if (x[0] == y[0] && x[1] == y[1] && x[2] == y[2]) {
+          if (bused[b]) return 1;
+          bused[b] = 1;
+          link[k][i] = -1 - b;
+          found = 1;
+        }
+      }
+      if (!found) return 1;
+    }
+  for (int b = 0; b < nb; b++)
+    if (!bused[b]) return 1;
+  int sl[RMAX];
+  for (int k = 0; k < nn; k++) {
+    if (k < nc) sl[k] = cav[k];
+    else if ((sl[k] = new_slot(c)) < 0) return TP_ENOMEM;
+  }
+  if (nc > nn) {
+    if (dt3__grow((void **)&d->freel, &d->freecap, d->nfree + nc - nn, sizeof(int))) return TP_ENOMEM;
+    for (int h = nn; h < nc; h++) {
+      TV(cav[h])[0] = DT3_DEAD;
+      c->col[cav[h]] = 0;
+      d->freel[d->nfree++] = cav[h];
+    }
+  }
+  for (int k = 0; k < nn; k++) {
+    int s = sl[k];
+    memcpy(TV(s), nw[k], 4 * sizeof(int));
+    for (int i = 0; i < 4; i++) {
+      int l = link[k][i];
+      if (l >= 0) TN(s)[i] = (sl[l >> 2] << 2) | (l & 3);
+      else {
+        int code = bcode[-1 - l];
+        TN(s)[i] = code;
+        TN(code >> 2)[code & 3] = (s << 2) | i;
+      }
+      d->v2t[nw[k][i]] = s;
+    }
+    c->col[s] = 1;
+  }
+  d->nlive += nn - nc;
+  d->last = sl[0];
+  return 0;
+}
+
+static double orient(const struct cdt *c, const int *q)
+{
+  return pred_orient3d(PX(q[0]), PX(q[1]), PX(q[2]), PX(q[3]));
+}
+
+/* an oriented copy of (a, b, e, f): swapped to be positive; 0 when flat */
+static int orient_tet(const struct cdt *c, int a, int b, int e, int f, int *out)
+{
+  int q[4] = {a, b, e, f};
+  double o = orient(c, q);
+  if (o == 0) return 0;
+  if (o < 0) {
+    q[0] = b;
+    q[1] = a;
+  }
+  memcpy(out, q, sizeof q);
+  return 1;
+}
+
+/* edge removal of edge (a, b) of inside tet t: the ring of tets around it replaced by the best
+ * triangulation of its link polygon joined to a and b (Shewchuk's dynamic programme). 1 done,
+ * 0 not possible or no better, <0 error. */
+#define EMAX 9
+static int edge_remove(struct cdt *c, int t, int a, int b)
+{
+  struct dt3 *d = &c->d;
+  int ring[EMAX + 1], tets[EMAX + 1], n = 0, x = -1, y = -1;
+  for (int k = 0; k < 4; k++) {
+    int w = TV(t)[k];
+    if (w == a || w == b) continue;
+    if (x < 0) x = w;
+    else y = w;
+  }
+  int cur = t, from = x, to = y;
+  double qold = 90;
+  for (;;) {
+    if (n == EMAX || !inside_tet(c, cur)) return 0;
+    ring[n] = from;
+    tets[n++] = cur;
+    double q = qtet(c, cur);
+    if (q < qold) qold = q;
+    int i = TV(cur)[0] == from ? 0 : TV(cur)[1] == from ? 1 : TV(cur)[2] == from ? 2 : 3;
+    if (cdt__face_is_sub(c, cur, i)) return 0; /* the face (a, b, to) is a subface */
+    int nx = TN(cur)[i] >> 2, z = -1;
+    for (int k = 0; k < 4; k++) {
+      int w = TV(nx)[k];
+      if (w != a && w != b && w != to) z = w;
+    }
+    if (z < 0) return 0;
+    from = to;
+    to = z;
+    cur = nx;
+    if (cur == t) break;
+  }
+  if (n < 3) return 0;
+  double s0 = pred_orient3d(PX(a), PX(b), PX(ring[0]), PX(ring[1]));
+  if (s0 == 0) return 0;
+  /* tri[i][j][k] quality of the triangle (ring i, j, k) joined to a and b */
+  static _Thread_local double tq[EMAX][EMAX][EMAX];
+  for (int i = 0; i < n; i++)
+    for (int j = i + 1; j < n; j++)
+      for (int k = j + 1; k < n; k++) {
+        const double *pa = PX(a), *pb = PX(b), *pi = PX(ring[i]), *pj = PX(ring[j]), *pk = PX(ring[k]);
+        double oa = pred_orient3d(pa, pi, pj, pk), ob = pred_orient3d(pb, pi, pj, pk);
+        double q = -100;
+        /* a and b on the two sides of the triangle, and on the sides the ring's turning sense
+         * gives (s0): with the polygon triangulated consistently, then the new tets are a
+         * positively oriented complex with the old boundary, a valid replacement; the sides
+         * alone are not enough (a triangle taken the other way round overlaps the outside) */
+        if ((s0 > 0 && oa > 0 && ob < 0) || (s0 < 0 && oa < 0 && ob > 0)) {
+          double q1 = qdeg(pa, pi, pj, pk), q2 = qdeg(pb, pi, pj, pk);
+          q = q1 < q2 ? q1 : q2;
+        }
+        tq[i][j][k] = q;
+      }
+  double best[EMAX][EMAX];
+  int arg[EMAX][EMAX];
+  for (int i = 0; i + 1 < n; i++) best[i][i + 1] = 1000;
+  for (int len = 2; len < n; len++)
+    for (int i = 0; i + len < n; i++) {
+      int j = i + len;
+      best[i][j] = -1000;
+      arg[i][j] = -1;
+      for (int k = i + 1; k < j; k++) {
+        double q = tq[i][k][j];
+        if (best[i][k] < q) q = best[i][k];
+        if (best[k][j] < q) q = best[k][j];
+        if (q > best[i][j]) {
+          best[i][j] = q;
+          arg[i][j] = k;
+        }
+      }
+    }
+  if (best[0][n - 1] <= qold + 1e-3) return 0;
+  int nw[2 * EMAX][4], nn = 0, st[EMAX][2], ns = 0;
+  st[ns][0] = 0;
+  st[ns++][1] = n - 1;
+  while (ns) {
+    int i = st[--ns][0], j = st[ns][1];
+    if (j - i < 2) continue;
+    int k = arg[i][j];
+    if (!orient_tet(c, a, ring[i], ring[k], ring[j], nw[nn]) ||
+        !orient_tet(c, b, ring[i], ring[k], ring[j], nw[nn + 1]))
+      return 0;
+    nn += 2;
+    st[ns][0] = i;
+    st[ns++][1] = k;
+    st[ns][0] = k;
+    st[ns++][1] = j;
+  }
+  int r = replace(c, tets, n, nw, nn);
+  (void)d;
+  return r < 0 ? r : r == 0;
+}
+
+/* face removal (2-3 flip) of face i of inside tet t: 1 done, 0 not possible or no better */
+static int flip23(struct cdt *c, int t, int i)
+{
+  struct dt3 *d = &c->d;
+  int u = TN(t)[i] >> 2;
+  if (!inside_tet(c, u) || cdt__face_is_sub(c, t, i)) return 0;
+  int a = TV(t)[i], e = -1, f[3], m = 0;
+  for (int k = 0; k < 4; k++)
+    if (k != i) f[m++] = TV(t)[k];
+  for (int k = 0; k < 4; k++) {
+    int w = TV(u)[k];
+    if (w != f[0] && w != f[1] && w != f[2]) e = w;
+  }
+  double q0 = qtet(c, t), q1 = qtet(c, u), qold = q0 < q1 ? q0 : q1, qnew = 90;
+  int nw[3][4], q0r[4] = {f[0], f[1], a, e};
+  if (orient(c, q0r) < 0) {
+    int w = f[0];
+    f[0] = f[1];
+    f[1] = w;
+  }
+  for (int k = 0; k < 3; k++) {
+    /* (f_k, f_k+1, a, e): the new tets around edge a-e; all positive exactly when a-e crosses
+     * the face's interior (the union of the two tets is convex there) */
+    int q[4] = {f[k], f[(k + 1) % 3], a, e};
+    if (orient(c, q) <= 0) return 0;
+    memcpy(nw[k], q, sizeof q);
+    double x = qdeg(PX(q[0]), PX(q[1]), PX(q[2]), PX(q[3]));
+    if (x < qnew) qnew = x;
+  }
+  if (qnew <= qold + 1e-3) return 0;
+  int cav[2] = {t, u};
+  int r = replace(c, cav, 2, nw, 3);
+  (void)d;
+  return r < 0 ? r : r == 0;
+}
+
+static uint64_t xr(uint64_t *r)
+{
+  *r ^= *r << 13;
+  *r ^= *r >> 7;
+  *r ^= *r << 17;
+  return *r;
+}
+static double urand(uint64_t *r) { return (double)(xr(r) >> 11) / 9007199254740992.0 * 2 - 1; }
+
+/* the inward unit normal of the subfaces of tet t (their mean), 0 when t has none */
+static int inward_normal(struct cdt *c, int t, double *nin)
+{
+  const int *q = c->d.tt + 8 * (size_t)t;
+  int ns = 0;
+  nin[0] = nin[1] = nin[2] = 0;
+  for (int i = 0; i < 4; i++) {
+    if (!cdt__face_is_sub(c, t, i)) continue;
+    int x[3], m = 0;
+    for (int k = 0; k < 4; k++)
+      if (k != i) x[m++] = q[k];
+    double u[3], w[3];
+    for (int k = 0; k < 3; k++) {
+      u[k] = PX(x[1])[k] - PX(x[0])[k];
+      w[k] = PX(x[2])[k] - PX(x[0])[k];
+    }
+    double cr[3] = {u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0]};
+    double sg = 0;
+    for (int k = 0; k < 3; k++) sg += cr[k] * (PX(q[i])[k] - PX(x[0])[k]);
+    double l = sqrt(cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2]);
+    if (!(l > 0)) continue;
+    for (int k = 0; k < 3; k++) nin[k] += (sg > 0 ? cr[k] : -cr[k]) / l;
+    ns++;
+  }
+  double l = sqrt(nin[0] * nin[0] + nin[1] * nin[1] + nin[2] * nin[2]);
+  if (!ns || !(l > 0)) return 0;
+  for (int k = 0; k < 3; k++) nin[k] /= l;
+  return 1;
+}
+
+/* a star-shaped cavity for a new point: its tets and boundary faces (tet << 2 | face) */
+struct icav { int t[RMAX], nt, f[4 * RMAX], nf; };
+
+static int icav_has(const struct icav *k, int t)
+{
+  for (int h = 0; h < k->nt; h++)
+    if (k->t[h] == t) return 1;
+  return 0;
+}
+static void icav_faces(const struct cdt *c, struct icav *k)
+{
+  k->nf = 0;
+  for (int h = 0; h < k->nt; h++) {
+    int t = k->t[h];
+    for (int i = 0; i < 4; i++)
+      if (!icav_has(k, c->d.tt[8 * (size_t)t + 4 + i] >> 2)) k->f[k->nf++] = t << 2 | i;
+  }
+}
+/* the worst quality of the tets joining p to the cavity's boundary faces; -200 when one is not
+ * positive (exact), and *worst gets that face */
+static double icav_q(const struct cdt *c, const struct icav *k, const double *p, int exact, int *worst)
+{
+  double w = 1000;
+  *worst = -1;
+  for (int h = 0; h < k->nf; h++) {
+    int t = k->f[h] >> 2, i = k->f[h] & 3;
+    const int *q = c->d.tt + 8 * (size_t)t;
+    const double *x[4] = {PX(q[0]), PX(q[1]), PX(q[2]), PX(q[3])};
+    x[i] = p;
+    double o = exact ? pred_orient3d(x[0], x[1], x[2], x[3]) : geom_tet_volume(x[0], x[1], x[2], x[3]);
+    if (o <= 0) {
+      *worst = k->f[h];
+      return -200;
+    }
+    double qq = qdeg(x[0], x[1], x[2], x[3]);
+    if (qq < w) {
+      w = qq;
+      *worst = k->f[h];
+    }
+  }
+  return w;
+}
+
+/* vertex insertion for bad tet t: candidate points (inside a boundary cap, below it along the
+ * inward normal; else the centroid), a cavity grown from t across the faces that are not
+ * visible from the point or give its worst new tet (never across a subface or out of the
+ * region), the point then moved (random trials) to improve the worst new tet. Committed only
+ * when that beats the worst tet of the cavity. 1 done, 0 not, <0 error. */
+static int insert_at(struct cdt *c, int t, double goal, uint64_t *rng)
+{
+  struct dt3 *d = &c->d;
+  const int *q = TV(t);
+  double cen[3] = {0, 0, 0}, L = 0, nin[3];
+  for (int i = 0; i < 4; i++) {
+    for (int k = 0; k < 3; k++) cen[k] += 0.25 * PX(q[i])[k];
+    for (int j = i + 1; j < 4; j++) L += sqrt(d2(PX(q[i]), PX(q[j]))) / 6;
+  }
+  int cap = inward_normal(c, t, nin);
+  static _Thread_local struct icav cv, bestc;
+  double bestq = -1000, bp[3];
+  int ncand = cap ? 3 : 1;
+  for (int cd = 0; cd < ncand; cd++) {
+    double p[3], dep = cd == 0 ? 0.3 : cd == 1 ? 0.5 : 0.15;
+    for (int k = 0; k < 3; k++) p[k] = cen[k] + (cap ? dep * L * nin[k] : 0);
+    cv.nt = 1;
+    cv.t[0] = t;
+    double cq = -1000;
+    for (int grow = 0; grow < 24; grow++) {
+      icav_faces(c, &cv);
+      int wf;
+      double x = icav_q(c, &cv, p, 0, &wf);
+      if (x > cq && x > -200) cq = x;
+      if (x > bestq && x > -200 && icav_q(c, &cv, p, 1, &wf) > -200) {
+        bestq = x;
+        bestc = cv;
+        memcpy(bp, p, sizeof bp);
+      }
+      if (x >= goal || wf < 0) break;
+      int wt = wf >> 2, wi = wf & 3, u = TN(wt)[wi] >> 2;
+      if (!inside_tet(c, u) || cdt__face_is_sub(c, wt, wi) || cv.nt >= 40) break;
+      cv.t[cv.nt++] = u;
+    }
+  }
+  if (bestq <= -200) return 0;
+  double qold = 90;
+  for (int h = 0; h < bestc.nt; h++) {
+    double x = qtet(c, bestc.t[h]);
+    if (x < qold) qold = x;
+  }
+  /* move the point: trials in a shrinking ball */
+  double p[3], rad = 0.25 * L;
+  memcpy(p, bp, sizeof p);
+  for (int trial = 0; trial < 24 && bestq < goal; trial++) {
+    double x[3];
+    for (int k = 0; k < 3; k++) x[k] = bp[k] + rad * urand(rng);
+    int wf;
+    double v = icav_q(c, &bestc, x, 0, &wf);
+    if (v > bestq && icav_q(c, &bestc, x, 1, &wf) > -200) {
+      bestq = v;
+      memcpy(bp, x, sizeof bp);
+    } else if (trial % 6 == 5)
+      rad *= 0.5;
+  }
+  (void)p;
+  if (bestq <= qold + 1e-3) return 0;
+  int v = dt3_push_vertex(d, bp);
+  if (v < 0) return v;
+  if (v >= c->bndcap) {
+    int old = c->bndcap;
+    if (dt3__grow((void **)&c->bnd, &c->bndcap, v + 1, 1)) return TP_ENOMEM;
+    memset(c->bnd + old, 0, (size_t)(c->bndcap - old));
+  }
+  c->bnd[v] = 0;
+  static _Thread_local int nw[4 * RMAX][4];
+  if (bestc.nf > RMAX) {
+    dt3_pop_vertex(d);
+    return 0;
+  }
+  for (int h = 0; h < bestc.nf; h++) {
+    int ft = bestc.f[h] >> 2, fi = bestc.f[h] & 3;
+    memcpy(nw[h], TV(ft), 4 * sizeof(int));
+    nw[h][fi] = v;
+  }
+  int r = replace(c, bestc.t, bestc.nt, nw, bestc.nf);
+  if (r) {
+    dt3_pop_vertex(d);
+    return r < 0 ? r : 0;
+  }
+  c->steiner++;
+  return 1;
+}
+
+
+/* local consistency of the inside tets: symmetric adjacency, same face, the apexes on opposite
+ * sides (exact); the number of faces that fail */
+static int local_check(struct cdt *c)
+{
+  struct dt3 *d = &c->d;
+  int bad = 0;
+  for (int t = 0; t < d->nt; t++) {
+    if (!inside_tet(c, t)) continue;
+    for (int i = 0; i < 4; i++) {
+      int code = TN(t)[i], u = code >> 2, j = code & 3;
+      if (TN(u)[j] != (t << 2 | i)) { bad++; continue; }
+      int k1[3], k2[3];
+      key3(TV(t), i, k1);
+      key3(TV(u), j, k2);
+      if (memcmp(k1, k2, sizeof k1)) { bad++; continue; }
+      if (TV(u)[3] == DT3_INF) continue;
+      int q[4];
+      memcpy(q, TV(t), sizeof q);
+      q[i] = TV(u)[j];
+      if (orient(c, q) >= 0) bad++;
+    }
+  }
+  return bad;
+}
+/* the improvement passes: every inside tet below `goal` tries edge removal on its edges, face
+ * removal on its faces, pulling its vertices, then a vertex insertion; passes repeat while they
+ * make progress */
+static int improve(struct cdt *c, double goal, int passes, struct tetq_stats *st)
+{
+  struct dt3 *d = &c->d;
+  struct qent *bad = NULL;
+  int nb = 0, cap = 0, rc = 0;
+  uint64_t rng = 0x9E3779B97F4A7C15ull;
+  static const int ed[6][2] = {{0, 1}, {0, 2}, {0, 3}, {1, 2}, {1, 3}, {2, 3}};
+  for (int pass = 0; pass < passes; pass++) {
+    nb = 0;
+    for (int t = 0; t < d->nt; t++)
+      if (inside_tet(c, t) && qtet(c, t) < goal && (rc = push_q(&bad, &nb, &cap, c, t))) goto out;
+    if (!nb) break;
+    int fixed = 0;
+    for (int h = 0; h < nb; h++) {
+      int t = bad[h].t;
+      if (memcmp(TV(t), bad[h].v, sizeof bad[h].v) || !inside_tet(c, t)) continue;
+      if (qtet(c, t) >= goal) continue;
+      int r = 0;
+      for (int k = 0; k < 6 && !r; k++) r = edge_remove(c, t, bad[h].v[ed[k][0]], bad[h].v[ed[k][1]]);
+      for (int i = 0; i < 4 && !r; i++) r = flip23(c, t, i);
+      if (r < 0) {
+        rc = r;
+        goto out;
+      }
+      if (r) {
+        st->flipped++;
+        fixed++;
+        continue;
+      }
+      for (int k = 0; k < 4 && !r; k++) r = pull(c, bad[h].v[k], &rng);
+      if (r) {
+        st->pulled++;
+        fixed++;
+        if (qtet(c, t) >= goal) continue;
+      }
+      r = insert_at(c, t, goal, &rng);
+      if (r < 0) {
+        rc = r;
+        goto out;
+      }
+      if (r) {
+        st->inserted++;
+        fixed++;
+      }
+    }
+    if (!fixed) break;
+  }
+out:
+  free(bad);
+  return rc;
 }
 
 int tetq_improve(struct cdt *c, const struct cdt_opts *o, struct tetq_stats *st, char *err,
@@ -322,135 +902,18 @@ int tetq_improve(struct cdt *c, const struct cdt_opts *o, struct tetq_stats *st,
     if ((rc = cdt__colour(c, err, errlen))) goto out;
     if (!done) break;
   }
-  /* (1a) boundary slivers over a gentle convex bend: a point inside, below the sliver's centroid
-   * along the inward normal of its boundary faces (half its mean edge away), replaces the flat cap
-   * by tets to that point (inserted only when its cavity keeps every subface; one pass, since the
-   * refused points would be refused again) */
-  for (int round = 0; round < 1 && o->min_dihedral > 0; round++) {
-    nq = 0;
-    for (int t = 0; t < d->nt; t++) {
-      const int *q = TV(t);
-      if (q[0] == DT3_DEAD || q[3] == DT3_INF || c->col[t] != 1) continue;
-      if (!c->bnd[q[0]] || !c->bnd[q[1]] || !c->bnd[q[2]] || !c->bnd[q[3]]) continue;
-      double mx, mn = geom_tet_min_dihedral(PX(q[0]), PX(q[1]), PX(q[2]), PX(q[3]), &mx);
-      if (mn >= o->min_dihedral && mx <= o->max_dihedral) continue;
-      if ((rc = push_q(&qq, &nq, &qcap, c, t))) goto out;
-    }
-    int n0 = nq;
-    if (!n0) break;
-    struct qent *cand = malloc((size_t)(n0 ? n0 : 1) * sizeof *cand);
-    if (!cand) {
-      rc = TP_ENOMEM;
+  /* (2) improvement by flips, smoothing and insertion */
+  if (o->min_dihedral > 0 || o->max_dihedral < 180) {
+    double goal = o->min_dihedral, g2 = 0.75 * (180 - o->max_dihedral);
+    if (g2 < goal) goal = g2;
+    if ((rc = improve(c, goal, 8, st))) goto out;
+    int nbad = local_check(c);
+    if (nbad) { /* cannot happen with the checks above; never hand out an overlapping mesh */
+      snprintf(err, errlen, "improvement: %d faces inconsistent", nbad);
+      rc = TP_EINTERNAL;
       goto out;
     }
-    memcpy(cand, qq, (size_t)n0 * sizeof *cand);
-    for (int h = 0; h < n0; h++) {
-      const int *q = TV(cand[h].t);
-      if (memcmp(q, cand[h].v, sizeof cand[h].v) || c->col[cand[h].t] != 1) continue;
-      double nin[3] = {0, 0, 0}, cen[3] = {0, 0, 0}, L = 0;
-      for (int i = 0; i < 4; i++) {
-        for (int k = 0; k < 3; k++) cen[k] += 0.25 * PX(q[i])[k];
-        for (int j = i + 1; j < 4; j++) {
-          double l = 0;
-          for (int k = 0; k < 3; k++) l += (PX(q[i])[k] - PX(q[j])[k]) * (PX(q[i])[k] - PX(q[j])[k]);
-          L += sqrt(l) / 6;
-        }
-        if (!cdt__face_is_sub(c, cand[h].t, i)) continue;
-        /* face i's outward normal as seen from the tet is toward away from q[i]: inward = to q[i] */
-        int x[3], m = 0;
-        for (int k = 0; k < 4; k++)
-          if (k != i) x[m++] = q[k];
-        double u[3], w[3];
-        for (int k = 0; k < 3; k++) {
-          u[k] = PX(x[1])[k] - PX(x[0])[k];
-          w[k] = PX(x[2])[k] - PX(x[0])[k];
-        }
-        double cr[3] = {u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0]};
-        double sgn = 0;
-        for (int k = 0; k < 3; k++) sgn += cr[k] * (PX(q[i])[k] - PX(x[0])[k]);
-        double l = sqrt(cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2]);
-        if (l > 0)
-          for (int k = 0; k < 3; k++) nin[k] += (sgn > 0 ? cr[k] : -cr[k]) / l;
-      }
-      double ln = sqrt(nin[0] * nin[0] + nin[1] * nin[1] + nin[2] * nin[2]);
-      if (!(ln > 0)) continue;
-      double p[3];
-      for (int k = 0; k < 3; k++) p[k] = cen[k] + 0.5 * L * nin[k] / ln;
-      if (c->steiner >= c->max_steiner) break;
-      int r = refine_one(c, cand[h].t, &qq, &nq, &qcap, o, p, err, errlen);
-      if (r < 0) {
-        free(cand);
-        rc = r;
-        goto out;
-      }
-      if (r > 0) st->refined++;
-    }
-    free(cand);
-  }
-  /* (1b) boundary slivers (four surface vertices: nothing can be pulled off the surface) are
-   * destroyed by splitting their largest subface, whose circumcentre lies in their sphere; one
-   * bounded pass, then the boundary is re-recovered and the tets recoloured */
-  if (o->min_dihedral > 0) {
-    int budget = c->nsf / 4 + 100, nsplit = 0;
-    if ((rc = dt3__grow((void **)&qq, &qcap, d->nt, sizeof *qq))) goto out;
-    nq = 0;
-    for (int t = 0; t < d->nt; t++) {
-      const int *q = TV(t);
-      if (q[0] == DT3_DEAD || q[3] == DT3_INF || c->col[t] != 1) continue;
-      if (!c->bnd[q[0]] || !c->bnd[q[1]] || !c->bnd[q[2]] || !c->bnd[q[3]]) continue;
-      double mx, mn = geom_tet_min_dihedral(PX(q[0]), PX(q[1]), PX(q[2]), PX(q[3]), &mx);
-      if (mn >= o->min_dihedral && mx <= o->max_dihedral) continue;
-      if ((rc = push_q(&qq, &nq, &qcap, c, t))) goto out;
-    }
-    for (int h = 0; h < nq && nsplit < budget; h++) {
-      const int *q = TV(qq[h].t);
-      if (memcmp(q, qq[h].v, sizeof qq[h].v) || c->col[qq[h].t] != 1) continue;
-      int best = -1;
-      double ba = 0;
-      for (int i = 0; i < 4; i++) {
-        if (!cdt__face_is_sub(c, qq[h].t, i)) continue;
-        int x[3], m = 0;
-        for (int k = 0; k < 4; k++)
-          if (k != i) x[m++] = q[k];
-        double u[3], w[3];
-        for (int k = 0; k < 3; k++) {
-          u[k] = PX(x[1])[k] - PX(x[0])[k];
-          w[k] = PX(x[2])[k] - PX(x[0])[k];
-        }
-        double cr[3] = {u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0]};
-        double ar = cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2];
-        if (ar > ba) {
-          ba = ar;
-          best = cdt__sub_lookup(c, x[0], x[1], x[2]);
-        }
-      }
-      if (best < 0) continue;
-      if (c->steiner >= c->max_steiner) break;
-      if ((rc = cdt__split_sub(c, best)) || (rc = cdt__recover(c, err, errlen))) goto out;
-      nsplit++;
-    }
-    st->boundary_splits = nsplit;
     if ((rc = cdt__colour(c, err, errlen))) goto out;
-  }
-  /* (2) sliver elimination by pulling vertices */
-  uint64_t rng = 0x9E3779B97F4A7C15ull;
-  for (int round = 0; round < 2; round++) {
-    int moved = 0;
-    for (int t = 0; t < d->nt; t++) {
-      const int *q = TV(t);
-      if (q[0] == DT3_DEAD || q[3] == DT3_INF || c->col[t] != 1) continue;
-      double mx, mn = geom_tet_min_dihedral(PX(q[0]), PX(q[1]), PX(q[2]), PX(q[3]), &mx);
-      if (mn >= o->min_dihedral && mx <= o->max_dihedral) continue;
-      int v4[4];
-      memcpy(v4, q, sizeof v4);
-      for (int k = 0; k < 4; k++)
-        if (pull(c, v4[k], &rng)) {
-          moved++;
-          st->pulled++;
-          break;
-        }
-    }
-    if (!moved) break;
   }
   for (int k = 0; k < 3; k++) {
     int n = drop_flat(c);

@@ -14,6 +14,7 @@ struct tetq_stats {
   int flipped; /* slivers removed by a flip */
   int pulled;  /* slivers removed by moving a vertex */
   int boundary_splits; /* subfaces split under boundary slivers */
+  int inserted; /* interior points inserted by the improvement stage */
 };
 
 /* refines and removes slivers among the inside tets of c (coloured, boundary recovered);

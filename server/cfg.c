@@ -13,7 +13,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-enum kind { K_STR, K_INT, K_LEVEL, K_DUP, K_CALLERS };
+enum kind { K_STR, K_INT, K_LEVEL, K_DUP, K_SYNC, K_CALLERS };
 
 struct key {
   const char *json;  /* key in the file */
@@ -39,6 +39,7 @@ static const struct key keys[] = {
   {"stable_age_s", "--stable-age-s", K_INT, OFF(stable_age_s), sizeof(int), 1, 31536000},
   {"min_free_mb", "--min-free-mb", K_INT, OFF(min_free_mb), sizeof(long), 0, LONG_MAX / 2},
   {"duplicates", "--duplicates", K_DUP, OFF(duplicates), 0, 0, 0},
+  {"sync", "--sync", K_SYNC, OFF(sync), 0, 0, 0},
   {"allowed_callers", "--allow", K_CALLERS, 0, 0, 0, 0},
 };
 #define NKEYS (sizeof keys / sizeof keys[0])
@@ -48,7 +49,7 @@ const char *cfg_usage(void)
   return "usage: tetrapacsd [--config FILE] [--data-dir DIR] [--dicom-port N] [--http-port N]\n"
          "                  [--aet TITLE] [--bind ADDR] [--log-level debug|info|warn|error]\n"
          "                  [--max-associations N] [--max-pdu BYTES] [--stable-age-s N]\n"
-         "                  [--min-free-mb N] [--duplicates keep|replace]\n"
+         "                  [--min-free-mb N] [--duplicates keep|replace] [--sync file|filesystem]\n"
          "                  [--association-timeout-s N] [--shutdown-grace-s N]\n"
          "                  [--allow AET@HOST]... (AET or HOST may be *)\n"
          "Flags override the JSON config (default " CFG_DEFAULT_FILE " if it exists).\n";
@@ -70,6 +71,7 @@ void cfg_defaults(struct cfg *c)
   c->stable_age_s = 60;
   c->min_free_mb = 500;
   c->duplicates = CFG_DUP_KEEP;
+  c->sync = CFG_SYNC_FILE;
   c->n_allowed = 0;
 }
 
@@ -138,6 +140,14 @@ static int set_dup(struct cfg *c, const char *v, char *err, size_t errlen)
   return 0;
 }
 
+static int set_sync(struct cfg *c, const char *v, char *err, size_t errlen)
+{
+  if (strcmp(v, "file") == 0) c->sync = CFG_SYNC_FILE;
+  else if (strcmp(v, "filesystem") == 0) c->sync = CFG_SYNC_FS;
+  else return fail(err, errlen, "sync: \"%s\" is not file or filesystem%s", v, "");
+  return 0;
+}
+
 static int add_caller(struct cfg *c, const char *aet, const char *host, char *err, size_t errlen)
 {
   if (c->n_allowed >= CFG_MAX_CALLERS)
@@ -166,11 +176,12 @@ int cfg_load_text(struct cfg *c, const char *text, const char *origin, char *err
       if (it->string && strcmp(it->string, keys[i].json) == 0) k = &keys[i];
     if (!k) { fail(err, errlen, "%s: unknown key \"%s\"", origin, it->string ? it->string : ""); goto fail; }
     switch (k->kind) {
-    case K_STR: case K_LEVEL: case K_DUP:
+    case K_STR: case K_LEVEL: case K_DUP: case K_SYNC:
       if (!cJSON_IsString(it)) { fail(err, errlen, "%s: key \"%s\" must be a string", origin, k->json); goto fail; }
       if (k->kind == K_STR && set_str(c, k, it->valuestring, err, errlen)) goto fail;
       if (k->kind == K_LEVEL && set_level(c, it->valuestring, err, errlen)) goto fail;
       if (k->kind == K_DUP && set_dup(c, it->valuestring, err, errlen)) goto fail;
+      if (k->kind == K_SYNC && set_sync(c, it->valuestring, err, errlen)) goto fail;
       break;
     case K_INT: {
       if (!cJSON_IsNumber(it) || it->valuedouble != (double)(long)it->valuedouble) {
@@ -299,6 +310,7 @@ int cfg_from_args(struct cfg *c, int argc, char **argv, char *err, size_t errlen
     case K_STR: rc = set_str(c, k, v, err, errlen); break;
     case K_LEVEL: rc = set_level(c, v, err, errlen); break;
     case K_DUP: rc = set_dup(c, v, err, errlen); break;
+    case K_SYNC: rc = set_sync(c, v, err, errlen); break;
     case K_INT: {
       long n;
       if (parse_long(v, &n)) return fail(err, errlen, "%s: \"%s\" is not an integer", name, v);

@@ -16,6 +16,9 @@
 #define CFG_MIN_PDU 131072   /* the contract: at least 128 KiB */
 
 enum cfg_dup { CFG_DUP_KEEP = 0, CFG_DUP_REPLACE = 1 };
+/* How an instance is made durable before Success (see store.c): fsync of the file and of its
+ * directory ("file"), or one syncfs of the data file system ("filesystem"). */
+enum cfg_sync { CFG_SYNC_FILE = 0, CFG_SYNC_FS = 1 };
 
 struct cfg_caller {
   char aet[CFG_AET_MAX + 1];  /* calling AE title or "*" */
@@ -36,6 +39,7 @@ struct cfg {
   int stable_age_s;           /* 60: series without a new instance this long becomes stable */
   long min_free_mb;           /* 500: refuse (0xA700) below this much free space */
   enum cfg_dup duplicates;    /* keep (first wins) or replace */
+  enum cfg_sync sync;         /* file (default) or filesystem */
   size_t n_allowed;           /* 0 = everyone may call */
   struct cfg_caller allowed[CFG_MAX_CALLERS];
 };

@@ -17,11 +17,15 @@
  *   addresses and a slow resolver must not stall the acceptor.
  * - Bind address: DCMTK 3.6.7 only listens on INADDR_ANY, so for another address the
  *   network's listening socket is replaced by one bound to it (PRIVATE_NETWORKKEY, dulstruc.h).
- * - Durability: the file is not fsynced on its own; once it is renamed into place, one syncfs of
- *   the data file system (through a descriptor opened before the file was written, so that any
- *   write-back error since is reported to this instance) makes its data, inode and name durable,
- *   then the row commits (ingest_commit_unsynced; see store.c for why this is one device flush
- *   instead of two, and what the commit's WAL flush adds).
+ * - Durability, config `sync`: "file" (the default) fsyncs the file (store_writer_seal), and its
+ *   directory while the row commits (ingest_commit_sealed); "filesystem" does not fsync the file
+ *   on its own: once it is renamed into place, one syncfs of the data file system (through a
+ *   descriptor opened before the file was written, so that any write-back error since is
+ *   reported to this instance) makes its data, inode and name durable, then the row commits
+ *   (ingest_commit_unsynced; see store.c for why this is one device flush instead of two, and
+ *   what the commit's WAL flush adds). syncfs also writes back everything else dirty on that file
+ *   system (the worker's results, other programs), so it is only the faster choice when DATA has
+ *   a file system of its own; hence not the default.
  * - Bit-preserving receive (handle_store): a fresh meta header, then the dataset's bytes exactly
  *   as they arrive in the PDVs (DIMSE_receiveDataSetInFile into a stream over a store_writer,
  *   which hashes them as they are written), go to a file under DATA/tmp; nothing is parsed or
@@ -386,7 +390,8 @@ OFCondition handle_store(struct conn *c, T_ASC_PresentationContextID pres, T_DIM
                 mc.bad() ? cond_text(mc) : tp_strerror(rc));
       status = INGEST_OUT_OF_RES;
       snprintf(comment, sizeof comment, "%s", rc == TP_ENOSPC ? "disk full" : "cannot write the file");
-    } else if ((rc = store_writer_close(wr, &fsize, fhash, &sync_fd, werr, sizeof werr)) != 0) {
+    } else if ((rc = c->s->cfg->sync == CFG_SYNC_FS ? store_writer_close(wr, &fsize, fhash, &sync_fd, werr, sizeof werr)
+                                                     : store_writer_seal(wr, &fsize, fhash, werr, sizeof werr)) != 0) {
       log_error("scp", "cannot write instance assoc=%lu sop=%s error=\"%s\"", c->id, sop, werr);
       status = INGEST_OUT_OF_RES;
       snprintf(comment, sizeof comment, "%s", rc == TP_ENOSPC ? "disk full" : "cannot write the file");
@@ -412,7 +417,8 @@ OFCondition handle_store(struct conn *c, T_ASC_PresentationContextID pres, T_DIM
           store_discard(tmp);
           store_sync_drop(sync_fd);
         } else {
-          rc = ingest_commit_unsynced(g, &x.a, tmp, fsize, fhash, sync_fd, &res);
+          rc = sync_fd >= 0 ? ingest_commit_unsynced(g, &x.a, tmp, fsize, fhash, sync_fd, &res)
+                            : ingest_commit_sealed(g, &x.a, tmp, fsize, fhash, &res);
         }
         status = res.status;
         snprintf(comment, sizeof comment, "%s", res.comment);

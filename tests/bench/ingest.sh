@@ -10,6 +10,7 @@
 #   one association (one storescu, all files) and 4 concurrent (4 storescu, N/4 files each);
 # plus tetrapacsd on an index pre-filled with 1,000,000 instances by tp_idxfill (BENCH_PREFILL), and
 #   storescp --ignore (one process, receives and discards) as the CPU floor of the DICOM transport.
+#   tetrapacsd with `--sync filesystem` (tetrapacs-fs: one syncfs per instance instead of two fsyncs).
 # Each row also has the CPU per instance (user+system, ms) of the receiver (with its reaped children)
 #   and of the senders (/usr/bin/time), and how many cores they kept busy together; the ratios end
 #   with the 4-association CPU ceiling (cores / CPU per instance).
@@ -76,10 +77,11 @@ start_receiver() { # KIND: sets RECV_PID, RECV_PORT, RECV_AET, RECV_DIR
   RECV_DIR=$TP_TMP/recv
   rm -rf "$RECV_DIR"; mkdir -p "$RECV_DIR"
   case "$kind" in
-    tetrapacs|tetrapacs-1M)
+    tetrapacs|tetrapacs-1M|tetrapacs-fs)
       mkdir -p "$RECV_DIR/data"
       if [ "$kind" = tetrapacs-1M ]; then cp "$IDX1M"/index.sqlite* "$RECV_DIR/data/"; fi
-      tp_start_server "$RECV_DIR/data" --log-level warn
+      local sync=file; [ "$kind" = tetrapacs-fs ] && sync=filesystem
+      tp_start_server "$RECV_DIR/data" --log-level warn --sync $sync
       RECV_PID=$TP_SERVER_PID RECV_PORT=$TP_DICOM_PORT RECV_AET=TETRAPACS ;;
     storescp|storescp-null)
       RECV_PORT=$(tp_free_port) RECV_AET=STORESCP
@@ -112,7 +114,7 @@ EOF
 
 count_stored() { # KIND
   case "$1" in
-    tetrapacs) tp_sql "$RECV_DIR/data" 'SELECT count(*) FROM instances' ;;
+    tetrapacs|tetrapacs-fs) tp_sql "$RECV_DIR/data" 'SELECT count(*) FROM instances' ;;
     tetrapacs-1M) echo $(($(tp_sql "$RECV_DIR/data" 'SELECT count(*) FROM instances') - PREFILL)) ;;
     storescp|storescp-null) find "$RECV_DIR/out" -type f | wc -l ;;
     orthanc) curl -fsS "http://127.0.0.1:$ORTHANC_HTTP/statistics" | "$TP_PY" -c 'import json,sys; print(json.load(sys.stdin)["CountInstances"])' ;;
@@ -172,6 +174,9 @@ for mode in default nodelay; do
 done
 # the CPU floor of the transport: storescp receiving and discarding (--ignore), one association
 run_case storescp-null default 1
+# the other durability mode (--sync filesystem: one syncfs per instance instead of two fsyncs)
+run_case tetrapacs-fs default 1
+run_case tetrapacs-fs default 4
 
 ratio() { awk -v a="$1" -v b="$2" 'BEGIN {if (b > 0) printf "%.2f", a / b; else print "n/a"}'; }
 bar() { awk -v r="$1" -v m="$2" 'BEGIN {print (r + 0 >= m) ? "meets" : "BELOW"}'; }
@@ -194,9 +199,11 @@ bar() { awk -v r="$1" -v m="$2" 'BEGIN {print (r + 0 >= m) ? "meets" : "BELOW"}'
       "${RATE[tetrapacs-1M,$mode,1]}" "${MBS[tetrapacs-1M,$mode,1]}" "${STORED[tetrapacs-1M,$mode,1]}/$N" \
       "${RCPU[tetrapacs-1M,$mode,1]}" "${SCPU[tetrapacs-1M,$mode,1]}" "${BUSY[tetrapacs-1M,$mode,1]}"
   done
-  k=storescp-null,default,1
-  printf '| %-13s | %-7s | %5s | %11s | %7s | %9s | %12s | %11s | %10s |\n' storescp-null default 1 "${RATE[$k]}" \
-    "${MBS[$k]}" "${STORED[$k]}/$N" "${RCPU[$k]}" "${SCPU[$k]}" "${BUSY[$k]}"
+  for k in storescp-null,default,1 tetrapacs-fs,default,1 tetrapacs-fs,default,4; do
+    IFS=, read -r kk km ka <<< "$k"
+    printf '| %-13s | %-7s | %5s | %11s | %7s | %9s | %12s | %11s | %10s |\n' "$kk" "$km" "$ka" "${RATE[$k]}" \
+      "${MBS[$k]}" "${STORED[$k]}/$N" "${RCPU[$k]}" "${SCPU[$k]}" "${BUSY[$k]}"
+  done
   echo
   echo "ratios (bar):"
   for mode in default nodelay; do
@@ -225,6 +232,9 @@ bar() { awk -v r="$1" -v m="$2" 'BEGIN {print (r + 0 >= m) ? "meets" : "BELOW"}'
   k=storescp-null,default,1
   echo "  transport floor (storescp --ignore, one process): receiver ${RCPU[$k]} + senders ${SCPU[$k]} ms per instance" \
     "= at most $(awk -v c="$(nproc)" -v r="${RCPU[$k]}" -v s="${SCPU[$k]}" 'BEGIN {if (r + s > 0) printf "%.0f", c * 1000 / (r + s)}')/s on $(nproc) cores for a receiver that stores nothing"
+  r=$(ratio "${RATE[tetrapacs-fs,default,4]}" "${RATE[tetrapacs-fs,default,1]}")
+  echo "  --sync filesystem: x Orthanc default x1 $(ratio "${RATE[tetrapacs-fs,default,1]}" "${RATE[orthanc,default,1]}")," \
+    "x4 $(ratio "${RATE[tetrapacs-fs,default,4]}" "${RATE[orthanc,default,4]}"); 4-assoc/1-assoc $r"
   for mode in default nodelay; do
     r=$(ratio "${RATE[tetrapacs-1M,$mode,1]}" "${RATE[tetrapacs,$mode,1]}")
     echo "  1M-index/empty tetrapacs $mode x1: $r (bar >= 0.9: $(bar "$r" 0.9))"

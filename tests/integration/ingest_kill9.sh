@@ -2,7 +2,9 @@
 # ingest_kill9: kill -9 tetrapacsd in the middle of a storescu burst, restart it on the same data
 # directory, and check that every instance storescu saw answered Success is indexed, its file exists,
 # is readable, holds the dataset sent and has the indexed SHA-256; tmp/ is empty after the restart,
-# the index passes PRAGMA integrity_check, and the rest of the burst can then be sent.
+# the index passes PRAGMA integrity_check, and the rest of the burst can then be sent. The server runs
+# with `--sync filesystem` here (one syncfs per instance), so that path is tested; the other ingest
+# tests use the default (`file`: fsync of each file and its directory).
 set -euo pipefail
 . "$(dirname "$0")/../lib.sh"
 
@@ -10,7 +12,7 @@ DATA=$TP_TMP/data
 BURST=$TP_TMP/burst
 N=200
 tp_make_copies "$BURST" $N "$TP_SHARED"/ct-abdomen/dicom/*.dcm
-tp_start_server "$DATA"
+tp_start_server "$DATA" --sync filesystem
 log=$TP_TMP/burst.log
 storescu -v -xv -aec TETRAPACS 127.0.0.1 "$TP_DICOM_PORT" "$BURST"/*.dcm > "$log" 2>&1 &
 burst_pid=$!
@@ -26,7 +28,7 @@ mapfile -t acked_files < <(tp_storescu_acked "$log")
 tp_log "killed -9 after ${#acked_files[@]} of $N acknowledged"
 [ ${#acked_files[@]} -lt $N ] || tp_fail "all $N were acknowledged before the kill"
 
-tp_start_server "$DATA"
+tp_start_server "$DATA" --sync filesystem
 tp_check "tmp/ empty after restart" test -z "$(ls -A "$DATA/tmp")"
 tp_check "index and files consistent after kill -9 (integrity_check, hashes, no orphans)" tp_check_store "$DATA"
 n_checked=$(tp_check_acked "$DATA" "$log")

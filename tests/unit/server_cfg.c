@@ -32,6 +32,7 @@ static void defaults_match_contract(void **state)
   assert_int_equal(c.stable_age_s, 60);
   assert_int_equal(c.min_free_mb, 500);
   assert_int_equal(c.duplicates, CFG_DUP_KEEP);
+  assert_int_equal(c.sync, CFG_SYNC_FILE);
   assert_int_equal(c.n_allowed, 0);
 }
 
@@ -63,6 +64,8 @@ static void json_errors(void **state)
   assert_non_null(strstr(err, "out of range"));
   assert_int_equal(cfg_load_text(&c, "{\"max_pdu\": 65536}", "t", err, sizeof err), TP_ECONFIG);
   assert_int_equal(cfg_load_text(&c, "{\"duplicates\": \"merge\"}", "t", err, sizeof err), TP_ECONFIG);
+  assert_int_equal(cfg_load_text(&c, "{\"sync\": \"none\"}", "t", err, sizeof err), TP_ECONFIG);
+  assert_non_null(strstr(err, "file or filesystem"));
   assert_int_equal(cfg_load_text(&c, "{\"log_level\": \"loud\"}", "t", err, sizeof err), TP_ECONFIG);
   assert_int_equal(cfg_load_text(&c, "{\"aet\": \"WAY_TOO_LONG_AE_TITLE\"}", "t", err, sizeof err), TP_ECONFIG);
   assert_int_equal(cfg_load_text(&c, "{\"bind\": \"localhost\"}", "t", err, sizeof err), TP_ECONFIG);
@@ -89,7 +92,7 @@ static void flags_override_file(void **state)
   struct cfg c;
   char *argv[] = {"tetrapacsd", "--config", path, "--dicom-port", "5000", "--aet=FLAG",
                   "--duplicates", "replace", "--log-level", "debug", "--allow", "SCU@127.0.0.1",
-                  "--allow", "*@10.0.0.1", "--max-pdu", "131072", NULL};
+                  "--allow", "*@10.0.0.1", "--max-pdu", "131072", "--sync", "filesystem", NULL};
   int argc = (int)(sizeof argv / sizeof argv[0]) - 1;
   assert_int_equal(cfg_from_args(&c, argc, argv, err, sizeof err), 0);
   assert_string_equal(c.aet, "FLAG");
@@ -98,6 +101,7 @@ static void flags_override_file(void **state)
   assert_int_equal(c.duplicates, CFG_DUP_REPLACE);
   assert_int_equal(c.log_level, LOGL_DEBUG);
   assert_int_equal(c.max_pdu, 131072);
+  assert_int_equal(c.sync, CFG_SYNC_FS);
   assert_int_equal(c.n_allowed, 2);           /* --allow replaces the file's list */
   assert_true(cfg_caller_allowed(&c, "SCU", "127.0.0.1"));
   assert_false(cfg_caller_allowed(&c, "SCU", "127.0.0.2"));

@@ -5,8 +5,9 @@ checked independently of the worker's own code, with VTK's reader, meshio and nu
 only, every tetrahedron positively oriented, conforming (no face in more than two tetrahedra, the
 interior faces with opposite orientations), a closed boundary (each boundary edge in exactly two
 boundary faces), every input vertex kept and flagged as boundary, the boundary area and the total
-volume equal to the input surface's to 1e-9 relative, region 1 everywhere, and the min_dihedral
-cell array equal to the angles recomputed here."""
+volume equal to the input surface's to 1e-9 relative, region 1 everywhere, the min_dihedral
+cell array equal to the angles recomputed here, and the quality bars on the angles recomputed
+here: every dihedral angle between 15 and 160 degrees."""
 import gzip, json, os, subprocess, sys, tempfile
 
 import numpy as np
@@ -42,7 +43,7 @@ def enclosed(v, t):
     return np.einsum("ij,ij->i", a, np.cross(b, d)).sum() / 6.0
 
 
-def dihedral_min(p, tets):
+def dihedrals(p, tets):
     a, b, c, d = (p[tets[:, k]] for k in range(4))
     P = [a, b, c, d]
     faces = [(1, 2, 3), (0, 3, 2), (0, 1, 3), (0, 2, 1)]
@@ -52,7 +53,7 @@ def dihedral_min(p, tets):
         n.append(x / np.linalg.norm(x, axis=1)[:, None])
     pairs = [(2, 3), (1, 3), (1, 2), (0, 3), (0, 2), (0, 1)]
     ang = [np.degrees(np.arccos(np.clip(-np.einsum("ij,ij->i", n[i], n[j]), -1, 1))) for i, j in pairs]
-    return np.min(ang, axis=0)
+    return np.min(ang, axis=0), np.max(ang, axis=0)
 
 
 def check(name):
@@ -116,7 +117,9 @@ def check(name):
         ids = np.array([idx.get(tuple(x), -1) for x in v_in])
         assert (ids >= 0).all() and (bflag[ids] == 1).all()
         assert set(np.unique(bf)) == set(np.nonzero(bflag)[0])
-        assert np.allclose(mind, dihedral_min(p, tets), atol=1e-6)
+        lo, hi = dihedrals(p, tets)
+        assert np.allclose(mind, lo, atol=1e-6)
+        assert lo.min() >= 15.0 and hi.max() <= 160.0, (lo.min(), hi.max())
         print(f"{name}: {len(tets)} tets, {len(p)} vertices, dihedral {res['min_dihedral']:.2f}-"
               f"{res['max_dihedral']:.2f}, volume {v_mesh:.6f} (surface {v_surf:.6f}), mesh {res['t_mesh']:.2f} s")
 

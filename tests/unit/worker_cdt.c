@@ -4,7 +4,8 @@
  * two disjoint cubes (components). Every mesh is checked: tetmesh_check (positive orientation,
  * conformity, closed oriented boundary, flags, volume = boundary volume), boundary area and
  * enclosed volume equal to the input's to 1e-9 relative (the boundary is the input surface or a
- * subdivision of it), every input vertex kept, and the quality bars when the quality stage ran. */
+ * subdivision of it), every input vertex kept, and the quality bars (every dihedral angle in
+ * 15..160 degrees) when the quality stage ran; a sliver between two apexes is removed by a flip. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -152,6 +153,9 @@ static double area(const double *xyz, const int *t, int nt)
   return A;
 }
 
+static double last_max; /* the largest dihedral angle of the last mesh_and_check */
+static struct cdt_stats last_st;
+
 static double mesh_and_check(struct sb *b, int quality, double *vol_out)
 {
   struct surface s = to_surf(b);
@@ -188,6 +192,8 @@ static double mesh_and_check(struct sb *b, int quality, double *vol_out)
   print_message("  %d input vertices, %d tets, steiner %d (surface %d), dihedral %.1f..%.1f\n",
                 s.nv, m.nt, st.steiner, st.steiner_surface, r.min_dihedral, r.max_dihedral);
   if (vol_out) *vol_out = r.volume;
+  last_max = r.max_dihedral;
+  last_st = st;
   surface_free(&bs);
   tetmesh_free(&m);
   return r.min_dihedral;
@@ -266,16 +272,17 @@ static void test_bad_inputs(void **state)
   free(b.t);
 }
 
-/* the quality stage keeps every validity property and does not lower the worst dihedral angle of
- * the recovery-only mesh of the same surface; on the torus it raises it by more than 2 degrees
- * (the 15-degree bar itself is a benchmark figure, tests/bench/mesh.sh, not met yet) */
+/* the quality stage keeps every validity property and reaches the project's bars, every dihedral
+ * angle in 15..160 degrees (the recovery-only meshes of the same surfaces have angles near 0 and
+ * 180), on a torus, a hollow ball (two nested spheres) and a subdivided cube */
 static void test_quality(void **state)
 {
   (void)state;
   struct sb b = {0};
   torus(&b, 3.0, 1.0, 32, 14, 0);
   double q0 = mesh_and_check(&b, 0, NULL), q1 = mesh_and_check(&b, 1, NULL);
-  assert_true(q1 > q0 + 2 && q1 > 4);
+  assert_true(q0 < 5);
+  assert_true(q1 >= 15 && last_max <= 160);
   free(b.x);
   free(b.t);
   struct sb c = {0};
@@ -283,16 +290,48 @@ static void test_quality(void **state)
   sphere(&c, 1.0, 8, 0);
   q0 = mesh_and_check(&c, 0, NULL);
   q1 = mesh_and_check(&c, 1, NULL);
-  assert_true(q1 >= q0); /* valid, never worse; the bars are not reached here yet */
+  assert_true(q1 >= 15 && last_max <= 160);
   free(c.x);
   free(c.t);
   struct sb e = {0};
   cube(&e, 0, 2.0, 5);
   q0 = mesh_and_check(&e, 0, NULL);
   q1 = mesh_and_check(&e, 1, NULL);
-  assert_true(q1 >= q0);
+  assert_true(q1 >= 15 && last_max <= 160);
   free(e.x);
   free(e.t);
+}
+
+/* The classic sliver between two apexes: an octahedron whose equator is bent (corners at heights
+ * +h, -h, +h, -h). Its Delaunay mesh is the flat equatorial tet e0 e1 e2 e3 plus two tets on each
+ * side, every face already a recovered one, so refinement has nothing to do; the sliver's four
+ * neighbours pair up on the two apexes (the paper's case (1)), and the improvement stage removes it
+ * by a local reconnection: the 3-2 flip of the ridge e0-e2, leaving the four tets around e1-e3,
+ * no point added. */
+static void test_sliver_flip(void **state)
+{
+  (void)state;
+  struct sb b = {0};
+  double h = 0.02, T = 1.5;
+  int e0 = addv(&b, 1, 0, h), e1 = addv(&b, 0, 1, -h), e2 = addv(&b, -1, 0, h),
+      e3 = addv(&b, 0, -1, -h), top = addv(&b, 0, 0, T), bot = addv(&b, 0, 0, -T);
+  int eq[4] = {e0, e1, e2, e3};
+  for (int k = 0; k < 4; k++) { /* e0..e3 counter-clockwise seen from the top */
+    addt(&b, top, eq[k], eq[(k + 1) % 4]);
+    addt(&b, bot, eq[(k + 1) % 4], eq[k]);
+  }
+  struct surface s = to_surf(&b);
+  assert_true(surf_volume(&s) > 0);
+  double q0 = mesh_and_check(&b, 0, NULL);
+  assert_true(q0 < 5); /* the sliver is there without the quality stage */
+  assert_int_equal(last_st.nt, 5);
+  double q1 = mesh_and_check(&b, 1, NULL);
+  assert_true(q1 >= 15 && last_max <= 160);
+  assert_true(last_st.slivers_flipped >= 1);
+  assert_int_equal(last_st.steiner, 0);
+  assert_int_equal(last_st.nt, 4);
+  free(b.x);
+  free(b.t);
 }
 
 int main(void)
@@ -301,6 +340,7 @@ int main(void)
       cmocka_unit_test(test_cube),           cmocka_unit_test(test_torus),
       cmocka_unit_test(test_nested_spheres), cmocka_unit_test(test_components),
       cmocka_unit_test(test_bad_inputs),     cmocka_unit_test(test_quality),
+      cmocka_unit_test(test_sliver_flip),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -11,7 +11,10 @@
 #include "pred.h"
 
 #include <math.h>
+#include <pthread.h>
 #include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
 
 struct pred_stats pred_stats;
 
@@ -272,6 +275,30 @@ static double orient3d_perm(const double a[3], const double b[3], const double c
 /* Exact insphere: rows (A, |A|^2) with A = a - e etc.; expanded along the lift column:
  * det4 = -|A|^2 M(bcd) + |B|^2 M(acd) - |C|^2 M(abd) + |D|^2 M(abc), M the 3x3 of the differences.
  * Our sign: positive inside for positively oriented abcd, which is -det4 of that layout. */
+/* Scratch of the exact insphere: worst case 4 * 2*24*192 terms per sum (two sums in turn) and one
+ * product of 2*24*192 terms, 0.6 MB: too large for small thread stacks, and as a _Thread_local
+ * array it was zeroed at every start of every worker command and every thread (glibc's static
+ * TLS), though the exact path is rare. So it is allocated on first use, once per thread, and
+ * freed when the thread ends (the key's destructor). Allocation failure aborts: a predicate has
+ * no error to return, and 0.6 MB failing means the process is out of memory anyway. */
+#define ACC_TERMS (4 * 2 * 24 * 192)
+static pthread_key_t acc_key;
+static pthread_once_t acc_once = PTHREAD_ONCE_INIT;
+static void acc_key_make(void) { (void)pthread_key_create(&acc_key, free); }
+static double (*acc_scratch(void))[ACC_TERMS]
+{
+  (void)pthread_once(&acc_once, acc_key_make);
+  double(*b)[ACC_TERMS] = pthread_getspecific(acc_key);
+  if (!b) {
+    b = malloc(3 * sizeof *b); /* acc[0], acc[1], then t (only its first 2*24*192 used) */
+    if (!b || pthread_setspecific(acc_key, b) != 0) {
+      fputs("tetrapacs-worker: out of memory in the exact insphere predicate\n", stderr);
+      abort();
+    }
+  }
+  return b;
+}
+
 static double insphere_exact(const double *a, const double *b, const double *c, const double *d,
                              const double *e)
 {
@@ -312,8 +339,8 @@ static double insphere_exact(const double *a, const double *b, const double *c, 
     for (int k = 0; k < 3; k++)
       l[i][k] = x_diff(p[i][k], e[k], x[i][k]);
   pred_stats.insphere_exact++;
-  /* worst case 4 * 2*24*192 terms; thread-local, too large for small thread stacks */
-  static _Thread_local double acc[2][4 * 2 * 24 * 192], t[2 * 24 * 192];
+  double(*acc)[ACC_TERMS] = acc_scratch();
+  double *t = acc[2];
   int alen = 0, cur = 0;
   for (int i = 0; i < 4; i++) {
     /* lift of point i: exact sum of squares */

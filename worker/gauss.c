@@ -99,7 +99,8 @@ int gauss_parallel(int nthreads, void (*fn)(void *arg, int t, int nt), void *arg
 struct smooth_ctx {
   float *const *f;
   int nf;
-  int n0, n1, n2;
+  int n0, n1, n2;            /* the grid */
+  int lo[3], hi[3];          /* the box smoothed (zero outside it) */
   const struct gauss_kernel *k;
   int axis;
   int fail;
@@ -121,26 +122,26 @@ static int row_zero(const float *row, int n)
 static void pass_i(struct smooth_ctx *c, int t, int nt)
 {
   const struct gauss_kernel *k = &c->k[0];
-  int r = k->radius, n0 = c->n0, lo, hi;
-  float *buf = malloc(sizeof(float) * (size_t)(n0 + 2 * r));
+  int r = k->radius, n0 = c->n0, w0n = c->hi[0] - c->lo[0], lo, hi;
+  float *buf = malloc(sizeof(float) * (size_t)(w0n + 2 * r));
   if (!buf) { c->fail = 1; return; }
-  for (int q = 0; q < r; q++) buf[q] = buf[r + n0 + q] = 0.0f;
-  range(c->n2, t, nt, &lo, &hi);
+  for (int q = 0; q < r; q++) buf[q] = buf[r + w0n + q] = 0.0f;
+  range(c->hi[2] - c->lo[2], t, nt, &lo, &hi);
   for (int f = 0; f < c->nf; f++)
-    for (int z = lo; z < hi; z++)
-      for (int y = 0; y < c->n1; y++) {
-        float *row = c->f[f] + ((size_t)z * c->n1 + y) * n0;
-        if (row_zero(row, n0)) continue; /* smooths to zero: nothing to do */
-        memcpy(buf + r, row, sizeof(float) * (size_t)n0);
+    for (int z = c->lo[2] + lo; z < c->lo[2] + hi; z++)
+      for (int y = c->lo[1]; y < c->hi[1]; y++) {
+        float *row = c->f[f] + ((size_t)z * c->n1 + y) * n0 + c->lo[0];
+        if (row_zero(row, w0n)) continue; /* smooths to zero: nothing to do */
+        memcpy(buf + r, row, sizeof(float) * (size_t)w0n);
         const float *b = buf + r;
         /* tap-major with unit-stride inner loops (they vectorise); each output is still
          * w0 x + (w1 (x-1 + x+1)) + (w2 ...) ... in that order */
         const float w0 = k->w[0];
-        for (int x = 0; x < n0; x++) row[x] = w0 * b[x];
+        for (int x = 0; x < w0n; x++) row[x] = w0 * b[x];
         for (int q = 1; q <= r; q++) {
           const float w = k->w[q];
           const float *lo = b - q, *hi = b + q;
-          for (int x = 0; x < n0; x++) row[x] += w * (lo[x] + hi[x]);
+          for (int x = 0; x < w0n; x++) row[x] += w * (lo[x] + hi[x]);
         }
       }
   free(buf);
@@ -185,18 +186,21 @@ static void rows_axis(float *base, size_t stride, int count, int n0, const struc
 
 static void pass_jk(struct smooth_ctx *c, int t, int nt)
 {
-  int n0 = c->n0, n1 = c->n1, n2 = c->n2, lo, hi;
-  int count = c->axis == 1 ? n1 : n2;
-  float *tmp = malloc(sizeof(float) * (size_t)n0 * (size_t)count);
+  int n0 = c->n0, n1 = c->n1, w0n = c->hi[0] - c->lo[0], lo, hi;
+  int count = c->axis == 1 ? c->hi[1] - c->lo[1] : c->hi[2] - c->lo[2];
+  float *tmp = malloc(sizeof(float) * (size_t)w0n * (size_t)count);
   int *nzc = malloc(sizeof(int) * (size_t)(count + 1));
   if (!tmp || !nzc) { free(tmp); free(nzc); c->fail = 1; return; }
-  range(c->axis == 1 ? n2 : n1, t, nt, &lo, &hi);
+  int o = c->axis == 1 ? 2 : 1; /* the axis split over threads */
+  range(c->hi[o] - c->lo[o], t, nt, &lo, &hi);
   for (int f = 0; f < c->nf; f++)
-    for (int s = lo; s < hi; s++) {
+    for (int s = c->lo[o] + lo; s < c->lo[o] + hi; s++) {
       if (c->axis == 1)
-        rows_axis(c->f[f] + (size_t)s * n1 * n0, (size_t)n0, n1, n0, &c->k[1], tmp, nzc);
+        rows_axis(c->f[f] + ((size_t)s * n1 + c->lo[1]) * n0 + c->lo[0], (size_t)n0, count, w0n,
+                  &c->k[1], tmp, nzc);
       else
-        rows_axis(c->f[f] + (size_t)s * n0, (size_t)n0 * n1, n2, n0, &c->k[2], tmp, nzc);
+        rows_axis(c->f[f] + ((size_t)c->lo[2] * n1 + s) * n0 + c->lo[0], (size_t)n0 * n1, count,
+                  w0n, &c->k[2], tmp, nzc);
     }
   free(tmp);
   free(nzc);
@@ -209,21 +213,32 @@ static void smooth_worker(void *arg, int t, int nt)
   else pass_jk(c, t, nt);
 }
 
-int gauss_smooth(float *const *fields, int nf, const int dim[3], const struct gauss_kernel k[3],
-                 int nthreads)
+int gauss_smooth_box(float *const *fields, int nf, const int dim[3], const int lo[3],
+                     const int hi[3], const struct gauss_kernel k[3], int nthreads)
 {
   if (nf <= 0) return 0;
   if (dim[0] <= 0 || dim[1] <= 0 || dim[2] <= 0) return TP_EINVAL;
-  for (int a = 0; a < 3; a++)
+  for (int a = 0; a < 3; a++) {
     if (k[a].radius < 0 || k[a].radius > GAUSS_MAX_RADIUS) return TP_EINVAL;
+    if (lo[a] < 0 || hi[a] > dim[a] || lo[a] > hi[a]) return TP_EINVAL;
+    if (lo[a] == hi[a]) return 0; /* an empty box */
+  }
   if (nthreads <= 0) nthreads = gauss_default_threads();
-  struct smooth_ctx c = {fields, nf, dim[0], dim[1], dim[2], k, 0, 0};
+  struct smooth_ctx c = {fields, nf, dim[0], dim[1], dim[2], {lo[0], lo[1], lo[2]},
+                         {hi[0], hi[1], hi[2]}, k, 0, 0};
   for (int a = 0; a < 3; a++) {
     if (k[a].radius == 0) continue;
-    int slabs = a == 2 ? dim[1] : dim[2];
+    int slabs = a == 2 ? hi[1] - lo[1] : hi[2] - lo[2];
     c.axis = a;
     gauss_parallel(nthreads < slabs ? nthreads : slabs, smooth_worker, &c);
     if (c.fail) return TP_ENOMEM;
   }
   return 0;
+}
+
+int gauss_smooth(float *const *fields, int nf, const int dim[3], const struct gauss_kernel k[3],
+                 int nthreads)
+{
+  const int lo[3] = {0, 0, 0};
+  return gauss_smooth_box(fields, nf, dim, lo, dim, k, nthreads);
 }

@@ -31,6 +31,13 @@ int gauss_kernel_make(double sigma, double truncate, struct gauss_kernel *out);
 int gauss_smooth(float *const *fields, int nf, const int dim[3], const struct gauss_kernel k[3],
                  int nthreads);
 
+/* The same on the sub-box [lo, hi) of the grid only, as if the grid were that box (zero outside
+ * it); values outside the box are left as they are. An output whose taps all fall inside the box
+ * (at least radius voxels from its faces, or at a face of the grid) equals gauss_smooth's bit
+ * for bit. Returns 0 or TP_ENOMEM / TP_EINVAL. */
+int gauss_smooth_box(float *const *fields, int nf, const int dim[3], const int lo[3],
+                     const int hi[3], const struct gauss_kernel k[3], int nthreads);
+
 /* Number of threads used by default: the online CPUs, at most 8 (the TP_THREADS environment
  * variable overrides it, read once). */
 int gauss_default_threads(void);

@@ -167,6 +167,8 @@ struct eng {
   int cw;
   int incr, first;           /* incremental box sums (two-phase); the first box pass is full */
   double *psum;              /* stage 2a: per coarse plane, sum M_p I and sum M_p */
+  int b2lo[3], b2hi[3];      /* this iteration's fit box (band_boxes): stage 2b and the second
+                                Gaussian call run there only */
   float *cOmK, *cSK;         /* K * 1_dom, K * (1_dom I) (fit kernel) when the phases sum to the
                                 domain (fit_shrink 0): the last phase's smoothed fields by
                                 linearity, two fields fewer to smooth per iteration */
@@ -326,33 +328,79 @@ static void stage_gsum(void *arg, int t, int nt)
   }
 }
 
+/* The coarse boxes of this iteration (the narrow band): B = every cell the step can interpolate
+ * from (the two corners of each voxel of a chunk it may visit), B2 = B grown by the second
+ * kernel's radius (the fits needed there), B3 = B2 grown by the first kernel's (the first
+ * Gaussian's box). Gaussians on B3 and B2 only are exact on B2 and B (gauss_smooth_box), so the
+ * step reads the same values as with whole-grid passes. */
+static void band_boxes(struct eng *e, int b3lo[3], int b3hi[3])
+{
+  int n[3] = {e->n[0], e->n[1], e->n[2]};
+  const uint64_t *rc = e->runc[e->rcur];
+  int lo[3] = {n[0], n[1], n[2]}, hi[3] = {-1, -1, -1};
+  uint64_t all = 0;
+  for (int z = 0; z < n[2]; z++)
+    for (int y = 0; y < n[1]; y++) {
+      uint64_t m = rc[(size_t)z * n[1] + y];
+      if (!m) continue;
+      all |= m;
+      if (y < lo[1]) lo[1] = y;
+      if (y > hi[1]) hi[1] = y;
+      if (z < lo[2]) lo[2] = z;
+      if (z > hi[2]) hi[2] = z;
+    }
+  if (!all) {
+    for (int a = 0; a < 3; a++) e->b2lo[a] = e->b2hi[a] = b3lo[a] = b3hi[a] = 0;
+    return;
+  }
+  /* rows next to a band row and chunks next to a band chunk are visited too */
+  lo[0] = (__builtin_ctzll(all) - 1) * e->cw;
+  hi[0] = (64 - __builtin_clzll(all) + 1) * e->cw - 1;
+  lo[1]--; hi[1]++; lo[2]--; hi[2]++;
+  for (int a = 0; a < 3; a++) {
+    if (lo[a] < 0) lo[a] = 0;
+    if (hi[a] > n[a] - 1) hi[a] = n[a] - 1;
+    int c0 = e->ilo[a][lo[a]], c1 = e->ilo[a][hi[a]] + 2; /* exclusive; + 1 for the upper corner */
+    if (c1 > e->cn[a]) c1 = e->cn[a];
+    int r2 = e->k2[a].radius, r1 = e->k1[a].radius;
+    e->b2lo[a] = c0 - r2 < 0 ? 0 : c0 - r2;
+    e->b2hi[a] = c1 + r2 > e->cn[a] ? e->cn[a] : c1 + r2;
+    b3lo[a] = e->b2lo[a] - r1 < 0 ? 0 : e->b2lo[a] - r1;
+    b3hi[a] = e->b2hi[a] + r1 > e->cn[a] ? e->cn[a] : e->b2hi[a] + r1;
+  }
+}
+
 /* Stage 2b: the regularised local means f_p from the smoothed K * (M_p I), K * M_p, written as
  * 1_dom f_p and 1_dom f_p^2 over the same fields (cB, cC alias cM, cMI). */
 static void stage_fit(void *arg, int t, int nt)
 {
   struct eng *e = arg;
-  int clo, chi;
-  zrange(e->cn[2], t, nt, &clo, &chi);
+  int clo, chi, L = e->P - 1;
+  zrange(e->b2hi[2] - e->b2lo[2], t, nt, &clo, &chi);
   size_t cplane = (size_t)e->cn[0] * e->cn[1];
-  int L = e->P - 1;
-  for (size_t c = (size_t)clo * cplane; c < (size_t)chi * cplane; c++) {
-    if (e->cOmK) {
-      /* the last phase by linearity: K * M_L = K * 1_dom - sum K * M_q (q < L), same for M I */
-      double km = e->cOmK[c], kmi = e->cSK[c];
-      for (int q = 0; q < L; q++) {
-        km -= e->cM[q][c];
-        kmi -= e->cMI[q][c];
+  for (int cz = e->b2lo[2] + clo; cz < e->b2lo[2] + chi; cz++)
+    for (int cy = e->b2lo[1]; cy < e->b2hi[1]; cy++) {
+      size_t c0 = (size_t)cz * cplane + (size_t)cy * e->cn[0];
+      for (size_t c = c0 + e->b2lo[0]; c < c0 + e->b2hi[0]; c++) {
+        if (e->cOmK) {
+          /* the last phase by linearity: K * M_L = K * 1_dom - sum K * M_q (q < L), and the
+           * same for M I */
+          double km = e->cOmK[c], kmi = e->cSK[c];
+          for (int q = 0; q < L; q++) {
+            km -= e->cM[q][c];
+            kmi -= e->cMI[q][c];
+          }
+          e->cM[L][c] = (float)(km > 0 ? km : 0);
+          e->cMI[L][c] = (float)kmi;
+        }
+        for (int q = 0; q < e->P; q++) {
+          double f = (e->cMI[q][c] + e->w * e->gm[q]) / (e->cM[q][c] + e->w);
+          if (e->cM[q][c] <= 0 && e->gm[q] >= 4.0 * 255.0) f = e->gm[q];
+          e->cB[q][c] = (float)(e->cOm[c] * f);
+          e->cC[q][c] = (float)(e->cOm[c] * f * f);
+        }
       }
-      e->cM[L][c] = (float)(km > 0 ? km : 0);
-      e->cMI[L][c] = (float)kmi;
     }
-    for (int q = 0; q < e->P; q++) {
-      double f = (e->cMI[q][c] + e->w * e->gm[q]) / (e->cM[q][c] + e->w);
-      if (e->cM[q][c] <= 0 && e->gm[q] >= 4.0 * 255.0) f = e->gm[q];
-      e->cB[q][c] = (float)(e->cOm[c] * f);
-      e->cC[q][c] = (float)(e->cOm[c] * f * f);
-    }
-  }
 }
 
 /* The NF coarse fields (A, B_0.., C_0..; e->fld) trilinearly at fine voxels, by rows:
@@ -1001,11 +1049,14 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     float *fit[2 * MAXP];
     int nfit = e.cOmK ? e.P - 1 : e.P; /* cOmK: the last phase follows by linearity (stage_fit) */
     for (int q = 0; q < nfit; q++) { fit[2 * q] = e.cM[q]; fit[2 * q + 1] = e.cMI[q]; }
-    if (gauss_smooth(fit, 2 * nfit, e.cn, e.k1, e.nt)) goto fail;
-    gauss_parallel(ntc, stage_fit, &e);
+    int b3lo[3], b3hi[3];
+    band_boxes(&e, b3lo, b3hi);
+    if (gauss_smooth_box(fit, 2 * nfit, e.cn, b3lo, b3hi, e.k1, e.nt)) goto fail;
+    int ntf = e.b2hi[2] - e.b2lo[2] < e.nt ? e.b2hi[2] - e.b2lo[2] : e.nt;
+    if (ntf > 0) gauss_parallel(ntf, stage_fit, &e);
     float *ef[2 * MAXP];
     for (int q = 0; q < e.P; q++) { ef[2 * q] = e.cB[q]; ef[2 * q + 1] = e.cC[q]; }
-    if (gauss_smooth(ef, 2 * e.P, e.cn, e.k2, e.nt)) goto fail;
+    if (gauss_smooth_box(ef, 2 * e.P, e.cn, e.b2lo, e.b2hi, e.k2, e.nt)) goto fail;
     double tc = clock_now();
     /* old planes next to each slab, for stage 4's in-place step */
     for (int t = 0; t < e.nt; t++) {

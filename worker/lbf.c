@@ -167,6 +167,8 @@ struct eng {
   int cw;
   int incr, first;           /* incremental box sums (two-phase); the first box pass is full */
   double *psum;              /* stage 2a: per coarse plane, sum M_p I and sum M_p */
+  int zcut[MAXT + 1];        /* stage 4's z slabs, equal shares of the domain's voxels */
+  int ccut[MAXT + 1], ntc;   /* stage 1's coarse z slabs for ntc threads, likewise */
   int b2lo[3], b2hi[3];      /* this iteration's fit box (band_boxes): stage 2b and the second
                                 Gaussian call run there only */
   float *cOmK, *cSK;         /* K * 1_dom, K * (1_dom I) (fit kernel) when the phases sum to the
@@ -261,7 +263,8 @@ static void stage_box(void *arg, int t, int nt)
 {
   struct eng *e = arg;
   int clo, chi;
-  zrange(e->cn[2], t, nt, &clo, &chi);
+  if (nt == e->ntc) { clo = e->ccut[t]; chi = e->ccut[t + 1]; }
+  else zrange(e->cn[2], t, nt, &clo, &chi);
   int np = e->shrink > 0 ? e->P : e->P - 1;
   int n0 = e->n[0], n1 = e->n[1];
   for (int cz = clo; cz < chi; cz++)
@@ -542,8 +545,8 @@ static inline int unclamped(float f, float band) { return f > -band && f < band;
 static void stage_step(void *arg, int t, int nt)
 {
   struct eng *e = arg;
-  int lo, hi;
-  zrange(e->n[2], t, nt, &lo, &hi);
+  (void)nt; /* always e->nt, sliced by e->zcut */
+  int lo = e->zcut[t], hi = e->zcut[t + 1];
   int n0 = e->n[0], n1 = e->n[1], n2 = e->n[2], nls = e->nls;
   long long sy = n0, sz = (long long)n0 * n1;
   size_t plane = (size_t)sz;
@@ -713,6 +716,22 @@ static void stage_step(void *arg, int t, int nt)
   e->active[t] = active;
   e->net[t][0] = net[0];
   e->net[t][1] = net[1];
+}
+
+/* cut[0..nt]: slabs of planes 0..n-1 with about equal sums of w (a brain's lower half holds a
+ * quarter less of its voxels than the upper: equal plane counts leave one core waiting) */
+static void balance(const size_t *w, int n, int nt, int *cut)
+{
+  double tot = 0, acc = 0;
+  for (int i = 0; i < n; i++) tot += (double)w[i];
+  cut[0] = 0;
+  int t = 1;
+  for (int i = 0; i < n && t < nt; i++) {
+    acc += (double)w[i];
+    while (t < nt && acc >= tot * t / nt) cut[t++] = i + 1;
+  }
+  while (t < nt) cut[t++] = n;
+  cut[nt] = n;
 }
 
 /* ---- setup, split over threads by z slabs (pure per voxel / per cell: the thread count does
@@ -969,6 +988,22 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   if (!e.cA || !e.cOm || (e.shrink <= 0 && !e.cS) || !e.flag) goto fail;
   gauss_parallel(e.nt, setup_flag, &S);
   {
+    /* slabs of equal domain shares (plus a plane's scan) for stages 4 and 1 */
+    size_t *w = calloc((size_t)e.n[2] + (size_t)e.cn[2], sizeof *w);
+    if (!w) goto fail;
+    size_t plane = (size_t)e.n[0] * e.n[1];
+    for (int z = 0; z < e.n[2]; z++) {
+      size_t c = plane / 64 + 1;
+      for (size_t v = (size_t)z * plane; v < (size_t)(z + 1) * plane; v++) c += e.flag[v] & 1;
+      w[z] = c;
+      w[e.n[2] + z / e.ds[2]] += c;
+    }
+    balance(w, e.n[2], e.nt, e.zcut);
+    e.ntc = e.nt < e.cn[2] ? e.nt : e.cn[2];
+    balance(w + e.n[2], e.cn[2], e.ntc, e.ccut);
+    free(w);
+  }
+  {
     int ntc0 = e.nt < e.cn[2] ? e.nt : e.cn[2];
     gauss_parallel(ntc0, setup_om, &S);
     memcpy(e.cA, e.cOm, sizeof(float) * e.CN);
@@ -1062,7 +1097,8 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     for (int t = 0; t < e.nt; t++) {
       int zlo, zhi;
       size_t plane = (size_t)e.n[0] * e.n[1];
-      zrange(e.n[2], t, e.nt, &zlo, &zhi);
+      zlo = e.zcut[t];
+      zhi = e.zcut[t + 1];
       for (int j = 0; j < nls; j++) {
         if (zlo > 0)
           memcpy(e.snap + (((size_t)t * 2 + 0) * nls + j) * plane, e.phi[j] + (size_t)(zlo - 1) * plane,

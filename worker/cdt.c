@@ -772,8 +772,10 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
     struct tetq_stats qs;
     if ((rc = tetq_improve(&c, o, &qs, err, errlen))) {
       if (rc == TP_ENOMEM || fallback_depth) goto fail;
-      /* the quality stage lost the boundary or its colouring (seen on one remeshed organ
-       * surface): mesh again without it rather than fail; the caller sees quality_fallback */
+      /* a safety net, not a path any input here takes: if the quality stage ever fails (the
+       * Steiner cap, or its own final consistency check), mesh again without it rather than
+       * fail; the caller sees quality_fallback. (The one case seen, the remeshed CT liver, was a
+       * recovery bug, fixed: a subface left whole by a split was not queued again.) */
       free(ids);
       cdt_state_free(&c);
       struct cdt_opts o2 = *o;
@@ -792,6 +794,7 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
     st->refined = qs.refined;
     st->slivers_flipped = qs.flipped;
     st->slivers_pulled = qs.pulled;
+    st->slivers_inserted = qs.inserted;
   }
   st->t_quality = clock_now() - t2;
   hist_inside(&c, st->hist_after, &st->min_dihedral, &st->max_dihedral);

@@ -10,8 +10,10 @@
  * infinite vertex that flips colour at each subface, so the region is the points inside an odd
  * number of shells (several components, nested cavities); (4) Delaunay refinement to a
  * radius-edge bound and sliver elimination (tetq.h); (5) extraction of the coloured tetrahedra.
- * The triangulation stays Delaunay through (2)-(4) (Steiner points make the recovered boundary a
- * conforming one), so no flip is ever needed to restore the surface. */
+ * The triangulation stays Delaunay through (2) and the refinement of (4) (Steiner points make the
+ * recovered boundary a conforming one, so no flip is ever needed to restore the surface); the
+ * sliver elimination of (4) then flips, smooths and inserts points without the Delaunay property,
+ * inside the region only, never changing the boundary. */
 #ifndef CDT_H
 #define CDT_H
 
@@ -41,6 +43,7 @@ struct cdt_stats {
   int refined;         /* circumcentres inserted by refinement */
   int slivers_flipped; /* slivers removed by a local reconnection (flip) */
   int slivers_pulled;  /* slivers removed by moving ("pulling") one of their vertices */
+  int slivers_inserted; /* slivers removed by inserting an interior point (a star-shaped cavity) */
   int nt;              /* tetrahedra in the result */
   double min_dihedral, max_dihedral;          /* of the result, degrees */
   double t_delaunay, t_recover, t_quality;    /* seconds */

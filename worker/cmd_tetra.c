@@ -99,11 +99,11 @@ int cmd_tetra(int argc, char **argv)
   tetmesh_min_dihedrals(&m, mind);
   if ((rc = vtu_write(outp, &m, mind, err, sizeof err))) goto fail;
   printf("{\"surface\":\"%s\",\"flipped_components\":%d,\"vertices\":%d,\"tets\":%d,\"steiner\":%d,\"steiner_surface\":%d,"
-         "\"refined\":%d,\"slivers_flipped\":%d,\"slivers_pulled\":%d,"
+         "\"refined\":%d,\"slivers_flipped\":%d,\"slivers_pulled\":%d,\"slivers_inserted\":%d,"
          "\"min_dihedral\":%.3f,\"max_dihedral\":%.3f,\"t_read_check\":%.3f,\"t_delaunay\":%.3f,"
          "\"t_recover\":%.3f,\"t_quality\":%.3f,\"t_mesh\":%.3f,\"hist_before\":[",
          in, flipped, m.nv, m.nt, st.steiner, st.steiner_surface, st.refined, st.slivers_flipped,
-         st.slivers_pulled, st.min_dihedral, st.max_dihedral, t1 - t0, st.t_delaunay,
+         st.slivers_pulled, st.slivers_inserted, st.min_dihedral, st.max_dihedral, t1 - t0, st.t_delaunay,
          st.t_recover, st.t_quality, t2 - t1);
   for (int i = 0; i < CDT_HIST_BINS; i++) printf("%s%ld", i ? "," : "", st.hist_before[i]);
   printf("],\"hist_after\":[");

@@ -1,21 +1,37 @@
 /* tetq: the quality stage (the paper's step 5) on the mesher's state (cdt_int.h).
  *
- * DESIGN. (1) Delaunay refinement: inside tets whose radius-edge ratio exceeds the bound, or whose
- * dihedral angles fall outside [min, max] (a bounded number of tries per pass, since circumcentres
- * alone do not remove every sliver), get their circumcentre inserted. Before committing, the
+ * DESIGN. (1) Delaunay refinement: inside tets whose radius-edge ratio exceeds the bound get their
+ * circumcentre inserted (Bowyer-Watson, the mesh is still Delaunay here). Before committing, the
  * cavity is checked: if it would destroy a subface (the circumcentre encroaches the boundary, or
  * lies beyond it) the point is not inserted and that subface is split instead (cdt__split_sub:
- * its circumcentre, or an encroached facet edge), then the boundary is re-recovered. Interior
- * insertions keep the colouring exactly (the cavity lies in one region); after surface splits the
- * colours of new tets follow from their outer neighbour, and every pass ends with a global
- * recolouring. (2) Sliver elimination, the paper's two cases: (a) a sliver sharing a face with a
- * neighbour whose opposite vertex makes the 2-3 flip better is removed by that flip (the local
- * reconnection); (b) otherwise one of its vertices is pulled: random trial positions in a ball a
- * fraction of the shortest incident edge, accepted only if every incident tet stays positively
- * oriented (exact orient3d) and the worst angle of the vertex's star improves; surface Steiner
- * vertices slide only along their input edge or in their facet's plane, input vertices never
- * move, so the boundary stays the input surface (a subdivision of it). After (2) the mesh is no
- * longer Delaunay, which nothing downstream needs. */
+ * its circumcentre, or an encroached facet edge), then the boundary is re-recovered; a subface
+ * already far smaller than its facet's input triangles is not split (sub_small: at a sharp input
+ * edge the splits would cascade). Interior insertions keep the colouring exactly (the cavity lies
+ * in one region); after surface splits the colours of new tets follow from their outer neighbour,
+ * and every pass ends with a global recolouring.
+ * (2) Sliver elimination and improvement (Klingner & Shewchuk, "Aggressive tetrahedral mesh
+ * improvement", 2007): every inside tet whose quality min(min dihedral, 0.75 (180 - max
+ * dihedral)) is below the goal (the bars: 15 at a 15-degree or a 160-degree angle; the defaults
+ * aim at 18) tries, in this order: edge removal of each of its edges (the ring of n tets around
+ * an interior edge replaced by the 2n-4 tets of the best triangulation of the ring polygon,
+ * Shewchuk's dynamic programme; n = 3 is the 3-2 flip, n = 4 the 4-4 flip), face removal of each
+ * of its faces (the 2-3 flip); this is the paper's case (1), a sliver whose neighbours share a
+ * node is reconnected away; then pulling its vertices (the paper's case (2): random trials in a
+ * ball of 0.35 x the shortest incident edge, interior vertices only); then inserting a vertex:
+ * below a boundary cap along the inward normal (at 0.3, 0.5 or 0.15 x its mean edge), else at the
+ * centroid, in a cavity grown from the tet across the faces that are not visible from the point
+ * or make its worst new tet, never across a subface or out of the region, the point then moved by
+ * random trials. Each operation is applied only when the worst tet it creates is better than the
+ * worst tet it removes, and only to inside tets, never across a subface or around a surface edge:
+ * the boundary stays the recovered surface (the input surface, subdivided), the volume the same.
+ * The validity of a replacement is exact: every new tet positively oriented by orient3d, with the
+ * new tets forming a consistently oriented complex on the old cavity's boundary (edge removal:
+ * each triangle of the ring taken in the ring's own turning sense; then the degree of the map is
+ * one, no overlap), and a final check of every inside face (neighbours symmetric, apexes on
+ * opposite sides) before the mesh is handed out. Passes repeat while they make progress. After (2)
+ * the mesh is no longer Delaunay, which nothing downstream needs.
+ * (3) A flat tet of four coplanar surface points with two boundary faces is dropped (its planar
+ * quad's other diagonal becomes the boundary). */
 #include "tetq.h"
 
 #include <math.h>

@@ -71,12 +71,38 @@ if /usr/bin/time -f '%M' -o "$T/base.time" "$W" tetra "$T/cube.off" -o "$T/cube.
 fi
 echo "Surfaces (tetrapacs-worker tetra, defaults | tetgen -pq1.414/18): wall s, tets, dihedral min-max;"
 echo "B/tet: peak RSS of the tetra run minus the process baseline (${BASE_KB} KB, tetra on a cube) per tet"
-printf '%-10s | %-4s %7s %7s %8s %13s %6s | %-4s %7s %8s %13s | %6s %6s\n' surface tp wall mesh tets \
+echo "surf: the input's smallest interior angle between adjacent faces, a bound on the min dihedral"
+echo "of any mesh whose boundary is the surface (or a subdivision of it)"
+printf '%-10s %5s | %-4s %7s %7s %8s %13s %6s | %-4s %7s %8s %13s | %6s %6s\n' surface surf tp wall mesh tets \
   dihedral B/tet tg wall tets dihedral wall/tg tets/tg
+# the smallest interior angle between adjacent faces of an OFF surface (degrees; the orientation
+# taken from the sign of the enclosed volume, as the shared surfaces face inward)
+surf_angle() {
+  /usr/bin/python3 - "$1" <<'PY' 2>/dev/null || echo -
+import sys, numpy as np
+w = open(sys.argv[1]).read().split()
+nv, nf = int(w[1]), int(w[2])
+v = np.array(w[4:4 + 3 * nv], float).reshape(-1, 3)
+f = np.array(w[4 + 3 * nv:4 + 3 * nv + 4 * nf], np.int64).reshape(-1, 4)[:, 1:]
+n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+if np.einsum("ij,ij->", v[f[:, 0]], n) < 0:
+    n = -n
+n /= np.linalg.norm(n, axis=1)[:, None]
+a = np.concatenate([f[:, 0], f[:, 1], f[:, 2]]); b = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
+opp = np.concatenate([f[:, 2], f[:, 0], f[:, 1]]); fi = np.tile(np.arange(nf), 3)
+o = np.argsort(np.minimum(a, b) * nv + np.maximum(a, b), kind="stable")
+i, j = fi[o[0::2]], fi[o[1::2]]
+th = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", n[i], n[j]), -1, 1)))
+convex = np.einsum("ij,ij->i", n[i], v[opp[o[1::2]]] - v[a[o[0::2]]]) < 0
+print("%.1f" % np.where(convex, 180 - th, 180 + th).min())
+PY
+}
 # one table row: name, surface file (.off or .off.gz)
 row() {
   local name=$1 s=$2
   case "$s" in *.gz) zcat "$s" > "$T/$name.off" ;; *) cp "$s" "$T/$name.off" ;; esac
+  local sa
+  sa=$(surf_angle "$T/$name.off")
   local local_ok=no tw= ttets= tmin= tmax= tmesh= trss= g_ok=no gw= gtets= gmin= gmax=
   if /usr/bin/time -f '%e %M' -o "$T/tp.time" timeout "$TO" "$W" tetra "$s" -o "$T/$name.vtu" \
        > "$T/tp.json" 2> "$T/tp.err"; then
@@ -98,7 +124,7 @@ row() {
     gmin=$(sed -n 's/^ *Smallest dihedral: *\([0-9.]*\).*/\1/p' "$T/tg.txt")
     gmax=$(sed -n 's/.*Largest dihedral: *\([0-9.]*\).*/\1/p' "$T/tg.txt")
   fi
-  printf '%-10s | %-4s %7s %7s %8s %13s %6s | %-4s %7s %8s %13s | %6s %6s\n' "$name" "$local_ok" "$tw" \
+  printf '%-10s %5s | %-4s %7s %7s %8s %13s %6s | %-4s %7s %8s %13s | %6s %6s\n' "$name" "$sa" "$local_ok" "$tw" \
     "${tmesh:--}" "${ttets:--}" "${tmin:--}-${tmax:--}" \
     "$(awk -v r="$trss" -v b="$BASE_KB" -v t="${ttets:-0}" 'BEGIN{ if (t > 0) printf "%.0f", (r - b) * 1024 / t; else print "-" }')" \
     "$g_ok" "$gw" "${gtets:--}" "${gmin:--}-${gmax:--}" \

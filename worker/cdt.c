@@ -168,7 +168,9 @@ int cdt__face_is_sub(const struct cdt *c, int t, int i)
   int v[3], n = 0;
   for (int k = 0; k < 4; k++)
     if (k != i) {
-      if (q[k] < 0) return 0;
+      /* the infinite vertex, or an interior vertex (refinement, improvement): no subface, and
+       * no hash probe (the colouring asks this of every face) */
+      if (q[k] < 0 || (q[k] < c->bndcap && !c->bnd[q[k]])) return 0;
       v[n++] = q[k];
     }
   return cdt__sub_lookup(c, v[0], v[1], v[2]) >= 0;

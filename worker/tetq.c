@@ -57,6 +57,7 @@ static int is_bad(struct cdt *c, int t, const struct cdt_opts *o)
   const int *q = c->d.tt + 8 * (size_t)t;
   const double *a = PX(q[0]), *b = PX(q[1]), *e = PX(q[2]), *f = PX(q[3]);
   if (o->radius_edge > 0 && geom_tet_radius_edge(a, b, e, f) > o->radius_edge) return 1;
+  if (o->sliver_refine <= 0) return 0; /* angles are the improvement stage's (no acos here) */
   double mx, mn = geom_tet_min_dihedral(a, b, e, f, &mx);
   return mn < o->min_dihedral || mx > o->max_dihedral ? 2 : 0;
 }
@@ -882,7 +883,7 @@ int tetq_improve(struct cdt *c, const struct cdt_opts *o, struct tetq_stats *st,
   /* (1) refinement, in passes that end with a global recolouring */
   for (int pass = 0; pass < 12; pass++) {
     nq = 0;
-    int dihedral_tries = 0, dihedral_budget = o->sliver_refine;
+    int dihedral_tries = 0, dihedral_budget = o->sliver_refine, surf0 = c->steiner_surface;
     for (int t = 0; t < d->nt; t++) {
       const int *q = TV(t);
       if (q[0] == DT3_DEAD || q[3] == DT3_INF || c->col[t] != 1) continue;
@@ -915,7 +916,9 @@ int tetq_improve(struct cdt *c, const struct cdt_opts *o, struct tetq_stats *st,
         done++;
       }
     }
-    if ((rc = cdt__colour(c, err, errlen))) goto out;
+    /* interior insertions keep the colours exactly; surface splits propagate them from outer
+     * neighbours, which recovery may have left stale: recolour after those only */
+    if (c->steiner_surface != surf0 && (rc = cdt__colour(c, err, errlen))) goto out;
     if (!done) break;
   }
   /* (2) improvement by flips, smoothing and insertion */
@@ -929,7 +932,6 @@ int tetq_improve(struct cdt *c, const struct cdt_opts *o, struct tetq_stats *st,
       rc = TP_EINTERNAL;
       goto out;
     }
-    if ((rc = cdt__colour(c, err, errlen))) goto out;
   }
   for (int k = 0; k < 3; k++) {
     int n = drop_flat(c);

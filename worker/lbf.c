@@ -102,50 +102,97 @@ double lbf_tau_bound(const struct lbf_params *p, int ndim)
 
 /* ---- initial phi ---- */
 
-void lbf__init_phi(const uint8_t *inside, const int dim[3], double band, float *phi)
+static void zrange(int n, int t, int nt, int *lo, int *hi)
 {
-  int n0 = dim[0], n1 = dim[1], n2 = dim[2];
-  size_t N = vol_nvox3(dim);
-  /* layer[v] = distance layer (0 = at the boundary), 255 = not reached yet. */
-  uint8_t *layer = malloc(N);
-  int maxl = (int)ceil(band);
-  if (!layer) { /* fall back to a binary step */
-    for (size_t v = 0; v < N; v++) phi[v] = inside[v] ? (float)band : (float)-band;
-    return;
-  }
-  memset(layer, 255, N);
-  for (int z = 0; z < n2; z++)
+  *lo = (int)((long long)n * t / nt);
+  *hi = (int)((long long)n * (t + 1) / nt);
+}
+
+/* The layers of the initial phi, split over threads by z slabs: pass 0 marks the boundary
+ * voxels (layer 0), pass l marks the unmarked voxels next to layer l - 1; each pass reads `cur`
+ * and writes `nxt`, so no thread reads what another is writing. */
+struct initj {
+  const uint8_t *inside;
+  const int *dim;
+  const uint8_t *cur;
+  uint8_t *nxt;
+  int l;
+  double band;
+  float *phi;
+};
+
+static void init_pass(void *arg, int t, int nt)
+{
+  struct initj *J = arg;
+  int n0 = J->dim[0], n1 = J->dim[1], n2 = J->dim[2], zlo, zhi;
+  zrange(n2, t, nt, &zlo, &zhi);
+  const uint8_t *inside = J->inside, *c = J->cur;
+  for (int z = zlo; z < zhi; z++)
     for (int y = 0; y < n1; y++)
       for (int x = 0; x < n0; x++) {
         size_t v = ((size_t)z * n1 + y) * n0 + x;
-        int in = inside[v] != 0, b = 0;
-        if (x > 0 && (inside[v - 1] != 0) != in) b = 1;
-        if (x < n0 - 1 && (inside[v + 1] != 0) != in) b = 1;
-        if (y > 0 && (inside[v - n0] != 0) != in) b = 1;
-        if (y < n1 - 1 && (inside[v + n0] != 0) != in) b = 1;
-        if (z > 0 && (inside[v - (size_t)n0 * n1] != 0) != in) b = 1;
-        if (z < n2 - 1 && (inside[v + (size_t)n0 * n1] != 0) != in) b = 1;
-        if (b) layer[v] = 0;
-      }
-  for (int l = 1; l <= maxl; l++)
-    for (int z = 0; z < n2; z++)
-      for (int y = 0; y < n1; y++)
-        for (int x = 0; x < n0; x++) {
-          size_t v = ((size_t)z * n1 + y) * n0 + x;
-          if (layer[v] != 255) continue;
-          int u = l - 1;
-          if ((x > 0 && layer[v - 1] == u) || (x < n0 - 1 && layer[v + 1] == u) ||
-              (y > 0 && layer[v - n0] == u) || (y < n1 - 1 && layer[v + n0] == u) ||
-              (z > 0 && layer[v - (size_t)n0 * n1] == u) ||
-              (z < n2 - 1 && layer[v + (size_t)n0 * n1] == u))
-            layer[v] = (uint8_t)l;
+        if (J->l == 0) {
+          int in = inside[v] != 0, b = 0;
+          if (x > 0 && (inside[v - 1] != 0) != in) b = 1;
+          if (x < n0 - 1 && (inside[v + 1] != 0) != in) b = 1;
+          if (y > 0 && (inside[v - n0] != 0) != in) b = 1;
+          if (y < n1 - 1 && (inside[v + n0] != 0) != in) b = 1;
+          if (z > 0 && (inside[v - (size_t)n0 * n1] != 0) != in) b = 1;
+          if (z < n2 - 1 && (inside[v + (size_t)n0 * n1] != 0) != in) b = 1;
+          J->nxt[v] = b ? 0 : 255;
+          continue;
         }
-  for (size_t v = 0; v < N; v++) {
-    double d = layer[v] == 255 ? band : layer[v] + 0.5;
-    if (d > band) d = band;
-    phi[v] = (float)(inside[v] ? d : -d);
+        uint8_t o = c[v];
+        if (o == 255) {
+          int u = J->l - 1;
+          if ((x > 0 && c[v - 1] == u) || (x < n0 - 1 && c[v + 1] == u) ||
+              (y > 0 && c[v - n0] == u) || (y < n1 - 1 && c[v + n0] == u) ||
+              (z > 0 && c[v - (size_t)n0 * n1] == u) || (z < n2 - 1 && c[v + (size_t)n0 * n1] == u))
+            o = (uint8_t)J->l;
+        }
+        J->nxt[v] = o;
+      }
+}
+
+static void init_final(void *arg, int t, int nt)
+{
+  struct initj *J = arg;
+  int zlo, zhi;
+  zrange(J->dim[2], t, nt, &zlo, &zhi);
+  size_t plane = (size_t)J->dim[0] * J->dim[1];
+  for (size_t v = (size_t)zlo * plane; v < (size_t)zhi * plane; v++) {
+    double d = J->cur[v] == 255 ? J->band : J->cur[v] + 0.5;
+    if (d > J->band) d = J->band;
+    J->phi[v] = (float)(J->inside[v] ? d : -d);
   }
-  free(layer);
+}
+
+void lbf__init_phi(const uint8_t *inside, const int dim[3], double band, float *phi)
+{
+  size_t N = vol_nvox3(dim);
+  /* layer[v] = distance layer (0 = at the boundary), 255 = not reached yet */
+  uint8_t *la = lbf__alloc(N, 0), *lb = lbf__alloc(N, 0);
+  int maxl = (int)ceil(band);
+  if (!la || !lb) { /* fall back to a binary step */
+    free(la);
+    free(lb);
+    for (size_t v = 0; v < N; v++) phi[v] = inside[v] ? (float)band : (float)-band;
+    return;
+  }
+  int nt = gauss_default_threads();
+  if (nt > dim[2]) nt = dim[2];
+  if (nt < 1) nt = 1;
+  struct initj J = {inside, dim, la, lb, 0, band, phi};
+  for (int l = 0; l <= maxl; l++) {
+    J.l = l;
+    gauss_parallel(nt, init_pass, &J);
+    uint8_t *tmp = (uint8_t *)J.cur; /* the pass's output is the next one's input */
+    J.cur = J.nxt;
+    J.nxt = tmp;
+  }
+  gauss_parallel(nt, init_final, &J);
+  free(la);
+  free(lb);
 }
 
 /* ---- the engine ---- */
@@ -213,11 +260,6 @@ static inline double lut(const float *t, double x, double eps)
 static inline double heav(const struct eng *e, double x) { return lut(e->Hlut, x, e->eps); }
 static inline double delt(const struct eng *e, double x) { return lut(e->Dlut, x, e->eps); }
 
-static void zrange(int n, int t, int nt, int *lo, int *hi)
-{
-  *lo = (int)((long long)n * t / nt);
-  *hi = (int)((long long)n * (t + 1) / nt);
-}
 
 /* The box sums of the x range [x0, x1) (whole cells) of coarse row (cy, cz) into bM, bMI:
  * zeroed, then every fine voxel added in (z, y, x) order, so a cell's sum is the same whether the

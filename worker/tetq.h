@@ -13,7 +13,6 @@ struct tetq_stats {
   int refined; /* circumcentres inserted */
   int flipped; /* slivers removed by a flip */
   int pulled;  /* slivers removed by moving a vertex */
-  int boundary_splits; /* subfaces split under boundary slivers */
   int inserted; /* interior points inserted by the improvement stage */
 };
 

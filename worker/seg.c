@@ -268,39 +268,69 @@ static void paste_mask(struct mask *full, const struct mask *c, const int lo[3])
              c->data + ((size_t)z * c->dim[1] + y) * c->dim[0], (size_t)c->dim[0]);
 }
 
-/* voxels within `layers` city-block steps of the boundary of m, on either side */
+/* voxels within `layers` city-block steps of the boundary of m, on either side; the passes split
+ * over threads by z slabs, each reading one buffer and writing the other (pass 0 marks the
+ * boundary, pass l the unmarked voxels next to pass l - 1's marks) */
+struct bband {
+  const struct mask *m;
+  const uint8_t *cur;
+  uint8_t *nxt;
+  int l;
+};
+
+static void bband_pass(void *arg, int t, int nt)
+{
+  struct bband *B = arg;
+  const struct mask *m = B->m;
+  int n0 = m->dim[0], n1 = m->dim[1], n2 = m->dim[2];
+  int zlo = (int)((long long)n2 * t / nt), zhi = (int)((long long)n2 * (t + 1) / nt);
+  size_t pl = (size_t)n0 * n1;
+  const uint8_t *d = m->data, *c = B->cur;
+  for (int z = zlo; z < zhi; z++)
+    for (int y = 0; y < n1; y++)
+      for (int x = 0; x < n0; x++) {
+        size_t v = ((size_t)z * n1 + y) * n0 + x;
+        if (B->l == 0) {
+          int in = d[v] != 0;
+          B->nxt[v] = (x > 0 && (d[v - 1] != 0) != in) || (x < n0 - 1 && (d[v + 1] != 0) != in) ||
+                      (y > 0 && (d[v - n0] != 0) != in) || (y < n1 - 1 && (d[v + n0] != 0) != in) ||
+                      (z > 0 && (d[v - pl] != 0) != in) || (z < n2 - 1 && (d[v + pl] != 0) != in);
+          continue;
+        }
+        uint8_t o = c[v];
+        if (!o) {
+          uint8_t u = (uint8_t)B->l; /* the previous pass's mark */
+          if ((x > 0 && c[v - 1] == u) || (x < n0 - 1 && c[v + 1] == u) ||
+              (y > 0 && c[v - n0] == u) || (y < n1 - 1 && c[v + n0] == u) ||
+              (z > 0 && c[v - pl] == u) || (z < n2 - 1 && c[v + pl] == u))
+            o = (uint8_t)(B->l + 1);
+        }
+        B->nxt[v] = o;
+      }
+}
+
 static int boundary_band(const struct mask *m, int layers, struct mask *out)
 {
   int rc = mask_alloc(out, m->dim);
   if (rc) return rc;
   vol_mat_copy(out->ijk_to_lps, m->ijk_to_lps);
-  int n0 = m->dim[0], n1 = m->dim[1], n2 = m->dim[2];
-  size_t pl = (size_t)n0 * n1;
-  for (int z = 0; z < n2; z++)
-    for (int y = 0; y < n1; y++)
-      for (int x = 0; x < n0; x++) {
-        size_t v = ((size_t)z * n1 + y) * n0 + x;
-        int in = m->data[v] != 0;
-        if ((x > 0 && (m->data[v - 1] != 0) != in) || (x < n0 - 1 && (m->data[v + 1] != 0) != in) ||
-            (y > 0 && (m->data[v - n0] != 0) != in) || (y < n1 - 1 && (m->data[v + n0] != 0) != in) ||
-            (z > 0 && (m->data[v - pl] != 0) != in) || (z < n2 - 1 && (m->data[v + pl] != 0) != in))
-          out->data[v] = 1;
-      }
-  for (int l = 1; l <= layers; l++) {
-    uint8_t mark = (uint8_t)(l + 1);
-    for (int z = 0; z < n2; z++)
-      for (int y = 0; y < n1; y++)
-        for (int x = 0; x < n0; x++) {
-          size_t v = ((size_t)z * n1 + y) * n0 + x;
-          if (out->data[v]) continue;
-          uint8_t u = (uint8_t)l; /* previous layer's mark */
-          if ((x > 0 && out->data[v - 1] == u) || (x < n0 - 1 && out->data[v + 1] == u) ||
-              (y > 0 && out->data[v - n0] == u) || (y < n1 - 1 && out->data[v + n0] == u) ||
-              (z > 0 && out->data[v - pl] == u) || (z < n2 - 1 && out->data[v + pl] == u))
-            out->data[v] = mark;
-        }
-  }
   size_t N = vol_nvox3(m->dim);
+  uint8_t *tmp = malloc(N);
+  if (!tmp) { mask_free(out); return TP_ENOMEM; }
+  int nt = gauss_default_threads();
+  if (nt > m->dim[2]) nt = m->dim[2];
+  if (nt < 1) nt = 1;
+  /* pass l writes into the buffer pass l - 1 read; after the last one, the marks are in out */
+  struct bband B = {m, tmp, (layers % 2) ? tmp : out->data, 0};
+  B.nxt = (layers % 2) ? tmp : out->data;
+  for (int l = 0; l <= layers; l++) {
+    B.l = l;
+    gauss_parallel(nt, bband_pass, &B);
+    B.cur = B.nxt;
+    B.nxt = B.nxt == tmp ? out->data : tmp;
+  }
+  if (B.cur != out->data) memcpy(out->data, B.cur, N);
+  free(tmp);
   for (size_t v = 0; v < N; v++) out->data[v] = out->data[v] != 0;
   return 0;
 }

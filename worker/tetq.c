@@ -582,7 +582,6 @@ static int edge_remove(struct cdt *c, int t, int a, int b)
     st[ns++][1] = j;
   }
   int r = replace(c, tets, n, nw, nn);
-  (void)d;
   return r < 0 ? r : r == 0;
 }
 
@@ -618,7 +617,6 @@ static int flip23(struct cdt *c, int t, int i)
   if (qnew <= qold + 1e-3) return 0;
   int cav[2] = {t, u};
   int r = replace(c, cav, 2, nw, 3);
-  (void)d;
   return r < 0 ? r : r == 0;
 }
 
@@ -727,12 +725,10 @@ static int insert_at(struct cdt *c, int t, double goal, uint64_t *rng)
     for (int k = 0; k < 3; k++) p[k] = cen[k] + (cap ? dep * L * nin[k] : 0);
     cv.nt = 1;
     cv.t[0] = t;
-    double cq = -1000;
     for (int grow = 0; grow < 24; grow++) {
       icav_faces(c, &cv);
       int wf;
       double x = icav_q(c, &cv, p, 0, &wf);
-      if (x > cq && x > -200) cq = x;
       if (x > bestq && x > -200 && icav_q(c, &cv, p, 1, &wf) > -200) {
         bestq = x;
         bestc = cv;
@@ -751,8 +747,7 @@ static int insert_at(struct cdt *c, int t, double goal, uint64_t *rng)
     if (x < qold) qold = x;
   }
   /* move the point: trials in a shrinking ball */
-  double p[3], rad = 0.25 * L;
-  memcpy(p, bp, sizeof p);
+  double rad = 0.25 * L;
   for (int trial = 0; trial < 24 && bestq < goal; trial++) {
     double x[3];
     for (int k = 0; k < 3; k++) x[k] = bp[k] + rad * urand(rng);
@@ -764,7 +759,6 @@ static int insert_at(struct cdt *c, int t, double goal, uint64_t *rng)
     } else if (trial % 6 == 5)
       rad *= 0.5;
   }
-  (void)p;
   if (bestq <= qold + 1e-3) return 0;
   int v = dt3_push_vertex(d, bp);
   if (v < 0) return v;

@@ -83,7 +83,7 @@ static void *tet_alloc(void *old, size_t bytes)
   return p;
 }
 
-static int grow_tets(struct dt3 *d, int need)
+int dt3_reserve(struct dt3 *d, int need)
 {
   if (need <= d->tcap) return 0;
   int nc = d->tcap ? d->tcap : 64;
@@ -130,7 +130,7 @@ int dt3_init(struct dt3 *d, int vcap)
   d->last = -1;
   if (vcap < 16) vcap = 16;
   d->emap = malloc(32 * 32 * sizeof *d->emap);
-  if (!d->emap || grow_verts(d, vcap) || grow_tets(d, vcap * 7 + 64)) {
+  if (!d->emap || grow_verts(d, vcap) || dt3_reserve(d, vcap * 7 + 64)) {
     dt3_free(d);
     return TP_ENOMEM;
   }
@@ -386,7 +386,7 @@ int dt3_commit(struct dt3 *d, int v)
   int extra = nb - nc;
   if (extra > 0) {
     int fromfree = extra < d->nfree ? extra : d->nfree;
-    if (grow_tets(d, d->nt + extra - fromfree)) return TP_ENOMEM;
+    if (dt3_reserve(d, d->nt + extra - fromfree)) return TP_ENOMEM;
   }
   if (nc > nb && dt3__grow((void **)&d->freel, &d->freecap, d->nfree + nc - nb, sizeof(int)))
     return TP_ENOMEM;
@@ -489,7 +489,7 @@ static int init_tets(struct dt3 *d)
     q[0] = 1;
     q[1] = 0;
   }
-  if (grow_tets(d, 5)) return TP_ENOMEM;
+  if (dt3_reserve(d, 5)) return TP_ENOMEM;
   memcpy(TV(0), q, sizeof q);
   for (int i = 0; i < 4; i++) {
     /* the finite tet with vertex i replaced by INF is negative; swap two others to fix, then bring
@@ -624,7 +624,7 @@ int dt3_build(struct dt3 *d, const double *xyz, int n, int *id_out, char *err, s
     snprintf(err, errlen, "Delaunay: %d points, at least 4 needed", n);
     return TP_EMESH;
   }
-  if (grow_verts(d, n) || grow_tets(d, 7 * n)) goto fail;
+  if (grow_verts(d, n) || dt3_reserve(d, 7 * n)) goto fail;
   ord = malloc((size_t)n * sizeof *ord);
   if (!ord) goto fail;
   double lo[3] = {xyz[0], xyz[1], xyz[2]}, hi[3] = {xyz[0], xyz[1], xyz[2]};

@@ -102,6 +102,11 @@ static inline int dt3_is_inf(const struct dt3 *d, int t)
   return TV(t)[3] == DT3_INF;
 }
 
+/* Room for at least need tet records (and their stamps) without moving them again: the one way
+ * callers that add tets themselves (tetq.c) grow the arrays, so that the allocation rule (see
+ * dt3.c, tet_alloc) lives in one place. 0 or TP_ENOMEM (then nothing changed but tt's block). */
+int dt3_reserve(struct dt3 *d, int need);
+
 /* Internal, shared with cdt.c and tetq.c: grows the array *p of elem-sized records to hold at
  * least need of them (doubling, then in steps of 2^28 past 2^29, so int capacities cannot
  * overflow); *cap is updated. Returns 0 or TP_ENOMEM (then *p and *cap are unchanged). */

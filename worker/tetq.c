@@ -38,7 +38,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/mman.h>
 
 #include "cdt.h"
 #include "cdt_int.h"
@@ -344,27 +343,14 @@ static int inside_tet(const struct cdt *c, int t)
   return q[0] != DT3_DEAD && q[3] != DT3_INF && c->col[t] == 1;
 }
 
-/* a free tet slot (the free list first, else a new one). dt3 keeps the tet records and their
- * stamps in anonymous mappings grown by mremap (dt3.c, grow_tets, static there): the same growth
- * is done here, by the same rule (doubling, then +25% past 2^28 slots); new pages read as zero. */
+/* a free tet slot (the free list first, else a new one: dt3_reserve grows the records and their
+ * zeroed stamps by dt3's own rule, then the colour array follows). */
 static int new_slot(struct cdt *c)
 {
   struct dt3 *d = &c->d;
   if (d->nfree) return d->freel[--d->nfree];
   if (d->nt == d->tcap) {
-    int nc = d->tcap < (1 << 28) ? 2 * d->tcap : d->tcap + d->tcap / 4;
-    size_t ob = (size_t)d->tcap * 8 * sizeof(int), nb = (size_t)nc * 8 * sizeof(int);
-    void *tt = mremap(d->tt, ob, nb, MREMAP_MAYMOVE);
-    if (tt == MAP_FAILED) return TP_ENOMEM;
-    d->tt = tt;
-    void *mk = mremap(d->mark, ob / 8, nb / 8, MREMAP_MAYMOVE);
-    if (mk == MAP_FAILED) {
-      void *back = mremap(d->tt, nb, ob, 0); /* shrinking in place cannot fail */
-      (void)back;
-      return TP_ENOMEM;
-    }
-    d->mark = mk;
-    d->tcap = nc;
+    if (dt3_reserve(d, d->nt + 1)) return TP_ENOMEM;
     if (cdt__grow_col(c)) return TP_ENOMEM;
   }
   return d->nt++;

@@ -27,6 +27,7 @@ void remesh_opts_default(struct remesh_opts *o)
   o->edge = 0;
   o->max_dist = 0;
   o->passes = 5;
+  o->min_fold = 30;
 }
 
 struct ivec {
@@ -79,6 +80,8 @@ struct rm {
   long refused;
   int oom;
   int all_edges; /* check(): test every edge midpoint of the new triangles (flips) */
+  double fold_c; /* -cos(min_fold): the cosine between adjacent normals below which a fold is
+                    too sharp; -2 when the check is off */
 };
 
 /* ---- small geometry ---- */
@@ -242,6 +245,69 @@ static int in_list(const int *l, int n, int x)
   return 0;
 }
 
+/* cosine between the normals of triangles t and u (-1 if one is degenerate: the worst case) */
+static double normal_cos(const double *xyz, const int *t, const int *u)
+{
+  double n[3], m[3];
+  tri_normal(xyz, t, n);
+  tri_normal(xyz, u, m);
+  double d = sqrt(dot(n, n) * dot(m, m));
+  if (!(d > 0)) return -1;
+  double c = dot(n, m) / d;
+  return c < -1 ? -1 : c > 1 ? 1 : c;
+}
+
+/* The live triangle, not in skip[0..nskip), that runs edge w->u (u and w real vertices; -1 if
+ * none) */
+static int tri_on_edge(const struct rm *r, int w, int u, const int *skip, int nskip)
+{
+  const struct ivec *v = &r->vt[u];
+  for (int i = 0; i < v->n; i++) {
+    const int *t = r->tri + 3 * (size_t)v->p[i];
+    for (int k = 0; k < 3; k++)
+      if (t[k] == w && t[(k + 1) % 3] == u) return in_list(skip, nskip, v->p[i]) ? -1 : v->p[i];
+  }
+  return -1;
+}
+
+/* The fold check: the smallest normal cosine (the sharpest adjacent-face angle, 180 - acos) over
+ * the edges of the new triangles, each against its neighbour after the change (another new one,
+ * or a live triangle outside old), must not be below min(fold_c, the smallest over the edges of
+ * the old triangles now). Every edge whose angle the change can alter is an edge of a new
+ * triangle, and it was an edge of an old one or did not exist. */
+static int fold_ok(const struct rm *r, const int *old, int nold, int (*nw)[3], int nnew)
+{
+  if (r->fold_c < -1) return 1;
+  double cnew = 1;
+  for (int i = 0; i < nnew; i++)
+    for (int e = 0; e < 3; e++) {
+      int u = nw[i][e], w = nw[i][(e + 1) % 3], nb = -1;
+      const int *tn = NULL;
+      for (int j = 0; j < nnew && !tn; j++)
+        for (int k = 0; k < 3; k++)
+          if (j != i && nw[j][k] == w && nw[j][(k + 1) % 3] == u) {
+            tn = nw[j];
+            break;
+          }
+      if (!tn && u != r->nv && w != r->nv) {
+        nb = tri_on_edge(r, w, u, old, nold);
+        if (nb >= 0) tn = r->tri + 3 * (size_t)nb;
+      }
+      if (!tn) return 0; /* an edge with no partner: the surface would open */
+      cnew = fmin(cnew, normal_cos(r->xyz, nw[i], tn));
+    }
+  if (cnew >= r->fold_c) return 1;
+  double cold = 1;
+  for (int i = 0; i < nold; i++) {
+    const int *t = r->tri + 3 * (size_t)old[i];
+    for (int e = 0; e < 3; e++) {
+      int nb = tri_on_edge(r, t[(e + 1) % 3], t[e], NULL, 0);
+      if (nb >= 0) cold = fmin(cold, normal_cos(r->xyz, t, r->tri + 3 * (size_t)nb));
+    }
+  }
+  return cnew >= cold;
+}
+
 /* Whether replacing triangles old[0..nold) by nw[0..nnew) keeps every guarantee. The scratch
  * vertex nv holds the moved/new position when a new triangle uses it. src[i] is the index in old
  * of the triangle new triangle i replaces (its normal must not turn by 90 degrees or more), or -1
@@ -264,6 +330,7 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
       if (dot(n, on) <= 0) return 0;
     }
   }
+  if (!fold_ok(r, old, nold, nw, nnew)) return 0;
   for (int i = 0; i < nnew; i++) {
     const int *t = nw[i];
     double lo[3], hi[3];
@@ -745,6 +812,7 @@ static int rm_init(struct rm *r, const struct surface *ref, const struct remesh_
   r->ref = ref;
   r->L = o->edge;
   r->tol = o->max_dist;
+  r->fold_c = o->min_fold > 0 ? -cos(fmin(o->min_fold, 180) * M_PI / 180) : -2;
   r->cap_v = 2 * ref->nv + 16;
   r->cap_t = 2 * ref->nt + 16;
   r->xyz = malloc(3 * (size_t)r->cap_v * sizeof(double));
@@ -830,6 +898,57 @@ static int rm_init(struct rm *r, const struct surface *ref, const struct remesh_
   return 0;
 }
 
+/* ---- the fold measure ---- */
+
+struct dedge {
+  int lo, hi, t, fwd; /* undirected key, triangle, whether the triangle runs lo -> hi */
+};
+
+static int dedge_cmp(const void *x, const void *y)
+{
+  const struct dedge *a = x, *b = y;
+  if (a->lo != b->lo) return a->lo < b->lo ? -1 : 1;
+  if (a->hi != b->hi) return a->hi < b->hi ? -1 : 1;
+  return (a->t > b->t) - (a->t < b->t);
+}
+
+double remesh_min_fold_angle(const struct surface *s)
+{
+  if (s->nt <= 0) return 180;
+  size_t ne = 3 * (size_t)s->nt;
+  struct dedge *e = malloc(ne * sizeof *e);
+  if (!e) return -1;
+  for (int t = 0; t < s->nt; t++)
+    for (int k = 0; k < 3; k++) {
+      int a = s->tri[3 * (size_t)t + k], b = s->tri[3 * (size_t)t + (k + 1) % 3];
+      struct dedge *d = &e[3 * (size_t)t + k];
+      d->lo = a < b ? a : b;
+      d->hi = a < b ? b : a;
+      d->t = t;
+      d->fwd = a < b;
+    }
+  qsort(e, ne, sizeof *e, dedge_cmp);
+  double cmin = 1;
+  for (size_t i = 0; i < ne; i += 2) {
+    if (i + 1 >= ne || e[i + 1].lo != e[i].lo || e[i + 1].hi != e[i].hi ||
+        (i + 2 < ne && e[i + 2].lo == e[i].lo && e[i + 2].hi == e[i].hi) || e[i].fwd == e[i + 1].fwd) {
+      free(e);
+      return -1;
+    }
+    double n[3], m[3];
+    tri_normal(s->xyz, s->tri + 3 * (size_t)e[i].t, n);
+    tri_normal(s->xyz, s->tri + 3 * (size_t)e[i + 1].t, m);
+    double d = sqrt(dot(n, n) * dot(m, m));
+    if (!(d > 0)) {
+      free(e);
+      return -1;
+    }
+    cmin = fmin(cmin, dot(n, m) / d);
+  }
+  free(e);
+  return 180 - acos(fmax(-1, fmin(1, cmin))) * 180 / M_PI;
+}
+
 int remesh_surface(const struct surface *ref, const struct remesh_opts *o, struct surface *out,
                    struct remesh_stats *st, char *err, size_t errlen)
 {
@@ -844,6 +963,7 @@ int remesh_surface(const struct surface *ref, const struct remesh_opts *o, struc
     return TP_EINVAL;
   }
   s.nt_in = ref->nt;
+  s.min_fold_in = remesh_min_fold_angle(ref);
   rc = rm_init(&r, ref, o);
   if (rc) goto fail;
   double hi2 = (4.0 / 3 * r.L) * (4.0 / 3 * r.L), lo2 = (4.0 / 5 * r.L) * (4.0 / 5 * r.L);
@@ -909,6 +1029,7 @@ int remesh_surface(const struct surface *ref, const struct remesh_opts *o, struc
   out->nt = nt;
   s.nt_out = nt;
   s.refused = r.refused;
+  s.min_fold = remesh_min_fold_angle(out);
   if (st) *st = s;
   free(map);
   rm_free(&r);

@@ -11,10 +11,17 @@
  *   - no self-intersection: each new triangle is tested exactly (surf_tri_tri_v, orient3d) against
  *     every live triangle near it (a uniform grid) and against the other new ones;
  *   - orientation: no new triangle turns by more than 90 degrees against the one it replaces;
+ *   - folds: the angle between two adjacent faces along every edge the operation makes or
+ *     changes (180 degrees flat, 0 for a fold; taken unsigned, min(interior, exterior), so it
+ *     bounds the interior dihedral angle of the surface from below) stays at least
+ *     min(min_fold, the smallest such angle along the edges of the triangles it replaces): a
+ *     tetrahedron inside a wedge of angle a has a dihedral angle <= a, so the remesher never
+ *     makes the surface harder to mesh than marching cubes made it;
  *   - distance: new triangles' corners, midpoints and centroids lie within max_dist of the
  *     reference, and every reference vertex near the change stays within max_dist of the result.
  * So the output is a closed oriented 2-manifold free of self-intersection whenever the input is,
- * with the same topology, and within max_dist (Hausdorff, as surf_hausdorff samples it). */
+ * with the same topology, within max_dist (Hausdorff, as surf_hausdorff samples it), and its
+ * smallest adjacent-face angle (remesh_min_fold_angle) is at least min(min_fold, the input's). */
 #ifndef REMESH_H
 #define REMESH_H
 
@@ -26,6 +33,8 @@ struct remesh_opts {
   double edge;     /* target edge length L, mm (> 0) */
   double max_dist; /* bound on the distance to the reference, mm (> 0) */
   int passes;      /* split/collapse/flip/smooth passes (default 5) */
+  double min_fold; /* degrees: smallest adjacent-face angle an operation may make (default 30;
+                      <= 0 turns the check off) */
 };
 
 struct remesh_stats {
@@ -33,9 +42,10 @@ struct remesh_stats {
   long splits, collapses, flips, moves; /* operations applied */
   long refused;              /* operations refused by a local check */
   double min_angle;          /* smallest triangle angle of the result, degrees */
+  double min_fold_in, min_fold; /* remesh_min_fold_angle of the input and of the result */
 };
 
-/* Defaults: edge 0 (the caller must set it), max_dist 0 (must be set), passes 5. */
+/* Defaults: edge 0 (the caller must set it), max_dist 0 (must be set), passes 5, min_fold 30. */
 void remesh_opts_default(struct remesh_opts *o);
 
 /* Remeshes ref (a valid closed surface, e.g. marching tetrahedra's) into *out (caller frees with
@@ -43,5 +53,12 @@ void remesh_opts_default(struct remesh_opts *o);
  * TP_ENOMEM. */
 int remesh_surface(const struct surface *ref, const struct remesh_opts *o, struct surface *out,
                    struct remesh_stats *st, char *err, size_t errlen);
+
+/* The smallest angle between two adjacent faces of s over all its edges, degrees: 180 minus the
+ * angle between the two faces' normals (180 for a flat surface, near 0 for a fold either way), so
+ * min(interior, exterior) dihedral angle of the surface along the edge and a lower bound on the
+ * interior one. 180 for an empty surface; -1 if some edge is not in exactly two faces running it
+ * in opposite directions (not a closed oriented manifold) or a face is degenerate, or on ENOMEM. */
+double remesh_min_fold_angle(const struct surface *s);
 
 #endif

@@ -3,7 +3,9 @@
  * grey matter; blocks of them where the whole would take minutes) remeshed to a target edge
  * length; each result must pass the full surf_check (closed manifold, outward, no
  * self-intersection), keep its topology, stay within 0.5 voxel (symmetric Hausdorff,
- * surf_hausdorff) of the input, have far fewer triangles and no thin ones. */
+ * surf_hausdorff) of the input, have far fewer triangles and no thin ones, and no two adjacent
+ * faces meeting at an angle below min(30 degrees, the input's smallest): a thin ridge on which
+ * unconstrained remeshing folds to about 1 degree checks that the fold guard is what holds it. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -52,8 +54,10 @@ static double min_tri_angle(const struct surface *s)
   return m;
 }
 
-/* mc -> remesh -> checks; voxel = smallest spacing */
-static void run(const char *name, const struct mask *m, int label, double edge, double voxel)
+/* mc -> remesh (min_fold as given, < 0: the default) -> checks; voxel = smallest spacing; returns
+ * the result's smallest adjacent-face angle */
+static double run_fold(const char *name, const struct mask *m, int label, double edge, double voxel,
+                       double min_fold)
 {
   char err[300];
   struct surface mc, out;
@@ -67,6 +71,7 @@ static void run(const char *name, const struct mask *m, int label, double edge, 
   remesh_opts_default(&o);
   o.edge = edge;
   o.max_dist = 0.45 * voxel;
+  if (min_fold >= 0) o.min_fold = min_fold;
   double t2 = now();
   int rc = remesh_surface(&mc, &o, &out, &st, err, sizeof err);
   double t3 = now();
@@ -80,10 +85,11 @@ static void run(const char *name, const struct mask *m, int label, double edge, 
   assert_true(hd == fmax(h1, h2));
   printf("%-16s mc %7d tri (%.2f s) -> remesh %7d tri (%.2f s; %ld splits %ld collapses %ld flips "
          "%ld moves %ld refused); min angle %.1f -> %.1f deg; Hausdorff %.3f mm = %.2f voxel "
-         "(out->mc %.3f, mc->out %.3f); volume %.0f -> %.0f mm3; %s\n",
+         "(out->mc %.3f, mc->out %.3f); volume %.0f -> %.0f mm3; adjacent-face angle %.1f -> "
+         "%.1f deg (guard %.0f); %s\n",
          name, mc.nt, t1 - t0, out.nt, t3 - t2, st.splits, st.collapses, st.flips, st.moves,
          st.refused, min_tri_angle(&mc), st.min_angle, hd, hd / voxel, h1, h2, r0.volume,
-         r1.volume, rc ? err : "ok");
+         r1.volume, st.min_fold_in, st.min_fold, o.min_fold, rc ? err : "ok");
   assert_int_equal(rc, 0);
   assert_int_equal(r1.self_intersections, 0);
   assert_int_equal(r1.components, r0.components);
@@ -94,8 +100,68 @@ static void run(const char *name, const struct mask *m, int label, double edge, 
   assert_true(out.nt < mc.nt / 2);
   /* the volume can move by at most the area times the distance bound */
   assert_true(fabs(r1.volume - r0.volume) <= r0.area * 0.5 * voxel);
+  /* the fold guarantee, and the stats agree with the public measure */
+  assert_true(st.min_fold_in == remesh_min_fold_angle(&mc));
+  assert_true(st.min_fold == remesh_min_fold_angle(&out));
+  assert_true(st.min_fold_in > 0 && st.min_fold > 0);
+  if (o.min_fold > 0) assert_true(st.min_fold >= fmin(o.min_fold, st.min_fold_in) - 1e-9);
+  double f = st.min_fold;
   surface_free(&mc);
   surface_free(&out);
+  return f;
+}
+
+static void run(const char *name, const struct mask *m, int label, double edge, double voxel)
+{
+  run_fold(name, m, label, edge, voxel, -1);
+}
+
+/* remesh_min_fold_angle on known shapes: a cube's edges are 90 degrees, a regular tetrahedron's
+ * acos(1/3); a roof folded to 10 degrees; a surface that is not closed gives -1 */
+static void test_fold_measure(void **state)
+{
+  (void)state;
+  double cube_xyz[] = {0, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1, 0, 0, 0, 1, 1, 0, 1, 1, 1, 1, 0, 1, 1};
+  int cube_tri[] = {0, 2, 1, 0, 3, 2, 4, 5, 6, 4, 6, 7, 0, 1, 5, 0, 5, 4,
+                    1, 2, 6, 1, 6, 5, 2, 3, 7, 2, 7, 6, 3, 0, 4, 3, 4, 7};
+  struct surface c = {.xyz = cube_xyz, .nv = 8, .tri = cube_tri, .nt = 12};
+  assert_true(fabs(remesh_min_fold_angle(&c) - 90) < 1e-9);
+  double tet_xyz[] = {1, 1, 1, 1, -1, -1, -1, 1, -1, -1, -1, 1};
+  int tet_tri[] = {0, 1, 2, 0, 3, 1, 0, 2, 3, 1, 3, 2};
+  struct surface t = {.xyz = tet_xyz, .nv = 4, .tri = tet_tri, .nt = 4};
+  assert_true(fabs(remesh_min_fold_angle(&t) - acos(1.0 / 3) * 180 / M_PI) < 1e-9);
+  /* a thin wedge: two long faces at 10 degrees on edge 0-1, closed by two end caps */
+  double h = tan(5 * M_PI / 180);
+  double w_xyz[] = {0, 0, 0, 0, 0, 1, 1, h, 0, 1, h, 1, 1, -h, 0, 1, -h, 1};
+  int w_tri[] = {0, 2, 1, 1, 2, 3, 0, 1, 4, 1, 5, 4, 2, 4, 3, 3, 4, 5, 0, 4, 2, 1, 3, 5};
+  struct surface w = {.xyz = w_xyz, .nv = 6, .tri = w_tri, .nt = 8};
+  assert_true(fabs(remesh_min_fold_angle(&w) - 10) < 1e-6);
+  struct surface open = {.xyz = tet_xyz, .nv = 4, .tri = tet_tri, .nt = 3};
+  assert_true(remesh_min_fold_angle(&open) == -1);
+}
+
+/* A fin two voxels thick and nine high on a base block: its top's 90-degree edges are where
+ * remeshing to 4 voxels, unguarded (min_fold 0), collapses and smooths the fin into a knife edge
+ * (about 1 degree here). With the default guard every adjacent-face angle stays >= 30 degrees,
+ * and every other guarantee holds (run_fold's checks). */
+static void test_thin_ridge(void **state)
+{
+  (void)state;
+  struct mask m;
+  int dim[3] = {24, 24, 20};
+  assert_int_equal(mask_alloc(&m, dim), 0);
+  for (int k = 0; k < 20; k++)
+    for (int j = 0; j < 24; j++)
+      for (int i = 0; i < 24; i++) {
+        int base = i >= 3 && i < 21 && j >= 3 && j < 21 && k >= 3 && k < 8;
+        int fin = i >= 12 && i < 14 && j >= 5 && j < 19 && k >= 8 && k < 17;
+        m.data[i + 24 * (j + 24 * k)] = (uint8_t)(base || fin);
+      }
+  double loose = run_fold("ridge unguarded", &m, 1, 4.0, 1.0, 0);
+  double held = run_fold("ridge guarded", &m, 1, 4.0, 1.0, -1);
+  assert_true(loose < 30); /* the input does fold without the guard */
+  assert_true(held >= 30);
+  mask_free(&m);
 }
 
 static void test_synthetic(void **state)
@@ -215,7 +281,8 @@ int main(void)
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_synthetic),        cmocka_unit_test(test_ct_spleen_block),
       cmocka_unit_test(test_ct_liver_block),   cmocka_unit_test(test_mr_wm_block),
-      cmocka_unit_test(test_phantom_gm_block),
+      cmocka_unit_test(test_phantom_gm_block), cmocka_unit_test(test_fold_measure),
+      cmocka_unit_test(test_thin_ridge),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

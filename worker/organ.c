@@ -161,33 +161,6 @@ static int fill_cavities(uint8_t *m, const int dim[3])
   return 0;
 }
 
-/* box of the nonzero voxels of m grown by margin voxels (clipped); 0 or TP_EEMPTY */
-static int box_of(const uint8_t *m, const int dim[3], const int margin[3], int lo[3], int hi[3])
-{
-  int n0 = dim[0], n1 = dim[1], n2 = dim[2];
-  lo[0] = n0; lo[1] = n1; lo[2] = n2;
-  hi[0] = hi[1] = hi[2] = -1;
-  for (int z = 0; z < n2; z++)
-    for (int y = 0; y < n1; y++) {
-      const uint8_t *r = m + ((size_t)z * n1 + y) * n0;
-      for (int x = 0; x < n0; x++)
-        if (r[x]) {
-          if (x < lo[0]) lo[0] = x;
-          if (x > hi[0]) hi[0] = x;
-          if (y < lo[1]) lo[1] = y;
-          if (y > hi[1]) hi[1] = y;
-          if (z < lo[2]) lo[2] = z;
-          if (z > hi[2]) hi[2] = z;
-        }
-    }
-  if (hi[0] < 0) return TP_EEMPTY;
-  for (int a = 0; a < 3; a++) {
-    lo[a] = lo[a] - margin[a] < 0 ? 0 : lo[a] - margin[a];
-    hi[a] = hi[a] + 1 + margin[a] > dim[a] ? dim[a] : hi[a] + 1 + margin[a];
-  }
-  return 0;
-}
-
 /* copies box [lo, hi) of a full grid of elements of size es into a packed buffer (dir 0) or
  * back (dir 1) */
 static void box_copy(void *full, const int dim[3], void *part, const int lo[3], const int hi[3],
@@ -342,7 +315,7 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
 
   /* stage 2 on the region's box (one voxel of outside around it) */
   int lo[3], hi[3], one[3] = {1, 1, 1};
-  if ((rc = box_of(reg.data, reg.dim, one, lo, hi))) goto fail;
+  if ((rc = mask_bbox(reg.data, reg.dim, one, lo, hi))) goto fail;
   int bd[3] = {hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]};
   size_t bn = vol_nvox3(bd);
   size_t bs = ((size_t)(seed[2] - lo[2]) * bd[1] + (seed[1] - lo[1])) * bd[0] + (seed[0] - lo[0]);
@@ -367,7 +340,7 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
     /* the band: voxels within band_mm of the region's surface, either side */
     int margin[3];
     for (int a = 0; a < 3; a++) margin[a] = (int)ceil(p->band_mm / sp[a]) + 1;
-    if ((rc = box_of(reg.data, reg.dim, margin, lo, hi))) goto fail;
+    if ((rc = mask_bbox(reg.data, reg.dim, margin, lo, hi))) goto fail;
     int cd[4] = {hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2], 1};
     size_t cn = vol_nvox3(cd);
     if ((rc = mask_alloc(&init, cd)) || (rc = mask_alloc(&dom, cd)) || (rc = vol_alloc(&crop, cd)))

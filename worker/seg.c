@@ -193,33 +193,6 @@ static int fill_holes_2d(struct mask *m)
   return rc;
 }
 
-/* bounding box of the non-zero voxels, grown by margin[a] and clipped; returns 0 or TP_EEMPTY */
-static int bbox(const struct mask *m, const int margin[3], int lo[3], int hi[3])
-{
-  int n0 = m->dim[0], n1 = m->dim[1], n2 = m->dim[2];
-  lo[0] = n0; lo[1] = n1; lo[2] = n2;
-  hi[0] = hi[1] = hi[2] = -1;
-  for (int z = 0; z < n2; z++)
-    for (int y = 0; y < n1; y++) {
-      const uint8_t *r = m->data + ((size_t)z * n1 + y) * n0;
-      for (int x = 0; x < n0; x++)
-        if (r[x]) {
-          if (x < lo[0]) lo[0] = x;
-          if (x > hi[0]) hi[0] = x;
-          if (y < lo[1]) lo[1] = y;
-          if (y > hi[1]) hi[1] = y;
-          if (z < lo[2]) lo[2] = z;
-          if (z > hi[2]) hi[2] = z;
-        }
-    }
-  if (hi[0] < 0) return TP_EEMPTY;
-  for (int a = 0; a < 3; a++) {
-    lo[a] = lo[a] - margin[a] < 0 ? 0 : lo[a] - margin[a];
-    hi[a] = hi[a] + 1 + margin[a] > m->dim[a] ? m->dim[a] : hi[a] + 1 + margin[a];
-  }
-  return 0;
-}
-
 static void shift_geometry(const double in[4][4], const int lo[3], double out[4][4])
 {
   vol_mat_copy(out, in);
@@ -435,7 +408,7 @@ static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, 
   }
   rc = brain_domain(img, &dom, rep);
   if (rc) { if (err) snprintf(err, errlen, "mr-brain: no brain region found"); goto fail; }
-  rc = bbox(&dom, margin, lo, hi);
+  rc = mask_bbox(dom.data, dom.dim, margin, lo, hi);
   if (rc) goto fail;
   if ((rc = crop_volume(img, lo, hi, 0, 0, &crop)) || (rc = crop_mask(&dom, lo, hi, &cdom))) goto fail;
   mask_free(&dom); /* the crop's copy is what the stages use */
@@ -606,7 +579,7 @@ static int profile_ct_bone(const struct volume *img, const struct seg_opts *o, s
   if (m == SEG_M_LBF || m == SEG_M_LBF_CONST) {
     double mins = fmin(sp[0], fmin(sp[1], sp[2]));
     if ((rc = boundary_band(&b0, (int)ceil(o->band_mm / mins), &band))) goto fail;
-    if ((rc = bbox(&band, margin, lo, hi))) goto fail;
+    if ((rc = mask_bbox(band.data, band.dim, margin, lo, hi))) goto fail;
     memcpy(rep->crop_lo, lo, sizeof lo);
     memcpy(rep->crop_hi, hi, sizeof hi);
     if ((rc = crop_volume(img, lo, hi, CT_BONE_LO, CT_BONE_HI, &crop)) ||

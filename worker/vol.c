@@ -58,6 +58,32 @@ void mask_free(struct mask *m)
   m->data = NULL;
 }
 
+int mask_bbox(const uint8_t *m, const int dim[3], const int margin[3], int lo[3], int hi[3])
+{
+  int n0 = dim[0], n1 = dim[1], n2 = dim[2];
+  lo[0] = n0; lo[1] = n1; lo[2] = n2;
+  hi[0] = hi[1] = hi[2] = -1;
+  for (int z = 0; z < n2; z++)
+    for (int y = 0; y < n1; y++) {
+      const uint8_t *r = m + ((size_t)z * n1 + y) * n0;
+      for (int x = 0; x < n0; x++)
+        if (r[x]) {
+          if (x < lo[0]) lo[0] = x;
+          if (x > hi[0]) hi[0] = x;
+          if (y < lo[1]) lo[1] = y;
+          if (y > hi[1]) hi[1] = y;
+          if (z < lo[2]) lo[2] = z;
+          if (z > hi[2]) hi[2] = z;
+        }
+    }
+  if (hi[0] < 0) return TP_EEMPTY;
+  for (int a = 0; a < 3; a++) {
+    lo[a] = lo[a] - margin[a] < 0 ? 0 : lo[a] - margin[a];
+    hi[a] = hi[a] + 1 + margin[a] > dim[a] ? dim[a] : hi[a] + 1 + margin[a];
+  }
+  return 0;
+}
+
 void vol_mat_copy(double dst[4][4], const double src[4][4]) { memcpy(dst, src, 16 * sizeof(double)); }
 
 void vol_mat_identity(double m[4][4])

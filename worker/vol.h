@@ -29,6 +29,9 @@ int vol_alloc(struct volume *v, const int dim[4]);
 void vol_free(struct volume *v);             /* frees data; NULL or already-freed is a no-op */
 int mask_alloc(struct mask *m, const int dim[3]);
 void mask_free(struct mask *m);
+/* Bounding box [lo, hi) of the non-zero voxels of a dim[0] x dim[1] x dim[2] uint8 grid, grown by
+ * margin[a] voxels on each side and clipped to the grid. Returns 0 or TP_EEMPTY (no voxel set). */
+int mask_bbox(const uint8_t *m, const int dim[3], const int margin[3], int lo[3], int hi[3]);
 
 /* Voxels in one 3-D stack. */
 static inline size_t vol_nvox3(const int dim[3])

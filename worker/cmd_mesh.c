@@ -142,12 +142,13 @@ int cmd_mesh(int argc, char **argv)
   printf("{\"mask\":\"%s\",\"label\":%d,\"voxel_mm\":[%.4f,%.4f,%.4f],\"mc_triangles\":%d,"
          "\"surface_triangles\":%d,\"surface_vertices\":%d,\"components\":%d,\"genus\":%d,"
          "\"edge_mm\":%.4f,\"remesh\":{\"splits\":%ld,\"collapses\":%ld,\"flips\":%ld,"
-         "\"moves\":%ld,\"refused\":%ld,\"min_angle\":%.2f},\"vertices\":%d,\"tets\":%d,"
+         "\"moves\":%ld,\"refused\":%ld,\"min_angle\":%.2f,\"min_fold_in\":%.2f,\"min_fold\":%.2f},\"vertices\":%d,\"tets\":%d,"
          "\"steiner\":%d,\"volume_mm3\":%.6f,\"surface_volume_mm3\":%.6f,\"min_dihedral\":%.3f,"
          "\"max_dihedral\":%.3f,\"max_radius_edge\":%.3f,\"t_read\":%.3f,\"t_mc\":%.3f,"
          "\"t_remesh\":%.3f,\"t_tetra\":%.3f,\"t_check_write\":%.3f}\n",
          in, label, sp[0], sp[1], sp[2], nt_mc, s->nt, sr.nv, sr.components, sr.genus, edge,
-         rst.splits, rst.collapses, rst.flips, rst.moves, rst.refused, rst.min_angle, tm.nv,
+         rst.splits, rst.collapses, rst.flips, rst.moves, rst.refused, rst.min_angle, rst.min_fold_in,
+         rst.min_fold, tm.nv,
          tm.nt, cst.steiner, tr.volume, sv, tr.min_dihedral, tr.max_dihedral, tr.max_radius_edge,
          t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4);
   free(mind);

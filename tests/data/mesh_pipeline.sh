@@ -23,6 +23,12 @@ cat "$TP_TMP/mesh.json"
 "$W" meshinfo "$TP_TMP/l.vtu" --surface "$TP_TMP/l.off.gz" > "$TP_TMP/info.txt" || { cat "$TP_TMP/info.txt"; tp_fail "meshinfo: invalid"; }
 grep -q "result: valid" "$TP_TMP/info.txt" || tp_fail "meshinfo did not say valid"
 sed -n '/^checks/,$p' "$TP_TMP/info.txt"
+# the remesher never folds the surface: its smallest adjacent-face angle is at least
+# min(30 degrees, the marching-tetrahedra surface's)
+"$TP_PY" -c 'import json,sys; r=json.load(open(sys.argv[1]))["remesh"]
+need=min(30.0, r["min_fold_in"]); print("adjacent-face angle: input", r["min_fold_in"], "remeshed", r["min_fold"])
+sys.exit(0 if r["min_fold"] >= need - 1e-9 and r["min_fold_in"] > 0 else 1)' "$TP_TMP/mesh.json" ||
+  tp_fail "the remeshed surface folds below min(30, the input's) degrees"
 read -r NV NT < <("$TP_PY" -c 'import json,sys; f=json.load(open(sys.argv[1])); print(f["vertices"], f["tets"])' "$TP_TMP/mesh.json")
 "$TP_PY" "$TP_ROOT/tests/data/mesh_vtu_readers.py" "$TP_TMP/l.vtu" "$NV" "$NT" || tp_fail "VTK/meshio check"
 # the VTU points are LPS: the mesh's bounding box must match the mask's voxels mapped through the

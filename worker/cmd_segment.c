@@ -120,6 +120,20 @@ static cJSON *report_json(const struct seg_report *r, const char *out_path, int 
   memcpy(sv, r->seed_voxel, sizeof sv);
   cJSON_AddItemToObject(o, "seed_voxel", cJSON_CreateIntArray(sv, 3));
   cJSON_AddNumberToObject(o, "components_removed", r->components_removed);
+  if (r->organ_ran) {
+    const struct organ_stats *g = &r->organ;
+    cJSON *q = cJSON_AddObjectToObject(o, "organ");
+    int av[3];
+    memcpy(av, g->anchor, sizeof av);
+    cJSON_AddNumberToObject(q, "seed_depth_mm", g->seed_depth_mm);
+    cJSON_AddItemToObject(q, "anchor_voxel", cJSON_CreateIntArray(av, 3));
+    cJSON_AddNumberToObject(q, "anchor_depth_mm", g->anchor_depth_mm);
+    cJSON_AddNumberToObject(q, "grown_voxels", (double)g->grown_voxels);
+    cJSON_AddNumberToObject(q, "opened_voxels", (double)g->opened_voxels);
+    cJSON_AddNumberToObject(q, "open_mm", g->open_mm);
+    cJSON_AddNumberToObject(q, "leak_drop", g->leak_drop);
+    cJSON_AddNumberToObject(q, "radii_scanned", g->nscan);
+  }
   cJSON *lv = cJSON_AddArrayToObject(o, "label_voxels");
   for (int i = 0; i < 4; i++) cJSON_AddItemToArray(lv, cJSON_CreateNumber((double)r->label_voxels[i]));
   if (r->warning[0]) cJSON_AddStringToObject(o, "warning", r->warning);

@@ -517,6 +517,8 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
   rc = organ_segment(img, sv, &op, &res, &ost, err, errlen);
   if (rc) goto fail;
   memcpy(out->data, res.data, N);
+  rep->organ_ran = 1;
+  rep->organ = ost;
   rep->init_seconds = ost.seconds_grow + ost.seconds_open;
   if (ost.lbf_ran) {
     rep->lbf_ran = 1;

@@ -23,6 +23,7 @@
 #include <stddef.h>
 
 #include "lbf.h"
+#include "organ.h"
 #include "vol.h"
 
 enum seg_profile { SEG_MR_BRAIN, SEG_CT_BONE, SEG_CT_ORGAN, SEG_GENERIC };
@@ -56,6 +57,8 @@ struct seg_report {
   double centres[8];
   long long label_voxels[4];   /* voxels per label 0..3 in the output */
   int components_removed;
+  int organ_ran;               /* ct-organ: its stages' figures (leak cut, anchor, radii) */
+  struct organ_stats organ;
   char warning[160];
 };
 

@@ -98,7 +98,6 @@ int organ_edt2(const uint8_t *in, const int dim[3], const double sp[3], float *d
 static long long flood(const uint8_t *ok, const int dim[3], size_t s, uint8_t *out, uint32_t *q)
 {
   size_t N = vol_nvox3(dim);
-  int n0 = dim[0], n1 = dim[1], n2 = dim[2];
   memset(out, 0, N);
   if (!ok[s]) return 0;
   size_t head = 0, tail = 0;
@@ -106,15 +105,8 @@ static long long flood(const uint8_t *ok, const int dim[3], size_t s, uint8_t *o
   out[s] = 1;
   while (head < tail) {
     size_t v = q[head++];
-    int x = (int)(v % n0), y = (int)(v / n0 % n1), z = (int)(v / ((size_t)n0 * n1));
     size_t nb[6];
-    int nn = 0;
-    if (x > 0) nb[nn++] = v - 1;
-    if (x < n0 - 1) nb[nn++] = v + 1;
-    if (y > 0) nb[nn++] = v - n0;
-    if (y < n1 - 1) nb[nn++] = v + n0;
-    if (z > 0) nb[nn++] = v - (size_t)n0 * n1;
-    if (z < n2 - 1) nb[nn++] = v + (size_t)n0 * n1;
+    int nn = vol_neighbours6(v, dim, nb);
     for (int k = 0; k < nn; k++)
       if (ok[nb[k]] && !out[nb[k]]) {
         out[nb[k]] = 1;
@@ -142,15 +134,8 @@ static int fill_cavities(uint8_t *m, const int dim[3])
         }
   while (head < tail) {
     size_t v = q[head++];
-    int x = (int)(v % n0), y = (int)(v / n0 % n1), z = (int)(v / ((size_t)n0 * n1));
     size_t nb[6];
-    int nn = 0;
-    if (x > 0) nb[nn++] = v - 1;
-    if (x < n0 - 1) nb[nn++] = v + 1;
-    if (y > 0) nb[nn++] = v - n0;
-    if (y < n1 - 1) nb[nn++] = v + n0;
-    if (z > 0) nb[nn++] = v - (size_t)n0 * n1;
-    if (z < n2 - 1) nb[nn++] = v + (size_t)n0 * n1;
+    int nn = vol_neighbours6(v, dim, nb);
     for (int k = 0; k < nn; k++)
       if (!m[nb[k]] && !outside[nb[k]]) { outside[nb[k]] = 1; q[tail++] = (uint32_t)nb[k]; }
   }

@@ -67,11 +67,9 @@ void seg_opts_default(struct seg_opts *o)
 /* Labels the 6-connected components of the voxels where (m[v] != 0) == fg; comp[v] = component
  * number + 1 (0 for the other voxels); sizes[c] and *ncomp returned (sizes malloc'ed). */
 static int components(const uint8_t *m, const int dim[3], int fg, uint32_t *comp, size_t **sizes,
-                      size_t *ncomp, int *touches_border_out_unused)
+                      size_t *ncomp)
 {
-  (void)touches_border_out_unused;
   size_t N = vol_nvox3(dim), cap = 64, nc = 0;
-  int n0 = dim[0], n1 = dim[1], n2 = dim[2];
   uint32_t *q = malloc(sizeof(uint32_t) * N);
   size_t *sz = malloc(sizeof(size_t) * cap);
   if (!q || !sz) { free(q); free(sz); return TP_ENOMEM; }
@@ -89,15 +87,8 @@ static int components(const uint8_t *m, const int dim[3], int fg, uint32_t *comp
     comp[s] = (uint32_t)(nc + 1);
     while (head < tail) {
       size_t v = q[head++];
-      int x = (int)(v % n0), y = (int)(v / n0 % n1), z = (int)(v / ((size_t)n0 * n1));
       size_t nb[6];
-      int nn = 0;
-      if (x > 0) nb[nn++] = v - 1;
-      if (x < n0 - 1) nb[nn++] = v + 1;
-      if (y > 0) nb[nn++] = v - n0;
-      if (y < n1 - 1) nb[nn++] = v + n0;
-      if (z > 0) nb[nn++] = v - (size_t)n0 * n1;
-      if (z < n2 - 1) nb[nn++] = v + (size_t)n0 * n1;
+      int nn = vol_neighbours6(v, dim, nb);
       for (int k = 0; k < nn; k++)
         if ((m[nb[k]] != 0) == fg && !comp[nb[k]]) {
           comp[nb[k]] = (uint32_t)(nc + 1);
@@ -117,7 +108,7 @@ int seg_remove_small(struct mask *m, size_t min_voxels)
   size_t N = vol_nvox3(m->dim), *sz, nc;
   uint32_t *comp = malloc(sizeof(uint32_t) * N);
   if (!comp) return TP_ENOMEM;
-  int rc = components(m->data, m->dim, 1, comp, &sz, &nc, NULL);
+  int rc = components(m->data, m->dim, 1, comp, &sz, &nc);
   if (rc) { free(comp); return rc; }
   int removed = 0;
   for (size_t c = 0; c < nc; c++) removed += sz[c] < min_voxels;
@@ -133,7 +124,7 @@ int seg_keep_component(struct mask *m, size_t v0)
   size_t N = vol_nvox3(m->dim), *sz, nc;
   uint32_t *comp = malloc(sizeof(uint32_t) * N);
   if (!comp) return TP_ENOMEM;
-  int rc = components(m->data, m->dim, 1, comp, &sz, &nc, NULL);
+  int rc = components(m->data, m->dim, 1, comp, &sz, &nc);
   if (rc) { free(comp); return rc; }
   if (!nc) { free(comp); free(sz); return TP_EEMPTY; }
   uint32_t keep = v0 < N ? comp[v0] : 0;
@@ -155,7 +146,7 @@ int seg_fill_holes(struct mask *m)
   int n0 = m->dim[0], n1 = m->dim[1], n2 = m->dim[2];
   uint32_t *comp = malloc(sizeof(uint32_t) * N);
   if (!comp) return TP_ENOMEM;
-  int rc = components(m->data, m->dim, 0, comp, &sz, &nc, NULL);
+  int rc = components(m->data, m->dim, 0, comp, &sz, &nc);
   if (rc) { free(comp); return rc; }
   uint8_t *border = calloc(nc + 1, 1);
   if (!border) { free(comp); free(sz); return TP_ENOMEM; }

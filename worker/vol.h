@@ -39,6 +39,22 @@ static inline size_t vol_nvox3(const int dim[3])
   return (size_t)dim[0] * (size_t)dim[1] * (size_t)dim[2];
 }
 
+/* The 6-connected neighbours of voxel index v (x fastest) inside the grid, into nb; returns how
+ * many (3 to 6). The one neighbour rule of the floods and component labelling. */
+static inline int vol_neighbours6(size_t v, const int dim[3], size_t nb[6])
+{
+  size_t n0 = (size_t)dim[0], n01 = n0 * (size_t)dim[1];
+  size_t x = v % n0, y = v / n0 % (size_t)dim[1], z = v / n01;
+  int nn = 0;
+  if (x > 0) nb[nn++] = v - 1;
+  if (x + 1 < n0) nb[nn++] = v + 1;
+  if (y > 0) nb[nn++] = v - n0;
+  if (y + 1 < (size_t)dim[1]) nb[nn++] = v + n0;
+  if (z > 0) nb[nn++] = v - n01;
+  if (z + 1 < (size_t)dim[2]) nb[nn++] = v + n01;
+  return nn;
+}
+
 /* Copies a 4x4 matrix. */
 void vol_mat_copy(double dst[4][4], const double src[4][4]);
 /* Identity. */

@@ -1,6 +1,12 @@
 /* Unit tests for server/ingest.c: the refusal statuses and ErrorComments, the pixel length
- * rule, free space, and the duplicate rule (identical, keep, replace), on a real store and
- * index in a temporary directory (no network). */
+ * rule, free space, and the duplicate rule (identical, keep, replace); and the receiver's
+ * `sync: filesystem` path (server/store.c store_writer_close / store_syncfs, server/ingest.c
+ * ingest_commit_unsynced): the file written through a store_writer is placed under dicom/,
+ * indexed with the size and SHA-256 of the bytes written, tmp/ is left empty, and the syncfs
+ * descriptor is consumed on every path (stored, duplicate identical, duplicate kept, replaced,
+ * refused UID): no descriptor leaks, counted in /proc/self/fd. On a real store and index in a
+ * temporary directory (no network). */
+#include <dirent.h>
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -190,11 +196,147 @@ static void duplicates(void **state)
   ingest_free(repl);
 }
 
+static int open_fds(void)
+{
+  DIR *d = opendir("/proc/self/fd");
+  int n = 0;
+  if (!d) return -1;
+  while (readdir(d)) n++;
+  closedir(d);
+  return n;
+}
+
+static struct ingest_attrs attrs(const char *sop, const char *series)
+{
+  struct ingest_attrs a;
+  memset(&a, 0, sizeof a);
+  a.cmd_sop_class = a.sop_class = "1.2.840.10008.5.1.4.1.1.4";
+  a.cmd_sop_uid = a.sop_uid = sop;
+  a.study_uid = "1.2.98";
+  a.series_uid = series;
+  a.transfer_syntax_uid = "1.2.840.10008.1.2.1";
+  return a;
+}
+
+/* Writes text in pieces (one of them large enough to bypass the writer's buffer) through a
+ * store_writer and closes it without fsync: tmp path, size, hash and the sync descriptor. */
+static int write_unsynced(char *tmp, size_t n, const char *text, size_t big, int64_t *size, char hash[STORE_HASH_HEX])
+{
+  struct store_writer *w;
+  assert_int_equal(store_writer_open(st, &w, tmp, n), 0);
+  assert_int_equal(store_writer_write(w, text, strlen(text)), 0);
+  char *pad = malloc(big);
+  assert_non_null(pad);
+  memset(pad, 'x', big);
+  assert_int_equal(store_writer_write(w, pad, big), 0);
+  free(pad);
+  assert_int_equal(store_writer_write(w, text, strlen(text)), 0);
+  int fd = -1;
+  assert_int_equal(store_writer_close(w, size, hash, &fd, err, sizeof err), 0);
+  assert_true(fd >= 0);
+  assert_int_equal(*size, (int64_t)(2 * strlen(text) + big));
+  return fd;
+}
+
+static void stored_and_no_leak(void **state)
+{
+  (void)state;
+  struct ingest *g;
+  struct ingest_opts o = {0, 0};
+  assert_int_equal(ingest_new(ix, st, &o, &g), 0);
+  int fds0 = open_fds();
+  char tmp[STORE_PATH_MAX], hash[STORE_HASH_HEX], fhash[STORE_HASH_HEX];
+  int64_t size = 0, fsize = 0;
+  struct ingest_result r;
+
+  /* a new instance: placed, indexed with the writer's size and hash (those of the file) */
+  struct ingest_attrs a = attrs("1.2.98.1.1", "1.2.98.1");
+  int fd = write_unsynced(tmp, sizeof tmp, "first", 100000, &size, hash);
+  assert_int_equal(ingest_commit_unsynced(g, &a, tmp, size, hash, fd, &r), 0);
+  assert_int_equal(r.status, INGEST_SUCCESS);
+  assert_int_equal(r.outcome, INGEST_STORED);
+  assert_string_equal(r.path, "dicom/1.2.98/1.2.98.1/1.2.98.1.1.dcm");
+  char abs[STORE_PATH_MAX];
+  assert_int_equal(store_abs_path(st, r.path, abs, sizeof abs), 0);
+  assert_int_equal(store_hash_file(abs, &fsize, fhash), 0);
+  assert_int_equal(fsize, size);
+  assert_string_equal(fhash, hash);
+  struct idx_found f;
+  assert_int_equal(idx_find(ix, "1.2.98.1.1", &f), 0);
+  assert_string_equal(f.hash, hash);
+  struct stat sb;
+  assert_int_not_equal(stat(tmp, &sb), 0);
+
+  /* the same bytes again: unchanged */
+  fd = write_unsynced(tmp, sizeof tmp, "first", 100000, &size, hash);
+  assert_int_equal(ingest_commit_unsynced(g, &a, tmp, size, hash, fd, &r), 0);
+  assert_int_equal(r.outcome, INGEST_DUP_SAME);
+
+  /* different bytes, duplicates=keep: the first stays */
+  fd = write_unsynced(tmp, sizeof tmp, "second", 70000, &size, hash);
+  assert_int_equal(ingest_commit_unsynced(g, &a, tmp, size, hash, fd, &r), 0);
+  assert_int_equal(r.outcome, INGEST_DUP_KEPT);
+  assert_int_equal(idx_find(ix, "1.2.98.1.1", &f), 0);
+  assert_string_not_equal(f.hash, hash);
+
+  /* a UID that cannot become a file name: refused, nothing placed */
+  struct ingest_attrs bad = attrs("1.2.98.1.2", "../../x");
+  fd = write_unsynced(tmp, sizeof tmp, "bad", 40000, &size, hash);
+  assert_int_not_equal(ingest_commit_unsynced(g, &bad, tmp, size, hash, fd, &r), 0);
+  assert_int_equal(r.status, INGEST_CANNOT_PROCESS);
+  assert_int_equal(idx_find(ix, "1.2.98.1.2", &f), TP_ENOENT);
+  ingest_free(g);
+
+  /* duplicates=replace: the new bytes replace the file and the row */
+  struct ingest_opts ro = {0, 1};
+  assert_int_equal(ingest_new(ix, st, &ro, &g), 0);
+  fd = write_unsynced(tmp, sizeof tmp, "third", 50000, &size, hash);
+  assert_int_equal(ingest_commit_unsynced(g, &a, tmp, size, hash, fd, &r), 0);
+  assert_int_equal(r.outcome, INGEST_REPLACED);
+  assert_int_equal(store_hash_file(abs, &fsize, fhash), 0);
+  assert_string_equal(fhash, hash);
+  assert_int_equal(idx_find(ix, "1.2.98.1.1", &f), 0);
+  assert_string_equal(f.hash, hash);
+  ingest_free(g);
+
+  /* every descriptor was consumed; tmp/ is empty; a refused instance's descriptor is dropped */
+  store_sync_drop(-1);
+  assert_int_equal(open_fds(), fds0);
+  assert_int_equal(store_tmp_count(st), 0);
+}
+
+static void abort_removes(void **state)
+{
+  (void)state;
+  int fds0 = open_fds();
+  char tmp[STORE_PATH_MAX];
+  struct store_writer *w;
+  assert_int_equal(store_writer_open(st, &w, tmp, sizeof tmp), 0);
+  assert_int_equal(store_writer_write(w, "partial", 7), 0);
+  store_writer_abort(w);
+  struct stat sb;
+  assert_int_not_equal(stat(tmp, &sb), 0);
+  assert_int_equal(open_fds(), fds0);
+  /* store_syncfs on a descriptor of DATA succeeds and closes it */
+  int64_t size;
+  char hash[STORE_HASH_HEX];
+  assert_int_equal(store_writer_open(st, &w, tmp, sizeof tmp), 0);
+  int fd = -1;
+  assert_int_equal(store_writer_close(w, &size, hash, &fd, err, sizeof err), 0);
+  assert_int_equal(size, 0);
+  assert_string_equal(hash, "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+  assert_int_equal(store_syncfs(fd, err, sizeof err), 0);
+  assert_int_equal(store_discard(tmp), 0);
+  assert_int_equal(open_fds(), fds0);
+}
+
 int main(void)
 {
   const struct CMUnitTest tests[] = {
     cmocka_unit_test_setup_teardown(refusals, setup, teardown),
     cmocka_unit_test_setup_teardown(duplicates, setup, teardown),
+    cmocka_unit_test_setup_teardown(stored_and_no_leak, setup, teardown),
+    cmocka_unit_test_setup_teardown(abort_removes, setup, teardown),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -12,27 +12,11 @@ import tempfile
 import nibabel as nb
 import numpy as np
 
-ROOT = os.environ.get("TP_ROOT", os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
-BUILD = os.environ.get("TP_BUILD", "build")
-if not os.path.isabs(BUILD):
-    BUILD = os.path.join(ROOT, BUILD)
-SHARED = os.environ.get("TP_SHARED", os.path.join(ROOT, "..", "shared", "data"))
-WORKER = os.path.join(BUILD, "bin", "tetrapacs-worker")
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from tplib import EXIT, SHARED, WORKER, check, failures  # noqa: E402
 CT = os.path.join(SHARED, "ct-abdomen", "dicom")
 TMP = tempfile.mkdtemp(prefix="tp-volume-cmd.")
-EXIT = {}
-for line in open(os.path.join(ROOT, "proto", "errors.def")):
-    if line.startswith("TP_ERR("):
-        f = [x.strip() for x in line[7:].split(",")]
-        EXIT[f[0]] = int(f[2])
-failures = []
 
-
-def check(cond, what):
-    print(("ok:   " if cond else "FAIL: ") + what, flush=True)
-    if not cond:
-        failures.append(what)
-    return cond
 
 
 def run(*args):

@@ -22,21 +22,10 @@ import tempfile
 import nibabel as nb
 import numpy as np
 
-ROOT = os.environ.get("TP_ROOT", os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
-BUILD = os.environ.get("TP_BUILD", "build")
-if not os.path.isabs(BUILD):
-    BUILD = os.path.join(ROOT, BUILD)
-SHARED = os.environ.get("TP_SHARED", os.path.join(ROOT, "..", "shared", "data"))
-WORKER = os.path.join(BUILD, "bin", "tetrapacs-worker")
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from tplib import SHARED, WORKER, check, failures  # noqa: E402
 TMP = tempfile.mkdtemp(prefix="tp-volume-ref.")
-failures = []
 
-
-def check(cond, what):
-    print(("ok:   " if cond else "FAIL: ") + what, flush=True)
-    if not cond:
-        failures.append(what)
-    return cond
 
 
 def worker(*args):

@@ -13,24 +13,34 @@ import numpy as np
 def depth_steps(m, sp):
     """Per voxel of m, the erosion round at which it disappears (0 = not in m), with the rounds
     of deepest() below; times min(sp) it is the depth in mm, roughly."""
-    every = [max(1, int(round(s / min(sp)))) for s in sp]
+    every = erosion_rounds(sp)
     d = np.zeros(m.shape, np.int32)
     step = 0
     while m.any():
         step += 1
         d[m] = step
-        o = m.copy()
-        for a in range(3):
-            if (step - 1) % every[a]:
-                continue
-            for s in (1, -1):
-                sh = np.roll(m, s, a)
-                idx = [slice(None)] * 3
-                idx[a] = 0 if s == 1 else -1
-                sh[tuple(idx)] = False
-                o &= sh
-        m = o
+        m = erode(m, step - 1, every)
     return d
+
+
+def erosion_rounds(sp):
+    """Axis a is eroded every every[a]-th round, so that anisotropic voxels erode by similar mm."""
+    return [max(1, int(round(s / min(sp)))) for s in sp]
+
+
+def erode(m, step, every):
+    """Round step of the 6-neighbour erosion of m (voxels beyond the grid count as outside)."""
+    o = m.copy()
+    for a in range(3):
+        if step % every[a]:
+            continue
+        for s in (1, -1):
+            sh = np.roll(m, s, a)
+            idx = [slice(None)] * 3
+            idx[a] = 0 if s == 1 else -1
+            sh[tuple(idx)] = False
+            o &= sh
+    return o
 
 
 def spread(ref, label, n, min_mm):
@@ -57,21 +67,11 @@ def deepest(ref, label):
     img = nib.load(ref)
     m = np.asarray(img.dataobj) == label
     sp = img.header.get_zooms()[:3]
-    every = [max(1, int(round(s / min(sp)))) for s in sp]
+    every = erosion_rounds(sp)
     step, last = 0, m
     while m.any():
         last = m
-        o = m.copy()
-        for a in range(3):
-            if step % every[a]:
-                continue
-            for s in (1, -1):
-                sh = np.roll(m, s, a)
-                idx = [slice(None)] * 3
-                idx[a] = 0 if s == 1 else -1
-                sh[tuple(idx)] = False
-                o &= sh
-        m = o
+        m = erode(m, step, every)
         step += 1
     idx = np.argwhere(last)
     c = idx.mean(0)

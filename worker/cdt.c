@@ -178,11 +178,12 @@ int cdt__face_is_sub(const struct cdt *c, int t, int i)
 
 /* ---- searches in the triangulation ---- */
 
-/* a tet holding vertices a, b and (when e >= 0) e, searched in the star of a; -1 if none */
-static int star_find(struct cdt *c, int a, int b, int e)
+/* the star of vertex v (live tets holding it), in breadth-first order from dt3_vertex_tet(v),
+ * into c->tmp; returns its size or -1 */
+int cdt__star(struct cdt *c, int v)
 {
   struct dt3 *d = D;
-  int t0 = dt3_vertex_tet(d, a);
+  int t0 = dt3_vertex_tet(d, v);
   if (t0 < 0) return -1;
   uint32_t st = dt3_new_stamp(d);
   int n = 0;
@@ -191,21 +192,31 @@ static int star_find(struct cdt *c, int a, int b, int e)
   d->mark[t0] = st;
   for (int h = 0; h < n; h++) {
     int t = c->tmp[h];
-    const int *q = TV(t);
-    int hb = 0, he = e < 0;
-    for (int k = 0; k < 4; k++) {
-      hb |= q[k] == b;
-      he |= q[k] == e;
-    }
-    if (hb && he) return t;
     for (int i = 0; i < 4; i++) {
-      if (q[i] == a) continue; /* faces holding a */
+      if (TV(t)[i] == v) continue; /* faces holding v */
       int u = TN(t)[i] >> 2;
       if (d->mark[u] == st) continue;
       d->mark[u] = st;
       if (n == c->tmpcap && dt3__grow((void **)&c->tmp, &c->tmpcap, n + 1, sizeof(int))) return -1;
       c->tmp[n++] = u;
     }
+  }
+  return n;
+}
+
+/* a tet holding vertices a, b and (when e >= 0) e, searched in the star of a; -1 if none */
+static int star_find(struct cdt *c, int a, int b, int e)
+{
+  struct dt3 *d = D;
+  int n = cdt__star(c, a);
+  for (int h = 0; h < n; h++) {
+    const int *q = TV(c->tmp[h]);
+    int hb = 0, he = e < 0;
+    for (int k = 0; k < 4; k++) {
+      hb |= q[k] == b;
+      he |= q[k] == e;
+    }
+    if (hb && he) return c->tmp[h];
   }
   return -1;
 }

@@ -32,6 +32,7 @@ struct cdt {
 
 int cdt__sub_lookup(const struct cdt *c, int a, int b, int e);    /* subface id or -1 */
 int cdt__face_is_sub(const struct cdt *c, int t, int i);           /* face i of tet t a subface? */
+int cdt__star(struct cdt *c, int v); /* tets holding v into c->tmp (BFS order); count or -1 */
 /* insert point p (on the surface when `surface`): pushes the subfaces its cavity destroys on the
  * queue; returns the vertex id or a negative TP_E* */
 int cdt__insert(struct cdt *c, const double p[3], int hint, int surface);

@@ -172,31 +172,6 @@ static int refine_one(struct cdt *c, int t, struct qent **qq, int *nq, int *qcap
   return 1;
 }
 
-/* the star of vertex v (live tets holding it) into c->tmp; returns its size or -1 */
-static int star(struct cdt *c, int v)
-{
-  struct dt3 *d = &c->d;
-  int t0 = dt3_vertex_tet(d, v);
-  if (t0 < 0) return -1;
-  uint32_t st = dt3_new_stamp(d);
-  int n = 0;
-  if (dt3__grow((void **)&c->tmp, &c->tmpcap, 64, sizeof(int))) return -1;
-  c->tmp[n++] = t0;
-  d->mark[t0] = st;
-  for (int h = 0; h < n; h++) {
-    int t = c->tmp[h];
-    for (int i = 0; i < 4; i++) {
-      if (TV(t)[i] == v) continue;
-      int u = TN(t)[i] >> 2;
-      if (d->mark[u] == st) continue;
-      d->mark[u] = st;
-      if (n == c->tmpcap && dt3__grow((void **)&c->tmp, &c->tmpcap, n + 1, sizeof(int))) return -1;
-      c->tmp[n++] = u;
-    }
-  }
-  return n;
-}
-
 /* the worst quality (qdeg) over the star (n tets in c->tmp), -2000 if one is not positive */
 static double star_q(struct cdt *c, int n, int exact)
 {
@@ -217,7 +192,7 @@ static int pull(struct cdt *c, int v, uint64_t *rng)
 {
   int kind = v < c->bndcap ? c->bnd[v] : 0;
   if (kind == 1) return 0; /* input vertices never move */
-  int n = star(c, v);
+  int n = cdt__star(c, v);
   if (n <= 0) return 0;
   for (int h = 0; h < n; h++)
     if (c->col[c->tmp[h]] != 1 || c->d.tt[8 * (size_t)c->tmp[h] + 3] < 0) return 0;

@@ -94,6 +94,19 @@ static int sub_small(const struct cdt *c, int s)
   return ls < 0.09 * lr;
 }
 
+/* the subface on face i of cavity tet ct when that face separates it from a tet stamped in
+ * (inside the cavity, so the insertion would destroy the subface); -1 if there is none */
+static int cavity_sub(struct cdt *c, int ct, int i, uint32_t in)
+{
+  struct dt3 *d = &c->d;
+  if (d->mark[TN(ct)[i] >> 2] != in || !cdt__face_is_sub(c, ct, i)) return -1;
+  const int *w = TV(ct);
+  int x[3], n = 0;
+  for (int k = 0; k < 4; k++)
+    if (k != i) x[n++] = w[k];
+  return cdt__sub_lookup(c, x[0], x[1], x[2]);
+}
+
 /* one circumcentre insertion for bad tet t; returns 1 inserted, 0 deferred to a surface split
  * (done here), <0 error */
 static int refine_one(struct cdt *c, int t, struct qent **qq, int *nq, int *qcap,
@@ -119,13 +132,8 @@ static int refine_one(struct cdt *c, int t, struct qent **qq, int *nq, int *qcap
     int ct = d->cav[h];
     if (c->col[ct] != 1) enc = -2; /* the cavity reaches outside: must cross the boundary */
     for (int i = 0; i < 4 && enc == -1; i++) {
-      int u = TN(ct)[i] >> 2;
-      if (d->mark[u] != in || !cdt__face_is_sub(c, ct, i)) continue;
-      const int *w = TV(ct);
-      int x[3], n = 0;
-      for (int k = 0; k < 4; k++)
-        if (k != i) x[n++] = w[k];
-      enc = cdt__sub_lookup(c, x[0], x[1], x[2]);
+      int sf = cavity_sub(c, ct, i, in);
+      if (sf >= 0) enc = sf;
     }
   }
   if (enc != -1) {
@@ -135,13 +143,8 @@ static int refine_one(struct cdt *c, int t, struct qent **qq, int *nq, int *qcap
       for (int h = 0; h < d->ncav && enc < 0; h++) {
         int ct = d->cav[h];
         for (int i = 0; i < 4 && enc < 0; i++) {
-          int u = TN(ct)[i] >> 2;
-          if (d->mark[u] != in || !cdt__face_is_sub(c, ct, i)) continue;
-          const int *w = TV(ct);
-          int x[3], n = 0;
-          for (int k = 0; k < 4; k++)
-            if (k != i) x[n++] = w[k];
-          enc = cdt__sub_lookup(c, x[0], x[1], x[2]);
+          int sf = cavity_sub(c, ct, i, in);
+          if (sf >= 0) enc = sf;
         }
       }
       if (enc < 0) return 0; /* colours are stale here; the next pass recolours */

@@ -15,12 +15,8 @@ import vtk
 from vtk.util.numpy_support import vtk_to_numpy as v2n
 import meshio
 
-root = os.environ.get("TP_ROOT", os.path.join(os.path.dirname(__file__), "..", ".."))
-build = os.environ.get("TP_BUILD", "build")
-if not os.path.isabs(build):
-    build = os.path.join(root, build)
-shared = os.environ.get("TP_SHARED", os.path.join(root, "..", "shared", "data"))
-worker = os.path.join(build, "bin", "tetrapacs-worker")
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from tplib import SHARED as shared, WORKER as worker  # noqa: E402
 
 
 def read_off(path):

@@ -100,12 +100,8 @@ def main():
         ncells = int(sys.argv[3]) if len(sys.argv) > 3 else None
         check(sys.argv[1], npts, ncells)
         return
-    root = os.environ.get("TP_ROOT", os.path.join(os.path.dirname(__file__), "..", ".."))
-    build = os.environ.get("TP_BUILD", "build")
-    if not os.path.isabs(build):
-        build = os.path.join(root, build)
-    shared = os.environ.get("TP_SHARED", os.path.join(root, "..", "shared", "data"))
-    worker = os.path.join(build, "bin", "tetrapacs-worker")
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+    from tplib import SHARED as shared, WORKER as worker
     mask = os.path.join(shared, "ct-abdomen", "reference", "totalsegmentator.nii.gz")
     with tempfile.TemporaryDirectory() as tmp:
         vtu = os.path.join(tmp, "spleen.vtu")

@@ -125,3 +125,59 @@ int geom_tri_circumcentre(const double *a, const double *b, const double *c, dou
   for (int k = 0; k < 3; k++) centre[k] = a[k] + (lu * t1[k] + lv * t2[k]) / den;
   return 0;
 }
+
+/* Squared distance from p to triangle abc, and the closest point q (Ericson, Real-Time Collision
+ * Detection, 5.1.5): the Voronoi regions of the vertices, then of the edges, else the face. */
+double geom_tri_closest(const double *p, const double *a, const double *b, const double *c, double q[3])
+{
+  double ab[3], ac[3], ap[3];
+  for (int k = 0; k < 3; k++) {
+    ab[k] = b[k] - a[k];
+    ac[k] = c[k] - a[k];
+    ap[k] = p[k] - a[k];
+  }
+  double d1 = dot(ab, ap), d2 = dot(ac, ap);
+  if (d1 <= 0 && d2 <= 0) {
+    for (int k = 0; k < 3; k++) q[k] = a[k];
+    goto out;
+  }
+  double bp[3];
+  for (int k = 0; k < 3; k++) bp[k] = p[k] - b[k];
+  double d3 = dot(ab, bp), d4 = dot(ac, bp);
+  if (d3 >= 0 && d4 <= d3) {
+    for (int k = 0; k < 3; k++) q[k] = b[k];
+    goto out;
+  }
+  double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) {
+    double v = d1 / (d1 - d3);
+    for (int k = 0; k < 3; k++) q[k] = a[k] + v * ab[k];
+    goto out;
+  }
+  double cp[3];
+  for (int k = 0; k < 3; k++) cp[k] = p[k] - c[k];
+  double d5 = dot(ab, cp), d6 = dot(ac, cp);
+  if (d6 >= 0 && d5 <= d6) {
+    for (int k = 0; k < 3; k++) q[k] = c[k];
+    goto out;
+  }
+  double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) {
+    double w = d2 / (d2 - d6);
+    for (int k = 0; k < 3; k++) q[k] = a[k] + w * ac[k];
+    goto out;
+  }
+  double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+    double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+    for (int k = 0; k < 3; k++) q[k] = b[k] + w * (c[k] - b[k]);
+    goto out;
+  }
+  {
+    double den = 1.0 / (va + vb + vc), v = vb * den, w = vc * den;
+    for (int k = 0; k < 3; k++) q[k] = a[k] + ab[k] * v + ac[k] * w;
+  }
+out:;
+  double d[3] = {p[0] - q[0], p[1] - q[1], p[2] - q[2]};
+  return dot(d, d);
+}

@@ -1,5 +1,6 @@
-/* geom: floating-point measures of a tetrahedron for quality control and reporting (not for
- * topological decisions, which use pred.h). Points are double[3], LPS millimetres. */
+/* geom: floating-point measures of tetrahedra and triangles for quality control, reporting and
+ * surface distances (not for topological decisions, which use pred.h). Points are double[3], LPS
+ * millimetres. */
 #ifndef GEOM_H
 #define GEOM_H
 
@@ -18,5 +19,8 @@ int geom_tet_circumcentre(const double *a, const double *b, const double *c, con
                           double centre[3]);
 /* circumcentre of triangle abc (in its plane); returns 0, or -1 when degenerate */
 int geom_tri_circumcentre(const double *a, const double *b, const double *c, double centre[3]);
+/* squared distance from p to triangle abc; q gets the closest point of the triangle */
+double geom_tri_closest(const double *p, const double *a, const double *b, const double *c,
+                        double q[3]);
 
 #endif

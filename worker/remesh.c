@@ -19,6 +19,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "geom.h"
 #include "surf.h"
 #include "tp_err.h"
 
@@ -143,46 +144,6 @@ static double min_angle(const double *a, const double *b, const double *c)
 static double tri_min_angle(const struct rm *r, const int *t)
 {
   return min_angle(r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1], r->xyz + 3 * (size_t)t[2]);
-}
-
-/* squared distance point-triangle (closest point through the Ericson regions, compact form) */
-static double pt_tri_d2(const double *p, const double *a, const double *b, const double *c)
-{
-  double ab[3], ac[3], ap[3], q[3];
-  sub(b, a, ab);
-  sub(c, a, ac);
-  sub(p, a, ap);
-  double d1 = dot(ab, ap), d2 = dot(ac, ap);
-  if (d1 <= 0 && d2 <= 0) return dist2(p, a);
-  double bp[3];
-  sub(p, b, bp);
-  double d3 = dot(ab, bp), d4 = dot(ac, bp);
-  if (d3 >= 0 && d4 <= d3) return dist2(p, b);
-  double vc = d1 * d4 - d3 * d2;
-  if (vc <= 0 && d1 >= 0 && d3 <= 0) {
-    double v = d1 / (d1 - d3);
-    for (int k = 0; k < 3; k++) q[k] = a[k] + v * ab[k];
-    return dist2(p, q);
-  }
-  double cp[3];
-  sub(p, c, cp);
-  double d5 = dot(ab, cp), d6 = dot(ac, cp);
-  if (d6 >= 0 && d5 <= d6) return dist2(p, c);
-  double vb = d5 * d2 - d1 * d6;
-  if (vb <= 0 && d2 >= 0 && d6 <= 0) {
-    double w = d2 / (d2 - d6);
-    for (int k = 0; k < 3; k++) q[k] = a[k] + w * ac[k];
-    return dist2(p, q);
-  }
-  double va = d3 * d6 - d5 * d4;
-  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
-    double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-    for (int k = 0; k < 3; k++) q[k] = b[k] + w * (c[k] - b[k]);
-    return dist2(p, q);
-  }
-  double den = 1.0 / (va + vb + vc), v = vb * den, w = vc * den;
-  for (int k = 0; k < 3; k++) q[k] = a[k] + ab[k] * v + ac[k] * w;
-  return dist2(p, q);
 }
 
 /* ---- grid ---- */
@@ -417,14 +378,15 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
                          p[0] > ob[3] + r->tol || p[1] > ob[4] + r->tol || p[2] > ob[5] + r->tol);
           }
           if (!near_old) continue;
+          double q[3]; /* closest point, unused: the distance decides */
           int ok = 0;
           for (int i = 0; i < nnew && !ok; i++) {
             const int *t = nw[i];
             if (p[0] < nbox[i][0] || p[1] < nbox[i][1] || p[2] < nbox[i][2] || p[0] > nbox[i][3] ||
                 p[1] > nbox[i][4] || p[2] > nbox[i][5])
               continue;
-            ok = pt_tri_d2(p, r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
-                           r->xyz + 3 * (size_t)t[2]) <= t2;
+            ok = geom_tri_closest(p, r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
+                                  r->xyz + 3 * (size_t)t[2], q) <= t2;
           }
           /* else: any other live triangle near p */
           if (!ok) {
@@ -447,8 +409,8 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
                       continue;
                     if (in_list(old, nold, u)) continue;
                     const int *t = r->tri + 3 * (size_t)u;
-                    ok = pt_tri_d2(p, r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
-                                   r->xyz + 3 * (size_t)t[2]) <= t2;
+                    ok = geom_tri_closest(p, r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
+                                          r->xyz + 3 * (size_t)t[2], q) <= t2;
                   }
                 }
           }

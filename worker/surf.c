@@ -23,6 +23,7 @@
 #include <string.h>
 #include <zlib.h>
 
+#include "geom.h"
 #include "pred.h"
 #include "tp_err.h"
 
@@ -960,65 +961,6 @@ int surf_orient_outward(struct surface *s, int *flipped, char *err, size_t errle
 
 /* ---- Hausdorff ---- */
 
-/* Squared distance from p to triangle abc, and the closest point q (Ericson, Real-Time Collision
- * Detection, 5.1.5). */
-static double pt_tri_closest(const double *p, const double *a, const double *b, const double *c,
-                             double q[3])
-{
-  double ab[3], ac[3], ap[3];
-  for (int k = 0; k < 3; k++) {
-    ab[k] = b[k] - a[k];
-    ac[k] = c[k] - a[k];
-    ap[k] = p[k] - a[k];
-  }
-#define DOT(u, w) ((u)[0] * (w)[0] + (u)[1] * (w)[1] + (u)[2] * (w)[2])
-  double d1 = DOT(ab, ap), d2 = DOT(ac, ap);
-  if (d1 <= 0 && d2 <= 0) {
-    for (int k = 0; k < 3; k++) q[k] = a[k];
-    goto out;
-  }
-  double bp[3];
-  for (int k = 0; k < 3; k++) bp[k] = p[k] - b[k];
-  double d3 = DOT(ab, bp), d4 = DOT(ac, bp);
-  if (d3 >= 0 && d4 <= d3) {
-    for (int k = 0; k < 3; k++) q[k] = b[k];
-    goto out;
-  }
-  double vc = d1 * d4 - d3 * d2;
-  if (vc <= 0 && d1 >= 0 && d3 <= 0) {
-    double v = d1 / (d1 - d3);
-    for (int k = 0; k < 3; k++) q[k] = a[k] + v * ab[k];
-    goto out;
-  }
-  double cp[3];
-  for (int k = 0; k < 3; k++) cp[k] = p[k] - c[k];
-  double d5 = DOT(ab, cp), d6 = DOT(ac, cp);
-  if (d6 >= 0 && d5 <= d6) {
-    for (int k = 0; k < 3; k++) q[k] = c[k];
-    goto out;
-  }
-  double vb = d5 * d2 - d1 * d6;
-  if (vb <= 0 && d2 >= 0 && d6 <= 0) {
-    double w = d2 / (d2 - d6);
-    for (int k = 0; k < 3; k++) q[k] = a[k] + w * ac[k];
-    goto out;
-  }
-  double va = d3 * d6 - d5 * d4;
-  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
-    double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-    for (int k = 0; k < 3; k++) q[k] = b[k] + w * (c[k] - b[k]);
-    goto out;
-  }
-  {
-    double den = 1.0 / (va + vb + vc), v = vb * den, w = vc * den;
-    for (int k = 0; k < 3; k++) q[k] = a[k] + ab[k] * v + ac[k] * w;
-  }
-out:;
-  double d[3] = {p[0] - q[0], p[1] - q[1], p[2] - q[2]};
-  return DOT(d, d);
-#undef DOT
-}
-
 static double grid_closest(const struct grid *g, const struct surface *s, const double *p,
                            double *qbest, int *tbest)
 {
@@ -1033,7 +975,7 @@ static double grid_closest(const struct grid *g, const struct surface *s, const 
     if (visited > s->nt) {
       for (int t = 0; t < s->nt; t++) {
         const int *f = s->tri + 3 * (size_t)t;
-        double d2 = pt_tri_closest(p, s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
+        double d2 = geom_tri_closest(p, s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
                                    s->xyz + 3 * (size_t)f[2], q);
         if (d2 < best) {
           best = d2;
@@ -1054,7 +996,7 @@ static double grid_closest(const struct grid *g, const struct surface *s, const 
           visited++;
           for (int i = g->start[c]; i < g->start[c + 1]; i++) {
             const int *f = s->tri + 3 * (size_t)g->item[i];
-            double d2 = pt_tri_closest(p, s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
+            double d2 = geom_tri_closest(p, s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
                                        s->xyz + 3 * (size_t)f[2], q);
             if (d2 < best) {
               best = d2;
@@ -1149,7 +1091,7 @@ int surf_locator_within(const struct surf_locator *l, const double *p, double ma
           for (int i = g->start[cell]; i < g->start[cell + 1]; i++) {
             if (box_d2(l->box + 6 * (size_t)g->item[i], p) > m2) continue;
             const int *f = s->tri + 3 * (size_t)g->item[i];
-            if (pt_tri_closest(p, s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
+            if (geom_tri_closest(p, s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
                                s->xyz + 3 * (size_t)f[2], x) <= m2)
               return 1;
           }
@@ -1177,7 +1119,7 @@ double surf_locator_closest_within(const struct surf_locator *l, const double *p
         for (int i = g->start[c]; i < g->start[c + 1]; i++) {
           if (box_d2(l->box + 6 * (size_t)g->item[i], p) > best) continue;
           const int *f = s->tri + 3 * (size_t)g->item[i];
-          double d2 = pt_tri_closest(p, s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
+          double d2 = geom_tri_closest(p, s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
                                      s->xyz + 3 * (size_t)f[2], x);
           if (d2 <= best) {
             best = d2;

@@ -348,6 +348,52 @@ static void test_geom(void **state)
     assert_true(fabs(tc[k] - 1.0 / 3) < 1e-12);
 }
 
+/* closest point on a triangle: one point in each of the seven Voronoi regions, then random
+ * points against a dense sampling of the triangle (nothing sampled may be closer) */
+static void test_tri_closest(void **state)
+{
+  (void)state;
+  const double a[3] = {0, 0, 0}, b[3] = {1, 0, 0}, c[3] = {0, 1, 0};
+  const struct {
+    double p[3], q[3], d2;
+  } k[] = {
+      {{-1, -1, 2}, {0, 0, 0}, 6},        {{2, -1, 0}, {1, 0, 0}, 2},
+      {{-1, 2, 0}, {0, 1, 0}, 2},         {{0.5, -1, 3}, {0.5, 0, 0}, 10},
+      {{-2, 0.25, 0}, {0, 0.25, 0}, 4},   {{1, 1, 1}, {0.5, 0.5, 0}, 1.5},
+      {{0.2, 0.3, -2}, {0.2, 0.3, 0}, 4},
+  };
+  for (size_t i = 0; i < sizeof k / sizeof k[0]; i++) {
+    double q[3];
+    assert_true(fabs(geom_tri_closest(k[i].p, a, b, c, q) - k[i].d2) < 1e-12);
+    for (int j = 0; j < 3; j++)
+      assert_true(fabs(q[j] - k[i].q[j]) < 1e-12);
+  }
+  const double e[3] = {0.3, -0.7, 1.9}, f[3] = {2.1, 0.4, -0.5}, g[3] = {-0.8, 1.6, 0.2};
+  uint64_t r = 88172645463325252ull;
+  for (int it = 0; it < 200; it++) {
+    double p[3], q[3];
+    for (int j = 0; j < 3; j++) {
+      r ^= r << 13, r ^= r >> 7, r ^= r << 17;
+      p[j] = (double)(r >> 11) / 9007199254740992.0 * 6 - 3;
+    }
+    double d2 = geom_tri_closest(p, e, f, g, q), best = HUGE_VAL;
+    for (int u = 0; u <= 100; u++)
+      for (int v = 0; u + v <= 100; v++) {
+        double s = 0;
+        for (int j = 0; j < 3; j++) {
+          double x = e[j] + (f[j] - e[j]) * u / 100.0 + (g[j] - e[j]) * v / 100.0 - p[j];
+          s += x * x;
+        }
+        if (s < best) best = s;
+      }
+    assert_true(d2 <= best + 1e-12);
+    assert_true(best - d2 < 0.05); /* the sampling's spacing bounds how far off it can be */
+    double s = 0;
+    for (int j = 0; j < 3; j++) s += (q[j] - p[j]) * (q[j] - p[j]);
+    assert_true(fabs(s - d2) < 1e-12);
+  }
+}
+
 int main(void)
 {
   const struct CMUnitTest tests[] = {
@@ -358,6 +404,7 @@ int main(void)
       cmocka_unit_test(test_semi_static_stage),
       cmocka_unit_test(test_insphere_sos),
       cmocka_unit_test(test_geom),
+      cmocka_unit_test(test_tri_closest),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

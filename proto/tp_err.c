@@ -1,7 +1,9 @@
 /* tp_err: messages, names and exit statuses generated from proto/errors.def. */
 #include "tp_err.h"
 
+#include <stdarg.h>
 #include <stddef.h>
+#include <stdio.h>
 
 struct entry { int code, exit; const char *name, *msg; };
 
@@ -42,4 +44,15 @@ int tp_err_from_exit(int status)
   for (size_t i = 0; i < sizeof table / sizeof table[0]; i++)
     if (table[i].exit == status) return table[i].code;
   return TP_EINTERNAL;
+}
+
+int tp_fail(char *err, size_t errlen, int code, const char *fmt, ...)
+{
+  if (err && errlen) {
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(err, errlen, fmt, ap);
+    va_end(ap);
+  }
+  return code;
 }

@@ -4,7 +4,13 @@
 #ifndef TP_ERR_H
 #define TP_ERR_H
 
+#include <stddef.h>
+
 #include "tp_err_gen.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
 
 enum tp_err {
   TP_OK = 0,
@@ -21,5 +27,12 @@ const char *tp_errname(int code);
 int tp_err_exit(int code);
 /* Inverse of tp_err_exit for a worker's exit status; TP_EINTERNAL for unknown statuses. */
 int tp_err_from_exit(int status);
+/* The one way to fail with detail: formats the message into err (when err and errlen are
+ * non-zero) and returns code, so that `return tp_fail(err, errlen, TP_EX, "...", ...)` is one line. */
+int tp_fail(char *err, size_t errlen, int code, const char *fmt, ...) __attribute__((format(printf, 4, 5)));
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif

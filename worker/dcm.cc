@@ -33,7 +33,6 @@
 #include <cerrno>
 #include <dlfcn.h>
 #include <cmath>
-#include <cstdarg>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -54,18 +53,6 @@
 static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "dcm.cc reads OW values as host words");
 
 namespace {
-
-int fail(char *err, size_t n, int code, const char *fmt, ...) __attribute__((format(printf, 4, 5)));
-int fail(char *err, size_t n, int code, const char *fmt, ...)
-{
-  if (err && n) {
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(err, n, fmt, ap);
-    va_end(ap);
-  }
-  return code;
-}
 
 /* The data dictionary. DCMTK's Debian build parses its 8,000-line text dictionaries at first
  * use, which costs ~40 ms per process (a quarter of converting a 50-file series). The reader only
@@ -398,7 +385,7 @@ int read_attributes(DcmDataset *ds, struct dcm_file *f, bool pixels_located, cha
     if (pf0) {
       functional_group(pf0, f); /* orientation/spacing when only given per frame */
       f->frame_ipp = (double *)calloc((size_t)f->frames * 3, sizeof(double));
-      if (!f->frame_ipp) return fail(err, errlen, TP_ENOMEM, "out of memory");
+      if (!f->frame_ipp) return tp_fail(err, errlen, TP_ENOMEM, "out of memory");
       int ok = 1;
       for (int k = 0; k < f->frames; k++) {
         DcmItem *fg = seq_item(ds, DCM_PerFrameFunctionalGroupsSequence, k);
@@ -410,7 +397,7 @@ int read_attributes(DcmDataset *ds, struct dcm_file *f, bool pixels_located, cha
         if (po && get_doubles(po, DCM_ImageOrientationPatient, iop, 6))
           for (int c = 0; c < 6; c++)
             if (fabs(iop[c] - f->iop[c]) > 1e-3)
-              return fail(err, errlen, TP_ESERIES, "frame %d of this multi-frame file has another orientation", k + 1);
+              return tp_fail(err, errlen, TP_ESERIES, "frame %d of this multi-frame file has another orientation", k + 1);
         /* per-frame Rescale (e.g. enhanced MR): applied frame by frame, never the first frame's for all */
         DcmItem *pv = seq_item(fg, DCM_PixelValueTransformationSequence, 0);
         double sl, in;
@@ -418,10 +405,10 @@ int read_attributes(DcmDataset *ds, struct dcm_file *f, bool pixels_located, cha
           if (!f->frame_slope) {
             f->frame_slope = (double *)malloc((size_t)f->frames * sizeof(double));
             f->frame_intercept = (double *)malloc((size_t)f->frames * sizeof(double));
-            if (!f->frame_slope || !f->frame_intercept) return fail(err, errlen, TP_ENOMEM, "out of memory");
+            if (!f->frame_slope || !f->frame_intercept) return tp_fail(err, errlen, TP_ENOMEM, "out of memory");
             for (int q = 0; q < f->frames; q++) { f->frame_slope[q] = f->slope; f->frame_intercept[q] = f->intercept; }
           }
-          if (!(sl != 0) || !std::isfinite(sl)) return fail(err, errlen, TP_EPIXEL, "frame %d: RescaleSlope is zero", k + 1);
+          if (!(sl != 0) || !std::isfinite(sl)) return tp_fail(err, errlen, TP_EPIXEL, "frame %d: RescaleSlope is zero", k + 1);
           f->frame_slope[k] = sl;
           f->frame_intercept[k] = in;
         }
@@ -453,26 +440,26 @@ int read_attributes(DcmDataset *ds, struct dcm_file *f, bool pixels_located, cha
 
   /* Validation of what the pixel path relies on. */
   if (!pixels_located && !ds->tagExists(DCM_PixelData))
-    return fail(err, errlen, TP_EMISSING, "no Pixel Data (7FE0,0010)");
+    return tp_fail(err, errlen, TP_EMISSING, "no Pixel Data (7FE0,0010)");
   if (f->rows <= 0 || f->cols <= 0 || f->bits_alloc == 0)
-    return fail(err, errlen, TP_EMISSING, "Rows, Columns or BitsAllocated missing or zero");
+    return tp_fail(err, errlen, TP_EMISSING, "Rows, Columns or BitsAllocated missing or zero");
   if (f->frames < 1 || f->frames > 65535)
-    return fail(err, errlen, TP_EPIXEL, "NumberOfFrames %d out of range", f->frames);
+    return tp_fail(err, errlen, TP_EPIXEL, "NumberOfFrames %d out of range", f->frames);
   if (spp != 1)
-    return fail(err, errlen, TP_ENOTSUP, "SamplesPerPixel %d: only grayscale images are supported", spp);
+    return tp_fail(err, errlen, TP_ENOTSUP, "SamplesPerPixel %d: only grayscale images are supported", spp);
   if (f->photometric[0] == 0) snprintf(f->photometric, sizeof f->photometric, "MONOCHROME2");
   if (strcmp(f->photometric, "MONOCHROME1") && strcmp(f->photometric, "MONOCHROME2"))
-    return fail(err, errlen, TP_ENOTSUP, "PhotometricInterpretation %s: only MONOCHROME1/2 supported", f->photometric);
+    return tp_fail(err, errlen, TP_ENOTSUP, "PhotometricInterpretation %s: only MONOCHROME1/2 supported", f->photometric);
   if (f->bits_alloc != 8 && f->bits_alloc != 16 && f->bits_alloc != 32)
-    return fail(err, errlen, TP_ENOTSUP, "BitsAllocated %d not supported (8, 16, 32)", f->bits_alloc);
+    return tp_fail(err, errlen, TP_ENOTSUP, "BitsAllocated %d not supported (8, 16, 32)", f->bits_alloc);
   if (f->bits_stored < 1 || f->bits_stored > f->bits_alloc || f->high_bit >= f->bits_alloc ||
       f->high_bit < f->bits_stored - 1)
-    return fail(err, errlen, TP_EPIXEL, "BitsStored %d / HighBit %d inconsistent with BitsAllocated %d",
+    return tp_fail(err, errlen, TP_EPIXEL, "BitsStored %d / HighBit %d inconsistent with BitsAllocated %d",
                 f->bits_stored, f->high_bit, f->bits_alloc);
   if (f->pixel_rep != 0 && f->pixel_rep != 1)
-    return fail(err, errlen, TP_EPIXEL, "PixelRepresentation %d invalid", f->pixel_rep);
+    return tp_fail(err, errlen, TP_EPIXEL, "PixelRepresentation %d invalid", f->pixel_rep);
   if (!(f->slope != 0) || !std::isfinite(f->slope))
-    return fail(err, errlen, TP_EPIXEL, "RescaleSlope is zero");
+    return tp_fail(err, errlen, TP_EPIXEL, "RescaleSlope is zero");
   return 0;
 }
 
@@ -503,7 +490,7 @@ int alloc_pixels(struct dcm_file *f, char *err, size_t errlen)
 {
   size_t n = frame_values(f) * (size_t)f->frames;
   f->pixels = (int32_t *)malloc(n * sizeof(int32_t));
-  if (!f->pixels) return fail(err, errlen, TP_ENOMEM, "out of memory for %zu pixels", n);
+  if (!f->pixels) return tp_fail(err, errlen, TP_ENOMEM, "out of memory for %zu pixels", n);
   return 0;
 }
 
@@ -563,7 +550,7 @@ int take_native(DcmElement *pe, struct dcm_file *f, int check_only, char *err, s
   size_t n = frame_values(f) * (size_t)f->frames, bpp = (size_t)f->bits_alloc / 8;
   size_t have = pe->getLength();
   if (have < n * bpp)
-    return fail(err, errlen, TP_EPIXEL,
+    return tp_fail(err, errlen, TP_EPIXEL,
                 "Pixel Data holds %zu bytes but Rows %d x Columns %d x Frames %d x %zu bytes need %zu",
                 have, f->rows, f->cols, f->frames, bpp, n * bpp);
   if (check_only) return 0;
@@ -572,7 +559,7 @@ int take_native(DcmElement *pe, struct dcm_file *f, int check_only, char *err, s
     Uint8 *b = nullptr;
     if (pe->getUint8Array(b).bad() || !b) {
       Uint16 *w = nullptr; /* implicit VR files carry Pixel Data as OW even for 8-bit samples */
-      if (pe->getUint16Array(w).bad() || !w) return fail(err, errlen, TP_EPIXEL, "cannot read Pixel Data");
+      if (pe->getUint16Array(w).bad() || !w) return tp_fail(err, errlen, TP_EPIXEL, "cannot read Pixel Data");
       b = (Uint8 *)w;
     }
     raw = b;
@@ -580,7 +567,7 @@ int take_native(DcmElement *pe, struct dcm_file *f, int check_only, char *err, s
     Uint16 *w = nullptr;
     if (pe->getUint16Array(w).bad() || !w) {
       Uint8 *b = nullptr; /* OB holding 16-bit samples: bytes in file (little-endian) order */
-      if (pe->getUint8Array(b).bad() || !b) return fail(err, errlen, TP_EPIXEL, "cannot read Pixel Data");
+      if (pe->getUint8Array(b).bad() || !b) return tp_fail(err, errlen, TP_EPIXEL, "cannot read Pixel Data");
       w = (Uint16 *)b;
     }
     raw = w;
@@ -589,10 +576,10 @@ int take_native(DcmElement *pe, struct dcm_file *f, int check_only, char *err, s
     Uint16 *w = nullptr;
     if (pe->getUint8Array(b).good() && b) raw = b;
     else if (pe->getUint16Array(w).good() && w) raw = w;
-    else return fail(err, errlen, TP_EPIXEL, "cannot read Pixel Data");
+    else return tp_fail(err, errlen, TP_EPIXEL, "cannot read Pixel Data");
   }
   /* the element may have been re-read (lazy load): check its length again */
-  if (pe->getLength() < n * bpp) return fail(err, errlen, TP_EPIXEL, "Pixel Data shorter than its attributes");
+  if (pe->getLength() < n * bpp) return tp_fail(err, errlen, TP_EPIXEL, "Pixel Data shorter than its attributes");
   return native_from_raw(raw, f, err, errlen);
 }
 
@@ -656,7 +643,7 @@ int j2k_decode(const uint8_t *p, size_t n, struct dcm_file *f, int32_t *dst, cha
   opj_image_t *img = nullptr;
   int rc = TP_EDECODE;
   if (!s || !c) {
-    rc = fail(err, errlen, TP_ENOMEM, "OpenJPEG: out of memory");
+    rc = tp_fail(err, errlen, TP_ENOMEM, "OpenJPEG: out of memory");
     goto done;
   }
   opj_stream_set_user_data(s, &m, nullptr);
@@ -677,18 +664,18 @@ int j2k_decode(const uint8_t *p, size_t n, struct dcm_file *f, int32_t *dst, cha
   if (!opj_read_header(s, c, &img) || !img) goto bad;
   if (!opj_decode(c, s, img) || !opj_end_decompress(c, s)) goto bad;
   if (img->numcomps != 1) {
-    rc = fail(err, errlen, TP_ENOTSUP, "JPEG 2000 with %u components: only grayscale supported", img->numcomps);
+    rc = tp_fail(err, errlen, TP_ENOTSUP, "JPEG 2000 with %u components: only grayscale supported", img->numcomps);
     goto done;
   }
   {
     const opj_image_comp_t *cp = &img->comps[0];
     if ((int)cp->w != f->cols || (int)cp->h != f->rows || !cp->data) {
-      rc = fail(err, errlen, TP_EPIXEL, "JPEG 2000 image is %ux%u but Columns x Rows say %dx%d", cp->w, cp->h,
+      rc = tp_fail(err, errlen, TP_EPIXEL, "JPEG 2000 image is %ux%u but Columns x Rows say %dx%d", cp->w, cp->h,
                 f->cols, f->rows);
       goto done;
     }
     if (cp->prec > 32 || (int)cp->prec > f->bits_alloc) {
-      rc = fail(err, errlen, TP_EPIXEL, "JPEG 2000 precision %u exceeds BitsAllocated %d", cp->prec, f->bits_alloc);
+      rc = tp_fail(err, errlen, TP_EPIXEL, "JPEG 2000 precision %u exceeds BitsAllocated %d", cp->prec, f->bits_alloc);
       goto done;
     }
     normaliser norm(f);
@@ -702,7 +689,7 @@ int j2k_decode(const uint8_t *p, size_t n, struct dcm_file *f, int32_t *dst, cha
   rc = 0;
   goto done;
 bad:
-  rc = fail(err, errlen, TP_EDECODE, "JPEG 2000 decode failed: %s", why.empty() ? "corrupt codestream" : why.c_str());
+  rc = tp_fail(err, errlen, TP_EDECODE, "JPEG 2000 decode failed: %s", why.empty() ? "corrupt codestream" : why.c_str());
 done:
   if (img) opj_image_destroy(img);
   if (c) opj_destroy_codec(c);
@@ -714,18 +701,18 @@ int take_j2k(DcmPixelData *pd, const DcmXfer &xf, struct dcm_file *f, char *err,
 {
   DcmPixelSequence *seq = nullptr;
   if (pd->getEncapsulatedRepresentation(xf.getXfer(), nullptr, seq).bad() || !seq)
-    return fail(err, errlen, TP_EPIXEL, "encapsulated Pixel Data missing");
+    return tp_fail(err, errlen, TP_EPIXEL, "encapsulated Pixel Data missing");
   unsigned long nitems = seq->card();
-  if (nitems < 2) return fail(err, errlen, TP_EPIXEL, "encapsulated Pixel Data has no fragments");
+  if (nitems < 2) return tp_fail(err, errlen, TP_EPIXEL, "encapsulated Pixel Data has no fragments");
   /* Group fragments into frames: one per fragment when counts match; all in one for a single
    * frame; otherwise a frame starts at each fragment opening with the SOC marker (FF 4F). */
   std::vector<std::vector<std::pair<const uint8_t *, size_t>>> frames;
   for (unsigned long k = 1; k < nitems; k++) {
     DcmPixelItem *it = nullptr;
     Uint8 *p = nullptr;
-    if (seq->getItem(it, k).bad() || !it) return fail(err, errlen, TP_EPIXEL, "cannot read fragment %lu", k);
+    if (seq->getItem(it, k).bad() || !it) return tp_fail(err, errlen, TP_EPIXEL, "cannot read fragment %lu", k);
     size_t len = it->getLength();
-    if (len && (it->getUint8Array(p).bad() || !p)) return fail(err, errlen, TP_EPIXEL, "cannot read fragment %lu", k);
+    if (len && (it->getUint8Array(p).bad() || !p)) return tp_fail(err, errlen, TP_EPIXEL, "cannot read fragment %lu", k);
     bool start;
     if ((unsigned long)f->frames == nitems - 1) start = true;
     else if (f->frames == 1) start = frames.empty();
@@ -734,7 +721,7 @@ int take_j2k(DcmPixelData *pd, const DcmXfer &xf, struct dcm_file *f, char *err,
     frames.back().emplace_back(p, len);
   }
   if ((int)frames.size() != f->frames)
-    return fail(err, errlen, TP_EPIXEL, "%zu JPEG 2000 frames found, NumberOfFrames says %d", frames.size(), f->frames);
+    return tp_fail(err, errlen, TP_EPIXEL, "%zu JPEG 2000 frames found, NumberOfFrames says %d", frames.size(), f->frames);
   int rc = alloc_pixels(f, err, errlen);
   if (rc) return rc;
   std::vector<uint8_t> buf;
@@ -750,7 +737,7 @@ int take_j2k(DcmPixelData *pd, const DcmXfer &xf, struct dcm_file *f, char *err,
       p = buf.data();
       n = buf.size();
     }
-    if (!p || n == 0) return fail(err, errlen, TP_EPIXEL, "empty JPEG 2000 frame %d", k);
+    if (!p || n == 0) return tp_fail(err, errlen, TP_EPIXEL, "empty JPEG 2000 frame %d", k);
     rc = j2k_decode(p, n, f, f->pixels + (size_t)k * frame_values(f), err, errlen);
     if (rc) return rc;
   }
@@ -767,28 +754,28 @@ int read_pixels(DcmDataset *ds, struct dcm_file *f, int decode, char *err, size_
 {
   DcmElement *pe = nullptr;
   if (ds->findAndGetElement(DCM_PixelData, pe).bad() || !pe)
-    return fail(err, errlen, TP_EMISSING, "no Pixel Data (7FE0,0010)");
+    return tp_fail(err, errlen, TP_EMISSING, "no Pixel Data (7FE0,0010)");
   /* a file may give Pixel Data any VR (the fuzzer found OL): DCMTK then builds another element
    * class, so check before treating it as DcmPixelData */
   DcmPixelData *pd = pe->ident() == EVR_PixelData ? OFstatic_cast(DcmPixelData *, pe) : nullptr;
   DcmXfer xf(ds->getOriginalXfer());
   if (!pd || (pe->getVR() != EVR_OB && pe->getVR() != EVR_OW && pe->getVR() != EVR_ox && pe->getVR() != EVR_pixelItem &&
               pe->getVR() != EVR_pixelSQ))
-    return fail(err, errlen, TP_EPIXEL, "Pixel Data has VR %s (OB or OW expected)", DcmVR(pe->getVR()).getVRName());
+    return tp_fail(err, errlen, TP_EPIXEL, "Pixel Data has VR %s (OB or OW expected)", DcmVR(pe->getVR()).getVRName());
   if (!xf.isEncapsulated()) return take_native(pe, f, !decode, err, errlen);
   if (!decode) return 0;
   if (is_j2k(xf.getXfer())) return take_j2k(pd, xf, f, err, errlen);
   if (xf.getXfer() != EXS_RLELossless) {
     dyn_codecs &dc = load_dcmtk_codecs();
-    if (dc.rc) return fail(err, errlen, dc.rc, "%s: %s", xf.getXferName(), dc.why.c_str());
+    if (dc.rc) return tp_fail(err, errlen, dc.rc, "%s: %s", xf.getXferName(), dc.why.c_str());
   }
   if (!DcmCodecList::canChangeCoding(xf.getXfer(), EXS_LittleEndianExplicit))
-    return fail(err, errlen, TP_ETSYNTAX, "no decoder for transfer syntax %s (%s)", xf.getXferID(), xf.getXferName());
+    return tp_fail(err, errlen, TP_ETSYNTAX, "no decoder for transfer syntax %s (%s)", xf.getXferID(), xf.getXferName());
   OFCondition c = ds->chooseRepresentation(EXS_LittleEndianExplicit, nullptr);
   if (c.bad() || !ds->canWriteXfer(EXS_LittleEndianExplicit))
-    return fail(err, errlen, TP_EDECODE, "%s decode failed: %s", xf.getXferName(), c.text());
+    return tp_fail(err, errlen, TP_EDECODE, "%s decode failed: %s", xf.getXferName(), c.text());
   if (ds->findAndGetElement(DCM_PixelData, pe).bad() || !pe)
-    return fail(err, errlen, TP_EDECODE, "decoded Pixel Data missing");
+    return tp_fail(err, errlen, TP_EDECODE, "decoded Pixel Data missing");
   return take_native(pe, f, 0, err, errlen);
 }
 
@@ -1057,22 +1044,22 @@ int finish(DcmFileFormat &ff, OFCondition c, int flags, bool located, struct dcm
      * file, not "not DICOM": say so, so that a damaged transfer is not mistaken for junk. */
     bool image = ds && (ds->tagExists(DCM_Rows) || ds->tagExists(DCM_PixelData));
     if ((c == EC_StreamNotifyClient || c == EC_InvalidStream) && image)
-      return fail(err, errlen, TP_EPIXEL, "file truncated: premature end inside the dataset (%s)", c.text());
+      return tp_fail(err, errlen, TP_EPIXEL, "file truncated: premature end inside the dataset (%s)", c.text());
     DcmMetaInfo *mi = ff.getMetaInfo();
     if (mi && mi->card() > 0)
-      return fail(err, errlen, TP_ENOTDICOM, "truncated or corrupt DICOM file: its meta header parses, its dataset does not (%s)", c.text());
+      return tp_fail(err, errlen, TP_ENOTDICOM, "truncated or corrupt DICOM file: its meta header parses, its dataset does not (%s)", c.text());
     if (c == EC_InvalidStream || c == EC_FileMetaInfoHeaderMissing || c == EC_UnknownVR)
-      return fail(err, errlen, TP_ENOTDICOM, "not a DICOM file (%s)", c.text());
-    return fail(err, errlen, TP_ENOTDICOM, "cannot parse as DICOM: %s", c.text());
+      return tp_fail(err, errlen, TP_ENOTDICOM, "not a DICOM file (%s)", c.text());
+    return tp_fail(err, errlen, TP_ENOTDICOM, "cannot parse as DICOM: %s", c.text());
   }
-  if (!ds || ds->card() == 0) return fail(err, errlen, TP_ENOTDICOM, "not a DICOM file (empty dataset)");
+  if (!ds || ds->card() == 0) return tp_fail(err, errlen, TP_ENOTDICOM, "not a DICOM file (empty dataset)");
   DcmXfer xf(ds->getOriginalXfer());
-  if (xf.getXfer() == EXS_Unknown) return fail(err, errlen, TP_ETSYNTAX, "unknown transfer syntax");
+  if (xf.getXfer() == EXS_Unknown) return tp_fail(err, errlen, TP_ETSYNTAX, "unknown transfer syntax");
   OFString meta_ts;
   DcmMetaInfo *mi = ff.getMetaInfo();
   if (mi && mi->findAndGetOFString(DCM_TransferSyntaxUID, meta_ts).good() && !meta_ts.empty() &&
       DcmXfer(meta_ts.c_str()).getXfer() == EXS_Unknown)
-    return fail(err, errlen, TP_ETSYNTAX, "transfer syntax %s is not one this reader knows", meta_ts.c_str());
+    return tp_fail(err, errlen, TP_ETSYNTAX, "transfer syntax %s is not one this reader knows", meta_ts.c_str());
   prune(ds, keep);
   int rc = read_attributes(ds, out, located, err, errlen);
   if (rc || located) return rc; /* located: its length was checked against Rows x Columns x BitsAllocated */
@@ -1109,7 +1096,7 @@ extern "C" int dcm_open(const char *path, struct dcm_file *out, struct dcm_handl
     init_codecs();
     int fd = open(path, O_RDONLY | O_CLOEXEC);
     if (fd < 0)
-      return fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s: %s", path, strerror(errno));
+      return tp_fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s: %s", path, strerror(errno));
     h = new dcm_handle;
     h->path = path;
     /* From the file, not from memory: a file stream refuses an element longer than the rest of
@@ -1132,7 +1119,7 @@ extern "C" int dcm_open(const char *path, struct dcm_file *out, struct dcm_handl
       if (c.bad()) {
         close(fd);
         delete h;
-        return fail(err, errlen, TP_EIO, "%s: not a regular file", path);
+        return tp_fail(err, errlen, TP_EIO, "%s: not a regular file", path);
       }
       c = parse(h->ff, st, DCM_UndefinedTagKey);
     }
@@ -1152,10 +1139,10 @@ extern "C" int dcm_open(const char *path, struct dcm_file *out, struct dcm_handl
     return 0;
   } catch (const std::bad_alloc &) {
     delete h;
-    return fail(err, errlen, TP_ENOMEM, "%s: out of memory", path);
+    return tp_fail(err, errlen, TP_ENOMEM, "%s: out of memory", path);
   } catch (...) {
     delete h;
-    return fail(err, errlen, TP_EINTERNAL, "%s: unexpected exception in DICOM reader", path);
+    return tp_fail(err, errlen, TP_EINTERNAL, "%s: unexpected exception in DICOM reader", path);
   }
 }
 
@@ -1163,9 +1150,9 @@ namespace {
 /* The samples locate_pixels found, read straight from the file. */
 int read_located(const dcm_handle *h, struct dcm_file *f, char *err, size_t errlen)
 {
-  if (native_bytes(f) != h->pix_len) return fail(err, errlen, TP_EINTERNAL, "image attributes changed since dcm_open");
+  if (native_bytes(f) != h->pix_len) return tp_fail(err, errlen, TP_EINTERNAL, "image attributes changed since dcm_open");
   int fd = open(h->path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) return fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s", strerror(errno));
+  if (fd < 0) return tp_fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s", strerror(errno));
   /* the file's samples, in a buffer this thread keeps for the next plane: a fresh one per plane
    * (with the plane's own int32 buffer beside it) made malloc return and re-fault the top of the
    * heap every time (MR brain: +380 page faults). Not zeroed: every byte is read. */
@@ -1184,7 +1171,7 @@ int read_located(const dcm_handle *h, struct dcm_file *f, char *err, size_t errl
   }
   close(fd);
   if (got < h->pix_len)
-    return fail(err, errlen, TP_EPIXEL, "file truncated since it was read: Pixel Data holds %zu of %zu bytes", got, h->pix_len);
+    return tp_fail(err, errlen, TP_EPIXEL, "file truncated since it was read: Pixel Data holds %zu of %zu bytes", got, h->pix_len);
   return native_from_raw(raw.get(), f, err, errlen);
 }
 } // namespace
@@ -1201,9 +1188,9 @@ extern "C" int dcm_decode(struct dcm_handle *h, struct dcm_file *f, char *err, s
     }
     return with_path(rc, h->path, err, errlen);
   } catch (const std::bad_alloc &) {
-    return fail(err, errlen, TP_ENOMEM, "%s: out of memory", h->path.c_str());
+    return tp_fail(err, errlen, TP_ENOMEM, "%s: out of memory", h->path.c_str());
   } catch (...) {
-    return fail(err, errlen, TP_EINTERNAL, "%s: unexpected exception in DICOM reader", h->path.c_str());
+    return tp_fail(err, errlen, TP_EINTERNAL, "%s: unexpected exception in DICOM reader", h->path.c_str());
   }
 }
 
@@ -1226,13 +1213,13 @@ extern "C" int dcm_read_mem(const void *buf, size_t len, int flags, struct dcm_f
    * file on disk (DCMTK checks element lengths against the file size there, lazy loading). */
   memset(out, 0, sizeof *out);
   int fd = memfd_create("tp-dcm", MFD_CLOEXEC);
-  if (fd < 0) return fail(err, errlen, TP_EIO, "memfd_create: %s", strerror(errno));
+  if (fd < 0) return tp_fail(err, errlen, TP_EIO, "memfd_create: %s", strerror(errno));
   const uint8_t *p = (const uint8_t *)buf;
   for (size_t off = 0; off < len;) {
     ssize_t w = write(fd, p + off, len - off);
     if (w <= 0) {
       close(fd);
-      return fail(err, errlen, TP_EIO, "memfd write: %s", strerror(errno));
+      return tp_fail(err, errlen, TP_EIO, "memfd write: %s", strerror(errno));
     }
     off += (size_t)w;
   }
@@ -1244,7 +1231,7 @@ extern "C" int dcm_read_mem(const void *buf, size_t len, int flags, struct dcm_f
   if (rc) {
     /* drop the /proc path dcm_read_file put in front */
     const char *w = strncmp(why, path, strlen(path)) == 0 && why[strlen(path)] == ':' ? why + strlen(path) + 2 : why;
-    fail(err, errlen, rc, "%s", w);
+    tp_fail(err, errlen, rc, "%s", w);
   }
   return rc;
 }

@@ -20,7 +20,6 @@
 #include <errno.h>
 #include <malloc.h>
 #include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -58,18 +57,6 @@ struct paths {
   char **v;
   int n, cap;
 };
-
-static int fail(char *err, size_t n, int code, const char *fmt, ...) __attribute__((format(printf, 4, 5)));
-static int fail(char *err, size_t n, int code, const char *fmt, ...)
-{
-  if (err && n) {
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(err, n, fmt, ap);
-    va_end(ap);
-  }
-  return code;
-}
 
 /* ---- a small parallel for: files are independent, decoding is the bulk of the time ---- */
 struct pfor {
@@ -119,7 +106,7 @@ static int pfor_run(int n, int threads, int (*fn)(void *, int, char *, size_t), 
   pfor_thread(&p); /* the calling thread works too */
   for (int t = 0; t < nt; t++) pthread_join(tid[t], NULL);
   pthread_mutex_destroy(&p.mu);
-  if (p.rc) fail(err, errlen, p.rc, "%s", p.why);
+  if (p.rc) tp_fail(err, errlen, p.rc, "%s", p.why);
   return p.rc;
 }
 
@@ -187,7 +174,7 @@ static int cmp_str(const void *a, const void *b) { return strcmp(*(char *const *
 static int walk(const char *dir, int depth, struct paths *p, char *err, size_t errlen)
 {
   DIR *d = opendir(dir);
-  if (!d) return fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s: %s", dir, strerror(errno));
+  if (!d) return tp_fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s: %s", dir, strerror(errno));
   struct paths local = {0};
   int rc = 0;
   struct dirent *e;
@@ -209,7 +196,7 @@ static int walk(const char *dir, int depth, struct paths *p, char *err, size_t e
   closedir(d);
   if (rc) {
     paths_free(&local);
-    return fail(err, errlen, rc, "%s: %s", dir, tp_strerror(rc));
+    return tp_fail(err, errlen, rc, "%s: %s", dir, tp_strerror(rc));
   }
   if (local.n > 1) qsort(local.v, (size_t)local.n, sizeof *local.v, cmp_str);
   for (int i = 0; i < local.n && !rc; i++) {
@@ -217,7 +204,7 @@ static int walk(const char *dir, int depth, struct paths *p, char *err, size_t e
     if (lstat(local.v[i], &st) == 0 && S_ISDIR(st.st_mode)) rc = walk(local.v[i], depth + 1, p, err, errlen);
     else {
       rc = paths_add(p, local.v[i]);
-      if (rc) fail(err, errlen, rc, "%s: too many files", dir);
+      if (rc) tp_fail(err, errlen, rc, "%s: too many files", dir);
     }
   }
   paths_free(&local);
@@ -480,28 +467,28 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
   if (!rep) rep = &local_rep;
   memset(rep, 0, sizeof *rep);
   memset(out, 0, sizeof *out);
-  if (!inputs || ninputs < 1) return fail(err, errlen, TP_EINVAL, "no input given");
+  if (!inputs || ninputs < 1) return tp_fail(err, errlen, TP_EINVAL, "no input given");
 
   /* 1. inputs -> file paths; explicit files are errors when unreadable, directory entries
    *    that are not DICOM are skipped. */
   for (int i = 0; i < ninputs; i++) {
     struct stat st;
     if (stat(inputs[i], &st) != 0) {
-      rc = fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s: %s", inputs[i], strerror(errno));
+      rc = tp_fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s: %s", inputs[i], strerror(errno));
       goto fail;
     }
     if (S_ISDIR(st.st_mode)) {
       if ((rc = walk(inputs[i], 0, &paths, err, errlen))) goto fail;
     } else {
-      if ((rc = paths_add(&paths, inputs[i]))) { fail(err, errlen, rc, "%s", tp_strerror(rc)); goto fail; }
+      if ((rc = paths_add(&paths, inputs[i]))) { tp_fail(err, errlen, rc, "%s", tp_strerror(rc)); goto fail; }
     }
   }
-  if (paths.n == 0) { rc = fail(err, errlen, TP_ENOENT, "no files in the input"); goto fail; }
+  if (paths.n == 0) { rc = tp_fail(err, errlen, TP_ENOENT, "no files in the input"); goto fail; }
 
   /* 2. headers, in parallel (each file's parse is independent) */
   files = calloc((size_t)paths.n, sizeof *files);
   status = calloc((size_t)paths.n, sizeof *status);
-  if (!files || !status) { rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+  if (!files || !status) { rc = tp_fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
   {
     struct hdr_ctx hc = {&paths, files, status, inputs, ninputs};
     rc = pfor_run(paths.n, threads, read_header, &hc, err, errlen);
@@ -522,7 +509,7 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
   /* the same instance given twice (a directory and a file in it, or a copy): keep the first */
   if (nfiles > 1) {
     int *ord = malloc((size_t)nfiles * sizeof *ord);
-    if (!ord) { rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+    if (!ord) { rc = tp_fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
     for (int i = 0; i < nfiles; i++) ord[i] = i;
     qsort_r(ord, (size_t)nfiles, sizeof *ord, cmp_sop, files);
     for (int i = 1; i < nfiles; i++) {
@@ -552,19 +539,19 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
    * give those pages back before the volume is allocated (peak memory is a budgeted quantity). */
   malloc_trim(0);
 #endif
-  if (nfiles == 0) { rc = fail(err, errlen, TP_ENOTDICOM, "no DICOM files in the input (%d skipped)", rep->nskipped); goto fail; }
+  if (nfiles == 0) { rc = tp_fail(err, errlen, TP_ENOTDICOM, "no DICOM files in the input (%d skipped)", rep->nskipped); goto fail; }
 
   /* 3. one series, one orientation, one image size */
   const struct dcm_file *h0 = &files[0].h;
   for (int i = 1; i < nfiles; i++) {
     const struct dcm_file *h = &files[i].h;
     if (strcmp(h->series_uid, h0->series_uid)) {
-      rc = fail(err, errlen, TP_ESERIES, "mixed series: %s has SeriesInstanceUID %s, %s has %s", files[0].path,
+      rc = tp_fail(err, errlen, TP_ESERIES, "mixed series: %s has SeriesInstanceUID %s, %s has %s", files[0].path,
                 h0->series_uid[0] ? h0->series_uid : "(none)", files[i].path, h->series_uid[0] ? h->series_uid : "(none)");
       goto fail;
     }
     if (h->rows != h0->rows || h->cols != h0->cols || h->mosaic_slices != h0->mosaic_slices) {
-      rc = fail(err, errlen, TP_ESERIES, "image size differs within the series: %s is %dx%d, %s is %dx%d", files[0].path,
+      rc = tp_fail(err, errlen, TP_ESERIES, "image size differs within the series: %s is %dx%d, %s is %dx%d", files[0].path,
                 h0->cols, h0->rows, files[i].path, h->cols, h->rows);
       goto fail;
     }
@@ -582,17 +569,17 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
   for (int i = 0; i < nfiles; i++) {
     const struct dcm_file *h = &files[i].h;
     if (!h->has_iop || !h->has_ipp || !h->has_spacing) {
-      rc = fail(err, errlen, TP_EGEOMETRY, "%s: %s missing: the image cannot be placed in patient space", files[i].path,
+      rc = tp_fail(err, errlen, TP_EGEOMETRY, "%s: %s missing: the image cannot be placed in patient space", files[i].path,
                 !h->has_iop ? "ImageOrientationPatient" : !h->has_ipp ? "ImagePositionPatient" : "PixelSpacing");
       goto fail;
     }
     if (!same_iop(h->iop, h0->iop)) {
-      rc = fail(err, errlen, TP_ESERIES, "orientation differs within the series (%s vs %s): a localizer or a second plane mixed in",
+      rc = tp_fail(err, errlen, TP_ESERIES, "orientation differs within the series (%s vs %s): a localizer or a second plane mixed in",
                 files[0].path, files[i].path);
       goto fail;
     }
     if (fabs(h->pixel_spacing[0] - h0->pixel_spacing[0]) > 1e-4 || fabs(h->pixel_spacing[1] - h0->pixel_spacing[1]) > 1e-4) {
-      rc = fail(err, errlen, TP_ESERIES, "PixelSpacing differs within the series (%s vs %s)", files[0].path, files[i].path);
+      rc = tp_fail(err, errlen, TP_ESERIES, "PixelSpacing differs within the series (%s vs %s)", files[0].path, files[i].path);
       goto fail;
     }
   }
@@ -600,7 +587,7 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
   double lr = norm3(rowd), lc = norm3(cold);
   if (!(lr > 0.5 && lr < 1.5 && lc > 0.5 && lc < 1.5) || fabs(dot3(rowd, cold)) > 0.01 ||
       !(h0->pixel_spacing[0] > 0 && h0->pixel_spacing[1] > 0)) {
-    rc = fail(err, errlen, TP_EGEOMETRY, "%s: ImageOrientationPatient is not two orthogonal unit vectors, or PixelSpacing is not positive",
+    rc = tp_fail(err, errlen, TP_EGEOMETRY, "%s: ImageOrientationPatient is not two orthogonal unit vectors, or PixelSpacing is not positive",
               files[0].path);
     goto fail;
   }
@@ -614,7 +601,7 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
   if (h0->mosaic_slices > 0) {
     grid = (int)ceil(sqrt((double)h0->mosaic_slices));
     if (h0->frames != 1 || rows % grid || cols % grid) {
-      rc = fail(err, errlen, TP_EPIXEL, "%s: mosaic of %d slices does not tile %dx%d", files[0].path, h0->mosaic_slices, cols, rows);
+      rc = tp_fail(err, errlen, TP_EPIXEL, "%s: mosaic of %d slices does not tile %dx%d", files[0].path, h0->mosaic_slices, cols, rows);
       goto fail;
     }
     rows /= grid;
@@ -626,13 +613,13 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
   }
   for (int i = 0; i < nfiles; i++)
     if (files[i].h.frames != h0->frames) {
-      rc = fail(err, errlen, TP_ESERIES, "NumberOfFrames differs within the series (%s)", files[i].path);
+      rc = tp_fail(err, errlen, TP_ESERIES, "NumberOfFrames differs within the series (%s)", files[i].path);
       goto fail;
     }
-  if ((size_t)nfiles * (size_t)per_file > 10000000u) { rc = fail(err, errlen, TP_ERANGE, "too many images"); goto fail; }
+  if ((size_t)nfiles * (size_t)per_file > 10000000u) { rc = tp_fail(err, errlen, TP_ERANGE, "too many images"); goto fail; }
   nim = nfiles * per_file;
   im = calloc((size_t)nim, sizeof *im);
-  if (!im) { rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+  if (!im) { rc = tp_fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
   for (int i = 0, n = 0; i < nfiles; i++) {
     const struct dcm_file *h = &files[i].h;
     double slice_normal[3] = {nrm[0], nrm[1], nrm[2]};
@@ -648,7 +635,7 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
         for (int c = 0; c < 3; c++) slice_normal[c] = -nrm[c];
     }
     if ((h->mosaic_slices > 0 || (h->frames > 1 && !h->frame_ipp)) && !(step > 0)) {
-      rc = fail(err, errlen, TP_EGEOMETRY, "%s: multi-slice file without SpacingBetweenSlices or SliceThickness", files[i].path);
+      rc = tp_fail(err, errlen, TP_EGEOMETRY, "%s: multi-slice file without SpacingBetweenSlices or SliceThickness", files[i].path);
       goto fail;
     }
     for (int s = 0; s < per_file; s++, n++) {
@@ -716,20 +703,20 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
   rep->nstacks = nstacks;
   int ns = rep->stacks[0].nslices, nt = opts->all_stacks ? nstacks : 1;
   if (has_dups(im, 0, ns)) {
-    rc = fail(err, errlen, TP_ESERIES, "two images at the same position that no attribute tells apart (%s, %s)",
+    rc = tp_fail(err, errlen, TP_ESERIES, "two images at the same position that no attribute tells apart (%s, %s)",
               files[im[0].file].path, files[im[1].file].path);
     goto fail;
   }
   if (opts->all_stacks) {
-    if (nstacks > SERIES_MAX_STACKS) { rc = fail(err, errlen, TP_ERANGE, "more than %d stacks", SERIES_MAX_STACKS); goto fail; }
+    if (nstacks > SERIES_MAX_STACKS) { rc = tp_fail(err, errlen, TP_ERANGE, "more than %d stacks", SERIES_MAX_STACKS); goto fail; }
     for (int i = 0; i < nim; i++) {
       if (rep->stacks[im[i].stack].nslices != ns) {
-        rc = fail(err, errlen, TP_ESERIES, "--all-stacks: stack %d has %d slices, the first %d", im[i].stack + 1,
+        rc = tp_fail(err, errlen, TP_ESERIES, "--all-stacks: stack %d has %d slices, the first %d", im[i].stack + 1,
                   rep->stacks[im[i].stack].nslices, ns);
         goto fail;
       }
       if (fabs(im[i].z - im[im[i].k].z) > 10 * SAME_POS_MM) {
-        rc = fail(err, errlen, TP_ESERIES, "--all-stacks: stack %d is not at the first stack's positions", im[i].stack + 1);
+        rc = tp_fail(err, errlen, TP_ESERIES, "--all-stacks: stack %d is not at the first stack's positions", im[i].stack + 1);
         goto fail;
       }
     }
@@ -747,7 +734,7 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
     rep->step = rep->step_min = rep->step_max = step;
   } else {
     steps = malloc((size_t)(ns - 1) * sizeof *steps);
-    if (!steps) { rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+    if (!steps) { rc = tp_fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
     rep->step_min = INFINITY;
     rep->step_max = 0;
     int worst = 0;
@@ -757,7 +744,7 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
       if (steps[i] > rep->step_max) rep->step_max = steps[i];
     }
     double *sorted = malloc((size_t)(ns - 1) * sizeof *sorted);
-    if (!sorted) { rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+    if (!sorted) { rc = tp_fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
     memcpy(sorted, steps, (size_t)(ns - 1) * sizeof *sorted);
     qsort(sorted, (size_t)(ns - 1), sizeof *sorted, median_cmp);
     double med = sorted[(ns - 1) / 2];
@@ -769,7 +756,7 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
     if (dev > tol) {
       rep->nonuniform = 1;
       if (!opts->resample_spacing) {
-        rc = fail(err, errlen, TP_ESPACING,
+        rc = tp_fail(err, errlen, TP_ESPACING,
                   "slice steps range from %.4g to %.4g mm (median %.4g): %.4g mm between the slices at %.4f and %.4f mm along the normal (%s, %s); "
                   "use --spacing to resample",
                   rep->step_min, rep->step_max, med, steps[worst], im[worst].z, im[worst + 1].z, files[im[worst].file].path,
@@ -808,7 +795,7 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
      * batch of one per thread at a time and handed over in order: the volume is never whole */
     for (int p = 0; p < ns * nt; p++)
       if (im[p].stack != p / ns || im[p].k != p % ns) {
-        rc = fail(err, errlen, TP_EINTERNAL, "stream order: image %d is slice %d of stack %d", p, im[p].k, im[p].stack);
+        rc = tp_fail(err, errlen, TP_EINTERNAL, "stream order: image %d is slice %d of stack %d", p, im[p].k, im[p].stack);
         goto fail;
       }
     const struct series_sink *sk = opts->sink;
@@ -823,7 +810,7 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
     if (!strncmp(h0->tsuid, "1.2.840.10008.1.2.4.9", 21) && threads > 1) dcm_set_j2k_threads(threads);
     (void)plane;
     struct stream_ctx sc = {files, im, 0, rows, cols, calloc((size_t)batch, sizeof(float *)), 0};
-    if (!sc.planes) { rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+    if (!sc.planes) { rc = tp_fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
     for (int p = 0; p < ns * nt && !rc; p += batch) {
       int nb = ns * nt - p < batch ? ns * nt - p : batch;
       sc.base = p;
@@ -838,14 +825,14 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
     goto done;
   }
   struct volume *dst = resample ? &tmp : out;
-  if ((rc = vol_alloc(dst, dim))) { fail(err, errlen, rc, "volume %dx%dx%dx%d: %s", cols, rows, ns, nt, tp_strerror(rc)); goto fail; }
+  if ((rc = vol_alloc(dst, dim))) { tp_fail(err, errlen, rc, "volume %dx%dx%dx%d: %s", cols, rows, ns, nt, tp_strerror(rc)); goto fail; }
   vol_mat_copy(dst->ijk_to_lps, m);
   /* images by file, so that each file is decoded once */
   int *order = malloc((size_t)nim * sizeof *order);
-  if (!order) { rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+  if (!order) { rc = tp_fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
   {
     int *cnt = calloc((size_t)nfiles + 1, sizeof *cnt);
-    if (!cnt) { free(order); rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+    if (!cnt) { free(order); rc = tp_fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
     for (int i = 0; i < nim; i++) cnt[im[i].file + 1]++;
     for (int f = 0; f < nfiles; f++) cnt[f + 1] += cnt[f];
     for (int i = 0; i < nim; i++) order[cnt[im[i].file]++] = i;
@@ -853,7 +840,7 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
   }
   {
     int *grp = malloc((size_t)(nfiles + 1) * sizeof *grp), ng = 0;
-    if (!grp) { free(order); rc = fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+    if (!grp) { free(order); rc = tp_fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
     for (int q = 0; q < nim; q++)
       if (q == 0 || im[order[q]].file != im[order[q - 1]].file) grp[ng++] = q;
     grp[ng] = nim;
@@ -870,7 +857,7 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
   if (resample) {
     int nk = rep->nslices, d4[4] = {cols, rows, nk, nt};
     size_t plane = (size_t)rows * (size_t)cols;
-    if ((rc = vol_alloc(out, d4))) { fail(err, errlen, rc, "out of memory"); goto fail; }
+    if ((rc = vol_alloc(out, d4))) { tp_fail(err, errlen, rc, "out of memory"); goto fail; }
     vol_mat_copy(out->ijk_to_lps, m);
     double z0 = im[0].z, dz = (im[ns - 1].z - z0) / (nk - 1);
     int lo = 0;

@@ -344,6 +344,24 @@ static void place_image(const struct dcm_file *px, const struct image *im, int r
   }
 }
 
+/* Decode file fe's pixels into px (its attributes copied from fe->h: frame_ipp, frame_slope and
+ * frame_intercept stay borrowed from it; px->pixels is the caller's to free). Each file is decoded
+ * once: its handle (and DCMTK's copy of the pixel data) is dropped here, so that the series' raw
+ * pixels never pile up beside the volume. On failure nothing is left to free. */
+static int decode_file(struct file_ent *fe, struct dcm_file *px, char *why, size_t whylen)
+{
+  *px = fe->h;
+  px->pixels = NULL;
+  int r = dcm_decode(fe->dh, px, why, whylen);
+  dcm_close(fe->dh);
+  fe->dh = NULL;
+  if (r) {
+    free(px->pixels);
+    px->pixels = NULL;
+  }
+  return r;
+}
+
 /* Pass 2 for one file: decode once, place each of its images in its slot, eq. 1 applied. */
 static int decode_group(void *ctx, int g, char *why, size_t whylen)
 {
@@ -352,18 +370,9 @@ static int decode_group(void *ctx, int g, char *why, size_t whylen)
   int needed = 0;
   for (int q = a; q < b; q++) needed |= c->im[c->order[q]].stack < c->nt;
   if (!needed) return 0;
-  struct file_ent *fe = &c->files[c->im[c->order[a]].file];
-  struct dcm_file px = fe->h; /* the attributes; pixels and frame positions are ours */
-  px.pixels = NULL; /* frame_ipp, frame_slope, frame_intercept stay borrowed from fe->h */
-  int r = dcm_decode(fe->dh, &px, why, whylen);
-  /* each file is decoded once: drop its handle (and DCMTK's copy of the pixel data) now, so
-   * that the series' raw pixels never pile up beside the volume */
-  dcm_close(fe->dh);
-  fe->dh = NULL;
-  if (r) {
-    free(px.pixels);
-    return r;
-  }
+  struct dcm_file px;
+  int r = decode_file(&c->files[c->im[c->order[a]].file], &px, why, whylen);
+  if (r) return r;
   const int invert = is_inverted(&px);
   if (invert) c->inverted = 1;
   const size_t plane = (size_t)c->rows * (size_t)c->cols;
@@ -406,16 +415,9 @@ static int decode_plane(void *ctx, int i, char *why, size_t whylen)
 {
   struct stream_ctx *c = ctx;
   const struct image *im = &c->im[c->base + i];
-  struct file_ent *fe = &c->files[im->file];
-  struct dcm_file px = fe->h;
-  px.pixels = NULL;
-  int r = dcm_decode(fe->dh, &px, why, whylen);
-  dcm_close(fe->dh);
-  fe->dh = NULL;
-  if (r) {
-    free(px.pixels);
-    return r;
-  }
+  struct dcm_file px;
+  int r = decode_file(&c->files[im->file], &px, why, whylen);
+  if (r) return r;
   const int invert = is_inverted(&px);
   if (invert) c->inverted = 1;
   const double inv_max = px.pixel_rep ? -1.0 : (double)((1ull << px.bits_stored) - 1);

@@ -3,6 +3,10 @@
 -- Times are Unix seconds (REAL). Paths are relative to the data directory.
 -- Version 1: patients, studies, series, instances (issue 2). Later versions add jobs, results,
 -- access_log and tokens (scheduler, REST API) as new tables; a migration step is one block.
+-- Version 2: instances.hash of new rows is XXH3-128 (32 hex digits) instead of SHA-256 (64 hex
+-- digits). Migration from 1: nothing to rewrite; rows written by version 1 keep their SHA-256 and
+-- the length tells the two apart (a duplicate is compared byte for byte with the stored file
+-- before it counts as identical, whatever the hash; see server/store.h).
 
 CREATE TABLE IF NOT EXISTS patients (
   pk            INTEGER PRIMARY KEY,
@@ -52,9 +56,9 @@ CREATE TABLE IF NOT EXISTS instances (
   columns             INTEGER,                -- (0028,0011)
   path                TEXT NOT NULL,          -- dicom/<study>/<series>/<sop>.dcm
   size                INTEGER NOT NULL,       -- bytes on disk
-  hash                TEXT NOT NULL,          -- SHA-256 of the file, hex
+  hash                TEXT NOT NULL,          -- XXH3-128 of the file, 32 hex (version 1 rows: SHA-256, 64 hex)
   received_at         REAL NOT NULL
 );
 CREATE INDEX IF NOT EXISTS instances_series ON instances(series_pk);
 
-PRAGMA user_version = 1;
+PRAGMA user_version = 2;

@@ -15,7 +15,8 @@ BUILD_PKGS=(
   libuv1-dev              # the server's event loop
   zlib1g-dev              # NIfTI .gz and VTU compression
   libcmocka-dev           # unit tests
-  libssl-dev              # libcrypto EVP SHA-256 of stored instances (server)
+  libssl-dev              # libssl/libcrypto on the server's link line (DCMTK's TLS module needs them)
+  libxxhash-dev           # XXH3-128 content hash of stored instances (server, header-only)
 )
 # Run and test: real peers the suite drives on loopback.
 TEST_PKGS=(
@@ -27,6 +28,7 @@ TEST_PKGS=(
   tetgen                  # reference mesher (benchmark)
   python3 python3-vtk9 python3-nibabel python3-meshio python3-numpy
   sqlite3
+  xxhash python3-xxhash   # xxhsum -H2 / xxhash.xxh3_128: the tests check the indexed content hashes
   clang libclang-rt-14-dev  # libFuzzer, sanitizers
   valgrind
   procps psmisc iproute2 util-linux time

@@ -23,7 +23,7 @@ struct idx_instance {
   long rows, columns;          /* 0 = absent */
   const char *path;            /* relative to the data directory */
   int64_t size;
-  const char *hash;            /* SHA-256 hex */
+  const char *hash;            /* content hash, hex (XXH3-128, see store.h) */
   double received_at;          /* Unix seconds */
 };
 

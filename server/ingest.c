@@ -5,7 +5,10 @@
  * DESIGN. Instances with the same SOP Instance UID are serialised by a striped mutex held from
  * the duplicate lookup to the index commit, so that two associations sending the same SOP at
  * once cannot both believe they are first. Different SOPs almost never share a stripe, so
- * concurrent associations still commit together (group commit in the index). */
+ * concurrent associations still commit together (group commit in the index).
+ * A duplicate SOP Instance UID is identical only if its bytes are: the content hash (XXH3-128,
+ * see store.h) is the fast "different" answer, and equal hashes are confirmed by comparing the
+ * new file with the stored one (store_same_content) before anything is skipped. */
 #include "ingest.h"
 
 #include "log.h"
@@ -216,7 +219,26 @@ static int commit_file(struct ingest *g, const struct ingest_attrs *a, const cha
   int have = idx_find(g->ix, a->sop_uid, &old);
   enum idx_put_mode mode = IDX_PUT_NEW;
   if (have == 0) {
-    if (strcmp(old.hash, hash) == 0) {
+    int same = 0;
+    /* equal hashes (or an old row's SHA-256, which cannot be compared with XXH3-128) are only a
+     * candidate: the bytes decide (a crafted XXH3 collision must not pass for the stored file) */
+    if (strcmp(old.hash, hash) == 0 || strlen(old.hash) != strlen(hash)) {
+      char abs[STORE_PATH_MAX];
+      same = store_abs_path(g->st, old.path, abs, sizeof abs) == 0 ? store_same_content(abs, tmp) : TP_EPATH;
+      if (same < 0 && same != TP_EIO) same = TP_EIO;
+      if (same == TP_EIO) {
+        /* the stored file cannot be read: answer nothing the comparison cannot back */
+        store_discard(tmp);
+        store_sync_drop(sync_fd);
+        pthread_mutex_unlock(&g->stripe[k]);
+        log_error("ingest", "cannot compare a duplicate with the stored file sop=%s path=%s", a->sop_uid, old.path);
+        return refuse(r, INGEST_OUT_OF_RES, TP_EIO, "cannot read the stored duplicate%s%s", "", "");
+      }
+      if (!same && strcmp(old.hash, hash) == 0)
+        log_warn("ingest", "duplicate with the same XXH3-128 but different bytes (a collision) sop=%s hash=%s",
+                 a->sop_uid, hash);
+    }
+    if (same == 1) {
       store_discard(tmp);
       store_sync_drop(sync_fd);
       pthread_mutex_unlock(&g->stripe[k]);

@@ -34,7 +34,6 @@
 #include <dirent.h>
 #include <errno.h>
 #include <fcntl.h>
-#include <openssl/evp.h>
 #include <pthread.h>
 #include <stdatomic.h>
 #include <stdio.h>
@@ -43,6 +42,10 @@
 #include <sys/stat.h>
 #include <sys/statvfs.h>
 #include <unistd.h>
+
+/* header-only: XXH3 is compiled into this file (libxxhash-dev's xxhash.h, no library to link) */
+#define XXH_INLINE_ALL
+#include <xxhash.h>
 
 struct store {
   char root[STORE_PATH_MAX];   /* DATA */
@@ -147,30 +150,77 @@ int store_abs_path(const struct store *s, const char *rel, char *buf, size_t n)
   return (m < 0 || (size_t)m >= n) ? TP_EPATH : 0;
 }
 
+/* The canonical (big-endian) form of an XXH3-128 digest in hex, as `xxhsum -H2` prints it. */
+static void hash_hex(XXH128_hash_t h, char hash[STORE_HASH_HEX])
+{
+  XXH128_canonical_t c;
+  XXH128_canonicalFromHash(&c, h);
+  static const char hx[] = "0123456789abcdef";
+  for (int i = 0; i < 16; i++) {
+    hash[2 * i] = hx[c.digest[i] >> 4];
+    hash[2 * i + 1] = hx[c.digest[i] & 15];
+  }
+  hash[32] = 0;
+}
+
 static int hash_fd(int fd, int64_t *size, char hash[STORE_HASH_HEX])
 {
   int rc = TP_EIO;
-  EVP_MD_CTX *md = EVP_MD_CTX_new();
+  XXH3_state_t *md = XXH3_createState();
   unsigned char *buf = malloc(1 << 17);
   if (!md || !buf) { rc = TP_ENOMEM; goto fail; }
-  if (EVP_DigestInit_ex(md, EVP_sha256(), NULL) != 1) goto fail;
+  if (XXH3_128bits_reset(md) != XXH_OK) goto fail;
   int64_t total = 0;
   for (;;) {
     ssize_t r = read(fd, buf, 1 << 17);
     if (r < 0) { if (errno == EINTR) continue; goto fail; }
     if (r == 0) break;
-    if (EVP_DigestUpdate(md, buf, (size_t)r) != 1) goto fail;
+    if (XXH3_128bits_update(md, buf, (size_t)r) != XXH_OK) goto fail;
     total += r;
   }
-  unsigned char dig[32];
-  unsigned int dl = 0;
-  if (EVP_DigestFinal_ex(md, dig, &dl) != 1 || dl != 32) goto fail;
-  for (int i = 0; i < 32; i++) snprintf(hash + 2 * i, 3, "%02x", dig[i]);
+  hash_hex(XXH3_128bits_digest(md), hash);
   *size = total;
   rc = 0;
 fail:
-  EVP_MD_CTX_free(md);
+  XXH3_freeState(md);
   free(buf);
+  return rc;
+}
+
+/* Reads up to n bytes (fewer only at the end of the file). */
+static ssize_t read_full(int fd, unsigned char *p, size_t n)
+{
+  size_t got = 0;
+  while (got < n) {
+    ssize_t r = read(fd, p + got, n - got);
+    if (r < 0) { if (errno == EINTR) continue; return -1; }
+    if (r == 0) break;
+    got += (size_t)r;
+  }
+  return (ssize_t)got;
+}
+
+int store_same_content(const char *a, const char *b)
+{
+  int fa = -1, fb = -1, rc = TP_EIO;
+  unsigned char *ba = malloc(2u << 17), *bb = ba ? ba + (1 << 17) : NULL;
+  if (!ba) return TP_ENOMEM;
+  fa = open(a, O_RDONLY | O_CLOEXEC);
+  fb = open(b, O_RDONLY | O_CLOEXEC);
+  struct stat sa, sb;
+  if (fa < 0 || fb < 0 || fstat(fa, &sa) != 0 || fstat(fb, &sb) != 0) goto fail;
+  rc = 0;
+  if (sa.st_size != sb.st_size) goto fail;
+  for (;;) {
+    ssize_t ra = read_full(fa, ba, 1 << 17), rb = read_full(fb, bb, 1 << 17);
+    if (ra < 0 || rb < 0) { rc = TP_EIO; goto fail; }
+    if (ra != rb || memcmp(ba, bb, (size_t)ra) != 0) goto fail;  /* different (rc 0) */
+    if (ra == 0) { rc = 1; goto fail; }
+  }
+fail:
+  if (fa >= 0) close(fa);
+  if (fb >= 0) close(fb);
+  free(ba);
   return rc;
 }
 
@@ -201,7 +251,7 @@ struct store_writer {
   int sfd;                 /* DATA, opened before the file (store_writer_close, store_syncfs) */
   int err;                 /* first error (TP_E*), sticky */
   int64_t size;
-  EVP_MD_CTX *md;
+  XXH3_state_t *md;
   size_t used;
   char path[STORE_PATH_MAX];
   unsigned char buf[WRITER_BUF];
@@ -217,9 +267,9 @@ int store_writer_open(struct store *s, struct store_writer **out, char *path, si
   w->err = 0;
   w->size = 0;
   w->used = 0;
-  w->md = EVP_MD_CTX_new();
+  w->md = XXH3_createState();
   int rc = TP_EIO;
-  if (!w->md || EVP_DigestInit_ex(w->md, EVP_sha256(), NULL) != 1) goto fail;
+  if (!w->md || XXH3_128bits_reset(w->md) != XXH_OK) goto fail;
   if ((rc = store_tmp_path(s, w->path, sizeof w->path))) goto fail;
   if (snprintf(path, n, "%s", w->path) >= (int)n) { rc = TP_EPATH; goto fail; }
   /* opened first: syncfs through it reports every write-back error from now on, this file's too */
@@ -231,7 +281,7 @@ int store_writer_open(struct store *s, struct store_writer **out, char *path, si
   return 0;
 fail:
   if (w->sfd >= 0) close(w->sfd);
-  EVP_MD_CTX_free(w->md);
+  XXH3_freeState(w->md);
   free(w);
   return rc;
 }
@@ -261,7 +311,7 @@ static int writer_flush(struct store_writer *w)
 int store_writer_write(struct store_writer *w, const void *buf, size_t len)
 {
   if (w->err) return w->err;
-  if (EVP_DigestUpdate(w->md, buf, len) != 1) return w->err = TP_EINTERNAL;
+  if (XXH3_128bits_update(w->md, buf, len) != XXH_OK) return w->err = TP_EINTERNAL;
   w->size += (int64_t)len;
   const unsigned char *p = buf;
   /* large pieces (received PDVs) go straight to the file, after what is buffered, without a
@@ -278,9 +328,6 @@ static int writer_finish(struct store_writer *w, int do_fsync, int64_t *size, ch
                          size_t errlen)
 {
   int rc = w->err ? w->err : writer_flush(w);
-  unsigned char dig[32];
-  unsigned int dl = 0;
-  if (!rc && (EVP_DigestFinal_ex(w->md, dig, &dl) != 1 || dl != 32)) rc = TP_EINTERNAL;
   if (!rc && do_fsync && fsync(w->fd) != 0) rc = errno == ENOSPC ? TP_ENOSPC : TP_EIO;
   if (close(w->fd) != 0 && !rc) rc = TP_EIO;
   w->fd = -1;
@@ -288,10 +335,11 @@ static int writer_finish(struct store_writer *w, int do_fsync, int64_t *size, ch
     if (err && errlen) snprintf(err, errlen, "writing %s: %s", w->path, tp_strerror(rc));
     unlink(w->path);
   } else {
-    for (int i = 0; i < 32; i++) snprintf(hash + 2 * i, 3, "%02x", dig[i]);
+    hash_hex(XXH3_128bits_digest(w->md), hash);
     *size = w->size;
   }
-  EVP_MD_CTX_free(w->md);
+  XXH3_freeState(w->md);
+  w->md = NULL;
   return rc;
 }
 
@@ -332,7 +380,7 @@ void store_writer_abort(struct store_writer *w)
   if (w->fd >= 0) close(w->fd);
   if (w->sfd >= 0) close(w->sfd);
   unlink(w->path);
-  EVP_MD_CTX_free(w->md);
+  XXH3_freeState(w->md);
   free(w);
 }
 

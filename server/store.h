@@ -4,19 +4,26 @@
  *   DATA/dicom/<study>/<series>/<sop>.dcm  instances as received
  *
  * An instance is written to a fresh path under DATA/tmp (store_tmp_path), sealed (store_seal:
- * SHA-256 of the bytes on disk, fsync), then placed (store_place: directories created and their
+ * content hash of the bytes on disk, fsync), then placed (store_place: directories created and their
  * parents fsynced, rename(2) into place, the series directory fsynced). After store_place returns
  * 0 the file survives a crash or power loss; the index row is written after it, so a row never
  * points at a missing file. The receiver's faster path: store_writer_close (no fsync), rename
  * (store_rename_in), then one store_syncfs for data, inode and name (see store.c). Paths are built
- * only from UIDs that pass uid_check. Thread-safe. */
+ * only from UIDs that pass uid_check. Thread-safe.
+ *
+ * The content hash is XXH3-128 (xxHash 0.8), 32 lowercase hex digits in its canonical big-endian
+ * form (what `xxhsum -H2` prints). It is not cryptographic: it only says "certainly different"
+ * (different hashes) or "probably the same"; a duplicate is treated as identical only after
+ * store_same_content has compared the two files byte for byte, so a crafted collision cannot
+ * make a different instance pass for a stored one. Indexes written before schema version 2 hold
+ * SHA-256 (64 hex digits) in their old rows; the length tells them apart. */
 #ifndef STORE_H
 #define STORE_H
 
 #include <stddef.h>
 #include <stdint.h>
 
-#define STORE_HASH_HEX 65    /* SHA-256 in hex plus NUL */
+#define STORE_HASH_HEX 65    /* a hash in hex plus NUL: XXH3-128 (32 digits); old rows SHA-256 (64) */
 #define STORE_PATH_MAX 4096
 
 struct store;
@@ -33,10 +40,12 @@ int store_tmp_path(struct store *s, char *buf, size_t n);
 int store_rel_path(const char *study, const char *series, const char *sop, char *buf, size_t n);
 /* DATA/rel into buf. */
 int store_abs_path(const struct store *s, const char *rel, char *buf, size_t n);
-/* Reads the file back for its size and SHA-256 (hex) and fsyncs it. */
+/* Reads the file back for its size and content hash (hex) and fsyncs it. */
 int store_seal(const char *path, int64_t *size, char hash[STORE_HASH_HEX], char *err, size_t errlen);
-/* SHA-256 (hex) and size of a file, without fsync. */
+/* Content hash (hex) and size of a file, without fsync. */
 int store_hash_file(const char *path, int64_t *size, char hash[STORE_HASH_HEX]);
+/* 1 if the two files hold the same bytes, 0 if not, TP_EIO if either cannot be read. */
+int store_same_content(const char *a, const char *b);
 /* A file being written under DATA/tmp, hashed as it is written (so that sealing needs no
  * second read). Not thread-safe; one writer per thread. */
 struct store_writer;
@@ -44,10 +53,10 @@ struct store_writer;
 int store_writer_open(struct store *s, struct store_writer **out, char *path, size_t n);
 /* Appends len bytes (buffered). TP_ENOSPC if the disk is full, TP_EIO on other errors. */
 int store_writer_write(struct store_writer *w, const void *buf, size_t len);
-/* Flushes, fsyncs and closes the file; its size and SHA-256 (hex) go to size and hash. Frees w.
+/* Flushes, fsyncs and closes the file; its size and content hash (hex) go to size and hash. Frees w.
  * On error the file is removed. */
 int store_writer_seal(struct store_writer *w, int64_t *size, char hash[STORE_HASH_HEX], char *err, size_t errlen);
-/* store_writer_seal without the fsync: flushes and closes the file (size and SHA-256 as above)
+/* store_writer_seal without the fsync: flushes and closes the file (size and hash as above)
  * and hands over in *sync_fd a descriptor of DATA that was opened before the file was written,
  * for store_syncfs once the file is in place. Frees w; on error the file is removed and no
  * descriptor is returned (*sync_fd = -1). */

@@ -116,7 +116,7 @@ expect "$mod" 0x0000
 row1=$(tp_sql "$DATA" "SELECT count(*), hash FROM instances WHERE sop_uid = '$good_sop'")
 file1=$DATA/$(tp_sql "$DATA" "SELECT path FROM instances WHERE sop_uid = '$good_sop'")
 tp_dcm_same "$mod" "$file1" || tp_fail "duplicates=replace: the stored file is not the new content"
-[ "$row1" = "1|$(sha256sum "$file1" | cut -d' ' -f1)" ] || tp_fail "duplicates=replace: row is '$row1'"
+[ "$row1" = "1|$(xxhsum -H2 "$file1" | cut -d' ' -f1)" ] || tp_fail "duplicates=replace: row is '$row1'"
 [ "$(tp_sql "$DATA" 'SELECT count(*) FROM instances')" = 20 ] || tp_fail "duplicates=replace: the row count changed"
 tp_check "store consistent after replace" tp_check_store "$DATA"
 tp_stop_server_checked

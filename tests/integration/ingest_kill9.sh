@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # ingest_kill9: kill -9 tetrapacsd in the middle of a storescu burst, restart it on the same data
 # directory, and check that every instance storescu saw answered Success is indexed, its file exists,
-# is readable, holds the dataset sent and has the indexed SHA-256; tmp/ is empty after the restart,
+# is readable, holds the dataset sent and has the indexed content hash; tmp/ is empty after the restart,
 # the index passes PRAGMA integrity_check, and the rest of the burst can then be sent. The server runs
 # with `--sync filesystem` here (one syncfs per instance), so that path is tested; the other ingest
 # tests use the default (`file`: fsync of each file and its directory).

@@ -2,7 +2,7 @@
 # ingest_push: push real studies to tetrapacsd with DCMTK's storescu, each file in its own transfer
 # syntax (the JPEG 2000 CT, the uncompressed MR brain, the 9-syntax dicom-ts set), and check the
 # result: one index row per instance with the file's own transfer syntax, rows/columns/position, a
-# stored file whose dataset equals the one sent (pixel data included) and whose SHA-256 is indexed,
+# stored file whose dataset equals the one sent (pixel data included) and whose content hash (XXH3-128) is indexed,
 # the health counts, the stored datasets byte for byte what storescp --bit-preserving receives from
 # the same pushes, an empty tmp/, and series that turn stable after --stable-age-s and reopen when
 # a late instance arrives.

@@ -38,7 +38,7 @@ while IFS='|' read -r sop path hash; do
   f=${SENT[$sop]:-}
   [ -n "$f" ] || tp_fail "row $sop matches no CT file"
   echo "$f $DATA/$path" >> "$TP_TMP/pairs"
-  [ "$(sha256sum "$DATA/$path" | cut -d' ' -f1)" = "$hash" ] ||
+  [ "$(xxhsum -H2 "$DATA/$path" | cut -d' ' -f1)" = "$hash" ] ||
     tp_fail "$path: hash differs from the index"
 done < <(tp_sql "$DATA" "SELECT i.sop_uid, i.path, i.hash FROM instances i JOIN series s ON s.pk = i.series_pk WHERE s.series_uid = '$ct_series'")
 [ "$(wc -l < "$TP_TMP/pairs")" = 20 ] || tp_fail "not 20 CT rows"

@@ -5,7 +5,7 @@
  * rows in a realistic shape: studies of 10 series x 100 instances (1,000,000 = 1000 studies), one
  * patient per study, valid UIDs under a root made unique per run (so that a second run extends
  * rather than collides), paths dicom/<study>/<series>/<sop>.dcm, CT rows 512 x 512 with an image
- * position per slice, a 64-hex-digit hash, and series already 'stable'. No file is written: the rows
+ * position per slice, a 32-hex-digit hash (the XXH3-128 format), and series already 'stable'. No file is written: the rows
  * are what the benchmark's 1M-instance index needs. Fast: prepared statements, synchronous=OFF
  * while filling, one transaction per 100,000 instances.
  */
@@ -151,8 +151,8 @@ int main(int argc, char **argv) {
         snprintf(sop, sizeof sop, "%s.%d", series, i + 1);
         snprintf(rel, sizeof rel, "dicom/%s/%s/%s.dcm", study, series, sop);
         snprintf(pos, sizeof pos, "-249.5\\-437.5\\%.1f", -766.5 + 2.5 * i);
-        for (int k = 0; k < 64; k++) hash[k] = "0123456789abcdef"[rand() & 15];
-        hash[64] = '\0';
+        for (int k = 0; k < 32; k++) hash[k] = "0123456789abcdef"[rand() & 15];
+        hash[32] = '\0';
         sqlite3_bind_text(ins_inst, 1, sop, -1, SQLITE_TRANSIENT);
         sqlite3_bind_int64(ins_inst, 2, series_pk);
         sqlite3_bind_int(ins_inst, 3, i + 1);

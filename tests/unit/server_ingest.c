@@ -2,7 +2,7 @@
  * rule, free space, and the duplicate rule (identical, keep, replace); and the receiver's
  * `sync: filesystem` path (server/store.c store_writer_close / store_syncfs, server/ingest.c
  * ingest_commit_unsynced): the file written through a store_writer is placed under dicom/,
- * indexed with the size and SHA-256 of the bytes written, tmp/ is left empty, and the syncfs
+ * indexed with the size and XXH3-128 of the bytes written, tmp/ is left empty, and the syncfs
  * descriptor is consumed on every path (stored, duplicate identical, duplicate kept, replaced,
  * refused UID): no descriptor leaks, counted in /proc/self/fd. On a real store and index in a
  * temporary directory (no network). */
@@ -180,6 +180,27 @@ static void duplicates(void **state)
   assert_int_equal(store_hash_file(abs, &size, hash), 0);
   assert_int_equal(size, 5);  /* still "first" */
 
+  /* equal hashes are not enough: the stored file is changed behind the index (so its row's
+   * hash is that of "first", as a crafted collision would have it) and "first" is sent again:
+   * the bytes differ, so it is not an identical duplicate (kept, logged) */
+  FILE *fp = fopen(abs, "wb");
+  assert_non_null(fp);
+  fputs("fixed", fp);
+  fclose(fp);
+  write_tmp(keep, tmp, sizeof tmp, "first");
+  assert_int_equal(ingest_commit(keep, &a, tmp, &r), 0);
+  assert_int_equal(r.outcome, INGEST_DUP_KEPT);
+  /* an old row's SHA-256 (schema version 1): the bytes decide */
+  struct idx_found f0;
+  assert_int_equal(idx_find(ix, "1.2.99.1.7", &f0), 0);
+  assert_int_equal(idx_set_file(ix, "1.2.99.1.7", 5, "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"), 0);
+  write_tmp(keep, tmp, sizeof tmp, "fixed");
+  assert_int_equal(ingest_commit(keep, &a, tmp, &r), 0);
+  assert_int_equal(r.outcome, INGEST_DUP_SAME);
+  write_tmp(keep, tmp, sizeof tmp, "fixes");
+  assert_int_equal(ingest_commit(keep, &a, tmp, &r), 0);
+  assert_int_equal(r.outcome, INGEST_DUP_KEPT);
+
   write_tmp(repl, tmp, sizeof tmp, "second");
   assert_int_equal(ingest_commit(repl, &a, tmp, &r), 0);
   assert_int_equal(r.outcome, INGEST_REPLACED);
@@ -324,7 +345,7 @@ static void abort_removes(void **state)
   int fd = -1;
   assert_int_equal(store_writer_close(w, &size, hash, &fd, err, sizeof err), 0);
   assert_int_equal(size, 0);
-  assert_string_equal(hash, "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+  assert_string_equal(hash, "99aa06d3014798d86001c324468d497f");  /* XXH3-128 of nothing */
   assert_int_equal(store_syncfs(fd, err, sizeof err), 0);
   assert_int_equal(store_discard(tmp), 0);
   assert_int_equal(open_fds(), fds0);

@@ -100,15 +100,15 @@ static void seal_and_place(void **state)
   write_file(tmp, "abc");
   assert_int_equal(store_seal(tmp, &size, hash, err, sizeof err), 0);
   assert_int_equal(size, 3);
-  /* SHA-256("abc"), FIPS 180-2 example */
-  assert_string_equal(hash, "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+  /* XXH3-128("abc"), canonical form, as `printf abc | xxhsum -H2` prints it */
+  assert_string_equal(hash, "06b05ab6733a618578af5f94892f3950");
   assert_int_equal(store_rel_path("1.2", "1.2.3", "1.2.3.4", rel, sizeof rel), 0);
   assert_int_equal(store_place(s, tmp, rel, err, sizeof err), 0);
   assert_false(exists(tmp));
   assert_int_equal(store_abs_path(s, rel, abs, sizeof abs), 0);
   assert_true(exists(abs));
   assert_int_equal(store_hash_file(abs, &size, hash), 0);
-  assert_string_equal(hash, "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+  assert_string_equal(hash, "06b05ab6733a618578af5f94892f3950");
   /* placing again replaces atomically */
   assert_int_equal(store_tmp_path(s, tmp, sizeof tmp), 0);
   write_file(tmp, "abcd");
@@ -116,6 +116,18 @@ static void seal_and_place(void **state)
   assert_int_equal(store_place(s, tmp, rel, err, sizeof err), 0);
   assert_int_equal(store_hash_file(abs, &size, hash), 0);
   assert_int_equal(size, 4);
+  assert_string_equal(hash, "8d6b60383dfa90c21be79eecd1b1353d");
+  /* byte comparison: same bytes, different bytes of the same size, another size, no file */
+  char other[STORE_PATH_MAX];
+  assert_int_equal(store_tmp_path(s, other, sizeof other), 0);
+  write_file(other, "abcd");
+  assert_int_equal(store_same_content(abs, other), 1);
+  write_file(other, "abce");
+  assert_int_equal(store_same_content(abs, other), 0);
+  write_file(other, "abc");
+  assert_int_equal(store_same_content(abs, other), 0);
+  assert_int_equal(store_discard(other), 0);
+  assert_int_equal(store_same_content(abs, other), TP_EIO);
   /* a relative path that is not under dicom/ or climbs out is refused */
   assert_int_equal(store_tmp_path(s, tmp, sizeof tmp), 0);
   write_file(tmp, "x");

@@ -4,13 +4,15 @@ Used by the ingestion tests (tests/integration/ingest_*.sh through tp_check_stor
 Checks, and prints every violation before failing (exit 1):
   - PRAGMA integrity_check of DATA/index.sqlite answers ok;
   - every instances row: its path is dicom/<study_uid>/<series_uid>/<sop_uid>.dcm of its own rows,
-    resolves inside DATA, exists, has the indexed size and SHA-256 (hex);
+    resolves inside DATA, exists, has the indexed size and content hash (hex: XXH3-128, 32 digits;
+    SHA-256, 64 digits, in rows of an index of schema version 1);
   - every file under DATA/dicom is indexed (no orphans), and nothing else sits there;
   - series.instance_count equals the number of its instance rows;
   - DATA/tmp exists and is empty (unless --allow-nonempty-tmp).
 Prints "check_store: N instances consistent" on success.
 """
 import hashlib
+import xxhash
 import os
 import sqlite3
 import sys
@@ -58,9 +60,12 @@ def main():
         if st.st_size != size:
             errors.append("%s: size %d on disk, %d indexed" % (sop, st.st_size, size))
         with open(full, "rb") as f:
-            h = hashlib.sha256(f.read()).hexdigest()
-        if h != (digest or "").lower():
-            errors.append("%s: sha256 %s on disk, %s indexed" % (sop, h, digest))
+            body = f.read()
+        digest = (digest or "").lower()
+        kind, h = ("sha256", hashlib.sha256(body).hexdigest()) if len(digest) == 64 else \
+            ("xxh3-128", xxhash.xxh3_128_hexdigest(body))
+        if h != digest:
+            errors.append("%s: %s %s on disk, %s indexed" % (sop, kind, h, digest))
     for root, _dirs, files in os.walk(os.path.join(data, "dicom")):
         for name in files:
             full = os.path.realpath(os.path.join(root, name))

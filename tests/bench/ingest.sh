@@ -14,7 +14,9 @@
 # Each row also has the CPU per instance (user+system, ms) of the receiver (with its reaped children)
 #   and of the senders (/usr/bin/time), and how many cores they kept busy together; the ratios end
 #   with the 4-association CPU ceiling (cores / CPU per instance).
-# BENCH_PREPARE_ONLY=1 only prepares the cache (load and pre-filled index).
+# BENCH_PREPARE_ONLY=1 only prepares the cache (load and pre-filled index); BENCH_CASES="KIND,MODE,ASSOC ..."
+#   runs only those cases (rows only, no ratios), for before/after comparisons; BENCH_PERF=DIR records
+#   each tetrapacsd case with `perf record -g` into DIR.
 # Prints a table (receiver, sender, associations, instances/s, MB/s, stored) and the ratios against
 # the issue's bars. A benchmark, not a test: figures depend on the machine and its load.
 set -euo pipefail
@@ -144,6 +146,13 @@ run_case() { # KIND MODE(default|nodelay) ASSOC(1|4)
   start_receiver "$kind"
   per=$((N / assoc))
   rm -f "$TP_TMP"/storescu.*.time
+  local perf_pid=
+  if [ -n "${BENCH_PERF:-}" ] && [ "${kind%%-*}" = tetrapacs ]; then  # BENCH_PERF=DIR: perf record of the receiver
+    mkdir -p "$BENCH_PERF"
+    perf record -q -g -p "$RECV_PID" -o "$BENCH_PERF/$kind-$mode-$assoc.data" > /dev/null 2>&1 &
+    perf_pid=$!
+    sleep 0.5
+  fi
   c0=$(proc_cpu "$RECV_PID")
   t0=$(date +%s.%N)
   for ((i = 0; i < assoc; i++)); do
@@ -154,6 +163,7 @@ run_case() { # KIND MODE(default|nodelay) ASSOC(1|4)
   for i in "${pids[@]}"; do wait "$i" || true; done
   t1=$(date +%s.%N)
   c1=$(proc_cpu "$RECV_PID")
+  if [ -n "$perf_pid" ]; then kill -INT "$perf_pid"; wait "$perf_pid" || true; fi
   STORED[$kind,$mode,$assoc]=$(count_stored "$kind")
   stop_receiver
   scpu=$(cat "$TP_TMP"/storescu.*.time | awk '{s += $1 + $2} END {print s + 0}')
@@ -166,6 +176,20 @@ run_case() { # KIND MODE(default|nodelay) ASSOC(1|4)
   tp_log "$kind $mode x$assoc: ${RATE[$kind,$mode,$assoc]} inst/s, ${MBS[$kind,$mode,$assoc]} MB/s, stored ${STORED[$kind,$mode,$assoc]}/$N, CPU ms/instance receiver ${RCPU[$kind,$mode,$assoc]} senders ${SCPU[$kind,$mode,$assoc]}, cores busy ${BUSY[$kind,$mode,$assoc]}"
 }
 
+if [ -n "${BENCH_CASES:-}" ]; then
+  # only the cases named (e.g. BENCH_CASES="tetrapacs,default,4 tetrapacs-1M,default,1"), each
+  # printed as a row; no ratios (a development comparison, A/B/A on the same load)
+  for k in $BENCH_CASES; do IFS=, read -r kk km ka <<< "$k"; run_case "$kk" "$km" "$ka"; done
+  echo
+  printf '| %-13s | %-7s | %5s | %11s | %7s | %9s | %12s | %11s | %10s |\n' receiver sender assoc instances/s MB/s stored \
+    'recv CPU ms' 'send CPU ms' 'cores busy'
+  for k in $BENCH_CASES; do
+    IFS=, read -r kk km ka <<< "$k"
+    printf '| %-13s | %-7s | %5s | %11s | %7s | %9s | %12s | %11s | %10s |\n' "$kk" "$km" "$ka" "${RATE[$k]}" \
+      "${MBS[$k]}" "${STORED[$k]}/$N" "${RCPU[$k]}" "${SCPU[$k]}" "${BUSY[$k]}"
+  done
+  exit 0
+fi
 for mode in default nodelay; do
   for assoc in 1 4; do
     for kind in tetrapacs storescp orthanc; do run_case $kind $mode $assoc; done

@@ -32,58 +32,12 @@
 #define D (&c->d)
 #define PX(v) (c->d.xyz + 3 * (size_t)(v))
 
-static void sort3(int *a, int *b, int *e)
-{
-  int t;
-  if (*a > *b) { t = *a; *a = *b; *b = t; }
-  if (*b > *e) { t = *b; *b = *e; *e = t; }
-  if (*a > *b) { t = *a; *a = *b; *b = t; }
-}
 static uint32_t h3(int a, int b, int e)
 {
   return (uint32_t)a * 0x9E3779B1u ^ (uint32_t)b * 0x85EBCA77u ^ (uint32_t)e * 0xC2B2AE3Du;
 }
 
-/* ---- subface and edge hashes ---- */
-
-static int fh_put(struct cdt *c, int a, int b, int e, int id);
-static int fh_rehash(struct cdt *c, int cap)
-{
-  struct cdt_fent *old = c->fh;
-  int oldcap = c->fhcap;
-  c->fh = malloc((size_t)cap * sizeof *c->fh);
-  if (!c->fh) {
-    c->fh = old;
-    return TP_ENOMEM;
-  }
-  for (int i = 0; i < cap; i++) c->fh[i].id = -1;
-  c->fhcap = cap;
-  c->fhn = 0;
-  for (int i = 0; i < oldcap; i++)
-    if (old[i].id >= 0 && c->sf[old[i].id].alive) fh_put(c, old[i].a, old[i].b, old[i].c, old[i].id);
-  free(old);
-  return 0;
-}
-static int fh_put(struct cdt *c, int a, int b, int e, int id)
-{
-  if (2 * (c->fhn + 1) > c->fhcap && fh_rehash(c, c->fhcap ? 2 * c->fhcap : 1024)) return TP_ENOMEM;
-  uint32_t m = (uint32_t)c->fhcap - 1, h = h3(a, b, e) & m;
-  while (c->fh[h].id >= 0) h = (h + 1) & m;
-  c->fh[h] = (struct cdt_fent){a, b, e, id};
-  c->fhn++;
-  return 0;
-}
-int cdt__sub_lookup(const struct cdt *c, int a, int b, int e)
-{
-  if (!c->fhcap) return -1;
-  sort3(&a, &b, &e);
-  uint32_t m = (uint32_t)c->fhcap - 1, h = h3(a, b, e) & m;
-  for (; c->fh[h].id >= 0; h = (h + 1) & m) {
-    const struct cdt_fent *f = c->fh + h;
-    if (f->a == a && f->b == b && f->c == e && c->sf[f->id].alive) return f->id;
-  }
-  return -1;
-}
+/* ---- the edge hash (sorted vertex pair -> its two subfaces; also the subface lookup) ---- */
 
 static struct cdt_eent *eh_get(struct cdt *c, int a, int b, int create);
 static int eh_rehash(struct cdt *c, int cap)
@@ -126,6 +80,30 @@ static struct cdt_eent *eh_get(struct cdt *c, int a, int b, int create)
   return c->eh + h;
 }
 
+/* the live subface with vertices {a, b, e}: one of the two on edge (a, b) (sub_kill takes dead
+ * ones off their edges, so both entries are live or -1); -1 if none */
+int cdt__sub_lookup(const struct cdt *c, int a, int b, int e)
+{
+  if (!c->ehcap) return -1;
+  if (a > b) {
+    int t = a;
+    a = b;
+    b = t;
+  }
+  uint32_t m = (uint32_t)c->ehcap - 1, h = h3(a, b, 7) & m;
+  for (; c->eh[h].a >= 0; h = (h + 1) & m)
+    if (c->eh[h].a == a && c->eh[h].b == b) {
+      int s2[2] = {c->eh[h].s0, c->eh[h].s1};
+      for (int k = 0; k < 2; k++) {
+        if (s2[k] < 0) continue;
+        const int *v = c->sf[s2[k]].v;
+        if (v[0] == e || v[1] == e || v[2] == e) return s2[k];
+      }
+      return -1;
+    }
+  return -1;
+}
+
 /* a new subface (a,b,e) in outward order; queued for checking */
 static int sub_add(struct cdt *c, int a, int b, int e, int f)
 {
@@ -134,9 +112,6 @@ static int sub_add(struct cdt *c, int a, int b, int e, int f)
   c->sf[id] = (struct cdt_sub){{a, b, e}, 1, f};
   if (dt3__grow((void **)&c->fl, &c->flcap, c->nfl + 1, sizeof(int))) return TP_ENOMEM;
   c->fl[c->nfl++] = id;
-  int x = a, y = b, z = e;
-  sort3(&x, &y, &z);
-  if (fh_put(c, x, y, z, id)) return TP_ENOMEM;
   int v[3] = {a, b, e};
   for (int k = 0; k < 3; k++) {
     struct cdt_eent *en = eh_get(c, v[k], v[(k + 1) % 3], 1);
@@ -284,6 +259,7 @@ int cdt__insert(struct cdt *c, const double p[3], int hint, int surface)
       c->queue[c->nq++] = s;
     }
   }
+  for (int h = 0; h < d->ncav; h++) cdt__unqueue(c, d->cav[h]);
   if ((r = dt3_commit(d, v))) return r;
   if (grow_bnd(c, v + 1)) return TP_ENOMEM;
   c->bnd[v] = (uint8_t)(surface != 0);
@@ -698,7 +674,6 @@ static void cdt_state_free(struct cdt *c)
 {
   dt3_free(&c->d);
   free(c->sf);
-  free(c->fh);
   free(c->eh);
   free(c->queue);
   free(c->bnd);
@@ -706,6 +681,7 @@ static void cdt_state_free(struct cdt *c)
   free(c->col);
   free(c->tmp);
   free(c->fl);
+  free(c->qbit);
   memset(c, 0, sizeof *c);
 }
 

@@ -9,15 +9,14 @@
 
 struct cdt_sub { int v[3]; int alive; int f; }; /* a subface, outward right-hand order; f: the
                                                 input triangle (facet) it subdivides */
-struct cdt_fent { int a, b, c, id; };     /* face hash entry: sorted vertices -> subface */
 struct cdt_eent { int a, b, s0, s1; };    /* edge hash entry: sorted vertices -> its subfaces */
 
 struct cdt {
   struct dt3 d;
   struct cdt_sub *sf;                 /* subfaces, dead ones kept (ids are stable) */
   int nsf, sfcap;
-  struct cdt_fent *fh; int fhcap, fhn; /* open addressing, key (a<b<c) */
-  struct cdt_eent *eh; int ehcap, ehn; /* key (a<b) */
+  struct cdt_eent *eh; int ehcap, ehn; /* open addressing, key (a<b); a subface is found
+                                         through its edge (cdt__sub_lookup) */
   int *queue, nq, qcap;               /* subfaces to check */
   uint8_t *bnd; int bndcap;           /* per vertex: 0 interior, 1 input vertex, 2 on an input
                                          edge (may slide along vcon), 3 inside a facet (may slide
@@ -27,8 +26,17 @@ struct cdt {
   int steiner, steiner_surface, max_steiner, lost_edges, lost_faces;
   int *tmp, tmpcap;                   /* scratch */
   int *fl, nfl, flcap;                /* Lawson flip stack (subfaces) */
+  uint8_t *qbit; int qbits, qbitcap;  /* tetq's work list of a pass, one bit per tet slot below
+                                         qbits: set for the tets queued at the pass's start,
+                                         cleared when a slot's tet is destroyed (cdt__unqueue) */
   uint64_t rng;                       /* xorshift: split positions */
 };
+
+/* tet slot t is being destroyed (a cavity, a local replacement): off tetq's work list */
+static inline void cdt__unqueue(struct cdt *c, int t)
+{
+  if (t < c->qbits) c->qbit[t >> 3] &= (uint8_t)~(1u << (t & 7));
+}
 
 int cdt__sub_lookup(const struct cdt *c, int a, int b, int e);    /* subface id or -1 */
 int cdt__face_is_sub(const struct cdt *c, int t, int i);           /* face i of tet t a subface? */

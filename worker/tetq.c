@@ -70,6 +70,18 @@ static int push_q(struct qent **qq, int *n, int *cap, struct cdt *c, int t)
   return 0;
 }
 
+/* clears the work list for slots 0..nt-1 (a pass's start); 0 or TP_ENOMEM */
+static int qbit_reset(struct cdt *c, int nt)
+{
+  int nbytes = (nt + 7) / 8;
+  if (dt3__grow((void **)&c->qbit, &c->qbitcap, nbytes, 1)) return TP_ENOMEM;
+  memset(c->qbit, 0, (size_t)nbytes);
+  c->qbits = nt;
+  return 0;
+}
+static inline void qbit_set(struct cdt *c, int t) { c->qbit[t >> 3] |= (uint8_t)(1u << (t & 7)); }
+static inline int qbit_get(const struct cdt *c, int t) { return c->qbit[t >> 3] >> (t & 7) & 1; }
+
 static double d2(const double *a, const double *b)
 {
   double x = a[0] - b[0], y = a[1] - b[1], z = a[2] - b[2];
@@ -155,6 +167,7 @@ static int refine_one(struct cdt *c, int t, struct qent **qq, int *nq, int *qcap
     if ((r = cdt__recover(c, err, errlen))) return r;
     return 0;
   }
+  for (int h = 0; h < d->ncav; h++) cdt__unqueue(c, d->cav[h]);
   if ((r = dt3_commit(d, v))) return r;
   if (v >= c->bndcap) {
     int old = c->bndcap;
@@ -402,6 +415,7 @@ static int replace(struct cdt *c, const int *cav, int nc, int (*nw)[4], int nn)
     }
   for (int b = 0; b < nb; b++)
     if (!bused[b]) return 1;
+  for (int h = 0; h < nc; h++) cdt__unqueue(c, cav[h]);
   int sl[RMAX];
   for (int k = 0; k < nn; k++) {
     if (k < nc) sl[k] = cav[k];
@@ -782,22 +796,28 @@ static int local_check(struct cdt *c)
 static int improve(struct cdt *c, double goal, int passes, struct tetq_stats *st)
 {
   struct dt3 *d = &c->d;
-  struct qent *bad = NULL;
-  int nb = 0, cap = 0, rc = 0;
+  int rc = 0;
   uint64_t rng = 0x9E3779B97F4A7C15ull;
   static const int ed[6][2] = {{0, 1}, {0, 2}, {0, 3}, {1, 2}, {1, 3}, {2, 3}};
   for (int pass = 0; pass < passes; pass++) {
-    nb = 0;
-    for (int t = 0; t < d->nt; t++)
-      if (inside_tet(c, t) && qtet(c, t) < goal && (rc = push_q(&bad, &nb, &cap, c, t))) goto out;
+    /* the pass's work list: the inside tets below the goal now, in slot order, one bit each
+     * (a tet destroyed before its turn leaves the list: cdt__unqueue in replace) */
+    int nb = 0, nt0 = d->nt;
+    if ((rc = qbit_reset(c, nt0))) goto out;
+    for (int t = 0; t < nt0; t++)
+      if (inside_tet(c, t) && qtet(c, t) < goal) {
+        qbit_set(c, t);
+        nb++;
+      }
     if (!nb) break;
     int fixed = 0;
-    for (int h = 0; h < nb; h++) {
-      int t = bad[h].t;
-      if (memcmp(TV(t), bad[h].v, sizeof bad[h].v) || !inside_tet(c, t)) continue;
+    for (int t = 0; t < nt0; t++) {
+      if (!qbit_get(c, t) || !inside_tet(c, t)) continue;
       if (qtet(c, t) >= goal) continue;
+      int v[4];
+      memcpy(v, TV(t), sizeof v);
       int r = 0;
-      for (int k = 0; k < 6 && !r; k++) r = edge_remove(c, t, bad[h].v[ed[k][0]], bad[h].v[ed[k][1]]);
+      for (int k = 0; k < 6 && !r; k++) r = edge_remove(c, t, v[ed[k][0]], v[ed[k][1]]);
       for (int i = 0; i < 4 && !r; i++) r = flip23(c, t, i);
       if (r < 0) {
         rc = r;
@@ -808,7 +828,7 @@ static int improve(struct cdt *c, double goal, int passes, struct tetq_stats *st
         fixed++;
         continue;
       }
-      for (int k = 0; k < 4 && !r; k++) r = pull(c, bad[h].v[k], &rng);
+      for (int k = 0; k < 4 && !r; k++) r = pull(c, v[k], &rng);
       if (r) {
         st->pulled++;
         fixed++;
@@ -827,7 +847,7 @@ static int improve(struct cdt *c, double goal, int passes, struct tetq_stats *st
     if (!fixed) break;
   }
 out:
-  free(bad);
+  c->qbits = 0;
   return rc;
 }
 
@@ -840,21 +860,35 @@ int tetq_improve(struct cdt *c, const struct cdt_opts *o, struct tetq_stats *st,
   memset(st, 0, sizeof *st);
   /* (1) refinement, in passes that end with a global recolouring */
   for (int pass = 0; pass < 12; pass++) {
+    /* the pass's work list: the bad inside tets now, one bit per slot, taken from the highest
+     * slot down (a tet destroyed before its turn leaves the list: cdt__unqueue); the tets the
+     * insertions make go on a stack qq, which is always taken first */
     nq = 0;
     int dihedral_tries = 0, dihedral_budget = o->sliver_refine, surf0 = c->steiner_surface;
+    int nlist = 0, scan = d->nt;
+    if ((rc = qbit_reset(c, d->nt))) goto out;
     for (int t = 0; t < d->nt; t++) {
       const int *q = TV(t);
       if (q[0] == DT3_DEAD || q[3] == DT3_INF || c->col[t] != 1) continue;
       int why = is_bad(c, t, o);
-      if ((why == 1 || (why == 2 && o->sliver_refine > 0)) && (rc = push_q(&qq, &nq, &qcap, c, t)))
-        goto out;
+      if (why == 1 || (why == 2 && o->sliver_refine > 0)) {
+        qbit_set(c, t);
+        nlist++;
+      }
     }
-    if (!nq) break;
+    if (!nlist) break;
     int done = 0;
-    while (nq > 0) {
-      struct qent e = qq[--nq];
-      const int *q = TV(e.t);
-      if (memcmp(q, e.v, sizeof e.v) || c->col[e.t] != 1) continue; /* gone */
+    for (;;) {
+      struct qent e;
+      if (nq > 0) {
+        e = qq[--nq];
+        if (memcmp(TV(e.t), e.v, sizeof e.v)) continue; /* gone */
+      } else {
+        while (scan > 0 && !qbit_get(c, scan - 1)) scan--;
+        if (scan == 0) break;
+        e.t = --scan;
+      }
+      if (c->col[e.t] != 1) continue;
       int why = is_bad(c, e.t, o);
       if (!why) continue;
       if (why == 2 && ++dihedral_tries > dihedral_budget) continue;
@@ -897,6 +931,7 @@ int tetq_improve(struct cdt *c, const struct cdt_opts *o, struct tetq_stats *st,
     if (!n) break;
   }
 out:
+  c->qbits = 0;
   free(qq);
   return rc;
 }

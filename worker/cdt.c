@@ -68,7 +68,10 @@ static struct cdt_eent *eh_get(struct cdt *c, int a, int b, int create)
     a = b;
     b = t;
   }
-  if (create && 2 * (c->ehn + 1) > c->ehcap && eh_rehash(c, c->ehcap ? 2 * c->ehcap : 1024))
+  /* load at most 1/2 while the input triangles go in (merge_facets walks the table in its
+   * order), 3/4 afterwards (the entries of edges no subface holds any more are deleted) */
+  if (create && (c->eh_dense ? 4 * (c->ehn + 1) > 3 * c->ehcap : 2 * (c->ehn + 1) > c->ehcap) &&
+      eh_rehash(c, c->ehcap ? 2 * c->ehcap : 1024))
     return NULL;
   if (!c->ehcap) return NULL;
   uint32_t m = (uint32_t)c->ehcap - 1, h = h3(a, b, 7) & m;
@@ -78,6 +81,23 @@ static struct cdt_eent *eh_get(struct cdt *c, int a, int b, int create)
   c->eh[h] = (struct cdt_eent){a, b, -1, -1};
   c->ehn++;
   return c->eh + h;
+}
+
+/* deletes entry e (linear probing: the entries after it that would no longer be found move
+ * back into the gap) */
+static void eh_del(struct cdt *c, struct cdt_eent *e)
+{
+  uint32_t m = (uint32_t)c->ehcap - 1, i = (uint32_t)(e - c->eh), j = i;
+  for (;;) {
+    j = (j + 1) & m;
+    if (c->eh[j].a < 0) break;
+    uint32_t k = h3(c->eh[j].a, c->eh[j].b, 7) & m; /* where entry j's probe starts */
+    if (i <= j ? (i < k && k <= j) : (i < k || k <= j)) continue; /* still found from k */
+    c->eh[i] = c->eh[j];
+    i = j;
+  }
+  c->eh[i].a = -1;
+  c->ehn--;
 }
 
 /* the live subface with vertices {a, b, e}: one of the two on edge (a, b) (sub_kill takes dead
@@ -134,6 +154,7 @@ static void sub_kill(struct cdt *c, int id)
     if (!en) continue;
     if (en->s0 == id) en->s0 = -1;
     if (en->s1 == id) en->s1 = -1;
+    if (en->s0 < 0 && en->s1 < 0) eh_del(c, en);
   }
 }
 
@@ -205,16 +226,49 @@ static int grow_bnd(struct cdt *c, int nv)
   return 0;
 }
 
+/* The sliding constraints are kept only for the vertices that have one (Steiner points on the
+ * surface), sorted by vertex id: they are made in increasing id order, so this appends. */
+static int con_find(const struct cdt *c, int v)
+{
+  int lo = 0, hi = c->ncon;
+  while (lo < hi) {
+    int mid = (lo + hi) / 2;
+    if (c->conv[mid] < v) lo = mid + 1;
+    else hi = mid;
+  }
+  return lo;
+}
+
+const double *cdt__con(const struct cdt *c, int v)
+{
+  int i = con_find(c, v);
+  return i < c->ncon && c->conv[i] == v ? c->cond + 3 * (size_t)i : NULL;
+}
+
 int cdt__set_con(struct cdt *c, int v, int kind, const double dir[3])
 {
-  if (v >= c->vconcap) {
-    int old = c->vconcap;
-    if (dt3__grow((void **)&c->vcon, &c->vconcap, v + 1, 3 * sizeof(double))) return TP_ENOMEM;
-    memset(c->vcon + 3 * (size_t)old, 0, (size_t)(c->vconcap - old) * 3 * sizeof(double));
-  }
   double l = sqrt(dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]);
-  for (int k = 0; k < 3; k++) c->vcon[3 * (size_t)v + k] = l > 0 ? dir[k] / l : 0;
   c->bnd[v] = (uint8_t)(l > 0 ? kind : 1);
+  if (!(l > 0)) return 0;
+  int i = con_find(c, v);
+  if (i == c->ncon || c->conv[i] != v) {
+    int cap = c->concap;
+    if (dt3__grow((void **)&c->conv, &c->concap, c->ncon + 1, sizeof *c->conv)) return TP_ENOMEM;
+    if (c->concap != cap) {
+      double *p = realloc(c->cond, (size_t)c->concap * 3 * sizeof *p);
+      if (!p) {
+        c->concap = cap;
+        return TP_ENOMEM;
+      }
+      c->cond = p;
+    }
+    memmove(c->conv + i + 1, c->conv + i, (size_t)(c->ncon - i) * sizeof *c->conv);
+    memmove(c->cond + 3 * (size_t)(i + 1), c->cond + 3 * (size_t)i,
+            (size_t)(c->ncon - i) * 3 * sizeof *c->cond);
+    c->conv[i] = v;
+    c->ncon++;
+  }
+  for (int k = 0; k < 3; k++) c->cond[3 * (size_t)i + k] = dir[k] / l;
   return 0;
 }
 
@@ -224,7 +278,9 @@ int cdt__grow_col(struct cdt *c)
   int old = c->colcap;
   int8_t *p = realloc(c->col, (size_t)c->d.tcap);
   if (!p) return TP_ENOMEM;
-  memset(p + old, -1, (size_t)(c->d.tcap - old));
+  /* unknown up to the slots in use; a slot past them gets its colour when it becomes a tet (so
+   * the capacity's pages are not touched before they are needed) */
+  if (c->d.nt > old) memset(p + old, -1, (size_t)(c->d.nt - old));
   c->col = p;
   c->colcap = c->d.tcap;
   return 0;
@@ -521,28 +577,37 @@ int cdt__recover(struct cdt *c, char *err, size_t errlen)
   return 0;
 }
 
+/* the flood fill's queue is the stamp array (one entry per slot, as many as there are tets): it
+ * is cleared afterwards, stamps restart */
+static void colour_done(struct dt3 *d)
+{
+  memset(d->mark, 0, (size_t)d->nt * sizeof *d->mark);
+  d->stamp = 0;
+}
+
 int cdt__colour(struct cdt *c, char *err, size_t errlen)
 {
   struct dt3 *d = D;
   if (cdt__grow_col(c)) return TP_ENOMEM;
-  memset(c->col, -1, (size_t)c->colcap);
+  memset(c->col, -1, (size_t)d->nt);
+  uint32_t *qu = d->mark;
   int n = 0;
-  if (dt3__grow((void **)&c->tmp, &c->tmpcap, d->nlive + 1, sizeof(int))) return TP_ENOMEM;
   for (int t = 0; t < d->nt; t++)
     if (TV(t)[0] != DT3_DEAD && TV(t)[3] == DT3_INF) {
       c->col[t] = 0;
-      c->tmp[n++] = t;
+      qu[n++] = (uint32_t)t;
     }
   for (int h = 0; h < n; h++) {
-    int t = c->tmp[h];
+    int t = (int)qu[h];
     for (int i = 0; i < 4; i++) {
       int u = TN(t)[i] >> 2;
       int sub = cdt__face_is_sub(c, t, i);
       int8_t want = (int8_t)(c->col[t] ^ sub);
       if (c->col[u] < 0) {
         c->col[u] = want;
-        c->tmp[n++] = u;
+        qu[n++] = (uint32_t)u;
       } else if (c->col[u] != want) {
+        colour_done(d);
         snprintf(err, errlen, "colouring: the surface does not separate space consistently "
                               "(open, overlapping or self-intersecting shells)");
         return TP_ESURFACE;
@@ -555,12 +620,14 @@ int cdt__colour(struct cdt *c, char *err, size_t errlen)
         int s = cdt__sub_lookup(c, w[0], w[1], w[2]);
         const int *sv = c->sf[s].v;
         if (pred_orient3d(PX(sv[0]), PX(sv[1]), PX(sv[2]), PX(q[i])) > 0) {
+          colour_done(d);
           snprintf(err, errlen, "colouring: surface triangles face inward");
           return TP_ESURFACE;
         }
       }
     }
   }
+  colour_done(d);
   return 0;
 }
 
@@ -677,7 +744,8 @@ static void cdt_state_free(struct cdt *c)
   free(c->eh);
   free(c->queue);
   free(c->bnd);
-  free(c->vcon);
+  free(c->conv);
+  free(c->cond);
   free(c->col);
   free(c->tmp);
   free(c->fl);
@@ -752,6 +820,7 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
   }
   c.nfl = 0; /* input triangles are what they are: no flips among them */
   if ((rc = merge_facets(&c, s->nt))) goto fail;
+  c.eh_dense = 1;
   if ((rc = cdt__recover(&c, err, errlen))) goto fail;
   if ((rc = cdt__colour(&c, err, errlen))) goto fail;
   st->t_recover = clock_now() - t1;

@@ -17,11 +17,13 @@ struct cdt {
   int nsf, sfcap;
   struct cdt_eent *eh; int ehcap, ehn; /* open addressing, key (a<b); a subface is found
                                          through its edge (cdt__sub_lookup) */
+  int eh_dense;                       /* 1 once the input is in: the table may fill to 3/4 */
   int *queue, nq, qcap;               /* subfaces to check */
   uint8_t *bnd; int bndcap;           /* per vertex: 0 interior, 1 input vertex, 2 on an input
-                                         edge (may slide along vcon), 3 inside a facet (may slide
-                                         in the plane normal to vcon) */
-  double *vcon; int vconcap;          /* 3 per vertex: the sliding constraint's direction */
+                                         edge (may slide along cdt__con), 3 inside a facet (may
+                                         slide in the plane normal to it) */
+  int *conv; double *cond;            /* the sliding constraints' vertices (increasing) and */
+  int ncon, concap;                   /* unit directions, 3 each (cdt__con) */
   int8_t *col; int colcap;            /* per tet slot: 1 inside, 0 outside, -1 unknown */
   int steiner, steiner_surface, max_steiner, lost_edges, lost_faces;
   int *tmp, tmpcap;                   /* scratch */
@@ -46,6 +48,8 @@ int cdt__star(struct cdt *c, int v); /* tets holding v into c->tmp (BFS order); 
 int cdt__insert(struct cdt *c, const double p[3], int hint, int surface);
 /* record the sliding constraint of surface vertex v: kind 2 (line along dir) or 3 (plane normal dir) */
 int cdt__set_con(struct cdt *c, int v, int kind, const double dir[3]);
+/* the unit direction of vertex v's sliding constraint (bnd 2 or 3), NULL if it has none */
+const double *cdt__con(const struct cdt *c, int v);
 /* split subface s for recovery or encroachment: circumcentre, or the midpoint of an edge */
 int cdt__split_sub(struct cdt *c, int s);
 /* process the queue until every live subface is a face of the triangulation */

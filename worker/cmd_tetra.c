@@ -6,6 +6,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <malloc.h>
 
 #include "clock.h"
 #include "cdt.h"
@@ -38,6 +39,11 @@ int cmd_tetra(int argc, char **argv)
   struct cdt_opts o;
   int check = 1;
   cdt_opts_default(&o);
+  /* memory: every block from 128 KiB up is its own mapping (no dynamic threshold), so that a
+   * freed array goes back to the system at once and a growing one is moved by mremap, its
+   * untouched capacity never resident; the mesher's peak is then what it really holds */
+  mallopt(M_MMAP_THRESHOLD, 128 * 1024);
+  mallopt(M_TRIM_THRESHOLD, 256 * 1024);
   for (int i = 1; i < argc; i++) {
     const char *a = argv[i];
     double v;
@@ -87,6 +93,7 @@ int cmd_tetra(int argc, char **argv)
   if (rc) goto fail;
   int flipped = 0;
   if (check && (rc = surf_orient_outward(&s, &flipped, err, sizeof err))) goto fail;
+  malloc_trim(0); /* the surface check's freed working memory back to the system */
   double t1 = clock_now();
   if ((rc = cdt_mesh_surface(&s, &o, &m, &st, err, sizeof err))) goto fail;
   double t2 = clock_now();

@@ -224,7 +224,9 @@ static int pull(struct cdt *c, int v, uint64_t *rng)
       if (l < lmin) lmin = l;
     }
   }
-  double rad = 0.35 * sqrt(lmin), *con = kind >= 2 ? c->vcon + 3 * (size_t)v : NULL;
+  double rad = 0.35 * sqrt(lmin);
+  const double *con = kind >= 2 ? cdt__con(c, v) : NULL;
+  if (kind >= 2 && !con) return 0;
   for (int trial = 0; trial < 12; trial++) {
     double dlt[3];
     for (int k = 0; k < 3; k++) {

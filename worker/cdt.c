@@ -161,6 +161,7 @@ static void sub_kill(struct cdt *c, int id)
 int cdt__face_is_sub(const struct cdt *c, int t, int i)
 {
   const int *q = c->d.tt + 8 * (size_t)t;
+  if (c->d.ghost >= 0) return q[4 + i] >> 2 == c->d.ghost; /* after drop_outside */
   int v[3], n = 0;
   for (int k = 0; k < 4; k++)
     if (k != i) {
@@ -188,6 +189,7 @@ int cdt__star(struct cdt *c, int v)
   d->mark[t0] = st;
   for (int h = 0; h < n; h++) {
     int t = c->tmp[h];
+    if (t == d->ghost) continue; /* in the star (v is on the boundary), nothing beyond it */
     for (int i = 0; i < 4; i++) {
       if (TV(t)[i] == v) continue; /* faces holding v */
       int u = TN(t)[i] >> 2;
@@ -648,6 +650,72 @@ static void hist_inside(struct cdt *c, long *h, double *mn, double *mx)
   }
 }
 
+/* Before the quality stage: the tets outside the region (up to the convex hull, and the
+ * infinite ones) are dropped, the inside ones renumbered in slot order into the front of the
+ * array, which is then shortened (its pages go back), and one ghost slot after them stands for
+ * the outside (dt3.h): every face of the surface has it as its neighbour. The subfaces, the edge
+ * hash and the recovery queue are freed too: from here on a face is a subface exactly when the
+ * ghost is behind it (the colouring flips at every subface and only there, so inside tets meet
+ * outside ones at subfaces only), and the quality stage never inserts on the surface. */
+static int drop_outside(struct cdt *c)
+{
+  struct dt3 *d = D;
+  uint32_t *map = d->mark; /* the new slot numbers (the stamps are reset afterwards) */
+  int n = 0, nt = d->nt;
+  for (int t = 0; t < nt; t++) {
+    const int *q = TV(t);
+    map[t] = q[0] != DT3_DEAD && q[3] != DT3_INF && c->col[t] == 1 ? (uint32_t)n++ : UINT32_MAX;
+  }
+  if (n == 0 || n >= nt) return TP_EINTERNAL; /* the infinite tets are outside: n < nt */
+  int g = n;
+  for (int t = 0; t < nt; t++) {
+    if (map[t] == UINT32_MAX) continue;
+    int r[8];
+    memcpy(r, TV(t), sizeof r);
+    for (int i = 0; i < 4; i++) {
+      uint32_t u = map[r[4 + i] >> 2];
+      r[4 + i] = u == UINT32_MAX ? g << 2 : (int)(u << 2) | (r[4 + i] & 3);
+    }
+    memcpy(TV(map[t]), r, sizeof r); /* map[t] <= t: only slots already read are written */
+    c->col[map[t]] = 1;
+  }
+  int *G = TV(g);
+  for (int k = 0; k < 4; k++) {
+    G[k] = DT3_INF;
+    G[4 + k] = g << 2;
+  }
+  c->col[g] = 0;
+  memset(d->mark, 0, (size_t)nt * sizeof *d->mark);
+  d->stamp = 0;
+  d->nt = d->nlive = g + 1;
+  d->nfree = 0;
+  d->last = 0;
+  d->ghost = g;
+  for (int t = 0; t < g; t++)
+    for (int k = 0; k < 4; k++) d->v2t[TV(t)[k]] = t;
+  /* shorter arrays (shrinking keeps the contents; a failure only keeps the longer block) */
+  int *tt = realloc(d->tt, (size_t)(g + 1) * 8 * sizeof *tt);
+  uint32_t *mk = realloc(d->mark, (size_t)(g + 1) * sizeof *mk);
+  int8_t *col = realloc(c->col, (size_t)(g + 1));
+  if (tt) d->tt = tt;
+  if (mk) d->mark = mk;
+  if (col) c->col = col;
+  if (tt && mk && col) d->tcap = c->colcap = g + 1;
+  free(d->freel);
+  d->freel = NULL;
+  d->freecap = 0;
+  free(c->sf);
+  free(c->eh);
+  free(c->queue);
+  free(c->fl);
+  c->sf = NULL;
+  c->eh = NULL;
+  c->queue = NULL;
+  c->fl = NULL;
+  c->nsf = c->sfcap = c->ehcap = c->ehn = c->nq = c->qcap = c->nfl = c->flcap = 0;
+  return 0;
+}
+
 static int extract(struct cdt *c, struct tetmesh *out)
 {
   struct dt3 *d = D;
@@ -826,6 +894,7 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
   st->t_recover = clock_now() - t1;
   hist_inside(&c, st->hist_before, &st->min_dihedral, &st->max_dihedral);
   double t2 = clock_now();
+  if (o->quality && (rc = drop_outside(&c))) goto fail;
   if (o->quality) {
     struct tetq_stats qs;
     if ((rc = tetq_improve(&c, o, &qs, err, errlen))) {

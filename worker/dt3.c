@@ -128,6 +128,7 @@ int dt3_init(struct dt3 *d, int vcap)
   memset(d, 0, sizeof *d);
   d->rng = 0x9E3779B97F4A7C15ull;
   d->last = -1;
+  d->ghost = -1;
   if (vcap < 16) vcap = 16;
   d->emap = malloc(32 * 32 * sizeof *d->emap);
   if (!d->emap || grow_verts(d, vcap) || dt3_reserve(d, vcap * 7 + 64)) {
@@ -246,6 +247,7 @@ int dt3_cavity(struct dt3 *d, int v, int start)
     }
   }
   const uint32_t in = dt3_new_stamp(d), out = in + 1;
+  if (d->ghost >= 0) d->mark[d->ghost] = out;
   d->ncav = d->nbnd = 0;
   if (d->cavcap < 256 && dt3__grow((void **)&d->cav, &d->cavcap, 256, sizeof(int)))
     return TP_ENOMEM;

@@ -53,6 +53,10 @@ struct dt3 {
   uint32_t hstamp;
   int hcap;
   uint64_t rng; /* xorshift state: walk randomisation and BRIO rounds */
+  int ghost;    /* -1, or a slot that stands for everything outside a region (cdt.c, once the
+                   tets outside its surface are dropped): faces on the region's boundary have
+                   it as their neighbour; it is never part of a cavity (its stamp is "out" in
+                   every search), so insertions stay inside the region */
 };
 
 /* an empty triangulation with room for about vcap vertices (it grows); 0 or TP_ENOMEM */

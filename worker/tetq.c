@@ -1,14 +1,18 @@
 /* tetq: the quality stage (the paper's step 5) on the mesher's state (cdt_int.h).
  *
- * DESIGN. (1) Delaunay refinement: inside tets whose radius-edge ratio exceeds the bound get their
- * circumcentre inserted (Bowyer-Watson, the mesh is still Delaunay here). Before committing, the
- * cavity is checked: if it would destroy a subface (the circumcentre encroaches the boundary, or
- * lies beyond it) the point is not inserted and that subface is split instead (cdt__split_sub:
- * its circumcentre, or an encroached facet edge), then the boundary is re-recovered; a subface
- * already far smaller than its facet's input triangles is not split (sub_small: at a sharp input
- * edge the splits would cascade). Interior insertions keep the colouring exactly (the cavity lies
- * in one region); after surface splits the colours of new tets follow from their outer neighbour,
- * and every pass ends with a global recolouring.
+ * DESIGN. The stage works on the inside tets only: cdt.c has dropped the tets outside the surface
+ * (one ghost slot stands for them, dt3.h), so a face is a subface exactly when the ghost is
+ * behind it, and nothing here crosses the surface or inserts on it.
+ * (1) Delaunay refinement: inside tets whose radius-edge ratio exceeds the bound get their
+ * circumcentre inserted (Bowyer-Watson in the constrained Delaunay triangulation of the region:
+ * the cavity is grown from the tet holding the point and never across the surface). The point is
+ * not inserted, and the tet is left to (2), when it lies outside the region as seen from the tet,
+ * when it lies in the diametral ball of a surface face of its cavity (it encroaches the surface),
+ * or when a boundary face of the cavity is not strictly visible from it (the cavity must be
+ * star-shaped from the point for the new tets to fill it). The surface is not split here: that
+ * needed the outside tets (a point on the surface has a cavity on both sides); without the
+ * splits the meshes reach the same angles with a few per cent fewer tets (heart_s2, brain_s2,
+ * heart, brain, liver, spleen), and the outside tets, a third of all, are not kept to the end.
  * (2) Sliver elimination and improvement (Klingner & Shewchuk, "Aggressive tetrahedral mesh
  * improvement", 2007): every inside tet whose quality min(min dihedral, 0.75 (180 - max
  * dihedral)) is below the goal (the bars: 15 at a 15-degree or a 160-degree angle; the defaults
@@ -48,6 +52,7 @@
 #define PX(v) (c->d.xyz + 3 * (size_t)(v))
 
 static double qdeg(const double *a, const double *b, const double *e, const double *f);
+static int local_check(struct cdt *c);
 
 struct qent { int t, v[4]; };
 
@@ -88,84 +93,47 @@ static double d2(const double *a, const double *b)
   return x * x + y * y + z * z;
 }
 
-/* Is subface s much smaller than the input triangles of its facet (its longest edge under 0.3 x
- * the facet's first input triangle's shortest edge)? Encroachment splits near small input angles
- * (two facets meeting at a sharp edge, a thin input triangle) otherwise cascade: each split's
- * point encroaches on the other side and the edges shrink without end (seen on the remeshed CT
- * liver: 54,000 surface points, edges of 0.006 mm). Such a subface is not split for refinement;
- * the tet that asked stays for the improvement stage. Recovery itself is not limited. */
-static int sub_small(const struct cdt *c, int s)
-{
-  const int *q = c->sf[s].v, *r = c->sf[c->sf[s].f].v;
-  double ls = 0, lr = HUGE_VAL;
-  for (int k = 0; k < 3; k++) {
-    double a = d2(PX(q[k]), PX(q[(k + 1) % 3])), b = d2(PX(r[k]), PX(r[(k + 1) % 3]));
-    if (a > ls) ls = a;
-    if (b < lr) lr = b;
-  }
-  return ls < 0.09 * lr;
-}
-
-/* the subface on face i of cavity tet ct when that face separates it from a tet stamped in
- * (inside the cavity, so the insertion would destroy the subface); -1 if there is none */
-static int cavity_sub(struct cdt *c, int ct, int i, uint32_t in)
-{
-  struct dt3 *d = &c->d;
-  if (d->mark[TN(ct)[i] >> 2] != in || !cdt__face_is_sub(c, ct, i)) return -1;
-  const int *w = TV(ct);
-  int x[3], n = 0;
-  for (int k = 0; k < 4; k++)
-    if (k != i) x[n++] = w[k];
-  return cdt__sub_lookup(c, x[0], x[1], x[2]);
-}
-
-/* one circumcentre insertion for bad tet t; returns 1 inserted, 0 deferred to a surface split
- * (done here), <0 error */
+/* One circumcentre insertion for bad tet t, inside the region (the outside is dt3's ghost slot
+ * here: cdt.c drops the outside tets before this stage): the cavity of the tets whose
+ * circumsphere holds the point, grown from the tet that contains it and never across the
+ * surface, is replaced by the tets joining the point to its boundary. The point is not inserted
+ * (the tet is left to the improvement stage) when it lies outside the region as seen from t,
+ * when a surface face on the cavity's boundary is not strictly visible from it, or when it lies
+ * in such a face's diametral ball (it encroaches the surface: points that near the boundary only
+ * make slivers against it). Returns 1 inserted, 0 not, <0 error. */
 static int refine_one(struct cdt *c, int t, struct qent **qq, int *nq, int *qcap,
-                      const struct cdt_opts *o, const double *at, char *err, size_t errlen)
+                      const struct cdt_opts *o)
 {
   struct dt3 *d = &c->d;
   const int *q = TV(t);
   double cc[3];
-  if (at) memcpy(cc, at, sizeof cc); /* a given point: inserted only if it keeps the boundary */
-  else if (geom_tet_circumcentre(PX(q[0]), PX(q[1]), PX(q[2]), PX(q[3]), cc)) return 0;
+  if (geom_tet_circumcentre(PX(q[0]), PX(q[1]), PX(q[2]), PX(q[3]), cc)) return 0;
   int v = dt3_push_vertex(d, cc);
   if (v < 0) return v;
   int s0 = dt3_locate(d, cc, t);
+  if (s0 == d->ghost || c->col[s0] != 1) {
+    dt3_pop_vertex(d);
+    return 0;
+  }
   int r = dt3_cavity(d, v, s0);
   if (r) {
     dt3_pop_vertex(d);
     return r > 0 ? 0 : r;
   }
-  /* would the insertion destroy a subface? then split the subface instead */
-  uint32_t in = d->stamp;
-  int enc = -1;
-  for (int h = 0; h < d->ncav && enc < 0; h++) {
-    int ct = d->cav[h];
-    if (c->col[ct] != 1) enc = -2; /* the cavity reaches outside: must cross the boundary */
-    for (int i = 0; i < 4 && enc == -1; i++) {
-      int sf = cavity_sub(c, ct, i, in);
-      if (sf >= 0) enc = sf;
+  for (int j = 0; j < d->nbnd; j++) {
+    const struct dt3_bface *f = d->bf + j;
+    const double *a = PX(f->v[0]), *b = PX(f->v[1]), *e = PX(f->v[2]);
+    /* every boundary face strictly visible: the cavity is star-shaped from the point, so the
+     * new tets fill it exactly (a cavity grown around the end of a surface edge need not be) */
+    if (pred_orient3d(PX(v), a, b, e) <= 0) {
+      dt3_pop_vertex(d);
+      return 0;
     }
-  }
-  if (enc != -1) {
-    dt3_pop_vertex(d);
-    if (at) return 0;
-    if (enc < 0) { /* find the subface on the way from t to the circumcentre's tet */
-      for (int h = 0; h < d->ncav && enc < 0; h++) {
-        int ct = d->cav[h];
-        for (int i = 0; i < 4 && enc < 0; i++) {
-          int sf = cavity_sub(c, ct, i, in);
-          if (sf >= 0) enc = sf;
-        }
-      }
-      if (enc < 0) return 0; /* colours are stale here; the next pass recolours */
+    double fc[3];
+    if (f->out >> 2 == d->ghost && (geom_tri_circumcentre(a, b, e, fc) || d2(PX(v), fc) < d2(a, fc))) {
+      dt3_pop_vertex(d);
+      return 0;
     }
-    if (c->steiner >= c->max_steiner) return TP_ERECOVER;
-    if (sub_small(c, enc)) return 0; /* no cascade of splits at small input angles */
-    if ((r = cdt__split_sub(c, enc))) return r;
-    if ((r = cdt__recover(c, err, errlen))) return r;
-    return 0;
   }
   for (int h = 0; h < d->ncav; h++) cdt__unqueue(c, d->cav[h]);
   if ((r = dt3_commit(d, v))) return r;
@@ -177,7 +145,11 @@ static int refine_one(struct cdt *c, int t, struct qent **qq, int *nq, int *qcap
   c->bnd[v] = 0;
   if (cdt__grow_col(c)) return TP_ENOMEM;
   int nb = d->nbnd;
-  for (int j = 0; j < nb; j++) c->col[d->bnd[j]] = 1;
+  for (int j = 0; j < nb; j++) {
+    int s = d->bnd[j];
+    c->col[s] = 1;
+    for (int k = 1; k < 4; k++) d->v2t[TV(s)[k]] = s; /* fresh hints: the walks stay inside */
+  }
   c->steiner++;
   for (int j = 0; j < nb; j++) {
     int s = d->bnd[j];
@@ -778,6 +750,7 @@ static int local_check(struct cdt *c)
     if (!inside_tet(c, t)) continue;
     for (int i = 0; i < 4; i++) {
       int code = TN(t)[i], u = code >> 2, j = code & 3;
+      if (u == d->ghost) continue; /* the surface: nothing behind it */
       if (TN(u)[j] != (t << 2 | i)) { bad++; continue; }
       int k1[3], k2[3];
       key3(TV(t), i, k1);
@@ -866,7 +839,7 @@ int tetq_improve(struct cdt *c, const struct cdt_opts *o, struct tetq_stats *st,
      * slot down (a tet destroyed before its turn leaves the list: cdt__unqueue); the tets the
      * insertions make go on a stack qq, which is always taken first */
     nq = 0;
-    int dihedral_tries = 0, dihedral_budget = o->sliver_refine, surf0 = c->steiner_surface;
+    int dihedral_tries = 0, dihedral_budget = o->sliver_refine;
     int nlist = 0, scan = d->nt;
     if ((rc = qbit_reset(c, d->nt))) goto out;
     for (int t = 0; t < d->nt; t++) {
@@ -899,7 +872,7 @@ int tetq_improve(struct cdt *c, const struct cdt_opts *o, struct tetq_stats *st,
         rc = TP_ERECOVER;
         goto out;
       }
-      int r = refine_one(c, e.t, &qq, &nq, &qcap, o, NULL, err, errlen);
+      int r = refine_one(c, e.t, &qq, &nq, &qcap, o);
       if (r < 0) {
         rc = r;
         if (!*err) snprintf(err, errlen, "refinement: %s", tp_strerror(r));
@@ -910,9 +883,6 @@ int tetq_improve(struct cdt *c, const struct cdt_opts *o, struct tetq_stats *st,
         done++;
       }
     }
-    /* interior insertions keep the colours exactly; surface splits propagate them from outer
-     * neighbours, which recovery may have left stale: recolour after those only */
-    if (c->steiner_surface != surf0 && (rc = cdt__colour(c, err, errlen))) goto out;
     if (!done) break;
   }
   /* (2) improvement by flips, smoothing and insertion */

@@ -37,9 +37,37 @@ static uint32_t h3(int a, int b, int e)
   return (uint32_t)a * 0x9E3779B1u ^ (uint32_t)b * 0x85EBCA77u ^ (uint32_t)e * 0xC2B2AE3Du;
 }
 
-/* ---- the edge hash (sorted vertex pair -> its two subfaces; also the subface lookup) ---- */
+/* ---- the edge hash (vertex pair -> its two subfaces; also the subface lookup) ----
+ * An entry holds the two subfaces of one surface edge as codes id << 2 | k (the edge is
+ * (v[k], v[k+1]) of subface id), 8 bytes: the key, the sorted vertex pair, is read from the
+ * subface itself. An entry with neither is empty; entries hold live subfaces only (sub_kill
+ * takes a dead one off its edges and deletes an entry left with none). */
 
-static struct cdt_eent *eh_get(struct cdt *c, int a, int b, int create);
+#define ES(code) ((code) < 0 ? -1 : (code) >> 2) /* the subface of an entry's code */
+
+static void ekey(const struct cdt *c, const struct cdt_eent *e, int *a, int *b)
+{
+  int code = e->s0 >= 0 ? e->s0 : e->s1, k = code & 3;
+  const int *v = c->sf[code >> 2].v;
+  int x = v[k], y = v[k == 2 ? 0 : k + 1];
+  *a = x < y ? x : y;
+  *b = x < y ? y : x;
+}
+static inline int eempty(const struct cdt_eent *e) { return e->s0 < 0 && e->s1 < 0; }
+
+/* the entry of edge (a, b) or where it would go (an empty one); a < b */
+static struct cdt_eent *eh_probe(const struct cdt *c, int a, int b)
+{
+  uint32_t m = (uint32_t)c->ehcap - 1, h = h3(a, b, 7) & m;
+  for (;; h = (h + 1) & m) {
+    struct cdt_eent *e = c->eh + h;
+    if (eempty(e)) return e;
+    int x, y;
+    ekey(c, e, &x, &y);
+    if (x == a && y == b) return e;
+  }
+}
+
 static int eh_rehash(struct cdt *c, int cap)
 {
   struct cdt_eent *old = c->eh;
@@ -49,18 +77,21 @@ static int eh_rehash(struct cdt *c, int cap)
     c->eh = old;
     return TP_ENOMEM;
   }
-  for (int i = 0; i < cap; i++) c->eh[i].a = -1;
+  for (int i = 0; i < cap; i++) c->eh[i].s0 = c->eh[i].s1 = -1;
   c->ehcap = cap;
   c->ehn = 0;
   for (int i = 0; i < oldcap; i++)
-    if (old[i].a >= 0 && (old[i].s0 >= 0 || old[i].s1 >= 0)) {
-      struct cdt_eent *e = eh_get(c, old[i].a, old[i].b, 1);
-      e->s0 = old[i].s0;
-      e->s1 = old[i].s1;
+    if (!eempty(old + i)) {
+      int a, b;
+      ekey(c, old + i, &a, &b);
+      *eh_probe(c, a, b) = old[i];
+      c->ehn++;
     }
   free(old);
   return 0;
 }
+/* the entry of edge (a, b); with create, a new empty one if there is none (the caller fills
+ * it at once); NULL if none (or out of memory) */
 static struct cdt_eent *eh_get(struct cdt *c, int a, int b, int create)
 {
   if (a > b) {
@@ -74,34 +105,33 @@ static struct cdt_eent *eh_get(struct cdt *c, int a, int b, int create)
       eh_rehash(c, c->ehcap ? 2 * c->ehcap : 1024))
     return NULL;
   if (!c->ehcap) return NULL;
-  uint32_t m = (uint32_t)c->ehcap - 1, h = h3(a, b, 7) & m;
-  for (; c->eh[h].a >= 0; h = (h + 1) & m)
-    if (c->eh[h].a == a && c->eh[h].b == b) return c->eh + h;
+  struct cdt_eent *e = eh_probe(c, a, b);
+  if (!eempty(e)) return e;
   if (!create) return NULL;
-  c->eh[h] = (struct cdt_eent){a, b, -1, -1};
   c->ehn++;
-  return c->eh + h;
+  return e;
 }
 
-/* deletes entry e (linear probing: the entries after it that would no longer be found move
- * back into the gap) */
+/* deletes the (now empty) entry e (linear probing: the entries after it that would no longer
+ * be found move back into the gap) */
 static void eh_del(struct cdt *c, struct cdt_eent *e)
 {
   uint32_t m = (uint32_t)c->ehcap - 1, i = (uint32_t)(e - c->eh), j = i;
   for (;;) {
     j = (j + 1) & m;
-    if (c->eh[j].a < 0) break;
-    uint32_t k = h3(c->eh[j].a, c->eh[j].b, 7) & m; /* where entry j's probe starts */
+    if (eempty(c->eh + j)) break;
+    int a, b;
+    ekey(c, c->eh + j, &a, &b);
+    uint32_t k = h3(a, b, 7) & m; /* where entry j's probe starts */
     if (i <= j ? (i < k && k <= j) : (i < k || k <= j)) continue; /* still found from k */
     c->eh[i] = c->eh[j];
     i = j;
   }
-  c->eh[i].a = -1;
+  c->eh[i].s0 = c->eh[i].s1 = -1;
   c->ehn--;
 }
 
-/* the live subface with vertices {a, b, e}: one of the two on edge (a, b) (sub_kill takes dead
- * ones off their edges, so both entries are live or -1); -1 if none */
+/* the live subface with vertices {a, b, e}: one of the two on edge (a, b); -1 if none */
 int cdt__sub_lookup(const struct cdt *c, int a, int b, int e)
 {
   if (!c->ehcap) return -1;
@@ -110,17 +140,13 @@ int cdt__sub_lookup(const struct cdt *c, int a, int b, int e)
     a = b;
     b = t;
   }
-  uint32_t m = (uint32_t)c->ehcap - 1, h = h3(a, b, 7) & m;
-  for (; c->eh[h].a >= 0; h = (h + 1) & m)
-    if (c->eh[h].a == a && c->eh[h].b == b) {
-      int s2[2] = {c->eh[h].s0, c->eh[h].s1};
-      for (int k = 0; k < 2; k++) {
-        if (s2[k] < 0) continue;
-        const int *v = c->sf[s2[k]].v;
-        if (v[0] == e || v[1] == e || v[2] == e) return s2[k];
-      }
-      return -1;
-    }
+  const struct cdt_eent *en = eh_probe(c, a, b);
+  int s2[2] = {ES(en->s0), ES(en->s1)};
+  for (int k = 0; k < 2; k++) {
+    if (s2[k] < 0) continue;
+    const int *v = c->sf[s2[k]].v;
+    if (v[0] == e || v[1] == e || v[2] == e) return s2[k];
+  }
   return -1;
 }
 
@@ -129,17 +155,20 @@ static int sub_add(struct cdt *c, int a, int b, int e, int f)
 {
   if (dt3__grow((void **)&c->sf, &c->sfcap, c->nsf + 1, sizeof *c->sf)) return TP_ENOMEM;
   int id = c->nsf++;
-  c->sf[id] = (struct cdt_sub){{a, b, e}, 1, f};
-  if (dt3__grow((void **)&c->fl, &c->flcap, c->nfl + 1, sizeof(int))) return TP_ENOMEM;
-  c->fl[c->nfl++] = id;
+  c->sf[id] = (struct cdt_sub){{a, b, e}, f};
+  if (!c->loading) {
+    if (dt3__grow((void **)&c->fl, &c->flcap, c->nfl + 1, sizeof(int))) return TP_ENOMEM;
+    c->fl[c->nfl++] = id;
+  }
   int v[3] = {a, b, e};
   for (int k = 0; k < 3; k++) {
     struct cdt_eent *en = eh_get(c, v[k], v[(k + 1) % 3], 1);
     if (!en) return TP_ENOMEM;
-    if (en->s0 < 0) en->s0 = id;
-    else if (en->s1 < 0) en->s1 = id;
+    if (en->s0 < 0) en->s0 = id << 2 | k;
+    else if (en->s1 < 0) en->s1 = id << 2 | k;
     else return TP_ESURFACE; /* a third triangle on one edge */
   }
+  if (c->loading) return 0; /* input triangle id: queued implicitly (qinit) */
   if (dt3__grow((void **)&c->queue, &c->qcap, c->nq + 1, sizeof(int))) return TP_ENOMEM;
   c->queue[c->nq++] = id;
   return 0;
@@ -148,13 +177,13 @@ static int sub_add(struct cdt *c, int a, int b, int e, int f)
 static void sub_kill(struct cdt *c, int id)
 {
   struct cdt_sub *s = c->sf + id;
-  s->alive = 0;
+  s->f = -1;
   for (int k = 0; k < 3; k++) {
     struct cdt_eent *en = eh_get(c, s->v[k], s->v[(k + 1) % 3], 0);
     if (!en) continue;
-    if (en->s0 == id) en->s0 = -1;
-    if (en->s1 == id) en->s1 = -1;
-    if (en->s0 < 0 && en->s1 < 0) eh_del(c, en);
+    if (ES(en->s0) == id) en->s0 = -1;
+    if (ES(en->s1) == id) en->s1 = -1;
+    if (eempty(en)) eh_del(c, en);
   }
 }
 
@@ -382,20 +411,20 @@ static int lawson(struct cdt *c)
   int guard = 0;
   while (c->nfl > 0) {
     int s1 = c->fl[--c->nfl];
-    if (!c->sf[s1].alive) continue;
+    if (c->sf[s1].f < 0) continue;
     if (++guard > 1000000) return 0; /* cannot happen with a consistent in-circle; be safe */
     for (int k = 0; k < 3; k++) {
       const int *q = c->sf[s1].v;
       int m = q[k], x = q[(k + 1) % 3], y = q[(k + 2) % 3];
       struct cdt_eent *en = eh_get(c, x, y, 0);
       if (!en) continue;
-      int s2 = en->s0 == s1 ? en->s1 : en->s0;
-      if (s2 < 0 || !c->sf[s2].alive || c->sf[s2].f != c->sf[s1].f) continue;
+      int s2 = ES(en->s0) == s1 ? ES(en->s1) : ES(en->s0);
+      if (s2 < 0 || c->sf[s2].f < 0 || c->sf[s2].f != c->sf[s1].f) continue;
       const int *w = c->sf[s2].v;
       int z = w[0] != x && w[0] != y ? w[0] : w[1] != x && w[1] != y ? w[1] : w[2];
       if (!in_circle(PX(m), PX(x), PX(y), PX(z)) || !convex_flip(c, m, x, y, z)) continue;
       struct cdt_eent *ex = eh_get(c, m, z, 0);
-      if (ex && (ex->s0 >= 0 || ex->s1 >= 0)) continue; /* never duplicate an edge */
+      if (ex) continue; /* never duplicate an edge */
       int f = c->sf[s1].f, r;
       sub_kill(c, s1);
       sub_kill(c, s2);
@@ -411,7 +440,7 @@ static int split_edge(struct cdt *c, int a, int b)
 {
   struct cdt_eent *en = eh_get(c, a, b, 0);
   if (!en) return TP_EINTERNAL;
-  int s[2] = {en->s0, en->s1};
+  int s[2] = {ES(en->s0), ES(en->s1)};
   /* near, not at, the midpoint: voxel surfaces are full of coplanar cocircular points, and exact
    * midpoints keep landing on their symmetry centres (the other diagonal of a square, a grid
    * line), where the perturbed Delaunay choice may miss the new halves again */
@@ -496,7 +525,7 @@ int cdt__split_sub(struct cdt *c, int s)
       for (int k = 0; k < 3; k++) {
         int a = q[k], b = q[(k + 1) % 3];
         struct cdt_eent *en = eh_get(c, a, b, 0);
-        int nx = !en ? -1 : en->s0 == cur ? en->s1 : en->s0;
+        int nx = !en ? -1 : ES(en->s0) == cur ? ES(en->s1) : ES(en->s0);
         if (nx >= 0 && c->sf[nx].f == c->sf[cur].f) continue; /* facet-interior edge */
         double r2 = 0, d2 = 0;
         for (int x = 0; x < 3; x++) {
@@ -525,7 +554,7 @@ int cdt__split_sub(struct cdt *c, int s)
     }
     int a = q[(im + 1) % 3], b = q[(im + 2) % 3];
     struct cdt_eent *en = eh_get(c, a, b, 0);
-    int nx = !en ? -1 : en->s0 == cur ? en->s1 : en->s0;
+    int nx = !en ? -1 : ES(en->s0) == cur ? ES(en->s1) : ES(en->s0);
     if (lam[im] >= 0 || nx < 0 || c->sf[nx].f != c->sf[cur].f)
       return split_edge(c, a, b); /* near or beyond a facet edge (or a sliver): split it */
     cur = nx;
@@ -535,9 +564,9 @@ int cdt__split_sub(struct cdt *c, int s)
 
 int cdt__recover(struct cdt *c, char *err, size_t errlen)
 {
-  while (c->nq > 0) {
-    int s = c->queue[--c->nq];
-    if (!c->sf[s].alive) continue;
+  while (c->nq > 0 || c->qinit > 0) {
+    int s = c->nq > 0 ? c->queue[--c->nq] : --c->qinit;
+    if (c->sf[s].f < 0) continue;
     const int *q = c->sf[s].v;
     if (star_find(c, q[0], q[1], q[2]) >= 0) continue;
     c->lost_faces++;
@@ -571,7 +600,7 @@ int cdt__recover(struct cdt *c, char *err, size_t errlen)
     /* the split may have cut another subface (an encroached facet edge, or the edge the walk to
      * the circumcentre left the facet by) and left s itself whole and still missing: s goes back
      * on the queue, or the colouring would leak through it later */
-    if (c->sf[s].alive) {
+    if (c->sf[s].f >= 0) {
       if (dt3__grow((void **)&c->queue, &c->qcap, c->nq + 1, sizeof(int))) return TP_ENOMEM;
       c->queue[c->nq++] = s;
     }
@@ -712,7 +741,7 @@ static int drop_outside(struct cdt *c)
   c->eh = NULL;
   c->queue = NULL;
   c->fl = NULL;
-  c->nsf = c->sfcap = c->ehcap = c->ehn = c->nq = c->qcap = c->nfl = c->flcap = 0;
+  c->nsf = c->sfcap = c->ehcap = c->ehn = c->nq = c->qinit = c->qcap = c->nfl = c->flcap = 0;
   return 0;
 }
 
@@ -778,16 +807,18 @@ static int merge_facets(struct cdt *c, int nt)
   for (int i = 0; i < nt; i++) p[i] = i;
   for (int h = 0; h < c->ehcap; h++) {
     const struct cdt_eent *e = c->eh + h;
-    if (e->a < 0 || e->s0 < 0 || e->s1 < 0) continue;
-    const int *u = c->sf[e->s0].v, *w = c->sf[e->s1].v;
-    int z = w[0] != e->a && w[0] != e->b ? w[0] : w[1] != e->a && w[1] != e->b ? w[1] : w[2];
+    if (e->s0 < 0 || e->s1 < 0) continue;
+    int ea, eb;
+    ekey(c, e, &ea, &eb);
+    const int *u = c->sf[ES(e->s0)].v, *w = c->sf[ES(e->s1)].v;
+    int z = w[0] != ea && w[0] != eb ? w[0] : w[1] != ea && w[1] != eb ? w[1] : w[2];
     double o = pred_orient3d(PX(u[0]), PX(u[1]), PX(u[2]), PX(z)), L = 0;
     for (int k = 0; k < 3; k++) {
       double d1 = PX(u[0])[k] - PX(z)[k], d2 = PX(u[1])[k] - PX(u[2])[k];
       L += d1 * d1 + d2 * d2;
     }
     if (fabs(o) > 1e-10 * L * sqrt(L)) continue;
-    int a = uf_find(p, e->s0), b = uf_find(p, e->s1);
+    int a = uf_find(p, ES(e->s0)), b = uf_find(p, ES(e->s1));
     if (a != b) p[a] = b;
   }
   for (int i = 0; i < nt; i++) c->sf[i].f = uf_find(p, i);
@@ -873,6 +904,7 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
   st->t_delaunay = clock_now() - t0;
   double t1 = clock_now();
   c.max_steiner = o->max_steiner > 0 ? o->max_steiner : 20 * s->nv + 1000;
+  c.loading = 1;
   for (int i = 0; i < s->nt; i++) {
     int a = ids[s->tri[3 * i]], b = ids[s->tri[3 * i + 1]], e = ids[s->tri[3 * i + 2]];
     if (a == b || b == e || a == e) {
@@ -886,7 +918,11 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
       goto fail;
     }
   }
-  c.nfl = 0; /* input triangles are what they are: no flips among them */
+  /* input triangles are what they are: no flips among them; all of them to be checked */
+  c.loading = 0;
+  c.qinit = s->nt;
+  free(ids);
+  ids = NULL;
   if ((rc = merge_facets(&c, s->nt))) goto fail;
   c.eh_dense = 1;
   if ((rc = cdt__recover(&c, err, errlen))) goto fail;

@@ -7,9 +7,10 @@
 
 #include "dt3.h"
 
-struct cdt_sub { int v[3]; int alive; int f; }; /* a subface, outward right-hand order; f: the
-                                                input triangle (facet) it subdivides */
-struct cdt_eent { int a, b, s0, s1; };    /* edge hash entry: sorted vertices -> its subfaces */
+struct cdt_sub { int v[3]; int f; }; /* a subface, outward right-hand order; f: the facet it
+                                       subdivides (a representative input triangle), -1 once
+                                       the subface is dead */
+struct cdt_eent { int s0, s1; };          /* edge hash entry: its two subfaces (cdt.c) */
 
 struct cdt {
   struct dt3 d;
@@ -18,7 +19,9 @@ struct cdt {
   struct cdt_eent *eh; int ehcap, ehn; /* open addressing, key (a<b); a subface is found
                                          through its edge (cdt__sub_lookup) */
   int eh_dense;                       /* 1 once the input is in: the table may fill to 3/4 */
-  int *queue, nq, qcap;               /* subfaces to check */
+  int *queue, nq, qcap;               /* subfaces to check: this stack first, then ids */
+  int qinit;                          /* qinit-1 .. 0 (the input triangles, not stored) */
+  int loading;                        /* 1 while the input triangles go in (not queued) */
   uint8_t *bnd; int bndcap;           /* per vertex: 0 interior, 1 input vertex, 2 on an input
                                          edge (may slide along cdt__con), 3 inside a facet (may
                                          slide in the plane normal to it) */

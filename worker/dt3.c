@@ -111,10 +111,8 @@ static int grow_verts(struct dt3 *d, int need)
   double *x = realloc(d->xyz, (size_t)nc * 3 * sizeof *x);
   if (!x) return TP_ENOMEM;
   d->xyz = x;
-  int *v = realloc(d->v2t, (size_t)nc * sizeof *v);
+  int *v = realloc(d->v2t, (size_t)nc * sizeof *v); /* set as each vertex comes in */
   if (!v) return TP_ENOMEM;
-  for (int i = d->vcap; i < nc; i++)
-    v[i] = -1;
   d->v2t = v;
   uint8_t *l = realloc(d->vloc, (size_t)nc);
   if (!l) return TP_ENOMEM;

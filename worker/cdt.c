@@ -13,7 +13,9 @@
  * closest to when it falls outside the triangle's inner part); each split is a Delaunay insertion,
  * so the triangulation stays Delaunay and the recovered boundary is a conforming subdivision. The
  * paper recovers by flips first; in a Delaunay-conforming scheme a flip would break the Delaunay
- * property that the later refinement relies on, so Steiner points on the surface do all of it. */
+ * property that the colouring and the later refinement rely on, so Steiner points on the surface
+ * do all of it. Memory: once coloured, the outside tets, the subfaces and the hashes are freed
+ * before the quality stage (drop_outside); the bench's bar is the whole command's peak. */
 #include "clock.h"
 #include "cdt.h"
 

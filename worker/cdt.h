@@ -8,12 +8,13 @@
  * subfaces its cavity would destroy, until every subface is a face of the triangulation (the
  * boundary is then the input surface or a subdivision of it); (3) colouring: a flood fill from the
  * infinite vertex that flips colour at each subface, so the region is the points inside an odd
- * number of shells (several components, nested cavities); (4) Delaunay refinement to a
- * radius-edge bound and sliver elimination (tetq.h); (5) extraction of the coloured tetrahedra.
- * The triangulation stays Delaunay through (2) and the refinement of (4) (Steiner points make the
- * recovered boundary a conforming one, so no flip is ever needed to restore the surface); the
- * sliver elimination of (4) then flips, smooths and inserts points without the Delaunay property,
- * inside the region only, never changing the boundary. */
+ * number of shells (several components, nested cavities); (4) with the quality stage, the tets
+ * outside are dropped (one ghost slot stands for them), then Delaunay refinement to a radius-edge
+ * bound inside the region and sliver elimination (tetq.h); (5) extraction of the coloured
+ * tetrahedra. The triangulation stays Delaunay through (2) (Steiner points make the recovered
+ * boundary a conforming one, so no flip is ever needed to restore the surface) and constrained
+ * Delaunay in the refinement of (4); the sliver elimination of (4) then flips, smooths and inserts
+ * points without the Delaunay property, inside the region only, never changing the boundary. */
 #ifndef CDT_H
 #define CDT_H
 

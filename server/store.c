@@ -25,7 +25,23 @@
  * many files per second. The cost: syncfs also writes back whatever else is dirty on that file
  * system, so DATA should have a file system of its own (see the README). The descriptor given to
  * syncfs is opened before the file is written, so that a write-back error of that file (or any
- * other since) is reported to this instance rather than to whoever synced first. */
+ * other since) is reported to this instance rather than to whoever synced first.
+ *
+ * A store_writer's file is anonymous while it is written (O_TMPFILE in DATA/tmp) and gets its
+ * name under DATA/tmp (linkat through /proc/self/fd) only once complete, after its fsync. On ext4
+ * without a journal an fsync of a file whose directory entry is new also writes that directory's
+ * blocks and inode, one synchronous write after the other, before the device flush; DATA/tmp's
+ * entry needs no durability (tmp/ is emptied at start-up), so the file is fsynced before it has
+ * one: data, inode, flush. Then the rename into place and the fsync of the series directory, as
+ * before. A broken association's partial file simply disappears when its descriptor is closed;
+ * after a crash or power loss an anonymous file has no name to clean up (the file system frees
+ * it: the orphan list of a journalled file system at mount, e2fsck without a journal). Where
+ * O_TMPFILE or /proc is missing (probed at store_open), files are named from the start.
+ * Measured on the 2-core VM (ext4 without a journal, 4 associations, 1000 instances of 512 KiB):
+ * 8.3-8.4 disk writes per instance instead of 9.1-9.5. Tried and not kept: early write-back
+ * (sync_file_range SYNC_FILE_RANGE_WRITE every 256 KiB while the instance arrives), which made
+ * the fsync itself shorter but cost 2 more disk writes per instance (10.5-10.7) and no rate or
+ * CPU gain that stood out of this VM's noise. */
 #include "store.h"
 
 #include "tp_err.h"
@@ -53,6 +69,7 @@ struct store {
   pthread_mutex_t mkdir_mu;    /* serialises directory creation (see DESIGN) */
   atomic_ulong seq;            /* tmp name counter */
   int was_clean;               /* DATA/clean-shutdown existed at open */
+  int anon_ok;                 /* O_TMPFILE + linkat through /proc/self/fd work in DATA/tmp */
 };
 
 static void seterr(char *err, size_t errlen, const char *what, const char *path)
@@ -93,6 +110,27 @@ static int empty_tmp(const char *dir, char *err, size_t errlen)
   return rc;
 }
 
+/* Links the anonymous file fd (O_TMPFILE) at path. */
+static int link_anon(int fd, const char *path)
+{
+  char self[64];
+  snprintf(self, sizeof self, "/proc/self/fd/%d", fd);
+  return linkat(AT_FDCWD, self, AT_FDCWD, path, AT_SYMLINK_FOLLOW) == 0 ? 0 : errno == ENOSPC ? TP_ENOSPC : TP_EIO;
+}
+
+/* Whether files can be written anonymously in DATA/tmp and named afterwards (O_TMPFILE needs
+ * the file system's support, the link needs /proc): tried once at open. */
+static int probe_anon(struct store *s)
+{
+  int fd = open(s->tmp, O_TMPFILE | O_WRONLY | O_CLOEXEC, 0640);
+  if (fd < 0) return 0;
+  char p[STORE_PATH_MAX];
+  int ok = store_tmp_path(s, p, sizeof p) == 0 && link_anon(fd, p) == 0;
+  if (ok) unlink(p);
+  close(fd);
+  return ok;
+}
+
 int store_open(const char *data_dir, struct store **out, char *err, size_t errlen)
 {
   *out = NULL;
@@ -112,6 +150,7 @@ int store_open(const char *data_dir, struct store **out, char *err, size_t errle
   char marker[STORE_PATH_MAX];
   if (snprintf(marker, sizeof marker, "%s/clean-shutdown", data_dir) >= (int)sizeof marker) { rc = TP_EPATH; goto fail; }
   s->was_clean = unlink(marker) == 0;
+  s->anon_ok = probe_anon(s);
   if (fsync_path(s->root) || fsync_path(s->tmp)) { seterr(err, errlen, "fsync", s->root); rc = TP_EIO; goto fail; }
   *out = s;
   return 0;
@@ -248,6 +287,7 @@ int store_seal(const char *path, int64_t *size, char hash[STORE_HASH_HEX], char 
 
 struct store_writer {
   int fd;
+  int anon;                /* fd is an O_TMPFILE, linked at w->path only when complete */
   int sfd;                 /* DATA, opened before the file (store_writer_close, store_syncfs) */
   int err;                 /* first error (TP_E*), sticky */
   int64_t size;
@@ -275,7 +315,11 @@ int store_writer_open(struct store *s, struct store_writer **out, char *path, si
   /* opened first: syncfs through it reports every write-back error from now on, this file's too */
   w->sfd = open(s->root, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (w->sfd < 0) { rc = TP_EIO; goto fail; }
-  w->fd = open(w->path, O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0640);
+  /* anonymous while it is written (named under DATA/tmp once complete, see DESIGN); else named
+   * from the start */
+  w->anon = s->anon_ok;
+  if (w->anon && (w->fd = open(s->tmp, O_TMPFILE | O_WRONLY | O_CLOEXEC, 0640)) < 0 && errno != ENOSPC) w->anon = 0;
+  if (w->fd < 0 && !w->anon) w->fd = open(w->path, O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0640);
   if (w->fd < 0) { rc = errno == ENOSPC ? TP_ENOSPC : TP_EIO; goto fail; }
   *out = w;
   return 0;
@@ -329,6 +373,10 @@ static int writer_finish(struct store_writer *w, int do_fsync, int64_t *size, ch
 {
   int rc = w->err ? w->err : writer_flush(w);
   if (!rc && do_fsync && fsync(w->fd) != 0) rc = errno == ENOSPC ? TP_ENOSPC : TP_EIO;
+  /* the name comes after the fsync: a new directory entry makes ext4 without a journal fsync the
+   * parent directory too (EXT4_STATE_NEWENTRY), two more synchronous writes that DATA/tmp's
+   * entry does not need */
+  if (!rc && w->anon) rc = link_anon(w->fd, w->path);
   if (close(w->fd) != 0 && !rc) rc = TP_EIO;
   w->fd = -1;
   if (rc) {

@@ -9,7 +9,9 @@
  * 0 the file survives a crash or power loss; the index row is written after it, so a row never
  * points at a missing file. The receiver's faster path: store_writer_close (no fsync), rename
  * (store_rename_in), then one store_syncfs for data, inode and name (see store.c). Paths are built
- * only from UIDs that pass uid_check. Thread-safe.
+ * only from UIDs that pass uid_check. A store_writer's file has no name while it is written
+ * (O_TMPFILE, where the file system has it) and gets its DATA/tmp path once complete (sealed or
+ * closed), so a broken transfer leaves nothing behind. Thread-safe.
  *
  * The content hash is XXH3-128 (xxHash 0.8), 32 lowercase hex digits in its canonical big-endian
  * form (what `xxhsum -H2` prints). It is not cryptographic: it only says "certainly different"
@@ -49,7 +51,8 @@ int store_same_content(const char *a, const char *b);
 /* A file being written under DATA/tmp, hashed as it is written (so that sealing needs no
  * second read). Not thread-safe; one writer per thread. */
 struct store_writer;
-/* Creates a new file under DATA/tmp; its path goes to path (n bytes). */
+/* Creates a new file under DATA/tmp; the path it will have once sealed or closed goes to path
+ * (n bytes; until then the file may be anonymous). */
 int store_writer_open(struct store *s, struct store_writer **out, char *path, size_t n);
 /* Appends len bytes (buffered). TP_ENOSPC if the disk is full, TP_EIO on other errors. */
 int store_writer_write(struct store_writer *w, const void *buf, size_t len);

@@ -154,7 +154,9 @@ static void writer_hashes_as_it_writes(void **state)
   char path[STORE_PATH_MAX], hash[STORE_HASH_HEX], again[STORE_HASH_HEX];
   int64_t size = 0, size2 = 0;
   assert_int_equal(store_writer_open(s, &w, path, sizeof path), 0);
-  assert_true(exists(path));
+  /* anonymous (O_TMPFILE) while it is written, on this file system: no name in tmp/ yet */
+  assert_false(exists(path));
+  assert_int_equal(store_tmp_count(s), 0);
   /* more than the writer's buffer, in uneven pieces */
   static unsigned char big[700001];
   for (size_t i = 0; i < sizeof big; i++) big[i] = (unsigned char)(i * 31 + 7);
@@ -162,10 +164,17 @@ static void writer_hashes_as_it_writes(void **state)
   assert_int_equal(store_writer_write(w, big + 3, 400000), 0);
   assert_int_equal(store_writer_write(w, big + 400003, sizeof big - 400003), 0);
   assert_int_equal(store_writer_seal(w, &size, hash, err, sizeof err), 0);
+  assert_true(exists(path));  /* named once complete and fsynced */
   assert_int_equal(size, (int64_t)sizeof big);
   assert_int_equal(store_hash_file(path, &size2, again), 0);
   assert_int_equal(size2, size);
   assert_string_equal(hash, again);  /* the hash is that of the bytes on disk */
+  FILE *f = fopen(path, "rb");
+  assert_non_null(f);
+  static unsigned char back[sizeof big + 1];
+  assert_int_equal(fread(back, 1, sizeof back, f), sizeof big);
+  fclose(f);
+  assert_memory_equal(back, big, sizeof big);
   assert_int_equal(store_writer_open(s, &w, path, sizeof path), 0);
   assert_int_equal(store_writer_write(w, "x", 1), 0);
   store_writer_abort(w);

@@ -8,7 +8,10 @@
 #   prepared once in /tmp/tp-bench-ingest (BENCH_CACHE);
 # senders: DCMTK storescu as is ("default") and with TCP_NODELAY=1 in its environment ("nodelay");
 #   one association (one storescu, all files) and 4 concurrent (4 storescu, N/4 files each);
-# plus tetrapacsd on an index pre-filled with 1,000,000 instances by tp_idxfill (BENCH_PREFILL), and
+# plus tetrapacsd on an index pre-filled with 1,000,000 instances by tp_idxfill (BENCH_PREFILL), run
+#   beside the same server on an empty index (tetrapacs-0) in the order empty, 1M, 1M, empty (each
+#   kind's two runs reported together), so that the 1M/empty ratio compares rates measured in the
+#   same minute; and
 #   storescp --ignore (one process, receives and discards) as the CPU floor of the DICOM transport.
 #   tetrapacsd with `--sync filesystem` (tetrapacs-fs: one syncfs per instance instead of two fsyncs).
 # Each row also has the CPU per instance (user+system, ms) of the receiver (with its reaped children)
@@ -68,7 +71,7 @@ fi
 [ -x "$TP_BIN/tetrapacsd" ] || tp_fail "$TP_BIN/tetrapacsd not built"
 
 LOAD0=$(cut -d' ' -f1-3 /proc/loadavg)
-declare -A RATE MBS STORED RCPU SCPU BUSY
+declare -A RATE MBS STORED RCPU SCPU BUSY TOTAL_N ACC_N ACC_STORED ACC_T ACC_R ACC_S
 RECV_PID=
 RECV_PORT=
 RECV_AET=
@@ -79,7 +82,7 @@ start_receiver() { # KIND: sets RECV_PID, RECV_PORT, RECV_AET, RECV_DIR
   RECV_DIR=$TP_TMP/recv
   rm -rf "$RECV_DIR"; mkdir -p "$RECV_DIR"
   case "$kind" in
-    tetrapacs|tetrapacs-1M|tetrapacs-fs)
+    tetrapacs|tetrapacs-0|tetrapacs-1M|tetrapacs-fs)
       mkdir -p "$RECV_DIR/data"
       if [ "$kind" = tetrapacs-1M ]; then cp "$IDX1M"/index.sqlite* "$RECV_DIR/data/"; fi
       local sync=file; [ "$kind" = tetrapacs-fs ] && sync=filesystem
@@ -116,7 +119,7 @@ EOF
 
 count_stored() { # KIND
   case "$1" in
-    tetrapacs|tetrapacs-fs) tp_sql "$RECV_DIR/data" 'SELECT count(*) FROM instances' ;;
+    tetrapacs|tetrapacs-0|tetrapacs-fs) tp_sql "$RECV_DIR/data" 'SELECT count(*) FROM instances' ;;
     tetrapacs-1M) echo $(($(tp_sql "$RECV_DIR/data" 'SELECT count(*) FROM instances') - PREFILL)) ;;
     storescp|storescp-null) find "$RECV_DIR/out" -type f | wc -l ;;
     orthanc) curl -fsS "http://127.0.0.1:$ORTHANC_HTTP/statistics" | "$TP_PY" -c 'import json,sys; print(json.load(sys.stdin)["CountInstances"])' ;;
@@ -164,16 +167,27 @@ run_case() { # KIND MODE(default|nodelay) ASSOC(1|4)
   t1=$(date +%s.%N)
   c1=$(proc_cpu "$RECV_PID")
   if [ -n "$perf_pid" ]; then kill -INT "$perf_pid"; wait "$perf_pid" || true; fi
-  STORED[$kind,$mode,$assoc]=$(count_stored "$kind")
+  local k=$kind,$mode,$assoc stored
+  stored=$(count_stored "$kind")
   stop_receiver
   scpu=$(cat "$TP_TMP"/storescu.*.time | awk '{s += $1 + $2} END {print s + 0}')
-  RATE[$kind,$mode,$assoc]=$(awk -v n="$N" -v a="$t0" -v b="$t1" 'BEGIN {printf "%.1f", n / (b - a)}')
-  MBS[$kind,$mode,$assoc]=$(awk -v m="$MB" -v a="$t0" -v b="$t1" 'BEGIN {printf "%.1f", m / (b - a)}')
-  RCPU[$kind,$mode,$assoc]=$(awk -v n="$N" -v a="$c0" -v b="$c1" 'BEGIN {printf "%.2f", (b - a) * 1000 / n}')
-  SCPU[$kind,$mode,$assoc]=$(awk -v n="$N" -v s="$scpu" 'BEGIN {printf "%.2f", s * 1000 / n}')
-  BUSY[$kind,$mode,$assoc]=$(awk -v a="$t0" -v b="$t1" -v r0="$c0" -v r1="$c1" -v s="$scpu" \
-    'BEGIN {printf "%.2f", (r1 - r0 + s) / (b - a)}')
-  tp_log "$kind $mode x$assoc: ${RATE[$kind,$mode,$assoc]} inst/s, ${MBS[$kind,$mode,$assoc]} MB/s, stored ${STORED[$kind,$mode,$assoc]}/$N, CPU ms/instance receiver ${RCPU[$kind,$mode,$assoc]} senders ${SCPU[$kind,$mode,$assoc]}, cores busy ${BUSY[$kind,$mode,$assoc]}"
+  # a case run more than once (the ABBA pairs below, or BENCH_CASES) is reported as its runs
+  # together: instances over total time, CPU over total instances
+  ACC_N[$k]=$(( ${ACC_N[$k]:-0} + N )); ACC_STORED[$k]=$(( ${ACC_STORED[$k]:-0} + stored ))
+  ACC_T[$k]=$(awk -v x="${ACC_T[$k]:-0}" -v a="$t0" -v b="$t1" 'BEGIN {print x + b - a}')
+  ACC_R[$k]=$(awk -v x="${ACC_R[$k]:-0}" -v a="$c0" -v b="$c1" 'BEGIN {print x + b - a}')
+  ACC_S[$k]=$(awk -v x="${ACC_S[$k]:-0}" -v s="$scpu" 'BEGIN {print x + s}')
+  STORED[$k]=${ACC_STORED[$k]}
+  TOTAL_N[$k]=${ACC_N[$k]}
+  RATE[$k]=$(awk -v n="${ACC_N[$k]}" -v t="${ACC_T[$k]}" 'BEGIN {printf "%.1f", n / t}')
+  MBS[$k]=$(awk -v m="$MB" -v r="${ACC_N[$k]}" -v n="$N" -v t="${ACC_T[$k]}" 'BEGIN {printf "%.1f", m * r / n / t}')
+  RCPU[$k]=$(awk -v n="${ACC_N[$k]}" -v c="${ACC_R[$k]}" 'BEGIN {printf "%.2f", c * 1000 / n}')
+  SCPU[$k]=$(awk -v n="${ACC_N[$k]}" -v s="${ACC_S[$k]}" 'BEGIN {printf "%.2f", s * 1000 / n}')
+  BUSY[$k]=$(awk -v t="${ACC_T[$k]}" -v r="${ACC_R[$k]}" -v s="${ACC_S[$k]}" 'BEGIN {printf "%.2f", (r + s) / t}')
+  tp_log "$kind $mode x$assoc (this run): $(awk -v n="$N" -v a="$t0" -v b="$t1" 'BEGIN {printf "%.1f", n / (b - a)}') inst/s," \
+    "stored $stored/$N, CPU ms/instance receiver $(awk -v n="$N" -v a="$c0" -v b="$c1" 'BEGIN {printf "%.2f", (b - a) * 1000 / n}')" \
+    "senders $(awk -v n="$N" -v s="$scpu" 'BEGIN {printf "%.2f", s * 1000 / n}')"
+  [ "${ACC_N[$k]}" = "$N" ] || tp_log "$kind $mode x$assoc (its ${ACC_N[$k]} instances so far): ${RATE[$k]} inst/s, CPU ms/instance receiver ${RCPU[$k]} senders ${SCPU[$k]}"
 }
 
 if [ -n "${BENCH_CASES:-}" ]; then
@@ -186,15 +200,19 @@ if [ -n "${BENCH_CASES:-}" ]; then
   for k in $BENCH_CASES; do
     IFS=, read -r kk km ka <<< "$k"
     printf '| %-13s | %-7s | %5s | %11s | %7s | %9s | %12s | %11s | %10s |\n' "$kk" "$km" "$ka" "${RATE[$k]}" \
-      "${MBS[$k]}" "${STORED[$k]}/$N" "${RCPU[$k]}" "${SCPU[$k]}" "${BUSY[$k]}"
-  done
+      "${MBS[$k]}" "${STORED[$k]}/${TOTAL_N[$k]}" "${RCPU[$k]}" "${SCPU[$k]}" "${BUSY[$k]}"
+  done | awk '!seen[$0]++'
   exit 0
 fi
 for mode in default nodelay; do
   for assoc in 1 4; do
     for kind in tetrapacs storescp orthanc; do run_case $kind $mode $assoc; done
   done
-  run_case tetrapacs-1M $mode 1
+  # the 1M-index bar compares two rates of one association, which is bound by the disk's flush
+  # latency, and that drifts over minutes: so the empty-index reference (tetrapacs-0, the same
+  # server on an empty index) runs right beside the 1M-index case, in the order empty, 1M, 1M,
+  # empty (ABBA: a drift that is linear in time cancels), each kind's two runs taken together
+  for kind in tetrapacs-0 tetrapacs-1M tetrapacs-1M tetrapacs-0; do run_case $kind $mode 1; done
 done
 # the CPU floor of the transport: storescp receiving and discarding (--ignore), one association
 run_case storescp-null default 1
@@ -219,9 +237,11 @@ bar() { awk -v r="$1" -v m="$2" 'BEGIN {print (r + 0 >= m) ? "meets" : "BELOW"}'
           "${RCPU[$kind,$mode,$assoc]}" "${SCPU[$kind,$mode,$assoc]}" "${BUSY[$kind,$mode,$assoc]}"
       done
     done
-    printf '| %-13s | %-7s | %5s | %11s | %7s | %9s | %12s | %11s | %10s |\n' "tetrapacs-1M" "$mode" 1 \
-      "${RATE[tetrapacs-1M,$mode,1]}" "${MBS[tetrapacs-1M,$mode,1]}" "${STORED[tetrapacs-1M,$mode,1]}/$N" \
-      "${RCPU[tetrapacs-1M,$mode,1]}" "${SCPU[tetrapacs-1M,$mode,1]}" "${BUSY[tetrapacs-1M,$mode,1]}"
+    for kind in tetrapacs-0 tetrapacs-1M; do
+      printf '| %-13s | %-7s | %5s | %11s | %7s | %9s | %12s | %11s | %10s |\n' "$kind" "$mode" 1 \
+        "${RATE[$kind,$mode,1]}" "${MBS[$kind,$mode,1]}" "${STORED[$kind,$mode,1]}/${TOTAL_N[$kind,$mode,1]}" \
+        "${RCPU[$kind,$mode,1]}" "${SCPU[$kind,$mode,1]}" "${BUSY[$kind,$mode,1]}"
+    done
   done
   for k in storescp-null,default,1 tetrapacs-fs,default,1 tetrapacs-fs,default,4; do
     IFS=, read -r kk km ka <<< "$k"
@@ -260,7 +280,8 @@ bar() { awk -v r="$1" -v m="$2" 'BEGIN {print (r + 0 >= m) ? "meets" : "BELOW"}'
   echo "  --sync filesystem: x Orthanc default x1 $(ratio "${RATE[tetrapacs-fs,default,1]}" "${RATE[orthanc,default,1]}")," \
     "x4 $(ratio "${RATE[tetrapacs-fs,default,4]}" "${RATE[orthanc,default,4]}"); 4-assoc/1-assoc $r"
   for mode in default nodelay; do
-    r=$(ratio "${RATE[tetrapacs-1M,$mode,1]}" "${RATE[tetrapacs,$mode,1]}")
-    echo "  1M-index/empty tetrapacs $mode x1: $r (bar >= 0.9: $(bar "$r" 0.9))"
+    r=$(ratio "${RATE[tetrapacs-1M,$mode,1]}" "${RATE[tetrapacs-0,$mode,1]}")
+    echo "  1M-index/empty tetrapacs $mode x1 (tetrapacs-1M / tetrapacs-0, run ABBA side by side): $r (bar >= 0.9: $(bar "$r" 0.9));" \
+      "CPU per instance $(ratio "${RCPU[tetrapacs-1M,$mode,1]}" "${RCPU[tetrapacs-0,$mode,1]}")x"
   done
 } | tee "$CACHE/last-table.txt"

@@ -187,8 +187,10 @@ static double mesh_and_check(struct sb *b, int quality, double *vol_out)
       }
   assert_int_equal(kept, s.nv);
   for (int t = 0; t < m.nt; t++) assert_int_equal(m.region[t], 1);
-  if (quality) /* the stage's own figures agree with the independent check */
+  if (quality) { /* the stage ran (no fallback); its own figures agree with the independent check */
+    assert_int_equal(st.quality_fallback, 0);
     assert_true(fabs(st.min_dihedral - r.min_dihedral) < 1e-6);
+  }
   print_message("  %d input vertices, %d tets, steiner %d (surface %d), dihedral %.1f..%.1f\n",
                 s.nv, m.nt, st.steiner, st.steiner_surface, r.min_dihedral, r.max_dihedral);
   if (vol_out) *vol_out = r.volume;
@@ -274,7 +276,9 @@ static void test_bad_inputs(void **state)
 
 /* the quality stage keeps every validity property and reaches the project's bars, every dihedral
  * angle in 15..160 degrees (the recovery-only meshes of the same surfaces have angles near 0 and
- * 180), on a torus, a hollow ball (two nested spheres) and a subdivided cube */
+ * 180), on a torus, a hollow ball (two nested spheres), a subdivided cube and two disjoint cubes
+ * (the stage works on the inside tets alone: the torus's hole, the ball's cavity and the space
+ * between the cubes are outside tets, dropped before it) */
 static void test_quality(void **state)
 {
   (void)state;
@@ -300,6 +304,20 @@ static void test_quality(void **state)
   assert_true(q1 >= 15 && last_max <= 160);
   free(e.x);
   free(e.t);
+  struct sb g = {0}, h = {0};
+  cube(&g, 0, 1.0, 3);
+  cube(&h, 2.5, 1.5, 4);
+  int n0 = g.nv;
+  for (int i = 0; i < h.nv; i++) addv(&g, h.x[3 * i], h.x[3 * i + 1], h.x[3 * i + 2]);
+  for (int i = 0; i < h.nt; i++) addt(&g, h.t[3 * i] + n0, h.t[3 * i + 1] + n0, h.t[3 * i + 2] + n0);
+  double v;
+  q1 = mesh_and_check(&g, 1, &v);
+  assert_true(q1 >= 15 && last_max <= 160);
+  assert_true(fabs(v - (1.0 + 1.5 * 1.5 * 1.5)) < 1e-9 * v);
+  free(g.x);
+  free(g.t);
+  free(h.x);
+  free(h.t);
 }
 
 /* The classic sliver between two apexes: an octahedron whose equator is bent (corners at heights

@@ -70,6 +70,8 @@ struct idx_sqlite {
   sqlite3_stmt *s_patient_pk, *s_study_pk;
   sqlite3_stmt *s_patient, *s_study, *s_series, *s_insert, *s_replace, *s_sweep;
   sqlite3_stmt *s_find, *s_counts, *s_setfile, *s_newest, *s_since, *s_remove, *s_dec;
+  /* the batch's transaction control, prepared once (sqlite3_exec parses its SQL on every call) */
+  sqlite3_stmt *s_begin, *s_commit, *s_savepoint, *s_release, *s_rollback_to;
 };
 
 static const char SQL_PATIENT[] =
@@ -279,24 +281,34 @@ static int do_remove(struct idx_sqlite *x, struct req *q)
   return rc == SQLITE_DONE ? 0 : dberr(x->w, q->msg, sizeof q->msg, "remove");
 }
 
+/* Runs a prepared statement that returns no row (transaction control); resets it. */
+static int run_ctl(sqlite3 *db, sqlite3_stmt *st, char *err, size_t errlen)
+{
+  int rc = sqlite3_step(st);
+  sqlite3_reset(st);
+  if (rc == SQLITE_DONE) return 0;
+  if (err && errlen) snprintf(err, errlen, "%s: %s", sqlite3_sql(st), sqlite3_errmsg(db));
+  return TP_EDB;
+}
+
 static void run_batch(struct idx_sqlite *x, struct req *batch)
 {
   char err[256];
-  int brc = exec(x->w, "BEGIN IMMEDIATE", err, sizeof err);
+  int brc = run_ctl(x->w, x->s_begin, err, sizeof err);
   for (struct req *q = batch; q; q = q->next) {
     if (brc) { q->rc = brc; snprintf(q->msg, sizeof q->msg, "%s", err); continue; }
-    if (exec(x->w, "SAVEPOINT one", q->msg, sizeof q->msg)) { q->rc = TP_EDB; continue; }
+    if (run_ctl(x->w, x->s_savepoint, q->msg, sizeof q->msg)) { q->rc = TP_EDB; continue; }
     switch (q->kind) {
     case REQ_PUT: q->rc = do_put(x, q); break;
     case REQ_SWEEP: q->rc = do_sweep(x, q); break;
     case REQ_SET_FILE: q->rc = do_set_file(x, q); break;
     case REQ_REMOVE: q->rc = do_remove(x, q); break;
     }
-    if (q->rc) exec(x->w, "ROLLBACK TO one", err, sizeof err);
-    exec(x->w, "RELEASE one", err, sizeof err);
+    if (q->rc) run_ctl(x->w, x->s_rollback_to, err, sizeof err);
+    run_ctl(x->w, x->s_release, err, sizeof err);
   }
   if (!brc) {
-    if (exec(x->w, "COMMIT", err, sizeof err)) {
+    if (run_ctl(x->w, x->s_commit, err, sizeof err)) {
       exec(x->w, "ROLLBACK", NULL, 0);
       for (struct req *q = batch; q; q = q->next)
         if (!q->rc) { q->rc = TP_EDB; snprintf(q->msg, sizeof q->msg, "%s", err); }
@@ -539,7 +551,8 @@ static void finalize_all(struct idx_sqlite *x)
 {
   sqlite3_stmt **all[] = {&x->s_patient_pk, &x->s_study_pk, &x->s_patient, &x->s_study, &x->s_series, &x->s_insert, &x->s_replace,
                           &x->s_sweep, &x->s_find, &x->s_counts, &x->s_setfile, &x->s_newest,
-                          &x->s_since, &x->s_remove, &x->s_dec};
+                          &x->s_since, &x->s_remove, &x->s_dec, &x->s_begin, &x->s_commit,
+                          &x->s_savepoint, &x->s_release, &x->s_rollback_to};
   for (size_t i = 0; i < sizeof all / sizeof all[0]; i++) {
     sqlite3_finalize(*all[i]);
     *all[i] = NULL;
@@ -679,6 +692,9 @@ int idx_sqlite_open(const char *path, struct idx **out, char *err, size_t errlen
     {x->w, SQL_SETFILE, &x->s_setfile}, {x->r, SQL_NEWEST, &x->s_newest},
     {x->r, SQL_SINCE, &x->s_since},     {x->w, SQL_REMOVE, &x->s_remove},
     {x->w, SQL_DEC, &x->s_dec},
+    {x->w, "BEGIN IMMEDIATE", &x->s_begin}, {x->w, "COMMIT", &x->s_commit},
+    {x->w, "SAVEPOINT one", &x->s_savepoint}, {x->w, "RELEASE one", &x->s_release},
+    {x->w, "ROLLBACK TO one", &x->s_rollback_to},
   };
   for (size_t i = 0; i < sizeof prep / sizeof prep[0]; i++)
     if (sqlite3_prepare_v3(prep[i].db, prep[i].sql, -1, SQLITE_PREPARE_PERSISTENT, prep[i].st, NULL) != SQLITE_OK) {

@@ -178,9 +178,9 @@ static void fill_row(struct idx_instance *in, const struct ingest_attrs *a, cons
   in->received_at = now_s();
 }
 
-int ingest_open_writer(struct ingest *g, struct store_writer **out, char *path, size_t n)
+int ingest_open_writer(struct ingest *g, int need_sync_fd, struct store_writer **out, char *path, size_t n)
 {
-  return store_writer_open(g->st, out, path, n);
+  return store_writer_open(g->st, need_sync_fd, out, path, n);
 }
 
 int ingest_commit(struct ingest *g, const struct ingest_attrs *a, const char *tmp, struct ingest_result *r)

@@ -82,8 +82,8 @@ int ingest_commit_sealed(struct ingest *g, const struct ingest_attrs *a, const c
  * tmp_path and sync_fd. */
 int ingest_commit_unsynced(struct ingest *g, const struct ingest_attrs *a, const char *tmp_path, int64_t size,
                            const char *hash, int sync_fd, struct ingest_result *r);
-/* A new store_writer under the store's tmp directory (see store.h). */
-int ingest_open_writer(struct ingest *g, struct store_writer **out, char *path, size_t n);
+/* A new store_writer under the store's tmp directory (see store.h store_writer_open). */
+int ingest_open_writer(struct ingest *g, int need_sync_fd, struct store_writer **out, char *path, size_t n);
 /* A fresh path under the store's tmp directory for the caller to write the instance to. */
 int ingest_tmp_path(struct ingest *g, char *buf, size_t n);
 /* The expected native pixel data length in bytes for the attributes (0 if not computable). */

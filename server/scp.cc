@@ -356,7 +356,7 @@ OFCondition handle_store(struct conn *c, T_ASC_PresentationContextID pres, T_DIM
   } else if ((rc = ingest_check_space(g, 0, &res)) != 0) {
     status = res.status;
     snprintf(comment, sizeof comment, "%s", res.comment);
-  } else if ((rc = ingest_open_writer(g, &wr, tmp, sizeof tmp)) != 0) {
+  } else if ((rc = ingest_open_writer(g, c->s->cfg->sync == CFG_SYNC_FS, &wr, tmp, sizeof tmp)) != 0) {
     log_error("scp", "cannot create a temporary file assoc=%lu error=%s", c->id, tp_strerror(rc));
     status = INGEST_OUT_OF_RES;
     snprintf(comment, sizeof comment, "%s", rc == TP_ENOSPC ? "disk full" : "cannot write the file");

@@ -6,7 +6,9 @@
  * Directory creation is serialised by one mutex so that a thread which finds a directory
  * already there knows its parent was fsynced by the thread that created it; the mutex covers
  * only mkdir calls, not the fsync of the file or the rename, so concurrent associations still
- * overlap their disk waits.
+ * overlap their disk waits. The last STORE_KNOWN_DIRS series directories are remembered, so an
+ * instance for one of them makes no mkdir calls (a directory removed behind the store's back is
+ * created again when the rename into it fails).
  *
  * The receiver (scp.cc through ingest_commit_unsynced) does not fsync each file and directory:
  * it writes the file, renames it into place and calls syncfs(2) once (store_syncfs). syncfs
@@ -63,6 +65,8 @@
 #define XXH_INLINE_ALL
 #include <xxhash.h>
 
+#define STORE_KNOWN_DIRS 16
+
 struct store {
   char root[STORE_PATH_MAX];   /* DATA */
   char tmp[STORE_PATH_MAX];    /* DATA/tmp */
@@ -70,6 +74,10 @@ struct store {
   atomic_ulong seq;            /* tmp name counter */
   int was_clean;               /* DATA/clean-shutdown existed at open */
   int anon_ok;                 /* O_TMPFILE + linkat through /proc/self/fd work in DATA/tmp */
+  long pid;                    /* for tmp names (getpid is a system call each time) */
+  /* series directories known to exist (created durably, or found), under mkdir_mu: an instance
+   * for one of them skips the two mkdir calls; most recent first */
+  char known[STORE_KNOWN_DIRS][2 * 64 + 2];
 };
 
 static void seterr(char *err, size_t errlen, const char *what, const char *path)
@@ -138,6 +146,7 @@ int store_open(const char *data_dir, struct store **out, char *err, size_t errle
   if (!s) return TP_ENOMEM;
   int rc = TP_EIO;
   pthread_mutex_init(&s->mkdir_mu, NULL);
+  s->pid = (long)getpid();
   if (strlen(data_dir) + 64 >= sizeof s->root) { rc = TP_EPATH; goto fail; }
   snprintf(s->root, sizeof s->root, "%s", data_dir);
   snprintf(s->tmp, sizeof s->tmp, "%s/tmp", data_dir);
@@ -171,7 +180,7 @@ const char *store_root(const struct store *s) { return s->root; }
 int store_tmp_path(struct store *s, char *buf, size_t n)
 {
   unsigned long k = atomic_fetch_add(&s->seq, 1);
-  int m = snprintf(buf, n, "%s/%ld-%lu.part", s->tmp, (long)getpid(), k);
+  int m = snprintf(buf, n, "%s/%ld-%lu.part", s->tmp, s->pid, k);
   return (m < 0 || (size_t)m >= n) ? TP_EPATH : 0;
 }
 
@@ -297,7 +306,7 @@ struct store_writer {
   unsigned char buf[WRITER_BUF];
 };
 
-int store_writer_open(struct store *s, struct store_writer **out, char *path, size_t n)
+int store_writer_open(struct store *s, int need_sync_fd, struct store_writer **out, char *path, size_t n)
 {
   *out = NULL;
   struct store_writer *w = malloc(sizeof *w);
@@ -313,8 +322,7 @@ int store_writer_open(struct store *s, struct store_writer **out, char *path, si
   if ((rc = store_tmp_path(s, w->path, sizeof w->path))) goto fail;
   if (snprintf(path, n, "%s", w->path) >= (int)n) { rc = TP_EPATH; goto fail; }
   /* opened first: syncfs through it reports every write-back error from now on, this file's too */
-  w->sfd = open(s->root, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (w->sfd < 0) { rc = TP_EIO; goto fail; }
+  if (need_sync_fd && (w->sfd = open(s->root, O_RDONLY | O_DIRECTORY | O_CLOEXEC)) < 0) { rc = TP_EIO; goto fail; }
   /* anonymous while it is written (named under DATA/tmp once complete, see DESIGN); else named
    * from the start */
   w->anon = s->anon_ok;
@@ -394,7 +402,7 @@ static int writer_finish(struct store_writer *w, int do_fsync, int64_t *size, ch
 int store_writer_seal(struct store_writer *w, int64_t *size, char hash[STORE_HASH_HEX], char *err, size_t errlen)
 {
   int rc = writer_finish(w, 1, size, hash, err, errlen);
-  close(w->sfd);
+  if (w->sfd >= 0) close(w->sfd);
   free(w);
   return rc;
 }
@@ -402,7 +410,14 @@ int store_writer_seal(struct store_writer *w, int64_t *size, char hash[STORE_HAS
 int store_writer_close(struct store_writer *w, int64_t *size, char hash[STORE_HASH_HEX], int *sync_fd, char *err,
                        size_t errlen)
 {
-  int rc = writer_finish(w, 0, size, hash, err, errlen);
+  int rc = w->sfd >= 0 ? 0 : TP_EINTERNAL;  /* opened without need_sync_fd */
+  if (rc) {
+    if (err && errlen) snprintf(err, errlen, "store_writer_close on a writer without a sync descriptor");
+    store_writer_abort(w);
+    *sync_fd = -1;
+    return rc;
+  }
+  rc = writer_finish(w, 0, size, hash, err, errlen);
   if (rc) close(w->sfd);
   *sync_fd = rc ? -1 : w->sfd;
   free(w);
@@ -449,6 +464,27 @@ int store_sync_dir(struct store *s, const char *rel, char *err, size_t errlen)
   return 0;
 }
 
+/* Whether "study/series" is a known directory (moved to the front if so). Under mkdir_mu. */
+static int known_dir(struct store *s, const char *key)
+{
+  for (int i = 0; i < STORE_KNOWN_DIRS; i++) {
+    if (strcmp(s->known[i], key) != 0) continue;
+    char k[sizeof s->known[0]];
+    memcpy(k, s->known[i], sizeof k);
+    memmove(s->known[1], s->known[0], (size_t)i * sizeof s->known[0]);
+    memcpy(s->known[0], k, sizeof k);
+    return 1;
+  }
+  return 0;
+}
+
+static void add_known(struct store *s, const char *key)
+{
+  if (strlen(key) >= sizeof s->known[0]) return;
+  memmove(s->known[1], s->known[0], (STORE_KNOWN_DIRS - 1) * sizeof s->known[0]);
+  snprintf(s->known[0], sizeof s->known[0], "%s", key);
+}
+
 int store_rename_in(struct store *s, const char *tmp, const char *rel, char *err, size_t errlen)
 {
   char final[STORE_PATH_MAX], series[STORE_PATH_MAX], study[STORE_PATH_MAX], dicom[STORE_PATH_MAX];
@@ -464,13 +500,23 @@ int store_rename_in(struct store *s, const char *tmp, const char *rel, char *err
   *slash = 0;
   int m = snprintf(dicom, sizeof dicom, "%s/dicom", s->root);
   if (m < 0 || (size_t)m >= sizeof dicom) return TP_EPATH;
-  pthread_mutex_lock(&s->mkdir_mu);
-  int rc = mkdir_durable(study, dicom);
-  if (!rc) rc = mkdir_durable(series, study);
-  pthread_mutex_unlock(&s->mkdir_mu);
-  if (rc) { seterr(err, errlen, "mkdir", series); return rc; }
-  if (rename(tmp, final) != 0) { seterr(err, errlen, "rename to", final); return TP_EIO; }
-  return 0;
+  const char *key = series + (size_t)m + 1;  /* "study/series" */
+  for (int attempt = 0;; attempt++) {
+    int rc = 0;
+    pthread_mutex_lock(&s->mkdir_mu);
+    if (attempt || !known_dir(s, key)) {
+      rc = mkdir_durable(study, dicom);
+      if (!rc) rc = mkdir_durable(series, study);
+      if (!rc) add_known(s, key);
+    }
+    pthread_mutex_unlock(&s->mkdir_mu);
+    if (rc) { seterr(err, errlen, "mkdir", series); return rc; }
+    if (rename(tmp, final) == 0) return 0;
+    /* a known directory that someone removed: create it again, once */
+    if (errno != ENOENT || attempt) { seterr(err, errlen, "rename to", final); return TP_EIO; }
+    struct stat sb;
+    if (stat(tmp, &sb) != 0) { seterr(err, errlen, "rename from", tmp); return TP_EIO; }
+  }
 }
 
 int store_discard(const char *path)

@@ -52,8 +52,10 @@ int store_same_content(const char *a, const char *b);
  * second read). Not thread-safe; one writer per thread. */
 struct store_writer;
 /* Creates a new file under DATA/tmp; the path it will have once sealed or closed goes to path
- * (n bytes; until then the file may be anonymous). */
-int store_writer_open(struct store *s, struct store_writer **out, char *path, size_t n);
+ * (n bytes; until then the file may be anonymous). need_sync_fd: the file will be finished by
+ * store_writer_close (its descriptor of DATA for syncfs is opened now, before the file); 0 for
+ * store_writer_seal. */
+int store_writer_open(struct store *s, int need_sync_fd, struct store_writer **out, char *path, size_t n);
 /* Appends len bytes (buffered). TP_ENOSPC if the disk is full, TP_EIO on other errors. */
 int store_writer_write(struct store_writer *w, const void *buf, size_t len);
 /* Flushes, fsyncs and closes the file; its size and content hash (hex) go to size and hash. Frees w.

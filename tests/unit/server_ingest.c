@@ -244,7 +244,7 @@ static struct ingest_attrs attrs(const char *sop, const char *series)
 static int write_unsynced(char *tmp, size_t n, const char *text, size_t big, int64_t *size, char hash[STORE_HASH_HEX])
 {
   struct store_writer *w;
-  assert_int_equal(store_writer_open(st, &w, tmp, n), 0);
+  assert_int_equal(store_writer_open(st, 1, &w, tmp, n), 0);
   assert_int_equal(store_writer_write(w, text, strlen(text)), 0);
   char *pad = malloc(big);
   assert_non_null(pad);
@@ -332,7 +332,7 @@ static void abort_removes(void **state)
   int fds0 = open_fds();
   char tmp[STORE_PATH_MAX];
   struct store_writer *w;
-  assert_int_equal(store_writer_open(st, &w, tmp, sizeof tmp), 0);
+  assert_int_equal(store_writer_open(st, 0, &w, tmp, sizeof tmp), 0);
   assert_int_equal(store_writer_write(w, "partial", 7), 0);
   store_writer_abort(w);
   struct stat sb;
@@ -341,7 +341,7 @@ static void abort_removes(void **state)
   /* store_syncfs on a descriptor of DATA succeeds and closes it */
   int64_t size;
   char hash[STORE_HASH_HEX];
-  assert_int_equal(store_writer_open(st, &w, tmp, sizeof tmp), 0);
+  assert_int_equal(store_writer_open(st, 1, &w, tmp, sizeof tmp), 0);
   int fd = -1;
   assert_int_equal(store_writer_close(w, &size, hash, &fd, err, sizeof err), 0);
   assert_int_equal(size, 0);

@@ -117,6 +117,19 @@ static void seal_and_place(void **state)
   assert_int_equal(store_hash_file(abs, &size, hash), 0);
   assert_int_equal(size, 4);
   assert_string_equal(hash, "8d6b60383dfa90c21be79eecd1b1353d");
+  /* the series directory removed behind the store's back (it remembers it as existing): created
+   * again, the file placed */
+  char sdir[STORE_PATH_MAX];
+  snprintf(sdir, sizeof sdir, "%s", abs);
+  *strrchr(sdir, '/') = 0;
+  assert_int_equal(unlink(abs), 0);
+  assert_int_equal(rmdir(sdir), 0);
+  assert_int_equal(store_tmp_path(s, tmp, sizeof tmp), 0);
+  write_file(tmp, "abcd");
+  assert_int_equal(store_seal(tmp, &size, hash, err, sizeof err), 0);
+  assert_int_equal(store_place(s, tmp, rel, err, sizeof err), 0);
+  assert_true(exists(abs));
+  assert_false(exists(tmp));
   /* byte comparison: same bytes, different bytes of the same size, another size, no file */
   char other[STORE_PATH_MAX];
   assert_int_equal(store_tmp_path(s, other, sizeof other), 0);
@@ -153,7 +166,7 @@ static void writer_hashes_as_it_writes(void **state)
   struct store_writer *w;
   char path[STORE_PATH_MAX], hash[STORE_HASH_HEX], again[STORE_HASH_HEX];
   int64_t size = 0, size2 = 0;
-  assert_int_equal(store_writer_open(s, &w, path, sizeof path), 0);
+  assert_int_equal(store_writer_open(s, 0, &w, path, sizeof path), 0);
   /* anonymous (O_TMPFILE) while it is written, on this file system: no name in tmp/ yet */
   assert_false(exists(path));
   assert_int_equal(store_tmp_count(s), 0);
@@ -175,7 +188,13 @@ static void writer_hashes_as_it_writes(void **state)
   assert_int_equal(fread(back, 1, sizeof back, f), sizeof big);
   fclose(f);
   assert_memory_equal(back, big, sizeof big);
-  assert_int_equal(store_writer_open(s, &w, path, sizeof path), 0);
+  /* store_writer_close needs a writer opened with its sync descriptor */
+  int sfd = 0;
+  assert_int_equal(store_writer_open(s, 0, &w, path, sizeof path), 0);
+  assert_int_equal(store_writer_close(w, &size, hash, &sfd, err, sizeof err), TP_EINTERNAL);
+  assert_int_equal(sfd, -1);
+  assert_false(exists(path));
+  assert_int_equal(store_writer_open(s, 0, &w, path, sizeof path), 0);
   assert_int_equal(store_writer_write(w, "x", 1), 0);
   store_writer_abort(w);
   assert_false(exists(path));

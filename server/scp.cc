@@ -29,9 +29,12 @@
  * - Bit-preserving receive (handle_store): a fresh meta header, then the dataset's bytes exactly
  *   as they arrive in the PDVs (DIMSE_receiveDataSetInFile into a stream over a store_writer,
  *   which hashes them as they are written), go to a file under DATA/tmp; nothing is parsed or
- *   re-encoded on the way in. Then only the header is parsed back from that file (loadFile with a
- *   4 KiB read limit: the pixel data and other large values stay on disk), checked by ingest and
- *   committed; the C-STORE response is sent after the commit. Compared with receiving into a
+ *   re-encoded on the way in. Then only the header is parsed: from the file's first 64 KiB, kept
+ *   in memory as they were written (parse_head: enough when the parse reaches the top-level Pixel
+ *   Data element, or the whole file fits), else read back from the file (loadFile with a 4 KiB read
+ *   limit: the pixel data and other large values stay on disk); checked by ingest and committed;
+ *   the C-STORE response is sent after the commit. Parsing from memory saves the stdio reads and
+ *   seeks of loadFile (about a sixth of the parse's CPU, 8 system calls per instance). Compared with receiving into a
  *   DcmDataset and writing it out again, this saves the parse of every element into memory, a
  *   copy of the pixel data and the re-serialisation, and keeps the sender's exact encoding. A
  *   refusal before the dataset (free space, no tmp file) drains it with DIMSE_ignoreDataSet; a
@@ -52,6 +55,7 @@ extern "C" {
 #include "dcmtk/dcmdata/dcdeftag.h"
 #include "dcmtk/dcmdata/dcdict.h"
 #include "dcmtk/dcmdata/dcfilefo.h"
+#include "dcmtk/dcmdata/dcistrmb.h"
 #include "dcmtk/dcmdata/dcmetinf.h"
 #include "dcmtk/dcmdata/dcuid.h"
 #include "dcmtk/dcmdata/dcostrma.h"
@@ -170,9 +174,13 @@ void negotiate(T_ASC_Association *assoc, int *n_accepted)
 /* A DCMTK consumer writing into a store_writer (hashed as written). A write error is kept
  * (error()) but the bytes are still accepted, so that the rest of the dataset is drained from
  * the association and the instance gets its refusal while the association goes on. */
+/* The first HEAD_MAX bytes of the file are also kept in memory, so that the header can be parsed
+ * from there instead of being read back from the file (parse_head). */
+#define HEAD_MAX (64 * 1024)
+
 class WriterConsumer : public DcmConsumer {
  public:
-  explicit WriterConsumer(struct store_writer *w) : w_(w), err_(0) {}
+  explicit WriterConsumer(struct store_writer *w) : w_(w), err_(0), head_n_(0) {}
   OFBool good() const { return OFTrue; }
   OFCondition status() const { return EC_Normal; }
   OFBool isFlushed() const { return OFTrue; }
@@ -181,15 +189,45 @@ class WriterConsumer : public DcmConsumer {
   {
     if (len <= 0) return 0;
     if (!err_) err_ = store_writer_write(w_, buf, (size_t)len);
+    if (head_n_ < HEAD_MAX) {
+      size_t k = (size_t)len < HEAD_MAX - head_n_ ? (size_t)len : HEAD_MAX - head_n_;
+      memcpy(head_ + head_n_, buf, k);
+      head_n_ += k;
+    }
     return len;
   }
   void flush() {}
   int error() const { return err_; }
+  const unsigned char *head() const { return head_; }
+  size_t head_len() const { return head_n_; }
 
  private:
   struct store_writer *w_;
   int err_;
+  size_t head_n_;
+  unsigned char head_[HEAD_MAX];
 };
+
+/* Parses the meta header and the dataset's attributes from the file's first bytes (kept in
+ * memory as they were written) rather than reading the file back. Returns 1 when the parse is
+ * complete for extract(): the whole file was in the buffer and parsed, or the parse reached the
+ * top-level Pixel Data element (every attribute before it was read; of Pixel Data only its
+ * length and encoding are used). 0: the header is longer than the buffer or did not parse here;
+ * the caller reads the file (loadFile), which gives the error's text too. */
+int parse_head(DcmFileFormat &ff, const unsigned char *buf, size_t n, int64_t file_size)
+{
+  DcmInputBufferStream in;
+  in.setBuffer(buf, (offile_off_t)n);
+  in.setEos();
+  ff.transferInit();
+  OFCondition c = ff.read(in, EXS_Unknown, EGL_noChange, 4096);
+  ff.transferEnd();
+  in.releaseBuffer();
+  if (c.good() && (int64_t)n == file_size) return 1;
+  DcmElement *px = NULL;
+  return ff.getMetaInfo() && ff.getMetaInfo()->tagExists(DCM_TransferSyntaxUID) &&
+         ff.getDataset()->findAndGetElement(DCM_PixelData, px).good() && px;
+}
 
 class WriterStream : public DcmOutputStream {
  public:
@@ -318,8 +356,9 @@ OFCondition write_meta(DcmOutputStream &out, const T_DIMSE_C_StoreRQ *req, const
 
 /* One C-STORE, bit-preserving: the dataset's bytes go from the PDVs straight into a file under
  * DATA/tmp behind a fresh meta header (hashed as written, no dataset parse on the way in);
- * then only the header is parsed back from the file (values above 4 KiB, such as the pixel
- * data, are not read), checked, and the instance committed by ingest; the response is sent
+ * then only the header is parsed (from the in-memory copy of the file's start, or back from the
+ * file: values above 4 KiB, such as the pixel data, are not read), checked, and the instance
+ * committed by ingest; the response is sent
  * after the commit. Returns a bad condition only when the association itself failed. */
 OFCondition handle_store(struct conn *c, T_ASC_PresentationContextID pres, T_DIMSE_C_StoreRQ *req)
 {
@@ -403,8 +442,14 @@ OFCondition handle_store(struct conn *c, T_ASC_PresentationContextID pres, T_DIM
     } else {
       sealed = 1;
       t2 = now_ms();
-      DcmFileFormat ff;
-      OFCondition lc = ff.loadFile(tmp, EXS_Unknown, EGL_noChange, 4096, ERM_fileOnly);
+      DcmFileFormat head, whole, *ffp = &head;
+      OFCondition lc = EC_Normal;
+      if (!parse_head(head, consumer.head(), consumer.head_len(), fsize)) {
+        log_debug("scp", "header parsed from the file assoc=%lu sop=%s size=%lld", c->id, sop, (long long)fsize);
+        ffp = &whole;
+        lc = whole.loadFile(tmp, EXS_Unknown, EGL_noChange, 4096, ERM_fileOnly);
+      }
+      DcmFileFormat &ff = *ffp;
       struct attrs x;
       if (lc.bad()) {
         store_discard(tmp);

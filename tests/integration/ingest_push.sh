@@ -4,7 +4,8 @@
 # result: one index row per instance with the file's own transfer syntax, rows/columns/position, a
 # stored file whose dataset equals the one sent (pixel data included) and whose content hash (XXH3-128) is indexed,
 # the health counts, the stored datasets byte for byte what storescp --bit-preserving receives from
-# the same pushes, an empty tmp/, and series that turn stable after --stable-age-s and reopen when
+# the same pushes, an empty tmp/, an instance whose header is longer than the receiver's in-memory
+# copy of it (parsed from the file then), and series that turn stable after --stable-age-s and reopen when
 # a late instance arrives.
 set -euo pipefail
 . "$(dirname "$0")/../lib.sh"
@@ -106,6 +107,19 @@ cp "$REF/$one" "$TP_TMP/ref-changed/"
   "$TP_TMP/ref-changed/$one"
 "$TP_PY" "$TP_INGEST_HELPERS/dataset_bytes.py" "$DATA" "$TP_TMP/ref-changed" > /dev/null &&
   tp_fail "dataset_bytes finds a changed dataset identical"
+
+# A header longer than the 64 KiB the receiver keeps in memory to parse it (a 70 KB OB value before
+# the pixel data): parsed from the file instead; indexed with the right attributes, stored equal.
+big=$TP_TMP/bigheader.dcm
+head -c 70000 /dev/urandom > "$TP_TMP/blob.bin"
+cp "$MR/0001.dcm" "$big" && chmod u+w "$big" && dcmodify -q -nb -gin -if "(0042,0011)=$TP_TMP/blob.bin" "$big"
+tp_check "the instance with a 70 KB header is stored" storescu -aec TETRAPACS 127.0.0.1 "$P" "$big"
+big_sop=$(tp_dcm_tag "$big" 0008,0018)
+row=$(tp_sql "$DATA" "SELECT rows, columns, coalesce(image_position,''), path FROM instances WHERE sop_uid = '$big_sop'")
+[ "${row%|*}" = "$(tp_dcm_tag "$big" 0028,0010)|$(tp_dcm_tag "$big" 0028,0011)|$(tp_dcm_tag "$big" 0020,0032)" ] ||
+  tp_fail "the 70 KB-header instance is indexed as '$row'"
+echo "$big $DATA/${row##*|}" > "$TP_TMP/pair-big"
+tp_check "its stored dataset equals the one sent" "$TP_PY" "$CMP" "$TP_TMP/pair-big"
 
 # Stable-series detection: with --stable-age-s 1, all three series turn stable within a few seconds.
 all_stable() { [ "$(tp_sql "$DATA" "SELECT count(*) FROM series WHERE state = 'stable' AND stable_at IS NOT NULL")" = 3 ]; }

@@ -68,6 +68,11 @@ if [ ! -f "$IDX1M/.done" ]; then
 fi
 
 [ -z "${BENCH_PREPARE_ONLY:-}" ] || exit 0   # only fill the cache
+# On ext4 without a journal the inode allocator skips every inode freed in the last 60 s, or 360 s
+# while its inode table block is dirty (recently_deleted(), one check per freed inode on every new
+# file): a test run's `rm -rf` just before the bench made creating each instance's file 20% of
+# tetrapacsd's CPU. sync writes those blocks, so only the last minute's deletions still count.
+sync
 [ -x "$TP_BIN/tetrapacsd" ] || tp_fail "$TP_BIN/tetrapacsd not built"
 
 LOAD0=$(cut -d' ' -f1-3 /proc/loadavg)

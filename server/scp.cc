@@ -34,12 +34,13 @@
  *   Data element, or the whole file fits), else read back from the file (loadFile with a 4 KiB read
  *   limit: the pixel data and other large values stay on disk); checked by ingest and committed;
  *   the C-STORE response is sent after the commit. Parsing from memory saves the stdio reads and
- *   seeks of loadFile (about a sixth of the parse's CPU, 8 system calls per instance). Compared with receiving into a
- *   DcmDataset and writing it out again, this saves the parse of every element into memory, a
- *   copy of the pixel data and the re-serialisation, and keeps the sender's exact encoding. A
- *   refusal before the dataset (free space, no tmp file) drains it with DIMSE_ignoreDataSet; a
- *   broken association removes the partial file at once (a crash leaves it in DATA/tmp, emptied
- *   at the next start).
+ *   seeks of loadFile (about a sixth of the parse's CPU, 14 system calls per instance). Compared
+ *   with receiving into a DcmDataset and writing it out again, this saves the parse of every
+ *   element into memory, a copy of the pixel data and the re-serialisation, and keeps the
+ *   sender's exact encoding. A refusal before the dataset (free space, no tmp file) drains it with
+ *   DIMSE_ignoreDataSet; a broken association ends its file at once (unnamed while written, it
+ *   disappears with its descriptor; named, it is removed; a crash leaves at most a named one in
+ *   DATA/tmp, emptied at the next start).
  * - Stop: the acceptor polls a flag every second; associations in flight may finish within
  *   the grace period, then their sockets are shut down, which makes their blocking reads fail. */
 #include "scp.h"

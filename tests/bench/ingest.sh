@@ -15,8 +15,10 @@
 #   storescp --ignore (one process, receives and discards) as the CPU floor of the DICOM transport.
 #   tetrapacsd with `--sync filesystem` (tetrapacs-fs: one syncfs per instance instead of two fsyncs).
 # Each row also has the CPU per instance (user+system, ms) of the receiver (with its reaped children)
-#   and of the senders (/usr/bin/time), and how many cores they kept busy together; the ratios end
-#   with the 4-association CPU ceiling (cores / CPU per instance).
+#   and of the senders (/usr/bin/time), how many cores they kept busy together, and the disk writes
+#   and device flushes completed per instance (/proc/diskstats of the disk under TP_TMP: on a quiet
+#   machine, the receiver's); the ratios end with the 4-association CPU ceiling (cores / CPU per
+#   instance).
 # BENCH_PREPARE_ONLY=1 only prepares the cache (load and pre-filled index); BENCH_CASES="KIND,MODE,ASSOC ..."
 #   runs only those cases (rows only, no ratios), for before/after comparisons; BENCH_PERF=DIR records
 #   each tetrapacsd case with `perf record -g` into DIR.
@@ -76,7 +78,18 @@ sync
 [ -x "$TP_BIN/tetrapacsd" ] || tp_fail "$TP_BIN/tetrapacsd not built"
 
 LOAD0=$(cut -d' ' -f1-3 /proc/loadavg)
-declare -A RATE MBS STORED RCPU SCPU BUSY TOTAL_N ACC_N ACC_STORED ACC_T ACC_R ACC_S
+declare -A RATE MBS STORED RCPU SCPU BUSY TOTAL_N ACC_N ACC_STORED ACC_T ACC_R ACC_S ACC_W ACC_F DWR DFL
+ROW_FMT='| %-13s | %-7s | %5s | %11s | %7s | %9s | %12s | %11s | %10s | %10s | %8s |\n'
+print_header() {
+  printf "$ROW_FMT" receiver sender assoc instances/s MB/s stored 'recv CPU ms' 'send CPU ms' 'cores busy' \
+    'disk wr/i' 'flush/i'
+}
+print_row() { # KIND,MODE,ASSOC
+  local k=$1 kk km ka
+  IFS=, read -r kk km ka <<< "$k"
+  printf "$ROW_FMT" "$kk" "$km" "$ka" "${RATE[$k]}" "${MBS[$k]}" "${STORED[$k]}/${TOTAL_N[$k]}" "${RCPU[$k]}" \
+    "${SCPU[$k]}" "${BUSY[$k]}" "${DWR[$k]:--}" "${DFL[$k]:--}"
+}
 RECV_PID=
 RECV_PORT=
 RECV_AET=
@@ -144,6 +157,12 @@ stop_receiver() {
   mv "$RECV_DIR" "$TP_TMP/done.$DONE_N"
 }
 
+# The disk under the receivers' data: writes and flushes completed (/proc/diskstats fields 8 and
+# 19), per instance in the table; on a quiet machine they are the receiver's (and the WAL's).
+DISK=$(lsblk -no PKNAME "$(findmnt -no SOURCE -T "$TP_TMP" 2>/dev/null)" 2>/dev/null | head -n1 || true)
+[ -n "$DISK" ] || DISK=$(basename "$(findmnt -no SOURCE -T "$TP_TMP" 2>/dev/null)" 2>/dev/null || true)
+disk_io() { awk -v d="$DISK" '$3 == d {print $8, ($19 == "" ? 0 : $19); f = 1} END {if (!f) print "0 0"}' /proc/diskstats; }
+
 proc_cpu() { # PID: user+system CPU seconds of the process and its reaped children (storescp --fork)
   awk -v tk="$(getconf CLK_TCK)" '{print ($14 + $15 + $16 + $17) / tk}' "/proc/$1/stat" 2>/dev/null || echo 0
 }
@@ -161,6 +180,8 @@ run_case() { # KIND MODE(default|nodelay) ASSOC(1|4)
     perf_pid=$!
     sleep 0.5
   fi
+  local io0 io1
+  io0=$(disk_io)
   c0=$(proc_cpu "$RECV_PID")
   t0=$(date +%s.%N)
   for ((i = 0; i < assoc; i++)); do
@@ -171,8 +192,9 @@ run_case() { # KIND MODE(default|nodelay) ASSOC(1|4)
   for i in "${pids[@]}"; do wait "$i" || true; done
   t1=$(date +%s.%N)
   c1=$(proc_cpu "$RECV_PID")
+  io1=$(disk_io)
   if [ -n "$perf_pid" ]; then kill -INT "$perf_pid"; wait "$perf_pid" || true; fi
-  local k=$kind,$mode,$assoc stored
+  local k=$kind,$mode,$assoc stored w0 f0 w1 f1
   stored=$(count_stored "$kind")
   stop_receiver
   scpu=$(cat "$TP_TMP"/storescu.*.time | awk '{s += $1 + $2} END {print s + 0}')
@@ -182,6 +204,10 @@ run_case() { # KIND MODE(default|nodelay) ASSOC(1|4)
   ACC_T[$k]=$(awk -v x="${ACC_T[$k]:-0}" -v a="$t0" -v b="$t1" 'BEGIN {print x + b - a}')
   ACC_R[$k]=$(awk -v x="${ACC_R[$k]:-0}" -v a="$c0" -v b="$c1" 'BEGIN {print x + b - a}')
   ACC_S[$k]=$(awk -v x="${ACC_S[$k]:-0}" -v s="$scpu" 'BEGIN {print x + s}')
+  read -r w0 f0 <<< "$io0"; read -r w1 f1 <<< "$io1"
+  ACC_W[$k]=$(( ${ACC_W[$k]:-0} + w1 - w0 )); ACC_F[$k]=$(( ${ACC_F[$k]:-0} + f1 - f0 ))
+  DWR[$k]=$(awk -v n="${ACC_N[$k]}" -v w="${ACC_W[$k]}" 'BEGIN {printf "%.2f", w / n}')
+  DFL[$k]=$(awk -v n="${ACC_N[$k]}" -v f="${ACC_F[$k]}" 'BEGIN {printf "%.2f", f / n}')
   STORED[$k]=${ACC_STORED[$k]}
   TOTAL_N[$k]=${ACC_N[$k]}
   RATE[$k]=$(awk -v n="${ACC_N[$k]}" -v t="${ACC_T[$k]}" 'BEGIN {printf "%.1f", n / t}')
@@ -200,13 +226,8 @@ if [ -n "${BENCH_CASES:-}" ]; then
   # printed as a row; no ratios (a development comparison, A/B/A on the same load)
   for k in $BENCH_CASES; do IFS=, read -r kk km ka <<< "$k"; run_case "$kk" "$km" "$ka"; done
   echo
-  printf '| %-13s | %-7s | %5s | %11s | %7s | %9s | %12s | %11s | %10s |\n' receiver sender assoc instances/s MB/s stored \
-    'recv CPU ms' 'send CPU ms' 'cores busy'
-  for k in $BENCH_CASES; do
-    IFS=, read -r kk km ka <<< "$k"
-    printf '| %-13s | %-7s | %5s | %11s | %7s | %9s | %12s | %11s | %10s |\n' "$kk" "$km" "$ka" "${RATE[$k]}" \
-      "${MBS[$k]}" "${STORED[$k]}/${TOTAL_N[$k]}" "${RCPU[$k]}" "${SCPU[$k]}" "${BUSY[$k]}"
-  done | awk '!seen[$0]++'
+  print_header
+  for k in $BENCH_CASES; do print_row "$k"; done | awk '!seen[$0]++'
   exit 0
 fi
 for mode in default nodelay; do
@@ -230,29 +251,16 @@ bar() { awk -v r="$1" -v m="$2" 'BEGIN {print (r + 0 >= m) ? "meets" : "BELOW"}'
 {
   echo
   echo "bench-ingest $(date -u '+%Y-%m-%d %H:%M UTC') (load average at the start $LOAD0), $N x $(tp_dcm_tag "${files[0]}" 0028,0010)x$(tp_dcm_tag "${files[0]}" 0028,0011) 16-bit CT ($MB MiB), loopback, $(nproc) cores"
-  printf '| %-13s | %-7s | %5s | %11s | %7s | %9s | %12s | %11s | %10s |\n' receiver sender assoc instances/s MB/s stored \
-    'recv CPU ms' 'send CPU ms' 'cores busy'
-  printf '|%s|%s|%s|%s|%s|%s|%s|%s|%s|\n' --------------- --------- ------- ------------- --------- ----------- \
-    -------------- ------------- ------------
+  print_header
+  printf '|%s|%s|%s|%s|%s|%s|%s|%s|%s|%s|%s|\n' --------------- --------- ------- ------------- --------- ----------- \
+    -------------- ------------- ------------ ------------ ----------
   for mode in default nodelay; do
     for assoc in 1 4; do
-      for kind in tetrapacs storescp orthanc; do
-        printf '| %-13s | %-7s | %5s | %11s | %7s | %9s | %12s | %11s | %10s |\n' "$kind" "$mode" "$assoc" \
-          "${RATE[$kind,$mode,$assoc]}" "${MBS[$kind,$mode,$assoc]}" "${STORED[$kind,$mode,$assoc]}/$N" \
-          "${RCPU[$kind,$mode,$assoc]}" "${SCPU[$kind,$mode,$assoc]}" "${BUSY[$kind,$mode,$assoc]}"
-      done
+      for kind in tetrapacs storescp orthanc; do print_row "$kind,$mode,$assoc"; done
     done
-    for kind in tetrapacs-0 tetrapacs-1M; do
-      printf '| %-13s | %-7s | %5s | %11s | %7s | %9s | %12s | %11s | %10s |\n' "$kind" "$mode" 1 \
-        "${RATE[$kind,$mode,1]}" "${MBS[$kind,$mode,1]}" "${STORED[$kind,$mode,1]}/${TOTAL_N[$kind,$mode,1]}" \
-        "${RCPU[$kind,$mode,1]}" "${SCPU[$kind,$mode,1]}" "${BUSY[$kind,$mode,1]}"
-    done
+    for kind in tetrapacs-0 tetrapacs-1M; do print_row "$kind,$mode,1"; done
   done
-  for k in storescp-null,default,1 tetrapacs-fs,default,1 tetrapacs-fs,default,4; do
-    IFS=, read -r kk km ka <<< "$k"
-    printf '| %-13s | %-7s | %5s | %11s | %7s | %9s | %12s | %11s | %10s |\n' "$kk" "$km" "$ka" "${RATE[$k]}" \
-      "${MBS[$k]}" "${STORED[$k]}/$N" "${RCPU[$k]}" "${SCPU[$k]}" "${BUSY[$k]}"
-  done
+  for k in storescp-null,default,1 tetrapacs-fs,default,1 tetrapacs-fs,default,4; do print_row "$k"; done
   echo
   echo "ratios (bar):"
   for mode in default nodelay; do

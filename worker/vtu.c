@@ -140,7 +140,9 @@ static int put_header(FILE *f, size_t nv, size_t nt, const uint64_t off[A_N])
 
 /* Writes array a as VTK's compressed block sequence at the file's current end: a block header
  * with zero sizes, the blocks one by one (one block of raw bytes in memory at a time), then the
- * header again with the sizes. *len gets the bytes written. */
+ * header again with the sizes. *len gets the bytes written. zlib's fastest level: on the heart
+ * (255k tets) level 6 took 0.65 s of a 2.5 s tetra run for checks and writing, level 1 0.28 s,
+ * for a file 3 % larger (5.30 vs 5.14 MB); the mesh arrays are mostly incompressible doubles. */
 static int put_array(FILE *f, int a, const struct tetmesh *m, const double *mind, size_t n,
                      uint8_t *raw, uint8_t *z, size_t zcap, uint64_t *len)
 {
@@ -159,7 +161,7 @@ static int put_array(FILE *f, int a, const struct tetmesh *m, const double *mind
     size_t pos = (size_t)i * VTU_BLOCK, blen = n - pos < VTU_BLOCK ? n - pos : VTU_BLOCK;
     fill_block(a, m, mind, pos, blen, raw);
     uLongf zl = zcap;
-    if (compress2(z, &zl, raw, blen, 6) != Z_OK) {
+    if (compress2(z, &zl, raw, blen, Z_BEST_SPEED) != Z_OK) {
       rc = TP_ENOMEM;
       goto out;
     }

@@ -178,18 +178,34 @@ static void test_damaged(void **state)
     else tetmesh_free(&r);
   }
   assert_int_equal(refused, tries);
-  /* corrupt bytes inside the appended section (zlib's checksum catches them) */
+  /* corrupt bytes inside the appended section: refused (zlib's checksum catches a damaged
+   * stream, the header checks a damaged size), or, where the byte is a field the format makes
+   * redundant (the block size of an array held in one partial block), the very same mesh: never
+   * different data */
   char *us = strstr(p, "   _") + 4;
   size_t base = (size_t)(us - p);
-  for (size_t off = base + 40; off < n - 30; off += (n - base) / 7) {
+  int corrupt_refused = 0, corrupt_tries = 0;
+  for (size_t off = base + 1; off < n - 30; off += 3) {
+    corrupt_tries++;
     char *q = malloc(n);
     memcpy(q, p, n);
     q[off] ^= 0x5a;
     spit(bad, q, n);
     int rc = vtu_read(bad, &r, NULL, err, sizeof err);
-    assert_int_not_equal(rc, 0);
+    if (rc) corrupt_refused++;
+    else {
+      assert_int_equal(r.nv, m.nv);
+      assert_int_equal(r.nt, m.nt);
+      assert_memory_equal(r.xyz, m.xyz, 3 * (size_t)m.nv * sizeof *m.xyz);
+      assert_memory_equal(r.tet, m.tet, 4 * (size_t)m.nt * sizeof *m.tet);
+      if (m.region) assert_memory_equal(r.region, m.region, (size_t)m.nt * sizeof *m.region);
+      if (m.boundary) assert_memory_equal(r.boundary, m.boundary, (size_t)m.nv);
+      tetmesh_free(&r);
+    }
     free(q);
   }
+  /* the redundant fields are 8 bytes of each array's 24-byte header: a few tries in a hundred */
+  assert_true(corrupt_refused >= corrupt_tries * 95 / 100);
   /* altered XML: wrong type, too many cells, a non-tetra offset table */
   const char *edits[][2] = {
       {"type=\"UInt8\" Name=\"types\"", "type=\"Int8\"  Name=\"types\""},

@@ -7,6 +7,10 @@
 -- digits). Migration from 1: nothing to rewrite; rows written by version 1 keep their SHA-256 and
 -- the length tells the two apart (a duplicate is compared byte for byte with the stored file
 -- before it counts as identical, whatever the hash; see server/store.h).
+-- Version 3: no table changes; the order of the writes changed (a new instance's file is named
+-- and its row committed while its data is still being fsynced; a replacement goes to the other
+-- name, <sop>.r.dcm or <sop>.dcm). Recovery after a crash of a version-2 binary keeps version 2's
+-- rule (a row whose file differs is updated to the file), see server/recover.h.
 
 CREATE TABLE IF NOT EXISTS patients (
   pk            INTEGER PRIMARY KEY,
@@ -61,4 +65,4 @@ CREATE TABLE IF NOT EXISTS instances (
 );
 CREATE INDEX IF NOT EXISTS instances_series ON instances(series_pk);
 
-PRAGMA user_version = 2;
+PRAGMA user_version = 3;

@@ -61,6 +61,7 @@ struct idx_ops {
   int (*newest)(struct idx *, double *received_at);
   int (*each_since)(struct idx *, double since, long limit, idx_row_cb cb, void *arg);
   int (*set_file)(struct idx *, const char *sop_uid, int64_t size, const char *hash);
+  int (*schema_from)(struct idx *);
   void (*close)(struct idx *);
 };
 
@@ -91,6 +92,9 @@ int idx_newest(struct idx *ix, double *received_at);
 int idx_each_since(struct idx *ix, double since, long limit, idx_row_cb cb, void *arg);
 /* Sets the size and hash of an indexed instance to those of its file (durable on return). */
 int idx_set_file(struct idx *ix, const char *sop_uid, int64_t size, const char *hash);
+/* The schema version the index had when it was opened (0: created now). Start-up recovery uses
+ * it: rows of a crash under a version before 3 follow that version's order (see recover.h). */
+int idx_schema_from(struct idx *ix);
 /* Finishes pending writes and closes. NULL is a no-op. */
 void idx_close(struct idx *ix);
 

@@ -62,6 +62,7 @@ struct idx_sqlite {
   pthread_t committer;
   int started;
   long commits;
+  int from_version;               /* user_version found at open (0: a new index) */
   sqlite3 *c;                     /* the checkpointer's connection */
   pthread_t checkpointer;
   int ckpt_started;
@@ -591,6 +592,8 @@ static void sq_close(struct idx *ix)
   free(x);
 }
 
+static int sq_schema_from(struct idx *ix) { return ((struct idx_sqlite *)ix)->from_version; }
+
 static const struct idx_ops sqlite_ops = {
   .name = "sqlite",
   .put = sq_put,
@@ -600,11 +603,12 @@ static const struct idx_ops sqlite_ops = {
   .newest = sq_newest,
   .each_since = sq_each_since,
   .set_file = sq_set_file,
+  .schema_from = sq_schema_from,
   .remove = sq_remove,
   .close = sq_close,
 };
 
-static int apply_schema(sqlite3 *db, char *err, size_t errlen)
+static int apply_schema(sqlite3 *db, int *from, char *err, size_t errlen)
 {
   sqlite3_stmt *st = NULL;
   int have = -1;
@@ -614,6 +618,7 @@ static int apply_schema(sqlite3 *db, char *err, size_t errlen)
   sqlite3_finalize(st);
   if (have < 0) return dberr(db, err, errlen, "reading user_version");
   int want = schema_version();
+  *from = have;
   if (have > want) {
     if (err && errlen)
       snprintf(err, errlen, "index schema version %d is newer than this tetrapacsd's (%d)", have, want);
@@ -676,7 +681,7 @@ int idx_sqlite_open(const char *path, struct idx **out, char *err, size_t errlen
   }
   if ((rc = open_conn(path, &x->w, err, errlen))) goto fail;
   /* a file that is not a database fails here, with SQLite's message */
-  if ((rc = apply_schema(x->w, err, errlen))) goto fail;
+  if ((rc = apply_schema(x->w, &x->from_version, err, errlen))) goto fail;
   if ((rc = open_conn(path, &x->r, err, errlen))) goto fail;
   if ((rc = open_conn(path, &x->c, err, errlen))) goto fail;
   /* a bigger page cache for the writer: the unique sop_uid index of a large index is touched

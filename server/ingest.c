@@ -8,7 +8,29 @@
  * concurrent associations still commit together (group commit in the index).
  * A duplicate SOP Instance UID is identical only if its bytes are: the content hash (XXH3-128,
  * see store.h) is the fast "different" answer, and equal hashes are confirmed by comparing the
- * new file with the stored one (store_same_content) before anything is skipped. */
+ * new file with the stored one (store_same_content) before anything is skipped.
+ *
+ * Durability order (sync: file, the default; schema version 3). The receiver's file arrives
+ * closed but not fsynced (store_writer_seal).
+ * - A NEW instance (no row for its SOP): renamed to <sop>.dcm at once, then three things at the
+ *   same time: the file's fsync on the association's thread, its series directory's fsync on a
+ *   short-lived thread, and the row's commit in the index's group commit (idx_put_overlap).
+ *   Success only when all three are done, so an acknowledged instance has its data, name and row
+ *   on disk. The serial chain is one flush latency instead of two (file fsync, then directory
+ *   fsync beside the WAL commit). A crash in between can leave a row whose file's data did not
+ *   reach the disk: recover.c finds it (size or hash differ) and removes row and file, which were
+ *   never acknowledged. If the fsync fails after the row committed, row and file are removed
+ *   before the refusal, so that a retry is stored anew and not found "identical" to pages that
+ *   may never reach the disk.
+ * - A REPLACEMENT (duplicates=replace, different bytes): never renamed over the file its row
+ *   names: the file is fsynced first, renamed to the SOP's other name (<sop>.r.dcm or <sop>.dcm,
+ *   store_rel_path_alt), its directory fsynced, and only then is the row updated to it; the
+ *   replaced file is removed after that. The row therefore always names a complete file, and a
+ *   crash at any point leaves the acknowledged instance (old or new) intact; recover.c removes the
+ *   other name's file. This is what lets recovery call every differing row "torn new instance".
+ * - Duplicates kept or identical: the new file is discarded without ever being fsynced.
+ * - sync: filesystem: rename (a replacement to the other name), one syncfs, the row (see store.c).
+ * - ingest_commit (a file already fsynced by store_seal): as a new instance without the fsync. */
 #include "ingest.h"
 
 #include "log.h"
@@ -134,14 +156,6 @@ static double now_s(void)
   return (double)tv.tv_sec + tv.tv_usec / 1e6;
 }
 
-struct sync_arg { struct store *st; const char *rel; char err[256]; };
-
-static int sync_dir(void *arg)
-{
-  struct sync_arg *a = arg;
-  return store_sync_dir(a->st, a->rel, a->err, sizeof a->err);
-}
-
 static unsigned stripe_of(const char *s)
 {
   unsigned h = 2166136261u;  /* FNV-1a */
@@ -183,6 +197,16 @@ int ingest_open_writer(struct ingest *g, int need_sync_fd, struct store_writer *
   return store_writer_open(g->st, need_sync_fd, out, path, n);
 }
 
+/* Durability of the file being committed. */
+enum file_state {
+  FILE_SYNCED,     /* fsynced already (store_seal, ingest_commit) */
+  FILE_UNSYNCED,   /* written and closed, not fsynced (store_writer_seal): see DESIGN */
+  FILE_SYNCFS      /* sync: filesystem, one syncfs through sync_fd after the rename */
+};
+
+static int commit_file(struct ingest *g, const struct ingest_attrs *a, const char *tmp, int64_t size,
+                       const char *hash, enum file_state fs, int sync_fd, struct ingest_result *r);
+
 int ingest_commit(struct ingest *g, const struct ingest_attrs *a, const char *tmp, struct ingest_result *r)
 {
   char err[512], hash[STORE_HASH_HEX];
@@ -194,15 +218,54 @@ int ingest_commit(struct ingest *g, const struct ingest_attrs *a, const char *tm
     log_error("ingest", "cannot seal file sop=%s error=\"%s\"", a->sop_uid, err);
     return refuse(r, INGEST_OUT_OF_RES, rc, "cannot write the file%s%s", "", "");
   }
-  return ingest_commit_sealed(g, a, tmp, size, hash, r);
+  return commit_file(g, a, tmp, size, hash, FILE_SYNCED, -1, r);
 }
 
-/* sync_fd < 0: the file was fsynced (store_writer_seal, store_seal); its new name's directory is
- * fsynced while the row commits. sync_fd >= 0: the file is not durable yet (store_writer_close);
- * after the rename one syncfs makes its data, inode and name durable, then the row commits
- * (the commit's WAL flush also covers directory blocks the syncfs wrote last; see store.h). */
+/* The new instance's three flushes, at the same time: the file's fsync (unless done already) on
+ * the association's thread, its series directory's fsync on a thread of its own, while the
+ * committer commits the row (idx_put_overlap). */
+struct new_arg { struct store *st; const char *rel; int file_synced; int dir_rc; char err[256], derr[256]; };
+
+static void *sync_dir_main(void *arg)
+{
+  struct new_arg *a = arg;
+  a->dir_rc = store_sync_dir(a->st, a->rel, a->derr, sizeof a->derr);
+  return NULL;
+}
+
+static int sync_new(void *arg)
+{
+  struct new_arg *a = arg;
+  char abs[STORE_PATH_MAX];
+  int rc = 0;
+  if (a->file_synced) return store_sync_dir(a->st, a->rel, a->err, sizeof a->err);
+  pthread_t t;
+  int threaded = pthread_create(&t, NULL, sync_dir_main, a) == 0;
+  if (!threaded) sync_dir_main(a);
+  if (store_abs_path(a->st, a->rel, abs, sizeof abs)) rc = TP_EPATH;
+  else rc = store_sync_file(abs, a->err, sizeof a->err);
+  if (threaded) pthread_join(t, NULL);
+  if (!rc && a->dir_rc) {
+    rc = a->dir_rc;
+    snprintf(a->err, sizeof a->err, "%s", a->derr);
+  }
+  return rc;
+}
+
+/* Removes a new instance's file (and row, if indexed) that cannot be acknowledged. Under the
+ * stripe lock. */
+static void drop_new(struct ingest *g, const char *sop, const char *rel, int indexed)
+{
+  char abs[STORE_PATH_MAX];
+  if (indexed) {
+    int rc = idx_remove(g->ix, sop);
+    if (rc && rc != TP_ENOENT) log_error("ingest", "cannot remove the row sop=%s error=%s", sop, tp_strerror(rc));
+  }
+  if (store_abs_path(g->st, rel, abs, sizeof abs) == 0) store_discard(abs);
+}
+
 static int commit_file(struct ingest *g, const struct ingest_attrs *a, const char *tmp, int64_t size,
-                       const char *hash, int sync_fd, struct ingest_result *r)
+                       const char *hash, enum file_state fs, int sync_fd, struct ingest_result *r)
 {
   char rel[STORE_PATH_MAX], err[512];
   int rc;
@@ -260,6 +323,21 @@ static int commit_file(struct ingest *g, const struct ingest_attrs *a, const cha
       return 0;
     }
     mode = IDX_PUT_REPLACE;
+    /* a replacement never takes the name of the file it replaces (see DESIGN) */
+    if (strcmp(old.path, rel) == 0 &&
+        (rc = store_rel_path_alt(a->study_uid, a->series_uid, a->sop_uid, rel, sizeof rel))) {
+      store_discard(tmp);
+      store_sync_drop(sync_fd);
+      pthread_mutex_unlock(&g->stripe[k]);
+      return refuse(r, INGEST_CANNOT_PROCESS, rc, "invalid UID for a file name%s%s", "", "");
+    }
+    /* and it is durable before it has that name */
+    if (fs == FILE_UNSYNCED && (rc = store_sync_file(tmp, err, sizeof err))) {
+      store_discard(tmp);
+      pthread_mutex_unlock(&g->stripe[k]);
+      log_error("ingest", "cannot fsync a replacement sop=%s error=\"%s\"", a->sop_uid, err);
+      return refuse(r, INGEST_OUT_OF_RES, rc, "cannot store the file durably%s%s", "", "");
+    }
   } else if (have != TP_ENOENT) {
     store_discard(tmp);
     store_sync_drop(sync_fd);
@@ -277,45 +355,56 @@ static int commit_file(struct ingest *g, const struct ingest_attrs *a, const cha
   struct idx_instance row;
   fill_row(&row, a, rel, size, hash);
   double tp = now_s();
-  /* the series directory's fsync (the new name) runs while the row commits: both must be
-   * durable before Success; recover.c removes a row whose file's name did not survive */
-  struct sync_arg sa = {g->st, rel, ""};
-  int dir_rc = 0;
-  if (sync_fd >= 0) {
-    if ((rc = store_syncfs(sync_fd, sa.err, sizeof sa.err))) {
-      /* in place but of unknown durability: not indexed, not acknowledged (a replaced file's
-       * old content is gone, its row stays and recover.c updates it to what is on disk) */
-      char abs[STORE_PATH_MAX];
-      if (mode == IDX_PUT_NEW && store_abs_path(g->st, rel, abs, sizeof abs) == 0) store_discard(abs);
-      pthread_mutex_unlock(&g->stripe[k]);
-      log_error("ingest", "syncfs failed sop=%s error=\"%s\"", a->sop_uid, sa.err);
-      return refuse(r, INGEST_OUT_OF_RES, rc, "cannot store the file durably%s%s", "", "");
-    }
-    rc = idx_put(g->ix, &row, mode, err, sizeof err);
+  int sync_rc = 0;
+  char serr[256] = "";
+  if (fs == FILE_SYNCFS) {
+    /* data, inode and name durable (syncfs), then the row */
+    if ((sync_rc = store_syncfs(sync_fd, serr, sizeof serr)) == 0) rc = idx_put(g->ix, &row, mode, err, sizeof err);
+  } else if (mode == IDX_PUT_REPLACE) {
+    /* the file was fsynced before the rename; its name is durable before the row points at it,
+     * so a committed row never names a file that might not be there (the replaced file stays
+     * under its own name until the row no longer points at it) */
+    if ((sync_rc = store_sync_dir(g->st, rel, serr, sizeof serr)) == 0) rc = idx_put(g->ix, &row, mode, err, sizeof err);
   } else {
-    rc = idx_put_overlap(g->ix, &row, mode, sync_dir, &sa, &dir_rc, err, sizeof err);
+    /* a new instance: file fsync, directory fsync and row commit at once; Success waits for
+     * all three, and recover.c removes a row of the crash window whose file's name or data did
+     * not survive (such an instance was never acknowledged) */
+    struct new_arg na = {g->st, rel, fs == FILE_SYNCED, 0, "", ""};
+    rc = idx_put_overlap(g->ix, &row, mode, sync_new, &na, &sync_rc, err, sizeof err);
+    if (sync_rc) snprintf(serr, sizeof serr, "%s", na.err);
+    if (rc == 0 && sync_rc) {
+      /* indexed, but its bytes may never reach the disk (a failed fsync can leave the pages
+       * clean): row and file go, so that a retry is stored anew rather than found identical */
+      drop_new(g, a->sop_uid, rel, 1);
+      pthread_mutex_unlock(&g->stripe[k]);
+      log_error("ingest", "fsync failed, instance removed sop=%s error=\"%s\"", a->sop_uid, serr);
+      return refuse(r, INGEST_OUT_OF_RES, sync_rc, "cannot store the file durably%s%s", "", "");
+    }
   }
   log_debug("ingest", "timing sop=%s seal+place_ms=%.2f index_ms=%.2f", a->sop_uid, (tp - t_start) * 1e3,
             (now_s() - tp) * 1e3);
+  if (sync_rc) {
+    /* in place but of unknown durability, not indexed: not acknowledged. A new file goes; a
+     * replacement under the other name goes too (the row still names the replaced file) */
+    drop_new(g, a->sop_uid, rel, 0);
+    pthread_mutex_unlock(&g->stripe[k]);
+    log_error("ingest", "sync failed sop=%s error=\"%s\"", a->sop_uid, serr);
+    return refuse(r, INGEST_OUT_OF_RES, sync_rc, "cannot store the file durably%s%s", "", "");
+  }
   if (rc) {
-    /* the file is in place but not indexed: remove it unless it replaced an indexed one
-     * (still under the stripe lock, so that a concurrent copy of this SOP cannot be hit) */
-    char abs[STORE_PATH_MAX];
-    if (mode == IDX_PUT_NEW && store_abs_path(g->st, rel, abs, sizeof abs) == 0) store_discard(abs);
+    /* the file is in place but not indexed: it goes (a replacement has its own name, the row
+     * still names the replaced file); still under the stripe lock, so that a concurrent copy
+     * of this SOP cannot be hit */
+    drop_new(g, a->sop_uid, rel, 0);
     pthread_mutex_unlock(&g->stripe[k]);
     log_error("ingest", "index write failed sop=%s error=\"%s\"", a->sop_uid, err);
     return refuse(r, INGEST_OUT_OF_RES, rc, "index write failed%s%s", "", "");
-  }
-  pthread_mutex_unlock(&g->stripe[k]);
-  if (dir_rc) {
-    /* indexed, but the name's durability is unknown: no Success; a retry finds it identical */
-    log_error("ingest", "directory fsync failed sop=%s error=\"%s\"", a->sop_uid, sa.err);
-    return refuse(r, INGEST_OUT_OF_RES, dir_rc, "cannot store the file durably%s%s", "", "");
   }
   if (mode == IDX_PUT_REPLACE && strcmp(old.path, rel) != 0) {
     char abs[STORE_PATH_MAX];
     if (store_abs_path(g->st, old.path, abs, sizeof abs) == 0) store_discard(abs);
   }
+  pthread_mutex_unlock(&g->stripe[k]);
   r->status = INGEST_SUCCESS;
   r->outcome = mode == IDX_PUT_NEW ? INGEST_STORED : INGEST_REPLACED;
   snprintf(r->path, sizeof r->path, "%s", rel);
@@ -330,11 +419,11 @@ static int commit_file(struct ingest *g, const struct ingest_attrs *a, const cha
 int ingest_commit_sealed(struct ingest *g, const struct ingest_attrs *a, const char *tmp, int64_t size,
                          const char *hash, struct ingest_result *r)
 {
-  return commit_file(g, a, tmp, size, hash, -1, r);
+  return commit_file(g, a, tmp, size, hash, FILE_UNSYNCED, -1, r);
 }
 
 int ingest_commit_unsynced(struct ingest *g, const struct ingest_attrs *a, const char *tmp, int64_t size,
                            const char *hash, int sync_fd, struct ingest_result *r)
 {
-  return commit_file(g, a, tmp, size, hash, sync_fd, r);
+  return commit_file(g, a, tmp, size, hash, FILE_SYNCFS, sync_fd, r);
 }

@@ -73,7 +73,8 @@ int ingest_check_space(struct ingest *g, int64_t bytes, struct ingest_result *re
  * Returns 0 with res->status success, or a TP_E* code with a failure status. Thread-safe;
  * instances with the same SOP Instance UID are serialised. */
 int ingest_commit(struct ingest *g, const struct ingest_attrs *a, const char *tmp_path, struct ingest_result *res);
-/* ingest_commit for a file already sealed by a store_writer (size and hash of its bytes, fsynced). */
+/* ingest_commit for a file sealed by a store_writer (size and hash of its bytes; closed, NOT
+ * fsynced: this call orders the fsyncs, see ingest.c DESIGN). Always consumes tmp_path. */
 int ingest_commit_sealed(struct ingest *g, const struct ingest_attrs *a, const char *tmp_path, int64_t size,
                          const char *hash, struct ingest_result *res);
 /* ingest_commit_sealed for a file closed by store_writer_close, not yet durable: after the

@@ -6,6 +6,7 @@
 #include "uid.h"
 
 #include <dirent.h>
+#include <openssl/evp.h>
 #include <errno.h>
 #include <fcntl.h>
 #include <stdio.h>
@@ -17,7 +18,35 @@ struct ctx {
   struct store *st;
   struct idx *ix;
   struct recover_stats *s;
+  int legacy;   /* the crash was a version-1/2 binary's (idx_schema_from): its rule (see recover.h) */
 };
+
+/* SHA-256 of a file in hex (rows of schema version 1). */
+static int sha256_file(const char *path, char hex[65])
+{
+  int fd = open(path, O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return TP_EIO;
+  int rc = TP_EIO;
+  unsigned char buf[1 << 16], md[32];
+  unsigned mdlen = 0;
+  EVP_MD_CTX *m = EVP_MD_CTX_new();
+  if (!m || EVP_DigestInit_ex(m, EVP_sha256(), NULL) != 1) goto fail;
+  for (;;) {
+    ssize_t k = read(fd, buf, sizeof buf);
+    if (k < 0) { if (errno == EINTR) continue; goto fail; }
+    if (k == 0) break;
+    if (EVP_DigestUpdate(m, buf, (size_t)k) != 1) goto fail;
+  }
+  if (EVP_DigestFinal_ex(m, md, &mdlen) != 1 || mdlen != 32) goto fail;
+  for (int i = 0; i < 32; i++) snprintf(hex + 2 * i, 3, "%02x", md[i]);
+  rc = 0;
+fail:
+  EVP_MD_CTX_free(m);
+  close(fd);
+  return rc;
+}
+
+static int fsync_parent(const char *abs);
 
 static int check_row(void *arg, const struct idx_row *r)
 {
@@ -48,12 +77,44 @@ static int check_row(void *arg, const struct idx_row *r)
     return 0;
   }
   if (rc) return rc;
-  if (size != r->size || strcmp(hash, r->hash) != 0) {
+  if (size == r->size && strcmp(hash, r->hash) == 0) return 0;
+  int old_kind = strlen(r->hash) == 64;  /* SHA-256, schema version 1 */
+  if (old_kind && size == r->size) {
+    /* another hash kind is not another file: the bytes decide (SHA-256 computed here) */
+    char sha[65];
+    if (sha256_file(abs, sha) == 0 && strcmp(sha, r->hash) == 0) {
+      if ((rc = idx_set_file(c->ix, r->sop_uid, size, hash))) return rc;
+      c->s->rows_upgraded++;
+      log_info("recover", "file intact, SHA-256 row given its XXH3-128 sop=%s hash=%s", r->sop_uid, hash);
+      return 0;
+    }
+  }
+  if (c->legacy) {
+    /* version 1/2 order: a replacement was fsynced and renamed over the old name before its
+     * row was updated, so a file that differs from its row is complete: the row follows it */
     if ((rc = idx_set_file(c->ix, r->sop_uid, size, hash))) return rc;
     c->s->rows_fixed++;
     log_warn("recover", "row updated to its replaced file sop=%s size=%lld hash=%s", r->sop_uid,
              (long long)size, hash);
+    return 0;
   }
+  if (old_kind) {
+    /* no crash of this version writes a SHA-256 row or renames over a row's file: damage from
+     * elsewhere, reported and left as it is */
+    c->s->rows_mismatch++;
+    log_error("recover", "file differs from its SHA-256 row (not a crash state) sop=%s path=%s", r->sop_uid, r->path);
+    return 0;
+  }
+  /* version 3 order: only a new instance's file is named (and its row committed) before its
+   * data is durable, and a replacement never takes the name of a file a row points at; so a
+   * file that differs from its row is a new instance whose data did not reach the disk (torn,
+   * zero-filled or short), never acknowledged: row and file go */
+  if ((rc = idx_remove(c->ix, r->sop_uid)) && rc != TP_ENOENT) return rc;
+  if (unlink(abs) == 0) fsync_parent(abs);
+  c->s->rows_torn++;
+  log_warn("recover",
+           "removed row and file whose data did not reach the disk (new instance, never acknowledged) "
+           "sop=%s path=%s size=%lld row_size=%lld", r->sop_uid, r->path, (long long)size, (long long)r->size);
   return 0;
 }
 
@@ -64,6 +125,16 @@ static int fsync_dir(const char *path)
   int rc = fsync(fd) == 0 ? 0 : TP_EIO;
   close(fd);
   return rc;
+}
+
+static int fsync_parent(const char *abs)
+{
+  char dir[STORE_PATH_MAX];
+  snprintf(dir, sizeof dir, "%s", abs);
+  char *slash = strrchr(dir, '/');
+  if (!slash) return TP_EPATH;
+  *slash = 0;
+  return fsync_dir(dir);
 }
 
 /* DATA/dicom/<study>/<series>/<sop>.dcm: remove files modified since `since` without a row. */
@@ -84,29 +155,34 @@ static int scan_series(struct ctx *c, const char *study, const char *series, dou
     if (e->d_name[0] == '.') continue;
     struct stat sb;
     if (fstatat(dirfd(d), e->d_name, &sb, AT_SYMLINK_NOFOLLOW) != 0 || !S_ISREG(sb.st_mode)) continue;
-    if ((double)sb.st_mtime + 1.0 < since) continue;
-    c->s->files_checked++;
     char sop[80];
-    size_t n = strlen(e->d_name);
-    int ours = n > 4 && n - 4 < sizeof sop && strcmp(e->d_name + n - 4, ".dcm") == 0;
-    if (ours) {
-      memcpy(sop, e->d_name, n - 4);
-      sop[n - 4] = 0;
-      ours = uid_valid(sop);
-    }
+    int ours = store_sop_of_name(e->d_name, sop, sizeof sop) == 0;
+    int recent = (double)sb.st_mtime + 1.0 >= since;
+    /* a file from before the window is looked at only if it is ours: a replaced file whose
+     * row already names its replacement (crash before the replaced file's unlink) is old */
+    if (!recent && !ours) continue;
+    if (recent) c->s->files_checked++;
     struct idx_found f;
-    int indexed = 0;
+    int indexed = 0, other_name = 0;
     if (ours && idx_find(c->ix, sop, &f) == 0) {
-      if (snprintf(rel, sizeof rel, "dicom/%s/%s/%s", study, series, e->d_name) < (int)sizeof rel)
+      if (snprintf(rel, sizeof rel, "dicom/%s/%s/%s", study, series, e->d_name) < (int)sizeof rel) {
         indexed = strcmp(f.path, rel) == 0;
+        /* the row names this SOP's other file in this directory */
+        size_t pl = strlen(rel) - strlen(e->d_name);
+        other_name = !indexed && strncmp(f.path, rel, pl) == 0 && strchr(f.path + pl, '/') == NULL;
+      }
     }
-    if (indexed) continue;
+    if (indexed || (!recent && !other_name)) continue;
     if (snprintf(abs, sizeof abs, "%s/%s", dir, e->d_name) >= (int)sizeof abs) continue;
     if (unlink(abs) == 0) {
       removed++;
       c->s->orphans_removed++;
-      log_warn("recover", "removed file without index row (never acknowledged) path=%s/%s/%s", study, series,
-               e->d_name);
+      if (other_name)
+        log_warn("recover", "removed the other file of an indexed instance (a replacement not acknowledged, or "
+                 "the file it replaced) path=%s/%s/%s indexed=%s", study, series, e->d_name, f.path);
+      else
+        log_warn("recover", "removed file without index row (never acknowledged) path=%s/%s/%s", study, series,
+                 e->d_name);
     }
   }
   closedir(d);
@@ -140,13 +216,15 @@ static int scan(struct ctx *c, double since)
 
 int recover_run(struct store *st, struct idx *ix, double window_s, struct recover_stats *out)
 {
-  struct ctx c = {st, ix, out};
   memset(out, 0, sizeof *out);
+  int from = idx_schema_from(ix);
+  struct ctx c = {st, ix, out, from > 0 && from < 3};
+  if (c.legacy) log_info("recover", "index from schema version %d: that version's recovery rule applies", from);
   double newest = 0, since = 0;
   int rc = idx_newest(ix, &newest);
   if (rc == 0) since = newest - window_s;
   else if (rc != TP_ENOENT) return rc;
-  /* only rows being replaced at the crash can disagree with their file: at most one per
+  /* only rows being written at the crash can disagree with their file: at most one per
    * association, so the most recent few thousand rows of the window are enough */
   if (rc == 0 && (rc = idx_each_since(ix, since, 4096, check_row, &c))) return rc;
   return scan(&c, since);

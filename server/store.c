@@ -401,7 +401,9 @@ static int writer_finish(struct store_writer *w, int do_fsync, int64_t *size, ch
 
 int store_writer_seal(struct store_writer *w, int64_t *size, char hash[STORE_HASH_HEX], char *err, size_t errlen)
 {
-  int rc = writer_finish(w, 1, size, hash, err, errlen);
+  /* no fsync here: ingest decides when (before the rename for a replacement, after it and beside
+   * the row commit for a new instance; see ingest.c) */
+  int rc = writer_finish(w, 0, size, hash, err, errlen);
   if (w->sfd >= 0) close(w->sfd);
   free(w);
   return rc;
@@ -517,6 +519,36 @@ int store_rename_in(struct store *s, const char *tmp, const char *rel, char *err
     struct stat sb;
     if (stat(tmp, &sb) != 0) { seterr(err, errlen, "rename from", tmp); return TP_EIO; }
   }
+}
+
+int store_rel_path_alt(const char *study, const char *series, const char *sop, char *buf, size_t n)
+{
+  int rc;
+  if ((rc = uid_check(study)) || (rc = uid_check(series)) || (rc = uid_check(sop))) return rc;
+  int m = snprintf(buf, n, "dicom/%s/%s/%s.r.dcm", study, series, sop);
+  return (m < 0 || (size_t)m >= n) ? TP_EPATH : 0;
+}
+
+int store_sop_of_name(const char *name, char *sop, size_t n)
+{
+  size_t len = strlen(name);
+  if (len <= 4 || strcmp(name + len - 4, ".dcm") != 0) return TP_EPATH;
+  len -= 4;
+  if (len > 2 && strncmp(name + len - 2, ".r", 2) == 0) len -= 2;
+  if (len == 0 || len >= n) return TP_EPATH;
+  memcpy(sop, name, len);
+  sop[len] = 0;
+  return uid_valid(sop) ? 0 : TP_EUID;
+}
+
+int store_sync_file(const char *path, char *err, size_t errlen)
+{
+  int fd = open(path, O_RDONLY | O_CLOEXEC);
+  if (fd < 0) { seterr(err, errlen, "open", path); return TP_EIO; }
+  int rc = fsync(fd) == 0 ? 0 : (errno == ENOSPC ? TP_ENOSPC : TP_EIO);
+  if (rc) seterr(err, errlen, "fsync", path);
+  close(fd);
+  return rc;
 }
 
 int store_discard(const char *path)

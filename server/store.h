@@ -6,8 +6,10 @@
  * An instance is written to a fresh path under DATA/tmp (store_tmp_path), sealed (store_seal:
  * content hash of the bytes on disk, fsync), then placed (store_place: directories created and their
  * parents fsynced, rename(2) into place, the series directory fsynced). After store_place returns
- * 0 the file survives a crash or power loss; the index row is written after it, so a row never
- * points at a missing file. The receiver's faster path: store_writer_close (no fsync), rename
+ * 0 the file survives a crash or power loss. The receiver's store_writer_seal does not fsync:
+ * ingest.c orders the fsyncs (a new instance's file may be named and indexed before its data is
+ * durable; recover.c removes such a row and file if the data did not survive). Another path
+ * (sync: filesystem): store_writer_close (no fsync), rename
  * (store_rename_in), then one store_syncfs for data, inode and name (see store.c). Paths are built
  * only from UIDs that pass uid_check. A store_writer's file has no name while it is written
  * (O_TMPFILE, where the file system has it) and gets its DATA/tmp path once complete (sealed or
@@ -58,8 +60,10 @@ struct store_writer;
 int store_writer_open(struct store *s, int need_sync_fd, struct store_writer **out, char *path, size_t n);
 /* Appends len bytes (buffered). TP_ENOSPC if the disk is full, TP_EIO on other errors. */
 int store_writer_write(struct store_writer *w, const void *buf, size_t len);
-/* Flushes, fsyncs and closes the file; its size and content hash (hex) go to size and hash. Frees w.
- * On error the file is removed. */
+/* Flushes and closes the file (named under DATA/tmp at the path store_writer_open gave); its size
+ * and content hash (hex) go to size and hash. Frees w. On error the file is removed. The file is
+ * NOT fsynced: its durability is the caller's (store_sync_file; ingest does it before the rename
+ * for a replacement, after it and beside the row commit for a new instance). */
 int store_writer_seal(struct store_writer *w, int64_t *size, char hash[STORE_HASH_HEX], char *err, size_t errlen);
 /* store_writer_seal without the fsync: flushes and closes the file (size and hash as above)
  * and hands over in *sync_fd a descriptor of DATA that was opened before the file was written,
@@ -84,6 +88,14 @@ int store_place(struct store *s, const char *tmp, const char *rel, char *err, si
  * series directory, after which the name is durable. */
 int store_rename_in(struct store *s, const char *tmp, const char *rel, char *err, size_t errlen);
 int store_sync_dir(struct store *s, const char *rel, char *err, size_t errlen);
+/* "dicom/<study>/<series>/<sop>.r.dcm": the other name of an instance, for a replacement, which
+ * never takes the name of the file it replaces (see ingest.c); TP_EUID/TP_EMISSING as above. */
+int store_rel_path_alt(const char *study, const char *series, const char *sop, char *buf, size_t n);
+/* The SOP Instance UID of a final file's name ("<sop>.dcm" or "<sop>.r.dcm") into sop (n bytes);
+ * TP_EPATH/TP_EUID if the name is not one of ours. */
+int store_sop_of_name(const char *name, char *sop, size_t n);
+/* fsync of an existing file by path (its data and inode durable on return). */
+int store_sync_file(const char *path, char *err, size_t errlen);
 /* Removes a file (tmp or placed); 0 if it is gone. */
 int store_discard(const char *path);
 /* Free space of the file system holding DATA, in MiB (for the min_free_mb rule). */

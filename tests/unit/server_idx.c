@@ -112,7 +112,7 @@ static void insert_find_counts(void **state)
   assert_int_equal(q1("SELECT instance_count FROM series WHERE series_uid = '1.2.3.4'"), 2);
   assert_int_equal(q1("SELECT count(*) FROM instances"), 2);
   assert_int_equal(q1("SELECT rows FROM instances WHERE sop_uid = '1.2.3.4.6'"), 512);
-  assert_int_equal(q1("SELECT PRAGMA_user_version FROM (SELECT user_version AS PRAGMA_user_version FROM pragma_user_version)"), 2);
+  assert_int_equal(q1("SELECT PRAGMA_user_version FROM (SELECT user_version AS PRAGMA_user_version FROM pragma_user_version)"), 3);
 }
 
 static void sweep_and_reopen(void **state)
@@ -243,13 +243,17 @@ static void rejects_newer_schema_and_garbage(void **state)
   assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
   idx_close(ix);
   sqlite3 *db;
-  /* an index of version 1 (SHA-256 hashes) is migrated to 2 in place */
+  /* an index of version 1 (SHA-256 hashes) is migrated to 3 in place, and says where it came from */
   assert_int_equal(sqlite3_open(dbpath, &db), SQLITE_OK);
   assert_int_equal(sqlite3_exec(db, "PRAGMA user_version = 1", NULL, NULL, NULL), SQLITE_OK);
   sqlite3_close(db);
   assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
+  assert_int_equal(idx_schema_from(ix), 1);
   idx_close(ix);
-  assert_int_equal(q1("SELECT user_version FROM pragma_user_version"), 2);
+  assert_int_equal(q1("SELECT user_version FROM pragma_user_version"), 3);
+  assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
+  assert_int_equal(idx_schema_from(ix), 3);
+  idx_close(ix);
   assert_int_equal(sqlite3_open(dbpath, &db), SQLITE_OK);
   assert_int_equal(sqlite3_exec(db, "PRAGMA user_version = 99", NULL, NULL, NULL), SQLITE_OK);
   sqlite3_close(db);

@@ -204,6 +204,10 @@ static void duplicates(void **state)
   write_tmp(repl, tmp, sizeof tmp, "second");
   assert_int_equal(ingest_commit(repl, &a, tmp, &r), 0);
   assert_int_equal(r.outcome, INGEST_REPLACED);
+  /* a replacement takes the other name (<sop>.r.dcm); the replaced file is gone */
+  assert_non_null(strstr(r.path, "/1.2.99.1.7.r.dcm"));
+  assert_int_equal(store_hash_file(abs, &size, hash), TP_ENOENT);
+  assert_int_equal(store_abs_path(st, r.path, abs, sizeof abs), 0);
   assert_int_equal(store_hash_file(abs, &size, hash), 0);
   assert_int_equal(size, 6);
   struct idx_found f;
@@ -314,6 +318,8 @@ static void stored_and_no_leak(void **state)
   fd = write_unsynced(tmp, sizeof tmp, "third", 50000, &size, hash);
   assert_int_equal(ingest_commit_unsynced(g, &a, tmp, size, hash, fd, &r), 0);
   assert_int_equal(r.outcome, INGEST_REPLACED);
+  assert_int_equal(store_hash_file(abs, &fsize, fhash), TP_ENOENT);  /* the replaced name is gone */
+  assert_int_equal(store_abs_path(st, r.path, abs, sizeof abs), 0);
   assert_int_equal(store_hash_file(abs, &fsize, fhash), 0);
   assert_string_equal(fhash, hash);
   assert_int_equal(idx_find(ix, "1.2.98.1.1", &f), 0);

@@ -3,7 +3,8 @@
 Used by the ingestion tests (tests/integration/ingest_*.sh through tp_check_store in tests/lib.sh).
 Checks, and prints every violation before failing (exit 1):
   - PRAGMA integrity_check of DATA/index.sqlite answers ok;
-  - every instances row: its path is dicom/<study_uid>/<series_uid>/<sop_uid>.dcm of its own rows,
+  - every instances row: its path is dicom/<study_uid>/<series_uid>/<sop_uid>.dcm (or <sop_uid>.r.dcm,
+    the other name a replacement takes) of its own rows,
     resolves inside DATA, exists, has the indexed size and content hash (hex: XXH3-128, 32 digits;
     SHA-256, 64 digits, in rows of an index of schema version 1);
   - every file under DATA/dicom is indexed (no orphans), and nothing else sits there;
@@ -46,8 +47,9 @@ def main():
     indexed = set()
     for sop, path, size, digest, series, study in rows:
         want = "dicom/%s/%s/%s.dcm" % (study, series, sop)
-        if path != want:
-            errors.append("%s: path %r, expected %r" % (sop, path, want))
+        alt = "dicom/%s/%s/%s.r.dcm" % (study, series, sop)  # a replacement's other name
+        if path not in (want, alt):
+            errors.append("%s: path %r, expected %r or %r" % (sop, path, want, alt))
         full = os.path.realpath(os.path.join(data, path))
         if not full.startswith(data + os.sep):
             errors.append("%s: path %r leaves the data directory" % (sop, path))

@@ -13,6 +13,7 @@
 #include <math.h>
 #include <pthread.h>
 #include <stdint.h>
+#include <string.h>
 #include <stdio.h>
 #include <stdlib.h>
 
@@ -211,24 +212,78 @@ static int x_det3(int l[9], double d[9][2], double *h)
   return x_sum(ns, s, n2, t2, h);
 }
 
-/* Fast exact path for the commonest degenerate input, points with small integer coordinates (a
- * voxel grid before its affine map, benchmark grids): when every difference is an integer below
- * 2^20 in magnitude, the determinants fit in 128-bit integers (insphere < 2^110). */
-#define SMALLINT(x) (fabs(x) < 1048576.0 && (x) == (double)(int32_t)(x))
+/* Fast exact path for the commonest degenerate input, points on a fine dyadic grid: integers
+ * (benchmark grids), or multiples of 1/2, 1/4, ... (marching-tetrahedra vertices are midpoints
+ * of voxel-centre edges: the shared surfaces are multiples of 0.5 mm). When every difference
+ * p - o is exact (two_diff's tail is 0) and is an integer times 2^-s, s <= 16, the scaled
+ * differences are integers and the determinant of the scaled integers fits in 128 bits (orient
+ * entries below 2^30: < 2^93; insphere entries below 2^21: < 2^111); scaling every difference by
+ * 2^s multiplies the determinant by a positive power of two, so its sign is the true one.
+ * The tail test matters: a rounded difference can be an integer when the true one is not (the
+ * doubles 1.1 - 0.1 differ by 1 + 8.3e-17, which rounds to 1), and a determinant of rounded
+ * differences can then be 0 where the true one is not (tests/unit/worker_pred.c has such a tet). */
 typedef __int128 i128;
+#define SMALLINT(x) (fabs(x) < 1048576.0 && (x) == (double)(int32_t)(x))
+
+/* binary digits after the point of x (a finite double): 0 for integers, 1 for odd halves ...;
+ * read off the bits (frexp and ldexp are library calls, and this runs on every exact test) */
+static inline int frac_bits(double x)
+{
+  uint64_t b;
+  memcpy(&b, &x, sizeof b);
+  int ex = (int)((b >> 52) & 0x7ff);
+  uint64_t m = b & 0xfffffffffffffull;
+  if (ex == 0) return m ? 1 << 20 : 0; /* zero, or subnormal: not on a grid worth the path */
+  m |= 1ull << 52;                      /* x = m 2^(ex - 1075) */
+  int f = 1075 - ex - __builtin_ctzll(m);
+  return f > 0 ? f : 0;
+}
+
+/* w[3i+k] = (p[i][k] - o[k]) 2^s as integers, all below `bound` in magnitude; 0 when a
+ * difference is inexact, needs s > 16, or is too large: then the expansion path decides */
+static int dyadic_diffs(const double *const *p, int np, const double *o, double bound, int64_t *w)
+{
+  /* first the cheapest case, integer coordinates below 2^20 (benchmark grids): their
+   * differences are exact integers below 2^21, within both bounds' use below */
+  int ints = 1;
+  for (int k = 0; k < 3 && ints; k++)
+    ints = SMALLINT(o[k]);
+  for (int i = 0; i < np && ints; i++)
+    for (int k = 0; k < 3 && ints; k++)
+      ints = SMALLINT(p[i][k]);
+  if (ints) {
+    for (int i = 0; i < np; i++)
+      for (int k = 0; k < 3; k++)
+        w[3 * i + k] = (int64_t)p[i][k] - (int64_t)o[k];
+    return 1;
+  }
+  double u[12];
+  int s = 0;
+  for (int i = 0; i < np; i++)
+    for (int k = 0; k < 3; k++) {
+      double x, y;
+      two_diff(p[i][k], o[k], &x, &y);
+      if (y != 0.0 || !(fabs(x) < bound)) return 0;
+      int f = frac_bits(x);
+      if (f > s) s = f;
+      u[3 * i + k] = x;
+    }
+  if (s > 16) return 0;
+  const double scale = (double)(1u << s); /* exact, and so is every product below */
+  for (int j = 0; j < 3 * np; j++) {
+    double v = u[j] * scale;
+    if (!(fabs(v) < bound)) return 0;
+    w[j] = (int64_t)v;
+  }
+  return 1;
+}
 
 static double orient3d_exact(const double *a, const double *b, const double *c, const double *d)
 {
   {
-    double u[9] = {b[0] - a[0], b[1] - a[1], b[2] - a[2], c[0] - a[0], c[1] - a[1],
-                   c[2] - a[2], d[0] - a[0], d[1] - a[1], d[2] - a[2]};
-    int ok = 1;
-    for (int k = 0; k < 9 && ok; k++)
-      ok = SMALLINT(u[k]);
-    if (ok) { /* the subtractions of integers below 2^20 were exact */
-      int64_t w[9];
-      for (int k = 0; k < 9; k++)
-        w[k] = (int64_t)u[k];
+    const double *p[3] = {b, c, d};
+    int64_t w[9];
+    if (dyadic_diffs(p, 3, a, 0x1p30, w)) { /* products < 2^60 in int64, the sum < 2^93 */
       i128 det = (i128)w[0] * (w[4] * w[8] - w[5] * w[7]) -
                  (i128)w[1] * (w[3] * w[8] - w[5] * w[6]) +
                  (i128)w[2] * (w[3] * w[7] - w[4] * w[6]);
@@ -305,14 +360,7 @@ static double insphere_exact(const double *a, const double *b, const double *c, 
   const double *p[4] = {a, b, c, d};
   {
     int64_t w[4][3];
-    int ok = 1;
-    for (int i = 0; i < 4 && ok; i++)
-      for (int k = 0; k < 3 && ok; k++) {
-        double u = p[i][k] - e[k];
-        ok = SMALLINT(u);
-        if (ok) w[i][k] = (int64_t)u;
-      }
-    if (ok) {
+    if (dyadic_diffs(p, 4, e, 0x1p21, &w[0][0])) {
       i128 det = 0;
       for (int i = 0; i < 4; i++) {
         int64_t r[3][3];

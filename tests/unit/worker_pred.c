@@ -348,6 +348,34 @@ static void test_geom(void **state)
     assert_true(fabs(tc[k] - 1.0 / 3) < 1e-12);
 }
 
+/* Differences that round to integers while the true ones are not (the doubles 1.1 - 0.1 differ
+ * by 1 + 8.3e-17): the determinant of the rounded differences is 0, the true one is not. The
+ * expected signs and values come from exact rational arithmetic (Python's fractions) on the same
+ * doubles. A fast path that trusted the rounded integers answered 0 for both. */
+static void test_rounded_integer_differences(void **state)
+{
+  (void)state;
+  const double a[3] = {0, 0, 0.1}, b[3] = {1, 0, 1.1}, c[3] = {0, 1, 0.1}, d[3] = {2, 0, 2.1};
+  double o = pred_orient3d(a, b, c, d); /* exact: -8.326672684688674e-17 */
+  assert_true(o < 0);
+  assert_true(fabs(o + 8.326672684688674e-17) < 1e-30);
+  assert_true(pred_orient3d(b, a, c, d) > 0);
+  /* integer-rounded differences on a cospherical lattice configuration; truly e is inside */
+  const double p[3] = {3.7, 3.1, 1.1}, q[3] = {0.7, 3.1, 0.1}, r[3] = {1.7, 2.1, 0.1},
+               s[3] = {3.7, 2.1, 2.1}, e[3] = {1.7, 1.1, 1.1};
+  assert_true(pred_orient3d(p, q, r, s) > 0);
+  double i = pred_insphere(p, q, r, s, e); /* exact: +1.332267629550188e-15 */
+  assert_true(i > 0);
+  assert_true(fabs(i - 1.332267629550188e-15) < 1e-28);
+  assert_true(pred_insphere(q, p, r, s, e) < 0);
+  /* and the dyadic grid (multiples of 0.5, as marching-tetrahedra surfaces) stays exact: a
+   * coplanar set is 0, a tet off the plane by half a unit has the integer determinant's sign */
+  const double g0[3] = {0.5, 0.5, 1.5}, g1[3] = {2.5, 0.5, 1.5}, g2[3] = {0.5, 3.5, 1.5},
+               g3[3] = {7.5, 9.5, 1.5}, g4[3] = {7.5, 9.5, 2.0};
+  assert_true(pred_orient3d(g0, g1, g2, g3) == 0.0);
+  assert_true(pred_orient3d(g0, g1, g2, g4) > 0);
+}
+
 /* closest point on a triangle: one point in each of the seven Voronoi regions, then random
  * points against a dense sampling of the triangle (nothing sampled may be closer) */
 static void test_tri_closest(void **state)
@@ -405,6 +433,7 @@ int main(void)
       cmocka_unit_test(test_insphere_sos),
       cmocka_unit_test(test_geom),
       cmocka_unit_test(test_tri_closest),
+      cmocka_unit_test(test_rounded_integer_differences),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

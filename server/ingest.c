@@ -224,12 +224,20 @@ int ingest_commit(struct ingest *g, const struct ingest_attrs *a, const char *tm
 /* The new instance's three flushes, at the same time: the file's fsync (unless done already) on
  * the association's thread, its series directory's fsync on a thread of its own, while the
  * committer commits the row (idx_put_overlap). */
-struct new_arg { struct store *st; const char *rel; int file_synced; int dir_rc; char err[256], derr[256]; };
+struct new_arg {
+  struct store *st;
+  const char *rel;
+  int file_synced, dir_rc;
+  double file_ms, dir_ms;  /* debug timings */
+  char err[256], derr[256];
+};
 
 static void *sync_dir_main(void *arg)
 {
   struct new_arg *a = arg;
+  double t0 = now_s();
   a->dir_rc = store_sync_dir(a->st, a->rel, a->derr, sizeof a->derr);
+  a->dir_ms = (now_s() - t0) * 1e3;
   return NULL;
 }
 
@@ -242,8 +250,10 @@ static int sync_new(void *arg)
   pthread_t t;
   int threaded = pthread_create(&t, NULL, sync_dir_main, a) == 0;
   if (!threaded) sync_dir_main(a);
+  double t0 = now_s();
   if (store_abs_path(a->st, a->rel, abs, sizeof abs)) rc = TP_EPATH;
   else rc = store_sync_file(abs, a->err, sizeof a->err);
+  a->file_ms = (now_s() - t0) * 1e3;
   if (threaded) pthread_join(t, NULL);
   if (!rc && a->dir_rc) {
     rc = a->dir_rc;
@@ -356,6 +366,7 @@ static int commit_file(struct ingest *g, const struct ingest_attrs *a, const cha
   fill_row(&row, a, rel, size, hash);
   double tp = now_s();
   int sync_rc = 0;
+  double na_file_ms = 0, na_dir_ms = 0;
   char serr[256] = "";
   if (fs == FILE_SYNCFS) {
     /* data, inode and name durable (syncfs), then the row */
@@ -369,9 +380,11 @@ static int commit_file(struct ingest *g, const struct ingest_attrs *a, const cha
     /* a new instance: file fsync, directory fsync and row commit at once; Success waits for
      * all three, and recover.c removes a row of the crash window whose file's name or data did
      * not survive (such an instance was never acknowledged) */
-    struct new_arg na = {g->st, rel, fs == FILE_SYNCED, 0, "", ""};
+    struct new_arg na = {g->st, rel, fs == FILE_SYNCED, 0, 0, 0, "", ""};
     rc = idx_put_overlap(g->ix, &row, mode, sync_new, &na, &sync_rc, err, sizeof err);
     if (sync_rc) snprintf(serr, sizeof serr, "%s", na.err);
+    na_file_ms = na.file_ms;
+    na_dir_ms = na.dir_ms;
     if (rc == 0 && sync_rc) {
       /* indexed, but its bytes may never reach the disk (a failed fsync can leave the pages
        * clean): row and file go, so that a retry is stored anew rather than found identical */
@@ -381,8 +394,9 @@ static int commit_file(struct ingest *g, const struct ingest_attrs *a, const cha
       return refuse(r, INGEST_OUT_OF_RES, sync_rc, "cannot store the file durably%s%s", "", "");
     }
   }
-  log_debug("ingest", "timing sop=%s seal+place_ms=%.2f index_ms=%.2f", a->sop_uid, (tp - t_start) * 1e3,
-            (now_s() - tp) * 1e3);
+  log_debug("ingest", "timing sop=%s seal+place_ms=%.2f index_ms=%.2f file_fsync_ms=%.2f dir_fsync_ms=%.2f",
+            a->sop_uid, (tp - t_start) * 1e3, (now_s() - tp) * 1e3, fs == FILE_UNSYNCED ? na_file_ms : 0.0,
+            fs == FILE_UNSYNCED ? na_dir_ms : 0.0);
   if (sync_rc) {
     /* in place but of unknown durability, not indexed: not acknowledged. A new file goes; a
      * replacement under the other name goes too (the row still names the replaced file) */

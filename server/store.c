@@ -30,17 +30,19 @@
  * other since) is reported to this instance rather than to whoever synced first.
  *
  * A store_writer's file is anonymous while it is written (O_TMPFILE in DATA/tmp) and gets its
- * name under DATA/tmp (linkat through /proc/self/fd) only once complete, after its fsync. On ext4
- * without a journal an fsync of a file whose directory entry is new also writes that directory's
- * blocks and inode, one synchronous write after the other, before the device flush; DATA/tmp's
- * entry needs no durability (tmp/ is emptied at start-up), so the file is fsynced before it has
- * one: data, inode, flush. Then the rename into place and the fsync of the series directory, as
- * before. A broken association's partial file simply disappears when its descriptor is closed;
+ * name under DATA/tmp (linkat through /proc/self/fd) only once complete. store_writer_seal does
+ * not fsync (since schema version 3): ingest.c fsyncs a new instance's file after its rename,
+ * beside the directory fsync and the row commit, and a replacement's before its rename (see
+ * ingest.c DESIGN). On ext4 without a journal the fsync of a file whose directory entry is new
+ * also writes that directory's blocks and inode (EXT4_STATE_NEWENTRY, ext4_sync_parent): after
+ * the rename that is the series directory, which the directory fsync beside it needs anyway. A
+ * broken association's partial file simply disappears when its descriptor is closed;
  * after a crash or power loss an anonymous file has no name to clean up (the file system frees
  * it: the orphan list of a journalled file system at mount, e2fsck without a journal). Where
  * O_TMPFILE or /proc is missing (probed at store_open), files are named from the start.
- * Measured on the 2-core VM (ext4 without a journal, 4 associations, 1000 instances of 512 KiB):
- * 8.3-8.4 disk writes per instance instead of 9.1-9.5. Tried and not kept: early write-back
+ * Measured on the 2-core VM (ext4 without a journal, 4 associations, 1000 instances of 512 KiB),
+ * when the file was still fsynced before its link: 8.3-8.4 disk writes per instance instead of
+ * 9.1-9.5. Tried and not kept: early write-back
  * (sync_file_range SYNC_FILE_RANGE_WRITE every 256 KiB while the instance arrives), which made
  * the fsync itself shorter but cost 2 more disk writes per instance (10.5-10.7) and no rate or
  * CPU gain that stood out of this VM's noise. */

@@ -124,8 +124,9 @@ int srv_run(const struct cfg *cfg)
     /* a new data directory has no marker either: say nothing when there was nothing to check */
     if (rs.rows_checked || rs.files_checked)
       log_info("main", "recovery after unclean stop rows_checked=%ld rows_fixed=%ld rows_removed=%ld "
-               "rows_missing_file=%ld files_checked=%ld orphans_removed=%ld", rs.rows_checked, rs.rows_fixed,
-               rs.rows_removed, rs.rows_missing_file, rs.files_checked, rs.orphans_removed);
+               "rows_torn=%ld rows_upgraded=%ld rows_mismatch=%ld rows_missing_file=%ld files_checked=%ld "
+               "orphans_removed=%ld", rs.rows_checked, rs.rows_fixed, rs.rows_removed, rs.rows_torn,
+               rs.rows_upgraded, rs.rows_mismatch, rs.rows_missing_file, rs.files_checked, rs.orphans_removed);
   }
   struct ingest_opts io = {cfg->min_free_mb, cfg->duplicates == CFG_DUP_REPLACE};
   if ((rc = ingest_new(s.ix, st, &io, &g))) goto fail;

@@ -95,7 +95,8 @@ tp_storescu_acked() {
 }
 
 # tp_check_store DATA [--allow-nonempty-tmp]: the data directory is consistent: every indexed file
-# exists with its size and SHA-256, sits at dicom/<study>/<series>/<sop>.dcm, every file under dicom/
+# exists with its size and content hash (XXH3-128; SHA-256 in rows of schema version 1), sits at
+# dicom/<study>/<series>/<sop>.dcm (or <sop>.r.dcm, a replacement's other name), every file under dicom/
 # is indexed, tmp/ is empty, PRAGMA integrity_check says ok. Prints what is wrong and fails.
 tp_check_store() { "$TP_PY" "$TP_INGEST_HELPERS/check_store.py" "$@"; }
 

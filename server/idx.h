@@ -2,9 +2,8 @@
  * that a PostgreSQL backend can be added without touching the listener or the ingest policy.
  * The SQLite backend is idx_sqlite.c (idx_sqlite_open).
  *
- * Writes (idx_put, idx_sweep, idx_set_file, idx_remove) are durable when they return 0: a
- * backend commits and flushes them before returning and may group the writes of concurrent
- * callers into one transaction. Every
+ * Writes (idx_put, idx_sweep) are durable when they return 0: a backend commits them before
+ * returning and may group the writes of concurrent callers into one transaction. Every
  * function is safe to call from any thread. */
 #ifndef IDX_H
 #define IDX_H

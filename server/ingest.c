@@ -14,10 +14,9 @@
  * closed but not fsynced (store_writer_seal).
  * - A NEW instance (no row for its SOP): renamed to <sop>.dcm at once, then three things at the
  *   same time: the file's fsync on the association's thread, its series directory's fsync on a
- *   short-lived thread, and the row's commit in the index's group commit (idx_put_overlap),
- *   which returns once that commit's WAL frames are flushed too (the flush runs off the
- *   committer: idx_sqlite.c DESIGN). Success only when all three are done, so an acknowledged
- *   instance has its data, name and row on disk. The serial chain is one flush latency instead of two (file fsync, then directory
+ *   short-lived thread, and the row's commit in the index's group commit (idx_put_overlap).
+ *   Success only when all three are done, so an acknowledged instance has its data, name and row
+ *   on disk. The serial chain is one flush latency instead of two (file fsync, then directory
  *   fsync beside the WAL commit). A crash in between can leave a row whose file's data did not
  *   reach the disk: recover.c finds it (size or hash differ) and removes row and file, which were
  *   never acknowledged. If the fsync fails after the row committed, row and file are removed
@@ -30,9 +29,7 @@
  *   crash at any point leaves the acknowledged instance (old or new) intact; recover.c removes the
  *   other name's file. This is what lets recovery call every differing row "torn new instance".
  * - Duplicates kept or identical: the new file is discarded without ever being fsynced.
- * - sync: filesystem: rename (a replacement to the other name), one syncfs, then the row (its
- *   commit and its own WAL flush: the row is never committed before the syncfs that covers its
- *   file, and its WAL flush starts after its commit; see store.c).
+ * - sync: filesystem: rename (a replacement to the other name), one syncfs, the row (see store.c).
  * - ingest_commit (a file already fsynced by store_seal): as a new instance without the fsync. */
 #include "ingest.h"
 

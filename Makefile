@@ -26,7 +26,7 @@ LDFLAGS  := -pthread -Wl,--as-needed $(SAN)
 
 DCMTK_LIBS  := -ldcmjpls -ldcmtkcharls -ldcmjpeg -lijg8 -lijg12 -lijg16 -ldcmimage -ldcmimgle \
                -ldcmnet -ldcmtls -ldcmdata -loflog -lofstd
-SERVER_LIBS := $(DCMTK_LIBS) -lsqlite3 -lmicrohttpd -lcjson -luv -lz -lssl -lcrypto -lm
+SERVER_LIBS := $(DCMTK_LIBS) -lsqlite3 -lmicrohttpd -lcjson -luv -lz -lcrypto -lm
 WORKER_LIBS := $(DCMTK_LIBS) -lopenjp2 -lcjson -lz -lm
 TEST_LIBS   := -lcmocka
 

@@ -6,7 +6,6 @@
 #include "uid.h"
 
 #include <dirent.h>
-#include <openssl/evp.h>
 #include <errno.h>
 #include <fcntl.h>
 #include <stdio.h>
@@ -20,31 +19,6 @@ struct ctx {
   struct recover_stats *s;
   int legacy;   /* the crash was a version-1/2 binary's (idx_schema_from): its rule (see recover.h) */
 };
-
-/* SHA-256 of a file in hex (rows of schema version 1). */
-static int sha256_file(const char *path, char hex[65])
-{
-  int fd = open(path, O_RDONLY | O_CLOEXEC);
-  if (fd < 0) return TP_EIO;
-  int rc = TP_EIO;
-  unsigned char buf[1 << 16], md[32];
-  unsigned mdlen = 0;
-  EVP_MD_CTX *m = EVP_MD_CTX_new();
-  if (!m || EVP_DigestInit_ex(m, EVP_sha256(), NULL) != 1) goto fail;
-  for (;;) {
-    ssize_t k = read(fd, buf, sizeof buf);
-    if (k < 0) { if (errno == EINTR) continue; goto fail; }
-    if (k == 0) break;
-    if (EVP_DigestUpdate(m, buf, (size_t)k) != 1) goto fail;
-  }
-  if (EVP_DigestFinal_ex(m, md, &mdlen) != 1 || mdlen != 32) goto fail;
-  for (int i = 0; i < 32; i++) snprintf(hex + 2 * i, 3, "%02x", md[i]);
-  rc = 0;
-fail:
-  EVP_MD_CTX_free(m);
-  close(fd);
-  return rc;
-}
 
 static int fsync_parent(const char *abs);
 
@@ -80,9 +54,9 @@ static int check_row(void *arg, const struct idx_row *r)
   if (size == r->size && strcmp(hash, r->hash) == 0) return 0;
   int old_kind = strlen(r->hash) == 64;  /* SHA-256, schema version 1 */
   if (old_kind && size == r->size) {
-    /* another hash kind is not another file: the bytes decide (SHA-256 computed here) */
-    char sha[65];
-    if (sha256_file(abs, sha) == 0 && strcmp(sha, r->hash) == 0) {
+    /* another hash kind is not another file: the bytes decide (the old kind computed again) */
+    char sha[STORE_HASH_HEX];
+    if (store_hash_file_v1(abs, sha) == 0 && strcmp(sha, r->hash) == 0) {
       if ((rc = idx_set_file(c->ix, r->sop_uid, size, hash))) return rc;
       c->s->rows_upgraded++;
       log_info("recover", "file intact, SHA-256 row given its XXH3-128 sop=%s hash=%s", r->sop_uid, hash);

@@ -10,8 +10,10 @@
  * instance for one of them makes no mkdir calls (a directory removed behind the store's back is
  * created again when the rename into it fails).
  *
- * The receiver (scp.cc through ingest_commit_unsynced) does not fsync each file and directory:
- * it writes the file, renames it into place and calls syncfs(2) once (store_syncfs). syncfs
+ * With `sync: filesystem` (opt-in; the default `sync: file` fsyncs the file and its directory,
+ * ordered by ingest.c) the receiver (scp.cc through ingest_commit_unsynced) does not fsync each
+ * file and directory: it writes the file, renames it into place and calls syncfs(2) once
+ * (store_syncfs). syncfs
  * writes back the data and inode of every dirty file and the dirty directory blocks of the file
  * system, waits for them, and has the file system flush the device cache; on a journalling file
  * system (ext4 with a journal, XFS) that flush is the journal commit, which holds the renames.
@@ -54,6 +56,7 @@
 #include <dirent.h>
 #include <errno.h>
 #include <fcntl.h>
+#include <openssl/evp.h>
 #include <pthread.h>
 #include <stdatomic.h>
 #include <stdio.h>
@@ -271,6 +274,30 @@ fail:
   if (fa >= 0) close(fa);
   if (fb >= 0) close(fb);
   free(ba);
+  return rc;
+}
+
+int store_hash_file_v1(const char *path, char hex[STORE_HASH_HEX])
+{
+  int fd = open(path, O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return TP_EIO;
+  int rc = TP_EIO;
+  unsigned char buf[1 << 16], md[32];
+  unsigned mdlen = 0;
+  EVP_MD_CTX *m = EVP_MD_CTX_new();
+  if (!m || EVP_DigestInit_ex(m, EVP_sha256(), NULL) != 1) goto fail;
+  for (;;) {
+    ssize_t k = read(fd, buf, sizeof buf);
+    if (k < 0) { if (errno == EINTR) continue; goto fail; }
+    if (k == 0) break;
+    if (EVP_DigestUpdate(m, buf, (size_t)k) != 1) goto fail;
+  }
+  if (EVP_DigestFinal_ex(m, md, &mdlen) != 1 || mdlen != 32) goto fail;
+  for (int i = 0; i < 32; i++) snprintf(hex + 2 * i, 3, "%02x", md[i]);
+  rc = 0;
+fail:
+  EVP_MD_CTX_free(m);
+  close(fd);
   return rc;
 }
 

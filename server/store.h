@@ -48,6 +48,9 @@ int store_abs_path(const struct store *s, const char *rel, char *buf, size_t n);
 int store_seal(const char *path, int64_t *size, char hash[STORE_HASH_HEX], char *err, size_t errlen);
 /* Content hash (hex) and size of a file, without fsync. */
 int store_hash_file(const char *path, int64_t *size, char hash[STORE_HASH_HEX]);
+/* The content hash of indexes before schema version 2 (SHA-256, 64 hex digits) of a file, for
+ * recovery's check of such old rows; 0 or TP_EIO. */
+int store_hash_file_v1(const char *path, char hex[STORE_HASH_HEX]);
 /* 1 if the two files hold the same bytes, 0 if not, TP_EIO if either cannot be read. */
 int store_same_content(const char *a, const char *b);
 /* A file being written under DATA/tmp, hashed as it is written (so that sealing needs no

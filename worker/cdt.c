@@ -446,10 +446,7 @@ static int split_edge(struct cdt *c, int a, int b)
   /* near, not at, the midpoint: voxel surfaces are full of coplanar cocircular points, and exact
    * midpoints keep landing on their symmetry centres (the other diagonal of a square, a grid
    * line), where the perturbed Delaunay choice may miss the new halves again */
-  c->rng ^= c->rng << 13;
-  c->rng ^= c->rng >> 7;
-  c->rng ^= c->rng << 17;
-  double tpar = 0.45 + 0.1 * (double)(c->rng >> 11) / 9007199254740992.0, m[3];
+  double tpar = 0.45 + 0.1 * dt3_unit(&c->rng), m[3];
   /* concentric shells (Ruppert; Shewchuk): on an edge with exactly one input-vertex end, split at a
    * power-of-two distance from that vertex, so that the edges around a small-angle vertex are cut
    * at equal radii and the new points do not encroach on each other without end */

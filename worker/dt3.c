@@ -37,15 +37,6 @@
 
 #define X(v) (d->xyz + 3 * (size_t)(v))
 
-static uint64_t xrand(uint64_t *s)
-{
-  uint64_t x = *s;
-  x ^= x << 13;
-  x ^= x >> 7;
-  x ^= x << 17;
-  return *s = x;
-}
-
 int dt3__grow(void **p, int *cap, int need, size_t elem)
 {
   if (need <= *cap) return 0;
@@ -201,7 +192,7 @@ int dt3_locate(struct dt3 *d, const double p[3], int hint)
   int prev = -1;
   for (;;) {
     const int *q = TV(t);
-    int r = (int)(xrand(&d->rng) & 3), moved = 0;
+    int r = (int)(dt3_rand(&d->rng) & 3), moved = 0;
     for (int k = 0; k < 4; k++) {
       int i = (r + k) & 3, u = TN(t)[i] >> 2;
       if (u == prev) continue;
@@ -645,7 +636,7 @@ int dt3_build(struct dt3 *d, const double *xyz, int n, int *id_out, char *err, s
   while (rmax < 31 && ((int64_t)n >> (rmax + 13)) > 0)
     rmax++;
   for (int i = 0; i < n; i++) {
-    uint64_t x = xrand(&d->rng) | (1ull << 40);
+    uint64_t x = dt3_rand(&d->rng) | (1ull << 40);
     int r = __builtin_ctzll(x);
     if (r > rmax) r = rmax;
     uint32_t key = (uint32_t)(rmax - r) << 27 | hilbert(xyz + 3 * (size_t)i, lo, cell, 9);

@@ -101,6 +101,19 @@ uint32_t dt3_hilbert_key(const double p[3], const double lo[3], double cell);
 #define TV(t) (d->tt + 8 * (size_t)(t))
 #define TN(t) (d->tt + 8 * (size_t)(t) + 4)
 
+/* The mesher's one random stream (xorshift64, Marsaglia's 13/7/17): walk randomisation and BRIO
+ * rounds here, split positions in cdt.c, perturbations in tetq.c; reproducible from the seed. */
+static inline uint64_t dt3_rand(uint64_t *s)
+{
+  uint64_t x = *s;
+  x ^= x << 13;
+  x ^= x >> 7;
+  x ^= x << 17;
+  return *s = x;
+}
+/* uniform in [0, 1), 53 bits */
+static inline double dt3_unit(uint64_t *s) { return (double)(dt3_rand(s) >> 11) / 9007199254740992.0; }
+
 static inline int dt3_is_inf(const struct dt3 *d, int t)
 {
   return TV(t)[3] == DT3_INF;

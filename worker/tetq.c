@@ -87,6 +87,9 @@ static int qbit_reset(struct cdt *c, int nt)
 static inline void qbit_set(struct cdt *c, int t) { c->qbit[t >> 3] |= (uint8_t)(1u << (t & 7)); }
 static inline int qbit_get(const struct cdt *c, int t) { return c->qbit[t >> 3] >> (t & 7) & 1; }
 
+/* uniform in [-1, 1) */
+static double urand(uint64_t *r) { return dt3_unit(r) * 2 - 1; }
+
 static double d2(const double *a, const double *b)
 {
   double x = a[0] - b[0], y = a[1] - b[1], z = a[2] - b[2];
@@ -202,10 +205,7 @@ static int pull(struct cdt *c, int v, uint64_t *rng)
   for (int trial = 0; trial < 12; trial++) {
     double dlt[3];
     for (int k = 0; k < 3; k++) {
-      *rng ^= *rng << 13;
-      *rng ^= *rng >> 7;
-      *rng ^= *rng << 17;
-      dlt[k] = ((double)(*rng >> 11) / 9007199254740992.0 * 2 - 1) * rad * (trial < 6 ? 1 : 0.3);
+      dlt[k] = urand(rng) * rad * (trial < 6 ? 1 : 0.3);
     }
     if (kind == 2) { /* along the edge */
       double t = dlt[0] * con[0] + dlt[1] * con[1] + dlt[2] * con[2];
@@ -572,14 +572,6 @@ static int flip23(struct cdt *c, int t, int i)
   return r < 0 ? r : r == 0;
 }
 
-static uint64_t xr(uint64_t *r)
-{
-  *r ^= *r << 13;
-  *r ^= *r >> 7;
-  *r ^= *r << 17;
-  return *r;
-}
-static double urand(uint64_t *r) { return (double)(xr(r) >> 11) / 9007199254740992.0 * 2 - 1; }
 
 /* the inward unit normal of the subfaces of tet t (their mean), 0 when t has none */
 static int inward_normal(struct cdt *c, int t, double *nin)

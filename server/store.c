@@ -44,10 +44,17 @@
  * O_TMPFILE or /proc is missing (probed at store_open), files are named from the start.
  * Measured on the 2-core VM (ext4 without a journal, 4 associations, 1000 instances of 512 KiB),
  * when the file was still fsynced before its link: 8.3-8.4 disk writes per instance instead of
- * 9.1-9.5. Tried and not kept: early write-back
- * (sync_file_range SYNC_FILE_RANGE_WRITE every 256 KiB while the instance arrives), which made
- * the fsync itself shorter but cost 2 more disk writes per instance (10.5-10.7) and no rate or
- * CPU gain that stood out of this VM's noise. */
+ * 9.1-9.5. Write-back starts when the file is complete (writer_finish: one
+ * sync_file_range(SYNC_FILE_RANGE_WRITE), which neither waits nor flushes): the data goes to the
+ * disk while the header is parsed, the instance checked and renamed, so the fsync after the
+ * rename mostly waits for the inode, the directory and the flush (4 associations, A/B against
+ * the previous binary in 66 alternating pairs on the VM: faster in 49, mean +3-4%; one
+ * association +5%). Tried and not kept: early write-back every 256 KiB while the instance
+ * arrives (the fsync got shorter, but 2 more disk writes per instance, 10.5-10.7, and no gain
+ * out of the noise; a single extra start at 256 KiB on top of the one at the end: 7 of 12
+ * pairs, +1%); O_DIRECT writes from a pooled aligned buffer (no page-cache copy: -0.6 ms of CPU
+ * per instance while the page cache was full, and +11% then, but each direct write waits for
+ * the device inside the receive, +1.2-1.7 ms per instance, -14% with free memory). */
 #include "store.h"
 
 #include "tp_err.h"
@@ -405,12 +412,16 @@ int store_writer_write(struct store_writer *w, const void *buf, size_t len)
   return 0;
 }
 
-static int writer_finish(struct store_writer *w, int do_fsync, int64_t *size, char hash[STORE_HASH_HEX], char *err,
-                         size_t errlen)
+/* Flushes the buffer, starts the file's write-back (see DESIGN), names the file, closes it. */
+static int writer_finish(struct store_writer *w, int64_t *size, char hash[STORE_HASH_HEX], char *err, size_t errlen)
 {
   int rc = w->err ? w->err : writer_flush(w);
-  if (!rc && do_fsync && fsync(w->fd) != 0) rc = errno == ENOSPC ? TP_ENOSPC : TP_EIO;
-  /* the name comes after the fsync: a new directory entry makes ext4 without a journal fsync the
+  /* only starts writing (no wait, no flush): the fsync that makes the file durable later finds
+   * its pages written or under way. An error here (write-back could not be started) refuses
+   * the instance like a failed write. */
+  if (!rc && sync_file_range(w->fd, 0, 0, SYNC_FILE_RANGE_WRITE) != 0)
+    rc = errno == ENOSPC ? TP_ENOSPC : errno == ESPIPE || errno == EINVAL ? 0 : TP_EIO;
+  /* the name comes after the data: a new directory entry makes ext4 without a journal fsync the
    * parent directory too (EXT4_STATE_NEWENTRY), two more synchronous writes that DATA/tmp's
    * entry does not need */
   if (!rc && w->anon) rc = link_anon(w->fd, w->path);
@@ -432,7 +443,7 @@ int store_writer_seal(struct store_writer *w, int64_t *size, char hash[STORE_HAS
 {
   /* no fsync here: ingest decides when (before the rename for a replacement, after it and beside
    * the row commit for a new instance; see ingest.c) */
-  int rc = writer_finish(w, 0, size, hash, err, errlen);
+  int rc = writer_finish(w, size, hash, err, errlen);
   if (w->sfd >= 0) close(w->sfd);
   free(w);
   return rc;
@@ -448,7 +459,7 @@ int store_writer_close(struct store_writer *w, int64_t *size, char hash[STORE_HA
     *sync_fd = -1;
     return rc;
   }
-  rc = writer_finish(w, 0, size, hash, err, errlen);
+  rc = writer_finish(w, size, hash, err, errlen);
   if (rc) close(w->sfd);
   *sync_fd = rc ? -1 : w->sfd;
   free(w);

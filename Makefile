@@ -45,13 +45,15 @@ UNIT_SERVER := $(patsubst tests/unit/%.c,$(BUILD)/tests/%,$(wildcard tests/unit/
 UNIT_WORKER := $(patsubst tests/unit/%.c,$(BUILD)/tests/%,$(wildcard tests/unit/worker_*.c))
 TOOLS_SRC   := $(wildcard tests/tools/*.c tests/tools/*.cc)
 TOOLS       := $(patsubst tests/tools/%,$(BUILD)/tools/%,$(basename $(TOOLS_SRC)))
+# LD_PRELOAD fault injectors for the tests: tests/preload/X.c -> $(BUILD)/tools/X.so
+PRELOADS    := $(patsubst tests/preload/%.c,$(BUILD)/tools/%.so,$(wildcard tests/preload/*.c))
 
 BINS := $(BUILD)/bin/tetrapacsd $(BUILD)/bin/tetrapacs-worker
 GEN  := $(BUILD)/gen/tp_err_gen.h
 
 .PHONY: all run test bench bench-ingest bench-volume bench-seg bench-mesh sanitize valgrind fuzz \
         deps deps-ok clean docs
-all: $(BINS) $(UNIT_SERVER) $(UNIT_WORKER) $(TOOLS) proto/errors.md
+all: $(BINS) $(UNIT_SERVER) $(UNIT_WORKER) $(TOOLS) $(PRELOADS) proto/errors.md
 
 $(BUILD)/gen/tp_err_gen.h: proto/errors.def proto/gen-errors.sh
 	@mkdir -p $(@D)
@@ -92,6 +94,10 @@ $(BUILD)/tools/server_%: $(BUILD)/obj/tests/tools/server_%.o $(SERVER_LIB_OBJ)
 $(BUILD)/tools/%: $(BUILD)/obj/tests/tools/%.o $(PROTO_OBJ)
 	@mkdir -p $(@D)
 	$(CXX) $(LDFLAGS) -o $@ $^ $(SERVER_LIBS) $(WORKER_LIBS)
+
+$(BUILD)/tools/%.so: tests/preload/%.c
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) -fPIC -shared -o $@ $< -ldl
 
 deps:
 	bash deploy/install-deps.sh

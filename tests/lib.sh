@@ -23,9 +23,21 @@ tp_fail() { printf 'FAIL: %s\n' "$*" >&2; exit 1; }
 # tp_check DESCRIPTION COMMAND...: runs the command, fails the test with DESCRIPTION if it fails.
 tp_check() { local d=$1; shift; if "$@"; then tp_log "ok: $d"; else tp_fail "$d"; fi; }
 
-# A free TCP port on loopback (asks the kernel; a small race is acceptable in tests).
+# A free TCP port on loopback (asks the kernel; a small race with other programs is acceptable in
+# tests). The kernel may hand the same port out again once it is released (a server's DICOM and
+# HTTP ports, asked for one after the other, once came out equal), so the ports this test got
+# are kept in $TP_TMP/ports (a file: callers use $(tp_free_port), a subshell) and never given twice.
 tp_free_port() {
-  "$TP_PY" -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1]); s.close()'
+  local p i
+  for i in $(seq 1 50); do
+    p=$("$TP_PY" -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1]); s.close()')
+    if ! grep -qx "$p" "$TP_TMP/ports" 2>/dev/null; then
+      echo "$p" >> "$TP_TMP/ports"
+      echo "$p"
+      return 0
+    fi
+  done
+  tp_fail "no new free port on loopback after 50 tries"
 }
 
 # tp_start_server DATA_DIR [extra tetrapacsd flags...]

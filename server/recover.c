@@ -20,8 +20,6 @@ struct ctx {
   int legacy;   /* the crash was a version-1/2 binary's (idx_schema_from): its rule (see recover.h) */
 };
 
-static int fsync_parent(const char *abs);
-
 static int check_row(void *arg, const struct idx_row *r)
 {
   struct ctx *c = arg;
@@ -84,7 +82,7 @@ static int check_row(void *arg, const struct idx_row *r)
    * file that differs from its row is a new instance whose data did not reach the disk (torn,
    * zero-filled or short), never acknowledged: row and file go */
   if ((rc = idx_remove(c->ix, r->sop_uid)) && rc != TP_ENOENT) return rc;
-  if (unlink(abs) == 0) fsync_parent(abs);
+  if (unlink(abs) == 0) store_sync_dir(c->st, r->path, NULL, 0);
   c->s->rows_torn++;
   log_warn("recover",
            "removed row and file whose data did not reach the disk (new instance, never acknowledged) "
@@ -99,16 +97,6 @@ static int fsync_dir(const char *path)
   int rc = fsync(fd) == 0 ? 0 : TP_EIO;
   close(fd);
   return rc;
-}
-
-static int fsync_parent(const char *abs)
-{
-  char dir[STORE_PATH_MAX];
-  snprintf(dir, sizeof dir, "%s", abs);
-  char *slash = strrchr(dir, '/');
-  if (!slash) return TP_EPATH;
-  *slash = 0;
-  return fsync_dir(dir);
 }
 
 /* DATA/dicom/<study>/<series>/<sop>.dcm: remove files modified since `since` without a row. */

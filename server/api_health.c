@@ -15,14 +15,18 @@ int api_health_get(const struct http_req *req, struct http_resp *resp)
   if (store_free_mb(req->ctx->store, &free_mb) != 0) free_mb = -1;
   cJSON *o = cJSON_CreateObject();
   if (!o) return http_error(resp, 500, "out of memory");
-  cJSON_AddStringToObject(o, "status", "ok");
+  /* an index that takes no writes makes the service unhealthy: 503, and why */
+  char why[512];
+  int ix_failed = idx_status(req->ctx->idx, why, sizeof why);
+  cJSON_AddStringToObject(o, "status", ix_failed ? "error" : "ok");
+  if (ix_failed) cJSON_AddStringToObject(o, "error", why);
   cJSON_AddStringToObject(o, "version", TP_VERSION);
   cJSON_AddStringToObject(o, "aet", req->ctx->cfg->aet);
   cJSON_AddNumberToObject(o, "studies", (double)c.studies);
   cJSON_AddNumberToObject(o, "series", (double)c.series);
   cJSON_AddNumberToObject(o, "instances", (double)c.instances);
   cJSON_AddNumberToObject(o, "free_disk_mb", (double)free_mb);
-  resp->status = 200;
+  resp->status = ix_failed ? 503 : 200;
   resp->body = o;
   return 0;
 }

@@ -37,6 +37,12 @@ int idx_each_since(struct idx *ix, double since, long limit, idx_row_cb cb, void
 
 int idx_schema_from(struct idx *ix) { return ix->ops->schema_from ? ix->ops->schema_from(ix) : 0; }
 
+int idx_status(struct idx *ix, char *msg, size_t msglen)
+{
+  if (msg && msglen) *msg = 0;
+  return ix->ops->status ? ix->ops->status(ix, msg, msglen) : 0;
+}
+
 int idx_set_file(struct idx *ix, const char *sop_uid, int64_t size, const char *hash)
 {
   return ix->ops->set_file(ix, sop_uid, size, hash);

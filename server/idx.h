@@ -2,8 +2,11 @@
  * that a PostgreSQL backend can be added without touching the listener or the ingest policy.
  * The SQLite backend is idx_sqlite.c (idx_sqlite_open).
  *
- * Writes (idx_put, idx_sweep) are durable when they return 0: a backend commits them before
- * returning and may group the writes of concurrent callers into one transaction. Every
+ * Writes (idx_put, idx_sweep, idx_set_file, idx_remove) are durable when they return 0: a
+ * backend commits and flushes them before returning and may group the writes of concurrent
+ * callers into one transaction. TP_EUNFLUSHED: the write was committed (readers see it) but its
+ * flush to disk failed, so it may or may not survive a power loss; after that the backend
+ * refuses every write but idx_remove (TP_EIO, idx_status says why) until it is reopened. Every
  * function is safe to call from any thread. */
 #ifndef IDX_H
 #define IDX_H
@@ -62,6 +65,7 @@ struct idx_ops {
   int (*each_since)(struct idx *, double since, long limit, idx_row_cb cb, void *arg);
   int (*set_file)(struct idx *, const char *sop_uid, int64_t size, const char *hash);
   int (*schema_from)(struct idx *);
+  int (*status)(struct idx *, char *msg, size_t msglen);
   void (*close)(struct idx *);
 };
 
@@ -95,6 +99,9 @@ int idx_set_file(struct idx *ix, const char *sop_uid, int64_t size, const char *
 /* The schema version the index had when it was opened (0: created now). Start-up recovery uses
  * it: rows of a crash under a version before 3 follow that version's order (see recover.h). */
 int idx_schema_from(struct idx *ix);
+/* 0 while the index takes writes; else the error that stopped it (a failed flush: TP_EIO), with
+ * what an operator must know in msg (health reports it). A backend without the op: always 0. */
+int idx_status(struct idx *ix, char *msg, size_t msglen);
 /* Finishes pending writes and closes. NULL is a no-op. */
 void idx_close(struct idx *ix);
 

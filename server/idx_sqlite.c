@@ -1,21 +1,55 @@
 /* idx_sqlite: the index in SQLite (see idx.h, idx_sqlite.h).
  *
  * DESIGN. Two connections. The writer belongs to one committer thread; every write (an
- * instance, a stable sweep) is a request queued to it, and the caller sleeps until its
- * request is committed. The committer takes all queued requests at once, runs them in one
- * transaction (each inside its own SAVEPOINT, so one failing request does not fail the
- * others) and commits: with journal_mode=WAL and synchronous=FULL the commit is one fsync of
- * the WAL, shared by every association that was waiting (group commit). While it fsyncs,
- * new requests queue up and form the next batch, so the batch size adapts to the load.
+ * instance, a stable sweep, a recovery fix, a delete) is a request queued to it, and the caller
+ * sleeps until its request is committed AND its WAL frames are on disk. The committer takes all
+ * queued requests at once, runs them in one transaction (each inside its own SAVEPOINT, so one
+ * failing request does not fail the others) and commits (group commit); while it works, new
+ * requests queue up and form the next batch, so the batch size adapts to the load.
+ * The WAL flush is not inside COMMIT: the writer runs journal_mode=WAL with synchronous=NORMAL,
+ * so COMMIT only writes the frames (page cache) and returns. Every successful commit gets a
+ * sequence number (committed); an idle syncer thread (NSYNCERS of them) takes the newest
+ * committed sequence not yet covered by a started flush, calls fdatasync on a dup of the
+ * project's own descriptor of index.sqlite-wal (fsync acts on the inode; before each flush the
+ * path's st_dev/st_ino are compared with the descriptor's and it is reopened on a mismatch, so it
+ * is always the live WAL; the writer connection stays open, so SQLite never deletes it), then
+ * publishes synced = max(synced, that sequence). A request is answered only when synced >= its
+ * commit's sequence. So the committer commits batch N+1 while batch N's WAL flush is in progress,
+ * one flush covers every batch committed before it started, and a commit that lands during a
+ * flush gets a flush of its own at once instead of waiting for that one to end (with one syncer
+ * it did wait: no gain at 4 associations, README ingestion-tests). Concurrent flushes of one file
+ * are merged by the block layer.
+ * Power loss: SQLite writes a commit's frames (ending with the commit frame) before COMMIT
+ * returns; the flush that publishes synced >= N started after commit N returned, so it covers
+ * all of N's frames (and everything before). After a power loss SQLite replays the WAL's valid
+ * prefix (frames with matching salts and checksums up to the last commit frame): every
+ * acknowledged commit is in it; a commit not yet flushed may be lost, but it was never
+ * acknowledged (and in WAL mode a lost tail never corrupts the database). If a WAL flush fails,
+ * the index stops taking writes (sticky): a failed fsync may have dropped the dirty pages (the
+ * kernel marks them clean), a later successful one proves nothing, and every later commit would
+ * be chained after frames a power loss can take away. The writes that were waiting for it were
+ * committed and are visible, but are answered TP_EUNFLUSHED (ingest refuses those instances and
+ * removes their rows and files); every later write is answered TP_EIO, except removals, which
+ * still commit (unflushed: a lost one only leaves a row without its file, which start-up
+ * recovery removes). idx_status reports it (health answers 503), the server stops without its
+ * clean-stop marker, and the next open's TRUNCATE checkpoint copies the WAL (read through the
+ * cache, where those frames still are) into the database file and fsyncs it.
+ * Checkpoints rely on SQLite's own ordering, which holds for synchronous=NORMAL and FULL alike
+ * (https://www.sqlite.org/pragma.html#pragma_synchronous: "the WAL file is synchronized before
+ * each checkpoint and the database file is synchronized after each completed checkpoint and the
+ * WAL file header is synchronized when a WAL file begins to be reused after a checkpoint"): a
+ * checkpoint never copies a frame into the database before that frame is on disk in the WAL, and
+ * the WAL is only restarted after the database was synced. They are taken off the commit path:
+ * automatic checkpoints are off on the writer, and a checkpointer thread with its own connection
+ * (synchronous=FULL) runs PASSIVE checkpoints, woken when the WAL passes CKPT_PAGES pages or
+ * every second. On a large index a checkpoint writes pages scattered over the file; done inside
+ * COMMIT it would stall every association waiting on that batch.
+ * Every writer waits for its sync (idx.h: durable on return), the stable sweep too: it costs the
+ * ingest path nothing (the committer does not wait), and a series announced stable never reverts
+ * to receiving after a power loss.
  * A reader connection, guarded by a mutex, serves lookups and counts; in WAL mode it never
- * blocks the writer. WAL checkpoints (copying committed pages back into the database file, with
- * its fsync) are taken off the commit path: automatic checkpoints are off on the writer, and a
- * checkpointer thread with its own connection runs PASSIVE checkpoints, woken when the WAL
- * passes CKPT_PAGES pages or every second. On a large index a checkpoint writes pages scattered
- * over the file; done inside COMMIT it would stall every association waiting on that batch.
- * Durability: a row is reported committed only after SQLite's COMMIT returned with the WAL
- * fsynced; after a crash or power loss SQLite replays the WAL, so every committed row is
- * there, and no uncommitted one. */
+ * blocks the writer. It may see a row committed but not yet synced; ingest holds the SOP's stripe
+ * lock until the put returned (synced), so no duplicate of such a row is answered meanwhile. */
 #include "idx_sqlite.h"
 
 #include "log.h"
@@ -26,11 +60,15 @@
 #include <fcntl.h>
 #include <pthread.h>
 #include <sqlite3.h>
+#include <stdint.h>
+#include <sys/stat.h>
 #include <unistd.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+
+#define NSYNCERS 4                /* WAL flushes that may be in progress at once (see DESIGN) */
 
 enum req_kind { REQ_PUT, REQ_SWEEP, REQ_SET_FILE, REQ_REMOVE };
 
@@ -47,6 +85,7 @@ struct req {
   int rc;
   char msg[256];
   int done;
+  uint64_t seq;                   /* its commit's sequence (0: nothing to wait for) */
   pthread_cond_t cv;              /* signalled (under mu) when done: each waiter wakes only for its own */
   struct req *next;
 };
@@ -68,6 +107,22 @@ struct idx_sqlite {
   int ckpt_started;
   pthread_cond_t ckpt_cv;         /* under mu */
   int wal_pages;                  /* WAL size after the last commit (under mu) */
+  /* the WAL flush (see DESIGN); the counters under mu */
+  uint64_t committed, synced;     /* sequence of the newest commit, of the newest flushed one */
+  uint64_t flush_from;            /* the newest commit covered by a flush started so far */
+  int sync_err;                   /* sticky: a WAL flush failed */
+  long wal_syncs;
+  pthread_cond_t sync_cv;         /* wakes the syncer */
+  pthread_cond_t synced_cv;       /* broadcast when synced or sync_err changes */
+  pthread_t syncer[NSYNCERS];
+  int n_syncers;
+  char wal_path[4200];
+  pthread_mutex_t fdmu;           /* wal_fd and its identity */
+  int wal_fd;                     /* O_RDONLY on the live WAL inode; each flush uses a dup */
+  dev_t wal_dev;
+  ino_t wal_ino;
+  int (*sync_hook)(void *, int);
+  void *sync_hook_arg;
   sqlite3_stmt *s_patient_pk, *s_study_pk;
   sqlite3_stmt *s_patient, *s_study, *s_series, *s_insert, *s_replace, *s_sweep;
   sqlite3_stmt *s_find, *s_counts, *s_setfile, *s_newest, *s_since, *s_remove, *s_dec;
@@ -292,11 +347,13 @@ static int run_ctl(sqlite3 *db, sqlite3_stmt *st, char *err, size_t errlen)
   return TP_EDB;
 }
 
-static void run_batch(struct idx_sqlite *x, struct req *batch)
+static int run_batch(struct idx_sqlite *x, struct req *batch)
 {
   char err[256];
+  int committed = 0;
   int brc = run_ctl(x->w, x->s_begin, err, sizeof err);
   for (struct req *q = batch; q; q = q->next) {
+    if (q->rc) continue;  /* refused before the batch (a failed WAL flush) */
     if (brc) { q->rc = brc; snprintf(q->msg, sizeof q->msg, "%s", err); continue; }
     if (run_ctl(x->w, x->s_savepoint, q->msg, sizeof q->msg)) { q->rc = TP_EDB; continue; }
     switch (q->kind) {
@@ -316,11 +373,13 @@ static void run_batch(struct idx_sqlite *x, struct req *batch)
       log_error("idx", "commit failed error=\"%s\"", err);
     } else {
       x->commits++;
+      committed = 1;
     }
   }
   /* a failed sweep or a rolled-back batch reports no stable series */
   for (struct req *q = batch; q; q = q->next)
     if (q->rc && q->stable) { free(q->stable); q->stable = NULL; q->n_stable = 0; }
+  return committed;
 }
 
 #define CKPT_PAGES 1000
@@ -362,6 +421,57 @@ static void *checkpointer_main(void *arg)
   return NULL;
 }
 
+/* A descriptor (a dup, closed by the caller) of the live WAL inode: x->wal_fd is reopened if
+ * the path names another inode than it. -1 on error. */
+static int wal_fd_live(struct idx_sqlite *x)
+{
+  struct stat st;
+  int fd = -1;
+  pthread_mutex_lock(&x->fdmu);
+  if (stat(x->wal_path, &st) != 0) goto out;
+  if (x->wal_fd < 0 || st.st_dev != x->wal_dev || st.st_ino != x->wal_ino) {
+    if (x->wal_fd >= 0) close(x->wal_fd);
+    x->wal_fd = open(x->wal_path, O_RDONLY | O_CLOEXEC);
+    if (x->wal_fd < 0) goto out;
+    if (fstat(x->wal_fd, &st) != 0) { close(x->wal_fd); x->wal_fd = -1; goto out; }
+    x->wal_dev = st.st_dev;
+    x->wal_ino = st.st_ino;
+  }
+  fd = fcntl(x->wal_fd, F_DUPFD_CLOEXEC, 0);
+out:
+  pthread_mutex_unlock(&x->fdmu);
+  return fd;
+}
+
+static void *syncer_main(void *arg)
+{
+  struct idx_sqlite *x = arg;
+  pthread_mutex_lock(&x->mu);
+  for (;;) {
+    /* idle while a flush that covers the newest commit has started already */
+    while (x->flush_from >= x->committed && !x->stopping && !x->sync_err) pthread_cond_wait(&x->sync_cv, &x->mu);
+    if (x->sync_err || (x->flush_from >= x->committed && x->stopping)) break;
+    uint64_t upto = x->committed;  /* every frame of commits <= upto is written already */
+    x->flush_from = upto;
+    int (*hook)(void *, int) = x->sync_hook;
+    void *harg = x->sync_hook_arg;
+    pthread_mutex_unlock(&x->mu);
+    int fd = wal_fd_live(x), rc = TP_EIO;
+    if (fd >= 0) {
+      rc = hook ? hook(harg, fd) : (fdatasync(fd) == 0 ? 0 : TP_EIO);
+      close(fd);
+    }
+    if (rc) log_error("idx", "WAL flush failed path=%s error=\"%s\" errno=\"%s\"", x->wal_path, tp_strerror(rc), strerror(errno));
+    pthread_mutex_lock(&x->mu);
+    x->wal_syncs++;
+    if (rc) x->sync_err = rc;
+    else if (upto > x->synced) x->synced = upto;  /* flushes may end out of order */
+    pthread_cond_broadcast(&x->synced_cv);
+  }
+  pthread_mutex_unlock(&x->mu);
+  return NULL;
+}
+
 static void *committer_main(void *arg)
 {
   struct idx_sqlite *x = arg;
@@ -371,11 +481,28 @@ static void *committer_main(void *arg)
     if (!x->head && x->stopping) break;
     struct req *batch = x->head;
     x->head = x->tail = NULL;
+    uint64_t seq = 0;
+    int failed = x->sync_err != 0;
+    if (failed) {
+      /* a WAL flush failed: nothing more is acknowledged (see DESIGN). Removals still run,
+       * unflushed: they take back rows of instances that were refused (whose files go), and
+       * if one is lost, start-up recovery removes a row without its file anyway */
+      for (struct req *q = batch; q; q = q->next)
+        if (q->kind != REQ_REMOVE) {
+          q->rc = TP_EIO;
+          snprintf(q->msg, sizeof q->msg, "an index WAL flush failed: no writes until tetrapacsd is restarted");
+        }
+    }
     pthread_mutex_unlock(&x->mu);
-    run_batch(x, batch);
+    int committed = run_batch(x, batch);
     pthread_mutex_lock(&x->mu);
+    if (committed && !failed) {
+      seq = ++x->committed;
+      pthread_cond_signal(&x->sync_cv);
+    }
     for (struct req *q = batch, *nx; q; q = nx) {
       nx = q->next;  /* q belongs to its waiter once done is set */
+      q->seq = q->rc ? 0 : seq;
       q->done = 1;
       pthread_cond_signal(&q->cv);
     }
@@ -405,6 +532,12 @@ static int submit_overlap(struct idx_sqlite *x, struct req *q, int (*overlap)(vo
     pthread_mutex_lock(&x->mu);
   }
   while (!q->done) pthread_cond_wait(&q->cv, &x->mu);
+  /* committed; answered when its WAL frames are flushed too */
+  while (q->seq && x->synced < q->seq && !x->sync_err) pthread_cond_wait(&x->synced_cv, &x->mu);
+  if (q->seq && x->synced < q->seq) {
+    q->rc = TP_EUNFLUSHED;
+    snprintf(q->msg, sizeof q->msg, "committed, but the index WAL flush failed: no writes until tetrapacsd is restarted");
+  }
   pthread_mutex_unlock(&x->mu);
   pthread_cond_destroy(&q->cv);
   return q->rc;
@@ -570,6 +703,16 @@ static void sq_close(struct idx *ix)
     pthread_mutex_unlock(&x->mu);
     pthread_join(x->committer, NULL);
   }
+  if (x->n_syncers) {
+    /* after the committer: the last commits are flushed before they stop */
+    pthread_mutex_lock(&x->mu);
+    x->stopping = 1;
+    pthread_cond_broadcast(&x->sync_cv);
+    pthread_mutex_unlock(&x->mu);
+    for (int i = 0; i < x->n_syncers; i++) pthread_join(x->syncer[i], NULL);
+  }
+  if (x->wal_fd >= 0) close(x->wal_fd);
+  if (x->started) log_info("idx", "closed commits=%ld wal_syncs=%ld", x->commits, x->wal_syncs);
   if (x->ckpt_started) {
     pthread_mutex_lock(&x->mu);
     x->stopping = 1;
@@ -589,10 +732,24 @@ static void sq_close(struct idx *ix)
   pthread_mutex_destroy(&x->mu);
   pthread_cond_destroy(&x->work_cv);
   pthread_cond_destroy(&x->ckpt_cv);
+  pthread_cond_destroy(&x->sync_cv);
+  pthread_cond_destroy(&x->synced_cv);
+  pthread_mutex_destroy(&x->fdmu);
   free(x);
 }
 
 static int sq_schema_from(struct idx *ix) { return ((struct idx_sqlite *)ix)->from_version; }
+
+static int sq_status(struct idx *ix, char *msg, size_t msglen)
+{
+  struct idx_sqlite *x = (struct idx_sqlite *)ix;
+  pthread_mutex_lock(&x->mu);
+  int rc = x->sync_err;
+  pthread_mutex_unlock(&x->mu);
+  if (rc && msg && msglen)
+    snprintf(msg, msglen, "a flush of %s failed: the index takes no writes until tetrapacsd is restarted", x->wal_path);
+  return rc;
+}
 
 static const struct idx_ops sqlite_ops = {
   .name = "sqlite",
@@ -604,6 +761,7 @@ static const struct idx_ops sqlite_ops = {
   .each_since = sq_each_since,
   .set_file = sq_set_file,
   .schema_from = sq_schema_from,
+  .status = sq_status,
   .remove = sq_remove,
   .close = sq_close,
 };
@@ -633,7 +791,7 @@ static int apply_schema(sqlite3 *db, int *from, char *err, size_t errlen)
   return 0;
 }
 
-static int open_conn(const char *path, sqlite3 **db, char *err, size_t errlen)
+static int open_conn(const char *path, sqlite3 **db, const char *sync, char *err, size_t errlen)
 {
   int rc = sqlite3_open_v2(path, db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX, NULL);
   if (rc != SQLITE_OK) {
@@ -642,7 +800,7 @@ static int open_conn(const char *path, sqlite3 **db, char *err, size_t errlen)
   }
   sqlite3_busy_timeout(*db, 10000);
   if (exec(*db, "PRAGMA journal_mode=WAL", err, errlen) ||
-      exec(*db, "PRAGMA synchronous=FULL", err, errlen) ||
+      exec(*db, sync, err, errlen) ||
       exec(*db, "PRAGMA foreign_keys=ON", err, errlen))
     return TP_EDB;
   return 0;
@@ -669,21 +827,44 @@ int idx_sqlite_open(const char *path, struct idx **out, char *err, size_t errlen
   pthread_mutex_init(&x->mu, NULL);
   pthread_cond_init(&x->work_cv, NULL);
   pthread_cond_init(&x->ckpt_cv, NULL);
+  pthread_cond_init(&x->sync_cv, NULL);
+  pthread_cond_init(&x->synced_cv, NULL);
+  pthread_mutex_init(&x->fdmu, NULL);
+  x->wal_fd = -1;
   int rc = TP_EDB;
   {
-    char wal[4200];
-    snprintf(wal, sizeof wal, "%s-wal", path);
+    const char *wal = x->wal_path;
+    snprintf(x->wal_path, sizeof x->wal_path, "%s-wal", path);
     if (fsync_file(path) || fsync_file(wal)) {
       snprintf(err, errlen, "%s: cannot fsync: %s", path, strerror(errno));
       rc = TP_EIO;
       goto fail;
     }
   }
-  if ((rc = open_conn(path, &x->w, err, errlen))) goto fail;
-  /* a file that is not a database fails here, with SQLite's message */
+  if ((rc = open_conn(path, &x->w, "PRAGMA synchronous=FULL", err, errlen))) goto fail;
+  /* a file that is not a database fails here, with SQLite's message; the schema's commit is
+   * flushed inside COMMIT (no syncer yet) */
   if ((rc = apply_schema(x->w, &x->from_version, err, errlen))) goto fail;
-  if ((rc = open_conn(path, &x->r, err, errlen))) goto fail;
-  if ((rc = open_conn(path, &x->c, err, errlen))) goto fail;
+  /* The WAL goes into the database file, which is fsynced, before anything new is acknowledged:
+   * after a failed WAL flush (the reason a previous run stopped taking writes) the kernel may
+   * hold committed frames in its cache, marked clean but not on disk, so no fsync would ever
+   * write them, and new commits would be chained after frames a power loss can drop. The
+   * checkpoint reads them (from the cache) and writes them where they are flushed. */
+  {
+    int log = 0, done = 0;
+    int crc = sqlite3_wal_checkpoint_v2(x->w, NULL, SQLITE_CHECKPOINT_TRUNCATE, &log, &done);
+    if (crc == SQLITE_BUSY)
+      log_warn("idx", "start-up checkpoint incomplete (another process reads the index) frames=%d copied=%d", log, done);
+    else if (crc != SQLITE_OK) {
+      snprintf(err, errlen, "%s: start-up checkpoint failed: %s", path, sqlite3_errmsg(x->w));
+      rc = TP_EIO;
+      goto fail;
+    }
+  }
+  /* from now on the writer does not flush at COMMIT: the syncer does (see DESIGN) */
+  if ((rc = exec(x->w, "PRAGMA synchronous=NORMAL", err, errlen))) goto fail;
+  if ((rc = open_conn(path, &x->r, "PRAGMA synchronous=FULL", err, errlen))) goto fail;
+  if ((rc = open_conn(path, &x->c, "PRAGMA synchronous=FULL", err, errlen))) goto fail;
   /* a bigger page cache for the writer: the unique sop_uid index of a large index is touched
    * at random */
   if ((rc = exec(x->w, "PRAGMA cache_size=-65536", err, errlen))) goto fail;
@@ -708,6 +889,16 @@ int idx_sqlite_open(const char *path, struct idx **out, char *err, size_t errlen
     }
   if (pthread_create(&x->committer, NULL, committer_main, x) != 0) { rc = TP_EINTERNAL; goto fail; }
   x->started = 1;
+  /* the WAL exists now (WAL mode opens it with the first transaction): its descriptor is opened
+   * here, once, not at the first flush */
+  {
+    int fd = wal_fd_live(x);
+    if (fd >= 0) close(fd);
+  }
+  for (int i = 0; i < NSYNCERS; i++) {
+    if (pthread_create(&x->syncer[i], NULL, syncer_main, x) != 0) { rc = TP_EINTERNAL; goto fail; }
+    x->n_syncers++;
+  }
   if (pthread_create(&x->checkpointer, NULL, checkpointer_main, x) != 0) { rc = TP_EINTERNAL; goto fail; }
   x->ckpt_started = 1;
   *out = &x->base;
@@ -721,4 +912,22 @@ long idx_sqlite_commits(const struct idx *ix)
 {
   const struct idx_sqlite *x = (const struct idx_sqlite *)ix;
   return x->commits;
+}
+
+long idx_sqlite_wal_syncs(struct idx *ix)
+{
+  struct idx_sqlite *x = (struct idx_sqlite *)ix;
+  pthread_mutex_lock(&x->mu);
+  long n = x->wal_syncs;
+  pthread_mutex_unlock(&x->mu);
+  return n;
+}
+
+void idx_sqlite_set_sync_hook(struct idx *ix, int (*hook)(void *arg, int wal_fd), void *arg)
+{
+  struct idx_sqlite *x = (struct idx_sqlite *)ix;
+  pthread_mutex_lock(&x->mu);
+  x->sync_hook = hook;
+  x->sync_hook_arg = arg;
+  pthread_mutex_unlock(&x->mu);
 }

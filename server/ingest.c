@@ -14,9 +14,10 @@
  * closed but not fsynced (store_writer_seal).
  * - A NEW instance (no row for its SOP): renamed to <sop>.dcm at once, then three things at the
  *   same time: the file's fsync on the association's thread, its series directory's fsync on a
- *   short-lived thread, and the row's commit in the index's group commit (idx_put_overlap).
- *   Success only when all three are done, so an acknowledged instance has its data, name and row
- *   on disk. The serial chain is one flush latency instead of two (file fsync, then directory
+ *   short-lived thread, and the row's commit in the index's group commit (idx_put_overlap),
+ *   which returns once that commit's WAL frames are flushed too (the flush runs off the
+ *   committer: idx_sqlite.c DESIGN). Success only when all three are done, so an acknowledged
+ *   instance has its data, name and row on disk. The serial chain is one flush latency instead of two (file fsync, then directory
  *   fsync beside the WAL commit). A crash in between can leave a row whose file's data did not
  *   reach the disk: recover.c finds it (size or hash differ) and removes row and file, which were
  *   never acknowledged. If the fsync fails after the row committed, row and file are removed
@@ -29,7 +30,9 @@
  *   crash at any point leaves the acknowledged instance (old or new) intact; recover.c removes the
  *   other name's file. This is what lets recovery call every differing row "torn new instance".
  * - Duplicates kept or identical: the new file is discarded without ever being fsynced.
- * - sync: filesystem: rename (a replacement to the other name), one syncfs, the row (see store.c).
+ * - sync: filesystem: rename (a replacement to the other name), one syncfs, then the row (its
+ *   commit and its own WAL flush: the row is never committed before the syncfs that covers its
+ *   file, and its WAL flush starts after its commit; see store.c).
  * - ingest_commit (a file already fsynced by store_seal): as a new instance without the fsync. */
 #include "ingest.h"
 
@@ -405,11 +408,20 @@ static int commit_file(struct ingest *g, const struct ingest_attrs *a, const cha
     log_error("ingest", "sync failed sop=%s error=\"%s\"", a->sop_uid, serr);
     return refuse(r, INGEST_OUT_OF_RES, sync_rc, "cannot store the file durably%s%s", "", "");
   }
+  if (rc == TP_EUNFLUSHED && mode == IDX_PUT_REPLACE) {
+    /* the row names the replacement now, but that may not survive a power loss: both files
+     * stay (each complete and fsynced), so the row names an intact file either way; start-up
+     * recovery removes the one it does not name */
+    pthread_mutex_unlock(&g->stripe[k]);
+    log_error("ingest", "index flush failed, replacement not acknowledged sop=%s error=\"%s\"", a->sop_uid, err);
+    return refuse(r, INGEST_OUT_OF_RES, rc, "index write failed%s%s", "", "");
+  }
   if (rc) {
     /* the file is in place but not indexed: it goes (a replacement has its own name, the row
      * still names the replaced file); still under the stripe lock, so that a concurrent copy
-     * of this SOP cannot be hit */
-    drop_new(g, a->sop_uid, rel, 0);
+     * of this SOP cannot be hit. A new row that committed but was not flushed
+     * (TP_EUNFLUSHED) goes too: the index still takes removals */
+    drop_new(g, a->sop_uid, rel, rc == TP_EUNFLUSHED);
     pthread_mutex_unlock(&g->stripe[k]);
     log_error("ingest", "index write failed sop=%s error=\"%s\"", a->sop_uid, err);
     return refuse(r, INGEST_OUT_OF_RES, rc, "index write failed%s%s", "", "");

@@ -19,14 +19,14 @@
  *   network's listening socket is replaced by one bound to it (PRIVATE_NETWORKKEY, dulstruc.h).
  * - Durability, config `sync`: "file" (the default): store_writer_seal only closes the file (no
  *   fsync); ingest_commit_sealed then names it and, for a new instance, fsyncs the file and its
- *   directory while the row commits with its WAL fsync (ingest.c DESIGN, idx_sqlite.c DESIGN);
+ *   directory while the row commits and its WAL is flushed (ingest.c DESIGN, idx_sqlite.c DESIGN);
  *   "filesystem" does not fsync the file on its own: once it is renamed into place, one syncfs of
  *   the data file system (through a descriptor opened before the file was written, so that any
  *   write-back error since is reported to this instance) makes its data, inode and name durable,
- *   then the row commits (ingest_commit_unsynced; see store.c for why this is one device flush
- *   instead of two, and what the commit's WAL flush adds). syncfs also writes back everything
- *   else dirty on that file system (the worker's results, other programs), so it is only the
- *   faster choice when DATA has a file system of its own; hence not the default.
+ *   then the row commits and its WAL is flushed (ingest_commit_unsynced; see store.c for why this
+ *   is one device flush instead of two, and what the index adds). syncfs also writes back everything else dirty on that file
+ *   system (the worker's results, other programs), so it is only the faster choice when DATA has
+ *   a file system of its own; hence not the default.
  * - Bit-preserving receive (handle_store): a fresh meta header, then the dataset's bytes exactly
  *   as they arrive in the PDVs (DIMSE_receiveDataSetInFile into a stream over a store_writer,
  *   which hashes them as they are written), go to a file under DATA/tmp; nothing is parsed or

@@ -177,12 +177,17 @@ int srv_run(const struct cfg *cfg)
   h = NULL;
   ingest_free(g);
   g = NULL;
+  /* an index that stopped taking writes (a failed flush) may hold rows and files of instances
+   * that were refused: no clean-stop marker, so that the next start reconciles them */
+  char why[512];
+  int ix_failed = idx_status(s.ix, why, sizeof why);
   idx_close(s.ix);
   s.ix = NULL;
-  if (store_mark_clean(st) != 0) log_warn("main", "cannot write the clean-stop marker");
+  if (ix_failed) log_error("main", "index failed while running (%s): the next start runs recovery", why);
+  else if (store_mark_clean(st) != 0) log_warn("main", "cannot write the clean-stop marker");
   store_free(st);
   uv_loop_close(&s.loop);
-  log_info("main", "stopped cleanly");
+  log_info("main", ix_failed ? "stopped" : "stopped cleanly");
   return 0;
 fail:
   scp_stop(scp, 0);

@@ -2,12 +2,16 @@
 # ingest_fsyncfail: a disk that reports a write-back error. tetrapacsd runs with the fsyncfail
 # fault injector (tests/preload/fsyncfail.c, LD_PRELOAD): while a rule is set, fsync/fdatasync of
 # the matching descriptor fail with EIO. For each of the three flushes a new instance waits for
-# (its file, its series directory, the index's WAL commit), one instance is sent while that flush
+# (its file, its series directory, the index's WAL flush), one instance is sent while that flush
 # fails: it must be refused with a 0xA7xx status and an ErrorComment, leave no row and no file, the
 # injector must have fired (so the refusal is the flush's), and the association and the server go
-# on: the same instance sent again once the rule is gone is stored (Success, indexed, the stored
-# dataset equal to the one sent). At the end the data directory is consistent (every file has its
-# row and the reverse, tmp/ empty), also after a restart of the server.
+# on. After a failed file or directory fsync the same instance sent again once the rule is gone is
+# stored (Success, indexed, the stored dataset equal to the one sent). After a failed WAL flush the
+# index takes no writes until a restart (committed frames may be lost, and later commits would be
+# chained after them): health answers 503 with status "error" and why, the next instance is
+# refused too, although the disk is back; after a restart (which runs recovery: no clean-stop
+# marker) both are stored. At the end the data directory is consistent (every file has its row
+# and the reverse, tmp/ empty), also after a restart of the server.
 set -euo pipefail
 . "$(dirname "$0")/../lib.sh"
 
@@ -44,24 +48,34 @@ send "${files[0]}" "$TP_TMP/ok.out"
 stored_ok "${files[0]}"
 series=$(tp_dcm_tag "${files[0]}" 0020,000e)
 
-# fault_case RULE LABEL FILE COMMENT_RE
-fault_case() {
-  local rule=$1 label=$2 f=$3 re=$4 sop line
+# refused LABEL FILE COMMENT_RE: FILE was refused (in $TP_TMP/fail.out) with 0xA7xx and a comment
+# matching COMMENT_RE, and left no row and no file.
+refused() {
+  local label=$1 f=$2 re=$3 sop line
   sop=$(tp_dcm_tag "$f" 0008,0018)
-  : > "$CTL.hits"
-  echo "$rule" > "$CTL"
-  send "$f" "$TP_TMP/fail.out"
-  rm -f "$CTL"
   line=$(grep "^$f " "$TP_TMP/fail.out" | cut -d' ' -f2-)
   [[ "$line" =~ ^STATUS=0xA7[0-9A-F][0-9A-F]\ COMMENT=(.+)$ ]] ||
     tp_fail "$label: expected a 0xA7xx refusal with a comment, got '$line'"
   [[ "${BASH_REMATCH[1]}" =~ $re ]] || tp_fail "$label: comment '${BASH_REMATCH[1]}' does not say why ($re)"
-  [ -s "$CTL.hits" ] || tp_fail "$label: the injector never fired (rule '$rule')"
   [ "$(tp_sql "$DATA" "SELECT count(*) FROM instances WHERE sop_uid = '$sop'")" = 0 ] ||
     tp_fail "$label: refused, but indexed"
   [ -z "$(find "$DATA/dicom" -name "$sop*")" ] || tp_fail "$label: refused, but a file of it is left"
   tp_check "$label: consistent after the refusal" tp_check_store "$DATA"
-  tp_log "$label: refused ($line), injected $(wc -l < "$CTL.hits") time(s): $(cut -d' ' -f1 "$CTL.hits" | sort -u | tr '\n' ' ')"
+  tp_log "$label: refused ($line)"
+}
+
+# fault_case RULE LABEL FILE COMMENT_RE [sticky]: FILE sent while RULE holds is refused, the
+# injector fired; unless sticky, FILE sent again once the rule is gone is stored.
+fault_case() {
+  local rule=$1 label=$2 f=$3 re=$4
+  : > "$CTL.hits"
+  echo "$rule" > "$CTL"
+  send "$f" "$TP_TMP/fail.out"
+  rm -f "$CTL"
+  [ -s "$CTL.hits" ] || tp_fail "$label: the injector never fired (rule '$rule')"
+  refused "$label" "$f" "$re"
+  tp_log "$label: injected $(wc -l < "$CTL.hits") time(s): $(cut -d' ' -f1 "$CTL.hits" | sort -u | tr '\n' ' ')"
+  [ "${5:-}" = sticky ] && return 0
   send "$f" "$TP_TMP/ok.out"
   stored_ok "$f"
   tp_log "$label: the same instance stored once the disk is back"
@@ -69,11 +83,35 @@ fault_case() {
 
 fault_case "file .dcm" "the file's fsync" "${files[1]}" 'durably'
 fault_case "dir $series" "the series directory's fsync" "${files[2]}" 'durably'
-fault_case "file index.sqlite-wal" "the index's WAL flush" "${files[3]}" 'index'
+[ "$(tp_health_field status)" = ok ] || tp_fail "health is not ok after failed file and directory fsyncs"
+fault_case "file index.sqlite-wal" "the index's WAL flush" "${files[3]}" 'index' sticky
+
+# the index takes no writes now, although the disk is back: health says so (503), the next
+# instance is refused
+code=$(curl -sS -o "$TP_TMP/health.json" -w '%{http_code}' "http://127.0.0.1:$TP_HTTP_PORT/api/v1/health")
+[ "$code" = 503 ] || tp_fail "health answered $code after a failed WAL flush, expected 503"
+"$TP_PY" - "$TP_TMP/health.json" <<'PY' || tp_fail "health after a failed WAL flush: $(cat "$TP_TMP/health.json")"
+import json, sys
+h = json.load(open(sys.argv[1]))
+assert h["status"] == "error" and "restart" in h["error"], h
+PY
+send "${files[4]}" "$TP_TMP/fail.out"
+refused "an instance after the failed WAL flush" "${files[4]}" 'index'
+tp_log "health: $(cat "$TP_TMP/health.json")"
+tp_stop_server_checked
+grep -q "the next start runs recovery" "$TP_SERVER_LOG" || tp_fail "the stop after a failed WAL flush does not say that recovery follows"
+LD_PRELOAD=$SHIM tp_start_server "$DATA"
+grep -q "recovery after unclean stop" "$TP_SERVER_LOG" || tp_fail "no recovery at the start after a failed WAL flush"
+[ "$(tp_health_field status)" = ok ] || tp_fail "health not ok after the restart"
+send "${files[3]}" "$TP_TMP/ok.out"
+stored_ok "${files[3]}"
+send "${files[4]}" "$TP_TMP/ok.out"
+stored_ok "${files[4]}"
+tp_log "after a restart: both refused instances stored"
 
 # the rest in one association, no fault: all stored; then a restart finds everything in order
-"$TP_SEND" 127.0.0.1 "$TP_DICOM_PORT" "${files[@]:4}" > "$TP_TMP/ok.out" || tp_fail "tp_send: the last association did not run to its end"
-for f in "${files[@]:4}"; do stored_ok "$f"; done
+"$TP_SEND" 127.0.0.1 "$TP_DICOM_PORT" "${files[@]:5}" > "$TP_TMP/ok.out" || tp_fail "tp_send: the last association did not run to its end"
+for f in "${files[@]:5}"; do stored_ok "$f"; done
 [ "$(tp_health_field instances)" = ${#files[@]} ] || tp_fail "health does not count the ${#files[@]} stored"
 tp_stop_server_checked
 tp_start_server "$DATA"

@@ -1,6 +1,9 @@
 /* Unit tests for the SQLite index (server/idx_sqlite.c): insert, duplicate, replace, the
  * stable sweep and a late instance reopening a series, group commit with several threads,
- * reopen after close (the state is in the file), and the schema version check. */
+ * reopen after close (the state is in the file), the schema version check, and the WAL flush
+ * off the commit path: a put is not answered before the syncer flushed the WAL (through a live
+ * descriptor of index.sqlite-wal) and is after; a failed flush fails the put (TP_EUNFLUSHED) and
+ * every later write but a removal, until the index is reopened. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -10,6 +13,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <time.h>
 #include <unistd.h>
 #include <cmocka.h>
 
@@ -271,6 +275,123 @@ static void rejects_newer_schema_and_garbage(void **state)
   assert_null(ix);
 }
 
+/* The sync hook: counts calls, checks that the descriptor is the live WAL's inode, and blocks
+ * until released (then flushes for real), or fails when told to. */
+static struct {
+  pthread_mutex_t mu;
+  pthread_cond_t cv;
+  int calls, release, fail, fd_live, fd_dead;
+} hk = {PTHREAD_MUTEX_INITIALIZER, PTHREAD_COND_INITIALIZER, 0, 0, 0, 0, 0};
+
+static int sync_hook(void *arg, int fd)
+{
+  (void)arg;
+  char wal[160];
+  struct stat a, b;
+  snprintf(wal, sizeof wal, "%s-wal", dbpath);
+  int live = fstat(fd, &a) == 0 && stat(wal, &b) == 0 && a.st_ino == b.st_ino && a.st_dev == b.st_dev;
+  pthread_mutex_lock(&hk.mu);
+  hk.calls++;
+  if (live) hk.fd_live++; else hk.fd_dead++;
+  pthread_cond_broadcast(&hk.cv);
+  while (!hk.release && !hk.fail) pthread_cond_wait(&hk.cv, &hk.mu);
+  int fail = hk.fail;
+  pthread_mutex_unlock(&hk.mu);
+  if (fail) return TP_EIO;
+  return fdatasync(fd) == 0 ? 0 : TP_EIO;
+}
+
+struct put_one { struct idx *ix; const char *sop; int rc, returned; };
+
+static void *put_one_main(void *arg)
+{
+  struct put_one *p = arg;
+  struct idx_instance in;
+  char e[256];
+  make_row(&in, "1.2.3.9", p->sop, "h", 100.0);
+  int rc = idx_put(p->ix, &in, IDX_PUT_NEW, e, sizeof e);
+  pthread_mutex_lock(&hk.mu);
+  p->rc = rc;
+  p->returned = 1;
+  pthread_cond_broadcast(&hk.cv);
+  pthread_mutex_unlock(&hk.mu);
+  return NULL;
+}
+
+/* waits (at most 10 s) until the hook was called n times; returns the count */
+static int wait_calls(int n)
+{
+  struct timespec until;
+  clock_gettime(CLOCK_REALTIME, &until);
+  until.tv_sec += 10;
+  pthread_mutex_lock(&hk.mu);
+  while (hk.calls < n && pthread_cond_timedwait(&hk.cv, &hk.mu, &until) == 0) {}
+  int c = hk.calls;
+  pthread_mutex_unlock(&hk.mu);
+  return c;
+}
+
+static void acked_only_after_wal_sync(void **state)
+{
+  (void)state;
+  struct idx *ix;
+  assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
+  idx_sqlite_set_sync_hook(ix, sync_hook, NULL);
+  hk.calls = hk.release = hk.fail = hk.fd_live = hk.fd_dead = 0;
+  long syncs0 = idx_sqlite_wal_syncs(ix);
+  struct put_one p = {ix, "1.2.3.9.1", -1, 0};
+  pthread_t t;
+  assert_int_equal(pthread_create(&t, NULL, put_one_main, &p), 0);
+  assert_int_equal(wait_calls(1), 1);
+  /* the row is committed (the reader sees it) and its flush is in progress: not answered */
+  struct idx_found f;
+  assert_int_equal(idx_find(ix, "1.2.3.9.1", &f), 0);
+  usleep(200 * 1000);
+  pthread_mutex_lock(&hk.mu);
+  assert_int_equal(p.returned, 0);
+  hk.release = 1;
+  pthread_cond_broadcast(&hk.cv);
+  pthread_mutex_unlock(&hk.mu);
+  pthread_join(t, NULL);
+  assert_int_equal(p.returned, 1);
+  assert_int_equal(p.rc, 0);
+  assert_true(idx_sqlite_wal_syncs(ix) > syncs0);
+  assert_int_equal(hk.fd_dead, 0);
+  assert_true(hk.fd_live >= 1);
+  /* a failed flush: the put committed (readers see it) but is not acknowledged, and every later
+   * write but a removal is refused (sticky), with idx_status saying why */
+  char why[512];
+  assert_int_equal(idx_status(ix, why, sizeof why), 0);
+  pthread_mutex_lock(&hk.mu);
+  hk.fail = 1;
+  pthread_mutex_unlock(&hk.mu);
+  struct idx_instance in;
+  make_row(&in, "1.2.3.9", "1.2.3.9.2", "h", 101.0);
+  assert_int_equal(idx_put(ix, &in, IDX_PUT_NEW, err, sizeof err), TP_EUNFLUSHED);
+  assert_int_equal(idx_find(ix, "1.2.3.9.2", &f), 0);
+  assert_int_equal(idx_status(ix, why, sizeof why), TP_EIO);
+  assert_non_null(strstr(why, "restarted"));
+  make_row(&in, "1.2.3.9", "1.2.3.9.3", "h", 102.0);
+  assert_int_equal(idx_put(ix, &in, IDX_PUT_NEW, err, sizeof err), TP_EIO);
+  assert_non_null(strstr(err, "restarted"));
+  assert_int_equal(idx_find(ix, "1.2.3.9.3", &f), TP_ENOENT);
+  assert_int_equal(idx_set_file(ix, "1.2.3.9.1", 5, "ab"), TP_EIO);
+  /* the refused instance's row can be taken back */
+  assert_int_equal(idx_remove(ix, "1.2.3.9.2"), 0);
+  assert_int_equal(idx_find(ix, "1.2.3.9.2", &f), TP_ENOENT);
+  idx_sqlite_set_sync_hook(ix, NULL, NULL);
+  idx_close(ix);
+  /* reopened (the start-up checkpoint puts the WAL into the database file): takes writes again,
+   * holds the acknowledged row, not the removed one */
+  assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
+  assert_int_equal(idx_status(ix, why, sizeof why), 0);
+  assert_int_equal(idx_find(ix, "1.2.3.9.1", &f), 0);
+  assert_int_equal(idx_find(ix, "1.2.3.9.2", &f), TP_ENOENT);
+  make_row(&in, "1.2.3.9", "1.2.3.9.3", "h", 103.0);
+  assert_int_equal(idx_put(ix, &in, IDX_PUT_NEW, err, sizeof err), 0);
+  idx_close(ix);
+}
+
 int main(void)
 {
   const struct CMUnitTest tests[] = {
@@ -279,6 +400,7 @@ int main(void)
     cmocka_unit_test_setup_teardown(group_commit_threads, setup, teardown),
     cmocka_unit_test_setup_teardown(checkpoints_off_the_commit_path, setup, teardown),
     cmocka_unit_test_setup_teardown(rejects_newer_schema_and_garbage, setup, teardown),
+    cmocka_unit_test_setup_teardown(acked_only_after_wal_sync, setup, teardown),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -446,6 +446,7 @@ out:
 static void *syncer_main(void *arg)
 {
   struct idx_sqlite *x = arg;
+  pthread_setname_np(pthread_self(), "tp-walsync");  /* for top -H, and the fault-injection test */
   pthread_mutex_lock(&x->mu);
   for (;;) {
     /* idle while a flush that covers the newest commit has started already */

@@ -5,13 +5,16 @@
 # (its file, its series directory, the index's WAL flush), one instance is sent while that flush
 # fails: it must be refused with a 0xA7xx status and an ErrorComment, leave no row and no file, the
 # injector must have fired (so the refusal is the flush's), and the association and the server go
-# on. After a failed file or directory fsync the same instance sent again once the rule is gone is
-# stored (Success, indexed, the stored dataset equal to the one sent). After a failed WAL flush the
-# index takes no writes until a restart (committed frames may be lost, and later commits would be
-# chained after them): health answers 503 with status "error" and why, the next instance is
-# refused too, although the disk is back; after a restart (which runs recovery: no clean-stop
-# marker) both are stored. At the end the data directory is consistent (every file has its row
-# and the reverse, tmp/ empty), also after a restart of the server.
+# on. After a failed file or directory fsync, or a failed sync of a new WAL header inside SQLite's
+# COMMIT (rolled back by SQLite), the same instance sent again once the rule is gone is stored
+# (Success, indexed, the stored dataset equal to the one sent). After a failed WAL flush by the
+# index's syncer threads the index takes no writes until a restart (committed frames may be lost,
+# and later commits would be chained after them): health answers 503 with status "error" and
+# why, the next instance is refused too although the disk is back; after a restart (which runs
+# recovery: no clean-stop marker) both are stored. A replacement (duplicates=replace) whose WAL
+# flush fails keeps both files, and recovery keeps the one its row names. At the end the data
+# directory is consistent (every file has its row and the reverse, tmp/ empty), also after a
+# restart of the server.
 set -euo pipefail
 . "$(dirname "$0")/../lib.sh"
 
@@ -84,7 +87,7 @@ fault_case() {
 fault_case "file .dcm" "the file's fsync" "${files[1]}" 'durably'
 fault_case "dir $series" "the series directory's fsync" "${files[2]}" 'durably'
 [ "$(tp_health_field status)" = ok ] || tp_fail "health is not ok after failed file and directory fsyncs"
-fault_case "file index.sqlite-wal" "the index's WAL flush" "${files[3]}" 'index' sticky
+fault_case "file index.sqlite-wal tp-walsync" "the index's WAL flush" "${files[3]}" 'index' sticky
 
 # the index takes no writes now, although the disk is back: health says so (503), the next
 # instance is refused
@@ -103,8 +106,11 @@ grep -q "the next start runs recovery" "$TP_SERVER_LOG" || tp_fail "the stop aft
 LD_PRELOAD=$SHIM tp_start_server "$DATA"
 grep -q "recovery after unclean stop" "$TP_SERVER_LOG" || tp_fail "no recovery at the start after a failed WAL flush"
 [ "$(tp_health_field status)" = ok ] || tp_fail "health not ok after the restart"
-send "${files[3]}" "$TP_TMP/ok.out"
-stored_ok "${files[3]}"
+# The first commit after a start writes a new WAL header, which SQLite fsyncs inside COMMIT (on the
+# committer, not a syncer): a failure there is SQLite's own, rolled back, and nothing is sticky.
+fault_case "file index.sqlite-wal" "SQLite's own WAL header sync" "${files[3]}" 'index'
+grep -q ' tp-walsync$' "$CTL.hits" && tp_fail "the header sync case hit a syncer: $(cat "$CTL.hits")"
+[ "$(tp_health_field status)" = ok ] || tp_fail "health not ok after a failed WAL header sync (not sticky)"
 send "${files[4]}" "$TP_TMP/ok.out"
 stored_ok "${files[4]}"
 tp_log "after a restart: both refused instances stored"
@@ -117,5 +123,41 @@ tp_stop_server_checked
 tp_start_server "$DATA"
 [ "$(tp_health_field instances)" = ${#files[@]} ] || tp_fail "after a restart, the index does not hold the ${#files[@]} stored"
 tp_check "consistent after a restart" tp_check_store "$DATA"
+tp_stop_server_checked
+
+# A replacement (duplicates=replace) whose WAL flush fails: its row was committed (now naming the
+# new file, under the SOP's other name) but not acknowledged, so both files stay, each complete;
+# the next start's recovery keeps the one the row names and removes the other; the replacement
+# sent again is stored.
+f=${files[0]}
+sop=$(tp_dcm_tag "$f" 0008,0018)
+mod=$TP_TMP/modified.dcm
+cp "$f" "$mod" && chmod u+w "$mod"
+dcmodify -q -nb -m "(0010,0010)=Changed^Patient" "$mod"
+tp_dcm_same "$f" "$mod" && tp_fail "dcmodify did not change the copy"
+LD_PRELOAD=$SHIM tp_start_server "$DATA" --duplicates replace
+: > "$CTL.hits"
+echo "file index.sqlite-wal tp-walsync" > "$CTL"
+send "$mod" "$TP_TMP/fail.out"
+rm -f "$CTL"
+[ -s "$CTL.hits" ] || tp_fail "replacement: the injector never fired"
+line=$(grep "^$mod " "$TP_TMP/fail.out" | cut -d' ' -f2-)
+[[ "$line" =~ ^STATUS=0xA7[0-9A-F][0-9A-F]\ COMMENT=.*index ]] || tp_fail "replacement: expected a 0xA7xx index refusal, got '$line'"
+n=$(find "$DATA/dicom" -name "$sop*" | wc -l)
+[ "$n" = 2 ] || tp_fail "replacement refused after a failed WAL flush: $n files of the SOP, expected both (2)"
+tp_log "replacement: refused ($line), both files kept"
+tp_stop_server_checked
+LD_PRELOAD=$SHIM tp_start_server "$DATA" --duplicates replace
+grep -q "recovery after unclean stop" "$TP_SERVER_LOG" || tp_fail "replacement: no recovery at the next start"
+n=$(find "$DATA/dicom" -name "$sop*" | wc -l)
+[ "$n" = 1 ] || tp_fail "replacement: after recovery $n files of the SOP, expected 1"
+path=$(tp_sql "$DATA" "SELECT path FROM instances WHERE sop_uid = '$sop'")
+tp_dcm_same "$f" "$DATA/$path" || tp_dcm_same "$mod" "$DATA/$path" || tp_fail "replacement: the row names neither version"
+tp_check "replacement: consistent after recovery" tp_check_store "$DATA"
+send "$mod" "$TP_TMP/ok.out"
+grep -q "^$mod STATUS=0x0000 " "$TP_TMP/ok.out" || tp_fail "replacement sent again: $(cat "$TP_TMP/ok.out")"
+path=$(tp_sql "$DATA" "SELECT path FROM instances WHERE sop_uid = '$sop'")
+tp_dcm_same "$mod" "$DATA/$path" || tp_fail "replacement sent again: the stored file is not the new content"
+tp_check "replacement: consistent at the end" tp_check_store "$DATA"
 tp_stop_server_checked
 tp_log "PASS ingest_fsyncfail"

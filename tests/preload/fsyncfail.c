@@ -5,9 +5,12 @@
  * absent or empty, goes to the C library. The test writes and removes the rule while the
  * server runs.
  *
- * Rule: one line "KIND SUBSTRING": KIND is `file` (regular files) or `dir` (directories), and the
- * descriptor's path (/proc/self/fd) must contain SUBSTRING. Each failure is counted: the count is
- * appended to TP_FAULT_CTL.hits (one line per injected failure, with the path), so that a test
+ * Rule: one line "KIND SUBSTRING [THREAD]": KIND is `file` (regular files) or `dir` (directories),
+ * the descriptor's path (/proc/self/fd) must contain SUBSTRING, and with THREAD the calling
+ * thread's name (PR_GET_NAME) must be THREAD (the index's WAL syncers are "tp-walsync", so a
+ * test can fail their flushes and not SQLite's own syncs of the same file). Each failure is counted: the count is
+ * appended to TP_FAULT_CTL.hits (one line per injected failure: the call, the path, the calling
+ * thread's name), so that a test
  * can tell a failure that was injected from one that was not.
  *
  * SQLite (libsqlite3.so) and the server call fsync and fdatasync through the dynamic linker, so
@@ -18,6 +21,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/prctl.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -39,6 +43,12 @@ static int should_fail(int fd, char *path, size_t n)
   char *sub = strchr(rule, ' ');
   if (!sub || !sub[1]) return 0;
   *sub++ = 0;
+  char *thread = strchr(sub, ' ');
+  if (thread) {
+    char self[17] = "";
+    *thread++ = 0;
+    if (prctl(PR_GET_NAME, self, 0, 0, 0) != 0 || strcmp(self, thread) != 0) return 0;
+  }
   struct stat st;
   if (fstat(fd, &st) != 0) return 0;
   if (strcmp(rule, "file") == 0 ? !S_ISREG(st.st_mode) : strcmp(rule, "dir") == 0 ? !S_ISDIR(st.st_mode) : 1) return 0;
@@ -56,8 +66,9 @@ static void count_hit(const char *fn, const char *path)
   snprintf(hits, sizeof hits, "%s.hits", getenv("TP_FAULT_CTL"));
   int h = open(hits, O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
   if (h < 0) return;
-  char line[4200];
-  int len = snprintf(line, sizeof line, "%s %s\n", fn, path);
+  char line[4200], self[17] = "?";
+  if (prctl(PR_GET_NAME, self, 0, 0, 0) != 0) snprintf(self, sizeof self, "?");
+  int len = snprintf(line, sizeof line, "%s %s %s\n", fn, path, self);
   if (len > 0 && write(h, line, (size_t)len) < 0) { /* the count is best effort */ }
   close(h);
 }

@@ -108,6 +108,9 @@ grep -q "recovery after unclean stop" "$TP_SERVER_LOG" || tp_fail "no recovery a
 [ "$(tp_health_field status)" = ok ] || tp_fail "health not ok after the restart"
 # The first commit after a start writes a new WAL header, which SQLite fsyncs inside COMMIT (on the
 # committer, not a syncer): a failure there is SQLite's own, rolled back, and nothing is sticky.
+# (On a real disk the kernel reports that write-back error to every open descriptor of the WAL,
+# the syncers' own too, and their next flush stops the index as above; the injector fails only
+# the call it matches, which isolates SQLite's handling.)
 fault_case "file index.sqlite-wal" "SQLite's own WAL header sync" "${files[3]}" 'index'
 grep -q ' tp-walsync$' "$CTL.hits" && tp_fail "the header sync case hit a syncer: $(cat "$CTL.hits")"
 [ "$(tp_health_field status)" = ok ] || tp_fail "health not ok after a failed WAL header sync (not sticky)"

@@ -97,6 +97,10 @@ RECV_DIR=
 
 start_receiver() { # KIND: sets RECV_PID, RECV_PORT, RECV_AET, RECV_DIR
   local kind=$1 i
+  # every receiver starts with nothing of the previous one's left to write back: storescp does
+  # not fsync, and the kernel would write its 500 MB out during the next case, beside that
+  # receiver's own flushes
+  sync
   RECV_DIR=$TP_TMP/recv
   rm -rf "$RECV_DIR"; mkdir -p "$RECV_DIR"
   case "$kind" in

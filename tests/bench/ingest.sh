@@ -9,9 +9,10 @@
 # senders: DCMTK storescu as is ("default") and with TCP_NODELAY=1 in its environment ("nodelay");
 #   one association (one storescu, all files) and 4 concurrent (4 storescu, N/4 files each);
 # plus tetrapacsd on an index pre-filled with 1,000,000 instances by tp_idxfill (BENCH_PREFILL), run
-#   beside the same server on an empty index (tetrapacs-0) in the order empty, 1M, 1M, empty (each
-#   kind's two runs reported together), so that the 1M/empty ratio compares rates measured in the
-#   same minute; and
+#   beside the same server on an empty index (tetrapacs-0) in the order empty, 1M, 1M, empty, twice
+#   (each kind's four runs reported together), so that the 1M/empty ratio compares rates measured
+#   in the same minutes; tetrapacsd's own cases run before and after their peers' (reported
+#   together, each run logged); and
 #   storescp --ignore (one process, receives and discards) as the CPU floor of the DICOM transport.
 #   tetrapacsd with `--sync filesystem` (tetrapacs-fs: one syncfs per instance instead of two fsyncs).
 # Each row also has the CPU per instance (user+system, ms) of the receiver (with its reaped children)
@@ -158,6 +159,7 @@ stop_receiver() {
   wait "$RECV_PID" 2>/dev/null || true
   sleep 0.2
   DONE_N=$((DONE_N + 1))
+  rm -f "$RECV_DIR"/data/index.sqlite*  # a few inodes; the 1M index copy is 470 MB
   mv "$RECV_DIR" "$TP_TMP/done.$DONE_N"
 }
 
@@ -236,13 +238,19 @@ if [ -n "${BENCH_CASES:-}" ]; then
 fi
 for mode in default nodelay; do
   for assoc in 1 4; do
-    for kind in tetrapacs storescp orthanc; do run_case $kind $mode $assoc; done
+    # tetrapacsd runs before and after its peers and its row is the two runs together: its rate
+    # follows the machine's speed of the minute (CPU and disk bound), the peers' hardly (stalled
+    # ~40 ms per instance by delayed ACKs), so one short run would sample one minute only
+    for kind in tetrapacs storescp orthanc tetrapacs; do run_case $kind $mode $assoc; done
   done
-  # the 1M-index bar compares two rates of one association, which is bound by the disk's flush
-  # latency, and that drifts over minutes: so the empty-index reference (tetrapacs-0, the same
-  # server on an empty index) runs right beside the 1M-index case, in the order empty, 1M, 1M,
-  # empty (ABBA: a drift that is linear in time cancels), each kind's two runs taken together
-  for kind in tetrapacs-0 tetrapacs-1M tetrapacs-1M tetrapacs-0; do run_case $kind $mode 1; done
+  # the 1M-index bar compares two rates of one association, which drift with the machine's speed
+  # over minutes: so the empty-index reference (tetrapacs-0, the same server on an empty index)
+  # runs right beside the 1M-index case, in the order empty, 1M, 1M, empty, twice (ABBA ABBA: a
+  # drift that is linear in time cancels, and a step in the machine's speed counts half as much
+  # as in one ABBA), each kind's four runs taken together
+  for kind in tetrapacs-0 tetrapacs-1M tetrapacs-1M tetrapacs-0 tetrapacs-0 tetrapacs-1M tetrapacs-1M tetrapacs-0; do
+    run_case $kind $mode 1
+  done
 done
 # the CPU floor of the transport: storescp receiving and discarding (--ignore), one association
 run_case storescp-null default 1
@@ -298,7 +306,7 @@ bar() { awk -v r="$1" -v m="$2" 'BEGIN {print (r + 0 >= m) ? "meets" : "BELOW"}'
     "x4 $(ratio "${RATE[tetrapacs-fs,default,4]}" "${RATE[orthanc,default,4]}"); 4-assoc/1-assoc $r"
   for mode in default nodelay; do
     r=$(ratio "${RATE[tetrapacs-1M,$mode,1]}" "${RATE[tetrapacs-0,$mode,1]}")
-    echo "  1M-index/empty tetrapacs $mode x1 (tetrapacs-1M / tetrapacs-0, run ABBA side by side): $r (bar >= 0.9: $(bar "$r" 0.9));" \
+    echo "  1M-index/empty tetrapacs $mode x1 (tetrapacs-1M / tetrapacs-0, run ABBA ABBA side by side): $r (bar >= 0.9: $(bar "$r" 0.9));" \
       "CPU per instance $(ratio "${RCPU[tetrapacs-1M,$mode,1]}" "${RCPU[tetrapacs-0,$mode,1]}")x"
   done
 } | tee "$CACHE/last-table.txt"

@@ -90,15 +90,6 @@ static int check_row(void *arg, const struct idx_row *r)
   return 0;
 }
 
-static int fsync_dir(const char *path)
-{
-  int fd = open(path, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (fd < 0) return TP_EIO;
-  int rc = fsync(fd) == 0 ? 0 : TP_EIO;
-  close(fd);
-  return rc;
-}
-
 /* DATA/dicom/<study>/<series>/<sop>.dcm: remove files modified since `since` without a row. */
 static int scan_series(struct ctx *c, const char *study, const char *series, double since)
 {
@@ -148,7 +139,7 @@ static int scan_series(struct ctx *c, const char *study, const char *series, dou
     }
   }
   closedir(d);
-  if (removed) fsync_dir(dir);
+  if (removed) store_sync_dir_path(dir);
   return 0;
 }
 

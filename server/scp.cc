@@ -24,9 +24,9 @@
  *   the data file system (through a descriptor opened before the file was written, so that any
  *   write-back error since is reported to this instance) makes its data, inode and name durable,
  *   then the row commits and its WAL is flushed (ingest_commit_unsynced; see store.c for why this
- *   is one device flush instead of two, and what the index adds). syncfs also writes back everything else dirty on that file
- *   system (the worker's results, other programs), so it is only the faster choice when DATA has
- *   a file system of its own; hence not the default.
+ *   is one device flush instead of two, and what the index adds). syncfs also writes back
+ *   everything else dirty on that file system (the worker's results, other programs), so it is
+ *   only the faster choice when DATA has a file system of its own; hence not the default.
  * - Bit-preserving receive (handle_store): a fresh meta header, then the dataset's bytes exactly
  *   as they arrive in the PDVs (DIMSE_receiveDataSetInFile into a stream over a store_writer,
  *   which hashes them as they are written), go to a file under DATA/tmp; nothing is parsed or

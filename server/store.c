@@ -97,7 +97,7 @@ static void seterr(char *err, size_t errlen, const char *what, const char *path)
   if (err && errlen) snprintf(err, errlen, "%s %s: %s", what, path, strerror(errno));
 }
 
-static int fsync_path(const char *path)
+int store_sync_dir_path(const char *path)
 {
   int fd = open(path, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (fd < 0) return TP_EIO;
@@ -109,7 +109,7 @@ static int fsync_path(const char *path)
 /* mkdir that is durable: when it creates the directory, the parent is fsynced. */
 static int mkdir_durable(const char *path, const char *parent)
 {
-  if (mkdir(path, 0750) == 0) return fsync_path(parent);
+  if (mkdir(path, 0750) == 0) return store_sync_dir_path(parent);
   return errno == EEXIST ? 0 : TP_EIO;
 }
 
@@ -172,7 +172,11 @@ int store_open(const char *data_dir, struct store **out, char *err, size_t errle
   if (snprintf(marker, sizeof marker, "%s/clean-shutdown", data_dir) >= (int)sizeof marker) { rc = TP_EPATH; goto fail; }
   s->was_clean = unlink(marker) == 0;
   s->anon_ok = probe_anon(s);
-  if (fsync_path(s->root) || fsync_path(s->tmp)) { seterr(err, errlen, "fsync", s->root); rc = TP_EIO; goto fail; }
+  if (store_sync_dir_path(s->root) || store_sync_dir_path(s->tmp)) {
+    seterr(err, errlen, "fsync", s->root);
+    rc = TP_EIO;
+    goto fail;
+  }
   *out = s;
   return 0;
 fail:
@@ -502,7 +506,7 @@ int store_sync_dir(struct store *s, const char *rel, char *err, size_t errlen)
   char *slash = strrchr(series, '/');
   if (!slash) return TP_EPATH;
   *slash = 0;
-  if (fsync_path(series) != 0) { seterr(err, errlen, "fsync", series); return TP_EIO; }
+  if (store_sync_dir_path(series) != 0) { seterr(err, errlen, "fsync", series); return TP_EIO; }
   return 0;
 }
 
@@ -614,7 +618,7 @@ int store_mark_clean(struct store *s)
   if (fd < 0) return TP_EIO;
   int rc = fsync(fd) == 0 ? 0 : TP_EIO;
   close(fd);
-  if (!rc) rc = fsync_path(s->root);
+  if (!rc) rc = store_sync_dir_path(s->root);
   return rc;
 }
 

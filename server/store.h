@@ -99,6 +99,8 @@ int store_rel_path_alt(const char *study, const char *series, const char *sop, c
 int store_sop_of_name(const char *name, char *sop, size_t n);
 /* fsync of an existing file by path (its data and inode durable on return). */
 int store_sync_file(const char *path, char *err, size_t errlen);
+/* fsync of a directory by path (its entries durable on return): 0 or TP_EIO. */
+int store_sync_dir_path(const char *path);
 /* Removes a file (tmp or placed); 0 if it is gone. */
 int store_discard(const char *path);
 /* Free space of the file system holding DATA, in MiB (for the min_free_mb rule). */

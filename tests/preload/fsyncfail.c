@@ -8,10 +8,9 @@
  * Rule: one line "KIND SUBSTRING [THREAD]": KIND is `file` (regular files) or `dir` (directories),
  * the descriptor's path (/proc/self/fd) must contain SUBSTRING, and with THREAD the calling
  * thread's name (PR_GET_NAME) must be THREAD (the index's WAL syncers are "tp-walsync", so a
- * test can fail their flushes and not SQLite's own syncs of the same file). Each failure is counted: the count is
- * appended to TP_FAULT_CTL.hits (one line per injected failure: the call, the path, the calling
- * thread's name), so that a test
- * can tell a failure that was injected from one that was not.
+ * test can fail their flushes and not SQLite's own syncs of the same file). Each failure is
+ * counted: a line is appended to TP_FAULT_CTL.hits (the call, the path, the calling thread's
+ * name), so that a test can tell a failure that was injected from one that was not.
  *
  * SQLite (libsqlite3.so) and the server call fsync and fdatasync through the dynamic linker, so
  * both are reached. Not for production: a test tool only. */

@@ -69,6 +69,8 @@
 #include <time.h>
 
 #define NSYNCERS 4                /* WAL flushes that may be in progress at once (see DESIGN) */
+/* what every refusal after a failed WAL flush tells the caller, and health the operator */
+#define STOPPED "the index takes no writes until tetrapacsd is restarted"
 
 enum req_kind { REQ_PUT, REQ_SWEEP, REQ_SET_FILE, REQ_REMOVE };
 
@@ -491,7 +493,7 @@ static void *committer_main(void *arg)
       for (struct req *q = batch; q; q = q->next)
         if (q->kind != REQ_REMOVE) {
           q->rc = TP_EIO;
-          snprintf(q->msg, sizeof q->msg, "an index WAL flush failed: no writes until tetrapacsd is restarted");
+          snprintf(q->msg, sizeof q->msg, "an index WAL flush failed: " STOPPED);
         }
     }
     pthread_mutex_unlock(&x->mu);
@@ -537,7 +539,7 @@ static int submit_overlap(struct idx_sqlite *x, struct req *q, int (*overlap)(vo
   while (q->seq && x->synced < q->seq && !x->sync_err) pthread_cond_wait(&x->synced_cv, &x->mu);
   if (q->seq && x->synced < q->seq) {
     q->rc = TP_EUNFLUSHED;
-    snprintf(q->msg, sizeof q->msg, "committed, but the index WAL flush failed: no writes until tetrapacsd is restarted");
+    snprintf(q->msg, sizeof q->msg, "committed, but the index WAL flush failed: " STOPPED);
   }
   pthread_mutex_unlock(&x->mu);
   pthread_cond_destroy(&q->cv);
@@ -748,7 +750,7 @@ static int sq_status(struct idx *ix, char *msg, size_t msglen)
   int rc = x->sync_err;
   pthread_mutex_unlock(&x->mu);
   if (rc && msg && msglen)
-    snprintf(msg, msglen, "a flush of %s failed: the index takes no writes until tetrapacsd is restarted", x->wal_path);
+    snprintf(msg, msglen, "a flush of %s failed: " STOPPED, x->wal_path);
   return rc;
 }
 

@@ -13,9 +13,9 @@
  * With `sync: filesystem` (opt-in; the default `sync: file` fsyncs the file and its directory,
  * ordered by ingest.c) the receiver (scp.cc through ingest_commit_unsynced) does not fsync each
  * file and directory: it writes the file, renames it into place and calls syncfs(2) once
- * (store_syncfs). syncfs
- * writes back the data and inode of every dirty file and the dirty directory blocks of the file
- * system, waits for them, and has the file system flush the device cache; on a journalling file
+ * (store_syncfs). syncfs writes back the data and inode of every dirty file and the dirty
+ * directory blocks of the file system, waits for them, and has the file system flush the device
+ * cache; on a journalling file
  * system (ext4 with a journal, XFS) that flush is the journal commit, which holds the renames.
  * On ext4 without a journal the directory blocks may be written after the flush (sync_filesystem
  * writes the block device's buffers last); the SQLite commit that follows issues its own flush

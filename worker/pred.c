@@ -280,6 +280,12 @@ static int dyadic_diffs(const double *const *p, int np, const double *o, double 
 
 static double orient3d_exact(const double *a, const double *b, const double *c, const double *d)
 {
+  /* four points in one plane x_k = const are coplanar, exactly: surfaces made from voxels are
+   * full of such planes (a point projected onto a triangle in one keeps its coordinate exactly),
+   * and their zero would otherwise come out of the full expansion (the remesher on the spleen
+   * mask: 9.2 M such calls, 16 % of its time) */
+  for (int k = 0; k < 3; k++)
+    if (a[k] == b[k] && a[k] == c[k] && a[k] == d[k]) return 0.0;
   {
     const double *p[3] = {b, c, d};
     int64_t w[9];

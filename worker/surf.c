@@ -350,12 +350,11 @@ static int on_seg(const double *p, const double *q, const double *r)
   return 1;
 }
 
-/* closed segments pq, rs in the plane whose apex is e */
-static int seg_seg_2d(const double *p, const double *q, const double *r, const double *s,
-                      const double *e)
+/* closed segments pq and rs in one plane, from the four sides: d1, d2 of r, s against line pq,
+ * d3, d4 of p, q against line rs (each orient(.., .., x, e) with e the plane's apex) */
+static int seg_seg_2d(int d1, int d2, int d3, int d4, const double *p, const double *q,
+                      const double *r, const double *s)
 {
-  int d1 = orient(p, q, r, e), d2 = orient(p, q, s, e), d3 = orient(r, s, p, e),
-      d4 = orient(r, s, q, e);
   if (d1 * d2 < 0 && d3 * d4 < 0) return 1;
   if (d1 == 0 && on_seg(p, q, r)) return 1;
   if (d2 == 0 && on_seg(p, q, s)) return 1;
@@ -364,11 +363,21 @@ static int seg_seg_2d(const double *p, const double *q, const double *r, const d
   return 0;
 }
 
-static int in_tri_2d(const double *x, const double *a, const double *b, const double *c,
-                     const double *e, int tau)
+/* closed segment pq and (non-degenerate) triangle abc in one plane whose apex is e: an end inside
+ * the triangle, or the segment meeting one of its edges. Each side is computed once: 9 orients at
+ * most, where testing each end and each edge on its own took 19 (voxel surfaces are full of
+ * coplanar neighbours, and the remesher tests millions of them) */
+static int seg_tri_2d(const double *p, const double *q, const double *a, const double *b,
+                      const double *c, const double *e)
 {
-  return orient(a, b, x, e) * tau >= 0 && orient(b, c, x, e) * tau >= 0 &&
-         orient(c, a, x, e) * tau >= 0;
+  int tau = orient(a, b, c, e);
+  int pa = orient(a, b, p, e), pb = orient(b, c, p, e), pc = orient(c, a, p, e);
+  if (pa * tau >= 0 && pb * tau >= 0 && pc * tau >= 0) return 1;
+  int qa = orient(a, b, q, e), qb = orient(b, c, q, e), qc = orient(c, a, q, e);
+  if (qa * tau >= 0 && qb * tau >= 0 && qc * tau >= 0) return 1;
+  int la = orient(p, q, a, e), lb = orient(p, q, b, e), lc = orient(p, q, c, e);
+  return seg_seg_2d(la, lb, pa, qa, p, q, a, b) || seg_seg_2d(lb, lc, pb, qb, p, q, b, c) ||
+         seg_seg_2d(lc, la, pc, qc, p, q, c, a);
 }
 
 int surf_seg_tri(const double *p, const double *q, const double *a, const double *b,
@@ -379,9 +388,7 @@ int surf_seg_tri(const double *p, const double *q, const double *a, const double
   if (sp == 0 && sq == 0) {
     double e[3];
     if (apex(a, b, c, e)) return 1; /* degenerate triangle: treat as meeting (conservative) */
-    int tau = orient(a, b, c, e);
-    if (in_tri_2d(p, a, b, c, e, tau) || in_tri_2d(q, a, b, c, e, tau)) return 1;
-    return seg_seg_2d(p, q, a, b, e) || seg_seg_2d(p, q, b, c, e) || seg_seg_2d(p, q, c, a, e);
+    return seg_tri_2d(p, q, a, b, c, e);
   }
   int s1 = orient(p, q, a, b), s2 = orient(p, q, b, c), s3 = orient(p, q, c, a);
   return !((s1 > 0 || s2 > 0 || s3 > 0) && (s1 < 0 || s2 < 0 || s3 < 0));

@@ -125,6 +125,33 @@ static void test_orient_random_and_near_planar(void **state)
   assert_true((int)pred_stats.orient_exact - exact_before >= zeros); /* and the exact path */
 }
 
+/* Four points in one plane x_k = c with coordinates no grid holds (0.1 steps, c = 0.3): exactly
+ * zero, answered before the expansion (its counter does not move); one ulp off the plane, the
+ * sign of a well-conditioned lift of the same side. */
+static void test_orient_axis_planes(void **state)
+{
+  (void)state;
+  for (int k = 0; k < 3; k++) {
+    unsigned long exact0 = pred_stats.orient_exact;
+    int zeros = 0, signs = 0;
+    for (int it = 0; it < 2000; it++) {
+      double p[4][3];
+      for (int i = 0; i < 4; i++)
+        for (int j = 0; j < 3; j++) p[i][j] = j == k ? 0.3 : 0.1 * (double)rnd(-50, 50) + 1e-3 * (double)rnd(0, 9);
+      double o = pred_orient3d(p[0], p[1], p[2], p[3]);
+      zeros += o == 0;
+      double up[3] = {p[3][0], p[3][1], p[3][2]}, far[3] = {p[3][0], p[3][1], p[3][2]};
+      up[k] = nextafter(0.3, 1.0);
+      far[k] = 1.3;
+      int want = sgn_d(pred_orient3d(p[0], p[1], p[2], far));
+      signs += sgn_d(pred_orient3d(p[0], p[1], p[2], up)) == want;
+    }
+    assert_int_equal(zeros, 2000);
+    assert_int_equal(signs, 2000);
+    assert_true(pred_stats.orient_exact - exact0 < 2000); /* the lifted ones may take it, not the zeros */
+  }
+}
+
 /* integer points on the sphere of radius R = m^2+n^2+p^2+q^2 (Euler's four-square parametrisation
  * of Pythagorean quadruples), scaled by k and shifted: all exactly cospherical */
 static int sphere_points(int64_t R, int64_t k, double (*out)[3], int max)
@@ -427,6 +454,7 @@ int main(void)
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_orient_sign_convention),
       cmocka_unit_test(test_orient_random_and_near_planar),
+      cmocka_unit_test(test_orient_axis_planes),
       cmocka_unit_test(test_insphere_cospherical),
       cmocka_unit_test(test_insphere_random),
       cmocka_unit_test(test_semi_static_stage),

@@ -1,7 +1,8 @@
 /* Unit tests of surf.c: OFF reading/writing (plain and gzip, malformed input), every failure the
  * checks must catch (open, non-manifold, inconsistent, pinched, folded, crossing, inward), the
  * grid-based self-intersection count against a brute-force count, volume and Hausdorff
- * distance on known shapes, and the shared surfaces ../shared/data/surfaces (all four). */
+ * distance on known shapes, the shared surfaces ../shared/data/surfaces (all four), and the
+ * coplanar segment-triangle test against a 2-D integer reference. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -185,6 +186,64 @@ static void test_pair_cases(void **state)
   assert_true(surf_tri_tri_v(xyz, t0, dup));
 }
 
+/* 2-D integer reference for the coplanar case of surf_seg_tri: closed segment pq against closed
+ * triangle abc, all given by integer (u, v) */
+static long o2(const long *a, const long *b, const long *c)
+{
+  return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+}
+static int sg(long x) { return (x > 0) - (x < 0); }
+static int on_seg2(const long *p, const long *q, const long *r)
+{
+  return r[0] >= (p[0] < q[0] ? p[0] : q[0]) && r[0] <= (p[0] > q[0] ? p[0] : q[0]) &&
+         r[1] >= (p[1] < q[1] ? p[1] : q[1]) && r[1] <= (p[1] > q[1] ? p[1] : q[1]);
+}
+static int seg_seg2(const long *p, const long *q, const long *r, const long *s)
+{
+  int d1 = sg(o2(p, q, r)), d2 = sg(o2(p, q, s)), d3 = sg(o2(r, s, p)), d4 = sg(o2(r, s, q));
+  if (d1 * d2 < 0 && d3 * d4 < 0) return 1;
+  return (d1 == 0 && on_seg2(p, q, r)) || (d2 == 0 && on_seg2(p, q, s)) ||
+         (d3 == 0 && on_seg2(r, s, p)) || (d4 == 0 && on_seg2(r, s, q));
+}
+static int inside2(const long *x, const long *a, const long *b, const long *c)
+{
+  int t = sg(o2(a, b, c));
+  return sg(o2(a, b, x)) * t >= 0 && sg(o2(b, c, x)) * t >= 0 && sg(o2(c, a, x)) * t >= 0;
+}
+static int ref_seg_tri2(const long *p, const long *q, const long *a, const long *b, const long *c)
+{
+  return inside2(p, a, b, c) || inside2(q, a, b, c) || seg_seg2(p, q, a, b) ||
+         seg_seg2(p, q, b, c) || seg_seg2(p, q, c, a);
+}
+
+static void test_coplanar_seg_tri(void **state)
+{
+  (void)state;
+  /* random small integer configurations (many collinear and touching cases) in two planes: z = 0
+   * and the tilted x + y + z = 0 (the map (u, v) -> (u, v, -u - v) keeps 2-D orientation) */
+  srand(11);
+  int hits = 0, n = 0;
+  for (int it = 0; it < 40000; it++) {
+    long P[5][2];
+    for (int i = 0; i < 5; i++)
+      for (int k = 0; k < 2; k++) P[i][k] = rand() % 7 - 3;
+    if (o2(P[2], P[3], P[4]) == 0) continue; /* degenerate triangles are reported as meeting */
+    for (int plane = 0; plane < 2; plane++) {
+      double X[5][3];
+      for (int i = 0; i < 5; i++) {
+        X[i][0] = (double)P[i][0];
+        X[i][1] = (double)P[i][1];
+        X[i][2] = plane ? (double)(-P[i][0] - P[i][1]) : 0.0;
+      }
+      int want = ref_seg_tri2(P[0], P[1], P[2], P[3], P[4]);
+      assert_int_equal(surf_seg_tri(X[0], X[1], X[2], X[3], X[4]), want);
+      hits += want;
+      n++;
+    }
+  }
+  assert_true(hits > n / 10 && hits < n - n / 10); /* both answers exercised */
+}
+
 static void test_grid_vs_brute(void **state)
 {
   (void)state;
@@ -348,6 +407,7 @@ int main(void)
       cmocka_unit_test(test_pair_cases),    cmocka_unit_test(test_grid_vs_brute),
       cmocka_unit_test(test_off_roundtrip), cmocka_unit_test(test_off_malformed),
       cmocka_unit_test(test_hausdorff),     cmocka_unit_test(test_shared_surfaces),
+      cmocka_unit_test(test_coplanar_seg_tri),
   };
   return cmocka_run_group_tests(tests, setup, teardown);
 }

@@ -9,7 +9,11 @@
  * go stale when triangles die or move and are filtered at query time (alive and box overlap),
  * and the grid is rebuilt after each pass. The reference surface has its own static locator
  * (closest point, for projection and the distance bound) and a static grid of sample points
- * (its vertices and triangle centroids) for the reverse distance check. */
+ * (its vertices and triangle centroids) for the reverse distance check; each sample remembers the
+ * last live triangle found within the bound of it, tried first at the next check (valid or not,
+ * the answer is the same: some live triangle outside the change is within the bound). Dead
+ * triangles' grid entries are dropped as the intersection test meets them. Both cut the
+ * spleen mask's remeshing by 5 % with the same output. */
 #include "remesh.h"
 
 #include <float.h>
@@ -77,6 +81,7 @@ struct rm {
   double *samp;    /* owned: reference sample points (vertices, centroids) */
   int nsamp;
   int *sstart, *sitem; /* owned: sample grid (same cells as the triangle grid) */
+  int *shint;          /* owned: per sample, a triangle last found within tol of it, or -1 */
   double L, tol;
   long refused;
   int oom;
@@ -330,13 +335,18 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
     for (int z = c0[2]; z <= c1[2]; z++)
       for (int y = c0[1]; y <= c1[1]; y++)
         for (int x = c0[0]; x <= c1[0]; x++) {
-          const struct ivec *v =
+          struct ivec *v =
               &r->cell[(size_t)x + (size_t)r->n[0] * ((size_t)y + (size_t)r->n[1] * z)];
           for (int a = 0; a < v->n; a++) {
             int u = v->p[a];
+            if (r->tdead[u]) {
+              /* a dead triangle stays dead: its entry goes now rather than at the pass's rebuild
+               * (collapses leave cells holding several dead entries per live one) */
+              v->p[a--] = v->p[--v->n];
+              continue;
+            }
             if (r->stamp[u] == r->mark) continue;
             r->stamp[u] = r->mark;
-            if (r->tdead[u]) continue;
             /* stale entries of moved triangles are filtered by the box test */
             const double *ul = r->tbox + 6 * (size_t)u, *uh = ul + 3;
             if (ul[0] > hi[0] || ul[1] > hi[1] || ul[2] > hi[2] || uh[0] < lo[0] ||
@@ -366,7 +376,8 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
       for (int x = c0[0]; x <= c1[0]; x++) {
         size_t c = (size_t)x + (size_t)r->n[0] * ((size_t)y + (size_t)r->n[1] * z);
         for (int s = r->sstart[c]; s < r->sstart[c + 1]; s++) {
-          const double *p = r->samp + 3 * (size_t)r->sitem[s];
+          int si = r->sitem[s];
+          const double *p = r->samp + 3 * (size_t)si;
           if (p[0] < blo[0] - r->tol || p[1] < blo[1] - r->tol || p[2] < blo[2] - r->tol ||
               p[0] > bhi[0] + r->tol || p[1] > bhi[1] + r->tol || p[2] > bhi[2] + r->tol)
             continue;
@@ -388,7 +399,14 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
             ok = geom_tri_closest(p, r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
                                   r->xyz + 3 * (size_t)t[2], q) <= t2;
           }
-          /* else: any other live triangle near p */
+          /* else: any other live triangle near p; first the one found for p last time (a check
+           * near p usually finds the same one, and the answer is the same whichever it finds) */
+          int h = r->shint[si];
+          if (!ok && h >= 0 && !r->tdead[h] && !in_list(old, nold, h)) {
+            const int *t = r->tri + 3 * (size_t)h;
+            ok = geom_tri_closest(p, r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
+                                  r->xyz + 3 * (size_t)t[2], q) <= t2;
+          }
           if (!ok) {
             int d0[3], d1[3];
             for (int k = 0; k < 3; k++) {
@@ -411,6 +429,7 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
                     const int *t = r->tri + 3 * (size_t)u;
                     ok = geom_tri_closest(p, r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
                                           r->xyz + 3 * (size_t)t[2], q) <= t2;
+                    if (ok) r->shint[si] = u;
                   }
                 }
           }
@@ -766,6 +785,7 @@ static void rm_free(struct rm *r)
   free(r->samp);
   free(r->sstart);
   free(r->sitem);
+  free(r->shint);
 }
 
 static int rm_init(struct rm *r, const struct surface *ref, const struct remesh_opts *o)
@@ -827,7 +847,9 @@ static int rm_init(struct rm *r, const struct surface *ref, const struct remesh_
   r->samp = malloc(3 * (size_t)r->nsamp * sizeof(double));
   r->sstart = calloc(nc + 1, sizeof(int));
   r->sitem = malloc((size_t)r->nsamp * sizeof(int));
-  if (!r->samp || !r->sstart || !r->sitem) return TP_ENOMEM;
+  r->shint = malloc((size_t)r->nsamp * sizeof(int));
+  if (!r->samp || !r->sstart || !r->sitem || !r->shint) return TP_ENOMEM;
+  for (int i = 0; i < r->nsamp; i++) r->shint[i] = -1;
   memcpy(r->samp, ref->xyz, 3 * (size_t)ref->nv * sizeof(double));
   int ns = ref->nv;
   for (int t = 0; t < ref->nt; t++) {

@@ -63,7 +63,8 @@ MB=$(awk -v b="$bytes" 'BEGIN {printf "%.1f", b / 1048576}')
 tp_log "load: $N files, $MB MiB, $(tp_dcm_tag "${files[0]}" 0028,0010)x$(tp_dcm_tag "${files[0]}" 0028,0011)"
 
 # --- the 1M-instance index, prepared once per schema version: an index of an older version would
-# be migrated at every start of the case and measured as an upgraded one (and kept 470 MB of stale cache)
+# be migrated at every start of the case and measured as an upgraded one (an older cache, 470 MB,
+# is removed)
 SCHEMA_V=$(sed -n 's/^PRAGMA user_version = \([0-9]*\);.*/\1/p' "$TP_ROOT/schema.sql")
 [ -n "$SCHEMA_V" ] || tp_fail "no PRAGMA user_version in $TP_ROOT/schema.sql"
 IDX1M=$CACHE/idx-$PREFILL-v$SCHEMA_V
@@ -110,8 +111,8 @@ start_receiver() { # KIND: sets RECV_PID, RECV_PORT, RECV_AET, RECV_DIR
   case "$kind" in
     tetrapacs|tetrapacs-0|tetrapacs-1M|tetrapacs-fs)
       mkdir -p "$RECV_DIR/data"
-      # the copy written out before the start, as an index that is in use is: its 470 MB of write-back
-      # during the case took the device from the receiver's flushes (and its interrupts the CPU)
+      # the copy written out before the start, as an index in use is: its 470 MB of write-back
+      # during the case took the device from the receiver's flushes (its interrupts, the CPU)
       if [ "$kind" = tetrapacs-1M ]; then cp "$IDX1M"/index.sqlite* "$RECV_DIR/data/"; sync; fi
       local sync=file; [ "$kind" = tetrapacs-fs ] && sync=filesystem
       tp_start_server "$RECV_DIR/data" --log-level warn --sync $sync

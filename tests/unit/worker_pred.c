@@ -137,7 +137,8 @@ static void test_orient_axis_planes(void **state)
     for (int it = 0; it < 2000; it++) {
       double p[4][3];
       for (int i = 0; i < 4; i++)
-        for (int j = 0; j < 3; j++) p[i][j] = j == k ? 0.3 : 0.1 * (double)rnd(-50, 50) + 1e-3 * (double)rnd(0, 9);
+        for (int j = 0; j < 3; j++)
+          p[i][j] = j == k ? 0.3 : 0.1 * (double)rnd(-50, 50) + 1e-3 * (double)rnd(0, 9);
       double o = pred_orient3d(p[0], p[1], p[2], p[3]);
       zeros += o == 0;
       double up[3] = {p[3][0], p[3][1], p[3][2]}, far[3] = {p[3][0], p[3][1], p[3][2]};
@@ -148,7 +149,8 @@ static void test_orient_axis_planes(void **state)
     }
     assert_int_equal(zeros, 2000);
     assert_int_equal(signs, 2000);
-    assert_true(pred_stats.orient_exact - exact0 < 2000); /* the lifted ones may take it, not the zeros */
+    assert_true(pred_stats.orient_exact - exact0 <
+                2000); /* the lifted ones may take it, not the zeros */
   }
 }
 

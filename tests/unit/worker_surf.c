@@ -192,7 +192,10 @@ static long o2(const long *a, const long *b, const long *c)
 {
   return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
 }
-static int sg(long x) { return (x > 0) - (x < 0); }
+static int sg(long x)
+{
+  return (x > 0) - (x < 0);
+}
 static int on_seg2(const long *p, const long *q, const long *r)
 {
   return r[0] >= (p[0] < q[0] ? p[0] : q[0]) && r[0] <= (p[0] > q[0] ? p[0] : q[0]) &&
@@ -226,7 +229,8 @@ static void test_coplanar_seg_tri(void **state)
   for (int it = 0; it < 40000; it++) {
     long P[5][2];
     for (int i = 0; i < 5; i++)
-      for (int k = 0; k < 2; k++) P[i][k] = rand() % 7 - 3;
+      for (int k = 0; k < 2; k++)
+        P[i][k] = rand() % 7 - 3;
     if (o2(P[2], P[3], P[4]) == 0) continue; /* degenerate triangles are reported as meeting */
     for (int plane = 0; plane < 2; plane++) {
       double X[5][3];

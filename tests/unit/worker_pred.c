@@ -149,8 +149,8 @@ static void test_orient_axis_planes(void **state)
     }
     assert_int_equal(zeros, 2000);
     assert_int_equal(signs, 2000);
-    assert_true(pred_stats.orient_exact - exact0 <
-                2000); /* the lifted ones may take it, not the zeros */
+    /* the lifted ones may take the expansion, the zeros not */
+    assert_true(pred_stats.orient_exact - exact0 < 2000);
   }
 }
 

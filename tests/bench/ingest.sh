@@ -112,8 +112,13 @@ start_receiver() { # KIND: sets RECV_PID, RECV_PORT, RECV_AET, RECV_DIR
     tetrapacs|tetrapacs-0|tetrapacs-1M|tetrapacs-fs)
       mkdir -p "$RECV_DIR/data"
       # the copy written out before the start, as an index in use is: its 470 MB of write-back
-      # during the case took the device from the receiver's flushes (its interrupts, the CPU)
+      # during the case took the device from the receiver's flushes (its interrupts, the CPU).
+      # The empty-index reference gets a copy of the same bytes beside its data directory (not
+      # an index): on this VM a case right after writing 470 MB there costs 20-90 % more CPU per
+      # instance whatever the file is (measured with a plain file in place of the index), so
+      # only the same copy on both sides leaves the index's own cost in the ratio
       if [ "$kind" = tetrapacs-1M ]; then cp "$IDX1M"/index.sqlite* "$RECV_DIR/data/"; sync; fi
+      if [ "$kind" = tetrapacs-0 ]; then cp "$IDX1M"/index.sqlite "$RECV_DIR/ballast"; sync; fi
       local sync=file; [ "$kind" = tetrapacs-fs ] && sync=filesystem
       tp_start_server "$RECV_DIR/data" --log-level warn --sync $sync
       RECV_PID=$TP_SERVER_PID RECV_PORT=$TP_DICOM_PORT RECV_AET=TETRAPACS ;;
@@ -165,7 +170,7 @@ stop_receiver() {
   wait "$RECV_PID" 2>/dev/null || true
   sleep 0.2
   DONE_N=$((DONE_N + 1))
-  rm -f "$RECV_DIR"/data/index.sqlite*  # a few inodes; the 1M index copy is 470 MB
+  rm -f "$RECV_DIR"/data/index.sqlite* "$RECV_DIR/ballast"  # a few inodes; the 1M index copy is 470 MB
   mv "$RECV_DIR" "$TP_TMP/done.$DONE_N"
 }
 

@@ -20,9 +20,9 @@
  *   instance has its data, name and row on disk. The serial chain is one flush latency instead
  *   of two (file fsync, then directory fsync beside the WAL commit). A crash in between can
  *   leave a row whose file's data did not reach the disk: recover.c finds it (size or hash
- *   differ) and removes row and file, which were never acknowledged. If the fsync fails after the row committed, row and file are removed
- *   before the refusal, so that a retry is stored anew and not found "identical" to pages that
- *   may never reach the disk.
+ *   differ) and removes row and file, which were never acknowledged. If the fsync fails after
+ *   the row committed, row and file are removed before the refusal, so that a retry is stored
+ *   anew and not found "identical" to pages that may never reach the disk.
  * - A REPLACEMENT (duplicates=replace, different bytes): never renamed over the file its row
  *   names: the file is fsynced first, renamed to the SOP's other name (<sop>.r.dcm or <sop>.dcm,
  *   store_rel_path_alt), its directory fsynced, and only then is the row updated to it; the

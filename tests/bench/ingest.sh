@@ -117,8 +117,10 @@ start_receiver() { # KIND: sets RECV_PID, RECV_PORT, RECV_AET, RECV_DIR
       # an index): on this VM a case right after writing 470 MB there costs 20-90 % more CPU per
       # instance whatever the file is (measured with a plain file in place of the index), so
       # only the same copy on both sides leaves the index's own cost in the ratio
-      if [ "$kind" = tetrapacs-1M ]; then cp "$IDX1M"/index.sqlite* "$RECV_DIR/data/"; sync; fi
-      if [ "$kind" = tetrapacs-0 ]; then cp "$IDX1M"/index.sqlite "$RECV_DIR/ballast"; sync; fi
+      case "$kind" in
+        tetrapacs-1M) cp "$IDX1M"/index.sqlite* "$RECV_DIR/data/"; sync ;;
+        tetrapacs-0) cp "$IDX1M"/index.sqlite "$RECV_DIR/ballast"; sync ;;
+      esac
       local sync=file; [ "$kind" = tetrapacs-fs ] && sync=filesystem
       tp_start_server "$RECV_DIR/data" --log-level warn --sync $sync
       RECV_PID=$TP_SERVER_PID RECV_PORT=$TP_DICOM_PORT RECV_AET=TETRAPACS ;;

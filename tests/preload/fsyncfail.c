@@ -27,6 +27,12 @@
 typedef int (*sync_fn)(int);
 
 /* 1 if fd matches the rule in TP_FAULT_CTL (read at each call: the test changes it at run time). */
+/* the calling thread's name (PR_GET_NAME), "?" if it cannot be had */
+static void thread_name(char name[17])
+{
+  if (prctl(PR_GET_NAME, name, 0, 0, 0) != 0) snprintf(name, 17, "?");
+}
+
 static int should_fail(int fd, char *path, size_t n)
 {
   const char *ctl = getenv("TP_FAULT_CTL");
@@ -44,9 +50,10 @@ static int should_fail(int fd, char *path, size_t n)
   *sub++ = 0;
   char *thread = strchr(sub, ' ');
   if (thread) {
-    char self[17] = "";
+    char name[17];
     *thread++ = 0;
-    if (prctl(PR_GET_NAME, self, 0, 0, 0) != 0 || strcmp(self, thread) != 0) return 0;
+    thread_name(name);
+    if (strcmp(name, thread) != 0) return 0;
   }
   struct stat st;
   if (fstat(fd, &st) != 0) return 0;
@@ -65,9 +72,9 @@ static void count_hit(const char *fn, const char *path)
   snprintf(hits, sizeof hits, "%s.hits", getenv("TP_FAULT_CTL"));
   int h = open(hits, O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
   if (h < 0) return;
-  char line[4200], self[17] = "?";
-  if (prctl(PR_GET_NAME, self, 0, 0, 0) != 0) snprintf(self, sizeof self, "?");
-  int len = snprintf(line, sizeof line, "%s %s %s\n", fn, path, self);
+  char line[4200], name[17];
+  thread_name(name);
+  int len = snprintf(line, sizeof line, "%s %s %s\n", fn, path, name);
   if (len > 0 && write(h, line, (size_t)len) < 0) { /* the count is best effort */ }
   close(h);
 }

@@ -4,7 +4,11 @@
 # An optional argument filters by substring of the test's path ("unit", "integration/ingest", ...).
 # cmocka programs count each of their tests; a script counts once. Each test has a time limit
 # (TP_TEST_TIMEOUT seconds, default 900). Output of failing tests is shown in full; passing
-# ones get one line each. Final line: "N passed, N failed".
+# ones get one line each. Final line: "N passed, N failed" (", N skipped" when some were skipped).
+# Tests that read the shared test data say so with a line "needs: shared-data" (a comment) in the
+# first 10 lines of their file (tests/unit/NAME.c for a cmocka program). When $TP_SHARED does not
+# exist, the driver says so once, before anything runs, and counts each such test (a program or a
+# script) as one skipped, not run, instead of letting it fail.
 # TP_SANITIZE=1 (make sanitize): ASan/UBSan/LSan reports of every process a test starts (the
 # background server included, whose exit status no test sees) go to per-test files; any report fails
 # the test and is shown. TP_VALGRIND=1 (make valgrind): the cmocka programs under valgrind only.
@@ -15,8 +19,14 @@ export TP_BUILD=${TP_BUILD:-build}
 export TP_SHARED=${TP_SHARED:-$TP_ROOT/../shared/data}
 filter=${1:-}
 limit=${TP_TEST_TIMEOUT:-900}
-passed=0 failed=0
+passed=0 failed=0 skipped=0
 failures=()
+no_shared=
+if [ ! -d "$TP_SHARED" ]; then
+  no_shared=1
+  echo "test data missing: $TP_SHARED does not exist (expected: the shared data set at ../shared/data" \
+       "beside the checkout, or TP_SHARED=DIR); the tests that need it are skipped, not run"
+fi
 logdir=$(mktemp -d /tmp/tp-test-logs.XXXXXX)
 
 run_one() { # name, command...
@@ -70,10 +80,19 @@ run_one() { # name, command...
 
 match() { [ -z "$filter" ] || [[ "$1" == *"$filter"* ]]; }
 
+# skip_if_no_data NAME SOURCE: true (and the test counted as skipped) when the shared data is missing
+# and SOURCE says it needs it.
+skip_if_no_data() {
+  [ -n "$no_shared" ] && head -n 10 "$2" 2>/dev/null | grep -q 'needs: shared-data' || return 1
+  skipped=$((skipped + 1))
+  printf 'skip %-50s (needs the shared test data)\n' "$1"
+}
+
 for t in "$TP_BUILD"/tests/*; do
   [ -x "$t" ] && [ -f "$t" ] || continue
   name="unit/$(basename "$t")"
   match "$name" || continue
+  skip_if_no_data "$name" "tests/unit/$(basename "$t").c" && continue
   if [ -n "${TP_VALGRIND:-}" ]; then
     run_one "$name" valgrind -q --error-exitcode=99 --leak-check=full "$t"
   else
@@ -85,6 +104,7 @@ if [ -z "${TP_VALGRIND:-}" ]; then
     [ -f "$t" ] || continue
     name=${t#tests/}
     match "$name" || continue
+    skip_if_no_data "$name" "$t" && continue
     case "$t" in
       *.py) run_one "$name" /usr/bin/python3 "$t" ;;
       *) run_one "$name" bash "$t" ;;
@@ -96,5 +116,5 @@ if [ ${#failures[@]} -gt 0 ]; then
   echo "failed: ${failures[*]}"
 fi
 rm -rf "$logdir"
-echo "$passed passed, $failed failed"
+echo "$passed passed, $failed failed$([ "$skipped" -gt 0 ] && echo ", $skipped skipped")"
 [ "$failed" -eq 0 ] && [ "$passed" -gt 0 ]

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 # `tetrapacs-worker mesh` end to end on a real mask without the quality stage (constrained
 # Delaunay only: --radius-edge 0 --min-dihedral 0), on a block of the CT liver cut with nibabel
 # (the geometry kept), then `meshinfo --surface`: every validity check must pass (positive,

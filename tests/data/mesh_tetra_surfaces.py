@@ -1,4 +1,5 @@
 #!/usr/bin/python3
+# needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 """tetrapacs-worker tetra on the shared marching-cubes surfaces (heart and brain, half resolution;
 TetGen aborts on the brain): the command succeeds with its defaults, and the VTU it writes is
 checked independently of the worker's own code, with VTK's reader, meshio and numpy: cell type 10

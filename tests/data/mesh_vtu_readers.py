@@ -1,4 +1,5 @@
 #!/usr/bin/python3
+# needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 """The VTU files tetrapacs writes, loaded by VTK's own reader and by meshio.
 
   mesh_vtu_readers.py FILE.vtu [NPOINTS NCELLS]   check one file (used by tests/unit/worker_vtu)

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 # ct-organ and ct-bone on the real 20-slice abdominal CT (JPEG 2000, through the real loader).
 # ct-organ: the liver and the spleen, each seeded at the point deepest inside TotalSegmentator's
 # organ (iterated erosion, anisotropic spacing respected), given in LPS mm; Dice against

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 # Regression check of the mr-brain profile's accuracy (not its time) on the group-1 phantom
 # (BrainWeb-style T1, 3 % noise, no INU), through the real DICOM loader and the real commands:
 # LBF "whole" (mean of the GM and WM AOM, eq. 26) must stay at or above the bar 0.95

@@ -1,4 +1,5 @@
 #!/usr/bin/python3
+# needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 """The `tetrapacs-worker volume` command line on the real CT (JPEG 2000): each preprocessing option
 end to end, checked against numpy computations of the same equations on the plain HU output, the
 report's contents, and argument errors (exit status of TP_EINVAL from proto/errors.def)."""

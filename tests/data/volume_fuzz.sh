@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 # A short libFuzzer run (15 s) of the DICOM reader under ASan + UBSan, seeded from the shared data
 # (tests/fuzz/run.sh; `make fuzz FUZZ_SECONDS=600` for a long run). Fails on any crash, leak,
 # sanitizer report, timeout or out-of-memory input.

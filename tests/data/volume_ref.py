@@ -1,4 +1,5 @@
 #!/usr/bin/python3
+# needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 """tetrapacs-worker volume against its peers on the shared data (issue 3).
 
 - dicom-ts: each of the 9 transfer syntaxes (a Siemens mosaic of 35 slices of 64x64) -> values

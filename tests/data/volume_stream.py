@@ -1,4 +1,5 @@
 #!/usr/bin/python3
+# needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 """Streaming `tetrapacs-worker volume` (no preprocessing option: planes decoded a few at a time and
 written straight into the NIfTI stream, never the whole volume) against the whole-volume path
 (`--no-stream`, the path every preprocessing option takes): the files must be byte-identical, on

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 # ingest_assoc: association-level behaviour of tetrapacsd. An allow-list rejects unknown callers with
 # the proper reason; garbage bytes, a peer that vanishes mid-instance, an association idle past the
 # timeout (idle between messages and stalled mid-dataset) each end that association, leave no partial

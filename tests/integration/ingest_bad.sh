@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 # ingest_bad: bad input gets a clear answer and loses nothing. On ONE association (tp_send), the
 # published files with empty UIDs, empty Study/Series UIDs, a path-traversal Series UID, a Rows value
 # larger than the pixel data, and a dataset whose SOP Instance differs from the C-STORE command are

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 # ingest_diskfull: the free-space rule on a real small filesystem. The data directory is a 24 MiB
 # tmpfs; with --min-free-mb 12 a push of 150 CT slices (~157 kB each) must hit the limit part-way:
 # every instance is either stored (Success, indexed, intact) or refused with 0xA700 and an

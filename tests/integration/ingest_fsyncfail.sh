@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 # ingest_fsyncfail: a disk that reports a write-back error. tetrapacsd runs with the fsyncfail
 # fault injector (tests/preload/fsyncfail.c, LD_PRELOAD): while a rule is set, fsync/fdatasync of
 # the matching descriptor fail with EIO. For each of the three flushes a new instance waits for

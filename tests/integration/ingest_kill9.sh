@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 # ingest_kill9: kill -9 tetrapacsd in the middle of a storescu burst, restart it on the same data
 # directory, and check that every instance storescu saw answered Success is indexed, its file exists,
 # is readable, holds the dataset sent and has the indexed content hash; tmp/ is empty after the restart,

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 # ingest_orthanc: Orthanc (the Debian package) as a real PACS pushing a study to tetrapacs. The CT is
 # uploaded to a private Orthanc through its REST API, then Orthanc is asked to C-STORE the study to
 # the modality "tetrapacs" (POST /modalities/tetrapacs/store); all 20 instances must arrive in

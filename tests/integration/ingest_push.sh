@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 # ingest_push: push real studies to tetrapacsd with DCMTK's storescu, each file in its own transfer
 # syntax (the JPEG 2000 CT, the uncompressed MR brain, the 9-syntax dicom-ts set), and check the
 # result: one index row per instance with the file's own transfer syntax, rows/columns/position, a

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 # ingest_restart: the index outlives the process. tetrapacsd starts on an index that tp_idxfill
 # pre-filled through schema.sql (20,000 synthetic instances, series already stable) and counts it;
 # a series still 'receiving' when the server stops becomes stable after a restart (stable-series

@@ -1,3 +1,4 @@
+/* needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this program without it) */
 /* Unit tests of remesh.c: marching-tetrahedra surfaces of synthetic shapes (sphere, torus, a
  * hollow ball) and of the shared real masks (CT liver and spleen, MR white matter, a phantom's
  * grey matter; blocks of them where the whole would take minutes) remeshed to a target edge

@@ -1,3 +1,4 @@
+/* needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this program without it) */
 /* Unit tests for worker/series.c and worker/dcm.cc on the shared data ($TP_SHARED, default
  * ../shared/data from the project root): the loader API other modules use (series_load_volume),
  * geometry against the files' own IPP/IOP/PixelSpacing read back through dcm.h, the same volume

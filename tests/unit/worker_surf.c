@@ -1,3 +1,4 @@
+/* needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this program without it) */
 /* Unit tests of surf.c: OFF reading/writing (plain and gzip, malformed input), every failure the
  * checks must catch (open, non-manifold, inconsistent, pinched, folded, crossing, inward), the
  * grid-based self-intersection count against a brute-force count, volume and Hausdorff

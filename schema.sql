@@ -11,6 +11,8 @@
 -- and its row committed while its data is still being fsynced; a replacement goes to the other
 -- name, <sop>.r.dcm or <sop>.dcm). Recovery after a crash of a version-2 binary keeps version 2's
 -- rule (a row whose file differs is updated to the file), see server/recover.h.
+-- Version 4: jobs, results, result_files and access_log (the job queue, server/jobq.h).
+-- Migration from 3: new tables only.
 
 CREATE TABLE IF NOT EXISTS patients (
   pk            INTEGER PRIMARY KEY,
@@ -65,4 +67,69 @@ CREATE TABLE IF NOT EXISTS instances (
 );
 CREATE INDEX IF NOT EXISTS instances_series ON instances(series_pk);
 
-PRAGMA user_version = 3;
+-- The job queue (server/jobq.h). One row per job; a retry is the same row back in 'queued'.
+CREATE TABLE IF NOT EXISTS jobs (
+  id               INTEGER PRIMARY KEY,
+  series_uid       TEXT NOT NULL,
+  profile          TEXT NOT NULL,
+  params           TEXT NOT NULL DEFAULT '{}',  -- canonical JSON (proto/jobspec.h)
+  state            TEXT NOT NULL DEFAULT 'queued'
+                   CHECK (state IN ('queued', 'running', 'done', 'failed', 'cancelled')),
+  class            TEXT NOT NULL DEFAULT 'auto' CHECK (class IN ('on-demand', 'auto')),
+  attempts         INTEGER NOT NULL DEFAULT 0,  -- starts so far
+  next_try_at      REAL NOT NULL DEFAULT 0,     -- a retry waits until then
+  pid              INTEGER,                     -- the worker while running
+  created_at       REAL NOT NULL,
+  started_at       REAL,
+  finished_at      REAL,
+  input_last_at    REAL,                        -- the series' last_instance_at when it started
+  exit_status      INTEGER,                     -- last worker exit (128+N: signal N)
+  reason           TEXT NOT NULL DEFAULT '',
+  stage            TEXT NOT NULL DEFAULT '',
+  fraction         REAL NOT NULL DEFAULT 0,
+  cancel_requested INTEGER NOT NULL DEFAULT 0,
+  degraded         INTEGER NOT NULL DEFAULT 0
+);
+CREATE INDEX IF NOT EXISTS jobs_state ON jobs(state, next_try_at);
+CREATE INDEX IF NOT EXISTS jobs_series ON jobs(series_uid, profile);
+-- one active job per (series, profile, params): a second request joins it
+CREATE UNIQUE INDEX IF NOT EXISTS jobs_active ON jobs(series_uid, profile, params)
+  WHERE state IN ('queued', 'running');
+
+-- The result of the last successful job of each (series, profile).
+CREATE TABLE IF NOT EXISTS results (
+  series_uid    TEXT NOT NULL,
+  profile       TEXT NOT NULL,
+  job_id        INTEGER NOT NULL,
+  params        TEXT NOT NULL DEFAULT '{}',
+  created_at    REAL NOT NULL,
+  input_last_at REAL NOT NULL,    -- computed from the instances up to this time
+  stale         INTEGER NOT NULL DEFAULT 0,  -- a later instance arrived (still served, flagged)
+  degraded      INTEGER NOT NULL DEFAULT 0,
+  PRIMARY KEY (series_uid, profile)
+);
+CREATE TABLE IF NOT EXISTS result_files (
+  series_uid TEXT NOT NULL,
+  profile    TEXT NOT NULL,
+  kind       TEXT NOT NULL,       -- mask | mesh | report
+  path       TEXT NOT NULL,       -- results/<series>/<profile>/<name>, relative to the data dir
+  size       INTEGER NOT NULL,
+  hash       TEXT NOT NULL,       -- XXH3-128, 32 hex
+  PRIMARY KEY (series_uid, profile, kind)
+);
+
+-- Every result request (the scheduler learns the call peaks from it).
+CREATE TABLE IF NOT EXISTS access_log (
+  id         INTEGER PRIMARY KEY,
+  at         REAL NOT NULL,
+  route      TEXT NOT NULL,
+  series_uid TEXT NOT NULL DEFAULT '',
+  profile    TEXT NOT NULL DEFAULT '',
+  requester  TEXT NOT NULL DEFAULT '',
+  status     INTEGER NOT NULL,
+  bytes      INTEGER NOT NULL DEFAULT 0,
+  latency_ms REAL NOT NULL DEFAULT 0
+);
+CREATE INDEX IF NOT EXISTS access_log_at ON access_log(at);
+
+PRAGMA user_version = 4;

@@ -48,6 +48,16 @@ int idx_set_file(struct idx *ix, const char *sop_uid, int64_t size, const char *
   return ix->ops->set_file(ix, sop_uid, size, hash);
 }
 
+int idx_series_get(struct idx *ix, const char *series_uid, struct idx_series *out)
+{
+  return ix->ops->series_get ? ix->ops->series_get(ix, series_uid, out) : TP_ENOTSUP;
+}
+
+int idx_series_files(struct idx *ix, const char *series_uid, int (*cb)(void *arg, const char *path), void *arg)
+{
+  return ix->ops->series_files ? ix->ops->series_files(ix, series_uid, cb, arg) : TP_ENOTSUP;
+}
+
 void idx_close(struct idx *ix)
 {
   if (ix) ix->ops->close(ix);

@@ -45,7 +45,16 @@ struct idx_found {
 struct idx_counts { int64_t patients, studies, series, instances; };
 
 /* One series that became stable in a sweep. */
-struct idx_stable { char series_uid[65]; int64_t instances; };
+struct idx_stable { char series_uid[65]; int64_t instances; char modality[17]; double last_instance_at; };
+
+/* What the index holds for one series (idx_series_get). */
+struct idx_series {
+  char series_uid[65], study_uid[65];
+  char modality[17];
+  int stable;                  /* 0 receiving, 1 stable */
+  double last_instance_at;     /* Unix s */
+  int64_t instances;
+};
 
 struct idx;
 
@@ -66,6 +75,8 @@ struct idx_ops {
   int (*set_file)(struct idx *, const char *sop_uid, int64_t size, const char *hash);
   int (*schema_from)(struct idx *);
   int (*status)(struct idx *, char *msg, size_t msglen);
+  int (*series_get)(struct idx *, const char *series_uid, struct idx_series *out);
+  int (*series_files)(struct idx *, const char *series_uid, int (*cb)(void *, const char *path), void *arg);
   void (*close)(struct idx *);
 };
 
@@ -102,6 +113,11 @@ int idx_schema_from(struct idx *ix);
 /* 0 while the index takes writes; else the error that stopped it (a failed flush: TP_EIO), with
  * what an operator must know in msg (health reports it). A backend without the op: always 0. */
 int idx_status(struct idx *ix, char *msg, size_t msglen);
+/* The series row of a Series Instance UID: 0 and *out, or TP_ENOENT. */
+int idx_series_get(struct idx *ix, const char *series_uid, struct idx_series *out);
+/* Calls cb with the path (relative to the data directory) of every instance of a series, in
+ * no particular order; a non-zero return of cb stops the walk and is returned. */
+int idx_series_files(struct idx *ix, const char *series_uid, int (*cb)(void *arg, const char *path), void *arg);
 /* Finishes pending writes and closes. NULL is a no-op. */
 void idx_close(struct idx *ix);
 

@@ -128,6 +128,7 @@ struct idx_sqlite {
   sqlite3_stmt *s_patient_pk, *s_study_pk;
   sqlite3_stmt *s_patient, *s_study, *s_series, *s_insert, *s_replace, *s_sweep;
   sqlite3_stmt *s_find, *s_counts, *s_setfile, *s_newest, *s_since, *s_remove, *s_dec;
+  sqlite3_stmt *s_series_get, *s_series_files;
   /* the batch's transaction control, prepared once (sqlite3_exec parses its SQL on every call) */
   sqlite3_stmt *s_begin, *s_commit, *s_savepoint, *s_release, *s_rollback_to;
 };
@@ -159,7 +160,13 @@ static const char SQL_REPLACE[] =
   "hash = ?11, received_at = ?12 WHERE sop_uid = ?1";
 static const char SQL_SWEEP[] =
   "UPDATE series SET state = 'stable', stable_at = ?1 "
-  "WHERE state = 'receiving' AND last_instance_at <= ?2 RETURNING series_uid, instance_count";
+  "WHERE state = 'receiving' AND last_instance_at <= ?2 RETURNING series_uid, instance_count, modality, "
+  "last_instance_at";
+static const char SQL_SERIES_GET[] =
+  "SELECT s.series_uid, t.study_uid, s.modality, s.state, s.last_instance_at, s.instance_count "
+  "FROM series s JOIN studies t ON t.pk = s.study_pk WHERE s.series_uid = ?1";
+static const char SQL_SERIES_FILES[] =
+  "SELECT i.path FROM instances i JOIN series s ON s.pk = i.series_pk WHERE s.series_uid = ?1";
 static const char SQL_FIND[] =
   "SELECT i.hash, i.path, s.series_uid FROM instances i JOIN series s ON s.pk = i.series_pk "
   "WHERE i.sop_uid = ?1";
@@ -308,6 +315,8 @@ static int do_sweep(struct idx_sqlite *x, struct req *q)
     struct idx_stable *e = &q->stable[q->n_stable++];
     snprintf(e->series_uid, sizeof e->series_uid, "%s", (const char *)sqlite3_column_text(st, 0));
     e->instances = sqlite3_column_int64(st, 1);
+    snprintf(e->modality, sizeof e->modality, "%s", (const char *)sqlite3_column_text(st, 2));
+    e->last_instance_at = sqlite3_column_double(st, 3);
   }
   sqlite3_reset(st);
   return rc == SQLITE_DONE ? 0 : dberr(x->w, q->msg, sizeof q->msg, "sweep");
@@ -684,11 +693,65 @@ static int sq_counts(struct idx *ix, struct idx_counts *out)
   return ret;
 }
 
+static int sq_series_get(struct idx *ix, const char *series_uid, struct idx_series *out)
+{
+  struct idx_sqlite *x = (struct idx_sqlite *)ix;
+  pthread_mutex_lock(&x->rmu);
+  sqlite3_stmt *st = x->s_series_get;
+  sqlite3_bind_text(st, 1, series_uid, -1, SQLITE_TRANSIENT);
+  int rc = sqlite3_step(st), ret;
+  if (rc == SQLITE_ROW) {
+    memset(out, 0, sizeof *out);
+    snprintf(out->series_uid, sizeof out->series_uid, "%s", (const char *)sqlite3_column_text(st, 0));
+    snprintf(out->study_uid, sizeof out->study_uid, "%s", (const char *)sqlite3_column_text(st, 1));
+    snprintf(out->modality, sizeof out->modality, "%s", (const char *)sqlite3_column_text(st, 2));
+    out->stable = strcmp((const char *)sqlite3_column_text(st, 3), "stable") == 0;
+    out->last_instance_at = sqlite3_column_double(st, 4);
+    out->instances = sqlite3_column_int64(st, 5);
+    ret = 0;
+  } else {
+    ret = rc == SQLITE_DONE ? TP_ENOENT : TP_EDB;
+  }
+  sqlite3_reset(st);
+  pthread_mutex_unlock(&x->rmu);
+  return ret;
+}
+
+/* Paths are copied out first (as in sq_each_since), so that the callback may use the index. */
+static int sq_series_files(struct idx *ix, const char *series_uid, int (*cb)(void *, const char *), void *arg)
+{
+  struct idx_sqlite *x = (struct idx_sqlite *)ix;
+  char **v = NULL;
+  size_t n = 0, cap = 0;
+  int ret = 0, rc;
+  pthread_mutex_lock(&x->rmu);
+  sqlite3_stmt *st = x->s_series_files;
+  sqlite3_bind_text(st, 1, series_uid, -1, SQLITE_TRANSIENT);
+  while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+    if (n == cap) {
+      size_t nc = cap ? cap * 2 : 256;
+      char **p = realloc(v, nc * sizeof *p);
+      if (!p) { ret = TP_ENOMEM; break; }
+      v = p;
+      cap = nc;
+    }
+    if (!(v[n] = strdup((const char *)sqlite3_column_text(st, 0)))) { ret = TP_ENOMEM; break; }
+    n++;
+  }
+  if (!ret && rc != SQLITE_DONE) ret = TP_EDB;
+  sqlite3_reset(st);
+  pthread_mutex_unlock(&x->rmu);
+  for (size_t i = 0; i < n && !ret; i++) ret = cb(arg, v[i]);
+  for (size_t i = 0; i < n; i++) free(v[i]);
+  free(v);
+  return ret;
+}
+
 static void finalize_all(struct idx_sqlite *x)
 {
   sqlite3_stmt **all[] = {&x->s_patient_pk, &x->s_study_pk, &x->s_patient, &x->s_study, &x->s_series, &x->s_insert, &x->s_replace,
                           &x->s_sweep, &x->s_find, &x->s_counts, &x->s_setfile, &x->s_newest,
-                          &x->s_since, &x->s_remove, &x->s_dec, &x->s_begin, &x->s_commit,
+                          &x->s_since, &x->s_remove, &x->s_dec, &x->s_series_get, &x->s_series_files, &x->s_begin, &x->s_commit,
                           &x->s_savepoint, &x->s_release, &x->s_rollback_to};
   for (size_t i = 0; i < sizeof all / sizeof all[0]; i++) {
     sqlite3_finalize(*all[i]);
@@ -766,6 +829,8 @@ static const struct idx_ops sqlite_ops = {
   .schema_from = sq_schema_from,
   .status = sq_status,
   .remove = sq_remove,
+  .series_get = sq_series_get,
+  .series_files = sq_series_files,
   .close = sq_close,
 };
 
@@ -881,6 +946,7 @@ int idx_sqlite_open(const char *path, struct idx **out, char *err, size_t errlen
     {x->w, SQL_SETFILE, &x->s_setfile}, {x->r, SQL_NEWEST, &x->s_newest},
     {x->r, SQL_SINCE, &x->s_since},     {x->w, SQL_REMOVE, &x->s_remove},
     {x->w, SQL_DEC, &x->s_dec},
+    {x->r, SQL_SERIES_GET, &x->s_series_get}, {x->r, SQL_SERIES_FILES, &x->s_series_files},
     {x->w, "BEGIN IMMEDIATE", &x->s_begin}, {x->w, "COMMIT", &x->s_commit},
     {x->w, "SAVEPOINT one", &x->s_savepoint}, {x->w, "RELEASE one", &x->s_release},
     {x->w, "ROLLBACK TO one", &x->s_rollback_to},

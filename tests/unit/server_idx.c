@@ -116,7 +116,7 @@ static void insert_find_counts(void **state)
   assert_int_equal(q1("SELECT instance_count FROM series WHERE series_uid = '1.2.3.4'"), 2);
   assert_int_equal(q1("SELECT count(*) FROM instances"), 2);
   assert_int_equal(q1("SELECT rows FROM instances WHERE sop_uid = '1.2.3.4.6'"), 512);
-  assert_int_equal(q1("SELECT PRAGMA_user_version FROM (SELECT user_version AS PRAGMA_user_version FROM pragma_user_version)"), 3);
+  assert_int_equal(q1("SELECT PRAGMA_user_version FROM (SELECT user_version AS PRAGMA_user_version FROM pragma_user_version)"), 4);
 }
 
 static void sweep_and_reopen(void **state)
@@ -254,7 +254,7 @@ static void rejects_newer_schema_and_garbage(void **state)
   assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
   assert_int_equal(idx_schema_from(ix), 1);
   idx_close(ix);
-  assert_int_equal(q1("SELECT user_version FROM pragma_user_version"), 3);
+  assert_int_equal(q1("SELECT user_version FROM pragma_user_version"), 4);
   assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
   assert_int_equal(idx_schema_from(ix), 3);
   idx_close(ix);

@@ -253,9 +253,9 @@ static void legacy_replaced_row(void **state)
   assert_string_equal(f.hash, hn);
   assert_true(exists(st, rel_b));
   idx_close(ix);
-  /* reopened at version 3, the same state would be a torn new file: the version decides */
+  /* reopened at the current version, the same state would be a torn new file: the version decides */
   assert_int_equal(idx_sqlite_open(dbp, &ix, err, sizeof err), 0);
-  assert_int_equal(idx_schema_from(ix), 3);
+  assert_int_equal(idx_schema_from(ix), 4);
   idx_close(ix);
   store_free(st);
 }

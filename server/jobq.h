@@ -1,0 +1,162 @@
+/* jobq: the durable job queue and the results it produces, behind a backend interface (struct
+ * jobq_ops, like struct idx_ops) so that a PostgreSQL backend, or workers on other hosts claiming
+ * jobs through the API, is a backend and not a rewrite. The SQLite backend is jobq_sqlite.c
+ * (tables jobs, results and access_log of schema.sql, version 4).
+ *
+ * A job is one (series, profile, params) to compute; its life: queued -> running -> done |
+ * failed | cancelled, with running -> queued again for a retry (attempts counted, next_try_at
+ * in the future) and at start-up recovery. Enqueue is idempotent: while a job for the same
+ * (series, profile, params) is queued or running, a second request joins it (an on-demand
+ * request raises an auto job to on-demand). A result is one row per (series, profile): the
+ * files the last successful job wrote, their sizes and hashes, and the stale flag (a late
+ * instance arrived after it was computed).
+ *
+ * Every write is durable when it returns 0 (committed with synchronous=FULL). Every function is
+ * safe to call from any thread. Strings in the structs are copies (fixed buffers). */
+#ifndef JOBQ_H
+#define JOBQ_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+enum jobq_state { JOBQ_QUEUED = 0, JOBQ_RUNNING, JOBQ_DONE, JOBQ_FAILED, JOBQ_CANCELLED };
+enum jobq_class { JOBQ_ON_DEMAND = 0, JOBQ_AUTO = 1 };   /* on-demand is served first */
+
+#define JOBQ_PARAMS_MAX 2048   /* canonical params text (jobspec_params_canon) */
+
+struct jobq_job {
+  int64_t id;
+  char series_uid[65];
+  char profile[32];
+  char params[JOBQ_PARAMS_MAX];  /* canonical JSON text */
+  enum jobq_state state;
+  enum jobq_class cls;
+  int attempts;                  /* starts so far (a recovered or retried run counts) */
+  double created_at, started_at, finished_at, next_try_at;  /* Unix s; 0 = not yet */
+  long pid;                      /* worker process while running, else 0 */
+  int exit_status;               /* last worker exit status (-1: none; 128+N: signal N) */
+  char reason[512];              /* why it failed or was retried ("" if none) */
+  char stage[32];                /* progress: the stage running */
+  double fraction;               /* progress of the whole job, 0..1 */
+  int cancel_requested;          /* DELETE while running: the pool kills it */
+  int degraded;                  /* done, but a stage fell back (see the report) */
+};
+
+/* One file of a result. */
+struct jobq_file {
+  char kind[16];     /* "mask" | "mesh" | "report" */
+  char path[512];    /* relative to the data directory: results/<series>/<profile>/<name> */
+  int64_t size;
+  char hash[33];     /* XXH3-128 hex */
+};
+
+struct jobq_result {
+  char series_uid[65];
+  char profile[32];
+  int64_t job_id;           /* the job that produced it */
+  double created_at;        /* when it was committed */
+  double input_last_at;     /* the series' last_instance_at it was computed from */
+  int stale;                /* a later instance arrived: still served, flagged */
+  int degraded;
+  int nfiles;
+  struct jobq_file files[4];
+};
+
+/* One request of the access log (the scheduler learns the call peaks from it). */
+struct jobq_access {
+  double at;                /* Unix s */
+  char route[64];           /* "mesh", "mask", "results", "jobs", ... */
+  char series_uid[65];      /* "" if none */
+  char profile[32];         /* "" if none */
+  char requester[64];       /* peer address */
+  int status;
+  int64_t bytes;
+  double latency_ms;
+};
+
+struct jobq;
+typedef int (*jobq_job_cb)(void *arg, const struct jobq_job *job);
+
+struct jobq_ops {
+  const char *name;
+  int (*enqueue)(struct jobq *, const char *series_uid, const char *profile, const char *params,
+                 enum jobq_class cls, double now, struct jobq_job *out, int *created);
+  int (*get)(struct jobq *, int64_t id, struct jobq_job *out);
+  int (*list)(struct jobq *, int state, const char *series_uid, long limit, jobq_job_cb cb, void *arg);
+  int (*claim)(struct jobq *, double now, int (*pick)(void *, const struct jobq_job *, size_t),
+               void *pick_arg, struct jobq_job *out);
+  int (*set_pid)(struct jobq *, int64_t id, long pid);
+  int (*progress)(struct jobq *, int64_t id, const char *stage, double fraction);
+  int (*finish)(struct jobq *, int64_t id, enum jobq_state state, int exit_status, const char *reason,
+                double now, const struct jobq_result *result);
+  int (*retry)(struct jobq *, int64_t id, int exit_status, const char *reason, double next_try_at,
+               int uncount);
+  int (*cancel)(struct jobq *, int64_t id, double now, struct jobq_job *out);
+  int (*running)(struct jobq *, jobq_job_cb cb, void *arg);
+  int (*recover)(struct jobq *, double now, jobq_job_cb cb, void *arg);
+  int (*result_get)(struct jobq *, const char *series_uid, const char *profile, struct jobq_result *out);
+  int (*results_of)(struct jobq *, const char *series_uid,
+                    int (*cb)(void *, const struct jobq_result *), void *arg);
+  int (*mark_stale)(struct jobq *, const char *series_uid, double last_instance_at);
+  int (*log_access)(struct jobq *, const struct jobq_access *v, size_t n);
+  void (*close)(struct jobq *);
+};
+
+/* Every backend's handle starts with this. */
+struct jobq { const struct jobq_ops *ops; };
+
+/* Queues a job, or joins the active (queued or running) one with the same series, profile and
+ * params: *created says which; *out is the job either way. An on-demand request raises a queued
+ * auto job to on-demand. params is canonical text (jobspec_params_canon). */
+int jobq_enqueue(struct jobq *q, const char *series_uid, const char *profile, const char *params,
+                 enum jobq_class cls, double now, struct jobq_job *out, int *created);
+/* 0 and *out, or TP_ENOENT. */
+int jobq_get(struct jobq *q, int64_t id, struct jobq_job *out);
+/* Calls cb for jobs (newest first, at most limit) in one state (-1: any) of one series (NULL:
+ * any); a non-zero return of cb stops the walk and is returned. */
+int jobq_list(struct jobq *q, int state, const char *series_uid, long limit, jobq_job_cb cb, void *arg);
+/* Takes the next job to run: the queued jobs whose next_try_at <= now are handed to pick (the
+ * scheduler's one decision: it returns the index of the job to run, or -1 for none), and the
+ * chosen one becomes running (attempts + 1, started_at = now). TP_ENOENT if none is taken. */
+int jobq_claim(struct jobq *q, double now, int (*pick)(void *arg, const struct jobq_job *v, size_t n),
+               void *pick_arg, struct jobq_job *out);
+int jobq_set_pid(struct jobq *q, int64_t id, long pid);
+/* Progress of a running job (not every call needs to be durable: a lost one is repainted by
+ * the next). */
+int jobq_progress(struct jobq *q, int64_t id, const char *stage, double fraction);
+/* Ends a running job: done (with result, which replaces the (series, profile) result row and
+ * clears its stale flag, in the same transaction), failed or cancelled (result NULL). */
+int jobq_finish(struct jobq *q, int64_t id, enum jobq_state state, int exit_status, const char *reason,
+                double now, const struct jobq_result *result);
+/* A running job back to queued after a retryable failure, to be tried at next_try_at; uncount = 1
+ * takes its attempt back (a graceful stop interrupted it: not the job's fault). */
+int jobq_retry(struct jobq *q, int64_t id, int exit_status, const char *reason, double next_try_at, int uncount);
+/* Cancels a job: queued -> cancelled at once; running -> cancel_requested (the pool kills the
+ * worker and finishes it as cancelled); a finished job is left as it is. *out is the job after. */
+int jobq_cancel(struct jobq *q, int64_t id, double now, struct jobq_job *out);
+/* Calls cb for every running job. */
+int jobq_running(struct jobq *q, jobq_job_cb cb, void *arg);
+/* Start-up: every job still running (the server died) goes back to queued, its attempt kept
+ * counted; cb sees each before it is requeued (to kill a leftover worker and remove its
+ * half-written outputs). */
+int jobq_recover(struct jobq *q, double now, jobq_job_cb cb, void *arg);
+/* The result of (series, profile): 0 and *out, or TP_ENOENT. */
+int jobq_result_get(struct jobq *q, const char *series_uid, const char *profile, struct jobq_result *out);
+/* Calls cb for every result of a series. */
+int jobq_results_of(struct jobq *q, const char *series_uid, int (*cb)(void *arg, const struct jobq_result *r),
+                    void *arg);
+/* Marks the results of a series computed from instances older than last_instance_at stale. */
+int jobq_mark_stale(struct jobq *q, const char *series_uid, double last_instance_at);
+/* Appends n access-log rows in one transaction. */
+int jobq_log_access(struct jobq *q, const struct jobq_access *v, size_t n);
+/* NULL is a no-op. */
+void jobq_close(struct jobq *q);
+
+/* The SQLite backend on the index database (its schema applied by idx_sqlite_open first). */
+int jobq_sqlite_open(const char *path, struct jobq **out, char *err, size_t errlen);
+
+const char *jobq_state_name(enum jobq_state s);   /* "queued", "running", ... */
+int jobq_state_parse(const char *s);              /* -1 if unknown */
+const char *jobq_class_name(enum jobq_class c);   /* "on-demand" | "auto" */
+
+#endif

@@ -2,10 +2,13 @@
  * remeshed surface -> constrained Delaunay tetrahedral mesh -> VTU) and `tetrapacs-worker meshinfo
  * OUT.vtu` (counts, volume, quality histograms and the validity checks of a mesh file).
  *
- * mesh: nii_read_mask -> mc_extract (closed manifold by construction) -> surf_check -> remesh to
- * --edge-mm within 0.45 voxel of it -> surf_check -> cdt_mesh_surface -> tetmesh_check (positive,
- * conforming, closed boundary, volume equal to the surface's to 1e-9) -> vtu_write. A mesh that
- * fails a check is not written. One JSON line of figures goes to stdout. Coordinates are LPS mm. */
+ * mesh: nii_read_mask, then pipe_mesh (pipe.h: mc_extract -> surf_check -> remesh to --edge-mm
+ * within 0.45 voxel of it -> surf_check -> cdt_mesh_surface -> tetmesh_check (positive,
+ * conforming, closed boundary, volume equal to the surface's to 1e-9) -> vtu_write). A mesh that
+ * fails a check is not written; one whose quality stage fell back is written and reported as
+ * "degraded" (with "degraded_reason", and a line on stderr). One JSON line of figures goes to
+ * stdout. Coordinates are LPS mm. */
+#include <cjson/cJSON.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -15,9 +18,8 @@
 #include "clock.h"
 #include "cdt.h"
 #include "cmd.h"
-#include "mc.h"
 #include "nii.h"
-#include "remesh.h"
+#include "pipe.h"
 #include "surf.h"
 #include "tetmesh.h"
 #include "tp_err.h"
@@ -39,30 +41,29 @@ static void usage_mesh(FILE *f)
 
 int cmd_mesh(int argc, char **argv)
 {
-  const char *in = NULL, *outp = NULL, *surf_out = NULL;
-  double edge = -1, v;
-  int label = 0;
-  struct cdt_opts co;
-  cdt_opts_default(&co);
+  const char *in = NULL;
+  double v;
+  struct pipe_mesh_opts o;
+  pipe_mesh_opts_default(&o);
   for (int i = 1; i < argc; i++) {
     const char *a = argv[i];
     if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
       usage_mesh(stdout);
       return 0;
-    } else if (!strcmp(a, "-o") && i + 1 < argc) outp = argv[++i];
+    } else if (!strcmp(a, "-o") && i + 1 < argc) o.out_path = argv[++i];
     else if (!strcmp(a, "--label") && i + 1 < argc) {
       if (cmd_parse_num(argv[++i], 0, 255, &v) || v != floor(v)) goto badarg;
-      label = (int)v;
+      o.label = (int)v;
     } else if (!strcmp(a, "--edge-mm") && i + 1 < argc) {
       if (cmd_parse_num(argv[++i], 0, 1000, &v)) goto badarg;
-      edge = v;
+      o.edge_mm = v;
     } else if (!strcmp(a, "--radius-edge") && i + 1 < argc) {
       if (cmd_parse_num(argv[++i], 0, 100, &v)) goto badarg;
-      co.radius_edge = v;
+      o.cdt.radius_edge = v;
     } else if (!strcmp(a, "--min-dihedral") && i + 1 < argc) {
       if (cmd_parse_num(argv[++i], 0, 30, &v)) goto badarg;
-      co.min_dihedral = v;
-    } else if (!strcmp(a, "--surface-out") && i + 1 < argc) surf_out = argv[++i];
+      o.cdt.min_dihedral = v;
+    } else if (!strcmp(a, "--surface-out") && i + 1 < argc) o.surface_out = argv[++i];
     else if (a[0] != '-' && !in) in = a;
     else {
       fprintf(stderr, "tetrapacs-worker mesh: unexpected argument '%s'\n", a);
@@ -74,97 +75,40 @@ int cmd_mesh(int argc, char **argv)
     fprintf(stderr, "tetrapacs-worker mesh: bad value '%s' for %s\n", argv[i], a);
     return tp_err_exit(TP_EINVAL);
   }
-  if (!in || !outp) {
+  if (!in || !o.out_path) {
     usage_mesh(stderr);
     return tp_err_exit(TP_EINVAL);
   }
 
   char err[512] = "";
-  const char *stage = "read";
   struct mask m = {0};
-  struct surface mc = {0}, rs = {0};
-  const struct surface *s = &mc;
-  struct tetmesh tm = {0};
-  struct surf_report sr;
-  struct remesh_stats rst;
-  struct cdt_stats cst;
-  struct tetmesh_report tr;
-  double *mind = NULL, hd = 0;
-  memset(&rst, 0, sizeof rst);
+  struct pipe_mesh_report r;
   double t0 = clock_now();
   int rc = nii_read_mask(in, &m, err, sizeof err);
-  if (rc) goto fail;
-  double sp[3];
-  vol_spacing(m.ijk_to_lps, sp);
-  double vox = fmin(sp[0], fmin(sp[1], sp[2]));
-  if (edge < 0) edge = 2 * vox;
-  double t1 = clock_now();
-  stage = "surface";
-  if ((rc = mc_extract(&m, label, &mc, err, sizeof err))) goto fail;
-  if ((rc = surf_check(&mc, &sr, err, sizeof err))) goto fail;
-  int nt_mc = mc.nt;
-  double t2 = clock_now();
-  if (edge > 0) {
-    stage = "remesh";
-    struct remesh_opts ro;
-    remesh_opts_default(&ro);
-    ro.edge = edge;
-    ro.max_dist = 0.45 * vox;
-    if ((rc = remesh_surface(&mc, &ro, &rs, &rst, err, sizeof err))) goto fail;
-    if ((rc = surf_check(&rs, &sr, err, sizeof err))) goto fail;
-    s = &rs;
-  }
-  double t3 = clock_now();
-  if (surf_out && (rc = surf_write_off(surf_out, s, err, sizeof err))) goto fail;
-  stage = "tetrahedra";
-  if ((rc = cdt_mesh_surface(s, &co, &tm, &cst, err, sizeof err))) goto fail;
-  double t4 = clock_now();
-  for (int t = 0; t < tm.nt && tm.region; t++) tm.region[t] = label ? label : 1;
-  stage = "check";
-  if ((rc = tetmesh_check(&tm, &tr, err, sizeof err))) goto fail;
-  double sv = surf_volume(s);
-  if (!(fabs(tr.volume - sv) <= 1e-9 * fabs(sv))) {
-    rc = TP_EMESH;
-    snprintf(err, sizeof err, "mesh volume %.17g differs from the surface's %.17g", tr.volume, sv);
-    goto fail;
-  }
-  stage = "write";
-  mind = malloc((size_t)(tm.nt ? tm.nt : 1) * sizeof *mind);
-  if (!mind) {
-    rc = TP_ENOMEM;
-    snprintf(err, sizeof err, "out of memory");
-    goto fail;
-  }
-  tetmesh_min_dihedrals(&tm, mind);
-  if ((rc = vtu_write(outp, &tm, mind, err, sizeof err))) goto fail;
-  double t5 = clock_now();
-  (void)hd;
-  printf("{\"mask\":\"%s\",\"label\":%d,\"voxel_mm\":[%.4f,%.4f,%.4f],\"mc_triangles\":%d,"
-         "\"surface_triangles\":%d,\"surface_vertices\":%d,\"components\":%d,\"genus\":%d,"
-         "\"edge_mm\":%.4f,\"remesh\":{\"splits\":%ld,\"collapses\":%ld,\"flips\":%ld,"
-         "\"moves\":%ld,\"refused\":%ld,\"min_angle\":%.2f,\"min_fold_in\":%.2f,\"min_fold\":%.2f},\"vertices\":%d,\"tets\":%d,"
-         "\"steiner\":%d,\"volume_mm3\":%.6f,\"surface_volume_mm3\":%.6f,\"min_dihedral\":%.3f,"
-         "\"max_dihedral\":%.3f,\"max_radius_edge\":%.3f,\"t_read\":%.3f,\"t_mc\":%.3f,"
-         "\"t_remesh\":%.3f,\"t_tetra\":%.3f,\"t_check_write\":%.3f}\n",
-         in, label, sp[0], sp[1], sp[2], nt_mc, s->nt, sr.nv, sr.components, sr.genus, edge,
-         rst.splits, rst.collapses, rst.flips, rst.moves, rst.refused, rst.min_angle, rst.min_fold_in,
-         rst.min_fold, tm.nv,
-         tm.nt, cst.steiner, tr.volume, sv, tr.min_dihedral, tr.max_dihedral, tr.max_radius_edge,
-         t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4);
-  free(mind);
-  tetmesh_free(&tm);
-  surface_free(&rs);
-  surface_free(&mc);
+  double t_read = clock_now() - t0;
+  if (!rc) rc = pipe_mesh(&m, &o, NULL, &r, err, sizeof err);
   mask_free(&m);
+  if (rc) {
+    fprintf(stderr, "tetrapacs-worker mesh: %s: %s\n", tp_strerror(rc), err);
+    return tp_err_exit(rc);
+  }
+  cJSON *j = cJSON_CreateObject();
+  char *txt = NULL;
+  if (j) {
+    cJSON_AddStringToObject(j, "mask", in);
+    pipe_mesh_json(j, &r);
+    cJSON_AddNumberToObject(j, "t_read", t_read);
+    txt = cJSON_PrintUnformatted(j);
+    cJSON_Delete(j);
+  }
+  if (!txt) {
+    fprintf(stderr, "tetrapacs-worker mesh: %s\n", tp_strerror(TP_ENOMEM));
+    return tp_err_exit(TP_ENOMEM);
+  }
+  printf("%s\n", txt);
+  free(txt);
+  if (r.tetra.degraded) fprintf(stderr, "tetrapacs-worker mesh: degraded: %s\n", r.tetra.reason);
   return 0;
-fail:
-  fprintf(stderr, "tetrapacs-worker mesh: %s (%s): %s\n", tp_strerror(rc), stage, err);
-  free(mind);
-  tetmesh_free(&tm);
-  surface_free(&rs);
-  surface_free(&mc);
-  mask_free(&m);
-  return tp_err_exit(rc);
 }
 
 /* ---- meshinfo ---- */

@@ -1,19 +1,19 @@
 /* cmd_segment: `tetrapacs-worker segment INPUT -o MASK.nii.gz --profile P [...]` and
- * `tetrapacs-worker aom A B [--labels ...]`. Parses the arguments, loads the input (a DICOM series
- * through series.c, or a NIfTI through nii.c), runs the profile (seg.c), writes the mask in the
- * input's original grid and geometry, and prints one JSON result line (and --report FILE). */
+ * `tetrapacs-worker aom A B [--labels ...]`. Parses the arguments into pipe_segment's options
+ * (pipe.h: loads the input, a DICOM series or a NIfTI, runs the profile, writes the mask in the
+ * input's original grid and geometry; `run` calls the same function) and prints one JSON result
+ * line (and --report FILE). */
 #include <cjson/cJSON.h>
 #include <errno.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/stat.h>
 
 #include "aom.h"
 #include "cmd.h"
 #include "nii.h"
+#include "pipe.h"
 #include "seg.h"
-#include "series.h"
 #include "tp_err.h"
 
 static void usage(FILE *f)
@@ -54,27 +54,10 @@ static int parse_int(const char *s, int *out)
   return 0;
 }
 
-static int has_suffix(const char *s, const char *suf)
-{
-  size_t a = strlen(s), b = strlen(suf);
-  return a >= b && !strcmp(s + a - b, suf);
-}
-
-static int is_nifti(const char *p)
-{
-  struct stat st;
-  return (has_suffix(p, ".nii") || has_suffix(p, ".nii.gz")) && !stat(p, &st) && S_ISREG(st.st_mode);
-}
-
-static int load_input(const char *const *in, int n, struct volume *v, char *err, size_t errlen)
-{
-  if (n == 1 && is_nifti(in[0])) return nii_read_volume(in[0], v, err, errlen);
-  return series_load_volume(in, n, v, err, errlen);
-}
-
 static cJSON *report_json(const struct seg_report *r, const char *out_path, int rc, const char *err)
 {
   cJSON *o = cJSON_CreateObject();
+  if (!o) return NULL;
   cJSON_AddStringToObject(o, "command", "segment");
   cJSON_AddBoolToObject(o, "ok", rc == 0);
   if (rc) {
@@ -83,67 +66,15 @@ static cJSON *report_json(const struct seg_report *r, const char *out_path, int 
     return o;
   }
   cJSON_AddStringToObject(o, "output", out_path);
-  cJSON_AddStringToObject(o, "profile", r->profile);
-  cJSON_AddStringToObject(o, "method", r->method);
-  int lo[3], hi[3];
-  memcpy(lo, r->crop_lo, sizeof lo);
-  memcpy(hi, r->crop_hi, sizeof hi);
-  cJSON_AddItemToObject(o, "crop_lo", cJSON_CreateIntArray(lo, 3));
-  cJSON_AddItemToObject(o, "crop_hi", cJSON_CreateIntArray(hi, 3));
-  cJSON_AddNumberToObject(o, "domain_voxels", (double)r->domain_voxels);
-  if (r->lbf_ran) {
-    cJSON *l = cJSON_AddObjectToObject(o, "lbf");
-    cJSON_AddNumberToObject(l, "iterations", r->lbf.iterations);
-    cJSON_AddBoolToObject(l, "converged", r->lbf.converged);
-    cJSON_AddNumberToObject(l, "tau0", r->lbf.tau0);
-    cJSON_AddBoolToObject(l, "tau_lowered", r->lbf.tau_lowered);
-    cJSON_AddNumberToObject(l, "seconds", r->lbf.seconds);
-    cJSON_AddNumberToObject(l, "seconds_per_iteration",
-                            r->lbf.iterations ? r->lbf.seconds / r->lbf.iterations : 0);
-    cJSON_AddNumberToObject(l, "last_window_changes", (double)r->lbf.last_changes);
-    cJSON_AddNumberToObject(l, "band_voxels", (double)r->lbf.band_voxels);
-    cJSON_AddNumberToObject(l, "seconds_box", r->lbf.t_box);
-    cJSON_AddNumberToObject(l, "seconds_fit", r->lbf.t_fit);
-    cJSON_AddNumberToObject(l, "seconds_step", r->lbf.t_step);
-    cJSON *ch = cJSON_AddArrayToObject(l, "changes");
-    for (int i = 0; i < r->lbf.iterations && i < LBF_HIST; i++)
-      cJSON_AddItemToArray(ch, cJSON_CreateNumber((double)r->lbf.changes[i]));
-  }
-  cJSON_AddNumberToObject(o, "init_seconds", r->init_seconds);
-  cJSON_AddNumberToObject(o, "seconds", r->total_seconds);
-  if (r->nclusters) {
-    double c[8];
-    memcpy(c, r->centres, sizeof c);
-    cJSON_AddItemToObject(o, "centres", cJSON_CreateDoubleArray(c, r->nclusters));
-  }
-  int sv[3];
-  memcpy(sv, r->seed_voxel, sizeof sv);
-  cJSON_AddItemToObject(o, "seed_voxel", cJSON_CreateIntArray(sv, 3));
-  cJSON_AddNumberToObject(o, "components_removed", r->components_removed);
-  if (r->organ_ran) {
-    const struct organ_stats *g = &r->organ;
-    cJSON *q = cJSON_AddObjectToObject(o, "organ");
-    int av[3];
-    memcpy(av, g->anchor, sizeof av);
-    cJSON_AddNumberToObject(q, "seed_depth_mm", g->seed_depth_mm);
-    cJSON_AddItemToObject(q, "anchor_voxel", cJSON_CreateIntArray(av, 3));
-    cJSON_AddNumberToObject(q, "anchor_depth_mm", g->anchor_depth_mm);
-    cJSON_AddNumberToObject(q, "grown_voxels", (double)g->grown_voxels);
-    cJSON_AddNumberToObject(q, "opened_voxels", (double)g->opened_voxels);
-    cJSON_AddNumberToObject(q, "open_mm", g->open_mm);
-    cJSON_AddNumberToObject(q, "leak_drop", g->leak_drop);
-    cJSON_AddNumberToObject(q, "radii_scanned", g->nscan);
-  }
-  cJSON *lv = cJSON_AddArrayToObject(o, "label_voxels");
-  for (int i = 0; i < 4; i++) cJSON_AddItemToArray(lv, cJSON_CreateNumber((double)r->label_voxels[i]));
-  if (r->warning[0]) cJSON_AddStringToObject(o, "warning", r->warning);
+  pipe_seg_json(o, r);
   return o;
 }
 
 int cmd_segment(int argc, char **argv)
 {
-  struct seg_opts o;
-  seg_opts_default(&o);
+  struct pipe_segment_opts po;
+  pipe_segment_opts_default(&po);
+  struct seg_opts o = po.seg;
   const char *inputs[64];
   int nin = 0, have_profile = 0;
   const char *out_path = NULL, *report = NULL;
@@ -216,18 +147,14 @@ int cmd_segment(int argc, char **argv)
     usage(stderr);
     return tp_err_exit(TP_EINVAL);
   }
-  struct volume img = {0};
-  struct mask m = {0};
-  struct seg_report rep;
-  memset(&rep, 0, sizeof rep);
-  rc = load_input(inputs, nin, &img, err, sizeof err);
-  if (!rc && img.dim[3] > 1) {
-    rc = TP_EINVAL;
-    snprintf(err, sizeof err, "4-D input: one 3-D volume is required");
-  }
-  if (!rc) rc = seg_run(&img, &o, &m, &rep, err, sizeof err);
-  if (!rc) rc = nii_write_mask(out_path, &m, err, sizeof err);
-  cJSON *j = report_json(&rep, out_path, rc, err);
+  struct pipe_segment_report rep;
+  po.inputs = inputs;
+  po.ninputs = nin;
+  po.seg = o;
+  po.out_path = out_path;
+  if (o.lbf.nthreads > 0) po.threads = o.lbf.nthreads; /* the decoding too */
+  rc = pipe_segment(&po, NULL, &rep, err, sizeof err);
+  cJSON *j = report_json(&rep.seg, out_path, rc, err);
   char *txt = cJSON_PrintUnformatted(j);
   if (txt) printf("%s\n", txt);
   if (report && txt) {
@@ -241,8 +168,6 @@ int cmd_segment(int argc, char **argv)
   free(txt);
   cJSON_Delete(j);
   if (rc) fprintf(stderr, "segment: %s: %s\n", tp_strerror(rc), err[0] ? err : tp_strerror(rc));
-  mask_free(&m);
-  vol_free(&img);
   return tp_err_exit(rc);
 }
 

@@ -1,0 +1,488 @@
+/* pipe: volume, segment, tetra and mesh as functions over options and reports (pipe.h). The
+ * sequences are the ones the offline commands always ran; they moved here unchanged so that the
+ * commands and `run` share them (the same masks and the same meshes, byte for byte).
+ *
+ * DESIGN: each function times its stages with clock_now, fills the report stage by stage and
+ * tells the progress callback at each stage's start and end. mesh hands its surface to tetra,
+ * the one tail from a surface to a checked, written mesh (cdt -> region labels -> tetmesh_check
+ * and the volume against the surface's -> VTU). A quality fallback of cdt (cdt_stats.
+ * quality_fallback) is copied to report.degraded with its reason: the callers print it. */
+#include "pipe.h"
+
+#include <cjson/cJSON.h>
+#include <malloc.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "clock.h"
+#include "mc.h"
+#include "nii.h"
+#include "tp_err.h"
+#include "vtu.h"
+
+static void tell(const struct pipe_progress *p, const char *stage, double f)
+{
+  if (p && p->fn) p->fn(p->ctx, stage, f);
+}
+
+/* ---- volume ---- */
+
+void pipe_volume_opts_default(struct pipe_volume_opts *o)
+{
+  memset(o, 0, sizeof *o);
+  series_opts_default(&o->series);
+  prep_opts_default(&o->prep);
+}
+
+/* The streaming sink: planes straight into the NIfTI writer. */
+struct stream_out {
+  const char *path;
+  int dtype;
+  struct nii_writer *w;
+  size_t plane;
+  int nofit; /* int16 refused a plane: start again as float32 */
+};
+
+static int stream_begin(void *ctx, const int dim[4], const double m[4][4], char *err, size_t errlen)
+{
+  struct stream_out *s = ctx;
+  s->plane = (size_t)dim[0] * (size_t)dim[1];
+  return nii_writer_open(s->path, dim, m, s->dtype, &s->w, err, errlen);
+}
+
+static int stream_plane(void *ctx, int p, const float *v, char *err, size_t errlen)
+{
+  struct stream_out *s = ctx;
+  (void)p;
+  int rc = nii_writer_put(s->w, v, s->plane, err, errlen);
+  if (rc == TP_ERANGE && s->dtype == NII_INT16) s->nofit = 1;
+  return rc;
+}
+
+/* Loads and writes without holding the volume; rep as series_load fills it. The datatype rule is
+ * the whole-volume one (int16 when every value is an integer in range, else float32): the stream
+ * is written as int16 until a plane does not fit, and then started again as float32 (every plane
+ * of such a series is fractional in practice, so the first one tells). */
+static int stream_volume(const struct pipe_volume_opts *po, struct pipe_volume_report *r, char *err,
+                         size_t errlen)
+{
+  struct series_opts o = po->series;
+  struct stream_out s = {po->out_path, NII_INT16, NULL, 0, 0};
+  struct series_sink sink = {stream_begin, stream_plane, &s};
+  struct volume none;
+  o.sink = &sink;
+  int rc = series_load(po->inputs, po->ninputs, &o, &none, &r->series, err, errlen);
+  if (rc && s.nofit) {
+    nii_writer_abort(s.w);
+    s = (struct stream_out){po->out_path, NII_FLOAT32, NULL, 0, 0};
+    err[0] = 0;
+    rc = series_load(po->inputs, po->ninputs, &o, &none, &r->series, err, errlen);
+  }
+  if (rc) {
+    nii_writer_abort(s.w);
+    return rc;
+  }
+  r->dtype = s.dtype;
+  return s.w ? nii_writer_close(s.w, err, errlen) : 0;
+}
+
+int pipe_volume(const struct pipe_volume_opts *o, struct volume *out, struct pipe_volume_report *r,
+                char *err, size_t errlen)
+{
+  struct volume v = {0};
+  const struct prep_opts *p = &o->prep;
+  int rc;
+  double t0 = clock_now();
+  memset(r, 0, sizeof *r);
+  r->prep_used = *p;
+  tell(&o->progress, "volume", 0);
+  if (o->stream && o->out_path && !p->window && p->spacing == 0 && !p->zmedian && !p->mean && !p->equalize &&
+      !o->dicom_window) {
+    r->streamed = 1;
+    if ((rc = stream_volume(o, r, err, errlen))) goto fail;
+    r->seconds = clock_now() - t0;
+    tell(&o->progress, "volume", 1);
+    return 0;
+  }
+  if ((rc = series_load(o->inputs, o->ninputs, &o->series, &v, &r->series, err, errlen))) goto fail;
+  struct prep_opts po = *p;
+  if (o->dicom_window) {
+    if (!r->series.has_window) {
+      rc = tp_fail(err, errlen, TP_EMISSING, "--window dicom: the series has no WindowCenter/Width");
+      goto fail;
+    }
+    po.level = r->series.window_center;
+    po.width = r->series.window_width;
+  }
+  r->prep_used = po;
+  if ((rc = prep_run(&v, &po, &r->prep, err, errlen))) goto fail;
+  memcpy(r->dim, v.dim, sizeof r->dim);
+  vol_mat_copy(r->ijk_to_lps, v.ijk_to_lps);
+  if (o->out_path) {
+    r->dtype = nii_fits_int16(&v) ? NII_INT16 : NII_FLOAT32;
+    if ((rc = nii_write_volume(o->out_path, &v, r->dtype, err, errlen))) goto fail;
+  }
+  r->seconds = clock_now() - t0;
+  tell(&o->progress, "volume", 1);
+  if (out) *out = v;
+  else vol_free(&v);
+  return 0;
+fail:
+  vol_free(&v);
+  return rc;
+}
+
+/* ---- segment ---- */
+
+void pipe_segment_opts_default(struct pipe_segment_opts *o)
+{
+  memset(o, 0, sizeof *o);
+  seg_opts_default(&o->seg);
+}
+
+static int has_suffix(const char *s, const char *suf)
+{
+  size_t a = strlen(s), b = strlen(suf);
+  return a >= b && !strcmp(s + a - b, suf);
+}
+
+static int is_nifti(const char *p)
+{
+  struct stat st;
+  return (has_suffix(p, ".nii") || has_suffix(p, ".nii.gz")) && !stat(p, &st) && S_ISREG(st.st_mode);
+}
+
+int pipe_segment(const struct pipe_segment_opts *o, struct mask *out, struct pipe_segment_report *r,
+                 char *err, size_t errlen)
+{
+  struct volume img = {0};
+  struct mask m = {0};
+  struct seg_opts so = o->seg;
+  int rc;
+  memset(r, 0, sizeof *r);
+  double t0 = clock_now();
+  tell(&o->progress, "volume", 0);
+  if (o->ninputs == 1 && is_nifti(o->inputs[0])) {
+    r->from_nifti = 1;
+    rc = nii_read_volume(o->inputs[0], &img, err, errlen);
+  } else {
+    struct series_opts sr;
+    series_opts_default(&sr);
+    sr.threads = o->threads > 0 ? o->threads : 0;
+    rc = series_load(o->inputs, o->ninputs, &sr, &img, &r->series, err, errlen);
+  }
+  if (!rc && img.dim[3] > 1) rc = tp_fail(err, errlen, TP_EINVAL, "4-D input: one 3-D volume is required");
+  if (rc) goto fail;
+  memcpy(r->dim, img.dim, sizeof r->dim);
+  vol_mat_copy(r->ijk_to_lps, img.ijk_to_lps);
+  double t1 = clock_now();
+  r->t_volume = t1 - t0;
+  tell(&o->progress, "volume", 1);
+  tell(&o->progress, "segment", 0);
+  if (o->threads > 0 && so.lbf.nthreads <= 0) so.lbf.nthreads = o->threads;
+  if ((rc = seg_run(&img, &so, &m, &r->seg, err, errlen))) goto fail;
+  vol_free(&img); /* the mask is all that is left to write */
+  double t2 = clock_now();
+  r->t_segment = t2 - t1;
+  tell(&o->progress, "segment", 1);
+  if (o->out_path) {
+    tell(&o->progress, "write", 0);
+    if ((rc = nii_write_mask(o->out_path, &m, err, errlen))) goto fail;
+    r->t_write = clock_now() - t2;
+    tell(&o->progress, "write", 1);
+  }
+  if (out) *out = m;
+  else mask_free(&m);
+  return 0;
+fail:
+  mask_free(&m);
+  vol_free(&img);
+  return rc;
+}
+
+/* ---- tetra ---- */
+
+void pipe_tetra_opts_default(struct pipe_tetra_opts *o)
+{
+  memset(o, 0, sizeof *o);
+  cdt_opts_default(&o->cdt);
+  o->orient = 1;
+}
+
+int pipe_write_vtu(const char *path, const struct tetmesh *m, char *err, size_t errlen)
+{
+  double *mind = malloc((size_t)(m->nt ? m->nt : 1) * sizeof *mind);
+  if (!mind) return tp_fail(err, errlen, TP_ENOMEM, "out of memory");
+  tetmesh_min_dihedrals(m, mind);
+  int rc = vtu_write(path, m, mind, err, errlen);
+  free(mind);
+  return rc;
+}
+
+int pipe_tetra(struct surface *s, const struct pipe_tetra_opts *o, struct tetmesh *out,
+               struct pipe_tetra_report *r, char *err, size_t errlen)
+{
+  struct tetmesh tm = {0};
+  int rc;
+  memset(r, 0, sizeof *r);
+  double t0 = clock_now();
+  if (o->orient) {
+    tell(&o->progress, "surface", 0);
+    if ((rc = surf_orient_outward(s, &r->flipped, err, errlen))) goto fail;
+    malloc_trim(0); /* the surface check's freed working memory back to the system */
+    r->t_orient = clock_now() - t0;
+    tell(&o->progress, "surface", 1);
+  }
+  double t1 = clock_now();
+  tell(&o->progress, "tetrahedra", 0);
+  if ((rc = cdt_mesh_surface(s, &o->cdt, &tm, &r->cdt, err, errlen))) goto fail;
+  for (int t = 0; o->region > 0 && t < tm.nt && tm.region; t++) tm.region[t] = o->region;
+  r->vertices = tm.nv;
+  r->tets = tm.nt;
+  if (r->cdt.quality_fallback) {
+    r->degraded = 1;
+    snprintf(r->reason, sizeof r->reason, "quality stage failed (%s); the mesh is the constrained Delaunay "
+             "mesh without refinement and sliver removal", r->cdt.quality_error);
+  }
+  double t2 = clock_now();
+  r->t_tetra = t2 - t1;
+  tell(&o->progress, "tetrahedra", 1);
+  if (o->check) {
+    tell(&o->progress, "check", 0);
+    if ((rc = tetmesh_check(&tm, &r->check, err, errlen))) goto fail;
+    r->surface_volume = surf_volume(s);
+    double sv = r->surface_volume;
+    if (!(fabs(r->check.volume - sv) <= 1e-9 * fabs(sv))) {
+      rc = tp_fail(err, errlen, TP_EMESH, "mesh volume %.17g differs from the surface's %.17g", r->check.volume,
+                   sv);
+      goto fail;
+    }
+    r->checked = 1;
+    r->t_check = clock_now() - t2;
+    tell(&o->progress, "check", 1);
+  }
+  if (o->out_path) {
+    double t3 = clock_now();
+    tell(&o->progress, "write", 0);
+    if ((rc = pipe_write_vtu(o->out_path, &tm, err, errlen))) goto fail;
+    r->t_write = clock_now() - t3;
+    tell(&o->progress, "write", 1);
+  }
+  if (out) *out = tm;
+  else tetmesh_free(&tm);
+  return 0;
+fail:
+  tetmesh_free(&tm);
+  return rc;
+}
+
+/* ---- mesh ---- */
+
+void pipe_mesh_opts_default(struct pipe_mesh_opts *o)
+{
+  memset(o, 0, sizeof *o);
+  o->edge_mm = -1;
+  cdt_opts_default(&o->cdt);
+}
+
+int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetmesh *out,
+              struct pipe_mesh_report *r, char *err, size_t errlen)
+{
+  struct surface mc = {0}, rs = {0};
+  struct surface *s = &mc;
+  int rc;
+  memset(r, 0, sizeof *r);
+  r->label = o->label;
+  vol_spacing(m->ijk_to_lps, r->voxel_mm);
+  double vox = fmin(r->voxel_mm[0], fmin(r->voxel_mm[1], r->voxel_mm[2]));
+  r->edge_mm = o->edge_mm < 0 ? 2 * vox : o->edge_mm;
+  double t0 = clock_now();
+  tell(&o->progress, "surface", 0);
+  if ((rc = mc_extract(m, o->label, &mc, err, errlen))) goto fail;
+  if ((rc = surf_check(&mc, &r->surface, err, errlen))) goto fail;
+  r->mc_triangles = mc.nt;
+  double t1 = clock_now();
+  r->t_surface = t1 - t0;
+  tell(&o->progress, "surface", 1);
+  if (r->edge_mm > 0) {
+    tell(&o->progress, "remesh", 0);
+    struct remesh_opts ro;
+    remesh_opts_default(&ro);
+    ro.edge = r->edge_mm;
+    ro.max_dist = 0.45 * vox;
+    if ((rc = remesh_surface(&mc, &ro, &rs, &r->remesh, err, errlen))) goto fail;
+    if ((rc = surf_check(&rs, &r->surface, err, errlen))) goto fail;
+    s = &rs;
+    r->t_remesh = clock_now() - t1;
+    tell(&o->progress, "remesh", 1);
+  }
+  if (o->surface_out && (rc = surf_write_off(o->surface_out, s, err, errlen))) goto fail;
+  struct pipe_tetra_opts to;
+  pipe_tetra_opts_default(&to);
+  to.cdt = o->cdt;
+  to.orient = 0; /* surf_check above: marching tetrahedra's surface faces outward by construction */
+  to.check = 1;
+  to.region = o->label ? o->label : 1;
+  to.out_path = o->out_path;
+  to.progress = o->progress;
+  rc = pipe_tetra(s, &to, out, &r->tetra, err, errlen);
+fail:
+  surface_free(&rs);
+  surface_free(&mc);
+  return rc;
+}
+
+/* ---- JSON ---- */
+
+static cJSON *long_array(const long *v, int n)
+{
+  cJSON *a = cJSON_CreateArray();
+  for (int i = 0; a && i < n; i++) cJSON_AddItemToArray(a, cJSON_CreateNumber((double)v[i]));
+  return a;
+}
+
+int pipe_seg_json(cJSON *o, const struct seg_report *r)
+{
+  cJSON_AddStringToObject(o, "profile", r->profile ? r->profile : "");
+  cJSON_AddStringToObject(o, "method", r->method ? r->method : "");
+  int lo[3], hi[3];
+  memcpy(lo, r->crop_lo, sizeof lo);
+  memcpy(hi, r->crop_hi, sizeof hi);
+  cJSON_AddItemToObject(o, "crop_lo", cJSON_CreateIntArray(lo, 3));
+  cJSON_AddItemToObject(o, "crop_hi", cJSON_CreateIntArray(hi, 3));
+  cJSON_AddNumberToObject(o, "domain_voxels", (double)r->domain_voxels);
+  if (r->lbf_ran) {
+    cJSON *l = cJSON_AddObjectToObject(o, "lbf");
+    cJSON_AddNumberToObject(l, "iterations", r->lbf.iterations);
+    cJSON_AddBoolToObject(l, "converged", r->lbf.converged);
+    cJSON_AddNumberToObject(l, "tau0", r->lbf.tau0);
+    cJSON_AddBoolToObject(l, "tau_lowered", r->lbf.tau_lowered);
+    cJSON_AddNumberToObject(l, "seconds", r->lbf.seconds);
+    cJSON_AddNumberToObject(l, "seconds_per_iteration", r->lbf.iterations ? r->lbf.seconds / r->lbf.iterations : 0);
+    cJSON_AddNumberToObject(l, "last_window_changes", (double)r->lbf.last_changes);
+    cJSON_AddNumberToObject(l, "band_voxels", (double)r->lbf.band_voxels);
+    cJSON_AddNumberToObject(l, "seconds_box", r->lbf.t_box);
+    cJSON_AddNumberToObject(l, "seconds_fit", r->lbf.t_fit);
+    cJSON_AddNumberToObject(l, "seconds_step", r->lbf.t_step);
+    cJSON *ch = cJSON_AddArrayToObject(l, "changes");
+    for (int i = 0; i < r->lbf.iterations && i < LBF_HIST; i++)
+      cJSON_AddItemToArray(ch, cJSON_CreateNumber((double)r->lbf.changes[i]));
+  }
+  cJSON_AddNumberToObject(o, "init_seconds", r->init_seconds);
+  cJSON_AddNumberToObject(o, "seconds", r->total_seconds);
+  if (r->nclusters) {
+    double c[8];
+    memcpy(c, r->centres, sizeof c);
+    cJSON_AddItemToObject(o, "centres", cJSON_CreateDoubleArray(c, r->nclusters));
+  }
+  int sv[3];
+  memcpy(sv, r->seed_voxel, sizeof sv);
+  cJSON_AddItemToObject(o, "seed_voxel", cJSON_CreateIntArray(sv, 3));
+  cJSON_AddNumberToObject(o, "components_removed", r->components_removed);
+  if (r->organ_ran) {
+    const struct organ_stats *g = &r->organ;
+    cJSON *q = cJSON_AddObjectToObject(o, "organ");
+    int av[3];
+    memcpy(av, g->anchor, sizeof av);
+    cJSON_AddNumberToObject(q, "seed_depth_mm", g->seed_depth_mm);
+    cJSON_AddItemToObject(q, "anchor_voxel", cJSON_CreateIntArray(av, 3));
+    cJSON_AddNumberToObject(q, "anchor_depth_mm", g->anchor_depth_mm);
+    cJSON_AddNumberToObject(q, "grown_voxels", (double)g->grown_voxels);
+    cJSON_AddNumberToObject(q, "opened_voxels", (double)g->opened_voxels);
+    cJSON_AddNumberToObject(q, "open_mm", g->open_mm);
+    cJSON_AddNumberToObject(q, "leak_drop", g->leak_drop);
+    cJSON_AddNumberToObject(q, "radii_scanned", g->nscan);
+  }
+  cJSON *lv = cJSON_AddArrayToObject(o, "label_voxels");
+  for (int i = 0; i < 4; i++) cJSON_AddItemToArray(lv, cJSON_CreateNumber((double)r->label_voxels[i]));
+  if (r->warning[0]) cJSON_AddStringToObject(o, "warning", r->warning);
+  return 0;
+}
+
+static void add_degraded(cJSON *o, int degraded, const char *reason)
+{
+  cJSON_AddBoolToObject(o, "degraded", degraded);
+  if (degraded) cJSON_AddStringToObject(o, "degraded_reason", reason);
+}
+
+int pipe_mesh_json(cJSON *o, const struct pipe_mesh_report *r)
+{
+  const struct pipe_tetra_report *t = &r->tetra;
+  cJSON_AddNumberToObject(o, "label", r->label);
+  cJSON_AddItemToObject(o, "voxel_mm", cJSON_CreateDoubleArray(r->voxel_mm, 3));
+  cJSON_AddNumberToObject(o, "mc_triangles", r->mc_triangles);
+  cJSON_AddNumberToObject(o, "surface_triangles", r->surface.nt);
+  cJSON_AddNumberToObject(o, "surface_vertices", r->surface.nv);
+  cJSON_AddNumberToObject(o, "components", r->surface.components);
+  cJSON_AddNumberToObject(o, "genus", r->surface.genus);
+  cJSON_AddNumberToObject(o, "edge_mm", r->edge_mm);
+  cJSON *m = cJSON_AddObjectToObject(o, "remesh");
+  cJSON_AddNumberToObject(m, "splits", (double)r->remesh.splits);
+  cJSON_AddNumberToObject(m, "collapses", (double)r->remesh.collapses);
+  cJSON_AddNumberToObject(m, "flips", (double)r->remesh.flips);
+  cJSON_AddNumberToObject(m, "moves", (double)r->remesh.moves);
+  cJSON_AddNumberToObject(m, "refused", (double)r->remesh.refused);
+  cJSON_AddNumberToObject(m, "min_angle", r->remesh.min_angle);
+  cJSON_AddNumberToObject(m, "min_fold_in", r->remesh.min_fold_in);
+  cJSON_AddNumberToObject(m, "min_fold", r->remesh.min_fold);
+  cJSON_AddNumberToObject(o, "vertices", t->vertices);
+  cJSON_AddNumberToObject(o, "tets", t->tets);
+  cJSON_AddNumberToObject(o, "steiner", t->cdt.steiner);
+  cJSON_AddNumberToObject(o, "volume_mm3", t->check.volume);
+  cJSON_AddNumberToObject(o, "surface_volume_mm3", t->surface_volume);
+  cJSON_AddNumberToObject(o, "min_dihedral", t->check.min_dihedral);
+  cJSON_AddNumberToObject(o, "max_dihedral", t->check.max_dihedral);
+  cJSON_AddNumberToObject(o, "max_radius_edge", t->check.max_radius_edge);
+  cJSON_AddNumberToObject(o, "t_mc", r->t_surface);
+  cJSON_AddNumberToObject(o, "t_remesh", r->t_remesh);
+  cJSON_AddNumberToObject(o, "t_tetra", t->t_tetra);
+  cJSON_AddNumberToObject(o, "t_check_write", t->t_check + t->t_write);
+  add_degraded(o, t->degraded, t->reason);
+  return 0;
+}
+
+int pipe_tetra_json(cJSON *o, const struct pipe_tetra_report *r)
+{
+  const struct cdt_stats *st = &r->cdt;
+  cJSON_AddNumberToObject(o, "flipped_components", r->flipped);
+  cJSON_AddNumberToObject(o, "vertices", r->vertices);
+  cJSON_AddNumberToObject(o, "tets", r->tets);
+  cJSON_AddNumberToObject(o, "steiner", st->steiner);
+  cJSON_AddNumberToObject(o, "steiner_surface", st->steiner_surface);
+  cJSON_AddNumberToObject(o, "refined", st->refined);
+  cJSON_AddNumberToObject(o, "slivers_flipped", st->slivers_flipped);
+  cJSON_AddNumberToObject(o, "slivers_pulled", st->slivers_pulled);
+  cJSON_AddNumberToObject(o, "slivers_inserted", st->slivers_inserted);
+  cJSON_AddNumberToObject(o, "min_dihedral", st->min_dihedral);
+  cJSON_AddNumberToObject(o, "max_dihedral", st->max_dihedral);
+  cJSON_AddNumberToObject(o, "t_read_check", r->t_orient);
+  cJSON_AddNumberToObject(o, "t_delaunay", st->t_delaunay);
+  cJSON_AddNumberToObject(o, "t_recover", st->t_recover);
+  cJSON_AddNumberToObject(o, "t_quality", st->t_quality);
+  cJSON_AddNumberToObject(o, "t_mesh", r->t_tetra);
+  cJSON_AddItemToObject(o, "hist_before", long_array(st->hist_before, CDT_HIST_BINS));
+  cJSON_AddItemToObject(o, "hist_after", long_array(st->hist_after, CDT_HIST_BINS));
+  cJSON_AddBoolToObject(o, "quality_fallback", st->quality_fallback);
+  add_degraded(o, r->degraded, r->reason);
+  return 0;
+}
+
+int pipe_quality_json(cJSON *o, const struct tetmesh_report *r)
+{
+  cJSON_AddNumberToObject(o, "min_dihedral", r->min_dihedral);
+  cJSON_AddNumberToObject(o, "max_dihedral", r->max_dihedral);
+  cJSON_AddNumberToObject(o, "max_radius_edge", r->max_radius_edge);
+  cJSON_AddNumberToObject(o, "volume_mm3", r->volume);
+  cJSON *d = cJSON_AddObjectToObject(o, "dihedral_hist");
+  cJSON_AddNumberToObject(d, "bin_degrees", 180.0 / TETMESH_DIH_BINS);
+  cJSON_AddItemToObject(d, "counts", long_array(r->dihedral_hist, TETMESH_DIH_BINS));
+  cJSON *e = cJSON_AddObjectToObject(o, "radius_edge_hist");
+  double up[TETMESH_RE_BINS - 1];
+  for (int i = 0; i + 1 < TETMESH_RE_BINS; i++) up[i] = tetmesh_re_edges[i];
+  cJSON_AddItemToObject(e, "upper_edges", cJSON_CreateDoubleArray(up, TETMESH_RE_BINS - 1));
+  cJSON_AddItemToObject(e, "counts", long_array(r->radius_edge_hist, TETMESH_RE_BINS));
+  return 0;
+}

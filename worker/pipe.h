@@ -1,0 +1,170 @@
+/* pipe: the worker's pipeline as a library - volume, segment, mesh (and tetra, the mesh's tail
+ * from a given surface) each one function over an options struct that fills a report struct.
+ * The offline commands (cmd_volume.c, cmd_segment.c, cmd_mesh.c, cmd_tetra.c) only parse their
+ * arguments into the options and print the report; `run` (cmd_run.c) calls the same functions,
+ * so a job's mask is the offline `segment`'s mask by construction.
+ *
+ * The stages are named as in the worker's event lines (wevent.h): "volume", "segment",
+ * "surface", "remesh", "tetrahedra", "check", "write". An optional progress callback hears each
+ * stage start (fraction 0) and end (fraction 1); the report's figures of a stage are filled
+ * before its fraction-1 call, so the callback may read them. A mesh whose quality stage failed
+ * and fell back to the recovery-only mesh is returned, but never silently: the report's
+ * `degraded` is 1 and `reason` says why.
+ *
+ * These functions read and write files (the pure stages they call do not); they never print or
+ * exit. Every pointer in the options is borrowed for the call. */
+#ifndef PIPE_H
+#define PIPE_H
+
+#include <stddef.h>
+
+#include "cdt.h"
+#include "prep.h"
+#include "remesh.h"
+#include "seg.h"
+#include "series.h"
+#include "surf.h"
+#include "tetmesh.h"
+#include "vol.h"
+
+struct cJSON;
+
+struct pipe_progress {
+  void (*fn)(void *ctx, const char *stage, double fraction); /* NULL: no callback */
+  void *ctx;
+};
+
+/* ---- volume: DICOM series -> NIfTI volume ---- */
+
+struct pipe_volume_opts {
+  const char *const *inputs;   /* directories or files of one series */
+  int ninputs;
+  struct series_opts series;   /* series_opts_default */
+  struct prep_opts prep;       /* prep_opts_default: none */
+  int dicom_window;            /* 1: prep's window from the file's WindowCenter/Width */
+  int stream;                  /* 1: planes straight into out_path, the volume never held
+                                  whole (only when prep does nothing; *out stays empty) */
+  const char *out_path;        /* NIfTI to write (.gz compresses), NULL: none */
+  struct pipe_progress progress;
+};
+
+struct pipe_volume_report {
+  struct series_report series;
+  struct prep_log prep;
+  struct prep_opts prep_used;  /* the options as run (the file's window for dicom_window) */
+  int dim[4];                  /* the volume's, and its geometry */
+  double ijk_to_lps[4][4];
+  int dtype;                   /* NII_INT16 or NII_FLOAT32 as written; 0 if not written */
+  int streamed;                /* 1 if it went the streaming way */
+  double seconds;
+};
+
+void pipe_volume_opts_default(struct pipe_volume_opts *o);
+/* Loads the series, preprocesses it and writes out_path. out (may be NULL) receives the volume
+ * unless streamed (caller frees: vol_free). Returns 0 or a TP_E* code; err says why. */
+int pipe_volume(const struct pipe_volume_opts *o, struct volume *out, struct pipe_volume_report *r,
+                char *err, size_t errlen);
+
+/* ---- segment: DICOM series or NIfTI volume -> label mask ---- */
+
+struct pipe_segment_opts {
+  const char *const *inputs;   /* one NIfTI file, or directories / files of one DICOM series */
+  int ninputs;
+  int threads;                 /* > 0: series decoding and (unless seg.lbf.nthreads is set) the
+                                  LBF use this many threads; 0: those modules' defaults */
+  struct seg_opts seg;         /* seg_opts_default, then the profile and its parameters */
+  const char *out_path;        /* mask NIfTI to write, NULL: none */
+  struct pipe_progress progress;
+};
+
+struct pipe_segment_report {
+  int from_nifti;              /* 1: the input was a NIfTI volume (series is then empty) */
+  struct series_report series;
+  int dim[3];                  /* the mask's (the input's original grid) and its geometry */
+  double ijk_to_lps[4][4];
+  struct seg_report seg;
+  double t_volume, t_segment, t_write; /* seconds */
+};
+
+void pipe_segment_opts_default(struct pipe_segment_opts *o);
+/* Loads the input, runs the profile, writes out_path. out (may be NULL) receives the mask
+ * (caller frees: mask_free). Returns 0 or a TP_E* code (seg_run's, series_load's, nii's). */
+int pipe_segment(const struct pipe_segment_opts *o, struct mask *out, struct pipe_segment_report *r,
+                 char *err, size_t errlen);
+
+/* ---- tetra: closed surface -> tetrahedral mesh (the tail of mesh) ---- */
+
+struct pipe_tetra_opts {
+  struct cdt_opts cdt;         /* cdt_opts_default */
+  int orient;                  /* 1: surf_orient_outward first (checks the surface, turns inward
+                                  components outward); 0: the caller checked it */
+  int check;                   /* 1: tetmesh_check and the mesh's volume against the surface's */
+  int region;                  /* > 0: every tetrahedron's region label; 0: cdt's (1) */
+  const char *out_path;        /* VTU to write, NULL: none */
+  struct pipe_progress progress;
+};
+
+struct pipe_tetra_report {
+  int flipped;                 /* components turned outward by orient */
+  struct cdt_stats cdt;
+  int checked;                 /* 1 if check ran: check and surface_volume are set */
+  struct tetmesh_report check;
+  double surface_volume;       /* mm^3 */
+  int vertices, tets;
+  int degraded;                /* 1: the quality stage failed, the mesh is recovery-only */
+  char reason[400];            /* why, when degraded */
+  double t_orient, t_tetra, t_check, t_write;
+};
+
+void pipe_tetra_opts_default(struct pipe_tetra_opts *o);
+/* Meshes the region s encloses (s may be reoriented by orient). out (may be NULL) receives the
+ * mesh (caller frees: tetmesh_free). Returns 0 or a TP_E* code (cdt's, surf's, TP_EMESH for a
+ * failed check, vtu's). A degraded mesh is a success with r->degraded set. */
+int pipe_tetra(struct surface *s, const struct pipe_tetra_opts *o, struct tetmesh *out,
+               struct pipe_tetra_report *r, char *err, size_t errlen);
+
+/* ---- mesh: label mask -> surface -> remeshed surface -> tetrahedral mesh ---- */
+
+struct pipe_mesh_opts {
+  int label;                   /* the voxels equal to label; 0: every non-zero voxel */
+  double edge_mm;              /* remeshing target; < 0: 2 x the smallest voxel spacing; 0: the
+                                  marching-tetrahedra surface as it is */
+  struct cdt_opts cdt;         /* cdt_opts_default */
+  const char *surface_out;     /* OFF of the surface that was meshed, NULL: none */
+  const char *out_path;        /* VTU to write, NULL: none */
+  struct pipe_progress progress;
+};
+
+struct pipe_mesh_report {
+  int label;
+  double voxel_mm[3];
+  double edge_mm;              /* used (0: not remeshed) */
+  int mc_triangles;            /* marching tetrahedra's surface */
+  struct surf_report surface;  /* the surface that was meshed */
+  struct remesh_stats remesh;
+  struct pipe_tetra_report tetra; /* degraded and its reason are here */
+  double t_surface, t_remesh;
+};
+
+void pipe_mesh_opts_default(struct pipe_mesh_opts *o);
+/* Meshes the voxels of m (borrowed) through pipe_tetra (orient 0, check 1, region = label or 1).
+ * Returns 0 or a TP_E* code (mc's, surf's, remesh's, pipe_tetra's). */
+int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetmesh *out,
+              struct pipe_mesh_report *r, char *err, size_t errlen);
+
+/* Writes m as VTU with each tetrahedron's smallest dihedral angle (the one mesh writer of the
+ * pipeline). Returns 0, TP_ENOMEM or vtu_write's error. */
+int pipe_write_vtu(const char *path, const struct tetmesh *m, char *err, size_t errlen);
+
+/* ---- reports as JSON (added to o, a cJSON object; the commands and run.json share them) ---- */
+
+/* seg_report's figures: profile, method, crop, LBF, organ, label_voxels, warning. */
+int pipe_seg_json(struct cJSON *o, const struct seg_report *r);
+/* The mesh figures under the names `mesh` has always printed, and degraded / degraded_reason. */
+int pipe_mesh_json(struct cJSON *o, const struct pipe_mesh_report *r);
+/* The tetra figures (cdt statistics, histograms, timings), degraded / degraded_reason. */
+int pipe_tetra_json(struct cJSON *o, const struct pipe_tetra_report *r);
+/* The quality histograms of a checked mesh (dihedral angles, radius-edge ratios). */
+int pipe_quality_json(struct cJSON *o, const struct tetmesh_report *r);
+
+#endif

@@ -1,64 +1,648 @@
-/* http: libmicrohttpd daemon and the route table (see http.h). The daemon runs its own
- * polling thread and a small thread pool; handlers run on those threads, never on the libuv
- * loop. */
+/* http: libmicrohttpd daemon, the route table and the request's life (see http.h). The daemon
+ * runs its own polling thread and a small thread pool; handlers run on those threads, never on
+ * the libuv loop.
+ *
+ * DESIGN: one struct request per HTTP request, created at MHD's first call for it (headers
+ * only), which matches the route and refuses an announced body over HTTP_BODY_MAX at once
+ * (413 before reading it); later calls append the body (a chunked body that grows too large is
+ * read and dropped, answered 413 at its end); the last call runs the handler and queues the
+ * answer. The request-completed callback writes the access-log row and frees the request with
+ * everything it owns (path copy, body, parsed JSON, handler answer, MHD response).
+ *
+ * Files are sent with MHD_create_response_from_fd_at_offset64 (sendfile where MHD can): the
+ * descriptor, opened below DATA/results one component at a time with O_NOFOLLOW from a
+ * descriptor of the data directory taken at start, belongs to the MHD response from then on. */
 #include "http.h"
 
+#include "alog.h"
 #include "api_health.h"
+#include "api_jobs.h"
+#include "api_results.h"
+#include "jobq.h"
 #include "log.h"
 #include "tp_err.h"
 
 #include <arpa/inet.h>
 #include <cjson/cJSON.h>
+#include <ctype.h>
+#include <errno.h>
+#include <fcntl.h>
+#include <inttypes.h>
 #include <microhttpd.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
+#include <sys/stat.h>
+#include <sys/time.h>
+#include <unistd.h>
 
 struct route {
   const char *method;
-  const char *path;
+  const char *pattern;
   http_handler handler;
+  const char *log;       /* access-log route name, NULL: not logged */
 };
 
 /* The REST API grows here: one line per {method, path}, one file per resource. */
 static const struct route routes[] = {
-  {"GET", "/api/v1/health", api_health_get},
+  {"GET", "/api/v1/health", api_health_get, NULL},
+  {"POST", "/api/v1/series/{uid}/jobs", api_jobs_post, "jobs"},
+  {"GET", "/api/v1/series/{uid}/results", api_results_get, "results"},
+  {"GET", "/api/v1/series/{uid}/mask", api_results_mask, "mask"},
+  {"GET", "/api/v1/series/{uid}/mesh", api_results_mesh, "mesh"},
+  {"GET", "/api/v1/jobs", api_jobs_list, "jobs"},
+  {"GET", "/api/v1/jobs/{id}", api_jobs_get, "jobs"},
+  {"DELETE", "/api/v1/jobs/{id}", api_jobs_delete, "jobs"},
 };
 #define NROUTES (sizeof routes / sizeof routes[0])
 
 struct http {
   struct MHD_Daemon *d;
   struct http_ctx *ctx;
+  int data_fd;              /* the data directory (O_PATH), for openat */
+  struct alog *alog;        /* NULL without a job queue */
 };
 
-int http_error(struct http_resp *resp, unsigned status, const char *msg)
+/* One request: everything it owns is freed in on_completed. */
+struct request {
+  struct http *h;
+  double t0;                    /* arrival (Unix s) */
+  char peer[64];
+  const struct route *route;    /* matched (method and path), or NULL */
+  const char *log;              /* access-log name of the path's route (even on 405/413) */
+  char *path;                   /* copy of the path; parameters point into it */
+  struct http_params params;
+  char allow[64];               /* methods of the path when no route took the method */
+  int path_known;
+  char *body;                   /* NUL-terminated */
+  size_t len, cap;
+  int too_large;                /* body over HTTP_BODY_MAX: dropped, 413 */
+  cJSON *json;                  /* parsed body (http_body_json) */
+  int json_done;
+  struct http_resp resp;
+  struct MHD_Response *mresp;
+  int64_t bytes;                /* body bytes of the answer */
+  char query_profile[32];
+};
+
+/* ---- pure helpers ---- */
+
+int http_route_match(const char *pattern, char *path, struct http_params *out)
 {
-  resp->status = status;
-  resp->body = cJSON_CreateObject();
-  if (resp->body) cJSON_AddStringToObject(resp->body, "error", msg);
+  struct http_params p;
+  p.n = 0;
+  char *ends[HTTP_MAX_PARAMS];
+  const char *a = pattern;
+  char *b = path;
+  while (*a) {
+    if (*a == '{') {
+      const char *close = strchr(a, '}');
+      if (!close || p.n == HTTP_MAX_PARAMS) return 0;
+      char *seg_end = b;
+      while (*seg_end && *seg_end != '/') seg_end++;
+      if (seg_end == b) return 0;  /* an empty segment never matches a parameter */
+      p.name[p.n] = a + 1;
+      p.value[p.n] = b;
+      ends[p.n] = seg_end;
+      p.n++;
+      a = close + 1;
+      b = seg_end;
+      continue;
+    }
+    if (*a != *b) return 0;
+    a++;
+    b++;
+  }
+  if (*b) return 0;
+  /* matched: NUL-terminate each value; names end at their '}' (compared with their length) */
+  for (int i = 0; i < p.n; i++) *ends[i] = 0;
+  *out = p;
+  return 1;
+}
+
+static const char *skip_ows(const char *s)
+{
+  while (*s == ' ' || *s == '\t') s++;
+  return s;
+}
+
+/* Decimal digits at *s into *v (saturating at INT64_MAX); 0 if there is none. */
+static int parse_digits(const char **s, int64_t *v)
+{
+  const char *p = *s;
+  int64_t x = 0;
+  if (!isdigit((unsigned char)*p)) return 0;
+  for (; isdigit((unsigned char)*p); p++) {
+    int d = *p - '0';
+    x = x > (INT64_MAX - d) / 10 ? INT64_MAX : x * 10 + d;
+  }
+  *s = p;
+  *v = x;
+  return 1;
+}
+
+enum http_range http_range_parse(const char *hdr, int64_t size, int64_t *first, int64_t *last)
+{
+  if (!hdr) return HTTP_RANGE_NONE;
+  const char *s = skip_ows(hdr);
+  if (strncasecmp(s, "bytes", 5) != 0) return HTTP_RANGE_NONE;
+  s = skip_ows(s + 5);
+  if (*s != '=') return HTTP_RANGE_NONE;
+  s = skip_ows(s + 1);
+  if (strchr(s, ',')) return HTTP_RANGE_NONE;  /* several ranges: the whole, not multipart */
+  int64_t a = -1, b = -1;
+  if (*s == '-') {  /* suffix: the last n bytes */
+    s++;
+    if (!parse_digits(&s, &b)) return HTTP_RANGE_NONE;
+    s = skip_ows(s);
+    if (*s) return HTTP_RANGE_NONE;
+    if (b == 0 || size == 0) return HTTP_RANGE_UNSAT;
+    *first = b >= size ? 0 : size - b;
+    *last = size - 1;
+    return HTTP_RANGE_ONE;
+  }
+  if (!parse_digits(&s, &a) || *s != '-') return HTTP_RANGE_NONE;
+  s++;
+  int has_last = parse_digits(&s, &b);
+  s = skip_ows(s);
+  if (*s) return HTTP_RANGE_NONE;
+  if (has_last && b < a) return HTTP_RANGE_NONE;  /* invalid: ignored (RFC 9110 14.1.1) */
+  if (a >= size) return HTTP_RANGE_UNSAT;
+  *first = a;
+  *last = (!has_last || b >= size) ? size - 1 : b;
+  return HTTP_RANGE_ONE;
+}
+
+/* Next entity tag of a list at *s: 1 with [*tag, *tag+*len) the quoted opaque tag (quotes
+ * included) and *weak, 0 at the end, -1 on a syntax error. */
+static int next_etag(const char **s, const char **tag, size_t *len, int *weak)
+{
+  const char *p = *s;
+  while (*p == ' ' || *p == '\t' || *p == ',') p++;
+  if (!*p) return 0;
+  *weak = 0;
+  if (p[0] == 'W' && p[1] == '/') { *weak = 1; p += 2; }
+  if (*p != '"') return -1;
+  const char *q = strchr(p + 1, '"');
+  if (!q) return -1;
+  *tag = p;
+  *len = (size_t)(q - p) + 1;
+  *s = q + 1;
+  return 1;
+}
+
+int http_etag_match(const char *inm, const char *etag)
+{
+  if (!inm || !etag) return 0;
+  const char *s = skip_ows(inm);
+  if (s[0] == '*' && !*skip_ows(s + 1)) return 1;
+  const char *e = etag;
+  if (e[0] == 'W' && e[1] == '/') e += 2;
+  size_t elen = strlen(e);
+  const char *tag;
+  size_t len;
+  int weak, r;
+  while ((r = next_etag(&s, &tag, &len, &weak)) == 1)
+    if (len == elen && memcmp(tag, e, len) == 0) return 1;
   return 0;
 }
 
-static enum MHD_Result send_json(struct MHD_Connection *c, struct http_resp *r, const char *allow)
+int http_if_range_ok(const char *if_range, const char *etag, time_t last_modified)
 {
-  char *text = r->body ? cJSON_PrintUnformatted(r->body) : NULL;
-  cJSON_Delete(r->body);
-  r->body = NULL;
-  if (!text) {
-    static const char oom[] = "{\"error\":\"out of memory\"}";
-    text = strdup(oom);
-    r->status = 500;
-    if (!text) return MHD_NO;
+  if (!if_range) return 1;
+  const char *s = skip_ows(if_range);
+  if (*s == '"' || (s[0] == 'W' && s[1] == '/')) {
+    const char *tag;
+    size_t len;
+    int weak;
+    if (next_etag(&s, &tag, &len, &weak) != 1 || weak) return 0;
+    if (*skip_ows(s)) return 0;
+    if (!etag || etag[0] != '"') return 0;  /* our tag must be strong too */
+    return strlen(etag) == len && memcmp(tag, etag, len) == 0;
   }
-  size_t n = strlen(text);
-  struct MHD_Response *resp = MHD_create_response_from_buffer(n, text, MHD_RESPMEM_MUST_FREE);
-  if (!resp) { free(text); return MHD_NO; }
-  MHD_add_response_header(resp, "Content-Type", "application/json");
-  if (allow) MHD_add_response_header(resp, "Allow", allow);
-  enum MHD_Result ret = MHD_queue_response(c, r->status, resp);
-  MHD_destroy_response(resp);
-  return ret;
+  time_t t;
+  if (http_date_parse(s, &t) != 0) return 0;
+  return t == last_modified;
+}
+
+static const char wday_names[7][4] = {"Sun", "Mon", "Tue", "Wed", "Thu", "Fri", "Sat"};
+static const char month_names[12][4] = {"Jan", "Feb", "Mar", "Apr", "May", "Jun",
+                                        "Jul", "Aug", "Sep", "Oct", "Nov", "Dec"};
+static const char *const wday_long[7] = {"Sunday", "Monday", "Tuesday", "Wednesday",
+                                         "Thursday", "Friday", "Saturday"};
+
+void http_date_format(time_t t, char *buf, size_t n)
+{
+  struct tm tm;
+  gmtime_r(&t, &tm);
+  snprintf(buf, n, "%s, %02d %s %04d %02d:%02d:%02d GMT", wday_names[tm.tm_wday], tm.tm_mday,
+           month_names[tm.tm_mon], tm.tm_year + 1900, tm.tm_hour, tm.tm_min, tm.tm_sec);
+}
+
+/* n decimal digits exactly (n2 = 0) or between n and n2; -1 if not. */
+static int digits(const char **s, int n, int n2)
+{
+  int v = 0, k = 0;
+  const char *p = *s;
+  int max = n2 ? n2 : n;
+  while (k < max && isdigit((unsigned char)*p)) { v = v * 10 + (*p - '0'); p++; k++; }
+  if (k < n) return -1;
+  *s = p;
+  return v;
+}
+
+static int month_of(const char **s)
+{
+  for (int m = 0; m < 12; m++)
+    if (strncmp(*s, month_names[m], 3) == 0) { *s += 3; return m; }
+  return -1;
+}
+
+static int expect(const char **s, const char *lit)
+{
+  size_t n = strlen(lit);
+  if (strncmp(*s, lit, n) != 0) return -1;
+  *s += n;
+  return 0;
+}
+
+static int hms(const char **s, struct tm *tm)
+{
+  if ((tm->tm_hour = digits(s, 2, 0)) < 0 || expect(s, ":") || (tm->tm_min = digits(s, 2, 0)) < 0 ||
+      expect(s, ":") || (tm->tm_sec = digits(s, 2, 0)) < 0)
+    return -1;
+  return tm->tm_hour < 24 && tm->tm_min < 60 && tm->tm_sec < 61 ? 0 : -1;
+}
+
+int http_date_parse(const char *str, time_t *out)
+{
+  if (!str) return -1;
+  const char *s = skip_ows(str);
+  struct tm tm;
+  memset(&tm, 0, sizeof tm);
+  int wd = -1;
+  for (int i = 0; i < 7; i++) {
+    size_t ll = strlen(wday_long[i]);
+    if (strncmp(s, wday_long[i], ll) == 0 && s[ll] == ',') { wd = i; s += ll; break; }
+    if (strncmp(s, wday_names[i], 3) == 0 && (s[3] == ',' || s[3] == ' ')) { wd = i; s += 3; break; }
+  }
+  if (wd < 0) return -1;
+  if (*s == ',') {
+    s++;
+    if (expect(&s, " ")) return -1;
+    if ((tm.tm_mday = digits(&s, 2, 0)) < 0) return -1;
+    if (*s == ' ') {  /* IMF-fixdate: 06 Nov 1994 08:49:37 GMT */
+      s++;
+      if ((tm.tm_mon = month_of(&s)) < 0 || expect(&s, " ")) return -1;
+      int y = digits(&s, 4, 0);
+      if (y < 0) return -1;
+      tm.tm_year = y - 1900;
+    } else if (*s == '-') {  /* RFC 850: 06-Nov-94 08:49:37 GMT */
+      s++;
+      if ((tm.tm_mon = month_of(&s)) < 0 || expect(&s, "-")) return -1;
+      int y = digits(&s, 2, 0);
+      if (y < 0) return -1;
+      tm.tm_year = y < 70 ? y + 100 : y;  /* two-digit years: 1970-2069 */
+    } else {
+      return -1;
+    }
+    if (expect(&s, " ") || hms(&s, &tm) || expect(&s, " GMT")) return -1;
+  } else {  /* asctime: Sun Nov  6 08:49:37 1994 */
+    s++;
+    if ((tm.tm_mon = month_of(&s)) < 0 || expect(&s, " ")) return -1;
+    if (*s == ' ') s++;
+    if ((tm.tm_mday = digits(&s, 1, 2)) < 0 || expect(&s, " ") || hms(&s, &tm) || expect(&s, " ")) return -1;
+    int y = digits(&s, 4, 0);
+    if (y < 0) return -1;
+    tm.tm_year = y - 1900;
+  }
+  if (*skip_ows(s)) return -1;
+  if (tm.tm_mday < 1 || tm.tm_mday > 31) return -1;
+  *out = timegm(&tm);
+  return 0;
+}
+
+/* ---- for handlers ---- */
+
+static const char *status_code_name(unsigned status)
+{
+  switch (status) {
+  case 400: return "bad_request";
+  case 404: return "not_found";
+  case 405: return "method_not_allowed";
+  case 409: return "conflict";
+  case 413: return "payload_too_large";
+  case 416: return "range_not_satisfiable";
+  case 422: return "unprocessable";
+  case 503: return "unavailable";
+  default: return status >= 500 ? "internal" : "error";
+  }
+}
+
+static void resp_reset(struct http_resp *resp)
+{
+  cJSON_Delete(resp->body);
+  resp->body = NULL;
+}
+
+int http_errorf(struct http_resp *resp, unsigned status, const char *code, const char *fmt, ...)
+{
+  char msg[1024];
+  va_list ap;
+  va_start(ap, fmt);
+  vsnprintf(msg, sizeof msg, fmt, ap);
+  va_end(ap);
+  resp_reset(resp);
+  resp->status = status;
+  cJSON *o = cJSON_CreateObject();
+  cJSON *e = o ? cJSON_AddObjectToObject(o, "error") : NULL;
+  if (!e || !cJSON_AddStringToObject(e, "code", code ? code : status_code_name(status)) ||
+      !cJSON_AddStringToObject(e, "message", msg)) {
+    cJSON_Delete(o);
+    o = NULL;  /* send_answer turns a missing body into 500 out of memory */
+  }
+  resp->body = o;
+  return 0;
+}
+
+int http_error(struct http_resp *resp, unsigned status, const char *msg)
+{
+  return http_errorf(resp, status, NULL, "%s", msg);
+}
+
+int http_json(struct http_resp *resp, unsigned status, struct cJSON *body)
+{
+  resp_reset(resp);
+  if (!body) return http_error(resp, 500, "out of memory");
+  resp->status = status;
+  resp->body = body;
+  return 0;
+}
+
+int http_header_add(struct http_resp *resp, const char *name, const char *fmt, ...)
+{
+  if (resp->nheaders >= HTTP_MAX_HEADERS || strlen(name) >= sizeof resp->headers[0].name) return TP_ERANGE;
+  struct http_header *hd = &resp->headers[resp->nheaders];
+  va_list ap;
+  va_start(ap, fmt);
+  int n = vsnprintf(hd->value, sizeof hd->value, fmt, ap);
+  va_end(ap);
+  if (n < 0 || (size_t)n >= sizeof hd->value) return TP_ERANGE;
+  strcpy(hd->name, name);
+  resp->nheaders++;
+  return 0;
+}
+
+static const char *param_of(const struct http_params *p, const char *name)
+{
+  size_t n = strlen(name);
+  for (int i = 0; i < p->n; i++)
+    if (strncmp(p->name[i], name, n) == 0 && p->name[i][n] == '}') return p->value[i];
+  return NULL;
+}
+
+const char *http_param(const struct http_req *req, const char *name) { return param_of(&req->params, name); }
+
+struct query_find { const char *key; const char *value; int found; };
+
+static enum MHD_Result on_query_arg(void *cls, enum MHD_ValueKind kind, const char *key, const char *value)
+{
+  (void)kind;
+  struct query_find *q = cls;
+  if (strcmp(key, q->key) != 0) return MHD_YES;
+  q->found = 1;
+  q->value = value ? value : "";
+  return MHD_NO;
+}
+
+const char *http_query(const struct http_req *req, const char *key)
+{
+  if (!req->conn) return NULL;
+  struct query_find q = {key, NULL, 0};
+  MHD_get_connection_values(req->conn, MHD_GET_ARGUMENT_KIND, on_query_arg, &q);
+  return q.found ? q.value : NULL;
+}
+
+const char *http_header(const struct http_req *req, const char *name)
+{
+  if (!req->conn) return NULL;
+  return MHD_lookup_connection_value(req->conn, MHD_HEADER_KIND, name);
+}
+
+int http_body_json(const struct http_req *req, struct http_resp *resp, const struct cJSON **out)
+{
+  struct request *r = req->impl;
+  *out = NULL;
+  if (!r->json_done) {
+    r->json_done = 1;
+    if (r->len == 0) return 0;
+    const char *end = NULL;
+    r->json = cJSON_ParseWithLengthOpts(r->body, r->len, &end, 0);
+    if (!r->json) {
+      size_t pos = end && end >= r->body ? (size_t)(end - r->body) : 0;
+      http_errorf(resp, 400, "invalid_json", "request body is not valid JSON (at byte %zu)", pos);
+      return -1;
+    }
+  }
+  *out = r->json;
+  return 0;
+}
+
+/* ---- files ---- */
+
+/* Opens rel (under "results/", plain components) below dfd without following any symbolic
+ * link: 0 and *fd, TP_EPATH for a path we never serve, TP_ENOENT if absent, TP_EIO. */
+static int open_below(int dfd, const char *rel, int *fd)
+{
+  char buf[1024];
+  *fd = -1;
+  if (strncmp(rel, "results/", 8) != 0 || strlen(rel) >= sizeof buf) return TP_EPATH;
+  strcpy(buf, rel);
+  int cur = dfd, rc = 0;
+  char *save = NULL, *comp = strtok_r(buf, "/", &save);
+  /* strtok_r folds "//": check the text itself has no empty component */
+  if (strstr(rel, "//") || rel[strlen(rel) - 1] == '/') return TP_EPATH;
+  while (comp) {
+    char *next = strtok_r(NULL, "/", &save);
+    if (strcmp(comp, ".") == 0 || strcmp(comp, "..") == 0) { rc = TP_EPATH; break; }
+    int flags = O_RDONLY | O_NOFOLLOW | O_CLOEXEC | (next ? O_DIRECTORY : O_NONBLOCK);
+    int nfd = openat(cur, comp, flags);
+    int e = errno;
+    if (cur != dfd) close(cur);
+    cur = dfd;
+    if (nfd < 0) {
+      rc = e == ENOENT ? TP_ENOENT : (e == ELOOP || e == ENOTDIR) ? TP_EPATH : TP_EIO;
+      break;
+    }
+    if (!next) { *fd = nfd; return 0; }
+    cur = nfd;
+    comp = next;
+  }
+  if (cur != dfd) close(cur);
+  return rc ? rc : TP_EPATH;
+}
+
+int http_resp_file(const struct http_req *req, struct http_resp *resp, const struct http_file *f)
+{
+  struct request *r = req->impl;
+  int fd = -1;
+  int rc = open_below(r->h->data_fd, f->rel_path, &fd);
+  if (rc == TP_EPATH) {
+    log_warn("http", "result path refused path=\"%s\"", f->rel_path);
+    return http_errorf(resp, 500, "unsafe_path", "the result's path is refused");
+  }
+  struct stat st;
+  if (rc == 0 && (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode))) rc = S_ISLNK(st.st_mode) ? TP_EPATH : TP_EIO;
+  if (rc == 0 && (int64_t)st.st_size != f->size) rc = TP_ENOENT;
+  if (rc) {
+    if (fd >= 0) close(fd);
+    http_errorf(resp, 503, "result_replaced", "result being replaced, retry");
+    http_header_add(resp, "Retry-After", "1");
+    return 0;
+  }
+  /* the descriptor does not need O_NONBLOCK for a regular file, but sendfile does not mind */
+  char etag[40], lm[32];
+  snprintf(etag, sizeof etag, "\"%s\"", f->hash);
+  time_t mtime = (time_t)f->mtime;
+  http_date_format(mtime, lm, sizeof lm);
+  resp_reset(resp);
+  http_header_add(resp, "ETag", "%s", etag);
+  http_header_add(resp, "Last-Modified", "%s", lm);
+  http_header_add(resp, "Cache-Control", "no-cache");
+  const char *inm = http_header(req, "If-None-Match");
+  const char *ims = http_header(req, "If-Modified-Since");
+  time_t t;
+  if (inm ? http_etag_match(inm, etag) : (ims && http_date_parse(ims, &t) == 0 && mtime <= t)) {
+    close(fd);
+    resp->status = 304;
+    return 0;
+  }
+  http_header_add(resp, "Accept-Ranges", "bytes");
+  int64_t a = 0, b = f->size - 1;
+  enum http_range rg = HTTP_RANGE_NONE;
+  const char *range = http_header(req, "Range");
+  if (range && http_if_range_ok(http_header(req, "If-Range"), etag, mtime))
+    rg = http_range_parse(range, f->size, &a, &b);
+  if (rg == HTTP_RANGE_UNSAT) {
+    close(fd);
+    http_errorf(resp, 416, "range_not_satisfiable", "no byte of the range is in the %" PRId64 "-byte file",
+                f->size);
+    http_header_add(resp, "Content-Range", "bytes */%" PRId64, f->size);
+    return 0;
+  }
+  http_header_add(resp, "Content-Disposition", "attachment; filename=\"%s\"", f->filename);
+  if (rg == HTTP_RANGE_ONE) {
+    resp->status = 206;
+    http_header_add(resp, "Content-Range", "bytes %" PRId64 "-%" PRId64 "/%" PRId64, a, b, f->size);
+  } else {
+    resp->status = 200;
+    a = 0;
+    b = f->size - 1;
+  }
+  resp->fd = fd;
+  resp->off = a;
+  resp->len = b - a + 1;
+  snprintf(resp->content_type, sizeof resp->content_type, "%s", f->content_type);
+  return 0;
+}
+
+/* ---- the request's life ---- */
+
+static double now_s(void)
+{
+  struct timeval tv;
+  gettimeofday(&tv, NULL);
+  return (double)tv.tv_sec + tv.tv_usec / 1e6;
+}
+
+static enum MHD_Result send_answer(struct MHD_Connection *c, struct request *r)
+{
+  struct http_resp *rs = &r->resp;
+  struct MHD_Response *m = NULL;
+  if (!rs->status) rs->status = 500;
+  if (rs->fd >= 0) {
+    m = MHD_create_response_from_fd_at_offset64((uint64_t)rs->len, rs->fd, (uint64_t)rs->off);
+    if (!m) {
+      close(rs->fd);
+      rs->fd = -1;
+      http_error(rs, 500, "out of memory");
+    } else {
+      rs->fd = -1;  /* the MHD response owns it now */
+      r->bytes = rs->len;
+      MHD_add_response_header(m, "Content-Type", rs->content_type[0] ? rs->content_type : "application/octet-stream");
+    }
+  }
+  if (!m && rs->status == 304) {
+    m = MHD_create_response_from_buffer(0, (void *)"", MHD_RESPMEM_PERSISTENT);
+    r->bytes = 0;
+  } else if (!m) {
+    char *text = rs->body ? cJSON_PrintUnformatted(rs->body) : NULL;
+    if (!text) {
+      static const char oom[] = "{\"error\":{\"code\":\"internal\",\"message\":\"out of memory\"}}";
+      m = MHD_create_response_from_buffer(sizeof oom - 1, (void *)oom, MHD_RESPMEM_PERSISTENT);
+      rs->status = 500;
+      rs->nheaders = 0;
+      r->bytes = sizeof oom - 1;
+    } else {
+      size_t n = strlen(text);
+      m = MHD_create_response_from_buffer(n, text, MHD_RESPMEM_MUST_FREE);
+      if (!m) free(text);
+      r->bytes = (int64_t)n;
+    }
+    if (m) MHD_add_response_header(m, "Content-Type", "application/json");
+  }
+  if (!m) return MHD_NO;
+  for (int i = 0; i < rs->nheaders; i++) MHD_add_response_header(m, rs->headers[i].name, rs->headers[i].value);
+  if (rs->status == 405 && r->allow[0]) MHD_add_response_header(m, "Allow", r->allow);
+  r->mresp = m;
+  log_debug("http", "request path=%s status=%u bytes=%" PRId64, r->path ? r->path : "", rs->status, r->bytes);
+  return MHD_queue_response(c, rs->status, m);
+}
+
+/* Finds the route of (method, path): r->route and r->params, or r->path_known and r->allow. */
+static int match_route(struct request *r, const char *url, const char *method)
+{
+  size_t n = strlen(url);
+  char *scratch = malloc(n + 1);
+  if (!scratch) return TP_ENOMEM;
+  int head = strcmp(method, "HEAD") == 0;
+  for (size_t i = 0; i < NROUTES; i++) {
+    struct http_params p;
+    memcpy(scratch, url, n + 1);
+    if (!http_route_match(routes[i].pattern, scratch, &p)) continue;
+    if (!r->path_known) r->log = routes[i].log;
+    r->path_known = 1;
+    const char *m = routes[i].method;
+    if (!r->route && (strcmp(m, method) == 0 || (head && strcmp(m, "GET") == 0))) {
+      r->route = &routes[i];
+      r->path = scratch;
+      r->params = p;
+      r->log = routes[i].log;
+      scratch = malloc(n + 1);
+      if (!scratch) return TP_ENOMEM;
+    }
+    char one[16];
+    snprintf(one, sizeof one, strcmp(m, "GET") == 0 ? "GET, HEAD" : "%s", m);
+    if (strlen(r->allow) + strlen(one) + 3 < sizeof r->allow) {
+      if (r->allow[0]) strcat(r->allow, ", ");
+      strcat(r->allow, one);
+    }
+  }
+  free(scratch);
+  return 0;
+}
+
+static void peer_of(struct MHD_Connection *c, char *buf, size_t n)
+{
+  snprintf(buf, n, "%s", "");
+  const union MHD_ConnectionInfo *ci = MHD_get_connection_info(c, MHD_CONNECTION_INFO_CLIENT_ADDRESS);
+  if (!ci || !ci->client_addr) return;
+  const struct sockaddr *sa = ci->client_addr;
+  if (sa->sa_family == AF_INET) inet_ntop(AF_INET, &((const struct sockaddr_in *)sa)->sin_addr, buf, (socklen_t)n);
+  else if (sa->sa_family == AF_INET6)
+    inet_ntop(AF_INET6, &((const struct sockaddr_in6 *)sa)->sin6_addr, buf, (socklen_t)n);
 }
 
 static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const char *url,
@@ -66,37 +650,101 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
                                   size_t *upload_size, void **con_cls)
 {
   (void)version;
-  (void)upload;
   struct http *h = cls;
-  /* first call for a request: headers only; answer on the second (after any body) */
-  if (*con_cls == NULL) { *con_cls = (void *)1; return MHD_YES; }
-  if (*upload_size) { *upload_size = 0; return MHD_YES; }  /* no resource takes a body yet */
-  struct http_resp r = {0, NULL};
-  struct http_req q = {method, url, h->ctx};
-  char allow[64] = "";
-  int path_seen = 0;
-  for (size_t i = 0; i < NROUTES; i++) {
-    if (strcmp(routes[i].path, url) != 0) continue;
-    path_seen = 1;
-    if (strlen(allow) + strlen(routes[i].method) + 3 < sizeof allow) {
-      if (*allow) strcat(allow, ", ");
-      strcat(allow, routes[i].method);
+  struct request *r = *con_cls;
+  if (!r) {  /* first call: headers only */
+    r = calloc(1, sizeof *r);
+    if (!r) return MHD_NO;
+    r->h = h;
+    r->t0 = now_s();
+    r->resp.fd = -1;
+    *con_cls = r;
+    peer_of(c, r->peer, sizeof r->peer);
+    if (match_route(r, url, method) != 0) return MHD_NO;
+    const char *prof = MHD_lookup_connection_value(c, MHD_GET_ARGUMENT_KIND, "profile");
+    snprintf(r->query_profile, sizeof r->query_profile, "%s", prof ? prof : "");
+    const char *cl = MHD_lookup_connection_value(c, MHD_HEADER_KIND, MHD_HTTP_HEADER_CONTENT_LENGTH);
+    if (cl) {
+      const char *s = cl;
+      int64_t v;
+      if (parse_digits(&s, &v) && v > HTTP_BODY_MAX) {
+        /* refused before reading it: MHD closes the connection after the answer */
+        http_errorf(&r->resp, 413, "payload_too_large", "request body over %d bytes", HTTP_BODY_MAX);
+        return send_answer(c, r);
+      }
     }
-    if (strcmp(routes[i].method, method) == 0) {
-      routes[i].handler(&q, &r);
-      if (!r.status) r.status = 500;
-      log_debug("http", "request method=%s path=%s status=%u", method, url, r.status);
-      return send_json(c, &r, NULL);
+    return MHD_YES;
+  }
+  if (*upload_size) {
+    size_t n = *upload_size;
+    *upload_size = 0;
+    if (r->too_large) return MHD_YES;
+    if (r->len + n > HTTP_BODY_MAX) {
+      r->too_large = 1;
+      free(r->body);
+      r->body = NULL;
+      r->len = r->cap = 0;
+      return MHD_YES;
     }
+    if (r->len + n + 1 > r->cap) {
+      size_t cap = r->cap ? r->cap : 4096;
+      while (cap < r->len + n + 1) cap *= 2;
+      char *b = realloc(r->body, cap);
+      if (!b) return MHD_NO;
+      r->body = b;
+      r->cap = cap;
+    }
+    memcpy(r->body + r->len, upload, n);
+    r->len += n;
+    r->body[r->len] = 0;
+    return MHD_YES;
   }
-  if (path_seen) {
-    http_error(&r, 405, "method not allowed");
-    log_debug("http", "request method=%s path=%s status=405", method, url);
-    return send_json(c, &r, allow);
+  if (r->mresp) return MHD_YES;  /* answered early (413) */
+  if (r->too_large) {
+    http_errorf(&r->resp, 413, "payload_too_large", "request body over %d bytes", HTTP_BODY_MAX);
+  } else if (r->route) {
+    struct http_req q = {method, r->path, h->ctx, r->params, r->body, r->len, c, r};
+    if (!h->ctx->jobq && r->route->log)
+      http_errorf(&r->resp, 503, "unavailable", "the job queue is not running");
+    else
+      r->route->handler(&q, &r->resp);
+  } else if (r->path_known) {
+    http_errorf(&r->resp, 405, "method_not_allowed", "%s is not allowed here (allowed: %s)", method, r->allow);
+  } else {
+    http_errorf(&r->resp, 404, "not_found", "no such resource");
   }
-  http_error(&r, 404, "no such resource");
-  log_debug("http", "request method=%s path=%s status=404", method, url);
-  return send_json(c, &r, NULL);
+  return send_answer(c, r);
+}
+
+static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls, enum MHD_RequestTerminationCode toe)
+{
+  (void)c;
+  (void)toe;
+  struct http *h = cls;
+  struct request *r = *con_cls;
+  if (!r) return;
+  *con_cls = NULL;
+  if (r->log && h->alog) {
+    struct jobq_access a;
+    memset(&a, 0, sizeof a);
+    a.at = r->t0;
+    snprintf(a.route, sizeof a.route, "%s", r->log);
+    const char *uid = r->resp.log_series[0] ? r->resp.log_series : param_of(&r->params, "uid");
+    snprintf(a.series_uid, sizeof a.series_uid, "%s", uid ? uid : "");
+    snprintf(a.profile, sizeof a.profile, "%s", r->resp.log_profile[0] ? r->resp.log_profile : r->query_profile);
+    snprintf(a.requester, sizeof a.requester, "%s", r->peer);
+    a.status = (int)r->resp.status;
+    a.bytes = r->bytes;
+    a.latency_ms = (now_s() - r->t0) * 1000.0;
+    alog_add(h->alog, &a);
+  }
+  if (r->resp.fd >= 0) close(r->resp.fd);
+  cJSON_Delete(r->resp.body);
+  cJSON_Delete(r->json);
+  if (r->mresp) MHD_destroy_response(r->mresp);
+  free(r->body);
+  free(r->path);
+  free(r);
 }
 
 static void on_mhd_log(void *cls, const char *fmt, va_list ap)
@@ -110,37 +758,58 @@ static void on_mhd_log(void *cls, const char *fmt, va_list ap)
 int http_start(struct http_ctx *ctx, struct http **out, char *err, size_t errlen)
 {
   *out = NULL;
+  int rc = 0;
   struct http *h = calloc(1, sizeof *h);
   if (!h) return TP_ENOMEM;
   h->ctx = ctx;
+  h->data_fd = -1;
+  const char *bind = ctx->cfg->http_bind;
   struct sockaddr_in sa;
   memset(&sa, 0, sizeof sa);
   sa.sin_family = AF_INET;
   sa.sin_port = htons((uint16_t)ctx->cfg->http_port);
-  if (inet_pton(AF_INET, ctx->cfg->bind, &sa.sin_addr) != 1) {
-    snprintf(err, errlen, "bind: bad address %s", ctx->cfg->bind);
-    free(h);
-    return TP_ECONFIG;
+  if (inet_pton(AF_INET, bind, &sa.sin_addr) != 1) {
+    snprintf(err, errlen, "bind: bad address %s", bind);
+    rc = TP_ECONFIG;
+    goto fail;
+  }
+  h->data_fd = open(ctx->cfg->data_dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (h->data_fd < 0) {
+    snprintf(err, errlen, "cannot open the data directory %s: %s", ctx->cfg->data_dir, strerror(errno));
+    rc = TP_EIO;
+    goto fail;
+  }
+  if (ctx->jobq && (rc = alog_start(ctx->jobq, &h->alog))) {
+    snprintf(err, errlen, "cannot start the access log: %s", tp_strerror(rc));
+    goto fail;
   }
   h->d = MHD_start_daemon(MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_ERROR_LOG | MHD_USE_EPOLL,
                           (uint16_t)ctx->cfg->http_port, NULL, NULL, on_request, h,
                           MHD_OPTION_EXTERNAL_LOGGER, on_mhd_log, NULL,
+                          MHD_OPTION_NOTIFY_COMPLETED, on_completed, h,
                           MHD_OPTION_SOCK_ADDR, (struct sockaddr *)&sa,
                           MHD_OPTION_THREAD_POOL_SIZE, (unsigned int)4,
                           MHD_OPTION_CONNECTION_TIMEOUT, (unsigned int)30,
                           MHD_OPTION_END);
   if (!h->d) {
-    snprintf(err, errlen, "cannot listen on %s:%d (port in use?)", ctx->cfg->bind, ctx->cfg->http_port);
-    free(h);
-    return TP_EIO;
+    snprintf(err, errlen, "cannot listen on %s:%d (port in use?)", bind, ctx->cfg->http_port);
+    rc = TP_EIO;
+    goto fail;
   }
   *out = h;
   return 0;
+fail:
+  alog_stop(h->alog);
+  if (h->data_fd >= 0) close(h->data_fd);
+  free(h);
+  return rc;
 }
 
 void http_stop(struct http *h)
 {
   if (!h) return;
   MHD_stop_daemon(h->d);
+  alog_stop(h->alog);  /* after the daemon: every completed request has queued its row */
+  if (h->data_fd >= 0) close(h->data_fd);
   free(h);
 }

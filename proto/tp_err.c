@@ -56,3 +56,14 @@ int tp_fail(char *err, size_t errlen, int code, const char *fmt, ...)
   }
   return code;
 }
+
+int tp_err_retryable(int code)
+{
+  switch (code) {
+  case TP_ENOMEM: case TP_EIO: case TP_ETIMEOUT: case TP_EINTERNAL: case TP_ENOSPC: case TP_EDB:
+  case TP_EDBBUSY: case TP_EUNFLUSHED:
+    return 1;
+  default:
+    return find(code) == NULL;
+  }
+}

@@ -27,6 +27,11 @@ const char *tp_errname(int code);
 int tp_err_exit(int code);
 /* Inverse of tp_err_exit for a worker's exit status; TP_EINTERNAL for unknown statuses. */
 int tp_err_from_exit(int status);
+/* 1 if a job that failed with this code may succeed when run again (out of memory, I/O, a
+ * time-out, the disk or the index busy or full, an internal error, an unknown code); 0 for the
+ * input errors that fail the same way every time (a bad series, an empty segmentation, a seed
+ * outside the organ, an invalid job). The worker pool retries only the first kind. */
+int tp_err_retryable(int code);
 /* The one way to fail with detail: formats the message into err (when err and errlen are
  * non-zero) and returns code, so that `return tp_fail(err, errlen, TP_EX, "...", ...)` is one line. */
 int tp_fail(char *err, size_t errlen, int code, const char *fmt, ...) __attribute__((format(printf, 4, 5)));

@@ -2,6 +2,7 @@
  * the flags, so that every key has a flag and they cannot drift apart. */
 #include "cfg.h"
 
+#include "jobspec.h"
 #include "tp_err.h"
 #include "version.h"
 
@@ -12,8 +13,9 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
-enum kind { K_STR, K_INT, K_LEVEL, K_DUP, K_SYNC, K_CALLERS };
+enum kind { K_STR, K_INT, K_LEVEL, K_DUP, K_SYNC, K_CALLERS, K_AUTO };
 
 struct key {
   const char *json;  /* key in the file */
@@ -41,6 +43,16 @@ static const struct key keys[] = {
   {"duplicates", "--duplicates", K_DUP, OFF(duplicates), 0, 0, 0},
   {"sync", "--sync", K_SYNC, OFF(sync), 0, 0, 0},
   {"allowed_callers", "--allow", K_CALLERS, 0, 0, 0, 0},
+  {"http_bind", "--http-bind", K_STR, OFF(http_bind), 64, 0, 0},
+  {"workers", "--workers", K_INT, OFF(workers), sizeof(int), 0, 64},
+  {"worker_path", "--worker-path", K_STR, OFF(worker_path), 4096, 0, 0},
+  {"job_timeout_s", "--job-timeout-s", K_INT, OFF(job_timeout_s), sizeof(int), 1, 604800},
+  {"job_memory_mb", "--job-memory-mb", K_INT, OFF(job_memory_mb), sizeof(long), 0, 1048576},
+  {"job_max_attempts", "--job-max-attempts", K_INT, OFF(job_max_attempts), sizeof(int), 1, 100},
+  {"job_retry_s", "--job-retry-s", K_INT, OFF(job_retry_s), sizeof(int), 0, 86400},
+  {"job_threads", "--job-threads", K_INT, OFF(job_threads), sizeof(int), 0, 256},
+  {"job_nice", "--job-nice", K_INT, OFF(job_nice), sizeof(int), 0, 19},
+  {"auto_profiles", "--auto-profile", K_AUTO, 0, 0, 0, 0},
 };
 #define NKEYS (sizeof keys / sizeof keys[0])
 
@@ -52,7 +64,17 @@ const char *cfg_usage(void)
          "                  [--min-free-mb N] [--duplicates keep|replace] [--sync file|filesystem]\n"
          "                  [--association-timeout-s N] [--shutdown-grace-s N]\n"
          "                  [--allow AET@HOST]... (AET or HOST may be *)\n"
+         "                  [--http-bind ADDR] [--workers N] [--worker-path FILE]\n"
+         "                  [--job-timeout-s N] [--job-memory-mb N] [--job-max-attempts N]\n"
+         "                  [--job-retry-s N] [--job-threads N] [--job-nice N]\n"
+         "                  [--auto-profile MODALITY=PROFILE | none]...\n"
          "Flags override the JSON config (default " CFG_DEFAULT_FILE " if it exists).\n";
+}
+
+static int fail(char *err, size_t errlen, const char *fmt, const char *a, const char *b)
+{
+  if (err && errlen) snprintf(err, errlen, fmt, a, b);
+  return TP_ECONFIG;
 }
 
 void cfg_defaults(struct cfg *c)
@@ -73,13 +95,54 @@ void cfg_defaults(struct cfg *c)
   c->duplicates = CFG_DUP_KEEP;
   c->sync = CFG_SYNC_FILE;
   c->n_allowed = 0;
+  strcpy(c->http_bind, "127.0.0.1");
+  c->workers = 0;
+  c->job_timeout_s = 3600;
+  c->job_memory_mb = 8192;
+  c->job_max_attempts = 3;
+  c->job_retry_s = 10;
+  c->job_threads = 0;
+  c->job_nice = 10;
+  c->n_auto = 2;
+  strcpy(c->auto_profiles[0].modality, "CT");
+  strcpy(c->auto_profiles[0].profile, "ct-bone");
+  strcpy(c->auto_profiles[1].modality, "MR");
+  strcpy(c->auto_profiles[1].profile, "mr-brain");
 }
 
-static int fail(char *err, size_t errlen, const char *fmt, const char *a, const char *b)
+int cfg_workers(const struct cfg *c)
 {
-  if (err && errlen) snprintf(err, errlen, fmt, a, b);
-  return TP_ECONFIG;
+  if (c->workers > 0) return c->workers;
+  long n = sysconf(_SC_NPROCESSORS_ONLN);
+  return n < 1 ? 1 : n > 64 ? 64 : (int)n;
 }
+
+int cfg_job_threads(const struct cfg *c)
+{
+  if (c->job_threads > 0) return c->job_threads;
+  long n = sysconf(_SC_NPROCESSORS_ONLN) / cfg_workers(c);
+  return n < 1 ? 1 : (int)n;
+}
+
+/* A profile name: what jobspec_profile_known accepts. */
+static int add_auto(struct cfg *c, const char *modality, const char *profile, char *err, size_t errlen)
+{
+  if (!*modality || strlen(modality) >= sizeof c->auto_profiles[0].modality)
+    return fail(err, errlen, "auto_profiles: bad modality \"%s\"%s", modality, "");
+  for (const char *p = modality; *p; p++)
+    if (!((*p >= 'A' && *p <= 'Z') || (*p >= '0' && *p <= '9') || *p == '_'))
+      return fail(err, errlen, "auto_profiles: bad modality \"%s\" (upper-case DICOM Modality)%s", modality, "");
+  if (!jobspec_profile_known(profile))
+    return fail(err, errlen, "auto_profiles: unknown profile \"%s\" for %s", profile, modality);
+  if (c->n_auto >= CFG_MAX_AUTO) return fail(err, errlen, "auto_profiles: more than %s entries%s", "32", "");
+  for (size_t i = 0; i < c->n_auto; i++)
+    if (!strcmp(c->auto_profiles[i].modality, modality) && !strcmp(c->auto_profiles[i].profile, profile)) return 0;
+  struct cfg_auto *e = &c->auto_profiles[c->n_auto++];
+  strcpy(e->modality, modality);
+  snprintf(e->profile, sizeof e->profile, "%s", profile);
+  return 0;
+}
+
 
 /* AE title: 1..16 printable characters, no backslash, not only spaces. */
 static int aet_ok(const char *s, int allow_star)
@@ -101,7 +164,7 @@ static int set_str(struct cfg *c, const struct key *k, const char *v, char *err,
   if (strlen(v) >= k->size) return fail(err, errlen, "%s: value too long: \"%s\"", k->json, v);
   if (k->off == OFF(aet) && !aet_ok(v, 0))
     return fail(err, errlen, "%s: not a valid AE title (1-16 printable characters): \"%s\"", k->json, v);
-  if (k->off == OFF(bind)) {
+  if (k->off == OFF(bind) || k->off == OFF(http_bind)) {
     struct in_addr a;
     if (inet_pton(AF_INET, v, &a) != 1)
       return fail(err, errlen, "%s: not a numeric IPv4 address: \"%s\"", k->json, v);
@@ -189,6 +252,18 @@ int cfg_load_text(struct cfg *c, const char *text, const char *origin, char *err
         goto fail;
       }
       if (set_int(c, k, (long)it->valuedouble, err, errlen)) goto fail;
+      break;
+    }
+    case K_AUTO: {
+      if (!cJSON_IsObject(it)) { fail(err, errlen, "%s: key \"%s\" must be an object {\"CT\": [\"ct-bone\"], ...}", origin, k->json); goto fail; }
+      c->n_auto = 0;
+      for (cJSON *m = it->child; m; m = m->next) {
+        if (!cJSON_IsArray(m)) { fail(err, errlen, "%s: auto_profiles.%s must be an array of profiles", origin, m->string ? m->string : ""); goto fail; }
+        for (cJSON *e = m->child; e; e = e->next) {
+          if (!cJSON_IsString(e)) { fail(err, errlen, "%s: auto_profiles.%s: profiles are strings", origin, m->string ? m->string : ""); goto fail; }
+          if (add_auto(c, m->string ? m->string : "", e->valuestring, err, errlen)) goto fail;
+        }
+      }
       break;
     }
     case K_CALLERS: {
@@ -283,7 +358,7 @@ int cfg_from_args(struct cfg *c, int argc, char **argv, char *err, size_t errlen
     if (rc && rc != TP_ENOENT) return rc;
   }
   /* pass 2: flags override the file; --allow replaces the file's list */
-  int allow_seen = 0;
+  int allow_seen = 0, auto_seen = 0;
   for (int i = 1; i < argc; i++) {
     const char *a = argv[i], *v = NULL;
     char name[64];
@@ -315,6 +390,19 @@ int cfg_from_args(struct cfg *c, int argc, char **argv, char *err, size_t errlen
       long n;
       if (parse_long(v, &n)) return fail(err, errlen, "%s: \"%s\" is not an integer", name, v);
       rc = set_int(c, k, n, err, errlen);
+      break;
+    }
+    case K_AUTO: {
+      /* the flags replace the file's map; "none" empties it */
+      if (!auto_seen) { c->n_auto = 0; auto_seen = 1; }
+      if (!strcmp(v, "none")) { c->n_auto = 0; break; }
+      const char *eq2 = strchr(v, '=');
+      char mod[32];
+      if (!eq2 || (size_t)(eq2 - v) >= sizeof mod)
+        return fail(err, errlen, "--auto-profile: \"%s\" is not MODALITY=PROFILE or none%s", v, "");
+      memcpy(mod, v, (size_t)(eq2 - v));
+      mod[eq2 - v] = 0;
+      rc = add_auto(c, mod, eq2 + 1, err, errlen);
       break;
     }
     case K_CALLERS: {

@@ -20,6 +20,14 @@ enum cfg_dup { CFG_DUP_KEEP = 0, CFG_DUP_REPLACE = 1 };
  * directory ("file"), or one syncfs of the data file system ("filesystem"). */
 enum cfg_sync { CFG_SYNC_FILE = 0, CFG_SYNC_FS = 1 };
 
+#define CFG_MAX_AUTO 32      /* entries of auto_profiles (modality, profile) */
+
+/* One automatic job: a stable series of this modality gets this profile computed. */
+struct cfg_auto {
+  char modality[17];          /* DICOM Modality (0008,0060), e.g. "CT" */
+  char profile[32];           /* a job profile (proto/jobspec.h) */
+};
+
 struct cfg_caller {
   char aet[CFG_AET_MAX + 1];  /* calling AE title or "*" */
   char host[256];             /* peer address (numeric) or "*" */
@@ -27,7 +35,9 @@ struct cfg_caller {
 
 struct cfg {
   char aet[CFG_AET_MAX + 1];  /* our AE title ("TETRAPACS") */
-  char bind[64];              /* numeric IPv4 address to listen on ("0.0.0.0") */
+  char bind[64];              /* numeric IPv4 address the DICOM listener binds ("0.0.0.0") */
+  char http_bind[64];         /* numeric IPv4 address the HTTP API binds ("127.0.0.1": patient data
+                                 leaves only with authorization, and the API has no tokens yet) */
   int dicom_port;             /* 11112 */
   int http_port;              /* 8080 */
   char data_dir[4096];        /* "./var" */
@@ -42,6 +52,17 @@ struct cfg {
   enum cfg_sync sync;         /* file (default) or filesystem */
   size_t n_allowed;           /* 0 = everyone may call */
   struct cfg_caller allowed[CFG_MAX_CALLERS];
+  /* the worker pool (server/pool.h) */
+  int workers;                /* 0: one slot per core */
+  char worker_path[4096];     /* "": tetrapacs-worker beside tetrapacsd */
+  int job_timeout_s;          /* 3600: a run still going after this is killed (retried) */
+  long job_memory_mb;         /* 8192: address-space limit of a worker (0: none) */
+  int job_max_attempts;       /* 3: runs before a retryable failure becomes final */
+  int job_retry_s;            /* 10: back-off before the first retry, doubled for each next one */
+  int job_threads;            /* 0: cores / workers (at least 1) */
+  int job_nice;               /* 10: niceness of a worker (the listener keeps priority) */
+  size_t n_auto;              /* auto_profiles: jobs queued when a series becomes stable */
+  struct cfg_auto auto_profiles[CFG_MAX_AUTO];
 };
 
 /* Built-in defaults (the values of deploy/tetrapacs.json). */
@@ -58,6 +79,9 @@ int cfg_from_args(struct cfg *c, int argc, char **argv, char *err, size_t errlen
 /* 1 if a caller (calling AE title, numeric peer address) may associate: the list is empty, or
  * one entry matches both (each side exact or "*"). */
 int cfg_caller_allowed(const struct cfg *c, const char *aet, const char *host);
+/* The number of worker slots (workers, or the cores when 0) and threads per job. */
+int cfg_workers(const struct cfg *c);
+int cfg_job_threads(const struct cfg *c);
 /* The usage text (static string). */
 const char *cfg_usage(void);
 

@@ -54,6 +54,7 @@ struct jobq_result {
   char series_uid[65];
   char profile[32];
   int64_t job_id;           /* the job that produced it */
+  char params[JOBQ_PARAMS_MAX];  /* that job's params (canonical JSON) */
   double created_at;        /* when it was committed */
   double input_last_at;     /* the series' last_instance_at it was computed from */
   int stale;                /* a later instance arrived: still served, flagged */

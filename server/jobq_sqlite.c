@@ -238,9 +238,11 @@ static int sq_claim(struct jobq *q, double now, int (*pick)(void *, const struct
   size_t n = 0;
   int rc = begin(x);
   if (rc) return rc;
-  /* only series that are stable: a job of a series still receiving waits for its last instance */
+  /* only series that are stable (a job of a series still receiving waits for its last instance),
+   * and one running job per (series, profile): they share the output directory */
   sqlite3_stmt *st = prep(x->w, "SELECT " JOB_COLS " FROM jobs WHERE state = 'queued' AND next_try_at <= ?1 AND "
-                                "series_uid IN (SELECT series_uid FROM series WHERE state = 'stable') "
+                                "series_uid IN (SELECT series_uid FROM series WHERE state = 'stable') AND NOT EXISTS (SELECT 1 FROM jobs r "
+                                "WHERE r.state = 'running' AND r.series_uid = jobs.series_uid AND r.profile = jobs.profile) "
                                 "ORDER BY created_at, id LIMIT ?2");
   if (!st) { rc = TP_EDB; goto out; }
   sqlite3_bind_double(st, 1, now);
@@ -444,7 +446,7 @@ static int read_results(struct jobq_sqlite *x, const char *series_uid, const cha
   int ret = 0, rc;
   pthread_mutex_lock(&x->rmu);
   sqlite3_stmt *st = prep(x->r, "SELECT r.series_uid, r.profile, r.job_id, r.created_at, r.input_last_at, "
-                                "r.stale OR coalesce(s.last_instance_at > r.input_last_at, 0), r.degraded "
+                                "r.stale OR coalesce(s.last_instance_at > r.input_last_at, 0), r.degraded, r.params "
                                 "FROM results r LEFT JOIN series s ON s.series_uid = r.series_uid "
                                 "WHERE r.series_uid = ?1 AND (?2 IS NULL OR r.profile = ?2) ORDER BY r.profile");
   if (!st) { pthread_mutex_unlock(&x->rmu); return TP_EDB; }
@@ -467,6 +469,7 @@ static int read_results(struct jobq_sqlite *x, const char *series_uid, const cha
     r->input_last_at = sqlite3_column_double(st, 4);
     r->stale = sqlite3_column_int(st, 5) != 0;
     r->degraded = sqlite3_column_int(st, 6);
+    snprintf(r->params, sizeof r->params, "%s", col(st, 7));
   }
   if (!ret && rc != SQLITE_DONE) ret = dberr(x->r, "results");
   sqlite3_finalize(st);

@@ -1,5 +1,10 @@
 /* srv: start-up, the main libuv loop and shutdown (see srv.h).
  *
+ * The loop also runs the worker pool (pool.h); the stable sweep's thread-pool work queues the
+ * jobs a newly stable series triggers (auto_profiles, stale results) and the loop then kicks the
+ * pool. Shutdown stops the pool first: running jobs get shutdown_grace_s, the rest are queued
+ * again for the next start.
+ *
  * The loop thread never blocks: the stable sweep is an index write, so the timer hands it to
  * libuv's thread pool (uv_queue_work), which queues it to the index's committer; the result
  * is logged back on the loop in the after-work callback. Shutdown order: stop the loop's
@@ -10,7 +15,9 @@
 #include "http.h"
 #include "idx_sqlite.h"
 #include "ingest.h"
+#include "jobq.h"
 #include "log.h"
+#include "pool.h"
 #include "recover.h"
 #include "scp.h"
 #include "store.h"
@@ -28,6 +35,9 @@
 struct srv {
   const struct cfg *cfg;
   struct idx *ix;
+  struct jobq *jq;
+  struct pool *pool;
+  int queued;           /* jobs the last sweep queued (the loop kicks the pool) */
   uv_loop_t loop;
   uv_signal_t sigterm, sigint;
   uv_timer_t sweep_timer;
@@ -46,10 +56,58 @@ static double now_s(void)
   return (double)tv.tv_sec + tv.tv_usec / 1e6;
 }
 
+/* The triggers of a series that became stable: its results computed from fewer instances are
+ * marked stale and queued again (with the params they were made with), and every profile
+ * configured for its modality that has no fresh result is queued (class auto). Enqueue joins an
+ * active job, so a sweep repeated after a restart queues nothing twice, and a result that is
+ * done and fresh is never recomputed. Returns the number of jobs created. */
+struct trig { struct srv *s; const struct idx_stable *st; int created; };
+
+static int requeue_stale(void *arg, const struct jobq_result *r)
+{
+  struct trig *t = arg;
+  if (!r->stale) return 0;
+  struct jobq_job j;
+  int created = 0;
+  int rc = jobq_enqueue(t->s->jq, r->series_uid, r->profile, r->params, JOBQ_AUTO, now_s(), &j, &created);
+  if (rc) log_error("main", "cannot queue the stale result again series=%s profile=%s error=%s", r->series_uid, r->profile,
+                    tp_strerror(rc));
+  else if (created) {
+    t->created++;
+    log_info("main", "result stale, queued again series=%s profile=%s job=%lld", r->series_uid, r->profile, (long long)j.id);
+  }
+  return 0;
+}
+
+static int trigger(struct srv *s, const struct idx_stable *st)
+{
+  struct trig t = {s, st, 0};
+  int rc = jobq_mark_stale(s->jq, st->series_uid, st->last_instance_at);
+  if (!rc) rc = jobq_results_of(s->jq, st->series_uid, requeue_stale, &t);
+  if (rc) log_error("main", "stale check failed series=%s error=%s", st->series_uid, tp_strerror(rc));
+  for (size_t i = 0; i < s->cfg->n_auto; i++) {
+    const struct cfg_auto *a = &s->cfg->auto_profiles[i];
+    if (strcmp(a->modality, st->modality) != 0) continue;
+    struct jobq_result r;
+    if (jobq_result_get(s->jq, st->series_uid, a->profile, &r) == 0 && !r.stale) continue;
+    struct jobq_job j;
+    int created = 0;
+    rc = jobq_enqueue(s->jq, st->series_uid, a->profile, "{}", JOBQ_AUTO, now_s(), &j, &created);
+    if (rc) log_error("main", "cannot queue job series=%s profile=%s error=%s", st->series_uid, a->profile, tp_strerror(rc));
+    else if (created) {
+      t.created++;
+      log_info("main", "job queued series=%s profile=%s class=auto job=%lld", st->series_uid, a->profile, (long long)j.id);
+    }
+  }
+  return t.created;
+}
+
 static void sweep_run(uv_work_t *w)  /* thread pool */
 {
   struct srv *s = w->data;
+  s->queued = 0;
   s->sweep_rc = idx_sweep(s->ix, now_s(), (double)s->cfg->stable_age_s, &s->stable, &s->n_stable);
+  for (size_t i = 0; !s->sweep_rc && i < s->n_stable; i++) s->queued += trigger(s, &s->stable[i]);
 }
 
 static void sweep_done(uv_work_t *w, int status)  /* loop thread */
@@ -64,6 +122,16 @@ static void sweep_done(uv_work_t *w, int status)  /* loop thread */
   s->stable = NULL;
   s->n_stable = 0;
   s->sweep_busy = 0;
+  if (s->queued && s->pool && !s->stopping) pool_kick(s->pool);
+}
+
+static void kick(void *arg) { pool_kick(arg); }
+
+static void on_pool_stopped(void *arg)
+{
+  struct srv *s = arg;
+  log_info("main", "worker pool stopped");
+  (void)s;
 }
 
 static void on_sweep_timer(uv_timer_t *t)
@@ -85,7 +153,10 @@ static void on_signal(uv_signal_t *h, int signum)
   uv_close((uv_handle_t *)&s->sweep_timer, NULL);
   uv_close((uv_handle_t *)&s->sigterm, NULL);
   uv_close((uv_handle_t *)&s->sigint, NULL);
-  /* uv_run returns once the handles are closed and a sweep in flight has completed */
+  /* running jobs get shutdown_grace_s, the rest go back to the queue */
+  if (s->pool) pool_stop(s->pool, s->cfg->shutdown_grace_s, on_pool_stopped, s);
+  /* uv_run returns once the handles are closed, the pool's too, and a sweep in flight has
+   * completed */
 }
 
 int srv_run(const struct cfg *cfg)
@@ -128,6 +199,10 @@ int srv_run(const struct cfg *cfg)
                "orphans_removed=%ld", rs.rows_checked, rs.rows_fixed, rs.rows_removed, rs.rows_torn,
                rs.rows_upgraded, rs.rows_mismatch, rs.rows_missing_file, rs.files_checked, rs.orphans_removed);
   }
+  if ((rc = jobq_sqlite_open(path, &s.jq, err, sizeof err))) {
+    log_error("main", "cannot open the job queue path=%s error=\"%s\"", path, err);
+    goto fail;
+  }
   struct ingest_opts io = {cfg->min_free_mb, cfg->duplicates == CFG_DUP_REPLACE};
   if ((rc = ingest_new(s.ix, st, &io, &g))) goto fail;
 
@@ -138,6 +213,16 @@ int srv_run(const struct cfg *cfg)
   s.sigterm.data = s.sigint.data = &s;
   uv_signal_start(&s.sigterm, on_signal, SIGTERM);
   uv_signal_start(&s.sigint, on_signal, SIGINT);
+  {
+    struct pool_env pe = {cfg, s.jq, s.ix, st};
+    if ((rc = pool_start(&s.loop, &pe, &s.pool, err, sizeof err))) {
+      log_error("main", "cannot start the worker pool error=\"%s\"", err);
+      uv_close((uv_handle_t *)&s.sigterm, NULL);
+      uv_close((uv_handle_t *)&s.sigint, NULL);
+      uv_run(&s.loop, UV_RUN_DEFAULT);
+      goto fail;
+    }
+  }
   uv_timer_init(&s.loop, &s.sweep_timer);
   s.sweep_timer.data = &s;
   {
@@ -150,7 +235,7 @@ int srv_run(const struct cfg *cfg)
   }
 
   /* DICOM first, HTTP last: once /api/v1/health answers, the DICOM port accepts too */
-  struct http_ctx hctx = {cfg, s.ix, st};
+  struct http_ctx hctx = {cfg, s.ix, st, s.jq, kick, s.pool};
   if ((rc = scp_start(cfg, g, &scp, err, sizeof err)) ||
       (rc = http_start(&hctx, &h, err, sizeof err))) {
     log_error("main", "cannot start the %s listener error=\"%s\"", scp ? "HTTP" : "DICOM", err);
@@ -158,10 +243,11 @@ int srv_run(const struct cfg *cfg)
     uv_close((uv_handle_t *)&s.sweep_timer, NULL);
     uv_close((uv_handle_t *)&s.sigterm, NULL);
     uv_close((uv_handle_t *)&s.sigint, NULL);
+    pool_stop(s.pool, 0, on_pool_stopped, &s);
     uv_run(&s.loop, UV_RUN_DEFAULT);
     goto fail;
   }
-  log_info("http", "listening bind=%s port=%d", cfg->bind, cfg->http_port);
+  log_info("http", "listening bind=%s port=%d", cfg->http_bind, cfg->http_port);
   log_info("main", "ready");
   uv_run(&s.loop, UV_RUN_DEFAULT);
 
@@ -175,8 +261,12 @@ int srv_run(const struct cfg *cfg)
   scp = NULL;
   http_stop(h);
   h = NULL;
+  pool_free(s.pool);
+  s.pool = NULL;
   ingest_free(g);
   g = NULL;
+  jobq_close(s.jq);
+  s.jq = NULL;
   /* an index that stopped taking writes (a failed flush) may hold rows and files of instances
    * that were refused: no clean-stop marker, so that the next start reconciles them */
   char why[512];
@@ -192,7 +282,9 @@ int srv_run(const struct cfg *cfg)
 fail:
   scp_stop(scp, 0);
   http_stop(h);
+  pool_free(s.pool);
   ingest_free(g);
+  jobq_close(s.jq);
   idx_close(s.ix);
   store_free(st);
   if (loop_ok) uv_loop_close(&s.loop);

@@ -247,7 +247,7 @@ static void rejects_newer_schema_and_garbage(void **state)
   assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
   idx_close(ix);
   sqlite3 *db;
-  /* an index of version 1 (SHA-256 hashes) is migrated to 3 in place, and says where it came from */
+  /* an index of version 1 (SHA-256 hashes) is migrated to the current version in place, and says where it came from */
   assert_int_equal(sqlite3_open(dbpath, &db), SQLITE_OK);
   assert_int_equal(sqlite3_exec(db, "PRAGMA user_version = 1", NULL, NULL, NULL), SQLITE_OK);
   sqlite3_close(db);
@@ -256,7 +256,7 @@ static void rejects_newer_schema_and_garbage(void **state)
   idx_close(ix);
   assert_int_equal(q1("SELECT user_version FROM pragma_user_version"), 4);
   assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
-  assert_int_equal(idx_schema_from(ix), 3);
+  assert_int_equal(idx_schema_from(ix), 4);
   idx_close(ix);
   assert_int_equal(sqlite3_open(dbpath, &db), SQLITE_OK);
   assert_int_equal(sqlite3_exec(db, "PRAGMA user_version = 99", NULL, NULL, NULL), SQLITE_OK);

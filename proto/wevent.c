@@ -125,7 +125,8 @@ static int parse_obj(const cJSON *o, struct wevent *ev, char *err, size_t errlen
       return tp_fail(err, errlen, TP_EINVAL, "%s: \"%s\" missing", kind_names[k], sh->req[i]);
   double x;
   int rc;
-  if ((rc = get_num(o, "job", 1, 9007199254740991.0, 1, &x, err, errlen))) return rc;
+  /* job 0 only on an error line: a spec too broken to name its job */
+  if ((rc = get_num(o, "job", k == WEV_ERROR ? 0 : 1, 9007199254740991.0, 1, &x, err, errlen))) return rc;
   ev->job_id = (int64_t)x;
   if (cJSON_GetObjectItemCaseSensitive(o, "stage")) {
     if ((rc = get_str(o, "stage", ev->stage, sizeof ev->stage, err, errlen))) return rc;
@@ -218,7 +219,7 @@ static int fits(const char *s, size_t cap)
 
 int wevent_write(FILE *f, const struct wevent *ev, const cJSON *figures)
 {
-  if ((unsigned)ev->kind > WEV_ERROR || ev->job_id < 1) return TP_EINVAL;
+  if ((unsigned)ev->kind > WEV_ERROR || ev->job_id < (ev->kind == WEV_ERROR ? 0 : 1)) return TP_EINVAL;
   cJSON *o = cJSON_CreateObject();
   int bad = !o;
   if (!bad) {

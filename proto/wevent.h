@@ -12,6 +12,7 @@
  *   {"event":"error","job":17,"stage":"segment","code":"TP_ESEED","exit":81,"message":"..."}
  *
  * Stages, in order: "volume", "segment", "surface", "remesh", "tetrahedra", "check", "write".
+ * "job" is the spec's job_id (>= 1); 0 only on the error line of a spec too broken to give one.
  * A run ends with exactly one result or error line, then exits with 0 or the error's exit
  * status (proto/errors.def). File names are plain names inside the job's output_dir; hash is
  * XXH3-128 of the file's bytes, 32 lower-case hex digits (the same hash the store uses). */

@@ -11,6 +11,7 @@ int cmd_aom(int argc, char **argv);      /* cmd_segment.c: overlap of two label 
 int cmd_mesh(int argc, char **argv);     /* cmd_mesh.c: mask -> tetrahedral mesh (VTU) */
 int cmd_tetra(int argc, char **argv);    /* cmd_tetra.c: closed surface (OFF) -> tetrahedral mesh */
 int cmd_meshinfo(int argc, char **argv); /* cmd_mesh.c: VTU -> counts, quality, validity */
+int cmd_run(int argc, char **argv);      /* cmd_run.c: one job of the server (JOB.json) */
 
 /* Parses a whole-string number within [lo, hi] into *out; returns 0, or -1 (and leaves *out) when
  * the string is empty, has trailing characters or lies outside the range. */

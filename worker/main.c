@@ -17,6 +17,7 @@ static const struct {
   {"mesh", cmd_mesh, "label mask -> constrained Delaunay tetrahedral mesh (VTU)"},
   {"tetra", cmd_tetra, "closed surface (OFF) -> constrained Delaunay tetrahedral mesh (VTU)"},
   {"meshinfo", cmd_meshinfo, "VTU -> counts, volume, quality histograms, validity checks"},
+  {"run", cmd_run, "one job of tetrapacsd: JOB.json -> mask, mesh, report; event lines on stdout"},
 };
 
 static void usage(FILE *f)

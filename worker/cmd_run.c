@@ -1,0 +1,658 @@
+/* cmd_run: `tetrapacs-worker run JOB.json`, one job of tetrapacsd's worker pool (docs/jobs.md).
+ *
+ * Reads and validates the spec (jobspec.h), ties its life to the server's (PR_SET_PDEATHSIG,
+ * then the parent checked), applies the spec's limits to itself (address space, niceness; the
+ * thread count goes to every stage through the options), loads exactly series_dir/files, and
+ * runs pipe_segment and (with "mesh") pipe_mesh - the functions `segment` and `mesh` run
+ * offline, so a job's mask is the offline command's mask. Event lines (wevent.h) are the only
+ * output on stdout; human messages go to stderr.
+ *
+ * DESIGN: outputs are written as .tmp-<job>-<name> in output_dir (the suffix kept, so that the
+ * writers' ".gz" rule holds), each fsynced and hashed, and renamed to its name only when every
+ * stage succeeded: report.json is removed first and renamed last, so its presence marks a
+ * complete result and a crash never leaves one that looks complete. Any error removes the
+ * temporaries; so does SIGTERM / SIGINT (the handler unlinks and _exits); after a SIGKILL the
+ * server's recovery removes .tmp-* files. */
+#include <cjson/cJSON.h>
+#include <errno.h>
+#include <fcntl.h>
+#include <limits.h>
+#include <math.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/prctl.h>
+#include <sys/resource.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+/* header-only: XXH3 is compiled into this file (libxxhash-dev's xxhash.h, no library to link) */
+#define XXH_INLINE_ALL
+#include <xxhash.h>
+
+#include "../server/version.h" /* the project's one version string (TP_VERSION) */
+#include "clock.h"
+#include "cmd.h"
+#include "jobspec.h"
+#include "nii.h"
+#include "pipe.h"
+#include "tp_err.h"
+#include "wevent.h"
+
+#define SPEC_MAX (16 << 20) /* bytes of JOB.json */
+#define NOUT 3              /* mask, mesh, report */
+
+static const char *const out_names[NOUT] = {"mask.nii.gz", "mesh.vtu", "report.json"};
+static const char *const out_kinds[NOUT] = {"mask", "mesh", "report"};
+
+/* The temporaries, for the signal handler: fixed arrays so that unlink needs no allocation. */
+static char tmp_paths[NOUT][PATH_MAX];
+static volatile sig_atomic_t tmp_live[NOUT];
+
+static void remove_temps(void)
+{
+  for (int i = 0; i < NOUT; i++)
+    if (tmp_live[i]) {
+      unlink(tmp_paths[i]);
+      tmp_live[i] = 0;
+    }
+}
+
+static void on_signal(int sig)
+{
+  for (int i = 0; i < NOUT; i++)
+    if (tmp_live[i]) unlink(tmp_paths[i]);
+  (void)sig;
+  _exit(tp_err_exit(TP_ECANCELED));
+}
+
+/* ---- events ---- */
+
+/* Stage weights in the whole job's fraction (measured shares of a CT job, roughly). */
+static const struct {
+  const char *stage;
+  double w;
+  int mesh; /* only in mesh jobs */
+} weights[] = {
+  {"volume", 0.10, 0},  {"segment", 0.45, 0}, {"surface", 0.05, 1}, {"remesh", 0.25, 1},
+  {"tetrahedra", 0.08, 1}, {"check", 0.04, 1}, {"write", 0.03, 0},
+};
+
+struct run {
+  const struct jobspec *js;
+  int64_t job;
+  const char *stage;   /* the stage running (for the error line) */
+  double stage_t0, done_w, total_w;
+  struct pipe_segment_report *seg;
+  struct pipe_mesh_report *mesh;
+  cJSON *timings;      /* seconds per stage, into report.json */
+  int write_failed;    /* stdout gone: nothing more to say */
+};
+
+static void emit(struct run *r, const struct wevent *ev, const cJSON *figures)
+{
+  if (r->write_failed) return;
+  int rc = wevent_write(stdout, ev, figures);
+  if (rc == TP_EIO) r->write_failed = 1; /* the server is gone; PDEATHSIG follows */
+  else if (rc) fprintf(stderr, "tetrapacs-worker run: event not written: %s\n", tp_strerror(rc));
+}
+
+static void ev_init(struct wevent *ev, const struct run *r, enum wevent_kind k, const char *stage)
+{
+  memset(ev, 0, sizeof *ev);
+  ev->kind = k;
+  ev->job_id = r->job;
+  if (stage) snprintf(ev->stage, sizeof ev->stage, "%s", stage);
+}
+
+static double weight(const char *stage)
+{
+  for (size_t i = 0; i < sizeof weights / sizeof weights[0]; i++)
+    if (!strcmp(weights[i].stage, stage)) return weights[i].w;
+  return 0;
+}
+
+/* The figures of a stage that has just ended, from the reports pipe filled before telling. */
+static cJSON *figures(const struct run *r, const char *stage)
+{
+  cJSON *f = cJSON_CreateObject();
+  if (!f) return NULL;
+  if (!strcmp(stage, "volume")) {
+    const struct pipe_segment_report *s = r->seg;
+    cJSON_AddItemToObject(f, "dim", cJSON_CreateIntArray(s->dim, 3));
+    double sp[3];
+    vol_spacing(s->ijk_to_lps, sp);
+    cJSON_AddItemToObject(f, "spacing_mm", cJSON_CreateDoubleArray(sp, 3));
+    cJSON_AddNumberToObject(f, "files", s->series.nfiles);
+    cJSON_AddStringToObject(f, "modality", s->series.modality);
+  } else if (!strcmp(stage, "segment")) {
+    const struct seg_report *s = &r->seg->seg;
+    cJSON_AddStringToObject(f, "method", s->method ? s->method : "");
+    cJSON *lv = cJSON_AddArrayToObject(f, "label_voxels");
+    for (int i = 0; i < 4; i++) cJSON_AddItemToArray(lv, cJSON_CreateNumber((double)s->label_voxels[i]));
+    if (s->lbf_ran) {
+      cJSON_AddNumberToObject(f, "lbf_iterations", s->lbf.iterations);
+      cJSON_AddBoolToObject(f, "lbf_converged", s->lbf.converged);
+    }
+  } else if (!strcmp(stage, "surface")) {
+    cJSON_AddNumberToObject(f, "triangles", r->mesh->mc_triangles);
+    cJSON_AddNumberToObject(f, "components", r->mesh->surface.components);
+    cJSON_AddNumberToObject(f, "genus", r->mesh->surface.genus);
+  } else if (!strcmp(stage, "remesh")) {
+    cJSON_AddNumberToObject(f, "triangles", r->mesh->surface.nt);
+    cJSON_AddNumberToObject(f, "edge_mm", r->mesh->edge_mm);
+    cJSON_AddNumberToObject(f, "min_angle", r->mesh->remesh.min_angle);
+  } else if (!strcmp(stage, "tetrahedra")) {
+    const struct pipe_tetra_report *t = &r->mesh->tetra;
+    cJSON_AddNumberToObject(f, "vertices", t->vertices);
+    cJSON_AddNumberToObject(f, "tets", t->tets);
+    cJSON_AddNumberToObject(f, "steiner", t->cdt.steiner);
+    cJSON_AddBoolToObject(f, "degraded", t->degraded);
+  } else if (!strcmp(stage, "check")) {
+    const struct tetmesh_report *c = &r->mesh->tetra.check;
+    cJSON_AddNumberToObject(f, "min_dihedral", c->min_dihedral);
+    cJSON_AddNumberToObject(f, "max_dihedral", c->max_dihedral);
+    cJSON_AddNumberToObject(f, "volume_mm3", c->volume);
+  }
+  return f;
+}
+
+static void on_progress(void *ctx, const char *stage, double frac)
+{
+  struct run *r = ctx;
+  struct wevent ev;
+  double now = clock_now();
+  if (frac <= 0) {
+    r->stage = stage;
+    r->stage_t0 = now;
+    ev_init(&ev, r, WEV_STAGE, stage);
+    emit(r, &ev, NULL);
+  }
+  double w = weight(stage);
+  if (frac >= 1) {
+    double secs = now - r->stage_t0;
+    cJSON *fig = figures(r, stage);
+    ev_init(&ev, r, WEV_STAGE_DONE, stage);
+    ev.seconds = secs;
+    emit(r, &ev, fig);
+    cJSON_Delete(fig);
+    if (r->timings) cJSON_AddNumberToObject(r->timings, stage, secs);
+    if (!strcmp(stage, "tetrahedra") && r->mesh && r->mesh->tetra.degraded) {
+      ev_init(&ev, r, WEV_WARNING, stage);
+      snprintf(ev.message, sizeof ev.message, "degraded: %s", r->mesh->tetra.reason);
+      emit(r, &ev, NULL);
+      fprintf(stderr, "tetrapacs-worker run: job %lld: %s\n", (long long)r->job, ev.message);
+    }
+    r->done_w += w;
+  }
+  ev_init(&ev, r, WEV_PROGRESS, stage);
+  double f = (r->done_w + (frac > 0 && frac < 1 ? w * frac : 0)) / r->total_w;
+  ev.fraction = !strcmp(stage, "write") && frac >= 1 ? 1.0 : fmin(1.0, fmax(0.0, f));
+  emit(r, &ev, NULL);
+}
+
+/* ---- the spec's params into the pipeline's options (the `segment` / `mesh` options they mirror) ---- */
+
+static double num(const cJSON *o, const char *k, double dflt)
+{
+  const cJSON *v = cJSON_GetObjectItemCaseSensitive(o, k);
+  return cJSON_IsNumber(v) ? v->valuedouble : dflt;
+}
+
+static int seg_opts_from(const struct jobspec *js, struct seg_opts *o, char *err, size_t errlen)
+{
+  const cJSON *p = js->params;
+  int rc = seg_parse_profile(js->profile, &o->profile);
+  if (rc) return tp_fail(err, errlen, rc, "profile: unknown \"%s\"", js->profile);
+  const cJSON *m = cJSON_GetObjectItemCaseSensitive(p, "method");
+  if (cJSON_IsString(m) && (rc = seg_parse_method(m->valuestring, &o->method)))
+    return tp_fail(err, errlen, rc, "params.method: unknown \"%s\"", m->valuestring);
+  const cJSON *seed = cJSON_GetObjectItemCaseSensitive(p, "seed_mm");
+  if (cJSON_IsArray(seed) && cJSON_GetArraySize(seed) == 3) {
+    for (int a = 0; a < 3; a++) o->seed_lps[a] = cJSON_GetArrayItem(seed, a)->valuedouble;
+    o->has_seed = 1;
+  }
+  const cJSON *l = cJSON_GetObjectItemCaseSensitive(p, "lbf");
+  if (l) {
+    struct lbf_params *b = &o->lbf;
+    b->sigma_mm = num(l, "sigma", b->sigma_mm);
+    b->lambda1 = b->lambda2 = num(l, "lambda", b->lambda1); /* as `segment --lambda` */
+    b->nu = num(l, "nu", b->nu);
+    b->mu = num(l, "mu", b->mu);
+    b->tau0 = num(l, "tau0", b->tau0);
+    b->eps = num(l, "eps", b->eps);
+    b->max_iter = (int)num(l, "max_iter", b->max_iter);
+    b->conv_tol = num(l, "conv_tol", b->conv_tol);
+    b->conv_window = (int)num(l, "conv_window", b->conv_window);
+    b->fit_prior = num(l, "fit_prior", b->fit_prior);
+    b->fit_shrink = num(l, "fit_shrink", b->fit_shrink);
+    const cJSON *c = cJSON_GetObjectItemCaseSensitive(l, "coarse");
+    if (cJSON_IsBool(c)) b->coarse_fit = cJSON_IsTrue(c);
+  }
+  return 0;
+}
+
+static void mesh_opts_from(const struct jobspec *js, struct pipe_mesh_opts *o)
+{
+  const cJSON *m = cJSON_GetObjectItemCaseSensitive(js->params, "mesh");
+  if (!m) return;
+  o->label = (int)num(m, "label", o->label);
+  o->edge_mm = num(m, "edge_mm", o->edge_mm);
+  o->cdt.radius_edge = num(m, "radius_edge", o->cdt.radius_edge);
+  o->cdt.min_dihedral = num(m, "min_dihedral", o->cdt.min_dihedral);
+}
+
+/* The parameters as run, defaults included, for report.json. */
+static cJSON *params_used(const struct seg_opts *s, const struct pipe_mesh_opts *m, int meshed)
+{
+  cJSON *o = cJSON_CreateObject();
+  if (!o) return NULL;
+  cJSON_AddStringToObject(o, "profile", seg_profile_name(s->profile));
+  cJSON_AddStringToObject(o, "method", seg_method_name(s->method));
+  if (s->has_seed) cJSON_AddItemToObject(o, "seed_mm", cJSON_CreateDoubleArray(s->seed_lps, 3));
+  cJSON *l = cJSON_AddObjectToObject(o, "lbf");
+  cJSON_AddNumberToObject(l, "sigma", s->lbf.sigma_mm);
+  cJSON_AddNumberToObject(l, "lambda", s->lbf.lambda1);
+  cJSON_AddNumberToObject(l, "nu", s->lbf.nu);
+  cJSON_AddNumberToObject(l, "mu", s->lbf.mu);
+  cJSON_AddNumberToObject(l, "tau0", s->lbf.tau0);
+  cJSON_AddNumberToObject(l, "eps", s->lbf.eps);
+  cJSON_AddNumberToObject(l, "max_iter", s->lbf.max_iter);
+  cJSON_AddNumberToObject(l, "conv_tol", s->lbf.conv_tol);
+  cJSON_AddNumberToObject(l, "conv_window", s->lbf.conv_window);
+  cJSON_AddNumberToObject(l, "fit_prior", s->lbf.fit_prior);
+  cJSON_AddNumberToObject(l, "fit_shrink", s->lbf.fit_shrink); /* -1: the profile's choice */
+  cJSON_AddBoolToObject(l, "coarse", s->lbf.coarse_fit);
+  if (meshed) {
+    cJSON *q = cJSON_AddObjectToObject(o, "mesh");
+    cJSON_AddNumberToObject(q, "label", m->label);
+    cJSON_AddNumberToObject(q, "edge_mm", m->edge_mm); /* -1: 2 x the smallest voxel spacing */
+    cJSON_AddNumberToObject(q, "radius_edge", m->cdt.radius_edge);
+    cJSON_AddNumberToObject(q, "min_dihedral", m->cdt.min_dihedral);
+  }
+  return o;
+}
+
+/* ---- files ---- */
+
+static int read_spec(const char *path, char **out, char *err, size_t errlen)
+{
+  FILE *f = fopen(path, "rb");
+  if (!f) return tp_fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s: %s", path, strerror(errno));
+  char *b = malloc(SPEC_MAX + 1);
+  size_t n = b ? fread(b, 1, SPEC_MAX + 1, f) : 0;
+  int bad = ferror(f);
+  fclose(f);
+  if (!b) return tp_fail(err, errlen, TP_ENOMEM, "out of memory");
+  if (bad || n > SPEC_MAX) {
+    free(b);
+    return tp_fail(err, errlen, bad ? TP_EIO : TP_EJOB, "%s: %s", path, bad ? "read error" : "spec: over 16 MiB");
+  }
+  b[n] = 0;
+  if (memchr(b, 0, n)) {
+    free(b);
+    return tp_fail(err, errlen, TP_EJOB, "spec: a NUL byte in the text");
+  }
+  *out = b;
+  return 0;
+}
+
+/* mkdir -p with mode 0755. */
+static int make_dirs(const char *dir, char *err, size_t errlen)
+{
+  char p[PATH_MAX];
+  if (snprintf(p, sizeof p, "%s", dir) >= (int)sizeof p) return tp_fail(err, errlen, TP_EPATH, "output_dir too long");
+  for (char *c = p + 1;; c++) {
+    if (*c == '/' || !*c) {
+      char keep = *c;
+      *c = 0;
+      if (mkdir(p, 0755) && errno != EEXIST)
+        return tp_fail(err, errlen, errno == ENOSPC ? TP_ENOSPC : TP_EIO, "output_dir: mkdir %s: %s", p,
+                       strerror(errno));
+      *c = keep;
+      if (!keep) break;
+    }
+  }
+  struct stat st;
+  if (stat(p, &st) || !S_ISDIR(st.st_mode))
+    return tp_fail(err, errlen, TP_EIO, "output_dir %s: not a directory", p);
+  return 0;
+}
+
+static int sync_dir(const char *dir, char *err, size_t errlen)
+{
+  int fd = open(dir, O_RDONLY | O_DIRECTORY);
+  if (fd < 0 || fsync(fd)) {
+    int e = errno;
+    if (fd >= 0) close(fd);
+    return tp_fail(err, errlen, TP_EIO, "fsync of %s: %s", dir, strerror(e));
+  }
+  close(fd);
+  return 0;
+}
+
+/* fsync of a written file, then its size and XXH3-128 (canonical hex, as the store's). */
+static int seal(const char *path, struct wevent_file *wf, char *err, size_t errlen)
+{
+  int fd = open(path, O_RDONLY);
+  if (fd < 0) return tp_fail(err, errlen, TP_EIO, "%s: %s", path, strerror(errno));
+  int rc = 0;
+  XXH3_state_t *h = XXH3_createState();
+  if (!h || XXH3_128bits_reset(h) != XXH_OK) {
+    rc = tp_fail(err, errlen, TP_ENOMEM, "out of memory");
+    goto out;
+  }
+  if (fsync(fd)) {
+    rc = tp_fail(err, errlen, errno == ENOSPC ? TP_ENOSPC : TP_EIO, "fsync of %s: %s", path, strerror(errno));
+    goto out;
+  }
+  char buf[1 << 16];
+  int64_t size = 0;
+  for (;;) {
+    ssize_t n = read(fd, buf, sizeof buf);
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) {
+      rc = tp_fail(err, errlen, TP_EIO, "%s: %s", path, strerror(errno));
+      goto out;
+    }
+    if (n == 0) break;
+    XXH3_128bits_update(h, buf, (size_t)n);
+    size += n;
+  }
+  XXH128_canonical_t c;
+  XXH128_canonicalFromHash(&c, XXH3_128bits_digest(h));
+  for (int i = 0; i < 16; i++) snprintf(wf->hash + 2 * i, 3, "%02x", c.digest[i]);
+  wf->size = size;
+out:
+  XXH3_freeState(h);
+  close(fd);
+  return rc;
+}
+
+/* ---- the job ---- */
+
+static void usage(FILE *f)
+{
+  fprintf(f, "usage: tetrapacs-worker run JOB.json\n"
+             "  runs one job of the spec proto/job.schema.json; event lines (proto/worker-events.\n"
+             "  schema.json) on stdout, messages on stderr; exit status 0 or the error's (errors.md)\n");
+}
+
+static int write_report(const char *path, cJSON *rep, char *err, size_t errlen)
+{
+  char *txt = cJSON_Print(rep);
+  if (!txt) return tp_fail(err, errlen, TP_ENOMEM, "out of memory");
+  FILE *f = fopen(path, "w");
+  int rc = 0;
+  if (!f || fputs(txt, f) < 0 || fputc('\n', f) < 0) rc = TP_EIO;
+  if (f && fclose(f)) rc = TP_EIO;
+  free(txt);
+  if (rc) tp_fail(err, errlen, errno == ENOSPC ? TP_ENOSPC : TP_EIO, "%s: cannot write", path);
+  return rc;
+}
+
+int cmd_run(int argc, char **argv)
+{
+  pid_t parent = getppid();
+  /* the server's death kills this process; the check after it closes the window in which the
+   * parent died before the request was made (we would then be a child of init or a subreaper) */
+  if (prctl(PR_SET_PDEATHSIG, SIGKILL) || getppid() != parent) {
+    fprintf(stderr, "tetrapacs-worker run: the parent is gone\n");
+    return tp_err_exit(TP_ECANCELED);
+  }
+  if (argc == 2 && (!strcmp(argv[1], "-h") || !strcmp(argv[1], "--help"))) {
+    usage(stdout);
+    return 0;
+  }
+  struct jobspec js;
+  memset(&js, 0, sizeof js);
+  struct run R = {0};
+  struct pipe_segment_report *srep = calloc(1, sizeof *srep);
+  struct pipe_mesh_report *mrep = calloc(1, sizeof *mrep);
+  struct mask m = {0};
+  struct tetmesh tm = {0};
+  const char **inputs = NULL;
+  cJSON *report = NULL;
+  char *text = NULL, err[1024] = "";
+  struct wevent ev;
+  int rc = 0, nout = 0;
+  struct wevent_file files[NOUT];
+  memset(files, 0, sizeof files);
+  double t0 = clock_now();
+  R.stage = "";
+  R.total_w = 1;
+  if (argc != 2) {
+    usage(stderr);
+    rc = tp_fail(err, sizeof err, TP_EINVAL, "one argument expected: JOB.json");
+    goto fail;
+  }
+  if (!srep || !mrep) {
+    rc = tp_fail(err, sizeof err, TP_ENOMEM, "out of memory");
+    goto fail;
+  }
+  if ((rc = read_spec(argv[1], &text, err, sizeof err))) goto fail;
+  if ((rc = jobspec_parse(text, &js, err, sizeof err))) {
+    cJSON *raw = cJSON_Parse(text); /* name the job on the error line if the spec gives one */
+    const cJSON *id = raw ? cJSON_GetObjectItemCaseSensitive(raw, "job_id") : NULL;
+    if (cJSON_IsNumber(id) && id->valuedouble >= 1 && id->valuedouble <= 9007199254740991.0 &&
+        id->valuedouble == floor(id->valuedouble))
+      R.job = (int64_t)id->valuedouble;
+    cJSON_Delete(raw);
+    goto fail;
+  }
+  R.js = &js;
+  R.job = js.job_id;
+  if (js.parent_pid > 0 && js.parent_pid != (long)getppid()) {
+    rc = tp_fail(err, sizeof err, TP_ECANCELED, "parent_pid %ld is not this worker's parent (%ld)", js.parent_pid,
+                 (long)getppid());
+    goto fail;
+  }
+  /* limits first: nothing of the job runs outside them */
+  if (js.memory_mb > 0) {
+    struct rlimit rl;
+    getrlimit(RLIMIT_AS, &rl);
+    rlim_t want = (rlim_t)js.memory_mb << 20;
+    if (rl.rlim_max != RLIM_INFINITY && want > rl.rlim_max) want = rl.rlim_max;
+    rl.rlim_cur = want;
+    if (setrlimit(RLIMIT_AS, &rl)) {
+      rc = tp_fail(err, sizeof err, TP_ECONFIG, "limits.memory_mb: setrlimit: %s", strerror(errno));
+      goto fail;
+    }
+  }
+  errno = 0;
+  int cur = getpriority(PRIO_PROCESS, 0);
+  if (js.nice > cur && setpriority(PRIO_PROCESS, 0, js.nice)) /* only ever lowered priority */
+    fprintf(stderr, "tetrapacs-worker run: setpriority(%d): %s\n", js.nice, strerror(errno));
+
+  ev_init(&ev, &R, WEV_START, NULL);
+  ev.pid = (long)getpid();
+  snprintf(ev.version, sizeof ev.version, "%s", TP_VERSION);
+  emit(&R, &ev, NULL);
+
+  /* inputs: exactly series_dir/name for each listed name, each a regular file */
+  if (!(inputs = calloc(js.nfiles, sizeof *inputs))) {
+    rc = tp_fail(err, sizeof err, TP_ENOMEM, "out of memory");
+    goto fail;
+  }
+  for (size_t i = 0; i < js.nfiles; i++) {
+    char *p = NULL;
+    struct stat st;
+    if (asprintf(&p, "%s/%s", js.series_dir, js.files[i]) < 0) {
+      rc = tp_fail(err, sizeof err, TP_ENOMEM, "out of memory");
+      goto fail;
+    }
+    inputs[i] = p;
+    if (lstat(p, &st)) {
+      rc = tp_fail(err, sizeof err, errno == ENOENT ? TP_ENOENT : TP_EIO, "files[%zu]: %s: %s", i, p, strerror(errno));
+      goto fail;
+    }
+    if (!S_ISREG(st.st_mode)) {
+      rc = tp_fail(err, sizeof err, TP_EPATH, "files[%zu]: %s: not a regular file", i, p);
+      goto fail;
+    }
+  }
+  int meshing = (js.stages & JOBSPEC_STAGE_MESH) != 0;
+  struct pipe_segment_opts so;
+  pipe_segment_opts_default(&so);
+  if ((rc = seg_opts_from(&js, &so.seg, err, sizeof err))) goto fail;
+  so.inputs = inputs;
+  so.ninputs = (int)js.nfiles;
+  so.threads = js.threads;
+  so.progress = (struct pipe_progress){on_progress, &R};
+  struct pipe_mesh_opts mo;
+  pipe_mesh_opts_default(&mo);
+  mesh_opts_from(&js, &mo);
+  mo.progress = so.progress;
+
+  R.seg = srep;
+  R.mesh = mrep;
+  R.timings = cJSON_CreateObject();
+  R.total_w = 0;
+  for (size_t i = 0; i < sizeof weights / sizeof weights[0]; i++)
+    if (meshing || !weights[i].mesh) R.total_w += weights[i].w;
+
+  /* the output directory and the temporaries' names, before any work */
+  if ((rc = make_dirs(js.output_dir, err, sizeof err))) goto fail;
+  for (int i = 0; i < NOUT; i++)
+    if (snprintf(tmp_paths[i], sizeof tmp_paths[i], "%s/.tmp-%lld-%s", js.output_dir, (long long)js.job_id,
+                 out_names[i]) >= (int)sizeof tmp_paths[i]) {
+      rc = tp_fail(err, sizeof err, TP_EPATH, "output_dir: too long");
+      goto fail;
+    }
+  signal(SIGTERM, on_signal);
+  signal(SIGINT, on_signal);
+
+  if ((rc = pipe_segment(&so, &m, srep, err, sizeof err))) goto fail;
+  if (srep->from_nifti || strcmp(srep->series.series_uid, js.series_uid)) {
+    /* the files are not the series the server meant (or not DICOM at all): nothing is written */
+    R.stage = "volume";
+    rc = tp_fail(err, sizeof err, TP_EMISMATCH, "series_uid: the files hold series \"%s\", the spec names \"%s\"",
+                 srep->series.series_uid, js.series_uid);
+    goto fail;
+  }
+  if (meshing && (rc = pipe_mesh(&m, &mo, &tm, mrep, err, sizeof err))) goto fail;
+
+  /* write: every output under its temporary name, fsynced and hashed */
+  on_progress(&R, "write", 0);
+  tmp_live[0] = 1;
+  if ((rc = nii_write_mask(tmp_paths[0], &m, err, sizeof err)) || (rc = seal(tmp_paths[0], &files[0], err, sizeof err)))
+    goto fail;
+  nout = 1;
+  if (meshing) {
+    tmp_live[1] = 1;
+    if ((rc = pipe_write_vtu(tmp_paths[1], &tm, err, sizeof err)) || (rc = seal(tmp_paths[1], &files[1], err, sizeof err)))
+      goto fail;
+    nout = 2;
+  }
+  int degraded = meshing && mrep->tetra.degraded;
+  report = cJSON_CreateObject();
+  if (!report) {
+    rc = tp_fail(err, sizeof err, TP_ENOMEM, "out of memory");
+    goto fail;
+  }
+  cJSON_AddNumberToObject(report, "job_id", (double)js.job_id);
+  cJSON_AddStringToObject(report, "series_uid", js.series_uid);
+  cJSON_AddStringToObject(report, "profile", js.profile);
+  cJSON_AddStringToObject(report, "software", "tetrapacs-worker");
+  cJSON_AddStringToObject(report, "version", TP_VERSION);
+  cJSON_AddNumberToObject(report, "jobspec_version", JOBSPEC_VERSION);
+  cJSON_AddItemToObject(report, "params", cJSON_Duplicate(js.params, 1));
+  cJSON_AddItemToObject(report, "params_used", params_used(&so.seg, &mo, meshing));
+  cJSON_AddNumberToObject(report, "threads", js.threads);
+  cJSON_AddBoolToObject(report, "degraded", degraded);
+  if (degraded) cJSON_AddStringToObject(report, "degraded_reason", mrep->tetra.reason);
+  cJSON *in = cJSON_AddObjectToObject(report, "input");
+  cJSON_AddStringToObject(in, "series_dir", js.series_dir);
+  cJSON_AddNumberToObject(in, "files", (double)js.nfiles);
+  cJSON_AddStringToObject(in, "modality", srep->series.modality);
+  cJSON_AddStringToObject(in, "transfer_syntax", srep->series.tsuid);
+  cJSON_AddNumberToObject(in, "images", srep->series.nimages);
+  cJSON_AddNumberToObject(in, "slice_step_mm", srep->series.step);
+  cJSON *g = cJSON_AddObjectToObject(report, "geometry");
+  cJSON_AddItemToObject(g, "dim", cJSON_CreateIntArray(srep->dim, 3));
+  cJSON *mat = cJSON_AddArrayToObject(g, "ijk_to_lps");
+  for (int a = 0; a < 4; a++) cJSON_AddItemToArray(mat, cJSON_CreateDoubleArray(srep->ijk_to_lps[a], 4));
+  double sp[3];
+  vol_spacing(srep->ijk_to_lps, sp);
+  cJSON_AddItemToObject(g, "spacing_mm", cJSON_CreateDoubleArray(sp, 3));
+  cJSON_AddStringToObject(g, "frame", "LPS");
+  cJSON *sg = cJSON_AddObjectToObject(report, "segment");
+  pipe_seg_json(sg, &srep->seg);
+  if (meshing) {
+    cJSON *mj = cJSON_AddObjectToObject(report, "mesh");
+    pipe_mesh_json(mj, mrep);
+    cJSON *q = cJSON_AddObjectToObject(mj, "quality");
+    pipe_quality_json(q, &mrep->tetra.check);
+    cJSON *c = cJSON_AddObjectToObject(mj, "cdt");
+    pipe_tetra_json(c, &mrep->tetra);
+  }
+  cJSON *fj = cJSON_AddArrayToObject(report, "files");
+  for (int i = 0; i < nout; i++) {
+    cJSON *e = cJSON_CreateObject();
+    cJSON_AddStringToObject(e, "kind", out_kinds[i]);
+    cJSON_AddStringToObject(e, "name", out_names[i]);
+    cJSON_AddNumberToObject(e, "size", (double)files[i].size);
+    cJSON_AddStringToObject(e, "hash", files[i].hash);
+    cJSON_AddItemToArray(fj, e);
+  }
+  cJSON_AddNumberToObject(R.timings, "total", clock_now() - t0);
+  cJSON_AddItemReferenceToObject(report, "timings", R.timings);
+  tmp_live[2] = 1;
+  if ((rc = write_report(tmp_paths[2], report, err, sizeof err)) || (rc = seal(tmp_paths[2], &files[2], err, sizeof err)))
+    goto fail;
+
+  /* into place: report.json out first and in last, so that it marks a complete result */
+  char final[NOUT][PATH_MAX];
+  for (int i = 0; i < NOUT; i++) snprintf(final[i], sizeof final[i], "%s/%s", js.output_dir, out_names[i]);
+  if (unlink(final[2]) && errno != ENOENT) {
+    rc = tp_fail(err, sizeof err, TP_EIO, "%s: %s", final[2], strerror(errno));
+    goto fail;
+  }
+  if ((rc = sync_dir(js.output_dir, err, sizeof err))) goto fail;
+  for (int i = 0; i < NOUT; i++) { /* mask, mesh, then report */
+    if (!tmp_live[i]) continue;
+    if (rename(tmp_paths[i], final[i])) {
+      rc = tp_fail(err, sizeof err, TP_EIO, "rename to %s: %s", final[i], strerror(errno));
+      goto fail;
+    }
+    tmp_live[i] = 0;
+  }
+  if ((rc = sync_dir(js.output_dir, err, sizeof err))) goto fail;
+  on_progress(&R, "write", 1);
+
+  ev_init(&ev, &R, WEV_RESULT, NULL);
+  ev.seconds = clock_now() - t0;
+  ev.degraded = degraded;
+  for (int i = 0; i < NOUT; i++) {
+    if (i == 1 && !meshing) continue;
+    struct wevent_file *wf = &ev.files[ev.nfiles++];
+    snprintf(wf->kind, sizeof wf->kind, "%s", out_kinds[i]);
+    snprintf(wf->name, sizeof wf->name, "%s", out_names[i]);
+    wf->size = files[i].size;
+    memcpy(wf->hash, files[i].hash, sizeof wf->hash);
+  }
+  emit(&R, &ev, NULL);
+  goto done;
+fail:
+  remove_temps();
+  fprintf(stderr, "tetrapacs-worker run: job %lld: %s (%s): %s\n", (long long)R.job, tp_errname(rc),
+          R.stage && R.stage[0] ? R.stage : "start", err[0] ? err : tp_strerror(rc));
+  ev_init(&ev, &R, WEV_ERROR, R.stage && R.stage[0] ? R.stage : NULL);
+  snprintf(ev.code, sizeof ev.code, "%s", tp_errname(rc));
+  ev.exit_status = tp_err_exit(rc);
+  snprintf(ev.message, sizeof ev.message, "%s", err[0] ? err : tp_strerror(rc));
+  emit(&R, &ev, NULL);
+done:
+  cJSON_Delete(report);
+  cJSON_Delete(R.timings);
+  for (size_t i = 0; inputs && i < js.nfiles; i++) free((void *)inputs[i]);
+  free(inputs);
+  tetmesh_free(&tm);
+  mask_free(&m);
+  free(srep);
+  free(mrep);
+  free(text);
+  jobspec_free(&js);
+  return tp_err_exit(rc);
+}

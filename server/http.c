@@ -494,15 +494,15 @@ int http_resp_file(const struct http_req *req, struct http_resp *resp, const str
     return http_errorf(resp, 500, "unsafe_path", "the result's path is refused");
   }
   struct stat st;
-  if (rc == 0 && (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode))) rc = S_ISLNK(st.st_mode) ? TP_EPATH : TP_EIO;
-  if (rc == 0 && (int64_t)st.st_size != f->size) rc = TP_ENOENT;
+  if (rc == 0 && fstat(fd, &st) != 0) rc = TP_EIO;
+  if (rc == 0 && !S_ISREG(st.st_mode)) rc = TP_EIO;  /* a directory or a device: not a result */
+  if (rc == 0 && (int64_t)st.st_size != f->size) rc = TP_ENOENT;  /* being replaced */
   if (rc) {
     if (fd >= 0) close(fd);
     http_errorf(resp, 503, "result_replaced", "result being replaced, retry");
     http_header_add(resp, "Retry-After", "1");
     return 0;
   }
-  /* the descriptor does not need O_NONBLOCK for a regular file, but sendfile does not mind */
   char etag[40], lm[32];
   snprintf(etag, sizeof etag, "\"%s\"", f->hash);
   time_t mtime = (time_t)f->mtime;

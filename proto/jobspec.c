@@ -514,11 +514,12 @@ fail:
 
 char *jobspec_write(const struct jobspec *js)
 {
-  char *txt = NULL;
+  char *txt = NULL, idtxt[24];
   cJSON *o = cJSON_CreateObject(), *a, *l;
+  snprintf(idtxt, sizeof idtxt, "%lld", (long long)js->job_id); /* exact (cJSON's printer is not) */
   if (!o) return NULL;
   if (!cJSON_AddNumberToObject(o, "version", JOBSPEC_VERSION) ||
-      !cJSON_AddNumberToObject(o, "job_id", (double)js->job_id) ||
+      !cJSON_AddRawToObject(o, "job_id", idtxt) ||
       !cJSON_AddStringToObject(o, "series_uid", js->series_uid) ||
       !cJSON_AddStringToObject(o, "series_dir", js->series_dir ? js->series_dir : "") ||
       !(a = cJSON_AddArrayToObject(o, "files")))

@@ -207,9 +207,19 @@ int wevent_parse(const char *line, size_t len, struct wevent *out, char *err, si
 
 /* ---- writing ---- */
 
+/* A number as exact text: cJSON's own printer accepts a 15-digit form within a relative
+ * DBL_EPSILON, which turns 2^53 - 1 into 2^53 - 2 and moves some fractions by an ulp. */
 static int add_num(cJSON *o, const char *k, double x)
 {
-  return isfinite(x) && cJSON_AddNumberToObject(o, k, x) ? 0 : -1;
+  char t[40];
+  if (!isfinite(x)) return -1;
+  if (x == floor(x) && fabs(x) < 9007199254740992.0) snprintf(t, sizeof t, "%.0f", x == 0 ? 0.0 : x);
+  else
+    for (int prec = 15; prec <= 17; prec++) {
+      snprintf(t, sizeof t, "%.*g", prec, x);
+      if (strtod(t, NULL) == x) break;
+    }
+  return cJSON_AddRawToObject(o, k, t) ? 0 : -1;
 }
 
 static int fits(const char *s, size_t cap)

@@ -55,10 +55,11 @@ for f in ct.nii.gz volume.json bone.nii.gz spleen.nii.gz spleen.off spleen.vtu s
 done
 tp_check "meshinfo found the spleen's mesh valid" grep -qx 'result: valid' "$TP_TMP/tour.out"
 tp_check "the server logged the association (20 stored)" grep -q 'stored=20 refused=0' "$out/server.log"
-# The tour's own `kill` stops the server: no tetrapacsd on this test's port is left running.
-for i in $(seq 1 100); do
+# The tour's own `kill` stops the server: no tetrapacsd on this test's port is left running (a
+# job the stable series started, when the tour took over stable_age_s, gets shutdown_grace_s).
+for i in $(seq 1 300); do
   pgrep -f "tetrapacsd .*--dicom-port ${vars[DICOM_PORT]} " > /dev/null || break
   sleep 0.2
 done
-tp_check "the tour's server has stopped" test "$i" -lt 100
+tp_check "the tour's server has stopped" test "$i" -lt 300
 tp_log "docs_tour: the README's tour works as written"

@@ -4,7 +4,8 @@
  * then the parent checked), applies the spec's limits to itself (address space, niceness; the
  * thread count goes to every stage through the options), loads exactly series_dir/files, and
  * runs pipe_segment and (with "mesh") pipe_mesh - the functions `segment` and `mesh` run
- * offline, so a job's mask is the offline command's mask. Event lines (wevent.h) are the only
+ * offline, so a job's mask is the offline `segment`'s and its mesh the offline `mesh` of that
+ * mask file, byte for byte. Event lines (wevent.h) are the only
  * output on stdout; human messages go to stderr.
  *
  * DESIGN: outputs are written as .tmp-<job>-<name> in output_dir (the suffix kept, so that the
@@ -531,13 +532,19 @@ int cmd_run(int argc, char **argv)
                  srep->series.series_uid, js.series_uid);
     goto fail;
   }
-  if (meshing && (rc = pipe_mesh(&m, &mo, &tm, mrep, err, sizeof err))) goto fail;
+  /* the mask is written now and meshed as read back: its geometry as the file stores it (NIfTI
+   * keeps the sform in float32), so that mesh.vtu is `tetrapacs-worker mesh mask.nii.gz`'s */
+  tmp_live[0] = 1;
+  if ((rc = nii_write_mask(tmp_paths[0], &m, err, sizeof err))) goto fail;
+  if (meshing) {
+    mask_free(&m);
+    if ((rc = nii_read_mask(tmp_paths[0], &m, err, sizeof err))) goto fail;
+    if ((rc = pipe_mesh(&m, &mo, &tm, mrep, err, sizeof err))) goto fail;
+  }
 
   /* write: every output under its temporary name, fsynced and hashed */
   on_progress(&R, "write", 0);
-  tmp_live[0] = 1;
-  if ((rc = nii_write_mask(tmp_paths[0], &m, err, sizeof err)) || (rc = seal(tmp_paths[0], &files[0], err, sizeof err)))
-    goto fail;
+  if ((rc = seal(tmp_paths[0], &files[0], err, sizeof err))) goto fail;
   nout = 1;
   if (meshing) {
     tmp_live[1] = 1;

@@ -22,12 +22,10 @@
  * (WAL fsync) after they completed, and Success waits for it, so everything is on disk when the
  * instance is acknowledged; a crash between the two can leave a row whose file name was lost,
  * which recover.c removes (never acknowledged). The file's data and inode are on disk before the
- * row is written, so a row never points at incomplete bytes. Measured on the 2-core VM (ext4
- * without a journal, virtio disk): writing a 512 KiB file, rename and durability cost 0.27-0.40 ms
- * of CPU with one syncfs against 0.45-0.56 ms with fsync of the file and of its directory (each
- * fsync waits for several writes in turn and flushes the device), and one thread stored twice as
- * many files per second. The cost: syncfs also writes back whatever else is dirty on that file
- * system, so DATA should have a file system of its own (see the README). The descriptor given to
+ * row is written, so a row never points at incomplete bytes. One syncfs costs less CPU than the
+ * fsyncs of the file and of its directory (each of which waits for several writes in turn and
+ * flushes the device); the cost: syncfs also writes back whatever else is dirty on that file
+ * system, so DATA should have a file system of its own (docs/ingest.md). The descriptor given to
  * syncfs is opened before the file is written, so that a write-back error of that file (or any
  * other since) is reported to this instance rather than to whoever synced first.
  *
@@ -41,20 +39,15 @@
  * broken association's partial file simply disappears when its descriptor is closed;
  * after a crash or power loss an anonymous file has no name to clean up (the file system frees
  * it: the orphan list of a journalled file system at mount, e2fsck without a journal). Where
- * O_TMPFILE or /proc is missing (probed at store_open), files are named from the start.
- * Measured on the 2-core VM (ext4 without a journal, 4 associations, 1000 instances of 512 KiB),
- * when the file was still fsynced before its link: 8.3-8.4 disk writes per instance instead of
- * 9.1-9.5. Write-back starts when the file is complete (writer_finish: one
+ * O_TMPFILE or /proc is missing (probed at store_open), files are named from the start. An
+ * anonymous file also spares the disk writes of a directory entry in DATA/tmp that needs no
+ * durability. Write-back starts when the file is complete (writer_finish: one
  * sync_file_range(SYNC_FILE_RANGE_WRITE), which neither waits nor flushes): the data goes to the
  * disk while the header is parsed, the instance checked and renamed, so the fsync after the
- * rename mostly waits for the inode, the directory and the flush (4 associations, A/B against
- * the previous binary in 66 alternating pairs on the VM: faster in 49, mean +3-4%; one
- * association +5%). Tried and not kept: early write-back every 256 KiB while the instance
- * arrives (the fsync got shorter, but 2 more disk writes per instance, 10.5-10.7, and no gain
- * out of the noise; a single extra start at 256 KiB on top of the one at the end: 7 of 12
- * pairs, +1%); O_DIRECT writes from a pooled aligned buffer (no page-cache copy: -0.6 ms of CPU
- * per instance while the page cache was full, and +11% then, but each direct write waits for
- * the device inside the receive, +1.2-1.7 ms per instance, -14% with free memory). */
+ * rename mostly waits for the inode, the directory and the flush. It starts once, at the end:
+ * starting it in pieces while the instance arrives splits the data into more disk writes. Writes
+ * go through the page cache, not O_DIRECT: a direct write would wait for the device inside the
+ * receive. (Measurements behind these choices: git log -- server/store.c, docs/benchmarks.md.) */
 #include "store.h"
 
 #include "tp_err.h"

@@ -28,9 +28,9 @@
  * moves about a voxel in a few to ten steps: a gradient flow, not a one-step threshold (0.006
  * converged no faster and lost 0.01 AOM on the 9 % noise phantom). nu keeps Li's ratio
  * nu / lambda = 0.001 * 255^2. Convergence: 2e-4 of the domain over 10 iterations. */
-/* -O3 for this file only (its loops are the engine's whole time): the same IEEE arithmetic in the
- * same order (no fast-math, -ffp-contract=off), so the masks are bit-identical to -O2's; measured
- * on the T1 mr-brain run, alternating binaries: CPU 32.9 / 34.2 s against 40.1 / 37.9 s at -O2. */
+/* -O3 for this file only (its loops are the engine's whole time, and -O3 runs them measurably
+ * faster: docs/benchmarks.md): the same IEEE arithmetic in the same order (no fast-math,
+ * -ffp-contract=off), so the masks are bit-identical to -O2's. */
 #pragma GCC optimize("O3")
 #include "clock.h"
 #include "lbf.h"

@@ -12,8 +12,8 @@
  * (its vertices and triangle centroids) for the reverse distance check; each sample remembers the
  * last live triangle found within the bound of it, tried first at the next check (valid or not,
  * the answer is the same: some live triangle outside the change is within the bound). Dead
- * triangles' grid entries are dropped as the intersection test meets them. Both cut the
- * spleen mask's remeshing by 5 % with the same output. */
+ * triangles' grid entries are dropped as the intersection test meets them. Neither changes the
+ * output; both shorten the searches. */
 #include "remesh.h"
 
 #include <float.h>

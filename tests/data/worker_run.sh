@@ -207,6 +207,7 @@ expect_fail 11 "parent_pid" "$TP_TMP/w2.json" "$F"
 spec 66 "$CT" "$CT_UID" ct-bone "$TP_TMP/results/orphan" mask '{}' > "$TP_TMP/w3.json"
 bash -c '"$1" run "$2" > /dev/null 2>&1 & echo $! > "$3"; wait' _ "$W" "$TP_TMP/w3.json" "$TP_TMP/w3.pid" &
 PARENT=$!
+disown "$PARENT" # its death by SIGKILL is the test, not news
 for i in $(seq 1 50); do [ -s "$TP_TMP/w3.pid" ] && break; sleep 0.1; done
 CHILD=$(cat "$TP_TMP/w3.pid")
 sleep 0.5

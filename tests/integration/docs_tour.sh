@@ -50,6 +50,7 @@ fi
 
 tp_check "health after the push counts the 20 instances" grep -q '"instances":20' "$TP_TMP/tour.out"
 tp_check "the index lists the CT series with 20 instances" grep -Eq '^[0-9.]+\|CT\|(receiving|stable)\|20$' "$TP_TMP/tour.out"
+tp_check "the data directory holds the 20 files" grep -qx '20' "$TP_TMP/tour.out"
 for f in ct.nii.gz volume.json bone.nii.gz spleen.nii.gz spleen.off spleen.vtu server.log; do
   tp_check "the tour wrote $f" test -s "$out/$f"
 done

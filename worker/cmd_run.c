@@ -187,6 +187,7 @@ static void on_progress(void *ctx, const char *stage, double frac)
     }
     r->done_w += w;
   }
+  if (frac <= 0) return; /* a stage's start moves nothing: its "stage" line says it */
   ev_init(&ev, r, WEV_PROGRESS, stage);
   double f = (r->done_w + (frac > 0 && frac < 1 ? w * frac : 0)) / r->total_w;
   ev.fraction = !strcmp(stage, "write") && frac >= 1 ? 1.0 : fmin(1.0, fmax(0.0, f));

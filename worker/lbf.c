@@ -171,7 +171,7 @@ static void init_final(void *arg, int t, int nt)
   }
 }
 
-void lbf__init_phi(const uint8_t *inside, const int dim[3], double band, float *phi)
+void lbf__init_phi(const uint8_t *inside, const int dim[3], double band, int nthreads, float *phi)
 {
   size_t N = vol_nvox3(dim);
   /* layer[v] = distance layer (0 = at the boundary), 255 = not reached yet */
@@ -183,7 +183,7 @@ void lbf__init_phi(const uint8_t *inside, const int dim[3], double band, float *
     for (size_t v = 0; v < N; v++) phi[v] = inside[v] ? (float)band : (float)-band;
     return;
   }
-  int nt = gauss_default_threads();
+  int nt = nthreads > 0 ? nthreads : gauss_default_threads();
   if (nt > dim[2]) nt = dim[2];
   if (nt < 1) nt = 1;
   struct initj J = {inside, dim, la, lb, 0, band, phi};
@@ -1216,7 +1216,7 @@ int lbf_segment(const struct volume *img, const struct mask *domain, const struc
   size_t N = vol_nvox3(img->dim);
   float *phi = lbf__alloc(sizeof(float) * N, 0);
   if (!phi) return TP_ENOMEM;
-  lbf__init_phi(init->data, img->dim, p->band, phi);
+  lbf__init_phi(init->data, img->dim, p->band, p->nthreads, phi);
   double lam[2] = {p->lambda1, p->lambda2};
   float *ph[1] = {phi};
   int rc = lbf__evolve(img, domain ? domain->data : NULL, 1, ph, lam, p, st, err, errlen);

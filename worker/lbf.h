@@ -127,6 +127,6 @@ void *lbf__alloc(size_t n, int zero);
 
 /* Initial phi from a binary region (inside = nonzero): a clamped city-block distance, +-0.5 on
  * the two sides of the boundary, +-(n + 0.5) n layers away, at most +-band. dom may be NULL. */
-void lbf__init_phi(const uint8_t *inside, const int dim[3], double band, float *phi);
+void lbf__init_phi(const uint8_t *inside, const int dim[3], double band, int nthreads, float *phi);
 
 #endif

@@ -273,7 +273,7 @@ static void bband_pass(void *arg, int t, int nt)
       }
 }
 
-static int boundary_band(const struct mask *m, int layers, struct mask *out)
+static int boundary_band(const struct mask *m, int layers, int nthreads, struct mask *out)
 {
   int rc = mask_alloc(out, m->dim);
   if (rc) return rc;
@@ -281,7 +281,7 @@ static int boundary_band(const struct mask *m, int layers, struct mask *out)
   size_t N = vol_nvox3(m->dim);
   uint8_t *tmp = malloc(N);
   if (!tmp) { mask_free(out); return TP_ENOMEM; }
-  int nt = gauss_default_threads();
+  int nt = nthreads > 0 ? nthreads : gauss_default_threads();
   if (nt > m->dim[2]) nt = m->dim[2];
   if (nt < 1) nt = 1;
   /* pass l writes into the buffer pass l - 1 read; after the last one, the marks are in out */
@@ -301,7 +301,7 @@ static int boundary_band(const struct mask *m, int layers, struct mask *out)
 
 /* ---- mr-brain ---- */
 
-static int brain_domain(const struct volume *img, struct mask *dom, struct seg_report *rep)
+static int brain_domain(const struct volume *img, int nthreads, struct mask *dom, struct seg_report *rep)
 {
   size_t N = vol_nvox3(img->dim), zeros = 0;
   int rc = mask_alloc(dom, img->dim);
@@ -319,7 +319,7 @@ static int brain_domain(const struct volume *img, struct mask *dom, struct seg_r
     struct gauss_kernel k[3];
     for (int a = 0; a < 3; a++) gauss_kernel_make(1.0, 3.0, &k[a]);
     float *f[1] = {s};
-    if (gauss_smooth(f, 1, img->dim, k, 0)) { free(s); return TP_ENOMEM; }
+    if (gauss_smooth(f, 1, img->dim, k, nthreads)) { free(s); return TP_ENOMEM; }
     double mn = DBL_MAX, mx = -DBL_MAX;
     for (size_t v = 0; v < N; v++) {
       if (s[v] < mn) mn = s[v];
@@ -397,7 +397,7 @@ static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, 
     if (err) snprintf(err, errlen, "mr-brain: method 'region' is not a tissue classifier");
     return TP_EPROFILE;
   }
-  rc = brain_domain(img, &dom, rep);
+  rc = brain_domain(img, o->lbf.nthreads, &dom, rep);
   if (rc) { if (err) snprintf(err, errlen, "mr-brain: no brain region found"); goto fail; }
   rc = mask_bbox(dom.data, dom.dim, margin, lo, hi);
   if (rc) goto fail;
@@ -474,6 +474,25 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
   memcpy(rep->seed_voxel, sv, sizeof sv);
   size_t N = vol_nvox3(img->dim);
   size_t s = ((size_t)sv[2] * img->dim[1] + sv[1]) * img->dim[0] + sv[0];
+  {
+    /* an organ is soft tissue: a seed in air, fat or bone (the mean of its 3 x 3 in-plane
+     * neighbourhood outside the soft-tissue window) names no organ, and growing from it would
+     * return a body-sized or empty region instead of an error */
+    double sum = 0;
+    int n = 0;
+    for (int dj = -1; dj <= 1; dj++)
+      for (int di = -1; di <= 1; di++) {
+        int i = sv[0] + di, j = sv[1] + dj;
+        if (i < 0 || j < 0 || i >= img->dim[0] || j >= img->dim[1]) continue;
+        sum += img->data[((size_t)sv[2] * img->dim[1] + j) * img->dim[0] + i];
+        n++;
+      }
+    double hu = sum / n;
+    if (!(hu >= CT_SOFT_LO && hu <= CT_SOFT_HI))
+      return tp_fail(err, errlen, TP_ESEED,
+                     "seed (%.1f, %.1f, %.1f) mm is at %.0f HU, outside the soft-tissue window %.0f..%.0f HU: "
+                     "not inside an organ", o->seed_lps[0], o->seed_lps[1], o->seed_lps[2], hu, CT_SOFT_LO, CT_SOFT_HI);
+  }
   if (m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM || m == SEG_M_OTSU || m == SEG_M_KAPUR) {
     /* baseline: classes of the soft-tissue window, the seed's class, its connected part */
     int full_lo[3] = {0, 0, 0};
@@ -571,7 +590,7 @@ static int profile_ct_bone(const struct volume *img, const struct seg_opts *o, s
   for (size_t v = 0; v < N; v++) b0.data[v] = img->data[v] >= t;
   if (m == SEG_M_LBF || m == SEG_M_LBF_CONST) {
     double mins = fmin(sp[0], fmin(sp[1], sp[2]));
-    if ((rc = boundary_band(&b0, (int)ceil(o->band_mm / mins), &band))) goto fail;
+    if ((rc = boundary_band(&b0, (int)ceil(o->band_mm / mins), o->lbf.nthreads, &band))) goto fail;
     if ((rc = mask_bbox(band.data, band.dim, margin, lo, hi))) goto fail;
     memcpy(rep->crop_lo, lo, sizeof lo);
     memcpy(rep->crop_hi, hi, sizeof hi);

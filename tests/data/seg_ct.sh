@@ -31,6 +31,12 @@ done
 rc=0; "$W" segment "$C" -o "$TP_TMP/x.nii.gz" --profile ct-organ --seed-mm 0,0,5000 2> "$TP_TMP/err" || rc=$?
 tp_check "seed outside refused with TP_ESEED's exit status 81" test "$rc" -eq 81
 grep -q "outside the volume" "$TP_TMP/err" || tp_fail "no clear message: $(cat "$TP_TMP/err")"
+# inside the volume but in the air beside the body (10 mm in from the first slice's corner): no organ
+corner=$(tp_dcm_tag "$(ls "$C"/*.dcm | head -n1)" 0020,0032)
+air=$(echo "$corner" | awk -F'\\' '{printf "%.2f,%.2f,%.2f", $1 + 10, $2 + 10, $3}')
+rc=0; "$W" segment "$C" -o "$TP_TMP/x.nii.gz" --profile ct-organ --seed-mm "$air" 2> "$TP_TMP/err" || rc=$?
+tp_check "seed in the air outside the body ($air) refused with TP_ESEED's exit status 81" test "$rc" -eq 81
+grep -q "soft-tissue window" "$TP_TMP/err" || tp_fail "no clear message: $(cat "$TP_TMP/err")"
 tp_check "ct-bone" "$W" segment "$C" -o "$TP_TMP/bone.nii.gz" --profile ct-bone --report "$TP_TMP/bone.json"
 tp_check "volume (HU)" "$W" volume "$C" -o "$TP_TMP/ct.nii.gz"
 tp_check "bone mask" "$TP_PY" - "$TP_TMP/bone.nii.gz" "$R" "$TP_TMP/ct.nii.gz" <<'PY'

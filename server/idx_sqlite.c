@@ -17,7 +17,7 @@
  * commit's sequence. So the committer commits batch N+1 while batch N's WAL flush is in progress,
  * one flush covers every batch committed before it started, and a commit that lands during a
  * flush gets a flush of its own at once instead of waiting for that one to end (with one syncer
- * it did wait: no gain at 4 associations, README ingestion-tests). Concurrent flushes of one file
+ * it did wait, and gained nothing at 4 associations). Concurrent flushes of one file
  * are merged by the block layer.
  * Power loss: SQLite writes a commit's frames (ending with the commit frame) before COMMIT
  * returns; the flush that publishes synced >= N started after commit N returned, so it covers

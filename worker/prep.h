@@ -43,7 +43,8 @@ int prep_equalize(struct volume *v);
 /* SNR (eq. 25), in dB, over the first stack: 10 log10(mean^2 / variance). The paper's Table 9
  * reports an SNR before and after filtering; its eq. 25 was not available to us in full, so this is
  * the standard no-reference definition (signal = mean intensity, noise = standard deviation),
- * stated here and in the README. Returns +INFINITY for a constant non-zero volume, NAN if empty. */
+ * stated here and in docs/algorithms.md. Returns +INFINITY for a constant non-zero volume, NAN if
+ * empty. */
 double prep_snr(const struct volume *v);
 #define PREP_SNR_DEFINITION "10*log10(mean^2/variance) over the volume (no-reference; see README)"
 

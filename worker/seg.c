@@ -421,7 +421,7 @@ static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, 
     p.variable_step = m == SEG_M_LBF;
     /* fits from the tissues' interiors: the partial-volume voxels at every front otherwise pull
      * each local mean toward its neighbours' and shift the GM/WM and CSF/GM boundaries (measured
-     * on the phantoms: see the README's table, both variants) */
+     * on the phantoms: docs/algorithms.md, both variants) */
     if (p.fit_shrink < 0) p.fit_shrink = 1.5;
     p.img_scratch = 1; /* the crop is this profile's own copy */
     rc = lbfmp_segment(&crop, &cdom, &init, &p, &res, &rep->lbf, err, errlen);

@@ -210,6 +210,11 @@ static int serve(const struct http_req *req, struct http_resp *resp, const char 
     http_header_add(resp, "Location", "/api/v1/jobs/%" PRId64, fd.job.id);
     return 0;
   }
+  /* a profile that cannot run without params (ct-organ's seed) is not asked for by a GET */
+  char err[512] = "";
+  if (jobspec_check_params(profile, NULL, err, sizeof err) != 0)
+    return http_errorf(resp, 400, "params_required", "%s needs params (%s): POST /api/v1/series/%s/jobs", profile,
+                       err, uid);
   struct jobq_job j;
   int created = 0;
   if ((rc = api_jobs_enqueue(req->ctx, uid, profile, "{}", &j, &created)))

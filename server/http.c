@@ -83,7 +83,8 @@ struct request {
   int json_done;
   struct http_resp resp;
   struct MHD_Response *mresp;
-  int64_t bytes;                /* body bytes of the answer */
+  int64_t bytes;                /* body bytes of the answer (0 for HEAD) */
+  int head;                     /* a HEAD request */
   char query_profile[32];
 };
 
@@ -658,6 +659,7 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
     r->h = h;
     r->t0 = now_s();
     r->resp.fd = -1;
+    r->head = strcmp(method, "HEAD") == 0;
     *con_cls = r;
     peer_of(c, r->peer, sizeof r->peer);
     if (match_route(r, url, method) != 0) return MHD_NO;
@@ -734,7 +736,7 @@ static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls, en
     snprintf(a.profile, sizeof a.profile, "%s", r->resp.log_profile[0] ? r->resp.log_profile : r->query_profile);
     snprintf(a.requester, sizeof a.requester, "%s", r->peer);
     a.status = (int)r->resp.status;
-    a.bytes = r->bytes;
+    a.bytes = r->head ? 0 : r->bytes;
     a.latency_ms = (now_s() - r->t0) * 1000.0;
     alog_add(h->alog, &a);
   }

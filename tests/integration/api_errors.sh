@@ -85,6 +85,8 @@ expect 404 not_found "unknown series (POST jobs)" POST /api/v1/series/1.2.3.4.5/
 expect 400 missing_profile "mask without a profile" GET "$S/mask"
 expect 400 missing_profile "mask with an empty profile" GET "$S/mask?profile="
 expect 400 unknown_profile "unknown profile (mask)" GET "$S/mask?profile=ct-heart"
+expect 400 params_required "a GET of ct-organ, which needs its seed" GET "$S/mask?profile=ct-organ"
+echo "$MSG" | grep -q seed_mm || tp_fail "the params-required message does not name seed_mm: $MSG"
 expect 400 unknown_profile "unknown profile (POST jobs)" POST "$S/jobs" --data '{"profile":"ct-heart"}'
 expect 400 invalid_params "ct-organ without its seed" POST "$S/jobs" --data '{"profile":"ct-organ","params":{}}'
 echo "$MSG" | grep -q seed_mm || tp_fail "the bad-params message does not name seed_mm: $MSG"
@@ -157,8 +159,11 @@ req GET "$S/mesh?profile=ct-bone"
 [ "$CODE" = 202 ] || tp_fail "GET mesh of a stable series without a result: $CODE $BODY"
 [ -n "$(header Location)" ] && [ "$(header Retry-After)" = 5 ] || tp_fail "202 without Location or Retry-After"
 tp_log "ok: GET mesh of a stable series: 202 Location $(header Location)"
-req DELETE "$(header Location)"
+JOB=$(header Location)
+req DELETE "$JOB"
 [ "$CODE" = 200 ] || tp_fail "cancel of the new job: $CODE $BODY"
+cancelled() { req GET "$JOB"; [ "$CODE" = 200 ] && echo "$BODY" | grep -q '"state":"cancelled"'; }
+tp_check "the job is cancelled" tp_wait_for 20 cancelled
 
 # the access log: the flusher writes within a second; the stop writes the rest
 tp_stop_server_checked

@@ -643,6 +643,10 @@ static void errors_and_jobs(void **state)
   assert_int_equal(a.status, 409);
   error_of(&a, "series_receiving");
   free(a.raw);
+  get(&a, "GET", "/api/v1/series/" UID_STABLE "/mesh?profile=ct-organ", NULL);  /* needs its seed */
+  assert_int_equal(a.status, 400);
+  assert_non_null(strstr(error_of(&a, "params_required"), "seed_mm"));
+  free(a.raw);
   get(&a, "GET", "/api/v1/series/" UID_FAILED "/mesh?profile=ct-bone", NULL);
   assert_int_equal(a.status, 422);
   assert_string_equal(hdr(&a, "Location"), "/api/v1/jobs/1");

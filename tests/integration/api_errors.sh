@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 # api_errors: the REST API's bad input against a real tetrapacsd on loopback, with curl. The shared
 # CT is pushed with `storescu -xv` to a server started with a long --stable-age-s (the series stays
 # receiving: 409), then to one that makes it stable at once. Checked: malformed UID 400, unknown

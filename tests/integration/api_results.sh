@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 # api_results: a result asked for over HTTP and downloaded, against a real tetrapacsd and worker on
 # loopback with curl. The shared CT is pushed with `storescu -xv`; GET .../mask?profile=ct-bone
 # answers 202 with the job's Location (the request creates it), the same URL later 200 with the

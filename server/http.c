@@ -516,8 +516,12 @@ int http_resp_file(const struct http_req *req, struct http_resp *resp, const str
   const char *ims = http_header(req, "If-Modified-Since");
   time_t t;
   if (inm ? http_etag_match(inm, etag) : (ims && http_date_parse(ims, &t) == 0 && mtime <= t)) {
-    close(fd);
+    /* answered with the file's response, which MHD sends without its body: the Content-Length of
+     * a 304 is then the 200's (RFC 9110 8.6), where an empty response would say 0 */
     resp->status = 304;
+    resp->fd = fd;
+    resp->off = 0;
+    resp->len = f->size;
     return 0;
   }
   http_header_add(resp, "Accept-Ranges", "bytes");
@@ -571,14 +575,11 @@ static enum MHD_Result send_answer(struct MHD_Connection *c, struct request *r)
       http_error(rs, 500, "out of memory");
     } else {
       rs->fd = -1;  /* the MHD response owns it now */
-      r->bytes = rs->len;
-      MHD_add_response_header(m, "Content-Type", rs->content_type[0] ? rs->content_type : "application/octet-stream");
+      r->bytes = rs->status == 304 ? 0 : rs->len;
+      if (rs->content_type[0]) MHD_add_response_header(m, "Content-Type", rs->content_type);
     }
   }
-  if (!m && rs->status == 304) {
-    m = MHD_create_response_from_buffer(0, (void *)"", MHD_RESPMEM_PERSISTENT);
-    r->bytes = 0;
-  } else if (!m) {
+  if (!m) {
     char *text = rs->body ? cJSON_PrintUnformatted(rs->body) : NULL;
     if (!text) {
       static const char oom[] = "{\"error\":{\"code\":\"internal\",\"message\":\"out of memory\"}}";

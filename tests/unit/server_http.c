@@ -514,6 +514,7 @@ static void file_whole_and_conditional(void **state)
   assert_int_equal(a.status, 304);
   assert_int_equal(a.body_len, 0);
   assert_string_equal(hdr(&a, "ETag"), "\"00112233445566778899aabbccddeeff\"");
+  assert_string_equal(hdr(&a, "Content-Length"), "1000");  /* the 200's, never 0 (RFC 9110 8.6) */
   free(a.raw);
   get(&a, "GET", MASK, "If-None-Match: *\r\n");
   assert_int_equal(a.status, 304);

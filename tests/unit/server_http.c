@@ -172,11 +172,15 @@ static void dates(void **state)
 #define UID_STABLE "1.2.3"
 #define UID_RECEIVING "1.2.4"
 #define UID_FAILED "1.2.5"
+#define UID_ODD "1.2.6"     /* result rows with odd paths */
+#define UID_LINKED "1.2.7"  /* results/1.2.7 is a symbolic link to a directory outside results/ */
 
 static int fake_series_get(struct idx *ix, const char *uid, struct idx_series *out)
 {
   (void)ix;
-  if (strcmp(uid, UID_STABLE) && strcmp(uid, UID_RECEIVING) && strcmp(uid, UID_FAILED)) return TP_ENOENT;
+  if (strcmp(uid, UID_STABLE) && strcmp(uid, UID_RECEIVING) && strcmp(uid, UID_FAILED) && strcmp(uid, UID_ODD) &&
+      strcmp(uid, UID_LINKED))
+    return TP_ENOENT;
   memset(out, 0, sizeof *out);
   snprintf(out->series_uid, sizeof out->series_uid, "%s", uid);
   out->stable = strcmp(uid, UID_RECEIVING) != 0;
@@ -193,7 +197,7 @@ struct fakeq {
   pthread_mutex_t mu;
   struct jobq_job jobs[64];
   int njobs;
-  struct jobq_result results[8];
+  struct jobq_result results[16];
   int nresults;
   struct jobq_access log[256];
   size_t nlog;
@@ -328,6 +332,7 @@ static void write_file(const char *rel, const void *buf, size_t n)
 static void add_result(const char *series, const char *profile, const char *kind, const char *rel, int64_t size,
                        int stale)
 {
+  assert_true(fq.nresults < (int)(sizeof fq.results / sizeof fq.results[0]));
   struct jobq_result *r = &fq.results[fq.nresults++];
   memset(r, 0, sizeof *r);
   snprintf(r->series_uid, sizeof r->series_uid, "%s", series);
@@ -377,6 +382,20 @@ static int daemon_setup(void **state)
   add_result(UID_STABLE, "generic", "mask", "results/" UID_STABLE "/generic/mask.nii.gz", 6, 0);   /* symlink */
   add_result(UID_STABLE, "mr-brain", "mask", "results/../outside.txt", 6, 0);                   /* escapes */
   add_result(UID_RECEIVING, "ct-bone", "mask", "results/" UID_STABLE "/ct-bone/mask.nii.gz", sizeof mask_bytes, 1);
+  add_result(UID_ODD, "ct-bone", "mask", "/etc/passwd", 6, 0);
+  add_result(UID_ODD, "ct-organ", "mask", "results/" UID_STABLE "//ct-bone/mask.nii.gz", sizeof mask_bytes, 0);
+  add_result(UID_ODD, "generic", "mask", "results/./" UID_STABLE "/ct-bone/mask.nii.gz", sizeof mask_bytes, 0);
+  add_result(UID_ODD, "mr-brain", "mask", "results/" UID_STABLE "/ct-bone", 4096, 0);  /* a directory */
+  struct jobq_result *two = &fq.results[fq.nresults - 1];  /* and its mesh: */
+  two->files[1] = two->files[0];
+  snprintf(two->files[1].kind, sizeof two->files[1].kind, "mesh");
+  snprintf(two->files[1].path, sizeof two->files[1].path, "dicom/../results/x");
+  two->nfiles = 2;
+  write_file("elsewhere/ct-bone/mask.nii.gz", mask_bytes, sizeof mask_bytes);
+  snprintf(p, sizeof p, "%s/results/" UID_LINKED, data_dir);
+  snprintf(t, sizeof t, "%s/elsewhere", data_dir);
+  assert_int_equal(symlink(t, p), 0);
+  add_result(UID_LINKED, "ct-bone", "mask", "results/" UID_LINKED "/ct-bone/mask.nii.gz", sizeof mask_bytes, 0);
   /* a failed default job of UID_FAILED / ct-bone */
   struct jobq_job j;
   int created;
@@ -593,6 +612,17 @@ static void file_refusals(void **state)
   assert_null(strstr(a.body, "secret"));
   error_of(&a, "unsafe_path");
   free(a.raw);
+  /* rows naming odd paths: never served */
+  const char *odd[] = {"/api/v1/series/" UID_ODD "/mask?profile=ct-bone", "/api/v1/series/" UID_ODD "/mask?profile=ct-organ",
+                       "/api/v1/series/" UID_ODD "/mask?profile=generic", "/api/v1/series/" UID_ODD "/mask?profile=mr-brain",
+                       "/api/v1/series/" UID_ODD "/mesh?profile=mr-brain", "/api/v1/series/" UID_LINKED "/mask?profile=ct-bone"};
+  for (size_t i = 0; i < sizeof odd / sizeof odd[0]; i++) {
+    get(&a, "GET", odd[i], NULL);
+    assert_true(a.status == 500 || a.status == 503);
+    assert_null(strstr(a.body, "root:"));
+    error_of(&a, NULL);
+    free(a.raw);
+  }
   /* traversal in the URL */
   const char *urls[] = {"/api/v1/series/%2e%2e/mask?profile=ct-bone", "/api/v1/series/..%2F..%2Foutside.txt/mask?profile=ct-bone",
                         "/api/v1/series/1.2.3%2F..%2F..%2F/mask?profile=ct-bone", "/api/v1/series/../../outside.txt",

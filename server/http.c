@@ -500,6 +500,7 @@ int http_resp_file(const struct http_req *req, struct http_resp *resp, const str
   if (rc == 0 && (int64_t)st.st_size != f->size) rc = TP_ENOENT;  /* being replaced */
   if (rc) {
     if (fd >= 0) close(fd);
+    if (rc == TP_EIO) log_warn("http", "result not readable or not a regular file path=\"%s\"", f->rel_path);
     http_errorf(resp, 503, "result_replaced", "result being replaced, retry");
     http_header_add(resp, "Retry-After", "1");
     return 0;

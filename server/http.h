@@ -31,7 +31,7 @@ struct cJSON;
 
 #define HTTP_BODY_MAX (1024 * 1024)  /* request bodies above this: 413 */
 #define HTTP_MAX_PARAMS 4            /* "{name}" segments of one pattern */
-#define HTTP_MAX_HEADERS 8           /* extra response headers of one answer */
+#define HTTP_MAX_HEADERS 12          /* extra response headers of one answer (a 206 uses 8) */
 
 /* What handlers may use (borrowed; outlives the server). */
 struct http_ctx {

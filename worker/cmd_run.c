@@ -190,7 +190,7 @@ static void on_progress(void *ctx, const char *stage, double frac)
   if (frac <= 0) return; /* a stage's start moves nothing: its "stage" line says it */
   ev_init(&ev, r, WEV_PROGRESS, stage);
   double f = (r->done_w + (frac > 0 && frac < 1 ? w * frac : 0)) / r->total_w;
-  ev.fraction = !strcmp(stage, "write") && frac >= 1 ? 1.0 : fmin(1.0, fmax(0.0, f));
+  ev.fraction = !strcmp(stage, "write") && frac >= 1 ? 1.0 : round(fmin(1.0, fmax(0.0, f)) * 1e4) / 1e4;
   emit(r, &ev, NULL);
 }
 

@@ -81,6 +81,7 @@ struct request {
   int too_large;                /* body over HTTP_BODY_MAX: dropped, 413 */
   cJSON *json;                  /* parsed body (http_body_json) */
   int json_done;
+  size_t json_bad_at;           /* invalid JSON: 1 + where cJSON stopped, else 0 */
   struct http_resp resp;
   struct MHD_Response *mresp;
   int64_t bytes;                /* body bytes of the answer (0 for HEAD) */
@@ -438,14 +439,15 @@ int http_body_json(const struct http_req *req, struct http_resp *resp, const str
   *out = NULL;
   if (!r->json_done) {
     r->json_done = 1;
-    if (r->len == 0) return 0;
-    const char *end = NULL;
-    r->json = cJSON_ParseWithLengthOpts(r->body, r->len, &end, 0);
-    if (!r->json) {
-      size_t pos = end && end >= r->body ? (size_t)(end - r->body) : 0;
-      http_errorf(resp, 400, "invalid_json", "request body is not valid JSON (at byte %zu)", pos);
-      return -1;
+    if (r->len) {
+      const char *end = NULL;
+      r->json = cJSON_ParseWithLengthOpts(r->body, r->len, &end, 0);
+      if (!r->json) r->json_bad_at = end && end >= r->body ? (size_t)(end - r->body) + 1 : 1;
     }
+  }
+  if (r->json_bad_at) {
+    http_errorf(resp, 400, "invalid_json", "request body is not valid JSON (at byte %zu)", r->json_bad_at - 1);
+    return TP_EINVAL;
   }
   *out = r->json;
   return 0;

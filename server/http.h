@@ -109,7 +109,8 @@ const char *http_query(const struct http_req *req, const char *key);
 /* A request header (borrowed for the request); NULL if absent. */
 const char *http_header(const struct http_req *req, const char *name);
 /* The request body parsed as JSON (cached, owned by the request): 0 and *out (NULL if the body
- * is empty), or -1 with resp set to 400 "invalid_json" naming the byte position. */
+ * is empty), or TP_EINVAL with resp set to 400 "invalid_json" naming the byte position (0-based,
+ * where cJSON stopped). A later call gives the same answer without parsing again. */
 int http_body_json(const struct http_req *req, struct http_resp *resp, const struct cJSON **out);
 
 /* What http_resp_file serves. */

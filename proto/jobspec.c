@@ -102,7 +102,7 @@ static const struct numkey lbf_keys[] = {
 /* the ranges `tetrapacs-worker mesh` enforces on its options */
 static const struct numkey mesh_keys[] = {
   {"label", 0, 255, 1},      {"edge_mm", 0, 1000, 0},   {"radius_edge", 0, 100, 0},
-  {"min_dihedral", 0, 30, 0}, {NULL, 0, 0, 0},
+  {"min_dihedral", 0, 30, 0}, {"max_steiner", 1, 1e9, 1}, {NULL, 0, 0, 0},
 };
 
 static int check_numobj(const cJSON *o, const struct numkey *keys, const char *extra, const char *path,

@@ -29,12 +29,14 @@ static void usage_mesh(FILE *f)
 {
   fprintf(f,
           "usage: tetrapacs-worker mesh MASK.nii[.gz] -o OUT.vtu [--label N] [--edge-mm H]\n"
-          "         [--radius-edge Q] [--min-dihedral D] [--surface-out S.off[.gz]]\n"
+          "         [--radius-edge Q] [--min-dihedral D] [--max-steiner N] [--surface-out S.off[.gz]]\n"
           "  --label N          mesh the voxels equal to N (default 0: every non-zero voxel)\n"
           "  --edge-mm H        remesh the surface to edge length H mm (default 2 x the smallest\n"
           "                     voxel spacing; 0 keeps the marching-tetrahedra surface)\n"
           "  --radius-edge Q    refine tetrahedra above this circumradius/shortest edge (default 2)\n"
           "  --min-dihedral D   sliver elimination target, degrees (default 18)\n"
+          "  --max-steiner N    cap on added points (default 20 x surface vertices); a quality\n"
+          "                     stage that reaches it leaves the mesh without it (\"degraded\")\n"
           "  --surface-out S    also write the surface that was meshed (OFF; .gz compresses)\n"
           "Points are patient LPS millimetres. Prints one JSON line of figures.\n");
 }
@@ -63,6 +65,9 @@ int cmd_mesh(int argc, char **argv)
     } else if (!strcmp(a, "--min-dihedral") && i + 1 < argc) {
       if (cmd_parse_num(argv[++i], 0, 30, &v)) goto badarg;
       o.cdt.min_dihedral = v;
+    } else if (!strcmp(a, "--max-steiner") && i + 1 < argc) {
+      if (cmd_parse_num(argv[++i], 1, 1e9, &v) || v != floor(v)) goto badarg;
+      o.cdt.max_steiner = (int)v;
     } else if (!strcmp(a, "--surface-out") && i + 1 < argc) o.surface_out = argv[++i];
     else if (a[0] != '-' && !in) in = a;
     else {

@@ -243,6 +243,7 @@ static void mesh_opts_from(const struct jobspec *js, struct pipe_mesh_opts *o)
   o->edge_mm = num(m, "edge_mm", o->edge_mm);
   o->cdt.radius_edge = num(m, "radius_edge", o->cdt.radius_edge);
   o->cdt.min_dihedral = num(m, "min_dihedral", o->cdt.min_dihedral);
+  o->cdt.max_steiner = (int)num(m, "max_steiner", o->cdt.max_steiner);
 }
 
 /* The parameters as run, defaults included, for report.json. */
@@ -272,6 +273,7 @@ static cJSON *params_used(const struct seg_opts *s, const struct pipe_mesh_opts 
     cJSON_AddNumberToObject(q, "edge_mm", m->edge_mm); /* -1: 2 x the smallest voxel spacing */
     cJSON_AddNumberToObject(q, "radius_edge", m->cdt.radius_edge);
     cJSON_AddNumberToObject(q, "min_dihedral", m->cdt.min_dihedral);
+    cJSON_AddNumberToObject(q, "max_steiner", m->cdt.max_steiner); /* 0: 20 x surface vertices */
   }
   return o;
 }

@@ -5,8 +5,9 @@
 # fractions rising to 1, a stage_done per stage; the result's sizes and XXH3-128 hashes those of
 # the files; no temporary left; the mask equal (nibabel: voxels and affine, and bytes) to the
 # offline `segment` of the same files, the mesh byte-identical to the offline `mesh` of that
-# mask; report.json with its fields. LBF params reach the segmentation as the CLI options do.
-# The CT (JPEG 2000) with ct-bone, mask only, equal to the offline mask. Refusals: invalid specs
+# mask; report.json with its fields. A degraded mesh (the quality stage stopped by a Steiner cap)
+# is said on a warning line, the result line, report.json, and by the offline mesh and tetra.
+# LBF params reach the segmentation as the CLI options do. The CT (JPEG 2000) with ct-bone, mask only, equal to the offline mask. Refusals: invalid specs
 # exit 110 naming the field; memory_mb too small exits 3 (TP_ENOMEM); an output_dir that cannot
 # be written, a report that cannot be created and a failing fsync fail cleanly with no temporary
 # left; a wrong series UID is refused (42); another parent than parent_pid is refused (11); a
@@ -138,6 +139,33 @@ for f in r["files"]:
 assert r["params_used"]["lbf"]["sigma"] == 3 and r["params_used"]["mesh"]["label"] == 0
 print("report ok: tets", m["tets"], "min dihedral", round(q["min_dihedral"], 2), "timings", r["timings"])
 PY
+
+tp_log "a degraded mesh is never silent (the quality stage stopped by mesh.max_steiner)"
+OUTD=$TP_TMP/results/ge/degraded
+spec 44 "$GE" "$GE_UID" generic "$OUTD" mask,mesh '{"mesh":{"max_steiner":60}}' > "$TP_TMP/gd.json"
+"$W" run "$TP_TMP/gd.json" > "$TP_TMP/gd.out" 2> "$TP_TMP/gd.err" || { cat "$TP_TMP/gd.err"; tp_fail "degraded run failed"; }
+check_events "$TP_TMP/gd.out" "$OUTD" || tp_fail "degraded run: events"
+"$PY" - "$TP_TMP/gd.out" "$OUTD/report.json" <<'PY' || tp_fail "degraded: not said"
+import json, sys
+ev = [json.loads(l) for l in open(sys.argv[1])]
+w = [e for e in ev if e["event"] == "warning"]
+assert len(w) == 1 and w[0]["stage"] == "tetrahedra" and "quality stage failed" in w[0]["message"], w
+assert ev[-1]["event"] == "result" and ev[-1]["degraded"] is True, ev[-1]
+r = json.load(open(sys.argv[2]))
+assert r["degraded"] is True and "Steiner point cap 60" in r["degraded_reason"], r.get("degraded_reason")
+assert r["mesh"]["degraded"] is True and r["params_used"]["mesh"]["max_steiner"] == 60
+print("degraded said:", w[0]["message"])
+PY
+grep -q "degraded" "$TP_TMP/gd.err" || tp_fail "degraded: no line on stderr"
+"$W" mesh "$OUTD/mask.nii.gz" -o "$TP_TMP/gd_off.vtu" --max-steiner 60 > "$TP_TMP/gd_mesh.json" 2> "$TP_TMP/gd_mesh.err" ||
+  tp_fail "offline degraded mesh"
+cmp "$OUTD/mesh.vtu" "$TP_TMP/gd_off.vtu" || tp_fail "degraded: run's mesh differs from mesh's"
+"$PY" -c 'import json,sys; r=json.load(open(sys.argv[1])); sys.exit(0 if r["degraded"] is True and r["degraded_reason"] else 1)' \
+  "$TP_TMP/gd_mesh.json" || tp_fail "mesh does not print degraded"
+grep -q "degraded" "$TP_TMP/gd_mesh.err" || tp_fail "mesh: no degraded line on stderr"
+"$W" tetra "$SH/surfaces/heart_s2.off.gz" -o "$TP_TMP/h.vtu" --max-steiner 4000 > "$TP_TMP/h.json" 2> /dev/null || tp_fail "tetra"
+"$PY" -c 'import json,sys; r=json.load(open(sys.argv[1])); sys.exit(0 if r["degraded"] is True and r["quality_fallback"] is True else 1)' \
+  "$TP_TMP/h.json" || tp_fail "tetra does not print degraded"
 
 tp_log "LBF params reach the segmentation as segment's options"
 OUT2=$TP_TMP/results/ge/params

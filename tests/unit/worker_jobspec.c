@@ -143,6 +143,8 @@ static void test_invalid_fields(void **state)
   expect_bad("\"edge_mm\":3", "\"edge_mm\":-3", "params.mesh.edge_mm");
   expect_bad("\"radius_edge\":2", "\"radius_edge\":101", "params.mesh.radius_edge");
   expect_bad("\"min_dihedral\":15", "\"min_dihedral\":31", "params.mesh.min_dihedral");
+  expect_bad("\"min_dihedral\":15", "\"min_dihedral\":15,\"max_steiner\":0", "params.mesh.max_steiner");
+  expect_bad("\"min_dihedral\":15", "\"min_dihedral\":15,\"max_steiner\":2.5", "params.mesh.max_steiner");
   expect_bad("\"method\":\"lbf\"", "\"method\":\"magic\"", "params.method");
   expect_bad("\"method\":\"lbf\"", "\"method\":\"lbf\",\"extra\":1", "params.extra");
   expect_bad("\"lbf\":{\"sigma\":2.5,\"max_iter\":100,\"coarse\":false}", "\"lbf\":3", "params.lbf");

@@ -38,6 +38,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <limits.h>
+#include <pthread.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -87,6 +88,8 @@ struct pool {
   struct slot *slots;
   uv_timer_t tick, grace;
   uv_async_t kick;
+  pthread_mutex_t kick_mu;     /* pool_kick (any thread) against the kick handle's close */
+  int kick_open;
   int handles;                 /* tick, grace, kick while open */
   int stopping;
   void (*done)(void *);
@@ -298,7 +301,7 @@ static void commit_run(uv_work_t *w)
     snprintf(o->kind, sizeof o->kind, "%s", f->kind);
     snprintf(o->path, sizeof o->path, "%s/%.63s", s->out_rel, f->name);
     o->size = size;
-    snprintf(o->hash, sizeof o->hash, "%s", hash);
+    snprintf(o->hash, sizeof o->hash, "%.32s", hash);
     have_mask |= !strcmp(f->kind, "mask");
   }
   if (!have_mask) {
@@ -379,7 +382,7 @@ static void slot_release(struct slot *s)
     /* the last job: close the pool's own handles, then done */
     if (!uv_is_closing((uv_handle_t *)&p->tick)) close_handles(p);
   } else if (!p->stopping) {
-    uv_async_send(&p->kick);  /* a slot is free */
+    pool_kick(p);  /* a slot is free */
   }
 }
 
@@ -618,11 +621,20 @@ static void on_tick(uv_timer_t *t)
   dispatch(p);
 }
 
-static void on_kick(uv_async_t *a) { dispatch(a->data); }
+/* A kick comes after an enqueue or a DELETE: both a cancel and a claim are looked at at once. */
+static void on_kick(uv_async_t *a)
+{
+  struct pool *p = a->data;
+  check_cancels(p);
+  dispatch(p);
+}
 
 void pool_kick(struct pool *p)
 {
-  if (p) uv_async_send(&p->kick);
+  if (!p) return;
+  pthread_mutex_lock(&p->kick_mu);
+  if (p->kick_open) uv_async_send(&p->kick);
+  pthread_mutex_unlock(&p->kick_mu);
 }
 
 /* ---- recovery and stop ---- */
@@ -665,6 +677,9 @@ static void on_pool_closed(uv_handle_t *h)
 
 static void close_handles(struct pool *p)
 {
+  pthread_mutex_lock(&p->kick_mu);
+  p->kick_open = 0;
+  pthread_mutex_unlock(&p->kick_mu);
   uv_close((uv_handle_t *)&p->tick, on_pool_closed);
   uv_close((uv_handle_t *)&p->grace, on_pool_closed);
   uv_close((uv_handle_t *)&p->kick, on_pool_closed);
@@ -693,6 +708,7 @@ void pool_stop(struct pool *p, int grace_s, void (*done)(void *), void *arg)
     close_handles(p);
     return;
   }
+  check_cancels(p);  /* a cancelled job does not get the grace period */
   log_info("pool", "stop: waiting for running jobs jobs=%d grace_s=%d", busy, grace_s);
   uv_timer_start(&p->grace, on_grace, (uint64_t)grace_s * 1000, 0);
 }
@@ -700,6 +716,7 @@ void pool_stop(struct pool *p, int grace_s, void (*done)(void *), void *arg)
 void pool_free(struct pool *p)
 {
   if (!p) return;
+  pthread_mutex_destroy(&p->kick_mu);
   free(p->slots);
   free(p);
 }
@@ -712,6 +729,7 @@ int pool_start(uv_loop_t *loop, const struct pool_env *env, struct pool **out, c
   if (!p) return TP_ENOMEM;
   p->loop = loop;
   p->env = *env;
+  pthread_mutex_init(&p->kick_mu, NULL);
   p->nslots = cfg_workers(env->cfg);
   p->slots = calloc((size_t)p->nslots, sizeof *p->slots);
   if (!p->slots) { rc = TP_ENOMEM; goto fail; }
@@ -743,6 +761,7 @@ int pool_start(uv_loop_t *loop, const struct pool_env *env, struct pool **out, c
   uv_timer_init(loop, &p->tick);
   uv_timer_init(loop, &p->grace);
   uv_async_init(loop, &p->kick, on_kick);
+  p->kick_open = 1;
   p->tick.data = p->grace.data = p->kick.data = p;
   p->handles = 3;
   uv_timer_start(&p->tick, on_tick, 0, TICK_MS);

@@ -85,6 +85,7 @@ struct run {
   int64_t job;
   const char *stage;   /* the stage running (for the error line) */
   double stage_t0, done_w, total_w;
+  double fraction;     /* the last one said */
   struct pipe_segment_report *seg;
   struct pipe_mesh_report *mesh;
   cJSON *timings;      /* seconds per stage, into report.json */
@@ -188,9 +189,14 @@ static void on_progress(void *ctx, const char *stage, double frac)
     r->done_w += w;
   }
   if (frac <= 0) return; /* a stage's start moves nothing: its "stage" line says it */
+  double f = (r->done_w + (frac < 1 ? w * frac : 0)) / r->total_w;
+  f = !strcmp(stage, "write") && frac >= 1 ? 1.0 : round(fmin(1.0, fmax(0.0, f)) * 1e4) / 1e4;
+  /* never backwards (a profile may run the level set twice), and within a stage at most one line
+   * per 1 % of the job (the LBF tells every iteration) */
+  if (f < r->fraction || (frac < 1 && f < r->fraction + 0.01)) return;
+  r->fraction = f;
   ev_init(&ev, r, WEV_PROGRESS, stage);
-  double f = (r->done_w + (frac > 0 && frac < 1 ? w * frac : 0)) / r->total_w;
-  ev.fraction = !strcmp(stage, "write") && frac >= 1 ? 1.0 : round(fmin(1.0, fmax(0.0, f)) * 1e4) / 1e4;
+  ev.fraction = f;
   emit(r, &ev, NULL);
 }
 

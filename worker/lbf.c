@@ -1185,6 +1185,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
       s.converged = 1;
       break;
     }
+    if (p->progress) p->progress(p->progress_ctx, (double)(it + 1) / p->max_iter);
   }
   s.iterations = it;
   s.last_changes = window;

@@ -76,6 +76,9 @@ struct lbf_params {
   int nthreads;         /* <= 0: gauss_default_threads() */
   int img_scratch;      /* 1: img->data is the caller's scratch copy and may be overwritten with the
                            [0, 255] intensities (one field less); 0: img is left as it is */
+  void (*progress)(void *ctx, double fraction); /* optional: after each iteration, with
+                           iterations / max_iter (the convergence rule may stop it sooner) */
+  void *progress_ctx;   /* borrowed, passed to progress */
 };
 
 #define LBF_HIST 512

@@ -28,6 +28,19 @@ static void tell(const struct pipe_progress *p, const char *stage, double f)
   if (p && p->fn) p->fn(p->ctx, stage, f);
 }
 
+/* A stage's own progress (LBF iterations, remeshing passes) as that stage's fraction, below 1:
+ * 1 is said once the stage's report is filled. */
+struct within {
+  const struct pipe_progress *p;
+  const char *stage;
+};
+
+static void tell_within(void *ctx, double f)
+{
+  const struct within *w = ctx;
+  if (f > 0 && f < 1) tell(w->p, w->stage, f);
+}
+
 /* ---- volume ---- */
 
 void pipe_volume_opts_default(struct pipe_volume_opts *o)
@@ -183,6 +196,11 @@ int pipe_segment(const struct pipe_segment_opts *o, struct mask *out, struct pip
   tell(&o->progress, "volume", 1);
   tell(&o->progress, "segment", 0);
   if (o->threads > 0 && so.lbf.nthreads <= 0) so.lbf.nthreads = o->threads;
+  struct within ws = {&o->progress, "segment"};
+  if (o->progress.fn) {
+    so.lbf.progress = tell_within;
+    so.lbf.progress_ctx = &ws;
+  }
   if ((rc = seg_run(&img, &so, &m, &r->seg, err, errlen))) goto fail;
   vol_free(&img); /* the mask is all that is left to write */
   double t2 = clock_now();
@@ -313,6 +331,11 @@ int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetme
     remesh_opts_default(&ro);
     ro.edge = r->edge_mm;
     ro.max_dist = 0.45 * vox;
+    struct within wr = {&o->progress, "remesh"};
+    if (o->progress.fn) {
+      ro.progress = tell_within;
+      ro.progress_ctx = &wr;
+    }
     if ((rc = remesh_surface(&mc, &ro, &rs, &r->remesh, err, errlen))) goto fail;
     if ((rc = surf_check(&rs, &r->surface, err, errlen))) goto fail;
     s = &rs;

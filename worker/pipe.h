@@ -6,8 +6,10 @@
  *
  * The stages are named as in the worker's event lines (wevent.h): "volume", "segment",
  * "surface", "remesh", "tetrahedra", "check", "write". An optional progress callback hears each
- * stage start (fraction 0) and end (fraction 1); the report's figures of a stage are filled
- * before its fraction-1 call, so the callback may read them. A mesh whose quality stage failed
+ * stage start (fraction 0) and end (fraction 1), and in between the long stages' own progress
+ * (segment: LBF iterations over max_iter, which may restart when a profile runs the level set
+ * more than once; remesh: passes); the report's figures of a stage are filled before its
+ * fraction-1 call, so the callback may read them. A mesh whose quality stage failed
  * and fell back to the recovery-only mesh is returned, but never silently: the report's
  * `degraded` is 1 and `reason` says why.
  *

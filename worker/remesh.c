@@ -33,6 +33,8 @@ void remesh_opts_default(struct remesh_opts *o)
   o->max_dist = 0;
   o->passes = 5;
   o->min_fold = 30;
+  o->progress = NULL;
+  o->progress_ctx = NULL;
 }
 
 struct ivec {
@@ -983,6 +985,7 @@ int remesh_surface(const struct surface *ref, const struct remesh_opts *o, struc
       goto fail;
     }
     grid_rebuild(&r);
+    if (o->progress) o->progress(o->progress_ctx, (double)(pass + 1) / o->passes);
   }
   /* compact */
   map = malloc((size_t)r.nv * sizeof(int));

@@ -35,6 +35,8 @@ struct remesh_opts {
   int passes;      /* split/collapse/flip/smooth passes (default 5) */
   double min_fold; /* degrees: smallest adjacent-face angle an operation may make (default 30;
                       <= 0 turns the check off) */
+  void (*progress)(void *ctx, double fraction); /* optional: after each pass, passes done / passes */
+  void *progress_ctx; /* borrowed, passed to progress */
 };
 
 struct remesh_stats {

@@ -195,9 +195,10 @@ static int serve(const struct http_req *req, struct http_resp *resp, const char 
     return http_resp_file(req, resp, &hf);
   }
 
-  /* not computed (or not this kind): where its job stands */
-  if (!s.stable)
-    return http_errorf(resp, 409, "series_receiving", "the series is still receiving instances; retry when it is stable");
+  /* not computed (or not this kind): where its job stands. A series still receiving gets its job
+   * too: it is queued now and starts once the series is stable (jobq_claim), so a client that asks
+   * right after the push learns where to look instead of being told to come back. */
+  (void)s;
   struct find_default fd;
   memset(&fd, 0, sizeof fd);
   fd.profile = profile;

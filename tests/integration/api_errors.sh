@@ -58,13 +58,21 @@ tp_check "storescu -xv pushes the CT" storescu -xv -aec TETRAPACS 127.0.0.1 "$TP
 S=/api/v1/series/$UID_CT
 expect 409 series_receiving "POST jobs while the series is receiving" POST "$S/jobs" \
   -H 'Content-Type: application/json' --data '{"profile": "ct-bone"}'
-expect 409 series_receiving "GET mesh while the series is receiving" GET "$S/mesh?profile=ct-bone"
-expect 409 series_receiving "GET mask while the series is receiving" GET "$S/mask?profile=ct-bone"
+[ "$(tp_sql "$DATA" 'SELECT count(*) FROM jobs')" = 0 ] || tp_fail "a POST created a job for a receiving series"
 req GET "$S/results"
 [ "$CODE" = 200 ] || tp_fail "GET results of a receiving series: $CODE"
 "$TP_PY" -c 'import json,sys; o=json.load(open(sys.argv[1])); assert o["series_state"]=="receiving" and o["profiles"]==[], o' \
   "$TP_TMP/body" || tp_fail "results of a receiving series: $BODY"
-[ "$(tp_sql "$DATA" 'SELECT count(*) FROM jobs')" = 0 ] || tp_fail "a job was created for a receiving series"
+# a GET of a result asks for it: the job is queued at once and waits for the series to be stable
+req GET "$S/mesh?profile=ct-bone"
+[ "$CODE" = 202 ] || tp_fail "GET mesh while the series is receiving: $CODE, expected 202: $BODY"
+req GET "$S/mask?profile=ct-bone"
+[ "$CODE" = 202 ] || tp_fail "GET mask while the series is receiving: $CODE, expected 202: $BODY"
+[ "$(tp_sql "$DATA" "SELECT count(*) || ' ' || min(state) FROM jobs")" = "1 queued" ] ||
+  tp_fail "GETs while receiving: expected one queued job: $(tp_sql "$DATA" 'SELECT id, state FROM jobs')"
+sleep 1.5
+[ "$(tp_sql "$DATA" "SELECT state FROM jobs")" = queued ] || tp_fail "a job of a receiving series was started"
+tp_log "ok: GETs while receiving queue one job, which waits"
 tp_stop_server_checked
 
 # ---- the same data, the series stable ----
@@ -173,6 +181,6 @@ n=$(tp_sql "$DATA" "SELECT count(*) FROM access_log")
 n413=$(tp_sql "$DATA" "SELECT count(*) FROM access_log WHERE route = 'jobs' AND status = 413")
 [ "$n413" -ge 2 ] || tp_fail "access_log holds $n413 rows of 413 on the jobs route"
 nmask=$(tp_sql "$DATA" "SELECT count(*) FROM access_log WHERE route = 'mesh' AND status = 202 AND series_uid = '$UID_CT' AND profile = 'ct-bone' AND requester = '127.0.0.1'")
-[ "$nmask" = 1 ] || tp_fail "access_log holds $nmask rows of the 202 mesh request"
+[ "$nmask" = 2 ] || tp_fail "access_log holds $nmask rows of the 202 mesh request (one while receiving, one when stable)"
 tp_log "ok: access_log holds $n rows"
 tp_log "PASS api_errors"

@@ -543,6 +543,7 @@ int cmd_run(int argc, char **argv)
   }
   /* the mask is written now and meshed as read back: its geometry as the file stores it (NIfTI
    * keeps the sform in float32), so that mesh.vtu is `tetrapacs-worker mesh mask.nii.gz`'s */
+  R.stage = "write";
   tmp_live[0] = 1;
   if ((rc = nii_write_mask(tmp_paths[0], &m, err, sizeof err))) goto fail;
   if (meshing) {
@@ -657,7 +658,7 @@ fail:
   ev_init(&ev, &R, WEV_ERROR, R.stage && R.stage[0] ? R.stage : NULL);
   snprintf(ev.code, sizeof ev.code, "%s", tp_errname(rc));
   ev.exit_status = tp_err_exit(rc);
-  snprintf(ev.message, sizeof ev.message, "%s", err[0] ? err : tp_strerror(rc));
+  snprintf(ev.message, sizeof ev.message, "%.*s", (int)sizeof ev.message - 1, err[0] ? err : tp_strerror(rc));
   emit(&R, &ev, NULL);
 done:
   cJSON_Delete(report);

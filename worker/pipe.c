@@ -57,12 +57,15 @@ struct stream_out {
   struct nii_writer *w;
   size_t plane;
   int nofit; /* int16 refused a plane: start again as float32 */
+  struct pipe_volume_report *r; /* gets the volume's dim and geometry */
 };
 
 static int stream_begin(void *ctx, const int dim[4], const double m[4][4], char *err, size_t errlen)
 {
   struct stream_out *s = ctx;
   s->plane = (size_t)dim[0] * (size_t)dim[1];
+  memcpy(s->r->dim, dim, sizeof s->r->dim);
+  vol_mat_copy(s->r->ijk_to_lps, m);
   return nii_writer_open(s->path, dim, m, s->dtype, &s->w, err, errlen);
 }
 
@@ -83,14 +86,14 @@ static int stream_volume(const struct pipe_volume_opts *po, struct pipe_volume_r
                          size_t errlen)
 {
   struct series_opts o = po->series;
-  struct stream_out s = {po->out_path, NII_INT16, NULL, 0, 0};
+  struct stream_out s = {po->out_path, NII_INT16, NULL, 0, 0, r};
   struct series_sink sink = {stream_begin, stream_plane, &s};
   struct volume none;
   o.sink = &sink;
   int rc = series_load(po->inputs, po->ninputs, &o, &none, &r->series, err, errlen);
   if (rc && s.nofit) {
     nii_writer_abort(s.w);
-    s = (struct stream_out){po->out_path, NII_FLOAT32, NULL, 0, 0};
+    s = (struct stream_out){po->out_path, NII_FLOAT32, NULL, 0, 0, r};
     err[0] = 0;
     rc = series_load(po->inputs, po->ninputs, &o, &none, &r->series, err, errlen);
   }

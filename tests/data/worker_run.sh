@@ -201,11 +201,15 @@ expect_fail 110 "not JSON" "$TP_TMP/b5.json" "$F"
 grep -q '"job":0' "$TP_TMP/f.out" || tp_fail "a spec without a job id: error line not for job 0"
 "$W" run "$TP_TMP/nonexistent.json" > "$TP_TMP/f.out" 2>&1 && tp_fail "a missing spec file accepted"
 
-tp_log "memory_mb too small: TP_ENOMEM (3)"
-F=$TP_TMP/results/mem
-spec 60 "$GE" "$GE_UID" generic "$F" mask,mesh '{}' '{"limits":{"memory_mb":32,"nice":0,"timeout_s":60}}' > "$TP_TMP/m.json"
-expect_fail 3 "" "$TP_TMP/m.json" "$F"
-grep -q '"code":"TP_ENOMEM"' "$TP_TMP/f.out" || tp_fail "memory: not TP_ENOMEM"
+if [ -n "${TP_SANITIZE:-}" ]; then
+  tp_log "memory_mb: skipped under the sanitizers (ASan reserves terabytes of address space)"
+else
+  tp_log "memory_mb too small: TP_ENOMEM (3)"
+  F=$TP_TMP/results/mem
+  spec 60 "$GE" "$GE_UID" generic "$F" mask,mesh '{}' '{"limits":{"memory_mb":32,"nice":0,"timeout_s":60}}' > "$TP_TMP/m.json"
+  expect_fail 3 "" "$TP_TMP/m.json" "$F"
+  grep -q '"code":"TP_ENOMEM"' "$TP_TMP/f.out" || tp_fail "memory: not TP_ENOMEM"
+fi
 
 tp_log "output_dir that cannot be written"
 : > "$TP_TMP/plainfile"
@@ -221,6 +225,8 @@ expect_fail 4 "report.json" "$TP_TMP/o2.json" "$F"
 # fsync of the outputs fails (the fault injector): TP_EIO, no temporary left
 F=$TP_TMP/results/fsync
 echo "file .tmp-63-" > "$TP_TMP/fault.ctl"
+# under ASan the injector comes before ASan's runtime in the library list (as in ingest_fsyncfail)
+[ -z "${TP_SANITIZE:-}" ] || export ASAN_OPTIONS="${ASAN_OPTIONS:-}${ASAN_OPTIONS:+:}verify_asan_link_order=0"
 spec 63 "$GE" "$GE_UID" generic "$F" mask '{}' > "$TP_TMP/o3.json"
 LD_PRELOAD=$TP_TOOLS/fsyncfail.so TP_FAULT_CTL=$TP_TMP/fault.ctl expect_fail 4 "fsync" "$TP_TMP/o3.json" "$F"
 [ -s "$TP_TMP/fault.ctl.hits" ] || tp_fail "the fsync failure was not injected"

@@ -51,7 +51,7 @@ PRELOADS    := $(patsubst tests/preload/%.c,$(BUILD)/tools/%.so,$(wildcard tests
 BINS := $(BUILD)/bin/tetrapacsd $(BUILD)/bin/tetrapacs-worker
 GEN  := $(BUILD)/gen/tp_err_gen.h
 
-.PHONY: all run test bench bench-ingest bench-volume bench-seg bench-mesh sanitize valgrind fuzz \
+.PHONY: all run test bench bench-ingest bench-volume bench-seg bench-mesh bench-service sanitize valgrind fuzz \
         deps deps-ok clean docs
 all: $(BINS) $(UNIT_SERVER) $(UNIT_WORKER) $(TOOLS) $(PRELOADS) proto/errors.md
 
@@ -126,7 +126,7 @@ valgrind: deps-ok
 fuzz: deps-ok
 	bash tests/fuzz/run.sh $(FUZZ_SECONDS)
 
-bench: bench-ingest bench-volume bench-seg bench-mesh
+bench: bench-ingest bench-volume bench-seg bench-mesh bench-service
 bench-ingest: all
 	TP_BUILD=$(BUILD) bash tests/bench/ingest.sh
 bench-volume: all
@@ -135,6 +135,8 @@ bench-seg: all
 	TP_BUILD=$(BUILD) bash tests/bench/seg.sh
 bench-mesh: all
 	TP_BUILD=$(BUILD) bash tests/bench/mesh.sh
+bench-service: all
+	TP_BUILD=$(BUILD) bash tests/bench/service.sh
 
 clean:
 	rm -rf build build-san build-fuzz

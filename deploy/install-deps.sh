@@ -26,6 +26,8 @@ TEST_PKGS=(
   libgdcm-tools           # gdcmconv --raw: independent JPEG 2000 decode
   dcm2niix                # reference converter (volume checks and benchmark)
   tetgen                  # reference mesher (benchmark)
+  wrk                     # HTTP load generator (bench-service: 16 concurrent mesh downloads)
+  nginx                   # the file-serving peer of bench-service (started with its own config in a temp dir)
   python3 python3-vtk9 python3-nibabel python3-meshio python3-numpy
   sqlite3
   xxhash python3-xxhash   # xxhsum -H2 / xxhash.xxh3_128: the tests check the indexed content hashes

@@ -17,8 +17,8 @@
 #     (finished -> the 200 read). The peer: the same offline commands (`tetrapacs-worker
 #     segment` then `mesh` on the mask, same profile, seed, label, thread count and niceness as
 #     the job) run on the same files just before (the pushed files) and just after (the stored
-#     files) the service's run; their mean is the offline time (ct-bone and the brains, minutes
-#     each: one run, after). Overhead = served - stable wait - offline; own = served - stable
+#     files) the service's run; their mean is the offline time (the brains, minutes each: one
+#     run, after). Overhead = served - stable wait - offline; own = served - stable
 #     wait - the stages (the service's part inside its one run, free of the drift between runs). CPU and peak memory per command: report.json has neither, so the offline
 #     commands are measured (/usr/bin/time: user + sys, maximum resident set) per command,
 #     `segment` (stages volume + segment) and `mesh` (surface ... write); the service's job CPU
@@ -37,8 +37,10 @@
 # Bars (issue 13): beyond the stable wait, the service adds at most 2 s to the offline commands;
 # serving >= 0.8x nginx's throughput. Prints the logs, then one table.
 # Environment: TP_BUILD, TP_SHARED; BENCH_PARTS (default "latency throughput serve"; serve needs
-# latency's CT), BENCH_STABLE_S (2), BENCH_THREADS (cores), BENCH_NICE (10, the job's niceness;
-# the offline commands run under the same), BENCH_TPUT_N (6), BENCH_WRK_S (10), BENCH_MR_LABEL (0:
+# latency's CT), BENCH_STABLE_S (2), BENCH_THREADS (cores), BENCH_NICE (0: the job's niceness,
+# --job-nice, and the offline commands'; at the service's default 10 both sides would get what
+# CPU the machine's other nice-0 processes leave, and comparing them would measure that load),
+# BENCH_TPUT_N (6), BENCH_WRK_S (10), BENCH_MR_LABEL (0:
 # the whole brain), BENCH_CASE_TIMEOUT (600 s per series), BENCH_SERIES
 # (the latency rows to run, default "ct-bone ct-organ-spleen mr-brain phantom-g1"), BENCH_STATE (where
 # the figures are saved, /tmp/tp-bench-service.state), BENCH_TABLE_FROM=FILE (print the table of a
@@ -54,7 +56,7 @@ SEEDPY=$TP_ROOT/tests/bench/seg_seed.py
 PARTS=${BENCH_PARTS:-latency throughput serve}
 STABLE=${BENCH_STABLE_S:-2}
 THREADS=${BENCH_THREADS:-$(nproc)}
-NICE=${BENCH_NICE:-10}
+NICE=${BENCH_NICE:-0}
 TPUT_N=${BENCH_TPUT_N:-6}
 WRK_S=${BENCH_WRK_S:-10}
 MR_LABEL=${BENCH_MR_LABEL:-0}
@@ -74,6 +76,7 @@ f3() { awk -v x="$1" 'BEGIN {if (x == "") print "-"; else printf "%.2f", x}'; }
 sub() { awk -v a="$1" -v b="$2" 'BEGIN {printf "%.3f", a - b}'; }
 jget() { "$PY" -c 'import json,sys; o=json.load(open(sys.argv[1])); v=eval(sys.argv[2]); print("" if v is None else v)' "$1" "$2"; }
 child_cpu() { awk -v tk="$(getconf CLK_TCK)" '{print ($16 + $17) / tk}' "/proc/$1/stat"; }
+own_cpu() { awk -v tk="$(getconf CLK_TCK)" '{print ($14 + $15) / tk}' "/proc/$1/stat"; }
 
 # copy_series SRC OUT K: the files of SRC with Study UID ROOT.K.1, Series UID ROOT.K.2 and new SOP
 # Instance UIDs (dcmodify keeps the JPEG 2000 pixel data as it is); prints the Series UID
@@ -119,9 +122,10 @@ lat_case() {
   R[$CASE,profile]=$prof R[$CASE,n]=$n R[$CASE,uid]=$uid
   R[$CASE,reps]=$reps
   [ "$reps" = 2 ] && offline 1 "$src" "$prof" "$sargs" "$margs"
-  local c0 c1 l0
+  local c0 c1 l0 o0 o1
   l0=$(cut -d' ' -f1 /proc/loadavg)
   c0=$(child_cpu "$TP_SERVER_PID")
+  o0=$(own_cpu "$TP_SERVER_PID")
   storescu -xv -aec TETRAPACS 127.0.0.1 "$TP_DICOM_PORT" "$src"/*.dcm > "$TP_TMP/storescu.$CASE.log" 2>&1 ||
     { tail -5 "$TP_TMP/storescu.$CASE.log" >&2; tp_fail "$CASE: storescu failed"; }
   if [ "$mode" = get ]; then
@@ -130,6 +134,8 @@ lat_case() {
     "$PY" "$CLIENT" post "$B" "$uid" "$prof" "$params" --timeout "$CASE_TO" > "$cli"
   fi
   c1=$(child_cpu "$TP_SERVER_PID")
+  o1=$(own_cpu "$TP_SERVER_PID")
+  R[$CASE,srv_cpu]=$(sub "$o1" "$o0")
   if [ "$(jget "$cli" 'o["ok"]')" != True ]; then
     tp_log "$CASE: not served: $(jget "$cli" 'o.get("error")'); job: $(curl -sS "$B/api/v1/jobs/$(jget "$cli" 'o["job"]')" 2>/dev/null | head -c 400)"
     R[$CASE,fail]=$(jget "$cli" 'o.get("error")')
@@ -144,8 +150,11 @@ lat_case() {
   local ts
   ts=$(jget "$cli" 'o["t_served"]')
   R[$CASE,stable]=$(sub "$st" "$li")
-  R[$CASE,accept]=$(sub "$cr" "$st")
-  R[$CASE,queue]=$(sub "$sa" "$cr")
+  # a GET while the series is still receiving creates the job at once (it starts once the series
+  # is stable): accept is then 0 and the queue wait counts from stable_at, so that the columns
+  # add up to served
+  R[$CASE,accept]=$(awk -v c="$cr" -v s="$st" 'BEGIN {printf "%.3f", c > s ? c - s : 0}')
+  R[$CASE,queue]=$(awk -v a="$sa" -v c="$cr" -v s="$st" 'BEGIN {printf "%.3f", a - (c > s ? c : s)}')
   R[$CASE,run]=$(sub "$fin" "$sa")
   R[$CASE,serve]=$(sub "$ts" "$fin")
   R[$CASE,served]=$(sub "$ts" "$li")
@@ -212,7 +221,7 @@ if [ $RUN = 1 ] && want latency; then
   tp_start_server "$DATA" --stable-age-s "$STABLE" --workers 1 --job-threads "$THREADS" --job-nice "$NICE" --log-level warn
   B=http://127.0.0.1:$TP_HTTP_PORT
   LAT_PID=$TP_SERVER_PID
-  lat_case ct-bone "$CT" ct-bone get "" "" "" 1
+  lat_case ct-bone "$CT" ct-bone get "" "" ""
   lat_case ct-organ-spleen "$CT2" ct-organ post "{\"seed_mm\": [${SEED}]}" "--seed-mm $SEED" ''
   # the brains: their mesh is minutes, so the offline peer runs once (after); BENCH_MR_LABEL=N meshes
   # label N only (the white matter's surface, 3, took longer than the whole brain's here)
@@ -358,17 +367,18 @@ if want latency; then
   echo "   drift between them); own = served - stable - stages = accept + queue + (run - stages) + serve, the"
   echo "   service's part measured inside its one run; CPU + = the job's CPU - the offline commands' CPU"
   echo
-  echo "   stages of the service's run (report.json timings, s) | offline per command: wall s, CPU s (user+sys), peak RSS MB | job CPU s"
-  L='| %-15s | %6s | %7s | %7s | %6s | %6s | %6s | %6s | %6s | %-22s | %-22s | %7s | %8s |\n'
-  printf "$L" series volume segment surface remesh tetra check write tets 'segment wall/CPU/MB' 'mesh wall/CPU/MB' 'job CPU' 'mesh MB'
-  printf '|%s|%s|%s|%s|%s|%s|%s|%s|%s|%s|%s|%s|%s|\n' ----------------- -------- --------- --------- -------- -------- \
-    -------- -------- -------- ------------------------ ------------------------ --------- ----------
+  echo "   stages of the service's run (report.json timings, s; write = total - the others) | offline per command:"
+  echo "   wall s, CPU s (user+sys), peak RSS MB | CPU s over the case of the job (tetrapacsd's reaped children) and of tetrapacsd"
+  L='| %-15s | %6s | %7s | %7s | %6s | %6s | %6s | %6s | %6s | %-22s | %-22s | %7s | %7s | %7s |\n'
+  printf "$L" series volume segment surface remesh tetra check write tets 'segment wall/CPU/MB' 'mesh wall/CPU/MB' 'job CPU' 'srv CPU' 'mesh MB'
+  printf '|%s|%s|%s|%s|%s|%s|%s|%s|%s|%s|%s|%s|%s|%s|\n' ----------------- -------- --------- --------- -------- -------- \
+    -------- -------- -------- ------------------------ ------------------------ --------- --------- ---------
   for c in "${CASES[@]}"; do
     [ -n "${R[$c,fail]:-}" ] && continue
     printf "$L" "$c" "$(f3 "${R[$c,volume]}")" "$(f3 "${R[$c,segment]}")" "$(f3 "${R[$c,surface]}")" "$(f3 "${R[$c,remesh]}")" \
       "$(f3 "${R[$c,tetrahedra]}")" "$(f3 "${R[$c,check]}")" "$(f3 "${R[$c,write]}")" "${R[$c,tets]:--}" \
       "$(f3 "${R[$c,off_seg]}")/${R[$c,seg_cpu]}/${R[$c,seg_rss]}" "$(f3 "${R[$c,off_mesh]}")/${R[$c,mesh_cpu]}/${R[$c,mesh_rss]}" \
-      "$(f3 "${R[$c,svc_cpu]}")" "${R[$c,mb]}"
+      "$(f3 "${R[$c,svc_cpu]}")" "$(f3 "${R[$c,srv_cpu]}")" "${R[$c,mb]}"
   done
 fi
 if want throughput; then

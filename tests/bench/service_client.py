@@ -2,11 +2,12 @@
 result, from right after the push until the mesh is served, on one kept-alive HTTP connection.
 
   service_client.py get  BASE UID PROFILE [--timeout S] [--poll S]
-      GET .../mesh?profile=P until 200: 409 while the series is receiving, then 202 (the first
-      creates the on-demand job; its Location names it), then 200 with the file.
+      GET .../mesh?profile=P until it is not 409: 202 creates the on-demand job (or 200: done).
   service_client.py post BASE UID PROFILE PARAMS_JSON [--timeout S] [--poll S]
-      POST .../jobs {"profile", "params"} until 202 (409 while receiving), GET the job until
-      done, then GET .../mesh?profile=P (200).
+      POST .../jobs {"profile", "params"} until 202 (409 while receiving).
+In both, the job the 202's Location names is then polled (GET /api/v1/jobs/{id}, a read) until
+done, and .../mesh?profile=P fetched (200): the 202 says where the job stands, and asking the
+mesh URL again would be a job request each time.
 
 Prints one JSON line: t_accepted (the 202 that created or joined the job, epoch s), job, t_done
 (post: the job seen done), t_served (the 200's body read whole), bytes, codes (count per status),
@@ -62,15 +63,16 @@ def main():
         if mode == "get":
             while time.time() < deadline:
                 r, data = req("GET", mesh)
-                if r.status == 200:
+                if r.status == 200:  # already done
                     out["t_served"] = time.time()
                     out["bytes"] = len(data)
                     out["ok"] = True
                     break
-                if r.status == 202 and out["job"] is None:
+                if r.status == 202:
                     out["t_accepted"] = time.time()
                     out["job"] = int(r.getheader("Location").rsplit("/", 1)[1])
-                elif r.status not in (202, 409):
+                    break
+                if r.status != 409:
                     out["error"] = "%d %s" % (r.status, data[:300].decode("utf-8", "replace"))
                     break
                 time.sleep(poll)
@@ -86,23 +88,24 @@ def main():
                     out["error"] = "POST %d %s" % (r.status, data[:300].decode("utf-8", "replace"))
                     break
                 time.sleep(poll)
-            while out["job"] is not None and time.time() < deadline:
-                r, data = req("GET", "/api/v1/jobs/%d" % out["job"])
-                st = json.loads(data).get("state") if r.status == 200 else None
-                if st == "done":
-                    out["t_done"] = time.time()
-                    r, data = req("GET", mesh)
-                    if r.status == 200:
-                        out["t_served"] = time.time()
-                        out["bytes"] = len(data)
-                        out["ok"] = True
-                    else:
-                        out["error"] = "GET mesh after done: %d" % r.status
-                    break
-                if st in ("failed", "cancelled") or r.status != 200:
-                    out["error"] = "job %s: %s" % (out["job"], data[:300].decode("utf-8", "replace"))
-                    break
-                time.sleep(poll)
+        # the job named by the 202's Location, until done; then the mesh
+        while out["job"] is not None and not out["ok"] and time.time() < deadline:
+            r, data = req("GET", "/api/v1/jobs/%d" % out["job"])
+            st = json.loads(data).get("state") if r.status == 200 else None
+            if st == "done":
+                out["t_done"] = time.time()
+                r, data = req("GET", mesh)
+                if r.status == 200:
+                    out["t_served"] = time.time()
+                    out["bytes"] = len(data)
+                    out["ok"] = True
+                else:
+                    out["error"] = "GET mesh after done: %d" % r.status
+                break
+            if st in ("failed", "cancelled") or r.status != 200:
+                out["error"] = "job %s: %s" % (out["job"], data[:300].decode("utf-8", "replace"))
+                break
+            time.sleep(poll)
         if not out["ok"] and "error" not in out:
             out["error"] = "timed out after %.0f s" % opts["--timeout"]
     except Exception as e:  # the bench prints the failure and goes on with the other rows

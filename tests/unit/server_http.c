@@ -670,10 +670,6 @@ static void errors_and_jobs(void **state)
   assert_int_equal(a.status, 400);
   error_of(&a, "unknown_profile");
   free(a.raw);
-  get(&a, "GET", "/api/v1/series/" UID_RECEIVING "/mesh?profile=ct-bone", NULL);
-  assert_int_equal(a.status, 409);
-  error_of(&a, "series_receiving");
-  free(a.raw);
   get(&a, "GET", "/api/v1/series/" UID_STABLE "/mesh?profile=ct-organ", NULL);  /* needs its seed */
   assert_int_equal(a.status, 400);
   assert_non_null(strstr(error_of(&a, "params_required"), "seed_mm"));
@@ -733,6 +729,11 @@ static void errors_and_jobs(void **state)
   get(&a, "GET", "/api/v1/series/" UID_FAILED "/results", NULL);
   assert_int_equal(a.status, 200);
   assert_non_null(strstr(a.body, "\"state\":\"failed\",\"reason\":\"seed point outside"));
+  free(a.raw);
+  /* a GET while the series is receiving queues its job (it starts once the series is stable) */
+  get(&a, "GET", "/api/v1/series/" UID_RECEIVING "/mesh?profile=ct-bone", NULL);
+  assert_int_equal(a.status, 202);
+  assert_string_equal(hdr(&a, "Location"), "/api/v1/jobs/3");
   free(a.raw);
 }
 

@@ -7,11 +7,12 @@
 # offline `segment` of the same files, the mesh byte-identical to the offline `mesh` of that
 # mask; report.json with its fields. A degraded mesh (the quality stage stopped by a Steiner cap)
 # is said on a warning line, the result line, report.json, and by the offline mesh and tetra.
-# LBF params reach the segmentation as the CLI options do. The CT (JPEG 2000) with ct-bone, mask only, equal to the offline mask. Refusals: invalid specs
-# exit 110 naming the field; memory_mb too small exits 3 (TP_ENOMEM); an output_dir that cannot
-# be written, a report that cannot be created and a failing fsync fail cleanly with no temporary
-# left; a wrong series UID is refused (42); another parent than parent_pid is refused (11); a
-# worker whose parent is killed dies with it.
+# LBF params reach the segmentation as the CLI options do. The CT (JPEG 2000) with ct-organ: the
+# spleen from a seed, mask and mesh equal to the offline segment and mesh, Dice >= 0.90.
+# Refusals: invalid specs exit 110 naming the field; memory_mb too small exits 3 (TP_ENOMEM); an
+# output_dir that cannot be written, a report that cannot be created and a failing fsync fail
+# cleanly with no temporary left; a wrong series UID is refused (42); another parent than
+# parent_pid is refused (11); a worker whose parent is killed dies with it.
 . "$(dirname "$0")/../lib.sh"
 W=$TP_BIN/tetrapacs-worker
 SH=$(realpath "$TP_SHARED") # a spec's directories are canonical (no ".." component)
@@ -177,13 +178,22 @@ check_events "$TP_TMP/gp.out" "$OUT2" || tp_fail "params run: events"
 same_mask "$OUT2/mask.nii.gz" "$TP_TMP/gp_off.nii.gz" || tp_fail "params: masks differ"
 cmp -s "$OUT2/mask.nii.gz" "$OUT/mask.nii.gz" && tp_fail "params had no effect (mask equal to the defaults')"
 
-tp_log "mask job, ct-bone, the CT (JPEG 2000)"
-OUT3=$TP_TMP/results/ct/ct-bone
-spec 43 "$CT" "$CT_UID" ct-bone "$OUT3" mask '{}' > "$TP_TMP/ct.json"
+tp_log "mask+mesh job, ct-organ, the CT (JPEG 2000): the spleen from a seed, the surface meshed as it is"
+SEED=$("$PY" "$TP_ROOT/tests/bench/seg_seed.py" "$SH/ct-abdomen/reference/totalsegmentator.nii.gz" 1)
+OUT3=$TP_TMP/results/ct/ct-organ
+spec 43 "$CT" "$CT_UID" ct-organ "$OUT3" mask,mesh "{\"seed_mm\":[$SEED],\"mesh\":{\"label\":1,\"edge_mm\":0}}" > "$TP_TMP/ct.json"
+t0=$(date +%s%N)
 "$W" run "$TP_TMP/ct.json" > "$TP_TMP/ct.out" 2> "$TP_TMP/ct.err" || { cat "$TP_TMP/ct.err"; tp_fail "CT run failed"; }
+t1=$(date +%s%N)
+tp_log "CT run took $(( (t1 - t0) / 1000000 )) ms"
 check_events "$TP_TMP/ct.out" "$OUT3" || tp_fail "CT run: events"
-"$W" segment "$CT" -o "$TP_TMP/ct_off.nii.gz" --profile ct-bone > /dev/null || tp_fail "offline CT segment"
+"$W" segment "$CT" -o "$TP_TMP/ct_off.nii.gz" --profile ct-organ --seed-mm "$SEED" > /dev/null || tp_fail "offline CT segment"
 same_mask "$OUT3/mask.nii.gz" "$TP_TMP/ct_off.nii.gz" || tp_fail "CT: masks differ"
+"$W" mesh "$TP_TMP/ct_off.nii.gz" -o "$TP_TMP/ct_off.vtu" --label 1 --edge-mm 0 > /dev/null || tp_fail "offline CT mesh"
+cmp "$OUT3/mesh.vtu" "$TP_TMP/ct_off.vtu" || tp_fail "CT: run's mesh differs from mesh's"
+d=$("$PY" "$TP_ROOT/tests/bench/seg_seed.py" --dice "$SH/ct-abdomen/reference/totalsegmentator.nii.gz" 1 "$OUT3/mask.nii.gz")
+tp_log "spleen Dice vs TotalSegmentator: $d"
+awk -v a="$d" 'BEGIN {exit !(a >= 0.90)}' || tp_fail "spleen Dice $d < 0.90"
 
 tp_log "invalid specs: exit 110 with the field named"
 F=$TP_TMP/results/bad

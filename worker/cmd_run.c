@@ -32,7 +32,7 @@
 #define XXH_INLINE_ALL
 #include <xxhash.h>
 
-#include "../server/version.h" /* the project's one version string (TP_VERSION) */
+#include "version.h"
 #include "clock.h"
 #include "cmd.h"
 #include "jobspec.h"

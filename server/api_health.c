@@ -2,6 +2,7 @@
  * server is up (see api_health.h). */
 #include "api_health.h"
 
+#include "jobq.h"
 #include "tp_err.h"
 #include "version.h"
 
@@ -26,6 +27,12 @@ int api_health_get(const struct http_req *req, struct http_resp *resp)
   cJSON_AddNumberToObject(o, "series", (double)c.series);
   cJSON_AddNumberToObject(o, "instances", (double)c.instances);
   cJSON_AddNumberToObject(o, "free_disk_mb", (double)free_mb);
+  /* the job queue: how much work waits and runs (monitoring sees a growing queue or failures) */
+  int64_t by[5];
+  if (req->ctx->jobq && jobq_counts(req->ctx->jobq, by) == 0) {
+    cJSON *j = cJSON_AddObjectToObject(o, "jobs");
+    for (int i = 0; j && i < 5; i++) cJSON_AddNumberToObject(j, jobq_state_name((enum jobq_state)i), (double)by[i]);
+  }
   resp->status = ix_failed ? 503 : 200;
   resp->body = o;
   return 0;

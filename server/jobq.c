@@ -68,6 +68,11 @@ int jobq_mark_stale(struct jobq *q, const char *series_uid, double last_instance
 
 int jobq_log_access(struct jobq *q, const struct jobq_access *v, size_t n) { return q->ops->log_access(q, v, n); }
 
+int jobq_counts(struct jobq *q, int64_t by_state[5])
+{
+  return q->ops->counts ? q->ops->counts(q, by_state) : TP_ENOTSUP;
+}
+
 void jobq_close(struct jobq *q)
 {
   if (q) q->ops->close(q);

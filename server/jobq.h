@@ -100,6 +100,7 @@ struct jobq_ops {
                     int (*cb)(void *, const struct jobq_result *), void *arg);
   int (*mark_stale)(struct jobq *, const char *series_uid, double last_instance_at);
   int (*log_access)(struct jobq *, const struct jobq_access *v, size_t n);
+  int (*counts)(struct jobq *, int64_t by_state[5]);
   void (*close)(struct jobq *);
 };
 
@@ -150,6 +151,8 @@ int jobq_results_of(struct jobq *q, const char *series_uid, int (*cb)(void *arg,
 int jobq_mark_stale(struct jobq *q, const char *series_uid, double last_instance_at);
 /* Appends n access-log rows in one transaction. */
 int jobq_log_access(struct jobq *q, const struct jobq_access *v, size_t n);
+/* The number of jobs in each state (indexed by enum jobq_state). */
+int jobq_counts(struct jobq *q, int64_t by_state[5]);
 /* NULL is a no-op. */
 void jobq_close(struct jobq *q);
 

@@ -558,6 +558,23 @@ static int sq_log_access(struct jobq *q, const struct jobq_access *v, size_t n)
   return end(x, rc);
 }
 
+static int sq_counts(struct jobq *q, int64_t by_state[5])
+{
+  struct jobq_sqlite *x = (struct jobq_sqlite *)q;
+  for (int i = 0; i < 5; i++) by_state[i] = 0;
+  pthread_mutex_lock(&x->rmu);
+  sqlite3_stmt *st = prep(x->r, "SELECT state, count(*) FROM jobs GROUP BY state");
+  int rc = st ? 0 : TP_EDB, s;
+  while (st && (s = sqlite3_step(st)) == SQLITE_ROW) {
+    int k = jobq_state_parse(col(st, 0));
+    if (k >= 0) by_state[k] = sqlite3_column_int64(st, 1);
+  }
+  if (st && s != SQLITE_DONE) rc = dberr(x->r, "job counts");
+  sqlite3_finalize(st);
+  pthread_mutex_unlock(&x->rmu);
+  return rc;
+}
+
 static void sq_close(struct jobq *q)
 {
   struct jobq_sqlite *x = (struct jobq_sqlite *)q;
@@ -585,6 +602,7 @@ static const struct jobq_ops sqlite_ops = {
   .results_of = sq_results_of,
   .mark_stale = sq_mark_stale,
   .log_access = sq_log_access,
+  .counts = sq_counts,
   .close = sq_close,
 };
 

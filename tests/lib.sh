@@ -10,13 +10,26 @@ TP_TOOLS=$TP_BUILD/tools
 TP_PY=/usr/bin/python3
 TP_TMP=$(mktemp -d /tmp/tp-test.XXXXXX)
 TP_PIDS=()
+TP_MOUNTS=()
 
 tp_cleanup() {
-  local p
+  local p m
   for p in "${TP_PIDS[@]:-}"; do [ -n "$p" ] && kill -9 "$p" 2>/dev/null || true; done
+  if [ ${#TP_MOUNTS[@]} -gt 0 ]; then
+    sleep 0.3  # the killed processes let go of their files
+    for m in "${TP_MOUNTS[@]}"; do umount "$m" 2>/dev/null || umount -l "$m" 2>/dev/null || true; done
+  fi
   rm -rf "$TP_TMP"
 }
 trap tp_cleanup EXIT
+
+# tp_mount_tmpfs DIR SIZE: a small file system (tmpfs of SIZE, e.g. 24m) at DIR for the disk-full
+# tests, unmounted at exit after the test's processes are killed. Needs root.
+tp_mount_tmpfs() {
+  mkdir -p "$1"
+  mount -t tmpfs -o size="$2" tp-test-tmpfs "$1" || tp_fail "cannot mount a tmpfs at $1 (need root and mount permission)"
+  TP_MOUNTS+=("$1")
+}
 
 tp_log() { printf '[%s] %s\n' "$(date +%T)" "$*"; }
 tp_fail() { printf 'FAIL: %s\n' "$*" >&2; exit 1; }

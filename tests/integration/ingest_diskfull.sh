@@ -11,16 +11,7 @@ set -euo pipefail
 
 [ -x "$TP_SEND" ] || tp_fail "$TP_SEND not built"
 MNT=$TP_TMP/mnt
-mkdir -p "$MNT"
-mount -t tmpfs -o size=24m tp-diskfull "$MNT" || tp_fail "cannot mount a tmpfs here (need root and mount permission)"
-diskfull_cleanup() {
-  local p
-  for p in "${TP_PIDS[@]:-}"; do [ -n "$p" ] && kill -9 "$p" 2>/dev/null || true; done
-  sleep 0.3
-  umount "$MNT" 2>/dev/null || umount -l "$MNT" 2>/dev/null || true
-  tp_cleanup
-}
-trap diskfull_cleanup EXIT
+tp_mount_tmpfs "$MNT" 24m
 DATA=$MNT/data
 MIN_FREE=12
 tp_make_copies "$TP_TMP/load" 300 "$TP_SHARED"/ct-abdomen/dicom/*.dcm

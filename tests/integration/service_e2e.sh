@@ -106,6 +106,9 @@ n=$(tp_sql "$DATA" "SELECT count(*) FROM jobs WHERE state = 'done'")
 again=$(tp_sql "$DATA" "SELECT id FROM jobs WHERE profile = 'ct-bone' AND state IN ('queued', 'running')")
 [ -n "$again" ] || tp_fail "the stale ct-bone result was not queued again"
 
+[ "$(tp_health_field jobs | "$TP_PY" -c 'import ast,sys; print(ast.literal_eval(sys.stdin.read())["done"])')" = 3 ] ||
+  tp_fail "health does not count the 3 done jobs: $(curl -s "$B/api/v1/health")"
+
 # the access log has the result requests, with their statuses and bytes
 rows=$(tp_sql "$DATA" "SELECT count(*) FROM access_log WHERE route IN ('mask', 'mesh') AND series_uid = '$S'")
 [ "$rows" -ge 8 ] || { sleep 2; rows=$(tp_sql "$DATA" "SELECT count(*) FROM access_log WHERE route IN ('mask', 'mesh')"); }

@@ -139,16 +139,7 @@ tp_stop_server_checked
 
 # 7. the disk fills during a job: the data directory on a 10 MiB tmpfs (the CT is 3 MB, the mesh 15 MB)
 MNT=$TP_TMP/mnt
-mkdir -p "$MNT"
-mount -t tmpfs -o size=10m tp-svc-full "$MNT" || tp_fail "cannot mount a tmpfs (need root)"
-faults_cleanup() {
-  local p
-  for p in "${TP_PIDS[@]:-}"; do [ -n "$p" ] && kill -9 "$p" 2>/dev/null || true; done
-  sleep 0.3
-  umount "$MNT" 2>/dev/null || umount -l "$MNT" 2>/dev/null || true
-  tp_cleanup
-}
-trap faults_cleanup EXIT
+tp_mount_tmpfs "$MNT" 10m
 DATA=$MNT/data
 tp_start_server "$DATA" "${FLAGS[@]}" --min-free-mb 0 --job-max-attempts 2
 B=http://127.0.0.1:$TP_HTTP_PORT

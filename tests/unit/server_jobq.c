@@ -226,6 +226,10 @@ static void finish_result_stale_recover(void **state)
   assert_int_equal(jobq_sqlite_open(dbpath, &q, err, sizeof err), 0);
   assert_int_equal(jobq_get(q, k.id, &k), 0);
   assert_int_equal(k.state, JOBQ_DONE);
+  int64_t by[5];
+  assert_int_equal(jobq_counts(q, by), 0);
+  assert_int_equal(by[JOBQ_DONE], 2);
+  assert_int_equal(by[JOBQ_QUEUED] + by[JOBQ_RUNNING] + by[JOBQ_FAILED] + by[JOBQ_CANCELLED], 0);
   int n = 0;
   assert_int_equal(jobq_list(q, JOBQ_DONE, "1.8.1", 10, count_job, &n), 0);
   assert_int_equal(n, 2);

@@ -31,6 +31,7 @@ TEST_PKGS=(
   python3 python3-vtk9 python3-nibabel python3-meshio python3-numpy
   sqlite3
   xxhash python3-xxhash   # xxhsum -H2 / xxhash.xxh3_128: the tests check the indexed content hashes
+  python3-yaml python3-jsonschema  # api_contract: reads proto/openapi.yaml, validates the API's JSON against its schemas
   clang libclang-rt-14-dev  # libFuzzer, sanitizers
   valgrind
   procps psmisc iproute2 util-linux time

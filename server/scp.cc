@@ -592,6 +592,17 @@ done:
   return NULL;
 }
 
+/* AE titles compare without their leading and trailing spaces (PS3.5 6.2: not significant). */
+static bool aet_equal(const char *a, const char *b)
+{
+  while (*a == ' ') a++;
+  while (*b == ' ') b++;
+  size_t na = strlen(a), nb = strlen(b);
+  while (na && a[na - 1] == ' ') na--;
+  while (nb && b[nb - 1] == ' ') nb--;
+  return na == nb && memcmp(a, b, na) == 0;
+}
+
 void reject(T_ASC_Association *assoc, T_ASC_RejectParametersResult result, T_ASC_RejectParametersSource source,
             T_ASC_RejectParametersReason reason)
 {
@@ -630,6 +641,16 @@ void *acceptor_main(void *arg)
     ASC_getAPTitles(assoc->params, calling, sizeof calling, called, sizeof called, NULL, 0);
     ASC_getPresentationAddresses(assoc->params, peer, sizeof peer, NULL, 0);
     strip_port(peer);
+    if (!aet_equal(called, s->cfg->aet)) {
+      /* a PACS configured with another node's title is misrouted: say so at once (PS3.8 9.3.4:
+       * called AE title not recognized) rather than store studies meant for someone else */
+      log_warn("scp", "association rejected assoc=%lu calling=%s called=\"%s\" peer=%s reason=\"called AE title is not %s\"",
+               id, calling, called, peer, s->cfg->aet);
+      reject(assoc, ASC_RESULT_REJECTEDPERMANENT, ASC_SOURCE_SERVICEUSER, ASC_REASON_SU_CALLEDAETITLENOTRECOGNIZED);
+      ASC_dropAssociation(assoc);
+      ASC_destroyAssociation(&assoc);
+      continue;
+    }
     if (!cfg_caller_allowed(s->cfg, calling, peer)) {
       log_warn("scp", "association rejected assoc=%lu calling=%s peer=%s reason=\"caller not in allowed_callers\"",
                id, calling, peer);

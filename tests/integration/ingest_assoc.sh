@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 # ingest_assoc: association-level behaviour of tetrapacsd. An allow-list rejects unknown callers with
-# the proper reason; garbage bytes, a peer that vanishes mid-instance, an association idle past the
+# the proper reason; a called AE title other than ours is rejected with its reason; garbage bytes, a peer that vanishes mid-instance, an association idle past the
 # timeout (idle between messages and stalled mid-dataset) each end that association, leave no partial
 # file and do not disturb others; SIGTERM during a storescu burst stops the server (exit 0) with every
 # acknowledged instance present.
@@ -26,6 +26,18 @@ for who in WRONG OTHERHOST; do
     { cat "$TP_TMP/echo.$who"; tp_fail "$who: not rejected permanent with 'calling AE title not recognized'"; }
   tp_log "ok: $who rejected: $(grep -i 'reason' "$TP_TMP/echo.$who" | head -n1)"
 done
+
+# --- the called AE title is ours (spaces around it do not count), else rejected: a misrouted push
+tp_check "echoscu -aec ' TETRAPACS ' is accepted" echoscu -aet RIGHT -aec ' TETRAPACS ' 127.0.0.1 "$P"
+for called in WRONGAE TETRAPACS2 ANY-SCP; do
+  if echoscu -aet RIGHT -aec "$called" 127.0.0.1 "$P" > "$TP_TMP/echo.c.$called" 2>&1; then
+    tp_fail "echoscu -aec $called was accepted"
+  fi
+  grep -qi 'Rejected Permanent' "$TP_TMP/echo.c.$called" && grep -qi 'Called AE Title Not Recognized' "$TP_TMP/echo.c.$called" ||
+    { cat "$TP_TMP/echo.c.$called"; tp_fail "called $called: not rejected permanent with 'called AE title not recognized'"; }
+done
+grep -q 'reason="called AE title is not TETRAPACS"' "$TP_SERVER_LOG" || tp_fail "the rejection is not logged with its reason"
+tp_log "ok: wrong called AE titles rejected"
 
 # --- garbage bytes: the server closes that connection soon, and serves the next caller.
 "$TP_PY" - "$P" <<'EOF' || tp_fail "garbage bytes: the server did not close the connection within 10 s"

@@ -10,6 +10,7 @@
 #include <cjson/cJSON.h>
 #include <errno.h>
 #include <limits.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -211,6 +212,29 @@ static int set_sync(struct cfg *c, const char *v, char *err, size_t errlen)
   return 0;
 }
 
+/* "a.b.c.d" or "a.b.c.d/n" -> address and mask (host order); 0 or -1. */
+static int parse_cidr(const char *s, uint32_t *addr, uint32_t *mask)
+{
+  char ip[INET_ADDRSTRLEN];
+  const char *slash = strchr(s, '/');
+  size_t n = slash ? (size_t)(slash - s) : strlen(s);
+  long bits = 32;
+  if (n >= sizeof ip) return -1;
+  memcpy(ip, s, n);
+  ip[n] = 0;
+  if (slash) {
+    char *end;
+    errno = 0;
+    bits = strtol(slash + 1, &end, 10);
+    if (end == slash + 1 || *end || errno || bits < 0 || bits > 32) return -1;
+  }
+  struct in_addr in;
+  if (inet_pton(AF_INET, ip, &in) != 1) return -1;
+  *mask = bits == 0 ? 0 : 0xffffffffu << (32 - bits);
+  *addr = ntohl(in.s_addr) & *mask;
+  return 0;
+}
+
 static int add_caller(struct cfg *c, const char *aet, const char *host, char *err, size_t errlen)
 {
   if (c->n_allowed >= CFG_MAX_CALLERS)
@@ -218,6 +242,11 @@ static int add_caller(struct cfg *c, const char *aet, const char *host, char *er
   if (!aet_ok(aet, 1)) return fail(err, errlen, "allowed_callers: bad AE title \"%s\"%s", aet, "");
   if (!*host || strlen(host) >= sizeof c->allowed[0].host)
     return fail(err, errlen, "allowed_callers: bad host \"%s\"%s", host, "");
+  /* the peer address is compared as a number: a host name would match no caller, ever */
+  uint32_t a, m;
+  if (strcmp(host, "*") != 0 && parse_cidr(host, &a, &m) != 0)
+    return fail(err, errlen, "allowed_callers: host \"%s\" is not a numeric IPv4 address, an IPv4 range "
+                "(a.b.c.d/n) or *%s", host, "");
   struct cfg_caller *e = &c->allowed[c->n_allowed++];
   strcpy(e->aet, aet);
   strcpy(e->host, host);
@@ -329,7 +358,10 @@ int cfg_caller_allowed(const struct cfg *c, const char *aet, const char *host)
   for (size_t i = 0; i < c->n_allowed; i++) {
     const struct cfg_caller *e = &c->allowed[i];
     int a = strcmp(e->aet, "*") == 0 || (aet && strcmp(e->aet, aet) == 0);
-    int h = strcmp(e->host, "*") == 0 || (host && strcmp(e->host, host) == 0);
+    uint32_t ea, em, pa, pm;
+    int h = strcmp(e->host, "*") == 0 ||
+            (host && parse_cidr(e->host, &ea, &em) == 0 && parse_cidr(host, &pa, &pm) == 0 && pm == 0xffffffffu &&
+             (pa & em) == ea);
     if (a && h) return 1;
   }
   return 0;

@@ -30,7 +30,7 @@ struct cfg_auto {
 
 struct cfg_caller {
   char aet[CFG_AET_MAX + 1];  /* calling AE title or "*" */
-  char host[256];             /* peer address (numeric) or "*" */
+  char host[256];             /* numeric IPv4 address, IPv4 range "a.b.c.d/n", or "*" */
 };
 
 struct cfg {
@@ -77,7 +77,8 @@ int cfg_load_text(struct cfg *c, const char *text, const char *origin, char *err
  * exits 0), or TP_ECONFIG / TP_EINVAL with detail in err. */
 int cfg_from_args(struct cfg *c, int argc, char **argv, char *err, size_t errlen);
 /* 1 if a caller (calling AE title, numeric peer address) may associate: the list is empty, or
- * one entry matches both (each side exact or "*"). */
+ * one entry matches both (the AE title exact or "*"; the address equal, inside the entry's range,
+ * or "*"). */
 int cfg_caller_allowed(const struct cfg *c, const char *aet, const char *host);
 /* The number of worker slots (workers, or the cores when 0) and threads per job. */
 int cfg_workers(const struct cfg *c);

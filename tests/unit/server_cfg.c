@@ -107,6 +107,23 @@ static void flags_override_file(void **state)
   assert_false(cfg_caller_allowed(&c, "SCU", "127.0.0.2"));
   assert_false(cfg_caller_allowed(&c, "OTHER", "127.0.0.1"));
   assert_true(cfg_caller_allowed(&c, "ANY", "10.0.0.1"));
+  /* ranges match by prefix; host names are refused at start-up (they would match nobody) */
+  struct cfg r;
+  cfg_defaults(&r);
+  assert_int_equal(cfg_load_text(&r, "{\"allowed_callers\": [{\"aet\": \"ECHOSCU\", \"host\": \"127.0.0.0/8\"},"
+                                 " {\"aet\": \"*\", \"host\": \"10.1.2.3/32\"}]}", "t", err, sizeof err), 0);
+  assert_true(cfg_caller_allowed(&r, "ECHOSCU", "127.0.0.1"));
+  assert_true(cfg_caller_allowed(&r, "ECHOSCU", "127.255.1.2"));
+  assert_false(cfg_caller_allowed(&r, "ECHOSCU", "128.0.0.1"));
+  assert_false(cfg_caller_allowed(&r, "OTHER", "127.0.0.1"));
+  assert_true(cfg_caller_allowed(&r, "OTHER", "10.1.2.3"));
+  assert_false(cfg_caller_allowed(&r, "OTHER", "10.1.2.4"));
+  assert_false(cfg_caller_allowed(&r, "ECHOSCU", "localhost"));
+  assert_int_equal(cfg_load_text(&r, "{\"allowed_callers\": [{\"aet\": \"ECHOSCU\", \"host\": \"localhost\"}]}", "t",
+                                 err, sizeof err), TP_ECONFIG);
+  assert_non_null(strstr(err, "localhost"));
+  assert_int_equal(cfg_load_text(&r, "{\"allowed_callers\": [{\"aet\": \"E\", \"host\": \"1.2.3.4/33\"}]}", "t",
+                                 err, sizeof err), TP_ECONFIG);
 
   char *bad1[] = {"tetrapacsd", "--config", path, "--dicom-port", "x", NULL};
   assert_int_equal(cfg_from_args(&c, 5, bad1, err, sizeof err), TP_ECONFIG);

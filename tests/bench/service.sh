@@ -153,7 +153,7 @@ lat_case() {
   # a GET while the series is still receiving creates the job at once (it starts once the series
   # is stable): accept is then 0 and the queue wait counts from stable_at, so that the columns
   # add up to served
-  R[$CASE,accept]=$(awk -v c="$cr" -v s="$st" 'BEGIN {printf "%.3f", c > s ? c - s : 0}')
+  R[$CASE,accept]=$(awk -v c="$cr" -v s="$st" 'BEGIN {printf "%.3f", (c > s ? c - s : 0)}')
   R[$CASE,queue]=$(awk -v a="$sa" -v c="$cr" -v s="$st" 'BEGIN {printf "%.3f", a - (c > s ? c : s)}')
   R[$CASE,run]=$(sub "$fin" "$sa")
   R[$CASE,serve]=$(sub "$ts" "$fin")

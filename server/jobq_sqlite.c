@@ -230,43 +230,59 @@ static int sq_running(struct jobq *q, jobq_job_cb cb, void *arg)
 
 #define CLAIM_MAX 256  /* candidates handed to the scheduler's pick in one claim */
 
+/* Eligible: queued, its retry time come, its series stable (a job of a series still receiving waits
+ * for its last instance), and no running job of the same (series, profile): they share the output
+ * directory. */
+#define CLAIMABLE                                                                                       \
+  "state = 'queued' AND next_try_at <= ?1 AND EXISTS (SELECT 1 FROM series s WHERE s.series_uid = "     \
+  "jobs.series_uid AND s.state = 'stable') AND NOT EXISTS (SELECT 1 FROM jobs r WHERE r.state = "       \
+  "'running' AND r.series_uid = jobs.series_uid AND r.profile = jobs.profile)"
+
+/* The candidates are read on the reader connection, without the write lock: the pool claims twice a
+ * second, and an idle or full pool must not take SQLite's write lock from the index's committer each
+ * time. Only a pick is then made running, in a write transaction that checks it is still
+ * eligible (another claimer, or a cancel, may have come first: TP_ENOENT, the next tick tries again). */
 static int sq_claim(struct jobq *q, double now, int (*pick)(void *, const struct jobq_job *, size_t), void *pick_arg,
                     struct jobq_job *out)
 {
   struct jobq_sqlite *x = (struct jobq_sqlite *)q;
-  struct jobq_job *v = NULL;
+  struct jobq_job *v = malloc(CLAIM_MAX * sizeof *v);
   size_t n = 0;
-  int rc = begin(x);
-  if (rc) return rc;
-  /* only series that are stable (a job of a series still receiving waits for its last instance),
-   * and one running job per (series, profile): they share the output directory */
-  sqlite3_stmt *st = prep(x->w, "SELECT " JOB_COLS " FROM jobs WHERE state = 'queued' AND next_try_at <= ?1 AND "
-                                "series_uid IN (SELECT series_uid FROM series WHERE state = 'stable') AND NOT EXISTS (SELECT 1 FROM jobs r "
-                                "WHERE r.state = 'running' AND r.series_uid = jobs.series_uid AND r.profile = jobs.profile) "
-                                "ORDER BY created_at, id LIMIT ?2");
-  if (!st) { rc = TP_EDB; goto out; }
-  sqlite3_bind_double(st, 1, now);
-  sqlite3_bind_int(st, 2, CLAIM_MAX);
-  v = malloc(CLAIM_MAX * sizeof *v);
-  if (!v) { sqlite3_finalize(st); rc = TP_ENOMEM; goto out; }
-  int s;
-  while (n < CLAIM_MAX && (s = sqlite3_step(st)) == SQLITE_ROW) row_job(st, &v[n++]);
-  sqlite3_finalize(st);
-  int i = n ? pick(pick_arg, v, n) : -1;
-  if (i < 0 || (size_t)i >= n) { rc = TP_ENOENT; goto out; }
-  st = prep(x->w, "UPDATE jobs SET state = 'running', attempts = attempts + 1, started_at = ?2, "
+  int rc = 0;
+  if (!v) return TP_ENOMEM;
+  pthread_mutex_lock(&x->rmu);
+  sqlite3_stmt *st = prep(x->r, "SELECT " JOB_COLS " FROM jobs WHERE " CLAIMABLE " ORDER BY created_at, id LIMIT ?2");
+  if (!st) rc = TP_EDB;
+  else {
+    sqlite3_bind_double(st, 1, now);
+    sqlite3_bind_int(st, 2, CLAIM_MAX);
+    int s;
+    while (n < CLAIM_MAX && (s = sqlite3_step(st)) == SQLITE_ROW) row_job(st, &v[n++]);
+    if (n < CLAIM_MAX && s != SQLITE_DONE) rc = dberr(x->r, "claim candidates");
+    sqlite3_finalize(st);
+  }
+  pthread_mutex_unlock(&x->rmu);
+  int i = !rc && n ? pick(pick_arg, v, n) : -1;
+  if (rc || i < 0 || (size_t)i >= n) {
+    free(v);
+    return rc ? rc : TP_ENOENT;
+  }
+  int64_t id = v[i].id;
+  free(v);
+  if ((rc = begin(x))) return rc;
+  st = prep(x->w, "UPDATE jobs SET state = 'running', attempts = attempts + 1, started_at = ?1, "
                   "finished_at = NULL, stage = '', fraction = 0, pid = NULL, "
                   "input_last_at = (SELECT last_instance_at FROM series WHERE series_uid = jobs.series_uid) "
-                  "WHERE id = ?1 AND state = 'queued'");
-  if (!st) { rc = TP_EDB; goto out; }
-  sqlite3_bind_int64(st, 1, v[i].id);
-  sqlite3_bind_double(st, 2, now);
-  if (sqlite3_step(st) != SQLITE_DONE) rc = dberr(x->w, "claim");
-  else if (sqlite3_changes(x->w) != 1) rc = TP_ENOENT;
-  sqlite3_finalize(st);
-  if (!rc) rc = get_on(x->w, v[i].id, out);
-out:
-  free(v);
+                  "WHERE id = ?3 AND " CLAIMABLE);
+  if (!st) rc = TP_EDB;
+  else {
+    sqlite3_bind_double(st, 1, now);
+    sqlite3_bind_int64(st, 3, id);
+    if (sqlite3_step(st) != SQLITE_DONE) rc = dberr(x->w, "claim");
+    else if (sqlite3_changes(x->w) != 1) rc = TP_ENOENT;
+    sqlite3_finalize(st);
+  }
+  if (!rc) rc = get_on(x->w, id, out);
   return end(x, rc);
 }
 

@@ -7,9 +7,10 @@
 #   make valgrind   the unit tests under valgrind
 #   make fuzz       libFuzzer harnesses (clang), short runs; FUZZ_SECONDS=N for longer
 #   make deps       deploy/install-deps.sh
-# Sources are found by wildcard: server/*.c|cc -> tetrapacsd, worker/*.c|cc -> tetrapacs-worker,
-# tests/unit/server_*.c and tests/unit/worker_*.c -> one cmocka program each, linked with the
-# module objects of that side (everything but main.o), tests/tools/*.c|cc -> helper programs.
+# Sources are found by wildcard: server/*.c|cc -> tetrapacsd, worker/*.c|cc and worker/<stage>/*.c|cc
+# -> tetrapacs-worker, tests/unit/server_*.c and tests/unit/worker_*.c -> one cmocka program each,
+# linked with the module objects of that side (everything but main.o), tests/tools/*.c|cc -> helper
+# programs.
 
 BUILD    ?= build
 CC       := gcc
@@ -32,7 +33,10 @@ TEST_LIBS   := -lcmocka
 
 PROTO_SRC  := $(wildcard proto/*.c)
 SERVER_SRC := $(wildcard server/*.c server/*.cc)
-WORKER_SRC := $(wildcard worker/*.c worker/*.cc)
+# worker/ is grouped by pipeline stage (docs/architecture.md): the commands at the top, one
+# directory per stage; its sources and the tests find worker headers through these include paths.
+WORKER_DIRS := worker worker/dicom worker/volume worker/seg worker/geom worker/surface worker/mesh worker/io
+WORKER_SRC := $(wildcard $(addsuffix /*.c,$(WORKER_DIRS)) $(addsuffix /*.cc,$(WORKER_DIRS)))
 obj = $(patsubst %,$(BUILD)/obj/%.o,$(basename $(1)))
 
 PROTO_OBJ      := $(call obj,$(PROTO_SRC))
@@ -61,6 +65,8 @@ $(BUILD)/gen/tp_err_gen.h: proto/errors.def proto/gen-errors.sh
 proto/errors.md: proto/errors.def proto/gen-errors.sh
 	sh proto/gen-errors.sh doc < $< > $@.tmp && mv $@.tmp $@
 
+$(BUILD)/obj/worker/%.o $(BUILD)/obj/tests/%.o: CFLAGS += $(addprefix -I,$(WORKER_DIRS))
+$(BUILD)/obj/worker/%.o $(BUILD)/obj/tests/%.o: CXXFLAGS += $(addprefix -I,$(WORKER_DIRS))
 $(BUILD)/obj/%.o: %.c $(GEN)
 	@mkdir -p $(@D)
 	$(CC) $(CFLAGS) -c $< -o $@

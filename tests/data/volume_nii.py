@@ -1,6 +1,6 @@
 #!/usr/bin/python3
 # needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
-"""worker/nii.c against nibabel on every NIfTI of the shared data (issue 3).
+"""worker/io/nii.c against nibabel on every NIfTI of the shared data (issue 3).
 
 Each file is read by nii_read_volume and written back as float32 by nii_write_volume
 (tests/tools/worker_niicopy); nibabel then reads both: the data must be equal value for value

@@ -1,4 +1,4 @@
-/* libFuzzer harness over the worker's DICOM reader (worker/dcm.cc through dcm.h): any byte string
+/* libFuzzer harness over the worker's DICOM reader (worker/dicom/dcm.cc, dcm.h): any byte string
  * is parsed as a Part 10 file or bare dataset, its attributes read and every frame decoded
  * (native, RLE, JPEG, JPEG-LS through DCMTK; JPEG 2000 through OpenJPEG). The reader must return
  * 0 or a negative TP_E* code, never crash, leak or read out of bounds; on success the decoded
@@ -7,7 +7,7 @@
 #include <cstdint>
 #include <cstdlib>
 
-#include "../../worker/dcm.h"
+#include "dcm.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {

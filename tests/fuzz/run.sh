@@ -3,7 +3,7 @@
 # (argument, or FUZZ_SECONDS, default 60), seeded from ../shared/data. Exit 0 when no crash, leak
 # or sanitizer report occurred. Build dir: $TP_FUZZ_BUILD (default build-fuzz).
 #   bash tests/fuzz/run.sh 600      # a longer run by hand
-# Harness: tests/fuzz/fuzz_dcm.cc -> worker/dcm.cc (DCMTK + OpenJPEG reader).
+# Harness: tests/fuzz/fuzz_dcm.cc -> worker/dicom/dcm.cc (DCMTK + OpenJPEG reader).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 ROOT=$PWD
@@ -17,19 +17,19 @@ DCMTK_LIBS="-ldcmjpls -ldcmtkcharls -ldcmjpeg -lijg8 -lijg12 -lijg16 -ldcmimage 
 mkdir -p "$B/gen" "$B/obj"
 sh proto/gen-errors.sh header < proto/errors.def > "$B/gen/tp_err_gen.h.tmp"
 cmp -s "$B/gen/tp_err_gen.h.tmp" "$B/gen/tp_err_gen.h" 2>/dev/null && rm "$B/gen/tp_err_gen.h.tmp" || mv "$B/gen/tp_err_gen.h.tmp" "$B/gen/tp_err_gen.h"
-FLAGS="-g -O1 -Iproto -I$B/gen $SAN"
+FLAGS="-g -O1 -Iproto -Iworker/dicom -I$B/gen $SAN"
 # flags changed since the last build: start over
 echo "$CXX $FLAGS" | cmp -s - "$B/flags" || { rm -rf "$B/obj"; mkdir -p "$B/obj"; echo "$CXX $FLAGS" > "$B/flags"; }
 # rebuild only what changed (the sanitized DCMTK adapter takes a while to compile)
 build() { # out src compiler extra...
   local out=$1 src=$2 cc=$3; shift 3
-  if [ ! -f "$out" ] || [ "$src" -nt "$out" ] || [ "$B/gen/tp_err_gen.h" -nt "$out" ] || [ worker/dcm.h -nt "$out" ]; then
+  if [ ! -f "$out" ] || [ "$src" -nt "$out" ] || [ "$B/gen/tp_err_gen.h" -nt "$out" ] || [ worker/dicom/dcm.h -nt "$out" ]; then
     "$cc" $FLAGS "$@" -c "$src" -o "$out"
   fi
 }
 # coverage feedback comes from our code (the adapter); DCMTK and OpenJPEG are the system's
 # uninstrumented libraries, so crashes in them are caught but their branches do not guide.
-build "$B/obj/dcm.o" worker/dcm.cc "$CXX" -std=c++17 -Wno-deprecated-declarations -fsanitize=fuzzer-no-link
+build "$B/obj/dcm.o" worker/dicom/dcm.cc "$CXX" -std=c++17 -Wno-deprecated-declarations -fsanitize=fuzzer-no-link
 build "$B/obj/tp_err.o" proto/tp_err.c "$CC" -std=c11 -D_GNU_SOURCE -fsanitize=fuzzer-no-link
 build "$B/obj/fuzz_dcm.o" tests/fuzz/fuzz_dcm.cc "$CXX" -std=c++17 -fsanitize=fuzzer
 "$CXX" $SAN -fsanitize=fuzzer -o "$B/fuzz_dcm" "$B/obj/fuzz_dcm.o" "$B/obj/dcm.o" "$B/obj/tp_err.o" $DCMTK_LIBS -lopenjp2 -lz -lpthread

@@ -15,8 +15,8 @@
 #include <sys/resource.h>
 #include <time.h>
 
-#include "../../worker/dt3.h"
-#include "../../worker/pred.h"
+#include "dt3.h"
+#include "pred.h"
 
 /* "VmRSS" or "VmHWM" of /proc/self/status in bytes, -1 if unavailable */
 static long status_bytes(const char *key)

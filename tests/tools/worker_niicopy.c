@@ -1,10 +1,10 @@
 /* worker_niicopy: reads a NIfTI-1 file with nii_read_volume and writes it back with
- * nii_write_volume as float32, so that tests/data/volume_nii.py can compare worker/nii.c's reading
+ * nii_write_volume as float32, so that tests/data/volume_nii.py can compare io/nii.c's reading
  * (datatypes, scaling, sform/qform, byte order, gzip) and writing with nibabel's.
  * usage: worker_niicopy IN.nii[.gz] OUT.nii[.gz]   (exit status: tp_err_exit of the error) */
 #include <stdio.h>
 
-#include "../../worker/nii.h"
+#include "nii.h"
 #include "tp_err.h"
 
 int main(int argc, char **argv)

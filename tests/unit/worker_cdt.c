@@ -1,4 +1,4 @@
-/* Unit tests for worker/cdt.c (boundary recovery and colouring, no quality stage) and, with the
+/* Tests of worker/mesh/cdt.c (boundary recovery and colouring, no quality stage) and, with the
  * quality stage, the whole of cdt_mesh_surface: a cube (subdivided faces: coplanar, cospherical
  * points), a torus (a handle), two nested spheres (a hollow ball: the inner shell faces inward),
  * two disjoint cubes (components). Every mesh is checked: tetmesh_check (positive orientation,
@@ -16,9 +16,9 @@
 
 #include <cmocka.h>
 
-#include "../../worker/cdt.h"
-#include "../../worker/surf.h"
-#include "../../worker/tetmesh.h"
+#include "cdt.h"
+#include "surf.h"
+#include "tetmesh.h"
 #include "tp_err.h"
 
 struct sb { double *x; int nv, cv; int *t; int nt, ct; };

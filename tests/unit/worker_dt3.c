@@ -1,4 +1,4 @@
-/* Unit tests for worker/dt3.c: Delaunay triangulations of random and degenerate point sets
+/* Unit tests for worker/mesh/dt3.c: Delaunay triangulations of random and degenerate point sets
  * (regular grids, where every cube's corners are cospherical; coplanar sets; duplicates; points
  * on a sphere), each checked in full: positive orientation of every finite tet, symmetric
  * adjacency over matching faces, hull faces with every point on their inner side, total volume
@@ -14,8 +14,8 @@
 
 #include <cmocka.h>
 
-#include "../../worker/dt3.h"
-#include "../../worker/pred.h"
+#include "dt3.h"
+#include "pred.h"
 #include "tp_err.h"
 
 static uint64_t rng = 0x1234567887654321ull;

@@ -13,8 +13,8 @@
 
 #include <cmocka.h>
 
-#include "../../worker/mc.h"
-#include "../../worker/surf.h"
+#include "mc.h"
+#include "surf.h"
 #include "tp_err.h"
 
 static void new_mask(struct mask *m, int nx, int ny, int nz)

@@ -1,4 +1,4 @@
-/* Unit tests for worker/nii.c: float32 and int16 round trips (.nii and .nii.gz, 3-D and 4-D) with
+/* Tests of worker/io/nii.c: float32 and int16 round trips (.nii and .nii.gz, 3-D and 4-D) with
  * oblique geometries, the LPS<->RAS flip at the file boundary checked on raw header bytes, the qform
  * path (sform_code patched to 0) reproducing the matrix for proper and improper rotations and near
  * a half turn, int16 rounding/clamping and nii_fits_int16, masks, and the refusals (missing file,
@@ -16,8 +16,8 @@
 
 #include <cmocka.h>
 
-#include "../../worker/nii.h"
-#include "../../worker/vol.h"
+#include "nii.h"
+#include "vol.h"
 #include "tp_err.h"
 
 static char dir[64];

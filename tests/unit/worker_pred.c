@@ -1,4 +1,4 @@
-/* Unit tests for worker/pred.c and worker/geom.c: the exact predicates against an exact integer
+/* Unit tests for worker/geom/pred.c and geom.c: the exact predicates against an exact integer
  * reference (__int128 determinants on integer coordinates, which doubles hold exactly), on random
  * inputs and on near-degenerate ones where the floating-point filter cannot decide (four points on
  * a plane with coordinates near 2^39, five on a sphere x^2+y^2+z^2 = R^2 with integer points, each
@@ -13,8 +13,8 @@
 
 #include <cmocka.h>
 
-#include "../../worker/geom.h"
-#include "../../worker/pred.h"
+#include "geom.h"
+#include "pred.h"
 
 typedef __int128 i128;
 

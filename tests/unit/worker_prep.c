@@ -1,4 +1,4 @@
-/* Unit tests for worker/prep.c, each stage against answers worked out by hand from its equation:
+/* Tests of worker/volume/prep.c: each stage against answers worked out by hand from its equation:
  * eq. 2 window at and around both edges, eq. 15 trilinear resampling exact on linear ramps (and
  * its geometry), the z median on a worked column with cut windows at the ends, eq. 16 weights
  * normalised with constant and ramp images unchanged, histogram equalization monotone onto
@@ -13,8 +13,8 @@
 
 #include <cmocka.h>
 
-#include "../../worker/prep.h"
-#include "../../worker/vol.h"
+#include "prep.h"
+#include "vol.h"
 #include "tp_err.h"
 
 static void mk(struct volume *v, int nx, int ny, int nz, int nt)

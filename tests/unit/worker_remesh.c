@@ -19,10 +19,10 @@
 
 #include <cmocka.h>
 
-#include "../../worker/mc.h"
-#include "../../worker/nii.h"
-#include "../../worker/remesh.h"
-#include "../../worker/surf.h"
+#include "mc.h"
+#include "nii.h"
+#include "remesh.h"
+#include "surf.h"
 #include "tp_err.h"
 
 static const char *shared(void)

@@ -11,12 +11,12 @@
 
 #include <cmocka.h>
 
-#include "../../worker/aom.h"
-#include "../../worker/clus.h"
-#include "../../worker/rgrow.h"
-#include "../../worker/seg.h"
-#include "../../worker/thr.h"
-#include "../../worker/vol.h"
+#include "aom.h"
+#include "clus.h"
+#include "rgrow.h"
+#include "seg.h"
+#include "thr.h"
+#include "vol.h"
 #include "tp_err.h"
 
 static uint64_t rs;

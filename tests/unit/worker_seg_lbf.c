@@ -12,11 +12,11 @@
 
 #include <cmocka.h>
 
-#include "../../worker/gauss.h"
-#include "../../worker/lbf.h"
-#include "../../worker/lbfmp.h"
+#include "gauss.h"
+#include "lbf.h"
+#include "lbfmp.h"
 #include "tp_err.h"
-#include "../../worker/vol.h"
+#include "vol.h"
 
 static uint64_t rng_state;
 static double urand(void)

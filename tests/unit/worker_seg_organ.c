@@ -12,8 +12,8 @@
 
 #include <cmocka.h>
 
-#include "../../worker/organ.h"
-#include "../../worker/vol.h"
+#include "organ.h"
+#include "vol.h"
 #include "tp_err.h"
 
 #define NX 106

@@ -1,5 +1,5 @@
 /* needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this program without it) */
-/* Unit tests for worker/series.c and worker/dcm.cc on the shared data ($TP_SHARED, default
+/* Unit tests for worker/dicom/series.c and dcm.cc on the shared data ($TP_SHARED, default
  * ../shared/data from the project root): the loader API other modules use (series_load_volume),
  * geometry against the files' own IPP/IOP/PixelSpacing read back through dcm.h, the same volume
  * whatever the order of the inputs, a removed slice refused (TP_ESPACING) or linearly resampled,
@@ -19,9 +19,9 @@
 
 #include <cmocka.h>
 
-#include "../../worker/dcm.h"
-#include "../../worker/series.h"
-#include "../../worker/vol.h"
+#include "dcm.h"
+#include "series.h"
+#include "vol.h"
 #include "tp_err.h"
 
 static char shared[1024];

@@ -17,8 +17,8 @@
 
 #include <cmocka.h>
 
-#include "../../worker/mc.h"
-#include "../../worker/surf.h"
+#include "mc.h"
+#include "surf.h"
 #include "tp_err.h"
 
 static const char *shared(void)

@@ -13,9 +13,9 @@
 
 #include <cmocka.h>
 
-#include "../../worker/pred.h"
-#include "../../worker/surf.h"
-#include "../../worker/tetmesh.h"
+#include "pred.h"
+#include "surf.h"
+#include "tetmesh.h"
 #include "tp_err.h"
 
 /* Block of nx*ny*nz cubes (h x h x 1.5h), each in the six Kuhn tetrahedra, positively oriented;

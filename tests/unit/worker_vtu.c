@@ -14,9 +14,9 @@
 
 #include <cmocka.h>
 
-#include "../../worker/pred.h"
-#include "../../worker/tetmesh.h"
-#include "../../worker/vtu.h"
+#include "pred.h"
+#include "tetmesh.h"
+#include "vtu.h"
 #include "tp_err.h"
 
 static char tmpdir[64];

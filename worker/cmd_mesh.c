@@ -19,7 +19,9 @@
 #include "cdt.h"
 #include "cmd.h"
 #include "nii.h"
+#include "off.h"
 #include "pipe.h"
+#include "sloc.h"
 #include "surf.h"
 #include "tetmesh.h"
 #include "tp_err.h"
@@ -247,7 +249,7 @@ int cmd_meshinfo(int argc, char **argv)
   int surf_ok = 1;
   if (surfp) {
     char serr[512];
-    int src = surf_read_off(surfp, &in_s, serr, sizeof serr);
+    int src = off_read(surfp, &in_s, serr, sizeof serr);
     int flipped = 0;
     if (!src) src = surf_orient_outward(&in_s, &flipped, serr, sizeof serr);
     if (src) {
@@ -260,7 +262,7 @@ int cmd_meshinfo(int argc, char **argv)
              mark(vok), surfp, sv);
       /* boundary on the surface and covering it: both one-sided distances ~ 0 (only measured
        * when the volumes agree: between unrelated surfaces the search would scan the grid) */
-      int dok = vok && !brc && surf_hausdorff(&b, &in_s, &d) == 0 && d <= 1e-6;
+      int dok = vok && !brc && sloc_hausdorff(&b, &in_s, &d) == 0 && d <= 1e-6;
       if (vok)
         printf("  %s boundary is the input surface or a subdivision of it (Hausdorff %.2e mm)\n",
                mark(dok), d);

@@ -11,6 +11,7 @@
 
 #include "clock.h"
 #include "cmd.h"
+#include "off.h"
 #include "pipe.h"
 #include "surf.h"
 #include "tp_err.h"
@@ -85,7 +86,7 @@ int cmd_tetra(int argc, char **argv)
   struct surface s = {0};
   struct pipe_tetra_report r;
   double t0 = clock_now();
-  int rc = surf_read_off(in, &s, err, sizeof err);
+  int rc = off_read(in, &s, err, sizeof err);
   double t_read = clock_now() - t0;
   if (!rc) rc = pipe_tetra(&s, &o, NULL, &r, err, sizeof err);
   surface_free(&s);

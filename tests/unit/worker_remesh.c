@@ -4,7 +4,7 @@
  * grey matter; blocks of them where the whole would take minutes) remeshed to a target edge
  * length; each result must pass the full surf_check (closed manifold, outward, no
  * self-intersection), keep its topology, stay within 0.5 voxel (symmetric Hausdorff,
- * surf_hausdorff) of the input, have far fewer triangles and no thin ones, and no two adjacent
+ * sloc_hausdorff) of the input, have far fewer triangles and no thin ones, and no two adjacent
  * faces meeting at an angle below min(30 degrees, the input's smallest): a thin ridge on which
  * unconstrained remeshing folds to about 1 degree checks that the fold guard is what holds it. */
 #include <math.h>
@@ -22,6 +22,7 @@
 #include "mc.h"
 #include "nii.h"
 #include "remesh.h"
+#include "sloc.h"
 #include "surf.h"
 #include "tp_err.h"
 
@@ -80,9 +81,9 @@ static double run_fold(const char *name, const struct mask *m, int label, double
   assert_int_equal(rc, 0);
   rc = surf_check(&out, &r1, err, sizeof err);
   double hd = -1, h1 = -1, h2 = -1;
-  assert_int_equal(surf_hausdorff1(&out, &mc, &h1), 0);
-  assert_int_equal(surf_hausdorff1(&mc, &out, &h2), 0);
-  assert_int_equal(surf_hausdorff(&out, &mc, &hd), 0);
+  assert_int_equal(sloc_hausdorff1(&out, &mc, &h1), 0);
+  assert_int_equal(sloc_hausdorff1(&mc, &out, &h2), 0);
+  assert_int_equal(sloc_hausdorff(&out, &mc, &hd), 0);
   assert_true(hd == fmax(h1, h2));
   printf("%-16s mc %7d tri (%.2f s) -> remesh %7d tri (%.2f s; %ld splits %ld collapses %ld flips "
          "%ld moves %ld refused); min angle %.1f -> %.1f deg; Hausdorff %.3f mm = %.2f voxel "

@@ -18,6 +18,8 @@
 #include <cmocka.h>
 
 #include "mc.h"
+#include "off.h"
+#include "sloc.h"
 #include "surf.h"
 #include "tp_err.h"
 
@@ -293,8 +295,8 @@ static void test_off_roundtrip(void **state)
   assert_int_equal(mc_extract(&m, 1, &s, err, sizeof err), 0);
   for (int gz = 0; gz < 2; gz++) {
     snprintf(path, sizeof path, "%s/a.off%s", tmpdir, gz ? ".gz" : "");
-    assert_int_equal(surf_write_off(path, &s, err, sizeof err), 0);
-    assert_int_equal(surf_read_off(path, &t, err, sizeof err), 0);
+    assert_int_equal(off_write(path, &s, err, sizeof err), 0);
+    assert_int_equal(off_read(path, &t, err, sizeof err), 0);
     assert_int_equal(t.nv, s.nv);
     assert_int_equal(t.nt, s.nt);
     assert_memory_equal(t.xyz, s.xyz, 3 * (size_t)s.nv * sizeof(double));
@@ -312,7 +314,7 @@ static int read_text(const char *text, struct surface *s, char *err, size_t n)
   FILE *f = fopen(path, "w");
   fputs(text, f);
   fclose(f);
-  return surf_read_off(path, s, err, n);
+  return off_read(path, s, err, n);
 }
 
 static void test_off_malformed(void **state)
@@ -340,7 +342,7 @@ static void test_off_malformed(void **state)
   assert_int_equal(read_text("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n2 0 1\n", &s, err, sizeof err),
                    TP_EOFF);
   assert_null(s.xyz);
-  assert_int_equal(surf_read_off("/nonexistent/x.off", &s, err, sizeof err), TP_ENOENT);
+  assert_int_equal(off_read("/nonexistent/x.off", &s, err, sizeof err), TP_ENOENT);
 }
 
 static void test_hausdorff(void **state)
@@ -360,15 +362,15 @@ static void test_hausdorff(void **state)
   assert_true(fabs(r.area - 6) < 1e-14);
   for (int v = 0; v < 8; v++) b.xyz[3 * v] += 0.3;
   double d;
-  assert_int_equal(surf_hausdorff(&a, &b, &d), 0);
+  assert_int_equal(sloc_hausdorff(&a, &b, &d), 0);
   assert_true(fabs(d - 0.3) < 1e-12);
-  assert_int_equal(surf_hausdorff(&a, &a, &d), 0);
+  assert_int_equal(sloc_hausdorff(&a, &a, &d), 0);
   assert_true(d < 1e-12);
   /* scaled by 2 about the origin: farthest point of b from a is (2,2,2), sqrt(3) away */
   for (int i = 0; i < 24; i++) b.xyz[i] = 2 * xyz[i];
-  assert_int_equal(surf_hausdorff1(&b, &a, &d), 0);
+  assert_int_equal(sloc_hausdorff1(&b, &a, &d), 0);
   assert_true(fabs(d - sqrt(3)) < 1e-12);
-  assert_int_equal(surf_hausdorff1(&a, &b, &d), 0);
+  assert_int_equal(sloc_hausdorff1(&a, &b, &d), 0);
   assert_true(fabs(d - 0.5 * sqrt(2)) < 1e-12 || d <= 1.0); /* a's corner (1,1,1)... */
   surface_free(&a);
   surface_free(&b);
@@ -383,7 +385,7 @@ static void test_shared_surfaces(void **state)
     struct surface s;
     struct surf_report r;
     snprintf(path, sizeof path, "%s/surfaces/%s.off.gz", shared(), names[i]);
-    int rc = surf_read_off(path, &s, err, sizeof err);
+    int rc = off_read(path, &s, err, sizeof err);
     if (rc) fprintf(stderr, "%s\n", err);
     assert_int_equal(rc, 0);
     /* scikit-image writes its triangles facing inward: the surface must be manifold, consistent

@@ -24,6 +24,7 @@
 #include <string.h>
 
 #include "geom.h"
+#include "sloc.h"
 #include "surf.h"
 #include "tp_err.h"
 
@@ -79,7 +80,7 @@ struct rm {
   struct ivec *cell; /* owned: n0*n1*n2 */
   /* reference */
   const struct surface *ref;
-  struct surf_locator *loc;
+  struct sloc *loc;
   double *samp;    /* owned: reference sample points (vertices, centroids) */
   int nsamp;
   int *sstart, *sitem; /* owned: sample grid (same cells as the triangle grid) */
@@ -307,14 +308,14 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
                           r->xyz + 3 * (size_t)t[2]};
     double cen[3];
     for (int k = 0; k < 3; k++) cen[k] = (P[0][k] + P[1][k] + P[2][k]) / 3;
-    if (!surf_locator_within(r->loc, cen, r->tol)) return 0;
+    if (!sloc_within(r->loc, cen, r->tol)) return 0;
     /* an edge that existed before, with both ends in place, was checked when it was made (or is
      * the reference's own): only edges at the moved/new vertex S, or all for a flip */
     for (int e = 0; e < 3; e++) {
       if (!r->all_edges && t[e] != r->nv && t[(e + 1) % 3] != r->nv) continue;
       double m[3];
       for (int k = 0; k < 3; k++) m[k] = 0.5 * (P[e][k] + P[(e + 1) % 3][k]);
-      if (!surf_locator_within(r->loc, m, r->tol)) return 0;
+      if (!sloc_within(r->loc, m, r->tol)) return 0;
     }
     /* exact intersection against live triangles nearby and the other new ones */
     box_of(r, t, lo, hi);
@@ -542,8 +543,8 @@ static void set_scratch(struct rm *r, const double *p)
 
 static void project(const struct rm *r, const double *p, double *q)
 {
-  if (surf_locator_closest_within(r->loc, p, r->L, q, NULL) > r->L)
-    surf_locator_closest(r->loc, p, q, NULL);
+  if (sloc_closest_within(r->loc, p, r->L, q, NULL) > r->L)
+    sloc_closest(r->loc, p, q, NULL);
 }
 
 /* ---- operations ---- */
@@ -783,7 +784,7 @@ static void rm_free(struct rm *r)
     for (size_t c = 0; c < nc; c++) free(r->cell[c].p);
   }
   free(r->cell);
-  surf_locator_free(r->loc);
+  sloc_free(r->loc);
   free(r->samp);
   free(r->sstart);
   free(r->sitem);
@@ -810,7 +811,7 @@ static int rm_init(struct rm *r, const struct surface *ref, const struct remesh_
     return TP_ENOMEM;
   memcpy(r->xyz, ref->xyz, 3 * (size_t)ref->nv * sizeof(double));
   r->nv = ref->nv;
-  int rc = surf_locator_new(ref, &r->loc);
+  int rc = sloc_new(ref, &r->loc);
   if (rc) return rc;
   /* grid over the reference's box, grown by L and tol */
   double lo[3] = {DBL_MAX, DBL_MAX, DBL_MAX}, hi[3] = {-DBL_MAX, -DBL_MAX, -DBL_MAX};
@@ -842,7 +843,7 @@ static int rm_init(struct rm *r, const struct surface *ref, const struct remesh_
   grid_rebuild(r);
   if (r->oom) return TP_ENOMEM;
   /* reference samples: vertices, centroids and edge midpoints (each edge from the triangle that
-   * runs it low -> high index): what surf_hausdorff samples */
+   * runs it low -> high index): what sloc_hausdorff samples */
   r->nsamp = ref->nv + ref->nt;
   for (int t = 0; t < ref->nt; t++)
     for (int k = 0; k < 3; k++) r->nsamp += ref->tri[3 * (size_t)t + k] < ref->tri[3 * (size_t)t + (k + 1) % 3];

@@ -20,7 +20,7 @@
  *   - distance: new triangles' corners, midpoints and centroids lie within max_dist of the
  *     reference, and every reference vertex near the change stays within max_dist of the result.
  * So the output is a closed oriented 2-manifold free of self-intersection whenever the input is,
- * with the same topology, within max_dist (Hausdorff, as surf_hausdorff samples it), and its
+ * with the same topology, within max_dist (Hausdorff, as sloc_hausdorff samples it), and its
  * smallest adjacent-face angle (remesh_min_fold_angle) is at least min(min_fold, the input's). */
 #ifndef REMESH_H
 #define REMESH_H

@@ -1,4 +1,4 @@
-/* surf: OFF input/output, surface checks, volume, area and Hausdorff distance (see surf.h).
+/* surf: surface checks, orientation, volume and area (see surf.h).
  *
  * DESIGN. Topology comes from one sort of the 3*nt directed edges by their undirected key: an
  * edge group of size one is open, of size over two non-manifold, of size two with equal
@@ -13,25 +13,17 @@
  * 3-D predicate with an apex point off the plane, so orient3d remains the only predicate. */
 #include "surf.h"
 
-#include <errno.h>
 #include <float.h>
-#include <limits.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <zlib.h>
 
 #include "geom.h"
 #include "pred.h"
+#include "tgrid.h"
 #include "tp_err.h"
-
-static int fail(char *err, size_t n, int code, const char *path, const char *why)
-{
-  if (err && n) snprintf(err, n, "%s: %s", path, why);
-  return code;
-}
 
 void surface_free(struct surface *s)
 {
@@ -41,209 +33,6 @@ void surface_free(struct surface *s)
   s->xyz = NULL;
   s->tri = NULL;
   s->nv = s->nt = 0;
-}
-
-/* ---- OFF ---- */
-
-struct tok {
-  char *p, *end; /* borrowed: the remaining text */
-  long line;
-};
-
-static int next_tok(struct tok *t, char **s, char **e)
-{
-  for (;;) {
-    while (t->p < t->end && (*t->p == ' ' || *t->p == '\t' || *t->p == '\r' || *t->p == '\n')) {
-      if (*t->p == '\n') t->line++;
-      t->p++;
-    }
-    if (t->p < t->end && *t->p == '#') {
-      while (t->p < t->end && *t->p != '\n') t->p++;
-      continue;
-    }
-    break;
-  }
-  if (t->p >= t->end) return -1;
-  *s = t->p;
-  while (t->p < t->end && !(*t->p == ' ' || *t->p == '\t' || *t->p == '\r' || *t->p == '\n' ||
-                            *t->p == '#'))
-    t->p++;
-  *e = t->p;
-  return 0;
-}
-
-static int tok_long(struct tok *t, long lo, long hi, long *v)
-{
-  char *s, *e, *x;
-  if (next_tok(t, &s, &e)) return -1;
-  char c = *e;
-  *e = 0;
-  errno = 0;
-  long r = strtol(s, &x, 10);
-  int ok = !errno && x == e && r >= lo && r <= hi;
-  *e = c;
-  if (!ok) return -1;
-  *v = r;
-  return 0;
-}
-
-static int tok_double(struct tok *t, double *v)
-{
-  char *s, *e, *x;
-  if (next_tok(t, &s, &e)) return -1;
-  char c = *e;
-  *e = 0;
-  double r = strtod(s, &x);
-  int ok = x == e && isfinite(r);
-  *e = c;
-  if (!ok) return -1;
-  *v = r;
-  return 0;
-}
-
-int surf_read_off(const char *path, struct surface *out, char *err, size_t errlen)
-{
-  char *text = NULL, msg[160];
-  size_t n = 0, cap = 1 << 20;
-  int rc = 0;
-  memset(out, 0, sizeof *out);
-  gzFile g = gzopen(path, "rb");
-  if (!g) return fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, path, strerror(errno));
-  text = malloc(cap + 1);
-  if (!text) {
-    gzclose(g);
-    return fail(err, errlen, TP_ENOMEM, path, "out of memory");
-  }
-  for (;;) {
-    if (n == cap) {
-      if (cap > ((size_t)1 << 33)) {
-        rc = fail(err, errlen, TP_EOFF, path, "file larger than 8 GiB");
-        goto fail;
-      }
-      char *p = realloc(text, 2 * cap + 1);
-      if (!p) {
-        rc = fail(err, errlen, TP_ENOMEM, path, "out of memory");
-        goto fail;
-      }
-      text = p;
-      cap *= 2;
-    }
-    int k = gzread(g, text + n, (unsigned)(cap - n > (1u << 30) ? (1u << 30) : cap - n));
-    if (k < 0) {
-      rc = fail(err, errlen, TP_EIO, path, "read or decompression error");
-      goto fail;
-    }
-    if (k == 0) break;
-    n += (size_t)k;
-  }
-  text[n] = 0;
-  struct tok t = {text, text + n, 1};
-  char *s, *e;
-  long nv, nf, ne;
-  if (next_tok(&t, &s, &e) || e - s != 3 || memcmp(s, "OFF", 3)) {
-    rc = fail(err, errlen, TP_EOFF, path, "does not start with OFF");
-    goto fail;
-  }
-  /* Each vertex needs at least 6 characters and each face 8: bound counts by the text size
-   * before allocating anything. */
-  if (tok_long(&t, 0, (long)(n / 6 + 1), &nv) || tok_long(&t, 0, (long)(n / 8 + 1), &nf) ||
-      tok_long(&t, 0, LONG_MAX, &ne) || nv > INT_MAX / 3 || nf > INT_MAX / 3) {
-    rc = fail(err, errlen, TP_EOFF, path, "invalid vertex/face/edge counts");
-    goto fail;
-  }
-  out->nv = (int)nv;
-  out->xyz = malloc((size_t)(3 * nv + 1) * sizeof(double));
-  size_t tcap = (size_t)nf + 16;
-  out->tri = malloc(3 * tcap * sizeof(int));
-  if (!out->xyz || !out->tri) {
-    rc = fail(err, errlen, TP_ENOMEM, path, "out of memory");
-    goto fail;
-  }
-  for (long i = 0; i < 3 * nv; i++)
-    if (tok_double(&t, &out->xyz[i])) {
-      snprintf(msg, sizeof msg, "line %ld: bad or missing coordinate of vertex %ld", t.line, i / 3);
-      rc = fail(err, errlen, TP_EOFF, path, msg);
-      goto fail;
-    }
-  size_t nt = 0;
-  for (long f = 0; f < nf; f++) {
-    long k, v[3], first = 0, prev = 0;
-    if (tok_long(&t, 3, 1 << 20, &k)) {
-      snprintf(msg, sizeof msg, "line %ld: face %ld: bad corner count", t.line, f);
-      rc = fail(err, errlen, TP_EOFF, path, msg);
-      goto fail;
-    }
-    for (long c = 0; c < k; c++) {
-      if (tok_long(&t, 0, nv - 1, &v[0])) {
-        snprintf(msg, sizeof msg, "line %ld: face %ld: bad vertex index", t.line, f);
-        rc = fail(err, errlen, TP_EOFF, path, msg);
-        goto fail;
-      }
-      if (c == 0) first = v[0];
-      if (c >= 2) { /* fan (first, prev, v) */
-        if (nt == tcap) {
-          int *p = realloc(out->tri, 3 * (tcap *= 2) * sizeof(int));
-          if (!p) {
-            rc = fail(err, errlen, TP_ENOMEM, path, "out of memory");
-            goto fail;
-          }
-          out->tri = p;
-        }
-        if (nt >= (size_t)INT_MAX / 3) {
-          rc = fail(err, errlen, TP_EOFF, path, "too many triangles");
-          goto fail;
-        }
-        out->tri[3 * nt] = (int)first;
-        out->tri[3 * nt + 1] = (int)prev;
-        out->tri[3 * nt + 2] = (int)v[0];
-        nt++;
-      }
-      prev = v[0];
-    }
-    /* optional colour values up to the end of the line */
-    while (t.p < t.end && *t.p != '\n') t.p++;
-  }
-  out->nt = (int)nt;
-  gzclose(g);
-  free(text);
-  return 0;
-fail:
-  gzclose(g);
-  free(text);
-  surface_free(out);
-  return rc;
-}
-
-static int ends_gz(const char *p)
-{
-  size_t n = strlen(p);
-  return n > 3 && strcmp(p + n - 3, ".gz") == 0;
-}
-
-int surf_write_off(const char *path, const struct surface *s, char *err, size_t errlen)
-{
-  int gz = ends_gz(path), ok = 1;
-  gzFile g = NULL;
-  FILE *f = NULL;
-  if (gz) g = gzopen(path, "wb6");
-  else f = fopen(path, "w");
-  if (!g && !f) return fail(err, errlen, TP_EIO, path, strerror(errno));
-  char line[128];
-#define PUT(...)                                                                                   \
-  do {                                                                                             \
-    int k_ = snprintf(line, sizeof line, __VA_ARGS__);                                             \
-    if (gz ? gzwrite(g, line, (unsigned)k_) != k_ : fwrite(line, 1, (size_t)k_, f) != (size_t)k_) \
-      ok = 0;                                                                                      \
-  } while (0)
-  PUT("OFF\n%d %d 0\n", s->nv, s->nt);
-  for (int i = 0; i < s->nv && ok; i++)
-    PUT("%.17g %.17g %.17g\n", s->xyz[3 * i], s->xyz[3 * i + 1], s->xyz[3 * i + 2]);
-  for (int i = 0; i < s->nt && ok; i++)
-    PUT("3 %d %d %d\n", s->tri[3 * i], s->tri[3 * i + 1], s->tri[3 * i + 2]);
-#undef PUT
-  if (gz) ok = (gzclose(g) == Z_OK) && ok;
-  else ok = (fclose(f) == 0) && ok;
-  return ok ? 0 : fail(err, errlen, TP_EIO, path, "write failed");
 }
 
 /* ---- volume, area ---- */
@@ -437,106 +226,6 @@ int surf_tri_tri(const struct surface *s, int t, int u)
   return surf_tri_tri_v(s->xyz, s->tri + 3 * t, s->tri + 3 * u);
 }
 
-/* ---- uniform grid over triangles ---- */
-
-struct grid {
-  double lo[3], h; /* origin and cell size */
-  int n[3];        /* cells per axis */
-  int *start;      /* owned: n0*n1*n2+1 offsets into item */
-  int *item;       /* owned: triangle ids */
-};
-
-static void grid_free(struct grid *g)
-{
-  free(g->start);
-  free(g->item);
-  g->start = g->item = NULL;
-}
-
-static void tri_box(const struct surface *s, int t, double lo[3], double hi[3])
-{
-  for (int k = 0; k < 3; k++) {
-    lo[k] = DBL_MAX;
-    hi[k] = -DBL_MAX;
-  }
-  for (int c = 0; c < 3; c++)
-    for (int k = 0; k < 3; k++) {
-      double x = s->xyz[3 * (size_t)s->tri[3 * t + c] + k];
-      if (x < lo[k]) lo[k] = x;
-      if (x > hi[k]) hi[k] = x;
-    }
-}
-
-static int cell_of(const struct grid *g, double x, int k)
-{
-  double f = (x - g->lo[k]) / g->h;
-  int i = f < 0 ? 0 : f >= g->n[k] ? g->n[k] - 1 : (int)f;
-  return i;
-}
-
-static int grid_build(struct grid *g, const struct surface *s)
-{
-  double lo[3] = {DBL_MAX, DBL_MAX, DBL_MAX}, hi[3] = {-DBL_MAX, -DBL_MAX, -DBL_MAX}, el = 0;
-  memset(g, 0, sizeof *g);
-  for (int t = 0; t < s->nt; t++) {
-    double a[3], b[3];
-    tri_box(s, t, a, b);
-    for (int k = 0; k < 3; k++) {
-      if (a[k] < lo[k]) lo[k] = a[k];
-      if (b[k] > hi[k]) hi[k] = b[k];
-      el += b[k] - a[k];
-    }
-  }
-  if (s->nt == 0) return 0;
-  double h = 1.0 * el / (3.0 * s->nt);
-  double ext = fmax(hi[0] - lo[0], fmax(hi[1] - lo[1], hi[2] - lo[2]));
-  if (!(h > 0)) h = ext > 0 ? ext : 1.0;
-  for (;;) { /* at most ~4 cells per triangle */
-    double c = 1;
-    for (int k = 0; k < 3; k++) c *= floor((hi[k] - lo[k]) / h) + 1;
-    if (c <= 4.0 * s->nt + 64) break;
-    h *= 1.26;
-  }
-  g->h = h;
-  for (int k = 0; k < 3; k++) {
-    g->lo[k] = lo[k];
-    g->n[k] = (int)floor((hi[k] - lo[k]) / h) + 1;
-  }
-  size_t nc = (size_t)g->n[0] * g->n[1] * g->n[2];
-  g->start = calloc(nc + 1, sizeof(int));
-  if (!g->start) return TP_ENOMEM;
-  long total = 0;
-  for (int pass = 0; pass < 2; pass++) {
-    for (int t = 0; t < s->nt; t++) {
-      double a[3], b[3];
-      int c0[3], c1[3];
-      tri_box(s, t, a, b);
-      for (int k = 0; k < 3; k++) {
-        c0[k] = cell_of(g, a[k], k);
-        c1[k] = cell_of(g, b[k], k);
-      }
-      for (int z = c0[2]; z <= c1[2]; z++)
-        for (int y = c0[1]; y <= c1[1]; y++)
-          for (int x = c0[0]; x <= c1[0]; x++) {
-            size_t c = (size_t)x + (size_t)g->n[0] * ((size_t)y + (size_t)g->n[1] * z);
-            if (pass == 0) g->start[c + 1]++;
-            else g->item[g->start[c]++] = t;
-          }
-    }
-    if (pass == 0) {
-      for (size_t c = 0; c < nc; c++) g->start[c + 1] += g->start[c];
-      total = g->start[nc];
-      if (total > INT_MAX) return TP_ENOMEM;
-      g->item = malloc((size_t)(total + 1) * sizeof(int));
-      if (!g->item) return TP_ENOMEM;
-    }
-  }
-  /* pass 2 advanced each start to the next cell's start: shift back */
-  for (size_t c = nc; c > 0; c--) g->start[c] = g->start[c - 1];
-  g->start[0] = 0;
-  return 0;
-}
-
 /* ---- surf_check ---- */
 
 struct hedge {
@@ -590,16 +279,16 @@ static double winding(const struct surface *s, const int *ts, int n, const doubl
 
 static long self_intersections(const struct surface *s, int *rc)
 {
-  struct grid g;
+  struct tgrid g;
   long found = 0;
   double *box = malloc(6 * (size_t)s->nt * sizeof(double) + 1);
-  *rc = box ? grid_build(&g, s) : TP_ENOMEM;
+  *rc = box ? tgrid_build(&g, s) : TP_ENOMEM;
   if (*rc) {
-    if (box) grid_free(&g);
+    if (box) tgrid_free(&g);
     free(box);
     return 0;
   }
-  for (int t = 0; t < s->nt; t++) tri_box(s, t, box + 6 * (size_t)t, box + 6 * (size_t)t + 3);
+  for (int t = 0; t < s->nt; t++) tgrid_tri_box(s, t, box + 6 * (size_t)t, box + 6 * (size_t)t + 3);
   size_t nc = (size_t)g.n[0] * g.n[1] * g.n[2];
   for (size_t c = 0; c < nc; c++) {
     int cx = (int)(c % (size_t)g.n[0]), cy = (int)(c / (size_t)g.n[0] % (size_t)g.n[1]),
@@ -617,14 +306,14 @@ static long self_intersections(const struct surface *s, int *rc)
           m[k] = fmax(tl[k], ul[k]);
         }
         if (sep) continue;
-        if (cell_of(&g, m[0], 0) != cx || cell_of(&g, m[1], 1) != cy ||
-            cell_of(&g, m[2], 2) != cz)
+        if (tgrid_cell(&g, m[0], 0) != cx || tgrid_cell(&g, m[1], 1) != cy ||
+            tgrid_cell(&g, m[2], 2) != cz)
           continue;
         if (surf_tri_tri(s, t, u)) found++;
       }
     }
   }
-  grid_free(&g);
+  tgrid_free(&g);
   free(box);
   return found;
 }
@@ -633,10 +322,11 @@ static long self_intersections(const struct surface *s, int *rc)
  * than c (the grid lists every triangle in each cell its box touches, so the ray's row of cells
  * holds every candidate). Floating point, with a margin: returns -1 when the ray passes too close
  * to an edge, a vertex or a triangle's plane to decide, and the caller tries another ray. */
-static int ray_parity(const struct surface *s, const struct grid *g, const int *cid, int c,
+static int ray_parity(const struct surface *s, const struct tgrid *g, const int *cid, int c,
                       const double *p, int *stamp, int mark)
 {
-  int cy = cell_of(g, p[1], 1), cz = cell_of(g, p[2], 2), cx = cell_of(g, p[0], 0), cross = 0;
+  int cy = tgrid_cell(g, p[1], 1), cz = tgrid_cell(g, p[2], 2), cx = tgrid_cell(g, p[0], 0);
+  int cross = 0;
   double scale = g->h * (g->n[0] + g->n[1] + g->n[2]) + fabs(p[0]) + fabs(p[1]) + fabs(p[2]);
   double eps = 1e-10 * scale * scale, xeps = 1e-10 * scale;
   for (int x = cx; x < g->n[0]; x++) {
@@ -861,11 +551,11 @@ static int check(const struct surface *s, struct surf_report *r, char *err, size
           }
       }
     }
-    struct grid g;
+    struct tgrid g;
     int *stamp = calloc(nt, sizeof *stamp), mark = 0;
-    int grc = stamp ? grid_build(&g, s) : TP_ENOMEM;
+    int grc = stamp ? tgrid_build(&g, s) : TP_ENOMEM;
     if (grc) {
-      if (stamp) grid_free(&g);
+      if (stamp) tgrid_free(&g);
       free(stamp);
       free(blo);
       free(bhi);
@@ -909,7 +599,7 @@ static int check(const struct surface *s, struct surf_report *r, char *err, size
           for (int i = cstart[c]; i < cstart[c + 1]; i++) flip[order[i]] = 1;
       }
     }
-    grid_free(&g);
+    tgrid_free(&g);
     free(stamp);
     free(blo);
     free(bhi);
@@ -963,218 +653,5 @@ int surf_orient_outward(struct surface *s, int *flipped, char *err, size_t errle
     rc = 0;
   }
   free(flip);
-  return rc;
-}
-
-/* ---- Hausdorff ---- */
-
-static double grid_closest(const struct grid *g, const struct surface *s, const double *p,
-                           double *qbest, int *tbest)
-{
-  int c0[3];
-  for (int k = 0; k < 3; k++) c0[k] = cell_of(g, p[k], k);
-  double best = DBL_MAX, q[3];
-  int bt = -1;
-  int rmax = g->n[0] + g->n[1] + g->n[2];
-  long visited = 0;
-  for (int r = 0; r <= rmax; r++) {
-    /* far from the surface the rings cost more than a scan of every triangle: scan instead */
-    if (visited > s->nt) {
-      for (int t = 0; t < s->nt; t++) {
-        const int *f = s->tri + 3 * (size_t)t;
-        double d2 = geom_tri_closest(p, s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
-                                   s->xyz + 3 * (size_t)f[2], q);
-        if (d2 < best) {
-          best = d2;
-          bt = t;
-          if (qbest) memcpy(qbest, q, sizeof q);
-        }
-      }
-      break;
-    }
-    for (int z = c0[2] - r; z <= c0[2] + r; z++) {
-      if (z < 0 || z >= g->n[2]) continue;
-      for (int y = c0[1] - r; y <= c0[1] + r; y++) {
-        if (y < 0 || y >= g->n[1]) continue;
-        int edge = (z == c0[2] - r || z == c0[2] + r || y == c0[1] - r || y == c0[1] + r);
-        for (int x = c0[0] - r; x <= c0[0] + r; x += (edge || r == 0) ? 1 : 2 * r) {
-          if (x < 0 || x >= g->n[0]) continue;
-          size_t c = (size_t)x + (size_t)g->n[0] * ((size_t)y + (size_t)g->n[1] * z);
-          visited++;
-          for (int i = g->start[c]; i < g->start[c + 1]; i++) {
-            const int *f = s->tri + 3 * (size_t)g->item[i];
-            double d2 = geom_tri_closest(p, s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
-                                       s->xyz + 3 * (size_t)f[2], q);
-            if (d2 < best) {
-              best = d2;
-              bt = g->item[i];
-              if (qbest) memcpy(qbest, q, sizeof q);
-            }
-          }
-        }
-      }
-    }
-    double reach = r * g->h;
-    if (best < DBL_MAX && sqrt(best) <= reach) break;
-  }
-  if (tbest) *tbest = bt;
-  return sqrt(best);
-}
-
-static double grid_dist(const struct grid *g, const struct surface *s, const double *p)
-{
-  return grid_closest(g, s, p, NULL, NULL);
-}
-
-struct surf_locator {
-  struct grid g;
-  const struct surface *s; /* borrowed */
-  double *box;             /* owned: 6 per triangle, for a cheap reject before the distance */
-};
-
-/* squared distance from p to the box b (lo, hi); 0 inside */
-static double box_d2(const double *b, const double *p)
-{
-  double d2 = 0;
-  for (int k = 0; k < 3; k++) {
-    double g = p[k] < b[k] ? b[k] - p[k] : p[k] > b[3 + k] ? p[k] - b[3 + k] : 0;
-    d2 += g * g;
-  }
-  return d2;
-}
-
-int surf_locator_new(const struct surface *s, struct surf_locator **out)
-{
-  *out = NULL;
-  if (s->nt <= 0) return TP_EINVAL;
-  struct surf_locator *l = calloc(1, sizeof *l);
-  if (!l) return TP_ENOMEM;
-  int rc = grid_build(&l->g, s);
-  l->box = malloc(6 * (size_t)s->nt * sizeof(double));
-  if (rc || !l->box) {
-    grid_free(&l->g);
-    free(l->box);
-    free(l);
-    return rc ? rc : TP_ENOMEM;
-  }
-  for (int t = 0; t < s->nt; t++) tri_box(s, t, l->box + 6 * (size_t)t, l->box + 6 * (size_t)t + 3);
-  l->s = s;
-  *out = l;
-  return 0;
-}
-
-void surf_locator_free(struct surf_locator *l)
-{
-  if (!l) return;
-  grid_free(&l->g);
-  free(l->box);
-  free(l);
-}
-
-double surf_locator_closest(const struct surf_locator *l, const double *p, double *q, int *tri)
-{
-  return grid_closest(&l->g, l->s, p, q, tri);
-}
-
-int surf_locator_within(const struct surf_locator *l, const double *p, double maxd)
-{
-  const struct grid *g = &l->g;
-  const struct surface *s = l->s;
-  double x[3], m2 = maxd * maxd;
-  int c[3];
-  for (int k = 0; k < 3; k++) c[k] = cell_of(g, p[k], k);
-  /* the point's own cell first (almost always decides), then the others within maxd */
-  for (int pass = 0; pass < 2; pass++) {
-    int c0[3], c1[3];
-    for (int k = 0; k < 3; k++) {
-      c0[k] = pass ? cell_of(g, p[k] - maxd, k) : c[k];
-      c1[k] = pass ? cell_of(g, p[k] + maxd, k) : c[k];
-    }
-    for (int z = c0[2]; z <= c1[2]; z++)
-      for (int y = c0[1]; y <= c1[1]; y++)
-        for (int xx = c0[0]; xx <= c1[0]; xx++) {
-          if (pass && xx == c[0] && y == c[1] && z == c[2]) continue;
-          size_t cell = (size_t)xx + (size_t)g->n[0] * ((size_t)y + (size_t)g->n[1] * z);
-          for (int i = g->start[cell]; i < g->start[cell + 1]; i++) {
-            if (box_d2(l->box + 6 * (size_t)g->item[i], p) > m2) continue;
-            const int *f = s->tri + 3 * (size_t)g->item[i];
-            if (geom_tri_closest(p, s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
-                               s->xyz + 3 * (size_t)f[2], x) <= m2)
-              return 1;
-          }
-        }
-  }
-  return 0;
-}
-
-double surf_locator_closest_within(const struct surf_locator *l, const double *p, double maxd,
-                                   double *q, int *tri)
-{
-  const struct grid *g = &l->g;
-  const struct surface *s = l->s;
-  int c0[3], c1[3];
-  for (int k = 0; k < 3; k++) {
-    c0[k] = cell_of(g, p[k] - maxd, k);
-    c1[k] = cell_of(g, p[k] + maxd, k);
-  }
-  double best = maxd * maxd, x[3];
-  int bt = -1;
-  for (int z = c0[2]; z <= c1[2]; z++)
-    for (int y = c0[1]; y <= c1[1]; y++)
-      for (int xx = c0[0]; xx <= c1[0]; xx++) {
-        size_t c = (size_t)xx + (size_t)g->n[0] * ((size_t)y + (size_t)g->n[1] * z);
-        for (int i = g->start[c]; i < g->start[c + 1]; i++) {
-          if (box_d2(l->box + 6 * (size_t)g->item[i], p) > best) continue;
-          const int *f = s->tri + 3 * (size_t)g->item[i];
-          double d2 = geom_tri_closest(p, s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
-                                     s->xyz + 3 * (size_t)f[2], x);
-          if (d2 <= best) {
-            best = d2;
-            bt = g->item[i];
-            if (q) memcpy(q, x, sizeof x);
-          }
-        }
-      }
-  if (tri) *tri = bt;
-  return bt < 0 ? HUGE_VAL : sqrt(best);
-}
-
-int surf_hausdorff1(const struct surface *a, const struct surface *b, double *d)
-{
-  struct grid g;
-  *d = 0;
-  if (a->nt <= 0 || b->nt <= 0) return TP_EINVAL;
-  int rc = grid_build(&g, b);
-  if (rc) {
-    grid_free(&g);
-    return rc;
-  }
-  double m = 0;
-  for (int t = 0; t < a->nt; t++) {
-    const double *P[3];
-    for (int k = 0; k < 3; k++) P[k] = a->xyz + 3 * (size_t)a->tri[3 * t + k];
-    double q[3];
-    for (int i = 0; i < 7; i++) {
-      /* corners (each vertex is sampled from every triangle: cheap, simple), midpoints, centroid */
-      for (int k = 0; k < 3; k++) {
-        if (i < 3) q[k] = P[i][k];
-        else if (i < 6) q[k] = 0.5 * (P[i - 3][k] + P[(i - 2) % 3][k]);
-        else q[k] = (P[0][k] + P[1][k] + P[2][k]) / 3.0;
-      }
-      double x = grid_dist(&g, b, q);
-      if (x > m) m = x;
-    }
-  }
-  grid_free(&g);
-  *d = m;
-  return 0;
-}
-
-int surf_hausdorff(const struct surface *a, const struct surface *b, double *d)
-{
-  double x, y;
-  int rc = surf_hausdorff1(a, b, &x);
-  if (!rc) rc = surf_hausdorff1(b, a, &y);
-  *d = rc ? 0 : fmax(x, y);
   return rc;
 }

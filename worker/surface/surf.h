@@ -1,5 +1,6 @@
-/* surf: triangle surfaces (struct surface, surface.h): OFF reading and writing, the checks a
- * surface must pass before it is meshed, enclosed volume, area and Hausdorff distance.
+/* surf: triangle surfaces (struct surface, surface.h): the checks a surface must pass before it
+ * is meshed, outward orientation, enclosed volume and area. OFF files: off.h; closest points and
+ * Hausdorff distance: sloc.h.
  *
  * The checks are exact where they decide topology or intersection: manifoldness and orientation
  * are combinatorial, and self-intersection uses only the exact orient3d predicate (pred.h) on the
@@ -14,15 +15,6 @@
 
 /* Frees both arrays and zeroes the struct; NULL or an already-freed surface is a no-op. */
 void surface_free(struct surface *s);
-
-/* Reads an OFF file (.off, or .off.gz / any gzip file, through zlib): "OFF", counts, vertices,
- * then faces; triangles only (a polygon with more corners is split as a fan). Comments (#) and
- * blank lines are skipped. *out is filled (caller frees with surface_free). Returns 0, TP_ENOENT,
- * TP_EIO, TP_ENOMEM or TP_EOFF (err says where). */
-int surf_read_off(const char *path, struct surface *out, char *err, size_t errlen);
-/* Writes s as OFF, gzip-compressed when path ends in ".gz", with %.17g coordinates (exact round
- * trip). Returns 0 or TP_EIO. */
-int surf_write_off(const char *path, const struct surface *s, char *err, size_t errlen);
 
 struct surf_report {
   int nv, nt;               /* counts (vertices used by triangles) */
@@ -58,30 +50,6 @@ int surf_orient_outward(struct surface *s, int *flipped, char *err, size_t errle
  * box centre to limit cancellation (divergence theorem: V = 1/6 sum a . (b x c)). */
 double surf_volume(const struct surface *s);
 double surf_area(const struct surface *s);
-
-/* One-sided Hausdorff distance from a to b: the largest distance from a point of a to b,
- * sampled at a's vertices, edge midpoints and triangle centroids, found exactly per sample
- * (closest point on each nearby triangle through a uniform grid over b). *d receives it.
- * Returns 0, TP_EINVAL (an empty surface) or TP_ENOMEM. */
-int surf_hausdorff1(const struct surface *a, const struct surface *b, double *d);
-/* Symmetric Hausdorff: max of both one-sided distances. */
-int surf_hausdorff(const struct surface *a, const struct surface *b, double *d);
-
-/* A point locator over a surface's triangles (uniform grid), for closest-point queries. The
- * surface is borrowed and must outlive the locator. Returns 0, TP_EINVAL (empty) or TP_ENOMEM. */
-struct surf_locator;
-int surf_locator_new(const struct surface *s, struct surf_locator **out);
-void surf_locator_free(struct surf_locator *l); /* NULL is a no-op */
-/* Distance from p to the surface; q (may be NULL) receives the closest point, *tri (may be NULL)
- * the triangle it lies on. */
-double surf_locator_closest(const struct surf_locator *l, const double *p, double *q, int *tri);
-/* The same, looking only within maxd of p: HUGE_VAL (q and *tri untouched / -1) when no triangle
- * is that close. Much cheaper for small maxd. */
-double surf_locator_closest_within(const struct surf_locator *l, const double *p, double maxd,
-                                   double *q, int *tri);
-
-/* Whether some point of the surface lies within maxd of p (stops at the first). */
-int surf_locator_within(const struct surf_locator *l, const double *p, double maxd);
 
 /* Exact: whether closed segment pq meets closed triangle abc (pred_orient3d only). */
 int surf_seg_tri(const double *p, const double *q, const double *a, const double *b,

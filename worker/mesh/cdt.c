@@ -2,20 +2,20 @@
  * the surface points, boundary recovery by Steiner points on the surface, colouring by parity,
  * quality (tetq.c), extraction.
  *
- * DESIGN. Subfaces live in an array with two open-addressing hashes: sorted vertex triple -> subface
- * (is this tet face a subface?) and sorted vertex pair -> its two subfaces (who shares this edge, to
- * split both when it is split). A subface or an edge is looked up in the triangulation by a
- * breadth-first search of one endpoint's star. The recovery queue holds subfaces that may be
- * missing: at the start all of them; later, those an insertion's cavity destroyed (faces between two
- * cavity tets) and those an insertion created. A missing subface is recovered by splitting its
- * longest missing edge at the midpoint (both subfaces on that edge are halved), or, when its edges
- * are all present, by inserting its circumcentre (or splitting the edge the circumcentre is
- * closest to when it falls outside the triangle's inner part); each split is a Delaunay insertion,
- * so the triangulation stays Delaunay and the recovered boundary is a conforming subdivision. The
- * paper recovers by flips first; in a Delaunay-conforming scheme a flip would break the Delaunay
- * property that the colouring and the later refinement rely on, so Steiner points on the surface
- * do all of it. Memory: once coloured, the outside tets, the subfaces and the hashes are freed
- * before the quality stage (drop_outside); the bench's bar is the whole command's peak. */
+ * DESIGN. The subfaces, their edge hash and the searches of a vertex's star are the mesher's state
+ * (cst.h), which tetq.c uses too; cdt_mesh_surface runs the stages in order (Delaunay, recovery,
+ * colouring, tetq_improve, extraction) and none calls back into another. The recovery queue holds
+ * subfaces that may be missing: at the start all of them; later, those an insertion's cavity
+ * destroyed (faces between two cavity tets) and those an insertion created. A missing subface is
+ * recovered by splitting its longest missing edge at the midpoint (both subfaces on that edge are
+ * halved), or, when its edges are all present, by inserting its circumcentre (or splitting the edge
+ * the circumcentre is closest to when it falls outside the triangle's inner part); each split is a
+ * Delaunay insertion, so the triangulation stays Delaunay and the recovered boundary is a
+ * conforming subdivision. The paper recovers by flips first; in a Delaunay-conforming scheme a flip
+ * would break the Delaunay property that the colouring and the later refinement rely on, so Steiner
+ * points on the surface do all of it. Memory: once coloured, the outside tets, the subfaces and their
+ * hash are freed before the quality stage (drop_outside); the bench's bar is the whole command's
+ * peak. */
 #include "clock.h"
 #include "cdt.h"
 
@@ -25,7 +25,7 @@
 #include <string.h>
 #include <time.h>
 
-#include "cdt_int.h"
+#include "cst.h"
 #include "geom.h"
 #include "pred.h"
 #include "tetq.h"
@@ -34,292 +34,7 @@
 #define D (&c->d)
 #define PX(v) (c->d.xyz + 3 * (size_t)(v))
 
-static uint32_t h3(int a, int b, int e)
-{
-  return (uint32_t)a * 0x9E3779B1u ^ (uint32_t)b * 0x85EBCA77u ^ (uint32_t)e * 0xC2B2AE3Du;
-}
-
-/* ---- the edge hash (vertex pair -> its two subfaces; also the subface lookup) ----
- * An entry holds the two subfaces of one surface edge as codes id << 2 | k (the edge is
- * (v[k], v[k+1]) of subface id), 8 bytes: the key, the sorted vertex pair, is read from the
- * subface itself. An entry with neither is empty; entries hold live subfaces only (sub_kill
- * takes a dead one off its edges and deletes an entry left with none). */
-
-#define ES(code) ((code) < 0 ? -1 : (code) >> 2) /* the subface of an entry's code */
-
-static void ekey(const struct cdt *c, const struct cdt_eent *e, int *a, int *b)
-{
-  int code = e->s0 >= 0 ? e->s0 : e->s1, k = code & 3;
-  const int *v = c->sf[code >> 2].v;
-  int x = v[k], y = v[k == 2 ? 0 : k + 1];
-  *a = x < y ? x : y;
-  *b = x < y ? y : x;
-}
-static inline int eempty(const struct cdt_eent *e) { return e->s0 < 0 && e->s1 < 0; }
-
-/* the entry of edge (a, b) or where it would go (an empty one); a < b */
-static struct cdt_eent *eh_probe(const struct cdt *c, int a, int b)
-{
-  uint32_t m = (uint32_t)c->ehcap - 1, h = h3(a, b, 7) & m;
-  for (;; h = (h + 1) & m) {
-    struct cdt_eent *e = c->eh + h;
-    if (eempty(e)) return e;
-    int x, y;
-    ekey(c, e, &x, &y);
-    if (x == a && y == b) return e;
-  }
-}
-
-static int eh_rehash(struct cdt *c, int cap)
-{
-  struct cdt_eent *old = c->eh;
-  int oldcap = c->ehcap;
-  c->eh = malloc((size_t)cap * sizeof *c->eh);
-  if (!c->eh) {
-    c->eh = old;
-    return TP_ENOMEM;
-  }
-  for (int i = 0; i < cap; i++) c->eh[i].s0 = c->eh[i].s1 = -1;
-  c->ehcap = cap;
-  c->ehn = 0;
-  for (int i = 0; i < oldcap; i++)
-    if (!eempty(old + i)) {
-      int a, b;
-      ekey(c, old + i, &a, &b);
-      *eh_probe(c, a, b) = old[i];
-      c->ehn++;
-    }
-  free(old);
-  return 0;
-}
-/* the entry of edge (a, b); with create, a new empty one if there is none (the caller fills
- * it at once); NULL if none (or out of memory) */
-static struct cdt_eent *eh_get(struct cdt *c, int a, int b, int create)
-{
-  if (a > b) {
-    int t = a;
-    a = b;
-    b = t;
-  }
-  /* load at most 1/2 while the input triangles go in (merge_facets walks the table in its
-   * order), 3/4 afterwards (the entries of edges no subface holds any more are deleted) */
-  if (create && (c->eh_dense ? 4 * (c->ehn + 1) > 3 * c->ehcap : 2 * (c->ehn + 1) > c->ehcap) &&
-      eh_rehash(c, c->ehcap ? 2 * c->ehcap : 1024))
-    return NULL;
-  if (!c->ehcap) return NULL;
-  struct cdt_eent *e = eh_probe(c, a, b);
-  if (!eempty(e)) return e;
-  if (!create) return NULL;
-  c->ehn++;
-  return e;
-}
-
-/* deletes the (now empty) entry e (linear probing: the entries after it that would no longer
- * be found move back into the gap) */
-static void eh_del(struct cdt *c, struct cdt_eent *e)
-{
-  uint32_t m = (uint32_t)c->ehcap - 1, i = (uint32_t)(e - c->eh), j = i;
-  for (;;) {
-    j = (j + 1) & m;
-    if (eempty(c->eh + j)) break;
-    int a, b;
-    ekey(c, c->eh + j, &a, &b);
-    uint32_t k = h3(a, b, 7) & m; /* where entry j's probe starts */
-    if (i <= j ? (i < k && k <= j) : (i < k || k <= j)) continue; /* still found from k */
-    c->eh[i] = c->eh[j];
-    i = j;
-  }
-  c->eh[i].s0 = c->eh[i].s1 = -1;
-  c->ehn--;
-}
-
-/* the live subface with vertices {a, b, e}: one of the two on edge (a, b); -1 if none */
-int cdt__sub_lookup(const struct cdt *c, int a, int b, int e)
-{
-  if (!c->ehcap) return -1;
-  if (a > b) {
-    int t = a;
-    a = b;
-    b = t;
-  }
-  const struct cdt_eent *en = eh_probe(c, a, b);
-  int s2[2] = {ES(en->s0), ES(en->s1)};
-  for (int k = 0; k < 2; k++) {
-    if (s2[k] < 0) continue;
-    const int *v = c->sf[s2[k]].v;
-    if (v[0] == e || v[1] == e || v[2] == e) return s2[k];
-  }
-  return -1;
-}
-
-/* a new subface (a,b,e) in outward order; queued for checking */
-static int sub_add(struct cdt *c, int a, int b, int e, int f)
-{
-  if (dt3__grow((void **)&c->sf, &c->sfcap, c->nsf + 1, sizeof *c->sf)) return TP_ENOMEM;
-  int id = c->nsf++;
-  c->sf[id] = (struct cdt_sub){{a, b, e}, f};
-  if (!c->loading) {
-    if (dt3__grow((void **)&c->fl, &c->flcap, c->nfl + 1, sizeof(int))) return TP_ENOMEM;
-    c->fl[c->nfl++] = id;
-  }
-  int v[3] = {a, b, e};
-  for (int k = 0; k < 3; k++) {
-    struct cdt_eent *en = eh_get(c, v[k], v[(k + 1) % 3], 1);
-    if (!en) return TP_ENOMEM;
-    if (en->s0 < 0) en->s0 = id << 2 | k;
-    else if (en->s1 < 0) en->s1 = id << 2 | k;
-    else return TP_ESURFACE; /* a third triangle on one edge */
-  }
-  if (c->loading) return 0; /* input triangle id: queued implicitly (qinit) */
-  if (dt3__grow((void **)&c->queue, &c->qcap, c->nq + 1, sizeof(int))) return TP_ENOMEM;
-  c->queue[c->nq++] = id;
-  return 0;
-}
-
-static void sub_kill(struct cdt *c, int id)
-{
-  struct cdt_sub *s = c->sf + id;
-  s->f = -1;
-  for (int k = 0; k < 3; k++) {
-    struct cdt_eent *en = eh_get(c, s->v[k], s->v[(k + 1) % 3], 0);
-    if (!en) continue;
-    if (ES(en->s0) == id) en->s0 = -1;
-    if (ES(en->s1) == id) en->s1 = -1;
-    if (eempty(en)) eh_del(c, en);
-  }
-}
-
-int cdt__face_is_sub(const struct cdt *c, int t, int i)
-{
-  const int *q = c->d.tt + 8 * (size_t)t;
-  if (c->d.ghost >= 0) return q[4 + i] >> 2 == c->d.ghost; /* after drop_outside */
-  int v[3], n = 0;
-  for (int k = 0; k < 4; k++)
-    if (k != i) {
-      /* the infinite vertex, or an interior vertex (refinement, improvement): no subface, and
-       * no hash probe (the colouring asks this of every face) */
-      if (q[k] < 0 || (q[k] < c->bndcap && !c->bnd[q[k]])) return 0;
-      v[n++] = q[k];
-    }
-  return cdt__sub_lookup(c, v[0], v[1], v[2]) >= 0;
-}
-
-/* ---- searches in the triangulation ---- */
-
-/* the star of vertex v (live tets holding it), in breadth-first order from dt3_vertex_tet(v),
- * into c->tmp; returns its size or -1 */
-int cdt__star(struct cdt *c, int v)
-{
-  struct dt3 *d = D;
-  int t0 = dt3_vertex_tet(d, v);
-  if (t0 < 0) return -1;
-  uint32_t st = dt3_new_stamp(d);
-  int n = 0;
-  if (dt3__grow((void **)&c->tmp, &c->tmpcap, 64, sizeof(int))) return -1;
-  c->tmp[n++] = t0;
-  d->mark[t0] = st;
-  for (int h = 0; h < n; h++) {
-    int t = c->tmp[h];
-    if (t == d->ghost) continue; /* in the star (v is on the boundary), nothing beyond it */
-    for (int i = 0; i < 4; i++) {
-      if (TV(t)[i] == v) continue; /* faces holding v */
-      int u = TN(t)[i] >> 2;
-      if (d->mark[u] == st) continue;
-      d->mark[u] = st;
-      if (n == c->tmpcap && dt3__grow((void **)&c->tmp, &c->tmpcap, n + 1, sizeof(int))) return -1;
-      c->tmp[n++] = u;
-    }
-  }
-  return n;
-}
-
-/* a tet holding vertices a, b and (when e >= 0) e, searched in the star of a; -1 if none */
-static int star_find(struct cdt *c, int a, int b, int e)
-{
-  struct dt3 *d = D;
-  int n = cdt__star(c, a);
-  for (int h = 0; h < n; h++) {
-    const int *q = TV(c->tmp[h]);
-    int hb = 0, he = e < 0;
-    for (int k = 0; k < 4; k++) {
-      hb |= q[k] == b;
-      he |= q[k] == e;
-    }
-    if (hb && he) return c->tmp[h];
-  }
-  return -1;
-}
-
-static int grow_bnd(struct cdt *c, int nv)
-{
-  if (nv <= c->bndcap) return 0;
-  int old = c->bndcap;
-  if (dt3__grow((void **)&c->bnd, &c->bndcap, nv, 1)) return TP_ENOMEM;
-  memset(c->bnd + old, 0, (size_t)(c->bndcap - old));
-  return 0;
-}
-
-/* The sliding constraints are kept only for the vertices that have one (Steiner points on the
- * surface), sorted by vertex id: they are made in increasing id order, so this appends. */
-static int con_find(const struct cdt *c, int v)
-{
-  int lo = 0, hi = c->ncon;
-  while (lo < hi) {
-    int mid = (lo + hi) / 2;
-    if (c->conv[mid] < v) lo = mid + 1;
-    else hi = mid;
-  }
-  return lo;
-}
-
-const double *cdt__con(const struct cdt *c, int v)
-{
-  int i = con_find(c, v);
-  return i < c->ncon && c->conv[i] == v ? c->cond + 3 * (size_t)i : NULL;
-}
-
-int cdt__set_con(struct cdt *c, int v, int kind, const double dir[3])
-{
-  double l = sqrt(dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]);
-  c->bnd[v] = (uint8_t)(l > 0 ? kind : 1);
-  if (!(l > 0)) return 0;
-  int i = con_find(c, v);
-  if (i == c->ncon || c->conv[i] != v) {
-    int cap = c->concap;
-    if (dt3__grow((void **)&c->conv, &c->concap, c->ncon + 1, sizeof *c->conv)) return TP_ENOMEM;
-    if (c->concap != cap) {
-      double *p = realloc(c->cond, (size_t)c->concap * 3 * sizeof *p);
-      if (!p) {
-        c->concap = cap;
-        return TP_ENOMEM;
-      }
-      c->cond = p;
-    }
-    memmove(c->conv + i + 1, c->conv + i, (size_t)(c->ncon - i) * sizeof *c->conv);
-    memmove(c->cond + 3 * (size_t)(i + 1), c->cond + 3 * (size_t)i,
-            (size_t)(c->ncon - i) * 3 * sizeof *c->cond);
-    c->conv[i] = v;
-    c->ncon++;
-  }
-  for (int k = 0; k < 3; k++) c->cond[3 * (size_t)i + k] = dir[k] / l;
-  return 0;
-}
-
-int cdt__grow_col(struct cdt *c)
-{
-  if (c->colcap >= c->d.tcap) return 0;
-  int old = c->colcap;
-  int8_t *p = realloc(c->col, (size_t)c->d.tcap);
-  if (!p) return TP_ENOMEM;
-  /* unknown up to the slots in use; a slot past them gets its colour when it becomes a tet (so
-   * the capacity's pages are not touched before they are needed) */
-  if (c->d.nt > old) memset(p + old, -1, (size_t)(c->d.nt - old));
-  c->col = p;
-  c->colcap = c->d.tcap;
-  return 0;
-}
-
-int cdt__insert(struct cdt *c, const double p[3], int hint, int surface)
+static int insert_point(struct cst *c, const double p[3], int hint, int surface)
 {
   struct dt3 *d = D;
   int v = dt3_push_vertex(d, p);
@@ -342,25 +57,25 @@ int cdt__insert(struct cdt *c, const double p[3], int hint, int surface)
       for (int k = 0; k < 4; k++)
         if (k != i) w[n++] = q[k];
       if (w[0] < 0 || w[1] < 0 || w[2] < 0) continue;
-      int s = cdt__sub_lookup(c, w[0], w[1], w[2]);
+      int s = cst_sub_lookup(c, w[0], w[1], w[2]);
       if (s < 0) continue;
       if (dt3__grow((void **)&c->queue, &c->qcap, c->nq + 1, sizeof(int))) return TP_ENOMEM;
       c->queue[c->nq++] = s;
     }
   }
-  for (int h = 0; h < d->ncav; h++) cdt__unqueue(c, d->cav[h]);
+  for (int h = 0; h < d->ncav; h++) cst_unqueue(c, d->cav[h]);
   if ((r = dt3_commit(d, v))) return r;
-  if (grow_bnd(c, v + 1)) return TP_ENOMEM;
+  if (cst_grow_bnd(c, v + 1)) return TP_ENOMEM;
   c->bnd[v] = (uint8_t)(surface != 0);
   if (c->colcap) { /* keep the colouring: a new tet has its outer neighbour's colour, flipped
                     * when the face between them is a subface */
-    if (cdt__grow_col(c)) return TP_ENOMEM;
+    if (cst_grow_col(c)) return TP_ENOMEM;
     for (int j = 0; j < d->nbnd; j++) {
       int s = d->bnd[j];
       const int *q = TV(s);
       int i = q[0] == v ? 0 : q[1] == v ? 1 : q[2] == v ? 2 : 3;
       int o = TN(s)[i] >> 2;
-      c->col[s] = c->col[o] < 0 ? -1 : (int8_t)(c->col[o] ^ cdt__face_is_sub(c, s, i));
+      c->col[s] = c->col[o] < 0 ? -1 : (int8_t)(c->col[o] ^ cst_face_is_sub(c, s, i));
     }
   }
   c->steiner++;
@@ -391,7 +106,7 @@ static void tri_normal(const double *a, const double *b, const double *e, double
 }
 /* the flip of (m,x,y),(y,x,z) to (m,x,z),(m,z,y) keeps both new triangles clearly positive in
  * the facet's plane (the quad is convex); guards the floating-point in-circle */
-static int convex_flip(struct cdt *c, int m, int x, int y, int z)
+static int convex_flip(struct cst *c, int m, int x, int y, int z)
 {
   double n0[3], n1[3], n2[3];
   tri_normal(PX(m), PX(x), PX(y), n0);
@@ -408,7 +123,7 @@ static int convex_flip(struct cdt *c, int m, int x, int y, int z)
 /* Lawson flips inside facets from the subfaces on the flip stack, so that each input triangle's
  * subdivision stays the 2D Delaunay triangulation of its points: the faces a conforming 3D
  * Delaunay triangulation can hold. Only edges between two subfaces of the same facet flip. */
-static int lawson(struct cdt *c)
+static int lawson(struct cst *c)
 {
   int guard = 0;
   while (c->nfl > 0) {
@@ -418,19 +133,19 @@ static int lawson(struct cdt *c)
     for (int k = 0; k < 3; k++) {
       const int *q = c->sf[s1].v;
       int m = q[k], x = q[(k + 1) % 3], y = q[(k + 2) % 3];
-      struct cdt_eent *en = eh_get(c, x, y, 0);
+      struct cst_eent *en = cst_eh_get(c, x, y, 0);
       if (!en) continue;
-      int s2 = ES(en->s0) == s1 ? ES(en->s1) : ES(en->s0);
+      int s2 = CST_ES(en->s0) == s1 ? CST_ES(en->s1) : CST_ES(en->s0);
       if (s2 < 0 || c->sf[s2].f < 0 || c->sf[s2].f != c->sf[s1].f) continue;
       const int *w = c->sf[s2].v;
       int z = w[0] != x && w[0] != y ? w[0] : w[1] != x && w[1] != y ? w[1] : w[2];
       if (!in_circle(PX(m), PX(x), PX(y), PX(z)) || !convex_flip(c, m, x, y, z)) continue;
-      struct cdt_eent *ex = eh_get(c, m, z, 0);
+      struct cst_eent *ex = cst_eh_get(c, m, z, 0);
       if (ex) continue; /* never duplicate an edge */
       int f = c->sf[s1].f, r;
-      sub_kill(c, s1);
-      sub_kill(c, s2);
-      if ((r = sub_add(c, m, x, z, f)) || (r = sub_add(c, m, z, y, f))) return r;
+      cst_sub_kill(c, s1);
+      cst_sub_kill(c, s2);
+      if ((r = cst_sub_add(c, m, x, z, f)) || (r = cst_sub_add(c, m, z, y, f))) return r;
       break;
     }
   }
@@ -438,11 +153,11 @@ static int lawson(struct cdt *c)
 }
 
 /* split the surface edge (a,b) near its midpoint and halve the subfaces on it */
-static int split_edge(struct cdt *c, int a, int b)
+static int split_edge(struct cst *c, int a, int b)
 {
-  struct cdt_eent *en = eh_get(c, a, b, 0);
+  struct cst_eent *en = cst_eh_get(c, a, b, 0);
   if (!en) return TP_EINTERNAL;
-  int s[2] = {ES(en->s0), ES(en->s1)};
+  int s[2] = {CST_ES(en->s0), CST_ES(en->s1)};
   /* near, not at, the midpoint: voxel surfaces are full of coplanar cocircular points, and exact
    * midpoints keep landing on their symmetry centres (the other diagonal of a square, a grid
    * line), where the perturbed Delaunay choice may miss the new halves again */
@@ -459,10 +174,10 @@ static int split_edge(struct cdt *c, int a, int b)
     tpar = ia ? p2 / L : 1.0 - p2 / L;
   }
   for (int k = 0; k < 3; k++) m[k] = PX(a)[k] + tpar * (PX(b)[k] - PX(a)[k]);
-  int v = cdt__insert(c, m, c->d.v2t[a], 1);
+  int v = insert_point(c, m, c->d.v2t[a], 1);
   if (v < 0) return v;
   double dir[3] = {PX(b)[0] - PX(a)[0], PX(b)[1] - PX(a)[1], PX(b)[2] - PX(a)[2]};
-  if (cdt__set_con(c, v, 2, dir)) return TP_ENOMEM;
+  if (cst_set_con(c, v, 2, dir)) return TP_ENOMEM;
   for (int j = 0; j < 2; j++) {
     if (s[j] < 0) continue;
     int q[3];
@@ -470,9 +185,9 @@ static int split_edge(struct cdt *c, int a, int b)
     int k = 0;
     while (!((q[k] == a && q[(k + 1) % 3] == b) || (q[k] == b && q[(k + 1) % 3] == a))) k++;
     int x = q[k], y = q[(k + 1) % 3], z = q[(k + 2) % 3], f = c->sf[s[j]].f;
-    sub_kill(c, s[j]);
+    cst_sub_kill(c, s[j]);
     int r;
-    if ((r = sub_add(c, x, v, z, f)) || (r = sub_add(c, v, y, z, f))) return r;
+    if ((r = cst_sub_add(c, x, v, z, f)) || (r = cst_sub_add(c, v, y, z, f))) return r;
   }
   return lawson(c);
 }
@@ -506,7 +221,7 @@ static void bary(const double *p0, const double *p1, const double *p2, const dou
 /* Split subface s: insert its circumcentre into the subface of the same facet that holds it
  * (walking across the facet's interior edges); when the walk would leave the facet, the
  * circumcentre encroaches that facet edge, which is split instead (Ruppert's rule). */
-int cdt__split_sub(struct cdt *c, int s)
+static int split_sub(struct cst *c, int s)
 {
   const int *q0 = c->sf[s].v;
   double cc[3];
@@ -523,8 +238,8 @@ int cdt__split_sub(struct cdt *c, int s)
       /* a facet edge whose diametral circle holds the circumcentre is split instead */
       for (int k = 0; k < 3; k++) {
         int a = q[k], b = q[(k + 1) % 3];
-        struct cdt_eent *en = eh_get(c, a, b, 0);
-        int nx = !en ? -1 : ES(en->s0) == cur ? ES(en->s1) : ES(en->s0);
+        struct cst_eent *en = cst_eh_get(c, a, b, 0);
+        int nx = !en ? -1 : CST_ES(en->s0) == cur ? CST_ES(en->s1) : CST_ES(en->s0);
         if (nx >= 0 && c->sf[nx].f == c->sf[cur].f) continue; /* facet-interior edge */
         double r2 = 0, d2 = 0;
         for (int x = 0; x < 3; x++) {
@@ -535,7 +250,7 @@ int cdt__split_sub(struct cdt *c, int s)
         if (d2 < r2) return split_edge(c, a, b);
       }
       int t[3] = {q[0], q[1], q[2]}, f = c->sf[cur].f;
-      int v = cdt__insert(c, cc, c->d.v2t[t[0]], 1);
+      int v = insert_point(c, cc, c->d.v2t[t[0]], 1);
       if (v < 0) return v;
       double u[3], w[3];
       for (int k = 0; k < 3; k++) {
@@ -543,17 +258,17 @@ int cdt__split_sub(struct cdt *c, int s)
         w[k] = PX(t[2])[k] - PX(t[0])[k];
       }
       double nrm[3] = {u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0]};
-      if (cdt__set_con(c, v, 3, nrm)) return TP_ENOMEM;
-      sub_kill(c, cur);
+      if (cst_set_con(c, v, 3, nrm)) return TP_ENOMEM;
+      cst_sub_kill(c, cur);
       int r;
-      if ((r = sub_add(c, t[0], t[1], v, f)) || (r = sub_add(c, t[1], t[2], v, f)) ||
-          (r = sub_add(c, t[2], t[0], v, f)))
+      if ((r = cst_sub_add(c, t[0], t[1], v, f)) || (r = cst_sub_add(c, t[1], t[2], v, f)) ||
+          (r = cst_sub_add(c, t[2], t[0], v, f)))
         return r;
       return lawson(c);
     }
     int a = q[(im + 1) % 3], b = q[(im + 2) % 3];
-    struct cdt_eent *en = eh_get(c, a, b, 0);
-    int nx = !en ? -1 : ES(en->s0) == cur ? ES(en->s1) : ES(en->s0);
+    struct cst_eent *en = cst_eh_get(c, a, b, 0);
+    int nx = !en ? -1 : CST_ES(en->s0) == cur ? CST_ES(en->s1) : CST_ES(en->s0);
     if (lam[im] >= 0 || nx < 0 || c->sf[nx].f != c->sf[cur].f)
       return split_edge(c, a, b); /* near or beyond a facet edge (or a sliver): split it */
     cur = nx;
@@ -561,13 +276,13 @@ int cdt__split_sub(struct cdt *c, int s)
   return split_edge(c, q0[0], q0[1]);
 }
 
-int cdt__recover(struct cdt *c, char *err, size_t errlen)
+static int recover(struct cst *c, char *err, size_t errlen)
 {
   while (c->nq > 0 || c->qinit > 0) {
     int s = c->nq > 0 ? c->queue[--c->nq] : --c->qinit;
     if (c->sf[s].f < 0) continue;
     const int *q = c->sf[s].v;
-    if (star_find(c, q[0], q[1], q[2]) >= 0) continue;
+    if (cst_star_find(c, q[0], q[1], q[2]) >= 0) continue;
     c->lost_faces++;
     if (c->steiner >= c->max_steiner) {
       snprintf(err, errlen, "boundary recovery: Steiner point cap %d reached", c->max_steiner);
@@ -578,7 +293,7 @@ int cdt__recover(struct cdt *c, char *err, size_t errlen)
     double bl = -1;
     for (int k = 0; k < 3; k++) {
       int a = q[k], b = q[(k + 1) % 3];
-      if (star_find(c, a, b, -1) >= 0) continue;
+      if (cst_star_find(c, a, b, -1) >= 0) continue;
       double l = 0;
       for (int x = 0; x < 3; x++) l += (PX(a)[x] - PX(b)[x]) * (PX(a)[x] - PX(b)[x]);
       if (l > bl) {
@@ -591,7 +306,7 @@ int cdt__recover(struct cdt *c, char *err, size_t errlen)
       c->lost_edges++;
       r = split_edge(c, q[best], q[(best + 1) % 3]);
     } else
-      r = cdt__split_sub(c, s);
+      r = split_sub(c, s);
     if (r) {
       snprintf(err, errlen, "boundary recovery: %s", tp_strerror(r));
       return r;
@@ -615,10 +330,10 @@ static void colour_done(struct dt3 *d)
   d->stamp = 0;
 }
 
-int cdt__colour(struct cdt *c, char *err, size_t errlen)
+static int colour(struct cst *c, char *err, size_t errlen)
 {
   struct dt3 *d = D;
-  if (cdt__grow_col(c)) return TP_ENOMEM;
+  if (cst_grow_col(c)) return TP_ENOMEM;
   memset(c->col, -1, (size_t)d->nt);
   uint32_t *qu = d->mark;
   int n = 0;
@@ -631,7 +346,7 @@ int cdt__colour(struct cdt *c, char *err, size_t errlen)
     int t = (int)qu[h];
     for (int i = 0; i < 4; i++) {
       int u = TN(t)[i] >> 2;
-      int sub = cdt__face_is_sub(c, t, i);
+      int sub = cst_face_is_sub(c, t, i);
       int8_t want = (int8_t)(c->col[t] ^ sub);
       if (c->col[u] < 0) {
         c->col[u] = want;
@@ -647,7 +362,7 @@ int cdt__colour(struct cdt *c, char *err, size_t errlen)
         int w[3], m = 0;
         for (int k = 0; k < 4; k++)
           if (k != i) w[m++] = q[k];
-        int s = cdt__sub_lookup(c, w[0], w[1], w[2]);
+        int s = cst_sub_lookup(c, w[0], w[1], w[2]);
         const int *sv = c->sf[s].v;
         if (pred_orient3d(PX(sv[0]), PX(sv[1]), PX(sv[2]), PX(q[i])) > 0) {
           colour_done(d);
@@ -661,7 +376,7 @@ int cdt__colour(struct cdt *c, char *err, size_t errlen)
   return 0;
 }
 
-static void hist_inside(struct cdt *c, long *h, double *mn, double *mx)
+static void hist_inside(struct cst *c, long *h, double *mn, double *mx)
 {
   struct dt3 *d = D;
   memset(h, 0, CDT_HIST_BINS * sizeof *h);
@@ -685,7 +400,7 @@ static void hist_inside(struct cdt *c, long *h, double *mn, double *mx)
  * hash and the recovery queue are freed too: from here on a face is a subface exactly when the
  * ghost is behind it (the colouring flips at every subface and only there, so inside tets meet
  * outside ones at subfaces only), and the quality stage never inserts on the surface. */
-static int drop_outside(struct cdt *c)
+static int drop_outside(struct cst *c)
 {
   struct dt3 *d = D;
   uint32_t *map = d->mark; /* the new slot numbers (the stamps are reset afterwards) */
@@ -744,7 +459,7 @@ static int drop_outside(struct cdt *c)
   return 0;
 }
 
-static int extract(struct cdt *c, struct tetmesh *out)
+static int extract(struct cst *c, struct tetmesh *out)
 {
   struct dt3 *d = D;
   int nt = 0;
@@ -799,17 +514,17 @@ static int uf_find(int *p, int x)
  * the 2D Delaunay triangulation of all its points. Kept separate, the diagonal between two
  * coplanar triangles would be a protected edge meeting the others at small angles, and the
  * encroachment splits around it would cascade. */
-static int merge_facets(struct cdt *c, int nt)
+static int merge_facets(struct cst *c, int nt)
 {
   int *p = malloc((size_t)nt * sizeof *p);
   if (!p) return TP_ENOMEM;
   for (int i = 0; i < nt; i++) p[i] = i;
   for (int h = 0; h < c->ehcap; h++) {
-    const struct cdt_eent *e = c->eh + h;
+    const struct cst_eent *e = c->eh + h;
     if (e->s0 < 0 || e->s1 < 0) continue;
     int ea, eb;
-    ekey(c, e, &ea, &eb);
-    const int *u = c->sf[ES(e->s0)].v, *w = c->sf[ES(e->s1)].v;
+    cst_ekey(c, e, &ea, &eb);
+    const int *u = c->sf[CST_ES(e->s0)].v, *w = c->sf[CST_ES(e->s1)].v;
     int z = w[0] != ea && w[0] != eb ? w[0] : w[1] != ea && w[1] != eb ? w[1] : w[2];
     double o = pred_orient3d(PX(u[0]), PX(u[1]), PX(u[2]), PX(z)), L = 0;
     for (int k = 0; k < 3; k++) {
@@ -817,7 +532,7 @@ static int merge_facets(struct cdt *c, int nt)
       L += d1 * d1 + d2 * d2;
     }
     if (fabs(o) > 1e-10 * L * sqrt(L)) continue;
-    int a = uf_find(p, ES(e->s0)), b = uf_find(p, ES(e->s1));
+    int a = uf_find(p, CST_ES(e->s0)), b = uf_find(p, CST_ES(e->s1));
     if (a != b) p[a] = b;
   }
   for (int i = 0; i < nt; i++) c->sf[i].f = uf_find(p, i);
@@ -835,28 +550,12 @@ void cdt_opts_default(struct cdt_opts *o)
   o->sliver_refine = 0;
 }
 
-static void cdt_state_free(struct cdt *c)
-{
-  dt3_free(&c->d);
-  free(c->sf);
-  free(c->eh);
-  free(c->queue);
-  free(c->bnd);
-  free(c->conv);
-  free(c->cond);
-  free(c->col);
-  free(c->tmp);
-  free(c->fl);
-  free(c->qbit);
-  memset(c, 0, sizeof *c);
-}
-
 static _Thread_local int fallback_depth; /* cdt_mesh_surface re-entered for the fallback */
 
 int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct tetmesh *out,
                      struct cdt_stats *st, char *err, size_t errlen)
 {
-  struct cdt c;
+  struct cst c;
   struct cdt_stats local;
   int *ids = NULL, rc;
   memset(&c, 0, sizeof c);
@@ -901,7 +600,7 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
     rc = TP_ESURFACE;
     goto fail;
   }
-  if ((rc = grow_bnd(&c, c.d.nv))) goto fail;
+  if ((rc = cst_grow_bnd(&c, c.d.nv))) goto fail;
   memset(c.bnd, 1, (size_t)c.d.nv);
   st->t_delaunay = clock_now() - t0;
   double t1 = clock_now();
@@ -914,7 +613,7 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
       rc = TP_ESURFACE;
       goto fail;
     }
-    if ((rc = sub_add(&c, a, b, e, i))) {
+    if ((rc = cst_sub_add(&c, a, b, e, i))) {
       snprintf(err, errlen, "cdt: %s at triangle %d", rc == TP_ESURFACE ? "an edge in more than "
                             "two triangles or a triangle given twice" : tp_strerror(rc), i);
       goto fail;
@@ -927,8 +626,8 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
   ids = NULL;
   if ((rc = merge_facets(&c, s->nt))) goto fail;
   c.eh_dense = 1;
-  if ((rc = cdt__recover(&c, err, errlen))) goto fail;
-  if ((rc = cdt__colour(&c, err, errlen))) goto fail;
+  if ((rc = recover(&c, err, errlen))) goto fail;
+  if ((rc = colour(&c, err, errlen))) goto fail;
   st->t_recover = clock_now() - t1;
   hist_inside(&c, st->hist_before, &st->min_dihedral, &st->max_dihedral);
   double t2 = clock_now();
@@ -942,7 +641,7 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
        * fail; the caller sees quality_fallback. (The one case seen, the remeshed CT liver, was a
        * recovery bug, fixed: a subface left whole by a split was not queued again.) */
       free(ids);
-      cdt_state_free(&c);
+      cst_free(&c);
       struct cdt_opts o2 = *o;
       o2.quality = 0;
       char why[256];
@@ -970,11 +669,11 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
   st->lost_faces = c.lost_faces;
   st->nt = out->nt;
   free(ids);
-  cdt_state_free(&c);
+  cst_free(&c);
   return 0;
 fail:
   if (rc == TP_ENOMEM) snprintf(err, errlen, "cdt: out of memory");
   free(ids);
-  cdt_state_free(&c);
+  cst_free(&c);
   return rc;
 }

@@ -1,4 +1,4 @@
-/* tetq: the quality stage (the paper's step 5) on the mesher's state (cdt_int.h).
+/* tetq: the quality stage (the paper's step 5) on the mesher's state (cst.h).
  *
  * DESIGN. The stage works on the inside tets only: cdt.c has dropped the tets outside the surface
  * (one ghost slot stands for them, dt3.h), so a face is a subface exactly when the ghost is
@@ -44,7 +44,7 @@
 #include <string.h>
 
 #include "cdt.h"
-#include "cdt_int.h"
+#include "cst.h"
 #include "geom.h"
 #include "pred.h"
 #include "tp_err.h"
@@ -52,11 +52,11 @@
 #define PX(v) (c->d.xyz + 3 * (size_t)(v))
 
 static double qdeg(const double *a, const double *b, const double *e, const double *f);
-static int local_check(struct cdt *c);
+static int local_check(struct cst *c);
 
 struct qent { int t, v[4]; };
 
-static int is_bad(struct cdt *c, int t, const struct cdt_opts *o)
+static int is_bad(struct cst *c, int t, const struct cdt_opts *o)
 {
   const int *q = c->d.tt + 8 * (size_t)t;
   const double *a = PX(q[0]), *b = PX(q[1]), *e = PX(q[2]), *f = PX(q[3]);
@@ -66,7 +66,7 @@ static int is_bad(struct cdt *c, int t, const struct cdt_opts *o)
   return mn < o->min_dihedral || mx > o->max_dihedral ? 2 : 0;
 }
 
-static int push_q(struct qent **qq, int *n, int *cap, struct cdt *c, int t)
+static int push_q(struct qent **qq, int *n, int *cap, struct cst *c, int t)
 {
   if (dt3__grow((void **)qq, cap, *n + 1, sizeof **qq)) return TP_ENOMEM;
   struct qent *e = *qq + (*n)++;
@@ -76,7 +76,7 @@ static int push_q(struct qent **qq, int *n, int *cap, struct cdt *c, int t)
 }
 
 /* clears the work list for slots 0..nt-1 (a pass's start); 0 or TP_ENOMEM */
-static int qbit_reset(struct cdt *c, int nt)
+static int qbit_reset(struct cst *c, int nt)
 {
   int nbytes = (nt + 7) / 8;
   if (dt3__grow((void **)&c->qbit, &c->qbitcap, nbytes, 1)) return TP_ENOMEM;
@@ -84,8 +84,8 @@ static int qbit_reset(struct cdt *c, int nt)
   c->qbits = nt;
   return 0;
 }
-static inline void qbit_set(struct cdt *c, int t) { c->qbit[t >> 3] |= (uint8_t)(1u << (t & 7)); }
-static inline int qbit_get(const struct cdt *c, int t) { return c->qbit[t >> 3] >> (t & 7) & 1; }
+static inline void qbit_set(struct cst *c, int t) { c->qbit[t >> 3] |= (uint8_t)(1u << (t & 7)); }
+static inline int qbit_get(const struct cst *c, int t) { return c->qbit[t >> 3] >> (t & 7) & 1; }
 
 /* uniform in [-1, 1) */
 static double urand(uint64_t *r) { return dt3_unit(r) * 2 - 1; }
@@ -104,7 +104,7 @@ static double d2(const double *a, const double *b)
  * when a surface face on the cavity's boundary is not strictly visible from it, or when it lies
  * in such a face's diametral ball (it encroaches the surface: points that near the boundary only
  * make slivers against it). Returns 1 inserted, 0 not, <0 error. */
-static int refine_one(struct cdt *c, int t, struct qent **qq, int *nq, int *qcap,
+static int refine_one(struct cst *c, int t, struct qent **qq, int *nq, int *qcap,
                       const struct cdt_opts *o)
 {
   struct dt3 *d = &c->d;
@@ -138,7 +138,7 @@ static int refine_one(struct cdt *c, int t, struct qent **qq, int *nq, int *qcap
       return 0;
     }
   }
-  for (int h = 0; h < d->ncav; h++) cdt__unqueue(c, d->cav[h]);
+  for (int h = 0; h < d->ncav; h++) cst_unqueue(c, d->cav[h]);
   if ((r = dt3_commit(d, v))) return r;
   if (v >= c->bndcap) {
     int old = c->bndcap;
@@ -146,7 +146,7 @@ static int refine_one(struct cdt *c, int t, struct qent **qq, int *nq, int *qcap
     memset(c->bnd + old, 0, (size_t)(c->bndcap - old));
   }
   c->bnd[v] = 0;
-  if (cdt__grow_col(c)) return TP_ENOMEM;
+  if (cst_grow_col(c)) return TP_ENOMEM;
   int nb = d->nbnd;
   for (int j = 0; j < nb; j++) {
     int s = d->bnd[j];
@@ -164,7 +164,7 @@ static int refine_one(struct cdt *c, int t, struct qent **qq, int *nq, int *qcap
 }
 
 /* the worst quality (qdeg) over the star (n tets in c->tmp), -2000 if one is not positive */
-static double star_q(struct cdt *c, int n, int exact)
+static double star_q(struct cst *c, int n, int exact)
 {
   double w = 1000;
   for (int h = 0; h < n; h++) {
@@ -179,11 +179,11 @@ static double star_q(struct cdt *c, int n, int exact)
 }
 
 /* case (b): pull vertex v; 1 when moved to a better position */
-static int pull(struct cdt *c, int v, uint64_t *rng)
+static int pull(struct cst *c, int v, uint64_t *rng)
 {
   int kind = v < c->bndcap ? c->bnd[v] : 0;
   if (kind == 1) return 0; /* input vertices never move */
-  int n = cdt__star(c, v);
+  int n = cst_star(c, v);
   if (n <= 0) return 0;
   for (int h = 0; h < n; h++)
     if (c->col[c->tmp[h]] != 1 || c->d.tt[8 * (size_t)c->tmp[h] + 3] < 0) return 0;
@@ -200,7 +200,7 @@ static int pull(struct cdt *c, int v, uint64_t *rng)
     }
   }
   double rad = 0.35 * sqrt(lmin);
-  const double *con = kind >= 2 ? cdt__con(c, v) : NULL;
+  const double *con = kind >= 2 ? cst_con(c, v) : NULL;
   if (kind >= 2 && !con) return 0;
   for (int trial = 0; trial < 12; trial++) {
     double dlt[3];
@@ -229,7 +229,7 @@ static int pull(struct cdt *c, int v, uint64_t *rng)
  * planar cocircular quad give) with two or more faces on the boundary is a local reconnection of
  * the boundary away: dropping it swaps the quad's diagonal, the boundary covers the same plane
  * region and the volume does not change (below 1e-12 of the tet's edge cube). */
-static int drop_flat(struct cdt *c)
+static int drop_flat(struct cst *c)
 {
   struct dt3 *d = &c->d;
   int n = 0;
@@ -296,13 +296,13 @@ static double qdeg(const double *a, const double *b, const double *e, const doub
   return lo < x ? lo : x;
 }
 
-static double qtet(const struct cdt *c, int t)
+static double qtet(const struct cst *c, int t)
 {
   const int *q = c->d.tt + 8 * (size_t)t;
   return qdeg(PX(q[0]), PX(q[1]), PX(q[2]), PX(q[3]));
 }
 
-static int inside_tet(const struct cdt *c, int t)
+static int inside_tet(const struct cst *c, int t)
 {
   const int *q = c->d.tt + 8 * (size_t)t;
   return q[0] != DT3_DEAD && q[3] != DT3_INF && c->col[t] == 1;
@@ -310,13 +310,13 @@ static int inside_tet(const struct cdt *c, int t)
 
 /* a free tet slot (the free list first, else a new one: dt3_reserve grows the records and their
  * zeroed stamps by dt3's own rule, then the colour array follows). */
-static int new_slot(struct cdt *c)
+static int new_slot(struct cst *c)
 {
   struct dt3 *d = &c->d;
   if (d->nfree) return d->freel[--d->nfree];
   if (d->nt == d->tcap) {
     if (dt3_reserve(d, d->nt + 1)) return TP_ENOMEM;
-    if (cdt__grow_col(c)) return TP_ENOMEM;
+    if (cst_grow_col(c)) return TP_ENOMEM;
   }
   return d->nt++;
 }
@@ -338,7 +338,7 @@ static void key3(const int *q, int i, int *k)
  * same region: every face of a new tet is either a face of another new tet or a boundary face of
  * the cavity, and every boundary face is used once. Returns 0 (done), 1 (the faces do not match:
  * nothing changed) or TP_ENOMEM. */
-static int replace(struct cdt *c, const int *cav, int nc, int (*nw)[4], int nn)
+static int replace(struct cst *c, const int *cav, int nc, int (*nw)[4], int nn)
 {
   struct dt3 *d = &c->d;
   if (nc > RMAX || nn > RMAX) return 1;
@@ -389,7 +389,7 @@ static int replace(struct cdt *c, const int *cav, int nc, int (*nw)[4], int nn)
     }
   for (int b = 0; b < nb; b++)
     if (!bused[b]) return 1;
-  for (int h = 0; h < nc; h++) cdt__unqueue(c, cav[h]);
+  for (int h = 0; h < nc; h++) cst_unqueue(c, cav[h]);
   int sl[RMAX];
   for (int k = 0; k < nn; k++) {
     if (k < nc) sl[k] = cav[k];
@@ -423,13 +423,13 @@ static int replace(struct cdt *c, const int *cav, int nc, int (*nw)[4], int nn)
   return 0;
 }
 
-static double orient(const struct cdt *c, const int *q)
+static double orient(const struct cst *c, const int *q)
 {
   return pred_orient3d(PX(q[0]), PX(q[1]), PX(q[2]), PX(q[3]));
 }
 
 /* an oriented copy of (a, b, e, f): swapped to be positive; 0 when flat */
-static int orient_tet(const struct cdt *c, int a, int b, int e, int f, int *out)
+static int orient_tet(const struct cst *c, int a, int b, int e, int f, int *out)
 {
   int q[4] = {a, b, e, f};
   double o = orient(c, q);
@@ -446,7 +446,7 @@ static int orient_tet(const struct cdt *c, int a, int b, int e, int f, int *out)
  * triangulation of its link polygon joined to a and b (Shewchuk's dynamic programme). 1 done,
  * 0 not possible or no better, <0 error. */
 #define EMAX 9
-static int edge_remove(struct cdt *c, int t, int a, int b)
+static int edge_remove(struct cst *c, int t, int a, int b)
 {
   struct dt3 *d = &c->d;
   int ring[EMAX + 1], tets[EMAX + 1], n = 0, x = -1, y = -1;
@@ -465,7 +465,7 @@ static int edge_remove(struct cdt *c, int t, int a, int b)
     double q = qtet(c, cur);
     if (q < qold) qold = q;
     int i = TV(cur)[0] == from ? 0 : TV(cur)[1] == from ? 1 : TV(cur)[2] == from ? 2 : 3;
-    if (cdt__face_is_sub(c, cur, i)) return 0; /* the face (a, b, to) is a subface */
+    if (cst_face_is_sub(c, cur, i)) return 0; /* the face (a, b, to) is a subface */
     int nx = TN(cur)[i] >> 2, z = -1;
     for (int k = 0; k < 4; k++) {
       int w = TV(nx)[k];
@@ -538,11 +538,11 @@ static int edge_remove(struct cdt *c, int t, int a, int b)
 }
 
 /* face removal (2-3 flip) of face i of inside tet t: 1 done, 0 not possible or no better */
-static int flip23(struct cdt *c, int t, int i)
+static int flip23(struct cst *c, int t, int i)
 {
   struct dt3 *d = &c->d;
   int u = TN(t)[i] >> 2;
-  if (!inside_tet(c, u) || cdt__face_is_sub(c, t, i)) return 0;
+  if (!inside_tet(c, u) || cst_face_is_sub(c, t, i)) return 0;
   int a = TV(t)[i], e = -1, f[3], m = 0;
   for (int k = 0; k < 4; k++)
     if (k != i) f[m++] = TV(t)[k];
@@ -574,13 +574,13 @@ static int flip23(struct cdt *c, int t, int i)
 
 
 /* the inward unit normal of the subfaces of tet t (their mean), 0 when t has none */
-static int inward_normal(struct cdt *c, int t, double *nin)
+static int inward_normal(struct cst *c, int t, double *nin)
 {
   const int *q = c->d.tt + 8 * (size_t)t;
   int ns = 0;
   nin[0] = nin[1] = nin[2] = 0;
   for (int i = 0; i < 4; i++) {
-    if (!cdt__face_is_sub(c, t, i)) continue;
+    if (!cst_face_is_sub(c, t, i)) continue;
     int x[3], m = 0;
     for (int k = 0; k < 4; k++)
       if (k != i) x[m++] = q[k];
@@ -612,7 +612,7 @@ static int icav_has(const struct icav *k, int t)
     if (k->t[h] == t) return 1;
   return 0;
 }
-static void icav_faces(const struct cdt *c, struct icav *k)
+static void icav_faces(const struct cst *c, struct icav *k)
 {
   k->nf = 0;
   for (int h = 0; h < k->nt; h++) {
@@ -623,7 +623,7 @@ static void icav_faces(const struct cdt *c, struct icav *k)
 }
 /* the worst quality of the tets joining p to the cavity's boundary faces; -200 when one is not
  * positive (exact), and *worst gets that face */
-static double icav_q(const struct cdt *c, const struct icav *k, const double *p, int exact, int *worst)
+static double icav_q(const struct cst *c, const struct icav *k, const double *p, int exact, int *worst)
 {
   double w = 1000;
   *worst = -1;
@@ -651,7 +651,7 @@ static double icav_q(const struct cdt *c, const struct icav *k, const double *p,
  * visible from the point or give its worst new tet (never across a subface or out of the
  * region), the point then moved (random trials) to improve the worst new tet. Committed only
  * when that beats the worst tet of the cavity. 1 done, 0 not, <0 error. */
-static int insert_at(struct cdt *c, int t, double goal, uint64_t *rng)
+static int insert_at(struct cst *c, int t, double goal, uint64_t *rng)
 {
   struct dt3 *d = &c->d;
   const int *q = TV(t);
@@ -680,7 +680,7 @@ static int insert_at(struct cdt *c, int t, double goal, uint64_t *rng)
       }
       if (x >= goal || wf < 0) break;
       int wt = wf >> 2, wi = wf & 3, u = TN(wt)[wi] >> 2;
-      if (!inside_tet(c, u) || cdt__face_is_sub(c, wt, wi) || cv.nt >= 40) break;
+      if (!inside_tet(c, u) || cst_face_is_sub(c, wt, wi) || cv.nt >= 40) break;
       cv.t[cv.nt++] = u;
     }
   }
@@ -734,7 +734,7 @@ static int insert_at(struct cdt *c, int t, double goal, uint64_t *rng)
 
 /* local consistency of the inside tets: symmetric adjacency, same face, the apexes on opposite
  * sides (exact); the number of faces that fail */
-static int local_check(struct cdt *c)
+static int local_check(struct cst *c)
 {
   struct dt3 *d = &c->d;
   int bad = 0;
@@ -760,7 +760,7 @@ static int local_check(struct cdt *c)
 /* the improvement passes: every inside tet below `goal` tries edge removal on its edges, face
  * removal on its faces, pulling its vertices, then a vertex insertion; passes repeat while they
  * make progress */
-static int improve(struct cdt *c, double goal, int passes, struct tetq_stats *st)
+static int improve(struct cst *c, double goal, int passes, struct tetq_stats *st)
 {
   struct dt3 *d = &c->d;
   int rc = 0;
@@ -768,7 +768,7 @@ static int improve(struct cdt *c, double goal, int passes, struct tetq_stats *st
   static const int ed[6][2] = {{0, 1}, {0, 2}, {0, 3}, {1, 2}, {1, 3}, {2, 3}};
   for (int pass = 0; pass < passes; pass++) {
     /* the pass's work list: the inside tets below the goal now, in slot order, one bit each
-     * (a tet destroyed before its turn leaves the list: cdt__unqueue in replace) */
+     * (a tet destroyed before its turn leaves the list: cst_unqueue in replace) */
     int nb = 0, nt0 = d->nt;
     if ((rc = qbit_reset(c, nt0))) goto out;
     for (int t = 0; t < nt0; t++)
@@ -818,7 +818,7 @@ out:
   return rc;
 }
 
-int tetq_improve(struct cdt *c, const struct cdt_opts *o, struct tetq_stats *st, char *err,
+int tetq_improve(struct cst *c, const struct cdt_opts *o, struct tetq_stats *st, char *err,
                  size_t errlen)
 {
   struct dt3 *d = &c->d;
@@ -828,7 +828,7 @@ int tetq_improve(struct cdt *c, const struct cdt_opts *o, struct tetq_stats *st,
   /* (1) refinement, in passes that end with a global recolouring */
   for (int pass = 0; pass < 12; pass++) {
     /* the pass's work list: the bad inside tets now, one bit per slot, taken from the highest
-     * slot down (a tet destroyed before its turn leaves the list: cdt__unqueue); the tets the
+     * slot down (a tet destroyed before its turn leaves the list: cst_unqueue); the tets the
      * insertions make go on a stack qq, which is always taken first */
     nq = 0;
     int dihedral_tries = 0, dihedral_budget = o->sliver_refine;

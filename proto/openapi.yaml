@@ -1,0 +1,798 @@
+openapi: 3.0.3
+# The contract of tetrapacsd's REST API. Every (method, path) here is a line of server/http.c's
+# route table and the reverse; tests/integration/api_contract.sh checks both sets are equal and
+# calls every operation on a real server, checking that each answer's status is listed here, that
+# its JSON body validates against the schema of that status and that the documented headers are
+# there. docs/api-results.md explains the same routes for people.
+info:
+  title: tetrapacs REST API
+  version: 0.1.0
+  description: |
+    Jobs that compute a segmentation mask and a tetrahedral mesh of a stored DICOM series, and the
+    files they produce. No authentication yet: the API listens on loopback (`http_bind`, default
+    `127.0.0.1:8080`).
+
+    Every answer with a body is JSON except the files. Every error is the `Error` object,
+    `{"error": {"code": "...", "message": "..."}}`: `code` is a short stable word for programs
+    (the values each answer may carry are listed with it), `message` a sentence for people.
+
+    Rules that hold for every path, outside any one operation:
+
+    - `HEAD` is answered wherever `GET` is: the same status and headers, no body (a `HEAD` of a
+      mask or mesh that does not exist yet creates its job like a `GET`).
+    - Another method on a known path: **405** `method_not_allowed` with `Allow` listing the
+      path's methods (`GET, HEAD` for each `GET`); see `components/responses/MethodNotAllowed`.
+    - A path that is no route (a trailing slash included): **404** `not_found`
+      (`components/responses/NoSuchRoute`).
+    - A request body over 1 MiB is refused with **413** `payload_too_large` on any path, before
+      the body is read when `Content-Length` announces it (listed on the one operation that reads
+      a body, `POST /api/v1/series/{uid}/jobs`).
+    - Requests that are not HTTP at all (a malformed request line, headers beyond
+      libmicrohttpd's connection memory, a 20 KB URL) are refused by libmicrohttpd itself with
+      its own 400/413/414/431 and a short HTML body, before any route is looked at.
+    - **500** `internal` (out of memory) can answer any operation.
+    - **503** `unavailable`: the job queue or the index cannot be read (any route but `/health`,
+      which answers its own 503).
+servers:
+  - url: http://127.0.0.1:8080
+    description: the default http_bind and http_port
+tags:
+  - name: health
+  - name: jobs
+  - name: results
+
+paths:
+  /api/v1/health:
+    get:
+      tags: [health]
+      operationId: getHealth
+      summary: Whether the service is up (monitoring; the tests wait for it)
+      responses:
+        "200":
+          description: The index takes writes.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Health"}
+        "503":
+          description: |
+            The index takes no writes (`status` is `error`, `error` says why), or its counts cannot be
+            read (an `Error`, code `unavailable`).
+          content:
+            application/json:
+              schema:
+                anyOf:
+                  - allOf:
+                      - {$ref: "#/components/schemas/Health"}
+                      - {properties: {status: {enum: [error]}}, required: [error]}
+                  - {$ref: "#/components/schemas/Error"}
+        "500": {$ref: "#/components/responses/Internal"}
+
+  /api/v1/series/{uid}/jobs:
+    parameters:
+      - {$ref: "#/components/parameters/SeriesUid"}
+    post:
+      tags: [jobs]
+      operationId: postJob
+      summary: Queue a job for (series, profile, params), or join the active one
+      description: |
+        The queue keeps one active (queued or running) job per (series, profile, params); params
+        are compared in their canonical text (keys sorted). A job for the same key already
+        active is joined (`"joined": true`), else a new one is queued (class `on-demand`) and
+        the worker pool woken. `POST` also retries a result whose last job failed.
+      requestBody:
+        required: true
+        description: |
+          Read as JSON whatever `Content-Type` says. Only the keys of proto/job.schema.json's
+          `params` for the profile; their canonical text must be under 2048 characters.
+        content:
+          application/json:
+            schema: {$ref: "#/components/schemas/JobRequest"}
+            example: {profile: ct-organ, params: {seed_mm: [93.26, -109.39, -786.5], mesh: {edge_mm: 0}}}
+      responses:
+        "202":
+          description: "The job, new or joined. No `Retry-After`: follow `Location`."
+          headers:
+            Location: {$ref: "#/components/headers/Location"}
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/JobAccepted"}
+        "400":
+          description: |
+            `invalid_uid`: the path's UID; `invalid_json`: not JSON (the message says at which byte
+            the parser stopped); `invalid_body`: not an object, no string `profile`, an unknown
+            top-level field; `unknown_profile`; `invalid_params`: the message names the field
+            (`params.seed_mm: ...`).
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - {$ref: "#/components/schemas/Error"}
+                  - {$ref: "#/components/schemas/CodesPostJob400"}
+        "404":
+          description: No such series (code `not_found`, where the series' other routes say `unknown_series`).
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - {$ref: "#/components/schemas/Error"}
+                  - {properties: {error: {properties: {code: {enum: [not_found]}}}}}
+        "409":
+          description: The series is still receiving instances (until `stable_age_s` after its last one).
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - {$ref: "#/components/schemas/Error"}
+                  - {properties: {error: {properties: {code: {enum: [series_receiving]}}}}}
+        "413":
+          description: A body over 1 MiB (1048576 bytes); refused before reading it when `Content-Length` says so.
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - {$ref: "#/components/schemas/Error"}
+                  - {properties: {error: {properties: {code: {enum: [payload_too_large]}}}}}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
+  /api/v1/series/{uid}/results:
+    parameters:
+      - {$ref: "#/components/parameters/SeriesUid"}
+    get:
+      tags: [results]
+      operationId: getResults
+      summary: The state of every profile of the series that has a job or a result
+      responses:
+        "200":
+          description: "One entry per profile with a job or a result (none: an empty list)."
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Results"}
+        "400": {$ref: "#/components/responses/InvalidUid"}
+        "404": {$ref: "#/components/responses/UnknownSeries"}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
+  /api/v1/series/{uid}/mask:
+    parameters:
+      - {$ref: "#/components/parameters/SeriesUid"}
+    get:
+      tags: [results]
+      operationId: getMask
+      summary: The segmentation mask (gzip'd NIfTI-1 with the series' geometry), or where its job stands
+      description: |
+        The file of the last successful job of (series, profile), whatever its params; without
+        one, the job of (series, profile, params `{}`) is created or joined (202). A series still
+        receiving gets its job too: it stays `queued` until the series is stable. A `GET` never
+        recreates a failed job (422); `POST .../jobs` retries it. Conditional and range requests
+        follow RFC 9110: `If-None-Match` (strong and weak tags, lists, `*`) before
+        `If-Modified-Since`; one `Range` (`a-b`, `a-`, `-n`; several ranges answer the whole
+        file, a malformed one is ignored); `If-Range` with the ETag (strong comparison) or the
+        exact `Last-Modified`.
+      parameters:
+        - {$ref: "#/components/parameters/Profile"}
+        - {$ref: "#/components/parameters/IfNoneMatch"}
+        - {$ref: "#/components/parameters/IfModifiedSince"}
+        - {$ref: "#/components/parameters/Range"}
+        - {$ref: "#/components/parameters/IfRange"}
+      responses:
+        "200":
+          description: The whole file, sent from its descriptor.
+          headers: &fileHeaders
+            ETag: {$ref: "#/components/headers/ETag"}
+            Last-Modified: {$ref: "#/components/headers/LastModified"}
+            Cache-Control: {$ref: "#/components/headers/CacheControl"}
+            Accept-Ranges: {$ref: "#/components/headers/AcceptRanges"}
+            Content-Disposition: {$ref: "#/components/headers/ContentDisposition"}
+            X-Tetrapacs-Stale: {$ref: "#/components/headers/Stale"}
+            X-Tetrapacs-Degraded: {$ref: "#/components/headers/Degraded"}
+          content:
+            application/gzip:
+              schema: {type: string, format: binary}
+        "202": &resultAccepted
+          description: |
+            No result yet: the job of (series, profile, `{}`), created (class `on-demand`) or
+            joined (an `auto` one is raised to `on-demand`). Poll this URL or `Location`.
+          headers:
+            Location: {$ref: "#/components/headers/Location"}
+            Retry-After: {$ref: "#/components/headers/RetryAfter5"}
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/JobAccepted"}
+        "206":
+          description: One range of the file.
+          headers: &partialHeaders
+            ETag: {$ref: "#/components/headers/ETag"}
+            Last-Modified: {$ref: "#/components/headers/LastModified"}
+            Cache-Control: {$ref: "#/components/headers/CacheControl"}
+            Accept-Ranges: {$ref: "#/components/headers/AcceptRanges"}
+            Content-Disposition: {$ref: "#/components/headers/ContentDisposition"}
+            Content-Range: {$ref: "#/components/headers/ContentRange"}
+            X-Tetrapacs-Stale: {$ref: "#/components/headers/Stale"}
+            X-Tetrapacs-Degraded: {$ref: "#/components/headers/Degraded"}
+          content:
+            application/gzip:
+              schema: {type: string, format: binary}
+        "304": &notModified
+          description: |
+            `If-None-Match` matches the ETag, or (without `If-None-Match`) `If-Modified-Since` is at
+            or after `Last-Modified`. No body; its `Content-Length` is the 200's (RFC 9110 8.6).
+          headers:
+            ETag: {$ref: "#/components/headers/ETag"}
+            Last-Modified: {$ref: "#/components/headers/LastModified"}
+            Cache-Control: {$ref: "#/components/headers/CacheControl"}
+            X-Tetrapacs-Stale: {$ref: "#/components/headers/Stale"}
+            X-Tetrapacs-Degraded: {$ref: "#/components/headers/Degraded"}
+        "400": &resultBadRequest
+          description: |
+            `invalid_uid`; `missing_profile` (`?profile=` absent or empty); `unknown_profile`;
+            `params_required`: no result and the profile cannot run without params (`ct-organ`
+            needs `seed_mm`: `POST .../jobs` with them).
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - {$ref: "#/components/schemas/Error"}
+                  - {properties: {error: {properties: {code: {enum: [invalid_uid, missing_profile, unknown_profile, params_required]}}}}}
+        "404": {$ref: "#/components/responses/UnknownSeries"}
+        "416": &rangeUnsatisfiable
+          description: A range with no byte inside the file (`bytes=size-`, `bytes=-0`, any range of an empty file).
+          headers:
+            Content-Range: {$ref: "#/components/headers/ContentRangeUnsatisfied"}
+            ETag: {$ref: "#/components/headers/ETag"}
+            Last-Modified: {$ref: "#/components/headers/LastModified"}
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - {$ref: "#/components/schemas/Error"}
+                  - {properties: {error: {properties: {code: {enum: [range_not_satisfiable]}}}}}
+        "422": &resultJobFailed
+          description: |
+            No result and the last job of (series, profile, `{}`) failed: the message has the reason,
+            the body the job, `Location` names it.
+          headers:
+            Location: {$ref: "#/components/headers/Location"}
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/JobFailed"}
+        "500": &resultInternal
+          description: |
+            `unsafe_path`: the result row names a path this server never serves (outside `results/`,
+            a `.` or `..` component, a symbolic link on the way); `internal`: out of memory.
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - {$ref: "#/components/schemas/Error"}
+                  - {properties: {error: {properties: {code: {enum: [unsafe_path, internal]}}}}}
+        "503": &resultUnavailable
+          description: |
+            `result_replaced` (with `Retry-After: 1`): the file is missing or not of the row's size,
+            being replaced by a new result at that moment; `unavailable`: the job queue cannot be read.
+          headers:
+            Retry-After:
+              description: "`1`, with `result_replaced` only"
+              schema: {type: integer, enum: [1]}
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - {$ref: "#/components/schemas/Error"}
+                  - {properties: {error: {properties: {code: {enum: [result_replaced, unavailable]}}}}}
+
+  /api/v1/series/{uid}/mesh:
+    parameters:
+      - {$ref: "#/components/parameters/SeriesUid"}
+    get:
+      tags: [results]
+      operationId: getMesh
+      summary: The tetrahedral mesh (VTK XML UnstructuredGrid, .vtu), or where its job stands
+      description: As the mask (`getMask`), with the mesh file.
+      parameters:
+        - {$ref: "#/components/parameters/Profile"}
+        - {$ref: "#/components/parameters/IfNoneMatch"}
+        - {$ref: "#/components/parameters/IfModifiedSince"}
+        - {$ref: "#/components/parameters/Range"}
+        - {$ref: "#/components/parameters/IfRange"}
+      responses:
+        "200":
+          description: The whole file, sent from its descriptor.
+          headers: *fileHeaders
+          content:
+            application/vnd.vtk.vtu:
+              schema: {type: string, format: binary}
+        "202": *resultAccepted
+        "206":
+          description: One range of the file.
+          headers: *partialHeaders
+          content:
+            application/vnd.vtk.vtu:
+              schema: {type: string, format: binary}
+        "304": *notModified
+        "400": *resultBadRequest
+        "404": {$ref: "#/components/responses/UnknownSeries"}
+        "416": *rangeUnsatisfiable
+        "422": *resultJobFailed
+        "500": *resultInternal
+        "503": *resultUnavailable
+
+  /api/v1/jobs:
+    get:
+      tags: [jobs]
+      operationId: listJobs
+      summary: Jobs, newest first
+      parameters:
+        - name: state
+          in: query
+          description: Only jobs in this state (empty = any).
+          schema: {$ref: "#/components/schemas/JobState"}
+        - name: series
+          in: query
+          description: Only the jobs of this series (empty = any).
+          schema: {$ref: "#/components/schemas/Uid"}
+        - name: limit
+          in: query
+          schema: {type: integer, minimum: 1, maximum: 1000, default: 100}
+      responses:
+        "200":
+          description: The jobs.
+          content:
+            application/json:
+              schema:
+                type: object
+                additionalProperties: false
+                required: [jobs]
+                properties:
+                  jobs:
+                    type: array
+                    maxItems: 1000
+                    items: {$ref: "#/components/schemas/Job"}
+        "400":
+          description: "`invalid_query`: `state` not one of the five, `limit` not an integer 1..1000; `invalid_uid`: `series`."
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - {$ref: "#/components/schemas/Error"}
+                  - {properties: {error: {properties: {code: {enum: [invalid_query, invalid_uid]}}}}}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
+  /api/v1/jobs/{id}:
+    parameters:
+      - {$ref: "#/components/parameters/JobId"}
+    get:
+      tags: [jobs]
+      operationId: getJob
+      summary: One job
+      responses:
+        "200":
+          description: The job.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Job"}
+        "400": {$ref: "#/components/responses/InvalidId"}
+        "404": {$ref: "#/components/responses/NoSuchJob"}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+    delete:
+      tags: [jobs]
+      operationId: cancelJob
+      summary: Cancel a job
+      description: |
+        A queued job is cancelled at once; a running one gets `cancel_requested: true` and becomes
+        `cancelled` when the pool has killed its worker; a finished one is left as it is.
+      responses:
+        "200":
+          description: The job after the request.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Job"}
+        "400": {$ref: "#/components/responses/InvalidId"}
+        "404": {$ref: "#/components/responses/NoSuchJob"}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
+components:
+  parameters:
+    SeriesUid:
+      name: uid
+      in: path
+      required: true
+      description: "A Series Instance UID (malformed: 400 `invalid_uid`)."
+      schema: {$ref: "#/components/schemas/Uid"}
+    JobId:
+      name: id
+      in: path
+      required: true
+      description: A job id, a positive integer of at most 18 digits (else 400 `invalid_id`).
+      schema: {type: integer, minimum: 1, maximum: 999999999999999999}
+    Profile:
+      name: profile
+      in: query
+      required: true
+      description: The result's profile (absent or empty 400 `missing_profile`, unknown 400 `unknown_profile`).
+      schema: {$ref: "#/components/schemas/Profile"}
+    IfNoneMatch:
+      name: If-None-Match
+      in: header
+      description: 'Entity tags (`"..."`, `W/"..."`, a list) or `*`: 304 when one matches (weak comparison).'
+      schema: {type: string}
+    IfModifiedSince:
+      name: If-Modified-Since
+      in: header
+      description: An HTTP date (IMF-fixdate, RFC 850 or asctime); ignored when If-None-Match is present.
+      schema: {type: string}
+    Range:
+      name: Range
+      in: header
+      description: "`bytes=a-b`, `bytes=a-` or `bytes=-n` (one range)."
+      schema: {type: string}
+    IfRange:
+      name: If-Range
+      in: header
+      description: The ETag (strong comparison) or the exact Last-Modified; anything else serves the whole file.
+      schema: {type: string}
+
+  headers:
+    Location:
+      required: true
+      description: The job, `/api/v1/jobs/{id}`.
+      schema: {type: string, pattern: "^/api/v1/jobs/[1-9][0-9]*$"}
+    RetryAfter5:
+      required: true
+      description: Seconds before asking again.
+      schema: {type: integer, enum: [5]}
+    ETag:
+      required: true
+      description: The XXH3-128 of the file's bytes, as the result row holds it (a strong tag).
+      schema: {type: string, pattern: '^"[0-9a-f]{32}"$'}
+    LastModified:
+      required: true
+      description: When the result was committed (IMF-fixdate).
+      schema: {type: string, pattern: "^(Mon|Tue|Wed|Thu|Fri|Sat|Sun), [0-9]{2} (Jan|Feb|Mar|Apr|May|Jun|Jul|Aug|Sep|Oct|Nov|Dec) [0-9]{4} [0-9]{2}:[0-9]{2}:[0-9]{2} GMT$"}
+    CacheControl:
+      required: true
+      description: A cache may keep the file but must revalidate (a result is replaced when recomputed).
+      schema: {type: string, enum: [no-cache]}
+    AcceptRanges:
+      required: true
+      schema: {type: string, enum: [bytes]}
+    ContentDisposition:
+      required: true
+      description: '`attachment; filename="<uid>_<profile>_mask.nii.gz"` (or `_mesh.vtu`).'
+      schema: {type: string, pattern: '^attachment; filename="[0-9.]+_[a-z-]+_(mask\.nii\.gz|mesh\.vtu)"$'}
+    ContentRange:
+      required: true
+      description: "`bytes first-last/size`."
+      schema: {type: string, pattern: "^bytes [0-9]+-[0-9]+/[0-9]+$"}
+    ContentRangeUnsatisfied:
+      required: true
+      description: "`bytes */size`."
+      schema: {type: string, pattern: "^bytes \\*/[0-9]+$"}
+    Stale:
+      required: false
+      description: |
+        `1` on a stale result: a late instance arrived after it was computed, its recomputation is
+        queued. Absent otherwise.
+      schema: {type: string, enum: ["1"]}
+    Degraded:
+      required: false
+      description: "`1` when the mesh fell back to a lower quality stage (the job's `degraded`). Absent otherwise."
+      schema: {type: string, enum: ["1"]}
+    Allow:
+      required: true
+      description: The path's methods, `GET, HEAD` for each GET.
+      schema: {type: string, pattern: "^[A-Z]+(, [A-Z]+)*$"}
+
+  responses:
+    Internal:
+      description: Out of memory (code `internal`).
+      content:
+        application/json:
+          schema:
+            allOf:
+              - {$ref: "#/components/schemas/Error"}
+              - {properties: {error: {properties: {code: {enum: [internal]}}}}}
+    Unavailable:
+      description: The job queue or the index cannot be read (code `unavailable`).
+      content:
+        application/json:
+          schema:
+            allOf:
+              - {$ref: "#/components/schemas/Error"}
+              - {properties: {error: {properties: {code: {enum: [unavailable]}}}}}
+    InvalidUid:
+      description: A malformed Series Instance UID (code `invalid_uid`).
+      content:
+        application/json:
+          schema:
+            allOf:
+              - {$ref: "#/components/schemas/Error"}
+              - {properties: {error: {properties: {code: {enum: [invalid_uid]}}}}}
+    UnknownSeries:
+      description: No such series (code `unknown_series`).
+      content:
+        application/json:
+          schema:
+            allOf:
+              - {$ref: "#/components/schemas/Error"}
+              - {properties: {error: {properties: {code: {enum: [unknown_series]}}}}}
+    InvalidId:
+      description: A job id that is not a positive integer of at most 18 digits (code `invalid_id`).
+      content:
+        application/json:
+          schema:
+            allOf:
+              - {$ref: "#/components/schemas/Error"}
+              - {properties: {error: {properties: {code: {enum: [invalid_id]}}}}}
+    NoSuchJob:
+      description: No such job (code `not_found`).
+      content:
+        application/json:
+          schema:
+            allOf:
+              - {$ref: "#/components/schemas/Error"}
+              - {properties: {error: {properties: {code: {enum: [not_found]}}}}}
+    # The two answers outside any operation (see info.description).
+    MethodNotAllowed:
+      description: Another method on a known path (code `method_not_allowed`).
+      headers:
+        Allow: {$ref: "#/components/headers/Allow"}
+      content:
+        application/json:
+          schema:
+            allOf:
+              - {$ref: "#/components/schemas/Error"}
+              - {properties: {error: {properties: {code: {enum: [method_not_allowed]}}}}}
+    NoSuchRoute:
+      description: A path that is no route (code `not_found`).
+      content:
+        application/json:
+          schema:
+            allOf:
+              - {$ref: "#/components/schemas/Error"}
+              - {properties: {error: {properties: {code: {enum: [not_found]}}}}}
+
+  schemas:
+    Uid:
+      description: A DICOM UID as the server accepts it (server/uid.c) - digits and dots, no empty component.
+      type: string
+      minLength: 1
+      maxLength: 64
+      pattern: '^[0-9]+(\.[0-9]+)*$'
+    Profile:
+      description: proto/jobspec.h's profiles.
+      type: string
+      enum: [ct-bone, ct-organ, mr-brain, generic]
+    JobState:
+      type: string
+      enum: [queued, running, done, failed, cancelled]
+    Timestamp:
+      description: UTC, ISO 8601 with milliseconds.
+      type: string
+      pattern: '^[0-9]{4}-[0-9]{2}-[0-9]{2}T[0-9]{2}:[0-9]{2}:[0-9]{2}\.[0-9]{3}Z$'
+
+    Error:
+      type: object
+      additionalProperties: false
+      required: [error]
+      properties:
+        error:
+          type: object
+          additionalProperties: false
+          required: [code, message]
+          properties:
+            code: {type: string, pattern: "^[a-z_]+$", description: a short stable word for programs}
+            message: {type: string, minLength: 1, description: a sentence for people}
+        job:
+          description: Only with 422 `job_failed`, the failed job.
+          allOf: [{$ref: "#/components/schemas/Job"}]
+    JobFailed:
+      allOf:
+        - {$ref: "#/components/schemas/Error"}
+        - required: [job]
+          properties:
+            error: {properties: {code: {enum: [job_failed]}}}
+            job: {properties: {state: {enum: [failed]}}}
+    CodesPostJob400:
+      properties:
+        error: {properties: {code: {enum: [invalid_uid, invalid_json, invalid_body, unknown_profile, invalid_params]}}}
+
+    Health:
+      type: object
+      additionalProperties: false
+      required: [status, version, aet, studies, series, instances, free_disk_mb]
+      properties:
+        status: {type: string, enum: [ok, error], description: "`error`: the index takes no writes (503)"}
+        error: {type: string, description: why the index takes no writes (with status error only)}
+        version: {type: string, description: proto/version.h}
+        aet: {type: string, description: the DICOM AE title}
+        studies: {type: integer, minimum: 0}
+        series: {type: integer, minimum: 0}
+        instances: {type: integer, minimum: 0}
+        free_disk_mb: {type: integer, minimum: -1, description: free space of the data directory's file system; -1 unknown}
+        jobs:
+          description: The job queue, jobs by state (absent when it cannot be read).
+          type: object
+          additionalProperties: false
+          required: [queued, running, done, failed, cancelled]
+          properties:
+            queued: {type: integer, minimum: 0}
+            running: {type: integer, minimum: 0}
+            done: {type: integer, minimum: 0}
+            failed: {type: integer, minimum: 0}
+            cancelled: {type: integer, minimum: 0}
+
+    Params:
+      description: |
+        The client's parameters: proto/job.schema.json's `params` (jobspec_check_params), copied
+        without `$ref`s. `seed_mm` is required for profile `ct-organ` (see `JobRequest`) and for
+        method `region`.
+      type: object
+      additionalProperties: false
+      properties:
+        seed_mm:
+          description: seed point in patient LPS millimetres
+          type: array
+          minItems: 3
+          maxItems: 3
+          items: {type: number, minimum: -1000000, maximum: 1000000}
+        method:
+          description: a baseline in the profile's place (segment --method)
+          type: string
+          enum: [lbf, lbf-const, kmeans, fcm, kfcm, region, otsu, kapur]
+        lbf:
+          description: the LBF overrides of `tetrapacs-worker segment`
+          type: object
+          additionalProperties: false
+          properties:
+            sigma: {type: number, minimum: 0.1, maximum: 50, description: "--sigma, mm"}
+            lambda: {type: number, minimum: 0.000001, maximum: 100, description: "--lambda (both fits)"}
+            nu: {type: number, minimum: 0, maximum: 10000}
+            mu: {type: number, minimum: 0, maximum: 10}
+            tau0: {type: number, minimum: 0, maximum: 10, description: 0 = the stability bound}
+            eps: {type: number, minimum: 0.1, maximum: 2.5}
+            max_iter: {type: integer, minimum: 0, maximum: 10000}
+            conv_tol: {type: number, minimum: 0, maximum: 1}
+            conv_window: {type: integer, minimum: 1, maximum: 1000}
+            fit_prior: {type: number, minimum: 0, maximum: 1}
+            fit_shrink: {type: number, minimum: 0, maximum: 10}
+            coarse: {type: boolean, description: false = --no-coarse}
+        mesh:
+          description: the options of `tetrapacs-worker mesh`, with its ranges
+          type: object
+          additionalProperties: false
+          properties:
+            label: {type: integer, minimum: 0, maximum: 255, description: 0 = every non-zero voxel}
+            edge_mm: {type: number, minimum: 0, maximum: 1000, description: "remeshing target; 0 keeps the marching-tetrahedra surface; absent = 2 x the smallest voxel spacing"}
+            radius_edge: {type: number, minimum: 0, maximum: 100}
+            min_dihedral: {type: number, minimum: 0, maximum: 30}
+            max_steiner: {type: integer, minimum: 1, maximum: 1000000000, description: cap on added points; a quality stage that reaches it leaves a degraded mesh}
+      anyOf:
+        - not: {required: [method], properties: {method: {enum: [region]}}}
+        - required: [seed_mm]
+
+    JobRequest:
+      description: The body of `POST .../jobs`.
+      type: object
+      additionalProperties: false
+      required: [profile]
+      properties:
+        profile: {$ref: "#/components/schemas/Profile"}
+        params:
+          description: optional (absent or null = `{}`)
+          type: object
+          nullable: true
+          allOf: [{$ref: "#/components/schemas/Params"}]
+      anyOf:
+        - properties: {profile: {enum: [ct-bone, mr-brain, generic]}}
+        - required: [params]
+          properties:
+            profile: {enum: [ct-organ]}
+            params: {type: object, required: [seed_mm]}
+
+    Progress:
+      type: object
+      additionalProperties: false
+      required: [stage, fraction]
+      properties:
+        stage: {type: string, nullable: true, description: "the worker's stage (volume, segment, surface, remesh, ...); null before the first"}
+        fraction: {type: number, minimum: 0, maximum: 1}
+
+    Job:
+      type: object
+      additionalProperties: false
+      required: [id, series_uid, profile, params, state, class, attempts, progress, created_at, started_at,
+                 finished_at, next_try_at, exit_status, reason, degraded, cancel_requested, links]
+      properties:
+        id: {type: integer, minimum: 1}
+        series_uid: {$ref: "#/components/schemas/Uid"}
+        profile: {$ref: "#/components/schemas/Profile"}
+        params:
+          description: the canonical params (keys sorted), `{}` for the defaults
+          allOf: [{$ref: "#/components/schemas/Params"}]
+        state: {$ref: "#/components/schemas/JobState"}
+        class: {type: string, enum: [on-demand, auto], description: "`on-demand`: a client asked; `auto`: queued when the series became stable"}
+        attempts: {type: integer, minimum: 0}
+        progress:
+          description: "`fraction` is 1 once done"
+          allOf: [{$ref: "#/components/schemas/Progress"}]
+        created_at: {$ref: "#/components/schemas/Timestamp"}
+        started_at: {type: string, nullable: true, allOf: [{$ref: "#/components/schemas/Timestamp"}]}
+        finished_at: {type: string, nullable: true, allOf: [{$ref: "#/components/schemas/Timestamp"}]}
+        next_try_at: {type: string, nullable: true, allOf: [{$ref: "#/components/schemas/Timestamp"}], description: set while a retry waits its back-off}
+        exit_status: {type: integer, nullable: true, description: "the worker's last (proto/errors.md; 128+N for signal N)"}
+        reason: {type: string, nullable: true, description: why it failed or was retried}
+        degraded: {type: boolean}
+        cancel_requested: {type: boolean}
+        links:
+          type: object
+          additionalProperties: false
+          required: [self, results, mask, mesh]
+          properties:
+            self: {type: string, pattern: "^/api/v1/jobs/[1-9][0-9]*$"}
+            results: {type: string, pattern: '^/api/v1/series/[0-9.]+/results$'}
+            mask: {type: string, pattern: '^/api/v1/series/[0-9.]+/mask\?profile=[a-z-]+$'}
+            mesh: {type: string, pattern: '^/api/v1/series/[0-9.]+/mesh\?profile=[a-z-]+$'}
+        joined:
+          type: boolean
+          description: only in a 202's answer - true when an active job of the same key was joined
+    JobAccepted:
+      allOf:
+        - {$ref: "#/components/schemas/Job"}
+        - required: [joined]
+
+    ResultFile:
+      type: object
+      additionalProperties: false
+      required: [kind, size, hash, url]
+      properties:
+        kind: {type: string, enum: [mask, mesh, report]}
+        size: {type: integer, minimum: 0}
+        hash: {type: string, pattern: "^[0-9a-f]{32}$", description: XXH3-128 of the file (the ETag)}
+        url: {type: string, nullable: true, description: where it is served (null for the report)}
+    Result:
+      type: object
+      additionalProperties: false
+      required: [job_id, created_at, stale, degraded, files]
+      properties:
+        job_id: {type: integer, minimum: 1}
+        created_at: {$ref: "#/components/schemas/Timestamp"}
+        stale: {type: boolean}
+        degraded: {type: boolean}
+        files:
+          type: array
+          maxItems: 4
+          items: {$ref: "#/components/schemas/ResultFile"}
+    ProfileState:
+      description: |
+        `job` is the active (queued or running) job if there is one, else the newest; `progress`
+        is there whenever that job is running (also for a stale result being recomputed).
+      type: object
+      additionalProperties: false
+      required: [profile, state]
+      properties:
+        profile: {$ref: "#/components/schemas/Profile"}
+        state: {type: string, enum: [done, stale, queued, running, failed, none]}
+        progress: {$ref: "#/components/schemas/Progress"}
+        reason: {type: string, description: why the last job failed (state failed)}
+        job: {$ref: "#/components/schemas/Job"}
+        result: {$ref: "#/components/schemas/Result"}
+      anyOf:
+        - {properties: {state: {enum: [done, stale]}}, required: [result]}
+        - {properties: {state: {enum: [queued]}}, required: [job]}
+        - {properties: {state: {enum: [running]}}, required: [job, progress]}
+        - {properties: {state: {enum: [failed]}}, required: [job, reason]}
+        - {properties: {state: {enum: [none]}}, required: [job]}
+    Results:
+      type: object
+      additionalProperties: false
+      required: [series_uid, series_state, profiles]
+      properties:
+        series_uid: {$ref: "#/components/schemas/Uid"}
+        series_state: {type: string, enum: [receiving, stable]}
+        profiles:
+          type: array
+          items: {$ref: "#/components/schemas/ProfileState"}

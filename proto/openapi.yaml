@@ -241,6 +241,8 @@ paths:
             Content-Range: {$ref: "#/components/headers/ContentRangeUnsatisfied"}
             ETag: {$ref: "#/components/headers/ETag"}
             Last-Modified: {$ref: "#/components/headers/LastModified"}
+            X-Tetrapacs-Stale: {$ref: "#/components/headers/Stale"}
+            X-Tetrapacs-Degraded: {$ref: "#/components/headers/Degraded"}
           content:
             application/json:
               schema:
@@ -260,6 +262,9 @@ paths:
           description: |
             `unsafe_path`: the result row names a path this server never serves (outside `results/`,
             a `.` or `..` component, a symbolic link on the way); `internal`: out of memory.
+          headers:
+            X-Tetrapacs-Stale: {$ref: "#/components/headers/Stale"}
+            X-Tetrapacs-Degraded: {$ref: "#/components/headers/Degraded"}
           content:
             application/json:
               schema:
@@ -274,6 +279,8 @@ paths:
             Retry-After:
               description: "`1`, with `result_replaced` only"
               schema: {type: integer, enum: [1]}
+            X-Tetrapacs-Stale: {$ref: "#/components/headers/Stale"}
+            X-Tetrapacs-Degraded: {$ref: "#/components/headers/Degraded"}
           content:
             application/json:
               schema:
@@ -475,7 +482,8 @@ components:
       required: false
       description: |
         `1` on a stale result: a late instance arrived after it was computed, its recomputation is
-        queued. Absent otherwise.
+        queued. Absent otherwise. Sent with every answer about an existing result (the file, 206,
+        304, 416, and the 500 and 503 of its file).
       schema: {type: string, enum: ["1"]}
     Degraded:
       required: false

@@ -109,13 +109,13 @@ paths:
                   - {$ref: "#/components/schemas/Error"}
                   - {$ref: "#/components/schemas/CodesPostJob400"}
         "404":
-          description: No such series (code `not_found`, where the series' other routes say `unknown_series`).
+          description: No such series (code `unknown_series`).
           content:
             application/json:
               schema:
                 allOf:
                   - {$ref: "#/components/schemas/Error"}
-                  - {properties: {error: {properties: {code: {enum: [not_found]}}}}}
+                  - {properties: {error: {properties: {code: {enum: [unknown_series]}}}}}
         "409":
           description: The series is still receiving instances (until `stable_age_s` after its last one).
           content:

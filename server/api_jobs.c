@@ -149,7 +149,9 @@ int api_jobs_post(const struct http_req *req, struct http_resp *resp)
   if (rc == TP_EPROFILE) return http_errorf(resp, 400, "unknown_profile", "profile: unknown profile \"%s\"", profile);
   if (rc) return http_errorf(resp, 400, "invalid_params", "%s", err[0] ? err : tp_strerror(rc));
   struct idx_series s;
-  if ((rc = idx_series_get(req->ctx->idx, uid, &s))) return api_jobs_store_error(resp, rc, "series");
+  rc = idx_series_get(req->ctx->idx, uid, &s);
+  if (rc == TP_ENOENT) return http_errorf(resp, 404, "unknown_series", "no such series");
+  if (rc) return api_jobs_store_error(resp, rc, "series");
   if (!s.stable)
     return http_errorf(resp, 409, "series_receiving", "the series is still receiving instances; retry when it is stable");
   char *canon = jobspec_params_canon(params);

@@ -88,7 +88,7 @@ expect 400 invalid_uid "malformed UID (POST jobs)" POST /api/v1/series/1.2.x/job
 expect 400 invalid_uid "malformed UID (results)" GET /api/v1/series/1.2.x/results
 expect 404 unknown_series "unknown series (mesh)" GET "/api/v1/series/1.2.3.4.5/mesh?profile=ct-bone"
 expect 404 unknown_series "unknown series (results)" GET /api/v1/series/1.2.3.4.5/results
-expect 404 not_found "unknown series (POST jobs)" POST /api/v1/series/1.2.3.4.5/jobs --data '{"profile":"ct-bone"}'
+expect 404 unknown_series "unknown series (POST jobs)" POST /api/v1/series/1.2.3.4.5/jobs --data '{"profile":"ct-bone"}'
 
 # profiles and params
 expect 400 missing_profile "mask without a profile" GET "$S/mask"

@@ -142,7 +142,7 @@ int api_results_get(const struct http_req *req, struct http_resp *resp)
       if (pr) {
         if (job->stage[0]) cJSON_AddStringToObject(pr, "stage", job->stage);
         else cJSON_AddNullToObject(pr, "stage");
-        cJSON_AddNumberToObject(pr, "fraction", job->fraction);
+        cJSON_AddNumberToObject(pr, "fraction", job->fraction < 0 ? 0 : job->fraction > 1 ? 1 : job->fraction);
       }
     }
     if (job && job->state == JOBQ_FAILED && !sc->has_result[i]) cJSON_AddStringToObject(p, "reason", job->reason);

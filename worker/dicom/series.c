@@ -2,13 +2,13 @@
  * rules). The reading itself is dcm.h's; this file only decides which image goes where.
  *
  * DESIGN
- * - Two passes: headers of every file first (dcm_open: one DCMTK parse, a pruned handle, the
- *   pixel data left on disk), then each needed file decoded once from its handle, straight into
- *   its slots of the volume, and its handle closed. Both passes run on a few threads (files are
- *   independent). Peak memory is the output volume plus one file's decoded frames per thread,
- *   not the whole series twice. With a sink (series_opts.sink) and one image per file, pass 2
- *   instead decodes one plane at a time in volume order and hands it over: the volume is never
- *   held, peak memory is the handles plus one plane.
+ * - Two passes: headers of every file first (dcm_open: one DCMTK parse, a pruned handle, the pixel
+ *   data left on disk), then each needed file decoded once from its handle, straight into its slots
+ *   of the volume, and its handle closed. Both passes run on a few threads (files are independent;
+ *   tpool_for). Peak memory is the output volume plus one file's decoded frames per thread, not the
+ *   whole series twice. With a sink (series_opts.sink) and one image per file, pass 2 instead
+ *   decodes one plane at a time in volume order and hands it over: the volume is never held, peak
+ *   memory is the handles plus one plane.
  * - The same SOPInstanceUID given twice (a directory and a file in it) is read once.
  * - An "image" is one 2-D picture with its own position: a single-frame file, one frame of a
  *   multi-frame file, or one tile of a Siemens mosaic. Stacks and sorting work on images.
@@ -23,12 +23,12 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <pthread.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
 #include "dcm.h"
 #include "tp_err.h"
+#include "tpool.h"
 
 #define SAME_POS_MM 1e-3 /* two images closer than this along the normal share a position */
 #define IOP_TOL 1e-3     /* direction cosines that differ more belong to another orientation */
@@ -58,83 +58,12 @@ struct paths {
   int n, cap;
 };
 
-/* ---- a small parallel for: files are independent, decoding is the bulk of the time ---- */
-struct pfor {
-  int n, next;
-  pthread_mutex_t mu;
-  int (*fn)(void *ctx, int i, char *why, size_t whylen); /* 0 or a TP_E* code */
-  void *ctx;
-  int rc, rc_index;     /* the error of the lowest index, for a deterministic message */
-  char why[600];
-};
-
-static void *pfor_thread(void *arg)
-{
-  struct pfor *p = arg;
-  char why[600];
-  for (;;) {
-    pthread_mutex_lock(&p->mu);
-    int i = p->next++;
-    int stop = i >= p->n || (p->rc && p->rc_index < i);
-    pthread_mutex_unlock(&p->mu);
-    if (stop) break;
-    why[0] = 0;
-    int r = p->fn(p->ctx, i, why, sizeof why);
-    if (r) {
-      pthread_mutex_lock(&p->mu);
-      if (!p->rc || i < p->rc_index) {
-        p->rc = r;
-        p->rc_index = i;
-        snprintf(p->why, sizeof p->why, "%s", why);
-      }
-      pthread_mutex_unlock(&p->mu);
-    }
-  }
-  return NULL;
-}
-
+/* files are independent, decoding is the bulk of the time: a parallel loop over them (tpool.h),
+ * at most SERIES_MAX_THREADS */
 static int pfor_run(int n, int threads, int (*fn)(void *, int, char *, size_t), void *ctx, char *err, size_t errlen)
 {
-  struct pfor p = {.n = n, .fn = fn, .ctx = ctx};
-  pthread_t tid[SERIES_MAX_THREADS];
-  int nt = 0;
-  if (threads > n) threads = n;
   if (threads > SERIES_MAX_THREADS) threads = SERIES_MAX_THREADS;
-  pthread_mutex_init(&p.mu, NULL);
-  for (int t = 1; t < threads; t++)
-    if (pthread_create(&tid[nt], NULL, pfor_thread, &p) == 0) nt++;
-  pfor_thread(&p); /* the calling thread works too */
-  for (int t = 0; t < nt; t++) pthread_join(tid[t], NULL);
-  pthread_mutex_destroy(&p.mu);
-  if (p.rc) tp_fail(err, errlen, p.rc, "%s", p.why);
-  return p.rc;
-}
-
-static int auto_threads(int requested)
-{
-  if (requested > 0) return requested;
-  const char *env = getenv("TP_WORKER_THREADS"); /* the supervisor's cap for one job */
-  if (env && atoi(env) > 0) return atoi(env) > SERIES_MAX_THREADS ? SERIES_MAX_THREADS : atoi(env);
-  long n = sysconf(_SC_NPROCESSORS_ONLN);
-  /* no cap given: the CPUs left idle (at least one). On a busy machine more threads than idle
-   * CPUs only wait for each other (measured: slower than one thread). Idle by the 1-minute load
-   * average, or by the tasks runnable right now (/proc/loadavg's 4th field, this one excluded),
-   * whichever sees more: the average lags a minute behind a burst that has ended (a build just
-   * finished), the instantaneous count alone would follow every short-lived process. */
-  double la;
-  long running = 0, total = 0;
-  FILE *lf = fopen("/proc/loadavg", "r");
-  int got = lf ? fscanf(lf, "%lf %*f %*f %ld/%ld", &la, &running, &total) : 0;
-  if (lf) fclose(lf);
-  if (n > 1 && got == 3 && la >= 0 && running >= 1) {
-    long idle_avg = n - (long)(la + 0.5), idle_now = n - (running - 1);
-    long idle = idle_avg > idle_now ? idle_avg : idle_now;
-    n = idle < 1 ? 1 : idle;
-  } else if (n > 1 && getloadavg(&la, 1) == 1 && la >= 0) {
-    long idle = n - (long)(la + 0.5);
-    n = idle < 1 ? 1 : idle;
-  }
-  return n < 1 ? 1 : n > SERIES_MAX_THREADS ? SERIES_MAX_THREADS : (int)n;
+  return tpool_for(n, threads, fn, ctx, err, errlen);
 }
 
 void series_opts_default(struct series_opts *o)
@@ -460,7 +389,7 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
   struct image *im = NULL;
   int nfiles = 0, nim = 0, rc = 0;
   double *steps = NULL;
-  int *status = NULL, threads = auto_threads(opts ? opts->threads : 0);
+  int *status = NULL, threads = opts && opts->threads > 0 ? opts->threads : tpool_idle_threads();
   struct volume tmp = {0};
   if (!opts) {
     series_opts_default(&dflt);

@@ -40,9 +40,9 @@ struct series_opts {
   int resample_spacing;  /* 1: non-uniform slice steps are resampled linearly to the median step;
                             0: refused with TP_ESPACING */
   double spacing_tol;    /* relative tolerance on slice steps (default 0.01, at least 0.001 mm) */
-  int threads;           /* files read and decoded in parallel: 0 = $TP_WORKER_THREADS if set, else
-                            one per online CPU left idle by the 1-minute load average (at least
-                            1, at most SERIES_MAX_THREADS); 1 = serial */
+  int threads;           /* files read and decoded in parallel (at most SERIES_MAX_THREADS): 0 =
+                            tpool_idle_threads() ($TP_WORKER_THREADS if set, else the online CPUs
+                            left idle by the load, at least 1); 1 = serial */
   const struct series_sink *sink; /* NULL: fill *out. Else *out stays empty and the planes go to the
                             sink: decoded a few at a time (one per thread) when every file holds
                             one image and no resampling is needed, so the volume is never held

@@ -44,6 +44,7 @@
 
 #include "gauss.h"
 #include "tp_err.h"
+#include "tpool.h"
 
 #define MAXP 4
 #define MAXT 64
@@ -183,18 +184,18 @@ void lbf__init_phi(const uint8_t *inside, const int dim[3], double band, int nth
     for (size_t v = 0; v < N; v++) phi[v] = inside[v] ? (float)band : (float)-band;
     return;
   }
-  int nt = nthreads > 0 ? nthreads : gauss_default_threads();
+  int nt = nthreads > 0 ? nthreads : tpool_default_threads();
   if (nt > dim[2]) nt = dim[2];
   if (nt < 1) nt = 1;
   struct initj J = {inside, dim, la, lb, 0, band, phi};
   for (int l = 0; l <= maxl; l++) {
     J.l = l;
-    gauss_parallel(nt, init_pass, &J);
+    tpool_run(nt, init_pass, &J);
     uint8_t *tmp = (uint8_t *)J.cur; /* the pass's output is the next one's input */
     J.cur = J.nxt;
     J.nxt = tmp;
   }
-  gauss_parallel(nt, init_final, &J);
+  tpool_run(nt, init_final, &J);
   free(la);
   free(lb);
 }
@@ -936,7 +937,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   e.nu = p->nu;
   e.mu = p->mu;
   e.w = p->fit_prior > 0 ? p->fit_prior : 1e-6;
-  e.nt = p->nthreads > 0 ? p->nthreads : gauss_default_threads();
+  e.nt = p->nthreads > 0 ? p->nthreads : tpool_default_threads();
   if (e.nt > MAXT) e.nt = MAXT;
   if (e.nt > e.n[2]) e.nt = e.n[2];
   e.shrink = p->fit_shrink > 0 ? p->fit_shrink : 0;
@@ -968,7 +969,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   e.I = I;
   e.ownI = !p->img_scratch;
   struct setup S = {&e, img->data, lo, hi};
-  gauss_parallel(e.nt, setup_scale, &S);
+  tpool_run(e.nt, setup_scale, &S);
 
   double sp[3], sig[3];
   vol_spacing(img->ijk_to_lps, sp);
@@ -1010,7 +1011,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     float *f1[1] = {sm};
     if (gauss_smooth(f1, 1, e.n, kf, e.nt)) { free(sm); goto fail; }
     struct setup SE = {&e, sm, 0, 0};
-    gauss_parallel(e.nt, setup_edge, &SE);
+    tpool_run(e.nt, setup_edge, &SE);
     free(sm);
   }
   e.CN = vol_nvox3(e.cn);
@@ -1032,7 +1033,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   }
   e.flag = lbf__alloc(e.N, 0);
   if (!e.cA || !e.cOm || (e.shrink <= 0 && !e.cS) || !e.flag) goto fail;
-  gauss_parallel(e.nt, setup_flag, &S);
+  tpool_run(e.nt, setup_flag, &S);
   {
     /* slabs of equal domain shares (plus a plane's scan) for stages 4 and 1 */
     size_t *w = calloc((size_t)e.n[2] + (size_t)e.cn[2], sizeof *w);
@@ -1051,7 +1052,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   }
   {
     int ntc0 = e.nt < e.cn[2] ? e.nt : e.cn[2];
-    gauss_parallel(ntc0, setup_om, &S);
+    tpool_run(ntc0, setup_om, &S);
     memcpy(e.cA, e.cOm, sizeof(float) * e.CN);
     float *f1[1] = {e.cA};
     if (gauss_smooth(f1, 1, e.cn, e.k2, e.nt)) goto fail;
@@ -1113,12 +1114,12 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   for (it = 0; it < p->max_iter; it++) {
     int ntc = e.nt < e.cn[2] ? e.nt : e.cn[2];
     double ta = clock_now();
-    gauss_parallel(ntc, stage_box, &e);
+    tpool_run(ntc, stage_box, &e);
     e.first = 0;
     double tb = clock_now();
     /* the global means */
     double gsum[MAXP] = {0}, gmass[MAXP] = {0};
-    gauss_parallel(ntc, stage_gsum, &e);
+    tpool_run(ntc, stage_gsum, &e);
     for (int cz = 0; cz < e.cn[2]; cz++)
       for (int q = 0; q < e.P; q++) {
         gsum[q] += e.psum[(size_t)cz * 2 * MAXP + q];
@@ -1134,7 +1135,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     band_boxes(&e, b3lo, b3hi);
     if (gauss_smooth_box(fit, 2 * nfit, e.cn, b3lo, b3hi, e.k1, e.nt)) goto fail;
     int ntf = e.b2hi[2] - e.b2lo[2] < e.nt ? e.b2hi[2] - e.b2lo[2] : e.nt;
-    if (ntf > 0) gauss_parallel(ntf, stage_fit, &e);
+    if (ntf > 0) tpool_run(ntf, stage_fit, &e);
     float *ef[2 * MAXP];
     for (int q = 0; q < e.P; q++) { ef[2 * q] = e.cB[q]; ef[2 * q + 1] = e.cC[q]; }
     if (gauss_smooth_box(ef, 2 * e.P, e.cn, e.b2lo, e.b2hi, e.k2, e.nt)) goto fail;
@@ -1154,7 +1155,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
                  sizeof(float) * plane);
       }
     }
-    gauss_parallel(e.nt, stage_step, &e);
+    tpool_run(e.nt, stage_step, &e);
     e.rcur = !e.rcur;
     if (e.fail) goto fail;
     double td = clock_now();

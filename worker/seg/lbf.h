@@ -73,7 +73,7 @@ struct lbf_params {
   int coarse_fit;       /* 1: fits on the half-resolution grid where sigma allows */
   double lo, hi;        /* intensity range mapped to [0, 255]; lo == hi: the domain's 1st..99th
                            percentiles */
-  int nthreads;         /* <= 0: gauss_default_threads() */
+  int nthreads;         /* <= 0: tpool_default_threads() */
   int img_scratch;      /* 1: img->data is the caller's scratch copy and may be overwritten with the
                            [0, 255] intensities (one field less); 0: img is left as it is */
   void (*progress)(void *ctx, double fraction); /* optional: after each iteration, with

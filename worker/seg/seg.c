@@ -18,6 +18,7 @@
 #include "rgrow.h"
 #include "thr.h"
 #include "tp_err.h"
+#include "tpool.h"
 
 static const char *const profile_names[] = {"mr-brain", "ct-bone", "ct-organ", "generic"};
 static const char *const method_names[] = {"default", "lbf", "lbf-const", "kmeans", "fcm",
@@ -281,7 +282,7 @@ static int boundary_band(const struct mask *m, int layers, int nthreads, struct 
   size_t N = vol_nvox3(m->dim);
   uint8_t *tmp = malloc(N);
   if (!tmp) { mask_free(out); return TP_ENOMEM; }
-  int nt = nthreads > 0 ? nthreads : gauss_default_threads();
+  int nt = nthreads > 0 ? nthreads : tpool_default_threads();
   if (nt > m->dim[2]) nt = m->dim[2];
   if (nt < 1) nt = 1;
   /* pass l writes into the buffer pass l - 1 read; after the last one, the marks are in out */
@@ -289,7 +290,7 @@ static int boundary_band(const struct mask *m, int layers, int nthreads, struct 
   B.nxt = (layers % 2) ? tmp : out->data;
   for (int l = 0; l <= layers; l++) {
     B.l = l;
-    gauss_parallel(nt, bband_pass, &B);
+    tpool_run(nt, bband_pass, &B);
     B.cur = B.nxt;
     B.nxt = B.nxt == tmp ? out->data : tmp;
   }

@@ -9,12 +9,11 @@
 #include "gauss.h"
 
 #include <math.h>
-#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
-#include <unistd.h>
 
 #include "tp_err.h"
+#include "tpool.h"
 
 /* The row loops below are independent per x and written to vectorise; the build's -O2 uses
  * GCC's "very cheap" vectoriser cost model, which leaves loops of unknown trip count scalar.
@@ -41,58 +40,6 @@ int gauss_kernel_make(double sigma, double truncate, struct gauss_kernel *out)
   }
   out->radius = r;
   for (int t = 0; t <= r; t++) out->w[t] = (float)(w[t] / s);
-  return 0;
-}
-
-int gauss_default_threads(void)
-{
-  static int cached;
-  if (cached) return cached;
-  int n = 0;
-  const char *e = getenv("TP_THREADS");
-  if (e && *e) n = atoi(e);
-  if (n <= 0) {
-    long c = sysconf(_SC_NPROCESSORS_ONLN);
-    n = c > 0 ? (int)c : 1;
-  }
-  if (n > 8) n = 8;
-  cached = n;
-  return n;
-}
-
-struct par_job {
-  void (*fn)(void *, int, int);
-  void *arg;
-  int t, nt;
-};
-
-static void *par_main(void *p)
-{
-  struct par_job *j = p;
-  j->fn(j->arg, j->t, j->nt);
-  return NULL;
-}
-
-int gauss_parallel(int nthreads, void (*fn)(void *arg, int t, int nt), void *arg)
-{
-  if (nthreads <= 0) nthreads = gauss_default_threads();
-  if (nthreads > 64) nthreads = 64;
-  pthread_t th[64];
-  struct par_job jobs[64];
-  int started = 0;
-  for (int t = 1; t < nthreads; t++) {
-    jobs[t] = (struct par_job){fn, arg, t, nthreads};
-    if (pthread_create(&th[t], NULL, par_main, &jobs[t])) break;
-    started = t;
-  }
-  if (started != nthreads - 1) {
-    /* Could not start them all: finish the work serially with the same partition. */
-    for (int t = 1; t <= started; t++) pthread_join(th[t], NULL);
-    for (int t = 0; t < nthreads; t++) fn(arg, t, nthreads);
-    return 0;
-  }
-  fn(arg, 0, nthreads);
-  for (int t = 1; t < nthreads; t++) pthread_join(th[t], NULL);
   return 0;
 }
 
@@ -223,14 +170,14 @@ int gauss_smooth_box(float *const *fields, int nf, const int dim[3], const int l
     if (lo[a] < 0 || hi[a] > dim[a] || lo[a] > hi[a]) return TP_EINVAL;
     if (lo[a] == hi[a]) return 0; /* an empty box */
   }
-  if (nthreads <= 0) nthreads = gauss_default_threads();
+  if (nthreads <= 0) nthreads = tpool_default_threads();
   struct smooth_ctx c = {fields, nf, dim[0], dim[1], dim[2], {lo[0], lo[1], lo[2]},
                          {hi[0], hi[1], hi[2]}, k, 0, 0};
   for (int a = 0; a < 3; a++) {
     if (k[a].radius == 0) continue;
     int slabs = a == 2 ? hi[1] - lo[1] : hi[2] - lo[2];
     c.axis = a;
-    gauss_parallel(nthreads < slabs ? nthreads : slabs, smooth_worker, &c);
+    tpool_run(nthreads < slabs ? nthreads : slabs, smooth_worker, &c);
     if (c.fail) return TP_ENOMEM;
   }
   return 0;

@@ -6,7 +6,7 @@
  * grid, which is what the LBF ratios K*(M I) / K*M need (the domain integral of eq. 19), and a
  * caller who wants a normalised average divides by K * 1 itself. Several fields of one grid are
  * smoothed in one call ("fused": one thread start-up, one pass of the line buffers per axis for
- * all of them), and the work is split over threads by slabs (pthreads). The result is
+ * all of them), and the work is split over threads by slabs (tpool.h). The result is
  * bit-identical whatever the number of threads: every output value is one fixed sum. */
 #ifndef GAUSS_H
 #define GAUSS_H
@@ -26,7 +26,7 @@ struct gauss_kernel {
 int gauss_kernel_make(double sigma, double truncate, struct gauss_kernel *out);
 
 /* Smooths nf fields of dim[0]*dim[1]*dim[2] floats in place along each axis a with kernel k[a]
- * (borrowed; a radius-0 kernel skips that axis). nthreads <= 0 means gauss_default_threads().
+ * (borrowed; a radius-0 kernel skips that axis). nthreads <= 0 means tpool_default_threads().
  * Returns 0 or TP_ENOMEM / TP_EINVAL. */
 int gauss_smooth(float *const *fields, int nf, const int dim[3], const struct gauss_kernel k[3],
                  int nthreads);
@@ -37,13 +37,5 @@ int gauss_smooth(float *const *fields, int nf, const int dim[3], const struct ga
  * for bit. Returns 0 or TP_ENOMEM / TP_EINVAL. */
 int gauss_smooth_box(float *const *fields, int nf, const int dim[3], const int lo[3],
                      const int hi[3], const struct gauss_kernel k[3], int nthreads);
-
-/* Number of threads used by default: the online CPUs, at most 8 (the TP_THREADS environment
- * variable overrides it, read once). */
-int gauss_default_threads(void);
-
-/* Runs fn(arg, t, nthreads) for t = 0..nthreads-1 on nthreads threads (t = 0 on the caller's).
- * Helper for the other stages' slab-parallel loops. Returns 0 or TP_ENOMEM (then nothing ran). */
-int gauss_parallel(int nthreads, void (*fn)(void *arg, int t, int nt), void *arg);
 
 #endif

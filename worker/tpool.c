@@ -82,14 +82,11 @@ int tpool_run(int nthreads, void (*fn)(void *arg, int t, int nt), void *arg)
     if (pthread_create(&th[t], NULL, job_main, &jobs[t])) break;
     started = t;
   }
-  if (started != nthreads - 1) {
-    /* Could not start them all: finish the work serially with the same partition. */
-    for (int t = 1; t <= started; t++) pthread_join(th[t], NULL);
-    for (int t = 0; t < nthreads; t++) fn(arg, t, nthreads);
-    return 0;
-  }
+  /* slice 0 here, and the slices whose thread could not be started (threads 1..started run the
+   * others): every slice runs exactly once, whatever fn accumulates */
   fn(arg, 0, nthreads);
-  for (int t = 1; t < nthreads; t++) pthread_join(th[t], NULL);
+  for (int t = started + 1; t < nthreads; t++) fn(arg, t, nthreads);
+  for (int t = 1; t <= started; t++) pthread_join(th[t], NULL);
   return 0;
 }
 

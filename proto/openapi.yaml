@@ -611,7 +611,7 @@ components:
     Health:
       type: object
       additionalProperties: false
-      required: [status, version, aet, studies, series, instances, free_disk_mb]
+      required: [status, version, aet, studies, series, instances, free_disk_mb, uptime_s]
       properties:
         status: {type: string, enum: [ok, error], description: "`error`: the index takes no writes (503)"}
         error: {type: string, description: why the index takes no writes (with status error only)}
@@ -621,6 +621,7 @@ components:
         series: {type: integer, minimum: 0}
         instances: {type: integer, minimum: 0}
         free_disk_mb: {type: integer, minimum: -1, description: free space of the data directory's file system; -1 unknown}
+        uptime_s: {type: integer, minimum: 0, description: whole seconds since tetrapacsd started}
         jobs:
           description: The job queue, jobs by state (absent when it cannot be read).
           type: object

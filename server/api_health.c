@@ -7,6 +7,7 @@
 #include "version.h"
 
 #include <cjson/cJSON.h>
+#include <sys/time.h>
 
 int api_health_get(const struct http_req *req, struct http_resp *resp)
 {
@@ -27,6 +28,12 @@ int api_health_get(const struct http_req *req, struct http_resp *resp)
   cJSON_AddNumberToObject(o, "series", (double)c.series);
   cJSON_AddNumberToObject(o, "instances", (double)c.instances);
   cJSON_AddNumberToObject(o, "free_disk_mb", (double)free_mb);
+  if (req->ctx->started_at > 0) {
+    struct timeval tv;
+    gettimeofday(&tv, NULL);
+    double up = (double)tv.tv_sec + tv.tv_usec / 1e6 - req->ctx->started_at;
+    cJSON_AddNumberToObject(o, "uptime_s", up < 0 ? 0 : (double)(long long)up);
+  }
   /* the job queue: how much work waits and runs (monitoring sees a growing queue or failures) */
   int64_t by[5];
   if (req->ctx->jobq && jobq_counts(req->ctx->jobq, by) == 0) {

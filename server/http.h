@@ -41,6 +41,7 @@ struct http_ctx {
   struct jobq *jobq;            /* the job queue; NULL: job and result routes answer 503 */
   void (*kick)(void *arg);      /* wakes the worker pool after an enqueue (any thread); may be NULL */
   void *kick_arg;               /* kick's argument (borrowed) */
+  double started_at;            /* when tetrapacsd started (Unix s; health's uptime), 0 = unknown */
 };
 
 /* Path parameters of a matched pattern (values borrowed from a copy of the path that lives as

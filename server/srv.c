@@ -171,6 +171,7 @@ int srv_run(const struct cfg *cfg)
   int rc, loop_ok = 0;
   memset(&s, 0, sizeof s);
   s.cfg = cfg;
+  double started = now_s();
   log_set_level(cfg->log_level);
   signal(SIGPIPE, SIG_IGN);  /* a peer that vanishes must not kill the server */
   log_info("main", "starting version=%s data_dir=%s dicom_port=%d http_port=%d aet=%s", TP_VERSION,
@@ -235,7 +236,7 @@ int srv_run(const struct cfg *cfg)
   }
 
   /* DICOM first, HTTP last: once /api/v1/health answers, the DICOM port accepts too */
-  struct http_ctx hctx = {cfg, s.ix, st, s.jq, kick, s.pool};
+  struct http_ctx hctx = {cfg, s.ix, st, s.jq, kick, s.pool, started};
   if ((rc = scp_start(cfg, g, &scp, err, sizeof err)) ||
       (rc = http_start(&hctx, &h, err, sizeof err))) {
     log_error("main", "cannot start the %s listener error=\"%s\"", scp ? "HTTP" : "DICOM", err);

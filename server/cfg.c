@@ -111,18 +111,19 @@ void cfg_defaults(struct cfg *c)
   strcpy(c->auto_profiles[1].profile, "mr-brain");
 }
 
-int cfg_workers(const struct cfg *c)
+static int cores(void)
 {
-  if (c->workers > 0) return c->workers;
   long n = sysconf(_SC_NPROCESSORS_ONLN);
   return n < 1 ? 1 : n > 64 ? 64 : (int)n;
 }
 
+int cfg_workers(const struct cfg *c) { return c->workers > 0 ? c->workers : cores(); }
+
 int cfg_job_threads(const struct cfg *c)
 {
   if (c->job_threads > 0) return c->job_threads;
-  long n = sysconf(_SC_NPROCESSORS_ONLN) / cfg_workers(c);
-  return n < 1 ? 1 : (int)n;
+  int n = cores() / cfg_workers(c);
+  return n < 1 ? 1 : n;
 }
 
 /* A profile name: what jobspec_profile_known accepts. */

@@ -129,9 +129,8 @@ static void kick(void *arg) { pool_kick(arg); }
 
 static void on_pool_stopped(void *arg)
 {
-  struct srv *s = arg;
+  (void)arg;
   log_info("main", "worker pool stopped");
-  (void)s;
 }
 
 static void on_sweep_timer(uv_timer_t *t)

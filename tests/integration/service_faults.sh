@@ -109,33 +109,25 @@ tp_log "server killed: after the restart both jobs done, each result once"
 tp_stop_server_checked
 
 # 4. a time-out, 5. a memory limit, 6. a worker that prints garbage
-tp_start_server "$DATA" "${FLAGS[@]}" --job-timeout-s 2 --job-max-attempts 2
-B=http://127.0.0.1:$TP_HTTP_PORT
-J=$(post "$S1" ", \"lbf\": {\"max_iter\": 401}")
-$SVC wait-job "$B" "$J" failed 60 > "$TP_TMP/t.json" || tp_fail "job $J did not fail on its time limit"
-grep -q 'timed out' "$TP_TMP/t.json" && [ "$($SVC field "$TP_TMP/t.json" attempts)" = 2 ] ||
-  tp_fail "time-out: $(cat "$TP_TMP/t.json")"
-tp_log "time limit: $($SVC field "$TP_TMP/t.json" reason)"
-tp_stop_server_checked
-tp_start_server "$DATA" "${FLAGS[@]}" --job-memory-mb 40 --job-max-attempts 2
-B=http://127.0.0.1:$TP_HTTP_PORT
-J=$(post "$S1" ", \"lbf\": {\"max_iter\": 402}")
-$SVC wait-job "$B" "$J" failed 60 > "$TP_TMP/m.json" || tp_fail "job $J did not fail on its memory limit"
-grep -q 'TP_ENOMEM' "$TP_TMP/m.json" && [ "$($SVC field "$TP_TMP/m.json" attempts)" = 2 ] ||
-  tp_fail "memory limit: $(cat "$TP_TMP/m.json")"
-tp_log "memory limit: $($SVC field "$TP_TMP/m.json" reason)"
-tp_stop_server_checked
+# fails_with NAME GREP ATTEMPTS MAXITER FLAG...: a server with FLAG... runs one new job (another
+# max_iter each time, so that it joins no finished one); it must fail with a reason matching GREP
+# after ATTEMPTS runs, and the server stay healthy
+fails_with() {
+  local name=$1 re=$2 attempts=$3 iter=$4 out=$TP_TMP/$1.json J; shift 4
+  tp_start_server "$DATA" "${FLAGS[@]}" "$@"
+  B=http://127.0.0.1:$TP_HTTP_PORT
+  J=$(post "$S1" ", \"lbf\": {\"max_iter\": $iter}")
+  $SVC wait-job "$B" "$J" failed 60 > "$out" || tp_fail "$name: job $J did not fail"
+  grep -q "$re" "$out" && [ "$($SVC field "$out" attempts)" = "$attempts" ] || tp_fail "$name: $(cat "$out")"
+  tp_check "the server is healthy after it" curl -fsS "$B/api/v1/health" -o /dev/null
+  tp_log "$name: $($SVC field "$out" reason)"
+  tp_stop_server_checked
+}
+fails_with "time limit" 'timed out' 2 401 --job-timeout-s 2 --job-max-attempts 2
+fails_with "memory limit" 'TP_ENOMEM' 2 402 --job-memory-mb 40 --job-max-attempts 2
 printf '#!/bin/sh\necho "this is not an event line"\nsleep 1\nexit 0\n' > "$TP_TMP/garbage"
 chmod +x "$TP_TMP/garbage"
-tp_start_server "$DATA" "${FLAGS[@]}" --worker-path "$TP_TMP/garbage"
-B=http://127.0.0.1:$TP_HTTP_PORT
-J=$(post "$S1" ", \"lbf\": {\"max_iter\": 403}")
-$SVC wait-job "$B" "$J" failed 30 > "$TP_TMP/g.json" || tp_fail "job $J with a garbage-printing worker did not fail"
-grep -q 'protocol error' "$TP_TMP/g.json" && [ "$($SVC field "$TP_TMP/g.json" attempts)" = 1 ] ||
-  tp_fail "garbage: $(cat "$TP_TMP/g.json")"
-tp_check "the server is healthy after it" curl -fsS "$B/api/v1/health" -o /dev/null
-tp_log "garbage on stdout: $($SVC field "$TP_TMP/g.json" reason)"
-tp_stop_server_checked
+fails_with "garbage on stdout" 'protocol error' 1 403 --worker-path "$TP_TMP/garbage"
 
 # 7. the disk fills during a job: the data directory on a 10 MiB tmpfs (the CT is 3 MB, the mesh 15 MB)
 MNT=$TP_TMP/mnt

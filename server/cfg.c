@@ -16,7 +16,7 @@
 #include <string.h>
 #include <unistd.h>
 
-enum kind { K_STR, K_INT, K_LEVEL, K_DUP, K_SYNC, K_CALLERS, K_AUTO };
+enum kind { K_STR, K_INT, K_LEVEL, K_DUP, K_SYNC, K_CALLERS, K_AUTO, K_AUTH };
 
 struct key {
   const char *json;  /* key in the file */
@@ -30,7 +30,7 @@ struct key {
 #define OFF(f) offsetof(struct cfg, f)
 static const struct key keys[] = {
   {"aet", "--aet", K_STR, OFF(aet), CFG_AET_MAX + 1, 0, 0},
-  {"bind", "--bind", K_STR, OFF(bind), 64, 0, 0},
+  {"dicom_bind", "--dicom-bind", K_STR, OFF(dicom_bind), 64, 0, 0},
   {"dicom_port", "--dicom-port", K_INT, OFF(dicom_port), sizeof(int), 1, 65535},
   {"http_port", "--http-port", K_INT, OFF(http_port), sizeof(int), 1, 65535},
   {"data_dir", "--data-dir", K_STR, OFF(data_dir), 4096, 0, 0},
@@ -54,13 +54,31 @@ static const struct key keys[] = {
   {"job_threads", "--job-threads", K_INT, OFF(job_threads), sizeof(int), 0, 256},
   {"job_nice", "--job-nice", K_INT, OFF(job_nice), sizeof(int), 0, 19},
   {"auto_profiles", "--auto-profile", K_AUTO, 0, 0, 0, 0},
+  {"max_associations_per_peer", "--max-associations-per-peer", K_INT, OFF(max_associations_per_peer), sizeof(int), 1, 1024},
+  {"association_request_timeout_s", "--association-request-timeout-s", K_INT, OFF(association_request_timeout_s),
+   sizeof(int), 1, 3600},
+  {"dicom_tls_port", "--dicom-tls-port", K_INT, OFF(dicom_tls_port), sizeof(int), 0, 65535},
+  {"dicom_tls_cert", "--dicom-tls-cert", K_STR, OFF(dicom_tls_cert), 4096, 0, 0},
+  {"dicom_tls_key", "--dicom-tls-key", K_STR, OFF(dicom_tls_key), 4096, 0, 0},
+  {"dicom_tls_ca", "--dicom-tls-ca", K_STR, OFF(dicom_tls_ca), 4096, 0, 0},
+  {"http_auth", "--http-auth", K_AUTH, OFF(http_auth), 0, 0, 0},
+  {"metrics_auth", "--metrics-auth", K_AUTH, OFF(metrics_auth), 0, 0, 0},
+  {"http_tls_cert", "--http-tls-cert", K_STR, OFF(http_tls_cert), 4096, 0, 0},
+  {"http_tls_key", "--http-tls-key", K_STR, OFF(http_tls_key), 4096, 0, 0},
+  {"access_log_days", "--access-log-days", K_INT, OFF(access_log_days), sizeof(int), 0, 36500},
 };
 #define NKEYS (sizeof keys / sizeof keys[0])
+
+/* Keys and flags that were renamed: refused with the new name (one source of truth per setting). */
+static const struct { const char *json, *flag, *now; } renamed[] = {
+  {"bind", "--bind", "dicom_bind (--dicom-bind); the HTTP API has its own http_bind"},
+};
+#define NRENAMED (sizeof renamed / sizeof renamed[0])
 
 const char *cfg_usage(void)
 {
   return "usage: tetrapacsd [--config FILE] [--data-dir DIR] [--dicom-port N] [--http-port N]\n"
-         "                  [--aet TITLE] [--bind ADDR] [--log-level debug|info|warn|error]\n"
+         "                  [--aet TITLE] [--dicom-bind ADDR] [--log-level debug|info|warn|error]\n"
          "                  [--max-associations N] [--max-pdu BYTES] [--stable-age-s N]\n"
          "                  [--min-free-mb N] [--duplicates keep|replace] [--sync file|filesystem]\n"
          "                  [--association-timeout-s N] [--shutdown-grace-s N]\n"
@@ -69,6 +87,10 @@ const char *cfg_usage(void)
          "                  [--job-timeout-s N] [--job-memory-mb N] [--job-max-attempts N]\n"
          "                  [--job-retry-s N] [--job-threads N] [--job-nice N]\n"
          "                  [--auto-profile MODALITY=PROFILE | none]...\n"
+         "                  [--max-associations-per-peer N] [--association-request-timeout-s N]\n"
+         "                  [--dicom-tls-port N] [--dicom-tls-cert FILE] [--dicom-tls-key FILE]\n"
+         "                  [--dicom-tls-ca FILE] [--http-auth token|none] [--metrics-auth token|none]\n"
+         "                  [--http-tls-cert FILE] [--http-tls-key FILE] [--access-log-days N]\n"
          "Flags override the JSON config (default " CFG_DEFAULT_FILE " if it exists).\n";
 }
 
@@ -82,7 +104,7 @@ void cfg_defaults(struct cfg *c)
 {
   memset(c, 0, sizeof *c);
   strcpy(c->aet, "TETRAPACS");
-  strcpy(c->bind, "0.0.0.0");
+  strcpy(c->dicom_bind, "0.0.0.0");
   c->dicom_port = 11112;
   c->http_port = 8080;
   strcpy(c->data_dir, "./var");
@@ -109,6 +131,12 @@ void cfg_defaults(struct cfg *c)
   strcpy(c->auto_profiles[0].profile, "ct-bone");
   strcpy(c->auto_profiles[1].modality, "MR");
   strcpy(c->auto_profiles[1].profile, "mr-brain");
+  c->max_associations_per_peer = 8;
+  c->association_request_timeout_s = 5;
+  c->dicom_tls_port = 0;
+  c->http_auth = CFG_AUTH_TOKEN;
+  c->metrics_auth = CFG_AUTH_NONE;
+  c->access_log_days = 90;
 }
 
 static int cores(void)
@@ -166,10 +194,11 @@ static int set_str(struct cfg *c, const struct key *k, const char *v, char *err,
   if (strlen(v) >= k->size) return fail(err, errlen, "%s: value too long: \"%s\"", k->json, v);
   if (k->off == OFF(aet) && !aet_ok(v, 0))
     return fail(err, errlen, "%s: not a valid AE title (1-16 printable characters): \"%s\"", k->json, v);
-  if (k->off == OFF(bind) || k->off == OFF(http_bind)) {
-    struct in_addr a;
-    if (inet_pton(AF_INET, v, &a) != 1)
-      return fail(err, errlen, "%s: not a numeric IPv4 address: \"%s\"", k->json, v);
+  if (k->off == OFF(dicom_bind) || k->off == OFF(http_bind)) {
+    unsigned char a[sizeof(struct in6_addr)];
+    if (inet_pton(AF_INET, v, a) != 1 && inet_pton(AF_INET6, v, a) != 1)
+      return fail(err, errlen, "%s: not a numeric IPv4 or IPv6 address (a host name is not resolved): \"%s\"",
+                  k->json, v);
   }
   if (k->off == OFF(data_dir) && !*v) return fail(err, errlen, "%s: empty%s", k->json, "");
   strcpy((char *)c + k->off, v);
@@ -202,6 +231,15 @@ static int set_dup(struct cfg *c, const char *v, char *err, size_t errlen)
   if (strcmp(v, "keep") == 0) c->duplicates = CFG_DUP_KEEP;
   else if (strcmp(v, "replace") == 0) c->duplicates = CFG_DUP_REPLACE;
   else return fail(err, errlen, "duplicates: \"%s\" is not keep or replace%s", v, "");
+  return 0;
+}
+
+static int set_auth(struct cfg *c, const struct key *k, const char *v, char *err, size_t errlen)
+{
+  enum cfg_auth *a = (enum cfg_auth *)((char *)c + k->off);
+  if (strcmp(v, "token") == 0) *a = CFG_AUTH_TOKEN;
+  else if (strcmp(v, "none") == 0) *a = CFG_AUTH_NONE;
+  else return fail(err, errlen, "%s: \"%s\" is not token or none", k->json, v);
   return 0;
 }
 
@@ -267,10 +305,16 @@ int cfg_load_text(struct cfg *c, const char *text, const char *origin, char *err
     const struct key *k = NULL;
     for (size_t i = 0; i < NKEYS; i++)
       if (it->string && strcmp(it->string, keys[i].json) == 0) k = &keys[i];
+    for (size_t i = 0; !k && it->string && i < NRENAMED; i++)
+      if (strcmp(it->string, renamed[i].json) == 0) {
+        fail(err, errlen, "%s: key \"%s\" was renamed: use %s", origin, renamed[i].now);
+        goto fail;
+      }
     if (!k) { fail(err, errlen, "%s: unknown key \"%s\"", origin, it->string ? it->string : ""); goto fail; }
     switch (k->kind) {
-    case K_STR: case K_LEVEL: case K_DUP: case K_SYNC:
+    case K_STR: case K_LEVEL: case K_DUP: case K_SYNC: case K_AUTH:
       if (!cJSON_IsString(it)) { fail(err, errlen, "%s: key \"%s\" must be a string", origin, k->json); goto fail; }
+      if (k->kind == K_AUTH && set_auth(c, k, it->valuestring, err, errlen)) goto fail;
       if (k->kind == K_STR && set_str(c, k, it->valuestring, err, errlen)) goto fail;
       if (k->kind == K_LEVEL && set_level(c, it->valuestring, err, errlen)) goto fail;
       if (k->kind == K_DUP && set_dup(c, it->valuestring, err, errlen)) goto fail;
@@ -368,6 +412,18 @@ int cfg_caller_allowed(const struct cfg *c, const char *aet, const char *host)
   return 0;
 }
 
+/* What no single key can check: settings that only make sense together. */
+static int cfg_check(const struct cfg *c, char *err, size_t errlen)
+{
+  if (!*c->http_tls_cert != !*c->http_tls_key)
+    return fail(err, errlen, "http_tls_cert and http_tls_key: set both (HTTPS) or neither (plain HTTP)%s%s", "", "");
+  if (c->dicom_tls_port && (!*c->dicom_tls_cert || !*c->dicom_tls_key))
+    return fail(err, errlen, "dicom_tls_port: needs dicom_tls_cert and dicom_tls_key%s%s", "", "");
+  if (c->dicom_tls_port && c->dicom_tls_port == c->dicom_port)
+    return fail(err, errlen, "dicom_tls_port: must differ from dicom_port (%s)%s", "both the same", "");
+  return 0;
+}
+
 int cfg_from_args(struct cfg *c, int argc, char **argv, char *err, size_t errlen)
 {
   const char *file = NULL;
@@ -412,6 +468,8 @@ int cfg_from_args(struct cfg *c, int argc, char **argv, char *err, size_t errlen
     const struct key *k = NULL;
     for (size_t j = 0; j < NKEYS; j++)
       if (strcmp(name, keys[j].flag) == 0) k = &keys[j];
+    for (size_t j = 0; !k && j < NRENAMED; j++)
+      if (strcmp(name, renamed[j].flag) == 0) return fail(err, errlen, "%s was renamed: use %s", name, renamed[j].now);
     if (!k) return fail(err, errlen, "unknown flag \"%s\" (see --help)%s", name, "");
     int rc = 0;
     switch (k->kind) {
@@ -419,6 +477,7 @@ int cfg_from_args(struct cfg *c, int argc, char **argv, char *err, size_t errlen
     case K_LEVEL: rc = set_level(c, v, err, errlen); break;
     case K_DUP: rc = set_dup(c, v, err, errlen); break;
     case K_SYNC: rc = set_sync(c, v, err, errlen); break;
+    case K_AUTH: rc = set_auth(c, k, v, err, errlen); break;
     case K_INT: {
       long n;
       if (parse_long(v, &n)) return fail(err, errlen, "%s: \"%s\" is not an integer", name, v);
@@ -453,5 +512,5 @@ int cfg_from_args(struct cfg *c, int argc, char **argv, char *err, size_t errlen
     }
     if (rc) return rc;
   }
-  return 0;
+  return cfg_check(c, err, errlen);
 }

@@ -20,6 +20,9 @@ enum cfg_dup { CFG_DUP_KEEP = 0, CFG_DUP_REPLACE = 1 };
  * directory ("file"), or one syncfs of the data file system ("filesystem"). */
 enum cfg_sync { CFG_SYNC_FILE = 0, CFG_SYNC_FS = 1 };
 
+/* Who may use the HTTP API: everyone, or the holders of a bearer token (server/auth.h). */
+enum cfg_auth { CFG_AUTH_NONE = 0, CFG_AUTH_TOKEN = 1 };
+
 #define CFG_MAX_AUTO 32      /* entries of auto_profiles (modality, profile) */
 
 /* One automatic job: a stable series of this modality gets this profile computed. */
@@ -35,9 +38,9 @@ struct cfg_caller {
 
 struct cfg {
   char aet[CFG_AET_MAX + 1];  /* our AE title ("TETRAPACS") */
-  char bind[64];              /* numeric IPv4 address the DICOM listener binds ("0.0.0.0") */
-  char http_bind[64];         /* numeric IPv4 address the HTTP API binds ("127.0.0.1": patient data
-                                 leaves only with authorization, and the API has no tokens yet) */
+  char dicom_bind[64];        /* numeric IPv4 or IPv6 address the DICOM listener binds ("0.0.0.0";
+                                 "::" = every IPv4 and IPv6 address) */
+  char http_bind[64];         /* numeric IPv4 or IPv6 address the HTTP API binds ("127.0.0.1") */
   int dicom_port;             /* 11112 */
   int http_port;              /* 8080 */
   char data_dir[4096];        /* "./var" */
@@ -63,6 +66,18 @@ struct cfg {
   int job_nice;               /* 10: niceness of a worker (the listener keeps priority) */
   size_t n_auto;              /* auto_profiles: jobs queued when a series becomes stable */
   struct cfg_auto auto_profiles[CFG_MAX_AUTO];
+  /* DICOM association slots (server/scp.cc) */
+  int max_associations_per_peer;      /* 8: associations one peer address may hold at once */
+  int association_request_timeout_s;  /* 5: a connection that sends no A-ASSOCIATE-RQ is dropped */
+  /* DICOM TLS: a second listener on dicom_tls_port (0: none) with this certificate and key */
+  int dicom_tls_port;
+  char dicom_tls_cert[4096], dicom_tls_key[4096];
+  char dicom_tls_ca[4096];            /* "": any client; else the client's certificate must chain to it */
+  /* HTTP access control and transport (server/auth.h, server/http.c) */
+  enum cfg_auth http_auth;            /* token (default): a bearer token on every route but health */
+  enum cfg_auth metrics_auth;         /* none (default): /metrics open; token: a read token */
+  char http_tls_cert[4096], http_tls_key[4096];  /* both set: HTTPS; both "": plain HTTP */
+  int access_log_days;                /* 90: access-log rows older than this are pruned (0: kept) */
 };
 
 /* Built-in defaults (the values of deploy/tetrapacs.json). */

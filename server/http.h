@@ -83,7 +83,7 @@ typedef int (*http_handler)(const struct http_req *req, struct http_resp *resp);
 
 struct http;
 
-/* Starts listening on ctx->cfg->bind : http_port. *out is stopped with http_stop. */
+/* Starts listening on ctx->cfg->http_bind : http_port. *out is stopped with http_stop. */
 int http_start(struct http_ctx *ctx, struct http **out, char *err, size_t errlen);
 /* Stops the daemon (waits for requests in flight), flushes the access log and frees it. NULL
  * is a no-op. */

@@ -771,7 +771,7 @@ extern "C" int scp_start(const struct cfg *cfg, struct ingest *g, struct scp **o
     snprintf(err, errlen, "cannot listen on port %d: %s", cfg->dicom_port, cond_text(cond));
     goto fail;
   }
-  if (strcmp(cfg->bind, "0.0.0.0") != 0 && (rc = rebind(s->net, cfg->bind, cfg->dicom_port, err, errlen)))
+  if (strcmp(cfg->dicom_bind, "0.0.0.0") != 0 && (rc = rebind(s->net, cfg->dicom_bind, cfg->dicom_port, err, errlen)))
     goto fail;
   {
     PRIVATE_NETWORKKEY *nk = reinterpret_cast<PRIVATE_NETWORKKEY *>(s->net->network);
@@ -791,7 +791,7 @@ extern "C" int scp_start(const struct cfg *cfg, struct ingest *g, struct scp **o
     }
     s->n_acceptors++;
   }
-  log_info("scp", "listening aet=%s bind=%s port=%d max_associations=%d max_pdu=%ld%s", cfg->aet, cfg->bind,
+  log_info("scp", "listening aet=%s bind=%s port=%d max_associations=%d max_pdu=%ld%s", cfg->aet, cfg->dicom_bind,
            cfg->dicom_port, cfg->max_associations, s->max_pdu,
            s->max_pdu < cfg->max_pdu ? " (clamped to DCMTK's limit)" : "");
   *out = s;

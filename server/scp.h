@@ -17,7 +17,7 @@ extern "C" {
 
 struct scp;
 
-/* Loads the DICOM dictionary check, opens the listening socket on cfg->bind:dicom_port and
+/* Loads the DICOM dictionary check, opens the listening socket on cfg->dicom_bind:dicom_port and
  * starts the acceptor thread. cfg and g are borrowed and must outlive the scp. */
 int scp_start(const struct cfg *cfg, struct ingest *g, struct scp **out, char *err, size_t errlen);
 /* Stops accepting, waits up to grace_s for associations in flight to end, aborts the rest,

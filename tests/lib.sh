@@ -54,7 +54,8 @@ tp_free_port() {
 }
 
 # tp_start_server DATA_DIR [extra tetrapacsd flags...]
-# Starts tetrapacsd on fresh loopback ports, with no automatic jobs unless the flags ask for some
+# Starts tetrapacsd on fresh loopback ports, without access control (a test that checks tokens passes
+# --http-auth token) and with no automatic jobs unless the flags ask for some
 # (--auto-profile CT=ct-bone: a later --auto-profile adds to the empty map); sets TP_DICOM_PORT, TP_HTTP_PORT, TP_SERVER_PID,
 # TP_SERVER_LOG and waits until /api/v1/health answers (30 s at most).
 tp_start_server() {
@@ -64,8 +65,8 @@ tp_start_server() {
   TP_SERVER_LOG=$TP_TMP/server.$TP_DICOM_PORT.log
   mkdir -p "$data"
   "$TP_BIN/tetrapacsd" --config "$TP_ROOT/deploy/tetrapacs.json" --data-dir "$data" \
-    --bind 127.0.0.1 --http-bind 127.0.0.1 --dicom-port "$TP_DICOM_PORT" --http-port "$TP_HTTP_PORT" \
-    --auto-profile none "$@" \
+    --dicom-bind 127.0.0.1 --http-bind 127.0.0.1 --dicom-port "$TP_DICOM_PORT" --http-port "$TP_HTTP_PORT" \
+    --http-auth none --auto-profile none "$@" \
     > "$TP_SERVER_LOG" 2>&1 &
   TP_SERVER_PID=$!
   TP_PIDS+=("$TP_SERVER_PID")

@@ -20,7 +20,7 @@ static void defaults_match_contract(void **state)
   struct cfg c;
   cfg_defaults(&c);
   assert_string_equal(c.aet, "TETRAPACS");
-  assert_string_equal(c.bind, "0.0.0.0");
+  assert_string_equal(c.dicom_bind, "0.0.0.0");
   assert_int_equal(c.dicom_port, 11112);
   assert_int_equal(c.http_port, 8080);
   assert_string_equal(c.data_dir, "./var");

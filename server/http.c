@@ -43,18 +43,19 @@ struct route {
   const char *pattern;
   http_handler handler;
   const char *log;       /* access-log route name, NULL: not logged */
+  enum http_role role;   /* who may call it (cfg http_auth / metrics_auth; server/auth.h) */
 };
 
 /* The REST API grows here: one line per {method, path}, one file per resource. */
 static const struct route routes[] = {
-  {"GET", "/api/v1/health", api_health_get, NULL},
-  {"POST", "/api/v1/series/{uid}/jobs", api_jobs_post, "jobs"},
-  {"GET", "/api/v1/series/{uid}/results", api_results_get, "results"},
-  {"GET", "/api/v1/series/{uid}/mask", api_results_mask, "mask"},
-  {"GET", "/api/v1/series/{uid}/mesh", api_results_mesh, "mesh"},
-  {"GET", "/api/v1/jobs", api_jobs_list, "jobs"},
-  {"GET", "/api/v1/jobs/{id}", api_jobs_get, "jobs"},
-  {"DELETE", "/api/v1/jobs/{id}", api_jobs_delete, "jobs"},
+  {"GET", "/api/v1/health", api_health_get, NULL, HTTP_ROLE_OPEN},
+  {"POST", "/api/v1/series/{uid}/jobs", api_jobs_post, "jobs", HTTP_ROLE_ADMIN},
+  {"GET", "/api/v1/series/{uid}/results", api_results_get, "results", HTTP_ROLE_READ},
+  {"GET", "/api/v1/series/{uid}/mask", api_results_mask, "mask", HTTP_ROLE_READ},
+  {"GET", "/api/v1/series/{uid}/mesh", api_results_mesh, "mesh", HTTP_ROLE_READ},
+  {"GET", "/api/v1/jobs", api_jobs_list, "jobs", HTTP_ROLE_READ},
+  {"GET", "/api/v1/jobs/{id}", api_jobs_get, "jobs", HTTP_ROLE_READ},
+  {"DELETE", "/api/v1/jobs/{id}", api_jobs_delete, "jobs", HTTP_ROLE_ADMIN},
 };
 #define NROUTES (sizeof routes / sizeof routes[0])
 

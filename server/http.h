@@ -81,6 +81,11 @@ struct http_resp {
 
 typedef int (*http_handler)(const struct http_req *req, struct http_resp *resp);
 
+/* Who may call a route (the route table's last column). With http_auth = token, READ needs a
+ * read or admin token, ADMIN an admin token; OPEN routes (health) need none; METRICS is OPEN or
+ * READ by metrics_auth. With http_auth = none every route is open. */
+enum http_role { HTTP_ROLE_OPEN = 0, HTTP_ROLE_READ = 1, HTTP_ROLE_ADMIN = 2, HTTP_ROLE_METRICS = 3 };
+
 struct http;
 
 /* Starts listening on ctx->cfg->http_bind : http_port. *out is stopped with http_stop. */

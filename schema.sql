@@ -13,6 +13,10 @@
 -- rule (a row whose file differs is updated to the file), see server/recover.h.
 -- Version 4: jobs, results, result_files and access_log (the job queue, server/jobq.h).
 -- Migration from 3: new tables only.
+-- Version 5: tokens (the REST API's bearer tokens, server/auth.h); access_log.token_name;
+-- instances.pixel_spacing and instances.image_orientation (a series' geometry for the API).
+-- Migration from 4: the new table here, the new columns by the ALTER TABLE steps of
+-- idx_sqlite.c's migrations[] (SQLite has no ADD COLUMN IF NOT EXISTS); older rows get ''/NULL.
 
 CREATE TABLE IF NOT EXISTS patients (
   pk            INTEGER PRIMARY KEY,
@@ -60,6 +64,8 @@ CREATE TABLE IF NOT EXISTS instances (
   image_position      TEXT,                   -- (0020,0032) as "x\y\z", NULL if absent
   rows                INTEGER,                -- (0028,0010)
   columns             INTEGER,                -- (0028,0011)
+  pixel_spacing       TEXT,                   -- (0028,0030) as "row\column" (mm), NULL if absent
+  image_orientation   TEXT,                   -- (0020,0037) as six numbers "a\b\c\d\e\f", NULL if absent
   path                TEXT NOT NULL,          -- dicom/<study>/<series>/<sop>.dcm
   size                INTEGER NOT NULL,       -- bytes on disk
   hash                TEXT NOT NULL,          -- XXH3-128 of the file, 32 hex (version 1 rows: SHA-256, 64 hex)
@@ -128,8 +134,20 @@ CREATE TABLE IF NOT EXISTS access_log (
   requester  TEXT NOT NULL DEFAULT '',
   status     INTEGER NOT NULL,
   bytes      INTEGER NOT NULL DEFAULT 0,
-  latency_ms REAL NOT NULL DEFAULT 0
+  latency_ms REAL NOT NULL DEFAULT 0,
+  token_name TEXT NOT NULL DEFAULT ''   -- the name of the bearer token used ('' : none)
 );
 CREATE INDEX IF NOT EXISTS access_log_at ON access_log(at);
 
-PRAGMA user_version = 4;
+-- Bearer tokens of the REST API (server/auth.h). Only a hash of each token is kept.
+CREATE TABLE IF NOT EXISTS tokens (
+  id           INTEGER PRIMARY KEY,
+  name         TEXT NOT NULL UNIQUE,
+  role         TEXT NOT NULL CHECK (role IN ('read', 'admin')),
+  hash         TEXT NOT NULL UNIQUE,      -- SHA-256 of the token, 64 hex digits
+  created_at   REAL NOT NULL,
+  revoked_at   REAL,                      -- NULL while valid
+  last_used_at REAL
+);
+
+PRAGMA user_version = 5;

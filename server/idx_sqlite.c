@@ -834,6 +834,32 @@ static const struct idx_ops sqlite_ops = {
   .close = sq_close,
 };
 
+/* Columns added to existing tables: schema.sql creates them in a new index (CREATE TABLE IF
+ * NOT EXISTS leaves an existing table as it is), these add them to a table made by an older
+ * version. A column already there is left alone, so the steps are idempotent like schema.sql. */
+static const struct { const char *table, *column, *decl; } added_columns[] = {
+  {"instances", "pixel_spacing", "TEXT"},            /* version 5 */
+  {"instances", "image_orientation", "TEXT"},        /* version 5 */
+  {"access_log", "token_name", "TEXT NOT NULL DEFAULT ''"},  /* version 5 */
+};
+
+/* 1 if table exists without column (the column must be added), 0 if not, TP_EDB on error. */
+static int column_missing(sqlite3 *db, const char *table, const char *column)
+{
+  sqlite3_stmt *st = NULL;
+  int found_table = 0, found = 0;
+  if (sqlite3_prepare_v2(db, "SELECT name FROM pragma_table_info(?1)", -1, &st, NULL) != SQLITE_OK) return TP_EDB;
+  sqlite3_bind_text(st, 1, table, -1, SQLITE_STATIC);
+  int rc;
+  while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+    found_table = 1;
+    if (strcmp((const char *)sqlite3_column_text(st, 0), column) == 0) found = 1;
+  }
+  sqlite3_finalize(st);
+  if (rc != SQLITE_DONE) return TP_EDB;
+  return found_table && !found;
+}
+
 static int apply_schema(sqlite3 *db, int *from, char *err, size_t errlen)
 {
   sqlite3_stmt *st = NULL;
@@ -853,6 +879,17 @@ static int apply_schema(sqlite3 *db, int *from, char *err, size_t errlen)
   if (have == want) return 0;
   /* schema.sql is idempotent (IF NOT EXISTS) and ends by setting user_version */
   if (exec(db, "BEGIN IMMEDIATE", err, errlen)) return TP_EDB;
+  for (size_t i = 0; i < sizeof added_columns / sizeof added_columns[0]; i++) {
+    int m = column_missing(db, added_columns[i].table, added_columns[i].column);
+    char sql[256];
+    snprintf(sql, sizeof sql, "ALTER TABLE %s ADD COLUMN %s %s", added_columns[i].table, added_columns[i].column,
+             added_columns[i].decl);
+    if (m < 0 || (m == 1 && exec(db, sql, err, errlen))) {
+      if (m < 0) dberr(db, err, errlen, "reading the table's columns");
+      exec(db, "ROLLBACK", NULL, 0);
+      return TP_EDB;
+    }
+  }
   if (exec(db, schema_sql(), err, errlen)) { exec(db, "ROLLBACK", NULL, 0); return TP_EDB; }
   if (exec(db, "COMMIT", err, errlen)) return TP_EDB;
   log_info("idx", "schema applied from_version=%d to_version=%d", have, want);

@@ -1,6 +1,6 @@
 /* jobq_sqlite: the job queue and results in the index database (see jobq.h).
  *
- * DESIGN. The tables live beside the index's (schema.sql version 4, applied by idx_sqlite_open
+ * DESIGN. The tables live beside the index's (schema.sql, applied by idx_sqlite_open
  * before this opens), so one backup of index.sqlite holds both. Two connections of its own: a
  * writer with synchronous=FULL (every job transition is flushed at COMMIT: a job acknowledged to
  * a client with 202, or a result committed, survives a power loss) and a reader for the HTTP

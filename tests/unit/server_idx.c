@@ -116,7 +116,7 @@ static void insert_find_counts(void **state)
   assert_int_equal(q1("SELECT instance_count FROM series WHERE series_uid = '1.2.3.4'"), 2);
   assert_int_equal(q1("SELECT count(*) FROM instances"), 2);
   assert_int_equal(q1("SELECT rows FROM instances WHERE sop_uid = '1.2.3.4.6'"), 512);
-  assert_int_equal(q1("SELECT PRAGMA_user_version FROM (SELECT user_version AS PRAGMA_user_version FROM pragma_user_version)"), 4);
+  assert_int_equal(q1("SELECT PRAGMA_user_version FROM (SELECT user_version AS PRAGMA_user_version FROM pragma_user_version)"), 5);
 }
 
 static void sweep_and_reopen(void **state)
@@ -254,10 +254,25 @@ static void rejects_newer_schema_and_garbage(void **state)
   assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
   assert_int_equal(idx_schema_from(ix), 1);
   idx_close(ix);
-  assert_int_equal(q1("SELECT user_version FROM pragma_user_version"), 4);
+  assert_int_equal(q1("SELECT user_version FROM pragma_user_version"), 5);
+  assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
+  assert_int_equal(idx_schema_from(ix), 5);
+  idx_close(ix);
+  /* a version-4 index (without the columns and the table of version 5) gets them in place */
+  assert_int_equal(sqlite3_open(dbpath, &db), SQLITE_OK);
+  assert_int_equal(sqlite3_exec(db, "ALTER TABLE instances DROP COLUMN pixel_spacing;"
+                                    "ALTER TABLE instances DROP COLUMN image_orientation;"
+                                    "ALTER TABLE access_log DROP COLUMN token_name; DROP TABLE tokens;"
+                                    "PRAGMA user_version = 4", NULL, NULL, NULL), SQLITE_OK);
+  sqlite3_close(db);
   assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
   assert_int_equal(idx_schema_from(ix), 4);
   idx_close(ix);
+  assert_int_equal(q1("SELECT count(*) FROM pragma_table_info('instances') WHERE name IN "
+                      "('pixel_spacing', 'image_orientation')"), 2);
+  assert_int_equal(q1("SELECT count(*) FROM pragma_table_info('access_log') WHERE name = 'token_name'"), 1);
+  assert_int_equal(q1("SELECT count(*) FROM sqlite_master WHERE name = 'tokens'"), 1);
+  assert_int_equal(q1("SELECT user_version FROM pragma_user_version"), 5);
   assert_int_equal(sqlite3_open(dbpath, &db), SQLITE_OK);
   assert_int_equal(sqlite3_exec(db, "PRAGMA user_version = 99", NULL, NULL, NULL), SQLITE_OK);
   sqlite3_close(db);

@@ -32,6 +32,7 @@ TEST_PKGS=(
   sqlite3
   xxhash python3-xxhash   # xxhsum -H2 / xxhash.xxh3_128: the tests check the indexed content hashes
   python3-yaml python3-jsonschema  # api_contract: reads proto/openapi.yaml, validates the API's JSON against its schemas
+  python3-prometheus-client openssl  # api_metrics: the exposition format's parser; api_tls: a throwaway CA and certificate
   clang libclang-rt-14-dev  # libFuzzer, sanitizers
   valgrind
   procps psmisc iproute2 util-linux time

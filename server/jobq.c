@@ -67,6 +67,10 @@ int jobq_mark_stale(struct jobq *q, const char *series_uid, double last_instance
 }
 
 int jobq_log_access(struct jobq *q, const struct jobq_access *v, size_t n) { return q->ops->log_access(q, v, n); }
+int jobq_prune_access(struct jobq *q, double before, long batch, long *deleted)
+{
+  return q->ops->prune_access(q, before, batch, deleted);
+}
 
 int jobq_counts(struct jobq *q, int64_t by_state[5])
 {

@@ -63,13 +63,15 @@ struct jobq_result {
   struct jobq_file files[4];
 };
 
-/* One request of the access log (the scheduler learns the call peaks from it). */
+/* One request of the access log (every request; the scheduler learns the call peaks from the
+ * mask and mesh rows). */
 struct jobq_access {
   double at;                /* Unix s */
-  char route[64];           /* "mesh", "mask", "results", "jobs", ... */
+  char route[64];           /* "mesh", "mask", "results", "jobs", "health", ..., "unknown" */
   char series_uid[65];      /* "" if none */
   char profile[32];         /* "" if none */
   char requester[64];       /* peer address */
+  char token_name[64];      /* the bearer token's name, "" if none */
   int status;
   int64_t bytes;
   double latency_ms;
@@ -100,6 +102,7 @@ struct jobq_ops {
                     int (*cb)(void *, const struct jobq_result *), void *arg);
   int (*mark_stale)(struct jobq *, const char *series_uid, double last_instance_at);
   int (*log_access)(struct jobq *, const struct jobq_access *v, size_t n);
+  int (*prune_access)(struct jobq *, double before, long batch, long *deleted);
   int (*counts)(struct jobq *, int64_t by_state[5]);
   void (*close)(struct jobq *);
 };
@@ -151,6 +154,10 @@ int jobq_results_of(struct jobq *q, const char *series_uid, int (*cb)(void *arg,
 int jobq_mark_stale(struct jobq *q, const char *series_uid, double last_instance_at);
 /* Appends n access-log rows in one transaction. */
 int jobq_log_access(struct jobq *q, const struct jobq_access *v, size_t n);
+/* Deletes the access-log rows older than before (Unix s), at most batch rows per transaction
+ * (so that the writer is held a few milliseconds at a time), until none is left; *deleted
+ * counts them. */
+int jobq_prune_access(struct jobq *q, double before, long batch, long *deleted);
 /* The number of jobs in each state (indexed by enum jobq_state). */
 int jobq_counts(struct jobq *q, int64_t by_state[5]);
 /* NULL is a no-op. */

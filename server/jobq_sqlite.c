@@ -555,7 +555,7 @@ static int sq_log_access(struct jobq *q, const struct jobq_access *v, size_t n)
   int rc = begin(x);
   if (rc) return rc;
   sqlite3_stmt *st = prep(x->w, "INSERT INTO access_log(at, route, series_uid, profile, requester, status, bytes, "
-                                "latency_ms) VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)");
+                                "latency_ms, token_name) VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)");
   if (!st) rc = TP_EDB;
   for (size_t i = 0; !rc && i < n; i++) {
     const struct jobq_access *a = &v[i];
@@ -567,11 +567,39 @@ static int sq_log_access(struct jobq *q, const struct jobq_access *v, size_t n)
     sqlite3_bind_int(st, 6, a->status);
     sqlite3_bind_int64(st, 7, a->bytes);
     sqlite3_bind_double(st, 8, a->latency_ms);
+    sqlite3_bind_text(st, 9, a->token_name, -1, SQLITE_STATIC);
     if (sqlite3_step(st) != SQLITE_DONE) rc = dberr(x->w, "access log");
     sqlite3_reset(st);
   }
   sqlite3_finalize(st);
   return end(x, rc);
+}
+
+/* Batches by rowid through the access_log_at index: each DELETE is its own short transaction,
+ * so the index committer and the job writes get the lock between batches. */
+static int sq_prune_access(struct jobq *q, double before, long batch, long *deleted)
+{
+  struct jobq_sqlite *x = (struct jobq_sqlite *)q;
+  *deleted = 0;
+  if (batch < 1) batch = 1;
+  for (;;) {
+    int rc = begin(x);
+    if (rc) return rc;
+    sqlite3_stmt *st = prep(x->w, "DELETE FROM access_log WHERE id IN (SELECT id FROM access_log WHERE at < ?1 "
+                                  "ORDER BY at LIMIT ?2)");
+    long n = 0;
+    if (!st) rc = TP_EDB;
+    else {
+      sqlite3_bind_double(st, 1, before);
+      sqlite3_bind_int64(st, 2, batch);
+      if (sqlite3_step(st) != SQLITE_DONE) rc = dberr(x->w, "access log prune");
+      else n = (long)sqlite3_changes(x->w);
+      sqlite3_finalize(st);
+    }
+    if ((rc = end(x, rc))) return rc;
+    *deleted += n;
+    if (n < batch) return 0;
+  }
 }
 
 static int sq_counts(struct jobq *q, int64_t by_state[5])
@@ -618,6 +646,7 @@ static const struct jobq_ops sqlite_ops = {
   .results_of = sq_results_of,
   .mark_stale = sq_mark_stale,
   .log_access = sq_log_access,
+  .prune_access = sq_prune_access,
   .counts = sq_counts,
   .close = sq_close,
 };

@@ -47,6 +47,7 @@ struct srv {
   struct idx_stable *stable;  /* result of the last sweep (loop thread after completion) */
   size_t n_stable;
   int sweep_rc;
+  double next_prune;    /* when the sweep next prunes the access log (0: at the first sweep) */
 };
 
 static double now_s(void)
@@ -102,10 +103,24 @@ static int trigger(struct srv *s, const struct idx_stable *st)
   return t.created;
 }
 
+/* Access-log rows older than access_log_days go at the first sweep and then daily (0: kept),
+ * in batches of 5,000 rows, each its own short transaction (thread pool). */
+static void prune_access_log(struct srv *s)
+{
+  double now = now_s();
+  if (s->cfg->access_log_days <= 0 || now < s->next_prune) return;
+  s->next_prune = now + 86400.0;
+  long n = 0;
+  int rc = jobq_prune_access(s->jq, now - 86400.0 * s->cfg->access_log_days, 5000, &n);
+  if (rc) log_error("main", "access log pruning failed error=%s", tp_strerror(rc));
+  else if (n) log_info("main", "access log pruned rows=%ld access_log_days=%d", n, s->cfg->access_log_days);
+}
+
 static void sweep_run(uv_work_t *w)  /* thread pool */
 {
   struct srv *s = w->data;
   s->queued = 0;
+  prune_access_log(s);
   s->sweep_rc = idx_sweep(s->ix, now_s(), (double)s->cfg->stable_age_s, &s->stable, &s->n_stable);
   for (size_t i = 0; !s->sweep_rc && i < s->n_stable; i++) s->queued += trigger(s, &s->stable[i]);
 }

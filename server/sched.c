@@ -1,19 +1,177 @@
-/* sched: on-demand first, then the oldest (see sched.h). */
+/* sched: fifo, priority and peak-aware picks over an explicit state (see sched.h). */
 #include "sched.h"
 
-static int before(const struct jobq_job *a, const struct jobq_job *b)
+#include "tp_err.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+void sched_state_init(struct sched_state *s, int slots)
 {
-  if (a->cls != b->cls) return a->cls == JOBQ_ON_DEMAND;
+  memset(s, 0, sizeof *s);
+  s->policy = SCHED_POL_PEAK;
+  clk_init(&s->clk, clk_real_now(), 0, 1);
+  s->slots = slots;
+  s->beta = 1.5;
+  s->od_share = 1.0;
+  s->step_s = 900;
+  s->age_s = SCHED_AGE_S;
+  s->default_service_s = 120;
+}
+
+static const char *const names[] = {"peak-aware", "fifo", "priority"};
+
+int sched_policy_parse(const char *name, enum sched_policy *out)
+{
+  for (int i = 0; i < 3; i++)
+    if (!strcmp(name, names[i])) { *out = (enum sched_policy)i; return 0; }
+  return TP_EINVAL;
+}
+
+const char *sched_policy_name(enum sched_policy p) { return (unsigned)p < 3 ? names[p] : "?"; }
+
+void sched_observe_service(struct sched_state *s, const char *profile, double seconds)
+{
+  if (!(seconds > 0)) return;
+  struct sched_prof *p = NULL;
+  for (int i = 0; i < s->nprof; i++)
+    if (!strcmp(s->prof[i].name, profile)) p = &s->prof[i];
+  if (!p) {
+    if (s->nprof >= SCHED_PROFILES) return;
+    p = &s->prof[s->nprof++];
+    snprintf(p->name, sizeof p->name, "%s", profile);
+    p->n = 0;
+    p->service_s = 0;
+  }
+  p->n++;
+  double w = p->n < 20 ? 1.0 / (double)p->n : 1.0 / 20;
+  p->service_s += w * (seconds - p->service_s);
+}
+
+double sched_service(const struct sched_state *s, const char *profile)
+{
+  for (int i = 0; i < s->nprof; i++)
+    if (!strcmp(s->prof[i].name, profile)) return s->prof[i].service_s;
+  return s->default_service_s;
+}
+
+/* The mean service time an on-demand job is expected to take: the mean of the measured
+ * profiles weighted by their runs (the default if none is measured). */
+static double od_service(const struct sched_state *s)
+{
+  double t = 0, n = 0;
+  for (int i = 0; i < s->nprof; i++) {
+    t += s->prof[i].service_s * (double)s->prof[i].n;
+    n += (double)s->prof[i].n;
+  }
+  return n > 0 ? t / n : s->default_service_s;
+}
+
+static long step_of(const struct sched_state *s, double t)
+{
+  if (s->nsteps <= 0 || s->step_s <= 0) return -1;
+  double k = floor((t - s->step0) / s->step_s);
+  return k < 0 || k >= s->nsteps ? -1 : (long)k;
+}
+
+static int reserve_step(const struct sched_state *s, long k, double svc)
+{
+  if (k < 0 || !s->peak[k]) return 0;
+  double a = s->upper[k] / s->step_s * s->od_share * svc;   /* offered on-demand load, slots */
+  if (!(a > 0)) return 0;
+  double r = ceil(a + s->beta * sqrt(a));
+  return r > s->slots ? s->slots : (int)r;
+}
+
+int sched_reserve(const struct sched_state *s, double t) { return reserve_step(s, step_of(s, t), od_service(s)); }
+
+int sched_reserve_max(const struct sched_state *s, double t0, double t1)
+{
+  double svc = od_service(s);
+  int r = reserve_step(s, step_of(s, t0), svc);
+  for (double t = s->step0 + (floor((t0 - s->step0) / s->step_s) + 1) * s->step_s; t < t1; t += s->step_s) {
+    long k = step_of(s, t);
+    if (k < 0) break;
+    int x = reserve_step(s, k, svc);
+    if (x > r) r = x;
+  }
+  return r;
+}
+
+double sched_next_peak(const struct sched_state *s, double t)
+{
+  long k = step_of(s, t);
+  if (k < 0) k = t < s->step0 ? -1 : s->nsteps;
+  for (long i = k + 1; i < s->nsteps; i++)
+    if (i >= 0 && s->peak[i] && (i == 0 || !s->peak[i - 1])) return s->step0 + i * s->step_s;
+  return 0;
+}
+
+double sched_deadline(const struct sched_state *s, const struct jobq_job *j)
+{
+  double d = sched_next_peak(s, j->created_at);
+  return d > 0 ? d : j->created_at + 86400.0;
+}
+
+static int older(const struct jobq_job *a, const struct jobq_job *b)
+{
   if (a->created_at != b->created_at) return a->created_at < b->created_at;
   return a->id < b->id;
 }
 
-int sched_pick(void *arg, const struct jobq_job *v, size_t n)
+static int pick_fifo(const struct jobq_job *v, size_t n)
 {
-  (void)arg;
-  if (!n) return -1;
   size_t best = 0;
   for (size_t i = 1; i < n; i++)
-    if (before(&v[i], &v[best])) best = i;
+    if (older(&v[i], &v[best])) best = i;
   return (int)best;
+}
+
+static int pick_priority(const struct jobq_job *v, size_t n)
+{
+  size_t best = 0;
+  for (size_t i = 1; i < n; i++) {
+    const struct jobq_job *a = &v[i], *b = &v[best];
+    if (a->cls != b->cls ? a->cls == JOBQ_ON_DEMAND : older(a, b)) best = i;
+  }
+  return (int)best;
+}
+
+static int pick_peak(const struct sched_state *s, const struct jobq_job *v, size_t n)
+{
+  int best = -1;
+  for (size_t i = 0; i < n; i++)   /* on-demand: the oldest, whatever the reservation */
+    if (v[i].cls == JOBQ_ON_DEMAND && (best < 0 || older(&v[i], &v[best]))) best = (int)i;
+  if (best >= 0) return best;
+  int best_aged = 0;
+  double best_slack = 0;
+  for (size_t i = 0; i < n; i++) {
+    const struct jobq_job *j = &v[i];
+    double svc = sched_service(s, j->profile);
+    int aged = s->now - j->created_at >= s->age_s;
+    if (!aged && s->busy_prefetch + 1 > s->slots - sched_reserve_max(s, s->now, s->now + svc)) continue;
+    double slack = sched_deadline(s, j) - s->now - svc;
+    int better;
+    if (best < 0) better = 1;
+    else if (aged != best_aged) better = aged;           /* aged jobs first: the starvation bound */
+    else if (aged) better = older(j, &v[best]);
+    else if (slack != best_slack) better = slack < best_slack;
+    else better = older(j, &v[best]);
+    if (better) { best = (int)i; best_aged = aged; best_slack = slack; }
+  }
+  return best;
+}
+
+int sched_pick(void *state, const struct jobq_job *v, size_t n)
+{
+  const struct sched_state *s = state;
+  if (!n) return -1;
+  if (!s) return pick_priority(v, n);
+  switch (s->policy) {
+  case SCHED_POL_FIFO: return pick_fifo(v, n);
+  case SCHED_POL_PRIORITY: return pick_priority(v, n);
+  case SCHED_POL_PEAK: break;
+  }
+  return pick_peak(s, v, n);
 }

@@ -1,16 +1,89 @@
-/* sched: the one decision of which queued job runs next. Every claim of the worker pool goes
- * through sched_pick, so that the prefetch scheduler (the call-peak model) replaces this one
- * function and nothing else. The order here is plain: on-demand jobs (a client is waiting)
- * before automatic ones, then the oldest first. */
+/* sched: the one decision of which queued job runs next, under a policy (docs/scheduler.md).
+ * Every claim of the worker pool goes through sched_pick with an explicit state: the queue
+ * snapshot (the candidates jobq_claim hands over), the slots (total, busy by class), the
+ * call-peak forecast (peak.h, as upper calls per 15-minute step from now on), the scheduler's
+ * clock and the measured mean service time per profile. The functions are pure: no I/O, no
+ * clock, no globals; the server (pool.c, srv.c) and the simulator (tests/tools/server_schedsim.c)
+ * fill the same state and call the same code.
+ *
+ * Policies:
+ *   fifo        the oldest job first, whatever its class (the baseline)
+ *   priority    on-demand before auto, then the oldest
+ *   peak-aware  on-demand first (oldest first: on-demand never waits behind prefetch). Auto jobs
+ *               (prefetch) run only within W - r slots, where the reservation r of a 15-minute
+ *               step is r = ceil(a + beta * sqrt(a)), a = upper call rate x od_share x mean
+ *               service time (the offered on-demand load in slots, od_share the measured share
+ *               of calls that found no result), in peak steps, and 0 off-peak (everything runs);
+ *               and only if the job ends before the reservation grows: r is the maximum over the
+ *               steps the job's run covers (preallocation: before a peak, prefetch that would
+ *               spill into it is held and its slots stay free for on-demand). Among admissible
+ *               prefetch jobs, least slack first: slack = deadline - now - service time, the
+ *               deadline being the start of the next predicted peak after the job was queued.
+ *               Aging: a prefetch job queued for age_s or longer ignores the reservation (still
+ *               after on-demand), so no series starves at any load the slots can carry. */
 #ifndef SCHED_H
 #define SCHED_H
 
 #include <stddef.h>
 
+#include "clock.h"
 #include "jobq.h"
 
-/* The index in v[0..n) of the job to start now, or -1 to start none. arg is unused (the
- * scheduler's state, later). Pure: no I/O. */
-int sched_pick(void *arg, const struct jobq_job *v, size_t n);
+enum sched_policy { SCHED_POL_PEAK = 0, SCHED_POL_FIFO = 1, SCHED_POL_PRIORITY = 2 };
+
+#define SCHED_STEPS 192          /* forecast horizon: 48 h of 15-minute steps */
+#define SCHED_PROFILES 16        /* profiles with a measured service time */
+#define SCHED_AGE_S (12 * 3600.0)  /* default aging limit */
+
+struct sched_prof {
+  char name[32];
+  double service_s;              /* mean service time, scheduler (virtual) seconds */
+  long n;                        /* runs measured */
+};
+
+struct sched_state {
+  enum sched_policy policy;
+  struct clk clk;                /* the scheduler's clock: the caller sets now = clk_now(&clk) */
+  double now;                    /* scheduler time (Unix s) of this decision */
+  int slots;                     /* W */
+  int busy_on_demand, busy_prefetch;  /* running jobs by class */
+  double beta;                   /* reserve_beta */
+  double od_share;               /* share of calls that need a job (0..1; 1 = every call) */
+  double step0, step_s;          /* start of forecast step 0 and the step length (900 s) */
+  int nsteps;                    /* steps of the forecast (0: none: no reservation, no peaks) */
+  double upper[SCHED_STEPS];     /* predicted upper calls per step */
+  unsigned char peak[SCHED_STEPS];  /* the step is a peak bin */
+  double age_s;                  /* aging limit (SCHED_AGE_S) */
+  double default_service_s;      /* for a profile not measured yet */
+  int nprof;
+  struct sched_prof prof[SCHED_PROFILES];
+};
+
+/* A state with no forecast, policy peak-aware, beta 1.5, od_share 1, step 900 s, age SCHED_AGE_S,
+ * default service 120 s, the real clock. */
+void sched_state_init(struct sched_state *s, int slots);
+/* "peak-aware" | "fifo" | "priority" -> *out; 0 or TP_EINVAL. */
+int sched_policy_parse(const char *name, enum sched_policy *out);
+const char *sched_policy_name(enum sched_policy p);
+/* Adds one measured run (scheduler seconds) of profile to its mean (a running mean over the
+ * first 20 runs, then an exponential one with weight 1/20). */
+void sched_observe_service(struct sched_state *s, const char *profile, double seconds);
+/* The mean service time of profile (default_service_s if not measured). */
+double sched_service(const struct sched_state *s, const char *profile);
+/* The reservation r (slots kept for on-demand work) in the step containing t (0 off-peak,
+ * outside the forecast, or without one). */
+int sched_reserve(const struct sched_state *s, double t);
+/* The largest reservation over [t0, t1). */
+int sched_reserve_max(const struct sched_state *s, double t0, double t1);
+/* The start of the next predicted peak after t: the first peak step beginning after t that
+ * follows an off-peak step (t inside a peak: the next peak after this one); 0 if none in the
+ * forecast. */
+double sched_next_peak(const struct sched_state *s, double t);
+/* The deadline of a job for least-slack ordering (the next peak after it was queued; its
+ * creation plus a day if the forecast has none). */
+double sched_deadline(const struct sched_state *s, const struct jobq_job *j);
+/* The index in v[0..n) of the job to start now in one free slot, or -1 to start none. state is
+ * a struct sched_state (borrowed, read only), or NULL for the priority order. Pure. */
+int sched_pick(void *state, const struct jobq_job *v, size_t n);
 
 #endif

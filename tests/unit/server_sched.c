@@ -1,0 +1,263 @@
+/* Unit tests for server/sched.c: the reservation and its formula, prefetch only within W - r and
+ * only if it ends before the reservation grows, least slack first, on-demand never behind
+ * prefetch (checked over many random states), aging (no starvation), fifo and priority orders. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <string.h>
+#include <cmocka.h>
+
+#include "sched.h"
+#include "tp_err.h"
+
+#define T0 1767225600.0   /* a step boundary */
+
+/* A forecast of 192 steps from T0: off-peak for steps [0, 4), peak [4, 40) with upper calls u
+ * per step, off-peak after. */
+static void forecast(struct sched_state *s, double u)
+{
+  s->step0 = T0;
+  s->step_s = 900;
+  s->nsteps = SCHED_STEPS;
+  for (int i = 0; i < SCHED_STEPS; i++) {
+    s->peak[i] = i >= 4 && i < 40;
+    s->upper[i] = s->peak[i] ? u : u / 10;
+  }
+}
+
+static struct jobq_job job(int64_t id, enum jobq_class cls, double created, const char *profile)
+{
+  struct jobq_job j;
+  memset(&j, 0, sizeof j);
+  j.id = id;
+  j.cls = cls;
+  j.created_at = created;
+  snprintf(j.series_uid, sizeof j.series_uid, "1.2.%lld", (long long)id);
+  snprintf(j.profile, sizeof j.profile, "%s", profile);
+  j.state = JOBQ_QUEUED;
+  return j;
+}
+
+static void reservation_formula(void **state)
+{
+  (void)state;
+  struct sched_state s;
+  sched_state_init(&s, 4);
+  forecast(&s, 15);
+  sched_observe_service(&s, "ct-bone", 60);
+  /* a = 15 / 900 * 1 * 60 = 1; r = ceil(1 + 1.5 * 1) = 3 */
+  assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 3);
+  assert_int_equal(sched_reserve(&s, T0), 0);               /* off-peak: everything runs */
+  assert_int_equal(sched_reserve(&s, T0 + 50 * 900), 0);
+  assert_int_equal(sched_reserve(&s, T0 - 10), 0);          /* outside the forecast */
+  s.od_share = 0.25;                                          /* a = 0.25: ceil(0.25 + 0.75) = 1 */
+  assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 1);
+  s.od_share = 1;
+  s.beta = 0;                                                 /* a = 1 exactly: r = 1 */
+  assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 1);
+  s.beta = 1.5;
+  forecast(&s, 1000);                                         /* a huge peak: r capped at W */
+  assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 4);
+  s.nsteps = 0;                                               /* no forecast: no reservation */
+  assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 0);
+  /* the reservation over a run: the largest of the steps it covers */
+  forecast(&s, 15);
+  assert_int_equal(sched_reserve_max(&s, T0, T0 + 3 * 900), 0);
+  assert_int_equal(sched_reserve_max(&s, T0 + 3 * 900 + 800, T0 + 3 * 900 + 850), 0);
+  assert_int_equal(sched_reserve_max(&s, T0 + 3 * 900 + 800, T0 + 4 * 900 + 1), 3);
+  assert_true(sched_next_peak(&s, T0) == T0 + 4 * 900);
+  assert_true(sched_next_peak(&s, T0 + 10 * 900) == 0);      /* inside the only peak: none after */
+  for (int i = 100; i < 136; i++) s.peak[i] = 1;              /* a second peak */
+  assert_true(sched_next_peak(&s, T0 + 10 * 900) == T0 + 100 * 900);
+}
+
+static void service_means(void **state)
+{
+  (void)state;
+  struct sched_state s;
+  sched_state_init(&s, 2);
+  assert_true(sched_service(&s, "ct-bone") == 120);
+  sched_observe_service(&s, "ct-bone", 50);
+  sched_observe_service(&s, "ct-bone", 70);
+  assert_true(fabs(sched_service(&s, "ct-bone") - 60) < 1e-9);
+  sched_observe_service(&s, "ct-bone", -1);                   /* not a run time: ignored */
+  assert_true(fabs(sched_service(&s, "ct-bone") - 60) < 1e-9);
+  enum sched_policy p;
+  assert_int_equal(sched_policy_parse("fifo", &p), 0);
+  assert_int_equal(p, SCHED_POL_FIFO);
+  assert_int_equal(sched_policy_parse("peak-aware", &p), 0);
+  assert_int_equal(p, SCHED_POL_PEAK);
+  assert_int_equal(sched_policy_parse("lifo", &p), TP_EINVAL);
+  assert_string_equal(sched_policy_name(SCHED_POL_PRIORITY), "priority");
+}
+
+static void prefetch_within_w_minus_r(void **state)
+{
+  (void)state;
+  struct sched_state s;
+  sched_state_init(&s, 4);
+  forecast(&s, 15);                     /* r = 3 in the peak */
+  sched_observe_service(&s, "ct-bone", 60);
+  struct jobq_job v[1] = {job(1, JOBQ_AUTO, T0 - 100, "ct-bone")};
+  s.now = T0 + 5 * 900;                 /* in the peak: W - r = 1 prefetch slot */
+  s.busy_prefetch = 0;
+  assert_int_equal(sched_pick(&s, v, 1), 0);
+  s.busy_prefetch = 1;
+  assert_int_equal(sched_pick(&s, v, 1), -1);
+  s.busy_prefetch = 0;
+  s.busy_on_demand = 3;                 /* on-demand work inside its reservation: prefetch still gets 1 */
+  assert_int_equal(sched_pick(&s, v, 1), 0);
+  /* off-peak everything runs */
+  s.now = T0 + 100;
+  s.busy_on_demand = 0;
+  s.busy_prefetch = 3;
+  assert_int_equal(sched_pick(&s, v, 1), 0);
+  /* preallocation: 600 s before the peak, a 60 s job fits before the reservation grows, a 1800 s
+   * one would run into it: with 2 prefetch jobs running it is held, its slot kept */
+  struct jobq_job w[2] = {job(2, JOBQ_AUTO, T0 - 100, "ct-bone"), job(3, JOBQ_AUTO, T0 - 200, "mr-brain")};
+  s.default_service_s = 1800;           /* mr-brain, not measured; on-demand work is ct-bone's 60 s */
+  s.now = T0 + 4 * 900 - 600;
+  s.busy_prefetch = 2;
+  assert_int_equal(sched_pick(&s, w, 2), 0);          /* ct-bone: ends before the peak */
+  assert_int_equal(sched_pick(&s, w + 1, 1), -1);     /* mr-brain: would spill into it */
+  s.busy_prefetch = 0;
+  assert_int_equal(sched_pick(&s, w + 1, 1), 0);      /* within W - r = 1 even in the peak */
+}
+
+static void least_slack_first(void **state)
+{
+  (void)state;
+  struct sched_state s;
+  sched_state_init(&s, 4);
+  forecast(&s, 2);                      /* a = 2 / 900 * 330 = 0.73: r = 3 */
+  sched_observe_service(&s, "ct-bone", 60);
+  sched_observe_service(&s, "mr-brain", 600);
+  assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 3);
+  s.now = T0 + 100;
+  /* the same deadline (the peak at step 4): the longer job has less slack */
+  struct jobq_job v[3] = {job(1, JOBQ_AUTO, T0, "ct-bone"), job(2, JOBQ_AUTO, T0 + 10, "mr-brain"),
+                          job(3, JOBQ_AUTO, T0 + 20, "ct-bone")};
+  assert_int_equal(sched_pick(&s, v, 3), 1);
+  /* a job queued during the peak has the next peak (tomorrow's) as deadline: the pre-peak
+   * backlog comes first although it is younger in id order */
+  for (int i = 100; i < 136; i++) s.peak[i] = 1;
+  s.now = T0 + 20 * 900;
+  struct jobq_job w[2] = {job(5, JOBQ_AUTO, T0 + 10 * 900, "mr-brain"), job(6, JOBQ_AUTO, T0 + 50, "ct-bone")};
+  assert_int_equal(sched_pick(&s, w, 2), 1);
+  assert_true(sched_deadline(&s, &w[0]) == T0 + 100 * 900);
+  assert_true(sched_deadline(&s, &w[1]) == T0 + 4 * 900);
+}
+
+static uint64_t rng = 0x9E3779B97F4A7C15ull;
+static double urand(void)
+{
+  rng ^= rng >> 12; rng ^= rng << 25; rng ^= rng >> 27;
+  return (double)((rng * 2685821657736338717ull) >> 11) / 9007199254740992.0;
+}
+
+static void on_demand_never_behind_prefetch(void **state)
+{
+  (void)state;
+  struct sched_state s;
+  struct jobq_job v[40];
+  for (int trial = 0; trial < 5000; trial++) {
+    sched_state_init(&s, 1 + (int)(urand() * 8));
+    forecast(&s, urand() * 200);
+    s.now = T0 + urand() * 60 * 900;
+    s.busy_prefetch = (int)(urand() * s.slots);
+    s.busy_on_demand = (int)(urand() * (s.slots - s.busy_prefetch));
+    s.age_s = urand() < 0.5 ? SCHED_AGE_S : 60;
+    sched_observe_service(&s, "ct-bone", 10 + urand() * 600);
+    size_t n = 1 + (size_t)(urand() * 39), nod = 0;
+    for (size_t i = 0; i < n; i++) {
+      int od = urand() < 0.2;
+      nod += od;
+      v[i] = job((int64_t)i + 1, od ? JOBQ_ON_DEMAND : JOBQ_AUTO, s.now - urand() * 86400, urand() < 0.5 ? "ct-bone" : "mr-brain");
+    }
+    for (int pol = 0; pol < 3; pol++) {
+      s.policy = (enum sched_policy)pol;
+      int k = sched_pick(&s, v, n);
+      if (pol == SCHED_POL_FIFO) { assert_true(k >= 0); continue; }   /* the baseline: any class */
+      if (nod) {
+        /* an on-demand job is always started, before any prefetch, and it is the oldest one */
+        assert_true(k >= 0);
+        assert_int_equal(v[k].cls, JOBQ_ON_DEMAND);
+        for (size_t i = 0; i < n; i++)
+          if (v[i].cls == JOBQ_ON_DEMAND) assert_true(v[i].created_at >= v[k].created_at);
+      }
+    }
+  }
+}
+
+static void aging_no_starvation(void **state)
+{
+  (void)state;
+  struct sched_state s;
+  sched_state_init(&s, 2);
+  s.step0 = T0;
+  s.nsteps = SCHED_STEPS;
+  for (int i = 0; i < SCHED_STEPS; i++) { s.peak[i] = 1; s.upper[i] = 1e4; }   /* a peak that never ends: r = W */
+  s.now = T0 + 40 * 3600;
+  assert_int_equal(sched_reserve(&s, s.now), 2);
+  struct jobq_job young = job(1, JOBQ_AUTO, s.now - 3600, "ct-bone");
+  struct jobq_job old = job(2, JOBQ_AUTO, s.now - SCHED_AGE_S - 1, "ct-bone");
+  assert_int_equal(sched_pick(&s, &young, 1), -1);
+  struct jobq_job v[2] = {young, old};
+  assert_int_equal(sched_pick(&s, v, 2), 1);
+  /* a queue walked through time: every prefetch job starts within age_s of being queued, even
+   * with the whole pool reserved, as long as the slots free up (one job per 10 minutes here) */
+  struct jobq_job q[64];
+  size_t n = 0;
+  double worst = 0;
+  s.busy_prefetch = 0;
+  for (double t = T0; t < T0 + SCHED_STEPS * 900; t += 600) {   /* inside the forecast: all peak */
+    assert_int_equal(sched_reserve(&s, t), 2);
+    s.now = t;
+    if (n < 64) q[n] = job((int64_t)n + 100, JOBQ_AUTO, t, "ct-bone"), n++;
+    int k = sched_pick(&s, q, n);
+    if (k >= 0) {
+      double wait = t - q[k].created_at;
+      if (wait > worst) worst = wait;
+      q[k] = q[--n];
+    }
+  }
+  assert_true(worst <= SCHED_AGE_S + 600);
+  assert_true(n < 64);
+}
+
+static void fifo_and_priority(void **state)
+{
+  (void)state;
+  struct sched_state s;
+  sched_state_init(&s, 2);
+  struct jobq_job v[3] = {job(1, JOBQ_AUTO, 100, "ct-bone"), job(2, JOBQ_ON_DEMAND, 200, "ct-bone"),
+                          job(3, JOBQ_ON_DEMAND, 150, "ct-bone")};
+  s.policy = SCHED_POL_FIFO;
+  assert_int_equal(sched_pick(&s, v, 3), 0);
+  s.policy = SCHED_POL_PRIORITY;
+  assert_int_equal(sched_pick(&s, v, 3), 2);
+  assert_int_equal(sched_pick(NULL, v, 3), 2);     /* no state: the priority order */
+  s.policy = SCHED_POL_PEAK;
+  assert_int_equal(sched_pick(&s, v, 3), 2);
+  assert_int_equal(sched_pick(&s, v, 0), -1);
+  struct jobq_job t[2] = {job(8, JOBQ_AUTO, 100, "ct-bone"), job(7, JOBQ_AUTO, 100, "ct-bone")};
+  s.policy = SCHED_POL_FIFO;
+  assert_int_equal(sched_pick(&s, t, 2), 1);       /* equal times: the lower id */
+}
+
+int main(void)
+{
+  const struct CMUnitTest tests[] = {
+    cmocka_unit_test(reservation_formula),
+    cmocka_unit_test(service_means),
+    cmocka_unit_test(prefetch_within_w_minus_r),
+    cmocka_unit_test(least_slack_first),
+    cmocka_unit_test(on_demand_never_behind_prefetch),
+    cmocka_unit_test(aging_no_starvation),
+    cmocka_unit_test(fifo_and_priority),
+  };
+  return cmocka_run_group_tests(tests, NULL, NULL);
+}

@@ -28,7 +28,12 @@ static void usage(FILE *f)
           "  LBF parameters: --sigma MM --lambda L --nu NU --mu MU --tau0 T --eps E --max-iter N\n"
           "                  --conv-tol F --conv-window K --fit-prior W --fit-shrink S --no-coarse --threads N\n"
           "  ct-bone: --bone-hu HU --band-mm MM --min-component-mm3 V\n"
-          "  ct-organ region growing: --rg-k K --rg-tol HU --rg-radius-mm MM --open-layers N\n"
+          "  ct-organ region growing: --rg-k K --rg-tol HU --rg-radius-mm MM --open-layers N\n");
+}
+
+static void usage_aom(FILE *f)
+{
+  fprintf(f,
           "usage: tetrapacs-worker aom A B [--labels 1,2,3]\n"
           "  prints AOM = 2|A n B| / (|A| + |B|) (eq. 26) per label, B mapped onto A's grid\n"
           "  through both geometries (nearest neighbour)\n");
@@ -176,7 +181,7 @@ int cmd_aom(int argc, char **argv)
   const char *pa = NULL, *pb = NULL;
   int labels[256], nl = 0;
   for (int i = 1; i < argc; i++) {
-    if (!strcmp(argv[i], "-h") || !strcmp(argv[i], "--help")) { usage(stdout); return 0; }
+    if (!strcmp(argv[i], "-h") || !strcmp(argv[i], "--help")) { usage_aom(stdout); return 0; }
     if (!strcmp(argv[i], "--labels") && i + 1 < argc) {
       const char *s = argv[++i];
       while (*s) {
@@ -197,7 +202,7 @@ int cmd_aom(int argc, char **argv)
     else { fprintf(stderr, "aom: two label images expected\n"); return tp_err_exit(TP_EINVAL); }
   }
   if (!pa || !pb) {
-    fprintf(stderr, "usage: tetrapacs-worker aom A B [--labels 1,2,3]\n");
+    usage_aom(stderr);
     return tp_err_exit(TP_EINVAL);
   }
   struct mask a = {0}, b = {0};

@@ -143,8 +143,8 @@ static int write_report(const char *path, const struct pipe_volume_report *vr, c
   if (!f || fputs(txt, f) < 0 || fputc('\n', f) < 0) rc = TP_EIO;
   if (f && fclose(f)) rc = TP_EIO;
   free(txt);
-  if (rc) snprintf(err, errlen, "%s: cannot write report", path);
-  return rc;
+  if (rc) return tp_fail(err, errlen, rc, "%s: cannot write report", path);
+  return 0;
 }
 
 int cmd_volume(int argc, char **argv)

@@ -1081,7 +1081,7 @@ int with_path(int rc, const std::string &path, char *err, size_t errlen)
 {
   if (rc && err && errlen) {
     std::string why = err;
-    snprintf(err, errlen, "%s: %s", path.c_str(), why.c_str());
+    tp_fail(err, errlen, rc, "%s: %s", path.c_str(), why.c_str());
   }
   return rc;
 }

@@ -15,12 +15,6 @@
 
 #define HDR 348
 
-static int fail(char *err, size_t n, int code, const char *path, const char *why)
-{
-  if (err && n) snprintf(err, n, "%s: %s", path, why);
-  return code;
-}
-
 static int ends_gz(const char *p)
 {
   size_t n = strlen(p);
@@ -215,24 +209,24 @@ int nii_writer_open(const char *path, const int dim4[4], const double lps[4][4],
 {
   uint8_t h[HDR + 4];
   *wp = NULL;
-  if (dtype != NII_FLOAT32 && dtype != NII_INT16) return fail(err, errlen, TP_EINVAL, path, "unsupported output datatype");
+  if (dtype != NII_FLOAT32 && dtype != NII_INT16) return tp_fail(err, errlen, TP_EINVAL, "%s: %s", path, "unsupported output datatype");
   struct nii_writer *w = calloc(1, sizeof *w);
   if (!w || !(w->path = strdup(path)) || (dtype == NII_INT16 && !(w->buf = malloc(CHUNK * sizeof(int16_t))))) {
     if (w) { free(w->path); free(w); }
-    return fail(err, errlen, TP_ENOMEM, path, "out of memory");
+    return tp_fail(err, errlen, TP_ENOMEM, "%s: %s", path, "out of memory");
   }
   w->dtype = dtype;
   w->left = vol_nvox3(dim4) * (size_t)(dim4[3] < 1 ? 1 : dim4[3]);
   build_header(h, dim4, lps, dtype);
   w->f = gzopen(path, ends_gz(path) ? "wb6" : "wbT");
   if (!w->f) {
-    int rc = fail(err, errlen, TP_EIO, path, strerror(errno));
+    int rc = tp_fail(err, errlen, TP_EIO, "%s: %s", path, strerror(errno));
     free(w->buf); free(w->path); free(w);
     return rc;
   }
   if (gzwrite(w->f, h, sizeof h) != (int)sizeof h) {
     nii_writer_abort(w);
-    return fail(err, errlen, TP_EIO, path, "write failed");
+    return tp_fail(err, errlen, TP_EIO, "%s: %s", path, "write failed");
   }
   *wp = w;
   return 0;
@@ -245,13 +239,13 @@ static int exact_int16(const float *src, int16_t *dst, size_t m);
 /* check: refuse values that int16 would not hold exactly (the streaming caller's speculation) */
 static int writer_put(struct nii_writer *w, const float *v, size_t n, int check, char *err, size_t errlen)
 {
-  if (n > w->left) return fail(err, errlen, TP_EINVAL, w->path, "more voxels than the header says");
+  if (n > w->left) return tp_fail(err, errlen, TP_EINVAL, "%s: %s", w->path, "more voxels than the header says");
   int ok = 1;
   if (w->dtype == NII_INT16) {
     for (size_t off = 0; ok && off < n; off += CHUNK) {
       size_t m = n - off < CHUNK ? n - off : CHUNK;
       if (!check) to_int16(v + off, w->buf, m);
-      else if (!exact_int16(v + off, w->buf, m)) return fail(err, errlen, TP_ERANGE, w->path, "values do not fit int16");
+      else if (!exact_int16(v + off, w->buf, m)) return tp_fail(err, errlen, TP_ERANGE, "%s: %s", w->path, "values do not fit int16");
       ok = gzwrite(w->f, w->buf, (unsigned)(m * 2)) == (int)(m * 2);
     }
   } else {
@@ -263,7 +257,7 @@ static int writer_put(struct nii_writer *w, const float *v, size_t n, int check,
       off += chunk;
     }
   }
-  if (!ok) return fail(err, errlen, TP_EIO, w->path, "write failed");
+  if (!ok) return tp_fail(err, errlen, TP_EIO, "%s: %s", w->path, "write failed");
   w->left -= n;
   return 0;
 }
@@ -276,10 +270,10 @@ int nii_writer_put(struct nii_writer *w, const float *v, size_t n, char *err, si
 int nii_writer_close(struct nii_writer *w, char *err, size_t errlen)
 {
   int rc = 0;
-  if (w->left) rc = fail(err, errlen, TP_EINVAL, w->path, "fewer voxels than the header says");
+  if (w->left) rc = tp_fail(err, errlen, TP_EINVAL, "%s: %s", w->path, "fewer voxels than the header says");
   int zc = gzclose(w->f);
   w->f = NULL;
-  if (!rc && zc != Z_OK) rc = fail(err, errlen, TP_EIO, w->path, "write failed");
+  if (!rc && zc != Z_OK) rc = tp_fail(err, errlen, TP_EIO, "%s: %s", w->path, "write failed");
   if (rc) remove(w->path);
   free(w->buf);
   free(w->path);
@@ -315,7 +309,7 @@ static int write_bytes(const char *path, const int dim4[4], const double lps[4][
   uint8_t h[HDR + 4];
   build_header(h, dim4, lps, dtype);
   gzFile f = gzopen(path, ends_gz(path) ? "wb6" : "wbT");
-  if (!f) return fail(err, errlen, TP_EIO, path, strerror(errno));
+  if (!f) return tp_fail(err, errlen, TP_EIO, "%s: %s", path, strerror(errno));
   int ok = gzwrite(f, h, sizeof h) == (int)sizeof h;
   const uint8_t *p = data;
   for (size_t off = 0; ok && off < nbytes;) {
@@ -326,7 +320,7 @@ static int write_bytes(const char *path, const int dim4[4], const double lps[4][
   if (gzclose(f) != Z_OK) ok = 0;
   if (!ok) {
     remove(path);
-    return fail(err, errlen, TP_EIO, path, "write failed");
+    return tp_fail(err, errlen, TP_EIO, "%s: %s", path, "write failed");
   }
   return 0;
 }
@@ -382,7 +376,7 @@ HOT static void to_int16(const float *src, int16_t *dst, size_t m)
 
 int nii_write_volume(const char *path, const struct volume *v, int dtype, char *err, size_t errlen)
 {
-  if (dtype != NII_FLOAT32 && dtype != NII_INT16) return fail(err, errlen, TP_EINVAL, path, "unsupported output datatype");
+  if (dtype != NII_FLOAT32 && dtype != NII_INT16) return tp_fail(err, errlen, TP_EINVAL, "%s: %s", path, "unsupported output datatype");
   return write_floats(path, v->dim, v->ijk_to_lps, dtype, v->data, err, errlen);
 }
 
@@ -412,26 +406,26 @@ int nii_read_volume(const char *path, struct volume *out, char *err, size_t errl
   int rc;
   memset(out, 0, sizeof *out);
   gzFile f = gzopen(path, "rb");
-  if (!f) return fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, path, strerror(errno));
-  if (gzread_all(f, h, HDR)) { rc = fail(err, errlen, TP_ENIFTI, path, "short header"); goto fail; }
+  if (!f) return tp_fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s: %s", path, strerror(errno));
+  if (gzread_all(f, h, HDR)) { rc = tp_fail(err, errlen, TP_ENIFTI, "%s: %s", path, "short header"); goto fail; }
   int sw = 0;
   if (get32(h, 0, 0) != HDR) {
-    if (get32(h, 0, 1) != HDR) { rc = fail(err, errlen, TP_ENIFTI, path, "not a NIfTI-1 file"); goto fail; }
+    if (get32(h, 0, 1) != HDR) { rc = tp_fail(err, errlen, TP_ENIFTI, "%s: %s", path, "not a NIfTI-1 file"); goto fail; }
     sw = 1;
   }
-  if (memcmp(h + 344, "n+1", 3) != 0) { rc = fail(err, errlen, TP_ENIFTI, path, "not a single-file NIfTI-1 (magic)"); goto fail; }
+  if (memcmp(h + 344, "n+1", 3) != 0) { rc = tp_fail(err, errlen, TP_ENIFTI, "%s: %s", path, "not a single-file NIfTI-1 (magic)"); goto fail; }
   int nd = get16(h, 40, sw), dim[4] = {1, 1, 1, 1};
-  if (nd < 1 || nd > 7) { rc = fail(err, errlen, TP_ENIFTI, path, "bad dim[0]"); goto fail; }
+  if (nd < 1 || nd > 7) { rc = tp_fail(err, errlen, TP_ENIFTI, "%s: %s", path, "bad dim[0]"); goto fail; }
   for (int a = 0; a < nd; a++) {
     int d = get16(h, 42 + 2 * a, sw);
-    if (d < 1) { rc = fail(err, errlen, TP_ENIFTI, path, "non-positive dimension"); goto fail; }
+    if (d < 1) { rc = tp_fail(err, errlen, TP_ENIFTI, "%s: %s", path, "non-positive dimension"); goto fail; }
     if (a < 4) dim[a] = d;
-    else if (d != 1) { rc = fail(err, errlen, TP_ENIFTI, path, "more than 4 dimensions"); goto fail; }
+    else if (d != 1) { rc = tp_fail(err, errlen, TP_ENIFTI, "%s: %s", path, "more than 4 dimensions"); goto fail; }
   }
   int dt = get16(h, 70, sw), bpp = dtype_size(dt);
-  if (!bpp) { rc = fail(err, errlen, TP_ENIFTI, path, "unsupported datatype"); goto fail; }
+  if (!bpp) { rc = tp_fail(err, errlen, TP_ENIFTI, "%s: %s", path, "unsupported datatype"); goto fail; }
   float vox_off = getf(h, 108, sw), slope = getf(h, 112, sw), inter = getf(h, 116, sw);
-  if (!(vox_off >= HDR) || vox_off > (1 << 24)) { rc = fail(err, errlen, TP_ENIFTI, path, "bad vox_offset"); goto fail; }
+  if (!(vox_off >= HDR) || vox_off > (1 << 24)) { rc = tp_fail(err, errlen, TP_ENIFTI, "%s: %s", path, "bad vox_offset"); goto fail; }
   if (!isfinite(slope) || slope == 0.0f) { slope = 1.0f; inter = 0.0f; }
   if (!isfinite(inter)) inter = 0.0f;
   double ras[4][4];
@@ -448,14 +442,14 @@ int nii_read_volume(const char *path, struct volume *out, char *err, size_t errl
     vol_mat_identity(ras);
     for (int a = 0; a < 3; a++) { float p = getf(h, 80 + 4 * a, sw); ras[a][a] = p > 0 ? p : 1; }
   }
-  if (gzseek(f, (z_off_t)vox_off, SEEK_SET) < 0) { rc = fail(err, errlen, TP_ENIFTI, path, "cannot reach data"); goto fail; }
+  if (gzseek(f, (z_off_t)vox_off, SEEK_SET) < 0) { rc = tp_fail(err, errlen, TP_ENIFTI, "%s: %s", path, "cannot reach data"); goto fail; }
   rc = vol_alloc(out, dim);
-  if (rc) { fail(err, errlen, rc, path, "dimensions too large"); goto fail; }
+  if (rc) { tp_fail(err, errlen, rc, "%s: %s", path, "dimensions too large"); goto fail; }
   lps_ras(out->ijk_to_lps, ras);
   size_t n = vol_nvox3(dim) * (size_t)dim[3];
   raw = malloc(n * (size_t)bpp);
-  if (!raw) { rc = fail(err, errlen, TP_ENOMEM, path, "out of memory"); goto fail; }
-  if (gzread_all(f, raw, n * (size_t)bpp)) { rc = fail(err, errlen, TP_ENIFTI, path, "data shorter than its header says"); goto fail; }
+  if (!raw) { rc = tp_fail(err, errlen, TP_ENOMEM, "%s: %s", path, "out of memory"); goto fail; }
+  if (gzread_all(f, raw, n * (size_t)bpp)) { rc = tp_fail(err, errlen, TP_ENIFTI, "%s: %s", path, "data shorter than its header says"); goto fail; }
   for (size_t i = 0; i < n; i++) {
     uint8_t *p = (uint8_t *)raw + i * (size_t)bpp;
     if (sw) swapn(p, bpp);
@@ -488,7 +482,7 @@ int nii_read_mask(const char *path, struct mask *out, char *err, size_t errlen)
   memset(out, 0, sizeof *out);
   int rc = nii_read_volume(path, &v, err, errlen);
   if (rc) return rc;
-  if (v.dim[3] != 1) { rc = fail(err, errlen, TP_ENIFTI, path, "label image is 4-D"); goto fail; }
+  if (v.dim[3] != 1) { rc = tp_fail(err, errlen, TP_ENIFTI, "%s: %s", path, "label image is 4-D"); goto fail; }
   rc = mask_alloc(out, v.dim);
   if (rc) goto fail;
   vol_mat_copy(out->ijk_to_lps, v.ijk_to_lps);
@@ -496,7 +490,7 @@ int nii_read_mask(const char *path, struct mask *out, char *err, size_t errlen)
   for (size_t i = 0; i < n; i++) {
     float x = v.data[i];
     if (!(x >= 0.0f && x <= 255.0f) || x != rintf(x)) {
-      rc = fail(err, errlen, TP_ENIFTI, path, "label values must be integers 0..255");
+      rc = tp_fail(err, errlen, TP_ENIFTI, "%s: %s", path, "label values must be integers 0..255");
       mask_free(out);
       goto fail;
     }

@@ -14,12 +14,6 @@
 #include "surf.h"
 #include "tp_err.h"
 
-static int fail(char *err, size_t n, int code, const char *path, const char *why)
-{
-  if (err && n) snprintf(err, n, "%s: %s", path, why);
-  return code;
-}
-
 struct tok {
   char *p, *end; /* borrowed: the remaining text */
   long line;
@@ -78,26 +72,26 @@ static int tok_double(struct tok *t, double *v)
 
 int off_read(const char *path, struct surface *out, char *err, size_t errlen)
 {
-  char *text = NULL, msg[160];
+  char *text = NULL;
   size_t n = 0, cap = 1 << 20;
   int rc = 0;
   memset(out, 0, sizeof *out);
   gzFile g = gzopen(path, "rb");
-  if (!g) return fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, path, strerror(errno));
+  if (!g) return tp_fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s: %s", path, strerror(errno));
   text = malloc(cap + 1);
   if (!text) {
     gzclose(g);
-    return fail(err, errlen, TP_ENOMEM, path, "out of memory");
+    return tp_fail(err, errlen, TP_ENOMEM, "%s: %s", path, "out of memory");
   }
   for (;;) {
     if (n == cap) {
       if (cap > ((size_t)1 << 33)) {
-        rc = fail(err, errlen, TP_EOFF, path, "file larger than 8 GiB");
+        rc = tp_fail(err, errlen, TP_EOFF, "%s: %s", path, "file larger than 8 GiB");
         goto fail;
       }
       char *p = realloc(text, 2 * cap + 1);
       if (!p) {
-        rc = fail(err, errlen, TP_ENOMEM, path, "out of memory");
+        rc = tp_fail(err, errlen, TP_ENOMEM, "%s: %s", path, "out of memory");
         goto fail;
       }
       text = p;
@@ -105,7 +99,7 @@ int off_read(const char *path, struct surface *out, char *err, size_t errlen)
     }
     int k = gzread(g, text + n, (unsigned)(cap - n > (1u << 30) ? (1u << 30) : cap - n));
     if (k < 0) {
-      rc = fail(err, errlen, TP_EIO, path, "read or decompression error");
+      rc = tp_fail(err, errlen, TP_EIO, "%s: %s", path, "read or decompression error");
       goto fail;
     }
     if (k == 0) break;
@@ -116,14 +110,14 @@ int off_read(const char *path, struct surface *out, char *err, size_t errlen)
   char *s, *e;
   long nv, nf, ne;
   if (next_tok(&t, &s, &e) || e - s != 3 || memcmp(s, "OFF", 3)) {
-    rc = fail(err, errlen, TP_EOFF, path, "does not start with OFF");
+    rc = tp_fail(err, errlen, TP_EOFF, "%s: %s", path, "does not start with OFF");
     goto fail;
   }
   /* Each vertex needs at least 6 characters and each face 8: bound counts by the text size
    * before allocating anything. */
   if (tok_long(&t, 0, (long)(n / 6 + 1), &nv) || tok_long(&t, 0, (long)(n / 8 + 1), &nf) ||
       tok_long(&t, 0, LONG_MAX, &ne) || nv > INT_MAX / 3 || nf > INT_MAX / 3) {
-    rc = fail(err, errlen, TP_EOFF, path, "invalid vertex/face/edge counts");
+    rc = tp_fail(err, errlen, TP_EOFF, "%s: %s", path, "invalid vertex/face/edge counts");
     goto fail;
   }
   out->nv = (int)nv;
@@ -131,27 +125,24 @@ int off_read(const char *path, struct surface *out, char *err, size_t errlen)
   size_t tcap = (size_t)nf + 16;
   out->tri = malloc(3 * tcap * sizeof(int));
   if (!out->xyz || !out->tri) {
-    rc = fail(err, errlen, TP_ENOMEM, path, "out of memory");
+    rc = tp_fail(err, errlen, TP_ENOMEM, "%s: %s", path, "out of memory");
     goto fail;
   }
   for (long i = 0; i < 3 * nv; i++)
     if (tok_double(&t, &out->xyz[i])) {
-      snprintf(msg, sizeof msg, "line %ld: bad or missing coordinate of vertex %ld", t.line, i / 3);
-      rc = fail(err, errlen, TP_EOFF, path, msg);
+      rc = tp_fail(err, errlen, TP_EOFF, "%s: line %ld: bad or missing coordinate of vertex %ld", path, t.line, i / 3);
       goto fail;
     }
   size_t nt = 0;
   for (long f = 0; f < nf; f++) {
     long k, v[3], first = 0, prev = 0;
     if (tok_long(&t, 3, 1 << 20, &k)) {
-      snprintf(msg, sizeof msg, "line %ld: face %ld: bad corner count", t.line, f);
-      rc = fail(err, errlen, TP_EOFF, path, msg);
+      rc = tp_fail(err, errlen, TP_EOFF, "%s: line %ld: face %ld: bad corner count", path, t.line, f);
       goto fail;
     }
     for (long c = 0; c < k; c++) {
       if (tok_long(&t, 0, nv - 1, &v[0])) {
-        snprintf(msg, sizeof msg, "line %ld: face %ld: bad vertex index", t.line, f);
-        rc = fail(err, errlen, TP_EOFF, path, msg);
+        rc = tp_fail(err, errlen, TP_EOFF, "%s: line %ld: face %ld: bad vertex index", path, t.line, f);
         goto fail;
       }
       if (c == 0) first = v[0];
@@ -159,13 +150,13 @@ int off_read(const char *path, struct surface *out, char *err, size_t errlen)
         if (nt == tcap) {
           int *p = realloc(out->tri, 3 * (tcap *= 2) * sizeof(int));
           if (!p) {
-            rc = fail(err, errlen, TP_ENOMEM, path, "out of memory");
+            rc = tp_fail(err, errlen, TP_ENOMEM, "%s: %s", path, "out of memory");
             goto fail;
           }
           out->tri = p;
         }
         if (nt >= (size_t)INT_MAX / 3) {
-          rc = fail(err, errlen, TP_EOFF, path, "too many triangles");
+          rc = tp_fail(err, errlen, TP_EOFF, "%s: %s", path, "too many triangles");
           goto fail;
         }
         out->tri[3 * nt] = (int)first;
@@ -202,7 +193,7 @@ int off_write(const char *path, const struct surface *s, char *err, size_t errle
   FILE *f = NULL;
   if (gz) g = gzopen(path, "wb6");
   else f = fopen(path, "w");
-  if (!g && !f) return fail(err, errlen, TP_EIO, path, strerror(errno));
+  if (!g && !f) return tp_fail(err, errlen, TP_EIO, "%s: %s", path, strerror(errno));
   char line[128];
 #define PUT(...)                                                                                   \
   do {                                                                                             \
@@ -218,5 +209,5 @@ int off_write(const char *path, const struct surface *s, char *err, size_t errle
 #undef PUT
   if (gz) ok = (gzclose(g) == Z_OK) && ok;
   else ok = (fclose(f) == 0) && ok;
-  return ok ? 0 : fail(err, errlen, TP_EIO, path, "write failed");
+  return ok ? 0 : tp_fail(err, errlen, TP_EIO, "%s: %s", path, "write failed");
 }

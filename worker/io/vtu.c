@@ -22,12 +22,6 @@
 
 #include "tp_err.h"
 
-static int fail(char *err, size_t n, int code, const char *path, const char *why)
-{
-  if (err && n) snprintf(err, n, "%s: %s", path, why);
-  return code;
-}
-
 static int little_endian(void)
 {
   uint16_t one = 1;
@@ -186,13 +180,13 @@ int vtu_write(const char *path, const struct tetmesh *m, const double *min_dihed
   FILE *f = NULL;
   int rc = 0;
 
-  if (!little_endian()) return fail(err, errlen, TP_ENOTSUP, path, "big-endian host");
+  if (!little_endian()) return tp_fail(err, errlen, TP_ENOTSUP, "%s: %s", path, "big-endian host");
   if (!m || m->nv < 0 || m->nt < 0 || (m->nv && !m->xyz) || (m->nt && !m->tet))
-    return fail(err, errlen, TP_EINVAL, path, "invalid mesh");
+    return tp_fail(err, errlen, TP_EINVAL, "%s: %s", path, "invalid mesh");
   size_t nt = (size_t)m->nt, nv = (size_t)m->nv;
   for (size_t i = 0; i < 4 * nt; i++)
     if (m->tet[i] < 0 || m->tet[i] >= m->nv)
-      return fail(err, errlen, TP_EINVAL, path, "tetrahedron vertex index out of range");
+      return tp_fail(err, errlen, TP_EINVAL, "%s: %s", path, "tetrahedron vertex index out of range");
   const size_t n[A_N] = {3 * nv * 8, 4 * nt * 8, nt * 8, nt, nt * 4, nt * 8, nv};
   size_t zcap = compressBound(VTU_BLOCK);
   raw = malloc(VTU_BLOCK);
@@ -207,7 +201,7 @@ int vtu_write(const char *path, const struct tetmesh *m, const double *min_dihed
   memcpy(tmp + pl, ".tmp", 5);
   f = fopen(tmp, "wb");
   if (!f) {
-    rc = fail(err, errlen, TP_EIO, tmp, strerror(errno));
+    rc = tp_fail(err, errlen, TP_EIO, "%s: %s", tmp, strerror(errno));
     goto fail;
   }
   int hl = put_header(f, nv, nt, off);
@@ -226,26 +220,26 @@ int vtu_write(const char *path, const struct tetmesh *m, const double *min_dihed
   }
   if (fclose(f) != 0) {
     f = NULL;
-    rc = fail(err, errlen, TP_EIO, tmp, strerror(errno));
+    rc = tp_fail(err, errlen, TP_EIO, "%s: %s", tmp, strerror(errno));
     goto fail;
   }
   f = NULL;
   if (rename(tmp, path) != 0) {
-    rc = fail(err, errlen, TP_EIO, path, strerror(errno));
+    rc = tp_fail(err, errlen, TP_EIO, "%s: %s", path, strerror(errno));
     goto fail;
   }
   free(tmp);
   tmp = NULL;
   goto fail;
 fail_io:
-  if (rc == TP_EIO) fail(err, errlen, rc, tmp, strerror(errno ? errno : EIO));
+  if (rc == TP_EIO) tp_fail(err, errlen, rc, "%s: %s", tmp, strerror(errno ? errno : EIO));
 fail:
   if (f) fclose(f);
   if (tmp) {
     remove(tmp);
     free(tmp);
   }
-  if (rc == TP_ENOMEM) fail(err, errlen, rc, path, "out of memory");
+  if (rc == TP_ENOMEM) tp_fail(err, errlen, rc, "%s: %s", path, "out of memory");
   free(raw);
   free(z);
   return rc;
@@ -368,28 +362,28 @@ int vtu_read(const char *path, struct tetmesh *out, double **min_dihedral, char 
   double *dih = NULL;
   memset(out, 0, sizeof *out);
   if (min_dihedral) *min_dihedral = NULL;
-  if (!little_endian()) return fail(err, errlen, TP_ENOTSUP, path, "big-endian host");
+  if (!little_endian()) return tp_fail(err, errlen, TP_ENOTSUP, "%s: %s", path, "big-endian host");
 
   fp = fopen(path, "rb");
-  if (!fp) return fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, path, strerror(errno));
+  if (!fp) return tp_fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s: %s", path, strerror(errno));
   if (fseek(fp, 0, SEEK_END) != 0) {
-    rc = fail(err, errlen, TP_EIO, path, "cannot seek");
+    rc = tp_fail(err, errlen, TP_EIO, "%s: %s", path, "cannot seek");
     goto fail;
   }
   long len = ftell(fp);
   if (len < 0 || (unsigned long)len > ((size_t)1 << 34)) {
-    rc = fail(err, errlen, TP_EVTU, path, "file size invalid or over 16 GiB");
+    rc = tp_fail(err, errlen, TP_EVTU, "%s: %s", path, "file size invalid or over 16 GiB");
     goto fail;
   }
   rewind(fp);
   f.n = (size_t)len;
   f.p = malloc(f.n + 1);
   if (!f.p) {
-    rc = fail(err, errlen, TP_ENOMEM, path, "out of memory");
+    rc = tp_fail(err, errlen, TP_ENOMEM, "%s: %s", path, "out of memory");
     goto fail;
   }
   if (fread(f.p, 1, f.n, fp) != f.n) {
-    rc = fail(err, errlen, TP_EIO, path, "short read");
+    rc = tp_fail(err, errlen, TP_EIO, "%s: %s", path, "short read");
     goto fail;
   }
   f.p[f.n] = 0;
@@ -543,7 +537,7 @@ int vtu_read(const char *path, struct tetmesh *out, double **min_dihedral, char 
   dih = malloc(nt * sizeof *dih + 1);
   if (!out->xyz || !out->tet || !out->region || !out->boundary || !conn || !offs || !types ||
       !dih) {
-    rc = fail(err, errlen, TP_ENOMEM, path, "out of memory");
+    rc = tp_fail(err, errlen, TP_ENOMEM, "%s: %s", path, "out of memory");
     goto fail;
   }
   int32_t *reg32 = (int32_t *)out->region; /* int is 32-bit on every supported platform */
@@ -585,7 +579,7 @@ int vtu_read(const char *path, struct tetmesh *out, double **min_dihedral, char 
   goto done;
 
 bad:
-  rc = fail(err, errlen, TP_EVTU, path, why);
+  rc = tp_fail(err, errlen, TP_EVTU, "%s: %s", path, why);
 fail:
   tetmesh_free(out);
 done:

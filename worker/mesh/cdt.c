@@ -285,8 +285,7 @@ static int recover(struct cst *c, char *err, size_t errlen)
     if (cst_star_find(c, q[0], q[1], q[2]) >= 0) continue;
     c->lost_faces++;
     if (c->steiner >= c->max_steiner) {
-      snprintf(err, errlen, "boundary recovery: Steiner point cap %d reached", c->max_steiner);
-      return TP_ERECOVER;
+      return tp_fail(err, errlen, TP_ERECOVER, "boundary recovery: Steiner point cap %d reached", c->max_steiner);
     }
     /* longest missing edge first */
     int best = -1;
@@ -308,8 +307,7 @@ static int recover(struct cst *c, char *err, size_t errlen)
     } else
       r = split_sub(c, s);
     if (r) {
-      snprintf(err, errlen, "boundary recovery: %s", tp_strerror(r));
-      return r;
+      return tp_fail(err, errlen, r, "boundary recovery: %s", tp_strerror(r));
     }
     /* the split may have cut another subface (an encroached facet edge, or the edge the walk to
      * the circumcentre left the facet by) and left s itself whole and still missing: s goes back
@@ -353,9 +351,8 @@ static int colour(struct cst *c, char *err, size_t errlen)
         qu[n++] = (uint32_t)u;
       } else if (c->col[u] != want) {
         colour_done(d);
-        snprintf(err, errlen, "colouring: the surface does not separate space consistently "
+        return tp_fail(err, errlen, TP_ESURFACE, "colouring: the surface does not separate space consistently "
                               "(open, overlapping or self-intersecting shells)");
-        return TP_ESURFACE;
       }
       if (sub && c->col[t] == 1) { /* the inside tet must lie behind the outward normal */
         const int *q = TV(t);
@@ -366,8 +363,7 @@ static int colour(struct cst *c, char *err, size_t errlen)
         const int *sv = c->sf[s].v;
         if (pred_orient3d(PX(sv[0]), PX(sv[1]), PX(sv[2]), PX(q[i])) > 0) {
           colour_done(d);
-          snprintf(err, errlen, "colouring: surface triangles face inward");
-          return TP_ESURFACE;
+          return tp_fail(err, errlen, TP_ESURFACE, "colouring: surface triangles face inward");
         }
       }
     }
@@ -566,19 +562,16 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
   if (!s || !o || s->nv < 4 || s->nt < 4 || !s->xyz || !s->tri || o->radius_edge < 0 ||
       (o->radius_edge > 0 && o->radius_edge < 1.0) || o->min_dihedral < 0 ||
       o->min_dihedral > 30 || o->max_dihedral < 120 || o->max_dihedral > 180) {
-    snprintf(err, errlen, "cdt: invalid surface or options (radius-edge 0 or >= 1, min dihedral "
+    return tp_fail(err, errlen, TP_EINVAL, "cdt: invalid surface or options (radius-edge 0 or >= 1, min dihedral "
                           "0..30, max dihedral 120..180)");
-    return TP_EINVAL;
   }
   for (int i = 0; i < 3 * s->nt; i++)
     if (s->tri[i] < 0 || s->tri[i] >= s->nv) {
-      snprintf(err, errlen, "cdt: triangle %d has a vertex index out of range", i / 3);
-      return TP_ESURFACE;
+      return tp_fail(err, errlen, TP_ESURFACE, "cdt: triangle %d has a vertex index out of range", i / 3);
     }
   for (int i = 0; i < 3 * s->nv; i++)
     if (!isfinite(s->xyz[i])) {
-      snprintf(err, errlen, "cdt: vertex %d has a non-finite coordinate", i / 3);
-      return TP_ESURFACE;
+      return tp_fail(err, errlen, TP_ESURFACE, "cdt: vertex %d has a non-finite coordinate", i / 3);
     }
   st->nv_input = s->nv;
   double t0 = clock_now();
@@ -596,8 +589,7 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
     goto fail;
   }
   if (c.d.nv != s->nv) {
-    snprintf(err, errlen, "cdt: the surface has %d duplicate vertices", s->nv - c.d.nv);
-    rc = TP_ESURFACE;
+    rc = tp_fail(err, errlen, TP_ESURFACE, "cdt: the surface has %d duplicate vertices", s->nv - c.d.nv);
     goto fail;
   }
   if ((rc = cst_grow_bnd(&c, c.d.nv))) goto fail;
@@ -609,12 +601,11 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
   for (int i = 0; i < s->nt; i++) {
     int a = ids[s->tri[3 * i]], b = ids[s->tri[3 * i + 1]], e = ids[s->tri[3 * i + 2]];
     if (a == b || b == e || a == e) {
-      snprintf(err, errlen, "cdt: triangle %d repeats a vertex", i);
-      rc = TP_ESURFACE;
+      rc = tp_fail(err, errlen, TP_ESURFACE, "cdt: triangle %d repeats a vertex", i);
       goto fail;
     }
     if ((rc = cst_sub_add(&c, a, b, e, i))) {
-      snprintf(err, errlen, "cdt: %s at triangle %d", rc == TP_ESURFACE ? "an edge in more than "
+      tp_fail(err, errlen, rc, "cdt: %s at triangle %d", rc == TP_ESURFACE ? "an edge in more than "
                             "two triangles or a triangle given twice" : tp_strerror(rc), i);
       goto fail;
     }
@@ -672,7 +663,7 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
   cst_free(&c);
   return 0;
 fail:
-  if (rc == TP_ENOMEM) snprintf(err, errlen, "cdt: out of memory");
+  if (rc == TP_ENOMEM) tp_fail(err, errlen, rc, "cdt: out of memory");
   free(ids);
   cst_free(&c);
   return rc;

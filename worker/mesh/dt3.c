@@ -612,8 +612,7 @@ int dt3_build(struct dt3 *d, const double *xyz, int n, int *id_out, char *err, s
   int rc = TP_ENOMEM;
   uint64_t *ord = NULL;
   if (n < 4) {
-    snprintf(err, errlen, "Delaunay: %d points, at least 4 needed", n);
-    return TP_EMESH;
+    return tp_fail(err, errlen, TP_EMESH, "Delaunay: %d points, at least 4 needed", n);
   }
   if (grow_verts(d, n) || dt3_reserve(d, 7 * n)) goto fail;
   ord = malloc((size_t)n * sizeof *ord);
@@ -667,8 +666,7 @@ int dt3_build(struct dt3 *d, const double *xyz, int n, int *id_out, char *err, s
     }
   }
   if (np < 4) {
-    snprintf(err, errlen, "Delaunay: all %d points are %s", n, np < 3 ? "collinear" : "coplanar");
-    rc = TP_EMESH;
+    rc = tp_fail(err, errlen, TP_EMESH, "Delaunay: all %d points are %s", n, np < 3 ? "collinear" : "coplanar");
     goto fail;
   }
   for (int k = 1; k < 4; k++) { /* bring the picks to positions 1..3, keeping the rest in order */
@@ -705,8 +703,7 @@ int dt3_build(struct dt3 *d, const double *xyz, int n, int *id_out, char *err, s
       r = 0;
     }
     if (r < 0) {
-      rc = r;
-      snprintf(err, errlen, "Delaunay: insertion failed: %s", tp_strerror(r));
+      rc = tp_fail(err, errlen, r, "Delaunay: insertion failed: %s", tp_strerror(r));
       goto fail;
     }
     if (id_out) id_out[ord[i] & 0xffffffffu] = v;
@@ -714,7 +711,7 @@ int dt3_build(struct dt3 *d, const double *xyz, int n, int *id_out, char *err, s
   free(ord);
   return 0;
 fail:
-  if (rc == TP_ENOMEM) snprintf(err, errlen, "Delaunay: out of memory (%d points)", n);
+  if (rc == TP_ENOMEM) tp_fail(err, errlen, rc, "Delaunay: out of memory (%d points)", n);
   free(ord);
   return rc;
 }

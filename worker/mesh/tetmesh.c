@@ -224,8 +224,7 @@ int tetmesh_check(const struct tetmesh *m, struct tetmesh_report *r, char *err, 
   if (err && errlen) err[0] = 0;
   size_t nt = (size_t)m->nt, nf = 4 * nt;
   if (m->nt <= 0 || m->nv <= 0) {
-    snprintf(err, errlen, "empty mesh");
-    return TP_EMESH;
+    return tp_fail(err, errlen, TP_EMESH, "empty mesh");
   }
   used = calloc((size_t)m->nv, 1);
   onb = calloc((size_t)m->nv, 1);
@@ -271,8 +270,7 @@ int tetmesh_check(const struct tetmesh *m, struct tetmesh_report *r, char *err, 
   for (int v = 0; v < m->nv; v++)
     if (!used[v]) r->unused_vertices++;
   if (r->bad_index) {
-    snprintf(err, errlen, "%ld tetrahedra with invalid or repeated vertex indices", r->bad_index);
-    rc = TP_EMESH;
+    rc = tp_fail(err, errlen, TP_EMESH, "%ld tetrahedra with invalid or repeated vertex indices", r->bad_index);
     goto fail;
   }
   fs = sorted_faces(m);
@@ -344,24 +342,21 @@ int tetmesh_check(const struct tetmesh *m, struct tetmesh_report *r, char *err, 
       if (used[v] && (m->boundary[v] != 0) != (onb[v] != 0)) r->boundary_flag_bad++;
 
   if (r->nonpositive)
-    snprintf(err, errlen, "%ld tetrahedra are not positively oriented", r->nonpositive);
+    rc = tp_fail(err, errlen, TP_EMESH, "%ld tetrahedra are not positively oriented", r->nonpositive);
   else if (r->nonconforming)
-    snprintf(err, errlen, "%ld faces are not conforming", r->nonconforming);
+    rc = tp_fail(err, errlen, TP_EMESH, "%ld faces are not conforming", r->nonconforming);
   else if (r->boundary_bad_edges)
-    snprintf(err, errlen, "boundary is not a closed oriented surface (%ld bad edges)",
-             r->boundary_bad_edges);
+    rc = tp_fail(err, errlen, TP_EMESH, "boundary is not a closed oriented surface (%ld bad edges)",
+                 r->boundary_bad_edges);
   else if (r->boundary_flag_bad)
-    snprintf(err, errlen, "%ld boundary flags disagree with the boundary faces",
-             r->boundary_flag_bad);
+    rc = tp_fail(err, errlen, TP_EMESH, "%ld boundary flags disagree with the boundary faces",
+                 r->boundary_flag_bad);
   else if (!(fabs(r->volume - r->boundary_volume) <= 1e-9 * fabs(r->volume)))
-    snprintf(err, errlen, "volume %.17g differs from the boundary's %.17g", r->volume,
-             r->boundary_volume);
-  else
-    goto fail; /* all passed: rc stays 0 */
-  rc = TP_EMESH;
+    rc = tp_fail(err, errlen, TP_EMESH, "volume %.17g differs from the boundary's %.17g", r->volume,
+                 r->boundary_volume);
 
 fail:
-  if (rc == TP_ENOMEM) snprintf(err, errlen, "out of memory");
+  if (rc == TP_ENOMEM) tp_fail(err, errlen, rc, "out of memory");
   free(fs);
   free(de);
   free(onb);

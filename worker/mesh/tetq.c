@@ -860,14 +860,13 @@ int tetq_improve(struct cst *c, const struct cdt_opts *o, struct tetq_stats *st,
       if (!why) continue;
       if (why == 2 && ++dihedral_tries > dihedral_budget) continue;
       if (c->steiner >= c->max_steiner) {
-        snprintf(err, errlen, "refinement: Steiner point cap %d reached", c->max_steiner);
-        rc = TP_ERECOVER;
+        rc = tp_fail(err, errlen, TP_ERECOVER, "refinement: Steiner point cap %d reached", c->max_steiner);
         goto out;
       }
       int r = refine_one(c, e.t, &qq, &nq, &qcap, o);
       if (r < 0) {
         rc = r;
-        if (!*err) snprintf(err, errlen, "refinement: %s", tp_strerror(r));
+        if (!*err) tp_fail(err, errlen, rc, "refinement: %s", tp_strerror(r));
         goto out;
       }
       if (r > 0) {
@@ -884,8 +883,7 @@ int tetq_improve(struct cst *c, const struct cdt_opts *o, struct tetq_stats *st,
     if ((rc = improve(c, goal, 8, st))) goto out;
     int nbad = local_check(c);
     if (nbad) { /* cannot happen with the checks above; never hand out an overlapping mesh */
-      snprintf(err, errlen, "improvement: %d faces inconsistent", nbad);
-      rc = TP_EINTERNAL;
+      rc = tp_fail(err, errlen, TP_EINTERNAL, "improvement: %d faces inconsistent", nbad);
       goto out;
     }
   }

@@ -35,8 +35,7 @@ int clus_segment(const struct volume *img, const struct mask *domain, const stru
   memset(out, 0, sizeof *out);
   int k = p->k;
   if (k < 2 || k > CLUS_MAXK || (p->method != CLUS_KMEANS && !(p->m > 1.0))) {
-    if (err) snprintf(err, errlen, "clus: invalid parameters");
-    return TP_EINVAL;
+    return tp_fail(err, errlen, TP_EINVAL, "clus: invalid parameters");
   }
   size_t N = vol_nvox3(img->dim);
   const uint8_t *dom = domain ? domain->data : NULL;
@@ -52,8 +51,7 @@ int clus_segment(const struct volume *img, const struct mask *domain, const stru
       cnt++;
     }
   if (!cnt) {
-    if (err) snprintf(err, errlen, "clus: empty domain");
-    return TP_EEMPTY;
+    return tp_fail(err, errlen, TP_EEMPTY, "clus: empty domain");
   }
   double range = mx > mn ? mx - mn : 1.0;
   double *h = calloc(CLUS_BINS, sizeof *h);

@@ -924,8 +924,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   double t0 = clock_now();
   if (nls < 1 || nls > 2 || p->eps <= 0 || p->band <= p->eps || p->sigma_mm <= 0 ||
       p->conv_window < 1 || p->max_iter < 0 || p->mu < 0 || p->nu < 0) {
-    if (err) snprintf(err, errlen, "lbf: invalid parameters");
-    return TP_EINVAL;
+    return tp_fail(err, errlen, TP_EINVAL, "lbf: invalid parameters");
   }
   memcpy(e.n, img->dim, sizeof e.n);
   e.N = vol_nvox3(e.n);
@@ -957,8 +956,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   size_t domn = 0;
   for (size_t v = 0; v < e.N; v++) domn += !dom || dom[v];
   if (!domn) {
-    if (err) snprintf(err, errlen, "lbf: empty domain");
-    return TP_EEMPTY;
+    return tp_fail(err, errlen, TP_EEMPTY, "lbf: empty domain");
   }
 
   /* intensities to [0, 255] */
@@ -982,8 +980,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     double s1 = sqrt((sig[a] * sig[a] - (d2 - 1) / 12.0) / d2);
     double s2 = sqrt((sig[a] * sig[a] - (e.ds[a] > 1 ? d2 / 6.0 : 0.0)) / d2);
     if (gauss_kernel_make(s1, 3.0, &e.k1[a]) || gauss_kernel_make(s2, 3.0, &e.k2[a])) {
-      rc = TP_EINVAL;
-      if (err) snprintf(err, errlen, "lbf: sigma too large for the kernel");
+      rc = tp_fail(err, errlen, TP_EINVAL, "lbf: sigma too large for the kernel");
       goto fail;
     }
     e.ilo[a] = malloc(sizeof(int) * (size_t)e.n[a]);
@@ -1195,7 +1192,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   s.seconds = clock_now() - t0;
   if (st) *st = s;
 fail:
-  if (rc == TP_ENOMEM && err) snprintf(err, errlen, "lbf: out of memory");
+  if (rc == TP_ENOMEM) tp_fail(err, errlen, rc, "lbf: out of memory");
   free(hist);
   eng_free(&e);
   return rc;
@@ -1208,12 +1205,10 @@ int lbf_segment(const struct volume *img, const struct mask *domain, const struc
   memset(out, 0, sizeof *out);
   for (int a = 0; a < 3; a++)
     if ((domain && domain->dim[a] != img->dim[a]) || init->dim[a] != img->dim[a]) {
-      if (err) snprintf(err, errlen, "lbf: domain/init dims differ from the image");
-      return TP_EINVAL;
+      return tp_fail(err, errlen, TP_EINVAL, "lbf: domain/init dims differ from the image");
     }
   if (img->dim[3] > 1) {
-    if (err) snprintf(err, errlen, "lbf: 3-D images only");
-    return TP_EINVAL;
+    return tp_fail(err, errlen, TP_EINVAL, "lbf: 3-D images only");
   }
   size_t N = vol_nvox3(img->dim);
   float *phi = lbf__alloc(sizeof(float) * N, 0);

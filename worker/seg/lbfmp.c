@@ -15,8 +15,7 @@ int lbfmp_segment(const struct volume *img, const struct mask *domain, const str
   memset(out, 0, sizeof *out);
   for (int a = 0; a < 3; a++)
     if ((domain && domain->dim[a] != img->dim[a]) || init->dim[a] != img->dim[a]) {
-      if (err) snprintf(err, errlen, "lbfmp: domain/init dims differ from the image");
-      return TP_EINVAL;
+      return tp_fail(err, errlen, TP_EINVAL, "lbfmp: domain/init dims differ from the image");
     }
   size_t N = vol_nvox3(img->dim);
   const uint8_t *dom = domain ? domain->data : NULL;
@@ -60,7 +59,7 @@ int lbfmp_segment(const struct volume *img, const struct mask *domain, const str
   }
   rc = 0;
 fail:
-  if (rc == TP_ENOMEM && err) snprintf(err, errlen, "lbfmp: out of memory");
+  if (rc == TP_ENOMEM) tp_fail(err, errlen, rc, "lbfmp: out of memory");
   free(in);
   free(phi1);
   free(phi2);

@@ -286,8 +286,7 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
   int rc;
   if (!img->data || img->dim[3] > 1 || p->open_min_mm <= 0 || p->open_step_mm <= 0 ||
       p->leak_drop <= 0 || p->band_mm < 0 || !(p->win_lo < p->win_hi)) {
-    if (err) snprintf(err, errlen, "organ: a 3-D volume and positive opening radii are required");
-    return TP_EINVAL;
+    return tp_fail(err, errlen, TP_EINVAL, "organ: a 3-D volume and positive opening radii are required");
   }
   double sp[3];
   vol_spacing(img->ijk_to_lps, sp);
@@ -370,8 +369,7 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
   vol_mat_copy(out->ijk_to_lps, img->ijk_to_lps);
   if (!(q = malloc(sizeof(uint32_t) * N))) { rc = TP_ENOMEM; goto fail; }
   if (!flood(reg.data, img->dim, s, out->data, q)) {
-    if (err) snprintf(err, errlen, "organ: the seed fell outside the refined region");
-    rc = TP_EEMPTY;
+    rc = tp_fail(err, errlen, TP_EEMPTY, "organ: the seed fell outside the refined region");
     goto fail;
   }
   if ((rc = fill_cavities(out->data, out->dim))) goto fail;

@@ -53,15 +53,13 @@ int rgrow_segment(const struct volume *img, const struct mask *domain, const int
   int n0 = img->dim[0], n1 = img->dim[1], n2 = img->dim[2];
   const uint8_t *dom = domain ? domain->data : NULL;
   if (seed[0] < 0 || seed[1] < 0 || seed[2] < 0 || seed[0] >= n0 || seed[1] >= n1 || seed[2] >= n2) {
-    if (err) snprintf(err, errlen, "rgrow: seed voxel (%d,%d,%d) outside the %dx%dx%d grid", seed[0],
+    return tp_fail(err, errlen, TP_ESEED, "rgrow: seed voxel (%d,%d,%d) outside the %dx%dx%d grid", seed[0],
                       seed[1], seed[2], n0, n1, n2);
-    return TP_ESEED;
   }
   size_t N = vol_nvox3(img->dim);
   size_t sv = ((size_t)seed[2] * n1 + seed[1]) * n0 + seed[0];
   if (dom && !dom[sv]) {
-    if (err) snprintf(err, errlen, "rgrow: seed outside the domain");
-    return TP_ESEED;
+    return tp_fail(err, errlen, TP_ESEED, "rgrow: seed outside the domain");
   }
   float *lm = malloc(sizeof(float) * N);
   uint32_t *queue = malloc(sizeof(uint32_t) * N);

@@ -395,11 +395,10 @@ static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, 
   int rc, lo[3], hi[3], margin[3] = {2, 2, 2};
   enum seg_method m = o->method == SEG_M_DEFAULT ? SEG_M_LBF : o->method;
   if (m == SEG_M_REGION) {
-    if (err) snprintf(err, errlen, "mr-brain: method 'region' is not a tissue classifier");
-    return TP_EPROFILE;
+    return tp_fail(err, errlen, TP_EPROFILE, "mr-brain: method 'region' is not a tissue classifier");
   }
   rc = brain_domain(img, o->lbf.nthreads, &dom, rep);
-  if (rc) { if (err) snprintf(err, errlen, "mr-brain: no brain region found"); goto fail; }
+  if (rc) { tp_fail(err, errlen, rc, "mr-brain: no brain region found"); goto fail; }
   rc = mask_bbox(dom.data, dom.dim, margin, lo, hi);
   if (rc) goto fail;
   if ((rc = crop_volume(img, lo, hi, 0, 0, &crop)) || (rc = crop_mask(&dom, lo, hi, &cdom))) goto fail;
@@ -450,8 +449,7 @@ static int seed_voxel(const struct volume *img, const double lps[3], int vox[3],
   for (int a = 0; a < 3; a++) {
     vox[a] = (int)lround(q[a]);
     if (vox[a] < 0 || vox[a] >= img->dim[a]) {
-      if (err) snprintf(err, errlen, "seed (%.1f, %.1f, %.1f) mm is outside the volume", lps[0], lps[1], lps[2]);
-      return TP_ESEED;
+      return tp_fail(err, errlen, TP_ESEED, "seed (%.1f, %.1f, %.1f) mm is outside the volume", lps[0], lps[1], lps[2]);
     }
   }
   return 0;
@@ -468,8 +466,7 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
   int rc, sv[3];
   enum seg_method m = o->method == SEG_M_DEFAULT ? SEG_M_LBF : o->method;
   if (!o->has_seed) {
-    if (err) snprintf(err, errlen, "ct-organ needs --seed-mm x,y,z (LPS mm)");
-    return TP_ESEED;
+    return tp_fail(err, errlen, TP_ESEED, "ct-organ needs --seed-mm x,y,z (LPS mm)");
   }
   if ((rc = seed_voxel(img, o->seed_lps, sv, err, errlen))) return rc;
   memcpy(rep->seed_voxel, sv, sizeof sv);
@@ -562,8 +559,7 @@ static int profile_ct_bone(const struct volume *img, const struct seg_opts *o, s
   double sp[3];
   vol_spacing(img->ijk_to_lps, sp);
   if (m == SEG_M_REGION) {
-    if (err) snprintf(err, errlen, "ct-bone: method 'region' is not supported (use ct-organ)");
-    return TP_EPROFILE;
+    return tp_fail(err, errlen, TP_EPROFILE, "ct-bone: method 'region' is not supported (use ct-organ)");
   }
   if ((rc = mask_alloc(&b0, img->dim))) return rc;
   vol_mat_copy(b0.ijk_to_lps, img->ijk_to_lps);
@@ -644,8 +640,7 @@ static int profile_generic(const struct volume *img, const struct seg_opts *o, s
   if (m == SEG_M_REGION) {
     int sv[3];
     if (!o->has_seed) {
-      if (err) snprintf(err, errlen, "method 'region' needs --seed-mm x,y,z");
-      return TP_ESEED;
+      return tp_fail(err, errlen, TP_ESEED, "method 'region' needs --seed-mm x,y,z");
     }
     if ((rc = seed_voxel(img, o->seed_lps, sv, err, errlen))) return rc;
     struct rgrow_params rp;
@@ -703,8 +698,7 @@ int seg_run(const struct volume *img, const struct seg_opts *o, struct mask *out
   memset(out, 0, sizeof *out);
   double t0 = clock_now();
   if (!img->data || img->dim[3] > 1) {
-    if (err) snprintf(err, errlen, "segment: a 3-D volume is required");
-    return TP_EINVAL;
+    return tp_fail(err, errlen, TP_EINVAL, "segment: a 3-D volume is required");
   }
   rep->profile = seg_profile_name(o->profile);
   rep->method = seg_method_name(o->method);
@@ -719,7 +713,7 @@ int seg_run(const struct volume *img, const struct seg_opts *o, struct mask *out
   default: rc = TP_EPROFILE;
   }
   if (rc) {
-    if (err && !err[0]) snprintf(err, errlen, "%s", tp_strerror(rc));
+    if (err && !err[0]) tp_fail(err, errlen, rc, "%s", tp_strerror(rc));
     mask_free(out);
     return rc;
   }
@@ -730,9 +724,8 @@ int seg_run(const struct volume *img, const struct seg_opts *o, struct mask *out
   }
   rep->total_seconds = clock_now() - t0;
   if (!fg) {
-    if (err) snprintf(err, errlen, "segment: the result is empty");
     mask_free(out);
-    return TP_EEMPTY;
+    return tp_fail(err, errlen, TP_EEMPTY, "segment: the result is empty");
   }
   return 0;
 }

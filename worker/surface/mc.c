@@ -173,8 +173,7 @@ int mc_extract(const struct mask *m, int label, struct surface *out, char *err, 
   memset(&c, 0, sizeof c);
   memset(out, 0, sizeof *out);
   if (label < 0 || label > 255) {
-    snprintf(err, errlen, "label %d out of 0..255", label);
-    return TP_EINVAL;
+    return tp_fail(err, errlen, TP_EINVAL, "label %d out of 0..255", label);
   }
   c.m = m;
   c.label = label;
@@ -194,8 +193,7 @@ int mc_extract(const struct mask *m, int label, struct surface *out, char *err, 
         }
     }
   if (hi[0] < 0) {
-    snprintf(err, errlen, "no voxel has label %d", label);
-    return TP_EEMPTY;
+    return tp_fail(err, errlen, TP_EEMPTY, "no voxel has label %d", label);
   }
   for (int a = 0; a < 3; a++) {
     c.org[a] = lo[a] - 1;
@@ -257,7 +255,7 @@ int mc_extract(const struct mask *m, int label, struct surface *out, char *err, 
   c.t.tri = NULL;
   goto done;
 fail:
-  if (rc == TP_ENOMEM) snprintf(err, errlen, "out of memory");
+  if (rc == TP_ENOMEM) tp_fail(err, errlen, rc, "out of memory");
   surface_free(out);
 done:
   free(c.v.pos);

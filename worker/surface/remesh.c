@@ -946,8 +946,7 @@ int remesh_surface(const struct surface *ref, const struct remesh_opts *o, struc
   memset(&s, 0, sizeof s);
   memset(out, 0, sizeof *out);
   if (!(o->edge > 0) || !(o->max_dist > 0) || o->passes < 0 || ref->nt <= 0) {
-    snprintf(err, errlen, "remesh: edge length and distance bound must be positive");
-    return TP_EINVAL;
+    return tp_fail(err, errlen, TP_EINVAL, "remesh: edge length and distance bound must be positive");
   }
   s.nt_in = ref->nt;
   s.min_fold_in = remesh_min_fold_angle(ref);
@@ -1023,7 +1022,7 @@ int remesh_surface(const struct surface *ref, const struct remesh_opts *o, struc
   rm_free(&r);
   return 0;
 fail:
-  if (rc == TP_ENOMEM) snprintf(err, errlen, "remesh: out of memory");
+  if (rc == TP_ENOMEM) tp_fail(err, errlen, rc, "remesh: out of memory");
   free(e);
   free(map);
   rm_free(&r);

@@ -368,8 +368,7 @@ static int check(const struct surface *s, struct surf_report *r, char *err, size
   r->self_intersections = -1;
   size_t nt = (size_t)s->nt, ne3 = 3 * nt;
   if (s->nt <= 0) {
-    snprintf(err, errlen, "surface has no triangles");
-    return TP_ESURFACE;
+    return tp_fail(err, errlen, TP_ESURFACE, "surface has no triangles");
   }
   for (size_t t = 0; t < nt; t++) {
     const int *f = s->tri + 3 * t;
@@ -383,8 +382,7 @@ static int check(const struct surface *s, struct surf_report *r, char *err, size
       r->degenerate++;
   }
   if (r->bad_index) {
-    snprintf(err, errlen, "%ld triangles with invalid or repeated vertex indices", r->bad_index);
-    return TP_ESURFACE;
+    return tp_fail(err, errlen, TP_ESURFACE, "%ld triangles with invalid or repeated vertex indices", r->bad_index);
   }
   h = malloc(ne3 * sizeof *h);
   nbr = malloc(ne3 * sizeof *nbr);
@@ -428,9 +426,8 @@ static int check(const struct surface *s, struct surf_report *r, char *err, size
   for (int v = 0; v < s->nv; v++) r->nv += vseen[v];
   r->euler = r->nv - (int)r->edges + s->nt;
   if (r->open_edges || r->nonmanifold_edges || r->inconsistent_edges) {
-    snprintf(err, errlen, "%ld open, %ld non-manifold and %ld inconsistently oriented edges",
+    rc = tp_fail(err, errlen, TP_ESURFACE, "%ld open, %ld non-manifold and %ld inconsistently oriented edges",
              r->open_edges, r->nonmanifold_edges, r->inconsistent_edges);
-    rc = TP_ESURFACE;
     goto fail;
   }
   /* fans around each vertex: corner (t,k) -> corner of vertex tri[k] in nbr across edge k */
@@ -450,13 +447,11 @@ static int check(const struct surface *s, struct surf_report *r, char *err, size
   for (int v = 0; v < s->nv; v++)
     if (cyc[v] > 1) r->nonmanifold_vertices++;
   if (r->nonmanifold_vertices) {
-    snprintf(err, errlen, "%ld vertices where two or more fans touch", r->nonmanifold_vertices);
-    rc = TP_ESURFACE;
+    rc = tp_fail(err, errlen, TP_ESURFACE, "%ld vertices where two or more fans touch", r->nonmanifold_vertices);
     goto fail;
   }
   if (r->degenerate) {
-    snprintf(err, errlen, "%ld degenerate (collinear) triangles", r->degenerate);
-    rc = TP_ESURFACE;
+    rc = tp_fail(err, errlen, TP_ESURFACE, "%ld degenerate (collinear) triangles", r->degenerate);
     goto fail;
   }
   /* components */
@@ -606,15 +601,13 @@ static int check(const struct surface *s, struct surf_report *r, char *err, size
   }
   free(cid);
   if (r->self_intersections > 0) {
-    snprintf(err, errlen, "%ld pairs of triangles intersect", r->self_intersections);
-    rc = TP_ESELFX;
+    rc = tp_fail(err, errlen, TP_ESELFX, "%ld pairs of triangles intersect", r->self_intersections);
   } else if (r->inward_components) {
-    snprintf(err, errlen, "%d of %d components face inward", r->inward_components, nc);
-    rc = TP_ESURFACE;
+    rc = tp_fail(err, errlen, TP_ESURFACE, "%d of %d components face inward", r->inward_components, nc);
   }
 
 fail:
-  if (rc == TP_ENOMEM) snprintf(err, errlen, "out of memory");
+  if (rc == TP_ENOMEM) tp_fail(err, errlen, rc, "out of memory");
   free(h);
   free(nbr);
   free(cyc);
@@ -638,8 +631,7 @@ int surf_orient_outward(struct surface *s, int *flipped, char *err, size_t errle
   uint8_t *flip = calloc((size_t)(s->nt > 0 ? s->nt : 1), 1);
   *flipped = 0;
   if (!flip) {
-    snprintf(err, errlen, "out of memory");
-    return TP_ENOMEM;
+    return tp_fail(err, errlen, TP_ENOMEM, "out of memory");
   }
   int rc = check(s, &r, err, errlen, flip);
   if (rc == 0 || (rc == TP_ESURFACE && r.inward_components > 0 && r.self_intersections == 0)) {

@@ -240,33 +240,28 @@ int prep_run(struct volume *v, const struct prep_opts *o, struct prep_log *log, 
   int rc = 0;
   memset(log, 0, sizeof *log);
   if (o->window && (rc = prep_window(v, o->level, o->width))) {
-    snprintf(err, errlen, "window: width must be positive");
-    return rc;
+    return tp_fail(err, errlen, rc, "window: width must be positive");
   }
   if (o->spacing != 0) {
     struct volume r;
     double mm = o->spacing < 0 ? prep_iso_spacing(v) : o->spacing;
     log->spacing = mm;
     if ((rc = prep_resample(v, mm, &r))) {
-      snprintf(err, errlen, "resampling to %g mm: %s", mm, tp_strerror(rc));
-      return rc;
+      return tp_fail(err, errlen, rc, "resampling to %g mm: %s", mm, tp_strerror(rc));
     }
     vol_free(v);
     *v = r;
   }
   log->snr_before = o->snr ? prep_snr(v) : NAN;
   if (o->zmedian && (rc = prep_zmedian(v, o->zmedian))) {
-    snprintf(err, errlen, "z median: length must be odd and positive");
-    return rc;
+    return tp_fail(err, errlen, rc, "z median: length must be odd and positive");
   }
   if (o->mean && (rc = prep_mean(v, o->mean))) {
-    snprintf(err, errlen, "mean: size must be 3 or 5");
-    return rc;
+    return tp_fail(err, errlen, rc, "mean: size must be 3 or 5");
   }
   log->snr_after = o->snr ? prep_snr(v) : NAN;
   if (o->equalize && (rc = prep_equalize(v))) {
-    snprintf(err, errlen, "equalize: %s", tp_strerror(rc));
-    return rc;
+    return tp_fail(err, errlen, rc, "equalize: %s", tp_strerror(rc));
   }
   return 0;
 }

@@ -46,7 +46,7 @@ int prep_equalize(struct volume *v);
  * stated here and in docs/algorithms.md. Returns +INFINITY for a constant non-zero volume, NAN if
  * empty. */
 double prep_snr(const struct volume *v);
-#define PREP_SNR_DEFINITION "10*log10(mean^2/variance) over the volume (no-reference; see README)"
+#define PREP_SNR_DEFINITION "10*log10(mean^2/variance) over the volume (no-reference; see docs/algorithms.md, SNR (eq. 25))"
 
 struct prep_opts {
   int window;          /* apply eq. 2 with level/width */

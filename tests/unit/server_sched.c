@@ -209,23 +209,25 @@ static void aging_no_starvation(void **state)
   assert_int_equal(sched_pick(&s, v, 2), 1);
   /* a queue walked through time: every prefetch job starts within age_s of being queued, even
    * with the whole pool reserved, as long as the slots free up (one job per 10 minutes here) */
-  struct jobq_job q[64];
+  static struct jobq_job q[512];
   size_t n = 0;
+  long picked = 0;
   double worst = 0;
   s.busy_prefetch = 0;
   for (double t = T0; t < T0 + SCHED_STEPS * 900; t += 600) {   /* inside the forecast: all peak */
     assert_int_equal(sched_reserve(&s, t), 2);
     s.now = t;
-    if (n < 64) q[n] = job((int64_t)n + 100, JOBQ_AUTO, t, "ct-bone"), n++;
+    if (n < 512) q[n] = job((int64_t)n + 100, JOBQ_AUTO, t, "ct-bone"), n++;
     int k = sched_pick(&s, q, n);
     if (k >= 0) {
       double wait = t - q[k].created_at;
       if (wait > worst) worst = wait;
       q[k] = q[--n];
+      picked++;
     }
   }
   assert_true(worst <= SCHED_AGE_S + 600);
-  assert_true(n < 64);
+  assert_true(picked >= SCHED_STEPS * 900 / 600 - SCHED_AGE_S / 600 - 1);   /* all but the last 12 h's */
 }
 
 static void fifo_and_priority(void **state)

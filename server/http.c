@@ -15,6 +15,7 @@
 #include "http.h"
 
 #include "alog.h"
+#include "auth.h"
 #include "api_health.h"
 #include "api_jobs.h"
 #include "api_results.h"
@@ -42,13 +43,14 @@ struct route {
   const char *method;
   const char *pattern;
   http_handler handler;
-  const char *log;       /* access-log route name, NULL: not logged */
+  const char *log;       /* access-log route name (NULL: the pattern after /api/v1/); the
+                          * scheduler counts "mask" and "mesh" as calls */
   enum http_role role;   /* who may call it (cfg http_auth / metrics_auth; server/auth.h) */
 };
 
 /* The REST API grows here: one line per {method, path}, one file per resource. */
 static const struct route routes[] = {
-  {"GET", "/api/v1/health", api_health_get, NULL, HTTP_ROLE_OPEN},
+  {"GET", "/api/v1/health", api_health_get, "health", HTTP_ROLE_OPEN},
   {"POST", "/api/v1/series/{uid}/jobs", api_jobs_post, "jobs", HTTP_ROLE_ADMIN},
   {"GET", "/api/v1/series/{uid}/results", api_results_get, "results", HTTP_ROLE_READ},
   {"GET", "/api/v1/series/{uid}/mask", api_results_mask, "mask", HTTP_ROLE_READ},
@@ -64,6 +66,7 @@ struct http {
   struct http_ctx *ctx;
   int data_fd;              /* the data directory (O_PATH), for openat */
   struct alog *alog;        /* NULL without a job queue */
+  struct auth *auth;        /* the token check; NULL with http_auth none (every route open) */
 };
 
 /* One request: everything it owns is freed in on_completed. */
@@ -73,6 +76,8 @@ struct request {
   char peer[64];
   const struct route *route;    /* matched (method and path), or NULL */
   const char *log;              /* access-log name of the path's route (even on 405/413) */
+  enum http_role path_role;     /* the lowest role among the path's routes (a 405 needs that) */
+  char token[AUTH_NAME_MAX];    /* the name of the valid token sent, "" if none */
   char *path;                   /* copy of the path; parameters point into it */
   struct http_params params;
   char allow[64];               /* methods of the path when no route took the method */
@@ -619,6 +624,7 @@ static int match_route(struct request *r, const char *url, const char *method)
     memcpy(scratch, url, n + 1);
     if (!http_route_match(routes[i].pattern, scratch, &p)) continue;
     if (!r->path_known) r->log = routes[i].log;
+    if (!r->path_known || routes[i].role < r->path_role) r->path_role = routes[i].role;
     r->path_known = 1;
     const char *m = routes[i].method;
     if (!r->route && (strcmp(m, method) == 0 || (head && strcmp(m, "GET") == 0))) {
@@ -651,6 +657,52 @@ static void peer_of(struct MHD_Connection *c, char *buf, size_t n)
     inet_ntop(AF_INET6, &((const struct sockaddr_in6 *)sa)->sin6_addr, buf, (socklen_t)n);
 }
 
+/* The job and result routes (by their access-log names, which the scheduler counts): without a
+ * job queue they answer 503. */
+static int needs_queue(const char *log)
+{
+  static const char *const names[] = {"jobs", "results", "mask", "mesh"};
+  for (size_t i = 0; log && i < sizeof names / sizeof names[0]; i++)
+    if (strcmp(log, names[i]) == 0) return 1;
+  return 0;
+}
+
+/* The access check (http_auth token; docs/api.md "Access control"), at the first call, after
+ * routing: an OPEN route (and METRICS with metrics_auth none) needs nothing; every other
+ * request, a route's, another method's on a known path (405) or an unknown path's (404), needs
+ * a valid token, so that a client without one learns nothing of the routes: 401 everywhere.
+ * With a valid token the route's role decides (a read token on an ADMIN route: 403), and a 404
+ * or 405 stays that. Returns 1 with r->resp set when refused; r->token gets the token's name. */
+static enum auth_role role_needed(const struct http *h, enum http_role role)
+{
+  switch (role) {
+  case HTTP_ROLE_OPEN: return AUTH_ROLE_NONE;
+  case HTTP_ROLE_ADMIN: return AUTH_ROLE_ADMIN;
+  case HTTP_ROLE_METRICS: return h->ctx->cfg->metrics_auth == CFG_AUTH_TOKEN ? AUTH_ROLE_READ : AUTH_ROLE_NONE;
+  default: return AUTH_ROLE_READ;
+  }
+}
+
+static int refused(struct http *h, struct MHD_Connection *c, struct request *r)
+{
+  enum auth_role need = r->route ? role_needed(h, r->route->role)
+                        : r->path_known ? role_needed(h, r->path_role) : AUTH_ROLE_READ;
+  if (need == AUTH_ROLE_NONE) return 0;
+  const char *hdr = MHD_lookup_connection_value(c, MHD_HEADER_KIND, MHD_HTTP_HEADER_AUTHORIZATION);
+  enum auth_verdict v = auth_check(h->auth, hdr, need, r->token, sizeof r->token);
+  if (v == AUTH_OK) return 0;
+  if (v == AUTH_FORBIDDEN) {
+    http_errorf(&r->resp, 403, "forbidden", "the token \"%s\" (role read) may not %s here", r->token,
+                r->head ? "HEAD" : r->route ? r->route->method : "do this");
+    return 1;
+  }
+  http_errorf(&r->resp, 401, "unauthorized", "%s", v == AUTH_MISSING ? "a bearer token is required (Authorization: Bearer <token>)"
+                                                                   : "the bearer token is malformed, unknown or revoked");
+  http_header_add(&r->resp, "WWW-Authenticate", v == AUTH_MISSING ? "Bearer realm=\"tetrapacs\""
+                                                                 : "Bearer realm=\"tetrapacs\", error=\"invalid_token\"");
+  return 1;
+}
+
 static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const char *url,
                                   const char *method, const char *version, const char *upload,
                                   size_t *upload_size, void **con_cls)
@@ -670,6 +722,7 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
     if (match_route(r, url, method) != 0) return MHD_NO;
     const char *prof = MHD_lookup_connection_value(c, MHD_GET_ARGUMENT_KIND, "profile");
     snprintf(r->query_profile, sizeof r->query_profile, "%s", prof ? prof : "");
+    if (h->auth && refused(h, c, r)) return send_answer(c, r);  /* before the body is read */
     const char *cl = MHD_lookup_connection_value(c, MHD_HEADER_KIND, MHD_HTTP_HEADER_CONTENT_LENGTH);
     if (cl) {
       const char *s = cl;
@@ -711,7 +764,7 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
     http_errorf(&r->resp, 413, "payload_too_large", "request body over %d bytes", HTTP_BODY_MAX);
   } else if (r->route) {
     struct http_req q = {method, r->path, h->ctx, r->params, r->body, r->len, c, r};
-    if (!h->ctx->jobq && r->route->log)
+    if (!h->ctx->jobq && needs_queue(r->route->log))
       http_errorf(&r->resp, 503, "unavailable", "the job queue is not running");
     else
       r->route->handler(&q, &r->resp);
@@ -723,6 +776,29 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
   return send_answer(c, r);
 }
 
+/* Every request's access-log row: the route's name (the table's log column; a route without
+ * one: its pattern after /api/v1/; no route: "unknown"), the series of a /series/{uid} path (or
+ * the handler's resp.log_series), the token's name. */
+static void log_access(struct http *h, struct request *r)
+{
+  struct jobq_access a;
+  memset(&a, 0, sizeof a);
+  a.at = r->t0;
+  const char *name = r->log;
+  if (!name && r->route) name = strncmp(r->route->pattern, "/api/v1/", 8) == 0 ? r->route->pattern + 8 : r->route->pattern;
+  snprintf(a.route, sizeof a.route, "%s", name ? name : "unknown");
+  const char *uid = r->resp.log_series;
+  if (!uid[0] && r->route && strncmp(r->route->pattern, "/api/v1/series/{uid}", 20) == 0) uid = param_of(&r->params, "uid");
+  snprintf(a.series_uid, sizeof a.series_uid, "%s", uid ? uid : "");
+  snprintf(a.profile, sizeof a.profile, "%s", r->resp.log_profile[0] ? r->resp.log_profile : r->query_profile);
+  snprintf(a.requester, sizeof a.requester, "%s", r->peer);
+  snprintf(a.token_name, sizeof a.token_name, "%s", r->token);
+  a.status = (int)r->resp.status;
+  a.bytes = r->head ? 0 : r->bytes;
+  a.latency_ms = (now_s() - r->t0) * 1000.0;
+  alog_add(h->alog, &a);
+}
+
 static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls, enum MHD_RequestTerminationCode toe)
 {
   (void)c;
@@ -731,20 +807,7 @@ static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls, en
   struct request *r = *con_cls;
   if (!r) return;
   *con_cls = NULL;
-  if (r->log && h->alog) {
-    struct jobq_access a;
-    memset(&a, 0, sizeof a);
-    a.at = r->t0;
-    snprintf(a.route, sizeof a.route, "%s", r->log);
-    const char *uid = r->resp.log_series[0] ? r->resp.log_series : param_of(&r->params, "uid");
-    snprintf(a.series_uid, sizeof a.series_uid, "%s", uid ? uid : "");
-    snprintf(a.profile, sizeof a.profile, "%s", r->resp.log_profile[0] ? r->resp.log_profile : r->query_profile);
-    snprintf(a.requester, sizeof a.requester, "%s", r->peer);
-    a.status = (int)r->resp.status;
-    a.bytes = r->head ? 0 : r->bytes;
-    a.latency_ms = (now_s() - r->t0) * 1000.0;
-    alog_add(h->alog, &a);
-  }
+  if (h->alog) log_access(h, r);
   if (r->resp.fd >= 0) close(r->resp.fd);
   cJSON_Delete(r->resp.body);
   cJSON_Delete(r->json);
@@ -790,6 +853,15 @@ int http_start(struct http_ctx *ctx, struct http **out, char *err, size_t errlen
     snprintf(err, errlen, "cannot start the access log: %s", tp_strerror(rc));
     goto fail;
   }
+  if (ctx->cfg->http_auth == CFG_AUTH_TOKEN) {
+    /* the tokens of the index (refreshed every second: a revocation holds within about 1 s) */
+    char db[4200], why[512] = "";
+    snprintf(db, sizeof db, "%s/index.sqlite", ctx->cfg->data_dir);
+    if ((rc = auth_open(db, 1000, &h->auth, why, sizeof why))) {
+      snprintf(err, errlen, "cannot read the API tokens: %s", why);
+      goto fail;
+    }
+  }
   h->d = MHD_start_daemon(MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_ERROR_LOG | MHD_USE_EPOLL,
                           (uint16_t)ctx->cfg->http_port, NULL, NULL, on_request, h,
                           MHD_OPTION_EXTERNAL_LOGGER, on_mhd_log, NULL,
@@ -806,6 +878,7 @@ int http_start(struct http_ctx *ctx, struct http **out, char *err, size_t errlen
   *out = h;
   return 0;
 fail:
+  auth_close(h->auth);
   alog_stop(h->alog);
   if (h->data_fd >= 0) close(h->data_fd);
   free(h);
@@ -817,6 +890,7 @@ void http_stop(struct http *h)
   if (!h) return;
   MHD_stop_daemon(h->d);
   alog_stop(h->alog);  /* after the daemon: every completed request has queued its row */
+  auth_close(h->auth);
   if (h->data_fd >= 0) close(h->data_fd);
   free(h);
 }

@@ -405,6 +405,7 @@ static int daemon_setup(void **state)
   snprintf(fq.jobs[0].reason, sizeof fq.jobs[0].reason, "seed point outside the volume or the object");
 
   cfg_defaults(&cfg);
+  cfg.http_auth = CFG_AUTH_NONE;  /* no token table here: tokens are server_auth's and api_auth's */
   snprintf(cfg.http_bind, sizeof cfg.http_bind, "127.0.0.1");
   snprintf(cfg.data_dir, sizeof cfg.data_dir, "%s", data_dir);
   cfg.http_port = free_port();

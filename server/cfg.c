@@ -10,6 +10,7 @@
 #include <cjson/cJSON.h>
 #include <errno.h>
 #include <limits.h>
+#include <netdb.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -251,26 +252,79 @@ static int set_sync(struct cfg *c, const char *v, char *err, size_t errlen)
   return 0;
 }
 
-/* "a.b.c.d" or "a.b.c.d/n" -> address and mask (host order); 0 or -1. */
-static int parse_cidr(const char *s, uint32_t *addr, uint32_t *mask)
+/* "addr" or "addr/n", IPv4 or IPv6 -> n (IPv4 as IPv4-mapped IPv6, prefix + 96); 0 or -1. */
+int cfg_parse_net(const char *s, struct cfg_net *n)
 {
-  char ip[INET_ADDRSTRLEN];
+  char ip[INET6_ADDRSTRLEN];
   const char *slash = strchr(s, '/');
-  size_t n = slash ? (size_t)(slash - s) : strlen(s);
-  long bits = 32;
-  if (n >= sizeof ip) return -1;
-  memcpy(ip, s, n);
-  ip[n] = 0;
+  size_t len = slash ? (size_t)(slash - s) : strlen(s);
+  if (len == 0 || len >= sizeof ip) return -1;
+  memcpy(ip, s, len);
+  ip[len] = 0;
+  struct in_addr v4;
+  int is4 = inet_pton(AF_INET, ip, &v4) == 1;
+  memset(n, 0, sizeof *n);
+  if (is4) {
+    n->addr[10] = n->addr[11] = 0xff;
+    memcpy(n->addr + 12, &v4, 4);
+  } else if (inet_pton(AF_INET6, ip, n->addr) != 1) {
+    return -1;
+  }
+  long bits = is4 ? 32 : 128;
   if (slash) {
     char *end;
     errno = 0;
     bits = strtol(slash + 1, &end, 10);
-    if (end == slash + 1 || *end || errno || bits < 0 || bits > 32) return -1;
+    if (end == slash + 1 || *end || errno || bits < 0 || bits > (is4 ? 32 : 128)) return -1;
   }
-  struct in_addr in;
-  if (inet_pton(AF_INET, ip, &in) != 1) return -1;
-  *mask = bits == 0 ? 0 : 0xffffffffu << (32 - bits);
-  *addr = ntohl(in.s_addr) & *mask;
+  /* an IPv4-mapped IPv6 address is the IPv4 address (its range too, when it stays inside ::ffff:0:0/96) */
+  n->bits = (int)(is4 ? bits + 96 : bits);
+  for (int i = 0; i < 16; i++) {
+    int keep = n->bits - 8 * i;
+    if (keep <= 0) n->addr[i] = 0;
+    else if (keep < 8) n->addr[i] &= (unsigned char)(0xff << (8 - keep));
+  }
+  return 0;
+}
+
+static int net_contains(const struct cfg_net *net, const unsigned char a[16])
+{
+  int full = net->bits / 8, rest = net->bits % 8;
+  if (memcmp(net->addr, a, (size_t)full) != 0) return 0;
+  return rest == 0 || (net->addr[full] == (a[full] & (unsigned char)(0xff << (8 - rest))));
+}
+
+/* A host name: every address it resolves to now (getaddrinfo, both families), each a /128. */
+static int resolve_host(struct cfg_caller *e, char *err, size_t errlen)
+{
+  struct addrinfo hints, *res = NULL;
+  memset(&hints, 0, sizeof hints);
+  hints.ai_family = AF_UNSPEC;
+  hints.ai_socktype = SOCK_STREAM;
+  int g = getaddrinfo(e->host, NULL, &hints, &res);
+  if (g != 0)
+    return fail(err, errlen, "allowed_callers: host \"%s\" does not resolve (%s); use its address or fix the name",
+                e->host, g == EAI_SYSTEM ? strerror(errno) : gai_strerror(g));
+  e->n_addrs = 0;
+  for (struct addrinfo *ai = res; ai; ai = ai->ai_next) {
+    struct cfg_net n;
+    memset(&n, 0, sizeof n);
+    n.bits = 128;
+    if (ai->ai_family == AF_INET) {
+      n.addr[10] = n.addr[11] = 0xff;
+      memcpy(n.addr + 12, &((struct sockaddr_in *)ai->ai_addr)->sin_addr, 4);
+    } else if (ai->ai_family == AF_INET6) {
+      memcpy(n.addr, &((struct sockaddr_in6 *)ai->ai_addr)->sin6_addr, 16);
+    } else {
+      continue;
+    }
+    int dup = 0;
+    for (int i = 0; i < e->n_addrs; i++) dup |= memcmp(e->addrs[i].addr, n.addr, 16) == 0;
+    if (!dup && e->n_addrs < CFG_CALLER_ADDRS) e->addrs[e->n_addrs++] = n;
+  }
+  freeaddrinfo(res);
+  if (e->n_addrs == 0)
+    return fail(err, errlen, "allowed_callers: host \"%s\" resolves to no IPv4 or IPv6 address%s", e->host, "");
   return 0;
 }
 
@@ -281,14 +335,25 @@ static int add_caller(struct cfg *c, const char *aet, const char *host, char *er
   if (!aet_ok(aet, 1)) return fail(err, errlen, "allowed_callers: bad AE title \"%s\"%s", aet, "");
   if (!*host || strlen(host) >= sizeof c->allowed[0].host)
     return fail(err, errlen, "allowed_callers: bad host \"%s\"%s", host, "");
-  /* the peer address is compared as a number: a host name would match no caller, ever */
-  uint32_t a, m;
-  if (strcmp(host, "*") != 0 && parse_cidr(host, &a, &m) != 0)
-    return fail(err, errlen, "allowed_callers: host \"%s\" is not a numeric IPv4 address, an IPv4 range "
-                "(a.b.c.d/n) or *%s", host, "");
-  struct cfg_caller *e = &c->allowed[c->n_allowed++];
-  strcpy(e->aet, aet);
-  strcpy(e->host, host);
+  struct cfg_caller e;
+  memset(&e, 0, sizeof e);
+  strcpy(e.aet, aet);
+  strcpy(e.host, host);
+  if (strcmp(host, "*") == 0) {
+    e.any_host = 1;
+  } else if (cfg_parse_net(host, &e.addrs[0]) == 0) {
+    e.n_addrs = 1;
+  } else if (strchr(host, '/') || strchr(host, ':')) {
+    return fail(err, errlen, "allowed_callers: host \"%s\" is not a valid address or range (a.b.c.d/n, "
+                "IPv6/n)%s", host, "");
+  } else {
+    /* a name is resolved once, here: the listener matches numeric peer addresses only (no
+     * reverse lookup per association, which a slow resolver would stall) */
+    int rc = resolve_host(&e, err, errlen);
+    if (rc) return rc;
+    e.is_name = 1;
+  }
+  c->allowed[c->n_allowed++] = e;
   return 0;
 }
 
@@ -400,14 +465,14 @@ static int parse_long(const char *s, long *out)
 int cfg_caller_allowed(const struct cfg *c, const char *aet, const char *host)
 {
   if (c->n_allowed == 0) return 1;
+  struct cfg_net peer;
+  int have_peer = host && cfg_parse_net(host, &peer) == 0 && !strchr(host, '/');
   for (size_t i = 0; i < c->n_allowed; i++) {
     const struct cfg_caller *e = &c->allowed[i];
-    int a = strcmp(e->aet, "*") == 0 || (aet && strcmp(e->aet, aet) == 0);
-    uint32_t ea, em, pa, pm;
-    int h = strcmp(e->host, "*") == 0 ||
-            (host && parse_cidr(e->host, &ea, &em) == 0 && parse_cidr(host, &pa, &pm) == 0 && pm == 0xffffffffu &&
-             (pa & em) == ea);
-    if (a && h) return 1;
+    if (!(strcmp(e->aet, "*") == 0 || (aet && strcmp(e->aet, aet) == 0))) continue;
+    if (e->any_host) return 1;
+    for (int j = 0; have_peer && j < e->n_addrs; j++)
+      if (net_contains(&e->addrs[j], peer.addr)) return 1;
   }
   return 0;
 }

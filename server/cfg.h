@@ -31,9 +31,23 @@ struct cfg_auto {
   char profile[32];           /* a job profile (proto/jobspec.h) */
 };
 
+#define CFG_CALLER_ADDRS 16  /* addresses kept for one allowed_callers host name */
+
+/* One address range of an allow-list entry: IPv6, an IPv4 address held as IPv4-mapped
+ * (::ffff:a.b.c.d, its prefix length + 96), so that one comparison serves both families. */
+struct cfg_net {
+  unsigned char addr[16];     /* network order, bits beyond the prefix zero */
+  int bits;                   /* prefix length 0..128 */
+};
+
 struct cfg_caller {
   char aet[CFG_AET_MAX + 1];  /* calling AE title or "*" */
-  char host[256];             /* numeric IPv4 address, IPv4 range "a.b.c.d/n", or "*" */
+  char host[256];             /* as written: numeric IPv4 or IPv6 address, a range "addr/n", a host
+                                 name (resolved once, at start-up), or "*" */
+  int any_host;               /* host is "*" */
+  int is_name;                /* host is a name; addrs holds what it resolved to */
+  int n_addrs;                /* 1 for an address or range; 1..CFG_CALLER_ADDRS for a name */
+  struct cfg_net addrs[CFG_CALLER_ADDRS];
 };
 
 struct cfg {
@@ -91,10 +105,13 @@ int cfg_load_text(struct cfg *c, const char *text, const char *origin, char *err
  * exists), then the flags. Returns 0, 1 if --help or --version was printed to stdout (caller
  * exits 0), or TP_ECONFIG / TP_EINVAL with detail in err. */
 int cfg_from_args(struct cfg *c, int argc, char **argv, char *err, size_t errlen);
-/* 1 if a caller (calling AE title, numeric peer address) may associate: the list is empty, or
- * one entry matches both (the AE title exact or "*"; the address equal, inside the entry's range,
- * or "*"). */
+/* 1 if a caller (calling AE title, numeric IPv4 or IPv6 peer address) may associate: the list is
+ * empty, or one entry matches both (the AE title exact or "*"; the address inside one of the
+ * entry's ranges, or "*"). An IPv4-mapped IPv6 peer (::ffff:a.b.c.d) is the IPv4 peer a.b.c.d. */
 int cfg_caller_allowed(const struct cfg *c, const char *aet, const char *host);
+/* Parses a numeric IPv4 or IPv6 address, or a range "addr/n", into n (IPv4 as IPv4-mapped).
+ * 0, or -1 when s is neither. */
+int cfg_parse_net(const char *s, struct cfg_net *n);
 /* The number of worker slots (workers, or the cores when 0) and threads per job. */
 int cfg_workers(const struct cfg *c);
 int cfg_job_threads(const struct cfg *c);

@@ -17,8 +17,12 @@
 #include "alog.h"
 #include "auth.h"
 #include "api_health.h"
+#include "api_instances.h"
 #include "api_jobs.h"
+#include "api_report.h"
 #include "api_results.h"
+#include "api_series.h"
+#include "api_studies.h"
 #include "jobq.h"
 #include "log.h"
 #include "tp_err.h"
@@ -58,6 +62,13 @@ static const struct route routes[] = {
   {"GET", "/api/v1/jobs", api_jobs_list, "jobs", HTTP_ROLE_READ},
   {"GET", "/api/v1/jobs/{id}", api_jobs_get, "jobs", HTTP_ROLE_READ},
   {"DELETE", "/api/v1/jobs/{id}", api_jobs_delete, "jobs", HTTP_ROLE_ADMIN},
+  {"GET", "/api/v1/studies", api_studies_list, "studies", HTTP_ROLE_READ},
+  {"GET", "/api/v1/studies/{uid}", api_studies_get, "study", HTTP_ROLE_READ},
+  {"GET", "/api/v1/studies/{uid}/series", api_studies_series, "study_series", HTTP_ROLE_READ},
+  {"GET", "/api/v1/series/{uid}", api_series_get, "series", HTTP_ROLE_READ},
+  {"GET", "/api/v1/series/{uid}/instances", api_instances_list, "instances", HTTP_ROLE_READ},
+  {"GET", "/api/v1/instances/{uid}/file", api_instances_file, "instance_file", HTTP_ROLE_READ},
+  {"GET", "/api/v1/series/{uid}/report", api_report_get, "report", HTTP_ROLE_READ},
 };
 #define NROUTES (sizeof routes / sizeof routes[0])
 
@@ -433,6 +444,24 @@ const char *http_query(const struct http_req *req, const char *key)
   return q.found ? q.value : NULL;
 }
 
+struct query_each { int (*cb)(void *, const char *, const char *); void *arg; int rc; };
+
+static enum MHD_Result on_query_each(void *cls, enum MHD_ValueKind kind, const char *key, const char *value)
+{
+  (void)kind;
+  struct query_each *q = cls;
+  q->rc = q->cb(q->arg, key, value ? value : "");
+  return q->rc ? MHD_NO : MHD_YES;
+}
+
+int http_query_each(const struct http_req *req, int (*cb)(void *arg, const char *key, const char *value), void *arg)
+{
+  if (!req->conn) return 0;
+  struct query_each q = {cb, arg, 0};
+  MHD_get_connection_values(req->conn, MHD_GET_ARGUMENT_KIND, on_query_each, &q);
+  return q.rc;
+}
+
 const char *http_header(const struct http_req *req, const char *name)
 {
   if (!req->conn) return NULL;
@@ -461,13 +490,15 @@ int http_body_json(const struct http_req *req, struct http_resp *resp, const str
 
 /* ---- files ---- */
 
-/* Opens rel (under "results/", plain components) below dfd without following any symbolic
- * link: 0 and *fd, TP_EPATH for a path we never serve, TP_ENOENT if absent, TP_EIO. */
-static int open_below(int dfd, const char *rel, int *fd)
+/* Opens rel (under root: "results/" or "dicom/", plain components) below dfd without following
+ * any symbolic link: 0 and *fd, TP_EPATH for a path we never serve, TP_ENOENT if absent, TP_EIO. */
+static int open_below(int dfd, const char *root, const char *rel, int *fd)
 {
   char buf[1024];
   *fd = -1;
-  if (strncmp(rel, "results/", 8) != 0 || strlen(rel) >= sizeof buf) return TP_EPATH;
+  if ((strcmp(root, "results/") != 0 && strcmp(root, "dicom/") != 0) || strncmp(rel, root, strlen(root)) != 0 ||
+      strlen(rel) >= sizeof buf)
+    return TP_EPATH;
   strcpy(buf, rel);
   int cur = dfd, rc = 0;
   char *save = NULL, *comp = strtok_r(buf, "/", &save);
@@ -493,14 +524,16 @@ static int open_below(int dfd, const char *rel, int *fd)
   return rc ? rc : TP_EPATH;
 }
 
-int http_resp_file(const struct http_req *req, struct http_resp *resp, const struct http_file *f)
+/* http_resp_file and http_resp_dicom_file: f below root ("results/" or "dicom/"). */
+static int resp_file_under(const struct http_req *req, struct http_resp *resp, const struct http_file *f,
+                           const char *root)
 {
   struct request *r = req->impl;
   int fd = -1;
-  int rc = open_below(r->h->data_fd, f->rel_path, &fd);
+  int rc = open_below(r->h->data_fd, root, f->rel_path, &fd);
   if (rc == TP_EPATH) {
-    log_warn("http", "result path refused path=\"%s\"", f->rel_path);
-    return http_errorf(resp, 500, "unsafe_path", "the result's path is refused");
+    log_warn("http", "file path refused path=\"%s\"", f->rel_path);
+    return http_errorf(resp, 500, "unsafe_path", "the file's path is refused");
   }
   struct stat st;
   if (rc == 0 && fstat(fd, &st) != 0) rc = TP_EIO;
@@ -508,12 +541,13 @@ int http_resp_file(const struct http_req *req, struct http_resp *resp, const str
   if (rc == 0 && (int64_t)st.st_size != f->size) rc = TP_ENOENT;  /* being replaced */
   if (rc) {
     if (fd >= 0) close(fd);
-    if (rc == TP_EIO) log_warn("http", "result not readable or not a regular file path=\"%s\"", f->rel_path);
-    http_errorf(resp, 503, "result_replaced", "result being replaced, retry");
+    if (rc == TP_EIO) log_warn("http", "file not readable or not a regular file path=\"%s\"", f->rel_path);
+    if (strcmp(root, "dicom/") == 0) http_errorf(resp, 503, "file_replaced", "file being replaced, retry");
+    else http_errorf(resp, 503, "result_replaced", "result being replaced, retry");
     http_header_add(resp, "Retry-After", "1");
     return 0;
   }
-  char etag[40], lm[32];
+  char etag[72], lm[32];  /* a hash of up to 64 hex digits (SHA-256 rows of schema version 1) */
   snprintf(etag, sizeof etag, "\"%s\"", f->hash);
   time_t mtime = (time_t)f->mtime;
   http_date_format(mtime, lm, sizeof lm);
@@ -560,6 +594,16 @@ int http_resp_file(const struct http_req *req, struct http_resp *resp, const str
   resp->len = b - a + 1;
   snprintf(resp->content_type, sizeof resp->content_type, "%s", f->content_type);
   return 0;
+}
+
+int http_resp_file(const struct http_req *req, struct http_resp *resp, const struct http_file *f)
+{
+  return resp_file_under(req, resp, f, "results/");
+}
+
+int http_resp_dicom_file(const struct http_req *req, struct http_resp *resp, const struct http_file *f)
+{
+  return resp_file_under(req, resp, f, "dicom/");
 }
 
 /* ---- the request's life ---- */

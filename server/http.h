@@ -112,6 +112,9 @@ const char *http_param(const struct http_req *req, const char *name);
 /* A query-string argument (decoded; borrowed for the request); NULL if absent. A key present
  * without a value ("?profile") gives "". */
 const char *http_query(const struct http_req *req, const char *key);
+/* Calls cb for each query-string argument in order (decoded, borrowed; a key without a value
+ * gives ""); a non-zero return of cb stops the walk and is returned. */
+int http_query_each(const struct http_req *req, int (*cb)(void *arg, const char *key, const char *value), void *arg);
 /* A request header (borrowed for the request); NULL if absent. */
 const char *http_header(const struct http_req *req, const char *name);
 /* The request body parsed as JSON (cached, owned by the request): 0 and *out (NULL if the body
@@ -121,7 +124,8 @@ int http_body_json(const struct http_req *req, struct http_resp *resp, const str
 
 /* What http_resp_file serves. */
 struct http_file {
-  const char *rel_path;         /* relative to the data directory; must be under "results/" */
+  const char *rel_path;         /* relative to the data directory: under "results/" (or "dicom/",
+                                 * http_resp_dicom_file) */
   int64_t size;                 /* expected size (the result row's) */
   const char *hash;             /* content hash: the ETag is "<hash>" */
   double mtime;                 /* Last-Modified (Unix s) */
@@ -136,6 +140,9 @@ struct http_file {
  * A path outside results/ is 500 (a bug: never served); a missing file or one of another size
  * (being replaced) is 503 with Retry-After: 1. Returns 0. */
 int http_resp_file(const struct http_req *req, struct http_resp *resp, const struct http_file *f);
+/* The same for a stored instance: f->rel_path must be below DATA/dicom (else 500); a missing
+ * file or one of another size is 503 file_replaced with Retry-After: 1. */
+int http_resp_dicom_file(const struct http_req *req, struct http_resp *resp, const struct http_file *f);
 
 /* ---- pure helpers (no socket; unit-tested) ---- */
 

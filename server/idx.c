@@ -58,6 +58,33 @@ int idx_series_files(struct idx *ix, const char *series_uid, int (*cb)(void *arg
   return ix->ops->series_files ? ix->ops->series_files(ix, series_uid, cb, arg) : TP_ENOTSUP;
 }
 
+int idx_query_studies(struct idx *ix, const struct idx_study_query *q, idx_study_cb cb, void *arg, int64_t *total)
+{
+  return ix->ops->query_studies ? ix->ops->query_studies(ix, q, cb, arg, total) : TP_ENOTSUP;
+}
+
+int idx_study_get(struct idx *ix, const char *study_uid, struct idx_study *out)
+{
+  return ix->ops->study_get ? ix->ops->study_get(ix, study_uid, out) : TP_ENOTSUP;
+}
+
+int idx_study_series(struct idx *ix, const char *study_uid, idx_series_cb cb, void *arg)
+{
+  return ix->ops->study_series ? ix->ops->study_series(ix, study_uid, cb, arg) : TP_ENOTSUP;
+}
+
+int idx_series_instances(struct idx *ix, const char *series_uid, long limit, long offset, idx_inst_cb cb, void *arg,
+                         int64_t *total)
+{
+  return ix->ops->series_instances ? ix->ops->series_instances(ix, series_uid, limit, offset, cb, arg, total)
+                                   : TP_ENOTSUP;
+}
+
+int idx_instance_get(struct idx *ix, const char *sop_uid, struct idx_inst *out)
+{
+  return ix->ops->instance_get ? ix->ops->instance_get(ix, sop_uid, out) : TP_ENOTSUP;
+}
+
 void idx_close(struct idx *ix)
 {
   if (ix) ix->ops->close(ix);

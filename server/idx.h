@@ -23,6 +23,8 @@ struct idx_instance {
   const char *sop_uid, *sop_class_uid, *transfer_syntax_uid;
   int has_instance_number; long instance_number;
   const char *image_position;  /* "x\y\z" or NULL */
+  const char *pixel_spacing;   /* (0028,0030) "row\column" mm, or NULL */
+  const char *image_orientation;  /* (0020,0037) six numbers "a\b\c\d\e\f", or NULL */
   long rows, columns;          /* 0 = absent */
   const char *path;            /* relative to the data directory */
   int64_t size;
@@ -54,7 +56,53 @@ struct idx_series {
   int stable;                  /* 0 receiving, 1 stable */
   double last_instance_at;     /* Unix s */
   int64_t instances;
+  char description[129];       /* (0008,103E), "" if absent (idx_series_get and idx_study_series) */
+  int has_number; long number; /* (0020,0011) */
 };
+
+/* ---- the read-only queries of the REST API (idx_query_studies ...) ---- */
+
+/* A study query (GET /api/v1/studies). Each match string is NULL (no filter) or an SQL pattern
+ * already translated from DICOM matching by the caller (api_studies.h): *_glob compared with
+ * GLOB (case-sensitive), patient_name_like with LIKE ... ESCAPE '\' (ASCII case-insensitive).
+ * Dates are "YYYYMMDD" or NULL (an open end); both NULL: no date filter. Every value is bound as
+ * a parameter, never pasted into the SQL. */
+struct idx_study_query {
+  const char *patient_id_glob;
+  const char *patient_name_like;
+  const char *accession_glob;
+  const char *modality_glob;     /* matches a study with at least one series of that modality */
+  const char *date_from, *date_to;  /* inclusive */
+  long limit, offset;
+};
+
+/* One study as listed (newest StudyDate first). */
+struct idx_study {
+  char study_uid[65];
+  char patient_id[65], patient_name[325];
+  char study_date[17], study_description[129], accession_number[65];
+  char modalities[128];        /* distinct modalities of its series, "\"-separated, sorted */
+  int64_t n_series, n_instances;
+};
+
+/* One instance of a series (idx_series_instances, idx_instance_get). */
+struct idx_inst {
+  char sop_uid[65];
+  int has_instance_number; long instance_number;
+  char image_position[96];     /* "" if absent */
+  char pixel_spacing[64];      /* "" if absent (or a row of schema version < 5) */
+  char image_orientation[160]; /* "" if absent */
+  long rows, columns;          /* 0 = absent */
+  int64_t size;
+  char hash[65];
+  double received_at;
+  char path[512];              /* relative to the data directory */
+  char series_uid[65];
+};
+
+typedef int (*idx_study_cb)(void *arg, const struct idx_study *s);
+typedef int (*idx_series_cb)(void *arg, const struct idx_series *s);
+typedef int (*idx_inst_cb)(void *arg, const struct idx_inst *in);
 
 struct idx;
 
@@ -77,6 +125,12 @@ struct idx_ops {
   int (*status)(struct idx *, char *msg, size_t msglen);
   int (*series_get)(struct idx *, const char *series_uid, struct idx_series *out);
   int (*series_files)(struct idx *, const char *series_uid, int (*cb)(void *, const char *path), void *arg);
+  int (*query_studies)(struct idx *, const struct idx_study_query *q, idx_study_cb cb, void *arg, int64_t *total);
+  int (*study_get)(struct idx *, const char *study_uid, struct idx_study *out);
+  int (*study_series)(struct idx *, const char *study_uid, idx_series_cb cb, void *arg);
+  int (*series_instances)(struct idx *, const char *series_uid, long limit, long offset, idx_inst_cb cb, void *arg,
+                          int64_t *total);
+  int (*instance_get)(struct idx *, const char *sop_uid, struct idx_inst *out);
   void (*close)(struct idx *);
 };
 
@@ -118,6 +172,23 @@ int idx_series_get(struct idx *ix, const char *series_uid, struct idx_series *ou
 /* Calls cb with the path (relative to the data directory) of every instance of a series, in
  * no particular order; a non-zero return of cb stops the walk and is returned. */
 int idx_series_files(struct idx *ix, const char *series_uid, int (*cb)(void *arg, const char *path), void *arg);
+/* The read-only queries below run on reader connections of their own (a backend may keep one
+ * per thread or a small pool): they never wait for a write and never block each other. A
+ * callback must not call back into the index. A backend without them answers TP_ENOTSUP. */
+/* The studies matching q, newest StudyDate first (then newest indexed first), at most q->limit
+ * from q->offset; *total (may be NULL) is the number of all matches. */
+int idx_query_studies(struct idx *ix, const struct idx_study_query *q, idx_study_cb cb, void *arg, int64_t *total);
+/* One study: 0 and *out, or TP_ENOENT. */
+int idx_study_get(struct idx *ix, const char *study_uid, struct idx_study *out);
+/* The series of a study by SeriesNumber (absent last), then Series Instance UID; TP_ENOENT if
+ * the study is unknown. */
+int idx_study_series(struct idx *ix, const char *study_uid, idx_series_cb cb, void *arg);
+/* The instances of a series by InstanceNumber (absent last), then SOP Instance UID, at most limit
+ * (< 0: all) from offset; *total (may be NULL) their number. TP_ENOENT if the series is unknown. */
+int idx_series_instances(struct idx *ix, const char *series_uid, long limit, long offset, idx_inst_cb cb, void *arg,
+                         int64_t *total);
+/* One instance by SOP Instance UID: 0 and *out, or TP_ENOENT. */
+int idx_instance_get(struct idx *ix, const char *sop_uid, struct idx_inst *out);
 /* Finishes pending writes and closes. NULL is a no-op. */
 void idx_close(struct idx *ix);
 

@@ -49,7 +49,9 @@
  * to receiving after a power loss.
  * A reader connection, guarded by a mutex, serves lookups and counts; in WAL mode it never
  * blocks the writer. It may see a row committed but not yet synced; ingest holds the SOP's stripe
- * lock until the put returned (synced), so no duplicate of such a row is answered meanwhile. */
+ * lock until the put returned (synced), so no duplicate of such a row is answered meanwhile.
+ * The REST API's queries (studies, series, instances) have a pool of reader connections of
+ * their own: see "the read-only queries of the REST API" below. */
 #include "idx_sqlite.h"
 
 #include "log.h"
@@ -68,6 +70,7 @@
 #include <string.h>
 #include <time.h>
 
+#define NREADERS 4                /* reader connections of the API's queries (see "read-only queries") */
 #define NSYNCERS 4                /* WAL flushes that may be in progress at once (see DESIGN) */
 /* what every refusal after a failed WAL flush tells the caller, and health the operator */
 #define STOPPED "the index takes no writes until tetrapacsd is restarted"
@@ -129,6 +132,8 @@ struct idx_sqlite {
   sqlite3_stmt *s_patient, *s_study, *s_series, *s_insert, *s_replace, *s_sweep;
   sqlite3_stmt *s_find, *s_counts, *s_setfile, *s_newest, *s_since, *s_remove, *s_dec;
   sqlite3_stmt *s_series_get, *s_series_files;
+  struct rconn *readers;          /* NREADERS of them (the API's queries) */
+  unsigned next_reader;           /* round robin of the threads' first connection */
   /* the batch's transaction control, prepared once (sqlite3_exec parses its SQL on every call) */
   sqlite3_stmt *s_begin, *s_commit, *s_savepoint, *s_release, *s_rollback_to;
 };
@@ -152,18 +157,19 @@ static const char SQL_SERIES[] =
   "instance_count = series.instance_count + excluded.instance_count RETURNING pk";
 static const char SQL_INSERT[] =
   "INSERT INTO instances(sop_uid, series_pk, sop_class_uid, transfer_syntax_uid, instance_number, "
-  "image_position, rows, columns, path, size, hash, received_at) "
-  "VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)";
+  "image_position, rows, columns, path, size, hash, received_at, pixel_spacing, image_orientation) "
+  "VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14)";
 static const char SQL_REPLACE[] =
   "UPDATE instances SET series_pk = ?2, sop_class_uid = ?3, transfer_syntax_uid = ?4, "
   "instance_number = ?5, image_position = ?6, rows = ?7, columns = ?8, path = ?9, size = ?10, "
-  "hash = ?11, received_at = ?12 WHERE sop_uid = ?1";
+  "hash = ?11, received_at = ?12, pixel_spacing = ?13, image_orientation = ?14 WHERE sop_uid = ?1";
 static const char SQL_SWEEP[] =
   "UPDATE series SET state = 'stable', stable_at = ?1 "
   "WHERE state = 'receiving' AND last_instance_at <= ?2 RETURNING series_uid, instance_count, modality, "
   "last_instance_at";
 static const char SQL_SERIES_GET[] =
-  "SELECT s.series_uid, t.study_uid, s.modality, s.state, s.last_instance_at, s.instance_count "
+  "SELECT s.series_uid, t.study_uid, s.modality, s.state, s.last_instance_at, s.instance_count, "
+  "s.series_description, s.series_number "
   "FROM series s JOIN studies t ON t.pk = s.study_pk WHERE s.series_uid = ?1";
 static const char SQL_SERIES_FILES[] =
   "SELECT i.path FROM instances i JOIN series s ON s.pk = i.series_pk WHERE s.series_uid = ?1";
@@ -183,6 +189,13 @@ static const char SQL_SINCE[] =
   "ORDER BY received_at DESC LIMIT ?2";
 
 static const char *nz(const char *s) { return s ? s : ""; }
+
+/* A text column, "" for NULL. */
+static const char *col_text(sqlite3_stmt *st, int i)
+{
+  const unsigned char *t = sqlite3_column_text(st, i);
+  return t ? (const char *)t : "";
+}
 
 static int dberr(sqlite3 *db, char *err, size_t errlen, const char *what)
 {
@@ -283,6 +296,11 @@ static int do_put(struct idx_sqlite *x, struct req *q)
   sqlite3_bind_int64(st, 10, in->size);
   sqlite3_bind_text(st, 11, nz(in->hash), -1, SQLITE_STATIC);
   sqlite3_bind_double(st, 12, in->received_at);
+  if (in->pixel_spacing && *in->pixel_spacing) sqlite3_bind_text(st, 13, in->pixel_spacing, -1, SQLITE_STATIC);
+  else sqlite3_bind_null(st, 13);
+  if (in->image_orientation && *in->image_orientation)
+    sqlite3_bind_text(st, 14, in->image_orientation, -1, SQLITE_STATIC);
+  else sqlite3_bind_null(st, 14);
   int rc = sqlite3_step(st);
   sqlite3_reset(st);
   if (rc == SQLITE_CONSTRAINT) {
@@ -708,6 +726,9 @@ static int sq_series_get(struct idx *ix, const char *series_uid, struct idx_seri
     out->stable = strcmp((const char *)sqlite3_column_text(st, 3), "stable") == 0;
     out->last_instance_at = sqlite3_column_double(st, 4);
     out->instances = sqlite3_column_int64(st, 5);
+    snprintf(out->description, sizeof out->description, "%s", col_text(st, 6));
+    out->has_number = sqlite3_column_type(st, 7) != SQLITE_NULL;
+    out->number = (long)sqlite3_column_int64(st, 7);
     ret = 0;
   } else {
     ret = rc == SQLITE_DONE ? TP_ENOENT : TP_EDB;
@@ -745,6 +766,321 @@ static int sq_series_files(struct idx *ix, const char *series_uid, int (*cb)(voi
   for (size_t i = 0; i < n; i++) free(v[i]);
   free(v);
   return ret;
+}
+
+/* ---- the read-only queries of the REST API ----
+ * They run on a pool of NREADERS reader connections (not on x->r, whose mutex the ingest
+ * path's lookups take): each connection has its own mutex and its own prepared statements,
+ * made at first use and kept. A thread takes the connection it was given at its first query
+ * (round robin, a thread-local hint), another idle one if that is busy, and waits for its own
+ * only when all are busy: libmicrohttpd's pool threads (4) each end up with a connection of
+ * their own, and no connection is ever used by two threads at once (SQLITE_OPEN_NOMUTEX). In
+ * WAL mode a reader never waits for the writer. The study list's SQL is assembled from fixed
+ * fragments, one statement per combination of filters present (FILTERS bits), so that each
+ * combination gets its own plan (an index on the one filtered column, not a scan with
+ * "?1 IS NULL OR ..."); user values are only ever bound. */
+
+enum { F_PID = 1, F_PNAME = 2, F_ACC = 4, F_MOD = 8, F_DATE = 16, FILTERS = 32 };
+enum { RQ_STUDY_GET, RQ_STUDY_PK, RQ_STUDY_SERIES, RQ_SERIES_PK, RQ_SERIES_COUNT, RQ_SERIES_INST, RQ_INST_GET, NRQ };
+
+static const char SQL_STUDY_COLS[] =
+  "SELECT t.study_uid, p.patient_id, p.patient_name, t.study_date, t.study_description, t.accession_number, "
+  "(SELECT group_concat(m, '\\') FROM (SELECT DISTINCT modality AS m FROM series WHERE study_pk = t.pk "
+  "AND modality <> '' ORDER BY m)), "
+  "(SELECT count(*) FROM series WHERE study_pk = t.pk), "
+  "(SELECT coalesce(sum(instance_count), 0) FROM series WHERE study_pk = t.pk) "
+  "FROM studies t JOIN patients p ON p.pk = t.patient_pk ";
+#define SERIES_COLS \
+  "SELECT s.series_uid, ?2, s.modality, s.state, s.last_instance_at, s.instance_count, s.series_description, " \
+  "s.series_number FROM series s "
+#define INST_COLS \
+  "SELECT i.sop_uid, i.instance_number, i.image_position, i.pixel_spacing, i.image_orientation, i.rows, " \
+  "i.columns, i.size, i.hash, i.received_at, i.path, ?2 FROM instances i "
+static const char *const rq_sql[NRQ] = {
+  [RQ_STUDY_GET] = NULL,  /* SQL_STUDY_COLS + "WHERE t.study_uid = ?1" (assembled at prepare) */
+  [RQ_STUDY_PK] = "SELECT pk FROM studies WHERE study_uid = ?1",
+  [RQ_STUDY_SERIES] = SERIES_COLS "WHERE s.study_pk = ?1 "
+                      "ORDER BY s.series_number IS NULL, s.series_number, s.series_uid",
+  [RQ_SERIES_PK] = "SELECT pk FROM series WHERE series_uid = ?1",
+  [RQ_SERIES_COUNT] = "SELECT count(*) FROM instances WHERE series_pk = ?1",
+  [RQ_SERIES_INST] = INST_COLS "WHERE i.series_pk = ?1 "
+                     "ORDER BY i.instance_number IS NULL, i.instance_number, i.sop_uid LIMIT ?3 OFFSET ?4",
+  [RQ_INST_GET] = "SELECT i.sop_uid, i.instance_number, i.image_position, i.pixel_spacing, i.image_orientation, "
+                  "i.rows, i.columns, i.size, i.hash, i.received_at, i.path, s.series_uid "
+                  "FROM instances i JOIN series s ON s.pk = i.series_pk WHERE i.sop_uid = ?1",
+};
+
+struct rconn {
+  pthread_mutex_t mu;
+  sqlite3 *db;
+  sqlite3_stmt *rq[NRQ];
+  sqlite3_stmt *list[FILTERS], *count[FILTERS];   /* the study list and its count, per filter set */
+};
+
+static _Thread_local int reader_hint = -1;
+
+static struct rconn *reader_take(struct idx_sqlite *x)
+{
+  if (reader_hint < 0)
+    reader_hint = (int)(__atomic_fetch_add(&x->next_reader, 1u, __ATOMIC_RELAXED) % NREADERS);
+  for (int k = 0; k < NREADERS; k++) {
+    struct rconn *c = &x->readers[(reader_hint + k) % NREADERS];
+    if (pthread_mutex_trylock(&c->mu) == 0) return c;
+  }
+  struct rconn *c = &x->readers[reader_hint];
+  pthread_mutex_lock(&c->mu);
+  return c;
+}
+
+static void reader_give(struct rconn *c) { pthread_mutex_unlock(&c->mu); }
+
+static int prep(sqlite3 *db, const char *sql, sqlite3_stmt **st)
+{
+  if (*st) return 0;
+  return sqlite3_prepare_v3(db, sql, -1, SQLITE_PREPARE_PERSISTENT, st, NULL) == SQLITE_OK ? 0 : TP_EDB;
+}
+
+static int rq(struct rconn *c, int which, sqlite3_stmt **out)
+{
+  if (!c->rq[which]) {
+    char sql[1024];
+    const char *text = rq_sql[which];
+    if (which == RQ_STUDY_GET) {
+      snprintf(sql, sizeof sql, "%sWHERE t.study_uid = ?1", SQL_STUDY_COLS);
+      text = sql;
+    }
+    if (prep(c->db, text, &c->rq[which])) {
+      log_error("idx", "prepare failed: %s", sqlite3_errmsg(c->db));
+      return TP_EDB;
+    }
+  }
+  *out = c->rq[which];
+  return 0;
+}
+
+/* The WHERE clause of a study query with the filters of mask (fixed text; values bound as ?1..?6). */
+static void study_where(int mask, char *buf, size_t n)
+{
+  snprintf(buf, n, "WHERE 1%s%s%s%s%s ", (mask & F_PID) ? " AND p.patient_id GLOB ?1" : "",
+           (mask & F_PNAME) ? " AND p.patient_name LIKE ?2 ESCAPE '\\'" : "",
+           (mask & F_ACC) ? " AND t.accession_number GLOB ?3" : "",
+           (mask & F_MOD) ? " AND EXISTS (SELECT 1 FROM series s WHERE s.study_pk = t.pk AND s.modality GLOB ?4)" : "",
+           (mask & F_DATE) ? " AND t.study_date >= ?5 AND t.study_date <= ?6" : "");
+}
+
+static void study_row(sqlite3_stmt *st, struct idx_study *o)
+{
+  memset(o, 0, sizeof *o);
+  snprintf(o->study_uid, sizeof o->study_uid, "%s", col_text(st, 0));
+  snprintf(o->patient_id, sizeof o->patient_id, "%s", col_text(st, 1));
+  snprintf(o->patient_name, sizeof o->patient_name, "%s", col_text(st, 2));
+  snprintf(o->study_date, sizeof o->study_date, "%s", col_text(st, 3));
+  snprintf(o->study_description, sizeof o->study_description, "%s", col_text(st, 4));
+  snprintf(o->accession_number, sizeof o->accession_number, "%s", col_text(st, 5));
+  snprintf(o->modalities, sizeof o->modalities, "%s", col_text(st, 6));
+  o->n_series = sqlite3_column_int64(st, 7);
+  o->n_instances = sqlite3_column_int64(st, 8);
+}
+
+static void bind_query(sqlite3_stmt *st, const struct idx_study_query *q)
+{
+  if (q->patient_id_glob) sqlite3_bind_text(st, 1, q->patient_id_glob, -1, SQLITE_STATIC);
+  if (q->patient_name_like) sqlite3_bind_text(st, 2, q->patient_name_like, -1, SQLITE_STATIC);
+  if (q->accession_glob) sqlite3_bind_text(st, 3, q->accession_glob, -1, SQLITE_STATIC);
+  if (q->modality_glob) sqlite3_bind_text(st, 4, q->modality_glob, -1, SQLITE_STATIC);
+  if (q->date_from || q->date_to) {
+    /* an open start still excludes studies without a date (''), an open end takes every date */
+    sqlite3_bind_text(st, 5, q->date_from ? q->date_from : "0", -1, SQLITE_STATIC);
+    sqlite3_bind_text(st, 6, q->date_to ? q->date_to : "99999999", -1, SQLITE_STATIC);
+  }
+}
+
+static int sq_query_studies(struct idx *ix, const struct idx_study_query *q, idx_study_cb cb, void *arg,
+                            int64_t *total)
+{
+  struct idx_sqlite *x = (struct idx_sqlite *)ix;
+  int mask = (q->patient_id_glob ? F_PID : 0) | (q->patient_name_like ? F_PNAME : 0) |
+             (q->accession_glob ? F_ACC : 0) | (q->modality_glob ? F_MOD : 0) |
+             (q->date_from || q->date_to ? F_DATE : 0);
+  struct rconn *c = reader_take(x);
+  int ret = 0, rc;
+  char where[512], sql[2048];
+  if (!c->list[mask]) {
+    study_where(mask, where, sizeof where);
+    snprintf(sql, sizeof sql, "%s%sORDER BY t.study_date DESC, t.pk DESC LIMIT ?7 OFFSET ?8", SQL_STUDY_COLS, where);
+    if (prep(c->db, sql, &c->list[mask])) { ret = dberr(c->db, NULL, 0, "prepare"); goto done; }
+  }
+  if (total && !c->count[mask]) {
+    study_where(mask, where, sizeof where);
+    snprintf(sql, sizeof sql, "SELECT count(*) FROM studies t JOIN patients p ON p.pk = t.patient_pk %s", where);
+    if (prep(c->db, sql, &c->count[mask])) { ret = dberr(c->db, NULL, 0, "prepare"); goto done; }
+  }
+  sqlite3_stmt *st = c->list[mask];
+  bind_query(st, q);
+  sqlite3_bind_int64(st, 7, q->limit);
+  sqlite3_bind_int64(st, 8, q->offset);
+  struct idx_study row;
+  while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+    study_row(st, &row);
+    if ((ret = cb(arg, &row)) != 0) break;
+  }
+  if (!ret && rc != SQLITE_DONE) ret = dberr(c->db, NULL, 0, "study list");
+  sqlite3_reset(st);
+  sqlite3_clear_bindings(st);
+  if (!ret && total) {
+    st = c->count[mask];
+    bind_query(st, q);
+    if (sqlite3_step(st) == SQLITE_ROW) *total = sqlite3_column_int64(st, 0);
+    else ret = dberr(c->db, NULL, 0, "study count");
+    sqlite3_reset(st);
+    sqlite3_clear_bindings(st);
+  }
+done:
+  reader_give(c);
+  return ret;
+}
+
+static int sq_study_get(struct idx *ix, const char *study_uid, struct idx_study *out)
+{
+  struct idx_sqlite *x = (struct idx_sqlite *)ix;
+  struct rconn *c = reader_take(x);
+  sqlite3_stmt *st;
+  int ret = rq(c, RQ_STUDY_GET, &st);
+  if (!ret) {
+    sqlite3_bind_text(st, 1, study_uid, -1, SQLITE_STATIC);
+    int rc = sqlite3_step(st);
+    if (rc == SQLITE_ROW) study_row(st, out);
+    else ret = rc == SQLITE_DONE ? TP_ENOENT : dberr(c->db, NULL, 0, "study");
+    sqlite3_reset(st);
+  }
+  reader_give(c);
+  return ret;
+}
+
+/* The pk of a UID through one of the *_PK statements: 0, TP_ENOENT or TP_EDB. */
+static int pk_of(struct rconn *c, int which, const char *uid, sqlite3_int64 *pk)
+{
+  sqlite3_stmt *st;
+  int ret = rq(c, which, &st);
+  if (ret) return ret;
+  sqlite3_bind_text(st, 1, uid, -1, SQLITE_STATIC);
+  return find_pk(st, pk);
+}
+
+static int sq_study_series(struct idx *ix, const char *study_uid, idx_series_cb cb, void *arg)
+{
+  struct idx_sqlite *x = (struct idx_sqlite *)ix;
+  struct rconn *c = reader_take(x);
+  sqlite3_int64 pk;
+  sqlite3_stmt *st;
+  int ret = pk_of(c, RQ_STUDY_PK, study_uid, &pk), rc;
+  if (!ret) ret = rq(c, RQ_STUDY_SERIES, &st);
+  if (!ret) {
+    sqlite3_bind_int64(st, 1, pk);
+    sqlite3_bind_text(st, 2, study_uid, -1, SQLITE_STATIC);
+    struct idx_series s;
+    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+      memset(&s, 0, sizeof s);
+      snprintf(s.series_uid, sizeof s.series_uid, "%s", col_text(st, 0));
+      snprintf(s.study_uid, sizeof s.study_uid, "%s", col_text(st, 1));
+      snprintf(s.modality, sizeof s.modality, "%s", col_text(st, 2));
+      s.stable = strcmp(col_text(st, 3), "stable") == 0;
+      s.last_instance_at = sqlite3_column_double(st, 4);
+      s.instances = sqlite3_column_int64(st, 5);
+      snprintf(s.description, sizeof s.description, "%s", col_text(st, 6));
+      s.has_number = sqlite3_column_type(st, 7) != SQLITE_NULL;
+      s.number = (long)sqlite3_column_int64(st, 7);
+      if ((ret = cb(arg, &s)) != 0) break;
+    }
+    if (!ret && rc != SQLITE_DONE) ret = dberr(c->db, NULL, 0, "series of study");
+    sqlite3_reset(st);
+  }
+  reader_give(c);
+  return ret;
+}
+
+static void inst_row(sqlite3_stmt *st, struct idx_inst *o)
+{
+  memset(o, 0, sizeof *o);
+  snprintf(o->sop_uid, sizeof o->sop_uid, "%s", col_text(st, 0));
+  o->has_instance_number = sqlite3_column_type(st, 1) != SQLITE_NULL;
+  o->instance_number = (long)sqlite3_column_int64(st, 1);
+  snprintf(o->image_position, sizeof o->image_position, "%s", col_text(st, 2));
+  snprintf(o->pixel_spacing, sizeof o->pixel_spacing, "%s", col_text(st, 3));
+  snprintf(o->image_orientation, sizeof o->image_orientation, "%s", col_text(st, 4));
+  o->rows = (long)sqlite3_column_int64(st, 5);
+  o->columns = (long)sqlite3_column_int64(st, 6);
+  o->size = sqlite3_column_int64(st, 7);
+  snprintf(o->hash, sizeof o->hash, "%s", col_text(st, 8));
+  o->received_at = sqlite3_column_double(st, 9);
+  snprintf(o->path, sizeof o->path, "%s", col_text(st, 10));
+  snprintf(o->series_uid, sizeof o->series_uid, "%s", col_text(st, 11));
+}
+
+static int sq_series_instances(struct idx *ix, const char *series_uid, long limit, long offset, idx_inst_cb cb,
+                               void *arg, int64_t *total)
+{
+  struct idx_sqlite *x = (struct idx_sqlite *)ix;
+  struct rconn *c = reader_take(x);
+  sqlite3_int64 pk;
+  sqlite3_stmt *st;
+  int ret = pk_of(c, RQ_SERIES_PK, series_uid, &pk), rc;
+  if (!ret && total && !(ret = rq(c, RQ_SERIES_COUNT, &st))) {
+    sqlite3_bind_int64(st, 1, pk);
+    if (sqlite3_step(st) == SQLITE_ROW) *total = sqlite3_column_int64(st, 0);
+    else ret = dberr(c->db, NULL, 0, "instance count");
+    sqlite3_reset(st);
+  }
+  if (!ret) ret = rq(c, RQ_SERIES_INST, &st);
+  if (!ret) {
+    sqlite3_bind_int64(st, 1, pk);
+    sqlite3_bind_text(st, 2, series_uid, -1, SQLITE_STATIC);
+    sqlite3_bind_int64(st, 3, limit < 0 ? -1 : limit);
+    sqlite3_bind_int64(st, 4, offset < 0 ? 0 : offset);
+    struct idx_inst *row = malloc(sizeof *row);
+    if (!row) ret = TP_ENOMEM;
+    while (row && (rc = sqlite3_step(st)) == SQLITE_ROW) {
+      inst_row(st, row);
+      if ((ret = cb(arg, row)) != 0) break;
+    }
+    if (row && !ret && rc != SQLITE_DONE) ret = dberr(c->db, NULL, 0, "instances of series");
+    free(row);
+    sqlite3_reset(st);
+  }
+  reader_give(c);
+  return ret;
+}
+
+static int sq_instance_get(struct idx *ix, const char *sop_uid, struct idx_inst *out)
+{
+  struct idx_sqlite *x = (struct idx_sqlite *)ix;
+  struct rconn *c = reader_take(x);
+  sqlite3_stmt *st;
+  int ret = rq(c, RQ_INST_GET, &st);
+  if (!ret) {
+    sqlite3_bind_text(st, 1, sop_uid, -1, SQLITE_STATIC);
+    int rc = sqlite3_step(st);
+    if (rc == SQLITE_ROW) inst_row(st, out);
+    else ret = rc == SQLITE_DONE ? TP_ENOENT : dberr(c->db, NULL, 0, "instance");
+    sqlite3_reset(st);
+  }
+  reader_give(c);
+  return ret;
+}
+
+static void readers_close(struct idx_sqlite *x)
+{
+  for (int i = 0; i < NREADERS; i++) {
+    struct rconn *c = &x->readers[i];
+    for (int k = 0; k < NRQ; k++) sqlite3_finalize(c->rq[k]);
+    for (int k = 0; k < FILTERS; k++) {
+      sqlite3_finalize(c->list[k]);
+      sqlite3_finalize(c->count[k]);
+    }
+    sqlite3_close(c->db);
+    pthread_mutex_destroy(&c->mu);
+    memset(c, 0, sizeof *c);
+  }
 }
 
 static void finalize_all(struct idx_sqlite *x)
@@ -787,6 +1123,8 @@ static void sq_close(struct idx *ix)
     pthread_join(x->checkpointer, NULL);
   }
   sqlite3_close(x->c);
+  if (x->readers) readers_close(x);
+  free(x->readers);
   finalize_all(x);
   if (x->w) {
     /* fold the WAL back into the database so that a clean stop leaves one file */
@@ -831,6 +1169,11 @@ static const struct idx_ops sqlite_ops = {
   .remove = sq_remove,
   .series_get = sq_series_get,
   .series_files = sq_series_files,
+  .query_studies = sq_query_studies,
+  .study_get = sq_study_get,
+  .study_series = sq_study_series,
+  .series_instances = sq_series_instances,
+  .instance_get = sq_instance_get,
   .close = sq_close,
 };
 
@@ -970,6 +1313,10 @@ int idx_sqlite_open(const char *path, struct idx **out, char *err, size_t errlen
   if ((rc = exec(x->w, "PRAGMA synchronous=NORMAL", err, errlen))) goto fail;
   if ((rc = open_conn(path, &x->r, "PRAGMA synchronous=FULL", err, errlen))) goto fail;
   if ((rc = open_conn(path, &x->c, "PRAGMA synchronous=FULL", err, errlen))) goto fail;
+  if (!(x->readers = calloc(NREADERS, sizeof *x->readers))) { rc = TP_ENOMEM; goto fail; }
+  for (int i = 0; i < NREADERS; i++) pthread_mutex_init(&x->readers[i].mu, NULL);
+  for (int i = 0; i < NREADERS; i++)
+    if ((rc = open_conn(path, &x->readers[i].db, "PRAGMA query_only=1", err, errlen))) goto fail;
   /* a bigger page cache for the writer: the unique sop_uid index of a large index is touched
    * at random */
   if ((rc = exec(x->w, "PRAGMA cache_size=-65536", err, errlen))) goto fail;

@@ -187,6 +187,8 @@ static void fill_row(struct idx_instance *in, const struct ingest_attrs *a, cons
   in->has_instance_number = a->has_instance_number;
   in->instance_number = a->instance_number;
   in->image_position = a->image_position;
+  in->pixel_spacing = a->pixel_spacing;
+  in->image_orientation = a->image_orientation;
   in->rows = a->rows;
   in->columns = a->columns;
   in->path = rel;

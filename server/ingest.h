@@ -26,6 +26,7 @@ struct ingest_attrs {
   const char *transfer_syntax_uid;          /* as received (the accepted presentation context) */
   const char *patient_id, *patient_name, *study_date, *study_description, *accession_number;
   const char *modality, *series_description, *image_position;
+  const char *pixel_spacing, *image_orientation;  /* (0028,0030), (0020,0037) as "a\b..." */
   int has_series_number; long series_number;
   int has_instance_number; long instance_number;
   long rows, columns, samples_per_pixel, bits_allocated, frames;  /* 0 = absent */

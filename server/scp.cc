@@ -279,7 +279,7 @@ void progress_cb(void *arg, unsigned long) { quickack(static_cast<struct conn *>
 
 /* The attributes of a parsed dataset, as strings owned here (ingest_attrs borrows them). */
 struct attrs {
-  OFString sop_class, sop_uid, study, series, pid, pname, sdate, sdesc, acc, mod, serdesc, ipp;
+  OFString sop_class, sop_uid, study, series, pid, pname, sdate, sdesc, acc, mod, serdesc, ipp, ps, iop;
   struct ingest_attrs a;
 };
 
@@ -297,6 +297,8 @@ void extract(DcmDataset *ds, const T_DIMSE_C_StoreRQ *req, const char *ts_uid, s
   x->mod = get_str(ds, DCM_Modality);
   x->serdesc = get_str(ds, DCM_SeriesDescription);
   x->ipp = get_str(ds, DCM_ImagePositionPatient);
+  x->ps = get_str(ds, DCM_PixelSpacing);
+  x->iop = get_str(ds, DCM_ImageOrientationPatient);
   struct ingest_attrs *a = &x->a;
   memset(a, 0, sizeof *a);
   a->cmd_sop_class = req->AffectedSOPClassUID;
@@ -314,6 +316,8 @@ void extract(DcmDataset *ds, const T_DIMSE_C_StoreRQ *req, const char *ts_uid, s
   a->modality = x->mod.c_str();
   a->series_description = x->serdesc.c_str();
   a->image_position = x->ipp.empty() ? NULL : x->ipp.c_str();
+  a->pixel_spacing = x->ps.empty() ? NULL : x->ps.c_str();
+  a->image_orientation = x->iop.empty() ? NULL : x->iop.c_str();
   a->has_series_number = get_is(ds, DCM_SeriesNumber, &a->series_number);
   a->has_instance_number = get_is(ds, DCM_InstanceNumber, &a->instance_number);
   a->rows = get_us(ds, DCM_Rows);

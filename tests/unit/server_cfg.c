@@ -9,8 +9,9 @@
 #include <unistd.h>
 #include <cmocka.h>
 
-#include "../../server/cfg.h"
+#include "cfg.h"
 #include "tp_err.h"
+#include "tp_test.h"
 
 static char err[1024];
 
@@ -43,9 +44,8 @@ static void shipped_file_equals_defaults(void **state)
   struct cfg a, b;
   cfg_defaults(&a);
   cfg_defaults(&b);
-  const char *root = getenv("TP_ROOT");
   char path[4096];
-  snprintf(path, sizeof path, "%s/deploy/tetrapacs.json", root ? root : ".");
+  snprintf(path, sizeof path, "%s/deploy/tetrapacs.json", tp_test_root());
   assert_int_equal(cfg_load_file(&b, path, err, sizeof err), 0);
   assert_memory_equal(&a, &b, sizeof a);
 }

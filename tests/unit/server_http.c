@@ -13,9 +13,10 @@
 #include <stddef.h>
 #include <cmocka.h>
 
-#include "../../server/alog.h"
-#include "../../server/http.h"
-#include "../../server/jobq.h"
+#include "alog.h"
+#include "http.h"
+#include "jobq.h"
+#include "tp_test.h"
 #include "tp_err.h"
 
 #include <arpa/inet.h>
@@ -361,8 +362,7 @@ static int free_port(void)
 static int daemon_setup(void **state)
 {
   (void)state;
-  snprintf(data_dir, sizeof data_dir, "/tmp/tp-http-unit.XXXXXX");
-  assert_non_null(mkdtemp(data_dir));
+  assert_int_equal(tp_test_mkdtemp(data_dir, sizeof data_dir, "http-unit"), 0);
   for (size_t i = 0; i < sizeof mask_bytes; i++) mask_bytes[i] = (unsigned char)(i * 7 + 3);
   write_file("results/" UID_STABLE "/ct-bone/mask.nii.gz", mask_bytes, sizeof mask_bytes);
   write_file("results/" UID_STABLE "/ct-organ/mask.nii.gz", mask_bytes, 10);
@@ -419,9 +419,7 @@ static int daemon_teardown(void **state)
 {
   (void)state;
   http_stop(srv);
-  char cmd[300];
-  snprintf(cmd, sizeof cmd, "rm -rf '%s'", data_dir);
-  return system(cmd);
+  return tp_test_rmtree(data_dir);
 }
 
 /* One exchange (Connection: close): *out is the whole answer (malloc'ed), returns its length. */

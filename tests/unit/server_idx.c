@@ -17,8 +17,9 @@
 #include <unistd.h>
 #include <cmocka.h>
 
-#include "../../server/idx_sqlite.h"
+#include "idx_sqlite.h"
 #include "tp_err.h"
+#include "tp_test.h"
 
 static char dir[64];
 static char dbpath[128];
@@ -27,8 +28,7 @@ static char err[512];
 static int setup(void **state)
 {
   (void)state;
-  snprintf(dir, sizeof dir, "/tmp/tp-idx-test.XXXXXX");
-  if (!mkdtemp(dir)) return -1;
+  if (tp_test_mkdtemp(dir, sizeof dir, "idx-test")) return -1;
   snprintf(dbpath, sizeof dbpath, "%s/index.sqlite", dir);
   return 0;
 }
@@ -36,9 +36,7 @@ static int setup(void **state)
 static int teardown(void **state)
 {
   (void)state;
-  char cmd[128];
-  snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
-  return system(cmd) == 0 ? 0 : -1;
+  return tp_test_rmtree(dir);
 }
 
 static void make_row(struct idx_instance *in, const char *series, const char *sop, const char *hash, double t)

@@ -17,9 +17,10 @@
 #include <sys/stat.h>
 #include <cmocka.h>
 
-#include "../../server/idx_sqlite.h"
-#include "../../server/ingest.h"
+#include "idx_sqlite.h"
+#include "ingest.h"
 #include "tp_err.h"
+#include "tp_test.h"
 
 static char dir[64], data[128], dbp[160], err[512];
 static struct store *st;
@@ -28,8 +29,7 @@ static struct idx *ix;
 static int setup(void **state)
 {
   (void)state;
-  snprintf(dir, sizeof dir, "/tmp/tp-ingest-test.XXXXXX");
-  if (!mkdtemp(dir)) return -1;
+  if (tp_test_mkdtemp(dir, sizeof dir, "ingest-test")) return -1;
   snprintf(data, sizeof data, "%s/data", dir);
   snprintf(dbp, sizeof dbp, "%s/index.sqlite", data);
   if (store_open(data, &st, err, sizeof err)) return -1;
@@ -42,9 +42,7 @@ static int teardown(void **state)
   (void)state;
   idx_close(ix);
   store_free(st);
-  char cmd[128];
-  snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
-  return system(cmd) == 0 ? 0 : -1;
+  return tp_test_rmtree(dir);
 }
 
 static struct ingest_attrs good(const char *sop)

@@ -15,10 +15,11 @@
 #include <string.h>
 #include <cmocka.h>
 
-#include "../../server/idx_sqlite.h"
-#include "../../server/jobq.h"
-#include "../../server/sched.h"
+#include "idx_sqlite.h"
+#include "jobq.h"
+#include "sched.h"
 #include "tp_err.h"
+#include "tp_test.h"
 
 static char dir[64];
 static char dbpath[128];
@@ -55,8 +56,7 @@ static void sweep(double now)
 static int setup(void **state)
 {
   (void)state;
-  snprintf(dir, sizeof dir, "/tmp/tp-jobq-test.XXXXXX");
-  if (!mkdtemp(dir)) return -1;
+  if (tp_test_mkdtemp(dir, sizeof dir, "jobq-test")) return -1;
   snprintf(dbpath, sizeof dbpath, "%s/index.sqlite", dir);
   if (idx_sqlite_open(dbpath, &ix, err, sizeof err)) return -1;
   if (jobq_sqlite_open(dbpath, &q, err, sizeof err)) return -1;
@@ -68,9 +68,7 @@ static int teardown(void **state)
   (void)state;
   jobq_close(q);
   idx_close(ix);
-  char cmd[128];
-  snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
-  return system(cmd) == 0 ? 0 : -1;
+  return tp_test_rmtree(dir);
 }
 
 static void enqueue_joins(void **state)

@@ -19,17 +19,18 @@
 #include <sqlite3.h>
 #include <unistd.h>
 
-#include "../../server/idx_sqlite.h"
-#include "../../server/recover.h"
+#include "idx_sqlite.h"
+#include "recover.h"
+#include "schema.h"
 #include "tp_err.h"
+#include "tp_test.h"
 
 static char dir[64], data[128], dbp[160], err[512];
 
 static int setup(void **state)
 {
   (void)state;
-  snprintf(dir, sizeof dir, "/tmp/tp-recover-test.XXXXXX");
-  if (!mkdtemp(dir)) return -1;
+  if (tp_test_mkdtemp(dir, sizeof dir, "recover-test")) return -1;
   snprintf(data, sizeof data, "%s/data", dir);
   snprintf(dbp, sizeof dbp, "%s/index.sqlite", data);
   return 0;
@@ -38,9 +39,7 @@ static int setup(void **state)
 static int teardown(void **state)
 {
   (void)state;
-  char cmd[128];
-  snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
-  return system(cmd) == 0 ? 0 : -1;
+  return tp_test_rmtree(dir);
 }
 
 /* Writes text as the final file of (study, series, sop) through the store; returns its hash. */
@@ -255,7 +254,7 @@ static void legacy_replaced_row(void **state)
   idx_close(ix);
   /* reopened at the current version, the same state would be a torn new file: the version decides */
   assert_int_equal(idx_sqlite_open(dbp, &ix, err, sizeof err), 0);
-  assert_int_equal(idx_schema_from(ix), 4);
+  assert_int_equal(idx_schema_from(ix), schema_version());
   idx_close(ix);
   store_free(st);
 }

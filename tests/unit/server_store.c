@@ -11,8 +11,9 @@
 #include <unistd.h>
 #include <cmocka.h>
 
-#include "../../server/store.h"
+#include "store.h"
 #include "tp_err.h"
+#include "tp_test.h"
 
 static char dir[64];
 static char err[512];
@@ -20,16 +21,13 @@ static char err[512];
 static int setup(void **state)
 {
   (void)state;
-  snprintf(dir, sizeof dir, "/tmp/tp-store-test.XXXXXX");
-  return mkdtemp(dir) ? 0 : -1;
+  return tp_test_mkdtemp(dir, sizeof dir, "store-test");
 }
 
 static int teardown(void **state)
 {
   (void)state;
-  char cmd[128];
-  snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
-  return system(cmd) == 0 ? 0 : -1;
+  return tp_test_rmtree(dir);
 }
 
 static void write_file(const char *path, const char *text)

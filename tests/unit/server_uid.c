@@ -5,7 +5,7 @@
 #include <string.h>
 #include <cmocka.h>
 
-#include "../../server/uid.h"
+#include "uid.h"
 #include "tp_err.h"
 
 static void valid_uids(void **state)

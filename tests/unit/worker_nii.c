@@ -19,22 +19,20 @@
 #include "nii.h"
 #include "vol.h"
 #include "tp_err.h"
+#include "tp_test.h"
 
 static char dir[64];
 
 static int setup(void **state)
 {
   (void)state;
-  snprintf(dir, sizeof dir, "/tmp/tp-nii.XXXXXX");
-  return mkdtemp(dir) ? 0 : -1;
+  return tp_test_mkdtemp(dir, sizeof dir, "nii");
 }
 
 static int teardown(void **state)
 {
   (void)state;
-  char cmd[128];
-  snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
-  return system(cmd) == 0 ? 0 : -1;
+  return tp_test_rmtree(dir);
 }
 
 static void path(char *p, size_t n, const char *name) { snprintf(p, n, "%s/%s", dir, name); }

@@ -25,12 +25,7 @@
 #include "sloc.h"
 #include "surf.h"
 #include "tp_err.h"
-
-static const char *shared(void)
-{
-  const char *s = getenv("TP_SHARED");
-  return s && *s ? s : "../shared/data";
-}
+#include "tp_test.h"
 
 static double now(void)
 {
@@ -232,7 +227,7 @@ static void real(const char *rel, int label, const char *name, double edge_vox, 
 {
   char path[512], err[300];
   struct mask m, b;
-  snprintf(path, sizeof path, "%s/%s", shared(), rel);
+  snprintf(path, sizeof path, "%s", tp_test_data(rel));
   int rc = nii_read_mask(path, &m, err, sizeof err);
   if (rc) fprintf(stderr, "%s\n", err);
   assert_int_equal(rc, 0);

@@ -23,25 +23,8 @@
 #include "series.h"
 #include "vol.h"
 #include "tp_err.h"
+#include "tp_test.h"
 
-static char shared[1024];
-
-static const char *sh(const char *rel)
-{
-  static char buf[8][1200];
-  static int n;
-  char *b = buf[n++ & 7];
-  snprintf(b, sizeof buf[0], "%s/%s", shared, rel);
-  return b;
-}
-
-static int setup(void **state)
-{
-  (void)state;
-  const char *s = getenv("TP_SHARED");
-  snprintf(shared, sizeof shared, "%s", s && *s ? s : "../shared/data");
-  return 0;
-}
 
 /* the *.dcm files of a directory, sorted by name; caller frees */
 static int list_dir(const char *dir, char ***out)
@@ -74,7 +57,7 @@ static void test_brain_geometry(void **state)
   (void)state;
   struct volume v;
   char err[512];
-  const char *in[1] = {sh("mr-brain/dicom")};
+  const char *in[1] = {tp_test_data("mr-brain/dicom")};
   assert_int_equal(series_load_volume(in, 1, &v, err, sizeof err), 0);
   assert_int_equal(v.dim[0], 142); /* Columns */
   assert_int_equal(v.dim[1], 178); /* Rows */
@@ -114,7 +97,7 @@ static void test_input_order_irrelevant(void **state)
   struct volume a, b;
   char err[512];
   char **files;
-  int n = list_dir(sh("phantom/group2_n9_rf0/dicom"), &files);
+  int n = list_dir(tp_test_data("phantom/group2_n9_rf0/dicom"), &files);
   /* a fixed shuffle */
   uint32_t x = 2024;
   for (int i = n - 1; i > 0; i--) {
@@ -145,7 +128,7 @@ static void test_gap_refused_or_resampled(void **state)
   struct series_report rep;
   char err[512];
   char **files;
-  int n = list_dir(sh("mr-brain/dicom"), &files);
+  int n = list_dir(tp_test_data("mr-brain/dicom"), &files);
   qsort(files, (size_t)n, sizeof *files, cmp_str);
   assert_int_equal(series_load_volume((const char *const *)files, n, &full, err, sizeof err), 0);
   char *removed = files[60];
@@ -186,7 +169,7 @@ static void test_ge_stacks(void **state)
   struct series_opts o;
   struct series_report rep;
   char err[512];
-  const char *in[1] = {sh("mr-ge-table/In/GE/Exam1486_Laser794mm/02_Ax_fMRI_FF_I11.1_S15.9")};
+  const char *in[1] = {tp_test_data("mr-ge-table/In/GE/Exam1486_Laser794mm/02_Ax_fMRI_FF_I11.1_S15.9")};
   series_opts_default(&o);
   assert_int_equal(series_load(in, 1, &o, &v, &rep, err, sizeof err), 0);
   assert_int_equal(rep.nfiles, 50);
@@ -228,8 +211,8 @@ static void test_mem_equals_file(void **state)
     uint8_t *buf;
     size_t n;
     char err[512];
-    read_whole(sh(names[i]), &buf, &n);
-    assert_int_equal(dcm_read_file(sh(names[i]), DCM_READ_PIXELS, &a, err, sizeof err), 0);
+    read_whole(tp_test_data(names[i]), &buf, &n);
+    assert_int_equal(dcm_read_file(tp_test_data(names[i]), DCM_READ_PIXELS, &a, err, sizeof err), 0);
     assert_int_equal(dcm_read_mem(buf, n, DCM_READ_PIXELS, &b, err, sizeof err), 0);
     assert_int_equal(a.rows, b.rows);
     assert_int_equal(a.cols, b.cols);
@@ -264,20 +247,20 @@ static void test_refusals(void **state)
   (void)state;
   struct volume v;
   char err[512];
-  const char *missing[1] = {sh("no/such/dir")};
+  const char *missing[1] = {tp_test_data("no/such/dir")};
   assert_int_equal(series_load_volume(missing, 1, &v, err, sizeof err), TP_ENOENT);
-  const char *rows[1] = {sh("mr-brain/bad-input/rows-mismatch.dcm")};
+  const char *rows[1] = {tp_test_data("mr-brain/bad-input/rows-mismatch.dcm")};
   assert_int_equal(series_load_volume(rows, 1, &v, err, sizeof err), TP_EPIXEL);
   assert_non_null(strstr(err, "Rows 356"));
   assert_null(v.data);
-  const char *mixed[2] = {sh("dicom-ts/In/1.dcm"), sh("ct-abdomen/dicom/001.dcm")};
+  const char *mixed[2] = {tp_test_data("dicom-ts/In/1.dcm"), tp_test_data("ct-abdomen/dicom/001.dcm")};
   assert_int_equal(series_load_volume(mixed, 2, &v, err, sizeof err), TP_ESERIES);
-  const char *empty_uids[1] = {sh("ct-abdomen/bad-input")};
+  const char *empty_uids[1] = {tp_test_data("ct-abdomen/bad-input")};
   /* several files with empty UIDs and a traversal UID: not one series */
   assert_int_equal(series_load_volume(empty_uids, 1, &v, err, sizeof err), TP_ESERIES);
   assert_int_equal(series_load_volume(NULL, 0, &v, err, sizeof err), TP_EINVAL);
-  char tmpl[] = "/tmp/tp-series-empty.XXXXXX";
-  assert_non_null(mkdtemp(tmpl));
+  char tmpl[64];
+  assert_int_equal(tp_test_mkdtemp(tmpl, sizeof tmpl, "series-empty"), 0);
   const char *empty[1] = {tmpl};
   assert_int_equal(series_load_volume(empty, 1, &v, err, sizeof err), TP_ENOENT);
   rmdir(tmpl);
@@ -290,5 +273,5 @@ int main(void)
     cmocka_unit_test(test_gap_refused_or_resampled), cmocka_unit_test(test_ge_stacks),
     cmocka_unit_test(test_mem_equals_file),  cmocka_unit_test(test_refusals),
   };
-  return cmocka_run_group_tests(tests, setup, NULL);
+  return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -22,28 +22,20 @@
 #include "sloc.h"
 #include "surf.h"
 #include "tp_err.h"
-
-static const char *shared(void)
-{
-  const char *s = getenv("TP_SHARED");
-  return s && *s ? s : "../shared/data";
-}
+#include "tp_test.h"
 
 static char tmpdir[64];
 
 static int setup(void **state)
 {
   (void)state;
-  strcpy(tmpdir, "/tmp/tp-surf.XXXXXX");
-  return mkdtemp(tmpdir) ? 0 : -1;
+  return tp_test_mkdtemp(tmpdir, sizeof tmpdir, "surf");
 }
 
 static int teardown(void **state)
 {
   (void)state;
-  char cmd[128];
-  snprintf(cmd, sizeof cmd, "rm -rf %s", tmpdir);
-  return system(cmd) == 0 ? 0 : -1;
+  return tp_test_rmtree(tmpdir);
 }
 
 /* a surface from literal arrays (copied) */
@@ -384,7 +376,7 @@ static void test_shared_surfaces(void **state)
     char path[512], err[300];
     struct surface s;
     struct surf_report r;
-    snprintf(path, sizeof path, "%s/surfaces/%s.off.gz", shared(), names[i]);
+    snprintf(path, sizeof path, "%s/surfaces/%s.off.gz", tp_test_shared(), names[i]);
     int rc = off_read(path, &s, err, sizeof err);
     if (rc) fprintf(stderr, "%s\n", err);
     assert_int_equal(rc, 0);

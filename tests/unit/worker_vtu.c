@@ -18,22 +18,20 @@
 #include "tetmesh.h"
 #include "vtu.h"
 #include "tp_err.h"
+#include "tp_test.h"
 
 static char tmpdir[64];
 
 static int setup(void **state)
 {
   (void)state;
-  strcpy(tmpdir, "/tmp/tp-vtu.XXXXXX");
-  return mkdtemp(tmpdir) ? 0 : -1;
+  return tp_test_mkdtemp(tmpdir, sizeof tmpdir, "vtu");
 }
 
 static int teardown(void **state)
 {
   (void)state;
-  char cmd[128];
-  snprintf(cmd, sizeof cmd, "rm -rf %s", tmpdir);
-  return system(cmd) == 0 ? 0 : -1;
+  return tp_test_rmtree(tmpdir);
 }
 
 /* n^3 cubes in Kuhn tetrahedra, jittered interior vertices, labels and flags */

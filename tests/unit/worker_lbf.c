@@ -1,7 +1,8 @@
-/* Unit tests of gauss and lbf with known answers: kernel normalisation, H and delta, the
- * stability bound, a sphere in noise, a two-region image under a strong bias field, and
- * determinism across thread counts (two and four phases, inside a domain: the in-place step's
- * slab edges), and the scratch-image option giving the same mask. */
+/* Unit tests of worker/seg/lbf.c and lbfmp.c with known answers: H and delta, the stability
+ * bound, a sphere in noise, a two-region image under a strong bias field, and determinism across
+ * thread counts (two and four phases, inside a domain: the in-place step's slab edges), and the
+ * scratch-image option giving the same mask. The Gaussian kernel they smooth with is tested in
+ * worker_gauss.c. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -12,23 +13,13 @@
 
 #include <cmocka.h>
 
-#include "gauss.h"
 #include "lbf.h"
 #include "lbfmp.h"
 #include "tp_err.h"
+#include "tp_test.h"
 #include "vol.h"
 
 static uint64_t rng_state;
-static double urand(void)
-{
-  rng_state = rng_state * 6364136223846793005ULL + 1442695040888963407ULL;
-  return ((rng_state >> 11) + 0.5) / 9007199254740992.0;
-}
-static double nrand(void)
-{
-  double u = urand(), v = urand();
-  return sqrt(-2 * log(u)) * cos(2 * M_PI * v);
-}
 
 static double dice(const uint8_t *a, const uint8_t *b, size_t n)
 {
@@ -39,51 +30,6 @@ static double dice(const uint8_t *a, const uint8_t *b, size_t n)
     ab += a[i] && b[i];
   }
   return na + nb ? 2.0 * ab / (na + nb) : 1.0;
-}
-
-static void kernel_sums_to_one(void **st)
-{
-  (void)st;
-  double sig[] = {0.7, 1.42, 3.0, 5.5};
-  for (int i = 0; i < 4; i++) {
-    struct gauss_kernel k;
-    assert_int_equal(gauss_kernel_make(sig[i], 3.0, &k), 0);
-    double s = k.w[0];
-    for (int t = 1; t <= k.radius; t++) s += 2 * k.w[t];
-    assert_true(fabs(s - 1.0) < 1e-6);
-    assert_int_equal(k.radius, (int)ceil(3.0 * sig[i]));
-    for (int t = 1; t <= k.radius; t++) assert_true(k.w[t] < k.w[t - 1]);
-  }
-  struct gauss_kernel k;
-  assert_int_equal(gauss_kernel_make(100.0, 3.0, &k), TP_EINVAL);
-  /* a unit impulse far from the borders keeps its mass and spreads with variance sigma^2 */
-  int dim[3] = {41, 37, 33};
-  size_t n = vol_nvox3(dim);
-  float *f = calloc(n, sizeof *f), *g = calloc(n, sizeof *g);
-  assert_non_null(f);
-  size_t c = (16 * (size_t)37 + 18) * 41 + 20;
-  f[c] = 1.0f;
-  g[c] = 1.0f;
-  struct gauss_kernel ks[3];
-  for (int a = 0; a < 3; a++) assert_int_equal(gauss_kernel_make(2.0, 3.0, &ks[a]), 0);
-  float *fs[2] = {f, g};
-  assert_int_equal(gauss_smooth(fs, 2, dim, ks, 2), 0);
-  double s = 0, vx = 0;
-  for (int z = 0; z < 33; z++)
-    for (int y = 0; y < 37; y++)
-      for (int x = 0; x < 41; x++) {
-        double w = f[((size_t)z * 37 + y) * 41 + x];
-        s += w;
-        vx += w * (x - 20) * (x - 20);
-      }
-  assert_true(fabs(s - 1.0) < 1e-5);
-  double kv = 0; /* the sampled kernel's own variance, close to sigma^2 */
-  for (int t = 1; t <= ks[0].radius; t++) kv += 2 * ks[0].w[t] * t * t;
-  assert_true(fabs(vx - kv) < 1e-4);
-  assert_true(fabs(kv - 4.0) < 0.05);
-  assert_memory_equal(f, g, n * sizeof *f); /* fused fields are independent */
-  free(f);
-  free(g);
 }
 
 static void heaviside_delta(void **st)
@@ -153,7 +99,7 @@ static void make_sphere(struct volume *v, struct mask *truth, struct mask *init)
         size_t i = ((size_t)z * 48 + y) * 48 + x;
         double r = sqrt((x - 23.3) * (x - 23.3) + (y - 24.1) * (y - 24.1) + (z - 19.6) * (z - 19.6));
         truth->data[i] = r < 11;
-        v->data[i] = (float)((r < 11 ? 200 : 100) + 25 * nrand());
+        v->data[i] = (float)((r < 11 ? 200 : 100) + 25 * tp_test_nrand(&rng_state));
         init->data[i] = abs(x - 27) < 6 && abs(y - 21) < 6 && abs(z - 22) < 6;
       }
 }
@@ -208,7 +154,7 @@ static void bias_field(void **st)
                    (z - 15.5) * (z - 15.5) / (10.0 * 10);
         truth.data[i] = q < 1;
         double bias = 0.5 + x / 63.0;
-        v.data[i] = (float)(bias * (q < 1 ? 150 : 100) + 4 * nrand());
+        v.data[i] = (float)(bias * (q < 1 ? 150 : 100) + 4 * tp_test_nrand(&rng_state));
         init.data[i] = abs(x - 32) < 12 && abs(y - 20) < 5 && abs(z - 16) < 4;
       }
   /* no global threshold separates it */
@@ -288,7 +234,7 @@ static void deterministic_multiphase(void **st)
         double r = sqrt((x - 19.5) * (x - 19.5) + (y - 17.2) * (y - 17.2) + (z - 14.6) * (z - 14.6));
         int l = r < 6 ? 3 : r < 10 ? 2 : 1;
         dom.data[i] = r < 14;
-        v.data[i] = (float)(l * 60 + 12 * nrand());
+        v.data[i] = (float)(l * 60 + 12 * tp_test_nrand(&rng_state));
         double q = sqrt((x - 18.0) * (x - 18.0) + (y - 18.5) * (y - 18.5) + (z - 15.5) * (z - 15.5));
         init.data[i] = dom.data[i] ? (q < 4 ? 3 : q < 8 ? 2 : 1) : 0;
         t3.data[i] = dom.data[i] && l == 3;
@@ -331,10 +277,9 @@ static void deterministic_multiphase(void **st)
 int main(void)
 {
   const struct CMUnitTest tests[] = {
-    cmocka_unit_test(kernel_sums_to_one), cmocka_unit_test(heaviside_delta),
-    cmocka_unit_test(stability_bound),    cmocka_unit_test(sphere_in_noise),
-    cmocka_unit_test(bias_field),         cmocka_unit_test(deterministic),
-    cmocka_unit_test(deterministic_multiphase),
+    cmocka_unit_test(heaviside_delta), cmocka_unit_test(stability_bound),
+    cmocka_unit_test(sphere_in_noise), cmocka_unit_test(bias_field),
+    cmocka_unit_test(deterministic),   cmocka_unit_test(deterministic_multiphase),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -15,18 +15,13 @@
 #include "organ.h"
 #include "vol.h"
 #include "tp_err.h"
+#include "tp_test.h"
 
 #define NX 106
 #define NY 56
 #define NZ 20
 
 static uint64_t rs;
-static double urand(void)
-{
-  rs = rs * 6364136223846793005ULL + 1442695040888963407ULL;
-  return ((rs >> 11) + 0.5) / 9007199254740992.0;
-}
-static double nrand(void) { return sqrt(-2 * log(urand())) * cos(2 * M_PI * urand()); }
 
 static void edt_brute_force(void **st)
 {
@@ -39,7 +34,7 @@ static void edt_brute_force(void **st)
   assert_non_null(m);
   assert_non_null(d2);
   rs = 7;
-  for (size_t v = 0; v < N; v++) m[v] = urand() < 0.93; /* sparse background */
+  for (size_t v = 0; v < N; v++) m[v] = tp_test_urand(&rs) < 0.93; /* sparse background */
   assert_int_equal(organ_edt2(m, dim, sp, d2), 0);
   for (size_t v = 0; v < N; v++) {
     int x = (int)(v % dim[0]), y = (int)(v / dim[0] % dim[1]), z = (int)(v / ((size_t)dim[0] * dim[1]));
@@ -82,7 +77,7 @@ static void blobs(struct volume *img, uint8_t *which, int bridge)
         double b = ((px - 66) * (px - 66) + py * py) / 225 + pz * pz / 256;
         int rod = bridge && px > 18 && px < 66 && fabs(py) <= 2.5 && fabs(pz) <= 3;
         which[v] = a <= 1 ? 1 : b <= 1 ? 2 : rod ? 3 : 0;
-        img->data[v] = (float)((which[v] ? 60.0 : -100.0) + 12 * nrand());
+        img->data[v] = (float)((which[v] ? 60.0 : -100.0) + 12 * tp_test_nrand(&rs));
       }
 }
 

@@ -379,113 +379,150 @@ static int cmp_sop(const void *pa, const void *pb, void *ctx) /* qsort_r (glibc)
 
 /* ---- the engine ---- */
 
-int series_load(const char *const *inputs, int ninputs, const struct series_opts *opts, struct volume *out,
-                struct series_report *rep, char *err, size_t errlen)
-{
-  struct series_opts dflt;
-  struct series_report local_rep;
-  struct paths paths = {0};
-  struct file_ent *files = NULL;
-  struct image *im = NULL;
-  int nfiles = 0, nim = 0, rc = 0;
-  double *steps = NULL;
-  int *status = NULL, threads = opts && opts->threads > 0 ? opts->threads : tpool_idle_threads();
-  struct volume tmp = {0};
-  if (!opts) {
-    series_opts_default(&dflt);
-    opts = &dflt;
-  }
-  if (!rep) rep = &local_rep;
-  memset(rep, 0, sizeof *rep);
-  memset(out, 0, sizeof *out);
-  if (!inputs || ninputs < 1) return tp_fail(err, errlen, TP_EINVAL, "no input given");
+/* The engine's state, shared by its stages: series_load runs them in order, each fills in what
+ * the next one reads, and one exit path frees it (load_free). */
+struct load {
+  const struct series_opts *opts; /* borrowed */
+  struct series_report *rep;      /* borrowed */
+  char *err;                      /* borrowed: the caller's message buffer */
+  size_t errlen;
+  int threads;                    /* threads for the loops over files */
+  struct paths paths;             /* owned: the candidate files */
+  int *status;                    /* owned: per path, nonzero when the file was skipped */
+  struct file_ent *files;         /* owned: the DICOM files kept, nfiles of them */
+  int nfiles;
+  struct image *im;               /* owned: nim images, sorted into stacks */
+  int nim;
+  double rowd[3], cold[3], nrm[3]; /* unit row, column and slice-normal directions */
+  int rows, cols, grid, per_file; /* one image's size; the mosaic grid (1 if none); images per file */
+  int ns, nt;                     /* slices per stack; stacks loaded */
+  int resample;                   /* non-uniform slice steps: resample along the normal */
+  double m[4][4];                 /* ijk -> LPS of the output */
+};
 
-  /* 1. inputs -> file paths; explicit files are errors when unreadable, directory entries
-   *    that are not DICOM are skipped. */
+static void load_free(struct load *L)
+{
+  free(L->status);
+  free(L->im);
+  for (int i = 0; i < L->nfiles; i++) {
+    free(L->files[i].path);
+    dcm_file_free(&L->files[i].h);
+    dcm_close(L->files[i].dh);
+  }
+  free(L->files);
+  paths_free(&L->paths);
+}
+
+/* 1. inputs -> file paths; explicit files are errors when unreadable, directory entries that are
+ *    not DICOM are skipped later. */
+static int gather_inputs(struct load *L, const char *const *inputs, int ninputs)
+{
+  char *err = L->err;
+  size_t errlen = L->errlen;
+  int rc;
   for (int i = 0; i < ninputs; i++) {
     struct stat st;
-    if (stat(inputs[i], &st) != 0) {
-      rc = tp_fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s: %s", inputs[i], strerror(errno));
-      goto fail;
-    }
+    if (stat(inputs[i], &st) != 0)
+      return tp_fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s: %s", inputs[i], strerror(errno));
     if (S_ISDIR(st.st_mode)) {
-      if ((rc = walk(inputs[i], 0, &paths, err, errlen))) goto fail;
+      if ((rc = walk(inputs[i], 0, &L->paths, err, errlen))) return rc;
     } else {
-      if ((rc = paths_add(&paths, inputs[i]))) { tp_fail(err, errlen, rc, "%s", tp_strerror(rc)); goto fail; }
+      if ((rc = paths_add(&L->paths, inputs[i]))) return tp_fail(err, errlen, rc, "%s", tp_strerror(rc));
     }
   }
-  if (paths.n == 0) { rc = tp_fail(err, errlen, TP_ENOENT, "no files in the input"); goto fail; }
+  if (L->paths.n == 0) return tp_fail(err, errlen, TP_ENOENT, "no files in the input");
+  return 0;
+}
 
-  /* 2. headers, in parallel (each file's parse is independent) */
-  files = calloc((size_t)paths.n, sizeof *files);
-  status = calloc((size_t)paths.n, sizeof *status);
-  if (!files || !status) { rc = tp_fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
-  {
-    struct hdr_ctx hc = {&paths, files, status, inputs, ninputs};
-    rc = pfor_run(paths.n, threads, read_header, &hc, err, errlen);
-    if (rc) {
-      for (int i = 0; i < paths.n; i++) { dcm_file_free(&files[i].h); dcm_close(files[i].dh); }
-      free(files);
-      files = NULL;
-      goto fail;
+/* The same instance given twice (a directory and a file in it, or a copy): keep the first. */
+static int drop_duplicates(struct load *L)
+{
+  struct file_ent *files = L->files;
+  int nfiles = L->nfiles;
+  int *ord = malloc((size_t)nfiles * sizeof *ord);
+  if (!ord) return tp_fail(L->err, L->errlen, TP_ENOMEM, "out of memory");
+  for (int i = 0; i < nfiles; i++) ord[i] = i;
+  qsort_r(ord, (size_t)nfiles, sizeof *ord, cmp_sop, files);
+  for (int i = 1; i < nfiles; i++) {
+    struct file_ent *a = &files[ord[i - 1]], *b = &files[ord[i]];
+    if (b->h.sop_uid[0] && !strcmp(a->h.sop_uid, b->h.sop_uid)) {
+      free(b->path);
+      b->path = NULL; /* marked; dropped below */
+      ord[i] = ord[i - 1]; /* compare the next against the kept one */
+      L->rep->nduplicates++;
     }
   }
-  for (int i = 0; i < paths.n; i++) {
-    if (status[i]) { rep->nskipped++; continue; }
+  free(ord);
+  int k = 0;
+  for (int i = 0; i < nfiles; i++) {
+    if (!files[i].path) {
+      dcm_file_free(&files[i].h);
+      dcm_close(files[i].dh);
+      continue;
+    }
+    files[k++] = files[i];
+  }
+  L->nfiles = k;
+  return 0;
+}
+
+/* 2. headers, in parallel (each file's parse is independent); the files that are not DICOM
+ *    skipped, duplicates dropped */
+static int read_headers(struct load *L, const char *const *inputs, int ninputs)
+{
+  char *err = L->err;
+  size_t errlen = L->errlen;
+  struct paths *paths = &L->paths;
+  int rc;
+  L->files = calloc((size_t)paths->n, sizeof *L->files);
+  L->status = calloc((size_t)paths->n, sizeof *L->status);
+  if (!L->files || !L->status) return tp_fail(err, errlen, TP_ENOMEM, "out of memory");
+  struct file_ent *files = L->files;
+  struct hdr_ctx hc = {paths, files, L->status, inputs, ninputs};
+  rc = pfor_run(paths->n, L->threads, read_header, &hc, err, errlen);
+  if (rc) {
+    for (int i = 0; i < paths->n; i++) { dcm_file_free(&files[i].h); dcm_close(files[i].dh); }
+    free(files);
+    L->files = NULL;
+    return rc;
+  }
+  int nfiles = 0;
+  for (int i = 0; i < paths->n; i++) {
+    if (L->status[i]) { L->rep->nskipped++; continue; }
     files[nfiles] = files[i];
-    files[nfiles].path = paths.v[i];
-    paths.v[i] = NULL;
+    files[nfiles].path = paths->v[i];
+    paths->v[i] = NULL;
     nfiles++;
   }
-  /* the same instance given twice (a directory and a file in it, or a copy): keep the first */
-  if (nfiles > 1) {
-    int *ord = malloc((size_t)nfiles * sizeof *ord);
-    if (!ord) { rc = tp_fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
-    for (int i = 0; i < nfiles; i++) ord[i] = i;
-    qsort_r(ord, (size_t)nfiles, sizeof *ord, cmp_sop, files);
-    for (int i = 1; i < nfiles; i++) {
-      struct file_ent *a = &files[ord[i - 1]], *b = &files[ord[i]];
-      if (b->h.sop_uid[0] && !strcmp(a->h.sop_uid, b->h.sop_uid)) {
-        free(b->path);
-        b->path = NULL; /* marked; dropped below */
-        ord[i] = ord[i - 1]; /* compare the next against the kept one */
-        rep->nduplicates++;
-      }
-    }
-    free(ord);
-    int k = 0;
-    for (int i = 0; i < nfiles; i++) {
-      if (!files[i].path) {
-        dcm_file_free(&files[i].h);
-        dcm_close(files[i].dh);
-        continue;
-      }
-      files[k++] = files[i];
-    }
-    nfiles = k;
-  }
-  rep->nfiles = nfiles;
+  L->nfiles = nfiles;
+  if (nfiles > 1 && (rc = drop_duplicates(L))) return rc;
+  L->rep->nfiles = L->nfiles;
 #ifdef __GLIBC__
   /* Parsing left the heap full of freed header objects between the small handles that survive;
    * give those pages back before the volume is allocated (peak memory is a budgeted quantity). */
   malloc_trim(0);
 #endif
-  if (nfiles == 0) { rc = tp_fail(err, errlen, TP_ENOTDICOM, "no DICOM files in the input (%d skipped)", rep->nskipped); goto fail; }
+  if (L->nfiles == 0) return tp_fail(err, errlen, TP_ENOTDICOM, "no DICOM files in the input (%d skipped)", L->rep->nskipped);
+  return 0;
+}
 
-  /* 3. one series, one orientation, one image size */
+/* 3. one series, one orientation, one image size; the directions of the first image */
+static int check_series(struct load *L)
+{
+  char *err = L->err;
+  size_t errlen = L->errlen;
+  struct series_report *rep = L->rep;
+  const struct file_ent *files = L->files;
+  int nfiles = L->nfiles;
   const struct dcm_file *h0 = &files[0].h;
   for (int i = 1; i < nfiles; i++) {
     const struct dcm_file *h = &files[i].h;
-    if (strcmp(h->series_uid, h0->series_uid)) {
-      rc = tp_fail(err, errlen, TP_ESERIES, "mixed series: %s has SeriesInstanceUID %s, %s has %s", files[0].path,
-                h0->series_uid[0] ? h0->series_uid : "(none)", files[i].path, h->series_uid[0] ? h->series_uid : "(none)");
-      goto fail;
-    }
-    if (h->rows != h0->rows || h->cols != h0->cols || h->mosaic_slices != h0->mosaic_slices) {
-      rc = tp_fail(err, errlen, TP_ESERIES, "image size differs within the series: %s is %dx%d, %s is %dx%d", files[0].path,
-                h0->cols, h0->rows, files[i].path, h->cols, h->rows);
-      goto fail;
-    }
+    if (strcmp(h->series_uid, h0->series_uid))
+      return tp_fail(err, errlen, TP_ESERIES, "mixed series: %s has SeriesInstanceUID %s, %s has %s", files[0].path,
+                     h0->series_uid[0] ? h0->series_uid : "(none)", files[i].path, h->series_uid[0] ? h->series_uid : "(none)");
+    if (h->rows != h0->rows || h->cols != h0->cols || h->mosaic_slices != h0->mosaic_slices)
+      return tp_fail(err, errlen, TP_ESERIES, "image size differs within the series: %s is %dx%d, %s is %dx%d", files[0].path,
+                     h0->cols, h0->rows, files[i].path, h->cols, h->rows);
   }
   snprintf(rep->tsuid, sizeof rep->tsuid, "%s", h0->tsuid);
   snprintf(rep->modality, sizeof rep->modality, "%s", h0->modality);
@@ -499,58 +536,62 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
   rep->window_width = h0->window_width;
   for (int i = 0; i < nfiles; i++) {
     const struct dcm_file *h = &files[i].h;
-    if (!h->has_iop || !h->has_ipp || !h->has_spacing) {
-      rc = tp_fail(err, errlen, TP_EGEOMETRY, "%s: %s missing: the image cannot be placed in patient space", files[i].path,
-                !h->has_iop ? "ImageOrientationPatient" : !h->has_ipp ? "ImagePositionPatient" : "PixelSpacing");
-      goto fail;
-    }
-    if (!same_iop(h->iop, h0->iop)) {
-      rc = tp_fail(err, errlen, TP_ESERIES, "orientation differs within the series (%s vs %s): a localizer or a second plane mixed in",
-                files[0].path, files[i].path);
-      goto fail;
-    }
-    if (fabs(h->pixel_spacing[0] - h0->pixel_spacing[0]) > 1e-4 || fabs(h->pixel_spacing[1] - h0->pixel_spacing[1]) > 1e-4) {
-      rc = tp_fail(err, errlen, TP_ESERIES, "PixelSpacing differs within the series (%s vs %s)", files[0].path, files[i].path);
-      goto fail;
-    }
+    if (!h->has_iop || !h->has_ipp || !h->has_spacing)
+      return tp_fail(err, errlen, TP_EGEOMETRY, "%s: %s missing: the image cannot be placed in patient space", files[i].path,
+                     !h->has_iop ? "ImageOrientationPatient" : !h->has_ipp ? "ImagePositionPatient" : "PixelSpacing");
+    if (!same_iop(h->iop, h0->iop))
+      return tp_fail(err, errlen, TP_ESERIES, "orientation differs within the series (%s vs %s): a localizer or a second plane mixed in",
+                     files[0].path, files[i].path);
+    if (fabs(h->pixel_spacing[0] - h0->pixel_spacing[0]) > 1e-4 || fabs(h->pixel_spacing[1] - h0->pixel_spacing[1]) > 1e-4)
+      return tp_fail(err, errlen, TP_ESERIES, "PixelSpacing differs within the series (%s vs %s)", files[0].path, files[i].path);
   }
-  double rowd[3] = {h0->iop[0], h0->iop[1], h0->iop[2]}, cold[3] = {h0->iop[3], h0->iop[4], h0->iop[5]}, nrm[3];
+  double *rowd = L->rowd, *cold = L->cold, *nrm = L->nrm;
+  for (int c = 0; c < 3; c++) { rowd[c] = h0->iop[c]; cold[c] = h0->iop[3 + c]; }
   double lr = norm3(rowd), lc = norm3(cold);
   if (!(lr > 0.5 && lr < 1.5 && lc > 0.5 && lc < 1.5) || fabs(dot3(rowd, cold)) > 0.01 ||
-      !(h0->pixel_spacing[0] > 0 && h0->pixel_spacing[1] > 0)) {
-    rc = tp_fail(err, errlen, TP_EGEOMETRY, "%s: ImageOrientationPatient is not two orthogonal unit vectors, or PixelSpacing is not positive",
-              files[0].path);
-    goto fail;
-  }
+      !(h0->pixel_spacing[0] > 0 && h0->pixel_spacing[1] > 0))
+    return tp_fail(err, errlen, TP_EGEOMETRY, "%s: ImageOrientationPatient is not two orthogonal unit vectors, or PixelSpacing is not positive",
+                   files[0].path);
   for (int c = 0; c < 3; c++) { rowd[c] /= lr; cold[c] /= lc; }
   cross3(rowd, cold, nrm);
   double ln = norm3(nrm);
   for (int c = 0; c < 3; c++) nrm[c] /= ln;
+  return 0;
+}
 
-  /* 4. images: files, frames, mosaic tiles */
+/* 4. images: files, frames, mosaic tiles, each with its position */
+static int list_images(struct load *L)
+{
+  char *err = L->err;
+  size_t errlen = L->errlen;
+  const struct file_ent *files = L->files;
+  int nfiles = L->nfiles;
+  const struct dcm_file *h0 = &files[0].h;
+  const double *rowd = L->rowd, *cold = L->cold, *nrm = L->nrm;
   int rows = h0->rows, cols = h0->cols, grid = 1, per_file = h0->frames;
   if (h0->mosaic_slices > 0) {
     grid = (int)ceil(sqrt((double)h0->mosaic_slices));
-    if (h0->frames != 1 || rows % grid || cols % grid) {
-      rc = tp_fail(err, errlen, TP_EPIXEL, "%s: mosaic of %d slices does not tile %dx%d", files[0].path, h0->mosaic_slices, cols, rows);
-      goto fail;
-    }
+    if (h0->frames != 1 || rows % grid || cols % grid)
+      return tp_fail(err, errlen, TP_EPIXEL, "%s: mosaic of %d slices does not tile %dx%d", files[0].path, h0->mosaic_slices, cols, rows);
     rows /= grid;
     cols /= grid;
     per_file = h0->mosaic_slices;
-    rep->mosaic = h0->mosaic_slices;
+    L->rep->mosaic = h0->mosaic_slices;
   } else if (h0->frames > 1) {
-    rep->multiframe = h0->frames;
+    L->rep->multiframe = h0->frames;
   }
+  L->rows = rows;
+  L->cols = cols;
+  L->grid = grid;
+  L->per_file = per_file;
   for (int i = 0; i < nfiles; i++)
-    if (files[i].h.frames != h0->frames) {
-      rc = tp_fail(err, errlen, TP_ESERIES, "NumberOfFrames differs within the series (%s)", files[i].path);
-      goto fail;
-    }
-  if ((size_t)nfiles * (size_t)per_file > 10000000u) { rc = tp_fail(err, errlen, TP_ERANGE, "too many images"); goto fail; }
-  nim = nfiles * per_file;
-  im = calloc((size_t)nim, sizeof *im);
-  if (!im) { rc = tp_fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+    if (files[i].h.frames != h0->frames)
+      return tp_fail(err, errlen, TP_ESERIES, "NumberOfFrames differs within the series (%s)", files[i].path);
+  if ((size_t)nfiles * (size_t)per_file > 10000000u) return tp_fail(err, errlen, TP_ERANGE, "too many images");
+  int nim = nfiles * per_file;
+  struct image *im = L->im = calloc((size_t)nim, sizeof *im);
+  if (!im) return tp_fail(err, errlen, TP_ENOMEM, "out of memory");
+  L->nim = nim;
   for (int i = 0, n = 0; i < nfiles; i++) {
     const struct dcm_file *h = &files[i].h;
     double slice_normal[3] = {nrm[0], nrm[1], nrm[2]};
@@ -565,10 +606,8 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
       if (h->has_csa_normal && dot3(h->csa_normal, nrm) < 0)
         for (int c = 0; c < 3; c++) slice_normal[c] = -nrm[c];
     }
-    if ((h->mosaic_slices > 0 || (h->frames > 1 && !h->frame_ipp)) && !(step > 0)) {
-      rc = tp_fail(err, errlen, TP_EGEOMETRY, "%s: multi-slice file without SpacingBetweenSlices or SliceThickness", files[i].path);
-      goto fail;
-    }
+    if ((h->mosaic_slices > 0 || (h->frames > 1 && !h->frame_ipp)) && !(step > 0))
+      return tp_fail(err, errlen, TP_EGEOMETRY, "%s: multi-slice file without SpacingBetweenSlices or SliceThickness", files[i].path);
     for (int s = 0; s < per_file; s++, n++) {
       struct image *m = &im[n];
       m->file = i;
@@ -585,9 +624,20 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
       m->inst = h->instance_number;
     }
   }
-  rep->nimages = nim;
+  L->rep->nimages = nim;
+  return 0;
+}
 
-  /* 5. stacks: primary key; AcquisitionNumber, then occurrence rank, only where positions repeat */
+/* 5. stacks: primary key; AcquisitionNumber, then occurrence rank, only where positions repeat;
+ *    each image's stack and slice index, the stacks' report */
+static int split_stacks(struct load *L)
+{
+  char *err = L->err;
+  size_t errlen = L->errlen;
+  struct series_report *rep = L->rep;
+  const struct file_ent *files = L->files;
+  struct image *im = L->im;
+  int nim = L->nim;
   qsort(im, (size_t)nim, sizeof *im, cmp_image);
   for (int lo = 0; lo < nim;) {
     int hi = lo + 1;
@@ -632,40 +682,48 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
     if (nstacks - 1 < SERIES_MAX_STACKS) rep->stacks[nstacks - 1].nslices = im[i].k + 1;
   }
   rep->nstacks = nstacks;
-  int ns = rep->stacks[0].nslices, nt = opts->all_stacks ? nstacks : 1;
-  if (has_dups(im, 0, ns)) {
-    rc = tp_fail(err, errlen, TP_ESERIES, "two images at the same position that no attribute tells apart (%s, %s)",
-              files[im[0].file].path, files[im[1].file].path);
-    goto fail;
-  }
-  if (opts->all_stacks) {
-    if (nstacks > SERIES_MAX_STACKS) { rc = tp_fail(err, errlen, TP_ERANGE, "more than %d stacks", SERIES_MAX_STACKS); goto fail; }
+  int ns = L->ns = rep->stacks[0].nslices;
+  L->nt = L->opts->all_stacks ? nstacks : 1;
+  if (has_dups(im, 0, ns))
+    return tp_fail(err, errlen, TP_ESERIES, "two images at the same position that no attribute tells apart (%s, %s)",
+                   files[im[0].file].path, files[im[1].file].path);
+  if (L->opts->all_stacks) {
+    if (nstacks > SERIES_MAX_STACKS) return tp_fail(err, errlen, TP_ERANGE, "more than %d stacks", SERIES_MAX_STACKS);
     for (int i = 0; i < nim; i++) {
-      if (rep->stacks[im[i].stack].nslices != ns) {
-        rc = tp_fail(err, errlen, TP_ESERIES, "--all-stacks: stack %d has %d slices, the first %d", im[i].stack + 1,
-                  rep->stacks[im[i].stack].nslices, ns);
-        goto fail;
-      }
-      if (fabs(im[i].z - im[im[i].k].z) > 10 * SAME_POS_MM) {
-        rc = tp_fail(err, errlen, TP_ESERIES, "--all-stacks: stack %d is not at the first stack's positions", im[i].stack + 1);
-        goto fail;
-      }
+      if (rep->stacks[im[i].stack].nslices != ns)
+        return tp_fail(err, errlen, TP_ESERIES, "--all-stacks: stack %d has %d slices, the first %d", im[i].stack + 1,
+                       rep->stacks[im[i].stack].nslices, ns);
+      if (fabs(im[i].z - im[im[i].k].z) > 10 * SAME_POS_MM)
+        return tp_fail(err, errlen, TP_ESERIES, "--all-stacks: stack %d is not at the first stack's positions", im[i].stack + 1);
     }
   }
   /* whether InstanceNumber order disagrees with the position order */
   for (int i = 1; i < ns; i++)
     if (im[i].inst != DCM_NONE && im[i - 1].inst != DCM_NONE && im[i].inst < im[i - 1].inst) rep->reordered = 1;
-  /* 6. slice steps and geometry */
+  return 0;
+}
+
+/* 6. slice steps (uniform, or resampled with --spacing) and the ijk -> LPS matrix */
+static int slice_geometry(struct load *L)
+{
+  char *err = L->err;
+  size_t errlen = L->errlen;
+  struct series_report *rep = L->rep;
+  const struct series_opts *opts = L->opts;
+  const struct file_ent *files = L->files;
+  const struct image *im = L->im;
+  const double *nrm = L->nrm;
+  int ns = L->ns;
   double kcol[3];
-  int resample = 0;
   if (ns == 1) {
     const struct dcm_file *h = &files[im[0].file].h;
     double step = h->spacing_between > 0 ? h->spacing_between : h->slice_thickness > 0 ? h->slice_thickness : 1.0;
     for (int c = 0; c < 3; c++) kcol[c] = nrm[c] * step;
     rep->step = rep->step_min = rep->step_max = step;
+    rep->nslices = 1;
   } else {
-    steps = malloc((size_t)(ns - 1) * sizeof *steps);
-    if (!steps) { rc = tp_fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+    double *steps = malloc((size_t)(ns - 1) * sizeof *steps);
+    if (!steps) return tp_fail(err, errlen, TP_ENOMEM, "out of memory");
     rep->step_min = INFINITY;
     rep->step_max = 0;
     int worst = 0;
@@ -675,7 +733,7 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
       if (steps[i] > rep->step_max) rep->step_max = steps[i];
     }
     double *sorted = malloc((size_t)(ns - 1) * sizeof *sorted);
-    if (!sorted) { rc = tp_fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
+    if (!sorted) { free(steps); return tp_fail(err, errlen, TP_ENOMEM, "out of memory"); }
     memcpy(sorted, steps, (size_t)(ns - 1) * sizeof *sorted);
     qsort(sorted, (size_t)(ns - 1), sizeof *sorted, median_cmp);
     double med = sorted[(ns - 1) / 2];
@@ -687,15 +745,17 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
     if (dev > tol) {
       rep->nonuniform = 1;
       if (!opts->resample_spacing) {
-        rc = tp_fail(err, errlen, TP_ESPACING,
-                  "slice steps range from %.4g to %.4g mm (median %.4g): %.4g mm between the slices at %.4f and %.4f mm along the normal (%s, %s); "
-                  "use --spacing to resample",
-                  rep->step_min, rep->step_max, med, steps[worst], im[worst].z, im[worst + 1].z, files[im[worst].file].path,
-                  files[im[worst + 1].file].path);
-        goto fail;
+        int rc = tp_fail(err, errlen, TP_ESPACING,
+                         "slice steps range from %.4g to %.4g mm (median %.4g): %.4g mm between the slices at %.4f and %.4f mm along the normal (%s, %s); "
+                         "use --spacing to resample",
+                         rep->step_min, rep->step_max, med, steps[worst], im[worst].z, im[worst + 1].z, files[im[worst].file].path,
+                         files[im[worst + 1].file].path);
+        free(steps);
+        return rc;
       }
-      resample = 1;
+      L->resample = 1;
     }
+    free(steps);
     rep->step = med;
     double d[3];
     for (int c = 0; c < 3; c++) d[c] = im[ns - 1].pos[c] - im[0].pos[c];
@@ -703,136 +763,171 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
     double cosang = fmin(1.0, fabs(dot3(d, nrm)) / ld);
     rep->tilt_deg = acos(cosang) * 180.0 / M_PI;
     rep->tilted = rep->tilt_deg > 0.01;
-    int nk = resample ? (int)floor((im[ns - 1].z - im[0].z) / med + 0.5) + 1 : ns;
+    int nk = L->resample ? (int)floor((im[ns - 1].z - im[0].z) / med + 0.5) + 1 : ns;
     if (nk < 2) nk = 2;
     for (int c = 0; c < 3; c++) kcol[c] = d[c] / (nk - 1);
-    if (resample) rep->step = (im[ns - 1].z - im[0].z) / (nk - 1);
+    if (L->resample) rep->step = (im[ns - 1].z - im[0].z) / (nk - 1);
     rep->nslices = nk;
   }
-  if (ns == 1) rep->nslices = 1;
-
-  /* 7. allocate and decode */
-  int dim[4] = {cols, rows, ns, nt};
-  double m[4][4];
-  vol_mat_identity(m);
+  const struct dcm_file *h0 = &files[0].h;
+  vol_mat_identity(L->m);
   for (int c = 0; c < 3; c++) {
-    m[c][0] = rowd[c] * h0->pixel_spacing[1];
-    m[c][1] = cold[c] * h0->pixel_spacing[0];
-    m[c][2] = kcol[c];
-    m[c][3] = im[0].pos[c];
+    L->m[c][0] = L->rowd[c] * h0->pixel_spacing[1];
+    L->m[c][1] = L->cold[c] * h0->pixel_spacing[0];
+    L->m[c][2] = kcol[c];
+    L->m[c][3] = im[0].pos[c];
   }
-  if (opts->sink && !resample && per_file == 1) {
-    /* 7'. streaming: plane p is image im[p] (stacks contiguous, each sorted by position), decoded a
-     * batch of one per thread at a time and handed over in order: the volume is never whole */
-    for (int p = 0; p < ns * nt; p++)
-      if (im[p].stack != p / ns || im[p].k != p % ns) {
-        rc = tp_fail(err, errlen, TP_EINTERNAL, "stream order: image %d is slice %d of stack %d", p, im[p].k, im[p].stack);
-        goto fail;
-      }
-    const struct series_sink *sk = opts->sink;
-    if ((rc = sk->begin(sk->ctx, dim, m, err, errlen))) goto fail;
-    /* One plane at a time, in order, on this thread: batches of one plane per thread went in
-     * lock-step, each waiting for its slowest thread, and on a busy machine (the worker shares
-     * it with the server and other jobs) were slower than one thread; they also held one
-     * decoder's memory per thread. JPEG 2000, the one costly decoder, runs on OpenJPEG's own
-     * threads instead (code-blocks in parallel). */
-    int batch = 1, pthreads = 1;
-    size_t plane = (size_t)rows * (size_t)cols;
-    if (!strncmp(h0->tsuid, "1.2.840.10008.1.2.4.9", 21) && threads > 1) dcm_set_j2k_threads(threads);
-    (void)plane;
-    struct stream_ctx sc = {files, im, 0, rows, cols, calloc((size_t)batch, sizeof(float *)), 0};
-    if (!sc.planes) { rc = tp_fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
-    for (int p = 0; p < ns * nt && !rc; p += batch) {
-      int nb = ns * nt - p < batch ? ns * nt - p : batch;
-      sc.base = p;
-      rc = pfor_run(nb, pthreads, decode_plane, &sc, err, errlen);
-      for (int i = 0; i < nb && !rc; i++) rc = sk->plane(sk->ctx, p + i, sc.planes[i], err, errlen);
-      for (int i = 0; i < nb; i++) { free(sc.planes[i]); sc.planes[i] = NULL; }
-    }
-    free(sc.planes);
-    dcm_set_j2k_threads(1);
-    rep->monochrome1_inverted = sc.inverted;
-    if (rc) goto fail;
-    goto done;
+  return 0;
+}
+
+/* 7'. streaming: plane p is image im[p] (stacks contiguous, each sorted by position), decoded and
+ *     handed over in order: the volume is never whole */
+static int decode_streaming(struct load *L)
+{
+  char *err = L->err;
+  size_t errlen = L->errlen;
+  const struct image *im = L->im;
+  int ns = L->ns, nt = L->nt, rc = 0;
+  int dim[4] = {L->cols, L->rows, ns, nt};
+  for (int p = 0; p < ns * nt; p++)
+    if (im[p].stack != p / ns || im[p].k != p % ns)
+      return tp_fail(err, errlen, TP_EINTERNAL, "stream order: image %d is slice %d of stack %d", p, im[p].k, im[p].stack);
+  const struct series_sink *sk = L->opts->sink;
+  if ((rc = sk->begin(sk->ctx, dim, L->m, err, errlen))) return rc;
+  /* One plane at a time, in order, on this thread: batches of one plane per thread went in
+   * lock-step, each waiting for its slowest thread, and on a busy machine (the worker shares
+   * it with the server and other jobs) were slower than one thread; they also held one
+   * decoder's memory per thread. JPEG 2000, the one costly decoder, runs on OpenJPEG's own
+   * threads instead (code-blocks in parallel). */
+  int batch = 1, pthreads = 1;
+  if (!strncmp(L->files[0].h.tsuid, "1.2.840.10008.1.2.4.9", 21) && L->threads > 1) dcm_set_j2k_threads(L->threads);
+  struct stream_ctx sc = {L->files, L->im, 0, L->rows, L->cols, calloc((size_t)batch, sizeof(float *)), 0};
+  if (!sc.planes) return tp_fail(err, errlen, TP_ENOMEM, "out of memory");
+  for (int p = 0; p < ns * nt && !rc; p += batch) {
+    int nb = ns * nt - p < batch ? ns * nt - p : batch;
+    sc.base = p;
+    rc = pfor_run(nb, pthreads, decode_plane, &sc, err, errlen);
+    for (int i = 0; i < nb && !rc; i++) rc = sk->plane(sk->ctx, p + i, sc.planes[i], err, errlen);
+    for (int i = 0; i < nb; i++) { free(sc.planes[i]); sc.planes[i] = NULL; }
   }
-  struct volume *dst = resample ? &tmp : out;
-  if ((rc = vol_alloc(dst, dim))) { tp_fail(err, errlen, rc, "volume %dx%dx%dx%d: %s", cols, rows, ns, nt, tp_strerror(rc)); goto fail; }
-  vol_mat_copy(dst->ijk_to_lps, m);
+  free(sc.planes);
+  dcm_set_j2k_threads(1);
+  L->rep->monochrome1_inverted = sc.inverted;
+  return rc;
+}
+
+/* 7. allocate dst (the acquired slices) and decode each file once into its slots, files in
+ *    parallel; the files' handles are closed after */
+static int decode_volume(struct load *L, struct volume *dst)
+{
+  char *err = L->err;
+  size_t errlen = L->errlen;
+  struct file_ent *files = L->files;
+  const struct image *im = L->im;
+  int nfiles = L->nfiles, nim = L->nim, rc;
+  int dim[4] = {L->cols, L->rows, L->ns, L->nt};
+  if ((rc = vol_alloc(dst, dim)))
+    return tp_fail(err, errlen, rc, "volume %dx%dx%dx%d: %s", L->cols, L->rows, L->ns, L->nt, tp_strerror(rc));
+  vol_mat_copy(dst->ijk_to_lps, L->m);
   /* images by file, so that each file is decoded once */
   int *order = malloc((size_t)nim * sizeof *order);
-  if (!order) { rc = tp_fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
-  {
-    int *cnt = calloc((size_t)nfiles + 1, sizeof *cnt);
-    if (!cnt) { free(order); rc = tp_fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
-    for (int i = 0; i < nim; i++) cnt[im[i].file + 1]++;
-    for (int f = 0; f < nfiles; f++) cnt[f + 1] += cnt[f];
-    for (int i = 0; i < nim; i++) order[cnt[im[i].file]++] = i;
-    free(cnt);
-  }
-  {
-    int *grp = malloc((size_t)(nfiles + 1) * sizeof *grp), ng = 0;
-    if (!grp) { free(order); rc = tp_fail(err, errlen, TP_ENOMEM, "out of memory"); goto fail; }
-    for (int q = 0; q < nim; q++)
-      if (q == 0 || im[order[q]].file != im[order[q - 1]].file) grp[ng++] = q;
-    grp[ng] = nim;
-    struct dec_ctx dc = {files, im, order, grp, nt, ns, rows, cols, grid, dst->data, 0};
-    rc = pfor_run(ng, threads, decode_group, &dc, err, errlen);
-    rep->monochrome1_inverted = dc.inverted;
-    free(grp);
-    for (int i = 0; i < nfiles; i++) { dcm_close(files[i].dh); files[i].dh = NULL; } /* done with the files */
-  }
+  if (!order) return tp_fail(err, errlen, TP_ENOMEM, "out of memory");
+  int *cnt = calloc((size_t)nfiles + 1, sizeof *cnt);
+  if (!cnt) { free(order); return tp_fail(err, errlen, TP_ENOMEM, "out of memory"); }
+  for (int i = 0; i < nim; i++) cnt[im[i].file + 1]++;
+  for (int f = 0; f < nfiles; f++) cnt[f + 1] += cnt[f];
+  for (int i = 0; i < nim; i++) order[cnt[im[i].file]++] = i;
+  free(cnt);
+  int *grp = malloc((size_t)(nfiles + 1) * sizeof *grp), ng = 0;
+  if (!grp) { free(order); return tp_fail(err, errlen, TP_ENOMEM, "out of memory"); }
+  for (int q = 0; q < nim; q++)
+    if (q == 0 || im[order[q]].file != im[order[q - 1]].file) grp[ng++] = q;
+  grp[ng] = nim;
+  struct dec_ctx dc = {files, L->im, order, grp, L->nt, L->ns, L->rows, L->cols, L->grid, dst->data, 0};
+  rc = pfor_run(ng, L->threads, decode_group, &dc, err, errlen);
+  L->rep->monochrome1_inverted = dc.inverted;
+  free(grp);
+  for (int i = 0; i < nfiles; i++) { dcm_close(files[i].dh); files[i].dh = NULL; } /* done with the files */
   free(order);
-  if (rc) goto fail;
+  return rc;
+}
 
-  /* 8. non-uniform steps: linear resampling along the normal to the uniform step */
-  if (resample) {
-    int nk = rep->nslices, d4[4] = {cols, rows, nk, nt};
-    size_t plane = (size_t)rows * (size_t)cols;
-    if ((rc = vol_alloc(out, d4))) { tp_fail(err, errlen, rc, "out of memory"); goto fail; }
-    vol_mat_copy(out->ijk_to_lps, m);
-    double z0 = im[0].z, dz = (im[ns - 1].z - z0) / (nk - 1);
-    int lo = 0;
-    for (int k = 0; k < nk; k++) {
-      double z = z0 + k * dz;
-      while (lo + 2 < ns && im[lo + 1].z <= z) lo++;
-      double w = (z - im[lo].z) / (im[lo + 1].z - im[lo].z);
-      /* a sample that falls on an acquired slice (within the position tolerance) is that slice */
-      if (w < 0 || fabs(z - im[lo].z) < SAME_POS_MM) w = 0;
-      if (w > 1 || fabs(z - im[lo + 1].z) < SAME_POS_MM) w = 1;
-      for (int t = 0; t < nt; t++) {
-        const float *s0 = tmp.data + plane * ((size_t)lo + (size_t)ns * t), *s1 = s0 + plane;
-        float *o = out->data + plane * ((size_t)k + (size_t)nk * t);
-        for (size_t p = 0; p < plane; p++) o[p] = (float)((1 - w) * s0[p] + w * s1[p]);
-      }
+/* 8. non-uniform steps: linear resampling of src along the normal to the uniform step, into out */
+static int resample_slices(struct load *L, const struct volume *src, struct volume *out)
+{
+  const struct image *im = L->im;
+  int ns = L->ns, nt = L->nt, rc;
+  int nk = L->rep->nslices, d4[4] = {L->cols, L->rows, nk, nt};
+  size_t plane = (size_t)L->rows * (size_t)L->cols;
+  if ((rc = vol_alloc(out, d4))) return tp_fail(L->err, L->errlen, rc, "out of memory");
+  vol_mat_copy(out->ijk_to_lps, L->m);
+  double z0 = im[0].z, dz = (im[ns - 1].z - z0) / (nk - 1);
+  int lo = 0;
+  for (int k = 0; k < nk; k++) {
+    double z = z0 + k * dz;
+    while (lo + 2 < ns && im[lo + 1].z <= z) lo++;
+    double w = (z - im[lo].z) / (im[lo + 1].z - im[lo].z);
+    /* a sample that falls on an acquired slice (within the position tolerance) is that slice */
+    if (w < 0 || fabs(z - im[lo].z) < SAME_POS_MM) w = 0;
+    if (w > 1 || fabs(z - im[lo + 1].z) < SAME_POS_MM) w = 1;
+    for (int t = 0; t < nt; t++) {
+      const float *s0 = src->data + plane * ((size_t)lo + (size_t)ns * t), *s1 = s0 + plane;
+      float *o = out->data + plane * ((size_t)k + (size_t)nk * t);
+      for (size_t p = 0; p < plane; p++) o[p] = (float)((1 - w) * s0[p] + w * s1[p]);
     }
-    rep->resampled = 1;
+  }
+  L->rep->resampled = 1;
+  return 0;
+}
+
+/* a series that cannot stream: loaded whole, handed over plane by plane, then freed */
+static int hand_over(struct load *L, struct volume *out)
+{
+  const struct series_sink *sk = L->opts->sink;
+  size_t plane = (size_t)out->dim[0] * (size_t)out->dim[1];
+  int np = out->dim[2] * out->dim[3];
+  int rc = sk->begin(sk->ctx, out->dim, out->ijk_to_lps, L->err, L->errlen);
+  for (int p = 0; p < np && !rc; p++) rc = sk->plane(sk->ctx, p, out->data + plane * (size_t)p, L->err, L->errlen);
+  vol_free(out);
+  return rc;
+}
+
+int series_load(const char *const *inputs, int ninputs, const struct series_opts *opts, struct volume *out,
+                struct series_report *rep, char *err, size_t errlen)
+{
+  struct series_opts dflt;
+  struct series_report local_rep;
+  struct volume tmp = {0};
+  int rc = 0;
+  if (!opts) {
+    series_opts_default(&dflt);
+    opts = &dflt;
+  }
+  if (!rep) rep = &local_rep;
+  memset(rep, 0, sizeof *rep);
+  memset(out, 0, sizeof *out);
+  if (!inputs || ninputs < 1) return tp_fail(err, errlen, TP_EINVAL, "no input given");
+  struct load L = {.opts = opts, .rep = rep, .err = err, .errlen = errlen,
+                   .threads = opts->threads > 0 ? opts->threads : tpool_idle_threads()};
+  if ((rc = gather_inputs(&L, inputs, ninputs)) || (rc = read_headers(&L, inputs, ninputs)) || (rc = check_series(&L)) ||
+      (rc = list_images(&L)) || (rc = split_stacks(&L)) || (rc = slice_geometry(&L)))
+    goto fail;
+  if (opts->sink && !L.resample && L.per_file == 1) {
+    if ((rc = decode_streaming(&L))) goto fail;
+    goto done;
+  }
+  if ((rc = decode_volume(&L, L.resample ? &tmp : out))) goto fail;
+  if (L.resample) {
+    if ((rc = resample_slices(&L, &tmp, out))) goto fail;
     vol_free(&tmp);
   }
-  if (opts->sink) { /* a series that cannot stream: loaded whole, handed over plane by plane */
-    const struct series_sink *sk = opts->sink;
-    size_t plane = (size_t)out->dim[0] * (size_t)out->dim[1];
-    int np = out->dim[2] * out->dim[3];
-    rc = sk->begin(sk->ctx, out->dim, out->ijk_to_lps, err, errlen);
-    for (int p = 0; p < np && !rc; p++) rc = sk->plane(sk->ctx, p, out->data + plane * (size_t)p, err, errlen);
-    vol_free(out);
-    if (rc) goto fail;
-  }
-  rc = 0;
+  if (opts->sink && (rc = hand_over(&L, out))) goto fail;
   goto done;
 fail:
   vol_free(out);
   vol_free(&tmp);
 done:
-  free(steps);
-  free(status);
-  free(im);
-  for (int i = 0; i < nfiles; i++) {
-    free(files[i].path);
-    dcm_file_free(&files[i].h);
-    dcm_close(files[i].dh);
-  }
-  free(files);
-  paths_free(&paths);
+  load_free(&L);
   return rc;
 }
 

@@ -911,6 +911,245 @@ static void eng_free(struct eng *e)
   for (int a = 0; a < 3; a++) { free(e->ilo[a]); free(e->iw[a]); }
 }
 
+/* The engine's scalars from the parameters: H and delta tables, phase weights, threads, the
+ * time step within its stability bound (lbf.h). */
+static void eng_params(struct eng *e, const struct volume *img, const uint8_t *dom, int nls, const double *lambda,
+                       const struct lbf_params *p, struct lbf_stats *s)
+{
+  memcpy(e->n, img->dim, sizeof e->n);
+  e->N = vol_nvox3(e->n);
+  e->dom = dom;
+  e->nls = nls;
+  e->P = 1 << nls;
+  e->eps = p->eps;
+  e->band = p->band;
+  e->nu = p->nu;
+  e->mu = p->mu;
+  e->w = p->fit_prior > 0 ? p->fit_prior : 1e-6;
+  e->nt = p->nthreads > 0 ? p->nthreads : tpool_default_threads();
+  if (e->nt > MAXT) e->nt = MAXT;
+  if (e->nt > e->n[2]) e->nt = e->n[2];
+  e->shrink = p->fit_shrink > 0 ? p->fit_shrink : 0;
+  for (int i = 0; i <= LUT_N; i++) {
+    double x = -p->eps + 2.0 * p->eps * i / LUT_N;
+    e->Hlut[i] = (float)lbf_heaviside(x, p->eps);
+    e->Dlut[i] = (float)lbf_delta(x, p->eps);
+  }
+  for (int q = 0; q < e->P; q++) e->lambda[q] = lambda[q];
+
+  /* stability bound (lbf.h) */
+  double bound = lbf_tau_bound(p, 3);
+  e->tau0 = p->tau0 > 0 ? p->tau0 : bound;
+  if (e->tau0 > bound) { e->tau0 = bound; s->tau_lowered = 1; }
+  s->tau0 = e->tau0;
+}
+
+/* The fit grid (ds-fold coarser where sigma allows), its two kernel halves, and the linear
+ * interpolation from it back to the voxels; sig is sigma in voxels per axis. */
+static int eng_grid(struct eng *e, const struct lbf_params *p, const double sig[3], char *err, size_t errlen)
+{
+  for (int a = 0; a < 3; a++) {
+    e->ds[a] = (p->coarse_fit && sig[a] >= 2.0 && e->n[a] >= 8) ? 2 : 1;
+    e->cn[a] = (e->n[a] + e->ds[a] - 1) / e->ds[a];
+    double d2 = (double)e->ds[a] * e->ds[a];
+    /* the box average adds (ds^2 - 1)/12 and linear interpolation ds^2/6 fine voxels^2 */
+    double s1 = sqrt((sig[a] * sig[a] - (d2 - 1) / 12.0) / d2);
+    double s2 = sqrt((sig[a] * sig[a] - (e->ds[a] > 1 ? d2 / 6.0 : 0.0)) / d2);
+    if (gauss_kernel_make(s1, 3.0, &e->k1[a]) || gauss_kernel_make(s2, 3.0, &e->k2[a]))
+      return tp_fail(err, errlen, TP_EINVAL, "lbf: sigma too large for the kernel");
+    e->ilo[a] = malloc(sizeof(int) * (size_t)e->n[a]);
+    e->iw[a] = malloc(sizeof(float) * (size_t)e->n[a]);
+    if (!e->ilo[a] || !e->iw[a]) return TP_ENOMEM;
+    for (int i = 0; i < e->n[a]; i++) {
+      double pos = (i + 0.5) / e->ds[a] - 0.5;
+      int l = (int)floor(pos);
+      double w = pos - l;
+      if (l < 0) { l = 0; w = 0; }
+      if (l >= e->cn[a] - 1) { l = e->cn[a] - 1; w = 0; }
+      e->ilo[a][i] = l;
+      e->iw[a][i] = (float)w;
+    }
+  }
+  return 0;
+}
+
+/* Edge indicator g of eq. 24 from K * I (before the fit fields: K * I is a transient full field). */
+static int eng_edge(struct eng *e, const double sig[3])
+{
+  struct gauss_kernel kf[3];
+  for (int a = 0; a < 3; a++)
+    if (gauss_kernel_make(sig[a], 3.0, &kf[a])) return TP_EINVAL;
+  float *sm = lbf__alloc(sizeof(float) * e->N, 0);
+  e->g = lbf__alloc(sizeof(float) * e->N, 0);
+  if (!sm || !e->g) { free(sm); return TP_ENOMEM; }
+  memcpy(sm, e->I, sizeof(float) * e->N);
+  float *f1[1] = {sm};
+  if (gauss_smooth(f1, 1, e->n, kf, e->nt)) { free(sm); return TP_ENOMEM; }
+  struct setup SE = {e, sm, 0, 0};
+  tpool_run(e->nt, setup_edge, &SE);
+  free(sm);
+  return 0;
+}
+
+/* The fit fields on the coarse grid: per phase M and MI (later B and C), A = K * 1_dom, the
+ * domain's share and intensity, the domain flags, and the threads' z slabs. */
+static int eng_fields(struct eng *e)
+{
+  struct setup S = {e, NULL, 0, 0};
+  e->CN = vol_nvox3(e->cn);
+  for (int q = 0; q < e->P; q++) {
+    e->cM[q] = lbf__alloc(sizeof(float) * e->CN, 0);
+    e->cMI[q] = lbf__alloc(sizeof(float) * e->CN, 0);
+    e->cB[q] = e->cM[q];
+    e->cC[q] = e->cMI[q];
+    if (!e->cM[q] || !e->cMI[q]) return TP_ENOMEM;
+  }
+  e->cA = lbf__alloc(sizeof(float) * e->CN, 1);
+  e->cOm = lbf__alloc(sizeof(float) * e->CN, 1);
+  if (e->shrink <= 0) e->cS = lbf__alloc(sizeof(float) * e->CN, 1); /* only for the last phase */
+  e->NF = 2 * e->P + 1;
+  e->fld[0] = e->cA;
+  for (int q = 0; q < e->P; q++) {
+    e->fld[1 + q] = e->cB[q];
+    e->fld[1 + e->P + q] = e->cC[q];
+  }
+  e->flag = lbf__alloc(e->N, 0);
+  if (!e->cA || !e->cOm || (e->shrink <= 0 && !e->cS) || !e->flag) return TP_ENOMEM;
+  tpool_run(e->nt, setup_flag, &S);
+  /* slabs of equal domain shares (plus a plane's scan) for stages 4 and 1 */
+  size_t *w = calloc((size_t)e->n[2] + (size_t)e->cn[2], sizeof *w);
+  if (!w) return TP_ENOMEM;
+  size_t plane = (size_t)e->n[0] * e->n[1];
+  for (int z = 0; z < e->n[2]; z++) {
+    size_t c = plane / 64 + 1;
+    for (size_t v = (size_t)z * plane; v < (size_t)(z + 1) * plane; v++) c += e->flag[v] & 1;
+    w[z] = c;
+    w[e->n[2] + z / e->ds[2]] += c;
+  }
+  balance(w, e->n[2], e->nt, e->zcut);
+  e->ntc = e->nt < e->cn[2] ? e->nt : e->cn[2];
+  balance(w + e->n[2], e->cn[2], e->ntc, e->ccut);
+  free(w);
+
+  int ntc0 = e->nt < e->cn[2] ? e->nt : e->cn[2];
+  tpool_run(ntc0, setup_om, &S);
+  memcpy(e->cA, e->cOm, sizeof(float) * e->CN);
+  float *f1[1] = {e->cA};
+  if (gauss_smooth(f1, 1, e->cn, e->k2, e->nt)) return TP_ENOMEM;
+  if (e->cS) {
+    e->cOmK = lbf__alloc(sizeof(float) * e->CN, 0);
+    e->cSK = lbf__alloc(sizeof(float) * e->CN, 0);
+    if (!e->cOmK || !e->cSK) return TP_ENOMEM;
+    memcpy(e->cOmK, e->cOm, sizeof(float) * e->CN);
+    memcpy(e->cSK, e->cS, sizeof(float) * e->CN);
+    float *f2[2] = {e->cOmK, e->cSK};
+    if (gauss_smooth(f2, 2, e->cn, e->k1, e->nt)) return TP_ENOMEM;
+  }
+  return 0;
+}
+
+/* The level sets and the band: stage 4's plane buffers, the rows' unclamped x chunks, and the
+ * persistent box sums of the incremental (two-phase) case. */
+static int eng_band(struct eng *e, float *const *phi)
+{
+  int nls = e->nls;
+  size_t plane = (size_t)e->n[0] * e->n[1], rows = (size_t)e->n[1] * e->n[2];
+  for (int j = 0; j < nls; j++) e->phi[j] = phi[j];
+  e->pbuf = malloc(sizeof(float) * plane * 2 * (size_t)nls * (size_t)e->nt);
+  e->snap = malloc(sizeof(float) * plane * 2 * (size_t)nls * (size_t)e->nt);
+  e->psum = malloc(sizeof(double) * 2 * MAXP * (size_t)e->cn[2]);
+  if (!e->psum) return TP_ENOMEM;
+  e->runc[0] = malloc(sizeof(uint64_t) * rows);
+  e->runc[1] = malloc(sizeof(uint64_t) * rows);
+  if (!e->pbuf || !e->snap || !e->runc[0] || !e->runc[1]) return TP_ENOMEM;
+  /* x chunks (of the band rows and the incremental box sums): at most 64 per row, whole
+   * coarse cells */
+  e->cw = (e->n[0] + 63) / 64;
+  e->cw = (e->cw + e->ds[0] - 1) / e->ds[0] * e->ds[0];
+  const float band = (float)e->band;
+  for (size_t r = 0; r < rows; r++) {
+    uint64_t u = 0;
+    for (int j = 0; j < nls; j++)
+      for (int x = 0; x < e->n[0]; x++)
+        if (unclamped(phi[j][r * e->n[0] + x], band)) u |= 1ULL << (x / e->cw);
+    e->runc[0][r] = u;
+  }
+  e->incr = nls == 1;
+  e->first = 1;
+  if (e->incr) {
+    e->rchg = calloc(rows, sizeof *e->rchg);
+    if (!e->rchg) return TP_ENOMEM;
+    for (int q = 0; q < e->P - 1; q++) {
+      e->bM[q] = lbf__alloc(sizeof(float) * e->CN, 0);
+      e->bMI[q] = lbf__alloc(sizeof(float) * e->CN, 0);
+      if (!e->bM[q] || !e->bMI[q]) return TP_ENOMEM;
+    }
+  } else {
+    for (int q = 0; q < e->P; q++) {
+      e->bM[q] = e->cM[q];
+      e->bMI[q] = e->cMI[q];
+    }
+  }
+  return 0;
+}
+
+/* One iteration: box sums (stage 1), global means and the fit (stage 2), the smoothed fields
+ * (stage 3), the step of every level set in place (stage 4); its times added to s. */
+static int eng_iterate(struct eng *e, struct lbf_stats *s)
+{
+  int ntc = e->nt < e->cn[2] ? e->nt : e->cn[2];
+  double ta = clock_now();
+  tpool_run(ntc, stage_box, e);
+  e->first = 0;
+  double tb = clock_now();
+  /* the global means */
+  double gsum[MAXP] = {0}, gmass[MAXP] = {0};
+  tpool_run(ntc, stage_gsum, e);
+  for (int cz = 0; cz < e->cn[2]; cz++)
+    for (int q = 0; q < e->P; q++) {
+      gsum[q] += e->psum[(size_t)cz * 2 * MAXP + q];
+      gmass[q] += e->psum[(size_t)cz * 2 * MAXP + MAXP + q];
+    }
+  double cellvox = (double)e->ds[0] * e->ds[1] * e->ds[2];
+  for (int q = 0; q < e->P; q++)
+    e->gm[q] = gmass[q] * cellvox >= 0.5 ? gsum[q] / gmass[q] : 4.0 * 255.0;
+  float *fit[2 * MAXP];
+  int nfit = e->cOmK ? e->P - 1 : e->P; /* cOmK: the last phase follows by linearity (stage_fit) */
+  for (int q = 0; q < nfit; q++) { fit[2 * q] = e->cM[q]; fit[2 * q + 1] = e->cMI[q]; }
+  int b3lo[3], b3hi[3];
+  band_boxes(e, b3lo, b3hi);
+  if (gauss_smooth_box(fit, 2 * nfit, e->cn, b3lo, b3hi, e->k1, e->nt)) return TP_ENOMEM;
+  int ntf = e->b2hi[2] - e->b2lo[2] < e->nt ? e->b2hi[2] - e->b2lo[2] : e->nt;
+  if (ntf > 0) tpool_run(ntf, stage_fit, e);
+  float *ef[2 * MAXP];
+  for (int q = 0; q < e->P; q++) { ef[2 * q] = e->cB[q]; ef[2 * q + 1] = e->cC[q]; }
+  if (gauss_smooth_box(ef, 2 * e->P, e->cn, e->b2lo, e->b2hi, e->k2, e->nt)) return TP_ENOMEM;
+  double tc = clock_now();
+  /* old planes next to each slab, for stage 4's in-place step */
+  for (int t = 0; t < e->nt; t++) {
+    int zlo, zhi;
+    size_t plane = (size_t)e->n[0] * e->n[1];
+    zlo = e->zcut[t];
+    zhi = e->zcut[t + 1];
+    for (int j = 0; j < e->nls; j++) {
+      if (zlo > 0)
+        memcpy(e->snap + (((size_t)t * 2 + 0) * e->nls + j) * plane, e->phi[j] + (size_t)(zlo - 1) * plane,
+               sizeof(float) * plane);
+      if (zhi < e->n[2])
+        memcpy(e->snap + (((size_t)t * 2 + 1) * e->nls + j) * plane, e->phi[j] + (size_t)zhi * plane,
+               sizeof(float) * plane);
+    }
+  }
+  tpool_run(e->nt, stage_step, e);
+  e->rcur = !e->rcur;
+  if (e->fail) return TP_ENOMEM;
+  double td = clock_now();
+  s->t_box += tb - ta;
+  s->t_fit += tc - tb;
+  s->t_step += td - tc;
+  return 0;
+}
+
 int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *const *phi,
                 const double *lambda, const struct lbf_params *p, struct lbf_stats *st, char *err,
                 size_t errlen)
@@ -926,32 +1165,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
       p->conv_window < 1 || p->max_iter < 0 || p->mu < 0 || p->nu < 0) {
     return tp_fail(err, errlen, TP_EINVAL, "lbf: invalid parameters");
   }
-  memcpy(e.n, img->dim, sizeof e.n);
-  e.N = vol_nvox3(e.n);
-  e.dom = dom;
-  e.nls = nls;
-  e.P = 1 << nls;
-  e.eps = p->eps;
-  e.band = p->band;
-  e.nu = p->nu;
-  e.mu = p->mu;
-  e.w = p->fit_prior > 0 ? p->fit_prior : 1e-6;
-  e.nt = p->nthreads > 0 ? p->nthreads : tpool_default_threads();
-  if (e.nt > MAXT) e.nt = MAXT;
-  if (e.nt > e.n[2]) e.nt = e.n[2];
-  e.shrink = p->fit_shrink > 0 ? p->fit_shrink : 0;
-  for (int i = 0; i <= LUT_N; i++) {
-    double x = -p->eps + 2.0 * p->eps * i / LUT_N;
-    e.Hlut[i] = (float)lbf_heaviside(x, p->eps);
-    e.Dlut[i] = (float)lbf_delta(x, p->eps);
-  }
-  for (int q = 0; q < e.P; q++) e.lambda[q] = lambda[q];
-
-  /* stability bound (lbf.h) */
-  double bound = lbf_tau_bound(p, 3);
-  e.tau0 = p->tau0 > 0 ? p->tau0 : bound;
-  if (e.tau0 > bound) { e.tau0 = bound; s.tau_lowered = 1; }
-  s.tau0 = e.tau0;
+  eng_params(&e, img, dom, nls, lambda, p, &s);
 
   size_t domn = 0;
   for (size_t v = 0; v < e.N; v++) domn += !dom || dom[v];
@@ -971,194 +1185,18 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
 
   double sp[3], sig[3];
   vol_spacing(img->ijk_to_lps, sp);
-  for (int a = 0; a < 3; a++) {
-    sig[a] = p->sigma_mm / (sp[a] > 0 ? sp[a] : 1.0);
-    e.ds[a] = (p->coarse_fit && sig[a] >= 2.0 && e.n[a] >= 8) ? 2 : 1;
-    e.cn[a] = (e.n[a] + e.ds[a] - 1) / e.ds[a];
-    double d2 = (double)e.ds[a] * e.ds[a];
-    /* the box average adds (ds^2 - 1)/12 and linear interpolation ds^2/6 fine voxels^2 */
-    double s1 = sqrt((sig[a] * sig[a] - (d2 - 1) / 12.0) / d2);
-    double s2 = sqrt((sig[a] * sig[a] - (e.ds[a] > 1 ? d2 / 6.0 : 0.0)) / d2);
-    if (gauss_kernel_make(s1, 3.0, &e.k1[a]) || gauss_kernel_make(s2, 3.0, &e.k2[a])) {
-      rc = tp_fail(err, errlen, TP_EINVAL, "lbf: sigma too large for the kernel");
-      goto fail;
-    }
-    e.ilo[a] = malloc(sizeof(int) * (size_t)e.n[a]);
-    e.iw[a] = malloc(sizeof(float) * (size_t)e.n[a]);
-    if (!e.ilo[a] || !e.iw[a]) goto fail;
-    for (int i = 0; i < e.n[a]; i++) {
-      double pos = (i + 0.5) / e.ds[a] - 0.5;
-      int l = (int)floor(pos);
-      double w = pos - l;
-      if (l < 0) { l = 0; w = 0; }
-      if (l >= e.cn[a] - 1) { l = e.cn[a] - 1; w = 0; }
-      e.ilo[a][i] = l;
-      e.iw[a][i] = (float)w;
-    }
-  }
-  /* edge indicator g of eq. 24 (before the fit fields: K * I is a transient full field) */
-  if (p->variable_step) {
-    struct gauss_kernel kf[3];
-    for (int a = 0; a < 3; a++)
-      if (gauss_kernel_make(sig[a], 3.0, &kf[a])) { rc = TP_EINVAL; goto fail; }
-    float *sm = lbf__alloc(sizeof(float) * e.N, 0);
-    e.g = lbf__alloc(sizeof(float) * e.N, 0);
-    if (!sm || !e.g) { free(sm); goto fail; }
-    memcpy(sm, I, sizeof(float) * e.N);
-    float *f1[1] = {sm};
-    if (gauss_smooth(f1, 1, e.n, kf, e.nt)) { free(sm); goto fail; }
-    struct setup SE = {&e, sm, 0, 0};
-    tpool_run(e.nt, setup_edge, &SE);
-    free(sm);
-  }
-  e.CN = vol_nvox3(e.cn);
-  for (int q = 0; q < e.P; q++) {
-    e.cM[q] = lbf__alloc(sizeof(float) * e.CN, 0);
-    e.cMI[q] = lbf__alloc(sizeof(float) * e.CN, 0);
-    e.cB[q] = e.cM[q];
-    e.cC[q] = e.cMI[q];
-    if (!e.cM[q] || !e.cMI[q]) goto fail;
-  }
-  e.cA = lbf__alloc(sizeof(float) * e.CN, 1);
-  e.cOm = lbf__alloc(sizeof(float) * e.CN, 1);
-  if (e.shrink <= 0) e.cS = lbf__alloc(sizeof(float) * e.CN, 1); /* only for the last phase */
-  e.NF = 2 * e.P + 1;
-  e.fld[0] = e.cA;
-  for (int q = 0; q < e.P; q++) {
-    e.fld[1 + q] = e.cB[q];
-    e.fld[1 + e.P + q] = e.cC[q];
-  }
-  e.flag = lbf__alloc(e.N, 0);
-  if (!e.cA || !e.cOm || (e.shrink <= 0 && !e.cS) || !e.flag) goto fail;
-  tpool_run(e.nt, setup_flag, &S);
-  {
-    /* slabs of equal domain shares (plus a plane's scan) for stages 4 and 1 */
-    size_t *w = calloc((size_t)e.n[2] + (size_t)e.cn[2], sizeof *w);
-    if (!w) goto fail;
-    size_t plane = (size_t)e.n[0] * e.n[1];
-    for (int z = 0; z < e.n[2]; z++) {
-      size_t c = plane / 64 + 1;
-      for (size_t v = (size_t)z * plane; v < (size_t)(z + 1) * plane; v++) c += e.flag[v] & 1;
-      w[z] = c;
-      w[e.n[2] + z / e.ds[2]] += c;
-    }
-    balance(w, e.n[2], e.nt, e.zcut);
-    e.ntc = e.nt < e.cn[2] ? e.nt : e.cn[2];
-    balance(w + e.n[2], e.cn[2], e.ntc, e.ccut);
-    free(w);
-  }
-  {
-    int ntc0 = e.nt < e.cn[2] ? e.nt : e.cn[2];
-    tpool_run(ntc0, setup_om, &S);
-    memcpy(e.cA, e.cOm, sizeof(float) * e.CN);
-    float *f1[1] = {e.cA};
-    if (gauss_smooth(f1, 1, e.cn, e.k2, e.nt)) goto fail;
-    if (e.cS) {
-      e.cOmK = lbf__alloc(sizeof(float) * e.CN, 0);
-      e.cSK = lbf__alloc(sizeof(float) * e.CN, 0);
-      if (!e.cOmK || !e.cSK) goto fail;
-      memcpy(e.cOmK, e.cOm, sizeof(float) * e.CN);
-      memcpy(e.cSK, e.cS, sizeof(float) * e.CN);
-      float *f2[2] = {e.cOmK, e.cSK};
-      if (gauss_smooth(f2, 2, e.cn, e.k1, e.nt)) goto fail;
-    }
-  }
-
-  {
-    size_t plane = (size_t)e.n[0] * e.n[1], rows = (size_t)e.n[1] * e.n[2];
-    for (int j = 0; j < nls; j++) e.phi[j] = phi[j];
-    e.pbuf = malloc(sizeof(float) * plane * 2 * (size_t)nls * (size_t)e.nt);
-    e.snap = malloc(sizeof(float) * plane * 2 * (size_t)nls * (size_t)e.nt);
-    e.psum = malloc(sizeof(double) * 2 * MAXP * (size_t)e.cn[2]);
-    if (!e.psum) goto fail;
-    e.runc[0] = malloc(sizeof(uint64_t) * rows);
-    e.runc[1] = malloc(sizeof(uint64_t) * rows);
-    if (!e.pbuf || !e.snap || !e.runc[0] || !e.runc[1]) goto fail;
-    /* x chunks (of the band rows and the incremental box sums): at most 64 per row, whole
-     * coarse cells */
-    e.cw = (e.n[0] + 63) / 64;
-    e.cw = (e.cw + e.ds[0] - 1) / e.ds[0] * e.ds[0];
-    const float band = (float)e.band;
-    for (size_t r = 0; r < rows; r++) {
-      uint64_t u = 0;
-      for (int j = 0; j < nls; j++)
-        for (int x = 0; x < e.n[0]; x++)
-          if (unclamped(phi[j][r * e.n[0] + x], band)) u |= 1ULL << (x / e.cw);
-      e.runc[0][r] = u;
-    }
-    e.incr = nls == 1;
-    e.first = 1;
-    if (e.incr) {
-      e.rchg = calloc(rows, sizeof *e.rchg);
-      if (!e.rchg) goto fail;
-      for (int q = 0; q < e.P - 1; q++) {
-        e.bM[q] = lbf__alloc(sizeof(float) * e.CN, 0);
-        e.bMI[q] = lbf__alloc(sizeof(float) * e.CN, 0);
-        if (!e.bM[q] || !e.bMI[q]) goto fail;
-      }
-    } else {
-      for (int q = 0; q < e.P; q++) {
-        e.bM[q] = e.cM[q];
-        e.bMI[q] = e.cMI[q];
-      }
-    }
-  }
+  for (int a = 0; a < 3; a++) sig[a] = p->sigma_mm / (sp[a] > 0 ? sp[a] : 1.0);
+  if ((rc = eng_grid(&e, p, sig, err, errlen)) || (p->variable_step && (rc = eng_edge(&e, sig))) ||
+      (rc = eng_fields(&e)) || (rc = eng_band(&e, phi)))
+    goto fail;
+  rc = TP_ENOMEM;
   hist = calloc((size_t)p->conv_window * 3, sizeof *hist);
   if (!hist) goto fail;
   long long *hist_f = hist + 2 * p->conv_window;
   long long window = 0, window_v[2] = {0, 0};
   int it;
   for (it = 0; it < p->max_iter; it++) {
-    int ntc = e.nt < e.cn[2] ? e.nt : e.cn[2];
-    double ta = clock_now();
-    tpool_run(ntc, stage_box, &e);
-    e.first = 0;
-    double tb = clock_now();
-    /* the global means */
-    double gsum[MAXP] = {0}, gmass[MAXP] = {0};
-    tpool_run(ntc, stage_gsum, &e);
-    for (int cz = 0; cz < e.cn[2]; cz++)
-      for (int q = 0; q < e.P; q++) {
-        gsum[q] += e.psum[(size_t)cz * 2 * MAXP + q];
-        gmass[q] += e.psum[(size_t)cz * 2 * MAXP + MAXP + q];
-      }
-    double cellvox = (double)e.ds[0] * e.ds[1] * e.ds[2];
-    for (int q = 0; q < e.P; q++)
-      e.gm[q] = gmass[q] * cellvox >= 0.5 ? gsum[q] / gmass[q] : 4.0 * 255.0;
-    float *fit[2 * MAXP];
-    int nfit = e.cOmK ? e.P - 1 : e.P; /* cOmK: the last phase follows by linearity (stage_fit) */
-    for (int q = 0; q < nfit; q++) { fit[2 * q] = e.cM[q]; fit[2 * q + 1] = e.cMI[q]; }
-    int b3lo[3], b3hi[3];
-    band_boxes(&e, b3lo, b3hi);
-    if (gauss_smooth_box(fit, 2 * nfit, e.cn, b3lo, b3hi, e.k1, e.nt)) goto fail;
-    int ntf = e.b2hi[2] - e.b2lo[2] < e.nt ? e.b2hi[2] - e.b2lo[2] : e.nt;
-    if (ntf > 0) tpool_run(ntf, stage_fit, &e);
-    float *ef[2 * MAXP];
-    for (int q = 0; q < e.P; q++) { ef[2 * q] = e.cB[q]; ef[2 * q + 1] = e.cC[q]; }
-    if (gauss_smooth_box(ef, 2 * e.P, e.cn, e.b2lo, e.b2hi, e.k2, e.nt)) goto fail;
-    double tc = clock_now();
-    /* old planes next to each slab, for stage 4's in-place step */
-    for (int t = 0; t < e.nt; t++) {
-      int zlo, zhi;
-      size_t plane = (size_t)e.n[0] * e.n[1];
-      zlo = e.zcut[t];
-      zhi = e.zcut[t + 1];
-      for (int j = 0; j < nls; j++) {
-        if (zlo > 0)
-          memcpy(e.snap + (((size_t)t * 2 + 0) * nls + j) * plane, e.phi[j] + (size_t)(zlo - 1) * plane,
-                 sizeof(float) * plane);
-        if (zhi < e.n[2])
-          memcpy(e.snap + (((size_t)t * 2 + 1) * nls + j) * plane, e.phi[j] + (size_t)zhi * plane,
-                 sizeof(float) * plane);
-      }
-    }
-    tpool_run(e.nt, stage_step, &e);
-    e.rcur = !e.rcur;
-    if (e.fail) goto fail;
-    double td = clock_now();
-    s.t_box += tb - ta;
-    s.t_fit += tc - tb;
-    s.t_step += td - tc;
+    if ((rc = eng_iterate(&e, &s))) goto fail;
     long long fl = 0, ac = 0, nt2[2] = {0, 0};
     for (int t = 0; t < e.nt; t++) {
       fl += e.flips[t];

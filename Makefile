@@ -65,14 +65,16 @@ $(BUILD)/gen/tp_err_gen.h: proto/errors.def proto/gen-errors.sh
 proto/errors.md: proto/errors.def proto/gen-errors.sh
 	sh proto/gen-errors.sh doc < $< > $@.tmp && mv $@.tmp $@
 
-# Headers are found by name: the worker's sources, the worker_* tests and the tools on the worker's
-# paths, the server_* tests on server/ (tests/unit/tp_test.h beside them). The two sides never
-# share one path list: each may hold a header of the same name. server/ is -iquote, for
-# #include "..." only: its sched.h must not stand in for the system's <sched.h>.
-WORKER_SIDE := $(BUILD)/obj/worker/%.o $(BUILD)/obj/tests/unit/worker_%.o $(BUILD)/obj/tests/tools/%.o
+# Headers are found by name: the worker's sources and the worker_* tests and tools on the worker's
+# paths, the server_* tests and tools on server/ (tests/unit/tp_test.h beside the tests). The two
+# sides never share one path list: each may hold a header of the same name (clock.h). server/ is
+# -iquote, for #include "..." only: its sched.h must not stand in for the system's <sched.h>.
+WORKER_SIDE := $(BUILD)/obj/worker/%.o $(BUILD)/obj/tests/unit/worker_%.o $(BUILD)/obj/tests/tools/worker_%.o
+SERVER_SIDE := $(BUILD)/obj/tests/unit/server_%.o $(BUILD)/obj/tests/tools/server_%.o
 $(WORKER_SIDE): CFLAGS += $(addprefix -I,$(WORKER_DIRS))
 $(WORKER_SIDE): CXXFLAGS += $(addprefix -I,$(WORKER_DIRS))
-$(BUILD)/obj/tests/unit/server_%.o: CFLAGS += -iquote server
+$(SERVER_SIDE): CFLAGS += -iquote server
+$(SERVER_SIDE): CXXFLAGS += -iquote server
 $(BUILD)/obj/%.o: %.c $(GEN)
 	@mkdir -p $(@D)
 	$(CC) $(CFLAGS) -c $< -o $@

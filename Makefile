@@ -7,6 +7,8 @@
 #   make valgrind   the unit tests under valgrind
 #   make fuzz       libFuzzer harnesses (clang), short runs; FUZZ_SECONDS=N for longer
 #   make deps       deploy/install-deps.sh
+#   make docs       regenerate proto/errors.md, then the docs checks (tests/integration/docs_*: the
+#                   configuration table, the source map, the README's tour)
 # Sources are found by wildcard: server/*.c|cc -> tetrapacsd, worker/*.c|cc and worker/<stage>/*.c|cc
 # -> tetrapacs-worker, tests/unit/server_*.c and tests/unit/worker_*.c -> one cmocka program each,
 # linked with the module objects of that side (everything but main.o), tests/tools/*.c|cc -> helper
@@ -139,6 +141,10 @@ valgrind: deps-ok
 
 fuzz: deps-ok
 	bash tests/fuzz/run.sh $(FUZZ_SECONDS)
+
+# The tour runs the built binaries, hence all (which also regenerates proto/errors.md).
+docs: all
+	TP_BUILD=$(BUILD) bash tests/run.sh integration/docs_
 
 bench: bench-ingest bench-volume bench-seg bench-mesh bench-service
 bench-ingest: all

@@ -67,6 +67,24 @@ paths:
                   - {$ref: "#/components/schemas/Error"}
         "500": {$ref: "#/components/responses/Internal"}
 
+  /api/v1/metrics:
+    get:
+      tags: [health]
+      operationId: getMetrics
+      summary: The process's metrics, in the Prometheus text exposition format 0.0.4
+      description: |
+        Every metric family of tetrapacsd (names begin with `tetrapacs_`; the list and their meanings
+        are in docs/api.md), each with its `# HELP` and `# TYPE` lines, also before it has a sample.
+        Counters and histograms count from the process's start; the job gauges are read from the
+        queue at the scrape. Open by default; a read token when `metrics_auth` is `token`.
+      responses:
+        "200":
+          description: The exposition (Content-Type `text/plain; version=0.0.4; charset=utf-8`).
+          content:
+            text/plain:
+              schema: {type: string}
+        "500": {$ref: "#/components/responses/Internal"}
+
   /api/v1/series/{uid}/jobs:
     parameters:
       - {$ref: "#/components/parameters/SeriesUid"}

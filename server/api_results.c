@@ -6,6 +6,7 @@
 #include "api_jobs.h"
 #include "jobq.h"
 #include "jobspec.h"
+#include "metrics.h"
 #include "tp_err.h"
 #include "uid.h"
 
@@ -192,6 +193,7 @@ static int serve(const struct http_req *req, struct http_resp *resp, const char 
                            mask ? "application/gzip" : "application/vnd.vtk.vtu", name};
     if (r.stale) http_header_add(resp, "X-Tetrapacs-Stale", "1");
     if (r.degraded) http_header_add(resp, "X-Tetrapacs-Degraded", "1");
+    metrics_result_served(kind, "ready");
     return http_resp_file(req, resp, &hf);
   }
 
@@ -209,6 +211,7 @@ static int serve(const struct http_req *req, struct http_resp *resp, const char 
                 fd.job.reason[0] ? fd.job.reason : "no reason recorded");
     if (resp->body) cJSON_AddItemToObject(resp->body, "job", api_jobs_json(&fd.job));
     http_header_add(resp, "Location", "/api/v1/jobs/%" PRId64, fd.job.id);
+    metrics_result_served(kind, "failed");
     return 0;
   }
   /* a profile that cannot run without params (ct-organ's seed) is not asked for by a GET */
@@ -220,6 +223,7 @@ static int serve(const struct http_req *req, struct http_resp *resp, const char 
   int created = 0;
   if ((rc = api_jobs_enqueue(req->ctx, uid, profile, "{}", &j, &created)))
     return http_errorf(resp, 503, "unavailable", "cannot queue the job: %s", tp_strerror(rc));
+  metrics_result_served(kind, "queued");
   return api_jobs_accepted(resp, &j, !created, RETRY_AFTER_S);
 }
 

@@ -19,12 +19,14 @@
 #include "api_health.h"
 #include "api_instances.h"
 #include "api_jobs.h"
+#include "api_metrics.h"
 #include "api_report.h"
 #include "api_results.h"
 #include "api_series.h"
 #include "api_studies.h"
 #include "jobq.h"
 #include "log.h"
+#include "metrics.h"
 #include "tp_err.h"
 
 #include <arpa/inet.h>
@@ -62,6 +64,7 @@ static const struct route routes[] = {
   {"GET", "/api/v1/jobs", api_jobs_list, "jobs", HTTP_ROLE_READ},
   {"GET", "/api/v1/jobs/{id}", api_jobs_get, "jobs", HTTP_ROLE_READ},
   {"DELETE", "/api/v1/jobs/{id}", api_jobs_delete, "jobs", HTTP_ROLE_ADMIN},
+  {"GET", "/api/v1/metrics", api_metrics_get, "metrics", HTTP_ROLE_METRICS},
   {"GET", "/api/v1/studies", api_studies_list, "studies", HTTP_ROLE_READ},
   {"GET", "/api/v1/studies/{uid}", api_studies_get, "study", HTTP_ROLE_READ},
   {"GET", "/api/v1/studies/{uid}/series", api_studies_series, "study_series", HTTP_ROLE_READ},
@@ -78,7 +81,11 @@ struct http {
   int data_fd;              /* the data directory (O_PATH), for openat */
   struct alog *alog;        /* NULL without a job queue */
   struct auth *auth;        /* the token check; NULL with http_auth none (every route open) */
+  char *tls_cert, *tls_key; /* PEM text while HTTPS runs (owned), NULL for plain HTTP */
 };
+
+/* GnuTLS priority string of HTTPS: its defaults without the versions before TLS 1.2 */
+#define TLS_PRIORITIES "NORMAL:-VERS-ALL:+VERS-TLS1.3:+VERS-TLS1.2"
 
 /* One request: everything it owns is freed in on_completed. */
 struct request {
@@ -107,6 +114,8 @@ struct request {
 };
 
 /* ---- pure helpers ---- */
+
+const char *http_route_pattern(size_t i) { return i < NROUTES ? routes[i].pattern : NULL; }
 
 int http_route_match(const char *pattern, char *path, struct http_params *out)
 {
@@ -364,6 +373,9 @@ static void resp_reset(struct http_resp *resp)
 {
   cJSON_Delete(resp->body);
   resp->body = NULL;
+  free(resp->text);
+  resp->text = NULL;
+  resp->text_len = 0;
 }
 
 int http_errorf(struct http_resp *resp, unsigned status, const char *code, const char *fmt, ...)
@@ -397,6 +409,17 @@ int http_json(struct http_resp *resp, unsigned status, struct cJSON *body)
   if (!body) return http_error(resp, 500, "out of memory");
   resp->status = status;
   resp->body = body;
+  return 0;
+}
+
+int http_text(struct http_resp *resp, unsigned status, const char *content_type, char *text, size_t len)
+{
+  resp_reset(resp);
+  if (!text) return http_error(resp, 500, "out of memory");
+  resp->status = status;
+  resp->text = text;
+  resp->text_len = len;
+  snprintf(resp->content_type, sizeof resp->content_type, "%s", content_type);
   return 0;
 }
 
@@ -632,6 +655,16 @@ static enum MHD_Result send_answer(struct MHD_Connection *c, struct request *r)
       if (rs->content_type[0]) MHD_add_response_header(m, "Content-Type", rs->content_type);
     }
   }
+  if (!m && rs->text) {
+    m = MHD_create_response_from_buffer(rs->text_len, rs->text, MHD_RESPMEM_MUST_FREE);
+    if (m) {
+      rs->text = NULL;  /* the MHD response owns it now */
+      r->bytes = (int64_t)rs->text_len;
+      MHD_add_response_header(m, "Content-Type", rs->content_type);
+    } else {
+      http_error(rs, 500, "out of memory");
+    }
+  }
   if (!m) {
     char *text = rs->body ? cJSON_PrintUnformatted(rs->body) : NULL;
     if (!text) {
@@ -852,7 +885,10 @@ static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls, en
   if (!r) return;
   *con_cls = NULL;
   if (h->alog) log_access(h, r);
+  metrics_http(r->route ? (r->head ? "HEAD" : r->route->method) : "other", r->route ? r->route->pattern : "other",
+               r->resp.status, now_s() - r->t0);
   if (r->resp.fd >= 0) close(r->resp.fd);
+  free(r->resp.text);
   cJSON_Delete(r->resp.body);
   cJSON_Delete(r->json);
   if (r->mresp) MHD_destroy_response(r->mresp);
@@ -869,27 +905,97 @@ static void on_mhd_log(void *cls, const char *fmt, va_list ap)
   log_warn("http", "libmicrohttpd: %s", buf);
 }
 
+/* The whole of a PEM file (what = the config key, for the message): 0 and *out (malloc'ed,
+ * NUL-terminated), or TP_EIO / TP_ERANGE / TP_ENOMEM with err naming the file. */
+static int read_pem(const char *what, const char *path, char **out, char *err, size_t errlen)
+{
+  *out = NULL;
+  FILE *f = fopen(path, "rb");
+  if (!f) {
+    snprintf(err, errlen, "%s: cannot read %s: %s", what, path, strerror(errno));
+    return TP_EIO;
+  }
+  size_t cap = 65536, n = 0;
+  char *buf = malloc(cap + 1);
+  int rc = buf ? 0 : TP_ENOMEM;
+  while (!rc) {
+    size_t k = fread(buf + n, 1, cap - n, f);
+    n += k;
+    if (n == cap) {
+      /* a certificate chain is a few kilobytes: a megabyte is not one */
+      if (cap >= (1u << 20)) { rc = TP_ERANGE; snprintf(err, errlen, "%s: %s is over 1 MiB", what, path); break; }
+      char *b = realloc(buf, cap * 2 + 1);
+      if (!b) { rc = TP_ENOMEM; break; }
+      buf = b;
+      cap *= 2;
+      continue;
+    }
+    if (ferror(f)) { rc = TP_EIO; snprintf(err, errlen, "%s: cannot read %s: %s", what, path, strerror(errno)); }
+    break;
+  }
+  fclose(f);
+  if (!rc && !strstr(buf, "-----BEGIN ")) {
+    buf[n] = 0;
+    rc = TP_ECONFIG;
+    snprintf(err, errlen, "%s: %s is not a PEM file", what, path);
+  }
+  if (rc) { free(buf); return rc; }
+  buf[n] = 0;
+  *out = buf;
+  return 0;
+}
+
 int http_start(struct http_ctx *ctx, struct http **out, char *err, size_t errlen)
 {
   *out = NULL;
   int rc = 0;
+  const struct cfg *cfg = ctx->cfg;
   struct http *h = calloc(1, sizeof *h);
   if (!h) return TP_ENOMEM;
   h->ctx = ctx;
   h->data_fd = -1;
-  const char *bind = ctx->cfg->http_bind;
-  struct sockaddr_in sa;
-  memset(&sa, 0, sizeof sa);
-  sa.sin_family = AF_INET;
-  sa.sin_port = htons((uint16_t)ctx->cfg->http_port);
-  if (inet_pton(AF_INET, bind, &sa.sin_addr) != 1) {
-    snprintf(err, errlen, "bind: bad address %s", bind);
+  const char *bind = cfg->http_bind;
+  unsigned int flags = MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_ERROR_LOG | MHD_USE_EPOLL;
+  struct sockaddr_storage ss;
+  struct sockaddr_in *sa4 = (struct sockaddr_in *)&ss;
+  struct sockaddr_in6 *sa6 = (struct sockaddr_in6 *)&ss;
+  memset(&ss, 0, sizeof ss);
+  if (inet_pton(AF_INET, bind, &sa4->sin_addr) == 1) {
+    sa4->sin_family = AF_INET;
+    sa4->sin_port = htons((uint16_t)cfg->http_port);
+  } else if (inet_pton(AF_INET6, bind, &sa6->sin6_addr) == 1) {
+    sa6->sin6_family = AF_INET6;
+    sa6->sin6_port = htons((uint16_t)cfg->http_port);
+    /* "::" means every address: IPv4 too (IPV6_V6ONLY off), as a listener on 0.0.0.0 would */
+    flags |= IN6_IS_ADDR_UNSPECIFIED(&sa6->sin6_addr) ? MHD_USE_DUAL_STACK : MHD_USE_IPv6;
+  } else {
+    snprintf(err, errlen, "http_bind: bad address %s (a numeric IPv4 or IPv6 address)", bind);
     rc = TP_ECONFIG;
     goto fail;
   }
-  h->data_fd = open(ctx->cfg->data_dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  /* HTTPS: the options go in an array, empty for plain HTTP */
+  struct MHD_OptionItem tls[4];
+  memset(tls, 0, sizeof tls);
+  tls[0].option = MHD_OPTION_END;
+  if (cfg->http_tls_cert[0]) {
+    if (MHD_is_feature_supported(MHD_FEATURE_TLS) != MHD_YES) {
+      snprintf(err, errlen, "http_tls_cert: this libmicrohttpd is built without TLS (GnuTLS); HTTPS is not available");
+      rc = TP_ENOTSUP;
+      goto fail;
+    }
+    if ((rc = read_pem("http_tls_cert", cfg->http_tls_cert, &h->tls_cert, err, errlen)) ||
+        (rc = read_pem("http_tls_key", cfg->http_tls_key, &h->tls_key, err, errlen)))
+      goto fail;
+    flags |= MHD_USE_TLS;
+    tls[0] = (struct MHD_OptionItem){MHD_OPTION_HTTPS_MEM_CERT, 0, h->tls_cert};
+    tls[1] = (struct MHD_OptionItem){MHD_OPTION_HTTPS_MEM_KEY, 0, h->tls_key};
+    /* GnuTLS priorities: its defaults, TLS 1.2 and 1.3 only */
+    tls[2] = (struct MHD_OptionItem){MHD_OPTION_HTTPS_PRIORITIES, 0, (void *)TLS_PRIORITIES};
+    tls[3] = (struct MHD_OptionItem){MHD_OPTION_END, 0, NULL};
+  }
+  h->data_fd = open(cfg->data_dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (h->data_fd < 0) {
-    snprintf(err, errlen, "cannot open the data directory %s: %s", ctx->cfg->data_dir, strerror(errno));
+    snprintf(err, errlen, "cannot open the data directory %s: %s", cfg->data_dir, strerror(errno));
     rc = TP_EIO;
     goto fail;
   }
@@ -897,34 +1003,39 @@ int http_start(struct http_ctx *ctx, struct http **out, char *err, size_t errlen
     snprintf(err, errlen, "cannot start the access log: %s", tp_strerror(rc));
     goto fail;
   }
-  if (ctx->cfg->http_auth == CFG_AUTH_TOKEN) {
+  if (cfg->http_auth == CFG_AUTH_TOKEN) {
     /* the tokens of the index (refreshed every second: a revocation holds within about 1 s) */
     char db[4200], why[512] = "";
-    snprintf(db, sizeof db, "%s/index.sqlite", ctx->cfg->data_dir);
+    snprintf(db, sizeof db, "%s/index.sqlite", cfg->data_dir);
     if ((rc = auth_open(db, 1000, &h->auth, why, sizeof why))) {
       snprintf(err, errlen, "cannot read the API tokens: %s", why);
       goto fail;
     }
   }
-  h->d = MHD_start_daemon(MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_ERROR_LOG | MHD_USE_EPOLL,
-                          (uint16_t)ctx->cfg->http_port, NULL, NULL, on_request, h,
+  h->d = MHD_start_daemon(flags, (uint16_t)cfg->http_port, NULL, NULL, on_request, h,
                           MHD_OPTION_EXTERNAL_LOGGER, on_mhd_log, NULL,
                           MHD_OPTION_NOTIFY_COMPLETED, on_completed, h,
-                          MHD_OPTION_SOCK_ADDR, (struct sockaddr *)&sa,
+                          MHD_OPTION_SOCK_ADDR, (struct sockaddr *)&ss,
                           MHD_OPTION_THREAD_POOL_SIZE, (unsigned int)4,
                           MHD_OPTION_CONNECTION_TIMEOUT, (unsigned int)30,
+                          MHD_OPTION_ARRAY, tls,
                           MHD_OPTION_END);
   if (!h->d) {
-    snprintf(err, errlen, "cannot listen on %s:%d (port in use?)", bind, ctx->cfg->http_port);
+    snprintf(err, errlen, "cannot listen on %s%s%s:%d%s (port in use%s?)", ss.ss_family == AF_INET6 ? "[" : "",
+             bind, ss.ss_family == AF_INET6 ? "]" : "", cfg->http_port, h->tls_cert ? " with TLS" : "",
+             h->tls_cert ? ", or a certificate and key that do not load" : "");
     rc = TP_EIO;
     goto fail;
   }
+  if (h->tls_cert) log_info("http", "HTTPS cert=%s key=%s", cfg->http_tls_cert, cfg->http_tls_key);
   *out = h;
   return 0;
 fail:
   auth_close(h->auth);
   alog_stop(h->alog);
   if (h->data_fd >= 0) close(h->data_fd);
+  free(h->tls_cert);
+  free(h->tls_key);
   free(h);
   return rc;
 }
@@ -936,5 +1047,7 @@ void http_stop(struct http *h)
   alog_stop(h->alog);  /* after the daemon: every completed request has queued its row */
   auth_close(h->auth);
   if (h->data_fd >= 0) close(h->data_fd);
+  free(h->tls_cert);
+  free(h->tls_key);
   free(h);
 }

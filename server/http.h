@@ -66,13 +66,15 @@ struct http_req {
 
 struct http_header { char name[40]; char value[256]; };
 
-/* The handler's answer. http takes ownership of body and fd. */
+/* The handler's answer. http takes ownership of body, text and fd. */
 struct http_resp {
   unsigned status;
   struct cJSON *body;           /* JSON body (owned once set), or NULL */
+  char *text;                   /* a non-JSON body (malloc'ed, owned once set; see http_text), or NULL */
+  size_t text_len;
   int fd;                       /* file to send (owned once set), -1 if none; see http_resp_file */
   int64_t off, len;             /* the part of fd sent */
-  char content_type[64];        /* of the file ("" for JSON) */
+  char content_type[64];        /* of the file or the text ("" for JSON) */
   int nheaders;
   struct http_header headers[HTTP_MAX_HEADERS];
   char log_series[65];          /* access-log series if not the path's {uid} ("" : that one) */
@@ -88,7 +90,10 @@ enum http_role { HTTP_ROLE_OPEN = 0, HTTP_ROLE_READ = 1, HTTP_ROLE_ADMIN = 2, HT
 
 struct http;
 
-/* Starts listening on ctx->cfg->http_bind : http_port. *out is stopped with http_stop. */
+/* Starts listening on ctx->cfg->http_bind : http_port (a numeric IPv4 or IPv6 address; "::"
+ * takes IPv4 too). With http_tls_cert and http_tls_key set it speaks HTTPS only (TLS 1.2 and
+ * 1.3; both PEM files are read here: an unreadable one fails naming it). *out is stopped with
+ * http_stop. */
 int http_start(struct http_ctx *ctx, struct http **out, char *err, size_t errlen);
 /* Stops the daemon (waits for requests in flight), flushes the access log and frees it. NULL
  * is a no-op. */
@@ -104,6 +109,9 @@ int http_errorf(struct http_resp *resp, unsigned status, const char *code, const
   __attribute__((format(printf, 4, 5)));
 /* Sets status and a JSON body (owned from now on; NULL: 500 out of memory). Returns 0. */
 int http_json(struct http_resp *resp, unsigned status, struct cJSON *body);
+/* Sets status and a text body of len bytes (malloc'ed; owned from now on, NULL: 500 out of
+ * memory) sent with the given Content-Type (under 64 characters). Returns 0. */
+int http_text(struct http_resp *resp, unsigned status, const char *content_type, char *text, size_t len);
 /* Adds a response header (value formatted). 0, or TP_ERANGE if full or too long. */
 int http_header_add(struct http_resp *resp, const char *name, const char *fmt, ...)
   __attribute__((format(printf, 3, 4)));
@@ -146,6 +154,8 @@ int http_resp_dicom_file(const struct http_req *req, struct http_resp *resp, con
 
 /* ---- pure helpers (no socket; unit-tested) ---- */
 
+/* The path pattern of the route table's i-th line; NULL past the last. */
+const char *http_route_pattern(size_t i);
 /* Matches a path against a pattern ("/api/v1/jobs/{id}"); 1 and *out filled (values point into
  * path, which is modified: each parameter's segment gets its NUL), or 0 (path unchanged). */
 int http_route_match(const char *pattern, char *path, struct http_params *out);

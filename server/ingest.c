@@ -37,6 +37,7 @@
 #include "ingest.h"
 
 #include "log.h"
+#include "metrics.h"
 #include "tp_err.h"
 #include "uid.h"
 
@@ -433,6 +434,7 @@ static int commit_file(struct ingest *g, const struct ingest_attrs *a, const cha
     if (store_abs_path(g->st, old.path, abs, sizeof abs) == 0) store_discard(abs);
   }
   pthread_mutex_unlock(&g->stripe[k]);
+  metrics_store_seconds(now_s() - t_start);
   r->status = INGEST_SUCCESS;
   r->outcome = mode == IDX_PUT_NEW ? INGEST_STORED : INGEST_REPLACED;
   snprintf(r->path, sizeof r->path, "%s", rel);

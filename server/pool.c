@@ -28,6 +28,7 @@
 
 #include "jobspec.h"
 #include "log.h"
+#include "metrics.h"
 #include "sched.h"
 #include "tp_err.h"
 #include "uid.h"
@@ -239,6 +240,7 @@ static void end_retry(struct pool *p, struct slot *s, int status, const char *re
   const struct cfg *c = p->env.cfg;
   double now = now_s();
   int rc;
+  metrics_job_seconds(s->job.profile, s->job.attempts < c->job_max_attempts ? "retried" : "failed", now - s->job.started_at);
   if (s->job.attempts < c->job_max_attempts) {
     double delay = (double)c->job_retry_s;
     for (int i = 1; i < s->job.attempts && delay < 86400; i++) delay *= 2;
@@ -258,6 +260,7 @@ static void end_retry(struct pool *p, struct slot *s, int status, const char *re
 static void end_final(struct pool *p, struct slot *s, enum jobq_state st, int status, const char *reason)
 {
   int rc = jobq_finish(p->env.jobq, s->job.id, st, status, reason, now_s(), NULL);
+  metrics_job_seconds(s->job.profile, st == JOBQ_CANCELLED ? "cancelled" : "failed", now_s() - s->job.started_at);
   if (st == JOBQ_CANCELLED)
     log_info("pool", "job cancelled job=%lld series=%s profile=%s", (long long)s->job.id, s->job.series_uid, s->job.profile);
   else
@@ -319,6 +322,7 @@ static void commit_done(uv_work_t *w, int status)
   struct pool *p = s->p;
   (void)status;
   if (s->commit_rc == 0) {
+    metrics_job_seconds(s->job.profile, "done", now_s() - s->job.started_at);
     log_info("pool", "job done job=%lld series=%s profile=%s attempt=%d seconds=%.1f degraded=%d", (long long)s->job.id,
              s->job.series_uid, s->job.profile, s->job.attempts, s->result.seconds, s->result.degraded);
   } else if (s->commit_rc == TP_EDB || s->commit_rc == TP_EDBBUSY || s->commit_rc == TP_EIO) {

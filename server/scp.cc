@@ -49,6 +49,7 @@
 extern "C" {
 #include "log.h"
 #include "ingest.h"
+#include "metrics.h"
 #include "store.h"
 #include "tp_err.h"
 }
@@ -478,10 +479,12 @@ OFCondition handle_store(struct conn *c, T_ASC_PresentationContextID pres, T_DIM
   }
   if (status == INGEST_SUCCESS) {
     c->stored++;
+    metrics_instance(res.outcome == INGEST_STORED || res.outcome == INGEST_REPLACED ? "stored" : "duplicate");
     log_debug("scp", "stored assoc=%lu sop=%s gap_ms=%.2f receive_ms=%.2f write_ms=%.2f commit_ms=%.2f", c->id, sop,
               c->t_last_rsp > 0 ? c->t_cmd - c->t_last_rsp : 0.0, t1 - c->t_cmd, t2 - t1, now_ms() - t2);
   } else {
     c->refused++;
+    metrics_instance("refused");
     log_warn("scp", "instance refused assoc=%lu sop=%s status=0x%04X reason=\"%s\"%s", c->id, sop, status, comment,
              sealed ? "" : " (before indexing)");
   }
@@ -513,6 +516,7 @@ void end_slot(struct conn *c)
   pthread_mutex_lock(&s->mu);
   s->slots[c->slot].used = 0;
   s->n_active--;
+  metrics_assoc_closed();
   pthread_cond_broadcast(&s->cv);
   pthread_mutex_unlock(&s->mu);
 }
@@ -651,6 +655,7 @@ void *acceptor_main(void *arg)
       log_warn("scp", "association rejected assoc=%lu calling=%s called=\"%s\" peer=%s reason=\"called AE title is not %s\"",
                id, calling, called, peer, s->cfg->aet);
       reject(assoc, ASC_RESULT_REJECTEDPERMANENT, ASC_SOURCE_SERVICEUSER, ASC_REASON_SU_CALLEDAETITLENOTRECOGNIZED);
+      metrics_assoc_rejected("called_ae");
       ASC_dropAssociation(assoc);
       ASC_destroyAssociation(&assoc);
       continue;
@@ -659,6 +664,7 @@ void *acceptor_main(void *arg)
       log_warn("scp", "association rejected assoc=%lu calling=%s peer=%s reason=\"caller not in allowed_callers\"",
                id, calling, peer);
       reject(assoc, ASC_RESULT_REJECTEDPERMANENT, ASC_SOURCE_SERVICEUSER, ASC_REASON_SU_CALLINGAETITLENOTRECOGNIZED);
+      metrics_assoc_rejected("caller");
       ASC_dropAssociation(assoc);
       ASC_destroyAssociation(&assoc);
       continue;
@@ -674,6 +680,7 @@ void *acceptor_main(void *arg)
       DcmTransportConnection *tc = DUL_getTransportConnection(assoc->DULassociation);
       s->slots[slot].fd = fd_peek::of(tc);
       s->n_active++;
+      metrics_assoc_opened();
     }
     pthread_mutex_unlock(&s->mu);
     if (slot < 0) {
@@ -681,6 +688,7 @@ void *acceptor_main(void *arg)
                id, calling, peer, s->cfg->max_associations);
       reject(assoc, ASC_RESULT_REJECTEDTRANSIENT, ASC_SOURCE_SERVICEPROVIDER_PRESENTATION_RELATED,
              ASC_REASON_SP_PRES_LOCALLIMITEXCEEDED);
+      metrics_assoc_rejected("limit");
       ASC_dropAssociation(assoc);
       ASC_destroyAssociation(&assoc);
       continue;
@@ -699,6 +707,7 @@ void *acceptor_main(void *arg)
     pthread_attr_setdetachstate(&at, PTHREAD_CREATE_DETACHED);
     if (pthread_create(&th, &at, assoc_main, c) != 0) {
       log_error("scp", "cannot start association thread assoc=%lu", id);
+      metrics_assoc_rejected("thread");
       reject(assoc, ASC_RESULT_REJECTEDTRANSIENT, ASC_SOURCE_SERVICEPROVIDER_PRESENTATION_RELATED,
              ASC_REASON_SP_PRES_LOCALLIMITEXCEEDED);
       ASC_dropAssociation(assoc);

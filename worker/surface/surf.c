@@ -354,22 +354,11 @@ static int ray_parity(const struct surface *s, const struct tgrid *g, const int 
   return cross & 1;
 }
 
-/* surf_check, and when flip is not NULL, flip[t] = 1 for each triangle of an inward component */
-static int check(const struct surface *s, struct surf_report *r, char *err, size_t errlen,
-                 uint8_t *flip)
+/* Triangles whose indices are out of range or repeated (an error at once), and degenerate
+ * (collinear) ones, counted into r. */
+static int check_triangles(const struct surface *s, struct surf_report *r, char *err, size_t errlen)
 {
-  struct hedge *h = NULL;
-  int *nbr = NULL, *cyc = NULL, *uf = NULL, *vseen = NULL, *order = NULL, *cstart = NULL;
-  uint8_t *seen = NULL;
-  double *cvol = NULL;
-  int rc = 0;
-  memset(r, 0, sizeof *r);
-  r->nt = s->nt;
-  r->self_intersections = -1;
-  size_t nt = (size_t)s->nt, ne3 = 3 * nt;
-  if (s->nt <= 0) {
-    return tp_fail(err, errlen, TP_ESURFACE, "surface has no triangles");
-  }
+  size_t nt = (size_t)s->nt;
   for (size_t t = 0; t < nt; t++) {
     const int *f = s->tri + 3 * t;
     int bad = 0;
@@ -381,19 +370,19 @@ static int check(const struct surface *s, struct surf_report *r, char *err, size
                         s->xyz + 3 * (size_t)f[2]))
       r->degenerate++;
   }
-  if (r->bad_index) {
+  if (r->bad_index)
     return tp_fail(err, errlen, TP_ESURFACE, "%ld triangles with invalid or repeated vertex indices", r->bad_index);
-  }
-  h = malloc(ne3 * sizeof *h);
-  nbr = malloc(ne3 * sizeof *nbr);
-  cyc = calloc((size_t)s->nv + 1, sizeof *cyc);
-  uf = malloc(nt * sizeof *uf);
-  vseen = malloc(((size_t)s->nv + 1) * sizeof *vseen);
-  seen = calloc(ne3 + 1, 1);
-  if (!h || !nbr || !cyc || !uf || !vseen || !seen) {
-    rc = TP_ENOMEM;
-    goto fail;
-  }
+  return 0;
+}
+
+/* Edges by sorting the half-edges: nbr[3 t + k] the triangle across edge k of t (-1 unless the
+ * edge has exactly two consistently oriented triangles); the open, non-manifold and
+ * inconsistent edges counted into r. */
+static int link_edges(const struct surface *s, struct surf_report *r, int *nbr)
+{
+  size_t nt = (size_t)s->nt, ne3 = 3 * nt;
+  struct hedge *h = malloc(ne3 * sizeof *h);
+  if (!h) return TP_ENOMEM;
   for (size_t t = 0; t < nt; t++)
     for (int k = 0; k < 3; k++) {
       int a = s->tri[3 * t + k], b = s->tri[3 * t + (k + 1) % 3];
@@ -419,18 +408,21 @@ static int check(const struct surface *s, struct surf_report *r, char *err, size
     i = j;
   }
   free(h);
-  h = NULL;
-  /* vertices used */
-  for (int v = 0; v < s->nv; v++) vseen[v] = 0;
-  for (size_t i = 0; i < ne3; i++) vseen[s->tri[i]] = 1;
-  for (int v = 0; v < s->nv; v++) r->nv += vseen[v];
-  r->euler = r->nv - (int)r->edges + s->nt;
-  if (r->open_edges || r->nonmanifold_edges || r->inconsistent_edges) {
-    rc = tp_fail(err, errlen, TP_ESURFACE, "%ld open, %ld non-manifold and %ld inconsistently oriented edges",
-             r->open_edges, r->nonmanifold_edges, r->inconsistent_edges);
-    goto fail;
+  return 0;
+}
+
+/* Fans around each vertex (corner (t,k) -> corner of vertex tri[k] in nbr across edge k): a
+ * vertex with more than one is non-manifold, counted into r. */
+static int count_fans(const struct surface *s, struct surf_report *r, const int *nbr)
+{
+  size_t ne3 = 3 * (size_t)s->nt;
+  int *cyc = calloc((size_t)s->nv + 1, sizeof *cyc);
+  uint8_t *seen = calloc(ne3 + 1, 1);
+  if (!cyc || !seen) {
+    free(cyc);
+    free(seen);
+    return TP_ENOMEM;
   }
-  /* fans around each vertex: corner (t,k) -> corner of vertex tri[k] in nbr across edge k */
   for (size_t c = 0; c < ne3; c++) {
     if (seen[c]) continue;
     int v = s->tri[c];
@@ -446,15 +438,35 @@ static int check(const struct surface *s, struct surf_report *r, char *err, size
   }
   for (int v = 0; v < s->nv; v++)
     if (cyc[v] > 1) r->nonmanifold_vertices++;
-  if (r->nonmanifold_vertices) {
-    rc = tp_fail(err, errlen, TP_ESURFACE, "%ld vertices where two or more fans touch", r->nonmanifold_vertices);
-    goto fail;
-  }
-  if (r->degenerate) {
-    rc = tp_fail(err, errlen, TP_ESURFACE, "%ld degenerate (collinear) triangles", r->degenerate);
-    goto fail;
-  }
-  /* components */
+  free(cyc);
+  free(seen);
+  return 0;
+}
+
+/* The connected components of a closed manifold surface, their triangles grouped */
+struct comps {
+  int nc;
+  int *cid;    /* owned: per triangle, its component 0..nc-1 */
+  int *order;  /* owned: triangles grouped by component */
+  int *cstart; /* owned: component c is order[cstart[c] .. cstart[c + 1]) */
+};
+
+static void comps_free(struct comps *cp)
+{
+  free(cp->cid);
+  free(cp->order);
+  free(cp->cstart);
+  memset(cp, 0, sizeof *cp);
+}
+
+/* Components by union-find over nbr, numbered in triangle order; their count and the total
+ * genus (per component chi = V - E + F with E = 3F/2) into r. vseen: nv ints of scratch. */
+static int find_components(const struct surface *s, struct surf_report *r, const int *nbr, int *vseen,
+                           struct comps *cp)
+{
+  size_t nt = (size_t)s->nt, ne3 = 3 * nt;
+  int *uf = malloc(nt * sizeof *uf);
+  if (!uf) return TP_ENOMEM;
   for (size_t t = 0; t < nt; t++) uf[t] = (int)t;
   for (size_t c = 0; c < ne3; c++) {
     int a = uf_find(uf, (int)(c / 3)), b = uf_find(uf, nbr[c]);
@@ -465,158 +477,197 @@ static int check(const struct surface *s, struct surf_report *r, char *err, size
     int root = uf_find(uf, (int)t);
     if (root == (int)t) nc++;
   }
-  r->components = nc;
-  /* component ids 0..nc-1, triangles grouped by component */
-  free(cyc); /* the fan counts are no longer needed */
-  cyc = NULL;
-  int *cid = malloc(nt * sizeof *cid);
-  order = malloc(nt * sizeof *order);
-  cstart = calloc((size_t)nc + 1, sizeof *cstart);
-  cvol = calloc((size_t)nc + 1, sizeof *cvol);
-  if (!cid || !order || !cstart || !cvol) {
-    free(cid);
+  r->components = cp->nc = nc;
+  int *cid = cp->cid = malloc(nt * sizeof *cid);
+  int *order = cp->order = malloc(nt * sizeof *order);
+  int *cstart = cp->cstart = calloc((size_t)nc + 1, sizeof *cstart);
+  if (!cid || !order || !cstart) {
+    free(uf);
+    return TP_ENOMEM;
+  }
+  int next = 0;
+  for (size_t t = 0; t < nt; t++) cid[t] = -1;
+  for (size_t t = 0; t < nt; t++) {
+    int root = uf_find(uf, (int)t);
+    if (cid[root] < 0) cid[root] = next++;
+    cid[t] = cid[root];
+  }
+  for (size_t t = 0; t < nt; t++) cstart[cid[t] + 1]++;
+  for (int c = 0; c < nc; c++) cstart[c + 1] += cstart[c];
+  int *fill = uf; /* reuse */
+  for (int c = 0; c < nc; c++) fill[c] = cstart[c];
+  for (size_t t = 0; t < nt; t++) order[fill[cid[t]]++] = (int)t;
+  free(uf);
+  for (int v = 0; v < s->nv; v++) vseen[v] = -1;
+  long gsum = 0;
+  for (int c = 0; c < nc; c++) {
+    long V = 0, F = cstart[c + 1] - cstart[c];
+    for (int i = cstart[c]; i < cstart[c + 1]; i++)
+      for (int k = 0; k < 3; k++) {
+        int v = s->tri[3 * (size_t)order[i] + k];
+        if (vseen[v] != c) {
+          vseen[v] = c;
+          V++;
+        }
+      }
+    long chi = V - 3 * F / 2 + F;
+    gsum += (2 - chi) / 2;
+  }
+  r->genus = (int)gsum;
+  return 0;
+}
+
+/* Orientation per component: its signed volume against its nesting depth (the parity of a ray's
+ * crossings of the other components, or their winding numbers when every ray is degenerate).
+ * Inward components counted into r and, when flip is not NULL, their triangles marked. */
+static int orient_components(const struct surface *s, struct surf_report *r, const struct comps *cp, uint8_t *flip)
+{
+  size_t nt = (size_t)s->nt;
+  int nc = cp->nc;
+  const int *cid = cp->cid, *order = cp->order, *cstart = cp->cstart;
+  double o[3];
+  bbox_center(s, o);
+  double *cvol = calloc((size_t)nc + 1, sizeof *cvol);
+  double (*blo)[3] = malloc((size_t)nc * sizeof *blo), (*bhi)[3] = malloc((size_t)nc * sizeof *bhi);
+  if (!cvol || !blo || !bhi) {
+    free(cvol);
+    free(blo);
+    free(bhi);
+    return TP_ENOMEM;
+  }
+  for (int c = 0; c < nc; c++) {
+    for (int k = 0; k < 3; k++) {
+      blo[c][k] = DBL_MAX;
+      bhi[c][k] = -DBL_MAX;
+    }
+    for (int i = cstart[c]; i < cstart[c + 1]; i++) {
+      const int *f = s->tri + 3 * (size_t)order[i];
+      cvol[c] += tri_vol6(s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
+                          s->xyz + 3 * (size_t)f[2], o);
+      for (int q = 0; q < 3; q++)
+        for (int k = 0; k < 3; k++) {
+          double x = s->xyz[3 * (size_t)f[q] + k];
+          if (x < blo[c][k]) blo[c][k] = x;
+          if (x > bhi[c][k]) bhi[c][k] = x;
+        }
+    }
+  }
+  struct tgrid g;
+  int *stamp = calloc(nt, sizeof *stamp), mark = 0;
+  int grc = stamp ? tgrid_build(&g, s) : TP_ENOMEM;
+  if (grc) {
+    if (stamp) tgrid_free(&g);
+    free(stamp);
+    free(cvol);
+    free(blo);
+    free(bhi);
+    return TP_ENOMEM;
+  }
+  for (int c = 0; c < nc; c++) {
+    int depth = 0, maybe = 0;
+    for (int d = 0; d < nc && !maybe; d++) {
+      if (d == c) continue;
+      int inside_box = 1;
+      for (int k = 0; k < 3; k++)
+        if (blo[c][k] < blo[d][k] || bhi[c][k] > bhi[d][k]) inside_box = 0;
+      maybe = inside_box;
+    }
+    if (maybe) {
+      /* rays from triangle centroids of c; the winding number if every ray is degenerate */
+      int par = -1, n = cstart[c + 1] - cstart[c];
+      for (int tr = 0; tr < 16 && par < 0; tr++) {
+        const int *f = s->tri + 3 * (size_t)order[cstart[c] + (int)((long)tr * 7919 % n)];
+        double p[3];
+        for (int k = 0; k < 3; k++)
+          p[k] = (s->xyz[3 * (size_t)f[0] + k] + 2 * s->xyz[3 * (size_t)f[1] + k] +
+                  4 * s->xyz[3 * (size_t)f[2] + k]) / 7;
+        par = ray_parity(s, &g, cid, c, p, stamp, ++mark);
+      }
+      if (par >= 0) depth = par;
+      else {
+        const double *x = s->xyz + 3 * (size_t)s->tri[3 * (size_t)order[cstart[c]]];
+        for (int d = 0; d < nc; d++) {
+          if (d == c) continue;
+          double w = winding(s, order + cstart[d], cstart[d + 1] - cstart[d], x);
+          if (fabs(w) > 0.5) depth++;
+        }
+      }
+    }
+    if ((cvol[c] > 0) != (depth % 2 == 0)) {
+      r->inward_components++;
+      if (flip)
+        for (int i = cstart[c]; i < cstart[c + 1]; i++) flip[order[i]] = 1;
+    }
+  }
+  tgrid_free(&g);
+  free(stamp);
+  free(cvol);
+  free(blo);
+  free(bhi);
+  return 0;
+}
+
+/* surf_check, and when flip is not NULL, flip[t] = 1 for each triangle of an inward component:
+ * triangles, edges, vertex fans, components and genus, area and volume, self-intersection,
+ * orientation, in that order; the first that fails is the error. */
+static int check(const struct surface *s, struct surf_report *r, char *err, size_t errlen,
+                 uint8_t *flip)
+{
+  int *nbr = NULL, *vseen = NULL;
+  struct comps cp = {0};
+  int rc = 0;
+  memset(r, 0, sizeof *r);
+  r->nt = s->nt;
+  r->self_intersections = -1;
+  size_t nt = (size_t)s->nt, ne3 = 3 * nt;
+  if (s->nt <= 0) {
+    return tp_fail(err, errlen, TP_ESURFACE, "surface has no triangles");
+  }
+  if ((rc = check_triangles(s, r, err, errlen))) return rc;
+  nbr = malloc(ne3 * sizeof *nbr);
+  vseen = malloc(((size_t)s->nv + 1) * sizeof *vseen);
+  if (!nbr || !vseen) {
     rc = TP_ENOMEM;
     goto fail;
   }
-  {
-    int next = 0;
-    for (size_t t = 0; t < nt; t++) cid[t] = -1;
-    for (size_t t = 0; t < nt; t++) {
-      int root = uf_find(uf, (int)t);
-      if (cid[root] < 0) cid[root] = next++;
-      cid[t] = cid[root];
-    }
-    for (size_t t = 0; t < nt; t++) cstart[cid[t] + 1]++;
-    for (int c = 0; c < nc; c++) cstart[c + 1] += cstart[c];
-    int *fill = uf; /* reuse */
-    for (int c = 0; c < nc; c++) fill[c] = cstart[c];
-    for (size_t t = 0; t < nt; t++) order[fill[cid[t]]++] = (int)t;
-    /* genus: per component chi = V - E + F with E = 3F/2 */
-    for (int v = 0; v < s->nv; v++) vseen[v] = -1;
-    long gsum = 0;
-    for (int c = 0; c < nc; c++) {
-      long V = 0, F = cstart[c + 1] - cstart[c];
-      for (int i = cstart[c]; i < cstart[c + 1]; i++)
-        for (int k = 0; k < 3; k++) {
-          int v = s->tri[3 * (size_t)order[i] + k];
-          if (vseen[v] != c) {
-            vseen[v] = c;
-            V++;
-          }
-        }
-      long chi = V - 3 * F / 2 + F;
-      gsum += (2 - chi) / 2;
-    }
-    r->genus = (int)gsum;
+  if ((rc = link_edges(s, r, nbr))) goto fail;
+  /* vertices used */
+  for (int v = 0; v < s->nv; v++) vseen[v] = 0;
+  for (size_t i = 0; i < ne3; i++) vseen[s->tri[i]] = 1;
+  for (int v = 0; v < s->nv; v++) r->nv += vseen[v];
+  r->euler = r->nv - (int)r->edges + s->nt;
+  if (r->open_edges || r->nonmanifold_edges || r->inconsistent_edges) {
+    rc = tp_fail(err, errlen, TP_ESURFACE, "%ld open, %ld non-manifold and %ld inconsistently oriented edges",
+             r->open_edges, r->nonmanifold_edges, r->inconsistent_edges);
+    goto fail;
   }
+  if ((rc = count_fans(s, r, nbr))) goto fail;
+  if (r->nonmanifold_vertices) {
+    rc = tp_fail(err, errlen, TP_ESURFACE, "%ld vertices where two or more fans touch", r->nonmanifold_vertices);
+    goto fail;
+  }
+  if (r->degenerate) {
+    rc = tp_fail(err, errlen, TP_ESURFACE, "%ld degenerate (collinear) triangles", r->degenerate);
+    goto fail;
+  }
+  if ((rc = find_components(s, r, nbr, vseen, &cp))) goto fail;
   r->area = surf_area(s);
   r->volume = surf_volume(s);
   /* self-intersection */
   r->self_intersections = self_intersections(s, &rc);
-  if (rc) {
-    free(cid);
-    goto fail;
-  }
-  /* orientation per component: signed volume against nesting depth */
-  {
-    double o[3];
-    bbox_center(s, o);
-    double (*blo)[3] = malloc((size_t)nc * sizeof *blo), (*bhi)[3] = malloc((size_t)nc * sizeof *bhi);
-    if (!blo || !bhi) {
-      free(blo);
-      free(bhi);
-      free(cid);
-      rc = TP_ENOMEM;
-      goto fail;
-    }
-    for (int c = 0; c < nc; c++) {
-      for (int k = 0; k < 3; k++) {
-        blo[c][k] = DBL_MAX;
-        bhi[c][k] = -DBL_MAX;
-      }
-      for (int i = cstart[c]; i < cstart[c + 1]; i++) {
-        const int *f = s->tri + 3 * (size_t)order[i];
-        cvol[c] += tri_vol6(s->xyz + 3 * (size_t)f[0], s->xyz + 3 * (size_t)f[1],
-                            s->xyz + 3 * (size_t)f[2], o);
-        for (int q = 0; q < 3; q++)
-          for (int k = 0; k < 3; k++) {
-            double x = s->xyz[3 * (size_t)f[q] + k];
-            if (x < blo[c][k]) blo[c][k] = x;
-            if (x > bhi[c][k]) bhi[c][k] = x;
-          }
-      }
-    }
-    struct tgrid g;
-    int *stamp = calloc(nt, sizeof *stamp), mark = 0;
-    int grc = stamp ? tgrid_build(&g, s) : TP_ENOMEM;
-    if (grc) {
-      if (stamp) tgrid_free(&g);
-      free(stamp);
-      free(blo);
-      free(bhi);
-      free(cid);
-      rc = TP_ENOMEM;
-      goto fail;
-    }
-    for (int c = 0; c < nc; c++) {
-      int depth = 0, maybe = 0;
-      for (int d = 0; d < nc && !maybe; d++) {
-        if (d == c) continue;
-        int inside_box = 1;
-        for (int k = 0; k < 3; k++)
-          if (blo[c][k] < blo[d][k] || bhi[c][k] > bhi[d][k]) inside_box = 0;
-        maybe = inside_box;
-      }
-      if (maybe) {
-        /* rays from triangle centroids of c; the winding number if every ray is degenerate */
-        int par = -1, n = cstart[c + 1] - cstart[c];
-        for (int tr = 0; tr < 16 && par < 0; tr++) {
-          const int *f = s->tri + 3 * (size_t)order[cstart[c] + (int)((long)tr * 7919 % n)];
-          double p[3];
-          for (int k = 0; k < 3; k++)
-            p[k] = (s->xyz[3 * (size_t)f[0] + k] + 2 * s->xyz[3 * (size_t)f[1] + k] +
-                    4 * s->xyz[3 * (size_t)f[2] + k]) / 7;
-          par = ray_parity(s, &g, cid, c, p, stamp, ++mark);
-        }
-        if (par >= 0) depth = par;
-        else {
-          const double *x = s->xyz + 3 * (size_t)s->tri[3 * (size_t)order[cstart[c]]];
-          for (int d = 0; d < nc; d++) {
-            if (d == c) continue;
-            double w = winding(s, order + cstart[d], cstart[d + 1] - cstart[d], x);
-            if (fabs(w) > 0.5) depth++;
-          }
-        }
-      }
-      if ((cvol[c] > 0) != (depth % 2 == 0)) {
-        r->inward_components++;
-        if (flip)
-          for (int i = cstart[c]; i < cstart[c + 1]; i++) flip[order[i]] = 1;
-      }
-    }
-    tgrid_free(&g);
-    free(stamp);
-    free(blo);
-    free(bhi);
-  }
-  free(cid);
+  if (rc) goto fail;
+  if ((rc = orient_components(s, r, &cp, flip))) goto fail;
   if (r->self_intersections > 0) {
     rc = tp_fail(err, errlen, TP_ESELFX, "%ld pairs of triangles intersect", r->self_intersections);
   } else if (r->inward_components) {
-    rc = tp_fail(err, errlen, TP_ESURFACE, "%d of %d components face inward", r->inward_components, nc);
+    rc = tp_fail(err, errlen, TP_ESURFACE, "%d of %d components face inward", r->inward_components, cp.nc);
   }
 
 fail:
   if (rc == TP_ENOMEM) tp_fail(err, errlen, rc, "out of memory");
-  free(h);
   free(nbr);
-  free(cyc);
-  free(uf);
   free(vseen);
-  free(seen);
-  free(order);
-  free(cstart);
-  free(cvol);
+  comps_free(&cp);
   return rc;
 }
 

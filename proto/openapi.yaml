@@ -9,8 +9,16 @@ info:
   version: 0.1.0
   description: |
     Jobs that compute a segmentation mask and a tetrahedral mesh of a stored DICOM series, and the
-    files they produce. No authentication yet: the API listens on loopback (`http_bind`, default
-    `127.0.0.1:8080`).
+    files they produce. Plain HTTP listens on loopback by default (`http_bind`, default
+    `127.0.0.1:8080`; HTTPS with `http_tls_cert` and `http_tls_key`).
+
+    Access control (`http_auth`, default `token`): every operation but `/health` (and `/metrics`
+    unless `metrics_auth` is `token`) needs `Authorization: Bearer <token>`, a token made with
+    `tetrapacsd token create --role read|admin`. A `read` token may `GET` and `HEAD`; an `admin`
+    token may also `POST` and `DELETE`. No valid token: **401** `unauthorized` with
+    `WWW-Authenticate` (`components/responses/Unauthorized`); a read token on a `POST` or `DELETE`:
+    **403** `forbidden`. A revoked token is refused within about a second. With `http_auth` `none`
+    every operation is open and neither is answered.
 
     Every answer with a body is JSON except the files. Every error is the `Error` object,
     `{"error": {"code": "...", "message": "..."}}`: `code` is a short stable word for programs
@@ -24,6 +32,9 @@ info:
       path's methods (`GET, HEAD` for each `GET`); see `components/responses/MethodNotAllowed`.
     - A path that is no route (a trailing slash included): **404** `not_found`
       (`components/responses/NoSuchRoute`).
+    - Without a valid token (`http_auth` `token`), an unknown path and another method on a
+      protected path answer **401** like the operations, so that the routes are not revealed;
+      with one, 404 and 405 as above. The check comes before the body is read.
     - A request body over 1 MiB is refused with **413** `payload_too_large` on any path, before
       the body is read when `Content-Length` announces it (listed on the one operation that reads
       a body, `POST /api/v1/series/{uid}/jobs`).
@@ -36,6 +47,8 @@ info:
 servers:
   - url: http://127.0.0.1:8080
     description: the default http_bind and http_port
+security:
+  - bearerAuth: []
 tags:
   - name: health
   - name: jobs
@@ -46,6 +59,7 @@ paths:
     get:
       tags: [health]
       operationId: getHealth
+      security: []  # open, also with http_auth token
       summary: Whether the service is up (monitoring; the tests wait for it)
       responses:
         "200":
@@ -71,6 +85,7 @@ paths:
     get:
       tags: [health]
       operationId: getMetrics
+      security: [{}, {bearerAuth: []}]  # open; a read token when metrics_auth is token
       summary: The process's metrics, in the Prometheus text exposition format 0.0.4
       description: |
         Every metric family of tetrapacsd (names begin with `tetrapacs_`; the list and their meanings
@@ -83,6 +98,7 @@ paths:
           content:
             text/plain:
               schema: {type: string}
+        "401": {$ref: "#/components/responses/Unauthorized"}  # only when metrics_auth is token
         "500": {$ref: "#/components/responses/Internal"}
 
   /api/v1/series/{uid}/jobs:
@@ -150,6 +166,8 @@ paths:
                 allOf:
                   - {$ref: "#/components/schemas/Error"}
                   - {properties: {error: {properties: {code: {enum: [payload_too_large]}}}}}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "403": {$ref: "#/components/responses/Forbidden"}
         "500": {$ref: "#/components/responses/Internal"}
         "503": {$ref: "#/components/responses/Unavailable"}
 
@@ -168,6 +186,7 @@ paths:
               schema: {$ref: "#/components/schemas/Results"}
         "400": {$ref: "#/components/responses/InvalidUid"}
         "404": {$ref: "#/components/responses/UnknownSeries"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "500": {$ref: "#/components/responses/Internal"}
         "503": {$ref: "#/components/responses/Unavailable"}
 
@@ -276,6 +295,7 @@ paths:
           content:
             application/json:
               schema: {$ref: "#/components/schemas/JobFailed"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "500": &resultInternal
           description: |
             `unsafe_path`: the result row names a path this server never serves (outside `results/`,
@@ -339,6 +359,7 @@ paths:
         "404": {$ref: "#/components/responses/UnknownSeries"}
         "416": *rangeUnsatisfiable
         "422": *resultJobFailed
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "500": *resultInternal
         "503": *resultUnavailable
 
@@ -381,6 +402,7 @@ paths:
                 allOf:
                   - {$ref: "#/components/schemas/Error"}
                   - {properties: {error: {properties: {code: {enum: [invalid_query, invalid_uid]}}}}}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "500": {$ref: "#/components/responses/Internal"}
         "503": {$ref: "#/components/responses/Unavailable"}
 
@@ -399,6 +421,7 @@ paths:
               schema: {$ref: "#/components/schemas/Job"}
         "400": {$ref: "#/components/responses/InvalidId"}
         "404": {$ref: "#/components/responses/NoSuchJob"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "500": {$ref: "#/components/responses/Internal"}
         "503": {$ref: "#/components/responses/Unavailable"}
     delete:
@@ -416,10 +439,21 @@ paths:
               schema: {$ref: "#/components/schemas/Job"}
         "400": {$ref: "#/components/responses/InvalidId"}
         "404": {$ref: "#/components/responses/NoSuchJob"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "403": {$ref: "#/components/responses/Forbidden"}
         "500": {$ref: "#/components/responses/Internal"}
         "503": {$ref: "#/components/responses/Unavailable"}
 
 components:
+  securitySchemes:
+    bearerAuth:
+      type: http
+      scheme: bearer
+      bearerFormat: '"tp_" and 43 base64url characters (tetrapacsd token create)'
+      description: |
+        A token of `tetrapacsd token create --role read|admin`, shown once; the server keeps only
+        its SHA-256. `read`: GET and HEAD; `admin`: every method. The scheme's name in any case.
+
   parameters:
     SeriesUid:
       name: uid
@@ -461,6 +495,10 @@ components:
       schema: {type: string}
 
   headers:
+    WWWAuthenticate:
+      required: true
+      description: '`Bearer realm="tetrapacs"`, with `, error="invalid_token"` when a token was sent (RFC 6750).'
+      schema: {type: string, pattern: '^Bearer realm="tetrapacs"(, error="invalid_token")?$'}
     Location:
       required: true
       description: The job, `/api/v1/jobs/{id}`.
@@ -513,6 +551,26 @@ components:
       schema: {type: string, pattern: "^[A-Z]+(, [A-Z]+)*$"}
 
   responses:
+    Unauthorized:
+      description: |
+        No `Authorization: Bearer` token, or one that is malformed, unknown or revoked (code
+        `unauthorized`).
+      headers:
+        WWW-Authenticate: {$ref: "#/components/headers/WWWAuthenticate"}
+      content:
+        application/json:
+          schema:
+            allOf:
+              - {$ref: "#/components/schemas/Error"}
+              - {properties: {error: {properties: {code: {enum: [unauthorized]}}}}}
+    Forbidden:
+      description: A valid token whose role may not use this method (a `read` token on a `POST` or `DELETE`; code `forbidden`).
+      content:
+        application/json:
+          schema:
+            allOf:
+              - {$ref: "#/components/schemas/Error"}
+              - {properties: {error: {properties: {code: {enum: [forbidden]}}}}}
     Internal:
       description: Out of memory (code `internal`).
       content:

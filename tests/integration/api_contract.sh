@@ -18,6 +18,9 @@
 #      present and valid, POST bodies judged alike by the request schema and the server. Every
 #      documented (operation, status) must be answered once, but those contract.py's UNPROVOKED
 #      names (out of memory, an unreadable job queue or index).
+#   3. With tokens on (--http-auth token, tokens made with `tetrapacsd token create` in the data
+#      directory): the walk sends an admin token; every operation that needs a token also answers
+#      401 without one and with an unknown one, and 403 to a read token where it documents one.
 set -euo pipefail
 . "$(dirname "$0")/../lib.sh"
 
@@ -45,7 +48,13 @@ dcmodify -q -nb -gin "$TP_TMP/late.dcm"
 UID_TINY=$(tp_dcm_tag "$TP_TMP/tiny.dcm" 0020,000e)
 
 DATA=$TP_TMP/data
-tp_start_server "$DATA" --stable-age-s 1 --workers 1 --auto-profile none
+# with tokens, as deployed: an admin token for the walk, a read token for the 403s
+mkdir -p "$DATA"
+ADMIN=$("$TP_BIN/tetrapacsd" token create --role admin --name contract --data-dir "$DATA" 2> /dev/null) ||
+  tp_fail "tetrapacsd token create --role admin"
+READ=$("$TP_BIN/tetrapacsd" token create --role read --name contract-read --data-dir "$DATA" 2> /dev/null) ||
+  tp_fail "tetrapacsd token create --role read"
+tp_start_server "$DATA" --stable-age-s 1 --workers 1 --auto-profile none --http-auth token
 tp_check "storescu -xv pushes the CT" storescu -xv -aec TETRAPACS 127.0.0.1 "$TP_DICOM_PORT" "$CT"/*.dcm > /dev/null 2>&1
 tp_check "storescu -xv pushes the one-instance series" \
   storescu -xv -aec TETRAPACS 127.0.0.1 "$TP_DICOM_PORT" "$TP_TMP/tiny.dcm" > /dev/null 2>&1
@@ -56,7 +65,8 @@ F=$DATA/$(tp_sql "$DATA" "SELECT i.path FROM instances i JOIN series s ON s.pk =
 chmod u+w "$F" && truncate -s $(( $(stat -c %s "$F") / 2 )) "$F"
 
 "${CONTRACT[@]}" walk "$YAML" "$HTTP_C" --base "http://127.0.0.1:$TP_HTTP_PORT" --data "$DATA" \
-  --dicom-port "$TP_DICOM_PORT" --ct "$UID_CT" --tiny "$UID_TINY" --seed "$SEED" --late "$TP_TMP/late.dcm" ||
+  --dicom-port "$TP_DICOM_PORT" --ct "$UID_CT" --tiny "$UID_TINY" --seed "$SEED" --late "$TP_TMP/late.dcm" \
+  --token "$ADMIN" --read-token "$READ" ||
   { tail -n 20 "$TP_SERVER_LOG" >&2; tp_fail "the server does not answer as proto/openapi.yaml documents"; }
 
 tp_stop_server_checked

@@ -7,7 +7,7 @@ running tetrapacsd.
       route table routes[] of server/http.c (parsed with a regex), so that neither drifts.
 
   contract.py walk OPENAPI HTTP_C --base URL --data DIR --dicom-port N --ct UID --tiny UID
-                   --seed X,Y,Z --late FILE
+                   --seed X,Y,Z --late FILE [--token ADMIN --read-token READ]
       Calls every operation of the yaml on the real server in the situations it documents (see
       walk() below) and checks each answer: its status is the one the situation calls for and one
       the yaml lists for the operation (another method on a known path: 405 with Allow; no route:
@@ -19,7 +19,10 @@ running tetrapacsd.
       the yaml's request schema: the server accepts what the schema accepts, and the bodies it
       refuses as invalid (invalid_body, invalid_params, unknown_profile) the schema refuses too.
       At the end every documented (operation, status) must have been seen, except those listed in
-      UNPROVOKED with the reason the test cannot bring them about.
+      UNPROVOKED with the reason the test cannot bring them about. With --token (a server with
+      http_auth token) every request carries that admin token, and every operation whose
+      security needs one is also called without a token and with an unknown one (401, with
+      WWW-Authenticate) and, where it documents a 403, with the read token.
 
 The CT (--ct) has been pushed and is stable, without jobs; --tiny is a one-instance series whose
 stored file the test truncated (its jobs fail at once, TP_EPIXEL); --late is an instance of the CT
@@ -53,6 +56,7 @@ UNPROVOKED = {
     ("listJobs", "503"): "the job queue cannot be read",
     ("getJob", "503"): "the job queue cannot be read",
     ("cancelJob", "503"): "the job queue cannot be read",
+    ("getMetrics", "401"): "metrics_auth token (the walk's server has the default, none; api_auth.sh checks it)",
 }
 
 
@@ -234,6 +238,9 @@ class Walker:
         try:
             conn.putrequest(method, path, skip_accept_encoding=True)
             hs = dict(headers or {})
+            if self.a.token:  # every request carries the admin token unless told (None: without)
+                hs.setdefault("Authorization", "Bearer " + self.a.token)
+            hs = {k: v for k, v in hs.items() if v is not None}
             if body is not None:
                 hs.setdefault("Content-Length", str(len(body)))
             for k, v in hs.items():
@@ -281,8 +288,10 @@ class Walker:
         if method == "HEAD" and r.body:
             fail("a HEAD answered with a body")
         if op is None:
-            # outside every operation: no route 404, another method 405 with Allow
-            if tmpl is None:
+            # outside every operation: no token 401, no route 404, another method 405 with Allow
+            if r.status == 401:
+                resp, st = c.doc["components"]["responses"]["Unauthorized"], 401
+            elif tmpl is None:
                 resp, st = c.doc["components"]["responses"]["NoSuchRoute"], 404
             else:
                 resp, st = c.doc["components"]["responses"]["MethodNotAllowed"], 405
@@ -696,6 +705,24 @@ def walk(w):
     w.results(ct)
     w.call("health at the end", "GET", "/api/v1/health", 200)
 
+    # -- access control (--token given: the server runs with http_auth token): every operation
+    # whose security needs a token answers 401 without one and with an unknown one, and 403 to
+    # the read token where it documents a 403; outside the operations, 401 before 404 and 405 --
+    if a.token:
+        for (m, tmpl), op in sorted(w.c.ops.items()):
+            sec = op.get("security", w.c.doc.get("security", []))
+            if not sec or {} in sec:
+                continue
+            if "401" not in op["responses"]:
+                fail("%s %s needs a token (security) but documents no 401" % (m, tmpl))
+            path = re.sub(r"\{[a-z_]+\}", "1", tmpl.replace("{uid}", ct))
+            w.call("%s %s without a token" % (m, tmpl), m, path, 401, {"Authorization": None})
+            w.call("%s %s with an unknown token" % (m, tmpl), m, path, 401, {"Authorization": "Bearer tp_unknown"})
+            if "403" in op["responses"]:
+                w.call("%s %s with a read token" % (m, tmpl), m, path, 403, {"Authorization": "Bearer " + a.read_token})
+        w.call("a path that is no route, without a token", "GET", "/api/v1/no-such-route", 401, {"Authorization": None})
+        w.call("another method on a known path, without a token", "PUT", "/api/v1/jobs", 401, {"Authorization": None})
+
     # -- coverage: every documented (operation, status) seen --
     missing = []
     for (m, tmpl), op in sorted(w.c.ops.items()):
@@ -706,7 +733,7 @@ def walk(w):
             if key in UNPROVOKED or ("*", st) in UNPROVOKED:
                 continue
             missing.append("%s %s %s" % (m, tmpl, st))
-    for st in ("404", "405"):
+    for st in ("404", "405") + (("401",) if a.token else ()):
         if st not in w.c.seen_outside:
             missing.append("outside the operations: %s" % st)
     if missing:
@@ -729,6 +756,8 @@ def main():
     ap.add_argument("--tiny")
     ap.add_argument("--seed")
     ap.add_argument("--late")
+    ap.add_argument("--token", help="an admin token, sent with every request (the server has http_auth token)")
+    ap.add_argument("--read-token", help="a read token (the 403s)")
     a = ap.parse_args()
     try:
         c = Contract(a.openapi)

@@ -80,8 +80,8 @@ static int reserve_step(const struct sched_state *s, long k, double svc)
   if (k < 0 || !s->peak[k]) return 0;
   double a = s->upper[k] / s->step_s * s->od_share * svc;   /* offered on-demand load, slots */
   if (!(a > 0)) return 0;
-  double r = ceil(a + s->beta * sqrt(a));
-  return r > s->slots ? s->slots : (int)r;
+  double r = ceil(a + s->beta * sqrt(a)), cap = s->slots > 1 ? s->slots - 1 : s->slots;
+  return r > cap ? (int)cap : (int)r;
 }
 
 int sched_reserve(const struct sched_state *s, double t) { return reserve_step(s, step_of(s, t), od_service(s)); }
@@ -157,7 +157,7 @@ static int pick_peak(const struct sched_state *s, const struct jobq_job *v, size
     else if (aged != best_aged) better = aged;           /* aged jobs first: the starvation bound */
     else if (aged) better = older(j, &v[best]);
     else if (slack != best_slack) better = slack < best_slack;
-    else better = older(j, &v[best]);
+    else better = older(&v[best], j);
     if (better) { best = (int)i; best_aged = aged; best_slack = slack; }
   }
   return best;

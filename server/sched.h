@@ -14,6 +14,9 @@
  *               step is r = ceil(a + beta * sqrt(a)), a = upper call rate x od_share x mean
  *               service time (the offered on-demand load in slots, od_share the measured share
  *               of calls that found no result), in peak steps, and 0 off-peak (everything runs);
+ *               r is at most W - 1 (W > 1): a full reservation would stop prefetch for the whole
+ *               peak, every request would miss, the measured od_share would rise and keep the
+ *               reservation full (a loop the simulator showed);
  *               and only if the job ends before the reservation grows: r is the maximum over the
  *               steps the job's run covers (preallocation: before a peak, prefetch that would
  *               spill into it is held and its slots stay free for on-demand). Among admissible

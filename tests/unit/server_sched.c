@@ -59,8 +59,11 @@ static void reservation_formula(void **state)
   s.beta = 0;                                                 /* a = 1 exactly: r = 1 */
   assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 1);
   s.beta = 1.5;
-  forecast(&s, 1000);                                         /* a huge peak: r capped at W */
-  assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 4);
+  forecast(&s, 1000);                                         /* a huge peak: r capped at W - 1 */
+  assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 3);
+  s.slots = 1;                                                /* one slot: r may take it */
+  assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 1);
+  s.slots = 4;
   s.nsteps = 0;                                               /* no forecast: no reservation */
   assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 0);
   /* the reservation over a run: the largest of the steps it covers */
@@ -199,9 +202,10 @@ static void aging_no_starvation(void **state)
   sched_state_init(&s, 2);
   s.step0 = T0;
   s.nsteps = SCHED_STEPS;
-  for (int i = 0; i < SCHED_STEPS; i++) { s.peak[i] = 1; s.upper[i] = 1e4; }   /* a peak that never ends: r = W */
+  for (int i = 0; i < SCHED_STEPS; i++) { s.peak[i] = 1; s.upper[i] = 1e4; }   /* a peak that never ends: r = W - 1 */
   s.now = T0 + 40 * 3600;
-  assert_int_equal(sched_reserve(&s, s.now), 2);
+  assert_int_equal(sched_reserve(&s, s.now), 1);
+  s.busy_prefetch = 1;                  /* the one unreserved slot is taken by a long prefetch job */
   struct jobq_job young = job(1, JOBQ_AUTO, s.now - 3600, "ct-bone");
   struct jobq_job old = job(2, JOBQ_AUTO, s.now - SCHED_AGE_S - 1, "ct-bone");
   assert_int_equal(sched_pick(&s, &young, 1), -1);
@@ -213,9 +217,8 @@ static void aging_no_starvation(void **state)
   size_t n = 0;
   long picked = 0;
   double worst = 0;
-  s.busy_prefetch = 0;
   for (double t = T0; t < T0 + SCHED_STEPS * 900; t += 600) {   /* inside the forecast: all peak */
-    assert_int_equal(sched_reserve(&s, t), 2);
+    assert_int_equal(sched_reserve(&s, t), 1);
     s.now = t;
     if (n < 512) q[n] = job((int64_t)n + 100, JOBQ_AUTO, t, "ct-bone"), n++;
     int k = sched_pick(&s, q, n);

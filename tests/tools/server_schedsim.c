@@ -1,0 +1,492 @@
+/* server_schedsim: a discrete-event simulation of days of studies and result requests against
+ * the server's own scheduler (sched.c), call-peak model (peak.c) and clock types, linked from
+ * the server's module objects: the decisions simulated are the ones tetrapacsd makes. No real
+ * workers: a job's run time is drawn from the given (or measured) service times.
+ *
+ * Scenario (all drawn up front from --seed, so every policy sees the same days):
+ *   - study arrivals: --studies per day, spread over the hours by a built-in acquisition profile
+ *     (daytime heavy, some at night), --ct-share CT (profile ct-bone) else MR (mr-brain);
+ *   - each study's job is queued (class auto) when it arrives (the series is stable);
+ *   - a share --never of studies is never requested; the others' first request comes at
+ *     arrival + --delay-min + an exponential delay (mean --delay-mean), accepted with the
+ *     probability of the call-peak shape at that time (the default prior's weekday shape), so
+ *     that requests follow the call-peak curve; a request for a result not ready raises the job
+ *     to on-demand (as GET .../mask does) and waits for it;
+ *   - service times: lognormal around --service means (cv --service-cv), or drawn from
+ *     --service-file (lines "profile seconds", e.g. the server's finished jobs).
+ * The pool is W slots (--slots); a claim is what pool.c does: the candidates (queued jobs, the
+ * on-demand ones and then the oldest, at most 256, as jobq_claim hands them) go to sched_pick
+ * with a state filled as the server fills it (busy slots by class, the forecast of the model,
+ * measured mean service per profile, od_share = the share of first requests that missed). Claims
+ * are tried after every event and every 60 s. The model learns from the simulated calls at every
+ * 15-minute step. Day 0 warms up; the figures are over days 1.. (--days in all); the run then
+ * continues until every job is done (at most 3 more days), so lost and unfinished are counted.
+ *
+ * Prints a summary, or with --json one object: policy, seed, slots, hit_rate, peak_hit_rate,
+ * p50/p95/p99_peak_s (latency of first requests in peak bins that found no result: from the
+ * request to the result), p95_peak_all_s (all first requests in peak bins, hits as 0),
+ * service_s (mean run time), lost, unfinished, deadline_misses, prefetched_never_requested,
+ * max_prefetch_wait_s, utilisation (96 bins: busy slot share, measured days), and counts. */
+#include "../../server/clock.h"  /* the server's modules (tools get the worker's include paths) */
+#include "../../server/peak.h"
+#include "../../server/sched.h"
+#include "tp_err.h"
+
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* ---- the scenario ---- */
+
+struct opts {
+  enum sched_policy policy;
+  unsigned long long seed;
+  int slots, days, json;
+  double studies, ct_share, never, delay_min, delay_mean, cv, beta, svc_ct, svc_mr, od_fixed;
+  const char *service_file;
+  const char *start;          /* ISO 8601: the local midnight day 0 begins */
+  char tz[64];
+};
+
+static uint64_t rng;
+static double urand(void)
+{
+  rng ^= rng >> 12; rng ^= rng << 25; rng ^= rng >> 27;
+  return ((double)((rng * 2685821657736338717ull) >> 11) + 0.5) / 9007199254740992.0;
+}
+static double nrand(void) { return sqrt(-2 * log(urand())) * cos(2 * M_PI * urand()); }
+
+/* Share of a weekday's study arrivals per local hour (percent, sum 100). */
+static const double arrivals_pct[24] = {
+  1.5, 1.5, 1.5, 1.5, 1.5, 1.5, 1.5, 3.5,
+  7, 7, 7, 7, 7, 7, 7, 7, 7, 7,
+  3, 3, 3, 3, 2, 2,
+};
+
+struct job {
+  int64_t id;
+  int ct;                    /* CT (ct-bone) or MR (mr-brain) */
+  double arrive, request;    /* request < 0: never requested */
+  double service;            /* its run time */
+  int state;                 /* 0 queued, 1 running, 2 done */
+  int od;                    /* raised to on-demand by a request */
+  int ran_od;                /* its class when it was started (the busy count it holds) */
+  double start, done, deadline;
+  int slot;
+};
+
+struct samples { int n[2]; double *v[2]; };
+
+static int load_samples(const char *path, struct samples *s)
+{
+  FILE *f = fopen(path, "r");
+  if (!f) return TP_EIO;
+  char prof[64];
+  double x;
+  size_t cap[2] = {0, 0};
+  while (fscanf(f, "%63s %lf", prof, &x) == 2) {
+    int k = strncmp(prof, "ct", 2) == 0 ? 0 : 1;
+    if (!(x > 0)) continue;
+    if ((size_t)s->n[k] == cap[k]) {
+      cap[k] = cap[k] ? cap[k] * 2 : 64;
+      double *nv = realloc(s->v[k], cap[k] * sizeof *nv);
+      if (!nv) { fclose(f); return TP_ENOMEM; }
+      s->v[k] = nv;
+    }
+    s->v[k][s->n[k]++] = x;
+  }
+  fclose(f);
+  return 0;
+}
+
+/* ---- the event queue: a binary heap on time ---- */
+
+enum ev_type { EV_ARRIVE, EV_REQUEST, EV_DONE, EV_TICK, EV_STEP };
+struct ev { double t; int type; long arg; long seq; };
+static struct ev *heap;
+static size_t hn, hcap;
+static long hseq;
+
+static int ev_less(const struct ev *a, const struct ev *b) { return a->t != b->t ? a->t < b->t : a->seq < b->seq; }
+static void push(double t, int type, long arg)
+{
+  if (hn == hcap) {
+    hcap = hcap ? hcap * 2 : 1024;
+    heap = realloc(heap, hcap * sizeof *heap);
+    if (!heap) { fprintf(stderr, "out of memory\n"); exit(3); }
+  }
+  size_t i = hn++;
+  heap[i] = (struct ev){t, type, arg, hseq++};
+  while (i && ev_less(&heap[i], &heap[(i - 1) / 2])) {
+    struct ev x = heap[i]; heap[i] = heap[(i - 1) / 2]; heap[(i - 1) / 2] = x;
+    i = (i - 1) / 2;
+  }
+}
+static struct ev pop(void)
+{
+  struct ev top = heap[0];
+  heap[0] = heap[--hn];
+  size_t i = 0;
+  for (;;) {
+    size_t l = 2 * i + 1, r = l + 1, m = i;
+    if (l < hn && ev_less(&heap[l], &heap[m])) m = l;
+    if (r < hn && ev_less(&heap[r], &heap[m])) m = r;
+    if (m == i) break;
+    struct ev x = heap[i]; heap[i] = heap[m]; heap[m] = x;
+    i = m;
+  }
+  return top;
+}
+
+static int cmp_double(const void *a, const void *b)
+{
+  double x = *(const double *)a, y = *(const double *)b;
+  return x < y ? -1 : x > y;
+}
+static double pct(double *v, size_t n, double p)
+{
+  if (!n) return 0;
+  qsort(v, n, sizeof *v, cmp_double);
+  size_t k = (size_t)ceil(p * (double)n) - 1;
+  return v[k >= n ? n - 1 : k];
+}
+
+/* ---- the run ---- */
+
+#define OD_WINDOW 50.0   /* requests the measured od_share averages over */
+#define OD_START 0.1     /* od_share before any request: prefetch is assumed to work */
+
+static struct job *jobs;
+static size_t njobs;
+static struct jobq_job *cand;
+static long *queued;          /* indices of queued jobs */
+static size_t nq;
+
+/* on-demand first, then created_at, id: the order jobq_claim's candidate query hands over */
+static int cmp_cand(const void *a, const void *b)
+{
+  const struct jobq_job *x = a, *y = b;
+  if (x->cls != y->cls) return x->cls == JOBQ_ON_DEMAND ? -1 : 1;
+  if (x->created_at != y->created_at) return x->created_at < y->created_at ? -1 : 1;
+  return x->id < y->id ? -1 : x->id > y->id;
+}
+
+static void usage(void)
+{
+  fprintf(stderr,
+          "usage: server_schedsim [--policy peak-aware|fifo|priority] [--seed N] [--json] [--slots W]\n"
+          "       [--days N] [--studies N] [--ct-share F] [--never F] [--delay-min S] [--delay-mean S]\n"
+          "       [--service ct-bone=S,mr-brain=S] [--service-cv F] [--service-file FILE] [--beta B]\n       [--od-share F (fixed; default: measured)]\n"
+          "       [--tz ZONE] [--start ISO8601]\n");
+}
+
+int main(int argc, char **argv)
+{
+  struct opts o = {SCHED_POL_PEAK, 1, 4, 3, 0, 150, 0.6, 0.15, 600, 7200, 0.25, 1.5, 60, 150, -1, NULL,
+                   "2026-12-07T00:00:00+01:00", "Europe/Berlin"};
+  for (int i = 1; i < argc; i++) {
+    const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+    if (!strcmp(a, "--json")) { o.json = 1; continue; }
+    if (!v) { usage(); return 2; }
+    i++;
+    if (!strcmp(a, "--policy")) { if (sched_policy_parse(v, &o.policy)) { usage(); return 2; } }
+    else if (!strcmp(a, "--seed")) o.seed = strtoull(v, NULL, 10);
+    else if (!strcmp(a, "--slots")) o.slots = atoi(v);
+    else if (!strcmp(a, "--days")) o.days = atoi(v);
+    else if (!strcmp(a, "--studies")) o.studies = atof(v);
+    else if (!strcmp(a, "--ct-share")) o.ct_share = atof(v);
+    else if (!strcmp(a, "--never")) o.never = atof(v);
+    else if (!strcmp(a, "--delay-min")) o.delay_min = atof(v);
+    else if (!strcmp(a, "--delay-mean")) o.delay_mean = atof(v);
+    else if (!strcmp(a, "--service-cv")) o.cv = atof(v);
+    else if (!strcmp(a, "--service-file")) o.service_file = v;
+    else if (!strcmp(a, "--beta")) o.beta = atof(v);
+    else if (!strcmp(a, "--od-share")) o.od_fixed = atof(v);
+    else if (!strcmp(a, "--tz")) snprintf(o.tz, sizeof o.tz, "%s", v);
+    else if (!strcmp(a, "--start")) o.start = v;
+    else if (!strcmp(a, "--service")) {
+      const char *c = strstr(v, "ct-bone="), *m = strstr(v, "mr-brain=");
+      if (c) o.svc_ct = atof(c + 8);
+      if (m) o.svc_mr = atof(m + 9);
+    } else { usage(); return 2; }
+  }
+  if (o.slots < 1 || o.days < 2 || o.studies <= 0 || o.svc_ct <= 0 || o.svc_mr <= 0) { usage(); return 2; }
+  rng = 0x9E3779B97F4A7C15ull ^ (o.seed * 0xBF58476D1CE4E5B9ull);
+  if (!rng) rng = 1;
+  struct samples smp = {{0, 0}, {NULL, NULL}};
+  if (o.service_file && load_samples(o.service_file, &smp)) {
+    fprintf(stderr, "cannot read %s\n", o.service_file);
+    return 2;
+  }
+  double t0;
+  if (clk_parse_start(o.start, &t0) || t0 <= 0) { fprintf(stderr, "bad --start\n"); return 2; }
+
+  struct peak_cfg pc;
+  peak_cfg_defaults(&pc);
+  snprintf(pc.tz, sizeof pc.tz, "%s", o.tz);
+  pc.daily_calls = o.studies * (1 - o.never);
+  struct peak_model *model;
+  if (peak_new(&pc, NULL, &model)) { fprintf(stderr, "bad time zone or model settings\n"); return 2; }
+  /* the call-peak shape requests follow: the default prior's weekday (the model starts from it) */
+  double shape_max = 0;
+  for (int b = 0; b < PEAK_BINS; b++)
+    if (peak_prior(model, PEAK_WEEKDAY, b) > shape_max) shape_max = peak_prior(model, PEAK_WEEKDAY, b);
+
+  /* the days: local midnights from t0 */
+  int ndays = o.days + 3;
+  struct peak_day *day = calloc((size_t)ndays, sizeof *day);
+  double t = t0 + 1;
+  for (int d = 0; d < ndays; d++) {
+    if (peak_day_of(&pc, t, &day[d])) return 2;
+    t = day[d].end + 1;
+  }
+  double measure_from = day[1].start, arrivals_end = day[o.days - 1].end, horizon = day[ndays - 1].end;
+
+  /* studies: Poisson arrivals per local hour of each day */
+  size_t cap = (size_t)(o.studies * o.days * 2 + 100);
+  jobs = calloc(cap, sizeof *jobs);
+  cand = malloc(256 * sizeof *cand);
+  queued = malloc(cap * sizeof *queued);
+  if (!jobs || !cand || !queued || !day) return 3;
+  for (int d = 0; d < o.days; d++) {
+    double vol = day[d].type == PEAK_WEEKDAY ? 1 : day[d].type == PEAK_SATURDAY ? 0.35 : 0.25;
+    for (int k = 0; k < day[d].nsteps; k++) {
+      double lam = o.studies * vol * arrivals_pct[day[d].bin[k] / 4] / 100 / 4 / PEAK_BIN_S;
+      double a = day[d].start + k * PEAK_BIN_S;
+      for (;;) {
+        a += -log(urand()) / lam;
+        if (a >= day[d].start + (k + 1) * PEAK_BIN_S || njobs >= cap) break;
+        struct job *j = &jobs[njobs];
+        j->id = (int64_t)njobs + 1;
+        j->arrive = a;
+        j->ct = urand() < o.ct_share;
+        int kind = j->ct ? 0 : 1;
+        if (smp.n[kind]) j->service = smp.v[kind][(size_t)(urand() * smp.n[kind]) % (size_t)smp.n[kind]];
+        else {
+          double mean = j->ct ? o.svc_ct : o.svc_mr, s2 = log(1 + o.cv * o.cv);
+          j->service = mean * exp(sqrt(s2) * nrand() - s2 / 2);
+        }
+        j->request = -1;
+        if (urand() >= o.never) {
+          for (int tries = 0; tries < 10000; tries++) {
+            double r = a + o.delay_min - o.delay_mean * log(urand());
+            struct peak_day rd;
+            int di = 0;
+            while (di < ndays - 1 && r >= day[di].end) di++;
+            rd = day[di];
+            long kk = (long)((r - rd.start) / PEAK_BIN_S);
+            if (kk < 0) kk = 0;
+            if (kk >= rd.nsteps) kk = rd.nsteps - 1;
+            double sh = peak_prior(model, rd.type, rd.bin[kk]);
+            if (urand() * shape_max < sh) { j->request = r; break; }
+          }
+        }
+        j->slot = -1;
+        push(a, EV_ARRIVE, (long)njobs);
+        if (j->request >= 0) push(j->request, EV_REQUEST, (long)njobs);
+        njobs++;
+      }
+    }
+  }
+
+  struct sched_state st;
+  sched_state_init(&st, o.slots);
+  st.policy = o.policy;
+  st.beta = o.beta;
+  clk_init(&st.clk, t0, t0, 1);
+  st.default_service_s = (o.svc_ct + o.svc_mr) / 2;
+  st.od_share = o.od_fixed < 0 ? OD_START : o.od_fixed;
+  long *slot_job = malloc((size_t)o.slots * sizeof *slot_job);
+  for (int i = 0; i < o.slots; i++) slot_job[i] = -1;
+  double *busy = calloc(PEAK_BINS, sizeof *busy);   /* slot-seconds per local bin, measured days */
+  double busy_days[PEAK_BINS] = {0};
+  struct peak_call *calls = NULL;
+  size_t ncalls = 0, callcap = 0;
+  long requests = 0, hits = 0, preq = 0, phits = 0, misses_all = 0, first_all = 0;
+  long deadline_misses = 0, never_req_done = 0, lost = 0, unfinished = 0;
+  double *lat = malloc(cap * sizeof *lat), *lat_all = malloc(cap * sizeof *lat_all);
+  size_t nlat = 0, nlat_all = 0;
+  double svc_sum = 0, max_wait = 0;
+  long svc_n = 0;
+  unsigned char *is_peak_req = calloc(cap, 1);
+  for (double s = day[0].start; s < horizon; s += PEAK_BIN_S) push(s, EV_STEP, 0);
+  push(day[0].start, EV_TICK, 0);
+
+  /* the peak flag of a time, by its local day and bin */
+  #define PEAK_AT(tt, out) do { int di_ = 0; while (di_ < ndays - 1 && (tt) >= day[di_].end) di_++; \
+    long k_ = (long)(((tt) - day[di_].start) / PEAK_BIN_S); if (k_ < 0) k_ = 0; if (k_ >= day[di_].nsteps) k_ = day[di_].nsteps - 1; \
+    (out) = peak_is_peak(model, day[di_].type, day[di_].bin[k_]); } while (0)
+
+  size_t done_n = 0, arrived = 0;
+  while (hn) {
+    struct ev e = pop();
+    if (e.t > horizon) break;
+    double now = e.t;
+    if (e.type == EV_TICK) {
+      if (done_n == njobs && now > arrivals_end) continue;
+      push(now + 60, EV_TICK, 0);
+    }
+    if (e.type == EV_STEP) {
+      /* the server's periodic model update: the calls since the last step, then the forecast */
+      if (peak_observe(model, calls, ncalls, now)) return 2;
+      ncalls = 0;
+      if (peak_forecast(model, now, SCHED_STEPS, &st.step0, NULL, st.upper, st.peak)) return 2;
+      st.nsteps = SCHED_STEPS;
+      st.step_s = PEAK_BIN_S;
+      /* utilisation of the step that ends now */
+      if (now > measure_from && now <= arrivals_end) {
+        int di = 0;
+        double pt = now - 1;
+        while (di < ndays - 1 && pt >= day[di].end) di++;
+        long k = (long)((pt - day[di].start) / PEAK_BIN_S);
+        if (k >= 0 && k < day[di].nsteps) busy_days[day[di].bin[k]] += 1;
+      }
+      continue;
+    }
+    if (e.type == EV_ARRIVE) {
+      struct job *j = &jobs[e.arg];
+      struct jobq_job jj;
+      memset(&jj, 0, sizeof jj);
+      jj.created_at = j->arrive;
+      j->deadline = sched_deadline(&st, &jj);
+      queued[nq++] = e.arg;
+      arrived++;
+    } else if (e.type == EV_REQUEST) {
+      struct job *j = &jobs[e.arg];
+      if (ncalls == callcap) {
+        callcap = callcap ? callcap * 2 : 1024;
+        calls = realloc(calls, callcap * sizeof *calls);
+        if (!calls) return 3;
+      }
+      calls[ncalls].at = now;
+      calls[ncalls].key = (uint64_t)j->id;
+      ncalls++;
+      int measured = now >= measure_from && now < arrivals_end;
+      int pk;
+      PEAK_AT(now, pk);
+      first_all++;
+      if (j->state != 2) {
+        misses_all++;
+        j->od = 1;   /* raised: on-demand from now on */
+      }
+      /* od_share as the server measures it: the share of recent first requests that found no
+       * result (an exponential mean over about the last OD_WINDOW requests) */
+      if (o.od_fixed < 0) st.od_share += (j->state != 2 ? 1.0 - st.od_share : -st.od_share) / OD_WINDOW;
+      if (measured) {
+        requests++;
+        if (pk) preq++;
+        if (j->state == 2) { hits++; if (pk) phits++; if (pk) lat_all[nlat_all++] = 0; }
+        else is_peak_req[e.arg] = (unsigned char)(pk ? 2 : 1);   /* latency known when done */
+      }
+    } else if (e.type == EV_DONE) {
+      struct job *j = &jobs[e.arg];
+      j->state = 2;
+      j->done = now;
+      done_n++;
+      slot_job[j->slot] = -1;
+      if (j->ran_od) st.busy_on_demand--;
+      else st.busy_prefetch--;
+      sched_observe_service(&st, j->ct ? "ct-bone" : "mr-brain", j->service);
+      svc_sum += j->service;
+      svc_n++;
+      if (is_peak_req[e.arg]) {
+        double l = now - j->request;
+        if (is_peak_req[e.arg] == 2) { lat[nlat++] = l; lat_all[nlat_all++] = l; }
+      }
+      if (j->arrive >= measure_from && j->arrive < arrivals_end) {
+        if (now > j->deadline) deadline_misses++;
+        if (j->request < 0) never_req_done++;
+      }
+    }
+    /* claims: as the pool does, one per free slot while the scheduler picks one */
+    for (int s = 0; s < o.slots; s++) {
+      if (slot_job[s] >= 0) continue;
+      if (!nq) break;
+      size_t n = 0;
+      /* the candidates jobq_claim hands over: on-demand first, then the oldest, at most 256 */
+      static struct jobq_job *all;
+      static size_t allcap;
+      if (nq > allcap) { allcap = nq * 2; all = realloc(all, allcap * sizeof *all); if (!all) return 3; }
+      for (size_t i = 0; i < nq; i++) {
+        struct job *j = &jobs[queued[i]];
+        struct jobq_job *c = &all[i];
+        c->id = j->id;
+        c->cls = j->od ? JOBQ_ON_DEMAND : JOBQ_AUTO;
+        c->created_at = j->arrive;
+        strcpy(c->profile, j->ct ? "ct-bone" : "mr-brain");
+      }
+      qsort(all, nq, sizeof *all, cmp_cand);
+      n = nq < 256 ? nq : 256;
+      memcpy(cand, all, n * sizeof *cand);
+      st.now = now;
+      int k = sched_pick(&st, cand, n);
+      if (k < 0) break;
+      long ji = (long)(cand[k].id - 1);
+      struct job *j = &jobs[ji];
+      for (size_t i = 0; i < nq; i++)
+        if (queued[i] == ji) { queued[i] = queued[--nq]; break; }
+      j->state = 1;
+      j->start = now;
+      j->slot = s;
+      slot_job[s] = ji;
+      j->ran_od = j->od;
+      if (j->od) st.busy_on_demand++;
+      else st.busy_prefetch++;
+      if (!j->od && now - j->arrive > max_wait) max_wait = now - j->arrive;
+      push(now + j->service, EV_DONE, ji);
+      /* busy slot-seconds by local bin (measured days) */
+      for (double a = now; a < now + j->service;) {
+        int di = 0;
+        while (di < ndays - 1 && a >= day[di].end) di++;
+        long kk = (long)((a - day[di].start) / PEAK_BIN_S);
+        if (kk < 0) kk = 0;
+        if (kk >= day[di].nsteps) kk = day[di].nsteps - 1;
+        double bend = day[di].start + (kk + 1) * PEAK_BIN_S, b = bend < now + j->service ? bend : now + j->service;
+        if (a >= measure_from && a < arrivals_end) busy[day[di].bin[kk]] += b - a;
+        a = b;
+      }
+    }
+  }
+  for (size_t i = 0; i < njobs; i++) {
+    if (jobs[i].state != 2) unfinished++;
+    if (jobs[i].state == 2 && jobs[i].done < jobs[i].arrive) lost++;   /* never: a bookkeeping check */
+  }
+  lost += (long)njobs - (long)arrived;   /* a study whose job never reached the queue */
+
+  double *lcopy = malloc((nlat + 1) * sizeof *lcopy);
+  memcpy(lcopy, lat, nlat * sizeof *lat);
+  double p50 = pct(lcopy, nlat, 0.50), p95 = pct(lcopy, nlat, 0.95), p99 = pct(lcopy, nlat, 0.99);
+  double p95all = pct(lat_all, nlat_all, 0.95);
+  double hit = requests ? (double)hits / requests : 1, phit = preq ? (double)phits / preq : 1;
+  double svc = svc_n ? svc_sum / svc_n : 0;
+  if (o.json) {
+    printf("{\"policy\":\"%s\",\"seed\":%llu,\"slots\":%d,\"studies_per_day\":%g,\"jobs\":%zu,"
+           "\"requests\":%ld,\"hit_rate\":%.4f,\"peak_requests\":%ld,\"peak_hit_rate\":%.4f,"
+           "\"p50_peak_s\":%.1f,\"p95_peak_s\":%.1f,\"p99_peak_s\":%.1f,\"p95_peak_all_s\":%.1f,"
+           "\"service_s\":%.1f,\"lost\":%ld,\"unfinished\":%ld,\"deadline_misses\":%ld,"
+           "\"prefetched_never_requested\":%ld,\"max_prefetch_wait_s\":%.0f,\"od_share\":%.3f,\"utilisation\":[",
+           sched_policy_name(o.policy), o.seed, o.slots, o.studies, njobs, requests, hit, preq, phit, p50, p95, p99,
+           p95all, svc, lost, unfinished, deadline_misses, never_req_done, max_wait, st.od_share);
+    for (int b = 0; b < PEAK_BINS; b++)
+      printf("%s%.3f", b ? "," : "", busy_days[b] > 0 ? busy[b] / (busy_days[b] * o.slots * PEAK_BIN_S) : 0);
+    printf("]}\n");
+  } else {
+    printf("policy %s seed %llu slots %d studies/day %g jobs %zu\n", sched_policy_name(o.policy), o.seed, o.slots,
+           o.studies, njobs);
+    printf("hit rate %.3f (%ld requests), in peak %.3f (%ld)\n", hit, requests, phit, preq);
+    printf("peak latency of misses p50 %.0f s p95 %.0f s p99 %.0f s (service %.0f s)\n", p50, p95, p99, svc);
+    printf("lost %ld unfinished %ld deadline misses %ld prefetched never requested %ld max prefetch wait %.0f s\n",
+           lost, unfinished, deadline_misses, never_req_done, max_wait);
+    printf("utilisation by hour:");
+    for (int h = 0; h < 24; h++) {
+      double u = 0, n = 0;
+      for (int b = h * 4; b < h * 4 + 4; b++) if (busy_days[b] > 0) { u += busy[b] / (busy_days[b] * o.slots * PEAK_BIN_S); n++; }
+      printf(" %02d:%.2f", h, n ? u / n : 0);
+    }
+    printf("\n");
+  }
+  peak_free(model);
+  return 0;
+}

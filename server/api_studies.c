@@ -1,7 +1,15 @@
 /* api_studies: the study list and one study (see api_studies.h). Query values are translated
  * from DICOM matching into GLOB / LIKE patterns here and handed to the index as bound
  * parameters (idx_query_studies), never pasted into SQL; the index picks one prepared statement
- * per combination of filters. */
+ * per combination of filters.
+ *
+ * DESIGN: the study list is the API's busiest route (a workstation's worklist polls it) and its
+ * answer changes only when the index does. Its JSON text is kept in a small cache (CACHE_N
+ * entries, least recently used replaced) keyed by the translated query and tagged with the
+ * index's generation (idx_generation) read before the query ran: an entry serves a request only
+ * while the generation is unchanged, so an answer is never older than the last write committed
+ * before the request (a push invalidates every entry at once). A backend without generations
+ * is never cached. */
 #include "api_studies.h"
 
 #include "api_jobs.h"
@@ -10,6 +18,8 @@
 #include "uid.h"
 
 #include <cjson/cJSON.h>
+#include <pthread.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -17,6 +27,69 @@
 #define LIST_DEFAULT 100
 #define LIST_MAX 1000
 #define PATTERN_MAX 256   /* bytes of one translated match value */
+#define CACHE_N 32        /* study-list answers kept */
+#define CACHE_MAX_BYTES (512 * 1024)  /* larger answers are not kept */
+#define KEY_MAX (5 * PATTERN_MAX + 96)
+
+struct cache_entry {
+  const struct idx *ix;   /* the index it was computed on (compared, not used) */
+  char key[KEY_MAX];
+  uint64_t gen;
+  char *text;             /* owned */
+  size_t len;
+  uint64_t used;          /* LRU clock */
+};
+
+static struct {
+  pthread_mutex_t mu;
+  struct cache_entry e[CACHE_N];
+  uint64_t clock;
+} cache = {PTHREAD_MUTEX_INITIALIZER, {{0}}, 0};
+
+/* A copy of the cached answer of (ix, key) at gen: 0 with *text (malloc'ed) and *len, or -1. */
+static int cache_get(const struct idx *ix, const char *key, uint64_t gen, char **text, size_t *len)
+{
+  int rc = -1;
+  pthread_mutex_lock(&cache.mu);
+  for (int i = 0; i < CACHE_N; i++) {
+    struct cache_entry *c = &cache.e[i];
+    if (!c->text || c->ix != ix || c->gen != gen || strcmp(c->key, key) != 0) continue;
+    if ((*text = malloc(c->len + 1))) {
+      memcpy(*text, c->text, c->len + 1);
+      *len = c->len;
+      c->used = ++cache.clock;
+      rc = 0;
+    }
+    break;
+  }
+  pthread_mutex_unlock(&cache.mu);
+  return rc;
+}
+
+/* Keeps a copy of text as the answer of (ix, key) at gen (out of memory: not kept). */
+static void cache_put(const struct idx *ix, const char *key, uint64_t gen, const char *text, size_t len)
+{
+  if (len > CACHE_MAX_BYTES || strlen(key) >= KEY_MAX) return;
+  char *copy = malloc(len + 1);
+  if (!copy) return;
+  memcpy(copy, text, len + 1);
+  pthread_mutex_lock(&cache.mu);
+  struct cache_entry *v = &cache.e[0];
+  for (int i = 0; i < CACHE_N; i++) {
+    struct cache_entry *c = &cache.e[i];
+    if (c->text && c->ix == ix && strcmp(c->key, key) == 0) { v = c; break; }  /* the same query: replaced */
+    if (!c->text || (c->ix == ix && c->gen != gen)) { v = c; break; }         /* free, or stale */
+    if (c->used < v->used) v = c;
+  }
+  free(v->text);
+  v->ix = ix;
+  snprintf(v->key, sizeof v->key, "%s", key);
+  v->gen = gen;
+  v->text = copy;
+  v->len = len;
+  v->used = ++cache.clock;
+  pthread_mutex_unlock(&cache.mu);
+}
 
 /* ---- pure helpers ---- */
 
@@ -267,6 +340,19 @@ int api_studies_list(const struct http_req *req, struct http_resp *resp)
     }
   }
   if (api_studies_page(req, resp, LIST_DEFAULT, LIST_MAX, &q.limit, &q.offset)) return 0;
+
+  /* the key: every translated value (none holds a control character) and the page */
+  char key[KEY_MAX], *text = NULL;
+  size_t len = 0;
+  uint64_t gen = 0;
+  int cacheable = idx_generation(req->ctx->idx, &gen) == 0;
+  snprintf(key, sizeof key, "%s\x1f%s\x1f%s\x1f%s\x1f%s\x1f%s\x1f%ld\x1f%ld", q.patient_id_glob ? q.patient_id_glob : "\x1e",
+           q.patient_name_like ? q.patient_name_like : "\x1e", q.accession_glob ? q.accession_glob : "\x1e",
+           q.modality_glob ? q.modality_glob : "\x1e", q.date_from ? q.date_from : "", q.date_to ? q.date_to : "",
+           q.limit, q.offset);
+  if (cacheable && cache_get(req->ctx->idx, key, gen, &text, &len) == 0)
+    return http_text(resp, 200, "application/json", text, len);
+
   cJSON *o = cJSON_CreateObject();
   cJSON *arr = o ? cJSON_AddArrayToObject(o, "studies") : NULL;
   if (!arr) {
@@ -284,7 +370,13 @@ int api_studies_list(const struct http_req *req, struct http_resp *resp)
   cJSON_AddNumberToObject(o, "limit", (double)q.limit);
   cJSON_AddNumberToObject(o, "offset", (double)q.offset);
   cJSON_AddBoolToObject(o, "more", q.offset + cJSON_GetArraySize(arr) < total);
-  return http_json(resp, 200, o);
+  if (!cacheable) return http_json(resp, 200, o);
+  text = cJSON_PrintUnformatted(o);
+  cJSON_Delete(o);
+  if (!text) return http_error(resp, 500, "out of memory");
+  len = strlen(text);
+  cache_put(req->ctx->idx, key, gen, text, len);
+  return http_text(resp, 200, "application/json", text, len);
 }
 
 /* The path's {uid} as a study: 0 and *s, or -1 with resp set (400, 404, 503). */

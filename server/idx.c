@@ -85,6 +85,11 @@ int idx_instance_get(struct idx *ix, const char *sop_uid, struct idx_inst *out)
   return ix->ops->instance_get ? ix->ops->instance_get(ix, sop_uid, out) : TP_ENOTSUP;
 }
 
+int idx_generation(struct idx *ix, uint64_t *out)
+{
+  return ix->ops->generation ? ix->ops->generation(ix, out) : TP_ENOTSUP;
+}
+
 void idx_close(struct idx *ix)
 {
   if (ix) ix->ops->close(ix);

@@ -131,6 +131,7 @@ struct idx_ops {
   int (*series_instances)(struct idx *, const char *series_uid, long limit, long offset, idx_inst_cb cb, void *arg,
                           int64_t *total);
   int (*instance_get)(struct idx *, const char *sop_uid, struct idx_inst *out);
+  int (*generation)(struct idx *, uint64_t *out);
   void (*close)(struct idx *);
 };
 
@@ -189,6 +190,10 @@ int idx_series_instances(struct idx *ix, const char *series_uid, long limit, lon
                          int64_t *total);
 /* One instance by SOP Instance UID: 0 and *out, or TP_ENOENT. */
 int idx_instance_get(struct idx *ix, const char *sop_uid, struct idx_inst *out);
+/* A number that changes after every write committed through this index (never before the
+ * write is visible to the queries): answers computed under an equal number are still true, so
+ * they may be reused (the study list's cache). TP_ENOTSUP if the backend has none. */
+int idx_generation(struct idx *ix, uint64_t *out);
 /* Finishes pending writes and closes. NULL is a no-op. */
 void idx_close(struct idx *ix);
 

@@ -134,6 +134,7 @@ struct idx_sqlite {
   sqlite3_stmt *s_series_get, *s_series_files;
   struct rconn *readers;          /* NREADERS of them (the API's queries) */
   unsigned next_reader;           /* round robin of the threads' first connection */
+  uint64_t generation;            /* transactions committed (atomic; idx_generation) */
   /* the batch's transaction control, prepared once (sqlite3_exec parses its SQL on every call) */
   sqlite3_stmt *s_begin, *s_commit, *s_savepoint, *s_release, *s_rollback_to;
 };
@@ -525,6 +526,7 @@ static void *committer_main(void *arg)
     }
     pthread_mutex_unlock(&x->mu);
     int committed = run_batch(x, batch);
+    if (committed) __atomic_add_fetch(&x->generation, 1, __ATOMIC_RELEASE);  /* after the data is visible */
     pthread_mutex_lock(&x->mu);
     if (committed && !failed) {
       seq = ++x->committed;
@@ -783,12 +785,12 @@ static int sq_series_files(struct idx *ix, const char *series_uid, int (*cb)(voi
 enum { F_PID = 1, F_PNAME = 2, F_ACC = 4, F_MOD = 8, F_DATE = 16, FILTERS = 32 };
 enum { RQ_STUDY_GET, RQ_STUDY_PK, RQ_STUDY_SERIES, RQ_SERIES_PK, RQ_SERIES_COUNT, RQ_SERIES_INST, RQ_INST_GET, NRQ };
 
+/* The series aggregates of a study in one subquery ("series|instances|CT,MR": one walk of the
+ * study's series_study range instead of three), split by study_row. */
 static const char SQL_STUDY_COLS[] =
   "SELECT t.study_uid, p.patient_id, p.patient_name, t.study_date, t.study_description, t.accession_number, "
-  "(SELECT group_concat(m, '\\') FROM (SELECT DISTINCT modality AS m FROM series WHERE study_pk = t.pk "
-  "AND modality <> '' ORDER BY m)), "
-  "(SELECT count(*) FROM series WHERE study_pk = t.pk), "
-  "(SELECT coalesce(sum(instance_count), 0) FROM series WHERE study_pk = t.pk) "
+  "(SELECT count(*) || '|' || coalesce(sum(instance_count), 0) || '|' || "
+  "coalesce(group_concat(DISTINCT nullif(modality, '')), '') FROM series WHERE study_pk = t.pk) "
   "FROM studies t JOIN patients p ON p.pk = t.patient_pk ";
 #define SERIES_COLS \
   "SELECT s.series_uid, ?2, s.modality, s.state, s.last_instance_at, s.instance_count, s.series_description, " \
@@ -868,6 +870,25 @@ static void study_where(int mask, char *buf, size_t n)
            (mask & F_DATE) ? " AND t.study_date >= ?5 AND t.study_date <= ?6" : "");
 }
 
+static int cmp_str(const void *a, const void *b) { return strcmp(*(char *const *)a, *(char *const *)b); }
+
+/* "MR,CT" (distinct, in no order) as "CT\MR" into out. */
+static void modalities_sorted(const char *s, char *out, size_t n)
+{
+  char buf[128], *v[32];
+  int k = 0;
+  snprintf(buf, sizeof buf, "%s", s);
+  for (char *save = NULL, *t = strtok_r(buf, ",", &save); t && k < 32; t = strtok_r(NULL, ",", &save)) v[k++] = t;
+  qsort(v, (size_t)k, sizeof v[0], cmp_str);
+  size_t len = 0;
+  out[0] = 0;
+  for (int i = 0; i < k; i++) {
+    int w = snprintf(out + len, n - len, "%s%s", i ? "\\" : "", v[i]);
+    if (w < 0 || (size_t)w >= n - len) break;
+    len += (size_t)w;
+  }
+}
+
 static void study_row(sqlite3_stmt *st, struct idx_study *o)
 {
   memset(o, 0, sizeof *o);
@@ -877,9 +898,11 @@ static void study_row(sqlite3_stmt *st, struct idx_study *o)
   snprintf(o->study_date, sizeof o->study_date, "%s", col_text(st, 3));
   snprintf(o->study_description, sizeof o->study_description, "%s", col_text(st, 4));
   snprintf(o->accession_number, sizeof o->accession_number, "%s", col_text(st, 5));
-  snprintf(o->modalities, sizeof o->modalities, "%s", col_text(st, 6));
-  o->n_series = sqlite3_column_int64(st, 7);
-  o->n_instances = sqlite3_column_int64(st, 8);
+  const char *agg = col_text(st, 6);
+  char *end;
+  o->n_series = strtoll(agg, &end, 10);
+  if (*end == '|') o->n_instances = strtoll(end + 1, &end, 10);
+  if (*end == '|') modalities_sorted(end + 1, o->modalities, sizeof o->modalities);
 }
 
 static void bind_query(sqlite3_stmt *st, const struct idx_study_query *q)
@@ -912,7 +935,9 @@ static int sq_query_studies(struct idx *ix, const struct idx_study_query *q, idx
   }
   if (total && !c->count[mask]) {
     study_where(mask, where, sizeof where);
-    snprintf(sql, sizeof sql, "SELECT count(*) FROM studies t JOIN patients p ON p.pk = t.patient_pk %s", where);
+    /* without a patient filter the join is not needed (every study has its patient) */
+    snprintf(sql, sizeof sql, "SELECT count(*) FROM studies t %s%s",
+             (mask & (F_PID | F_PNAME)) ? "JOIN patients p ON p.pk = t.patient_pk " : "", where);
     if (prep(c->db, sql, &c->count[mask])) { ret = dberr(c->db, NULL, 0, "prepare"); goto done; }
   }
   sqlite3_stmt *st = c->list[mask];
@@ -1068,6 +1093,12 @@ static int sq_instance_get(struct idx *ix, const char *sop_uid, struct idx_inst 
   return ret;
 }
 
+static int sq_generation(struct idx *ix, uint64_t *out)
+{
+  *out = __atomic_load_n(&((struct idx_sqlite *)ix)->generation, __ATOMIC_ACQUIRE);
+  return 0;
+}
+
 static void readers_close(struct idx_sqlite *x)
 {
   for (int i = 0; i < NREADERS; i++) {
@@ -1174,6 +1205,7 @@ static const struct idx_ops sqlite_ops = {
   .study_series = sq_study_series,
   .series_instances = sq_series_instances,
   .instance_get = sq_instance_get,
+  .generation = sq_generation,
   .close = sq_close,
 };
 

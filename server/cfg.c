@@ -2,6 +2,7 @@
  * the flags, so that every key has a flag and they cannot drift apart. */
 #include "cfg.h"
 
+#include "clock.h"
 #include "jobspec.h"
 #include "tp_err.h"
 #include "version.h"
@@ -17,7 +18,10 @@
 #include <string.h>
 #include <unistd.h>
 
-enum kind { K_STR, K_INT, K_LEVEL, K_DUP, K_SYNC, K_CALLERS, K_AUTO, K_AUTH };
+enum kind { K_STR, K_INT, K_LEVEL, K_DUP, K_SYNC, K_CALLERS, K_AUTO, K_AUTH,
+            K_DBL,        /* a number; lo and hi are its range in thousandths (lo 1: > 0) */
+            K_POLICY,     /* the scheduler's policy name (server/sched.h) */
+            K_HOLIDAYS }; /* an array of "YYYY-MM-DD" (flag: a comma-separated list) */
 
 struct key {
   const char *json;  /* key in the file */
@@ -67,6 +71,16 @@ static const struct key keys[] = {
   {"http_tls_cert", "--http-tls-cert", K_STR, OFF(http_tls_cert), 4096, 0, 0},
   {"http_tls_key", "--http-tls-key", K_STR, OFF(http_tls_key), 4096, 0, 0},
   {"access_log_days", "--access-log-days", K_INT, OFF(access_log_days), sizeof(int), 0, 36500},
+  /* the prefetch scheduler (docs/scheduler.md) */
+  {"policy", "--policy", K_POLICY, OFF(sched_policy), 0, 0, 0},
+  {"timezone", "--timezone", K_STR, OFF(timezone), 64, 0, 0},
+  {"holidays", "--holidays", K_HOLIDAYS, 0, 0, 0, 0},
+  {"model_prior_weight", "--model-prior-weight", K_DBL, OFF(model_prior_weight), 0, 1, 1000000},
+  {"model_half_life_days", "--model-half-life-days", K_DBL, OFF(model_half_life_days), 0, 1, 3650000},
+  {"model_daily_calls", "--model-daily-calls", K_DBL, OFF(model_daily_calls), 0, 0, 1000000000},
+  {"reserve_beta", "--reserve-beta", K_DBL, OFF(reserve_beta), 0, 0, 10000},
+  {"clock_start", "--clock-start", K_STR, OFF(clock_start), 64, 0, 0},
+  {"clock_speed", "--clock-speed", K_DBL, OFF(clock_speed), 0, 1, 10000000},
 };
 #define NKEYS (sizeof keys / sizeof keys[0])
 
@@ -92,6 +106,9 @@ const char *cfg_usage(void)
          "                  [--dicom-tls-port N] [--dicom-tls-cert FILE] [--dicom-tls-key FILE]\n"
          "                  [--dicom-tls-ca FILE] [--http-auth token|none] [--metrics-auth token|none]\n"
          "                  [--http-tls-cert FILE] [--http-tls-key FILE] [--access-log-days N]\n"
+         "                  [--policy peak-aware|fifo|priority] [--timezone ZONE] [--holidays D,D...]\n"
+         "                  [--model-prior-weight X] [--model-half-life-days X] [--model-daily-calls X]\n"
+         "                  [--reserve-beta X] [--clock-start ISO8601|UNIX_S] [--clock-speed K]\n"
          "Flags override the JSON config (default " CFG_DEFAULT_FILE " if it exists).\n";
 }
 
@@ -138,6 +155,12 @@ void cfg_defaults(struct cfg *c)
   c->http_auth = CFG_AUTH_TOKEN;
   c->metrics_auth = CFG_AUTH_NONE;
   c->access_log_days = 90;
+  c->sched_policy = 0;   /* peak-aware */
+  c->model_prior_weight = 2;
+  c->model_half_life_days = 28;
+  c->model_daily_calls = 400;
+  c->reserve_beta = 1.5;
+  c->clock_speed = 1;
 }
 
 static int cores(void)
@@ -357,6 +380,40 @@ static int add_caller(struct cfg *c, const char *aet, const char *host, char *er
   return 0;
 }
 
+static int set_dbl(struct cfg *c, const struct key *k, double v, char *err, size_t errlen)
+{
+  double lo = k->lo / 1000.0, hi = k->hi / 1000.0;
+  if (!(v >= lo && v <= hi) || (k->lo == 1 && !(v > 0))) {
+    char a[32], b[64];
+    snprintf(a, sizeof a, "%g", v);
+    snprintf(b, sizeof b, k->lo == 1 ? "(0, %g]" : "%g..%g", k->lo == 1 ? hi : lo, hi);
+    if (err && errlen) snprintf(err, errlen, "%s: %s is out of range %s", k->json, a, b);
+    return TP_ECONFIG;
+  }
+  *(double *)((char *)c + k->off) = v;
+  return 0;
+}
+
+static int set_policy(struct cfg *c, const char *v, char *err, size_t errlen)
+{
+  static const char *const names[] = {"peak-aware", "fifo", "priority"};  /* enum sched_policy */
+  for (int i = 0; i < 3; i++)
+    if (!strcmp(v, names[i])) { c->sched_policy = i; return 0; }
+  return fail(err, errlen, "policy: \"%s\" is not peak-aware, fifo or priority%s", v, "");
+}
+
+/* "YYYY-MM-DD" -> YYYYMMDD appended to the holidays; TP_ECONFIG if malformed or too many. */
+static int add_holiday(struct cfg *c, const char *v, char *err, size_t errlen)
+{
+  int y, m, d;
+  char tail;
+  if (strlen(v) != 10 || sscanf(v, "%4d-%2d-%2d%c", &y, &m, &d, &tail) != 3 || m < 1 || m > 12 || d < 1 || d > 31)
+    return fail(err, errlen, "holidays: \"%s\" is not a date YYYY-MM-DD%s", v, "");
+  if (c->n_holidays >= CFG_MAX_HOLIDAYS) return fail(err, errlen, "holidays: more than %s dates%s", "64", "");
+  c->holidays[c->n_holidays++] = y * 10000 + m * 100 + d;
+  return 0;
+}
+
 int cfg_load_text(struct cfg *c, const char *text, const char *origin, char *err, size_t errlen)
 {
   int rc = TP_ECONFIG;
@@ -377,8 +434,9 @@ int cfg_load_text(struct cfg *c, const char *text, const char *origin, char *err
       }
     if (!k) { fail(err, errlen, "%s: unknown key \"%s\"", origin, it->string ? it->string : ""); goto fail; }
     switch (k->kind) {
-    case K_STR: case K_LEVEL: case K_DUP: case K_SYNC: case K_AUTH:
+    case K_STR: case K_LEVEL: case K_DUP: case K_SYNC: case K_AUTH: case K_POLICY:
       if (!cJSON_IsString(it)) { fail(err, errlen, "%s: key \"%s\" must be a string", origin, k->json); goto fail; }
+      if (k->kind == K_POLICY && set_policy(c, it->valuestring, err, errlen)) goto fail;
       if (k->kind == K_AUTH && set_auth(c, k, it->valuestring, err, errlen)) goto fail;
       if (k->kind == K_STR && set_str(c, k, it->valuestring, err, errlen)) goto fail;
       if (k->kind == K_LEVEL && set_level(c, it->valuestring, err, errlen)) goto fail;
@@ -393,6 +451,18 @@ int cfg_load_text(struct cfg *c, const char *text, const char *origin, char *err
       if (set_int(c, k, (long)it->valuedouble, err, errlen)) goto fail;
       break;
     }
+    case K_DBL:
+      if (!cJSON_IsNumber(it)) { fail(err, errlen, "%s: key \"%s\" must be a number", origin, k->json); goto fail; }
+      if (set_dbl(c, k, it->valuedouble, err, errlen)) goto fail;
+      break;
+    case K_HOLIDAYS:
+      if (!cJSON_IsArray(it)) { fail(err, errlen, "%s: key \"%s\" must be an array of \"YYYY-MM-DD\"", origin, k->json); goto fail; }
+      c->n_holidays = 0;
+      for (cJSON *e = it->child; e; e = e->next) {
+        if (!cJSON_IsString(e)) { fail(err, errlen, "%s: key \"%s\": dates are strings", origin, k->json); goto fail; }
+        if (add_holiday(c, e->valuestring, err, errlen)) goto fail;
+      }
+      break;
     case K_AUTO: {
       if (!cJSON_IsObject(it)) { fail(err, errlen, "%s: key \"%s\" must be an object {\"CT\": [\"ct-bone\"], ...}", origin, k->json); goto fail; }
       c->n_auto = 0;
@@ -486,6 +556,18 @@ static int cfg_check(const struct cfg *c, char *err, size_t errlen)
     return fail(err, errlen, "dicom_tls_port: needs dicom_tls_cert and dicom_tls_key%s%s", "", "");
   if (c->dicom_tls_port && c->dicom_tls_port == c->dicom_port)
     return fail(err, errlen, "dicom_tls_port: must differ from dicom_port (%s)%s", "both the same", "");
+  double t;
+  if (clk_parse_start(c->clock_start, &t) != 0)
+    return fail(err, errlen, "clock_start: \"%s\" is not Unix seconds or ISO 8601 with Z or an offset "
+                "(2026-12-24T06:00:00+01:00)%s", c->clock_start, "");
+  /* glibc takes an unknown zone for UTC without a word: the name must be a zone file */
+  if (c->timezone[0]) {
+    char zp[160];
+    snprintf(zp, sizeof zp, "/usr/share/zoneinfo/%s", c->timezone);
+    if (c->timezone[0] == '/' || strstr(c->timezone, "..") || access(zp, R_OK) != 0)
+      return fail(err, errlen, "timezone: \"%s\" is not an IANA time zone of this system (%s)", c->timezone,
+                  "/usr/share/zoneinfo");
+  }
   return 0;
 }
 
@@ -543,6 +625,24 @@ int cfg_from_args(struct cfg *c, int argc, char **argv, char *err, size_t errlen
     case K_DUP: rc = set_dup(c, v, err, errlen); break;
     case K_SYNC: rc = set_sync(c, v, err, errlen); break;
     case K_AUTH: rc = set_auth(c, k, v, err, errlen); break;
+    case K_POLICY: rc = set_policy(c, v, err, errlen); break;
+    case K_DBL: {
+      char *end;
+      errno = 0;
+      double x = strtod(v, &end);
+      if (errno || end == v || *end) return fail(err, errlen, "%s: \"%s\" is not a number", name, v);
+      rc = set_dbl(c, k, x, err, errlen);
+      break;
+    }
+    case K_HOLIDAYS: {
+      /* the flag replaces the file's list; "" empties it */
+      c->n_holidays = 0;
+      char buf[1024];
+      snprintf(buf, sizeof buf, "%s", v);
+      for (char *save = NULL, *d = strtok_r(buf, ",", &save); d && !rc; d = strtok_r(NULL, ",", &save))
+        rc = add_holiday(c, d, err, errlen);
+      break;
+    }
     case K_INT: {
       long n;
       if (parse_long(v, &n)) return fail(err, errlen, "%s: \"%s\" is not an integer", name, v);

@@ -24,6 +24,7 @@ enum cfg_sync { CFG_SYNC_FILE = 0, CFG_SYNC_FS = 1 };
 enum cfg_auth { CFG_AUTH_NONE = 0, CFG_AUTH_TOKEN = 1 };
 
 #define CFG_MAX_AUTO 32      /* entries of auto_profiles (modality, profile) */
+#define CFG_MAX_HOLIDAYS 64  /* dates of holidays (PEAK_HOLIDAYS_MAX) */
 
 /* One automatic job: a stable series of this modality gets this profile computed. */
 struct cfg_auto {
@@ -92,6 +93,17 @@ struct cfg {
   enum cfg_auth metrics_auth;         /* none (default): /metrics open; token: a read token */
   char http_tls_cert[4096], http_tls_key[4096];  /* both set: HTTPS; both "": plain HTTP */
   int access_log_days;                /* 90: access-log rows older than this are pruned (0: kept) */
+  /* the prefetch scheduler (server/sched.h, peak.h, clock.h; docs/scheduler.md) */
+  int sched_policy;                   /* enum sched_policy: 0 peak-aware (default), 1 fifo, 2 priority */
+  char timezone[64];                  /* IANA zone of the call-peak bins; "" = the system's */
+  int n_holidays;
+  int holidays[CFG_MAX_HOLIDAYS];     /* local dates YYYYMMDD counted as Sundays */
+  double model_prior_weight;          /* 2: days of evidence the prior profile is worth */
+  double model_half_life_days;        /* 28: decay of the observed calls */
+  double model_daily_calls;           /* 400: the prior's weekday total of calls */
+  double reserve_beta;                /* 1.5: r = ceil(a + beta sqrt(a)) */
+  char clock_start[64];               /* "": real time; else the virtual clock's start (ISO 8601 / Unix s) */
+  double clock_speed;                 /* 1: virtual seconds per real second */
 };
 
 /* Built-in defaults (the values of deploy/tetrapacs.json). */

@@ -15,20 +15,7 @@
 #include "tp_err.h"
 #include "tp_test.h"
 
-static char dir[64];
 static char err[512];
-
-static int setup(void **state)
-{
-  (void)state;
-  return tp_test_mkdtemp(dir, sizeof dir, "store-test");
-}
-
-static int teardown(void **state)
-{
-  (void)state;
-  return tp_test_rmtree(dir);
-}
 
 static void write_file(const char *path, const char *text)
 {
@@ -48,7 +35,7 @@ static void open_creates_and_cleans_tmp(void **state)
 {
   (void)state;
   char data[128], p[256];
-  snprintf(data, sizeof data, "%s/data", dir);
+  snprintf(data, sizeof data, "%s/data", tp_test_dir());
   struct store *s;
   assert_int_equal(store_open(data, &s, err, sizeof err), 0);
   snprintf(p, sizeof p, "%s/tmp", data);
@@ -89,7 +76,7 @@ static void seal_and_place(void **state)
 {
   (void)state;
   char data[128];
-  snprintf(data, sizeof data, "%s/data", dir);
+  snprintf(data, sizeof data, "%s/data", tp_test_dir());
   struct store *s;
   assert_int_equal(store_open(data, &s, err, sizeof err), 0);
   char tmp[STORE_PATH_MAX], rel[STORE_PATH_MAX], abs[STORE_PATH_MAX], hash[STORE_HASH_HEX];
@@ -158,7 +145,7 @@ static void writer_hashes_as_it_writes(void **state)
 {
   (void)state;
   char data[128];
-  snprintf(data, sizeof data, "%s/data", dir);
+  snprintf(data, sizeof data, "%s/data", tp_test_dir());
   struct store *s;
   assert_int_equal(store_open(data, &s, err, sizeof err), 0);
   struct store_writer *w;
@@ -204,10 +191,10 @@ static void writer_hashes_as_it_writes(void **state)
 int main(void)
 {
   const struct CMUnitTest tests[] = {
-    cmocka_unit_test_setup_teardown(open_creates_and_cleans_tmp, setup, teardown),
+    cmocka_unit_test_setup_teardown(open_creates_and_cleans_tmp, tp_test_dir_setup, tp_test_dir_teardown),
     cmocka_unit_test(rel_paths_only_from_valid_uids),
-    cmocka_unit_test_setup_teardown(seal_and_place, setup, teardown),
-    cmocka_unit_test_setup_teardown(writer_hashes_as_it_writes, setup, teardown),
+    cmocka_unit_test_setup_teardown(seal_and_place, tp_test_dir_setup, tp_test_dir_teardown),
+    cmocka_unit_test_setup_teardown(writer_hashes_as_it_writes, tp_test_dir_setup, tp_test_dir_teardown),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -10,6 +10,7 @@
 #ifndef TP_TEST_H
 #define TP_TEST_H
 
+#include <errno.h>
 #include <ftw.h>
 #include <math.h>
 #include <stddef.h>
@@ -41,6 +42,29 @@ static inline int tp_test__remove(const char *path, const struct stat *sb, int f
 static inline int tp_test_rmtree(const char *dir)
 {
   return nftw(dir, tp_test__remove, 16, FTW_DEPTH | FTW_PHYS) == 0 ? 0 : -1;
+}
+
+/* The program's temporary directory, for tests that need one and nothing else set up (its path
+ * valid between tp_test_dir_setup and tp_test_dir_teardown). */
+#define TP_TEST_DIR_MAX 64 /* /tmp/tp-NAME.XXXXXX: short, so that paths below it fit small buffers */
+static inline char *tp_test_dir(void)
+{
+  static char dir[TP_TEST_DIR_MAX];
+  return dir;
+}
+
+/* cmocka setup and teardown, for a group or for each test, of tp_test_dir():
+ * /tmp/tp-PROGRAM.XXXXXX made, then removed with everything below it. */
+static inline int tp_test_dir_setup(void **state)
+{
+  (void)state;
+  return tp_test_mkdtemp(tp_test_dir(), TP_TEST_DIR_MAX, program_invocation_short_name);
+}
+
+static inline int tp_test_dir_teardown(void **state)
+{
+  (void)state;
+  return tp_test_rmtree(tp_test_dir());
 }
 
 /* The shared test data: $TP_SHARED when set and not empty, else ../shared/data (beside the

@@ -21,21 +21,7 @@
 #include "tp_err.h"
 #include "tp_test.h"
 
-static char dir[64];
-
-static int setup(void **state)
-{
-  (void)state;
-  return tp_test_mkdtemp(dir, sizeof dir, "nii");
-}
-
-static int teardown(void **state)
-{
-  (void)state;
-  return tp_test_rmtree(dir);
-}
-
-static void path(char *p, size_t n, const char *name) { snprintf(p, n, "%s/%s", dir, name); }
+static void path(char *p, size_t n, const char *name) { snprintf(p, n, "%s/%s", tp_test_dir(), name); }
 
 /* rotation from axis-angle, times spacings, plus translation */
 static void geometry(double m[4][4], double ax, double ay, double az, double ang, const double sp[3], int flip)
@@ -236,5 +222,5 @@ int main(void)
     cmocka_unit_test(test_roundtrip),   cmocka_unit_test(test_ras_on_disk), cmocka_unit_test(test_qform_path),
     cmocka_unit_test(test_int16_rounding), cmocka_unit_test(test_mask),     cmocka_unit_test(test_refusals),
   };
-  return cmocka_run_group_tests(tests, setup, teardown);
+  return cmocka_run_group_tests(tests, tp_test_dir_setup, tp_test_dir_teardown);
 }

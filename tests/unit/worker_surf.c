@@ -24,20 +24,6 @@
 #include "tp_err.h"
 #include "tp_test.h"
 
-static char tmpdir[64];
-
-static int setup(void **state)
-{
-  (void)state;
-  return tp_test_mkdtemp(tmpdir, sizeof tmpdir, "surf");
-}
-
-static int teardown(void **state)
-{
-  (void)state;
-  return tp_test_rmtree(tmpdir);
-}
-
 /* a surface from literal arrays (copied) */
 static void make(struct surface *s, const double *xyz, int nv, const int *tri, int nt)
 {
@@ -286,7 +272,7 @@ static void test_off_roundtrip(void **state)
   m.ijk_to_lps[0][3] = -33.3;
   assert_int_equal(mc_extract(&m, 1, &s, err, sizeof err), 0);
   for (int gz = 0; gz < 2; gz++) {
-    snprintf(path, sizeof path, "%s/a.off%s", tmpdir, gz ? ".gz" : "");
+    snprintf(path, sizeof path, "%s/a.off%s", tp_test_dir(), gz ? ".gz" : "");
     assert_int_equal(off_write(path, &s, err, sizeof err), 0);
     assert_int_equal(off_read(path, &t, err, sizeof err), 0);
     assert_int_equal(t.nv, s.nv);
@@ -302,7 +288,7 @@ static void test_off_roundtrip(void **state)
 static int read_text(const char *text, struct surface *s, char *err, size_t n)
 {
   char path[128];
-  snprintf(path, sizeof path, "%s/t.off", tmpdir);
+  snprintf(path, sizeof path, "%s/t.off", tp_test_dir());
   FILE *f = fopen(path, "w");
   fputs(text, f);
   fclose(f);
@@ -408,5 +394,5 @@ int main(void)
       cmocka_unit_test(test_hausdorff),     cmocka_unit_test(test_shared_surfaces),
       cmocka_unit_test(test_coplanar_seg_tri),
   };
-  return cmocka_run_group_tests(tests, setup, teardown);
+  return cmocka_run_group_tests(tests, tp_test_dir_setup, tp_test_dir_teardown);
 }

@@ -20,20 +20,6 @@
 #include "tp_err.h"
 #include "tp_test.h"
 
-static char tmpdir[64];
-
-static int setup(void **state)
-{
-  (void)state;
-  return tp_test_mkdtemp(tmpdir, sizeof tmpdir, "vtu");
-}
-
-static int teardown(void **state)
-{
-  (void)state;
-  return tp_test_rmtree(tmpdir);
-}
-
 /* n^3 cubes in Kuhn tetrahedra, jittered interior vertices, labels and flags */
 static void block(struct tetmesh *m, int n)
 {
@@ -110,7 +96,7 @@ static void test_roundtrip_and_readers(void **state)
   block(&m, 9);
   double *md = malloc((size_t)m.nt * sizeof(double)), *md2 = NULL;
   tetmesh_min_dihedrals(&m, md);
-  snprintf(path, sizeof path, "%s/block.vtu", tmpdir);
+  snprintf(path, sizeof path, "%s/block.vtu", tp_test_dir());
   assert_int_equal(vtu_write(path, &m, md, err, sizeof err), 0);
   int rc = vtu_read(path, &r, &md2, err, sizeof err);
   if (rc) fprintf(stderr, "%s\n", err);
@@ -140,7 +126,7 @@ static void test_roundtrip_and_readers(void **state)
   one.xyz = x;
   one.tet = t;
   double d1 = 54.7356;
-  snprintf(path, sizeof path, "%s/one.vtu", tmpdir);
+  snprintf(path, sizeof path, "%s/one.vtu", tp_test_dir());
   assert_int_equal(vtu_write(path, &one, &d1, err, sizeof err), 0);
   assert_int_equal(vtu_read(path, &r, NULL, err, sizeof err), 0);
   assert_int_equal(r.nt, 1);
@@ -162,8 +148,8 @@ static void test_damaged(void **state)
   struct tetmesh m, r;
   char err[256], path[128], bad[128];
   block(&m, 3);
-  snprintf(path, sizeof path, "%s/b.vtu", tmpdir);
-  snprintf(bad, sizeof bad, "%s/bad.vtu", tmpdir);
+  snprintf(path, sizeof path, "%s/b.vtu", tp_test_dir());
+  snprintf(bad, sizeof bad, "%s/bad.vtu", tp_test_dir());
   assert_int_equal(vtu_write(path, &m, NULL, err, sizeof err), 0);
   size_t n;
   char *p = slurp(path, &n);
@@ -233,5 +219,5 @@ int main(void)
       cmocka_unit_test(test_roundtrip_and_readers),
       cmocka_unit_test(test_damaged),
   };
-  return cmocka_run_group_tests(tests, setup, teardown);
+  return cmocka_run_group_tests(tests, tp_test_dir_setup, tp_test_dir_teardown);
 }

@@ -2,21 +2,38 @@
  * this file; the policy it applies lives in ingest.c, in plain C.
  *
  * DESIGN.
- * - Threads: SCP_ACCEPTORS acceptor threads (ASC_receiveAssociation on the shared network), one
- *   thread per association up to max_associations. DCMTK reads the A-ASSOCIATE-RQ inside
- *   ASC_receiveAssociation, so a peer that connects and then sends nothing holds its acceptor
- *   for the ARTIM timeout; with several acceptors the others keep accepting meanwhile. The
- *   listening socket is non-blocking, so acceptors that lose the race for a connection return
- *   at once instead of blocking in accept(2). DCMTK's association calls are blocking; nothing
- *   here runs on the libuv loop.
+ * - Threads and slots: one acceptor thread polls the listening sockets (plain DICOM and DICOM
+ *   over TLS) and only accepts: it never reads from a peer. Each accepted connection takes a slot
+ *   at once, counted against max_associations and, by peer address, max_associations_per_peer,
+ *   and gets a thread of its own, which reads the A-ASSOCIATE-RQ within
+ *   association_request_timeout_s (else the connection is closed and the slot freed) and then
+ *   runs the association. A connection beyond either limit takes one of SCP_REJECTORS rejector
+ *   slots instead: its thread reads the request with the same timer and answers A-ASSOCIATE-RJ
+ *   (transient, service provider, local limit exceeded); with every rejector busy too, the
+ *   connection is closed at once. So silent connections hold a slot for seconds, never the
+ *   acceptor, and one host cannot take every slot. DCMTK's association calls are blocking;
+ *   nothing here runs on the libuv loop.
+ * - Handing a socket to DCMTK: dcmnet only takes a connection by accept(2) on its own listening
+ *   socket or from the process-wide dcmExternalSocketHandle (inetd mode), and it reads the
+ *   A-ASSOCIATE-RQ inside ASC_receiveAssociation. So each connection thread first reads the whole
+ *   RQ PDU itself (after the TLS handshake on the TLS port) with the short timer, and then, under
+ *   one mutex, sets dcmExternalSocketHandle and calls ASC_receiveAssociation, whose transport
+ *   layer (handoff_layer) hands DCMTK that connection with the RQ's bytes in front of it
+ *   (readahead_conn). Under the mutex DCMTK only parses bytes already in memory; no peer can
+ *   hold it. The network is created without a listening socket of DCMTK's (see scp_start).
+ * - Addresses: the listening sockets are ours, IPv4 or IPv6 ("::" takes both families; an
+ *   IPv4 caller then appears as ::ffff:a.b.c.d and is recorded as a.b.c.d). The peer address is
+ *   taken from accept(2), not from DCMTK, which formats only IPv4 (it would print an IPv6
+ *   caller as 0.0.0.0).
+ * - TLS (dicom_tls_port): DCMTK's dcmtls (OpenSSL), BCP 195 profile, the certificate and key
+ *   from the config; a client certificate is required and verified against dicom_tls_ca when it
+ *   is set. The same AE checks, limits and storage as the plain port.
  * - TCP_NODELAY: DCMTK 3.6.7 sets it on each accepted socket when the environment variable
  *   TCP_NODELAY is non-zero (dul.cc, "DUL: disabling Nagle algorithm as requested at runtime");
  *   scp_start sets it before the network is created. Without it, Nagle's algorithm and the
  *   peer's delayed ACK stall every C-STORE response by ~40 ms.
  * - Reverse DNS is disabled (dcmDisableGethostbyaddr): the allow-list matches numeric
  *   addresses and a slow resolver must not stall the acceptor.
- * - Bind address: DCMTK 3.6.7 only listens on INADDR_ANY, so for another address the
- *   network's listening socket is replaced by one bound to it (PRIVATE_NETWORKKEY, dulstruc.h).
  * - Durability, config `sync`: "file" (the default): store_writer_seal only closes the file (no
  *   fsync); ingest_commit_sealed then names it and, for a new instance, fsyncs the file and its
  *   directory while the row commits and its WAL is flushed (ingest.c DESIGN, idx_sqlite.c DESIGN);
@@ -42,7 +59,7 @@
  *   DIMSE_ignoreDataSet; a broken association ends its file at once (unnamed while written, it
  *   disappears with its descriptor; named, it is removed; a crash leaves at most a named one in
  *   DATA/tmp, emptied at the next start).
- * - Stop: the acceptor polls a flag every second; associations in flight may finish within
+ * - Stop: the acceptor polls a flag every 200 ms; associations in flight may finish within
  *   the grace period, then their sockets are shut down, which makes their blocking reads fail. */
 #include "scp.h"
 
@@ -69,14 +86,16 @@ extern "C" {
 #include "dcmtk/dcmnet/dimse.h"
 #include "dcmtk/dcmnet/diutil.h"
 #include "dcmtk/dcmnet/dul.h"
-#include "dcmtk/dcmnet/dulstruc.h"
+#include "dcmtk/dcmtls/tlslayer.h"
 #include "dcmtk/oflog/oflog.h"
 
 #include <arpa/inet.h>
 #include <errno.h>
 #include <fcntl.h>
+#include <limits.h>
 #include <netinet/in.h>
 #include <netinet/tcp.h>
+#include <poll.h>
 #include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
@@ -86,13 +105,30 @@ extern "C" {
 
 #include <atomic>
 
-#define SCP_ACCEPTORS 4
+#define SCP_REJECTORS 32         /* connections beyond the limits being answered A-ASSOCIATE-RJ at once */
+#define SCP_RQ_MAX (1024 * 1024) /* the largest A-ASSOCIATE-RQ read (dcmAssociatePDUSizeLimit's default) */
+#define SCP_LISTENERS 2          /* listening sockets: plain DICOM, DICOM over TLS */
 
 namespace {
 
 struct slot {
   int used;            /* a thread owns this slot */
   int fd;              /* its socket (for shutdown at stop), -1 when closing */
+  char peer[64];       /* the peer's numeric address (per-peer limit) */
+};
+
+/* DCMTK's transport layer for the one network: ASC_receiveAssociation's createConnection takes
+ * the connection prepared by the thread that holds scp.hand_mu (see DESIGN). */
+class handoff_layer : public DcmTransportLayer {
+ public:
+  handoff_layer() : next(NULL) {}
+  DcmTransportConnection *createConnection(DcmNativeSocketType, OFBool)
+  {
+    DcmTransportConnection *c = next;
+    next = NULL;
+    return c;
+  }
+  DcmTransportConnection *next;  /* owned until taken; guarded by scp.hand_mu */
 };
 
 }  // namespace
@@ -102,33 +138,34 @@ struct scp {
   struct ingest *g;
   T_ASC_Network *net;
   long max_pdu;
-  pthread_t acceptor[SCP_ACCEPTORS];
-  int n_acceptors;
+  pthread_t acceptor;
+  int have_acceptor;
+  int lfd[SCP_LISTENERS];        /* listening sockets, -1 when absent */
+  int n_lfd;
+  DcmTLSTransportLayer *tls;     /* the TLS port's context, or NULL */
+  handoff_layer *layer;
+  pthread_mutex_t hand_mu;       /* one ASC_receiveAssociation at a time (dcmExternalSocketHandle) */
   std::atomic<int> stop;
   pthread_mutex_t mu;
-  pthread_cond_t cv;   /* signalled when an association ends */
-  int n_active;
+  pthread_cond_t cv;   /* signalled when a connection thread ends */
+  int n_active;        /* connection threads alive (slots and rejectors) */
+  int n_assoc;         /* slots used of max_associations */
+  int n_slots;         /* max_associations + SCP_REJECTORS; [0, max_associations) are associations */
   struct slot *slots;
   std::atomic<unsigned long> seq;  /* association numbers for the log */
 };
 
 namespace {
 
-/* DcmTransportConnection::getSocket is protected; a pointer to member named through a derived
- * class is the standard-conforming way to read it (never instantiated). */
-struct fd_peek : public DcmTransportConnection {
-  static int of(DcmTransportConnection *c)
-  {
-    DcmNativeSocketType (DcmTransportConnection::*get)() = &fd_peek::getSocket;
-    return c ? (int)(c->*get)() : -1;
-  }
-};
-
 struct conn {
   struct scp *s;
   T_ASC_Association *assoc;
   int fd;              /* the association's socket (TCP_QUICKACK) */
   int slot;
+  int tls;             /* accepted on the TLS port */
+  int rejector;        /* beyond a limit: read the request, answer A-ASSOCIATE-RJ */
+  char limit[160];     /* which limit, for the log */
+  double t_accept;     /* now_ms() at accept(2): the request timer runs from here */
   unsigned long id;
   char calling[17];
   char peer[64];
@@ -515,15 +552,17 @@ void end_slot(struct conn *c)
   struct scp *s = c->s;
   pthread_mutex_lock(&s->mu);
   s->slots[c->slot].used = 0;
+  s->slots[c->slot].peer[0] = 0;
+  if (c->slot < s->cfg->max_associations) s->n_assoc--;
   s->n_active--;
-  metrics_assoc_closed();
   pthread_cond_broadcast(&s->cv);
   pthread_mutex_unlock(&s->mu);
 }
 
-void *assoc_main(void *arg)
+/* Runs an accepted association to its end (released, aborted, timed out, broken); the caller
+ * frees its slot. */
+void assoc_main(struct conn *c)
 {
-  struct conn *c = static_cast<struct conn *>(arg);
   struct scp *s = c->s;
   T_ASC_Association *assoc = c->assoc;
   int n_acc = 0;
@@ -537,8 +576,8 @@ void *assoc_main(void *arg)
     end = "failed";
     goto done;
   }
-  log_info("scp", "association accepted assoc=%lu calling=%s peer=%s contexts=%d", c->id, c->calling,
-           c->peer, n_acc);
+  log_info("scp", "association accepted assoc=%lu calling=%s peer=%s%s contexts=%d", c->id, c->calling,
+           c->peer, c->tls ? " tls=1" : "", n_acc);
   for (;;) {
     T_ASC_PresentationContextID pres = 0;
     T_DIMSE_Message msg;
@@ -595,9 +634,6 @@ done:
   ASC_destroyAssociation(&assoc);
   log_info("scp", "association ended assoc=%lu how=\"%s\" stored=%ld refused=%ld echoes=%ld", c->id, end,
            c->stored, c->refused, c->echoed);
-  end_slot(c);
-  delete c;
-  return NULL;
 }
 
 /* AE titles compare without their leading and trailing spaces (PS3.5 6.2: not significant). */
@@ -621,129 +657,428 @@ void reject(T_ASC_Association *assoc, T_ASC_RejectParametersResult result, T_ASC
   ASC_rejectAssociation(assoc, &rej);
 }
 
-void strip_port(char *addr)
+/* The connection DCMTK gets (handoff_layer): the A-ASSOCIATE-RQ already read by the connection
+ * thread is served first from memory, then everything goes to the real connection (TCP or TLS,
+ * handshake done), which this owns. */
+class readahead_conn : public DcmTransportConnection {
+ public:
+  readahead_conn(DcmTransportConnection *real, int fd, unsigned char *buf, size_t n)
+      : DcmTransportConnection(fd), real_(real), buf_(buf), n_(n), pos_(0) {}
+  ~readahead_conn() { delete real_; free(buf_); }
+  OFCondition serverSideHandshake() { return EC_Normal; }  /* done before the handoff */
+  OFCondition clientSideHandshake() { return real_->clientSideHandshake(); }
+  OFCondition renegotiate(const char *suite) { return real_->renegotiate(suite); }
+  ssize_t read(void *buf, size_t nbyte)
+  {
+    if (pos_ < n_) {
+      size_t k = nbyte < n_ - pos_ ? nbyte : n_ - pos_;
+      memcpy(buf, buf_ + pos_, k);
+      pos_ += k;
+      return (ssize_t)k;
+    }
+    return real_->read(buf, nbyte);
+  }
+  ssize_t write(void *buf, size_t nbyte) { return real_->write(buf, nbyte); }
+  void close() { real_->close(); }
+  void closeTransportConnection() { real_->closeTransportConnection(); }
+  unsigned long getPeerCertificateLength() { return real_->getPeerCertificateLength(); }
+  unsigned long getPeerCertificate(void *buf, unsigned long len) { return real_->getPeerCertificate(buf, len); }
+  OFBool networkDataAvailable(int timeout) { return pos_ < n_ || real_->networkDataAvailable(timeout); }
+  OFBool isTransparentConnection() { return real_->isTransparentConnection(); }
+  using DcmTransportConnection::dumpConnectionParameters;
+  OFString &dumpConnectionParameters(OFString &str) { return real_->dumpConnectionParameters(str); }
+
+ private:
+  DcmTransportConnection *real_;
+  unsigned char *buf_;
+  size_t n_, pos_;
+};
+
+void set_timeouts(int fd, int seconds)
 {
-  char *colon = strrchr(addr, ':');
-  if (colon && !strchr(colon + 1, '.') && strchr(addr, '.')) *colon = 0;
+  struct timeval tv;
+  tv.tv_sec = seconds;
+  tv.tv_usec = 0;
+  setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+  setsockopt(fd, SOL_SOCKET, SO_SNDTIMEO, &tv, sizeof tv);
+}
+
+/* Reads exactly n bytes from tc before deadline (now_ms() clock). 0, or -1 with why set. */
+int read_by(DcmTransportConnection *tc, unsigned char *p, size_t n, double deadline, char *why, size_t whylen)
+{
+  size_t got = 0;
+  while (got < n) {
+    double left = deadline - now_ms();
+    if (left <= 0 || !tc->networkDataAvailable((int)((left + 999) / 1000))) {
+      snprintf(why, whylen, got ? "the A-ASSOCIATE-RQ did not arrive in full in time" : "no A-ASSOCIATE-RQ in time");
+      return -1;
+    }
+    if (now_ms() > deadline) continue;
+    ssize_t k = tc->read(p + got, n - got);
+    if (k <= 0) {
+      snprintf(why, whylen, "%s", k == 0 || got ? "closed by the peer" : "closed by the peer before its request");
+      return -1;
+    }
+    got += (size_t)k;
+  }
+  return 0;
+}
+
+/* The connection thread's first part: the TLS handshake if any, the A-ASSOCIATE-RQ read within
+ * association_request_timeout_s of the accept, and its handoff to DCMTK. 0 with *out set, or -1
+ * with why set and the connection closed. */
+int receive_rq(struct conn *c, T_ASC_Association **out, char *why, size_t whylen)
+{
+  struct scp *s = c->s;
+  int tmo = s->cfg->association_request_timeout_s;
+  double deadline = c->t_accept + tmo * 1000.0;
+  unsigned char head[6], *buf = NULL;
+  *out = NULL;
+  /* the handshake's and the request's reads are cut off by the same short timer */
+  set_timeouts(c->fd, tmo);
+  DcmTransportConnection *real = NULL;
+  if (c->tls) {
+    real = s->tls->createConnection(c->fd, OFTrue);
+    if (!real) {
+      snprintf(why, whylen, "cannot start TLS on the connection");
+      close(c->fd);
+      return -1;
+    }
+    struct pollfd pf = {c->fd, POLLIN, 0};
+    double left = deadline - now_ms();
+    if (left <= 0 || poll(&pf, 1, (int)left) <= 0) {
+      snprintf(why, whylen, "no TLS handshake in time");
+      goto fail;
+    }
+    OFCondition hc = real->serverSideHandshake();
+    if (hc.bad()) {
+      snprintf(why, whylen, "TLS handshake failed: %s", cond_text(hc));
+      goto fail;
+    }
+  } else {
+    real = new DcmTCPConnection(c->fd);
+  }
+  if (read_by(real, head, sizeof head, deadline, why, whylen) != 0) goto fail;
+  {
+    uint32_t len = (uint32_t)head[2] << 24 | (uint32_t)head[3] << 16 | (uint32_t)head[4] << 8 | head[5];
+    if (head[0] != 0x01) {
+      snprintf(why, whylen, "not an A-ASSOCIATE-RQ (PDU type 0x%02X)", head[0]);
+      goto fail;
+    }
+    if (len > SCP_RQ_MAX) {
+      snprintf(why, whylen, "A-ASSOCIATE-RQ of %u bytes (at most %d)", len, SCP_RQ_MAX);
+      goto fail;
+    }
+    buf = static_cast<unsigned char *>(malloc(sizeof head + len));
+    if (!buf) {
+      snprintf(why, whylen, "out of memory");
+      goto fail;
+    }
+    memcpy(buf, head, sizeof head);
+    if (read_by(real, buf + sizeof head, len, deadline, why, whylen) != 0) goto fail;
+    readahead_conn *ra = new readahead_conn(real, c->fd, buf, sizeof head + len);
+    real = NULL;
+    buf = NULL;
+    T_ASC_Association *assoc = NULL;
+    /* DCMTK now only parses bytes in memory: the mutex is held for microseconds */
+    pthread_mutex_lock(&s->hand_mu);
+    s->layer->next = ra;
+    dcmExternalSocketHandle.set(c->fd);
+    OFCondition cond = ASC_receiveAssociation(s->net, &assoc, s->max_pdu, NULL, NULL, c->tls ? OFTrue : OFFalse,
+                                              DUL_NOBLOCK, tmo);
+    dcmExternalSocketHandle.set(-1);
+    DcmTransportConnection *untaken = s->layer->next;
+    s->layer->next = NULL;
+    pthread_mutex_unlock(&s->hand_mu);
+    delete untaken;  /* closes the socket if DCMTK never took it */
+    if (cond.bad()) {
+      snprintf(why, whylen, "A-ASSOCIATE-RQ not accepted by DCMTK: %s", cond_text(cond));
+      if (assoc) {
+        ASC_dropAssociation(assoc);
+        ASC_destroyAssociation(&assoc);
+      }
+      if (untaken) close(c->fd);
+      return -1;
+    }
+    /* from here DIMSE's own time-outs (association_timeout_s) apply */
+    set_timeouts(c->fd, s->cfg->association_timeout_s);
+    *out = assoc;
+    return 0;
+  }
+fail:
+  free(buf);
+  if (real) {
+    real->close();
+    delete real;
+  }
+  close(c->fd);
+  return -1;
+}
+
+void *conn_main(void *arg)
+{
+  struct conn *c = static_cast<struct conn *>(arg);
+  struct scp *s = c->s;
+  T_ASC_Association *assoc = NULL;
+  char why[160] = "";
+  if (receive_rq(c, &assoc, why, sizeof why) != 0) {
+    log_warn("scp", "connection closed peer=%s%s reason=\"%s\" after_ms=%.0f", c->peer, c->tls ? " tls=1" : "", why,
+             now_ms() - c->t_accept);
+    release_slot(c);
+    end_slot(c);
+    delete c;
+    return NULL;
+  }
+  c->id = s->seq.fetch_add(1) + 1;
+  c->assoc = assoc;
+  char called[17] = "";
+  ASC_getAPTitles(assoc->params, c->calling, sizeof c->calling, called, sizeof called, NULL, 0);
+  const char *reason = NULL, *metric = NULL;
+  if (!aet_equal(called, s->cfg->aet)) {
+    /* a PACS configured with another node's title is misrouted: say so at once (PS3.8 9.3.4:
+     * called AE title not recognized) rather than store studies meant for someone else */
+    log_warn("scp", "association rejected assoc=%lu calling=%s called=\"%s\" peer=%s reason=\"called AE title is not %s\"",
+             c->id, c->calling, called, c->peer, s->cfg->aet);
+    reject(assoc, ASC_RESULT_REJECTEDPERMANENT, ASC_SOURCE_SERVICEUSER, ASC_REASON_SU_CALLEDAETITLENOTRECOGNIZED);
+    metric = "called_ae";
+  } else if (!cfg_caller_allowed(s->cfg, c->calling, c->peer)) {
+    log_warn("scp", "association rejected assoc=%lu calling=%s peer=%s reason=\"caller not in allowed_callers\"",
+             c->id, c->calling, c->peer);
+    reject(assoc, ASC_RESULT_REJECTEDPERMANENT, ASC_SOURCE_SERVICEUSER, ASC_REASON_SU_CALLINGAETITLENOTRECOGNIZED);
+    metric = "caller";
+  } else if (c->rejector) {
+    reason = c->limit;
+    log_warn("scp", "association rejected assoc=%lu calling=%s peer=%s reason=\"%s\"", c->id, c->calling, c->peer,
+             reason);
+    reject(assoc, ASC_RESULT_REJECTEDTRANSIENT, ASC_SOURCE_SERVICEPROVIDER_PRESENTATION_RELATED,
+           ASC_REASON_SP_PRES_LOCALLIMITEXCEEDED);
+    metric = "limit";
+  }
+  if (metric) {
+    metrics_assoc_rejected(metric);
+    release_slot(c);
+    ASC_dropAssociation(assoc);
+    ASC_destroyAssociation(&assoc);
+  } else {
+    metrics_assoc_opened();
+    assoc_main(c);
+    metrics_assoc_closed();
+  }
+  end_slot(c);
+  delete c;
+  return NULL;
+}
+
+/* The numeric address of a peer; an IPv4-mapped IPv6 address (a dual-stack listener's IPv4
+ * caller) as the IPv4 address it is. */
+void peer_name(const struct sockaddr_storage *ss, char *out, size_t n)
+{
+  snprintf(out, n, "?");
+  if (ss->ss_family == AF_INET) {
+    inet_ntop(AF_INET, &reinterpret_cast<const struct sockaddr_in *>(ss)->sin_addr, out, (socklen_t)n);
+  } else if (ss->ss_family == AF_INET6) {
+    const struct in6_addr *a = &reinterpret_cast<const struct sockaddr_in6 *>(ss)->sin6_addr;
+    if (IN6_IS_ADDR_V4MAPPED(a)) inet_ntop(AF_INET, a->s6_addr + 12, out, (socklen_t)n);
+    else inet_ntop(AF_INET6, a, out, (socklen_t)n);
+  }
+}
+
+/* Takes a slot for a new connection: one of max_associations if both limits allow, else a
+ * rejector slot (limit says which limit was reached); -1 when every rejector is busy too. */
+int take_slot(struct scp *s, int fd, const char *peer, int *rejector, char *limit, size_t limitlen)
+{
+  int max = s->cfg->max_associations, per_peer = s->cfg->max_associations_per_peer, slot = -1, same = 0;
+  pthread_mutex_lock(&s->mu);
+  for (int i = 0; i < max; i++)
+    if (s->slots[i].used && strcmp(s->slots[i].peer, peer) == 0) same++;
+  *rejector = s->n_assoc >= max || same >= per_peer;
+  if (s->n_assoc >= max) snprintf(limit, limitlen, "max_associations (%d) reached", max);
+  else if (same >= per_peer) snprintf(limit, limitlen, "max_associations_per_peer (%d) reached for %s", per_peer, peer);
+  for (int i = *rejector ? max : 0; i < (*rejector ? s->n_slots : max) && slot < 0; i++)
+    if (!s->slots[i].used) slot = i;
+  if (slot >= 0) {
+    s->slots[slot].used = 1;
+    s->slots[slot].fd = fd;
+    snprintf(s->slots[slot].peer, sizeof s->slots[slot].peer, "%s", peer);
+    s->n_active++;
+    if (!*rejector) s->n_assoc++;
+  }
+  pthread_mutex_unlock(&s->mu);
+  return slot;
+}
+
+void accept_one(struct scp *s, int lfd, int tls)
+{
+  struct sockaddr_storage ss;
+  socklen_t len = sizeof ss;
+  int fd = accept4(lfd, reinterpret_cast<struct sockaddr *>(&ss), &len, SOCK_CLOEXEC);
+  if (fd < 0) {
+    if (errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR && errno != ECONNABORTED)
+      log_warn("scp", "accept failed error=\"%s\"", strerror(errno));
+    return;
+  }
+  char peer[64];
+  peer_name(&ss, peer, sizeof peer);
+  int rejector = 0;
+  char limit[160] = "";
+  int slot = take_slot(s, fd, peer, &rejector, limit, sizeof limit);
+  if (slot < 0) {
+    /* beyond the limits and every rejector busy: closing now is still an answer at once */
+    log_warn("scp", "connection closed peer=%s reason=\"%s; %d rejections already in progress\"", peer, limit,
+             SCP_REJECTORS);
+    metrics_assoc_rejected("limit");
+    close(fd);
+    return;
+  }
+  struct conn *c = new conn();
+  c->s = s;
+  c->slot = slot;
+  c->fd = fd;
+  c->tls = tls;
+  c->rejector = rejector;
+  snprintf(c->limit, sizeof c->limit, "%s", limit);
+  snprintf(c->peer, sizeof c->peer, "%s", peer);
+  c->t_accept = now_ms();
+  pthread_t th;
+  pthread_attr_t at;
+  pthread_attr_init(&at);
+  pthread_attr_setdetachstate(&at, PTHREAD_CREATE_DETACHED);
+  if (pthread_create(&th, &at, conn_main, c) != 0) {
+    log_error("scp", "cannot start a connection thread peer=%s", peer);
+    metrics_assoc_rejected("thread");
+    close(fd);
+    release_slot(c);
+    end_slot(c);
+    delete c;
+  }
+  pthread_attr_destroy(&at);
 }
 
 void *acceptor_main(void *arg)
 {
   struct scp *s = static_cast<struct scp *>(arg);
+  struct pollfd pf[SCP_LISTENERS];
   while (!s->stop.load()) {
-    if (!ASC_associationWaiting(s->net, 1)) continue;
-    if (s->stop.load()) break;
-    T_ASC_Association *assoc = NULL;
-    OFCondition cond = ASC_receiveAssociation(s->net, &assoc, s->max_pdu, NULL, NULL, OFFalse, DUL_NOBLOCK, 1);
-    if (cond.bad()) {
-      if (cond != DUL_NOASSOCIATIONREQUEST)
-        log_warn("scp", "association request failed error=\"%s\"", cond_text(cond));
-      if (assoc) {
-        ASC_dropAssociation(assoc);
-        ASC_destroyAssociation(&assoc);
-      }
-      continue;
+    for (int i = 0; i < s->n_lfd; i++) {
+      pf[i].fd = s->lfd[i];
+      pf[i].events = POLLIN;
+      pf[i].revents = 0;
     }
-    unsigned long id = s->seq.fetch_add(1) + 1;
-    char calling[17] = "", called[17] = "", peer[64] = "";
-    ASC_getAPTitles(assoc->params, calling, sizeof calling, called, sizeof called, NULL, 0);
-    ASC_getPresentationAddresses(assoc->params, peer, sizeof peer, NULL, 0);
-    strip_port(peer);
-    if (!aet_equal(called, s->cfg->aet)) {
-      /* a PACS configured with another node's title is misrouted: say so at once (PS3.8 9.3.4:
-       * called AE title not recognized) rather than store studies meant for someone else */
-      log_warn("scp", "association rejected assoc=%lu calling=%s called=\"%s\" peer=%s reason=\"called AE title is not %s\"",
-               id, calling, called, peer, s->cfg->aet);
-      reject(assoc, ASC_RESULT_REJECTEDPERMANENT, ASC_SOURCE_SERVICEUSER, ASC_REASON_SU_CALLEDAETITLENOTRECOGNIZED);
-      metrics_assoc_rejected("called_ae");
-      ASC_dropAssociation(assoc);
-      ASC_destroyAssociation(&assoc);
-      continue;
-    }
-    if (!cfg_caller_allowed(s->cfg, calling, peer)) {
-      log_warn("scp", "association rejected assoc=%lu calling=%s peer=%s reason=\"caller not in allowed_callers\"",
-               id, calling, peer);
-      reject(assoc, ASC_RESULT_REJECTEDPERMANENT, ASC_SOURCE_SERVICEUSER, ASC_REASON_SU_CALLINGAETITLENOTRECOGNIZED);
-      metrics_assoc_rejected("caller");
-      ASC_dropAssociation(assoc);
-      ASC_destroyAssociation(&assoc);
-      continue;
-    }
-    int slot = -1;
-    pthread_mutex_lock(&s->mu);
-    if (s->n_active < s->cfg->max_associations) {
-      for (int i = 0; i < s->cfg->max_associations; i++)
-        if (!s->slots[i].used) { slot = i; break; }
-    }
-    if (slot >= 0) {
-      s->slots[slot].used = 1;
-      DcmTransportConnection *tc = DUL_getTransportConnection(assoc->DULassociation);
-      s->slots[slot].fd = fd_peek::of(tc);
-      s->n_active++;
-      metrics_assoc_opened();
-    }
-    pthread_mutex_unlock(&s->mu);
-    if (slot < 0) {
-      log_warn("scp", "association rejected assoc=%lu calling=%s peer=%s reason=\"max_associations (%d) reached\"",
-               id, calling, peer, s->cfg->max_associations);
-      reject(assoc, ASC_RESULT_REJECTEDTRANSIENT, ASC_SOURCE_SERVICEPROVIDER_PRESENTATION_RELATED,
-             ASC_REASON_SP_PRES_LOCALLIMITEXCEEDED);
-      metrics_assoc_rejected("limit");
-      ASC_dropAssociation(assoc);
-      ASC_destroyAssociation(&assoc);
-      continue;
-    }
-    struct conn *c = new conn();
-    c->s = s;
-    c->assoc = assoc;
-    c->slot = slot;
-    c->fd = fd_peek::of(DUL_getTransportConnection(assoc->DULassociation));
-    c->id = id;
-    snprintf(c->calling, sizeof c->calling, "%s", calling);
-    snprintf(c->peer, sizeof c->peer, "%s", peer);
-    pthread_t th;
-    pthread_attr_t at;
-    pthread_attr_init(&at);
-    pthread_attr_setdetachstate(&at, PTHREAD_CREATE_DETACHED);
-    if (pthread_create(&th, &at, assoc_main, c) != 0) {
-      log_error("scp", "cannot start association thread assoc=%lu", id);
-      metrics_assoc_rejected("thread");
-      reject(assoc, ASC_RESULT_REJECTEDTRANSIENT, ASC_SOURCE_SERVICEPROVIDER_PRESENTATION_RELATED,
-             ASC_REASON_SP_PRES_LOCALLIMITEXCEEDED);
-      ASC_dropAssociation(assoc);
-      ASC_destroyAssociation(&assoc);
-      release_slot(c);
-      end_slot(c);
-      delete c;
-    }
-    pthread_attr_destroy(&at);
+    if (poll(pf, (nfds_t)s->n_lfd, 200) <= 0) continue;
+    for (int i = 0; i < s->n_lfd && !s->stop.load(); i++)
+      if (pf[i].revents & POLLIN) accept_one(s, s->lfd[i], s->tls && i == s->n_lfd - 1);
   }
   return NULL;
 }
 
-/* Replaces DCMTK's INADDR_ANY listening socket by one bound to addr (see DESIGN). */
-int rebind(T_ASC_Network *net, const char *addr, int port, char *err, size_t errlen)
+/* A non-blocking listening socket on addr:port. "::" takes IPv4 callers too (dual stack); another
+ * IPv6 address only IPv6. 0, or TP_ECONFIG / TP_EIO with err set. */
+int listen_on(const char *addr, int port, int *out, char *err, size_t errlen)
 {
-  PRIVATE_NETWORKKEY *nk = reinterpret_cast<PRIVATE_NETWORKKEY *>(net->network);
-  struct sockaddr_in sa;
-  memset(&sa, 0, sizeof sa);
-  sa.sin_family = AF_INET;
-  sa.sin_port = htons((uint16_t)port);
-  if (inet_pton(AF_INET, addr, &sa.sin_addr) != 1) {
-    snprintf(err, errlen, "bind: bad address %s", addr);
+  struct sockaddr_storage ss;
+  socklen_t len;
+  memset(&ss, 0, sizeof ss);
+  struct sockaddr_in *v4 = reinterpret_cast<struct sockaddr_in *>(&ss);
+  struct sockaddr_in6 *v6 = reinterpret_cast<struct sockaddr_in6 *>(&ss);
+  if (inet_pton(AF_INET, addr, &v4->sin_addr) == 1) {
+    v4->sin_family = AF_INET;
+    v4->sin_port = htons((uint16_t)port);
+    len = sizeof *v4;
+  } else if (inet_pton(AF_INET6, addr, &v6->sin6_addr) == 1) {
+    v6->sin6_family = AF_INET6;
+    v6->sin6_port = htons((uint16_t)port);
+    len = sizeof *v6;
+  } else {
+    snprintf(err, errlen, "dicom_bind: bad address %s", addr);
     return TP_ECONFIG;
   }
-  int fd = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
-  if (fd < 0) { snprintf(err, errlen, "socket: %s", strerror(errno)); return TP_EIO; }
-  int one = 1;
-  setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one);
-  close(nk->networkSpecific.TCP.listenSocket);
-  nk->networkSpecific.TCP.listenSocket = fd;
-  if (bind(fd, reinterpret_cast<struct sockaddr *>(&sa), sizeof sa) != 0 || listen(fd, 128) != 0) {
-    snprintf(err, errlen, "cannot listen on %s:%d: %s", addr, port, strerror(errno));
+  int fd = socket(ss.ss_family, SOCK_STREAM | SOCK_CLOEXEC | SOCK_NONBLOCK, 0);
+  if (fd < 0) {
+    snprintf(err, errlen, "socket: %s", strerror(errno));
     return TP_EIO;
   }
+  int one = 1, v6only = ss.ss_family == AF_INET6 && !IN6_IS_ADDR_UNSPECIFIED(&v6->sin6_addr);
+  setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one);
+  if (ss.ss_family == AF_INET6) setsockopt(fd, IPPROTO_IPV6, IPV6_V6ONLY, &v6only, sizeof v6only);
+  if (bind(fd, reinterpret_cast<struct sockaddr *>(&ss), len) != 0 || listen(fd, SOMAXCONN) != 0) {
+    snprintf(err, errlen, "cannot listen on %s%s%s:%d: %s", ss.ss_family == AF_INET6 ? "[" : "", addr,
+             ss.ss_family == AF_INET6 ? "]" : "", port, strerror(errno));
+    close(fd);
+    return TP_EIO;
+  }
+  *out = fd;
   return 0;
+}
+
+/* The TLS port's context: certificate, key, BCP 195 profile, and the client check. */
+int tls_setup(struct scp *s, char *err, size_t errlen)
+{
+  const struct cfg *cfg = s->cfg;
+  DcmTLSTransportLayer *t = new DcmTLSTransportLayer(NET_ACCEPTOR, NULL, OFTrue);
+  s->tls = t;
+  OFCondition c;
+  if (!*t) {
+    snprintf(err, errlen, "dicom_tls_port: cannot create the TLS context");
+    return TP_EINTERNAL;
+  }
+  if ((c = t->setPrivateKeyFile(cfg->dicom_tls_key, DCF_Filetype_PEM)).bad()) {
+    snprintf(err, errlen, "dicom_tls_key: cannot load %s: %s", cfg->dicom_tls_key, cond_text(c));
+    return TP_ECONFIG;
+  }
+  if ((c = t->setCertificateFile(cfg->dicom_tls_cert, DCF_Filetype_PEM)).bad()) {
+    snprintf(err, errlen, "dicom_tls_cert: cannot load %s: %s", cfg->dicom_tls_cert, cond_text(c));
+    return TP_ECONFIG;
+  }
+  if (!t->checkPrivateKeyMatchesCertificate()) {
+    snprintf(err, errlen, "dicom_tls_key %s does not match dicom_tls_cert %s", cfg->dicom_tls_key, cfg->dicom_tls_cert);
+    return TP_ECONFIG;
+  }
+  if ((c = t->setTLSProfile(TSP_Profile_BCP195)).bad() || (c = t->activateCipherSuites()).bad()) {
+    snprintf(err, errlen, "dicom_tls_port: cannot set the BCP 195 TLS profile: %s", cond_text(c));
+    return TP_EINTERNAL;
+  }
+  if (*cfg->dicom_tls_ca) {
+    if ((c = t->addTrustedCertificateFile(cfg->dicom_tls_ca, DCF_Filetype_PEM)).bad()) {
+      snprintf(err, errlen, "dicom_tls_ca: cannot load %s: %s", cfg->dicom_tls_ca, cond_text(c));
+      return TP_ECONFIG;
+    }
+    t->setCertificateVerification(DCV_requireCertificate);
+  } else {
+    t->setCertificateVerification(DCV_ignoreCertificate);
+  }
+  return 0;
+}
+
+/* The allow-list's host names, with what each resolved to at start-up. */
+void log_callers(const struct cfg *cfg)
+{
+  for (size_t i = 0; i < cfg->n_allowed; i++) {
+    const struct cfg_caller *e = &cfg->allowed[i];
+    if (!e->is_name) continue;
+    char list[CFG_CALLER_ADDRS * (INET6_ADDRSTRLEN + 1)] = "";
+    for (int j = 0; j < e->n_addrs; j++) {
+      char a[INET6_ADDRSTRLEN];
+      const unsigned char *b = e->addrs[j].addr;
+      static const unsigned char mapped[12] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0xff, 0xff};
+      if (memcmp(b, mapped, 12) == 0) inet_ntop(AF_INET, b + 12, a, sizeof a);
+      else inet_ntop(AF_INET6, b, a, sizeof a);
+      snprintf(list + strlen(list), sizeof list - strlen(list), "%s%s", j ? " " : "", a);
+    }
+    log_info("scp", "allowed caller aet=%s host=%s resolved=\"%s\"", e->aet, e->host, list);
+  }
+}
+
+void scp_free(struct scp *s)
+{
+  for (int i = 0; i < s->n_lfd; i++) close(s->lfd[i]);
+  if (s->net) ASC_dropNetwork(&s->net);
+  delete s->layer;
+  delete s->tls;
+  free(s->slots);
+  pthread_mutex_destroy(&s->mu);
+  pthread_mutex_destroy(&s->hand_mu);
+  pthread_cond_destroy(&s->cv);
+  delete s;
 }
 
 }  // namespace
@@ -768,57 +1103,67 @@ extern "C" int scp_start(const struct cfg *cfg, struct ingest *g, struct scp **o
   s->g = g;
   s->stop.store(0);
   s->seq.store(0);
+  for (int i = 0; i < SCP_LISTENERS; i++) s->lfd[i] = -1;
   /* DCMTK 3.6.7 refuses to receive PDUs above ASC_MAXIMUMPDUSIZE (128 KiB, "we only handle
    * this big"): a larger configured value is clamped to it */
   s->max_pdu = cfg->max_pdu > ASC_MAXIMUMPDUSIZE ? ASC_MAXIMUMPDUSIZE : cfg->max_pdu;
   pthread_mutex_init(&s->mu, NULL);
+  pthread_mutex_init(&s->hand_mu, NULL);
   pthread_cond_init(&s->cv, NULL);
-  s->slots = static_cast<struct slot *>(calloc((size_t)cfg->max_associations, sizeof(struct slot)));
+  s->n_slots = cfg->max_associations + SCP_REJECTORS;
+  s->slots = static_cast<struct slot *>(calloc((size_t)s->n_slots, sizeof(struct slot)));
+  s->layer = new handoff_layer();
   int rc = TP_EIO;
-  /* ARTIM: how long a new connection may take to send its A-ASSOCIATE-RQ */
-  int artim = cfg->association_timeout_s < 10 ? cfg->association_timeout_s : 10;
   OFCondition cond;
   if (!s->slots) { rc = TP_ENOMEM; goto fail; }
-  cond = ASC_initializeNetwork(NET_ACCEPTOR, cfg->dicom_port, artim, &s->net);
+  /* a network without DCMTK's listening socket (it would bind 0.0.0.0:port, IPv4 only): dcmnet
+   * skips creating one while an external socket is set (inetd mode); ours are below */
+  dcmExternalSocketHandle.set(INT_MAX);
+  cond = ASC_initializeNetwork(NET_ACCEPTOR, cfg->dicom_port, cfg->association_request_timeout_s, &s->net);
+  dcmExternalSocketHandle.set(-1);
   if (cond.bad()) {
-    snprintf(err, errlen, "cannot listen on port %d: %s", cfg->dicom_port, cond_text(cond));
+    snprintf(err, errlen, "cannot create the DICOM network: %s", cond_text(cond));
     goto fail;
   }
-  if (strcmp(cfg->dicom_bind, "0.0.0.0") != 0 && (rc = rebind(s->net, cfg->dicom_bind, cfg->dicom_port, err, errlen)))
+  if ((cond = ASC_setTransportLayer(s->net, s->layer, 0)).bad()) {
+    snprintf(err, errlen, "cannot set the DICOM transport layer: %s", cond_text(cond));
     goto fail;
-  {
-    PRIVATE_NETWORKKEY *nk = reinterpret_cast<PRIVATE_NETWORKKEY *>(s->net->network);
-    int lfd = (int)nk->networkSpecific.TCP.listenSocket;
-    int fl = fcntl(lfd, F_GETFL);
-    if (fl < 0 || fcntl(lfd, F_SETFL, fl | O_NONBLOCK) != 0) {
-      snprintf(err, errlen, "cannot make the listening socket non-blocking: %s", strerror(errno));
-      goto fail;
-    }
   }
-  for (int i = 0; i < SCP_ACCEPTORS; i++) {
-    if (pthread_create(&s->acceptor[i], NULL, acceptor_main, s) != 0) {
-      s->stop.store(1);
-      for (int j = 0; j < s->n_acceptors; j++) pthread_join(s->acceptor[j], NULL);
-      rc = TP_EINTERNAL;
-      goto fail;
-    }
-    s->n_acceptors++;
+  if ((rc = listen_on(cfg->dicom_bind, cfg->dicom_port, &s->lfd[s->n_lfd], err, errlen)) != 0) goto fail;
+  s->n_lfd++;
+  if (cfg->dicom_tls_port) {
+    if ((rc = tls_setup(s, err, errlen)) != 0) goto fail;
+    if ((rc = listen_on(cfg->dicom_bind, cfg->dicom_tls_port, &s->lfd[s->n_lfd], err, errlen)) != 0) goto fail;
+    s->n_lfd++;
+  } 
+  if (pthread_create(&s->acceptor, NULL, acceptor_main, s) != 0) {
+    snprintf(err, errlen, "cannot start the DICOM acceptor thread");
+    rc = TP_EINTERNAL;
+    goto fail;
   }
-  log_info("scp", "listening aet=%s bind=%s port=%d max_associations=%d max_pdu=%ld%s", cfg->aet, cfg->dicom_bind,
-           cfg->dicom_port, cfg->max_associations, s->max_pdu,
+  s->have_acceptor = 1;
+  log_callers(cfg);
+  log_info("scp", "listening aet=%s bind=%s port=%d tls_port=%d%s max_associations=%d per_peer=%d request_timeout_s=%d "
+           "max_pdu=%ld%s", cfg->aet, cfg->dicom_bind, cfg->dicom_port, cfg->dicom_tls_port,
+           cfg->dicom_tls_port ? (*cfg->dicom_tls_ca ? " tls_client_cert=required" : " tls_client_cert=none") : "",
+           cfg->max_associations, cfg->max_associations_per_peer, cfg->association_request_timeout_s, s->max_pdu,
            s->max_pdu < cfg->max_pdu ? " (clamped to DCMTK's limit)" : "");
   *out = s;
   return 0;
 fail:
-  if (s->net) ASC_dropNetwork(&s->net);
-  free(s->slots);
-  pthread_mutex_destroy(&s->mu);
-  pthread_cond_destroy(&s->cv);
-  delete s;
+  scp_free(s);
   return rc;
 }
 
 extern "C" int scp_active(struct scp *s)
+{
+  pthread_mutex_lock(&s->mu);
+  int n = s->n_assoc;
+  pthread_mutex_unlock(&s->mu);
+  return n;
+}
+
+static int threads_alive(struct scp *s)
 {
   pthread_mutex_lock(&s->mu);
   int n = s->n_active;
@@ -841,30 +1186,29 @@ extern "C" int scp_stop(struct scp *s, int grace_s)
 {
   if (!s) return 0;
   s->stop.store(1);
-  for (int i = 0; i < s->n_acceptors; i++) pthread_join(s->acceptor[i], NULL);
-  int n = scp_active(s);
+  if (s->have_acceptor) pthread_join(s->acceptor, NULL);
+  s->have_acceptor = 0;
+  for (int i = 0; i < s->n_lfd; i++) close(s->lfd[i]);
+  s->n_lfd = 0;
+  int n = threads_alive(s);
   if (n > 0) {
     log_info("scp", "stopped accepting; waiting for associations in flight active=%d grace_s=%d", n, grace_s);
     wait_active(s, grace_s);
   }
-  n = scp_active(s);
+  n = threads_alive(s);
   if (n > 0) {
     log_warn("scp", "grace period over, aborting associations active=%d", n);
     pthread_mutex_lock(&s->mu);
-    for (int i = 0; i < s->cfg->max_associations; i++)
+    for (int i = 0; i < s->n_slots; i++)
       if (s->slots[i].used && s->slots[i].fd >= 0) shutdown(s->slots[i].fd, SHUT_RDWR);
     pthread_mutex_unlock(&s->mu);
     wait_active(s, 10);
   }
-  if ((n = scp_active(s)) > 0) {
+  if ((n = threads_alive(s)) > 0) {
     /* a thread is stuck beyond reach: leave the shared state allocated for it */
     log_error("scp", "associations did not end after abort active=%d", n);
     return n;
   }
-  ASC_dropNetwork(&s->net);
-  free(s->slots);
-  pthread_mutex_destroy(&s->mu);
-  pthread_cond_destroy(&s->cv);
-  delete s;
+  scp_free(s);
   return 0;
 }

@@ -107,7 +107,7 @@ static void flags_override_file(void **state)
   assert_false(cfg_caller_allowed(&c, "SCU", "127.0.0.2"));
   assert_false(cfg_caller_allowed(&c, "OTHER", "127.0.0.1"));
   assert_true(cfg_caller_allowed(&c, "ANY", "10.0.0.1"));
-  /* ranges match by prefix; host names are refused at start-up (they would match nobody) */
+  /* ranges match by prefix (names and IPv6: allow_list_v6_names) */
   struct cfg r;
   cfg_defaults(&r);
   assert_int_equal(cfg_load_text(&r, "{\"allowed_callers\": [{\"aet\": \"ECHOSCU\", \"host\": \"127.0.0.0/8\"},"
@@ -118,10 +118,7 @@ static void flags_override_file(void **state)
   assert_false(cfg_caller_allowed(&r, "OTHER", "127.0.0.1"));
   assert_true(cfg_caller_allowed(&r, "OTHER", "10.1.2.3"));
   assert_false(cfg_caller_allowed(&r, "OTHER", "10.1.2.4"));
-  assert_false(cfg_caller_allowed(&r, "ECHOSCU", "localhost"));
-  assert_int_equal(cfg_load_text(&r, "{\"allowed_callers\": [{\"aet\": \"ECHOSCU\", \"host\": \"localhost\"}]}", "t",
-                                 err, sizeof err), TP_ECONFIG);
-  assert_non_null(strstr(err, "localhost"));
+  assert_false(cfg_caller_allowed(&r, "ECHOSCU", "localhost"));   /* a peer is an address, never a name */
   assert_int_equal(cfg_load_text(&r, "{\"allowed_callers\": [{\"aet\": \"E\", \"host\": \"1.2.3.4/33\"}]}", "t",
                                  err, sizeof err), TP_ECONFIG);
 
@@ -135,6 +132,75 @@ static void flags_override_file(void **state)
   char *bad4[] = {"tetrapacsd", "--allow", "NOHOST", NULL};
   assert_int_equal(cfg_from_args(&c, 3, bad4, err, sizeof err), TP_ECONFIG);
   unlink(path);
+}
+
+/* allowed_callers with IPv6 addresses and ranges, IPv4-mapped peers, host names resolved at
+ * load time (every address), names that do not resolve and malformed ranges refused. */
+static void allow_list_v6_names(void **state)
+{
+  (void)state;
+  struct cfg c;
+  cfg_defaults(&c);
+  assert_int_equal(cfg_load_text(&c, "{\"allowed_callers\": [{\"aet\": \"V6\", \"host\": \"::1\"},"
+                                 " {\"aet\": \"ULA\", \"host\": \"fd00::/8\"}, {\"aet\": \"NET\", \"host\": \"10.0.0.0/8\"},"
+                                 " {\"aet\": \"ODD\", \"host\": \"2001:db8::/33\"}, {\"aet\": \"ALL6\", \"host\": \"::/0\"}]}",
+                                 "t", err, sizeof err), 0);
+  assert_int_equal(c.n_allowed, 5);
+  assert_true(cfg_caller_allowed(&c, "V6", "::1"));
+  assert_true(cfg_caller_allowed(&c, "V6", "0:0:0:0:0:0:0:1"));   /* the same address, spelt out */
+  assert_false(cfg_caller_allowed(&c, "V6", "::2"));
+  assert_false(cfg_caller_allowed(&c, "V6", "127.0.0.1"));         /* ::1 is not 127.0.0.1 */
+  assert_true(cfg_caller_allowed(&c, "ULA", "fd12:3456::9"));
+  assert_true(cfg_caller_allowed(&c, "ULA", "fdff:ffff:ffff:ffff:ffff:ffff:ffff:ffff"));
+  assert_false(cfg_caller_allowed(&c, "ULA", "fe80::1"));
+  assert_false(cfg_caller_allowed(&c, "ULA", "fc00::1"));
+  /* an IPv4-mapped peer (a dual-stack listener's view of an IPv4 caller) matches IPv4 entries */
+  assert_true(cfg_caller_allowed(&c, "NET", "10.200.0.1"));
+  assert_true(cfg_caller_allowed(&c, "NET", "::ffff:10.200.0.1"));
+  assert_false(cfg_caller_allowed(&c, "NET", "::ffff:11.0.0.1"));
+  assert_false(cfg_caller_allowed(&c, "NET", "::10.200.0.1"));      /* IPv4-compatible is not mapped */
+  /* a prefix that is not a multiple of 8 */
+  assert_true(cfg_caller_allowed(&c, "ODD", "2001:db8:7fff::1"));
+  assert_false(cfg_caller_allowed(&c, "ODD", "2001:db8:8000::1"));
+  assert_true(cfg_caller_allowed(&c, "ALL6", "2a00::5"));
+  assert_false(cfg_caller_allowed(&c, "NOBODY", "::1"));
+  assert_false(cfg_caller_allowed(&c, "V6", "not-an-address"));
+  assert_false(cfg_caller_allowed(&c, "V6", NULL));
+
+  /* a host name: resolved now, to every address (/etc/hosts: localhost is 127.0.0.1, maybe ::1) */
+  cfg_defaults(&c);
+  assert_int_equal(cfg_load_text(&c, "{\"allowed_callers\": [{\"aet\": \"ECHOSCU\", \"host\": \"localhost\"}]}", "t",
+                                 err, sizeof err), 0);
+  assert_int_equal(c.n_allowed, 1);
+  assert_true(c.allowed[0].is_name);
+  assert_true(c.allowed[0].n_addrs >= 1);
+  assert_true(cfg_caller_allowed(&c, "ECHOSCU", "127.0.0.1"));
+  assert_true(cfg_caller_allowed(&c, "ECHOSCU", "::ffff:127.0.0.1"));
+  assert_false(cfg_caller_allowed(&c, "ECHOSCU", "127.0.0.2"));
+  assert_false(cfg_caller_allowed(&c, "OTHER", "127.0.0.1"));
+  /* a name that does not resolve is refused with the reason (.invalid never resolves, RFC 6761) */
+  assert_int_equal(cfg_load_text(&c, "{\"allowed_callers\": [{\"aet\": \"E\", \"host\": \"no-such-host.invalid\"}]}",
+                                 "t", err, sizeof err), TP_ECONFIG);
+  assert_non_null(strstr(err, "no-such-host.invalid"));
+  assert_non_null(strstr(err, "does not resolve"));
+  char *bad[] = {"tetrapacsd", "--allow", "E@no-such-host.invalid", NULL};
+  assert_int_equal(cfg_from_args(&c, 3, bad, err, sizeof err), TP_ECONFIG);
+  assert_non_null(strstr(err, "does not resolve"));
+  /* malformed addresses and ranges are not looked up as names */
+  const char *malformed[] = {"::1/129", "fd00::/x", "1.2.3.4/33", "1.2.3.4/", "::g", "10.0.0.0/-1", "/8", "1.2.3/8"};
+  for (size_t i = 0; i < sizeof malformed / sizeof malformed[0]; i++) {
+    char text[256];
+    snprintf(text, sizeof text, "{\"allowed_callers\": [{\"aet\": \"E\", \"host\": \"%s\"}]}", malformed[i]);
+    assert_int_equal(cfg_load_text(&c, text, "t", err, sizeof err), TP_ECONFIG);
+    assert_non_null(strstr(err, malformed[i]));
+  }
+  /* --allow with IPv6 entries (the '@' is the last one; an IPv6 address holds none) */
+  char *v6[] = {"tetrapacsd", "--allow", "V6@::1", "--allow", "*@fd00::/8", NULL};
+  assert_int_equal(cfg_from_args(&c, 5, v6, err, sizeof err), 0);
+  assert_int_equal(c.n_allowed, 2);
+  assert_true(cfg_caller_allowed(&c, "V6", "::1"));
+  assert_true(cfg_caller_allowed(&c, "ANY", "fd00::77"));
+  assert_false(cfg_caller_allowed(&c, "ANY", "::1"));
 }
 
 static void empty_allow_list_allows_everyone(void **state)
@@ -152,6 +218,7 @@ int main(void)
     cmocka_unit_test(shipped_file_equals_defaults),
     cmocka_unit_test(json_errors),
     cmocka_unit_test(flags_override_file),
+    cmocka_unit_test(allow_list_v6_names),
     cmocka_unit_test(empty_allow_list_allows_everyone),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);

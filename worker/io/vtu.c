@@ -351,136 +351,103 @@ struct arr {
   uint64_t offset;
 };
 
-int vtu_read(const char *path, struct tetmesh *out, double **min_dihedral, char *err, size_t errlen)
+/* The whole file into f->p (NUL-terminated, f->n bytes). */
+static int slurp(const char *path, struct file *f, char *err, size_t errlen)
 {
-  struct file f = {0};
-  FILE *fp = NULL;
   int rc = 0;
-  const char *why = NULL;
-  int64_t *conn = NULL, *offs = NULL;
-  uint8_t *types = NULL;
-  double *dih = NULL;
-  memset(out, 0, sizeof *out);
-  if (min_dihedral) *min_dihedral = NULL;
-  if (!little_endian()) return tp_fail(err, errlen, TP_ENOTSUP, "%s: %s", path, "big-endian host");
-
-  fp = fopen(path, "rb");
+  FILE *fp = fopen(path, "rb");
   if (!fp) return tp_fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s: %s", path, strerror(errno));
   if (fseek(fp, 0, SEEK_END) != 0) {
     rc = tp_fail(err, errlen, TP_EIO, "%s: %s", path, "cannot seek");
-    goto fail;
+    goto out;
   }
   long len = ftell(fp);
   if (len < 0 || (unsigned long)len > ((size_t)1 << 34)) {
     rc = tp_fail(err, errlen, TP_EVTU, "%s: %s", path, "file size invalid or over 16 GiB");
-    goto fail;
+    goto out;
   }
   rewind(fp);
-  f.n = (size_t)len;
-  f.p = malloc(f.n + 1);
-  if (!f.p) {
+  f->n = (size_t)len;
+  f->p = malloc(f->n + 1);
+  if (!f->p) {
     rc = tp_fail(err, errlen, TP_ENOMEM, "%s: %s", path, "out of memory");
-    goto fail;
+    goto out;
   }
-  if (fread(f.p, 1, f.n, fp) != f.n) {
+  if (fread(f->p, 1, f->n, fp) != f->n) {
     rc = tp_fail(err, errlen, TP_EIO, "%s: %s", path, "short read");
-    goto fail;
+    goto out;
   }
-  f.p[f.n] = 0;
+  f->p[f->n] = 0;
+out:
   fclose(fp);
-  fp = NULL;
+  return rc;
+}
 
-  /* The XML part ends at the '_' after <AppendedData ...>. */
-  const char *end = f.p + f.n;
-  const char *ad = find_in(f.p, end, "<AppendedData");
-  const char *vt = find_in(f.p, ad ? ad : end, "<VTKFile");
-  if (!ad || !vt) {
-    why = "no <VTKFile> or <AppendedData> element";
-    goto bad;
-  }
+/* The XML part: where it ends (the '_' after <AppendedData ...>: f->xml_end), its comments
+ * blanked so that their text is never taken for markup, and the <VTKFile> attributes (type,
+ * byte order, header size, compressor). Returns the end of the <VTKFile> tag, or NULL with *why. */
+static const char *read_vtkfile(struct file *f, const char **why)
+{
+  const char *end = f->p + f->n;
+  const char *ad = find_in(f->p, end, "<AppendedData");
+  const char *vt = find_in(f->p, ad ? ad : end, "<VTKFile");
+  if (!ad || !vt) return *why = "no <VTKFile> or <AppendedData> element", NULL;
   const char *adend = memchr(ad, '>', (size_t)(end - ad));
-  if (!adend) {
-    why = "unterminated <AppendedData>";
-    goto bad;
-  }
+  if (!adend) return *why = "unterminated <AppendedData>", NULL;
   char v[64];
-  if (get_attr(ad, adend, "encoding", v, sizeof v) || strcmp(v, "raw")) {
-    why = "AppendedData encoding is not raw";
-    goto bad;
-  }
+  if (get_attr(ad, adend, "encoding", v, sizeof v) || strcmp(v, "raw")) return *why = "AppendedData encoding is not raw", NULL;
   const char *us = adend + 1;
   while (us < end && (*us == ' ' || *us == '\n' || *us == '\r' || *us == '\t'))
     us++;
-  if (us >= end || *us != '_') {
-    why = "AppendedData does not start with '_'";
-    goto bad;
-  }
-  f.xml_end = (size_t)(us - f.p);
-  /* Blank comments in the XML part so that their text is never taken for markup. */
-  for (char *c = f.p; (c = (char *)find_in(c, f.p + f.xml_end, "<!--")) != NULL;) {
-    char *ce = (char *)find_in(c, f.p + f.xml_end, "-->");
-    if (!ce) {
-      why = "unterminated comment";
-      goto bad;
-    }
+  if (us >= end || *us != '_') return *why = "AppendedData does not start with '_'", NULL;
+  f->xml_end = (size_t)(us - f->p);
+  for (char *c = f->p; (c = (char *)find_in(c, f->p + f->xml_end, "<!--")) != NULL;) {
+    char *ce = (char *)find_in(c, f->p + f->xml_end, "-->");
+    if (!ce) return *why = "unterminated comment", NULL;
     memset(c, ' ', (size_t)(ce + 3 - c));
   }
-  const char *xend = f.p + f.xml_end;
+  const char *xend = f->p + f->xml_end;
   const char *vtend = memchr(vt, '>', (size_t)(xend - vt));
-  if (!vtend) {
-    why = "unterminated <VTKFile>";
-    goto bad;
-  }
-  if (get_attr(vt, vtend, "type", v, sizeof v) || strcmp(v, "UnstructuredGrid")) {
-    why = "not an UnstructuredGrid file";
-    goto bad;
-  }
-  if (!get_attr(vt, vtend, "byte_order", v, sizeof v) && strcmp(v, "LittleEndian")) {
-    why = "byte order is not LittleEndian";
-    goto bad;
-  }
-  f.hsize = 4;
+  if (!vtend) return *why = "unterminated <VTKFile>", NULL;
+  if (get_attr(vt, vtend, "type", v, sizeof v) || strcmp(v, "UnstructuredGrid")) return *why = "not an UnstructuredGrid file", NULL;
+  if (!get_attr(vt, vtend, "byte_order", v, sizeof v) && strcmp(v, "LittleEndian")) return *why = "byte order is not LittleEndian", NULL;
+  f->hsize = 4;
   if (!get_attr(vt, vtend, "header_type", v, sizeof v)) {
     if (!strcmp(v, "UInt64"))
-      f.hsize = 8;
-    else if (strcmp(v, "UInt32")) {
-      why = "header_type is neither UInt32 nor UInt64";
-      goto bad;
-    }
+      f->hsize = 8;
+    else if (strcmp(v, "UInt32"))
+      return *why = "header_type is neither UInt32 nor UInt64", NULL;
   }
   if (!get_attr(vt, vtend, "compressor", v, sizeof v)) {
-    if (strcmp(v, "vtkZLibDataCompressor")) {
-      why = "unsupported compressor (only vtkZLibDataCompressor)";
-      goto bad;
-    }
-    f.compressed = 1;
+    if (strcmp(v, "vtkZLibDataCompressor")) return *why = "unsupported compressor (only vtkZLibDataCompressor)", NULL;
+    f->compressed = 1;
   }
+  return vtend;
+}
+
+/* The one <Piece> after the <VTKFile> tag and its point and cell counts. Returns the end of the
+ * <Piece> tag, or NULL with *why. */
+static const char *read_piece(const char *vtend, const char *xend, uint64_t *nv, uint64_t *nt, const char **why)
+{
   const char *pc = find_in(vtend, xend, "<Piece");
   const char *pcend = pc ? memchr(pc, '>', (size_t)(xend - pc)) : NULL;
-  uint64_t nv, nt;
-  if (!pcend || find_in(pcend, xend, "<Piece")) {
-    why = "expected exactly one <Piece>";
-    goto bad;
-  }
-  if (get_attr(pc, pcend, "NumberOfPoints", v, sizeof v) || parse_size(v, INT32_MAX / 4, &nv) ||
-      get_attr(pc, pcend, "NumberOfCells", v, sizeof v) || parse_size(v, INT32_MAX / 4, &nt)) {
-    why = "missing or invalid NumberOfPoints / NumberOfCells";
-    goto bad;
-  }
+  char v[64];
+  if (!pcend || find_in(pcend, xend, "<Piece")) return *why = "expected exactly one <Piece>", NULL;
+  if (get_attr(pc, pcend, "NumberOfPoints", v, sizeof v) || parse_size(v, INT32_MAX / 4, nv) ||
+      get_attr(pc, pcend, "NumberOfCells", v, sizeof v) || parse_size(v, INT32_MAX / 4, nt))
+    return *why = "missing or invalid NumberOfPoints / NumberOfCells", NULL;
+  return pcend;
+}
 
-  struct arr want[] = {
-      {"Points", NULL, "Float64", 3, 0, 0},        {"Cells", "connectivity", "Int64", 1, 0, 0},
-      {"Cells", "offsets", "Int64", 1, 0, 0},      {"Cells", "types", "UInt8", 1, 0, 0},
-      {"CellData", "region", "Int32", 1, 0, 0},    {"CellData", "min_dihedral", "Float64", 1, 0, 0},
-      {"PointData", "boundary", "UInt8", 1, 0, 0},
-  };
+/* Each <DataArray> of the piece matched against want[] by its enclosing section and Name: its
+ * type, component count and appended offset checked. The first nreq are required. 0, or -1
+ * with *why. */
+static int find_arrays(const char *pcend, const char *xend, struct arr *want, size_t nwant, size_t nreq, const char **why)
+{
   static const char *sections[] = {"Points", "Cells", "CellData", "PointData", "FieldData"};
   for (const char *t = pcend; (t = find_in(t, xend, "<DataArray")) != NULL; t++) {
     const char *te = memchr(t, '>', (size_t)(xend - t));
-    if (!te) {
-      why = "unterminated <DataArray>";
-      goto bad;
-    }
+    if (!te) return *why = "unterminated <DataArray>", -1;
     /* enclosing section: the latest section tag opened before this array */
     const char *sec = NULL, *best = NULL;
     for (size_t s = 0; s < sizeof sections / sizeof *sections; s++) {
@@ -496,34 +463,82 @@ int vtu_read(const char *path, struct tetmesh *out, double **min_dihedral, char 
     }
     char name[128] = "", type[32] = "", fmt[32] = "", nc[16] = "1", os[32] = "";
     get_attr(t, te, "Name", name, sizeof name);
-    if (!sec || get_attr(t, te, "type", type, sizeof type)) {
-      why = "DataArray without section or type";
-      goto bad;
-    }
+    if (!sec || get_attr(t, te, "type", type, sizeof type)) return *why = "DataArray without section or type", -1;
     get_attr(t, te, "NumberOfComponents", nc, sizeof nc);
-    for (size_t k = 0; k < sizeof want / sizeof *want; k++) {
+    for (size_t k = 0; k < nwant; k++) {
       if (strcmp(want[k].section, sec) || (want[k].name && strcmp(want[k].name, name))) continue;
-      if (want[k].found) {
-        why = "duplicate DataArray";
-        goto bad;
-      }
-      if (strcmp(type, want[k].type) || atoi(nc) != want[k].ncomp) {
-        why = "DataArray has an unexpected type or component count";
-        goto bad;
-      }
+      if (want[k].found) return *why = "duplicate DataArray", -1;
+      if (strcmp(type, want[k].type) || atoi(nc) != want[k].ncomp)
+        return *why = "DataArray has an unexpected type or component count", -1;
       if (get_attr(t, te, "format", fmt, sizeof fmt) || strcmp(fmt, "appended") ||
-          get_attr(t, te, "offset", os, sizeof os) || parse_size(os, UINT64_MAX, &want[k].offset)) {
-        why = "DataArray is not format=\"appended\" with a valid offset";
-        goto bad;
-      }
+          get_attr(t, te, "offset", os, sizeof os) || parse_size(os, UINT64_MAX, &want[k].offset))
+        return *why = "DataArray is not format=\"appended\" with a valid offset", -1;
       want[k].found = 1;
     }
   }
-  for (size_t k = 0; k < 5; k++)
-    if (!want[k].found) {
-      why = "missing Points, connectivity, offsets, types or region array";
-      goto bad;
-    }
+  for (size_t k = 0; k < nreq; k++)
+    if (!want[k].found) return *why = "missing Points, connectivity, offsets, types or region array", -1;
+  return 0;
+}
+
+/* The reader wants the writer's arrays (A_*), the first five of them required. */
+enum { A_REQUIRED = A_DIH };
+
+/* The appended arrays decoded into out (points, region, boundary) and the scratch arrays, then
+ * checked: tetrahedra only, offsets of tetrahedra, indices in range, finite points. 0, or -1
+ * with *why. */
+static int read_cells(struct file *f, const struct arr *want, uint64_t nv, uint64_t nt, struct tetmesh *out,
+                      int64_t *conn, int64_t *offs, uint8_t *types, double *dih, const char **why)
+{
+  int32_t *reg32 = (int32_t *)out->region; /* int is 32-bit on every supported platform */
+  _Static_assert(sizeof(int) == 4, "int must be 32-bit");
+  if (read_array(f, want[A_POINTS].offset, out->xyz, 3 * nv * sizeof(double), why) ||
+      read_array(f, want[A_CONN].offset, conn, 4 * nt * sizeof *conn, why) ||
+      read_array(f, want[A_OFFS].offset, offs, nt * sizeof *offs, why) ||
+      read_array(f, want[A_TYPES].offset, types, nt, why) ||
+      read_array(f, want[A_REGION].offset, reg32, nt * sizeof *reg32, why) ||
+      (want[A_DIH].found && read_array(f, want[A_DIH].offset, dih, nt * sizeof *dih, why)) ||
+      (want[A_BND].found && read_array(f, want[A_BND].offset, out->boundary, nv, why)))
+    return -1;
+  for (uint64_t i = 0; i < nt; i++) {
+    if (types[i] != 10) return *why = "a cell is not a tetrahedron (type 10)", -1;
+    if (offs[i] != (int64_t)(4 * (i + 1))) return *why = "cell offsets are not those of tetrahedra", -1;
+  }
+  for (uint64_t i = 0; i < 4 * nt; i++) {
+    if (conn[i] < 0 || (uint64_t)conn[i] >= nv) return *why = "connectivity index out of range", -1;
+    out->tet[i] = (int)conn[i];
+  }
+  for (uint64_t i = 0; i < 3 * nv; i++)
+    if (out->xyz[i] != out->xyz[i] || out->xyz[i] > 1e300 || out->xyz[i] < -1e300)
+      return *why = "non-finite point coordinate", -1;
+  return 0;
+}
+
+int vtu_read(const char *path, struct tetmesh *out, double **min_dihedral, char *err, size_t errlen)
+{
+  struct file f = {0};
+  int rc = 0;
+  const char *why = NULL;
+  int64_t *conn = NULL, *offs = NULL;
+  uint8_t *types = NULL;
+  double *dih = NULL;
+  memset(out, 0, sizeof *out);
+  if (min_dihedral) *min_dihedral = NULL;
+  if (!little_endian()) return tp_fail(err, errlen, TP_ENOTSUP, "%s: %s", path, "big-endian host");
+  if ((rc = slurp(path, &f, err, errlen))) goto fail;
+
+  const char *xend, *vtend, *pcend;
+  uint64_t nv, nt;
+  struct arr want[A_N] = {
+      [A_POINTS] = {"Points", NULL, "Float64", 3, 0, 0},   [A_CONN] = {"Cells", "connectivity", "Int64", 1, 0, 0},
+      [A_OFFS] = {"Cells", "offsets", "Int64", 1, 0, 0},   [A_TYPES] = {"Cells", "types", "UInt8", 1, 0, 0},
+      [A_REGION] = {"CellData", "region", "Int32", 1, 0, 0}, [A_DIH] = {"CellData", "min_dihedral", "Float64", 1, 0, 0},
+      [A_BND] = {"PointData", "boundary", "UInt8", 1, 0, 0},
+  };
+  if (!(vtend = read_vtkfile(&f, &why))) goto bad;
+  xend = f.p + f.xml_end;
+  if (!(pcend = read_piece(vtend, xend, &nv, &nt, &why))) goto bad;
+  if (find_arrays(pcend, xend, want, A_N, A_REQUIRED, &why)) goto bad;
 
   out->nv = (int)nv;
   out->nt = (int)nt;
@@ -540,39 +555,8 @@ int vtu_read(const char *path, struct tetmesh *out, double **min_dihedral, char 
     rc = tp_fail(err, errlen, TP_ENOMEM, "%s: %s", path, "out of memory");
     goto fail;
   }
-  int32_t *reg32 = (int32_t *)out->region; /* int is 32-bit on every supported platform */
-  _Static_assert(sizeof(int) == 4, "int must be 32-bit");
-  if (read_array(&f, want[0].offset, out->xyz, 3 * nv * sizeof(double), &why) ||
-      read_array(&f, want[1].offset, conn, 4 * nt * sizeof *conn, &why) ||
-      read_array(&f, want[2].offset, offs, nt * sizeof *offs, &why) ||
-      read_array(&f, want[3].offset, types, nt, &why) ||
-      read_array(&f, want[4].offset, reg32, nt * sizeof *reg32, &why) ||
-      (want[5].found && read_array(&f, want[5].offset, dih, nt * sizeof *dih, &why)) ||
-      (want[6].found && read_array(&f, want[6].offset, out->boundary, nv, &why)))
-    goto bad;
-  for (uint64_t i = 0; i < nt; i++) {
-    if (types[i] != 10) {
-      why = "a cell is not a tetrahedron (type 10)";
-      goto bad;
-    }
-    if (offs[i] != (int64_t)(4 * (i + 1))) {
-      why = "cell offsets are not those of tetrahedra";
-      goto bad;
-    }
-  }
-  for (uint64_t i = 0; i < 4 * nt; i++) {
-    if (conn[i] < 0 || (uint64_t)conn[i] >= nv) {
-      why = "connectivity index out of range";
-      goto bad;
-    }
-    out->tet[i] = (int)conn[i];
-  }
-  for (uint64_t i = 0; i < 3 * nv; i++)
-    if (out->xyz[i] != out->xyz[i] || out->xyz[i] > 1e300 || out->xyz[i] < -1e300) {
-      why = "non-finite point coordinate";
-      goto bad;
-    }
-  if (min_dihedral && want[5].found) {
+  if (read_cells(&f, want, nv, nt, out, conn, offs, types, dih, &why)) goto bad;
+  if (min_dihedral && want[A_DIH].found) {
     *min_dihedral = dih;
     dih = NULL;
   }
@@ -583,7 +567,6 @@ bad:
 fail:
   tetmesh_free(out);
 done:
-  if (fp) fclose(fp);
   free(f.p);
   free(conn);
   free(offs);

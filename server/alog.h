@@ -1,4 +1,5 @@
-/* alog: the access log's batching, off the request path. Request threads append rows to an
+/* alog: the access log's batching, off the request path (every HTTP request is one row, see
+ * http.h; the scheduler counts the mask and mesh rows as calls). Request threads append rows to an
  * in-memory queue under a mutex (never touching the database); one flusher thread writes them
  * with jobq_log_access in batches, every second or as soon as 256 rows wait. At stop the rest
  * is written. A queue that the database cannot keep up with is bounded: rows beyond

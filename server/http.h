@@ -11,10 +11,13 @@
  * "..."}} (http_error / http_errorf). Unknown paths answer 404, a known path with another
  * method 405 with Allow; HEAD is answered wherever GET is.
  *
- * Requests to the routes that carry an access-log name in the table (mask, mesh, results,
- * jobs) are written to the access_log table off the request path (alog.h) when they complete:
- * the series is the path's {uid} (or resp->log_series), the profile ?profile= (or
- * resp->log_profile), bytes the body bytes planned (for a file the served length). */
+ * Access control (cfg http_auth token; auth.h): after routing and before the body, every
+ * request but those to OPEN routes needs a valid bearer token (401, also for unknown paths), and
+ * the route's role decides 403. Every request is written to the access_log table off the
+ * request path (alog.h) when it completes: the route's table name ("unknown" without a route),
+ * the series of a /series/{uid} path (or resp->log_series), the profile ?profile= (or
+ * resp->log_profile), the token's name, bytes the body bytes planned (for a file the served
+ * length). */
 #ifndef HTTP_H
 #define HTTP_H
 

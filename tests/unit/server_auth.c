@@ -6,6 +6,7 @@
  * name and id, twice, unknown); the check (missing, unknown, read on an admin route, admin) and
  * its cache: a token revoked or created by another connection is refused or accepted after the
  * refresh, within a bound, without a reopen; last_used_at written at close. */
+#include <pthread.h>
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -17,9 +18,10 @@
 #include <unistd.h>
 #include <cmocka.h>
 
-#include "../../server/auth.h"
-#include "../../server/idx_sqlite.h"
+#include "auth.h"
+#include "idx_sqlite.h"
 #include "tp_err.h"
+#include "tp_test.h"
 
 static char dir[64];
 static char dbpath[128];
@@ -121,8 +123,7 @@ static void roles_and_names(void **state)
 static int setup(void **state)
 {
   (void)state;
-  snprintf(dir, sizeof dir, "/tmp/tp-auth.XXXXXX");
-  assert_non_null(mkdtemp(dir));
+  assert_int_equal(tp_test_mkdtemp(dir, sizeof dir, "auth"), 0);
   snprintf(dbpath, sizeof dbpath, "%s/index.sqlite", dir);
   struct idx *ix = NULL;
   assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);  /* the schema */
@@ -133,9 +134,7 @@ static int setup(void **state)
 static int teardown(void **state)
 {
   (void)state;
-  char cmd[200];
-  snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
-  return system(cmd);
+  return tp_test_rmtree(dir);
 }
 
 static int count_cb(void *arg, const struct auth_token *t)
@@ -262,6 +261,72 @@ static void check_and_refresh(void **state)
   auth_close(NULL);
 }
 
+/* Four request threads check two tokens while the main thread revokes one and creates others
+ * (each change a reload and a snapshot swap): the kept token is never refused, the revoked one
+ * never accepted once refused. */
+struct hammer {
+  struct auth *a;
+  char keep[80], gone[80];
+  int stop;                 /* __atomic: the main thread ends the run */
+  long checks, keep_refused, gone_back;
+};
+
+static void *hammer_main(void *arg)
+{
+  struct hammer *h = arg;
+  char name[AUTH_NAME_MAX];
+  int gone_refused = 0;
+  long n = 0, kr = 0, gb = 0;
+  while (!__atomic_load_n(&h->stop, __ATOMIC_RELAXED)) {
+    if (auth_check(h->a, h->keep, AUTH_ROLE_READ, name, sizeof name) != AUTH_OK) kr++;
+    enum auth_verdict v = auth_check(h->a, h->gone, AUTH_ROLE_READ, name, sizeof name);
+    if (v == AUTH_OK && gone_refused) gb++;
+    if (v != AUTH_OK) gone_refused = 1;
+    n += 2;
+  }
+  __atomic_add_fetch(&h->checks, n, __ATOMIC_RELAXED);
+  __atomic_add_fetch(&h->keep_refused, kr, __ATOMIC_RELAXED);
+  __atomic_add_fetch(&h->gone_back, gb, __ATOMIC_RELAXED);
+  return NULL;
+}
+
+static void concurrent_checks(void **state)
+{
+  (void)state;
+  char keep[AUTH_TOKEN_LEN + 1], gone[AUTH_TOKEN_LEN + 1], other[AUTH_TOKEN_LEN + 1];
+  struct auth_token t;
+  assert_int_equal(auth_token_create(dbpath, AUTH_ROLE_ADMIN, "keep", keep, &t, err, sizeof err), 0);
+  assert_int_equal(auth_token_create(dbpath, AUTH_ROLE_READ, "gone", gone, &t, err, sizeof err), 0);
+  static struct hammer h;
+  memset(&h, 0, sizeof h);
+  assert_int_equal(auth_open(dbpath, 20, &h.a, err, sizeof err), 0);
+  snprintf(h.keep, sizeof h.keep, "Bearer %s", keep);
+  snprintf(h.gone, sizeof h.gone, "Bearer %s", gone);
+  pthread_t th[4];
+  for (int i = 0; i < 4; i++) assert_int_equal(pthread_create(&th[i], NULL, hammer_main, &h), 0);
+  double t0 = now_s();
+  char nm[32];
+  for (int i = 0; i < 5; i++) {  /* five reloads while the threads check */
+    snprintf(nm, sizeof nm, "other-%d", i);
+    assert_int_equal(auth_token_create(dbpath, AUTH_ROLE_READ, nm, other, &t, err, sizeof err), 0);
+    usleep(60000);
+  }
+  int was;
+  assert_int_equal(auth_token_revoke(dbpath, "gone", &t, &was, err, sizeof err), 0);
+  usleep(200000);
+  __atomic_store_n(&h.stop, 1, __ATOMIC_RELAXED);
+  for (int i = 0; i < 4; i++) pthread_join(th[i], NULL);
+  double took = now_s() - t0;
+  char name[AUTH_NAME_MAX];
+  assert_int_equal(auth_check(h.a, h.gone, AUTH_ROLE_READ, name, sizeof name), AUTH_INVALID);
+  assert_int_equal(h.keep_refused, 0);
+  assert_int_equal(h.gone_back, 0);
+  assert_true(h.checks > 1000);
+  print_message("%ld checks on 4 threads in %.2f s across 6 reloads (%.0f checks/s)\n", h.checks, took,
+                h.checks / took);
+  auth_close(h.a);
+}
+
 int main(void)
 {
   const struct CMUnitTest tests[] = {
@@ -270,6 +335,7 @@ int main(void)
     cmocka_unit_test(roles_and_names),
     cmocka_unit_test_setup_teardown(administration, setup, teardown),
     cmocka_unit_test_setup_teardown(check_and_refresh, setup, teardown),
+    cmocka_unit_test_setup_teardown(concurrent_checks, setup, teardown),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

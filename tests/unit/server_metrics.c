@@ -9,7 +9,7 @@
 #include <stddef.h>
 #include <cmocka.h>
 
-#include "../../server/metrics.h"
+#include "metrics.h"
 
 #include <math.h>
 #include <pthread.h>

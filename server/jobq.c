@@ -72,6 +72,12 @@ int jobq_prune_access(struct jobq *q, double before, long batch, long *deleted)
   return q->ops->prune_access(q, before, batch, deleted);
 }
 
+int jobq_calls_since(struct jobq *q, int64_t after_id, double since, long limit,
+                     int (*cb)(void *arg, const struct jobq_call *c), void *arg)
+{
+  return q->ops->calls_since ? q->ops->calls_since(q, after_id, since, limit, cb, arg) : TP_ENOTSUP;
+}
+
 int jobq_counts(struct jobq *q, int64_t by_state[5])
 {
   return q->ops->counts ? q->ops->counts(q, by_state) : TP_ENOTSUP;

@@ -77,6 +77,15 @@ struct jobq_access {
   double latency_ms;
 };
 
+/* One result fetch read back for the call-peak model (jobq_calls_since). */
+struct jobq_call {
+  int64_t id;               /* access-log row id */
+  double at;                /* Unix s */
+  char series_uid[65];
+  char requester[64];
+  int status;               /* 200/206/304: served; 202: not ready yet (a miss) */
+};
+
 struct jobq;
 typedef int (*jobq_job_cb)(void *arg, const struct jobq_job *job);
 
@@ -104,6 +113,8 @@ struct jobq_ops {
   int (*log_access)(struct jobq *, const struct jobq_access *v, size_t n);
   int (*prune_access)(struct jobq *, double before, long batch, long *deleted);
   int (*counts)(struct jobq *, int64_t by_state[5]);
+  int (*calls_since)(struct jobq *, int64_t after_id, double since, long limit,
+                     int (*cb)(void *, const struct jobq_call *), void *arg);
   void (*close)(struct jobq *);
 };
 
@@ -160,6 +171,11 @@ int jobq_log_access(struct jobq *q, const struct jobq_access *v, size_t n);
 int jobq_prune_access(struct jobq *q, double before, long batch, long *deleted);
 /* The number of jobs in each state (indexed by enum jobq_state). */
 int jobq_counts(struct jobq *q, int64_t by_state[5]);
+/* Read only, for the scheduler's call-peak model: calls cb, in id order, for the access-log rows
+ * of result fetches (routes mask and mesh) with a series, id > after_id and at >= since, at most
+ * limit of them; a non-zero return of cb stops the walk and is returned. */
+int jobq_calls_since(struct jobq *q, int64_t after_id, double since, long limit,
+                     int (*cb)(void *arg, const struct jobq_call *c), void *arg);
 /* NULL is a no-op. */
 void jobq_close(struct jobq *q);
 

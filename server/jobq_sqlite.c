@@ -251,7 +251,9 @@ static int sq_claim(struct jobq *q, double now, int (*pick)(void *, const struct
   int rc = 0;
   if (!v) return TP_ENOMEM;
   pthread_mutex_lock(&x->rmu);
-  sqlite3_stmt *st = prep(x->r, "SELECT " JOB_COLS " FROM jobs WHERE " CLAIMABLE " ORDER BY created_at, id LIMIT ?2");
+  /* on-demand first: a queue longer than CLAIM_MAX must not hide a job a client waits for */
+  sqlite3_stmt *st = prep(x->r, "SELECT " JOB_COLS " FROM jobs WHERE " CLAIMABLE
+                                " ORDER BY class = 'on-demand' DESC, created_at, id LIMIT ?2");
   if (!st) rc = TP_EDB;
   else {
     sqlite3_bind_double(st, 1, now);
@@ -602,6 +604,35 @@ static int sq_prune_access(struct jobq *q, double before, long batch, long *dele
   }
 }
 
+/* Reads only the columns it needs (the log's writer may add others). */
+static int sq_calls_since(struct jobq *q, int64_t after_id, double since, long limit,
+                          int (*cb)(void *, const struct jobq_call *), void *arg)
+{
+  struct jobq_sqlite *x = (struct jobq_sqlite *)q;
+  pthread_mutex_lock(&x->rmu);
+  sqlite3_stmt *st = prep(x->r, "SELECT id, at, series_uid, requester, status FROM access_log WHERE id > ?1 AND "
+                                "at >= ?2 AND route IN ('mask', 'mesh') AND series_uid != '' ORDER BY id LIMIT ?3");
+  int rc = st ? 0 : TP_EDB, s = SQLITE_DONE;
+  if (st) {
+    sqlite3_bind_int64(st, 1, after_id);
+    sqlite3_bind_double(st, 2, since);
+    sqlite3_bind_int64(st, 3, limit);
+    while (!rc && (s = sqlite3_step(st)) == SQLITE_ROW) {
+      struct jobq_call c;
+      c.id = sqlite3_column_int64(st, 0);
+      c.at = sqlite3_column_double(st, 1);
+      snprintf(c.series_uid, sizeof c.series_uid, "%s", col(st, 2));
+      snprintf(c.requester, sizeof c.requester, "%s", col(st, 3));
+      c.status = sqlite3_column_int(st, 4);
+      rc = cb(arg, &c);
+    }
+    if (!rc && s != SQLITE_DONE && s != SQLITE_ROW) rc = dberr(x->r, "access log read");
+    sqlite3_finalize(st);
+  }
+  pthread_mutex_unlock(&x->rmu);
+  return rc;
+}
+
 static int sq_counts(struct jobq *q, int64_t by_state[5])
 {
   struct jobq_sqlite *x = (struct jobq_sqlite *)q;
@@ -648,6 +679,7 @@ static const struct jobq_ops sqlite_ops = {
   .log_access = sq_log_access,
   .prune_access = sq_prune_access,
   .counts = sq_counts,
+  .calls_since = sq_calls_since,
   .close = sq_close,
 };
 

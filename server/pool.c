@@ -323,6 +323,9 @@ static void commit_done(uv_work_t *w, int status)
   (void)status;
   if (s->commit_rc == 0) {
     metrics_job_seconds(s->job.profile, "done", now_s() - s->job.started_at);
+    /* the scheduler's service time is in its own seconds: a run takes speed times longer there */
+    if (p->env.sched)
+      sched_observe_service(p->env.sched, s->job.profile, (now_s() - s->job.started_at) * p->env.sched->clk.speed);
     log_info("pool", "job done job=%lld series=%s profile=%s attempt=%d seconds=%.1f degraded=%d", (long long)s->job.id,
              s->job.series_uid, s->job.profile, s->job.attempts, s->result.seconds, s->result.degraded);
   } else if (s->commit_rc == TP_EDB || s->commit_rc == TP_EDBBUSY || s->commit_rc == TP_EIO) {
@@ -591,7 +594,18 @@ static void dispatch(struct pool *p)
     struct slot *s = &p->slots[i];
     if (s->busy) continue;
     struct jobq_job j;
-    int rc = jobq_claim(p->env.jobq, now_s(), sched_pick, NULL, &j);
+    struct sched_state *ss = p->env.sched;
+    if (ss) {
+      ss->now = clk_now(&ss->clk);
+      ss->slots = p->nslots;
+      ss->busy_on_demand = ss->busy_prefetch = 0;
+      for (int k = 0; k < p->nslots; k++)
+        if (p->slots[k].busy) {
+          if (p->slots[k].job.cls == JOBQ_ON_DEMAND) ss->busy_on_demand++;
+          else ss->busy_prefetch++;
+        }
+    }
+    int rc = jobq_claim(p->env.jobq, now_s(), sched_pick, ss, &j);
     if (rc == TP_ENOENT) return;
     if (rc) { log_error("pool", "claim failed error=%s", tp_strerror(rc)); return; }
     memset(s, 0, sizeof *s);

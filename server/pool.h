@@ -19,6 +19,7 @@
 #include "store.h"
 
 struct pool;
+struct sched_state;
 
 /* Borrowed; all outlive the pool. */
 struct pool_env {
@@ -26,6 +27,9 @@ struct pool_env {
   struct jobq *jobq;
   struct idx *idx;
   struct store *store;
+  struct sched_state *sched;   /* the scheduler's state (srv.c refreshes its forecast; the pool fills
+                                  now, the busy slots and the measured service times); loop thread
+                                  only; NULL: the priority order */
 };
 
 /* Creates the pool on loop and starts taking jobs. Before that, the jobs the last run left

@@ -11,10 +11,10 @@ void sched_state_init(struct sched_state *s, int slots)
 {
   memset(s, 0, sizeof *s);
   s->policy = SCHED_POL_PEAK;
-  clk_init(&s->clk, clk_real_now(), 0, 1);
+  clk_init(&s->clk, 0, 0, 1);   /* the identity: real time (no clock read here) */
   s->slots = slots;
   s->beta = 1.5;
-  s->od_share = 1.0;
+  s->od_share = SCHED_OD_START;
   s->step_s = 900;
   s->age_s = SCHED_AGE_S;
   s->default_service_s = 120;
@@ -30,6 +30,11 @@ int sched_policy_parse(const char *name, enum sched_policy *out)
 }
 
 const char *sched_policy_name(enum sched_policy p) { return (unsigned)p < 3 ? names[p] : "?"; }
+
+void sched_observe_call(struct sched_state *s, int miss)
+{
+  s->od_share += ((miss ? 1.0 : 0.0) - s->od_share) / SCHED_OD_WINDOW;
+}
 
 void sched_observe_service(struct sched_state *s, const char *profile, double seconds)
 {
@@ -108,10 +113,13 @@ double sched_next_peak(const struct sched_state *s, double t)
   return 0;
 }
 
+/* A job's queue time on the scheduler's clock (the queue keeps real Unix times). */
+static double created(const struct sched_state *s, const struct jobq_job *j) { return clk_map(&s->clk, j->created_at); }
+
 double sched_deadline(const struct sched_state *s, const struct jobq_job *j)
 {
-  double d = sched_next_peak(s, j->created_at);
-  return d > 0 ? d : j->created_at + 86400.0;
+  double c = created(s, j), d = sched_next_peak(s, c);
+  return d > 0 ? d : c + 86400.0;
 }
 
 static int older(const struct jobq_job *a, const struct jobq_job *b)
@@ -149,7 +157,7 @@ static int pick_peak(const struct sched_state *s, const struct jobq_job *v, size
   for (size_t i = 0; i < n; i++) {
     const struct jobq_job *j = &v[i];
     double svc = sched_service(s, j->profile);
-    int aged = s->now - j->created_at >= s->age_s;
+    int aged = s->now - created(s, j) >= s->age_s;
     if (!aged && s->busy_prefetch + 1 > s->slots - sched_reserve_max(s, s->now, s->now + svc)) continue;
     double slack = sched_deadline(s, j) - s->now - svc;
     int better;

@@ -62,12 +62,18 @@ struct sched_state {
   struct sched_prof prof[SCHED_PROFILES];
 };
 
-/* A state with no forecast, policy peak-aware, beta 1.5, od_share 1, step 900 s, age SCHED_AGE_S,
- * default service 120 s, the real clock. */
+/* A state with no forecast, policy peak-aware, beta 1.5, od_share SCHED_OD_START, step 900 s, age SCHED_AGE_S,
+ * default service 120 s, the identity clock (real time). */
 void sched_state_init(struct sched_state *s, int slots);
 /* "peak-aware" | "fifo" | "priority" -> *out; 0 or TP_EINVAL. */
 int sched_policy_parse(const char *name, enum sched_policy *out);
 const char *sched_policy_name(enum sched_policy p);
+#define SCHED_OD_WINDOW 50.0     /* first requests the measured od_share averages over */
+#define SCHED_OD_START 0.1       /* od_share before any request: prefetch is assumed to work */
+
+/* Adds one result request to the measured od_share: miss = it found no result (202). An
+ * exponential mean over about SCHED_OD_WINDOW requests. */
+void sched_observe_call(struct sched_state *s, int miss);
 /* Adds one measured run (scheduler seconds) of profile to its mean (a running mean over the
  * first 20 runs, then an exponential one with weight 1/20). */
 void sched_observe_service(struct sched_state *s, const char *profile, double seconds);
@@ -83,7 +89,8 @@ int sched_reserve_max(const struct sched_state *s, double t0, double t1);
  * forecast. */
 double sched_next_peak(const struct sched_state *s, double t);
 /* The deadline of a job for least-slack ordering (the next peak after it was queued; its
- * creation plus a day if the forecast has none). */
+ * creation plus a day if the forecast has none). A job's created_at is real Unix time (the
+ * queue's): it is mapped to the scheduler's clock with clk_map(&s->clk, ...). */
 double sched_deadline(const struct sched_state *s, const struct jobq_job *j);
 /* The index in v[0..n) of the job to start now in one free slot, or -1 to start none. state is
  * a struct sched_state (borrowed, read only), or NULL for the priority order. Pure. */

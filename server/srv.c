@@ -12,13 +12,17 @@
  * stop HTTP, then close the index (pending commits finish, WAL checkpointed). */
 #include "srv.h"
 
+#include "api_schedule.h"
+#include "clock.h"
 #include "http.h"
 #include "idx_sqlite.h"
 #include "ingest.h"
 #include "jobq.h"
 #include "log.h"
 #include "pool.h"
+#include "peak.h"
 #include "recover.h"
+#include "sched.h"
 #include "scp.h"
 #include "store.h"
 #include "tp_err.h"
@@ -48,6 +52,20 @@ struct srv {
   size_t n_stable;
   int sweep_rc;
   double next_prune;    /* when the sweep next prunes the access log (0: at the first sweep) */
+  /* the prefetch scheduler: the pool's state, the call-peak model and its periodic update on
+   * the thread pool (the model is touched only by that work, one at a time) */
+  struct sched_state sched;   /* loop thread */
+  struct peak_cfg pc;
+  struct peak_model *model;
+  uv_timer_t sched_timer;
+  uv_work_t sched_work;
+  int sched_busy, sched_rc;
+  int64_t last_call_id;       /* access-log rows read so far */
+  double calls_since;         /* real time: older rows (8 weeks before the start) are not read */
+  struct peak_call *calls;
+  size_t ncalls, callcap;
+  struct sched_state w;       /* the work's copy: its od_share and the forecast it writes */
+  struct api_schedule_view view;
 };
 
 static double now_s(void)
@@ -157,6 +175,111 @@ static void on_sweep_timer(uv_timer_t *t)
   if (uv_queue_work(&s->loop, &s->sweep_work, sweep_run, sweep_done) != 0) s->sweep_busy = 0;
 }
 
+/* ---- the scheduler's model update (every 15 scheduler minutes) ---- */
+
+static int add_call(void *arg, const struct jobq_call *c)   /* thread pool */
+{
+  struct srv *s = arg;
+  if (s->ncalls == s->callcap) {
+    size_t n = s->callcap ? s->callcap * 2 : 4096;
+    struct peak_call *v = realloc(s->calls, n * sizeof *v);
+    if (!v) return TP_ENOMEM;
+    s->calls = v;
+    s->callcap = n;
+  }
+  /* the log keeps real time; the model counts on the scheduler's clock */
+  s->calls[s->ncalls].at = clk_map(&s->w.clk, c->at);
+  s->calls[s->ncalls].key = peak_call_key(c->series_uid, c->requester);
+  s->ncalls++;
+  s->last_call_id = c->id;
+  sched_observe_call(&s->w, c->status == 202);
+  return 0;
+}
+
+static void sched_run(uv_work_t *w)   /* thread pool */
+{
+  struct srv *s = w->data;
+  int rc = 0;
+  s->ncalls = 0;
+  for (;;) {   /* in batches, so that a long log is not one huge read */
+    size_t n0 = s->ncalls;
+    if ((rc = jobq_calls_since(s->jq, s->last_call_id, s->calls_since, 50000, add_call, s))) break;
+    if (s->ncalls - n0 < 50000) break;
+  }
+  double now = clk_now(&s->w.clk);
+  struct peak_day d;
+  if (!rc) rc = peak_observe(s->model, s->calls, s->ncalls, now);
+  if (!rc) rc = peak_forecast(s->model, now, SCHED_STEPS, &s->w.step0, NULL, s->w.upper, s->w.peak);
+  if (!rc) rc = peak_day_of(&s->pc, now, &d);
+  s->sched_rc = rc;
+  if (rc) return;
+  /* the view: today's day type, its 96 bins, the calls counted today */
+  struct api_schedule_view *v = &s->view;
+  v->clock_now = now;
+  v->ymd = d.ymd;
+  v->day_type = d.type;
+  long k = (long)((now - d.start) / PEAK_BIN_S);
+  v->bin_now = d.bin[k < 0 ? 0 : k >= d.nsteps ? d.nsteps - 1 : k];
+  for (int b = 0; b < PEAK_BINS; b++) {
+    v->mean[b] = peak_mean(s->model, d.type, b);
+    v->upper[b] = peak_upper(s->model, d.type, b);
+    v->peak[b] = (unsigned char)peak_is_peak(s->model, d.type, b);
+  }
+  struct peak_day cd;
+  if (!peak_today(s->model, v->today, &cd) || cd.ymd != d.ymd) memset(v->today, 0, sizeof v->today);
+  peak_stats(s->model, &v->calls_seen, &v->calls_counted, NULL);
+}
+
+static void sched_done(uv_work_t *w, int status)   /* loop thread */
+{
+  struct srv *s = w->data;
+  (void)status;
+  s->sched_busy = 0;
+  if (s->sched_rc) {
+    log_error("main", "scheduler model update failed error=%s", tp_strerror(s->sched_rc));
+    return;
+  }
+  s->sched.step0 = s->w.step0;
+  s->sched.step_s = PEAK_BIN_S;
+  s->sched.nsteps = SCHED_STEPS;
+  memcpy(s->sched.upper, s->w.upper, sizeof s->sched.upper);
+  memcpy(s->sched.peak, s->w.peak, sizeof s->sched.peak);
+  s->sched.od_share = s->w.od_share;
+  struct api_schedule_view *v = &s->view;
+  snprintf(v->policy, sizeof v->policy, "%s", sched_policy_name(s->sched.policy));
+  snprintf(v->timezone, sizeof v->timezone, "%s", s->cfg->timezone);
+  v->clock_speed = s->sched.clk.speed;
+  v->virtual_clock = s->cfg->clock_start[0] != 0;
+  v->slots = cfg_workers(s->cfg);
+  v->reserve = sched_reserve(&s->sched, v->clock_now);
+  v->next_peak = sched_next_peak(&s->sched, v->clock_now);
+  v->od_share = s->sched.od_share;
+  v->nprof = s->sched.nprof;
+  memcpy(v->prof, s->sched.prof, sizeof v->prof);
+  api_schedule_publish(v);
+  if (s->pool && !s->stopping) pool_kick(s->pool);   /* the reservation may have changed */
+}
+
+static void on_sched_timer(uv_timer_t *t)
+{
+  struct srv *s = t->data;
+  if (s->sched_busy || s->stopping) return;
+  s->sched_busy = 1;
+  s->w.clk = s->sched.clk;
+  s->w.od_share = s->sched.od_share;
+  s->sched_work.data = s;
+  if (uv_queue_work(&s->loop, &s->sched_work, sched_run, sched_done) != 0) s->sched_busy = 0;
+}
+
+/* Measured service times of the jobs done before this start (the newest 200). */
+static int add_service(void *arg, const struct jobq_job *j)
+{
+  struct srv *s = arg;
+  if (j->finished_at > j->started_at && j->started_at > 0)
+    sched_observe_service(&s->sched, j->profile, (j->finished_at - j->started_at) * s->sched.clk.speed);
+  return 0;
+}
+
 static void on_signal(uv_signal_t *h, int signum)
 {
   struct srv *s = h->data;
@@ -165,6 +288,7 @@ static void on_signal(uv_signal_t *h, int signum)
   log_info("main", "signal received, stopping signal=%s", signum == SIGTERM ? "SIGTERM" : "SIGINT");
   uv_timer_stop(&s->sweep_timer);
   uv_close((uv_handle_t *)&s->sweep_timer, NULL);
+  uv_close((uv_handle_t *)&s->sched_timer, NULL);
   uv_close((uv_handle_t *)&s->sigterm, NULL);
   uv_close((uv_handle_t *)&s->sigint, NULL);
   /* running jobs get shutdown_grace_s, the rest go back to the queue */
@@ -229,7 +353,32 @@ int srv_run(const struct cfg *cfg)
   uv_signal_start(&s.sigterm, on_signal, SIGTERM);
   uv_signal_start(&s.sigint, on_signal, SIGINT);
   {
-    struct pool_env pe = {cfg, s.jq, s.ix, st};
+    /* the scheduler: policy, clock, model (the prior until the access log teaches it) */
+    sched_state_init(&s.sched, cfg_workers(cfg));
+    s.sched.policy = (enum sched_policy)cfg->sched_policy;
+    s.sched.beta = cfg->reserve_beta;
+    double vstart = 0;
+    clk_parse_start(cfg->clock_start, &vstart);   /* checked by cfg */
+    clk_init(&s.sched.clk, started, vstart, cfg->clock_speed);
+    peak_cfg_defaults(&s.pc);
+    snprintf(s.pc.tz, sizeof s.pc.tz, "%s", cfg->timezone);
+    s.pc.nholidays = cfg->n_holidays;
+    memcpy(s.pc.holidays, cfg->holidays, sizeof s.pc.holidays);
+    s.pc.prior_weight = cfg->model_prior_weight;
+    s.pc.half_life_days = cfg->model_half_life_days;
+    s.pc.daily_calls = cfg->model_daily_calls;
+    if ((rc = peak_new(&s.pc, NULL, &s.model))) {
+      log_error("main", "cannot set up the call-peak model error=%s", tp_strerror(rc));
+      uv_close((uv_handle_t *)&s.sigterm, NULL);
+      uv_close((uv_handle_t *)&s.sigint, NULL);
+      uv_run(&s.loop, UV_RUN_DEFAULT);
+      goto fail;
+    }
+    s.calls_since = started - 56 * 86400.0;
+    jobq_list(s.jq, JOBQ_DONE, NULL, 200, add_service, &s);
+    log_info("main", "scheduler policy=%s timezone=%s clock_speed=%g clock_start=%s", sched_policy_name(s.sched.policy),
+             cfg->timezone[0] ? cfg->timezone : "system", cfg->clock_speed, cfg->clock_start[0] ? cfg->clock_start : "real");
+    struct pool_env pe = {cfg, s.jq, s.ix, st, &s.sched};
     if ((rc = pool_start(&s.loop, &pe, &s.pool, err, sizeof err))) {
       log_error("main", "cannot start the worker pool error=\"%s\"", err);
       uv_close((uv_handle_t *)&s.sigterm, NULL);
@@ -248,6 +397,15 @@ int srv_run(const struct cfg *cfg)
     if (every > 10000) every = 10000;
     uv_timer_start(&s.sweep_timer, on_sweep_timer, 0, every);
   }
+  uv_timer_init(&s.loop, &s.sched_timer);
+  s.sched_timer.data = &s;
+  {
+    /* the model update: every 15 scheduler minutes (900 / clock_speed real s, 1 s to 5 min) */
+    double every = 900.0 / cfg->clock_speed;
+    if (every < 1) every = 1;
+    if (every > 300) every = 300;
+    uv_timer_start(&s.sched_timer, on_sched_timer, 0, (uint64_t)(every * 1000));
+  }
 
   /* DICOM first, HTTP last: once /api/v1/health answers, the DICOM port accepts too */
   struct http_ctx hctx = {cfg, s.ix, st, s.jq, kick, s.pool, started};
@@ -256,6 +414,7 @@ int srv_run(const struct cfg *cfg)
     log_error("main", "cannot start the %s listener error=\"%s\"", scp ? "HTTP" : "DICOM", err);
     s.stopping = 1;
     uv_close((uv_handle_t *)&s.sweep_timer, NULL);
+    uv_close((uv_handle_t *)&s.sched_timer, NULL);
     uv_close((uv_handle_t *)&s.sigterm, NULL);
     uv_close((uv_handle_t *)&s.sigint, NULL);
     pool_stop(s.pool, 0, on_pool_stopped, &s);
@@ -278,6 +437,10 @@ int srv_run(const struct cfg *cfg)
   h = NULL;
   pool_free(s.pool);
   s.pool = NULL;
+  peak_free(s.model);
+  s.model = NULL;
+  free(s.calls);
+  s.calls = NULL;
   ingest_free(g);
   g = NULL;
   jobq_close(s.jq);
@@ -295,6 +458,8 @@ int srv_run(const struct cfg *cfg)
   log_info("main", ix_failed ? "stopped" : "stopped cleanly");
   return 0;
 fail:
+  peak_free(s.model);
+  free(s.calls);
   scp_stop(scp, 0);
   http_stop(h);
   pool_free(s.pool);

@@ -155,8 +155,6 @@ static double pct(double *v, size_t n, double p)
 
 /* ---- the run ---- */
 
-#define OD_WINDOW 50.0   /* requests the measured od_share averages over */
-#define OD_START 0.1     /* od_share before any request: prefetch is assumed to work */
 
 static struct job *jobs;
 static size_t njobs;
@@ -297,7 +295,7 @@ int main(int argc, char **argv)
   st.beta = o.beta;
   clk_init(&st.clk, t0, t0, 1);
   st.default_service_s = (o.svc_ct + o.svc_mr) / 2;
-  st.od_share = o.od_fixed < 0 ? OD_START : o.od_fixed;
+  if (o.od_fixed >= 0) st.od_share = o.od_fixed;
   long *slot_job = malloc((size_t)o.slots * sizeof *slot_job);
   for (int i = 0; i < o.slots; i++) slot_job[i] = -1;
   double *busy = calloc(PEAK_BINS, sizeof *busy);   /* slot-seconds per local bin, measured days */
@@ -373,7 +371,7 @@ int main(int argc, char **argv)
       }
       /* od_share as the server measures it: the share of recent first requests that found no
        * result (an exponential mean over about the last OD_WINDOW requests) */
-      if (o.od_fixed < 0) st.od_share += (j->state != 2 ? 1.0 - st.od_share : -st.od_share) / OD_WINDOW;
+      if (o.od_fixed < 0) sched_observe_call(&st, j->state != 2);
       if (measured) {
         requests++;
         if (pk) preq++;

@@ -16,9 +16,10 @@
 #define T0 1767225600.0   /* a step boundary */
 
 /* A forecast of 192 steps from T0: off-peak for steps [0, 4), peak [4, 40) with upper calls u
- * per step, off-peak after. */
+ * per step, off-peak after; every call taken to need a job (od_share 1). */
 static void forecast(struct sched_state *s, double u)
 {
+  s->od_share = 1;
   s->step0 = T0;
   s->step_s = 900;
   s->nsteps = SCHED_STEPS;
@@ -95,6 +96,12 @@ static void service_means(void **state)
   assert_int_equal(p, SCHED_POL_PEAK);
   assert_int_equal(sched_policy_parse("lifo", &p), TP_EINVAL);
   assert_string_equal(sched_policy_name(SCHED_POL_PRIORITY), "priority");
+  /* od_share: an exponential mean of the misses, from SCHED_OD_START */
+  assert_true(s.od_share == SCHED_OD_START);
+  for (int i = 0; i < 500; i++) sched_observe_call(&s, 1);
+  assert_true(s.od_share > 0.99);
+  for (int i = 0; i < 500; i++) sched_observe_call(&s, i % 4 == 0);
+  assert_true(fabs(s.od_share - 0.25) < 0.05);
 }
 
 static void prefetch_within_w_minus_r(void **state)

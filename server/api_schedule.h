@@ -1,0 +1,38 @@
+/* api_schedule: GET /api/v1/schedule, the prefetch scheduler's view (docs/scheduler.md): the
+ * policy, the clock, the 96 bins of today's day type (the model's mean and upper calls per
+ * 15 minutes, and which are peak bins), the calls counted today so far, the current reservation
+ * and od_share, the measured service times, and the queue by class.
+ *
+ * srv.c publishes a snapshot after each model update (api_schedule_publish, copied under a mutex
+ * of this module); the handler serves the latest one and counts the queue itself. Before the
+ * first update the handler answers 503. */
+#ifndef API_SCHEDULE_H
+#define API_SCHEDULE_H
+
+#include "http.h"
+#include "peak.h"
+#include "sched.h"
+
+struct api_schedule_view {
+  char policy[16];
+  char timezone[64];             /* "" = the system's */
+  double clock_now;              /* the scheduler's time at publication (Unix s) */
+  double clock_speed;
+  int virtual_clock;             /* clock_start was set */
+  int ymd, day_type;             /* today (local) and its day type (enum peak_daytype) */
+  double mean[PEAK_BINS], upper[PEAK_BINS], today[PEAK_BINS];
+  unsigned char peak[PEAK_BINS];
+  int bin_now;                   /* the wall-clock bin of clock_now */
+  int slots, reserve;            /* W and the reservation r now */
+  double od_share;
+  double next_peak;              /* start of the next predicted peak (0: none in the forecast) */
+  long calls_seen, calls_counted;  /* rows read from the access log, calls after the dedupe */
+  int nprof;
+  struct sched_prof prof[SCHED_PROFILES];
+};
+
+/* Copies v as the view to serve (any thread). */
+void api_schedule_publish(const struct api_schedule_view *v);
+int api_schedule_get(const struct http_req *req, struct http_resp *resp);
+
+#endif

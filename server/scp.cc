@@ -741,8 +741,7 @@ int receive_rq(struct conn *c, T_ASC_Association **out, char *why, size_t whylen
     real = s->tls->createConnection(c->fd, OFTrue);
     if (!real) {
       snprintf(why, whylen, "cannot start TLS on the connection");
-      close(c->fd);
-      return -1;
+      goto fail;
     }
     struct pollfd pf = {c->fd, POLLIN, 0};
     double left = deadline - now_ms();
@@ -790,16 +789,17 @@ int receive_rq(struct conn *c, T_ASC_Association **out, char *why, size_t whylen
     DcmTransportConnection *untaken = s->layer->next;
     s->layer->next = NULL;
     pthread_mutex_unlock(&s->hand_mu);
-    delete untaken;  /* closes the socket if DCMTK never took it */
     if (cond.bad()) {
       snprintf(why, whylen, "A-ASSOCIATE-RQ not accepted by DCMTK: %s", cond_text(cond));
+      release_slot(c);
+      delete untaken;  /* closes the socket if DCMTK never took it */
       if (assoc) {
         ASC_dropAssociation(assoc);
         ASC_destroyAssociation(&assoc);
       }
-      if (untaken) close(c->fd);
       return -1;
     }
+    delete untaken;  /* NULL: DCMTK took the connection */
     /* from here DIMSE's own time-outs (association_timeout_s) apply */
     set_timeouts(c->fd, s->cfg->association_timeout_s);
     *out = assoc;
@@ -807,11 +807,14 @@ int receive_rq(struct conn *c, T_ASC_Association **out, char *why, size_t whylen
   }
 fail:
   free(buf);
+  /* the slot forgets the descriptor before it is closed (scp_stop shuts slots' sockets down) */
+  release_slot(c);
   if (real) {
-    real->close();
+    real->close();  /* closes the socket too */
     delete real;
+  } else {
+    close(c->fd);
   }
-  close(c->fd);
   return -1;
 }
 
@@ -946,8 +949,8 @@ void accept_one(struct scp *s, int lfd, int tls)
   if (pthread_create(&th, &at, conn_main, c) != 0) {
     log_error("scp", "cannot start a connection thread peer=%s", peer);
     metrics_assoc_rejected("thread");
-    close(fd);
     release_slot(c);
+    close(fd);
     end_slot(c);
     delete c;
   }

@@ -300,6 +300,7 @@ int main(int argc, char **argv)
   for (int i = 0; i < o.slots; i++) slot_job[i] = -1;
   double *busy = calloc(PEAK_BINS, sizeof *busy);   /* slot-seconds per local bin, measured days */
   double busy_days[PEAK_BINS] = {0};
+  double observed[PEAK_BINS] = {0};   /* first requests per local bin, measured days */
   struct peak_call *calls = NULL;
   size_t ncalls = 0, callcap = 0;
   long requests = 0, hits = 0, preq = 0, phits = 0, misses_all = 0, first_all = 0;
@@ -362,6 +363,12 @@ int main(int argc, char **argv)
       calls[ncalls].key = (uint64_t)j->id;
       ncalls++;
       int measured = now >= measure_from && now < arrivals_end;
+      if (measured) {   /* the observed calls per local bin, for the plot against the model */
+        int di = 0;
+        while (di < ndays - 1 && now >= day[di].end) di++;
+        long kk = (long)((now - day[di].start) / PEAK_BIN_S);
+        if (kk >= 0 && kk < day[di].nsteps) observed[day[di].bin[kk]] += 1;
+      }
       int pk;
       PEAK_AT(now, pk);
       first_all++;
@@ -469,6 +476,15 @@ int main(int argc, char **argv)
            p95all, svc, lost, unfinished, deadline_misses, never_req_done, max_wait, st.od_share);
     for (int b = 0; b < PEAK_BINS; b++)
       printf("%s%.3f", b ? "," : "", busy_days[b] > 0 ? busy[b] / (busy_days[b] * o.slots * PEAK_BIN_S) : 0);
+    /* the weekday model at the end against the calls observed per measured day */
+    printf("],\"calls_per_bin\":[");
+    for (int b = 0; b < PEAK_BINS; b++) printf("%s%.2f", b ? "," : "", observed[b] / (o.days - 1));
+    printf("],\"model_mean\":[");
+    for (int b = 0; b < PEAK_BINS; b++) printf("%s%.2f", b ? "," : "", peak_mean(model, PEAK_WEEKDAY, b));
+    printf("],\"model_upper\":[");
+    for (int b = 0; b < PEAK_BINS; b++) printf("%s%.2f", b ? "," : "", peak_upper(model, PEAK_WEEKDAY, b));
+    printf("],\"peak_bins\":[");
+    for (int b = 0; b < PEAK_BINS; b++) printf("%s%d", b ? "," : "", peak_is_peak(model, PEAK_WEEKDAY, b));
     printf("]}\n");
   } else {
     printf("policy %s seed %llu slots %d studies/day %g jobs %zu\n", sched_policy_name(o.policy), o.seed, o.slots,

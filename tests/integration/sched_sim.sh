@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# The prefetch scheduler in the simulation (tests/load/replay --simulate, which runs the server's own
+# sched.c/peak.c/clock.c in tests/tools/server_schedsim): a light load where every policy finds
+# >= 95 % of results ready in the peak, and an overload (4000 studies a day on 4 slots) where the
+# orders differ as they must: the on-demand-first policies (priority, peak-aware) start a missed
+# request's job at once, so their median peak miss latency is a fraction of FIFO's; peak-aware
+# holds reserved slots in the peak (lower peak utilisation than FIFO); its prefetch waits at most
+# the aging limit (12 h) plus a drain; no job lost or left unfinished by any policy; the same seed
+# gives the same figures; the replay's PNG plot is a real PNG of the model against the calls.
+set -eu
+. "$(dirname "$0")/../lib.sh"
+trap tp_cleanup EXIT
+R="$TP_ROOT/tests/load/replay"
+sim() { "$R" --simulate --json --seed "$1" --policy "$2" --studies "$3" --slots 4 --service ct-bone=63,mr-brain=70; }
+
+for p in fifo priority peak-aware; do
+  sim 7 $p 1200 > "$TP_TMP/light.$p.json"
+  sim 7 $p 4000 > "$TP_TMP/heavy.$p.json"
+done
+sim 7 peak-aware 4000 > "$TP_TMP/heavy.again.json"
+tp_check "the same seed gives the same figures" cmp -s "$TP_TMP/heavy.peak-aware.json" "$TP_TMP/heavy.again.json"
+"$R" --simulate --seed 7 --policy peak-aware --studies 1200 --plot "$TP_TMP/plot.png" > "$TP_TMP/summary.txt"
+tp_check "the summary names the hit rates" grep -q "hit rate" "$TP_TMP/summary.txt"
+
+/usr/bin/python3 - "$TP_TMP" <<'PY'
+import json, struct, sys, zlib
+d = sys.argv[1]
+L = {p: json.load(open("%s/light.%s.json" % (d, p))) for p in ("fifo", "priority", "peak-aware")}
+H = {p: json.load(open("%s/heavy.%s.json" % (d, p))) for p in ("fifo", "priority", "peak-aware")}
+fails = []
+def check(ok, what):
+    print(("ok:   " if ok else "FAIL: ") + what)
+    if not ok: fails.append(what)
+for p in L:
+    for k in ("policy", "hit_rate", "peak_hit_rate", "p95_peak_s", "service_s", "lost", "deadline_misses"):
+        check(k in H[p], "%s prints %s" % (p, k))
+    check(L[p]["peak_hit_rate"] >= 0.95, "light load: %s peak hit rate %.3f >= 0.95" % (p, L[p]["peak_hit_rate"]))
+    for r in (L[p], H[p]):
+        check(r["lost"] == 0 and r["unfinished"] == 0, "%s: no job lost or unfinished (%d, %d)" % (p, r["lost"], r["unfinished"]))
+        check(r["requests"] > 0 and r["peak_requests"] > 0 and len(r["utilisation"]) == 96, "%s: requests and 96 bins" % p)
+check(H["fifo"]["peak_hit_rate"] < 0.80, "overload: FIFO's peak hit rate %.3f < 0.80" % H["fifo"]["peak_hit_rate"])
+for p in ("priority", "peak-aware"):
+    check(H[p]["p50_peak_s"] < 0.25 * H["fifo"]["p50_peak_s"],
+          "overload: %s median peak miss latency %.0f s < 1/4 of FIFO's %.0f s" % (p, H[p]["p50_peak_s"], H["fifo"]["p50_peak_s"]))
+    check(H[p]["p50_peak_s"] < 2 * H[p]["service_s"], "overload: %s median miss latency %.0f s < 2 service times" % (p, H[p]["p50_peak_s"]))
+u = {p: sum(H[p]["utilisation"][32:68]) / 36 for p in H}
+check(u["peak-aware"] < u["fifo"] - 0.05, "overload: peak-aware holds reserved slots in the peak (utilisation 8-17 h %.2f < FIFO's %.2f)" % (u["peak-aware"], u["fifo"]))
+check(H["peak-aware"]["max_prefetch_wait_s"] <= 13 * 3600, "no starvation: peak-aware's longest prefetch wait %.0f s <= 13 h" % H["peak-aware"]["max_prefetch_wait_s"])
+png = open("%s/plot.png" % d, "rb").read()
+ok = png[:8] == b"\x89PNG\r\n\x1a\n"
+if ok:
+    w, h = struct.unpack(">II", png[16:24])
+    ok = w > 96 * 4 and h > 100
+check(ok, "the replay wrote a PNG plot of the model and the calls")
+sys.exit(1 if fails else 0)
+PY

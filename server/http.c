@@ -36,6 +36,9 @@
 #include <fcntl.h>
 #include <inttypes.h>
 #include <microhttpd.h>
+#include <openssl/bio.h>
+#include <openssl/pem.h>
+#include <openssl/x509.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -945,6 +948,38 @@ static int read_pem(const char *what, const char *path, char **out, char *err, s
   return 0;
 }
 
+/* The certificate and key say what is wrong with them before GnuTLS would only fail (MHD logs
+ * "Failed to initialize TLS support"): read with libcrypto, which the server links already.
+ * 0, or TP_ECONFIG with err naming the file. An expired certificate is only warned about: the
+ * clients decide, and a test CA may be short-lived. */
+static int check_pair(const struct cfg *cfg, const char *cert_pem, const char *key_pem, char *err, size_t errlen)
+{
+  int rc = TP_ECONFIG;
+  BIO *cb = BIO_new_mem_buf(cert_pem, -1), *kb = BIO_new_mem_buf(key_pem, -1);
+  X509 *x = cb ? PEM_read_bio_X509(cb, NULL, NULL, NULL) : NULL;
+  EVP_PKEY *k = kb ? PEM_read_bio_PrivateKey(kb, NULL, NULL, (void *)"") : NULL;
+  if (!cb || !kb) {
+    rc = TP_ENOMEM;
+    snprintf(err, errlen, "out of memory");
+  } else if (!x) {
+    snprintf(err, errlen, "http_tls_cert: no certificate in %s", cfg->http_tls_cert);
+  } else if (!k) {
+    snprintf(err, errlen, "http_tls_key: no private key in %s (or one encrypted with a passphrase)", cfg->http_tls_key);
+  } else if (X509_check_private_key(x, k) != 1) {
+    snprintf(err, errlen, "http_tls_key: %s is not the key of the certificate in %s", cfg->http_tls_key,
+             cfg->http_tls_cert);
+  } else {
+    rc = 0;
+    if (X509_cmp_current_time(X509_get0_notAfter(x)) < 0)
+      log_warn("http", "the HTTPS certificate has expired cert=%s", cfg->http_tls_cert);
+  }
+  X509_free(x);
+  EVP_PKEY_free(k);
+  BIO_free(cb);
+  BIO_free(kb);
+  return rc;
+}
+
 int http_start(struct http_ctx *ctx, struct http **out, char *err, size_t errlen)
 {
   *out = NULL;
@@ -984,7 +1019,8 @@ int http_start(struct http_ctx *ctx, struct http **out, char *err, size_t errlen
       goto fail;
     }
     if ((rc = read_pem("http_tls_cert", cfg->http_tls_cert, &h->tls_cert, err, errlen)) ||
-        (rc = read_pem("http_tls_key", cfg->http_tls_key, &h->tls_key, err, errlen)))
+        (rc = read_pem("http_tls_key", cfg->http_tls_key, &h->tls_key, err, errlen)) ||
+        (rc = check_pair(cfg, h->tls_cert, h->tls_key, err, errlen)))
       goto fail;
     flags |= MHD_USE_TLS;
     tls[0] = (struct MHD_OptionItem){MHD_OPTION_HTTPS_MEM_CERT, 0, h->tls_cert};

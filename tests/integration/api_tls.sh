@@ -8,9 +8,9 @@
 #   SECLEVEL=0, which the same client completes with 1.2: the refusal is the server's); the CT
 #   pushed with storescu, a ct-organ job (spleen seed, mesh edge_mm 0) posted over HTTPS, and its
 #   mask and mesh downloaded over HTTPS equal DATA/results' files byte for byte, a Range too (MHD
-#   reads the descriptor itself under TLS: no sendfile). Start-up with a missing key file, an
-#   unreadable certificate, a file that is not PEM, and a certificate with another one's key fails,
-#   each naming the file or the cause.
+#   reads the descriptor itself under TLS: no sendfile). Start-up with a missing key file, a
+#   missing certificate, a file that is not PEM, a key file without a key, and another
+#   certificate's key fails, each naming the file and the cause.
 #   IPv6: --http-bind ::1 answers curl -g http://[::1]:PORT and not 127.0.0.1; --http-bind ::
 #   answers both (dual stack).
 set -euo pipefail
@@ -135,7 +135,9 @@ refuses "$PKI/missing.pem" --http-tls-cert "$PKI/missing.pem" --http-tls-key "$P
 cp "$PKI/server.key" "$PKI/locked.key"; chmod 000 "$PKI/locked.key"
 if [ "$(id -u)" != 0 ]; then refuses "$PKI/locked.key" --http-tls-cert "$PKI/server.pem" --http-tls-key "$PKI/locked.key"; fi
 refuses "$PKI/ext.cnf is not a PEM file" --http-tls-cert "$PKI/ext.cnf" --http-tls-key "$PKI/server.key"
-refuses "certificate and key that do not load" --http-tls-cert "$PKI/server.pem" --http-tls-key "$PKI/other.key"
+refuses "$PKI/other.key is not the key of the certificate in $PKI/server.pem" --http-tls-cert "$PKI/server.pem" \
+  --http-tls-key "$PKI/other.key"
+refuses "no private key in $PKI/ca.pem" --http-tls-cert "$PKI/server.pem" --http-tls-key "$PKI/ca.pem"
 refuses "http_tls_key" --http-tls-cert "$PKI/server.pem"
 
 # ---- IPv6 ----

@@ -157,6 +157,10 @@ bench-mesh: all
 	TP_BUILD=$(BUILD) bash tests/bench/mesh.sh
 bench-service: all
 	TP_BUILD=$(BUILD) bash tests/bench/service.sh
+.PHONY: bench-sched
+# the scheduler's policies in the simulation (tests/bench/sched.sh, docs/scheduler.md)
+bench-sched: all
+	TP_BUILD=$(BUILD) bash tests/bench/sched.sh
 
 clean:
 	rm -rf build build-san build-fuzz

@@ -25,7 +25,8 @@
  *   IPv4 caller then appears as ::ffff:a.b.c.d and is recorded as a.b.c.d). The peer address is
  *   taken from accept(2), not from DCMTK, which formats only IPv4 (it would print an IPv6
  *   caller as 0.0.0.0).
- * - TLS (dicom_tls_port): DCMTK's dcmtls (OpenSSL), BCP 195 profile, the certificate and key
+ * - TLS (dicom_tls_port): DCMTK's dcmtls (OpenSSL), the non-downgrading BCP 195 profile (TLS 1.2
+ *   and 1.3 only, as the HTTPS side), the certificate and key
  *   from the config; a client certificate is required and verified against dicom_tls_ca when it
  *   is set. The same AE checks, limits and storage as the plain port.
  * - TCP_NODELAY: DCMTK 3.6.7 sets it on each accepted socket when the environment variable
@@ -749,6 +750,9 @@ int receive_rq(struct conn *c, T_ASC_Association **out, char *why, size_t whylen
       snprintf(why, whylen, "no TLS handshake in time");
       goto fail;
     }
+    /* each read of the handshake may wait only what is left of the timer */
+    int rest_s = (int)((deadline - now_ms() + 999) / 1000);
+    set_timeouts(c->fd, rest_s > 0 ? rest_s : 1);
     OFCondition hc = real->serverSideHandshake();
     if (hc.bad()) {
       snprintf(why, whylen, "TLS handshake failed: %s", cond_text(hc));
@@ -1013,7 +1017,7 @@ int listen_on(const char *addr, int port, int *out, char *err, size_t errlen)
   return 0;
 }
 
-/* The TLS port's context: certificate, key, BCP 195 profile, and the client check. */
+/* The TLS port's context: certificate, key, non-downgrading BCP 195 profile, the client check. */
 int tls_setup(struct scp *s, char *err, size_t errlen)
 {
   const struct cfg *cfg = s->cfg;
@@ -1036,8 +1040,8 @@ int tls_setup(struct scp *s, char *err, size_t errlen)
     snprintf(err, errlen, "dicom_tls_key %s does not match dicom_tls_cert %s", cfg->dicom_tls_key, cfg->dicom_tls_cert);
     return TP_ECONFIG;
   }
-  if ((c = t->setTLSProfile(TSP_Profile_BCP195)).bad() || (c = t->activateCipherSuites()).bad()) {
-    snprintf(err, errlen, "dicom_tls_port: cannot set the BCP 195 TLS profile: %s", cond_text(c));
+  if ((c = t->setTLSProfile(TSP_Profile_BCP195_ND)).bad() || (c = t->activateCipherSuites()).bad()) {
+    snprintf(err, errlen, "dicom_tls_port: cannot set the non-downgrading BCP 195 TLS profile: %s", cond_text(c));
     return TP_EINTERNAL;
   }
   if (*cfg->dicom_tls_ca) {

@@ -9,7 +9,7 @@
 # is closed after the request timer. With dicom_tls_ca: the CA-signed client stores; a client without
 # a certificate and one with the rogue certificate are refused in the handshake, nothing stored; the
 # per-peer limit applies on the TLS port. A key that does not match the certificate, or a missing
-# certificate file, stops the start-up with the reason.
+# certificate file, stops the start-up with the reason. TLS 1.2 and 1.3 are spoken, TLS 1.1 refused.
 set -euo pipefail
 . "$(dirname "$0")/../lib.sh"
 
@@ -51,6 +51,15 @@ tp_check "echoscu +tla (no client certificate) is served when dicom_tls_ca is em
 if echoscu -aec TETRAPACS 127.0.0.1 "$TLS_PORT" > "$TP_TMP/plain-on-tls" 2>&1; then tp_fail "a plain client was served on the TLS port"; fi
 tp_wait_for 3 grep -q 'tls=1 reason="TLS handshake failed' "$TP_SERVER_LOG" || tp_fail "the plain client on the TLS port is not logged"
 tp_check "the plain port still serves plain clients" echoscu -aec TETRAPACS 127.0.0.1 "$TP_DICOM_PORT"
+# non-downgrading: TLS 1.2 and 1.3 are spoken, TLS 1.1 is refused (the client allows it: SECLEVEL=0)
+for v in tls1_2 tls1_3; do
+  openssl s_client -connect "127.0.0.1:$TLS_PORT" -$v -CAfile "$PKI/ca.pem" < /dev/null 2>&1 | grep -q "Protocol *: ${v/tls1_/TLSv1.}" ||
+    tp_fail "the TLS port does not speak ${v/tls1_/TLS 1.}"
+done
+if openssl s_client -connect "127.0.0.1:$TLS_PORT" -tls1_1 -cipher 'DEFAULT@SECLEVEL=0' < /dev/null 2>&1 | grep -q '^New, TLSv1'; then
+  tp_fail "the TLS port accepted TLS 1.1"
+fi
+tp_log "ok: TLS 1.2 and 1.3 spoken, TLS 1.1 refused"
 # the same association checks as the plain port
 if echoscu "${CLIENT[@]}" -aec WRONGAE 127.0.0.1 "$TLS_PORT" > "$TP_TMP/wrongae" 2>&1; then tp_fail "WRONGAE accepted over TLS"; fi
 grep -q 'Called AE Title Not Recognized' "$TP_TMP/wrongae" || { cat "$TP_TMP/wrongae"; tp_fail "WRONGAE over TLS: not the called AE rejection"; }

@@ -53,6 +53,7 @@ tags:
   - name: health
   - name: jobs
   - name: results
+  - name: query
 
 paths:
   /api/v1/health:
@@ -444,6 +445,290 @@ paths:
         "500": {$ref: "#/components/responses/Internal"}
         "503": {$ref: "#/components/responses/Unavailable"}
 
+  /api/v1/studies:
+    get:
+      tags: [query]
+      operationId: listStudies
+      summary: Studies matching DICOM-style filters, newest StudyDate first, paged
+      description: |
+        Matching as DICOM's (PS3.4 C.2.2.2): an empty value or `*` matches everything; `*` matches
+        any run of characters and `?` one; every other character only itself (`%`, `_`, `[` and a
+        quote are plain characters). `PatientName` matches ASCII case-insensitively, the others
+        exactly. Filters combine (and). The answer is cached until the next write to the index.
+      parameters:
+        - {name: PatientID, in: query, schema: {type: string, maxLength: 255}, description: "(0010,0020) with `*` and `?`."}
+        - {name: PatientName, in: query, schema: {type: string, maxLength: 255}, description: "(0010,0010) with `*` and `?`, case-insensitive (ASCII)."}
+        - name: StudyDate
+          in: query
+          description: "`YYYYMMDD`, `YYYYMMDD-YYYYMMDD`, `-YYYYMMDD` or `YYYYMMDD-` (inclusive, real dates, start <= end); an open start leaves out studies without a date."
+          schema: {type: string, pattern: '^([0-9]{8}|[0-9]{8}-[0-9]{8}|-[0-9]{8}|[0-9]{8}-)?$'}
+        - {name: Modality, in: query, schema: {type: string, maxLength: 255}, description: "A study with at least one series of this modality (`*` and `?`)."}
+        - {name: AccessionNumber, in: query, schema: {type: string, maxLength: 255}, description: "(0008,0050) with `*` and `?`."}
+        - {name: limit, in: query, schema: {type: integer, minimum: 1, maximum: 1000, default: 100}}
+        - {name: offset, in: query, schema: {type: integer, minimum: 0, maximum: 1000000000, default: 0}}
+      responses:
+        "200":
+          description: One page of the matching studies and their number.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/StudyList"}
+        "400": {$ref: "#/components/responses/InvalidQuery"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
+  /api/v1/studies/{uid}:
+    parameters:
+      - {$ref: "#/components/parameters/StudyUid"}
+    get:
+      tags: [query]
+      operationId: getStudy
+      summary: One study, as the study list shows it
+      responses:
+        "200":
+          description: The study.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Study"}
+        "400": &studyBadRequest
+          description: "`invalid_uid`; `unknown_parameter` (this route takes no query parameter)."
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - {$ref: "#/components/schemas/Error"}
+                  - {properties: {error: {properties: {code: {enum: [invalid_uid, unknown_parameter]}}}}}
+        "404": {$ref: "#/components/responses/UnknownStudy"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
+  /api/v1/studies/{uid}/series:
+    parameters:
+      - {$ref: "#/components/parameters/StudyUid"}
+    get:
+      tags: [query]
+      operationId: listStudySeries
+      summary: The series of a study by SeriesNumber (absent last), then UID
+      responses:
+        "200":
+          description: The series.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/SeriesList"}
+        "400": *studyBadRequest
+        "404": {$ref: "#/components/responses/UnknownStudy"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
+  /api/v1/series/{uid}:
+    parameters:
+      - {$ref: "#/components/parameters/SeriesUid"}
+    get:
+      tags: [query]
+      operationId: getSeries
+      summary: One series with its geometry and the state of each profile's result
+      description: |
+        The geometry is computed from the index rows of the series' instances at each request:
+        `dims` [Columns, Rows, slices] and `spacing_mm` [column, row, slice] in the order of the
+        worker's volume (`i` along a row), `pixel_spacing` as DICOM has it ([row, column]), the
+        slice spacing as the mean step between adjacent positions along the slice normal. It is
+        `null` when the rows cannot give it, and `geometry_unknown` says why (instances indexed
+        before schema version 5 have no pixel spacing and orientation; mixed sizes or
+        orientations; no positions).
+      responses:
+        "200":
+          description: The series.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/SeriesDetail"}
+        "400": &seriesBadRequest
+          description: "`invalid_uid`; `unknown_parameter` (this route takes no query parameter)."
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - {$ref: "#/components/schemas/Error"}
+                  - {properties: {error: {properties: {code: {enum: [invalid_uid, unknown_parameter]}}}}}
+        "404": {$ref: "#/components/responses/UnknownSeries"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
+  /api/v1/series/{uid}/instances:
+    parameters:
+      - {$ref: "#/components/parameters/SeriesUid"}
+    get:
+      tags: [query]
+      operationId: listInstances
+      summary: The instances of a series by InstanceNumber (absent last), then UID, paged
+      parameters:
+        - {name: limit, in: query, schema: {type: integer, minimum: 1, maximum: 10000, default: 1000}}
+        - {name: offset, in: query, schema: {type: integer, minimum: 0, maximum: 1000000000, default: 0}}
+      responses:
+        "200":
+          description: One page of the instances and their number.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/InstanceList"}
+        "400":
+          description: "`invalid_uid`; `invalid_query` (limit or offset, named in the message); `unknown_parameter`."
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - {$ref: "#/components/schemas/Error"}
+                  - {properties: {error: {properties: {code: {enum: [invalid_uid, invalid_query, unknown_parameter]}}}}}
+        "404": {$ref: "#/components/responses/UnknownSeries"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
+  /api/v1/instances/{uid}/file:
+    parameters:
+      - {$ref: "#/components/parameters/SopUid"}
+    get:
+      tags: [query]
+      operationId: getInstanceFile
+      summary: The stored DICOM file of an instance, as received
+      description: |
+        The file the index row names (below the data directory's `dicom/`, opened without
+        following a symbolic link, its size checked against the row); never a path from the
+        request. Conditional and range requests as for a mask (RFC 9110).
+      parameters:
+        - {$ref: "#/components/parameters/IfNoneMatch"}
+        - {$ref: "#/components/parameters/IfModifiedSince"}
+        - {$ref: "#/components/parameters/Range"}
+        - {$ref: "#/components/parameters/IfRange"}
+      responses:
+        "200":
+          description: The whole file (Last-Modified is when it was received).
+          headers: &dicomHeaders
+            ETag: {$ref: "#/components/headers/ETag"}
+            Last-Modified: {$ref: "#/components/headers/LastModified"}
+            Cache-Control: {$ref: "#/components/headers/CacheControl"}
+            Accept-Ranges: {$ref: "#/components/headers/AcceptRanges"}
+            Content-Disposition: {$ref: "#/components/headers/ContentDispositionDicom"}
+          content:
+            application/dicom:
+              schema: {type: string, format: binary}
+        "206":
+          description: One range of the file.
+          headers:
+            ETag: {$ref: "#/components/headers/ETag"}
+            Last-Modified: {$ref: "#/components/headers/LastModified"}
+            Cache-Control: {$ref: "#/components/headers/CacheControl"}
+            Accept-Ranges: {$ref: "#/components/headers/AcceptRanges"}
+            Content-Disposition: {$ref: "#/components/headers/ContentDispositionDicom"}
+            Content-Range: {$ref: "#/components/headers/ContentRange"}
+          content:
+            application/dicom:
+              schema: {type: string, format: binary}
+        "304":
+          description: "`If-None-Match` matches the ETag, or `If-Modified-Since` is at or after `Last-Modified`."
+          headers:
+            ETag: {$ref: "#/components/headers/ETag"}
+            Last-Modified: {$ref: "#/components/headers/LastModified"}
+            Cache-Control: {$ref: "#/components/headers/CacheControl"}
+        "400":
+          description: "`invalid_uid` (a malformed SOP Instance UID); `unknown_parameter`."
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - {$ref: "#/components/schemas/Error"}
+                  - {properties: {error: {properties: {code: {enum: [invalid_uid, unknown_parameter]}}}}}
+        "404": {$ref: "#/components/responses/UnknownInstance"}
+        "416":
+          description: A range with no byte inside the file.
+          headers:
+            Content-Range: {$ref: "#/components/headers/ContentRangeUnsatisfied"}
+            ETag: {$ref: "#/components/headers/ETag"}
+            Last-Modified: {$ref: "#/components/headers/LastModified"}
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - {$ref: "#/components/schemas/Error"}
+                  - {properties: {error: {properties: {code: {enum: [range_not_satisfiable]}}}}}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "500":
+          description: "`unsafe_path`: the row names a path this server never serves (outside `dicom/`, `..`, a symbolic link); `internal`: out of memory."
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - {$ref: "#/components/schemas/Error"}
+                  - {properties: {error: {properties: {code: {enum: [unsafe_path, internal]}}}}}
+        "503":
+          description: "`file_replaced`: the file is missing or not of its row's size (being replaced), with Retry-After 1; `unavailable`: the index cannot be read."
+          headers:
+            Retry-After:
+              description: "`1`, with `file_replaced` only"
+              schema: {type: integer, enum: [1]}
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - {$ref: "#/components/schemas/Error"}
+                  - {properties: {error: {properties: {code: {enum: [file_replaced, unavailable]}}}}}
+
+  /api/v1/series/{uid}/report:
+    parameters:
+      - {$ref: "#/components/parameters/SeriesUid"}
+    get:
+      tags: [query]
+      operationId: getReport
+      summary: The report of a profile's result (the worker's report.json)
+      description: |
+        What the job's worker wrote beside the mask and the mesh: the job, the params used, the
+        input series, the volume's geometry, per-stage timings, the segmentation's figures (AOM
+        where a reference exists) and the mesh's quality histograms. Served as a file of the
+        result, with its ETag; a stale result's report is served, flagged.
+      parameters:
+        - {$ref: "#/components/parameters/Profile"}
+        - {$ref: "#/components/parameters/IfNoneMatch"}
+        - {$ref: "#/components/parameters/IfModifiedSince"}
+      responses:
+        "200":
+          description: The report (JSON; its fields are the worker's, see docs/jobs.md).
+          headers:
+            ETag: {$ref: "#/components/headers/ETag"}
+            Last-Modified: {$ref: "#/components/headers/LastModified"}
+            Cache-Control: {$ref: "#/components/headers/CacheControl"}
+            Accept-Ranges: {$ref: "#/components/headers/AcceptRanges"}
+            Content-Disposition: {$ref: "#/components/headers/ContentDispositionReport"}
+            X-Tetrapacs-Stale: {$ref: "#/components/headers/Stale"}
+          content:
+            application/json:
+              schema: {type: object}
+        "304":
+          description: "`If-None-Match` matches the ETag, or `If-Modified-Since` is at or after `Last-Modified`."
+          headers:
+            ETag: {$ref: "#/components/headers/ETag"}
+            Last-Modified: {$ref: "#/components/headers/LastModified"}
+            Cache-Control: {$ref: "#/components/headers/CacheControl"}
+            X-Tetrapacs-Stale: {$ref: "#/components/headers/Stale"}
+        "400":
+          description: "`invalid_uid`; `missing_profile`; `unknown_profile`; `unknown_parameter`."
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - {$ref: "#/components/schemas/Error"}
+                  - {properties: {error: {properties: {code: {enum: [invalid_uid, missing_profile, unknown_profile, unknown_parameter]}}}}}
+        "404":
+          description: "`unknown_series`; `no_result`: the profile has no result for the series (or the result has no report)."
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - {$ref: "#/components/schemas/Error"}
+                  - {properties: {error: {properties: {code: {enum: [unknown_series, no_result]}}}}}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/Unavailable"}
 components:
   securitySchemes:
     bearerAuth:
@@ -460,6 +745,18 @@ components:
       in: path
       required: true
       description: "A Series Instance UID (malformed: 400 `invalid_uid`)."
+      schema: {$ref: "#/components/schemas/Uid"}
+    StudyUid:
+      name: uid
+      in: path
+      required: true
+      description: "A Study Instance UID (malformed: 400 `invalid_uid`)."
+      schema: {$ref: "#/components/schemas/Uid"}
+    SopUid:
+      name: uid
+      in: path
+      required: true
+      description: "A SOP Instance UID (malformed: 400 `invalid_uid`)."
       schema: {$ref: "#/components/schemas/Uid"}
     JobId:
       name: id
@@ -526,6 +823,14 @@ components:
       required: true
       description: '`attachment; filename="<uid>_<profile>_mask.nii.gz"` (or `_mesh.vtu`).'
       schema: {type: string, pattern: '^attachment; filename="[0-9.]+_[a-z-]+_(mask\.nii\.gz|mesh\.vtu)"$'}
+    ContentDispositionDicom:
+      required: true
+      description: '`attachment; filename="<SOPInstanceUID>.dcm"`.'
+      schema: {type: string, pattern: '^attachment; filename="[0-9.]+\.dcm"$'}
+    ContentDispositionReport:
+      required: true
+      description: '`attachment; filename="<uid>_<profile>_report.json"`.'
+      schema: {type: string, pattern: '^attachment; filename="[0-9.]+_[a-z-]+_report\.json"$'}
     ContentRange:
       required: true
       description: "`bytes first-last/size`."
@@ -603,6 +908,33 @@ components:
             allOf:
               - {$ref: "#/components/schemas/Error"}
               - {properties: {error: {properties: {code: {enum: [unknown_series]}}}}}
+    UnknownStudy:
+      description: No such study (code `unknown_study`).
+      content:
+        application/json:
+          schema:
+            allOf:
+              - {$ref: "#/components/schemas/Error"}
+              - {properties: {error: {properties: {code: {enum: [unknown_study]}}}}}
+    UnknownInstance:
+      description: No such instance (code `unknown_instance`).
+      content:
+        application/json:
+          schema:
+            allOf:
+              - {$ref: "#/components/schemas/Error"}
+              - {properties: {error: {properties: {code: {enum: [unknown_instance]}}}}}
+    InvalidQuery:
+      description: |
+        `invalid_query`: a bad value (a date that is no date or a reversed range, limit or offset
+        out of range, a value too long or with a control character), the parameter named first
+        in the message; `unknown_parameter`: a query parameter the route does not take (named).
+      content:
+        application/json:
+          schema:
+            allOf:
+              - {$ref: "#/components/schemas/Error"}
+              - {properties: {error: {properties: {code: {enum: [invalid_query, unknown_parameter]}}}}}
     InvalidId:
       description: A job id that is not a positive integer of at most 18 digits (code `invalid_id`).
       content:
@@ -881,3 +1213,123 @@ components:
         profiles:
           type: array
           items: {$ref: "#/components/schemas/ProfileState"}
+
+    # ---- finding studies, series and instances (server/api_studies.c, api_series.c, api_instances.c) ----
+    Study:
+      type: object
+      additionalProperties: false
+      required: [StudyInstanceUID, PatientID, PatientName, StudyDate, StudyDescription, AccessionNumber,
+                 ModalitiesInStudy, NumberOfStudyRelatedSeries, NumberOfStudyRelatedInstances, url]
+      properties:
+        StudyInstanceUID: {$ref: "#/components/schemas/Uid"}
+        PatientID: {type: string}
+        PatientName: {type: string, description: "as stored, components separated by ^"}
+        StudyDate: {type: string, pattern: '^([0-9]{8})?$', description: "YYYYMMDD, \"\" if absent"}
+        StudyDescription: {type: string}
+        AccessionNumber: {type: string}
+        ModalitiesInStudy: {type: array, items: {type: string}, description: the distinct modalities of its series, sorted}
+        NumberOfStudyRelatedSeries: {type: integer, minimum: 0}
+        NumberOfStudyRelatedInstances: {type: integer, minimum: 0}
+        url: {type: string, pattern: '^/api/v1/studies/[0-9.]+$'}
+    StudyList:
+      type: object
+      additionalProperties: false
+      required: [studies, total, limit, offset, more]
+      properties:
+        studies: {type: array, items: {$ref: "#/components/schemas/Study"}}
+        total: {type: integer, minimum: 0, description: the number of all matching studies}
+        limit: {type: integer, minimum: 1}
+        offset: {type: integer, minimum: 0}
+        more: {type: boolean, description: studies follow this page}
+    Series:
+      type: object
+      additionalProperties: false
+      required: [SeriesInstanceUID, StudyInstanceUID, Modality, SeriesDescription, SeriesNumber,
+                 NumberOfSeriesRelatedInstances, state, last_instance_at, url]
+      properties: &seriesProperties
+        SeriesInstanceUID: {$ref: "#/components/schemas/Uid"}
+        StudyInstanceUID: {$ref: "#/components/schemas/Uid"}
+        Modality: {type: string}
+        SeriesDescription: {type: string}
+        SeriesNumber: {type: integer, nullable: true}
+        NumberOfSeriesRelatedInstances: {type: integer, minimum: 0}
+        state: {type: string, enum: [receiving, stable], description: "stable: no new instance for stable_age_s"}
+        last_instance_at: {$ref: "#/components/schemas/Timestamp"}
+        url: {type: string, pattern: '^/api/v1/series/[0-9.]+$'}
+    SeriesList:
+      type: object
+      additionalProperties: false
+      required: [StudyInstanceUID, series]
+      properties:
+        StudyInstanceUID: {$ref: "#/components/schemas/Uid"}
+        series: {type: array, items: {$ref: "#/components/schemas/Series"}}
+    Geometry:
+      type: object
+      additionalProperties: false
+      required: [dims, rows, columns, slices, pixel_spacing, slice_spacing, spacing_mm, uniform, orientation, normal, frame]
+      properties:
+        dims: {type: array, items: {type: integer, minimum: 1}, minItems: 3, maxItems: 3, description: "[Columns, Rows, slices]"}
+        rows: {type: integer, minimum: 1}
+        columns: {type: integer, minimum: 1}
+        slices: {type: integer, minimum: 1}
+        pixel_spacing: {type: array, items: {type: number}, minItems: 2, maxItems: 2, description: "(0028,0030): [row, column] mm"}
+        slice_spacing: {type: number, nullable: true, description: mean step between adjacent slices along the normal (mm); null with one slice}
+        spacing_mm: {type: array, nullable: true, items: {type: number}, minItems: 3, maxItems: 3, description: "[column, row, slice] mm"}
+        uniform: {type: boolean, description: every step within 1 % of the mean}
+        orientation: {type: array, items: {type: number}, minItems: 6, maxItems: 6, description: "(0020,0037): row then column direction"}
+        normal: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
+        frame: {type: string, enum: [LPS]}
+    ResultState:
+      type: object
+      additionalProperties: false
+      required: [state, job_id]
+      properties:
+        state: {type: string, enum: [none, queued, running, ready, failed, stale]}
+        job_id: {type: integer, nullable: true, description: the active job, else the newest}
+        reason: {type: string, description: why the last job failed (state failed)}
+        report: {type: string, pattern: '^/api/v1/series/[0-9.]+/report\?profile=[a-z-]+$', description: "with a result (ready, stale)"}
+    SeriesDetail:
+      type: object
+      additionalProperties: false
+      required: [SeriesInstanceUID, StudyInstanceUID, Modality, SeriesDescription, SeriesNumber,
+                 NumberOfSeriesRelatedInstances, state, last_instance_at, url, geometry, geometry_unknown,
+                 results, instances_url]
+      properties:
+        <<: *seriesProperties
+        geometry:
+          nullable: true
+          allOf: [{$ref: "#/components/schemas/Geometry"}]
+        geometry_unknown: {type: string, nullable: true, description: why geometry is null (null when it is known)}
+        results:
+          type: object
+          description: one entry per profile of proto/jobspec.h
+          additionalProperties: false
+          required: [ct-bone, ct-organ, mr-brain, generic]
+          properties:
+            ct-bone: {$ref: "#/components/schemas/ResultState"}
+            ct-organ: {$ref: "#/components/schemas/ResultState"}
+            mr-brain: {$ref: "#/components/schemas/ResultState"}
+            generic: {$ref: "#/components/schemas/ResultState"}
+        instances_url: {type: string}
+    Instance:
+      type: object
+      additionalProperties: false
+      required: [SOPInstanceUID, InstanceNumber, ImagePositionPatient, size, hash, url]
+      properties:
+        SOPInstanceUID: {$ref: "#/components/schemas/Uid"}
+        InstanceNumber: {type: integer, nullable: true}
+        ImagePositionPatient: {type: array, nullable: true, items: {type: number}, minItems: 3, maxItems: 3}
+        size: {type: integer, minimum: 0, description: bytes of the stored file}
+        hash: {type: string, pattern: '^[0-9a-f]{32}([0-9a-f]{32})?$', description: the stored file's content hash (the file's ETag)}
+        url: {type: string, pattern: '^/api/v1/instances/[0-9.]+/file$'}
+    InstanceList:
+      type: object
+      additionalProperties: false
+      required: [SeriesInstanceUID, instances, total, limit, offset, more]
+      properties:
+        SeriesInstanceUID: {$ref: "#/components/schemas/Uid"}
+        instances: {type: array, items: {$ref: "#/components/schemas/Instance"}}
+        total: {type: integer, minimum: 0}
+        limit: {type: integer, minimum: 1}
+        offset: {type: integer, minimum: 0}
+        more: {type: boolean}

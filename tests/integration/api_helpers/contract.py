@@ -56,6 +56,12 @@ UNPROVOKED = {
     ("listJobs", "503"): "the job queue cannot be read",
     ("getJob", "503"): "the job queue cannot be read",
     ("cancelJob", "503"): "the job queue cannot be read",
+    ("listStudies", "503"): "the index cannot be read",
+    ("getStudy", "503"): "the index cannot be read",
+    ("listStudySeries", "503"): "the index cannot be read",
+    ("getSeries", "503"): "the index or the job queue cannot be read",
+    ("listInstances", "503"): "the index cannot be read",
+    ("getReport", "503"): "the job queue cannot be read (result_replaced is provoked on the mask and the mesh)",
     ("getMetrics", "401"): "metrics_auth token (the walk's server has the default, none; api_auth.sh checks it)",
 }
 
@@ -419,6 +425,79 @@ class Walker:
         return g
 
 
+def walk_query(w, ct, tiny):
+    """The query routes (issue 15: studies, series, instances, files, reports) in each
+    situation their yaml documents. The CT is stable with its ct-organ result done (so a report
+    exists); the tiny series' stored file is truncated (its row's size is not the file's)."""
+    (st_ct,) = w.sql("SELECT t.study_uid FROM studies t JOIN series s ON s.study_pk = t.pk WHERE s.series_uid = ?",
+                     (ct,))[0]
+    sop, path, size = w.sql("SELECT i.sop_uid, i.path, i.size FROM instances i JOIN series s ON s.pk = i.series_pk "
+                            "WHERE s.series_uid = ? ORDER BY i.instance_number LIMIT 1", (ct,))[0]
+    (sop_tiny,) = w.sql("SELECT i.sop_uid FROM instances i JOIN series s ON s.pk = i.series_pk "
+                        "WHERE s.series_uid = ?", (tiny,))[0]
+    r = w.call("study list", "GET", "/api/v1/studies", 200)
+    if st_ct not in [s["StudyInstanceUID"] for s in r.json["studies"]] or r.json["total"] < 1:
+        fail("the study list lacks the CT's study: %s" % r.json)
+    w.head_like_get("study list", "/api/v1/studies?limit=1")
+    r = w.call("study list by PatientID and date range", "GET",
+               "/api/v1/studies?PatientID=TS-CT-*&StudyDate=20221201-20221231&Modality=CT&limit=5&offset=0", 200)
+    if [s["StudyInstanceUID"] for s in r.json["studies"]] != [st_ct]:
+        fail("the filtered study list: %s" % r.json)
+    for q in ("StudyDate=2022-12-08", "limit=0", "offset=x", "Nope=1"):
+        w.call("study list ?%s" % q, "GET", "/api/v1/studies?" + q, 400)
+    r = w.call("the CT's study", "GET", "/api/v1/studies/" + st_ct, 200)
+    if r.json["NumberOfStudyRelatedInstances"] < 20:
+        fail("the CT's study: %s" % r.json)
+    w.head_like_get("study", "/api/v1/studies/" + st_ct)
+    r = w.call("the CT study's series", "GET", "/api/v1/studies/%s/series" % st_ct, 200)
+    if ct not in [s["SeriesInstanceUID"] for s in r.json["series"]]:
+        fail("the study's series: %s" % r.json)
+    for p, code in (("/api/v1/studies/1.2.x", 400), ("/api/v1/studies/1.2.3.4.5", 404),
+                    ("/api/v1/studies/1.2.x/series", 400), ("/api/v1/studies/1.2.3.4.5/series", 404),
+                    ("/api/v1/series/1.2.x", 400), ("/api/v1/series/1.2.3.4.5", 404),
+                    ("/api/v1/series/1.2.x/instances", 400), ("/api/v1/series/1.2.3.4.5/instances", 404),
+                    ("/api/v1/instances/1.2.x/file", 400), ("/api/v1/instances/1.2.3.4.5/file", 404),
+                    ("/api/v1/series/1.2.x/report?profile=ct-organ", 400),
+                    ("/api/v1/series/1.2.3.4.5/report?profile=ct-organ", 404)):
+        w.call("%s" % p[8:], "GET", p, code)
+    r = w.call("the CT series", "GET", "/api/v1/series/" + ct, 200)
+    g = r.json["geometry"]
+    if not g or g["dims"][:2] != [512, 512] or r.json["results"]["ct-organ"]["state"] not in ("ready", "stale"):
+        fail("the CT series: %s" % r.json)
+    w.head_like_get("series", "/api/v1/series/" + ct)
+    w.call("the tiny series", "GET", "/api/v1/series/" + tiny, 200)
+    r = w.call("instances of the CT", "GET", "/api/v1/series/%s/instances?limit=5&offset=1" % ct, 200)
+    if len(r.json["instances"]) != 5 or not r.json["more"]:
+        fail("a page of instances: %s" % r.json)
+    w.call("instances ?limit=0", "GET", "/api/v1/series/%s/instances?limit=0" % ct, 400)
+    F = "/api/v1/instances/%s/file" % sop
+    r = w.head_like_get("instance file", F)
+    with open("%s/%s" % (w.a.data, path), "rb") as fh:
+        if r.body != fh.read():
+            fail("the instance file is not DATA/%s" % path)
+    etag = r.h("ETag")
+    w.call("instance file bytes=128-131", "GET", F, 206, {"Range": "bytes=128-131"})
+    w.call("instance file If-None-Match", "GET", F, 304, {"If-None-Match": etag})
+    w.call("instance file bytes=size-", "GET", F, 416, {"Range": "bytes=%d-" % size})
+    w.call("the tiny series' truncated file: 503 file_replaced", "GET", "/api/v1/instances/%s/file" % sop_tiny, 503)
+    try:
+        w.sql("UPDATE instances SET path = 'dicom/../index.sqlite' WHERE sop_uid = ?", (sop,))
+        r = w.call("instance file whose row names dicom/../index.sqlite", "GET", F, 500)
+        if r.json["error"]["code"] != "unsafe_path":
+            fail("500: %s" % r.json)
+    finally:
+        w.sql("UPDATE instances SET path = ? WHERE sop_uid = ?", (path, sop))
+    R = "/api/v1/series/%s/report?profile=ct-organ" % ct
+    r = w.head_like_get("report", R)
+    if r.json.get("profile") != "ct-organ" or r.json.get("series_uid") != ct:
+        fail("report: %s" % r.body[:300])
+    w.call("report If-None-Match", "GET", R, 304, {"If-None-Match": r.h("ETag")})
+    w.call("report of a profile without a result", "GET", "/api/v1/series/%s/report?profile=mr-brain" % ct, 404)
+    w.call("report without a profile", "GET", "/api/v1/series/%s/report" % ct, 400)
+    w.call("report of an unknown profile", "GET", "/api/v1/series/%s/report?profile=x" % ct, 400)
+    return st_ct, sop
+
+
 def walk(w):
     a = w.a
     ct, tiny = a.ct, a.tiny
@@ -566,6 +645,15 @@ def walk(w):
                 "/api/v1/series/{uid}/results": S + "/results", "/api/v1/series/{uid}/mask": S + "/mask?profile=ct-bone",
                 "/api/v1/series/{uid}/mesh": S + "/mesh?profile=ct-bone", "/api/v1/jobs": "/api/v1/jobs",
                 "/api/v1/jobs/{id}": "/api/v1/jobs/%d" % job_a}
+    (st_ct,) = w.sql("SELECT t.study_uid FROM studies t JOIN series s ON s.study_pk = t.pk WHERE s.series_uid = ?",
+                     (ct,))[0]
+    (sop_ct,) = w.sql("SELECT i.sop_uid FROM instances i JOIN series s ON s.pk = i.series_pk WHERE s.series_uid = ? "
+                      "LIMIT 1", (ct,))[0]
+    concrete.update({"/api/v1/studies": "/api/v1/studies", "/api/v1/studies/{uid}": "/api/v1/studies/" + st_ct,
+                     "/api/v1/studies/{uid}/series": "/api/v1/studies/%s/series" % st_ct, "/api/v1/series/{uid}": S,
+                     "/api/v1/series/{uid}/instances": S + "/instances",
+                     "/api/v1/instances/{uid}/file": "/api/v1/instances/%s/file" % sop_ct,
+                     "/api/v1/series/{uid}/report": S + "/report?profile=ct-organ"})
     if set(concrete) != set(w.c.doc["paths"]):
         fail("the walk knows the paths %s, the yaml has %s" % (sorted(concrete), sorted(w.c.doc["paths"])))
     for tmpl, path in concrete.items():
@@ -668,6 +756,7 @@ def walk(w):
             w.sql("UPDATE result_files SET path = ? WHERE series_uid = ? AND profile = 'ct-organ' AND kind = ?",
                   (path, ct, kind))
     w.call("the mask again once the row is restored", "GET", S + "/mask?profile=ct-organ", 200)
+    walk_query(w, ct, tiny)
 
     # -- a late instance: 409 while the series receives, then the result stale --
     got409 = None

@@ -511,6 +511,12 @@ def walk(w):
         fail("health: %s" % h)
     w.head_like_get("health", "/api/v1/health")
 
+    # -- metrics (the exposition format itself: tests/integration/api_metrics.sh) --
+    m = w.call("metrics", "GET", "/api/v1/metrics", 200)
+    if b"# TYPE tetrapacs_instances_stored_total counter\n" not in m.body:
+        fail("metrics: no tetrapacs_instances_stored_total family")
+    w.head_like_get("metrics", "/api/v1/metrics")
+
     # -- the tiny series: its job fails at once (its file is truncated) --
     r = w.call("GET mask of the tiny series creates its job", "GET", T + "/mask?profile=ct-bone", 202)
     job_a = w.accepted(r, joined=False)
@@ -641,7 +647,7 @@ def walk(w):
     w.call("DELETE an unknown job", "DELETE", "/api/v1/jobs/999999", 404)
 
     # -- outside the operations: other methods (405 with Allow), no route (404) --
-    concrete = {"/api/v1/health": "/api/v1/health", "/api/v1/series/{uid}/jobs": P,
+    concrete = {"/api/v1/health": "/api/v1/health", "/api/v1/metrics": "/api/v1/metrics", "/api/v1/series/{uid}/jobs": P,
                 "/api/v1/series/{uid}/results": S + "/results", "/api/v1/series/{uid}/mask": S + "/mask?profile=ct-bone",
                 "/api/v1/series/{uid}/mesh": S + "/mesh?profile=ct-bone", "/api/v1/jobs": "/api/v1/jobs",
                 "/api/v1/jobs/{id}": "/api/v1/jobs/%d" % job_a}

@@ -9,9 +9,15 @@
  * answer. The request-completed callback writes the access-log row and frees the request with
  * everything it owns (path copy, body, parsed JSON, handler answer, MHD response).
  *
- * Files are sent with MHD_create_response_from_fd_at_offset64 (sendfile where MHD can): the
+ * Files are sent with MHD_create_response_from_fd_at_offset64 (sendfile where MHD can; under
+ * TLS MHD reads the descriptor into its buffer and encrypts, tested by api_tls.sh): the
  * descriptor, opened below DATA/results one component at a time with O_NOFOLLOW from a
- * descriptor of the data directory taken at start, belongs to the MHD response from then on. */
+ * descriptor of the data directory taken at start, belongs to the MHD response from then on.
+ *
+ * HTTPS is MHD's own (GnuTLS): the PEM files are read once at start and checked with libcrypto
+ * (which the server links already) so that a wrong file is named, not just "TLS failed"; the
+ * text stays in struct http while the daemon runs. The request-completed callback also feeds
+ * the metrics (metrics.h) with the route's pattern, the status and the latency. */
 #include "http.h"
 
 #include "alog.h"

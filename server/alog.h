@@ -1,7 +1,8 @@
 /* alog: the access log's batching, off the request path (every HTTP request is one row, see
  * http.h; the scheduler counts the mask and mesh rows as calls). Request threads append rows to an
  * in-memory queue under a mutex (never touching the database); one flusher thread writes them
- * with jobq_log_access in batches, every second or as soon as 256 rows wait. At stop the rest
+ * with jobq_log_access in batches, every second or as soon as ALOG_BATCH rows wait (every request
+ * is a row: at 5,000 requests/s that is about five transactions a second). At stop the rest
  * is written. A queue that the database cannot keep up with is bounded: rows beyond
  * ALOG_QUEUE_MAX are dropped and counted (a warning says how many). */
 #ifndef ALOG_H
@@ -11,7 +12,7 @@
 
 #include "jobq.h"
 
-#define ALOG_BATCH 256          /* rows that trigger a flush before the second is over */
+#define ALOG_BATCH 1024         /* rows per transaction; as many waiting flush before the second is over */
 #define ALOG_QUEUE_MAX 65536    /* rows kept waiting at most */
 
 struct alog;

@@ -82,6 +82,28 @@ paths:
                   - {$ref: "#/components/schemas/Error"}
         "500": {$ref: "#/components/responses/Internal"}
 
+  /api/v1/schedule:
+    get:
+      tags: [jobs]
+      operationId: getSchedule
+      summary: The prefetch scheduler's view (docs/scheduler.md)
+      description: |
+        The policy and the scheduler's clock; today's day type and its 96 bins of 15 minutes in
+        the configured time zone (the call-peak model's mean and upper calls per bin, whether each
+        is a peak bin, the calls counted today); the reservation (slots kept for on-demand work
+        now), the measured share of calls that found no result, the next predicted peak, the
+        measured service times; the queue by class. Published by the server after each model
+        update (every 15 scheduler minutes); 503 before the first.
+      responses:
+        "200":
+          description: The latest view.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Schedule"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
   /api/v1/metrics:
     get:
       tags: [health]
@@ -1041,6 +1063,62 @@ components:
             done: {type: integer, minimum: 0}
             failed: {type: integer, minimum: 0}
             cancelled: {type: integer, minimum: 0}
+
+    Schedule:
+      type: object
+      additionalProperties: false
+      required: [policy, clock, date, day_type, bin_minutes, bin_now, mean, upper, peak, today, reservation,
+                 service_s, calls, queue]
+      properties:
+        policy: {type: string, enum: [peak-aware, fifo, priority]}
+        clock:
+          type: object
+          additionalProperties: false
+          required: [now, speed, virtual, timezone]
+          properties:
+            now: {type: string, format: date-time, description: the scheduler's time (virtual with clock_start)}
+            speed: {type: number, minimum: 0, description: scheduler seconds per real second}
+            virtual: {type: boolean}
+            timezone: {type: string, description: 'the configured zone; "" = the system''s'}
+        date: {type: string, format: date, description: today in the time zone}
+        day_type: {type: string, enum: [weekday, saturday, sunday], description: holidays are sunday}
+        bin_minutes: {type: integer, enum: [15]}
+        bin_now: {type: integer, minimum: 0, maximum: 95}
+        mean: {type: array, minItems: 96, maxItems: 96, items: {type: number, minimum: 0}, description: calls per bin (posterior mean)}
+        upper: {type: array, minItems: 96, maxItems: 96, items: {type: number, minimum: 0}, description: calls per bin (upper quantile)}
+        peak: {type: array, minItems: 96, maxItems: 96, items: {type: boolean}}
+        today: {type: array, minItems: 96, maxItems: 96, items: {type: number, minimum: 0}, description: calls counted today so far}
+        reservation:
+          type: object
+          additionalProperties: false
+          required: [slots, reserved, od_share, next_peak]
+          properties:
+            slots: {type: integer, minimum: 1}
+            reserved: {type: integer, minimum: 0, description: slots kept for on-demand work now}
+            od_share: {type: number, minimum: 0, maximum: 1}
+            next_peak: {type: string, format: date-time, nullable: true}
+        service_s: {type: object, additionalProperties: {type: number, minimum: 0}, description: mean service time per profile, scheduler seconds}
+        calls:
+          type: object
+          additionalProperties: false
+          required: [read, counted]
+          properties:
+            read: {type: integer, minimum: 0}
+            counted: {type: integer, minimum: 0}
+        queue:
+          type: object
+          additionalProperties: false
+          required: [queued, running]
+          properties:
+            queued: {$ref: "#/components/schemas/ScheduleClasses"}
+            running: {$ref: "#/components/schemas/ScheduleClasses"}
+    ScheduleClasses:
+      type: object
+      additionalProperties: false
+      required: [on-demand, auto]
+      properties:
+        on-demand: {type: integer, minimum: 0}
+        auto: {type: integer, minimum: 0}
 
     Params:
       description: |

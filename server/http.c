@@ -28,6 +28,7 @@
 #include "api_metrics.h"
 #include "api_report.h"
 #include "api_results.h"
+#include "api_schedule.h"
 #include "api_series.h"
 #include "api_studies.h"
 #include "jobq.h"
@@ -81,6 +82,7 @@ static const struct route routes[] = {
   {"GET", "/api/v1/series/{uid}/instances", api_instances_list, "instances", HTTP_ROLE_READ},
   {"GET", "/api/v1/instances/{uid}/file", api_instances_file, "instance_file", HTTP_ROLE_READ},
   {"GET", "/api/v1/series/{uid}/report", api_report_get, "report", HTTP_ROLE_READ},
+  {"GET", "/api/v1/schedule", api_schedule_get, "schedule", HTTP_ROLE_READ},
 };
 #define NROUTES (sizeof routes / sizeof routes[0])
 

@@ -172,7 +172,8 @@ int jobq_prune_access(struct jobq *q, double before, long batch, long *deleted);
 /* The number of jobs in each state (indexed by enum jobq_state). */
 int jobq_counts(struct jobq *q, int64_t by_state[5]);
 /* Read only, for the scheduler's call-peak model: calls cb, in id order, for the access-log rows
- * of result fetches (routes mask and mesh) with a series, id > after_id and at >= since, at most
+ * of result fetches (routes mask and mesh) of a series that answered 200, 202 (not ready yet),
+ * 206 or 304 (a 4xx is no call of a result), id > after_id and at >= since, at most
  * limit of them; a non-zero return of cb stops the walk and is returned. */
 int jobq_calls_since(struct jobq *q, int64_t after_id, double since, long limit,
                      int (*cb)(void *arg, const struct jobq_call *c), void *arg);

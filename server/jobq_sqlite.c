@@ -611,7 +611,8 @@ static int sq_calls_since(struct jobq *q, int64_t after_id, double since, long l
   struct jobq_sqlite *x = (struct jobq_sqlite *)q;
   pthread_mutex_lock(&x->rmu);
   sqlite3_stmt *st = prep(x->r, "SELECT id, at, series_uid, requester, status FROM access_log WHERE id > ?1 AND "
-                                "at >= ?2 AND route IN ('mask', 'mesh') AND series_uid != '' ORDER BY id LIMIT ?3");
+                                "at >= ?2 AND route IN ('mask', 'mesh') AND series_uid != '' AND status IN (200, 202, 206, 304) "
+                                "ORDER BY id LIMIT ?3");
   int rc = st ? 0 : TP_EDB, s = SQLITE_DONE;
   if (st) {
     sqlite3_bind_int64(st, 1, after_id);

@@ -775,8 +775,11 @@ static int refused(struct http *h, struct MHD_Connection *c, struct request *r)
 {
   enum auth_role need = r->route ? role_needed(h, r->route->role)
                         : r->path_known ? role_needed(h, r->path_role) : AUTH_ROLE_READ;
-  if (need == AUTH_ROLE_NONE) return 0;
   const char *hdr = MHD_lookup_connection_value(c, MHD_HEADER_KIND, MHD_HTTP_HEADER_AUTHORIZATION);
+  if (need == AUTH_ROLE_NONE) {  /* open: a token sent still names the caller in the access log */
+    if (hdr && auth_check(h->auth, hdr, AUTH_ROLE_READ, r->token, sizeof r->token) != AUTH_OK) r->token[0] = 0;
+    return 0;
+  }
   enum auth_verdict v = auth_check(h->auth, hdr, need, r->token, sizeof r->token);
   if (v == AUTH_OK) return 0;
   if (v == AUTH_FORBIDDEN) {

@@ -88,6 +88,8 @@ INVALID='Bearer realm="tetrapacs", error="invalid_token"'
 
 # ---- no token, bad tokens ----
 expect 200 "health without a token" GET /api/v1/health
+expect 200 "health with the admin token (named in the access log)" GET /api/v1/health "${A[@]}"
+expect 200 "health with an unknown token (open all the same)" GET /api/v1/health -H "Authorization: Bearer tp_x"
 expect 405 "POST health without a token: the open path's 405" POST /api/v1/health
 unauthorized "jobs without a token" "$REALM" GET /api/v1/jobs
 unauthorized "a mask without a token" "$REALM" GET "$S/mask?profile=ct-bone"
@@ -157,6 +159,8 @@ q() { tp_sql "$DATA" "$1"; }
   tp_fail "the unknown path's 404 with a token not logged"
 [ "$(q "SELECT count(*) FROM access_log WHERE route = 'health' AND requester = '127.0.0.1' AND bytes > 0")" -ge 1 ] ||
   tp_fail "health requests not logged"
+[ "$(q "SELECT count(*) FROM access_log WHERE route = 'health' AND token_name = 'ops'")" = 1 ] ||
+  tp_fail "the health request with the admin token not logged with its name"
 [ "$(q "SELECT count(*) FROM access_log WHERE route = 'jobs' AND token_name = '' AND status = 401 AND latency_ms >= 0")" -ge 8 ] ||
   tp_fail "the refused requests on jobs not logged"
 tp_log "ok: access_log: every request with route, series, profile, token name, status"

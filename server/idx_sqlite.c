@@ -889,15 +889,27 @@ static void modalities_sorted(const char *s, char *out, size_t n)
   }
 }
 
+/* A text column into buf (n bytes), cut to fit: the study list copies 600 of them per page, where
+ * snprintf's format parsing showed in profiles. */
+static void col_copy(sqlite3_stmt *st, int i, char *buf, size_t n)
+{
+  const unsigned char *t = sqlite3_column_text(st, i);
+  size_t len = t ? (size_t)sqlite3_column_bytes(st, i) : 0;
+  if (len >= n) len = n - 1;
+  if (len) memcpy(buf, t, len);
+  buf[len] = 0;
+}
+
 static void study_row(sqlite3_stmt *st, struct idx_study *o)
 {
-  memset(o, 0, sizeof *o);
-  snprintf(o->study_uid, sizeof o->study_uid, "%s", col_text(st, 0));
-  snprintf(o->patient_id, sizeof o->patient_id, "%s", col_text(st, 1));
-  snprintf(o->patient_name, sizeof o->patient_name, "%s", col_text(st, 2));
-  snprintf(o->study_date, sizeof o->study_date, "%s", col_text(st, 3));
-  snprintf(o->study_description, sizeof o->study_description, "%s", col_text(st, 4));
-  snprintf(o->accession_number, sizeof o->accession_number, "%s", col_text(st, 5));
+  col_copy(st, 0, o->study_uid, sizeof o->study_uid);
+  col_copy(st, 1, o->patient_id, sizeof o->patient_id);
+  col_copy(st, 2, o->patient_name, sizeof o->patient_name);
+  col_copy(st, 3, o->study_date, sizeof o->study_date);
+  col_copy(st, 4, o->study_description, sizeof o->study_description);
+  col_copy(st, 5, o->accession_number, sizeof o->accession_number);
+  o->n_series = o->n_instances = 0;
+  o->modalities[0] = 0;
   const char *agg = col_text(st, 6);
   char *end;
   o->n_series = strtoll(agg, &end, 10);
@@ -1297,8 +1309,15 @@ static int fsync_file(const char *path)
   return rc;
 }
 
+/* SQLite's memory statistics take a process-wide mutex on every allocation, which the API's
+ * readers (one connection per HTTP thread) then contend for; nothing here reads them. Only
+ * possible before SQLite initialises (later: SQLITE_MISUSE, harmless). */
+static void sqlite_global_config(void) { sqlite3_config(SQLITE_CONFIG_MEMSTATUS, 0); }
+
 int idx_sqlite_open(const char *path, struct idx **out, char *err, size_t errlen)
 {
+  static pthread_once_t once = PTHREAD_ONCE_INIT;
+  pthread_once(&once, sqlite_global_config);
   *out = NULL;
   struct idx_sqlite *x = calloc(1, sizeof *x);
   if (!x) return TP_ENOMEM;

@@ -146,7 +146,14 @@ int main(int argc, char **argv)
   char err[1024] = "";
   if (argc > 1 && strcmp(argv[1], "token") == 0) return token_main(argc - 1, argv + 1);
   int rc = cfg_from_args(&cfg, argc, argv, err, sizeof err);
-  if (rc == 1) return 0;
+  if (rc == 1) {
+    for (int i = 1; i < argc; i++)
+      if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
+        fputs("\nThe REST API's bearer tokens: tetrapacsd token create|list|revoke (tetrapacsd token --help).\n", stdout);
+        break;
+      }
+    return 0;
+  }
   if (rc) {
     log_error("main", "configuration error: %s", err);
     fputs(cfg_usage(), stderr);

@@ -704,17 +704,19 @@ void set_timeouts(int fd, int seconds)
   setsockopt(fd, SOL_SOCKET, SO_SNDTIMEO, &tv, sizeof tv);
 }
 
-/* Reads exactly n bytes from tc before deadline (now_ms() clock). 0, or -1 with why set. */
-int read_by(DcmTransportConnection *tc, unsigned char *p, size_t n, double deadline, char *why, size_t whylen)
+/* Reads exactly n bytes from tc (its socket fd) before deadline (now_ms() clock). 0, or -1 with
+ * why set. Bytes TLS has already decrypted count as available (networkDataAvailable(0)); else
+ * the socket is polled to the millisecond. */
+int read_by(DcmTransportConnection *tc, int fd, unsigned char *p, size_t n, double deadline, char *why, size_t whylen)
 {
   size_t got = 0;
   while (got < n) {
     double left = deadline - now_ms();
-    if (left <= 0 || !tc->networkDataAvailable((int)((left + 999) / 1000))) {
+    struct pollfd pf = {fd, POLLIN, 0};
+    if (left <= 0 || (!tc->networkDataAvailable(0) && poll(&pf, 1, (int)left + 1) <= 0)) {
       snprintf(why, whylen, got ? "the A-ASSOCIATE-RQ did not arrive in full in time" : "no A-ASSOCIATE-RQ in time");
       return -1;
     }
-    if (now_ms() > deadline) continue;
     ssize_t k = tc->read(p + got, n - got);
     if (k <= 0) {
       snprintf(why, whylen, "%s", k == 0 || got ? "closed by the peer" : "closed by the peer before its request");
@@ -761,7 +763,7 @@ int receive_rq(struct conn *c, T_ASC_Association **out, char *why, size_t whylen
   } else {
     real = new DcmTCPConnection(c->fd);
   }
-  if (read_by(real, head, sizeof head, deadline, why, whylen) != 0) goto fail;
+  if (read_by(real, c->fd, head, sizeof head, deadline, why, whylen) != 0) goto fail;
   {
     uint32_t len = (uint32_t)head[2] << 24 | (uint32_t)head[3] << 16 | (uint32_t)head[4] << 8 | head[5];
     if (head[0] != 0x01) {
@@ -778,7 +780,7 @@ int receive_rq(struct conn *c, T_ASC_Association **out, char *why, size_t whylen
       goto fail;
     }
     memcpy(buf, head, sizeof head);
-    if (read_by(real, buf + sizeof head, len, deadline, why, whylen) != 0) goto fail;
+    if (read_by(real, c->fd, buf + sizeof head, len, deadline, why, whylen) != 0) goto fail;
     readahead_conn *ra = new readahead_conn(real, c->fd, buf, sizeof head + len);
     real = NULL;
     buf = NULL;

@@ -53,12 +53,13 @@ tp_wait_for 3 grep -q 'tls=1 reason="TLS handshake failed' "$TP_SERVER_LOG" || t
 tp_check "the plain port still serves plain clients" echoscu -aec TETRAPACS 127.0.0.1 "$TP_DICOM_PORT"
 # non-downgrading: TLS 1.2 and 1.3 are spoken, TLS 1.1 is refused (the client allows it: SECLEVEL=0)
 for v in tls1_2 tls1_3; do
-  openssl s_client -connect "127.0.0.1:$TLS_PORT" -$v -CAfile "$PKI/ca.pem" < /dev/null 2>&1 | grep -q "Protocol *: ${v/tls1_/TLSv1.}" ||
-    tp_fail "the TLS port does not speak ${v/tls1_/TLS 1.}"
+  openssl s_client -connect "127.0.0.1:$TLS_PORT" -$v -CAfile "$PKI/ca.pem" < /dev/null > "$TP_TMP/s_client.$v" 2>&1 || true
+  grep -q "^New, ${v/tls1_/TLSv1.}, Cipher is" "$TP_TMP/s_client.$v" && grep -q 'Verify return code: 0 (ok)' "$TP_TMP/s_client.$v" ||
+    { cat "$TP_TMP/s_client.$v"; tp_fail "the TLS port does not speak ${v/tls1_/TLS 1.} with the configured certificate"; }
 done
-if openssl s_client -connect "127.0.0.1:$TLS_PORT" -tls1_1 -cipher 'DEFAULT@SECLEVEL=0' < /dev/null 2>&1 | grep -q '^New, TLSv1'; then
-  tp_fail "the TLS port accepted TLS 1.1"
-fi
+openssl s_client -connect "127.0.0.1:$TLS_PORT" -tls1_1 -cipher 'DEFAULT@SECLEVEL=0' < /dev/null > "$TP_TMP/s_client.tls1_1" 2>&1 || true
+if grep -q '^New, TLSv1' "$TP_TMP/s_client.tls1_1"; then tp_fail "the TLS port accepted TLS 1.1"; fi
+grep -q 'alert protocol version' "$TP_TMP/s_client.tls1_1" || { cat "$TP_TMP/s_client.tls1_1"; tp_fail "TLS 1.1: not refused with a protocol version alert"; }
 tp_log "ok: TLS 1.2 and 1.3 spoken, TLS 1.1 refused"
 # the same association checks as the plain port
 if echoscu "${CLIENT[@]}" -aec WRONGAE 127.0.0.1 "$TLS_PORT" > "$TP_TMP/wrongae" 2>&1; then tp_fail "WRONGAE accepted over TLS"; fi

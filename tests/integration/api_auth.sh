@@ -43,11 +43,14 @@ rc=0; "${TOKEN[@]}" frobnicate --data-dir "$DATA" 2> /dev/null || rc=$?
 "${TOKEN[@]}" create --help | grep -q 'token create --role read|admin' || tp_fail "token create --help"
 tp_log "ok: CLI errors (unknown role 2, no role 2, duplicate name 1, unknown token 1, unknown subcommand 2)"
 
-# access-log rows of 100 and 10 days ago: the start-up prunes the first (access_log_days 90)
+# access-log rows of 91 to 100 days ago (12,003: three 5,000-row batches) and one of 10 days ago:
+# the start-up prunes the old ones (access_log_days 90)
 NOW=$(date +%s)
 sqlite3 "$DATA/index.sqlite" "INSERT INTO access_log(at, route, status) VALUES
   ($NOW - 100*86400, 'mask', 200), ($NOW - 95*86400, 'mesh', 200), ($NOW - 91*86400, 'jobs', 200),
-  ($NOW - 10*86400, 'mask', 200)"
+  ($NOW - 10*86400, 'mask', 200);
+  WITH RECURSIVE n(i) AS (SELECT 1 UNION ALL SELECT i + 1 FROM n WHERE i < 12000)
+  INSERT INTO access_log(at, route, status) SELECT $NOW - 92*86400 - i, 'mesh', 200 FROM n"
 
 tp_start_server "$DATA" --http-auth token --access-log-days 90
 B=http://127.0.0.1:$TP_HTTP_PORT
@@ -56,7 +59,7 @@ pruned() { [ "$(tp_sql "$DATA" "SELECT count(*) FROM access_log WHERE at < $NOW 
 tp_check "rows older than 90 days pruned at start-up" tp_wait_for 10 pruned
 [ "$(tp_sql "$DATA" "SELECT count(*) FROM access_log WHERE at BETWEEN $NOW - 11*86400 AND $NOW - 9*86400")" = 1 ] ||
   tp_fail "the 10-day-old row was pruned too"
-grep -q 'access log pruned rows=3 access_log_days=90' "$TP_SERVER_LOG" || tp_fail "no pruning line in the log"
+grep -q 'access log pruned rows=12003 access_log_days=90' "$TP_SERVER_LOG" || tp_fail "no pruning line in the log"
 
 # req METHOD PATH [curl args...]: CODE, $TP_TMP/body, $TP_TMP/headers
 req() {

@@ -2,7 +2,7 @@
 #   make            build tetrapacsd, tetrapacs-worker and the tests' programs
 #   make run        install missing packages, build, start the server on the defaults
 #   make test       install missing packages, build, run the whole suite (last line: N passed, N failed)
-#   make bench      every benchmark (bench-ingest, bench-volume, bench-seg, bench-mesh)
+#   make bench      every benchmark (bench-ingest, bench-volume, bench-seg, bench-mesh, bench-service, bench-api)
 #   make sanitize   ASan+UBSan build in build-san/ and the suite against it
 #   make valgrind   the unit tests under valgrind
 #   make fuzz       libFuzzer harnesses (clang), short runs; FUZZ_SECONDS=N for longer
@@ -57,7 +57,7 @@ PRELOADS    := $(patsubst tests/preload/%.c,$(BUILD)/tools/%.so,$(wildcard tests
 BINS := $(BUILD)/bin/tetrapacsd $(BUILD)/bin/tetrapacs-worker
 GEN  := $(BUILD)/gen/tp_err_gen.h
 
-.PHONY: all run test bench bench-ingest bench-volume bench-seg bench-mesh bench-service sanitize valgrind fuzz \
+.PHONY: all run test bench bench-ingest bench-volume bench-seg bench-mesh bench-service bench-api sanitize valgrind fuzz \
         deps deps-ok clean docs
 all: $(BINS) $(UNIT_SERVER) $(UNIT_WORKER) $(TOOLS) $(PRELOADS) proto/errors.md
 
@@ -146,7 +146,7 @@ fuzz: deps-ok
 docs: all
 	TP_BUILD=$(BUILD) bash tests/run.sh integration/docs_
 
-bench: bench-ingest bench-volume bench-seg bench-mesh bench-service
+bench: bench-ingest bench-volume bench-seg bench-mesh bench-service bench-api
 bench-ingest: all
 	TP_BUILD=$(BUILD) bash tests/bench/ingest.sh
 bench-volume: all
@@ -161,6 +161,8 @@ bench-service: all
 # the scheduler's policies in the simulation (tests/bench/sched.sh, docs/scheduler.md)
 bench-sched: all
 	TP_BUILD=$(BUILD) bash tests/bench/sched.sh
+bench-api: all
+	TP_BUILD=$(BUILD) bash tests/bench/api.sh
 
 clean:
 	rm -rf build build-san build-fuzz

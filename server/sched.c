@@ -31,6 +31,19 @@ int sched_policy_parse(const char *name, enum sched_policy *out)
 
 const char *sched_policy_name(enum sched_policy p) { return (unsigned)p < 3 ? names[p] : "?"; }
 
+void sched_observe_prefetch(struct sched_state *s, double t, double service_s)
+{
+  if (s->pf_at > 0 && t > s->pf_at) s->pf_sum *= exp(-(t - s->pf_at) / SCHED_PF_TAU_S);
+  if (t > s->pf_at) s->pf_at = t;
+  s->pf_sum += service_s;
+}
+
+double sched_prefetch_load(const struct sched_state *s, double t)
+{
+  double dt = t > s->pf_at ? t - s->pf_at : 0;
+  return s->pf_sum * exp(-dt / SCHED_PF_TAU_S) / SCHED_PF_TAU_S;
+}
+
 void sched_observe_call(struct sched_state *s, int miss)
 {
   s->od_share += ((miss ? 1.0 : 0.0) - s->od_share) / SCHED_OD_WINDOW;
@@ -54,8 +67,11 @@ void sched_observe_service(struct sched_state *s, const char *profile, double se
   p->service_s += w * (seconds - p->service_s);
 }
 
+static double od_service(const struct sched_state *s);
+
 double sched_service(const struct sched_state *s, const char *profile)
 {
+  if (!profile) return od_service(s);
   for (int i = 0; i < s->nprof; i++)
     if (!strcmp(s->prof[i].name, profile)) return s->prof[i].service_s;
   return s->default_service_s;
@@ -86,6 +102,11 @@ static int reserve_step(const struct sched_state *s, long k, double svc)
   double a = s->upper[k] / s->step_s * s->od_share * svc;   /* offered on-demand load, slots */
   if (!(a > 0)) return 0;
   double r = ceil(a + s->beta * sqrt(a)), cap = s->slots > 1 ? s->slots - 1 : s->slots;
+  /* prefetch keeps the slots its arriving work needs: a reservation that starved it would turn
+   * the prefetch into the on-demand work it is reserved for */
+  double keep = ceil(sched_prefetch_load(s, s->now) - 1e-9);
+  if (s->slots - keep < cap) cap = s->slots - keep;
+  if (cap < 0) cap = 0;
   return r > cap ? (int)cap : (int)r;
 }
 

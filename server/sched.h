@@ -14,9 +14,11 @@
  *               step is r = ceil(a + beta * sqrt(a)), a = upper call rate x od_share x mean
  *               service time (the offered on-demand load in slots, od_share the measured share
  *               of calls that found no result), in peak steps, and 0 off-peak (everything runs);
- *               r is at most W - 1 (W > 1): a full reservation would stop prefetch for the whole
- *               peak, every request would miss, the measured od_share would rise and keep the
- *               reservation full (a loop the simulator showed);
+ *               r is at most W - 1 (W > 1), and at most W - ceil(p), p the arriving prefetch
+ *               load in slots (queued auto work per second over about the last hour): a
+ *               reservation that starves prefetch turns it into the very on-demand work it is
+ *               kept for; the misses raise the measured od_share, which keeps the reservation
+ *               full (a loop the simulator showed: docs/scheduler.md);
  *               and only if the job ends before the reservation grows: r is the maximum over the
  *               steps the job's run covers (preallocation: before a peak, prefetch that would
  *               spill into it is held and its slots stay free for on-demand). Among admissible
@@ -58,6 +60,7 @@ struct sched_state {
   unsigned char peak[SCHED_STEPS];  /* the step is a peak bin */
   double age_s;                  /* aging limit (SCHED_AGE_S) */
   double default_service_s;      /* for a profile not measured yet */
+  double pf_sum, pf_at;          /* arriving prefetch work: decayed sum of service seconds, its time */
   int nprof;
   struct sched_prof prof[SCHED_PROFILES];
 };
@@ -74,10 +77,19 @@ const char *sched_policy_name(enum sched_policy p);
 /* Adds one result request to the measured od_share: miss = it found no result (202). An
  * exponential mean over about SCHED_OD_WINDOW requests. */
 void sched_observe_call(struct sched_state *s, int miss);
+#define SCHED_PF_TAU_S 3600.0    /* the arriving prefetch load is averaged over about an hour */
+
+/* Adds one prefetch job queued at t (scheduler time) with the given expected service seconds
+ * to the measured arriving prefetch load. */
+void sched_observe_prefetch(struct sched_state *s, double t, double service_s);
+/* The arriving prefetch load at t, in slots: queued prefetch service seconds per second over
+ * about the last SCHED_PF_TAU_S. */
+double sched_prefetch_load(const struct sched_state *s, double t);
 /* Adds one measured run (scheduler seconds) of profile to its mean (a running mean over the
  * first 20 runs, then an exponential one with weight 1/20). */
 void sched_observe_service(struct sched_state *s, const char *profile, double seconds);
-/* The mean service time of profile (default_service_s if not measured). */
+/* The mean service time of profile (default_service_s if not measured); profile NULL: the mean
+ * over the measured profiles weighted by their runs (what an on-demand job is expected to take). */
 double sched_service(const struct sched_state *s, const char *profile);
 /* The reservation r (slots kept for on-demand work) in the step containing t (0 off-peak,
  * outside the forecast, or without one). */

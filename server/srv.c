@@ -155,6 +155,9 @@ static void sweep_done(uv_work_t *w, int status)  /* loop thread */
   s->stable = NULL;
   s->n_stable = 0;
   s->sweep_busy = 0;
+  /* the arriving prefetch load (sched.h): each auto job the sweep queued, at its mean run time */
+  double now = clk_now(&s->sched.clk);
+  for (int i = 0; i < s->queued; i++) sched_observe_prefetch(&s->sched, now, sched_service(&s->sched, NULL));
   if (s->queued && s->pool && !s->stopping) pool_kick(s->pool);
 }
 

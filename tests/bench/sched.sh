@@ -44,7 +44,8 @@ rows = [("peak hit rate", "peak_hit_rate", "%.3f"), ("hit rate", "hit_rate", "%.
         ("p99 peak miss latency s", "p99_peak_s", "%.0f"), ("p95 peak latency, all s", "p95_peak_all_s", "%.0f"),
         ("service s", "service_s", "%.1f"), ("deadline misses", "deadline_misses", "%.1f"),
         ("prefetched never requested", "prefetched_never_requested", "%.1f"),
-        ("max prefetch wait s", "max_prefetch_wait_s", "%.0f"), ("od_share (end)", "od_share", "%.3f")]
+        ("max prefetch wait s", "max_prefetch_wait_s", "%.0f"), ("od_share in peak", "od_share_peak", "%.3f"),
+        ("slots reserved in peak", "reserved_peak", "%.2f")]
 print()
 print("%d slots, %.0f studies/day (weekday), %d seeds, service %s; means over the seeds" % (slots, load, seeds, service))
 print("| figure | " + " | ".join(policies) + " |")

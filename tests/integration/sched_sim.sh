@@ -1,12 +1,15 @@
 #!/usr/bin/env bash
 # The prefetch scheduler in the simulation (tests/load/replay --simulate, which runs the server's own
-# sched.c/peak.c/clock.c in tests/tools/server_schedsim): a light load where every policy finds
-# >= 95 % of results ready in the peak, and an overload (4000 studies a day on 4 slots) where the
-# orders differ as they must: the on-demand-first policies (priority, peak-aware) start a missed
-# request's job at once, so their median peak miss latency is a fraction of FIFO's; peak-aware
-# holds reserved slots in the peak (lower peak utilisation than FIFO); its prefetch waits at most
-# the aging limit (12 h) plus a drain; no job lost or left unfinished by any policy; the same seed
-# gives the same figures; the replay's PNG plot is a real PNG of the model against the calls.
+# sched.c/peak.c/clock.c in tests/tools/server_schedsim), 4 slots, seed 7. A light load (1200
+# studies a day) where every policy finds >= 95 % of results ready in the peak; a moderate one (2000)
+# where peak-aware keeps a slot reserved through the peak and still >= 95 %; an overload (3600,
+# where FIFO's peak hit rate is < 0.80) where the orders differ as they must: the on-demand-first
+# policies (priority, peak-aware) start a missed request's job at once, so their median peak miss
+# latency is a fraction of FIFO's; peak-aware's least-slack order gives a lower p95 than
+# priority's and more hits overall, and it releases the reservation (the arriving prefetch work
+# needs the slots); its prefetch waits at most the aging limit (12 h) plus a drain; no job lost or
+# left unfinished by any policy; the same seed gives the same figures; the replay's PNG plot is a
+# real PNG of the model against the calls.
 set -eu
 . "$(dirname "$0")/../lib.sh"
 trap tp_cleanup EXIT
@@ -15,9 +18,10 @@ sim() { "$R" --simulate --json --seed "$1" --policy "$2" --studies "$3" --slots 
 
 for p in fifo priority peak-aware; do
   sim 7 $p 1200 > "$TP_TMP/light.$p.json"
-  sim 7 $p 4000 > "$TP_TMP/heavy.$p.json"
+  sim 7 $p 3600 > "$TP_TMP/heavy.$p.json"
 done
-sim 7 peak-aware 4000 > "$TP_TMP/heavy.again.json"
+sim 7 peak-aware 2000 > "$TP_TMP/moderate.json"
+sim 7 peak-aware 3600 > "$TP_TMP/heavy.again.json"
 tp_check "the same seed gives the same figures" cmp -s "$TP_TMP/heavy.peak-aware.json" "$TP_TMP/heavy.again.json"
 "$R" --simulate --seed 7 --policy peak-aware --studies 1200 --plot "$TP_TMP/plot.png" > "$TP_TMP/summary.txt"
 tp_check "the summary names the hit rates" grep -q "hit rate" "$TP_TMP/summary.txt"
@@ -43,8 +47,14 @@ for p in ("priority", "peak-aware"):
     check(H[p]["p50_peak_s"] < 0.25 * H["fifo"]["p50_peak_s"],
           "overload: %s median peak miss latency %.0f s < 1/4 of FIFO's %.0f s" % (p, H[p]["p50_peak_s"], H["fifo"]["p50_peak_s"]))
     check(H[p]["p50_peak_s"] < 2 * H[p]["service_s"], "overload: %s median miss latency %.0f s < 2 service times" % (p, H[p]["p50_peak_s"]))
-u = {p: sum(H[p]["utilisation"][32:68]) / 36 for p in H}
-check(u["peak-aware"] < u["fifo"] - 0.05, "overload: peak-aware holds reserved slots in the peak (utilisation 8-17 h %.2f < FIFO's %.2f)" % (u["peak-aware"], u["fifo"]))
+M = json.load(open("%s/moderate.json" % d))
+check(M["reserved_peak"] >= 0.9 and M["peak_hit_rate"] >= 0.95,
+      "moderate load: peak-aware keeps %.2f slots reserved in the peak, peak hit rate %.3f >= 0.95" % (M["reserved_peak"], M["peak_hit_rate"]))
+check(H["peak-aware"]["reserved_peak"] < 0.5, "overload: peak-aware releases the reservation (%.2f slots)" % H["peak-aware"]["reserved_peak"])
+check(H["peak-aware"]["p95_peak_s"] < H["priority"]["p95_peak_s"],
+      "overload: peak-aware's p95 peak miss latency %.0f s < priority's %.0f s" % (H["peak-aware"]["p95_peak_s"], H["priority"]["p95_peak_s"]))
+check(H["peak-aware"]["hit_rate"] > H["priority"]["hit_rate"],
+      "overload: peak-aware's hit rate %.3f > priority's %.3f" % (H["peak-aware"]["hit_rate"], H["priority"]["hit_rate"]))
 check(H["peak-aware"]["max_prefetch_wait_s"] <= 13 * 3600, "no starvation: peak-aware's longest prefetch wait %.0f s <= 13 h" % H["peak-aware"]["max_prefetch_wait_s"])
 png = open("%s/plot.png" % d, "rb").read()
 ok = png[:8] == b"\x89PNG\r\n\x1a\n"

@@ -26,7 +26,9 @@
  * p50/p95/p99_peak_s (latency of first requests in peak bins that found no result: from the
  * request to the result), p95_peak_all_s (all first requests in peak bins, hits as 0),
  * service_s (mean run time), lost, unfinished, deadline_misses, prefetched_never_requested,
- * max_prefetch_wait_s, utilisation (96 bins: busy slot share, measured days), and counts. */
+ * max_prefetch_wait_s, od_share_peak and reserved_peak (their means over the peak steps),
+ * utilisation (96 bins: busy slot share, measured days), the calls per bin against the model's
+ * weekday mean and upper (for the plot), and counts. */
 #include "../../server/clock.h"  /* the server's modules (tools get the worker's include paths) */
 #include "../../server/peak.h"
 #include "../../server/sched.h"
@@ -301,6 +303,8 @@ int main(int argc, char **argv)
   double *busy = calloc(PEAK_BINS, sizeof *busy);   /* slot-seconds per local bin, measured days */
   double busy_days[PEAK_BINS] = {0};
   double observed[PEAK_BINS] = {0};   /* first requests per local bin, measured days */
+  double od_peak = 0, r_peak = 0;     /* sums over the measured peak steps */
+  long n_peak_steps = 0;
   struct peak_call *calls = NULL;
   size_t ncalls = 0, callcap = 0;
   long requests = 0, hits = 0, preq = 0, phits = 0, misses_all = 0, first_all = 0;
@@ -334,7 +338,12 @@ int main(int argc, char **argv)
       if (peak_forecast(model, now, SCHED_STEPS, &st.step0, NULL, st.upper, st.peak)) return 2;
       st.nsteps = SCHED_STEPS;
       st.step_s = PEAK_BIN_S;
-      /* utilisation of the step that ends now */
+      /* utilisation of the step that ends now; od_share and the reservation in peak steps */
+      if (now >= measure_from && now < arrivals_end) {
+        int pk;
+        PEAK_AT(now, pk);
+        if (pk) { od_peak += st.od_share; r_peak += sched_reserve(&st, now); n_peak_steps++; }
+      }
       if (now > measure_from && now <= arrivals_end) {
         int di = 0;
         double pt = now - 1;
@@ -350,6 +359,7 @@ int main(int argc, char **argv)
       memset(&jj, 0, sizeof jj);
       jj.created_at = j->arrive;
       j->deadline = sched_deadline(&st, &jj);
+      sched_observe_prefetch(&st, now, sched_service(&st, j->ct ? "ct-bone" : "mr-brain"));
       queued[nq++] = e.arg;
       arrived++;
     } else if (e.type == EV_REQUEST) {
@@ -471,9 +481,11 @@ int main(int argc, char **argv)
            "\"requests\":%ld,\"hit_rate\":%.4f,\"peak_requests\":%ld,\"peak_hit_rate\":%.4f,"
            "\"p50_peak_s\":%.1f,\"p95_peak_s\":%.1f,\"p99_peak_s\":%.1f,\"p95_peak_all_s\":%.1f,"
            "\"service_s\":%.1f,\"lost\":%ld,\"unfinished\":%ld,\"deadline_misses\":%ld,"
-           "\"prefetched_never_requested\":%ld,\"max_prefetch_wait_s\":%.0f,\"od_share\":%.3f,\"utilisation\":[",
+           "\"prefetched_never_requested\":%ld,\"max_prefetch_wait_s\":%.0f,\"od_share_peak\":%.3f,"
+           "\"reserved_peak\":%.2f,\"utilisation\":[",
            sched_policy_name(o.policy), o.seed, o.slots, o.studies, njobs, requests, hit, preq, phit, p50, p95, p99,
-           p95all, svc, lost, unfinished, deadline_misses, never_req_done, max_wait, st.od_share);
+           p95all, svc, lost, unfinished, deadline_misses, never_req_done, max_wait,
+           n_peak_steps ? od_peak / n_peak_steps : 0, n_peak_steps ? r_peak / n_peak_steps : 0);
     for (int b = 0; b < PEAK_BINS; b++)
       printf("%s%.3f", b ? "," : "", busy_days[b] > 0 ? busy[b] / (busy_days[b] * o.slots * PEAK_BIN_S) : 0);
     /* the weekday model at the end against the calls observed per measured day */

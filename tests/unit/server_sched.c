@@ -78,6 +78,33 @@ static void reservation_formula(void **state)
   assert_true(sched_next_peak(&s, T0 + 10 * 900) == T0 + 100 * 900);
 }
 
+/* The reservation leaves prefetch the slots its arriving work needs. */
+static void prefetch_load_caps_reservation(void **state)
+{
+  (void)state;
+  struct sched_state s;
+  sched_state_init(&s, 4);
+  forecast(&s, 15);                     /* r = 3 in the peak (reservation_formula) */
+  sched_observe_service(&s, "ct-bone", 60);
+  s.now = T0 + 5 * 900;
+  assert_true(sched_prefetch_load(&s, s.now) == 0);
+  assert_int_equal(sched_reserve(&s, s.now), 3);
+  /* 150 jobs of 60 s queued over the last hour: 1.58 slots (the decayed mean) -> 2 kept */
+  for (int i = 0; i < 150; i++) sched_observe_prefetch(&s, s.now - 3600 + i * 24, 60);
+  double p = sched_prefetch_load(&s, s.now);
+  assert_true(p > 1.2 && p < 2.0);
+  assert_int_equal(sched_reserve(&s, s.now), 2);
+  struct jobq_job v[1] = {job(1, JOBQ_AUTO, T0, "ct-bone")};
+  s.busy_prefetch = 1;                  /* the second prefetch slot is free */
+  assert_int_equal(sched_pick(&s, v, 1), 0);
+  /* an overload of arriving work: no reservation at all */
+  for (int i = 0; i < 400; i++) sched_observe_prefetch(&s, s.now - 600 + i, 60);
+  assert_int_equal(sched_reserve(&s, s.now), 0);
+  /* the load decays: two hours later with nothing queued it is small again */
+  assert_true(sched_prefetch_load(&s, s.now + 4 * 3600) < 0.6);
+  assert_true(fabs(sched_service(&s, NULL) - 60) < 1e-9);
+}
+
 static void service_means(void **state)
 {
   (void)state;
@@ -265,6 +292,7 @@ int main(void)
   const struct CMUnitTest tests[] = {
     cmocka_unit_test(reservation_formula),
     cmocka_unit_test(service_means),
+    cmocka_unit_test(prefetch_load_caps_reservation),
     cmocka_unit_test(prefetch_within_w_minus_r),
     cmocka_unit_test(least_slack_first),
     cmocka_unit_test(on_demand_never_behind_prefetch),

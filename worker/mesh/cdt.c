@@ -19,6 +19,7 @@
 #include "clock.h"
 #include "cdt.h"
 
+#include <assert.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -276,6 +277,28 @@ static int split_sub(struct cst *c, int s)
   return split_edge(c, q0[0], q0[1]);
 }
 
+/* DT3_CHECKS: every live subface is a face of a live tet (read only: a star search would move
+ * the walk hints and the stamps, and so the mesh) */
+static void check_recovered(const struct cst *c)
+{
+  const struct dt3 *d = D;
+  uint8_t *seen = calloc((size_t)c->nsf + 1, 1);
+  if (!seen) return;
+  for (int t = 0; t < d->nt; t++) {
+    const int *q = TV(t);
+    if (q[0] == DT3_DEAD) continue;
+    for (int i = 0; i < 4; i++) {
+      int w[3], n = 0;
+      for (int k = 0; k < 4; k++)
+        if (k != i && q[k] >= 0) w[n++] = q[k];
+      int s = n == 3 ? cst_sub_lookup(c, w[0], w[1], w[2]) : -1;
+      if (s >= 0) seen[s] = 1;
+    }
+  }
+  for (int s = 0; s < c->nsf; s++) assert(c->sf[s].f < 0 || seen[s]);
+  free(seen);
+}
+
 static int recover(struct cst *c, char *err, size_t errlen)
 {
   while (c->nq > 0 || c->qinit > 0) {
@@ -317,6 +340,7 @@ static int recover(struct cst *c, char *err, size_t errlen)
       c->queue[c->nq++] = s;
     }
   }
+  if (DT3_CHECKS) check_recovered(c);
   return 0;
 }
 
@@ -406,6 +430,11 @@ static int drop_outside(struct cst *c)
     map[t] = q[0] != DT3_DEAD && q[3] != DT3_INF && c->col[t] == 1 ? (uint32_t)n++ : UINT32_MAX;
   }
   if (n == 0 || n >= nt) return TP_EINTERNAL; /* the infinite tets are outside: n < nt */
+  if (DT3_CHECKS) /* inside meets outside only at subfaces: the ghost will stand behind each */
+    for (int t = 0; t < nt; t++)
+      if (map[t] != UINT32_MAX)
+        for (int i = 0; i < 4; i++)
+          if (map[TN(t)[i] >> 2] == UINT32_MAX) assert(cst_face_is_sub(c, t, i));
   int g = n;
   for (int t = 0; t < nt; t++) {
     if (map[t] == UINT32_MAX) continue;
@@ -432,6 +461,8 @@ static int drop_outside(struct cst *c)
   d->ghost = g;
   for (int t = 0; t < g; t++)
     for (int k = 0; k < 4; k++) d->v2t[TV(t)[k]] = t;
+  if (DT3_CHECKS)
+    for (int t = 0; t < g; t++) dt3__check_tet(d, t);
   /* shorter arrays (shrinking keeps the contents; a failure only keeps the longer block) */
   int *tt = realloc(d->tt, (size_t)(g + 1) * 8 * sizeof *tt);
   uint32_t *mk = realloc(d->mark, (size_t)(g + 1) * sizeof *mk);

@@ -27,6 +27,8 @@
  * coordinates are near each other in memory. On the tet and stamp arrays see tet_alloc. */
 #include "dt3.h"
 
+#include <assert.h>
+
 #include <stdlib.h>
 #include <string.h>
 #include <sys/mman.h>
@@ -455,7 +457,27 @@ int dt3_commit(struct dt3 *d, int v)
   d->last = s;
   d->nlive += nb - nc;
   d->v2t[v] = s; /* other vertices' entries go stale lazily: see dt3_vertex_tet */
+  if (DT3_CHECKS) /* the new tets positive and glued both ways, to each other and to the outside */
+    for (int j = 0; j < nb; j++) dt3__check_tet(d, d->bnd[j]);
   return 0;
+}
+
+void dt3__check_tet(const struct dt3 *d, int t)
+{
+  const int *q = TV(t), *n = TN(t);
+  assert(t >= 0 && t < d->nt && q[0] != DT3_DEAD);
+  if (q[0] >= 0 && q[1] >= 0 && q[2] >= 0 && q[3] >= 0)
+    assert(pred_orient3d(X(q[0]), X(q[1]), X(q[2]), X(q[3])) > 0);
+  for (int i = 0; i < 4; i++) {
+    int u = n[i] >> 2, j = n[i] & 3;
+    if (u == d->ghost) continue; /* the region's outside: it names no tet back */
+    assert(u >= 0 && u < d->nt && TV(u)[0] != DT3_DEAD);
+    assert(TN(u)[j] == (t << 2 | i));
+    for (int k = 0; k < 4; k++) /* face i of t is face j of u */
+      if (k != i)
+        assert((q[k] == TV(u)[0] && j != 0) || (q[k] == TV(u)[1] && j != 1) || (q[k] == TV(u)[2] && j != 2) ||
+               (q[k] == TV(u)[3] && j != 3));
+  }
 }
 
 int dt3_insert(struct dt3 *d, const double p[3], int hint)
@@ -528,6 +550,8 @@ static int init_tets(struct dt3 *d)
   for (int k = 0; k < 4; k++)
     d->v2t[k] = 0;
   d->last = 0;
+  if (DT3_CHECKS)
+    for (int t = 0; t < 5; t++) dt3__check_tet(d, t);
   return 0;
 }
 

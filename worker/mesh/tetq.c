@@ -222,6 +222,8 @@ static int pull(struct cst *c, int v, uint64_t *rng)
     }
   }
   memcpy(PX(v), pb, sizeof pb);
+  if (DT3_CHECKS && best > q0) /* the moved vertex's star still positive */
+    for (int h = 0; h < n; h++) dt3__check_tet(&c->d, c->tmp[h]);
   return best > q0;
 }
 
@@ -420,6 +422,9 @@ static int replace(struct cst *c, const int *cav, int nc, int (*nw)[4], int nn)
   }
   d->nlive += nn - nc;
   d->last = sl[0];
+  if (DT3_CHECKS) /* the new tets positive, glued both ways; the cavity's boundary faces (the
+                     surface's among them) each a face of one new tet */
+    for (int k = 0; k < nn; k++) dt3__check_tet(d, sl[k]);
   return 0;
 }
 

@@ -4,8 +4,9 @@
 # real tetrapacsd and DCMTK's echoscu/storescu. 20 TCP connections that never send an A-ASSOCIATE-RQ
 # do not delay another caller (echoscu answered well within 2 s, storescu stores meanwhile); a
 # caller beyond max_associations_per_peer or max_associations is rejected at once (transient,
-# service provider, local limit exceeded); silent and half-sent requests are closed after
-# association_request_timeout_s and their slots freed. IPv6: a listener on ::1 stores the CT from
+# service provider, local limit exceeded), and with every rejector busy too the connection is
+# closed at once; silent and half-sent requests are closed after association_request_timeout_s and
+# their slots freed. IPv6: a listener on ::1 stores the CT from
 # storescu (through a loopback relay: DCMTK 3.6.7's clients cannot address IPv6) with the peer
 # recorded as ::1; a listener on :: takes IPv4 callers too (recorded as 127.0.0.1). allowed_callers
 # with IPv6 addresses, v4/v6 ranges and a host name ("localhost", resolved at start-up and logged);
@@ -171,6 +172,26 @@ closed_within "$TP_TMP/half.json" $((RQ_S - 1)) $((RQ_S + 2)) || tp_fail "a half
 grep -q 'reason="the A-ASSOCIATE-RQ did not arrive in full in time"' "$TP_SERVER_LOG" || tp_fail "half-sent request not logged"
 tp_log "ok: half-sent request closed by the timer"
 tp_check "accepted once every timer has run out" echoscu -aec TETRAPACS 127.0.0.1 "$P"
+tp_stop_server_checked
+
+# --- every rejector busy too (1 slot, 32 rejector reads held by silent connections): a further
+# connection is closed at once rather than left waiting
+tp_start_server "$TP_TMP/data-rej" --association-request-timeout-s $RQ_S --max-associations 1 --max-associations-per-peer 1
+PR=$TP_DICOM_PORT
+"$TP_PY" "$TP_TMP/silent.py" 127.0.0.2 "$PR" 33 $((RQ_S + 2)) "$TP_TMP/silent5.json" > "$TP_TMP/silent5.out" &
+sil=$!; TP_PIDS+=("$sil")
+tp_wait_for 5 grep -q opened "$TP_TMP/silent5.out" || tp_fail "33 silent connections could not be opened"
+sleep 0.3
+"$TP_PY" "$TP_TMP/silent.py" 127.0.0.3 "$PR" 1 2 "$TP_TMP/silent6.json" > /dev/null
+closed_within "$TP_TMP/silent6.json" 0 1 || tp_fail "a connection beyond the slots and every rejector was not closed at once"
+timed_echo "$TP_TMP/echo5" -aec TETRAPACS 127.0.0.1 "$PR"
+[ $echo_rc != 0 ] && under "$echo_s" 1.5 || { cat "$TP_TMP/echo5"; tp_fail "echoscu with every rejector busy: rc $echo_rc after $echo_s s (want a failure at once)"; }
+grep -q 'reason="max_associations (1) reached; 32 rejections already in progress"' "$TP_SERVER_LOG" ||
+  tp_fail "the connection closed with every rejector busy is not logged"
+wait "$sil"
+closed_within "$TP_TMP/silent5.json" $((RQ_S - 1)) $((RQ_S + 2)) || tp_fail "the slot's and rejectors' silent connections were not closed"
+tp_check "served again once the rejectors are free" echoscu -aec TETRAPACS 127.0.0.1 "$PR"
+tp_log "ok: with every rejector busy a connection is closed at once ($echo_s s for echoscu)"
 tp_stop_server_checked
 
 # --- IPv6: a listener on ::1 only, with an allow-list of IPv6 entries. storescu reaches it through a

@@ -1317,10 +1317,14 @@ static void sqlite_global_config(void) { sqlite3_config(SQLITE_CONFIG_MEMSTATUS,
 int idx_sqlite_open(const char *path, struct idx **out, char *err, size_t errlen)
 {
   static pthread_once_t once = PTHREAD_ONCE_INIT;
+  static uint64_t opens;
   pthread_once(&once, sqlite_global_config);
   *out = NULL;
   struct idx_sqlite *x = calloc(1, sizeof *x);
   if (!x) return TP_ENOMEM;
+  /* each open starts its generations in a range of its own, so that an answer cached for an
+   * index closed before never matches one opened later at the same address */
+  x->generation = __atomic_add_fetch(&opens, 1, __ATOMIC_RELAXED) << 40;
   x->base.ops = &sqlite_ops;
   pthread_mutex_init(&x->rmu, NULL);
   pthread_mutex_init(&x->mu, NULL);

@@ -322,7 +322,10 @@ tp_check "study C's job turns failed" tp_wait_for 60 failed
 [ -n "$(json 'o["results"]["ct-bone"]["reason"]')" ] || tp_fail "failed without a reason: $(cat "$TP_TMP/body")"
 tp_log "ok: failed with reason: $(json 'o["results"]["ct-bone"]["reason"]' | head -c 100)"
 
-# stale: a late instance of the CT
+# stale: a late instance of the CT (the study list, asked first, is cached: the push must show)
+studies "PatientID=TS-CT-001" "$ST_CT"
+[ "$(json 'o["studies"][0]["NumberOfStudyRelatedInstances"]')" = 20 ] || tp_fail "the CT's study before the late instance"
+studies "PatientID=TS-CT-001" "$ST_CT"
 late=$TP_TMP/late.dcm
 cp "$CT/001.dcm" "$late" && chmod u+w "$late" && dcmodify -q -nb -gin "$late"
 tp_check "the late instance is stored" storescu -xv -aec TETRAPACS 127.0.0.1 "$TP_DICOM_PORT" "$late" > /dev/null 2>&1

@@ -5,7 +5,8 @@
  * directory: the study list with every filter (a literal "%", "_" and "[" in a value match only
  * themselves), paging and its total, a study, its series, a series' instances in InstanceNumber
  * order with pixel spacing and orientation as indexed, one instance, unknown UIDs, and many
- * threads querying at once (each must get its own connection's answers, complete). */
+ * threads querying at once (each must get its own connection's answers, complete); the index's
+ * generation (the study list cache's tag) moving with each write and distinct between opens. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -437,6 +438,28 @@ static void concurrent(void **state)
   assert_int_equal(bad, 0);
 }
 
+/* The generation moves with every committed write, and two opens never share one. */
+static void generations(void **state)
+{
+  (void)state;
+  uint64_t g0, g1, g2, h;
+  assert_int_equal(idx_generation(ix, &g0), 0);
+  assert_int_equal(idx_generation(ix, &g1), 0);
+  assert_true(g0 == g1);
+  put("1.2.9", "P9", "Gen^X", "20200101", "A9", "1.2.9.1", "CT", "1.2.9.1.1", 1, 0.0);
+  assert_int_equal(idx_generation(ix, &g2), 0);
+  assert_true(g2 != g1);
+  char d2[256], p2[300], err[256];
+  struct idx *other;
+  assert_int_equal(tp_test_mkdtemp(d2, sizeof d2, "query2"), 0);
+  snprintf(p2, sizeof p2, "%s/index.sqlite", d2);
+  assert_int_equal(idx_sqlite_open(p2, &other, err, sizeof err), 0);
+  assert_int_equal(idx_generation(other, &h), 0);
+  assert_true(h != g0 && h != g2);
+  idx_close(other);
+  tp_test_rmtree(d2);
+}
+
 int main(void)
 {
   const struct CMUnitTest tests[] = {
@@ -446,6 +469,7 @@ int main(void)
     cmocka_unit_test(studies),
     cmocka_unit_test(series_and_instances),
     cmocka_unit_test(concurrent),
+    cmocka_unit_test(generations),
   };
   return cmocka_run_group_tests(tests, setup, teardown);
 }

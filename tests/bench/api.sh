@@ -180,13 +180,19 @@ with open(f"{p}/instances") as f, open(f"{p}/instance.orthanc", "w") as out:
         out.write(f"/instances/{lookup(line.split()[0], 'Instance')}\n")
 with open(f"{p}/file.orthanc", "w") as out: out.write(f"/instances/{lookup(big, 'Instance')}/file\n")
 EOF
-# tetrapacs' instance lookup: the API has no route of one instance's JSON, so the series' instance
-# list at that instance's place, one entry (limit=1&offset=N); checked to answer that instance
+# tetrapacs' instance lookup: GET /api/v1/instances/{uid} if it answers; else (the API of issue 15
+# has no route of one instance's JSON) the series' instance list at that instance's place, one
+# entry (limit=1&offset=N), checked to answer that instance
 tp_get() { curl -fsS ${TOKEN:+-H "Authorization: Bearer $TOKEN"} "http://127.0.0.1:$1$2"; }
 tp_code() { curl -s -o /dev/null -w '%{http_code}' ${TOKEN:+-H "Authorization: Bearer $TOKEN"} "http://127.0.0.1:$1$2"; }
-awk '{print "/api/v1/series/" $2 "/instances?limit=1&offset=" $3}' "$P/instances" > "$P/instance.tetrapacs"
 read -r sop ser pos < <(sed -n "$(( ($(wc -l < "$P/instances") + 1) / 2 ))p" "$P/instances")
-if [ "$(tp_code "$TP20_HTTP" "/api/v1/series/$ser/instances?limit=1&offset=$pos")" = 200 ]; then
+if [ "$(tp_code "$TP20_HTTP" "/api/v1/instances/$sop")" = 200 ]; then
+  # a route of one instance, if the server has one, is the request comparable to Orthanc's
+  awk '{print "/api/v1/instances/" $1}' "$P/instances" > "$P/instance.tetrapacs"
+else
+  awk '{print "/api/v1/series/" $2 "/instances?limit=1&offset=" $3}' "$P/instances" > "$P/instance.tetrapacs"
+fi
+if grep -q offset= "$P/instance.tetrapacs" && [ "$(tp_code "$TP20_HTTP" "/api/v1/series/$ser/instances?limit=1&offset=$pos")" = 200 ]; then
   got=$(tp_get "$TP20_HTTP" "/api/v1/series/$ser/instances?limit=1&offset=$pos" |
     "$TP_PY" -c 'import json,sys; print(json.dumps(json.load(sys.stdin)["instances"]))')
   case "$got" in *"\"$sop\""*) ;; *) tp_fail "series/$ser/instances?limit=1&offset=$pos does not answer $sop: $got" ;; esac
@@ -235,7 +241,13 @@ measure() { # ROUTE SERVER PORT PID [TAG]: probe, warm up, measure into the arra
   MBS[$key]=$(awk -v b="${v[bytes]}" -v d="${v[duration_us]}" 'BEGIN {printf "%.1f", b / 1048576 / (d / 1e6)}')
   CPU[$key]=$(awk -v a="$c0" -v b="$c1" -v n="${v[requests]}" 'BEGIN {printf "%.0f", (b - a) * 1e6 / n}')
   ERR[$key]=$((v[err_connect] + v[err_read] + v[err_write] + v[err_status] + v[err_timeout]))
-  [ "${ERR[$key]}" = 0 ] || NOTE[$key]="${v[err_status]} non-2xx, $((ERR[$key] - v[err_status])) socket errors"
+  if [ "${ERR[$key]}" != 0 ]; then
+    NOTE[$key]="errors:"
+    for x in status connect read write timeout; do
+      [ "${v[err_$x]}" = 0 ] || NOTE[$key]+=" ${v[err_$x]} $x"
+    done
+    NOTE[$key]=${NOTE[$key]/ status/ non-2xx}
+  fi
   tp_log "$key: ${RPS[$key]} req/s, p50 ${P50[$key]} ms, p99 ${P99[$key]} ms, ${MBS[$key]} MB/s, server CPU ${CPU[$key]} us/req${NOTE[$key]:+, ${NOTE[$key]}}"
 }
 
@@ -281,7 +293,8 @@ desc() { # ROUTE SERVER
     studies,tetrapacs*) echo "GET /api/v1/studies?limit=100" ;;  studies,orthanc) echo "GET /studies?expand" ;;
     studies_nc,*) echo "GET /api/v1/studies?limit=100&StudyDate=(64 ranges)" ;;
     series,tetrapacs*) echo "GET /api/v1/studies/{uid}/series" ;;  series,orthanc) echo "GET /studies/{id}/series" ;;
-    instance,tetrapacs*) echo "GET /api/v1/series/{uid}/instances?limit=1&offset=N" ;;
+    instance,tetrapacs*) if grep -q offset= "$P/instance.tetrapacs"; then echo "GET /api/v1/series/{uid}/instances?limit=1&offset=N"
+                         else echo "GET /api/v1/instances/{uid}"; fi ;;
     instance,orthanc) echo "GET /instances/{id}" ;;
     file,tetrapacs*) echo "GET /api/v1/instances/{uid}/file (5 MB)" ;; file,orthanc) echo "GET /instances/{id}/file (5 MB)" ;;
   esac
@@ -297,7 +310,7 @@ row() { # KEY (route,server[tag]) LABEL
 }
 {
   echo
-  echo "bench-api $(date -u '+%Y-%m-%d %H:%M UTC') on $(hostname), $(nproc) cores (load average at the start $LOAD0);" \
+  echo "bench-api $(date -u '+%Y-%m-%d %H:%M UTC') on $(hostname), $(nproc) cores (load average at the start $LOAD0, at the end $(cut -d' ' -f1-3 /proc/loadavg));" \
     "$N_INST instances in $STUDIES studies in each server; wrk -t$THREADS -c$CONNS ${DUR}s per row, loopback;" \
     "tetrapacsd auth $AUTH, Orthanc $("$ORTHANC" --version | head -n1 | cut -d' ' -f2)"
   printf "$ROW" route server request requests/s 'p50 ms' 'p99 ms' 'MB/s' 'CPU us/r'

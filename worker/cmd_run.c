@@ -402,6 +402,179 @@ static int write_report(const char *path, cJSON *rep, char *err, size_t errlen)
   return rc;
 }
 
+/* the job id a spec that failed validation gives, if any, for the error line; 0 if none */
+static int64_t spec_job_id(const char *text)
+{
+  int64_t job = 0;
+  cJSON *raw = cJSON_Parse(text);
+  const cJSON *id = raw ? cJSON_GetObjectItemCaseSensitive(raw, "job_id") : NULL;
+  if (cJSON_IsNumber(id) && id->valuedouble >= 1 && id->valuedouble <= 9007199254740991.0 &&
+      id->valuedouble == floor(id->valuedouble))
+    job = (int64_t)id->valuedouble;
+  cJSON_Delete(raw);
+  return job;
+}
+
+/* the spec's limits on this process: the address space (memory_mb), the niceness (only ever
+ * lowered priority; a failure is said on stderr, not fatal) */
+static int apply_limits(const struct jobspec *js, char *err, size_t errlen)
+{
+  if (js->memory_mb > 0) {
+    struct rlimit rl;
+    getrlimit(RLIMIT_AS, &rl);
+    rlim_t want = (rlim_t)js->memory_mb << 20;
+    if (rl.rlim_max != RLIM_INFINITY && want > rl.rlim_max) want = rl.rlim_max;
+    rl.rlim_cur = want;
+    if (setrlimit(RLIMIT_AS, &rl))
+      return tp_fail(err, errlen, TP_ECONFIG, "limits.memory_mb: setrlimit: %s", strerror(errno));
+  }
+  errno = 0;
+  int cur = getpriority(PRIO_PROCESS, 0);
+  if (js->nice > cur && setpriority(PRIO_PROCESS, 0, js->nice)) /* only ever lowered priority */
+    fprintf(stderr, "tetrapacs-worker run: setpriority(%d): %s\n", js->nice, strerror(errno));
+  return 0;
+}
+
+/* inputs: exactly series_dir/name for each listed name, each a regular file; *out (js->nfiles
+ * strings, each freed by the caller, as the array) is set before the first check */
+static int list_inputs(const struct jobspec *js, const char ***out, char *err, size_t errlen)
+{
+  const char **inputs = *out = calloc(js->nfiles, sizeof *inputs);
+  if (!inputs) return tp_fail(err, errlen, TP_ENOMEM, "out of memory");
+  for (size_t i = 0; i < js->nfiles; i++) {
+    char *p = NULL;
+    struct stat st;
+    if (asprintf(&p, "%s/%s", js->series_dir, js->files[i]) < 0) return tp_fail(err, errlen, TP_ENOMEM, "out of memory");
+    inputs[i] = p;
+    if (lstat(p, &st))
+      return tp_fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "files[%zu]: %s: %s", i, p, strerror(errno));
+    if (!S_ISREG(st.st_mode)) return tp_fail(err, errlen, TP_EPATH, "files[%zu]: %s: not a regular file", i, p);
+  }
+  return 0;
+}
+
+/* the output directory and the temporaries' names, before any work */
+static int prepare_outputs(const struct jobspec *js, char *err, size_t errlen)
+{
+  int rc;
+  if ((rc = make_dirs(js->output_dir, err, errlen))) return rc;
+  for (int i = 0; i < NOUT; i++)
+    if (snprintf(tmp_paths[i], sizeof tmp_paths[i], "%s/.tmp-%lld-%s", js->output_dir, (long long)js->job_id,
+                 out_names[i]) >= (int)sizeof tmp_paths[i])
+      return tp_fail(err, errlen, TP_EPATH, "output_dir: too long");
+  return 0;
+}
+
+/* report.json's content (docs/jobs.md): the job, the parameters given and used, the input, the
+ * geometry, the stages' figures, the files written so far (nout) and the timings; NULL when out
+ * of memory */
+static cJSON *job_report(const struct run *r, const struct pipe_segment_opts *so, const struct pipe_mesh_opts *mo,
+                         int meshing, const struct wevent_file *files, int nout, double t0)
+{
+  const struct jobspec *js = r->js;
+  const struct pipe_segment_report *srep = r->seg;
+  const struct pipe_mesh_report *mrep = r->mesh;
+  int degraded = meshing && mrep->tetra.degraded;
+  cJSON *report = cJSON_CreateObject();
+  if (!report) return NULL;
+  cJSON_AddNumberToObject(report, "job_id", (double)js->job_id);
+  cJSON_AddStringToObject(report, "series_uid", js->series_uid);
+  cJSON_AddStringToObject(report, "profile", js->profile);
+  cJSON_AddStringToObject(report, "software", "tetrapacs-worker");
+  cJSON_AddStringToObject(report, "version", TP_VERSION);
+  cJSON_AddNumberToObject(report, "jobspec_version", JOBSPEC_VERSION);
+  cJSON_AddItemToObject(report, "params", cJSON_Duplicate(js->params, 1));
+  cJSON_AddItemToObject(report, "params_used", params_used(&so->seg, mo, meshing));
+  cJSON_AddNumberToObject(report, "threads", js->threads);
+  cJSON_AddBoolToObject(report, "degraded", degraded);
+  if (degraded) cJSON_AddStringToObject(report, "degraded_reason", mrep->tetra.reason);
+  cJSON *in = cJSON_AddObjectToObject(report, "input");
+  cJSON_AddStringToObject(in, "series_dir", js->series_dir);
+  cJSON_AddNumberToObject(in, "files", (double)js->nfiles);
+  cJSON_AddStringToObject(in, "modality", srep->series.modality);
+  cJSON_AddStringToObject(in, "transfer_syntax", srep->series.tsuid);
+  cJSON_AddNumberToObject(in, "images", srep->series.nimages);
+  cJSON_AddNumberToObject(in, "slice_step_mm", srep->series.step);
+  cJSON *g = cJSON_AddObjectToObject(report, "geometry");
+  cJSON_AddItemToObject(g, "dim", cJSON_CreateIntArray(srep->dim, 3));
+  cJSON *mat = cJSON_AddArrayToObject(g, "ijk_to_lps");
+  for (int a = 0; a < 4; a++) cJSON_AddItemToArray(mat, cJSON_CreateDoubleArray(srep->ijk_to_lps[a], 4));
+  double sp[3];
+  vol_spacing(srep->ijk_to_lps, sp);
+  cJSON_AddItemToObject(g, "spacing_mm", cJSON_CreateDoubleArray(sp, 3));
+  cJSON_AddStringToObject(g, "frame", "LPS");
+  cJSON *sg = cJSON_AddObjectToObject(report, "segment");
+  pipe_seg_json(sg, &srep->seg);
+  if (meshing) {
+    cJSON *mj = cJSON_AddObjectToObject(report, "mesh");
+    pipe_mesh_json(mj, mrep);
+    cJSON *q = cJSON_AddObjectToObject(mj, "quality");
+    pipe_quality_json(q, &mrep->tetra.check);
+    cJSON *c = cJSON_AddObjectToObject(mj, "cdt");
+    pipe_tetra_json(c, &mrep->tetra);
+  }
+  cJSON *fj = cJSON_AddArrayToObject(report, "files");
+  for (int i = 0; i < nout; i++) {
+    cJSON *e = cJSON_CreateObject();
+    cJSON_AddStringToObject(e, "kind", out_kinds[i]);
+    cJSON_AddStringToObject(e, "name", out_names[i]);
+    cJSON_AddNumberToObject(e, "size", (double)files[i].size);
+    cJSON_AddStringToObject(e, "hash", files[i].hash);
+    cJSON_AddItemToArray(fj, e);
+  }
+  cJSON_AddNumberToObject(r->timings, "total", clock_now() - t0);
+  cJSON_AddItemReferenceToObject(report, "timings", r->timings);
+  return report;
+}
+
+/* the result line: the job's seconds, degraded, each file written with its size and hash */
+static void say_result(struct run *r, double t0, int degraded, int meshing, const struct wevent_file *files)
+{
+  struct wevent ev;
+  ev_init(&ev, r, WEV_RESULT, NULL);
+  ev.seconds = clock_now() - t0;
+  ev.degraded = degraded;
+  for (int i = 0; i < NOUT; i++) {
+    if (i == 1 && !meshing) continue;
+    struct wevent_file *wf = &ev.files[ev.nfiles++];
+    snprintf(wf->kind, sizeof wf->kind, "%s", out_kinds[i]);
+    snprintf(wf->name, sizeof wf->name, "%s", out_names[i]);
+    wf->size = files[i].size;
+    memcpy(wf->hash, files[i].hash, sizeof wf->hash);
+  }
+  emit(r, &ev, NULL);
+}
+
+/* the failure: one line on stderr, one error event (code, exit status, message) on stdout */
+static void say_error(struct run *r, int rc, const char *err)
+{
+  struct wevent ev;
+  fprintf(stderr, "tetrapacs-worker run: job %lld: %s (%s): %s\n", (long long)r->job, tp_errname(rc),
+          r->stage && r->stage[0] ? r->stage : "start", err[0] ? err : tp_strerror(rc));
+  ev_init(&ev, r, WEV_ERROR, r->stage && r->stage[0] ? r->stage : NULL);
+  snprintf(ev.code, sizeof ev.code, "%s", tp_errname(rc));
+  ev.exit_status = tp_err_exit(rc);
+  snprintf(ev.message, sizeof ev.message, "%.*s", (int)sizeof ev.message - 1, err[0] ? err : tp_strerror(rc));
+  emit(r, &ev, NULL);
+}
+
+/* into place: report.json out first and in last, so that it marks a complete result; the
+ * directory synced before and after the renames */
+static int publish(const struct jobspec *js, char *err, size_t errlen)
+{
+  int rc;
+  char final[NOUT][PATH_MAX];
+  for (int i = 0; i < NOUT; i++) snprintf(final[i], sizeof final[i], "%s/%s", js->output_dir, out_names[i]);
+  if (unlink(final[2]) && errno != ENOENT) return tp_fail(err, errlen, TP_EIO, "%s: %s", final[2], strerror(errno));
+  if ((rc = sync_dir(js->output_dir, err, errlen))) return rc;
+  for (int i = 0; i < NOUT; i++) { /* mask, mesh, then report */
+    if (!tmp_live[i]) continue;
+    if (rename(tmp_paths[i], final[i])) return tp_fail(err, errlen, TP_EIO, "rename to %s: %s", final[i], strerror(errno));
+    tmp_live[i] = 0;
+  }
+  return sync_dir(js->output_dir, err, errlen);
+}
+
 int cmd_run(int argc, char **argv)
 {
   pid_t parent = getppid();
@@ -443,12 +616,7 @@ int cmd_run(int argc, char **argv)
   }
   if ((rc = read_spec(argv[1], &text, err, sizeof err))) goto fail;
   if ((rc = jobspec_parse(text, &js, err, sizeof err))) {
-    cJSON *raw = cJSON_Parse(text); /* name the job on the error line if the spec gives one */
-    const cJSON *id = raw ? cJSON_GetObjectItemCaseSensitive(raw, "job_id") : NULL;
-    if (cJSON_IsNumber(id) && id->valuedouble >= 1 && id->valuedouble <= 9007199254740991.0 &&
-        id->valuedouble == floor(id->valuedouble))
-      R.job = (int64_t)id->valuedouble;
-    cJSON_Delete(raw);
+    R.job = spec_job_id(text); /* name the job on the error line if the spec gives one */
     goto fail;
   }
   R.js = &js;
@@ -459,49 +627,14 @@ int cmd_run(int argc, char **argv)
     goto fail;
   }
   /* limits first: nothing of the job runs outside them */
-  if (js.memory_mb > 0) {
-    struct rlimit rl;
-    getrlimit(RLIMIT_AS, &rl);
-    rlim_t want = (rlim_t)js.memory_mb << 20;
-    if (rl.rlim_max != RLIM_INFINITY && want > rl.rlim_max) want = rl.rlim_max;
-    rl.rlim_cur = want;
-    if (setrlimit(RLIMIT_AS, &rl)) {
-      rc = tp_fail(err, sizeof err, TP_ECONFIG, "limits.memory_mb: setrlimit: %s", strerror(errno));
-      goto fail;
-    }
-  }
-  errno = 0;
-  int cur = getpriority(PRIO_PROCESS, 0);
-  if (js.nice > cur && setpriority(PRIO_PROCESS, 0, js.nice)) /* only ever lowered priority */
-    fprintf(stderr, "tetrapacs-worker run: setpriority(%d): %s\n", js.nice, strerror(errno));
+  if ((rc = apply_limits(&js, err, sizeof err))) goto fail;
 
   ev_init(&ev, &R, WEV_START, NULL);
   ev.pid = (long)getpid();
   snprintf(ev.version, sizeof ev.version, "%s", TP_VERSION);
   emit(&R, &ev, NULL);
 
-  /* inputs: exactly series_dir/name for each listed name, each a regular file */
-  if (!(inputs = calloc(js.nfiles, sizeof *inputs))) {
-    rc = tp_fail(err, sizeof err, TP_ENOMEM, "out of memory");
-    goto fail;
-  }
-  for (size_t i = 0; i < js.nfiles; i++) {
-    char *p = NULL;
-    struct stat st;
-    if (asprintf(&p, "%s/%s", js.series_dir, js.files[i]) < 0) {
-      rc = tp_fail(err, sizeof err, TP_ENOMEM, "out of memory");
-      goto fail;
-    }
-    inputs[i] = p;
-    if (lstat(p, &st)) {
-      rc = tp_fail(err, sizeof err, errno == ENOENT ? TP_ENOENT : TP_EIO, "files[%zu]: %s: %s", i, p, strerror(errno));
-      goto fail;
-    }
-    if (!S_ISREG(st.st_mode)) {
-      rc = tp_fail(err, sizeof err, TP_EPATH, "files[%zu]: %s: not a regular file", i, p);
-      goto fail;
-    }
-  }
+  if ((rc = list_inputs(&js, &inputs, err, sizeof err))) goto fail;
   int meshing = (js.stages & JOBSPEC_STAGE_MESH) != 0;
   struct pipe_segment_opts so;
   pipe_segment_opts_default(&so);
@@ -522,14 +655,7 @@ int cmd_run(int argc, char **argv)
   for (size_t i = 0; i < sizeof weights / sizeof weights[0]; i++)
     if (meshing || !weights[i].mesh) R.total_w += weights[i].w;
 
-  /* the output directory and the temporaries' names, before any work */
-  if ((rc = make_dirs(js.output_dir, err, sizeof err))) goto fail;
-  for (int i = 0; i < NOUT; i++)
-    if (snprintf(tmp_paths[i], sizeof tmp_paths[i], "%s/.tmp-%lld-%s", js.output_dir, (long long)js.job_id,
-                 out_names[i]) >= (int)sizeof tmp_paths[i]) {
-      rc = tp_fail(err, sizeof err, TP_EPATH, "output_dir: too long");
-      goto fail;
-    }
+  if ((rc = prepare_outputs(&js, err, sizeof err))) goto fail;
   signal(SIGTERM, on_signal);
   signal(SIGINT, on_signal);
 
@@ -563,103 +689,21 @@ int cmd_run(int argc, char **argv)
     nout = 2;
   }
   int degraded = meshing && mrep->tetra.degraded;
-  report = cJSON_CreateObject();
-  if (!report) {
+  if (!(report = job_report(&R, &so, &mo, meshing, files, nout, t0))) {
     rc = tp_fail(err, sizeof err, TP_ENOMEM, "out of memory");
     goto fail;
   }
-  cJSON_AddNumberToObject(report, "job_id", (double)js.job_id);
-  cJSON_AddStringToObject(report, "series_uid", js.series_uid);
-  cJSON_AddStringToObject(report, "profile", js.profile);
-  cJSON_AddStringToObject(report, "software", "tetrapacs-worker");
-  cJSON_AddStringToObject(report, "version", TP_VERSION);
-  cJSON_AddNumberToObject(report, "jobspec_version", JOBSPEC_VERSION);
-  cJSON_AddItemToObject(report, "params", cJSON_Duplicate(js.params, 1));
-  cJSON_AddItemToObject(report, "params_used", params_used(&so.seg, &mo, meshing));
-  cJSON_AddNumberToObject(report, "threads", js.threads);
-  cJSON_AddBoolToObject(report, "degraded", degraded);
-  if (degraded) cJSON_AddStringToObject(report, "degraded_reason", mrep->tetra.reason);
-  cJSON *in = cJSON_AddObjectToObject(report, "input");
-  cJSON_AddStringToObject(in, "series_dir", js.series_dir);
-  cJSON_AddNumberToObject(in, "files", (double)js.nfiles);
-  cJSON_AddStringToObject(in, "modality", srep->series.modality);
-  cJSON_AddStringToObject(in, "transfer_syntax", srep->series.tsuid);
-  cJSON_AddNumberToObject(in, "images", srep->series.nimages);
-  cJSON_AddNumberToObject(in, "slice_step_mm", srep->series.step);
-  cJSON *g = cJSON_AddObjectToObject(report, "geometry");
-  cJSON_AddItemToObject(g, "dim", cJSON_CreateIntArray(srep->dim, 3));
-  cJSON *mat = cJSON_AddArrayToObject(g, "ijk_to_lps");
-  for (int a = 0; a < 4; a++) cJSON_AddItemToArray(mat, cJSON_CreateDoubleArray(srep->ijk_to_lps[a], 4));
-  double sp[3];
-  vol_spacing(srep->ijk_to_lps, sp);
-  cJSON_AddItemToObject(g, "spacing_mm", cJSON_CreateDoubleArray(sp, 3));
-  cJSON_AddStringToObject(g, "frame", "LPS");
-  cJSON *sg = cJSON_AddObjectToObject(report, "segment");
-  pipe_seg_json(sg, &srep->seg);
-  if (meshing) {
-    cJSON *mj = cJSON_AddObjectToObject(report, "mesh");
-    pipe_mesh_json(mj, mrep);
-    cJSON *q = cJSON_AddObjectToObject(mj, "quality");
-    pipe_quality_json(q, &mrep->tetra.check);
-    cJSON *c = cJSON_AddObjectToObject(mj, "cdt");
-    pipe_tetra_json(c, &mrep->tetra);
-  }
-  cJSON *fj = cJSON_AddArrayToObject(report, "files");
-  for (int i = 0; i < nout; i++) {
-    cJSON *e = cJSON_CreateObject();
-    cJSON_AddStringToObject(e, "kind", out_kinds[i]);
-    cJSON_AddStringToObject(e, "name", out_names[i]);
-    cJSON_AddNumberToObject(e, "size", (double)files[i].size);
-    cJSON_AddStringToObject(e, "hash", files[i].hash);
-    cJSON_AddItemToArray(fj, e);
-  }
-  cJSON_AddNumberToObject(R.timings, "total", clock_now() - t0);
-  cJSON_AddItemReferenceToObject(report, "timings", R.timings);
   tmp_live[2] = 1;
   if ((rc = write_report(tmp_paths[2], report, err, sizeof err)) || (rc = seal(tmp_paths[2], &files[2], err, sizeof err)))
     goto fail;
-
-  /* into place: report.json out first and in last, so that it marks a complete result */
-  char final[NOUT][PATH_MAX];
-  for (int i = 0; i < NOUT; i++) snprintf(final[i], sizeof final[i], "%s/%s", js.output_dir, out_names[i]);
-  if (unlink(final[2]) && errno != ENOENT) {
-    rc = tp_fail(err, sizeof err, TP_EIO, "%s: %s", final[2], strerror(errno));
-    goto fail;
-  }
-  if ((rc = sync_dir(js.output_dir, err, sizeof err))) goto fail;
-  for (int i = 0; i < NOUT; i++) { /* mask, mesh, then report */
-    if (!tmp_live[i]) continue;
-    if (rename(tmp_paths[i], final[i])) {
-      rc = tp_fail(err, sizeof err, TP_EIO, "rename to %s: %s", final[i], strerror(errno));
-      goto fail;
-    }
-    tmp_live[i] = 0;
-  }
-  if ((rc = sync_dir(js.output_dir, err, sizeof err))) goto fail;
+  if ((rc = publish(&js, err, sizeof err))) goto fail;
   on_progress(&R, "write", 1);
 
-  ev_init(&ev, &R, WEV_RESULT, NULL);
-  ev.seconds = clock_now() - t0;
-  ev.degraded = degraded;
-  for (int i = 0; i < NOUT; i++) {
-    if (i == 1 && !meshing) continue;
-    struct wevent_file *wf = &ev.files[ev.nfiles++];
-    snprintf(wf->kind, sizeof wf->kind, "%s", out_kinds[i]);
-    snprintf(wf->name, sizeof wf->name, "%s", out_names[i]);
-    wf->size = files[i].size;
-    memcpy(wf->hash, files[i].hash, sizeof wf->hash);
-  }
-  emit(&R, &ev, NULL);
+  say_result(&R, t0, degraded, meshing, files);
   goto done;
 fail:
   remove_temps();
-  fprintf(stderr, "tetrapacs-worker run: job %lld: %s (%s): %s\n", (long long)R.job, tp_errname(rc),
-          R.stage && R.stage[0] ? R.stage : "start", err[0] ? err : tp_strerror(rc));
-  ev_init(&ev, &R, WEV_ERROR, R.stage && R.stage[0] ? R.stage : NULL);
-  snprintf(ev.code, sizeof ev.code, "%s", tp_errname(rc));
-  ev.exit_status = tp_err_exit(rc);
-  snprintf(ev.message, sizeof ev.message, "%.*s", (int)sizeof ev.message - 1, err[0] ? err : tp_strerror(rc));
-  emit(&R, &ev, NULL);
+  say_error(&R, rc, err);
 done:
   cJSON_Delete(report);
   cJSON_Delete(R.timings);

@@ -26,15 +26,16 @@
  *   taken from accept(2), not from DCMTK, which formats only IPv4 (it would print an IPv6
  *   caller as 0.0.0.0).
  * - TLS (dicom_tls_port): DCMTK's dcmtls (OpenSSL), the non-downgrading BCP 195 profile (TLS 1.2
- *   and 1.3 only, as the HTTPS side), the certificate and key
- *   from the config; a client certificate is required and verified against dicom_tls_ca when it
- *   is set. The same AE checks, limits and storage as the plain port.
+ *   and 1.3 only, as the HTTPS side), the certificate and key from the config; a client
+ *   certificate is required and verified against dicom_tls_ca when it is set. The same AE checks,
+ *   limits and storage as the plain port.
  * - TCP_NODELAY: DCMTK 3.6.7 sets it on each accepted socket when the environment variable
  *   TCP_NODELAY is non-zero (dul.cc, "DUL: disabling Nagle algorithm as requested at runtime");
  *   scp_start sets it before the network is created. Without it, Nagle's algorithm and the
  *   peer's delayed ACK stall every C-STORE response by ~40 ms.
- * - Reverse DNS is disabled (dcmDisableGethostbyaddr): the allow-list matches numeric
- *   addresses and a slow resolver must not stall the acceptor.
+ * - Reverse DNS is disabled (dcmDisableGethostbyaddr): the allow-list matches numeric addresses
+ *   (its host names are resolved once, at start-up: cfg.c), and a slow resolver must not stall
+ *   an association.
  * - Durability, config `sync`: "file" (the default): store_writer_seal only closes the file (no
  *   fsync); ingest_commit_sealed then names it and, for a new instance, fsyncs the file and its
  *   directory while the row commits and its WAL is flushed (ingest.c DESIGN, idx_sqlite.c DESIGN);

@@ -133,6 +133,76 @@ static const char *mark(int ok)
   return ok ? "ok  " : "FAIL";
 }
 
+/* the counts, regions, volumes and quality histograms of mesh m (path in), report r */
+static void print_summary(const char *in, const struct tetmesh *m, const struct tetmesh_report *r)
+{
+  long nb = 0;
+  for (int v = 0; v < m->nv; v++) nb += m->boundary[v] != 0;
+  printf("mesh %s (points in patient LPS mm)\n", in);
+  printf("  points %d (boundary %ld, unused %ld), tetrahedra %d\n", m->nv, nb, r->unused_vertices,
+         m->nt);
+  /* regions */
+  {
+    int seen[256] = {0}, other = 0;
+    long cnt[256] = {0};
+    for (int t = 0; t < m->nt; t++) {
+      if (m->region[t] >= 0 && m->region[t] < 256) {
+        seen[m->region[t]] = 1;
+        cnt[m->region[t]]++;
+      } else other++;
+    }
+    printf("  regions:");
+    for (int l = 0; l < 256; l++)
+      if (seen[l]) printf(" %d (%ld tetrahedra)", l, cnt[l]);
+    if (other) printf(" and %d tetrahedra with labels outside 0..255", other);
+    printf("\n");
+  }
+  printf("  volume %.6f mm3; the boundary faces enclose %.6f mm3 (relative difference %.2e)\n",
+         r->volume, r->boundary_volume,
+         r->volume != 0 ? fabs(r->volume - r->boundary_volume) / fabs(r->volume) : 0.0);
+  printf("  dihedral angles: min %.3f, max %.3f degrees\n", r->min_dihedral, r->max_dihedral);
+  printf("    %-12s %10s\n", "degrees", "angles");
+  for (int i = 0; i < TETMESH_DIH_BINS; i++)
+    printf("    %3d - %3d    %10ld\n", 10 * i, 10 * (i + 1), r->dihedral_hist[i]);
+  printf("  radius-edge ratio: max %.3f (regular tetrahedron 0.612)\n", r->max_radius_edge);
+  for (int i = 0; i < TETMESH_RE_BINS; i++) {
+    if (i + 1 < TETMESH_RE_BINS)
+      printf("    %5.3f - %5.3f %10ld\n", i ? tetmesh_re_edges[i - 1] : 0.0, tetmesh_re_edges[i],
+             r->radius_edge_hist[i]);
+    else
+      printf("    %5.3f -       %10ld\n", tetmesh_re_edges[i - 1], r->radius_edge_hist[i]);
+  }
+}
+
+/* meshinfo --surface: the input surface S read and turned outward, the mesh's volume equal to
+ * the one S encloses, and the mesh's boundary b (brc 0 when extracted and valid) on S and
+ * covering it; each check printed. 1 when all pass. in_s: S, freed by the caller. */
+static int input_surface_ok(const char *surfp, const struct tetmesh_report *r, int brc, const struct surface *b,
+                            struct surface *in_s)
+{
+  char serr[512];
+  int src = off_read(surfp, in_s, serr, sizeof serr);
+  int flipped = 0;
+  if (!src) src = surf_orient_outward(in_s, &flipped, serr, sizeof serr);
+  if (src) {
+    printf("  %s input surface %s: %s\n", mark(0), surfp, serr);
+    return 0;
+  }
+  double sv = surf_volume(in_s), d = HUGE_VAL;
+  int vok = fabs(r->volume - sv) <= 1e-9 * fabs(sv);
+  printf("  %s volume equals the volume %s encloses (%.6f mm3) to 1e-9 relative\n",
+         mark(vok), surfp, sv);
+  /* boundary on the surface and covering it: both one-sided distances ~ 0 (only measured
+   * when the volumes agree: between unrelated surfaces the search would scan the grid) */
+  int dok = vok && !brc && sloc_hausdorff(b, in_s, &d) == 0 && d <= 1e-6;
+  if (vok)
+    printf("  %s boundary is the input surface or a subdivision of it (Hausdorff %.2e mm)\n",
+           mark(dok), d);
+  else printf("  %s boundary is the input surface or a subdivision of it (volumes differ)\n",
+              mark(0));
+  return vok && dok;
+}
+
 int cmd_meshinfo(int argc, char **argv)
 {
   const char *in = NULL, *surfp = NULL;
@@ -167,42 +237,7 @@ int cmd_meshinfo(int argc, char **argv)
     rc = crc;
     goto fail;
   }
-  long nb = 0;
-  for (int v = 0; v < m.nv; v++) nb += m.boundary[v] != 0;
-  printf("mesh %s (points in patient LPS mm)\n", in);
-  printf("  points %d (boundary %ld, unused %ld), tetrahedra %d\n", m.nv, nb, r.unused_vertices,
-         m.nt);
-  /* regions */
-  {
-    int seen[256] = {0}, other = 0;
-    long cnt[256] = {0};
-    for (int t = 0; t < m.nt; t++) {
-      if (m.region[t] >= 0 && m.region[t] < 256) {
-        seen[m.region[t]] = 1;
-        cnt[m.region[t]]++;
-      } else other++;
-    }
-    printf("  regions:");
-    for (int l = 0; l < 256; l++)
-      if (seen[l]) printf(" %d (%ld tetrahedra)", l, cnt[l]);
-    if (other) printf(" and %d tetrahedra with labels outside 0..255", other);
-    printf("\n");
-  }
-  printf("  volume %.6f mm3; the boundary faces enclose %.6f mm3 (relative difference %.2e)\n",
-         r.volume, r.boundary_volume,
-         r.volume != 0 ? fabs(r.volume - r.boundary_volume) / fabs(r.volume) : 0.0);
-  printf("  dihedral angles: min %.3f, max %.3f degrees\n", r.min_dihedral, r.max_dihedral);
-  printf("    %-12s %10s\n", "degrees", "angles");
-  for (int i = 0; i < TETMESH_DIH_BINS; i++)
-    printf("    %3d - %3d    %10ld\n", 10 * i, 10 * (i + 1), r.dihedral_hist[i]);
-  printf("  radius-edge ratio: max %.3f (regular tetrahedron 0.612)\n", r.max_radius_edge);
-  for (int i = 0; i < TETMESH_RE_BINS; i++) {
-    if (i + 1 < TETMESH_RE_BINS)
-      printf("    %5.3f - %5.3f %10ld\n", i ? tetmesh_re_edges[i - 1] : 0.0, tetmesh_re_edges[i],
-             r.radius_edge_hist[i]);
-    else
-      printf("    %5.3f -       %10ld\n", tetmesh_re_edges[i - 1], r.radius_edge_hist[i]);
-  }
+  print_summary(in, &m, &r);
   /* the boundary surface: closed, outward, no self-intersection */
   int brc = TP_EMESH;
   if (r.nonconforming == 0 && r.bad_index == 0) {
@@ -246,31 +281,7 @@ int cmd_meshinfo(int argc, char **argv)
   if (stored)
     printf("  %s stored min_dihedral matches a recomputation (max difference %.2e)\n",
            mark(dih_ok), maxdiff);
-  int surf_ok = 1;
-  if (surfp) {
-    char serr[512];
-    int src = off_read(surfp, &in_s, serr, sizeof serr);
-    int flipped = 0;
-    if (!src) src = surf_orient_outward(&in_s, &flipped, serr, sizeof serr);
-    if (src) {
-      printf("  %s input surface %s: %s\n", mark(0), surfp, serr);
-      surf_ok = 0;
-    } else {
-      double sv = surf_volume(&in_s), d = HUGE_VAL;
-      int vok = fabs(r.volume - sv) <= 1e-9 * fabs(sv);
-      printf("  %s volume equals the volume %s encloses (%.6f mm3) to 1e-9 relative\n",
-             mark(vok), surfp, sv);
-      /* boundary on the surface and covering it: both one-sided distances ~ 0 (only measured
-       * when the volumes agree: between unrelated surfaces the search would scan the grid) */
-      int dok = vok && !brc && sloc_hausdorff(&b, &in_s, &d) == 0 && d <= 1e-6;
-      if (vok)
-        printf("  %s boundary is the input surface or a subdivision of it (Hausdorff %.2e mm)\n",
-               mark(dok), d);
-      else printf("  %s boundary is the input surface or a subdivision of it (volumes differ)\n",
-                  mark(0));
-      surf_ok = vok && dok;
-    }
-  }
+  int surf_ok = !surfp || input_surface_ok(surfp, &r, brc, &b, &in_s);
   int all = !crc && !brc && vol_ok && dih_ok && surf_ok;
   printf("result: %s\n", all ? "valid" : "INVALID");
   free(mind);

@@ -213,25 +213,11 @@ void tetmesh_min_dihedrals(const struct tetmesh *m, double *out)
   }
 }
 
-int tetmesh_check(const struct tetmesh *m, struct tetmesh_report *r, char *err, size_t errlen)
+/* Per tetrahedron: indices valid and distinct, positive orientation (exact), volume, dihedral
+ * angle and radius-edge histograms; used[v] set for every vertex of a valid tetrahedron. */
+static void measure_tets(const struct tetmesh *m, struct tetmesh_report *r, uint8_t *used)
 {
-  struct face *fs = NULL;
-  struct dedge *de = NULL;
-  uint8_t *onb = NULL, *used = NULL;
-  int rc = 0;
-  memset(r, 0, sizeof *r);
-  r->min_dihedral = 180;
-  if (err && errlen) err[0] = 0;
-  size_t nt = (size_t)m->nt, nf = 4 * nt;
-  if (m->nt <= 0 || m->nv <= 0) {
-    return tp_fail(err, errlen, TP_EMESH, "empty mesh");
-  }
-  used = calloc((size_t)m->nv, 1);
-  onb = calloc((size_t)m->nv, 1);
-  if (!used || !onb) {
-    rc = TP_ENOMEM;
-    goto fail;
-  }
+  size_t nt = (size_t)m->nt;
   for (size_t t = 0; t < nt; t++) {
     const int *v = m->tet + 4 * t;
     int bad = 0;
@@ -269,15 +255,13 @@ int tetmesh_check(const struct tetmesh *m, struct tetmesh_report *r, char *err, 
   }
   for (int v = 0; v < m->nv; v++)
     if (!used[v]) r->unused_vertices++;
-  if (r->bad_index) {
-    rc = tp_fail(err, errlen, TP_EMESH, "%ld tetrahedra with invalid or repeated vertex indices", r->bad_index);
-    goto fail;
-  }
-  fs = sorted_faces(m);
-  if (!fs) {
-    rc = TP_ENOMEM;
-    goto fail;
-  }
+}
+
+/* Faces sorted by their vertices (fs, nf of them): in one tetrahedron a boundary face, in two
+ * an interior one, else non-conforming; the boundary faces compacted to the front. Returns their
+ * count. */
+static size_t classify_faces(struct face *fs, size_t nf, struct tetmesh_report *r)
+{
   size_t nb = 0;
   for (size_t i = 0; i < nf;) {
     size_t j = i;
@@ -293,12 +277,17 @@ int tetmesh_check(const struct tetmesh *m, struct tetmesh_report *r, char *err, 
     }
     i = j;
   }
-  /* boundary: closed and oriented, through its directed edges */
-  de = malloc((3 * nb + 1) * sizeof *de);
-  if (!de) {
-    rc = TP_ENOMEM;
-    goto fail;
-  }
+  return nb;
+}
+
+/* The boundary faces fs[0..nb): closed and oriented (through its directed edges: each edge in
+ * two faces, once each way), the volume they enclose; onb[v] set for their vertices. 0 or
+ * TP_ENOMEM. */
+static int check_boundary(const struct tetmesh *m, const struct face *fs, size_t nb, struct tetmesh_report *r,
+                          uint8_t *onb)
+{
+  struct dedge *de = malloc((3 * nb + 1) * sizeof *de);
+  if (!de) return TP_ENOMEM;
   double o[3] = {0, 0, 0};
   {
     double lo[3] = {DBL_MAX, DBL_MAX, DBL_MAX}, hi[3] = {-DBL_MAX, -DBL_MAX, -DBL_MAX};
@@ -337,6 +326,40 @@ int tetmesh_check(const struct tetmesh *m, struct tetmesh_report *r, char *err, 
     if (j - i != 2 || de[i].dir == de[i + 1].dir) r->boundary_bad_edges++;
     i = j;
   }
+  free(de);
+  return 0;
+}
+
+int tetmesh_check(const struct tetmesh *m, struct tetmesh_report *r, char *err, size_t errlen)
+{
+  struct face *fs = NULL;
+  uint8_t *onb = NULL, *used = NULL;
+  int rc = 0;
+  memset(r, 0, sizeof *r);
+  r->min_dihedral = 180;
+  if (err && errlen) err[0] = 0;
+  size_t nt = (size_t)m->nt, nf = 4 * nt;
+  if (m->nt <= 0 || m->nv <= 0) {
+    return tp_fail(err, errlen, TP_EMESH, "empty mesh");
+  }
+  used = calloc((size_t)m->nv, 1);
+  onb = calloc((size_t)m->nv, 1);
+  if (!used || !onb) {
+    rc = TP_ENOMEM;
+    goto fail;
+  }
+  measure_tets(m, r, used);
+  if (r->bad_index) {
+    rc = tp_fail(err, errlen, TP_EMESH, "%ld tetrahedra with invalid or repeated vertex indices", r->bad_index);
+    goto fail;
+  }
+  fs = sorted_faces(m);
+  if (!fs) {
+    rc = TP_ENOMEM;
+    goto fail;
+  }
+  size_t nb = classify_faces(fs, nf, r);
+  if ((rc = check_boundary(m, fs, nb, r, onb))) goto fail;
   if (m->boundary)
     for (int v = 0; v < m->nv; v++)
       if (used[v] && (m->boundary[v] != 0) != (onb[v] != 0)) r->boundary_flag_bad++;
@@ -358,7 +381,6 @@ int tetmesh_check(const struct tetmesh *m, struct tetmesh_report *r, char *err, 
 fail:
   if (rc == TP_ENOMEM) tp_fail(err, errlen, rc, "out of memory");
   free(fs);
-  free(de);
   free(onb);
   free(used);
   return rc;

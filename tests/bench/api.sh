@@ -14,12 +14,14 @@
 # load: wrk, BENCH_THREADS (2) threads, BENCH_CONNS (32) connections, BENCH_DURATION (15) s per route
 #   after a BENCH_WARMUP (3) s warm-up, on the same 2 cores as the servers, through api_wrk.lua
 #   (bearer token, round robin over a list of paths, figures into a file);
-# routes: the study list with details (tetrapacs ?limit=100, Orthanc /studies?expand), one study's
-#   series (each of the 100 studies in turn), an instance lookup (1000 instances in turn), the 5 MB
-#   file; a route the server does not answer with 200 is "not available" in the table, not measured;
+# routes: the study list with details (tetrapacs ?limit=100, Orthanc /studies?expand), the same
+#   list past tetrapacsd's answer cache (64 StudyDate ranges in turn), one study's series (each of
+#   the 100 studies in turn), an instance lookup (1000 instances in turn), the 5 MB file; each in
+#   the order tetrapacs, Orthanc, Orthanc, tetrapacs, a row the mean of its server's two runs; a
+#   route the server does not answer with 200 is "not available" in the table, not measured;
 # then tetrapacsd on a copy of its index extended by tp_idxfill to BENCH_PREFILL (1,000,000)
 #   instances, run beside the 20k server for the study list in the order 20k, 1M, 1M, 20k.
-# BENCH_PERF=DIR records tetrapacsd with `perf record -g` during its measured study-list run.
+# BENCH_PERF=DIR records tetrapacsd with `perf record -g` during its first study-list run.
 # Prints per route and server requests/s, p50, p99, MB/s, the server's CPU per request, then the
 # ratios and the issue's bars. A benchmark, not a test: figures depend on the machine and its load.
 set -euo pipefail
@@ -223,7 +225,7 @@ measure() { # ROUTE SERVER PORT PID [TAG]: probe, warm up, measure into the arra
     NOTE[$key]="not available (HTTP $code)"; tp_log "$key: $(head -n1 "$paths") answers $code: not available"; return 0
   fi
   wrk_run "$key" "$port" "$pid" "$paths" "$WARM" "$TP_TMP/warm.$key"
-  if [ -n "${BENCH_PERF:-}" ] && [ "$key" = studies,tetrapacs ]; then
+  if [ -n "${BENCH_PERF:-}" ] && [ "$key" = studies,tetrapacs-a ]; then
     mkdir -p "$BENCH_PERF"
     perf record -q -g -p "$pid" -o "$BENCH_PERF/tetrapacsd-studies.data" > /dev/null 2>&1 &
     perf_pid=$!
@@ -244,7 +246,7 @@ measure() { # ROUTE SERVER PORT PID [TAG]: probe, warm up, measure into the arra
   if [ "${ERR[$key]}" != 0 ]; then
     NOTE[$key]="errors:"
     for x in status connect read write timeout; do
-      [ "${v[err_$x]}" = 0 ] || NOTE[$key]+=" ${v[err_$x]} $x"
+      [ "${v[err_$x]}" = 0 ] || NOTE[$key]+=" ${v[err_$x]} $x"  # wrk's counts: read = the peer closed or reset
     done
     NOTE[$key]=${NOTE[$key]/ status/ non-2xx}
   fi
@@ -253,10 +255,29 @@ measure() { # ROUTE SERVER PORT PID [TAG]: probe, warm up, measure into the arra
 
 n=$(tp_get "$TP20_HTTP" "$(tail -n1 "$P/studies_nc.tetrapacs")" | "$TP_PY" -c 'import json,sys; print(json.load(sys.stdin)["total"])' || echo -)
 [ "$n" = "$STUDIES" ] || tp_log "the uncached study list's query matches $n studies, not $STUDIES"
+# combine KEY_A KEY_B KEY: KEY's figures are the means of runs KEY_A and KEY_B (both measured)
+combine() {
+  local a=$1 b=$2 k=$3 x
+  if [ -z "${RPS[$a]:-}" ] || [ -z "${RPS[$b]:-}" ]; then NOTE[$k]=${NOTE[$a]:-${NOTE[$b]:-}}; return 0; fi
+  for x in RPS P50 P99 MBS CPU; do
+    local -n arr=$x
+    arr[$k]=$(awk -v a="${arr[$a]}" -v b="${arr[$b]}" -v f="$([ $x = P50 ] || [ $x = P99 ] || [ $x = MBS ] && echo '%.2f' || echo '%.0f')" \
+      'BEGIN {printf f, (a + b) / 2}')
+  done
+  P50[$k]=$(printf '%.2f' "${P50[$k]}"); P99[$k]=$(printf '%.2f' "${P99[$k]}"); MBS[$k]=$(printf '%.1f' "${MBS[$k]}")
+  local n="${NOTE[$a]:+1st run ${NOTE[$a]}}${NOTE[$a]:+${NOTE[$b]:+; }}${NOTE[$b]:+2nd run ${NOTE[$b]}}"
+  [ -z "$n" ] || NOTE[$k]=$n
+}
+# each route on both servers in the order tetrapacs, Orthanc, Orthanc, tetrapacs: each side's row is
+# the mean of its two runs, so that a drift of the shared machine's speed during the four cancels
 ROUTES=(studies series instance file)
 for r in "${ROUTES[@]}"; do
-  measure "$r" tetrapacs "$TP20_HTTP" "$TP20_PID"
-  measure "$r" orthanc "$OR_HTTP" "$OR_PID"
+  measure "$r" tetrapacs "$TP20_HTTP" "$TP20_PID" -a
+  measure "$r" orthanc "$OR_HTTP" "$OR_PID" -a
+  measure "$r" orthanc "$OR_HTTP" "$OR_PID" -b
+  measure "$r" tetrapacs "$TP20_HTTP" "$TP20_PID" -b
+  combine "$r,tetrapacs-a" "$r,tetrapacs-b" "$r,tetrapacs"
+  combine "$r,orthanc-a" "$r,orthanc-b" "$r,orthanc"
   [ $r != studies ] || measure studies_nc tetrapacs "$TP20_HTTP" "$TP20_PID"
 done
 
@@ -273,10 +294,12 @@ tp_start_server "$D1M" --http-auth $AUTH --log-level warn
 TP1M_PID=$TP_SERVER_PID TP1M_HTTP=$TP_HTTP_PORT
 tp_log "tetrapacsd on $(tp_sql "$D1M" 'SELECT count(*) FROM instances') instances: pid $TP1M_PID, HTTP $TP1M_HTTP"
 cp "$P/studies.tetrapacs" "$P/studies.tetrapacs1M"
-measure studies tetrapacs "$TP20_HTTP" "$TP20_PID" -a
-measure studies tetrapacs1M "$TP1M_HTTP" "$TP1M_PID" -a
-measure studies tetrapacs1M "$TP1M_HTTP" "$TP1M_PID" -b
-measure studies tetrapacs "$TP20_HTTP" "$TP20_PID" -b
+measure studies tetrapacs "$TP20_HTTP" "$TP20_PID" -c
+measure studies tetrapacs1M "$TP1M_HTTP" "$TP1M_PID" -c
+measure studies tetrapacs1M "$TP1M_HTTP" "$TP1M_PID" -d
+measure studies tetrapacs "$TP20_HTTP" "$TP20_PID" -d
+combine studies,tetrapacs-c studies,tetrapacs-d studies,tetrapacs20k
+combine studies,tetrapacs1M-c studies,tetrapacs1M-d studies,tetrapacs1M
 for r in studies_nc series instance file; do cp "$P/$r.tetrapacs" "$P/$r.tetrapacs1M"; measure "$r" tetrapacs1M "$TP1M_HTTP" "$TP1M_PID"; done
 kill -CONT "$OR_PID"
 
@@ -320,19 +343,19 @@ row() { # KEY (route,server[tag]) LABEL
     row "$r,tetrapacs" tetrapacs; row "$r,orthanc" Orthanc
     [ $r != studies ] || row "studies_nc,tetrapacs" "tetrapacs"
   done
-  row "studies,tetrapacs-a" "tetrapacs 20k"; row "studies,tetrapacs1M-a" "tetrapacs 1M"
-  row "studies,tetrapacs1M-b" "tetrapacs 1M"; row "studies,tetrapacs-b" "tetrapacs 20k"
+  row "studies,tetrapacs20k" "tetrapacs 20k"; row "studies,tetrapacs1M" "tetrapacs 1M"
   for r in studies_nc series instance file; do row "$r,tetrapacs1M" "tetrapacs 1M"; done
-  echo "(CPU us/r: the server's user+system CPU per request during the row; 1M rows: an index of" \
-    "$(tp_sql "$D1M" 'SELECT count(*) FROM instances') instances, the study list run 20k, 1M, 1M, 20k)"
+  echo "(CPU us/r: the server's user+system CPU per request during the row. Rows of both servers: the mean" \
+    "of two runs, tetrapacs, Orthanc, Orthanc, tetrapacs; 20k/1M study list: the mean of two runs, 20k, 1M, 1M, 20k;" \
+    "1M rows: an index of $(tp_sql "$D1M" 'SELECT count(*) FROM instances') instances; each run is logged above)"
   echo
   echo "ratios tetrapacs/Orthanc (requests/s; p99 Orthanc/tetrapacs):"
   for r in "${ROUTES[@]}"; do
     echo "  $r: $(ratio "${RPS[$r,tetrapacs]:-}" "${RPS[$r,orthanc]:-}")x requests/s," \
       "p99 $(ratio "${P99[$r,orthanc]:-}" "${P99[$r,tetrapacs]:-}")x lower"
   done
-  s20=$(avg "${RPS[studies,tetrapacs-a]:-}" "${RPS[studies,tetrapacs-b]:-}")
-  s1m=$(avg "${RPS[studies,tetrapacs1M-a]:-}" "${RPS[studies,tetrapacs1M-b]:-}")
+  s20=${RPS[studies,tetrapacs20k]:-}
+  s1m=${RPS[studies,tetrapacs1M]:-}
   r1m=$(ratio "$s1m" "$s20")
   echo "  study list 1M/20k: $s1m / $s20 requests/s = $r1m"
   echo "  study list past the answer cache (studies_nc) 1M/20k:" \

@@ -70,6 +70,8 @@
 #include <string.h>
 #include <time.h>
 
+#define STUDY_SLOTS 65536         /* writes' marks per study (see "read-only queries") */
+#define AGG_SLOTS 4096            /* series aggregates kept per reader connection */
 #define NREADERS 4                /* reader connections of the API's queries (see "read-only queries") */
 #define NSYNCERS 4                /* WAL flushes that may be in progress at once (see DESIGN) */
 /* what every refusal after a failed WAL flush tells the caller, and health the operator */
@@ -135,6 +137,9 @@ struct idx_sqlite {
   struct rconn *readers;          /* NREADERS of them (the API's queries) */
   unsigned next_reader;           /* round robin of the threads' first connection */
   uint64_t generation;            /* transactions committed (atomic; idx_generation) */
+  uint64_t *touched;              /* STUDY_SLOTS: the generation from which a study's series
+                                   * aggregates may differ (atomic; slot = pk % STUDY_SLOTS) */
+  uint64_t all_touched;           /* the same for every study (a removal, a replacement) */
   /* the batch's transaction control, prepared once (sqlite3_exec parses its SQL on every call) */
   sqlite3_stmt *s_begin, *s_commit, *s_savepoint, *s_release, *s_rollback_to;
 };
@@ -240,6 +245,16 @@ static int find_pk(sqlite3_stmt *st, sqlite3_int64 *pk)
   return ret;
 }
 
+/* Before the commit that changes a study's series aggregates: the generation that commit will
+ * make (the committer runs one batch at a time, so it is the current one + 1). pk < 0: every
+ * study (a replacement may move an instance between series; a removal). */
+static void mark_study(struct idx_sqlite *x, sqlite3_int64 pk)
+{
+  uint64_t next = __atomic_load_n(&x->generation, __ATOMIC_RELAXED) + 1;
+  if (pk < 0) __atomic_store_n(&x->all_touched, next, __ATOMIC_RELEASE);
+  else __atomic_store_n(&x->touched[(uint64_t)pk % STUDY_SLOTS], next, __ATOMIC_RELEASE);
+}
+
 static int do_put(struct idx_sqlite *x, struct req *q)
 {
   const struct idx_instance *in = q->in;
@@ -313,6 +328,7 @@ static int do_put(struct idx_sqlite *x, struct req *q)
     snprintf(q->msg, sizeof q->msg, "no row to replace");
     return TP_ENOENT;
   }
+  mark_study(x, q->mode == IDX_PUT_NEW ? study : -1);
   return 0;
 }
 
@@ -360,6 +376,7 @@ static int do_remove(struct idx_sqlite *x, struct req *q)
   sqlite3_bind_text(st, 1, q->sop, -1, SQLITE_STATIC);
   if (step_pk(st, &series)) return dberr(x->w, q->msg, sizeof q->msg, "remove");
   if (series < 0) return TP_ENOENT;
+  mark_study(x, -1);
   st = x->s_dec;
   sqlite3_bind_int64(st, 1, series);
   int rc = sqlite3_step(st);
@@ -780,10 +797,18 @@ static int sq_series_files(struct idx *ix, const char *series_uid, int (*cb)(voi
  * WAL mode a reader never waits for the writer. The study list's SQL is assembled from fixed
  * fragments, one statement per combination of filters present (FILTERS bits), so that each
  * combination gets its own plan (an index on the one filtered column, not a scan with
- * "?1 IS NULL OR ..."); user values are only ever bound. */
+ * "?1 IS NULL OR ..."); user values are only ever bound.
+ * A study's series aggregates (series, instances, modalities) cost a walk of its series; the
+ * list's page query does not do it: each connection keeps the aggregates it computed (AGG_SLOTS,
+ * by study pk) with the generation read before computing them, and the committer marks a study
+ * (touched[], before the commit) with the generation its commit makes. An entry serves while
+ * its generation is at least the study's mark (and all_touched): a write to the study makes
+ * the next list compute it again, a write elsewhere does not. Marks that share a slot only
+ * cause a recomputation. */
 
 enum { F_PID = 1, F_PNAME = 2, F_ACC = 4, F_MOD = 8, F_DATE = 16, FILTERS = 32 };
-enum { RQ_STUDY_GET, RQ_STUDY_PK, RQ_STUDY_SERIES, RQ_SERIES_PK, RQ_SERIES_COUNT, RQ_SERIES_INST, RQ_INST_GET, NRQ };
+enum { RQ_STUDY_GET, RQ_STUDY_PK, RQ_STUDY_SERIES, RQ_SERIES_PK, RQ_SERIES_COUNT, RQ_SERIES_INST, RQ_INST_GET,
+       RQ_STUDY_AGG, NRQ };
 
 /* The series aggregates of a study in one subquery ("series|instances|CT,MR": one walk of the
  * study's series_study range instead of three), split by study_row. */
@@ -792,6 +817,10 @@ static const char SQL_STUDY_COLS[] =
   "(SELECT count(*) || '|' || coalesce(sum(instance_count), 0) || '|' || "
   "coalesce(group_concat(DISTINCT nullif(modality, '')), '') FROM series WHERE study_pk = t.pk) "
   "FROM studies t JOIN patients p ON p.pk = t.patient_pk ";
+/* The list's page: the study's own columns and its pk (the aggregates come from struct agg). */
+static const char SQL_PAGE_COLS[] =
+  "SELECT t.study_uid, p.patient_id, p.patient_name, t.study_date, t.study_description, t.accession_number, "
+  "t.pk FROM studies t JOIN patients p ON p.pk = t.patient_pk ";
 #define SERIES_COLS \
   "SELECT s.series_uid, ?2, s.modality, s.state, s.last_instance_at, s.instance_count, s.series_description, " \
   "s.series_number FROM series s "
@@ -810,6 +839,16 @@ static const char *const rq_sql[NRQ] = {
   [RQ_INST_GET] = "SELECT i.sop_uid, i.instance_number, i.image_position, i.pixel_spacing, i.image_orientation, "
                   "i.rows, i.columns, i.size, i.hash, i.received_at, i.path, s.series_uid "
                   "FROM instances i JOIN series s ON s.pk = i.series_pk WHERE i.sop_uid = ?1",
+  [RQ_STUDY_AGG] = "SELECT count(*) || '|' || coalesce(sum(instance_count), 0) || '|' || "
+                   "coalesce(group_concat(DISTINCT nullif(modality, '')), '') FROM series WHERE study_pk = ?1",
+};
+
+/* A study's series aggregates as a connection computed them. */
+struct agg {
+  int64_t pk;                  /* 0: empty slot */
+  uint64_t gen;                /* the index's generation read before computing them */
+  int64_t n_series, n_instances;
+  char modalities[128];
 };
 
 struct rconn {
@@ -817,6 +856,7 @@ struct rconn {
   sqlite3 *db;
   sqlite3_stmt *rq[NRQ];
   sqlite3_stmt *list[FILTERS], *count[FILTERS];   /* the study list and its count, per filter set */
+  struct agg *aggs;                               /* AGG_SLOTS, allocated at first use */
 };
 
 static _Thread_local int reader_hint = -1;
@@ -900,6 +940,17 @@ static void col_copy(sqlite3_stmt *st, int i, char *buf, size_t n)
   buf[len] = 0;
 }
 
+/* "series|instances|MR,CT" (RQ_STUDY_AGG's text) into its parts, the modalities sorted. */
+static void agg_parse(const char *s, int64_t *n_series, int64_t *n_instances, char *mods, size_t n)
+{
+  char *end;
+  *n_series = strtoll(s, &end, 10);
+  *n_instances = 0;
+  mods[0] = 0;
+  if (*end == '|') *n_instances = strtoll(end + 1, &end, 10);
+  if (*end == '|') modalities_sorted(end + 1, mods, n);
+}
+
 static void study_row(sqlite3_stmt *st, struct idx_study *o)
 {
   col_copy(st, 0, o->study_uid, sizeof o->study_uid);
@@ -908,13 +959,36 @@ static void study_row(sqlite3_stmt *st, struct idx_study *o)
   col_copy(st, 3, o->study_date, sizeof o->study_date);
   col_copy(st, 4, o->study_description, sizeof o->study_description);
   col_copy(st, 5, o->accession_number, sizeof o->accession_number);
-  o->n_series = o->n_instances = 0;
-  o->modalities[0] = 0;
-  const char *agg = col_text(st, 6);
-  char *end;
-  o->n_series = strtoll(agg, &end, 10);
-  if (*end == '|') o->n_instances = strtoll(end + 1, &end, 10);
-  if (*end == '|') modalities_sorted(end + 1, o->modalities, sizeof o->modalities);
+  agg_parse(col_text(st, 6), &o->n_series, &o->n_instances, o->modalities, sizeof o->modalities);
+}
+
+/* The study's aggregates for the list: this connection's entry if no write touched the study
+ * since it was computed, else computed now (RQ_STUDY_AGG) under gen, read before. */
+static int study_agg(struct idx_sqlite *x, struct rconn *c, sqlite3_int64 pk, uint64_t gen, struct idx_study *o)
+{
+  if (!c->aggs && !(c->aggs = calloc(AGG_SLOTS, sizeof *c->aggs))) return TP_ENOMEM;
+  struct agg *a = &c->aggs[(uint64_t)pk % AGG_SLOTS];
+  uint64_t mark = __atomic_load_n(&x->touched[(uint64_t)pk % STUDY_SLOTS], __ATOMIC_ACQUIRE);
+  uint64_t all = __atomic_load_n(&x->all_touched, __ATOMIC_ACQUIRE);
+  if (a->pk != pk || a->gen < mark || a->gen < all) {
+    sqlite3_stmt *st;
+    int ret = rq(c, RQ_STUDY_AGG, &st);
+    if (ret) return ret;
+    sqlite3_bind_int64(st, 1, pk);
+    int rc = sqlite3_step(st);
+    if (rc != SQLITE_ROW) {
+      sqlite3_reset(st);
+      return dberr(c->db, NULL, 0, "study aggregates");
+    }
+    a->pk = pk;
+    a->gen = gen;
+    agg_parse(col_text(st, 0), &a->n_series, &a->n_instances, a->modalities, sizeof a->modalities);
+    sqlite3_reset(st);
+  }
+  o->n_series = a->n_series;
+  o->n_instances = a->n_instances;
+  memcpy(o->modalities, a->modalities, sizeof o->modalities);
+  return 0;
 }
 
 static void bind_query(sqlite3_stmt *st, const struct idx_study_query *q)
@@ -942,7 +1016,7 @@ static int sq_query_studies(struct idx *ix, const struct idx_study_query *q, idx
   char where[512], sql[2048];
   if (!c->list[mask]) {
     study_where(mask, where, sizeof where);
-    snprintf(sql, sizeof sql, "%s%sORDER BY t.study_date DESC, t.pk DESC LIMIT ?7 OFFSET ?8", SQL_STUDY_COLS, where);
+    snprintf(sql, sizeof sql, "%s%sORDER BY t.study_date DESC, t.pk DESC LIMIT ?7 OFFSET ?8", SQL_PAGE_COLS, where);
     if (prep(c->db, sql, &c->list[mask])) { ret = dberr(c->db, NULL, 0, "prepare"); goto done; }
   }
   if (total && !c->count[mask]) {
@@ -957,8 +1031,15 @@ static int sq_query_studies(struct idx *ix, const struct idx_study_query *q, idx
   sqlite3_bind_int64(st, 7, q->limit);
   sqlite3_bind_int64(st, 8, q->offset);
   struct idx_study row;
+  uint64_t gen = __atomic_load_n(&x->generation, __ATOMIC_ACQUIRE);
   while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
-    study_row(st, &row);
+    col_copy(st, 0, row.study_uid, sizeof row.study_uid);
+    col_copy(st, 1, row.patient_id, sizeof row.patient_id);
+    col_copy(st, 2, row.patient_name, sizeof row.patient_name);
+    col_copy(st, 3, row.study_date, sizeof row.study_date);
+    col_copy(st, 4, row.study_description, sizeof row.study_description);
+    col_copy(st, 5, row.accession_number, sizeof row.accession_number);
+    if ((ret = study_agg(x, c, sqlite3_column_int64(st, 6), gen, &row)) != 0) break;
     if ((ret = cb(arg, &row)) != 0) break;
   }
   if (!ret && rc != SQLITE_DONE) ret = dberr(c->db, NULL, 0, "study list");
@@ -1120,6 +1201,7 @@ static void readers_close(struct idx_sqlite *x)
       sqlite3_finalize(c->list[k]);
       sqlite3_finalize(c->count[k]);
     }
+    free(c->aggs);
     sqlite3_close(c->db);
     pthread_mutex_destroy(&c->mu);
     memset(c, 0, sizeof *c);
@@ -1168,6 +1250,7 @@ static void sq_close(struct idx *ix)
   sqlite3_close(x->c);
   if (x->readers) readers_close(x);
   free(x->readers);
+  free(x->touched);
   finalize_all(x);
   if (x->w) {
     /* fold the WAL back into the database so that a clean stop leaves one file */
@@ -1369,6 +1452,7 @@ int idx_sqlite_open(const char *path, struct idx **out, char *err, size_t errlen
   if ((rc = open_conn(path, &x->r, "PRAGMA synchronous=FULL", err, errlen))) goto fail;
   if ((rc = open_conn(path, &x->c, "PRAGMA synchronous=FULL", err, errlen))) goto fail;
   if (!(x->readers = calloc(NREADERS, sizeof *x->readers))) { rc = TP_ENOMEM; goto fail; }
+  if (!(x->touched = calloc(STUDY_SLOTS, sizeof *x->touched))) { rc = TP_ENOMEM; goto fail; }
   for (int i = 0; i < NREADERS; i++) pthread_mutex_init(&x->readers[i].mu, NULL);
   for (int i = 0; i < NREADERS; i++)
     if ((rc = open_conn(path, &x->readers[i].db, "PRAGMA query_only=1", err, errlen))) goto fail;

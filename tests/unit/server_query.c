@@ -449,6 +449,23 @@ static void generations(void **state)
   put("1.2.9", "P9", "Gen^X", "20200101", "A9", "1.2.9.1", "CT", "1.2.9.1.1", 1, 0.0);
   assert_int_equal(idx_generation(ix, &g2), 0);
   assert_true(g2 != g1);
+  /* the list's per-study aggregates follow a write to the study, from every connection */
+  for (int round = 0; round < 2; round++) {
+    struct idx_study_query q;
+    memset(&q, 0, sizeof q);
+    q.patient_id_glob = "P1";
+    for (int k = 0; k < 8; k++) {  /* more calls than connections: each one's copy is checked */
+      struct got g;
+      memset(&g, 0, sizeof g);
+      q.limit = 10;
+      assert_int_equal(idx_query_studies(ix, &q, collect, &g, NULL), 0);
+      assert_int_equal(g.n, 1);
+      assert_int_equal(g.s[0].n_instances, 4 + round);
+      assert_int_equal(g.s[0].n_series, 2 + round);
+      assert_string_equal(g.s[0].modalities, round ? "CT\\MR\\SR" : "CT\\SR");
+    }
+    if (!round) put("1.2.1", "P1", "Doe^John", "20220110", "ACC1", "1.2.1.3", "MR", "1.2.1.3.1", 1, 0.0);
+  }
   char d2[256], p2[300], err[256];
   struct idx *other;
   assert_int_equal(tp_test_mkdtemp(d2, sizeof d2, "query2"), 0);

@@ -48,6 +48,8 @@ struct opts {
   int slots, days, json;
   double studies, ct_share, never, delay_min, delay_mean, cv, beta, svc_ct, svc_mr, od_fixed;
   const char *service_file;
+  const char *events;         /* write the scenario's arrivals and requests to this file */
+  double w0, w1;              /* --window H0-H1: only day 1's studies arriving in [H0, H1) local (w1 > w0) */
   const char *start;          /* ISO 8601: the local midnight day 0 begins */
   char tz[64];
 };
@@ -178,13 +180,14 @@ static void usage(void)
   fprintf(stderr,
           "usage: server_schedsim [--policy peak-aware|fifo|priority] [--seed N] [--json] [--slots W]\n"
           "       [--days N] [--studies N] [--ct-share F] [--never F] [--delay-min S] [--delay-mean S]\n"
-          "       [--service ct-bone=S,mr-brain=S] [--service-cv F] [--service-file FILE] [--beta B]\n       [--od-share F (fixed; default: measured)]\n"
+          "       [--service ct-bone=S,mr-brain=S] [--service-cv F] [--service-file FILE] [--beta B]\n"
+          "       [--od-share F (fixed; default: measured)] [--events FILE] [--window H0-H1]\n"
           "       [--tz ZONE] [--start ISO8601]\n");
 }
 
 int main(int argc, char **argv)
 {
-  struct opts o = {SCHED_POL_PEAK, 1, 4, 3, 0, 150, 0.6, 0.15, 600, 7200, 0.25, 1.5, 60, 150, -1, NULL,
+  struct opts o = {SCHED_POL_PEAK, 1, 4, 3, 0, 150, 0.6, 0.15, 600, 7200, 0.25, 1.5, 60, 150, -1, NULL, NULL, 0, 0,
                    "2026-12-07T00:00:00+01:00", "Europe/Berlin"};
   for (int i = 1; i < argc; i++) {
     const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -204,6 +207,8 @@ int main(int argc, char **argv)
     else if (!strcmp(a, "--service-file")) o.service_file = v;
     else if (!strcmp(a, "--beta")) o.beta = atof(v);
     else if (!strcmp(a, "--od-share")) o.od_fixed = atof(v);
+    else if (!strcmp(a, "--events")) o.events = v;
+    else if (!strcmp(a, "--window")) { if (sscanf(v, "%lf-%lf", &o.w0, &o.w1) != 2 || o.w1 <= o.w0) { usage(); return 2; } }
     else if (!strcmp(a, "--tz")) snprintf(o.tz, sizeof o.tz, "%s", v);
     else if (!strcmp(a, "--start")) o.start = v;
     else if (!strcmp(a, "--service")) {
@@ -289,6 +294,35 @@ int main(int argc, char **argv)
         njobs++;
       }
     }
+  }
+
+  /* a window of day 1 (the live replay's): the other studies are dropped, and requests after its
+   * end; the figures are over the window's requests */
+  if (o.w1 > o.w0) {
+    measure_from = day[1].start + o.w0 * 3600;   /* local hours (not on a daylight-saving day) */
+    arrivals_end = day[1].start + o.w1 * 3600;
+    hn = 0;
+    size_t k = 0;
+    for (size_t i = 0; i < njobs; i++) {
+      struct job *j = &jobs[i];
+      if (j->arrive < measure_from || j->arrive >= arrivals_end) continue;
+      jobs[k] = *j;
+      jobs[k].id = (int64_t)k + 1;
+      if (jobs[k].request >= arrivals_end) jobs[k].request = -1;
+      push(jobs[k].arrive, EV_ARRIVE, (long)k);
+      if (jobs[k].request >= 0) push(jobs[k].request, EV_REQUEST, (long)k);
+      k++;
+    }
+    njobs = k;
+  }
+  if (o.events) {
+    FILE *f = fopen(o.events, "w");
+    if (!f) { fprintf(stderr, "cannot write %s\n", o.events); return 2; }
+    for (size_t i = 0; i < njobs; i++) {
+      fprintf(f, "arrive %.3f %lld %s\n", jobs[i].arrive, (long long)jobs[i].id, jobs[i].ct ? "CT" : "MR");
+      if (jobs[i].request >= 0) fprintf(f, "request %.3f %lld %s\n", jobs[i].request, (long long)jobs[i].id, jobs[i].ct ? "CT" : "MR");
+    }
+    fclose(f);
   }
 
   struct sched_state st;

@@ -5,7 +5,7 @@
 #   make bench      every benchmark (bench-ingest, bench-volume, bench-seg, bench-mesh, bench-service, bench-api)
 #   make sanitize   ASan+UBSan build in build-san/ and the suite against it
 #   make valgrind   the unit tests under valgrind
-#   make fuzz       libFuzzer harnesses (clang), short runs; FUZZ_SECONDS=N for longer
+#   make fuzz       libFuzzer harnesses (clang), 60 s each; FUZZ_SECONDS=N, FUZZ_TARGETS=dcm|http
 #   make deps       deploy/install-deps.sh
 #   make docs       regenerate proto/errors.md, then the docs checks (tests/integration/docs_*: the
 #                   configuration table, the source map, the README's tour)

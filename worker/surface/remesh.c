@@ -277,14 +277,10 @@ static int fold_ok(const struct rm *r, const int *old, int nold, int (*nw)[3], i
   return cnew >= cold;
 }
 
-/* Whether replacing triangles old[0..nold) by nw[0..nnew) keeps every guarantee. The scratch
- * vertex nv holds the moved/new position when a new triangle uses it. src[i] is the index in old
- * of the triangle new triangle i replaces (its normal must not turn by 90 degrees or more), or -1
- * for all of them. */
-static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew, const int *src)
+/* check: each new triangle non-degenerate and turned less than 90 degrees from the one(s) it
+ * replaces (src as for check) */
+static int normals_ok(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew, const int *src)
 {
-  double blo[3] = {DBL_MAX, DBL_MAX, DBL_MAX}, bhi[3] = {-DBL_MAX, -DBL_MAX, -DBL_MAX};
-  double nbox[2 * MAXNEW][6]; /* new triangles' boxes, grown by tol */
   for (int i = 0; i < nnew; i++) {
     const int *t = nw[i];
     double n[3];
@@ -299,26 +295,134 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
       if (dot(n, on) <= 0) return 0;
     }
   }
+  return 1;
+}
+
+/* check: new triangle i (nw[i]) within tol of the reference (centroid, and the midpoints of its
+ * edges at the moved/new vertex, or all for a flip) and intersecting no other new triangle and no
+ * live triangle nearby but the old ones; its box into lo, hi (dead entries leave the cells it
+ * scans) */
+static int new_tri_ok(struct rm *r, int (*nw)[3], int i, const int *old, int nold, double lo[3], double hi[3])
+{
+  const int *t = nw[i];
+  /* distance of the centroid and edge midpoints to the reference */
+  const double *P[3] = {r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
+                        r->xyz + 3 * (size_t)t[2]};
+  double cen[3];
+  for (int k = 0; k < 3; k++) cen[k] = (P[0][k] + P[1][k] + P[2][k]) / 3;
+  if (!sloc_within(r->loc, cen, r->tol)) return 0;
+  /* an edge that existed before, with both ends in place, was checked when it was made (or is
+   * the reference's own): only edges at the moved/new vertex S, or all for a flip */
+  for (int e = 0; e < 3; e++) {
+    if (!r->all_edges && t[e] != r->nv && t[(e + 1) % 3] != r->nv) continue;
+    double m[3];
+    for (int k = 0; k < 3; k++) m[k] = 0.5 * (P[e][k] + P[(e + 1) % 3][k]);
+    if (!sloc_within(r->loc, m, r->tol)) return 0;
+  }
+  /* exact intersection against live triangles nearby and the other new ones */
+  box_of(r, t, lo, hi);
+  for (int j = 0; j < i; j++)
+    if (surf_tri_tri_v(r->xyz, t, nw[j])) return 0;
+  int c0[3], c1[3];
+  for (int k = 0; k < 3; k++) {
+    c0[k] = cell_idx(r, lo[k], k);
+    c1[k] = cell_idx(r, hi[k], k);
+  }
+  r->mark++;
+  for (int z = c0[2]; z <= c1[2]; z++)
+    for (int y = c0[1]; y <= c1[1]; y++)
+      for (int x = c0[0]; x <= c1[0]; x++) {
+        struct ivec *v =
+            &r->cell[(size_t)x + (size_t)r->n[0] * ((size_t)y + (size_t)r->n[1] * z)];
+        for (int a = 0; a < v->n; a++) {
+          int u = v->p[a];
+          if (r->tdead[u]) {
+            /* a dead triangle stays dead: its entry goes now rather than at the pass's rebuild
+             * (collapses leave cells holding several dead entries per live one) */
+            v->p[a--] = v->p[--v->n];
+            continue;
+          }
+          if (r->stamp[u] == r->mark) continue;
+          r->stamp[u] = r->mark;
+          /* stale entries of moved triangles are filtered by the box test */
+          const double *ul = r->tbox + 6 * (size_t)u, *uh = ul + 3;
+          if (ul[0] > hi[0] || ul[1] > hi[1] || ul[2] > hi[2] || uh[0] < lo[0] ||
+              uh[1] < lo[1] || uh[2] < lo[2])
+            continue;
+          if (in_list(old, nold, u)) continue;
+          if (surf_tri_tri_v(r->xyz, t, r->tri + 3 * (size_t)u)) return 0;
+        }
+      }
+  return 1;
+}
+
+/* check: reference sample si (at p), near an old triangle, within tol of a new triangle (boxes
+ * nbox) or of another live one (the hint shint[si] first, then the cells around p; a hit found
+ * there becomes the hint) */
+static int sample_covered(struct rm *r, int si, const double *p, const int *old, int nold, int (*nw)[3], int nnew,
+                          double (*nbox)[6])
+{
+  double t2 = r->tol * r->tol;
+  double q[3]; /* closest point, unused: the distance decides */
+  int ok = 0;
+  for (int i = 0; i < nnew && !ok; i++) {
+    const int *t = nw[i];
+    if (p[0] < nbox[i][0] || p[1] < nbox[i][1] || p[2] < nbox[i][2] || p[0] > nbox[i][3] ||
+        p[1] > nbox[i][4] || p[2] > nbox[i][5])
+      continue;
+    ok = geom_tri_closest(p, r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
+                          r->xyz + 3 * (size_t)t[2], q) <= t2;
+  }
+  /* else: any other live triangle near p; first the one found for p last time (a check
+   * near p usually finds the same one, and the answer is the same whichever it finds) */
+  int h = r->shint[si];
+  if (!ok && h >= 0 && !r->tdead[h] && !in_list(old, nold, h)) {
+    const int *t = r->tri + 3 * (size_t)h;
+    ok = geom_tri_closest(p, r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
+                          r->xyz + 3 * (size_t)t[2], q) <= t2;
+  }
+  if (!ok) {
+    int d0[3], d1[3];
+    for (int k = 0; k < 3; k++) {
+      d0[k] = cell_idx(r, p[k] - r->tol, k);
+      d1[k] = cell_idx(r, p[k] + r->tol, k);
+    }
+    for (int zz = d0[2]; zz <= d1[2] && !ok; zz++)
+      for (int yy = d0[1]; yy <= d1[1] && !ok; yy++)
+        for (int xx = d0[0]; xx <= d1[0] && !ok; xx++) {
+          const struct ivec *v = &r->cell[(size_t)xx + (size_t)r->n[0] *
+                                                           ((size_t)yy + (size_t)r->n[1] * zz)];
+          for (int a = 0; a < v->n && !ok; a++) {
+            int u = v->p[a];
+            if (r->tdead[u]) continue;
+            const double *ub = r->tbox + 6 * (size_t)u;
+            if (p[0] < ub[0] - r->tol || p[1] < ub[1] - r->tol || p[2] < ub[2] - r->tol ||
+                p[0] > ub[3] + r->tol || p[1] > ub[4] + r->tol || p[2] > ub[5] + r->tol)
+              continue;
+            if (in_list(old, nold, u)) continue;
+            const int *t = r->tri + 3 * (size_t)u;
+            ok = geom_tri_closest(p, r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
+                                  r->xyz + 3 * (size_t)t[2], q) <= t2;
+            if (ok) r->shint[si] = u;
+          }
+        }
+  }
+  return ok;
+}
+
+/* Whether replacing triangles old[0..nold) by nw[0..nnew) keeps every guarantee. The scratch
+ * vertex nv holds the moved/new position when a new triangle uses it. src[i] is the index in old
+ * of the triangle new triangle i replaces (its normal must not turn by 90 degrees or more), or -1
+ * for all of them. */
+static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew, const int *src)
+{
+  double blo[3] = {DBL_MAX, DBL_MAX, DBL_MAX}, bhi[3] = {-DBL_MAX, -DBL_MAX, -DBL_MAX};
+  double nbox[2 * MAXNEW][6]; /* new triangles' boxes, grown by tol */
+  if (!normals_ok(r, old, nold, nw, nnew, src)) return 0;
   if (!fold_ok(r, old, nold, nw, nnew)) return 0;
   for (int i = 0; i < nnew; i++) {
-    const int *t = nw[i];
     double lo[3], hi[3];
-    /* distance of the centroid and edge midpoints to the reference */
-    const double *P[3] = {r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
-                          r->xyz + 3 * (size_t)t[2]};
-    double cen[3];
-    for (int k = 0; k < 3; k++) cen[k] = (P[0][k] + P[1][k] + P[2][k]) / 3;
-    if (!sloc_within(r->loc, cen, r->tol)) return 0;
-    /* an edge that existed before, with both ends in place, was checked when it was made (or is
-     * the reference's own): only edges at the moved/new vertex S, or all for a flip */
-    for (int e = 0; e < 3; e++) {
-      if (!r->all_edges && t[e] != r->nv && t[(e + 1) % 3] != r->nv) continue;
-      double m[3];
-      for (int k = 0; k < 3; k++) m[k] = 0.5 * (P[e][k] + P[(e + 1) % 3][k]);
-      if (!sloc_within(r->loc, m, r->tol)) return 0;
-    }
-    /* exact intersection against live triangles nearby and the other new ones */
-    box_of(r, t, lo, hi);
+    if (!new_tri_ok(r, nw, i, old, nold, lo, hi)) return 0;
     for (int k = 0; k < 3; k++) {
       nbox[i][k] = lo[k] - r->tol;
       nbox[i][3 + k] = hi[k] + r->tol;
@@ -327,38 +431,6 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
       blo[k] = fmin(blo[k], lo[k]);
       bhi[k] = fmax(bhi[k], hi[k]);
     }
-    for (int j = 0; j < i; j++)
-      if (surf_tri_tri_v(r->xyz, t, nw[j])) return 0;
-    int c0[3], c1[3];
-    for (int k = 0; k < 3; k++) {
-      c0[k] = cell_idx(r, lo[k], k);
-      c1[k] = cell_idx(r, hi[k], k);
-    }
-    r->mark++;
-    for (int z = c0[2]; z <= c1[2]; z++)
-      for (int y = c0[1]; y <= c1[1]; y++)
-        for (int x = c0[0]; x <= c1[0]; x++) {
-          struct ivec *v =
-              &r->cell[(size_t)x + (size_t)r->n[0] * ((size_t)y + (size_t)r->n[1] * z)];
-          for (int a = 0; a < v->n; a++) {
-            int u = v->p[a];
-            if (r->tdead[u]) {
-              /* a dead triangle stays dead: its entry goes now rather than at the pass's rebuild
-               * (collapses leave cells holding several dead entries per live one) */
-              v->p[a--] = v->p[--v->n];
-              continue;
-            }
-            if (r->stamp[u] == r->mark) continue;
-            r->stamp[u] = r->mark;
-            /* stale entries of moved triangles are filtered by the box test */
-            const double *ul = r->tbox + 6 * (size_t)u, *uh = ul + 3;
-            if (ul[0] > hi[0] || ul[1] > hi[1] || ul[2] > hi[2] || uh[0] < lo[0] ||
-                uh[1] < lo[1] || uh[2] < lo[2])
-              continue;
-            if (in_list(old, nold, u)) continue;
-            if (surf_tri_tri_v(r->xyz, t, r->tri + 3 * (size_t)u)) return 0;
-          }
-        }
   }
   /* old triangles' region too: reference samples they covered must stay covered */
   for (int i = 0; i < nold; i++) {
@@ -373,7 +445,6 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
     c0[k] = cell_idx(r, blo[k] - r->tol, k);
     c1[k] = cell_idx(r, bhi[k] + r->tol, k);
   }
-  double t2 = r->tol * r->tol;
   for (int z = c0[2]; z <= c1[2]; z++)
     for (int y = c0[1]; y <= c1[1]; y++)
       for (int x = c0[0]; x <= c1[0]; x++) {
@@ -391,52 +462,7 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
             near_old = !(p[0] < ob[0] - r->tol || p[1] < ob[1] - r->tol || p[2] < ob[2] - r->tol ||
                          p[0] > ob[3] + r->tol || p[1] > ob[4] + r->tol || p[2] > ob[5] + r->tol);
           }
-          if (!near_old) continue;
-          double q[3]; /* closest point, unused: the distance decides */
-          int ok = 0;
-          for (int i = 0; i < nnew && !ok; i++) {
-            const int *t = nw[i];
-            if (p[0] < nbox[i][0] || p[1] < nbox[i][1] || p[2] < nbox[i][2] || p[0] > nbox[i][3] ||
-                p[1] > nbox[i][4] || p[2] > nbox[i][5])
-              continue;
-            ok = geom_tri_closest(p, r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
-                                  r->xyz + 3 * (size_t)t[2], q) <= t2;
-          }
-          /* else: any other live triangle near p; first the one found for p last time (a check
-           * near p usually finds the same one, and the answer is the same whichever it finds) */
-          int h = r->shint[si];
-          if (!ok && h >= 0 && !r->tdead[h] && !in_list(old, nold, h)) {
-            const int *t = r->tri + 3 * (size_t)h;
-            ok = geom_tri_closest(p, r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
-                                  r->xyz + 3 * (size_t)t[2], q) <= t2;
-          }
-          if (!ok) {
-            int d0[3], d1[3];
-            for (int k = 0; k < 3; k++) {
-              d0[k] = cell_idx(r, p[k] - r->tol, k);
-              d1[k] = cell_idx(r, p[k] + r->tol, k);
-            }
-            for (int zz = d0[2]; zz <= d1[2] && !ok; zz++)
-              for (int yy = d0[1]; yy <= d1[1] && !ok; yy++)
-                for (int xx = d0[0]; xx <= d1[0] && !ok; xx++) {
-                  const struct ivec *v = &r->cell[(size_t)xx + (size_t)r->n[0] *
-                                                                   ((size_t)yy + (size_t)r->n[1] * zz)];
-                  for (int a = 0; a < v->n && !ok; a++) {
-                    int u = v->p[a];
-                    if (r->tdead[u]) continue;
-                    const double *ub = r->tbox + 6 * (size_t)u;
-                    if (p[0] < ub[0] - r->tol || p[1] < ub[1] - r->tol || p[2] < ub[2] - r->tol ||
-                        p[0] > ub[3] + r->tol || p[1] > ub[4] + r->tol || p[2] > ub[5] + r->tol)
-                      continue;
-                    if (in_list(old, nold, u)) continue;
-                    const int *t = r->tri + 3 * (size_t)u;
-                    ok = geom_tri_closest(p, r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
-                                          r->xyz + 3 * (size_t)t[2], q) <= t2;
-                    if (ok) r->shint[si] = u;
-                  }
-                }
-          }
-          if (!ok) return 0;
+          if (near_old && !sample_covered(r, si, p, old, nold, nw, nnew, nbox)) return 0;
         }
       }
   return 1;

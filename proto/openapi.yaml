@@ -607,6 +607,32 @@ paths:
         "500": {$ref: "#/components/responses/Internal"}
         "503": {$ref: "#/components/responses/Unavailable"}
 
+  /api/v1/instances/{uid}:
+    parameters:
+      - {$ref: "#/components/parameters/SopUid"}
+    get:
+      tags: [query]
+      operationId: getInstance
+      summary: One instance as the index holds it (its series, number, position, spacing, orientation, file size and hash)
+      responses:
+        "200":
+          description: The instance.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/InstanceDetail"}
+        "400":
+          description: "`invalid_uid` (a malformed SOP Instance UID); `unknown_parameter`."
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - {$ref: "#/components/schemas/Error"}
+                  - {properties: {error: {properties: {code: {enum: [invalid_uid, unknown_parameter]}}}}}
+        "404": {$ref: "#/components/responses/UnknownInstance"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
   /api/v1/instances/{uid}/file:
     parameters:
       - {$ref: "#/components/parameters/SopUid"}
@@ -1399,6 +1425,24 @@ components:
         ImagePositionPatient: {type: array, nullable: true, items: {type: number}, minItems: 3, maxItems: 3}
         size: {type: integer, minimum: 0, description: bytes of the stored file}
         hash: {type: string, pattern: '^[0-9a-f]{32}([0-9a-f]{32})?$', description: the stored file's content hash (the file's ETag)}
+        url: {type: string, pattern: '^/api/v1/instances/[0-9.]+/file$'}
+    InstanceDetail:
+      type: object
+      additionalProperties: false
+      required: [SOPInstanceUID, SeriesInstanceUID, InstanceNumber, ImagePositionPatient, Rows, Columns, PixelSpacing,
+                 ImageOrientationPatient, size, hash, received_at, url]
+      properties:
+        SOPInstanceUID: {$ref: "#/components/schemas/Uid"}
+        SeriesInstanceUID: {$ref: "#/components/schemas/Uid"}
+        InstanceNumber: {type: integer, nullable: true}
+        ImagePositionPatient: {type: array, nullable: true, items: {type: number}, minItems: 3, maxItems: 3}
+        Rows: {type: integer, nullable: true}
+        Columns: {type: integer, nullable: true}
+        PixelSpacing: {type: array, nullable: true, items: {type: number}, minItems: 2, maxItems: 2, description: "null in rows indexed before schema version 5"}
+        ImageOrientationPatient: {type: array, nullable: true, items: {type: number}, minItems: 6, maxItems: 6, description: "null in rows indexed before schema version 5"}
+        size: {type: integer, minimum: 0}
+        hash: {type: string, pattern: '^[0-9a-f]{32}([0-9a-f]{32})?$'}
+        received_at: {$ref: "#/components/schemas/Timestamp"}
         url: {type: string, pattern: '^/api/v1/instances/[0-9.]+/file$'}
     InstanceList:
       type: object

@@ -74,6 +74,41 @@ int api_instances_list(const struct http_req *req, struct http_resp *resp)
   return http_json(resp, 200, o);
 }
 
+/* n numbers of "a\b..." as an array, or null. */
+static void add_numbers(cJSON *o, const char *key, const char *v, int n)
+{
+  double x[6];
+  if (n <= 6 && api_series_numbers(v, x, n)) cJSON_AddItemToObject(o, key, cJSON_CreateDoubleArray(x, n));
+  else cJSON_AddNullToObject(o, key);
+}
+
+int api_instances_get(const struct http_req *req, struct http_resp *resp)
+{
+  static const char *const known[] = {NULL};
+  const char *uid = http_param(req, "uid");
+  if (uid_check(uid) != 0)
+    return http_errorf(resp, 400, "invalid_uid", "malformed SOP Instance UID: %s", uid_reason(uid));
+  if (api_studies_known(req, resp, known)) return 0;
+  struct idx_inst in;
+  int rc = idx_instance_get(req->ctx->idx, uid, &in);
+  if (rc == TP_ENOENT) return http_errorf(resp, 404, "unknown_instance", "no such instance");
+  if (rc) return api_jobs_store_error(resp, rc, "instance");
+  cJSON *o = instance_json(&in);
+  if (!o) return http_error(resp, 500, "out of memory");
+  char buf[64];
+  cJSON_AddStringToObject(o, "SeriesInstanceUID", in.series_uid);
+  if (in.rows > 0) cJSON_AddNumberToObject(o, "Rows", (double)in.rows);
+  else cJSON_AddNullToObject(o, "Rows");
+  if (in.columns > 0) cJSON_AddNumberToObject(o, "Columns", (double)in.columns);
+  else cJSON_AddNullToObject(o, "Columns");
+  add_numbers(o, "PixelSpacing", in.pixel_spacing, 2);
+  add_numbers(o, "ImageOrientationPatient", in.image_orientation, 6);
+  api_jobs_time(in.received_at, buf, sizeof buf);
+  cJSON_AddStringToObject(o, "received_at", buf);
+  snprintf(resp->log_series, sizeof resp->log_series, "%s", in.series_uid);
+  return http_json(resp, 200, o);
+}
+
 int api_instances_file(const struct http_req *req, struct http_resp *resp)
 {
   static const char *const known[] = {NULL};

@@ -80,6 +80,7 @@ static const struct route routes[] = {
   {"GET", "/api/v1/studies/{uid}/series", api_studies_series, "study_series", HTTP_ROLE_READ},
   {"GET", "/api/v1/series/{uid}", api_series_get, "series", HTTP_ROLE_READ},
   {"GET", "/api/v1/series/{uid}/instances", api_instances_list, "instances", HTTP_ROLE_READ},
+  {"GET", "/api/v1/instances/{uid}", api_instances_get, "instance", HTTP_ROLE_READ},
   {"GET", "/api/v1/instances/{uid}/file", api_instances_file, "instance_file", HTTP_ROLE_READ},
   {"GET", "/api/v1/series/{uid}/report", api_report_get, "report", HTTP_ROLE_READ},
   {"GET", "/api/v1/schedule", api_schedule_get, "schedule", HTTP_ROLE_READ},

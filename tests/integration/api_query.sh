@@ -230,6 +230,21 @@ expect "$A/series/$UID_CT/instances" 200
 expect "$A/series/$UID_CT/instances?limit=0" 400
 expect "$A/series/$UID_CT/instances?sort=x" 400
 tp_log "ok: 20 instances by InstanceNumber with their positions, paged"
+SOP1=$(tp_dcm_tag "$MR/0001.dcm" 0008,0018)
+expect "$A/instances/$SOP1" 200
+"$TP_PY" - "$TP_TMP/body" "$MR/0001.dcm" "$UID_MR" <<'EOF' || tp_fail "one MR instance: $(cat "$TP_TMP/body")"
+import json, subprocess, sys
+o = json.load(open(sys.argv[1]))
+out = subprocess.run(["dcmdump", "-q", "+P", "0028,0030", "+P", "0020,0037", "+P", "0020,0032", "+P", "0020,0013", sys.argv[2]],
+                     capture_output=True, text=True).stdout.splitlines()
+val = lambda tag: [l.split("[")[1].split("]")[0] for l in out if l.startswith("(" + tag)][0]
+nums = lambda tag: [float(x) for x in val(tag).split("\\")]
+assert o["SeriesInstanceUID"] == sys.argv[3] and (o["Rows"], o["Columns"]) == (178, 142), o
+assert o["PixelSpacing"] == nums("0028,0030") and o["ImageOrientationPatient"] == nums("0020,0037"), o
+assert o["ImagePositionPatient"] == nums("0020,0032") and o["InstanceNumber"] == int(val("0020,0013")), o
+EOF
+expect "$A/instances/1.2.3.4.5" 404
+tp_log "ok: one instance with the attributes its file has"
 
 SRC=$CT/007.dcm
 SOP=$(tp_dcm_tag "$SRC" 0008,0018)

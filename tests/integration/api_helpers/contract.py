@@ -61,6 +61,7 @@ UNPROVOKED = {
     ("listStudySeries", "503"): "the index cannot be read",
     ("getSeries", "503"): "the index or the job queue cannot be read",
     ("listInstances", "503"): "the index cannot be read",
+    ("getInstance", "503"): "the index cannot be read",
     ("getReport", "503"): "the job queue cannot be read (result_replaced is provoked on the mask and the mesh)",
     ("getMetrics", "401"): "metrics_auth token (the walk's server has the default, none; api_auth.sh checks it)",
 }
@@ -470,6 +471,12 @@ def walk_query(w, ct, tiny):
     if len(r.json["instances"]) != 5 or not r.json["more"]:
         fail("a page of instances: %s" % r.json)
     w.call("instances ?limit=0", "GET", "/api/v1/series/%s/instances?limit=0" % ct, 400)
+    r = w.head_like_get("an instance", "/api/v1/instances/" + sop)
+    if r.json["SeriesInstanceUID"] != ct or r.json["size"] != size or r.json["Rows"] != 512:
+        fail("the instance: %s" % r.json)
+    w.call("an instance ?x=1", "GET", "/api/v1/instances/%s?x=1" % sop, 400)
+    w.call("a malformed instance UID", "GET", "/api/v1/instances/1.2.x", 400)
+    w.call("an unknown instance", "GET", "/api/v1/instances/1.2.3.4.5", 404)
     F = "/api/v1/instances/%s/file" % sop
     r = w.head_like_get("instance file", F)
     with open("%s/%s" % (w.a.data, path), "rb") as fh:
@@ -659,6 +666,7 @@ def walk(w):
                      "/api/v1/studies/{uid}/series": "/api/v1/studies/%s/series" % st_ct, "/api/v1/series/{uid}": S,
                      "/api/v1/series/{uid}/instances": S + "/instances",
                      "/api/v1/instances/{uid}/file": "/api/v1/instances/%s/file" % sop_ct,
+                     "/api/v1/instances/{uid}": "/api/v1/instances/" + sop_ct,
                      "/api/v1/series/{uid}/report": S + "/report?profile=ct-organ"})
     if set(concrete) != set(w.c.doc["paths"]):
         fail("the walk knows the paths %s, the yaml has %s" % (sorted(concrete), sorted(w.c.doc["paths"])))

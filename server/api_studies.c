@@ -251,22 +251,28 @@ static cJSON *multi(const char *v)
   return a;
 }
 
+/* Keys added as constants (cJSON_AddItemToObjectCS: not copied, not freed): the uncached study
+ * list builds 100 of these objects per request, and each copied key was an allocation. */
+static void add_str(cJSON *o, const char *key, const char *v) { cJSON_AddItemToObjectCS(o, key, cJSON_CreateString(v)); }
+static void add_num(cJSON *o, const char *key, double v) { cJSON_AddItemToObjectCS(o, key, cJSON_CreateNumber(v)); }
+
 static cJSON *study_json(const struct idx_study *s)
 {
   cJSON *o = cJSON_CreateObject();
   if (!o) return NULL;
   char url[128];
-  cJSON_AddStringToObject(o, "StudyInstanceUID", s->study_uid);
-  cJSON_AddStringToObject(o, "PatientID", s->patient_id);
-  cJSON_AddStringToObject(o, "PatientName", s->patient_name);
-  cJSON_AddStringToObject(o, "StudyDate", s->study_date);
-  cJSON_AddStringToObject(o, "StudyDescription", s->study_description);
-  cJSON_AddStringToObject(o, "AccessionNumber", s->accession_number);
-  cJSON_AddItemToObject(o, "ModalitiesInStudy", multi(s->modalities));
-  cJSON_AddNumberToObject(o, "NumberOfStudyRelatedSeries", (double)s->n_series);
-  cJSON_AddNumberToObject(o, "NumberOfStudyRelatedInstances", (double)s->n_instances);
-  snprintf(url, sizeof url, "/api/v1/studies/%s", s->study_uid);
-  cJSON_AddStringToObject(o, "url", url);
+  add_str(o, "StudyInstanceUID", s->study_uid);
+  add_str(o, "PatientID", s->patient_id);
+  add_str(o, "PatientName", s->patient_name);
+  add_str(o, "StudyDate", s->study_date);
+  add_str(o, "StudyDescription", s->study_description);
+  add_str(o, "AccessionNumber", s->accession_number);
+  cJSON_AddItemToObjectCS(o, "ModalitiesInStudy", multi(s->modalities));
+  add_num(o, "NumberOfStudyRelatedSeries", (double)s->n_series);
+  add_num(o, "NumberOfStudyRelatedInstances", (double)s->n_instances);
+  memcpy(url, "/api/v1/studies/", 16);
+  memcpy(url + 16, s->study_uid, strlen(s->study_uid) + 1);  /* a UID: at most 64 characters */
+  add_str(o, "url", url);
   return o;
 }
 

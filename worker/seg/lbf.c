@@ -589,6 +589,57 @@ static inline int unclamped(float f, float band) { return f > -band && f < band;
  * from snapshots taken before the stage, and unwritten planes are read where they are. Rows
  * whose voxels and 6-neighbour rows are all at the clamp (e->runc) are skipped: nothing there
  * can change (lbf.h). */
+/* stage 4: whether plane z has a row off the clamp in it or in a neighbour plane (rc: the
+ * current rows' chunk masks) */
+static inline int plane_needed(const uint64_t *rc, int z, int n1, int n2)
+{
+  for (int dz = -1; dz <= 1; dz++) {
+    if (z + dz < 0 || z + dz >= n2) continue;
+    const uint64_t *r = rc + (size_t)(z + dz) * n1;
+    for (int y = 0; y < n1; y++)
+      if (r[y]) return 1;
+  }
+  return 0;
+}
+
+/* stage 4, thread t's slab [lo, hi): plane z of each level set saved into buf[j][cur] before it
+ * is stepped in place, and P[j][0..2] the old planes z - 1, z, z + 1 (NULL outside the grid; the
+ * snapshot at the slab's ends; z - 1's saved copy when it was stepped) */
+static inline void old_planes(const struct eng *e, int t, int z, int lo, int hi, float *buf[2][2], int cur,
+                              int prev_saved, const float *P[2][3])
+{
+  int nls = e->nls, n2 = e->n[2];
+  size_t plane = (size_t)e->n[0] * e->n[1];
+  for (int j = 0; j < nls; j++) {
+    float *f = e->phi[j];
+    memcpy(buf[j][cur], f + (size_t)z * plane, sizeof(float) * plane);
+    P[j][1] = buf[j][cur];
+    if (z == 0) P[j][0] = NULL;
+    else if (z == lo) P[j][0] = e->snap + (((size_t)t * 2 + 0) * nls + j) * plane;
+    else P[j][0] = prev_saved ? buf[j][!cur] : f + (size_t)(z - 1) * plane;
+    if (z == n2 - 1) P[j][2] = NULL;
+    else if (z == hi - 1) P[j][2] = e->snap + (((size_t)t * 2 + 1) * nls + j) * plane;
+    else P[j][2] = f + (size_t)(z + 1) * plane;
+  }
+}
+
+/* stage 4: the chunks of row `row` (of the chunks m it may have moved) where some level set is
+ * now off the clamp; a chunk outside m was at the clamp and did not move */
+static inline uint64_t row_unclamped(const struct eng *e, uint64_t m, size_t row, float band)
+{
+  int cw = e->cw, n0 = e->n[0];
+  uint64_t u = 0;
+  for (uint64_t mm = m; mm; mm &= mm - 1) {
+    int b = __builtin_ctzll(mm), xc0 = b * cw, xc1 = xc0 + cw < n0 ? xc0 + cw : n0;
+    for (int j = 0; j < e->nls && !(u >> b & 1); j++) {
+      const float *f = e->phi[j] + row;
+      for (int x = xc0; x < xc1; x++)
+        if (unclamped(f[x], band)) { u |= 1ULL << b; break; }
+    }
+  }
+  return u;
+}
+
 static void stage_step(void *arg, int t, int nt)
 {
   struct eng *e = arg;
@@ -612,31 +663,13 @@ static void stage_step(void *arg, int t, int nt)
     for (int b = 0; b < 2; b++) buf[j][b] = e->pbuf + (((size_t)t * nls + j) * 2 + b) * plane;
   int cur = 0, prev_saved = 0; /* prev_saved: plane z - 1 was written, its old copy is buf[][!cur] */
   for (int z = lo; z < hi; z++) {
-    /* any row of this plane to do? */
-    int need = 0;
-    for (int dz = -1; dz <= 1 && !need; dz++) {
-      if (z + dz < 0 || z + dz >= n2) continue;
-      const uint64_t *r = rc_ + (size_t)(z + dz) * n1;
-      for (int y = 0; y < n1; y++)
-        if (r[y]) { need = 1; break; }
-    }
-    if (!need) {
+    if (!plane_needed(rc_, z, n1, n2)) {
       memset(rn + (size_t)z * n1, 0, sizeof *rn * (size_t)n1);
       prev_saved = 0;
       continue;
     }
     const float *P[2][3];
-    for (int j = 0; j < nls; j++) {
-      float *f = e->phi[j];
-      memcpy(buf[j][cur], f + (size_t)z * plane, sizeof(float) * plane);
-      P[j][1] = buf[j][cur];
-      if (z == 0) P[j][0] = NULL;
-      else if (z == lo) P[j][0] = e->snap + (((size_t)t * 2 + 0) * nls + j) * plane;
-      else P[j][0] = prev_saved ? buf[j][!cur] : f + (size_t)(z - 1) * plane;
-      if (z == n2 - 1) P[j][2] = NULL;
-      else if (z == hi - 1) P[j][2] = e->snap + (((size_t)t * 2 + 1) * nls + j) * plane;
-      else P[j][2] = f + (size_t)(z + 1) * plane;
-    }
+    old_planes(e, t, z, lo, hi, buf, cur, prev_saved, P);
     for (int y = 0; y < n1; y++) {
       size_t ri = (size_t)z * n1 + y;
       /* the chunks where this row or its 4 neighbour rows are off the clamp, grown by one
@@ -742,17 +775,7 @@ static void stage_step(void *arg, int t, int nt)
         }
       }
       if (e->rchg) e->rchg[ri] |= chg;
-      /* a chunk outside m was at the clamp and did not move */
-      uint64_t u = 0;
-      for (uint64_t mm = m; mm; mm &= mm - 1) {
-        int b = __builtin_ctzll(mm), xc0 = b * cw, xc1 = xc0 + cw < n0 ? xc0 + cw : n0;
-        for (int j = 0; j < nls && !(u >> b & 1); j++) {
-          const float *f = e->phi[j] + row;
-          for (int x = xc0; x < xc1; x++)
-            if (unclamped(f[x], band)) { u |= 1ULL << b; break; }
-        }
-      }
-      rn[ri] = u;
+      rn[ri] = row_unclamped(e, m, row, band);
     }
     cur = !cur;
     prev_saved = 1;

@@ -20,7 +20,7 @@
 #   the order tetrapacs, Orthanc, Orthanc, tetrapacs, a row the mean of its server's two runs; a
 #   route the server does not answer with 200 is "not available" in the table, not measured;
 # then tetrapacsd on a copy of its index extended by tp_idxfill to BENCH_PREFILL (1,000,000)
-#   instances, run beside the 20k server for the study list in the order 20k, 1M, 1M, 20k.
+#   instances, run beside the 20k server for the study list in the order 20k, 1M, 1M, 20k, twice.
 # BENCH_PERF=DIR records tetrapacsd with `perf record -g` during its first study-list run.
 # Prints per route and server requests/s, p50, p99, MB/s, the server's CPU per request, then the
 # ratios and the issue's bars. A benchmark, not a test: figures depend on the machine and its load.
@@ -255,18 +255,24 @@ measure() { # ROUTE SERVER PORT PID [TAG]: probe, warm up, measure into the arra
 
 n=$(tp_get "$TP20_HTTP" "$(tail -n1 "$P/studies_nc.tetrapacs")" | "$TP_PY" -c 'import json,sys; print(json.load(sys.stdin)["total"])' || echo -)
 [ "$n" = "$STUDIES" ] || tp_log "the uncached study list's query matches $n studies, not $STUDIES"
-# combine KEY_A KEY_B KEY: KEY's figures are the means of runs KEY_A and KEY_B (both measured)
+# combine KEY RUN_KEY...: KEY's figures are the means of the runs' (every run measured, else KEY is
+# "not available" with the first run's note); a run's errors noted with its number
 combine() {
-  local a=$1 b=$2 k=$3 x
-  if [ -z "${RPS[$a]:-}" ] || [ -z "${RPS[$b]:-}" ]; then NOTE[$k]=${NOTE[$a]:-${NOTE[$b]:-}}; return 0; fi
+  local k=$1 x r i; shift
+  for r in "$@"; do
+    [ -n "${RPS[$r]:-}" ] || { NOTE[$k]=${NOTE[$1]:-${NOTE[$r]:-}}; return 0; }
+  done
   for x in RPS P50 P99 MBS CPU; do
     local -n arr=$x
-    arr[$k]=$(awk -v a="${arr[$a]}" -v b="${arr[$b]}" -v f="$([ $x = P50 ] || [ $x = P99 ] || [ $x = MBS ] && echo '%.2f' || echo '%.0f')" \
-      'BEGIN {printf f, (a + b) / 2}')
+    arr[$k]=$(for r in "$@"; do echo "${arr[$r]}"; done | awk '{s += $1} END {printf "%.4f", s / NR}')
   done
+  RPS[$k]=$(printf '%.0f' "${RPS[$k]}"); CPU[$k]=$(printf '%.0f' "${CPU[$k]}")
   P50[$k]=$(printf '%.2f' "${P50[$k]}"); P99[$k]=$(printf '%.2f' "${P99[$k]}"); MBS[$k]=$(printf '%.1f' "${MBS[$k]}")
-  local n="${NOTE[$a]:+1st run ${NOTE[$a]}}${NOTE[$a]:+${NOTE[$b]:+; }}${NOTE[$b]:+2nd run ${NOTE[$b]}}"
-  [ -z "$n" ] || NOTE[$k]=$n
+  i=0
+  for r in "$@"; do
+    i=$((i + 1))
+    [ -z "${NOTE[$r]:-}" ] || NOTE[$k]="${NOTE[$k]:+${NOTE[$k]}; }run $i ${NOTE[$r]}"
+  done
 }
 # each route on both servers in the order tetrapacs, Orthanc, Orthanc, tetrapacs: each side's row is
 # the mean of its two runs, so that a drift of the shared machine's speed during the four cancels
@@ -276,14 +282,15 @@ for r in "${ROUTES[@]}"; do
   measure "$r" orthanc "$OR_HTTP" "$OR_PID" -a
   measure "$r" orthanc "$OR_HTTP" "$OR_PID" -b
   measure "$r" tetrapacs "$TP20_HTTP" "$TP20_PID" -b
-  combine "$r,tetrapacs-a" "$r,tetrapacs-b" "$r,tetrapacs"
-  combine "$r,orthanc-a" "$r,orthanc-b" "$r,orthanc"
+  combine "$r,tetrapacs" "$r,tetrapacs-a" "$r,tetrapacs-b"
+  combine "$r,orthanc" "$r,orthanc-a" "$r,orthanc-b"
   [ $r != studies ] || measure studies_nc tetrapacs "$TP20_HTTP" "$TP20_PID"
 done
 
 # --- tetrapacsd at PREFILL instances: a consistent copy of the 20k index (sqlite3 .backup of the
 # running server's), the same files (hard links), extended by tp_idxfill; the study list measured
-# beside the 20k server in the order 20k, 1M, 1M, 20k (a drift of the machine's speed cancels)
+# beside the 20k server in the order 20k, 1M, 1M, 20k, twice (a drift of the machine's speed that is
+# linear cancels, a step counts half as much as in one such round), the mean of each side's four
 kill -STOP "$OR_PID"  # Orthanc idles from here on: nothing of it runs beside the two tetrapacsd
 D1M=$TP_TMP/tp1m; mkdir -p "$D1M"
 sqlite3 "$DATA/index.sqlite" ".backup '$D1M/index.sqlite'"
@@ -294,12 +301,14 @@ tp_start_server "$D1M" --http-auth $AUTH --log-level warn
 TP1M_PID=$TP_SERVER_PID TP1M_HTTP=$TP_HTTP_PORT
 tp_log "tetrapacsd on $(tp_sql "$D1M" 'SELECT count(*) FROM instances') instances: pid $TP1M_PID, HTTP $TP1M_HTTP"
 cp "$P/studies.tetrapacs" "$P/studies.tetrapacs1M"
-measure studies tetrapacs "$TP20_HTTP" "$TP20_PID" -c
-measure studies tetrapacs1M "$TP1M_HTTP" "$TP1M_PID" -c
-measure studies tetrapacs1M "$TP1M_HTTP" "$TP1M_PID" -d
-measure studies tetrapacs "$TP20_HTTP" "$TP20_PID" -d
-combine studies,tetrapacs-c studies,tetrapacs-d studies,tetrapacs20k
-combine studies,tetrapacs1M-c studies,tetrapacs1M-d studies,tetrapacs1M
+for t in c d; do
+  measure studies tetrapacs "$TP20_HTTP" "$TP20_PID" -${t}1
+  measure studies tetrapacs1M "$TP1M_HTTP" "$TP1M_PID" -${t}1
+  measure studies tetrapacs1M "$TP1M_HTTP" "$TP1M_PID" -${t}2
+  measure studies tetrapacs "$TP20_HTTP" "$TP20_PID" -${t}2
+done
+combine studies,tetrapacs20k studies,tetrapacs-c1 studies,tetrapacs-c2 studies,tetrapacs-d1 studies,tetrapacs-d2
+combine studies,tetrapacs1M studies,tetrapacs1M-c1 studies,tetrapacs1M-c2 studies,tetrapacs1M-d1 studies,tetrapacs1M-d2
 for r in studies_nc series instance file; do cp "$P/$r.tetrapacs" "$P/$r.tetrapacs1M"; measure "$r" tetrapacs1M "$TP1M_HTTP" "$TP1M_PID"; done
 kill -CONT "$OR_PID"
 
@@ -346,7 +355,7 @@ row() { # KEY (route,server[tag]) LABEL
   row "studies,tetrapacs20k" "tetrapacs 20k"; row "studies,tetrapacs1M" "tetrapacs 1M"
   for r in studies_nc series instance file; do row "$r,tetrapacs1M" "tetrapacs 1M"; done
   echo "(CPU us/r: the server's user+system CPU per request during the row. Rows of both servers: the mean" \
-    "of two runs, tetrapacs, Orthanc, Orthanc, tetrapacs; 20k/1M study list: the mean of two runs, 20k, 1M, 1M, 20k;" \
+    "of two runs, tetrapacs, Orthanc, Orthanc, tetrapacs; 20k/1M study list: the mean of four runs, 20k, 1M, 1M, 20k, twice;" \
     "1M rows: an index of $(tp_sql "$D1M" 'SELECT count(*) FROM instances') instances; each run is logged above)"
   echo
   echo "ratios tetrapacs/Orthanc (requests/s; p99 Orthanc/tetrapacs):"
@@ -357,7 +366,8 @@ row() { # KEY (route,server[tag]) LABEL
   s20=${RPS[studies,tetrapacs20k]:-}
   s1m=${RPS[studies,tetrapacs1M]:-}
   r1m=$(ratio "$s1m" "$s20")
-  echo "  study list 1M/20k: $s1m / $s20 requests/s = $r1m"
+  echo "  study list 1M/20k: $s1m / $s20 requests/s = $r1m; server CPU per request" \
+    "$(ratio "${CPU[studies,tetrapacs1M]:-}" "${CPU[studies,tetrapacs20k]:-}")x"
   echo "  study list past the answer cache (studies_nc) 1M/20k:" \
     "$(ratio "${RPS[studies_nc,tetrapacs1M]:-}" "${RPS[studies_nc,tetrapacs]:-}"); against Orthanc at 20k:" \
     "$(ratio "${RPS[studies_nc,tetrapacs]:-}" "${RPS[studies,orthanc]:-}")x"

@@ -243,8 +243,8 @@ int cmd_meshinfo(int argc, char **argv)
   if (r.nonconforming == 0 && r.bad_index == 0) {
     brc = tetmesh_boundary(&m, &b);
     if (!brc) brc = surf_check(&b, &br, berr, sizeof berr);
-    else snprintf(berr, sizeof berr, "%s", tp_strerror(brc));
-  } else snprintf(berr, sizeof berr, "not extracted: the faces do not conform");
+    else tp_fail(berr, sizeof berr, brc, "%s", tp_strerror(brc));
+  } else tp_fail(berr, sizeof berr, brc, "not extracted: the faces do not conform");
   /* the stored min_dihedral array against a recomputation */
   double maxdiff = 0;
   int dih_ok = 1;

@@ -3,7 +3,11 @@
 #ifndef CMD_H
 #define CMD_H
 
+#include <cjson/cJSON.h>
+#include <stdio.h>
 #include <stdlib.h>
+
+#include "tp_err.h"
 
 int cmd_volume(int argc, char **argv);   /* cmd_volume.c: DICOM series -> NIfTI volume */
 int cmd_segment(int argc, char **argv);  /* cmd_segment.c: volume -> label mask */
@@ -21,6 +25,22 @@ static inline int cmd_parse_num(const char *s, double lo, double hi, double *out
   double v = strtod(s, &end);
   if (end == s || *end || !(v >= lo && v <= hi)) return -1;
   *out = v;
+  return 0;
+}
+
+/* The one way a command prints its result: j as one JSON line on stdout, then deleted (j NULL:
+ * out of memory while building it). Returns 0, or TP_ENOMEM after saying so on stderr as
+ * "tetrapacs-worker NAME: ...". */
+static inline int cmd_print_json(const char *name, cJSON *j)
+{
+  char *txt = j ? cJSON_PrintUnformatted(j) : NULL;
+  cJSON_Delete(j);
+  if (!txt) {
+    fprintf(stderr, "tetrapacs-worker %s: %s\n", name, tp_strerror(TP_ENOMEM));
+    return TP_ENOMEM;
+  }
+  printf("%s\n", txt);
+  free(txt);
   return 0;
 }
 

@@ -100,20 +100,12 @@ int cmd_mesh(int argc, char **argv)
     return tp_err_exit(rc);
   }
   cJSON *j = cJSON_CreateObject();
-  char *txt = NULL;
   if (j) {
     cJSON_AddStringToObject(j, "mask", in);
     pipe_mesh_json(j, &r);
     cJSON_AddNumberToObject(j, "t_read", t_read);
-    txt = cJSON_PrintUnformatted(j);
-    cJSON_Delete(j);
   }
-  if (!txt) {
-    fprintf(stderr, "tetrapacs-worker mesh: %s\n", tp_strerror(TP_ENOMEM));
-    return tp_err_exit(TP_ENOMEM);
-  }
-  printf("%s\n", txt);
-  free(txt);
+  if ((rc = cmd_print_json("mesh", j))) return tp_err_exit(rc);
   if (r.tetra.degraded) fprintf(stderr, "tetrapacs-worker mesh: degraded: %s\n", r.tetra.reason);
   return 0;
 }

@@ -95,20 +95,12 @@ int cmd_tetra(int argc, char **argv)
     return tp_err_exit(rc);
   }
   cJSON *j = cJSON_CreateObject();
-  char *txt = NULL;
   if (j) {
     cJSON_AddStringToObject(j, "surface", in);
     pipe_tetra_json(j, &r);
     cJSON_ReplaceItemInObject(j, "t_read_check", cJSON_CreateNumber(t_read + r.t_orient));
-    txt = cJSON_PrintUnformatted(j);
-    cJSON_Delete(j);
   }
-  if (!txt) {
-    fprintf(stderr, "tetrapacs-worker tetra: %s\n", tp_strerror(TP_ENOMEM));
-    return tp_err_exit(TP_ENOMEM);
-  }
-  printf("%s\n", txt);
-  free(txt);
+  if ((rc = cmd_print_json("tetra", j))) return tp_err_exit(rc);
   if (r.degraded) fprintf(stderr, "tetrapacs-worker tetra: degraded: %s\n", r.reason);
   return 0;
 }

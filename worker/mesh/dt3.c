@@ -76,12 +76,20 @@ static void *tet_alloc(void *old, size_t bytes)
   return p;
 }
 
+/* the capacity the tet and vertex arrays grow to from cap to hold need: from 64, doubling, by a
+ * quarter past 2^28 */
+static int next_cap(int cap, int need)
+{
+  int nc = cap ? cap : 64;
+  while (nc < need)
+    nc = nc < (1 << 28) ? nc * 2 : nc + nc / 4;
+  return nc;
+}
+
 int dt3_reserve(struct dt3 *d, int need)
 {
   if (need <= d->tcap) return 0;
-  int nc = d->tcap ? d->tcap : 64;
-  while (nc < need)
-    nc = nc < (1 << 28) ? nc * 2 : nc + nc / 4;
+  int nc = next_cap(d->tcap, need);
   int *tt = tet_alloc(d->tt, (size_t)nc * 8 * sizeof *tt);
   if (!tt) return TP_ENOMEM;
   d->tt = tt;
@@ -98,9 +106,7 @@ int dt3_reserve(struct dt3 *d, int need)
 static int grow_verts(struct dt3 *d, int need)
 {
   if (need <= d->vcap) return 0;
-  int nc = d->vcap ? d->vcap : 64;
-  while (nc < need)
-    nc = nc < (1 << 28) ? nc * 2 : nc + nc / 4;
+  int nc = next_cap(d->vcap, need);
   double *x = realloc(d->xyz, (size_t)nc * 3 * sizeof *x);
   if (!x) return TP_ENOMEM;
   d->xyz = x;

@@ -186,7 +186,7 @@ static int pick_peak(const struct sched_state *s, const struct jobq_job *v, size
     else if (aged != best_aged) better = aged;           /* aged jobs first: the starvation bound */
     else if (aged) better = older(j, &v[best]);
     else if (slack != best_slack) better = slack < best_slack;
-    else better = older(j, &v[best]);                   /* equal slack: the older */
+    else better = older(&v[best], j);                   /* equal slack: the newer (see sched.h) */
     if (better) { best = (int)i; best_aged = aged; best_slack = slack; }
   }
   return best;

@@ -178,8 +178,8 @@ static void least_slack_first(void **state)
   struct jobq_job v[3] = {job(1, JOBQ_AUTO, T0, "ct-bone"), job(2, JOBQ_AUTO, T0 + 10, "mr-brain"),
                           job(3, JOBQ_AUTO, T0 + 20, "ct-bone")};
   assert_int_equal(sched_pick(&s, v, 3), 1);
-  /* equal slack (same deadline and profile): the older first, whatever the order handed over */
-  struct jobq_job e[3] = {job(12, JOBQ_AUTO, T0 + 30, "ct-bone"), job(11, JOBQ_AUTO, T0 + 10, "ct-bone"),
+  /* equal slack (same deadline and profile): the newer first, whatever the order handed over */
+  struct jobq_job e[3] = {job(12, JOBQ_AUTO, T0 + 10, "ct-bone"), job(11, JOBQ_AUTO, T0 + 30, "ct-bone"),
                           job(13, JOBQ_AUTO, T0 + 20, "ct-bone")};
   assert_int_equal(sched_pick(&s, e, 3), 1);
   /* a job queued during the peak has the next peak (tomorrow's) as deadline: the pre-peak

@@ -91,6 +91,9 @@ extern "C" {
 #include "dcmtk/dcmtls/tlslayer.h"
 #include "dcmtk/oflog/oflog.h"
 
+#include <openssl/bio.h>
+#include <openssl/x509.h>
+
 #include <arpa/inet.h>
 #include <errno.h>
 #include <fcntl.h>
@@ -561,6 +564,31 @@ void end_slot(struct conn *c)
   pthread_mutex_unlock(&s->mu);
 }
 
+/* The subject of a TLS peer's certificate (RFC 2253, e.g. "CN=ct01,O=Hospital"), for the log;
+ * "" without one. */
+void peer_subject(T_ASC_Association *assoc, char *out, size_t n)
+{
+  *out = 0;
+  unsigned long len = DUL_getPeerCertificateLength(assoc->DULassociation);
+  if (len == 0 || len > 65536) return;
+  unsigned char *der = static_cast<unsigned char *>(malloc(len));
+  if (!der) return;
+  const unsigned char *p = der;
+  X509 *x = NULL;
+  BIO *b = NULL;
+  if (DUL_getPeerCertificate(assoc->DULassociation, der, len) == len && (x = d2i_X509(NULL, &p, (long)len)) &&
+      (b = BIO_new(BIO_s_mem()))) {
+    X509_NAME_print_ex(b, X509_get_subject_name(x), 0, XN_FLAG_RFC2253);
+    int k = BIO_read(b, out, (int)n - 1);
+    out[k > 0 ? k : 0] = 0;
+    for (char *q = out; *q; q++)
+      if (*q == '"' || (unsigned char)*q < 0x20) *q = '?';  /* the log's quoting */
+  }
+  BIO_free(b);
+  X509_free(x);
+  free(der);
+}
+
 /* Runs an accepted association to its end (released, aborted, timed out, broken); the caller
  * frees its slot. */
 void assoc_main(struct conn *c)
@@ -578,8 +606,12 @@ void assoc_main(struct conn *c)
     end = "failed";
     goto done;
   }
-  log_info("scp", "association accepted assoc=%lu calling=%s peer=%s%s contexts=%d", c->id, c->calling,
-           c->peer, c->tls ? " tls=1" : "", n_acc);
+  {
+    char cert[300] = "";
+    if (c->tls) peer_subject(assoc, cert, sizeof cert);
+    log_info("scp", "association accepted assoc=%lu calling=%s peer=%s%s%s%s%s contexts=%d", c->id, c->calling, c->peer,
+             c->tls ? " tls=1" : "", *cert ? " cert=\"" : "", cert, *cert ? "\"" : "", n_acc);
+  }
   for (;;) {
     T_ASC_PresentationContextID pres = 0;
     T_DIMSE_Message msg;

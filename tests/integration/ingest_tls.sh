@@ -8,8 +8,9 @@
 # port keeps working, the called AE title is checked, the allow-list applies, a silent TLS connection
 # is closed after the request timer. With dicom_tls_ca: the CA-signed client stores; a client without
 # a certificate and one with the rogue certificate are refused in the handshake, nothing stored; the
-# per-peer limit applies on the TLS port. A key that does not match the certificate, or a missing
-# certificate file, stops the start-up with the reason. TLS 1.2 and 1.3 are spoken, TLS 1.1 refused.
+# client certificate's subject is logged with the association; the per-peer limit applies on the
+# TLS port. A key that does not match the certificate, or a missing certificate file, stops the
+# start-up with the reason. TLS 1.2 and 1.3 are spoken, TLS 1.1 refused.
 set -euo pipefail
 . "$(dirname "$0")/../lib.sh"
 
@@ -92,6 +93,8 @@ grep -q "tls_port=$TLS_PORT tls_client_cert=required" "$TP_SERVER_LOG" || tp_fai
 storescu -xv "${CLIENT[@]}" -aec TETRAPACS 127.0.0.1 "$TLS_PORT" "${CT[@]:0:5}" > "$TP_TMP/store-ca" 2>&1 ||
   { tail -n 20 "$TP_TMP/store-ca"; tp_fail "storescu +tls with the CA-signed certificate failed"; }
 [ "$(n_rows "$DATA")" = 5 ] || tp_fail "CA-signed client: $(n_rows "$DATA") of 5 instances indexed"
+grep -q 'association accepted assoc=[0-9]* calling=STORESCU peer=127.0.0.1 tls=1 cert="CN=tp-test-client" ' "$TP_SERVER_LOG" ||
+  tp_fail "the client certificate's subject is not logged with the association"
 tp_log "ok: the CA-signed client stored 5 instances"
 if storescu -xv "${ANON[@]}" -aec TETRAPACS 127.0.0.1 "$TLS_PORT" "${CT[@]:5:1}" > "$TP_TMP/store-anon" 2>&1; then
   tp_fail "a client without a certificate stored with dicom_tls_ca set"

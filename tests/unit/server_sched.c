@@ -1,4 +1,4 @@
-/* Unit tests for server/sched.c: the reservation and its formula, prefetch only within W - r and
+/* Unit tests for server/sched.c (and the clock it reads, server/clock.c): the reservation and its formula, prefetch only within W - r and
  * only if it ends before the reservation grows, least slack first, on-demand never behind
  * prefetch (checked over many random states), aging (no starvation), fifo and priority orders. */
 #include <setjmp.h>
@@ -291,6 +291,54 @@ static void fifo_and_priority(void **state)
   assert_int_equal(sched_pick(&s, t, 2), 1);       /* equal times: the lower id */
 }
 
+/* The scheduler's clock: the virtual mapping (pure), --clock-start's forms and refusals, and a
+ * job's real queue time read on a virtual clock. */
+static void clock_mapping(void **state)
+{
+  (void)state;
+  struct clk c;
+  clk_init(&c, 1000, 0, 1);                       /* no start: the real clock */
+  assert_true(clk_map(&c, 1234.5) == 1234.5);
+  clk_init(&c, 1000, 1766300400, 60);             /* 2025-12-21T07:00:00Z at real 1000, 60x */
+  assert_true(clk_map(&c, 1000) == 1766300400);
+  assert_true(clk_map(&c, 1015) == 1766300400 + 900);   /* 15 s real = 15 min */
+  assert_true(clk_unmap(&c, 1766300400 + 3600) == 1060);
+  clk_init(&c, 1000, 0, 0);                       /* a speed <= 0 is 1 */
+  assert_true(c.speed == 1);
+  double t;
+  assert_int_equal(clk_parse_start("", &t), 0);
+  assert_true(t == 0);
+  assert_int_equal(clk_parse_start("1766300400", &t), 0);
+  assert_true(t == 1766300400);
+  assert_int_equal(clk_parse_start("1766300400.25", &t), 0);
+  assert_true(t == 1766300400.25);
+  assert_int_equal(clk_parse_start("2025-12-21T07:00:00Z", &t), 0);
+  assert_true(t == 1766300400);
+  assert_int_equal(clk_parse_start("2025-12-21T08:00:00+01:00", &t), 0);
+  assert_true(t == 1766300400);
+  assert_int_equal(clk_parse_start("2025-12-21T02:00-05:00", &t), 0);
+  assert_true(t == 1766300400);
+  assert_int_equal(clk_parse_start("2025-12-21 07:00:00.5Z", &t), 0);
+  assert_true(t == 1766300400.5);
+  const char *bad[] = {"2025-12-21T07:00:00", "2025-13-01T00:00Z", "2025-12-21", "tomorrow", "-5", "2025-12-21T07:00Zx"};
+  for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) assert_int_equal(clk_parse_start(bad[i], &t), TP_EINVAL);
+  /* a job queued 10 real seconds before now on a 60x clock waited 10 scheduler minutes */
+  struct sched_state s;
+  sched_state_init(&s, 2);
+  clk_init(&s.clk, 1000, T0, 60);
+  s.now = clk_map(&s.clk, 1100);
+  struct jobq_job j = job(1, JOBQ_AUTO, 1090, "ct-bone");
+  s.age_s = 600;                                  /* aged at exactly 10 scheduler minutes */
+  s.step0 = T0;
+  s.nsteps = SCHED_STEPS;
+  for (int i = 0; i < SCHED_STEPS; i++) { s.peak[i] = 1; s.upper[i] = 1e4; }
+  s.od_share = 1;
+  s.busy_prefetch = 1;                            /* r = 1 of 2 and one prefetch running: only aging admits */
+  assert_int_equal(sched_pick(&s, &j, 1), 0);
+  j.created_at = 1091;                            /* 9 minutes: not aged, held */
+  assert_int_equal(sched_pick(&s, &j, 1), -1);
+}
+
 int main(void)
 {
   const struct CMUnitTest tests[] = {
@@ -302,6 +350,7 @@ int main(void)
     cmocka_unit_test(on_demand_never_behind_prefetch),
     cmocka_unit_test(aging_no_starvation),
     cmocka_unit_test(fifo_and_priority),
+    cmocka_unit_test(clock_mapping),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -81,9 +81,12 @@ int peak_day_of(const struct peak_cfg *c, double t, struct peak_day *out)
   char old[256] = "";
   int had_old = 0;
   pthread_mutex_lock(&tz_mu);
-  if (c->tz[0]) {
-    const char *o = getenv("TZ");
-    if (o && strlen(o) < sizeof old) { strcpy(old, o); had_old = 1; }
+  /* the zone already in TZ (the server sets it once at start-up, before its threads): no
+   * setenv, which would race with getenv in other threads */
+  const char *cur = getenv("TZ");
+  int switch_tz = c->tz[0] && !(cur && !strcmp(cur, c->tz));
+  if (switch_tz) {
+    if (cur && strlen(cur) < sizeof old) { strcpy(old, cur); had_old = 1; }
     setenv("TZ", c->tz, 1);
   }
   tzset();
@@ -110,7 +113,7 @@ int peak_day_of(const struct peak_cfg *c, double t, struct peak_day *out)
     out->bin[i] = (unsigned char)((x.tm_hour * 60 + x.tm_min) / 15);
   }
 done:
-  if (c->tz[0]) {
+  if (switch_tz) {
     if (had_old) setenv("TZ", old, 1);
     else unsetenv("TZ");
     tzset();

@@ -27,7 +27,9 @@
  *
  * Pure C over plain structs: no I/O, no clock. The one global it touches is the C library's
  * time zone (TZ, tzset, localtime_r, mktime), taken under a mutex of this module for the few
- * conversions a day needs (peak_day_of); nothing else in tetrapacs uses local time. */
+ * conversions a day needs (peak_day_of), and left alone when TZ already names the zone (tetrapacsd
+ * sets it once at start-up, before any thread: no setenv while threads run); nothing else in
+ * tetrapacs uses local time. */
 #ifndef PEAK_H
 #define PEAK_H
 

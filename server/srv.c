@@ -34,6 +34,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/time.h>
+#include <time.h>
 #include <uv.h>
 
 struct srv {
@@ -314,6 +315,11 @@ int srv_run(const struct cfg *cfg)
   s.cfg = cfg;
   double started = now_s();
   log_set_level(cfg->log_level);
+  /* the call-peak model's zone, set before any thread starts (peak.h: no setenv later) */
+  if (cfg->timezone[0]) {
+    setenv("TZ", cfg->timezone, 1);
+    tzset();
+  }
   signal(SIGPIPE, SIG_IGN);  /* a peer that vanishes must not kill the server */
   log_info("main", "starting version=%s data_dir=%s dicom_port=%d http_port=%d aet=%s", TP_VERSION,
            cfg->data_dir, cfg->dicom_port, cfg->http_port, cfg->aet);

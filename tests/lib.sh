@@ -64,9 +64,12 @@ tp_start_server() {
   TP_HTTP_PORT=$(tp_free_port)
   TP_SERVER_LOG=$TP_TMP/server.$TP_DICOM_PORT.log
   mkdir -p "$data"
+  # an ASan worker maps terabytes of shadow memory: the job's address-space limit would kill it
+  local san=()
+  [ -n "${TP_SANITIZE:-}" ] && san=(--job-memory-mb 0)
   "$TP_BIN/tetrapacsd" --config "$TP_ROOT/deploy/tetrapacs.json" --data-dir "$data" \
     --dicom-bind 127.0.0.1 --http-bind 127.0.0.1 --dicom-port "$TP_DICOM_PORT" --http-port "$TP_HTTP_PORT" \
-    --http-auth none --auto-profile none "$@" \
+    --http-auth none --auto-profile none "${san[@]}" "$@" \
     > "$TP_SERVER_LOG" 2>&1 &
   TP_SERVER_PID=$!
   TP_PIDS+=("$TP_SERVER_PID")

@@ -8,4 +8,4 @@ command -v clang++-14 > /dev/null || tp_fail "clang++-14 (libFuzzer) not install
 TP_FUZZ_BUILD=$TP_BUILD/fuzz
 rm -rf "$TP_FUZZ_BUILD/artifacts"
 export TP_FUZZ_BUILD TP_SHARED
-tp_check "fuzz_dcm: 15 s under ASan/UBSan without a finding" bash "$TP_ROOT/tests/fuzz/run.sh" 15
+tp_check "fuzz_dcm: 15 s under ASan/UBSan without a finding" bash "$TP_ROOT/tests/fuzz/run.sh" 15 dcm

@@ -20,7 +20,8 @@
 #   the order tetrapacs, Orthanc, Orthanc, tetrapacs, a row the mean of its server's two runs; a
 #   route the server does not answer with 200 is "not available" in the table, not measured;
 # then tetrapacsd on a copy of its index extended by tp_idxfill to BENCH_PREFILL (1,000,000)
-#   instances, run beside the 20k server for the study list in the order 20k, 1M, 1M, 20k, twice.
+#   instances, run beside the 20k server for the study list in the order 20k, 1M, 1M, 20k,
+#   BENCH_1M_ROUNDS (4) times, BENCH_1M_DURATION (6) s each run.
 # BENCH_PERF=DIR records tetrapacsd with `perf record -g` during its first study-list run.
 # Prints per route and server requests/s, p50, p99, MB/s, the server's CPU per request, then the
 # ratios and the issue's bars. A benchmark, not a test: figures depend on the machine and its load.
@@ -34,6 +35,8 @@ CONNS=${BENCH_CONNS:-32}
 DUR=${BENCH_DURATION:-15}
 WARM=${BENCH_WARMUP:-3}
 PREFILL=${BENCH_PREFILL:-1000000}
+ROUNDS_1M=${BENCH_1M_ROUNDS:-4}
+DUR_1M=${BENCH_1M_DURATION:-6}
 CACHE=${BENCH_CACHE:-/tmp/tp-bench-api}
 ORTHANC=${TP_ORTHANC:-/usr/sbin/Orthanc}
 SERIES_PER_STUDY=4 PER_SERIES=50
@@ -289,8 +292,9 @@ done
 
 # --- tetrapacsd at PREFILL instances: a consistent copy of the 20k index (sqlite3 .backup of the
 # running server's), the same files (hard links), extended by tp_idxfill; the study list measured
-# beside the 20k server in the order 20k, 1M, 1M, 20k, twice (a drift of the machine's speed that is
-# linear cancels, a step counts half as much as in one such round), the mean of each side's four
+# beside the 20k server in the order 20k, 1M, 1M, 20k, BENCH_1M_ROUNDS (4) times with runs of
+# BENCH_1M_DURATION (6) s (a drift of the machine's speed that is linear within a round cancels),
+# the mean of each side's runs
 kill -STOP "$OR_PID"  # Orthanc idles from here on: nothing of it runs beside the two tetrapacsd
 D1M=$TP_TMP/tp1m; mkdir -p "$D1M"
 sqlite3 "$DATA/index.sqlite" ".backup '$D1M/index.sqlite'"
@@ -301,14 +305,20 @@ tp_start_server "$D1M" --http-auth $AUTH --log-level warn
 TP1M_PID=$TP_SERVER_PID TP1M_HTTP=$TP_HTTP_PORT
 tp_log "tetrapacsd on $(tp_sql "$D1M" 'SELECT count(*) FROM instances') instances: pid $TP1M_PID, HTTP $TP1M_HTTP"
 cp "$P/studies.tetrapacs" "$P/studies.tetrapacs1M"
-for t in c d; do
-  measure studies tetrapacs "$TP20_HTTP" "$TP20_PID" -${t}1
-  measure studies tetrapacs1M "$TP1M_HTTP" "$TP1M_PID" -${t}1
-  measure studies tetrapacs1M "$TP1M_HTTP" "$TP1M_PID" -${t}2
-  measure studies tetrapacs "$TP20_HTTP" "$TP20_PID" -${t}2
+# ROUNDS_1M rounds of short runs (DUR_1M s, 1 s of warm-up): the other work on a shared machine
+# changes its load within seconds, so many short alternations average it out better than few long
+runs20=() runs1m=()
+SAVE_DUR=$DUR SAVE_WARM=$WARM DUR=$DUR_1M WARM=1
+for ((t = 1; t <= ROUNDS_1M; t++)); do
+  measure studies tetrapacs "$TP20_HTTP" "$TP20_PID" -r${t}a
+  measure studies tetrapacs1M "$TP1M_HTTP" "$TP1M_PID" -r${t}a
+  measure studies tetrapacs1M "$TP1M_HTTP" "$TP1M_PID" -r${t}b
+  measure studies tetrapacs "$TP20_HTTP" "$TP20_PID" -r${t}b
+  runs20+=(studies,tetrapacs-r${t}a studies,tetrapacs-r${t}b) runs1m+=(studies,tetrapacs1M-r${t}a studies,tetrapacs1M-r${t}b)
 done
-combine studies,tetrapacs20k studies,tetrapacs-c1 studies,tetrapacs-c2 studies,tetrapacs-d1 studies,tetrapacs-d2
-combine studies,tetrapacs1M studies,tetrapacs1M-c1 studies,tetrapacs1M-c2 studies,tetrapacs1M-d1 studies,tetrapacs1M-d2
+DUR=$SAVE_DUR WARM=$SAVE_WARM
+combine studies,tetrapacs20k "${runs20[@]}"
+combine studies,tetrapacs1M "${runs1m[@]}"
 for r in studies_nc series instance file; do cp "$P/$r.tetrapacs" "$P/$r.tetrapacs1M"; measure "$r" tetrapacs1M "$TP1M_HTTP" "$TP1M_PID"; done
 kill -CONT "$OR_PID"
 
@@ -343,7 +353,7 @@ row() { # KEY (route,server[tag]) LABEL
 {
   echo
   echo "bench-api $(date -u '+%Y-%m-%d %H:%M UTC') on $(hostname), $(nproc) cores (load average at the start $LOAD0, at the end $(cut -d' ' -f1-3 /proc/loadavg));" \
-    "$N_INST instances in $STUDIES studies in each server; wrk -t$THREADS -c$CONNS ${DUR}s per row, loopback;" \
+    "$N_INST instances in $STUDIES studies in each server; wrk -t$THREADS -c$CONNS ${DUR}s per run (20k/1M: ${DUR_1M}s), loopback;" \
     "tetrapacsd auth $AUTH, Orthanc $("$ORTHANC" --version | head -n1 | cut -d' ' -f2)"
   printf "$ROW" route server request requests/s 'p50 ms' 'p99 ms' 'MB/s' 'CPU us/r'
   printf '|%s|%s|%s|%s|%s|%s|%s|%s|\n' ------------ --------------- ------------------------------------------------------ \
@@ -355,7 +365,7 @@ row() { # KEY (route,server[tag]) LABEL
   row "studies,tetrapacs20k" "tetrapacs 20k"; row "studies,tetrapacs1M" "tetrapacs 1M"
   for r in studies_nc series instance file; do row "$r,tetrapacs1M" "tetrapacs 1M"; done
   echo "(CPU us/r: the server's user+system CPU per request during the row. Rows of both servers: the mean" \
-    "of two runs, tetrapacs, Orthanc, Orthanc, tetrapacs; 20k/1M study list: the mean of four runs, 20k, 1M, 1M, 20k, twice;" \
+    "of two runs, tetrapacs, Orthanc, Orthanc, tetrapacs; 20k/1M study list: the mean of $((2 * ROUNDS_1M)) runs, 20k, 1M, 1M, 20k, $ROUNDS_1M times;" \
     "1M rows: an index of $(tp_sql "$D1M" 'SELECT count(*) FROM instances') instances; each run is logged above)"
   echo
   echo "ratios tetrapacs/Orthanc (requests/s; p99 Orthanc/tetrapacs):"

@@ -55,11 +55,16 @@ TOOLS       := $(patsubst tests/tools/%,$(BUILD)/tools/%,$(basename $(TOOLS_SRC)
 PRELOADS    := $(patsubst tests/preload/%.c,$(BUILD)/tools/%.so,$(wildcard tests/preload/*.c))
 
 BINS := $(BUILD)/bin/tetrapacsd $(BUILD)/bin/tetrapacs-worker
+# The web viewer (docs/viewer.md): bundled by esbuild from viewer/ into $(BUILD)/viewer, beside
+# bin/ (tetrapacsd's default viewer_dir). Part of all only when npm and viewer/node_modules exist
+# (deploy/install-deps.sh runs npm ci), so a build without node still builds the C programs.
+VIEWER_SRC := $(wildcard viewer/src/*) viewer/build.mjs viewer/package-lock.json
+VIEWER     := $(if $(and $(shell command -v npm 2>/dev/null),$(wildcard viewer/node_modules)),$(BUILD)/viewer/index.html)
 GEN  := $(BUILD)/gen/tp_err_gen.h
 
 .PHONY: all run test bench bench-ingest bench-volume bench-seg bench-mesh bench-service bench-api sanitize valgrind fuzz \
         deps deps-ok clean docs
-all: $(BINS) $(UNIT_SERVER) $(UNIT_WORKER) $(TOOLS) $(PRELOADS) proto/errors.md
+all: $(BINS) $(UNIT_SERVER) $(UNIT_WORKER) $(TOOLS) $(PRELOADS) proto/errors.md $(VIEWER)
 
 $(BUILD)/gen/tp_err_gen.h: proto/errors.def proto/gen-errors.sh
 	@mkdir -p $(@D)
@@ -114,6 +119,11 @@ $(BUILD)/tools/%: $(BUILD)/obj/tests/tools/%.o $(PROTO_OBJ)
 $(BUILD)/tools/%.so: tests/preload/%.c
 	@mkdir -p $(@D)
 	$(CC) $(CFLAGS) -fPIC -shared -o $@ $< -ldl
+
+$(BUILD)/viewer/index.html: $(VIEWER_SRC)
+	cd viewer && node build.mjs $(abspath $(BUILD))/viewer
+
+viewer: $(BUILD)/viewer/index.html
 
 deps:
 	bash deploy/install-deps.sh

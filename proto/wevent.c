@@ -20,7 +20,7 @@ static const char *const kind_names[] = {"start", "stage", "progress", "stage_do
                                          "result", "error"};
 static const char *const stage_names[] = {"volume", "segment", "surface", "remesh", "tetrahedra",
                                           "check", "write", NULL};
-static const char *const file_kinds[] = {"mask", "mesh", "report", NULL};
+static const char *const file_kinds[] = {"mask", "mesh", "report", "volume", NULL};
 
 const char *wevent_kind_name(enum wevent_kind k)
 {

@@ -34,7 +34,7 @@ enum wevent_kind { WEV_START, WEV_STAGE, WEV_PROGRESS, WEV_STAGE_DONE, WEV_WARNI
 #define WEVENT_LINE_MAX 65536   /* a longer line is a protocol error */
 
 struct wevent_file {
-  char kind[16];    /* "mask" | "mesh" | "report" */
+  char kind[16];    /* "mask" | "mesh" | "report" | "volume" */
   char name[64];    /* plain file name inside output_dir */
   int64_t size;     /* bytes */
   char hash[33];    /* XXH3-128, hex */

@@ -72,7 +72,8 @@ static int scan_result(void *arg, const struct jobq_result *r)
 
 static const char *file_route(const char *kind)
 {
-  return strcmp(kind, "mask") == 0 ? "mask" : strcmp(kind, "mesh") == 0 ? "mesh" : NULL;
+  return strcmp(kind, "mask") == 0 ? "mask" : strcmp(kind, "mesh") == 0 ? "mesh"
+         : strcmp(kind, "volume") == 0 ? "volume" : NULL;
 }
 
 static cJSON *result_json(const struct jobq_result *r)
@@ -187,10 +188,10 @@ static int serve(const struct http_req *req, struct http_resp *resp, const char 
     const struct jobq_file *f = &r.files[k];
     if (strcmp(f->kind, kind) != 0) continue;
     char name[160];
-    int mask = strcmp(kind, "mask") == 0;
-    snprintf(name, sizeof name, "%s_%s_%s", uid, profile, mask ? "mask.nii.gz" : "mesh.vtu");
+    int nii = strcmp(kind, "mesh") != 0; /* mask and volume are .nii.gz */
+    snprintf(name, sizeof name, "%s_%s_%s.%s", uid, profile, kind, nii ? "nii.gz" : "vtu");
     struct http_file hf = {f->path, f->size, f->hash, r.created_at,
-                           mask ? "application/gzip" : "application/vnd.vtk.vtu", name};
+                           nii ? "application/gzip" : "application/vnd.vtk.vtu", name};
     if (r.stale) http_header_add(resp, "X-Tetrapacs-Stale", "1");
     if (r.degraded) http_header_add(resp, "X-Tetrapacs-Degraded", "1");
     metrics_result_served(kind, "ready");
@@ -229,3 +230,4 @@ static int serve(const struct http_req *req, struct http_resp *resp, const char 
 
 int api_results_mask(const struct http_req *req, struct http_resp *resp) { return serve(req, resp, "mask"); }
 int api_results_mesh(const struct http_req *req, struct http_resp *resp) { return serve(req, resp, "mesh"); }
+int api_results_volume(const struct http_req *req, struct http_resp *resp) { return serve(req, resp, "volume"); }

@@ -81,6 +81,8 @@ static const struct key keys[] = {
   {"reserve_beta", "--reserve-beta", K_DBL, OFF(reserve_beta), 0, 0, 10000},
   {"clock_start", "--clock-start", K_STR, OFF(clock_start), 64, 0, 0},
   {"clock_speed", "--clock-speed", K_DBL, OFF(clock_speed), 0, 1, 10000000},
+  /* the web viewer's files (docs/viewer.md) */
+  {"viewer_dir", "--viewer-dir", K_STR, OFF(viewer_dir), 4096, 0, 0},
 };
 #define NKEYS (sizeof keys / sizeof keys[0])
 
@@ -109,6 +111,7 @@ const char *cfg_usage(void)
          "                  [--policy peak-aware|fifo|priority] [--timezone ZONE] [--holidays D,D...]\n"
          "                  [--model-prior-weight X] [--model-half-life-days X] [--model-daily-calls X]\n"
          "                  [--reserve-beta X] [--clock-start ISO8601|UNIX_S] [--clock-speed K]\n"
+         "                  [--viewer-dir DIR]\n"
          "Flags override the JSON config (default " CFG_DEFAULT_FILE " if it exists).\n";
 }
 

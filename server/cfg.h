@@ -104,6 +104,7 @@ struct cfg {
   double reserve_beta;                /* 1.5: r = ceil(a + beta sqrt(a)) */
   char clock_start[64];               /* "": real time; else the virtual clock's start (ISO 8601 / Unix s) */
   double clock_speed;                 /* 1: virtual seconds per real second */
+  char viewer_dir[4096];              /* the web viewer's files; "" = ../viewer beside tetrapacsd's bin/ */
 };
 
 /* Built-in defaults (the values of deploy/tetrapacs.json). */

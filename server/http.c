@@ -31,6 +31,7 @@
 #include "api_schedule.h"
 #include "api_series.h"
 #include "api_studies.h"
+#include "api_viewer.h"
 #include "jobq.h"
 #include "log.h"
 #include "metrics.h"
@@ -71,6 +72,7 @@ static const struct route routes[] = {
   {"GET", "/api/v1/series/{uid}/results", api_results_get, "results", HTTP_ROLE_READ},
   {"GET", "/api/v1/series/{uid}/mask", api_results_mask, "mask", HTTP_ROLE_READ},
   {"GET", "/api/v1/series/{uid}/mesh", api_results_mesh, "mesh", HTTP_ROLE_READ},
+  {"GET", "/api/v1/series/{uid}/volume", api_results_volume, "volume", HTTP_ROLE_READ},
   {"GET", "/api/v1/jobs", api_jobs_list, "jobs", HTTP_ROLE_READ},
   {"GET", "/api/v1/jobs/{id}", api_jobs_get, "jobs", HTTP_ROLE_READ},
   {"DELETE", "/api/v1/jobs/{id}", api_jobs_delete, "jobs", HTTP_ROLE_ADMIN},
@@ -84,6 +86,9 @@ static const struct route routes[] = {
   {"GET", "/api/v1/instances/{uid}/file", api_instances_file, "instance_file", HTTP_ROLE_READ},
   {"GET", "/api/v1/series/{uid}/report", api_report_get, "report", HTTP_ROLE_READ},
   {"GET", "/api/v1/schedule", api_schedule_get, "schedule", HTTP_ROLE_READ},
+  /* the web viewer's files (no patient data: its API calls carry the token) */
+  {"GET", "/", api_viewer_index, "viewer", HTTP_ROLE_OPEN},
+  {"GET", "/assets/{name}", api_viewer_asset, "viewer", HTTP_ROLE_OPEN},
 };
 #define NROUTES (sizeof routes / sizeof routes[0])
 
@@ -750,7 +755,7 @@ static void peer_of(struct MHD_Connection *c, char *buf, size_t n)
  * job queue they answer 503. */
 static int needs_queue(const char *log)
 {
-  static const char *const names[] = {"jobs", "results", "mask", "mesh"};
+  static const char *const names[] = {"jobs", "results", "mask", "mesh", "volume"};
   for (size_t i = 0; log && i < sizeof names / sizeof names[0]; i++)
     if (strcmp(log, names[i]) == 0) return 1;
   return 0;

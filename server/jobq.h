@@ -44,7 +44,7 @@ struct jobq_job {
 
 /* One file of a result. */
 struct jobq_file {
-  char kind[16];     /* "mask" | "mesh" | "report" */
+  char kind[16];     /* "mask" | "mesh" | "report" | "volume" */
   char path[512];    /* relative to the data directory: results/<series>/<profile>/<name> */
   int64_t size;
   char hash[33];     /* XXH3-128 hex */

@@ -42,10 +42,11 @@
 #include "wevent.h"
 
 #define SPEC_MAX (16 << 20) /* bytes of JOB.json */
-#define NOUT 3              /* mask, mesh, report */
+#define NOUT 4              /* mask, mesh, report, volume */
 
-static const char *const out_names[NOUT] = {"mask.nii.gz", "mesh.vtu", "report.json"};
-static const char *const out_kinds[NOUT] = {"mask", "mesh", "report"};
+/* volume: the series as loaded (the viewer's slices under the mask; GET .../volume) */
+static const char *const out_names[NOUT] = {"mask.nii.gz", "mesh.vtu", "report.json", "volume.nii.gz"};
+static const char *const out_kinds[NOUT] = {"mask", "mesh", "report", "volume"};
 
 /* The temporaries, for the signal handler: fixed arrays so that unlink needs no allocation. */
 static char tmp_paths[NOUT][PATH_MAX];
@@ -514,7 +515,8 @@ static cJSON *job_report(const struct run *r, const struct pipe_segment_opts *so
     pipe_tetra_json(c, &mrep->tetra);
   }
   cJSON *fj = cJSON_AddArrayToObject(report, "files");
-  for (int i = 0; i < nout; i++) {
+  for (int i = 0; i < NOUT; i++) {
+    if (i == 2 || (i < 2 && i >= nout)) continue; /* not the report itself; the volume always */
     cJSON *e = cJSON_CreateObject();
     cJSON_AddStringToObject(e, "kind", out_kinds[i]);
     cJSON_AddStringToObject(e, "name", out_names[i]);
@@ -567,7 +569,9 @@ static int publish(const struct jobspec *js, char *err, size_t errlen)
   for (int i = 0; i < NOUT; i++) snprintf(final[i], sizeof final[i], "%s/%s", js->output_dir, out_names[i]);
   if (unlink(final[2]) && errno != ENOENT) return tp_fail(err, errlen, TP_EIO, "%s: %s", final[2], strerror(errno));
   if ((rc = sync_dir(js->output_dir, err, errlen))) return rc;
-  for (int i = 0; i < NOUT; i++) { /* mask, mesh, then report */
+  static const int order[NOUT] = {0, 1, 3, 2};
+  for (int k = 0; k < NOUT; k++) { /* mask, mesh, volume, then report */
+    int i = order[k];
     if (!tmp_live[i]) continue;
     if (rename(tmp_paths[i], final[i])) return tp_fail(err, errlen, TP_EIO, "rename to %s: %s", final[i], strerror(errno));
     tmp_live[i] = 0;
@@ -642,6 +646,7 @@ int cmd_run(int argc, char **argv)
   so.inputs = inputs;
   so.ninputs = (int)js.nfiles;
   so.threads = js.threads;
+  so.volume_path = tmp_paths[3];
   so.progress = (struct pipe_progress){on_progress, &R};
   struct pipe_mesh_opts mo;
   pipe_mesh_opts_default(&mo);
@@ -659,6 +664,7 @@ int cmd_run(int argc, char **argv)
   signal(SIGTERM, on_signal);
   signal(SIGINT, on_signal);
 
+  tmp_live[3] = 1;
   if ((rc = pipe_segment(&so, &m, srep, err, sizeof err))) goto fail;
   if (srep->from_nifti || strcmp(srep->series.series_uid, js.series_uid)) {
     /* the files are not the series the server meant (or not DICOM at all): nothing is written */
@@ -680,7 +686,8 @@ int cmd_run(int argc, char **argv)
 
   /* write: every output under its temporary name, fsynced and hashed */
   on_progress(&R, "write", 0);
-  if ((rc = seal(tmp_paths[0], &files[0], err, sizeof err))) goto fail;
+  if ((rc = seal(tmp_paths[0], &files[0], err, sizeof err)) || (rc = seal(tmp_paths[3], &files[3], err, sizeof err)))
+    goto fail;
   nout = 1;
   if (meshing) {
     tmp_live[1] = 1;

@@ -195,6 +195,10 @@ int pipe_segment(const struct pipe_segment_opts *o, struct mask *out, struct pip
   if (rc) goto fail;
   memcpy(r->dim, img.dim, sizeof r->dim);
   vol_mat_copy(r->ijk_to_lps, img.ijk_to_lps);
+  /* the volume as loaded, before the profile's preprocessing: what a viewer shows under the mask */
+  if (o->volume_path &&
+      (rc = nii_write_volume(o->volume_path, &img, nii_fits_int16(&img) ? NII_INT16 : NII_FLOAT32, err, errlen)))
+    goto fail;
   double t1 = clock_now();
   r->t_volume = t1 - t0;
   tell(&o->progress, "volume", 1);

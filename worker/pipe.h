@@ -76,6 +76,8 @@ struct pipe_segment_opts {
                                   LBF use this many threads; 0: those modules' defaults */
   struct seg_opts seg;         /* seg_opts_default, then the profile and its parameters */
   const char *out_path;        /* mask NIfTI to write, NULL: none */
+  const char *volume_path;     /* the loaded volume as NIfTI too (int16 when its values fit, else
+                                  float32; before segmenting), NULL: none */
   struct pipe_progress progress;
 };
 

@@ -1,5 +1,6 @@
-/* cmd: the worker's subcommands. Each parses its own arguments, calls the engine modules and
- * returns the process exit status (tp_err_exit() of the error, 0 on success). */
+/* cmd: the worker's subcommands. Each parses its arguments with the one option parser (cli.h),
+ * calls the engine modules, prints one JSON result object on stdout and returns the process exit
+ * status (tp_err_exit() of the error, 0 on success). */
 #ifndef CMD_H
 #define CMD_H
 
@@ -16,17 +17,6 @@ int cmd_mesh(int argc, char **argv);     /* cmd_mesh.c: mask -> tetrahedral mesh
 int cmd_tetra(int argc, char **argv);    /* cmd_tetra.c: closed surface (OFF) -> tetrahedral mesh */
 int cmd_meshinfo(int argc, char **argv); /* cmd_mesh.c: VTU -> counts, quality, validity */
 int cmd_run(int argc, char **argv);      /* cmd_run.c: one job of the server (JOB.json) */
-
-/* Parses a whole-string number within [lo, hi] into *out; returns 0, or -1 (and leaves *out) when
- * the string is empty, has trailing characters or lies outside the range. */
-static inline int cmd_parse_num(const char *s, double lo, double hi, double *out)
-{
-  char *end;
-  double v = strtod(s, &end);
-  if (end == s || *end || !(v >= lo && v <= hi)) return -1;
-  *out = v;
-  return 0;
-}
 
 /* The one way a command prints its result: j as one JSON line on stdout, then deleted (j NULL:
  * out of memory while building it). Returns 0, or TP_ENOMEM after saying so on stderr as

@@ -1,6 +1,7 @@
 /* cmd_mesh: `tetrapacs-worker mesh MASK.nii[.gz] -o OUT.vtu [options]` (label mask -> surface ->
  * remeshed surface -> constrained Delaunay tetrahedral mesh -> VTU) and `tetrapacs-worker meshinfo
- * OUT.vtu` (counts, volume, quality histograms and the validity checks of a mesh file).
+ * OUT.vtu` (counts, volume, quality histograms and the validity checks of a mesh file, as JSON,
+ * or as text with --text).
  *
  * mesh: nii_read_mask, then pipe_mesh (pipe.h: mc_extract -> surf_check -> remesh to --edge-mm
  * within 0.45 voxel of it -> surf_check -> cdt_mesh_surface -> tetmesh_check (positive,
@@ -10,6 +11,7 @@
  * stdout. Coordinates are LPS mm. */
 #include <cjson/cJSON.h>
 #include <math.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -17,6 +19,7 @@
 
 #include "clock.h"
 #include "cdt.h"
+#include "cli.h"
 #include "cmd.h"
 #include "nii.h"
 #include "off.h"
@@ -27,65 +30,68 @@
 #include "tp_err.h"
 #include "vtu.h"
 
-static void usage_mesh(FILE *f)
-{
-  fprintf(f,
-          "usage: tetrapacs-worker mesh MASK.nii[.gz] -o OUT.vtu [--label N] [--edge-mm H]\n"
-          "         [--radius-edge Q] [--min-dihedral D] [--max-steiner N] [--surface-out S.off[.gz]]\n"
-          "  --label N          mesh the voxels equal to N (default 0: every non-zero voxel)\n"
-          "  --edge-mm H        remesh the surface to edge length H mm (default 2 x the smallest\n"
-          "                     voxel spacing; 0 keeps the marching-tetrahedra surface)\n"
-          "  --radius-edge Q    refine tetrahedra above this circumradius/shortest edge (default 2)\n"
-          "  --min-dihedral D   sliver elimination target, degrees (default 18)\n"
-          "  --max-steiner N    cap on added points (default 20 x surface vertices); a quality\n"
-          "                     stage that reaches it leaves the mesh without it (\"degraded\")\n"
-          "  --surface-out S    also write the surface that was meshed (OFF; .gz compresses)\n"
-          "Points are patient LPS millimetres. Prints one JSON line of figures.\n");
-}
+enum { M_OUT = 256, M_LABEL, M_EDGE, M_RADIUS_EDGE, M_MIN_DIH, M_MAX_STEINER, M_SURFACE_OUT };
+
+static const struct cli_opt mesh_opts_table[] = {
+  {M_OUT, "output", 'o', "OUT.vtu", "the tetrahedral mesh (VTK XML unstructured grid)", 1},
+  {M_LABEL, "label", 0, "N", "mesh the voxels equal to N (default 0: every non-zero voxel)", 0},
+  {M_EDGE, "edge-mm", 0, "H", "remesh the surface to edge length H mm (default 2 x the smallest\n"
+                             "voxel spacing; 0 keeps the marching-tetrahedra surface)", 0},
+  {M_RADIUS_EDGE, "radius-edge", 0, "Q", "refine tetrahedra above this circumradius/shortest edge (default 2)", 0},
+  {M_MIN_DIH, "min-dihedral", 0, "D", "sliver elimination target, degrees (default 18)", 0},
+  {M_MAX_STEINER, "max-steiner", 0, "N", "cap on added points (default 20 x surface vertices); a quality\n"
+                                        "stage that reaches it leaves the mesh without it (\"degraded\")", 0},
+  {M_SURFACE_OUT, "surface-out", 0, "S.off[.gz]", "also write the surface that was meshed (OFF; .gz compresses)", 0},
+  {0, NULL, 0, NULL, NULL, 0},
+};
+
+static const struct cli_cmd mesh_cmd = {
+  "mesh", "MASK.nii[.gz]", "  MASK                      a label mask (NIfTI, integer values 0..255)\n", mesh_opts_table,
+  "Points are patient LPS millimetres. Prints one JSON object of figures on stdout.\n",
+};
+
+static const char *const mesh_stages[] = {"surface", "remesh", "tetrahedra", "check", "write"};
 
 int cmd_mesh(int argc, char **argv)
 {
-  const char *in = NULL;
   double v;
   struct pipe_mesh_opts o;
+  struct cli c;
+  int id;
   pipe_mesh_opts_default(&o);
-  for (int i = 1; i < argc; i++) {
-    const char *a = argv[i];
-    if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
-      usage_mesh(stdout);
-      return 0;
-    } else if (!strcmp(a, "-o") && i + 1 < argc) o.out_path = argv[++i];
-    else if (!strcmp(a, "--label") && i + 1 < argc) {
-      if (cmd_parse_num(argv[++i], 0, 255, &v) || v != floor(v)) goto badarg;
-      o.label = (int)v;
-    } else if (!strcmp(a, "--edge-mm") && i + 1 < argc) {
-      if (cmd_parse_num(argv[++i], 0, 1000, &v)) goto badarg;
+  cli_init(&c, &mesh_cmd, argc, argv);
+  while ((id = cli_next(&c)) > 0) {
+    switch (id) {
+    case M_OUT: o.out_path = c.val; break;
+    case M_LABEL:
+      if (cli_int(c.val, 0, 255, &o.label)) return cli_bad_value(&c, "a label 0..255");
+      break;
+    case M_EDGE:
+      if (cli_num(c.val, 0, 1000, &v)) return cli_bad_value(&c, "0..1000 mm");
       o.edge_mm = v;
-    } else if (!strcmp(a, "--radius-edge") && i + 1 < argc) {
-      if (cmd_parse_num(argv[++i], 0, 100, &v)) goto badarg;
+      break;
+    case M_RADIUS_EDGE:
+      if (cli_num(c.val, 0, 100, &v)) return cli_bad_value(&c, "0..100");
       o.cdt.radius_edge = v;
-    } else if (!strcmp(a, "--min-dihedral") && i + 1 < argc) {
-      if (cmd_parse_num(argv[++i], 0, 30, &v)) goto badarg;
+      break;
+    case M_MIN_DIH:
+      if (cli_num(c.val, 0, 30, &v)) return cli_bad_value(&c, "0..30 degrees");
       o.cdt.min_dihedral = v;
-    } else if (!strcmp(a, "--max-steiner") && i + 1 < argc) {
-      if (cmd_parse_num(argv[++i], 1, 1e9, &v) || v != floor(v)) goto badarg;
-      o.cdt.max_steiner = (int)v;
-    } else if (!strcmp(a, "--surface-out") && i + 1 < argc) o.surface_out = argv[++i];
-    else if (a[0] != '-' && !in) in = a;
-    else {
-      fprintf(stderr, "tetrapacs-worker mesh: unexpected argument '%s'\n", a);
-      usage_mesh(stderr);
-      return tp_err_exit(TP_EINVAL);
+      break;
+    case M_MAX_STEINER:
+      if (cli_int(c.val, 1, 1000000000L, &o.cdt.max_steiner)) return cli_bad_value(&c, "an integer >= 1");
+      break;
+    case M_SURFACE_OUT: o.surface_out = c.val; break;
+    default: break;
     }
-    continue;
-  badarg:
-    fprintf(stderr, "tetrapacs-worker mesh: bad value '%s' for %s\n", argv[i], a);
-    return tp_err_exit(TP_EINVAL);
   }
-  if (!in || !o.out_path) {
-    usage_mesh(stderr);
-    return tp_err_exit(TP_EINVAL);
-  }
+  if (id == CLI_EXIT) return c.status;
+  if (c.nops != 1) return cli_usage_error(&c, "one MASK expected (%d given)", c.nops);
+  if (!o.out_path) return cli_usage_error(&c, "-o OUT.vtu is required");
+  const char *in = c.ops[0];
+  struct cli_progress pr;
+  cli_progress_init(&pr, &c, mesh_stages, 5);
+  o.progress = (struct pipe_progress){cli_progress_fn, &pr};
 
   char err[512] = "";
   struct mask m = {0};
@@ -106,19 +112,31 @@ int cmd_mesh(int argc, char **argv)
     cJSON_AddNumberToObject(j, "t_read", t_read);
   }
   if ((rc = cmd_print_json("mesh", j))) return tp_err_exit(rc);
-  if (r.tetra.degraded) fprintf(stderr, "tetrapacs-worker mesh: degraded: %s\n", r.tetra.reason);
+  if (r.tetra.degraded) {
+    char msg[480];
+    snprintf(msg, sizeof msg, "degraded: %s", r.tetra.reason);
+    cli_progress_warn(&pr, "tetrahedra", msg);
+  }
   return 0;
 }
 
 /* ---- meshinfo ---- */
 
-static void usage_info(FILE *f)
-{
-  fprintf(f, "usage: tetrapacs-worker meshinfo MESH.vtu [--surface S.off[.gz]]\n"
-             "  prints counts, volume, dihedral and radius-edge histograms and the validity checks;\n"
-             "  --surface also checks that the mesh fills exactly that surface (volume to 1e-9,\n"
-             "  boundary on it). Exit status 0 only when every check passes.\n");
-}
+enum { I_SURFACE = 256, I_TEXT };
+
+static const struct cli_opt info_opts_table[] = {
+  {I_SURFACE, "surface", 0, "S.off[.gz]", "also check that the mesh fills exactly that surface (volume to\n"
+                                          "1e-9, boundary on it)", 0},
+  {I_TEXT, "text", 0, NULL, "the human form (counts, histograms, one line per check) instead of JSON", 0},
+  {0, NULL, 0, NULL, NULL, 0},
+};
+
+static const struct cli_cmd info_cmd = {
+  "meshinfo", "MESH.vtu", "  MESH                      a tetrahedral mesh (VTU, as mesh and tetra write it)\n",
+  info_opts_table,
+  "Prints one JSON object (counts, regions, volume, quality histograms, each check and \"valid\").\n"
+  "Exit status 0 only when every check passes.\n",
+};
 
 static const char *mark(int ok)
 {
@@ -166,59 +184,89 @@ static void print_summary(const char *in, const struct tetmesh *m, const struct 
   }
 }
 
-/* meshinfo --surface: the input surface S read and turned outward, the mesh's volume equal to
- * the one S encloses, and the mesh's boundary b (brc 0 when extracted and valid) on S and
- * covering it; each check printed. 1 when all pass. in_s: S, freed by the caller. */
-static int input_surface_ok(const char *surfp, const struct tetmesh_report *r, int brc, const struct surface *b,
-                            struct surface *in_s)
+/* meshinfo --surface: the mesh against the input surface S */
+struct surf_cmp {
+  int read_ok;       /* S read and turned outward (else err says why) */
+  char err[512];
+  double volume;     /* the volume S encloses */
+  int volume_ok;     /* the mesh's volume equal to it to 1e-9 */
+  double hausdorff;  /* boundary to S, both ways (HUGE_VAL: not measured) */
+  int boundary_ok;   /* boundary on S and covering it */
+};
+
+/* The input surface S read and turned outward, the mesh's volume equal to the one S encloses,
+ * and the mesh's boundary b (brc 0 when extracted and valid) on S and covering it. in_s: S,
+ * freed by the caller. */
+static void input_surface(const char *surfp, const struct tetmesh_report *r, int brc, const struct surface *b,
+                          struct surface *in_s, struct surf_cmp *sc)
 {
-  char serr[512];
-  int src = off_read(surfp, in_s, serr, sizeof serr);
   int flipped = 0;
-  if (!src) src = surf_orient_outward(in_s, &flipped, serr, sizeof serr);
-  if (src) {
-    printf("  %s input surface %s: %s\n", mark(0), surfp, serr);
-    return 0;
-  }
-  double sv = surf_volume(in_s), d = HUGE_VAL;
-  int vok = fabs(r->volume - sv) <= 1e-9 * fabs(sv);
-  printf("  %s volume equals the volume %s encloses (%.6f mm3) to 1e-9 relative\n",
-         mark(vok), surfp, sv);
+  memset(sc, 0, sizeof *sc);
+  sc->hausdorff = HUGE_VAL;
+  int src = off_read(surfp, in_s, sc->err, sizeof sc->err);
+  if (!src) src = surf_orient_outward(in_s, &flipped, sc->err, sizeof sc->err);
+  if (src) return;
+  sc->read_ok = 1;
+  sc->volume = surf_volume(in_s);
+  sc->volume_ok = fabs(r->volume - sc->volume) <= 1e-9 * fabs(sc->volume);
   /* boundary on the surface and covering it: both one-sided distances ~ 0 (only measured
    * when the volumes agree: between unrelated surfaces the search would scan the grid) */
-  int dok = vok && !brc && sloc_hausdorff(b, in_s, &d) == 0 && d <= 1e-6;
-  if (vok)
-    printf("  %s boundary is the input surface or a subdivision of it (Hausdorff %.2e mm)\n",
-           mark(dok), d);
-  else printf("  %s boundary is the input surface or a subdivision of it (volumes differ)\n",
-              mark(0));
-  return vok && dok;
+  sc->boundary_ok = sc->volume_ok && !brc && sloc_hausdorff(b, in_s, &sc->hausdorff) == 0 && sc->hausdorff <= 1e-6;
+}
+
+static void print_surface(const char *surfp, const struct surf_cmp *sc)
+{
+  if (!sc->read_ok) {
+    printf("  %s input surface %s: %s\n", mark(0), surfp, sc->err);
+    return;
+  }
+  printf("  %s volume equals the volume %s encloses (%.6f mm3) to 1e-9 relative\n", mark(sc->volume_ok), surfp,
+         sc->volume);
+  if (sc->volume_ok)
+    printf("  %s boundary is the input surface or a subdivision of it (Hausdorff %.2e mm)\n", mark(sc->boundary_ok),
+           sc->hausdorff);
+  else printf("  %s boundary is the input surface or a subdivision of it (volumes differ)\n", mark(0));
+}
+
+/* one check of the JSON form: {"name":..., "ok":..., "detail":...} */
+static void add_check(cJSON *arr, const char *name, int ok, const char *fmt, ...)
+  __attribute__((format(printf, 4, 5)));
+static void add_check(cJSON *arr, const char *name, int ok, const char *fmt, ...)
+{
+  char d[600];
+  va_list ap;
+  va_start(ap, fmt);
+  vsnprintf(d, sizeof d, fmt, ap);
+  va_end(ap);
+  cJSON *o = cJSON_CreateObject();
+  if (!o) return;
+  cJSON_AddStringToObject(o, "name", name);
+  cJSON_AddBoolToObject(o, "ok", ok);
+  cJSON_AddStringToObject(o, "detail", d);
+  cJSON_AddItemToArray(arr, o);
 }
 
 int cmd_meshinfo(int argc, char **argv)
 {
-  const char *in = NULL, *surfp = NULL;
-  for (int i = 1; i < argc; i++) {
-    if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
-      usage_info(stdout);
-      return 0;
-    } else if (!strcmp(argv[i], "--surface") && i + 1 < argc) surfp = argv[++i];
-    else if (argv[i][0] != '-' && !in) in = argv[i];
-    else {
-      usage_info(stderr);
-      return tp_err_exit(TP_EINVAL);
-    }
+  const char *surfp = NULL;
+  int text = 0, id;
+  struct cli c;
+  cli_init(&c, &info_cmd, argc, argv);
+  while ((id = cli_next(&c)) > 0) {
+    if (id == I_SURFACE) surfp = c.val;
+    else if (id == I_TEXT) text = 1;
   }
-  if (!in) {
-    usage_info(stderr);
-    return tp_err_exit(TP_EINVAL);
-  }
+  if (id == CLI_EXIT) return c.status;
+  if (c.nops != 1) return cli_usage_error(&c, "one MESH expected (%d given)", c.nops);
+  const char *in = c.ops[0];
   char err[512] = "", berr[512] = "";
   struct tetmesh m = {0};
   struct surface b = {0}, in_s = {0};
   struct tetmesh_report r;
   struct surf_report br;
+  struct surf_cmp sc;
   double *stored = NULL, *mind = NULL;
+  cJSON *j = NULL;
   int rc = vtu_read(in, &m, &stored, err, sizeof err);
   if (rc) {
     fprintf(stderr, "tetrapacs-worker meshinfo: %s: %s\n", tp_strerror(rc), err);
@@ -229,7 +277,6 @@ int cmd_meshinfo(int argc, char **argv)
     rc = crc;
     goto fail;
   }
-  print_summary(in, &m, &r);
   /* the boundary surface: closed, outward, no self-intersection */
   int brc = TP_EMESH;
   if (r.nonconforming == 0 && r.bad_index == 0) {
@@ -250,32 +297,93 @@ int cmd_meshinfo(int argc, char **argv)
     for (int t = 0; t < m.nt; t++) maxdiff = fmax(maxdiff, fabs(mind[t] - stored[t]));
     dih_ok = maxdiff <= 1e-9;
   }
-  printf("checks\n");
-  printf("  %s indices in range, four distinct vertices per tetrahedron (%ld bad)\n",
-         mark(!r.bad_index), r.bad_index);
-  printf("  %s every tetrahedron positively oriented (exact orient3d; %ld not)\n",
-         mark(!r.nonpositive && !r.bad_index), r.nonpositive);
-  printf("  %s conforming: %ld interior faces in two tetrahedra, %ld boundary faces in one, %ld "
-         "other\n",
-         mark(!r.nonconforming && !r.bad_index), r.interior_faces, r.boundary_faces,
-         r.nonconforming);
-  printf("  %s boundary faces form a closed oriented surface (%ld bad edges)\n",
-         mark(!r.boundary_bad_edges && !r.bad_index), r.boundary_bad_edges);
-  if (!brc)
-    printf("  %s boundary surface: %d components, genus %d, manifold, outward, no "
-           "self-intersection\n",
-           mark(1), br.components, br.genus);
-  else printf("  %s boundary surface: %s\n", mark(0), berr);
-  printf("  %s boundary flags match the boundary faces (%ld differ)\n", mark(!r.boundary_flag_bad),
-         r.boundary_flag_bad);
   int vol_ok = fabs(r.volume - r.boundary_volume) <= 1e-9 * fabs(r.volume);
-  printf("  %s volume equals the volume the boundary encloses to 1e-9 relative\n", mark(vol_ok));
-  if (stored)
-    printf("  %s stored min_dihedral matches a recomputation (max difference %.2e)\n",
-           mark(dih_ok), maxdiff);
-  int surf_ok = !surfp || input_surface_ok(surfp, &r, brc, &b, &in_s);
+  if (surfp) input_surface(surfp, &r, brc, &b, &in_s, &sc);
+  int surf_ok = !surfp || (sc.read_ok && sc.volume_ok && sc.boundary_ok);
   int all = !crc && !brc && vol_ok && dih_ok && surf_ok;
-  printf("result: %s\n", all ? "valid" : "INVALID");
+  long nb = 0;
+  for (int v = 0; v < m.nv; v++) nb += m.boundary[v] != 0;
+  if (text) {
+    print_summary(in, &m, &r);
+    printf("checks\n");
+    printf("  %s indices in range, four distinct vertices per tetrahedron (%ld bad)\n", mark(!r.bad_index),
+           r.bad_index);
+    printf("  %s every tetrahedron positively oriented (exact orient3d; %ld not)\n",
+           mark(!r.nonpositive && !r.bad_index), r.nonpositive);
+    printf("  %s conforming: %ld interior faces in two tetrahedra, %ld boundary faces in one, %ld other\n",
+           mark(!r.nonconforming && !r.bad_index), r.interior_faces, r.boundary_faces, r.nonconforming);
+    printf("  %s boundary faces form a closed oriented surface (%ld bad edges)\n",
+           mark(!r.boundary_bad_edges && !r.bad_index), r.boundary_bad_edges);
+    if (!brc)
+      printf("  %s boundary surface: %d components, genus %d, manifold, outward, no self-intersection\n", mark(1),
+             br.components, br.genus);
+    else printf("  %s boundary surface: %s\n", mark(0), berr);
+    printf("  %s boundary flags match the boundary faces (%ld differ)\n", mark(!r.boundary_flag_bad),
+           r.boundary_flag_bad);
+    printf("  %s volume equals the volume the boundary encloses to 1e-9 relative\n", mark(vol_ok));
+    if (stored)
+      printf("  %s stored min_dihedral matches a recomputation (max difference %.2e)\n", mark(dih_ok), maxdiff);
+    if (surfp) print_surface(surfp, &sc);
+    printf("result: %s\n", all ? "valid" : "INVALID");
+  } else {
+    j = cJSON_CreateObject();
+    if (!j) {
+      rc = TP_ENOMEM;
+      goto fail;
+    }
+    cJSON_AddStringToObject(j, "command", "meshinfo");
+    cJSON_AddStringToObject(j, "mesh", in);
+    cJSON_AddBoolToObject(j, "valid", all);
+    cJSON_AddStringToObject(j, "frame", "LPS mm");
+    cJSON_AddNumberToObject(j, "points", m.nv);
+    cJSON_AddNumberToObject(j, "boundary_points", (double)nb);
+    cJSON_AddNumberToObject(j, "unused_points", (double)r.unused_vertices);
+    cJSON_AddNumberToObject(j, "tetrahedra", m.nt);
+    cJSON *regs = cJSON_AddArrayToObject(j, "regions");
+    long cnt[256] = {0}, other = 0;
+    for (int t = 0; t < m.nt; t++) {
+      if (m.region[t] >= 0 && m.region[t] < 256) cnt[m.region[t]]++;
+      else other++;
+    }
+    for (int l = 0; l < 256; l++) {
+      if (!cnt[l]) continue;
+      cJSON *o = cJSON_CreateObject();
+      cJSON_AddNumberToObject(o, "region", l);
+      cJSON_AddNumberToObject(o, "tetrahedra", (double)cnt[l]);
+      cJSON_AddItemToArray(regs, o);
+    }
+    cJSON_AddNumberToObject(j, "tetrahedra_other_regions", (double)other);
+    pipe_quality_json(j, &r);
+    cJSON_AddNumberToObject(j, "boundary_volume_mm3", r.boundary_volume);
+    if (!brc) {
+      cJSON_AddNumberToObject(j, "boundary_components", br.components);
+      cJSON_AddNumberToObject(j, "boundary_genus", br.genus);
+    }
+    cJSON *ch = cJSON_AddArrayToObject(j, "checks");
+    add_check(ch, "indices", !r.bad_index, "%ld bad tetrahedra", r.bad_index);
+    add_check(ch, "positive", !r.nonpositive && !r.bad_index, "%ld not positively oriented", r.nonpositive);
+    add_check(ch, "conforming", !r.nonconforming && !r.bad_index, "%ld interior, %ld boundary, %ld other faces",
+              r.interior_faces, r.boundary_faces, r.nonconforming);
+    add_check(ch, "closed_boundary", !r.boundary_bad_edges && !r.bad_index, "%ld bad edges", r.boundary_bad_edges);
+    if (!brc)
+      add_check(ch, "boundary_surface", 1, "%d components, genus %d, manifold, outward, no self-intersection",
+                br.components, br.genus);
+    else add_check(ch, "boundary_surface", 0, "%s", berr);
+    add_check(ch, "boundary_flags", !r.boundary_flag_bad, "%ld differ", r.boundary_flag_bad);
+    add_check(ch, "volume", vol_ok, "%.6f mm3 against %.6f the boundary encloses", r.volume, r.boundary_volume);
+    if (stored) add_check(ch, "stored_min_dihedral", dih_ok, "max difference %.2e", maxdiff);
+    if (surfp && !sc.read_ok) add_check(ch, "input_surface", 0, "%s: %s", surfp, sc.err);
+    else if (surfp) {
+      add_check(ch, "input_surface_volume", sc.volume_ok, "%s encloses %.6f mm3", surfp, sc.volume);
+      if (sc.volume_ok) add_check(ch, "input_surface_boundary", sc.boundary_ok, "Hausdorff %.2e mm", sc.hausdorff);
+      else add_check(ch, "input_surface_boundary", 0, "volumes differ");
+    }
+    if ((rc = cmd_print_json("meshinfo", j))) {
+      j = NULL;
+      goto fail;
+    }
+    j = NULL;
+  }
   free(mind);
   free(stored);
   tetmesh_free(&m);
@@ -283,6 +391,7 @@ int cmd_meshinfo(int argc, char **argv)
   surface_free(&in_s);
   return all ? 0 : tp_err_exit(TP_EMESH);
 fail:
+  cJSON_Delete(j);
   fprintf(stderr, "tetrapacs-worker meshinfo: %s\n", tp_strerror(rc));
   free(mind);
   free(stored);

@@ -5,10 +5,12 @@
  * Without preprocessing options and report, the volume is streamed (pipe_volume's stream): planes
  * go to the NIfTI writer as they are decoded, so peak memory is a few planes, not the volume. */
 #include <cjson/cJSON.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include "cli.h"
 #include "cmd.h"
 #include "dcm.h"
 #include "nii.h"
@@ -17,35 +19,35 @@
 #include "series.h"
 #include "tp_err.h"
 
-static void usage(FILE *f)
-{
-  fprintf(f,
-          "usage: tetrapacs-worker volume INPUT... -o OUT.nii[.gz] [options]\n"
-          "  INPUT            a directory (searched recursively) or DICOM files of one series\n"
-          "  -o OUT           output NIfTI-1; .gz compresses\n"
-          "  --window L,W     grey transform of eq. 2 (0 at or below L-W/2, 255 above L+W/2);\n"
-          "                   --window dicom takes the file's WindowCenter/Width\n"
-          "  --spacing iso|MM trilinear resampling between slices (eq. 15) to the in-plane spacing\n"
-          "                   (iso) or to MM; also allows non-uniform slice steps (resampled)\n"
-          "  --zmedian N      1-D median along z, length N (odd; 5 if N omitted as 0)\n"
-          "  --mean 3|5       weighted in-plane neighbourhood mean (eq. 16)\n"
-          "  --equalize       histogram equalization (to 0..255)\n"
-          "  --all-stacks     every stack (echo, phase, time point) as a 4-D volume\n"
-          "  --report FILE    JSON report: series, stacks, spacing, tilt, SNR (eq. 25) before/after\n"
-          "  --no-stream      hold the whole volume in memory even without the options above\n"
-          "                   (the output is the same bytes; for tests and comparisons)\n"
-          "Without options the values are the stored values rescaled to physical units (HU for CT),\n"
-          "written as int16 when integral and in range, else float32.\n");
-}
+enum { V_OUT = 256, V_WINDOW, V_SPACING, V_ZMEDIAN, V_MEAN, V_EQUALIZE, V_ALL_STACKS, V_REPORT, V_NO_STREAM,
+       V_SERIES };
 
-static int parse_double(const char *s, double *out)
-{
-  char *end;
-  double v = strtod(s, &end);
-  if (end == s || *end) return TP_EINVAL;
-  *out = v;
-  return 0;
-}
+static const struct cli_opt vol_opts_table[] = {
+  {V_OUT, "output", 'o', "OUT.nii[.gz]", "output NIfTI-1 (.nii, or .nii.gz compressed)", 1},
+  {V_WINDOW, "window", 0, "L,W|dicom", "grey transform of eq. 2 (0 at or below L-W/2, 255 above L+W/2);\n"
+                                       "dicom takes the file's WindowCenter/Width", 0},
+  {V_SPACING, "spacing", 0, "iso|MM", "trilinear resampling between slices (eq. 15) to the in-plane\n"
+                                      "spacing (iso) or to MM; also allows non-uniform slice steps", 0},
+  {V_ZMEDIAN, "zmedian", 0, "N", "1-D median along z, length N (odd; 0 means 5)", 0},
+  {V_MEAN, "mean", 0, "3|5", "weighted in-plane neighbourhood mean (eq. 16)", 0},
+  {V_EQUALIZE, "equalize", 0, NULL, "histogram equalization (to 0..255)", 0},
+  {V_ALL_STACKS, "all-stacks", 0, NULL, "every stack (echo, phase, time point) as a 4-D volume", 0},
+  {V_REPORT, "report", 0, "FILE", "also write the result, with the SNR (eq. 25) before/after, to FILE", 0},
+  {V_NO_STREAM, "no-stream", 0, NULL, "hold the whole volume in memory even without preprocessing\n"
+                                      "(the output is the same bytes; for tests and comparisons)", 0},
+  {0, NULL, 0, NULL, NULL, 0},
+};
+
+static const struct cli_cmd vol_cmd = {
+  "volume", "INPUT...",
+  "  INPUT                     a directory (searched recursively) or DICOM files of one series\n",
+  vol_opts_table,
+  "Without options the values are the stored values rescaled to physical units (HU for CT),\n"
+  "written as int16 when integral and in range, else float32. Prints one JSON object on stdout\n"
+  "(series, stacks, geometry, preprocessing).\n",
+};
+
+static const char *const vol_stages[] = {"volume"};
 
 static const char *int_or_null(int v, char *buf, size_t n)
 {
@@ -61,14 +63,16 @@ static void add_int_or_null(cJSON *o, const char *k, int v)
   else cJSON_AddNullToObject(o, k);
 }
 
-static int write_report(const char *path, const struct pipe_volume_report *vr, const struct prep_opts *p,
-                        const char *out_path, char *err, size_t errlen)
+/* The command's result object (NULL: out of memory); the SNR figures only when computed. */
+static cJSON *result_json(const struct pipe_volume_report *vr, const struct prep_opts *p, const char *out_path)
 {
   const struct series_report *r = &vr->series;
   const struct prep_log *pl = &vr->prep;
   int dtype = vr->dtype;
   cJSON *root = cJSON_CreateObject();
-  if (!root) return TP_ENOMEM;
+  if (!root) return NULL;
+  cJSON_AddStringToObject(root, "command", "volume");
+  cJSON_AddBoolToObject(root, "ok", 1);
   cJSON_AddStringToObject(root, "output", out_path);
   cJSON_AddStringToObject(root, "datatype", dtype == NII_INT16 ? "int16" : "float32");
   cJSON *s = cJSON_AddObjectToObject(root, "series");
@@ -132,11 +136,19 @@ static int write_report(const char *path, const struct pipe_volume_report *vr, c
   if (p->zmedian) cJSON_AddNumberToObject(pp, "zmedian", p->zmedian);
   if (p->mean) cJSON_AddNumberToObject(pp, "mean", p->mean);
   cJSON_AddBoolToObject(pp, "equalize", p->equalize);
-  cJSON_AddNumberToObject(pp, "snr_before_db", pl->snr_before);
-  cJSON_AddNumberToObject(pp, "snr_after_db", pl->snr_after);
-  cJSON_AddStringToObject(pp, "snr_definition", PREP_SNR_DEFINITION);
+  if (p->snr) {
+    cJSON_AddNumberToObject(pp, "snr_before_db", pl->snr_before);
+    cJSON_AddNumberToObject(pp, "snr_after_db", pl->snr_after);
+    cJSON_AddStringToObject(pp, "snr_definition", PREP_SNR_DEFINITION);
+  }
+  cJSON_AddNumberToObject(root, "seconds", vr->seconds);
+  cJSON_AddBoolToObject(root, "streamed", vr->streamed);
+  return root;
+}
+
+static int write_report(const char *path, const cJSON *root, char *err, size_t errlen)
+{
   char *txt = cJSON_Print(root);
-  cJSON_Delete(root);
   if (!txt) return TP_ENOMEM;
   FILE *f = fopen(path, "w");
   int rc = 0;
@@ -149,81 +161,81 @@ static int write_report(const char *path, const struct pipe_volume_report *vr, c
 
 int cmd_volume(int argc, char **argv)
 {
-  const char **inputs = calloc((size_t)argc + 1, sizeof *inputs);
-  int ninputs = 0, rc = 0, no_stream = 0;
+  int rc = 0, no_stream = 0, id;
   const char *report = NULL;
   struct pipe_volume_opts vo;
   struct pipe_volume_report rep;
-  char err[1024] = "";
-  if (!inputs) return tp_err_exit(TP_ENOMEM);
+  char err[4096] = "";
+  double n;
+  struct cli c;
   pipe_volume_opts_default(&vo);
   struct series_opts *so = &vo.series;
   struct prep_opts *po = &vo.prep;
-  for (int i = 1; i < argc; i++) {
-    const char *a = argv[i];
-    const char *val = i + 1 < argc ? argv[i + 1] : NULL;
-    if (!strcmp(a, "-h") || !strcmp(a, "--help")) { usage(stdout); free(inputs); return 0; }
-    else if (!strcmp(a, "-o") && val) { vo.out_path = val; i++; }
-    else if (!strcmp(a, "--report") && val) { report = val; i++; }
-    else if (!strcmp(a, "--all-stacks")) so->all_stacks = 1;
-    else if (!strcmp(a, "--no-stream")) no_stream = 1;
-    else if (!strcmp(a, "--equalize")) po->equalize = 1;
-    else if (!strcmp(a, "--window") && val) {
-      i++;
+  cli_init(&c, &vol_cmd, argc, argv);
+  while ((id = cli_next(&c)) > 0) {
+    const char *val = c.val;
+    switch (id) {
+    case V_OUT: vo.out_path = val; break;
+    case V_REPORT: report = val; break;
+    case V_ALL_STACKS: so->all_stacks = 1; break;
+    case V_NO_STREAM: no_stream = 1; break;
+    case V_EQUALIZE: po->equalize = 1; break;
+    case V_WINDOW: {
       po->window = 1;
-      if (!strcmp(val, "dicom")) vo.dicom_window = 1;
-      else {
-        const char *comma = strchr(val, ',');
-        char lv[64];
-        if (!comma || (size_t)(comma - val) >= sizeof lv) goto bad_arg;
-        memcpy(lv, val, (size_t)(comma - val));
-        lv[comma - val] = 0;
-        if (parse_double(lv, &po->level) || parse_double(comma + 1, &po->width) || !(po->width > 0)) goto bad_arg;
+      if (!strcmp(val, "dicom")) {
+        vo.dicom_window = 1;
+        break;
       }
-    } else if (!strcmp(a, "--spacing") && val) {
-      i++;
+      const char *comma = strchr(val, ',');
+      char lv[64];
+      if (!comma || (size_t)(comma - val) >= sizeof lv) return cli_bad_value(&c, "L,W or dicom");
+      memcpy(lv, val, (size_t)(comma - val));
+      lv[comma - val] = 0;
+      if (cli_num(lv, -HUGE_VAL, HUGE_VAL, &po->level) || cli_num(comma + 1, 1e-300, HUGE_VAL, &po->width))
+        return cli_bad_value(&c, "L,W (W > 0) or dicom");
+      break;
+    }
+    case V_SPACING:
       so->resample_spacing = 1;
       if (!strcmp(val, "iso")) po->spacing = -1;
-      else if (parse_double(val, &po->spacing) || !(po->spacing > 0)) goto bad_arg;
-    } else if (!strcmp(a, "--zmedian") && val) {
-      double n;
-      i++;
-      if (parse_double(val, &n) || n != (int)n || n < 0 || n > 99 || ((int)n && !((int)n & 1))) goto bad_arg;
+      else if (cli_num(val, 1e-300, HUGE_VAL, &po->spacing)) return cli_bad_value(&c, "iso or a spacing in mm > 0");
+      break;
+    case V_ZMEDIAN:
+      if (cli_num(val, 0, 99, &n) || n != (int)n || ((int)n && !((int)n & 1)))
+        return cli_bad_value(&c, "an odd length up to 99, or 0");
       po->zmedian = (int)n ? (int)n : 5;
-    } else if (!strcmp(a, "--mean") && val) {
-      i++;
+      break;
+    case V_MEAN:
       if (!strcmp(val, "3")) po->mean = 3;
       else if (!strcmp(val, "5")) po->mean = 5;
-      else goto bad_arg;
-    } else if (a[0] == '-' && a[1]) {
-      fprintf(stderr, "tetrapacs-worker volume: unknown or incomplete option '%s'\n", a);
-      usage(stderr);
-      free(inputs);
-      return tp_err_exit(TP_EINVAL);
-    } else inputs[ninputs++] = a;
+      else return cli_bad_value(&c, "3 or 5");
+      break;
+    default: break;
+    }
   }
-  if (!vo.out_path || ninputs == 0) {
-    fprintf(stderr, "tetrapacs-worker volume: %s\n", !vo.out_path ? "-o OUT is required" : "no INPUT given");
-    usage(stderr);
-    free(inputs);
-    return tp_err_exit(TP_EINVAL);
-  }
+  if (id == CLI_EXIT) return c.status;
+  if (!c.nops) return cli_usage_error(&c, "no INPUT given");
+  if (!vo.out_path) return cli_usage_error(&c, "-o OUT.nii[.gz] is required");
+  if (!cli_is_nifti_name(vo.out_path))
+    return cli_usage_error(&c, "-o %s: the volume is a NIfTI file, named .nii or .nii.gz", vo.out_path);
   po->snr = report != NULL;
-  vo.inputs = (const char *const *)inputs;
-  vo.ninputs = ninputs;
+  vo.inputs = (const char *const *)c.ops;
+  vo.ninputs = c.nops;
   vo.stream = !no_stream && !report;
+  struct cli_progress pr;
+  cli_progress_init(&pr, &c, vol_stages, 1);
+  vo.progress = (struct pipe_progress){cli_progress_fn, &pr};
+  cJSON *j = NULL;
   rc = pipe_volume(&vo, NULL, &rep, err, sizeof err);
   if (rc) goto fail;
-  if (report && (rc = write_report(report, &rep, &rep.prep_used, vo.out_path, err, sizeof err))) goto fail;
-  free(inputs);
-  return 0;
-bad_arg:
-  fprintf(stderr, "tetrapacs-worker volume: bad option value near '%s'\n", argv[argc - 1]);
-  usage(stderr);
-  free(inputs);
-  return tp_err_exit(TP_EINVAL);
+  if (!(j = result_json(&rep, &rep.prep_used, vo.out_path))) {
+    rc = tp_fail(err, sizeof err, TP_ENOMEM, "out of memory");
+    goto fail;
+  }
+  if (report && (rc = write_report(report, j, err, sizeof err))) goto fail;
+  return tp_err_exit(cmd_print_json("volume", j));
 fail:
+  cJSON_Delete(j);
   fprintf(stderr, "tetrapacs-worker volume: %s: %s\n", tp_errname(rc), err[0] ? err : tp_strerror(rc));
-  free(inputs);
   return tp_err_exit(rc);
 }

@@ -5,6 +5,7 @@
 
 #include "cmd.h"
 #include "tp_err.h"
+#include "version.h"
 
 static const struct {
   const char *name;
@@ -22,7 +23,8 @@ static const struct {
 
 static void usage(FILE *f)
 {
-  fprintf(f, "usage: tetrapacs-worker COMMAND [ARGS...]   (COMMAND --help for its options)\n\n");
+  fprintf(f, "usage: tetrapacs-worker COMMAND [OPTIONS] ARGS...   (COMMAND --help for its options)\n"
+             "       tetrapacs-worker --version | --help\n\n");
   for (size_t i = 0; i < sizeof commands / sizeof commands[0]; i++)
     fprintf(f, "  %-9s %s\n", commands[i].name, commands[i].summary);
 }
@@ -32,6 +34,10 @@ int main(int argc, char **argv)
   if (argc < 2 || !strcmp(argv[1], "--help") || !strcmp(argv[1], "-h")) {
     usage(argc < 2 ? stderr : stdout);
     return argc < 2 ? tp_err_exit(TP_EINVAL) : 0;
+  }
+  if (!strcmp(argv[1], "--version") || !strcmp(argv[1], "-V")) {
+    printf("tetrapacs-worker %s\n", TP_VERSION);
+    return 0;
   }
   for (size_t i = 0; i < sizeof commands / sizeof commands[0]; i++)
     if (!strcmp(argv[1], commands[i].name)) return commands[i].run(argc - 1, argv + 1);

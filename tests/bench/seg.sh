@@ -41,8 +41,9 @@ setup_s() { field "$1" "round(r['lbf']['seconds']-r['lbf']['seconds_box']-r['lbf
 PART=${SEG_BENCH_PART:-all}
 # aom2 NAME REF: "WM GM whole" of labels 3, 2
 aom2() {
-  "$W" aom "$2" "$TMP/$1.nii.gz" --labels 2,3 |
-    awk -F'[ =]' '/label=2/ {g = $4} /label=3/ {w = $4} END {printf "%.4f %.4f %.4f", w, g, (w + g) / 2}'
+  "$W" aom "$2" "$TMP/$1.nii.gz" --labels 2,3 | "$PY" -c 'import json, sys
+d = {x["label_a"]: x["aom"] for x in json.load(sys.stdin)["labels"]}
+print("%.4f %.4f %.4f" % (d[3], d[2], (d[3] + d[2]) / 2), end="")'
 }
 field() { "$PY" -c "import json,sys; r=json.load(open(sys.argv[1])); print(eval(sys.argv[2]))" "$TMP/$1.json" "$2"; }
 

@@ -21,9 +21,11 @@ tp_log "mesh (no quality stage) of a liver block"
 "$W" mesh "$TP_TMP/liver_blk.nii.gz" -o "$TP_TMP/l.vtu" --label 5 --radius-edge 0 --min-dihedral 0 \
   --surface-out "$TP_TMP/l.off.gz" > "$TP_TMP/mesh.json" || tp_fail "mesh exited $?"
 cat "$TP_TMP/mesh.json"
-"$W" meshinfo "$TP_TMP/l.vtu" --surface "$TP_TMP/l.off.gz" > "$TP_TMP/info.txt" || { cat "$TP_TMP/info.txt"; tp_fail "meshinfo: invalid"; }
-grep -q "result: valid" "$TP_TMP/info.txt" || tp_fail "meshinfo did not say valid"
-sed -n '/^checks/,$p' "$TP_TMP/info.txt"
+"$W" meshinfo "$TP_TMP/l.vtu" --surface "$TP_TMP/l.off.gz" > "$TP_TMP/info.json" || { cat "$TP_TMP/info.json"; tp_fail "meshinfo: invalid"; }
+"$TP_PY" -c 'import json, sys
+j = json.load(open(sys.argv[1]))
+for c in j["checks"]: print("  %s %s: %s" % ("ok  " if c["ok"] else "FAIL", c["name"], c["detail"]))
+sys.exit(0 if j["valid"] and all(c["ok"] for c in j["checks"]) else 1)' "$TP_TMP/info.json" || tp_fail "meshinfo did not say valid"
 # the remesher never folds the surface: its smallest adjacent-face angle is at least
 # min(30 degrees, the marching-tetrahedra surface's)
 "$TP_PY" -c 'import json,sys; r=json.load(open(sys.argv[1]))["remesh"]
@@ -60,8 +62,8 @@ head -c 2000 "$TP_TMP/l.vtu" > "$TP_TMP/trunc.vtu"
 [ "$rc" -eq 82 ] || tp_fail "absent label: exit $rc, expected 82 (TP_EEMPTY)"
 "$W" mesh "$TP_TMP/liver_blk.nii.gz" -o "$TP_TMP/x.vtu" --edge-mm -3 > /dev/null 2>&1; rc=$?
 [ "$rc" -eq 2 ] || tp_fail "bad option: exit $rc, expected 2 (TP_EINVAL)"
-"$W" meshinfo "$TP_TMP/l.vtu" --surface "$TP_SHARED/surfaces/heart_s2.off.gz" > "$TP_TMP/wrong.txt" 2>&1; rc=$?
+"$W" meshinfo "$TP_TMP/l.vtu" --surface "$TP_SHARED/surfaces/heart_s2.off.gz" > "$TP_TMP/wrong.json"; rc=$?
 [ "$rc" -eq 102 ] || tp_fail "meshinfo against another surface: exit $rc, expected 102 (TP_EMESH)"
-grep -q "result: INVALID" "$TP_TMP/wrong.txt" || tp_fail "meshinfo did not say INVALID against another surface"
+grep -q '"valid":false' "$TP_TMP/wrong.json" || tp_fail "meshinfo did not say invalid against another surface"
 set -e
 tp_log "mesh pipeline ok"

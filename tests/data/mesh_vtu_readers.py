@@ -122,7 +122,7 @@ def main():
             fail("dihedral range %.2f..%.2f is not that of positive tetrahedra" % (fig["min_dihedral"], fig["max_dihedral"]))
         q = subprocess.run([worker, "meshinfo", vtu, "--surface", off], capture_output=True, text=True)
         print(q.stdout, q.stderr)
-        if q.returncode != 0 or "result: valid" not in q.stdout:
+        if q.returncode != 0 or not json.loads(q.stdout)["valid"]:
             fail("meshinfo reports an invalid mesh (exit %d)" % q.returncode)
         vol = check(vtu, fig["vertices"], fig["tets"])
         if abs(vol - fig["surface_volume_mm3"]) > 1e-9 * fig["surface_volume_mm3"]:

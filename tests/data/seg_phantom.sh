@@ -10,7 +10,8 @@ W=$TP_BIN/tetrapacs-worker
 G=$TP_SHARED/phantom/group1_n3_rf0/dicom
 T=$TP_SHARED/phantom/truth/labels.nii.gz
 [ -d "$G" ] || tp_fail "missing $G"
-whole() { "$W" aom "$T" "$1" --labels 2,3 | awk -F'[ =]' '{s += $4} END {printf "%.4f\n", s / 2}'; }
+whole() { "$W" aom "$T" "$1" --labels 2,3 | "$TP_PY" -c 'import json, sys
+l = json.load(sys.stdin)["labels"]; print("%.4f" % (sum(x["aom"] for x in l) / len(l)))'; }
 tp_check "lbf segment" "$W" segment "$G" -o "$TP_TMP/lbf.nii.gz" --profile mr-brain --report "$TP_TMP/lbf.json"
 tp_check "kmeans segment" "$W" segment "$G" -o "$TP_TMP/km.nii.gz" --profile mr-brain --method kmeans
 tp_check "volume" "$W" volume "$G" -o "$TP_TMP/vol.nii.gz"

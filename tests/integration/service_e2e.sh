@@ -71,8 +71,8 @@ tp_check "served mask equals the offline segment, voxel for voxel and affine" $S
 code=$(curl -sS -o "$TP_TMP/mesh.vtu" -D "$TP_TMP/mesh.h" -w '%{http_code}' "$B/api/v1/series/$S/mesh?profile=ct-bone")
 [ "$code" = 200 ] || tp_fail "mesh: $code"
 tp_check "VTK and meshio load the mesh" $SVC vtu-check "$TP_TMP/mesh.vtu"
-"$W" meshinfo "$TP_TMP/mesh.vtu" > "$TP_TMP/info.txt" || { cat "$TP_TMP/info.txt"; tp_fail "meshinfo: invalid"; }
-grep -q 'result: valid' "$TP_TMP/info.txt" || tp_fail "meshinfo did not say valid"
+"$W" meshinfo "$TP_TMP/mesh.vtu" > "$TP_TMP/info.json" || { cat "$TP_TMP/info.json"; tp_fail "meshinfo: invalid"; }
+grep -q '"valid":true' "$TP_TMP/info.json" || tp_fail "meshinfo did not say valid"
 size=$(stat -c %s "$TP_TMP/mesh.vtu")
 grep -qi "^Content-Length: $size" "$TP_TMP/mesh.h" || tp_fail "Content-Length is not the file's size"
 

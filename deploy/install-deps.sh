@@ -36,14 +36,32 @@ TEST_PKGS=(
   clang libclang-rt-14-dev  # libFuzzer, sanitizers
   valgrind
   procps psmisc iproute2 util-linux time
+  nodejs                  # the web viewer's bundle (esbuild, three, nifti-reader-js: viewer/package-lock.json)
+  chromium                # viewer_browser: the viewer in a real browser (playwright-core drives /usr/bin/chromium)
 )
+
+# The viewer's npm packages, exactly as viewer/package-lock.json pins them, when node_modules is
+# missing or older than the lockfile (make bundles them; nothing is fetched at run time).
+viewer_deps() {
+  local dir
+  dir="$(cd "$(dirname "$0")/.." && pwd)/viewer"
+  command -v npm > /dev/null || return 0
+  if [ ! -d "$dir/node_modules" ] || [ "$dir/package-lock.json" -nt "$dir/node_modules" ]; then
+    echo "install-deps: npm ci in $dir"
+    (cd "$dir" && npm ci --no-audit --no-fund && touch node_modules)
+  fi
+}
 
 need=()
 for p in "${BUILD_PKGS[@]}" "${TEST_PKGS[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || need+=("$p")
 done
+# Debian's npm package, unless an npm is there already (NodeSource's nodejs has its own and
+# conflicts with Debian's)
+command -v npm > /dev/null || need+=(npm)
 if [ ${#need[@]} -eq 0 ]; then
   echo "install-deps: all packages present"
+  viewer_deps
   exit 0
 fi
 if [ "$(id -u)" -ne 0 ]; then
@@ -60,4 +78,5 @@ created_prc=0
 if [ ! -e "$prc" ]; then printf '#!/bin/sh\nexit 101\n' > "$prc"; chmod +x "$prc"; created_prc=1; fi
 trap '[ "$created_prc" = 1 ] && rm -f "$prc"' EXIT
 apt-get install -y -q --no-install-recommends "${need[@]}"
+viewer_deps
 echo "install-deps: done"

@@ -54,6 +54,7 @@ tags:
   - name: jobs
   - name: results
   - name: query
+  - name: viewer
 
 paths:
   /api/v1/health:
@@ -385,6 +386,101 @@ paths:
         "401": {$ref: "#/components/responses/Unauthorized"}
         "500": *resultInternal
         "503": *resultUnavailable
+
+  /api/v1/series/{uid}/volume:
+    parameters:
+      - {$ref: "#/components/parameters/SeriesUid"}
+    get:
+      tags: [results]
+      operationId: getVolume
+      summary: The series' volume (NIfTI-1 .nii.gz, int16 or float32) kept with a result, or where its job stands
+      description: |
+        As the mask (`getMask`), with the job's `volume.nii.gz`: the series as the worker loaded it
+        (Hounsfield units for CT, before the profile's preprocessing), on the mask's grid with the
+        same sform, so a viewer lays the mask on it voxel for voxel. Every job writes it.
+      parameters:
+        - {$ref: "#/components/parameters/Profile"}
+        - {$ref: "#/components/parameters/IfNoneMatch"}
+        - {$ref: "#/components/parameters/IfModifiedSince"}
+        - {$ref: "#/components/parameters/Range"}
+        - {$ref: "#/components/parameters/IfRange"}
+      responses:
+        "200":
+          description: The whole file, sent from its descriptor.
+          headers: *fileHeaders
+          content:
+            application/gzip:
+              schema: {type: string, format: binary}
+        "202": *resultAccepted
+        "206":
+          description: One range of the file.
+          headers: *partialHeaders
+          content:
+            application/gzip:
+              schema: {type: string, format: binary}
+        "304": *notModified
+        "400": *resultBadRequest
+        "404": {$ref: "#/components/responses/UnknownSeries"}
+        "416": *rangeUnsatisfiable
+        "422": *resultJobFailed
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "500": *resultInternal
+        "503": *resultUnavailable
+
+  /:
+    get:
+      tags: [viewer]
+      operationId: getViewer
+      security: []  # open: the page holds no patient data; its API calls send the token
+      summary: The web viewer's page (index.html of viewer_dir; docs/viewer.md)
+      parameters:
+        - {$ref: "#/components/parameters/IfNoneMatch"}
+      responses:
+        "200":
+          description: "`index.html`, `Cache-Control: no-cache`, with an ETag and a Content-Security-Policy."
+          headers:
+            ETag: {$ref: "#/components/headers/ETag"}
+          content:
+            text/html:
+              schema: {type: string}
+        "304": *notModified
+        "404": &viewerMissing
+          description: "`viewer_missing`: no viewer bundle in viewer_dir (built without npm); `not_found`: no such file."
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - {$ref: "#/components/schemas/Error"}
+                  - {properties: {error: {properties: {code: {enum: [viewer_missing, not_found]}}}}}
+
+  /assets/{name}:
+    get:
+      tags: [viewer]
+      operationId: getViewerAsset
+      security: []
+      summary: A file of the viewer's assets/ (scripts, styles)
+      description: |
+        Only regular files directly under `assets/` (no symbolic link, no hidden name). A name with a
+        content hash (`main-XXXXXXXX.js`) is sent `Cache-Control: public, max-age=31536000,
+        immutable`, any other `no-cache`.
+      parameters:
+        - name: name
+          in: path
+          required: true
+          schema: {type: string, pattern: '^[^./][^/]*$'}
+        - {$ref: "#/components/parameters/IfNoneMatch"}
+      responses:
+        "200":
+          description: The file.
+          headers:
+            ETag: {$ref: "#/components/headers/ETag"}
+          content:
+            text/javascript:
+              schema: {type: string}
+            text/css:
+              schema: {type: string}
+        "304": *notModified
+        "404": *viewerMissing
 
   /api/v1/jobs:
     get:
@@ -1270,7 +1366,7 @@ components:
       additionalProperties: false
       required: [kind, size, hash, url]
       properties:
-        kind: {type: string, enum: [mask, mesh, report]}
+        kind: {type: string, enum: [mask, mesh, report, volume]}
         size: {type: integer, minimum: 0}
         hash: {type: string, pattern: "^[0-9a-f]{32}$", description: XXH3-128 of the file (the ETag)}
         url: {type: string, nullable: true, description: where it is served (null for the report)}

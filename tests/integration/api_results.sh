@@ -133,7 +133,7 @@ grep -q '<VTKFile type="UnstructuredGrid"' "$TP_TMP/body" || tp_fail "the mesh i
 get "$S/results"
 [ "$CODE" = 200 ] || tp_fail "GET results: $CODE"
 [ "$(json '[p["state"] for p in o["profiles"]]')" = "['done']" ] || tp_fail "results: $(cat "$TP_TMP/body")"
-[ "$(json 'sorted(f["kind"] for f in o["profiles"][0]["result"]["files"])')" = "['mask', 'mesh', 'report']" ] ||
+[ "$(json 'sorted(f["kind"] for f in o["profiles"][0]["result"]["files"])')" = "['mask', 'mesh', 'report', 'volume']" ] ||
   tp_fail "result files: $(cat "$TP_TMP/body")"
 [ "$(json '[f["hash"] for f in o["profiles"][0]["result"]["files"] if f["kind"]=="mask"][0]')" = "$HASH" ] ||
   tp_fail "the mask's hash in results is not the file's"

@@ -88,7 +88,9 @@ assert v.shape == m.shape, (v.shape, m.shape)
 assert np.allclose(v.affine, m.affine, atol=1e-3), (v.affine, m.affine)
 d = np.asarray(v.dataobj)
 assert d.min() <= -900 and d.max() >= 300, (d.min(), d.max())   # air and bone in HU
-print("volume", v.shape, v.get_data_dtype(), d.min(), d.max())
+import os
+print("volume", v.shape, v.get_data_dtype(), d.min(), d.max(), os.path.getsize(sys.argv[1]), "bytes; mask",
+      os.path.getsize(sys.argv[2]), "bytes")
 PY
 tp_log "ok: ct-organ job $JOB done; GET .../volume is a NIfTI on the mask's grid"
 

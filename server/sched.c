@@ -100,7 +100,7 @@ static int reserve_step(const struct sched_state *s, long k, double svc)
 {
   if (k < 0 || !s->peak[k]) return 0;
   double a = s->upper[k] / s->step_s * s->od_share * svc;   /* offered on-demand load, slots */
-  if (!(a > 0)) return 0;
+  if (!(a >= SCHED_A_MIN)) return 0;
   double r = ceil(a + s->beta * sqrt(a)), cap = s->slots > 1 ? s->slots - 1 : s->slots;
   /* prefetch keeps the slots its arriving work needs: a reservation that starved it would turn
    * the prefetch into the on-demand work it is reserved for */

@@ -14,7 +14,9 @@
  *               step is r = ceil(a + beta * sqrt(a)), a = upper call rate x od_share x mean
  *               service time (the offered on-demand load in slots, od_share the measured share
  *               of calls that found no result), in peak steps, and 0 off-peak (everything runs);
- *               r is at most W - 1 (W > 1), and at most W - ceil(p), p the arriving prefetch
+ *               r = 0 while a < SCHED_A_MIN (the square-root rule is for loads of a
+ *               slot or more: below 5 % of one, a whole slot would wait for fewer than 1 in 20
+ *               on-demand jobs); r is at most W - 1 (W > 1), and at most W - ceil(p), p the arriving prefetch
  *               load in slots (queued auto work per second over about the last hour): a
  *               reservation that starves prefetch turns it into the very on-demand work it is
  *               kept for; the misses raise the measured od_share, which keeps the reservation
@@ -76,7 +78,8 @@ void sched_state_init(struct sched_state *s, int slots);
 int sched_policy_parse(const char *name, enum sched_policy *out);
 const char *sched_policy_name(enum sched_policy p);
 #define SCHED_OD_WINDOW 50.0     /* first requests the measured od_share averages over */
-#define SCHED_OD_START 0.1       /* od_share before any request: prefetch is assumed to work */
+#define SCHED_OD_START 0.0       /* od_share before any request: no evidence that calls need jobs */
+#define SCHED_A_MIN 0.05         /* offered on-demand load (slots) below which nothing is reserved */
 
 /* Adds one result request to the measured od_share: miss = it found no result (202). An
  * exponential mean over about SCHED_OD_WINDOW requests. */

@@ -5,9 +5,10 @@
 # answers the view proto/openapi.yaml's Schedule schema describes (jsonschema), with today's date
 # and day type, 96 bins, peak bins 8-17 h local, the current bin 07:45, nothing reserved off-peak
 # and 08:00 local as the next peak; a quarter of an hour later on the virtual clock (15 s real) it
-# is in the peak and a slot is reserved. Then the shared CT is pushed, its mask fetched twice
-# (202: not ready) by one requester: the next model update has read both rows, counted one call
-# (the 10-minute dedupe) in the current bin, and its od_share rose above the start value (misses).
+# is in the peak, with nothing reserved while no fetch has missed. Then the shared CT is pushed,
+# its mask fetched twice (202: not ready) by one requester: the next model update has read both
+# rows, counted one call (the 10-minute dedupe) in the current bin, od_share rose from 0 with the
+# misses, and a slot is now reserved for on-demand work in the peak.
 set -euo pipefail
 . "$(dirname "$0")/../lib.sh"
 
@@ -67,7 +68,7 @@ tp_check "the next peak is 08:00 local" [ "$(field 'o["reservation"]["next_peak"
 tp_check "the policy" [ "$(field 'o["policy"]')" = peak-aware ]
 
 wait_view 'o["bin_now"] >= 32'
-tp_check "in the peak a slot is reserved for on-demand work" [ "$(field 'o["reservation"]["reserved"]')" = 1 ]
+tp_check "in the peak, no miss seen yet: nothing reserved" [ "$(field 'o["reservation"]["reserved"]')" = 0 ]
 tp_check "the next peak is tomorrow's" [ "$(field 'o["reservation"]["next_peak"]')" = "2026-12-22T07:00:00.000Z" ]
 
 storescu -xv -aec TETRAPACS 127.0.0.1 "$TP_DICOM_PORT" "$CT"/* > "$TP_TMP/storescu.log" 2>&1
@@ -81,7 +82,8 @@ wait_view 'o["calls"]["read"] >= 2'
 tp_check "two rows read, one call counted (same requester within 10 minutes)" \
   [ "$(field 'str(o["calls"]["read"]) + " " + str(o["calls"]["counted"])')" = "2 1" ]
 tp_check "the call is in today's counts" [ "$(field 'sum(o["today"]) == 1')" = True ]
-tp_check "od_share rose with the misses" [ "$(field 'o["reservation"]["od_share"] > 0.1')" = True ]
+tp_check "od_share rose with the misses" [ "$(field 'o["reservation"]["od_share"] > 0.03')" = True ]
+tp_check "in the peak, after misses, a slot is reserved for on-demand work" [ "$(field 'o["reservation"]["reserved"]')" = 1 ]
 tp_check "the on-demand job is in the queue by class" \
   [ "$(field 'o["queue"]["queued"]["on-demand"] + o["queue"]["running"]["on-demand"] >= 1')" = True ]
 tp_stop_server

@@ -2,7 +2,7 @@
 # The prefetch scheduler in the simulation (tests/load/replay --simulate, which runs the server's own
 # sched.c/peak.c/clock.c in tests/tools/server_schedsim), 4 slots, seed 7. A light load (1200
 # studies a day) where every policy finds >= 95 % of results ready in the peak; a moderate one (2000)
-# where peak-aware keeps a slot reserved through the peak and still >= 95 %; an overload (3600,
+# where peak-aware finds >= 95 % and, seeing no misses, reserves nothing; an overload (3600,
 # where FIFO's peak hit rate is < 0.80) where the orders differ as they must: the on-demand-first
 # policies (priority, peak-aware) start a missed request's job at once, so their median peak miss
 # latency is a fraction of FIFO's; peak-aware's least-slack order gives a lower p95 than
@@ -48,8 +48,9 @@ for p in ("priority", "peak-aware"):
           "overload: %s median peak miss latency %.0f s < 1/4 of FIFO's %.0f s" % (p, H[p]["p50_peak_s"], H["fifo"]["p50_peak_s"]))
     check(H[p]["p50_peak_s"] < 2 * H[p]["service_s"], "overload: %s median miss latency %.0f s < 2 service times" % (p, H[p]["p50_peak_s"]))
 M = json.load(open("%s/moderate.json" % d))
-check(M["reserved_peak"] >= 0.9 and M["peak_hit_rate"] >= 0.95,
-      "moderate load: peak-aware keeps %.2f slots reserved in the peak, peak hit rate %.3f >= 0.95" % (M["reserved_peak"], M["peak_hit_rate"]))
+check(M["peak_hit_rate"] >= 0.95 and M["od_share_peak"] < 0.05 and M["reserved_peak"] < 0.5,
+      "moderate load: peak-aware's peak hit rate %.3f >= 0.95; without misses (od_share %.3f) nothing reserved (%.2f slots)"
+      % (M["peak_hit_rate"], M["od_share_peak"], M["reserved_peak"]))
 check(H["peak-aware"]["reserved_peak"] < 0.5, "overload: peak-aware releases the reservation (%.2f slots)" % H["peak-aware"]["reserved_peak"])
 check(H["peak-aware"]["p95_peak_s"] < H["priority"]["p95_peak_s"],
       "overload: peak-aware's p95 peak miss latency %.0f s < priority's %.0f s" % (H["peak-aware"]["p95_peak_s"], H["priority"]["p95_peak_s"]))

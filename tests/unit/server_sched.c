@@ -57,6 +57,10 @@ static void reservation_formula(void **state)
   assert_int_equal(sched_reserve(&s, T0 - 10), 0);          /* outside the forecast */
   s.od_share = 0.25;                                          /* a = 0.25: ceil(0.25 + 0.75) = 1 */
   assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 1);
+  s.od_share = 0.04;                                          /* a = 0.04 < SCHED_A_MIN: none */
+  assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 0);
+  s.od_share = 0.06;                                          /* a = 0.06: ceil(0.06 + 0.37) = 1 */
+  assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 1);
   s.od_share = 1;
   s.beta = 0;                                                 /* a = 1 exactly: r = 1 */
   assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 1);
@@ -241,6 +245,7 @@ static void aging_no_starvation(void **state)
   sched_state_init(&s, 2);
   s.step0 = T0;
   s.nsteps = SCHED_STEPS;
+  s.od_share = 1;
   for (int i = 0; i < SCHED_STEPS; i++) { s.peak[i] = 1; s.upper[i] = 1e4; }   /* a peak that never ends: r = W - 1 */
   s.now = T0 + 40 * 3600;
   assert_int_equal(sched_reserve(&s, s.now), 1);

@@ -123,6 +123,7 @@ $(BUILD)/tools/%.so: tests/preload/%.c
 $(BUILD)/viewer/index.html: $(VIEWER_SRC)
 	cd viewer && node build.mjs $(abspath $(BUILD))/viewer
 
+.PHONY: viewer
 viewer: $(BUILD)/viewer/index.html
 
 deps:

@@ -136,6 +136,25 @@ try {
   if (wl0 === wl1) fail(`a drag did not change the window/level (${wl0})`);
   ok(`window/level drag: ${wl0} -> ${wl1}`);
 
+  // a seed clicked on the slice: the voxel under the mouse at the mask's centre on this slice
+  const target = await page.evaluate(() => {
+    const s = window.tpViewer.slice, d = s.vol.dim;
+    let si = 0, sj = 0, n = 0;
+    for (let j = 0; j < d[1]; j++) for (let i = 0; i < d[0]; i++) if (s.label(i, j, s.k)) { si += i; sj += j; n++; }
+    return { i: Math.round(si / n), j: Math.round(sj / n), k: s.k, w: d[0], h: d[1] };
+  });
+  await page.check('#seed-mode');
+  const sb = await page.locator('#slice').boundingBox();
+  await page.mouse.click(sb.x + ((target.i + 0.5) / target.w) * sb.width, sb.y + ((target.j + 0.5) / target.h) * sb.height);
+  await page.waitForFunction(() => /ct-organ job \d+/.test(document.querySelector('#msg')?.textContent || ''));
+  const seedMsg = await page.textContent('#msg');
+  const seedJob = +seedMsg.match(/ct-organ job (\d+)/)[1];
+  const sj = await (await fetch(`${URL}/api/v1/jobs/${seedJob}`, { headers: { Authorization: `Bearer ${TOKEN}` } })).json();
+  if (sj.profile !== 'ct-organ' || !sj.params || !Array.isArray(sj.params.seed_mm)) fail(`the seeded job: ${JSON.stringify(sj)}`);
+  writeFileSync(`${OUT}/seed.json`, JSON.stringify({ ijk: [target.i, target.j, target.k], seed_mm: sj.params.seed_mm, job: seedJob }));
+  await page.uncheck('#seed-mode');
+  ok(`seed click at voxel ${target.i},${target.j},${target.k}: "${seedMsg}"; the API has job ${seedJob} with seed_mm ${sj.params.seed_mm}`);
+
   // the mesh
   await page.click('#open-mesh');
   await page.waitForFunction(() => window.tpViewer.mesh, null, { timeout: 60000 });
@@ -201,7 +220,7 @@ try {
   await page.click(`#jobs tr[data-id="${jobId}"] button.cancel`);
   for (let i = 0; i < 100; i++) {
     const j = await (await fetch(`${URL}/api/v1/jobs/${jobId}`, { headers: { Authorization: `Bearer ${TOKEN}` } })).json();
-    if (j.cancel_requested || j.state === 'canceled') { ok(`cancel from the jobs page: job ${jobId} ${j.state}, cancel_requested ${j.cancel_requested}`); break; }
+    if (j.cancel_requested || j.state === 'cancelled') { ok(`cancel from the jobs page: job ${jobId} ${j.state}, cancel_requested ${j.cancel_requested}`); break; }
     if (i === 99) fail(`cancel did not reach the job: ${JSON.stringify(j)}`);
     await new Promise((res) => setTimeout(res, 100));
   }

@@ -99,5 +99,13 @@ tp_log "ok: ct-organ job $JOB done; GET .../volume is a NIfTI on the mask's grid
 OUT=$(mktemp -d /tmp/tp-viewer-shots.XXXXXX)
 TP_URL=$B TP_TOKEN=$TOKEN TP_SERIES=$UID_CT TP_OUT=$OUT TP_PLAYWRIGHT=$PW \
   timeout 150 node "$TP_ROOT/tests/integration/viewer_browser.mjs" || tp_fail "the browser run failed"
+# the clicked seed, checked against nibabel's affine of the served volume (RAS -> LPS)
+"$TP_PY" - "$TP_TMP/volume.nii.gz" "$OUT/seed.json" <<'PY' || tp_fail "the clicked seed is not the voxel's LPS point"
+import json, sys, nibabel as nib, numpy as np
+a, s = nib.load(sys.argv[1]).affine, json.load(open(sys.argv[2]))
+lps = (a @ np.array(s["ijk"] + [1.0]))[:3] * np.array([-1, -1, 1])
+assert np.allclose(lps, s["seed_mm"], atol=0.01), (lps, s["seed_mm"])
+print("seed voxel", s["ijk"], "= LPS", np.round(lps, 2).tolist(), "mm, as the job's seed_mm", s["seed_mm"])
+PY
 tp_log "ok: viewer in chromium; screenshots in $OUT"
 tp_stop_server

@@ -223,7 +223,7 @@ async function jobs() {
       const act = [];
       if (j.state === 'queued' || j.state === 'running')
         act.push(h('button', { class: 'cancel', onclick: () => api(`/jobs/${j.id}`, { method: 'DELETE' }).then(refresh).catch(fail) }, 'cancel'));
-      if (j.state === 'failed' || j.state === 'canceled')
+      if (j.state === 'failed' || j.state === 'cancelled')
         act.push(h('button', { class: 'retry', onclick: () => api(`/series/${j.series_uid}/jobs`, { method: 'POST', body: { profile: j.profile, params: j.params } }).then(refresh).catch(fail) }, 'retry'));
       const f = j.progress ? j.progress.fraction || 0 : 0;
       table.append(h('tr', { class: `job job-${j.state}`, 'data-id': j.id }, h('td', {}, j.id),

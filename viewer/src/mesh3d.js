@@ -39,7 +39,7 @@ export class MeshView {
     this.center = new THREE.Vector3(...c);
     // LPS: look from the patient's front (anterior is -y), head up (+z)
     this.camera.up.set(0, 0, 1);
-    this.camera.position.set(c[0], c[1] - 3.2 * r, c[2]);
+    this.camera.position.set(c[0], c[1] - 2.4 * r, c[2]);
     this.camera.near = r / 100; this.camera.far = r * 100;
     this.camera.updateProjectionMatrix();
     this.controls = new OrbitControls(this.camera, this.renderer.domElement);

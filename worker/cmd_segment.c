@@ -28,12 +28,13 @@
 enum {
   O_OUT = 256, O_PROFILE, O_METHOD, O_SEED_MM, O_SEED_RAS, O_SEED_VOXEL, O_REPORT, O_SIGMA, O_LAMBDA,
   O_NU, O_MU, O_TAU0, O_EPS, O_MAX_ITER, O_CONV_TOL, O_CONV_WINDOW, O_FIT_PRIOR, O_FIT_SHRINK,
-  O_NO_COARSE, O_THREADS, O_BONE_HU, O_BAND_MM, O_MIN_COMP, O_RG_K, O_RG_TOL, O_RG_RADIUS, O_OPEN
+  O_NO_COARSE, O_THREADS, O_BONE_HU, O_BAND_MM, O_MIN_COMP, O_RG_K, O_RG_TOL, O_RG_RADIUS, O_OPEN, O_SERIES
 };
 
 static const struct cli_opt seg_opts_table[] = {
   {O_OUT, "output", 'o', "MASK.nii[.gz]", "the uint8 label mask (NIfTI-1; .gz compresses)", 1},
   {O_PROFILE, "profile", 0, "P", "mr-brain (1 CSF 2 GM 3 WM) | ct-bone | ct-organ | generic", 1},
+  {O_SERIES, "series", 0, "UID", "the series to segment when the inputs hold several", 0},
   {O_METHOD, "method", 0, "M", "lbf | lbf-const | kmeans | fcm | kfcm | region | otsu | kapur", 0},
   {O_SEED_MM, "seed-mm", 0, "x,y,z", "seed in patient LPS mm (DICOM's frame; ct-organ, --method region)", 0},
   {O_SEED_RAS, "seed-ras", 0, "x,y,z", "seed in RAS mm (a NIfTI viewer's frame: LPS with x, y negated)", 0},
@@ -150,7 +151,7 @@ static void seed_outside(char *err, size_t errlen, const char *given, const doub
              mir[0], mir[1], mir[2], v[0], v[1], v[2]);
   else snprintf(tail, sizeof tail, "; its RAS mirror (x, y negated) is outside too");
   tp_fail(err, errlen, TP_ESEED,
-          "seed %s %.1f,%.1f,%.1f (LPS %.1f, %.1f, %.1f mm) is outside the volume (LPS x %.1f..%.1f, "
+          "seed --%s %.1f,%.1f,%.1f (LPS %.1f, %.1f, %.1f mm) is outside the volume (LPS x %.1f..%.1f, "
           "y %.1f..%.1f, z %.1f..%.1f mm)%s",
           given, in[0], in[1], in[2], lps[0], lps[1], lps[2], lo[0], hi[0], lo[1], hi[1], lo[2], hi[2], tail);
 }
@@ -176,7 +177,9 @@ int cmd_segment(int argc, char **argv)
   struct pipe_segment_opts po;
   pipe_segment_opts_default(&po);
   struct seg_opts o = po.seg;
-  const char *out_path = NULL, *report = NULL, *seed_opt = NULL;
+  const char *out_path = NULL, *report = NULL, *seed_opt = NULL, *series_uid = NULL;
+  char **picked = NULL;
+  int npicked = 0;
   double seed_in[3] = {0, 0, 0};
   struct pipe_segment_report rep;
   memset(&rep, 0, sizeof rep);
@@ -191,6 +194,7 @@ int cmd_segment(int argc, char **argv)
     switch (id) {
     case O_OUT: out_path = v; break;
     case O_REPORT: report = v; break;
+    case O_SERIES: series_uid = v; break;
     case O_PROFILE:
       if (seg_parse_profile(v, &o.profile)) return cli_bad_value(&c, "mr-brain, ct-bone, ct-organ or generic");
       have_profile = 1;
@@ -237,7 +241,6 @@ int cmd_segment(int argc, char **argv)
   if (!have_profile) return cli_usage_error(&c, "--profile is required");
   if (!cli_is_nifti_name(out_path))
     return cli_usage_error(&c, "-o %s: the mask is a NIfTI file, named .nii or .nii.gz", out_path);
-  if (c.nops > 64) return cli_usage_error(&c, "too many INPUTs (%d; at most 64: give the directory)", c.nops);
   int takes_seed = o.profile == SEG_CT_ORGAN || o.method == SEG_M_REGION;
   if (!takes_seed && o.has_seed)
     return cli_usage_error(&c, "--%s: %s%s%s takes no seed (seeds are for ct-organ and --method region)", seed_opt,
@@ -247,9 +250,15 @@ int cmd_segment(int argc, char **argv)
     return cli_usage_error(&c, "%s needs a seed: --seed-mm x,y,z (LPS), --seed-ras x,y,z or --seed-voxel i,j,k",
                            o.method == SEG_M_REGION ? "--method region" : "ct-organ");
   const char *const *inputs = (const char *const *)c.ops;
+  int nin = c.nops;
   struct geom_only g = {{0, 0, 0}, {{0}}};
+  if (series_uid) {
+    if ((rc = cmd_series_pick(inputs, nin, series_uid, &picked, &npicked, err, sizeof err))) goto fail;
+    inputs = (const char *const *)picked;
+    nin = npicked;
+  }
   if (seed_opt && !strcmp(seed_opt, "seed-voxel")) {
-    if ((rc = input_geometry(inputs, c.nops, &g, err, sizeof err))) goto fail;
+    if ((rc = input_geometry(inputs, nin, &g, err, sizeof err))) goto fail;
     int vi[3];
     for (int a = 0; a < 3; a++) {
       vi[a] = (int)lround(seed_in[a]);
@@ -267,7 +276,7 @@ int cmd_segment(int argc, char **argv)
   struct cli_progress pr;
   cli_progress_init(&pr, &c, seg_stages, 3);
   po.inputs = inputs;
-  po.ninputs = c.nops;
+  po.ninputs = nin;
   po.seg = o;
   po.out_path = out_path;
   po.progress = (struct pipe_progress){cli_progress_fn, &pr};
@@ -292,6 +301,7 @@ fail:;
     if (f && fclose(f) && !rc) rc = TP_EIO;
   }
   free(txt);
+  cmd_series_free(picked, npicked);
   if (rc) fprintf(stderr, "tetrapacs-worker segment: %s: %s\n", tp_strerror(rc), err[0] ? err : tp_strerror(rc));
   return tp_err_exit(rc);
 }

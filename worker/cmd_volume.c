@@ -24,6 +24,8 @@ enum { V_OUT = 256, V_WINDOW, V_SPACING, V_ZMEDIAN, V_MEAN, V_EQUALIZE, V_ALL_ST
 
 static const struct cli_opt vol_opts_table[] = {
   {V_OUT, "output", 'o', "OUT.nii[.gz]", "output NIfTI-1 (.nii, or .nii.gz compressed)", 1},
+  {V_SERIES, "series", 0, "UID", "the series to load when the inputs hold several (their list is\n"
+                                 "printed when no UID is given)", 0},
   {V_WINDOW, "window", 0, "L,W|dicom", "grey transform of eq. 2 (0 at or below L-W/2, 255 above L+W/2);\n"
                                        "dicom takes the file's WindowCenter/Width", 0},
   {V_SPACING, "spacing", 0, "iso|MM", "trilinear resampling between slices (eq. 15) to the in-plane\n"
@@ -162,7 +164,9 @@ static int write_report(const char *path, const cJSON *root, char *err, size_t e
 int cmd_volume(int argc, char **argv)
 {
   int rc = 0, no_stream = 0, id;
-  const char *report = NULL;
+  const char *report = NULL, *series_uid = NULL;
+  char **picked = NULL;
+  int npicked = 0;
   struct pipe_volume_opts vo;
   struct pipe_volume_report rep;
   char err[4096] = "";
@@ -177,6 +181,7 @@ int cmd_volume(int argc, char **argv)
     switch (id) {
     case V_OUT: vo.out_path = val; break;
     case V_REPORT: report = val; break;
+    case V_SERIES: series_uid = val; break;
     case V_ALL_STACKS: so->all_stacks = 1; break;
     case V_NO_STREAM: no_stream = 1; break;
     case V_EQUALIZE: po->equalize = 1; break;
@@ -221,11 +226,16 @@ int cmd_volume(int argc, char **argv)
   po->snr = report != NULL;
   vo.inputs = (const char *const *)c.ops;
   vo.ninputs = c.nops;
+  cJSON *j = NULL;
+  if (series_uid) {
+    if ((rc = cmd_series_pick(vo.inputs, vo.ninputs, series_uid, &picked, &npicked, err, sizeof err))) goto fail;
+    vo.inputs = (const char *const *)picked;
+    vo.ninputs = npicked;
+  }
   vo.stream = !no_stream && !report;
   struct cli_progress pr;
   cli_progress_init(&pr, &c, vol_stages, 1);
   vo.progress = (struct pipe_progress){cli_progress_fn, &pr};
-  cJSON *j = NULL;
   rc = pipe_volume(&vo, NULL, &rep, err, sizeof err);
   if (rc) goto fail;
   if (!(j = result_json(&rep, &rep.prep_used, vo.out_path))) {
@@ -233,9 +243,11 @@ int cmd_volume(int argc, char **argv)
     goto fail;
   }
   if (report && (rc = write_report(report, j, err, sizeof err))) goto fail;
+  cmd_series_free(picked, npicked);
   return tp_err_exit(cmd_print_json("volume", j));
 fail:
   cJSON_Delete(j);
+  cmd_series_free(picked, npicked);
   fprintf(stderr, "tetrapacs-worker volume: %s: %s\n", tp_errname(rc), err[0] ? err : tp_strerror(rc));
   return tp_err_exit(rc);
 }

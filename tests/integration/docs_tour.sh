@@ -54,7 +54,7 @@ tp_check "the data directory holds the 20 files" grep -qx '20' "$TP_TMP/tour.out
 for f in ct.nii.gz volume.json bone.nii.gz spleen.nii.gz spleen.off spleen.vtu server.log; do
   tp_check "the tour wrote $f" test -s "$out/$f"
 done
-tp_check "meshinfo found the spleen's mesh valid" grep -qx 'result: valid' "$TP_TMP/tour.out"
+tp_check "meshinfo found the spleen's mesh valid" grep -q '"command":"meshinfo",.*"valid":true' "$TP_TMP/tour.out"
 tp_check "the server logged the association (20 stored)" grep -q 'stored=20 refused=0' "$out/server.log"
 # The tour's own `kill` stops the server: no tetrapacsd on this test's port is left running (a
 # job the stable series started, when the tour took over stable_age_s, gets shutdown_grace_s).

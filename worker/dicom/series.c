@@ -213,6 +213,17 @@ struct hdr_ctx {
   int ninputs;
 };
 
+/* 1 if the file has the 128-byte preamble and "DICM" of DICOM Part 10 */
+static int has_dicm_prefix(const char *path)
+{
+  char b[132];
+  FILE *f = fopen(path, "rb");
+  if (!f) return 0;
+  size_t n = fread(b, 1, sizeof b, f);
+  fclose(f);
+  return n == sizeof b && !memcmp(b + 128, "DICM", 4);
+}
+
 /* Pass 1 for file i. Inside a directory a stray README is not an error (status TP_ENOTDICOM,
  * skipped); an explicitly named file that is not DICOM is. */
 static int read_header(void *ctx, int i, char *why, size_t whylen)
@@ -225,6 +236,9 @@ static int read_header(void *ctx, int i, char *why, size_t whylen)
     int named = 0;
     for (int a = 0; a < c->ninputs; a++) named |= !strcmp(c->inputs[a], path);
     if (!named) return 0;
+    /* in the user's terms, not DCMTK's stream error: a file without the DICM prefix whose bytes
+     * do not parse as a dataset either (a file with the prefix keeps DCMTK's detail) */
+    if (!has_dicm_prefix(path)) tp_fail(why, whylen, r, "%s: not a DICOM file (no DICM prefix, no parsable dataset)", path);
   }
   return r;
 }
@@ -506,6 +520,43 @@ static int read_headers(struct load *L, const char *const *inputs, int ninputs)
   return 0;
 }
 
+/* The inputs hold several series: TP_ESERIES with each series listed (UID, modality, first
+ * ImageType, files), in the order first met, so that the user can give one. */
+static int list_series(struct load *L)
+{
+  size_t k = 0;
+  int shown = 0, nser = 0;
+  char *err = L->err;
+  size_t errlen = L->errlen;
+  if (!err || !errlen) return TP_ESERIES;
+  for (int i = 0; i < L->nfiles; i++) {
+    const struct dcm_file *h = &L->files[i].h;
+    int first = 1, count = 0;
+    for (int q = 0; q < L->nfiles; q++) {
+      int same = !strcmp(L->files[q].h.series_uid, h->series_uid);
+      if (same && q < i) first = 0;
+      count += same;
+    }
+    if (!first) continue;
+    nser++;
+    if (k + 200 < errlen && shown < 16) {
+      k += (size_t)snprintf(err + k, errlen - k, "%s%s (%s, %s, %d file%s)", shown ? "; " : "",
+                            h->series_uid[0] ? h->series_uid : "(no SeriesInstanceUID)", h->modality[0] ? h->modality : "?",
+                            h->image_type[0] ? h->image_type : "no ImageType", count, count == 1 ? "" : "s");
+      shown++;
+    }
+  }
+  char head[96];
+  snprintf(head, sizeof head, "the input holds %d series; give one (--series UID, or its directory or files): ", nser);
+  size_t hl = strlen(head);
+  if (hl + k + 1 > errlen) k = errlen - hl - 1;
+  memmove(err + hl, err, k);
+  memcpy(err, head, hl);
+  err[hl + k] = 0;
+  if (shown < nser && hl + k + 8 < errlen) snprintf(err + hl + k, errlen - hl - k, "; ...");
+  return TP_ESERIES;
+}
+
 /* 3. one series, one orientation, one image size; the directions of the first image */
 static int check_series(struct load *L)
 {
@@ -517,9 +568,7 @@ static int check_series(struct load *L)
   const struct dcm_file *h0 = &files[0].h;
   for (int i = 1; i < nfiles; i++) {
     const struct dcm_file *h = &files[i].h;
-    if (strcmp(h->series_uid, h0->series_uid))
-      return tp_fail(err, errlen, TP_ESERIES, "mixed series: %s has SeriesInstanceUID %s, %s has %s", files[0].path,
-                     h0->series_uid[0] ? h0->series_uid : "(none)", files[i].path, h->series_uid[0] ? h->series_uid : "(none)");
+    if (strcmp(h->series_uid, h0->series_uid)) return list_series(L);
     if (h->rows != h0->rows || h->cols != h0->cols || h->mosaic_slices != h0->mosaic_slices)
       return tp_fail(err, errlen, TP_ESERIES, "image size differs within the series: %s is %dx%d, %s is %dx%d", files[0].path,
                      h0->cols, h0->rows, files[i].path, h->cols, h->rows);

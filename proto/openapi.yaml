@@ -32,9 +32,10 @@ info:
       path's methods (`GET, HEAD` for each `GET`); see `components/responses/MethodNotAllowed`.
     - A path that is no route (a trailing slash included): **404** `not_found`
       (`components/responses/NoSuchRoute`).
-    - Without a valid token (`http_auth` `token`), an unknown path and another method on a
-      protected path answer **401** like the operations, so that the routes are not revealed;
-      with one, 404 and 405 as above. The check comes before the body is read.
+    - Without a valid token (`http_auth` `token`), an unknown path under `/api/` and another
+      method on a protected path answer **401** like the operations, so that the routes are not
+      revealed (a path outside `/api/` stays 404); with one, 404 and 405 as above. The check
+      comes before the body is read.
     - A request body over 1 MiB is refused with **413** `payload_too_large` on any path, before
       the body is read when `Content-Length` announces it (listed on the one operation that reads
       a body, `POST /api/v1/series/{uid}/jobs`).

@@ -763,10 +763,12 @@ static int needs_queue(const char *log)
 
 /* The access check (http_auth token; docs/api.md "Access control"), at the first call, after
  * routing: an OPEN route (and METRICS with metrics_auth none) needs nothing; every other
- * request, a route's, another method's on a known path (405) or an unknown path's (404), needs
- * a valid token, so that a client without one learns nothing of the routes: 401 everywhere.
- * With a valid token the route's role decides (a read token on an ADMIN route: 403), and a 404
- * or 405 stays that. Returns 1 with r->resp set when refused; r->token gets the token's name. */
+ * request, a route's, another method's on a protected path (405) or an unknown path's under
+ * /api/ (404), needs a valid token, so that a client without one learns nothing of the API's
+ * routes: 401 there. An unknown path outside /api/ (a browser's /favicon.ico beside the
+ * viewer's open files) stays 404. With a valid token the route's role decides (a read token on
+ * an ADMIN route: 403), and a 404 or 405 stays that. Returns 1 with r->resp set when refused;
+ * r->token gets the token's name. */
 static enum auth_role role_needed(const struct http *h, enum http_role role)
 {
   switch (role) {
@@ -777,10 +779,11 @@ static enum auth_role role_needed(const struct http *h, enum http_role role)
   }
 }
 
-static int refused(struct http *h, struct MHD_Connection *c, struct request *r)
+static int refused(struct http *h, struct MHD_Connection *c, struct request *r, const char *url)
 {
   enum auth_role need = r->route ? role_needed(h, r->route->role)
-                        : r->path_known ? role_needed(h, r->path_role) : AUTH_ROLE_READ;
+                        : r->path_known ? role_needed(h, r->path_role)
+                        : strncmp(url, "/api/", 5) == 0 ? AUTH_ROLE_READ : AUTH_ROLE_NONE;
   const char *hdr = MHD_lookup_connection_value(c, MHD_HEADER_KIND, MHD_HTTP_HEADER_AUTHORIZATION);
   if (need == AUTH_ROLE_NONE) {  /* open: a token sent still names the caller in the access log */
     if (hdr && auth_check(h->auth, hdr, AUTH_ROLE_READ, r->token, sizeof r->token) != AUTH_OK) r->token[0] = 0;
@@ -819,7 +822,7 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
     if (match_route(r, url, method) != 0) return MHD_NO;
     const char *prof = MHD_lookup_connection_value(c, MHD_GET_ARGUMENT_KIND, "profile");
     snprintf(r->query_profile, sizeof r->query_profile, "%s", prof ? prof : "");
-    if (h->auth && refused(h, c, r)) return send_answer(c, r);  /* before the body is read */
+    if (h->auth && refused(h, c, r, url)) return send_answer(c, r);  /* before the body is read */
     const char *cl = MHD_lookup_connection_value(c, MHD_HEADER_KIND, MHD_HTTP_HEADER_CONTENT_LENGTH);
     if (cl) {
       const char *s = cl;

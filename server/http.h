@@ -12,7 +12,8 @@
  * method 405 with Allow; HEAD is answered wherever GET is.
  *
  * Access control (cfg http_auth token; auth.h): after routing and before the body, every
- * request but those to OPEN routes needs a valid bearer token (401, also for unknown paths), and
+ * request but those to OPEN routes needs a valid bearer token (401, also for unknown paths
+ * under /api/), and
  * the route's role decides 403. Every request is written to the access_log table off the
  * request path (alog.h) when it completes: the route's table name ("unknown" without a route),
  * the series of a /series/{uid} path (or resp->log_series), the profile ?profile= (or

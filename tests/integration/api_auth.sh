@@ -98,6 +98,8 @@ unauthorized "jobs without a token" "$REALM" GET /api/v1/jobs
 unauthorized "a mask without a token" "$REALM" GET "$S/mask?profile=ct-bone"
 unauthorized "POST jobs without a token" "$REALM" POST "$S/jobs" --data '{"profile": "ct-bone"}'
 unauthorized "an unknown path without a token (not 404)" "$REALM" GET /api/v1/no-such-route
+unauthorized "an unknown API version without a token" "$REALM" GET /api/v2/health
+expect 404 "an unknown path outside /api/ without a token (no API route revealed)" GET /favicon.ico
 unauthorized "another method on a known path without a token (not 405)" "$REALM" PUT /api/v1/jobs
 unauthorized "an unknown token" "$INVALID" GET /api/v1/jobs -H "Authorization: Bearer tp_${READ:4}x"
 unauthorized "a token one character short" "$INVALID" GET /api/v1/jobs -H "Authorization: Bearer ${READ%?}"

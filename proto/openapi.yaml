@@ -438,13 +438,16 @@ paths:
         - {$ref: "#/components/parameters/IfNoneMatch"}
       responses:
         "200":
-          description: "`index.html`, `Cache-Control: no-cache`, with an ETag and a Content-Security-Policy."
-          headers:
-            ETag: {$ref: "#/components/headers/ETag"}
+          description: "`index.html`, with a Content-Security-Policy of `default-src 'self'`."
+          headers: &viewerHeaders
+            ETag: {$ref: "#/components/headers/ViewerETag"}
+            Cache-Control: {$ref: "#/components/headers/ViewerCacheControl"}
           content:
             text/html:
               schema: {type: string}
-        "304": *notModified
+        "304": &viewerNotModified
+          description: "`If-None-Match` matches the ETag. No body."
+          headers: *viewerHeaders
         "404": &viewerMissing
           description: "`viewer_missing`: no viewer bundle in viewer_dir (built without npm); `not_found`: no such file."
           content:
@@ -473,14 +476,13 @@ paths:
       responses:
         "200":
           description: The file.
-          headers:
-            ETag: {$ref: "#/components/headers/ETag"}
+          headers: *viewerHeaders
           content:
             text/javascript:
               schema: {type: string}
             text/css:
               schema: {type: string}
-        "304": *notModified
+        "304": *viewerNotModified
         "404": *viewerMissing
 
   /api/v1/jobs:
@@ -937,6 +939,14 @@ components:
       schema: {type: string}
 
   headers:
+    ViewerETag:
+      required: true
+      description: The file's size and modification time (a strong tag of the viewer's files).
+      schema: {type: string, pattern: '^"v[0-9a-f]+-[0-9a-f]+"$'}
+    ViewerCacheControl:
+      required: true
+      description: "`no-cache` for index.html and unhashed names; hashed asset names never change."
+      schema: {type: string, enum: [no-cache, "public, max-age=31536000, immutable"]}
     WWWAuthenticate:
       required: true
       description: '`Bearer realm="tetrapacs"`, with `, error="invalid_token"` when a token was sent (RFC 6750).'
@@ -966,8 +976,8 @@ components:
       schema: {type: string, enum: [bytes]}
     ContentDisposition:
       required: true
-      description: '`attachment; filename="<uid>_<profile>_mask.nii.gz"` (or `_mesh.vtu`).'
-      schema: {type: string, pattern: '^attachment; filename="[0-9.]+_[a-z-]+_(mask\.nii\.gz|mesh\.vtu)"$'}
+      description: '`attachment; filename="<uid>_<profile>_mask.nii.gz"` (or `_mesh.vtu`, `_volume.nii.gz`).'
+      schema: {type: string, pattern: '^attachment; filename="[0-9.]+_[a-z-]+_(mask\.nii\.gz|mesh\.vtu|volume\.nii\.gz)"$'}
     ContentDispositionDicom:
       required: true
       description: '`attachment; filename="<SOPInstanceUID>.dcm"`.'

@@ -168,6 +168,13 @@ static int find_default_job(void *arg, const struct jobq_job *j)
   return 1;  /* newest first: the first is the last one */
 }
 
+/* the results-served counter is the mask and mesh hit rate: the volume a viewer fetches beside a
+ * mask it already has is not counted */
+static void served(const char *kind, const char *outcome)
+{
+  if (strcmp(kind, "volume") != 0) metrics_result_served(kind, outcome);
+}
+
 static int serve(const struct http_req *req, struct http_resp *resp, const char *kind)
 {
   const char *uid = http_param(req, "uid");
@@ -194,7 +201,7 @@ static int serve(const struct http_req *req, struct http_resp *resp, const char 
                            nii ? "application/gzip" : "application/vnd.vtk.vtu", name};
     if (r.stale) http_header_add(resp, "X-Tetrapacs-Stale", "1");
     if (r.degraded) http_header_add(resp, "X-Tetrapacs-Degraded", "1");
-    metrics_result_served(kind, "ready");
+    served(kind, "ready");
     return http_resp_file(req, resp, &hf);
   }
 
@@ -212,7 +219,7 @@ static int serve(const struct http_req *req, struct http_resp *resp, const char 
                 fd.job.reason[0] ? fd.job.reason : "no reason recorded");
     if (resp->body) cJSON_AddItemToObject(resp->body, "job", api_jobs_json(&fd.job));
     http_header_add(resp, "Location", "/api/v1/jobs/%" PRId64, fd.job.id);
-    metrics_result_served(kind, "failed");
+    served(kind, "failed");
     return 0;
   }
   /* a profile that cannot run without params (ct-organ's seed) is not asked for by a GET */
@@ -224,7 +231,7 @@ static int serve(const struct http_req *req, struct http_resp *resp, const char 
   int created = 0;
   if ((rc = api_jobs_enqueue(req->ctx, uid, profile, "{}", &j, &created)))
     return http_errorf(resp, 503, "unavailable", "cannot queue the job: %s", tp_strerror(rc));
-  metrics_result_served(kind, "queued");
+  served(kind, "queued");
   return api_jobs_accepted(resp, &j, !created, RETRY_AFTER_S);
 }
 

@@ -44,7 +44,7 @@ import jsonschema
 import yaml
 
 METHODS = ("get", "put", "post", "delete", "patch", "head", "options", "trace")
-FILE_TYPES = {"mask": "application/gzip", "mesh": "application/vnd.vtk.vtu"}
+FILE_TYPES = {"mask": "application/gzip", "mesh": "application/vnd.vtk.vtu", "volume": "application/gzip"}
 
 # (operationId or "*", status): why the test does not bring it about. Everything else the yaml
 # documents is called for.
@@ -64,6 +64,7 @@ UNPROVOKED = {
     ("getInstance", "503"): "the index cannot be read",
     ("getReport", "503"): "the job queue cannot be read (result_replaced is provoked on the mask and the mesh)",
     ("getMetrics", "401"): "metrics_auth token (the walk's server has the default, none; api_auth.sh checks it)",
+    ("getViewer", "404"): "a server without the viewer's bundle (viewer_missing; the bundle's 404 is provoked on /assets)",
 }
 
 
@@ -426,6 +427,23 @@ class Walker:
         return g
 
 
+def walk_viewer(w):
+    """The web viewer's files (docs/viewer.md): the page, its script, 304s, an absent asset."""
+    r = w.call("the viewer's page", "GET", "/", 200)
+    m = re.search(rb'src="(/assets/[^"]+\.js)"', r.body)
+    if not m or r.h("Cache-Control") != "no-cache":
+        fail("the viewer's page: no script, or Cache-Control %s" % r.h("Cache-Control"))
+    w.call("the viewer's page If-None-Match", "GET", "/", 304, {"If-None-Match": r.h("ETag")})
+    w.head_like_get("the viewer's page", "/")
+    js = m.group(1).decode()
+    r = w.call("the viewer's script", "GET", js, 200)
+    if r.h("Cache-Control") != "public, max-age=31536000, immutable":
+        fail("a hashed asset's Cache-Control: %s" % r.h("Cache-Control"))
+    w.call("the viewer's script If-None-Match", "GET", js, 304, {"If-None-Match": r.h("ETag")})
+    for name in ("none.js", ".hidden", "%2e%2e"):
+        w.call("no asset %s" % name, "GET", "/assets/" + name, 404)
+
+
 def walk_query(w, ct, tiny):
     """The query routes (issue 15: studies, series, instances, files, reports) in each
     situation their yaml documents. The CT is stable with its ct-organ result done (so a report
@@ -554,6 +572,7 @@ def walk(w):
         fail("HEAD of the mask: Location %s, not job %d's" % (r.h("Location"), job_c))
     r = w.call("GET mask ct-bone joins it", "GET", S + "/mask?profile=ct-bone", 202)
     w.accepted(r, joined=True)
+    w.accepted(w.call("GET volume ct-bone joins it", "GET", S + "/volume?profile=ct-bone", 202), joined=True)
     r = w.call("DELETE the queued job", "DELETE", "/api/v1/jobs/%d" % job_c, 200)
     if r.json["state"] != "cancelled" and not r.json["cancel_requested"]:
         fail("DELETE of a queued job: %s" % r.json)
@@ -564,7 +583,7 @@ def walk(w):
     ja = w.wait_job(job_a, ("failed",), 60, 0.2)
     if ja["exit_status"] is None or not ja["reason"]:
         fail("a failed job without exit_status or reason: %s" % ja)
-    for kind in ("mask", "mesh"):
+    for kind in ("mask", "mesh", "volume"):
         r = w.call("GET %s of the failed job's result" % kind, "GET", T + "/%s?profile=ct-bone" % kind, 422)
         if r.h("Location") != "/api/v1/jobs/%d" % job_a or r.json["job"]["id"] != job_a:
             fail("422: Location %s, job %s" % (r.h("Location"), r.json["job"]["id"]))
@@ -576,7 +595,7 @@ def walk(w):
         fail("results of the tiny series: %s" % t)
 
     # -- 400 and 404 of the result routes --
-    for kind in ("mask", "mesh"):
+    for kind in ("mask", "mesh", "volume"):
         for bad in ("1.2.x", "1..2", ".1", "1" * 65):
             w.call("%s: malformed UID %s" % (kind, bad[:10]), "GET", "/api/v1/series/%s/%s?profile=ct-bone" % (bad, kind), 400)
         w.call("%s: no profile" % kind, "GET", S + "/" + kind, 400)
@@ -668,6 +687,9 @@ def walk(w):
                      "/api/v1/instances/{uid}/file": "/api/v1/instances/%s/file" % sop_ct,
                      "/api/v1/instances/{uid}": "/api/v1/instances/" + sop_ct,
                      "/api/v1/series/{uid}/report": S + "/report?profile=ct-organ"})
+    # the volume beside the mask, and the web viewer's files (docs/viewer.md)
+    concrete.update({"/api/v1/series/{uid}/volume": S + "/volume?profile=ct-bone", "/": "/",
+                     "/assets/{name}": "/assets/none.js"})
     if set(concrete) != set(w.c.doc["paths"]):
         fail("the walk knows the paths %s, the yaml has %s" % (sorted(concrete), sorted(w.c.doc["paths"])))
     for tmpl, path in concrete.items():
@@ -675,7 +697,7 @@ def walk(w):
         for m in ("GET", "HEAD", "POST", "PUT", "DELETE", "PATCH", "OPTIONS"):
             if m not in have and not (m == "HEAD" and "GET" in have):
                 w.call("%s on %s" % (m, tmpl), m, path, 405, body=b"{}" if m in ("POST", "PUT", "PATCH") else None)
-    for path in ("/", "/api/v1", "/api/v1/nothing", S + "/dicom", S + "/results/", "/api/v1/jobs/", "/api/v2/health"):
+    for path in ("/nothing", "/assets", "/api/v1", "/api/v1/nothing", S + "/dicom", S + "/results/", "/api/v1/jobs/", "/api/v2/health"):
         w.call("no route %s" % path[-30:], "GET", path, 404)
 
     # -- the spleen job: running, then done --
@@ -704,7 +726,7 @@ def walk(w):
     w.wait_job(job_d, ("failed",), 60, 0.2)
 
     # -- the files: 200, HEAD, 206, 304, 416 --
-    for kind in ("mask", "mesh"):
+    for kind in ("mask", "mesh", "volume"):
         U = S + "/%s?profile=ct-organ" % kind
         r = w.head_like_get("%s 200" % kind, U)
         f = files[kind]
@@ -742,7 +764,7 @@ def walk(w):
                 fail("416: Content-Range %s" % r.h("Content-Range"))
 
     # -- a file being replaced (not its row's size): 503 result_replaced, Retry-After 1 --
-    for kind in ("mask", "mesh"):
+    for kind in ("mask", "mesh", "volume"):
         (path,) = w.sql("SELECT path FROM result_files WHERE series_uid = ? AND profile = 'ct-organ' AND kind = ?",
                         (ct, kind))[0]
         full = "%s/%s" % (a.data, path)
@@ -761,7 +783,7 @@ def walk(w):
     try:
         w.sql("UPDATE result_files SET path = 'results/../index.sqlite' WHERE series_uid = ? AND profile = 'ct-organ'",
               (ct,))
-        for kind in ("mask", "mesh"):
+        for kind in ("mask", "mesh", "volume"):
             r = w.call("%s whose row names results/../index.sqlite" % kind, "GET", S + "/%s?profile=ct-organ" % kind, 500)
             if r.json["error"]["code"] != "unsafe_path":
                 fail("500: %s" % r.json)
@@ -770,6 +792,7 @@ def walk(w):
             w.sql("UPDATE result_files SET path = ? WHERE series_uid = ? AND profile = 'ct-organ' AND kind = ?",
                   (path, ct, kind))
     w.call("the mask again once the row is restored", "GET", S + "/mask?profile=ct-organ", 200)
+    walk_viewer(w)
     walk_query(w, ct, tiny)
 
     # -- a late instance: 409 while the series receives, then the result stale --
@@ -796,7 +819,7 @@ def walk(w):
         if time.time() > t_end:
             fail("the result did not turn stale: %s" % st)
         time.sleep(0.5)
-    for kind in ("mask", "mesh"):
+    for kind in ("mask", "mesh", "volume"):
         r = w.call("stale %s" % kind, "GET", S + "/%s?profile=ct-organ" % kind, 200)
         if r.h("X-Tetrapacs-Stale") != "1":
             fail("a stale %s without X-Tetrapacs-Stale: 1" % kind)

@@ -303,7 +303,8 @@ try:
     mkdcm(os.path.join(d, "a"), pattern(0), ipp=(0, 0, 0))
     mkdcm(os.path.join(d, "b"), pattern(1), ipp=(0, 0, 1), series="1.2.826.0.1.3680043.10.1001.9.2")
     rc, err = run(d, "-o", os.path.join(TMP, "x.nii"))
-    check(rc == EXIT["SERIES"] and "mixed series" in err, f"mixed series refused with TP_ESERIES ({err.strip()[:100]})")
+    check(rc == EXIT["SERIES"] and "holds 2 series" in err and "1.2.826.0.1.3680043.10.1001.9.2" in err,
+          f"mixed series refused with TP_ESERIES, both listed ({err.strip()[:100]})")
     d = newdir("noiop")
     mkdcm(os.path.join(d, "a"), pattern(0), omit=("(0020,0037)",))
     rc, err = run(d, "-o", os.path.join(TMP, "x.nii"))

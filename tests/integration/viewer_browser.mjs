@@ -97,8 +97,10 @@ try {
   await page.click(`#series tr.series a[href="#/series/${SERIES}"]`);
 
   // slices with the mask
+  const tSlice = Date.now();
   await page.waitForSelector('#slice', { timeout: 60000 });
   await page.waitForFunction(() => window.tpViewer.slice);
+  ok(`volume and mask downloaded, parsed and drawn in ${((Date.now() - tSlice) / 1000).toFixed(1)} s`);
   const dim = await page.evaluate(() => window.tpViewer.slice.vol.dim);
   // the slice through the mask's largest cross-section
   const kBest = await page.evaluate(() => {
@@ -156,8 +158,10 @@ try {
   ok(`seed click at voxel ${target.i},${target.j},${target.k}: "${seedMsg}"; the API has job ${seedJob} with seed_mm ${sj.params.seed_mm}`);
 
   // the mesh
+  const tMesh = Date.now();
   await page.click('#open-mesh');
   await page.waitForFunction(() => window.tpViewer.mesh, null, { timeout: 60000 });
+  ok(`mesh downloaded, parsed and drawn in ${((Date.now() - tMesh) / 1000).toFixed(1)} s`);
   const m1 = await shot(page.locator('#mesh3d canvas'), 'mesh');
   if (m1.distinct < 20) fail(`mesh canvas looks blank: ${JSON.stringify(m1)}`);
   await page.evaluate(() => { const c = document.querySelector('#clip'); c.value = 50; c.dispatchEvent(new Event('input')); });

@@ -26,6 +26,12 @@ static const struct cli_opt common[] = {
   {0, NULL, 0, NULL, NULL, 0},
 };
 
+/* whether common option t belongs to cmd */
+static int shown(const struct cli_cmd *cmd, const struct cli_opt *t)
+{
+  return !cmd->no_progress || t->id == ID_HELP;
+}
+
 void cli_init(struct cli *c, const struct cli_cmd *cmd, int argc, char **argv)
 {
   memset(c, 0, sizeof *c);
@@ -39,6 +45,7 @@ void cli_init(struct cli *c, const struct cli_cmd *cmd, int argc, char **argv)
   for (int pass = 0; pass < 2; pass++) {
     const struct cli_opt *t = pass ? common : cmd->opts;
     for (; t->id && n < CLI_MAX_OPTS + 3; t++) {
+      if (pass && !shown(cmd, t)) continue;
       c->lo[n++] = (struct option){t->name, t->arg ? required_argument : no_argument, NULL, t->id};
       if (t->short_name && s + 3 < sizeof c->so) {
         c->so[s++] = t->short_name;
@@ -80,7 +87,9 @@ int cli_next(struct cli *c)
     }
     const char *given = optind > 0 && optind <= c->argc ? c->argv[optind - 1] : "?";
     if (ch == '?') {
-      if (optopt) c->status = cli_usage_error(c, "unknown option '-%c'", optopt);
+      const struct cli_opt *f = optopt > 255 ? by_id(c->cmd, optopt) : NULL;
+      if (f) c->status = cli_usage_error(c, "option '--%s' takes no value", f->name); /* --flag=x */
+      else if (optopt) c->status = cli_usage_error(c, "unknown option '-%c'", optopt);
       else c->status = cli_usage_error(c, "unknown option '%s'", given);
       return CLI_EXIT;
     }
@@ -139,7 +148,7 @@ void cli_synopsis(const struct cli_cmd *cmd, FILE *f)
       continue;
     }
     for (; t->id; t++) {
-      if (t->required) continue;
+      if (t->required || (t->id > 10000 && !shown(cmd, t))) continue;
       if (t->short_name && t->arg) snprintf(item, sizeof item, "[-%c %s]", t->short_name, t->arg);
       else if (t->arg) snprintf(item, sizeof item, "[--%s %s]", t->name, t->arg);
       else if (t->short_name) snprintf(item, sizeof item, "[-%c|--%s]", t->short_name, t->name);
@@ -151,9 +160,10 @@ void cli_synopsis(const struct cli_cmd *cmd, FILE *f)
   fputc('\n', f);
 }
 
-static void opt_lines(const struct cli_opt *t, FILE *f)
+static void opt_lines(const struct cli_cmd *cmd, const struct cli_opt *t, FILE *f)
 {
   for (; t->id; t++) {
+    if (t->id > 10000 && !shown(cmd, t)) continue;
     char lhs[96];
     if (t->short_name)
       snprintf(lhs, sizeof lhs, "-%c, --%s%s%s", t->short_name, t->name, t->arg ? " " : "", t->arg ? t->arg : "");
@@ -173,8 +183,8 @@ void cli_help(const struct cli_cmd *cmd, FILE *f)
   cli_synopsis(cmd, f);
   if (cmd->operand_help) fprintf(f, "%s", cmd->operand_help);
   fprintf(f, "options (--name=value or --name value):\n");
-  opt_lines(cmd->opts, f);
-  opt_lines(common, f);
+  opt_lines(cmd, cmd->opts, f);
+  opt_lines(cmd, common, f);
   if (cmd->notes) fprintf(f, "%s", cmd->notes);
 }
 

@@ -38,6 +38,7 @@ struct cli_cmd {
   const char *operand_help;   /* lines about the operands, or NULL */
   const struct cli_opt *opts; /* ends with an entry of id 0 */
   const char *notes;          /* lines after the options, or NULL */
+  int no_progress;            /* 1: no --quiet / --progress (run: its stdout is the event protocol) */
 };
 
 enum cli_progress_mode { CLI_PROGRESS_TEXT, CLI_PROGRESS_JSON, CLI_PROGRESS_NONE };

@@ -47,7 +47,7 @@ static const struct cli_opt mesh_opts_table[] = {
 
 static const struct cli_cmd mesh_cmd = {
   "mesh", "MASK.nii[.gz]", "  MASK                      a label mask (NIfTI, integer values 0..255)\n", mesh_opts_table,
-  "Points are patient LPS millimetres. Prints one JSON object of figures on stdout.\n",
+  "Points are patient LPS millimetres. Prints one JSON object of figures on stdout.\n", 0,
 };
 
 static const char *const mesh_stages[] = {"surface", "remesh", "tetrahedra", "check", "write"};
@@ -135,7 +135,7 @@ static const struct cli_cmd info_cmd = {
   "meshinfo", "MESH.vtu", "  MESH                      a tetrahedral mesh (VTU, as mesh and tetra write it)\n",
   info_opts_table,
   "Prints one JSON object (counts, regions, volume, quality histograms, each check and \"valid\").\n"
-  "Exit status 0 only when every check passes.\n",
+  "Exit status 0 only when every check passes.\n", 0,
 };
 
 static const char *mark(int ok)

@@ -34,6 +34,7 @@
 
 #include "version.h"
 #include "clock.h"
+#include "cli.h"
 #include "cmd.h"
 #include "jobspec.h"
 #include "nii.h"
@@ -383,11 +384,21 @@ out:
 
 /* ---- the job ---- */
 
+/* run's usage through the one help writer (cli.h); its arguments are the job contract (one spec
+ * path, a bad call answered by an error event), so it reads them itself and takes no progress
+ * options: its stdout is the event protocol */
+static const struct cli_opt run_opts[] = {{0, NULL, 0, NULL, NULL, 0}};
+static const struct cli_cmd run_cmd = {
+  "run", "JOB.json",
+  "  JOB.json                  one job of the spec proto/job.schema.json\n", run_opts,
+  "Event lines (proto/worker-events.schema.json) on stdout, messages on stderr; exit status 0 or\n"
+  "the error's (proto/errors.md).\n", 1,
+};
+
 static void usage(FILE *f)
 {
-  fprintf(f, "usage: tetrapacs-worker run JOB.json\n"
-             "  runs one job of the spec proto/job.schema.json; event lines (proto/worker-events.\n"
-             "  schema.json) on stdout, messages on stderr; exit status 0 or the error's (errors.md)\n");
+  if (f == stdout) cli_help(&run_cmd, f);
+  else cli_synopsis(&run_cmd, f);
 }
 
 static int write_report(const char *path, cJSON *rep, char *err, size_t errlen)

@@ -69,7 +69,7 @@ static const struct cli_cmd seg_cmd = {
   "  INPUT                     a DICOM series directory (or files of one series), or a NIfTI file\n",
   seg_opts_table,
   "The seed options are one of --seed-mm, --seed-ras, --seed-voxel; ct-organ and --method region\n"
-  "need one, the other profiles and methods take none. Prints one JSON object on stdout.\n",
+  "need one, the other profiles and methods take none. Prints one JSON object on stdout.\n", 0,
 };
 
 static const char *const seg_stages[] = {"volume", "segment", "write"};
@@ -322,7 +322,7 @@ static const struct cli_cmd aom_cmd = {
   "                            geometries (nearest neighbour)\n",
   aom_opts_table,
   "Prints one JSON object: per pair AOM = 2|A n B| / (|A| + |B|) (eq. 26, the Dice coefficient)\n"
-  "and the voxel counts; a label an image does not use is refused (exit 2), not scored 0.\n",
+  "and the voxel counts; a label an image does not use is refused (exit 2), not scored 0.\n", 0,
 };
 
 /* the labels an image uses, as "1 2 3" */

@@ -36,7 +36,7 @@ static const struct cli_opt tetra_opts_table[] = {
 
 static const struct cli_cmd tetra_cmd = {
   "tetra", "SURFACE.off[.gz]", "  SURFACE                   a closed surface (OFF; .gz compressed)\n", tetra_opts_table,
-  "Prints one JSON object of figures on stdout (\"degraded\" among them: the quality stage fell back).\n",
+  "Prints one JSON object of figures on stdout (\"degraded\" among them: the quality stage fell back).\n", 0,
 };
 
 static const char *const tetra_stages[] = {"tetrahedra", "write"};

@@ -46,7 +46,7 @@ static const struct cli_cmd vol_cmd = {
   vol_opts_table,
   "Without options the values are the stored values rescaled to physical units (HU for CT),\n"
   "written as int16 when integral and in range, else float32. Prints one JSON object on stdout\n"
-  "(series, stacks, geometry, preprocessing).\n",
+  "(series, stacks, geometry, preprocessing).\n", 0,
 };
 
 static const char *const vol_stages[] = {"volume"};

@@ -18,7 +18,7 @@ set +e
 tp_log "--version, --help"
 v=$(grep -o '"[0-9][^"]*"' "$TP_ROOT/proto/version.h" | tr -d '"')
 [ "$("$W" --version)" = "tetrapacs-worker $v" ] || tp_fail "--version: '$("$W" --version)', expected 'tetrapacs-worker $v'"
-for cmd in volume segment aom mesh tetra meshinfo; do
+for cmd in volume segment aom mesh tetra meshinfo run; do
   "$W" $cmd --help > "$TP_TMP/h" 2>&1 || tp_fail "$cmd --help: exit $?"
   [ "$(grep -c '^usage:' "$TP_TMP/h")" -eq 1 ] || tp_fail "$cmd --help prints more than its own usage"
   grep -q "^usage: tetrapacs-worker $cmd " "$TP_TMP/h" || tp_fail "$cmd --help: not $cmd's usage"

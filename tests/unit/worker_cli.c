@@ -1,6 +1,6 @@
 /* Unit tests of worker/cli.c, the commands' one option parser: --name=value and --name value,
  * -o value and -ovalue, operands anywhere and after --, flags, the common options (--quiet,
- * --progress), usage errors (unknown option, missing value, bad --progress) as exit status 2,
+ * --progress, absent from a command without them), usage errors (unknown option, missing value, bad --progress) as exit status 2,
  * --help as 0; the value parsers (numbers, integers, x,y,z triples, label pairs A[:B], NIfTI
  * names) on good and bad input; and the synopsis naming every option. */
 #include <setjmp.h>
@@ -25,7 +25,7 @@ static const struct cli_opt opts[] = {
   {0, NULL, 0, NULL, NULL, 0},
 };
 
-static const struct cli_cmd cmd = {"test", "IN...", NULL, opts, NULL};
+static const struct cli_cmd cmd = {"test", "IN...", NULL, opts, NULL, 0};
 
 /* parses the NULL-terminated words (argv[0] = "test"); the ids in got[], values in vals[] */
 struct run {
@@ -103,6 +103,35 @@ static void common_options(void **state)
   assert_int_equal(r.c.status, 2);
 }
 
+/* a command without progress options (run): -q and --progress are unknown, --help is not */
+static void no_progress(void **state)
+{
+  (void)state;
+  static const struct cli_opt none[] = {{0, NULL, 0, NULL, NULL, 0}};
+  static const struct cli_cmd bare = {"bare", "X", NULL, none, NULL, 1};
+  char *argv[] = {"bare", "-q", NULL}, *argv2[] = {"bare", "--progress=json", NULL}, *argv3[] = {"bare", "x", NULL};
+  struct cli c;
+  cli_init(&c, &bare, 2, argv);
+  assert_int_equal(cli_next(&c), CLI_EXIT);
+  assert_int_equal(c.status, 2);
+  cli_init(&c, &bare, 2, argv2);
+  assert_int_equal(cli_next(&c), CLI_EXIT);
+  assert_int_equal(c.status, 2);
+  cli_init(&c, &bare, 2, argv3);
+  assert_int_equal(cli_next(&c), CLI_DONE);
+  assert_int_equal(c.nops, 1);
+  char *buf = NULL;
+  size_t n = 0;
+  FILE *f = open_memstream(&buf, &n);
+  assert_non_null(f);
+  cli_help(&bare, f);
+  fclose(f);
+  assert_null(strstr(buf, "--quiet"));
+  assert_null(strstr(buf, "--progress"));
+  assert_non_null(strstr(buf, "[-h|--help]"));
+  free(buf);
+}
+
 static void errors(void **state)
 {
   (void)state;
@@ -123,6 +152,12 @@ static void errors(void **state)
   assert_int_equal(r.last, CLI_EXIT);
   assert_int_equal(r.c.status, 2);
   parse(&r, "--flag=1", NULL); /* a flag takes no value */
+  assert_int_equal(r.last, CLI_EXIT);
+  assert_int_equal(r.c.status, 2);
+  parse(&r, "--seed", "1,2,3", NULL); /* an abbreviation: unique, so accepted (GNU) */
+  assert_int_equal(r.last, CLI_DONE);
+  assert_int_equal(r.ids[0], X_SEED);
+  parse(&r, "-x", NULL);
   assert_int_equal(r.last, CLI_EXIT);
   assert_int_equal(r.c.status, 2);
   /* --help: printed, exit 0, whatever follows */
@@ -201,7 +236,7 @@ static void synopsis(void **state)
 int main(void)
 {
   const struct CMUnitTest tests[] = {
-    cmocka_unit_test(forms), cmocka_unit_test(common_options), cmocka_unit_test(errors),
+    cmocka_unit_test(forms), cmocka_unit_test(common_options), cmocka_unit_test(no_progress), cmocka_unit_test(errors),
     cmocka_unit_test(values), cmocka_unit_test(synopsis),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);

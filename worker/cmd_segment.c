@@ -144,8 +144,12 @@ static void seed_outside(char *err, size_t errlen, const char *given, const doub
     for (int a = 0; a < 3; a++) lo[a] = fmin(lo[a], p[a]), hi[a] = fmax(hi[a], p[a]);
   }
   int mi = inside(dim, m, mir, v);
-  char tail[300];
-  if (mi)
+  char tail[400];
+  if (mi && !strcmp(given, "seed-ras"))
+    snprintf(tail, sizeof tail, "; its mirror (x, y negated: the coordinates read as LPS, %.1f, %.1f, %.1f) "
+             "would be inside, at voxel (%d, %d, %d): if they are DICOM (LPS) coordinates, give them with --seed-mm",
+             mir[0], mir[1], mir[2], v[0], v[1], v[2]);
+  else if (mi)
     snprintf(tail, sizeof tail, "; its RAS mirror (x, y negated: LPS %.1f, %.1f, %.1f) would be inside, at voxel "
              "(%d, %d, %d): if the coordinates come from a NIfTI viewer (RAS), give them with --seed-ras",
              mir[0], mir[1], mir[2], v[0], v[1], v[2]);

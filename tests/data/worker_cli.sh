@@ -140,6 +140,11 @@ awk -v a="$d" 'BEGIN {exit !(a >= 0.90)}' || tp_fail "--seed-voxel: liver Dice $
 grep -q "outside the volume" "$TP_TMP/err" && grep -q "RAS mirror .* would be inside" "$TP_TMP/err" && grep -q -- "--seed-ras" "$TP_TMP/err" ||
   tp_fail "seed outside: no mirror hint: $(cat "$TP_TMP/err")"
 grep -q '"ok":false' "$TP_TMP/m.json" || tp_fail "seed outside: no JSON result with ok false"
+# and LPS coordinates typed into --seed-ras: the hint points to --seed-mm
+neg=$(echo "$mir" | awk -F, '{printf "%.4f,%.4f,%.4f", -$1, -$2, $3}')
+"$W" segment "$C" -o "$TP_TMP/x.nii.gz" --profile ct-organ --seed-ras "$neg" -q > /dev/null 2> "$TP_TMP/err"; rc=$?
+[ "$rc" -eq 81 ] && grep -q "read as LPS.* would be inside" "$TP_TMP/err" && grep -q -- "give them with --seed-mm" "$TP_TMP/err" ||
+  tp_fail "--seed-ras outside: exit $rc, $(cat "$TP_TMP/err")"
 "$W" segment "$C" -o "$TP_TMP/x.nii.gz" --profile ct-organ --seed-mm 0,0,5000 -q 2> "$TP_TMP/err"; rc=$?
 [ "$rc" -eq 81 ] && grep -q "mirror (x, y negated) is outside too" "$TP_TMP/err" || tp_fail "far seed: exit $rc, $(cat "$TP_TMP/err")"
 "$W" segment "$C" -o "$TP_TMP/x.nii.gz" --profile ct-organ --seed-voxel 0,0,99 -q 2> "$TP_TMP/err"; rc=$?

@@ -98,6 +98,23 @@ print(kinds)
 assert kinds[0] == "start" and "stage" in kinds and "stage_done" in kinds, kinds
 assert [l for l in lines if l["event"] == "progress"][-1]["fraction"] == 1
 PY
+# segment and mesh (the GE MR, generic): the LBF and remeshing stages in between, every line valid
+"$W" segment "$GE/06_Ax_fMRI_HF_I11.1_S15.9" -o "$TP_TMP/g.nii.gz" --profile generic --progress json > /dev/null 2> "$TP_TMP/gs.err" ||
+  tp_fail "segment --progress json: exit $?"
+"$W" mesh "$TP_TMP/g.nii.gz" -o "$TP_TMP/g.vtu" --progress=json > /dev/null 2> "$TP_TMP/gm.err" || tp_fail "mesh --progress=json: exit $?"
+"$TP_PY" - "$TP_ROOT/proto/worker-events.schema.json" "$TP_TMP/gs.err" "$TP_TMP/gm.err" <<'PY' || tp_fail "segment/mesh --progress json"
+import json, sys
+import jsonschema
+schema = json.load(open(sys.argv[1]))
+for path, stages in ((sys.argv[2], ["volume", "segment", "write"]), (sys.argv[3], ["surface", "remesh", "tetrahedra", "check", "write"])):
+    lines = [json.loads(l) for l in open(path)]
+    for l in lines:
+        jsonschema.validate(l, schema)
+    assert [l["stage"] for l in lines if l["event"] == "stage_done"] == stages, (path, lines)
+    f = [l["fraction"] for l in lines if l["event"] == "progress"]
+    assert f == sorted(f) and f[-1] == 1 and len(f) > len(stages), (path, f)
+    print(path, len(lines), "lines, fractions", f[:4], "...")
+PY
 tp_log "ok: volume prints JSON; --quiet silent; --progress json lines valid"
 
 tp_log "seeds: --seed-mm, --seed-ras, --seed-voxel (liver), --opt=value"

@@ -132,7 +132,7 @@ expect 405 method_not_allowed "POST on health" POST /api/v1/health --data '{}'
 expect 404 not_found "unknown route" GET /api/v1/nothing
 expect 404 not_found "unknown route below a series" GET "$S/dicom"
 expect 404 not_found "a trailing slash" GET "$S/results/"
-expect 404 not_found "the root" GET /
+expect 404 not_found "a path outside the API and the viewer" GET /nothing
 
 # jobs: ids and queries
 expect 400 invalid_id "a job id that is not a number" GET /api/v1/jobs/abc

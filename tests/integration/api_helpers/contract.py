@@ -64,6 +64,7 @@ UNPROVOKED = {
     ("getInstance", "503"): "the index cannot be read",
     ("getReport", "503"): "the job queue cannot be read (result_replaced is provoked on the mask and the mesh)",
     ("getMetrics", "401"): "metrics_auth token (the walk's server has the default, none; api_auth.sh checks it)",
+    ("getSchedule", "503"): "before the scheduler's first model update (made at start-up, before the walk begins)",
     ("getViewer", "404"): "a server without the viewer's bundle (viewer_missing; the bundle's 404 is provoked on /assets)",
 }
 
@@ -542,6 +543,16 @@ def walk(w):
         fail("metrics: no tetrapacs_instances_stored_total family")
     w.head_like_get("metrics", "/api/v1/metrics")
 
+    # -- the scheduler's view (its figures: tests/unit/server_peak.c, server_sched.c, sched_sim.sh) --
+    for _ in range(100):  # published by the first model update, queued at start-up
+        if w.raw("GET", "/api/v1/schedule").status != 503:
+            break
+        time.sleep(0.1)
+    sch = w.call("schedule", "GET", "/api/v1/schedule", 200).json
+    if not isinstance(sch, dict) or not sch.get("policy"):
+        fail("schedule: no policy in %s" % str(sch)[:200])
+    w.head_like_get("schedule", "/api/v1/schedule")
+
     # -- the tiny series: its job fails at once (its file is truncated) --
     r = w.call("GET mask of the tiny series creates its job", "GET", T + "/mask?profile=ct-bone", 202)
     job_a = w.accepted(r, joined=False)
@@ -673,7 +684,8 @@ def walk(w):
     w.call("DELETE an unknown job", "DELETE", "/api/v1/jobs/999999", 404)
 
     # -- outside the operations: other methods (405 with Allow), no route (404) --
-    concrete = {"/api/v1/health": "/api/v1/health", "/api/v1/metrics": "/api/v1/metrics", "/api/v1/series/{uid}/jobs": P,
+    concrete = {"/api/v1/health": "/api/v1/health", "/api/v1/metrics": "/api/v1/metrics",
+                "/api/v1/schedule": "/api/v1/schedule", "/api/v1/series/{uid}/jobs": P,
                 "/api/v1/series/{uid}/results": S + "/results", "/api/v1/series/{uid}/mask": S + "/mask?profile=ct-bone",
                 "/api/v1/series/{uid}/mesh": S + "/mesh?profile=ct-bone", "/api/v1/jobs": "/api/v1/jobs",
                 "/api/v1/jobs/{id}": "/api/v1/jobs/%d" % job_a}

@@ -207,7 +207,8 @@ try {
   // request a job from the viewer: ct-bone
   await page.selectOption('#request-profile', 'ct-bone');
   await page.click('#request');
-  await page.waitForFunction(() => /job \d+ (queued|running)/.test(document.querySelector('#msg')?.textContent || ''));
+  // the bar still holds the seeded job's message: wait for the answer naming this profile
+  await page.waitForFunction(() => /^job \d+ (queued|running) \(ct-bone\)/.test(document.querySelector('#msg')?.textContent || ''));
   const msg = await page.textContent('#msg');
   const jobId = +msg.match(/job (\d+)/)[1];
   const r = await fetch(`${URL}/api/v1/jobs/${jobId}`, { headers: { Authorization: `Bearer ${TOKEN}` } });

@@ -1224,10 +1224,16 @@ components:
         reservation:
           type: object
           additionalProperties: false
-          required: [slots, reserved, od_share, next_peak]
+          required: [slots, reserved, by_bin, od_share, next_peak]
           properties:
             slots: {type: integer, minimum: 1}
             reserved: {type: integer, minimum: 0, description: slots kept for on-demand work now}
+            by_bin:
+              type: array
+              minItems: 96
+              maxItems: 96
+              description: the reservation planned for each 15-minute bin of today from the forecast; null for bins already past
+              items: {type: integer, minimum: 0, nullable: true}
             od_share: {type: number, minimum: 0, maximum: 1}
             next_peak: {type: string, format: date-time, nullable: true}
         service_s: {type: object, additionalProperties: {type: number, minimum: 0}, description: mean service time per profile, scheduler seconds}

@@ -82,6 +82,9 @@ int api_schedule_get(const struct http_req *req, struct http_resp *resp)
   cJSON *res = cJSON_AddObjectToObject(o, "reservation");
   cJSON_AddNumberToObject(res, "slots", v->slots);
   cJSON_AddNumberToObject(res, "reserved", v->reserve);
+  cJSON *rb = cJSON_AddArrayToObject(res, "by_bin");
+  for (int i = 0; rb && i < PEAK_BINS; i++)
+    cJSON_AddItemToArray(rb, v->reserve_bin[i] < 0 ? cJSON_CreateNull() : cJSON_CreateNumber(v->reserve_bin[i]));
   cJSON_AddNumberToObject(res, "od_share", (double)(long long)(v->od_share * 10000 + 0.5) / 10000);
   if (v->next_peak > 0) {
     api_jobs_time(v->next_peak, t, sizeof t);

@@ -1,7 +1,7 @@
 /* api_schedule: GET /api/v1/schedule, the prefetch scheduler's view (docs/scheduler.md): the
  * policy, the clock, the 96 bins of today's day type (the model's mean and upper calls per
- * 15 minutes, and which are peak bins), the calls counted today so far, the current reservation
- * and od_share, the measured service times, and the queue by class.
+ * 15 minutes, and which are peak bins), the calls counted today so far, the current reservation,
+ * the reservation planned for each remaining bin of today, od_share, the measured service times, and the queue by class.
  *
  * srv.c publishes a snapshot after each model update (api_schedule_publish, copied under a mutex
  * of this module); the handler serves the latest one and counts the queue itself. Before the
@@ -24,6 +24,7 @@ struct api_schedule_view {
   unsigned char peak[PEAK_BINS];
   int bin_now;                   /* the wall-clock bin of clock_now */
   int slots, reserve;            /* W and the reservation r now */
+  int reserve_bin[PEAK_BINS];    /* r over the rest of today per bin, from the forecast (-1: past) */
   double od_share;
   double next_peak;              /* start of the next predicted peak (0: none in the forecast) */
   long calls_seen, calls_counted;  /* rows read from the access log, calls after the dedupe */

@@ -66,6 +66,7 @@ struct srv {
   struct peak_call *calls;
   size_t ncalls, callcap;
   struct sched_state w;       /* the work's copy: its od_share and the forecast it writes */
+  struct peak_day day;        /* today on the scheduler's clock (written by the work) */
   struct api_schedule_view view;
 };
 
@@ -217,6 +218,7 @@ static void sched_run(uv_work_t *w)   /* thread pool */
   if (!rc) rc = peak_day_of(&s->pc, now, &d);
   s->sched_rc = rc;
   if (rc) return;
+  s->day = d;
   /* the view: today's day type, its 96 bins, the calls counted today */
   struct api_schedule_view *v = &s->view;
   v->clock_now = now;
@@ -256,6 +258,16 @@ static void sched_done(uv_work_t *w, int status)   /* loop thread */
   v->virtual_clock = s->cfg->clock_start[0] != 0;
   v->slots = cfg_workers(s->cfg);
   v->reserve = sched_reserve(&s->sched, v->clock_now);
+  /* the reservation over the rest of today, per wall-clock bin (a bin twice on a 25-hour day:
+   * the larger); bins already past: -1 */
+  for (int b = 0; b < PEAK_BINS; b++) v->reserve_bin[b] = -1;
+  for (int k = 0; k < s->day.nsteps; k++) {
+    double t0 = s->day.start + k * (double)PEAK_BIN_S;
+    if (t0 + PEAK_BIN_S <= v->clock_now) continue;
+    int r = sched_reserve(&s->sched, t0 > v->clock_now ? t0 : v->clock_now);
+    int b = s->day.bin[k];
+    if (r > v->reserve_bin[b]) v->reserve_bin[b] = r;
+  }
   v->next_peak = sched_next_peak(&s->sched, v->clock_now);
   v->od_share = s->sched.od_share;
   v->nprof = s->sched.nprof;

@@ -231,9 +231,14 @@ try {
   }
   await page.goto(`${URL}/#/schedule`);
   await page.waitForSelector('svg.plot polyline.mean');
-  const s = await shot(page.locator('svg.plot'), 'schedule');
+  const s = await shot(page.locator('svg.plot').first(), 'schedule');
   if (s.distinct < 3) fail('schedule plot blank');
-  ok(`schedule: ${await page.textContent('#reservation')}`);
+  const planned = await page.evaluate(() => document.querySelectorAll('#reservation-plot rect.planned').length);
+  const sched = await (await fetch(`${URL}/api/v1/schedule`, { headers: { Authorization: `Bearer ${TOKEN}` } })).json();
+  const future = sched.reservation.by_bin.filter((v) => v !== null).length;
+  if (!future || planned < future - 1 || planned > future + 1)
+    fail(`reservation plot: ${planned} planned bins drawn, the API plans ${future}`);
+  ok(`schedule: ${await page.textContent('#reservation')}; reservation over the day: ${planned} bins drawn`);
 } finally {
   await browser.close();
 }

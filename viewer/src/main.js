@@ -7,7 +7,7 @@ import { readNifti } from './nifti.js';
 import { SliceView, PRESETS } from './slices.js';
 import { parseVtu } from './vtu.js';
 import { MeshView } from './mesh3d.js';
-import { histogram, schedulePlot } from './plots.js';
+import { histogram, reservationPlot, schedulePlot } from './plots.js';
 
 const app = document.getElementById('app');
 const state = window.tpViewer = { slice: null, mesh: null, series: null, profile: null, timer: null };
@@ -243,6 +243,8 @@ async function schedule() {
   app.replaceChildren(h('h2', {}, `Schedule ${s.date} (${s.day_type}, policy ${s.policy})`),
     h('p', {}, `calls per ${s.bin_minutes} min: model mean (line), upper (dashed), today (bars); peak bins shaded; now = ${s.clock.now}`),
     schedulePlot(s),
+    h('p', {}, 'worker slots reserved for on-demand jobs over the rest of today (planned from the forecast):'),
+    reservationPlot(s),
     h('p', { id: 'reservation' }, `reservation: ${r.reserved} of ${r.slots} worker slots kept for on-demand jobs (on-demand share ${(r.od_share * 100).toFixed(1)} %), next peak ${r.next_peak || 'none today'}`),
     h('p', {}, `queue: ${JSON.stringify(s.queue)}`));
 }

@@ -42,3 +42,21 @@ export function schedulePlot(s) {
   svg.appendChild(el('text', { x: 2, y: 20, class: 'tick' }, max.toFixed(1)));
   return svg;
 }
+
+// the reservation planned for each remaining bin of today (worker slots kept for on-demand jobs),
+// on the schedule plot's time axis; past bins (null) left empty
+export function reservationPlot(s) {
+  const W = 760, H = 70, L = 40, B = 18, svg = frame(W, H);
+  svg.setAttribute('id', 'reservation-plot');
+  const r = s.reservation, n = r.by_bin.length, slots = Math.max(1, r.slots);
+  const x = (i) => L + ((W - L - 8) * i) / n, y = (v) => H - B - ((H - B - 6) * v) / slots;
+  r.by_bin.forEach((v, i) => {
+    if (v === null) return;
+    svg.appendChild(el('rect', { x: x(i), y: y(v), width: x(1) - x(0), height: H - B - y(v), class: 'reserve' }));
+    svg.appendChild(el('rect', { x: x(i), y: H - B - 1, width: x(1) - x(0), height: 1, class: 'planned' }));
+  });
+  svg.appendChild(el('line', { x1: x(s.bin_now), x2: x(s.bin_now), y1: 4, y2: H - B, class: 'now' }));
+  for (let hr = 0; hr <= 24; hr += 3) svg.appendChild(el('text', { x: x((hr * 60) / s.bin_minutes) - 6, y: H - 4, class: 'tick' }, `${hr}h`));
+  svg.appendChild(el('text', { x: 2, y: 14, class: 'tick' }, `${slots} slots`));
+  return svg;
+}

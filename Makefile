@@ -133,7 +133,7 @@ deps-ok:
 	@bash deploy/install-deps.sh
 
 run: deps-ok
-	$(MAKE) -j2 $(BINS)
+	$(MAKE) -j2 $(BINS) $$([ -d viewer/node_modules ] && command -v npm > /dev/null && echo viewer)
 	@mkdir -p var
 	$(BUILD)/bin/tetrapacsd --config deploy/tetrapacs.json --data-dir ./var
 

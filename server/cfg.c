@@ -83,6 +83,8 @@ static const struct key keys[] = {
   {"clock_speed", "--clock-speed", K_DBL, OFF(clock_speed), 0, 1, 10000000},
   /* the web viewer's files (docs/viewer.md) */
   {"viewer_dir", "--viewer-dir", K_STR, OFF(viewer_dir), 4096, 0, 0},
+  /* the HTTP API's inactivity timeout (server/http.c, docs/api.md "Errors") */
+  {"http_timeout_s", "--http-timeout-s", K_INT, OFF(http_timeout_s), sizeof(int), 1, 3600},
 };
 #define NKEYS (sizeof keys / sizeof keys[0])
 
@@ -111,7 +113,7 @@ const char *cfg_usage(void)
          "                  [--policy peak-aware|fifo|priority] [--timezone ZONE] [--holidays D,D...]\n"
          "                  [--model-prior-weight X] [--model-half-life-days X] [--model-daily-calls X]\n"
          "                  [--reserve-beta X] [--clock-start ISO8601|UNIX_S] [--clock-speed K]\n"
-         "                  [--viewer-dir DIR]\n"
+         "                  [--viewer-dir DIR] [--http-timeout-s N]\n"
          "Flags override the JSON config (default " CFG_DEFAULT_FILE " if it exists).\n";
 }
 
@@ -164,6 +166,7 @@ void cfg_defaults(struct cfg *c)
   c->model_daily_calls = 400;
   c->reserve_beta = 1.5;
   c->clock_speed = 1;
+  c->http_timeout_s = 30;
 }
 
 static int cores(void)

@@ -105,6 +105,7 @@ struct cfg {
   char clock_start[64];               /* "": real time; else the virtual clock's start (ISO 8601 / Unix s) */
   double clock_speed;                 /* 1: virtual seconds per real second */
   char viewer_dir[4096];              /* the web viewer's files; "" = ../viewer beside tetrapacsd's bin/ */
+  int http_timeout_s;                 /* 30: an HTTP connection with no bytes moving this long is closed */
 };
 
 /* Built-in defaults (the values of deploy/tetrapacs.json). */

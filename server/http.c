@@ -103,6 +103,12 @@ struct http {
 
 /* GnuTLS priority string of HTTPS: its defaults without the versions before TLS 1.2 */
 #define TLS_PRIORITIES "NORMAL:-VERS-ALL:+VERS-TLS1.3:+VERS-TLS1.2"
+/* Connection limits (docs/api.md "Errors"): one client address cannot take every connection (a
+ * browser opens about 6), the process stays far below its descriptor limit, and a connection's
+ * request line and headers are held in at most HTTP_CONN_MEMORY bytes. */
+#define HTTP_CONN_MAX 512
+#define HTTP_CONN_PER_IP 64
+#define HTTP_CONN_MEMORY (64 * 1024)
 
 /* One request: everything it owns is freed in on_completed. */
 struct request {
@@ -1073,7 +1079,14 @@ int http_start(struct http_ctx *ctx, struct http **out, char *err, size_t errlen
                           MHD_OPTION_NOTIFY_COMPLETED, on_completed, h,
                           MHD_OPTION_SOCK_ADDR, (struct sockaddr *)&ss,
                           MHD_OPTION_THREAD_POOL_SIZE, (unsigned int)4,
-                          MHD_OPTION_CONNECTION_TIMEOUT, (unsigned int)30,
+                          /* inactivity, not duration: no byte moved either way for this long (a
+                             slowloris, an unfinished body, a reader that stopped) closes it */
+                          MHD_OPTION_CONNECTION_TIMEOUT, (unsigned int)cfg->http_timeout_s,
+                          /* the request line and headers must fit this pool, or MHD itself
+                             answers 431 (HTML body) and closes; bodies stream through it */
+                          MHD_OPTION_CONNECTION_MEMORY_LIMIT, (size_t)HTTP_CONN_MEMORY,
+                          MHD_OPTION_CONNECTION_LIMIT, (unsigned int)HTTP_CONN_MAX,
+                          MHD_OPTION_PER_IP_CONNECTION_LIMIT, (unsigned int)HTTP_CONN_PER_IP,
                           MHD_OPTION_ARRAY, tls,
                           MHD_OPTION_END);
   if (!h->d) {

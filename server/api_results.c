@@ -16,7 +16,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define MAX_PROFILES 16
 #define JOBS_SCANNED 500   /* newest jobs of a series looked at for the states */
 #define RETRY_AFTER_S 5
 
@@ -35,23 +34,14 @@ static int series_of(const struct http_req *req, struct http_resp *resp, const c
 static int profile_index(const char *name)
 {
   const char *const *p = jobspec_profiles();
-  for (int i = 0; p[i] && i < MAX_PROFILES; i++)
+  for (int i = 0; p[i] && i < API_RESULTS_MAX_PROFILES; i++)
     if (strcmp(p[i], name) == 0) return i;
   return -1;
 }
 
-/* What the scan of a series' jobs and results found, per profile index. */
-struct scan {
-  struct jobq_job latest[MAX_PROFILES];   /* newest job of any params */
-  struct jobq_job active[MAX_PROFILES];   /* newest queued or running job */
-  int has_latest[MAX_PROFILES], has_active[MAX_PROFILES];
-  struct jobq_result result[MAX_PROFILES];
-  int has_result[MAX_PROFILES];
-};
-
 static int scan_job(void *arg, const struct jobq_job *j)
 {
-  struct scan *sc = arg;
+  struct api_results_scan *sc = arg;
   int i = profile_index(j->profile);
   if (i < 0) return 0;
   if (!sc->has_latest[i]) { sc->latest[i] = *j; sc->has_latest[i] = 1; }
@@ -64,10 +54,23 @@ static int scan_job(void *arg, const struct jobq_job *j)
 
 static int scan_result(void *arg, const struct jobq_result *r)
 {
-  struct scan *sc = arg;
+  struct api_results_scan *sc = arg;
   int i = profile_index(r->profile);
   if (i >= 0) { sc->result[i] = *r; sc->has_result[i] = 1; }
   return 0;
+}
+
+int api_results_scan(struct jobq *q, const char *uid, struct api_results_scan *sc)
+{
+  memset(sc, 0, sizeof *sc);
+  int rc = jobq_list(q, -1, uid, JOBS_SCANNED, scan_job, sc);
+  if (!rc) rc = jobq_results_of(q, uid, scan_result, sc);
+  return rc;
+}
+
+const struct jobq_job *api_results_scan_job(const struct api_results_scan *sc, int i)
+{
+  return sc->has_active[i] ? &sc->active[i] : sc->has_latest[i] ? &sc->latest[i] : NULL;
 }
 
 static const char *file_route(const char *kind)
@@ -111,10 +114,9 @@ int api_results_get(const struct http_req *req, struct http_resp *resp)
   const char *uid;
   struct idx_series s;
   if (series_of(req, resp, &uid, &s)) return 0;
-  struct scan *sc = calloc(1, sizeof *sc);
+  struct api_results_scan *sc = malloc(sizeof *sc);
   if (!sc) return http_error(resp, 500, "out of memory");
-  int rc = jobq_list(req->ctx->jobq, -1, uid, JOBS_SCANNED, scan_job, sc);
-  if (!rc) rc = jobq_results_of(req->ctx->jobq, uid, scan_result, sc);
+  int rc = api_results_scan(req->ctx->jobq, uid, sc);
   if (rc) {
     free(sc);
     return http_errorf(resp, 503, "unavailable", "job queue lookup failed: %s", tp_strerror(rc));
@@ -127,12 +129,12 @@ int api_results_get(const struct http_req *req, struct http_resp *resp)
     arr = cJSON_AddArrayToObject(o, "profiles");
   }
   const char *const *profiles = jobspec_profiles();
-  for (int i = 0; arr && profiles[i] && i < MAX_PROFILES; i++) {
+  for (int i = 0; arr && profiles[i] && i < API_RESULTS_MAX_PROFILES; i++) {
     if (!sc->has_latest[i] && !sc->has_result[i]) continue;
     cJSON *p = cJSON_CreateObject();
     if (!p) break;
     cJSON_AddStringToObject(p, "profile", profiles[i]);
-    const struct jobq_job *job = sc->has_active[i] ? &sc->active[i] : sc->has_latest[i] ? &sc->latest[i] : NULL;
+    const struct jobq_job *job = api_results_scan_job(sc, i);
     const char *state = "none";
     if (sc->has_result[i]) state = sc->result[i].stale ? "stale" : "done";
     else if (job && job->state == JOBQ_QUEUED) state = "queued";

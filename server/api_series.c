@@ -5,6 +5,7 @@
 #include "api_series.h"
 
 #include "api_jobs.h"
+#include "api_results.h"
 #include "api_studies.h"
 #include "idx.h"
 #include "jobq.h"
@@ -17,9 +18,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-
-#define MAX_PROFILES 16
-#define JOBS_SCANNED 500   /* newest jobs of a series looked at for the states */
 
 /* ---- pure helpers ---- */
 
@@ -171,61 +169,21 @@ static cJSON *geometry_json(const struct api_series_geom *g)
 
 /* ---- the results' states ---- */
 
-static int profile_index(const char *name)
-{
-  const char *const *p = jobspec_profiles();
-  for (int i = 0; p[i] && i < MAX_PROFILES; i++)
-    if (strcmp(p[i], name) == 0) return i;
-  return -1;
-}
-
-struct scan {
-  struct jobq_job latest[MAX_PROFILES];   /* newest job of any params */
-  struct jobq_job active[MAX_PROFILES];   /* newest queued or running job */
-  int has_latest[MAX_PROFILES], has_active[MAX_PROFILES];
-  struct jobq_result result[MAX_PROFILES];
-  int has_result[MAX_PROFILES];
-};
-
-static int scan_job(void *arg, const struct jobq_job *j)
-{
-  struct scan *sc = arg;
-  int i = profile_index(j->profile);
-  if (i < 0) return 0;
-  if (!sc->has_latest[i]) { sc->latest[i] = *j; sc->has_latest[i] = 1; }
-  if (!sc->has_active[i] && (j->state == JOBQ_QUEUED || j->state == JOBQ_RUNNING)) {
-    sc->active[i] = *j;
-    sc->has_active[i] = 1;
-  }
-  return 0;
-}
-
-static int scan_result(void *arg, const struct jobq_result *r)
-{
-  struct scan *sc = arg;
-  int i = profile_index(r->profile);
-  if (i >= 0) { sc->result[i] = *r; sc->has_result[i] = 1; }
-  return 0;
-}
-
 /* {"profile": {"state", "job_id", "reason"?, "report"?}} for every profile; NULL on a lookup
  * error (*rc set) or out of memory. */
 static cJSON *results_json(const struct http_req *req, const char *uid, int *rc)
 {
   *rc = 0;
-  struct scan *sc = calloc(1, sizeof *sc);
+  struct api_results_scan *sc = calloc(1, sizeof *sc);
   if (!sc) return NULL;
-  if (req->ctx->jobq) {
-    *rc = jobq_list(req->ctx->jobq, -1, uid, JOBS_SCANNED, scan_job, sc);
-    if (!*rc) *rc = jobq_results_of(req->ctx->jobq, uid, scan_result, sc);
-  }
+  if (req->ctx->jobq) *rc = api_results_scan(req->ctx->jobq, uid, sc);
   cJSON *o = *rc ? NULL : cJSON_CreateObject();
   const char *const *profiles = jobspec_profiles();
   char buf[256];
-  for (int i = 0; o && profiles[i] && i < MAX_PROFILES; i++) {
+  for (int i = 0; o && profiles[i] && i < API_RESULTS_MAX_PROFILES; i++) {
     cJSON *p = cJSON_AddObjectToObject(o, profiles[i]);
     if (!p) break;
-    const struct jobq_job *job = sc->has_active[i] ? &sc->active[i] : sc->has_latest[i] ? &sc->latest[i] : NULL;
+    const struct jobq_job *job = api_results_scan_job(sc, i);
     const char *state = "none";
     if (sc->has_result[i]) state = sc->result[i].stale ? "stale" : "ready";
     else if (job && job->state == JOBQ_QUEUED) state = "queued";

@@ -114,7 +114,9 @@ static int put(char *out, size_t n, size_t *k, const char *s)
   return 0;
 }
 
-int api_studies_glob(const char *v, char *out, size_t n)
+/* v rewritten character by character into out: map(c) for c, or c itself where map gives NULL.
+ * 1 for a universal match (out untouched), TP_EINVAL, TP_ERANGE, or 0. */
+static int rewrite(const char *v, char *out, size_t n, const char *(*map)(char c))
 {
   int u = universal(v);
   if (u < 0) return TP_EINVAL;
@@ -123,27 +125,23 @@ int api_studies_glob(const char *v, char *out, size_t n)
   if (n) out[0] = 0;
   for (const char *p = v; *p; p++) {
     char one[2] = {*p, 0};
-    int rc = put(out, n, &k, *p == '[' ? "[[]" : one);
+    const char *t = map(*p);
+    int rc = put(out, n, &k, t ? t : one);
     if (rc) return rc;
   }
   return 0;
 }
 
-int api_studies_like(const char *v, char *out, size_t n)
+static const char *glob_char(char c) { return c == '[' ? "[[]" : NULL; }
+
+static const char *like_char(char c)
 {
-  int u = universal(v);
-  if (u < 0) return TP_EINVAL;
-  if (u) return 1;
-  size_t k = 0;
-  if (n) out[0] = 0;
-  for (const char *p = v; *p; p++) {
-    char one[2] = {*p, 0};
-    const char *t = *p == '*' ? "%" : *p == '?' ? "_" : *p == '%' ? "\\%" : *p == '_' ? "\\_" : *p == '\\' ? "\\\\" : one;
-    int rc = put(out, n, &k, t);
-    if (rc) return rc;
-  }
-  return 0;
+  return c == '*' ? "%" : c == '?' ? "_" : c == '%' ? "\\%" : c == '_' ? "\\_" : c == '\\' ? "\\\\" : NULL;
 }
+
+int api_studies_glob(const char *v, char *out, size_t n) { return rewrite(v, out, n, glob_char); }
+
+int api_studies_like(const char *v, char *out, size_t n) { return rewrite(v, out, n, like_char); }
 
 /* 8 digits at s forming a calendar date (Gregorian, leap years). */
 static int date_ok(const char *s)

@@ -82,17 +82,25 @@ static void add_numbers(cJSON *o, const char *key, const char *v, int n)
   else cJSON_AddNullToObject(o, key);
 }
 
-int api_instances_get(const struct http_req *req, struct http_resp *resp)
+/* The path's {uid} (no query parameters known) and its instance row: 0, or resp set (400, 404,
+ * 503) and -1. */
+static int instance_of(const struct http_req *req, struct http_resp *resp, struct idx_inst *in)
 {
   static const char *const known[] = {NULL};
   const char *uid = http_param(req, "uid");
   if (uid_check(uid) != 0)
-    return http_errorf(resp, 400, "invalid_uid", "malformed SOP Instance UID: %s", uid_reason(uid));
-  if (api_studies_known(req, resp, known)) return 0;
+    return http_errorf(resp, 400, "invalid_uid", "malformed SOP Instance UID: %s", uid_reason(uid)), -1;
+  if (api_studies_known(req, resp, known)) return -1;
+  int rc = idx_instance_get(req->ctx->idx, uid, in);
+  if (rc == TP_ENOENT) return http_errorf(resp, 404, "unknown_instance", "no such instance"), -1;
+  if (rc) return api_jobs_store_error(resp, rc, "instance"), -1;
+  return 0;
+}
+
+int api_instances_get(const struct http_req *req, struct http_resp *resp)
+{
   struct idx_inst in;
-  int rc = idx_instance_get(req->ctx->idx, uid, &in);
-  if (rc == TP_ENOENT) return http_errorf(resp, 404, "unknown_instance", "no such instance");
-  if (rc) return api_jobs_store_error(resp, rc, "instance");
+  if (instance_of(req, resp, &in)) return 0;
   cJSON *o = instance_json(&in);
   if (!o) return http_error(resp, 500, "out of memory");
   char buf[64];
@@ -111,15 +119,8 @@ int api_instances_get(const struct http_req *req, struct http_resp *resp)
 
 int api_instances_file(const struct http_req *req, struct http_resp *resp)
 {
-  static const char *const known[] = {NULL};
-  const char *uid = http_param(req, "uid");
-  if (uid_check(uid) != 0)
-    return http_errorf(resp, 400, "invalid_uid", "malformed SOP Instance UID: %s", uid_reason(uid));
-  if (api_studies_known(req, resp, known)) return 0;
   struct idx_inst in;
-  int rc = idx_instance_get(req->ctx->idx, uid, &in);
-  if (rc == TP_ENOENT) return http_errorf(resp, 404, "unknown_instance", "no such instance");
-  if (rc) return api_jobs_store_error(resp, rc, "instance");
+  if (instance_of(req, resp, &in)) return 0;
   char name[80];
   snprintf(name, sizeof name, "%s.dcm", in.sop_uid);
   snprintf(resp->log_series, sizeof resp->log_series, "%s", in.series_uid);

@@ -18,7 +18,7 @@ int tpool_default_threads(void)
 {
   static int cached;
   if (cached) return cached;
-  int n = env_threads("TP_WORKER_THREADS"); /* the supervisor's cap for one job */
+  int n = env_threads("TP_WORKER_THREADS"); /* a cap for offline commands (jobs carry a count) */
   if (n <= 0) n = env_threads("TP_THREADS");
   if (n <= 0) {
     long c = sysconf(_SC_NPROCESSORS_ONLN);

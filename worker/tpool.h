@@ -4,8 +4,8 @@
  * failing index (tpool_for), and the thread counts.
  *
  * Thread counts: a stage's explicit count comes first (the options' `threads`, which pipe.c hands
- * to every stage, and `segment --threads`); without one, $TP_WORKER_THREADS (the supervisor's cap
- * for one job) applies to every stage; without it, the compute stages take $TP_THREADS or the
+ * to every stage, and `segment --threads`; a job from tetrapacsd always carries one); without one,
+ * $TP_WORKER_THREADS (a cap for offline commands, set by whoever runs them) applies to every stage; without it, the compute stages take $TP_THREADS or the
  * online CPUs (tpool_default_threads) and the decoding takes the CPUs the load leaves idle
  * (tpool_idle_threads). Threads are started for each call and joined before it returns: the
  * stages' calls are few and long, and no thread outlives its stage. */

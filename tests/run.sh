@@ -17,6 +17,8 @@ cd "$(dirname "$0")/.."
 export TP_ROOT=$PWD
 export TP_BUILD=${TP_BUILD:-build}
 export TP_SHARED=${TP_SHARED:-$TP_ROOT/../shared/data}
+# the mesher's invariant checks (worker/mesh/dt3.h) are on in every test run
+export TP_CHECK=${TP_CHECK:-1}
 filter=${1:-}
 limit=${TP_TEST_TIMEOUT:-900}
 passed=0 failed=0 skipped=0

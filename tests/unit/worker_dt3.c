@@ -99,6 +99,9 @@ static void build(struct dt3 *d, const double *p, int n, int *ids)
 
 static void test_random(void **state)
 {
+  /* the suite runs the mesher with its invariant checks on (tests/run.sh: TP_CHECK=1) */
+  const char *chk = getenv("TP_CHECK");
+  if (chk && *chk && strcmp(chk, "0") != 0) assert_true(DT3_CHECKS);
   (void)state;
   int n = 700;
   double *p = malloc(3 * sizeof *p * n);

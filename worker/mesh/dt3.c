@@ -468,6 +468,17 @@ int dt3_commit(struct dt3 *d, int v)
   return 0;
 }
 
+#if !defined(TP_CHECK) && !defined(__SANITIZE_ADDRESS__)
+int dt3_checks;
+
+/* Read once, before main: the checks are the same for the whole run. */
+__attribute__((constructor)) static void dt3_checks_from_env(void)
+{
+  const char *e = getenv("TP_CHECK");
+  dt3_checks = e && *e && strcmp(e, "0") != 0;
+}
+#endif
+
 void dt3__check_tet(const struct dt3 *d, int t)
 {
   const int *q = TV(t), *n = TN(t);

@@ -125,20 +125,22 @@ static inline int dt3_is_inf(const struct dt3 *d, int t)
 int dt3_reserve(struct dt3 *d, int need);
 
 /* Invariant checks (SQLite's habit: asserts that say where an invariant broke, where
- * tetmesh_check only tells after the fact that the final mesh is wrong). With TP_CHECK defined
- * (make SAN=-DTP_CHECK BUILD=build-check) or in an AddressSanitizer build (make sanitize)
- * DT3_CHECKS is 1 and the mesher asserts after every operation that makes tets: dt3_commit (each
- * insertion: the new tets positive, glued both ways), tetq.c's replace (flips, vertex insertion)
- * and pull (a vertex moved: its star still positive); and, once per stage, cdt.c's recovery
- * (every live subface a face of the triangulation) and drop_outside (inside meets outside only at
- * subfaces; every inside tet checked). The checks only read (a star search would move the walk
- * hints and so the mesh): a checked build makes the same meshes. Otherwise they are compiled
- * (type-checked) but dead code: an exact orient3d per new tet costs the mesher about 12 % more
- * CPU time (tetra heart_s2 0.31 -> 0.35 s, brain_s2 0.96 -> 1.08 s), too much for every job. */
+ * tetmesh_check only tells after the fact that the final mesh is wrong). When DT3_CHECKS is
+ * true the mesher asserts after every operation that makes tets: dt3_commit (each insertion: the
+ * new tets positive, glued both ways), tetq.c's replace (flips, vertex insertion) and pull (a
+ * vertex moved: its star still positive); and, once per stage, cdt.c's recovery (every live
+ * subface a face of the triangulation) and drop_outside (inside meets outside only at subfaces;
+ * every inside tet checked). The checks only read (a star search would move the walk hints and so
+ * the mesh): checked runs make the same meshes. An exact orient3d per new tet costs the mesher
+ * about 12 % more CPU time (tetra heart_s2 0.31 -> 0.35 s, brain_s2 0.96 -> 1.08 s), too much for
+ * every job, so they are on where correctness is being checked: in every run of the test suite
+ * (tests/run.sh sets TP_CHECK=1 in the environment, read once at start-up into dt3_checks), in a
+ * build with TP_CHECK defined (make SAN=-DTP_CHECK) and in every AddressSanitizer build. */
 #if defined(TP_CHECK) || defined(__SANITIZE_ADDRESS__)
 #define DT3_CHECKS 1
 #else
-#define DT3_CHECKS 0
+extern int dt3_checks;  /* $TP_CHECK set and not "0" */
+#define DT3_CHECKS dt3_checks
 #endif
 /* Asserts that slot t holds a live tet, positively oriented (exact orient3d > 0) when finite,
  * whose every neighbour (but the ghost) is live and names t back across the same three vertices.

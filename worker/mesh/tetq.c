@@ -393,6 +393,7 @@ static int replace(struct cst *c, const int *cav, int nc, int (*nw)[4], int nn)
     if (!bused[b]) return 1;
   for (int h = 0; h < nc; h++) cst_unqueue(c, cav[h]);
   int sl[RMAX];
+  sl[0] = d->last;  /* kept if nothing were made (nn is at least 1: the compiler cannot tell) */
   for (int k = 0; k < nn; k++) {
     if (k < nc) sl[k] = cav[k];
     else if ((sl[k] = new_slot(c)) < 0) return TP_ENOMEM;

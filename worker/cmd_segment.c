@@ -35,8 +35,8 @@ static const struct cli_opt seg_opts_table[] = {
   {O_OUT, "output", 'o', "MASK.nii[.gz]", "the uint8 label mask (NIfTI-1; .gz compresses)", 1},
   {O_PROFILE, "profile", 0, "P", "mr-brain (1 CSF 2 GM 3 WM) | ct-bone | ct-organ | generic", 1},
   {O_SERIES, "series", 0, "UID", "the series to segment when the inputs hold several", 0},
-  {O_METHOD, "method", 0, "M", "lbf | lbf-const | kmeans | fcm | kfcm | region | otsu | kapur", 0},
-  {O_SEED_MM, "seed-mm", 0, "x,y,z", "seed in patient LPS mm (DICOM's frame; ct-organ, --method region)", 0},
+  {O_METHOD, "method", 0, "M", "lbf | lbf-const | kmeans | fcm | kfcm | flicm | region | watershed | otsu | kapur", 0},
+  {O_SEED_MM, "seed-mm", 0, "x,y,z", "seed in patient LPS mm (DICOM's frame; ct-organ, --method region, watershed)", 0},
   {O_SEED_RAS, "seed-ras", 0, "x,y,z", "seed in RAS mm (a NIfTI viewer's frame: LPS with x, y negated)", 0},
   {O_SEED_VOXEL, "seed-voxel", 0, "i,j,k", "seed voxel of the input grid (0-based; DICOM: column, row,\n"
                                         "slice in ascending position)", 0},
@@ -68,8 +68,8 @@ static const struct cli_cmd seg_cmd = {
   "segment", "INPUT...",
   "  INPUT                     a DICOM series directory (or files of one series), or a NIfTI file\n",
   seg_opts_table,
-  "The seed options are one of --seed-mm, --seed-ras, --seed-voxel; ct-organ and --method region\n"
-  "need one, the other profiles and methods take none. Prints one JSON object on stdout.\n", 0,
+  "The seed options are one of --seed-mm, --seed-ras, --seed-voxel; ct-organ, --method region and\n"
+  "--method watershed need one, the other profiles and methods take none. Prints one JSON object on stdout.\n", 0,
 };
 
 static const char *const seg_stages[] = {"volume", "segment", "write"};
@@ -205,7 +205,7 @@ int cmd_segment(int argc, char **argv)
       break;
     case O_METHOD:
       if (seg_parse_method(v, &o.method))
-        return cli_bad_value(&c, "lbf, lbf-const, kmeans, fcm, kfcm, region, otsu or kapur");
+        return cli_bad_value(&c, "lbf, lbf-const, kmeans, fcm, kfcm, flicm, region, watershed, otsu or kapur");
       have_method = 1;
       break;
     case O_SEED_MM: case O_SEED_RAS: case O_SEED_VOXEL:
@@ -245,14 +245,14 @@ int cmd_segment(int argc, char **argv)
   if (!have_profile) return cli_usage_error(&c, "--profile is required");
   if (!cli_is_nifti_name(out_path))
     return cli_usage_error(&c, "-o %s: the mask is a NIfTI file, named .nii or .nii.gz", out_path);
-  int takes_seed = o.profile == SEG_CT_ORGAN || o.method == SEG_M_REGION;
+  int takes_seed = o.profile == SEG_CT_ORGAN || o.method == SEG_M_REGION || o.method == SEG_M_WATERSHED;
   if (!takes_seed && o.has_seed)
-    return cli_usage_error(&c, "--%s: %s%s%s takes no seed (seeds are for ct-organ and --method region)", seed_opt,
+    return cli_usage_error(&c, "--%s: %s%s%s takes no seed (seeds are for ct-organ, --method region and watershed)", seed_opt,
                            seg_profile_name(o.profile), have_method ? " with --method " : "",
                            have_method ? seg_method_name(o.method) : "");
   if (takes_seed && !o.has_seed)
     return cli_usage_error(&c, "%s needs a seed: --seed-mm x,y,z (LPS), --seed-ras x,y,z or --seed-voxel i,j,k",
-                           o.method == SEG_M_REGION ? "--method region" : "ct-organ");
+                           o.method == SEG_M_REGION ? "--method region" : o.method == SEG_M_WATERSHED ? "--method watershed" : "ct-organ");
   const char *const *inputs = (const char *const *)c.ops;
   int nin = c.nops;
   struct geom_only g = {{0, 0, 0}, {{0}}};

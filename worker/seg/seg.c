@@ -12,6 +12,7 @@
 
 #include "clock.h"
 #include "clus.h"
+#include "flicm.h"
 #include "gauss.h"
 #include "lbfmp.h"
 #include "organ.h"
@@ -19,10 +20,13 @@
 #include "thr.h"
 #include "tp_err.h"
 #include "tpool.h"
+#include "wshed.h"
 
 static const char *const profile_names[] = {"mr-brain", "ct-bone", "ct-organ", "generic"};
 static const char *const method_names[] = {"default", "lbf", "lbf-const", "kmeans", "fcm",
-                                           "kfcm", "region", "otsu", "kapur"};
+                                           "kfcm", "region", "otsu", "kapur", "flicm",
+                                           "watershed"};
+#define NMETHODS ((int)(sizeof method_names / sizeof method_names[0]))
 
 const char *seg_profile_name(enum seg_profile p)
 {
@@ -30,7 +34,7 @@ const char *seg_profile_name(enum seg_profile p)
 }
 const char *seg_method_name(enum seg_method m)
 {
-  return (unsigned)m < 9 ? method_names[m] : "?";
+  return (unsigned)m < (unsigned)NMETHODS ? method_names[m] : "?";
 }
 int seg_parse_profile(const char *s, enum seg_profile *out)
 {
@@ -40,7 +44,7 @@ int seg_parse_profile(const char *s, enum seg_profile *out)
 }
 int seg_parse_method(const char *s, enum seg_method *out)
 {
-  for (int i = 1; i < 9; i++)
+  for (int i = 1; i < NMETHODS; i++)
     if (!strcmp(s, method_names[i])) { *out = (enum seg_method)i; return 0; }
   return TP_EPROFILE;
 }
@@ -374,6 +378,18 @@ static int brain_domain(const struct volume *img, int nthreads, struct mask *dom
 static int run_clus(const struct volume *img, const struct mask *dom, enum seg_method m, int k,
                     struct mask *out, struct seg_report *rep, char *err, size_t errlen)
 {
+  if (m == SEG_M_FLICM) {
+    struct flicm_params fp;
+    flicm_params_default(&fp);
+    fp.k = k;
+    struct flicm_result fr;
+    int rc = flicm_segment(img, dom, &fp, out, &fr, err, errlen);
+    if (!rc && rep) {
+      rep->nclusters = k;
+      for (int i = 0; i < k && i < 8; i++) rep->centres[i] = fr.centre[i];
+    }
+    return rc;
+  }
   struct clus_params cp;
   clus_params_default(&cp);
   cp.k = k;
@@ -394,8 +410,9 @@ static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, 
   struct volume crop = {0};
   int rc, lo[3], hi[3], margin[3] = {2, 2, 2};
   enum seg_method m = o->method == SEG_M_DEFAULT ? SEG_M_LBF : o->method;
-  if (m == SEG_M_REGION) {
-    return tp_fail(err, errlen, TP_EPROFILE, "mr-brain: method 'region' is not a tissue classifier");
+  if (m == SEG_M_REGION || m == SEG_M_WATERSHED) {
+    return tp_fail(err, errlen, TP_EPROFILE, "mr-brain: method '%s' is not a tissue classifier",
+                   seg_method_name(m));
   }
   rc = brain_domain(img, o->lbf.nthreads, &dom, rep);
   if (rc) { tp_fail(err, errlen, rc, "mr-brain: no brain region found"); goto fail; }
@@ -410,7 +427,7 @@ static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, 
   if (m == SEG_M_OTSU || m == SEG_M_KAPUR) {
     rc = thr_segment(&crop, &cdom, m == SEG_M_OTSU ? THR_OTSU : THR_KAPUR, 3, &res, rep->thresholds);
     if (rc) goto fail;
-  } else if (m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM) {
+  } else if (m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM || m == SEG_M_FLICM) {
     rc = run_clus(&crop, &cdom, m, 3, &res, rep, err, errlen);
     if (rc) goto fail;
   } else {
@@ -491,7 +508,7 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
                      "seed (%.1f, %.1f, %.1f) mm is at %.0f HU, outside the soft-tissue window %.0f..%.0f HU: "
                      "not inside an organ", o->seed_lps[0], o->seed_lps[1], o->seed_lps[2], hu, CT_SOFT_LO, CT_SOFT_HI);
   }
-  if (m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM || m == SEG_M_OTSU || m == SEG_M_KAPUR) {
+  if (m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM || m == SEG_M_FLICM || m == SEG_M_OTSU || m == SEG_M_KAPUR) {
     /* baseline: classes of the soft-tissue window, the seed's class, its connected part */
     int full_lo[3] = {0, 0, 0};
     rc = crop_volume(img, full_lo, img->dim, CT_SOFT_LO, CT_SOFT_HI, &crop);
@@ -503,6 +520,20 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
     if (rc) goto fail;
     uint8_t c = res.data[s];
     for (size_t v = 0; v < N; v++) out->data[v] = res.data[v] == c;
+    if ((rc = seg_keep_component(out, s)) || (rc = seg_fill_holes(out))) goto fail;
+    goto done;
+  }
+  if (m == SEG_M_WATERSHED) {
+    /* the soft-tissue window first: bone and air edges would otherwise dominate the gradient */
+    struct wshed_params wp;
+    wshed_params_default(&wp);
+    wp.k = o->rg_k;
+    wp.min_tol = o->rg_tol;
+    wp.lo = CT_SOFT_LO;
+    wp.hi = CT_SOFT_HI;
+    wp.nthreads = o->lbf.nthreads;
+    if ((rc = wshed_segment(img, sv, &wp, &res, NULL, err, errlen))) goto fail;
+    memcpy(out->data, res.data, N);
     if ((rc = seg_keep_component(out, s)) || (rc = seg_fill_holes(out))) goto fail;
     goto done;
   }
@@ -558,13 +589,14 @@ static int profile_ct_bone(const struct volume *img, const struct seg_opts *o, s
   size_t N = vol_nvox3(img->dim);
   double sp[3];
   vol_spacing(img->ijk_to_lps, sp);
-  if (m == SEG_M_REGION) {
-    return tp_fail(err, errlen, TP_EPROFILE, "ct-bone: method 'region' is not supported (use ct-organ)");
+  if (m == SEG_M_REGION || m == SEG_M_WATERSHED) {
+    return tp_fail(err, errlen, TP_EPROFILE, "ct-bone: method '%s' is not supported (use ct-organ)",
+                   seg_method_name(m));
   }
   if ((rc = mask_alloc(&b0, img->dim))) return rc;
   vol_mat_copy(b0.ijk_to_lps, img->ijk_to_lps);
   double t = o->bone_hu;
-  if (m == SEG_M_OTSU || m == SEG_M_KAPUR || m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM) {
+  if (m == SEG_M_OTSU || m == SEG_M_KAPUR || m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM || m == SEG_M_FLICM) {
     /* the threshold from the method, on voxels above -200 HU (the body, not the air) */
     struct mask body = {0};
     if ((rc = mask_alloc(&body, img->dim))) goto fail;
@@ -650,7 +682,22 @@ static int profile_generic(const struct volume *img, const struct seg_opts *o, s
     mask_free(&res);
     return rc;
   }
-  if (m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM)
+  if (m == SEG_M_WATERSHED) {
+    int sv[3];
+    if (!o->has_seed) return tp_fail(err, errlen, TP_ESEED, "method 'watershed' needs --seed-mm x,y,z");
+    if ((rc = seed_voxel(img, o->seed_lps, sv, err, errlen))) return rc;
+    struct wshed_params wp;
+    wshed_params_default(&wp);
+    wp.nthreads = o->lbf.nthreads;
+    rc = wshed_segment(img, sv, &wp, &res, NULL, err, errlen);
+    if (!rc) {
+      memcpy(out->data, res.data, N);
+      rc = seg_fill_holes(out);
+    }
+    mask_free(&res);
+    return rc;
+  }
+  if (m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM || m == SEG_M_FLICM)
     rc = run_clus(img, NULL, m, 2, &init, rep, err, errlen);
   else
     rc = thr_segment(img, NULL, m == SEG_M_KAPUR ? THR_KAPUR : THR_OTSU, 2, &init, rep->thresholds);

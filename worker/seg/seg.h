@@ -15,8 +15,9 @@
  *             two-phase LBF refinement on the region's box (soft-tissue window -160..240 HU), the
  *             connected part holding the seed, holes filled.
  *   generic   label 1: two-phase LBF from Otsu's threshold, parameters from the options.
- * A --method override runs a baseline in the profile's place (kmeans, fcm, kfcm, otsu, kapur,
- * region; lbf-const = the LBF with a constant step). All stages are pure; no I/O here. */
+ * A --method override runs a baseline in the profile's place (kmeans, fcm, kfcm, flicm, otsu,
+ * kapur, region, watershed; lbf-const = the LBF with a constant step). watershed (wshed.h) takes
+ * the seed like region: ct-organ and generic only. All stages are pure; no I/O here. */
 #ifndef SEG_H
 #define SEG_H
 
@@ -28,7 +29,7 @@
 
 enum seg_profile { SEG_MR_BRAIN, SEG_CT_BONE, SEG_CT_ORGAN, SEG_GENERIC };
 enum seg_method { SEG_M_DEFAULT, SEG_M_LBF, SEG_M_LBF_CONST, SEG_M_KMEANS, SEG_M_FCM, SEG_M_KFCM,
-                  SEG_M_REGION, SEG_M_OTSU, SEG_M_KAPUR };
+                  SEG_M_REGION, SEG_M_OTSU, SEG_M_KAPUR, SEG_M_FLICM, SEG_M_WATERSHED };
 
 struct seg_opts {
   enum seg_profile profile;

@@ -1016,7 +1016,10 @@ int http_start(struct http_ctx *ctx, struct http **out, char *err, size_t errlen
   h->ctx = ctx;
   h->data_fd = -1;
   const char *bind = cfg->http_bind;
-  unsigned int flags = MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_ERROR_LOG | MHD_USE_EPOLL;
+  /* poll, not epoll: with MHD_USE_EPOLL, libmicrohttpd 0.9.75's pool workers that reached their
+     share of HTTP_CONN_MAX kept those connections after the clients closed them (CLOSE-WAIT,
+     never timed out) and stopped accepting (api_abuse.sh); poll over at most 128 per worker */
+  unsigned int flags = MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_ERROR_LOG | MHD_USE_POLL;
   struct sockaddr_storage ss;
   struct sockaddr_in *sa4 = (struct sockaddr_in *)&ss;
   struct sockaddr_in6 *sa6 = (struct sockaddr_in6 *)&ss;

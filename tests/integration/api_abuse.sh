@@ -2,13 +2,15 @@
 # api_abuse: header floods, connection floods and slow clients against a real tetrapacsd on
 # loopback, with raw python3 sockets (curl tidies requests up; these must not be tidy). Checked:
 # 10,000 header lines and one 1 MiB header are answered 431 by libmicrohttpd within 2 s and
-# closed, a 100 kB request line 414; 2,000 idle connections from 127.0.0.1 leave it at most
+# closed, a 100 kB request line 414; 2,000 idle connections from 127.0.0.1 leave at most
 # HTTP_CONN_PER_IP (64) open while a client from 127.0.0.2 gets health 200, and 127.0.0.1 is
-# served again once it lets go; with --http-timeout-s 2 a connection that sends nothing, one
-# whose header bytes stop coming for longer than that (slowloris; bytes 1.5 s apart keep it, the
-# timeout counts inactivity), one that never finishes its body and one
-# that stops reading a 64 MiB file are all closed within the timeout + 2 s. After each case
-# health answers 200 and the server process is alive.
+# served again once it lets go; 640 from ten addresses (64 each) fill the 512 in all, a 641st
+# waits unanswered until 200 of them close, then is answered at once (under MHD_USE_EPOLL a
+# full worker kept its closed connections and this failed); with --http-timeout-s 2 a
+# connection that sends nothing, one whose header bytes stop coming for longer than that
+# (slowloris; bytes 1.5 s apart keep it: the timeout counts inactivity), one that never
+# finishes its body and one that stops reading a 64 MiB file are all closed within the
+# timeout + 2 s. After each case health answers 200 and the server process is alive.
 set -euo pipefail
 . "$(dirname "$0")/../lib.sh"
 
@@ -154,6 +156,27 @@ elif phase == "flood":
         s.close()
     time.sleep(0.5)
     healthy("127.0.0.1", "the flood, let go")
+
+    # 640 from ten addresses, each under its own limit: past the 512 in all a new connection waits
+    # in the listen queue, unanswered, until one of the 512 closes
+    socks = [conn("127.0.0.%d" % a) for a in range(10, 20) for _ in range(64)]
+    time.sleep(0.5)
+    w = conn("127.0.0.2")
+    w.sendall(b"GET /api/v1/health HTTP/1.1\r\nHost: t\r\nConnection: close\r\n\r\n")
+    raw, end = read_all(w, 1.5)
+    check(raw == b"" and end == "open", "640 connections from 10 addresses: a 641st waits unanswered (%s after "
+          "1.5 s, %d bytes)" % (end, len(raw)))
+    t0 = time.time()
+    for s in socks[:200]:
+        s.close()
+    raw, end = read_all(w, 5)
+    check(status(raw) == 200 and time.time() - t0 < 2.0, "200 of them closed: the waiting one answered %s in %.2f s"
+          % (status(raw), time.time() - t0))
+    w.close()
+    for s in socks[200:]:
+        s.close()
+    time.sleep(0.5)
+    healthy("127.0.0.1", "640 connections, let go")
 
 elif phase == "slow":
     s = conn()

@@ -527,8 +527,6 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
     /* the soft-tissue window first: bone and air edges would otherwise dominate the gradient */
     struct wshed_params wp;
     wshed_params_default(&wp);
-    wp.k = o->rg_k;
-    wp.min_tol = o->rg_tol;
     wp.lo = CT_SOFT_LO;
     wp.hi = CT_SOFT_HI;
     wp.nthreads = o->lbf.nthreads;

@@ -17,7 +17,7 @@ void wshed_params_default(struct wshed_params *p)
 {
   p->seed_radius_mm = 3;
   p->sigma_mm = 1;
-  p->k = 3.5;
+  p->k = 5; /* markers are certain background: a false one inside the organ takes a basin */
   p->min_tol = 10;
   p->lo = p->hi = 0;
   p->nthreads = 0;
@@ -96,7 +96,7 @@ int wshed_segment(const struct volume *img, const int seed[3], const struct wshe
       for (int x = 0; x < n0; x++) {
         size_t v = ((size_t)z * n1 + y) * n0 + x;
         if (lab[v]) continue;
-        int border = x == 0 || y == 0 || x == n0 - 1 || y == n1 - 1 || (n2 > 1 && (z == 0 || z == n2 - 1));
+        int border = x == 0 || y == 0 || x == n0 - 1 || y == n1 - 1; /* in-plane faces: see wshed.h */
         if (border || fabs(s[v] - mean) > tol) lab[v] = 2, nbg++;
       }
   if (!nbg) { rc = tp_fail(err, errlen, TP_EEMPTY, "watershed: no background marker"); goto fail; }

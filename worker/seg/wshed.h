@@ -3,8 +3,9 @@
  *
  * The image (clamped to [lo, hi] when lo < hi) is smoothed with a Gaussian of sigma_mm and its
  * gradient magnitude (central differences, per mm) quantised to WSHED_LEVELS levels. Two markers:
- * the organ, a ball of seed_radius_mm around the seed; the background, the voxels of the grid's
- * border and those whose smoothed value lies farther than max(k sd, min_tol) from the seed ball's
+ * the organ, a ball of seed_radius_mm around the seed; the background, the voxels on the grid's
+ * four in-plane faces (i or j first or last; not the first and last slices, which a CT slab often
+ * takes through the organ itself: the shared CT's 20 slices cut the spleen) and those whose smoothed value lies farther than max(k sd, min_tol) from the seed ball's
  * mean (mean and sd of the ball's values before smoothing). With only these two markers the flooding cannot
  * over-segment: every voxel joins the marker whose flood reaches it first through the lowest
  * gradient, so the boundary lies on the gradient's ridge between them. Flooding is a bucket queue,
@@ -23,7 +24,7 @@
 struct wshed_params {
   double seed_radius_mm;  /* organ marker ball; default 3 */
   double sigma_mm;        /* smoothing before the gradient; default 1 */
-  double k, min_tol;      /* background marker: |value - seed mean| > max(k sd, min_tol); 3.5, 10 */
+  double k, min_tol;      /* background marker: |value - seed mean| > max(k sd, min_tol); 5, 10 */
   double lo, hi;          /* intensity window (lo < hi) applied first; default 0, 0 = none */
   int nthreads;           /* smoothing threads; 0 = default */
 };

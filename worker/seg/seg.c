@@ -375,13 +375,14 @@ static int brain_domain(const struct volume *img, int nthreads, struct mask *dom
   return n ? 0 : TP_EEMPTY;
 }
 
-static int run_clus(const struct volume *img, const struct mask *dom, enum seg_method m, int k,
+static int run_clus(const struct volume *img, const struct mask *dom, enum seg_method m, int k, int nthreads,
                     struct mask *out, struct seg_report *rep, char *err, size_t errlen)
 {
   if (m == SEG_M_FLICM) {
     struct flicm_params fp;
     flicm_params_default(&fp);
     fp.k = k;
+    fp.nthreads = nthreads;
     struct flicm_result fr;
     int rc = flicm_segment(img, dom, &fp, out, &fr, err, errlen);
     if (!rc && rep) {
@@ -428,10 +429,10 @@ static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, 
     rc = thr_segment(&crop, &cdom, m == SEG_M_OTSU ? THR_OTSU : THR_KAPUR, 3, &res, rep->thresholds);
     if (rc) goto fail;
   } else if (m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM || m == SEG_M_FLICM) {
-    rc = run_clus(&crop, &cdom, m, 3, &res, rep, err, errlen);
+    rc = run_clus(&crop, &cdom, m, 3, o->lbf.nthreads, &res, rep, err, errlen);
     if (rc) goto fail;
   } else {
-    rc = run_clus(&crop, &cdom, SEG_M_KMEANS, 3, &init, rep, err, errlen);
+    rc = run_clus(&crop, &cdom, SEG_M_KMEANS, 3, o->lbf.nthreads, &init, rep, err, errlen);
     if (rc) goto fail;
     rep->init_seconds = clock_now() - t0;
     struct lbf_params p = o->lbf;
@@ -516,7 +517,7 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
     if (m == SEG_M_OTSU || m == SEG_M_KAPUR)
       rc = thr_segment(&crop, NULL, m == SEG_M_OTSU ? THR_OTSU : THR_KAPUR, 3, &res, rep->thresholds);
     else
-      rc = run_clus(&crop, NULL, m, 3, &res, rep, err, errlen);
+      rc = run_clus(&crop, NULL, m, 3, o->lbf.nthreads, &res, rep, err, errlen);
     if (rc) goto fail;
     uint8_t c = res.data[s];
     for (size_t v = 0; v < N; v++) out->data[v] = res.data[v] == c;
@@ -607,7 +608,7 @@ static int profile_ct_bone(const struct volume *img, const struct seg_opts *o, s
       rep->thresholds[1] = th[1];
     } else {
       struct mask cl = {0};
-      rc = run_clus(img, &body, m, 3, &cl, rep, err, errlen);
+      rc = run_clus(img, &body, m, 3, o->lbf.nthreads, &cl, rep, err, errlen);
       if (!rc) t = 0.5 * (rep->centres[1] + rep->centres[2]);
       mask_free(&cl);
     }
@@ -696,7 +697,7 @@ static int profile_generic(const struct volume *img, const struct seg_opts *o, s
     return rc;
   }
   if (m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM || m == SEG_M_FLICM)
-    rc = run_clus(img, NULL, m, 2, &init, rep, err, errlen);
+    rc = run_clus(img, NULL, m, 2, o->lbf.nthreads, &init, rep, err, errlen);
   else
     rc = thr_segment(img, NULL, m == SEG_M_KAPUR ? THR_KAPUR : THR_OTSU, 2, &init, rep->thresholds);
   if (rc) goto fail;

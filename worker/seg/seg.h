@@ -35,7 +35,7 @@ struct seg_opts {
   enum seg_profile profile;
   enum seg_method method;
   int has_seed;
-  double seed_lps[3];          /* ct-organ (and region): seed in patient LPS mm */
+  double seed_lps[3];          /* ct-organ (and region, watershed): seed in patient LPS mm */
   struct lbf_params lbf;       /* LBF parameters (the profile adjusts what it must) */
   double bone_hu;              /* ct-bone threshold start; default 200 */
   double band_mm;              /* ct-bone refinement band half width; default 3 */

@@ -17,20 +17,8 @@
 #include "tp_test_vol.h"
 #include "vol.h"
 
-/* three slabs (means 50, 120, 180) as tp_test_three_class, but noise sd 30: the classes overlap */
-static void noisy_three(struct volume *v, struct mask *t)
-{
-  int dim[4] = {40, 40, 30, 1};
-  assert_int_equal(vol_alloc(v, dim), 0);
-  assert_int_equal(mask_alloc(t, dim), 0);
-  uint64_t rs = 7;
-  const double mu[3] = {50, 120, 180};
-  for (size_t i = 0; i < vol_nvox3(dim); i++) {
-    int x = (int)(i % 40), c = x < 10 ? 0 : x < 25 ? 1 : 2;
-    t->data[i] = (uint8_t)(c + 1);
-    v->data[i] = (float)(mu[c] + 30 * tp_test_nrand(&rs));
-  }
-}
+/* the three slabs of tp_test_three_class with noise sd 30: the classes overlap */
+static void noisy_three(struct volume *v, struct mask *t) { tp_test_three_class_sd(v, t, 30, 7); }
 
 static size_t wrong(const struct mask *a, const struct mask *b)
 {

@@ -20,15 +20,7 @@
 
 int api_viewer_dir(const struct cfg *cfg, char *buf, size_t n)
 {
-  if (cfg->viewer_dir[0]) return snprintf(buf, n, "%s", cfg->viewer_dir) >= (int)n ? TP_EPATH : 0;
-  char self[PATH_MAX];
-  ssize_t k = readlink("/proc/self/exe", self, sizeof self - 1);
-  if (k <= 0) return TP_EIO;
-  self[k] = 0;
-  char *slash = strrchr(self, '/');
-  if (!slash) return TP_EPATH;
-  *slash = 0;
-  return snprintf(buf, n, "%s/../viewer", self) >= (int)n ? TP_EPATH : 0;
+  return cfg_path_beside_self(cfg->viewer_dir, "../viewer", buf, n);
 }
 
 int api_viewer_hashed(const char *name)

@@ -175,6 +175,19 @@ static int cores(void)
   return n < 1 ? 1 : n > 64 ? 64 : (int)n;
 }
 
+int cfg_path_beside_self(const char *value, const char *rel, char *buf, size_t n)
+{
+  if (value[0]) return snprintf(buf, n, "%s", value) >= (int)n ? TP_EPATH : 0;
+  char self[PATH_MAX];
+  ssize_t k = readlink("/proc/self/exe", self, sizeof self - 1);
+  if (k <= 0) return TP_EIO;
+  self[k] = 0;
+  char *slash = strrchr(self, '/');
+  if (!slash) return TP_EPATH;
+  *slash = 0;
+  return snprintf(buf, n, "%s/%s", self, rel) >= (int)n ? TP_EPATH : 0;
+}
+
 int cfg_workers(const struct cfg *c) { return c->workers > 0 ? c->workers : cores(); }
 
 int cfg_job_threads(const struct cfg *c)

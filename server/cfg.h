@@ -129,6 +129,10 @@ int cfg_parse_net(const char *s, struct cfg_net *n);
 /* The number of worker slots (workers, or the cores when 0) and threads per job. */
 int cfg_workers(const struct cfg *c);
 int cfg_job_threads(const struct cfg *c);
+/* A path key's value: value itself when set, else rel resolved against the directory of the
+ * running tetrapacsd (/proc/self/exe), e.g. "tetrapacs-worker" or "../viewer". 0, TP_EPATH (does
+ * not fit in n) or TP_EIO (the executable's path unreadable). */
+int cfg_path_beside_self(const char *value, const char *rel, char *buf, size_t n);
 /* The usage text (static string). */
 const char *cfg_usage(void);
 

@@ -106,19 +106,7 @@ static double now_s(void)
 
 int pool_worker_path(const struct cfg *cfg, char *buf, size_t n)
 {
-  if (cfg->worker_path[0]) {
-    if (snprintf(buf, n, "%s", cfg->worker_path) >= (int)n) return TP_EPATH;
-    return 0;
-  }
-  char self[PATH_MAX];
-  ssize_t k = readlink("/proc/self/exe", self, sizeof self - 1);
-  if (k <= 0) return TP_EIO;
-  self[k] = 0;
-  char *slash = strrchr(self, '/');
-  if (!slash) return TP_EPATH;
-  *slash = 0;
-  if (snprintf(buf, n, "%s/tetrapacs-worker", self) >= (int)n) return TP_EPATH;
-  return 0;
+  return cfg_path_beside_self(cfg->worker_path, "tetrapacs-worker", buf, n);
 }
 
 int pool_busy(const struct pool *p)

@@ -57,7 +57,8 @@ tp_free_port() {
 # Starts tetrapacsd on fresh loopback ports, without access control (a test that checks tokens passes
 # --http-auth token) and with no automatic jobs unless the flags ask for some
 # (--auto-profile CT=ct-bone: a later --auto-profile adds to the empty map); sets TP_DICOM_PORT, TP_HTTP_PORT, TP_SERVER_PID,
-# TP_SERVER_LOG and waits until /api/v1/health answers (30 s at most).
+# TP_SERVER_LOG and waits until /api/v1/health answers (30 s at most). A server started with HTTPS
+# flags is probed as TP_SCHEME=https with TP_HEALTH_CURL's curl options (e.g. "--cacert CA.pem").
 tp_start_server() {
   local data=$1; shift
   TP_DICOM_PORT=$(tp_free_port)
@@ -75,7 +76,10 @@ tp_start_server() {
   TP_PIDS+=("$TP_SERVER_PID")
   local i
   for i in $(seq 1 300); do
-    if curl -fsS "http://127.0.0.1:$TP_HTTP_PORT/api/v1/health" > /dev/null 2>&1; then return 0; fi
+    # shellcheck disable=SC2086 # TP_HEALTH_CURL: options split on purpose
+    if curl -fsS ${TP_HEALTH_CURL:-} "${TP_SCHEME:-http}://127.0.0.1:$TP_HTTP_PORT/api/v1/health" > /dev/null 2>&1; then
+      return 0
+    fi
     kill -0 "$TP_SERVER_PID" 2>/dev/null || { cat "$TP_SERVER_LOG" >&2; tp_fail "tetrapacsd exited at start-up"; }
     sleep 0.1
   done

@@ -36,24 +36,8 @@ openssl req -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -keyout "$PK
 # start_tls DATA [flags...]: tetrapacsd with HTTPS on fresh ports; waits for /health over HTTPS.
 start_tls() {
   local data=$1; shift
-  TP_DICOM_PORT=$(tp_free_port)
-  TP_HTTP_PORT=$(tp_free_port)
-  TP_SERVER_LOG=$TP_TMP/server.$TP_HTTP_PORT.log
-  mkdir -p "$data"
-  "$TP_BIN/tetrapacsd" --config "$TP_ROOT/deploy/tetrapacs.json" --data-dir "$data" \
-    --dicom-bind 127.0.0.1 --http-bind 127.0.0.1 --dicom-port "$TP_DICOM_PORT" --http-port "$TP_HTTP_PORT" \
-    --http-auth none --auto-profile none --http-tls-cert "$PKI/server.pem" --http-tls-key "$PKI/server.key" "$@" \
-    > "$TP_SERVER_LOG" 2>&1 &
-  TP_SERVER_PID=$!
-  TP_PIDS+=("$TP_SERVER_PID")
-  local i
-  for i in $(seq 1 300); do
-    curl -fsS --cacert "$PKI/ca.pem" "https://127.0.0.1:$TP_HTTP_PORT/api/v1/health" > /dev/null 2>&1 && return 0
-    kill -0 "$TP_SERVER_PID" 2>/dev/null || { cat "$TP_SERVER_LOG" >&2; tp_fail "tetrapacsd with HTTPS exited at start-up"; }
-    sleep 0.1
-  done
-  cat "$TP_SERVER_LOG" >&2
-  tp_fail "tetrapacsd did not answer /api/v1/health over HTTPS within 30 s"
+  TP_SCHEME=https TP_HEALTH_CURL="--cacert $PKI/ca.pem" tp_start_server "$data" \
+    --http-tls-cert "$PKI/server.pem" --http-tls-key "$PKI/server.key" "$@"
 }
 
 DATA=$TP_TMP/data

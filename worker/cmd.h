@@ -18,12 +18,6 @@ int cmd_tetra(int argc, char **argv);    /* cmd_tetra.c: closed surface (OFF) ->
 int cmd_meshinfo(int argc, char **argv); /* cmd_mesh.c: VTU -> counts, quality, validity */
 int cmd_run(int argc, char **argv);      /* cmd_run.c: one job of the server (JOB.json) */
 
-/* cmd_series.c (--series UID of volume and segment): the DICOM files under inputs (directories
- * walked) whose SeriesInstanceUID is uid, into *files (caller frees: cmd_series_free). Returns 0,
- * TP_ESERIES when none (err names the series met), TP_ENOENT, TP_EIO or TP_ENOMEM. */
-int cmd_series_pick(const char *const *inputs, int ninputs, const char *uid, char ***files, int *nfiles, char *err,
-                    size_t errlen);
-void cmd_series_free(char **files, int n);
 
 /* The one way a command prints its result: j as one JSON line on stdout, then deleted (j NULL:
  * out of memory while building it). Returns 0, or TP_ENOMEM after saying so on stderr as

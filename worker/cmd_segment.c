@@ -92,8 +92,9 @@ static int geom_begin(void *ctx, const int dim[4], const double ijk_to_lps[4][4]
 }
 
 /* The input's grid and geometry without its segmentation: a NIfTI's header (the file read), a
- * series' headers (its pixels not decoded). */
-static int input_geometry(const char *const *inputs, int nin, struct geom_only *g, char *err, size_t errlen)
+ * series' headers (its pixels not decoded; series_uid as --series picks it, NULL: the one series). */
+static int input_geometry(const char *const *inputs, int nin, const char *series_uid, struct geom_only *g, char *err,
+                          size_t errlen)
 {
   struct stat st;
   if (nin == 1 && cli_is_nifti_name(inputs[0]) && !stat(inputs[0], &st) && S_ISREG(st.st_mode)) {
@@ -110,6 +111,7 @@ static int input_geometry(const char *const *inputs, int nin, struct geom_only *
   struct volume v = {0};
   series_opts_default(&so);
   so.sink = &sink;
+  so.series_uid = series_uid;
   int rc = series_load(inputs, nin, &so, &v, NULL, err, errlen);
   vol_free(&v);
   if (rc == TP_ECANCELED) return 0;
@@ -182,8 +184,6 @@ int cmd_segment(int argc, char **argv)
   pipe_segment_opts_default(&po);
   struct seg_opts o = po.seg;
   const char *out_path = NULL, *report = NULL, *seed_opt = NULL, *series_uid = NULL;
-  char **picked = NULL;
-  int npicked = 0;
   double seed_in[3] = {0, 0, 0};
   struct pipe_segment_report rep;
   memset(&rep, 0, sizeof rep);
@@ -256,13 +256,8 @@ int cmd_segment(int argc, char **argv)
   const char *const *inputs = (const char *const *)c.ops;
   int nin = c.nops;
   struct geom_only g = {{0, 0, 0}, {{0}}};
-  if (series_uid) {
-    if ((rc = cmd_series_pick(inputs, nin, series_uid, &picked, &npicked, err, sizeof err))) goto fail;
-    inputs = (const char *const *)picked;
-    nin = npicked;
-  }
   if (seed_opt && !strcmp(seed_opt, "seed-voxel")) {
-    if ((rc = input_geometry(inputs, nin, &g, err, sizeof err))) goto fail;
+    if ((rc = input_geometry(inputs, nin, series_uid, &g, err, sizeof err))) goto fail;
     int vi[3];
     for (int a = 0; a < 3; a++) {
       vi[a] = (int)lround(seed_in[a]);
@@ -281,6 +276,7 @@ int cmd_segment(int argc, char **argv)
   cli_progress_init(&pr, &c, seg_stages, 3);
   po.inputs = inputs;
   po.ninputs = nin;
+  po.series_uid = series_uid;
   po.seg = o;
   po.out_path = out_path;
   po.progress = (struct pipe_progress){cli_progress_fn, &pr};
@@ -305,7 +301,6 @@ fail:;
     if (f && fclose(f) && !rc) rc = TP_EIO;
   }
   free(txt);
-  cmd_series_free(picked, npicked);
   if (rc) fprintf(stderr, "tetrapacs-worker segment: %s: %s\n", tp_strerror(rc), err[0] ? err : tp_strerror(rc));
   return tp_err_exit(rc);
 }

@@ -165,8 +165,6 @@ int cmd_volume(int argc, char **argv)
 {
   int rc = 0, no_stream = 0, id;
   const char *report = NULL, *series_uid = NULL;
-  char **picked = NULL;
-  int npicked = 0;
   struct pipe_volume_opts vo;
   struct pipe_volume_report rep;
   char err[4096] = "";
@@ -227,11 +225,7 @@ int cmd_volume(int argc, char **argv)
   vo.inputs = (const char *const *)c.ops;
   vo.ninputs = c.nops;
   cJSON *j = NULL;
-  if (series_uid) {
-    if ((rc = cmd_series_pick(vo.inputs, vo.ninputs, series_uid, &picked, &npicked, err, sizeof err))) goto fail;
-    vo.inputs = (const char *const *)picked;
-    vo.ninputs = npicked;
-  }
+  vo.series.series_uid = series_uid;
   vo.stream = !no_stream && !report;
   struct cli_progress pr;
   cli_progress_init(&pr, &c, vol_stages, 1);
@@ -243,11 +237,9 @@ int cmd_volume(int argc, char **argv)
     goto fail;
   }
   if (report && (rc = write_report(report, j, err, sizeof err))) goto fail;
-  cmd_series_free(picked, npicked);
   return tp_err_exit(cmd_print_json("volume", j));
 fail:
   cJSON_Delete(j);
-  cmd_series_free(picked, npicked);
   fprintf(stderr, "tetrapacs-worker volume: %s: %s\n", tp_errname(rc), err[0] ? err : tp_strerror(rc));
   return tp_err_exit(rc);
 }

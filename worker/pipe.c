@@ -189,6 +189,7 @@ int pipe_segment(const struct pipe_segment_opts *o, struct mask *out, struct pip
     struct series_opts sr;
     series_opts_default(&sr);
     sr.threads = o->threads > 0 ? o->threads : 0;
+    sr.series_uid = o->series_uid;
     rc = series_load(o->inputs, o->ninputs, &sr, &img, &r->series, err, errlen);
   }
   if (!rc && img.dim[3] > 1) rc = tp_fail(err, errlen, TP_EINVAL, "4-D input: one 3-D volume is required");

@@ -72,6 +72,7 @@ int pipe_volume(const struct pipe_volume_opts *o, struct volume *out, struct pip
 struct pipe_segment_opts {
   const char *const *inputs;   /* one NIfTI file, or directories / files of one DICOM series */
   int ninputs;
+  const char *series_uid;      /* NULL: the DICOM inputs hold one series; set: that one (--series) */
   int threads;                 /* > 0: series decoding and (unless seg.lbf.nthreads is set) the
                                   LBF use this many threads; 0: those modules' defaults */
   struct seg_opts seg;         /* seg_opts_default, then the profile and its parameters */

@@ -520,6 +520,42 @@ static int read_headers(struct load *L, const char *const *inputs, int ninputs)
   return 0;
 }
 
+/* 2b. --series UID: only that series' files are kept; none of them: TP_ESERIES naming the
+ *     series that are there (list_series's message after ours). */
+static int list_series(struct load *L);
+static int pick_series(struct load *L)
+{
+  const char *uid = L->opts->series_uid;
+  if (!uid || !*uid) return 0;
+  int k = 0;
+  for (int i = 0; i < L->nfiles; i++) {
+    if (strcmp(L->files[i].h.series_uid, uid) != 0) continue;
+    struct file_ent t = L->files[k];
+    L->files[k++] = L->files[i];
+    L->files[i] = t;
+  }
+  if (k == 0) {
+    int n = L->nfiles;
+    list_series(L);
+    if (L->err && L->errlen) {
+      char *all = strdup(L->err);
+      if (all) {
+        snprintf(L->err, L->errlen, "--series %s: no file of that series in the input (%d DICOM files); %s", uid, n, all);
+        free(all);
+      }
+    }
+    return TP_ESERIES;
+  }
+  for (int i = k; i < L->nfiles; i++) {
+    free(L->files[i].path);
+    dcm_file_free(&L->files[i].h);
+    dcm_close(L->files[i].dh);
+  }
+  L->nfiles = k;
+  L->rep->nfiles = k;
+  return 0;
+}
+
 /* The inputs hold several series: TP_ESERIES with each series listed (UID, modality, first
  * ImageType, files), in the order first met, so that the user can give one. */
 static int list_series(struct load *L)
@@ -958,7 +994,8 @@ int series_load(const char *const *inputs, int ninputs, const struct series_opts
   if (!inputs || ninputs < 1) return tp_fail(err, errlen, TP_EINVAL, "no input given");
   struct load L = {.opts = opts, .rep = rep, .err = err, .errlen = errlen,
                    .threads = opts->threads > 0 ? opts->threads : tpool_idle_threads()};
-  if ((rc = gather_inputs(&L, inputs, ninputs)) || (rc = read_headers(&L, inputs, ninputs)) || (rc = check_series(&L)) ||
+  if ((rc = gather_inputs(&L, inputs, ninputs)) || (rc = read_headers(&L, inputs, ninputs)) || (rc = pick_series(&L)) ||
+      (rc = check_series(&L)) ||
       (rc = list_images(&L)) || (rc = split_stacks(&L)) || (rc = slice_geometry(&L)))
     goto fail;
   if (opts->sink && !L.resample && L.per_file == 1) {

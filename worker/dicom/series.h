@@ -43,6 +43,8 @@ struct series_opts {
   int threads;           /* files read and decoded in parallel (at most SERIES_MAX_THREADS): 0 =
                             tpool_idle_threads() ($TP_WORKER_THREADS if set, else the online CPUs
                             left idle by the load, at least 1); 1 = serial */
+  const char *series_uid;  /* NULL or "": the inputs must hold one series (else TP_ESERIES listing
+                            them); set: only that series' files are kept (--series UID) */
   const struct series_sink *sink; /* NULL: fill *out. Else *out stays empty and the planes go to the
                             sink: decoded a few at a time (one per thread) when every file holds
                             one image and no resampling is needed, so the volume is never held

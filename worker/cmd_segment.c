@@ -28,15 +28,18 @@
 enum {
   O_OUT = 256, O_PROFILE, O_METHOD, O_SEED_MM, O_SEED_RAS, O_SEED_VOXEL, O_REPORT, O_SIGMA, O_LAMBDA,
   O_NU, O_MU, O_TAU0, O_EPS, O_MAX_ITER, O_CONV_TOL, O_CONV_WINDOW, O_FIT_PRIOR, O_FIT_SHRINK,
-  O_NO_COARSE, O_THREADS, O_BONE_HU, O_BAND_MM, O_MIN_COMP, O_RG_K, O_RG_TOL, O_RG_RADIUS, O_OPEN, O_SERIES
+  O_NO_COARSE, O_THREADS, O_BONE_HU, O_BAND_MM, O_MIN_COMP, O_RG_K, O_RG_TOL, O_RG_RADIUS, O_OPEN, O_SERIES,
+  O_RANDOM_SEED
 };
 
 static const struct cli_opt seg_opts_table[] = {
   {O_OUT, "output", 'o', "MASK.nii[.gz]", "the uint8 label mask (NIfTI-1; .gz compresses)", 1},
   {O_PROFILE, "profile", 0, "P", "mr-brain (1 CSF 2 GM 3 WM) | ct-bone | ct-organ | generic", 1},
   {O_SERIES, "series", 0, "UID", "the series to segment when the inputs hold several", 0},
-  {O_METHOD, "method", 0, "M", "lbf | lbf-const | kmeans | fcm | kfcm | flicm | region | watershed | otsu | kapur", 0},
-  {O_SEED_MM, "seed-mm", 0, "x,y,z", "seed in patient LPS mm (DICOM's frame; ct-organ, --method region, watershed)", 0},
+  {O_METHOD, "method", 0, "M", "lbf | lbf-const | kmeans | fcm | kfcm | flicm | aco | otsu | kapur | fwe |\n"
+                                   "region | watershed | graphcut", 0},
+  {O_SEED_MM, "seed-mm", 0, "x,y,z", "seed in patient LPS mm (DICOM's frame; ct-organ, --method region, watershed,\n"
+                                   "graphcut)", 0},
   {O_SEED_RAS, "seed-ras", 0, "x,y,z", "seed in RAS mm (a NIfTI viewer's frame: LPS with x, y negated)", 0},
   {O_SEED_VOXEL, "seed-voxel", 0, "i,j,k", "seed voxel of the input grid (0-based; DICOM: column, row,\n"
                                         "slice in ascending position)", 0},
@@ -53,6 +56,7 @@ static const struct cli_opt seg_opts_table[] = {
   {O_FIT_PRIOR, "fit-prior", 0, "W", "LBF: fitting prior weight", 0},
   {O_FIT_SHRINK, "fit-shrink", 0, "S", "LBF: fitting shrink", 0},
   {O_NO_COARSE, "no-coarse", 0, NULL, "LBF: no coarse fit first", 0},
+  {O_RANDOM_SEED, "random-seed", 0, "N", "aco: seed of the random choices (default 1; same seed, same mask)", 0},
   {O_THREADS, "threads", 0, "N", "threads of the decoding and the LBF (default: idle CPUs)", 0},
   {O_BONE_HU, "bone-hu", 0, "HU", "ct-bone: threshold start (default 200)", 0},
   {O_BAND_MM, "band-mm", 0, "MM", "ct-bone: refinement band half width (default 3)", 0},
@@ -68,8 +72,8 @@ static const struct cli_cmd seg_cmd = {
   "segment", "INPUT...",
   "  INPUT                     a DICOM series directory (or files of one series), or a NIfTI file\n",
   seg_opts_table,
-  "The seed options are one of --seed-mm, --seed-ras, --seed-voxel; ct-organ, --method region and\n"
-  "--method watershed need one, the other profiles and methods take none. Prints one JSON object on stdout.\n", 0,
+  "The seed options are one of --seed-mm, --seed-ras, --seed-voxel; ct-organ and --method region,\n"
+  "watershed and graphcut need one, the other profiles and methods take none. Prints one JSON object on stdout.\n", 0,
 };
 
 static const char *const seg_stages[] = {"volume", "segment", "write"};
@@ -205,7 +209,7 @@ int cmd_segment(int argc, char **argv)
       break;
     case O_METHOD:
       if (seg_parse_method(v, &o.method))
-        return cli_bad_value(&c, "lbf, lbf-const, kmeans, fcm, kfcm, flicm, region, watershed, otsu or kapur");
+        return cli_bad_value(&c, "lbf, lbf-const, kmeans, fcm, kfcm, flicm, aco, otsu, kapur, fwe, region, watershed or graphcut");
       have_method = 1;
       break;
     case O_SEED_MM: case O_SEED_RAS: case O_SEED_VOXEL:
@@ -234,6 +238,12 @@ int cmd_segment(int argc, char **argv)
     case O_CONV_WINDOW: if (cli_int(v, 1, 1000000000L, &o.lbf.conv_window)) return cli_bad_value(&c, "an integer >= 1"); break;
     case O_THREADS: if (cli_int(v, -1000000000L, 1000000000L, &o.lbf.nthreads)) return cli_bad_value(&c, "an integer"); break;
     case O_NO_COARSE: o.lbf.coarse_fit = 0; break;
+    case O_RANDOM_SEED: {
+      double n;
+      if (cli_num(v, 0, 4294967295.0, &n) || n != floor(n)) return cli_bad_value(&c, "an integer 0..4294967295");
+      o.random_seed = (unsigned long)n;
+      break;
+    }
     default: break;
     }
     if (d && cli_num(v, -HUGE_VAL, HUGE_VAL, d)) return cli_bad_value(&c, "a number");
@@ -245,14 +255,16 @@ int cmd_segment(int argc, char **argv)
   if (!have_profile) return cli_usage_error(&c, "--profile is required");
   if (!cli_is_nifti_name(out_path))
     return cli_usage_error(&c, "-o %s: the mask is a NIfTI file, named .nii or .nii.gz", out_path);
-  int takes_seed = o.profile == SEG_CT_ORGAN || o.method == SEG_M_REGION || o.method == SEG_M_WATERSHED;
+  int takes_seed = o.profile == SEG_CT_ORGAN || seg_method_is_seeded(o.method);
   if (!takes_seed && o.has_seed)
-    return cli_usage_error(&c, "--%s: %s%s%s takes no seed (seeds are for ct-organ, --method region and watershed)", seed_opt,
+    return cli_usage_error(&c, "--%s: %s%s%s takes no seed (seeds are for ct-organ, --method region, watershed and graphcut)", seed_opt,
                            seg_profile_name(o.profile), have_method ? " with --method " : "",
                            have_method ? seg_method_name(o.method) : "");
   if (takes_seed && !o.has_seed)
     return cli_usage_error(&c, "%s needs a seed: --seed-mm x,y,z (LPS), --seed-ras x,y,z or --seed-voxel i,j,k",
-                           o.method == SEG_M_REGION ? "--method region" : o.method == SEG_M_WATERSHED ? "--method watershed" : "ct-organ");
+                           seg_method_is_seeded(o.method) ? (o.method == SEG_M_REGION ? "--method region" :
+                                                             o.method == SEG_M_WATERSHED ? "--method watershed" : "--method graphcut")
+                                                          : "ct-organ");
   const char *const *inputs = (const char *const *)c.ops;
   int nin = c.nops;
   struct geom_only g = {{0, 0, 0}, {{0}}};

@@ -10,10 +10,12 @@
 #include <string.h>
 #include <time.h>
 
+#include "aco.h"
 #include "clock.h"
 #include "clus.h"
 #include "flicm.h"
 #include "gauss.h"
+#include "gcut.h"
 #include "lbfmp.h"
 #include "organ.h"
 #include "rgrow.h"
@@ -25,7 +27,7 @@
 static const char *const profile_names[] = {"mr-brain", "ct-bone", "ct-organ", "generic"};
 static const char *const method_names[] = {"default", "lbf", "lbf-const", "kmeans", "fcm",
                                            "kfcm", "region", "otsu", "kapur", "flicm",
-                                           "watershed"};
+                                           "watershed", "aco", "fwe", "graphcut"};
 #define NMETHODS ((int)(sizeof method_names / sizeof method_names[0]))
 
 const char *seg_profile_name(enum seg_profile p)
@@ -42,6 +44,23 @@ int seg_parse_profile(const char *s, enum seg_profile *out)
     if (!strcmp(s, profile_names[i])) { *out = (enum seg_profile)i; return 0; }
   return TP_EPROFILE;
 }
+int seg_method_is_threshold(enum seg_method m)
+{
+  return m == SEG_M_OTSU || m == SEG_M_KAPUR || m == SEG_M_FWE;
+}
+int seg_method_is_cluster(enum seg_method m)
+{
+  return m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM || m == SEG_M_FLICM || m == SEG_M_ACO;
+}
+int seg_method_is_seeded(enum seg_method m)
+{
+  return m == SEG_M_REGION || m == SEG_M_WATERSHED || m == SEG_M_GRAPHCUT;
+}
+static enum thr_method thr_of(enum seg_method m)
+{
+  return m == SEG_M_OTSU ? THR_OTSU : m == SEG_M_KAPUR ? THR_KAPUR : THR_FWE;
+}
+
 int seg_parse_method(const char *s, enum seg_method *out)
 {
   for (int i = 1; i < NMETHODS; i++)
@@ -56,6 +75,7 @@ void seg_opts_default(struct seg_opts *o)
   o->method = SEG_M_DEFAULT;
   lbf_params_default(&o->lbf);
   o->lbf.fit_shrink = -1; /* the profile's choice */
+  o->random_seed = 1;
   o->bone_hu = 200;
   o->band_mm = 3;
   o->min_component_mm3 = 100;
@@ -375,9 +395,24 @@ static int brain_domain(const struct volume *img, int nthreads, struct mask *dom
   return n ? 0 : TP_EEMPTY;
 }
 
-static int run_clus(const struct volume *img, const struct mask *dom, enum seg_method m, int k, int nthreads,
-                    struct mask *out, struct seg_report *rep, char *err, size_t errlen)
+static int run_clus(const struct volume *img, const struct mask *dom, enum seg_method m, int k,
+                    const struct seg_opts *o, struct mask *out, struct seg_report *rep, char *err, size_t errlen)
 {
+  int nthreads = o->lbf.nthreads;
+  if (m == SEG_M_ACO) {
+    struct aco_params ap;
+    aco_params_default(&ap);
+    ap.k = k;
+    ap.seed = o->random_seed;
+    ap.nthreads = nthreads;
+    struct aco_result ar;
+    int rc = aco_segment(img, dom, &ap, out, &ar, err, errlen);
+    if (!rc && rep) {
+      rep->nclusters = k;
+      for (int i = 0; i < k && i < 8; i++) rep->centres[i] = ar.centre[i];
+    }
+    return rc;
+  }
   if (m == SEG_M_FLICM) {
     struct flicm_params fp;
     flicm_params_default(&fp);
@@ -411,7 +446,7 @@ static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, 
   struct volume crop = {0};
   int rc, lo[3], hi[3], margin[3] = {2, 2, 2};
   enum seg_method m = o->method == SEG_M_DEFAULT ? SEG_M_LBF : o->method;
-  if (m == SEG_M_REGION || m == SEG_M_WATERSHED) {
+  if (seg_method_is_seeded(m)) {
     return tp_fail(err, errlen, TP_EPROFILE, "mr-brain: method '%s' is not a tissue classifier",
                    seg_method_name(m));
   }
@@ -425,14 +460,14 @@ static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, 
   memcpy(rep->crop_hi, hi, sizeof hi);
   for (size_t v = 0; v < vol_nvox3(cdom.dim); v++) rep->domain_voxels += cdom.data[v];
   double t0 = clock_now();
-  if (m == SEG_M_OTSU || m == SEG_M_KAPUR) {
-    rc = thr_segment(&crop, &cdom, m == SEG_M_OTSU ? THR_OTSU : THR_KAPUR, 3, &res, rep->thresholds);
+  if (seg_method_is_threshold(m)) {
+    rc = thr_segment(&crop, &cdom, thr_of(m), 3, &res, rep->thresholds);
     if (rc) goto fail;
-  } else if (m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM || m == SEG_M_FLICM) {
-    rc = run_clus(&crop, &cdom, m, 3, o->lbf.nthreads, &res, rep, err, errlen);
+  } else if (seg_method_is_cluster(m)) {
+    rc = run_clus(&crop, &cdom, m, 3, o, &res, rep, err, errlen);
     if (rc) goto fail;
   } else {
-    rc = run_clus(&crop, &cdom, SEG_M_KMEANS, 3, o->lbf.nthreads, &init, rep, err, errlen);
+    rc = run_clus(&crop, &cdom, SEG_M_KMEANS, 3, o, &init, rep, err, errlen);
     if (rc) goto fail;
     rep->init_seconds = clock_now() - t0;
     struct lbf_params p = o->lbf;
@@ -509,15 +544,15 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
                      "seed (%.1f, %.1f, %.1f) mm is at %.0f HU, outside the soft-tissue window %.0f..%.0f HU: "
                      "not inside an organ", o->seed_lps[0], o->seed_lps[1], o->seed_lps[2], hu, CT_SOFT_LO, CT_SOFT_HI);
   }
-  if (m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM || m == SEG_M_FLICM || m == SEG_M_OTSU || m == SEG_M_KAPUR) {
+  if (seg_method_is_cluster(m) || seg_method_is_threshold(m)) {
     /* baseline: classes of the soft-tissue window, the seed's class, its connected part */
     int full_lo[3] = {0, 0, 0};
     rc = crop_volume(img, full_lo, img->dim, CT_SOFT_LO, CT_SOFT_HI, &crop);
     if (rc) goto fail;
-    if (m == SEG_M_OTSU || m == SEG_M_KAPUR)
-      rc = thr_segment(&crop, NULL, m == SEG_M_OTSU ? THR_OTSU : THR_KAPUR, 3, &res, rep->thresholds);
+    if (seg_method_is_threshold(m))
+      rc = thr_segment(&crop, NULL, thr_of(m), 3, &res, rep->thresholds);
     else
-      rc = run_clus(&crop, NULL, m, 3, o->lbf.nthreads, &res, rep, err, errlen);
+      rc = run_clus(&crop, NULL, m, 3, o, &res, rep, err, errlen);
     if (rc) goto fail;
     uint8_t c = res.data[s];
     for (size_t v = 0; v < N; v++) out->data[v] = res.data[v] == c;
@@ -532,6 +567,18 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
     wp.hi = CT_SOFT_HI;
     wp.nthreads = o->lbf.nthreads;
     if ((rc = wshed_segment(img, sv, &wp, &res, NULL, err, errlen))) goto fail;
+    memcpy(out->data, res.data, N);
+    if ((rc = seg_keep_component(out, s)) || (rc = seg_fill_holes(out))) goto fail;
+    goto done;
+  }
+  if (m == SEG_M_GRAPHCUT) {
+    /* the soft-tissue window first, as for the watershed */
+    struct gcut_params gp;
+    gcut_params_default(&gp);
+    gp.lo = CT_SOFT_LO;
+    gp.hi = CT_SOFT_HI;
+    gp.nthreads = o->lbf.nthreads;
+    if ((rc = gcut_segment(img, sv, &gp, &res, NULL, err, errlen))) goto fail;
     memcpy(out->data, res.data, N);
     if ((rc = seg_keep_component(out, s)) || (rc = seg_fill_holes(out))) goto fail;
     goto done;
@@ -588,27 +635,27 @@ static int profile_ct_bone(const struct volume *img, const struct seg_opts *o, s
   size_t N = vol_nvox3(img->dim);
   double sp[3];
   vol_spacing(img->ijk_to_lps, sp);
-  if (m == SEG_M_REGION || m == SEG_M_WATERSHED) {
+  if (seg_method_is_seeded(m)) {
     return tp_fail(err, errlen, TP_EPROFILE, "ct-bone: method '%s' is not supported (use ct-organ)",
                    seg_method_name(m));
   }
   if ((rc = mask_alloc(&b0, img->dim))) return rc;
   vol_mat_copy(b0.ijk_to_lps, img->ijk_to_lps);
   double t = o->bone_hu;
-  if (m == SEG_M_OTSU || m == SEG_M_KAPUR || m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM || m == SEG_M_FLICM) {
+  if (seg_method_is_threshold(m) || seg_method_is_cluster(m)) {
     /* the threshold from the method, on voxels above -200 HU (the body, not the air) */
     struct mask body = {0};
     if ((rc = mask_alloc(&body, img->dim))) goto fail;
     for (size_t v = 0; v < N; v++) body.data[v] = img->data[v] > -200;
-    if (m == SEG_M_OTSU || m == SEG_M_KAPUR) {
+    if (seg_method_is_threshold(m)) {
       double th[2];
-      rc = thr_find(img, &body, m == SEG_M_OTSU ? THR_OTSU : THR_KAPUR, 3, th);
+      rc = thr_find(img, &body, thr_of(m), 3, th);
       t = th[1];
       rep->thresholds[0] = th[0];
       rep->thresholds[1] = th[1];
     } else {
       struct mask cl = {0};
-      rc = run_clus(img, &body, m, 3, o->lbf.nthreads, &cl, rep, err, errlen);
+      rc = run_clus(img, &body, m, 3, o, &cl, rep, err, errlen);
       if (!rc) t = 0.5 * (rep->centres[1] + rep->centres[2]);
       mask_free(&cl);
     }
@@ -681,14 +728,21 @@ static int profile_generic(const struct volume *img, const struct seg_opts *o, s
     mask_free(&res);
     return rc;
   }
-  if (m == SEG_M_WATERSHED) {
+  if (m == SEG_M_WATERSHED || m == SEG_M_GRAPHCUT) {
     int sv[3];
-    if (!o->has_seed) return tp_fail(err, errlen, TP_ESEED, "method 'watershed' needs --seed-mm x,y,z");
+    if (!o->has_seed) return tp_fail(err, errlen, TP_ESEED, "method '%s' needs --seed-mm x,y,z", seg_method_name(m));
     if ((rc = seed_voxel(img, o->seed_lps, sv, err, errlen))) return rc;
-    struct wshed_params wp;
-    wshed_params_default(&wp);
-    wp.nthreads = o->lbf.nthreads;
-    rc = wshed_segment(img, sv, &wp, &res, NULL, err, errlen);
+    if (m == SEG_M_WATERSHED) {
+      struct wshed_params wp;
+      wshed_params_default(&wp);
+      wp.nthreads = o->lbf.nthreads;
+      rc = wshed_segment(img, sv, &wp, &res, NULL, err, errlen);
+    } else {
+      struct gcut_params gp;
+      gcut_params_default(&gp);
+      gp.nthreads = o->lbf.nthreads;
+      rc = gcut_segment(img, sv, &gp, &res, NULL, err, errlen);
+    }
     if (!rc) {
       memcpy(out->data, res.data, N);
       rc = seg_fill_holes(out);
@@ -696,10 +750,10 @@ static int profile_generic(const struct volume *img, const struct seg_opts *o, s
     mask_free(&res);
     return rc;
   }
-  if (m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM || m == SEG_M_FLICM)
-    rc = run_clus(img, NULL, m, 2, o->lbf.nthreads, &init, rep, err, errlen);
+  if (seg_method_is_cluster(m))
+    rc = run_clus(img, NULL, m, 2, o, &init, rep, err, errlen);
   else
-    rc = thr_segment(img, NULL, m == SEG_M_KAPUR ? THR_KAPUR : THR_OTSU, 2, &init, rep->thresholds);
+    rc = thr_segment(img, NULL, seg_method_is_threshold(m) ? thr_of(m) : THR_OTSU, 2, &init, rep->thresholds);
   if (rc) goto fail;
   for (size_t v = 0; v < N; v++) init.data[v] = init.data[v] == 2;
   if ((m == SEG_M_LBF || m == SEG_M_LBF_CONST) && img->dim[3] <= 1) {

@@ -15,9 +15,9 @@
  *             two-phase LBF refinement on the region's box (soft-tissue window -160..240 HU), the
  *             connected part holding the seed, holes filled.
  *   generic   label 1: two-phase LBF from Otsu's threshold, parameters from the options.
- * A --method override runs a baseline in the profile's place (kmeans, fcm, kfcm, flicm, otsu,
- * kapur, region, watershed; lbf-const = the LBF with a constant step). watershed (wshed.h) takes
- * the seed like region: ct-organ and generic only. All stages are pure; no I/O here. */
+ * A --method override runs a baseline in the profile's place (kmeans, fcm, kfcm, flicm, aco,
+ * otsu, kapur, fwe, region, watershed, graphcut; lbf-const = the LBF with a constant step).
+ * watershed (wshed.h) and graphcut (gcut.h) take the seed like region: ct-organ and generic only. All stages are pure; no I/O here. */
 #ifndef SEG_H
 #define SEG_H
 
@@ -29,7 +29,14 @@
 
 enum seg_profile { SEG_MR_BRAIN, SEG_CT_BONE, SEG_CT_ORGAN, SEG_GENERIC };
 enum seg_method { SEG_M_DEFAULT, SEG_M_LBF, SEG_M_LBF_CONST, SEG_M_KMEANS, SEG_M_FCM, SEG_M_KFCM,
-                  SEG_M_REGION, SEG_M_OTSU, SEG_M_KAPUR, SEG_M_FLICM, SEG_M_WATERSHED };
+                  SEG_M_REGION, SEG_M_OTSU, SEG_M_KAPUR, SEG_M_FLICM, SEG_M_WATERSHED, SEG_M_ACO, SEG_M_FWE,
+                  SEG_M_GRAPHCUT };
+
+/* The method families: thresholds (otsu, kapur, fwe), clusterings (kmeans, fcm, kfcm, flicm, aco)
+ * and seeded organ methods (region, watershed, graphcut). */
+int seg_method_is_threshold(enum seg_method m);
+int seg_method_is_cluster(enum seg_method m);
+int seg_method_is_seeded(enum seg_method m);
 
 struct seg_opts {
   enum seg_profile profile;
@@ -43,6 +50,7 @@ struct seg_opts {
   double rg_k, rg_tol;         /* ct-organ region growing: k sd and the floor (HU); rgrow.h */
   double rg_radius_mm;         /* its local-mean box half-width */
   int open_layers;             /* ct-organ: opening that cuts leaks, in voxel layers; default 2 */
+  unsigned long random_seed;   /* aco's random choices (--random-seed); default 1 */
 };
 
 struct seg_report {

@@ -13,6 +13,7 @@ int thr_find(const struct volume *img, const struct mask *domain, enum thr_metho
              double t[2])
 {
   if (nclasses < 2 || nclasses > 3) return TP_EINVAL;
+  if (m != THR_OTSU && m != THR_KAPUR) return TP_EPROFILE; /* fwe: not built yet (issue 19) */
   size_t N = vol_nvox3(img->dim), cnt = 0;
   const uint8_t *dom = domain ? domain->data : NULL;
   double mn = DBL_MAX, mx = -DBL_MAX;

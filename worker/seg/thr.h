@@ -11,7 +11,7 @@
 
 #define THR_BINS 256
 
-enum thr_method { THR_OTSU, THR_KAPUR };
+enum thr_method { THR_OTSU, THR_KAPUR, THR_FWE };
 
 /* Thresholds t[0] < t[1] (nclasses - 1 of them, nclasses 2 or 3) in intensity units for img's
  * voxels inside domain (borrowed; NULL = all). Class 1 is x < t[0], class 2 t[0] <= x < t[1]

@@ -17,6 +17,7 @@
 #include "gauss.h"
 #include "gcut.h"
 #include "lbfmp.h"
+#include "mrf.h"
 #include "organ.h"
 #include "rgrow.h"
 #include "thr.h"
@@ -27,7 +28,7 @@
 static const char *const profile_names[] = {"mr-brain", "ct-bone", "ct-organ", "generic"};
 static const char *const method_names[] = {"default", "lbf", "lbf-const", "kmeans", "fcm",
                                            "kfcm", "region", "otsu", "kapur", "flicm",
-                                           "watershed", "aco", "fwe", "graphcut"};
+                                           "watershed", "aco", "fwe", "graphcut", "mrf"};
 #define NMETHODS ((int)(sizeof method_names / sizeof method_names[0]))
 
 const char *seg_profile_name(enum seg_profile p)
@@ -50,7 +51,8 @@ int seg_method_is_threshold(enum seg_method m)
 }
 int seg_method_is_cluster(enum seg_method m)
 {
-  return m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM || m == SEG_M_FLICM || m == SEG_M_ACO;
+  return m == SEG_M_KMEANS || m == SEG_M_FCM || m == SEG_M_KFCM || m == SEG_M_FLICM || m == SEG_M_ACO ||
+         m == SEG_M_MRF;
 }
 int seg_method_is_seeded(enum seg_method m)
 {
@@ -410,6 +412,19 @@ static int run_clus(const struct volume *img, const struct mask *dom, enum seg_m
     if (!rc && rep) {
       rep->nclusters = k;
       for (int i = 0; i < k && i < 8; i++) rep->centres[i] = ar.centre[i];
+    }
+    return rc;
+  }
+  if (m == SEG_M_MRF) {
+    struct mrf_params mp;
+    mrf_params_default(&mp);
+    mp.k = k;
+    mp.nthreads = nthreads;
+    struct mrf_result mr;
+    int rc = mrf_segment(img, dom, &mp, out, &mr, err, errlen);
+    if (!rc && rep) {
+      rep->nclusters = k;
+      for (int i = 0; i < k && i < 8; i++) rep->centres[i] = mr.centre[i];
     }
     return rc;
   }

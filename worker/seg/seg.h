@@ -16,7 +16,7 @@
  *             connected part holding the seed, holes filled.
  *   generic   label 1: two-phase LBF from Otsu's threshold, parameters from the options.
  * A --method override runs a baseline in the profile's place (kmeans, fcm, kfcm, flicm, aco,
- * otsu, kapur, fwe, region, watershed, graphcut; lbf-const = the LBF with a constant step).
+ * mrf, otsu, kapur, fwe, region, watershed, graphcut; lbf-const = the LBF with a constant step).
  * watershed (wshed.h) and graphcut (gcut.h) take the seed like region: ct-organ and generic only. All stages are pure; no I/O here. */
 #ifndef SEG_H
 #define SEG_H
@@ -30,9 +30,10 @@
 enum seg_profile { SEG_MR_BRAIN, SEG_CT_BONE, SEG_CT_ORGAN, SEG_GENERIC };
 enum seg_method { SEG_M_DEFAULT, SEG_M_LBF, SEG_M_LBF_CONST, SEG_M_KMEANS, SEG_M_FCM, SEG_M_KFCM,
                   SEG_M_REGION, SEG_M_OTSU, SEG_M_KAPUR, SEG_M_FLICM, SEG_M_WATERSHED, SEG_M_ACO, SEG_M_FWE,
-                  SEG_M_GRAPHCUT };
+                  SEG_M_GRAPHCUT, SEG_M_MRF };
 
-/* The method families: thresholds (otsu, kapur, fwe), clusterings (kmeans, fcm, kfcm, flicm, aco)
+/* The method families: thresholds (otsu, kapur, fwe), clusterings (kmeans, fcm, kfcm, flicm, aco,
+ * mrf)
  * and seeded organ methods (region, watershed, graphcut). */
 int seg_method_is_threshold(enum seg_method m);
 int seg_method_is_cluster(enum seg_method m);

@@ -20,12 +20,15 @@
 #include "tp_err.h"
 
 enum { V_OUT = 256, V_WINDOW, V_SPACING, V_ZMEDIAN, V_MEAN, V_EQUALIZE, V_ALL_STACKS, V_REPORT, V_NO_STREAM,
-       V_SERIES };
+       V_SERIES, V_PHILIPS };
 
 static const struct cli_opt vol_opts_table[] = {
   {V_OUT, "output", 'o', "OUT.nii[.gz]", "output NIfTI-1 (.nii, or .nii.gz compressed)", 1},
   {V_SERIES, "series", 0, "UID", "the series to load when the inputs hold several (their list is\n"
                                  "printed when no UID is given)", 0},
+  {V_PHILIPS, "philips-scaling", 0, "precise|display", "Philips series with a private ScaleSlope: the scanner's\n"
+                                      "floating-point values as dcm2niix writes them (precise, the\n"
+                                      "default) or the displayed values (the DICOM Rescale only)", 0},
   {V_WINDOW, "window", 0, "L,W|dicom", "grey transform of eq. 2 (0 at or below L-W/2, 255 above L+W/2);\n"
                                        "dicom takes the file's WindowCenter/Width", 0},
   {V_SPACING, "spacing", 0, "iso|MM", "trilinear resampling between slices (eq. 15) to the in-plane\n"
@@ -91,6 +94,8 @@ static cJSON *result_json(const struct pipe_volume_report *vr, const struct prep
   cJSON_AddBoolToObject(s, "rescaled", r->rescaled);
   cJSON_AddNumberToObject(s, "rescale_slope", r->slope);
   cJSON_AddNumberToObject(s, "rescale_intercept", r->intercept);
+  cJSON_AddStringToObject(s, "scaling", r->scaling ? r->scaling : "none");
+  if (r->philips_scale_slope > 0) cJSON_AddNumberToObject(s, "philips_scale_slope", r->philips_scale_slope);
   cJSON_AddBoolToObject(s, "monochrome1_inverted", r->monochrome1_inverted);
   cJSON_AddBoolToObject(s, "instance_order_differs_from_position", r->reordered);
   if (r->has_window) {
@@ -181,6 +186,10 @@ int cmd_volume(int argc, char **argv)
     case V_REPORT: report = val; break;
     case V_SERIES: series_uid = val; break;
     case V_ALL_STACKS: so->all_stacks = 1; break;
+    case V_PHILIPS:
+      if (strcmp(val, "precise") && strcmp(val, "display")) return cli_bad_value(&c, "precise or display");
+      so->philips_display = !strcmp(val, "display");
+      break;
     case V_NO_STREAM: no_stream = 1; break;
     case V_EQUALIZE: po->equalize = 1; break;
     case V_WINDOW: {

@@ -9,6 +9,11 @@
 - ct-abdomen (JPEG 2000): identical to an independent decode (gdcmconv --raw, then our
   uncompressed path) and to dcm2niix run here.
 - mr-brain and a phantom group: identical to dcm2niix run here.
+- Philips scaling: slices of the MR brain made Philips files (Manufacturer, RescaleSlope 2.5 and
+  Intercept 10, the private ScaleSlope (2005,100E) = 0.04 under "Philips MR Imaging DD 001"), in
+  explicit and implicit VR: dcm2niix's default values (v RS + RI) / (RS SS) within float precision,
+  "scaling": "philips-precise" in the report; --philips-scaling display gives the Rescale only; the
+  same private tag in a file of another manufacturer is not applied.
 Matching "through both geometries": our voxel grid is mapped through our affine and the inverse
 of the reference's; the mapping must be a permutation/flip of the axes landing on integer voxels,
 and the values at corresponding voxels must be equal. The qform must agree with the sform.
@@ -36,8 +41,9 @@ def worker(*args):
     return r.returncode
 
 
-def match(ours, ref, ref_vol=None, label=""):
-    """Returns (values identical, max position difference in mm)."""
+def match(ours, ref, ref_vol=None, label="", rtol=0.0):
+    """Returns (values identical (within rtol of the largest value when given), max position
+    difference in mm)."""
     a, b = nb.load(ours), nb.load(ref)
     A, B = np.asarray(a.dataobj), np.asarray(b.dataobj)
     if ref_vol is not None:
@@ -57,7 +63,8 @@ def match(ours, ref, ref_vol=None, label=""):
     inside = (qi >= 0).all() and (qi < np.array(B.shape[:3])[:, None]).all()
     if not check(inside and np.abs(q - qi).max() < 1e-2, f"{label}: every voxel lands on a reference voxel"):
         return False, np.inf
-    same = np.array_equal(A[idx[0], idx[1], idx[2]].astype(np.float64), B[qi[0], qi[1], qi[2]].astype(np.float64))
+    va, vb = A[idx[0], idx[1], idx[2]].astype(np.float64), B[qi[0], qi[1], qi[2]].astype(np.float64)
+    same = np.array_equal(va, vb) if rtol == 0 else np.abs(va - vb).max() <= rtol * np.abs(vb).max()
     h = lambda x: np.vstack([x, np.ones(x.shape[1])])
     mm = np.abs(a.affine @ h(idx) - b.affine @ h(qi))[:3].max()
     qs = np.abs(a.get_qform() - a.get_sform()).max()
@@ -138,6 +145,44 @@ try:
             ours = (img.affine @ np.vstack([np.zeros((2, n)), np.arange(n), np.ones(n)]))[:3].T * [-1, -1, 1]
             d = np.abs(ours[:, None, :] - ipp[None, :, :]).max(2).min(0).max()
             check(len(ipp) == n and d < 1e-3, f"{name}: every file's ImagePositionPatient is a slice corner of ours within 1e-3 mm ({d:.2g} mm)")
+
+    # Philips: the private ScaleSlope, as dcm2niix applies it by default
+    import json
+    dic = os.path.join(TMP, "philips.dic")  # the tag's VR for dcmodify (in no Debian dictionary)
+    with open(dic, "w") as f:
+        f.write('(2005,"Philips MR Imaging DD 001",0e)\tFL\tScaleSlope\t1\tPrivateTag\n')
+    env = dict(os.environ, DCMDICTPATH="/usr/share/libdcmtk17/dicom.dic:" + dic)
+    brain = sorted(glob.glob(os.path.join(SHARED, "mr-brain", "dicom", "*.dcm")))[68:72]
+    for kind, manufacturer in (("explicit", "Philips Medical Systems"), ("implicit", "Philips"), ("other", "SIEMENS")):
+        d = os.path.join(TMP, "philips-" + kind)
+        os.makedirs(d)
+        for f in brain:
+            shutil.copy(f, d)
+        files = sorted(glob.glob(os.path.join(d, "*.dcm")))
+        subprocess.run(["dcmodify", "-nb", "-i", f"(0008,0070)={manufacturer}", "-i", "(0028,1053)=2.5",
+                        "-i", "(0028,1052)=10", "-i", "(2005,0010)=Philips MR Imaging DD 001",
+                        "-i", "(2005,100e)=0.04", *files], env=env, check=True, capture_output=True)
+        if kind == "implicit":
+            for f in files:
+                subprocess.run(["dcmconv", "+ti", f, f], env=env, check=True, capture_output=True)
+        o, od, rep = os.path.join(TMP, f"ph-{kind}.nii"), os.path.join(TMP, f"ph-{kind}-d.nii"), os.path.join(TMP, f"ph-{kind}.json")
+        if not check(worker(d, "-o", o, "--report", rep) == 0 and worker(d, "-o", od, "--philips-scaling", "display") == 0,
+                     f"Philips {kind}: converts (both scalings)"):
+            continue
+        s = json.load(open(rep))["series"]
+        disp = np.asarray(nb.load(od).dataobj, dtype=np.float64)
+        prec = np.asarray(nb.load(o).dataobj, dtype=np.float64)
+        if kind == "other":
+            check(s["scaling"] == "rescale" and "philips_scale_slope" not in s,
+                  f"Philips tag in a {manufacturer} file: not applied (scaling {s['scaling']})")
+            check(np.array_equal(prec, disp), "  and the two scalings give the same values")
+            continue
+        check(s["scaling"] == "philips-precise" and abs(s["philips_scale_slope"] - 0.04) < 1e-6,
+              f"Philips {kind}: report says philips-precise with ScaleSlope 0.04 ({s['scaling']}, {s.get('philips_scale_slope')})")
+        check(np.allclose(prec, disp / (2.5 * 0.04), rtol=1e-5, atol=1e-3),
+              f"Philips {kind}: precise = display / (RS SS) voxel by voxel")
+        same, mm = match(o, dcm2niix(d, "ph-" + kind), label=f"Philips {kind}", rtol=1e-5)
+        check(same and mm < 1e-2, f"Philips {kind}: equal to dcm2niix's default (precise) values within 1e-5")
 finally:
     shutil.rmtree(TMP, ignore_errors=True)
 

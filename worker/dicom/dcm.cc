@@ -42,6 +42,7 @@
 #include <mutex>
 #include <new>
 #include <fcntl.h>
+#include <strings.h>
 #include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -68,6 +69,7 @@ struct dict_entry {
 const dict_entry kDict[] = {
   {0x0008, 0x0008, EVR_CS, "ImageType"}, {0x0008, 0x0016, EVR_UI, "SOPClassUID"},
   {0x0008, 0x0018, EVR_UI, "SOPInstanceUID"}, {0x0008, 0x0060, EVR_CS, "Modality"},
+  {0x0008, 0x0070, EVR_LO, "Manufacturer"},
   {0x0008, 0x2111, EVR_ST, "DerivationDescription"}, {0x0008, 0x9215, EVR_SQ, "DerivationCodeSequence"},
   {0x0018, 0x0050, EVR_DS, "SliceThickness"}, {0x0018, 0x0086, EVR_IS, "EchoNumbers"},
   {0x0018, 0x0088, EVR_DS, "SpacingBetweenSlices"}, {0x0020, 0x000D, EVR_UI, "StudyInstanceUID"},
@@ -257,6 +259,34 @@ DcmItem *seq_item(DcmItem *it, const DcmTagKey &seq, int idx)
   return out;
 }
 
+/* Philips MR stores besides the Rescale (the display values) a private ScaleSlope SS in
+ * (2005,100E) of the block "Philips MR Imaging DD 001" (at (2005,0010), where Philips puts it):
+ * the scanner's floating-point value is (stored x RS + RI) / (RS x SS), which dcm2niix writes by
+ * default. Recorded here; series.c chooses. Explicit-VR files carry it as FL; implicit-VR files
+ * (the tag is in no dictionary here) as 4 bytes of unknown VR, little endian. */
+void philips_scale(const Lookup &top, struct dcm_file *f)
+{
+  f->philips_scale_slope = 0;
+  get_str(top, DCM_Manufacturer, f->manufacturer, sizeof f->manufacturer);
+  if (strncasecmp(f->manufacturer, "philips", 7)) return;
+  char creator[68];
+  get_str(top, DcmTagKey(0x2005, 0x0010), creator, sizeof creator);
+  if (strcasecmp(creator, "Philips MR Imaging DD 001")) return;
+  DcmElement *e = top.find(DcmTagKey(0x2005, 0x100E));
+  if (!e) return;
+  double v = 0;
+  Float32 f32;
+  Float64 f64;
+  Uint8 *b = nullptr;
+  if (e->getVR() == EVR_FL && e->getFloat32(f32).good()) v = f32;
+  else if ((e->getVR() == EVR_UN || e->getVR() == EVR_UNKNOWN || e->getVR() == EVR_OB) && e->getLength() == 4 &&
+           e->getUint8Array(b).good() && b) {
+    memcpy(&f32, b, 4); /* little endian: implicit VR little endian is the only implicit syntax */
+    v = f32;
+  } else if (e->getFloat64(f64).good()) v = f64;
+  if (std::isfinite(v) && v > 0) f->philips_scale_slope = v;
+}
+
 /* Geometry and rescale from an enhanced multi-frame functional group item (shared or per frame). */
 void functional_group(DcmItem *g, struct dcm_file *f)
 {
@@ -367,6 +397,7 @@ int read_attributes(DcmDataset *ds, struct dcm_file *f, bool pixels_located, cha
     f->slope = s;
     f->intercept = i;
   }
+  philips_scale(top, f);
   double wc, ww;
   if (get_doubles(top, DCM_WindowCenter, &wc, 1) && get_doubles(top, DCM_WindowWidth, &ww, 1) && ww > 0) {
     f->has_window = 1;
@@ -786,6 +817,8 @@ bool keep(const DcmTagKey &k)
   if ((k.getGroup() == 0x0019 || k.getGroup() == 0x0029) &&
       (k.getElement() == 0x0010 || k.getElement() == 0x100A || k.getElement() == 0x1010))
     return true; /* Siemens private creator, mosaic count, CSA header */
+  if (k.getGroup() == 0x2005 && (k.getElement() == 0x0010 || k.getElement() == 0x100E))
+    return true; /* Philips private creator and ScaleSlope */
   const Uint16 g = k.getGroup();
   if (g != 0x0008 && g != 0x0018 && g != 0x0020 && g != 0x5200) return false; /* the groups of kDict's attributes */
   static const std::vector<Uint32> sorted = [] { /* kDict's tags, for a binary search per element */
@@ -994,6 +1027,14 @@ OFCondition parse(DcmFileFormat &ff, FdStream &st, const DcmTagKey &stop)
  * Pixel Data not last, a truncated file, a parse error in the first part) is parsed whole, as
  * before, so every refusal and message stays the full parser's. */
 const DcmTagKey kHeaderStop(0x0029, 0x0000);
+/* A Philips file is parsed on, past its ScaleSlope (2005,100E): philips_scale. */
+const DcmTagKey kPhilipsStop(0x2005, 0x100F);
+
+bool philips(DcmDataset *ds)
+{
+  const char *m = nullptr;
+  return ds->findAndGetString(DCM_Manufacturer, m).good() && m && !strncasecmp(m, "philips", 7);
+}
 
 bool classic_image(DcmDataset *ds)
 {
@@ -1109,7 +1150,13 @@ extern "C" int dcm_open(const char *path, struct dcm_file *out, struct dcm_handl
       FdStream st(fd, h->path, false);
       if (st.status().good()) {
         c = parse(h->ff, st, kHeaderStop);
-        located = c.good() && locate_pixels(h->ff.getDataset(), st, &h->pix_off, &h->pix_len);
+        if (c.good() && philips(h->ff.getDataset())) {
+          /* its ScaleSlope (philips_scale) lies in group 2005: parsed again, that far */
+          FdStream st2(fd, h->path, false);
+          c = st2.status().good() ? parse(h->ff, st2, kPhilipsStop) : st2.status();
+          located = c.good() && locate_pixels(h->ff.getDataset(), st2, &h->pix_off, &h->pix_len);
+        } else
+          located = c.good() && locate_pixels(h->ff.getDataset(), st, &h->pix_off, &h->pix_len);
       }
     }
     if (!located) { /* the whole file (also: the first part did not parse; the full parse says why) */

@@ -45,6 +45,9 @@ struct dcm_file {
   double spacing_between;  /* SpacingBetweenSlices, 0 when absent */
   int has_rescale;         /* RescaleSlope/Intercept present */
   double slope, intercept; /* 1 and 0 when absent */
+  char manufacturer[64];   /* Manufacturer */
+  double philips_scale_slope; /* Philips private ScaleSlope (2005,100E) under the creator
+                              "Philips MR Imaging DD 001" of a Philips file, > 0; else 0 */
   int has_window;          /* WindowCenter/Width present (first values) */
   double window_center, window_width;
   int instance_number;     /* InstanceNumber or DCM_NONE */

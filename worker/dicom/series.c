@@ -558,6 +558,23 @@ static int pick_series(struct load *L)
 
 /* The inputs hold several series: TP_ESERIES with each series listed (UID, modality, first
  * ImageType, files), in the order first met, so that the user can give one. */
+/* Philips: the scanner's floating-point values (dcm.h: philips_scale_slope) by folding
+ * (v RS + RI) / (RS SS) into each file's slope and intercept, per frame where the Rescale is. */
+static void philips_precise(struct file_ent *files, int nfiles)
+{
+  for (int i = 0; i < nfiles; i++) {
+    struct dcm_file *h = &files[i].h;
+    const double ss = h->philips_scale_slope;
+    if (!(ss > 0)) continue;
+    h->intercept /= h->slope * ss;
+    h->slope = 1.0 / ss;
+    for (int k = 0; h->frame_slope && k < h->frames; k++) {
+      h->frame_intercept[k] /= h->frame_slope[k] * ss;
+      h->frame_slope[k] = 1.0 / ss;
+    }
+  }
+}
+
 static int list_series(struct load *L)
 {
   size_t k = 0;
@@ -616,6 +633,10 @@ static int check_series(struct load *L)
   rep->rescaled = h0->has_rescale;
   rep->slope = h0->slope;
   rep->intercept = h0->intercept;
+  rep->philips_scale_slope = h0->philips_scale_slope;
+  rep->scaling = h0->philips_scale_slope > 0 ? (L->opts->philips_display ? "philips-display" : "philips-precise")
+                 : h0->has_rescale ? "rescale" : "none";
+  if (!L->opts->philips_display) philips_precise(L->files, nfiles);
   rep->has_window = h0->has_window;
   rep->window_center = h0->window_center;
   rep->window_width = h0->window_width;

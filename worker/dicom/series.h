@@ -45,6 +45,9 @@ struct series_opts {
                             left idle by the load, at least 1); 1 = serial */
   const char *series_uid;  /* NULL or "": the inputs must hold one series (else TP_ESERIES listing
                             them); set: only that series' files are kept (--series UID) */
+  int philips_display;   /* 1: Philips values as displayed (Rescale only); 0 (default): the
+                            scanner's floating-point values, (v RS + RI) / (RS SS) with the private
+                            ScaleSlope SS, as dcm2niix writes them */
   const struct series_sink *sink; /* NULL: fill *out. Else *out stays empty and the planes go to the
                             sink: decoded a few at a time (one per thread) when every file holds
                             one image and no resampling is needed, so the volume is never held
@@ -77,7 +80,10 @@ struct series_report {
   char series_uid[68];
   int monochrome1_inverted; /* MONOCHROME1 without a Rescale: values inverted to MONOCHROME2 */
   int rescaled;            /* Rescale Slope/Intercept present */
-  double slope, intercept; /* those of the first file */
+  double slope, intercept; /* those of the first file (its DICOM Rescale) */
+  const char *scaling;     /* static: "none", "rescale" (the DICOM Rescale), "philips-precise"
+                              ((v RS + RI) / (RS SS)) or "philips-display" (Rescale, SS ignored) */
+  double philips_scale_slope; /* SS of the first file, 0 when absent */
   int has_window;          /* DICOM WindowCenter/Width of the first file */
   double window_center, window_width;
   double step;             /* slice step used (mm) */

@@ -37,7 +37,7 @@ static const struct cli_opt seg_opts_table[] = {
   {O_PROFILE, "profile", 0, "P", "mr-brain (1 CSF 2 GM 3 WM) | ct-bone | ct-organ | generic", 1},
   {O_SERIES, "series", 0, "UID", "the series to segment when the inputs hold several", 0},
   {O_METHOD, "method", 0, "M", "lbf | lbf-const | kmeans | fcm | kfcm | flicm | aco | mrf | otsu | kapur |\n"
-                                   "fwe | region | watershed | graphcut", 0},
+                                   "fwe | cheng | region | watershed | graphcut", 0},
   {O_SEED_MM, "seed-mm", 0, "x,y,z", "seed in patient LPS mm (DICOM's frame; ct-organ, --method region, watershed,\n"
                                    "graphcut)", 0},
   {O_SEED_RAS, "seed-ras", 0, "x,y,z", "seed in RAS mm (a NIfTI viewer's frame: LPS with x, y negated)", 0},
@@ -209,7 +209,7 @@ int cmd_segment(int argc, char **argv)
       break;
     case O_METHOD:
       if (seg_parse_method(v, &o.method))
-        return cli_bad_value(&c, "lbf, lbf-const, kmeans, fcm, kfcm, flicm, aco, mrf, otsu, kapur, fwe, region, watershed or graphcut");
+        return cli_bad_value(&c, "lbf, lbf-const, kmeans, fcm, kfcm, flicm, aco, mrf, otsu, kapur, fwe, cheng, region, watershed or graphcut");
       have_method = 1;
       break;
     case O_SEED_MM: case O_SEED_RAS: case O_SEED_VOXEL:

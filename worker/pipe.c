@@ -10,6 +10,7 @@
 #include "pipe.h"
 
 #include <cjson/cJSON.h>
+#include <float.h>
 #include <malloc.h>
 #include <math.h>
 #include <stdio.h>
@@ -409,6 +410,17 @@ int pipe_seg_json(cJSON *o, const struct seg_report *r)
     double c[8];
     memcpy(c, r->centres, sizeof c);
     cJSON_AddItemToObject(o, "centres", cJSON_CreateDoubleArray(c, r->nclusters));
+  }
+  if (r->thresholds[0] != 0 || r->thresholds[1] != 0) { /* a threshold ran; one threshold: t[1] = DBL_MAX */
+    cJSON *t = cJSON_AddArrayToObject(o, "thresholds");
+    for (int i = 0; i < 2; i++)
+      if (r->thresholds[i] < DBL_MAX) cJSON_AddItemToArray(t, cJSON_CreateNumber(r->thresholds[i]));
+  }
+  if (r->fuzzy_abc[2] > r->fuzzy_abc[0]) { /* fwe, cheng: the membership parameters (thr.h) */
+    cJSON *f = cJSON_AddObjectToObject(o, "fuzzy");
+    cJSON_AddNumberToObject(f, "a", r->fuzzy_abc[0]);
+    cJSON_AddNumberToObject(f, "b", r->fuzzy_abc[1]);
+    cJSON_AddNumberToObject(f, "c", r->fuzzy_abc[2]);
   }
   int sv[3];
   memcpy(sv, r->seed_voxel, sizeof sv);

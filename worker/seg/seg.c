@@ -28,7 +28,7 @@
 static const char *const profile_names[] = {"mr-brain", "ct-bone", "ct-organ", "generic"};
 static const char *const method_names[] = {"default", "lbf", "lbf-const", "kmeans", "fcm",
                                            "kfcm", "region", "otsu", "kapur", "flicm",
-                                           "watershed", "aco", "fwe", "graphcut", "mrf"};
+                                           "watershed", "aco", "fwe", "graphcut", "mrf", "cheng"};
 #define NMETHODS ((int)(sizeof method_names / sizeof method_names[0]))
 
 const char *seg_profile_name(enum seg_profile p)
@@ -47,7 +47,7 @@ int seg_parse_profile(const char *s, enum seg_profile *out)
 }
 int seg_method_is_threshold(enum seg_method m)
 {
-  return m == SEG_M_OTSU || m == SEG_M_KAPUR || m == SEG_M_FWE;
+  return m == SEG_M_OTSU || m == SEG_M_KAPUR || m == SEG_M_FWE || m == SEG_M_CHENG;
 }
 int seg_method_is_cluster(enum seg_method m)
 {
@@ -60,7 +60,7 @@ int seg_method_is_seeded(enum seg_method m)
 }
 static enum thr_method thr_of(enum seg_method m)
 {
-  return m == SEG_M_OTSU ? THR_OTSU : m == SEG_M_KAPUR ? THR_KAPUR : THR_FWE;
+  return m == SEG_M_OTSU ? THR_OTSU : m == SEG_M_KAPUR ? THR_KAPUR : m == SEG_M_CHENG ? THR_CHENG : THR_FWE;
 }
 
 int seg_parse_method(const char *s, enum seg_method *out)
@@ -476,7 +476,7 @@ static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, 
   for (size_t v = 0; v < vol_nvox3(cdom.dim); v++) rep->domain_voxels += cdom.data[v];
   double t0 = clock_now();
   if (seg_method_is_threshold(m)) {
-    rc = thr_segment(&crop, &cdom, thr_of(m), 3, &res, rep->thresholds);
+    rc = thr_segment(&crop, &cdom, thr_of(m), 3, &res, rep->thresholds, rep->fuzzy_abc);
     if (rc) goto fail;
   } else if (seg_method_is_cluster(m)) {
     rc = run_clus(&crop, &cdom, m, 3, o, &res, rep, err, errlen);
@@ -565,7 +565,7 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
     rc = crop_volume(img, full_lo, img->dim, CT_SOFT_LO, CT_SOFT_HI, &crop);
     if (rc) goto fail;
     if (seg_method_is_threshold(m))
-      rc = thr_segment(&crop, NULL, thr_of(m), 3, &res, rep->thresholds);
+      rc = thr_segment(&crop, NULL, thr_of(m), 3, &res, rep->thresholds, rep->fuzzy_abc);
     else
       rc = run_clus(&crop, NULL, m, 3, o, &res, rep, err, errlen);
     if (rc) goto fail;
@@ -664,7 +664,7 @@ static int profile_ct_bone(const struct volume *img, const struct seg_opts *o, s
     for (size_t v = 0; v < N; v++) body.data[v] = img->data[v] > -200;
     if (seg_method_is_threshold(m)) {
       double th[2];
-      rc = thr_find(img, &body, thr_of(m), 3, th);
+      rc = thr_find(img, &body, thr_of(m), 3, th, rep->fuzzy_abc);
       t = th[1];
       rep->thresholds[0] = th[0];
       rep->thresholds[1] = th[1];
@@ -768,7 +768,8 @@ static int profile_generic(const struct volume *img, const struct seg_opts *o, s
   if (seg_method_is_cluster(m))
     rc = run_clus(img, NULL, m, 2, o, &init, rep, err, errlen);
   else
-    rc = thr_segment(img, NULL, seg_method_is_threshold(m) ? thr_of(m) : THR_OTSU, 2, &init, rep->thresholds);
+    rc = thr_segment(img, NULL, seg_method_is_threshold(m) ? thr_of(m) : THR_OTSU, 2, &init, rep->thresholds,
+                     rep->fuzzy_abc);
   if (rc) goto fail;
   for (size_t v = 0; v < N; v++) init.data[v] = init.data[v] == 2;
   if ((m == SEG_M_LBF || m == SEG_M_LBF_CONST) && img->dim[3] <= 1) {

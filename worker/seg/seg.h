@@ -16,7 +16,7 @@
  *             connected part holding the seed, holes filled.
  *   generic   label 1: two-phase LBF from Otsu's threshold, parameters from the options.
  * A --method override runs a baseline in the profile's place (kmeans, fcm, kfcm, flicm, aco,
- * mrf, otsu, kapur, fwe, region, watershed, graphcut; lbf-const = the LBF with a constant step).
+ * mrf, otsu, kapur, fwe, cheng, region, watershed, graphcut; lbf-const = the LBF with a constant step).
  * watershed (wshed.h) and graphcut (gcut.h) take the seed like region: ct-organ and generic only. All stages are pure; no I/O here. */
 #ifndef SEG_H
 #define SEG_H
@@ -30,9 +30,9 @@
 enum seg_profile { SEG_MR_BRAIN, SEG_CT_BONE, SEG_CT_ORGAN, SEG_GENERIC };
 enum seg_method { SEG_M_DEFAULT, SEG_M_LBF, SEG_M_LBF_CONST, SEG_M_KMEANS, SEG_M_FCM, SEG_M_KFCM,
                   SEG_M_REGION, SEG_M_OTSU, SEG_M_KAPUR, SEG_M_FLICM, SEG_M_WATERSHED, SEG_M_ACO, SEG_M_FWE,
-                  SEG_M_GRAPHCUT, SEG_M_MRF };
+                  SEG_M_GRAPHCUT, SEG_M_MRF, SEG_M_CHENG };
 
-/* The method families: thresholds (otsu, kapur, fwe), clusterings (kmeans, fcm, kfcm, flicm, aco,
+/* The method families: thresholds (otsu, kapur, fwe, cheng), clusterings (kmeans, fcm, kfcm, flicm, aco,
  * mrf)
  * and seeded organ methods (region, watershed, graphcut). */
 int seg_method_is_threshold(enum seg_method m);
@@ -63,6 +63,7 @@ struct seg_report {
   double init_seconds, total_seconds;
   int seed_voxel[3];
   double thresholds[2];
+  double fuzzy_abc[3];         /* fwe, cheng: the membership parameters a < b < c (thr.h); 0 0 0 otherwise */
   int nclusters;
   double centres[8];
   long long label_voxels[4];   /* voxels per label 0..3 in the output */

@@ -1,5 +1,6 @@
 /* thr: Otsu (1979) and Kapur, Sahoo & Wong (1985) thresholds, one or two, exhaustive (O(L^2) for
- * two thresholds on L = 256 bins, with prefix sums). */
+ * two thresholds on L = 256 bins, with prefix sums); the fuzzy ones (fwe, cheng) from fwe.h on the
+ * same histogram. */
 #include "thr.h"
 
 #include <float.h>
@@ -7,13 +8,15 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "fwe.h"
 #include "tp_err.h"
 
 int thr_find(const struct volume *img, const struct mask *domain, enum thr_method m, int nclasses,
-             double t[2])
+             double t[2], double abc[3])
 {
   if (nclasses < 2 || nclasses > 3) return TP_EINVAL;
-  if (m != THR_OTSU && m != THR_KAPUR) return TP_EPROFILE; /* fwe: not built yet (issue 19) */
+  if (m != THR_OTSU && m != THR_KAPUR && m != THR_FWE && m != THR_CHENG) return TP_EINVAL;
+  if (abc) abc[0] = abc[1] = abc[2] = 0;
   size_t N = vol_nvox3(img->dim), cnt = 0;
   const uint8_t *dom = domain ? domain->data : NULL;
   double mn = DBL_MAX, mx = -DBL_MAX;
@@ -33,6 +36,20 @@ int thr_find(const struct volume *img, const struct mask *domain, enum thr_metho
       int b = (int)((img->data[v] - mn) / bw);
       h[b < 0 ? 0 : b >= L ? L - 1 : b] += 1.0 / cnt;
     }
+  if (m == THR_FWE || m == THR_CHENG) {
+    /* a bin index x stands for its centre, mn + (x + 0.5) bw; a half-integer threshold is a bin edge */
+    struct fwe_result r;
+    int rc = fwe_find(h, L, m == THR_FWE ? FWE_WEIGHTED : FWE_CHENG, nclasses, &r);
+    if (rc) return rc;
+    t[0] = mn + (r.t1 + 0.5) * bw;
+    t[1] = nclasses == 3 ? mn + (r.t2 + 0.5) * bw : DBL_MAX;
+    if (abc) {
+      abc[0] = mn + (r.a + 0.5) * bw;
+      abc[1] = mn + (r.b + 0.5) * bw;
+      abc[2] = mn + (r.c + 0.5) * bw;
+    }
+    return 0;
+  }
   /* prefix sums: P = sum p, S = sum p i, E = sum p ln p */
   double P[THR_BINS + 1] = {0}, S[THR_BINS + 1] = {0}, E[THR_BINS + 1] = {0};
   for (int i = 0; i < L; i++) {
@@ -69,10 +86,10 @@ int thr_find(const struct volume *img, const struct mask *domain, enum thr_metho
 }
 
 int thr_segment(const struct volume *img, const struct mask *domain, enum thr_method m, int nclasses,
-                struct mask *out, double t[2])
+                struct mask *out, double t[2], double abc[3])
 {
   memset(out, 0, sizeof *out);
-  int rc = thr_find(img, domain, m, nclasses, t);
+  int rc = thr_find(img, domain, m, nclasses, t, abc);
   if (rc) return rc;
   rc = mask_alloc(out, img->dim);
   if (rc) return rc;

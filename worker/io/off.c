@@ -9,6 +9,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 #include <zlib.h>
 
 #include "surf.h"
@@ -183,7 +184,7 @@ fail:
 static int ends_gz(const char *p)
 {
   size_t n = strlen(p);
-  return n > 3 && strcmp(p + n - 3, ".gz") == 0;
+  return n > 3 && strcasecmp(p + n - 3, ".gz") == 0;
 }
 
 int off_write(const char *path, const struct surface *s, char *err, size_t errlen)
@@ -206,6 +207,9 @@ int off_write(const char *path, const struct surface *s, char *err, size_t errle
     PUT("%.17g %.17g %.17g\n", s->xyz[3 * i], s->xyz[3 * i + 1], s->xyz[3 * i + 2]);
   for (int i = 0; i < s->nt && ok; i++)
     PUT("3 %d %d %d\n", s->tri[3 * i], s->tri[3 * i + 1], s->tri[3 * i + 2]);
+  /* The frame as the last line: TetGen and meshio read OFF by counts and take no comment between
+   * the header and the faces, but ignore what follows the last face. */
+  if (ok) PUT("%s\n", OFF_FRAME_COMMENT);
 #undef PUT
   if (gz) ok = (gzclose(g) == Z_OK) && ok;
   else ok = (fclose(f) == 0) && ok;

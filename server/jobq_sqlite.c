@@ -251,17 +251,28 @@ static int sq_claim(struct jobq *q, double now, int (*pick)(void *, const struct
   int rc = 0;
   if (!v) return TP_ENOMEM;
   pthread_mutex_lock(&x->rmu);
-  /* on-demand first: a queue longer than CLAIM_MAX must not hide a job a client waits for */
-  sqlite3_stmt *st = prep(x->r, "SELECT " JOB_COLS " FROM jobs WHERE " CLAIMABLE
-                                " ORDER BY class = 'on-demand' DESC, created_at, id LIMIT ?2");
-  if (!st) rc = TP_EDB;
-  else {
+  /* on-demand first: a queue longer than CLAIM_MAX must not hide a job a client waits for; then
+   * the oldest, and, past CLAIM_MAX / 2, the newest auto jobs too: a policy that starts the newest
+   * (sched.h's equal-slack rule) must see them in a long queue */
+  static const char *const sql[2] = {
+    "SELECT " JOB_COLS " FROM jobs WHERE " CLAIMABLE " ORDER BY class = 'on-demand' DESC, created_at, id LIMIT ?2",
+    "SELECT " JOB_COLS " FROM jobs WHERE " CLAIMABLE " AND class = 'auto' ORDER BY created_at DESC, id DESC LIMIT ?2"};
+  for (int k = 0; k < 2 && !rc && n == (size_t)(k ? CLAIM_MAX / 2 : 0); k++) {
+    sqlite3_stmt *st = prep(x->r, sql[k]);
+    if (!st) { rc = TP_EDB; break; }
     sqlite3_bind_double(st, 1, now);
-    sqlite3_bind_int(st, 2, CLAIM_MAX);
-    int s;
-    while (n < CLAIM_MAX && (s = sqlite3_step(st)) == SQLITE_ROW) row_job(st, &v[n++]);
+    sqlite3_bind_int(st, 2, k ? CLAIM_MAX / 2 : CLAIM_MAX / 2 + 1);
+    size_t n0 = n;
+    int s = SQLITE_DONE;
+    while (n < CLAIM_MAX && (s = sqlite3_step(st)) == SQLITE_ROW) {
+      row_job(st, &v[n]);
+      int dup = 0;
+      for (size_t i = 0; k && i < n0 && !dup; i++) dup = v[i].id == v[n].id;
+      if (!dup) n++;
+    }
     if (n < CLAIM_MAX && s != SQLITE_DONE) rc = dberr(x->r, "claim candidates");
     sqlite3_finalize(st);
+    if (!k && n > CLAIM_MAX / 2) n = CLAIM_MAX / 2;   /* more than half: the rest from the newest */
   }
   pthread_mutex_unlock(&x->rmu);
   int i = !rc && n ? pick(pick_arg, v, n) : -1;
@@ -272,7 +283,7 @@ static int sq_claim(struct jobq *q, double now, int (*pick)(void *, const struct
   int64_t id = v[i].id;
   free(v);
   if ((rc = begin(x))) return rc;
-  st = prep(x->w, "UPDATE jobs SET state = 'running', attempts = attempts + 1, started_at = ?1, "
+  sqlite3_stmt *st = prep(x->w, "UPDATE jobs SET state = 'running', attempts = attempts + 1, started_at = ?1, "
                   "finished_at = NULL, stage = '', fraction = 0, pid = NULL, "
                   "input_last_at = (SELECT last_instance_at FROM series WHERE series_uid = jobs.series_uid) "
                   "WHERE id = ?3 AND " CLAIMABLE);

@@ -127,10 +127,13 @@ int sched_reserve_max(const struct sched_state *s, double t0, double t1)
 
 double sched_next_peak(const struct sched_state *s, double t)
 {
-  long k = step_of(s, t);
+  long k = step_of(s, t), gap = s->step_s > 0 ? (long)ceil(SCHED_PEAK_GAP_S / s->step_s) : 1;
   if (k < 0) k = t < s->step0 ? -1 : s->nsteps;
-  for (long i = k + 1; i < s->nsteps; i++)
-    if (i >= 0 && s->peak[i] && (i == 0 || !s->peak[i - 1])) return s->step0 + i * s->step_s;
+  long off = 0;   /* off-peak steps just before i (steps before the forecast count as off-peak) */
+  for (long i = 0; i < s->nsteps; i++) {
+    if (i > k && s->peak[i] && (i == off || off >= gap)) return s->step0 + i * s->step_s;
+    off = s->peak[i] ? 0 : off + 1;
+  }
   return 0;
 }
 
@@ -180,7 +183,10 @@ static int pick_peak(const struct sched_state *s, const struct jobq_job *v, size
     double svc = sched_service(s, j->profile);
     int aged = s->now - created(s, j) >= s->age_s;
     if (!aged && s->busy_prefetch + 1 > s->slots - sched_reserve_max(s, s->now, s->now + svc)) continue;
-    double slack = sched_deadline(s, j) - s->now - svc;
+    /* slack in whole forecast steps: deadlines are step starts and run times vary by more than the
+     * seconds between profiles' means, so slacks within one step are equal (else every job of
+     * the longer profile would go before any of the shorter, whatever their ages) */
+    double slack = s->step_s > 0 ? floor((sched_deadline(s, j) - s->now - svc) / s->step_s) : sched_deadline(s, j) - s->now - svc;
     int better;
     if (best < 0) better = 1;
     else if (aged != best_aged) better = aged;           /* aged jobs first: the starvation bound */

@@ -103,9 +103,12 @@ double sched_service(const struct sched_state *s, const char *profile);
 int sched_reserve(const struct sched_state *s, double t);
 /* The largest reservation over [t0, t1). */
 int sched_reserve_max(const struct sched_state *s, double t0, double t1);
-/* The start of the next predicted peak after t: the first peak step beginning after t that
- * follows an off-peak step (t inside a peak: the next peak after this one); 0 if none in the
- * forecast. */
+/* The start of the next predicted peak after t: the first peak step after t that follows at
+ * least SCHED_PEAK_GAP_S of off-peak steps (or only off-peak steps back to the forecast's start);
+ * t inside a peak: the next peak after this one; 0 if none in the forecast. A shorter dip (the
+ * noon dip of the call-peak curve, or a bin the learned counts left just under the threshold) is
+ * inside the day's peak, not the start of a new one: the night separates two peaks. */
+#define SCHED_PEAK_GAP_S (4 * 3600.0)
 double sched_next_peak(const struct sched_state *s, double t);
 /* The deadline of a job for least-slack ordering (the next peak after it was queued; its
  * creation plus a day if the forecast has none). A job's created_at is real Unix time (the

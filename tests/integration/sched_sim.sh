@@ -1,15 +1,17 @@
 #!/usr/bin/env bash
 # The prefetch scheduler in the simulation (tests/load/replay --simulate, which runs the server's own
-# sched.c/peak.c/clock.c in tests/tools/server_schedsim), 4 slots, seed 7. A light load (1200
-# studies a day) where every policy finds >= 95 % of results ready in the peak; a moderate one (2000)
-# where peak-aware finds >= 95 % and, seeing no misses, reserves nothing; an overload (3600,
-# where FIFO's peak hit rate is < 0.80) where the orders differ as they must: the on-demand-first
-# policies (priority, peak-aware) start a missed request's job at once, so their median peak miss
-# latency is a fraction of FIFO's; peak-aware's least-slack order gives a lower p95 than
-# priority's and more hits overall, and it releases the reservation (the arriving prefetch work
-# needs the slots); its prefetch waits at most the aging limit (12 h) plus a drain; no job lost or
-# left unfinished by any policy; the same seed gives the same figures; the replay's PNG plot is a
-# real PNG of the model against the calls.
+# sched.c/peak.c/clock.c in tests/tools/server_schedsim) on the day profile of docs/scheduler.md,
+# 4 slots, seed 7. A light load (1200 studies a day) where every policy has every prefetched
+# study's result ready at its first request in the peak, and >= 95 % of all (the priors, never
+# prefetched, are the misses); a moderate one (2000) where the priors' misses make peak-aware
+# reserve a slot in the peak and its on-demand p95 stays within 1.5 x the service time; an
+# overload (3600, where FIFO's peak hit rate is < 0.80) where the orders differ as they must: the
+# on-demand-first policies (priority, peak-aware) start a missed request's job at once, so their
+# median peak miss latency is a fraction of FIFO's; peak-aware (the newest first among equal
+# slack) keeps more results ready than FIFO and priority, with a lower p95 than priority's, and
+# releases the reservation (the arriving prefetch work needs the slots); every study has its
+# result within 13 h (aging at 12 h); no job lost or left unfinished by any policy; the same seed
+# gives the same figures; the replay's PNG plot is a real PNG of the model against the calls.
 set -eu
 . "$(dirname "$0")/../lib.sh"
 trap tp_cleanup EXIT
@@ -38,7 +40,9 @@ def check(ok, what):
 for p in L:
     for k in ("policy", "hit_rate", "peak_hit_rate", "p95_peak_s", "service_s", "lost", "deadline_misses"):
         check(k in H[p], "%s prints %s" % (p, k))
-    check(L[p]["peak_hit_rate"] >= 0.95, "light load: %s peak hit rate %.3f >= 0.95" % (p, L[p]["peak_hit_rate"]))
+    check(L[p]["peak_hit_rate"] >= 0.95 and L[p]["peak_hit_rate_prefetched"] == 1,
+          "light load: %s peak hit rate %.3f >= 0.95, prefetched studies %.3f" % (p, L[p]["peak_hit_rate"], L[p]["peak_hit_rate_prefetched"]))
+    check(L[p]["prior_requests"] > 0, "light load: %s: priors asked for (%d)" % (p, L[p]["prior_requests"]))
     for r in (L[p], H[p]):
         check(r["lost"] == 0 and r["unfinished"] == 0, "%s: no job lost or unfinished (%d, %d)" % (p, r["lost"], r["unfinished"]))
         check(r["requests"] > 0 and r["peak_requests"] > 0 and len(r["utilisation"]) == 96, "%s: requests and 96 bins" % p)
@@ -48,15 +52,19 @@ for p in ("priority", "peak-aware"):
           "overload: %s median peak miss latency %.0f s < 1/4 of FIFO's %.0f s" % (p, H[p]["p50_peak_s"], H["fifo"]["p50_peak_s"]))
     check(H[p]["p50_peak_s"] < 2 * H[p]["service_s"], "overload: %s median miss latency %.0f s < 2 service times" % (p, H[p]["p50_peak_s"]))
 M = json.load(open("%s/moderate.json" % d))
-check(M["peak_hit_rate"] >= 0.95 and M["od_share_peak"] < 0.05 and M["reserved_peak"] < 0.5,
-      "moderate load: peak-aware's peak hit rate %.3f >= 0.95; without misses (od_share %.3f) nothing reserved (%.2f slots)"
-      % (M["peak_hit_rate"], M["od_share_peak"], M["reserved_peak"]))
+check(M["peak_hit_rate"] >= 0.95 and M["reserved_peak"] >= 0.5 and M["p95_peak_s"] <= 1.5 * M["service_s"],
+      "moderate load: peak-aware's peak hit rate %.3f >= 0.95; the priors' misses (od_share %.3f) reserve %.2f slots; p95 %.0f s <= 1.5 x %.0f s"
+      % (M["peak_hit_rate"], M["od_share_peak"], M["reserved_peak"], M["p95_peak_s"], M["service_s"]))
+check(H["peak-aware"]["peak_hit_rate"] > H["fifo"]["peak_hit_rate"] and H["peak-aware"]["peak_hit_rate"] > H["priority"]["peak_hit_rate"],
+      "overload: peak-aware's peak hit rate %.3f > FIFO's %.3f and priority's %.3f"
+      % (H["peak-aware"]["peak_hit_rate"], H["fifo"]["peak_hit_rate"], H["priority"]["peak_hit_rate"]))
 check(H["peak-aware"]["reserved_peak"] < 0.5, "overload: peak-aware releases the reservation (%.2f slots)" % H["peak-aware"]["reserved_peak"])
 check(H["peak-aware"]["p95_peak_s"] < H["priority"]["p95_peak_s"],
       "overload: peak-aware's p95 peak miss latency %.0f s < priority's %.0f s" % (H["peak-aware"]["p95_peak_s"], H["priority"]["p95_peak_s"]))
 check(H["peak-aware"]["hit_rate"] > H["priority"]["hit_rate"],
       "overload: peak-aware's hit rate %.3f > priority's %.3f" % (H["peak-aware"]["hit_rate"], H["priority"]["hit_rate"]))
-check(H["peak-aware"]["max_prefetch_wait_s"] <= 13 * 3600, "no starvation: peak-aware's longest prefetch wait %.0f s <= 13 h" % H["peak-aware"]["max_prefetch_wait_s"])
+for p in H:
+    check(H[p]["max_result_s"] <= 13 * 3600, "no starvation: %s's longest time to a result %.0f s <= 13 h" % (p, H[p]["max_result_s"]))
 png = open("%s/plot.png" % d, "rb").read()
 ok = png[:8] == b"\x89PNG\r\n\x1a\n"
 if ok:

@@ -3,19 +3,23 @@
  * the server's module objects: the decisions simulated are the ones tetrapacsd makes. No real
  * workers: a job's run time is drawn from the given (or measured) service times.
  *
- * Scenario (all drawn up front from --seed, so every policy sees the same days):
- *   - study arrivals: --studies per day, spread over the hours by a built-in acquisition profile
- *     (daytime heavy, some at night), --ct-share CT (profile ct-bone) else MR (mr-brain);
+ * Scenario (all drawn up front from --seed, so every policy sees the same days): the day profile
+ * of docs/scheduler.md ("The day profile"), an assumption written out in the tables below:
+ *   - study arrivals: --studies per weekday, by class (emergency, inpatient, outpatient), each
+ *     with its share of the day, its arrivals per local hour, its volume on Saturday and Sunday
+ *     and its CT share (CT: profile ct-bone, MR: mr-brain; --ct-share F overrides every class's);
  *   - each study's job is queued (class auto) when it arrives (the series is stable);
- *   - a share --never of studies is never requested; the others' first request comes at
- *     arrival + --delay-min + an exponential delay (mean --delay-mean), accepted with the
- *     probability of the call-peak shape at that time (the default prior's weekday shape), so
- *     that requests follow the call-peak curve; a request for a result not ready raises the job
- *     to on-demand (as GET .../mask does) and waits for it;
+ *   - a share --never of studies is never requested; the others' first request follows the
+ *     class: emergency minutes after the study, inpatient the same day or (after 15 h) the next
+ *     morning's rounds, outpatient the next working morning's reading lists, some the same day,
+ *     some at a requested time (surgical planning); a request for a result not ready raises the
+ *     job to on-demand (as GET .../mask does) and waits for it;
+ *   - a share --prior-share of first requests also asks for a prior of the same patient whose
+ *     result was never computed (never prefetched): a new on-demand job at that time;
  *   - service times: lognormal around --service means (cv --service-cv), or drawn from
  *     --service-file (lines "profile seconds", e.g. the server's finished jobs).
  * The pool is W slots (--slots); a claim is what pool.c does: the candidates (queued jobs, the
- * on-demand ones and then the oldest, at most 256, as jobq_claim hands them) go to sched_pick
+ * on-demand ones and the oldest, then the newest, at most 256, as jobq_claim hands them) go to sched_pick
  * with a state filled as the server fills it (busy slots by class, the forecast of the model,
  * measured mean service per profile, od_share = the share of first requests that missed). Claims
  * are tried after every event and every 60 s. The model learns from the simulated calls at every
@@ -46,7 +50,7 @@ struct opts {
   enum sched_policy policy;
   unsigned long long seed;
   int slots, days, json;
-  double studies, ct_share, never, delay_min, delay_mean, cv, beta, svc_ct, svc_mr, od_fixed;
+  double studies, ct_share, never, prior_share, cv, beta, svc_ct, svc_mr, od_fixed;
   const char *service_file;
   const char *events;         /* write the scenario's arrivals and requests to this file */
   double w0, w1;              /* --window H0-H1: only day 1's studies arriving in [H0, H1) local (w1 > w0) */
@@ -62,16 +66,47 @@ static double urand(void)
 }
 static double nrand(void) { return sqrt(-2 * log(urand())) * cos(2 * M_PI * urand()); }
 
-/* Share of a weekday's study arrivals per local hour (percent, sum 100). */
-static const double arrivals_pct[24] = {
-  1.5, 1.5, 1.5, 1.5, 1.5, 1.5, 1.5, 3.5,
-  7, 7, 7, 7, 7, 7, 7, 7, 7, 7,
-  3, 3, 3, 3, 2, 2,
+/* The day profile (docs/scheduler.md, "The day profile": an assumption, with its reasoning
+ * there). Three classes of studies; per class its share of a weekday's studies, its arrivals per
+ * local hour (percent of the class's day, sum 100), its volume on Saturday and on Sunday (x the
+ * weekday's) and its CT share. */
+enum { C_ED, C_IP, C_OP, NCLASS };
+static const char *const class_name[NCLASS] = {"emergency", "inpatient", "outpatient"};
+static const double class_share[NCLASS] = {0.25, 0.30, 0.45};
+static const double class_sat[NCLASS] = {1.0, 0.6, 0.1}, class_sun[NCLASS] = {1.0, 0.5, 0.0};
+static const double class_ct[NCLASS] = {0.85, 0.60, 0.45};
+static const double class_pct[NCLASS][24] = {
+  /* emergency: around the clock, busier by day and in the evening */
+  {2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5},
+  /* inpatient: the wards' day, a few at night */
+  {0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 4, 8, 8, 8, 8, 8, 8, 8, 8, 8, 8, 4, 4, 1.125, 1.125, 1.125, 1.125},
+  /* outpatient: the scheduled lists, 7-19 h */
+  {0, 0, 0, 0, 0, 0, 0, 5, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 5, 0, 0, 0, 0, 0},
 };
+/* First requests (seconds): emergency at arrival + ED_MIN + exp(ED_MEAN) (read in minutes);
+ * inpatient before IP_LATE_H local the same day at arrival + IP_MIN + exp(IP_MEAN), later ones
+ * the next morning at ROUNDS_H + exp(ROUNDS_MEAN); outpatient: OP_PLAN of them at a requested
+ * time (surgical planning: the next working day, uniform over 8-16 h), OP_SAME the same day at
+ * arrival + OP_MIN + exp(OP_MEAN) (if that is before 18 h), the rest the next working day at
+ * 8 h + exp(READ_MEAN) (the reading lists). */
+#define ED_MIN 300.0
+#define ED_MEAN 600.0
+#define IP_LATE_H 15.0
+#define IP_MIN 1800.0
+#define IP_MEAN 5400.0
+#define ROUNDS_H 7.5
+#define ROUNDS_MEAN 3600.0
+#define OP_PLAN 0.10
+#define OP_SAME 0.30
+#define OP_MIN 3600.0
+#define OP_MEAN 7200.0
+#define READ_MEAN 5400.0
 
 struct job {
   int64_t id;
   int ct;                    /* CT (ct-bone) or MR (mr-brain) */
+  int cls;                   /* C_ED, C_IP, C_OP */
+  int prior;                 /* a prior: never prefetched, queued on-demand by its request */
   double arrive, request;    /* request < 0: never requested */
   double service;            /* its run time */
   int state;                 /* 0 queued, 1 running, 2 done */
@@ -166,6 +201,8 @@ static struct jobq_job *cand;
 static long *queued;          /* indices of queued jobs */
 static size_t nq;
 
+#define CAND_MAX 256   /* jobq_sqlite.c's CLAIM_MAX */
+
 /* on-demand first, then created_at, id: the order jobq_claim's candidate query hands over */
 static int cmp_cand(const void *a, const void *b)
 {
@@ -179,7 +216,7 @@ static void usage(void)
 {
   fprintf(stderr,
           "usage: server_schedsim [--policy peak-aware|fifo|priority] [--seed N] [--json] [--slots W]\n"
-          "       [--days N] [--studies N] [--ct-share F] [--never F] [--delay-min S] [--delay-mean S]\n"
+          "       [--days N] [--studies N] [--ct-share F] [--never F] [--prior-share F]\n"
           "       [--service ct-bone=S,mr-brain=S] [--service-cv F] [--service-file FILE] [--beta B]\n"
           "       [--od-share F (fixed; default: measured)] [--events FILE] [--window H0-H1]\n"
           "       [--tz ZONE] [--start ISO8601]\n");
@@ -187,7 +224,7 @@ static void usage(void)
 
 int main(int argc, char **argv)
 {
-  struct opts o = {SCHED_POL_PEAK, 1, 4, 3, 0, 150, 0.6, 0.15, 600, 7200, 0.25, 1.5, 60, 150, -1, NULL, NULL, 0, 0,
+  struct opts o = {SCHED_POL_PEAK, 1, 4, 3, 0, 150, -1, 0.15, 0.03, 0.25, 1.5, 60, 150, -1, NULL, NULL, 0, 0,
                    "2026-12-07T00:00:00+01:00", "Europe/Berlin"};
   for (int i = 1; i < argc; i++) {
     const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -201,8 +238,7 @@ int main(int argc, char **argv)
     else if (!strcmp(a, "--studies")) o.studies = atof(v);
     else if (!strcmp(a, "--ct-share")) o.ct_share = atof(v);
     else if (!strcmp(a, "--never")) o.never = atof(v);
-    else if (!strcmp(a, "--delay-min")) o.delay_min = atof(v);
-    else if (!strcmp(a, "--delay-mean")) o.delay_mean = atof(v);
+    else if (!strcmp(a, "--prior-share")) o.prior_share = atof(v);
     else if (!strcmp(a, "--service-cv")) o.cv = atof(v);
     else if (!strcmp(a, "--service-file")) o.service_file = v;
     else if (!strcmp(a, "--beta")) o.beta = atof(v);
@@ -234,10 +270,6 @@ int main(int argc, char **argv)
   pc.daily_calls = o.studies * (1 - o.never);
   struct peak_model *model;
   if (peak_new(&pc, NULL, &model)) { fprintf(stderr, "bad time zone or model settings\n"); return 2; }
-  /* the call-peak shape requests follow: the default prior's weekday (the model starts from it) */
-  double shape_max = 0;
-  for (int b = 0; b < PEAK_BINS; b++)
-    if (peak_prior(model, PEAK_WEEKDAY, b) > shape_max) shape_max = peak_prior(model, PEAK_WEEKDAY, b);
 
   /* the days: local midnights from t0 */
   int ndays = o.days + 3;
@@ -249,50 +281,67 @@ int main(int argc, char **argv)
   }
   double measure_from = day[1].start, arrivals_end = day[o.days - 1].end, horizon = day[ndays - 1].end;
 
-  /* studies: Poisson arrivals per local hour of each day */
+  /* studies: Poisson arrivals per local hour of each day, by class */
   size_t cap = (size_t)(o.studies * o.days * 2 + 100);
   jobs = calloc(cap, sizeof *jobs);
   cand = malloc(256 * sizeof *cand);
   queued = malloc(cap * sizeof *queued);
   if (!jobs || !cand || !queued || !day) return 3;
   for (int d = 0; d < o.days; d++) {
-    double vol = day[d].type == PEAK_WEEKDAY ? 1 : day[d].type == PEAK_SATURDAY ? 0.35 : 0.25;
-    for (int k = 0; k < day[d].nsteps; k++) {
-      double lam = o.studies * vol * arrivals_pct[day[d].bin[k] / 4] / 100 / 4 / PEAK_BIN_S;
-      double a = day[d].start + k * PEAK_BIN_S;
-      for (;;) {
-        a += -log(urand()) / lam;
-        if (a >= day[d].start + (k + 1) * PEAK_BIN_S || njobs >= cap) break;
-        struct job *j = &jobs[njobs];
-        j->id = (int64_t)njobs + 1;
-        j->arrive = a;
-        j->ct = urand() < o.ct_share;
-        int kind = j->ct ? 0 : 1;
-        if (smp.n[kind]) j->service = smp.v[kind][(size_t)(urand() * smp.n[kind]) % (size_t)smp.n[kind]];
-        else {
-          double mean = j->ct ? o.svc_ct : o.svc_mr, s2 = log(1 + o.cv * o.cv);
-          j->service = mean * exp(sqrt(s2) * nrand() - s2 / 2);
-        }
-        j->request = -1;
-        if (urand() >= o.never) {
-          for (int tries = 0; tries < 10000; tries++) {
-            double r = a + o.delay_min - o.delay_mean * log(urand());
-            struct peak_day rd;
-            int di = 0;
-            while (di < ndays - 1 && r >= day[di].end) di++;
-            rd = day[di];
-            long kk = (long)((r - rd.start) / PEAK_BIN_S);
-            if (kk < 0) kk = 0;
-            if (kk >= rd.nsteps) kk = rd.nsteps - 1;
-            double sh = peak_prior(model, rd.type, rd.bin[kk]);
-            if (urand() * shape_max < sh) { j->request = r; break; }
+    int wd = d + 1;   /* the next working day (a weekday) */
+    while (wd < ndays - 1 && day[wd].type != PEAK_WEEKDAY) wd++;
+    for (int c = 0; c < NCLASS; c++) {
+      double vol = class_share[c] * (day[d].type == PEAK_WEEKDAY ? 1 : day[d].type == PEAK_SATURDAY ? class_sat[c] : class_sun[c]);
+      for (int k = 0; k < day[d].nsteps; k++) {
+        double lam = o.studies * vol * class_pct[c][day[d].bin[k] / 4] / 100 / 4 / PEAK_BIN_S;
+        if (!(lam > 0)) continue;
+        double a = day[d].start + k * PEAK_BIN_S;
+        for (;;) {
+          a += -log(urand()) / lam;
+          if (a >= day[d].start + (k + 1) * PEAK_BIN_S || njobs + 2 > cap) break;
+          struct job *j = &jobs[njobs];
+          j->id = (int64_t)njobs + 1;
+          j->arrive = a;
+          j->cls = c;
+          j->ct = urand() < (o.ct_share >= 0 ? o.ct_share : class_ct[c]);
+          j->request = -1;
+          double hour = day[d].bin[k] / 4.0 + (a - day[d].start - k * PEAK_BIN_S) / 3600.0;   /* local */
+          if (urand() >= o.never) {
+            if (c == C_ED) j->request = a + ED_MIN - ED_MEAN * log(urand());
+            else if (c == C_IP)
+              j->request = hour < IP_LATE_H ? a + IP_MIN - IP_MEAN * log(urand())
+                                            : day[d + 1].start + ROUNDS_H * 3600 - ROUNDS_MEAN * log(urand());
+            else {
+              double u = urand(), same = a + OP_MIN - OP_MEAN * log(urand());
+              if (u < OP_PLAN) j->request = day[wd].start + (8 + 8 * urand()) * 3600;
+              else if (u < OP_PLAN + OP_SAME && same < day[d].start + 18 * 3600) j->request = same;
+              else j->request = day[wd].start + 8 * 3600 - READ_MEAN * log(urand());
+            }
+          }
+          j->slot = -1;
+          push(a, EV_ARRIVE, (long)njobs);
+          if (j->request >= 0) push(j->request, EV_REQUEST, (long)njobs);
+          njobs++;
+          if (j->request >= 0 && urand() < o.prior_share) {   /* and a prior, never prefetched */
+            struct job *pj = &jobs[njobs];
+            *pj = *j;
+            pj->id = (int64_t)njobs + 1;
+            pj->prior = 1;
+            pj->arrive = pj->request;   /* its job is queued by the request */
+            push(pj->request, EV_REQUEST, (long)njobs);
+            njobs++;
           }
         }
-        j->slot = -1;
-        push(a, EV_ARRIVE, (long)njobs);
-        if (j->request >= 0) push(j->request, EV_REQUEST, (long)njobs);
-        njobs++;
       }
+    }
+  }
+  for (size_t i = 0; i < njobs; i++) {   /* run times, drawn once the scenario is fixed */
+    struct job *j = &jobs[i];
+    int kind = j->ct ? 0 : 1;
+    if (smp.n[kind]) j->service = smp.v[kind][(size_t)(urand() * smp.n[kind]) % (size_t)smp.n[kind]];
+    else {
+      double mean = j->ct ? o.svc_ct : o.svc_mr, s2 = log(1 + o.cv * o.cv);
+      j->service = mean * exp(sqrt(s2) * nrand() - s2 / 2);
     }
   }
 
@@ -309,7 +358,7 @@ int main(int argc, char **argv)
       jobs[k] = *j;
       jobs[k].id = (int64_t)k + 1;
       if (jobs[k].request >= arrivals_end) jobs[k].request = -1;
-      push(jobs[k].arrive, EV_ARRIVE, (long)k);
+      if (!jobs[k].prior) push(jobs[k].arrive, EV_ARRIVE, (long)k);
       if (jobs[k].request >= 0) push(jobs[k].request, EV_REQUEST, (long)k);
       k++;
     }
@@ -318,9 +367,13 @@ int main(int argc, char **argv)
   if (o.events) {
     FILE *f = fopen(o.events, "w");
     if (!f) { fprintf(stderr, "cannot write %s\n", o.events); return 2; }
+    /* arrive: a study pushed at T; request: its first request at T; prior: a request at T for a
+     * prior of that study's patient, stored before and never prefetched */
     for (size_t i = 0; i < njobs; i++) {
-      fprintf(f, "arrive %.3f %lld %s\n", jobs[i].arrive, (long long)jobs[i].id, jobs[i].ct ? "CT" : "MR");
-      if (jobs[i].request >= 0) fprintf(f, "request %.3f %lld %s\n", jobs[i].request, (long long)jobs[i].id, jobs[i].ct ? "CT" : "MR");
+      const char *mod = jobs[i].ct ? "CT" : "MR";
+      if (!jobs[i].prior) fprintf(f, "arrive %.3f %lld %s\n", jobs[i].arrive, (long long)jobs[i].id, mod);
+      if (jobs[i].request >= 0)
+        fprintf(f, "%s %.3f %lld %s\n", jobs[i].prior ? "prior" : "request", jobs[i].request, (long long)jobs[i].id, mod);
     }
     fclose(f);
   }
@@ -342,7 +395,9 @@ int main(int argc, char **argv)
   struct peak_call *calls = NULL;
   size_t ncalls = 0, callcap = 0;
   long requests = 0, hits = 0, preq = 0, phits = 0, misses_all = 0, first_all = 0;
-  long deadline_misses = 0, never_req_done = 0, lost = 0, unfinished = 0;
+  long deadline_misses = 0, never_req_done = 0, lost = 0, unfinished = 0, prior_req = 0, preq_pf = 0;
+  long preq_c[NCLASS] = {0}, phits_c[NCLASS] = {0};   /* peak first requests by class (not priors) */
+  double max_result = 0;   /* the longest time from a study's arrival to its result */
   double *lat = malloc(cap * sizeof *lat), *lat_all = malloc(cap * sizeof *lat_all);
   size_t nlat = 0, nlat_all = 0;
   double svc_sum = 0, max_wait = 0;
@@ -398,6 +453,11 @@ int main(int argc, char **argv)
       arrived++;
     } else if (e.type == EV_REQUEST) {
       struct job *j = &jobs[e.arg];
+      if (j->prior) {   /* a prior's job is queued by its request, on demand */
+        queued[nq++] = e.arg;
+        arrived++;
+        if (now >= measure_from && now < arrivals_end) prior_req++;
+      }
       if (ncalls == callcap) {
         callcap = callcap ? callcap * 2 : 1024;
         calls = realloc(calls, callcap * sizeof *calls);
@@ -426,6 +486,7 @@ int main(int argc, char **argv)
       if (measured) {
         requests++;
         if (pk) preq++;
+        if (pk && !j->prior) { preq_pf++; preq_c[j->cls]++; if (j->state == 2) phits_c[j->cls]++; }
         if (j->state == 2) { hits++; if (pk) phits++; if (pk) lat_all[nlat_all++] = 0; }
         else is_peak_req[e.arg] = (unsigned char)(pk ? 2 : 1);   /* latency known when done */
       }
@@ -444,7 +505,8 @@ int main(int argc, char **argv)
         double l = now - j->request;
         if (is_peak_req[e.arg] == 2) { lat[nlat++] = l; lat_all[nlat_all++] = l; }
       }
-      if (j->arrive >= measure_from && j->arrive < arrivals_end) {
+      if (!j->prior && now - j->arrive > max_result) max_result = now - j->arrive;
+      if (!j->prior && j->arrive >= measure_from && j->arrive < arrivals_end) {
         if (now > j->deadline) deadline_misses++;
         if (j->request < 0) never_req_done++;
       }
@@ -454,7 +516,6 @@ int main(int argc, char **argv)
       if (slot_job[s] >= 0) continue;
       if (!nq) break;
       size_t n = 0;
-      /* the candidates jobq_claim hands over: on-demand first, then the oldest, at most 256 */
       static struct jobq_job *all;
       static size_t allcap;
       if (nq > allcap) { allcap = nq * 2; all = realloc(all, allcap * sizeof *all); if (!all) return 3; }
@@ -467,7 +528,14 @@ int main(int argc, char **argv)
         strcpy(c->profile, j->ct ? "ct-bone" : "mr-brain");
       }
       qsort(all, nq, sizeof *all, cmp_cand);
-      n = nq < 256 ? nq : 256;
+      /* the candidates jobq_claim hands over (jobq_sqlite.c): all of them up to CAND_MAX, else
+       * the on-demand ones and the oldest (CAND_MAX / 2), then the newest auto ones */
+      if (nq <= CAND_MAX) n = nq;
+      else {
+        n = CAND_MAX / 2;
+        for (size_t i = nq; i-- > n && n < CAND_MAX;)
+          if (all[i].cls == JOBQ_AUTO) all[n++] = all[i];
+      }
       memcpy(cand, all, n * sizeof *cand);
       st.now = now;
       int k = sched_pick(&st, cand, n);
@@ -516,14 +584,20 @@ int main(int argc, char **argv)
            "\"p50_peak_s\":%.1f,\"p95_peak_s\":%.1f,\"p99_peak_s\":%.1f,\"p95_peak_all_s\":%.1f,"
            "\"service_s\":%.1f,\"lost\":%ld,\"unfinished\":%ld,\"deadline_misses\":%ld,"
            "\"prefetched_never_requested\":%ld,\"max_prefetch_wait_s\":%.0f,\"od_share_peak\":%.3f,"
-           "\"reserved_peak\":%.2f,\"utilisation\":[",
+           "\"reserved_peak\":%.2f,\"prior_requests\":%ld,\"peak_requests_prefetched\":%ld,"
+           "\"peak_hit_rate_prefetched\":%.4f,\"max_result_s\":%.0f,\"utilisation\":[",
            sched_policy_name(o.policy), o.seed, o.slots, o.studies, njobs, requests, hit, preq, phit, p50, p95, p99,
            p95all, svc, lost, unfinished, deadline_misses, never_req_done, max_wait,
-           n_peak_steps ? od_peak / n_peak_steps : 0, n_peak_steps ? r_peak / n_peak_steps : 0);
+           n_peak_steps ? od_peak / n_peak_steps : 0, n_peak_steps ? r_peak / n_peak_steps : 0, prior_req, preq_pf,
+           preq_pf ? (double)phits / preq_pf : 1, max_result);
     for (int b = 0; b < PEAK_BINS; b++)
       printf("%s%.3f", b ? "," : "", busy_days[b] > 0 ? busy[b] / (busy_days[b] * o.slots * PEAK_BIN_S) : 0);
     /* the weekday model at the end against the calls observed per measured day */
-    printf("],\"calls_per_bin\":[");
+    printf("],\"peak_by_class\":{");
+    for (int c = 0; c < NCLASS; c++)
+      printf("%s\"%s\":{\"requests\":%ld,\"hit_rate\":%.4f}", c ? "," : "", class_name[c], preq_c[c],
+             preq_c[c] ? (double)phits_c[c] / preq_c[c] : 1);
+    printf("},\"calls_per_bin\":[");
     for (int b = 0; b < PEAK_BINS; b++) printf("%s%.2f", b ? "," : "", observed[b] / (o.days - 1));
     printf("],\"model_mean\":[");
     for (int b = 0; b < PEAK_BINS; b++) printf("%s%.2f", b ? "," : "", peak_mean(model, PEAK_WEEKDAY, b));

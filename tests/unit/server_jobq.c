@@ -147,6 +147,53 @@ static void claim_order(void **state)
   assert_int_equal(j.id, rx.id);
 }
 
+/* The candidates of a claim: how many, and the newest auto job's created_at among them. */
+struct seen { size_t n; double newest; int od; };
+static int see(void *arg, const struct jobq_job *v, size_t n)
+{
+  struct seen *s = arg;
+  s->n = n;
+  for (size_t i = 0; i < n; i++) {
+    if (v[i].cls == JOBQ_AUTO && v[i].created_at > s->newest) s->newest = v[i].created_at;
+    if (v[i].cls == JOBQ_ON_DEMAND) s->od++;
+  }
+  return -1;
+}
+
+/* A queue longer than the candidates a claim hands over (256): the on-demand job, the oldest and
+ * the newest auto jobs are among them, each once. */
+static void claim_long_queue(void **state)
+{
+  (void)state;
+  char se[32], sop[40];
+  for (int i = 0; i < 400; i++) {
+    snprintf(se, sizeof se, "1.8.%d", i);
+    snprintf(sop, sizeof sop, "1.8.%d.1", i);
+    put(se, sop, 10);
+  }
+  sweep(100);
+  struct jobq_job j;
+  int created;
+  for (int i = 0; i < 400; i++) {
+    snprintf(se, sizeof se, "1.8.%d", i);
+    assert_int_equal(jobq_enqueue(q, se, "ct-bone", "{}", i == 7 ? JOBQ_ON_DEMAND : JOBQ_AUTO, 1 + i, &j, &created), 0);
+  }
+  struct seen s = {0, 0, 0};
+  assert_int_equal(jobq_claim(q, 500, see, &s, &j), TP_ENOENT);
+  assert_int_equal(s.n, 256);
+  assert_int_equal(s.od, 1);
+  assert_true(s.newest == 400);
+  /* a short queue: all of it */
+  for (int i = 0; i < 200; i++) {
+    snprintf(se, sizeof se, "1.8.%d", i);
+    assert_int_equal(jobq_claim(q, 500, sched_pick, NULL, &j), 0);
+  }
+  s = (struct seen){0, 0, 0};
+  assert_int_equal(jobq_claim(q, 500, see, &s, &j), TP_ENOENT);
+  assert_int_equal(s.n, 200);
+  assert_true(s.newest == 400);
+}
+
 static int count_job(void *arg, const struct jobq_job *j)
 {
   (void)j;
@@ -298,6 +345,7 @@ int main(void)
   const struct CMUnitTest tests[] = {
     cmocka_unit_test_setup_teardown(enqueue_joins, setup, teardown),
     cmocka_unit_test_setup_teardown(claim_order, setup, teardown),
+    cmocka_unit_test_setup_teardown(claim_long_queue, setup, teardown),
     cmocka_unit_test_setup_teardown(finish_result_stale_recover, setup, teardown),
     cmocka_unit_test_setup_teardown(cancel_running_and_access_log, setup, teardown),
     cmocka_unit_test(sched_plain_order),

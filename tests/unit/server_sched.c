@@ -81,6 +81,15 @@ static void reservation_formula(void **state)
   assert_true(sched_next_peak(&s, T0 + 10 * 900) == 0);      /* inside the only peak: none after */
   for (int i = 100; i < 136; i++) s.peak[i] = 1;              /* a second peak */
   assert_true(sched_next_peak(&s, T0 + 10 * 900) == T0 + 100 * 900);
+  /* a dip shorter than SCHED_PEAK_GAP_S inside a peak (the noon dip) starts no new one; a gap of
+   * SCHED_PEAK_GAP_S does */
+  for (int i = 20; i < 24; i++) s.peak[i] = 0;
+  assert_true(sched_next_peak(&s, T0 + 10 * 900) == T0 + 100 * 900);
+  for (int i = 52; i < 52 + (int)(SCHED_PEAK_GAP_S / 900); i++) s.peak[i] = 0;   /* peak [4, 52) then the gap */
+  for (int i = 52 + (int)(SCHED_PEAK_GAP_S / 900); i < 80; i++) s.peak[i] = 1;
+  for (int i = 40; i < 52; i++) s.peak[i] = 1;
+  assert_true(sched_next_peak(&s, T0 + 10 * 900) == T0 + (52 + SCHED_PEAK_GAP_S / 900) * 900);
+  assert_true(sched_next_peak(&s, T0) == T0 + 4 * 900);
 }
 
 /* The reservation leaves prefetch the slots its arriving work needs. */
@@ -174,12 +183,13 @@ static void least_slack_first(void **state)
   (void)state;
   struct sched_state s;
   sched_state_init(&s, 4);
-  forecast(&s, 2);                      /* a = 2 / 900 * 330 = 0.73: r = 3 */
+  forecast(&s, 2);                      /* a = 2 / 900 * 630 = 1.4: r = 3 */
   sched_observe_service(&s, "ct-bone", 60);
-  sched_observe_service(&s, "mr-brain", 600);
+  sched_observe_service(&s, "mr-brain", 1200);
   assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 3);
   s.now = T0 + 100;
-  /* the same deadline (the peak at step 4): the longer job has less slack */
+  /* the same deadline (the peak at step 4): the longer job has less slack (2300 s against
+   * 3440 s: steps 2 and 3) */
   struct jobq_job v[3] = {job(1, JOBQ_AUTO, T0, "ct-bone"), job(2, JOBQ_AUTO, T0 + 10, "mr-brain"),
                           job(3, JOBQ_AUTO, T0 + 20, "ct-bone")};
   assert_int_equal(sched_pick(&s, v, 3), 1);
@@ -187,6 +197,16 @@ static void least_slack_first(void **state)
   struct jobq_job e[3] = {job(12, JOBQ_AUTO, T0 + 10, "ct-bone"), job(11, JOBQ_AUTO, T0 + 30, "ct-bone"),
                           job(13, JOBQ_AUTO, T0 + 20, "ct-bone")};
   assert_int_equal(sched_pick(&s, e, 3), 1);
+  /* slacks within one step are equal: a profile a few seconds longer does not put all its jobs
+   * before the shorter one's; the newer goes first */
+  struct sched_state t;
+  sched_state_init(&t, 4);
+  forecast(&t, 2);
+  sched_observe_service(&t, "ct-bone", 63);
+  sched_observe_service(&t, "mr-brain", 70);
+  t.now = T0 + 100;
+  struct jobq_job m[2] = {job(21, JOBQ_AUTO, T0 + 10, "mr-brain"), job(22, JOBQ_AUTO, T0 + 20, "ct-bone")};
+  assert_int_equal(sched_pick(&t, m, 2), 1);
   /* a job queued during the peak has the next peak (tomorrow's) as deadline: the pre-peak
    * backlog comes first although it is younger in id order */
   for (int i = 100; i < 136; i++) s.peak[i] = 1;

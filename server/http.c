@@ -9,10 +9,24 @@
  * answer. The request-completed callback writes the access-log row and frees the request with
  * everything it owns (path copy, body, parsed JSON, handler answer, MHD response).
  *
- * Files are sent with MHD_create_response_from_fd_at_offset64 (sendfile where MHD can; under
- * TLS MHD reads the descriptor into its buffer and encrypts, tested by api_tls.sh): the
- * descriptor, opened below DATA/results one component at a time with O_NOFOLLOW from a
- * descriptor of the data directory taken at start, belongs to the MHD response from then on.
+ * Files are opened below DATA/results or DATA/dicom one component at a time with O_NOFOLLOW
+ * from a descriptor of the data directory taken at start. A body over HTTP_CONN_MEMORY sent over
+ * plain HTTP (200 or 206, not HEAD) goes out from a read-only shared mapping of the part sent
+ * (map_body), handed to MHD as a buffer that MHD sends with send(2) in writes as large as the
+ * socket takes: no copy in this process, no heap (the page cache holds the bytes; the mapping
+ * ends with the response). Larger than the connection's memory pool, the body cannot be copied
+ * into MHD's write buffer: MHD only passes the pointer to the kernel.
+ * Not sendfile, which libmicrohttpd 0.9.75 uses for a descriptor (128 KiB a poll turn): the
+ * client reading sendfile's page-cache segments spends about 1.5x the CPU per answer that it
+ * spends on send()'s, so on a machine the client shares the download was slower than Orthanc's
+ * send() from memory although this side spent less (docs/benchmarks.md, bench-api). The
+ * stored files are never truncated in place (written under a temporary name, renamed; a
+ * replacement takes the other name): should one be truncated by hand, only the kernel reads
+ * the mapping (send's copy), which then fails with EFAULT and MHD closes that connection, as a
+ * short sendfile would; no SIGBUS. Under TLS GnuTLS would read the mapping in this process, so
+ * there MHD gets the descriptor (it reads it into its buffer and encrypts, tested by
+ * api_tls.sh), as it does for a 304 and HEAD, which carry no body, or when the mapping fails.
+ * The descriptor (or the mapping) belongs to the MHD response from then on.
  *
  * HTTPS is MHD's own (GnuTLS): the PEM files are read once at start and checked with libcrypto
  * (which the server links already) so that a wrong file is named, not just "TLS failed"; the
@@ -52,6 +66,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <strings.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <sys/time.h>
 #include <unistd.h>
@@ -661,11 +676,54 @@ static double now_s(void)
   return (double)tv.tv_sec + tv.tv_usec / 1e6;
 }
 
+/* A body's mapping: base and length as mmap gave them (page-aligned), for munmap. */
+struct body_map {
+  void *base;
+  size_t len;
+};
+
+static void unmap_body(void *cls)
+{
+  struct body_map *bm = cls;
+  munmap(bm->base, bm->len);
+  free(bm);
+}
+
+/* [off, off + len) of fd (len > 0) as an MHD buffer response over a shared read-only mapping
+ * (see the top of this file), or NULL (the caller then sends the descriptor). fd stays the
+ * caller's: the mapping holds the file on its own. */
+static struct MHD_Response *map_body(int fd, int64_t off, int64_t len)
+{
+  long page = sysconf(_SC_PAGESIZE);
+  if (page <= 0 || off < 0 || len <= 0 || (uint64_t)len > SIZE_MAX - (uint64_t)page) return NULL;
+  int64_t start = off - off % page;
+  struct body_map *bm = malloc(sizeof *bm);
+  if (!bm) return NULL;
+  bm->len = (size_t)(off - start + len);
+  bm->base = mmap(NULL, bm->len, PROT_READ, MAP_SHARED, fd, (off_t)start);
+  if (bm->base == MAP_FAILED) {
+    log_debug("http", "mmap of a file body failed, sending the descriptor: %s", strerror(errno));
+    free(bm);
+    return NULL;
+  }
+  struct MHD_Response *m =
+    MHD_create_response_from_buffer_with_free_callback_cls((size_t)len, (char *)bm->base + (off - start), unmap_body, bm);
+  if (!m) unmap_body(bm);
+  return m;
+}
+
 static enum MHD_Result send_answer(struct MHD_Connection *c, struct request *r)
 {
   struct http_resp *rs = &r->resp;
   struct MHD_Response *m = NULL;
   if (!rs->status) rs->status = 500;
+  if (rs->fd >= 0 && !r->h->tls_cert && !r->head && (rs->status == 200 || rs->status == 206) && rs->len > HTTP_CONN_MEMORY &&
+      (m = map_body(rs->fd, rs->off, rs->len))) {
+    close(rs->fd);
+    rs->fd = -1;
+    r->bytes = rs->len;
+    if (rs->content_type[0]) MHD_add_response_header(m, "Content-Type", rs->content_type);
+  }
   if (rs->fd >= 0) {
     m = MHD_create_response_from_fd_at_offset64((uint64_t)rs->len, rs->fd, (uint64_t)rs->off);
     if (!m) {

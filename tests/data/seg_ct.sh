@@ -5,7 +5,8 @@
 # organ (iterated erosion, anisotropic spacing respected), given in LPS mm; Dice against
 # TotalSegmentator's organ (liver label 5, spleen label 1) >= 0.90 through both geometries.
 # ct-bone: label 1 only, in the series' grid, covering the reference's dense bone (vertebrae and
-# ribs at >= 300 HU). A seed outside the volume is refused (TP_ESEED).
+# ribs at >= 300 HU). A seed outside the volume is refused (TP_ESEED); a seed in fat grows no organ
+# and is refused as implausible (TP_ESEG).
 . "$(dirname "$0")/../lib.sh"
 W=$TP_BIN/tetrapacs-worker
 C=$TP_SHARED/ct-abdomen/dicom
@@ -39,6 +40,26 @@ tp_check "seed in the air outside the body ($air) refused with TP_ESEED's exit s
 grep -q "soft-tissue window" "$TP_TMP/err" || tp_fail "no clear message: $(cat "$TP_TMP/err")"
 tp_check "ct-bone" "$W" segment "$C" -o "$TP_TMP/bone.nii.gz" --profile ct-bone --report "$TP_TMP/bone.json"
 tp_check "volume (HU)" "$W" volume "$C" -o "$TP_TMP/ct.nii.gz"
+# a seed in fat (the deepest point of the largest smooth region at -100 +- 20 HU) is soft tissue by
+# the seed check, but what grows from it is no organ: refused as implausible (TP_ESEG, exit 80)
+fat=$("$TP_PY" - "$TP_TMP/ct.nii.gz" <<'PY'
+import sys
+import nibabel as nib, numpy as np
+from scipy import ndimage as ndi
+c = nib.load(sys.argv[1]); d = np.asarray(c.dataobj).astype(float)
+m = ndi.uniform_filter(d, (7, 7, 3)); v = ndi.uniform_filter(d * d, (7, 7, 3)) - m * m
+fat = (np.abs(m + 100) < 20) & (v < 400)
+lab, n = ndi.label(fat)
+big = lab == 1 + np.argmax(ndi.sum(fat, lab, range(1, n + 1)))
+p = np.unravel_index(np.argmax(ndi.distance_transform_edt(big)), d.shape)
+print("%.2f,%.2f,%.2f" % tuple((c.affine @ [*p, 1])[:3]))
+PY
+)
+tp_log "seed in fat (RAS mm): $fat"
+rc=0; "$W" segment "$C" -o "$TP_TMP/x.nii.gz" --profile ct-organ --seed-ras "$fat" 2> "$TP_TMP/err" || rc=$?
+tp_check "seed in fat refused with TP_ESEG's exit status 80" test "$rc" -eq 80
+grep -q "implausible organ" "$TP_TMP/err" || tp_fail "no clear message: $(cat "$TP_TMP/err")"
+tp_log "$(cat "$TP_TMP/err")"
 tp_check "bone mask" "$TP_PY" - "$TP_TMP/bone.nii.gz" "$R" "$TP_TMP/ct.nii.gz" <<'PY'
 import sys
 import nibabel as nib, numpy as np

@@ -42,10 +42,34 @@ static void components(void **st)
   mask_free(&m);
 }
 
+/* One slice (the ct-bone marrow fill and the body outline work slice by slice): a ring's inside
+ * is a hole; a notch open to the slice's edge is not. Before the fix every voxel of a one-slice
+ * grid counted as border (z == 0 == n2 - 1) and nothing was filled. */
+static void holes_of_one_slice(void **st)
+{
+  (void)st;
+  int dim[3] = {20, 20, 1};
+  struct mask m;
+  assert_int_equal(mask_alloc(&m, dim), 0);
+  for (int j = 3; j <= 12; j++)
+    for (int i = 3; i <= 12; i++) m.data[j * 20 + i] = i == 3 || i == 12 || j == 3 || j == 12;
+  for (int j = 0; j < 20; j++) m.data[j * 20 + 16] = j >= 2; /* a wall open at j = 0, 1 */
+  for (int j = 2; j < 20; j++) m.data[j * 20 + 18] = 1;
+  assert_int_equal(seg_fill_holes(&m), 0);
+  size_t inside = 0;
+  for (int j = 4; j <= 11; j++)
+    for (int i = 4; i <= 11; i++) inside += m.data[j * 20 + i];
+  assert_int_equal(inside, 64);
+  assert_int_equal(m.data[10 * 20 + 17], 0); /* between the walls, open to the edge */
+  assert_int_equal(m.data[0 * 20 + 0], 0);
+  mask_free(&m);
+}
+
 int main(void)
 {
   const struct CMUnitTest tests[] = {
-    cmocka_unit_test(components)
+    cmocka_unit_test(components),
+    cmocka_unit_test(holes_of_one_slice)
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -28,6 +28,7 @@ void organ_params_default(struct organ_params *p)
   p->win_lo = -160.0;
   p->win_hi = 240.0;
   p->grow_out = 0;
+  p->min_mean = -HUGE_VAL;
 }
 
 /* ---- the distance transform ---- */
@@ -314,7 +315,17 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
   box_copy(reg.data, reg.dim, bm, lo, hi, 1, 1);
   free(bm);
   bm = NULL;
-  for (size_t v = 0; v < N; v++) st->opened_voxels += reg.data[v];
+  double hu = 0;
+  for (size_t v = 0; v < N; v++)
+    if (reg.data[v]) {
+      st->opened_voxels++;
+      hu += img->data[v];
+    }
+  if (st->opened_voxels && hu / (double)st->opened_voxels < p->min_mean) {
+    rc = tp_fail(err, errlen, TP_ESEG, "implausible organ: the grown region's mean is %.0f HU, below %.0f HU (fat or "
+                 "air, not an organ): is the seed inside the organ?", hu / (double)st->opened_voxels, p->min_mean);
+    goto fail;
+  }
   double t2 = clock_now();
   st->seconds_open = t2 - t1;
   /* the organ is the part holding the anchor (the seed when stage 2 did not move it) */

@@ -54,6 +54,9 @@ struct organ_params {
   double band_mm;           /* stage 3 band half-width; default 5 */
   double win_lo, win_hi;    /* stage 3 intensity window (HU); default -160, 240 */
   int grow_out;             /* 1: stage 3 may also add voxels; default 0 (it may only remove) */
+  double min_mean;          /* after stage 2, a region whose mean is below this is refused
+                               (TP_ESEG) before the costly stage 3: a seed in fat; default
+                               -HUGE_VAL (off; ct-organ sets its plausibility bound) */
 };
 
 struct organ_stats {

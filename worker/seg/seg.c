@@ -180,7 +180,9 @@ int seg_fill_holes(struct mask *m)
   for (int z = 0; z < n2; z++)
     for (int y = 0; y < n1; y++)
       for (int x = 0; x < n0; x++)
-        if (x == 0 || y == 0 || z == 0 || x == n0 - 1 || y == n1 - 1 || z == n2 - 1)
+        /* an axis of one voxel has no border across it: a single slice's holes are those not
+         * connected to its edge (with z in the test, every voxel of a slice was "border") */
+        if (x == 0 || y == 0 || x == n0 - 1 || y == n1 - 1 || (n2 > 1 && (z == 0 || z == n2 - 1)))
           border[comp[((size_t)z * n1 + y) * n0 + x]] = 1;
   uint8_t fill = 1;
   for (size_t v = 0; v < N && fill == 1; v++)
@@ -208,6 +210,86 @@ static int fill_holes_2d(struct mask *m)
     memcpy(m->data + plane * k, sl.data, plane);
   }
   mask_free(&sl);
+  return rc;
+}
+
+/* ---- plausibility of one organ (ct-organ) ----
+ * A seed in fat or in the abdominal wall grows a region that is no organ, and the growth
+ * stages cannot tell: measured on the shared CT, seeds in subcutaneous and visceral fat gave
+ * masks of 16 % to 80 % of the body at a mean of -63 HU. Three checks of anatomy, none tuned to
+ * one organ (the reference liver and spleen of the shared CT: mean 89 and 80 HU, 22 % and 8 % of
+ * the body voxels, 23 mm from the skin at least):
+ *   mean value >= ORGAN_MIN_HU: soft tissue, not fat (-150..-50 HU) or air;
+ *   at most ORGAN_MAX_BODY of the body's voxels: no abdominal organ fills half the body;
+ *   no voxel within ORGAN_SKIN_MM (in-plane) of the outside of the body: organs lie inside the
+ *   abdominal wall; a region that reaches the skin has leaked into the subcutaneous fat.
+ * The body: voxels above -500 HU, the largest connected part, holes filled slice by slice (the
+ * lungs and bowel gas are inside it). */
+#define ORGAN_MIN_HU -30.0
+#define ORGAN_MAX_BODY 0.5
+#define ORGAN_SKIN_MM 3.0
+
+static int organ_plausible(const struct volume *img, const struct mask *m, struct seg_report *rep, char *err,
+                           size_t errlen)
+{
+  size_t N = vol_nvox3(img->dim), n = 0, nb = 0;
+  double sum = 0;
+  struct mask body = {0};
+  uint8_t *near = NULL;
+  int rc = mask_alloc(&body, img->dim);
+  if (rc) return rc;
+  for (size_t v = 0; v < N; v++) body.data[v] = img->data[v] > -500;
+  if ((rc = seg_keep_component(&body, N)) || (rc = fill_holes_2d(&body))) goto fail;
+  /* "near the outside": the outside dilated in-plane by a box of ORGAN_SKIN_MM, row then column */
+  double sp[3];
+  vol_spacing(img->ijk_to_lps, sp);
+  int rx = (int)ceil(ORGAN_SKIN_MM / sp[0]), ry = (int)ceil(ORGAN_SKIN_MM / sp[1]);
+  int n0 = img->dim[0], n1 = img->dim[1], n2 = img->dim[2];
+  near = malloc(N);
+  uint8_t *tmp = malloc(N);
+  if (!near || !tmp) { free(tmp); rc = TP_ENOMEM; goto fail; }
+  for (int k = 0; k < n2; k++)
+    for (int j = 0; j < n1; j++) {
+      const uint8_t *b = body.data + ((size_t)k * n1 + j) * n0;
+      uint8_t *t = tmp + ((size_t)k * n1 + j) * n0;
+      for (int i = 0; i < n0; i++) {
+        uint8_t o = 0;
+        for (int d = i - rx < 0 ? 0 : i - rx; d <= i + rx && d < n0 && !o; d++) o = !b[d];
+        t[i] = o || i - rx < 0 || i + rx >= n0; /* the grid's edge counts as outside */
+      }
+    }
+  for (int k = 0; k < n2; k++)
+    for (int i = 0; i < n0; i++)
+      for (int j = 0; j < n1; j++) {
+        uint8_t o = j - ry < 0 || j + ry >= n1;
+        for (int d = j - ry < 0 ? 0 : j - ry; d <= j + ry && d < n1 && !o; d++) o = tmp[((size_t)k * n1 + d) * n0 + i];
+        near[((size_t)k * n1 + j) * n0 + i] = o;
+      }
+  free(tmp);
+  size_t touching = 0;
+  for (size_t v = 0; v < N; v++) {
+    nb += body.data[v];
+    if (!m->data[v]) continue;
+    n++;
+    sum += img->data[v];
+    touching += near[v];
+  }
+  double mean = n ? sum / (double)n : 0, frac = nb ? (double)n / (double)nb : 1;
+  rep->organ_mean = mean;
+  rep->organ_body_fraction = frac;
+  rep->organ_skin_voxels = (long long)touching;
+  if (mean < ORGAN_MIN_HU)
+    rc = tp_fail(err, errlen, TP_ESEG, "implausible organ: its mean is %.0f HU, below %.0f HU (fat or air, not an organ): "
+                 "is the seed inside the organ?", mean, ORGAN_MIN_HU);
+  else if (frac > ORGAN_MAX_BODY)
+    rc = tp_fail(err, errlen, TP_ESEG, "implausible organ: %.0f %% of the body's voxels (at most %.0f %%): the region "
+                 "leaked beyond the organ; is the seed inside the organ?", 100 * frac, 100 * ORGAN_MAX_BODY);
+  else if (touching)
+    rc = tp_fail(err, errlen, TP_ESEG, "implausible organ: %zu of its voxels lie within %.0f mm of the body's outline "
+                 "(an organ lies inside the abdominal wall): is the seed inside the organ?", touching, ORGAN_SKIN_MM);
+fail:
+  free(near);
+  mask_free(&body);
   return rc;
 }
 
@@ -611,6 +693,7 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
   op.win_lo = CT_SOFT_LO;
   op.win_hi = CT_SOFT_HI;
   op.refine = m != SEG_M_REGION;
+  op.min_mean = ORGAN_MIN_HU;
   op.lbf = o->lbf;
   op.lbf.variable_step = m != SEG_M_LBF_CONST;
   struct organ_stats ost;
@@ -628,7 +711,7 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
     rep->domain_voxels = ost.band_voxels;
   }
 done:
-  rc = 0;
+  rc = organ_plausible(img, out, rep, err, errlen);
 fail:
   mask_free(&res);
   vol_free(&crop);

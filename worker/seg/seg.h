@@ -13,7 +13,9 @@
  *             filled slice by slice, components under min_component_mm3 removed.
  *   ct-organ  label 1: one organ from a seed in LPS mm: region growing with local statistics,
  *             two-phase LBF refinement on the region's box (soft-tissue window -160..240 HU), the
- *             connected part holding the seed, holes filled.
+ *             connected part holding the seed, holes filled; then refused (TP_ESEG, the reason)
+ *             when implausible as an organ: mean below -30 HU, more than half the body, or
+ *             reaching the body's outline (seg.c: organ_plausible).
  *   generic   label 1: two-phase LBF from Otsu's threshold, parameters from the options.
  * A --method override runs a baseline in the profile's place (kmeans, fcm, kfcm, flicm, aco,
  * mrf, otsu, kapur, fwe, cheng, region, watershed, graphcut; lbf-const = the LBF with a constant step).
@@ -70,6 +72,9 @@ struct seg_report {
   int components_removed;
   int organ_ran;               /* ct-organ: its stages' figures (leak cut, anchor, radii) */
   struct organ_stats organ;
+  double organ_mean;           /* ct-organ's plausibility check: the mask's mean value (HU), */
+  double organ_body_fraction;  /* its share of the body's voxels, */
+  long long organ_skin_voxels; /* its voxels near the body's outline (seg.c: organ_plausible) */
   char warning[160];
 };
 
@@ -92,7 +97,8 @@ int seg_remove_small(struct mask *m, size_t min_voxels);
 /* Keeps only the component holding voxel index v (or the largest one when v is not in m).
  * Returns 0 or TP_ENOMEM / TP_EEMPTY. */
 int seg_keep_component(struct mask *m, size_t v);
-/* Fills the zero regions not connected to the grid's border (6-neighbour). */
+/* Fills the zero regions not connected to the grid's border (6-neighbour), the border being the
+ * faces of the axes longer than one voxel (so a single slice's holes are filled). */
 int seg_fill_holes(struct mask *m);
 
 #endif

@@ -11,8 +11,17 @@
 #include "vol.h"
 
 struct mrf_params {
-  int k;           /* classes, 2..8 */
-  int nthreads;    /* 0 = tpool_default_threads() */
+  int k;               /* classes, 2..8; default 3 */
+  double beta;         /* Potts weight: the log-prior cost of one 6-neighbour with another label,
+                          >= 0; default 0.8 */
+  double bias_fwhm_mm; /* the bias field's smoothness: FWHM (mm) of its Gaussian low-pass; 0 = no
+                          field; default 20 */
+  int max_iter;        /* EM iterations (sweeps, means/variances, field), >= 1; default 20 */
+  int sweeps;          /* mean-field sweeps per EM iteration, >= 1; default 2 */
+  int pooled_var;      /* 1 = one variance for all classes (the noise's; default), 0 = one each */
+  double tol;          /* stop when at most tol of the domain changed label in an iteration;
+                          default 1e-3 */
+  int nthreads;        /* 0 = tpool_default_threads() */
 };
 
 void mrf_params_default(struct mrf_params *p);
@@ -20,7 +29,11 @@ void mrf_params_default(struct mrf_params *p);
 struct mrf_result {
   int k;
   double centre[8];   /* class means (bias-corrected), increasing */
-  int iterations;
+  double sd[8];       /* class standard deviations, in centre's order */
+  double bias_min, bias_max; /* the field's range over the domain (1 = none; mean 1) */
+  int iterations;     /* EM iterations run */
+  int converged;      /* 1 = stopped by tol, 0 = by max_iter */
+  double changed;     /* fraction of the domain that changed label in the last iteration */
 };
 
 /* Classifies img's voxels inside domain (borrowed; NULL = all; non-zero = in). *out gets img's

@@ -63,6 +63,8 @@ def vtk_read(reader_class, path):
 
 def polys(pd):
     """points and triangles of a vtkPolyData"""
+    if not check(pd.GetPoints() is not None and pd.GetPolys() is not None, "the file holds points and polygons"):
+        return np.zeros((0, 3)), np.zeros((0, 3), int)
     pts = ns.vtk_to_numpy(pd.GetPoints().GetData())
     c = pd.GetPolys()
     offs = ns.vtk_to_numpy(c.GetOffsetsArray())
@@ -110,8 +112,11 @@ def check_stl(stl, v, f):
     if len(st) == len(f):
         check(np.array_equal(sp[st], v[f].astype(np.float32)),
               "STL: every triangle's corners are the reference's, as float32, in its order")
-    ms = meshio.read(stl)
-    check(sum(len(c.data) for c in ms.cells) == len(f), "meshio reads the STL's %d triangles" % len(f))
+    try:
+        n = sum(len(c.data) for c in meshio.read(stl).cells)
+    except Exception as e:  # meshio raises its own errors and numpy's on a file that is not STL
+        n = "none: %s" % e
+    check(n == len(f), "meshio reads the STL's %d triangles (%s)" % (len(f), n))
     return sp, st
 
 
@@ -120,7 +125,7 @@ def check_vtp(vtp):
     rv = vtk_read(vtk.vtkXMLPolyDataReader, vtp)
     pd = rv.GetOutput()
     vp, vt = polys(pd)
-    check(pd.GetPoints().GetDataType() == vtk.VTK_DOUBLE, "VTP points are Float64")
+    check(pd.GetPoints() is not None and pd.GetPoints().GetDataType() == vtk.VTK_DOUBLE, "VTP points are Float64")
     # Slicer's reader takes the FieldData string array SPACE of a .vtp/.vtu
     check(field_string(pd, "SPACE") == "LPS" and field_string(pd, "UNITS") == "mm",
           "VTP FieldData: SPACE=%r UNITS=%r" % (field_string(pd, "SPACE"), field_string(pd, "UNITS")))
@@ -236,6 +241,8 @@ def main():
         stl_s = check_stl(paths["stl"], *vtp_s)
         check(len(vtp_s[1]) == fig["surface_triangles"], "the VTP holds the %d triangles meshed" %
               fig["surface_triangles"])
+        if failures:  # the landmark needs the files read
+            sys.exit("%d failed" % len(failures))
 
         im = nib.load(mask)
         d = np.asarray(im.dataobj)

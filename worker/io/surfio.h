@@ -27,9 +27,10 @@ enum surfio_format { SURFIO_UNKNOWN = -1, SURFIO_OFF, SURFIO_STL, SURFIO_VTP };
  * character: "dir/.stl" has none), or SURFIO_UNKNOWN. */
 enum surfio_format surfio_format(const char *path);
 
-/* Writes s to path in the format of its ending. Returns 0, TP_EINVAL (an unknown ending: err
- * names the endings taken; nothing is written; or a triangle index out of range), TP_ENOMEM or
- * TP_EIO (err says why; a partly written file is removed). */
+/* Writes s (borrowed) to path in the format of its ending. Returns 0, TP_EINVAL (an unknown
+ * ending: err names the endings taken; or a triangle index out of range; nothing is written),
+ * TP_ENOMEM, TP_ENOTSUP (a big-endian host, VTP) or TP_EIO (err says why; a partly written file
+ * is removed). */
 int surfio_write(const char *path, const struct surface *s, char *err, size_t errlen);
 
 #endif

@@ -67,7 +67,11 @@ grep -q "holds 2 series" "$TP_TMP/err" || tp_fail "two series not listed: $(cat 
 for d in 02_Ax_fMRI_FF_I11.1_S15.9 06_Ax_fMRI_HF_I11.1_S15.9; do
   uid=$(tp_dcm_tag "$(find -L "$GE/$d" -type f | head -n1)" 0020,000e)
   n=$(find -L "$GE/$d" -type f | wc -l)
-  grep -q "$uid ([A-Z]*, [^,]*, $n files)" "$TP_TMP/err" || tp_fail "series $uid ($n files) not listed: $(cat "$TP_TMP/err")"
+  num=$(tp_dcm_tag "$(find -L "$GE/$d" -type f | head -n1)" 0020,0011)
+  desc=$(tp_dcm_tag "$(find -L "$GE/$d" -type f | head -n1)" 0008,103e)
+  # each series by its UID, number and description (what a user recognises), modality, type, files
+  grep -q "$uid (series $num, \"$desc\", [A-Z]*, [^,]*, $n files)" "$TP_TMP/err" ||
+    tp_fail "series $uid (series $num \"$desc\", $n files) not listed: $(cat "$TP_TMP/err")"
 done
 "$W" volume "$TP_TMP/two" --series="$uid" -o "$TP_TMP/two.nii" -q > "$TP_TMP/two.json" || tp_fail "--series $uid: exit $?"
 "$W" volume "$GE/06_Ax_fMRI_HF_I11.1_S15.9" -o "$TP_TMP/one.nii" -q > /dev/null || tp_fail "volume of one series"

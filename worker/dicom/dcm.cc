@@ -69,7 +69,8 @@ struct dict_entry {
 const dict_entry kDict[] = {
   {0x0008, 0x0008, EVR_CS, "ImageType"}, {0x0008, 0x0016, EVR_UI, "SOPClassUID"},
   {0x0008, 0x0018, EVR_UI, "SOPInstanceUID"}, {0x0008, 0x0060, EVR_CS, "Modality"},
-  {0x0008, 0x0070, EVR_LO, "Manufacturer"},
+  {0x0008, 0x0070, EVR_LO, "Manufacturer"}, {0x0008, 0x103E, EVR_LO, "SeriesDescription"},
+  {0x0020, 0x0011, EVR_IS, "SeriesNumber"},
   {0x0008, 0x2111, EVR_ST, "DerivationDescription"}, {0x0008, 0x9215, EVR_SQ, "DerivationCodeSequence"},
   {0x0018, 0x0050, EVR_DS, "SliceThickness"}, {0x0018, 0x0086, EVR_IS, "EchoNumbers"},
   {0x0018, 0x0088, EVR_DS, "SpacingBetweenSlices"}, {0x0020, 0x000D, EVR_UI, "StudyInstanceUID"},
@@ -369,6 +370,7 @@ int read_attributes(DcmDataset *ds, struct dcm_file *f, bool pixels_located, cha
   get_str(top, DCM_StudyInstanceUID, f->study_uid, sizeof f->study_uid);
   get_str(top, DCM_FrameOfReferenceUID, f->for_uid, sizeof f->for_uid);
   get_str(top, DCM_Modality, f->modality, sizeof f->modality);
+  get_str(top, DCM_SeriesDescription, f->series_description, sizeof f->series_description);
   get_str(top, DCM_ImageType, f->image_type, sizeof f->image_type);
   get_str(top, DCM_PhotometricInterpretation, f->photometric, sizeof f->photometric);
   DcmXfer xf(ds->getOriginalXfer());
@@ -405,6 +407,7 @@ int read_attributes(DcmDataset *ds, struct dcm_file *f, bool pixels_located, cha
     f->window_width = ww;
   }
   f->instance_number = get_int(top, DCM_InstanceNumber, DCM_NONE);
+  f->series_number = get_int(top, DCM_SeriesNumber, DCM_NONE);
   f->echo_number = get_int(top, DCM_EchoNumbers, DCM_NONE);
   f->acquisition_number = get_int(top, DCM_AcquisitionNumber, DCM_NONE);
   f->temporal_position = get_int(top, DCM_TemporalPositionIdentifier, DCM_NONE);

@@ -32,6 +32,8 @@ struct dcm_file {
   char for_uid[68];        /* FrameOfReferenceUID */
   char tsuid[68];          /* transfer syntax of the file as read */
   char modality[20];       /* Modality, e.g. "CT" */
+  char series_description[68]; /* SeriesDescription ("" when absent) */
+  int series_number;       /* SeriesNumber or DCM_NONE */
   char image_type[96];     /* ImageType values joined with '\\' */
   char photometric[20];    /* PhotometricInterpretation, e.g. "MONOCHROME2" */
   int rows, cols;          /* Rows, Columns of one frame */

@@ -592,10 +592,14 @@ static int list_series(struct load *L)
     }
     if (!first) continue;
     nser++;
-    if (k + 200 < errlen && shown < 16) {
-      k += (size_t)snprintf(err + k, errlen - k, "%s%s (%s, %s, %d file%s)", shown ? "; " : "",
-                            h->series_uid[0] ? h->series_uid : "(no SeriesInstanceUID)", h->modality[0] ? h->modality : "?",
-                            h->image_type[0] ? h->image_type : "no ImageType", count, count == 1 ? "" : "s");
+    if (k + 300 < errlen && shown < 16) {
+      char num[24] = "", desc[80] = "";
+      if (h->series_number != DCM_NONE) snprintf(num, sizeof num, "series %d, ", h->series_number);
+      if (h->series_description[0]) snprintf(desc, sizeof desc, "\"%s\", ", h->series_description);
+      k += (size_t)snprintf(err + k, errlen - k, "%s%s (%s%s%s, %s, %d file%s)", shown ? "; " : "",
+                            h->series_uid[0] ? h->series_uid : "(no SeriesInstanceUID)", num, desc,
+                            h->modality[0] ? h->modality : "?", h->image_type[0] ? h->image_type : "no ImageType", count,
+                            count == 1 ? "" : "s");
       shown++;
     }
   }

@@ -1505,6 +1505,7 @@ components:
         job_id: {type: integer, nullable: true, description: the active job, else the newest}
         reason: {type: string, description: why the last job failed (state failed)}
         report: {type: string, pattern: '^/api/v1/series/[0-9.]+/report\?profile=[a-z-]+$', description: "with a result (ready, stale)"}
+        degraded: {type: boolean, description: "with a result (ready, stale): its mesh is degraded, dihedral angles outside [18, 160] degrees or a quality stage that fell back; the report says why"}
     SeriesDetail:
       type: object
       additionalProperties: false

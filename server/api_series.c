@@ -169,7 +169,7 @@ static cJSON *geometry_json(const struct api_series_geom *g)
 
 /* ---- the results' states ---- */
 
-/* {"profile": {"state", "job_id", "reason"?, "report"?}} for every profile; NULL on a lookup
+/* {"profile": {"state", "job_id", "reason"?, "degraded"?, "report"?}} for every profile; NULL on a lookup
  * error (*rc set) or out of memory. */
 static cJSON *results_json(const struct http_req *req, const char *uid, int *rc)
 {
@@ -195,6 +195,8 @@ static cJSON *results_json(const struct http_req *req, const char *uid, int *rc)
     if (!sc->has_result[i] && job && job->state == JOBQ_FAILED)
       cJSON_AddStringToObject(p, "reason", job->reason[0] ? job->reason : "no reason recorded");
     if (sc->has_result[i]) {
+      /* a mesh outside the quality bar is served, never silently: its report says why */
+      cJSON_AddBoolToObject(p, "degraded", sc->result[i].degraded != 0);
       snprintf(buf, sizeof buf, "/api/v1/series/%s/report?profile=%s", uid, profiles[i]);
       cJSON_AddStringToObject(p, "report", buf);
     }

@@ -6,9 +6,11 @@
  * mesh: nii_read_mask, then pipe_mesh (pipe.h: mc_extract -> surf_check -> remesh to --edge-mm
  * within 0.45 voxel of it -> surf_check -> cdt_mesh_surface -> tetmesh_check (positive,
  * conforming, closed boundary, volume equal to the surface's to 1e-9) -> vtu_write). A mesh that
- * fails a check is not written; one whose quality stage fell back is written and reported as
- * "degraded" (with "degraded_reason", and a line on stderr). One JSON line of figures goes to
- * stdout. Coordinates are LPS mm. */
+ * fails a check is not written; one whose quality stage fell back, or whose dihedral angles leave
+ * the quality bar (pipe.h: [18, 160] degrees), is written and reported as "degraded" (with
+ * "degraded_reason", a line on stderr, and exit status TP_EDEGRADED unless --allow-degraded).
+ * One JSON line of figures goes to stdout. Coordinates are LPS mm. meshinfo says degraded too
+ * (a line, and "degraded" in its JSON), but a degraded mesh is still a valid one. */
 #include <cjson/cJSON.h>
 #include <math.h>
 #include <stdarg.h>
@@ -19,6 +21,7 @@
 
 #include "clock.h"
 #include "cdt.h"
+#include "clean.h"
 #include "cli.h"
 #include "cmd.h"
 #include "nii.h"
@@ -30,7 +33,10 @@
 #include "tp_err.h"
 #include "vtu.h"
 
-enum { M_OUT = 256, M_LABEL, M_EDGE, M_RADIUS_EDGE, M_MIN_DIH, M_MAX_STEINER, M_SURFACE_OUT };
+enum {
+  M_OUT = 256, M_LABEL, M_EDGE, M_RADIUS_EDGE, M_MIN_DIH, M_MAX_STEINER, M_SURFACE_OUT, M_ALLOW_DEGRADED, M_PROFILE,
+  M_NO_CLEAN, M_MIN_COMP, M_CLOSE, M_OPEN, M_MAX_PIECE, M_NO_FILL
+};
 
 static const struct cli_opt mesh_opts_table[] = {
   {M_OUT, "output", 'o', "OUT.vtu", "the tetrahedral mesh (VTK XML unstructured grid)", 1},
@@ -42,6 +48,16 @@ static const struct cli_opt mesh_opts_table[] = {
   {M_MAX_STEINER, "max-steiner", 0, "N", "cap on added points (default 20 x surface vertices); a quality\n"
                                         "stage that reaches it leaves the mesh without it (\"degraded\")", 0},
   {M_SURFACE_OUT, "surface-out", 0, "S.off[.gz]", "also write the surface that was meshed (OFF; .gz compresses)", 0},
+  {M_PROFILE, "profile", 0, "P", "the mask cleaning's thresholds of profile P (mr-brain, ct-bone, ct-organ,\n"
+                                 "generic; default generic)", 0},
+  {M_NO_CLEAN, "no-clean", 0, NULL, "mesh the mask as it is (no cleaning; one region, the label or 1)", 0},
+  {M_MIN_COMP, "min-component-mm3", 0, "V", "cleaning: remove components smaller than V mm^3", 0},
+  {M_CLOSE, "close-mm", 0, "R", "cleaning: closing radius (its pieces that close handles are added; 0 off)", 0},
+  {M_OPEN, "open-mm", 0, "R", "cleaning: opening radius (its pieces that cut handles are cut; 0 off)", 0},
+  {M_MAX_PIECE, "max-piece-mm3", 0, "V", "cleaning: the largest piece the closing may add or the opening cut", 0},
+  {M_NO_FILL, "no-fill", 0, NULL, "cleaning: keep cavities (background enclosed by the mask)", 0},
+  {M_ALLOW_DEGRADED, "allow-degraded", 0, NULL, "exit 0 for a degraded mesh (dihedral angles outside [18, 160]\n"
+                                               "degrees, or a quality stage that fell back); without it 106", 0},
   {0, NULL, 0, NULL, NULL, 0},
 };
 
@@ -57,7 +73,11 @@ int cmd_mesh(int argc, char **argv)
   double v;
   struct pipe_mesh_opts o;
   struct cli c;
-  int id;
+  int id, allow_degraded = 0, no_clean = 0;
+  /* the profile's thresholds first, the single ones over them whatever the order given */
+  double min_comp = -1, close_mm = -1, open_mm = -1, max_piece = -1;
+  int no_fill = 0;
+  enum seg_profile prof = SEG_GENERIC;
   pipe_mesh_opts_default(&o);
   cli_init(&c, &mesh_cmd, argc, argv);
   while ((id = cli_next(&c)) > 0) {
@@ -82,10 +102,35 @@ int cmd_mesh(int argc, char **argv)
       if (cli_int(c.val, 1, 1000000000L, &o.cdt.max_steiner)) return cli_bad_value(&c, "an integer >= 1");
       break;
     case M_SURFACE_OUT: o.surface_out = c.val; break;
+    case M_ALLOW_DEGRADED: allow_degraded = 1; break;
+    case M_PROFILE:
+      if (seg_parse_profile(c.val, &prof)) return cli_bad_value(&c, "mr-brain, ct-bone, ct-organ or generic");
+      break;
+    case M_NO_CLEAN: no_clean = 1; break;
+    case M_MIN_COMP:
+      if (cli_num(c.val, 0, 1e9, &min_comp)) return cli_bad_value(&c, "0..1e9 mm^3");
+      break;
+    case M_CLOSE:
+      if (cli_num(c.val, 0, 50, &close_mm)) return cli_bad_value(&c, "0..50 mm");
+      break;
+    case M_OPEN:
+      if (cli_num(c.val, 0, 50, &open_mm)) return cli_bad_value(&c, "0..50 mm");
+      break;
+    case M_MAX_PIECE:
+      if (cli_num(c.val, 0, 1e9, &max_piece)) return cli_bad_value(&c, "0..1e9 mm^3");
+      break;
+    case M_NO_FILL: no_fill = 1; break;
     default: break;
     }
   }
   if (id == CLI_EXIT) return c.status;
+  clean_opts_profile(prof, &o.clean);
+  if (min_comp >= 0) o.clean.min_component_mm3 = min_comp;
+  if (close_mm >= 0) o.clean.close_mm = close_mm;
+  if (open_mm >= 0) o.clean.open_mm = open_mm;
+  if (max_piece >= 0) o.clean.max_piece_mm3 = max_piece;
+  if (no_fill) o.clean.fill_cavities = 0;
+  if (no_clean) o.clean.enabled = 0;
   if (c.nops != 1) return cli_usage_error(&c, "one MASK expected (%d given)", c.nops);
   if (!o.out_path) return cli_usage_error(&c, "-o OUT.vtu is required");
   const char *in = c.ops[0];
@@ -116,6 +161,13 @@ int cmd_mesh(int argc, char **argv)
     char msg[480];
     snprintf(msg, sizeof msg, "degraded: %s", r.tetra.reason);
     cli_progress_warn(&pr, "tetrahedra", msg);
+    if (!allow_degraded) {
+      /* the mesh is written (a complete, valid mesh), but a script must not take it for one
+       * that meets the bar */
+      fprintf(stderr, "tetrapacs-worker mesh: %s: %s written but degraded (--allow-degraded accepts it)\n",
+              tp_strerror(TP_EDEGRADED), o.out_path);
+      return tp_err_exit(TP_EDEGRADED);
+    }
   }
   return 0;
 }
@@ -301,6 +353,11 @@ int cmd_meshinfo(int argc, char **argv)
   if (surfp) input_surface(surfp, &r, brc, &b, &in_s, &sc);
   int surf_ok = !surfp || (sc.read_ok && sc.volume_ok && sc.boundary_ok);
   int all = !crc && !brc && vol_ok && dih_ok && surf_ok;
+  /* quality is not validity: a valid mesh outside the bar is still valid, but said degraded */
+  char dreason[200] = "";
+  int floor_low = 0;
+  int degraded = m.nt > 0 && !r.bad_index &&
+                 pipe_quality_bar(r.min_dihedral, r.max_dihedral, dreason, sizeof dreason, &floor_low);
   long nb = 0;
   for (int v = 0; v < m.nv; v++) nb += m.boundary[v] != 0;
   if (text) {
@@ -324,7 +381,10 @@ int cmd_meshinfo(int argc, char **argv)
     if (stored)
       printf("  %s stored min_dihedral matches a recomputation (max difference %.2e)\n", mark(dih_ok), maxdiff);
     if (surfp) print_surface(surfp, &sc);
-    printf("result: %s\n", all ? "valid" : "INVALID");
+    if (degraded) printf("quality: DEGRADED: %s\n", dreason);
+    else if (m.nt > 0 && !r.bad_index)
+      printf("quality: dihedral angles within the quality bar [%g, %g]\n", PIPE_BAR_MIN_DIHEDRAL, PIPE_BAR_MAX_DIHEDRAL);
+    printf("result: %s\n", all ? (degraded ? "valid, DEGRADED" : "valid") : "INVALID");
   } else {
     j = cJSON_CreateObject();
     if (!j) {
@@ -334,6 +394,13 @@ int cmd_meshinfo(int argc, char **argv)
     cJSON_AddStringToObject(j, "command", "meshinfo");
     cJSON_AddStringToObject(j, "mesh", in);
     cJSON_AddBoolToObject(j, "valid", all);
+    cJSON_AddBoolToObject(j, "degraded", degraded);
+    if (degraded) cJSON_AddStringToObject(j, "degraded_reason", dreason);
+    cJSON *qb = cJSON_AddObjectToObject(j, "quality_bar");
+    cJSON_AddNumberToObject(qb, "min_dihedral", PIPE_BAR_MIN_DIHEDRAL);
+    cJSON_AddNumberToObject(qb, "max_dihedral", PIPE_BAR_MAX_DIHEDRAL);
+    cJSON_AddNumberToObject(qb, "floor_min_dihedral", PIPE_FLOOR_MIN_DIHEDRAL);
+    cJSON_AddBoolToObject(qb, "below_floor", floor_low);
     cJSON_AddStringToObject(j, "frame", "LPS mm");
     cJSON_AddNumberToObject(j, "points", m.nv);
     cJSON_AddNumberToObject(j, "boundary_points", (double)nb);

@@ -143,6 +143,10 @@ static cJSON *figures(const struct run *r, const char *stage)
     cJSON_AddNumberToObject(f, "triangles", r->mesh->mc_triangles);
     cJSON_AddNumberToObject(f, "components", r->mesh->surface.components);
     cJSON_AddNumberToObject(f, "genus", r->mesh->surface.genus);
+    if (r->mesh->clean.ran) { /* the mask's topology before its cleaning */
+      cJSON_AddNumberToObject(f, "components_before_clean", r->mesh->clean.components_before);
+      cJSON_AddNumberToObject(f, "genus_before_clean", r->mesh->clean.genus_before);
+    }
   } else if (!strcmp(stage, "remesh")) {
     cJSON_AddNumberToObject(f, "triangles", r->mesh->surface.nt);
     cJSON_AddNumberToObject(f, "edge_mm", r->mesh->edge_mm);
@@ -182,9 +186,14 @@ static void on_progress(void *ctx, const char *stage, double frac)
     emit(r, &ev, fig);
     cJSON_Delete(fig);
     if (r->timings) cJSON_AddNumberToObject(r->timings, stage, secs);
-    if (!strcmp(stage, "tetrahedra") && r->mesh && r->mesh->tetra.degraded) {
+    /* degraded, said where it is found: the quality stage's fallback after "tetrahedra", the
+     * quality bar after "check" */
+    const char *why = NULL;
+    if (r->mesh && !strcmp(stage, "tetrahedra") && r->mesh->tetra.degraded) why = r->mesh->tetra.reason;
+    if (r->mesh && !strcmp(stage, "check") && r->mesh->tetra.below_bar) why = r->mesh->tetra.bar_reason;
+    if (why) {
       ev_init(&ev, r, WEV_WARNING, stage);
-      snprintf(ev.message, sizeof ev.message, "degraded: %s", r->mesh->tetra.reason);
+      snprintf(ev.message, sizeof ev.message, "degraded: %s", why);
       emit(r, &ev, NULL);
       fprintf(stderr, "tetrapacs-worker run: job %lld: %s\n", (long long)r->job, ev.message);
     }
@@ -282,6 +291,7 @@ static cJSON *params_used(const struct seg_opts *s, const struct pipe_mesh_opts 
     cJSON_AddNumberToObject(q, "radius_edge", m->cdt.radius_edge);
     cJSON_AddNumberToObject(q, "min_dihedral", m->cdt.min_dihedral);
     cJSON_AddNumberToObject(q, "max_steiner", m->cdt.max_steiner); /* 0: 20 x surface vertices */
+    cJSON_AddBoolToObject(q, "clean", m->clean.enabled); /* the profile's thresholds (clean.h) */
   }
   return o;
 }
@@ -661,6 +671,7 @@ int cmd_run(int argc, char **argv)
   so.progress = (struct pipe_progress){on_progress, &R};
   struct pipe_mesh_opts mo;
   pipe_mesh_opts_default(&mo);
+  clean_opts_profile(so.seg.profile, &mo.clean); /* the offline `mesh --profile P`'s cleaning */
   mesh_opts_from(&js, &mo);
   mo.progress = so.progress;
 

@@ -6,7 +6,8 @@
  * tells the progress callback at each stage's start and end. mesh hands its surface to tetra,
  * the one tail from a surface to a checked, written mesh (cdt -> region labels -> tetmesh_check
  * and the volume against the surface's -> VTU). A quality fallback of cdt (cdt_stats.
- * quality_fallback) is copied to report.degraded with its reason: the callers print it. */
+ * quality_fallback) is copied to report.degraded with its reason, and so (for mesh, quality_bar)
+ * are dihedral angles outside the quality bar: the callers print it. */
 #include "pipe.h"
 
 #include <cjson/cJSON.h>
@@ -250,6 +251,18 @@ int pipe_write_vtu(const char *path, const struct tetmesh *m, char *err, size_t 
   return rc;
 }
 
+int pipe_quality_bar(double min_dih, double max_dih, char *reason, size_t len, int *below_floor)
+{
+  int low = !(min_dih >= PIPE_BAR_MIN_DIHEDRAL), high = !(max_dih <= PIPE_BAR_MAX_DIHEDRAL);
+  if (below_floor) *below_floor = !(min_dih >= PIPE_FLOOR_MIN_DIHEDRAL);
+  if (!low && !high) return 0;
+  if (reason)
+    snprintf(reason, len, "dihedral angles %.2f..%.2f degrees leave the quality bar [%g, %g]%s", min_dih, max_dih,
+             PIPE_BAR_MIN_DIHEDRAL, PIPE_BAR_MAX_DIHEDRAL,
+             !(min_dih >= PIPE_FLOOR_MIN_DIHEDRAL) ? " (the smallest below the 15-degree floor)" : "");
+  return 1;
+}
+
 int pipe_tetra(struct surface *s, const struct pipe_tetra_opts *o, struct tetmesh *out,
                struct pipe_tetra_report *r, char *err, size_t errlen)
 {
@@ -268,6 +281,17 @@ int pipe_tetra(struct surface *s, const struct pipe_tetra_opts *o, struct tetmes
   tell(&o->progress, "tetrahedra", 0);
   if ((rc = cdt_mesh_surface(s, &o->cdt, &tm, &r->cdt, err, errlen))) goto fail;
   for (int t = 0; o->region > 0 && t < tm.nt && tm.region; t++) tm.region[t] = o->region;
+  if (o->regions && tm.region) {
+    double inv[4][4];
+    if (vol_mat_invert(inv, o->regions->ijk_to_lps)) {
+      rc = tp_fail(err, errlen, TP_EINVAL, "region grid: singular geometry");
+      goto fail;
+    }
+    if ((rc = tetmesh_regions(&tm, o->regions->data, o->regions->dim, inv, NULL))) {
+      tp_fail(err, errlen, rc, "region labels: out of memory");
+      goto fail;
+    }
+  }
   r->vertices = tm.nv;
   r->tets = tm.nt;
   if (r->cdt.quality_fallback) {
@@ -289,6 +313,13 @@ int pipe_tetra(struct surface *s, const struct pipe_tetra_opts *o, struct tetmes
       goto fail;
     }
     r->checked = 1;
+    const char *why = r->bar_reason;
+    if (o->quality_bar && (r->below_bar = pipe_quality_bar(r->check.min_dihedral, r->check.max_dihedral, r->bar_reason,
+                                                           sizeof r->bar_reason, &r->below_floor))) {
+      size_t n = strlen(r->reason);
+      snprintf(r->reason + n, sizeof r->reason - n, "%s%s", n ? "; " : "", why);
+      r->degraded = 1;
+    }
     r->t_check = clock_now() - t2;
     tell(&o->progress, "check", 1);
   }
@@ -314,6 +345,7 @@ void pipe_mesh_opts_default(struct pipe_mesh_opts *o)
   memset(o, 0, sizeof *o);
   o->edge_mm = -1;
   cdt_opts_default(&o->cdt);
+  clean_opts_profile(SEG_GENERIC, &o->clean);
 }
 
 int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetmesh *out,
@@ -321,7 +353,9 @@ int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetme
 {
   struct surface mc = {0}, rs = {0};
   struct surface *s = &mc;
-  int rc;
+  struct mask cm = {0};
+  const struct mask *src = m;
+  int rc, label = o->label;
   memset(r, 0, sizeof *r);
   r->label = o->label;
   vol_spacing(m->ijk_to_lps, r->voxel_mm);
@@ -329,7 +363,12 @@ int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetme
   r->edge_mm = o->edge_mm < 0 ? 2 * vox : o->edge_mm;
   double t0 = clock_now();
   tell(&o->progress, "surface", 0);
-  if ((rc = mc_extract(m, o->label, &mc, err, errlen))) goto fail;
+  if (o->clean.enabled) {
+    if ((rc = clean_mask(m, o->label, &o->clean, &cm, &r->clean, err, errlen))) goto fail;
+    src = &cm;
+    label = 0;
+  }
+  if ((rc = mc_extract(src, label, &mc, err, errlen))) goto fail;
   if ((rc = surf_check(&mc, &r->surface, err, errlen))) goto fail;
   r->mc_triangles = mc.nt;
   double t1 = clock_now();
@@ -358,11 +397,22 @@ int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetme
   to.cdt = o->cdt;
   to.orient = 0; /* surf_check above: marching tetrahedra's surface faces outward by construction */
   to.check = 1;
-  to.region = o->label ? o->label : 1;
+  to.quality_bar = 1;
+  to.region = o->clean.enabled ? 0 : o->label ? o->label : 1;
+  to.regions = o->clean.enabled ? &cm : NULL;
   to.out_path = o->out_path;
   to.progress = o->progress;
-  rc = pipe_tetra(s, &to, out, &r->tetra, err, errlen);
+  struct tetmesh tm = {0};
+  rc = pipe_tetra(s, &to, &tm, &r->tetra, err, errlen);
+  if (!rc) {
+    uint8_t seen[256] = {0};
+    for (int t = 0; t < tm.nt; t++) seen[tm.region[t] & 255] = 1;
+    for (int l = 0; l < 256; l++) r->regions += seen[l];
+    if (out) *out = tm;
+    else tetmesh_free(&tm);
+  }
 fail:
+  mask_free(&cm);
   surface_free(&rs);
   surface_free(&mc);
   return rc;
@@ -462,6 +512,35 @@ int pipe_mesh_json(cJSON *o, const struct pipe_mesh_report *r)
   cJSON_AddNumberToObject(o, "surface_vertices", r->surface.nv);
   cJSON_AddNumberToObject(o, "components", r->surface.components);
   cJSON_AddNumberToObject(o, "genus", r->surface.genus);
+  cJSON_AddNumberToObject(o, "regions", r->regions);
+  const struct clean_report *c = &r->clean;
+  cJSON *cl = cJSON_AddObjectToObject(o, "clean");
+  cJSON_AddBoolToObject(cl, "ran", c->ran);
+  if (c->ran) {
+    cJSON_AddNumberToObject(cl, "min_component_mm3", c->used.min_component_mm3);
+    cJSON_AddBoolToObject(cl, "fill_cavities", c->used.fill_cavities);
+    cJSON_AddNumberToObject(cl, "close_mm", c->used.close_mm);
+    cJSON_AddNumberToObject(cl, "open_mm", c->used.open_mm);
+    cJSON_AddNumberToObject(cl, "max_piece_mm3", c->used.max_piece_mm3);
+    cJSON_AddNumberToObject(cl, "components_before", c->components_before);
+    cJSON_AddNumberToObject(cl, "components_after", c->components_after);
+    cJSON_AddNumberToObject(cl, "genus_before", c->genus_before);
+    cJSON_AddNumberToObject(cl, "genus_after", c->genus_after);
+    cJSON_AddNumberToObject(cl, "cavities_before", c->cavities_before);
+    cJSON_AddNumberToObject(cl, "cavities_after", c->cavities_after);
+    cJSON_AddNumberToObject(cl, "voxels_before", (double)c->voxels_before);
+    cJSON_AddNumberToObject(cl, "voxels_after", (double)c->voxels_after);
+    cJSON_AddNumberToObject(cl, "small_removed", c->small_removed);
+    cJSON_AddNumberToObject(cl, "small_voxels", (double)c->small_voxels);
+    cJSON_AddNumberToObject(cl, "cavity_voxels", (double)c->cavity_voxels);
+    cJSON_AddNumberToObject(cl, "closed_pieces", c->closed_pieces);
+    cJSON_AddNumberToObject(cl, "closed_voxels", (double)c->closed_voxels);
+    cJSON_AddNumberToObject(cl, "opened_pieces", c->opened_pieces);
+    cJSON_AddNumberToObject(cl, "opened_voxels", (double)c->opened_voxels);
+    cJSON_AddNumberToObject(cl, "regions", c->regions);
+    cJSON_AddNumberToObject(cl, "regions_merged", c->regions_merged);
+    cJSON_AddNumberToObject(cl, "seconds", c->seconds);
+  }
   cJSON_AddNumberToObject(o, "edge_mm", r->edge_mm);
   cJSON *m = cJSON_AddObjectToObject(o, "remesh");
   cJSON_AddNumberToObject(m, "splits", (double)r->remesh.splits);
@@ -485,6 +564,12 @@ int pipe_mesh_json(cJSON *o, const struct pipe_mesh_report *r)
   cJSON_AddNumberToObject(o, "t_tetra", t->t_tetra);
   cJSON_AddNumberToObject(o, "t_check_write", t->t_check + t->t_write);
   add_degraded(o, t->degraded, t->reason);
+  cJSON *b = cJSON_AddObjectToObject(o, "quality_bar");
+  cJSON_AddNumberToObject(b, "min_dihedral", PIPE_BAR_MIN_DIHEDRAL);
+  cJSON_AddNumberToObject(b, "max_dihedral", PIPE_BAR_MAX_DIHEDRAL);
+  cJSON_AddNumberToObject(b, "floor_min_dihedral", PIPE_FLOOR_MIN_DIHEDRAL);
+  cJSON_AddBoolToObject(b, "met", !t->below_bar);
+  cJSON_AddBoolToObject(b, "below_floor", t->below_floor);
   return 0;
 }
 

@@ -21,6 +21,7 @@
 #include <stddef.h>
 
 #include "cdt.h"
+#include "clean.h"
 #include "prep.h"
 #include "remesh.h"
 #include "seg.h"
@@ -105,6 +106,10 @@ struct pipe_tetra_opts {
                                   components outward); 0: the caller checked it */
   int check;                   /* 1: tetmesh_check and the mesh's volume against the surface's */
   int region;                  /* > 0: every tetrahedron's region label; 0: cdt's (1) */
+  const struct mask *regions;  /* non-NULL: each connected part of the mesh labelled from this
+                                  grid (tetmesh_regions), instead of region */
+  int quality_bar;             /* 1 (with check): a mesh whose dihedral angles leave
+                                  [PIPE_BAR_MIN_DIHEDRAL, PIPE_BAR_MAX_DIHEDRAL] is degraded */
   const char *out_path;        /* VTU to write, NULL: none */
   struct pipe_progress progress;
 };
@@ -116,7 +121,10 @@ struct pipe_tetra_report {
   struct tetmesh_report check;
   double surface_volume;       /* mm^3 */
   int vertices, tets;
-  int degraded;                /* 1: the quality stage failed, the mesh is recovery-only */
+  int degraded;                /* 1: the quality stage failed (the mesh is recovery-only), or
+                                  with quality_bar the angles leave the bar */
+  int below_bar, below_floor;  /* the angles leave the bar; the smallest is below the floor */
+  char bar_reason[200];        /* the bar's part of reason, when below_bar */
   char reason[400];            /* why, when degraded */
   double t_orient, t_tetra, t_check, t_write;
 };
@@ -128,12 +136,26 @@ void pipe_tetra_opts_default(struct pipe_tetra_opts *o);
 int pipe_tetra(struct surface *s, const struct pipe_tetra_opts *o, struct tetmesh *out,
                struct pipe_tetra_report *r, char *err, size_t errlen);
 
+/* The quality bar of a mesh of a mask: every dihedral angle within [18, 160] degrees (18 is the
+ * bound TetGen's -q states), 15 the floor below which the reason says the mesh is far off it. A
+ * mesh outside the bar is still a valid mesh (meshinfo's checks), but never silently: it is
+ * "degraded" in mesh's JSON, exit status, meshinfo and the job's result. */
+#define PIPE_BAR_MIN_DIHEDRAL 18.0
+#define PIPE_BAR_MAX_DIHEDRAL 160.0
+#define PIPE_FLOOR_MIN_DIHEDRAL 15.0
+
+/* Whether the range [min_dih, max_dih] (degrees) leaves the bar; if so, reason (may be NULL)
+ * gets a sentence saying by how much, and *below_floor (may be NULL) whether min_dih < 15. */
+int pipe_quality_bar(double min_dih, double max_dih, char *reason, size_t len, int *below_floor);
+
 /* ---- mesh: label mask -> surface -> remeshed surface -> tetrahedral mesh ---- */
 
 struct pipe_mesh_opts {
   int label;                   /* the voxels equal to label; 0: every non-zero voxel */
   double edge_mm;              /* remeshing target; < 0: 2 x the smallest voxel spacing; 0: the
                                   marching-tetrahedra surface as it is */
+  struct clean_opts clean;     /* the mask's cleaning (clean.h), default the generic profile's;
+                                  enabled: the regions are the kept components, 1 the largest */
   struct cdt_opts cdt;         /* cdt_opts_default */
   const char *surface_out;     /* OFF of the surface that was meshed, NULL: none */
   const char *out_path;        /* VTU to write, NULL: none */
@@ -144,6 +166,8 @@ struct pipe_mesh_report {
   int label;
   double voxel_mm[3];
   double edge_mm;              /* used (0: not remeshed) */
+  struct clean_report clean;   /* the cleaning (clean.ran 0 when it was off) */
+  int regions;                 /* distinct region ids in the mesh */
   int mc_triangles;            /* marching tetrahedra's surface */
   struct surf_report surface;  /* the surface that was meshed */
   struct remesh_stats remesh;
@@ -151,8 +175,10 @@ struct pipe_mesh_report {
   double t_surface, t_remesh;
 };
 
-void pipe_mesh_opts_default(struct pipe_mesh_opts *o);
-/* Meshes the voxels of m (borrowed) through pipe_tetra (orient 0, check 1, region = label or 1).
+void pipe_mesh_opts_default(struct pipe_mesh_opts *o); /* cleaning: clean_opts_profile(SEG_GENERIC) */
+/* Cleans the voxels of m (borrowed) unless o->clean.enabled is 0, and meshes them through
+ * pipe_tetra (orient 0, check 1, the quality bar; regions the cleaned components, or without
+ * cleaning label or 1).
  * Returns 0 or a TP_E* code (mc's, surf's, remesh's, pipe_tetra's). */
 int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetmesh *out,
               struct pipe_mesh_report *r, char *err, size_t errlen);
@@ -165,7 +191,8 @@ int pipe_write_vtu(const char *path, const struct tetmesh *m, char *err, size_t 
 
 /* seg_report's figures: profile, method, crop, LBF, organ, label_voxels, warning. */
 int pipe_seg_json(struct cJSON *o, const struct seg_report *r);
-/* The mesh figures under the names `mesh` has always printed, and degraded / degraded_reason. */
+/* The mesh figures under the names `mesh` has always printed, and degraded / degraded_reason /
+ * quality_bar. */
 int pipe_mesh_json(struct cJSON *o, const struct pipe_mesh_report *r);
 /* The tetra figures (cdt statistics, histograms, timings), degraded / degraded_reason. */
 int pipe_tetra_json(struct cJSON *o, const struct pipe_tetra_report *r);

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 # `tetrapacs-worker mesh` end to end on a real mask without the quality stage (constrained
-# Delaunay only: --radius-edge 0 --min-dihedral 0), on a block of the CT liver cut with nibabel
+# Delaunay only: --radius-edge 0 --min-dihedral 0; degraded, exit 106 unless --allow-degraded,
+# and meshinfo says so), on a block of the CT liver cut with nibabel
 # (the geometry kept), then `meshinfo --surface`: every validity check must pass (positive,
 # conforming, closed boundary equal to the meshed surface or a subdivision of it, volume equal to
 # the surface's to 1e-9), VTK and meshio load the file without a warning, and damaged or wrong
@@ -17,15 +18,36 @@ blk = d[lo[0]:lo[0] + 80, lo[1]:lo[1] + 80, :].astype(np.uint8)
 aff = im.affine.copy(); aff[:3, 3] = im.affine[:3, :3] @ lo + im.affine[:3, 3]
 nib.save(nib.Nifti1Image(blk, aff), sys.argv[2])
 PY
-tp_log "mesh (no quality stage) of a liver block"
-"$W" mesh "$TP_TMP/liver_blk.nii.gz" -o "$TP_TMP/l.vtu" --label 5 --radius-edge 0 --min-dihedral 0 \
-  --surface-out "$TP_TMP/l.off.gz" > "$TP_TMP/mesh.json" || tp_fail "mesh exited $?"
+tp_log "mesh (no quality stage) of a liver block: degraded, so exit 106 without --allow-degraded"
+set +e
+"$W" mesh "$TP_TMP/liver_blk.nii.gz" -o "$TP_TMP/l0.vtu" --label 5 --radius-edge 0 --min-dihedral 0 \
+  > "$TP_TMP/mesh0.json" 2> "$TP_TMP/mesh0.err"; rc=$?
+set -e
+[ "$rc" -eq 106 ] || tp_fail "a mesh outside the quality bar: exit $rc, expected 106 (TP_EDEGRADED)"
+grep -q "allow-degraded" "$TP_TMP/mesh0.err" || tp_fail "no line on stderr naming --allow-degraded"
+[ -s "$TP_TMP/l0.vtu" ] || tp_fail "the degraded mesh was not written"
+"$W" mesh "$TP_TMP/liver_blk.nii.gz" -o "$TP_TMP/l.vtu" --label 5 --radius-edge 0 --min-dihedral 0 --allow-degraded \
+  --surface-out "$TP_TMP/l.off.gz" > "$TP_TMP/mesh.json" || tp_fail "mesh --allow-degraded exited $?"
 cat "$TP_TMP/mesh.json"
+cmp "$TP_TMP/l0.vtu" "$TP_TMP/l.vtu" || tp_fail "--allow-degraded changed the mesh"
+# degraded exactly when an angle leaves [18, 160], with the reason; meshinfo says the same, and
+# calls the mesh valid (validity is not quality)
+"$TP_PY" -c 'import json, sys
+j = json.load(open(sys.argv[1]))
+out = j["min_dihedral"] < 18 or j["max_dihedral"] > 160
+print("dihedral %.2f..%.2f degraded %s: %s" % (j["min_dihedral"], j["max_dihedral"], j["degraded"], j.get("degraded_reason")))
+assert out and j["degraded"] is True and "quality bar [18, 160]" in j["degraded_reason"], j
+assert j["quality_bar"]["met"] is False and j["quality_bar"]["min_dihedral"] == 18' "$TP_TMP/mesh.json" ||
+  tp_fail "mesh JSON: degraded not said"
+"$W" meshinfo "$TP_TMP/l.vtu" --text > "$TP_TMP/info.txt" || tp_fail "meshinfo --text exited $?"
+grep -q "^quality: DEGRADED: dihedral angles" "$TP_TMP/info.txt" || tp_fail "meshinfo --text: no DEGRADED line"
+grep -q "^result: valid, DEGRADED$" "$TP_TMP/info.txt" || tp_fail "meshinfo --text: result line $(tail -1 "$TP_TMP/info.txt")"
 "$W" meshinfo "$TP_TMP/l.vtu" --surface "$TP_TMP/l.off.gz" > "$TP_TMP/info.json" || { cat "$TP_TMP/info.json"; tp_fail "meshinfo: invalid"; }
 "$TP_PY" -c 'import json, sys
 j = json.load(open(sys.argv[1]))
 for c in j["checks"]: print("  %s %s: %s" % ("ok  " if c["ok"] else "FAIL", c["name"], c["detail"]))
-sys.exit(0 if j["valid"] and all(c["ok"] for c in j["checks"]) else 1)' "$TP_TMP/info.json" || tp_fail "meshinfo did not say valid"
+sys.exit(0 if j["valid"] and all(c["ok"] for c in j["checks"]) and j["degraded"] is True and j["degraded_reason"] else 1)' "$TP_TMP/info.json" ||
+  tp_fail "meshinfo did not say valid and degraded"
 # the remesher never folds the surface: its smallest adjacent-face angle is at least
 # min(30 degrees, the marching-tetrahedra surface's)
 "$TP_PY" -c 'import json,sys; r=json.load(open(sys.argv[1]))["remesh"]

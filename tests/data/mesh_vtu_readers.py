@@ -107,23 +107,28 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         vtu = os.path.join(tmp, "spleen.vtu")
         off = os.path.join(tmp, "spleen.off.gz")
-        p = subprocess.run([worker, "mesh", mask, "-o", vtu, "--label", "1", "--surface-out", off],
-                           capture_output=True, text=True)
+        p = subprocess.run([worker, "mesh", mask, "-o", vtu, "--label", "1", "--surface-out", off,
+                            "--allow-degraded"], capture_output=True, text=True)
         print(p.stdout, p.stderr)
         if p.returncode != 0:
             fail("tetrapacs-worker mesh exited %d" % p.returncode)
         import json
         fig = json.loads(p.stdout.strip().splitlines()[-1])
-        # The issue's quality bars (dihedral 15..160 degrees) are benchmark bars: `make bench-mesh`
-        # prints them against TetGen and marks each one missed. Not met yet (issue 5 stays open);
-        # here the figures are printed and the mesh must be valid whatever its quality.
-        print("quality: dihedral %.2f..%.2f (bench bar 15..160)" % (fig["min_dihedral"], fig["max_dihedral"]))
+        # The quality bar (every dihedral angle in 18..160 degrees): a mesh outside it must say
+        # "degraded" with the reason (and exit 106 without --allow-degraded); one inside must not.
+        print("quality: dihedral %.2f..%.2f (bar 18..160), degraded %s" %
+              (fig["min_dihedral"], fig["max_dihedral"], fig["degraded"]))
         if not (0 < fig["min_dihedral"] <= fig["max_dihedral"] < 180):
             fail("dihedral range %.2f..%.2f is not that of positive tetrahedra" % (fig["min_dihedral"], fig["max_dihedral"]))
+        outside = fig["min_dihedral"] < 18 or fig["max_dihedral"] > 160
+        if fig["degraded"] != outside or (outside and "quality bar" not in fig.get("degraded_reason", "")):
+            fail("degraded %s for dihedral angles %.2f..%.2f" % (fig["degraded"], fig["min_dihedral"], fig["max_dihedral"]))
         q = subprocess.run([worker, "meshinfo", vtu, "--surface", off], capture_output=True, text=True)
         print(q.stdout, q.stderr)
         if q.returncode != 0 or not json.loads(q.stdout)["valid"]:
             fail("meshinfo reports an invalid mesh (exit %d)" % q.returncode)
+        if json.loads(q.stdout)["degraded"] != fig["degraded"]:
+            fail("meshinfo and mesh disagree on degraded")
         vol = check(vtu, fig["vertices"], fig["tets"])
         if abs(vol - fig["surface_volume_mm3"]) > 1e-9 * fig["surface_volume_mm3"]:
             fail("VTK's volume %.9f differs from the surface's %.9f" % (vol, fig["surface_volume_mm3"]))

@@ -6,7 +6,8 @@
 # the files; no temporary left; the mask equal (nibabel: voxels and affine, and bytes) to the
 # offline `segment` of the same files, the mesh byte-identical to the offline `mesh` of that
 # mask; report.json with its fields. A degraded mesh (the quality stage stopped by a Steiner cap)
-# is said on a warning line, the result line, report.json, and by the offline mesh and tetra.
+# is said on a warning line, the result line, report.json, and by the offline mesh (exit 106
+# without --allow-degraded) and tetra; so is a mesh whose dihedral angles leave [18, 160].
 # LBF params reach the segmentation as the CLI options do. The CT (JPEG 2000) with ct-organ: the
 # spleen from a seed, mask and mesh equal to the offline segment and mesh, Dice >= 0.90.
 # Refusals: invalid specs exit 110 naming the field; memory_mb too small exits 3 (TP_ENOMEM); an
@@ -150,7 +151,9 @@ check_events "$TP_TMP/gd.out" "$OUTD" || tp_fail "degraded run: events"
 import json, sys
 ev = [json.loads(l) for l in open(sys.argv[1])]
 w = [e for e in ev if e["event"] == "warning"]
-assert len(w) == 1 and w[0]["stage"] == "tetrahedra" and "quality stage failed" in w[0]["message"], w
+# the fallback said after "tetrahedra"; a mesh also outside the quality bar said after "check"
+assert w and w[0]["stage"] == "tetrahedra" and "quality stage failed" in w[0]["message"], w
+assert all(x["stage"] == "check" and "quality bar" in x["message"] for x in w[1:]) and len(w) <= 2, w
 assert ev[-1]["event"] == "result" and ev[-1]["degraded"] is True, ev[-1]
 r = json.load(open(sys.argv[2]))
 assert r["degraded"] is True and "Steiner point cap 60" in r["degraded_reason"], r.get("degraded_reason")
@@ -158,8 +161,11 @@ assert r["mesh"]["degraded"] is True and r["params_used"]["mesh"]["max_steiner"]
 print("degraded said:", w[0]["message"])
 PY
 grep -q "degraded" "$TP_TMP/gd.err" || tp_fail "degraded: no line on stderr"
-"$W" mesh "$OUTD/mask.nii.gz" -o "$TP_TMP/gd_off.vtu" --max-steiner 60 > "$TP_TMP/gd_mesh.json" 2> "$TP_TMP/gd_mesh.err" ||
-  tp_fail "offline degraded mesh"
+rc=0
+"$W" mesh "$OUTD/mask.nii.gz" -o "$TP_TMP/gd_off.vtu" --max-steiner 60 > "$TP_TMP/gd_mesh.json" 2> "$TP_TMP/gd_mesh.err" || rc=$?
+[ "$rc" -eq 106 ] || tp_fail "offline degraded mesh: exit $rc, expected 106 (TP_EDEGRADED) without --allow-degraded"
+"$W" mesh "$OUTD/mask.nii.gz" -o "$TP_TMP/gd_off.vtu" --max-steiner 60 --allow-degraded > "$TP_TMP/gd_mesh.json" \
+  2> "$TP_TMP/gd_mesh.err" || tp_fail "offline degraded mesh with --allow-degraded"
 cmp "$OUTD/mesh.vtu" "$TP_TMP/gd_off.vtu" || tp_fail "degraded: run's mesh differs from mesh's"
 "$PY" -c 'import json,sys; r=json.load(open(sys.argv[1])); sys.exit(0 if r["degraded"] is True and r["degraded_reason"] else 1)' \
   "$TP_TMP/gd_mesh.json" || tp_fail "mesh does not print degraded"
@@ -189,8 +195,26 @@ tp_log "CT run took $(( (t1 - t0) / 1000000 )) ms"
 check_events "$TP_TMP/ct.out" "$OUT3" || tp_fail "CT run: events"
 "$W" segment "$CT" -o "$TP_TMP/ct_off.nii.gz" --profile ct-organ --seed-mm "$SEED" > /dev/null || tp_fail "offline CT segment"
 same_mask "$OUT3/mask.nii.gz" "$TP_TMP/ct_off.nii.gz" || tp_fail "CT: masks differ"
-"$W" mesh "$TP_TMP/ct_off.nii.gz" -o "$TP_TMP/ct_off.vtu" --label 1 --edge-mm 0 > /dev/null || tp_fail "offline CT mesh"
+# the job cleans the mask with its profile's thresholds, as `mesh --profile` does; a mesh outside
+# the quality bar is a degraded result, stored and said, not a failed job
+"$W" mesh "$TP_TMP/ct_off.nii.gz" -o "$TP_TMP/ct_off.vtu" --label 1 --edge-mm 0 --profile ct-organ --allow-degraded \
+  > "$TP_TMP/ct_mesh.json" || tp_fail "offline CT mesh"
 cmp "$OUT3/mesh.vtu" "$TP_TMP/ct_off.vtu" || tp_fail "CT: run's mesh differs from mesh's"
+"$PY" - "$OUT3/report.json" "$TP_TMP/ct.out" "$TP_TMP/ct_mesh.json" <<'PY' || tp_fail "CT: degraded"
+import json, sys
+r = json.load(open(sys.argv[1])); m = r["mesh"]
+ev = [json.loads(l) for l in open(sys.argv[2])]
+off = json.load(open(sys.argv[3]))
+outside = m["min_dihedral"] < 18 or m["max_dihedral"] > 160
+assert r["degraded"] == m["degraded"] == off["degraded"] == (outside or m["cdt"]["quality_fallback"]), (r["degraded"], m)
+assert ev[-1]["event"] == "result" and ev[-1]["degraded"] == r["degraded"]
+if outside:
+    assert "quality bar [18, 160]" in r["degraded_reason"], r["degraded_reason"]
+    assert any(e["event"] == "warning" and e["stage"] == "check" for e in ev)
+assert m["clean"]["ran"] is True and m["clean"]["components_after"] == 1 and m["regions"] == 1, m["clean"]
+print("CT mesh: dihedral %.2f..%.2f degraded %s; genus %d -> %d" % (m["min_dihedral"], m["max_dihedral"], r["degraded"],
+      m["clean"]["genus_before"], m["clean"]["genus_after"]))
+PY
 d=$("$PY" "$TP_ROOT/tests/bench/seg_seed.py" --dice "$SH/ct-abdomen/reference/totalsegmentator.nii.gz" 1 "$OUT3/mask.nii.gz")
 tp_log "spleen Dice vs TotalSegmentator: $d"
 awk -v a="$d" 'BEGIN {exit !(a >= 0.90)}' || tp_fail "spleen Dice $d < 0.90"

@@ -321,12 +321,16 @@ RF=$DATA/results/$UID_CT/ct-bone/report.json
 cmp -s "$TP_TMP/body" "$RF" || tp_fail "the report served is not $RF"
 [ "$(json 'o["job_id"] == '"$JOB"' and o["profile"] == "ct-bone" and o["geometry"]["dim"][:3] == [512, 512, 20]')" = True ] ||
   tp_fail "report: $(head -c 300 "$TP_TMP/body")"
+DG=$(json 'o["degraded"]') # the ct-bone mesh leaves the quality bar: stored, served, and said so
 RH=$(tp_sql "$DATA" "SELECT hash FROM result_files WHERE series_uid = '$UID_CT' AND profile = 'ct-bone' AND kind = 'report'")
 [ "$(header ETag)" = "\"$RH\"" ] || tp_fail "report ETag $(header ETag), row $RH"
 get "$B$RP" -H "If-None-Match: \"$RH\""
 [ "$CODE" = 304 ] || tp_fail "report If-None-Match: $CODE"
 expect "$A/series/$UID_CT/report?profile=ct-organ" 404
 tp_log "ok: report 200 (the worker's report.json, ETag its hash), 304, 400, 404"
+expect "$A/series/$UID_CT" 200
+[ "$(json 'o["results"]["ct-bone"]["degraded"]')" = "$DG" ] || tp_fail "series results: degraded not the report's ($DG)"
+tp_log "ok: the series' ct-bone result says degraded $DG, as its report"
 
 # failed: study C's series with one stored file cut short; its job fails with a reason
 FC=$DATA/$(tp_sql "$DATA" "SELECT path FROM instances i JOIN series s ON s.pk = i.series_pk WHERE s.series_uid = '$UID_C' LIMIT 1")

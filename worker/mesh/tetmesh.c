@@ -129,6 +129,66 @@ static int same_key(const struct face *a, const struct face *b)
   return a->v[0] == b->v[0] && a->v[1] == b->v[1] && a->v[2] == b->v[2];
 }
 
+static int uf_root(int *p, int x)
+{
+  while (p[x] != x) x = p[x] = p[p[x]];
+  return x;
+}
+
+int tetmesh_regions(struct tetmesh *m, const uint8_t *lab, const int dim[3], const double lps_to_ijk[4][4],
+                    int *nparts)
+{
+  size_t nf = 4 * (size_t)m->nt;
+  struct face *fs = sorted_faces(m);
+  int *par = malloc(((size_t)m->nt + 1) * sizeof *par);
+  int *part = malloc(((size_t)m->nt + 1) * sizeof *part);
+  long *votes = NULL;
+  int rc = TP_ENOMEM;
+  if (!fs || !par || !part) goto out;
+  for (int t = 0; t < m->nt; t++) par[t] = t;
+  for (size_t i = 0; i + 1 < nf; i++)
+    if (same_key(&fs[i], &fs[i + 1])) {
+      int a = uf_root(par, FT(fs[i])), b = uf_root(par, FT(fs[i + 1]));
+      if (a != b) par[a] = b;
+    }
+  free(fs);
+  fs = NULL;
+  int np = 0;
+  for (int t = 0; t < m->nt; t++) part[t] = -1;
+  for (int t = 0; t < m->nt; t++) {
+    int r = uf_root(par, t);
+    if (part[r] < 0) part[r] = np++;
+  }
+  votes = calloc((size_t)(np ? np : 1) * 256, sizeof *votes);
+  if (!votes) goto out;
+  for (int t = 0; t < m->nt; t++) {
+    double c[3] = {0, 0, 0}, ijk[3];
+    for (int k = 0; k < 4; k++)
+      for (int a = 0; a < 3; a++) c[a] += 0.25 * m->xyz[3 * (size_t)m->tet[4 * (size_t)t + k] + a];
+    for (int a = 0; a < 3; a++)
+      ijk[a] = lps_to_ijk[a][0] * c[0] + lps_to_ijk[a][1] * c[1] + lps_to_ijk[a][2] * c[2] + lps_to_ijk[a][3];
+    long i = lround(ijk[0]), j = lround(ijk[1]), k = lround(ijk[2]);
+    if (i < 0 || j < 0 || k < 0 || i >= dim[0] || j >= dim[1] || k >= dim[2]) continue;
+    uint8_t l = lab[(size_t)i + (size_t)dim[0] * ((size_t)j + (size_t)dim[1] * (size_t)k)];
+    if (l) votes[256 * (size_t)part[uf_root(par, t)] + l]++;
+  }
+  for (int t = 0; t < m->nt; t++) {
+    const long *v = votes + 256 * (size_t)part[uf_root(par, t)];
+    int best = 0;
+    for (int l = 1; l < 256; l++)
+      if (v[l] > v[best]) best = l; /* v[0] stays 0: label 0 never votes */
+    m->region[t] = best;
+  }
+  if (nparts) *nparts = np;
+  rc = 0;
+out:
+  free(votes);
+  free(part);
+  free(par);
+  free(fs);
+  return rc;
+}
+
 int tetmesh_boundary(const struct tetmesh *m, struct surface *out)
 {
   memset(out, 0, sizeof *out);

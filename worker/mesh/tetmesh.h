@@ -55,6 +55,15 @@ int tetmesh_check(const struct tetmesh *m, struct tetmesh_report *r, char *err, 
  * TP_EMESH (a face in more than two tetrahedra). */
 int tetmesh_boundary(const struct tetmesh *m, struct surface *out);
 
+/* Region labels from a label grid: the tetrahedra connected through shared faces form the
+ * mesh's parts (one per closed boundary component, cavities aside); each part gets the label
+ * most of its tetrahedra's centroids fall on (nearest voxel of lab, a dim[0] x dim[1] x dim[2]
+ * grid reached through lps_to_ijk; label 0 and voxels outside the grid do not vote; a part
+ * with no vote gets 0). m->region must be allocated. *nparts (may be NULL) gets the number of
+ * parts. Returns 0 or TP_ENOMEM. */
+int tetmesh_regions(struct tetmesh *m, const uint8_t *lab, const int dim[3], const double lps_to_ijk[4][4],
+                    int *nparts);
+
 /* Fills out[nt] with each tetrahedron's smallest dihedral angle in degrees. */
 void tetmesh_min_dihedrals(const struct tetmesh *m, double *out);
 

@@ -26,6 +26,7 @@
 #include "cmd.h"
 #include "nii.h"
 #include "off.h"
+#include "surfio.h"
 #include "pipe.h"
 #include "sloc.h"
 #include "surf.h"
@@ -47,7 +48,8 @@ static const struct cli_opt mesh_opts_table[] = {
   {M_MIN_DIH, "min-dihedral", 0, "D", "sliver elimination target, degrees (default 18)", 0},
   {M_MAX_STEINER, "max-steiner", 0, "N", "cap on added points (default 20 x surface vertices); a quality\n"
                                         "stage that reaches it leaves the mesh without it (\"degraded\")", 0},
-  {M_SURFACE_OUT, "surface-out", 0, "S.off[.gz]", "also write the surface that was meshed (OFF; .gz compresses)", 0},
+  {M_SURFACE_OUT, "surface-out", 0, "S.stl|.vtp|.off[.gz]", "also write the surface that was meshed, in the format of its\n"
+                                                          "ending: binary STL, VTK XML PolyData or OFF (.gz compresses)", 0},
   {M_PROFILE, "profile", 0, "P", "the mask cleaning's thresholds of profile P (mr-brain, ct-bone, ct-organ,\n"
                                  "generic; default generic)", 0},
   {M_NO_CLEAN, "no-clean", 0, NULL, "mesh the mask as it is (no cleaning; one region, the label or 1)", 0},
@@ -101,7 +103,10 @@ int cmd_mesh(int argc, char **argv)
     case M_MAX_STEINER:
       if (cli_int(c.val, 1, 1000000000L, &o.cdt.max_steiner)) return cli_bad_value(&c, "an integer >= 1");
       break;
-    case M_SURFACE_OUT: o.surface_out = c.val; break;
+    case M_SURFACE_OUT:
+      if (surfio_format(c.val) == SURFIO_UNKNOWN) return cli_bad_value(&c, "a name ending in " SURFIO_ENDINGS);
+      o.surface_out = c.val;
+      break;
     case M_ALLOW_DEGRADED: allow_degraded = 1; break;
     case M_PROFILE:
       if (seg_parse_profile(c.val, &prof)) return cli_bad_value(&c, "mr-brain, ct-bone, ct-organ or generic");

@@ -22,7 +22,7 @@
 #include "clock.h"
 #include "mc.h"
 #include "nii.h"
-#include "off.h"
+#include "surfio.h"
 #include "tp_err.h"
 #include "vtu.h"
 
@@ -391,7 +391,7 @@ int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetme
     r->t_remesh = clock_now() - t1;
     tell(&o->progress, "remesh", 1);
   }
-  if (o->surface_out && (rc = off_write(o->surface_out, s, err, errlen))) goto fail;
+  if (o->surface_out && (rc = surfio_write(o->surface_out, s, err, errlen))) goto fail;
   struct pipe_tetra_opts to;
   pipe_tetra_opts_default(&to);
   to.cdt = o->cdt;

@@ -157,7 +157,8 @@ struct pipe_mesh_opts {
   struct clean_opts clean;     /* the mask's cleaning (clean.h), default the generic profile's;
                                   enabled: the regions are the kept components, 1 the largest */
   struct cdt_opts cdt;         /* cdt_opts_default */
-  const char *surface_out;     /* OFF of the surface that was meshed, NULL: none */
+  const char *surface_out;     /* the surface that was meshed, in the format of its ending (surfio.h:
+                                  .stl, .vtp, .off[.gz]), NULL: none */
   const char *out_path;        /* VTU to write, NULL: none */
   struct pipe_progress progress;
 };

@@ -24,12 +24,13 @@
  *               and only if the job ends before the reservation grows: r is the maximum over the
  *               steps the job's run covers (preallocation: before a peak, prefetch that would
  *               spill into it is held and its slots stay free for on-demand). Among admissible
- *               prefetch jobs, least slack first: slack = deadline - now - service time, the
- *               deadline being the start of the next predicted peak after the job was queued;
- *               equal slack (most jobs of a day share a deadline), the newer first: a series
- *               queued long ago and still not asked for is less likely to be asked for soon
- *               (the simulation at the bench load: peak hit rate 0.744 against 0.722 with the
- *               older first, p95 miss latency 139 s against 149 s).
+ *               prefetch jobs, least slack first: slack = deadline - now - service time, in
+ *               whole forecast steps (deadlines are step starts; the seconds between two
+ *               profiles' mean run times are noise at that scale), the deadline being the start
+ *               of the next predicted peak after the job was queued; equal slack (most jobs of a
+ *               day share a deadline), the newer first: the requests that come soonest after a
+ *               study are for the newest ones (the emergency department's), and a series queued
+ *               hours ago and still not asked for is likelier one for the next morning.
  *               Aging: a prefetch job queued for age_s or longer ignores the reservation (still
  *               after on-demand), so no series starves at any load the slots can carry. */
 #ifndef SCHED_H

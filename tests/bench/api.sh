@@ -23,7 +23,7 @@
 #   instances, run beside the 20k server for the study list in the order 20k, 1M, 1M, 20k,
 #   BENCH_1M_ROUNDS (4) times, BENCH_1M_DURATION (6) s each run.
 # BENCH_PERF=DIR records tetrapacsd with `perf record -g` during its first study-list run.
-# Prints per route and server requests/s, p50, p99, MB/s, the server's CPU per request, then the
+# Prints per route and server requests/s, p50, p99, MB/s, the server's and wrk's CPU per request, then the
 # ratios and the issue's bars. A benchmark, not a test: figures depend on the machine and its load.
 set -euo pipefail
 . "$(dirname "$0")/../lib.sh"
@@ -212,14 +212,15 @@ curl -fsS "http://127.0.0.1:$OR_HTTP$(cat "$P/file.orthanc")" > "$TP_TMP/big.ort
 tp_dcm_same "$TP_TMP/big.orthanc.dcm" "$LOAD/s$(printf '%03d' $STUDIES)/99/big.dcm" || tp_fail "Orthanc's file of $BIG_SOP differs from the one pushed"
 tp_log "5 MB file: tetrapacs $(stat -c %s "$TP_TMP/big.tetrapacs.dcm" 2>/dev/null || echo -) bytes, Orthanc $(stat -c %s "$TP_TMP/big.orthanc.dcm") bytes, same dataset as pushed"
 
-# --- one wrk run: RPS P50 P99 MBS CPU (server CPU us per request) ERR keyed by "route,server"
-declare -A RPS P50 P99 MBS CPU ERR NOTE
+# --- one wrk run: RPS P50 P99 MBS CPU (server CPU us per request) WCPU (wrk's) ERR keyed by "route,server"
+declare -A RPS P50 P99 MBS CPU WCPU ERR NOTE
 proc_cpu() { awk -v tk="$(getconf CLK_TCK)" '{print ($14 + $15) / tk}' "/proc/$1/stat" 2>/dev/null || echo 0; }
-wrk_run() { # KEY PORT PID PATHS DURATION OUT
-  local key=$1 port=$2 pid=$3 paths=$4 dur=$5 out=$6
-  TP_BENCH_PATHS=$paths TP_BENCH_TOKEN=$TOKEN TP_BENCH_OUT=$out \
-    wrk -t"$THREADS" -c"$CONNS" -d"${dur}s" --timeout 10s -s "$LUA" "http://127.0.0.1:$port" > "$out.log" 2>&1 ||
-    { cat "$out.log" >&2; tp_fail "wrk failed for $key"; }
+wrk_run() { # KEY PORT PID PATHS DURATION OUT: wrk's user+system CPU seconds into OUT.cpu
+  local key=$1 port=$2 pid=$3 paths=$4 dur=$5 out=$6 TIMEFORMAT='%U %S' rc=0
+  { time TP_BENCH_PATHS=$paths TP_BENCH_TOKEN=$TOKEN TP_BENCH_OUT=$out \
+    wrk -t"$THREADS" -c"$CONNS" -d"${dur}s" --timeout 10s -s "$LUA" "http://127.0.0.1:$port" > "$out.log" 2>&1 || rc=$?; } 2> "$out.time"
+  [ $rc = 0 ] || { cat "$out.log" >&2; tp_fail "wrk failed for $key"; }
+  awk '{print $1 + $2}' "$out.time" > "$out.cpu"
 }
 measure() { # ROUTE SERVER PORT PID [TAG]: probe, warm up, measure into the arrays under ROUTE,SERVER[TAG]
   local route=$1 server=$2 port=$3 pid=$4 key=$1,$2${5:-} paths=$P/$1.$2 code c0 c1 out perf_pid=
@@ -245,6 +246,7 @@ measure() { # ROUTE SERVER PORT PID [TAG]: probe, warm up, measure into the arra
   P99[$key]=$(awk -v x="${v[p99_us]}" 'BEGIN {printf "%.2f", x / 1000}')
   MBS[$key]=$(awk -v b="${v[bytes]}" -v d="${v[duration_us]}" 'BEGIN {printf "%.1f", b / 1048576 / (d / 1e6)}')
   CPU[$key]=$(awk -v a="$c0" -v b="$c1" -v n="${v[requests]}" 'BEGIN {printf "%.0f", (b - a) * 1e6 / n}')
+  WCPU[$key]=$(awk -v n="${v[requests]}" '{printf "%.0f", $1 * 1e6 / n}' "$out.cpu")
   ERR[$key]=$((v[err_connect] + v[err_read] + v[err_write] + v[err_status] + v[err_timeout]))
   if [ "${ERR[$key]}" != 0 ]; then
     NOTE[$key]="errors:"
@@ -253,7 +255,7 @@ measure() { # ROUTE SERVER PORT PID [TAG]: probe, warm up, measure into the arra
     done
     NOTE[$key]=${NOTE[$key]/ status/ non-2xx}
   fi
-  tp_log "$key: ${RPS[$key]} req/s, p50 ${P50[$key]} ms, p99 ${P99[$key]} ms, ${MBS[$key]} MB/s, server CPU ${CPU[$key]} us/req${NOTE[$key]:+, ${NOTE[$key]}}"
+  tp_log "$key: ${RPS[$key]} req/s, p50 ${P50[$key]} ms, p99 ${P99[$key]} ms, ${MBS[$key]} MB/s, server CPU ${CPU[$key]} us/req, wrk CPU ${WCPU[$key]} us/req${NOTE[$key]:+, ${NOTE[$key]}}"
 }
 
 n=$(tp_get "$TP20_HTTP" "$(tail -n1 "$P/studies_nc.tetrapacs")" | "$TP_PY" -c 'import json,sys; print(json.load(sys.stdin)["total"])' || echo -)
@@ -265,11 +267,11 @@ combine() {
   for r in "$@"; do
     [ -n "${RPS[$r]:-}" ] || { NOTE[$k]=${NOTE[$1]:-${NOTE[$r]:-}}; return 0; }
   done
-  for x in RPS P50 P99 MBS CPU; do
+  for x in RPS P50 P99 MBS CPU WCPU; do
     local -n arr=$x
     arr[$k]=$(for r in "$@"; do echo "${arr[$r]}"; done | awk '{s += $1} END {printf "%.4f", s / NR}')
   done
-  RPS[$k]=$(printf '%.0f' "${RPS[$k]}"); CPU[$k]=$(printf '%.0f' "${CPU[$k]}")
+  RPS[$k]=$(printf '%.0f' "${RPS[$k]}"); CPU[$k]=$(printf '%.0f' "${CPU[$k]}"); WCPU[$k]=$(printf '%.0f' "${WCPU[$k]}")
   P50[$k]=$(printf '%.2f' "${P50[$k]}"); P99[$k]=$(printf '%.2f' "${P99[$k]}"); MBS[$k]=$(printf '%.1f' "${MBS[$k]}")
   i=0
   for r in "$@"; do
@@ -329,7 +331,7 @@ bar() { # VALUE OP LIMIT
   [ "$1" = n/a ] || [ -z "$1" ] && { echo "not available"; return; }
   awk -v v="$1" -v op="$2" -v m="$3" 'BEGIN {ok = (op == ">=") ? (v + 0 >= m) : (v + 0 <= m); print ok ? "met" : "NOT MET"}'
 }
-ROW='| %-10s | %-13s | %-52s | %10s | %8s | %8s | %7s | %8s |\n'
+ROW='| %-10s | %-13s | %-52s | %10s | %8s | %8s | %7s | %8s | %8s |\n'
 desc() { # ROUTE SERVER
   case "$1,$2" in
     studies,tetrapacs*) echo "GET /api/v1/studies?limit=100" ;;  studies,orthanc) echo "GET /studies?expand" ;;
@@ -344,27 +346,27 @@ desc() { # ROUTE SERVER
 row() { # KEY (route,server[tag]) LABEL
   local k=$1 r=${1%%,*} s=${1#*,}
   if [ -n "${RPS[$k]:-}" ]; then
-    printf "$ROW" "$r" "$2" "$(desc "$r" "${s%-*}")" "${RPS[$k]}" "${P50[$k]}" "${P99[$k]}" "${MBS[$k]}" "${CPU[$k]}"
+    printf "$ROW" "$r" "$2" "$(desc "$r" "${s%-*}")" "${RPS[$k]}" "${P50[$k]}" "${P99[$k]}" "${MBS[$k]}" "${CPU[$k]}" "${WCPU[$k]}"
   else
-    printf "$ROW" "$r" "$2" "$(desc "$r" "${s%-*}")" - - - - -
+    printf "$ROW" "$r" "$2" "$(desc "$r" "${s%-*}")" - - - - - -
   fi
-  [ -z "${NOTE[$k]:-}" ] || printf "$ROW" '' '' "  ^ ${NOTE[$k]}" '' '' '' '' 
+  [ -z "${NOTE[$k]:-}" ] || printf "$ROW" '' '' "  ^ ${NOTE[$k]}" '' '' '' '' '' 
 }
 {
   echo
   echo "bench-api $(date -u '+%Y-%m-%d %H:%M UTC') on $(hostname), $(nproc) cores (load average at the start $LOAD0, at the end $(cut -d' ' -f1-3 /proc/loadavg));" \
     "$N_INST instances in $STUDIES studies in each server; wrk -t$THREADS -c$CONNS ${DUR}s per run (20k/1M: ${DUR_1M}s), loopback;" \
     "tetrapacsd auth $AUTH, Orthanc $("$ORTHANC" --version | head -n1 | cut -d' ' -f2)"
-  printf "$ROW" route server request requests/s 'p50 ms' 'p99 ms' 'MB/s' 'CPU us/r'
-  printf '|%s|%s|%s|%s|%s|%s|%s|%s|\n' ------------ --------------- ------------------------------------------------------ \
-    ------------ ---------- ---------- --------- ----------
+  printf "$ROW" route server request requests/s 'p50 ms' 'p99 ms' 'MB/s' 'CPU us/r' 'wrk us/r'
+  printf '|%s|%s|%s|%s|%s|%s|%s|%s|%s|\n' ------------ --------------- ------------------------------------------------------ \
+    ------------ ---------- ---------- --------- ---------- ----------
   for r in "${ROUTES[@]}"; do
     row "$r,tetrapacs" tetrapacs; row "$r,orthanc" Orthanc
     [ $r != studies ] || row "studies_nc,tetrapacs" "tetrapacs"
   done
   row "studies,tetrapacs20k" "tetrapacs 20k"; row "studies,tetrapacs1M" "tetrapacs 1M"
   for r in studies_nc series instance file; do row "$r,tetrapacs1M" "tetrapacs 1M"; done
-  echo "(CPU us/r: the server's user+system CPU per request during the row. Rows of both servers: the mean" \
+  echo "(CPU us/r: the server's user+system CPU per request during the row; wrk us/r: the load generator's. Rows of both servers: the mean" \
     "of two runs, tetrapacs, Orthanc, Orthanc, tetrapacs; 20k/1M study list: the mean of $((2 * ROUNDS_1M)) runs, 20k, 1M, 1M, 20k, $ROUNDS_1M times;" \
     "1M rows: an index of $(tp_sql "$D1M" 'SELECT count(*) FROM instances') instances; each run is logged above)"
   echo

@@ -16,6 +16,9 @@
 #                           itself; the accuracy tables are skipped)
 #   SEG_BENCH_PART=ct       only the CT liver/spleen table against TotalSegmentator
 #   SEG_BENCH_PART=table15  only the Table 15 layout (fuzzy thresholds on the shared MR and CT)
+#   SEG_BENCH_PART=mr       the MR parts only: phantoms, the real T1, Table 15, variable/constant
+#                           step and their bars (with SEG_BENCH_PART=ct beside it: the whole
+#                           accuracy part in two processes)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 TP_BUILD=${TP_BUILD:-build}
@@ -97,7 +100,7 @@ table15() {
 }
 if [ "$PART" = table15 ]; then table15; exit 0; fi
 
-if [ "$PART" = all ]; then
+if [ "$PART" = all ] || [ "$PART" = mr ]; then
 groups="group1_n3_rf0 group2_n9_rf0 group3_n3_rf40 group4_n9_rf40"
 [ -n "${SEG_BENCH_QUICK:-}" ] && groups="group1_n3_rf0 group4_n9_rf40"
 # every method of mr-brain's three tissues (the seeded region, watershed, graphcut segment one organ)
@@ -149,7 +152,7 @@ done
 
 echo
 echo "Real T1 (mr-brain/dicom, 142x178x142) against FSL FAST (fast_crisp_labels), mr-brain profile"
-printf '%-22s %-8s %-8s %-8s %-6s %-8s %-8s %-8s\n' method WM GM whole iters "lbf s" "total s" "peak MB"
+printf '%-22s %-8s %-8s %-8s %-6s %-8s %-8s %-8s %-8s\n' method WM GM whole iters "lbf s" "total s" "cpu s" "peak MB"
 for m in $methods; do
   run "t1.$m" "$TP_SHARED/mr-brain/dicom" --profile mr-brain --method "$m"
   S[t1.$m]=$(st "t1.$m")
@@ -158,7 +161,8 @@ for m in $methods; do
   read -r w gm wh <<< "${T1[$m]}"
   its=-; ls=-
   case $m in lbf*) its=$(field "t1.$m" "r['lbf']['iterations']"); ls=$(field "t1.$m" "round(r['lbf']['seconds'],1)");; esac
-  printf '%-22s %-8s %-8s %-8s %-6s %-8s %-8s %-8s\n' "$m" "$w" "$gm" "$wh" "$its" "$ls" "$(wall "t1.$m")" "$(mb "t1.$m")"
+  printf '%-22s %-8s %-8s %-8s %-6s %-8s %-8s %-8s %-8s\n' "$m" "$w" "$gm" "$wh" "$its" "$ls" "$(wall "t1.$m")" \
+    "$(cpu "t1.$m")" "$(mb "t1.$m")"
 done
 
 table15
@@ -181,7 +185,7 @@ for m in lbf lbf-const1 lbf-const; do
     "$(field "t1.$m" "round(r['lbf']['seconds'],1)")" "$wh"
 done
 
-fi # PART = all
+fi # PART = all or mr
 
 if [ "$PART" = all ] || [ "$PART" = ct ]; then
 echo
@@ -224,10 +228,10 @@ done
 fi # PART = all or ct
 
 # the bars of issue 19, from the runs above
-if [ "$PART" = all ] || [ "$PART" = ct ]; then
+if [ "$PART" != speed ]; then
 echo
 echo "Bars (issue 19)"
-if [ "$PART" = all ]; then
+if [ "$PART" != ct ]; then
   for g in group2_n9_rf0 group4_n9_rf40; do
     case " $groups " in *" $g "*) ;; *) continue;; esac
     f=$(whole "$g.flicm"); c=$(whole "$g.fcm")
@@ -243,18 +247,20 @@ if [ "$PART" = all ]; then
     if [ "${S[t1.$m]}" != ok ]; then nb="$nb $m"; continue; fi
     awk -v t="$(wall "t1.$m")" 'BEGIN { exit !(t > 60) }' && slow="$slow $m ($(wall "t1.$m") s)"
   done
-  mx=$(for m in $methods; do if [ "${S[t1.$m]}" = ok ]; then echo "$(wall "t1.$m") s $m"; fi; done | sort -n | tail -1)
+  mx=$(for m in $methods; do if [ "${S[t1.$m]}" = ok ]; then echo "$(wall "t1.$m") s (cpu $(cpu "t1.$m") s) $m"; fi; done | sort -n | tail -1)
   bar "every method <= 60 s on the shared MR brain (slowest: ${mx:-none}${slow:+; over:$slow}${nb:+; not run:$nb})" \
     "$([ -z "$slow$nb" ] && echo 1 || echo 0)"
 fi
-for o in liver spleen; do
-  for m in graphcut watershed; do
-    d=${DICE[$o.$m]:-}; r=${DICE[$o.region]:-}
-    bar "$m Dice >= region's on the shared CT $o (${d:-${S[ct.$o.$m]}} vs ${r:-${S[ct.$o.region]}})" "$(ge "$d" "$r")"
+if [ "$PART" != mr ]; then
+  for o in liver spleen; do
+    for m in graphcut watershed; do
+      d=${DICE[$o.$m]:-}; r=${DICE[$o.region]:-}
+      bar "$m Dice >= region's on the shared CT $o (${d:-${S[ct.$o.$m]}} vs ${r:-${S[ct.$o.region]}})" "$(ge "$d" "$r")"
+    done
   done
-done
+fi
 fi # the bars
-[ "$PART" = ct ] && exit 0
+if [ "$PART" = ct ] || [ "$PART" = mr ]; then exit 0; fi
 
 echo
 echo "Speed and memory ($(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg) before this part)"

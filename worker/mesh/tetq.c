@@ -652,12 +652,37 @@ static double icav_q(const struct cst *c, const struct icav *k, const double *p,
   return w;
 }
 
+/* the cavity for point p grown from t (across the faces that are not visible from p or give
+ * its worst new tet, never across a subface or out of the region), its best state kept in
+ * *bestq, *bestc, bp when it beats *bestq */
+static void grow_cavity(struct cst *c, int t, const double *p, double goal, struct icav *cv, double *bestq,
+                        struct icav *bestc, double *bp)
+{
+  struct dt3 *d = &c->d;
+  cv->nt = 1;
+  cv->t[0] = t;
+  for (int grow = 0; grow < 24; grow++) {
+    icav_faces(c, cv);
+    int wf;
+    double x = icav_q(c, cv, p, 0, &wf);
+    if (x > *bestq && x > -200 && icav_q(c, cv, p, 1, &wf) > -200) {
+      *bestq = x;
+      *bestc = *cv;
+      memcpy(bp, p, 3 * sizeof *bp);
+    }
+    if (x >= goal || wf < 0) break;
+    int wt = wf >> 2, wi = wf & 3, u = TN(wt)[wi] >> 2;
+    if (!inside_tet(c, u) || cst_face_is_sub(c, wt, wi) || cv->nt >= 40) break;
+    cv->t[cv->nt++] = u;
+  }
+}
+
 /* vertex insertion for bad tet t: candidate points (inside a boundary cap, below it along the
- * inward normal; else the centroid), a cavity grown from t across the faces that are not
- * visible from the point or give its worst new tet (never across a subface or out of the
- * region), the point then moved (random trials) to improve the worst new tet. Committed only
- * when that beats the worst tet of the cavity. 1 done, 0 not, <0 error. */
-static int insert_at(struct cst *c, int t, double goal, uint64_t *rng)
+ * inward normal; else the centroid; with more, also deeper and shallower below the cap, the
+ * edge midpoints and the face centroids), a cavity grown from t (grow_cavity), the point then
+ * moved (random trials) to improve the worst new tet. Committed only when that beats the worst
+ * tet of the cavity. 1 done, 0 not, <0 error. */
+static int insert_at(struct cst *c, int t, double goal, uint64_t *rng, int more)
 {
   struct dt3 *d = &c->d;
   const int *q = TV(t);
@@ -668,27 +693,23 @@ static int insert_at(struct cst *c, int t, double goal, uint64_t *rng)
   }
   int cap = inward_normal(c, t, nin);
   static _Thread_local struct icav cv, bestc;
+  static const double depth[8] = {0.3, 0.5, 0.15, 0.05, 0.1, 0.2, 0.4, 0.7};
+  static const int ed[6][2] = {{0, 1}, {0, 2}, {0, 3}, {1, 2}, {1, 3}, {2, 3}};
   double bestq = -1000, bp[3];
   int ncand = cap ? 3 : 1;
+  if (more) ncand = (cap ? 8 : 1) + 10;
   for (int cd = 0; cd < ncand; cd++) {
-    double p[3], dep = cd == 0 ? 0.3 : cd == 1 ? 0.5 : 0.15;
-    for (int k = 0; k < 3; k++) p[k] = cen[k] + (cap ? dep * L * nin[k] : 0);
-    cv.nt = 1;
-    cv.t[0] = t;
-    for (int grow = 0; grow < 24; grow++) {
-      icav_faces(c, &cv);
-      int wf;
-      double x = icav_q(c, &cv, p, 0, &wf);
-      if (x > bestq && x > -200 && icav_q(c, &cv, p, 1, &wf) > -200) {
-        bestq = x;
-        bestc = cv;
-        memcpy(bp, p, sizeof bp);
-      }
-      if (x >= goal || wf < 0) break;
-      int wt = wf >> 2, wi = wf & 3, u = TN(wt)[wi] >> 2;
-      if (!inside_tet(c, u) || cst_face_is_sub(c, wt, wi) || cv.nt >= 40) break;
-      cv.t[cv.nt++] = u;
+    double p[3];
+    int ncap = cap ? (more ? 8 : 3) : 1;
+    if (cd < ncap)
+      for (int k = 0; k < 3; k++) p[k] = cen[k] + (cap ? depth[cd] * L * nin[k] : 0);
+    else {
+      int e = cd - ncap;
+      for (int k = 0; k < 3; k++) /* just inside the tet: on its edge or face a new tet is flat */
+        p[k] = 0.1 * cen[k] + 0.9 * (e < 6 ? 0.5 * (PX(q[ed[e][0]])[k] + PX(q[ed[e][1]])[k])
+                                           : (4 * cen[k] - PX(q[e - 6])[k]) / 3);
     }
+    grow_cavity(c, t, p, goal, &cv, &bestq, &bestc, bp);
   }
   if (bestq <= -200) return 0;
   double qold = 90;
@@ -698,7 +719,7 @@ static int insert_at(struct cst *c, int t, double goal, uint64_t *rng)
   }
   /* move the point: trials in a shrinking ball */
   double rad = 0.25 * L;
-  for (int trial = 0; trial < 24 && bestq < goal; trial++) {
+  for (int trial = 0; trial < (more ? 96 : 24) && bestq < goal; trial++) {
     double x[3];
     for (int k = 0; k < 3; k++) x[k] = bp[k] + rad * urand(rng);
     int wf;
@@ -766,11 +787,11 @@ static int local_check(struct cst *c)
 /* the improvement passes: every inside tet below `goal` tries edge removal on its edges, face
  * removal on its faces, pulling its vertices, then a vertex insertion; passes repeat while they
  * make progress */
-static int improve(struct cst *c, double goal, int passes, struct tetq_stats *st)
+static int improve(struct cst *c, double goal, int passes, int more, struct tetq_stats *st)
 {
   struct dt3 *d = &c->d;
   int rc = 0;
-  uint64_t rng = 0x9E3779B97F4A7C15ull;
+  uint64_t rng = more ? 0xD1B54A32D192ED03ull : 0x9E3779B97F4A7C15ull;
   static const int ed[6][2] = {{0, 1}, {0, 2}, {0, 3}, {1, 2}, {1, 3}, {2, 3}};
   for (int pass = 0; pass < passes; pass++) {
     /* the pass's work list: the inside tets below the goal now, in slot order, one bit each
@@ -807,7 +828,7 @@ static int improve(struct cst *c, double goal, int passes, struct tetq_stats *st
         fixed++;
         if (qtet(c, t) >= goal) continue;
       }
-      r = insert_at(c, t, goal, &rng);
+      r = insert_at(c, t, goal, &rng, more);
       if (r < 0) {
         rc = r;
         goto out;
@@ -886,7 +907,12 @@ int tetq_improve(struct cst *c, const struct cdt_opts *o, struct tetq_stats *st,
   if (o->min_dihedral > 0 || o->max_dihedral < 180) {
     double goal = o->min_dihedral, g2 = 0.75 * (180 - o->max_dihedral);
     if (g2 < goal) goal = g2;
-    if ((rc = improve(c, goal, 8, st))) goto out;
+    if ((rc = improve(c, goal, 8, 0, st))) goto out;
+    /* the tets still below the goal (on meshes of masks: a handful with three or four surface
+     * vertices, next to the remeshed surface's thinnest triangles), once more with more
+     * candidate points and point moves, on a generator of their own: a mesh the passes above
+     * finish is not touched, so the shared surfaces' meshes stay as they were */
+    if ((rc = improve(c, goal, 4, 1, st))) goto out;
     int nbad = local_check(c);
     if (nbad) { /* cannot happen with the checks above; never hand out an overlapping mesh */
       rc = tp_fail(err, errlen, TP_EINTERNAL, "improvement: %d faces inconsistent", nbad);

@@ -12,9 +12,13 @@
 #     `tetrapacs-worker tetra` (defaults) and `tetgen -pq1.414/18 -NEFV` from the same OFF:
 #     success, wall time, tetrahedra, dihedral range, ratios, tetrapacs' peak RSS above the
 #     process's baseline (tetra on a 12-triangle cube) per tetrahedron.
+#  3. Masks end to end: `tetrapacs-worker mesh MASK --profile P` (everything from the mask to the
+#     VTU) against `tetgen -pq1.414/18` on the marching-tetrahedra surface of the same cleaned mask
+#     (written by `mesh --edge-mm 0 --surface-out`, untimed), wall times and their ratio.
+#     BENCH_MASKS adds rows: "name:/path/mask.nii.gz:label:profile" (e.g. a ct-bone mask).
 # Environment: TP_BUILD (build dir), TP_SHARED, BENCH_QUICK=1 (skip the full-size surfaces and use
 # 200k points / a 60^3 grid), BENCH_TIMEOUT (seconds per run, default 900), BENCH_PART=kernel (the
-# Delaunay kernel table only).
+# Delaunay kernel table only) or masks (the masks end to end only).
 set -uo pipefail
 cd "$(dirname "$0")/../.."
 TP_BUILD=${TP_BUILD:-build}
@@ -57,8 +61,10 @@ kernel() { # name kind n
     "$(awk -v k="${kb:--1}" -v r="$rss" -v t="$tets" 'BEGIN{ if (t > 0 && k >= 0) printf "%.0f [%.0f]", k / t, r / t; else if (t > 0) printf "- [%.0f]", r / t; else print "-" }')"
   rm -f "$f"
 }
+if [ "${BENCH_PART:-}" != masks ]; then
 kernel "random-$NPTS" random "$NPTS"
 kernel "grid-${GRID}^3" grid "$GRID"
+fi
 [ "${BENCH_PART:-}" = kernel ] && exit 0
 
 echo
@@ -135,6 +141,7 @@ row() {
   rm -f "$T/$name.off" "$T/$name.vtu"
 }
 for s in "$TP_SHARED"/surfaces/*.off.gz; do
+  [ "${BENCH_PART:-}" = masks ] && break
   name=$(basename "$s" .off.gz)
   case "$name" in *_s2) ;; *) [ -n "${BENCH_QUICK:-}" ] && continue ;; esac
   row "$name" "$s"
@@ -143,6 +150,7 @@ done
 # remeshing, written with --surface-out), then meshed by both from that same OFF
 for spec in "liver:ct-abdomen/reference/totalsegmentator.nii.gz:5" \
             "spleen:ct-abdomen/reference/totalsegmentator.nii.gz:1"; do
+  [ "${BENCH_PART:-}" = masks ] && break
   IFS=: read -r name mask label <<< "$spec"
   [ -f "$TP_SHARED/$mask" ] || continue
   if timeout "$TO" "$W" mesh "$TP_SHARED/$mask" --label "$label" -o "$T/m.vtu" \
@@ -153,6 +161,46 @@ for spec in "liver:ct-abdomen/reference/totalsegmentator.nii.gz:5" \
   fi
   rm -f "$T/m.vtu" "$T/$name-surf.off"
 done
+
+echo
+echo "Masks end to end: tetrapacs-worker mesh MASK (cleaning, marching tetrahedra, remeshing, checks,"
+echo "tetrahedra, quality, VTU; wall s) | tetgen -pq1.414/18 on the marching-tetrahedra surface of the"
+echo "same cleaned mask (mesh --edge-mm 0 --surface-out, constrained Delaunay only, not timed)"
+printf '%-8s %-9s | %7s %8s %13s %-8s | %-4s %7s %8s %13s | %7s\n' mask profile wall tets dihedral degraded \
+  tg wall tets dihedral wall/tg
+# name:mask:label:profile
+for spec in "liver:ct-abdomen/reference/totalsegmentator.nii.gz:5:ct-organ" \
+            "spleen:ct-abdomen/reference/totalsegmentator.nii.gz:1:ct-organ" \
+            ${BENCH_MASKS:-}; do
+  IFS=: read -r name mask label prof <<< "$spec"
+  case "$mask" in /*) ;; *) mask=$TP_SHARED/$mask ;; esac
+  [ -f "$mask" ] || continue
+  mw= mt= mmin= mmax= mdeg= gw= gt= gmin= gmax=
+  if /usr/bin/time -f '%e' -o "$T/mesh.time" timeout "$TO" "$W" mesh "$mask" --label "$label" --profile "$prof" \
+       -o "$T/m.vtu" --allow-degraded -q > "$T/m.json" 2> "$T/m.err"; then
+    mw=$(tail -1 "$T/mesh.time")
+    read -r mt mmin mmax mdeg < <(/usr/bin/python3 -c 'import json, sys; j = json.load(open(sys.argv[1]))
+print(j["tets"], "%.2f" % j["min_dihedral"], "%.2f" % j["max_dihedral"], "yes" if j["degraded"] else "no")' "$T/m.json")
+  else
+    sed 's/^/    tetrapacs: /' "$T/m.err" | tail -2
+  fi
+  if timeout "$TO" "$W" mesh "$mask" --label "$label" --profile "$prof" -o "$T/mc.vtu" --edge-mm 0 --radius-edge 0 \
+       --min-dihedral 0 --allow-degraded -q --surface-out "$T/$name-mc.off" > /dev/null 2> "$T/mc.err"; then
+    /usr/bin/time -f '%e' -o "$T/time.txt" timeout "$TO" tetgen -pq1.414/18 -NEFV "$T/$name-mc.off" > "$T/tg.txt" 2>&1
+    gw=$(tail -1 "$T/time.txt")
+    gt=$(sed -n 's/^ *Mesh tetrahedra: *\([0-9]*\).*/\1/p' "$T/tg.txt")
+    gmin=$(sed -n 's/^ *Smallest dihedral: *\([0-9.]*\).*/\1/p' "$T/tg.txt")
+    gmax=$(sed -n 's/.*Largest dihedral: *\([0-9.]*\).*/\1/p' "$T/tg.txt")
+  else
+    sed 's/^/    surface: /' "$T/mc.err" | tail -2
+  fi
+  printf '%-8s %-9s | %7s %8s %13s %-8s | %-4s %7s %8s %13s | %7s\n' "$name" "$prof" "${mw:--}" "${mt:--}" \
+    "${mmin:--}-${mmax:--}" "${mdeg:--}" "$([ -n "$gt" ] && echo yes || echo no)" "${gw:--}" "${gt:--}" \
+    "${gmin:--}-${gmax:--}" \
+    "$(awk -v a="${mw:-0}" -v b="${gw:-0}" -v ok="$gt" 'BEGIN{ if (ok != "" && a > 0 && b > 0) printf "%.2fx", a / b; else print "-" }')"
+  rm -f "$T/m.vtu" "$T/mc.vtu" "$T/$name-mc.off"
+done
 echo
 echo "Bars: 100% success; dihedral >= 15 and <= 160; wall <= 1.0x TetGen where it succeeds;"
-echo "tets <= 1.2x TetGen; kernel >= 2x TetGen on both point sets; <= 100 bytes per tet."
+echo "tets <= 1.2x TetGen; kernel >= 2x TetGen on both point sets; <= 100 bytes per tet;"
+echo "masks: dihedral in [18, 160] or said degraded, mesh end to end <= 1.0x TetGen on the MC surface."

@@ -85,7 +85,7 @@ void aco_params_default(struct aco_params *p)
   p->release_eta = 0.07;
   p->release_p = 1.26;
   p->spatial = 0.25;
-  p->sim_h = 2;
+  p->sim_h = 1.5;
 }
 
 /* splitmix64 (Steele, Lea and Flood 2014): the step and the finaliser */

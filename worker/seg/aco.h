@@ -29,7 +29,7 @@ struct aco_params {
                             0.4, 0.1, 0.5 (normalised to sum 1) */
   double sim_h;          /* eq. 12's window similarity exp(-(x_y - x_v)^2 / (2 h^2)) weighs the window
                             mean, h = sim_h x the noise's s.d. (estimated); 0 = the plain mean;
-                            default 2 */
+                            default 1.5 */
   double beta;           /* exponent of the heuristic eta = r / d in eq. 5; default 8 */
   double alpha;          /* the colony's pheromone weight: W(tau) of eq. 9 with exponent alpha in eq. 5
                             (alpha plays tau^alpha's part); default 0.5 */

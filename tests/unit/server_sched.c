@@ -1,6 +1,8 @@
 /* Unit tests for server/sched.c and the clock it reads (server/clock.c): the reservation and its
  * formula and caps, prefetch only within W - r and only if it ends before the reservation grows,
- * least slack first, on-demand never behind prefetch (checked over many random states), aging
+ * least slack first (in whole steps: two profiles' few seconds apart do not order the jobs), the
+ * next peak after at least SCHED_PEAK_GAP_S off-peak (a dip inside the peak starts none),
+ * on-demand never behind prefetch (checked over many random states), aging
  * (no starvation), fifo and priority orders; the clock's mapping and --clock-start. */
 #include <setjmp.h>
 #include <stdarg.h>

@@ -1,7 +1,7 @@
 /* Unit tests of worker/seg/lbf.c and lbfmp.c with known answers: H and delta, the stability
  * bound, a sphere in noise, a two-region image under a strong bias field, and determinism across
- * thread counts (two and four phases, inside a domain: the in-place step's slab edges), and the
- * scratch-image option giving the same mask. The Gaussian kernel they smooth with is tested in
+ * thread counts (two and four phases, inside a domain: the in-place step's slab edges), the
+ * scratch-image option giving the same mask, and the length weight in the noise's units. The Gaussian kernel they smooth with is tested in
  * worker_gauss.c. */
 #include <math.h>
 #include <setjmp.h>
@@ -127,6 +127,61 @@ static void sphere_in_noise(void **st)
   assert_int_equal(lbf_segment(&v, NULL, &init, &p, &out, &s, NULL, 0), 0);
   assert_true(dice(out.data, truth.data, vol_nvox3(v.dim)) > 0.95);
   mask_free(&out);
+  mask_free(&truth);
+  mask_free(&init);
+  vol_free(&v);
+}
+
+/* The length weight in the noise's units: the noise s.d. estimated from the image is the one
+ * added (white Gaussian, on a fixed [0, 255] scale so the scaled s.d. is the added one), nu is
+ * nu_noise lambda 2 s^2, and on a noisy sphere (contrast 100, s.d. 45: a voxel-wise threshold
+ * errs on 13 % of the voxels) the noise-scaled length term leaves fewer wrong voxels than the
+ * fixed default nu from the same start. */
+static void noise_scaled_length(void **st)
+{
+  (void)st;
+  int dim[4] = {48, 48, 40, 1};
+  size_t N = 48 * 48 * 40;
+  struct volume v;
+  struct mask truth, init, out;
+  assert_int_equal(vol_alloc(&v, dim), 0);
+  assert_int_equal(mask_alloc(&truth, dim), 0);
+  assert_int_equal(mask_alloc(&init, dim), 0);
+  struct lbf_params p;
+  lbf_params_default(&p);
+  p.lo = 0;
+  p.hi = 255;
+  struct lbf_stats s;
+  const double sds[2] = {10, 45};
+  size_t wrong[2] = {0, 0};
+  for (int k = 0; k < 2; k++) {
+    rng_state = 777;
+    for (int z = 0; z < 40; z++)
+      for (int y = 0; y < 48; y++)
+        for (int x = 0; x < 48; x++) {
+          size_t i = ((size_t)z * 48 + y) * 48 + x;
+          double r = sqrt((x - 23.3) * (x - 23.3) + (y - 24.1) * (y - 24.1) + (z - 19.6) * (z - 19.6));
+          truth.data[i] = r < 13;
+          v.data[i] = (float)((r < 13 ? 200 : 100) + sds[k] * tp_test_nrand(&rng_state));
+          init.data[i] = abs(x - 25) < 8 && abs(y - 23) < 8 && abs(z - 20) < 8;
+        }
+    p.nu_noise = LBF_NU_NOISE;
+    assert_int_equal(lbf_segment(&v, NULL, &init, &p, &out, &s, NULL, 0), 0);
+    print_message("noise sd %.0f: estimated %.2f, nu %.4f\n", sds[k], s.noise_sd, s.nu);
+    assert_true(fabs(s.noise_sd - sds[k]) < 0.1 * sds[k]);
+    assert_true(fabs(s.nu - LBF_NU_NOISE * p.lambda1 * 2 * s.noise_sd * s.noise_sd) < 1e-9 * s.nu);
+    if (k == 1) {
+      for (size_t i = 0; i < N; i++) wrong[0] += out.data[i] != truth.data[i];
+      mask_free(&out);
+      p.nu_noise = 0;
+      assert_int_equal(lbf_segment(&v, NULL, &init, &p, &out, &s, NULL, 0), 0);
+      assert_true(s.noise_sd == 0 && s.nu == p.nu);
+      for (size_t i = 0; i < N; i++) wrong[1] += out.data[i] != truth.data[i];
+      print_message("wrong voxels: noise-scaled nu %zu, fixed nu %zu\n", wrong[0], wrong[1]);
+      assert_true(wrong[0] < wrong[1]);
+    }
+    mask_free(&out);
+  }
   mask_free(&truth);
   mask_free(&init);
   vol_free(&v);
@@ -280,6 +335,7 @@ int main(void)
     cmocka_unit_test(heaviside_delta), cmocka_unit_test(stability_bound),
     cmocka_unit_test(sphere_in_noise), cmocka_unit_test(bias_field),
     cmocka_unit_test(deterministic),   cmocka_unit_test(deterministic_multiphase),
+    cmocka_unit_test(noise_scaled_length),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -920,6 +920,39 @@ static void percentiles(const struct volume *img, const uint8_t *dom, double *lo
   free(s);
 }
 
+/* The noise s.d. of img inside dom, robustly: r = I - (mean of the 4 in-plane neighbours) at the
+ * domain voxels whose 4 neighbours are in the domain too, s = 1.4826 median|r| / sqrt(5/4) (for
+ * white noise of s.d. s, r has s.d. s sqrt(1 + 1/4); 1.4826 median|r| is a Gaussian's s.d.). The
+ * median ignores the few residuals at tissue fronts, and in-plane neighbours only keep thick
+ * slices (their partial volume along z) out of it. On a deterministic subsample of at most
+ * ~400 k residuals. Returns 0 when no voxel has its 4 neighbours in the domain. */
+static double noise_sd(const struct volume *img, const uint8_t *dom)
+{
+  int n0 = img->dim[0], n1 = img->dim[1], n2 = img->dim[2];
+  size_t cnt = 0, N = vol_nvox3(img->dim);
+  for (size_t v = 0; v < N; v++) cnt += !dom || dom[v];
+  size_t step = cnt / 400000 + 1, m = 0, k = 0;
+  float *r = malloc(sizeof(float) * (cnt / step + 2));
+  if (!r) return 0;
+  const float *I = img->data;
+  for (int z = 0; z < n2; z++)
+    for (int y = 1; y < n1 - 1; y++)
+      for (int x = 1; x < n0 - 1; x++) {
+        size_t v = ((size_t)z * n1 + y) * n0 + x;
+        if (dom && (!dom[v] || !dom[v - 1] || !dom[v + 1] || !dom[v - n0] || !dom[v + n0])) continue;
+        if (k++ % step) continue;
+        double q = I[v] - 0.25 * ((double)I[v - 1] + I[v + 1] + I[v - n0] + I[v + n0]);
+        r[m++] = (float)fabs(q);
+      }
+  double sd = 0;
+  if (m) {
+    qsort(r, m, sizeof(float), cmpf);
+    sd = 1.4826 * r[m / 2] / sqrt(1.25);
+  }
+  free(r);
+  return sd;
+}
+
 static void eng_free(struct eng *e)
 {
   if (e->ownI) free((void *)e->I);
@@ -1185,13 +1218,11 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   memset(&s, 0, sizeof s);
   double t0 = clock_now();
   if (nls < 1 || nls > 2 || p->eps <= 0 || p->band <= p->eps || p->sigma_mm <= 0 ||
-      p->conv_window < 1 || p->max_iter < 0 || p->mu < 0 || p->nu < 0) {
+      p->conv_window < 1 || p->max_iter < 0 || p->mu < 0 || p->nu < 0 || p->nu_noise < 0) {
     return tp_fail(err, errlen, TP_EINVAL, "lbf: invalid parameters");
   }
-  eng_params(&e, img, dom, nls, lambda, p, &s);
-
   size_t domn = 0;
-  for (size_t v = 0; v < e.N; v++) domn += !dom || dom[v];
+  for (size_t v = 0; v < vol_nvox3(img->dim); v++) domn += !dom || dom[v];
   if (!domn) {
     return tp_fail(err, errlen, TP_EEMPTY, "lbf: empty domain");
   }
@@ -1199,6 +1230,19 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   /* intensities to [0, 255] */
   double lo = p->lo, hi = p->hi;
   if (!(hi > lo)) percentiles(img, dom, &lo, &hi);
+  /* the length weight in the noise's units (lbf.h): nu = nu_noise lambda 2 s^2, s on the [0, 255]
+   * scale (the noise s.d. scales with the intensities) */
+  struct lbf_params pn = *p;
+  if (p->nu_noise > 0) {
+    s.noise_sd = noise_sd(img, dom) * 255.0 / (hi - lo);
+    double lm = 0;
+    for (int q = 0; q < (1 << nls); q++) lm += lambda[q];
+    lm /= (1 << nls);
+    pn.nu = p->nu_noise * lm * 2.0 * s.noise_sd * s.noise_sd;
+  }
+  s.nu = pn.nu;
+  p = &pn;
+  eng_params(&e, img, dom, nls, lambda, p, &s);
   float *I = p->img_scratch ? img->data : lbf__alloc(sizeof(float) * e.N, 0);
   if (!I) goto fail;
   e.I = I;

@@ -42,6 +42,15 @@
  * last phase's smoothed fields follow by linearity (K*M_last = K*1_dom - sum K*M_p). None of
  * this changes the scheme: the masks are the same as those of the plain dense iteration.
  *
+ * Length weight in the noise's units (nu_noise > 0): the data term lambda e_p is, up to the factor
+ * lambda 2 s^2, the negative log-likelihood of Gaussian noise of s.d. s around the local fit
+ * (the LGDF reading of the fitting energy with one pooled variance), so a fixed nu weighs the
+ * length against the data more weakly the noisier the image; nu = nu_noise lambda 2 s^2 keeps
+ * the ratio of the length to the log-likelihood, i.e. the prior's strength, the same at any
+ * noise level (as a Potts weight beta does in an MRF). s is estimated from the image: 1.4826 x
+ * the median |I - mean of the 4 in-plane neighbours| / sqrt(5/4) over the domain. nu enters the
+ * stability bound, so a noisier image gets a smaller time step.
+ *
  * Convergence (the same for both step rules): stop when the volume of every {phi_j > 0} changed
  * by at most conv_tol times the domain's voxels over the last conv_window iterations, or at
  * max_iter (a few voxels flickering in the noise change the volume little and do not hold it up). Deterministic: the same input gives the same phi whatever the thread count. */
@@ -58,6 +67,8 @@ struct lbf_params {
   double lambda1;       /* weight of the inside fit e1 (two-phase) */
   double lambda2;       /* weight of the outside fit e2 (two-phase) */
   double nu;            /* length weight nu (eq. 22), in (0..255 intensity)^2 units */
+  double nu_noise;      /* > 0: nu in the noise's units instead, nu = nu_noise lambda 2 s^2 with s
+                           the noise s.d. estimated on the domain (see below); 0: nu as given */
   double mu;            /* distance-regularisation weight mu (eq. 21) */
   double tau0;          /* time step (constant) or its base (variable, eq. 24) */
   double eps;           /* Heaviside / delta half width */
@@ -81,6 +92,10 @@ struct lbf_params {
   void *progress_ctx;   /* borrowed, passed to progress */
 };
 
+/* nu_noise of the mr-brain profile: nu = 0.4 lambda 2 s^2 (lbf_params_default keeps nu_noise 0,
+ * the fixed nu, for the other profiles) */
+#define LBF_NU_NOISE 0.4
+
 #define LBF_HIST 512
 
 struct lbf_stats {
@@ -91,6 +106,8 @@ struct lbf_stats {
   long long last_changes; /* sign changes in the last window */
   long long last_volume_change; /* the largest net volume change over the last window */
   double seconds;       /* wall time of the evolution */
+  double noise_sd;      /* with nu_noise: the estimated noise s.d. on the [0, 255] scale (else 0) */
+  double nu;            /* the length weight used */
   long long band_voxels;  /* voxels updated in the last iteration */
   double t_box, t_fit, t_step; /* seconds in stages 1, 2+3, 4 (summed over iterations) */
   long long changes[LBF_HIST]; /* sign changes of each of the first LBF_HIST iterations */

@@ -564,7 +564,10 @@ static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, 
     rc = run_clus(&crop, &cdom, m, 3, o, &res, rep, err, errlen);
     if (rc) goto fail;
   } else {
-    rc = run_clus(&crop, &cdom, SEG_M_KMEANS, 3, o, &init, rep, err, errlen);
+    /* the start: the Potts-MRF (mrf.h), not K-means. The level set moves only where its band
+     * is, so a start speckled by noise (K-means labels each voxel alone) keeps its specks deep
+     * inside a tissue; the MRF's prior gives a start without them */
+    rc = run_clus(&crop, &cdom, SEG_M_MRF, 3, o, &init, rep, err, errlen);
     if (rc) goto fail;
     rep->init_seconds = clock_now() - t0;
     struct lbf_params p = o->lbf;
@@ -573,6 +576,10 @@ static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, 
      * each local mean toward its neighbours' and shift the GM/WM and CSF/GM boundaries (measured
      * on the phantoms: docs/algorithms.md, both variants) */
     if (p.fit_shrink < 0) p.fit_shrink = 1.5;
+    /* the length weight in the noise's units (lbf.h), unless --nu gave one */
+    struct lbf_params d;
+    lbf_params_default(&d);
+    if (p.nu == d.nu) p.nu_noise = LBF_NU_NOISE;
     p.img_scratch = 1; /* the crop is this profile's own copy */
     rc = lbfmp_segment(&crop, &cdom, &init, &p, &res, &rep->lbf, err, errlen);
     if (rc) goto fail;

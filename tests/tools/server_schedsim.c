@@ -219,7 +219,9 @@ static void usage(void)
           "       [--days N] [--studies N] [--ct-share F] [--never F] [--prior-share F]\n"
           "       [--service ct-bone=S,mr-brain=S] [--service-cv F] [--service-file FILE] [--beta B]\n"
           "       [--od-share F (fixed; default: measured)] [--events FILE] [--window H0-H1]\n"
-          "       [--tz ZONE] [--start ISO8601]\n");
+          "       [--tz ZONE] [--start ISO8601]\n"
+          "--window H0-H1: day 1's studies arriving in [H0, H1) local and the earlier ones asked for in\n"
+          "       it (queued at H0); --events FILE: write that scenario (arrive/request/prior T ID MOD)\n");
 }
 
 int main(int argc, char **argv)
@@ -345,8 +347,10 @@ int main(int argc, char **argv)
     }
   }
 
-  /* a window of day 1 (the live replay's): the other studies are dropped, and requests after its
-   * end; the figures are over the window's requests */
+  /* a window of day 1 (the live replay's): its studies, and the earlier studies whose first
+   * request falls in it, queued at its start (the backlog the night left, compressed: the jobs
+   * that must be done before the window's requests); the other studies are dropped, and requests
+   * after its end; the figures are over the window's requests */
   if (o.w1 > o.w0) {
     measure_from = day[1].start + o.w0 * 3600;   /* local hours (not on a daylight-saving day) */
     arrivals_end = day[1].start + o.w1 * 3600;
@@ -354,8 +358,10 @@ int main(int argc, char **argv)
     size_t k = 0;
     for (size_t i = 0; i < njobs; i++) {
       struct job *j = &jobs[i];
-      if (j->arrive < measure_from || j->arrive >= arrivals_end) continue;
+      int backlog = !j->prior && j->arrive < measure_from && j->request >= measure_from && j->request < arrivals_end;
+      if (!backlog && (j->arrive < measure_from || j->arrive >= arrivals_end)) continue;
       jobs[k] = *j;
+      if (backlog) jobs[k].arrive = measure_from;
       jobs[k].id = (int64_t)k + 1;
       if (jobs[k].request >= arrivals_end) jobs[k].request = -1;
       if (!jobs[k].prior) push(jobs[k].arrive, EV_ARRIVE, (long)k);

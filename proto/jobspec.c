@@ -27,8 +27,11 @@
 
 static const char *const profiles[] = {"ct-bone", "ct-organ", "mr-brain", "generic", NULL};
 /* seg.c's method names (the `segment --method` values) */
-static const char *const methods[] = {"lbf",   "lbf-const", "kmeans", "fcm", "kfcm",
-                                      "region", "otsu",      "kapur",  NULL};
+static const char *const methods[] = {"lbf",   "lbf-const", "kmeans",   "fcm", "kfcm", "flicm", "aco", "mrf",
+                                      "otsu",  "kapur",     "fwe",      "cheng", "region", "watershed", "graphcut",
+                                      NULL};
+/* those that take the seed (seg.h: seg_method_is_seeded) */
+static const char *const seeded_methods[] = {"region", "watershed", "graphcut", NULL};
 
 const char *const *jobspec_profiles(void)
 {
@@ -154,11 +157,15 @@ int jobspec_check_params(const char *profile, const cJSON *params, char *err, si
   if (m) {
     int ok = 0;
     for (int i = 0; cJSON_IsString(m) && methods[i] && !ok; i++) ok = !strcmp(m->valuestring, methods[i]);
-    if (!ok)
-      return bad(err, errlen, "params.method",
-                 "must be one of lbf, lbf-const, kmeans, fcm, kfcm, region, otsu, kapur");
-    if (!strcmp(m->valuestring, "region") && !seed)
-      return bad(err, errlen, "params.seed_mm", "required for method region");
+    if (!ok) {
+      char list[256] = "";
+      for (int i = 0; methods[i]; i++)
+        snprintf(list + strlen(list), sizeof list - strlen(list), "%s%s", i ? ", " : "", methods[i]);
+      return bad(err, errlen, "params.method", "must be one of %s", list);
+    }
+    for (int i = 0; seeded_methods[i]; i++)
+      if (!strcmp(m->valuestring, seeded_methods[i]) && !seed)
+        return bad(err, errlen, "params.seed_mm", "required for method %s", seeded_methods[i]);
   }
   const cJSON *l = params ? cJSON_GetObjectItemCaseSensitive(params, "lbf") : NULL;
   if (l && (rc = check_numobj(l, lbf_keys, "coarse", "params.lbf", err, errlen))) return rc;

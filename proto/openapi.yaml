@@ -1276,7 +1276,7 @@ components:
         method:
           description: a baseline in the profile's place (segment --method)
           type: string
-          enum: [lbf, lbf-const, kmeans, fcm, kfcm, region, otsu, kapur]
+          enum: [lbf, lbf-const, kmeans, fcm, kfcm, flicm, aco, mrf, otsu, kapur, fwe, cheng, region, watershed, graphcut]
         lbf:
           description: the LBF overrides of `tetrapacs-worker segment`
           type: object

@@ -15,6 +15,7 @@
 #include <cmocka.h>
 
 #include "jobspec.h"
+#include "seg.h"
 #include "tp_err.h"
 
 static const char *const good =
@@ -203,6 +204,19 @@ static void test_check_params(void **state)
   assert_int_equal(jobspec_check_params("generic", p, err, sizeof err), TP_EJOB);
   assert_string_equal(err, "params.seed_mm: required for method region");
   cJSON_Delete(p);
+  p = cJSON_Parse("{\"method\":\"graphcut\"}");
+  assert_int_equal(jobspec_check_params("generic", p, err, sizeof err), TP_EJOB);
+  assert_string_equal(err, "params.seed_mm: required for method graphcut");
+  cJSON_Delete(p);
+  /* every method `segment --method` knows is a method a job may ask for (the two lists agree) */
+  for (int m = 1; strcmp(seg_method_name((enum seg_method)m), "?"); m++) {
+    char js[160];
+    snprintf(js, sizeof js, "{\"method\":\"%s\",\"seed_mm\":[0,0,0]}", seg_method_name((enum seg_method)m));
+    p = cJSON_Parse(js);
+    err[0] = 0;
+    if (jobspec_check_params("generic", p, err, sizeof err)) fail_msg("%s refused: %s", js, err);
+    cJSON_Delete(p);
+  }
   assert_true(jobspec_profile_known("mr-brain"));
   assert_false(jobspec_profile_known("MR-BRAIN"));
   const char *const *pr = jobspec_profiles();

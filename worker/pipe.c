@@ -443,6 +443,8 @@ int pipe_seg_json(cJSON *o, const struct seg_report *r)
     cJSON_AddBoolToObject(l, "converged", r->lbf.converged);
     cJSON_AddNumberToObject(l, "tau0", r->lbf.tau0);
     cJSON_AddBoolToObject(l, "tau_lowered", r->lbf.tau_lowered);
+    cJSON_AddNumberToObject(l, "nu", r->lbf.nu);
+    if (r->lbf.noise_sd > 0) cJSON_AddNumberToObject(l, "noise_sd", r->lbf.noise_sd);
     cJSON_AddNumberToObject(l, "seconds", r->lbf.seconds);
     cJSON_AddNumberToObject(l, "seconds_per_iteration", r->lbf.iterations ? r->lbf.seconds / r->lbf.iterations : 0);
     cJSON_AddNumberToObject(l, "last_window_changes", (double)r->lbf.last_changes);

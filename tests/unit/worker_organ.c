@@ -97,6 +97,7 @@ static void run_blobs(int bridge, int refine)
   struct mask out;
   struct organ_stats st;
   char err[200] = "";
+  p.min_mean = -30; /* the organ is denser than fat (the profile's bound) */
   assert_int_equal(organ_segment(&img, seed, &p, &out, &st, err, sizeof err), 0);
   assert_int_equal(out.dim[0], NX);
   assert_int_equal(out.dim[2], NZ);

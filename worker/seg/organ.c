@@ -17,6 +17,7 @@ void organ_params_default(struct organ_params *p)
 {
   memset(p, 0, sizeof *p);
   rgrow_params_default(&p->rg);
+  p->rg.adapt_radius_mm = 10.0;
   p->open_min_mm = 2.0;
   p->open_max_mm = 8.0;
   p->open_depth_frac = 0.33;
@@ -270,6 +271,43 @@ fail:
   return rc;
 }
 
+/* stages 1-2: region growing with rgp from seed, the leak-cut scan on the region's box (one voxel
+ * of outside around it); *reg (allocated here) gets the opened region, st the stages' figures,
+ * mean/sd the grown region's statistics (rgrow_segment's) */
+static int grow_open(const struct volume *img, const int seed[3], const struct rgrow_params *rgp,
+                     const struct organ_params *p, const double sp[3], struct mask *reg,
+                     struct organ_stats *st, double *mean, double *sd, char *err, size_t errlen)
+{
+  int rc;
+  uint8_t *bm = NULL;
+  if ((rc = rgrow_segment(img, NULL, seed, rgp, reg, mean, sd, err, errlen))) return rc;
+  size_t N = vol_nvox3(img->dim);
+  st->grown_voxels = 0;
+  for (size_t v = 0; v < N; v++) st->grown_voxels += reg->data[v];
+  int lo[3], hi[3], one[3] = {1, 1, 1};
+  if ((rc = mask_bbox(reg->data, reg->dim, one, lo, hi))) goto fail;
+  int bd[3] = {hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]};
+  size_t bn = vol_nvox3(bd);
+  size_t bs = ((size_t)(seed[2] - lo[2]) * bd[1] + (seed[1] - lo[1])) * bd[0] + (seed[0] - lo[0]);
+  if (!(bm = malloc(bn))) { rc = TP_ENOMEM; goto fail; }
+  box_copy(reg->data, reg->dim, bm, lo, hi, 1, 0);
+  size_t ba = bs;
+  st->nscan = 0;
+  st->open_mm = 0;
+  st->leak_drop = 0;
+  if ((rc = open_scan(bm, bd, sp, bs, p, st, &ba))) goto fail;
+  st->anchor[0] = (int)(ba % bd[0]) + lo[0];
+  st->anchor[1] = (int)(ba / bd[0] % bd[1]) + lo[1];
+  st->anchor[2] = (int)(ba / ((size_t)bd[0] * bd[1])) + lo[2];
+  memset(reg->data, 0, N);
+  box_copy(reg->data, reg->dim, bm, lo, hi, 1, 1);
+  rc = 0;
+fail:
+  free(bm);
+  if (rc) mask_free(reg);
+  return rc;
+}
+
 /* ---- the pipeline ---- */
 
 int organ_segment(const struct volume *img, const int seed[3], const struct organ_params *p,
@@ -291,30 +329,36 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
   }
   double sp[3];
   vol_spacing(img->ijk_to_lps, sp);
-  double t0 = clock_now();
-  if ((rc = rgrow_segment(img, NULL, seed, &p->rg, &reg, NULL, NULL, err, errlen))) return rc;
   size_t N = vol_nvox3(img->dim);
-  for (size_t v = 0; v < N; v++) st->grown_voxels += reg.data[v];
+  int lo[3], hi[3];
+  double t0 = clock_now();
+  /* stages 1-2 with the region's one mean first; a region that grew through no neck (the scan
+   * cut no leak) has stopped at the organ's edge or at a slow drift of its density inside it,
+   * and is grown again with the adaptive trend (rgrow.h). That region is kept when it too grew
+   * through no neck (a band that followed a drift out of the organ reaches the neighbours
+   * through the necks the scan cuts), its mean stays inside the first region's acceptance band
+   * (another territory of the organ shifts the mean by a fraction of the band) and above
+   * min_mean (a drift into the surrounding fat, which has no neck to cut) */
+  struct rgrow_params rg1 = p->rg;
+  rg1.adapt_radius_mm = 0;
+  double mu1, sd1, mu2;
+  if ((rc = grow_open(img, seed, &rg1, p, sp, &reg, st, &mu1, &sd1, err, errlen))) goto fail;
+  if (p->rg.adapt_radius_mm > 0 && st->open_mm > 0 && st->leak_drop == 0) {
+    struct organ_stats st2 = *st;
+    rc = grow_open(img, seed, &p->rg, p, sp, &res, &st2, &mu2, NULL, err, errlen);
+    if (rc) goto fail;
+    if (st2.open_mm > 0 && st2.leak_drop == 0 && mu2 >= p->min_mean &&
+        fabs(mu2 - mu1) <= fmax(p->rg.k * sd1, p->rg.min_tol)) {
+      mask_free(&reg);
+      reg = res;
+      memset(&res, 0, sizeof res);
+      *st = st2;
+      st->adapted = 1;
+    }
+    mask_free(&res);
+  }
   double t1 = clock_now();
   st->seconds_grow = t1 - t0;
-
-  /* stage 2 on the region's box (one voxel of outside around it) */
-  int lo[3], hi[3], one[3] = {1, 1, 1};
-  if ((rc = mask_bbox(reg.data, reg.dim, one, lo, hi))) goto fail;
-  int bd[3] = {hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]};
-  size_t bn = vol_nvox3(bd);
-  size_t bs = ((size_t)(seed[2] - lo[2]) * bd[1] + (seed[1] - lo[1])) * bd[0] + (seed[0] - lo[0]);
-  if (!(bm = malloc(bn))) { rc = TP_ENOMEM; goto fail; }
-  box_copy(reg.data, reg.dim, bm, lo, hi, 1, 0);
-  size_t ba = bs;
-  if ((rc = open_scan(bm, bd, sp, bs, p, st, &ba))) goto fail;
-  st->anchor[0] = (int)(ba % bd[0]) + lo[0];
-  st->anchor[1] = (int)(ba / bd[0] % bd[1]) + lo[1];
-  st->anchor[2] = (int)(ba / ((size_t)bd[0] * bd[1])) + lo[2];
-  memset(reg.data, 0, N);
-  box_copy(reg.data, reg.dim, bm, lo, hi, 1, 1);
-  free(bm);
-  bm = NULL;
   double hu = 0;
   for (size_t v = 0; v < N; v++)
     if (reg.data[v]) {

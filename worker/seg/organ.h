@@ -3,7 +3,13 @@
  *
  * Stages:
  *  1. Seeded region growing with local statistics (rgrow.h): the voxels connected to the seed
- *     whose local mean lies within the region's mean +- max(k sd, tol).
+ *     whose local mean lies within the region's mean +- max(k sd, tol), then stage 2. When the
+ *     scan of stage 2 cut no leak (the region stopped at the organ's edge, or at a slow drift of
+ *     the organ's density: a seed in one of a liver's two perfusion territories grows that one
+ *     only), the growing is run again with the adaptive trend (rg.adapt_radius_mm, default 10)
+ *     and stage 2 again; that region replaces the first when its scan cut no leak either, its
+ *     mean is within the first region's band and not below min_mean (a trend that drifted out
+ *     of the organ reaches its neighbours through necks, or the fat, which has none).
  *  2. Leak cut by a scale scan of openings (the "explosion control" of region growing used for
  *     airway trees, turned around). An organ and a neighbour of the same density (spleen and
  *     stomach wall, liver and a vessel) are joined through necks much thinner than either; the
@@ -42,7 +48,7 @@
 #define ORGAN_SCAN_MAX 64
 
 struct organ_params {
-  struct rgrow_params rg;   /* stage 1 (rgrow_params_default) */
+  struct rgrow_params rg;   /* stage 1 (rgrow_params_default, adapt_radius_mm 10) */
   double open_min_mm;       /* smallest opening radius (always applied); default 2 (the profile:
                                --open-layers N = N in-plane voxels) */
   double open_max_mm;       /* largest radius scanned; default 8 */
@@ -64,6 +70,7 @@ struct organ_stats {
   int anchor[3];            /* the seed moved up the region's distance map (see stage 2) */
   double anchor_depth_mm;   /* its distance to the grown region's outside */
   long long grown_voxels;   /* after stage 1 */
+  int adapted;              /* 1: the region grown with the adaptive trend was kept (stage 1) */
   long long opened_voxels;  /* after stage 2 */
   double open_mm;           /* opening radius used */
   double leak_drop;         /* the relative volume loss at open_mm (0 when no leak was cut) */

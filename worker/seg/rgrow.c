@@ -16,18 +16,20 @@ void rgrow_params_default(struct rgrow_params *p)
   p->seed_radius_mm = 5.0;
   p->passes = 3;
   p->mean_radius_mm = 2.0;
+  p->adapt_radius_mm = 0;
+  p->max_passes = 12;
 }
 
-/* Box mean of half-widths r[a] (voxels), over the grid (domain ignored: the statistics are local
- * image properties), by running sums along each axis in turn. */
-static int box_mean(const struct volume *img, const int r[3], float *out)
+/* Box mean of half-widths r[a] (voxels) of in (n[0] x n[1] x n[2]) into out (may be in), over the
+ * grid (domain ignored: the statistics are local image properties), by running sums along each
+ * axis in turn. */
+static int box_mean(const float *in, const int n[3], const int r[3], float *out)
 {
-  int n[3] = {img->dim[0], img->dim[1], img->dim[2]};
   size_t N = vol_nvox3(n), stride[3] = {1, (size_t)n[0], (size_t)n[0] * n[1]};
   int maxn = n[0] > n[1] ? (n[0] > n[2] ? n[0] : n[2]) : (n[1] > n[2] ? n[1] : n[2]);
   double *line = malloc(sizeof(double) * (size_t)(maxn + 1));
   if (!line) return TP_ENOMEM;
-  memcpy(out, img->data, sizeof(float) * N);
+  if (out != in) memcpy(out, in, sizeof(float) * N);
   for (int a = 0; a < 3; a++) {
     int len = n[a];
     for (size_t base = 0; base < N; base++) {
@@ -42,6 +44,21 @@ static int box_mean(const struct volume *img, const int r[3], float *out)
     }
   }
   free(line);
+  return 0;
+}
+
+/* ref[v] for the voxels v of region m: the mean of lm over m's voxels within the box of
+ * half-widths r (the ratio of two box means, the region's local trend); w1, w2: N floats */
+static int local_ref(const float *lm, const uint8_t *m, const int n[3], const int r[3], float *ref,
+                     float *w1, float *w2)
+{
+  size_t N = vol_nvox3(n);
+  for (size_t v = 0; v < N; v++) {
+    w1[v] = m[v] ? lm[v] : 0.0f;
+    w2[v] = m[v] ? 1.0f : 0.0f;
+  }
+  if (box_mean(w1, n, r, w1) || box_mean(w2, n, r, w2)) return TP_ENOMEM;
+  for (size_t v = 0; v < N; v++) ref[v] = m[v] && w2[v] > 0 ? w1[v] / w2[v] : 0.0f;
   return 0;
 }
 
@@ -61,14 +78,20 @@ int rgrow_segment(const struct volume *img, const struct mask *domain, const int
   if (dom && !dom[sv]) {
     return tp_fail(err, errlen, TP_ESEED, "rgrow: seed outside the domain");
   }
-  float *lm = malloc(sizeof(float) * N);
+  int adapt = p->adapt_radius_mm > 0;
+  float *lm = malloc(sizeof(float) * N), *ref = NULL, *w1 = NULL, *w2 = NULL;
+  uint8_t *prev = NULL;
   uint32_t *queue = malloc(sizeof(uint32_t) * N);
   int rc = mask_alloc(out, img->dim);
-  if (!lm || !queue || rc || N > UINT32_MAX) {
-    free(lm);
-    free(queue);
-    mask_free(out);
-    return rc ? rc : TP_ENOMEM;
+  if (adapt) {
+    ref = malloc(sizeof(float) * N);
+    w1 = malloc(sizeof(float) * N);
+    w2 = malloc(sizeof(float) * N);
+    prev = malloc(N);
+  }
+  if (!lm || !queue || rc || N > UINT32_MAX || (adapt && (!ref || !w1 || !w2 || !prev))) {
+    rc = rc ? rc : TP_ENOMEM;
+    goto fail;
   }
   vol_mat_copy(out->ijk_to_lps, img->ijk_to_lps);
   double sp[3];
@@ -78,12 +101,12 @@ int rgrow_segment(const struct volume *img, const struct mask *domain, const int
     br[a] = (int)lround(p->mean_radius_mm / (sp[a] > 0 ? sp[a] : 1));
     if (br[a] < 1) br[a] = 1;
   }
-  if (box_mean(img, br, lm)) {
-    free(lm);
-    free(queue);
-    mask_free(out);
-    return TP_ENOMEM;
+  int ar[3];
+  for (int a = 0; a < 3; a++) {
+    ar[a] = (int)lround(p->adapt_radius_mm / (sp[a] > 0 ? sp[a] : 1));
+    if (ar[a] < 1) ar[a] = 1;
   }
+  if ((rc = box_mean(img->data, img->dim, br, lm))) goto fail;
   /* first statistics: the ball around the seed */
   double s1 = 0, s2 = 0, cnt = 0, r = p->seed_radius_mm;
   int rv[3];
@@ -103,12 +126,34 @@ int rgrow_segment(const struct volume *img, const struct mask *domain, const int
       }
   double mu = s1 / cnt, sig = sqrt(fmax(s2 / cnt - mu * mu, 0));
   int passes = p->passes > 0 ? p->passes : 1;
+  if (adapt && p->max_passes > passes) passes = p->max_passes;
+  size_t last = 0;
   for (int pass = 0; pass < passes; pass++) {
     double tol = fmax(p->k * sig, p->min_tol);
+    /* adaptive (pass >= 1): a voxel of the last pass's region is judged against the region's
+     * local trend there (ref), a new one against the reference of the voxel it was reached
+     * from, so that the acceptance band follows a slow drift of the organ's density (a
+     * perfusion gradient: about 2 HU/mm inside the shared CT's liver) and still stops at an edge
+     * (about 12 HU/mm at the organ's soft-tissue contacts) */
+    int local = adapt && pass > 0;
+    if (local) {
+      /* the band's half-width from the residuals about the trend, not from the region's spread
+       * (which grows with the drift it follows and would widen the band without end) */
+      memcpy(prev, out->data, N);
+      if ((rc = local_ref(lm, prev, img->dim, ar, ref, w1, w2))) goto fail;
+      double r2 = 0, rn = 0;
+      for (size_t v = 0; v < N; v++)
+        if (prev[v]) {
+          r2 += (lm[v] - ref[v]) * (double)(lm[v] - ref[v]);
+          rn++;
+        }
+      tol = fmax(p->k * sqrt(r2 / rn), p->min_tol);
+    }
     memset(out->data, 0, N);
     size_t head = 0, tail = 0;
     queue[tail++] = (uint32_t)sv;
     out->data[sv] = 1;
+    if (local && !prev[sv]) ref[sv] = (float)mu;
     s1 = s2 = cnt = 0;
     while (head < tail) {
       size_t v = queue[head++];
@@ -116,6 +161,7 @@ int rgrow_segment(const struct volume *img, const struct mask *domain, const int
       s2 += (double)lm[v] * lm[v];
       cnt++;
       if (p->max_voxels && tail >= p->max_voxels) continue;
+      double c = local ? ref[v] : mu;
       int x = (int)(v % n0), y = (int)(v / n0 % n1), z = (int)(v / ((size_t)n0 * n1));
       long long nb[6];
       int nn = 0;
@@ -128,17 +174,28 @@ int rgrow_segment(const struct volume *img, const struct mask *domain, const int
       for (int q = 0; q < nn; q++) {
         size_t u = (size_t)nb[q];
         if (out->data[u] || (dom && !dom[u])) continue;
-        if (fabs(lm[u] - mu) > tol) continue;
+        if (fabs(lm[u] - c) > tol) continue;
         out->data[u] = 1;
+        if (local && !prev[u]) ref[u] = (float)c;
         queue[tail++] = (uint32_t)u;
       }
     }
     mu = s1 / cnt;
     sig = sqrt(fmax(s2 / cnt - mu * mu, 0));
+    /* the passes beyond p->passes run while the region still changes */
+    if (pass + 1 >= (p->passes > 0 ? p->passes : 1) && tail == last) break;
+    last = tail;
   }
   if (mean) *mean = mu;
   if (sd) *sd = sig;
+  rc = 0;
+fail:
+  if (rc) mask_free(out);
   free(lm);
   free(queue);
-  return 0;
+  free(ref);
+  free(w1);
+  free(w2);
+  free(prev);
+  return rc;
 }

@@ -6,6 +6,14 @@
  * and standard deviation of local means in a ball of seed_radius_mm around the seed, each later
  * pass those of the region the previous pass grew (a "confidence connected" scheme). A voxel
  * joins when it is 6-connected to the region and |local mean - mean| <= max(k sd, min_tol).
+ * Adaptive (adapt_radius_mm > 0): from the second pass on, "mean" is not the region's one mean but
+ * its local trend, the mean of the last pass's region within a box of half-width adapt_radius_mm
+ * around the voxel the candidate is reached from (a voxel new in this pass passes on the trend of
+ * the one it was reached from), and the passes go on until the region stops growing (at most
+ * max_passes). An organ whose density drifts slowly across it (two perfusion territories of a
+ * liver, 30 HU apart, joined by a gradient of about 2 HU/mm) is then grown whole from a seed in
+ * either part, where the one mean grows the seed's part only; an edge (a density step within a
+ * few mm) still stops it, as the trend on the region's side of the edge is the organ's.
  * Deterministic (breadth-first from the seed in a fixed neighbour order). */
 #ifndef RGROW_H
 #define RGROW_H
@@ -21,6 +29,8 @@ struct rgrow_params {
   int passes;             /* growing passes (statistics re-estimated between); default 3 */
   size_t max_voxels;      /* 0 = no limit; growth stops there (the region is still returned) */
   double mean_radius_mm;  /* half-width of the local-mean box; default 2 (at least 1 voxel) */
+  double adapt_radius_mm; /* half-width of the local-trend box; default 0 (off: the one mean) */
+  int max_passes;         /* adaptive: pass cap (the passes run while the region grows); 12 */
 };
 
 void rgrow_params_default(struct rgrow_params *p);

@@ -164,6 +164,9 @@ bench-volume: all
 	TP_BUILD=$(BUILD) bash tests/bench/volume.sh
 bench-seg: all
 	TP_BUILD=$(BUILD) bash tests/bench/seg.sh
+.PHONY: bench-seg-seeds
+bench-seg-seeds: all
+	TP_BUILD=$(BUILD) bash tests/bench/seg_seeds.sh
 bench-mesh: all
 	TP_BUILD=$(BUILD) bash tests/bench/mesh.sh
 bench-service: all

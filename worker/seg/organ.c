@@ -308,6 +308,17 @@ fail:
   return rc;
 }
 
+/* a region of stages 1-2 that grew through no neck: the scan cut no leak, and the smallest
+ * opening itself lost less than a leak's share of the grown region (on a coarse grid the scan
+ * may hold that one radius only) */
+static int no_leak(const struct mask *reg, const struct organ_stats *st, const struct organ_params *p)
+{
+  long long n = 0;
+  size_t N = vol_nvox3(reg->dim);
+  for (size_t v = 0; v < N; v++) n += reg->data[v] != 0;
+  return st->open_mm > 0 && st->leak_drop == 0 && (double)n >= (1.0 - p->leak_drop) * (double)st->grown_voxels;
+}
+
 /* ---- the pipeline ---- */
 
 int organ_segment(const struct volume *img, const int seed[3], const struct organ_params *p,
@@ -343,12 +354,11 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
   rg1.adapt_radius_mm = 0;
   double mu1, sd1, mu2;
   if ((rc = grow_open(img, seed, &rg1, p, sp, &reg, st, &mu1, &sd1, err, errlen))) goto fail;
-  if (p->rg.adapt_radius_mm > 0 && st->open_mm > 0 && st->leak_drop == 0) {
+  if (p->rg.adapt_radius_mm > 0 && no_leak(&reg, st, p)) {
     struct organ_stats st2 = *st;
     rc = grow_open(img, seed, &p->rg, p, sp, &res, &st2, &mu2, NULL, err, errlen);
     if (rc) goto fail;
-    if (st2.open_mm > 0 && st2.leak_drop == 0 && mu2 >= p->min_mean &&
-        fabs(mu2 - mu1) <= fmax(p->rg.k * sd1, p->rg.min_tol)) {
+    if (no_leak(&res, &st2, p) && mu2 >= p->min_mean && fabs(mu2 - mu1) <= fmax(p->rg.k * sd1, p->rg.min_tol)) {
       mask_free(&reg);
       reg = res;
       memset(&res, 0, sizeof res);

@@ -4,12 +4,15 @@
  * Stages:
  *  1. Seeded region growing with local statistics (rgrow.h): the voxels connected to the seed
  *     whose local mean lies within the region's mean +- max(k sd, tol), then stage 2. When the
- *     scan of stage 2 cut no leak (the region stopped at the organ's edge, or at a slow drift of
+ *     scan of stage 2 cut no leak and its smallest opening lost less than leak_drop of the
+ *     region (on a coarse grid the scan may hold that one radius only; the region stopped at the organ's edge, or at a slow drift of
  *     the organ's density: a seed in one of a liver's two perfusion territories grows that one
  *     only), the growing is run again with the adaptive trend (rg.adapt_radius_mm, default 10)
  *     and stage 2 again; that region replaces the first when its scan cut no leak either, its
  *     mean is within the first region's band and not below min_mean (a trend that drifted out
- *     of the organ reaches its neighbours through necks, or the fat, which has none).
+ *     of the organ reaches its neighbours through necks, or the fat, which has none). On the
+ *     shared CT at 3 mm the spleen's growth joins its neighbour through a neck thinner than the
+ *     one 6 mm opening scanned, which then loses 41 % of it: no adaptive pass there.
  *  2. Leak cut by a scale scan of openings (the "explosion control" of region growing used for
  *     airway trees, turned around). An organ and a neighbour of the same density (spleen and
  *     stomach wall, liver and a vessel) are joined through necks much thinner than either; the

@@ -4,6 +4,7 @@
 #include "tp_err.h"
 
 #include <string.h>
+#include <strings.h>
 
 int jobq_enqueue(struct jobq *q, const char *series_uid, const char *profile, const char *params,
                  enum jobq_class cls, double now, struct jobq_job *out, int *created)
@@ -103,3 +104,21 @@ int jobq_state_parse(const char *s)
 }
 
 const char *jobq_class_name(enum jobq_class c) { return c == JOBQ_AUTO ? "auto" : "on-demand"; }
+
+static const char *const urgency_names[] = {"", "LOW", "MEDIUM", "ROUTINE", "HIGH", "STAT"};
+
+const char *jobq_urgency_name(enum jobq_urgency u)
+{
+  return (unsigned)u < sizeof urgency_names / sizeof urgency_names[0] ? urgency_names[u] : "";
+}
+
+enum jobq_urgency jobq_urgency_parse(const char *s)
+{
+  if (!s) return JOBQ_URG_NONE;
+  while (*s == ' ') s++;
+  size_t n = strlen(s);
+  while (n && s[n - 1] == ' ') n--;
+  for (size_t i = 1; i < sizeof urgency_names / sizeof urgency_names[0]; i++)
+    if (n == strlen(urgency_names[i]) && !strncasecmp(s, urgency_names[i], n)) return (enum jobq_urgency)i;
+  return JOBQ_URG_NONE;
+}

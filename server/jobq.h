@@ -1,7 +1,7 @@
 /* jobq: the durable job queue and the results it produces, behind a backend interface (struct
  * jobq_ops, like struct idx_ops) so that a PostgreSQL backend, or workers on other hosts claiming
  * jobs through the API, is a backend and not a rewrite. The SQLite backend is jobq_sqlite.c
- * (tables jobs, results and access_log of schema.sql, version 4).
+ * (tables jobs, results and access_log of schema.sql, version 4; jobs.urgency and wanted_at, 6).
  *
  * A job is one (series, profile, params) to compute; its life: queued -> running -> done |
  * failed | cancelled, with running -> queued again for a retry (attempts counted, next_try_at
@@ -21,6 +21,10 @@
 
 enum jobq_state { JOBQ_QUEUED = 0, JOBQ_RUNNING, JOBQ_DONE, JOBQ_FAILED, JOBQ_CANCELLED };
 enum jobq_class { JOBQ_ON_DEMAND = 0, JOBQ_AUTO = 1 };   /* on-demand is served first */
+/* The study's urgency as the requesting system wrote it (Requested Procedure Priority
+ * (0040,1003), or Priority (0000,0700)): NONE when absent or unknown (the job is ordered as
+ * one without it). Higher is more urgent; docs/scheduler.md says what the policy does with each. */
+enum jobq_urgency { JOBQ_URG_NONE = 0, JOBQ_URG_LOW, JOBQ_URG_MEDIUM, JOBQ_URG_ROUTINE, JOBQ_URG_HIGH, JOBQ_URG_STAT };
 
 #define JOBQ_PARAMS_MAX 2048   /* canonical params text (jobspec_params_canon) */
 
@@ -40,6 +44,10 @@ struct jobq_job {
   double fraction;               /* progress of the whole job, 0..1 */
   int cancel_requested;          /* DELETE while running: the pool kills it */
   int degraded;                  /* done, but a stage fell back (see the report) */
+  enum jobq_urgency urgency;     /* the series' urgency when the job was queued (schema 6) */
+  double wanted_at;              /* the series' requested time, 0 = none: Unix s of the hospital's
+                                  * wall clock as the DICOM wrote it, so on the scheduler's clock
+                                  * (real time, except in a compressed replay: its virtual day) */
 };
 
 /* One file of a result. */
@@ -123,7 +131,9 @@ struct jobq { const struct jobq_ops *ops; };
 
 /* Queues a job, or joins the active (queued or running) one with the same series, profile and
  * params: *created says which; *out is the job either way. An on-demand request raises a queued
- * auto job to on-demand. params is canonical text (jobspec_params_canon). */
+ * auto job to on-demand. params is canonical text (jobspec_params_canon). A new job takes the
+ * urgency and requested time of its series as the index holds them then (the SQLite backend
+ * copies them from the series row in the same statement: schema version 6). */
 int jobq_enqueue(struct jobq *q, const char *series_uid, const char *profile, const char *params,
                  enum jobq_class cls, double now, struct jobq_job *out, int *created);
 /* 0 and *out, or TP_ENOENT. */
@@ -186,5 +196,10 @@ int jobq_sqlite_open(const char *path, struct jobq **out, char *err, size_t errl
 const char *jobq_state_name(enum jobq_state s);   /* "queued", "running", ... */
 int jobq_state_parse(const char *s);              /* -1 if unknown */
 const char *jobq_class_name(enum jobq_class c);   /* "on-demand" | "auto" */
+/* "STAT" | "HIGH" | "ROUTINE" | "MEDIUM" | "LOW" | "" (none): the DICOM defined terms. */
+const char *jobq_urgency_name(enum jobq_urgency u);
+/* A priority value as DICOM writes it (CS, either of (0040,1003)'s terms, any case, padding
+ * spaces ignored) -> its urgency; anything else (empty, unknown term) -> JOBQ_URG_NONE. */
+enum jobq_urgency jobq_urgency_parse(const char *s);
 
 #endif

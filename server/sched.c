@@ -18,6 +18,7 @@ void sched_state_init(struct sched_state *s, int slots)
   s->step_s = 900;
   s->age_s = SCHED_AGE_S;
   s->default_service_s = 120;
+  s->high_s = SCHED_HIGH_S;
 }
 
 static const char *const names[] = {"peak-aware", "fifo", "priority"};
@@ -100,12 +101,19 @@ static int reserve_step(const struct sched_state *s, long k, double svc)
 {
   if (k < 0 || !s->peak[k]) return 0;
   double a = s->upper[k] / s->step_s * s->od_share * svc;   /* offered on-demand load, slots */
-  if (!(a >= SCHED_A_MIN)) return 0;
+  if (!(a > 0)) return 0;   /* no evidence yet that calls need jobs */
   double r = ceil(a + s->beta * sqrt(a)), cap = s->slots > 1 ? s->slots - 1 : s->slots;
   /* prefetch keeps the slots its arriving work needs: a reservation that starved it would turn
    * the prefetch into the on-demand work it is reserved for */
   double keep = ceil(sched_prefetch_load(s, s->now) - 1e-9);
   if (s->slots - keep < cap) cap = s->slots - keep;
+  /* but one slot stays reserved whatever the arriving prefetch and however small a: it is what
+   * lets an on-demand request in a peak start at once (latency ~ one run) instead of waiting for
+   * a slot to free (W > 1: one slot alone is never reserved) */
+  if (s->slots > 1) {
+    if (cap < 1) cap = 1;
+    if (r < 1) r = 1;
+  }
   if (cap < 0) cap = 0;
   return r > cap ? (int)cap : (int)r;
 }
@@ -142,8 +150,16 @@ static double created(const struct sched_state *s, const struct jobq_job *j) { r
 
 double sched_deadline(const struct sched_state *s, const struct jobq_job *j)
 {
-  double c = created(s, j), d = sched_next_peak(s, c);
-  return d > 0 ? d : c + 86400.0;
+  double c = created(s, j);
+  if (j->urgency == JOBQ_URG_STAT) return c;          /* wanted now: its request comes in minutes */
+  double d = 0;
+  if (j->wanted_at > 0) d = j->wanted_at;   /* the requested time: already on the scheduler's clock */
+  else {
+    d = sched_next_peak(s, c);
+    if (!(d > 0)) d = c + 86400.0;
+  }
+  if (j->urgency == JOBQ_URG_HIGH && c + s->high_s < d) d = c + s->high_s;
+  return d;
 }
 
 static int older(const struct jobq_job *a, const struct jobq_job *b)
@@ -182,7 +198,13 @@ static int pick_peak(const struct sched_state *s, const struct jobq_job *v, size
     const struct jobq_job *j = &v[i];
     double svc = sched_service(s, j->profile);
     int aged = s->now - created(s, j) >= s->age_s;
-    if (!aged && s->busy_prefetch + 1 > s->slots - sched_reserve_max(s, s->now, s->now + svc)) continue;
+    /* prefetch keeps out of the r reserved slots, and while r > 0 one of them stays idle
+     * whatever on-demand work runs in the others: an on-demand request then starts at once
+     * (a slot running one is no slot for the next); only an aged job may take them (the
+     * starvation bound) */
+    int r = sched_reserve_max(s, s->now, s->now + svc), keep = r;
+    if (r > 0 && s->busy_on_demand + 1 > keep) keep = s->busy_on_demand + 1;
+    if (!aged && s->busy_prefetch + 1 > s->slots - keep) continue;
     /* slack in whole forecast steps: deadlines are step starts and run times vary by more than the
      * seconds between profiles' means, so slacks within one step are equal (else every job of
      * the longer profile would go before any of the shorter, whatever their ages) */

@@ -14,23 +14,30 @@
  *               step is r = ceil(a + beta * sqrt(a)), a = upper call rate x od_share x mean
  *               service time (the offered on-demand load in slots, od_share the measured share
  *               of calls that found no result), in peak steps, and 0 off-peak (everything runs);
- *               r = 0 while a < SCHED_A_MIN (the square-root rule is for loads of a
- *               slot or more: below 5 % of one, a whole slot would wait for fewer than 1 in 20
- *               on-demand jobs); r is at most W - 1 (W > 1), and at most W - ceil(p), p the arriving prefetch
- *               load in slots (queued auto work per second over about the last hour): a
- *               reservation that starves prefetch turns it into the very on-demand work it is
- *               kept for; the misses raise the measured od_share, which keeps the reservation
- *               full (a loop the simulator showed: docs/scheduler.md);
+ *               r = 0 while a = 0 (no call has needed a job yet); r is at most W - 1 (W > 1),
+ *               and at most W - ceil(p), p the arriving prefetch load in slots (queued auto
+ *               work per second over about the last hour): a reservation that starves prefetch
+ *               turns it into the very on-demand work it is kept for; the misses raise the
+ *               measured od_share, which keeps the reservation full (a loop the simulator
+ *               showed: docs/scheduler.md); but never below 1 in a peak step (W > 1): the one
+ *               slot that lets an on-demand request start at once. The reserved slots stay
+ *               idle for on-demand work: prefetch starts only if busy prefetch + 1 <= W -
+ *               max(r, busy on-demand + 1) (r > 0): a slot running an on-demand job is no slot
+ *               for the next request;
  *               and only if the job ends before the reservation grows: r is the maximum over the
  *               steps the job's run covers (preallocation: before a peak, prefetch that would
  *               spill into it is held and its slots stay free for on-demand). Among admissible
  *               prefetch jobs, least slack first: slack = deadline - now - service time, in
  *               whole forecast steps (deadlines are step starts; the seconds between two
  *               profiles' mean run times are noise at that scale), the deadline being the start
- *               of the next predicted peak after the job was queued; equal slack (most jobs of a
+ *               of the next predicted peak after the job was queued, or the study's requested
+ *               time (jobq_job.wanted_at) when it has one; a STAT study is due when queued
+ *               (wanted now) and a HIGH one high_s after, or at the next peak if sooner
+ *               (sched_deadline); equal slack (most jobs of a
  *               day share a deadline), the newer first: the requests that come soonest after a
  *               study are for the newest ones (the emergency department's), and a series queued
- *               hours ago and still not asked for is likelier one for the next morning.
+ *               hours ago and still not asked for is likelier one for the next morning. A STAT
+ *               job is ordered first among prefetch but does not take the reserved slots.
  *               Aging: a prefetch job queued for age_s or longer ignores the reservation (still
  *               after on-demand), so no series starves at any load the slots can carry. */
 #ifndef SCHED_H
@@ -46,6 +53,7 @@ enum sched_policy { SCHED_POL_PEAK = 0, SCHED_POL_FIFO = 1, SCHED_POL_PRIORITY =
 #define SCHED_STEPS 192          /* forecast horizon: 48 h of 15-minute steps */
 #define SCHED_PROFILES 16        /* profiles with a measured service time */
 #define SCHED_AGE_S (12 * 3600.0)  /* default aging limit */
+#define SCHED_HIGH_S 3600.0      /* default due time of a HIGH job after it was queued */
 
 struct sched_prof {
   char name[32];
@@ -66,6 +74,7 @@ struct sched_state {
   double upper[SCHED_STEPS];     /* predicted upper calls per step */
   unsigned char peak[SCHED_STEPS];  /* the step is a peak bin */
   double age_s;                  /* aging limit (SCHED_AGE_S) */
+  double high_s;                 /* a HIGH job is due this long after it was queued (SCHED_HIGH_S) */
   double default_service_s;      /* for a profile not measured yet */
   double pf_sum, pf_at;          /* arriving prefetch work: decayed sum of service seconds, its time */
   int nprof;
@@ -80,7 +89,6 @@ int sched_policy_parse(const char *name, enum sched_policy *out);
 const char *sched_policy_name(enum sched_policy p);
 #define SCHED_OD_WINDOW 50.0     /* first requests the measured od_share averages over */
 #define SCHED_OD_START 0.0       /* od_share before any request: no evidence that calls need jobs */
-#define SCHED_A_MIN 0.05         /* offered on-demand load (slots) below which nothing is reserved */
 
 /* Adds one result request to the measured od_share: miss = it found no result (202). An
  * exponential mean over about SCHED_OD_WINDOW requests. */
@@ -111,9 +119,11 @@ int sched_reserve_max(const struct sched_state *s, double t0, double t1);
  * inside the day's peak, not the start of a new one: the night separates two peaks. */
 #define SCHED_PEAK_GAP_S (4 * 3600.0)
 double sched_next_peak(const struct sched_state *s, double t);
-/* The deadline of a job for least-slack ordering (the next peak after it was queued; its
- * creation plus a day if the forecast has none). A job's created_at is real Unix time (the
- * queue's): it is mapped to the scheduler's clock with clk_map(&s->clk, ...). */
+/* The deadline of a job for least-slack ordering: its requested time (wanted_at, already on the
+ * scheduler's clock) if it has one, else the next peak after it was queued (its creation plus a
+ * day if the forecast has none); STAT: its creation (wanted now); HIGH: at most high_s after its
+ * creation. A job's created_at is real Unix time (the queue's): it is mapped to the scheduler's
+ * clock with clk_map(&s->clk, ...). */
 double sched_deadline(const struct sched_state *s, const struct jobq_job *j);
 /* The index in v[0..n) of the job to start now in one free slot, or -1 to start none. state is
  * a struct sched_state (borrowed, read only), or NULL for the priority order. Pure. */

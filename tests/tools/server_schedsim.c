@@ -50,7 +50,10 @@ struct opts {
   enum sched_policy policy;
   unsigned long long seed;
   int slots, days, json;
+  int no_tags;                /* --no-tags: the studies carry no urgency or requested time */
   double studies, ct_share, never, prior_share, cv, beta, svc_ct, svc_mr, od_fixed;
+  double qdelay;              /* --queue-delay S: from a study's arrival to its job in the queue */
+  double default_svc;         /* --default-service S: the expected run time before any is measured */
   const char *service_file;
   const char *events;         /* write the scenario's arrivals and requests to this file */
   double w0, w1;              /* --window H0-H1: only day 1's studies arriving in [H0, H1) local (w1 > w0) */
@@ -108,6 +111,10 @@ struct job {
   int cls;                   /* C_ED, C_IP, C_OP */
   int prior;                 /* a prior: never prefetched, queued on-demand by its request */
   double arrive, request;    /* request < 0: never requested */
+  double queued_at;          /* its job reached the queue (arrive + --queue-delay) */
+  int urg;                   /* the urgency its DICOM carries (enum jobq_urgency) */
+  double wanted;             /* its requested time (0: none) */
+  int op_kind;               /* outpatient: 0 the reading list, 1 a planned operation, 2 the same day */
   double service;            /* its run time */
   int state;                 /* 0 queued, 1 running, 2 done */
   int od;                    /* raised to on-demand by a request */
@@ -115,6 +122,28 @@ struct job {
   double start, done, deadline;
   int slot;
 };
+
+/* The tags a study's DICOM carries, as the site's RIS writes them (docs/scheduler.md, "The
+ * day profile"): no random draw, so the days are the same with or without them. Emergency:
+ * STAT. Inpatient: HIGH by day (wanted the same day), ROUTINE with the next morning's rounds
+ * (ROUNDS_H) as its requested time after IP_LATE_H. Outpatient: ROUTINE with the clinic's
+ * requested time: the operation's planning hour (the hour of the request), the same day's
+ * clinic visit (arrival + OP_MIN), or the next working day's reading list (8 h). A never
+ * requested study carries its class's tags too (the RIS does not know who will look). */
+static void tag(struct job *j, double hour, double next_day, double next_wd)
+{
+  j->wanted = 0;
+  if (j->cls == C_ED) { j->urg = JOBQ_URG_STAT; return; }
+  if (j->cls == C_IP) {
+    if (hour < IP_LATE_H) j->urg = JOBQ_URG_HIGH;
+    else { j->urg = JOBQ_URG_ROUTINE; j->wanted = next_day + ROUNDS_H * 3600; }
+    return;
+  }
+  j->urg = JOBQ_URG_ROUTINE;
+  if (j->op_kind == 1) j->wanted = next_wd + floor((j->request - next_wd) / 3600) * 3600;
+  else if (j->op_kind == 2) j->wanted = j->arrive + OP_MIN;
+  else j->wanted = next_wd + 8 * 3600;
+}
 
 struct samples { int n[2]; double *v[2]; };
 
@@ -219,18 +248,19 @@ static void usage(void)
           "       [--days N] [--studies N] [--ct-share F] [--never F] [--prior-share F]\n"
           "       [--service ct-bone=S,mr-brain=S] [--service-cv F] [--service-file FILE] [--beta B]\n"
           "       [--od-share F (fixed; default: measured)] [--events FILE] [--window H0-H1]\n"
-          "       [--tz ZONE] [--start ISO8601]\n"
+          "       [--tz ZONE] [--start ISO8601] [--queue-delay S] [--default-service S] [--no-tags]\n"
           "--window H0-H1: day 1's studies arriving in [H0, H1) local and the earlier ones asked for in\n"
           "       it (queued at H0); --events FILE: write that scenario (arrive/request/prior T ID MOD)\n");
 }
 
 int main(int argc, char **argv)
 {
-  struct opts o = {SCHED_POL_PEAK, 1, 4, 3, 0, 150, -1, 0.15, 0.03, 0.25, 1.5, 60, 150, -1, NULL, NULL, 0, 0,
+  struct opts o = {SCHED_POL_PEAK, 1, 4, 3, 0, 0, 150, -1, 0.15, 0.03, 0.25, 1.5, 60, 150, -1, 0, 120, NULL, NULL, 0, 0,
                    "2026-12-07T00:00:00+01:00", "Europe/Berlin"};
   for (int i = 1; i < argc; i++) {
     const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
     if (!strcmp(a, "--json")) { o.json = 1; continue; }
+    if (!strcmp(a, "--no-tags")) { o.no_tags = 1; continue; }
     if (!v) { usage(); return 2; }
     i++;
     if (!strcmp(a, "--policy")) { if (sched_policy_parse(v, &o.policy)) { usage(); return 2; } }
@@ -245,6 +275,8 @@ int main(int argc, char **argv)
     else if (!strcmp(a, "--service-file")) o.service_file = v;
     else if (!strcmp(a, "--beta")) o.beta = atof(v);
     else if (!strcmp(a, "--od-share")) o.od_fixed = atof(v);
+    else if (!strcmp(a, "--queue-delay")) o.qdelay = atof(v);
+    else if (!strcmp(a, "--default-service")) o.default_svc = atof(v);
     else if (!strcmp(a, "--events")) o.events = v;
     else if (!strcmp(a, "--window")) { if (sscanf(v, "%lf-%lf", &o.w0, &o.w1) != 2 || o.w1 <= o.w0) { usage(); return 2; } }
     else if (!strcmp(a, "--tz")) snprintf(o.tz, sizeof o.tz, "%s", v);
@@ -315,13 +347,14 @@ int main(int argc, char **argv)
                                             : day[d + 1].start + ROUNDS_H * 3600 - ROUNDS_MEAN * log(urand());
             else {
               double u = urand(), same = a + OP_MIN - OP_MEAN * log(urand());
-              if (u < OP_PLAN) j->request = day[wd].start + (8 + 8 * urand()) * 3600;
-              else if (u < OP_PLAN + OP_SAME && same < day[d].start + 18 * 3600) j->request = same;
+              if (u < OP_PLAN) { j->request = day[wd].start + (8 + 8 * urand()) * 3600; j->op_kind = 1; }
+              else if (u < OP_PLAN + OP_SAME && same < day[d].start + 18 * 3600) { j->request = same; j->op_kind = 2; }
               else j->request = day[wd].start + 8 * 3600 - READ_MEAN * log(urand());
             }
           }
+          if (!o.no_tags) tag(j, hour, day[d + 1].start, day[wd].start);
           j->slot = -1;
-          push(a, EV_ARRIVE, (long)njobs);
+          push(a + o.qdelay, EV_ARRIVE, (long)njobs);
           if (j->request >= 0) push(j->request, EV_REQUEST, (long)njobs);
           njobs++;
           if (j->request >= 0 && urand() < o.prior_share) {   /* and a prior, never prefetched */
@@ -329,6 +362,8 @@ int main(int argc, char **argv)
             *pj = *j;
             pj->id = (int64_t)njobs + 1;
             pj->prior = 1;
+            pj->urg = JOBQ_URG_NONE;   /* an older study: its tags are long past */
+            pj->wanted = 0;
             pj->arrive = pj->request;   /* its job is queued by the request */
             push(pj->request, EV_REQUEST, (long)njobs);
             njobs++;
@@ -364,7 +399,7 @@ int main(int argc, char **argv)
       if (backlog) jobs[k].arrive = measure_from;
       jobs[k].id = (int64_t)k + 1;
       if (jobs[k].request >= arrivals_end) jobs[k].request = -1;
-      if (!jobs[k].prior) push(jobs[k].arrive, EV_ARRIVE, (long)k);
+      if (!jobs[k].prior) push(jobs[k].arrive + o.qdelay, EV_ARRIVE, (long)k);
       if (jobs[k].request >= 0) push(jobs[k].request, EV_REQUEST, (long)k);
       k++;
     }
@@ -373,11 +408,13 @@ int main(int argc, char **argv)
   if (o.events) {
     FILE *f = fopen(o.events, "w");
     if (!f) { fprintf(stderr, "cannot write %s\n", o.events); return 2; }
-    /* arrive: a study pushed at T; request: its first request at T; prior: a request at T for a
+    /* arrive: a study pushed at T (with its urgency and requested time); request: its first request at T; prior: a request at T for a
      * prior of that study's patient, stored before and never prefetched */
     for (size_t i = 0; i < njobs; i++) {
       const char *mod = jobs[i].ct ? "CT" : "MR";
-      if (!jobs[i].prior) fprintf(f, "arrive %.3f %lld %s\n", jobs[i].arrive, (long long)jobs[i].id, mod);
+      if (!jobs[i].prior)   /* and its tags: urgency ("-" none) and requested time (0 none) */
+        fprintf(f, "arrive %.3f %lld %s %s %.0f\n", jobs[i].arrive, (long long)jobs[i].id, mod,
+                jobs[i].urg ? jobq_urgency_name((enum jobq_urgency)jobs[i].urg) : "-", jobs[i].wanted);
       if (jobs[i].request >= 0)
         fprintf(f, "%s %.3f %lld %s\n", jobs[i].prior ? "prior" : "request", jobs[i].request, (long long)jobs[i].id, mod);
     }
@@ -389,7 +426,7 @@ int main(int argc, char **argv)
   st.policy = o.policy;
   st.beta = o.beta;
   clk_init(&st.clk, t0, t0, 1);
-  st.default_service_s = (o.svc_ct + o.svc_mr) / 2;
+  st.default_service_s = o.default_svc;   /* the server's until its first job ends (120 s) */
   if (o.od_fixed >= 0) st.od_share = o.od_fixed;
   long *slot_job = malloc((size_t)o.slots * sizeof *slot_job);
   for (int i = 0; i < o.slots; i++) slot_job[i] = -1;
@@ -452,7 +489,10 @@ int main(int argc, char **argv)
       struct job *j = &jobs[e.arg];
       struct jobq_job jj;
       memset(&jj, 0, sizeof jj);
-      jj.created_at = j->arrive;
+      j->queued_at = now;
+      jj.created_at = now;
+      jj.urgency = (enum jobq_urgency)j->urg;
+      jj.wanted_at = j->wanted;
       j->deadline = sched_deadline(&st, &jj);
       sched_observe_prefetch(&st, now, sched_service(&st, j->ct ? "ct-bone" : "mr-brain"));
       queued[nq++] = e.arg;
@@ -460,6 +500,7 @@ int main(int argc, char **argv)
     } else if (e.type == EV_REQUEST) {
       struct job *j = &jobs[e.arg];
       if (j->prior) {   /* a prior's job is queued by its request, on demand */
+        j->queued_at = now;
         queued[nq++] = e.arg;
         arrived++;
         if (now >= measure_from && now < arrivals_end) prior_req++;
@@ -530,7 +571,9 @@ int main(int argc, char **argv)
         struct jobq_job *c = &all[i];
         c->id = j->id;
         c->cls = j->od ? JOBQ_ON_DEMAND : JOBQ_AUTO;
-        c->created_at = j->arrive;
+        c->created_at = j->queued_at;
+        c->urgency = (enum jobq_urgency)j->urg;
+        c->wanted_at = j->wanted;
         strcpy(c->profile, j->ct ? "ct-bone" : "mr-brain");
       }
       qsort(all, nq, sizeof *all, cmp_cand);

@@ -59,7 +59,9 @@ static void reservation_formula(void **state)
   assert_int_equal(sched_reserve(&s, T0 - 10), 0);          /* outside the forecast */
   s.od_share = 0.25;                                          /* a = 0.25: ceil(0.25 + 0.75) = 1 */
   assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 1);
-  s.od_share = 0.04;                                          /* a = 0.04 < SCHED_A_MIN: none */
+  s.od_share = 0.04;                                          /* a = 0.04: still the one slot */
+  assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 1);
+  s.od_share = 0;                                             /* no call has needed a job: none */
   assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 0);
   s.od_share = 0.06;                                          /* a = 0.06: ceil(0.06 + 0.37) = 1 */
   assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 1);
@@ -113,9 +115,17 @@ static void prefetch_load_caps_reservation(void **state)
   struct jobq_job v[1] = {job(1, JOBQ_AUTO, T0, "ct-bone")};
   s.busy_prefetch = 1;                  /* the second prefetch slot is free */
   assert_int_equal(sched_pick(&s, v, 1), 0);
-  /* an overload of arriving work: no reservation at all */
+  /* an overload of arriving work: the reservation down to the one slot, never to none */
   for (int i = 0; i < 400; i++) sched_observe_prefetch(&s, s.now - 600 + i, 60);
-  assert_int_equal(sched_reserve(&s, s.now), 0);
+  assert_int_equal(sched_reserve(&s, s.now), 1);
+  s.busy_prefetch = 3;                  /* the three unreserved slots busy: the fourth is kept */
+  assert_int_equal(sched_pick(&s, v, 1), -1);
+  s.busy_prefetch = 2;
+  s.busy_on_demand = 1;                 /* an on-demand job in the reserved slot: one more stays idle */
+  assert_int_equal(sched_pick(&s, v, 1), -1);
+  s.busy_prefetch = 1;
+  assert_int_equal(sched_pick(&s, v, 1), 0);
+  s.busy_on_demand = 0;
   /* the load decays: two hours later with nothing queued it is small again */
   assert_true(sched_prefetch_load(&s, s.now + 4 * 3600) < 0.6);
   assert_true(fabs(sched_service(&s, NULL) - 60) < 1e-9);
@@ -161,8 +171,11 @@ static void prefetch_within_w_minus_r(void **state)
   s.busy_prefetch = 1;
   assert_int_equal(sched_pick(&s, v, 1), -1);
   s.busy_prefetch = 0;
-  s.busy_on_demand = 3;                 /* on-demand work inside its reservation: prefetch still gets 1 */
+  s.busy_on_demand = 2;                 /* on-demand work inside its reservation: prefetch still gets 1 */
   assert_int_equal(sched_pick(&s, v, 1), 0);
+  s.busy_on_demand = 3;                 /* all three reserved slots run on-demand work: the last slot
+                                         * stays idle for the next request */
+  assert_int_equal(sched_pick(&s, v, 1), -1);
   /* off-peak everything runs */
   s.now = T0 + 100;
   s.busy_on_demand = 0;
@@ -217,6 +230,67 @@ static void least_slack_first(void **state)
   assert_int_equal(sched_pick(&s, w, 2), 1);
   assert_true(sched_deadline(&s, &w[0]) == T0 + 100 * 900);
   assert_true(sched_deadline(&s, &w[1]) == T0 + 4 * 900);
+}
+
+/* The study's urgency and requested time (jobq_job.urgency, wanted_at): the deadline and so the
+ * order of least slack. */
+static void urgency_and_requested_time(void **state)
+{
+  (void)state;
+  struct sched_state s;
+  sched_state_init(&s, 4);
+  forecast(&s, 2);                      /* the peak at step 8; a second one at step 100 */
+  for (int i = 4; i < 8; i++) s.peak[i] = 0;
+  for (int i = 100; i < 136; i++) s.peak[i] = 1;
+  sched_observe_service(&s, "ct-bone", 60);
+  s.now = T0 + 100;
+  struct jobq_job plain = job(1, JOBQ_AUTO, T0, "ct-bone"), stat = job(2, JOBQ_AUTO, T0 + 50, "ct-bone");
+  struct jobq_job high = job(3, JOBQ_AUTO, T0 + 60, "ct-bone"), want = job(4, JOBQ_AUTO, T0 + 70, "ct-bone");
+  stat.urgency = JOBQ_URG_STAT;
+  high.urgency = JOBQ_URG_HIGH;
+  want.urgency = JOBQ_URG_ROUTINE;
+  want.wanted_at = T0 + 110 * 900;      /* the next morning, after tomorrow's peak start */
+  assert_true(sched_deadline(&s, &plain) == T0 + 8 * 900);     /* none: the next peak, as before */
+  assert_true(sched_deadline(&s, &stat) == T0 + 50);            /* STAT: wanted now */
+  assert_true(sched_deadline(&s, &high) == T0 + 60 + SCHED_HIGH_S);   /* HIGH: an hour, before the peak */
+  assert_true(sched_deadline(&s, &want) == T0 + 110 * 900);    /* a requested time wins over the peak */
+  struct jobq_job late_high = job(5, JOBQ_AUTO, T0 + 7 * 900 + 600, "ct-bone");
+  late_high.urgency = JOBQ_URG_HIGH;   /* queued 5 minutes before the peak: due at its start */
+  assert_true(sched_deadline(&s, &late_high) == T0 + 8 * 900);
+  struct jobq_job soon = want;
+  soon.wanted_at = T0 + 1200;           /* a requested time before the peak */
+  assert_true(sched_deadline(&s, &soon) == T0 + 1200);
+  /* least slack: STAT, then the HIGH one, then the night's plain job, then the requested time */
+  struct jobq_job v[4] = {plain, want, high, stat};
+  assert_int_equal(sched_pick(&s, v, 4), 3);
+  assert_int_equal(sched_pick(&s, v, 3), 2);
+  assert_int_equal(sched_pick(&s, v, 2), 0);
+  /* the requested time is on the scheduler's clock as the DICOM wrote it: a virtual clock maps
+   * the queue time, not the requested time */
+  struct sched_state t = s;
+  clk_init(&t.clk, 1000, T0, 60);
+  struct jobq_job w = job(6, JOBQ_AUTO, 1000, "ct-bone");
+  w.wanted_at = T0 + 7200;
+  assert_true(sched_deadline(&t, &w) == T0 + 7200);
+  w.urgency = JOBQ_URG_STAT;
+  assert_true(sched_deadline(&t, &w) == T0);                   /* queued at real 1000 = virtual T0 */
+  /* a STAT job does not take the reserved slots (it is ordered first, not admitted first) */
+  forecast(&s, 15);                     /* r = 3 in the peak */
+  s.now = T0 + 5 * 900;
+  s.busy_prefetch = 1;
+  assert_int_equal(sched_pick(&s, &stat, 1), -1);
+  /* a priority as DICOM writes it: the defined terms, any case, padded; anything else none */
+  assert_int_equal(jobq_urgency_parse("STAT"), JOBQ_URG_STAT);
+  assert_int_equal(jobq_urgency_parse("high "), JOBQ_URG_HIGH);
+  assert_int_equal(jobq_urgency_parse(" ROUTINE"), JOBQ_URG_ROUTINE);
+  assert_int_equal(jobq_urgency_parse("MEDIUM"), JOBQ_URG_MEDIUM);
+  assert_int_equal(jobq_urgency_parse("LOW"), JOBQ_URG_LOW);
+  assert_int_equal(jobq_urgency_parse("URGENT"), JOBQ_URG_NONE);
+  assert_int_equal(jobq_urgency_parse("STATX"), JOBQ_URG_NONE);
+  assert_int_equal(jobq_urgency_parse(""), JOBQ_URG_NONE);
+  assert_int_equal(jobq_urgency_parse(NULL), JOBQ_URG_NONE);
+  assert_string_equal(jobq_urgency_name(JOBQ_URG_STAT), "STAT");
+  assert_string_equal(jobq_urgency_name(JOBQ_URG_NONE), "");
 }
 
 static uint64_t rng = 0x9E3779B97F4A7C15ull;
@@ -375,6 +449,7 @@ int main(void)
     cmocka_unit_test(prefetch_load_caps_reservation),
     cmocka_unit_test(prefetch_within_w_minus_r),
     cmocka_unit_test(least_slack_first),
+    cmocka_unit_test(urgency_and_requested_time),
     cmocka_unit_test(on_demand_never_behind_prefetch),
     cmocka_unit_test(aging_no_starvation),
     cmocka_unit_test(fifo_and_priority),

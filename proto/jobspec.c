@@ -107,18 +107,38 @@ static const struct numkey mesh_keys[] = {
   {"label", 0, 255, 1},      {"edge_mm", 0, 1000, 0},   {"radius_edge", 0, 100, 0},
   {"min_dihedral", 0, 30, 0}, {"max_steiner", 1, 1e9, 1}, {NULL, 0, 0, 0},
 };
+/* params.mesh.clean: struct clean_opts (worker/seg/clean.h), the ranges of `mesh`'s cleaning
+ * options; absent keys keep the profile's thresholds */
+static const struct numkey clean_keys[] = {
+  {"min_component_mm3", 0, 1e9, 0}, {"close_mm", 0, 50, 0}, {"open_mm", 0, 50, 0},
+  {"max_piece_mm3", 0, 1e9, 0},     {NULL, 0, 0, 0},
+};
+static const char *const lbf_bools[] = {"coarse", NULL};
+static const char *const clean_bools[] = {"enabled", "fill_cavities", NULL};
 
-static int check_numobj(const cJSON *o, const struct numkey *keys, const char *extra, const char *path,
-                        char *err, size_t errlen)
+static int in_list(const char *const *list, const char *s)
+{
+  for (int i = 0; list && s && list[i]; i++)
+    if (!strcmp(list[i], s)) return 1;
+  return 0;
+}
+
+/* An object of numbers (keys), booleans (bools, may be NULL) and at most one nested object (sub,
+ * may be NULL: its key is let through here, its value checked by the caller). */
+static int check_numobj(const cJSON *o, const struct numkey *keys, const char *const *bools, const char *sub,
+                        const char *path, char *err, size_t errlen)
 {
   if (!cJSON_IsObject(o)) return bad(err, errlen, path, "must be an object");
   for (const cJSON *c = o->child; c; c = c->next) {
     char p[128];
     snprintf(p, sizeof p, "%s.%.64s", path, c->string ? c->string : "?");
-    if (extra && c->string && !strcmp(c->string, extra)) {
+    for (const cJSON *d = c->next; d; d = d->next)
+      if (c->string && d->string && !strcmp(d->string, c->string)) return bad(err, errlen, p, "duplicate key");
+    if (in_list(bools, c->string)) {
       if (!cJSON_IsBool(c)) return bad(err, errlen, p, "must be true or false");
       continue;
     }
+    if (sub && c->string && !strcmp(c->string, sub)) continue;
     const struct numkey *k = keys;
     while (k->key && strcmp(k->key, c->string ? c->string : "")) k++;
     if (!k->key) return bad(err, errlen, p, "unknown key");
@@ -126,8 +146,6 @@ static int check_numobj(const cJSON *o, const struct numkey *keys, const char *e
     if (num_in(c, k->lo, k->hi, k->integral, &x))
       return bad(err, errlen, p, "must be %s in %g..%g", k->integral ? "an integer" : "a number", k->lo,
                  k->hi);
-    for (const cJSON *d = c->next; d; d = d->next)
-      if (d->string && !strcmp(d->string, c->string)) return bad(err, errlen, p, "duplicate key");
   }
   return 0;
 }
@@ -168,9 +186,11 @@ int jobspec_check_params(const char *profile, const cJSON *params, char *err, si
         return bad(err, errlen, "params.seed_mm", "required for method %s", seeded_methods[i]);
   }
   const cJSON *l = params ? cJSON_GetObjectItemCaseSensitive(params, "lbf") : NULL;
-  if (l && (rc = check_numobj(l, lbf_keys, "coarse", "params.lbf", err, errlen))) return rc;
+  if (l && (rc = check_numobj(l, lbf_keys, lbf_bools, NULL, "params.lbf", err, errlen))) return rc;
   const cJSON *ms = params ? cJSON_GetObjectItemCaseSensitive(params, "mesh") : NULL;
-  if (ms && (rc = check_numobj(ms, mesh_keys, NULL, "params.mesh", err, errlen))) return rc;
+  if (ms && (rc = check_numobj(ms, mesh_keys, NULL, "clean", "params.mesh", err, errlen))) return rc;
+  const cJSON *cl = ms ? cJSON_GetObjectItemCaseSensitive(ms, "clean") : NULL;
+  if (cl && (rc = check_numobj(cl, clean_keys, clean_bools, NULL, "params.mesh.clean", err, errlen))) return rc;
   return 0;
 }
 
@@ -245,7 +265,7 @@ static int cmp_key(const void *a, const void *b)
 static void put_canon(struct buf *b, const cJSON *v, int depth)
 {
   if (depth > 64) {
-    b->oom = 1; /* validated params are 3 deep; anything deeper is refused rather than recursed */
+    b->oom = 1; /* validated params are 4 deep (params.mesh.clean.x); anything deeper is refused rather than recursed */
     return;
   }
   if (cJSON_IsObject(v)) {

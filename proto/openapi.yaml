@@ -1304,8 +1304,19 @@ components:
             radius_edge: {type: number, minimum: 0, maximum: 100}
             min_dihedral: {type: number, minimum: 0, maximum: 30}
             max_steiner: {type: integer, minimum: 1, maximum: 1000000000, description: cap on added points; a quality stage that reaches it leaves a degraded mesh}
+            clean:
+              description: the mask's cleaning before meshing; each key replaces the profile's threshold (mesh --no-clean, --min-component-mm3, --no-fill, --close-mm, --open-mm, --max-piece-mm3)
+              type: object
+              additionalProperties: false
+              properties:
+                enabled: {type: boolean, description: false = the mask meshed as it is}
+                min_component_mm3: {type: number, minimum: 0, maximum: 1000000000}
+                fill_cavities: {type: boolean}
+                close_mm: {type: number, minimum: 0, maximum: 50, description: 0 = no closing}
+                open_mm: {type: number, minimum: 0, maximum: 50, description: 0 = no opening}
+                max_piece_mm3: {type: number, minimum: 0, maximum: 1000000000}
       anyOf:
-        - not: {required: [method], properties: {method: {enum: [region]}}}
+        - not: {required: [method], properties: {method: {enum: [region, watershed, graphcut]}}}
         - required: [seed_mm]
 
     JobRequest:

@@ -252,6 +252,14 @@ static int seg_opts_from(const struct jobspec *js, struct seg_opts *o, char *err
   return 0;
 }
 
+static int flag(const cJSON *o, const char *k, int dflt)
+{
+  const cJSON *v = cJSON_GetObjectItemCaseSensitive(o, k);
+  return cJSON_IsBool(v) ? cJSON_IsTrue(v) : dflt;
+}
+
+/* o->clean holds the profile's thresholds already; params.mesh.clean's keys replace them one by
+ * one, as `mesh --profile P --min-component-mm3 V ...` does */
 static void mesh_opts_from(const struct jobspec *js, struct pipe_mesh_opts *o)
 {
   const cJSON *m = cJSON_GetObjectItemCaseSensitive(js->params, "mesh");
@@ -261,6 +269,15 @@ static void mesh_opts_from(const struct jobspec *js, struct pipe_mesh_opts *o)
   o->cdt.radius_edge = num(m, "radius_edge", o->cdt.radius_edge);
   o->cdt.min_dihedral = num(m, "min_dihedral", o->cdt.min_dihedral);
   o->cdt.max_steiner = (int)num(m, "max_steiner", o->cdt.max_steiner);
+  const cJSON *c = cJSON_GetObjectItemCaseSensitive(m, "clean");
+  if (!c) return;
+  struct clean_opts *k = &o->clean;
+  k->enabled = flag(c, "enabled", k->enabled);
+  k->min_component_mm3 = num(c, "min_component_mm3", k->min_component_mm3);
+  k->fill_cavities = flag(c, "fill_cavities", k->fill_cavities);
+  k->close_mm = num(c, "close_mm", k->close_mm);
+  k->open_mm = num(c, "open_mm", k->open_mm);
+  k->max_piece_mm3 = num(c, "max_piece_mm3", k->max_piece_mm3);
 }
 
 /* The parameters as run, defaults included, for report.json. */
@@ -291,7 +308,14 @@ static cJSON *params_used(const struct seg_opts *s, const struct pipe_mesh_opts 
     cJSON_AddNumberToObject(q, "radius_edge", m->cdt.radius_edge);
     cJSON_AddNumberToObject(q, "min_dihedral", m->cdt.min_dihedral);
     cJSON_AddNumberToObject(q, "max_steiner", m->cdt.max_steiner); /* 0: 20 x surface vertices */
-    cJSON_AddBoolToObject(q, "clean", m->clean.enabled); /* the profile's thresholds (clean.h) */
+    /* the profile's thresholds (clean.h) with params.mesh.clean over them */
+    cJSON *c = cJSON_AddObjectToObject(q, "clean");
+    cJSON_AddBoolToObject(c, "enabled", m->clean.enabled);
+    cJSON_AddNumberToObject(c, "min_component_mm3", m->clean.min_component_mm3);
+    cJSON_AddBoolToObject(c, "fill_cavities", m->clean.fill_cavities);
+    cJSON_AddNumberToObject(c, "close_mm", m->clean.close_mm);
+    cJSON_AddNumberToObject(c, "open_mm", m->clean.open_mm);
+    cJSON_AddNumberToObject(c, "max_piece_mm3", m->clean.max_piece_mm3);
   }
   return o;
 }

@@ -8,7 +8,8 @@
 # mask; report.json with its fields. A degraded mesh (the quality stage stopped by a Steiner cap)
 # is said on a warning line, the result line, report.json, and by the offline mesh (exit 106
 # without --allow-degraded) and tetra; so is a mesh whose dihedral angles leave [18, 160].
-# LBF params reach the segmentation as the CLI options do. The CT (JPEG 2000) with ct-organ: the
+# LBF params reach the segmentation as the CLI options do; mesh.clean's thresholds the mask's
+# cleaning as mesh's options do (params_used, the report's clean, the same VTU). The CT (JPEG 2000) with ct-organ: the
 # spleen from a seed, mask and mesh equal to the offline segment and mesh, Dice >= 0.90.
 # Refusals: invalid specs exit 110 naming the field; memory_mb too small exits 3 (TP_ENOMEM); an
 # output_dir that cannot be written, a report that cannot be created and a failing fsync fail
@@ -142,9 +143,10 @@ assert r["params_used"]["lbf"]["sigma"] == 3 and r["params_used"]["mesh"]["label
 print("report ok: tets", m["tets"], "min dihedral", round(q["min_dihedral"], 2), "timings", r["timings"])
 PY
 
-tp_log "a degraded mesh is never silent (the quality stage stopped by mesh.max_steiner)"
+tp_log "a degraded mesh is never silent (the quality stage stopped by mesh.max_steiner); mesh.clean's thresholds reach the cleaning"
 OUTD=$TP_TMP/results/ge/degraded
-spec 44 "$GE" "$GE_UID" generic "$OUTD" mask,mesh '{"mesh":{"max_steiner":60}}' > "$TP_TMP/gd.json"
+spec 44 "$GE" "$GE_UID" generic "$OUTD" mask,mesh \
+  '{"mesh":{"max_steiner":60,"clean":{"min_component_mm3":50,"fill_cavities":false}}}' > "$TP_TMP/gd.json"
 "$W" run "$TP_TMP/gd.json" > "$TP_TMP/gd.out" 2> "$TP_TMP/gd.err" || { cat "$TP_TMP/gd.err"; tp_fail "degraded run failed"; }
 check_events "$TP_TMP/gd.out" "$OUTD" || tp_fail "degraded run: events"
 "$PY" - "$TP_TMP/gd.out" "$OUTD/report.json" <<'PY' || tp_fail "degraded: not said"
@@ -158,13 +160,22 @@ assert ev[-1]["event"] == "result" and ev[-1]["degraded"] is True, ev[-1]
 r = json.load(open(sys.argv[2]))
 assert r["degraded"] is True and "Steiner point cap 60" in r["degraded_reason"], r.get("degraded_reason")
 assert r["mesh"]["degraded"] is True and r["params_used"]["mesh"]["max_steiner"] == 60
-print("degraded said:", w[0]["message"])
+# the given thresholds over generic's (min 10 mm^3, cavities filled, no closing or opening), as run
+assert r["params_used"]["mesh"]["clean"] == {"enabled": True, "min_component_mm3": 50, "fill_cavities": False,
+                                             "close_mm": 0, "open_mm": 0, "max_piece_mm3": 0}, r["params_used"]["mesh"]
+c = r["mesh"]["clean"]
+assert c["ran"] is True and c["min_component_mm3"] == 50 and c["fill_cavities"] is False, c
+assert all(k in c for k in ("components_before", "components_after", "genus_before", "genus_after")), c
+print("degraded said:", w[0]["message"], "; clean: components", c["components_before"], "->", c["components_after"],
+      "genus", c["genus_before"], "->", c["genus_after"])
 PY
 grep -q "degraded" "$TP_TMP/gd.err" || tp_fail "degraded: no line on stderr"
 rc=0
-"$W" mesh "$OUTD/mask.nii.gz" -o "$TP_TMP/gd_off.vtu" --max-steiner 60 > "$TP_TMP/gd_mesh.json" 2> "$TP_TMP/gd_mesh.err" || rc=$?
+"$W" mesh "$OUTD/mask.nii.gz" -o "$TP_TMP/gd_off.vtu" --max-steiner 60 --min-component-mm3 50 --no-fill \
+  > "$TP_TMP/gd_mesh.json" 2> "$TP_TMP/gd_mesh.err" || rc=$?
 [ "$rc" -eq 106 ] || tp_fail "offline degraded mesh: exit $rc, expected 106 (TP_EDEGRADED) without --allow-degraded"
-"$W" mesh "$OUTD/mask.nii.gz" -o "$TP_TMP/gd_off.vtu" --max-steiner 60 --allow-degraded > "$TP_TMP/gd_mesh.json" \
+"$W" mesh "$OUTD/mask.nii.gz" -o "$TP_TMP/gd_off.vtu" --max-steiner 60 --min-component-mm3 50 --no-fill --allow-degraded \
+  > "$TP_TMP/gd_mesh.json" \
   2> "$TP_TMP/gd_mesh.err" || tp_fail "offline degraded mesh with --allow-degraded"
 cmp "$OUTD/mesh.vtu" "$TP_TMP/gd_off.vtu" || tp_fail "degraded: run's mesh differs from mesh's"
 "$PY" -c 'import json,sys; r=json.load(open(sys.argv[1])); sys.exit(0 if r["degraded"] is True and r["degraded_reason"] else 1)' \

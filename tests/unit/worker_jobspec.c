@@ -2,7 +2,8 @@
  * kind of bad field is refused with TP_EJOB and a message that names the field; file names that
  * could leave series_dir are refused; params are checked per profile and key; the canonical
  * params text is the same for the same values in another key order or number spelling, and
- * differs when a value differs. */
+ * differs when a value differs; params.mesh.clean's thresholds are accepted in range and refused
+ * with a message naming the key otherwise. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -22,7 +23,8 @@ static const char *const good =
   "{\"version\":1,\"job_id\":9007199254740991,\"series_uid\":\"1.2.840.113619.2.1\",\"series_dir\":\"/data/dicom/1.2/1.2.3\","
   "\"files\":[\"a.dcm\",\"b.dcm\",\"c\"],\"profile\":\"ct-organ\","
   "\"params\":{\"seed_mm\":[-10.5,20,30.25],\"lbf\":{\"sigma\":2.5,\"max_iter\":100,\"coarse\":false},"
-  "\"mesh\":{\"label\":1,\"edge_mm\":3,\"radius_edge\":2,\"min_dihedral\":15},\"method\":\"lbf\"},"
+  "\"mesh\":{\"label\":1,\"edge_mm\":3,\"radius_edge\":2,\"min_dihedral\":15,"
+  "\"clean\":{\"min_component_mm3\":500,\"fill_cavities\":false,\"close_mm\":2}},\"method\":\"lbf\"},"
   "\"output_dir\":\"/data/results/1.2.3/ct-organ\",\"stages\":[\"mask\",\"mesh\"],\"threads\":4,"
   "\"limits\":{\"memory_mb\":2048,\"nice\":10,\"timeout_s\":600},\"parent_pid\":4242}";
 
@@ -225,6 +227,63 @@ static void test_check_params(void **state)
   assert_int_equal(n, 4);
 }
 
+/* jobspec_check_params on params; 0 expected when msg is NULL, else TP_EJOB with exactly msg */
+static void expect_params(const char *profile, const char *params, const char *msg)
+{
+  cJSON *p = cJSON_Parse(params);
+  assert_non_null(p);
+  char err[256] = "";
+  int rc = jobspec_check_params(profile, p, err, sizeof err);
+  cJSON_Delete(p);
+  if (!msg && rc) fail_msg("%s refused (%d): %s", params, rc, err);
+  if (msg && (rc != TP_EJOB || strcmp(err, msg))) fail_msg("%s: rc %d, err '%s', expected '%s'", params, rc, err, msg);
+}
+
+/* params.mesh.clean: the cleaning's thresholds of struct clean_opts, each key's type and range
+ * (those of `mesh --min-component-mm3` etc.), unknown keys refused */
+static void test_clean_params(void **state)
+{
+  (void)state;
+  expect_params("ct-bone", "{\"mesh\":{\"clean\":{}}}", NULL);
+  expect_params("ct-bone", "{\"mesh\":{\"clean\":{\"enabled\":false}}}", NULL);
+  expect_params("generic", "{\"mesh\":{\"label\":1,\"clean\":{\"enabled\":true,\"min_component_mm3\":0,"
+                "\"fill_cavities\":false,\"close_mm\":50,\"open_mm\":0.5,\"max_piece_mm3\":1e9}}}", NULL);
+  expect_params("ct-bone", "{\"mesh\":{\"clean\":{\"min_component_mm3\":-1}}}",
+                "params.mesh.clean.min_component_mm3: must be a number in 0..1e+09");
+  expect_params("ct-bone", "{\"mesh\":{\"clean\":{\"max_piece_mm3\":2e9}}}",
+                "params.mesh.clean.max_piece_mm3: must be a number in 0..1e+09");
+  expect_params("ct-bone", "{\"mesh\":{\"clean\":{\"close_mm\":51}}}",
+                "params.mesh.clean.close_mm: must be a number in 0..50");
+  expect_params("ct-bone", "{\"mesh\":{\"clean\":{\"open_mm\":\"2\"}}}",
+                "params.mesh.clean.open_mm: must be a number in 0..50");
+  expect_params("ct-bone", "{\"mesh\":{\"clean\":{\"open_mm\":null}}}",
+                "params.mesh.clean.open_mm: must be a number in 0..50");
+  expect_params("ct-bone", "{\"mesh\":{\"clean\":{\"fill_cavities\":1}}}",
+                "params.mesh.clean.fill_cavities: must be true or false");
+  expect_params("ct-bone", "{\"mesh\":{\"clean\":{\"enabled\":\"no\"}}}",
+                "params.mesh.clean.enabled: must be true or false");
+  expect_params("ct-bone", "{\"mesh\":{\"clean\":{\"min_comp\":5}}}",
+                "params.mesh.clean.min_comp: unknown key");
+  expect_params("ct-bone", "{\"mesh\":{\"clean\":{\"close_mm\":1,\"close_mm\":2}}}",
+                "params.mesh.clean.close_mm: duplicate key");
+  expect_params("ct-bone", "{\"mesh\":{\"clean\":false}}", "params.mesh.clean: must be an object");
+  /* the cleaning's keys belong under clean, not beside mesh's own */
+  expect_params("ct-bone", "{\"mesh\":{\"close_mm\":2}}", "params.mesh.close_mm: unknown key");
+  /* and a whole spec refuses them the same way */
+  expect_bad("\"close_mm\":2", "\"close_mm\":-2", "params.mesh.clean.close_mm");
+  expect_bad("\"fill_cavities\":false", "\"fill_cavities\":\"false\"", "params.mesh.clean.fill_cavities");
+  /* the canonical text sorts the nested keys too: one job for one set of thresholds */
+  cJSON *a = cJSON_Parse("{\"mesh\":{\"clean\":{\"open_mm\":1,\"close_mm\":2.0}}}");
+  cJSON *b = cJSON_Parse("{\"mesh\":{\"clean\":{\"close_mm\":2,\"open_mm\":1e0}}}");
+  char *ca = jobspec_params_canon(a), *cb = jobspec_params_canon(b);
+  assert_string_equal(ca, "{\"mesh\":{\"clean\":{\"close_mm\":2,\"open_mm\":1}}}");
+  assert_string_equal(ca, cb);
+  free(ca);
+  free(cb);
+  cJSON_Delete(a);
+  cJSON_Delete(b);
+}
+
 static void test_canon(void **state)
 {
   (void)state;
@@ -258,7 +317,7 @@ int main(void)
   const struct CMUnitTest tests[] = {
     cmocka_unit_test(test_valid_roundtrip), cmocka_unit_test(test_invalid_fields),
     cmocka_unit_test(test_traversal_names), cmocka_unit_test(test_check_params),
-    cmocka_unit_test(test_canon),
+    cmocka_unit_test(test_clean_params), cmocka_unit_test(test_canon),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

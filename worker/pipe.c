@@ -463,6 +463,40 @@ int pipe_seg_json(cJSON *o, const struct seg_report *r)
     memcpy(c, r->centres, sizeof c);
     cJSON_AddItemToObject(o, "centres", cJSON_CreateDoubleArray(c, r->nclusters));
   }
+  if (r->aco_ran) { /* docs/worker.md, segment's report */
+    const struct aco_result *a = &r->aco;
+    cJSON *q = cJSON_AddObjectToObject(o, "aco");
+    cJSON_AddNumberToObject(q, "iterations", a->iterations);
+    cJSON_AddBoolToObject(q, "converged", a->converged);
+    cJSON_AddNumberToObject(q, "groups", (double)a->groups);
+    cJSON_AddNumberToObject(q, "radius", a->radius);
+    cJSON_AddNumberToObject(q, "noise_sd", a->noise_sd);
+    cJSON_AddNumberToObject(q, "window_h", a->window_h);
+    cJSON_AddNumberToObject(q, "walk_steps", a->walk_steps);
+    cJSON_AddNumberToObject(q, "ants", (double)a->ants);
+  }
+  if (r->mrf_ran) {
+    const struct mrf_result *m = &r->mrf;
+    cJSON *q = cJSON_AddObjectToObject(o, "mrf");
+    double sd[8];
+    int bg[3];
+    memcpy(sd, m->sd, sizeof sd);
+    memcpy(bg, m->bias_grid, sizeof bg);
+    cJSON_AddNumberToObject(q, "iterations", m->iterations);
+    cJSON_AddNumberToObject(q, "sweeps", m->sweeps);
+    cJSON_AddBoolToObject(q, "converged", m->converged);
+    cJSON_AddNumberToObject(q, "changed", m->changed);
+    cJSON_AddItemToObject(q, "sd", cJSON_CreateDoubleArray(sd, m->k));
+    cJSON_AddNumberToObject(q, "bias_fwhm_mm", m->bias_fwhm_mm);
+    cJSON_AddItemToObject(q, "bias_grid", cJSON_CreateIntArray(bg, 3));
+    cJSON_AddNumberToObject(q, "bias_min", m->bias_min);
+    cJSON_AddNumberToObject(q, "bias_max", m->bias_max);
+  }
+  if (r->flicm_ran) {
+    cJSON *q = cJSON_AddObjectToObject(o, "flicm");
+    cJSON_AddNumberToObject(q, "iterations", r->flicm.iterations);
+    cJSON_AddBoolToObject(q, "converged", r->flicm.converged);
+  }
   if (r->thresholds[0] != 0 || r->thresholds[1] != 0) { /* a threshold ran; one threshold: t[1] = DBL_MAX */
     cJSON *t = cJSON_AddArrayToObject(o, "thresholds");
     for (int i = 0; i < 2; i++)
@@ -487,6 +521,7 @@ int pipe_seg_json(cJSON *o, const struct seg_report *r)
     cJSON_AddItemToObject(q, "anchor_voxel", cJSON_CreateIntArray(av, 3));
     cJSON_AddNumberToObject(q, "anchor_depth_mm", g->anchor_depth_mm);
     cJSON_AddNumberToObject(q, "grown_voxels", (double)g->grown_voxels);
+    cJSON_AddBoolToObject(q, "adapted", g->adapted);
     cJSON_AddNumberToObject(q, "opened_voxels", (double)g->opened_voxels);
     cJSON_AddNumberToObject(q, "open_mm", g->open_mm);
     cJSON_AddNumberToObject(q, "leak_drop", g->leak_drop);

@@ -3,7 +3,8 @@
  * with fewer misclassified voxels than K-means on the same volume (its walk's pheromone is
  * spatial); the result is the same twice and with another thread count, another seed gives
  * another colony that is still near the answer; a domain is kept; bad parameters and an empty
- * domain are refused. */
+ * domain are refused. The result's figures: the estimated noise s.d. near the noise added, the
+ * colony's convergence (and a run stopped by its cap said as such). */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -81,6 +82,29 @@ static void aco_three_classes_under_noise(void **st)
   assert_true(r.centre[0] < r.centre[1] && r.centre[1] < r.centre[2]);
   assert_true(fabs(r.centre[0] - 50) < 15 && fabs(r.centre[1] - 120) < 10 && fabs(r.centre[2] - 180) < 15);
   assert_true(r.ants == N);
+  /* the run's figures: the noise's s.d. estimated near the 30 added (eq. 12's h follows it), the
+   * ants' groups fewer than the voxels, the colony stopped by its tolerance before the cap */
+  print_message("noise_sd %.2f, h %.2f, %zu groups, converged %d\n", r.noise_sd, r.window_h, r.groups, r.converged);
+  assert_true(fabs(r.noise_sd - 30) < 4.5);
+  assert_true(fabs(r.window_h - p.sim_h * r.noise_sd) < 1e-9);
+  assert_true(r.groups > 3 && r.groups < N / 4);
+  assert_int_equal(r.walk_steps, p.walk_steps);
+  assert_true(r.converged && r.iterations >= 1 && r.iterations <= p.max_iter);
+  /* one iteration allowed: stopped by the cap, said so */
+  struct aco_params p1 = p;
+  p1.max_iter = 1;
+  struct mask c1;
+  struct aco_result r1;
+  assert_int_equal(aco_segment(&v, NULL, &p1, &c1, &r1, NULL, 0), 0);
+  assert_int_equal(r1.iterations, 1);
+  assert_false(r1.converged);
+  mask_free(&c1);
+  /* the plain window mean: no similarity width */
+  p1 = p;
+  p1.sim_h = 0;
+  assert_int_equal(aco_segment(&v, NULL, &p1, &c1, &r1, NULL, 0), 0);
+  assert_true(r1.window_h == 0 && r1.noise_sd == 0);
+  mask_free(&c1);
   /* the colony alone (no walk): its window-mean feature already beats K-means; the walk adds to it */
   p.walk_steps = 0;
   struct mask c;

@@ -1,6 +1,7 @@
 /* Unit tests of worker/seg/flicm.c: under strong noise FLICM misclassifies fewer voxels than FCM
  * (the point of its fuzzy factor), on a three-class volume with a known answer; the result is the
- * same twice and with a different thread count; bad parameters and an empty domain are refused. */
+ * same twice and with a different thread count; bad parameters and an empty domain are refused;
+ * the result says whether the tolerance or the iteration cap stopped it. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -48,6 +49,13 @@ static void flicm_beats_fcm_under_noise(void **st)
   assert_true(el < 0.5 * ef); /* FLICM halves it at least */
   assert_true(r.centre[0] < r.centre[1] && r.centre[1] < r.centre[2]);
   assert_true(fabs(r.centre[1] - 120) < 10);
+  /* stopped by its tolerance, before the cap; with a cap of 2 the cap stops it, and says so */
+  assert_true(r.converged && r.iterations < p.max_iter);
+  p.max_iter = 2;
+  mask_free(&l);
+  assert_int_equal(flicm_segment(&v, NULL, &p, &l, &r, NULL, 0), 0);
+  assert_int_equal(r.iterations, 2);
+  assert_false(r.converged);
   mask_free(&f);
   mask_free(&l);
   mask_free(&t);

@@ -423,8 +423,10 @@ int aco_segment(const struct volume *img, const struct mask *domain, const struc
   int nt = p->nthreads > 0 ? p->nthreads : tpool_default_threads();
   if (nt > img->dim[2]) nt = img->dim[2];
   if (nt < 1) nt = 1;
+  double sd = 0, h = 0;
   if (p->sim_h > 0) {
-    double h = p->sim_h * noise_sd(&C);
+    sd = noise_sd(&C);
+    h = p->sim_h * sd;
     C.h2inv = h > 0 ? 1 / (2 * h * h) : 0;
   }
   tpool_run(nt, pass_features, &C);
@@ -484,6 +486,7 @@ int aco_segment(const struct volume *img, const struct mask *domain, const struc
   tau = calloc(ncell * K, sizeof *tau);
   lab1 = malloc(ncell);
   if (!tau || !lab1) { rc = TP_ENOMEM; goto fail; }
+  int converged = 0;
   for (it = 0; it < p->max_iter; it++) {
     C.r = radius(&C);
     double num[ACO_MAXK][3] = {{0}}, den[ACO_MAXK] = {0};
@@ -519,7 +522,7 @@ int aco_segment(const struct volume *img, const struct mask *domain, const struc
         move = fmax(move, fabs(v - C.c[j][k]));
         C.c[j][k] = v;
       }
-    if (move <= p->tol) { it++; break; }
+    if (move <= p->tol) { it++; converged = 1; break; }
   }
   C.r = radius(&C);
   for (size_t g = 0; g < ncell; g++) {
@@ -611,7 +614,12 @@ int aco_segment(const struct volume *img, const struct mask *domain, const struc
     res->k = K;
     memcpy(res->centre, g, sizeof(double) * K);
     res->iterations = it;
+    res->converged = converged;
+    res->groups = ncell;
     res->radius = C.r;
+    res->noise_sd = sd;
+    res->window_h = C.h2inv > 0 ? h : 0;
+    res->walk_steps = p->walk_steps;
     res->ants = p->walk_steps ? C.nants : 0;
   }
   rc = 0;

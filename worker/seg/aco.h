@@ -55,7 +55,12 @@ struct aco_result {
   int k;
   double centre[8];      /* grey-value centres, increasing */
   int iterations;        /* the colony's */
+  int converged;         /* 1: the colony stopped by tol, 0: by max_iter */
+  size_t groups;         /* ant groups: occupied cells of the joint feature histogram */
   double radius;         /* the cluster radius r of eq. 4 at the end (feature units) */
+  double noise_sd;       /* the noise's s.d. estimated (grey units; 0 when sim_h is 0) */
+  double window_h;       /* h of eq. 12's window similarity, sim_h x noise_sd (0: the plain mean) */
+  int walk_steps;        /* steps each ant walked (0: no walk) */
   size_t ants;           /* ants that walked (one per domain voxel, or a regular subset) */
 };
 

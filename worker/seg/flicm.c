@@ -156,7 +156,7 @@ int flicm_segment(const struct volume *img, const struct mask *domain, const str
   int nt = p->nthreads > 0 ? p->nthreads : tpool_default_threads();
   if (nt > img->dim[2]) nt = img->dim[2];
   if (nt < 1) nt = 1;
-  int it = 0;
+  int it = 0, converged = 0;
   double stop = p->tol * (hi - lo);
   for (it = 0; it < p->max_iter; it++) {
     tpool_run(nt, pass_slab, &P);
@@ -172,7 +172,7 @@ int flicm_segment(const struct volume *img, const struct mask *domain, const str
     P.u0 = u0 = u1;
     P.u1 = u1 = t;
     /* the first pass is FCM's own step (G = 0): its centres do not move, so it is no test */
-    if (it > 0 && move <= stop) { it++; break; }
+    if (it > 0 && move <= stop) { it++; converged = 1; break; }
   }
   /* labels: the largest membership, clusters ranked by centre */
   double sorted[CLUS_MAXK];
@@ -195,6 +195,7 @@ int flicm_segment(const struct volume *img, const struct mask *domain, const str
     res->k = K;
     for (int c = 0; c < K; c++) res->centre[c] = sorted[c];
     res->iterations = it;
+    res->converged = converged;
   }
   rc = 0;
 fail:

@@ -31,6 +31,7 @@ struct flicm_result {
   int k;
   double centre[8];   /* increasing */
   int iterations;
+  int converged;      /* 1: stopped by tol, 0: by max_iter */
 };
 
 /* Clusters img's voxels inside domain (borrowed; NULL = all; non-zero = in). *out gets img's dims

@@ -450,7 +450,10 @@ int mrf_segment(const struct volume *img, const struct mask *domain, const struc
     }
     res->bias_min = bmin;
     res->bias_max = bmax;
+    res->bias_fwhm_mm = use_bias ? p->bias_fwhm_mm : 0;
+    for (int a = 0; a < 3; a++) res->bias_grid[a] = use_bias ? P.nb[a] : 0;
     res->iterations = it;
+    res->sweeps = it * p->sweeps;
     res->converged = converged;
     res->changed = changed;
   }

@@ -31,7 +31,11 @@ struct mrf_result {
   double centre[8];   /* class means (bias-corrected), increasing */
   double sd[8];       /* class standard deviations, in centre's order */
   double bias_min, bias_max; /* the field's range over the domain (1 = none; mean 1) */
+  double bias_fwhm_mm; /* the field's smoothness used (0: no field) */
+  int bias_grid[3];   /* the field's block grid, the blocks along each axis it is estimated on
+                         (0 0 0: no field) */
   int iterations;     /* EM iterations run */
+  int sweeps;         /* mean-field sweeps run in all (iterations x the sweeps per iteration) */
   int converged;      /* 1 = stopped by tol, 0 = by max_iter */
   double changed;     /* fraction of the domain that changed label in the last iteration */
 };

@@ -492,6 +492,8 @@ static int run_clus(const struct volume *img, const struct mask *dom, enum seg_m
     struct aco_result ar;
     int rc = aco_segment(img, dom, &ap, out, &ar, err, errlen);
     if (!rc && rep) {
+      rep->aco_ran = 1;
+      rep->aco = ar;
       rep->nclusters = k;
       for (int i = 0; i < k && i < 8; i++) rep->centres[i] = ar.centre[i];
     }
@@ -505,6 +507,8 @@ static int run_clus(const struct volume *img, const struct mask *dom, enum seg_m
     struct mrf_result mr;
     int rc = mrf_segment(img, dom, &mp, out, &mr, err, errlen);
     if (!rc && rep) {
+      rep->mrf_ran = 1;
+      rep->mrf = mr;
       rep->nclusters = k;
       for (int i = 0; i < k && i < 8; i++) rep->centres[i] = mr.centre[i];
     }
@@ -518,6 +522,8 @@ static int run_clus(const struct volume *img, const struct mask *dom, enum seg_m
     struct flicm_result fr;
     int rc = flicm_segment(img, dom, &fp, out, &fr, err, errlen);
     if (!rc && rep) {
+      rep->flicm_ran = 1;
+      rep->flicm = fr;
       rep->nclusters = k;
       for (int i = 0; i < k && i < 8; i++) rep->centres[i] = fr.centre[i];
     }

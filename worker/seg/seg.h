@@ -25,7 +25,10 @@
 
 #include <stddef.h>
 
+#include "aco.h"
+#include "flicm.h"
 #include "lbf.h"
+#include "mrf.h"
 #include "organ.h"
 #include "vol.h"
 
@@ -68,6 +71,10 @@ struct seg_report {
   double fuzzy_abc[3];         /* fwe, cheng: the membership parameters a < b < c (thr.h); 0 0 0 otherwise */
   int nclusters;
   double centres[8];
+  int aco_ran, mrf_ran, flicm_ran; /* which clustering ran (mrf: --method mrf, or mr-brain's LBF start) */
+  struct aco_result aco;       /* its figures: the colony's iterations, groups, the walk's ants */
+  struct mrf_result mrf;       /* EM iterations, sweeps, convergence, the bias field */
+  struct flicm_result flicm;
   long long label_voxels[4];   /* voxels per label 0..3 in the output */
   int components_removed;
   int organ_ran;               /* ct-organ: its stages' figures (leak cut, anchor, radii) */

@@ -118,8 +118,10 @@ static long long flood(const uint8_t *ok, const int dim[3], size_t s, uint8_t *o
   return (long long)tail;
 }
 
-/* fills the background parts of m not 6-connected to the grid's border */
-static int fill_cavities(uint8_t *m, const int dim[3])
+/* fills the background parts of m not connected to the grid's border: 6-connected in 3-D
+ * (planar 0: the cavities), or 4-connected within each k plane to that plane's border (planar 1:
+ * the holes of every slice's cross-section, e.g. an organ's vessels crossing the slice) */
+static int fill_holes(uint8_t *m, const int dim[3], int planar)
 {
   size_t N = vol_nvox3(dim);
   int n0 = dim[0], n1 = dim[1], n2 = dim[2];
@@ -130,7 +132,7 @@ static int fill_cavities(uint8_t *m, const int dim[3])
   for (int z = 0; z < n2; z++)
     for (int y = 0; y < n1; y++)
       for (int x = 0; x < n0; x++)
-        if (x == 0 || y == 0 || z == 0 || x == n0 - 1 || y == n1 - 1 || z == n2 - 1) {
+        if (x == 0 || y == 0 || x == n0 - 1 || y == n1 - 1 || (!planar && (z == 0 || z == n2 - 1))) {
           size_t v = ((size_t)z * n1 + y) * n0 + x;
           if (!m[v] && !outside[v]) { outside[v] = 1; q[tail++] = (uint32_t)v; }
         }
@@ -138,8 +140,10 @@ static int fill_cavities(uint8_t *m, const int dim[3])
     size_t v = q[head++];
     size_t nb[6];
     int nn = vol_neighbours6(v, dim, nb);
-    for (int k = 0; k < nn; k++)
+    for (int k = 0; k < nn; k++) {
+      if (planar && nb[k] / ((size_t)n0 * n1) != v / ((size_t)n0 * n1)) continue;
       if (!m[nb[k]] && !outside[nb[k]]) { outside[nb[k]] = 1; q[tail++] = (uint32_t)nb[k]; }
+    }
   }
   for (size_t v = 0; v < N; v++)
     if (!outside[v]) m[v] = 1;
@@ -406,15 +410,22 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
       float x = crop.data[v];
       crop.data[v] = x < p->win_lo ? (float)p->win_lo : x > p->win_hi ? (float)p->win_hi : x;
     }
-    if (!(dist = malloc(sizeof(float) * cn)) || !(bm = calloc(cn, 1))) { rc = TP_ENOMEM; goto fail; }
+    if (!(dist = malloc(sizeof(float) * cn)) || !(bm = malloc(cn))) { rc = TP_ENOMEM; goto fail; }
     float b2 = (float)(p->band_mm * p->band_mm);
-    /* inside: distance to the outside; outside: distance to the inside */
-    if ((rc = organ_edt2(init.data, cd, sp, dist))) goto fail;
+    /* the band follows the organ's outline (bm: the region with the holes of its slices filled),
+     * not the region's own boundary: the holes are the organ's vessels (the liver's portal and
+     * hepatic veins cross every slice), part of the organ for the reference and for the
+     * surgeon, where the LBF would take the parenchyma's partial-volume rim around each vessel
+     * off; they stay out of the domain (neither phase: not in the fits, kept as stage 2 left
+     * them). Inside: distance to the outline's outside; outside: distance to the outline */
+    memcpy(bm, init.data, cn);
+    if ((rc = fill_holes(bm, cd, 1))) goto fail;
+    if ((rc = organ_edt2(bm, cd, sp, dist))) goto fail;
     for (size_t v = 0; v < cn; v++) dom.data[v] = init.data[v] && dist[v] <= b2;
-    for (size_t v = 0; v < cn; v++) bm[v] = !init.data[v];
+    for (size_t v = 0; v < cn; v++) bm[v] = !bm[v];
     if ((rc = organ_edt2(bm, cd, sp, dist))) goto fail;
     for (size_t v = 0; v < cn; v++)
-      if (!init.data[v] && dist[v] <= b2) dom.data[v] = 1;
+      if (bm[v] && dist[v] <= b2) dom.data[v] = 1;
     for (size_t v = 0; v < cn; v++) st->band_voxels += dom.data[v];
     memcpy(st->crop_lo, lo, sizeof lo);
     memcpy(st->crop_hi, hi, sizeof hi);
@@ -437,7 +448,7 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
     rc = tp_fail(err, errlen, TP_EEMPTY, "organ: the seed fell outside the refined region");
     goto fail;
   }
-  if ((rc = fill_cavities(out->data, out->dim))) goto fail;
+  if ((rc = fill_holes(out->data, out->dim, 0))) goto fail;
   rc = 0;
 fail:
   if (rc) mask_free(out);

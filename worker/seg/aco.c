@@ -55,6 +55,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "nbhd.h"
 #include "tp_err.h"
 #include "tpool.h"
 
@@ -195,23 +196,14 @@ static void pass_features(void *arg, int t, int nt)
         size_t i = ((size_t)z * n1 + y) * n0 + x;
         if (!C->in[i]) continue;
         double s = 0, n = 0;
-        for (int dz = -1; dz <= 1; dz++) {
-          int zz = z + dz;
-          if (zz < 0 || zz >= n2) continue;
-          for (int dy = -1; dy <= 1; dy++) {
-            int yy = y + dy;
-            if (yy < 0 || yy >= n1) continue;
-            for (int dx = -1; dx <= 1; dx++) {
-              int xx = x + dx;
-              if (xx < 0 || xx >= n0) continue;
-              size_t j = ((size_t)zz * n1 + yy) * n0 + xx;
-              if (!C->in[j]) continue;
-              /* eq. 12: each window voxel weighs by its similarity to the centre voxel */
-              double q = C->x[j] - C->x[i], w = C->h2inv > 0 ? exp(-q * q * C->h2inv) : 1;
-              s += w * C->x[j];
-              n += w;
-            }
-          }
+        size_t nb[27];
+        int nn = nbhd_window27(C->dim, C->in, x, y, z, nb, NULL);
+        for (int k = 0; k < nn; k++) {
+          size_t j = nb[k];
+          /* eq. 12: each window voxel weighs by its similarity to the centre voxel */
+          double q = C->x[j] - C->x[i], w = C->h2inv > 0 ? exp(-q * q * C->h2inv) : 1;
+          s += w * C->x[j];
+          n += w;
         }
         C->mean[i] = (float)(s / n);
         int p[3] = {x, y, z};
@@ -256,23 +248,11 @@ static void pass_guide(void *arg, int t, int nt)
         size_t i = ((size_t)z * n1 + y) * n0 + x;
         for (int j = 0; j < K; j++) C->guide[(size_t)j * C->N + i] = 0;
         if (!C->in[i]) continue;
-        int cnt[ACO_MAXK] = {0}, n = 0;
-        for (int dz = -1; dz <= 1; dz++) {
-          int zz = z + dz;
-          if (zz < 0 || zz >= n2) continue;
-          for (int dy = -1; dy <= 1; dy++) {
-            int yy = y + dy;
-            if (yy < 0 || yy >= n1) continue;
-            for (int dx = -1; dx <= 1; dx++) {
-              int xx = x + dx;
-              if (xx < 0 || xx >= n0) continue;
-              size_t q = ((size_t)zz * n1 + yy) * n0 + xx;
-              if (!C->in[q]) continue;
-              n++;
-              for (int j = 0; j < K; j++) cnt[j] += C->near[q] >> j & 1;
-            }
-          }
-        }
+        int cnt[ACO_MAXK] = {0};
+        size_t nb[27];
+        int n = nbhd_window27(C->dim, C->in, x, y, z, nb, NULL);
+        for (int k = 0; k < n; k++)
+          for (int j = 0; j < K; j++) cnt[j] += C->near[nb[k]] >> j & 1;
         for (int j = 0; j < K; j++) C->guide[(size_t)j * C->N + i] = (uint8_t)((255 * cnt[j] + n / 2) / n);
       }
 }

@@ -9,6 +9,7 @@
 #include <string.h>
 
 #include "clus.h"
+#include "nbhd.h"
 #include "tp_err.h"
 #include "tpool.h"
 
@@ -48,24 +49,16 @@ static void pass_slab(void *arg, int t, int nt)
         if (!P->in[i]) continue;
         for (int c = 0; c < K; c++) g[c] = 0;
         /* eq. 17: the fuzzy factor from the neighbours' previous memberships */
-        for (int dz = -1; dz <= 1; dz++) {
-          int zz = z + dz;
-          if (zz < 0 || zz >= n2) continue;
-          for (int dy = -1; dy <= 1; dy++) {
-            int yy = y + dy;
-            if (yy < 0 || yy >= n1) continue;
-            for (int dx = -1; dx <= 1; dx++) {
-              int xx = x + dx, o = (dz + 1) * 9 + (dy + 1) * 3 + dx + 1;
-              if (xx < 0 || xx >= n0 || o == 13) continue;
-              size_t j = ((size_t)zz * n1 + yy) * n0 + xx;
-              if (!P->in[j]) continue;
-              double xj = P->x[j];
-              for (int c = 0; c < K; c++) {
-                double a = 1.0 - P->u0[(size_t)c * N + j], q = xj - P->v[c];
-                double am = P->m == 2 ? a * a : pow(a, P->m);
-                g[c] += P->w[o] * am * q * q;
-              }
-            }
+        size_t nb[27];
+        int off[27], nn = nbhd_window27(P->dim, P->in, x, y, z, nb, off);
+        for (int s = 0; s < nn; s++) {
+          if (off[s] == 13) continue; /* j != i */
+          size_t j = nb[s];
+          double xj = P->x[j];
+          for (int c = 0; c < K; c++) {
+            double a = 1.0 - P->u0[(size_t)c * N + j], q = xj - P->v[c];
+            double am = P->m == 2 ? a * a : pow(a, P->m);
+            g[c] += P->w[off[s]] * am * q * q;
           }
         }
         int zero = -1;

@@ -16,23 +16,23 @@
 static inline int nbhd_window27(const int dim[3], const uint8_t *in, int x, int y, int z, size_t q[27],
                                 int off[27])
 {
+  /* the window clipped to the grid once, per axis, rather than at each of its 27 offsets */
+  int x0 = x > 0 ? -1 : 0, x1 = x + 1 < dim[0] ? 1 : 0;
+  int y0 = y > 0 ? -1 : 0, y1 = y + 1 < dim[1] ? 1 : 0;
+  int z0 = z > 0 ? -1 : 0, z1 = z + 1 < dim[2] ? 1 : 0;
+  size_t n0 = (size_t)dim[0], n01 = n0 * (size_t)dim[1];
   int n = 0;
-  for (int dz = -1; dz <= 1; dz++) {
-    int zz = z + dz;
-    if (zz < 0 || zz >= dim[2]) continue;
-    for (int dy = -1; dy <= 1; dy++) {
-      int yy = y + dy;
-      if (yy < 0 || yy >= dim[1]) continue;
-      for (int dx = -1; dx <= 1; dx++) {
-        int xx = x + dx;
-        if (xx < 0 || xx >= dim[0]) continue;
-        size_t j = ((size_t)zz * (size_t)dim[1] + (size_t)yy) * (size_t)dim[0] + (size_t)xx;
+  for (int dz = z0; dz <= z1; dz++)
+    for (int dy = y0; dy <= y1; dy++) {
+      size_t row = (size_t)(z + dz) * n01 + (size_t)(y + dy) * n0 + (size_t)x;
+      int o = (dz + 1) * 9 + (dy + 1) * 3 + 1;
+      for (int dx = x0; dx <= x1; dx++) {
+        size_t j = row + (size_t)(ptrdiff_t)dx;
         if (!in[j]) continue;
-        if (off) off[n] = (dz + 1) * 9 + (dy + 1) * 3 + dx + 1;
+        if (off) off[n] = o + dx;
         q[n++] = j;
       }
     }
-  }
   return n;
 }
 

@@ -18,9 +18,12 @@
 # 304, Range 206, HEAD; a symbolic link or a path outside dicom/ in a row refused (500), a file
 # of another size 503 file_replaced; the per-profile result states none -> queued/running ->
 # ready -> stale and failed with its reason; the report (the worker's report.json) 200, 304,
-# 400 and 404.
+# 400 and 404. The job of the result states runs on study D, a 128 x 128 x 3 block of the shared CT
+# (api_helpers/small_ct.sh: the real worker on a small real series, about 3 s of CPU where the
+# whole CT's ct-bone mesh takes 50), pushed after the study list's checks.
 set -euo pipefail
 . "$(dirname "$0")/../lib.sh"
+. "$(dirname "$0")/api_helpers/small_ct.sh"
 
 CT=$TP_SHARED/ct-abdomen/dicom
 MR=$TP_SHARED/mr-brain/dicom
@@ -198,7 +201,7 @@ done
 tp_log "ok: geometry of the CT and the oblique MR as the worker's volume and nibabel have it"
 
 # rows without pixel spacing and orientation (as schema version 4 left them): unknown, with why
-sqlite3 "$DATA/index.sqlite" "UPDATE instances SET pixel_spacing = NULL, image_orientation = NULL
+sqlite3 -cmd ".timeout 10000" "$DATA/index.sqlite" "UPDATE instances SET pixel_spacing = NULL, image_orientation = NULL
   WHERE series_pk = (SELECT pk FROM series WHERE series_uid = '$UID_C')"
 expect "$A/series/$UID_C" 200
 [ "$(json 'o["geometry"] is None and "schema version 5" in o["geometry_unknown"]')" = True ] || tp_fail "old rows: $(cat "$TP_TMP/body")"
@@ -273,12 +276,12 @@ tp_log "ok: the stored file byte-identical, ETag = its hash, 304, 206, HEAD"
 # refusals: a row whose path leaves dicom/, a symbolic link, a file of another size
 SOP2=$(tp_dcm_tag "$CT/008.dcm" 0008,0018)
 P2=$(tp_sql "$DATA" "SELECT path FROM instances WHERE sop_uid = '$SOP2'")
-sqlite3 "$DATA/index.sqlite" "UPDATE instances SET path = 'dicom/../index.sqlite' WHERE sop_uid = '$SOP2'"
+sqlite3 -cmd ".timeout 10000" "$DATA/index.sqlite" "UPDATE instances SET path = 'dicom/../index.sqlite' WHERE sop_uid = '$SOP2'"
 expect "$A/instances/$SOP2/file" 500
 [ "$(json 'o["error"]["code"]')" = unsafe_path ] || tp_fail "a path with ..: $(cat "$TP_TMP/body")"
-sqlite3 "$DATA/index.sqlite" "UPDATE instances SET path = 'results/x.dcm' WHERE sop_uid = '$SOP2'"
+sqlite3 -cmd ".timeout 10000" "$DATA/index.sqlite" "UPDATE instances SET path = 'results/x.dcm' WHERE sop_uid = '$SOP2'"
 expect "$A/instances/$SOP2/file" 500
-sqlite3 "$DATA/index.sqlite" "UPDATE instances SET path = '$P2' WHERE sop_uid = '$SOP2'"
+sqlite3 -cmd ".timeout 10000" "$DATA/index.sqlite" "UPDATE instances SET path = '$P2' WHERE sop_uid = '$SOP2'"
 expect "$A/instances/$SOP2/file" 200
 mv "$DATA/$P2" "$TP_TMP/moved.dcm" && ln -s "$TP_TMP/moved.dcm" "$DATA/$P2"
 expect "$A/instances/$SOP2/file" 500
@@ -291,44 +294,52 @@ expect "$A/instances/$SOP2/file" 200
 tp_log "ok: .. or outside dicom/ in a row and a symbolic link 500, another size 503"
 
 # ---- result states and the report ----
-expect "$A/series/$UID_CT" 200
+# on study D (slices 009-011 of the shared CT cut to 128 x 128 about the spine by
+# api_helpers/small_ct.sh): the real worker's whole ct-bone job on a small real series, pushed
+# now so that the study list above has the four studies it checks
+UID_D=$(tp_small_ct "$TP_TMP/d" 192 280 128 128 009 011 -m "(0020,000d)=$(newuid)" -m "(0010,0020)=PAT_D")
+ST_D=$(tp_dcm_tag "$TP_TMP/d/009.dcm" 0020,000d)
+tp_check "storescu -xv pushes study D" storescu -xv -aec TETRAPACS 127.0.0.1 "$TP_DICOM_PORT" "$TP_TMP"/d/*.dcm > /dev/null 2>&1
+stable_d() { [ "$(tp_sql "$DATA" "SELECT state FROM series WHERE series_uid = '$UID_D'")" = stable ]; }
+tp_check "study D turns stable" tp_wait_for 30 stable_d
+expect "$A/series/$UID_D" 200
 [ "$(json 'sorted(set(p["state"] for p in o["results"].values()))')" = "['none']" ] || tp_fail "results before any job: $(cat "$TP_TMP/body")"
-expect "$A/series/$UID_CT/report?profile=ct-bone" 404
+expect "$A/series/$UID_D/report?profile=ct-bone" 404
 [ "$(json 'o["error"]["code"]')" = no_result ] || tp_fail "report without a result: $(cat "$TP_TMP/body")"
-expect "$A/series/$UID_CT/report?profile=nope" 400
+expect "$A/series/$UID_D/report?profile=nope" 400
 [ "$(json 'o["error"]["code"]')" = unknown_profile ] || tp_fail "unknown profile: $(cat "$TP_TMP/body")"
-expect "$A/series/$UID_CT/report" 400
+expect "$A/series/$UID_D/report" 400
 # the job: GET mask queues it (202); the series shows queued or running, then ready
-get "$A/series/$UID_CT/mask?profile=ct-bone"
+get "$A/series/$UID_D/mask?profile=ct-bone"
 [ "$CODE" = 202 ] || tp_fail "GET mask: $CODE"
 JOB=$(json 'o["id"]')
-expect "$A/series/$UID_CT" 200
+expect "$A/series/$UID_D" 200
 [ "$(json 'o["results"]["ct-bone"]["state"] in ("queued", "running") and o["results"]["ct-bone"]["job_id"] == '"$JOB"'')" = True ] ||
   tp_fail "results after the request: $(cat "$TP_TMP/body")"
 seen=""
-for _ in $(seq 400); do
-  expect "$A/series/$UID_CT" 200
+for _ in $(seq 1000); do
+  expect "$A/series/$UID_D" 200
   st=$(json 'o["results"]["ct-bone"]["state"]')
   case "$st" in ready) break ;; queued|running) seen="$seen $st" ;; *) tp_fail "ct-bone state $st: $(cat "$TP_TMP/body")" ;; esac
-  sleep 0.5
+  sleep 0.2
 done
 [ "$st" = ready ] || tp_fail "the job is not ready after 200 s"
 tp_log "ok: ct-bone states:$(echo "$seen" | tr ' ' '\n' | uniq | tr '\n' ' ')-> ready"
 RP=$(json 'o["results"]["ct-bone"]["report"]')
 expect "$B$RP" 200
 [ "$(header Content-Type)" = application/json ] || tp_fail "report Content-Type $(header Content-Type)"
-RF=$DATA/results/$UID_CT/ct-bone/report.json
+RF=$DATA/results/$UID_D/ct-bone/report.json
 cmp -s "$TP_TMP/body" "$RF" || tp_fail "the report served is not $RF"
-[ "$(json 'o["job_id"] == '"$JOB"' and o["profile"] == "ct-bone" and o["geometry"]["dim"][:3] == [512, 512, 20]')" = True ] ||
+[ "$(json 'o["job_id"] == '"$JOB"' and o["profile"] == "ct-bone" and o["geometry"]["dim"][:3] == [128, 128, 3]')" = True ] ||
   tp_fail "report: $(head -c 300 "$TP_TMP/body")"
-DG=$(json 'o["degraded"]') # the ct-bone mesh leaves the quality bar: stored, served, and said so
-RH=$(tp_sql "$DATA" "SELECT hash FROM result_files WHERE series_uid = '$UID_CT' AND profile = 'ct-bone' AND kind = 'report'")
+DG=$(json 'o["degraded"]') # a mesh that leaves the quality bar is stored, served, and said so
+RH=$(tp_sql "$DATA" "SELECT hash FROM result_files WHERE series_uid = '$UID_D' AND profile = 'ct-bone' AND kind = 'report'")
 [ "$(header ETag)" = "\"$RH\"" ] || tp_fail "report ETag $(header ETag), row $RH"
 get "$B$RP" -H "If-None-Match: \"$RH\""
 [ "$CODE" = 304 ] || tp_fail "report If-None-Match: $CODE"
-expect "$A/series/$UID_CT/report?profile=ct-organ" 404
+expect "$A/series/$UID_D/report?profile=ct-organ" 404
 tp_log "ok: report 200 (the worker's report.json, ETag its hash), 304, 400, 404"
-expect "$A/series/$UID_CT" 200
+expect "$A/series/$UID_D" 200
 [ "$(json 'o["results"]["ct-bone"]["degraded"]')" = "$DG" ] || tp_fail "series results: degraded not the report's ($DG)"
 tp_log "ok: the series' ct-bone result says degraded $DG, as its report"
 
@@ -341,18 +352,18 @@ tp_check "study C's job turns failed" tp_wait_for 60 failed
 [ -n "$(json 'o["results"]["ct-bone"]["reason"]')" ] || tp_fail "failed without a reason: $(cat "$TP_TMP/body")"
 tp_log "ok: failed with reason: $(json 'o["results"]["ct-bone"]["reason"]' | head -c 100)"
 
-# stale: a late instance of the CT (the study list, asked first, is cached: the push must show)
-studies "PatientID=TS-CT-001" "$ST_CT"
-[ "$(json 'o["studies"][0]["NumberOfStudyRelatedInstances"]')" = 20 ] || tp_fail "the CT's study before the late instance"
-studies "PatientID=TS-CT-001" "$ST_CT"
+# stale: a late instance of study D (the study list, asked first, is cached: the push must show)
+studies "PatientID=PAT_D" "$ST_D"
+[ "$(json 'o["studies"][0]["NumberOfStudyRelatedInstances"]')" = 3 ] || tp_fail "study D before the late instance"
+studies "PatientID=PAT_D" "$ST_D"
 late=$TP_TMP/late.dcm
-cp "$CT/001.dcm" "$late" && chmod u+w "$late" && dcmodify -q -nb -gin "$late"
+cp "$TP_TMP/d/009.dcm" "$late" && chmod u+w "$late" && dcmodify -q -nb -gin "$late"
 tp_check "the late instance is stored" storescu -xv -aec TETRAPACS 127.0.0.1 "$TP_DICOM_PORT" "$late" > /dev/null 2>&1
-stale() { expect "$A/series/$UID_CT" 200; [ "$(json 'o["results"]["ct-bone"]["state"]')" = stale ]; }
-tp_check "the CT's result turns stale" tp_wait_for 20 stale
-[ "$(json 'o["NumberOfSeriesRelatedInstances"]')" = 21 ] || tp_fail "21 instances after the late one"
-studies "PatientID=TS-CT-001" "$ST_CT"
-[ "$(json 'o["studies"][0]["NumberOfStudyRelatedInstances"]')" = 21 ] || tp_fail "the study list still counts 20 after a push"
+stale() { expect "$A/series/$UID_D" 200; [ "$(json 'o["results"]["ct-bone"]["state"]')" = stale ]; }
+tp_check "study D's result turns stale" tp_wait_for 20 stale
+[ "$(json 'o["NumberOfSeriesRelatedInstances"]')" = 4 ] || tp_fail "4 instances after the late one"
+studies "PatientID=PAT_D" "$ST_D"
+[ "$(json 'o["studies"][0]["NumberOfStudyRelatedInstances"]')" = 4 ] || tp_fail "the study list still counts 3 after a push"
 tp_log "ok: stale after a late instance; the study list follows the push"
 
 tp_stop_server_checked

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 # api_results: a result asked for over HTTP and downloaded, against a real tetrapacsd and worker on
-# loopback with curl. The shared CT is pushed with `storescu -xv`; GET .../mask?profile=ct-bone
+# loopback with curl. A 128 x 128 x 3 block of the shared CT (slices 009-011 about the spine, cut
+# by api_helpers/small_ct.sh: the real worker's whole ct-bone job on a small real series, about
+# 3 s of CPU instead of 50) is pushed with `storescu -xv`; GET .../mask?profile=ct-bone
 # answers 202 with the job's Location (the request creates it), the same URL later 200 with the
 # file, sent whole with Content-Length, ETag (the result row's hash, which is the file's XXH3-128),
 # Last-Modified, Content-Disposition, Accept-Ranges; the bytes are DATA/results' file. Then:
@@ -13,8 +15,9 @@
 set -euo pipefail
 . "$(dirname "$0")/../lib.sh"
 
-CT=$TP_SHARED/ct-abdomen/dicom
-UID_CT=$(tp_dcm_tag "$CT/001.dcm" 0020,000e)
+. "$(dirname "$0")/api_helpers/small_ct.sh"
+CT=$TP_TMP/ct
+UID_CT=$(tp_small_ct "$CT" 192 280 128 128 009 011)
 DATA=$TP_TMP/data
 tp_start_server "$DATA" --stable-age-s 2 --workers 1 --auto-profile none
 B=http://127.0.0.1:$TP_HTTP_PORT
@@ -46,7 +49,7 @@ get "$S/mesh?profile=ct-bone"
 tp_log "ok: 202, job $JOB created once"
 done_() { get "$JOB"; [ "$(json 'o["state"]')" = done ]; }
 failed_() { get "$JOB"; [ "$(json 'o["state"]')" = failed ]; }
-for _ in $(seq 600); do done_ && break; failed_ && tp_fail "the job failed: $(cat "$TP_TMP/body")"; sleep 0.5; done
+for _ in $(seq 1500); do done_ && break; failed_ && tp_fail "the job failed: $(cat "$TP_TMP/body")"; sleep 0.2; done
 done_ || tp_fail "the job is not done after 300 s: $(cat "$TP_TMP/body")"
 [ "$(json 'o["progress"]["fraction"] == 1')" = True ] || tp_fail "a done job's fraction is not 1"
 tp_log "ok: job done"
@@ -141,7 +144,7 @@ tp_log "ok: mesh 200, results done with mask, mesh and report"
 
 # ---- a late instance: stale, still served and flagged ----
 late=$TP_TMP/late.dcm
-cp "$CT/001.dcm" "$late" && chmod u+w "$late" && dcmodify -q -nb -gin "$late"
+cp "$CT/009.dcm" "$late" && chmod u+w "$late" && dcmodify -q -nb -gin "$late"
 tp_check "the late instance is stored" storescu -xv -aec TETRAPACS 127.0.0.1 "$TP_DICOM_PORT" "$late" > /dev/null 2>&1
 stale() { get "$S/results"; [ "$(json 'o["profiles"][0]["state"]')" = stale ]; }
 tp_check "the result turns stale" tp_wait_for 20 stale

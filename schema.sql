@@ -17,6 +17,11 @@
 -- instances.pixel_spacing and instances.image_orientation (a series' geometry for the API).
 -- Migration from 4: the new table here, the new columns by the ALTER TABLE steps of
 -- idx_sqlite.c's migrations[] (SQLite has no ADD COLUMN IF NOT EXISTS); older rows get ''/NULL.
+-- Version 6: series.urgency and series.wanted_at (a study's Requested Procedure Priority and
+-- requested time, read at ingest), jobs.urgency and jobs.wanted_at (copied from the series when
+-- a job is queued; the scheduler's deadline, docs/scheduler.md). Migration from 5: the four
+-- columns by the same ALTER TABLE steps; older rows get '' and NULL (no urgency, no time: a job
+-- ordered as before).
 
 CREATE TABLE IF NOT EXISTS patients (
   pk            INTEGER PRIMARY KEY,
@@ -48,7 +53,9 @@ CREATE TABLE IF NOT EXISTS series (
   state              TEXT NOT NULL DEFAULT 'receiving' CHECK (state IN ('receiving', 'stable')),
   last_instance_at   REAL NOT NULL,           -- time the last instance was stored
   stable_at          REAL,                    -- when it last became stable (NULL while receiving)
-  instance_count     INTEGER NOT NULL DEFAULT 0
+  instance_count     INTEGER NOT NULL DEFAULT 0,
+  urgency            TEXT NOT NULL DEFAULT '', -- (0040,1003) STAT/HIGH/ROUTINE/MEDIUM/LOW, '' none
+  wanted_at          REAL                      -- requested time (0040,0002/0003), Unix s; NULL none
 );
 CREATE INDEX IF NOT EXISTS series_study ON series(study_pk);
 -- The stable-series sweep: receiving series ordered by age.
@@ -94,7 +101,9 @@ CREATE TABLE IF NOT EXISTS jobs (
   stage            TEXT NOT NULL DEFAULT '',
   fraction         REAL NOT NULL DEFAULT 0,
   cancel_requested INTEGER NOT NULL DEFAULT 0,
-  degraded         INTEGER NOT NULL DEFAULT 0
+  degraded         INTEGER NOT NULL DEFAULT 0,
+  urgency          TEXT NOT NULL DEFAULT '',    -- the series' when queued ('' none)
+  wanted_at        REAL                         -- the series' requested time when queued (NULL none)
 );
 CREATE INDEX IF NOT EXISTS jobs_state ON jobs(state, next_try_at);
 CREATE INDEX IF NOT EXISTS jobs_series ON jobs(series_uid, profile);
@@ -150,4 +159,4 @@ CREATE TABLE IF NOT EXISTS tokens (
   last_used_at REAL
 );
 
-PRAGMA user_version = 5;
+PRAGMA user_version = 6;

@@ -30,6 +30,8 @@ struct idx_instance {
   int64_t size;
   const char *hash;            /* content hash, hex (XXH3-128, see store.h) */
   double received_at;          /* Unix seconds */
+  const char *urgency;         /* the study's priority ("STAT", ... jobq_urgency_name), "" / NULL none */
+  double wanted_at;            /* its requested time, Unix s; 0 none (both kept on the series row) */
 };
 
 enum idx_put_mode {

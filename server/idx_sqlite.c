@@ -157,8 +157,12 @@ static const char SQL_STUDY[] =
   "ON CONFLICT(study_uid) DO UPDATE SET study_uid = excluded.study_uid RETURNING pk";
 static const char SQL_SERIES[] =
   "INSERT INTO series(series_uid, study_pk, modality, series_number, series_description, state, "
-  "last_instance_at, stable_at, instance_count) VALUES(?1, ?2, ?3, ?4, ?5, 'receiving', ?6, NULL, ?7) "
+  "last_instance_at, stable_at, instance_count, urgency, wanted_at) "
+  "VALUES(?1, ?2, ?3, ?4, ?5, 'receiving', ?6, NULL, ?7, ?8, ?9) "
   "ON CONFLICT(series_uid) DO UPDATE SET state = 'receiving', stable_at = NULL, "
+  /* an instance that carries the tags sets them; one without leaves them as they are */
+  "urgency = CASE WHEN excluded.urgency <> '' THEN excluded.urgency ELSE series.urgency END, "
+  "wanted_at = coalesce(excluded.wanted_at, series.wanted_at), "
   "last_instance_at = max(series.last_instance_at, excluded.last_instance_at), "
   "instance_count = series.instance_count + excluded.instance_count RETURNING pk";
 static const char SQL_INSERT[] =
@@ -295,6 +299,9 @@ static int do_put(struct idx_sqlite *x, struct req *q)
   sqlite3_bind_text(st, 5, nz(in->series_description), -1, SQLITE_STATIC);
   sqlite3_bind_double(st, 6, in->received_at);
   sqlite3_bind_int(st, 7, q->mode == IDX_PUT_NEW ? 1 : 0);
+  sqlite3_bind_text(st, 8, nz(in->urgency), -1, SQLITE_STATIC);
+  if (in->wanted_at > 0) sqlite3_bind_double(st, 9, in->wanted_at);
+  else sqlite3_bind_null(st, 9);
   if (step_pk(st, &series)) return dberr(x->w, q->msg, sizeof q->msg, "series");
 
   st = q->mode == IDX_PUT_NEW ? x->s_insert : x->s_replace;
@@ -1311,6 +1318,10 @@ static const struct { const char *table, *column, *decl; } added_columns[] = {
   {"instances", "pixel_spacing", "TEXT"},            /* version 5 */
   {"instances", "image_orientation", "TEXT"},        /* version 5 */
   {"access_log", "token_name", "TEXT NOT NULL DEFAULT ''"},  /* version 5 */
+  {"series", "urgency", "TEXT NOT NULL DEFAULT ''"},         /* version 6 */
+  {"series", "wanted_at", "REAL"},                           /* version 6 */
+  {"jobs", "urgency", "TEXT NOT NULL DEFAULT ''"},           /* version 6 */
+  {"jobs", "wanted_at", "REAL"},                             /* version 6 */
 };
 
 /* 1 if table exists without column (the column must be added), 0 if not, TP_EDB on error. */

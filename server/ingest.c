@@ -36,8 +36,10 @@
  * - ingest_commit (a file already fsynced by store_seal): as a new instance without the fsync. */
 #include "ingest.h"
 
+#include "jobq.h"
 #include "log.h"
 #include "metrics.h"
+#include "sched.h"
 #include "tp_err.h"
 #include "uid.h"
 
@@ -167,6 +169,34 @@ static unsigned stripe_of(const char *s)
   return h % STRIPES;
 }
 
+/* The series' urgency and requested time from the instance's tags (ingest.h). An unreadable
+ * date/time is never trusted: it is left out, with one log line per series (the last series
+ * logged is remembered, so a series of 142 instances logs once). */
+static pthread_mutex_t want_mu = PTHREAD_MUTEX_INITIALIZER;
+static char want_logged[65];
+
+static void fill_urgency(struct idx_instance *in, const struct ingest_attrs *a)
+{
+  enum jobq_urgency u = jobq_urgency_parse(a->priority);
+  if (u == JOBQ_URG_NONE && a->dimse_high) u = JOBQ_URG_HIGH;
+  in->urgency = jobq_urgency_name(u);
+  double t = 0;
+  int rc = sched_dicom_time(a->want_date, a->want_time, a->tz_offset, NULL, &t);
+  in->wanted_at = rc == 0 ? t : 0;
+  if (rc == TP_EINVAL || (a->priority && *a->priority && u == JOBQ_URG_NONE)) {
+    pthread_mutex_lock(&want_mu);
+    int fresh = strcmp(want_logged, a->series_uid ? a->series_uid : "") != 0;
+    if (fresh) snprintf(want_logged, sizeof want_logged, "%s", a->series_uid ? a->series_uid : "");
+    pthread_mutex_unlock(&want_mu);
+    if (fresh && rc == TP_EINVAL)
+      log_warn("ingest", "requested time ignored (unreadable) series=%s date=\"%s\" time=\"%s\" offset=\"%s\"",
+               a->series_uid, a->want_date ? a->want_date : "", a->want_time ? a->want_time : "",
+               a->tz_offset ? a->tz_offset : "");
+    if (fresh && a->priority && *a->priority && u == JOBQ_URG_NONE)
+      log_warn("ingest", "priority ignored (not a defined term) series=%s priority=\"%s\"", a->series_uid, a->priority);
+  }
+}
+
 static void fill_row(struct idx_instance *in, const struct ingest_attrs *a, const char *rel,
                      int64_t size, const char *hash)
 {
@@ -196,6 +226,7 @@ static void fill_row(struct idx_instance *in, const struct ingest_attrs *a, cons
   in->size = size;
   in->hash = hash;
   in->received_at = now_s();
+  fill_urgency(in, a);
 }
 
 int ingest_open_writer(struct ingest *g, int need_sync_fd, struct store_writer **out, char *path, size_t n)

@@ -34,6 +34,14 @@ struct ingest_attrs {
   int pixel_encapsulated; /* compressed (fragments): its length is not checked */
   uint64_t pixel_length;  /* bytes of native pixel data */
   int64_t dataset_bytes;  /* estimated size of the file to be written (free-space rule) */
+  /* the study's urgency and requested time for the scheduler, as written (NULL/"" = absent):
+   * Requested Procedure Priority (0040,1003), Scheduled Procedure Step Start Date and Time
+   * (0040,0002/0003) (from the Request Attributes Sequence (0040,0275) or the top level),
+   * Timezone Offset From UTC (0008,0201); dimse_high: the C-STORE's Priority (0000,0700) is HIGH
+   * (used only when the dataset has no priority). Read into the series row by ingest_commit*:
+   * an unknown priority is none, an unreadable date/time is ignored with a log line. */
+  const char *priority, *want_date, *want_time, *tz_offset;
+  int dimse_high;
 };
 
 enum ingest_outcome {

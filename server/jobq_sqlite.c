@@ -29,7 +29,7 @@ struct jobq_sqlite {
 #define JOB_COLS                                                                                       \
   "id, series_uid, profile, params, state, class, attempts, created_at, coalesce(started_at, 0), "     \
   "coalesce(finished_at, 0), next_try_at, coalesce(pid, 0), coalesce(exit_status, -1), reason, stage, " \
-  "fraction, cancel_requested, degraded"
+  "fraction, cancel_requested, degraded, urgency, coalesce(wanted_at, 0)"
 
 static const char *col(sqlite3_stmt *st, int i)
 {
@@ -59,6 +59,8 @@ static void row_job(sqlite3_stmt *st, struct jobq_job *j)
   j->fraction = sqlite3_column_double(st, 15);
   j->cancel_requested = sqlite3_column_int(st, 16);
   j->degraded = sqlite3_column_int(st, 17);
+  j->urgency = jobq_urgency_parse(col(st, 18));
+  j->wanted_at = sqlite3_column_double(st, 19);
 }
 
 static int dberr(sqlite3 *db, const char *what)
@@ -151,7 +153,10 @@ static int sq_enqueue(struct jobq *q, const char *series_uid, const char *profil
     if (sqlite3_step(st) != SQLITE_DONE) rc = dberr(x->w, "enqueue raise");
     sqlite3_finalize(st);
   } else if (!id) {
-    st = prep(x->w, "INSERT INTO jobs(series_uid, profile, params, class, created_at) VALUES(?1, ?2, ?3, ?4, ?5)");
+    /* the job takes its series' urgency and requested time as the index holds them now (schema 6) */
+    st = prep(x->w, "INSERT INTO jobs(series_uid, profile, params, class, created_at, urgency, wanted_at) "
+                    "SELECT ?1, ?2, ?3, ?4, ?5, coalesce(s.urgency, ''), s.wanted_at FROM (SELECT 1) "
+                    "LEFT JOIN series s ON s.series_uid = ?1");
     if (!st) { rc = TP_EDB; goto out; }
     sqlite3_bind_text(st, 1, series_uid, -1, SQLITE_STATIC);
     sqlite3_bind_text(st, 2, profile, -1, SQLITE_STATIC);

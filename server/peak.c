@@ -122,6 +122,51 @@ done:
   return rc;
 }
 
+int peak_local_time(const char *tz, int year, int month, int day, int hour, int minute, int second, double *out)
+{
+  int rc = 0;
+  char old[256] = "";
+  int had_old = 0;
+  pthread_mutex_lock(&tz_mu);
+  const char *cur = getenv("TZ");   /* as peak_day_of: no setenv when the zone is already set */
+  int switch_tz = tz && tz[0] && !(cur && !strcmp(cur, tz));
+  if (switch_tz) {
+    if (cur && strlen(cur) < sizeof old) { strcpy(old, cur); had_old = 1; }
+    setenv("TZ", tz, 1);
+  }
+  tzset();
+  struct tm tm = {0};
+  tm.tm_year = year - 1900;
+  tm.tm_mon = month - 1;
+  tm.tm_mday = day;
+  tm.tm_hour = hour;
+  tm.tm_min = minute;
+  tm.tm_sec = second;
+  tm.tm_isdst = -1;
+  struct tm want = tm;
+  time_t t = mktime(&tm);
+  /* mktime normalises (30 February -> 2 March, 02:30 of a skipped hour -> 03:30): a time that
+   * comes back different did not exist as written */
+  if (t == (time_t)-1 || tm.tm_year != want.tm_year || tm.tm_mon != want.tm_mon || tm.tm_mday != want.tm_mday ||
+      tm.tm_hour != want.tm_hour || tm.tm_min != want.tm_min || tm.tm_sec != want.tm_sec)
+    rc = TP_EINVAL;
+  else {
+    /* a repeated hour: mktime may pick either pass; the first one is an hour earlier */
+    struct tm e = want;
+    e.tm_isdst = 1;
+    time_t t1 = mktime(&e);
+    if (t1 != (time_t)-1 && t1 < t && e.tm_hour == want.tm_hour && e.tm_min == want.tm_min) t = t1;
+    *out = (double)t;
+  }
+  if (switch_tz) {
+    if (had_old) setenv("TZ", old, 1);
+    else unsetenv("TZ");
+    tzset();
+  }
+  pthread_mutex_unlock(&tz_mu);
+  return rc;
+}
+
 uint64_t peak_call_key(const char *series_uid, const char *requester)
 {
   uint64_t h = 1469598103934665603ull;   /* FNV-1a 64 */

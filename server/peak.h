@@ -82,6 +82,11 @@ void peak_cfg_defaults(struct peak_cfg *c);
 void peak_prior_default(double daily_calls, double out[PEAK_NTYPES][PEAK_BINS]);
 /* The local day that contains t. 0, or TP_EINVAL if the zone's conversion fails. */
 int peak_day_of(const struct peak_cfg *c, double t, struct peak_day *out);
+/* The Unix time of a local wall-clock time (year, month 1-12, day, hour, minute, second) in the
+ * zone tz (an IANA name; "" or NULL: the process's TZ, which tetrapacsd sets at start-up). 0, or
+ * TP_EINVAL for a time that does not exist there (month 13, 30 February, 25:00, the hour a
+ * daylight-saving spring skips). A repeated autumn hour is read as its first pass. */
+int peak_local_time(const char *tz, int year, int month, int day, int hour, int minute, int second, double *out);
 /* A hash of (series, requester), the dedupe key of a call. */
 uint64_t peak_call_key(const char *series_uid, const char *requester);
 

@@ -1,11 +1,14 @@
 /* sched: fifo, priority and peak-aware picks over an explicit state (see sched.h). */
 #include "sched.h"
 
+#include "peak.h"
 #include "tp_err.h"
 
+#include <ctype.h>
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
+#include <time.h>
 
 void sched_state_init(struct sched_state *s, int slots)
 {
@@ -231,4 +234,77 @@ int sched_pick(void *state, const struct jobq_job *v, size_t n)
   case SCHED_POL_PEAK: break;
   }
   return pick_peak(s, v, n);
+}
+
+/* n digits of s as a number, or -1. */
+static int digits(const char *s, int n)
+{
+  int v = 0;
+  for (int i = 0; i < n; i++) {
+    if (!isdigit((unsigned char)s[i])) return -1;
+    v = v * 10 + (s[i] - '0');
+  }
+  return v;
+}
+
+/* s without its leading and trailing spaces (DICOM pads to even length) into buf. */
+static const char *trimmed(const char *s, char *buf, size_t n)
+{
+  if (!s) s = "";
+  while (*s == ' ') s++;
+  size_t k = strlen(s);
+  while (k && s[k - 1] == ' ') k--;
+  if (k >= n) k = n - 1;
+  memcpy(buf, s, k);
+  buf[k] = 0;
+  return buf;
+}
+
+int sched_dicom_time(const char *da, const char *tm, const char *offset, const char *tz, double *out)
+{
+  char d[32], t[32], z[32];
+  trimmed(da, d, sizeof d);
+  trimmed(tm, t, sizeof t);
+  trimmed(offset, z, sizeof z);
+  if (!d[0] && !t[0]) return TP_ENOENT;
+  if (strlen(d) != 8) return TP_EINVAL;                 /* DA: YYYYMMDD (a time alone has no day) */
+  int y = digits(d, 4), mo = digits(d + 4, 2), dd = digits(d + 6, 2), h = 0, mi = 0, se = 0;
+  if (y < 1900 || mo < 1 || dd < 1) return TP_EINVAL;
+  if (t[0]) {
+    /* TM: HH, HHMM, HHMMSS, HHMMSS.F..., or the older HH:MM:SS */
+    char c[32];
+    size_t k = 0;
+    for (const char *p = t; *p && k + 1 < sizeof c; p++)
+      if (!(*p == ':' && (p - t == 2 || p - t == 5))) c[k++] = *p;
+    c[k] = 0;
+    char *frac = strchr(c, '.');
+    if (frac) {
+      size_t nf = strlen(frac + 1);
+      if (nf < 1 || nf > 6 || digits(frac + 1, (int)nf) < 0 || strlen(c) - nf - 1 != 6) return TP_EINVAL;
+      *frac = 0;
+    }
+    size_t n = strlen(c);
+    if (n != 2 && n != 4 && n != 6) return TP_EINVAL;
+    h = digits(c, 2);
+    mi = n >= 4 ? digits(c + 2, 2) : 0;
+    se = n >= 6 ? digits(c + 4, 2) : 0;
+    if (h < 0 || h > 23 || mi < 0 || mi > 59 || se < 0 || se > 60) return TP_EINVAL;
+    if (se == 60) se = 59;                              /* a leap second: the second before */
+  }
+  if (!z[0]) return peak_local_time(tz, y, mo, dd, h, mi, se, out);
+  /* (0008,0201) Timezone Offset From UTC: +HHMM or -HHMM, the zone the dataset's times are in */
+  if (strlen(z) != 5 || (z[0] != '+' && z[0] != '-')) return TP_EINVAL;
+  int zh = digits(z + 1, 2), zm = digits(z + 3, 2);
+  if (zh < 0 || zh > 14 || zm < 0 || zm > 59) return TP_EINVAL;
+  struct tm u = {0};
+  u.tm_year = y - 1900;
+  u.tm_mon = mo - 1;
+  u.tm_mday = dd;
+  u.tm_hour = h;
+  u.tm_min = mi;
+  u.tm_sec = se;
+  time_t v = timegm(&u);
+  if (v == (time_t)-1 || u.tm_mon != mo - 1 || u.tm_mday != dd) return TP_EINVAL;   /* 30 February */
+  *out = (double)v - (z[0] == '-' ? -1 : 1) * (zh * 3600.0 + zm * 60.0);
+  return 0;
 }

@@ -125,6 +125,13 @@ double sched_next_peak(const struct sched_state *s, double t);
  * creation. A job's created_at is real Unix time (the queue's): it is mapped to the scheduler's
  * clock with clk_map(&s->clk, ...). */
 double sched_deadline(const struct sched_state *s, const struct jobq_job *j);
+/* A study's requested time from its DICOM: da a DA (YYYYMMDD), tm a TM (HH[MM[SS[.F]]], or the
+ * older HH:MM:SS; "" = the day's start), offset the dataset's Timezone Offset From UTC (0008,0201)
+ * (+HHMM/-HHMM; "" = the wall clock of tz: an IANA zone, "" or NULL the process's TZ, see
+ * peak_local_time). Padding spaces are ignored. 0 and *out (Unix s); TP_ENOENT if da and tm are
+ * both empty (no requested time); TP_EINVAL if either cannot be read as written, or names a time
+ * that does not exist (the caller ignores it: an unreadable time is never trusted). */
+int sched_dicom_time(const char *da, const char *tm, const char *offset, const char *tz, double *out);
 /* The index in v[0..n) of the job to start now in one free slot, or -1 to start none. state is
  * a struct sched_state (borrowed, read only), or NULL for the priority order. Pure. */
 int sched_pick(void *state, const struct jobq_job *v, size_t n);

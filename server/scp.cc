@@ -286,6 +286,14 @@ OFString get_str(DcmDataset *ds, const DcmTagKey &tag)
   return v;
 }
 
+/* get_str, searched into the sequences too (the first occurrence). */
+OFString get_deep(DcmDataset *ds, const DcmTagKey &tag)
+{
+  OFString v;
+  if (ds->findAndGetOFStringArray(tag, v, OFTrue).bad()) v.clear();
+  return v;
+}
+
 long get_us(DcmDataset *ds, const DcmTagKey &tag)
 {
   Uint16 v = 0;
@@ -323,6 +331,7 @@ void progress_cb(void *arg, unsigned long) { quickack(static_cast<struct conn *>
 /* The attributes of a parsed dataset, as strings owned here (ingest_attrs borrows them). */
 struct attrs {
   OFString sop_class, sop_uid, study, series, pid, pname, sdate, sdesc, acc, mod, serdesc, ipp, ps, iop;
+  OFString prio, wdate, wtime, tzo;   /* the scheduler's tags (ingest.h) */
   struct ingest_attrs a;
 };
 
@@ -342,6 +351,12 @@ void extract(DcmDataset *ds, const T_DIMSE_C_StoreRQ *req, const char *ts_uid, s
   x->ipp = get_str(ds, DCM_ImagePositionPatient);
   x->ps = get_str(ds, DCM_PixelSpacing);
   x->iop = get_str(ds, DCM_ImageOrientationPatient);
+  /* urgency and requested time: in the Request Attributes Sequence (0040,0275) of an image, or at
+   * the top level; searched into the sequences (the first found) */
+  x->prio = get_deep(ds, DCM_RequestedProcedurePriority);
+  x->wdate = get_deep(ds, DCM_ScheduledProcedureStepStartDate);
+  x->wtime = get_deep(ds, DCM_ScheduledProcedureStepStartTime);
+  x->tzo = get_str(ds, DCM_TimezoneOffsetFromUTC);
   struct ingest_attrs *a = &x->a;
   memset(a, 0, sizeof *a);
   a->cmd_sop_class = req->AffectedSOPClassUID;
@@ -360,6 +375,11 @@ void extract(DcmDataset *ds, const T_DIMSE_C_StoreRQ *req, const char *ts_uid, s
   a->series_description = x->serdesc.c_str();
   a->image_position = x->ipp.empty() ? NULL : x->ipp.c_str();
   a->pixel_spacing = x->ps.empty() ? NULL : x->ps.c_str();
+  a->priority = x->prio.c_str();
+  a->want_date = x->wdate.c_str();
+  a->want_time = x->wtime.c_str();
+  a->tz_offset = x->tzo.c_str();
+  a->dimse_high = req->Priority == DIMSE_PRIORITY_HIGH;
   a->image_orientation = x->iop.empty() ? NULL : x->iop.c_str();
   a->has_series_number = get_is(ds, DCM_SeriesNumber, &a->series_number);
   a->has_instance_number = get_is(ds, DCM_InstanceNumber, &a->instance_number);

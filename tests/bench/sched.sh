@@ -6,7 +6,9 @@
 # seeds falls below 0.80 (the issue's condition); at that load every policy runs SCHED_SEEDS seeds
 # and the table shows the means (lost and unfinished: sums), then the bars: peak-aware >= 0.95
 # peak hit rate, p95 latency of peak misses <= 1.5 x the mean service time, 0 lost, and whether
-# the machine carries that load (every study's result within a day, none unfinished). Service times: ct-bone 63 s and mr-brain
+# the machine carries that load (every study's result within a day, none unfinished). A fourth
+# column runs peak-aware on the same days without the studies' urgency and requested time
+# (--no-tags). Service times: ct-bone 63 s and mr-brain
 # 70 s, the job run times bench-service measured (docs/benchmarks.md), or SCHED_SERVICE.
 # Exit 0 when it ran (the bars' verdicts are printed, met or not); docs/scheduler.md keeps the table.
 set -eu
@@ -21,11 +23,16 @@ service=${SCHED_SERVICE:-ct-bone=63,mr-brain=70}
 exec /usr/bin/python3 - "$seeds" "$slots" "$from" "$step" "$service" <<'PY'
 import json, subprocess, sys
 seeds, slots, load, step, service = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4]), sys.argv[5]
-policies = ["fifo", "priority", "peak-aware"]
+# the columns: each policy on the studies' tags (urgency, requested time), and peak-aware without
+# them (what the tags bring; fifo and priority do not read them)
+columns = {"fifo": ("fifo", []), "priority": ("priority", []), "peak-aware": ("peak-aware", []),
+           "peak-aware, no tags": ("peak-aware", ["--no-tags"])}
+policies = list(columns)
 
-def run(policy, seed, studies):
+def run(column, seed, studies):
+    policy, extra = columns[column]
     out = subprocess.run(["tests/load/replay", "--simulate", "--json", "--policy", policy, "--seed", str(seed),
-                          "--slots", str(slots), "--studies", str(studies), "--service", service],
+                          "--slots", str(slots), "--studies", str(studies), "--service", service] + extra,
                          check=True, stdout=subprocess.PIPE, text=True).stdout
     return json.loads(out)
 

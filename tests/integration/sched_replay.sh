@@ -7,7 +7,8 @@
 # fetches, open loop. At 6:30 (15 s in) tetrapacsd is killed with SIGKILL while both jobs run and
 # started again on the same data directory with its clock where it was; at 7:00 the oldest
 # running job's worker is killed with SIGKILL. Then: every study pushed has its job done and none
-# failed, both requests got their mask, at least one job was retried, 0 lost; the sends left on
+# failed, both requests got their mask, at least one job was retried, 0 lost; each study's job
+# carries the urgency and requested time its push wrote (dcmodify); the sends left on
 # time; the measured run time is real; the simulation of the same scenario saw the same requests.
 # The hit rates of 2 requests are not compared: docs/scheduler.md has the longer run that does.
 set -euo pipefail
@@ -31,6 +32,8 @@ check(d["kills_server"] == 1 and d["kills_worker"] == 1, "the server and a worke
       % (d["kills_server"], d["kills_worker"]))
 check(d["retried"] >= 1, "the killed runs were run again (%d jobs with more than one attempt)" % d["retried"])
 check(d["lost"] == 0 and d["failed"] == 0, "every study has its job done, none failed (lost %d, failed %d)" % (d["lost"], d["failed"]))
+check(d["tagged_jobs"] == d["studies"], "each study's job carries the urgency and requested time pushed in its DICOM "
+      "(%d of %d)" % (d["tagged_jobs"], d["studies"]))
 check(d["served"] == d["requests"], "every request got its mask (%d of %d)" % (d["served"], d["requests"]))
 check(d["send_lag_p95_s"] < 1.0, "open loop: the requests left within 1 s of their times (p95 %.3f s)" % d["send_lag_p95_s"])
 check(d["service_real_s"] > 5 and abs(d["service_s"] - 120 * d["service_real_s"]) < 1e-6 * d["service_s"] + 1e-6,

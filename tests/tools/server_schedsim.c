@@ -490,9 +490,7 @@ int main(int argc, char **argv)
       struct jobq_job jj;
       memset(&jj, 0, sizeof jj);
       j->queued_at = now;
-      jj.created_at = now;
-      jj.urgency = (enum jobq_urgency)j->urg;
-      jj.wanted_at = j->wanted;
+      jj.created_at = now;   /* no tags: the figure's deadline is the next peak, whatever the tags */
       j->deadline = sched_deadline(&st, &jj);
       sched_observe_prefetch(&st, now, sched_service(&st, j->ct ? "ct-bone" : "mr-brain"));
       queued[nq++] = e.arg;

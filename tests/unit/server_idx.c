@@ -114,7 +114,7 @@ static void insert_find_counts(void **state)
   assert_int_equal(q1("SELECT instance_count FROM series WHERE series_uid = '1.2.3.4'"), 2);
   assert_int_equal(q1("SELECT count(*) FROM instances"), 2);
   assert_int_equal(q1("SELECT rows FROM instances WHERE sop_uid = '1.2.3.4.6'"), 512);
-  assert_int_equal(q1("SELECT PRAGMA_user_version FROM (SELECT user_version AS PRAGMA_user_version FROM pragma_user_version)"), 5);
+  assert_int_equal(q1("SELECT PRAGMA_user_version FROM (SELECT user_version AS PRAGMA_user_version FROM pragma_user_version)"), 6);
 }
 
 static void sweep_and_reopen(void **state)
@@ -252,10 +252,26 @@ static void rejects_newer_schema_and_garbage(void **state)
   assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
   assert_int_equal(idx_schema_from(ix), 1);
   idx_close(ix);
-  assert_int_equal(q1("SELECT user_version FROM pragma_user_version"), 5);
+  assert_int_equal(q1("SELECT user_version FROM pragma_user_version"), 6);
+  assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
+  assert_int_equal(idx_schema_from(ix), 6);
+  idx_close(ix);
+  /* a version-5 index (without the urgency and requested-time columns of version 6) gets them in
+   * place; its rows keep their data and read as without urgency or time */
+  assert_int_equal(sqlite3_open(dbpath, &db), SQLITE_OK);
+  assert_int_equal(sqlite3_exec(db, "INSERT INTO series(series_uid, study_pk, last_instance_at) VALUES('9.9.5', 1, 5);"
+                                    "ALTER TABLE series DROP COLUMN urgency; ALTER TABLE series DROP COLUMN wanted_at;"
+                                    "ALTER TABLE jobs DROP COLUMN urgency; ALTER TABLE jobs DROP COLUMN wanted_at;"
+                                    "PRAGMA user_version = 5", NULL, NULL, NULL), SQLITE_OK);
+  sqlite3_close(db);
   assert_int_equal(idx_sqlite_open(dbpath, &ix, err, sizeof err), 0);
   assert_int_equal(idx_schema_from(ix), 5);
   idx_close(ix);
+  assert_int_equal(q1("SELECT count(*) FROM pragma_table_info('series') WHERE name IN ('urgency', 'wanted_at')"), 2);
+  assert_int_equal(q1("SELECT count(*) FROM pragma_table_info('jobs') WHERE name IN ('urgency', 'wanted_at')"), 2);
+  assert_int_equal(q1("SELECT last_instance_at FROM series WHERE series_uid = '9.9.5'"), 5);   /* kept */
+  assert_int_equal(q1("SELECT count(*) FROM series WHERE urgency = '' AND wanted_at IS NULL"), 1);
+  assert_int_equal(q1("SELECT user_version FROM pragma_user_version"), 6);
   /* a version-4 index (without the columns and the table of version 5) gets them in place */
   assert_int_equal(sqlite3_open(dbpath, &db), SQLITE_OK);
   assert_int_equal(sqlite3_exec(db, "ALTER TABLE instances DROP COLUMN pixel_spacing;"
@@ -270,7 +286,7 @@ static void rejects_newer_schema_and_garbage(void **state)
                       "('pixel_spacing', 'image_orientation')"), 2);
   assert_int_equal(q1("SELECT count(*) FROM pragma_table_info('access_log') WHERE name = 'token_name'"), 1);
   assert_int_equal(q1("SELECT count(*) FROM sqlite_master WHERE name = 'tokens'"), 1);
-  assert_int_equal(q1("SELECT user_version FROM pragma_user_version"), 5);
+  assert_int_equal(q1("SELECT user_version FROM pragma_user_version"), 6);
   assert_int_equal(sqlite3_open(dbpath, &db), SQLITE_OK);
   assert_int_equal(sqlite3_exec(db, "PRAGMA user_version = 99", NULL, NULL, NULL), SQLITE_OK);
   sqlite3_close(db);

@@ -97,6 +97,65 @@ static void enqueue_joins(void **state)
   assert_true(d.id != a.id);
 }
 
+/* A new job takes its series' urgency and requested time (schema 6) as the index holds them when
+ * it is queued: a later instance with the tags sets them, one without leaves them; the claim hands
+ * them to the pick; a series without them gives a job without them. */
+static struct jobq_job seen;
+static int pick_first(void *arg, const struct jobq_job *v, size_t n)
+{
+  (void)arg;
+  if (n) seen = v[0];
+  return n ? 0 : -1;
+}
+
+static void job_takes_series_urgency(void **state)
+{
+  (void)state;
+  struct idx_instance in;
+  memset(&in, 0, sizeof in);
+  in.study_uid = "1.2.3";
+  in.series_uid = "1.8.1";
+  in.modality = "CT";
+  in.sop_uid = "1.8.1.1";
+  in.sop_class_uid = "1.2.840.10008.5.1.4.1.1.2";
+  in.transfer_syntax_uid = "1.2.840.10008.1.2.1";
+  in.path = "dicom/x";
+  in.size = 1;
+  in.hash = "00";
+  in.received_at = 10;
+  in.urgency = "HIGH";
+  in.wanted_at = 1796797800;
+  assert_int_equal(idx_put(ix, &in, IDX_PUT_NEW, err, sizeof err), 0);
+  in.sop_uid = "1.8.1.2";   /* an instance without the tags leaves the series' */
+  in.urgency = "";
+  in.wanted_at = 0;
+  assert_int_equal(idx_put(ix, &in, IDX_PUT_NEW, err, sizeof err), 0);
+  in.sop_uid = "1.8.1.3";   /* one with another priority sets it */
+  in.urgency = "STAT";
+  assert_int_equal(idx_put(ix, &in, IDX_PUT_NEW, err, sizeof err), 0);
+  put("1.8.2", "1.8.2.1", 10);   /* no tags */
+  sweep(100);
+  struct jobq_job a, b, c;
+  int created;
+  assert_int_equal(jobq_enqueue(q, "1.8.1", "ct-bone", "{}", JOBQ_AUTO, 1, &a, &created), 0);
+  assert_int_equal(a.urgency, JOBQ_URG_STAT);
+  assert_true(a.wanted_at == 1796797800);
+  assert_int_equal(jobq_enqueue(q, "1.8.2", "ct-bone", "{}", JOBQ_AUTO, 2, &b, &created), 0);
+  assert_int_equal(b.urgency, JOBQ_URG_NONE);
+  assert_true(b.wanted_at == 0);
+  assert_int_equal(jobq_enqueue(q, "1.8.9", "ct-bone", "{}", JOBQ_ON_DEMAND, 3, &c, &created), 0);   /* no series row */
+  assert_int_equal(c.urgency, JOBQ_URG_NONE);
+  assert_int_equal(jobq_get(q, a.id, &c), 0);
+  assert_int_equal(c.urgency, JOBQ_URG_STAT);
+  assert_true(c.wanted_at == 1796797800);
+  struct jobq_job j;
+  memset(&seen, 0, sizeof seen);
+  assert_int_equal(jobq_claim(q, 200, pick_first, NULL, &j), 0);
+  assert_int_equal(seen.id, a.id);
+  assert_int_equal(seen.urgency, JOBQ_URG_STAT);
+  assert_true(seen.wanted_at == 1796797800);
+}
+
 static void claim_order(void **state)
 {
   (void)state;
@@ -345,6 +404,7 @@ int main(void)
   const struct CMUnitTest tests[] = {
     cmocka_unit_test_setup_teardown(enqueue_joins, setup, teardown),
     cmocka_unit_test_setup_teardown(claim_order, setup, teardown),
+    cmocka_unit_test_setup_teardown(job_takes_series_urgency, setup, teardown),
     cmocka_unit_test_setup_teardown(claim_long_queue, setup, teardown),
     cmocka_unit_test_setup_teardown(finish_result_stale_recover, setup, teardown),
     cmocka_unit_test_setup_teardown(cancel_running_and_access_log, setup, teardown),

@@ -293,6 +293,48 @@ static void urgency_and_requested_time(void **state)
   assert_string_equal(jobq_urgency_name(JOBQ_URG_NONE), "");
 }
 
+/* A requested time read from the DICOM: DA and TM as written (the zone's wall clock, or the
+ * dataset's offset from UTC), and every form that must be refused rather than trusted. */
+static void dicom_requested_time(void **state)
+{
+  (void)state;
+  const char *tz = "Europe/Berlin";
+  double t = -1;
+  assert_int_equal(sched_dicom_time("20261209", "073000", "", tz, &t), 0);
+  assert_true(t == 1796797800);                                     /* 06:30Z: CET, +1 h */
+  assert_int_equal(sched_dicom_time("20261209 ", "073015.123456", NULL, tz, &t), 0);
+  assert_true(t == 1796797815);
+  assert_int_equal(sched_dicom_time("20261209", "07:30:15", "", tz, &t), 0);   /* the older form */
+  assert_true(t == 1796797815);
+  assert_int_equal(sched_dicom_time("20261209", "0730", "", tz, &t), 0);
+  assert_true(t == 1796797800);
+  assert_int_equal(sched_dicom_time("20261209", "07", "", tz, &t), 0);
+  assert_true(t == 1796797800 - 1800);
+  assert_int_equal(sched_dicom_time("20261209", "", "", tz, &t), 0);          /* a day: its start */
+  assert_true(t == 1796770800);
+  assert_int_equal(sched_dicom_time("20261209", "073000", "-0500", tz, &t), 0);   /* the dataset's zone */
+  assert_true(t == 1796819400);
+  assert_int_equal(sched_dicom_time("20261025", "023000", "", tz, &t), 0);   /* repeated hour: first pass */
+  assert_true(t == 1792888200);
+  assert_int_equal(sched_dicom_time("", "", "", tz, &t), TP_ENOENT);          /* none given */
+  assert_int_equal(sched_dicom_time(NULL, NULL, NULL, tz, &t), TP_ENOENT);
+  const char *bad[][3] = {
+    {"", "073000", ""},          /* a time without a day */
+    {"2026129", "073000", ""},  {"2026-12-09", "073000", ""}, {"20261309", "073000", ""},
+    {"20260230", "073000", ""},  /* 30 February */
+    {"20261209", "2430", ""},   {"20261209", "0760", ""},     {"20261209", "073", ""},
+    {"20261209", "07300", ""},  {"20261209", "073000.", ""},  {"20261209", "0730.5", ""},
+    {"20261209", "7:30", ""},   {"20261209", "ab3000", ""},
+    {"20260329", "023000", ""},  /* the hour daylight saving skips in Berlin */
+    {"20261209", "073000", "0100"}, {"20261209", "073000", "+1500"}, {"20261209", "073000", "+01:00"},
+  };
+  for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+    t = -1;
+    assert_int_equal(sched_dicom_time(bad[i][0], bad[i][1], bad[i][2], tz, &t), TP_EINVAL);
+    assert_true(t == -1);                                          /* nothing written */
+  }
+}
+
 static uint64_t rng = 0x9E3779B97F4A7C15ull;
 static double urand(void)
 {
@@ -450,6 +492,7 @@ int main(void)
     cmocka_unit_test(prefetch_within_w_minus_r),
     cmocka_unit_test(least_slack_first),
     cmocka_unit_test(urgency_and_requested_time),
+    cmocka_unit_test(dicom_requested_time),
     cmocka_unit_test(on_demand_never_behind_prefetch),
     cmocka_unit_test(aging_no_starvation),
     cmocka_unit_test(fifo_and_priority),

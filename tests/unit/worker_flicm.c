@@ -21,13 +21,6 @@
 /* the three slabs of tp_test_three_class with noise sd 30: the classes overlap */
 static void noisy_three(struct volume *v, struct mask *t) { tp_test_three_class_sd(v, t, 30, 7); }
 
-static size_t wrong(const struct mask *a, const struct mask *b)
-{
-  size_t n = 0;
-  for (size_t i = 0; i < vol_nvox3(a->dim); i++) n += a->data[i] != b->data[i];
-  return n;
-}
-
 static void flicm_beats_fcm_under_noise(void **st)
 {
   (void)st;
@@ -42,7 +35,7 @@ static void flicm_beats_fcm_under_noise(void **st)
   flicm_params_default(&p);
   struct flicm_result r;
   assert_int_equal(flicm_segment(&v, NULL, &p, &l, &r, NULL, 0), 0);
-  size_t N = vol_nvox3(v.dim), ef = wrong(&f, &t), el = wrong(&l, &t);
+  size_t N = vol_nvox3(v.dim), ef = tp_test_wrong(&f, &t), el = tp_test_wrong(&l, &t);
   print_message("misclassified: fcm %zu (%.1f %%), flicm %zu (%.1f %%), %d iterations\n", ef, 100.0 * ef / N, el,
                 100.0 * el / N, r.iterations);
   assert_true(ef > 0.10 * N); /* the noise is strong enough to matter for FCM */

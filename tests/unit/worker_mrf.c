@@ -19,20 +19,13 @@
 #include "tp_test_vol.h"
 #include "vol.h"
 
-static size_t wrong(const struct mask *a, const struct mask *b)
-{
-  size_t n = 0;
-  for (size_t i = 0; i < vol_nvox3(a->dim); i++) n += a->data[i] != b->data[i];
-  return n;
-}
-
 static size_t kmeans_wrong(const struct volume *v, const struct mask *t)
 {
   struct clus_params cp;
   clus_params_default(&cp);
   struct mask k;
   assert_int_equal(clus_segment(v, NULL, &cp, &k, NULL, NULL, 0), 0);
-  size_t e = wrong(&k, t);
+  size_t e = tp_test_wrong(&k, t);
   mask_free(&k);
   return e;
 }
@@ -48,7 +41,7 @@ static void mrf_beats_kmeans_under_noise(void **st)
   mrf_params_default(&p);
   struct mrf_result r;
   assert_int_equal(mrf_segment(&v, NULL, &p, &m, &r, NULL, 0), 0);
-  size_t N = vol_nvox3(v.dim), ek = kmeans_wrong(&v, &t), em = wrong(&m, &t);
+  size_t N = vol_nvox3(v.dim), ek = kmeans_wrong(&v, &t), em = tp_test_wrong(&m, &t);
   print_message("misclassified: kmeans %zu (%.1f %%), mrf %zu (%.1f %%), %d iterations, converged %d\n", ek,
                 100.0 * ek / N, em, 100.0 * em / N, r.iterations, r.converged);
   assert_true(ek > 0.10 * N); /* the noise is strong enough to matter for K-means */
@@ -81,7 +74,7 @@ static void mrf_corrects_a_bias_field(void **st)
   p.bias_fwhm_mm = 0;
   struct mrf_result r0;
   assert_int_equal(mrf_segment(&v, NULL, &p, &m0, &r0, NULL, 0), 0);
-  size_t N = vol_nvox3(v.dim), ek = kmeans_wrong(&v, &t), em = wrong(&m, &t), e0 = wrong(&m0, &t);
+  size_t N = vol_nvox3(v.dim), ek = kmeans_wrong(&v, &t), em = tp_test_wrong(&m, &t), e0 = tp_test_wrong(&m0, &t);
   print_message("misclassified: kmeans %zu (%.1f %%), mrf without field %zu (%.1f %%), mrf %zu (%.1f %%); "
                 "field %.3f..%.3f, %d iterations\n", ek, 100.0 * ek / N, e0, 100.0 * e0 / N, em, 100.0 * em / N,
                 r.bias_min, r.bias_max, r.iterations);

@@ -8,7 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "gauss.h"
+#include "mark.h"
 #include "tp_err.h"
 
 #define NONE UINT32_MAX
@@ -42,39 +42,15 @@ int wshed_segment(const struct volume *img, const int seed[3], const struct wshe
   s = malloc(sizeof(float) * N);
   lev = malloc(sizeof(uint16_t) * N);
   next = malloc(sizeof(uint32_t) * N);
-  lab = calloc(N, 1);
+  lab = malloc(N);
   if (!s || !lev || !next || !lab) { rc = TP_ENOMEM; goto fail; }
-  for (size_t v = 0; v < N; v++) {
-    float x = img->data[v];
-    if (p->lo < p->hi) x = x < p->lo ? (float)p->lo : x > p->hi ? (float)p->hi : x;
-    s[v] = x;
-  }
+  /* the two markers (mark.h): the seed ball (label 1) and the background (label 2) */
+  struct mark_params mp = {p->lo, p->hi, p->seed_radius_mm, p->sigma_mm, p->k, p->min_tol, p->nthreads};
+  struct mark_stats ms;
+  if ((rc = mark_seeds(img, seed, &mp, s, lab, &ms))) goto fail;
+  if (!ms.background) { rc = tp_fail(err, errlen, TP_EEMPTY, "watershed: no background marker"); goto fail; }
   double sp[3];
   vol_spacing(img->ijk_to_lps, sp);
-  /* the organ marker, the seed ball (label 1), and its statistics on the unsmoothed values: the
-   * smoothed ones have a far smaller sd inside the ball than across the organ (the noise is
-   * correlated over the ball) */
-  int r[3];
-  for (int a = 0; a < 3; a++) r[a] = (int)floor(p->seed_radius_mm / sp[a]);
-  double sum = 0, sum2 = 0;
-  long long nb = 0, nbg = 0;
-  for (int dz = -r[2]; dz <= r[2]; dz++)
-    for (int dy = -r[1]; dy <= r[1]; dy++)
-      for (int dx = -r[0]; dx <= r[0]; dx++) {
-        int x = seed[0] + dx, y = seed[1] + dy, z = seed[2] + dz;
-        double d2 = dx * sp[0] * dx * sp[0] + dy * sp[1] * dy * sp[1] + dz * sp[2] * dz * sp[2];
-        if (x < 0 || y < 0 || z < 0 || x >= n0 || y >= n1 || z >= n2 || d2 > p->seed_radius_mm * p->seed_radius_mm) continue;
-        size_t v = ((size_t)z * n1 + y) * n0 + x;
-        lab[v] = 1;
-        sum += s[v];
-        sum2 += (double)s[v] * s[v];
-        nb++;
-      }
-  struct gauss_kernel gk[3];
-  for (int a = 0; a < 3; a++)
-    if ((rc = gauss_kernel_make(img->dim[a] >= 8 ? p->sigma_mm / sp[a] : 0, 3.0, &gk[a]))) goto fail;
-  float *f1[1] = {s};
-  if ((rc = gauss_smooth(f1, 1, img->dim, gk, p->nthreads))) goto fail;
   /* gradient magnitude, per mm (one-sided at the faces); next[] holds it as a float for now */
   float *g = (float *)next, gmax = 0;
   for (int z = 0; z < n2; z++)
@@ -89,17 +65,6 @@ int wshed_segment(const struct volume *img, const int seed[3], const struct wshe
       }
   double q = gmax > 0 ? (WSHED_LEVELS - 1) / (double)gmax : 0;
   for (size_t v = 0; v < N; v++) lev[v] = (uint16_t)lround(g[v] * q);
-  /* the background marker: the border and the smoothed values far from the seed's */
-  double mean = sum / nb, sd = sqrt(fmax(0, sum2 / nb - mean * mean)), tol = fmax(p->k * sd, p->min_tol);
-  for (int z = 0; z < n2; z++)
-    for (int y = 0; y < n1; y++)
-      for (int x = 0; x < n0; x++) {
-        size_t v = ((size_t)z * n1 + y) * n0 + x;
-        if (lab[v]) continue;
-        int border = x == 0 || y == 0 || x == n0 - 1 || y == n1 - 1; /* in-plane faces: see wshed.h */
-        if (border || fabs(s[v] - mean) > tol) lab[v] = 2, nbg++;
-      }
-  if (!nbg) { rc = tp_fail(err, errlen, TP_EEMPTY, "watershed: no background marker"); goto fail; }
   /* flooding: the markers enter at level 0, so their neighbours are queued at their own levels */
   for (int l = 0; l < WSHED_LEVELS; l++) head[l] = tail[l] = NONE;
 #define PUSH(v, l)                                 \
@@ -133,10 +98,10 @@ int wshed_segment(const struct volume *img, const int seed[3], const struct wshe
   long long n1v = 0;
   for (size_t v = 0; v < N; v++) n1v += out->data[v] = lab[v] == 1;
   if (st) {
-    st->seed_mean = mean;
-    st->seed_sd = sd;
-    st->organ_marker = nb;
-    st->background_marker = nbg;
+    st->seed_mean = ms.seed_mean;
+    st->seed_sd = ms.seed_sd;
+    st->organ_marker = ms.organ;
+    st->background_marker = ms.background;
   }
   rc = n1v ? 0 : TP_EEMPTY;
   if (rc) mask_free(out);

@@ -2,11 +2,10 @@
  * flooding), one organ from a seed as a binary mask.
  *
  * The image (clamped to [lo, hi] when lo < hi) is smoothed with a Gaussian of sigma_mm and its
- * gradient magnitude (central differences, per mm) quantised to WSHED_LEVELS levels. Two markers:
- * the organ, a ball of seed_radius_mm around the seed; the background, the voxels on the grid's
- * four in-plane faces (i or j first or last; not the first and last slices, which a CT slab often
- * takes through the organ itself: the shared CT's 20 slices cut the spleen) and those whose smoothed value lies farther than max(k sd, min_tol) from the seed ball's
- * mean (mean and sd of the ball's values before smoothing). With only these two markers the flooding cannot
+ * gradient magnitude (central differences, per mm) quantised to WSHED_LEVELS levels. Two markers,
+ * mark.h's: the organ, a ball of seed_radius_mm around the seed; the background, the grid's four
+ * in-plane faces and the voxels whose smoothed value lies farther than max(k sd, min_tol) from the
+ * ball's mean. With only these two markers the flooding cannot
  * over-segment: every voxel joins the marker whose flood reaches it first through the lowest
  * gradient, so the boundary lies on the gradient's ridge between them. Flooding is a bucket queue,
  * first in first out within a level, over 6-neighbours: deterministic. The organ's flood is

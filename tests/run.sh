@@ -12,6 +12,8 @@
 # TP_SANITIZE=1 (make sanitize): ASan/UBSan/LSan reports of every process a test starts (the
 # background server included, whose exit status no test sees) go to per-test files; any report fails
 # the test and is shown. TP_VALGRIND=1 (make valgrind): the cmocka programs under valgrind only.
+# Before the final line: the run's wall time and its five slowest tests (docs/testing.md says where
+# the suite's time goes).
 set -u
 cd "$(dirname "$0")/.."
 export TP_ROOT=$PWD
@@ -23,6 +25,8 @@ filter=${1:-}
 limit=${TP_TEST_TIMEOUT:-900}
 passed=0 failed=0 skipped=0
 failures=()
+times=()   # "SECONDS NAME" of each test run, for the slowest-tests line
+suite_start=$(date +%s)
 no_shared=
 if [ ! -d "$TP_SHARED" ]; then
   no_shared=1
@@ -70,6 +74,7 @@ run_one() { # name, command...
     nf=1; [ "$np" -gt 0 ] && np=$((np - 1))
   fi
   passed=$((passed + np)); failed=$((failed + nf))
+  times+=("$((end - start)) $name")
   if [ "$nf" -gt 0 ]; then
     failures+=("$name")
     printf 'FAIL %-50s (%ss, exit %s%s)\n' "$name" "$((end - start))" "$rc" \
@@ -118,5 +123,9 @@ if [ ${#failures[@]} -gt 0 ]; then
   echo "failed: ${failures[*]}"
 fi
 rm -rf "$logdir"
+if [ ${#times[@]} -gt 0 ]; then
+  echo "wall $(( $(date +%s) - suite_start )) s; slowest: $(printf '%s\n' "${times[@]}" | sort -rn | head -n 5 |
+    awk '{printf "%s%s %ss", (NR > 1 ? ", " : ""), $2, $1}')"
+fi
 echo "$passed passed, $failed failed$([ "$skipped" -gt 0 ] && echo ", $skipped skipped")"
 [ "$failed" -eq 0 ] && [ "$passed" -gt 0 ]

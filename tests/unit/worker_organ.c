@@ -1,7 +1,7 @@
 /* Unit tests of organ.c (the ct-organ pipeline): the Euclidean distance transform against brute
  * force on an anisotropic grid, and two organs of the same density joined by a thin bridge - the
  * segmentation seeded in one must not cross into the other, while one organ alone is kept
- * whole. */
+ * whole; the LBF leaves a vessel's surroundings inside the organ as the region had them. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -139,6 +139,70 @@ static void bridge_not_crossed_region(void **st) { (void)st; run_blobs(1, 0); }
 static void bridge_not_crossed_lbf(void **st) { (void)st; run_blobs(1, 1); }
 static void single_blob_kept(void **st) { (void)st; run_blobs(0, 1); }
 
+/* blob A alone with a vessel: a rod of 200 HU, radius 3 mm, along z through A's centre (a hole
+ * of every slice's cross-section, open at both ends). Region growing stops short of it (its local
+ * means are far above A's); the LBF refines the organ's outline only: the region's voxels around
+ * the vessel, 7 mm and more inside that outline (beyond the 5 mm band), are kept as stage 2 left
+ * them, where a band about the region's own boundary took the rim around the vessel off. */
+static void vessel_rim_kept(void **st)
+{
+  (void)st;
+  struct volume img;
+  size_t N = (size_t)NX * NY * NZ;
+  uint8_t *which = malloc(N);
+  assert_non_null(which);
+  blobs(&img, which, 0);
+  rs = 777;
+  for (int z = 0; z < NZ; z++)
+    for (int y = 0; y < NY; y++)
+      for (int x = 0; x < NX; x++) {
+        size_t v = ((size_t)z * NY + y) * NX + x;
+        double px = x * 0.8, py = y * 0.8 - 22;
+        if ((px - 18) * (px - 18) + py * py <= 3.0 * 3.0) {
+          which[v] = 4;
+          img.data[v] = (float)(200.0 + 12 * tp_test_nrand(&rs));
+        }
+      }
+  struct organ_params p;
+  organ_params_default(&p);
+  p.lbf.max_iter = 60;
+  p.min_mean = -30;
+  int seed[3] = {22, 39, 10}; /* (17.6, 9.2, 0) mm: in A, 9 mm beside the vessel */
+  struct mask r0, r1;
+  struct organ_stats s0, s1;
+  char err[200] = "";
+  p.refine = 0;
+  assert_int_equal(organ_segment(&img, seed, &p, &r0, &s0, err, sizeof err), 0);
+  p.refine = 1;
+  assert_int_equal(organ_segment(&img, seed, &p, &r1, &s1, err, sizeof err), 0);
+  assert_int_equal(s1.lbf_ran, 1);
+  size_t near = 0, taken = 0, vessel = 0, vessel0 = 0, nV = 0, inA = 0, nA = 0;
+  for (size_t v = 0; v < N; v++) {
+    int x = (int)(v % NX), y = (int)(v / NX % NY), z = (int)(v / ((size_t)NX * NY));
+    double px = x * 0.8, py = y * 0.8 - 22, pz = z * 2.0 - 20;
+    nA += which[v] == 1;
+    inA += which[v] == 1 && r1.data[v];
+    vessel += which[v] == 4 && r1.data[v];
+    vessel0 += which[v] == 4 && r0.data[v];
+    nV += which[v] == 4 && fabs(pz) < 16;
+    if (fabs(pz) <= 6 && (px - 18) * (px - 18) + py * py <= 6.0 * 6.0 && r0.data[v]) {
+      near++;
+      taken += !r1.data[v];
+    }
+  }
+  print_message("around the vessel: %zu region voxels, %zu taken by the LBF; vessel voxels kept %zu (region %zu of %zu); A %zu/%zu\n",
+                near, taken, vessel, vessel0, nV, inA, nA);
+  assert_true(near > 100);      /* the region reaches round the vessel */
+  assert_int_equal(taken, 0);
+  assert_true(vessel0 <= nV / 10); /* the region stops short of the vessel (its rim's partial volume aside) */
+  assert_true(vessel <= vessel0);
+  assert_true(inA >= 0.85 * nA);
+  mask_free(&r0);
+  mask_free(&r1);
+  vol_free(&img);
+  free(which);
+}
+
 static void opening_primitive(void **st)
 {
   (void)st;
@@ -190,6 +254,7 @@ int main(void)
       cmocka_unit_test(bridge_not_crossed_region),
       cmocka_unit_test(bridge_not_crossed_lbf),
       cmocka_unit_test(single_blob_kept),
+      cmocka_unit_test(vessel_rim_kept),
       cmocka_unit_test(bad_input),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);

@@ -441,6 +441,7 @@ int pipe_seg_json(cJSON *o, const struct seg_report *r)
     cJSON *l = cJSON_AddObjectToObject(o, "lbf");
     cJSON_AddNumberToObject(l, "iterations", r->lbf.iterations);
     cJSON_AddBoolToObject(l, "converged", r->lbf.converged);
+    cJSON_AddNumberToObject(l, "window_dice", r->lbf.window_dice);
     cJSON_AddNumberToObject(l, "tau0", r->lbf.tau0);
     cJSON_AddBoolToObject(l, "tau_lowered", r->lbf.tau_lowered);
     cJSON_AddNumberToObject(l, "nu", r->lbf.nu);

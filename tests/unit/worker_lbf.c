@@ -1,7 +1,8 @@
 /* Unit tests of worker/seg/lbf.c and lbfmp.c with known answers: H and delta, the stability
  * bound, a sphere in noise, a two-region image under a strong bias field, and determinism across
  * thread counts (two and four phases, inside a domain: the in-place step's slab edges), the
- * scratch-image option giving the same mask, and the length weight in the noise's units. The Gaussian kernel they smooth with is tested in
+ * scratch-image option giving the same mask, the length weight in the noise's units, and the
+ * convergence rule (converged when the mask stopped changing; a front fitting noise reaches the cap). The Gaussian kernel they smooth with is tested in
  * worker_gauss.c. */
 #include <math.h>
 #include <setjmp.h>
@@ -329,13 +330,100 @@ static void deterministic_multiphase(void **st)
   vol_free(&w);
 }
 
+/* The convergence rule means "the mask stopped changing": on the sphere in noise the run stops
+ * before the cap with converged set, and the window Dice it reports is the Dice of the masks of
+ * runs capped at T and T - 10 iterations (T = where it stopped, computed here independently),
+ * at least 1 - conv_tol; capped one iteration earlier the same run is not converged and its
+ * window Dice is below the tolerance (else the rule would have stopped it there). */
+static void converges_when_still(void **st)
+{
+  (void)st;
+  struct volume v;
+  struct mask truth, init, out, prev;
+  make_sphere(&v, &truth, &init);
+  size_t N = vol_nvox3(v.dim);
+  struct lbf_params p;
+  lbf_params_default(&p);
+  struct lbf_stats s, s1;
+  assert_int_equal(lbf_segment(&v, NULL, &init, &p, &out, &s, NULL, 0), 0);
+  int T = s.iterations;
+  print_message("still: stopped at %d of %d, window dice %.6f\n", T, p.max_iter, s.window_dice);
+  assert_true(s.converged && T < p.max_iter && T >= p.conv_window);
+  assert_true(s.window_dice >= 1.0 - p.conv_tol);
+  p.max_iter = T - p.conv_window;
+  assert_int_equal(lbf_segment(&v, NULL, &init, &p, &prev, &s1, NULL, 0), 0);
+  double d = dice(out.data, prev.data, N);
+  print_message("still: dice(mask_T, mask_T-10) %.6f\n", d);
+  assert_true(fabs(d - s.window_dice) < 1e-12);
+  mask_free(&prev);
+  p.max_iter = T - 1;
+  assert_int_equal(lbf_segment(&v, NULL, &init, &p, &prev, &s1, NULL, 0), 0);
+  assert_true(!s1.converged && s1.iterations == T - 1);
+  assert_true(s1.window_dice < 1.0 - p.conv_tol);
+  mask_free(&prev);
+  mask_free(&out);
+  mask_free(&truth);
+  mask_free(&init);
+  vol_free(&v);
+}
+
+/* A front that never settles: a small ball (1.9 k voxels) in pure noise (100 + 30 N(0, 1), no
+ * edge anywhere) keeps fitting the noise, its boundary voxels flipping in and out, so the run
+ * reaches its cap with converged 0; its window Dice (that of the masks capped at 90 and 80
+ * iterations) is far below 1 - conv_tol, though the net volume change over the window is below
+ * 2e-4 of the 64^3 domain (the earlier rule, scaled to the domain and to the net change, called
+ * it converged). */
+static void unsettled_front_reaches_cap(void **st)
+{
+  (void)st;
+  int dim[4] = {64, 64, 64, 1};
+  size_t N = 64 * 64 * 64;
+  struct volume v;
+  struct mask init, out, prev;
+  assert_int_equal(vol_alloc(&v, dim), 0);
+  assert_int_equal(mask_alloc(&init, dim), 0);
+  rng_state = 99;
+  for (int z = 0; z < 64; z++)
+    for (int y = 0; y < 64; y++)
+      for (int x = 0; x < 64; x++) {
+        size_t i = ((size_t)z * 64 + y) * 64 + x;
+        v.data[i] = (float)(100 + 30 * tp_test_nrand(&rng_state));
+        init.data[i] = (x - 31.5) * (x - 31.5) + (y - 31.5) * (y - 31.5) + (z - 31.5) * (z - 31.5) < 64;
+      }
+  struct lbf_params p;
+  lbf_params_default(&p);
+  p.max_iter = 90;
+  struct lbf_stats s, s1;
+  assert_int_equal(lbf_segment(&v, NULL, &init, &p, &out, &s, NULL, 0), 0);
+  p.max_iter = 80;
+  assert_int_equal(lbf_segment(&v, NULL, &init, &p, &prev, &s1, NULL, 0), 0);
+  size_t a = 0, b = 0;
+  for (size_t i = 0; i < N; i++) {
+    a += out.data[i];
+    b += prev.data[i];
+  }
+  print_message("unsettled: %d iterations, converged %d, window dice %.6f, volume %zu -> %zu, net "
+                "change over the window %lld (%.1e of the domain)\n", s.iterations, s.converged,
+                s.window_dice, b, a, s.last_volume_change, (double)s.last_volume_change / N);
+  assert_true(!s.converged && s.iterations == 90);
+  assert_true(s.window_dice < 0.99);
+  assert_true(fabs(dice(out.data, prev.data, N) - s.window_dice) < 1e-12);
+  assert_true(s.last_volume_change == llabs((long long)a - (long long)b));
+  assert_true((double)s.last_volume_change <= 2e-4 * N);
+  mask_free(&out);
+  mask_free(&prev);
+  mask_free(&init);
+  vol_free(&v);
+}
+
 int main(void)
 {
   const struct CMUnitTest tests[] = {
     cmocka_unit_test(heaviside_delta), cmocka_unit_test(stability_bound),
     cmocka_unit_test(sphere_in_noise), cmocka_unit_test(bias_field),
     cmocka_unit_test(deterministic),   cmocka_unit_test(deterministic_multiphase),
-    cmocka_unit_test(noise_scaled_length),
+    cmocka_unit_test(noise_scaled_length), cmocka_unit_test(converges_when_still),
+    cmocka_unit_test(unsettled_front_reaches_cap),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

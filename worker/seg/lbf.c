@@ -19,7 +19,9 @@
  *             so every derivative reads the previous iterate (a Jacobi step, as with a second
  *             phi buffer). Per row, 64 x-chunk masks of the voxels off the clamp: a chunk whose
  *             row and 4 neighbour rows are at the clamp there (and in the next chunks) is skipped;
- *   5. test - the convergence rule over the last conv_window iterations.
+ *   5. test - the convergence rule over the last conv_window iterations: every sign change of
+ *             stage 4 is recorded (per thread), and the tested phases' Dice between now and
+ *             conv_window iterations ago follows incrementally (conv_step).
  * Every stage is split over threads by slabs (z, or coarse z), each output written by one thread
  * and every sum in a fixed order, so the result does not depend on the thread count; large
  * fields are allocated with transparent huge pages (lbf__alloc). The parameters' reasoning (lbf_params_default):
@@ -27,7 +29,7 @@
  * lambda = 0.002 keeps the data speed lambda delta e of order 1-5 per unit time, i.e. a front
  * moves about a voxel in a few to ten steps: a gradient flow, not a one-step threshold (0.006
  * converged no faster and lost 0.01 AOM on the 9 % noise phantom). nu keeps Li's ratio
- * nu / lambda = 0.001 * 255^2. Convergence: 2e-4 of the domain over 10 iterations. */
+ * nu / lambda = 0.001 * 255^2. Convergence: Dice >= 1 - 1e-3 over 10 iterations. */
 /* -O3 for this file only (its loops are the engine's whole time, and -O3 runs them measurably
  * faster: docs/benchmarks.md): the same IEEE arithmetic in the same order (no fast-math,
  * -ffp-contract=off), so the masks are bit-identical to -O2's. */
@@ -78,7 +80,7 @@ void lbf_params_default(struct lbf_params *p)
   p->tau0 = 0; /* 0: the bound */
   p->max_iter = 300;
   p->conv_window = 10;
-  p->conv_tol = 2e-4;
+  p->conv_tol = 1e-3;
   p->band = 3.0;
   p->fit_prior = 0.005;
   p->coarse_fit = 1;
@@ -249,6 +251,8 @@ struct eng {
   int fail;                  /* a stage could not allocate its scratch */
   long long flips[MAXT], active[MAXT];
   long long net[MAXT][2];    /* per thread and level set: voxels that became inside minus outside */
+  uint32_t *flip[MAXT];      /* per thread: this step's sign changes, 2 v + j (v < 2^31) */
+  size_t nflip[MAXT], capflip[MAXT];
 };
 
 /* H and delta tabulated on [-eps, eps] (LUT_N intervals, linear interpolation: the error is
@@ -640,6 +644,21 @@ static inline uint64_t row_unclamped(const struct eng *e, uint64_t m, size_t row
   return u;
 }
 
+/* stage 4: records one sign change (2 v + j) in thread t's list for the convergence rule;
+ * 0 when the list cannot grow */
+static inline int flip_push(struct eng *e, int t, uint32_t code)
+{
+  if (e->nflip[t] == e->capflip[t]) {
+    size_t cap = e->capflip[t] ? 2 * e->capflip[t] : 4096;
+    uint32_t *q = realloc(e->flip[t], sizeof *q * cap);
+    if (!q) return 0;
+    e->flip[t] = q;
+    e->capflip[t] = cap;
+  }
+  e->flip[t][e->nflip[t]++] = code;
+  return 1;
+}
+
 static void stage_step(void *arg, int t, int nt)
 {
   struct eng *e = arg;
@@ -653,6 +672,7 @@ static void stage_step(void *arg, int t, int nt)
   uint64_t *rn = e->runc[!e->rcur];
   const int cw = e->cw;
   long long flips = 0, active = 0, net[2] = {0, 0};
+  e->nflip[t] = 0;
   double *rb = malloc(sizeof(double) * (size_t)e->cn[0] * (size_t)e->NF);
   long long *stamp = malloc(sizeof(long long) * (size_t)e->cn[0]);
   if (!rb || !stamp) { free(rb); free(stamp); e->fail = 1; return; }
@@ -770,6 +790,7 @@ static void stage_step(void *arg, int t, int nt)
             if ((c > 0) != (nv > 0)) {
               flips++;
               net[j] += nv > 0 ? 1 : -1;
+              if (!flip_push(e, t, 2 * (uint32_t)v + (uint32_t)j)) e->fail = 1;
             }
           }
         }
@@ -965,6 +986,7 @@ static void eng_free(struct eng *e)
   free(e->cA); free(e->cOm); free(e->cS); free(e->cOmK); free(e->cSK);
   free(e->flag);
   for (int a = 0; a < 3; a++) { free(e->ilo[a]); free(e->iw[a]); }
+  for (int t = 0; t < MAXT; t++) free(e->flip[t]);
 }
 
 /* The engine's scalars from the parameters: H and delta tables, phase weights, threads, the
@@ -1206,19 +1228,143 @@ static int eng_iterate(struct eng *e, struct lbf_stats *s)
   return 0;
 }
 
+/* ---- the convergence rule (lbf.h): Dice of each tested phase between now and k iterations ago ----
+ *
+ * Per domain voxel, in the spare bits of e->flag: bits 2-3 the phase now (bit j set = phi_j <= 0,
+ * the phase index of lbf.h), bits 4-5 its parity over the window (bit j set = phi_j changed sign
+ * an odd number of times in the last k iterations), so the phase k iterations ago is now ^ parity.
+ * Per phase p: V[p] voxels in p now, Vo[p] k iterations ago, D[p] voxels in p now or then but not
+ * both (the symmetric difference); Dice = 1 - D / (V + Vo), where a phase judged over the whole
+ * grid (LBF_CONV_GRID) adds its voxels outside the domain (fixed) to both volumes. Each sign change of a step is recorded
+ * (2 v + j) in a ring of the last k steps' lists: it toggles the phase and the parity when it
+ * happens and the parity again when it leaves the window. The counts follow from the voxels' final
+ * states, so the order in which the changes are applied does not matter (and neither does the
+ * thread count). */
+struct convst {
+  int k;
+  unsigned test;
+  uint32_t **ring;
+  size_t *rn, *rcap;
+  long long V[MAXP], Vo[MAXP], D[MAXP];
+  long long Vc[MAXP];        /* voxels outside the domain in phase p (they never change), for the
+                                phases judged over the whole grid */
+};
+
+static inline void conv_count(struct convst *c, uint8_t f, int sgn)
+{
+  int cur = f >> 2 & 3, par = f >> 4 & 3, old = cur ^ par;
+  c->V[cur] += sgn;
+  c->Vo[old] += sgn;
+  if (par) {
+    c->D[cur] += sgn;
+    c->D[old] += sgn;
+  }
+}
+
+/* one recorded change: code = 2 v + j; add = 1 when it happens (phase and parity toggle), 0 when
+ * it leaves the window (parity only) */
+static inline void conv_apply(struct convst *c, uint8_t *flag, uint32_t code, int add)
+{
+  size_t v = code >> 1;
+  int j = code & 1;
+  uint8_t f = flag[v];
+  conv_count(c, f, -1);
+  f ^= (uint8_t)((add ? 1u << (2 + j) : 0u) | 1u << (4 + j));
+  flag[v] = f;
+  conv_count(c, f, 1);
+}
+
+static int conv_init(struct convst *c, struct eng *e, int k, unsigned test)
+{
+  memset(c, 0, sizeof *c);
+  c->k = k;
+  c->test = test;
+  c->ring = calloc((size_t)k, sizeof *c->ring);
+  c->rn = calloc((size_t)k, sizeof *c->rn);
+  c->rcap = calloc((size_t)k, sizeof *c->rcap);
+  if (!c->ring || !c->rn || !c->rcap) return TP_ENOMEM;
+  for (size_t v = 0; v < e->N; v++) {
+    if (!(e->flag[v] & 1)) {
+      int q = 0;
+      for (int j = 0; j < e->nls; j++)
+        if (!(e->phi[j][v] > 0)) q |= 1 << j;
+      if (test >> (LBF_CONV_GRID_SHIFT + q) & 1) c->Vc[q]++;
+      continue;
+    }
+    uint8_t f = e->flag[v] & 3;
+    for (int j = 0; j < e->nls; j++)
+      if (!(e->phi[j][v] > 0)) f |= (uint8_t)(1u << (2 + j));
+    e->flag[v] = f;
+    conv_count(c, f, 1);
+  }
+  return 0;
+}
+
+static void conv_free(struct convst *c)
+{
+  if (c->ring)
+    for (int i = 0; i < c->k; i++) free(c->ring[i]);
+  free(c->ring);
+  free(c->rn);
+  free(c->rcap);
+}
+
+/* After step `it`: the changes of step it - k leave the window, this step's enter it (the threads'
+ * lists, moved into the ring's slot). Returns 0 or TP_ENOMEM. */
+static int conv_step(struct convst *c, struct eng *e, int it)
+{
+  int slot = it % c->k;
+  if (it >= c->k)
+    for (size_t i = 0; i < c->rn[slot]; i++) conv_apply(c, e->flag, c->ring[slot][i], 0);
+  size_t n = 0;
+  for (int t = 0; t < e->nt; t++) n += e->nflip[t];
+  if (n > c->rcap[slot]) {
+    uint32_t *q = realloc(c->ring[slot], sizeof *q * n);
+    if (!q) return TP_ENOMEM;
+    c->ring[slot] = q;
+    c->rcap[slot] = n;
+  }
+  n = 0;
+  for (int t = 0; t < e->nt; t++)
+    for (size_t i = 0; i < e->nflip[t]; i++) {
+      uint32_t code = e->flip[t][i];
+      c->ring[slot][n++] = code;
+      conv_apply(c, e->flag, code, 1);
+    }
+  c->rn[slot] = n;
+  return 0;
+}
+
+/* the lowest Dice of the tested phases between now and k iterations ago (1 for a phase empty
+ * both then and now) */
+static double conv_dice(const struct convst *c)
+{
+  double m = 1.0;
+  for (int q = 0; q < MAXP; q++) {
+    long long vv = c->V[q] + c->Vo[q] + 2 * c->Vc[q];
+    if (!(c->test >> q & 1) || vv == 0) continue;
+    double d = 1.0 - (double)c->D[q] / (double)vv;
+    if (d < m) m = d;
+  }
+  return m;
+}
+
 int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *const *phi,
-                const double *lambda, const struct lbf_params *p, struct lbf_stats *st, char *err,
-                size_t errlen)
+                const double *lambda, unsigned conv_phases, const struct lbf_params *p,
+                struct lbf_stats *st, char *err, size_t errlen)
 {
   struct eng e;
   struct lbf_stats s;
+  struct convst cv;
   int rc = TP_ENOMEM;
   long long *hist = NULL;
+  memset(&cv, 0, sizeof cv);
   memset(&e, 0, sizeof e);
   memset(&s, 0, sizeof s);
   double t0 = clock_now();
   if (nls < 1 || nls > 2 || p->eps <= 0 || p->band <= p->eps || p->sigma_mm <= 0 ||
-      p->conv_window < 1 || p->max_iter < 0 || p->mu < 0 || p->nu < 0 || p->nu_noise < 0) {
+      p->conv_window < 1 || p->max_iter < 0 || p->mu < 0 || p->nu < 0 || p->nu_noise < 0 ||
+      p->conv_tol < 0 || vol_nvox3(img->dim) > (size_t)INT32_MAX) {
     return tp_fail(err, errlen, TP_EINVAL, "lbf: invalid parameters");
   }
   size_t domn = 0;
@@ -1258,12 +1404,15 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     goto fail;
   rc = TP_ENOMEM;
   hist = calloc((size_t)p->conv_window * 3, sizeof *hist);
-  if (!hist) goto fail;
+  if (!hist || conv_init(&cv, &e, p->conv_window, conv_phases)) goto fail;
   long long *hist_f = hist + 2 * p->conv_window;
   long long window = 0, window_v[2] = {0, 0};
   int it;
+  s.window_dice = 1.0;
   for (it = 0; it < p->max_iter; it++) {
     if ((rc = eng_iterate(&e, &s))) goto fail;
+    rc = TP_ENOMEM;
+    if (conv_step(&cv, &e, it)) goto fail;
     long long fl = 0, ac = 0, nt2[2] = {0, 0};
     for (int t = 0; t < e.nt; t++) {
       fl += e.flips[t];
@@ -1273,8 +1422,6 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     }
     s.band_voxels = ac;
     if (it < LBF_HIST) s.changes[it] = fl;
-    /* convergence: the volume of each {phi_j > 0} changed by at most conv_tol of the domain
-     * over the last conv_window iterations */
     int slot = it % p->conv_window;
     for (int j = 0; j < nls; j++) {
       window_v[j] += nt2[j] - hist[2 * slot + j];
@@ -1282,8 +1429,10 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
     }
     window += fl - hist_f[slot];
     hist_f[slot] = fl;
-    if (it + 1 >= p->conv_window && llabs(window_v[0]) <= p->conv_tol * (double)domn &&
-        (nls < 2 || llabs(window_v[1]) <= p->conv_tol * (double)domn)) {
+    /* convergence (lbf.h): every tested phase's Dice between now and conv_window iterations ago
+     * at least 1 - conv_tol */
+    s.window_dice = conv_dice(&cv);
+    if (it + 1 >= p->conv_window && s.window_dice >= 1.0 - p->conv_tol) {
       it++;
       s.converged = 1;
       break;
@@ -1299,6 +1448,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
 fail:
   if (rc == TP_ENOMEM) tp_fail(err, errlen, rc, "lbf: out of memory");
   free(hist);
+  conv_free(&cv);
   eng_free(&e);
   return rc;
 }
@@ -1321,7 +1471,12 @@ int lbf_segment(const struct volume *img, const struct mask *domain, const struc
   lbf__init_phi(init->data, img->dim, p->band, p->nthreads, phi);
   double lam[2] = {p->lambda1, p->lambda2};
   float *ph[1] = {phi};
-  int rc = lbf__evolve(img, domain ? domain->data : NULL, 1, ph, lam, p, st, err, errlen);
+  /* the rule tests the mask, phase 0, over the whole grid: outside the domain phi keeps its
+   * start, and the callers keep the start there (a band-limited refinement is judged against
+   * the object it refines, not against the band); the outside's Dice follows from the same
+   * change over a larger volume */
+  int rc = lbf__evolve(img, domain ? domain->data : NULL, 1, ph, lam,
+                       LBF_CONV_PHASE(0) | LBF_CONV_GRID(0), p, st, err, errlen);
   if (rc) { free(phi); return rc; }
   rc = mask_alloc(out, img->dim);
   if (rc) { free(phi); return rc; }

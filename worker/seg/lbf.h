@@ -51,9 +51,16 @@
  * the median |I - mean of the 4 in-plane neighbours| / sqrt(5/4) over the domain. nu enters the
  * stability bound, so a noisier image gets a smaller time step.
  *
- * Convergence (the same for both step rules): stop when the volume of every {phi_j > 0} changed
- * by at most conv_tol times the domain's voxels over the last conv_window iterations, or at
- * max_iter (a few voxels flickering in the noise change the volume little and do not hold it up). Deterministic: the same input gives the same phi whatever the thread count. */
+ * Convergence (the same for both step rules): stop when every tested phase (the object {phi > 0}
+ * of the two-phase engine over the whole grid, i.e. with the start outside the domain, which is
+ * what the profiles paste; the three tissues of lbfmp inside it) overlaps itself of conv_window iterations
+ * before with Dice >= 1 - conv_tol, i.e. its voxels that changed phase over the window (either
+ * way, counted once however often they flipped) are at most conv_tol of its volume then and now
+ * together; else at max_iter, and then converged is 0. The change is measured against the
+ * object, not the domain (a band or crop around a small organ is several times its volume), and
+ * as an overlap, not a net volume (a front that takes voxels on one side and gives them back on
+ * the other changes the volume little and the mask a lot). Deterministic: the same input gives
+ * the same phi whatever the thread count. */
 #ifndef LBF_H
 #define LBF_H
 
@@ -75,7 +82,8 @@ struct lbf_params {
   int variable_step;    /* 1: tau = tau0 g(x) (eq. 24); 0: tau = tau0 */
   int max_iter;         /* iteration cap */
   int conv_window;      /* k of the convergence rule */
-  double conv_tol;      /* net volume change over k iterations / domain voxels */
+  double conv_tol;      /* converged when every tested phase's Dice with itself k iterations
+                           before is >= 1 - conv_tol */
   double band;          /* phi clamped to [-band, band]; must be > eps */
   double fit_prior;     /* w of the regularised fits */
   double fit_shrink;    /* s >= 0: the fits weigh a phase "inside phi_j" by H(phi_j - s) and
@@ -104,7 +112,9 @@ struct lbf_stats {
   double tau0;          /* tau0 actually used (after the stability bound) */
   int tau_lowered;      /* 1 if tau0 was lowered to the bound */
   long long last_changes; /* sign changes in the last window */
-  long long last_volume_change; /* the largest net volume change over the last window */
+  long long last_volume_change; /* the largest net volume change of a {phi_j > 0} over the last window */
+  double window_dice;   /* the lowest Dice of a tested phase with itself conv_window iterations
+                           before, at the last iteration (1 before the window is full) */
   double seconds;       /* wall time of the evolution */
   double noise_sd;      /* with nu_noise: the estimated noise s.d. on the [0, 255] scale (else 0) */
   double nu;            /* the length weight used */
@@ -115,8 +125,9 @@ struct lbf_stats {
 
 /* Li's defaults adapted to 3-D (see lbf.c for the reasoning): sigma 3 mm, lambda 1/1 scaled by
  * 0.002, nu 0.001 * 255^2 * 0.002, mu 1, eps 1.5, tau0 0 = the bound (tau0 = bound/3 for the
- * variable step), band 3, fits on the coarse grid, fit_shrink 0 (eq. 23 exactly), conv_tol 2e-4
- * over conv_window 10, max_iter 300, nu_noise 0 (the fixed nu; mr-brain sets LBF_NU_NOISE). */
+ * variable step), band 3, fits on the coarse grid, fit_shrink 0 (eq. 23 exactly), conv_tol 1e-3
+ * (Dice 0.999) over conv_window 10, max_iter 300, nu_noise 0 (the fixed nu; mr-brain sets
+ * LBF_NU_NOISE). */
 void lbf_params_default(struct lbf_params *p);
 
 /* The largest stable tau0 for p in ndim dimensions (the bound above; variable_step divides by 3). */
@@ -134,12 +145,19 @@ int lbf_segment(const struct volume *img, const struct mask *domain, const struc
                 const struct lbf_params *p, struct mask *out, struct lbf_stats *st, char *err,
                 size_t errlen);
 
+/* conv_phases of lbf__evolve: phase p's Dice is tested by the convergence rule; with
+ * LBF_CONV_GRID(p) its volume counts the voxels outside the domain too (they keep their start) */
+#define LBF_CONV_PHASE(p) (1u << (p))
+#define LBF_CONV_GRID_SHIFT 4
+#define LBF_CONV_GRID(p) (1u << (LBF_CONV_GRID_SHIFT + (p)))
+
 /* The engine, shared with lbfmp.c. phi[0..nls-1] (grid of img, nls 1 or 2) are evolved in place;
- * lambda[p] weighs phase p (p's bit j set = outside phi_j), empty[p] = 1 for a phase that must
- * stay empty (gets a far mean). dom may be NULL. */
+ * lambda[p] weighs phase p (p's bit j set = outside phi_j); a phase with no voxels gets a far
+ * mean (it stays empty). conv_phases: the phases the convergence rule tests (LBF_CONV_PHASE,
+ * LBF_CONV_GRID). dom may be NULL. img has fewer than 2^31 voxels. */
 int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *const *phi,
-                const double *lambda, const struct lbf_params *p, struct lbf_stats *st, char *err,
-                size_t errlen);
+                const double *lambda, unsigned conv_phases, const struct lbf_params *p,
+                struct lbf_stats *st, char *err, size_t errlen);
 
 /* malloc (zero: calloc) for the engine's fields; large ones 2 MB aligned with transparent huge
  * pages requested. Freed with free(). */

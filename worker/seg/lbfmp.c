@@ -34,7 +34,10 @@ int lbfmp_segment(const struct volume *img, const struct mask *domain, const str
   in = NULL;
   double lam[4] = {p->lambda1, p->lambda1, p->lambda1, p->lambda1};
   float *ph[2] = {phi1, phi2};
-  rc = lbf__evolve(img, dom, 2, ph, lam, p, st, err, errlen);
+  /* the rule tests the three tissues (phases 0 WM, 2 GM, 3 CSF) inside the domain (outside it
+   * there is no tissue); a voxel entering or leaving the fourth phase (1) changes one of theirs */
+  rc = lbf__evolve(img, dom, 2, ph, lam, LBF_CONV_PHASE(0) | LBF_CONV_PHASE(2) | LBF_CONV_PHASE(3),
+                   p, st, err, errlen);
   if (rc) goto fail;
   rc = mask_alloc(out, img->dim);
   if (rc) goto fail;

@@ -1,8 +1,10 @@
 /* Unit tests of worker/seg/gcut.c: the Boykov-Kolmogorov max-flow equals the minimum cut found by
  * trying all 2^n cuts of tiny random grid graphs (6 and 26 neighbours, random directed
  * capacities, many seeds), and the side it returns is such a cut; the seeded graph cut recovers a
- * noisy ball beside a brighter one (Dice > 0.9), the same twice; a seed outside the grid, a bad
- * neighbourhood and a node on the grid's face are refused. */
+ * noisy ball beside a brighter one (Dice > 0.9), the same twice; the star prior about
+ * several centres takes a C-shaped organ's arms that the star about the seed alone cannot; a seed
+ * outside the grid, a bad neighbourhood, a zero centre gap and a node on the grid's face are
+ * refused. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -15,7 +17,7 @@
 
 #include "gcut.h"
 #include "tp_err.h"
-#include "tp_test.h"
+#include "tp_test_vol.h"
 #include "vol.h"
 
 /* The cost of the cut "in[v] = source side" of g (t-links and arcs from the source side out). */
@@ -173,39 +175,6 @@ static void face_node_refused(void **st)
   free(g.ct);
 }
 
-/* 48^3 volume, 1 mm voxels: a ball of radius 14 (value 100) off centre on 40 (noise sd 20),
- * and a second, brighter ball (160) beside it that must not be taken */
-static void noisy_ball(struct volume *v, struct mask *t)
-{
-  int dim[4] = {48, 48, 48, 1};
-  assert_int_equal(vol_alloc(v, dim), 0);
-  assert_int_equal(mask_alloc(t, dim), 0);
-  vol_mat_identity(v->ijk_to_lps);
-  uint64_t rs = 11;
-  for (int z = 0; z < 48; z++)
-    for (int y = 0; y < 48; y++)
-      for (int x = 0; x < 48; x++) {
-        size_t i = ((size_t)z * 48 + y) * 48 + x;
-        double r1 = sqrt((x - 20.0) * (x - 20) + (y - 24.0) * (y - 24) + (z - 24.0) * (z - 24));
-        double r2 = sqrt((x - 40.0) * (x - 40) + (y - 24.0) * (y - 24) + (z - 24.0) * (z - 24));
-        int in = r1 <= 14;
-        t->data[i] = (uint8_t)in;
-        double mu = in ? 100 : r2 <= 6 ? 160 : 40;
-        v->data[i] = (float)(mu + 20 * tp_test_nrand(&rs));
-      }
-}
-
-static double dice(const struct mask *a, const struct mask *t)
-{
-  size_t N = vol_nvox3(a->dim), na = 0, nt = 0, both = 0;
-  for (size_t i = 0; i < N; i++) {
-    na += a->data[i] != 0;
-    nt += t->data[i] != 0;
-    both += a->data[i] && t->data[i];
-  }
-  return 2.0 * both / (na + nt);
-}
-
 /* The ball from its seed under the two ways of taking the organ's s.d.: unsmoothed (sigma_mm 0)
  * with the default raw_sd, and smoothed with raw_sd 0 and a wider band. (The defaults together,
  * smoothing and the unsmoothed s.d., fit CT's texture, not this white noise: the band then holds
@@ -215,7 +184,7 @@ static void ball_from_seed(void **st)
   (void)st;
   struct volume v;
   struct mask t, a, b;
-  noisy_ball(&v, &t);
+  tp_test_noisy_ball(&v, &t);
   int seed[3] = {20, 24, 24};
   for (int variant = 0; variant < 2; variant++)
     for (int nbh = 6; nbh <= 26; nbh += 20) {
@@ -230,7 +199,7 @@ static void ball_from_seed(void **st)
       }
       struct gcut_stats s;
       assert_int_equal(gcut_segment(&v, seed, &p, &a, &s, NULL, 0), 0);
-      double d = dice(&a, &t);
+      double d = tp_test_dice(&a, &t);
       print_message("%s, nbh %d: dice %.4f, flow %.1f, %lld nodes, %d cuts, %lld augmentations, %.2f + %.2f s, %.1f MB\n",
                     variant ? "smoothed, raw_sd 0, band 4 sd" : "unsmoothed", nbh, d, s.flow, s.nodes, s.iterations,
                     s.augmentations, s.seconds_build, s.seconds_flow, s.graph_bytes / 1e6);
@@ -251,12 +220,63 @@ static void ball_from_seed(void **st)
   vol_free(&v);
 }
 
+/* The concave organ of tp_test_c_shape from a seed in the C's bar: the star about the seed alone
+ * (Veksler's) cannot take the arms' far halves, whose lines to the seed cross the gap between the
+ * arms; the star about several centres taken inside that first cut (GCUT_STAR_MULTI) takes them,
+ * each voxel's line running to a centre in its own arm. */
+static void multi_star_follows_a_concave_organ(void **st)
+{
+  (void)st;
+  struct volume v;
+  struct mask t, a, b;
+  tp_test_c_shape(&v, &t);
+  int seed[3] = {12, 32, 12};
+  for (int nbh = 6; nbh <= 26; nbh += 20) {
+    double d[3] = {0};
+    for (int star = GCUT_STAR_LINE; star <= GCUT_STAR_MULTI; star++) {
+      struct gcut_params p;
+      gcut_params_default(&p);
+      p.sigma_mm = 0; /* white noise: see ball_from_seed */
+      p.star = star;
+      p.nbh = nbh;
+      struct gcut_stats s;
+      assert_int_equal(gcut_segment(&v, seed, &p, &a, &s, NULL, 0), 0);
+      /* the arms' far halves */
+      size_t tip = 0, tip_got = 0;
+      for (size_t i = 0; i < vol_nvox3(v.dim); i++)
+        if (t.data[i] && (int)(i % 64) > 36) tip++, tip_got += a.data[i] != 0;
+      d[star] = tp_test_dice(&a, &t);
+      print_message("%s, nbh %d: dice %.4f, far halves %zu of %zu, %d centres, %d cuts\n",
+                    star == GCUT_STAR_MULTI ? "centres" : "seed only", nbh, d[star], tip_got, tip, s.centres, s.iterations);
+      if (star == GCUT_STAR_LINE) {
+        assert_int_equal(s.centres, 1);
+        assert_true(tip_got < tip / 2);
+      } else {
+        assert_true(s.centres > 1);
+        assert_true(tip_got > tip * 95 / 100);
+        assert_true(d[star] > 0.95 && d[star] > d[GCUT_STAR_LINE] + 0.1);
+        assert_int_equal(gcut_segment(&v, seed, &p, &b, NULL, NULL, 0), 0); /* deterministic */
+        assert_memory_equal(a.data, b.data, vol_nvox3(v.dim));
+        mask_free(&b);
+      }
+      mask_free(&a);
+    }
+  }
+  struct gcut_params p;
+  gcut_params_default(&p);
+  p.centre_gap_mm = 0;
+  assert_int_equal(gcut_segment(&v, seed, &p, &a, NULL, NULL, 0), TP_EINVAL);
+  mask_free(&t);
+  vol_free(&v);
+}
+
 int main(void)
 {
   const struct CMUnitTest tests[] = {
     cmocka_unit_test(maxflow_equals_brute_force_min_cut),
     cmocka_unit_test(face_node_refused),
     cmocka_unit_test(ball_from_seed),
+    cmocka_unit_test(multi_star_follows_a_concave_organ),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -10,6 +10,8 @@
 
 #include "clock.h"
 #include "gauss.h"
+#include "mark.h"
+#include "organ.h"
 #include "tp_err.h"
 
 #define NONE UINT32_MAX
@@ -30,7 +32,11 @@ void gcut_params_default(struct gcut_params *p)
   p->k = 5;
   p->min_tol = 10;
   p->sigma_mm = 1;
-  p->star = 1;
+  p->star = GCUT_STAR_MULTI;
+  p->local_mm = 10;
+  p->centres_max = 16;
+  p->centre_gap_mm = 12;
+  p->centre_depth_mm = 5;
   p->iters = 2;
   p->model = GCUT_BAND;
   p->band_k = 2.5;
@@ -367,69 +373,40 @@ int gcut_segment(const struct volume *img, const int seed[3], const struct gcut_
   const int n0 = img->dim[0], n1 = img->dim[1], n2 = img->dim[2], K = p->nbh;
   const size_t N = vol_nvox3(img->dim);
   float *s = NULL;
-  uint8_t *lab = NULL, *side = NULL, *prev = NULL;
+  uint8_t *lab = NULL, *side = NULL, *prev = NULL, *cid = NULL;
+  float *dc = NULL, *mloc = NULL, *wloc = NULL;
   uint32_t *queue = NULL;
   struct gcut_graph g = {{0}, K, NULL, NULL, NULL};
   int rc;
   double t0 = clock_now();
   if (!img->data || (K != 6 && K != 26) || !(p->lambda >= 0) || !(p->seed_radius_mm >= 0) ||
       !(p->sigma_mm >= 0) || !(p->k >= 0) || !(p->min_tol >= 0) || p->iters < 1 || !(p->band_k > 0) ||
-      (p->model != GCUT_BAND && p->model != GCUT_LIKELIHOOD) || N >= NONE)
+      (p->model != GCUT_BAND && p->model != GCUT_LIKELIHOOD) || N >= NONE || p->star < GCUT_STAR_NONE ||
+      p->star > GCUT_STAR_MULTI || p->centres_max < 1 || p->centres_max > GCUT_CENTRES_MAX ||
+      !(p->centre_gap_mm > 0) || !(p->centre_depth_mm >= 0) || !(p->local_mm >= 0))
     return tp_fail(err, errlen, TP_EINVAL, "graphcut: invalid parameters");
   for (int a = 0; a < 3; a++)
     if (seed[a] < 0 || seed[a] >= img->dim[a])
       return tp_fail(err, errlen, TP_ESEED, "graphcut: seed voxel outside the grid");
   s = malloc(sizeof(float) * N);
-  lab = calloc(N, 1);
+  lab = malloc(N);
   queue = malloc(sizeof(uint32_t) * N);
   if (!s || !lab || !queue) { rc = TP_ENOMEM; goto fail; }
-  for (size_t v = 0; v < N; v++) {
-    float x = img->data[v];
-    if (p->lo < p->hi) x = x < p->lo ? (float)p->lo : x > p->hi ? (float)p->hi : x;
-    s[v] = x;
-  }
-
+  /* the hard constraints, the watershed's markers (mark.h): organ seeds (lab 1) the ball, whose
+   * unsmoothed s.d. sets the background seeds' tolerance (smoothing shrinks the ball's s.d. far
+   * below the organ's spread); background seeds (lab 2) the in-plane faces and the values far
+   * from the ball's */
+  struct mark_params mp = {p->lo, p->hi, p->seed_radius_mm, p->sigma_mm, p->k, p->min_tol, p->nthreads};
+  struct mark_stats ms;
+  if ((rc = mark_seeds(img, seed, &mp, s, lab, &ms))) goto fail;
+  const long long nb = ms.organ, nbg = ms.background;
+  const double sd0 = ms.seed_sd;
+  if (!nbg) { rc = tp_fail(err, errlen, TP_EEMPTY, "graphcut: no background seed"); goto fail; }
   double sp[3];
   vol_spacing(img->ijk_to_lps, sp);
-  /* organ seeds (lab 1): the ball; the background seeds' tolerance from its unsmoothed values
-   * (as the watershed's: smoothing shrinks the ball's s.d. far below the organ's spread) */
-  int r[3];
-  for (int a = 0; a < 3; a++) r[a] = (int)floor(p->seed_radius_mm / sp[a]);
-  double sum = 0, sum2 = 0;
-  long long nb = 0, nbg = 0;
   size_t nq = 0;
-  for (int dz = -r[2]; dz <= r[2]; dz++)
-    for (int dy = -r[1]; dy <= r[1]; dy++)
-      for (int dx = -r[0]; dx <= r[0]; dx++) {
-        int x = seed[0] + dx, y = seed[1] + dy, z = seed[2] + dz;
-        double d2 = dx * sp[0] * dx * sp[0] + dy * sp[1] * dy * sp[1] + dz * sp[2] * dz * sp[2];
-        if (x < 0 || y < 0 || z < 0 || x >= n0 || y >= n1 || z >= n2 || d2 > p->seed_radius_mm * p->seed_radius_mm) continue;
-        size_t v = ((size_t)z * n1 + y) * n0 + x;
-        lab[v] = 1;
-        queue[nq++] = (uint32_t)v;
-        sum += s[v];
-        sum2 += (double)s[v] * s[v];
-        nb++;
-      }
-  const double mean0 = sum / nb, sd0 = sqrt(fmax(0, sum2 / nb - mean0 * mean0));
-  const double tol = fmax(p->k * sd0, p->min_tol);
-  if (p->sigma_mm > 0) {
-    struct gauss_kernel gk[3];
-    for (int a = 0; a < 3; a++)
-      if ((rc = gauss_kernel_make(img->dim[a] >= 8 ? p->sigma_mm / sp[a] : 0, 3.0, &gk[a]))) goto fail;
-    float *f1[1] = {s};
-    if ((rc = gauss_smooth(f1, 1, img->dim, gk, p->nthreads))) goto fail;
-  }
-  /* background seeds (lab 2): the in-plane faces and the values far from the ball's */
-  for (int z = 0; z < n2; z++)
-    for (int y = 0; y < n1; y++)
-      for (int x = 0; x < n0; x++) {
-        size_t v = ((size_t)z * n1 + y) * n0 + x;
-        if (lab[v]) continue;
-        int border = x == 0 || y == 0 || x == n0 - 1 || y == n1 - 1;
-        if (border || fabs(s[v] - mean0) > tol) lab[v] = 2, nbg++;
-      }
-  if (!nbg) { rc = tp_fail(err, errlen, TP_EEMPTY, "graphcut: no background seed"); goto fail; }
+  for (size_t v = 0; v < N; v++)
+    if (lab[v] == MARK_ORGAN) queue[nq++] = (uint32_t)v;
   /* the graph's voxels (lab 1 and 3): connected to the ball through voxels that are no
    * background seeds, breadth first over the chosen neighbourhood */
   int dir[26][3];
@@ -484,7 +461,11 @@ int gcut_segment(const struct volume *img, const int seed[3], const struct gcut_
   g.ct = malloc(M * sizeof(int32_t));
   side = calloc(M, 1);
   prev = malloc(M);
-  if (!g.cap || !g.cs || !g.ct || !side || !prev) { rc = TP_ENOMEM; goto fail; }
+  cid = calloc(M, 1);
+  if (p->local_mm > 0) mloc = malloc(sizeof(float) * M), wloc = malloc(sizeof(float) * M);
+  if (p->star == GCUT_STAR_MULTI) dc = malloc(sizeof(float) * M);
+  if (!g.cap || !g.cs || !g.ct || !side || !prev || !cid || (p->star == GCUT_STAR_MULTI && !dc) ||
+      (p->local_mm > 0 && (!mloc || !wloc))) { rc = TP_ENOMEM; goto fail; }
 #define BOX_LOOP(...)                                                                             \
   for (int z = 1; z < bd[2] - 1; z++)                                                             \
     for (int y = 1; y < bd[1] - 1; y++)                                                           \
@@ -501,8 +482,41 @@ int gcut_segment(const struct volume *img, const int seed[3], const struct gcut_
   double mo = me, so = sd_min;
   long long nodes = 0, flow = 0, naug = 0, norg = 0;
   double tflow = 0;
-  int it;
+  int it, cut = 0, nc = 1, cen[GCUT_CENTRES_MAX][3] = {{seed[0], seed[1], seed[2]}};
   struct gcut_flow_stats fs = {0};
+  for (int stage = 0; stage < (p->star == GCUT_STAR_MULTI ? 2 : 1); stage++) {
+    if (stage) {
+      /* the centres (Gulshan et al. 2010, section 2.2: a star about several centres, each
+       * voxel's line to its nearest one): the seed, then by farthest-point sampling the deepest
+       * parts of the last cut, each voxel of it at least centre_depth_mm inside being a
+       * candidate, the one farthest from the centres so far taken while that is at least
+       * centre_gap_mm. They lie inside the seed's star cut, so each one's star adds the organ's
+       * parts seen from there and not from the seed (the concavities) */
+      float *d2 = (float *)g.cap; /* the graph's arcs: free until the next cut is built */
+      if ((rc = organ_edt2(side, bd, sp, d2))) goto fail;
+      const double dep2 = p->centre_depth_mm * p->centre_depth_mm, gap2 = p->centre_gap_mm * p->centre_gap_mm;
+      for (size_t b = 0; b < M; b++) dc[b] = INFINITY;
+      for (int c = 0;; c++) {
+        /* dc: squared mm to the nearest centre, cid its index; then the farthest candidate */
+        size_t best = SIZE_MAX;
+        double bestd = -1;
+        BOX_LOOP({
+          double q2 = 0;
+          for (int a = 0; a < 3; a++) {
+            double e = ((a ? a == 1 ? iy : iz : ix) - cen[c][a]) * sp[a];
+            q2 += e * e;
+          }
+          if (q2 < dc[b]) dc[b] = (float)q2, cid[b] = (uint8_t)c;
+          if (side[b] && d2[b] >= dep2 && dc[b] > bestd) bestd = dc[b], best = b;
+        })
+        if (nc >= p->centres_max || best == SIZE_MAX || bestd < gap2) break;
+        cen[nc][0] = (int)(best % bd[0]) + bl[0];
+        cen[nc][1] = (int)(best / bd[0] % bd[1]) + bl[1];
+        cen[nc][2] = (int)(best / ((size_t)bd[0] * bd[1])) + bl[2];
+        nc++;
+      }
+      if (nc == 1) break; /* no centre besides the seed: the cut stands */
+    }
   for (it = 0; it < p->iters; it++) {
     /* the models, re-estimated after each cut (as GrabCut's, Rother et al. 2004): the organ's mean
      * and s.d. from the ball, then from the source side (the s.d. never under the ball's
@@ -511,7 +525,7 @@ int gcut_segment(const struct volume *img, const int seed[3], const struct gcut_
      * then from the sink side */
     double hist[HIST_BINS] = {0}, dback[HIST_BINS], nh = 0, s1 = 0, s2 = 0, n1s = 0;
     BOX_LOOP({
-      int organ = it ? side[b] : lab[v] == 1;
+      int organ = cut ? side[b] : lab[v] == 1;
       if (organ) {
         s1 += s[v], s2 += (double)s[v] * s[v], n1s++;
         continue;
@@ -520,7 +534,31 @@ int gcut_segment(const struct volume *img, const int seed[3], const struct gcut_
       hist[bi < 0 ? 0 : bi >= HIST_BINS ? HIST_BINS - 1 : bi] += 1;
       nh++;
     })
-    if (it) mo = s1 / n1s, so = fmax(sqrt(fmax(0, s2 / n1s - mo * mo)), sd_min);
+    if (cut) mo = s1 / n1s, so = fmax(sqrt(fmax(0, s2 / n1s - mo * mo)), sd_min);
+    double band_loc = 0;
+    int local = cut && p->local_mm > 0 && p->model == GCUT_BAND;
+    if (local) {
+      /* the local model: the organ's mean about each voxel, the last cut's source side weighted
+       * by a Gaussian of local_mm (a ratio of two smoothed fields), and the band's s.d. from the
+       * residuals about it; where the side has no weight near (< 1e-3) the global mean */
+      float *f2[2] = {mloc, wloc};
+      memset(mloc, 0, sizeof(float) * M);
+      memset(wloc, 0, sizeof(float) * M);
+      BOX_LOOP({
+        mloc[b] = side[b] ? s[v] : 0;
+        wloc[b] = side[b];
+      })
+      struct gauss_kernel gk[3];
+      for (int a = 0; a < 3; a++)
+        if ((rc = gauss_kernel_make(bd[a] >= 8 ? p->local_mm / sp[a] : 0, 3.0, &gk[a]))) goto fail;
+      if ((rc = gauss_smooth(f2, 2, bd, gk, p->nthreads))) goto fail;
+      double r2 = 0;
+      BOX_LOOP({
+        mloc[b] = wloc[b] > 1e-3f ? mloc[b] / wloc[b] : (float)mo;
+        if (side[b]) r2 += (s[v] - mloc[b]) * (s[v] - mloc[b]);
+      })
+      band_loc = fmax(p->band_k * fmax(sqrt(r2 / n1s), sig_n), p->min_tol);
+    }
     for (int i = 0; i < HIST_BINS; i++) /* Laplace's rule: one count per bin, so no bin has Pr 0 */
       dback[i] = -log((hist[i] + 1) / (nh + HIST_BINS) / bw);
     const double lnorm = log(so * sqrt(2 * M_PI)), two_o2 = 2 * so * so, band = fmax(p->band_k * so, p->min_tol);
@@ -541,11 +579,13 @@ int gcut_segment(const struct volume *img, const int seed[3], const struct gcut_
         if (lab[q] == 2) ct += w;
         else g.cap[b * K + k] = w;
       }
-      if (p->star) {
+      if (p->star != GCUT_STAR_NONE) {
         /* the star-shape prior (Veksler 2008): p in the organ => its neighbour q on the line
-         * towards the seed too, an infinite arc p -> q (lines stay lines in index space, so the
-         * step is taken there); with 6 neighbours the step is along the line's major axis */
-        int t[3] = {seed[0] - ix, seed[1] - iy, seed[2] - iz}, d[3] = {0, 0, 0};
+         * towards its centre c (the seed, or the nearest centre) too, an infinite arc p -> q
+         * (lines stay lines in index space, so the step is taken there); with 6 neighbours the
+         * step is along the line's major axis */
+        const int *c = cen[cid[b]];
+        int t[3] = {c[0] - ix, c[1] - iy, c[2] - iz}, d[3] = {0, 0, 0};
         int tm = abs(t[0]) > abs(t[1]) ? (abs(t[0]) >= abs(t[2]) ? 0 : 2) : (abs(t[1]) >= abs(t[2]) ? 1 : 2);
         if (t[tm]) {
           if (K == 6) d[tm] = t[tm] > 0 ? 1 : -1;
@@ -563,7 +603,7 @@ int gcut_segment(const struct volume *img, const int seed[3], const struct gcut_
         /* dd = D_p(organ) - D_p(background): only the difference matters */
         double x0 = s[v], dd;
         if (p->model == GCUT_BAND) {
-          dd = fabs(x0 - mo) <= band ? -1 : 1;
+          dd = local ? (fabs(x0 - mloc[b]) <= band_loc ? -1 : 1) : fabs(x0 - mo) <= band ? -1 : 1;
         } else { /* -ln of the organ's Gaussian and of the background's histogram */
           int bi = (int)((x0 - vmin) / bw);
           bi = bi < 0 ? 0 : bi >= HIST_BINS ? HIST_BINS - 1 : bi;
@@ -584,7 +624,9 @@ int gcut_segment(const struct volume *img, const int seed[3], const struct gcut_
     long long changed = 0;
     norg = 0;
     for (size_t b = 0; b < M; b++) changed += side[b] != prev[b], norg += side[b];
-    if (it && changed <= norg / 1000) { it++; break; } /* stable: a 0.1 % change */
+    cut++;
+    if (it && changed <= norg / 1000) break; /* stable: a 0.1 % change */
+  }
   }
 #undef BOX_LOOP
   double t2 = clock_now(), t1 = t2 - tflow;
@@ -607,7 +649,8 @@ int gcut_segment(const struct volume *img, const int seed[3], const struct gcut_
     st->organ_mean = mo;
     st->organ_sd = so;
     st->augmentations = naug;
-    st->iterations = it;
+    st->iterations = cut;
+    st->centres = nc;
     st->graph_bytes = M * (K * sizeof(int32_t) + 2 * sizeof(int32_t) + 2) + fs.bytes; /* + side, prev */
     st->seconds_build = t1 - t0;
     st->seconds_flow = t2 - t1;
@@ -620,6 +663,10 @@ fail:
   free(queue);
   free(side);
   free(prev);
+  free(cid);
+  free(dc);
+  free(mloc);
+  free(wloc);
   free(g.cap);
   free(g.cs);
   free(g.ct);

@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 # sched_live: the scheduler wired into a real tetrapacsd on loopback. The server runs on a virtual
-# clock (Monday 2026-12-21 07:50 Europe/Berlin, 60x) with the default prior: GET /api/v1/schedule
+# clock (Monday 2026-12-21 07:55 Europe/Berlin, 60x) with the default prior: GET /api/v1/schedule
 # answers the view proto/openapi.yaml's Schedule schema describes (jsonschema), with today's date
 # and day type, 96 bins, peak bins 8-17 h local, the current bin 07:45, nothing reserved off-peak
-# and 08:00 local as the next peak; a quarter of an hour later on the virtual clock (15 s real) it
-# is in the peak, with nothing reserved while no fetch has missed. Then the shared CT is pushed,
+# and 08:00 local as the next peak; five minutes later on the virtual clock (5 s real) it is in
+# the peak, with nothing reserved while no fetch has missed. Then the shared CT is pushed,
 # its mask fetched twice (202: not ready) by one requester: the next model update has read both
 # rows, counted one call (the 10-minute dedupe) in the current bin, od_share rose from 0 with the
 # misses, and a slot is now reserved for on-demand work in the peak.
@@ -16,16 +16,16 @@ CT=$TP_SHARED/ct-abdomen/dicom
 UID_CT=$(tp_dcm_tag "$CT/001.dcm" 0020,000e)
 DATA=$TP_TMP/data
 tp_start_server "$DATA" --stable-age-s 2 --workers 1 --shutdown-grace-s 0 --timezone Europe/Berlin \
-  --clock-start 2026-12-21T07:50:00+01:00 --clock-speed 60 --policy peak-aware
+  --clock-start 2026-12-21T07:55:00+01:00 --clock-speed 60 --policy peak-aware
 B=http://127.0.0.1:$TP_HTTP_PORT
 
 view() { curl -sS -o "$TP_TMP/view.json" -w '%{http_code}' "$B/api/v1/schedule"; }
 field() { "$TP_PY" -c 'import json,sys; o=json.load(open(sys.argv[1])); print(eval(sys.argv[2]))' "$TP_TMP/view.json" "$1"; }
 wait_view() {   # wait_view PYTHON-EXPR: until the view satisfies it (at most 60 s)
   local i
-  for i in $(seq 1 120); do
+  for i in $(seq 1 300); do
     if [ "$(view)" = 200 ] && [ "$(field "$1")" = True ]; then return 0; fi
-    sleep 0.5
+    sleep 0.2
   done
   cat "$TP_TMP/view.json" >&2
   tp_fail "the schedule view never had $1"

@@ -589,6 +589,11 @@ int pipe_mesh_json(cJSON *o, const struct pipe_mesh_report *r)
   cJSON_AddNumberToObject(m, "min_angle", r->remesh.min_angle);
   cJSON_AddNumberToObject(m, "min_fold_in", r->remesh.min_fold_in);
   cJSON_AddNumberToObject(m, "min_fold", r->remesh.min_fold);
+  cJSON_AddNumberToObject(m, "tips_removed", (double)r->remesh.tips_removed);
+  cJSON_AddNumberToObject(m, "ears_cut", (double)r->remesh.ears_cut);
+  cJSON_AddNumberToObject(m, "cleanups", (double)r->remesh.cleanups);
+  cJSON_AddNumberToObject(m, "dist_max_mm", r->remesh.dist_max);
+  cJSON_AddNumberToObject(m, "dist_mean_mm", r->remesh.dist_mean);
   cJSON_AddNumberToObject(o, "vertices", t->vertices);
   cJSON_AddNumberToObject(o, "tets", t->tets);
   cJSON_AddNumberToObject(o, "steiner", t->cdt.steiner);

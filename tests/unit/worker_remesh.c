@@ -69,6 +69,7 @@ static double run_fold(const char *name, const struct mask *m, int label, double
   o.edge = edge;
   o.max_dist = 0.45 * voxel;
   if (min_fold >= 0) o.min_fold = min_fold;
+  if (min_fold == 0) o.thin = 0; /* the passes alone, unguarded: the cleanup also cuts a knife edge's ears */
   double t2 = now();
   int rc = remesh_surface(&mc, &o, &out, &st, err, sizeof err);
   double t3 = now();

@@ -34,6 +34,9 @@ void remesh_opts_default(struct remesh_opts *o)
   o->max_dist = 0;
   o->passes = 5;
   o->min_fold = 30;
+  o->thin = 25;
+  o->tip_goal = 20;
+  o->clean_dist = 0;
   o->progress = NULL;
   o->progress_ctx = NULL;
 }
@@ -89,6 +92,8 @@ struct rm {
   long refused;
   int oom;
   int all_edges; /* check(): test every edge midpoint of the new triangles (flips) */
+  int clean;     /* check(): the cleanup's orientation test (normals_ok) */
+  double thin;   /* the cleanup's thin-triangle angle, degrees */
   double fold_c; /* -cos(min_fold): the cosine between adjacent normals below which a fold is
                     too sharp; -2 when the check is off */
 };
@@ -289,6 +294,22 @@ static int normals_ok(struct rm *r, const int *old, int nold, int (*nw)[3], int 
     double nl = sqrt(dot(n, n));
     if (!(nl > 0)) return 0;
     /* orientation against the replaced triangle(s) */
+    if (r->clean && src[i] < 0) {
+      /* the cleanup's flips and removals across a crease (two old triangles 90 degrees apart or
+       * more, where every new triangle turns by 90 from one of them): within 90 degrees of the
+       * replaced patch's area-weighted normal and of one of its triangles; the fold check keeps
+       * the new triangles from folding over their neighbours */
+      double sum[3] = {0, 0, 0};
+      int one = 0;
+      for (int j = 0; j < nold; j++) {
+        double on[3];
+        tri_normal(r->xyz, r->tri + 3 * (size_t)old[j], on);
+        for (int k = 0; k < 3; k++) sum[k] += on[k];
+        one |= dot(n, on) > 0;
+      }
+      if (!one || dot(n, sum) <= 0) return 0;
+      continue;
+    }
     for (int j = src[i] < 0 ? 0 : src[i]; j < (src[i] < 0 ? nold : src[i] + 1); j++) {
       double on[3];
       tri_normal(r->xyz, r->tri + 3 * (size_t)old[j], on);
@@ -600,7 +621,11 @@ static int do_split(struct rm *r, int a, int b)
   return 1;
 }
 
-static int do_collapse(struct rm *r, int a, int b)
+/* collapse edge ab: b survives. to == 0: at the projected midpoint (Botsch-Kobbelt), new edges
+ * at most 4/3 L, refused if the fan's worst angle falls below 0.7 min(its old one, 30); to == 1:
+ * at b's own position (a half-edge collapse: the surface keeps b, already on the reference),
+ * applied only if the fan's worst angle rises (the cleanup of thin triangles) */
+static int do_collapse(struct rm *r, int a, int b, int to)
 {
   int t0, t1, c, d;
   if (!edge_tris(r, a, b, &t0, &t1, &c, &d) || c == d) return 0;
@@ -614,8 +639,12 @@ static int do_collapse(struct rm *r, int a, int b)
   if (common != 2) return 0;
   if (na + nb - 4 < 3 || (int)r->vt[c].n - 1 < 3 || (int)r->vt[d].n - 1 < 3) return 0;
   double m[3], q[3];
-  for (int k = 0; k < 3; k++) m[k] = 0.5 * (r->xyz[3 * (size_t)a + k] + r->xyz[3 * (size_t)b + k]);
-  project(r, m, q);
+  if (to) {
+    memcpy(q, r->xyz + 3 * (size_t)b, sizeof q);
+  } else {
+    for (int k = 0; k < 3; k++) m[k] = 0.5 * (r->xyz[3 * (size_t)a + k] + r->xyz[3 * (size_t)b + k]);
+    project(r, m, q);
+  }
   /* no new edge longer than 4/3 L */
   double hi2 = (4.0 / 3 * r->L) * (4.0 / 3 * r->L);
   for (int i = 0; i < na; i++)
@@ -643,7 +672,7 @@ static int do_collapse(struct rm *r, int a, int b)
     }
   }
   /* no collapse into thin triangles (smoothing and flips could not always repair them) */
-  if (amin_new < 0.7 * fmin(amin_old, 30.0)) return 0;
+  if (to ? !(amin_new > amin_old) : amin_new < 0.7 * fmin(amin_old, 30.0)) return 0;
   if (!check(r, old, nold, nw, nnew, src)) {
     r->refused++;
     return 0;
@@ -670,7 +699,9 @@ static int valence(const struct rm *r, int v)
   return r->vt[v].n; /* closed manifold: triangles around v = edges at v */
 }
 
-/* angle_only: flip whenever the smaller angle of the pair grows (no valence criterion) */
+/* angle_only: 1 flips whenever the smaller angle of the pair grows (no valence criterion); 2
+ * whenever it does not fall below min(its old value, r->thin) (the cleanup's ear flips, wanted
+ * for the tetrahedron they remove, not for the triangles) */
 static int do_flip(struct rm *r, int a, int b, int angle_only)
 {
   int t0, t1, c, d;
@@ -688,7 +719,8 @@ static int do_flip(struct rm *r, int a, int b, int angle_only)
   double amin_old = fmin(tri_min_angle(r, r->tri + 3 * (size_t)t0), tri_min_angle(r, r->tri + 3 * (size_t)t1));
   double amin_new = fmin(tri_min_angle(r, nw[0]), tri_min_angle(r, nw[1]));
   /* towards valence 6 without a worse angle, or a clearly better angle without worse valence */
-  int want = angle_only ? amin_new > amin_old + 0.5
+  int want = angle_only == 2 ? amin_new >= fmin(amin_old, r->thin)
+             : angle_only ? amin_new > amin_old + 0.5
                         : (after < before && amin_new >= amin_old) ||
                               (after <= before && amin_new > amin_old + 1.0) || amin_new > amin_old + 10.0;
   if (!want) return 0;
@@ -756,6 +788,188 @@ static int do_smooth(struct rm *r, int v)
   memcpy(r->xyz + 3 * (size_t)v, q, 3 * sizeof(double));
   for (int i = 0; i < iv->n; i++) grid_insert(r, iv->p[i]);
   return 1;
+}
+
+/* Removal of a vertex of valence 3: its three triangles (v a b), (v b c), (v c a) become (a b c).
+ * Such a vertex is a tip of the surface: the tetrahedron (v a b c) is the only one that can hold
+ * its three faces, so its six dihedral angles are fixed by the surface and no tetrahedral
+ * improvement can change them (a low tip over a nearly flat base is a sliver, a sharp one has the
+ * surface's fold angles). Applied when check() allows it (within tol both ways, no intersection,
+ * the fold bound) and the new triangle is not thinner than min(thin, the fan's worst). */
+static int do_remove3(struct rm *r, int v, double thin)
+{
+  const struct ivec *iv = &r->vt[v];
+  if (iv->n != 3) return 0;
+  int old[3] = {iv->p[0], iv->p[1], iv->p[2]}, xs[3], ys[3];
+  double amin_old = 180;
+  for (int i = 0; i < 3; i++) {
+    const int *t = r->tri + 3 * (size_t)old[i];
+    int k = t[0] == v ? 0 : t[1] == v ? 1 : 2;
+    xs[i] = t[(k + 1) % 3];
+    ys[i] = t[(k + 2) % 3];
+    amin_old = fmin(amin_old, tri_min_angle(r, t));
+  }
+  /* the link runs a -> b -> c -> a in the fan's turning sense */
+  int a = xs[0], b = ys[0], c = -1;
+  for (int i = 1; i < 3; i++)
+    if (xs[i] == b) c = ys[i];
+  if (c < 0 || c == a) return 0;
+  int closes = 0;
+  for (int i = 1; i < 3; i++) closes |= xs[i] == c && ys[i] == a;
+  if (!closes) return 0;
+  /* a, b, c keep valence >= 3 (so (v a b c) is not a closed component of four triangles) */
+  if (valence(r, a) < 4 || valence(r, b) < 4 || valence(r, c) < 4) return 0;
+  int nw[1][3] = {{a, b, c}}, src[1] = {-1};
+  if (tri_min_angle(r, nw[0]) < fmin(thin, amin_old)) return 0;
+  if (!check(r, old, 3, nw, 1, src)) {
+    r->refused++;
+    return 0;
+  }
+  for (int i = 0; i < 3; i++) kill_tri(r, old[i]);
+  r->vdead[v] = 1;
+  if (add_tri(r, a, b, c) < 0) return r->oom = 1, 0;
+  return 1;
+}
+
+/* The tetrahedron a tip of valence 3 forces (v and its link a b c): its smallest dihedral angle
+ * and, with max, its largest (degrees); 180 when v has another valence */
+static double tip_quality(const struct rm *r, int v, double *max)
+{
+  *max = 0;
+  const struct ivec *iv = &r->vt[v];
+  if (iv->n != 3) return 180;
+  int l[3], n = ring(r, v, l, 3);
+  if (n != 3) return 180;
+  return geom_tet_min_dihedral(r->xyz + 3 * (size_t)v, r->xyz + 3 * (size_t)l[0], r->xyz + 3 * (size_t)l[1],
+                               r->xyz + 3 * (size_t)l[2], max);
+}
+
+/* a tip v of valence 3 whose tetrahedron is below the goal: raised to valence 4 by flipping one
+ * of its link edges (the edge a-b of (v a b) to v-x, x across it), the flip kept when check()
+ * allows it and the two new triangles are not thinner than min(thin, the old pair's worst) */
+static int tip_flip(struct rm *r, int v, double thin)
+{
+  const struct ivec *iv = &r->vt[v];
+  if (iv->n != 3) return 0;
+  int tris[3] = {iv->p[0], iv->p[1], iv->p[2]};
+  for (int i = 0; i < 3; i++) {
+    const int *t = r->tri + 3 * (size_t)tris[i];
+    int k = t[0] == v ? 0 : t[1] == v ? 1 : 2, a = t[(k + 1) % 3], b = t[(k + 2) % 3];
+    int t0, t1, c, d;
+    if (!edge_tris(r, a, b, &t0, &t1, &c, &d) || c != v || d == v) continue;
+    if (valence(r, a) <= 3 || valence(r, b) <= 3) continue;
+    const struct ivec *ic = &r->vt[d];
+    int exists = 0;
+    for (int j = 0; j < ic->n && !exists; j++)
+      for (int kk = 0; kk < 3; kk++)
+        if (r->tri[3 * (size_t)ic->p[j] + kk] == v) exists = 1;
+    if (exists) continue;
+    int nw[2][3] = {{v, a, d}, {d, b, v}}, old[2] = {t0, t1}, src[2] = {-1, -1};
+    double amin_old = fmin(tri_min_angle(r, r->tri + 3 * (size_t)t0), tri_min_angle(r, r->tri + 3 * (size_t)t1));
+    if (fmin(tri_min_angle(r, nw[0]), tri_min_angle(r, nw[1])) < fmin(thin, amin_old)) continue;
+    r->all_edges = 1;
+    int ok = check(r, old, 2, nw, 2, src);
+    r->all_edges = 0;
+    if (!ok) {
+      r->refused++;
+      continue;
+    }
+    kill_tri(r, t0);
+    kill_tri(r, t1);
+    if (add_tri(r, v, a, d) < 0 || add_tri(r, d, b, v) < 0) return r->oom = 1, 0;
+    return 1;
+  }
+  return 0;
+}
+
+/* The cleanup after the passes, with the distance bound tol_clean (>= max_dist): every tip (a
+ * vertex of valence 3) whose forced tetrahedron leaves [goal, 180 - goal] is removed, or else
+ * raised to valence 4 by a flip; then every triangle whose smallest angle is below thin degrees
+ * gets the flips of its edges that raise the pair's worst angle (longest edge first), else the
+ * half-edge collapses of its shortest edge that raise the fan's worst angle; rounds until
+ * nothing changes (at most `rounds`). Every operation passes check() (with tol_clean), so
+ * remesh.h's guarantees hold with that bound. Returns the operations applied. */
+static long cleanup(struct rm *r, double thin, double goal, double tol_clean, int rounds,
+                    struct remesh_stats *s)
+{
+  long total = 0;
+  double tol = r->tol;
+  r->tol = tol_clean;
+  r->clean = 1;
+  r->thin = thin;
+  for (int round = 0; round < rounds && !r->oom; round++) {
+    long n = 0;
+    for (int v = 0; v < r->nv; v++) {
+      if (r->vdead[v] || r->vt[v].n != 3) continue;
+      double mx, mn = tip_quality(r, v, &mx);
+      if (mn >= goal && mx <= 180 - goal) continue;
+      if (do_remove3(r, v, thin) || tip_flip(r, v, thin)) {
+        s->tips_removed++;
+        n++;
+      }
+    }
+    /* ears: the tetrahedron (a b c d) on a convex edge a-b, whose two faces (a b c) and
+     * (b a d) are then two of its own; a mesher that keeps the surface often makes exactly that
+     * tetrahedron, with four surface vertices nothing may move. Below the goal, the edge is
+     * flipped to c-d: the ear is cut off the volume (the distance check bounds how much) */
+    int nt = r->nt;
+    for (int t = 0; t < nt && !r->oom; t++) {
+      if (r->tdead[t]) continue;
+      for (int e = 0; e < 3 && !r->tdead[t]; e++) {
+        int a = r->tri[3 * (size_t)t + e], b = r->tri[3 * (size_t)t + (e + 1) % 3], t0, t1, c, d;
+        if (a > b || !edge_tris(r, a, b, &t0, &t1, &c, &d) || c == d) continue;
+        double nrm[3], w[3];
+        tri_normal(r->xyz, r->tri + 3 * (size_t)t0, nrm);
+        sub(r->xyz + 3 * (size_t)d, r->xyz + 3 * (size_t)a, w);
+        if (dot(nrm, w) >= 0) continue; /* concave or flat: the ear lies outside */
+        double mx, mn = geom_tet_min_dihedral(r->xyz + 3 * (size_t)a, r->xyz + 3 * (size_t)b,
+                                              r->xyz + 3 * (size_t)c, r->xyz + 3 * (size_t)d, &mx);
+        /* a flat ear (the fold at a-b near 180 degrees, every smooth patch has them) is one the
+         * mesher fills with interior points instead: only a folded one below the goal is cut */
+        if (mn >= goal || mx > 180 - goal) continue;
+        if (do_flip(r, a, b, 2)) {
+          s->ears_cut++;
+          n++;
+        }
+      }
+    }
+    nt = r->nt;
+    for (int t = 0; t < nt && !r->oom; t++) {
+      if (r->tdead[t]) continue;
+      const int *f = r->tri + 3 * (size_t)t;
+      if (tri_min_angle(r, f) >= thin) continue;
+      int v3[3] = {f[0], f[1], f[2]}, ord[3] = {0, 1, 2};
+      double len[3];
+      for (int e = 0; e < 3; e++)
+        len[e] = dist2(r->xyz + 3 * (size_t)v3[e], r->xyz + 3 * (size_t)v3[(e + 1) % 3]);
+      for (int i = 0; i < 3; i++) /* edges by length, longest first */
+        for (int j = i + 1; j < 3; j++)
+          if (len[ord[j]] > len[ord[i]]) {
+            int x = ord[i];
+            ord[i] = ord[j];
+            ord[j] = x;
+          }
+      int done = 0;
+      for (int i = 0; i < 3 && !done; i++) {
+        int e = ord[i];
+        done = do_flip(r, v3[e], v3[(e + 1) % 3], 1);
+        if (done) s->flips++;
+      }
+      int e = ord[2];
+      if (!done && (do_collapse(r, v3[e], v3[(e + 1) % 3], 1) || do_collapse(r, v3[(e + 1) % 3], v3[e], 1))) {
+        done = 1;
+        s->collapses++;
+      }
+      if (done) n++;
+    }
+    total += n;
+    grid_rebuild(r);
+    if (!n) break;
+  }
+  r->tol = tol;
+  r->clean = 0;
+  s->cleanups = total;
+  return total;
 }
 
 /* ---- driver ---- */
@@ -994,7 +1208,7 @@ int remesh_surface(const struct surface *ref, const struct remesh_opts *o, struc
     for (int i = 0; i < ne; i++)
       if (!r.vdead[e[i].a] && !r.vdead[e[i].b] &&
           dist2(r.xyz + 3 * (size_t)e[i].a, r.xyz + 3 * (size_t)e[i].b) < lo2)
-        s.collapses += do_collapse(&r, e[i].a, e[i].b);
+        s.collapses += do_collapse(&r, e[i].a, e[i].b, 0);
     free(e);
     e = NULL;
     /* flips */
@@ -1012,6 +1226,11 @@ int remesh_surface(const struct surface *ref, const struct remesh_opts *o, struc
     }
     grid_rebuild(&r);
     if (o->progress) o->progress(o->progress_ctx, (double)(pass + 1) / o->passes);
+  }
+  if (o->thin > 0) cleanup(&r, o->thin, o->tip_goal, fmax(o->max_dist, o->clean_dist), 4, &s);
+  if (r.oom) {
+    rc = TP_ENOMEM;
+    goto fail;
   }
   /* compact */
   map = malloc((size_t)r.nv * sizeof(int));
@@ -1043,6 +1262,27 @@ int remesh_surface(const struct surface *ref, const struct remesh_opts *o, struc
   s.nt_out = nt;
   s.refused = r.refused;
   s.min_fold = remesh_min_fold_angle(out);
+  /* the distance kept, for the report: Hausdorff both ways, and the mean from the result */
+  if ((rc = sloc_hausdorff(out, ref, &s.dist_max))) goto fail;
+  double wsum = 0, dsum = 0;
+  for (int t = 0; t < nt; t++) {
+    const int *f = out->tri + 3 * (size_t)t;
+    const double *P[3] = {out->xyz + 3 * (size_t)f[0], out->xyz + 3 * (size_t)f[1], out->xyz + 3 * (size_t)f[2]};
+    double u[3], w[3], n[3], q[3], dt = 0;
+    sub(P[1], P[0], u);
+    sub(P[2], P[0], w);
+    cross(u, w, n);
+    double area = 0.5 * sqrt(dot(n, n));
+    for (int j = 0; j < 4; j++) {
+      for (int k = 0; k < 3; k++)
+        q[k] = j < 3 ? 0.5 * (P[j][k] + P[(j + 1) % 3][k]) : (P[0][k] + P[1][k] + P[2][k]) / 3;
+      double dd = sloc_closest_within(r.loc, q, r.L, NULL, NULL);
+      dt += dd < HUGE_VAL ? dd : sloc_closest(r.loc, q, NULL, NULL);
+    }
+    dsum += area * dt / 4;
+    wsum += area;
+  }
+  s.dist_mean = wsum > 0 ? dsum / wsum : 0;
   if (st) *st = s;
   free(map);
   rm_free(&r);

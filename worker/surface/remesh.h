@@ -21,7 +21,17 @@
  *     reference, and every reference vertex near the change stays within max_dist of the result.
  * So the output is a closed oriented 2-manifold free of self-intersection whenever the input is,
  * with the same topology, within max_dist (Hausdorff, as sloc_hausdorff samples it), and its
- * smallest adjacent-face angle (remesh_min_fold_angle) is at least min(min_fold, the input's). */
+ * smallest adjacent-face angle (remesh_min_fold_angle) is at least min(min_fold, the input's).
+ *
+ * After the passes, a cleanup for the tetrahedra that will rest on the surface: a mesher that keeps
+ * the surface cannot move its vertices, so a tetrahedron whose four vertices the surface fixes
+ * (the tip of a vertex of valence 3, whose three faces only it can hold; the "ear" on a convex edge,
+ * holding the edge's two faces) has the angles the surface gives it. Tips whose tetrahedron has a
+ * dihedral angle outside [tip_goal, 180 - tip_goal] are removed (three faces become one) or
+ * flipped to valence 4, ears of folded edges below tip_goal are cut (the edge flipped), thin
+ * triangles flipped or collapsed, each operation under the same checks (its orientation test
+ * relaxed to the replaced patch's normal, for flips across a crease), within max(max_dist,
+ * clean_dist). remesh_stats reports what it did and the distance kept (Hausdorff and mean). */
 #ifndef REMESH_H
 #define REMESH_H
 
@@ -35,6 +45,13 @@ struct remesh_opts {
   int passes;      /* split/collapse/flip/smooth passes (default 5) */
   double min_fold; /* degrees: smallest adjacent-face angle an operation may make (default 30;
                       <= 0 turns the check off) */
+  double thin;     /* degrees: after the passes, triangles with an angle below this are flipped
+                      or collapsed (default 25; <= 0: no cleanup at all) */
+  double tip_goal; /* degrees: after the passes, tips (vertices of valence 3, whose tetrahedron
+                      the surface fixes) with a dihedral angle outside [tip_goal, 180 - tip_goal]
+                      are removed or flipped to valence 4 (default 20) */
+  double clean_dist; /* mm: the distance bound of that cleanup, when above max_dist (default 0:
+                        max_dist) */
   void (*progress)(void *ctx, double fraction); /* optional: after each pass, passes done / passes */
   void *progress_ctx; /* borrowed, passed to progress */
 };
@@ -45,9 +62,18 @@ struct remesh_stats {
   long refused;              /* operations refused by a local check */
   double min_angle;          /* smallest triangle angle of the result, degrees */
   double min_fold_in, min_fold; /* remesh_min_fold_angle of the input and of the result */
+  long tips_removed;         /* valence-3 vertices removed by the cleanup */
+  long ears_cut;             /* convex edges flipped by the cleanup (their tetrahedron cut off) */
+  long cleanups;             /* cleanup operations applied (tips, ears, flips and collapses) */
+  double dist_max;           /* symmetric Hausdorff distance result <-> input, mm (sampled as
+                                sloc_hausdorff samples) */
+  double dist_mean;          /* mean distance from the result to the input, mm: area-weighted
+                                over the result's triangles, each at its centroid and edge
+                                midpoints (its vertices lie on the input) */
 };
 
-/* Defaults: edge 0 (the caller must set it), max_dist 0 (must be set), passes 5, min_fold 30. */
+/* Defaults: edge 0 (the caller must set it), max_dist 0 (must be set), passes 5, min_fold 30,
+ * thin 25, tip_goal 20, clean_dist 0. */
 void remesh_opts_default(struct remesh_opts *o);
 
 /* Remeshes ref (a valid closed surface, e.g. marching tetrahedra's) into *out (caller frees with

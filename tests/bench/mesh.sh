@@ -15,7 +15,8 @@
 #  3. Masks end to end: `tetrapacs-worker mesh MASK --profile P` (everything from the mask to the
 #     VTU) against `tetgen -pq1.414/18` on the marching-tetrahedra surface of the same cleaned mask
 #     (written by `mesh --edge-mm 0 --surface-out`, untimed), wall times and their ratio.
-#     BENCH_MASKS adds rows: "name:/path/mask.nii.gz:label:profile" (e.g. a ct-bone mask).
+#     BENCH_MASKS adds rows: "name:/path/mask.nii.gz:label:profile" (e.g. a ct-bone mask);
+#     BENCH_MASKS_ONLY=1 runs those rows alone (without TotalSegmentator's liver and spleen).
 # Environment: TP_BUILD (build dir), TP_SHARED, BENCH_QUICK=1 (skip the full-size surfaces and use
 # 200k points / a 60^3 grid), BENCH_TIMEOUT (seconds per run, default 900), BENCH_PART=kernel (the
 # Delaunay kernel table only) or masks (the masks end to end only).
@@ -169,9 +170,9 @@ echo "same cleaned mask (mesh --edge-mm 0 --surface-out, constrained Delaunay on
 printf '%-8s %-9s | %7s %8s %13s %-8s | %-4s %7s %8s %13s | %7s\n' mask profile wall tets dihedral degraded \
   tg wall tets dihedral wall/tg
 # name:mask:label:profile
-for spec in "liver:ct-abdomen/reference/totalsegmentator.nii.gz:5:ct-organ" \
-            "spleen:ct-abdomen/reference/totalsegmentator.nii.gz:1:ct-organ" \
-            ${BENCH_MASKS:-}; do
+DEFAULT_MASKS="liver:ct-abdomen/reference/totalsegmentator.nii.gz:5:ct-organ spleen:ct-abdomen/reference/totalsegmentator.nii.gz:1:ct-organ"
+[ -n "${BENCH_MASKS_ONLY:-}" ] && DEFAULT_MASKS=
+for spec in $DEFAULT_MASKS ${BENCH_MASKS:-}; do
   IFS=: read -r name mask label prof <<< "$spec"
   case "$mask" in /*) ;; *) mask=$TP_SHARED/$mask ;; esac
   [ -f "$mask" ] || continue

@@ -8,15 +8,16 @@
 # overload (3600, where FIFO's peak hit rate is < 0.80) where the orders differ as they must: the
 # on-demand-first policies (priority, peak-aware) start a missed request's job at once, so their
 # median peak miss latency is a fraction of FIFO's; peak-aware (the newest first among equal
-# slack) keeps more results ready than FIFO and priority, with a lower p95 than priority's, and
-# releases the reservation (the arriving prefetch work needs the slots); every study has its
+# slack, a study's urgency and requested time its deadline) keeps more results ready than FIFO and
+# priority, and more than itself without the tags (--no-tags), with a lower p95 than priority's,
+# and the arriving prefetch holds the reservation at its floor of one slot; every study has its
 # result within 13 h (aging at 12 h); no job lost or left unfinished by any policy; the same seed
 # gives the same figures; the replay's PNG plot is a real PNG of the model against the calls.
 set -eu
 . "$(dirname "$0")/../lib.sh"
 trap tp_cleanup EXIT
 R="$TP_ROOT/tests/load/replay"
-sim() { "$R" --simulate --json --seed "$1" --policy "$2" --studies "$3" --slots 4 --service ct-bone=63,mr-brain=70; }
+sim() { "$R" --simulate --json --seed "$1" --policy "$2" --studies "$3" --slots 4 --service ct-bone=63,mr-brain=70 "${@:4}"; }
 
 for p in fifo priority peak-aware; do
   sim 7 $p 1200 > "$TP_TMP/light.$p.json"
@@ -24,6 +25,7 @@ for p in fifo priority peak-aware; do
 done
 sim 7 peak-aware 2000 > "$TP_TMP/moderate.json"
 sim 7 peak-aware 3600 > "$TP_TMP/heavy.again.json"
+sim 7 peak-aware 3600 --no-tags > "$TP_TMP/heavy.notags.json"
 tp_check "the same seed gives the same figures" cmp -s "$TP_TMP/heavy.peak-aware.json" "$TP_TMP/heavy.again.json"
 "$R" --simulate --seed 7 --policy peak-aware --studies 1200 --plot "$TP_TMP/plot.png" > "$TP_TMP/summary.txt"
 tp_check "the summary names the hit rates" grep -q "hit rate" "$TP_TMP/summary.txt"
@@ -58,7 +60,12 @@ check(M["peak_hit_rate"] >= 0.95 and M["reserved_peak"] >= 0.5 and M["p95_peak_s
 check(H["peak-aware"]["peak_hit_rate"] > H["fifo"]["peak_hit_rate"] and H["peak-aware"]["peak_hit_rate"] > H["priority"]["peak_hit_rate"],
       "overload: peak-aware's peak hit rate %.3f > FIFO's %.3f and priority's %.3f"
       % (H["peak-aware"]["peak_hit_rate"], H["fifo"]["peak_hit_rate"], H["priority"]["peak_hit_rate"]))
-check(H["peak-aware"]["reserved_peak"] < 0.5, "overload: peak-aware releases the reservation (%.2f slots)" % H["peak-aware"]["reserved_peak"])
+check(0.9 <= H["peak-aware"]["reserved_peak"] <= 1.5,
+      "overload: the arriving prefetch holds the reservation at about its floor of one slot (%.2f slots)" % H["peak-aware"]["reserved_peak"])
+N = json.load(open("%s/heavy.notags.json" % d))
+check(H["peak-aware"]["peak_hit_rate"] > N["peak_hit_rate"] + 0.1 and H["peak-aware"]["peak_by_class"]["emergency"]["hit_rate"] > 0.9,
+      "overload: the studies' urgency and requested time raise peak-aware's peak hit rate (%.3f, without them %.3f; emergency %.3f)"
+      % (H["peak-aware"]["peak_hit_rate"], N["peak_hit_rate"], H["peak-aware"]["peak_by_class"]["emergency"]["hit_rate"]))
 check(H["peak-aware"]["p95_peak_s"] < H["priority"]["p95_peak_s"],
       "overload: peak-aware's p95 peak miss latency %.0f s < priority's %.0f s" % (H["peak-aware"]["p95_peak_s"], H["priority"]["p95_peak_s"]))
 check(H["peak-aware"]["hit_rate"] > H["priority"]["hit_rate"],

@@ -4,7 +4,8 @@
 # (BrainWeb-style T1, 3 % noise, no INU), through the real DICOM loader and the real commands:
 # LBF "whole" (mean of the GM and WM AOM, eq. 26) must stay at or above the issue's bar 0.95
 # (measured 0.961 when this test was written) and above K-means on the same input; the mask
-# must be in the series' own grid and geometry (compared with `volume`'s NIfTI by nibabel).
+# must be in the series' own grid and geometry (compared with `volume`'s NIfTI by nibabel); the
+# report carries the MRF start's figures.
 . "$(dirname "$0")/../lib.sh"
 W=$TP_BIN/tetrapacs-worker
 G=$TP_SHARED/phantom/group1_n3_rf0/dicom
@@ -31,5 +32,11 @@ d = np.asarray(m.dataobj)
 assert d.dtype == np.uint8 and set(np.unique(d)) == {0, 1, 2, 3}, np.unique(d)
 r = json.load(open(sys.argv[3]))
 assert r["ok"] and r["lbf"]["converged"], r["lbf"]
-print("grid", m.shape, "iterations", r["lbf"]["iterations"])
+# the LBF's start, the Potts-MRF: its run figures in the report (EM iterations, 2 sweeps each,
+# one s.d. per class, a bias field of mean 1 on its block grid)
+f = r["mrf"]
+assert f["iterations"] >= 1 and f["sweeps"] == 2 * f["iterations"] and len(f["sd"]) == 3, f
+assert f["bias_fwhm_mm"] > 0 and all(n >= 1 for n in f["bias_grid"]) and f["bias_min"] <= 1 <= f["bias_max"], f
+print("grid", m.shape, "iterations", r["lbf"]["iterations"], "mrf start", f["iterations"], "iterations, converged",
+      f["converged"])
 PY

@@ -223,6 +223,8 @@ if outside:
     assert "quality bar [18, 160]" in r["degraded_reason"], r["degraded_reason"]
     assert any(e["event"] == "warning" and e["stage"] == "check" for e in ev)
 assert m["clean"]["ran"] is True and m["clean"]["components_after"] == 1 and m["regions"] == 1, m["clean"]
+o = r["segment"]["organ"]  # the adaptive growing is kept only from a region with no leak cut
+assert isinstance(o["adapted"], bool) and (not o["adapted"] or o["leak_drop"] == 0), o
 print("CT mesh: dihedral %.2f..%.2f degraded %s; genus %d -> %d" % (m["min_dihedral"], m["max_dihedral"], r["degraded"],
       m["clean"]["genus_before"], m["clean"]["genus_after"]))
 PY

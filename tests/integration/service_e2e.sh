@@ -2,7 +2,10 @@
 # needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 # service_e2e: a study pushed by a PACS becomes a mask and a mesh that an HTTP client downloads.
 # A real tetrapacsd on loopback (--stable-age-s 2 --workers 2 --auto-profile CT=ct-bone) receives
-# the shared CT from storescu -xv; the stable series queues its ct-bone job by itself. The same URL
+# from storescu -xv a 200 x 192 block of the shared CT's 20 slices (api_helpers/small_ct.sh:
+# exact voxels and geometry; the spleen whole, ribs, the spine's edge and air beside the body; its
+# ct-bone mesh ~14 s of CPU where the whole CT's takes ~50); the stable series queues its ct-bone
+# job by itself. The same URL
 # answers 202 (with the job's Location) and later 200 with the mask; the mask equals, voxel for
 # voxel and in its affine, what `tetrapacs-worker segment` gives offline on the same files, and
 # nibabel loads it; VTK's reader and meshio load the mesh and meshinfo finds it valid. Conditional
@@ -14,13 +17,15 @@
 # runs gives it shutdown_grace_s, then queues it again without counting the attempt.
 set -euo pipefail
 . "$(dirname "$0")/../lib.sh"
+. "$(dirname "$0")/api_helpers/small_ct.sh"
 SVC="$TP_PY $TP_ROOT/tests/integration/service_helpers/svc.py"
 W=$TP_BIN/tetrapacs-worker
-CT=$TP_SHARED/ct-abdomen/dicom
+CT=$TP_TMP/ct
+tp_small_ct "$CT" 266 214 200 192 001 020 > /dev/null
 DATA=$TP_TMP/data
 tp_start_server "$DATA" --stable-age-s 2 --workers 2 --auto-profile CT=ct-bone --job-retry-s 1 --shutdown-grace-s 3
 B=http://127.0.0.1:$TP_HTTP_PORT
-tp_check "storescu -xv pushes the CT" storescu -xv -aec TETRAPACS 127.0.0.1 "$TP_DICOM_PORT" "$CT"/*.dcm
+tp_check "storescu -xv pushes the CT block" storescu -xv -aec TETRAPACS 127.0.0.1 "$TP_DICOM_PORT" "$CT"/*.dcm
 S=$(tp_sql "$DATA" "SELECT series_uid FROM series")
 tp_log "series $S"
 
@@ -36,10 +41,11 @@ JOB=${loc##*/}
 [ "$($SVC field "$TP_TMP/202.json" job.class 2>/dev/null || $SVC field "$TP_TMP/202.json" class)" = on-demand ] ||
   tp_fail "the auto job a client now waits for is not raised to on-demand"
 
-# a seeded ct-organ job (the spleen, label 1 of the reference) and one seeded in the air
+# a seeded ct-organ job (the spleen, label 1 of the reference) and one seeded in the air (10 mm
+# inside the block's top right corner: beside the patient's left flank)
 seed=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seed.py" "$TP_SHARED/ct-abdomen/reference/totalsegmentator.nii.gz" 1)
 corner=$(tp_dcm_tag "$(ls "$CT"/*.dcm | head -n1)" 0020,0032)
-air=$(echo "$corner" | awk -F'\\' '{printf "%.2f, %.2f, %.2f", $1 + 10, $2 + 10, $3}')
+air=$(echo "$corner" | awk -F'\\' '{printf "%.2f, %.2f, %.2f", $1 + 199 * 0.9765625 - 10, $2 + 10, $3}')
 post() { curl -sS -o "$TP_TMP/post.json" -D "$TP_TMP/post.h" -w '%{http_code}' -X POST -H 'Content-Type: application/json' \
   -d "$1" "$B/api/v1/series/$S/jobs"; }
 code=$(post "{\"profile\": \"ct-organ\", \"params\": {\"seed_mm\": [${seed}], \"mesh\": {\"edge_mm\": 0}}}")

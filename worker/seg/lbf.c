@@ -29,7 +29,7 @@
  * lambda = 0.002 keeps the data speed lambda delta e of order 1-5 per unit time, i.e. a front
  * moves about a voxel in a few to ten steps: a gradient flow, not a one-step threshold (0.006
  * converged no faster and lost 0.01 AOM on the 9 % noise phantom). nu keeps Li's ratio
- * nu / lambda = 0.001 * 255^2. Convergence: Dice >= 1 - 1e-3 over 10 iterations. */
+ * nu / lambda = 0.001 * 255^2. Convergence: Dice >= 1 - 2e-3 over 10 iterations. */
 /* -O3 for this file only (its loops are the engine's whole time, and -O3 runs them measurably
  * faster: docs/benchmarks.md): the same IEEE arithmetic in the same order (no fast-math,
  * -ffp-contract=off), so the masks are bit-identical to -O2's. */
@@ -80,7 +80,7 @@ void lbf_params_default(struct lbf_params *p)
   p->tau0 = 0; /* 0: the bound */
   p->max_iter = 300;
   p->conv_window = 10;
-  p->conv_tol = 1e-3;
+  p->conv_tol = 2e-3;
   p->band = 3.0;
   p->fit_prior = 0.005;
   p->coarse_fit = 1;

@@ -125,8 +125,8 @@ struct lbf_stats {
 
 /* Li's defaults adapted to 3-D (see lbf.c for the reasoning): sigma 3 mm, lambda 1/1 scaled by
  * 0.002, nu 0.001 * 255^2 * 0.002, mu 1, eps 1.5, tau0 0 = the bound (tau0 = bound/3 for the
- * variable step), band 3, fits on the coarse grid, fit_shrink 0 (eq. 23 exactly), conv_tol 1e-3
- * (Dice 0.999) over conv_window 10, max_iter 300, nu_noise 0 (the fixed nu; mr-brain sets
+ * variable step), band 3, fits on the coarse grid, fit_shrink 0 (eq. 23 exactly), conv_tol 2e-3
+ * (Dice 0.998) over conv_window 10, max_iter 300, nu_noise 0 (the fixed nu; mr-brain sets
  * LBF_NU_NOISE). */
 void lbf_params_default(struct lbf_params *p);
 

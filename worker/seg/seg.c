@@ -735,6 +735,7 @@ fail:
 
 #define CT_BONE_LO -200.0
 #define CT_BONE_HI 1200.0
+#define CT_BONE_CONV_TOL 5e-3 /* the LBF's convergence tolerance here (see its use) */
 
 static int profile_ct_bone(const struct volume *img, const struct seg_opts *o, struct mask *out,
                            struct seg_report *rep, char *err, size_t errlen)
@@ -788,6 +789,13 @@ static int profile_ct_bone(const struct volume *img, const struct seg_opts *o, s
     p.variable_step = m == SEG_M_LBF;
     p.lo = CT_BONE_LO;
     p.hi = CT_BONE_HI;
+    /* converged at Dice 0.995 over the window, unless --conv-tol gave one: the thin cortex keeps
+     * ~100 rim voxels an iteration flickering (0.5 % of the bone over 10 iterations at 48
+     * iterations, 0.2 % only at 94: docs/algorithms.md), and 94 iterations would take the
+     * 512x512x300 CT past its 60 s bar */
+    struct lbf_params d;
+    lbf_params_default(&d);
+    if (p.conv_tol == d.conv_tol) p.conv_tol = CT_BONE_CONV_TOL;
     p.img_scratch = 1; /* the crop is this profile's own copy */
     rc = lbf_segment(&crop, &cband, &cb0, &p, &res, &rep->lbf, err, errlen);
     if (rc) goto fail;

@@ -5,9 +5,10 @@
 #   with openssl in the test's directory; curl --cacert gets /health; without the CA curl refuses
 #   the certificate (so the check is real); plain HTTP to the HTTPS port gets no HTTP answer; TLS
 #   1.2 and 1.3 are accepted and TLS 1.1 refused (openssl s_client offering only 1.1 at
-#   SECLEVEL=0, which the same client completes with 1.2: the refusal is the server's); the CT
-#   pushed with storescu, a ct-organ job (spleen seed, mesh edge_mm 0) posted over HTTPS, and its
-#   mask and mesh downloaded over HTTPS equal DATA/results' files byte for byte, a Range too (MHD
+#   SECLEVEL=0, which the same client completes with 1.2: the refusal is the server's); a block
+#   of the shared CT (api_helpers/small_ct.sh: slices 006-015, 200 x 192 about the spleen; the
+#   job ~8 s of CPU where the whole CT's takes ~15) pushed with storescu, a ct-organ job (spleen
+#   seed, mesh edge_mm 0) posted over HTTPS, and its mask and mesh downloaded over HTTPS equal DATA/results' files byte for byte, a Range too (MHD
 #   reads the descriptor itself under TLS: no sendfile). Start-up with a missing key file, a
 #   missing certificate, a file that is not PEM, a key file without a key, and another
 #   certificate's key fails, each naming the file and the cause.
@@ -15,9 +16,10 @@
 #   answers both (dual stack).
 set -euo pipefail
 . "$(dirname "$0")/../lib.sh"
+. "$(dirname "$0")/api_helpers/small_ct.sh"
 
-CT=$TP_SHARED/ct-abdomen/dicom
-UID_CT=$(tp_dcm_tag "$CT/001.dcm" 0020,000e)
+CT=$TP_TMP/ct
+UID_CT=$(tp_small_ct "$CT" 266 214 200 192 006 015)
 PKI=$TP_TMP/pki
 mkdir -p "$PKI"
 
@@ -78,7 +80,7 @@ grep -q 'Cipher is (NONE)' "$TP_TMP/s_client.out" ||
 tp_log "ok: TLS 1.1 refused by the server (curl exit $rc; s_client: $(grep -o 'error:[^:]*:[^:]*:[^:]*:[^:]*' "$TP_TMP/s_client.out" | head -n1))"
 
 # ---- a file over HTTPS ----
-tp_check "storescu -xv pushes the CT" storescu -xv -aec TETRAPACS 127.0.0.1 "$TP_DICOM_PORT" "$CT"/*.dcm > /dev/null 2>&1
+tp_check "storescu -xv pushes the CT block" storescu -xv -aec TETRAPACS 127.0.0.1 "$TP_DICOM_PORT" "$CT"/*.dcm > /dev/null 2>&1
 stable() { [ "$(tp_sql "$DATA" "SELECT state FROM series WHERE series_uid = '$UID_CT'")" = stable ]; }
 tp_check "the series turns stable" tp_wait_for 20 stable
 S=/api/v1/series/$UID_CT
@@ -87,7 +89,7 @@ code=$("${C[@]}" -o "$TP_TMP/post" -w '%{http_code}' -X POST -H 'Content-Type: a
 [ "$code" = 202 ] || tp_fail "POST the job over HTTPS: $code $(cat "$TP_TMP/post")"
 JOB=$("$TP_PY" -c 'import json,sys; print(json.load(open(sys.argv[1]))["id"])' "$TP_TMP/post")
 state() { "${C[@]}" "$B/api/v1/jobs/$JOB" | "$TP_PY" -c 'import json,sys; print(json.load(sys.stdin)["state"])'; }
-for _ in $(seq 400); do st=$(state); [ "$st" = done ] || [ "$st" = failed ] && break; sleep 0.5; done
+for _ in $(seq 1000); do st=$(state); [ "$st" = done ] || [ "$st" = failed ] && break; sleep 0.2; done
 [ "$st" = done ] || tp_fail "the job over HTTPS ended $st: $("${C[@]}" "$B/api/v1/jobs/$JOB")"
 for kind in mask mesh; do
   code=$("${C[@]}" -o "$TP_TMP/$kind" -w '%{http_code}' "$B$S/$kind?profile=ct-organ")
@@ -95,10 +97,11 @@ for kind in mask mesh; do
   F=$(ls "$DATA/results/$UID_CT/ct-organ/"$kind.* | head -n1)
   cmp "$TP_TMP/$kind" "$F" || tp_fail "the $kind served over HTTPS differs from $F"
   SIZE=$(stat -c %s "$F")
-  code=$("${C[@]}" -o "$TP_TMP/$kind.part" -w '%{http_code}' -H 'Range: bytes=1000-4999' "$B$S/$kind?profile=ct-organ")
+  [ "$SIZE" -gt 3000 ] || tp_fail "the $kind ($SIZE bytes) is too small for the range 1000-2999"
+  code=$("${C[@]}" -o "$TP_TMP/$kind.part" -w '%{http_code}' -H 'Range: bytes=1000-2999' "$B$S/$kind?profile=ct-organ")
   [ "$code" = 206 ] || tp_fail "Range over HTTPS: $code"
-  cmp "$TP_TMP/$kind.part" <(tail -c +1001 "$F" | head -c 4000) || tp_fail "the $kind's range over HTTPS has other bytes"
-  tp_log "ok: $kind over HTTPS ($SIZE bytes, and bytes 1000-4999) equal to $F"
+  cmp "$TP_TMP/$kind.part" <(tail -c +1001 "$F" | head -c 2000) || tp_fail "the $kind's range over HTTPS has other bytes"
+  tp_log "ok: $kind over HTTPS ($SIZE bytes, and bytes 1000-2999) equal to $F"
 done
 tp_stop_server
 

@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
 # sched_live: the scheduler wired into a real tetrapacsd on loopback. The server runs on a virtual
-# clock (Monday 2026-12-21 07:55 Europe/Berlin, 60x) with the default prior: GET /api/v1/schedule
+# clock (Monday 2026-12-21 07:50 Europe/Berlin, 120x: the model, and with it the view's bin, is
+# updated every 15 virtual minutes, 7.5 s real) with the default prior: GET /api/v1/schedule
 # answers the view proto/openapi.yaml's Schedule schema describes (jsonschema), with today's date
 # and day type, 96 bins, peak bins 8-17 h local, the current bin 07:45, nothing reserved off-peak
-# and 08:00 local as the next peak; five minutes later on the virtual clock (5 s real) it is in
-# the peak, with nothing reserved while no fetch has missed. Then the shared CT is pushed,
+# and 08:00 local as the next peak; a quarter of an hour later on the virtual clock (7.5 s real)
+# it is in the peak, with nothing reserved while no fetch has missed. Then the shared CT is pushed,
 # its mask fetched twice (202: not ready) by one requester: the next model update has read both
 # rows, counted one call (the 10-minute dedupe) in the current bin, od_share rose from 0 with the
 # misses, and a slot is now reserved for on-demand work in the peak.
@@ -16,7 +17,7 @@ CT=$TP_SHARED/ct-abdomen/dicom
 UID_CT=$(tp_dcm_tag "$CT/001.dcm" 0020,000e)
 DATA=$TP_TMP/data
 tp_start_server "$DATA" --stable-age-s 2 --workers 1 --shutdown-grace-s 0 --timezone Europe/Berlin \
-  --clock-start 2026-12-21T07:55:00+01:00 --clock-speed 60 --policy peak-aware
+  --clock-start 2026-12-21T07:50:00+01:00 --clock-speed 120 --policy peak-aware
 B=http://127.0.0.1:$TP_HTTP_PORT
 
 view() { curl -sS -o "$TP_TMP/view.json" -w '%{http_code}' "$B/api/v1/schedule"; }
@@ -58,7 +59,7 @@ v = json.load(open(sys.argv[2]))
 jsonschema.Draft4Validator(schema).validate(v)
 print("ok: GET /api/v1/schedule is a Schedule of proto/openapi.yaml")
 PY
-tp_check "the virtual clock at 60x" [ "$(field 'o["clock"]["virtual"] and o["clock"]["speed"] == 60')" = True ]
+tp_check "the virtual clock at 120x" [ "$(field 'o["clock"]["virtual"] and o["clock"]["speed"] == 120')" = True ]
 tp_check "today is Monday 2026-12-21, a weekday" [ "$(field 'o["date"] + " " + o["day_type"]')" = "2026-12-21 weekday" ]
 tp_check "peak bins 8-17 h local, none before or after" \
   [ "$(field 'all(o["peak"][32:68]) and not any(o["peak"][:32]) and not any(o["peak"][68:])')" = True ]

@@ -28,13 +28,17 @@
  *     the largest r where that happened, or at r_min when it never did (small bumps and the
  *     organ's own thin tips only erode V gradually; a sudden large loss is a separate structure).
  *  3. Refinement: the two-phase LBF level set (lbf.h, eqs. 17-23) in a band of band_mm on either
- *     side of the opened region's surface (the fits see both sides), on the soft-tissue window
- *     [win_lo, win_hi] HU; by default (grow_out = 0) the refined region is clipped to the opened
- *     one, i.e. the LBF may only take voxels away. Outward it follows what region growing had
+ *     side of the organ's outline (the opened region with the holes of its k slices filled; the
+ *     fits see both sides), on the soft-tissue window [win_lo, win_hi] HU; the holes themselves
+ *     (an organ's vessels: the liver's portal and hepatic veins cross every slice) are outside
+ *     the domain and keep stage 2's labels, so the LBF refines the organ's outer surface and not
+ *     the parenchyma's rim around each vessel, which the reference counts as organ. By default
+ *     (grow_out = 0) the refined region is clipped to the opened one, i.e. the LBF may only take
+ *     voxels away. Outward it follows what region growing had
  *     rightly refused: the fat partial-volume rim (a voxel half fat, half organ sits nearer the
  *     organ's local mean than the fat's on this window) and same-density neighbours; measured on
- *     the shared CT against TotalSegmentator: spleen 0.9221 opened, 0.8994 with the +-5 mm band
- *     free both ways, 0.9243 clipped; liver 0.9479, 0.9252, 0.9507. Then the part connected to
+ *     the shared CT against TotalSegmentator (deepest points): spleen 0.9221 opened, 0.8994 with
+ *     the +-5 mm band free both ways, 0.9245 clipped; liver 0.9479, 0.9252, 0.9508. Then the part connected to
  *     the anchor, with its cavities filled.
  * All distances are Euclidean millimetres through the voxel spacing (anisotropic CT respected);
  * the grid's border is not taken as outside (an organ cut by the field of view is not eroded

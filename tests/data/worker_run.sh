@@ -144,9 +144,11 @@ print("report ok: tets", m["tets"], "min dihedral", round(q["min_dihedral"], 2),
 PY
 
 tp_log "a degraded mesh is never silent (the quality stage stopped by mesh.max_steiner); mesh.clean's thresholds reach the cleaning"
+# 100: this mask's boundary recovery needs more than 80 Steiner points and its quality stage more than
+# 110, so the cap stops the quality stage only (a cap below recovery's need is TP_ERECOVER, no mesh)
 OUTD=$TP_TMP/results/ge/degraded
 spec 44 "$GE" "$GE_UID" generic "$OUTD" mask,mesh \
-  '{"mesh":{"max_steiner":60,"clean":{"min_component_mm3":50,"fill_cavities":false}}}' > "$TP_TMP/gd.json"
+  '{"mesh":{"max_steiner":100,"clean":{"min_component_mm3":50,"fill_cavities":false}}}' > "$TP_TMP/gd.json"
 "$W" run "$TP_TMP/gd.json" > "$TP_TMP/gd.out" 2> "$TP_TMP/gd.err" || { cat "$TP_TMP/gd.err"; tp_fail "degraded run failed"; }
 check_events "$TP_TMP/gd.out" "$OUTD" || tp_fail "degraded run: events"
 "$PY" - "$TP_TMP/gd.out" "$OUTD/report.json" <<'PY' || tp_fail "degraded: not said"
@@ -158,8 +160,8 @@ assert w and w[0]["stage"] == "tetrahedra" and "quality stage failed" in w[0]["m
 assert all(x["stage"] == "check" and "quality bar" in x["message"] for x in w[1:]) and len(w) <= 2, w
 assert ev[-1]["event"] == "result" and ev[-1]["degraded"] is True, ev[-1]
 r = json.load(open(sys.argv[2]))
-assert r["degraded"] is True and "Steiner point cap 60" in r["degraded_reason"], r.get("degraded_reason")
-assert r["mesh"]["degraded"] is True and r["params_used"]["mesh"]["max_steiner"] == 60
+assert r["degraded"] is True and "Steiner point cap 100" in r["degraded_reason"], r.get("degraded_reason")
+assert r["mesh"]["degraded"] is True and r["params_used"]["mesh"]["max_steiner"] == 100
 # the given thresholds over generic's (min 10 mm^3, cavities filled, no closing or opening), as run
 assert r["params_used"]["mesh"]["clean"] == {"enabled": True, "min_component_mm3": 50, "fill_cavities": False,
                                              "close_mm": 0, "open_mm": 0, "max_piece_mm3": 0}, r["params_used"]["mesh"]
@@ -171,10 +173,10 @@ print("degraded said:", w[0]["message"], "; clean: components", c["components_be
 PY
 grep -q "degraded" "$TP_TMP/gd.err" || tp_fail "degraded: no line on stderr"
 rc=0
-"$W" mesh "$OUTD/mask.nii.gz" -o "$TP_TMP/gd_off.vtu" --max-steiner 60 --min-component-mm3 50 --no-fill \
+"$W" mesh "$OUTD/mask.nii.gz" -o "$TP_TMP/gd_off.vtu" --max-steiner 100 --min-component-mm3 50 --no-fill \
   > "$TP_TMP/gd_mesh.json" 2> "$TP_TMP/gd_mesh.err" || rc=$?
 [ "$rc" -eq 106 ] || tp_fail "offline degraded mesh: exit $rc, expected 106 (TP_EDEGRADED) without --allow-degraded"
-"$W" mesh "$OUTD/mask.nii.gz" -o "$TP_TMP/gd_off.vtu" --max-steiner 60 --min-component-mm3 50 --no-fill --allow-degraded \
+"$W" mesh "$OUTD/mask.nii.gz" -o "$TP_TMP/gd_off.vtu" --max-steiner 100 --min-component-mm3 50 --no-fill --allow-degraded \
   > "$TP_TMP/gd_mesh.json" \
   2> "$TP_TMP/gd_mesh.err" || tp_fail "offline degraded mesh with --allow-degraded"
 cmp "$OUTD/mesh.vtu" "$TP_TMP/gd_off.vtu" || tp_fail "degraded: run's mesh differs from mesh's"

@@ -2,7 +2,7 @@
  * K-means (the point of its prior); under a multiplicative bias field it beats K-means too, and
  * by its field (the same model without the field does worse); the result is the same twice and
  * with another thread count; a domain is honoured; bad parameters and an empty domain are
- * refused. */
+ * refused; the peak memory is the model's arrays (posteriors, field) and one label byte a voxel. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -10,6 +10,9 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <cmocka.h>
 
@@ -137,12 +140,61 @@ static void mrf_is_deterministic(void **st)
   vol_free(&v);
 }
 
+static long maxrss_kb(void)
+{
+  struct rusage ru;
+  getrusage(RUSAGE_SELF, &ru);
+  return ru.ru_maxrss;
+}
+
+/* mr-brain's peak memory is this stage's (issue 4's bar: 8x the float input): in a child process,
+ * the rise of the peak RSS over an image and a domain already in memory must stay within the
+ * posteriors (k floats a voxel), the field (one float) and one label byte, i.e. no second
+ * byte-per-voxel copy of the domain, the K-means start or the output beside them */
+static void mrf_peak_memory(void **st)
+{
+  (void)st;
+  pid_t pid = fork();
+  assert_true(pid >= 0);
+  if (pid == 0) {
+    int dim[4] = {160, 160, 160, 1};
+    struct volume v;
+    struct mask dom, m;
+    if (vol_alloc(&v, dim) || mask_alloc(&dom, dim)) _exit(2);
+    size_t N = vol_nvox3(dim);
+    uint64_t rs = 5;
+    for (size_t i = 0; i < N; i++) {
+      int x = (int)(i % 160);
+      v.data[i] = (float)((x < 50 ? 50 : x < 100 ? 120 : 180) + 20 * tp_test_nrand(&rs));
+      dom.data[i] = x > 2 && x < 157;
+    }
+    struct mrf_params p;
+    mrf_params_default(&p);
+    p.max_iter = 3;
+    struct mrf_result r;
+    long before = maxrss_kb();
+    if (mrf_segment(&v, &dom, &p, &m, &r, NULL, 0)) _exit(3);
+    long rise = maxrss_kb() - before;
+    /* the model: k + 1 floats and a label byte a voxel, two floats a block of the field's grid */
+    double blocks = (double)r.bias_grid[0] * r.bias_grid[1] * r.bias_grid[2];
+    double model = (4.0 * p.k + 4 + 1) * (double)N + 8 * blocks, slack = 0.5 * (double)N;
+    fprintf(stderr, "mrf peak RSS rise %ld KB = %.2f bytes a voxel (the model's arrays: %.2f)\n", rise,
+            rise * 1024.0 / (double)N, model / (double)N);
+    _exit(rise * 1024.0 <= model + slack ? 0 : 1);
+  }
+  int status = 0;
+  assert_int_equal(waitpid(pid, &status, 0), pid);
+  assert_true(WIFEXITED(status));
+  assert_int_equal(WEXITSTATUS(status), 0);
+}
+
 int main(void)
 {
   const struct CMUnitTest tests[] = {
     cmocka_unit_test(mrf_beats_kmeans_under_noise),
     cmocka_unit_test(mrf_corrects_a_bias_field),
     cmocka_unit_test(mrf_is_deterministic),
+    cmocka_unit_test(mrf_peak_memory),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -76,8 +76,7 @@ struct st {
   size_t *bcnt;
   /* the bias field's block grid */
   int f[3], nb[3];
-  double *acc;          /* 2 per block: numerator, denominator sums */
-  float *cn, *cd;       /* the same as float fields, smoothed in place */
+  float *cn, *cd;       /* per block: the numerator's and denominator's sums, smoothed in place */
   int *i0[3];           /* per axis and voxel: the lower block node of the interpolation */
   float *t[3];          /* and the weight of the upper one (node i0 + 1, clamped) */
 };
@@ -153,7 +152,9 @@ static void stats_slab(void *arg, int t, int nt)
   }
 }
 
-/* 3a. the bias field's block sums over the block rows of z of thread t */
+/* 3a. the bias field's block sums over the block rows of z of thread t, straight into the
+ * float fields the low-pass smooths: each block's two sums in double, over its voxels in z, y, x
+ * order */
 static void bias_bin(void *arg, int t, int nt)
 {
   struct st *P = arg;
@@ -162,22 +163,27 @@ static void bias_bin(void *arg, int t, int nt)
   int blo = (int)((long long)nb[2] * t / nt), bhi = (int)((long long)nb[2] * (t + 1) / nt);
   double a[CLUS_MAXK], c[CLUS_MAXK];
   for (int l = 0; l < K; l++) a[l] = P->mu[l] / P->var[l], c[l] = P->mu[l] * P->mu[l] / P->var[l];
-  size_t row = (size_t)nb[0] * nb[1];
-  memset(P->acc + 2 * blo * row, 0, sizeof(double) * 2 * (size_t)(bhi - blo) * row);
-  for (int z = blo * f[2]; z < bhi * f[2] && z < n2; z++)
-    for (int y = 0; y < n1; y++)
-      for (int x = 0; x < n0; x++) {
-        size_t i = vix(P->dim, x, y, z);
-        if (!P->in[i]) continue;
-        double num = 0, den = 0;
-        for (int l = 0; l < K; l++) {
-          double q = P->q[(size_t)l * N + i];
-          num += q * a[l];
-          den += q * c[l];
-        }
-        double *acc = P->acc + 2 * vix(nb, x / f[0], y / f[1], z / f[2]);
-        acc[0] += num * P->y[i];
-        acc[1] += den;
+  for (int bz = blo; bz < bhi; bz++)
+    for (int by = 0; by < nb[1]; by++)
+      for (int bx = 0; bx < nb[0]; bx++) {
+        double sn = 0, sd = 0;
+        for (int z = bz * f[2]; z < (bz + 1) * f[2] && z < n2; z++)
+          for (int y = by * f[1]; y < (by + 1) * f[1] && y < n1; y++)
+            for (int x = bx * f[0]; x < (bx + 1) * f[0] && x < n0; x++) {
+              size_t i = vix(P->dim, x, y, z);
+              if (!P->in[i]) continue;
+              double num = 0, den = 0;
+              for (int l = 0; l < K; l++) {
+                double q = P->q[(size_t)l * N + i];
+                num += q * a[l];
+                den += q * c[l];
+              }
+              sn += num * P->y[i];
+              sd += den;
+            }
+        size_t b = vix(nb, bx, by, bz);
+        P->cn[b] = (float)sn;
+        P->cd[b] = (float)sd;
       }
 }
 
@@ -295,7 +301,7 @@ int mrf_segment(const struct volume *img, const struct mask *domain, const struc
   memset(&P, 0, sizeof P);
   memset(out, 0, sizeof *out);
   struct mask init = {0};
-  uint8_t *in = NULL;
+  uint8_t *in = NULL; /* the domain's own voxels when one is given (borrowed), else all ones */
   int rc;
   if (!img->data || p->k < 2 || p->k > CLUS_MAXK || !(p->beta >= 0 && isfinite(p->beta)) ||
       !(p->bias_fwhm_mm >= 0 && isfinite(p->bias_fwhm_mm)) || p->max_iter < 1 || p->sweeps < 1 ||
@@ -310,10 +316,18 @@ int mrf_segment(const struct volume *img, const struct mask *domain, const struc
   cp.k = K;
   if ((rc = clus_segment(img, domain, &cp, &init, NULL, err, errlen))) return rc;
   int n2 = img->dim[2];
-  in = malloc(N);
+  /* memory: the posteriors (K floats a voxel) and the field (one) are the model's; the labels
+   * take over K-means' buffer and the domain is the caller's, so at the peak (the EM loop) no
+   * byte-per-voxel array is held twice, and the output is allocated after q and b are freed */
+  P.lab = init.data;
+  init.data = NULL;
+  for (size_t i = 0; i < N; i++) P.lab[i] = P.lab[i] ? (uint8_t)(P.lab[i] - 1) : 0;
+  if (!domain) {
+    in = malloc(N);
+    if (in) memset(in, 1, N);
+  }
   P.q = malloc(sizeof(float) * N * K);
   P.b = malloc(sizeof(float) * N);
-  P.lab = malloc(N);
   P.s0 = malloc(sizeof(double) * n2 * K);
   P.s1 = malloc(sizeof(double) * n2 * K);
   P.s2 = malloc(sizeof(double) * n2 * K);
@@ -322,28 +336,25 @@ int mrf_segment(const struct volume *img, const struct mask *domain, const struc
   P.bmin = malloc(sizeof(double) * n2);
   P.bmax = malloc(sizeof(double) * n2);
   P.bcnt = malloc(sizeof(size_t) * n2);
-  if (!in || !P.q || !P.b || !P.lab || !P.s0 || !P.s1 || !P.s2 || !P.chg || !P.bsum || !P.bmin || !P.bmax ||
+  if ((!domain && !in) || !P.q || !P.b || !P.s0 || !P.s1 || !P.s2 || !P.chg || !P.bsum || !P.bmin || !P.bmax ||
       !P.bcnt) {
     rc = tp_fail(err, errlen, TP_ENOMEM, "mrf: out of memory");
     goto fail;
   }
+  const uint8_t *dm = domain ? domain->data : in;
   double lo = DBL_MAX, hi = -DBL_MAX;
   for (size_t i = 0; i < N; i++) {
-    in[i] = !domain || domain->data[i];
     P.b[i] = 1.0f;
-    P.lab[i] = 0;
     for (int l = 0; l < K; l++) P.q[(size_t)l * N + i] = 0.0f;
-    if (!in[i]) continue;
+    if (!dm[i]) continue;
     n++;
     lo = fmin(lo, img->data[i]);
     hi = fmax(hi, img->data[i]);
-    P.lab[i] = (uint8_t)(init.data[i] - 1);
     P.q[(size_t)P.lab[i] * N + i] = 1.0f;
   }
-  mask_free(&init);
   if (!n) { rc = tp_fail(err, errlen, TP_EEMPTY, "mrf: empty domain"); goto fail; }
   P.y = img->data;
-  P.in = in;
+  P.in = dm;
   memcpy(P.dim, img->dim, sizeof P.dim);
   P.K = K;
   P.N = N;
@@ -379,10 +390,9 @@ int mrf_segment(const struct volume *img, const struct mask *domain, const struc
       if (!P.i0[a] || !P.t[a]) { rc = tp_fail(err, errlen, TP_ENOMEM, "mrf: out of memory"); goto fail; }
       interp_axis(img->dim[a], P.f[a], P.nb[a], P.i0[a], P.t[a]);
     }
-    P.acc = malloc(sizeof(double) * 2 * nc);
     P.cn = malloc(sizeof(float) * nc);
     P.cd = malloc(sizeof(float) * nc);
-    if (!P.acc || !P.cn || !P.cd) { rc = tp_fail(err, errlen, TP_ENOMEM, "mrf: out of memory"); goto fail; }
+    if (!P.cn || !P.cd) { rc = tp_fail(err, errlen, TP_ENOMEM, "mrf: out of memory"); goto fail; }
   }
   /* the first means and variances: K-means' classes */
   tpool_run(nt, stats_slab, &P);
@@ -398,8 +408,6 @@ int mrf_segment(const struct volume *img, const struct mask *domain, const struc
     if (use_bias) {
       int ntb = nt < P.nb[2] ? nt : P.nb[2];
       tpool_run(ntb, bias_bin, &P);
-      size_t nc = (size_t)P.nb[0] * P.nb[1] * P.nb[2];
-      for (size_t c = 0; c < nc; c++) P.cn[c] = (float)P.acc[2 * c], P.cd[c] = (float)P.acc[2 * c + 1];
       float *fields[2] = {P.cn, P.cd};
       if ((rc = gauss_smooth(fields, 2, P.nb, gk, nt))) {
         tp_fail(err, errlen, rc, "mrf: bias field smoothing failed");
@@ -436,10 +444,13 @@ int mrf_segment(const struct volume *img, const struct mask *domain, const struc
   for (int l = 0; l < K; l++)
     for (int r = 0; r < K; r++)
       if (sorted[r] == P.mu[l]) { rank[l] = r; break; }
+  free(P.q);
+  free(P.b);
+  P.q = P.b = NULL;
   if ((rc = mask_alloc(out, img->dim))) { tp_fail(err, errlen, rc, "mrf: out of memory"); goto fail; }
   vol_mat_copy(out->ijk_to_lps, img->ijk_to_lps);
   for (size_t i = 0; i < N; i++)
-    if (in[i]) out->data[i] = (uint8_t)(rank[P.lab[i]] + 1);
+    if (dm[i]) out->data[i] = (uint8_t)(rank[P.lab[i]] + 1);
   if (res) {
     memset(res, 0, sizeof *res);
     res->k = K;
@@ -474,7 +485,6 @@ fail:
   free(P.bmax);
   free(P.bcnt);
   for (int a = 0; a < 3; a++) free(P.i0[a]), free(P.t[a]);
-  free(P.acc);
   free(P.cn);
   free(P.cd);
   return rc;

@@ -493,6 +493,13 @@ int pipe_seg_json(cJSON *o, const struct seg_report *r)
     cJSON_AddNumberToObject(q, "bias_min", m->bias_min);
     cJSON_AddNumberToObject(q, "bias_max", m->bias_max);
   }
+  if (r->lbf_start) { /* mr-brain's LBF start and its rule (seg.c) */
+    cJSON *q = cJSON_AddObjectToObject(o, "lbf_start");
+    cJSON_AddStringToObject(q, "method", r->lbf_start);
+    cJSON_AddNumberToObject(q, "noise_sd", r->start_noise_sd);
+    cJSON_AddNumberToObject(q, "separation", r->start_separation);
+    cJSON_AddNumberToObject(q, "noise_error", r->start_noise_error);
+  }
   if (r->flicm_ran) {
     cJSON *q = cJSON_AddObjectToObject(o, "flicm");
     cJSON_AddNumberToObject(q, "iterations", r->flicm.iterations);

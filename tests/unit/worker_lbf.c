@@ -2,7 +2,8 @@
  * bound, a sphere in noise, a two-region image under a strong bias field, and determinism across
  * thread counts (two and four phases, inside a domain: the in-place step's slab edges), the
  * scratch-image option giving the same mask, the length weight in the noise's units, and the
- * convergence rule (converged when the mask stopped changing; a front fitting noise reaches the cap). The Gaussian kernel they smooth with is tested in
+ * convergence rule (converged when the mask stopped changing; a front fitting noise reaches the cap),
+ * the noise estimate (mr-brain's start rule and nu_noise use it). The Gaussian kernel they smooth with is tested in
  * worker_gauss.c. */
 #include <math.h>
 #include <setjmp.h>
@@ -416,6 +417,38 @@ static void unsettled_front_reaches_cap(void **st)
   vol_free(&v);
 }
 
+/* lbf_noise_sd: the noise's s.d., not the image's (whose s.d. the slabs make 70 and more): three
+ * slabs 120 apart (steps in x and in z) with Gaussian noise of s.d. 10 and 30 give 10 and 30
+ * within 10 %, inside a domain too (the fronts' residuals, 3 % of them here, push the median up:
+ * 7 % at s.d. 10) */
+static void noise_estimate(void **st)
+{
+  (void)st;
+  int dim[4] = {64, 64, 40, 1};
+  struct volume v;
+  struct mask dom;
+  assert_int_equal(vol_alloc(&v, dim), 0);
+  assert_int_equal(mask_alloc(&dom, dim), 0);
+  size_t N = vol_nvox3(dim);
+  for (int k = 0; k < 2; k++) {
+    double sd = k ? 30 : 10;
+    uint64_t rs = 3;
+    for (size_t i = 0; i < N; i++) {
+      int x = (int)(i % 64), z = (int)(i / (64 * 64));
+      v.data[i] = (float)(100 + 120 * (x / 22) + 120 * (z >= 20) + sd * tp_test_nrand(&rs));
+      dom.data[i] = x >= 8;
+    }
+    double a = lbf_noise_sd(&v, NULL), b = lbf_noise_sd(&v, dom.data);
+    print_message("noise s.d. %.0f: estimated %.2f, in the domain %.2f\n", sd, a, b);
+    assert_true(fabs(a - sd) < 0.1 * sd);
+    assert_true(fabs(b - sd) < 0.1 * sd);
+  }
+  memset(dom.data, 0, N);
+  assert_true(lbf_noise_sd(&v, dom.data) == 0);
+  mask_free(&dom);
+  vol_free(&v);
+}
+
 int main(void)
 {
   const struct CMUnitTest tests[] = {
@@ -423,7 +456,7 @@ int main(void)
     cmocka_unit_test(sphere_in_noise), cmocka_unit_test(bias_field),
     cmocka_unit_test(deterministic),   cmocka_unit_test(deterministic_multiphase),
     cmocka_unit_test(noise_scaled_length), cmocka_unit_test(converges_when_still),
-    cmocka_unit_test(unsettled_front_reaches_cap),
+    cmocka_unit_test(unsettled_front_reaches_cap), cmocka_unit_test(noise_estimate),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

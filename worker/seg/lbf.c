@@ -947,7 +947,7 @@ static void percentiles(const struct volume *img, const uint8_t *dom, double *lo
  * median ignores the few residuals at tissue fronts, and in-plane neighbours only keep thick
  * slices (their partial volume along z) out of it. On a deterministic subsample of at most
  * ~400 k residuals. Returns 0 when no voxel has its 4 neighbours in the domain. */
-static double noise_sd(const struct volume *img, const uint8_t *dom)
+double lbf_noise_sd(const struct volume *img, const uint8_t *dom)
 {
   int n0 = img->dim[0], n1 = img->dim[1], n2 = img->dim[2];
   size_t cnt = 0, N = vol_nvox3(img->dim);
@@ -1380,7 +1380,7 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
    * scale (the noise s.d. scales with the intensities) */
   struct lbf_params pn = *p;
   if (p->nu_noise > 0) {
-    s.noise_sd = noise_sd(img, dom) * 255.0 / (hi - lo);
+    s.noise_sd = lbf_noise_sd(img, dom) * 255.0 / (hi - lo);
     double lm = 0;
     for (int q = 0; q < (1 << nls); q++) lm += lambda[q];
     lm /= (1 << nls);

@@ -133,6 +133,12 @@ void lbf_params_default(struct lbf_params *p);
 /* The largest stable tau0 for p in ndim dimensions (the bound above; variable_step divides by 3). */
 double lbf_tau_bound(const struct lbf_params *p, int ndim);
 
+/* The noise s.d. of img (borrowed) inside dom (NULL = all; non-zero = in), in img's units: 1.4826
+ * x the median |I - mean of the 4 in-plane neighbours| / sqrt(5/4), over the domain voxels whose
+ * 4 neighbours are in it (the median ignores the residuals at tissue fronts); the estimate that
+ * nu_noise uses. 0 when no voxel qualifies. */
+double lbf_noise_sd(const struct volume *img, const uint8_t *dom);
+
 /* Heaviside and delta of the scheme (exposed for tests). */
 double lbf_heaviside(double x, double eps);
 double lbf_delta(double x, double eps);

@@ -542,6 +542,10 @@ static int run_clus(const struct volume *img, const struct mask *dom, enum seg_m
   return rc;
 }
 
+/* mr-brain's LBF starts from the Potts-MRF when noise alone puts more than this share of a class
+ * on the closest other class's side, else from K-means (profile_mr_brain) */
+#define MR_START_NOISE_ERR 0.01
+
 static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, struct mask *out,
                             struct seg_report *rep, char *err, size_t errlen)
 {
@@ -570,11 +574,31 @@ static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, 
     rc = run_clus(&crop, &cdom, m, 3, o, &res, rep, err, errlen);
     if (rc) goto fail;
   } else {
-    /* the start: the Potts-MRF (mrf.h), not K-means. The level set moves only where its band
-     * is, so a start speckled by noise (K-means labels each voxel alone) keeps its specks deep
-     * inside a tissue; the MRF's prior gives a start without them */
-    rc = run_clus(&crop, &cdom, SEG_M_MRF, 3, o, &init, rep, err, errlen);
+    /* the start: K-means, or the Potts-MRF (mrf.h) where noise alone mislabels voxels. The
+     * level set moves only where its band is, so specks of a start labelled voxel by voxel
+     * stay deep inside a tissue; the MRF's prior removes them, but it also gives the
+     * partial-volume voxels at every front to the class of their neighbourhood's majority
+     * (a strip of one tissue a voxel or two wide closes, and a level set cannot reopen a phase
+     * where its band has no front).
+     * So the prior is used only when noise alone mixes the closest two classes: for Gaussian
+     * noise of s.d. s and class means d s apart, Phi(-d/2) of each class falls on the other's
+     * side (the Bayes error); above MR_START_NOISE_ERR the MRF starts (measured:
+     * docs/algorithms.md) */
+    rc = run_clus(&crop, &cdom, SEG_M_KMEANS, 3, o, &init, rep, err, errlen);
     if (rc) goto fail;
+    double sd = lbf_noise_sd(&crop, cdom.data), gap = DBL_MAX;
+    for (int c = 1; c < 3; c++) gap = fmin(gap, rep->centres[c] - rep->centres[c - 1]);
+    double sep = sd > 0 ? gap / sd : DBL_MAX, noise_err = 0.5 * erfc(sep / (2.0 * sqrt(2.0)));
+    rep->lbf_start = "kmeans";
+    rep->start_noise_sd = sd;
+    rep->start_separation = sep < DBL_MAX ? sep : 0;
+    rep->start_noise_error = noise_err;
+    if (noise_err > MR_START_NOISE_ERR) {
+      mask_free(&init);
+      rc = run_clus(&crop, &cdom, SEG_M_MRF, 3, o, &init, rep, err, errlen);
+      if (rc) goto fail;
+      rep->lbf_start = "mrf";
+    }
     rep->init_seconds = clock_now() - t0;
     struct lbf_params p = o->lbf;
     p.variable_step = m == SEG_M_LBF;

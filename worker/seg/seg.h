@@ -74,6 +74,10 @@ struct seg_report {
   int aco_ran, mrf_ran, flicm_ran; /* which clustering ran (mrf: --method mrf, or mr-brain's LBF start) */
   struct aco_result aco;       /* its figures: the colony's iterations, groups, the walk's ants */
   struct mrf_result mrf;       /* EM iterations, sweeps, convergence, the bias field */
+  const char *lbf_start;       /* mr-brain's LBF: the start's method ("kmeans" or "mrf"; NULL: no LBF) */
+  double start_noise_sd;       /* its rule (seg.c, profile_mr_brain): the image's noise s.d., */
+  double start_separation;     /* the closest K-means centres' distance over it, */
+  double start_noise_error;    /* and the error noise alone makes between them, Phi(-d/2) */
   struct flicm_result flicm;
   long long label_voxels[4];   /* voxels per label 0..3 in the output */
   int components_removed;

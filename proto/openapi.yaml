@@ -94,8 +94,9 @@ paths:
         the configured time zone (the call-peak model's mean and upper calls per bin, whether each
         is a peak bin, the calls counted today); the reservation (slots kept for on-demand work
         now), the measured share of calls that found no result, the next predicted peak, the
-        measured service times; the queue by class. Published by the server after each model
-        update (every 15 scheduler minutes); 503 before the first.
+        measured service times; the queue by class, and its first jobs with their urgency,
+        requested time and deadline. Published by the server after each model update (every 15
+        scheduler minutes); 503 before the first.
       responses:
         "200":
           description: The latest view.
@@ -1247,10 +1248,59 @@ components:
         queue:
           type: object
           additionalProperties: false
-          required: [queued, running]
+          required: [queued, running, jobs]
           properties:
             queued: {$ref: "#/components/schemas/ScheduleClasses"}
             running: {$ref: "#/components/schemas/ScheduleClasses"}
+            jobs:
+              description: |
+                The running jobs, then the queued ones: on-demand first, then by deadline (none
+                last), then the oldest; at most 100 (the counts above are of all of them).
+              type: array
+              maxItems: 100
+              items: {$ref: "#/components/schemas/ScheduleJob"}
+    ScheduleJob:
+      type: object
+      additionalProperties: false
+      required: [id, series_uid, profile, class, state, urgency, created_at, wanted_at, deadline]
+      properties:
+        id: {type: integer, minimum: 1}
+        series_uid: {$ref: "#/components/schemas/Uid"}
+        profile: {$ref: "#/components/schemas/Profile"}
+        class: {type: string, enum: [on-demand, auto]}
+        state: {type: string, enum: [queued, running]}
+        urgency: {$ref: "#/components/schemas/Urgency"}
+        created_at: {$ref: "#/components/schemas/Timestamp"}
+        wanted_at: {$ref: "#/components/schemas/WantedAt"}
+        deadline: {$ref: "#/components/schemas/Deadline"}
+    Urgency:
+      description: |
+        The study's Requested Procedure Priority (0040,1003) as ingest read it, or HIGH from a
+        C-STORE Priority (0000,0700) HIGH when the images carry none; null when they carry none
+        or a value that is not a defined term (docs/scheduler.md).
+      type: string
+      nullable: true
+      enum: [STAT, HIGH, ROUTINE, MEDIUM, LOW]
+    WantedAt:
+      description: |
+        The study's requested time, the Scheduled Procedure Step Start Date and Time
+        (0040,0002)/(0040,0003) read in the dataset's Timezone Offset From UTC (0008,0201) or the
+        configured time zone; null when the images carry none or one that cannot be read. It is
+        the hospital's wall clock, so on the scheduler's clock.
+      type: string
+      nullable: true
+      allOf: [{$ref: "#/components/schemas/Timestamp"}]
+    Deadline:
+      description: |
+        The deadline the peak-aware policy orders the job by, on the scheduler's clock (virtual
+        with clock_start): the requested time, or the start of the next predicted peak after the
+        job was queued; STAT the time it was queued; HIGH at most an hour after. Null while the
+        scheduler orders the job by none: an on-demand job (served first, the oldest first), a
+        job that is neither queued nor running, another policy, or before the scheduler's first
+        view.
+      type: string
+      nullable: true
+      allOf: [{$ref: "#/components/schemas/Timestamp"}]
     ScheduleClasses:
       type: object
       additionalProperties: false
@@ -1350,7 +1400,8 @@ components:
       type: object
       additionalProperties: false
       required: [id, series_uid, profile, params, state, class, attempts, progress, created_at, started_at,
-                 finished_at, next_try_at, exit_status, reason, degraded, cancel_requested, links]
+                 finished_at, next_try_at, exit_status, reason, degraded, cancel_requested, urgency,
+                 wanted_at, deadline, links]
       properties:
         id: {type: integer, minimum: 1}
         series_uid: {$ref: "#/components/schemas/Uid"}
@@ -1372,6 +1423,13 @@ components:
         reason: {type: string, nullable: true, description: why it failed or was retried}
         degraded: {type: boolean}
         cancel_requested: {type: boolean}
+        urgency:
+          description: the series' urgency when the job was queued
+          allOf: [{$ref: "#/components/schemas/Urgency"}]
+        wanted_at:
+          description: the series' requested time when the job was queued
+          allOf: [{$ref: "#/components/schemas/WantedAt"}]
+        deadline: {$ref: "#/components/schemas/Deadline"}
         links:
           type: object
           additionalProperties: false
@@ -1522,13 +1580,19 @@ components:
       additionalProperties: false
       required: [SeriesInstanceUID, StudyInstanceUID, Modality, SeriesDescription, SeriesNumber,
                  NumberOfSeriesRelatedInstances, state, last_instance_at, url, geometry, geometry_unknown,
-                 results, instances_url]
+                 urgency, wanted_at, results, instances_url]
       properties:
         <<: *seriesProperties
         geometry:
           nullable: true
           allOf: [{$ref: "#/components/schemas/Geometry"}]
         geometry_unknown: {type: string, nullable: true, description: why geometry is null (null when it is known)}
+        urgency:
+          description: the urgency the series' images carry (the last instance that carried one set it)
+          allOf: [{$ref: "#/components/schemas/Urgency"}]
+        wanted_at:
+          description: the requested time the series' images carry (likewise)
+          allOf: [{$ref: "#/components/schemas/WantedAt"}]
         results:
           type: object
           description: one entry per profile of proto/jobspec.h

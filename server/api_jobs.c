@@ -2,6 +2,7 @@
  * returns); the pool is woken through ctx->kick after an enqueue, never waited for. */
 #include "api_jobs.h"
 
+#include "api_schedule.h"
 #include "jobspec.h"
 #include "tp_err.h"
 #include "uid.h"
@@ -75,6 +76,13 @@ cJSON *api_jobs_json(const struct jobq_job *j)
   else cJSON_AddNullToObject(o, "reason");
   cJSON_AddBoolToObject(o, "degraded", j->degraded != 0);
   cJSON_AddBoolToObject(o, "cancel_requested", j->cancel_requested != 0);
+  /* the study's tags as the job took them from its series, and the deadline they give it */
+  const char *u = jobq_urgency_name(j->urgency);
+  if (*u) cJSON_AddStringToObject(o, "urgency", u);
+  else cJSON_AddNullToObject(o, "urgency");
+  add_time(o, "wanted_at", j->wanted_at);
+  double deadline = 0;
+  add_time(o, "deadline", api_schedule_deadline(j, &deadline) == 0 ? deadline : 0);
   cJSON *ln = cJSON_AddObjectToObject(o, "links");
   if (ln) {
     snprintf(buf, sizeof buf, "/api/v1/jobs/%" PRId64, j->id);

@@ -19,7 +19,9 @@ int api_jobs_delete(const struct http_req *req, struct http_resp *resp);
 
 /* ---- shared with api_results ---- */
 
-/* The job as the API shows it (new object, freed by the caller with cJSON_Delete; NULL on OOM). */
+/* The job as the API shows it (new object, freed by the caller with cJSON_Delete; NULL on OOM),
+ * with its urgency and requested time and, while the scheduler orders it, its deadline
+ * (api_schedule_deadline). */
 struct cJSON *api_jobs_json(const struct jobq_job *j);
 /* Enqueues (series, profile, canonical params) as on-demand, or joins the active job, and wakes
  * the pool (ctx->kick). jobq_enqueue's result. */

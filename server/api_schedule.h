@@ -1,7 +1,8 @@
 /* api_schedule: GET /api/v1/schedule, the prefetch scheduler's view (docs/scheduler.md): the
  * policy, the clock, the 96 bins of today's day type (the model's mean and upper calls per
  * 15 minutes, and which are peak bins), the calls counted today so far, the current reservation,
- * the reservation planned for each remaining bin of today, od_share, the measured service times, and the queue by class.
+ * the reservation planned for each remaining bin of today, od_share, the measured service times, and the queue by class
+ * with its jobs (their urgency, requested time and deadline).
  *
  * srv.c publishes a snapshot after each model update (api_schedule_publish, copied under a mutex
  * of this module); the handler serves the latest one and counts the queue itself. Before the
@@ -30,10 +31,19 @@ struct api_schedule_view {
   long calls_seen, calls_counted;  /* rows read from the access log, calls after the dedupe */
   int nprof;
   struct sched_prof prof[SCHED_PROFILES];
+  struct sched_state sched;      /* the pool's state at publication: its policy, clock and forecast
+                                  * give each job's deadline as the next claim computes it */
 };
+
+#define API_SCHEDULE_JOBS 100    /* queued and running jobs listed in the view's queue */
 
 /* Copies v as the view to serve (any thread). */
 void api_schedule_publish(const struct api_schedule_view *v);
+/* The deadline by which the scheduler orders job j (sched_deadline over the last published
+ * state), Unix s on the scheduler's clock: 0 and *out; TP_ENOENT when it orders j by none: the
+ * policy is not peak-aware, j is on-demand (served first, the oldest first) or neither queued nor
+ * running, or no view is published yet. Any thread. */
+int api_schedule_deadline(const struct jobq_job *j, double *out);
 int api_schedule_get(const struct http_req *req, struct http_resp *resp);
 
 #endif

@@ -245,8 +245,16 @@ int api_series_get(const struct http_req *req, struct http_resp *resp)
     cJSON_AddNullToObject(o, "geometry");
     cJSON_AddStringToObject(o, "geometry_unknown", g.reason);
   }
-  cJSON_AddItemToObject(o, "results", results);
+  /* the study's tags as the index holds them (each job takes them when it is queued) */
   char url[128];
+  const char *u = jobq_urgency_name(jobq_urgency_parse(s.urgency));
+  if (*u) cJSON_AddStringToObject(o, "urgency", u);
+  else cJSON_AddNullToObject(o, "urgency");
+  if (s.wanted_at > 0) {
+    api_jobs_time(s.wanted_at, url, sizeof url);
+    cJSON_AddStringToObject(o, "wanted_at", url);
+  } else cJSON_AddNullToObject(o, "wanted_at");
+  cJSON_AddItemToObject(o, "results", results);
   snprintf(url, sizeof url, "/api/v1/series/%s/instances", uid);
   cJSON_AddStringToObject(o, "instances_url", url);
   return http_json(resp, 200, o);

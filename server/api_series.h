@@ -1,7 +1,8 @@
 /* api_series: one series.
  *   GET /api/v1/series/{SeriesInstanceUID}   200 the series: Modality, SeriesDescription,
  *       SeriesNumber, NumberOfSeriesRelatedInstances, state (receiving | stable), geometry, and
- *       per profile its result state (none | queued | running | ready | failed with reason | stale)
+ *       per profile its result state (none | queued | running | ready | failed with reason | stale),
+ *       and the study's urgency and requested time (wanted_at) as ingest read them (null: none)
  * The geometry comes from the index rows (Rows, Columns, PixelSpacing, ImageOrientationPatient,
  * ImagePositionPatient of every instance): dims [Columns, Rows, slices] in the order of the
  * worker's volume (i along a row), spacing_mm [column, row, slice] likewise, pixel_spacing as

@@ -60,6 +60,8 @@ struct idx_series {
   int64_t instances;
   char description[129];       /* (0008,103E), "" if absent (idx_series_get and idx_study_series) */
   int has_number; long number; /* (0020,0011) */
+  char urgency[16];            /* the study's priority (jobq_urgency_name), "" none (idx_series_get only) */
+  double wanted_at;            /* its requested time, Unix s, 0 none (idx_series_get only) */
 };
 
 /* ---- the read-only queries of the REST API (idx_query_studies ...) ---- */

@@ -179,7 +179,7 @@ static const char SQL_SWEEP[] =
   "last_instance_at";
 static const char SQL_SERIES_GET[] =
   "SELECT s.series_uid, t.study_uid, s.modality, s.state, s.last_instance_at, s.instance_count, "
-  "s.series_description, s.series_number "
+  "s.series_description, s.series_number, s.urgency, coalesce(s.wanted_at, 0) "
   "FROM series s JOIN studies t ON t.pk = s.study_pk WHERE s.series_uid = ?1";
 static const char SQL_SERIES_FILES[] =
   "SELECT i.path FROM instances i JOIN series s ON s.pk = i.series_pk WHERE s.series_uid = ?1";
@@ -755,6 +755,8 @@ static int sq_series_get(struct idx *ix, const char *series_uid, struct idx_seri
     snprintf(out->description, sizeof out->description, "%s", col_text(st, 6));
     out->has_number = sqlite3_column_type(st, 7) != SQLITE_NULL;
     out->number = (long)sqlite3_column_int64(st, 7);
+    snprintf(out->urgency, sizeof out->urgency, "%s", col_text(st, 8));
+    out->wanted_at = sqlite3_column_double(st, 9);
     ret = 0;
   } else {
     ret = rc == SQLITE_DONE ? TP_ENOENT : TP_EDB;

@@ -272,6 +272,7 @@ static void sched_done(uv_work_t *w, int status)   /* loop thread */
   v->od_share = s->sched.od_share;
   v->nprof = s->sched.nprof;
   memcpy(v->prof, s->sched.prof, sizeof v->prof);
+  v->sched = s->sched;   /* the jobs' deadlines (api_schedule_deadline) */
   api_schedule_publish(v);
   if (s->pool && !s->stopping) pool_kick(s->pool);   /* the reservation may have changed */
 }

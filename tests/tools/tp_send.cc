@@ -21,6 +21,8 @@
 //             --truncate-after BYTES  after BYTES of the dataset were sent, exit at once: the
 //                               kernel closes the socket, the server sees a peer vanish mid-instance
 //             --stall-after BYTES     after BYTES of the dataset were sent, sleep --stall-s once
+//             --priority low|medium|high  the C-STORE's Priority (0000,0700) (default medium, as
+//                               storescu sends: it has no option for it)
 // With no FILE, tp_send sends one C-ECHO (after --idle) and prints `ECHO STATUS=...`.
 // Exit: 0 the association ran to its release; 1 usage or local error; 2 association rejected
 // (prints `ASSOCIATION REJECTED: reason`) or refused; 3 association lost mid-way; 4 truncated.
@@ -49,6 +51,7 @@ namespace {
 struct file_opts {
   std::string sop_class, sop_inst;
   long truncate_after = -1, stall_after = -1;
+  T_DIMSE_Priority priority = DIMSE_PRIORITY_MEDIUM;
 };
 
 struct item {
@@ -69,7 +72,8 @@ struct progress_state {
 void usage() {
   fprintf(stderr, "usage: tp_send [-aet A] [-aec C] [--max-pdu N] [--timeout S] [--idle S] [--stall-s S]\n"
                   "               [--sop-class UID] [--sop-inst UID] [--truncate-after BYTES]\n"
-                  "               [--stall-after BYTES] HOST PORT [[per-file options] FILE]...\n");
+                  "               [--stall-after BYTES] [--priority low|medium|high]\n"
+                  "               HOST PORT [[per-file options] FILE]...\n");
   exit(1);
 }
 
@@ -106,7 +110,13 @@ bool parse_file_opt(int &i, int argc, char **argv, file_opts &o) {
   else if (a == "--sop-inst") o.sop_inst = need();
   else if (a == "--truncate-after") o.truncate_after = atol(need());
   else if (a == "--stall-after") o.stall_after = atol(need());
-  else return false;
+  else if (a == "--priority") {
+    std::string p = need();
+    if (p == "low") o.priority = DIMSE_PRIORITY_LOW;
+    else if (p == "medium") o.priority = DIMSE_PRIORITY_MEDIUM;
+    else if (p == "high") o.priority = DIMSE_PRIORITY_HIGH;
+    else usage();
+  } else return false;
   return true;
 }
 
@@ -259,7 +269,7 @@ int main(int argc, char **argv) {
     OFStandard::strlcpy(req.AffectedSOPInstanceUID, it->sop_inst.c_str(),
                         sizeof req.AffectedSOPInstanceUID);
     req.DataSetType = DIMSE_DATASET_PRESENT;
-    req.Priority = DIMSE_PRIORITY_MEDIUM;
+    req.Priority = it->o.priority;
     progress_state st = {it, stall_s, false};
     DcmDataset *detail = nullptr;
     c = DIMSE_storeUser(assoc, it->pcid, &req, nullptr, it->ff.getDataset(), on_progress, &st,

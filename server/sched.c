@@ -22,6 +22,7 @@ void sched_state_init(struct sched_state *s, int slots)
   s->age_s = SCHED_AGE_S;
   s->default_service_s = 120;
   s->high_s = SCHED_HIGH_S;
+  s->hit_target = SCHED_HIT_TARGET;
 }
 
 static const char *const names[] = {"peak-aware", "fifo", "priority"};
@@ -100,9 +101,21 @@ static long step_of(const struct sched_state *s, double t)
   return k < 0 || k >= s->nsteps ? -1 : (long)k;
 }
 
+int sched_behind(const struct sched_state *s)
+{
+  double p = s->od_share, n = 2 * SCHED_OD_WINDOW - 1;   /* the exponential mean's sample size */
+  if (!(p > 0) || !(s->hit_target > 0)) return 0;
+  return p - SCHED_BEHIND_Z * sqrt(p * (1 - p) / n) > 1 - s->hit_target;
+}
+
 static int reserve_step(const struct sched_state *s, long k, double svc)
 {
   if (k < 0 || !s->peak[k]) return 0;
+  /* prefetch behind its target: the requests that miss are for the queued prefetch jobs (a miss
+   * raises the job it asks for), so every slot kept idle for them delays the same work, which
+   * then comes back as the request the slot was kept for; the reservation would buy the misses'
+   * latency with more misses. Everything runs, on-demand first, as off-peak. */
+  if (sched_behind(s)) return 0;
   double a = s->upper[k] / s->step_s * s->od_share * svc;   /* offered on-demand load, slots */
   if (!(a > 0)) return 0;   /* no evidence yet that calls need jobs */
   double r = ceil(a + s->beta * sqrt(a)), cap = s->slots > 1 ? s->slots - 1 : s->slots;

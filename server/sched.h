@@ -20,7 +20,12 @@
  *               turns it into the very on-demand work it is kept for; the misses raise the
  *               measured od_share, which keeps the reservation full (a loop the simulator
  *               showed: docs/scheduler.md); but never below 1 in a peak step (W > 1): the one
- *               slot that lets an on-demand request start at once. The reserved slots stay
+ *               slot that lets an on-demand request start at once. r = 0 while prefetch is
+ *               behind (sched_behind: od_share above 1 - hit_target beyond its noise): a miss
+ *               raises the queued prefetch job to on-demand, so a slot kept for the requests
+ *               that miss is then a slot taken from the very jobs they ask for; it buys their
+ *               latency with more misses (a site whose studies carry no urgency or requested
+ *               time, whose prefetch the peak outruns: docs/scheduler.md). The reserved slots stay
  *               idle for on-demand work: prefetch starts only if busy prefetch + 1 <= W -
  *               max(r, busy on-demand + 1) (r > 0): a slot running an on-demand job is no slot
  *               for the next request;
@@ -54,6 +59,8 @@ enum sched_policy { SCHED_POL_PEAK = 0, SCHED_POL_FIFO = 1, SCHED_POL_PRIORITY =
 #define SCHED_PROFILES 16        /* profiles with a measured service time */
 #define SCHED_AGE_S (12 * 3600.0)  /* default aging limit */
 #define SCHED_HIGH_S 3600.0      /* default due time of a HIGH job after it was queued */
+#define SCHED_HIT_TARGET 0.95    /* the peak hit rate prefetch aims at (the bar) */
+#define SCHED_BEHIND_Z 1.645     /* one-sided 95 %: od_share above 1 - hit_target beyond its noise */
 
 struct sched_prof {
   char name[32];
@@ -75,6 +82,7 @@ struct sched_state {
   unsigned char peak[SCHED_STEPS];  /* the step is a peak bin */
   double age_s;                  /* aging limit (SCHED_AGE_S) */
   double high_s;                 /* a HIGH job is due this long after it was queued (SCHED_HIGH_S) */
+  double hit_target;             /* SCHED_HIT_TARGET; 0: prefetch is never taken to be behind */
   double default_service_s;      /* for a profile not measured yet */
   double pf_sum, pf_at;          /* arriving prefetch work: decayed sum of service seconds, its time */
   int nprof;
@@ -82,7 +90,7 @@ struct sched_state {
 };
 
 /* A state with no forecast, policy peak-aware, beta 1.5, od_share SCHED_OD_START, step 900 s, age SCHED_AGE_S,
- * default service 120 s, the identity clock (real time). */
+ * hit target SCHED_HIT_TARGET, default service 120 s, the identity clock (real time). */
 void sched_state_init(struct sched_state *s, int slots);
 /* "peak-aware" | "fifo" | "priority" -> *out; 0 or TP_EINVAL. */
 int sched_policy_parse(const char *name, enum sched_policy *out);
@@ -107,8 +115,13 @@ void sched_observe_service(struct sched_state *s, const char *profile, double se
 /* The mean service time of profile (default_service_s if not measured); profile NULL: the mean
  * over the measured profiles weighted by their runs (what an on-demand job is expected to take). */
 double sched_service(const struct sched_state *s, const char *profile);
+/* Prefetch is behind: the measured od_share is above 1 - hit_target by more than its own noise
+ * (its lower one-sided 95 % bound, the exponential mean over SCHED_OD_WINDOW requests having the
+ * variance of a share of 2 x SCHED_OD_WINDOW - 1). Then the requests that miss are for the queued
+ * prefetch jobs themselves, and no slot is reserved (sched_reserve). */
+int sched_behind(const struct sched_state *s);
 /* The reservation r (slots kept for on-demand work) in the step containing t (0 off-peak,
- * outside the forecast, or without one). */
+ * outside the forecast, without one, or while prefetch is behind: sched_behind). */
 int sched_reserve(const struct sched_state *s, double t);
 /* The largest reservation over [t0, t1). */
 int sched_reserve_max(const struct sched_state *s, double t0, double t1);

@@ -31,6 +31,7 @@
  * request to the result), p95_peak_all_s (all first requests in peak bins, hits as 0),
  * service_s (mean run time), lost, unfinished, deadline_misses, prefetched_never_requested,
  * max_prefetch_wait_s, od_share_peak and reserved_peak (their means over the peak steps),
+ * behind_peak (the share of peak steps with prefetch behind its target: sched_behind),
  * utilisation (96 bins: busy slot share, measured days), the calls per bin against the model's
  * weekday mean and upper (for the plot), and counts. */
 #include "../../server/clock.h"  /* the server's modules (tools get the worker's include paths) */
@@ -53,6 +54,7 @@ struct opts {
   int no_tags;                /* --no-tags: the studies carry no urgency or requested time */
   double studies, ct_share, never, prior_share, cv, beta, svc_ct, svc_mr, od_fixed;
   double qdelay;              /* --queue-delay S: from a study's arrival to its job in the queue */
+  double hit_target;          /* --hit-target F: the scheduler's hit_target (sched.h); < 0: its default */
   double default_svc;         /* --default-service S: the expected run time before any is measured */
   const char *service_file;
   const char *events;         /* write the scenario's arrivals and requests to this file */
@@ -249,13 +251,14 @@ static void usage(void)
           "       [--service ct-bone=S,mr-brain=S] [--service-cv F] [--service-file FILE] [--beta B]\n"
           "       [--od-share F (fixed; default: measured)] [--events FILE] [--window H0-H1]\n"
           "       [--tz ZONE] [--start ISO8601] [--queue-delay S] [--default-service S] [--no-tags]\n"
+          "       [--hit-target F (0: prefetch never taken to be behind)]\n"
           "--window H0-H1: day 1's studies arriving in [H0, H1) local and the earlier ones asked for in\n"
           "       it (queued at H0); --events FILE: write that scenario (arrive/request/prior T ID MOD)\n");
 }
 
 int main(int argc, char **argv)
 {
-  struct opts o = {SCHED_POL_PEAK, 1, 4, 3, 0, 0, 150, -1, 0.15, 0.03, 0.25, 1.5, 60, 150, -1, 0, 120, NULL, NULL, 0, 0,
+  struct opts o = {SCHED_POL_PEAK, 1, 4, 3, 0, 0, 150, -1, 0.15, 0.03, 0.25, 1.5, 60, 150, -1, 0, -1, 120, NULL, NULL, 0, 0,
                    "2026-12-07T00:00:00+01:00", "Europe/Berlin"};
   for (int i = 1; i < argc; i++) {
     const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -276,6 +279,7 @@ int main(int argc, char **argv)
     else if (!strcmp(a, "--beta")) o.beta = atof(v);
     else if (!strcmp(a, "--od-share")) o.od_fixed = atof(v);
     else if (!strcmp(a, "--queue-delay")) o.qdelay = atof(v);
+    else if (!strcmp(a, "--hit-target")) o.hit_target = atof(v);
     else if (!strcmp(a, "--default-service")) o.default_svc = atof(v);
     else if (!strcmp(a, "--events")) o.events = v;
     else if (!strcmp(a, "--window")) { if (sscanf(v, "%lf-%lf", &o.w0, &o.w1) != 2 || o.w1 <= o.w0) { usage(); return 2; } }
@@ -428,12 +432,14 @@ int main(int argc, char **argv)
   clk_init(&st.clk, t0, t0, 1);
   st.default_service_s = o.default_svc;   /* the server's until its first job ends (120 s) */
   if (o.od_fixed >= 0) st.od_share = o.od_fixed;
+  if (o.hit_target >= 0) st.hit_target = o.hit_target;
   long *slot_job = malloc((size_t)o.slots * sizeof *slot_job);
   for (int i = 0; i < o.slots; i++) slot_job[i] = -1;
   double *busy = calloc(PEAK_BINS, sizeof *busy);   /* slot-seconds per local bin, measured days */
   double busy_days[PEAK_BINS] = {0};
   double observed[PEAK_BINS] = {0};   /* first requests per local bin, measured days */
   double od_peak = 0, r_peak = 0;     /* sums over the measured peak steps */
+  long behind_peak = 0;               /* measured peak steps with prefetch behind (sched_behind) */
   long n_peak_steps = 0;
   struct peak_call *calls = NULL;
   size_t ncalls = 0, callcap = 0;
@@ -474,7 +480,7 @@ int main(int argc, char **argv)
       if (now >= measure_from && now < arrivals_end) {
         int pk;
         PEAK_AT(now, pk);
-        if (pk) { od_peak += st.od_share; r_peak += sched_reserve(&st, now); n_peak_steps++; }
+        if (pk) { od_peak += st.od_share; r_peak += sched_reserve(&st, now); behind_peak += sched_behind(&st); n_peak_steps++; }
       }
       if (now > measure_from && now <= arrivals_end) {
         int di = 0;
@@ -631,11 +637,12 @@ int main(int argc, char **argv)
            "\"p50_peak_s\":%.1f,\"p95_peak_s\":%.1f,\"p99_peak_s\":%.1f,\"p95_peak_all_s\":%.1f,"
            "\"service_s\":%.1f,\"lost\":%ld,\"unfinished\":%ld,\"deadline_misses\":%ld,"
            "\"prefetched_never_requested\":%ld,\"max_prefetch_wait_s\":%.0f,\"od_share_peak\":%.3f,"
-           "\"reserved_peak\":%.2f,\"prior_requests\":%ld,\"peak_requests_prefetched\":%ld,"
+           "\"reserved_peak\":%.2f,\"behind_peak\":%.3f,\"prior_requests\":%ld,\"peak_requests_prefetched\":%ld,"
            "\"peak_hit_rate_prefetched\":%.4f,\"max_result_s\":%.0f,\"utilisation\":[",
            sched_policy_name(o.policy), o.seed, o.slots, o.studies, njobs, requests, hit, preq, phit, p50, p95, p99,
            p95all, svc, lost, unfinished, deadline_misses, never_req_done, max_wait,
-           n_peak_steps ? od_peak / n_peak_steps : 0, n_peak_steps ? r_peak / n_peak_steps : 0, prior_req, preq_pf,
+           n_peak_steps ? od_peak / n_peak_steps : 0, n_peak_steps ? r_peak / n_peak_steps : 0,
+           n_peak_steps ? (double)behind_peak / n_peak_steps : 0, prior_req, preq_pf,
            preq_pf ? (double)phits / preq_pf : 1, max_result);
     for (int b = 0; b < PEAK_BINS; b++)
       printf("%s%.3f", b ? "," : "", busy_days[b] > 0 ? busy[b] / (busy_days[b] * o.slots * PEAK_BIN_S) : 0);

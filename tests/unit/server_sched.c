@@ -1,5 +1,6 @@
 /* Unit tests for server/sched.c and the clock it reads (server/clock.c): the reservation and its
  * formula and caps, prefetch only within W - r and only if it ends before the reservation grows,
+ * no reservation while prefetch is behind its target (the misses are its own queued jobs),
  * least slack first (in whole steps: two profiles' few seconds apart do not order the jobs), the
  * next peak after at least SCHED_PEAK_GAP_S off-peak (a dip inside the peak starts none),
  * on-demand never behind prefetch (checked over many random states), aging
@@ -18,17 +19,19 @@
 
 #define T0 1767225600.0   /* a step boundary */
 
-/* A forecast of 192 steps from T0: off-peak for steps [0, 4), peak [4, 40) with upper calls u
- * per step, off-peak after; every call taken to need a job (od_share 1). */
+/* A forecast of 192 steps from T0: off-peak for steps [0, 4), peak [4, 40) with u calls per
+ * step needing a job (upper calls u / OD per step, od_share OD: prefetch on target, not behind),
+ * off-peak after. */
+#define OD 0.01
 static void forecast(struct sched_state *s, double u)
 {
-  s->od_share = 1;
+  s->od_share = OD;
   s->step0 = T0;
   s->step_s = 900;
   s->nsteps = SCHED_STEPS;
   for (int i = 0; i < SCHED_STEPS; i++) {
     s->peak[i] = i >= 4 && i < 40;
-    s->upper[i] = s->peak[i] ? u : u / 10;
+    s->upper[i] = (s->peak[i] ? u : u / 10) / OD;
   }
 }
 
@@ -52,20 +55,20 @@ static void reservation_formula(void **state)
   sched_state_init(&s, 4);
   forecast(&s, 15);
   sched_observe_service(&s, "ct-bone", 60);
-  /* a = 15 / 900 * 1 * 60 = 1; r = ceil(1 + 1.5 * 1) = 3 */
+  /* a = 1500 / 900 * 0.01 * 60 = 1; r = ceil(1 + 1.5 * 1) = 3 */
   assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 3);
   assert_int_equal(sched_reserve(&s, T0), 0);               /* off-peak: everything runs */
   assert_int_equal(sched_reserve(&s, T0 + 50 * 900), 0);
   assert_int_equal(sched_reserve(&s, T0 - 10), 0);          /* outside the forecast */
-  s.od_share = 0.25;                                          /* a = 0.25: ceil(0.25 + 0.75) = 1 */
+  s.od_share = 0.25 * OD;                                     /* a = 0.25: ceil(0.25 + 0.75) = 1 */
   assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 1);
-  s.od_share = 0.04;                                          /* a = 0.04: still the one slot */
+  s.od_share = 0.04 * OD;                                     /* a = 0.04: still the one slot */
   assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 1);
   s.od_share = 0;                                             /* no call has needed a job: none */
   assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 0);
-  s.od_share = 0.06;                                          /* a = 0.06: ceil(0.06 + 0.37) = 1 */
+  s.od_share = 0.06 * OD;                                     /* a = 0.06: ceil(0.06 + 0.37) = 1 */
   assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 1);
-  s.od_share = 1;
+  s.od_share = OD;
   s.beta = 0;                                                 /* a = 1 exactly: r = 1 */
   assert_int_equal(sched_reserve(&s, T0 + 5 * 900), 1);
   s.beta = 1.5;
@@ -129,6 +132,54 @@ static void prefetch_load_caps_reservation(void **state)
   /* the load decays: two hours later with nothing queued it is small again */
   assert_true(sched_prefetch_load(&s, s.now + 4 * 3600) < 0.6);
   assert_true(fabs(sched_service(&s, NULL) - 60) < 1e-9);
+}
+
+/* Prefetch behind its target (od_share above 1 - hit_target beyond its noise): the requests that
+ * miss are for the queued prefetch jobs, so no slot is kept idle for them; on target, the one
+ * reserved slot stays idle as before. */
+static void behind_releases_reservation(void **state)
+{
+  (void)state;
+  struct sched_state s;
+  sched_state_init(&s, 4);
+  assert_true(s.hit_target == SCHED_HIT_TARGET);
+  forecast(&s, 15);
+  sched_observe_service(&s, "ct-bone", 60);
+  s.now = T0 + 5 * 900;
+  for (int i = 0; i < 400; i++) sched_observe_prefetch(&s, s.now - 600 + i, 60);   /* the peak outruns the slots */
+  struct jobq_job v[2] = {job(1, JOBQ_AUTO, T0 + 4 * 900, "ct-bone"), job(2, JOBQ_ON_DEMAND, T0 + 4 * 900 + 60, "ct-bone")};
+  s.busy_prefetch = 3;
+  /* on target (1 % of the calls miss): the floor of one slot, kept idle */
+  assert_false(sched_behind(&s));
+  assert_int_equal(sched_reserve(&s, s.now), 1);
+  assert_int_equal(sched_pick(&s, v, 1), -1);
+  /* a third of the calls miss (an untagged site's peak): behind, no slot kept idle; the same
+   * upper calls, so the on-demand load a alone would ask for more (r = W - 1 before its caps) */
+  s.od_share = 0.33;
+  assert_true(sched_behind(&s));
+  assert_int_equal(sched_reserve(&s, s.now), 0);
+  assert_int_equal(sched_reserve_max(&s, T0, T0 + 50 * 900), 0);
+  assert_int_equal(sched_pick(&s, v, 1), 0);
+  assert_int_equal(sched_pick(&s, v, 2), 1);           /* on-demand still before prefetch */
+  s.busy_prefetch = 2;
+  s.busy_on_demand = 1;                                 /* and no idle slot beside a running one */
+  assert_int_equal(sched_pick(&s, v, 1), 0);
+  s.busy_on_demand = 0;
+  s.busy_prefetch = 3;
+  /* the bound: 1 - 0.95 = 0.05 against od_share - 1.645 sqrt(od_share (1 - od_share) / 99) */
+  s.od_share = 0.08;                                    /* 0.08 - 0.045 = 0.035: within the noise */
+  assert_false(sched_behind(&s));
+  assert_int_equal(sched_pick(&s, v, 1), -1);
+  s.od_share = 0.12;                                    /* 0.12 - 0.054 = 0.066: behind */
+  assert_true(sched_behind(&s));
+  assert_int_equal(sched_pick(&s, v, 1), 0);
+  s.hit_target = 0;                                     /* no target: never behind, reserved as before */
+  assert_false(sched_behind(&s));
+  assert_int_equal(sched_reserve(&s, s.now), 1);
+  assert_int_equal(sched_pick(&s, v, 1), -1);
+  s.hit_target = SCHED_HIT_TARGET;
+  s.od_share = 0;                                       /* no evidence: not behind (and r = 0: a = 0) */
+  assert_false(sched_behind(&s));
 }
 
 static void service_means(void **state)
@@ -383,8 +434,8 @@ static void aging_no_starvation(void **state)
   sched_state_init(&s, 2);
   s.step0 = T0;
   s.nsteps = SCHED_STEPS;
-  s.od_share = 1;
-  for (int i = 0; i < SCHED_STEPS; i++) { s.peak[i] = 1; s.upper[i] = 1e4; }   /* a peak that never ends: r = W - 1 */
+  s.od_share = OD;
+  for (int i = 0; i < SCHED_STEPS; i++) { s.peak[i] = 1; s.upper[i] = 1e4 / OD; }   /* a peak that never ends: r = W - 1 */
   s.now = T0 + 40 * 3600;
   assert_int_equal(sched_reserve(&s, s.now), 1);
   s.busy_prefetch = 1;                  /* the one unreserved slot is taken by a long prefetch job */
@@ -475,8 +526,8 @@ static void clock_mapping(void **state)
   s.age_s = 600;                                  /* aged at exactly 10 scheduler minutes */
   s.step0 = T0;
   s.nsteps = SCHED_STEPS;
-  for (int i = 0; i < SCHED_STEPS; i++) { s.peak[i] = 1; s.upper[i] = 1e4; }
-  s.od_share = 1;
+  for (int i = 0; i < SCHED_STEPS; i++) { s.peak[i] = 1; s.upper[i] = 1e4 / OD; }
+  s.od_share = OD;
   s.busy_prefetch = 1;                            /* r = 1 of 2 and one prefetch running: only aging admits */
   assert_int_equal(sched_pick(&s, &j, 1), 0);
   j.created_at = 1091;                            /* 9 minutes: not aged, held */
@@ -489,6 +540,7 @@ int main(void)
     cmocka_unit_test(reservation_formula),
     cmocka_unit_test(service_means),
     cmocka_unit_test(prefetch_load_caps_reservation),
+    cmocka_unit_test(behind_releases_reservation),
     cmocka_unit_test(prefetch_within_w_minus_r),
     cmocka_unit_test(least_slack_first),
     cmocka_unit_test(urgency_and_requested_time),

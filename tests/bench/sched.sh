@@ -5,7 +5,8 @@
 # per day rise in steps of SCHED_STEP from SCHED_FROM until FIFO's mean peak-bin hit rate over the
 # seeds falls below 0.80 (the issue's condition); at that load every policy runs SCHED_SEEDS seeds
 # and the table shows the means (lost and unfinished: sums), then the bars: peak-aware >= 0.95
-# peak hit rate, p95 latency of peak misses <= 1.5 x the mean service time, 0 lost, and whether
+# peak hit rate, p95 latency of peak misses <= 1.5 x the mean service time, peak-aware without the
+# tags at least FIFO's peak hit rate, 0 lost, and whether
 # the machine carries that load (every study's result within a day, none unfinished). A fourth
 # column runs peak-aware on the same days without the studies' urgency and requested time
 # (--no-tags). Service times: ct-bone 63 s and mr-brain
@@ -57,7 +58,7 @@ rows = [("peak first requests", "peak_requests", "%.0f"), ("peak hit rate", "pea
         ("prefetched never requested", "prefetched_never_requested", "%.1f"),
         ("max prefetch wait s", "max_prefetch_wait_s", "%.0f"), ("longest time to a result h", "max_result_h", "%.1f"),
         ("od_share in peak", "od_share_peak", "%.3f"),
-        ("slots reserved in peak", "reserved_peak", "%.2f")]
+        ("slots reserved in peak", "reserved_peak", "%.2f"), ("peak steps with prefetch behind", "behind_peak", "%.2f")]
 print()
 print("%d slots, %.0f studies/day (weekday), %d seeds, service %s; means over the seeds" % (slots, load, seeds, service))
 print("| figure | " + " | ".join(policies) + " |")
@@ -78,6 +79,8 @@ pa = res["peak-aware"]
 bars = [("peak-aware peak hit rate >= 0.95", mean(pa, "peak_hit_rate") >= 0.95, "%.3f" % mean(pa, "peak_hit_rate")),
         ("peak-aware p95 peak latency <= 1.5 x service", mean(pa, "p95_peak_s") <= 1.5 * mean(pa, "service_s"),
          "%.0f s vs %.0f s" % (mean(pa, "p95_peak_s"), 1.5 * mean(pa, "service_s"))),
+        ("peak-aware no tags >= fifo peak hit rate", mean(res["peak-aware, no tags"], "peak_hit_rate") >= mean(res["fifo"], "peak_hit_rate"),
+         "%.3f vs %.3f" % (mean(res["peak-aware, no tags"], "peak_hit_rate"), mean(res["fifo"], "peak_hit_rate"))),
         ("0 jobs lost (every policy)", all(sum(r["lost"] for r in res[p]) == 0 for p in policies), ""),
         ("the machine carries the load (results within a day)", all(r["unfinished"] == 0 and r["max_result_s"] <= 86400
                                                                      for p in policies for r in res[p]),

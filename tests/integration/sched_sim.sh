@@ -10,7 +10,10 @@
 # median peak miss latency is a fraction of FIFO's; peak-aware (the newest first among equal
 # slack, a study's urgency and requested time its deadline) keeps more results ready than FIFO and
 # priority, and more than itself without the tags (--no-tags), with a lower p95 than priority's,
-# and the arriving prefetch holds the reservation at its floor of one slot; every study has its
+# and the arriving prefetch holds the reservation at its floor of one slot; without the tags
+# (a site whose modalities set none) the misses show its prefetch behind, it keeps no slot idle
+# then (it does with the tags), its daytime slots are busy as FIFO's and its peak hit rate is
+# FIFO's (within 0.02), well above the same policy keeping the slot (--hit-target 0); every study has its
 # result within 13 h (aging at 12 h); no job lost or left unfinished by any policy; the same seed
 # gives the same figures; the replay's PNG plot is a real PNG of the model against the calls.
 set -eu
@@ -26,6 +29,7 @@ done
 sim 7 peak-aware 2000 > "$TP_TMP/moderate.json"
 sim 7 peak-aware 3600 > "$TP_TMP/heavy.again.json"
 sim 7 peak-aware 3600 --no-tags > "$TP_TMP/heavy.notags.json"
+sim 7 peak-aware 3600 --no-tags --hit-target 0 > "$TP_TMP/heavy.notags.kept.json"
 tp_check "the same seed gives the same figures" cmp -s "$TP_TMP/heavy.peak-aware.json" "$TP_TMP/heavy.again.json"
 "$R" --simulate --seed 7 --policy peak-aware --studies 1200 --plot "$TP_TMP/plot.png" > "$TP_TMP/summary.txt"
 tp_check "the summary names the hit rates" grep -q "hit rate" "$TP_TMP/summary.txt"
@@ -63,9 +67,19 @@ check(H["peak-aware"]["peak_hit_rate"] > H["fifo"]["peak_hit_rate"] and H["peak-
 check(0.9 <= H["peak-aware"]["reserved_peak"] <= 1.5,
       "overload: the arriving prefetch holds the reservation at about its floor of one slot (%.2f slots)" % H["peak-aware"]["reserved_peak"])
 N = json.load(open("%s/heavy.notags.json" % d))
-check(H["peak-aware"]["peak_hit_rate"] > N["peak_hit_rate"] + 0.1 and H["peak-aware"]["peak_by_class"]["emergency"]["hit_rate"] > 0.9,
+check(H["peak-aware"]["peak_hit_rate"] > N["peak_hit_rate"] and H["peak-aware"]["peak_by_class"]["emergency"]["hit_rate"] > 0.9,
       "overload: the studies' urgency and requested time raise peak-aware's peak hit rate (%.3f, without them %.3f; emergency %.3f)"
       % (H["peak-aware"]["peak_hit_rate"], N["peak_hit_rate"], H["peak-aware"]["peak_by_class"]["emergency"]["hit_rate"]))
+K = json.load(open("%s/heavy.notags.kept.json" % d))
+day = lambda r: sum(r["utilisation"][32:68]) / 36
+check(N["peak_hit_rate"] >= H["fifo"]["peak_hit_rate"] - 0.02 and N["peak_hit_rate"] > K["peak_hit_rate"] + 0.03,
+      "overload without the tags: peak-aware's peak hit rate %.3f is FIFO's %.3f (within 0.02), above %.3f with the slot kept idle"
+      % (N["peak_hit_rate"], H["fifo"]["peak_hit_rate"], K["peak_hit_rate"]))
+check(day(N) >= 0.95 and day(K) < 0.90,
+      "overload without the tags: utilisation 8-17 h %.2f (FIFO %.2f), %.2f with the slot kept idle" % (day(N), day(H["fifo"]), day(K)))
+check(N["behind_peak"] > 0.5 and H["peak-aware"]["behind_peak"] < 0.1,
+      "overload: prefetch behind (no slot kept idle) in %.2f of the peak steps without the tags, %.2f with them"
+      % (N["behind_peak"], H["peak-aware"]["behind_peak"]))
 check(H["peak-aware"]["p95_peak_s"] < H["priority"]["p95_peak_s"],
       "overload: peak-aware's p95 peak miss latency %.0f s < priority's %.0f s" % (H["peak-aware"]["p95_peak_s"], H["priority"]["p95_peak_s"]))
 check(H["peak-aware"]["hit_rate"] > H["priority"]["hit_rate"],

@@ -10,6 +10,7 @@
  * outside the volume is reported with whether its RAS mirror would be inside. */
 #include <cjson/cJSON.h>
 #include <errno.h>
+#include <malloc.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -193,6 +194,12 @@ int cmd_segment(int argc, char **argv)
   memset(&rep, 0, sizeof rep);
   int have_profile = 0, have_method = 0, id;
   char err[1024] = "";
+  /* memory: every block from 128 KiB up is its own mapping (no dynamic threshold, as in tetra), so
+   * the arrays a stage frees go back to the system before the next stage allocates: with glibc's
+   * default, freeing mr-brain's MRF start raises the threshold and the LBF's fields then reuse
+   * a heap that stays resident (a 9 % noise phantom: 111.6 MB peak against 102.3) */
+  mallopt(M_MMAP_THRESHOLD, 128 * 1024);
+  mallopt(M_TRIM_THRESHOLD, 256 * 1024);
   int rc = 0;
   struct cli c;
   cli_init(&c, &seg_cmd, argc, argv);

@@ -5,8 +5,8 @@
 # the real T1 against FSL FAST, the fuzzy thresholds in the layout of Table 15 (a, b, c, T1, T2 of
 # fwe, cheng and kapur on the shared MR and CT), the CT liver and spleen against TotalSegmentator
 # (seed at the organ's deepest interior point; the seeded methods region, watershed, graphcut),
-# variable against constant time step (iterations, seconds, AOM side by side), the bars of issue 19
-# as "bar ... met / NOT MET" lines, and the speed figures (seconds per iteration at 256^3, mr-brain
+# variable against constant time step (iterations, seconds, AOM side by side), the bars of issues
+# 4, 17 and 19 as "bar ... met / NOT MET" lines, and the speed figures (seconds per iteration at 256^3, mr-brain
 # end to end, ct-bone on a 512x512x300 CT, peak memory / input volume in float). Everything runs
 # through the real commands on the shared data; nothing here is a pass/fail test. A method the
 # binary answers "not built yet" for is printed as "not built", a run that fails with its error.
@@ -227,11 +227,37 @@ for o in "liver 5" "spleen 1"; do
 done
 fi # PART = all or ct
 
-# the bars of issue 19, from the runs above
+# the bars of issues 4, 17 and 19, from the runs above
 if [ "$PART" != speed ]; then
 echo
-echo "Bars (issue 19)"
+echo "Bars (issues 4, 17, 19)"
 if [ "$PART" != ct ]; then
+  # issue 4: LBF whole >= 0.95 on group 1 and >= 0.90 on group 4, above K-means, FCM and KFCM in
+  # every group; issue 17: at or above the Potts-MRF in every group
+  for gb in "group1_n3_rf0 0.95" "group4_n9_rf40 0.90"; do
+    set -- $gb
+    case " $groups " in *" $1 "*) ;; *) continue;; esac
+    l=$(whole "$1.lbf")
+    bar "LBF whole AOM >= $2 on $1 (${l:-${S[$1.lbf]}})" "$(ge "$l" "$2")"
+  done
+  for g in $groups; do
+    l=$(whole "$g.lbf")
+    for m in kmeans fcm kfcm; do
+      o=$(whole "$g.$m")
+      bar "LBF whole AOM > $m's on $g (${l:-${S[$g.lbf]}} vs ${o:-${S[$g.$m]}})" \
+        "$(awk -v x="$l" -v y="$o" 'BEGIN { print (x ~ /^[0-9.]+$/ && y ~ /^[0-9.]+$/ && x + 0 > y + 0) ? 1 : 0 }')"
+    done
+    o=$(whole "$g.mrf")
+    bar "LBF whole AOM >= mrf's on $g (${l:-${S[$g.lbf]}} vs ${o:-${S[$g.mrf]}})" "$(ge "$l" "$o")"
+  done
+  l=$(echo "${T1[lbf]:-}" | awk '{print $3}')
+  bar "LBF whole AOM >= 0.92 on the real T1 against FAST (${l:-${S[t1.lbf]}})" "$(ge "$l" 0.92)"
+  if [ "${S[t1.lbf]}" = ok ]; then
+    x=$(awk -v kb="$(cut -d' ' -f2 "$TMP/t1.lbf.time")" 'BEGIN { printf "%.2f", kb * 1024 / (142 * 178 * 142 * 4) }')
+    bar "mr-brain peak memory <= 8x the float input on the real T1 (${x}x)" "$(awk -v x="$x" 'BEGIN { print x <= 8 ? 1 : 0 }')"
+  else
+    bar "mr-brain peak memory <= 8x the float input on the real T1 (${S[t1.lbf]})" 0
+  fi
   for g in group2_n9_rf0 group4_n9_rf40; do
     case " $groups " in *" $g "*) ;; *) continue;; esac
     f=$(whole "$g.flicm"); c=$(whole "$g.fcm")
@@ -282,6 +308,8 @@ printf '256^3 generic LBF, at most 20 iterations (%s ran): %.3f s/iteration (bar
   "$(field s256 "r['lbf']['iterations']")" "$spi" "$(field s256 "r['lbf']['band_voxels']")" "$(( $(cut -d' ' -f2 "$TMP/s256.time") / 1024 ))" \
   "$(echo "$(cut -d' ' -f2 "$TMP/s256.time") * 1024 / (256 * 256 * 256 * 4)" | bc -l)" \
   "$(loop_spi s256)" "$(setup_s s256)" "$(cut -d' ' -f1 "$TMP/s256.time")" "$(cpu s256)"
+x=$(awk -v kb="$(cut -d' ' -f2 "$TMP/s256.time")" 'BEGIN { printf "%.2f", kb * 1024 / (256 * 256 * 256 * 4) }')
+bar "256^3 generic LBF peak memory <= 8x the float input (${x}x)" "$(awk -v x="$x" 'BEGIN { print x <= 8 ? 1 : 0 }')"
 for m in lbf; do
   t=$(cut -d' ' -f1 "$TMP/t1.$m.time"); kb=$(cut -d' ' -f2 "$TMP/t1.$m.time")
   crop=$(field "t1.$m" "'x'.join(str(h-l) for l,h in zip(r['crop_lo'],r['crop_hi']))")
@@ -290,6 +318,9 @@ for m in lbf; do
   printf 'mr-brain end to end on the 142x178x142 T1: %s s (bar 20), %s iterations, %.3f s/iteration on the %s crop = %.3f s at 256^3-equivalent, peak RSS %s MB = %.1f x the float input; CPU %s s\n' \
     "$t" "$(field "t1.$m" "r['lbf']['iterations']")" "$spi" "$crop" "$(echo "$spi * 16777216 / $cv" | bc -l)" \
     "$((kb / 1024))" "$(echo "$kb * 1024 / (142 * 178 * 142 * 4)" | bc -l)" "$(cpu "t1.$m")"
+  bar "mr-brain end to end <= 20 s on the real T1 ($t s)" "$(awk -v t="$t" 'BEGIN { print t <= 20 ? 1 : 0 }')"
+  x=$(awk -v kb="$kb" 'BEGIN { printf "%.2f", kb * 1024 / (142 * 178 * 142 * 4) }')
+  bar "mr-brain peak memory <= 8x the float input (${x}x)" "$(awk -v x="$x" 'BEGIN { print x <= 8 ? 1 : 0 }')"
 done
 # ct-bone on 512x512x300: the shared CT's 20 slices repeated 15 times at shifted positions
 "$W" volume "$TP_SHARED/ct-abdomen/dicom" -o "$TMP/ct20.nii.gz" > /dev/null
@@ -308,3 +339,5 @@ printf 'ct-bone on 512x512x300: %s s end to end (bar 60)%s, %s iterations (conve
   "$(field bone300 "r['lbf']['iterations']")" "$(field bone300 "r['lbf']['converged']")" \
   "$(field bone300 "r['lbf']['seconds_per_iteration']")" "$((kb / 1024))" \
   "$(echo "$kb * 1024 / (512 * 512 * 300 * 4)" | bc -l)" "$(cpu bone300)"
+x=$(awk -v kb="$kb" 'BEGIN { printf "%.2f", kb * 1024 / (512 * 512 * 300 * 4) }')
+bar "ct-bone peak memory <= 8x the float input (${x}x)" "$(awk -v x="$x" 'BEGIN { print x <= 8 ? 1 : 0 }')"

@@ -6,17 +6,19 @@
 # real tetrapacsd the replay starts, with real storescu pushes under fresh UIDs and real HTTP
 # fetches, open loop. At 6:30 (15 s in) tetrapacsd is killed with SIGKILL while both jobs run and
 # started again on the same data directory with its clock where it was; at 7:00 the oldest
-# running job's worker is killed with SIGKILL. Then: every study pushed has its job done and none
-# failed, both requests got their mask, at least one job was retried, 0 lost; each study's job
-# carries the urgency and requested time its push wrote (dcmodify); the sends left on
-# time; the measured run time is real; the simulation of the same scenario saw the same requests.
+# running job's worker is killed with SIGKILL. The replay runs until the queue is empty (--drain),
+# so that the check of 0 lost covers every job across the kills. Then: every study pushed has its
+# job done (none left unfinished) and none failed, both requests got their mask, at least one job
+# was retried, 0 lost; each study's job carries the urgency and requested time its push wrote
+# (dcmodify); the sends left on time; the measured run time is real; the simulation of the same
+# scenario saw the same requests.
 # The hit rates of 2 requests are not compared: docs/scheduler.md has the longer run that does.
 set -euo pipefail
 . "$(dirname "$0")/../lib.sh"
 trap tp_cleanup EXIT
 out=$TP_TMP/live.json
 "$TP_ROOT/tests/load/replay" --live --speed 120 --window 6-8 --studies 40 --seed 7 \
-  --kill-server-at 6.5 --kill-worker-at 7 --json > "$out"
+  --kill-server-at 6.5 --kill-worker-at 7 --drain --json > "$out"
 "$TP_PY" - "$out" <<'PY'
 import json, sys
 d = json.load(open(sys.argv[1]))
@@ -26,12 +28,15 @@ def check(ok, what):
     if not ok: fails.append(what)
 for k in ("policy", "hit_rate", "peak_hit_rate", "p95_peak_s", "service_s", "lost", "deadline_misses", "sim_peak_hit_rate"):
     check(k in d, "the replay prints %s" % k)
-check(d["mode"] == "live" and d["policy"] == "peak-aware", "a live peak-aware run")
+check(d["mode"] == "live" and d["policy"] == "peak-aware" and d["drain"], "a live peak-aware run, drained")
 check(d["studies"] == 2 and d["requests"] == 2, "2 studies pushed, 2 first requests (%d, %d)" % (d["studies"], d["requests"]))
 check(d["kills_server"] == 1 and d["kills_worker"] == 1, "the server and a worker killed with SIGKILL (%d, %d)"
       % (d["kills_server"], d["kills_worker"]))
 check(d["retried"] >= 1, "the killed runs were run again (%d jobs with more than one attempt)" % d["retried"])
-check(d["lost"] == 0 and d["failed"] == 0, "every study has its job done, none failed (lost %d, failed %d)" % (d["lost"], d["failed"]))
+check(d["lost"] == 0 and d["unfinished"] == 0 and d["failed"] == 0,
+      "every study has its job done, none failed (lost %d, unfinished %d, failed %d)" % (d["lost"], d["unfinished"], d["failed"]))
+check(d["real_s"] <= d["wall_s"] and d["drain_s"] >= 0, "the times add up (real %.0f s, drain %.0f s, wall %.0f s)"
+      % (d["real_s"], d["drain_s"], d["wall_s"]))
 check(d["tagged_jobs"] == d["studies"], "each study's job carries the urgency and requested time pushed in its DICOM "
       "(%d of %d)" % (d["tagged_jobs"], d["studies"]))
 check(d["served"] == d["requests"], "every request got its mask (%d of %d)" % (d["served"], d["requests"]))

@@ -101,12 +101,7 @@ static long step_of(const struct sched_state *s, double t)
   return k < 0 || k >= s->nsteps ? -1 : (long)k;
 }
 
-int sched_behind(const struct sched_state *s)
-{
-  double p = s->od_share, n = 2 * SCHED_OD_WINDOW - 1;   /* the exponential mean's sample size */
-  if (!(p > 0) || !(s->hit_target > 0)) return 0;
-  return p - SCHED_BEHIND_Z * sqrt(p * (1 - p) / n) > 1 - s->hit_target;
-}
+int sched_behind(const struct sched_state *s) { return s->hit_target > 0 && s->od_share > 1 - s->hit_target; }
 
 static int reserve_step(const struct sched_state *s, long k, double svc)
 {

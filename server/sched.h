@@ -21,7 +21,7 @@
  *               measured od_share, which keeps the reservation full (a loop the simulator
  *               showed: docs/scheduler.md); but never below 1 in a peak step (W > 1): the one
  *               slot that lets an on-demand request start at once. r = 0 while prefetch is
- *               behind (sched_behind: od_share above 1 - hit_target beyond its noise): a miss
+ *               behind (sched_behind: od_share above 1 - hit_target): a miss
  *               raises the queued prefetch job to on-demand, so a slot kept for the requests
  *               that miss is then a slot taken from the very jobs they ask for; it buys their
  *               latency with more misses (a site whose studies carry no urgency or requested
@@ -60,7 +60,6 @@ enum sched_policy { SCHED_POL_PEAK = 0, SCHED_POL_FIFO = 1, SCHED_POL_PRIORITY =
 #define SCHED_AGE_S (12 * 3600.0)  /* default aging limit */
 #define SCHED_HIGH_S 3600.0      /* default due time of a HIGH job after it was queued */
 #define SCHED_HIT_TARGET 0.95    /* the peak hit rate prefetch aims at (the bar) */
-#define SCHED_BEHIND_Z 1.645     /* one-sided 95 %: od_share above 1 - hit_target beyond its noise */
 
 struct sched_prof {
   char name[32];
@@ -115,10 +114,9 @@ void sched_observe_service(struct sched_state *s, const char *profile, double se
 /* The mean service time of profile (default_service_s if not measured); profile NULL: the mean
  * over the measured profiles weighted by their runs (what an on-demand job is expected to take). */
 double sched_service(const struct sched_state *s, const char *profile);
-/* Prefetch is behind: the measured od_share is above 1 - hit_target by more than its own noise
- * (its lower one-sided 95 % bound, the exponential mean over SCHED_OD_WINDOW requests having the
- * variance of a share of 2 x SCHED_OD_WINDOW - 1). Then the requests that miss are for the queued
- * prefetch jobs themselves, and no slot is reserved (sched_reserve). */
+/* Prefetch is behind: the measured od_share (the share of recent requests that missed) is above
+ * 1 - hit_target. Then the requests that miss are for the queued prefetch jobs themselves, and no
+ * slot is reserved (sched_reserve). */
 int sched_behind(const struct sched_state *s);
 /* The reservation r (slots kept for on-demand work) in the step containing t (0 off-peak,
  * outside the forecast, without one, or while prefetch is behind: sched_behind). */

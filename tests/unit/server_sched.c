@@ -134,7 +134,7 @@ static void prefetch_load_caps_reservation(void **state)
   assert_true(fabs(sched_service(&s, NULL) - 60) < 1e-9);
 }
 
-/* Prefetch behind its target (od_share above 1 - hit_target beyond its noise): the requests that
+/* Prefetch behind its target (od_share above 1 - hit_target): the requests that
  * miss are for the queued prefetch jobs, so no slot is kept idle for them; on target, the one
  * reserved slot stays idle as before. */
 static void behind_releases_reservation(void **state)
@@ -166,19 +166,19 @@ static void behind_releases_reservation(void **state)
   assert_int_equal(sched_pick(&s, v, 1), 0);
   s.busy_on_demand = 0;
   s.busy_prefetch = 3;
-  /* the bound: 1 - 0.95 = 0.05 against od_share - 1.645 sqrt(od_share (1 - od_share) / 99) */
-  s.od_share = 0.08;                                    /* 0.08 - 0.045 = 0.035: within the noise */
+  /* the bound: 1 - 0.95 = 0.05 of the calls missing */
+  s.od_share = 0.045;                                   /* on target: the slot kept */
   assert_false(sched_behind(&s));
   assert_int_equal(sched_pick(&s, v, 1), -1);
-  s.od_share = 0.12;                                    /* 0.12 - 0.054 = 0.066: behind */
+  s.od_share = 0.055;                                   /* behind */
   assert_true(sched_behind(&s));
   assert_int_equal(sched_pick(&s, v, 1), 0);
-  s.hit_target = 0;                                     /* no target: never behind, reserved as before */
+  s.hit_target = 0;                                     /* no target: never behind, the slot kept */
   assert_false(sched_behind(&s));
   assert_int_equal(sched_reserve(&s, s.now), 1);
   assert_int_equal(sched_pick(&s, v, 1), -1);
   s.hit_target = SCHED_HIT_TARGET;
-  s.od_share = 0;                                       /* no evidence: not behind (and r = 0: a = 0) */
+  s.od_share = 0;                                       /* no miss seen: not behind (and r = 0: a = 0) */
   assert_false(sched_behind(&s));
 }
 

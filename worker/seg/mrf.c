@@ -301,7 +301,7 @@ int mrf_segment(const struct volume *img, const struct mask *domain, const struc
   memset(&P, 0, sizeof P);
   memset(out, 0, sizeof *out);
   struct mask init = {0};
-  uint8_t *in = NULL; /* the domain's own voxels when one is given (borrowed), else all ones */
+  uint8_t *in = NULL; /* all ones when no domain is given (dm below: else the domain, borrowed) */
   int rc;
   if (!img->data || p->k < 2 || p->k > CLUS_MAXK || !(p->beta >= 0 && isfinite(p->beta)) ||
       !(p->bias_fwhm_mm >= 0 && isfinite(p->bias_fwhm_mm)) || p->max_iter < 1 || p->sweeps < 1 ||

@@ -24,7 +24,10 @@
  * measured mean service per profile, od_share = the share of first requests that missed). Claims
  * are tried after every event and every 60 s. The model learns from the simulated calls at every
  * 15-minute step. Day 0 warms up; the figures are over days 1.. (--days in all); the run then
- * continues until every job is done (at most 3 more days), so lost and unfinished are counted.
+ * continues until every job is done (at most 3 more days), so lost and unfinished are counted;
+ * with --window and --stop-served it ends as the live replay does: past the window's end, once
+ * every request of the window is served and every job queued (the jobs not done are unfinished,
+ * those past their deadline deadline misses).
  *
  * Prints a summary, or with --json one object: policy, seed, slots, hit_rate, peak_hit_rate,
  * p50/p95/p99_peak_s (latency of first requests in peak bins that found no result: from the
@@ -61,6 +64,7 @@ struct opts {
   double w0, w1;              /* --window H0-H1: only day 1's studies arriving in [H0, H1) local (w1 > w0) */
   const char *start;          /* ISO 8601: the local midnight day 0 begins */
   char tz[64];
+  int stop_served;            /* --stop-served: with --window, end as the live replay does (below) */
 };
 
 static uint64_t rng;
@@ -251,19 +255,22 @@ static void usage(void)
           "       [--service ct-bone=S,mr-brain=S] [--service-cv F] [--service-file FILE] [--beta B]\n"
           "       [--od-share F (fixed; default: measured)] [--events FILE] [--window H0-H1]\n"
           "       [--tz ZONE] [--start ISO8601] [--queue-delay S] [--default-service S] [--no-tags]\n"
-          "       [--hit-target F (0: prefetch never taken to be behind)]\n"
+          "       [--hit-target F (0: prefetch never taken to be behind)] [--stop-served]\n"
           "--window H0-H1: day 1's studies arriving in [H0, H1) local and the earlier ones asked for in\n"
-          "       it (queued at H0); --events FILE: write that scenario (arrive/request/prior T ID MOD)\n");
+          "       it (queued at H0); --events FILE: write that scenario (arrive/request/prior T ID MOD)\n"
+          "--stop-served: with --window, end past its end once its requests are served (the jobs left\n"
+          "       are unfinished) instead of running every job to its end\n");
 }
 
 int main(int argc, char **argv)
 {
   struct opts o = {SCHED_POL_PEAK, 1, 4, 3, 0, 0, 150, -1, 0.15, 0.03, 0.25, 1.5, 60, 150, -1, 0, -1, 120, NULL, NULL, 0, 0,
-                   "2026-12-07T00:00:00+01:00", "Europe/Berlin"};
+                   "2026-12-07T00:00:00+01:00", "Europe/Berlin", 0};
   for (int i = 1; i < argc; i++) {
     const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
     if (!strcmp(a, "--json")) { o.json = 1; continue; }
     if (!strcmp(a, "--no-tags")) { o.no_tags = 1; continue; }
+    if (!strcmp(a, "--stop-served")) { o.stop_served = 1; continue; }
     if (!v) { usage(); return 2; }
     i++;
     if (!strcmp(a, "--policy")) { if (sched_policy_parse(v, &o.policy)) { usage(); return 2; } }
@@ -445,6 +452,7 @@ int main(int argc, char **argv)
   size_t ncalls = 0, callcap = 0;
   long requests = 0, hits = 0, preq = 0, phits = 0, misses_all = 0, first_all = 0;
   long deadline_misses = 0, never_req_done = 0, lost = 0, unfinished = 0, prior_req = 0, preq_pf = 0;
+  long unserved = 0;   /* measured first requests whose result is not done yet */
   long preq_c[NCLASS] = {0}, phits_c[NCLASS] = {0};   /* peak first requests by class (not priors) */
   double max_result = 0;   /* the longest time from a study's arrival to its result */
   double *lat = malloc(cap * sizeof *lat), *lat_all = malloc(cap * sizeof *lat_all);
@@ -464,6 +472,9 @@ int main(int argc, char **argv)
   while (hn) {
     struct ev e = pop();
     if (e.t > horizon) break;
+    /* --stop-served: the live replay's end (tests/load/replay without --drain): past the window's
+     * end, every request of it served and every job queued; the jobs not done are unfinished */
+    if (o.stop_served && e.t > arrivals_end && !unserved && arrived == njobs) break;
     double now = e.t;
     if (e.type == EV_TICK) {
       if (done_n == njobs && now > arrivals_end) continue;
@@ -539,7 +550,7 @@ int main(int argc, char **argv)
         if (pk) preq++;
         if (pk && !j->prior) { preq_pf++; preq_c[j->cls]++; if (j->state == 2) phits_c[j->cls]++; }
         if (j->state == 2) { hits++; if (pk) phits++; if (pk) lat_all[nlat_all++] = 0; }
-        else is_peak_req[e.arg] = (unsigned char)(pk ? 2 : 1);   /* latency known when done */
+        else { is_peak_req[e.arg] = (unsigned char)(pk ? 2 : 1); unserved++; }   /* latency known when done */
       }
     } else if (e.type == EV_DONE) {
       struct job *j = &jobs[e.arg];
@@ -553,6 +564,7 @@ int main(int argc, char **argv)
       svc_sum += j->service;
       svc_n++;
       if (is_peak_req[e.arg]) {
+        unserved--;
         double l = now - j->request;
         if (is_peak_req[e.arg] == 2) { lat[nlat++] = l; lat_all[nlat_all++] = l; }
       }
@@ -624,6 +636,11 @@ int main(int argc, char **argv)
     if (jobs[i].state == 2 && jobs[i].done < jobs[i].arrive) lost++;   /* never: a bookkeeping check */
   }
   lost += (long)njobs - (long)arrived;   /* a study whose job never reached the queue */
+  if (o.stop_served)   /* a window's study not done at the end whose deadline has passed */
+    for (size_t i = 0; i < njobs; i++)
+      if (jobs[i].state != 2 && !jobs[i].prior && jobs[i].arrive >= measure_from && jobs[i].arrive < arrivals_end &&
+          jobs[i].deadline < arrivals_end)
+        deadline_misses++;
 
   double *lcopy = malloc((nlat + 1) * sizeof *lcopy);
   memcpy(lcopy, lat, nlat * sizeof *lat);

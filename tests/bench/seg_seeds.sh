@@ -4,9 +4,10 @@
 # voxels of TotalSegmentator's liver (label 5) and spleen (label 1) at least 8 mm from the organ's
 # surface (Euclidean, through the spacing; the field of view's end counts as surface), plus the
 # deepest point (tests/bench/seg_seed.py, the seed of tests/bench/seg.sh). Each seed runs the
-# ct-organ profile (region growing, leak cut, clipped LBF) and its baseline `--method region` on
-# the shared CT at its own 2 mm slices and at other slice spacings made from it: every second slice
-# (4 mm) and `volume --spacing 3` (trilinear, 3 mm); `volume --spacing 5` (5 mm) on request.
+# ct-organ profile (region growing, leak cut, clipped LBF, the partial-volume rim given back) and
+# its baseline `--method region` on the shared CT at its own 2 mm slices and at other slice
+# spacings made from it: every second slice (4 mm) and `volume --spacing 3` (trilinear, 3 mm);
+# `volume --spacing 5` (5 mm) on request.
 # Prints the Dice of every run, min / median / max per series, organ and method, and the bars of
 # the issue as "met / NOT MET". Nothing here is a pass/fail test.
 #   SEG_SEEDS_N=12        random seeds per organ

@@ -1,7 +1,9 @@
 /* Unit tests of organ.c (the ct-organ pipeline): the Euclidean distance transform against brute
  * force on an anisotropic grid, and two organs of the same density joined by a thin bridge - the
  * segmentation seeded in one must not cross into the other, while one organ alone is kept
- * whole; the LBF leaves a vessel's surroundings inside the organ as the region had them. */
+ * whole; the LBF leaves a vessel's surroundings inside the organ as the region had them; stage 4
+ * gives back the partial-volume voxels that are mostly organ at an edge and nothing at a cut
+ * neck, and on a 3 mm grid the whole profile is at least region growing's Dice. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -229,6 +231,125 @@ static void opening_primitive(void **st)
   free(o);
 }
 
+/* stage 4 alone on a slab along x, 3 mm voxels: x 0-2 a same-density neighbour (60 HU) that
+ * region growing took and stage 2 cut off, x 3-14 organ (60 HU), x 15 partial volume 0.7
+ * (12 HU), x 16 partial volume 0.3 (-52 HU), x >= 17 fat (-100 HU), refused by region growing.
+ * The region holds x 3-16; the "LBF" took x 3-4 and 15-16 off. With a 10 HU margin x 15 goes back
+ * (above the midpoint of the organ's and the fat's fits), x 16 does not (32 HU below it at first,
+ * 20 HU once x 15 is back), and x 3-4 are not judged: no refused voxel near them (the cut is
+ * stage 2's, not an intensity edge). With a 40 HU margin x 16 goes back too. */
+static void pv_restore_slab(void **st)
+{
+  (void)st;
+  int dim[3] = {24, 8, 6};
+  double sp[3] = {3, 3, 3};
+  size_t N = vol_nvox3(dim);
+  float *I = malloc(sizeof(float) * N);
+  uint8_t *reg = malloc(N), *out = malloc(N), *res = malloc(N), *dom = calloc(N, 1);
+  assert_non_null(I);
+  assert_non_null(reg);
+  assert_non_null(out);
+  assert_non_null(res);
+  assert_non_null(dom);
+  for (size_t v = 0; v < N; v++) {
+    int x = (int)(v % dim[0]);
+    I[v] = x <= 14 ? 60.0f : x == 15 ? 12.0f : x == 16 ? -52.0f : -100.0f;
+    reg[v] = x >= 3 && x <= 16;
+    out[v] = x >= 17;
+    res[v] = x >= 5 && x <= 14;
+  }
+  long long k = organ_pv_restore(I, reg, out, NULL, res, dim, sp, 6.0, 10.0);
+  assert_int_equal(k, (long long)dim[1] * dim[2]);
+  for (size_t v = 0; v < N; v++) {
+    int x = (int)(v % dim[0]);
+    assert_int_equal(res[v], (x >= 5 && x <= 15));
+  }
+  k = organ_pv_restore(I, reg, out, NULL, res, dim, sp, 6.0, 40.0);
+  assert_int_equal(k, (long long)dim[1] * dim[2]);
+  for (size_t v = 0; v < N; v++) {
+    int x = (int)(v % dim[0]);
+    assert_int_equal(res[v], (x >= 5 && x <= 16));
+  }
+  /* outside the domain nothing is judged */
+  for (size_t v = 0; v < N; v++) {
+    int x = (int)(v % dim[0]);
+    res[v] = x >= 5 && x <= 14;
+  }
+  assert_int_equal(organ_pv_restore(I, reg, out, dom, res, dim, sp, 6.0, 40.0), 0);
+  free(I);
+  free(reg);
+  free(out);
+  free(res);
+  free(dom);
+}
+
+/* the whole profile on a 3 mm grid where a voxel is the partial-volume layer: an ellipsoid
+ * (semi-axes 33 x 27 x 24 mm, 90 HU) in fat (-100 HU) against a neighbour of nearly its density
+ * (72 HU, the half-space 20 mm right of its centre: a low-contrast contact like the liver's with
+ * the diaphragm), each voxel the mean of 4 x 4 x 4 subsamples, noise sd 10 HU; truth: the organ's
+ * fraction >= 1/2. ct-organ (stage 4 on) is at least region growing's Dice and at least the LBF's
+ * alone (stage 4 off). */
+static void coarse_grid_not_below_region(void **st)
+{
+  (void)st;
+  struct volume img;
+  int dim[4] = {32, 28, 26, 1};
+  assert_int_equal(vol_alloc(&img, dim), 0);
+  for (int a = 0; a < 3; a++) img.ijk_to_lps[a][a] = 3.0;
+  size_t N = vol_nvox3(dim);
+  uint8_t *truth = malloc(N);
+  assert_non_null(truth);
+  rs = 4242;
+  for (int z = 0; z < dim[2]; z++)
+    for (int y = 0; y < dim[1]; y++)
+      for (int x = 0; x < dim[0]; x++) {
+        int in = 0, nb = 0;
+        for (int c = 0; c < 4; c++)
+          for (int b = 0; b < 4; b++)
+            for (int a = 0; a < 4; a++) {
+              double px = (x + (a + 0.5) / 4 - 0.5) * 3 - 48.7, py = (y + (b + 0.5) / 4 - 0.5) * 3 - 41.3;
+              double pz = (z + (c + 0.5) / 4 - 0.5) * 3 - 38.2;
+              int o = px * px / (33.0 * 33) + py * py / (27.0 * 27) + pz * pz / (24.0 * 24) <= 1;
+              in += o;
+              nb += !o && px > 20;
+            }
+        double f = in / 64.0, g = nb / 64.0;
+        size_t v = ((size_t)z * dim[1] + y) * dim[0] + x;
+        truth[v] = f >= 0.5;
+        img.data[v] = (float)(f * 90 + g * 45 + (1 - f - g) * -100 + 10 * tp_test_nrand(&rs));
+      }
+  struct organ_params p;
+  organ_params_default(&p);
+  p.min_mean = -30;
+  int seed[3] = {14, 14, 13};
+  double dice[3];
+  long long restored = 0;
+  for (int run = 0; run < 3; run++) { /* region, LBF alone, LBF + stage 4 */
+    struct mask out;
+    struct organ_stats os;
+    char err[200] = "";
+    p.refine = run > 0;
+    p.pv_restore = run == 2;
+    assert_int_equal(organ_segment(&img, seed, &p, &out, &os, err, sizeof err), 0);
+    size_t tp = 0, n = 0, t = 0;
+    for (size_t v = 0; v < N; v++) {
+      tp += out.data[v] && truth[v];
+      n += out.data[v] != 0;
+      t += truth[v];
+    }
+    dice[run] = 2.0 * tp / (double)(n + t);
+    if (run == 2) restored = os.pv_restored;
+    print_message("run %d: Dice %.4f (%zu voxels, truth %zu), LBF took %lld, stage 4 gave back %lld\n", run,
+                  dice[run], n, t, os.lbf_removed, os.pv_restored);
+    mask_free(&out);
+  }
+  assert_true(dice[2] >= dice[0]);
+  assert_true(dice[2] >= dice[1]);
+  assert_true(restored > 0);
+  vol_free(&img);
+  free(truth);
+}
+
 static void bad_input(void **st)
 {
   (void)st;
@@ -255,6 +376,8 @@ int main(void)
       cmocka_unit_test(bridge_not_crossed_lbf),
       cmocka_unit_test(single_blob_kept),
       cmocka_unit_test(vessel_rim_kept),
+      cmocka_unit_test(pv_restore_slab),
+      cmocka_unit_test(coarse_grid_not_below_region),
       cmocka_unit_test(bad_input),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);

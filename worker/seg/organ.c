@@ -29,6 +29,8 @@ void organ_params_default(struct organ_params *p)
   p->win_lo = -160.0;
   p->win_hi = 240.0;
   p->grow_out = 0;
+  p->pv_restore = 1;
+  p->pv_margin_sd = 2.0;
   p->min_mean = -HUGE_VAL;
 }
 
@@ -323,6 +325,58 @@ static int no_leak(const struct mask *reg, const struct organ_stats *st, const s
   return st->open_mm > 0 && st->leak_drop == 0 && (double)n >= (1.0 - p->leak_drop) * (double)st->grown_voxels;
 }
 
+/* ---- stage 4: the LBF's removals kept where the intensity supports them ---- */
+
+long long organ_pv_restore(const float *I, const uint8_t *region, const uint8_t *outside,
+                           const uint8_t *dom, uint8_t *res, const int dim[3], const double sp[3],
+                           double r_mm, double margin)
+{
+  size_t n = vol_nvox3(dim);
+  int r[3];
+  for (int a = 0; a < 3; a++) {
+    r[a] = (int)lround(r_mm / (sp[a] > 0 ? sp[a] : 1));
+    if (r[a] < 1) r[a] = 1;
+  }
+  float *si = malloc(sizeof(float) * n), *ci = malloc(sizeof(float) * n);
+  float *so = malloc(sizeof(float) * n), *co = malloc(sizeof(float) * n);
+  uint8_t *add = malloc(n);
+  long long total = TP_ENOMEM;
+  if (!si || !ci || !so || !co || !add) goto fail;
+  /* the outside's local fit (fixed) */
+  for (size_t v = 0; v < n; v++) {
+    so[v] = outside[v] ? I[v] : 0.0f;
+    co[v] = outside[v] ? 1.0f : 0.0f;
+  }
+  if (rgrow_box_mean(so, dim, r, so) || rgrow_box_mean(co, dim, r, co)) goto fail;
+  total = 0;
+  for (int pass = 0; pass < ORGAN_PV_PASSES; pass++) {
+    /* the organ's local fit: the refined region with the voxels given back so far */
+    for (size_t v = 0; v < n; v++) {
+      si[v] = res[v] ? I[v] : 0.0f;
+      ci[v] = res[v] ? 1.0f : 0.0f;
+    }
+    if (rgrow_box_mean(si, dim, r, si) || rgrow_box_mean(ci, dim, r, ci)) { total = TP_ENOMEM; goto fail; }
+    long long k = 0;
+    for (size_t v = 0; v < n; v++) {
+      add[v] = 0;
+      if (!region[v] || res[v] || (dom && !dom[v]) || ci[v] <= 0 || co[v] <= 0) continue;
+      /* eq. 23's fitting term on the voxel alone (lambda1 = lambda2): nearer the outside's fit
+       * than the organ's by more than the margin, or it goes back */
+      double fi = si[v] / ci[v], fo = so[v] / co[v];
+      if ((I[v] - 0.5 * (fi + fo)) * (fi >= fo ? 1 : -1) >= -margin) {
+        add[v] = 1;
+        k++;
+      }
+    }
+    if (!k) break;
+    for (size_t v = 0; v < n; v++) res[v] |= add[v];
+    total += k;
+  }
+fail:
+  free(si); free(ci); free(so); free(co); free(add);
+  return total;
+}
+
 /* ---- the pipeline ---- */
 
 int organ_segment(const struct volume *img, const int seed[3], const struct organ_params *p,
@@ -433,10 +487,22 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
     lp.lo = p->win_lo;
     lp.hi = p->win_hi;
     if (lp.fit_shrink < 0) lp.fit_shrink = 0;
+    lp.img_scratch = 0; /* stage 4 reads the crop after the LBF */
     if ((rc = lbf_segment(&crop, &dom, &init, &lp, &res, &st->lbf, err, errlen))) goto fail;
     st->lbf_ran = 1;
     for (size_t v = 0; v < cn; v++)
       if (!dom.data[v] || (!p->grow_out && !init.data[v])) res.data[v] = init.data[v];
+    for (size_t v = 0; v < cn; v++) st->lbf_removed += init.data[v] && !res.data[v];
+    if (p->pv_restore) {
+      /* stage 4 (organ.h): the outside is what stage 2 left out (bm), the fits' box of
+       * half-width sqrt(3) sigma (K_sigma's variance), the margin in the band's noise s.d. */
+      for (size_t v = 0; v < cn; v++) bm[v] = !init.data[v];
+      double margin = p->pv_margin_sd * lbf_noise_sd(&crop, dom.data);
+      long long k = organ_pv_restore(crop.data, init.data, bm, dom.data, res.data, cd, sp,
+                                     sqrt(3.0) * lp.sigma_mm, margin);
+      if (k < 0) { rc = (int)k; goto fail; }
+      st->pv_restored = k;
+    }
     box_copy(reg.data, reg.dim, res.data, lo, hi, 1, 1);
     st->seconds_refine = clock_now() - t2;
   }

@@ -34,12 +34,27 @@
  *     the domain and keep stage 2's labels, so the LBF refines the organ's outer surface and not
  *     the parenchyma's rim around each vessel, which the reference counts as organ. By default
  *     (grow_out = 0) the refined region is clipped to the opened one, i.e. the LBF may only take
- *     voxels away. Outward it follows what region growing had
- *     rightly refused: the fat partial-volume rim (a voxel half fat, half organ sits nearer the
- *     organ's local mean than the fat's on this window) and same-density neighbours; measured on
- *     the shared CT against TotalSegmentator (deepest points): spleen 0.9221 opened, 0.8994 with
- *     the +-5 mm band free both ways, 0.9245 clipped; liver 0.9479, 0.9252, 0.9508. Then the part connected to
- *     the anchor, with its cavities filled.
+ *     voxels away. Outward it follows what region growing had rightly refused: the fat
+ *     partial-volume rim (a voxel half fat, half organ sits nearer the organ's local mean than
+ *     the fat's on this window) and same-density neighbours; measured on the shared CT against
+ *     TotalSegmentator (deepest points, stage 4 off): spleen 0.9221 opened, 0.8994 with the
+ *     +-5 mm band free both ways, 0.9245 clipped; liver 0.9479, 0.9252, 0.9508. After stage 4,
+ *     the part connected to the anchor, with its cavities filled.
+ *  4. The LBF's removals kept only where the voxel's own intensity supports them (pv_restore).
+ *     Where the organ meets a neighbour of nearly its density (the liver's contacts with the
+ *     diaphragm and the other viscera: 10-35 HU apart, about the noise), the LBF's data term has
+ *     little to go on and its length term shrinks the front, and on a coarse grid it takes one or
+ *     two voxels (3-10 mm) of organ off along the whole contact. Each voxel the LBF took from
+ *     stage 2's region is judged by eq. 23's fitting term on the voxel alone (lambda1 = lambda2):
+ *     with f_in and f_out the local means (a box of half-width sqrt(3) sigma_mm: K_sigma's
+ *     variance) of the organ (the refined region) and of the outside (the voxels outside stage
+ *     2's region), the removal stands when I lies beyond the midpoint (f_in + f_out) / 2 on
+ *     f_out's side by more than pv_margin_sd noise s.d. (lbf_noise_sd on the band), and the voxel
+ *     goes back otherwise. Against fat (about 190 HU apart) that is a partial-volume fraction
+ *     below 1/2 - 2 s / 190; against a near-density neighbour the evidence must exceed the noise,
+ *     which the LBF's shaving there does not; at a neck cut in stage 2 (the outside of the organ's
+ *     density) a removal stands only for a voxel 2 s darker than both. Repeated with f_in updated
+ *     until no voxel goes back (at most ORGAN_PV_PASSES); the result stays inside stage 2's region.
  * All distances are Euclidean millimetres through the voxel spacing (anisotropic CT respected);
  * the grid's border is not taken as outside (an organ cut by the field of view is not eroded
  * from the cut). Deterministic. */
@@ -53,6 +68,7 @@
 #include "vol.h"
 
 #define ORGAN_SCAN_MAX 64
+#define ORGAN_PV_PASSES 16
 
 struct organ_params {
   struct rgrow_params rg;   /* stage 1 (rgrow_params_default, adapt_radius_mm 10) */
@@ -67,6 +83,8 @@ struct organ_params {
   double band_mm;           /* stage 3 band half-width; default 5 */
   double win_lo, win_hi;    /* stage 3 intensity window (HU); default -160, 240 */
   int grow_out;             /* 1: stage 3 may also add voxels; default 0 (it may only remove) */
+  int pv_restore;           /* 1: stage 4 after stage 3; default 1 */
+  double pv_margin_sd;      /* stage 4's margin in the noise s.d. (lbf_noise_sd); default 2 */
   double min_mean;          /* after stage 2, a region whose mean is below this is refused
                                (TP_ESEG) before the costly stage 3: a seed in fat; default
                                -HUGE_VAL (off; ct-organ sets its plausibility bound) */
@@ -88,6 +106,8 @@ struct organ_stats {
   struct lbf_stats lbf;
   int crop_lo[3], crop_hi[3]; /* stage 3's box in img's voxels, [lo, hi) */
   long long band_voxels;
+  long long lbf_removed;    /* voxels of stage 2's region stage 3 took off */
+  long long pv_restored;    /* ... of which stage 4 gave back */
   double seconds_grow, seconds_open, seconds_refine;
 };
 
@@ -111,5 +131,16 @@ int organ_edt2(const uint8_t *in, const int dim[3], const double sp[3], float *d
  * voxels kept (0 when s is not deeper than r) or TP_ENOMEM. */
 long long organ_open(const uint8_t *m, const int dim[3], const double sp[3], double r, size_t s,
                      uint8_t *out);
+
+/* Stage 4 on one grid (dim, spacing sp): every voxel of region (stage 2's) that is not in res
+ * (stage 3's result; updated in place) and lies in dom (NULL = everywhere) is given back unless,
+ * with f_in and f_out the means of I over res and over the voxels of outside (nonzero: the
+ * ones outside the region) in its box of half-width r_mm (at least one voxel per axis), both defined, I lies
+ * beyond the midpoint (f_in + f_out) / 2 on f_out's side by more than margin; repeated with res
+ * updated until nothing changes (at most ORGAN_PV_PASSES). Returns the voxels given back or
+ * TP_ENOMEM. */
+long long organ_pv_restore(const float *I, const uint8_t *region, const uint8_t *outside,
+                           const uint8_t *dom, uint8_t *res, const int dim[3], const double sp[3],
+                           double r_mm, double margin);
 
 #endif

@@ -20,10 +20,8 @@ void rgrow_params_default(struct rgrow_params *p)
   p->max_passes = 12;
 }
 
-/* Box mean of half-widths r[a] (voxels) of in (n[0] x n[1] x n[2]) into out (may be in), over the
- * grid (domain ignored: the statistics are local image properties), by running sums along each
- * axis in turn. */
-static int box_mean(const float *in, const int n[3], const int r[3], float *out)
+/* by running sums along each axis in turn (rgrow.h) */
+int rgrow_box_mean(const float *in, const int n[3], const int r[3], float *out)
 {
   size_t N = vol_nvox3(n), stride[3] = {1, (size_t)n[0], (size_t)n[0] * n[1]};
   int maxn = n[0] > n[1] ? (n[0] > n[2] ? n[0] : n[2]) : (n[1] > n[2] ? n[1] : n[2]);
@@ -57,7 +55,7 @@ static int local_ref(const float *lm, const uint8_t *m, const int n[3], const in
     w1[v] = m[v] ? lm[v] : 0.0f;
     w2[v] = m[v] ? 1.0f : 0.0f;
   }
-  if (box_mean(w1, n, r, w1) || box_mean(w2, n, r, w2)) return TP_ENOMEM;
+  if (rgrow_box_mean(w1, n, r, w1) || rgrow_box_mean(w2, n, r, w2)) return TP_ENOMEM;
   for (size_t v = 0; v < N; v++) ref[v] = m[v] && w2[v] > 0 ? w1[v] / w2[v] : 0.0f;
   return 0;
 }
@@ -106,7 +104,7 @@ int rgrow_segment(const struct volume *img, const struct mask *domain, const int
     ar[a] = (int)lround(p->adapt_radius_mm / (sp[a] > 0 ? sp[a] : 1));
     if (ar[a] < 1) ar[a] = 1;
   }
-  if ((rc = box_mean(img->data, img->dim, br, lm))) goto fail;
+  if ((rc = rgrow_box_mean(img->data, img->dim, br, lm))) goto fail;
   /* first statistics: the ball around the seed */
   double s1 = 0, s2 = 0, cnt = 0, r = p->seed_radius_mm;
   int rv[3];

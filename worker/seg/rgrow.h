@@ -42,4 +42,8 @@ int rgrow_segment(const struct volume *img, const struct mask *domain, const int
                   const struct rgrow_params *p, struct mask *out, double *mean, double *sd,
                   char *err, size_t errlen);
 
+/* Box mean of half-widths r[a] (voxels) of in (n[0] x n[1] x n[2]) into out (may be in), the box
+ * cut at the grid's border (the mean of the voxels inside it). Returns 0 or TP_ENOMEM. */
+int rgrow_box_mean(const float *in, const int n[3], const int r[3], float *out);
+
 #endif

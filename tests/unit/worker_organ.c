@@ -236,8 +236,10 @@ static void opening_primitive(void **st)
  * (12 HU), x 16 partial volume 0.3 (-52 HU), x >= 17 fat (-100 HU), refused by region growing.
  * The region holds x 3-16; the "LBF" took x 3-4 and 15-16 off. With a 10 HU margin x 15 goes back
  * (above the midpoint of the organ's and the fat's fits), x 16 does not (32 HU below it at first,
- * 20 HU once x 15 is back), and x 3-4 are not judged: no refused voxel near them (the cut is
- * stage 2's, not an intensity edge). With a 40 HU margin x 16 goes back too. */
+ * 20 HU once x 15 is back); with only the fat as outside, x 3-4 are not judged (no outside voxel in
+ * their box). With a 40 HU margin x 16 goes back too. With the outside as organ_segment takes it
+ * (everything outside the region, the cut-off neighbour too) x 3-4 go back: at the same density
+ * on both sides nothing supports their removal. */
 static void pv_restore_slab(void **st)
 {
   (void)st;
@@ -269,6 +271,17 @@ static void pv_restore_slab(void **st)
   for (size_t v = 0; v < N; v++) {
     int x = (int)(v % dim[0]);
     assert_int_equal(res[v], (x >= 5 && x <= 16));
+  }
+  for (size_t v = 0; v < N; v++) {
+    int x = (int)(v % dim[0]);
+    out[v] = !reg[v];
+    res[v] = x >= 5 && x <= 14;
+  }
+  k = organ_pv_restore(I, reg, out, NULL, res, dim, sp, 6.0, 10.0);
+  assert_int_equal(k, 3LL * dim[1] * dim[2]);
+  for (size_t v = 0; v < N; v++) {
+    int x = (int)(v % dim[0]);
+    assert_int_equal(res[v], (x >= 3 && x <= 15));
   }
   /* outside the domain nothing is judged */
   for (size_t v = 0; v < N; v++) {

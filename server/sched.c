@@ -106,11 +106,6 @@ int sched_behind(const struct sched_state *s) { return s->hit_target > 0 && s->o
 static int reserve_step(const struct sched_state *s, long k, double svc)
 {
   if (k < 0 || !s->peak[k]) return 0;
-  /* prefetch behind its target: the requests that miss are for the queued prefetch jobs (a miss
-   * raises the job it asks for), so every slot kept idle for them delays the same work, which
-   * then comes back as the request the slot was kept for; the reservation would buy the misses'
-   * latency with more misses. Everything runs, on-demand first, as off-peak. */
-  if (sched_behind(s)) return 0;
   double a = s->upper[k] / s->step_s * s->od_share * svc;   /* offered on-demand load, slots */
   if (!(a > 0)) return 0;   /* no evidence yet that calls need jobs */
   double r = ceil(a + s->beta * sqrt(a)), cap = s->slots > 1 ? s->slots - 1 : s->slots;
@@ -197,13 +192,20 @@ static int pick_priority(const struct jobq_job *v, size_t n)
   return (int)best;
 }
 
+/* The job's deadline is only the guess of the next peak: no requested time, and neither STAT nor
+ * HIGH (sched_deadline). */
+static int guessed(const struct jobq_job *j)
+{
+  return !(j->wanted_at > 0) && j->urgency != JOBQ_URG_STAT && j->urgency != JOBQ_URG_HIGH;
+}
+
 static int pick_peak(const struct sched_state *s, const struct jobq_job *v, size_t n)
 {
   int best = -1;
   for (size_t i = 0; i < n; i++)   /* on-demand: the oldest, whatever the reservation */
     if (v[i].cls == JOBQ_ON_DEMAND && (best < 0 || older(&v[i], &v[best]))) best = (int)i;
   if (best >= 0) return best;
-  int best_aged = 0;
+  int best_aged = 0, behind = sched_behind(s);
   double best_slack = 0;
   for (size_t i = 0; i < n; i++) {
     const struct jobq_job *j = &v[i];
@@ -213,7 +215,12 @@ static int pick_peak(const struct sched_state *s, const struct jobq_job *v, size
      * whatever on-demand work runs in the others: an on-demand request then starts at once
      * (a slot running one is no slot for the next); only an aged job may take them (the
      * starvation bound) */
-    int r = sched_reserve_max(s, s->now, s->now + svc), keep = r;
+    /* prefetch behind its target: the requests that miss are for the queued jobs (a miss raises
+     * the job it asks for), so the next-peak deadline of a job without a requested time or
+     * STAT/HIGH understates when it is wanted, and a slot kept idle delays the same work, which
+     * comes back as the request the slot was kept for: such a job ignores the reservation (a
+     * job with a real deadline keeps to it) */
+    int r = behind && guessed(j) ? 0 : sched_reserve_max(s, s->now, s->now + svc), keep = r;
     if (r > 0 && s->busy_on_demand + 1 > keep) keep = s->busy_on_demand + 1;
     if (!aged && s->busy_prefetch + 1 > s->slots - keep) continue;
     /* slack in whole forecast steps: deadlines are step starts and run times vary by more than the

@@ -20,12 +20,13 @@
  *               turns it into the very on-demand work it is kept for; the misses raise the
  *               measured od_share, which keeps the reservation full (a loop the simulator
  *               showed: docs/scheduler.md); but never below 1 in a peak step (W > 1): the one
- *               slot that lets an on-demand request start at once. r = 0 while prefetch is
- *               behind (sched_behind: od_share above 1 - hit_target): a miss
- *               raises the queued prefetch job to on-demand, so a slot kept for the requests
- *               that miss is then a slot taken from the very jobs they ask for; it buys their
- *               latency with more misses (a site whose studies carry no urgency or requested
- *               time, whose prefetch the peak outruns: docs/scheduler.md). The reserved slots stay
+ *               slot that lets an on-demand request start at once. While prefetch is behind
+ *               (sched_behind: od_share above 1 - hit_target) a job whose deadline is only the
+ *               guess of the next peak (no requested time, neither STAT nor HIGH) ignores r: a
+ *               miss raises the queued prefetch job to on-demand, so the misses show that guess
+ *               too late, and a slot kept for them is a slot taken from the very jobs they ask
+ *               for (a site whose studies carry no urgency or requested time, whose prefetch
+ *               the peak outruns: docs/scheduler.md). The reserved slots stay
  *               idle for on-demand work: prefetch starts only if busy prefetch + 1 <= W -
  *               max(r, busy on-demand + 1) (r > 0): a slot running an on-demand job is no slot
  *               for the next request;
@@ -115,11 +116,12 @@ void sched_observe_service(struct sched_state *s, const char *profile, double se
  * over the measured profiles weighted by their runs (what an on-demand job is expected to take). */
 double sched_service(const struct sched_state *s, const char *profile);
 /* Prefetch is behind: the measured od_share (the share of recent requests that missed) is above
- * 1 - hit_target. Then the requests that miss are for the queued prefetch jobs themselves, and no
- * slot is reserved (sched_reserve). */
+ * 1 - hit_target. Then the requests that miss are for the queued prefetch jobs themselves, and a
+ * prefetch job whose deadline is only the guess of the next peak (no requested time, neither STAT
+ * nor HIGH) ignores the reservation (sched_pick). */
 int sched_behind(const struct sched_state *s);
 /* The reservation r (slots kept for on-demand work) in the step containing t (0 off-peak,
- * outside the forecast, without one, or while prefetch is behind: sched_behind). */
+ * outside the forecast, or without one). */
 int sched_reserve(const struct sched_state *s, double t);
 /* The largest reservation over [t0, t1). */
 int sched_reserve_max(const struct sched_state *s, double t0, double t1);

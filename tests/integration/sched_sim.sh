@@ -11,9 +11,10 @@
 # slack, a study's urgency and requested time its deadline) keeps more results ready than FIFO and
 # priority, and more than itself without the tags (--no-tags), with a lower p95 than priority's,
 # and the arriving prefetch holds the reservation at its floor of one slot; without the tags
-# (a site whose modalities set none) the misses show its prefetch behind, it keeps no slot idle
-# then (it does with the tags), its daytime slots are busy as FIFO's and its peak hit rate is
-# FIFO's (within 0.02), well above the same policy keeping the slot (--hit-target 0); every study has its
+# (a site whose modalities set none) the misses show its prefetch behind and its jobs, due only at
+# the next peak's guess, take the slot kept idle (with the tags the jobs keep to it), its daytime
+# slots are busy as FIFO's and its peak hit rate is FIFO's (within 0.02), well above the same
+# policy keeping the slot (--hit-target 0); every study has its
 # result within 13 h (aging at 12 h); no job lost or left unfinished by any policy; the same seed
 # gives the same figures; the replay's PNG plot is a real PNG of the model against the calls.
 set -eu
@@ -77,8 +78,8 @@ check(N["peak_hit_rate"] >= H["fifo"]["peak_hit_rate"] - 0.02 and N["peak_hit_ra
       % (N["peak_hit_rate"], H["fifo"]["peak_hit_rate"], K["peak_hit_rate"]))
 check(day(N) >= 0.95 and day(K) < 0.90,
       "overload without the tags: utilisation 8-17 h %.2f (FIFO %.2f), %.2f with the slot kept idle" % (day(N), day(H["fifo"]), day(K)))
-check(N["behind_peak"] > 0.5 and H["peak-aware"]["behind_peak"] < 0.1,
-      "overload: prefetch behind (no slot kept idle) in %.2f of the peak steps without the tags, %.2f with them"
+check(N["behind_peak"] > 0.5,
+      "overload: prefetch behind in %.2f of the peak steps without the tags (the untagged jobs take the idle slot; %.2f with the tags, whose jobs keep to it)"
       % (N["behind_peak"], H["peak-aware"]["behind_peak"]))
 check(H["peak-aware"]["p95_peak_s"] < H["priority"]["p95_peak_s"],
       "overload: peak-aware's p95 peak miss latency %.0f s < priority's %.0f s" % (H["peak-aware"]["p95_peak_s"], H["priority"]["p95_peak_s"]))

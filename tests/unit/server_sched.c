@@ -1,6 +1,7 @@
 /* Unit tests for server/sched.c and the clock it reads (server/clock.c): the reservation and its
  * formula and caps, prefetch only within W - r and only if it ends before the reservation grows,
- * no reservation while prefetch is behind its target (the misses are its own queued jobs),
+ * the reservation ignored by jobs due at the next peak's guess while prefetch is behind its
+ * target (the misses are its own queued jobs),
  * least slack first (in whole steps: two profiles' few seconds apart do not order the jobs), the
  * next peak after at least SCHED_PEAK_GAP_S off-peak (a dip inside the peak starts none),
  * on-demand never behind prefetch (checked over many random states), aging
@@ -134,9 +135,10 @@ static void prefetch_load_caps_reservation(void **state)
   assert_true(fabs(sched_service(&s, NULL) - 60) < 1e-9);
 }
 
-/* Prefetch behind its target (od_share above 1 - hit_target): the requests that
- * miss are for the queued prefetch jobs, so no slot is kept idle for them; on target, the one
- * reserved slot stays idle as before. */
+/* Prefetch behind its target (od_share above 1 - hit_target): the requests that miss are for the
+ * queued prefetch jobs, so a job whose deadline is only the next peak's guess takes the slot kept
+ * idle for them; a job with a requested time or STAT/HIGH keeps to the reservation; on target the
+ * one reserved slot stays idle as before. */
 static void behind_releases_reservation(void **state)
 {
   (void)state;
@@ -148,22 +150,32 @@ static void behind_releases_reservation(void **state)
   s.now = T0 + 5 * 900;
   for (int i = 0; i < 400; i++) sched_observe_prefetch(&s, s.now - 600 + i, 60);   /* the peak outruns the slots */
   struct jobq_job v[2] = {job(1, JOBQ_AUTO, T0 + 4 * 900, "ct-bone"), job(2, JOBQ_ON_DEMAND, T0 + 4 * 900 + 60, "ct-bone")};
+  struct jobq_job tagged[3] = {job(3, JOBQ_AUTO, T0 + 4 * 900, "ct-bone"), job(4, JOBQ_AUTO, T0 + 4 * 900, "ct-bone"),
+                               job(5, JOBQ_AUTO, T0 + 4 * 900, "ct-bone")};
+  tagged[0].urgency = JOBQ_URG_ROUTINE;
+  tagged[0].wanted_at = T0 + 100 * 900;                 /* tomorrow's rounds */
+  tagged[1].urgency = JOBQ_URG_HIGH;
+  tagged[2].urgency = JOBQ_URG_STAT;
+  struct jobq_job routine = job(6, JOBQ_AUTO, T0 + 4 * 900, "ct-bone");
+  routine.urgency = JOBQ_URG_ROUTINE;                   /* a priority alone: the next peak's guess */
   s.busy_prefetch = 3;
   /* on target (1 % of the calls miss): the floor of one slot, kept idle */
   assert_false(sched_behind(&s));
   assert_int_equal(sched_reserve(&s, s.now), 1);
   assert_int_equal(sched_pick(&s, v, 1), -1);
-  /* a third of the calls miss (an untagged site's peak): behind, no slot kept idle; the same
-   * upper calls, so the on-demand load a alone would ask for more (r = W - 1 before its caps) */
+  /* a third of the calls miss (an untagged site's peak): behind; the reservation is still 1, but a
+   * job due only at the next peak's guess takes the idle slot */
   s.od_share = 0.33;
   assert_true(sched_behind(&s));
-  assert_int_equal(sched_reserve(&s, s.now), 0);
-  assert_int_equal(sched_reserve_max(&s, T0, T0 + 50 * 900), 0);
+  assert_int_equal(sched_reserve(&s, s.now), 1);
   assert_int_equal(sched_pick(&s, v, 1), 0);
+  assert_int_equal(sched_pick(&s, &routine, 1), 0);
   assert_int_equal(sched_pick(&s, v, 2), 1);           /* on-demand still before prefetch */
+  for (int i = 0; i < 3; i++) assert_int_equal(sched_pick(&s, &tagged[i], 1), -1);   /* real deadlines: kept out */
   s.busy_prefetch = 2;
-  s.busy_on_demand = 1;                                 /* and no idle slot beside a running one */
+  s.busy_on_demand = 1;                                 /* no idle slot beside a running on-demand job */
   assert_int_equal(sched_pick(&s, v, 1), 0);
+  assert_int_equal(sched_pick(&s, &tagged[0], 1), -1);
   s.busy_on_demand = 0;
   s.busy_prefetch = 3;
   /* the bound: 1 - 0.95 = 0.05 of the calls missing */
@@ -175,7 +187,6 @@ static void behind_releases_reservation(void **state)
   assert_int_equal(sched_pick(&s, v, 1), 0);
   s.hit_target = 0;                                     /* no target: never behind, the slot kept */
   assert_false(sched_behind(&s));
-  assert_int_equal(sched_reserve(&s, s.now), 1);
   assert_int_equal(sched_pick(&s, v, 1), -1);
   s.hit_target = SCHED_HIT_TARGET;
   s.od_share = 0;                                       /* no miss seen: not behind (and r = 0: a = 0) */

@@ -534,6 +534,8 @@ int pipe_seg_json(cJSON *o, const struct seg_report *r)
     cJSON_AddNumberToObject(q, "open_mm", g->open_mm);
     cJSON_AddNumberToObject(q, "leak_drop", g->leak_drop);
     cJSON_AddNumberToObject(q, "radii_scanned", g->nscan);
+    cJSON_AddNumberToObject(q, "lbf_removed", (double)g->lbf_removed);
+    cJSON_AddNumberToObject(q, "pv_restored", (double)g->pv_restored);
   }
   cJSON *lv = cJSON_AddArrayToObject(o, "label_voxels");
   for (int i = 0; i < 4; i++) cJSON_AddItemToArray(lv, cJSON_CreateNumber((double)r->label_voxels[i]));

@@ -20,11 +20,12 @@ for o in "liver 5" "spleen 1"; do
   tp_check "ct-organ $1" "$W" segment "$C" -o "$TP_TMP/$1.nii.gz" --profile ct-organ --seed-mm "$seed" \
     --report "$TP_TMP/$1.json"
   # the report says what the leak cut did: an opening radius scanned, the opened region inside the
-  # grown one, the anchor at least as deep as the seed
+  # grown one, the anchor at least as deep as the seed; stage 4 gives back at most what the LBF took
   tp_check "$1 report: leak cut figures" "$TP_PY" -c 'import json,sys
 g=json.load(open(sys.argv[1]))["organ"]; print(g)
 sys.exit(0 if g["radii_scanned"] >= 1 and g["open_mm"] > 0 and 0 < g["opened_voxels"] <= g["grown_voxels"]
-         and g["anchor_depth_mm"] >= g["seed_depth_mm"] - 1e-6 and 0 <= g["leak_drop"] < 1 else 1)' "$TP_TMP/$1.json"
+         and g["anchor_depth_mm"] >= g["seed_depth_mm"] - 1e-6 and 0 <= g["leak_drop"] < 1
+         and 0 <= g["pv_restored"] <= g["lbf_removed"] < g["opened_voxels"] else 1)' "$TP_TMP/$1.json"
   d=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seed.py" --dice "$R" "$2" "$TP_TMP/$1.nii.gz")
   tp_log "$1 Dice vs TotalSegmentator: $d"
   tp_check "$1 Dice >= 0.90" awk -v a="$d" 'BEGIN {exit !(a >= 0.90)}'

@@ -308,6 +308,7 @@ printf '256^3 generic LBF, at most 20 iterations (%s ran): %.3f s/iteration (bar
   "$(field s256 "r['lbf']['iterations']")" "$spi" "$(field s256 "r['lbf']['band_voxels']")" "$(( $(cut -d' ' -f2 "$TMP/s256.time") / 1024 ))" \
   "$(echo "$(cut -d' ' -f2 "$TMP/s256.time") * 1024 / (256 * 256 * 256 * 4)" | bc -l)" \
   "$(loop_spi s256)" "$(setup_s s256)" "$(cut -d' ' -f1 "$TMP/s256.time")" "$(cpu s256)"
+bar "256^3 generic LBF <= 0.1 s per iteration ($(printf '%.3f' "$spi") s)" "$(awk -v t="$spi" 'BEGIN { print t <= 0.1 ? 1 : 0 }')"
 x=$(awk -v kb="$(cut -d' ' -f2 "$TMP/s256.time")" 'BEGIN { printf "%.2f", kb * 1024 / (256 * 256 * 256 * 4) }')
 bar "256^3 generic LBF peak memory <= 8x the float input (${x}x)" "$(awk -v x="$x" 'BEGIN { print x <= 8 ? 1 : 0 }')"
 for m in lbf; do
@@ -339,5 +340,7 @@ printf 'ct-bone on 512x512x300: %s s end to end (bar 60)%s, %s iterations (conve
   "$(field bone300 "r['lbf']['iterations']")" "$(field bone300 "r['lbf']['converged']")" \
   "$(field bone300 "r['lbf']['seconds_per_iteration']")" "$((kb / 1024))" \
   "$(echo "$kb * 1024 / (512 * 512 * 300 * 4)" | bc -l)" "$(cpu bone300)"
+bt=$(cut -d' ' -f1 "$TMP/bone300.time")
+bar "ct-bone on 512x512x300 <= 60 s end to end ($bt s)" "$(awk -v t="$bt" 'BEGIN { print t <= 60 ? 1 : 0 }')"
 x=$(awk -v kb="$kb" 'BEGIN { printf "%.2f", kb * 1024 / (512 * 512 * 300 * 4) }')
 bar "ct-bone peak memory <= 8x the float input (${x}x)" "$(awk -v x="$x" 'BEGIN { print x <= 8 ? 1 : 0 }')"

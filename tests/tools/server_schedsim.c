@@ -469,13 +469,15 @@ int main(int argc, char **argv)
     (out) = peak_is_peak(model, day[di_].type, day[di_].bin[k_]); } while (0)
 
   size_t done_n = 0, arrived = 0;
+  double t_stop = horizon;   /* where the run ended: the live replay's length is (t_stop - measure_from) / K */
   while (hn) {
     struct ev e = pop();
     if (e.t > horizon) break;
     /* --stop-served: the live replay's end (tests/load/replay without --drain): past the window's
      * end, every request of it served and every job queued; the jobs not done are unfinished */
-    if (o.stop_served && e.t > arrivals_end && !unserved && arrived == njobs) break;
+    if (o.stop_served && e.t > arrivals_end && !unserved && arrived == njobs) { t_stop = e.t; break; }
     double now = e.t;
+    t_stop = now;
     if (e.type == EV_TICK) {
       if (done_n == njobs && now > arrivals_end) continue;
       push(now + 60, EV_TICK, 0);
@@ -655,12 +657,12 @@ int main(int argc, char **argv)
            "\"service_s\":%.1f,\"lost\":%ld,\"unfinished\":%ld,\"deadline_misses\":%ld,"
            "\"prefetched_never_requested\":%ld,\"max_prefetch_wait_s\":%.0f,\"od_share_peak\":%.3f,"
            "\"reserved_peak\":%.2f,\"behind_peak\":%.3f,\"prior_requests\":%ld,\"peak_requests_prefetched\":%ld,"
-           "\"peak_hit_rate_prefetched\":%.4f,\"max_result_s\":%.0f,\"utilisation\":[",
+           "\"peak_hit_rate_prefetched\":%.4f,\"max_result_s\":%.0f,\"end_s\":%.0f,\"utilisation\":[",
            sched_policy_name(o.policy), o.seed, o.slots, o.studies, njobs, requests, hit, preq, phit, p50, p95, p99,
            p95all, svc, lost, unfinished, deadline_misses, never_req_done, max_wait,
            n_peak_steps ? od_peak / n_peak_steps : 0, n_peak_steps ? r_peak / n_peak_steps : 0,
            n_peak_steps ? (double)behind_peak / n_peak_steps : 0, prior_req, preq_pf,
-           preq_pf ? (double)phits / preq_pf : 1, max_result);
+           preq_pf ? (double)phits / preq_pf : 1, max_result, t_stop - measure_from);
     for (int b = 0; b < PEAK_BINS; b++)
       printf("%s%.3f", b ? "," : "", busy_days[b] > 0 ? busy[b] / (busy_days[b] * o.slots * PEAK_BIN_S) : 0);
     /* the weekday model at the end against the calls observed per measured day */

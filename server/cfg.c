@@ -4,6 +4,7 @@
 
 #include "clock.h"
 #include "jobspec.h"
+#include "sched.h"
 #include "tp_err.h"
 #include "version.h"
 
@@ -79,6 +80,7 @@ static const struct key keys[] = {
   {"model_half_life_days", "--model-half-life-days", K_DBL, OFF(model_half_life_days), 0, 1, 3650000},
   {"model_daily_calls", "--model-daily-calls", K_DBL, OFF(model_daily_calls), 0, 0, 1000000000},
   {"reserve_beta", "--reserve-beta", K_DBL, OFF(reserve_beta), 0, 0, 10000},
+  {"hit_target", "--hit-target", K_DBL, OFF(hit_target), 0, 0, 999},
   {"clock_start", "--clock-start", K_STR, OFF(clock_start), 64, 0, 0},
   {"clock_speed", "--clock-speed", K_DBL, OFF(clock_speed), 0, 1, 10000000},
   /* the web viewer's files (docs/viewer.md) */
@@ -112,8 +114,8 @@ const char *cfg_usage(void)
          "                  [--http-tls-cert FILE] [--http-tls-key FILE] [--access-log-days N]\n"
          "                  [--policy peak-aware|fifo|priority] [--timezone ZONE] [--holidays D,D...]\n"
          "                  [--model-prior-weight X] [--model-half-life-days X] [--model-daily-calls X]\n"
-         "                  [--reserve-beta X] [--clock-start ISO8601|UNIX_S] [--clock-speed K]\n"
-         "                  [--viewer-dir DIR] [--http-timeout-s N]\n"
+         "                  [--reserve-beta X] [--hit-target F] [--clock-start ISO8601|UNIX_S]\n"
+         "                  [--clock-speed K] [--viewer-dir DIR] [--http-timeout-s N]\n"
          "Flags override the JSON config (default " CFG_DEFAULT_FILE " if it exists).\n";
 }
 
@@ -165,6 +167,7 @@ void cfg_defaults(struct cfg *c)
   c->model_half_life_days = 28;
   c->model_daily_calls = 400;
   c->reserve_beta = 1.5;
+  c->hit_target = SCHED_HIT_TARGET;
   c->clock_speed = 1;
   c->http_timeout_s = 30;
 }

@@ -102,6 +102,7 @@ struct cfg {
   double model_half_life_days;        /* 28: decay of the observed calls */
   double model_daily_calls;           /* 400: the prior's weekday total of calls */
   double reserve_beta;                /* 1.5: r = ceil(a + beta sqrt(a)) */
+  double hit_target;                  /* 0.95 (SCHED_HIT_TARGET): prefetch is behind while od_share > 1 - it; 0: never */
   char clock_start[64];               /* "": real time; else the virtual clock's start (ISO 8601 / Unix s) */
   double clock_speed;                 /* 1: virtual seconds per real second */
   char viewer_dir[4096];              /* the web viewer's files; "" = ../viewer beside tetrapacsd's bin/ */

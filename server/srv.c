@@ -379,6 +379,7 @@ int srv_run(const struct cfg *cfg)
     sched_state_init(&s.sched, cfg_workers(cfg));
     s.sched.policy = (enum sched_policy)cfg->sched_policy;
     s.sched.beta = cfg->reserve_beta;
+    s.sched.hit_target = cfg->hit_target;
     double vstart = 0;
     clk_parse_start(cfg->clock_start, &vstart);   /* checked by cfg */
     clk_init(&s.sched.clk, started, vstart, cfg->clock_speed);

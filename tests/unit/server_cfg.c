@@ -10,6 +10,7 @@
 #include <cmocka.h>
 
 #include "cfg.h"
+#include "sched.h"
 #include "tp_err.h"
 #include "tp_test.h"
 
@@ -35,6 +36,7 @@ static void defaults_match_contract(void **state)
   assert_int_equal(c.duplicates, CFG_DUP_KEEP);
   assert_int_equal(c.sync, CFG_SYNC_FILE);
   assert_int_equal(c.n_allowed, 0);
+  assert_true(c.hit_target == SCHED_HIT_TARGET);
 }
 
 /* The shipped file must load and equal the built-in defaults (tests run from the root). */
@@ -70,6 +72,9 @@ static void json_errors(void **state)
   assert_int_equal(cfg_load_text(&c, "{\"aet\": \"WAY_TOO_LONG_AE_TITLE\"}", "t", err, sizeof err), TP_ECONFIG);
   assert_int_equal(cfg_load_text(&c, "{\"bind\": \"localhost\"}", "t", err, sizeof err), TP_ECONFIG);
   assert_int_equal(cfg_load_text(&c, "{\"allowed_callers\": [{\"aet\": \"A\"}]}", "t", err, sizeof err), TP_ECONFIG);
+  assert_int_equal(cfg_load_text(&c, "{\"hit_target\": 1}", "t", err, sizeof err), TP_ECONFIG);
+  assert_non_null(strstr(err, "hit_target"));
+  assert_int_equal(cfg_load_text(&c, "{\"hit_target\": -0.1}", "t", err, sizeof err), TP_ECONFIG);
   assert_int_equal(cfg_load_text(&c, "[1, 2]", "t", err, sizeof err), TP_ECONFIG);
   assert_int_equal(cfg_load_text(&c, "{\"aet\": ", "t", err, sizeof err), TP_ECONFIG);
   /* nothing of the failed loads leaked into a fresh config's valid keys */
@@ -92,7 +97,7 @@ static void flags_override_file(void **state)
   struct cfg c;
   char *argv[] = {"tetrapacsd", "--config", path, "--dicom-port", "5000", "--aet=FLAG",
                   "--duplicates", "replace", "--log-level", "debug", "--allow", "SCU@127.0.0.1",
-                  "--allow", "*@10.0.0.1", "--max-pdu", "131072", "--sync", "filesystem", NULL};
+                  "--allow", "*@10.0.0.1", "--max-pdu", "131072", "--sync", "filesystem", "--hit-target", "0.9", NULL};
   int argc = (int)(sizeof argv / sizeof argv[0]) - 1;
   assert_int_equal(cfg_from_args(&c, argc, argv, err, sizeof err), 0);
   assert_string_equal(c.aet, "FLAG");
@@ -102,6 +107,7 @@ static void flags_override_file(void **state)
   assert_int_equal(c.log_level, LOGL_DEBUG);
   assert_int_equal(c.max_pdu, 131072);
   assert_int_equal(c.sync, CFG_SYNC_FS);
+  assert_true(c.hit_target > 0.8999 && c.hit_target < 0.9001);
   assert_int_equal(c.n_allowed, 2);           /* --allow replaces the file's list */
   assert_true(cfg_caller_allowed(&c, "SCU", "127.0.0.1"));
   assert_false(cfg_caller_allowed(&c, "SCU", "127.0.0.2"));

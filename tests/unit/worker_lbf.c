@@ -449,6 +449,115 @@ static void noise_estimate(void **st)
   vol_free(&v);
 }
 
+/* Thick slices (lbf.h, "Lengths"): the steps of a 1 x 1 x 2 mm grid, the start's distances along
+ * z, the bound, and the length and distance terms alone (lambda 0: a ball of radius 12 mm under
+ * curvature flow for the same time) on 1 mm and on 2 mm slices: with the spacing honoured the
+ * 2 mm mask is the 1 mm mask's every second slice up to a voxel's rounding; counted as 1 mm
+ * slices the ball is an ellipsoid flattened by 2 along z to the scheme and shrinks otherwise. */
+static void ball_volume(struct volume *v, struct mask *init, int dz)
+{
+  int dim[4] = {40, 40, 40 / dz, 1};
+  assert_int_equal(vol_alloc(v, dim), 0);
+  assert_int_equal(mask_alloc(init, dim), 0);
+  v->ijk_to_lps[2][2] = dz;
+  init->ijk_to_lps[2][2] = dz;
+  for (int z = 0; z < 40; z += dz)
+    for (int y = 0; y < 40; y++)
+      for (int x = 0; x < 40; x++) {
+        double r = sqrt((x - 19.3) * (x - 19.3) + (y - 20.1) * (y - 20.1) + (z - 20.2) * (z - 20.2));
+        size_t i = ((size_t)(z / dz) * 40 + y) * 40 + x;
+        v->data[i] = (float)(x + y);
+        init->data[i] = r < 12;
+      }
+}
+
+static void thick_slices(void **st)
+{
+  (void)st;
+  struct lbf_params p;
+  lbf_params_default(&p);
+  /* the steps: spacing over the finest, a rounded 1 mm counted as 1 */
+  struct volume g;
+  int gd[4] = {8, 8, 12, 1};
+  assert_int_equal(vol_alloc(&g, gd), 0);
+  g.ijk_to_lps[0][0] = g.ijk_to_lps[1][1] = 0.8;
+  g.ijk_to_lps[2][2] = 2.0;
+  double h[3];
+  lbf_grid_steps(&g, &p, h);
+  assert_true(h[0] == 1 && h[1] == 1 && h[2] == 1);
+  p.spacing = 1;
+  lbf_grid_steps(&g, &p, h);
+  assert_true(h[0] == 1 && h[1] == 1 && fabs(h[2] - 2.5) < 1e-12);
+  g.ijk_to_lps[0][0] = g.ijk_to_lps[1][1] = 1.0;
+  g.ijk_to_lps[2][2] = 1.0000001;
+  lbf_grid_steps(&g, &p, h);
+  assert_true(h[0] == 1 && h[1] == 1 && h[2] == 1);
+  vol_free(&g);
+  /* the bound: exactly the cubic one at h = 1; 2 (1 + 1 + 1/4) instead of 2 d on 1 x 1 x 2 */
+  double h1[3] = {1, 1, 1}, h2[3] = {1, 1, 2};
+  assert_true(lbf_tau_bound_h(&p, h1) == lbf_tau_bound(&p, 3));
+  assert_true(fabs(lbf_tau_bound_h(&p, h2) - lbf_tau_bound(&p, 3) * 3 / 2.25) < 1e-15);
+  /* the start's distances: the inside is z < 5 and x < 3; along x 0.5, 1.5, 2.5 from the
+   * boundary, along z h_z / 2 = 1 and then 1 + 2 = 3 (the band); unit steps give 0.5, 1.5 */
+  uint8_t in[8 * 8 * 12];
+  float phi[8 * 8 * 12];
+  for (int i = 0; i < 8 * 8 * 12; i++) in[i] = i / 64 < 5 || i % 8 < 3;
+  lbf__init_phi(in, gd, h2, 3.0, 1, phi);
+#define PHI(x, y, z) phi[((z) * 8 + (y)) * 8 + (x)]
+  assert_true(PHI(6, 4, 4) == 1.0f && PHI(6, 4, 3) == 3.0f && PHI(6, 4, 5) == -1.0f && PHI(6, 4, 6) == -3.0f);
+  assert_true(PHI(2, 4, 9) == 0.5f && PHI(1, 4, 9) == 1.5f && PHI(3, 4, 9) == -0.5f && PHI(5, 4, 9) == -2.5f);
+  assert_true(PHI(3, 4, 5) == -0.5f); /* across in x (0.5) and in z (1): the nearer face */
+  lbf__init_phi(in, gd, NULL, 3.0, 1, phi);
+  assert_true(PHI(6, 4, 4) == 0.5f && PHI(6, 4, 3) == 1.5f && PHI(6, 4, 5) == -0.5f);
+#undef PHI
+  /* the ball on 1 mm and on 2 mm slices: the length and distance terms only, a constant step
+   * under both bounds, the same number of steps */
+  struct volume v1, v2;
+  struct mask i1, i2, o1, o2;
+  ball_volume(&v1, &i1, 1);
+  ball_volume(&v2, &i2, 2);
+  p.lambda1 = p.lambda2 = 0;
+  p.nu = 2.0;
+  p.variable_step = 0;
+  p.tau0 = 0.05;
+  p.max_iter = 120;
+  p.conv_tol = 0;
+  p.nthreads = 2;
+  struct lbf_stats s1, s2;
+  assert_int_equal(lbf_segment(&v1, NULL, &i1, &p, &o1, &s1, NULL, 0), 0);
+  size_t n1 = 0, n0 = 0;
+  for (size_t i = 0; i < vol_nvox3(v1.dim); i++) {
+    n1 += o1.data[i] != 0;
+    n0 += i1.data[i] != 0;
+  }
+  double d[2];
+  for (int k = 0; k < 2; k++) {
+    p.spacing = k == 0;
+    assert_int_equal(lbf_segment(&v2, NULL, &i2, &p, &o2, &s2, NULL, 0), 0);
+    assert_true(s2.tau0 == 0.05 && s2.iterations == 120);
+    size_t ab = 0, na = 0, nb = 0;
+    for (size_t i = 0; i < vol_nvox3(v2.dim); i++) {
+      int a = o2.data[i] != 0, b = o1.data[i + (i / (40 * 40)) * 40 * 40] != 0;
+      na += a;
+      nb += b;
+      ab += a && b;
+    }
+    d[k] = 2.0 * ab / (na + nb);
+    print_message("curvature flow, 2 mm slices, spacing %s: Dice with the 1 mm mask's slices %.4f "
+                  "(%zu vs %zu voxels; 1 mm: %zu of %zu mm^3 left)\n", k == 0 ? "honoured" : "as 1 mm",
+                  d[k], na, nb, n1, n0);
+    mask_free(&o2);
+  }
+  assert_true(n1 < 0.9 * n0); /* the flow did shrink the ball */
+  assert_true(d[0] > 0.97);
+  assert_true(d[0] > d[1] + 0.02);
+  mask_free(&o1);
+  mask_free(&i1);
+  mask_free(&i2);
+  vol_free(&v1);
+  vol_free(&v2);
+}
+
 int main(void)
 {
   const struct CMUnitTest tests[] = {
@@ -457,6 +566,7 @@ int main(void)
     cmocka_unit_test(deterministic),   cmocka_unit_test(deterministic_multiphase),
     cmocka_unit_test(noise_scaled_length), cmocka_unit_test(converges_when_still),
     cmocka_unit_test(unsettled_front_reaches_cap), cmocka_unit_test(noise_estimate),
+    cmocka_unit_test(thick_slices),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -12,7 +12,8 @@
  *             linearity from K * 1_dom and K * (1_dom I), smoothed once), the regularised local
  *             means f_p (eq. 23's f_1, f_2);
  *   3. err  - K * (1_dom f_p), K * (1_dom f_p^2) (a second fused call): e_p's three terms;
- *   4. step - at band voxels only: curvature, Laplacian, the e_p interpolated back (trilinear),
+ *   4. step - at band voxels only: curvature, Laplacian (central differences over the steps h_a
+ *             of lbf_grid_steps), the e_p interpolated back (trilinear),
  *             eq. 23 with tau(x) (eq. 24 or constant), clamp, count sign changes. In place: a
  *             plane's old values are copied before it is written (two plane buffers per thread
  *             and level set) and the planes next to a slab are snapshots taken before the stage,
@@ -107,6 +108,31 @@ double lbf_tau_bound(const struct lbf_params *p, int ndim)
   return p->variable_step ? b / 3.0 : b;
 }
 
+double lbf_tau_bound_h(const struct lbf_params *p, const double h[3])
+{
+  double dmax = 1.0 / p->eps, s = 0;
+  for (int a = 0; a < 3; a++) s += 1.0 / (h[a] * h[a]);
+  double b = 1.0 / (2.0 * s * (p->mu + p->nu * dmax));
+  return p->variable_step ? b / 3.0 : b;
+}
+
+void lbf_grid_steps(const struct volume *img, const struct lbf_params *p, double h[3])
+{
+  double sp[3], mn = 0;
+  h[0] = h[1] = h[2] = 1.0;
+  if (!p->spacing) return;
+  vol_spacing(img->ijk_to_lps, sp);
+  for (int a = 0; a < 3; a++)
+    if (sp[a] > 0 && (mn == 0 || sp[a] < mn)) mn = sp[a];
+  if (mn <= 0) return;
+  for (int a = 0; a < 3; a++) {
+    double r = sp[a] > 0 ? sp[a] / mn : 1.0;
+    /* a spacing written with rounding (1.0000001 mm) is the finest one: the cubic grid keeps
+     * the unit-step arithmetic exactly */
+    h[a] = fabs(r - 1.0) < 1e-3 ? 1.0 : r;
+  }
+}
+
 /* ---- initial phi ---- */
 
 static void zrange(int n, int t, int nt, int *lo, int *hi)
@@ -174,9 +200,85 @@ static void init_final(void *arg, int t, int nt)
   }
 }
 
-void lbf__init_phi(const uint8_t *inside, const int dim[3], double band, int nthreads, float *phi)
+/* The start's distances with steps h (lbf__init_phi on a non-cubic grid), by z slabs like
+ * init_pass: pass 0 gives a voxel with a face neighbour across the boundary h_a / 2 (the
+ * smallest such axis a), else infinity; pass l the smallest of its own and each face neighbour's
+ * plus that axis's step. A neighbour across the boundary never lowers it (both are boundary
+ * voxels, and h_a / 2 + h_a exceeds the h_a / 2 the voxel has), so the sides need no check. */
+struct initdj {
+  const uint8_t *inside;
+  const int *dim;
+  const double *h;
+  const float *cur;
+  float *nxt;
+  int l;
+};
+
+static void init_dpass(void *arg, int t, int nt)
+{
+  struct initdj *J = arg;
+  int n0 = J->dim[0], n1 = J->dim[1], n2 = J->dim[2], zlo, zhi;
+  zrange(n2, t, nt, &zlo, &zhi);
+  size_t st[3] = {1, (size_t)n0, (size_t)n0 * n1};
+  for (int z = zlo; z < zhi; z++)
+    for (int y = 0; y < n1; y++)
+      for (int x = 0; x < n0; x++) {
+        size_t v = ((size_t)z * n1 + y) * n0 + x;
+        int c[3] = {x, y, z};
+        float d = J->l == 0 ? INFINITY : J->cur[v];
+        for (int a = 0; a < 3; a++)
+          for (int sgn = -1; sgn <= 1; sgn += 2) {
+            int q = c[a] + sgn;
+            if (q < 0 || q >= J->dim[a]) continue;
+            size_t u = sgn < 0 ? v - st[a] : v + st[a];
+            float du = J->l == 0 ? ((J->inside[u] != 0) != (J->inside[v] != 0) ? (float)(0.5 * J->h[a]) : INFINITY)
+                                 : (float)(J->cur[u] + J->h[a]);
+            if (du < d) d = du;
+          }
+        J->nxt[v] = d;
+      }
+}
+
+static void init_phi_h(const uint8_t *inside, const int dim[3], const double h[3], double band, int nt,
+                       float *phi)
 {
   size_t N = vol_nvox3(dim);
+  float *da = lbf__alloc(sizeof(float) * N, 0), *db = lbf__alloc(sizeof(float) * N, 0);
+  if (!da || !db) { /* fall back to a binary step */
+    free(da);
+    free(db);
+    for (size_t v = 0; v < N; v++) phi[v] = inside[v] ? (float)band : (float)-band;
+    return;
+  }
+  double hmin = fmin(h[0], fmin(h[1], h[2]));
+  int maxl = (int)ceil(band / hmin);
+  struct initdj J = {inside, dim, h, da, db, 0};
+  for (int l = 0; l <= maxl; l++) {
+    J.l = l;
+    tpool_run(nt, init_dpass, &J);
+    float *tmp = (float *)J.cur;
+    J.cur = J.nxt;
+    J.nxt = tmp;
+  }
+  for (size_t v = 0; v < N; v++) {
+    double d = J.cur[v] < band ? J.cur[v] : band;
+    phi[v] = (float)(inside[v] ? d : -d);
+  }
+  free(da);
+  free(db);
+}
+
+void lbf__init_phi(const uint8_t *inside, const int dim[3], const double h[3], double band,
+                   int nthreads, float *phi)
+{
+  size_t N = vol_nvox3(dim);
+  int nt = nthreads > 0 ? nthreads : tpool_default_threads();
+  if (nt > dim[2]) nt = dim[2];
+  if (nt < 1) nt = 1;
+  if (h && (h[0] != 1.0 || h[1] != 1.0 || h[2] != 1.0)) {
+    init_phi_h(inside, dim, h, band, nt, phi);
+    return;
+  }
   /* layer[v] = distance layer (0 = at the boundary), 255 = not reached yet */
   uint8_t *la = lbf__alloc(N, 0), *lb = lbf__alloc(N, 0);
   int maxl = (int)ceil(band);
@@ -186,9 +288,6 @@ void lbf__init_phi(const uint8_t *inside, const int dim[3], double band, int nth
     for (size_t v = 0; v < N; v++) phi[v] = inside[v] ? (float)band : (float)-band;
     return;
   }
-  int nt = nthreads > 0 ? nthreads : tpool_default_threads();
-  if (nt > dim[2]) nt = dim[2];
-  if (nt < 1) nt = 1;
   struct initj J = {inside, dim, la, lb, 0, band, phi};
   for (int l = 0; l <= maxl; l++) {
     J.l = l;
@@ -231,6 +330,8 @@ struct eng {
   float *bM[MAXP], *bMI[MAXP]; /* the persistent box sums (incr) */
   float *g;                  /* NULL for the constant step */
   double tau0, nu, mu, eps, band, w;
+  int aniso;                 /* some step h_a != 1 (lbf_grid_steps): derivatives scaled by ih */
+  double ih[3], ih2[3], ihc[3]; /* 1 / h_a, 1 / h_a^2, 1 / (h_a h_b) for xy, xz, yz */
   double lambda[MAXP];
   double gm[MAXP];           /* global means (far value for an empty phase) */
   int ds[3], cn[3];
@@ -569,6 +670,16 @@ static inline void curv_lap(const struct eng *e, const float *const R[3][3], int
     dyz = 0.25 * (DIAG(1, 2, 1, 1) - DIAG(1, 2, 1, 0) - DIAG(1, 2, 0, 1) + DIAG(1, 2, 0, 0));
 #undef DIAG
   }
+  if (e->aniso) {
+    /* central differences over steps h_a: the derivatives in phi's length units */
+    for (int a = 0; a < 3; a++) {
+      d1[a] *= e->ih[a];
+      d2[a] *= e->ih2[a];
+    }
+    dxy *= e->ihc[0];
+    dxz *= e->ihc[1];
+    dyz *= e->ihc[2];
+  }
   double gx = d1[0], gy = d1[1], gz = d1[2];
   double g2 = gx * gx + gy * gy + gz * gz;
   *lap = d2[0] + d2[1] + d2[2];
@@ -577,8 +688,8 @@ static inline void curv_lap(const struct eng *e, const float *const R[3][3], int
     k = (d2[0] * (gy * gy + gz * gz) + d2[1] * (gx * gx + gz * gz) + d2[2] * (gx * gx + gy * gy) -
          2.0 * (gx * gy * dxy + gx * gz * dxz + gy * gz * dyz)) /
         (g2 * sqrt(g2));
-    /* the grid resolves curvatures up to about 3 per voxel in 3-D; beyond that the closed form
-     * is dividing noise by a vanishing gradient */
+    /* the grid resolves curvatures up to about 3 per (finest) voxel step in 3-D; beyond that
+     * the closed form is dividing noise by a vanishing gradient */
     if (k > 3) k = 3;
     if (k < -3) k = -3;
   }
@@ -909,6 +1020,11 @@ static void setup_edge(void *arg, int t, int nt)
         double gx = 0.5 * (sm[x < n0 - 1 ? v + 1 : v] - sm[x > 0 ? v - 1 : v]);
         double gy = 0.5 * (sm[y < n1 - 1 ? v + n0 : v] - sm[y > 0 ? v - n0 : v]);
         double gz = 0.5 * (sm[z < n2 - 1 ? v + pl : v] - sm[z > 0 ? v - pl : v]);
+        if (e->aniso) { /* the gradient per unit length, not per voxel */
+          gx *= e->ih[0];
+          gy *= e->ih[1];
+          gz *= e->ih[2];
+        }
         e->g[v] = (float)(1.0 / (0.5 + sqrt(gx * gx + gy * gy + gz * gz)) + 1.0);
       }
 }
@@ -992,7 +1108,7 @@ static void eng_free(struct eng *e)
 /* The engine's scalars from the parameters: H and delta tables, phase weights, threads, the
  * time step within its stability bound (lbf.h). */
 static void eng_params(struct eng *e, const struct volume *img, const uint8_t *dom, int nls, const double *lambda,
-                       const struct lbf_params *p, struct lbf_stats *s)
+                       const struct lbf_params *p, const double h[3], struct lbf_stats *s)
 {
   memcpy(e->n, img->dim, sizeof e->n);
   e->N = vol_nvox3(e->n);
@@ -1015,8 +1131,19 @@ static void eng_params(struct eng *e, const struct volume *img, const uint8_t *d
   }
   for (int q = 0; q < e->P; q++) e->lambda[q] = lambda[q];
 
+  /* the steps (lbf.h, "Lengths"): on a cubic grid none of the derivatives is rescaled, so the
+   * arithmetic is the unit-spacing one bit for bit */
+  e->aniso = h[0] != 1.0 || h[1] != 1.0 || h[2] != 1.0;
+  for (int a = 0; a < 3; a++) {
+    e->ih[a] = 1.0 / h[a];
+    e->ih2[a] = 1.0 / (h[a] * h[a]);
+  }
+  e->ihc[0] = e->ih[0] * e->ih[1];
+  e->ihc[1] = e->ih[0] * e->ih[2];
+  e->ihc[2] = e->ih[1] * e->ih[2];
+
   /* stability bound (lbf.h) */
-  double bound = lbf_tau_bound(p, 3);
+  double bound = lbf_tau_bound_h(p, h);
   e->tau0 = p->tau0 > 0 ? p->tau0 : bound;
   if (e->tau0 > bound) { e->tau0 = bound; s->tau_lowered = 1; }
   s->tau0 = e->tau0;
@@ -1388,7 +1515,9 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
   }
   s.nu = pn.nu;
   p = &pn;
-  eng_params(&e, img, dom, nls, lambda, p, &s);
+  double h[3];
+  lbf_grid_steps(img, p, h);
+  eng_params(&e, img, dom, nls, lambda, p, h, &s);
   float *I = p->img_scratch ? img->data : lbf__alloc(sizeof(float) * e.N, 0);
   if (!I) goto fail;
   e.I = I;
@@ -1468,7 +1597,9 @@ int lbf_segment(const struct volume *img, const struct mask *domain, const struc
   size_t N = vol_nvox3(img->dim);
   float *phi = lbf__alloc(sizeof(float) * N, 0);
   if (!phi) return TP_ENOMEM;
-  lbf__init_phi(init->data, img->dim, p->band, p->nthreads, phi);
+  double h[3];
+  lbf_grid_steps(img, p, h);
+  lbf__init_phi(init->data, img->dim, h, p->band, p->nthreads, phi);
   double lam[2] = {p->lambda1, p->lambda2};
   float *ph[1] = {phi};
   /* the rule tests the mask, phase 0, over the whole grid: outside the domain phi keeps its

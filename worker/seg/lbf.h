@@ -12,10 +12,16 @@
  * explicit in time with step tau(x) = tau0 g(x), g = 1 / (0.5 + |grad(K*I)|) + 1 (eq. 24, on
  * intensities scaled to [0, 255]) or tau(x) = tau0.
  *
- * Stability bound (enforced): linearised at |grad phi| = 1 with unit spacing, the second-order
- * part mu lap phi + (nu delta - mu) kappa is a diffusion whose coefficients are at most
- * mu + nu delta_max in each of the d = 3 directions, so the explicit scheme is stable when
- *   tau_max * 2 d (mu + nu delta_max) <= 1       (Li et al. 2005 state mu tau < 1/4 for d = 2),
+ * Lengths: with spacing (mr-brain) phi, eps, band and the derivatives are in units of the finest
+ * axis's spacing, h_a = spacing_a / finest (1 on a cubic grid), so a surface and its curvature are
+ * the same whatever the slice thickness; without it (the CT profiles) every axis counts as 1.
+ *
+ * Stability bound (enforced): linearised at |grad phi| = 1, the second-order part
+ * mu lap phi + (nu delta - mu) kappa is a diffusion whose coefficients are at most
+ * mu + nu delta_max along each axis, and an explicit step of a diffusion with coefficient c on
+ * steps h_a is stable when tau 2 c sum_a 1/h_a^2 <= 1, so
+ *   tau_max * 2 (sum_a 1/h_a^2) (mu + nu delta_max) <= 1, i.e. tau_max * 2 d (mu + nu delta_max)
+ *   <= 1 on a cubic grid (d = 3)                 (Li et al. 2005 state mu tau < 1/4 for d = 2),
  * with tau_max = 3 tau0 for the variable step (g <= 3) and tau0 for the constant one; a larger
  * tau0 is lowered to the bound and the stats say so. The data term is of order zero (no
  * derivatives) and does not enter the bound; phi is clamped to [-band, band], so no step can run
@@ -90,6 +96,9 @@ struct lbf_params {
                            "outside" by 1 - H(phi_j + s), i.e. from the phases' interiors one layer
                            in from the front (s = 0: exactly eq. 23's f_p; see lbf.c) */
   int coarse_fit;       /* 1: fits on the half-resolution grid where sigma allows */
+  int spacing;          /* 1: the voxel spacing is honoured (lengths in the finest axis's units:
+                           derivatives, eq. 24's gradient, the start's distances, the bound);
+                           0: every axis counts as one unit (lbf_params_default) */
   double lo, hi;        /* intensity range mapped to [0, 255]; lo == hi: the domain's 1st..99th
                            percentiles */
   int nthreads;         /* <= 0: tpool_default_threads() */
@@ -130,8 +139,17 @@ struct lbf_stats {
  * LBF_NU_NOISE). */
 void lbf_params_default(struct lbf_params *p);
 
-/* The largest stable tau0 for p in ndim dimensions (the bound above; variable_step divides by 3). */
+/* The largest stable tau0 for p in ndim dimensions on a cubic grid (the bound above;
+ * variable_step divides by 3). */
 double lbf_tau_bound(const struct lbf_params *p, int ndim);
+
+/* The same bound on a 3-D grid of steps h[0..2] (in the units of phi; lbf_grid_steps). */
+double lbf_tau_bound_h(const struct lbf_params *p, const double h[3]);
+
+/* The steps h[0..2] the engine uses for img: with p->spacing, each axis's spacing over the
+ * finest one (axes within 0.1 % of the finest count as 1 exactly, so a cubic grid gives 1, 1, 1
+ * and the unit-spacing arithmetic); without it 1, 1, 1. */
+void lbf_grid_steps(const struct volume *img, const struct lbf_params *p, double h[3]);
 
 /* The noise s.d. of img (borrowed) inside dom (NULL = all; non-zero = in), in img's units: 1.4826
  * x the median |I - mean of the 4 in-plane neighbours| / sqrt(5/4), over the domain voxels whose
@@ -169,8 +187,11 @@ int lbf__evolve(const struct volume *img, const uint8_t *dom, int nls, float *co
  * pages requested. Freed with free(). */
 void *lbf__alloc(size_t n, int zero);
 
-/* Initial phi from a binary region (inside = nonzero): a clamped city-block distance, +-0.5 on
- * the two sides of the boundary, +-(n + 0.5) n layers away, at most +-band. dom may be NULL. */
-void lbf__init_phi(const uint8_t *inside, const int dim[3], double band, int nthreads, float *phi);
+/* Initial phi from a binary region (inside = nonzero): a clamped city-block distance with steps
+ * h (NULL: 1, 1, 1), the distance to the face between the two sides: +-h_a / 2 at a voxel whose
+ * neighbour along a is across (the smallest such a), plus h_b per step along b further away, at
+ * most +-band; on a cubic grid +-0.5, +-(n + 0.5) n layers away. */
+void lbf__init_phi(const uint8_t *inside, const int dim[3], const double h[3], double band,
+                   int nthreads, float *phi);
 
 #endif

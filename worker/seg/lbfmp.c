@@ -26,10 +26,12 @@ int lbfmp_segment(const struct volume *img, const struct mask *domain, const str
   phi2 = lbf__alloc(sizeof(float) * N, 0);
   in = calloc(N, 1);
   if (!phi1 || !phi2 || !in) goto fail;
+  double h[3];
+  lbf_grid_steps(img, p, h);
   for (size_t v = 0; v < N; v++) in[v] = init->data[v] >= 2;
-  lbf__init_phi(in, img->dim, p->band, p->nthreads, phi1);
+  lbf__init_phi(in, img->dim, h, p->band, p->nthreads, phi1);
   for (size_t v = 0; v < N; v++) in[v] = init->data[v] == 3;
-  lbf__init_phi(in, img->dim, p->band, p->nthreads, phi2);
+  lbf__init_phi(in, img->dim, h, p->band, p->nthreads, phi2);
   free(in);
   in = NULL;
   double lam[4] = {p->lambda1, p->lambda1, p->lambda1, p->lambda1};

@@ -611,6 +611,9 @@ static int profile_mr_brain(const struct volume *img, const struct seg_opts *o, 
     lbf_params_default(&d);
     if (p.nu == d.nu) p.nu_noise = LBF_NU_NOISE;
     p.img_scratch = 1; /* the crop is this profile's own copy */
+    /* lengths in the finest axis's units (lbf.h): on 2-3 mm slices the curvature, the Laplacian
+     * and the start's distances otherwise take a slice step for an in-plane one */
+    p.spacing = 1;
     rc = lbfmp_segment(&crop, &cdom, &init, &p, &res, &rep->lbf, err, errlen);
     if (rc) goto fail;
     rep->lbf_ran = 1;

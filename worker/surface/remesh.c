@@ -1264,7 +1264,7 @@ int remesh_surface(const struct surface *ref, const struct remesh_opts *o, struc
   s.min_fold = remesh_min_fold_angle(out);
   /* the distance kept, for the report: Hausdorff both ways, and the mean from the result */
   if ((rc = sloc_hausdorff(out, ref, &s.dist_max))) goto fail;
-  double wsum = 0, dsum = 0;
+  double wsum = 0, dsum = 0, tb = fmax(o->max_dist, o->clean_dist);
   for (int t = 0; t < nt; t++) {
     const int *f = out->tri + 3 * (size_t)t;
     const double *P[3] = {out->xyz + 3 * (size_t)f[0], out->xyz + 3 * (size_t)f[1], out->xyz + 3 * (size_t)f[2]};
@@ -1276,7 +1276,9 @@ int remesh_surface(const struct surface *ref, const struct remesh_opts *o, struc
     for (int j = 0; j < 4; j++) {
       for (int k = 0; k < 3; k++)
         q[k] = j < 3 ? 0.5 * (P[j][k] + P[(j + 1) % 3][k]) : (P[0][k] + P[1][k] + P[2][k]) / 3;
-      double dd = sloc_closest_within(r.loc, q, r.L, NULL, NULL);
+      /* the operations kept q within tb (a small search); the bounds only shorten it */
+      double dd = sloc_closest_within(r.loc, q, tb, NULL, NULL);
+      if (dd == HUGE_VAL) dd = sloc_closest_within(r.loc, q, r.L, NULL, NULL);
       dt += dd < HUGE_VAL ? dd : sloc_closest(r.loc, q, NULL, NULL);
     }
     dsum += area * dt / 4;

@@ -64,11 +64,6 @@ static double grid_closest(const struct tgrid *g, const struct surface *s, const
   return sqrt(best);
 }
 
-static double grid_dist(const struct tgrid *g, const struct surface *s, const double *p)
-{
-  return grid_closest(g, s, p, NULL, NULL);
-}
-
 struct sloc {
   struct tgrid g;
   const struct surface *s; /* borrowed */
@@ -185,14 +180,11 @@ double sloc_closest_within(const struct sloc *l, const double *p, double maxd, d
 
 int sloc_hausdorff1(const struct surface *a, const struct surface *b, double *d)
 {
-  struct tgrid g;
+  struct sloc *l;
   *d = 0;
   if (a->nt <= 0 || b->nt <= 0) return TP_EINVAL;
-  int rc = tgrid_build(&g, b);
-  if (rc) {
-    tgrid_free(&g);
-    return rc;
-  }
+  int rc = sloc_new(b, &l);
+  if (rc) return rc;
   double m = 0;
   for (int t = 0; t < a->nt; t++) {
     const double *P[3];
@@ -205,11 +197,14 @@ int sloc_hausdorff1(const struct surface *a, const struct surface *b, double *d)
         else if (i < 6) q[k] = 0.5 * (P[i - 3][k] + P[(i - 2) % 3][k]);
         else q[k] = (P[0][k] + P[1][k] + P[2][k]) / 3.0;
       }
-      double x = grid_dist(&g, b, q);
+      /* a sample with b within the maximum so far cannot raise it: only those beyond are
+       * measured (almost none once m is near the true distance; the maximum is the same) */
+      if (m > 0 && sloc_within(l, q, m)) continue;
+      double x = sloc_closest(l, q, NULL, NULL);
       if (x > m) m = x;
     }
   }
-  tgrid_free(&g);
+  sloc_free(l);
   *d = m;
   return 0;
 }

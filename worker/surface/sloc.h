@@ -6,8 +6,9 @@
 #include "surface.h"
 
 /* One-sided Hausdorff distance from a to b: the largest distance from a point of a to b,
- * sampled at a's vertices, edge midpoints and triangle centroids, found exactly per sample
- * (closest point on each nearby triangle through a uniform grid over b). *d receives it.
+ * sampled at a's vertices, edge midpoints and triangle centroids, exact (closest point on each
+ * nearby triangle through a uniform grid over b) for every sample that is farther from b than
+ * the largest found before it; the others are only tested to lie within it. *d receives it.
  * Returns 0, TP_EINVAL (an empty surface) or TP_ENOMEM. */
 int sloc_hausdorff1(const struct surface *a, const struct surface *b, double *d);
 /* Symmetric Hausdorff: max of both one-sided distances. */

@@ -7,10 +7,12 @@
  * inserted position, and check() decides it against the guarantees of remesh.h. Only then is it
  * applied. A uniform grid lists, per cell, the triangles whose bounding box touches it; entries
  * go stale when triangles die or move and are filtered at query time (alive and box overlap),
- * and the grid is rebuilt after each pass. The reference surface has its own static locator
- * (closest point, for projection and the distance bound) and a static grid of sample points
- * (its vertices and triangle centroids) for the reverse distance check; each sample remembers the
- * last live triangle found within the bound of it, tried first at the next check (valid or not,
+ * and the grid is rebuilt after each pass; a check gathers the live triangles near the change
+ * from it once (live_clear) and tests each new triangle against those whose box meets its own.
+ * The reference surface has its own static locator (closest point, for projection and the
+ * distance bound) and a static grid of sample points (its vertices, triangle centroids and edge
+ * midpoints, stored cell by cell) for the reverse distance check; each sample remembers the
+ * last live triangle found within the bound of it, tried before the grid at the next check (valid or not,
  * the answer is the same: some live triangle outside the change is within the bound). Dead
  * triangles' grid entries are dropped as the intersection test meets them. Neither changes the
  * output; both shorten the searches. */
@@ -76,6 +78,8 @@ struct rm {
   uint8_t *tdead, *vdead; /* owned */
   double *tbox;           /* owned: 6 per triangle (lo, hi), kept current */
   int *stamp, mark;       /* owned: per-triangle visit stamps for candidate dedupe */
+  int *cand, ccap;        /* owned: live_clear's candidates (ccap slots) */
+  double *cbox;           /* owned: their boxes, 6 each */
   struct ivec *vt;        /* owned: incident triangles per vertex */
   /* triangle grid */
   double lo[3], h;
@@ -84,9 +88,11 @@ struct rm {
   /* reference */
   const struct surface *ref;
   struct sloc *loc;
-  double *samp;    /* owned: reference sample points (vertices, centroids) */
+  double *samp;    /* owned: reference sample points (vertices, centroids, edge midpoints),
+                      cell by cell */
   int nsamp;
-  int *sstart, *sitem; /* owned: sample grid (same cells as the triangle grid) */
+  int *sstart;     /* owned: cell c's samples are samp[sstart[c] .. sstart[c + 1]) (the
+                      triangle grid's cells) */
   int *shint;          /* owned: per sample, a triangle last found within tol of it, or -1 */
   double L, tol;
   long refused;
@@ -320,10 +326,9 @@ static int normals_ok(struct rm *r, const int *old, int nold, int (*nw)[3], int 
 }
 
 /* check: new triangle i (nw[i]) within tol of the reference (centroid, and the midpoints of its
- * edges at the moved/new vertex, or all for a flip) and intersecting no other new triangle and no
- * live triangle nearby but the old ones; its box into lo, hi (dead entries leave the cells it
- * scans) */
-static int new_tri_ok(struct rm *r, int (*nw)[3], int i, const int *old, int nold, double lo[3], double hi[3])
+ * edges at the moved/new vertex, or all for a flip) and intersecting no other new triangle; its
+ * box into lo, hi */
+static int new_tri_ok(struct rm *r, int (*nw)[3], int i, double lo[3], double hi[3])
 {
   const int *t = nw[i];
   /* distance of the centroid and edge midpoints to the reference */
@@ -340,14 +345,23 @@ static int new_tri_ok(struct rm *r, int (*nw)[3], int i, const int *old, int nol
     for (int k = 0; k < 3; k++) m[k] = 0.5 * (P[e][k] + P[(e + 1) % 3][k]);
     if (!sloc_within(r->loc, m, r->tol)) return 0;
   }
-  /* exact intersection against live triangles nearby and the other new ones */
   box_of(r, t, lo, hi);
   for (int j = 0; j < i; j++)
     if (surf_tri_tri_v(r->xyz, t, nw[j])) return 0;
-  int c0[3], c1[3];
+  return 1;
+}
+
+/* check: no new triangle (boxes nb[i], not grown) intersects a live triangle nearby but the old
+ * ones. The live triangles whose boxes meet the new ones' box (blo, bhi) are gathered once from
+ * the grid (dead entries leave the cells scanned), then each new triangle is tested exactly
+ * against those whose box meets its own. */
+static int live_clear(struct rm *r, int (*nw)[3], int nnew, double (*nb)[6], const int *old, int nold,
+                      const double *blo, const double *bhi)
+{
+  int c0[3], c1[3], nc = 0;
   for (int k = 0; k < 3; k++) {
-    c0[k] = cell_idx(r, lo[k], k);
-    c1[k] = cell_idx(r, hi[k], k);
+    c0[k] = cell_idx(r, blo[k], k);
+    c1[k] = cell_idx(r, bhi[k], k);
   }
   r->mark++;
   for (int z = c0[2]; z <= c1[2]; z++)
@@ -367,13 +381,34 @@ static int new_tri_ok(struct rm *r, int (*nw)[3], int i, const int *old, int nol
           r->stamp[u] = r->mark;
           /* stale entries of moved triangles are filtered by the box test */
           const double *ul = r->tbox + 6 * (size_t)u, *uh = ul + 3;
-          if (ul[0] > hi[0] || ul[1] > hi[1] || ul[2] > hi[2] || uh[0] < lo[0] ||
-              uh[1] < lo[1] || uh[2] < lo[2])
+          if (ul[0] > bhi[0] || ul[1] > bhi[1] || ul[2] > bhi[2] || uh[0] < blo[0] ||
+              uh[1] < blo[1] || uh[2] < blo[2])
             continue;
           if (in_list(old, nold, u)) continue;
-          if (surf_tri_tri_v(r->xyz, t, r->tri + 3 * (size_t)u)) return 0;
+          if (nc == r->ccap) {
+            int cap = r->ccap ? 2 * r->ccap : 256;
+            int *ci = realloc(r->cand, (size_t)cap * sizeof(int));
+            if (ci) r->cand = ci;
+            double *cb = ci ? realloc(r->cbox, 6 * (size_t)cap * sizeof(double)) : NULL;
+            if (cb) r->cbox = cb;
+            if (!ci || !cb) return r->oom = 1, 0;
+            r->ccap = cap;
+          }
+          r->cand[nc] = u;
+          memcpy(r->cbox + 6 * (size_t)nc, ul, 6 * sizeof(double));
+          nc++;
         }
       }
+  for (int i = 0; i < nnew; i++) {
+    const double *lo = nb[i], *hi = lo + 3;
+    for (int j = 0; j < nc; j++) {
+      const double *ul = r->cbox + 6 * (size_t)j, *uh = ul + 3;
+      if (ul[0] > hi[0] || ul[1] > hi[1] || ul[2] > hi[2] || uh[0] < lo[0] || uh[1] < lo[1] ||
+          uh[2] < lo[2])
+        continue;
+      if (surf_tri_tri_v(r->xyz, nw[i], r->tri + 3 * (size_t)r->cand[j])) return 0;
+    }
+  }
   return 1;
 }
 
@@ -439,11 +474,12 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
 {
   double blo[3] = {DBL_MAX, DBL_MAX, DBL_MAX}, bhi[3] = {-DBL_MAX, -DBL_MAX, -DBL_MAX};
   double nbox[2 * MAXNEW][6]; /* new triangles' boxes, grown by tol */
+  double tb[2 * MAXNEW][6];   /* and as they are */
   if (!normals_ok(r, old, nold, nw, nnew, src)) return 0;
   if (!fold_ok(r, old, nold, nw, nnew)) return 0;
   for (int i = 0; i < nnew; i++) {
-    double lo[3], hi[3];
-    if (!new_tri_ok(r, nw, i, old, nold, lo, hi)) return 0;
+    double *lo = tb[i], *hi = lo + 3;
+    if (!new_tri_ok(r, nw, i, lo, hi)) return 0;
     for (int k = 0; k < 3; k++) {
       nbox[i][k] = lo[k] - r->tol;
       nbox[i][3 + k] = hi[k] + r->tol;
@@ -453,6 +489,7 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
       bhi[k] = fmax(bhi[k], hi[k]);
     }
   }
+  if (!live_clear(r, nw, nnew, tb, old, nold, blo, bhi)) return 0;
   /* old triangles' region too: reference samples they covered must stay covered */
   for (int i = 0; i < nold; i++) {
     const double *lo = r->tbox + 6 * (size_t)old[i], *hi = lo + 3;
@@ -470,8 +507,7 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
     for (int y = c0[1]; y <= c1[1]; y++)
       for (int x = c0[0]; x <= c1[0]; x++) {
         size_t c = (size_t)x + (size_t)r->n[0] * ((size_t)y + (size_t)r->n[1] * z);
-        for (int s = r->sstart[c]; s < r->sstart[c + 1]; s++) {
-          int si = r->sitem[s];
+        for (int si = r->sstart[c]; si < r->sstart[c + 1]; si++) {
           const double *p = r->samp + 3 * (size_t)si;
           if (p[0] < blo[0] - r->tol || p[1] < blo[1] - r->tol || p[2] < blo[2] - r->tol ||
               p[0] > bhi[0] + r->tol || p[1] > bhi[1] + r->tol || p[2] > bhi[2] + r->tol)
@@ -590,7 +626,10 @@ static void set_scratch(struct rm *r, const double *p)
 
 static void project(const struct rm *r, const double *p, double *q)
 {
-  if (sloc_closest_within(r->loc, p, r->L, q, NULL) > r->L)
+  /* p is a midpoint or a smoothed position next to the surface: the nearest cells first (the
+   * closest point is the same, the search much smaller) */
+  if (sloc_closest_within(r->loc, p, 2 * r->tol, q, NULL) == HUGE_VAL &&
+      sloc_closest_within(r->loc, p, r->L, q, NULL) == HUGE_VAL)
     sloc_closest(r->loc, p, q, NULL);
 }
 
@@ -1015,6 +1054,8 @@ static void rm_free(struct rm *r)
   free(r->tdead);
   free(r->tbox);
   free(r->stamp);
+  free(r->cand);
+  free(r->cbox);
   free(r->vdead);
   if (r->vt)
     for (int v = 0; v < r->cap_v; v++) free(r->vt[v].p);
@@ -1027,8 +1068,37 @@ static void rm_free(struct rm *r)
   sloc_free(r->loc);
   free(r->samp);
   free(r->sstart);
-  free(r->sitem);
   free(r->shint);
+}
+
+/* One sample p of the reference: pass 0 counts it in its cell (sstart[c + 1]), pass 1 stores it
+ * at its cell's next slot (sstart[c], advanced) */
+static void put_sample(struct rm *r, int pass, const double *p)
+{
+  size_t c = (size_t)cell_idx(r, p[0], 0) +
+             (size_t)r->n[0] * ((size_t)cell_idx(r, p[1], 1) + (size_t)r->n[1] * cell_idx(r, p[2], 2));
+  if (pass == 0) r->sstart[c + 1]++;
+  else memcpy(r->samp + 3 * (size_t)r->sstart[c]++, p, 3 * sizeof(double));
+}
+
+/* The reference's samples in one order (vertices, then per triangle its centroid and the
+ * midpoints of the edges it runs low -> high), each through put_sample */
+static void ref_samples(struct rm *r, int pass)
+{
+  const struct surface *ref = r->ref;
+  for (int v = 0; v < ref->nv; v++) put_sample(r, pass, ref->xyz + 3 * (size_t)v);
+  for (int t = 0; t < ref->nt; t++) {
+    const int *f = ref->tri + 3 * (size_t)t;
+    double p[3];
+    for (int k = 0; k < 3; k++)
+      p[k] = (ref->xyz[3 * (size_t)f[0] + k] + ref->xyz[3 * (size_t)f[1] + k] + ref->xyz[3 * (size_t)f[2] + k]) / 3;
+    put_sample(r, pass, p);
+    for (int e = 0; e < 3; e++)
+      if (f[e] < f[(e + 1) % 3]) {
+        for (int k = 0; k < 3; k++) p[k] = 0.5 * (ref->xyz[3 * (size_t)f[e] + k] + ref->xyz[3 * (size_t)f[(e + 1) % 3] + k]);
+        put_sample(r, pass, p);
+      }
+  }
 }
 
 static int rm_init(struct rm *r, const struct surface *ref, const struct remesh_opts *o)
@@ -1083,40 +1153,18 @@ static int rm_init(struct rm *r, const struct surface *ref, const struct remesh_
   grid_rebuild(r);
   if (r->oom) return TP_ENOMEM;
   /* reference samples: vertices, centroids and edge midpoints (each edge from the triangle that
-   * runs it low -> high index): what sloc_hausdorff samples */
+   * runs it low -> high index), what sloc_hausdorff samples, stored cell by cell (check() reads
+   * a cell's samples in a row) */
   r->nsamp = ref->nv + ref->nt;
   for (int t = 0; t < ref->nt; t++)
     for (int k = 0; k < 3; k++) r->nsamp += ref->tri[3 * (size_t)t + k] < ref->tri[3 * (size_t)t + (k + 1) % 3];
   r->samp = malloc(3 * (size_t)r->nsamp * sizeof(double));
   r->sstart = calloc(nc + 1, sizeof(int));
-  r->sitem = malloc((size_t)r->nsamp * sizeof(int));
   r->shint = malloc((size_t)r->nsamp * sizeof(int));
-  if (!r->samp || !r->sstart || !r->sitem || !r->shint) return TP_ENOMEM;
+  if (!r->samp || !r->sstart || !r->shint) return TP_ENOMEM;
   for (int i = 0; i < r->nsamp; i++) r->shint[i] = -1;
-  memcpy(r->samp, ref->xyz, 3 * (size_t)ref->nv * sizeof(double));
-  int ns = ref->nv;
-  for (int t = 0; t < ref->nt; t++) {
-    const int *f = ref->tri + 3 * (size_t)t;
-    for (int k = 0; k < 3; k++)
-      r->samp[3 * (size_t)ns + k] = (ref->xyz[3 * (size_t)f[0] + k] + ref->xyz[3 * (size_t)f[1] + k] +
-                                     ref->xyz[3 * (size_t)f[2] + k]) / 3;
-    ns++;
-    for (int e = 0; e < 3; e++)
-      if (f[e] < f[(e + 1) % 3]) {
-        for (int k = 0; k < 3; k++)
-          r->samp[3 * (size_t)ns + k] =
-              0.5 * (ref->xyz[3 * (size_t)f[e] + k] + ref->xyz[3 * (size_t)f[(e + 1) % 3] + k]);
-        ns++;
-      }
-  }
   for (int pass = 0; pass < 2; pass++) {
-    for (int s = 0; s < r->nsamp; s++) {
-      const double *p = r->samp + 3 * (size_t)s;
-      size_t c = (size_t)cell_idx(r, p[0], 0) +
-                 (size_t)r->n[0] * ((size_t)cell_idx(r, p[1], 1) + (size_t)r->n[1] * cell_idx(r, p[2], 2));
-      if (pass == 0) r->sstart[c + 1]++;
-      else r->sitem[r->sstart[c]++] = s;
-    }
+    ref_samples(r, pass);
     if (pass == 0)
       for (size_t c = 0; c < nc; c++) r->sstart[c + 1] += r->sstart[c];
   }

@@ -78,6 +78,8 @@ struct rm {
   uint8_t *tdead, *vdead; /* owned */
   double *tbox;           /* owned: 6 per triangle (lo, hi), kept current */
   int *stamp, mark;       /* owned: per-triangle visit stamps for candidate dedupe */
+  int *tver;              /* owned: per triangle, bumped when its corners move */
+  int *ostamp, omark;     /* owned: ostamp[t] == omark marks the old triangles of a check */
   int *cand, ccap;        /* owned: live_clear's candidates (ccap slots) */
   double *cbox;           /* owned: their boxes, 6 each */
   struct ivec *vt;        /* owned: incident triangles per vertex */
@@ -94,6 +96,7 @@ struct rm {
   int *sstart;     /* owned: cell c's samples are samp[sstart[c] .. sstart[c + 1]) (the
                       triangle grid's cells) */
   int *shint;          /* owned: per sample, a triangle last found within tol of it, or -1 */
+  int *sver;           /* owned: that triangle's tver when it was found so */
   double L, tol;
   long refused;
   int oom;
@@ -204,6 +207,14 @@ static void grid_insert(struct rm *r, int t)
         for (int i = 0; i < v->n && !have; i++) have = v->p[i] == t;
         if (!have && iv_push(v, t)) r->oom = 1;
       }
+}
+
+/* triangle t's corners moved: a new version (sample hints found before no longer hold) and its
+ * cells */
+static void moved(struct rm *r, int t)
+{
+  r->tver[t]++;
+  grid_insert(r, t);
 }
 
 static void grid_rebuild(struct rm *r)
@@ -355,8 +366,8 @@ static int new_tri_ok(struct rm *r, int (*nw)[3], int i, double lo[3], double hi
  * ones. The live triangles whose boxes meet the new ones' box (blo, bhi) are gathered once from
  * the grid (dead entries leave the cells scanned), then each new triangle is tested exactly
  * against those whose box meets its own. */
-static int live_clear(struct rm *r, int (*nw)[3], int nnew, double (*nb)[6], const int *old, int nold,
-                      const double *blo, const double *bhi)
+static int live_clear(struct rm *r, int (*nw)[3], int nnew, double (*nb)[6], const double *blo,
+                      const double *bhi)
 {
   int c0[3], c1[3], nc = 0;
   for (int k = 0; k < 3; k++) {
@@ -384,7 +395,7 @@ static int live_clear(struct rm *r, int (*nw)[3], int nnew, double (*nb)[6], con
           if (ul[0] > bhi[0] || ul[1] > bhi[1] || ul[2] > bhi[2] || uh[0] < blo[0] ||
               uh[1] < blo[1] || uh[2] < blo[2])
             continue;
-          if (in_list(old, nold, u)) continue;
+          if (r->ostamp[u] == r->omark) continue; /* old */
           if (nc == r->ccap) {
             int cap = r->ccap ? 2 * r->ccap : 256;
             int *ci = realloc(r->cand, (size_t)cap * sizeof(int));
@@ -413,14 +424,16 @@ static int live_clear(struct rm *r, int (*nw)[3], int nnew, double (*nb)[6], con
 }
 
 /* check: reference sample si (at p), near an old triangle, within tol of a new triangle (boxes
- * nbox) or of another live one (the hint shint[si] first, then the cells around p; a hit found
- * there becomes the hint) */
-static int sample_covered(struct rm *r, int si, const double *p, const int *old, int nold, int (*nw)[3], int nnew,
-                          double (*nbox)[6])
+ * nbox) or of another live one outside the old ones (ostamp): the hint shint[si] without a test
+ * when it has not moved since it was found within tol (sver), else the new triangles, the hint
+ * tested, then the cells around p; a hit found there becomes the hint */
+static int sample_covered(struct rm *r, int si, const double *p, int (*nw)[3], int nnew, double (*nbox)[6])
 {
   double t2 = r->tol * r->tol;
   double q[3]; /* closest point, unused: the distance decides */
-  int ok = 0;
+  int ok = 0, h = r->shint[si];
+  /* the hint as it was found, alive and staying: still within tol */
+  if (h >= 0 && !r->tdead[h] && r->ostamp[h] != r->omark && r->tver[h] == r->sver[si]) return 1;
   for (int i = 0; i < nnew && !ok; i++) {
     const int *t = nw[i];
     if (p[0] < nbox[i][0] || p[1] < nbox[i][1] || p[2] < nbox[i][2] || p[0] > nbox[i][3] ||
@@ -431,11 +444,11 @@ static int sample_covered(struct rm *r, int si, const double *p, const int *old,
   }
   /* else: any other live triangle near p; first the one found for p last time (a check
    * near p usually finds the same one, and the answer is the same whichever it finds) */
-  int h = r->shint[si];
-  if (!ok && h >= 0 && !r->tdead[h] && !in_list(old, nold, h)) {
+  if (!ok && h >= 0 && !r->tdead[h] && r->ostamp[h] != r->omark) {
     const int *t = r->tri + 3 * (size_t)h;
     ok = geom_tri_closest(p, r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
                           r->xyz + 3 * (size_t)t[2], q) <= t2;
+    if (ok) r->sver[si] = r->tver[h];
   }
   if (!ok) {
     int d0[3], d1[3];
@@ -455,11 +468,14 @@ static int sample_covered(struct rm *r, int si, const double *p, const int *old,
             if (p[0] < ub[0] - r->tol || p[1] < ub[1] - r->tol || p[2] < ub[2] - r->tol ||
                 p[0] > ub[3] + r->tol || p[1] > ub[4] + r->tol || p[2] > ub[5] + r->tol)
               continue;
-            if (in_list(old, nold, u)) continue;
+            if (r->ostamp[u] == r->omark) continue; /* old */
             const int *t = r->tri + 3 * (size_t)u;
             ok = geom_tri_closest(p, r->xyz + 3 * (size_t)t[0], r->xyz + 3 * (size_t)t[1],
                                   r->xyz + 3 * (size_t)t[2], q) <= t2;
-            if (ok) r->shint[si] = u;
+            if (ok) {
+              r->shint[si] = u;
+              r->sver[si] = r->tver[u];
+            }
           }
         }
   }
@@ -489,7 +505,9 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
       bhi[k] = fmax(bhi[k], hi[k]);
     }
   }
-  if (!live_clear(r, nw, nnew, tb, old, nold, blo, bhi)) return 0;
+  r->omark++;
+  for (int i = 0; i < nold; i++) r->ostamp[old[i]] = r->omark;
+  if (!live_clear(r, nw, nnew, tb, blo, bhi)) return 0;
   /* old triangles' region too: reference samples they covered must stay covered */
   for (int i = 0; i < nold; i++) {
     const double *lo = r->tbox + 6 * (size_t)old[i], *hi = lo + 3;
@@ -519,7 +537,7 @@ static int check(struct rm *r, const int *old, int nold, int (*nw)[3], int nnew,
             near_old = !(p[0] < ob[0] - r->tol || p[1] < ob[1] - r->tol || p[2] < ob[2] - r->tol ||
                          p[0] > ob[3] + r->tol || p[1] > ob[4] + r->tol || p[2] > ob[5] + r->tol);
           }
-          if (near_old && !sample_covered(r, si, p, old, nold, nw, nnew, nbox)) return 0;
+          if (near_old && !sample_covered(r, si, p, nw, nnew, nbox)) return 0;
         }
       }
   return 1;
@@ -567,6 +585,13 @@ static int add_tri(struct rm *r, int a, int b, int c)
     if (!st) return -1;
     memset(st + r->cap_t, 0, (size_t)(cap - r->cap_t) * sizeof(int));
     r->stamp = st;
+    int *tv = realloc(r->tver, (size_t)cap * sizeof(int));
+    if (!tv) return -1;
+    r->tver = tv;
+    int *os = realloc(r->ostamp, (size_t)cap * sizeof(int));
+    if (!os) return -1;
+    memset(os + r->cap_t, 0, (size_t)(cap - r->cap_t) * sizeof(int));
+    r->ostamp = os;
     r->cap_t = cap;
   }
   int id = r->nt++;
@@ -574,6 +599,7 @@ static int add_tri(struct rm *r, int a, int b, int c)
   r->tri[3 * (size_t)id + 1] = b;
   r->tri[3 * (size_t)id + 2] = c;
   r->tdead[id] = 0;
+  r->tver[id] = 0;
   if (iv_push(&r->vt[a], id) || iv_push(&r->vt[b], id) || iv_push(&r->vt[c], id)) return -1;
   grid_insert(r, id);
   return id;
@@ -729,7 +755,7 @@ static int do_collapse(struct rm *r, int a, int b, int to)
   }
   va->n = 0;
   r->vdead[a] = 1;
-  for (int i = 0; i < r->vt[b].n; i++) grid_insert(r, r->vt[b].p[i]);
+  for (int i = 0; i < r->vt[b].n; i++) moved(r, r->vt[b].p[i]);
   return 1;
 }
 
@@ -825,7 +851,7 @@ static int do_smooth(struct rm *r, int v)
     return 0;
   }
   memcpy(r->xyz + 3 * (size_t)v, q, 3 * sizeof(double));
-  for (int i = 0; i < iv->n; i++) grid_insert(r, iv->p[i]);
+  for (int i = 0; i < iv->n; i++) moved(r, iv->p[i]);
   return 1;
 }
 
@@ -1055,6 +1081,8 @@ static void rm_free(struct rm *r)
   free(r->tbox);
   free(r->stamp);
   free(r->cand);
+  free(r->tver);
+  free(r->ostamp);
   free(r->cbox);
   free(r->vdead);
   if (r->vt)
@@ -1069,6 +1097,7 @@ static void rm_free(struct rm *r)
   free(r->samp);
   free(r->sstart);
   free(r->shint);
+  free(r->sver);
 }
 
 /* One sample p of the reference: pass 0 counts it in its cell (sstart[c + 1]), pass 1 stores it
@@ -1117,7 +1146,10 @@ static int rm_init(struct rm *r, const struct surface *ref, const struct remesh_
   r->tdead = calloc((size_t)r->cap_t, 1);
   r->tbox = malloc(6 * (size_t)r->cap_t * sizeof(double));
   r->stamp = calloc((size_t)r->cap_t, sizeof(int));
-  if (!r->xyz || !r->vdead || !r->vt || !r->tri || !r->tdead || !r->tbox || !r->stamp)
+  r->tver = calloc((size_t)r->cap_t, sizeof(int));
+  r->ostamp = calloc((size_t)r->cap_t, sizeof(int));
+  if (!r->xyz || !r->vdead || !r->vt || !r->tri || !r->tdead || !r->tbox || !r->stamp || !r->tver ||
+      !r->ostamp)
     return TP_ENOMEM;
   memcpy(r->xyz, ref->xyz, 3 * (size_t)ref->nv * sizeof(double));
   r->nv = ref->nv;
@@ -1161,7 +1193,8 @@ static int rm_init(struct rm *r, const struct surface *ref, const struct remesh_
   r->samp = malloc(3 * (size_t)r->nsamp * sizeof(double));
   r->sstart = calloc(nc + 1, sizeof(int));
   r->shint = malloc((size_t)r->nsamp * sizeof(int));
-  if (!r->samp || !r->sstart || !r->shint) return TP_ENOMEM;
+  r->sver = calloc((size_t)r->nsamp, sizeof(int));
+  if (!r->samp || !r->sstart || !r->shint || !r->sver) return TP_ENOMEM;
   for (int i = 0; i < r->nsamp; i++) r->shint[i] = -1;
   for (int pass = 0; pass < 2; pass++) {
     ref_samples(r, pass);

@@ -6,7 +6,9 @@
  * self-intersection), keep its topology, stay within 0.5 voxel (symmetric Hausdorff,
  * sloc_hausdorff) of the input, have far fewer triangles and no thin ones, and no two adjacent
  * faces meeting at an angle below min(30 degrees, the input's smallest): a thin ridge on which
- * unconstrained remeshing folds to about 1 degree checks that the fold guard is what holds it. */
+ * unconstrained remeshing folds to about 1 degree checks that the fold guard is what holds it.
+ * The reported distance (dist_max) must equal sloc_hausdorff's and have measured at most 1 % of
+ * the samples (dist_measured; a search of every sample measures them all). */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -81,6 +83,11 @@ static double run_fold(const char *name, const struct mask *m, int label, double
   assert_int_equal(sloc_hausdorff1(&mc, &out, &h2), 0);
   assert_int_equal(sloc_hausdorff(&out, &mc, &hd), 0);
   assert_true(hd == fmax(h1, h2));
+  /* the report's figure is that distance, and it measured a handful of the 7 samples per
+   * triangle of both surfaces (the others within the maximum so far) */
+  assert_true(st.dist_max == hd);
+  printf("%-16s distance report: %ld of %d samples measured\n", name, st.dist_measured, 7 * (mc.nt + out.nt));
+  assert_true(st.dist_measured >= 1 && st.dist_measured <= 7L * (mc.nt + out.nt) / 100);
   printf("%-16s mc %7d tri (%.2f s) -> remesh %7d tri (%.2f s; %ld splits %ld collapses %ld flips "
          "%ld moves %ld refused); min angle %.1f -> %.1f deg; Hausdorff %.3f mm = %.2f voxel "
          "(out->mc %.3f, mc->out %.3f); volume %.0f -> %.0f mm3; adjacent-face angle %.1f -> "

@@ -1344,7 +1344,13 @@ int remesh_surface(const struct surface *ref, const struct remesh_opts *o, struc
   s.refused = r.refused;
   s.min_fold = remesh_min_fold_angle(out);
   /* the distance kept, for the report: Hausdorff both ways, and the mean from the result */
-  if ((rc = sloc_hausdorff(out, ref, &s.dist_max))) goto fail;
+  double d_out, d_ref;
+  long n_out, n_ref;
+  if ((rc = sloc_hausdorff1_count(out, ref, &d_out, &n_out)) ||
+      (rc = sloc_hausdorff1_count(ref, out, &d_ref, &n_ref)))
+    goto fail;
+  s.dist_max = fmax(d_out, d_ref); /* sloc_hausdorff(out, ref) */
+  s.dist_measured = n_out + n_ref;
   double wsum = 0, dsum = 0, tb = fmax(o->max_dist, o->clean_dist);
   for (int t = 0; t < nt; t++) {
     const int *f = out->tri + 3 * (size_t)t;

@@ -70,6 +70,8 @@ struct remesh_stats {
   double dist_mean;          /* mean distance from the result to the input, mm: area-weighted
                                 over the result's triangles, each at its centroid and edge
                                 midpoints (its vertices lie on the input) */
+  long dist_measured;        /* samples dist_max measured, both ways (sloc_hausdorff1_count):
+                                a handful, the others only tested within the maximum so far */
 };
 
 /* Defaults: edge 0 (the caller must set it), max_dist 0 (must be set), passes 5, min_fold 30,

@@ -180,8 +180,15 @@ double sloc_closest_within(const struct sloc *l, const double *p, double maxd, d
 
 int sloc_hausdorff1(const struct surface *a, const struct surface *b, double *d)
 {
+  return sloc_hausdorff1_count(a, b, d, NULL);
+}
+
+int sloc_hausdorff1_count(const struct surface *a, const struct surface *b, double *d, long *measured)
+{
   struct sloc *l;
+  long n = 0;
   *d = 0;
+  if (measured) *measured = 0;
   if (a->nt <= 0 || b->nt <= 0) return TP_EINVAL;
   int rc = sloc_new(b, &l);
   if (rc) return rc;
@@ -200,12 +207,14 @@ int sloc_hausdorff1(const struct surface *a, const struct surface *b, double *d)
       /* a sample with b within the maximum so far cannot raise it: only those beyond are
        * measured (almost none once m is near the true distance; the maximum is the same) */
       if (m > 0 && sloc_within(l, q, m)) continue;
+      n++;
       double x = sloc_closest(l, q, NULL, NULL);
       if (x > m) m = x;
     }
   }
   sloc_free(l);
   *d = m;
+  if (measured) *measured = n;
   return 0;
 }
 

@@ -11,6 +11,10 @@
  * the largest found before it; the others are only tested to lie within it. *d receives it.
  * Returns 0, TP_EINVAL (an empty surface) or TP_ENOMEM. */
 int sloc_hausdorff1(const struct surface *a, const struct surface *b, double *d);
+/* The same, with the number of samples measured (not only tested) into *measured (may be NULL):
+ * those farther from b than every sample before them, some tens on a remeshed surface and its
+ * input against the 7 per triangle of a that a search of every sample makes. */
+int sloc_hausdorff1_count(const struct surface *a, const struct surface *b, double *d, long *measured);
 /* Symmetric Hausdorff: max of both one-sided distances. */
 int sloc_hausdorff(const struct surface *a, const struct surface *b, double *d);
 

@@ -3,7 +3,9 @@
 # ct-organ and ct-bone on the real 20-slice abdominal CT (JPEG 2000, through the real loader).
 # ct-organ: the liver and the spleen, each seeded at the point deepest inside TotalSegmentator's
 # organ (iterated erosion, anisotropic spacing respected), given in LPS mm; Dice against
-# TotalSegmentator's organ (liver label 5, spleen label 1) >= 0.90 through both geometries.
+# TotalSegmentator's organ (liver label 5, spleen label 1) >= 0.90 through both geometries; two
+# seeds whose first growth leaked (a spleen seed at 2 mm, a liver seed on every second slice)
+# grown adaptively after the cut, Dice >= 0.93 and >= 0.85.
 # ct-bone: label 1 only, in the series' grid, covering the reference's dense bone (vertebrae and
 # ribs at >= 300 HU). A seed outside the volume is refused (TP_ESEED); a seed in fat grows no organ
 # and is refused as implausible (TP_ESEG).
@@ -29,6 +31,23 @@ sys.exit(0 if g["radii_scanned"] >= 1 and g["open_mm"] > 0 and 0 < g["opened_vox
   d=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seed.py" --dice "$R" "$2" "$TP_TMP/$1.nii.gz")
   tp_log "$1 Dice vs TotalSegmentator: $d"
   tp_check "$1 Dice >= 0.90" awk -v a="$d" 'BEGIN {exit !(a >= 0.90)}'
+done
+# seeds away from the deepest point whose first growth leaked and was cut (organ.c stage 1: grown
+# again with the adaptive trend outside what the cut took off): a spleen seed 10 mm deep (random
+# seed 3 of bench-seg-seeds), and a liver seed 11.3 mm deep on every second slice (4 mm), whose
+# one-mean growth took one perfusion territory only (region Dice 0.79 there)
+"$W" volume "$C" -o "$TP_TMP/ct2.nii.gz" -q > /dev/null
+"$TP_PY" "$TP_ROOT/tests/bench/seg_seeds.py" skip2 "$TP_TMP/ct2.nii.gz" "$TP_TMP/ct4.nii.gz"
+for c in "spleen 1 95.21,-126.96,-774.50 $C 0.93" "liver 5 -126.46,-114.27,-776.50 $TP_TMP/ct4.nii.gz 0.85"; do
+  set -- $c
+  tp_check "ct-organ $1 seed $3" "$W" segment "$4" -o "$TP_TMP/s.nii.gz" --profile ct-organ --seed-mm "$3" \
+    --report "$TP_TMP/s.json" -q
+  tp_check "$1 seed $3: adapted after a leak cut" "$TP_PY" -c 'import json,sys
+g=json.load(open(sys.argv[1]))["organ"]; print(g)
+sys.exit(0 if g["adapted"] else 1)' "$TP_TMP/s.json"
+  d=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seed.py" --dice "$R" "$2" "$TP_TMP/s.nii.gz")
+  tp_log "$1 seed $3 Dice vs TotalSegmentator: $d"
+  tp_check "$1 seed $3 Dice >= $5" awk -v a="$d" -v b="$5" 'BEGIN {exit !(a >= b)}'
 done
 rc=0; "$W" segment "$C" -o "$TP_TMP/x.nii.gz" --profile ct-organ --seed-mm 0,0,5000 2> "$TP_TMP/err" || rc=$?
 tp_check "seed outside refused with TP_ESEED's exit status 81" test "$rc" -eq 81

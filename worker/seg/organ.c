@@ -280,16 +280,18 @@ fail:
 /* stages 1-2: region growing with rgp from seed, the leak-cut scan on the region's box (one voxel
  * of outside around it); *reg (allocated here) gets the opened region, st the stages' figures,
  * mean/sd the grown region's statistics (rgrow_segment's) */
-static int grow_open(const struct volume *img, const int seed[3], const struct rgrow_params *rgp,
-                     const struct organ_params *p, const double sp[3], struct mask *reg,
-                     struct organ_stats *st, double *mean, double *sd, char *err, size_t errlen)
+static int grow_open(const struct volume *img, const struct mask *domain, const int seed[3],
+                     const struct rgrow_params *rgp, const struct organ_params *p, const double sp[3],
+                     struct mask *reg, uint8_t *grown, struct organ_stats *st, double *mean, double *sd,
+                     char *err, size_t errlen)
 {
   int rc;
   uint8_t *bm = NULL;
-  if ((rc = rgrow_segment(img, NULL, seed, rgp, reg, mean, sd, err, errlen))) return rc;
+  if ((rc = rgrow_segment(img, domain, seed, rgp, reg, mean, sd, err, errlen))) return rc;
   size_t N = vol_nvox3(img->dim);
   st->grown_voxels = 0;
   for (size_t v = 0; v < N; v++) st->grown_voxels += reg->data[v];
+  if (grown) memcpy(grown, reg->data, N);
   int lo[3], hi[3], one[3] = {1, 1, 1};
   if ((rc = mask_bbox(reg->data, reg->dim, one, lo, hi))) goto fail;
   int bd[3] = {hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]};
@@ -388,7 +390,7 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
   memset(out, 0, sizeof *out);
   struct mask reg = {0}, dom = {0}, init = {0}, res = {0};
   struct volume crop = {0};
-  uint8_t *bm = NULL;
+  uint8_t *bm = NULL, *grown = NULL;
   float *dist = NULL;
   uint32_t *q = NULL;
   int rc;
@@ -403,7 +405,8 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
   double t0 = clock_now();
   /* stages 1-2 with the region's one mean first; a region that grew through no neck (the scan
    * cut no leak) has stopped at the organ's edge or at a slow drift of its density inside it,
-   * and is grown again with the adaptive trend (rgrow.h). That region is kept when it too grew
+   * and is grown again with the adaptive trend (rgrow.h); one that leaked is grown again so too,
+   * outside what the cut took off (below). That region is kept when it too grew
    * through no neck (a band that followed a drift out of the organ reaches the neighbours
    * through the necks the scan cuts), its mean stays inside the first region's acceptance band
    * (another territory of the organ shifts the mean by a fraction of the band) and above
@@ -411,12 +414,28 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
   struct rgrow_params rg1 = p->rg;
   rg1.adapt_radius_mm = 0;
   double mu1, sd1, mu2;
-  if ((rc = grow_open(img, seed, &rg1, p, sp, &reg, st, &mu1, &sd1, err, errlen))) goto fail;
-  if (p->rg.adapt_radius_mm > 0 && no_leak(&reg, st, p)) {
+  if (!(grown = malloc(N))) { rc = TP_ENOMEM; goto fail; }
+  if ((rc = grow_open(img, NULL, seed, &rg1, p, sp, &reg, grown, st, &mu1, &sd1, err, errlen))) goto fail;
+  /* a region that leaked is grown adaptively outside what the cut took off (the neighbour the
+   * one mean reached through a neck): the trend may then follow the organ's own drift but not
+   * that neck again (let through it, it runs down the leak: 86 % of the body from a spleen
+   * seed). Only from a seed voxel the cut kept (else it is not in the domain) */
+  int leaked = !no_leak(&reg, st, p);
+  size_t sv = ((size_t)seed[2] * img->dim[1] + seed[1]) * img->dim[0] + seed[0];
+  if (p->rg.adapt_radius_mm > 0 && (!leaked || reg.data[sv])) {
     struct organ_stats st2 = *st;
-    rc = grow_open(img, seed, &p->rg, p, sp, &res, &st2, &mu2, NULL, err, errlen);
+    if (leaked) {
+      if ((rc = mask_alloc(&dom, img->dim))) goto fail;
+      for (size_t v = 0; v < N; v++) dom.data[v] = !grown[v] || reg.data[v];
+    }
+    rc = grow_open(img, leaked ? &dom : NULL, seed, &p->rg, p, sp, &res, NULL, &st2, &mu2, NULL, err, errlen);
+    mask_free(&dom);
     if (rc) goto fail;
-    if (no_leak(&res, &st2, p) && mu2 >= p->min_mean && fabs(mu2 - mu1) <= fmax(p->rg.k * sd1, p->rg.min_tol)) {
+    /* after a leak, also no larger than the first growth (the organ and what leaked from it): a
+     * trend that grew beyond that outside the cut-off part found a way out of its own (on a
+     * 3.5 mm grid, where the scan holds two radii, 60 % of the body from a spleen seed) */
+    if (no_leak(&res, &st2, p) && mu2 >= p->min_mean && fabs(mu2 - mu1) <= fmax(p->rg.k * sd1, p->rg.min_tol) &&
+        (!leaked || st2.grown_voxels <= st->grown_voxels)) {
       mask_free(&reg);
       reg = res;
       memset(&res, 0, sizeof res);
@@ -425,6 +444,8 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
     }
     mask_free(&res);
   }
+  free(grown);
+  grown = NULL;
   double t1 = clock_now();
   st->seconds_grow = t1 - t0;
   double hu = 0;
@@ -519,6 +540,7 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
 fail:
   if (rc) mask_free(out);
   free(bm);
+  free(grown);
   free(dist);
   free(q);
   mask_free(&reg);

@@ -10,9 +10,16 @@
  *     only), the growing is run again with the adaptive trend (rg.adapt_radius_mm, default 10)
  *     and stage 2 again; that region replaces the first when its scan cut no leak either, its
  *     mean is within the first region's band and not below min_mean (a trend that drifted out
- *     of the organ reaches its neighbours through necks, or the fat, which has none). On the
- *     shared CT at 3 mm the spleen's growth joins its neighbour through a neck thinner than the
- *     one 6 mm opening scanned, which then loses 41 % of it: no adaptive pass there.
+ *     of the organ reaches its neighbours through necks, or the fat, which has none). When
+ *     stage 2 did cut a leak (or its smallest opening lost leak_drop or more), the adaptive
+ *     growing runs all the same, from a seed that survived the cut, inside everything but what
+ *     the cut took off (the grown region minus the opened one: the neighbour reached through the
+ *     neck), with the same test for keeping it and one more (it grew no larger than the first
+ *     growth, the organ with its leak: else it found a way out of its own): the trend cannot
+ *     follow that neck again, and it
+ *     can still follow the organ's own drift (the spleen's brighter upper part, the liver's second
+ *     territory) that the one mean had stopped at. Without the exclusion the trend runs down the
+ *     leak (86 % of the body from a spleen seed).
  *  2. Leak cut by a scale scan of openings (the "explosion control" of region growing used for
  *     airway trees, turned around). An organ and a neighbour of the same density (spleen and
  *     stomach wall, liver and a vessel) are joined through necks much thinner than either; the

@@ -44,8 +44,9 @@
  *     voxels away. Outward it follows what region growing had rightly refused: the fat
  *     partial-volume rim (a voxel half fat, half organ sits nearer the organ's local mean than
  *     the fat's on this window) and same-density neighbours; measured on the shared CT against
- *     TotalSegmentator (deepest points, stage 4 off): spleen 0.9221 opened, 0.8994 with the
- *     +-5 mm band free both ways, 0.9245 clipped; liver 0.9479, 0.9252, 0.9508. After stage 4,
+ *     TotalSegmentator (deepest points, stage 4 off, a leaked region grown with the one mean
+ *     only): spleen 0.9221 opened, 0.8994 with the +-5 mm band free both ways, 0.9245 clipped;
+ *     liver 0.9479, 0.9252, 0.9508. After stage 4,
  *     the part connected to the anchor, with its cavities filled.
  *  4. The LBF's removals kept only where the voxel's own intensity supports them (pv_restore).
  *     Where the organ meets a neighbour of nearly its density (the liver's contacts with the

@@ -330,8 +330,6 @@ struct eng {
   float *bM[MAXP], *bMI[MAXP]; /* the persistent box sums (incr) */
   float *g;                  /* NULL for the constant step */
   double tau0, nu, mu, eps, band, w;
-  int aniso;                 /* some step h_a != 1 (lbf_grid_steps): derivatives scaled by ih */
-  double ih[3], ih2[3], ihc[3]; /* 1 / h_a, 1 / h_a^2, 1 / (h_a h_b) for xy, xz, yz */
   double lambda[MAXP];
   double gm[MAXP];           /* global means (far value for an empty phase) */
   int ds[3], cn[3];
@@ -354,6 +352,8 @@ struct eng {
   long long net[MAXT][2];    /* per thread and level set: voxels that became inside minus outside */
   uint32_t *flip[MAXT];      /* per thread: this step's sign changes, 2 v + j (v < 2^31) */
   size_t nflip[MAXT], capflip[MAXT];
+  int aniso;                 /* some step h_a != 1 (lbf_grid_steps): derivatives scaled by ih */
+  double ih[3], ih2[3], ihc[3]; /* 1 / h_a, 1 / h_a^2, 1 / (h_a h_b) for xy, xz, yz */
 };
 
 /* H and delta tabulated on [-eps, eps] (LUT_N intervals, linear interpolation: the error is
@@ -633,7 +633,7 @@ static inline void interp_row(const struct eng *e, const struct irow *ir, double
  * 18 neighbours is inside, so no checks are needed. dom, v, sy, sz locate the domain voxel. */
 static inline void curv_lap(const struct eng *e, const float *const R[3][3], int x,
                             const int ok[3][2], int full, size_t v, long long sy, long long sz,
-                            double *kappa, double *lap)
+                            int aniso, double *kappa, double *lap)
 {
   double c = R[1][1][x], d1[3], d2[3];
   double nb[3][2];
@@ -670,7 +670,7 @@ static inline void curv_lap(const struct eng *e, const float *const R[3][3], int
     dyz = 0.25 * (DIAG(1, 2, 1, 1) - DIAG(1, 2, 1, 0) - DIAG(1, 2, 0, 1) + DIAG(1, 2, 0, 0));
 #undef DIAG
   }
-  if (e->aniso) {
+  if (aniso) {
     /* central differences over steps h_a: the derivatives in phi's length units */
     for (int a = 0; a < 3; a++) {
       d1[a] *= e->ih[a];
@@ -770,10 +770,10 @@ static inline int flip_push(struct eng *e, int t, uint32_t code)
   return 1;
 }
 
-static void stage_step(void *arg, int t, int nt)
+/* aniso is a constant in each of the two callers below: the cubic grid's step is compiled
+ * without the steps' scaling (the unit-spacing code, as fast as it was) */
+static inline __attribute__((always_inline)) void step_slab(struct eng *e, int t, int aniso)
 {
-  struct eng *e = arg;
-  (void)nt; /* always e->nt, sliced by e->zcut */
   int lo = e->zcut[t], hi = e->zcut[t + 1];
   int n0 = e->n[0], n1 = e->n[1], n2 = e->n[2], nls = e->nls;
   long long sy = n0, sz = (long long)n0 * n1;
@@ -868,7 +868,7 @@ static void stage_step(void *arg, int t, int nt)
             if (!act) continue;
             active++;
             double kappa, lap;
-            curv_lap(e, r, x, ok, full, v, sy, sz, &kappa, &lap);
+            curv_lap(e, r, x, ok, full, v, sy, sz, aniso, &kappa, &lap);
             double dl = delt(e, c);
             double force = 0;
             if (dl > 0) {
@@ -918,6 +918,18 @@ static void stage_step(void *arg, int t, int nt)
   e->active[t] = active;
   e->net[t][0] = net[0];
   e->net[t][1] = net[1];
+}
+
+static void stage_step(void *arg, int t, int nt)
+{
+  (void)nt; /* always e->nt, sliced by e->zcut */
+  step_slab(arg, t, 0);
+}
+
+static void stage_step_h(void *arg, int t, int nt)
+{
+  (void)nt;
+  step_slab(arg, t, 1);
 }
 
 /* cut[0..nt]: slabs of planes 0..n-1 with about equal sums of w (a brain's lower half holds a
@@ -1345,7 +1357,7 @@ static int eng_iterate(struct eng *e, struct lbf_stats *s)
                sizeof(float) * plane);
     }
   }
-  tpool_run(e->nt, stage_step, e);
+  tpool_run(e->nt, e->aniso ? stage_step_h : stage_step, e);
   e->rcur = !e->rcur;
   if (e->fail) return TP_ENOMEM;
   double td = clock_now();

@@ -107,23 +107,32 @@ grep -q '"state":"stale"' "$TP_TMP/res.json" || tp_fail "results not stale after
 code=$(curl -sS -o /dev/null -D "$TP_TMP/stale.h" -w '%{http_code}' "$B/api/v1/series/$S/mask?profile=ct-bone")
 [ "$code" = 200 ] && grep -qi '^X-Tetrapacs-Stale: 1' "$TP_TMP/stale.h" || tp_fail "the stale mask is not served flagged ($code)"
 $SVC wait-profile "$B" "$S" ct-organ done 300 > /dev/null || tp_fail "ct-organ not recomputed after the late instance"
+# the ct-bone recomputation runs beside the ct-organ one and may end before or after it
+n=$(tp_sql "$DATA" "SELECT count(*) FROM jobs WHERE state = 'done' AND profile = 'ct-organ'")
+[ "$n" = 2 ] || tp_fail "expected 2 done ct-organ jobs (the POST and the recomputation), found $n"
+[ "$(tp_sql "$DATA" "SELECT count(*) FROM jobs WHERE profile = 'ct-bone'")" = 2 ] ||
+  tp_fail "the stale ct-bone result was not queued again: $(tp_sql "$DATA" "SELECT id, state FROM jobs WHERE profile = 'ct-bone'")"
+again=$(tp_sql "$DATA" "SELECT max(id) FROM jobs WHERE profile = 'ct-bone'")
 n=$(tp_sql "$DATA" "SELECT count(*) FROM jobs WHERE state = 'done'")
-[ "$n" = 3 ] || tp_fail "expected 3 done jobs (ct-bone once, ct-organ twice), found $n"
-again=$(tp_sql "$DATA" "SELECT id FROM jobs WHERE profile = 'ct-bone' AND state IN ('queued', 'running')")
-[ -n "$again" ] || tp_fail "the stale ct-bone result was not queued again"
-
-[ "$(tp_health_field jobs | "$TP_PY" -c 'import ast,sys; print(ast.literal_eval(sys.stdin.read())["done"])')" = 3 ] ||
-  tp_fail "health does not count the 3 done jobs: $(curl -s "$B/api/v1/health")"
+h=$(tp_health_field jobs | "$TP_PY" -c 'import ast,sys; print(ast.literal_eval(sys.stdin.read())["done"])')
+[ "$h" -ge "$n" ] && [ "$h" -ge 3 ] || tp_fail "health does not count the $n done jobs: $(curl -s "$B/api/v1/health")"
 
 # the access log has the result requests, with their statuses and bytes
 rows=$(tp_sql "$DATA" "SELECT count(*) FROM access_log WHERE route IN ('mask', 'mesh') AND series_uid = '$S'")
 [ "$rows" -ge 8 ] || { sleep 2; rows=$(tp_sql "$DATA" "SELECT count(*) FROM access_log WHERE route IN ('mask', 'mesh')"); }
 [ "$rows" -ge 8 ] || tp_fail "access log: $rows result requests, expected at least 8"
 [ "$(tp_sql "$DATA" "SELECT count(*) FROM access_log WHERE status = 206")" -ge 1 ] || tp_fail "no 206 in the access log"
-# a stop while the ct-bone recomputation runs: it gets the grace period, then goes back to the
-# queue without its attempt counted; nothing half-written is left
-tp_wait_for 60 sh -c "[ \"\$(sqlite3 -readonly '$DATA/index.sqlite' \"SELECT state FROM jobs WHERE id = $again\")\" = running ]" ||
-  tp_fail "the ct-bone recomputation did not start"
+# a stop while a ct-bone run runs: it gets the grace period, then goes back to the queue without
+# its attempt counted; nothing half-written is left. The run stopped is a fresh one (~14 s of CPU,
+# against the 3 s grace): the recomputation above started with the ct-organ one waited for, so
+# little of it may be left; once it is done a second late instance queues the results again
+tp_wait_for 300 sh -c "[ \"\$(sqlite3 -readonly '$DATA/index.sqlite' \"SELECT state FROM jobs WHERE id = $again\")\" = done ]" ||
+  tp_fail "the ct-bone recomputation did not end"
+tp_make_copies "$TP_TMP/late2" 1 "$(ls "$CT"/*.dcm | sed -n 2p)"
+tp_check "a second late instance is stored" storescu -xv -aec TETRAPACS 127.0.0.1 "$TP_DICOM_PORT" "$TP_TMP/late2/00001.dcm"
+tp_wait_for 60 sh -c "[ -n \"\$(sqlite3 -readonly '$DATA/index.sqlite' \"SELECT id FROM jobs WHERE profile = 'ct-bone' AND id > $again AND state = 'running'\")\" ]" ||
+  tp_fail "the ct-bone run after the second late instance did not start"
+again=$(tp_sql "$DATA" "SELECT id FROM jobs WHERE profile = 'ct-bone' AND id > $again AND state = 'running'")
 tp_stop_server_checked
 [ "$(tp_sql "$DATA" "SELECT state || ' ' || attempts FROM jobs WHERE id = $again")" = "queued 0" ] ||
   tp_fail "the job interrupted by the stop: $(tp_sql "$DATA" "SELECT state, attempts, reason FROM jobs WHERE id = $again")"

@@ -568,6 +568,16 @@ static int add_vertex(struct rm *r, const double *p)
   return id;
 }
 
+/* one per-triangle int array grown from old to cap entries; zero: the new entries start at 0 */
+static int grow_ints(int **p, int old, int cap, int zero)
+{
+  int *q = realloc(*p, (size_t)cap * sizeof(int));
+  if (!q) return -1;
+  if (zero) memset(q + old, 0, (size_t)(cap - old) * sizeof(int));
+  *p = q;
+  return 0;
+}
+
 static int add_tri(struct rm *r, int a, int b, int c)
 {
   if (r->nt + 1 > r->cap_t) {
@@ -581,17 +591,9 @@ static int add_tri(struct rm *r, int a, int b, int c)
     double *b = realloc(r->tbox, 6 * (size_t)cap * sizeof(double));
     if (!b) return -1;
     r->tbox = b;
-    int *st = realloc(r->stamp, (size_t)cap * sizeof(int));
-    if (!st) return -1;
-    memset(st + r->cap_t, 0, (size_t)(cap - r->cap_t) * sizeof(int));
-    r->stamp = st;
-    int *tv = realloc(r->tver, (size_t)cap * sizeof(int));
-    if (!tv) return -1;
-    r->tver = tv;
-    int *os = realloc(r->ostamp, (size_t)cap * sizeof(int));
-    if (!os) return -1;
-    memset(os + r->cap_t, 0, (size_t)(cap - r->cap_t) * sizeof(int));
-    r->ostamp = os;
+    if (grow_ints(&r->stamp, r->cap_t, cap, 1) || grow_ints(&r->tver, r->cap_t, cap, 0) ||
+        grow_ints(&r->ostamp, r->cap_t, cap, 1))
+      return -1;
     r->cap_t = cap;
   }
   int id = r->nt++;

@@ -277,18 +277,15 @@ fail:
   return rc;
 }
 
-/* stages 1-2: region growing with rgp from seed, the leak-cut scan on the region's box (one voxel
- * of outside around it); *reg (allocated here) gets the opened region, st the stages' figures,
- * mean/sd the grown region's statistics (rgrow_segment's) */
-static int grow_open(const struct volume *img, const struct mask *domain, const int seed[3],
-                     const struct rgrow_params *rgp, const struct organ_params *p, const double sp[3],
-                     struct mask *reg, uint8_t *grown, struct organ_stats *st, double *mean, double *sd,
-                     char *err, size_t errlen)
+/* stage 2 on region reg (grown from seed): the leak-cut scan on the region's box (one voxel of
+ * outside around it); reg gets the opened region, st the stage's figures (and grown_voxels), grown
+ * (may be NULL) a copy of the region before the cut. On failure reg is freed */
+static int open_region(struct mask *reg, const int seed[3], const struct organ_params *p, const double sp[3],
+                       uint8_t *grown, struct organ_stats *st)
 {
   int rc;
   uint8_t *bm = NULL;
-  if ((rc = rgrow_segment(img, domain, seed, rgp, reg, mean, sd, err, errlen))) return rc;
-  size_t N = vol_nvox3(img->dim);
+  size_t N = vol_nvox3(reg->dim);
   st->grown_voxels = 0;
   for (size_t v = 0; v < N; v++) st->grown_voxels += reg->data[v];
   if (grown) memcpy(grown, reg->data, N);
@@ -316,6 +313,18 @@ fail:
   return rc;
 }
 
+/* stages 1-2: region growing with rgp from seed inside domain (NULL = all), then open_region;
+ * *reg (allocated here) gets the opened region, mean/sd the grown region's statistics
+ * (rgrow_segment's) */
+static int grow_open(const struct volume *img, const struct mask *domain, const int seed[3],
+                     const struct rgrow_params *rgp, const struct organ_params *p, const double sp[3],
+                     struct mask *reg, uint8_t *grown, struct organ_stats *st, double *mean, double *sd,
+                     char *err, size_t errlen)
+{
+  int rc = rgrow_segment(img, domain, seed, rgp, reg, mean, sd, err, errlen);
+  return rc ? rc : open_region(reg, seed, p, sp, grown, st);
+}
+
 /* a region of stages 1-2 that grew through no neck: the scan cut no leak, and the smallest
  * opening itself lost less than a leak's share of the grown region (on a coarse grid the scan
  * may hold that one radius only) */
@@ -325,6 +334,40 @@ static int no_leak(const struct mask *reg, const struct organ_stats *st, const s
   size_t N = vol_nvox3(reg->dim);
   for (size_t v = 0; v < N; v++) n += reg->data[v] != 0;
   return st->open_mm > 0 && st->leak_drop == 0 && (double)n >= (1.0 - p->leak_drop) * (double)st->grown_voxels;
+}
+
+/* adds to region a the voxels excluded from dom (dom 0) that lie inside the closing of a by a ball
+ * of radius r mm (the dilation by r, then the erosion by r: in the gaps and bays of a narrower
+ * than 2r); on a's box with a margin of r, so that the dilation has an outside within the box.
+ * Returns the voxels added or TP_ENOMEM */
+static long long close_fill(uint8_t *a, const uint8_t *dom, const int dim[3], const double sp[3], double r)
+{
+  int margin[3], lo[3], hi[3];
+  for (int k = 0; k < 3; k++) margin[k] = (int)ceil(r / sp[k]) + 1;
+  if (mask_bbox(a, dim, margin, lo, hi)) return 0; /* a is empty */
+  int bd[3] = {hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]};
+  size_t bn = vol_nvox3(bd);
+  uint8_t *ba = calloc(bn, 1), *bdom = calloc(bn, 1), *wb = calloc(bn, 1);
+  float *d2 = malloc(sizeof(float) * bn);
+  long long n = TP_ENOMEM;
+  if (!ba || !bdom || !wb || !d2) goto fail;
+  box_copy(a, dim, ba, lo, hi, 1, 0);
+  box_copy((void *)dom, dim, bdom, lo, hi, 1, 0);
+  float r2 = (float)(r * r), lim = (float)(r * r * (1 + 1e-6));
+  for (size_t v = 0; v < bn; v++) wb[v] = !ba[v];
+  if (organ_edt2(wb, bd, sp, d2)) goto fail;
+  for (size_t v = 0; v < bn; v++) wb[v] = d2[v] <= lim; /* a dilated by r */
+  if (organ_edt2(wb, bd, sp, d2)) goto fail;
+  n = 0;
+  for (size_t v = 0; v < bn; v++)
+    if (!bdom[v] && !ba[v] && d2[v] > r2) { /* ... eroded by r */
+      ba[v] = 1;
+      n++;
+    }
+  box_copy(a, dim, ba, lo, hi, 1, 1);
+fail:
+  free(ba); free(bdom); free(wb); free(d2);
+  return n;
 }
 
 /* ---- stage 4: the LBF's removals kept where the intensity supports them ---- */
@@ -424,18 +467,36 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
   size_t sv = ((size_t)seed[2] * img->dim[1] + seed[1]) * img->dim[0] + seed[0];
   if (p->rg.adapt_radius_mm > 0 && (!leaked || reg.data[sv])) {
     struct organ_stats st2 = *st;
+    long long trend_voxels = 0; /* after a leak: the trend's own growth, before the gaps' fill */
     if (leaked) {
       if ((rc = mask_alloc(&dom, img->dim))) goto fail;
       for (size_t v = 0; v < N; v++) dom.data[v] = !grown[v] || reg.data[v];
+      /* what the cut took off holds, besides the neighbour, the organ's own tissue that the one
+       * mean took only in part (another perfusion territory at the band's edge: a lattice of
+       * voxels, thin everywhere, that the smallest opening erases). Excluded, it riddles the
+       * trend's region with holes, and the opening of that region loses a leak's share. So the
+       * cut-off voxels in the gaps of the trend's region (inside its closing at the cut's
+       * radius: gaps narrower than the necks the cut found) are given back to it before its
+       * own cut; the neighbour beyond the necks is not in such a gap */
+      if ((rc = rgrow_segment(img, &dom, seed, &p->rg, &res, &mu2, NULL, err, errlen))) goto fail;
+      for (size_t v = 0; v < N; v++) trend_voxels += res.data[v];
+      if (st->open_mm > 0) {
+        long long k = close_fill(res.data, dom.data, img->dim, sp, st->open_mm);
+        if (k < 0) { rc = (int)k; goto fail; }
+        st2.given_back = k;
+      }
+      rc = open_region(&res, seed, p, sp, NULL, &st2);
+    } else {
+      rc = grow_open(img, NULL, seed, &p->rg, p, sp, &res, NULL, &st2, &mu2, NULL, err, errlen);
     }
-    rc = grow_open(img, leaked ? &dom : NULL, seed, &p->rg, p, sp, &res, NULL, &st2, &mu2, NULL, err, errlen);
     mask_free(&dom);
     if (rc) goto fail;
-    /* after a leak, also no larger than the first growth (the organ and what leaked from it): a
-     * trend that grew beyond that outside the cut-off part found a way out of its own (on a
-     * 3.5 mm grid, where the scan holds two radii, 60 % of the body from a spleen seed) */
+    /* after a leak, also the trend's growth no larger than the first growth (the organ and what
+     * leaked from it): a trend that grew beyond that outside the cut-off part found a way out of
+     * its own (on a 3.5 mm grid, where the scan holds two radii, 60 % of the body from a spleen
+     * seed) */
     if (no_leak(&res, &st2, p) && mu2 >= p->min_mean && fabs(mu2 - mu1) <= fmax(p->rg.k * sd1, p->rg.min_tol) &&
-        (!leaked || st2.grown_voxels <= st->grown_voxels)) {
+        (!leaked || trend_voxels <= st->grown_voxels)) {
       mask_free(&reg);
       reg = res;
       memset(&res, 0, sizeof res);

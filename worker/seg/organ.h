@@ -14,12 +14,19 @@
  *     stage 2 did cut a leak (or its smallest opening lost leak_drop or more), the adaptive
  *     growing runs all the same, from a seed that survived the cut, inside everything but what
  *     the cut took off (the grown region minus the opened one: the neighbour reached through the
- *     neck), with the same test for keeping it and one more (it grew no larger than the first
- *     growth, the organ with its leak: else it found a way out of its own): the trend cannot
- *     follow that neck again, and it
- *     can still follow the organ's own drift (the spleen's brighter upper part, the liver's second
- *     territory) that the one mean had stopped at. Without the exclusion the trend runs down the
- *     leak (86 % of the body from a spleen seed).
+ *     neck), with the same test for keeping it and one more (the trend grew no larger than the
+ *     first growth, the organ with its leak: else it found a way out of its own): the trend
+ *     cannot follow that neck again, and it can still follow the organ's own drift (the spleen's
+ *     brighter upper part, the liver's second territory) that the one mean had stopped at.
+ *     Without the exclusion the trend runs down the leak (86 % of the body from a spleen seed).
+ *     What the cut took off holds the organ's own tissue too, where the one mean's band took it
+ *     only in part (a seed in the liver's darker territory: the brighter one, at the band's edge,
+ *     is taken as a lattice of voxels that the smallest opening erases); excluded, that lattice
+ *     riddles the trend's region with holes, and the region's own scan then loses a leak's share
+ *     and refuses it (liver Dice 0.61-0.71 at 2.5-3.5 mm). So the cut-off voxels inside the
+ *     closing of the trend's region by a ball of the cut's radius (its gaps and bays narrower
+ *     than the necks the cut found) are added to it before its scan (given_back); the neighbour
+ *     beyond a neck lies outside that closing.
  *  2. Leak cut by a scale scan of openings (the "explosion control" of region growing used for
  *     airway trees, turned around). An organ and a neighbour of the same density (spleen and
  *     stomach wall, liver and a vessel) are joined through necks much thinner than either; the
@@ -104,6 +111,8 @@ struct organ_stats {
   double anchor_depth_mm;   /* its distance to the grown region's outside */
   long long grown_voxels;   /* after stage 1 */
   int adapted;              /* 1: the region grown with the adaptive trend was kept (stage 1) */
+  long long given_back;     /* after a leak: cut-off voxels in the gaps of the trend's region,
+                               added to it before its scan (stage 1) */
   long long opened_voxels;  /* after stage 2 */
   double open_mm;           /* opening radius used */
   double leak_drop;         /* the relative volume loss at open_mm (0 when no leak was cut) */

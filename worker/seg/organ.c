@@ -433,8 +433,11 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
     if (rc) goto fail;
     /* after a leak, also no larger than the first growth (the organ and what leaked from it): a
      * trend that grew beyond that outside the cut-off part found a way out of its own (on a
-     * 3.5 mm grid, where the scan holds two radii, 60 % of the body from a spleen seed) */
-    if (no_leak(&res, &st2, p) && mu2 >= p->min_mean && fabs(mu2 - mu1) <= fmax(p->rg.k * sd1, p->rg.min_tol) &&
+     * 3.5 mm grid, where the scan holds two radii, 60 % of the body from a spleen seed). After a
+     * leak the region kept is the one its own scan opened, as the first region is, so it need
+     * not be leak-free itself: on a coarse grid the smallest opening (two voxel layers, 10 mm on
+     * a 5 mm grid) takes more than a leak's share of any organ's thin parts and rim */
+    if ((leaked || no_leak(&res, &st2, p)) && mu2 >= p->min_mean && fabs(mu2 - mu1) <= fmax(p->rg.k * sd1, p->rg.min_tol) &&
         (!leaked || st2.grown_voxels <= st->grown_voxels)) {
       mask_free(&reg);
       reg = res;

@@ -8,6 +8,9 @@
 
 #include "tp_err.h"
 
+#define RGROW_SEED_MIN 19
+#define RGROW_SEED_WIDEN 4
+
 void rgrow_params_default(struct rgrow_params *p)
 {
   memset(p, 0, sizeof *p);
@@ -60,6 +63,32 @@ static int local_ref(const float *lm, const uint8_t *m, const int n[3], const in
   return 0;
 }
 
+/* the sum of squared residuals lm - ref over the interior of region m (its nq voxels listed in
+ * q): the voxels whose six neighbours on the grid all lie in m. The boundary layer is the
+ * partial-volume rim (organ and neighbour in one voxel): its residuals about the organ's trend are
+ * the contrast with the neighbour, not the organ's noise, and its share of the region grows with
+ * the voxel (most of a spleen on a 5 mm grid), so a band taken from it widens with the voxel size
+ * and lets the trend walk down the rim into the fat. Left as given (the whole region's sums) when
+ * the interior holds fewer than RGROW_SEED_MIN voxels. */
+static void interior_residuals(const float *lm, const float *ref, const uint8_t *m, const int n[3],
+                               const uint32_t *q, size_t nq, double *r2, double *rn)
+{
+  double a2 = 0, c = 0;
+  for (size_t i = 0; i < nq; i++) {
+    size_t v = q[i], nb[6];
+    int nn = vol_neighbours6(v, n, nb), k = 0;
+    while (k < nn && m[nb[k]]) k++;
+    if (k < nn) continue;
+    double x = (double)lm[v] - ref[v];
+    a2 += x * x;
+    c++;
+  }
+  if (c >= RGROW_SEED_MIN) {
+    *r2 = a2;
+    *rn = c;
+  }
+}
+
 int rgrow_segment(const struct volume *img, const struct mask *domain, const int seed[3],
                   const struct rgrow_params *p, struct mask *out, double *mean, double *sd,
                   char *err, size_t errlen)
@@ -94,34 +123,40 @@ int rgrow_segment(const struct volume *img, const struct mask *domain, const int
   vol_mat_copy(out->ijk_to_lps, img->ijk_to_lps);
   double sp[3];
   vol_spacing(img->ijk_to_lps, sp);
+  /* the local-mean box: the voxels within mean_radius_mm along each axis, none beside the voxel
+   * itself where the voxel is wider than twice that (a box forced to one voxel on a 5 mm grid is
+   * 15 mm wide and smooths the organ's contacts away) */
   int br[3];
-  for (int a = 0; a < 3; a++) {
-    br[a] = (int)lround(p->mean_radius_mm / (sp[a] > 0 ? sp[a] : 1));
-    if (br[a] < 1) br[a] = 1;
-  }
+  for (int a = 0; a < 3; a++) br[a] = (int)lround(p->mean_radius_mm / (sp[a] > 0 ? sp[a] : 1));
   int ar[3];
   for (int a = 0; a < 3; a++) {
     ar[a] = (int)lround(p->adapt_radius_mm / (sp[a] > 0 ? sp[a] : 1));
     if (ar[a] < 1) ar[a] = 1;
   }
   if ((rc = rgrow_box_mean(img->data, img->dim, br, lm))) goto fail;
-  /* first statistics: the ball around the seed */
-  double s1 = 0, s2 = 0, cnt = 0, r = p->seed_radius_mm;
-  int rv[3];
-  for (int a = 0; a < 3; a++) rv[a] = (int)ceil(r / (sp[a] > 0 ? sp[a] : 1));
-  for (int dz = -rv[2]; dz <= rv[2]; dz++)
-    for (int dy = -rv[1]; dy <= rv[1]; dy++)
-      for (int dx = -rv[0]; dx <= rv[0]; dx++) {
-        int x = seed[0] + dx, y = seed[1] + dy, z = seed[2] + dz;
-        if (x < 0 || y < 0 || z < 0 || x >= n0 || y >= n1 || z >= n2) continue;
-        double d2 = dx * sp[0] * dx * sp[0] + dy * sp[1] * dy * sp[1] + dz * sp[2] * dz * sp[2];
-        if (d2 > r * r) continue;
-        size_t v = ((size_t)z * n1 + y) * n0 + x;
-        if (dom && !dom[v]) continue;
-        s1 += lm[v];
-        s2 += (double)lm[v] * lm[v];
-        cnt++;
-      }
+  /* first statistics: the ball around the seed, widened on a coarse grid until it holds
+   * RGROW_SEED_MIN voxels */
+  double s1, s2, cnt, r = p->seed_radius_mm, hmin = fmin(sp[0], fmin(sp[1], sp[2]));
+  for (;;) {
+    s1 = s2 = cnt = 0;
+    int rv[3];
+    for (int a = 0; a < 3; a++) rv[a] = (int)ceil(r / (sp[a] > 0 ? sp[a] : 1));
+    for (int dz = -rv[2]; dz <= rv[2]; dz++)
+      for (int dy = -rv[1]; dy <= rv[1]; dy++)
+        for (int dx = -rv[0]; dx <= rv[0]; dx++) {
+          int x = seed[0] + dx, y = seed[1] + dy, z = seed[2] + dz;
+          if (x < 0 || y < 0 || z < 0 || x >= n0 || y >= n1 || z >= n2) continue;
+          double d2 = dx * sp[0] * dx * sp[0] + dy * sp[1] * dy * sp[1] + dz * sp[2] * dz * sp[2];
+          if (d2 > r * r) continue;
+          size_t v = ((size_t)z * n1 + y) * n0 + x;
+          if (dom && !dom[v]) continue;
+          s1 += lm[v];
+          s2 += (double)lm[v] * lm[v];
+          cnt++;
+        }
+    if (cnt >= RGROW_SEED_MIN || r >= p->seed_radius_mm + RGROW_SEED_WIDEN * hmin) break;
+    r += 0.5 * hmin;
+  }
   double mu = s1 / cnt, sig = sqrt(fmax(s2 / cnt - mu * mu, 0));
   int passes = p->passes > 0 ? p->passes : 1;
   if (adapt && p->max_passes > passes) passes = p->max_passes;
@@ -145,6 +180,7 @@ int rgrow_segment(const struct volume *img, const struct mask *domain, const int
           r2 += (lm[v] - ref[v]) * (double)(lm[v] - ref[v]);
           rn++;
         }
+      if (!br[0] && !br[1] && !br[2]) interior_residuals(lm, ref, prev, img->dim, queue, last, &r2, &rn);
       tol = fmax(p->k * sqrt(r2 / rn), p->min_tol);
     }
     memset(out->data, 0, N);

@@ -25,10 +25,10 @@
 struct rgrow_params {
   double k;               /* acceptance in standard deviations; default 3.5 */
   double min_tol;         /* floor of the acceptance half-width, intensity units; default 10 */
-  double seed_radius_mm;  /* ball for the first statistics; default 5 */
+  double seed_radius_mm;  /* ball for the first statistics; default 5 (widened to 19 voxels) */
   int passes;             /* growing passes (statistics re-estimated between); default 3 */
   size_t max_voxels;      /* 0 = no limit; growth stops there (the region is still returned) */
-  double mean_radius_mm;  /* half-width of the local-mean box; default 2 (at least 1 voxel) */
+  double mean_radius_mm;  /* half-width of the local-mean box; default 2 (rounded to voxels, 0 = none) */
   double adapt_radius_mm; /* half-width of the local-trend box; default 0 (off: the one mean) */
   int max_passes;         /* adaptive: pass cap (the passes run while the region grows); 12 */
 };

@@ -180,6 +180,8 @@ int rgrow_segment(const struct volume *img, const struct mask *domain, const int
           r2 += (lm[v] - ref[v]) * (double)(lm[v] - ref[v]);
           rn++;
         }
+      /* where the local mean is the voxel itself, the rim's residuals are the whole contrast
+       * with the neighbour (interior_residuals); a box averages them with the interior's */
       if (!br[0] && !br[1] && !br[2]) interior_residuals(lm, ref, prev, img->dim, queue, last, &r2, &rn);
       tol = fmax(p->k * sqrt(r2 / rn), p->min_tol);
     }

@@ -2,18 +2,21 @@
  * profile's start).
  *
  * Each voxel is judged by its local mean (the average of the box of half-width mean_radius_mm
- * around it, which tames CT noise), against the region's statistics: the first pass uses the mean
- * and standard deviation of local means in a ball of seed_radius_mm around the seed, each later
- * pass those of the region the previous pass grew (a "confidence connected" scheme). A voxel
- * joins when it is 6-connected to the region and |local mean - mean| <= max(k sd, min_tol).
- * Adaptive (adapt_radius_mm > 0): from the second pass on, "mean" is not the region's one mean but
- * its local trend, the mean of the last pass's region within a box of half-width adapt_radius_mm
- * around the voxel the candidate is reached from (a voxel new in this pass passes on the trend of
- * the one it was reached from), and the passes go on until the region stops growing (at most
- * max_passes). An organ whose density drifts slowly across it (two perfusion territories of a
+ * around it, which tames CT noise; rounded to whole voxels per axis, so none on a grid coarser
+ * than twice that), against the region's statistics: the first pass uses the mean and standard
+ * deviation of local means in a ball of seed_radius_mm around the seed (widened until it holds 19
+ * voxels: 7 on a 5 mm grid), each later pass those of the region the previous pass grew (a
+ * "confidence connected" scheme). A voxel joins when it is 6-connected to the region and |local
+ * mean - mean| <= max(k sd, min_tol). Adaptive (adapt_radius_mm > 0): from the second pass on,
+ * "mean" is not the region's one mean but its local trend, the mean of the last pass's region
+ * within a box of half-width adapt_radius_mm around the voxel the candidate is reached from (a
+ * voxel new in this pass passes on the trend of the one it was reached from), and the passes go on
+ * until the region stops growing (at most max_passes); the band's half-width then comes from the
+ * residuals about the trend (of the region's interior where there is no box: the partial-volume
+ * rim left out). An organ whose density drifts slowly across it (two perfusion territories of a
  * liver, 30 HU apart, joined by a gradient of about 2 HU/mm) is then grown whole from a seed in
- * either part, where the one mean grows the seed's part only; an edge (a density step within a
- * few mm) still stops it, as the trend on the region's side of the edge is the organ's.
+ * either part, where the one mean grows the seed's part only; an edge (a density step within a few
+ * mm) still stops it, as the trend on the region's side of the edge is the organ's.
  * Deterministic (breadth-first from the seed in a fixed neighbour order). */
 #ifndef RGROW_H
 #define RGROW_H

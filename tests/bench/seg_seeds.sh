@@ -7,13 +7,13 @@
 # ct-organ profile (region growing, leak cut, clipped LBF, the partial-volume rim given back) and
 # its baseline `--method region` on the shared CT at its own 2 mm slices and at other slice
 # spacings made from it: every second slice (4 mm) and `volume --spacing 3` (trilinear, 3 mm);
-# `volume --spacing 5` (5 mm) on request.
+# on request any other `volume --spacing X` as "Xmm" (5mm, 2.5mm, 4.5mm, ...).
 # Prints the Dice of every run, min / median / max per series, organ and method, and the bars of
 # the issue as "met / NOT MET". Nothing here is a pass/fail test.
 #   SEG_SEEDS_N=12        random seeds per organ
 #   SEG_SEEDS_RNG=17      numpy default_rng seed of the draw
 #   SEG_SEEDS_MIN_MM=8    minimum depth of a seed
-#   SEG_SEEDS_SERIES="2mm 4mm 3mm"  the series to run (any subset of these and 5mm)
+#   SEG_SEEDS_SERIES="2mm 4mm 3mm"  the series to run (2mm, 4mm: these; Xmm: volume --spacing X)
 #   SEG_SEEDS_JOBS=2      segmentations run at once
 #   SEG_SEEDS_METHODS="lbf region"  the methods (region alone: stages 1-2, a quick look)
 #   SEG_SEEDS_KEEP=1      keep the masks and reports (the directory is printed)
@@ -43,13 +43,15 @@ for s in $SERIES; do
   case $s in
     2mm) ;;
     4mm) "$PY" "$H" skip2 "$TMP/2mm.nii.gz" "$TMP/4mm.nii.gz" ;;
-    3mm) "$W" volume "$TP_SHARED/ct-abdomen/dicom" -o "$TMP/3mm.nii.gz" --spacing 3 -q > /dev/null ;;
-    5mm) "$W" volume "$TP_SHARED/ct-abdomen/dicom" -o "$TMP/5mm.nii.gz" --spacing 5 -q > /dev/null ;;
-    *) echo "unknown series $s (2mm, 4mm, 3mm, 5mm)" >&2; exit 2 ;;
+    [0-9]mm | [0-9].[0-9]mm | [0-9].[0-9][0-9]mm)
+      "$W" volume "$TP_SHARED/ct-abdomen/dicom" -o "$TMP/$s.nii.gz" --spacing "${s%mm}" -q > /dev/null ;;
+    *) echo "unknown series $s (2mm, 4mm, or Xmm for volume --spacing X)" >&2; exit 2 ;;
   esac
 done
-declare -A DESC=([2mm]="the shared CT, 2 mm slices (20)" [4mm]="every second slice, 4 mm (10)"
-                 [3mm]="volume --spacing 3, 3 mm (trilinear)" [5mm]="volume --spacing 5, 5 mm (trilinear)")
+declare -A DESC=([2mm]="the shared CT, 2 mm slices (20)" [4mm]="every second slice, 4 mm (10)")
+for s in $SERIES; do
+  [ -n "${DESC[$s]:-}" ] || DESC[$s]="volume --spacing ${s%mm}, ${s%mm} mm (trilinear)"
+done
 
 # the seeds: "organ label index x,y,z depth" lines; index 0 is the deepest point
 : > "$TMP/seeds"

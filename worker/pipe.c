@@ -519,6 +519,10 @@ int pipe_seg_json(cJSON *o, const struct seg_report *r)
   int sv[3];
   memcpy(sv, r->seed_voxel, sizeof sv);
   cJSON_AddItemToObject(o, "seed_voxel", cJSON_CreateIntArray(sv, 3));
+  if (r->seed_retry[0]) {
+    cJSON_AddNumberToObject(o, "seed_moved_mm", r->seed_moved_mm);
+    cJSON_AddStringToObject(o, "seed_retry", r->seed_retry);
+  }
   cJSON_AddNumberToObject(o, "components_removed", r->components_removed);
   if (r->organ_ran) {
     const struct organ_stats *g = &r->organ;

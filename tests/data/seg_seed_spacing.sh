@@ -9,6 +9,7 @@
 # and 12.4 mm deep, at volume --spacing 2.5 and 3 (Dice 0.71 and 0.64 when the adaptive region
 # was refused): the report shows the adaptive region kept with voxels given back, and Dice against
 # TotalSegmentator's liver (label 5) through both geometries >= 0.85.
+# A seed on a dark band inside the liver at 2 mm: one retry from a settled seed (below).
 . "$(dirname "$0")/../lib.sh"
 W=$TP_BIN/tetrapacs-worker
 C=$TP_SHARED/ct-abdomen/dicom
@@ -25,3 +26,21 @@ sys.exit(0 if g["adapted"] and g["given_back_voxels"] > 0 and g["opened_voxels"]
   tp_log "liver seed $2 at $1 mm: Dice vs TotalSegmentator $d"
   tp_check "liver seed $2 at $1 mm: Dice $d >= 0.85" awk -v a="$d" 'BEGIN {exit !(a >= 0.85)}'
 done
+# a seed 11.8 mm deep on a dark band inside the liver (local means 8-70 HU within 3 mm, the
+# parenchyma 100-110 HU around it), on the CT's own 2 mm slices: its first statistics span both,
+# the growth floods 86 % of the body and is refused; ct-organ retries once from the most uniform
+# voxel within 6 mm (seg.c, settle_seed), says so in the report, and reaches the liver
+s="-22.95,-176.77,-776.50"
+tp_check "ct-organ liver seed $s on a dark band (2 mm): retried, exit 0" "$W" segment "$C" -o "$TP_TMP/band.nii.gz" \
+  --profile ct-organ --seed-mm "$s" --report "$TP_TMP/band.json" -q
+tp_check "the report says the seed moved, why, and by at most 6 mm" "$TP_PY" -c 'import json,sys
+r=json.load(open(sys.argv[1])); print(r.get("seed_retry"), r.get("seed_moved_mm"), r["seed_voxel"])
+sys.exit(0 if r.get("seed_retry") == "the first growth flooded the body" and 0 < r["seed_moved_mm"] <= 6 else 1)' "$TP_TMP/band.json"
+d=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seeds.py" dice "$R" 5 "$TP_TMP/band.nii.gz")
+tp_log "liver seed $s on a dark band: Dice vs TotalSegmentator $d"
+tp_check "liver seed $s on a dark band: Dice $d >= 0.85" awk -v a="$d" 'BEGIN {exit !(a >= 0.85)}'
+# a seed that grows well is never moved: the deepest liver point's report has no retry
+tp_check "ct-organ from the deepest liver point" "$W" segment "$C" -o "$TP_TMP/deep.nii.gz" \
+  --profile ct-organ --seed-mm -89.36,-156.26,-784.50 --report "$TP_TMP/deep.json" -q
+tp_check "no retry when the first growth is plausible" "$TP_PY" -c 'import json,sys
+r=json.load(open(sys.argv[1])); sys.exit(0 if "seed_retry" not in r and "seed_moved_mm" not in r else 1)' "$TP_TMP/deep.json"

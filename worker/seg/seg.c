@@ -647,6 +647,63 @@ static int seed_voxel(const struct volume *img, const double lps[3], int vox[3],
 
 #define CT_SOFT_LO -160.0
 #define CT_SOFT_HI 240.0
+#define SEED_SETTLE_MM 6.0           /* the retry's search radius (three quarters of the 8 mm depth a
+                                      * seed is asked to have) */
+#define SEED_SETTLE_MIN_VOXELS 1000  /* a region smaller than this (1-8 ml) grew no organ */
+
+/* The voxel within r_mm of sv whose ball of rg's seed_radius_mm has the smallest s.d. of rg's
+ * local means (the statistics rgrow's first pass starts from; ties: the nearer), into s2. Returns
+ * its distance from sv in mm (0: sv itself) or TP_ENOMEM */
+static double settle_seed(const struct volume *img, const int sv[3], double r_mm, const struct rgrow_params *rg,
+                          int s2[3])
+{
+  double sp[3];
+  vol_spacing(img->ijk_to_lps, sp);
+  const int *n = img->dim;
+  size_t N = vol_nvox3(n);
+  int rv[3], bv[3], br[3];
+  double ball_mm = rg->seed_radius_mm;
+  for (int a = 0; a < 3; a++) {
+    rv[a] = (int)floor(r_mm / sp[a]);
+    bv[a] = (int)ceil(ball_mm / sp[a]);
+    br[a] = (int)lround(rg->mean_radius_mm / sp[a]);
+  }
+  float *lm = malloc(sizeof(float) * N);
+  if (!lm || rgrow_box_mean(img->data, n, br, lm)) {
+    free(lm);
+    return TP_ENOMEM;
+  }
+  double best = HUGE_VAL, bestd = 0;
+  memcpy(s2, sv, 3 * sizeof *s2);
+  for (int dz = -rv[2]; dz <= rv[2]; dz++)
+    for (int dy = -rv[1]; dy <= rv[1]; dy++)
+      for (int dx = -rv[0]; dx <= rv[0]; dx++) {
+        int c[3] = {sv[0] + dx, sv[1] + dy, sv[2] + dz};
+        double d = sqrt(dx * sp[0] * dx * sp[0] + dy * sp[1] * dy * sp[1] + dz * sp[2] * dz * sp[2]);
+        if (d > r_mm || c[0] < 0 || c[1] < 0 || c[2] < 0 || c[0] >= n[0] || c[1] >= n[1] || c[2] >= n[2]) continue;
+        double s1 = 0, q = 0, k = 0;
+        for (int bz = -bv[2]; bz <= bv[2]; bz++)
+          for (int by = -bv[1]; by <= bv[1]; by++)
+            for (int bx = -bv[0]; bx <= bv[0]; bx++) {
+              int x = c[0] + bx, y = c[1] + by, z = c[2] + bz;
+              if (x < 0 || y < 0 || z < 0 || x >= n[0] || y >= n[1] || z >= n[2]) continue;
+              if (bx * sp[0] * bx * sp[0] + by * sp[1] * by * sp[1] + bz * sp[2] * bz * sp[2] > ball_mm * ball_mm) continue;
+              double h = lm[((size_t)z * n[1] + y) * n[0] + x];
+              s1 += h;
+              q += h * h;
+              k++;
+            }
+        double m = s1 / k, sd = sqrt(fmax(q / k - m * m, 0));
+        if (m < CT_SOFT_LO || m > CT_SOFT_HI) continue;
+        if (sd < best - 1e-9 || (fabs(sd - best) <= 1e-9 && d < bestd)) {
+          best = sd;
+          bestd = d;
+          memcpy(s2, c, sizeof c);
+        }
+      }
+  free(lm);
+  return bestd;
+}
 
 static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, struct mask *out,
                             struct seg_report *rep, char *err, size_t errlen)
@@ -737,19 +794,44 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
   op.lbf = o->lbf;
   op.lbf.variable_step = m != SEG_M_LBF_CONST;
   struct organ_stats ost;
-  rc = organ_segment(img, sv, &op, &res, &ost, err, errlen);
-  if (rc) goto fail;
-  memcpy(out->data, res.data, N);
-  rep->organ_ran = 1;
-  rep->organ = ost;
-  rep->init_seconds = ost.seconds_grow + ost.seconds_open;
-  if (ost.lbf_ran) {
-    rep->lbf_ran = 1;
-    rep->lbf = ost.lbf;
-    memcpy(rep->crop_lo, ost.crop_lo, sizeof ost.crop_lo);
-    memcpy(rep->crop_hi, ost.crop_hi, sizeof ost.crop_hi);
-    rep->domain_voxels = ost.band_voxels;
+  for (int attempt = 0;; attempt++) {
+    rc = organ_segment(img, sv, &op, &res, &ost, err, errlen);
+    if (rc) goto fail;
+    memcpy(out->data, res.data, N);
+    mask_free(&res);
+    rep->organ_ran = 1;
+    rep->organ = ost;
+    rep->init_seconds = ost.seconds_grow + ost.seconds_open;
+    if (ost.lbf_ran) {
+      rep->lbf_ran = 1;
+      rep->lbf = ost.lbf;
+      memcpy(rep->crop_lo, ost.crop_lo, sizeof ost.crop_lo);
+      memcpy(rep->crop_hi, ost.crop_hi, sizeof ost.crop_hi);
+      rep->domain_voxels = ost.band_voxels;
+    }
+    rc = organ_plausible(img, out, rep, err, errlen);
+    /* a seed on a small structure inside the organ (a dark band, a vessel's wall: its first
+     * statistics span two tissues) grows a band that floods the body, or none at all; a user
+     * would click again beside it. One retry from the most uniform voxel within SEED_SETTLE_MM
+     * (stays inside an organ for a seed deeper than that); a seed whose growth ended well is
+     * never moved, and the retry's result is judged by the same checks */
+    long long n = 0;
+    for (size_t v = 0; v < N; v++) n += out->data[v] != 0;
+    int flooded = rc == TP_ESEG && rep->organ_body_fraction > ORGAN_MAX_BODY;
+    int none = !rc && n < SEED_SETTLE_MIN_VOXELS;
+    if (attempt > 0 || !(flooded || none)) break;
+    int s2[3];
+    double moved = settle_seed(img, sv, SEED_SETTLE_MM, &op.rg, s2);
+    if (moved < 0) { rc = (int)moved; goto fail; }
+    if (moved == 0) break;
+    snprintf(rep->seed_retry, sizeof rep->seed_retry, "%s", flooded ? "the first growth flooded the body"
+                                                                    : "the first growth stopped at the seed");
+    rep->seed_moved_mm = moved;
+    memcpy(sv, s2, sizeof sv);
+    memcpy(rep->seed_voxel, sv, sizeof sv);
+    memset(out->data, 0, N);
   }
+  goto fail;
 done:
   rc = organ_plausible(img, out, rep, err, errlen);
 fail:

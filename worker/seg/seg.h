@@ -67,6 +67,8 @@ struct seg_report {
   int lbf_ran;
   double init_seconds, total_seconds;
   int seed_voxel[3];
+  double seed_moved_mm;         /* ct-organ: how far a failed seed was moved for its one retry (0: none) */
+  char seed_retry[96];         /* why it was moved (empty: no retry) */
   double thresholds[2];
   double fuzzy_abc[3];         /* fwe, cheng: the membership parameters a < b < c (thr.h); 0 0 0 otherwise */
   int nclusters;

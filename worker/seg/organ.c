@@ -595,8 +595,24 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
   if ((rc = mask_alloc(out, img->dim))) goto fail;
   vol_mat_copy(out->ijk_to_lps, img->ijk_to_lps);
   if (!(q = malloc(sizeof(uint32_t) * N))) { rc = TP_ENOMEM; goto fail; }
+  if (!reg.data[s]) {
+    /* the LBF took the anchor off (an anchor on the region's rim: a seed beside a hole of the
+     * region, on a coarse grid where the region's depth there is one voxel): the part nearest
+     * to it */
+    double best = HUGE_VAL;
+    size_t bv = s;
+    for (size_t v = 0; v < N; v++) {
+      if (!reg.data[v]) continue;
+      double dx = ((double)(v % img->dim[0]) - st->anchor[0]) * sp[0];
+      double dy = ((double)(v / img->dim[0] % img->dim[1]) - st->anchor[1]) * sp[1];
+      double dz = ((double)(v / ((size_t)img->dim[0] * img->dim[1])) - st->anchor[2]) * sp[2];
+      double d = dx * dx + dy * dy + dz * dz;
+      if (d < best) { best = d; bv = v; }
+    }
+    s = bv;
+  }
   if (!flood(reg.data, img->dim, s, out->data, q)) {
-    rc = tp_fail(err, errlen, TP_EEMPTY, "organ: the seed fell outside the refined region");
+    rc = tp_fail(err, errlen, TP_EEMPTY, "organ: the refined region is empty");
     goto fail;
   }
   if ((rc = fill_holes(out->data, out->dim, 0))) goto fail;

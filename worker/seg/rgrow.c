@@ -89,6 +89,53 @@ static void interior_residuals(const float *lm, const float *ref, const uint8_t 
   }
 }
 
+/* the local-mean box: the voxels within mean_radius_mm along each axis, none beside the voxel
+ * itself where the voxel is wider than twice that (a box forced to one voxel on a 5 mm grid is
+ * 15 mm wide and smooths the organ's contacts away) (rgrow.h) */
+static void box_radii(const struct volume *img, const struct rgrow_params *p, int br[3])
+{
+  double sp[3];
+  vol_spacing(img->ijk_to_lps, sp);
+  for (int a = 0; a < 3; a++) br[a] = (int)lround(p->mean_radius_mm / (sp[a] > 0 ? sp[a] : 1));
+}
+
+int rgrow_local_means(const struct volume *img, const struct rgrow_params *p, float *lm)
+{
+  int br[3];
+  box_radii(img, p, br);
+  return rgrow_box_mean(img->data, img->dim, br, lm);
+}
+
+/* the ball around c, widened on a coarse grid until it holds RGROW_SEED_MIN voxels (rgrow.h) */
+void rgrow_seed_stats(const float *lm, const int n[3], const double sp[3], const uint8_t *dom, const int seed[3],
+                      double seed_radius_mm, double *mean, double *sd)
+{
+  int n0 = n[0], n1 = n[1], n2 = n[2];
+  double s1, s2, cnt, r = seed_radius_mm, hmin = fmin(sp[0], fmin(sp[1], sp[2]));
+  for (;;) {
+    s1 = s2 = cnt = 0;
+    int rv[3];
+    for (int a = 0; a < 3; a++) rv[a] = (int)ceil(r / (sp[a] > 0 ? sp[a] : 1));
+    for (int dz = -rv[2]; dz <= rv[2]; dz++)
+      for (int dy = -rv[1]; dy <= rv[1]; dy++)
+        for (int dx = -rv[0]; dx <= rv[0]; dx++) {
+          int x = seed[0] + dx, y = seed[1] + dy, z = seed[2] + dz;
+          if (x < 0 || y < 0 || z < 0 || x >= n0 || y >= n1 || z >= n2) continue;
+          double d2 = dx * sp[0] * dx * sp[0] + dy * sp[1] * dy * sp[1] + dz * sp[2] * dz * sp[2];
+          if (d2 > r * r) continue;
+          size_t v = ((size_t)z * n1 + y) * n0 + x;
+          if (dom && !dom[v]) continue;
+          s1 += lm[v];
+          s2 += (double)lm[v] * lm[v];
+          cnt++;
+        }
+    if (cnt >= RGROW_SEED_MIN || r >= seed_radius_mm + RGROW_SEED_WIDEN * hmin) break;
+    r += 0.5 * hmin;
+  }
+  *mean = cnt > 0 ? s1 / cnt : 0;
+  *sd = cnt > 0 ? sqrt(fmax(s2 / cnt - *mean * *mean, 0)) : 0;
+}
+
 int rgrow_segment(const struct volume *img, const struct mask *domain, const int seed[3],
                   const struct rgrow_params *p, struct mask *out, double *mean, double *sd,
                   char *err, size_t errlen)
@@ -123,41 +170,17 @@ int rgrow_segment(const struct volume *img, const struct mask *domain, const int
   vol_mat_copy(out->ijk_to_lps, img->ijk_to_lps);
   double sp[3];
   vol_spacing(img->ijk_to_lps, sp);
-  /* the local-mean box: the voxels within mean_radius_mm along each axis, none beside the voxel
-   * itself where the voxel is wider than twice that (a box forced to one voxel on a 5 mm grid is
-   * 15 mm wide and smooths the organ's contacts away) */
-  int br[3];
-  for (int a = 0; a < 3; a++) br[a] = (int)lround(p->mean_radius_mm / (sp[a] > 0 ? sp[a] : 1));
   int ar[3];
   for (int a = 0; a < 3; a++) {
     ar[a] = (int)lround(p->adapt_radius_mm / (sp[a] > 0 ? sp[a] : 1));
     if (ar[a] < 1) ar[a] = 1;
   }
+  int br[3];
+  box_radii(img, p, br);
   if ((rc = rgrow_box_mean(img->data, img->dim, br, lm))) goto fail;
-  /* first statistics: the ball around the seed, widened on a coarse grid until it holds
-   * RGROW_SEED_MIN voxels */
-  double s1, s2, cnt, r = p->seed_radius_mm, hmin = fmin(sp[0], fmin(sp[1], sp[2]));
-  for (;;) {
-    s1 = s2 = cnt = 0;
-    int rv[3];
-    for (int a = 0; a < 3; a++) rv[a] = (int)ceil(r / (sp[a] > 0 ? sp[a] : 1));
-    for (int dz = -rv[2]; dz <= rv[2]; dz++)
-      for (int dy = -rv[1]; dy <= rv[1]; dy++)
-        for (int dx = -rv[0]; dx <= rv[0]; dx++) {
-          int x = seed[0] + dx, y = seed[1] + dy, z = seed[2] + dz;
-          if (x < 0 || y < 0 || z < 0 || x >= n0 || y >= n1 || z >= n2) continue;
-          double d2 = dx * sp[0] * dx * sp[0] + dy * sp[1] * dy * sp[1] + dz * sp[2] * dz * sp[2];
-          if (d2 > r * r) continue;
-          size_t v = ((size_t)z * n1 + y) * n0 + x;
-          if (dom && !dom[v]) continue;
-          s1 += lm[v];
-          s2 += (double)lm[v] * lm[v];
-          cnt++;
-        }
-    if (cnt >= RGROW_SEED_MIN || r >= p->seed_radius_mm + RGROW_SEED_WIDEN * hmin) break;
-    r += 0.5 * hmin;
-  }
-  double mu = s1 / cnt, sig = sqrt(fmax(s2 / cnt - mu * mu, 0));
+  /* first statistics: the ball around the seed */
+  double mu, sig, s1, s2, cnt;
+  rgrow_seed_stats(lm, img->dim, sp, dom, seed, p->seed_radius_mm, &mu, &sig);
   int passes = p->passes > 0 ? p->passes : 1;
   if (adapt && p->max_passes > passes) passes = p->max_passes;
   size_t last = 0;

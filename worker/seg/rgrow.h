@@ -22,6 +22,7 @@
 #define RGROW_H
 
 #include <stddef.h>
+#include <stdint.h>
 
 #include "vol.h"
 
@@ -44,6 +45,17 @@ void rgrow_params_default(struct rgrow_params *p);
 int rgrow_segment(const struct volume *img, const struct mask *domain, const int seed[3],
                   const struct rgrow_params *p, struct mask *out, double *mean, double *sd,
                   char *err, size_t errlen);
+
+/* lm (img's voxel count, caller's) gets the local means rgrow_segment judges voxels by: the box
+ * of half-width p->mean_radius_mm, rounded to whole voxels per axis (none where the voxel is
+ * wider than twice it). Returns 0 or TP_ENOMEM. */
+int rgrow_local_means(const struct volume *img, const struct rgrow_params *p, float *lm);
+
+/* The first statistics rgrow_segment starts from at voxel seed: mean and s.d. of lm (n[0] x n[1]
+ * x n[2], spacing sp) over the voxels of dom (borrowed; NULL = all) in the ball of
+ * seed_radius_mm, widened on a coarse grid until it holds enough voxels. */
+void rgrow_seed_stats(const float *lm, const int n[3], const double sp[3], const uint8_t *dom, const int seed[3],
+                      double seed_radius_mm, double *mean, double *sd);
 
 /* Box mean of half-widths r[a] (voxels) of in (n[0] x n[1] x n[2]) into out (may be in), the box
  * cut at the grid's border (the mean of the voxels inside it). Returns 0 or TP_ENOMEM. */

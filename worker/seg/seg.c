@@ -651,28 +651,22 @@ static int seed_voxel(const struct volume *img, const double lps[3], int vox[3],
                                       * seed is asked to have) */
 #define SEED_SETTLE_MIN_VOXELS 1000  /* a region smaller than this (1-8 ml) grew no organ */
 
-/* The voxel within r_mm of sv whose ball of rg's seed_radius_mm has the smallest s.d. of rg's
- * local means (the statistics rgrow's first pass starts from; ties: the nearer), into s2. Returns
- * its distance from sv in mm (0: sv itself) or TP_ENOMEM */
+/* The voxel within r_mm of sv whose seed ball has the smallest s.d. of rg's local means (the
+ * statistics rgrow's first pass starts from, rgrow_seed_stats; ties: the nearer), into s2.
+ * Returns its distance from sv in mm (0: sv itself) or TP_ENOMEM */
 static double settle_seed(const struct volume *img, const int sv[3], double r_mm, const struct rgrow_params *rg,
                           int s2[3])
 {
   double sp[3];
   vol_spacing(img->ijk_to_lps, sp);
   const int *n = img->dim;
-  size_t N = vol_nvox3(n);
-  int rv[3], bv[3], br[3];
-  double ball_mm = rg->seed_radius_mm;
-  for (int a = 0; a < 3; a++) {
-    rv[a] = (int)floor(r_mm / sp[a]);
-    bv[a] = (int)ceil(ball_mm / sp[a]);
-    br[a] = (int)lround(rg->mean_radius_mm / sp[a]);
-  }
-  float *lm = malloc(sizeof(float) * N);
-  if (!lm || rgrow_box_mean(img->data, n, br, lm)) {
+  float *lm = malloc(sizeof(float) * vol_nvox3(n));
+  if (!lm || rgrow_local_means(img, rg, lm)) {
     free(lm);
     return TP_ENOMEM;
   }
+  int rv[3];
+  for (int a = 0; a < 3; a++) rv[a] = (int)floor(r_mm / sp[a]);
   double best = HUGE_VAL, bestd = 0;
   memcpy(s2, sv, 3 * sizeof *s2);
   for (int dz = -rv[2]; dz <= rv[2]; dz++)
@@ -681,19 +675,8 @@ static double settle_seed(const struct volume *img, const int sv[3], double r_mm
         int c[3] = {sv[0] + dx, sv[1] + dy, sv[2] + dz};
         double d = sqrt(dx * sp[0] * dx * sp[0] + dy * sp[1] * dy * sp[1] + dz * sp[2] * dz * sp[2]);
         if (d > r_mm || c[0] < 0 || c[1] < 0 || c[2] < 0 || c[0] >= n[0] || c[1] >= n[1] || c[2] >= n[2]) continue;
-        double s1 = 0, q = 0, k = 0;
-        for (int bz = -bv[2]; bz <= bv[2]; bz++)
-          for (int by = -bv[1]; by <= bv[1]; by++)
-            for (int bx = -bv[0]; bx <= bv[0]; bx++) {
-              int x = c[0] + bx, y = c[1] + by, z = c[2] + bz;
-              if (x < 0 || y < 0 || z < 0 || x >= n[0] || y >= n[1] || z >= n[2]) continue;
-              if (bx * sp[0] * bx * sp[0] + by * sp[1] * by * sp[1] + bz * sp[2] * bz * sp[2] > ball_mm * ball_mm) continue;
-              double h = lm[((size_t)z * n[1] + y) * n[0] + x];
-              s1 += h;
-              q += h * h;
-              k++;
-            }
-        double m = s1 / k, sd = sqrt(fmax(q / k - m * m, 0));
+        double m, sd;
+        rgrow_seed_stats(lm, n, sp, NULL, c, rg->seed_radius_mm, &m, &sd);
         if (m < CT_SOFT_LO || m > CT_SOFT_HI) continue;
         if (sd < best - 1e-9 || (fabs(sd - best) <= 1e-9 && d < bestd)) {
           best = sd;

@@ -6,8 +6,8 @@
 # territory only as a lattice of voxels; the leak cut erases that lattice with the leak, and the
 # adaptive growing outside what the cut took off must get the brighter territory back (organ.h,
 # stage 1: the cut-off voxels in the gaps of the trend's region are added to it). Two seeds, 15.8
-# and 12.4 mm deep, at volume --spacing 2.5 and 3 (Dice 0.71 and 0.64 when the adaptive region
-# was refused): the report shows the adaptive region kept with voxels given back, and Dice against
+# and 12.4 mm deep, at volume --spacing 2.5 and 3 (Dice 0.71 and 0.64 from the one mean's cut
+# region alone): the report shows the adaptive region kept with voxels given back, and Dice against
 # TotalSegmentator's liver (label 5) through both geometries >= 0.85.
 # A seed on a dark band inside the liver at 2 mm: one retry from a settled seed (below).
 . "$(dirname "$0")/../lib.sh"
@@ -46,7 +46,7 @@ tp_check "no retry when the first growth is plausible" "$TP_PY" -c 'import json,
 r=json.load(open(sys.argv[1])); sys.exit(0 if "seed_retry" not in r and "seed_moved_mm" not in r else 1)' "$TP_TMP/deep.json"
 # the same seed at 3 mm: no neighbour of the seed voxel enters the first band (1 voxel); the retry's
 # seed lies one voxel from the band, the LBF takes that rim voxel off, and the part nearest to the
-# anchor is kept (was: "the seed fell outside the refined region")
+# anchor is kept, not an error
 tp_check "ct-organ liver seed $s on a dark band at 3 mm: retried, exit 0" "$W" segment "$TP_TMP/ct3.nii.gz" \
   -o "$TP_TMP/band3.nii.gz" --profile ct-organ --seed-mm "$s" --report "$TP_TMP/band3.json" -q
 tp_check "3 mm: the report says the seed stopped at itself and moved" "$TP_PY" -c 'import json,sys

@@ -90,7 +90,8 @@ copy_series() {
 }
 
 # offline IDX DIR PROFILE SEG_ARGS MESH_ARGS: segment then mesh as a job would, timed per command
-# into $TP_TMP/off.NAME.IDX.{seg,mesh}.time ("wall user sys maxrss_kb")
+# into $TP_TMP/off.NAME.IDX.{seg,mesh}.time ("wall user sys maxrss_kb"); a degraded mesh is a
+# result, as the job stores and serves it flagged (--allow-degraded)
 offline() {
   local idx=$1 dir=$2 prof=$3 sargs=$4 margs=$5 o=$TP_TMP/off
   mkdir -p "$o"
@@ -100,7 +101,7 @@ offline() {
     { cat "$o/seg.err" >&2; tp_fail "$CASE: offline segment failed"; }
   # shellcheck disable=SC2086
   /usr/bin/time -f '%e %U %S %M' -o "$o/$CASE.$idx.mesh.time" nice -n "$NICE" "$W" mesh "$o/mask.nii.gz" \
-    -o "$o/mesh.vtu" $margs > "$o/$CASE.$idx.mesh.json" 2> "$o/mesh.err" ||
+    -o "$o/mesh.vtu" --allow-degraded $margs > "$o/$CASE.$idx.mesh.json" 2> "$o/mesh.err" ||
     { cat "$o/mesh.err" >&2; tp_fail "$CASE: offline mesh failed"; }
   tp_log "$CASE offline run $idx: segment $(tail -1 "$o/$CASE.$idx.seg.time" | cut -d' ' -f1) s," \
     "mesh $(tail -1 "$o/$CASE.$idx.mesh.time" | cut -d' ' -f1) s (wall)"

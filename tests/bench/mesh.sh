@@ -121,6 +121,8 @@ row() {
     tmin=$(sed -n 's/.*"min_dihedral":\([0-9.]*\).*/\1/p' "$T/tp.json")
     tmax=$(sed -n 's/.*"max_dihedral":\([0-9.]*\).*/\1/p' "$T/tp.json")
     tmesh=$(sed -n 's/.*"t_mesh":\([0-9.]*\).*/\1/p' "$T/tp.json")
+    # the JSON carries full precision; the table three decimals
+    read -r tmin tmax tmesh < <(awk -v a="$tmin" -v b="$tmax" -v c="$tmesh" 'BEGIN { printf "%.3f %.3f %.3f\n", a, b, c }')
   fi
   /usr/bin/time -f '%e' -o "$T/time.txt" timeout "$TO" tetgen -pq1.414/18 -NEFV "$T/$name.off" \
     > "$T/tg.txt" 2>&1

@@ -10,6 +10,8 @@
 
 #define RGROW_SEED_MIN 19
 #define RGROW_SEED_WIDEN 4
+#define RGROW_SEED_CLIP 3.0 /* robust first statistics: the values within this many robust s.d. (1.4826
+                             * MAD) of the median */
 
 void rgrow_params_default(struct rgrow_params *p)
 {
@@ -106,15 +108,20 @@ int rgrow_local_means(const struct volume *img, const struct rgrow_params *p, fl
   return rgrow_box_mean(img->data, img->dim, br, lm);
 }
 
-/* the ball around c, widened on a coarse grid until it holds RGROW_SEED_MIN voxels (rgrow.h) */
-void rgrow_seed_stats(const float *lm, const int n[3], const double sp[3], const uint8_t *dom, const int seed[3],
-                      double seed_radius_mm, double *mean, double *sd)
+static int cmp_double(const void *a, const void *b)
 {
-  int n0 = n[0], n1 = n[1], n2 = n[2];
+  double x = *(const double *)a, y = *(const double *)b;
+  return (x > y) - (x < y);
+}
+
+/* the ball around c, widened on a coarse grid until it holds RGROW_SEED_MIN voxels (rgrow.h) */
+int rgrow_seed_stats(const float *lm, const int n[3], const double sp[3], const uint8_t *dom, const int seed[3],
+                     double seed_radius_mm, int robust, double *mean, double *sd)
+{
+  int n0 = n[0], n1 = n[1], n2 = n[2], rv[3];
   double s1, s2, cnt, r = seed_radius_mm, hmin = fmin(sp[0], fmin(sp[1], sp[2]));
   for (;;) {
     s1 = s2 = cnt = 0;
-    int rv[3];
     for (int a = 0; a < 3; a++) rv[a] = (int)ceil(r / (sp[a] > 0 ? sp[a] : 1));
     for (int dz = -rv[2]; dz <= rv[2]; dz++)
       for (int dy = -rv[1]; dy <= rv[1]; dy++)
@@ -134,6 +141,44 @@ void rgrow_seed_stats(const float *lm, const int n[3], const double sp[3], const
   }
   *mean = cnt > 0 ? s1 / cnt : 0;
   *sd = cnt > 0 ? sqrt(fmax(s2 / cnt - *mean * *mean, 0)) : 0;
+  if (!robust || cnt < 1) return 0;
+  /* the same ball's values, sorted: median, then the median of the absolute deviations */
+  double *b = malloc(sizeof(double) * (size_t)cnt);
+  if (!b) return TP_ENOMEM;
+  size_t k = 0;
+  for (int dz = -rv[2]; dz <= rv[2]; dz++)
+    for (int dy = -rv[1]; dy <= rv[1]; dy++)
+      for (int dx = -rv[0]; dx <= rv[0]; dx++) {
+        int x = seed[0] + dx, y = seed[1] + dy, z = seed[2] + dz;
+        if (x < 0 || y < 0 || z < 0 || x >= n0 || y >= n1 || z >= n2) continue;
+        if (dx * sp[0] * dx * sp[0] + dy * sp[1] * dy * sp[1] + dz * sp[2] * dz * sp[2] > r * r) continue;
+        size_t v = ((size_t)z * n1 + y) * n0 + x;
+        if (!dom || dom[v]) b[k++] = lm[v];
+      }
+  qsort(b, k, sizeof *b, cmp_double);
+  double med = k % 2 ? b[k / 2] : 0.5 * (b[k / 2 - 1] + b[k / 2]);
+  double *a = malloc(sizeof(double) * k);
+  if (!a) {
+    free(b);
+    return TP_ENOMEM;
+  }
+  for (size_t i = 0; i < k; i++) a[i] = fabs(b[i] - med);
+  qsort(a, k, sizeof *a, cmp_double);
+  double lim = RGROW_SEED_CLIP * 1.4826 * (k % 2 ? a[k / 2] : 0.5 * (a[k / 2 - 1] + a[k / 2]));
+  free(a);
+  /* the mean and s.d. of the values within lim of the median: the majority tissue with its own
+   * spread (a gradient across the ball included, which the MAD alone understates) */
+  s1 = s2 = cnt = 0;
+  for (size_t i = 0; i < k; i++)
+    if (fabs(b[i] - med) <= lim) {
+      s1 += b[i];
+      s2 += b[i] * b[i];
+      cnt++;
+    }
+  free(b);
+  *mean = s1 / cnt;
+  *sd = sqrt(fmax(s2 / cnt - *mean * *mean, 0));
+  return 0;
 }
 
 int rgrow_segment(const struct volume *img, const struct mask *domain, const int seed[3],
@@ -180,7 +225,7 @@ int rgrow_segment(const struct volume *img, const struct mask *domain, const int
   if ((rc = rgrow_box_mean(img->data, img->dim, br, lm))) goto fail;
   /* first statistics: the ball around the seed */
   double mu, sig, s1, s2, cnt;
-  rgrow_seed_stats(lm, img->dim, sp, dom, seed, p->seed_radius_mm, &mu, &sig);
+  if ((rc = rgrow_seed_stats(lm, img->dim, sp, dom, seed, p->seed_radius_mm, p->seed_robust, &mu, &sig))) goto fail;
   int passes = p->passes > 0 ? p->passes : 1;
   if (adapt && p->max_passes > passes) passes = p->max_passes;
   size_t last = 0;

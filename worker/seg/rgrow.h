@@ -3,8 +3,9 @@
  *
  * Each voxel is judged by its local mean (the average of the box of half-width mean_radius_mm
  * around it, which tames CT noise; rounded to whole voxels per axis, so none on a grid coarser
- * than twice that), against the region's statistics: the first pass uses the mean and standard
- * deviation of local means in a ball of seed_radius_mm around the seed (widened until it holds 19
+ * than twice that), against the region's
+ * statistics: the first pass uses the mean and standard deviation (seed_robust: of its majority
+ * tissue) of local means in a ball of seed_radius_mm around the seed (widened until it holds 19
  * voxels: 7 on a 5 mm grid), each later pass those of the region the previous pass grew (a
  * "confidence connected" scheme). A voxel joins when it is 6-connected to the region and |local
  * mean - mean| <= max(k sd, min_tol). Adaptive (adapt_radius_mm > 0): from the second pass on,
@@ -35,6 +36,8 @@ struct rgrow_params {
   double mean_radius_mm;  /* half-width of the local-mean box; default 2 (rounded to voxels, 0 = none) */
   double adapt_radius_mm; /* half-width of the local-trend box; default 0 (off: the one mean) */
   int max_passes;         /* adaptive: pass cap (the passes run while the region grows); 12 */
+  int seed_robust;        /* 1: the first statistics are those of the ball's values near its
+                             median (its majority tissue: rgrow_seed_stats); default 0 (all) */
 };
 
 void rgrow_params_default(struct rgrow_params *p);
@@ -53,9 +56,12 @@ int rgrow_local_means(const struct volume *img, const struct rgrow_params *p, fl
 
 /* The first statistics rgrow_segment starts from at voxel seed: mean and s.d. of lm (n[0] x n[1]
  * x n[2], spacing sp) over the voxels of dom (borrowed; NULL = all) in the ball of
- * seed_radius_mm, widened on a coarse grid until it holds enough voxels. */
-void rgrow_seed_stats(const float *lm, const int n[3], const double sp[3], const uint8_t *dom, const int seed[3],
-                      double seed_radius_mm, double *mean, double *sd);
+ * seed_radius_mm, widened on a coarse grid until it holds enough voxels; robust: the mean and
+ * s.d. of the ball's values within 3 x 1.4826 x their median absolute deviation (3 s.d. of normal
+ * noise) of their median, which a minority of another tissue in the ball does not move. Returns 0
+ * or TP_ENOMEM. */
+int rgrow_seed_stats(const float *lm, const int n[3], const double sp[3], const uint8_t *dom, const int seed[3],
+                     double seed_radius_mm, int robust, double *mean, double *sd);
 
 /* Box mean of half-widths r[a] (voxels) of in (n[0] x n[1] x n[2]) into out (may be in), the box
  * cut at the grid's border (the mean of the voxels inside it). Returns 0 or TP_ENOMEM. */

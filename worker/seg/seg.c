@@ -651,9 +651,13 @@ static int seed_voxel(const struct volume *img, const double lps[3], int vox[3],
                                       * seed is asked to have) */
 #define SEED_SETTLE_MIN_VOXELS 1000  /* a region smaller than this (1-8 ml) grew no organ */
 
-/* The voxel within r_mm of sv whose seed ball has the smallest s.d. of rg's local means (the
- * statistics rgrow's first pass starts from, rgrow_seed_stats; ties: the nearer), into s2.
- * Returns its distance from sv in mm (0: sv itself) or TP_ENOMEM */
+/* The voxel within r_mm of sv whose seed ball's majority tissue (rg's local means near the ball's
+ * median: rgrow_seed_stats, robust) is the most uniform, its mean inside the soft-tissue window
+ * (ties: the nearer), into s2: the retry grows from there with those statistics (rg->seed_robust).
+ * Robust because on a coarse grid every ball within r_mm of a seed on a thin structure still holds
+ * some of it (on a 5 mm grid the 19-voxel ball reaches 7 mm, the candidates lie one voxel from the
+ * seed), and the mean and s.d. of the whole ball then span both tissues again. Returns its distance
+ * from sv in mm (0: sv itself) or TP_ENOMEM */
 static double settle_seed(const struct volume *img, const int sv[3], double r_mm, const struct rgrow_params *rg,
                           int s2[3])
 {
@@ -676,7 +680,10 @@ static double settle_seed(const struct volume *img, const int sv[3], double r_mm
         double d = sqrt(dx * sp[0] * dx * sp[0] + dy * sp[1] * dy * sp[1] + dz * sp[2] * dz * sp[2]);
         if (d > r_mm || c[0] < 0 || c[1] < 0 || c[2] < 0 || c[0] >= n[0] || c[1] >= n[1] || c[2] >= n[2]) continue;
         double m, sd;
-        rgrow_seed_stats(lm, n, sp, NULL, c, rg->seed_radius_mm, &m, &sd);
+        if (rgrow_seed_stats(lm, n, sp, NULL, c, rg->seed_radius_mm, 1, &m, &sd)) {
+          free(lm);
+          return TP_ENOMEM;
+        }
         if (m < CT_SOFT_LO || m > CT_SOFT_HI) continue;
         if (sd < best - 1e-9 || (fabs(sd - best) <= 1e-9 && d < bestd)) {
           best = sd;
@@ -686,6 +693,42 @@ static double settle_seed(const struct volume *img, const int sv[3], double r_mm
       }
   free(lm);
   return bestd;
+}
+
+/* 1 if voxel c lies in the closing of region m by a ball of r_mm (every voxel within r_mm of c
+ * lies within r_mm of m: no ball of that radius holds c and misses m), 0 if not, or TP_ENOMEM.
+ * The retry's region must close over the way back to the seed given: around a seed on a band or
+ * a vessel inside the organ it does (the organ lies on both sides); a region of the structure
+ * beside the organ, which a seed near the organ's edge may be moved into, does not hold a seed
+ * clicked in the organ in its closing (it does not reach around it) */
+static int encloses(const struct mask *m, const int c[3], double r_mm)
+{
+  const int *n = m->dim;
+  size_t N = vol_nvox3(n);
+  double sp[3];
+  vol_spacing(m->ijk_to_lps, sp);
+  uint8_t *out = malloc(N);
+  float *d2 = malloc(sizeof(float) * N);
+  int rc = TP_ENOMEM;
+  if (!out || !d2) goto fail;
+  for (size_t v = 0; v < N; v++) out[v] = !m->data[v];
+  if ((rc = organ_edt2(out, n, sp, d2))) goto fail; /* squared distance to the region */
+  int rv[3];
+  for (int a = 0; a < 3; a++) rv[a] = (int)floor(r_mm / sp[a]);
+  double lim = r_mm * r_mm * (1 + 1e-6);
+  rc = 1;
+  for (int dz = -rv[2]; dz <= rv[2] && rc; dz++)
+    for (int dy = -rv[1]; dy <= rv[1] && rc; dy++)
+      for (int dx = -rv[0]; dx <= rv[0] && rc; dx++) {
+        int x = c[0] + dx, y = c[1] + dy, z = c[2] + dz;
+        if (x < 0 || y < 0 || z < 0 || x >= n[0] || y >= n[1] || z >= n[2]) continue;
+        if (dx * sp[0] * dx * sp[0] + dy * sp[1] * dy * sp[1] + dz * sp[2] * dz * sp[2] > lim) continue;
+        if (d2[((size_t)z * n[1] + y) * n[0] + x] > lim) rc = 0;
+      }
+fail:
+  free(out);
+  free(d2);
+  return rc;
 }
 
 static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, struct mask *out,
@@ -777,6 +820,7 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
   op.lbf = o->lbf;
   op.lbf.variable_step = m != SEG_M_LBF_CONST;
   struct organ_stats ost;
+  int click[3] = {sv[0], sv[1], sv[2]}; /* the seed given, before a retry moves sv */
   for (int attempt = 0;; attempt++) {
     rc = organ_segment(img, sv, &op, &res, &ost, err, errlen);
     if (rc) goto fail;
@@ -800,13 +844,24 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
      * never moved, and the retry's result is judged by the same checks */
     long long n = 0;
     for (size_t v = 0; v < N; v++) n += out->data[v] != 0;
+    if (attempt > 0) {
+      int e = rc ? 0 : encloses(out, click, rep->seed_moved_mm);
+      if (e < 0) { rc = e; goto fail; }
+      if (!rc && !e)
+        rc = tp_fail(err, errlen, TP_ESEG, "the seed (%.1f, %.1f, %.1f) mm was moved %.1f mm (%s) and the region grown "
+                     "from there does not close around it: it is the structure beside the organ, not the organ; "
+                     "is the seed inside the organ, away from its edge?", o->seed_lps[0], o->seed_lps[1],
+                     o->seed_lps[2], rep->seed_moved_mm, rep->seed_retry);
+      break;
+    }
     int flooded = rc == TP_ESEG && rep->organ_body_fraction > ORGAN_MAX_BODY;
     int none = !rc && n < SEED_SETTLE_MIN_VOXELS;
-    if (attempt > 0 || !(flooded || none)) break;
+    if (!(flooded || none)) break;
     int s2[3];
     double moved = settle_seed(img, sv, SEED_SETTLE_MM, &op.rg, s2);
     if (moved < 0) { rc = (int)moved; goto fail; }
     if (moved == 0) break;
+    op.rg.seed_robust = 1;
     snprintf(rep->seed_retry, sizeof rep->seed_retry, "%s", flooded ? "the first growth flooded the body"
                                                                     : "the first growth stopped at the seed");
     rep->seed_moved_mm = moved;

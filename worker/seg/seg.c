@@ -839,9 +839,10 @@ static int profile_ct_organ(const struct volume *img, const struct seg_opts *o, 
     rc = organ_plausible(img, out, rep, err, errlen);
     /* a seed on a small structure inside the organ (a dark band, a vessel's wall: its first
      * statistics span two tissues) grows a band that floods the body, or none at all; a user
-     * would click again beside it. One retry from the most uniform voxel within SEED_SETTLE_MM
-     * (stays inside an organ for a seed deeper than that); a seed whose growth ended well is
-     * never moved, and the retry's result is judged by the same checks */
+     * would click again beside it. One retry from the voxel within SEED_SETTLE_MM whose ball's
+     * majority tissue is the most uniform (stays inside an organ for a seed deeper than that); a
+     * seed whose growth ended well is never moved, and the retry's result is judged by the same
+     * checks and must close around the seed given (encloses: not the structure beside it) */
     long long n = 0;
     for (size_t v = 0; v < N; v++) n += out->data[v] != 0;
     if (attempt > 0) {

@@ -44,13 +44,13 @@ tp_check "ct-organ from the deepest liver point" "$W" segment "$C" -o "$TP_TMP/d
   --profile ct-organ --seed-mm -89.36,-156.26,-784.50 --report "$TP_TMP/deep.json" -q
 tp_check "no retry when the first growth is plausible" "$TP_PY" -c 'import json,sys
 r=json.load(open(sys.argv[1])); sys.exit(0 if "seed_retry" not in r and "seed_moved_mm" not in r else 1)' "$TP_TMP/deep.json"
-# the same seed at 3 mm (no local-mean box on a 3 mm grid: the first band, from the seed's ball
-# across the band, floods the body): retried, not an error
+# the same seed at 3 mm: no neighbour of the seed voxel enters the first band (1 voxel); the retry's
+# seed lies one voxel from the band, the LBF takes that rim voxel off, and the part nearest to the
+# anchor is kept, not an error
 tp_check "ct-organ liver seed $s on a dark band at 3 mm: retried, exit 0" "$W" segment "$TP_TMP/ct3.nii.gz" \
   -o "$TP_TMP/band3.nii.gz" --profile ct-organ --seed-mm "$s" --report "$TP_TMP/band3.json" -q
-tp_check "3 mm: the report says the seed was moved, at most 6 mm" "$TP_PY" -c 'import json,sys
-r=json.load(open(sys.argv[1])); print(r.get("seed_retry"), r.get("seed_moved_mm"))
-sys.exit(0 if r.get("seed_retry") and 0 < r["seed_moved_mm"] <= 6 else 1)' "$TP_TMP/band3.json"
+tp_check "3 mm: the report says the seed stopped at itself and moved" "$TP_PY" -c 'import json,sys
+r=json.load(open(sys.argv[1])); sys.exit(0 if r.get("seed_retry") == "the first growth stopped at the seed" else 1)' "$TP_TMP/band3.json"
 d=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seeds.py" dice "$R" 5 "$TP_TMP/band3.nii.gz")
 tp_log "liver seed $s on a dark band at 3 mm: Dice vs TotalSegmentator $d"
 tp_check "3 mm: Dice $d >= 0.85" awk -v a="$d" 'BEGIN {exit !(a >= 0.85)}'

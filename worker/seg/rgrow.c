@@ -91,19 +91,14 @@ static void interior_residuals(const float *lm, const float *ref, const uint8_t 
   }
 }
 
-/* the local-mean box: mean_radius_mm along each axis rounded to whole voxels, and none beside the
- * voxel itself along an axis whose spacing is wider than mean_radius_mm (its neighbours' centres
- * lie beyond the box: rounded to one voxel each side, the box is 3 voxels wide, 7.5-12 mm on a
- * 2.5-4 mm grid, and smooths the organ's contacts away: a spleen seed at 4 mm, Dice 0.86 on such
- * box means, 0.92 on the voxels) (rgrow.h) */
+/* the local-mean box: the voxels within mean_radius_mm along each axis, none beside the voxel
+ * itself where the voxel is wider than twice that (a box forced to one voxel on a 5 mm grid is
+ * 15 mm wide and smooths the organ's contacts away) (rgrow.h) */
 static void box_radii(const struct volume *img, const struct rgrow_params *p, int br[3])
 {
   double sp[3];
   vol_spacing(img->ijk_to_lps, sp);
-  for (int a = 0; a < 3; a++) {
-    double h = sp[a] > 0 ? sp[a] : 1;
-    br[a] = h > p->mean_radius_mm * (1 + 1e-6) ? 0 : (int)lround(p->mean_radius_mm / h);
-  }
+  for (int a = 0; a < 3; a++) br[a] = (int)lround(p->mean_radius_mm / (sp[a] > 0 ? sp[a] : 1));
 }
 
 int rgrow_local_means(const struct volume *img, const struct rgrow_params *p, float *lm)

@@ -2,8 +2,8 @@
  * profile's start).
  *
  * Each voxel is judged by its local mean (the average of the box of half-width mean_radius_mm
- * around it, which tames CT noise; rounded to whole voxels per axis, and none beside the voxel
- * itself along an axis whose spacing exceeds that half-width), against the region's
+ * around it, which tames CT noise; rounded to whole voxels per axis, so none on a grid coarser
+ * than twice that), against the region's
  * statistics: the first pass uses the mean and standard deviation (seed_robust: of its majority
  * tissue) of local means in a ball of seed_radius_mm around the seed (widened until it holds 19
  * voxels: 7 on a 5 mm grid), each later pass those of the region the previous pass grew (a
@@ -50,8 +50,8 @@ int rgrow_segment(const struct volume *img, const struct mask *domain, const int
                   char *err, size_t errlen);
 
 /* lm (img's voxel count, caller's) gets the local means rgrow_segment judges voxels by: the box
- * of half-width p->mean_radius_mm, rounded to whole voxels per axis (none beside the voxel itself
- * where the voxel is wider than that half-width). Returns 0 or TP_ENOMEM. */
+ * of half-width p->mean_radius_mm, rounded to whole voxels per axis (none where the voxel is
+ * wider than twice it). Returns 0 or TP_ENOMEM. */
 int rgrow_local_means(const struct volume *img, const struct rgrow_params *p, float *lm);
 
 /* The first statistics rgrow_segment starts from at voxel seed: mean and s.d. of lm (n[0] x n[1]

@@ -370,6 +370,72 @@ fail:
   return n;
 }
 
+/* after a leak: the thick parts of what the cut took off that the trend's region meets broadly,
+ * added to dom (organ.h, stage 1). grown: the first growth, kept: its opening at the cut's radius
+ * r, t: the trend's region grown inside dom (outside all of grown minus kept). The thick parts
+ * are the opening's other cores at r (the voxels of grown deeper than r outside kept), dilated
+ * by r back inside grown; each connected one whose faces against t add up to more than the
+ * cross-section of the ball that cut it (pi r^2: a contact wider than the neck the cut found)
+ * goes back into dom. On grown's box with one voxel of margin. Returns the voxels added or
+ * TP_ENOMEM */
+static long long readmit_broad(const uint8_t *grown, const uint8_t *kept, const uint8_t *t, uint8_t *dom,
+                               const int dim[3], const double sp[3], double r)
+{
+  int lo[3], hi[3], one[3] = {1, 1, 1};
+  if (mask_bbox(grown, dim, one, lo, hi)) return 0;
+  int bd[3] = {hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]};
+  size_t bn = vol_nvox3(bd);
+  uint8_t *g = malloc(bn), *k = malloc(bn), *bt = malloc(bn), *part = malloc(bn), *wb = calloc(bn, 1);
+  float *d2 = malloc(sizeof(float) * bn);
+  uint32_t *q = malloc(sizeof(uint32_t) * bn);
+  long long n = TP_ENOMEM;
+  if (!g || !k || !bt || !part || !wb || !d2 || !q || bn > UINT32_MAX) goto fail;
+  box_copy((void *)grown, dim, g, lo, hi, 1, 0);
+  box_copy((void *)kept, dim, k, lo, hi, 1, 0);
+  box_copy((void *)t, dim, bt, lo, hi, 1, 0);
+  float r2 = (float)(r * r), lim = (float)(r * r * (1 + 1e-6));
+  if (organ_edt2(g, bd, sp, d2)) goto fail;
+  for (size_t v = 0; v < bn; v++) wb[v] = !(g[v] && !k[v] && d2[v] > r2); /* not a core outside kept */
+  if (organ_edt2(wb, bd, sp, d2)) goto fail;
+  for (size_t v = 0; v < bn; v++) part[v] = g[v] && !k[v] && d2[v] <= lim;
+  /* face areas along each axis: the product of the other two spacings */
+  double face[3] = {sp[1] * sp[2], sp[0] * sp[2], sp[0] * sp[1]}, need = M_PI * r * r;
+  size_t stride[3] = {1, (size_t)bd[0], (size_t)bd[0] * bd[1]};
+  n = 0;
+  for (size_t s0 = 0; s0 < bn; s0++) {
+    if (part[s0] != 1) continue;
+    /* the connected thick part holding s0 (marked 2 while measured) and its faces against t */
+    size_t head = 0, tail = 0;
+    q[tail++] = (uint32_t)s0;
+    part[s0] = 2;
+    double area = 0;
+    while (head < tail) {
+      size_t v = q[head++], nb[6];
+      int nn = vol_neighbours6(v, bd, nb);
+      for (int j = 0; j < nn; j++) {
+        size_t u = nb[j], dv = u > v ? u - v : v - u;
+        if (bt[u]) area += face[dv == stride[0] ? 0 : dv == stride[1] ? 1 : 2];
+        if (part[u] == 1) {
+          part[u] = 2;
+          q[tail++] = (uint32_t)u;
+        }
+      }
+    }
+    uint8_t mark = area > need ? 3 : 4;
+    for (size_t i = 0; i < tail; i++) part[q[i]] = mark;
+    if (mark == 3) n += (long long)tail;
+  }
+  /* back to the full grid: dom gets the broad parts */
+  for (int z = lo[2]; z < hi[2]; z++)
+    for (int y = lo[1]; y < hi[1]; y++)
+      for (int x = lo[0]; x < hi[0]; x++)
+        if (part[((size_t)(z - lo[2]) * bd[1] + (y - lo[1])) * bd[0] + (x - lo[0])] == 3)
+          dom[((size_t)z * dim[1] + y) * dim[0] + x] = 1;
+fail:
+  free(g); free(k); free(bt); free(part); free(wb); free(d2); free(q);
+  return n;
+}
+
 /* ---- stage 4: the LBF's removals kept where the intensity supports them ---- */
 
 long long organ_pv_restore(const float *I, const uint8_t *region, const uint8_t *outside,
@@ -422,6 +488,37 @@ fail:
   return total;
 }
 
+/* after a leak: the trend's region res (grown inside dom) with the cut-off voxels in its gaps
+ * given back (close_fill at the first cut's radius r), then opened by its own scan (st2). What
+ * the cut took off holds, besides the neighbour, the organ's own tissue that the one mean took
+ * only in part (another perfusion territory at the band's edge: a lattice of voxels, thin
+ * everywhere, that the smallest opening erases). Excluded, it riddles the trend's region with
+ * holes, and the opening of that region loses a leak's share. So the cut-off voxels in the gaps
+ * of the trend's region (inside its closing at the cut's radius: gaps narrower than the necks the
+ * cut found) are given back to it before its own cut; the neighbour beyond the necks is not in
+ * such a gap */
+static int trend_cut(struct mask *res, const struct mask *dom, const int seed[3], const struct organ_params *p,
+                     const double sp[3], double r, struct organ_stats *st2)
+{
+  if (r > 0) {
+    long long k = close_fill(res->data, dom->data, res->dim, sp, r);
+    if (k < 0) {
+      mask_free(res);
+      return (int)k;
+    }
+    st2->given_back = k;
+  }
+  return open_region(res, seed, p, sp, NULL, st2);
+}
+
+/* the trend's region is kept when its mean mu2 is within the first region's band (mu1 +-
+ * max(k sd1, tol)) and not below min_mean, and, after a leak (grown1 > 0), its own growth tv is
+ * no larger than the first growth */
+static int trend_kept(double mu1, double sd1, double mu2, long long tv, long long grown1, const struct organ_params *p)
+{
+  return mu2 >= p->min_mean && fabs(mu2 - mu1) <= fmax(p->rg.k * sd1, p->rg.min_tol) && (!grown1 || tv <= grown1);
+}
+
 /* ---- the pipeline ---- */
 
 int organ_segment(const struct volume *img, const int seed[3], const struct organ_params *p,
@@ -431,7 +528,7 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
   if (!st) st = &local;
   memset(st, 0, sizeof *st);
   memset(out, 0, sizeof *out);
-  struct mask reg = {0}, dom = {0}, init = {0}, res = {0};
+  struct mask reg = {0}, dom = {0}, dom2 = {0}, init = {0}, res = {0}, res2 = {0};
   struct volume crop = {0};
   uint8_t *bm = NULL, *grown = NULL;
   float *dist = NULL;
@@ -468,24 +565,49 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
   if (p->rg.adapt_radius_mm > 0 && (!leaked || reg.data[sv])) {
     struct organ_stats st2 = *st;
     long long trend_voxels = 0; /* after a leak: the trend's own growth, before the gaps' fill */
+    int readmitted = 0;
     if (leaked) {
       if ((rc = mask_alloc(&dom, img->dim))) goto fail;
       for (size_t v = 0; v < N; v++) dom.data[v] = !grown[v] || reg.data[v];
-      /* what the cut took off holds, besides the neighbour, the organ's own tissue that the one
-       * mean took only in part (another perfusion territory at the band's edge: a lattice of
-       * voxels, thin everywhere, that the smallest opening erases). Excluded, it riddles the
-       * trend's region with holes, and the opening of that region loses a leak's share. So the
-       * cut-off voxels in the gaps of the trend's region (inside its closing at the cut's
-       * radius: gaps narrower than the necks the cut found) are given back to it before its
-       * own cut; the neighbour beyond the necks is not in such a gap */
       if ((rc = rgrow_segment(img, &dom, seed, &p->rg, &res, &mu2, NULL, err, errlen))) goto fail;
       for (size_t v = 0; v < N; v++) trend_voxels += res.data[v];
+      /* what the cut took off may hold thick parts of the organ itself: a perfusion territory at
+       * the one mean's band edge, taken riddled with holes, erodes like a thin part and falls
+       * off at a radius above the leak's neck, so the scan's largest cut takes it with the
+       * leak. The trend's region meets such a part along a broad face (the organ's own cross
+       * section), a neighbour beyond a neck only across the neck: grown again with the broad
+       * parts readmitted, that region is kept when it passes the tests below; else the one
+       * grown outside all of the cut-off part */
       if (st->open_mm > 0) {
-        long long k = close_fill(res.data, dom.data, img->dim, sp, st->open_mm);
+        if ((rc = mask_alloc(&dom2, img->dim))) goto fail;
+        memcpy(dom2.data, dom.data, N);
+        long long k = readmit_broad(grown, reg.data, res.data, dom2.data, img->dim, sp, st->open_mm);
         if (k < 0) { rc = (int)k; goto fail; }
-        st2.given_back = k;
+        if (k > 0) {
+          struct organ_stats st3 = *st;
+          double mu3;
+          long long tv3 = 0;
+          if ((rc = rgrow_segment(img, &dom2, seed, &p->rg, &res2, &mu3, NULL, err, errlen))) goto fail;
+          for (size_t v = 0; v < N; v++) tv3 += res2.data[v];
+          if ((rc = trend_cut(&res2, &dom2, seed, p, sp, st->open_mm, &st3))) goto fail;
+          /* and it grew by no more than the parts readmitted: the organ's own part is filled and
+           * stops the trend at the organ's edge, a way out of the organ grows beyond it (a spleen
+           * seed at 2 mm: 102 k voxels readmitted, 644 k more grown, into the fat) */
+          if (tv3 - trend_voxels <= k && trend_kept(mu1, sd1, mu3, tv3, st->grown_voxels, p)) {
+            mask_free(&res);
+            res = res2;
+            memset(&res2, 0, sizeof res2);
+            st3.readmitted = k;
+            st2 = st3;
+            mu2 = mu3;
+            trend_voxels = tv3;
+            readmitted = 1;
+          }
+          mask_free(&res2);
+        }
+        mask_free(&dom2);
       }
-      rc = open_region(&res, seed, p, sp, NULL, &st2);
+      if (!readmitted) rc = trend_cut(&res, &dom, seed, p, sp, st->open_mm, &st2);
     } else {
       rc = grow_open(img, NULL, seed, &p->rg, p, sp, &res, NULL, &st2, &mu2, NULL, err, errlen);
     }
@@ -498,8 +620,8 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
      * so it need not be leak-free itself: on a coarse grid the smallest opening (two voxel
      * layers, 10 mm on a 5 mm grid) takes more than a leak's share of any organ's thin parts and
      * rim */
-    if ((leaked || no_leak(&res, &st2, p)) && mu2 >= p->min_mean && fabs(mu2 - mu1) <= fmax(p->rg.k * sd1, p->rg.min_tol) &&
-        (!leaked || trend_voxels <= st->grown_voxels)) {
+    if (leaked ? trend_kept(mu1, sd1, mu2, trend_voxels, st->grown_voxels, p)
+               : no_leak(&res, &st2, p) && trend_kept(mu1, sd1, mu2, 0, 0, p)) {
       mask_free(&reg);
       reg = res;
       memset(&res, 0, sizeof res);
@@ -625,8 +747,10 @@ fail:
   free(q);
   mask_free(&reg);
   mask_free(&dom);
+  mask_free(&dom2);
   mask_free(&init);
   mask_free(&res);
+  mask_free(&res2);
   vol_free(&crop);
   return rc;
 }

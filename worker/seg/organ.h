@@ -26,7 +26,16 @@
  *     and refuses it (liver Dice 0.61-0.71 at 2.5-3.5 mm). So the cut-off voxels inside the
  *     closing of the trend's region by a ball of the cut's radius (its gaps and bays narrower
  *     than the necks the cut found) are added to it before its scan (given_back); the neighbour
- *     beyond a neck lies outside that closing.
+ *     beyond a neck lies outside that closing. Such a territory, riddled with holes where the
+ *     one mean's band ended, may also be thick and still erode like a thin part: it falls off in
+ *     the scan at a radius above the leak's neck, and the scan's largest cut takes it with the
+ *     leak. The trend's region meets it along the organ's own cross-section, a neighbour beyond
+ *     a neck only across the neck: the thick parts of what the cut took off (the opening's other
+ *     cores at the cut's radius r, dilated by r back inside the first growth) whose faces against
+ *     the trend's region exceed the ball's cross-section pi r^2 are readmitted to the domain and
+ *     the trend grown again (readmitted); that region is kept when it grew by no more than the
+ *     voxels readmitted (the organ's own part is filled, a way out of the organ grows beyond it)
+ *     and passes the same tests, else the one grown outside all of the cut-off part is judged.
  *  2. Leak cut by a scale scan of openings (the "explosion control" of region growing used for
  *     airway trees, turned around). An organ and a neighbour of the same density (spleen and
  *     stomach wall, liver and a vessel) are joined through necks much thinner than either; the
@@ -113,6 +122,8 @@ struct organ_stats {
   int adapted;              /* 1: the region grown with the adaptive trend was kept (stage 1) */
   long long given_back;     /* after a leak: cut-off voxels in the gaps of the trend's region,
                                added to it before its scan (stage 1) */
+  long long readmitted;     /* after a leak: voxels of the cut-off part's thick parts that the
+                               trend's region met broadly, readmitted to its domain (stage 1) */
   long long opened_voxels;  /* after stage 2 */
   double open_mm;           /* opening radius used */
   double leak_drop;         /* the relative volume loss at open_mm (0 when no leak was cut) */

@@ -587,13 +587,16 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
           struct organ_stats st3 = *st;
           double mu3;
           long long tv3 = 0;
+          /* kept when it grew by no more than the parts readmitted: the organ's own part is filled
+           * and stops the trend at the organ's edge, a way out of the organ grows beyond it (a
+           * spleen seed at 2 mm: 102 k voxels readmitted, 644 k more grown, into the fat); its
+           * own cut only then. (Not a cap on the growth: a pass of the trend may overshoot what
+           * its last pass keeps) */
           if ((rc = rgrow_segment(img, &dom2, seed, &p->rg, &res2, &mu3, NULL, err, errlen))) goto fail;
           for (size_t v = 0; v < N; v++) tv3 += res2.data[v];
-          if ((rc = trend_cut(&res2, &dom2, seed, p, sp, st->open_mm, &st3))) goto fail;
-          /* and it grew by no more than the parts readmitted: the organ's own part is filled and
-           * stops the trend at the organ's edge, a way out of the organ grows beyond it (a spleen
-           * seed at 2 mm: 102 k voxels readmitted, 644 k more grown, into the fat) */
-          if (tv3 - trend_voxels <= k && trend_kept(mu1, sd1, mu3, tv3, st->grown_voxels, p)) {
+          int ok3 = tv3 - trend_voxels <= k;
+          if (ok3 && (rc = trend_cut(&res2, &dom2, seed, p, sp, st->open_mm, &st3))) goto fail;
+          if (ok3 && trend_kept(mu1, sd1, mu3, tv3, st->grown_voxels, p)) {
             mask_free(&res);
             res = res2;
             memset(&res2, 0, sizeof res2);

@@ -15,9 +15,7 @@
 W=$TP_BIN/tetrapacs-worker
 C=$TP_SHARED/ct-abdomen/dicom
 R=$TP_SHARED/ct-abdomen/reference/totalsegmentator.nii.gz
-for mm in 5; do
-  tp_check "volume --spacing $mm" "$W" volume "$C" -o "$TP_TMP/ct$mm.nii.gz" --spacing "$mm" -q
-done
+tp_check "volume --spacing 5" "$W" volume "$C" -o "$TP_TMP/ct5.nii.gz" --spacing 5 -q
 s="-22.95,-176.77,-776.50"
 tp_check "ct-organ liver seed $s on a fat band at 5 mm: retried, exit 0" "$W" segment "$TP_TMP/ct5.nii.gz" \
   -o "$TP_TMP/band5.nii.gz" --profile ct-organ --seed-mm "$s" --report "$TP_TMP/band5.json" -q

@@ -53,6 +53,15 @@ tp_free_port() {
   tp_fail "no new free port on loopback after 50 tries"
 }
 
+# tp_check_dice DESC REF LABEL MASK MIN: the Dice of MASK against label LABEL of REF (through both
+# geometries, tests/bench/seg_seeds.py), logged, and checked to be at least MIN
+tp_check_dice() {
+  local d
+  d=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seeds.py" dice "$2" "$3" "$4")
+  tp_log "$1: Dice vs TotalSegmentator $d"
+  tp_check "$1: Dice $d >= $5" awk -v a="$d" -v b="$5" 'BEGIN {exit !(a != "" && a >= b)}'
+}
+
 # tp_start_server DATA_DIR [extra tetrapacsd flags...]
 # Starts tetrapacsd on fresh loopback ports, without access control (a test that checks tokens passes
 # --http-auth token) and with no automatic jobs unless the flags ask for some

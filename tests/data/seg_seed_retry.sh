@@ -22,6 +22,4 @@ tp_check "ct-organ liver seed $s on a fat band at 5 mm: retried, exit 0" "$W" se
 tp_check "5 mm: the report says the first growth flooded and the seed moved one voxel" "$TP_PY" -c 'import json,sys
 r=json.load(open(sys.argv[1])); print(r.get("seed_retry"), r.get("seed_moved_mm"), r["seed_voxel"])
 sys.exit(0 if r.get("seed_retry") == "the first growth flooded the body" and 0 < r["seed_moved_mm"] <= 6 else 1)' "$TP_TMP/band5.json"
-d=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seeds.py" dice "$R" 5 "$TP_TMP/band5.nii.gz")
-tp_log "liver seed $s on a fat band at 5 mm: Dice vs TotalSegmentator $d"
-tp_check "5 mm: Dice $d >= 0.85" awk -v a="$d" 'BEGIN {exit !(a >= 0.85)}'
+tp_check_dice "liver seed $s on a fat band at 5 mm" "$R" 5 "$TP_TMP/band5.nii.gz" 0.85

@@ -22,9 +22,7 @@ for c in "2.5 -68.85,-92.79,-788.50" "3 -126.46,-114.27,-776.50"; do
   tp_check "$1 mm: a leak cut, the adaptive region kept with cut-off voxels given back" "$TP_PY" -c 'import json,sys
 g=json.load(open(sys.argv[1]))["organ"]; print(g)
 sys.exit(0 if g["adapted"] and g["given_back_voxels"] > 0 and g["opened_voxels"] <= g["grown_voxels"] else 1)' "$TP_TMP/l$1.json"
-  d=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seeds.py" dice "$R" 5 "$TP_TMP/l$1.nii.gz")
-  tp_log "liver seed $2 at $1 mm: Dice vs TotalSegmentator $d"
-  tp_check "liver seed $2 at $1 mm: Dice $d >= 0.85" awk -v a="$d" 'BEGIN {exit !(a >= 0.85)}'
+  tp_check_dice "liver seed $2 at $1 mm" "$R" 5 "$TP_TMP/l$1.nii.gz" 0.85
 done
 # a seed 11.8 mm deep on a dark band inside the liver (local means 8-70 HU within 3 mm, the
 # parenchyma 100-110 HU around it), on the CT's own 2 mm slices: its first statistics span both,
@@ -36,9 +34,7 @@ tp_check "ct-organ liver seed $s on a dark band (2 mm): retried, exit 0" "$W" se
 tp_check "the report says the seed moved, why, and by at most 6 mm" "$TP_PY" -c 'import json,sys
 r=json.load(open(sys.argv[1])); print(r.get("seed_retry"), r.get("seed_moved_mm"), r["seed_voxel"])
 sys.exit(0 if r.get("seed_retry") == "the first growth flooded the body" and 0 < r["seed_moved_mm"] <= 6 else 1)' "$TP_TMP/band.json"
-d=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seeds.py" dice "$R" 5 "$TP_TMP/band.nii.gz")
-tp_log "liver seed $s on a dark band: Dice vs TotalSegmentator $d"
-tp_check "liver seed $s on a dark band: Dice $d >= 0.85" awk -v a="$d" 'BEGIN {exit !(a >= 0.85)}'
+tp_check_dice "liver seed $s on a dark band" "$R" 5 "$TP_TMP/band.nii.gz" 0.85
 # a seed that grows well is never moved: the deepest liver point's report has no retry
 tp_check "ct-organ from the deepest liver point" "$W" segment "$C" -o "$TP_TMP/deep.nii.gz" \
   --profile ct-organ --seed-mm -89.36,-156.26,-784.50 --report "$TP_TMP/deep.json" -q
@@ -51,6 +47,4 @@ tp_check "ct-organ liver seed $s on a dark band at 3 mm: retried, exit 0" "$W" s
   -o "$TP_TMP/band3.nii.gz" --profile ct-organ --seed-mm "$s" --report "$TP_TMP/band3.json" -q
 tp_check "3 mm: the report says the seed stopped at itself and moved" "$TP_PY" -c 'import json,sys
 r=json.load(open(sys.argv[1])); sys.exit(0 if r.get("seed_retry") == "the first growth stopped at the seed" else 1)' "$TP_TMP/band3.json"
-d=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seeds.py" dice "$R" 5 "$TP_TMP/band3.nii.gz")
-tp_log "liver seed $s on a dark band at 3 mm: Dice vs TotalSegmentator $d"
-tp_check "3 mm: Dice $d >= 0.85" awk -v a="$d" 'BEGIN {exit !(a >= 0.85)}'
+tp_check_dice "liver seed $s on a dark band at 3 mm" "$R" 5 "$TP_TMP/band3.nii.gz" 0.85

@@ -419,7 +419,8 @@ static void hist_inside(struct cst *c, long *h, double *mn, double *mx)
  * the outside (dt3.h): every face of the surface has it as its neighbour. The subfaces, the edge
  * hash and the recovery queue are freed too: from here on a face is a subface exactly when the
  * ghost is behind it (the colouring flips at every subface and only there, so inside tets meet
- * outside ones at subfaces only), and the quality stage never inserts on the surface. */
+ * outside ones at subfaces only), and the quality stage inserts on the surface only by splitting
+ * a subface in its plane (tetq.c), which needs no outside tet. */
 static int drop_outside(struct cst *c)
 {
   struct dt3 *d = D;

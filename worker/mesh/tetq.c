@@ -2,7 +2,7 @@
  *
  * DESIGN. The stage works on the inside tets only: cdt.c has dropped the tets outside the surface
  * (one ghost slot stands for them, dt3.h), so a face is a subface exactly when the ghost is
- * behind it, and nothing here crosses the surface or inserts on it.
+ * behind it, and nothing here crosses the surface; only the last resort of (2) inserts on it.
  * (1) Delaunay refinement: inside tets whose radius-edge ratio exceeds the bound get their
  * circumcentre inserted (Bowyer-Watson in the constrained Delaunay triangulation of the region:
  * the cavity is grown from the tet holding the point and never across the surface). The point is
@@ -13,6 +13,7 @@
  * needed the outside tets (a point on the surface has a cavity on both sides); without the
  * splits the meshes reach the same angles with a few per cent fewer tets (heart_s2, brain_s2,
  * heart, brain, liver, spleen), and the outside tets, a third of all, are not kept to the end.
+ * (Step (2)'s subface split needs no outside tets: the ghost is behind each of its three faces.)
  * (2) Sliver elimination and improvement (Klingner & Shewchuk, "Aggressive tetrahedral mesh
  * improvement", 2007): every inside tet whose quality min(min dihedral, 0.75 (180 - max
  * dihedral)) is below the goal (the bars: 15 at a 15-degree or a 160-degree angle; the defaults
@@ -25,9 +26,13 @@
  * below a boundary cap along the inward normal (at 0.3, 0.5 or 0.15 x its mean edge), else at the
  * centroid, in a cavity grown from the tet across the faces that are not visible from the point
  * or make its worst new tet, never across a subface or out of the region, the point then moved by
- * random trials. Each operation is applied only when the worst tet it creates is better than the
- * worst tet it removes, and only to inside tets, never across a subface or around a surface edge:
- * the boundary stays the recovered surface (the input surface, subdivided), the volume the same.
+ * random trials. The tets still below the goal then get four passes more with more candidates
+ * (insert_at's more), and there, when nothing above fixes a tet, a subface split (split_sub: a
+ * point in the plane of one of its subfaces, for a sharp surface edge that needs one tet) and a
+ * ring insertion (ring_insert: a point in the wedge of its worst surface edge). Each operation is
+ * applied only when the worst tet it creates is better than the worst tet it removes, and only to
+ * inside tets, never across a subface or around a surface edge: the boundary stays the recovered
+ * surface (the input surface, subdivided; split_sub's point lies on a subface), the volume the same.
  * The validity of a replacement is exact: every new tet positively oriented by orient3d, with the
  * new tets forming a consistently oriented complex on the old cavity's boundary (edge removal:
  * each triangle of the ring taken in the ring's own turning sense; then the degree of the map is
@@ -340,17 +345,28 @@ static void key3(const int *q, int i, int *k)
  * same region: every face of a new tet is either a face of another new tet or a boundary face of
  * the cavity, and every boundary face is used once. Returns 0 (done), 1 (the faces do not match:
  * nothing changed) or TP_ENOMEM. */
+static int replace_split(struct cst *c, const int *cav, int nc, int (*nw)[4], int nn, int skip, int sv);
 static int replace(struct cst *c, const int *cav, int nc, int (*nw)[4], int nn)
+{
+  return replace_split(c, cav, nc, nw, nn, -1, -1);
+}
+
+/* replace, with the cavity's subface skip (tet << 2 | face, -1 none) split at the new vertex sv
+ * on it: skip is no boundary face to match, and the three new faces on it (the new faces that
+ * hold sv and match nothing) get the ghost behind them, new subfaces */
+#define LSUB (-(1 << 29))
+static int replace_split(struct cst *c, const int *cav, int nc, int (*nw)[4], int nn, int skip, int sv)
 {
   struct dt3 *d = &c->d;
   if (nc > RMAX || nn > RMAX) return 1;
+  int nsub = 0;
   int bk[4 * RMAX][3], bcode[4 * RMAX], bused[4 * RMAX], nb = 0;
   for (int h = 0; h < nc; h++) {
     int t = cav[h];
     for (int i = 0; i < 4; i++) {
       int u = TN(t)[i] >> 2, inc = 0;
       for (int g = 0; g < nc && !inc; g++) inc = cav[g] == u;
-      if (inc) continue;
+      if (inc || (t << 2 | i) == skip) continue;
       key3(TV(t), i, bk[nb]);
       bcode[nb] = TN(t)[i];
       bused[nb++] = 0;
@@ -387,10 +403,16 @@ static int replace(struct cst *c, const int *cav, int nc, int (*nw)[4], int nn)
           found = 1;
         }
       }
+      if (!found && sv >= 0 && (x[0] == sv || x[1] == sv || x[2] == sv)) {
+        link[k][i] = LSUB;
+        nsub++;
+        found = 1;
+      }
       if (!found) return 1;
     }
   for (int b = 0; b < nb; b++)
     if (!bused[b]) return 1;
+  if (sv >= 0 && nsub != 3) return 1;
   for (int h = 0; h < nc; h++) cst_unqueue(c, cav[h]);
   int sl[RMAX];
   sl[0] = d->last;  /* kept if nothing were made (nn is at least 1: the compiler cannot tell) */
@@ -412,6 +434,7 @@ static int replace(struct cst *c, const int *cav, int nc, int (*nw)[4], int nn)
     for (int i = 0; i < 4; i++) {
       int l = link[k][i];
       if (l >= 0) TN(s)[i] = (sl[l >> 2] << 2) | (l & 3);
+      else if (l == LSUB) TN(s)[i] = d->ghost << 2;
       else {
         int code = bcode[-1 - l];
         TN(s)[i] = code;
@@ -610,7 +633,7 @@ static int inward_normal(struct cst *c, int t, double *nin)
 }
 
 /* a star-shaped cavity for a new point: its tets and boundary faces (tet << 2 | face) */
-struct icav { int t[RMAX], nt, f[4 * RMAX], nf; };
+struct icav { int t[RMAX], nt, f[4 * RMAX], nf, skip; }; /* skip: a subface left out (split_sub) */
 
 static int icav_has(const struct icav *k, int t)
 {
@@ -624,7 +647,8 @@ static void icav_faces(const struct cst *c, struct icav *k)
   for (int h = 0; h < k->nt; h++) {
     int t = k->t[h];
     for (int i = 0; i < 4; i++)
-      if (!icav_has(k, c->d.tt[8 * (size_t)t + 4 + i] >> 2)) k->f[k->nf++] = t << 2 | i;
+      if ((t << 2 | i) != k->skip && !icav_has(k, c->d.tt[8 * (size_t)t + 4 + i] >> 2))
+        k->f[k->nf++] = t << 2 | i;
   }
 }
 /* the worst quality of the tets joining p to the cavity's boundary faces; -200 when one is not
@@ -654,13 +678,15 @@ static double icav_q(const struct cst *c, const struct icav *k, const double *p,
 
 /* the cavity for point p grown from t (across the faces that are not visible from p or give
  * its worst new tet, never across a subface or out of the region), its best state kept in
- * *bestq, *bestc, bp when it beats *bestq */
+ * *bestq, *bestc, bp when it beats *bestq; t < 0: grown from the tets in cv */
 static void grow_cavity(struct cst *c, int t, const double *p, double goal, struct icav *cv, double *bestq,
                         struct icav *bestc, double *bp)
 {
   struct dt3 *d = &c->d;
-  cv->nt = 1;
-  cv->t[0] = t;
+  if (t >= 0) {
+    cv->nt = 1;
+    cv->t[0] = t;
+  }
   for (int grow = 0; grow < 24; grow++) {
     icav_faces(c, cv);
     int wf;
@@ -698,6 +724,7 @@ static int insert_at(struct cst *c, int t, double goal, uint64_t *rng, int more)
   double bestq = -1000, bp[3];
   int ncand = cap ? 3 : 1;
   if (more) ncand = (cap ? 8 : 1) + 10;
+  cv.skip = -1;
   for (int cd = 0; cd < ncand; cd++) {
     double p[3];
     int ncap = cap ? (more ? 8 : 3) : 1;
@@ -755,6 +782,255 @@ static int insert_at(struct cst *c, int t, double goal, uint64_t *rng, int more)
     return r < 0 ? r : 0;
   }
   c->steiner++;
+  return 1;
+}
+
+
+/* Ring insertion for bad tet t whose smallest dihedral angle is at a surface edge e: the tets
+ * around e (between its two subfaces) share the region's angle there, and one of them is thin
+ * when the ring's vertices are all on the surface (a thin part of the region), where neither a
+ * flip (e is on the surface) nor moving a vertex helps. A point in the wedge, on its bisector at
+ * a few distances from e's midpoint (0.2 to 0.9 x |e|), with the ring as the cavity (then grown
+ * as grow_cavity does) makes the two tets on e's subfaces share the angle evenly; the point is
+ * then moved by random trials. Committed only when the worst new tet beats the worst tet of the
+ * cavity. 1 done, 0 not, <0 error. */
+static int ring_insert(struct cst *c, int t, double goal, uint64_t *rng)
+{
+  struct dt3 *d = &c->d;
+  static _Thread_local struct icav cv, bestc;
+  static const int ed[6][2] = {{0, 1}, {0, 2}, {0, 3}, {1, 2}, {1, 3}, {2, 3}};
+  const int *q = TV(t);
+  /* the edge of the smallest dihedral angle: the faces opposite its two other vertices */
+  double amin = 1000;
+  int ea = -1, eb = -1, ex = -1, ey = -1;
+  for (int k = 0; k < 6; k++) {
+    int i = ed[k][0], j = ed[k][1], x = -1, y = -1;
+    for (int g = 0; g < 4; g++)
+      if (g != i && g != j) {
+        if (x < 0) x = g;
+        else y = g;
+      }
+    const double *pi = PX(q[i]), *pj = PX(q[j]), *px = PX(q[x]), *py = PX(q[y]);
+    double e[3], u[3], w[3], le = 0, cu = 0, cw = 0, uw = 0;
+    for (int g = 0; g < 3; g++) {
+      e[g] = pj[g] - pi[g];
+      le += e[g] * e[g];
+    }
+    for (int g = 0; g < 3; g++) {
+      u[g] = px[g] - pi[g];
+      w[g] = py[g] - pi[g];
+    }
+    double eu = (u[0] * e[0] + u[1] * e[1] + u[2] * e[2]) / le, ew = (w[0] * e[0] + w[1] * e[1] + w[2] * e[2]) / le;
+    for (int g = 0; g < 3; g++) {
+      u[g] -= eu * e[g];
+      w[g] -= ew * e[g];
+      cu += u[g] * u[g];
+      cw += w[g] * w[g];
+      uw += u[g] * w[g];
+    }
+    double an = acos(fmax(-1, fmin(1, uw / sqrt(cu * cw))));
+    if (an < amin) {
+      amin = an;
+      ea = q[i];
+      eb = q[j];
+      ex = q[x];
+      ey = q[y];
+    }
+  }
+  /* the ring from subface to subface (an interior edge's ring closes: not this case) */
+  int ends[2] = {-1, -1};
+  cv.nt = 0;
+  cv.skip = -1;
+  cv.t[cv.nt++] = t;
+  for (int dir = 0; dir < 2; dir++) {
+    int cur = t, from = dir ? ey : ex, to = dir ? ex : ey;
+    for (;;) {
+      int i = TV(cur)[0] == from ? 0 : TV(cur)[1] == from ? 1 : TV(cur)[2] == from ? 2 : 3;
+      if (cst_face_is_sub(c, cur, i)) {
+        ends[dir] = to;
+        break;
+      }
+      int nx = TN(cur)[i] >> 2, z = -1;
+      if (nx == t || !inside_tet(c, nx) || cv.nt >= 24) return 0;
+      for (int k = 0; k < 4; k++) {
+        int w = TV(nx)[k];
+        if (w != ea && w != eb && w != to) z = w;
+      }
+      if (z < 0) return 0;
+      cv.t[cv.nt++] = nx;
+      from = to;
+      to = z;
+      cur = nx;
+    }
+  }
+  /* the wedge's bisector at e's midpoint (either sense: the wrong one fails the checks) */
+  double m[3], u[3], w[3], e[3], le = 0, L;
+  for (int g = 0; g < 3; g++) {
+    m[g] = 0.5 * (PX(ea)[g] + PX(eb)[g]);
+    e[g] = PX(eb)[g] - PX(ea)[g];
+    le += e[g] * e[g];
+  }
+  L = sqrt(le);
+  double eu = 0, ew = 0, lu = 0, lw = 0;
+  for (int g = 0; g < 3; g++) {
+    u[g] = PX(ends[0])[g] - m[g];
+    w[g] = PX(ends[1])[g] - m[g];
+    eu += u[g] * e[g];
+    ew += w[g] * e[g];
+  }
+  for (int g = 0; g < 3; g++) {
+    u[g] -= eu / le * e[g];
+    w[g] -= ew / le * e[g];
+    lu += u[g] * u[g];
+    lw += w[g] * w[g];
+  }
+  double bis[3], lb = 0;
+  for (int g = 0; g < 3; g++) {
+    bis[g] = u[g] / sqrt(lu) + w[g] / sqrt(lw);
+    lb += bis[g] * bis[g];
+  }
+  if (!(lb > 1e-12)) return 0;
+  static const double hs[5] = {0.5, 0.3, 0.7, 0.2, 0.9};
+  double bestq = -1000, bp[3];
+  struct icav ring = cv;
+  for (int k = 0; k < 10; k++) {
+    double p[3], h = (k < 5 ? 1 : -1) * hs[k % 5] * L / sqrt(lb);
+    for (int g = 0; g < 3; g++) p[g] = m[g] + h * bis[g];
+    cv = ring;
+    grow_cavity(c, -1, p, goal, &cv, &bestq, &bestc, bp);
+  }
+  if (bestq <= -200) return 0;
+  double qold = 90;
+  for (int h = 0; h < bestc.nt; h++) {
+    double x = qtet(c, bestc.t[h]);
+    if (x < qold) qold = x;
+  }
+  double rad = 0.25 * L;
+  for (int trial = 0; trial < 96 && bestq < goal; trial++) {
+    double x[3];
+    for (int k = 0; k < 3; k++) x[k] = bp[k] + rad * urand(rng);
+    int wf;
+    double v = icav_q(c, &bestc, x, 0, &wf);
+    if (v > bestq && icav_q(c, &bestc, x, 1, &wf) > -200) {
+      bestq = v;
+      memcpy(bp, x, sizeof bp);
+    } else if (trial % 6 == 5)
+      rad *= 0.5;
+  }
+  if (bestq <= qold + 1e-3 || bestc.nf > RMAX) return 0;
+  int v = dt3_push_vertex(d, bp);
+  if (v < 0) return v;
+  if (cst_grow_bnd(c, v + 1)) return TP_ENOMEM;
+  c->bnd[v] = 0;
+  static _Thread_local int nw[4 * RMAX][4];
+  for (int h = 0; h < bestc.nf; h++) {
+    int ft = bestc.f[h] >> 2, fi = bestc.f[h] & 3;
+    memcpy(nw[h], TV(ft), 4 * sizeof(int));
+    nw[h][fi] = v;
+  }
+  int r = replace(c, bestc.t, bestc.nt, nw, bestc.nf);
+  if (r) {
+    dt3_pop_vertex(d);
+    return r < 0 ? r : 0;
+  }
+  c->steiner++;
+  return 1;
+}
+
+/* Subface split for bad tet t, the last resort of the improvement stage: a tet with a subface
+ * next to a sharp surface edge can be beyond every interior operation. Around a surface edge whose
+ * fold (the region's angle there) is below twice the goal, two or more tets share that angle, so
+ * one of them is below the goal wherever the interior vertices go; one tet alone around the edge
+ * is fixed by the surface's vertices and may be bad too. A point p inserted in the plane of one of
+ * t's subfaces (barycentric candidates, then random moves inside it) with a cavity grown from t
+ * (grow_cavity, never across a subface) can give the edge one tet: the subface becomes three
+ * subfaces around p, the surface keeps its geometry (p on the face, in floating point) and p may
+ * slide in that plane later (bnd 3, the face's normal). Committed only when the worst new tet
+ * beats the worst tet of the cavity. 1 done, 0 not, <0 error. */
+static int split_sub(struct cst *c, int t, double goal, uint64_t *rng)
+{
+  struct dt3 *d = &c->d;
+  static _Thread_local struct icav cv, bestc;
+  static const double bary[10][3] = {{1 / 3.0, 1 / 3.0, 1 / 3.0}, {0.4, 0.4, 0.2}, {0.4, 0.2, 0.4},
+                                     {0.2, 0.4, 0.4}, {0.45, 0.45, 0.1}, {0.45, 0.1, 0.45},
+                                     {0.1, 0.45, 0.45}, {0.25, 0.25, 0.5}, {0.25, 0.5, 0.25},
+                                     {0.5, 0.25, 0.25}};
+  double bestq = -1000, bp[3], bw[3] = {0, 0, 0};
+  int bx[3] = {-1, -1, -1};
+  for (int i = 0; i < 4; i++) {
+    if (!cst_face_is_sub(c, t, i)) continue;
+    int x[3], m = 0;
+    for (int k = 0; k < 4; k++)
+      if (k != i) x[m++] = TV(t)[k];
+    cv.skip = t << 2 | i;
+    for (int b = 0; b < 10; b++) {
+      double p[3], q0 = bestq;
+      for (int k = 0; k < 3; k++)
+        p[k] = bary[b][0] * PX(x[0])[k] + bary[b][1] * PX(x[1])[k] + bary[b][2] * PX(x[2])[k];
+      grow_cavity(c, t, p, goal, &cv, &bestq, &bestc, bp);
+      if (bestq > q0) {
+        memcpy(bx, x, sizeof bx);
+        memcpy(bw, bary[b], sizeof bw);
+      }
+    }
+  }
+  if (bestq <= -200 || bx[0] < 0) return 0;
+  double qold = 90;
+  for (int h = 0; h < bestc.nt; h++) {
+    double x = qtet(c, bestc.t[h]);
+    if (x < qold) qold = x;
+  }
+  /* move the point inside the face: barycentric trials in a shrinking box, each weight >= 0.05 */
+  double rad = 0.2;
+  for (int trial = 0; trial < 96 && bestq < goal; trial++) {
+    double w[3], x[3], sw = 0;
+    for (int k = 0; k < 3; k++) {
+      w[k] = bw[k] + rad * urand(rng);
+      sw += w[k];
+    }
+    int ok = 1;
+    for (int k = 0; k < 3; k++) {
+      w[k] /= sw;
+      if (w[k] < 0.05) ok = 0;
+    }
+    if (!ok) continue;
+    for (int k = 0; k < 3; k++) x[k] = w[0] * PX(bx[0])[k] + w[1] * PX(bx[1])[k] + w[2] * PX(bx[2])[k];
+    int wf;
+    double v = icav_q(c, &bestc, x, 0, &wf);
+    if (v > bestq && icav_q(c, &bestc, x, 1, &wf) > -200) {
+      bestq = v;
+      memcpy(bp, x, sizeof bp);
+      memcpy(bw, w, sizeof bw);
+    } else if (trial % 6 == 5)
+      rad *= 0.5;
+  }
+  if (bestq <= qold + 1e-3 || bestc.nf > RMAX) return 0;
+  double u[3], w[3], nrm[3];
+  for (int k = 0; k < 3; k++) {
+    u[k] = PX(bx[1])[k] - PX(bx[0])[k];
+    w[k] = PX(bx[2])[k] - PX(bx[0])[k];
+  }
+  nrm[0] = u[1] * w[2] - u[2] * w[1];
+  nrm[1] = u[2] * w[0] - u[0] * w[2];
+  nrm[2] = u[0] * w[1] - u[1] * w[0];
+  int v = dt3_push_vertex(d, bp);
+  if (v < 0) return v;
+  if (cst_grow_bnd(c, v + 1)) return TP_ENOMEM;
+  c->bnd[v] = 0;
+  static _Thread_local int nw[4 * RMAX][4];
+  for (int h = 0; h < bestc.nf; h++) {
+    int ft = bestc.f[h] >> 2, fi = bestc.f[h] & 3;
+    memcpy(nw[h], TV(ft), 4 * sizeof(int));
+    nw[h][fi] = v;
+  }
+  int r = replace_split(c, bestc.t, bestc.nt, nw, bestc.nf, bestc.skip, v);
+  if (r) {
+    dt3_pop_vertex(d);
+    return r < 0 ? r : 0;
+  }
+  if ((r = cst_set_con(c, v, 3, nrm))) return r;
+  c->steiner++;
+  c->steiner_surface++;
   return 1;
 }
 
@@ -829,6 +1105,8 @@ static int improve(struct cst *c, double goal, int passes, int more, struct tetq
         if (qtet(c, t) >= goal) continue;
       }
       r = insert_at(c, t, goal, &rng, more);
+      if (!r && more) r = split_sub(c, t, goal, &rng);
+      if (!r && more) r = ring_insert(c, t, goal, &rng);
       if (r < 0) {
         rc = r;
         goto out;

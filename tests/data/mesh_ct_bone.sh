@@ -1,30 +1,42 @@
 #!/usr/bin/env bash
 # needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
-# `mesh --profile ct-bone` end to end on the ct-bone mask of the shared 20-slice CT (volume,
-# segment, mesh: about 70 s). The remeshed bone surface has surface edges whose fold (the region's
-# angle there) is about 33 degrees, below twice the 18-degree goal: two tets sharing such an edge
-# cannot both reach 18 wherever their interior vertex goes, and the one tet on its two subfaces
-# is bad too (16.2 degrees here); the quality stage's subface split (tetq.c) gets it there. The
-# mesh must meet the quality bar [18, 160] without --allow-degraded (exit 0, degraded false), and
-# `meshinfo --surface` must pass every check: the split keeps the boundary a subdivision of the
-# meshed surface and the volume the surface's.
+# `mesh --profile ct-bone` on the ct-bone mask of the shared 20-slice CT (volume, segment, mesh:
+# about 90 s). The remeshed bone surface has surface edges whose fold (the region's angle there) is
+# 33-35 degrees, below twice the 18-degree goal: two tets sharing such an edge cannot both reach 18
+# wherever their interior vertex goes, and the one tet on its two subfaces is bad too (16.2
+# degrees at one); the quality stage's subface split (tetq.c) gets them there. First a block of
+# the mask (voxels 237-326 x 318-407, every slice, the geometry kept: about 10 s) whose surface has
+# one such edge, folded at 34.8 degrees, then the whole mask. Each mesh must meet the quality bar
+# [18, 160] without --allow-degraded (exit 0, degraded false), and `meshinfo --surface` must pass
+# every check: the split keeps the boundary a subdivision of the meshed surface and the volume the
+# surface's.
 . "$(dirname "$0")/../lib.sh"
 W=$TP_BIN/tetrapacs-worker
 tp_check "volume" "$W" volume "$TP_SHARED/ct-abdomen/dicom" -o "$TP_TMP/ct.nii.gz" -q
 tp_check "segment ct-bone" "$W" segment "$TP_TMP/ct.nii.gz" --profile ct-bone -o "$TP_TMP/bone.nii.gz" -q
-tp_log "mesh ct-bone (no --allow-degraded: a degraded mesh exits 106)"
-"$W" mesh "$TP_TMP/bone.nii.gz" --profile ct-bone -o "$TP_TMP/bone.vtu" --surface-out "$TP_TMP/bone.off.gz" -q \
-  > "$TP_TMP/mesh.json" || tp_fail "mesh ct-bone exited $? ($(head -c 300 "$TP_TMP/mesh.json"))"
-"$TP_PY" -c 'import json, sys
+"$TP_PY" - "$TP_TMP/bone.nii.gz" "$TP_TMP/blk.nii.gz" <<'PY'
+import sys, numpy as np, nibabel as nib
+im = nib.load(sys.argv[1]); d = np.asarray(im.dataobj)
+lo = np.array([237, 318, 0])
+blk = d[237:327, 318:408, :].astype(np.uint8)
+aff = im.affine.copy(); aff[:3, 3] = im.affine[:3, :3] @ lo + im.affine[:3, 3]
+nib.save(nib.Nifti1Image(blk, aff), sys.argv[2])
+PY
+for m in blk bone; do
+  tp_log "mesh ct-bone, $m (no --allow-degraded: a degraded mesh exits 106)"
+  "$W" mesh "$TP_TMP/$m.nii.gz" --profile ct-bone -o "$TP_TMP/$m.vtu" --surface-out "$TP_TMP/$m.off.gz" -q \
+    > "$TP_TMP/$m.json" || tp_fail "mesh ct-bone $m exited $? ($(head -c 300 "$TP_TMP/$m.json"))"
+  "$TP_PY" -c 'import json, sys
 j = json.load(open(sys.argv[1]))
 print("tets %d, dihedral %.3f..%.3f, degraded %s, remesh min fold %.2f" % (j["tets"], j["min_dihedral"],
       j["max_dihedral"], j["degraded"], j["remesh"]["min_fold"]))
 sys.exit(0 if j["min_dihedral"] >= 18 and j["max_dihedral"] <= 160 and j["degraded"] is False
-         and j["quality_bar"]["met"] is True else 1)' "$TP_TMP/mesh.json" || tp_fail "ct-bone mesh outside [18, 160]"
-"$W" meshinfo "$TP_TMP/bone.vtu" --surface "$TP_TMP/bone.off.gz" > "$TP_TMP/info.json" ||
-  { cat "$TP_TMP/info.json"; tp_fail "meshinfo: invalid"; }
-"$TP_PY" -c 'import json, sys
+         and j["quality_bar"]["met"] is True else 1)' "$TP_TMP/$m.json" || tp_fail "ct-bone $m mesh outside [18, 160]"
+  "$W" meshinfo "$TP_TMP/$m.vtu" --surface "$TP_TMP/$m.off.gz" > "$TP_TMP/info.json" ||
+    { cat "$TP_TMP/info.json"; tp_fail "meshinfo $m: invalid"; }
+  "$TP_PY" -c 'import json, sys
 j = json.load(open(sys.argv[1]))
 for c in j["checks"]: print("  %s %s: %s" % ("ok  " if c["ok"] else "FAIL", c["name"], c["detail"]))
 sys.exit(0 if j["valid"] and all(c["ok"] for c in j["checks"]) and j["degraded"] is False else 1)' "$TP_TMP/info.json" ||
-  tp_fail "meshinfo did not say valid and not degraded"
+    tp_fail "meshinfo $m did not say valid and not degraded"
+done

@@ -14,9 +14,10 @@
 #     process's baseline (tetra on a 12-triangle cube) per tetrahedron.
 #  3. Masks end to end: `tetrapacs-worker mesh MASK --profile P` (everything from the mask to the
 #     VTU) against `tetgen -pq1.414/18` on the marching-tetrahedra surface of the same cleaned mask
-#     (written by `mesh --edge-mm 0 --surface-out`, untimed), wall times and their ratio.
-#     BENCH_MASKS adds rows: "name:/path/mask.nii.gz:label:profile" (e.g. a ct-bone mask);
-#     BENCH_MASKS_ONLY=1 runs those rows alone (without TotalSegmentator's liver and spleen).
+#     (written by `mesh --edge-mm 0 --surface-out`, untimed), wall times and their ratio: the
+#     TotalSegmentator liver and spleen (ct-organ) and the shared CT's ct-bone mask (made here by
+#     volume and segment; its TetGen run takes minutes). BENCH_MASKS adds rows:
+#     "name:/path/mask.nii.gz:label:profile"; BENCH_MASKS_ONLY=1 runs those rows alone.
 # Environment: TP_BUILD (build dir), TP_SHARED, BENCH_QUICK=1 (skip the full-size surfaces and use
 # 200k points / a 60^3 grid), BENCH_TIMEOUT (seconds per run, default 900), BENCH_PART=kernel (the
 # Delaunay kernel table only) or masks (the masks end to end only).
@@ -173,6 +174,12 @@ printf '%-8s %-9s | %7s %8s %13s %-8s | %-4s %7s %8s %13s | %7s\n' mask profile 
   tg wall tets dihedral wall/tg
 # name:mask:label:profile
 DEFAULT_MASKS="liver:ct-abdomen/reference/totalsegmentator.nii.gz:5:ct-organ spleen:ct-abdomen/reference/totalsegmentator.nii.gz:1:ct-organ"
+# the ct-bone mask of the shared CT, made here (volume, segment): its remeshed surface has edges
+# folded at 33-35 degrees, which only the quality stage's subface split takes to 18 degrees
+if [ -d "$TP_SHARED/ct-abdomen/dicom" ] && "$W" volume "$TP_SHARED/ct-abdomen/dicom" -o "$T/ct.nii.gz" -q > /dev/null &&
+   "$W" segment "$T/ct.nii.gz" --profile ct-bone -o "$T/bone.nii.gz" -q > /dev/null; then
+  DEFAULT_MASKS="$DEFAULT_MASKS bone:$T/bone.nii.gz:0:ct-bone"
+fi
 [ -n "${BENCH_MASKS_ONLY:-}" ] && DEFAULT_MASKS=
 for spec in $DEFAULT_MASKS ${BENCH_MASKS:-}; do
   IFS=: read -r name mask label prof <<< "$spec"

@@ -1,15 +1,15 @@
 #!/usr/bin/env bash
 # needs: shared-data (../shared/data or $TP_SHARED; tests/run.sh skips this test without it)
-# `mesh --profile ct-bone` on the ct-bone mask of the shared 20-slice CT (volume, segment, mesh:
-# about 90 s). The remeshed bone surface has surface edges whose fold (the region's angle there) is
-# 33-35 degrees, below twice the 18-degree goal: two tets sharing such an edge cannot both reach 18
-# wherever their interior vertex goes, and the one tet on its two subfaces is bad too (16.2
-# degrees at one); the quality stage's subface split (tetq.c) gets them there. First a block of
-# the mask (voxels 237-326 x 318-407, every slice, the geometry kept: about 10 s) whose surface has
-# one such edge, folded at 34.8 degrees, then the whole mask. Each mesh must meet the quality bar
-# [18, 160] without --allow-degraded (exit 0, degraded false), and `meshinfo --surface` must pass
-# every check: the split keeps the boundary a subdivision of the meshed surface and the volume the
-# surface's.
+# `mesh --profile ct-bone` on a block of the ct-bone mask of the shared 20-slice CT (voxels 237-326
+# x 318-407, every slice, the geometry kept; volume, segment, mesh: about 15 s). The remeshed bone
+# surface has surface edges whose fold (the region's angle there) is 33-35 degrees, below twice
+# the 18-degree goal: two tets sharing such an edge cannot both reach 18 wherever their interior
+# vertex goes, and the one tet on its two subfaces is bad too; the quality stage's subface split
+# (tetq.c) gets them there. The block's surface has one such edge, folded at 34.8 degrees. Its
+# mesh must meet the quality bar [18, 160] without --allow-degraded (exit 0, degraded false), and
+# `meshinfo --surface` must pass every check: the split keeps the boundary a subdivision of the
+# meshed surface and the volume the surface's. The whole mask (a minute more) is bench-mesh's
+# `bone` row.
 . "$(dirname "$0")/../lib.sh"
 W=$TP_BIN/tetrapacs-worker
 tp_check "volume" "$W" volume "$TP_SHARED/ct-abdomen/dicom" -o "$TP_TMP/ct.nii.gz" -q
@@ -22,7 +22,7 @@ blk = d[237:327, 318:408, :].astype(np.uint8)
 aff = im.affine.copy(); aff[:3, 3] = im.affine[:3, :3] @ lo + im.affine[:3, 3]
 nib.save(nib.Nifti1Image(blk, aff), sys.argv[2])
 PY
-for m in blk bone; do
+for m in blk; do
   tp_log "mesh ct-bone, $m (no --allow-degraded: a degraded mesh exits 106)"
   "$W" mesh "$TP_TMP/$m.nii.gz" --profile ct-bone -o "$TP_TMP/$m.vtu" --surface-out "$TP_TMP/$m.off.gz" -q \
     > "$TP_TMP/$m.json" || tp_fail "mesh ct-bone $m exited $? ($(head -c 300 "$TP_TMP/$m.json"))"

@@ -31,7 +31,6 @@
 
 #include <stdlib.h>
 #include <string.h>
-#include <sys/mman.h>
 
 #include "pred.h"
 #include "tp_err.h"
@@ -56,9 +55,10 @@ int dt3__grow(void **p, int *cap, int need, size_t elem)
  * with realloc / aligned_alloc and free, as tetq.c does): the first one 64-byte aligned (no
  * 32-byte record straddles two cache lines), grown by realloc, which for blocks this size is
  * glibc's mremap (no copy, no second array at the peak, the page offset and so the alignment
- * kept); pages count only once touched. Blocks of 32 MiB and more are advised for transparent
- * huge pages, which cuts the page faults of first touch by 512 (the untouched tail of the last
- * huge page is at most 2 MiB, a few per cent there). */
+ * kept); pages count only once touched. No transparent-huge-page advice: on this project's
+ * virtual machines a huge page's first touch costs about 4 ms of system time (the host backs it
+ * then), so the 100-odd huge pages of a million points cost 0.3-0.5 s of system time against
+ * 0.1 s for the 4 KiB pages' faults, while the user time is the same either way. */
 static void *tet_alloc(void *old, size_t bytes)
 {
   void *p = NULL;
@@ -66,13 +66,6 @@ static void *tet_alloc(void *old, size_t bytes)
     p = realloc(old, bytes);
   else if (posix_memalign(&p, 64, bytes))
     p = NULL;
-#ifdef MADV_HUGEPAGE
-  if (p && bytes >= (32u << 20)) {
-    uintptr_t lo = ((uintptr_t)p + (2u << 20) - 1) & ~(uintptr_t)((2u << 20) - 1);
-    uintptr_t hi = ((uintptr_t)p + bytes) & ~(uintptr_t)((2u << 20) - 1);
-    if (hi > lo) madvise((void *)lo, hi - lo, MADV_HUGEPAGE);
-  }
-#endif
   return p;
 }
 

@@ -3,7 +3,8 @@
  * on a sphere), each checked in full: positive orientation of every finite tet, symmetric
  * adjacency over matching faces, hull faces with every point on their inner side, total volume
  * equal to the hull's (divergence theorem over the hull faces), and by brute force the empty
- * circumsphere property with the exact predicate (no vertex strictly inside any tet's sphere). */
+ * circumsphere property with the exact predicate (no vertex strictly inside any tet's sphere);
+ * and the build's static filter against the exact predicates on nearly cospherical points. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -223,6 +224,78 @@ static void test_insert_incremental(void **state)
   dt3_free(&d);
 }
 
+/* dt3_build's static filter (the box's extents in place of each call's own coordinate
+ * differences, dt3.c): a sign it certifies must be the exact one. Five points on a sphere with
+ * rounded coordinates leave insphere determinants at the rounding floor, some just above the
+ * static bound of the box and most below it; every nonzero answer is checked against the exact
+ * predicate, over boxes from 1e-3 to 1e6 wide and offsets up to 1e6 (large offsets make the
+ * differences inexact). Then whole triangulations of such nearly cospherical clusters inside a
+ * wide box, brute-force Delaunay by the exact predicate. */
+static void test_static_filter(void **state)
+{
+  (void)state;
+  const double scales[] = {1e-3, 1, 1e3, 1e6}, offsets[] = {0, 0.5, 1e3, 1e6};
+  long certified = 0, deferred = 0;
+  for (int si = 0; si < 4; si++)
+    for (int oi = 0; oi < 4; oi++) {
+      double D = scales[si], o = offsets[oi];
+      double sb = pred__insphere_bound(D, D, D), ob = pred__orient3d_bound(D, D, D);
+      for (int it = 0; it < 4000; it++) {
+        double pt[5][3], c[3], r = D * (0.01 + 0.49 * urand());
+        for (int k = 0; k < 3; k++)
+          c[k] = o + r + (D - 2 * r) * urand();
+        for (int j = 0; j < 5; j++) { /* on the sphere (c, r), rounded; the box holds them all */
+          double u[3], n2 = 0;
+          for (int k = 0; k < 3; k++) {
+            u[k] = urand() * 2 - 1;
+            n2 += u[k] * u[k];
+          }
+          for (int k = 0; k < 3; k++)
+            pt[j][k] = c[k] + r * u[k] / sqrt(n2);
+        }
+        double e = pred_orient3d(pt[0], pt[1], pt[2], pt[3]);
+        if (e == 0) continue;
+        if (e < 0) { /* positively oriented abcd, as dt3 calls it */
+          double t[3];
+          memcpy(t, pt[0], sizeof t);
+          memcpy(pt[0], pt[1], sizeof t);
+          memcpy(pt[1], t, sizeof t);
+        }
+        double f = pred__insphere_filt(pt[0], pt[1], pt[2], pt[3], pt[4], sb);
+        double x = pred_insphere(pt[0], pt[1], pt[2], pt[3], pt[4]);
+        if (f != 0) {
+          assert_true((f > 0) == (x > 0) && (f < 0) == (x < 0));
+          certified++;
+        } else
+          deferred++;
+        double g = pred__orient3d_filt(pt[0], pt[1], pt[2], pt[4], ob);
+        double y = pred_orient3d(pt[0], pt[1], pt[2], pt[4]);
+        if (g != 0) assert_true((g > 0) == (y > 0) && (g < 0) == (y < 0));
+      }
+    }
+  assert_true(certified > 0 && deferred > 0); /* both sides of the bound were exercised */
+  /* clusters of nearly cospherical points (radius 1e-4) in a box 1e3 wide: the static bound of
+   * the box is far above their determinants, so their tests fall through to the exact path */
+  int n = 240;
+  double *p = malloc(3 * sizeof *p * n);
+  for (int i = 0; i < n; i++) {
+    int cl = i % 3;
+    double u[3], n2 = 0;
+    for (int k = 0; k < 3; k++) {
+      u[k] = urand() * 2 - 1;
+      n2 += u[k] * u[k];
+    }
+    for (int k = 0; k < 3; k++)
+      p[3 * i + k] = i < 24 ? urand() * 1e3 : 300.0 * cl + 17.0 + 1e-4 * u[k] / sqrt(n2);
+  }
+  struct dt3 d;
+  build(&d, p, n, NULL);
+  assert_int_equal(d.nv, n);
+  check_dt(&d, 1);
+  dt3_free(&d);
+  free(p);
+}
+
 int main(void)
 {
   const struct CMUnitTest tests[] = {
@@ -230,6 +303,7 @@ int main(void)
       cmocka_unit_test(test_grid),
       cmocka_unit_test(test_sphere_and_coplanar),
       cmocka_unit_test(test_insert_incremental),
+      cmocka_unit_test(test_static_filter),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -40,7 +40,12 @@ int pred_insphere_sos(const double a[3], const double b[3], const double c[3], c
  * (1 + 2^-30) cover with room for the rounding of the bound itself. So this costs 12 (or 9)
  * absolute values and maxima instead of the permanent's 40-odd operations, and only the rare
  * undecided case forms the permanent. The determinants are evaluated exactly as Shewchuk's
- * stage A does (same products, same association), which his bound assumes. */
+ * stage A does (same products, same association), which his bound assumes.
+ * The _filt forms take a static bound sb first: pred__*_bound of the extents of a box that holds
+ * every point of the call (dt3_build's input box). The rounded differences are at most the
+ * rounded extents (rounding is monotone) and the bound's expression only grows with its
+ * arguments, so sb is at least the semi-static bound and a determinant above it is certain; the
+ * maxima are then formed only below it (sb = INFINITY: the semi-static filter alone). */
 #define PRED__O3D_A ((7.0 + 56.0 * 0x1p-53) * 0x1p-53)
 #define PRED__ISP_A ((16.0 + 224.0 * 0x1p-53) * 0x1p-53)
 static inline double pred__max3(double a, double b, double c)
@@ -48,18 +53,32 @@ static inline double pred__max3(double a, double b, double c)
   double m = a > b ? a : b;
   return m > c ? m : c;
 }
-static inline double pred__orient3d_semi(const double a[3], const double b[3], const double c[3],
-                                         const double d[3])
+static inline double pred__orient3d_bound(double mx, double my, double mz)
+{
+  return PRED__O3D_A * (6.0 * (1.0 + 0x1p-30)) * (mx * my * mz);
+}
+static inline double pred__insphere_bound(double mx, double my, double mz)
+{
+  return PRED__ISP_A * (24.0 * (1.0 + 0x1p-30)) * (mx * my * mz) * (mx * mx + my * my + mz * mz);
+}
+static inline __attribute__((always_inline)) double pred__orient3d_filt(const double a[3], const double b[3], const double c[3],
+                                         const double d[3], double sb)
 {
   double bx = b[0] - a[0], by = b[1] - a[1], bz = b[2] - a[2];
   double cx = c[0] - a[0], cy = c[1] - a[1], cz = c[2] - a[2];
   double dx = d[0] - a[0], dy = d[1] - a[1], dz = d[2] - a[2];
   double det = bx * (cy * dz - cz * dy) + by * (cz * dx - cx * dz) + bz * (cx * dy - cy * dx);
+  if (det > sb || -det > sb) return det;
   double mx = pred__max3(fabs(bx), fabs(cx), fabs(dx)),
          my = pred__max3(fabs(by), fabs(cy), fabs(dy)),
          mz = pred__max3(fabs(bz), fabs(cz), fabs(dz));
-  double semi = PRED__O3D_A * (6.0 * (1.0 + 0x1p-30)) * (mx * my * mz);
+  double semi = pred__orient3d_bound(mx, my, mz);
   return det > semi || -det > semi ? det : 0.0;
+}
+static inline double pred__orient3d_semi(const double a[3], const double b[3], const double c[3],
+                                         const double d[3])
+{
+  return pred__orient3d_filt(a, b, c, d, INFINITY);
 }
 typedef double pred__v2 __attribute__((vector_size(16)));
 typedef long long pred__v2i __attribute__((vector_size(16)));
@@ -80,8 +99,8 @@ static inline pred__v2 pred__vmax(pred__v2 x, pred__v2 y)
 /* two lanes of SSE2 (GCC vector extensions): points a,c in one vector and b,d in the other; each
  * lane computes exactly the scalar expressions of Shewchuk's stage A (same products, same sums in
  * the same order; negations are exact), so its bound holds unchanged */
-static inline double pred__insphere_semi(const double a[3], const double b[3], const double c[3],
-                                         const double d[3], const double e[3])
+static inline __attribute__((always_inline)) double pred__insphere_filt(const double a[3], const double b[3], const double c[3],
+                                         const double d[3], const double e[3], double sb)
 {
   const pred__v2 ex = {e[0], e[0]}, ey = {e[1], e[1]}, ez = {e[2], e[2]}, ng = {-1.0, 1.0};
   pred__v2 xac = (pred__v2){a[0], c[0]} - ex, xbd = (pred__v2){b[0], d[0]} - ex;
@@ -106,17 +125,22 @@ static inline double pred__insphere_semi(const double a[3], const double b[3], c
   /* det = (dlift abc - clift dab) + (blift cda - alift bcd) */
   pred__v2 u = PRED__SW(l_bd) * abc_cda - PRED__SW(l_ac) * PRED__SW(bcd_dab);
   double det = u[0] + u[1];
+  if (det > sb || -det > sb) return -det;
   pred__v2 vx = pred__vabs(xac), wx = pred__vabs(xbd), vy = pred__vabs(yac), wy = pred__vabs(ybd);
   pred__v2 vz = pred__vabs(zac), wz = pred__vabs(zbd);
   pred__v2 mx2 = pred__vmax(vx, wx), my2 = pred__vmax(vy, wy), mz2 = pred__vmax(vz, wz);
   double mx = mx2[0] > mx2[1] ? mx2[0] : mx2[1], my = my2[0] > my2[1] ? my2[0] : my2[1];
   double mz = mz2[0] > mz2[1] ? mz2[0] : mz2[1];
-  double semi =
-      PRED__ISP_A * (24.0 * (1.0 + 0x1p-30)) * (mx * my * mz) * (mx * mx + my * my + mz * mz);
+  double semi = pred__insphere_bound(mx, my, mz);
   /* Shewchuk's layout is positive inside for his orientation, the opposite of ours */
   return det > semi || -det > semi ? -det : 0.0;
 }
 #undef PRED__SW
+static inline double pred__insphere_semi(const double a[3], const double b[3], const double c[3],
+                                         const double d[3], const double e[3])
+{
+  return pred__insphere_filt(a, b, c, d, e, INFINITY);
+}
 
 /* the exact-path counters, for benchmarks (not thread-safe; informational) */
 struct pred_stats {

@@ -16,6 +16,10 @@
  * (rare: refinement in cdt.c, cospherical input) glue through a small edge hash instead. This is
  * the scheme of Marot, Pellerin and Remacle's HXT kernel ("One machine, one minute, three billion
  * tetrahedra", 2019, section 3); written here for this project's 32-byte record.
+ * The predicates' filters are inlined into the walk and the cavity search (an out-of-line call
+ * costs about as much as the filter); within dt3_build they take the static bound of the input's
+ * box (pred.h), which certifies nearly every sign with no per-call error bound, the rest falling
+ * through to the semi-static filter and the exact predicates.
  * Conflict of an infinite tet (a,b,c,INF): v beyond the plane abc, or on it and inside the sphere
  * of the finite tet across abc (whose intersection with the plane is the circle of abc), so the
  * hull case uses the same perturbed insphere as its finite neighbour and the two always agree.
@@ -28,6 +32,7 @@
 #include "dt3.h"
 
 #include <assert.h>
+#include <math.h>
 
 #include <stdlib.h>
 #include <string.h>
@@ -161,7 +166,9 @@ void dt3_pop_vertex(struct dt3 *d)
   if (d->nv > 0) d->nv--;
 }
 
-static inline int conflict(const struct dt3 *d, int t, int v)
+/* the conflict test whole: the cases the hot path below leaves (an infinite tet, a sign the
+ * filter cannot certify) */
+static __attribute__((noinline, cold)) int conflict_slow(const struct dt3 *d, int t, int v)
 {
   const int *q = TV(t);
   const double *p = X(v);
@@ -177,12 +184,25 @@ static inline int conflict(const struct dt3 *d, int t, int v)
   return pred_insphere_sos(X(u[0]), X(u[1]), X(u[2]), X(u[3]), p, u[0], u[1], u[2], u[3], v) > 0;
 }
 
-int dt3_conflict(const struct dt3 *d, int t, int v)
+/* The hot path, inlined into the cavity search: a finite tet whose sign the static bound sb
+ * certifies (sb: see dt3_build; +inf leaves every call to the semi-static filter). */
+static inline __attribute__((always_inline)) int conflict(const struct dt3 *d, int t, int v, double sb)
 {
-  return conflict(d, t, v);
+  const int *q = TV(t);
+  if (__builtin_expect(q[3] != DT3_INF, 1)) {
+    double s = pred__insphere_filt(X(q[0]), X(q[1]), X(q[2]), X(q[3]), X(v), sb);
+    if (__builtin_expect(s != 0.0, 1)) return s > 0;
+  }
+  return conflict_slow(d, t, v);
 }
 
-int dt3_locate(struct dt3 *d, const double p[3], int hint)
+int dt3_conflict(const struct dt3 *d, int t, int v)
+{
+  return conflict_slow(d, t, v);
+}
+
+/* dt3_locate with the static bound sb of orient3d's filter */
+static int locate(struct dt3 *d, const double p[3], int hint, double sb)
 {
   int t = hint;
   if (t < 0 || t >= d->nt || TV(t)[0] == DT3_DEAD) t = d->last;
@@ -199,7 +219,7 @@ int dt3_locate(struct dt3 *d, const double p[3], int hint)
       if (u == prev) continue;
       const double *w[4] = {X(q[0]), X(q[1]), X(q[2]), X(q[3])};
       w[i] = p;
-      double o = pred__orient3d_semi(w[0], w[1], w[2], w[3]);
+      double o = pred__orient3d_filt(w[0], w[1], w[2], w[3], sb);
       if (o == 0.0) o = pred_orient3d(w[0], w[1], w[2], w[3]);
       if (o < 0) {
         prev = t;
@@ -210,6 +230,11 @@ int dt3_locate(struct dt3 *d, const double p[3], int hint)
     }
     if (!moved || dt3_is_inf(d, t)) return t;
   }
+}
+
+int dt3_locate(struct dt3 *d, const double p[3], int hint)
+{
+  return locate(d, p, hint, INFINITY);
 }
 
 uint32_t dt3_new_stamp(struct dt3 *d)
@@ -226,7 +251,8 @@ uint32_t dt3_new_stamp(struct dt3 *d)
  * the tet with q_i replaced by v, the infinite vertex (slot 3) kept last */
 static const int face_ord[4][3] = {{1, 2, 3}, {2, 0, 3}, {0, 1, 3}, {1, 0, 2}};
 
-int dt3_cavity(struct dt3 *d, int v, int start)
+/* dt3_cavity with the static bound sb of insphere's filter */
+static int cavity(struct dt3 *d, int v, int start, double sb)
 {
   const double *p = X(v);
   if (!dt3_is_inf(d, start)) { /* coincident with a vertex of the containing tet? */
@@ -267,7 +293,7 @@ int dt3_cavity(struct dt3 *d, int v, int start)
       uint32_t m = mark[u];
       if (m == in) continue;
       if (m != out) {
-        if (conflict(d, u, v)) {
+        if (conflict(d, u, v, sb)) {
           if (ncav == d->cavcap) {
             if (dt3__grow((void **)&d->cav, &d->cavcap, ncav + 1, sizeof(int))) return TP_ENOMEM;
             cav = d->cav;
@@ -308,6 +334,11 @@ int dt3_cavity(struct dt3 *d, int v, int start)
   d->ncav = ncav;
   d->nbnd = nbnd;
   return 0;
+}
+
+int dt3_cavity(struct dt3 *d, int v, int start)
+{
+  return cavity(d, v, start, INFINITY);
 }
 
 static int hash_prepare(struct dt3 *d, int n)
@@ -662,6 +693,12 @@ int dt3_build(struct dt3 *d, const double *xyz, int n, int *id_out, char *err, s
   for (int k = 0; k < 3; k++)
     if (hi[k] - lo[k] > ext) ext = hi[k] - lo[k];
   double cell = ext > 0 ? ext / 511.999 : 1;
+  /* Static filter bounds: every coordinate difference the build's predicates form is one of two
+   * input points, at most the box's extent on that axis (and so is its rounded value: rounding is
+   * monotone), and the semi-static bounds grow with their arguments, so these bounds are at least
+   * the semi-static ones of every call; a determinant above them is certain without the maxima. */
+  const double dx = hi[0] - lo[0], dy = hi[1] - lo[1], dz = hi[2] - lo[2];
+  const double osb = pred__orient3d_bound(dx, dy, dz), isb = pred__insphere_bound(dx, dy, dz);
   /* BRIO: point i goes to round r (counted from the last, largest round) with probability
    * 2^-(r+1), rounds past rmax merged into the first; one sort by (first-to-last round index,
    * 27-bit Hilbert key) */
@@ -727,8 +764,8 @@ int dt3_build(struct dt3 *d, const double *xyz, int n, int *id_out, char *err, s
     if (v < i) memcpy(X(v), X(i), 3 * sizeof(double));
     d->v2t[v] = -1;
     d->nv = v + 1;
-    int t = dt3_locate(d, X(v), -1);
-    int r = dt3_cavity(d, v, t);
+    int t = locate(d, X(v), -1, osb);
+    int r = cavity(d, v, t, isb);
     if (r == 0)
       r = dt3_commit(d, v);
     else if (r > 0) { /* a duplicate of vertex r - 1 */

@@ -428,21 +428,32 @@ int dt3_commit(struct dt3 *d, int v)
       vl[bf[j].v[0]] = vl[bf[j].v[1]] = 0;
       if (bf[j].v[2] >= 0) vl[bf[j].v[2]] = 0;
     }
+    /* a vertex's first face numbers it; selects, not branches (whether a vertex is new is a coin
+     * toss to the branch predictor) */
     int nl = 1;
     for (int j = 0; j < nb && fast; j++) {
       int w0 = bf[j].v[0], w1 = bf[j].v[1], w2 = bf[j].v[2];
-      if (!vl[w0]) vl[w0] = (uint8_t)nl++;
-      if (!vl[w1]) vl[w1] = (uint8_t)nl++;
+      int l0 = vl[w0], z0 = l0 == 0;
+      l0 = z0 ? nl : l0;
+      vl[w0] = (uint8_t)l0;
+      nl += z0;
+      int l1 = vl[w1], z1 = l1 == 0;
+      l1 = z1 ? nl : l1;
+      vl[w1] = (uint8_t)l1;
+      nl += z1;
       int l2 = 0;
       if (w2 >= 0) {
-        if (!vl[w2]) vl[w2] = (uint8_t)nl++;
         l2 = vl[w2];
+        int z2 = l2 == 0;
+        l2 = z2 ? nl : l2;
+        vl[w2] = (uint8_t)l2;
+        nl += z2;
       }
       if (nl > 32) { /* more than 31 boundary vertices (the 8-bit numbers may have wrapped) */
         fast = 0;
         break;
       }
-      loc[j] = (uint16_t)(vl[w0] | vl[w1] << 5 | l2 << 10);
+      loc[j] = (uint16_t)(l0 | l1 << 5 | l2 << 10);
     }
   }
   if (!fast && hash_prepare(d, nb)) return TP_ENOMEM;

@@ -61,9 +61,9 @@ int dt3__grow(void **p, int *cap, int need, size_t elem)
  * 32-byte record straddles two cache lines), grown by realloc, which for blocks this size is
  * glibc's mremap (no copy, no second array at the peak, the page offset and so the alignment
  * kept); pages count only once touched. No transparent-huge-page advice: on this project's
- * virtual machines a huge page's first touch costs about 4 ms of system time (the host backs it
- * then), so the 100-odd huge pages of a million points cost 0.3-0.5 s of system time against
- * 0.1 s for the 4 KiB pages' faults, while the user time is the same either way. */
+ * virtual machines a huge page's first touch costs about 4 ms of system time, so the 100-odd huge
+ * pages of a million points cost 0.3-0.5 s of system time against 0.1 s for the 4 KiB pages'
+ * faults, while the user time is the same either way. */
 static void *tet_alloc(void *old, size_t bytes)
 {
   void *p = NULL;

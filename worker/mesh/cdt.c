@@ -612,9 +612,8 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
     rc = TP_ENOMEM;
     goto fail;
   }
-  /* room for the surface points and their tets (about 6.5 per point; the arrays grow by mremap
-   * past it): twice that made the heart's tet array 32 MiB, where dt3 advises huge pages, and
-   * the partly used last 2 MiB page counted in the command's peak (4-9 bytes per tet) */
+  /* room for the surface points and their tets (about 6.5 per point); the arrays grow by mremap
+   * past it, and their pages count in the command's peak only once touched */
   if ((rc = dt3_init(&c.d, s->nv))) goto fail;
   if ((rc = dt3_build(&c.d, s->xyz, s->nv, ids, err, errlen))) {
     if (rc == TP_EMESH) rc = TP_ESURFACE;

@@ -41,7 +41,7 @@ static void region_growing(void **st)
   p.min_tol = 40; /* half the contrast: the box-mean iso-surface at the midpoint is the sphere */
   struct mask out;
   int seed[3] = {20, 20, 20};
-  assert_int_equal(rgrow_segment(&v, NULL, seed, &p, &out, NULL, NULL, NULL, 0), 0);
+  assert_int_equal(rgrow_segment(&v, NULL, seed, &p, &out, NULL, NULL, NULL, NULL, 0), 0);
   size_t got = 0, ab = 0;
   for (size_t i = 0; i < n; i++) {
     int x = (int)(i % 40), y = (int)(i / 40 % 40), z = (int)(i / 1600);
@@ -55,7 +55,7 @@ static void region_growing(void **st)
   assert_int_equal(out.data[4 + 40 * (4 + 40 * 4)], 0);
   mask_free(&out);
   int bad[3] = {40, 0, 0};
-  assert_int_equal(rgrow_segment(&v, NULL, bad, &p, &out, NULL, NULL, NULL, 0), TP_ESEED);
+  assert_int_equal(rgrow_segment(&v, NULL, bad, &p, &out, NULL, NULL, NULL, NULL, 0), TP_ESEED);
   vol_free(&v);
 }
 
@@ -84,7 +84,11 @@ static void drifting_density(void **st)
   for (int adapt = 0; adapt <= 1; adapt++) {
     p.adapt_radius_mm = adapt ? 10 : 0;
     struct mask out;
-    assert_int_equal(rgrow_segment(&v, NULL, seed, &p, &out, NULL, NULL, NULL, 0), 0);
+    double growth = -1;
+    assert_int_equal(rgrow_segment(&v, NULL, seed, &p, &out, NULL, NULL, &growth, NULL, 0), 0);
+    /* the trend stopped at the edge to the fat: its last pass added (next to) nothing */
+    print_message("adapt %d: the last pass added %.4f of the region\n", adapt, growth);
+    if (adapt) assert_true(growth >= 0 && growth < 0.01);
     /* judged on the interior, 2 mm and more inside (the box means of the partial-volume rim
      * lie below the band: min_tol 10 against a 170 HU edge) */
     size_t got = 0, ab = 0, lowpart = 0, nlow = 0, core = 0, ncore = 0;

@@ -314,14 +314,14 @@ fail:
 }
 
 /* stages 1-2: region growing with rgp from seed inside domain (NULL = all), then open_region;
- * *reg (allocated here) gets the opened region, mean/sd the grown region's statistics
+ * *reg (allocated here) gets the opened region, mean/sd/growth the grown region's statistics
  * (rgrow_segment's) */
 static int grow_open(const struct volume *img, const struct mask *domain, const int seed[3],
                      const struct rgrow_params *rgp, const struct organ_params *p, const double sp[3],
                      struct mask *reg, uint8_t *grown, struct organ_stats *st, double *mean, double *sd,
-                     char *err, size_t errlen)
+                     double *growth, char *err, size_t errlen)
 {
-  int rc = rgrow_segment(img, domain, seed, rgp, reg, mean, sd, err, errlen);
+  int rc = rgrow_segment(img, domain, seed, rgp, reg, mean, sd, growth, err, errlen);
   return rc ? rc : open_region(reg, seed, p, sp, grown, st);
 }
 
@@ -511,12 +511,26 @@ static int trend_cut(struct mask *res, const struct mask *dom, const int seed[3]
   return open_region(res, seed, p, sp, NULL, st2);
 }
 
-/* the trend's region is kept when its mean mu2 is within the first region's band (mu1 +-
- * max(k sd1, tol)) and not below min_mean, and, after a leak (grown1 > 0), its own growth tv is
- * no larger than the first growth */
-static int trend_kept(double mu1, double sd1, double mu2, long long tv, long long grown1, const struct organ_params *p)
+/* the trend's growth had stopped: its last pass added no more than a leak's share of the
+ * region (rgrow_segment's growth). The band about the trend comes from the residuals of the
+ * region the last pass grew; a trend that walks out of the organ takes in rim voxels whose
+ * residuals widen the band pass by pass, and at the pass cap it is still growing fast (a spleen
+ * seed at 3.5 mm after its leak cut: the band 14 -> 25 HU over nine passes while the region stays
+ * the spleen's 4.7-5.7 k voxels, then 6.0 k -> 14.0 k -> 19.5 k voxels at the cap, 14 k of them
+ * outside the spleen at about 22 HU); an organ's trend has stopped or changes by a few voxels */
+static int trend_stopped(double growth, const struct organ_params *p)
 {
-  return mu2 >= p->min_mean && fabs(mu2 - mu1) <= fmax(p->rg.k * sd1, p->rg.min_tol) && (!grown1 || tv <= grown1);
+  return growth <= p->leak_drop;
+}
+
+/* the trend's region is kept when its growth had stopped, its mean mu2 is within the first
+ * region's band (mu1 +- max(k sd1, tol)) and not below min_mean, and, after a leak (grown1 > 0),
+ * its own growth tv is no larger than the first growth */
+static int trend_kept(double mu1, double sd1, double mu2, double growth, long long tv, long long grown1,
+                      const struct organ_params *p)
+{
+  return trend_stopped(growth, p) && mu2 >= p->min_mean && fabs(mu2 - mu1) <= fmax(p->rg.k * sd1, p->rg.min_tol) &&
+         (!grown1 || tv <= grown1);
 }
 
 /* ---- the pipeline ---- */
@@ -553,9 +567,9 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
    * min_mean (a drift into the surrounding fat, which has no neck to cut) */
   struct rgrow_params rg1 = p->rg;
   rg1.adapt_radius_mm = 0;
-  double mu1, sd1, mu2;
+  double mu1, sd1, mu2, g2 = 0;
   if (!(grown = malloc(N))) { rc = TP_ENOMEM; goto fail; }
-  if ((rc = grow_open(img, NULL, seed, &rg1, p, sp, &reg, grown, st, &mu1, &sd1, err, errlen))) goto fail;
+  if ((rc = grow_open(img, NULL, seed, &rg1, p, sp, &reg, grown, st, &mu1, &sd1, NULL, err, errlen))) goto fail;
   /* a region that leaked is grown adaptively outside what the cut took off (the neighbour the
    * one mean reached through a neck): the trend may then follow the organ's own drift but not
    * that neck again (let through it, it runs down the leak: 86 % of the body from a spleen
@@ -569,7 +583,7 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
     if (leaked) {
       if ((rc = mask_alloc(&dom, img->dim))) goto fail;
       for (size_t v = 0; v < N; v++) dom.data[v] = !grown[v] || reg.data[v];
-      if ((rc = rgrow_segment(img, &dom, seed, &p->rg, &res, &mu2, NULL, err, errlen))) goto fail;
+      if ((rc = rgrow_segment(img, &dom, seed, &p->rg, &res, &mu2, NULL, &g2, err, errlen))) goto fail;
       for (size_t v = 0; v < N; v++) trend_voxels += res.data[v];
       /* what the cut took off may hold thick parts of the organ itself: a perfusion territory at
        * the one mean's band edge, taken riddled with holes, erodes like a thin part and falls
@@ -585,24 +599,25 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
         if (k < 0) { rc = (int)k; goto fail; }
         if (k > 0) {
           struct organ_stats st3 = *st;
-          double mu3;
+          double mu3, g3;
           long long tv3 = 0;
           /* kept when it grew by no more than the parts readmitted: the organ's own part is filled
            * and stops the trend at the organ's edge, a way out of the organ grows beyond it (a
            * spleen seed at 2 mm: 102 k voxels readmitted, 644 k more grown, into the fat); its
            * own cut only then. (Not a cap on the growth: a pass of the trend may overshoot what
            * its last pass keeps) */
-          if ((rc = rgrow_segment(img, &dom2, seed, &p->rg, &res2, &mu3, NULL, err, errlen))) goto fail;
+          if ((rc = rgrow_segment(img, &dom2, seed, &p->rg, &res2, &mu3, NULL, &g3, err, errlen))) goto fail;
           for (size_t v = 0; v < N; v++) tv3 += res2.data[v];
-          int ok3 = tv3 - trend_voxels <= k;
+          int ok3 = tv3 - trend_voxels <= k && trend_stopped(g3, p);
           if (ok3 && (rc = trend_cut(&res2, &dom2, seed, p, sp, st->open_mm, &st3))) goto fail;
-          if (ok3 && trend_kept(mu1, sd1, mu3, tv3, st->grown_voxels, p)) {
+          if (ok3 && trend_kept(mu1, sd1, mu3, g3, tv3, st->grown_voxels, p)) {
             mask_free(&res);
             res = res2;
             memset(&res2, 0, sizeof res2);
             st3.readmitted = k;
             st2 = st3;
             mu2 = mu3;
+            g2 = g3;
             trend_voxels = tv3;
             readmitted = 1;
           }
@@ -612,7 +627,7 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
       }
       if (!readmitted) rc = trend_cut(&res, &dom, seed, p, sp, st->open_mm, &st2);
     } else {
-      rc = grow_open(img, NULL, seed, &p->rg, p, sp, &res, NULL, &st2, &mu2, NULL, err, errlen);
+      rc = grow_open(img, NULL, seed, &p->rg, p, sp, &res, NULL, &st2, &mu2, NULL, &g2, err, errlen);
     }
     mask_free(&dom);
     if (rc) goto fail;
@@ -623,8 +638,8 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
      * so it need not be leak-free itself: on a coarse grid the smallest opening (two voxel
      * layers, 10 mm on a 5 mm grid) takes more than a leak's share of any organ's thin parts and
      * rim */
-    if (leaked ? trend_kept(mu1, sd1, mu2, trend_voxels, st->grown_voxels, p)
-               : no_leak(&res, &st2, p) && trend_kept(mu1, sd1, mu2, 0, 0, p)) {
+    if (leaked ? trend_kept(mu1, sd1, mu2, g2, trend_voxels, st->grown_voxels, p)
+               : no_leak(&res, &st2, p) && trend_kept(mu1, sd1, mu2, g2, 0, 0, p)) {
       mask_free(&reg);
       reg = res;
       memset(&res, 0, sizeof res);

@@ -36,6 +36,11 @@
  *     the trend grown again (readmitted); that region is kept when it grew by no more than the
  *     voxels readmitted (the organ's own part is filled, a way out of the organ grows beyond it)
  *     and passes the same tests, else the one grown outside all of the cut-off part is judged.
+ *     Every trend's region is kept only when its growth had stopped: its last pass (of at most
+ *     rg.max_passes) added no more than leak_drop of the region. The band about the trend comes
+ *     from the residuals of the last pass's region; a trend walking out of the organ takes in rim
+ *     voxels whose residuals (the contrast with the neighbour, averaged over a box up to 12 mm wide
+ *     on a 2.5-4 mm grid) widen the band pass by pass, and it is still growing fast at the cap.
  *  2. Leak cut by a scale scan of openings (the "explosion control" of region growing used for
  *     airway trees, turned around). An organ and a neighbour of the same density (spleen and
  *     stomach wall, liver and a vessel) are joined through necks much thinner than either; the

@@ -183,7 +183,7 @@ int rgrow_seed_stats(const float *lm, const int n[3], const double sp[3], const 
 
 int rgrow_segment(const struct volume *img, const struct mask *domain, const int seed[3],
                   const struct rgrow_params *p, struct mask *out, double *mean, double *sd,
-                  char *err, size_t errlen)
+                  double *growth, char *err, size_t errlen)
 {
   memset(out, 0, sizeof *out);
   int n0 = img->dim[0], n1 = img->dim[1], n2 = img->dim[2];
@@ -229,6 +229,7 @@ int rgrow_segment(const struct volume *img, const struct mask *domain, const int
   int passes = p->passes > 0 ? p->passes : 1;
   if (adapt && p->max_passes > passes) passes = p->max_passes;
   size_t last = 0;
+  double added = 0;
   for (int pass = 0; pass < passes; pass++) {
     double tol = fmax(p->k * sig, p->min_tol);
     /* adaptive (pass >= 1): a voxel of the last pass's region is judged against the region's
@@ -286,12 +287,14 @@ int rgrow_segment(const struct volume *img, const struct mask *domain, const int
     }
     mu = s1 / cnt;
     sig = sqrt(fmax(s2 / cnt - mu * mu, 0));
+    added = last && tail > last ? (double)(tail - last) / (double)last : 0;
     /* the passes beyond p->passes run while the region still changes */
     if (pass + 1 >= (p->passes > 0 ? p->passes : 1) && tail == last) break;
     last = tail;
   }
   if (mean) *mean = mu;
   if (sd) *sd = sig;
+  if (growth) *growth = added;
   rc = 0;
 fail:
   if (rc) mask_free(out);

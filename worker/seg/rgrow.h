@@ -44,10 +44,13 @@ void rgrow_params_default(struct rgrow_params *p);
 
 /* Grows from voxel seed (i, j, k) of img inside domain (borrowed; NULL = all). *out gets img's
  * dims and geometry, label 1 for the region (caller frees: mask_free). mean/sd (may be NULL) get
- * the final statistics. Returns 0, TP_ESEED (seed outside the grid or domain), TP_ENOMEM. */
+ * the final statistics, growth (may be NULL) what the last pass added to the region as a share
+ * of the region before it (0 when the region stopped growing: an adaptive growth whose last pass
+ * still added much had not stopped at its pass cap). Returns 0, TP_ESEED (seed outside the grid
+ * or domain), TP_ENOMEM. */
 int rgrow_segment(const struct volume *img, const struct mask *domain, const int seed[3],
                   const struct rgrow_params *p, struct mask *out, double *mean, double *sd,
-                  char *err, size_t errlen);
+                  double *growth, char *err, size_t errlen);
 
 /* lm (img's voxel count, caller's) gets the local means rgrow_segment judges voxels by: the box
  * of half-width p->mean_radius_mm, rounded to whole voxels per axis (none where the voxel is

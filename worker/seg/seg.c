@@ -990,7 +990,7 @@ static int profile_generic(const struct volume *img, const struct seg_opts *o, s
     if ((rc = seed_voxel(img, o->seed_lps, sv, err, errlen))) return rc;
     struct rgrow_params rp;
     rgrow_params_default(&rp);
-    rc = rgrow_segment(img, NULL, sv, &rp, &res, NULL, NULL, err, errlen);
+    rc = rgrow_segment(img, NULL, sv, &rp, &res, NULL, NULL, NULL, err, errlen);
     if (!rc) memcpy(out->data, res.data, N);
     mask_free(&res);
     return rc;

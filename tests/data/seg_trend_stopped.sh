@@ -6,7 +6,8 @@
 # volume --spacing 3.5: its one-mean growth leaks through the hilum into the liver and the stomach,
 # the cut keeps the spleen, and the trend grown outside the cut-off part widens its band pass by
 # pass with the rim it takes in, walking into the tissue beside the spleen; still growing fast at
-# its pass cap, it was kept (Dice 0.821) and now the cut region is (the report: not adapted).
+# its pass cap, it would pass the other tests (Dice 0.821); refused, the cut region is kept (the
+# report: not adapted).
 # A liver seed of rng 41 at the same grid whose growth leaked too keeps its trend, which stopped.
 . "$(dirname "$0")/../lib.sh"
 W=$TP_BIN/tetrapacs-worker

@@ -248,17 +248,17 @@ static void split_edge(struct sb *b, int a, int c, const double *p)
 }
 
 /* A corner tip: a box on a 2 mm grid whose corner at the origin has valence 3, its edge along x
- * split at 0.1 mm: the corner's three faces force the tetrahedron on them, flat at its far edge,
- * and the quality stage, which moves no surface vertex, ends below 18 degrees there; removing the
- * tip moves the surface by 0.1 mm (the corner's distance to the plane of its three neighbours),
- * within the bound of 0.45 */
+ * split at 0.05 mm: the corner's three faces force the tetrahedron on them, flat at its far edge,
+ * and the quality stage, which moves no surface vertex (its subface split reaches 18 degrees on a
+ * split at 0.1 mm, not at 0.05), ends below 18 degrees there; removing the tip moves the surface
+ * by 0.05 mm (the corner's distance to the plane of its three neighbours), within the bound of 0.45 */
 static void test_corner_tip(void **state)
 {
   (void)state;
   double xs[] = {0, 2, 4, 6, 8};
   struct sb b = {0};
   box(&b, xs, 5, xs, 5, xs, 5);
-  double p[3] = {0.1, 0, 0};
+  double p[3] = {0.05, 0, 0};
   split_edge(&b, 0, 1, p); /* vertex 0 the origin, 1 at (2, 0, 0) */
   struct surface s = {b.x, b.nv, b.t, b.nt};
   struct surf_report sr;

@@ -354,6 +354,7 @@ int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetme
   struct surface mc = {0}, rs = {0};
   struct surface *s = &mc;
   struct mask cm = {0};
+  struct tetmesh best = {0};
   const struct mask *src = m;
   int rc, label = o->label;
   memset(r, 0, sizeof *r);
@@ -374,24 +375,6 @@ int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetme
   double t1 = clock_now();
   r->t_surface = t1 - t0;
   tell(&o->progress, "surface", 1);
-  if (r->edge_mm > 0) {
-    tell(&o->progress, "remesh", 0);
-    struct remesh_opts ro;
-    remesh_opts_default(&ro);
-    ro.edge = r->edge_mm;
-    ro.max_dist = 0.45 * vox;
-    struct within wr = {&o->progress, "remesh"};
-    if (o->progress.fn) {
-      ro.progress = tell_within;
-      ro.progress_ctx = &wr;
-    }
-    if ((rc = remesh_surface(&mc, &ro, &rs, &r->remesh, err, errlen))) goto fail;
-    if ((rc = surf_check(&rs, &r->surface, err, errlen))) goto fail;
-    s = &rs;
-    r->t_remesh = clock_now() - t1;
-    tell(&o->progress, "remesh", 1);
-  }
-  if (o->surface_out && (rc = surfio_write(o->surface_out, s, err, errlen))) goto fail;
   struct pipe_tetra_opts to;
   pipe_tetra_opts_default(&to);
   to.cdt = o->cdt;
@@ -400,18 +383,97 @@ int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetme
   to.quality_bar = 1;
   to.region = o->clean.enabled ? 0 : o->label ? o->label : 1;
   to.regions = o->clean.enabled ? &cm : NULL;
-  to.out_path = o->out_path;
   to.progress = o->progress;
-  struct tetmesh tm = {0};
-  rc = pipe_tetra(s, &to, &tm, &r->tetra, err, errlen);
-  if (!rc) {
+  static const double retry[] = PIPE_EDGE_RETRY;
+  int tries = o->edge_mm < 0 ? 1 + (int)(sizeof retry / sizeof retry[0]) : 1;
+  double best_q = -HUGE_VAL, best_edge = r->edge_mm;
+  struct surf_report best_sr = r->surface;
+  struct remesh_stats best_rs = {0};
+  struct pipe_tetra_report best_tr = {0};
+  double best_t_remesh = 0;
+  for (int k = 0; k < tries; k++) {
+    double edge = k == 0 ? r->edge_mm : retry[k - 1] * vox;
+    double t2 = clock_now();
+    struct surface ks = {0};
+    struct remesh_stats krs = {0};
+    struct surf_report ksr = r->surface;
+    const struct surface *ms = &mc;
+    if (edge > 0) {
+      tell(&o->progress, "remesh", 0);
+      struct remesh_opts ro;
+      remesh_opts_default(&ro);
+      ro.edge = edge;
+      ro.max_dist = 0.45 * vox;
+      struct within wr = {&o->progress, "remesh"};
+      if (o->progress.fn) {
+        ro.progress = tell_within;
+        ro.progress_ctx = &wr;
+      }
+      if ((rc = remesh_surface(&mc, &ro, &ks, &krs, err, errlen)) ||
+          (rc = surf_check(&ks, &ksr, err, errlen))) {
+        surface_free(&ks);
+        goto fail;
+      }
+      ms = &ks;
+      tell(&o->progress, "remesh", 1);
+    }
+    double t_remesh = clock_now() - t2;
+    struct tetmesh tm = {0};
+    struct pipe_tetra_report tr;
+    /* pipe_tetra may reorient its surface (not here: orient 0); ms stays as meshed */
+    rc = pipe_tetra((struct surface *)ms, &to, &tm, &tr, err, errlen);
+    if (rc) {
+      if (ms == &ks) surface_free(&ks);
+      if (k > 0 && best_q > -HUGE_VAL) { /* a retry's failure: the mesh kept so far stands */
+        rc = 0;
+        break;
+      }
+      goto fail;
+    }
+    double q = fmin(tr.check.min_dihedral, 0.75 * (180 - tr.check.max_dihedral));
+    if (k == 0 || q > best_q) {
+      tetmesh_free(&best);
+      surface_free(&rs);
+      best = tm;
+      if (ms == &ks) rs = ks;
+      s = ms == &ks ? &rs : &mc;
+      best_q = q;
+      best_edge = edge;
+      best_sr = ksr;
+      best_rs = krs;
+      best_tr = tr;
+      best_t_remesh = t_remesh;
+    } else {
+      tetmesh_free(&tm);
+      if (ms == &ks) surface_free(&ks);
+    }
+    r->edge_tries = k + 1;
+    if (!tr.degraded) break;
+  }
+  r->edge_mm = best_edge;
+  r->surface = best_sr;
+  r->remesh = best_rs;
+  r->tetra = best_tr;
+  r->t_remesh = best_t_remesh;
+  if (o->surface_out && (rc = surfio_write(o->surface_out, s, err, errlen))) goto fail;
+  if (o->out_path) {
+    double t3 = clock_now();
+    tell(&o->progress, "write", 0);
+    if ((rc = pipe_write_vtu(o->out_path, &best, err, errlen))) goto fail;
+    r->tetra.t_write = clock_now() - t3;
+    tell(&o->progress, "write", 1);
+  }
+  {
     uint8_t seen[256] = {0};
-    for (int t = 0; t < tm.nt; t++) seen[tm.region[t] & 255] = 1;
+    for (int t = 0; t < best.nt; t++) seen[best.region[t] & 255] = 1;
     for (int l = 0; l < 256; l++) r->regions += seen[l];
-    if (out) *out = tm;
-    else tetmesh_free(&tm);
+  }
+  if (out) {
+    *out = best;
+    memset(&best, 0, sizeof best);
   }
 fail:
+  tetmesh_free(&best);
   mask_free(&cm);
   surface_free(&rs);
   surface_free(&mc);
@@ -595,6 +657,7 @@ int pipe_mesh_json(cJSON *o, const struct pipe_mesh_report *r)
     cJSON_AddNumberToObject(cl, "seconds", c->seconds);
   }
   cJSON_AddNumberToObject(o, "edge_mm", r->edge_mm);
+  cJSON_AddNumberToObject(o, "edge_tries", r->edge_tries);
   cJSON *m = cJSON_AddObjectToObject(o, "remesh");
   cJSON_AddNumberToObject(m, "splits", (double)r->remesh.splits);
   cJSON_AddNumberToObject(m, "collapses", (double)r->remesh.collapses);

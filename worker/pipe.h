@@ -152,8 +152,10 @@ int pipe_quality_bar(double min_dih, double max_dih, char *reason, size_t len, i
 
 struct pipe_mesh_opts {
   int label;                   /* the voxels equal to label; 0: every non-zero voxel */
-  double edge_mm;              /* remeshing target; < 0: 2 x the smallest voxel spacing; 0: the
-                                  marching-tetrahedra surface as it is */
+  double edge_mm;              /* remeshing target; < 0: 2 x the smallest voxel spacing, and when
+                                  that mesh leaves the quality bar, the shorter edges of
+                                  PIPE_EDGE_RETRY in turn; 0: the marching-tetrahedra surface as it
+                                  is */
   struct clean_opts clean;     /* the mask's cleaning (clean.h), default the generic profile's;
                                   enabled: the regions are the kept components, 1 the largest */
   struct cdt_opts cdt;         /* cdt_opts_default */
@@ -167,6 +169,7 @@ struct pipe_mesh_report {
   int label;
   double voxel_mm[3];
   double edge_mm;              /* used (0: not remeshed) */
+  int edge_tries;              /* surfaces meshed (1 + the retries with shorter edges) */
   struct clean_report clean;   /* the cleaning (clean.ran 0 when it was off) */
   int regions;                 /* distinct region ids in the mesh */
   int mc_triangles;            /* marching tetrahedra's surface */
@@ -176,10 +179,20 @@ struct pipe_mesh_report {
   double t_surface, t_remesh;
 };
 
+/* The default edge's retries, in multiples of the smallest voxel spacing, tried in turn while the
+ * mesh leaves the bar (the remesher and the quality stage are sensitive to where the surface's
+ * vertices fall: at coarse spacings, 2.5-4.5 mm, a surface of 2 voxels' edges spans plates of
+ * bone one or two voxels thick, and one of the shorter edges meshes within the bar where 2 does
+ * not). The mesh kept is the first within the bar, else the one whose worst angle,
+ * min(min, 0.75 (180 - max)), is the best. */
+#define PIPE_EDGE_RETRY {1.25, 1.5, 1.2}
+
 void pipe_mesh_opts_default(struct pipe_mesh_opts *o); /* cleaning: clean_opts_profile(SEG_GENERIC) */
 /* Cleans the voxels of m (borrowed) unless o->clean.enabled is 0, and meshes them through
  * pipe_tetra (orient 0, check 1, the quality bar; regions the cleaned components, or without
- * cleaning label or 1).
+ * cleaning label or 1). With the default edge (edge_mm < 0), a mesh outside the bar is made
+ * again from the surfaces remeshed to PIPE_EDGE_RETRY's edges (the report, the VTU and
+ * surface_out are of the mesh kept).
  * Returns 0 or a TP_E* code (mc's, surf's, remesh's, pipe_tetra's). */
 int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetmesh *out,
               struct pipe_mesh_report *r, char *err, size_t errlen);

@@ -340,6 +340,24 @@ fail:
 
 /* ---- mesh ---- */
 
+/* The first attempt's progress, its check's end held back while that mesh leaves the bar and a
+ * retry remains: the end (its figures, its degraded warning) is told once with the mesh kept. */
+struct defer_check {
+  const struct pipe_progress *up;
+  const struct pipe_mesh_report *r;
+  int defer, deferred;
+};
+
+static void defer_tell(void *ctx, const char *stage, double f)
+{
+  struct defer_check *d = ctx;
+  if (d->defer && f >= 1 && !strcmp(stage, "check") && d->r->tetra.degraded) {
+    d->deferred = 1;
+    return;
+  }
+  tell(d->up, stage, f);
+}
+
 void pipe_mesh_opts_default(struct pipe_mesh_opts *o)
 {
   memset(o, 0, sizeof *o);
@@ -383,54 +401,59 @@ int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetme
   to.quality_bar = 1;
   to.region = o->clean.enabled ? 0 : o->label ? o->label : 1;
   to.regions = o->clean.enabled ? &cm : NULL;
-  to.progress = o->progress;
   static const double retry[] = PIPE_EDGE_RETRY;
   int tries = o->edge_mm < 0 ? 1 + (int)(sizeof retry / sizeof retry[0]) : 1;
-  double best_q = -HUGE_VAL, best_edge = r->edge_mm;
-  struct surf_report best_sr = r->surface;
+  struct defer_check dc = {&o->progress, r, tries > 1, 0};
+  struct pipe_progress none = {0};
+  double best_q = -HUGE_VAL, best_edge = r->edge_mm, best_t_remesh = 0;
+  struct surf_report mc_sr = r->surface, best_sr = r->surface;
   struct remesh_stats best_rs = {0};
   struct pipe_tetra_report best_tr = {0};
-  double best_t_remesh = 0;
   for (int k = 0; k < tries; k++) {
+    /* the first attempt tells its stages; the retries are silent, the check's end told once the
+     * mesh is kept (below) */
+    const struct pipe_progress *pg = k == 0 ? &o->progress : &none;
     double edge = k == 0 ? r->edge_mm : retry[k - 1] * vox;
     double t2 = clock_now();
     struct surface ks = {0};
-    struct remesh_stats krs = {0};
-    struct surf_report ksr = r->surface;
     const struct surface *ms = &mc;
+    r->edge_mm = edge;
+    r->surface = mc_sr;
+    memset(&r->remesh, 0, sizeof r->remesh);
     if (edge > 0) {
-      tell(&o->progress, "remesh", 0);
+      tell(pg, "remesh", 0);
       struct remesh_opts ro;
       remesh_opts_default(&ro);
       ro.edge = edge;
       ro.max_dist = 0.45 * vox;
-      struct within wr = {&o->progress, "remesh"};
-      if (o->progress.fn) {
+      struct within wr = {pg, "remesh"};
+      if (pg->fn) {
         ro.progress = tell_within;
         ro.progress_ctx = &wr;
       }
-      if ((rc = remesh_surface(&mc, &ro, &ks, &krs, err, errlen)) ||
-          (rc = surf_check(&ks, &ksr, err, errlen))) {
+      if ((rc = remesh_surface(&mc, &ro, &ks, &r->remesh, err, errlen)) ||
+          (rc = surf_check(&ks, &r->surface, err, errlen))) {
         surface_free(&ks);
         goto fail;
       }
       ms = &ks;
-      tell(&o->progress, "remesh", 1);
+      r->t_remesh = clock_now() - t2;
+      tell(pg, "remesh", 1);
     }
     double t_remesh = clock_now() - t2;
     struct tetmesh tm = {0};
-    struct pipe_tetra_report tr;
-    /* pipe_tetra may reorient its surface (not here: orient 0); ms stays as meshed */
-    rc = pipe_tetra((struct surface *)ms, &to, &tm, &tr, err, errlen);
+    to.progress = k == 0 && pg->fn ? (struct pipe_progress){defer_tell, &dc} : none;
+    dc.defer = k + 1 < tries; /* a mesh outside the bar is retried: its check's end waits */
+    rc = pipe_tetra((struct surface *)ms, &to, &tm, &r->tetra, err, errlen); /* orient 0: ms kept */
     if (rc) {
       if (ms == &ks) surface_free(&ks);
-      if (k > 0 && best_q > -HUGE_VAL) { /* a retry's failure: the mesh kept so far stands */
+      if (k > 0) { /* a retry's failure: the mesh kept so far stands */
         rc = 0;
         break;
       }
       goto fail;
     }
-    double q = fmin(tr.check.min_dihedral, 0.75 * (180 - tr.check.max_dihedral));
+    double q = fmin(r->tetra.check.min_dihedral, 0.75 * (180 - r->tetra.check.max_dihedral));
     if (k == 0 || q > best_q) {
       tetmesh_free(&best);
       surface_free(&rs);
@@ -439,22 +462,23 @@ int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetme
       s = ms == &ks ? &rs : &mc;
       best_q = q;
       best_edge = edge;
-      best_sr = ksr;
-      best_rs = krs;
-      best_tr = tr;
+      best_sr = r->surface;
+      best_rs = r->remesh;
+      best_tr = r->tetra;
       best_t_remesh = t_remesh;
     } else {
       tetmesh_free(&tm);
       if (ms == &ks) surface_free(&ks);
     }
     r->edge_tries = k + 1;
-    if (!tr.degraded) break;
+    if (!r->tetra.degraded) break;
   }
   r->edge_mm = best_edge;
   r->surface = best_sr;
   r->remesh = best_rs;
   r->tetra = best_tr;
   r->t_remesh = best_t_remesh;
+  if (dc.deferred) tell(&o->progress, "check", 1);
   if (o->surface_out && (rc = surfio_write(o->surface_out, s, err, errlen))) goto fail;
   if (o->out_path) {
     double t3 = clock_now();

@@ -446,6 +446,10 @@ int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetme
     dc.defer = k + 1 < tries; /* a mesh outside the bar is retried: its check's end waits */
     rc = pipe_tetra((struct surface *)ms, &to, &tm, &r->tetra, err, errlen); /* orient 0: ms kept */
     if (rc) {
+      /* the surface the mesher failed on, as without retries (its write's own error is dropped:
+       * the mesher's is the one to report) */
+      char e2[8];
+      if (k == 0 && o->surface_out) surfio_write(o->surface_out, ms, e2, sizeof e2);
       if (ms == &ks) surface_free(&ks);
       if (k > 0) { /* a retry's failure: the mesh kept so far stands */
         rc = 0;

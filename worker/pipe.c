@@ -402,7 +402,10 @@ int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetme
   to.region = o->clean.enabled ? 0 : o->label ? o->label : 1;
   to.regions = o->clean.enabled ? &cm : NULL;
   static const double retry[] = PIPE_EDGE_RETRY;
-  int tries = o->edge_mm < 0 ? 1 + (int)(sizeof retry / sizeof retry[0]) : 1;
+  /* retried only when the quality stage aims at the bar (without it, or without sliver
+   * elimination, a shorter edge cannot bring the angles in) */
+  int aims = o->cdt.quality && o->cdt.min_dihedral > 0;
+  int tries = o->edge_mm < 0 && aims ? 1 + (int)(sizeof retry / sizeof retry[0]) : 1;
   struct defer_check dc = {&o->progress, r, tries > 1, 0};
   struct pipe_progress none = {0};
   double best_q = -HUGE_VAL, best_edge = r->edge_mm, best_t_remesh = 0;
@@ -414,6 +417,9 @@ int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetme
      * mesh is kept (below) */
     const struct pipe_progress *pg = k == 0 ? &o->progress : &none;
     double edge = k == 0 ? r->edge_mm : retry[k - 1] * vox;
+    /* a retry is long work (a remeshing and a mesh again): the check stage's fraction says how
+     * far the tries are, so a client sees it move */
+    if (k > 0 && dc.deferred) tell(&o->progress, "check", (double)k / tries);
     double t2 = clock_now();
     struct surface ks = {0};
     const struct surface *ms = &mc;

@@ -154,8 +154,8 @@ struct pipe_mesh_opts {
   int label;                   /* the voxels equal to label; 0: every non-zero voxel */
   double edge_mm;              /* remeshing target; < 0: 2 x the smallest voxel spacing, and when
                                   that mesh leaves the quality bar, the shorter edges of
-                                  PIPE_EDGE_RETRY in turn; 0: the marching-tetrahedra surface as it
-                                  is */
+                                  PIPE_EDGE_RETRY in turn (when cdt.quality and cdt.min_dihedral
+                                  are on); 0: the marching-tetrahedra surface as it is */
   struct clean_opts clean;     /* the mask's cleaning (clean.h), default the generic profile's;
                                   enabled: the regions are the kept components, 1 the largest */
   struct cdt_opts cdt;         /* cdt_opts_default */

@@ -651,6 +651,32 @@ static void icav_faces(const struct cst *c, struct icav *k)
         k->f[k->nf++] = t << 2 | i;
   }
 }
+
+/* Inserts interior point p (a Steiner point, bnd 0) with cavity k: its tets replaced by the new
+ * point joined to k's faces. 1 done, 0 not (a cavity past RMAX faces, or replace refusing it),
+ * <0 error. */
+static int insert_cavity(struct cst *c, const double p[3], const struct icav *k)
+{
+  struct dt3 *d = &c->d;
+  static _Thread_local int nw[4 * RMAX][4];
+  if (k->nf > RMAX) return 0;
+  int v = dt3_push_vertex(d, p);
+  if (v < 0) return v;
+  if (cst_grow_bnd(c, v + 1)) return TP_ENOMEM;
+  c->bnd[v] = 0;
+  for (int h = 0; h < k->nf; h++) {
+    int ft = k->f[h] >> 2, fi = k->f[h] & 3;
+    memcpy(nw[h], TV(ft), 4 * sizeof(int));
+    nw[h][fi] = v;
+  }
+  int r = replace(c, k->t, k->nt, nw, k->nf);
+  if (r) {
+    dt3_pop_vertex(d);
+    return r < 0 ? r : 0;
+  }
+  c->steiner++;
+  return 1;
+}
 /* the worst quality of the tets joining p to the cavity's boundary faces; -200 when one is not
  * positive (exact), and *worst gets that face */
 static double icav_q(const struct cst *c, const struct icav *k, const double *p, int exact, int *worst)
@@ -758,31 +784,7 @@ static int insert_at(struct cst *c, int t, double goal, uint64_t *rng, int more)
       rad *= 0.5;
   }
   if (bestq <= qold + 1e-3) return 0;
-  int v = dt3_push_vertex(d, bp);
-  if (v < 0) return v;
-  if (v >= c->bndcap) {
-    int old = c->bndcap;
-    if (dt3__grow((void **)&c->bnd, &c->bndcap, v + 1, 1)) return TP_ENOMEM;
-    memset(c->bnd + old, 0, (size_t)(c->bndcap - old));
-  }
-  c->bnd[v] = 0;
-  static _Thread_local int nw[4 * RMAX][4];
-  if (bestc.nf > RMAX) {
-    dt3_pop_vertex(d);
-    return 0;
-  }
-  for (int h = 0; h < bestc.nf; h++) {
-    int ft = bestc.f[h] >> 2, fi = bestc.f[h] & 3;
-    memcpy(nw[h], TV(ft), 4 * sizeof(int));
-    nw[h][fi] = v;
-  }
-  int r = replace(c, bestc.t, bestc.nt, nw, bestc.nf);
-  if (r) {
-    dt3_pop_vertex(d);
-    return r < 0 ? r : 0;
-  }
-  c->steiner++;
-  return 1;
+  return insert_cavity(c, bp, &bestc);
 }
 
 
@@ -917,24 +919,8 @@ static int ring_insert(struct cst *c, int t, double goal, uint64_t *rng)
     } else if (trial % 6 == 5)
       rad *= 0.5;
   }
-  if (bestq <= qold + 1e-3 || bestc.nf > RMAX) return 0;
-  int v = dt3_push_vertex(d, bp);
-  if (v < 0) return v;
-  if (cst_grow_bnd(c, v + 1)) return TP_ENOMEM;
-  c->bnd[v] = 0;
-  static _Thread_local int nw[4 * RMAX][4];
-  for (int h = 0; h < bestc.nf; h++) {
-    int ft = bestc.f[h] >> 2, fi = bestc.f[h] & 3;
-    memcpy(nw[h], TV(ft), 4 * sizeof(int));
-    nw[h][fi] = v;
-  }
-  int r = replace(c, bestc.t, bestc.nt, nw, bestc.nf);
-  if (r) {
-    dt3_pop_vertex(d);
-    return r < 0 ? r : 0;
-  }
-  c->steiner++;
-  return 1;
+  if (bestq <= qold + 1e-3) return 0;
+  return insert_cavity(c, bp, &bestc);
 }
 
 /* Subface split for bad tet t, the last resort of the improvement stage: a tet with a subface

@@ -62,6 +62,18 @@ tp_check_dice() {
   tp_check "$1: Dice $d >= $5" awk -v a="$d" -v b="$5" 'BEGIN {exit !(a != "" && a >= b)}'
 }
 
+# tp_check_mesh_valid VTU SURFACE: `tetrapacs-worker meshinfo VTU --surface SURFACE` says valid, every
+# check passes (each logged) and the mesh is not degraded
+tp_check_mesh_valid() {
+  "$TP_BIN/tetrapacs-worker" meshinfo "$1" --surface "$2" > "$TP_TMP/meshinfo.json" ||
+    { cat "$TP_TMP/meshinfo.json"; tp_fail "meshinfo $1: invalid"; }
+  "$TP_PY" -c 'import json, sys
+j = json.load(open(sys.argv[1]))
+for c in j["checks"]: print("  %s %s: %s" % ("ok  " if c["ok"] else "FAIL", c["name"], c["detail"]))
+sys.exit(0 if j["valid"] and all(c["ok"] for c in j["checks"]) and j["degraded"] is False else 1)' "$TP_TMP/meshinfo.json" ||
+    tp_fail "meshinfo $1 did not say valid and not degraded"
+}
+
 # tp_start_server DATA_DIR [extra tetrapacsd flags...]
 # Starts tetrapacsd on fresh loopback ports, without access control (a test that checks tokens passes
 # --http-auth token) and with no automatic jobs unless the flags ask for some

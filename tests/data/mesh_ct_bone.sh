@@ -32,11 +32,5 @@ print("tets %d, dihedral %.3f..%.3f, degraded %s, remesh min fold %.2f" % (j["te
       j["max_dihedral"], j["degraded"], j["remesh"]["min_fold"]))
 sys.exit(0 if j["min_dihedral"] >= 18 and j["max_dihedral"] <= 160 and j["degraded"] is False
          and j["quality_bar"]["met"] is True else 1)' "$TP_TMP/$m.json" || tp_fail "ct-bone $m mesh outside [18, 160]"
-  "$W" meshinfo "$TP_TMP/$m.vtu" --surface "$TP_TMP/$m.off.gz" > "$TP_TMP/info.json" ||
-    { cat "$TP_TMP/info.json"; tp_fail "meshinfo $m: invalid"; }
-  "$TP_PY" -c 'import json, sys
-j = json.load(open(sys.argv[1]))
-for c in j["checks"]: print("  %s %s: %s" % ("ok  " if c["ok"] else "FAIL", c["name"], c["detail"]))
-sys.exit(0 if j["valid"] and all(c["ok"] for c in j["checks"]) and j["degraded"] is False else 1)' "$TP_TMP/info.json" ||
-    tp_fail "meshinfo $m did not say valid and not degraded"
+  tp_check_mesh_valid "$TP_TMP/$m.vtu" "$TP_TMP/$m.off.gz"
 done

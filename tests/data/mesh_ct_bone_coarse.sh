@@ -24,11 +24,5 @@ sys.exit(0 if j["min_dihedral"] >= 18 and j["max_dihedral"] <= 160 and j["degrad
          and j["quality_bar"]["met"] is True and j["edge_tries"] > 1 and j["edge_mm"] < 9
          and j["remesh"]["dist_max_mm"] <= 0.45 * 4.5 + 1e-9 else 1)' "$TP_TMP/bone.json" ||
   tp_fail "ct-bone 4.5 mm mesh outside [18, 160], not retried, or off the distance bound"
-"$W" meshinfo "$TP_TMP/bone.vtu" --surface "$TP_TMP/bone.off.gz" > "$TP_TMP/info.json" ||
-  { cat "$TP_TMP/info.json"; tp_fail "meshinfo: invalid"; }
-"$TP_PY" -c 'import json, sys
-j = json.load(open(sys.argv[1]))
-for c in j["checks"]: print("  %s %s: %s" % ("ok  " if c["ok"] else "FAIL", c["name"], c["detail"]))
-sys.exit(0 if j["valid"] and all(c["ok"] for c in j["checks"]) and j["degraded"] is False else 1)' "$TP_TMP/info.json" ||
-  tp_fail "meshinfo did not say valid and not degraded"
+tp_check_mesh_valid "$TP_TMP/bone.vtu" "$TP_TMP/bone.off.gz"
 tp_log "ok: ct-bone 4.5 mm within [18, 160]"

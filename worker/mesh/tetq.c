@@ -702,6 +702,33 @@ static double icav_q(const struct cst *c, const struct icav *k, const double *p,
   return w;
 }
 
+/* Moves point bp (quality bestq with cavity k) by up to `trials` random trials in a ball of radius
+ * rad (halved on every sixth trial that gains nothing), until its cavity's worst new tet reaches goal;
+ * then inserts it (insert_cavity) when that beats the cavity's worst tet now. 1 done, 0 not, <0
+ * error. */
+static int move_insert(struct cst *c, struct icav *k, double bp[3], double bestq, double rad, int trials,
+                       double goal, uint64_t *rng)
+{
+  double qold = 90;
+  for (int h = 0; h < k->nt; h++) {
+    double x = qtet(c, k->t[h]);
+    if (x < qold) qold = x;
+  }
+  for (int trial = 0; trial < trials && bestq < goal; trial++) {
+    double x[3];
+    for (int j = 0; j < 3; j++) x[j] = bp[j] + rad * urand(rng);
+    int wf;
+    double v = icav_q(c, k, x, 0, &wf);
+    if (v > bestq && icav_q(c, k, x, 1, &wf) > -200) {
+      bestq = v;
+      memcpy(bp, x, 3 * sizeof *bp);
+    } else if (trial % 6 == 5)
+      rad *= 0.5;
+  }
+  if (bestq <= qold + 1e-3) return 0;
+  return insert_cavity(c, bp, k);
+}
+
 /* the cavity for point p grown from t (across the faces that are not visible from p or give
  * its worst new tet, never across a subface or out of the region), its best state kept in
  * *bestq, *bestc, bp when it beats *bestq; t < 0: grown from the tets in cv */
@@ -765,26 +792,7 @@ static int insert_at(struct cst *c, int t, double goal, uint64_t *rng, int more)
     grow_cavity(c, t, p, goal, &cv, &bestq, &bestc, bp);
   }
   if (bestq <= -200) return 0;
-  double qold = 90;
-  for (int h = 0; h < bestc.nt; h++) {
-    double x = qtet(c, bestc.t[h]);
-    if (x < qold) qold = x;
-  }
-  /* move the point: trials in a shrinking ball */
-  double rad = 0.25 * L;
-  for (int trial = 0; trial < (more ? 96 : 24) && bestq < goal; trial++) {
-    double x[3];
-    for (int k = 0; k < 3; k++) x[k] = bp[k] + rad * urand(rng);
-    int wf;
-    double v = icav_q(c, &bestc, x, 0, &wf);
-    if (v > bestq && icav_q(c, &bestc, x, 1, &wf) > -200) {
-      bestq = v;
-      memcpy(bp, x, sizeof bp);
-    } else if (trial % 6 == 5)
-      rad *= 0.5;
-  }
-  if (bestq <= qold + 1e-3) return 0;
-  return insert_cavity(c, bp, &bestc);
+  return move_insert(c, &bestc, bp, bestq, 0.25 * L, more ? 96 : 24, goal, rng);
 }
 
 
@@ -902,25 +910,7 @@ static int ring_insert(struct cst *c, int t, double goal, uint64_t *rng)
     grow_cavity(c, -1, p, goal, &cv, &bestq, &bestc, bp);
   }
   if (bestq <= -200) return 0;
-  double qold = 90;
-  for (int h = 0; h < bestc.nt; h++) {
-    double x = qtet(c, bestc.t[h]);
-    if (x < qold) qold = x;
-  }
-  double rad = 0.25 * L;
-  for (int trial = 0; trial < 96 && bestq < goal; trial++) {
-    double x[3];
-    for (int k = 0; k < 3; k++) x[k] = bp[k] + rad * urand(rng);
-    int wf;
-    double v = icav_q(c, &bestc, x, 0, &wf);
-    if (v > bestq && icav_q(c, &bestc, x, 1, &wf) > -200) {
-      bestq = v;
-      memcpy(bp, x, sizeof bp);
-    } else if (trial % 6 == 5)
-      rad *= 0.5;
-  }
-  if (bestq <= qold + 1e-3) return 0;
-  return insert_cavity(c, bp, &bestc);
+  return move_insert(c, &bestc, bp, bestq, 0.25 * L, 96, goal, rng);
 }
 
 /* Subface split for bad tet t, the last resort of the improvement stage: a tet with a subface

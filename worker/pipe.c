@@ -638,6 +638,7 @@ int pipe_seg_json(cJSON *o, const struct seg_report *r)
     cJSON_AddNumberToObject(q, "radii_scanned", g->nscan);
     cJSON_AddNumberToObject(q, "lbf_removed", (double)g->lbf_removed);
     cJSON_AddNumberToObject(q, "pv_restored", (double)g->pv_restored);
+    cJSON_AddNumberToObject(q, "pv_added", (double)g->pv_added);
   }
   cJSON *lv = cJSON_AddArrayToObject(o, "label_voxels");
   for (int i = 0; i < 4; i++) cJSON_AddItemToArray(lv, cJSON_CreateNumber((double)r->label_voxels[i]));

@@ -335,30 +335,48 @@ static void coarse_grid_not_below_region(void **st)
   organ_params_default(&p);
   p.min_mean = -30;
   int seed[3] = {14, 14, 13};
-  double dice[3];
-  long long restored = 0;
-  for (int run = 0; run < 3; run++) { /* region, LBF alone, LBF + stage 4 */
+  double dice[4];
+  long long restored = 0, added = 0;
+  uint8_t *prev = malloc(N);
+  assert_non_null(prev);
+  size_t wrong = 0, fat = 0;
+  for (int run = 0; run < 4; run++) { /* region, LBF alone, LBF + stage 4, + stage 5 */
     struct mask out;
     struct organ_stats os;
     char err[200] = "";
     p.refine = run > 0;
-    p.pv_restore = run == 2;
+    p.pv_restore = run >= 2;
+    p.pv_add = run == 3;
     assert_int_equal(organ_segment(&img, seed, &p, &out, &os, err, sizeof err), 0);
     size_t tp = 0, n = 0, t = 0;
     for (size_t v = 0; v < N; v++) {
       tp += out.data[v] && truth[v];
       n += out.data[v] != 0;
       t += truth[v];
+      if (run == 3 && out.data[v] && !prev[v]) {
+        wrong += !truth[v];
+        fat += img.data[v] < 0; /* nearer the fat than the organ */
+      }
     }
+    memcpy(prev, out.data, N);
     dice[run] = 2.0 * tp / (double)(n + t);
     if (run == 2) restored = os.pv_restored;
-    print_message("run %d: Dice %.4f (%zu voxels, truth %zu), LBF took %lld, stage 4 gave back %lld\n", run,
-                  dice[run], n, t, os.lbf_removed, os.pv_restored);
+    if (run == 3) added = os.pv_added;
+    print_message("run %d: Dice %.4f (%zu voxels, truth %zu), LBF took %lld, stage 4 gave back %lld, stage 5 added %lld\n",
+                  run, dice[run], n, t, os.lbf_removed, os.pv_restored, os.pv_added);
     mask_free(&out);
   }
+  print_message("stage 5: %zu of %lld added outside the truth, %zu darker than 0 HU\n", wrong, added, fat);
   assert_true(dice[2] >= dice[0]);
   assert_true(dice[2] >= dice[1]);
   assert_true(restored > 0);
+  /* region growing's local mean refuses the partial-volume layer beyond its outline (the box
+   * straddles the fat); stage 5 adds the voxels of it that are more organ than fat */
+  assert_true(added > 0);
+  assert_true(dice[3] > dice[2]);
+  assert_true(wrong <= (size_t)added / 10);
+  assert_int_equal(fat, 0);
+  free(prev);
   vol_free(&img);
   free(truth);
 }

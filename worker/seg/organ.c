@@ -31,6 +31,7 @@ void organ_params_default(struct organ_params *p)
   p->grow_out = 0;
   p->pv_restore = 1;
   p->pv_margin_sd = 2.0;
+  p->pv_add = 1;
   p->min_mean = -HUGE_VAL;
 }
 
@@ -488,6 +489,69 @@ fail:
   return total;
 }
 
+/* ---- stage 5: the partial-volume layer outside the region added where the intensity supports it ---- */
+
+long long organ_pv_add(const float *I, const uint8_t *region, const uint8_t *outside, const uint8_t *dom,
+                       uint8_t *res, const int dim[3], const double sp[3], double r_mm, double margin,
+                       double k_sd, double min_tol)
+{
+  size_t n = vol_nvox3(dim);
+  int r[3];
+  for (int a = 0; a < 3; a++) {
+    r[a] = (int)lround(r_mm / (sp[a] > 0 ? sp[a] : 1));
+    if (r[a] < 1) r[a] = 1;
+  }
+  /* the organ's own intensity band: region growing's acceptance (mean +- max(k s.d., tol)) over
+   * the refined region, on the voxel itself */
+  double s1 = 0, s2 = 0;
+  size_t m = 0;
+  for (size_t v = 0; v < n; v++)
+    if (res[v]) {
+      s1 += I[v];
+      s2 += (double)I[v] * I[v];
+      m++;
+    }
+  if (!m) return 0;
+  double mu = s1 / m, sd = sqrt(fmax(0, s2 / m - mu * mu)), tol = fmax(k_sd * sd, min_tol);
+  float *si = malloc(sizeof(float) * n), *ci = malloc(sizeof(float) * n);
+  float *so = malloc(sizeof(float) * n), *co = malloc(sizeof(float) * n);
+  uint8_t *add = calloc(n, 1);
+  long long k = TP_ENOMEM;
+  if (!si || !ci || !so || !co || !add) goto fail;
+  for (size_t v = 0; v < n; v++) {
+    si[v] = res[v] ? I[v] : 0.0f;
+    ci[v] = res[v] ? 1.0f : 0.0f;
+    so[v] = outside[v] ? I[v] : 0.0f;
+    co[v] = outside[v] ? 1.0f : 0.0f;
+  }
+  if (rgrow_box_mean(si, dim, r, si) || rgrow_box_mean(ci, dim, r, ci) || rgrow_box_mean(so, dim, r, so) ||
+      rgrow_box_mean(co, dim, r, co))
+    goto fail;
+  k = 0;
+  size_t sy = (size_t)dim[0], sz = (size_t)dim[0] * dim[1];
+  for (int z = 1; z < dim[2] - 1; z++)
+    for (int y = 1; y < dim[1] - 1; y++)
+      for (int x = 1; x < dim[0] - 1; x++) {
+        size_t v = z * sz + y * sy + x;
+        if (region[v] || res[v] || (dom && !dom[v]) || ci[v] <= 0 || co[v] <= 0) continue;
+        if (!res[v - 1] && !res[v + 1] && !res[v - sy] && !res[v + sy] && !res[v - sz] && !res[v + sz]) continue;
+        if (fabs(I[v] - mu) > tol) continue;
+        /* eq. 23's fitting term on the voxel alone, as stage 4 with the sides swapped: nearer the
+         * organ's fit than the outside's by more than the margin, where the fits differ by more
+         * than the margin each side of their midpoint (against a neighbour of the organ's
+         * density, at a neck stage 2 cut, a noisy voxel would pass half the time) */
+        double fi = si[v] / ci[v], fo = so[v] / co[v];
+        if (fabs(fi - fo) >= 2 * margin && (I[v] - 0.5 * (fi + fo)) * (fi >= fo ? 1 : -1) >= margin) {
+          add[v] = 1;
+          k++;
+        }
+      }
+  for (size_t v = 0; v < n; v++) res[v] |= add[v];
+fail:
+  free(si); free(ci); free(so); free(co); free(add);
+  return k;
+}
+
 /* after a leak: the trend's region res (grown inside dom) with the cut-off voxels in its gaps
  * given back (close_fill at the first cut's radius r), then opened by its own scan (st2). What
  * the cut took off holds, besides the neighbour, the organ's own tissue that the one mean took
@@ -718,15 +782,20 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
     for (size_t v = 0; v < cn; v++)
       if (!dom.data[v] || (!p->grow_out && !init.data[v])) res.data[v] = init.data[v];
     for (size_t v = 0; v < cn; v++) st->lbf_removed += init.data[v] && !res.data[v];
+    /* stages 4 and 5 (organ.h): the outside is what stage 2 left out (bm), the fits' box of
+     * half-width sqrt(3) sigma (K_sigma's variance), the margin in the band's noise s.d. */
+    for (size_t v = 0; v < cn; v++) bm[v] = !init.data[v];
+    double pv_margin = p->pv_margin_sd * lbf_noise_sd(&crop, dom.data), fit_mm = sqrt(3.0) * lp.sigma_mm;
     if (p->pv_restore) {
-      /* stage 4 (organ.h): the outside is what stage 2 left out (bm), the fits' box of
-       * half-width sqrt(3) sigma (K_sigma's variance), the margin in the band's noise s.d. */
-      for (size_t v = 0; v < cn; v++) bm[v] = !init.data[v];
-      double margin = p->pv_margin_sd * lbf_noise_sd(&crop, dom.data);
-      long long k = organ_pv_restore(crop.data, init.data, bm, dom.data, res.data, cd, sp,
-                                     sqrt(3.0) * lp.sigma_mm, margin);
+      long long k = organ_pv_restore(crop.data, init.data, bm, dom.data, res.data, cd, sp, fit_mm, pv_margin);
       if (k < 0) { rc = (int)k; goto fail; }
       st->pv_restored = k;
+    }
+    if (p->pv_add) {
+      long long k = organ_pv_add(crop.data, init.data, bm, dom.data, res.data, cd, sp, fit_mm, pv_margin, p->rg.k,
+                                 p->rg.min_tol);
+      if (k < 0) { rc = (int)k; goto fail; }
+      st->pv_added = k;
     }
     box_copy(reg.data, reg.dim, res.data, lo, hi, 1, 1);
     st->seconds_refine = clock_now() - t2;

@@ -113,7 +113,8 @@ struct organ_params {
   double win_lo, win_hi;    /* stage 3 intensity window (HU); default -160, 240 */
   int grow_out;             /* 1: stage 3 may also add voxels; default 0 (it may only remove) */
   int pv_restore;           /* 1: stage 4 after stage 3; default 1 */
-  double pv_margin_sd;      /* stage 4's margin in the noise s.d. (lbf_noise_sd); default 2 */
+  double pv_margin_sd;      /* stage 4's and 5's margin in the noise s.d. (lbf_noise_sd); default 2 */
+  int pv_add;               /* 1: stage 5 after stage 4; default 1 */
   double min_mean;          /* after stage 2, a region whose mean is below this is refused
                                (TP_ESEG) before the costly stage 3: a seed in fat; default
                                -HUGE_VAL (off; ct-organ sets its plausibility bound) */
@@ -141,6 +142,7 @@ struct organ_stats {
   long long band_voxels;
   long long lbf_removed;    /* voxels of stage 2's region stage 3 took off */
   long long pv_restored;    /* ... of which stage 4 gave back */
+  long long pv_added;       /* voxels outside stage 2's region stage 5 added */
   double seconds_grow, seconds_open, seconds_refine;
 };
 
@@ -175,5 +177,14 @@ long long organ_open(const uint8_t *m, const int dim[3], const double sp[3], dou
 long long organ_pv_restore(const float *I, const uint8_t *region, const uint8_t *outside,
                            const uint8_t *dom, uint8_t *res, const int dim[3], const double sp[3],
                            double r_mm, double margin);
+
+/* Stage 5 on one grid, one pass: every voxel not in region, in dom (NULL = everywhere), not on
+ * the grid's border, with a 6-neighbour in res, is added to res (in place) when its I lies within
+ * mean +- max(k_sd s.d., min_tol) of I over res and, with f_in and f_out as in organ_pv_restore
+ * (res and outside, box of half-width r_mm), both defined and at least 2 margin apart, beyond
+ * the midpoint on f_in's side by at least margin. Returns the voxels added or TP_ENOMEM. */
+long long organ_pv_add(const float *I, const uint8_t *region, const uint8_t *outside, const uint8_t *dom,
+                       uint8_t *res, const int dim[3], const double sp[3], double r_mm, double margin,
+                       double k_sd, double min_tol);
 
 #endif

@@ -62,12 +62,12 @@
  *     the domain and keep stage 2's labels, so the LBF refines the organ's outer surface and not
  *     the parenchyma's rim around each vessel, which the reference counts as organ. By default
  *     (grow_out = 0) the refined region is clipped to the opened one, i.e. the LBF may only take
- *     voxels away. Outward it follows what region growing had rightly refused: the fat
- *     partial-volume rim (a voxel half fat, half organ sits nearer the organ's local mean than
- *     the fat's on this window) and same-density neighbours; measured on the shared CT against
+ *     voxels away. Free, it follows the fat partial-volume rim and same-density neighbours
+ *     outward (stage 5 adds the one layer the voxel's own intensity supports); measured on the
+ *     shared CT against
  *     TotalSegmentator (deepest points, stage 4 off, a leaked region grown with the one mean
  *     only): spleen 0.9221 opened, 0.8994 with the +-5 mm band free both ways, 0.9245 clipped;
- *     liver 0.9479, 0.9252, 0.9508. After stage 4,
+ *     liver 0.9479, 0.9252, 0.9508. After stages 4 and 5,
  *     the part connected to the anchor, with its cavities filled.
  *  4. The LBF's removals kept only where the voxel's own intensity supports them (pv_restore).
  *     Where the organ meets a neighbour of nearly its density (the liver's contacts with the
@@ -84,6 +84,17 @@
  *     which the LBF's shaving there does not; at a neck cut in stage 2 (the outside of the organ's
  *     density) a removal stands only for a voxel 2 s darker than both. Repeated with f_in updated
  *     until no voxel goes back (at most ORGAN_PV_PASSES); the result stays inside stage 2's region.
+ *  5. The partial-volume layer outside stage 2's region added where the voxel's own intensity
+ *     supports it (pv_add). Region growing accepts a voxel by its local mean, and the box of a
+ *     voxel on the organ's outline straddles the outside, so the last layer that is more organ
+ *     than neighbour stays out (the LBF, clipped, cannot add it). One pass over the voxels outside
+ *     stage 2's region with a 6-neighbour in the result: a voxel is added when its own I lies in
+ *     region growing's acceptance band about the result's mean (mean +- max(rg.k s.d., rg.min_tol))
+ *     and, by stage 4's fits, box and margin with the sides swapped, beyond the midpoint on f_in's
+ *     side by at least the margin, where f_in and f_out differ by at least twice the margin.
+ *     Against fat that is a partial-volume fraction above 1/2 + 2 s / 190; against a neighbour of
+ *     the organ's density nothing is added (the fits too close). One layer: the evidence is the
+ *     voxel's own, so it is not propagated outward.
  * All distances are Euclidean millimetres through the voxel spacing (anisotropic CT respected);
  * the grid's border is not taken as outside (an organ cut by the field of view is not eroded
  * from the cut). Deterministic. */

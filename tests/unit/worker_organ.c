@@ -296,6 +296,64 @@ static void pv_restore_slab(void **st)
   free(dom);
 }
 
+/* stage 5 on a slab: organ (90 HU) up to x = 14, the partial-volume layer x = 15 (40 HU: 3/4
+ * organ against fat) and x = 16 (-40 HU: 1/3), fat beyond; region growing stopped at x = 14 */
+static void pv_add_slab(void **st)
+{
+  (void)st;
+  int dim[3] = {24, 8, 6};
+  double sp[3] = {3, 3, 3};
+  size_t N = vol_nvox3(dim);
+  float *I = malloc(sizeof(float) * N);
+  uint8_t *reg = malloc(N), *out = malloc(N), *res = malloc(N), *dom = calloc(N, 1);
+  assert_non_null(I);
+  assert_non_null(reg);
+  assert_non_null(out);
+  assert_non_null(res);
+  assert_non_null(dom);
+  for (size_t v = 0; v < N; v++) {
+    int x = (int)(v % dim[0]);
+    I[v] = x <= 14 ? 90.0f : x == 15 ? 40.0f : x == 16 ? -40.0f : -100.0f;
+    reg[v] = x >= 3 && x <= 14;
+    out[v] = !reg[v];
+    res[v] = reg[v];
+  }
+  int all[3] = {1, 1, 1}, across[3] = {0, 1, 1};
+  /* the band about the organ's mean (90 +- 60 HU) holds the 40 HU layer; the fits at x = 15:
+   * organ 90, outside (40 - 40 - 100) / 3 = -33, midpoint 28.5: the layer is added, x = 16 is
+   * not (one layer), nor the fat left of the slab (x = 2: beyond the midpoint on the fat's side) */
+  long long k = organ_pv_add(I, reg, out, NULL, res, dim, sp, 6.0, 10.0, 3.5, 60.0, all);
+  assert_int_equal(k, (long long)(dim[1] - 2) * (dim[2] - 2));
+  for (size_t v = 0; v < N; v++) {
+    int x = (int)(v % dim[0]), y = (int)(v / dim[0] % dim[1]), z = (int)(v / ((size_t)dim[0] * dim[1]));
+    int border = y == 0 || y == dim[1] - 1 || z == 0 || z == dim[2] - 1;
+    assert_int_equal(res[v], (x >= 3 && x <= 14) || (x == 15 && !border));
+  }
+  /* a band that does not hold 40 HU, a margin the layer does not clear, a layer across the
+   * axis the box has no width along, or outside the domain: nothing */
+  for (size_t v = 0; v < N; v++) res[v] = reg[v];
+  assert_int_equal(organ_pv_add(I, reg, out, NULL, res, dim, sp, 6.0, 10.0, 3.5, 40.0, all), 0);
+  assert_int_equal(organ_pv_add(I, reg, out, NULL, res, dim, sp, 6.0, 12.0, 3.5, 60.0, all), 0);
+  assert_int_equal(organ_pv_add(I, reg, out, NULL, res, dim, sp, 6.0, 10.0, 3.5, 60.0, across), 0);
+  assert_int_equal(organ_pv_add(I, reg, out, dom, res, dim, sp, 6.0, 10.0, 3.5, 60.0, all), 0);
+  for (size_t v = 0; v < N; v++) assert_int_equal(res[v], reg[v]);
+  /* a neighbour of nearly the organ's density (80 HU) and a noisy voxel layer (95 HU) against
+   * it: the fits at x = 15 are 90 and (95 + 80 + 80) / 3 = 85, the layer 7.5 HU beyond their
+   * midpoint clears a 3 HU margin, but the fits are closer than twice it: nothing; with a 2 HU
+   * margin the layer goes in */
+  for (size_t v = 0; v < N; v++) {
+    int x = (int)(v % dim[0]);
+    I[v] = x <= 14 ? 90.0f : x == 15 ? 95.0f : 80.0f;
+  }
+  assert_int_equal(organ_pv_add(I, reg, out, NULL, res, dim, sp, 6.0, 3.0, 3.5, 60.0, all), 0);
+  assert_int_equal(organ_pv_add(I, reg, out, NULL, res, dim, sp, 6.0, 2.0, 3.5, 60.0, all), (long long)(dim[1] - 2) * (dim[2] - 2));
+  free(I);
+  free(reg);
+  free(out);
+  free(res);
+  free(dom);
+}
+
 /* the whole profile on a 3 mm grid where a voxel is the partial-volume layer: an ellipsoid
  * (semi-axes 33 x 27 x 24 mm, 90 HU) in fat (-100 HU) against a neighbour of nearly its density
  * (72 HU, the half-space 20 mm right of its centre: a low-contrast contact like the liver's with
@@ -408,6 +466,7 @@ int main(void)
       cmocka_unit_test(single_blob_kept),
       cmocka_unit_test(vessel_rim_kept),
       cmocka_unit_test(pv_restore_slab),
+      cmocka_unit_test(pv_add_slab),
       cmocka_unit_test(coarse_grid_not_below_region),
       cmocka_unit_test(bad_input),
   };

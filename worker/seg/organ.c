@@ -493,7 +493,7 @@ fail:
 
 long long organ_pv_add(const float *I, const uint8_t *region, const uint8_t *outside, const uint8_t *dom,
                        uint8_t *res, const int dim[3], const double sp[3], double r_mm, double margin,
-                       double k_sd, double min_tol)
+                       double k_sd, double min_tol, const int axes[3])
 {
   size_t n = vol_nvox3(dim);
   int r[3];
@@ -534,7 +534,9 @@ long long organ_pv_add(const float *I, const uint8_t *region, const uint8_t *out
       for (int x = 1; x < dim[0] - 1; x++) {
         size_t v = z * sz + y * sy + x;
         if (region[v] || res[v] || (dom && !dom[v]) || ci[v] <= 0 || co[v] <= 0) continue;
-        if (!res[v - 1] && !res[v + 1] && !res[v - sy] && !res[v + sy] && !res[v - sz] && !res[v + sz]) continue;
+        if (!(axes[0] && (res[v - 1] || res[v + 1])) && !(axes[1] && (res[v - sy] || res[v + sy])) &&
+            !(axes[2] && (res[v - sz] || res[v + sz])))
+          continue;
         if (fabs(I[v] - mu) > tol) continue;
         /* eq. 23's fitting term on the voxel alone, as stage 4 with the sides swapped: nearer the
          * organ's fit than the outside's by more than the margin, where the fits differ by more
@@ -791,9 +793,11 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
       if (k < 0) { rc = (int)k; goto fail; }
       st->pv_restored = k;
     }
-    if (p->pv_add) {
+    int br[3];
+    rgrow_box_radii(img, &p->rg, br);
+    if (p->pv_add && (br[0] || br[1] || br[2])) {
       long long k = organ_pv_add(crop.data, init.data, bm, dom.data, res.data, cd, sp, fit_mm, pv_margin, p->rg.k,
-                                 p->rg.min_tol);
+                                 p->rg.min_tol, br);
       if (k < 0) { rc = (int)k; goto fail; }
       st->pv_added = k;
     }

@@ -88,7 +88,9 @@
  *     supports it (pv_add). Region growing accepts a voxel by its local mean, and the box of a
  *     voxel on the organ's outline straddles the outside, so the last layer that is more organ
  *     than neighbour stays out (the LBF, clipped, cannot add it). One pass over the voxels outside
- *     stage 2's region with a 6-neighbour in the result: a voxel is added when its own I lies in
+ *     stage 2's region with a 6-neighbour in the result along an axis where region growing's box
+ *     has a width (rgrow_box_radii; none on a grid whose every voxel is wider than 2 mean_radius_mm,
+ *     where region growing judges each voxel alone and stage 5 does not run): it is added when its own I lies in
  *     region growing's acceptance band about the result's mean (mean +- max(rg.k s.d., rg.min_tol))
  *     and, by stage 4's fits, box and margin with the sides swapped, beyond the midpoint on f_in's
  *     side by at least the margin, where f_in and f_out differ by at least twice the margin.
@@ -190,12 +192,12 @@ long long organ_pv_restore(const float *I, const uint8_t *region, const uint8_t 
                            double r_mm, double margin);
 
 /* Stage 5 on one grid, one pass: every voxel not in region, in dom (NULL = everywhere), not on
- * the grid's border, with a 6-neighbour in res, is added to res (in place) when its I lies within
+ * the grid's border, with a 6-neighbour in res along an axis a where axes[a] != 0, is added to res (in place) when its I lies within
  * mean +- max(k_sd s.d., min_tol) of I over res and, with f_in and f_out as in organ_pv_restore
  * (res and outside, box of half-width r_mm), both defined and at least 2 margin apart, beyond
  * the midpoint on f_in's side by at least margin. Returns the voxels added or TP_ENOMEM. */
 long long organ_pv_add(const float *I, const uint8_t *region, const uint8_t *outside, const uint8_t *dom,
                        uint8_t *res, const int dim[3], const double sp[3], double r_mm, double margin,
-                       double k_sd, double min_tol);
+                       double k_sd, double min_tol, const int axes[3]);
 
 #endif

@@ -94,7 +94,7 @@ static void interior_residuals(const float *lm, const float *ref, const uint8_t 
 /* the local-mean box: the voxels within mean_radius_mm along each axis, none beside the voxel
  * itself where the voxel is wider than twice that (a box forced to one voxel on a 5 mm grid is
  * 15 mm wide and smooths the organ's contacts away) (rgrow.h) */
-static void box_radii(const struct volume *img, const struct rgrow_params *p, int br[3])
+void rgrow_box_radii(const struct volume *img, const struct rgrow_params *p, int br[3])
 {
   double sp[3];
   vol_spacing(img->ijk_to_lps, sp);
@@ -104,7 +104,7 @@ static void box_radii(const struct volume *img, const struct rgrow_params *p, in
 int rgrow_local_means(const struct volume *img, const struct rgrow_params *p, float *lm)
 {
   int br[3];
-  box_radii(img, p, br);
+  rgrow_box_radii(img, p, br);
   return rgrow_box_mean(img->data, img->dim, br, lm);
 }
 
@@ -221,7 +221,7 @@ int rgrow_segment(const struct volume *img, const struct mask *domain, const int
     if (ar[a] < 1) ar[a] = 1;
   }
   int br[3];
-  box_radii(img, p, br);
+  rgrow_box_radii(img, p, br);
   if ((rc = rgrow_box_mean(img->data, img->dim, br, lm))) goto fail;
   /* first statistics: the ball around the seed */
   double mu, sig, s1, s2, cnt;

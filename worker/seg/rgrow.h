@@ -66,6 +66,11 @@ int rgrow_local_means(const struct volume *img, const struct rgrow_params *p, fl
 int rgrow_seed_stats(const float *lm, const int n[3], const double sp[3], const uint8_t *dom, const int seed[3],
                      double seed_radius_mm, int robust, double *mean, double *sd);
 
+/* The half-widths br[a] (voxels) of the local-mean box rgrow_segment uses on img's grid: the
+ * voxels within mean_radius_mm along each axis, 0 (the voxel alone) where a voxel is wider than
+ * twice mean_radius_mm. */
+void rgrow_box_radii(const struct volume *img, const struct rgrow_params *p, int br[3]);
+
 /* Box mean of half-widths r[a] (voxels) of in (n[0] x n[1] x n[2]) into out (may be in), the box
  * cut at the grid's border (the mean of the voxels inside it). Returns 0 or TP_ENOMEM. */
 int rgrow_box_mean(const float *in, const int n[3], const int r[3], float *out);

@@ -4,7 +4,8 @@
 # voxels of TotalSegmentator's liver (label 5) and spleen (label 1) at least 8 mm from the organ's
 # surface (Euclidean, through the spacing; the field of view's end counts as surface), plus the
 # deepest point (tests/bench/seg_seed.py, the seed of tests/bench/seg.sh). Each seed runs the
-# ct-organ profile (region growing, leak cut, clipped LBF, the partial-volume rim given back) and
+# ct-organ profile (region growing, leak cut, clipped LBF, the partial-volume rim given back, the layer
+# outside the region added where the voxel is the organ's) and
 # its baseline `--method region` on the shared CT at its own 2 mm slices and at other slice
 # spacings made from it: every second slice (4 mm) and `volume --spacing 3` (trilinear, 3 mm);
 # on request any other `volume --spacing X` as "Xmm" (5mm, 2.5mm, 4.5mm, ...).

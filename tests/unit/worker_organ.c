@@ -240,60 +240,83 @@ static void opening_primitive(void **st)
  * their box). With a 40 HU margin x 16 goes back too. With the outside as organ_segment takes it
  * (everything outside the region, the cut-off neighbour too) x 3-4 go back: at the same density
  * on both sides nothing supports their removal. */
+/* a 24 x 8 x 6 grid of 3 mm voxels for the stage 4 and 5 primitives: the image, stage 2's region,
+ * the outside, the result and a domain (all zero) */
+struct slab {
+  int dim[3];
+  double sp[3];
+  size_t n;
+  float *I;
+  uint8_t *reg, *out, *res, *dom;
+};
+
+static void slab_alloc(struct slab *s)
+{
+  *s = (struct slab){.dim = {24, 8, 6}, .sp = {3, 3, 3}};
+  s->n = vol_nvox3(s->dim);
+  s->I = malloc(sizeof(float) * s->n);
+  s->reg = malloc(s->n);
+  s->out = malloc(s->n);
+  s->res = malloc(s->n);
+  s->dom = calloc(s->n, 1);
+  assert_non_null(s->I);
+  assert_non_null(s->reg);
+  assert_non_null(s->out);
+  assert_non_null(s->res);
+  assert_non_null(s->dom);
+}
+
+static void slab_free(struct slab *s)
+{
+  free(s->I);
+  free(s->reg);
+  free(s->out);
+  free(s->res);
+  free(s->dom);
+}
+
 static void pv_restore_slab(void **st)
 {
   (void)st;
-  int dim[3] = {24, 8, 6};
-  double sp[3] = {3, 3, 3};
-  size_t N = vol_nvox3(dim);
-  float *I = malloc(sizeof(float) * N);
-  uint8_t *reg = malloc(N), *out = malloc(N), *res = malloc(N), *dom = calloc(N, 1);
-  assert_non_null(I);
-  assert_non_null(reg);
-  assert_non_null(out);
-  assert_non_null(res);
-  assert_non_null(dom);
-  for (size_t v = 0; v < N; v++) {
-    int x = (int)(v % dim[0]);
-    I[v] = x <= 14 ? 60.0f : x == 15 ? 12.0f : x == 16 ? -52.0f : -100.0f;
-    reg[v] = x >= 3 && x <= 16;
-    out[v] = x >= 17;
-    res[v] = x >= 5 && x <= 14;
+  struct slab sl;
+  slab_alloc(&sl);
+  for (size_t v = 0; v < sl.n; v++) {
+    int x = (int)(v % sl.dim[0]);
+    sl.I[v] = x <= 14 ? 60.0f : x == 15 ? 12.0f : x == 16 ? -52.0f : -100.0f;
+    sl.reg[v] = x >= 3 && x <= 16;
+    sl.out[v] = x >= 17;
+    sl.res[v] = x >= 5 && x <= 14;
   }
-  long long k = organ_pv_restore(I, reg, out, NULL, res, dim, sp, 6.0, 10.0);
-  assert_int_equal(k, (long long)dim[1] * dim[2]);
-  for (size_t v = 0; v < N; v++) {
-    int x = (int)(v % dim[0]);
-    assert_int_equal(res[v], (x >= 5 && x <= 15));
+  long long k = organ_pv_restore(sl.I, sl.reg, sl.out, NULL, sl.res, sl.dim, sl.sp, 6.0, 10.0);
+  assert_int_equal(k, (long long)sl.dim[1] * sl.dim[2]);
+  for (size_t v = 0; v < sl.n; v++) {
+    int x = (int)(v % sl.dim[0]);
+    assert_int_equal(sl.res[v], (x >= 5 && x <= 15));
   }
-  k = organ_pv_restore(I, reg, out, NULL, res, dim, sp, 6.0, 40.0);
-  assert_int_equal(k, (long long)dim[1] * dim[2]);
-  for (size_t v = 0; v < N; v++) {
-    int x = (int)(v % dim[0]);
-    assert_int_equal(res[v], (x >= 5 && x <= 16));
+  k = organ_pv_restore(sl.I, sl.reg, sl.out, NULL, sl.res, sl.dim, sl.sp, 6.0, 40.0);
+  assert_int_equal(k, (long long)sl.dim[1] * sl.dim[2]);
+  for (size_t v = 0; v < sl.n; v++) {
+    int x = (int)(v % sl.dim[0]);
+    assert_int_equal(sl.res[v], (x >= 5 && x <= 16));
   }
-  for (size_t v = 0; v < N; v++) {
-    int x = (int)(v % dim[0]);
-    out[v] = !reg[v];
-    res[v] = x >= 5 && x <= 14;
+  for (size_t v = 0; v < sl.n; v++) {
+    int x = (int)(v % sl.dim[0]);
+    sl.out[v] = !sl.reg[v];
+    sl.res[v] = x >= 5 && x <= 14;
   }
-  k = organ_pv_restore(I, reg, out, NULL, res, dim, sp, 6.0, 10.0);
-  assert_int_equal(k, 3LL * dim[1] * dim[2]);
-  for (size_t v = 0; v < N; v++) {
-    int x = (int)(v % dim[0]);
-    assert_int_equal(res[v], (x >= 3 && x <= 15));
+  k = organ_pv_restore(sl.I, sl.reg, sl.out, NULL, sl.res, sl.dim, sl.sp, 6.0, 10.0);
+  assert_int_equal(k, 3LL * sl.dim[1] * sl.dim[2]);
+  for (size_t v = 0; v < sl.n; v++) {
+    int x = (int)(v % sl.dim[0]);
+    assert_int_equal(sl.res[v], (x >= 3 && x <= 15));
   }
   /* outside the domain nothing is judged */
-  for (size_t v = 0; v < N; v++) {
-    int x = (int)(v % dim[0]);
-    res[v] = x >= 5 && x <= 14;
+  for (size_t v = 0; v < sl.n; v++) {
+    int x = (int)(v % sl.dim[0]);
+    sl.res[v] = x >= 5 && x <= 14;
   }
-  assert_int_equal(organ_pv_restore(I, reg, out, dom, res, dim, sp, 6.0, 40.0), 0);
-  free(I);
-  free(reg);
-  free(out);
-  free(res);
-  free(dom);
+  assert_int_equal(organ_pv_restore(sl.I, sl.reg, sl.out, sl.dom, sl.res, sl.dim, sl.sp, 6.0, 40.0), 0);
+  slab_free(&sl);
 }
 
 /* stage 5 on a slab: organ (90 HU) up to x = 14, the partial-volume layer x = 15 (40 HU: 3/4
@@ -301,57 +324,45 @@ static void pv_restore_slab(void **st)
 static void pv_add_slab(void **st)
 {
   (void)st;
-  int dim[3] = {24, 8, 6};
-  double sp[3] = {3, 3, 3};
-  size_t N = vol_nvox3(dim);
-  float *I = malloc(sizeof(float) * N);
-  uint8_t *reg = malloc(N), *out = malloc(N), *res = malloc(N), *dom = calloc(N, 1);
-  assert_non_null(I);
-  assert_non_null(reg);
-  assert_non_null(out);
-  assert_non_null(res);
-  assert_non_null(dom);
-  for (size_t v = 0; v < N; v++) {
-    int x = (int)(v % dim[0]);
-    I[v] = x <= 14 ? 90.0f : x == 15 ? 40.0f : x == 16 ? -40.0f : -100.0f;
-    reg[v] = x >= 3 && x <= 14;
-    out[v] = !reg[v];
-    res[v] = reg[v];
+  struct slab sl;
+  slab_alloc(&sl);
+  for (size_t v = 0; v < sl.n; v++) {
+    int x = (int)(v % sl.dim[0]);
+    sl.I[v] = x <= 14 ? 90.0f : x == 15 ? 40.0f : x == 16 ? -40.0f : -100.0f;
+    sl.reg[v] = x >= 3 && x <= 14;
+    sl.out[v] = !sl.reg[v];
+    sl.res[v] = sl.reg[v];
   }
   int all[3] = {1, 1, 1}, across[3] = {0, 1, 1};
   /* the band about the organ's mean (90 +- 60 HU) holds the 40 HU layer; the fits at x = 15:
    * organ 90, outside (40 - 40 - 100) / 3 = -33, midpoint 28.5: the layer is added, x = 16 is
    * not (one layer), nor the fat left of the slab (x = 2: beyond the midpoint on the fat's side) */
-  long long k = organ_pv_add(I, reg, out, NULL, res, dim, sp, 6.0, 10.0, 3.5, 60.0, all);
-  assert_int_equal(k, (long long)(dim[1] - 2) * (dim[2] - 2));
-  for (size_t v = 0; v < N; v++) {
-    int x = (int)(v % dim[0]), y = (int)(v / dim[0] % dim[1]), z = (int)(v / ((size_t)dim[0] * dim[1]));
-    int border = y == 0 || y == dim[1] - 1 || z == 0 || z == dim[2] - 1;
-    assert_int_equal(res[v], (x >= 3 && x <= 14) || (x == 15 && !border));
+  long long k = organ_pv_add(sl.I, sl.reg, sl.out, NULL, sl.res, sl.dim, sl.sp, 6.0, 10.0, 3.5, 60.0, all);
+  assert_int_equal(k, (long long)(sl.dim[1] - 2) * (sl.dim[2] - 2));
+  for (size_t v = 0; v < sl.n; v++) {
+    int x = (int)(v % sl.dim[0]), y = (int)(v / sl.dim[0] % sl.dim[1]), z = (int)(v / ((size_t)sl.dim[0] * sl.dim[1]));
+    int border = y == 0 || y == sl.dim[1] - 1 || z == 0 || z == sl.dim[2] - 1;
+    assert_int_equal(sl.res[v], (x >= 3 && x <= 14) || (x == 15 && !border));
   }
   /* a band that does not hold 40 HU, a margin the layer does not clear, a layer across the
    * axis the box has no width along, or outside the domain: nothing */
-  for (size_t v = 0; v < N; v++) res[v] = reg[v];
-  assert_int_equal(organ_pv_add(I, reg, out, NULL, res, dim, sp, 6.0, 10.0, 3.5, 40.0, all), 0);
-  assert_int_equal(organ_pv_add(I, reg, out, NULL, res, dim, sp, 6.0, 12.0, 3.5, 60.0, all), 0);
-  assert_int_equal(organ_pv_add(I, reg, out, NULL, res, dim, sp, 6.0, 10.0, 3.5, 60.0, across), 0);
-  assert_int_equal(organ_pv_add(I, reg, out, dom, res, dim, sp, 6.0, 10.0, 3.5, 60.0, all), 0);
-  for (size_t v = 0; v < N; v++) assert_int_equal(res[v], reg[v]);
+  for (size_t v = 0; v < sl.n; v++) sl.res[v] = sl.reg[v];
+  assert_int_equal(organ_pv_add(sl.I, sl.reg, sl.out, NULL, sl.res, sl.dim, sl.sp, 6.0, 10.0, 3.5, 40.0, all), 0);
+  assert_int_equal(organ_pv_add(sl.I, sl.reg, sl.out, NULL, sl.res, sl.dim, sl.sp, 6.0, 12.0, 3.5, 60.0, all), 0);
+  assert_int_equal(organ_pv_add(sl.I, sl.reg, sl.out, NULL, sl.res, sl.dim, sl.sp, 6.0, 10.0, 3.5, 60.0, across), 0);
+  assert_int_equal(organ_pv_add(sl.I, sl.reg, sl.out, sl.dom, sl.res, sl.dim, sl.sp, 6.0, 10.0, 3.5, 60.0, all), 0);
+  for (size_t v = 0; v < sl.n; v++) assert_int_equal(sl.res[v], sl.reg[v]);
   /* a neighbour of nearly the organ's density (80 HU) and a noisy voxel layer (95 HU) against
    * it: the fits at x = 15 are 90 and (95 + 80 + 80) / 3 = 85, the layer 7.5 HU beyond their
    * midpoint clears a 3 HU margin, but the fits are closer than twice it: nothing; with a 2 HU
    * margin the layer goes in */
-  for (size_t v = 0; v < N; v++) {
-    int x = (int)(v % dim[0]);
-    I[v] = x <= 14 ? 90.0f : x == 15 ? 95.0f : 80.0f;
+  for (size_t v = 0; v < sl.n; v++) {
+    int x = (int)(v % sl.dim[0]);
+    sl.I[v] = x <= 14 ? 90.0f : x == 15 ? 95.0f : 80.0f;
   }
-  assert_int_equal(organ_pv_add(I, reg, out, NULL, res, dim, sp, 6.0, 3.0, 3.5, 60.0, all), 0);
-  assert_int_equal(organ_pv_add(I, reg, out, NULL, res, dim, sp, 6.0, 2.0, 3.5, 60.0, all), (long long)(dim[1] - 2) * (dim[2] - 2));
-  free(I);
-  free(reg);
-  free(out);
-  free(res);
-  free(dom);
+  assert_int_equal(organ_pv_add(sl.I, sl.reg, sl.out, NULL, sl.res, sl.dim, sl.sp, 6.0, 3.0, 3.5, 60.0, all), 0);
+  assert_int_equal(organ_pv_add(sl.I, sl.reg, sl.out, NULL, sl.res, sl.dim, sl.sp, 6.0, 2.0, 3.5, 60.0, all), (long long)(sl.dim[1] - 2) * (sl.dim[2] - 2));
+  slab_free(&sl);
 }
 
 /* the whole profile on a 3 mm grid where a voxel is the partial-volume layer: an ellipsoid

@@ -5,7 +5,8 @@
  * conformity, closed oriented boundary, flags, volume = boundary volume), boundary area and
  * enclosed volume equal to the input's to 1e-9 relative (the boundary is the input surface or a
  * subdivision of it), every input vertex kept, and the quality bars (every dihedral angle in
- * 15..160 degrees) when the quality stage ran; a sliver between two apexes is removed by a flip. */
+ * 15..160 degrees) when the quality stage ran; a sliver between two apexes is removed by a flip;
+ * a vertex of the mr-brain CSF surface where the surface pleats is recovered. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -352,13 +353,70 @@ static void test_sliver_flip(void **state)
   free(b.t);
 }
 
+/* A pleated vertex: the 20 triangles around one vertex of the remeshed CSF surface of the shared
+ * MR brain (`mesh --profile mr-brain --label 1`; vertex 7 here), their outer polygon joined to a
+ * point 20 mm below, as cdt_mesh_surface got them (a closed surface that surf_check passes). The
+ * surface folds around the vertex at 36-70 degrees between neighbouring triangles: cut by the
+ * concentric shells at one radius, two of its wedges have no empty ball through their corners at
+ * any radius, and recovery halved the shells until a split point fell on an existing vertex
+ * (TP_ERECOVER, "no progress"). Points on the wedges' arcs recover it. */
+static void test_pleated_vertex(void **state)
+{
+  (void)state;
+  static const double xyz[] = {
+      43.467780425354825, 69.549414797632451, 15.344548906822805,
+      43.491809921839163, 70.849322768606314, 17.023611534770698,
+      42.644069179576718, 70.609791840823661, 15.930690495991898,
+      42.770045577194423, 69.424329058635649, 16.353686972534586,
+      43.471329393573654, 68.855353422251611, 16.079814546590605,
+      45.565875062549452, 68.405039539291906, 16.474334029319863,
+      44.221256833812362, 70.878962191431441, 17.640837032745086,
+      44.618309962532585, 69.785030420266025, 16.963282152427851,
+      43.710305045560062, 69.471183555121968, 17.475902728365323,
+      44.74839447832224, 68.508651336044878, 17.475110194025071,
+      43.075987900902412, 68.831901558388893, 17.084669431116268,
+      46.115200363178744, 68.634388033844175, 17.509685392918193,
+      43.712895973583194, 67.854613499715924, 16.59710514192567,
+      42.578455508494699, 69.926487154662553, 17.441416195452486,
+      44.721378674260407, 69.580327972865106, 18.383925770039866,
+      43.55392535692765, 69.68495435026702, 18.04011900140171,
+      46.18878917918893, 69.705158494895031, 18.516029557201247,
+      45.857849142450668, 68.731282783185108, 18.495348572957749,
+      44.589153659529984, 68.64273421280086, 18.168029594409745,
+      43.958669339014676, 68.868420972692149, 18.109001775422211,
+      35.45377313841626, 61.490232341631476, 33.463546528086013,
+  };
+  static const int tri[] = {
+      0, 7, 4, 3, 7, 0, 13, 7, 3, 13, 2, 7, 4, 7, 10, 12, 10, 7, 12, 7, 5, 15, 7, 8, 15, 6, 7,
+      9, 7, 19, 18, 19, 7, 18, 7, 11, 7, 16, 17, 14, 16, 7, 7, 2, 1, 7, 9, 5, 6, 14, 7, 7, 17, 11,
+      1, 8, 7, 0, 4, 20, 3, 0, 20, 13, 3, 20, 2, 13, 20, 4, 10, 20, 10, 12, 20, 12, 5, 20,
+      15, 8, 20, 6, 15, 20, 9, 19, 20, 19, 18, 20, 18, 11, 20, 17, 16, 20, 16, 14, 20, 1, 2, 20,
+      5, 9, 20, 14, 6, 20, 11, 17, 20, 8, 1, 20,
+  };
+  struct sb b = {0};
+  for (int i = 0; i < (int)(sizeof xyz / sizeof xyz[0]) / 3; i++)
+    addv(&b, xyz[3 * i], xyz[3 * i + 1], xyz[3 * i + 2]);
+  for (int i = 0; i < (int)(sizeof tri / sizeof tri[0]) / 3; i++)
+    addt(&b, tri[3 * i], tri[3 * i + 1], tri[3 * i + 2]);
+  assert_int_equal(b.nv, 21);
+  assert_int_equal(b.nt, 38);
+  struct surface s = to_surf(&b);
+  struct surf_report sr;
+  char err[256];
+  assert_int_equal(surf_check(&s, &sr, err, sizeof err), 0);
+  mesh_and_check(&b, 0, NULL);
+  mesh_and_check(&b, 1, NULL); /* and with the quality stage (no fallback) */
+  free(b.x);
+  free(b.t);
+}
+
 int main(void)
 {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_cube),           cmocka_unit_test(test_torus),
       cmocka_unit_test(test_nested_spheres), cmocka_unit_test(test_components),
       cmocka_unit_test(test_bad_inputs),     cmocka_unit_test(test_quality),
-      cmocka_unit_test(test_sliver_flip),
+      cmocka_unit_test(test_sliver_flip),    cmocka_unit_test(test_pleated_vertex),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -9,9 +9,10 @@
  * destroyed (faces between two cavity tets) and those an insertion created. A missing subface is
  * recovered by splitting its longest missing edge at the midpoint (both subfaces on that edge are
  * halved), or, when its edges are all present, by inserting its circumcentre (or splitting the edge
- * the circumcentre is closest to when it falls outside the triangle's inner part); each split is a
- * Delaunay insertion, so the triangulation stays Delaunay and the recovered boundary is a
- * conforming subdivision. The paper recovers by flips first; in a Delaunay-conforming scheme a flip
+ * the circumcentre is closest to when it falls outside the triangle's inner part; where these
+ * would descend without end, Ruppert's rule for interior edges and the arc points of a vertex's
+ * wedges, split_edge and wedge_point); each split is a Delaunay insertion, so the triangulation
+ * stays Delaunay and the recovered boundary is a conforming subdivision. The paper recovers by flips first; in a Delaunay-conforming scheme a flip
  * would break the Delaunay property that the colouring and the later refinement rely on, so Steiner
  * points on the surface do all of it. Memory: once coloured, the outside tets, the subfaces and their
  * hash are freed before the quality stage (drop_outside); the bench's bar is the whole command's

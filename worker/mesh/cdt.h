@@ -64,7 +64,8 @@ void cdt_opts_default(struct cdt_opts *o);
  * surface vertices, and the boundary faces of the result are the input triangles or a subdivision
  * of them. st (may be NULL) gets the statistics. Returns 0; TP_EINVAL (bad options), TP_ESURFACE
  * (duplicate vertices, coplanar input, inconsistent or open surface found by the colouring),
- * TP_ERECOVER (the Steiner cap was reached before the boundary was recovered), TP_ENOMEM;
+ * TP_ERECOVER (the Steiner cap was reached, or a split point fell on an existing vertex, before
+ * the boundary was recovered), TP_ENOMEM;
  * err says what happened. */
 int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct tetmesh *out,
                      struct cdt_stats *st, char *err, size_t errlen);

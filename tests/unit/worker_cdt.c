@@ -356,10 +356,10 @@ static void test_sliver_flip(void **state)
 /* A pleated vertex: the 20 triangles around one vertex of the remeshed CSF surface of the shared
  * MR brain (`mesh --profile mr-brain --label 1`; vertex 7 here), their outer polygon joined to a
  * point 20 mm below, as cdt_mesh_surface got them (a closed surface that surf_check passes). The
- * surface folds around the vertex at 36-70 degrees between neighbouring triangles: cut by the
- * concentric shells at one radius, two of its wedges have no empty ball through their corners at
- * any radius, and recovery halved the shells until a split point fell on an existing vertex
- * (TP_ERECOVER, "no progress"). Points on the wedges' arcs recover it. */
+ * surface folds around the vertex at 36-70 degrees between neighbouring triangles, and recovery
+ * failed there with TP_ERECOVER ("no progress": a split point on an existing vertex, the shells
+ * around the vertex halved to 1e-13 mm); Ruppert's rule for facet-interior edges very near a facet
+ * edge (cdt.c, split_edge) recovers it. */
 static void test_pleated_vertex(void **state)
 {
   (void)state;

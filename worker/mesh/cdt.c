@@ -9,12 +9,12 @@
  * destroyed (faces between two cavity tets) and those an insertion created. A missing subface is
  * recovered by splitting its longest missing edge at the midpoint (both subfaces on that edge are
  * halved), or, when its edges are all present, by inserting its circumcentre (or splitting the edge
- * the circumcentre is closest to when it falls outside the triangle's inner part; where these
- * would descend without end, Ruppert's rule for interior edges and the arc points of a vertex's
- * wedges, split_edge and wedge_point); each split is a Delaunay insertion, so the triangulation
- * stays Delaunay and the recovered boundary is a conforming subdivision. The paper recovers by flips first; in a Delaunay-conforming scheme a flip
- * would break the Delaunay property that the colouring and the later refinement rely on, so Steiner
- * points on the surface do all of it. Memory: once coloured, the outside tets, the subfaces and their
+ * the circumcentre is closest to when it falls outside the triangle's inner part; a point of a
+ * facet-interior edge that would fall very near a facet edge splits that edge instead, split_edge);
+ * each split is a Delaunay insertion, so the triangulation stays Delaunay and the recovered
+ * boundary is a conforming subdivision. The paper recovers by flips first; in a
+ * Delaunay-conforming scheme a flip would break the Delaunay property that the colouring and the
+ * later refinement rely on, so Steiner points on the surface do all of it. Memory: once coloured, the outside tets, the subfaces and their
  * hash are freed before the quality stage (drop_outside); the bench's bar is the whole command's
  * peak. */
 #include "clock.h"
@@ -154,13 +154,12 @@ static int lawson(struct cst *c)
   return 0;
 }
 
-/* The two rules below that keep recovery from descending without end act only where it does
- * descend: a split point within RUPPERT_NEAR x its length of a facet edge (a flat subface against
- * it), a wedge of shells cut at r <= WEDGE_DEPTH x its vertex's largest shell radius (three
- * halvings below it). Elsewhere recovery is the plain one (the shared surfaces' meshes are the same
- * with these bounds at 1/8 and 1/4, and at 1/1024, which also recover the mr-brain CSF). */
+/* Ruppert's rule for facet-interior edges (split_edge) acts only where recovery descends: a split
+ * point within RUPPERT_NEAR x its length of the facet edge it encroaches (a flat subface against
+ * that edge). Elsewhere recovery is the plain one: the shared surfaces' meshes and the CT masks'
+ * are the same with it, also at 1/8 (without the nearness bound, encroachment alone, they change,
+ * and the mr-brain CSF fails at a vertex where its surface pleats). */
 #define RUPPERT_NEAR (1.0 / 16)
-#define WEDGE_DEPTH 0.2
 /* is p within eps |uw| of the line through u and w? */
 static int near_line(const double *u, const double *w, const double *p, double eps)
 {
@@ -196,8 +195,6 @@ static int split_edge(struct cst *c, int a, int b)
     L = sqrt(L);
     double p2 = exp2(floor(log2(L * 2.0 / 3.0))); /* in [L/3, 2L/3] */
     tpar = ia ? p2 / L : 1.0 - p2 / L;
-    int iv = ia ? a : b;
-    if (iv < c->nshell && p2 > c->shell[iv]) c->shell[iv] = p2;
   }
   for (int k = 0; k < 3; k++) m[k] = PX(a)[k] + tpar * (PX(b)[k] - PX(a)[k]);
   /* Ruppert's rule for an edge inside a facet (not a constraint: Lawson flips choose it): a point
@@ -267,55 +264,14 @@ static void bary(const double *p0, const double *p1, const double *p2, const dou
   }
 }
 
-/* Is subface q a wedge of an input vertex's shells: an input vertex v = q[*k] whose two other
- * corners lie at one distance r from it (the concentric shells of split_edge put them there)?
- * Then p is the point of the wedge's arc: v + r along the bisector of the two corners'
- * directions, in the facet's plane. Why: around a vertex where the surface folds sharply, the
- * wedges cut at one radius are self-similar, and a wedge whose every ball through its corners
- * holds a corner of another facet's wedge is missing at every radius; its circumcentre encroaches
- * its edges from v, whose splits halve the radius without end. A point on the arc keeps every
- * new point at radius r (never in the diametral ball of a subsegment from v, which holds only
- * points nearer than r) and narrows the wedges until no other facet's point is in their balls. */
-static int wedge_point(const struct cst *c, const int *q, int *k, double p[3])
-{
-  for (int i = 0; i < 3; i++) {
-    int v = q[i], x = q[(i + 1) % 3], y = q[(i + 2) % 3];
-    if (v >= c->bndcap || c->bnd[v] != 1) continue;
-    double ux[3], uy[3], rx = 0, ry = 0;
-    for (int j = 0; j < 3; j++) {
-      ux[j] = PX(x)[j] - PX(v)[j];
-      uy[j] = PX(y)[j] - PX(v)[j];
-      rx += ux[j] * ux[j];
-      ry += uy[j] * uy[j];
-    }
-    rx = sqrt(rx);
-    ry = sqrt(ry);
-    if (!(fabs(rx - ry) <= 1e-9 * rx) || v >= c->nshell || !(rx < c->shell[v] * WEDGE_DEPTH)) continue;
-    double b[3], bl = 0;
-    for (int j = 0; j < 3; j++) {
-      b[j] = ux[j] / rx + uy[j] / ry;
-      bl += b[j] * b[j];
-    }
-    bl = sqrt(bl);
-    if (!(bl > 1e-6)) continue;
-    for (int j = 0; j < 3; j++) p[j] = PX(v)[j] + rx * b[j] / bl;
-    *k = i;
-    return 1;
-  }
-  return 0;
-}
-
-/* Split subface s: insert its circumcentre (a wedge's arc point, wedge_point) into the subface
- * of the same facet that holds it (walking across the facet's interior edges); when the walk
- * would leave the facet, the point encroaches that facet edge, which is split instead (Ruppert's
- * rule). */
+/* Split subface s: insert its circumcentre into the subface of the same facet that holds it
+ * (walking across the facet's interior edges); when the walk would leave the facet, the
+ * circumcentre encroaches that facet edge, which is split instead (Ruppert's rule). */
 static int split_sub(struct cst *c, int s)
 {
   const int *q0 = c->sf[s].v;
   double cc[3];
-  int wk;
-  if (!wedge_point(c, q0, &wk, cc) && geom_tri_circumcentre(PX(q0[0]), PX(q0[1]), PX(q0[2]), cc))
-    return TP_ESURFACE;
+  if (geom_tri_circumcentre(PX(q0[0]), PX(q0[1]), PX(q0[2]), cc)) return TP_ESURFACE;
   int cur = s;
   for (int step = 0; step < 200; step++) {
     const int *q = c->sf[cur].v;
@@ -412,11 +368,7 @@ static int recover(struct cst *c, char *err, size_t errlen)
         best = k;
       }
     }
-    int r, wk;
-    double wp[3];
-    /* a wedge's missing chord (the edge away from its input vertex): the arc point, not the
-     * chord's midpoint, which would fall inside the shell */
-    if (best >= 0 && wedge_point(c, q, &wk, wp) && best == (wk + 1) % 3) best = -1;
+    int r;
     if (best >= 0) {
       c->lost_edges++;
       r = split_edge(c, q[best], q[(best + 1) % 3]);
@@ -718,11 +670,6 @@ int cdt_mesh_surface(const struct surface *s, const struct cdt_opts *o, struct t
   }
   if ((rc = cst_grow_bnd(&c, c.d.nv))) goto fail;
   memset(c.bnd, 1, (size_t)c.d.nv);
-  if (!(c.shell = calloc((size_t)c.d.nv, sizeof *c.shell))) {
-    rc = TP_ENOMEM;
-    goto fail;
-  }
-  c.nshell = c.d.nv;
   st->t_delaunay = clock_now() - t0;
   double t1 = clock_now();
   c.max_steiner = o->max_steiner > 0 ? o->max_steiner : 20 * s->nv + 1000;

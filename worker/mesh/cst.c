@@ -304,7 +304,6 @@ void cst_free(struct cst *c)
   free(c->eh);
   free(c->queue);
   free(c->bnd);
-  free(c->shell);
   free(c->conv);
   free(c->cond);
   free(c->col);

@@ -28,8 +28,6 @@ struct cst {
   uint8_t *bnd; int bndcap;           /* per vertex: 0 interior, 1 input vertex, 2 on an input
                                          edge (may slide along cst_con), 3 inside a facet (may
                                          slide in the plane normal to it) */
-  double *shell; int nshell;          /* per input vertex (ids below nshell): the largest radius
-                                         its concentric shells were cut at (0: none) */
   int *conv; double *cond;            /* the sliding constraints' vertices (increasing) and */
   int ncon, concap;                   /* unit directions, 3 each (cst_con) */
   int8_t *col; int colcap;            /* per tet slot: 1 inside, 0 outside, -1 unknown */

@@ -9,11 +9,12 @@
  * destroyed (faces between two cavity tets) and those an insertion created. A missing subface is
  * recovered by splitting its longest missing edge at the midpoint (both subfaces on that edge are
  * halved), or, when its edges are all present, by inserting its circumcentre (or splitting the edge
- * the circumcentre is closest to when it falls outside the triangle's inner part); each split is a
- * Delaunay insertion, so the triangulation stays Delaunay and the recovered boundary is a
- * conforming subdivision. The paper recovers by flips first; in a Delaunay-conforming scheme a flip
- * would break the Delaunay property that the colouring and the later refinement rely on, so Steiner
- * points on the surface do all of it. Memory: once coloured, the outside tets, the subfaces and their
+ * the circumcentre is closest to when it falls outside the triangle's inner part; a point of a
+ * facet-interior edge that would fall very near a facet edge splits that edge instead, split_edge);
+ * each split is a Delaunay insertion, so the triangulation stays Delaunay and the recovered
+ * boundary is a conforming subdivision. The paper recovers by flips first; in a
+ * Delaunay-conforming scheme a flip would break the Delaunay property that the colouring and the
+ * later refinement rely on, so Steiner points on the surface do all of it. Memory: once coloured, the outside tets, the subfaces and their
  * hash are freed before the quality stage (drop_outside); the bench's bar is the whole command's
  * peak. */
 #include "clock.h"
@@ -153,6 +154,27 @@ static int lawson(struct cst *c)
   return 0;
 }
 
+/* Ruppert's rule for facet-interior edges (split_edge) acts only where recovery descends: a split
+ * point within RUPPERT_NEAR x its length of the facet edge it encroaches (a flat subface against
+ * that edge). Elsewhere recovery is the plain one: the shared surfaces' meshes and the CT masks'
+ * are the same with it, also at 1/8 (without the nearness bound, encroachment alone, they change,
+ * and the mr-brain CSF fails at a vertex where its surface pleats). */
+#define RUPPERT_NEAR (1.0 / 16)
+/* is p within eps |uw| of the line through u and w? */
+static int near_line(const double *u, const double *w, const double *p, double eps)
+{
+  double e[3], q[3], ee = 0, qe = 0, qq = 0;
+  for (int k = 0; k < 3; k++) {
+    e[k] = w[k] - u[k];
+    q[k] = p[k] - u[k];
+    ee += e[k] * e[k];
+    qe += q[k] * e[k];
+    qq += q[k] * q[k];
+  }
+  double h2 = qq - qe * qe / ee;
+  return h2 < eps * eps * ee;
+}
+
 /* split the surface edge (a,b) near its midpoint and halve the subfaces on it */
 static int split_edge(struct cst *c, int a, int b)
 {
@@ -175,6 +197,29 @@ static int split_edge(struct cst *c, int a, int b)
     tpar = ia ? p2 / L : 1.0 - p2 / L;
   }
   for (int k = 0; k < 3; k++) m[k] = PX(a)[k] + tpar * (PX(b)[k] - PX(a)[k]);
+  /* Ruppert's rule for an edge inside a facet (not a constraint: Lawson flips choose it): a point
+   * on it that encroaches a facet edge of its two subfaces (lies in that edge's diametral ball)
+   * splits that edge instead. Otherwise a flat subface against a facet edge, its missing interior
+   * edges split again and again, puts its new points ever nearer the facet edge, and never
+   * recovers (the mr-brain CSF: points 1e-4 mm off an input edge, halving until two coincide) */
+  if (s[0] >= 0 && s[1] >= 0 && c->sf[s[0]].f == c->sf[s[1]].f)
+    for (int j = 0; j < 2; j++) {
+      const int *q = c->sf[s[j]].v;
+      for (int k = 0; k < 3; k++) {
+        int u = q[k], w = q[(k + 1) % 3];
+        if ((u == a && w == b) || (u == b && w == a)) continue;
+        struct cst_eent *ue = cst_eh_get(c, u, w, 0);
+        int nx = !ue ? -1 : CST_ES(ue->s0) == s[j] ? CST_ES(ue->s1) : CST_ES(ue->s0);
+        if (nx >= 0 && c->sf[nx].f == c->sf[s[j]].f) continue; /* facet-interior too */
+        double r2 = 0, d2 = 0;
+        for (int x = 0; x < 3; x++) {
+          double mid = 0.5 * (PX(u)[x] + PX(w)[x]);
+          r2 += 0.25 * (PX(u)[x] - PX(w)[x]) * (PX(u)[x] - PX(w)[x]);
+          d2 += (m[x] - mid) * (m[x] - mid);
+        }
+        if (d2 < r2 && near_line(PX(u), PX(w), m, RUPPERT_NEAR)) return split_edge(c, u, w);
+      }
+    }
   int v = insert_point(c, m, c->d.v2t[a], 1);
   if (v < 0) return v;
   double dir[3] = {PX(b)[0] - PX(a)[0], PX(b)[1] - PX(a)[1], PX(b)[2] - PX(a)[2]};

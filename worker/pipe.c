@@ -358,6 +358,27 @@ static void defer_tell(void *ctx, const char *stage, double f)
   tell(d->up, stage, f);
 }
 
+/* A retry (a remeshing and a mesh again, minutes on a brain) as the check stage's fraction: try k
+ * of n spans [k/n, (k+1)/n), its remeshing passes the first half, its tetrahedra from the middle.
+ * One line at the retry's start alone is not enough: the text mode prints at most one line a
+ * second and drops that line when it falls in the same second as the check's start. */
+struct retry_tell {
+  const struct pipe_progress *up;
+  int k, tries;
+};
+
+static void retry_remesh(void *ctx, double f)
+{
+  const struct retry_tell *t = ctx;
+  if (f > 0 && f < 1) tell(t->up, "check", (t->k + 0.5 * f) / t->tries);
+}
+
+static void retry_stage(void *ctx, const char *stage, double f)
+{
+  const struct retry_tell *t = ctx;
+  if (f <= 0 && !strcmp(stage, "tetrahedra")) tell(t->up, "check", (t->k + 0.5) / t->tries);
+}
+
 void pipe_mesh_opts_default(struct pipe_mesh_opts *o)
 {
   memset(o, 0, sizeof *o);
@@ -419,7 +440,9 @@ int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetme
     double edge = k == 0 ? r->edge_mm : retry[k - 1] * vox;
     /* a retry is long work (a remeshing and a mesh again): the check stage's fraction says how
      * far the tries are, so a client sees it move */
-    if (k > 0 && dc.deferred) tell(&o->progress, "check", (double)k / tries);
+    struct retry_tell rt = {&o->progress, k, tries};
+    int told = k > 0 && dc.deferred && o->progress.fn;
+    if (told) tell(&o->progress, "check", (double)k / tries);
     double t2 = clock_now();
     struct surface ks = {0};
     const struct surface *ms = &mc;
@@ -436,6 +459,9 @@ int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetme
       if (pg->fn) {
         ro.progress = tell_within;
         ro.progress_ctx = &wr;
+      } else if (told) {
+        ro.progress = retry_remesh;
+        ro.progress_ctx = &rt;
       }
       if ((rc = remesh_surface(&mc, &ro, &ks, &r->remesh, err, errlen)) ||
           (rc = surf_check(&ks, &r->surface, err, errlen))) {
@@ -448,7 +474,9 @@ int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetme
     }
     double t_remesh = clock_now() - t2;
     struct tetmesh tm = {0};
-    to.progress = k == 0 && pg->fn ? (struct pipe_progress){defer_tell, &dc} : none;
+    to.progress = k == 0 && pg->fn ? (struct pipe_progress){defer_tell, &dc}
+                  : told        ? (struct pipe_progress){retry_stage, &rt}
+                                : none;
     dc.defer = k + 1 < tries; /* a mesh outside the bar is retried: its check's end waits */
     rc = pipe_tetra((struct surface *)ms, &to, &tm, &r->tetra, err, errlen); /* orient 0: ms kept */
     if (rc) {

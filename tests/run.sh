@@ -35,9 +35,13 @@ if [ ! -d "$TP_SHARED" ]; then
 fi
 logdir=$(mktemp -d /tmp/tp-test-logs.XXXXXX)
 
-run_one() { # name, command...
+logof() { echo "$logdir/$(echo "$1" | tr '/ ' '__').log"; }
+
+# exec_one NAME COMMAND...: runs one test; its counts go to NAME's .res file, read by report_one
+exec_one() {
   local name=$1; shift
-  local log="$logdir/$(echo "$name" | tr '/ ' '__').log" start end rc
+  local log start end rc
+  log=$(logof "$name")
   local sandir="" nsan=0 r
   local senv=()
   if [ -n "${TP_SANITIZE:-}" ]; then
@@ -73,17 +77,47 @@ run_one() { # name, command...
   if [ "$nsan" -gt 0 ] && [ "$nf" -eq 0 ]; then   # a report from any process fails the test
     nf=1; [ "$np" -gt 0 ] && np=$((np - 1))
   fi
+  echo "$np $nf $((end - start)) $rc $nsan" > "${log%.log}.res"
+}
+
+# report_one NAME: counts a finished test and prints its line (a failing one's whole output)
+report_one() {
+  local name=$1 log np nf secs rc nsan
+  log=$(logof "$name")
+  read -r np nf secs rc nsan < "${log%.log}.res"
   passed=$((passed + np)); failed=$((failed + nf))
-  times+=("$((end - start)) $name")
+  times+=("$secs $name")
   if [ "$nf" -gt 0 ]; then
     failures+=("$name")
-    printf 'FAIL %-50s (%ss, exit %s%s)\n' "$name" "$((end - start))" "$rc" \
+    printf 'FAIL %-50s (%ss, exit %s%s)\n' "$name" "$secs" "$rc" \
       "$([ "$nsan" -gt 0 ] && echo ", $nsan sanitizer report(s)")"
     sed 's/^/    | /' "$log"
   else
-    printf 'ok   %-50s (%ss, %s passed)\n' "$name" "$((end - start))" "$np"
+    printf 'ok   %-50s (%ss, %s passed)\n' "$name" "$secs" "$np"
   fi
 }
+
+# run_one NAME COMMAND...: runs a test, at most $jobs at once (jobs=1: in order, one at a time);
+# lines are printed as tests finish. drain waits for every running one.
+declare -A running=()  # pid -> name
+run_one() {
+  local name=$1
+  if [ "$jobs" -le 1 ]; then
+    exec_one "$@"
+    report_one "$name"
+    return
+  fi
+  while [ ${#running[@]} -ge "$jobs" ]; do reap; done
+  exec_one "$@" &
+  running[$!]=$name
+}
+reap() {
+  local pid
+  wait -n -p pid "${!running[@]}" || true
+  report_one "${running[$pid]}"
+  unset "running[$pid]"
+}
+drain() { while [ ${#running[@]} -gt 0 ]; do reap; done; }
 
 match() { [ -z "$filter" ] || [[ "$1" == *"$filter"* ]]; }
 
@@ -95,6 +129,11 @@ skip_if_no_data() {
   printf 'skip %-50s (needs the shared test data)\n' "$1"
 }
 
+# The unit and data tiers are CPU work on files of their own (no server, no port, no timing): they
+# run TP_TEST_JOBS at once (default 2; 1 under valgrind). The integration tier runs one test at a
+# time: its tests time servers, kills and time-outs.
+jobs=${TP_TEST_JOBS:-2}
+[ -n "${TP_VALGRIND:-}" ] && jobs=1
 for t in "$TP_BUILD"/tests/*; do
   [ -x "$t" ] && [ -f "$t" ] || continue
   name="unit/$(basename "$t")"
@@ -111,6 +150,7 @@ if [ -z "${TP_VALGRIND:-}" ]; then
     [ -f "$t" ] || continue
     name=${t#tests/}
     match "$name" || continue
+    case "$name" in integration/*) drain; jobs=1 ;; esac
     skip_if_no_data "$name" "$t" && continue
     case "$t" in
       *.py) run_one "$name" /usr/bin/python3 "$t" ;;
@@ -118,6 +158,7 @@ if [ -z "${TP_VALGRIND:-}" ]; then
     esac
   done
 fi
+drain
 
 if [ ${#failures[@]} -gt 0 ]; then
   echo "failed: ${failures[*]}"

@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
-# The test driver. Runs, in order: every cmocka program in $TP_BUILD/tests (unit tier), then
+# The test driver. Runs, tier after tier: every cmocka program in $TP_BUILD/tests (unit tier), then
 # every executable script in tests/data and tests/integration (one test each; exit 0 = pass).
 # An optional argument filters by substring of the test's path ("unit", "integration/ingest", ...).
 # cmocka programs count each of their tests; a script counts once. Each test has a time limit
 # (TP_TEST_TIMEOUT seconds, default 900). Output of failing tests is shown in full; passing
 # ones get one line each. Final line: "N passed, N failed" (", N skipped" when some were skipped).
+# The unit and data tiers run TP_TEST_JOBS tests at once (default 2), the integration tier one at a
+# time (docs/testing.md says why).
 # Tests that read the shared test data say so with a line "needs: shared-data" (a comment) in the
 # first 10 lines of their file (tests/unit/NAME.c for a cmocka program). When $TP_SHARED does not
 # exist, the driver says so once, before anything runs, and counts each such test (a program or a

@@ -15,7 +15,7 @@
 #     the enqueue), queue wait (created -> started), the run (started -> finished: process
 #     start, the stages of report.json, fsync, hashing, the result's check and commit), serve
 #     (finished -> the 200 read). The peer: the same offline commands (`tetrapacs-worker
-#     segment` then `mesh` on the mask, same profile, seed, label, thread count and niceness as
+#     segment` then `mesh --profile` on the mask, same profile, seed, label, thread count and niceness as
 #     the job) run on the same files just before (the pushed files) and just after (the stored
 #     files) the service's run; their mean is the offline time (the brains, minutes each: one
 #     run, after). Overhead = served - stable wait - offline; own = served - stable
@@ -101,7 +101,7 @@ offline() {
     { cat "$o/seg.err" >&2; tp_fail "$CASE: offline segment failed"; }
   # shellcheck disable=SC2086
   /usr/bin/time -f '%e %U %S %M' -o "$o/$CASE.$idx.mesh.time" nice -n "$NICE" "$W" mesh "$o/mask.nii.gz" \
-    -o "$o/mesh.vtu" --allow-degraded $margs > "$o/$CASE.$idx.mesh.json" 2> "$o/mesh.err" ||
+    -o "$o/mesh.vtu" --profile "$prof" --allow-degraded $margs > "$o/$CASE.$idx.mesh.json" 2> "$o/mesh.err" ||
     { cat "$o/mesh.err" >&2; tp_fail "$CASE: offline mesh failed"; }
   tp_log "$CASE offline run $idx: segment $(tail -1 "$o/$CASE.$idx.seg.time" | cut -d' ' -f1) s," \
     "mesh $(tail -1 "$o/$CASE.$idx.mesh.time" | cut -d' ' -f1) s (wall)"

@@ -129,9 +129,10 @@ printf '#!/bin/sh\necho "this is not an event line"\nsleep 1\nexit 0\n' > "$TP_T
 chmod +x "$TP_TMP/garbage"
 fails_with "garbage on stdout" 'protocol error' 1 403 --worker-path "$TP_TMP/garbage"
 
-# 7. the disk fills during a job: the data directory on a 10 MiB tmpfs (the CT is 3 MB, the mesh 15 MB)
+# 7. the disk fills during a job: the data directory on a 6 MiB tmpfs (the CT is 3.1 MB; the job's
+# first output, volume.nii.gz, 4.7 MB, written before the segmentation, does not fit)
 MNT=$TP_TMP/mnt
-tp_mount_tmpfs "$MNT" 10m
+tp_mount_tmpfs "$MNT" 6m
 DATA=$MNT/data
 tp_start_server "$DATA" "${FLAGS[@]}" --min-free-mb 0 --job-max-attempts 2
 B=http://127.0.0.1:$TP_HTTP_PORT
@@ -139,7 +140,7 @@ tp_check "the CT is stored on the small disk" storescu -xv -aec TETRAPACS 127.0.
 tp_wait_for 20 sh -c "curl -fsS '$B/api/v1/series/$S1/results' | grep -q '\"series_state\":\"stable\"'" || tp_fail "not stable"
 J=$(post "$S1" "")
 $SVC wait-job "$B" "$J" failed 180 > "$TP_TMP/d.json" || tp_fail "job $J on a full disk did not fail"
-grep -Eqi 'space|TP_ENOSPC|TP_EIO' "$TP_TMP/d.json" || tp_fail "disk full: reason $(cat "$TP_TMP/d.json")"
+grep -q 'No space left on device' "$TP_TMP/d.json" || tp_fail "disk full: reason $(cat "$TP_TMP/d.json")"
 [ "$($SVC field "$TP_TMP/d.json" attempts)" = 2 ] || tp_fail "disk full: not retried: $(cat "$TP_TMP/d.json")"
 no_temporaries "after the disk filled"
 [ "$(jq_sql "SELECT count(*) FROM results")" = 0 ] || tp_fail "a result was committed on a full disk"

@@ -2,7 +2,7 @@
  * oblique geometries, the LPS<->RAS flip at the file boundary checked on raw header bytes, the qform
  * path (sform_code patched to 0) reproducing the matrix for proper and improper rotations and near
  * a half turn, int16 rounding/clamping and nii_fits_int16, masks, and the refusals (missing file,
- * junk, truncated data, label values out of range). The comparison with nibabel on the shared
+ * junk, truncated data, label values out of range), and a full disk's error in the system's words. The comparison with nibabel on the shared
  * NIfTI files is tests/data/volume_nii.py. */
 #include <math.h>
 #include <setjmp.h>
@@ -216,11 +216,44 @@ static void test_refusals(void **state)
   vol_free(&v);
 }
 
+/* A write that fails says the system's reason: a full disk is "No space left on device", in each
+ * writer (the streaming one, a whole volume, a mask; .nii and .nii.gz). /dev/full through a symlink:
+ * the writers remove their failed output, and that removes the link, never the device. */
+static void test_full_disk(void **state)
+{
+  (void)state;
+  if (access("/dev/full", W_OK) != 0) skip();
+  struct volume v;
+  struct mask m;
+  char p[128], err[256];
+  fill(&v, 40, 40, 40, 1, 1);
+  int d[3] = {40, 40, 40};
+  assert_int_equal(mask_alloc(&m, d), 0);
+  for (size_t i = 0; i < 64000; i++) m.data[i] = (uint8_t)(i % 3);
+  static const char *const names[] = {"full.nii", "full.nii.gz"};
+  for (int k = 0; k < 2; k++) {
+    path(p, sizeof p, names[k]);
+    for (int w = 0; w < 3; w++) {
+      assert_int_equal(symlink("/dev/full", p), 0);
+      int rc = w == 0   ? nii_write_volume(p, &v, NII_INT16, err, sizeof err)
+               : w == 1 ? nii_write_volume(p, &v, NII_FLOAT32, err, sizeof err)
+                        : nii_write_mask(p, &m, err, sizeof err);
+      assert_int_equal(rc, TP_EIO);
+      assert_non_null(strstr(err, "No space left on device"));
+      assert_non_null(strstr(err, names[k]));
+      unlink(p); /* the link, when the writer did not remove it */
+    }
+  }
+  vol_free(&v);
+  mask_free(&m);
+}
+
 int main(void)
 {
   const struct CMUnitTest tests[] = {
     cmocka_unit_test(test_roundtrip),   cmocka_unit_test(test_ras_on_disk), cmocka_unit_test(test_qform_path),
     cmocka_unit_test(test_int16_rounding), cmocka_unit_test(test_mask),     cmocka_unit_test(test_refusals),
+    cmocka_unit_test(test_full_disk),
   };
   return cmocka_run_group_tests(tests, tp_test_dir_setup, tp_test_dir_teardown);
 }

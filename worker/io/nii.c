@@ -204,6 +204,13 @@ struct nii_writer {
 
 enum { CHUNK = 1 << 16 };
 
+/* A failed gzwrite / gzclose in the user's terms: zlib leaves the system's errno of the failed
+ * write(2) (ENOSPC: "No space left on device"), so the caller clears errno before the calls. */
+static int write_fail(const char *path, int e, char *err, size_t errlen)
+{
+  return tp_fail(err, errlen, TP_EIO, "%s: %s", path, e ? strerror(e) : "write failed");
+}
+
 int nii_writer_open(const char *path, const int dim4[4], const double lps[4][4], int dtype, struct nii_writer **wp,
                     char *err, size_t errlen)
 {
@@ -224,9 +231,11 @@ int nii_writer_open(const char *path, const int dim4[4], const double lps[4][4],
     free(w->buf); free(w->path); free(w);
     return rc;
   }
+  errno = 0;
   if (gzwrite(w->f, h, sizeof h) != (int)sizeof h) {
+    int e = errno;
     nii_writer_abort(w);
-    return tp_fail(err, errlen, TP_EIO, "%s: %s", path, "write failed");
+    return write_fail(path, e, err, errlen);
   }
   *wp = w;
   return 0;
@@ -241,6 +250,7 @@ static int writer_put(struct nii_writer *w, const float *v, size_t n, int check,
 {
   if (n > w->left) return tp_fail(err, errlen, TP_EINVAL, "%s: %s", w->path, "more voxels than the header says");
   int ok = 1;
+  errno = 0;
   if (w->dtype == NII_INT16) {
     for (size_t off = 0; ok && off < n; off += CHUNK) {
       size_t m = n - off < CHUNK ? n - off : CHUNK;
@@ -257,7 +267,7 @@ static int writer_put(struct nii_writer *w, const float *v, size_t n, int check,
       off += chunk;
     }
   }
-  if (!ok) return tp_fail(err, errlen, TP_EIO, "%s: %s", w->path, "write failed");
+  if (!ok) return write_fail(w->path, errno, err, errlen);
   w->left -= n;
   return 0;
 }
@@ -271,9 +281,10 @@ int nii_writer_close(struct nii_writer *w, char *err, size_t errlen)
 {
   int rc = 0;
   if (w->left) rc = tp_fail(err, errlen, TP_EINVAL, "%s: %s", w->path, "fewer voxels than the header says");
+  errno = 0;
   int zc = gzclose(w->f);
   w->f = NULL;
-  if (!rc && zc != Z_OK) rc = tp_fail(err, errlen, TP_EIO, "%s: %s", w->path, "write failed");
+  if (!rc && zc != Z_OK) rc = write_fail(w->path, errno, err, errlen);
   if (rc) remove(w->path);
   free(w->buf);
   free(w->path);
@@ -310,6 +321,7 @@ static int write_bytes(const char *path, const int dim4[4], const double lps[4][
   build_header(h, dim4, lps, dtype);
   gzFile f = gzopen(path, ends_gz(path) ? "wb6" : "wbT");
   if (!f) return tp_fail(err, errlen, TP_EIO, "%s: %s", path, strerror(errno));
+  errno = 0;
   int ok = gzwrite(f, h, sizeof h) == (int)sizeof h;
   const uint8_t *p = data;
   for (size_t off = 0; ok && off < nbytes;) {
@@ -317,10 +329,14 @@ static int write_bytes(const char *path, const int dim4[4], const double lps[4][
     ok = gzwrite(f, p + off, chunk) == (int)chunk;
     off += chunk;
   }
-  if (gzclose(f) != Z_OK) ok = 0;
+  int e = errno;
+  if (gzclose(f) != Z_OK && ok) {
+    ok = 0;
+    e = errno;
+  }
   if (!ok) {
     remove(path);
-    return tp_fail(err, errlen, TP_EIO, "%s: %s", path, "write failed");
+    return write_fail(path, e, err, errlen);
   }
   return 0;
 }

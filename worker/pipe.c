@@ -632,6 +632,7 @@ int pipe_seg_json(cJSON *o, const struct seg_report *r)
     cJSON_AddBoolToObject(q, "adapted", g->adapted);
     cJSON_AddNumberToObject(q, "given_back_voxels", (double)g->given_back);
     cJSON_AddNumberToObject(q, "readmitted_voxels", (double)g->readmitted);
+    cJSON_AddBoolToObject(q, "trend_inside", g->trend_inside);
     cJSON_AddNumberToObject(q, "opened_voxels", (double)g->opened_voxels);
     cJSON_AddNumberToObject(q, "open_mm", g->open_mm);
     cJSON_AddNumberToObject(q, "leak_drop", g->leak_drop);

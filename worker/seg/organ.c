@@ -599,6 +599,38 @@ static int trend_kept(double mu1, double sd1, double mu2, double growth, long lo
          (!grown1 || tv <= grown1);
 }
 
+/* after a leak whose trend was refused (it found a way out beyond the first growth, or was still
+ * growing): the region kept is the first one's cut, which holds every neighbour the one mean's band
+ * reached across a broad contact, where no neck is there to cut (a liver seed whose first band,
+ * 79 +- 72 HU, took the diaphragm's and the abdominal wall's muscle along the liver's dome: 17 k
+ * of the cut region's 200 k voxels, at about 55 HU). The trend grown inside that cut region
+ * cannot walk out of it, and it stops where the organ's density meets the neighbour's within it,
+ * as it does outside (the trend refused had taken the whole liver before running on into the
+ * fat). That region replaces *reg when it passes trend_kept's tests (it is no larger than the
+ * first growth by construction). It is not cut again: it lies inside a region the scan has
+ * opened, and on a coarse grid the smallest opening takes a layer of the organ's rim each time.
+ * st keeps the first growth's figures and its cut's, the anchor when the region holds it (else
+ * the seed), and gets trend_inside = 1. Returns 0, TP_ENOMEM or rgrow_segment's error (*reg is
+ * kept either way; freed by the caller) */
+static int trend_inside(const struct volume *img, struct mask *reg, const int seed[3], const struct organ_params *p,
+                        double mu1, double sd1, struct organ_stats *st, char *err, size_t errlen)
+{
+  struct mask t = {0};
+  double mu, g;
+  int rc = rgrow_segment(img, reg, seed, &p->rg, &t, &mu, NULL, &g, err, errlen);
+  if (rc) return rc;
+  if (!trend_kept(mu1, sd1, mu, g, 0, 0, p)) {
+    mask_free(&t);
+    return 0;
+  }
+  size_t a = ((size_t)st->anchor[2] * img->dim[1] + st->anchor[1]) * img->dim[0] + st->anchor[0];
+  if (!t.data[a]) memcpy(st->anchor, seed, sizeof st->anchor);
+  mask_free(reg);
+  *reg = t;
+  st->trend_inside = 1;
+  return 0;
+}
+
 /* ---- the pipeline ---- */
 
 int organ_segment(const struct volume *img, const int seed[3], const struct organ_params *p,
@@ -711,6 +743,8 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
       memset(&res, 0, sizeof res);
       *st = st2;
       st->adapted = 1;
+    } else if (leaked && (rc = trend_inside(img, &reg, seed, p, mu1, sd1, st, err, errlen))) {
+      goto fail;
     }
     mask_free(&res);
   }

@@ -36,6 +36,12 @@
  *     the trend grown again (readmitted); that region is kept when it grew by no more than the
  *     voxels readmitted (the organ's own part is filled, a way out of the organ grows beyond it)
  *     and passes the same tests, else the one grown outside all of the cut-off part is judged.
+ *     When that trend is refused too, the first region's cut is not kept as it is: it holds every
+ *     neighbour the one mean's band reached across a broad contact (no neck to cut: the
+ *     diaphragm's and the abdominal wall's muscle along a liver's dome), and the trend grown
+ *     inside it, which cannot walk out of it, stops where the organ meets such a neighbour; that
+ *     region (not cut again: it lies inside an opened region) is kept when it passes the same
+ *     tests (trend_inside).
  *     Every trend's region is kept only when its growth had stopped: its last pass (of at most
  *     rg.max_passes) added no more than leak_drop of the region. The band about the trend comes
  *     from the residuals of the last pass's region; a trend walking out of the organ takes in rim
@@ -143,6 +149,8 @@ struct organ_stats {
                                added to it before its scan (stage 1) */
   long long readmitted;     /* after a leak: voxels of the cut-off part's thick parts that the
                                trend's region met broadly, readmitted to its domain (stage 1) */
+  int trend_inside;         /* 1: after a leak whose trend was refused, the trend grown inside the
+                               first region's cut was kept (stage 1) */
   long long opened_voxels;  /* after stage 2 */
   double open_mm;           /* opening radius used */
   double leak_drop;         /* the relative volume loss at open_mm (0 when no leak was cut) */

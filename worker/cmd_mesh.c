@@ -130,6 +130,7 @@ int cmd_mesh(int argc, char **argv)
   }
   if (id == CLI_EXIT) return c.status;
   clean_opts_profile(prof, &o.clean);
+  o.reshape = prof == SEG_CT_ORGAN;
   if (min_comp >= 0) o.clean.min_component_mm3 = min_comp;
   if (close_mm >= 0) o.clean.close_mm = close_mm;
   if (open_mm >= 0) o.clean.open_mm = open_mm;

@@ -432,6 +432,11 @@ int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetme
       remesh_opts_default(&ro);
       ro.edge = edge;
       ro.max_dist = 0.45 * vox;
+      if (k == 0 && o->reshape) { /* the first surface only: the retries' edges were worked out
+                                   * with the plain cleanup (docs/algorithms.md) */
+        ro.min_fold = PIPE_RESHAPE_FOLD;
+        ro.reshape = 1;
+      }
       struct within wr = {pg, "remesh"};
       if (pg->fn) {
         ro.progress = tell_within;

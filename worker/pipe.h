@@ -163,7 +163,15 @@ struct pipe_mesh_opts {
                                   .stl, .vtp, .off[.gz]), NULL: none */
   const char *out_path;        /* VTU to write, NULL: none */
   struct pipe_progress progress;
+  int reshape;                 /* 1: the first surface remeshed with the fold bound
+                                  PIPE_RESHAPE_FOLD and the reshaping cleanup (remesh_opts.reshape;
+                                  the ct-organ profile: a smooth organ whose sharp folds are the
+                                  rims where the field of view cuts it); 0: as the retries */
 };
+
+/* twice the mesher's 18-degree goal: a wedge sharper than that shared by two tets leaves one of
+ * them below it */
+#define PIPE_RESHAPE_FOLD 36
 
 struct pipe_mesh_report {
   int label;

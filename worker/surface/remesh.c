@@ -36,6 +36,7 @@ void remesh_opts_default(struct remesh_opts *o)
   o->max_dist = 0;
   o->passes = 5;
   o->min_fold = 30;
+  o->reshape = 0;
   o->thin = 25;
   o->tip_goal = 20;
   o->clean_dist = 0;
@@ -103,6 +104,8 @@ struct rm {
   int all_edges; /* check(): test every edge midpoint of the new triangles (flips) */
   int clean;     /* check(): the cleanup's orientation test (normals_ok) */
   double thin;   /* the cleanup's thin-triangle angle, degrees */
+  double goal;   /* the cleanup's tip and ear goal, degrees (the thin-triangle flips make no tip below it) */
+  int reshape;   /* remesh_opts.reshape: the cleanup's tip collapses and moves, ear moves */
   double fold_c; /* -cos(min_fold): the cosine between adjacent normals below which a fold is
                     too sharp; -2 when the check is off */
 };
@@ -692,6 +695,7 @@ static int do_split(struct rm *r, int a, int b)
  * at most 4/3 L, refused if the fan's worst angle falls below 0.7 min(its old one, 30); to == 1:
  * at b's own position (a half-edge collapse: the surface keeps b, already on the reference),
  * applied only if the fan's worst angle rises (the cleanup of thin triangles) */
+
 static int do_collapse(struct rm *r, int a, int b, int to)
 {
   int t0, t1, c, d;
@@ -738,8 +742,10 @@ static int do_collapse(struct rm *r, int a, int b, int to)
       nnew++;
     }
   }
-  /* no collapse into thin triangles (smoothing and flips could not always repair them) */
-  if (to ? !(amin_new > amin_old) : amin_new < 0.7 * fmin(amin_old, 30.0)) return 0;
+  /* no collapse into thin triangles (smoothing and flips could not always repair them); a tip's
+   * collapse (to 2) as a tip's removal: not thinner than min(thin, the fans' worst) */
+  if (to == 2 ? amin_new < fmin(r->thin, amin_old) : to ? !(amin_new > amin_old) : amin_new < 0.7 * fmin(amin_old, 30.0))
+    return 0;
   if (!check(r, old, nold, nw, nnew, src)) {
     r->refused++;
     return 0;
@@ -766,6 +772,20 @@ static int valence(const struct rm *r, int v)
   return r->vt[v].n; /* closed manifold: triangles around v = edges at v */
 }
 
+/* whether v of valence 4, its edge to x flipped away, would be a tip whose tetrahedron is within
+ * [goal, 180 - goal] (the cleanup's goal) */
+static int tip_ok_without(const struct rm *r, int v, int x)
+{
+  int l[4], m[3], n = ring(r, v, l, 4), k = 0;
+  if (n != 4) return 1;
+  for (int i = 0; i < 4; i++)
+    if (l[i] != x && k < 3) m[k++] = l[i];
+  if (k != 3) return 1;
+  double mx, mn = geom_tet_min_dihedral(r->xyz + 3 * (size_t)v, r->xyz + 3 * (size_t)m[0],
+                                        r->xyz + 3 * (size_t)m[1], r->xyz + 3 * (size_t)m[2], &mx);
+  return mn >= r->goal && mx <= 180 - r->goal;
+}
+
 /* angle_only: 1 flips whenever the smaller angle of the pair grows (no valence criterion); 2
  * whenever it does not fall below min(its old value, r->thin) (the cleanup's ear flips, wanted
  * for the tetrahedron they remove, not for the triangles) */
@@ -786,6 +806,9 @@ static int do_flip(struct rm *r, int a, int b, int angle_only)
   double amin_old = fmin(tri_min_angle(r, r->tri + 3 * (size_t)t0), tri_min_angle(r, r->tri + 3 * (size_t)t1));
   double amin_new = fmin(tri_min_angle(r, nw[0]), tri_min_angle(r, nw[1]));
   /* towards valence 6 without a worse angle, or a clearly better angle without worse valence */
+  /* the thin-triangle flips make no tip below the goal (they would undo a tip's flip) */
+  if (angle_only == 1 && r->reshape && ((va == 4 && !tip_ok_without(r, a, b)) || (vb == 4 && !tip_ok_without(r, b, a))))
+    return 0;
   int want = angle_only == 2 ? amin_new >= fmin(amin_old, r->thin)
              : angle_only ? amin_new > amin_old + 0.5
                         : (after < before && amin_new >= amin_old) ||
@@ -949,9 +972,171 @@ static int tip_flip(struct rm *r, int v, double thin)
   return 0;
 }
 
+/* a tip v of valence 3 whose tetrahedron is below the goal and which neither its removal nor a
+ * flip can change (the reference surface reaches beyond the base triangle: the tip is real): one
+ * link vertex a of valence >= 5 collapsed into v, so that v keeps its place on the reference and
+ * takes a's other neighbours (valence >= 4: no longer a tip) */
+static int tip_collapse(struct rm *r, int v)
+{
+  int l[3];
+  if (r->vt[v].n != 3 || ring(r, v, l, 3) != 3) return 0;
+  for (int i = 0; i < 3; i++)
+    if (valence(r, l[i]) >= 5 && do_collapse(r, l[i], v, 2)) return 1;
+  return 0;
+}
+
+/* The smallest dihedral angle of the ears on the edges of triangles tr[0..n): for each edge, the
+ * tetrahedron of its two faces (the other one among tr, else a live triangle not in skip) when
+ * the edge is convex and the ear not flat (largest angle within 180 - goal: flat ones the mesher
+ * fills with interior points); 180 when there is none */
+static double ears_min(const struct rm *r, int (*tr)[3], int n, const int *skip, int nskip, double goal)
+{
+  double m = 180;
+  for (int i = 0; i < n; i++)
+    for (int e = 0; e < 3; e++) {
+      int u = tr[i][e], w = tr[i][(e + 1) % 3], c = tr[i][(e + 2) % 3], d = -1;
+      for (int j = 0; j < n && d < 0; j++)
+        for (int k = 0; k < 3; k++)
+          if (j != i && tr[j][k] == w && tr[j][(k + 1) % 3] == u) d = tr[j][(k + 2) % 3];
+      if (d < 0) {
+        int nb = tri_on_edge(r, w, u, skip, nskip);
+        if (nb < 0) continue;
+        const int *t = r->tri + 3 * (size_t)nb;
+        d = t[0] != u && t[0] != w ? t[0] : t[1] != u && t[1] != w ? t[1] : t[2];
+      }
+      if (d == c) continue;
+      double nrm[3], x[3];
+      tri_normal(r->xyz, tr[i], nrm);
+      sub(r->xyz + 3 * (size_t)d, r->xyz + 3 * (size_t)u, x);
+      if (dot(nrm, x) >= 0) continue; /* concave or flat */
+      double mx, mn = geom_tet_min_dihedral(r->xyz + 3 * (size_t)u, r->xyz + 3 * (size_t)w,
+                                            r->xyz + 3 * (size_t)c, r->xyz + 3 * (size_t)d, &mx);
+      if (mx <= 180 - goal) m = fmin(m, mn);
+    }
+  return m;
+}
+
+/* a tip v of valence 3 whose tetrahedron is below the goal and which no removal, flip or collapse
+ * changes: v moved along the reference towards its link's centroid (a quarter, half or three
+ * quarters of the way, projected back), so that it stands over its base instead of beside an
+ * edge of it (a low tip is a sliver); the move whose tetrahedron is the best kept when that
+ * beats the tip's now by half a degree, stays within [0, 180 - goal] at its largest, and
+ * check() allows it */
+static int tip_move(struct rm *r, int v, double goal)
+{
+  int l[3];
+  const struct ivec *iv = &r->vt[v];
+  if (iv->n != 3 || ring(r, v, l, 3) != 3) return 0;
+  double mx, q0 = tip_quality(r, v, &mx), cen[3], best = q0 + 0.5, bq[3];
+  int found = 0;
+  for (int k = 0; k < 3; k++)
+    cen[k] = (r->xyz[3 * (size_t)l[0] + k] + r->xyz[3 * (size_t)l[1] + k] + r->xyz[3 * (size_t)l[2] + k]) / 3;
+  const double *p = r->xyz + 3 * (size_t)v;
+  for (int j = 1; j <= 3; j++) {
+    double t[3], q[3];
+    for (int k = 0; k < 3; k++) t[k] = p[k] + 0.25 * j * (cen[k] - p[k]);
+    project(r, t, q);
+    double m = geom_tet_min_dihedral(q, r->xyz + 3 * (size_t)l[0], r->xyz + 3 * (size_t)l[1],
+                                     r->xyz + 3 * (size_t)l[2], &mx);
+    if (m > best && mx <= 180 - goal) {
+      best = m;
+      memcpy(bq, q, sizeof bq);
+      found = 1;
+    }
+  }
+  if (!found) return 0;
+  set_scratch(r, bq);
+  int S = r->nv, old[3], nw[3][3], src[3];
+  for (int i = 0; i < 3; i++) {
+    old[i] = iv->p[i];
+    for (int k = 0; k < 3; k++) {
+      int x = r->tri[3 * (size_t)iv->p[i] + k];
+      nw[i][k] = x == v ? S : x;
+    }
+    src[i] = i;
+  }
+  if (!check(r, old, 3, nw, 3, src)) {
+    r->refused++;
+    return 0;
+  }
+  memcpy(r->xyz + 3 * (size_t)v, bq, 3 * sizeof(double));
+  for (int i = 0; i < iv->n; i++) moved(r, iv->p[i]);
+  return 1;
+}
+
+/* an ear (a b c d) below the goal that no flip cuts (a real ridge: the distance check refuses
+ * cutting it): its apex c (then d) moved along the reference towards the point over a-b's
+ * midpoint at the height of an equilateral triangle's apex, in c's direction from the edge (half
+ * or all of the way, projected back), so that the ear's two faces stand over a-b; kept when the
+ * worst ear of c's fan (ears_min before and after) rises by half a degree, the fan's worst angle
+ * stays above min(its old one, thin), and check() allows it */
+static int ear_move(struct rm *r, int a, int b, int c, int d, double goal)
+{
+  for (int side = 0; side < 2; side++) {
+    int v = side ? d : c;
+    const struct ivec *iv = &r->vt[v];
+    if (iv->n > MAXNEW || iv->n < 3) continue;
+    const double *pa = r->xyz + 3 * (size_t)a, *pb = r->xyz + 3 * (size_t)b, *pv = r->xyz + 3 * (size_t)v;
+    double m[3], e[3], u[3], le = 0, ue = 0, lu = 0;
+    for (int k = 0; k < 3; k++) {
+      m[k] = 0.5 * (pa[k] + pb[k]);
+      e[k] = pb[k] - pa[k];
+      u[k] = pv[k] - m[k];
+      le += e[k] * e[k];
+      ue += u[k] * e[k];
+    }
+    for (int k = 0; k < 3; k++) {
+      u[k] -= ue / le * e[k];
+      lu += u[k] * u[k];
+    }
+    if (!(lu > 0)) continue;
+    int S = r->nv, old[MAXNEW], ot[MAXNEW][3], nw[MAXNEW][3], src[MAXNEW], nn = iv->n;
+    double amin_old = 180;
+    for (int i = 0; i < nn; i++) {
+      old[i] = iv->p[i];
+      src[i] = i;
+      for (int k = 0; k < 3; k++) {
+        int x = r->tri[3 * (size_t)iv->p[i] + k];
+        ot[i][k] = x;
+        nw[i][k] = x == v ? S : x;
+      }
+      amin_old = fmin(amin_old, tri_min_angle(r, ot[i]));
+    }
+    double before = ears_min(r, ot, nn, old, nn, goal), best = before + 0.5, bq[3];
+    int found = 0;
+    for (int j = 1; j <= 2; j++) {
+      double t[3], q[3];
+      for (int k = 0; k < 3; k++) t[k] = pv[k] + 0.5 * j * (m[k] + 0.866 * sqrt(le / lu) * u[k] - pv[k]);
+      project(r, t, q);
+      set_scratch(r, q);
+      double amin_new = 180;
+      for (int i = 0; i < nn; i++) amin_new = fmin(amin_new, tri_min_angle(r, nw[i]));
+      if (amin_new < fmin(amin_old, r->thin)) continue;
+      double after = ears_min(r, nw, nn, old, nn, goal);
+      if (after > best) {
+        best = after;
+        memcpy(bq, q, sizeof bq);
+        found = 1;
+      }
+    }
+    if (!found) continue;
+    set_scratch(r, bq);
+    if (!check(r, old, nn, nw, nn, src)) {
+      r->refused++;
+      continue;
+    }
+    memcpy(r->xyz + 3 * (size_t)v, bq, 3 * sizeof(double));
+    for (int i = 0; i < iv->n; i++) moved(r, iv->p[i]);
+    return 1;
+  }
+  return 0;
+}
+
 /* The cleanup after the passes, with the distance bound tol_clean (>= max_dist): every tip (a
  * vertex of valence 3) whose forced tetrahedron leaves [goal, 180 - goal] is removed, or else
- * raised to valence 4 by a flip; then every triangle whose smallest angle is below thin degrees
+ * raised to valence 4 by a flip (with r->reshape, else collapsed into, flipped above the goal or
+ * moved: tip_collapse, tip_flip, tip_move); every folded ear below the goal is cut (with
+ * r->reshape, else its apex moved: ear_move); then every triangle whose smallest angle is below thin degrees
  * gets the flips of its edges that raise the pair's worst angle (longest edge first), else the
  * half-edge collapses of its shortest edge that raise the fan's worst angle; rounds until
  * nothing changes (at most `rounds`). Every operation passes check() (with tol_clean), so
@@ -964,13 +1149,15 @@ static long cleanup(struct rm *r, double thin, double goal, double tol_clean, in
   r->tol = tol_clean;
   r->clean = 1;
   r->thin = thin;
+  r->goal = goal;
   for (int round = 0; round < rounds && !r->oom; round++) {
     long n = 0;
     for (int v = 0; v < r->nv; v++) {
       if (r->vdead[v] || r->vt[v].n != 3) continue;
       double mx, mn = tip_quality(r, v, &mx);
       if (mn >= goal && mx <= 180 - goal) continue;
-      if (do_remove3(r, v, thin) || tip_flip(r, v, thin)) {
+      if (do_remove3(r, v, thin) || tip_flip(r, v, thin) ||
+          (r->reshape && (tip_collapse(r, v) || (goal < thin && tip_flip(r, v, goal)) || tip_move(r, v, goal)))) {
         s->tips_removed++;
         n++;
       }
@@ -994,7 +1181,7 @@ static long cleanup(struct rm *r, double thin, double goal, double tol_clean, in
         /* a flat ear (the fold at a-b near 180 degrees, every smooth patch has them) is one the
          * mesher fills with interior points instead: only a folded one below the goal is cut */
         if (mn >= goal || mx > 180 - goal) continue;
-        if (do_flip(r, a, b, 2)) {
+        if (do_flip(r, a, b, 2) || (r->reshape && ear_move(r, a, b, c, d, goal))) {
           s->ears_cut++;
           n++;
         }
@@ -1139,6 +1326,7 @@ static int rm_init(struct rm *r, const struct surface *ref, const struct remesh_
   r->L = o->edge;
   r->tol = o->max_dist;
   r->fold_c = o->min_fold > 0 ? -cos(fmin(o->min_fold, 180) * M_PI / 180) : -2;
+  r->reshape = o->reshape;
   r->cap_v = 2 * ref->nv + 16;
   r->cap_t = 2 * ref->nt + 16;
   r->xyz = malloc(3 * (size_t)r->cap_v * sizeof(double));

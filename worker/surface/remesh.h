@@ -27,9 +27,10 @@
  * the surface cannot move its vertices, so a tetrahedron whose four vertices the surface fixes
  * (the tip of a vertex of valence 3, whose three faces only it can hold; the "ear" on a convex edge,
  * holding the edge's two faces) has the angles the surface gives it. Tips whose tetrahedron has a
- * dihedral angle outside [tip_goal, 180 - tip_goal] are removed (three faces become one) or
- * flipped to valence 4, ears of folded edges below tip_goal are cut (the edge flipped), thin
- * triangles flipped or collapsed, each operation under the same checks (its orientation test
+ * dihedral angle outside [tip_goal, 180 - tip_goal] are removed (three faces become one),
+ * flipped to valence 4, or else a link vertex collapsed into the tip or the tip moved over its
+ * base; ears of folded edges below tip_goal are cut (the edge flipped) or else an apex moved to
+ * stand over the edge; thin triangles flipped (never into a tip below tip_goal) or collapsed, each operation under the same checks (its orientation test
  * relaxed to the replaced patch's normal, for flips across a crease), within max(max_dist,
  * clean_dist). remesh_stats reports what it did and the distance kept (Hausdorff and mean). */
 #ifndef REMESH_H
@@ -49,7 +50,12 @@ struct remesh_opts {
                       or collapsed (default 25; <= 0: no cleanup at all) */
   double tip_goal; /* degrees: after the passes, tips (vertices of valence 3, whose tetrahedron
                       the surface fixes) with a dihedral angle outside [tip_goal, 180 - tip_goal]
-                      are removed or flipped to valence 4 (default 20) */
+                      are removed, flipped to valence 4, collapsed into or moved (default 20) */
+  int reshape;     /* 1: where a real feature refuses a tip's removal or flip, or an ear's cut,
+                      the cleanup reshapes it (a link vertex collapsed into the tip, a flip to
+                      valence 4 above tip_goal, the tip or the ear's apex moved along the
+                      reference), and no thin-triangle flip makes a tip below tip_goal; 0: only
+                      the removals, flips and cuts (default 0) */
   double clean_dist; /* mm: the distance bound of that cleanup, when above max_dist (default 0:
                         max_dist) */
   void (*progress)(void *ctx, double fraction); /* optional: after each pass, passes done / passes */
@@ -75,7 +81,7 @@ struct remesh_stats {
 };
 
 /* Defaults: edge 0 (the caller must set it), max_dist 0 (must be set), passes 5, min_fold 30,
- * thin 25, tip_goal 20, clean_dist 0. */
+ * thin 25, tip_goal 20, reshape 0, clean_dist 0. */
 void remesh_opts_default(struct remesh_opts *o);
 
 /* Remeshes ref (a valid closed surface, e.g. marching tetrahedra's) into *out (caller frees with

@@ -50,8 +50,9 @@ static const struct cli_opt mesh_opts_table[] = {
                                         "stage that reaches it leaves the mesh without it (\"degraded\")", 0},
   {M_SURFACE_OUT, "surface-out", 0, "S.stl|.vtp|.off[.gz]", "also write the surface that was meshed, in the format of its\n"
                                                           "ending: binary STL, VTK XML PolyData or OFF (.gz compresses)", 0},
-  {M_PROFILE, "profile", 0, "P", "the mask cleaning's thresholds of profile P (mr-brain, ct-bone, ct-organ,\n"
-                                 "generic; default generic)", 0},
+  {M_PROFILE, "profile", 0, "P", "profile P's mask cleaning thresholds (mr-brain, ct-bone, ct-organ,\n"
+                                 "generic; default generic: give the profile that made the mask); with\n"
+                                 "ct-organ the first surface is also reshaped (docs/worker.md)", 0},
   {M_NO_CLEAN, "no-clean", 0, NULL, "mesh the mask as it is (no cleaning; one region, the label or 1)", 0},
   {M_MIN_COMP, "min-component-mm3", 0, "V", "cleaning: remove components smaller than V mm^3", 0},
   {M_CLOSE, "close-mm", 0, "R", "cleaning: closing radius (its pieces that close handles are added; 0 off)", 0},
@@ -129,8 +130,7 @@ int cmd_mesh(int argc, char **argv)
     }
   }
   if (id == CLI_EXIT) return c.status;
-  clean_opts_profile(prof, &o.clean);
-  o.reshape = prof == SEG_CT_ORGAN;
+  pipe_mesh_opts_profile(prof, &o);
   if (min_comp >= 0) o.clean.min_component_mm3 = min_comp;
   if (close_mm >= 0) o.clean.close_mm = close_mm;
   if (open_mm >= 0) o.clean.open_mm = open_mm;

@@ -695,8 +695,7 @@ int cmd_run(int argc, char **argv)
   so.progress = (struct pipe_progress){on_progress, &R};
   struct pipe_mesh_opts mo;
   pipe_mesh_opts_default(&mo);
-  clean_opts_profile(so.seg.profile, &mo.clean); /* the offline `mesh --profile P`'s cleaning */
-  mo.reshape = so.seg.profile == SEG_CT_ORGAN;   /* and its first surface */
+  pipe_mesh_opts_profile(so.seg.profile, &mo); /* the offline `mesh --profile P`'s */
   mesh_opts_from(&js, &mo);
   mo.progress = so.progress;
 

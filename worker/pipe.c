@@ -387,6 +387,12 @@ void pipe_mesh_opts_default(struct pipe_mesh_opts *o)
   clean_opts_profile(SEG_GENERIC, &o->clean);
 }
 
+void pipe_mesh_opts_profile(enum seg_profile p, struct pipe_mesh_opts *o)
+{
+  clean_opts_profile(p, &o->clean);
+  o->reshape = p == SEG_CT_ORGAN;
+}
+
 int pipe_mesh(const struct mask *m, const struct pipe_mesh_opts *o, struct tetmesh *out,
               struct pipe_mesh_report *r, char *err, size_t errlen)
 {

@@ -196,6 +196,9 @@ struct pipe_mesh_report {
 #define PIPE_EDGE_RETRY {1.25, 1.5, 1.2}
 
 void pipe_mesh_opts_default(struct pipe_mesh_opts *o); /* cleaning: clean_opts_profile(SEG_GENERIC) */
+/* Profile p's part of the options, what `mesh --profile P` and a job of profile P both use: the
+ * cleaning thresholds (clean_opts_profile) and, for ct-organ, the reshaped first surface. */
+void pipe_mesh_opts_profile(enum seg_profile p, struct pipe_mesh_opts *o);
 /* Cleans the voxels of m (borrowed) unless o->clean.enabled is 0, and meshes them through
  * pipe_tetra (orient 0, check 1, the quality bar; regions the cleaned components, or without
  * cleaning label or 1). With the default edge (edge_mm < 0), a mesh outside the bar is made

@@ -232,6 +232,23 @@ static void grid_rebuild(struct rm *r)
 
 #define MAXNEW 64
 
+/* The fan of v as check() takes a move of v: old its triangles, nw the same with v replaced by the
+ * scratch vertex (r->nv, set_scratch), src the identity; returns the fan's size, 0 above MAXNEW */
+static int fan_to_scratch(const struct rm *r, int v, int *old, int (*nw)[3], int *src)
+{
+  const struct ivec *iv = &r->vt[v];
+  if (iv->n > MAXNEW) return 0;
+  for (int i = 0; i < iv->n; i++) {
+    old[i] = iv->p[i];
+    for (int k = 0; k < 3; k++) {
+      int x = r->tri[3 * (size_t)iv->p[i] + k];
+      nw[i][k] = x == v ? r->nv : x;
+    }
+    src[i] = i;
+  }
+  return iv->n;
+}
+
 static int in_list(const int *l, int n, int x)
 {
   for (int i = 0; i < n; i++)
@@ -853,17 +870,8 @@ static int do_smooth(struct rm *r, int v)
   project(r, t, q);
   if (dist2(q, p) < 1e-12 * r->L * r->L) return 0;
   set_scratch(r, q);
-  int S = r->nv, old[MAXNEW], nw[MAXNEW][3], nn = 0, src[MAXNEW];
-  if (iv->n > MAXNEW) return 0;
-  for (int i = 0; i < iv->n; i++) {
-    old[i] = iv->p[i];
-    for (int k = 0; k < 3; k++) {
-      int x = r->tri[3 * (size_t)iv->p[i] + k];
-      nw[nn][k] = x == v ? S : x;
-    }
-    src[nn] = nn;
-    nn++;
-  }
+  int old[MAXNEW], nw[MAXNEW][3], src[MAXNEW], nn = fan_to_scratch(r, v, old, nw, src);
+  if (!nn) return 0;
   /* smoothing must not make the worst angle of the fan worse than it is */
   double amin_old = 180, amin_new = 180;
   for (int i = 0; i < nn; i++) {
@@ -1046,15 +1054,8 @@ static int tip_move(struct rm *r, int v, double goal)
   }
   if (!found) return 0;
   set_scratch(r, bq);
-  int S = r->nv, old[3], nw[3][3], src[3];
-  for (int i = 0; i < 3; i++) {
-    old[i] = iv->p[i];
-    for (int k = 0; k < 3; k++) {
-      int x = r->tri[3 * (size_t)iv->p[i] + k];
-      nw[i][k] = x == v ? S : x;
-    }
-    src[i] = i;
-  }
+  int old[3], nw[3][3], src[3];
+  fan_to_scratch(r, v, old, nw, src);
   if (!check(r, old, 3, nw, 3, src)) {
     r->refused++;
     return 0;
@@ -1090,16 +1091,10 @@ static int ear_move(struct rm *r, int a, int b, int c, int d, double goal)
       lu += u[k] * u[k];
     }
     if (!(lu > 0)) continue;
-    int S = r->nv, old[MAXNEW], ot[MAXNEW][3], nw[MAXNEW][3], src[MAXNEW], nn = iv->n;
+    int old[MAXNEW], ot[MAXNEW][3], nw[MAXNEW][3], src[MAXNEW], nn = fan_to_scratch(r, v, old, nw, src);
     double amin_old = 180;
     for (int i = 0; i < nn; i++) {
-      old[i] = iv->p[i];
-      src[i] = i;
-      for (int k = 0; k < 3; k++) {
-        int x = r->tri[3 * (size_t)iv->p[i] + k];
-        ot[i][k] = x;
-        nw[i][k] = x == v ? S : x;
-      }
+      memcpy(ot[i], r->tri + 3 * (size_t)old[i], sizeof ot[i]);
       amin_old = fmin(amin_old, tri_min_angle(r, ot[i]));
     }
     double before = ears_min(r, ot, nn, old, nn, goal), best = before + 0.5, bq[3];

@@ -51,8 +51,9 @@ static const struct cli_opt mesh_opts_table[] = {
   {M_SURFACE_OUT, "surface-out", 0, "S.stl|.vtp|.off[.gz]", "also write the surface that was meshed, in the format of its\n"
                                                           "ending: binary STL, VTK XML PolyData or OFF (.gz compresses)", 0},
   {M_PROFILE, "profile", 0, "P", "profile P's mask cleaning thresholds (mr-brain, ct-bone, ct-organ,\n"
-                                 "generic; default generic: give the profile that made the mask); with\n"
-                                 "ct-organ the first surface is also reshaped (docs/worker.md)", 0},
+                                 "generic; default: the one named in the mask's header, as segment\n"
+                                 "writes it, else generic); with ct-organ the first surface is also\n"
+                                 "reshaped (docs/worker.md)", 0},
   {M_NO_CLEAN, "no-clean", 0, NULL, "mesh the mask as it is (no cleaning; one region, the label or 1)", 0},
   {M_MIN_COMP, "min-component-mm3", 0, "V", "cleaning: remove components smaller than V mm^3", 0},
   {M_CLOSE, "close-mm", 0, "R", "cleaning: closing radius (its pieces that close handles are added; 0 off)", 0},
@@ -81,6 +82,7 @@ int cmd_mesh(int argc, char **argv)
   double min_comp = -1, close_mm = -1, open_mm = -1, max_piece = -1;
   int no_fill = 0;
   enum seg_profile prof = SEG_GENERIC;
+  const char *prof_from = "default";
   pipe_mesh_opts_default(&o);
   cli_init(&c, &mesh_cmd, argc, argv);
   while ((id = cli_next(&c)) > 0) {
@@ -111,6 +113,7 @@ int cmd_mesh(int argc, char **argv)
     case M_ALLOW_DEGRADED: allow_degraded = 1; break;
     case M_PROFILE:
       if (seg_parse_profile(c.val, &prof)) return cli_bad_value(&c, "mr-brain, ct-bone, ct-organ or generic");
+      prof_from = "option";
       break;
     case M_NO_CLEAN: no_clean = 1; break;
     case M_MIN_COMP:
@@ -130,6 +133,18 @@ int cmd_mesh(int argc, char **argv)
     }
   }
   if (id == CLI_EXIT) return c.status;
+  if (c.nops != 1) return cli_usage_error(&c, "one MASK expected (%d given)", c.nops);
+  if (!o.out_path) return cli_usage_error(&c, "-o OUT.vtu is required");
+  const char *in = c.ops[0];
+  char err[512] = "";
+  /* a mask segment wrote names its profile in the header: clean it as that profile's anatomy */
+  char descrip[80];
+  int rc = nii_read_descrip(in, descrip, err, sizeof err);
+  if (rc) {
+    fprintf(stderr, "tetrapacs-worker mesh: %s: %s\n", tp_strerror(rc), err);
+    return tp_err_exit(rc);
+  }
+  if (!strcmp(prof_from, "default") && !pipe_mask_profile(descrip, &prof)) prof_from = "mask header";
   pipe_mesh_opts_profile(prof, &o);
   if (min_comp >= 0) o.clean.min_component_mm3 = min_comp;
   if (close_mm >= 0) o.clean.close_mm = close_mm;
@@ -137,18 +152,14 @@ int cmd_mesh(int argc, char **argv)
   if (max_piece >= 0) o.clean.max_piece_mm3 = max_piece;
   if (no_fill) o.clean.fill_cavities = 0;
   if (no_clean) o.clean.enabled = 0;
-  if (c.nops != 1) return cli_usage_error(&c, "one MASK expected (%d given)", c.nops);
-  if (!o.out_path) return cli_usage_error(&c, "-o OUT.vtu is required");
-  const char *in = c.ops[0];
   struct cli_progress pr;
   cli_progress_init(&pr, &c, mesh_stages, 5);
   o.progress = (struct pipe_progress){cli_progress_fn, &pr};
 
-  char err[512] = "";
   struct mask m = {0};
   struct pipe_mesh_report r;
   double t0 = clock_now();
-  int rc = nii_read_mask(in, &m, err, sizeof err);
+  rc = nii_read_mask(in, &m, err, sizeof err);
   double t_read = clock_now() - t0;
   if (!rc) rc = pipe_mesh(&m, &o, NULL, &r, err, sizeof err);
   mask_free(&m);
@@ -159,6 +170,8 @@ int cmd_mesh(int argc, char **argv)
   cJSON *j = cJSON_CreateObject();
   if (j) {
     cJSON_AddStringToObject(j, "mask", in);
+    cJSON_AddStringToObject(j, "profile", seg_profile_name(prof));
+    cJSON_AddStringToObject(j, "profile_from", prof_from);
     pipe_mesh_json(j, &r);
     cJSON_AddNumberToObject(j, "t_read", t_read);
   }

@@ -723,7 +723,9 @@ int cmd_run(int argc, char **argv)
    * keeps the sform in float32), so that mesh.vtu is `tetrapacs-worker mesh mask.nii.gz`'s */
   R.stage = "write";
   tmp_live[0] = 1;
-  if ((rc = nii_write_mask(tmp_paths[0], &m, err, sizeof err))) goto fail;
+  char descrip[80];
+  pipe_mask_descrip(&srep->seg, descrip);
+  if ((rc = nii_write_mask(tmp_paths[0], &m, descrip, err, sizeof err))) goto fail;
   if (meshing) {
     mask_free(&m);
     if ((rc = nii_read_mask(tmp_paths[0], &m, err, sizeof err))) goto fail;

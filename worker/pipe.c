@@ -219,7 +219,9 @@ int pipe_segment(const struct pipe_segment_opts *o, struct mask *out, struct pip
   tell(&o->progress, "segment", 1);
   if (o->out_path) {
     tell(&o->progress, "write", 0);
-    if ((rc = nii_write_mask(o->out_path, &m, err, errlen))) goto fail;
+    char descrip[80];
+    pipe_mask_descrip(&r->seg, descrip);
+    if ((rc = nii_write_mask(o->out_path, &m, descrip, err, errlen))) goto fail;
     r->t_write = clock_now() - t2;
     tell(&o->progress, "write", 1);
   }
@@ -560,6 +562,24 @@ static cJSON *long_array(const long *v, int n)
   cJSON *a = cJSON_CreateArray();
   for (int i = 0; a && i < n; i++) cJSON_AddItemToArray(a, cJSON_CreateNumber((double)v[i]));
   return a;
+}
+
+void pipe_mask_descrip(const struct seg_report *r, char out[80])
+{
+  snprintf(out, 80, "tetrapacs profile=%s method=%s", r->profile ? r->profile : "",
+           r->method ? r->method : "");
+}
+
+int pipe_mask_profile(const char *descrip, enum seg_profile *p)
+{
+  static const char tag[] = "tetrapacs profile=";
+  if (strncmp(descrip, tag, sizeof tag - 1)) return TP_EPROFILE;
+  char name[32];
+  size_t n = strcspn(descrip + sizeof tag - 1, " ");
+  if (n == 0 || n >= sizeof name) return TP_EPROFILE;
+  memcpy(name, descrip + sizeof tag - 1, n);
+  name[n] = 0;
+  return seg_parse_profile(name, p);
 }
 
 int pipe_seg_json(cJSON *o, const struct seg_report *r)

@@ -214,6 +214,11 @@ int pipe_write_vtu(const char *path, const struct tetmesh *m, char *err, size_t 
 
 /* ---- reports as JSON (added to o, a cJSON object; the commands and run.json share them) ---- */
 
+/* The description a segmented mask's NIfTI header holds, "tetrapacs profile=P method=M" (what
+ * fslhd and Slicer show), and back: the profile it names (0, or TP_EPROFILE when it names none,
+ * as in a mask from another tool), which `mesh` takes when not given --profile. */
+void pipe_mask_descrip(const struct seg_report *r, char out[80]);
+int pipe_mask_profile(const char *descrip, enum seg_profile *p);
 /* seg_report's figures: profile, method, crop, LBF, organ, label_voxels, warning. */
 int pipe_seg_json(struct cJSON *o, const struct seg_report *r);
 /* The mesh figures under the names `mesh` has always printed, and degraded / degraded_reason /

@@ -19,7 +19,8 @@
 #     volume and segment; its TetGen run takes minutes). BENCH_MASKS adds rows:
 #     "name:/path/mask.nii.gz:label:profile"; BENCH_MASKS_ONLY=1 runs those rows alone.
 # Environment: TP_BUILD (build dir), TP_SHARED, BENCH_QUICK=1 (skip the full-size surfaces and use
-# 200k points / a 60^3 grid), BENCH_TIMEOUT (seconds per run, default 900), BENCH_PART=kernel (the
+# 200k points / a 60^3 grid), BENCH_TIMEOUT (seconds per run, default 900), BENCH_TG_CAP=F (a mask's
+# TetGen run stops at F times that mask's mesh wall: rows of minutes), BENCH_PART=kernel (the
 # Delaunay kernel table only) or masks (the masks end to end only).
 set -uo pipefail
 cd "$(dirname "$0")/../.."
@@ -176,7 +177,7 @@ printf '%-8s %-9s | %7s %8s %13s %-8s | %-4s %7s %8s %13s | %7s\n' mask profile 
 DEFAULT_MASKS="liver:ct-abdomen/reference/totalsegmentator.nii.gz:5:ct-organ spleen:ct-abdomen/reference/totalsegmentator.nii.gz:1:ct-organ"
 # the ct-bone mask of the shared CT, made here (volume, segment): its remeshed surface has edges
 # folded at 33-35 degrees, which only the quality stage's subface split takes to 18 degrees
-if [ -d "$TP_SHARED/ct-abdomen/dicom" ] && "$W" volume "$TP_SHARED/ct-abdomen/dicom" -o "$T/ct.nii.gz" -q > /dev/null &&
+if [ -z "${BENCH_MASKS_ONLY:-}" ] && [ -d "$TP_SHARED/ct-abdomen/dicom" ] && "$W" volume "$TP_SHARED/ct-abdomen/dicom" -o "$T/ct.nii.gz" -q > /dev/null &&
    "$W" segment "$T/ct.nii.gz" --profile ct-bone -o "$T/bone.nii.gz" -q > /dev/null; then
   DEFAULT_MASKS="$DEFAULT_MASKS bone:$T/bone.nii.gz:0:ct-bone"
 fi
@@ -185,7 +186,7 @@ for spec in $DEFAULT_MASKS ${BENCH_MASKS:-}; do
   IFS=: read -r name mask label prof <<< "$spec"
   case "$mask" in /*) ;; *) mask=$TP_SHARED/$mask ;; esac
   [ -f "$mask" ] || continue
-  mw= mt= mmin= mmax= mdeg= gw= gt= gmin= gmax=
+  mw= mt= mmin= mmax= mdeg= gw= gt= gmin= gmax= grc=
   if /usr/bin/time -f '%e' -o "$T/mesh.time" timeout "$TO" "$W" mesh "$mask" --label "$label" --profile "$prof" \
        -o "$T/m.vtu" --allow-degraded -q > "$T/m.json" 2> "$T/m.err"; then
     mw=$(tail -1 "$T/mesh.time")
@@ -196,7 +197,12 @@ print(j["tets"], "%.2f" % j["min_dihedral"], "%.2f" % j["max_dihedral"], "yes" i
   fi
   if timeout "$TO" "$W" mesh "$mask" --label "$label" --profile "$prof" -o "$T/mc.vtu" --edge-mm 0 --radius-edge 0 \
        --min-dihedral 0 --allow-degraded -q --surface-out "$T/$name-mc.off" > /dev/null 2> "$T/mc.err"; then
-    /usr/bin/time -f '%e' -o "$T/time.txt" timeout "$TO" tetgen -pq1.414/18 -NEFV "$T/$name-mc.off" > "$T/tg.txt" 2>&1
+    # BENCH_TG_CAP=F: TetGen stops at F times the mesh's wall; a TetGen cut there is slower than
+    # the mesh by at least 1/F, printed as a bound ("cut", ">cap", "<ratio")
+    cap=$TO
+    [ -n "${BENCH_TG_CAP:-}" ] && [ -n "$mw" ] && cap=$(awk -v w="$mw" -v f="$BENCH_TG_CAP" 'BEGIN{ printf "%d", w * f + 1 }')
+    /usr/bin/time -f '%e' -o "$T/time.txt" timeout "$cap" tetgen -pq1.414/18 -NEFV "$T/$name-mc.off" > "$T/tg.txt" 2>&1
+    grc=$?
     gw=$(tail -1 "$T/time.txt")
     gt=$(sed -n 's/^ *Mesh tetrahedra: *\([0-9]*\).*/\1/p' "$T/tg.txt")
     gmin=$(sed -n 's/^ *Smallest dihedral: *\([0-9.]*\).*/\1/p' "$T/tg.txt")
@@ -204,10 +210,14 @@ print(j["tets"], "%.2f" % j["min_dihedral"], "%.2f" % j["max_dihedral"], "yes" i
   else
     sed 's/^/    surface: /' "$T/mc.err" | tail -2
   fi
+  tgok=$([ -n "$gt" ] && echo yes || echo no) tgw=${gw:--}
+  ratio=$(awk -v a="${mw:-0}" -v b="${gw:-0}" -v ok="$gt" 'BEGIN{ if (ok != "" && a > 0 && b > 0) printf "%.2fx", a / b; else print "-" }')
+  if [ "${grc:-0}" = 124 ] && [ -z "$gt" ]; then
+    tgok=cut tgw=">$cap"
+    ratio=$(awk -v a="${mw:-0}" -v b="$cap" 'BEGIN{ if (a > 0) printf "<%.2fx", a / b; else print "-" }')
+  fi
   printf '%-8s %-9s | %7s %8s %13s %-8s | %-4s %7s %8s %13s | %7s\n' "$name" "$prof" "${mw:--}" "${mt:--}" \
-    "${mmin:--}-${mmax:--}" "${mdeg:--}" "$([ -n "$gt" ] && echo yes || echo no)" "${gw:--}" "${gt:--}" \
-    "${gmin:--}-${gmax:--}" \
-    "$(awk -v a="${mw:-0}" -v b="${gw:-0}" -v ok="$gt" 'BEGIN{ if (ok != "" && a > 0 && b > 0) printf "%.2fx", a / b; else print "-" }')"
+    "${mmin:--}-${mmax:--}" "${mdeg:--}" "$tgok" "$tgw" "${gt:--}" "${gmin:--}-${gmax:--}" "$ratio"
   rm -f "$T/m.vtu" "$T/mc.vtu" "$T/$name-mc.off"
 done
 echo

@@ -121,6 +121,40 @@ for path, stages in ((sys.argv[2], ["volume", "segment", "write"]), (sys.argv[3]
 PY
 tp_log "ok: volume prints JSON; --quiet silent; --progress json lines valid"
 
+tp_log "mesh takes the profile segment wrote into the mask's header"
+"$TP_PY" - "$TP_TMP/g.nii.gz" "$TP_TMP" <<'PY' || tp_fail "the mask's header description"
+import sys
+import nibabel as nb
+img = nb.load(sys.argv[1])
+d = img.header["descrip"].tobytes().rstrip(b"\0").decode()
+assert d == "tetrapacs profile=generic method=default", d
+for name, text in (("hb", "tetrapacs profile=mr-brain method=lbf"), ("hx", "dcm2niix"), ("hy", "tetrapacs profile=bogus")):
+    h = img.header.copy()
+    h["descrip"] = text
+    nb.save(nb.Nifti1Image(img.get_fdata().astype("uint8"), img.affine, h), "%s/%s.nii.gz" % (sys.argv[2], name))
+PY
+# name:mask:option:profile:from; the cleaning a header names must be the one its --profile gives
+for spec in "hb:hb::mr-brain:mask header" "hx:hx::generic:default" "hy:hy::generic:default" \
+            "hc:hb:--profile=ct-bone:ct-bone:option" "gb:g:--profile=mr-brain:mr-brain:option" "gg:g::generic:mask header"; do
+  IFS=: read -r out f opt prof from <<< "$spec"
+  "$W" mesh "$TP_TMP/$f.nii.gz" -o "$TP_TMP/$out.vtu" -q $opt > "$TP_TMP/$out.json" || tp_fail "mesh $f $opt: exit $?"
+  "$TP_PY" -c 'import json, sys
+j = json.load(open(sys.argv[1]))
+print(sys.argv[1], j["profile"], j["profile_from"], "close_mm", j["clean"]["close_mm"])
+sys.exit(0 if (j["profile"], j["profile_from"]) == (sys.argv[2], sys.argv[3]) else 1)' "$TP_TMP/$out.json" "$prof" "$from" ||
+    tp_fail "mesh $f $opt: profile not $prof from $from"
+done
+"$TP_PY" - "$TP_TMP" <<'PY' || tp_fail "the cleaning of a profile from the header differs from --profile's"
+import json, sys
+def clean(n):
+    c = json.load(open("%s/%s.json" % (sys.argv[1], n)))["clean"]
+    return {k: v for k, v in c.items() if k != "seconds"}
+assert clean("hb") == clean("gb"), (clean("hb"), clean("gb"))
+assert clean("hx") == clean("gg") == clean("hy"), (clean("hx"), clean("gg"))
+assert clean("hb") != clean("gg"), "mr-brain's cleaning is generic's"
+PY
+tp_log "ok: mesh's profile from the mask's header, --profile over it, generic otherwise"
+
 tp_log "seeds: --seed-mm, --seed-ras, --seed-voxel (liver), --opt=value"
 read -r lps < <("$TP_PY" "$TP_ROOT/tests/bench/seg_seed.py" "$R" 5)
 read -r ras vox mir < <("$TP_PY" - "$TP_TMP/ct.nii.gz" "$lps" <<'PY'

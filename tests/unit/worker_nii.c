@@ -174,7 +174,7 @@ static void test_mask(void **state)
   double sp[3] = {1, 1, 2};
   geometry(m.ijk_to_lps, 0, 1, 0, 0.3, sp, 0);
   path(p, sizeof p, "m.nii.gz");
-  assert_int_equal(nii_write_mask(p, &m, err, sizeof err), 0);
+  assert_int_equal(nii_write_mask(p, &m, NULL, err, sizeof err), 0);
   assert_int_equal(nii_read_mask(p, &r, err, sizeof err), 0);
   assert_memory_equal(m.data, r.data, 60);
   assert_mat_near(m.ijk_to_lps, r.ijk_to_lps, 1e-5);
@@ -237,7 +237,7 @@ static void test_full_disk(void **state)
       assert_int_equal(symlink("/dev/full", p), 0);
       int rc = w == 0   ? nii_write_volume(p, &v, NII_INT16, err, sizeof err)
                : w == 1 ? nii_write_volume(p, &v, NII_FLOAT32, err, sizeof err)
-                        : nii_write_mask(p, &m, err, sizeof err);
+                        : nii_write_mask(p, &m, NULL, err, sizeof err);
       assert_int_equal(rc, TP_EIO);
       assert_non_null(strstr(err, "No space left on device"));
       assert_non_null(strstr(err, names[k]));

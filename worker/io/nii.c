@@ -161,8 +161,9 @@ static int dtype_size(int dt)
   }
 }
 
-/* The 352 bytes before the voxels: header and a zero extension flag. */
-static void build_header(uint8_t h[HDR + 4], const int dim4[4], const double lps[4][4], int dtype)
+/* The 352 bytes before the voxels: header and a zero extension flag; descrip NULL: "tetrapacs". */
+static void build_header(uint8_t h[HDR + 4], const int dim4[4], const double lps[4][4], int dtype,
+                         const char *descrip)
 {
   memset(h, 0, HDR + 4);
   int nd = dim4[3] > 1 ? 4 : 3, bpp = dtype_size(dtype);
@@ -183,7 +184,7 @@ static void build_header(uint8_t h[HDR + 4], const int dim4[4], const double lps
   putf(h, 112, 1.0f);  /* scl_slope */
   putf(h, 116, 0.0f);  /* scl_inter */
   h[123] = 10 | 8;     /* xyzt_units: mm, s */
-  snprintf((char *)h + 148, 80, "tetrapacs");
+  snprintf((char *)h + 148, 80, "%s", descrip ? descrip : "tetrapacs");
   put16(h, 252, 1);    /* qform_code: scanner */
   put16(h, 254, 1);    /* sform_code: scanner */
   for (int a = 0; a < 3; a++) putf(h, 256 + 4 * a, q[a]);
@@ -224,7 +225,7 @@ int nii_writer_open(const char *path, const int dim4[4], const double lps[4][4],
   }
   w->dtype = dtype;
   w->left = vol_nvox3(dim4) * (size_t)(dim4[3] < 1 ? 1 : dim4[3]);
-  build_header(h, dim4, lps, dtype);
+  build_header(h, dim4, lps, dtype, NULL);
   w->f = gzopen(path, ends_gz(path) ? "wb6" : "wbT");
   if (!w->f) {
     int rc = tp_fail(err, errlen, TP_EIO, "%s: %s", path, strerror(errno));
@@ -315,10 +316,10 @@ static int write_floats(const char *path, const int dim4[4], const double lps[4]
 }
 
 static int write_bytes(const char *path, const int dim4[4], const double lps[4][4], int dtype, const void *data,
-                       size_t nbytes, char *err, size_t errlen)
+                       size_t nbytes, const char *descrip, char *err, size_t errlen)
 {
   uint8_t h[HDR + 4];
-  build_header(h, dim4, lps, dtype);
+  build_header(h, dim4, lps, dtype, descrip);
   gzFile f = gzopen(path, ends_gz(path) ? "wb6" : "wbT");
   if (!f) return tp_fail(err, errlen, TP_EIO, "%s: %s", path, strerror(errno));
   errno = 0;
@@ -396,10 +397,10 @@ int nii_write_volume(const char *path, const struct volume *v, int dtype, char *
   return write_floats(path, v->dim, v->ijk_to_lps, dtype, v->data, err, errlen);
 }
 
-int nii_write_mask(const char *path, const struct mask *m, char *err, size_t errlen)
+int nii_write_mask(const char *path, const struct mask *m, const char *descrip, char *err, size_t errlen)
 {
   int d4[4] = {m->dim[0], m->dim[1], m->dim[2], 1};
-  return write_bytes(path, d4, m->ijk_to_lps, NII_UINT8, m->data, vol_nvox3(m->dim), err, errlen);
+  return write_bytes(path, d4, m->ijk_to_lps, NII_UINT8, m->data, vol_nvox3(m->dim), descrip, err, errlen);
 }
 
 static int gzread_all(gzFile f, void *buf, size_t n)
@@ -415,21 +416,50 @@ static int gzread_all(gzFile f, void *buf, size_t n)
   return 0;
 }
 
+/* Opens path and reads its header into h: *fp open at the end of the header, *sw whether the
+ * file's byte order is the other one. On an error nothing is left open. */
+static int open_header(const char *path, gzFile *fp, uint8_t h[HDR], int *sw, char *err, size_t errlen)
+{
+  int rc;
+  gzFile f = gzopen(path, "rb");
+  if (!f) return tp_fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s: %s", path, strerror(errno));
+  if (gzread_all(f, h, HDR)) { rc = tp_fail(err, errlen, TP_ENIFTI, "%s: %s", path, "short header"); goto fail; }
+  *sw = 0;
+  if (get32(h, 0, 0) != HDR) {
+    if (get32(h, 0, 1) != HDR) { rc = tp_fail(err, errlen, TP_ENIFTI, "%s: %s", path, "not a NIfTI-1 file"); goto fail; }
+    *sw = 1;
+  }
+  if (memcmp(h + 344, "n+1", 3) != 0) { rc = tp_fail(err, errlen, TP_ENIFTI, "%s: %s", path, "not a single-file NIfTI-1 (magic)"); goto fail; }
+  *fp = f;
+  return 0;
+fail:
+  gzclose(f);
+  return rc;
+}
+
+int nii_read_descrip(const char *path, char out[80], char *err, size_t errlen)
+{
+  uint8_t h[HDR];
+  gzFile f;
+  int sw;
+  out[0] = 0;
+  int rc = open_header(path, &f, h, &sw, err, errlen);
+  if (rc) return rc;
+  gzclose(f);
+  memcpy(out, h + 148, 79);
+  out[79] = 0;
+  return 0;
+}
+
 int nii_read_volume(const char *path, struct volume *out, char *err, size_t errlen)
 {
   uint8_t h[HDR];
   void *raw = NULL;
   int rc;
   memset(out, 0, sizeof *out);
-  gzFile f = gzopen(path, "rb");
-  if (!f) return tp_fail(err, errlen, errno == ENOENT ? TP_ENOENT : TP_EIO, "%s: %s", path, strerror(errno));
-  if (gzread_all(f, h, HDR)) { rc = tp_fail(err, errlen, TP_ENIFTI, "%s: %s", path, "short header"); goto fail; }
-  int sw = 0;
-  if (get32(h, 0, 0) != HDR) {
-    if (get32(h, 0, 1) != HDR) { rc = tp_fail(err, errlen, TP_ENIFTI, "%s: %s", path, "not a NIfTI-1 file"); goto fail; }
-    sw = 1;
-  }
-  if (memcmp(h + 344, "n+1", 3) != 0) { rc = tp_fail(err, errlen, TP_ENIFTI, "%s: %s", path, "not a single-file NIfTI-1 (magic)"); goto fail; }
+  gzFile f;
+  int sw;
+  if ((rc = open_header(path, &f, h, &sw, err, errlen))) return rc;
   int nd = get16(h, 40, sw), dim[4] = {1, 1, 1, 1};
   if (nd < 1 || nd > 7) { rc = tp_fail(err, errlen, TP_ENIFTI, "%s: %s", path, "bad dim[0]"); goto fail; }
   for (int a = 0; a < nd; a++) {

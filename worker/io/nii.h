@@ -32,12 +32,16 @@ int nii_writer_put(struct nii_writer *w, const float *v, size_t n, char *err, si
 int nii_writer_close(struct nii_writer *w, char *err, size_t errlen);
 void nii_writer_abort(struct nii_writer *w);
 
-/* Writes a uint8 label mask. */
-int nii_write_mask(const char *path, const struct mask *m, char *err, size_t errlen);
+/* Writes a uint8 label mask; descrip (NULL: "tetrapacs") goes into the header's description
+ * field, cut to its 79 characters (segment's: pipe_mask_descrip). */
+int nii_write_mask(const char *path, const struct mask *m, const char *descrip, char *err, size_t errlen);
 
 /* Reads any scalar datatype into floats (scl_slope/scl_inter applied), all time points.
  * *out is filled (caller frees with vol_free). Returns 0, TP_ENOENT, TP_EIO or TP_ENIFTI. */
 int nii_read_volume(const char *path, struct volume *out, char *err, size_t errlen);
+/* The header's description field (descrip) of a NIfTI-1 file, NUL-terminated. Returns 0,
+ * TP_ENOENT, TP_EIO or TP_ENIFTI. */
+int nii_read_descrip(const char *path, char out[80], char *err, size_t errlen);
 /* Reads a 3-D label image (integer values 0..255; non-integral or out-of-range is TP_ENIFTI). */
 int nii_read_mask(const char *path, struct mask *out, char *err, size_t errlen);
 

@@ -17,8 +17,9 @@
 #     (finished -> the 200 read). The peer: the same offline commands (`tetrapacs-worker
 #     segment` then `mesh --profile` on the mask, same profile, seed, label, thread count and niceness as
 #     the job) run on the same files just before (the pushed files) and just after (the stored
-#     files) the service's run; their mean is the offline time (the brains, minutes each: one
-#     run, after). Overhead = served - stable wait - offline; own = served - stable
+#     files) the service's run; their mean is the offline time (the brains too: a mesh of minutes
+#     varies by ~8 % from one run to the next, so one offline run decides the bar by that drift;
+#     BENCH_MR_REPS=1 runs theirs once, after). Overhead = served - stable wait - offline; own = served - stable
 #     wait - the stages (the service's part inside its one run, free of the drift between runs). CPU and peak memory per command: report.json has neither, so the offline
 #     commands are measured (/usr/bin/time: user + sys, maximum resident set) per command,
 #     `segment` (stages volume + segment) and `mesh` (surface ... write); the service's job CPU
@@ -40,7 +41,7 @@
 # latency's CT), BENCH_STABLE_S (2), BENCH_THREADS (cores), BENCH_NICE (0: the job's niceness,
 # --job-nice, and the offline commands'; at the service's default 10 both sides would get what
 # CPU the machine's other nice-0 processes leave, and comparing them would measure that load),
-# BENCH_TPUT_N (6), BENCH_WRK_S (10), BENCH_MR_LABEL (0:
+# BENCH_TPUT_N (6), BENCH_WRK_S (10), BENCH_MR_REPS (2), BENCH_MR_LABEL (0:
 # the whole brain), BENCH_CASE_TIMEOUT (600 s per series), BENCH_SERIES
 # (the latency rows to run, default "ct-bone ct-organ-spleen mr-brain phantom-g1"), BENCH_STATE (where
 # the figures are saved, /tmp/tp-bench-service.state), BENCH_TABLE_FROM=FILE (print the table of a
@@ -60,6 +61,7 @@ NICE=${BENCH_NICE:-0}
 TPUT_N=${BENCH_TPUT_N:-6}
 WRK_S=${BENCH_WRK_S:-10}
 MR_LABEL=${BENCH_MR_LABEL:-0}
+MR_REPS=${BENCH_MR_REPS:-2}
 CASE_TO=${BENCH_CASE_TIMEOUT:-600}
 CT=$TP_SHARED/ct-abdomen/dicom
 TS=$TP_SHARED/ct-abdomen/reference/totalsegmentator.nii.gz
@@ -224,14 +226,14 @@ if [ $RUN = 1 ] && want latency; then
   LAT_PID=$TP_SERVER_PID
   lat_case ct-bone "$CT" ct-bone get "" "" ""
   lat_case ct-organ-spleen "$CT2" ct-organ post "{\"seed_mm\": [${SEED}]}" "--seed-mm $SEED" ''
-  # the brains: their mesh is minutes, so the offline peer runs once (after); BENCH_MR_LABEL=N meshes
-  # label N only (the white matter's surface, 3, took longer than the whole brain's here)
+  # the brains: BENCH_MR_LABEL=N meshes label N only (the white matter's surface, 3, took longer
+  # than the whole brain's here)
   if [ "$MR_LABEL" = 0 ]; then
-    lat_case mr-brain "$MR" mr-brain get '' '' '' 1
-    lat_case phantom-g1 "$PH" mr-brain get '' '' '' 1
+    lat_case mr-brain "$MR" mr-brain get '' '' '' "$MR_REPS"
+    lat_case phantom-g1 "$PH" mr-brain get '' '' '' "$MR_REPS"
   else
-    lat_case mr-brain "$MR" mr-brain post "{\"mesh\": {\"label\": $MR_LABEL}}" '' "--label $MR_LABEL" 1
-    lat_case phantom-g1 "$PH" mr-brain post "{\"mesh\": {\"label\": $MR_LABEL}}" '' "--label $MR_LABEL" 1
+    lat_case mr-brain "$MR" mr-brain post "{\"mesh\": {\"label\": $MR_LABEL}}" '' "--label $MR_LABEL" "$MR_REPS"
+    lat_case phantom-g1 "$PH" mr-brain post "{\"mesh\": {\"label\": $MR_LABEL}}" '' "--label $MR_LABEL" "$MR_REPS"
   fi
 fi
 

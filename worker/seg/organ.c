@@ -606,24 +606,34 @@ static int trend_kept(double mu1, double sd1, double mu2, double growth, long lo
  * of the cut region's 200 k voxels, at about 55 HU). The trend grown inside that cut region
  * cannot walk out of it, and it stops where the organ's density meets the neighbour's within it,
  * as it does outside (the trend refused had taken the whole liver before running on into the
- * fat). That region replaces *reg when it passes trend_kept's tests (it is no larger than the
- * first growth by construction). It is not cut again: it lies inside a region the scan has
- * opened, and on a coarse grid the smallest opening takes a layer of the organ's rim each time.
- * st keeps the first growth's figures and its cut's, the anchor when the region holds it (else
- * the seed), and gets trend_inside = 1. Returns 0, TP_ENOMEM or rgrow_segment's error (*reg is
- * kept either way; freed by the caller) */
+ * fat). It starts from the anchor's ball, not the seed's: the seed ball's statistics are the
+ * ones whose band reached the neighbours, and a seed in a spot of the organ darker than its
+ * surroundings starts at the neighbour's density (a liver seed whose ball is 57 +- 4 HU, in
+ * local means of 62-65 HU, beside muscle of 35-50 HU: its trend from the seed keeps the muscle
+ * and the whole cut region); the anchor is the cut region's thick part, where the scan anchored
+ * the cut and whose part the result keeps, and its ball lies in the organ's interior. That
+ * region is kept when it holds the seed (the voxel clicked) and passes trend_kept's tests (it
+ * is no larger than the first growth by construction), else the trend grown from the seed is
+ * judged so. It is not cut again: it lies inside a region the scan has opened, and on a coarse
+ * grid the smallest opening takes a layer of the organ's rim each time. st keeps the first
+ * growth's figures and its cut's, the anchor when the region holds it (else the seed), and gets
+ * trend_inside = 1. Returns 0, TP_ENOMEM or rgrow_segment's error (*reg is kept either way;
+ * freed by the caller) */
 static int trend_inside(const struct volume *img, struct mask *reg, const int seed[3], const struct organ_params *p,
                         double mu1, double sd1, struct organ_stats *st, char *err, size_t errlen)
 {
   struct mask t = {0};
   double mu, g;
-  int rc = rgrow_segment(img, reg, seed, &p->rg, &t, &mu, NULL, &g, err, errlen);
-  if (rc) return rc;
-  if (!trend_kept(mu1, sd1, mu, g, 0, 0, p)) {
-    mask_free(&t);
-    return 0;
-  }
   size_t a = ((size_t)st->anchor[2] * img->dim[1] + st->anchor[1]) * img->dim[0] + st->anchor[0];
+  size_t sv = ((size_t)seed[2] * img->dim[1] + seed[1]) * img->dim[0] + seed[0];
+  /* k = 0: from the anchor (when the cut region holds it and it is not the seed), k = 1: from the seed */
+  for (int k = reg->data[a] && a != sv ? 0 : 1; k < 2; k++) {
+    int rc = rgrow_segment(img, reg, k ? seed : st->anchor, &p->rg, &t, &mu, NULL, &g, err, errlen);
+    if (rc) return rc;
+    if (t.data[sv] && trend_kept(mu1, sd1, mu, g, 0, 0, p)) break;
+    mask_free(&t);
+  }
+  if (!t.data) return 0;
   if (!t.data[a]) memcpy(st->anchor, seed, sizeof st->anchor);
   mask_free(reg);
   *reg = t;

@@ -39,9 +39,12 @@
  *     When that trend is refused too, the first region's cut is not kept as it is: it holds every
  *     neighbour the one mean's band reached across a broad contact (no neck to cut: the
  *     diaphragm's and the abdominal wall's muscle along a liver's dome), and the trend grown
- *     inside it, which cannot walk out of it, stops where the organ meets such a neighbour; that
- *     region (not cut again: it lies inside an opened region) is kept when it passes the same
- *     tests (trend_inside).
+ *     inside it, which cannot walk out of it, stops where the organ meets such a neighbour; it
+ *     starts from the anchor's ball (stage 2), not the seed's, whose statistics are the ones whose
+ *     band reached the neighbours (a seed in a spot of the organ at the neighbour's density keeps
+ *     the neighbour), and that region (not cut again: it lies inside an opened region) is kept
+ *     when it holds the seed and passes the same tests, else the one grown from the seed's ball
+ *     is judged so (trend_inside).
  *     Every trend's region is kept only when its growth had stopped: its last pass (of at most
  *     rg.max_passes) added no more than leak_drop of the region. The band about the trend comes
  *     from the residuals of the last pass's region; a trend walking out of the organ takes in rim

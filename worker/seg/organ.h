@@ -36,7 +36,12 @@
  *     the trend grown again (readmitted); that region is kept when it grew by no more than the
  *     voxels readmitted (the organ's own part is filled, a way out of the organ grows beyond it)
  *     and passes the same tests, else the one grown outside all of the cut-off part is judged.
- *     When that trend is refused too, the first region's cut is not kept as it is: it holds every
+ *     When that trend is refused too, stages 1-2 run once more with the first statistics from a
+ *     ball of rg.adapt_radius_mm about the seed, not rg.seed_radius_mm (a 5 mm ball samples one
+ *     spot: in a bright stripe of an unevenly enhancing spleen its band takes the organ as a
+ *     lattice that the smallest opening erases like a leak), kept when its trend is kept and that
+ *     trend's mean lies inside the seed ball's band too. Else
+ *     the first region's cut is not kept as it is: it holds every
  *     neighbour the one mean's band reached across a broad contact (no neck to cut: the
  *     diaphragm's and the abdominal wall's muscle along a liver's dome), and the trend grown
  *     inside it, which cannot walk out of it, stops where the organ meets such a neighbour; it

@@ -62,6 +62,22 @@ tp_check_dice() {
   tp_check "$1: Dice $d >= $5" awk -v a="$d" -v b="$5" 'BEGIN {exit !(a != "" && a >= b)}'
 }
 
+# tp_check_vs_region DESC REF LABEL INPUT SEED PREFIX MIN: ct-organ on INPUT from SEED (LPS mm), by
+# its own method (PREFIX-lbf.nii.gz, report PREFIX-lbf.json) and by region growing (PREFIX-region.*);
+# the first's Dice against label LABEL of REF at least MIN and at least region growing's (issue 17)
+tp_check_vs_region() {
+  local m d r
+  for m in lbf region; do
+    tp_check "$1: ct-organ --method $m" "$TP_BIN/tetrapacs-worker" segment "$4" -o "$6-$m.nii.gz" \
+      --profile ct-organ --method "$m" --seed-mm "$5" --report "$6-$m.json" -q
+  done
+  tp_check_dice "$1: ct-organ" "$2" "$3" "$6-lbf.nii.gz" "$7"
+  d=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seeds.py" dice "$2" "$3" "$6-lbf.nii.gz")
+  r=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seeds.py" dice "$2" "$3" "$6-region.nii.gz")
+  tp_log "$1: ct-organ $d, region growing $r"
+  tp_check "$1: ct-organ $d >= region growing $r" awk -v a="$d" -v b="$r" 'BEGIN {exit !(a >= b)}'
+}
+
 # tp_check_mesh_valid VTU SURFACE: `tetrapacs-worker meshinfo VTU --surface SURFACE` says valid, every
 # check passes (each logged) and the mesh is not degraded
 tp_check_mesh_valid() {

@@ -22,16 +22,8 @@ R=$TP_SHARED/ct-abdomen/reference/totalsegmentator.nii.gz
 tp_check "volume" "$W" volume "$C" -o "$TP_TMP/ct.nii.gz" -q
 tp_check "every second slice" "$TP_PY" "$TP_ROOT/tests/bench/seg_seeds.py" skip2 "$TP_TMP/ct.nii.gz" "$TP_TMP/ct4.nii.gz"
 for S in -58.11,-103.53,-786.50 -105.96,-91.81,-782.50; do
-  for m in lbf region; do
-    tp_check "ct-organ --method $m, liver seed $S, every second slice" "$W" segment "$TP_TMP/ct4.nii.gz" \
-      -o "$TP_TMP/$m.nii.gz" --profile ct-organ --method "$m" --seed-mm "$S" --report "$TP_TMP/$m.json" -q
-  done
+  tp_check_vs_region "liver seed $S, every second slice" "$R" 5 "$TP_TMP/ct4.nii.gz" "$S" "$TP_TMP/s" 0.92
   tp_check "the trend inside the cut region kept, liver seed $S" "$TP_PY" -c 'import json,sys
 g=json.load(open(sys.argv[1]))["organ"]; print(g)
-sys.exit(0 if g["trend_inside"] and not g["adapted"] and g["opened_voxels"] < 185000 else 1)' "$TP_TMP/lbf.json"
-  tp_check_dice "ct-organ liver seed $S, every second slice" "$R" 5 "$TP_TMP/lbf.nii.gz" 0.92
-  d=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seeds.py" dice "$R" 5 "$TP_TMP/lbf.nii.gz")
-  r=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seeds.py" dice "$R" 5 "$TP_TMP/region.nii.gz")
-  tp_log "liver seed $S: ct-organ $d, region growing $r"
-  tp_check "liver seed $S: ct-organ $d >= region growing $r" awk -v a="$d" -v b="$r" 'BEGIN {exit !(a >= b)}'
+sys.exit(0 if g["trend_inside"] and not g["adapted"] and g["opened_voxels"] < 185000 else 1)' "$TP_TMP/s-lbf.json"
 done

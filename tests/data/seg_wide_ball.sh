@@ -19,16 +19,8 @@ tp_check "volume" "$W" volume "$C" -o "$TP_TMP/2mm.nii.gz" -q
 tp_check "volume --spacing 3" "$W" volume "$C" -o "$TP_TMP/3mm.nii.gz" --spacing 3 -q
 for g in "2mm 0.93" "3mm 0.88"; do
   set -- $g
-  for m in lbf region; do
-    tp_check "ct-organ --method $m, spleen seed $S, $1" "$W" segment "$TP_TMP/$1.nii.gz" \
-      -o "$TP_TMP/$1-$m.nii.gz" --profile ct-organ --method "$m" --seed-mm "$S" --report "$TP_TMP/$1-$m.json" -q
-  done
+  tp_check_vs_region "spleen seed $S, $1" "$R" 1 "$TP_TMP/$1.nii.gz" "$S" "$TP_TMP/$1" "$2"
   tp_check "the adaptive trend's region kept, $1" "$TP_PY" -c 'import json,sys
 g=json.load(open(sys.argv[1]))["organ"]; print(g)
 sys.exit(0 if g["adapted"] and not g["trend_inside"] else 1)' "$TP_TMP/$1-lbf.json"
-  tp_check_dice "ct-organ spleen seed $S, $1" "$R" 1 "$TP_TMP/$1-lbf.nii.gz" "$2"
-  d=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seeds.py" dice "$R" 1 "$TP_TMP/$1-lbf.nii.gz")
-  r=$("$TP_PY" "$TP_ROOT/tests/bench/seg_seeds.py" dice "$R" 1 "$TP_TMP/$1-region.nii.gz")
-  tp_log "spleen seed $S, $1: ct-organ $d, region growing $r"
-  tp_check "spleen seed $S, $1: ct-organ $d >= region growing $r" awk -v a="$d" -v b="$r" 'BEGIN {exit !(a >= b)}'
 done

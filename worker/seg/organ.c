@@ -643,6 +643,118 @@ static int trend_inside(const struct volume *img, struct mask *reg, const int se
 
 /* ---- the pipeline ---- */
 
+/* Stages 1-2 from seed with a first statistics ball of radius_mm (the one mean, the leak cut,
+ * then the adaptive trend as organ_segment says): *reg (empty on entry) the region kept, st its
+ * figures (adapted when the trend's region is kept), *mu1 / *sd1 the first band's statistics,
+ * *mu2 the trend's mean, *refused 1 when the first growth leaked and the trend after it was not
+ * kept. grown: N bytes of scratch (grow_open's). Returns 0, TP_ENOMEM or rgrow_segment's error
+ * (*reg freed by the caller either way) */
+static int grow_trend(const struct volume *img, const int seed[3], double radius_mm,
+                      const struct organ_params *p, const double sp[3], uint8_t *grown, struct mask *reg,
+                      struct organ_stats *st, double *mu1p, double *sd1p, double *mu2p, int *refused,
+                      char *err, size_t errlen)
+{
+  struct mask dom = {0}, dom2 = {0}, res = {0}, res2 = {0};
+  struct rgrow_params rg1 = p->rg;
+  rg1.adapt_radius_mm = 0;
+  rg1.seed_radius_mm = radius_mm;
+  size_t N = vol_nvox3(img->dim);
+  double mu1 = 0, sd1 = 0, mu2 = 0, g2 = 0;
+  int rc;
+  *refused = 0;
+  if ((rc = grow_open(img, NULL, seed, &rg1, p, sp, reg, grown, st, &mu1, &sd1, NULL, err, errlen))) goto fail;
+  /* a region that leaked is grown adaptively outside what the cut took off (the neighbour the
+   * one mean reached through a neck): the trend may then follow the organ's own drift but not
+   * that neck again (let through it, it runs down the leak: 86 % of the body from a spleen
+   * seed). Only from a seed voxel the cut kept (else it is not in the domain) */
+  int leaked = !no_leak(reg, st, p);
+  size_t sv = ((size_t)seed[2] * img->dim[1] + seed[1]) * img->dim[0] + seed[0];
+  if (p->rg.adapt_radius_mm > 0 && (!leaked || reg->data[sv])) {
+    struct organ_stats st2 = *st;
+    long long trend_voxels = 0; /* after a leak: the trend's own growth, before the gaps' fill */
+    int readmitted = 0;
+    if (leaked) {
+      if ((rc = mask_alloc(&dom, img->dim))) goto fail;
+      for (size_t v = 0; v < N; v++) dom.data[v] = !grown[v] || reg->data[v];
+      if ((rc = rgrow_segment(img, &dom, seed, &p->rg, &res, &mu2, NULL, &g2, err, errlen))) goto fail;
+      for (size_t v = 0; v < N; v++) trend_voxels += res.data[v];
+      /* what the cut took off may hold thick parts of the organ itself: a perfusion territory at
+       * the one mean's band edge, taken riddled with holes, erodes like a thin part and falls
+       * off at a radius above the leak's neck, so the scan's largest cut takes it with the
+       * leak. The trend's region meets such a part along a broad face (the organ's own cross
+       * section), a neighbour beyond a neck only across the neck: grown again with the broad
+       * parts readmitted, that region is kept when it passes the tests below; else the one
+       * grown outside all of the cut-off part */
+      if (st->open_mm > 0) {
+        if ((rc = mask_alloc(&dom2, img->dim))) goto fail;
+        memcpy(dom2.data, dom.data, N);
+        long long k = readmit_broad(grown, reg->data, res.data, dom2.data, img->dim, sp, st->open_mm);
+        if (k < 0) { rc = (int)k; goto fail; }
+        if (k > 0) {
+          struct organ_stats st3 = *st;
+          double mu3, g3;
+          long long tv3 = 0;
+          /* kept when it grew by no more than the parts readmitted: the organ's own part is filled
+           * and stops the trend at the organ's edge, a way out of the organ grows beyond it (a
+           * spleen seed at 2 mm: 102 k voxels readmitted, 644 k more grown, into the fat); its
+           * own cut only then. (Not a cap on the growth: a pass of the trend may overshoot what
+           * its last pass keeps) */
+          if ((rc = rgrow_segment(img, &dom2, seed, &p->rg, &res2, &mu3, NULL, &g3, err, errlen))) goto fail;
+          for (size_t v = 0; v < N; v++) tv3 += res2.data[v];
+          int ok3 = tv3 - trend_voxels <= k && trend_stopped(g3, p);
+          if (ok3 && (rc = trend_cut(&res2, &dom2, seed, p, sp, st->open_mm, &st3))) goto fail;
+          if (ok3 && trend_kept(mu1, sd1, mu3, g3, tv3, st->grown_voxels, p)) {
+            mask_free(&res);
+            res = res2;
+            memset(&res2, 0, sizeof res2);
+            st3.readmitted = k;
+            st2 = st3;
+            mu2 = mu3;
+            g2 = g3;
+            trend_voxels = tv3;
+            readmitted = 1;
+          }
+          mask_free(&res2);
+        }
+        mask_free(&dom2);
+      }
+      if (!readmitted) rc = trend_cut(&res, &dom, seed, p, sp, st->open_mm, &st2);
+    } else {
+      rc = grow_open(img, NULL, seed, &p->rg, p, sp, &res, NULL, &st2, &mu2, NULL, &g2, err, errlen);
+    }
+    mask_free(&dom);
+    if (rc) goto fail;
+    /* after a leak, also the trend's growth no larger than the first growth (the organ and what
+     * leaked from it): a trend that grew beyond that outside the cut-off part found a way out of
+     * its own (on a 3.5 mm grid, where the scan holds two radii, 60 % of the body from a spleen
+     * seed). After a leak the region kept is the one its own scan opened, as the first region is,
+     * so it need not be leak-free itself: on a coarse grid the smallest opening (two voxel
+     * layers, 10 mm on a 5 mm grid) takes more than a leak's share of any organ's thin parts and
+     * rim */
+    if (leaked ? trend_kept(mu1, sd1, mu2, g2, trend_voxels, st->grown_voxels, p)
+               : no_leak(&res, &st2, p) && trend_kept(mu1, sd1, mu2, g2, 0, 0, p)) {
+      mask_free(reg);
+      *reg = res;
+      memset(&res, 0, sizeof res);
+      *st = st2;
+      st->adapted = 1;
+    } else if (leaked) {
+      *refused = 1;
+    }
+    mask_free(&res);
+  }
+  *mu1p = mu1;
+  *sd1p = sd1;
+  *mu2p = mu2;
+  return 0;
+fail:
+  mask_free(&dom);
+  mask_free(&dom2);
+  mask_free(&res);
+  mask_free(&res2);
+  return rc;
+}
+
 int organ_segment(const struct volume *img, const int seed[3], const struct organ_params *p,
                   struct mask *out, struct organ_stats *st, char *err, size_t errlen)
 {
@@ -673,10 +785,6 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
    * through the necks the scan cuts), its mean stays inside the first region's acceptance band
    * (another territory of the organ shifts the mean by a fraction of the band) and above
    * min_mean (a drift into the surrounding fat, which has no neck to cut) */
-  struct rgrow_params rg1 = p->rg;
-  rg1.adapt_radius_mm = 0;
-  double mu1 = 0, sd1 = 0, mu2 = 0, g2 = 0, mu0 = 0, sd0 = 0;
-  struct organ_stats st0;
   if (!(grown = malloc(N))) { rc = TP_ENOMEM; goto fail; }
   /* after a leak whose trend was refused, stages 1-2 once more with the first statistics from a
    * ball of the trend's radius about the seed (wide 1), kept when its trend is kept, else the
@@ -689,114 +797,32 @@ int organ_segment(const struct volume *img, const int seed[3], const struct orga
    * follows it; not the first attempt itself: where the 5 mm ball's band holds (every other seed
    * of the bench), the 10 mm ball's crosses more of the organ's contacts and costs up to 0.01
    * Dice */
-  for (int wide = 0; wide < 2; wide++) {
-    int refused = 0;
-    rg1.seed_radius_mm = wide ? fmax(p->rg.seed_radius_mm, p->rg.adapt_radius_mm) : p->rg.seed_radius_mm;
-    if (wide) memset(st, 0, sizeof *st);
-    if ((rc = grow_open(img, NULL, seed, &rg1, p, sp, &reg, grown, st, &mu1, &sd1, NULL, err, errlen))) goto fail;
-    /* a region that leaked is grown adaptively outside what the cut took off (the neighbour the
-     * one mean reached through a neck): the trend may then follow the organ's own drift but not
-     * that neck again (let through it, it runs down the leak: 86 % of the body from a spleen
-     * seed). Only from a seed voxel the cut kept (else it is not in the domain) */
-    int leaked = !no_leak(&reg, st, p);
-    size_t sv = ((size_t)seed[2] * img->dim[1] + seed[1]) * img->dim[0] + seed[0];
-    if (p->rg.adapt_radius_mm > 0 && (!leaked || reg.data[sv])) {
-      struct organ_stats st2 = *st;
-      long long trend_voxels = 0; /* after a leak: the trend's own growth, before the gaps' fill */
-      int readmitted = 0;
-      if (leaked) {
-        if ((rc = mask_alloc(&dom, img->dim))) goto fail;
-        for (size_t v = 0; v < N; v++) dom.data[v] = !grown[v] || reg.data[v];
-        if ((rc = rgrow_segment(img, &dom, seed, &p->rg, &res, &mu2, NULL, &g2, err, errlen))) goto fail;
-        for (size_t v = 0; v < N; v++) trend_voxels += res.data[v];
-        /* what the cut took off may hold thick parts of the organ itself: a perfusion territory at
-         * the one mean's band edge, taken riddled with holes, erodes like a thin part and falls
-         * off at a radius above the leak's neck, so the scan's largest cut takes it with the
-         * leak. The trend's region meets such a part along a broad face (the organ's own cross
-         * section), a neighbour beyond a neck only across the neck: grown again with the broad
-         * parts readmitted, that region is kept when it passes the tests below; else the one
-         * grown outside all of the cut-off part */
-        if (st->open_mm > 0) {
-          if ((rc = mask_alloc(&dom2, img->dim))) goto fail;
-          memcpy(dom2.data, dom.data, N);
-          long long k = readmit_broad(grown, reg.data, res.data, dom2.data, img->dim, sp, st->open_mm);
-          if (k < 0) { rc = (int)k; goto fail; }
-          if (k > 0) {
-            struct organ_stats st3 = *st;
-            double mu3, g3;
-            long long tv3 = 0;
-            /* kept when it grew by no more than the parts readmitted: the organ's own part is filled
-             * and stops the trend at the organ's edge, a way out of the organ grows beyond it (a
-             * spleen seed at 2 mm: 102 k voxels readmitted, 644 k more grown, into the fat); its
-             * own cut only then. (Not a cap on the growth: a pass of the trend may overshoot what
-             * its last pass keeps) */
-            if ((rc = rgrow_segment(img, &dom2, seed, &p->rg, &res2, &mu3, NULL, &g3, err, errlen))) goto fail;
-            for (size_t v = 0; v < N; v++) tv3 += res2.data[v];
-            int ok3 = tv3 - trend_voxels <= k && trend_stopped(g3, p);
-            if (ok3 && (rc = trend_cut(&res2, &dom2, seed, p, sp, st->open_mm, &st3))) goto fail;
-            if (ok3 && trend_kept(mu1, sd1, mu3, g3, tv3, st->grown_voxels, p)) {
-              mask_free(&res);
-              res = res2;
-              memset(&res2, 0, sizeof res2);
-              st3.readmitted = k;
-              st2 = st3;
-              mu2 = mu3;
-              g2 = g3;
-              trend_voxels = tv3;
-              readmitted = 1;
-            }
-            mask_free(&res2);
-          }
-          mask_free(&dom2);
-        }
-        if (!readmitted) rc = trend_cut(&res, &dom, seed, p, sp, st->open_mm, &st2);
-      } else {
-        rc = grow_open(img, NULL, seed, &p->rg, p, sp, &res, NULL, &st2, &mu2, NULL, &g2, err, errlen);
-      }
-      mask_free(&dom);
-      if (rc) goto fail;
-      /* after a leak, also the trend's growth no larger than the first growth (the organ and what
-       * leaked from it): a trend that grew beyond that outside the cut-off part found a way out of
-       * its own (on a 3.5 mm grid, where the scan holds two radii, 60 % of the body from a spleen
-       * seed). After a leak the region kept is the one its own scan opened, as the first region is,
-       * so it need not be leak-free itself: on a coarse grid the smallest opening (two voxel
-       * layers, 10 mm on a 5 mm grid) takes more than a leak's share of any organ's thin parts and
-       * rim */
-      if (leaked ? trend_kept(mu1, sd1, mu2, g2, trend_voxels, st->grown_voxels, p)
-                 : no_leak(&res, &st2, p) && trend_kept(mu1, sd1, mu2, g2, 0, 0, p)) {
-        mask_free(&reg);
-        reg = res;
-        memset(&res, 0, sizeof res);
-        *st = st2;
-        st->adapted = 1;
-      } else if (leaked) {
-        refused = 1;
-      }
-      mask_free(&res);
-    }
-    if (!wide) {
-      if (!refused || !(rg1.seed_radius_mm < p->rg.adapt_radius_mm)) {
-        if (refused && (rc = trend_inside(img, &reg, seed, p, mu1, sd1, st, err, errlen))) goto fail;
-        break;
-      }
-      keep = reg;
-      memset(&reg, 0, sizeof reg);
-      st0 = *st;
-      mu0 = mu1;
-      sd0 = sd1;
-      continue;
-    }
+  double mu1, sd1, mu2;
+  int refused;
+  if ((rc = grow_trend(img, seed, p->rg.seed_radius_mm, p, sp, grown, &reg, st, &mu1, &sd1, &mu2, &refused,
+                       err, errlen)))
+    goto fail;
+  if (refused && p->rg.seed_radius_mm < p->rg.adapt_radius_mm) {
+    struct organ_stats sw = {0};
+    double muw1, sdw1, muw2;
+    int rw;
+    if ((rc = grow_trend(img, seed, p->rg.adapt_radius_mm, p, sp, grown, &keep, &sw, &muw1, &sdw1, &muw2, &rw,
+                         err, errlen)))
+      goto fail;
     /* its trend is judged against the seed ball's band as well: the wide ball's band is wider
      * where the ball crosses the organ's contacts (on a 3.5 mm grid a first growth of 45 HU s.d.
      * whose trend ran into the fat, 10 times the spleen at a mean of 37 HU) */
-    if (st->adapted && fabs(mu2 - mu0) <= fmax(p->rg.k * sd0, p->rg.min_tol)) break;
-    /* the wide ball's trend refused too: the first attempt's cut region, the trend inside it */
-    mask_free(&reg);
-    reg = keep;
-    memset(&keep, 0, sizeof keep);
-    *st = st0;
-    if ((rc = trend_inside(img, &reg, seed, p, mu0, sd0, st, err, errlen))) goto fail;
+    if (sw.adapted && fabs(muw2 - mu1) <= fmax(p->rg.k * sd1, p->rg.min_tol)) {
+      mask_free(&reg);
+      reg = keep;
+      memset(&keep, 0, sizeof keep);
+      *st = sw;
+      refused = 0;
+    }
+    mask_free(&keep);
   }
+  /* the trend refused (from the wide ball too): the first attempt's cut region, the trend inside it */
+  if (refused && (rc = trend_inside(img, &reg, seed, p, mu1, sd1, st, err, errlen))) goto fail;
   mask_free(&keep);
   free(grown);
   grown = NULL;
